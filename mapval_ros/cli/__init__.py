@@ -1,0 +1,47 @@
+"""The ``mapval`` command line: one entry point, one module per subcommand.
+
+Each module in ``_COMMAND_MODULES`` has ``register(subparsers)``, which adds its
+parser and sets ``func`` to a ``run(args) -> int``. A user's mistake (a
+:class:`~mapval_ros.errors.MapvalError`) prints one line on stderr and exits 2;
+Ctrl-C exits 130.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+from ..errors import MapvalError
+
+_COMMAND_MODULES: tuple[str, ...] = (
+    "map_cmd",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mapval",
+        description="Street-map based validation of semantic segmentation (von Rueden et al., ICPR 2020).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in _COMMAND_MODULES:
+        importlib.import_module(f"{__name__}.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except MapvalError as exc:
+        print(f"mapval {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mapval {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

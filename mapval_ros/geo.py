@@ -1,0 +1,79 @@
+"""Geodetic conventions, said once: the local metric frame and headings.
+
+REP-103: the local frame is ENU (x east, y north, metres); yaw is counter-clockwise
+from east, in radians. GNSS headings (Cityscapes ``gpsHeading``) are compass
+degrees, clockwise from north. Every conversion between these lives here.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pyproj import Transformer
+
+ArrayLike = float | np.ndarray
+
+
+class LocalFrame:
+    """A transverse Mercator projection centred on (lat0, lon0), scale 1, on WGS84.
+
+    Near its centre this is conformal with negligible scale error (< 1e-6 within
+    5 km) and its grid north equals true north at the centre, so ENU yaw measured
+    in this frame equals yaw from true east to well under 0.1 degree across a tile.
+    """
+
+    def __init__(self, lat0: float, lon0: float) -> None:
+        if not (math.isfinite(lat0) and math.isfinite(lon0)) or abs(lat0) > 85.0 or abs(lon0) > 180.0:
+            raise ValueError(f"frame centre out of range: lat {lat0}, lon {lon0}")
+        self.lat0 = float(lat0)
+        self.lon0 = float(lon0)
+        proj = (
+            f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 "
+            "+ellps=WGS84 +units=m +no_defs"
+        )
+        self._forward = Transformer.from_crs("EPSG:4326", proj, always_xy=True)
+        self._inverse = Transformer.from_crs(proj, "EPSG:4326", always_xy=True)
+
+    def to_local(self, lat: ArrayLike, lon: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Latitude/longitude (degrees) to local (x east, y north) metres; vectorised."""
+        x, y = self._forward.transform(np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64))
+        return np.asarray(x), np.asarray(y)
+
+    def to_geodetic(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Local metres to (lat, lon) degrees; vectorised."""
+        lon, lat = self._inverse.transform(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+        return np.asarray(lat), np.asarray(lon)
+
+    def __repr__(self) -> str:
+        return f"LocalFrame(lat0={self.lat0:.7f}, lon0={self.lon0:.7f})"
+
+
+def compass_to_yaw(heading_deg: ArrayLike) -> ArrayLike:
+    """Compass heading (degrees clockwise from north) to ENU yaw (radians, CCW from east) in (-pi, pi]."""
+    yaw = np.deg2rad(90.0 - np.asarray(heading_deg, dtype=np.float64))
+    wrapped = np.pi - np.mod(np.pi - yaw, 2.0 * np.pi)
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
+def yaw_to_compass(yaw_rad: ArrayLike) -> ArrayLike:
+    """ENU yaw (radians, CCW from east) to compass heading (degrees clockwise from north) in [0, 360)."""
+    heading = np.mod(90.0 - np.rad2deg(np.asarray(yaw_rad, dtype=np.float64)), 360.0)
+    return float(heading) if np.ndim(heading) == 0 else heading
+
+
+def yaw_to_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
+    """A rotation about +z (ENU up) as a unit quaternion (x, y, z, w), as geometry_msgs orders it."""
+    half = 0.5 * float(yaw_rad)
+    return (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Yaw (rotation about +z) of a quaternion; raises ValueError for a zero or non-finite one.
+
+    The quaternion is normalised first, so a slightly unnormalised input still gives its yaw.
+    """
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(norm) or norm < 1e-9:
+        raise ValueError(f"quaternion ({x}, {y}, {z}, {w}) has no orientation")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

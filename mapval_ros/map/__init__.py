@@ -1,0 +1,1 @@
+"""The street map: OpenStreetMap roads read once, served as local metric tiles."""

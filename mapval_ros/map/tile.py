@@ -1,0 +1,152 @@
+"""``MapTile``: the road area around a centre, in the tile's local metric frame.
+
+Everything downstream (field-of-view raster, localization, the node) asks a
+tile "which road area is here"; it never touches OSM files. Coordinates are the
+tile's :class:`~mapval_ros.geo.LocalFrame` (x east, y north, metres).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely import STRtree
+
+from ..geo import LocalFrame
+
+
+@dataclass(frozen=True)
+class RoadSegments:
+    """Centreline segments of the roads: what the localization search walks along and across.
+
+    ``start``/``end`` are (N, 2) local metres, ``width`` the carriageway width (m),
+    ``road`` the index of the segment's road in the tile (into ``MapTile.way_ids``).
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    width: np.ndarray
+    road: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "RoadSegments":
+        return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64))
+
+    def __len__(self) -> int:
+        return len(self.width)
+
+    @property
+    def vector(self) -> np.ndarray:
+        return self.end - self.start
+
+    @property
+    def length(self) -> np.ndarray:
+        return np.hypot(self.vector[:, 0], self.vector[:, 1])
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vectors from start to end; zero-length segments give (0, 0)."""
+        length = self.length
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = self.vector / length[:, None]
+        unit[length == 0] = 0.0
+        return unit
+
+    @property
+    def yaw(self) -> np.ndarray:
+        """ENU yaw of each segment (start to end), radians."""
+        v = self.vector
+        return np.arctan2(v[:, 1], v[:, 0])
+
+    def distance_to(self, x: float, y: float) -> np.ndarray:
+        """Distance (m) from the point (x, y) to every segment."""
+        p = np.array([x, y], dtype=np.float64)
+        v = self.vector
+        length2 = np.einsum("ij,ij->i", v, v)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.clip(np.einsum("ij,ij->i", p - self.start, v) / length2, 0.0, 1.0)
+        t[length2 == 0] = 0.0
+        nearest = self.start + t[:, None] * v
+        return np.hypot(nearest[:, 0] - x, nearest[:, 1] - y)
+
+    def subset(self, index: np.ndarray) -> "RoadSegments":
+        return RoadSegments(self.start[index], self.end[index], self.width[index], self.road[index])
+
+
+class MapTile:
+    """Roads within ``radius_m`` of a centre, as road-area polygons and centreline segments.
+
+    ``polygons[i]`` is the drivable surface of road ``i`` (a buffered way or an
+    ``area:highway`` polygon), ``way_ids[i]`` its OSM id (negative for areas made
+    from relations), ``highway[i]`` its class. The STRtree answers rectangle and
+    polygon queries; :meth:`covers` says whether a circle lies inside the tile, so
+    a holder knows when to load the next one.
+    """
+
+    def __init__(
+        self,
+        frame: LocalFrame,
+        center_lat: float,
+        center_lon: float,
+        radius_m: float,
+        polygons: np.ndarray,
+        way_ids: np.ndarray,
+        highway: np.ndarray,
+        segments: RoadSegments,
+    ) -> None:
+        if radius_m <= 0 or not math.isfinite(radius_m):
+            raise ValueError(f"tile radius must be positive, got {radius_m}")
+        self.frame = frame
+        self.center_lat = float(center_lat)
+        self.center_lon = float(center_lon)
+        self.radius_m = float(radius_m)
+        self.polygons = np.asarray(polygons, dtype=object)
+        self.way_ids = np.asarray(way_ids, dtype=np.int64)
+        self.highway = np.asarray(highway, dtype=object)
+        self.segments = segments
+        if not (len(self.polygons) == len(self.way_ids) == len(self.highway)):
+            raise ValueError("polygons, way_ids and highway must have one entry per road")
+        self.tree = STRtree(self.polygons)
+        cx, cy = frame.to_local(self.center_lat, self.center_lon)
+        self.center_xy = (float(cx), float(cy))
+
+    def __len__(self) -> int:
+        return len(self.polygons)
+
+    def __repr__(self) -> str:
+        return (f"MapTile({len(self)} roads, {len(self.segments)} segments, centre "
+                f"{self.center_lat:.6f},{self.center_lon:.6f}, radius {self.radius_m:.0f} m)")
+
+    def to_local(self, lat: float | np.ndarray, lon: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.frame.to_local(lat, lon)
+
+    def query(self, geometry: shapely.Geometry) -> np.ndarray:
+        """Indices of the roads whose area intersects ``geometry`` (local metres), sorted."""
+        return np.sort(self.tree.query(geometry, predicate="intersects"))
+
+    def polygons_in(self, geometry: shapely.Geometry) -> np.ndarray:
+        """Road-area polygons that intersect ``geometry`` (unclipped)."""
+        return self.polygons[self.query(geometry)]
+
+    def query_rect(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
+        """Indices of the roads intersecting an axis-aligned rectangle in local metres."""
+        return self.query(shapely.box(xmin, ymin, xmax, ymax))
+
+    def road_area(self, geometry: shapely.Geometry | None = None) -> shapely.Geometry:
+        """The union of road area, clipped to ``geometry`` when given (for display and areas, not the hot path)."""
+        polygons = self.polygons if geometry is None else self.polygons_in(geometry)
+        union = shapely.union_all(polygons) if len(polygons) else shapely.Polygon()
+        return union if geometry is None else shapely.intersection(union, geometry)
+
+    def segments_near(self, x: float, y: float, radius_m: float) -> np.ndarray:
+        """Indices of the centreline segments within ``radius_m`` of (x, y)."""
+        if len(self.segments) == 0:
+            return np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(self.segments.distance_to(x, y) <= radius_m)
+
+    def covers(self, lat: float, lon: float, radius_m: float) -> bool:
+        """True when the circle of ``radius_m`` around (lat, lon) lies inside this tile's circle."""
+        x, y = self.frame.to_local(lat, lon)
+        offset = math.hypot(float(x) - self.center_xy[0], float(y) - self.center_xy[1])
+        return offset + radius_m <= self.radius_m

@@ -1,0 +1,72 @@
+"""ament_python package set-up for mapval_ros.
+
+The default configuration lives once, in ``config/``. A ROS install finds it in
+``share/mapval_ros/config`` (data_files); a wheel carries a copy as package data
+(``mapval_ros/config``, copied at build time) because pip installs do not place
+data_files where code can find them; an editable install reads the source tree.
+"""
+from pathlib import Path
+import shutil
+
+from setuptools import find_packages, setup
+from setuptools.command.build_py import build_py
+
+PACKAGE = "mapval_ros"
+HERE = Path(__file__).resolve().parent
+CONFIG_FILES = sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml"))
+
+
+class BuildPyWithConfig(build_py):
+    """Copy ``config/*.yaml`` into the built package so wheels carry the defaults."""
+
+    def run(self) -> None:
+        super().run()
+        target = Path(self.build_lib) / PACKAGE / "config"
+        target.mkdir(parents=True, exist_ok=True)
+        for name in CONFIG_FILES:
+            shutil.copy2(HERE / name, target / Path(name).name)
+
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", CONFIG_FILES),
+    ],
+    python_requires=">=3.10",
+    install_requires=[
+        "numpy>=1.24",
+        "opencv-python-headless>=4.8",
+        "shapely>=2.0",
+        "pyproj>=3.4",
+        "osmium>=3.6",
+        "pyyaml>=6",
+        "rosbags>=0.10",
+        "mcap>=1.1",
+        "mcap-ros2-support>=0.5",
+    ],
+    extras_require={
+        # Only for machines without a ROS 2 Jazzy install: the PyPI wheels of rclpy and messages.
+        "ros": [
+            "ros-jazzy-rclpy[fastrtps]",
+            "ros-jazzy-common-interfaces",
+            "ros-jazzy-diagnostic-msgs",
+        ],
+        "test": ["pytest>=7"],
+    },
+    zip_safe=False,
+    maintainer="mapval_ros maintainers",
+    maintainer_email="mapval@example.org",
+    description="Street-map based validation of semantic segmentation, online as a ROS 2 node.",
+    license="Apache-2.0",
+    cmdclass={"build_py": BuildPyWithConfig},
+    entry_points={
+        "console_scripts": [
+            "mapval = mapval_ros.cli:main",
+            "validator = mapval_ros.node.validator:main",
+        ],
+    },
+)

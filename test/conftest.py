@@ -1,0 +1,42 @@
+"""Shared test set-up.
+
+Every ROS process started by the tests inherits these variables: Fast DDS must not
+multicast off this machine, and rclpy must reject wrongly typed message fields
+(without the check, an int diagnostic level serialises garbage silently).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """``../shared/data``: real third-party material; tests that need it skip where it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real test data not present at {SHARED_DATA}")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def osm_dir(shared_data: Path) -> Path:
+    path = shared_data / "osm"
+    if not path.is_dir():
+        pytest.skip(f"no OSM extracts at {path}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def cityscapes_dir(shared_data: Path) -> Path:
+    path = shared_data / "cityscapes"
+    if not path.is_dir():
+        pytest.skip(f"no Cityscapes material at {path}")
+    return path

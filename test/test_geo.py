@@ -1,0 +1,63 @@
+"""The geodetic conventions against cases worked by hand."""
+import math
+
+import numpy as np
+import pytest
+
+from mapval_ros.geo import LocalFrame, compass_to_yaw, quaternion_to_yaw, yaw_to_compass, yaw_to_quaternion
+
+
+def test_frame_centre_is_origin_and_axes_are_east_north():
+    frame = LocalFrame(49.8728, 8.6512)  # Darmstadt
+    x, y = frame.to_local(49.8728, 8.6512)
+    assert abs(x) < 1e-6 and abs(y) < 1e-6
+    # One arc-minute of latitude north is about 1853 m (WGS84 meridian arc at 50 deg N: 1853.2 m).
+    x, y = frame.to_local(49.8728 + 1 / 60, 8.6512)
+    assert abs(x) < 1e-3
+    assert y == pytest.approx(1853.2, abs=1.0)
+    # East along the parallel: 1 arc-minute of longitude = 1855.3 m * cos(lat) (approximately, on the ellipsoid).
+    x, y = frame.to_local(49.8728, 8.6512 + 1 / 60)
+    assert x == pytest.approx(1855.3 * math.cos(math.radians(49.8728)), rel=3e-3)
+    assert abs(y) < 1.0
+
+
+def test_frame_round_trip_vectorised():
+    frame = LocalFrame(53.54, 9.98)
+    rng = np.random.default_rng(0)
+    lat = 53.54 + rng.uniform(-0.02, 0.02, 1000)
+    lon = 9.98 + rng.uniform(-0.03, 0.03, 1000)
+    x, y = frame.to_local(lat, lon)
+    lat2, lon2 = frame.to_geodetic(x, y)
+    assert np.max(np.abs(lat2 - lat)) < 1e-9 and np.max(np.abs(lon2 - lon)) < 1e-9
+
+
+def test_frame_rejects_bad_centre():
+    with pytest.raises(ValueError):
+        LocalFrame(float("nan"), 8.0)
+    with pytest.raises(ValueError):
+        LocalFrame(89.9, 8.0)
+
+
+@pytest.mark.parametrize(
+    "heading, yaw",
+    [(0.0, math.pi / 2), (90.0, 0.0), (180.0, -math.pi / 2), (270.0, math.pi), (45.0, math.pi / 4), (360.0, math.pi / 2)],
+)
+def test_compass_to_enu_yaw(heading, yaw):
+    assert compass_to_yaw(heading) == pytest.approx(yaw)
+    assert yaw_to_compass(yaw) == pytest.approx(heading % 360.0)
+
+
+def test_compass_vectorised():
+    np.testing.assert_allclose(compass_to_yaw(np.array([0.0, 90.0])), [math.pi / 2, 0.0])
+
+
+def test_quaternion_yaw_round_trip_and_errors():
+    for yaw in (-3.0, -0.5, 0.0, 1.0, 3.1):
+        assert quaternion_to_yaw(*yaw_to_quaternion(yaw)) == pytest.approx(yaw)
+    # Unnormalised but valid: same yaw.
+    x, y, z, w = yaw_to_quaternion(0.7)
+    assert quaternion_to_yaw(2 * x, 2 * y, 2 * z, 2 * w) == pytest.approx(0.7)
+    with pytest.raises(ValueError):
+        quaternion_to_yaw(0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError):
+        quaternion_to_yaw(float("nan"), 0.0, 0.0, 1.0)
