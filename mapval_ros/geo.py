@@ -7,6 +7,7 @@ degrees, clockwise from north. Every conversion between these lives here.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from pyproj import Transformer
@@ -77,3 +78,22 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
         raise ValueError(f"quaternion ({x}, {y}, {z}, {w}) has no orientation")
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+@dataclass(frozen=True)
+class GeoPose:
+    """A vehicle pose on the map: WGS84 latitude/longitude (degrees) and ENU yaw (radians, CCW from east)."""
+
+    lat: float
+    lon: float
+    yaw: float
+
+    @classmethod
+    def from_compass(cls, lat: float, lon: float, heading_deg: float) -> "GeoPose":
+        """From a GNSS fix and a compass heading (degrees clockwise from north), e.g. Cityscapes vehicle JSON."""
+        return cls(float(lat), float(lon), float(compass_to_yaw(heading_deg)))
+
+    @property
+    def heading_deg(self) -> float:
+        """The compass heading of this pose (degrees clockwise from north, [0, 360))."""
+        return float(yaw_to_compass(self.yaw))

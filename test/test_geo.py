@@ -61,3 +61,11 @@ def test_quaternion_yaw_round_trip_and_errors():
         quaternion_to_yaw(0.0, 0.0, 0.0, 0.0)
     with pytest.raises(ValueError):
         quaternion_to_yaw(float("nan"), 0.0, 0.0, 1.0)
+
+
+def test_geopose_from_compass():
+    from mapval_ros.geo import GeoPose
+
+    pose = GeoPose.from_compass(50.0, 8.0, 90.0)  # driving east
+    assert pose.yaw == pytest.approx(0.0)
+    assert GeoPose.from_compass(50.0, 8.0, 10.0).heading_deg == pytest.approx(10.0)
