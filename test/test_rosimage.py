@@ -37,7 +37,7 @@ def test_mono16_big_endian():
         (2, 3, "mono8", 2, 4, "smaller than width"),
         (2, 3, "mono8", 3, 5, "expected step"),
         (2, 3, "rgb8", 9, 17, "expected step"),
-        (1, 2, "mono16", 3, 3, "multiple"),
+        (1, 1, "mono16", 3, 3, "multiple"),
     ],
 )
 def test_malformed_messages_raise_with_the_reason(height, width, encoding, step, size, message):
