@@ -55,7 +55,7 @@ setup(
             "ros-jazzy-common-interfaces",
             "ros-jazzy-diagnostic-msgs",
         ],
-        "test": ["pytest>=7"],
+        "test": ["pytest>=7", "colcon-common-extensions", "colcon-ros"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",
