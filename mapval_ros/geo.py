@@ -28,12 +28,13 @@ class LocalFrame:
             raise ValueError(f"frame centre out of range: lat {lat0}, lon {lon0}")
         self.lat0 = float(lat0)
         self.lon0 = float(lon0)
-        proj = (
-            f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 "
-            "+ellps=WGS84 +units=m +no_defs"
-        )
-        self._forward = Transformer.from_crs("EPSG:4326", proj, always_xy=True)
-        self._inverse = Transformer.from_crs(proj, "EPSG:4326", always_xy=True)
+        # An explicit PROJ pipeline (degrees -> tmerc metres): the same numbers as
+        # from_crs("EPSG:4326", tmerc) but built in ~0.1 ms instead of ~30 ms (no CRS
+        # database search), which matters because every map tile makes a new frame.
+        tmerc = f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84"
+        deg = "+proj=unitconvert +xy_in=deg +xy_out=rad"
+        self._forward = Transformer.from_pipeline(f"+proj=pipeline +step {deg} +step {tmerc}")
+        self._inverse = Transformer.from_pipeline(f"+proj=pipeline +step +inv {tmerc} +step +inv {deg}")
 
     def to_local(self, lat: ArrayLike, lon: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Latitude/longitude (degrees) to local (x east, y north) metres; vectorised."""
