@@ -1,0 +1,423 @@
+"""Cityscapes → one rosbag2 MCAP bag per city (rosbags ``Writer``, version 9, Jazzy typestore).
+
+Why per city: each Cityscapes city was recorded with its own calibration, and a
+bag carries one ``/tf_static`` and one ``mapval_params.yaml``; a city whose
+frames disagree is converted with the most common calibration and a warning
+that names the others.
+
+Time: gtFine frames are single frames of separate snippets, so they get
+synthetic times: sorted by frame name, frame k at ``START_NS + k / rate``. Every
+message of a frame has that time as bag time and header stamp; ``/tf_static``
+is written once, at the first frame's time. A frame skipped before decoding
+(a file missing) takes no slot; one whose PNG turns out unreadable leaves a gap.
+
+Work split: PNG decoding dominates, so a process pool over all cores decodes
+each frame and returns its messages already CDR-serialised; the parent only
+writes bytes in frame order, with a bounded number of frames in flight.
+
+Nothing half-written: each bag is written into a temporary directory beside the
+destination and renamed into place once complete; an error or Ctrl-C removes it.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import multiprocessing
+import os
+import shutil
+import signal
+import tempfile
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import yaml
+from rosbags.rosbag2 import Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+
+from ..camera import CameraModel
+from ..dataset import CityscapesDataset, FrameRef, LABEL_ENCODINGS, find_predictions, read_image, read_label_png, read_vehicle
+from ..errors import CalibrationError, DatasetError, MapvalError
+from ..geo import GeoPose, yaw_to_quaternion
+from ..progress import Progress
+from ..rosimage import array_to_image
+from . import messages as msgs
+
+#: Bag time of the first frame: 2015-01-01T00:00:00Z (fixed, so a conversion is reproducible byte for byte).
+START_NS = 1_420_070_400 * 1_000_000_000
+PARAMS_FILE = "mapval_params.yaml"
+#: The node's name, the key of the parameters file.
+NODE_NAME = "mapval_validator"
+COMPRESSIONS = ("none", "zstd")
+
+
+class BagError(MapvalError):
+    """A conversion that cannot start or finish: existing output, bad options, a failed frame with --strict."""
+
+
+@dataclass(frozen=True)
+class TopicNames:
+    """The topic of each stream; the defaults are those of the issue and the node."""
+
+    image: str = "/camera/image_raw"
+    camera_info: str = "/camera/camera_info"
+    ground_truth: str = "/segmentation/ground_truth"
+    prediction: str = "/segmentation/prediction"
+    fix: str = "/gps/fix"
+    fix_corrected: str = "/gps/fix_corrected"
+    heading: str = "/gps/heading"
+    twist: str = "/vehicle/twist"
+    tf_static: str = "/tf_static"
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def with_overrides(self, overrides: dict[str, str]) -> "TopicNames":
+        unknown = sorted(set(overrides) - set(self.keys()))
+        if unknown:
+            raise BagError(f"unknown topic key {', '.join(unknown)} (keys: {', '.join(self.keys())})")
+        bad = [name for name in overrides.values() if not name.startswith("/") or " " in name]
+        if bad:
+            raise BagError(f"topic names must be absolute: {', '.join(bad)}")
+        return replace(self, **overrides)
+
+
+#: The message type of each stream, in the order a frame's messages are written.
+TOPIC_TYPES = {
+    "tf_static": msgs.TF_MESSAGE,
+    "camera_info": msgs.CAMERA_INFO,
+    "image": msgs.IMAGE,
+    "ground_truth": msgs.IMAGE,
+    "prediction": msgs.IMAGE,
+    "fix": msgs.NAV_SAT_FIX,
+    "fix_corrected": msgs.NAV_SAT_FIX,
+    "heading": msgs.IMU,
+    "twist": msgs.TWIST_STAMPED,
+}
+
+
+@dataclass(frozen=True)
+class ConvertOptions:
+    out: Path
+    split: str = "all"
+    cities: Sequence[str] | None = None
+    predictions: Path | None = None
+    prediction_encoding: str = "labelIds"
+    poses: Path | None = None
+    images: bool = True
+    compress: str = "none"
+    rate: float = 1.0
+    force: bool = False
+    strict: bool = False
+    topics: TopicNames = TopicNames()
+    workers: int = 0  # 0: one per core
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise BagError(f"--rate must be a positive number of frames per second, got {self.rate}")
+        if self.compress not in COMPRESSIONS:
+            raise BagError(f"--compress must be one of {', '.join(COMPRESSIONS)}, got {self.compress!r}")
+        if self.prediction_encoding not in LABEL_ENCODINGS:
+            raise BagError(f"prediction encoding must be one of {', '.join(LABEL_ENCODINGS)}")
+        if self.workers < 0:
+            raise BagError(f"workers must be ≥ 0, got {self.workers}")
+
+
+@dataclass
+class BagSummary:
+    """What one city's conversion wrote, and what it left out and why."""
+
+    city: str
+    path: Path
+    frames: int = 0
+    messages: dict[str, int] = field(default_factory=dict)
+    size_bytes: int = 0
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """Everything a worker needs to turn one frame into serialised messages (picklable)."""
+
+    ref: FrameRef
+    stamp_ns: int
+    camera: CameraModel
+    vehicle: tuple[float, float, float, float, float]  # lat, lon, yaw (ENU rad), speed, yaw rate
+    prediction: Path | None
+    prediction_encoding: str
+    corrected: GeoPose | None
+    images: bool
+
+
+#: Serialised messages of one frame: (stream key, CDR bytes), in writing order.
+FrameMessages = list[tuple[str, bytearray]]
+
+
+def encode_frame(job: FrameJob) -> FrameMessages:
+    """Decode one frame's PNGs and build its messages (runs in a worker process).
+
+    A missing or undecodable file raises DatasetError naming it. CameraInfo
+    describes the ground-truth image: the calibration is for Cityscapes' 2048×1024,
+    and a smaller image (same camera, resized) gets scaled intrinsics.
+    """
+    ref, ns = job.ref, job.stamp_ns
+    labels = read_label_png(ref.label_ids, "labelIds")
+    height, width = labels.shape
+    out: FrameMessages = []
+    camera = job.camera if job.camera.image_size == (width, height) else job.camera.scaled(width, height)
+    out.append(("camera_info", _cdr(msgs.camera_info(ns, width, height, camera.fx, camera.fy, camera.u0, camera.v0))))
+    if job.images:
+        rgb = read_image(ref.image)
+        if rgb.shape[:2] != labels.shape:
+            raise DatasetError(f"{ref.image}: image is {rgb.shape[1]}×{rgb.shape[0]} but its labels "
+                               f"{ref.label_ids} are {width}×{height}")
+        out.append(("image", _cdr(msgs.image(ns, array_to_image(rgb, "rgb8")))))
+    out.append(("ground_truth", _cdr(msgs.image(ns, array_to_image(labels, "mono8")))))
+    if job.prediction is not None:
+        predicted = read_label_png(job.prediction, job.prediction_encoding)
+        out.append(("prediction", _cdr(msgs.image(ns, array_to_image(predicted, "mono8")))))
+    lat, lon, yaw, speed, yaw_rate = job.vehicle
+    out.append(("fix", _cdr(msgs.nav_sat_fix(ns, lat, lon))))
+    if job.corrected is not None:
+        out.append(("fix_corrected", _cdr(msgs.nav_sat_fix(ns, job.corrected.lat, job.corrected.lon))))
+    out.append(("heading", _cdr(msgs.heading_imu(ns, yaw_to_quaternion(yaw), yaw_rate))))
+    out.append(("twist", _cdr(msgs.twist(ns, speed, yaw_rate))))
+    return out
+
+
+def _cdr(msg: object) -> bytearray:
+    """CDR bytes as a bytearray (picklable, unlike the memoryview rosbags returns; no copy when it spans it)."""
+    view = msgs.serialize(msg)
+    owner = view.obj
+    return owner if isinstance(owner, bytearray) and len(owner) == view.nbytes else bytearray(view)
+
+
+def tf_static_message(camera: CameraModel, ns: int) -> object:
+    """base_link → camera from the extrinsics (R = Rz·Ry·Rx, camera.py), camera → camera_optical fixed."""
+    mount = msgs.transform(ns, msgs.FRAME_BASE, msgs.FRAME_CAMERA, camera.position,
+                           msgs.rotation_to_quaternion(camera.rotation))
+    optical = msgs.transform(ns, msgs.FRAME_CAMERA, msgs.FRAME_OPTICAL, (0.0, 0.0, 0.0),
+                             msgs.rotation_to_quaternion(msgs.OPTICAL_IN_CAMERA))
+    return msgs.tf_message([mount, optical])
+
+
+def params_yaml(camera: CameraModel) -> str:
+    """The node's parameters file: camera extrinsics (floats, as ROS parameter types are strict)."""
+    params = {NODE_NAME: {"ros__parameters": {
+        "camera": {name: float(getattr(camera, name)) for name in ("x", "y", "z", "roll", "pitch", "yaw")},
+        "label_encoding": "labelIds",
+    }}}
+    head = ("# Camera extrinsics of this bag (Cityscapes vehicle frame: x forward, y left, z up, origin on the\n"
+            "# ground below the rear axle; metres and radians). Load with: --ros-args --params-file <this file>\n")
+    return head + yaml.safe_dump(params, sort_keys=False, default_flow_style=False)
+
+
+def read_poses(path: Path) -> dict[str, GeoPose]:
+    """Corrected poses: a CSV with columns ``frame,lat,lon,heading_deg`` (more columns allowed)."""
+    try:
+        handle = path.open(newline="")
+    except OSError as exc:
+        raise DatasetError(f"cannot read poses {path}: {exc.strerror or exc}") from None
+    with handle:
+        reader = csv.DictReader(handle)
+        missing = {"frame", "lat", "lon", "heading_deg"} - set(reader.fieldnames or ())
+        if missing:
+            raise DatasetError(f"{path}: poses CSV lacks column(s) {', '.join(sorted(missing))}")
+        poses: dict[str, GeoPose] = {}
+        for row in reader:
+            try:
+                lat, lon, heading = float(row["lat"]), float(row["lon"]), float(row["heading_deg"])
+            except (TypeError, ValueError):
+                raise DatasetError(f"{path}, line {reader.line_num}: lat/lon/heading_deg not numbers") from None
+            if not all(math.isfinite(v) for v in (lat, lon, heading)) or abs(lat) > 90 or abs(lon) > 180:
+                raise DatasetError(f"{path}, line {reader.line_num}: pose out of range")
+            poses[row["frame"]] = GeoPose.from_compass(lat, lon, heading)
+    return poses
+
+
+def _calibration_key(camera: CameraModel) -> tuple[float, ...]:
+    return tuple(getattr(camera, n) for n in ("fx", "fy", "u0", "v0", "x", "y", "z", "roll", "pitch", "yaw"))
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them and removes the partial bag."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Converter:
+    """Converts the cities of one dataset; one worker pool for all of them."""
+
+    def __init__(self, dataset: CityscapesDataset, options: ConvertOptions,
+                 warn: Callable[[str], None] = lambda text: None, progress: bool = True) -> None:
+        self.dataset = dataset
+        self.options = options
+        self.warn = warn
+        self.progress = progress
+        self.predictions = find_predictions(options.predictions) if options.predictions else None
+        self.poses = read_poses(options.poses) if options.poses else None
+
+    def cities(self) -> list[str]:
+        cities = list(self.options.cities) if self.options.cities else self.dataset.cities(self.options.split)
+        if not cities:
+            raise DatasetError(f"no cities in split {self.options.split!r} of {self.dataset.root}")
+        return cities
+
+    def run(self) -> list[BagSummary]:
+        """Convert every city; refuses to start if any destination exists (unless ``force``)."""
+        out = Path(self.options.out)
+        cities = self.cities()
+        existing = [str(out / c) for c in cities if (out / c).exists()]
+        if existing and not self.options.force:
+            raise BagError(f"{', '.join(existing)} exist(s); use --force to overwrite")
+        out.mkdir(parents=True, exist_ok=True)
+        workers = self.options.workers or os.cpu_count() or 1
+        pool = multiprocessing.get_context("fork").Pool(workers, initializer=_ignore_sigint)
+        try:
+            summaries = [self._convert_city(pool, workers, city, out / city) for city in cities]
+            pool.close()
+            return summaries
+        finally:
+            pool.terminate()
+            pool.join()
+
+    def _plan(self, city: str, summary: BagSummary) -> tuple[list[FrameJob], CameraModel | None]:
+        """Check files, calibrations and vehicle JSON in the parent; return the frames to decode."""
+        opts = self.options
+        refs = self.dataset.frames(opts.split, [city])
+        planned: list[tuple[FrameRef, CameraModel, tuple, Path | None]] = []
+        for ref in refs:
+            needed = {"gtFine labelIds": ref.label_ids, "camera JSON": ref.camera, "vehicle JSON": ref.vehicle}
+            if opts.images:
+                needed["leftImg8bit image"] = ref.image
+            prediction = None
+            if self.predictions is not None:
+                prediction = self.predictions.get(ref.name)
+                needed["prediction"] = prediction
+            missing = [what for what, path in needed.items() if path is None]
+            try:
+                if missing:
+                    raise DatasetError(f"missing {', '.join(missing)}")
+                camera = CameraModel.from_json(ref.camera)
+                state = read_vehicle(ref.vehicle)
+            except (DatasetError, CalibrationError) as exc:
+                self._skip(summary, ref.name, str(exc))
+                continue
+            pose = state.pose
+            planned.append((ref, camera, (state.lat, state.lon, pose.yaw, state.speed, state.yaw_rate), prediction))
+        if not planned:
+            return [], None
+        counts = Counter(_calibration_key(camera) for _, camera, _, _ in planned)
+        reference_key = counts.most_common(1)[0][0]
+        reference = next(camera for _, camera, _, _ in planned if _calibration_key(camera) == reference_key)
+        odd = [ref.name for ref, camera, _, _ in planned if _calibration_key(camera) != reference_key]
+        if odd:
+            shown = ", ".join(odd[:8]) + (f" and {len(odd) - 8} more" if len(odd) > 8 else "")
+            text = (f"{city}: {len(odd)} of {len(planned)} frames have a calibration that differs from the one "
+                    f"in /tf_static and {PARAMS_FILE}: {shown} (their CameraInfo keeps their own intrinsics)")
+            summary.warnings.append(text)
+            self.warn(text)
+        period_ns = 1e9 / opts.rate
+        jobs = []
+        for k, (ref, camera, vehicle, prediction) in enumerate(planned):
+            corrected = self.poses.get(ref.name) if self.poses is not None else None
+            jobs.append(FrameJob(ref, START_NS + round(k * period_ns), camera, vehicle, prediction,
+                                 opts.prediction_encoding, corrected, opts.images))
+        if self.poses is not None:
+            unposed = sum(1 for job in jobs if job.corrected is None)
+            if unposed:
+                text = f"{city}: {unposed} of {len(jobs)} frames have no corrected pose in {opts.poses}"
+                summary.warnings.append(text)
+                self.warn(text)
+        return jobs, reference
+
+    def _skip(self, summary: BagSummary, name: str, reason: str) -> None:
+        if self.options.strict:
+            raise BagError(f"frame {name}: {reason} (--strict)")
+        summary.skipped.append((name, reason))
+
+    def _convert_city(self, pool, workers: int, city: str, dest: Path) -> BagSummary:
+        started = time.monotonic()
+        summary = BagSummary(city, dest)
+        jobs, reference = self._plan(city, summary)
+        if reference is None:
+            raise BagError(f"{city}: no frame can be converted "
+                           f"({'; '.join(f'{n}: {r}' for n, r in summary.skipped[:3])})")
+        tmp = Path(tempfile.mkdtemp(prefix=f".{city}.", suffix=".partial", dir=dest.parent))
+        try:
+            bag_dir = tmp / city
+            self._write_bag(pool, workers, city, bag_dir, jobs, reference, summary)
+            (bag_dir / PARAMS_FILE).write_text(params_yaml(reference))
+            if dest.exists():  # only with --force (checked before starting)
+                dest.rename(tmp / "replaced")
+            bag_dir.rename(dest)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        summary.size_bytes = sum(p.stat().st_size for p in dest.iterdir() if p.is_file())
+        summary.seconds = time.monotonic() - started
+        return summary
+
+    def _write_bag(self, pool, workers: int, city: str, bag_dir: Path, jobs: list[FrameJob],
+                   reference: CameraModel, summary: BagSummary) -> None:
+        opts = self.options
+        keys = ["tf_static", "camera_info"] + (["image"] if opts.images else []) + ["ground_truth"]
+        keys += (["prediction"] if self.predictions is not None else []) + ["fix"]
+        keys += (["fix_corrected"] if self.poses is not None else []) + ["heading", "twist"]
+        writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        if opts.compress == "zstd":
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        writer.open()
+        bar = Progress(len(jobs), label=f"convert {city}") if self.progress else None
+        try:
+            connections = {
+                key: writer.add_connection(getattr(opts.topics, key), TOPIC_TYPES[key], typestore=msgs.TYPESTORE,
+                                           offered_qos_profiles=[msgs.STATIC_QOS if key == "tf_static"
+                                                                 else msgs.SENSOR_QOS])
+                for key in keys
+            }
+            counts = dict.fromkeys(keys, 0)
+            first_ns = jobs[0].stamp_ns
+            writer.write(connections["tf_static"], first_ns, msgs.serialize(tf_static_message(reference, first_ns)))
+            counts["tf_static"] += 1
+            pending: deque = deque()
+            queue = iter(jobs)
+            window = 2 * workers + 1  # frames in flight: keeps every worker busy, bounds memory
+            for job in queue:
+                pending.append((job, pool.apply_async(encode_frame, (job,))))
+                if len(pending) >= window:
+                    self._write_frame(writer, connections, counts, summary, *pending.popleft())
+                    if bar:
+                        bar.update()
+            while pending:
+                self._write_frame(writer, connections, counts, summary, *pending.popleft())
+                if bar:
+                    bar.update()
+        except BaseException:
+            writer.abort()
+            raise
+        finally:
+            if bar:
+                bar.close()
+        writer.close()
+        summary.messages = {getattr(opts.topics, k): n for k, n in counts.items()}
+
+    def _write_frame(self, writer, connections, counts, summary: BagSummary, job: FrameJob, result) -> None:
+        try:
+            frame_messages = result.get()
+        except DatasetError as exc:
+            self._skip(summary, job.ref.name, str(exc))
+            return
+        for key, data in frame_messages:
+            writer.write(connections[key], job.stamp_ns, data)
+            counts[key] += 1
+        summary.frames += 1
+
+
+def convert(root: str | Path, options: ConvertOptions, warn: Callable[[str], None] = lambda text: None,
+            progress: bool = True) -> list[BagSummary]:
+    """Convert the Cityscapes-layout dataset at ``root``: one bag per city under ``options.out``."""
+    return Converter(CityscapesDataset(root), options, warn, progress).run()

@@ -1,0 +1,214 @@
+"""The ROS 2 messages of a Cityscapes frame, built and CDR-serialised with rosbags' Jazzy typestore.
+
+One function per message; each says where its numbers come from and what a
+field means when Cityscapes does not measure it. Frames (REP-105):
+
+- ``base_link``: the Cityscapes vehicle frame (ISO 8855: x forward, y left, z up,
+  origin on the ground below the rear-axle centre);
+- ``camera``: the Cityscapes camera frame, same axis order as the vehicle
+  (x forward), placed by the camera JSON extrinsics;
+- ``camera_optical``: the same origin with the optical axes that
+  ``sensor_msgs/CameraInfo`` requires (z forward, x right, y down); images and
+  camera infos are stamped in it, so ROS tools project them correctly;
+- ``gps``: the GNSS antenna; Cityscapes gives no lever arm, so ``/tf_static``
+  carries no ``gps`` transform and the fix is taken as the vehicle position.
+
+Uncertainties Cityscapes does not provide are stated here once, as constants,
+and documented in the README (section *Bags*).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.typesys import Stores, get_typestore
+
+from ..rosimage import ImageFields
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_T = TYPESTORE.types
+
+IMAGE = "sensor_msgs/msg/Image"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
+IMU = "sensor_msgs/msg/Imu"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+
+FRAME_BASE = "base_link"
+FRAME_CAMERA = "camera"
+FRAME_OPTICAL = "camera_optical"
+FRAME_GPS = "gps"
+
+#: 1σ horizontal GNSS error (m). The paper searches 10–20 m around the fix because Cityscapes'
+#: automotive GPS is off by a few metres (its dice rises from 0.50 to 0.88 after correction);
+#: 5 m is that "few metres" as one standard deviation.
+GPS_HORIZONTAL_SIGMA_M = 5.0
+#: Cityscapes has no altitude: the fix carries NaN (as NavSatFix asks) and this variance (m², σ = 1 km),
+#: so a consumer that fuses altitude gives it no weight.
+GPS_ALTITUDE_VARIANCE_M2 = 1.0e6
+#: 1σ of the GNSS course (gpsHeading) of a moving car, radians (5°).
+HEADING_SIGMA_RAD = math.radians(5.0)
+#: 1σ of the vehicle's yaw-rate sensor, rad/s.
+YAW_RATE_SIGMA_RAD_S = 0.01
+#: Variance for a quantity that is not measured but must be filled in (roll, pitch and their rates):
+#: very large, the convention robot_localization and GNSS drivers use for "ignore this axis".
+#: (``-1`` in element 0 would declare the *whole* field unknown, yaw included.)
+UNMEASURED_VARIANCE = 1.0e6
+
+_INFINITE = QosTime(0, 0)  # rmw "unspecified": the default, i.e. infinite deadline/lifespan/lease
+#: Sensor topics: reliable, volatile, keep last 10 (what a camera/GNSS driver offers).
+SENSOR_QOS = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+#: /tf_static: reliable, transient local, depth 1, as tf2's StaticTransformBroadcaster offers it.
+STATIC_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+
+
+def serialize(msg: Any) -> memoryview:
+    """CDR bytes of a typestore message (little-endian, with the 4-byte encapsulation header)."""
+    return TYPESTORE.serialize_cdr(msg, msg.__msgtype__)
+
+
+def stamp(ns: int) -> Any:
+    """``builtin_interfaces/Time`` of a bag time in nanoseconds."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return _T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+
+
+def header(ns: int, frame_id: str) -> Any:
+    return _T["std_msgs/msg/Header"](stamp=stamp(ns), frame_id=frame_id)
+
+
+def image(ns: int, fields: ImageFields, frame_id: str = FRAME_OPTICAL) -> Any:
+    """``sensor_msgs/Image`` from :func:`mapval_ros.rosimage.array_to_image` fields (no pixel copy here)."""
+    return _T[IMAGE](
+        header=header(ns, frame_id), height=fields.height, width=fields.width, encoding=fields.encoding,
+        is_bigendian=fields.is_bigendian, step=fields.step, data=np.frombuffer(fields.data, dtype=np.uint8),
+    )
+
+
+def camera_info(ns: int, width: int, height: int, fx: float, fy: float, u0: float, v0: float,
+                frame_id: str = FRAME_OPTICAL) -> Any:
+    """A rectified pinhole camera: K from the intrinsics, D = 0 (plumb_bob), R = I, P = [K | 0].
+
+    Cityscapes images are rectified, so the distortion is zero and the projection
+    matrix is K itself (a monocular camera: no baseline term in P).
+    """
+    k = np.array([fx, 0.0, u0, 0.0, fy, v0, 0.0, 0.0, 1.0], dtype=np.float64)
+    p = np.array([fx, 0.0, u0, 0.0, 0.0, fy, v0, 0.0, 0.0, 0.0, 1.0, 0.0], dtype=np.float64)
+    roi = _T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    return _T[CAMERA_INFO](
+        header=header(ns, frame_id), height=int(height), width=int(width), distortion_model="plumb_bob",
+        d=np.zeros(5, dtype=np.float64), k=k, r=np.eye(3, dtype=np.float64).reshape(-1), p=p,
+        binning_x=0, binning_y=0, roi=roi,
+    )
+
+
+def nav_sat_fix(ns: int, lat: float, lon: float, frame_id: str = FRAME_GPS) -> Any:
+    """A GPS fix: status FIX, service GPS, no altitude (NaN), covariance APPROXIMATED.
+
+    The covariance is diagonal, σ = :data:`GPS_HORIZONTAL_SIGMA_M` east and north;
+    it is APPROXIMATED rather than DIAGONAL_KNOWN because it is an assumption about
+    the receiver class, not a variance the receiver reported.
+    """
+    fix = _T[NAV_SAT_FIX]
+    status = _T["sensor_msgs/msg/NavSatStatus"]
+    variance = GPS_HORIZONTAL_SIGMA_M ** 2
+    covariance = np.diag([variance, variance, GPS_ALTITUDE_VARIANCE_M2]).reshape(-1)
+    return fix(
+        header=header(ns, frame_id),
+        status=status(status=status.STATUS_FIX, service=status.SERVICE_GPS),
+        latitude=float(lat), longitude=float(lon), altitude=math.nan,
+        position_covariance=covariance.astype(np.float64),
+        position_covariance_type=fix.COVARIANCE_TYPE_APPROXIMATED,
+    )
+
+
+def heading_imu(ns: int, quaternion: Sequence[float], yaw_rate: float, frame_id: str = FRAME_BASE) -> Any:
+    """The GNSS heading as ``sensor_msgs/Imu``: orientation = the ENU yaw quaternion, in ``base_link``.
+
+    Only yaw is measured. Element 0 = -1 would tell a consumer to ignore the whole
+    orientation, so instead roll and pitch (and their rates) get
+    :data:`UNMEASURED_VARIANCE` and yaw its own variance. No acceleration is
+    provided: ``linear_acceleration_covariance[0] = -1``, as the definition asks.
+    """
+    vector3 = _T["geometry_msgs/msg/Vector3"]
+    x, y, z, w = (float(c) for c in quaternion)
+    no_acceleration = np.zeros(9, dtype=np.float64)
+    no_acceleration[0] = -1.0
+    return _T[IMU](
+        header=header(ns, frame_id),
+        orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+        orientation_covariance=np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, HEADING_SIGMA_RAD ** 2]).reshape(-1),
+        angular_velocity=vector3(x=0.0, y=0.0, z=float(yaw_rate)),
+        angular_velocity_covariance=np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE,
+                                             YAW_RATE_SIGMA_RAD_S ** 2]).reshape(-1),
+        linear_acceleration=vector3(x=0.0, y=0.0, z=0.0),
+        linear_acceleration_covariance=no_acceleration,
+    )
+
+
+def twist(ns: int, speed: float, yaw_rate: float, frame_id: str = FRAME_BASE) -> Any:
+    """Vehicle odometry as ``geometry_msgs/TwistStamped`` in ``base_link``: linear.x = speed, angular.z = yaw rate."""
+    vector3 = _T["geometry_msgs/msg/Vector3"]
+    return _T[TWIST_STAMPED](
+        header=header(ns, frame_id),
+        twist=_T["geometry_msgs/msg/Twist"](linear=vector3(x=float(speed), y=0.0, z=0.0),
+                                            angular=vector3(x=0.0, y=0.0, z=float(yaw_rate))),
+    )
+
+
+def transform(ns: int, parent: str, child: str, translation: Sequence[float], quaternion: Sequence[float]) -> Any:
+    """``geometry_msgs/TransformStamped``: the pose of ``child`` in ``parent``."""
+    tx, ty, tz = (float(v) for v in translation)
+    qx, qy, qz, qw = (float(v) for v in quaternion)
+    return _T["geometry_msgs/msg/TransformStamped"](
+        header=header(ns, parent), child_frame_id=child,
+        transform=_T["geometry_msgs/msg/Transform"](
+            translation=_T["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
+            rotation=_T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        ),
+    )
+
+
+def tf_message(transforms: Sequence[Any]) -> Any:
+    return _T[TF_MESSAGE](transforms=list(transforms))
+
+
+#: The optical axes (z forward, x right, y down) as columns in the camera frame (x forward, y left, z up).
+OPTICAL_IN_CAMERA = np.array([[0.0, 0.0, 1.0],
+                              [-1.0, 0.0, 0.0],
+                              [0.0, -1.0, 0.0]])
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """A proper rotation matrix as a unit quaternion (x, y, z, w) with w ≥ 0 (Shepperd's method).
+
+    The largest of the four candidate denominators is used, so the result is
+    accurate for every rotation, including half turns.
+    """
+    m = np.asarray(rotation, dtype=np.float64)
+    if m.shape != (3, 3) or not np.allclose(m @ m.T, np.eye(3), atol=1e-6) or np.linalg.det(m) < 0:
+        raise ValueError(f"not a rotation matrix: {m.tolist()}")
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    candidates = (trace, m[0, 0], m[1, 1], m[2, 2])
+    best = int(np.argmax(candidates))
+    if best == 0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s
+    elif best == 1:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s
+    elif best == 2:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s
+    x, y, z, w = (float(v) for v in q)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    sign = 1.0 if w >= 0 else -1.0
+    return (sign * x / norm, sign * y / norm, sign * z / norm, sign * w / norm)
