@@ -1,0 +1,172 @@
+"""The road index: a map's road arrays written once into SQLite, with R*Tree bounding boxes.
+
+A country extract is parsed once (``mapval map index``); afterwards a tile costs an
+R*Tree query and the same tile builder as a file source, on the same float64
+coordinates (stored as little-endian blobs), so both give the same tile.
+
+Schema (``PRAGMA user_version`` = :data:`SCHEMA_VERSION`): ``meta(key, value)``
+with the road configuration, class names, maximum width and the map statistics
+as JSON; ``pieces`` (one row per road piece, ``id`` = its position in the source,
+1-based) with ``pieces_rtree``; ``areas`` (WKB in lon/lat) with ``areas_rtree``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MapError
+from .config import RoadConfig
+from .roads import RoadArrays
+from .source import OsmRoadSource, RoadSource
+from .stats import MapStats
+
+SCHEMA_VERSION = 1
+_F8 = np.dtype("<f8")
+
+_SCHEMA = """
+CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE pieces(id INTEGER PRIMARY KEY, way_id INTEGER NOT NULL, highway INTEGER NOT NULL,
+                    width REAL NOT NULL, width_source INTEGER NOT NULL, joins INTEGER NOT NULL,
+                    lonlat BLOB NOT NULL);
+CREATE VIRTUAL TABLE pieces_rtree USING rtree(id, min_lon, max_lon, min_lat, max_lat);
+CREATE TABLE areas(id INTEGER PRIMARY KEY, area_id INTEGER NOT NULL, highway INTEGER NOT NULL, wkb BLOB NOT NULL);
+CREATE VIRTUAL TABLE areas_rtree USING rtree(id, min_lon, max_lon, min_lat, max_lat);
+"""
+
+
+def write_index(source: OsmRoadSource, out: str | Path) -> float:
+    """Write ``source``'s roads to a new index at ``out`` (replaced atomically); return the seconds it took."""
+    out = Path(out)
+    start = time.perf_counter()
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.unlink(missing_ok=True)
+    roads = source.roads
+    try:
+        con = sqlite3.connect(tmp)
+    except sqlite3.Error as exc:
+        raise MapError(f"{out}: cannot create the index: {exc}") from exc
+    try:
+        with con:
+            con.executescript(_SCHEMA)
+            con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            meta = {
+                "schema_version": str(SCHEMA_VERSION),
+                "config": source.config.to_json(),
+                "classes": json.dumps(list(roads.classes)),
+                "max_width": repr(roads.max_width),
+                "stats": json.dumps(source.stats.to_dict()),
+            }
+            con.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+            lonlat = roads.lonlat.astype(_F8, copy=False)
+            offsets = roads.offsets
+            ids = np.arange(1, len(roads) + 1)
+            con.executemany("INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?)", (
+                (int(ids[i]), int(roads.way_id[i]), int(roads.highway[i]), float(roads.width[i]),
+                 int(roads.width_source[i]), int(roads.joins[i]), lonlat[offsets[i]:offsets[i + 1]].tobytes())
+                for i in range(len(roads))))
+            box = source.piece_boxes
+            con.executemany("INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
+                            zip(ids.tolist(), box[:, 0].tolist(), box[:, 2].tolist(), box[:, 1].tolist(), box[:, 3].tolist()))
+            aids = np.arange(1, roads.n_areas + 1)
+            con.executemany("INSERT INTO areas VALUES (?, ?, ?, ?)", zip(
+                aids.tolist(), roads.area_id.tolist(), roads.area_highway.tolist(), roads.area_wkb.tolist()))
+            abox = source.area_boxes
+            con.executemany("INSERT INTO areas_rtree VALUES (?, ?, ?, ?, ?)",
+                            zip(aids.tolist(), abox[:, 0].tolist(), abox[:, 2].tolist(), abox[:, 1].tolist(), abox[:, 3].tolist()))
+    except sqlite3.Error as exc:
+        con.close()
+        tmp.unlink(missing_ok=True)
+        raise MapError(f"{out}: cannot write the index: {exc}") from exc
+    con.close()
+    os.replace(tmp, out)
+    return time.perf_counter() - start
+
+
+class IndexRoadSource(RoadSource):
+    """A road index opened read-only; each tile queries the R*Trees (one connection, guarded by a lock)."""
+
+    def __init__(self, path: str | Path, config: RoadConfig | None = None) -> None:
+        path = Path(path)
+        if not path.is_file():
+            raise MapError(f"{path}: no such file")
+        try:
+            self._con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, check_same_thread=False)
+            version = self._con.execute("PRAGMA user_version").fetchone()[0]
+            if version != SCHEMA_VERSION:
+                raise MapError(f"{path}: road index schema version {version}, this mapval reads version "
+                               f"{SCHEMA_VERSION}: rebuild it with `mapval map index`")
+            meta = dict(self._con.execute("SELECT key, value FROM meta").fetchall())
+            stored = RoadConfig.from_dict(json.loads(meta["config"]), source=f"{path} (stored config)")
+            classes = tuple(json.loads(meta["classes"]))
+            stats = MapStats.from_dict(json.loads(meta["stats"]))
+            max_width = float(meta["max_width"])
+            self._con.execute("SELECT count(*) FROM pieces_rtree WHERE id = 0").fetchone()
+        except MapError:
+            self._close_quietly()
+            raise
+        except (sqlite3.Error, KeyError, ValueError, TypeError) as exc:
+            self._close_quietly()
+            raise MapError(f"{path}: not a readable mapval road index: {exc}") from exc
+        if config is not None and config.to_json() != stored.to_json():
+            self._close_quietly()
+            raise MapError(f"{path}: the index was built with a different road configuration; rebuild it "
+                           "with `mapval map index` and this configuration")
+        super().__init__(path, stored, stats, max_width)
+        self.stats = MapStats.from_dict({**stats.to_dict(), "source": str(path), "format": "index"})
+        self.classes = classes
+        self._lock = threading.Lock()
+
+    def _close_quietly(self) -> None:
+        con = getattr(self, "_con", None)
+        if con is not None:
+            con.close()
+
+    def candidates(self, box: tuple[float, float, float, float]) -> RoadArrays:
+        min_lon, min_lat, max_lon, max_lat = box
+        window = (min_lon, max_lon, min_lat, max_lat)
+        try:
+            with self._lock:
+                pieces = self._con.execute(
+                    "SELECT p.way_id, p.highway, p.width, p.width_source, p.joins, p.lonlat FROM pieces p "
+                    "JOIN pieces_rtree r ON p.id = r.id WHERE r.max_lon >= ? AND r.min_lon <= ? "
+                    "AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY p.id", window).fetchall()
+                areas = self._con.execute(
+                    "SELECT a.area_id, a.highway, a.wkb FROM areas a JOIN areas_rtree r ON a.id = r.id "
+                    "WHERE r.max_lon >= ? AND r.min_lon <= ? AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY a.id",
+                    window).fetchall()
+        except sqlite3.Error as exc:
+            raise MapError(f"{self.path}: road index query failed: {exc}") from exc
+        return _arrays(self.classes, pieces, areas)
+
+    def close(self) -> None:
+        with self._lock:
+            self._con.close()
+
+
+def _arrays(classes: tuple[str, ...], pieces: list[tuple], areas: list[tuple]) -> RoadArrays:
+    blobs = [row[5] for row in pieces]
+    lengths = np.fromiter((len(b) // 16 for b in blobs), dtype=np.int64, count=len(blobs))
+    offsets = np.zeros(len(blobs) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    lonlat = np.frombuffer(b"".join(blobs), dtype=_F8).reshape(-1, 2).astype(np.float64)
+    wkb = np.empty(len(areas), dtype=object)
+    wkb[:] = [row[2] for row in areas]
+    return RoadArrays(
+        classes=classes,
+        way_id=np.array([r[0] for r in pieces], dtype=np.int64),
+        highway=np.array([r[1] for r in pieces], dtype=np.int16),
+        width=np.array([r[2] for r in pieces], dtype=np.float64),
+        width_source=np.array([r[3] for r in pieces], dtype=np.int8),
+        joins=np.array([r[4] for r in pieces], dtype=np.uint8),
+        offsets=offsets,
+        lonlat=lonlat,
+        area_id=np.array([r[0] for r in areas], dtype=np.int64),
+        area_highway=np.array([r[1] for r in areas], dtype=np.int16),
+        area_wkb=wkb,
+    )

@@ -1,0 +1,225 @@
+"""Read an OSM file (XML, PBF, gzip/bzip2 XML) once with pyosmium into :class:`RoadArrays`.
+
+One streaming pass with node locations and pyosmium's area assembler (closed
+ways and multipolygon relations). Only objects with a ``highway`` or
+``area:highway`` key reach Python. Ways cut by the extract border (nodes without
+a location) are split at the gaps into pieces; every decision is counted in
+:class:`ReadCounts`, which ``mapval map info`` reports.
+"""
+from __future__ import annotations
+
+from array import array
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import osmium
+
+from ..errors import MapError
+from .config import RoadConfig
+from .roads import JOIN_END, JOIN_START, RoadArrays
+from .width import WidthSource, way_width
+
+OSM_SUFFIXES = (".osm", ".osm.pbf", ".pbf", ".osm.gz", ".osm.bz2")
+
+
+@dataclass
+class ReadCounts:
+    """What the reader kept and left out, and why."""
+
+    road_ways: int = 0
+    ways_per_class: Counter = field(default_factory=Counter)
+    width_tag: int = 0
+    width_tag_rejected: int = 0
+    lane_widths: int = 0
+    lanes: int = 0
+    ways_cut: int = 0
+    skipped: Counter = field(default_factory=Counter)
+    areas_per_class: Counter = field(default_factory=Counter)
+
+
+def is_osm_path(path: Path) -> bool:
+    return path.name.lower().endswith(OSM_SUFFIXES)
+
+
+def _excluded(tags: osmium.osm.TagList, config: RoadConfig) -> str | None:
+    """The reason to leave a road out (tunnel, negative layer), or None."""
+    tunnel = tags.get("tunnel")
+    if tunnel is not None and tunnel not in config.tunnel_values_kept:
+        return "tunnel"
+    if config.skip_negative_layer:
+        layer = tags.get("layer", "0").strip()
+        try:
+            if int(layer) < 0:
+                return "negative_layer"
+        except ValueError:
+            pass
+    return None
+
+
+class _Collector:
+    """Accumulates pieces and areas in compact arrays while pyosmium streams the file."""
+
+    def __init__(self, config: RoadConfig) -> None:
+        self.config = config
+        self.class_code = {c: i for i, c in enumerate(config.road_classes)}
+        self.counts = ReadCounts()
+        self.way_id = array("q")
+        self.highway = array("h")
+        self.width = array("d")
+        self.width_source = array("b")
+        self.lengths = array("q")
+        self.lon = array("d")
+        self.lat = array("d")
+        self.refs = array("q")
+        self.area_id = array("q")
+        self.area_highway = array("h")
+        self.area_wkb: list[bytes] = []
+        self.wkb = osmium.geom.WKBFactory()
+
+    def way(self, w: osmium.osm.Way) -> None:
+        tags = w.tags
+        highway = tags.get("highway")
+        if highway is None:
+            return
+        counts = self.counts
+        code = self.class_code.get(highway)
+        if code is None:
+            counts.skipped["not_a_road_class"] += 1
+            return
+        reason = _excluded(tags, self.config)
+        if reason:
+            counts.skipped[reason] += 1
+            return
+        nodes = w.nodes
+        if len(nodes) < 2:
+            counts.skipped["fewer_than_2_nodes"] += 1
+            return
+        if tags.get("area") == "yes" and nodes[0].ref == nodes[-1].ref:
+            return  # a road area: it arrives as an area object
+        width, source, rejected = way_width(tags, highway, self.config)
+        n_pieces, cut = self._pieces(nodes)
+        if cut:
+            counts.ways_cut += 1
+        if n_pieces == 0:
+            counts.skipped["no_node_locations"] += 1
+            return
+        counts.road_ways += 1
+        counts.ways_per_class[highway] += 1
+        counts.width_tag_rejected += rejected
+        if source is WidthSource.TAG:
+            counts.width_tag += 1
+        elif source is WidthSource.LANE_WIDTHS:
+            counts.lane_widths += 1
+        elif source is WidthSource.LANES:
+            counts.lanes += 1
+        for _ in range(n_pieces):
+            self.way_id.append(w.id)
+            self.highway.append(code)
+            self.width.append(width)
+            self.width_source.append(int(source))
+
+    def _pieces(self, nodes: osmium.osm.WayNodeList) -> tuple[int, bool]:
+        """Append the runs of located nodes (two or more, not all at one point); return (runs, was cut)."""
+        runs = 0
+        cut = False
+        run: list[tuple[int, float, float]] = []
+        for node in list(nodes) + [None]:
+            loc = node.location if node is not None else None
+            if loc is not None and loc.valid():
+                run.append((node.ref, loc.lon, loc.lat))
+                continue
+            if node is not None:
+                cut = True
+            if len(run) >= 2 and len({(lon, lat) for _, lon, lat in run}) > 1:
+                for ref, lon, lat in run:
+                    self.refs.append(ref)
+                    self.lon.append(lon)
+                    self.lat.append(lat)
+                self.lengths.append(len(run))
+                runs += 1
+            run = []
+        return runs, cut
+
+    def area(self, a: osmium.osm.Area) -> None:
+        tags = a.tags
+        highway = tags.get("area:highway")
+        if highway is None and tags.get("area") == "yes":
+            highway = tags.get("highway")
+        if highway is None:
+            return
+        code = self.class_code.get(highway)
+        if code is None:
+            self.counts.skipped["area_not_a_road_class"] += 1
+            return
+        reason = _excluded(tags, self.config)
+        if reason:
+            self.counts.skipped[f"area_{reason}"] += 1
+            return
+        try:
+            wkb = bytes.fromhex(self.wkb.create_multipolygon(a))
+        except RuntimeError:
+            self.counts.skipped["area_invalid_geometry"] += 1
+            return
+        self.area_id.append(a.orig_id() if a.from_way() else -a.orig_id())
+        self.area_highway.append(code)
+        self.area_wkb.append(wkb)
+        self.counts.areas_per_class[highway] += 1
+
+    def arrays(self) -> RoadArrays:
+        lengths = np.frombuffer(self.lengths, dtype=np.int64)
+        offsets = np.zeros(len(lengths) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=offsets[1:])
+        refs = np.frombuffer(self.refs, dtype=np.int64)
+        joins = np.zeros(len(lengths), dtype=np.uint8)
+        if len(lengths):
+            ends = refs[np.concatenate([offsets[:-1], offsets[1:] - 1])]
+            unique, count = np.unique(refs, return_counts=True)
+            shared = count[np.searchsorted(unique, ends)] >= 2
+            joins |= np.where(shared[: len(lengths)], JOIN_START, 0).astype(np.uint8)
+            joins |= np.where(shared[len(lengths):], JOIN_END, 0).astype(np.uint8)
+        wkb = np.empty(len(self.area_wkb), dtype=object)
+        wkb[:] = self.area_wkb
+        return RoadArrays(
+            classes=self.config.road_classes,
+            way_id=np.array(self.way_id, dtype=np.int64),
+            highway=np.array(self.highway, dtype=np.int16),
+            width=np.array(self.width, dtype=np.float64),
+            width_source=np.array(self.width_source, dtype=np.int8),
+            joins=joins,
+            offsets=offsets,
+            lonlat=np.column_stack([np.frombuffer(self.lon, dtype=np.float64), np.frombuffer(self.lat, dtype=np.float64)]),
+            area_id=np.array(self.area_id, dtype=np.int64),
+            area_highway=np.array(self.area_highway, dtype=np.int16),
+            area_wkb=wkb,
+        )
+
+
+def read_osm(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, ReadCounts]:
+    """Parse an OSM file into road arrays; raises MapError for a missing, unreadable, truncated or roadless file."""
+    path = Path(path)
+    if not path.is_file():
+        raise MapError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise MapError(f"{path}: file is empty")
+    collector = _Collector(config)
+    processor = (osmium.FileProcessor(str(path))
+                 .with_locations()
+                 .with_areas(osmium.filter.KeyFilter("area:highway", "highway"))
+                 .with_filter(osmium.filter.KeyFilter("highway", "area:highway")))
+    try:
+        for obj in processor:
+            if obj.is_way():
+                collector.way(obj)
+            elif obj.is_area():
+                collector.area(obj)
+    except RuntimeError as exc:
+        raise MapError(f"{path}: not a readable OSM file (corrupt or truncated?): {exc}") from exc
+    roads = collector.arrays()
+    if len(roads) == 0 and roads.n_areas == 0:
+        counts = collector.counts
+        seen = sum(counts.skipped.values())
+        raise MapError(f"{path}: no roads of the configured classes in this file "
+                       f"({seen} highway objects seen, all left out: {dict(counts.skipped) or 'none'})")
+    return roads, collector.counts
