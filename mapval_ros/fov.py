@@ -1,0 +1,137 @@
+"""The map's field of view: the tile's road area rasterised into the BEV grid at a pose.
+
+A cell is road when its centre lies inside the union of the road polygons. The
+raster is an exact scanline fill on cell centres (nonzero winding over all rings
+at once, holes oriented against their exteriors), so a road edge moves with the
+pose continuously and the filled area matches the true area to a fraction of a
+cell along each edge. ``cv2.fillPoly`` is not used: it fills every cell an edge
+touches, which widens each road by about one cell, and it fills overlapping
+polygons even-odd.
+
+Two steps, so the localization search can reuse the first for many poses:
+:func:`road_rings` flattens polygons into edge arrays once (local metres);
+:meth:`FovRasterizer.rasterize_rings` rasterises them at a pose with numpy only.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from .bev import BevGrid
+from .geo import GeoPose
+from .map.tile import MapTile
+
+
+@dataclass(frozen=True)
+class RoadRings:
+    """Polygon boundaries as directed edges in local metres, holes oriented against exteriors.
+
+    ``start``/``end`` are (E, 2); walking every edge start→end keeps road on one
+    side, so a winding count is nonzero exactly inside the union of the polygons.
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.start)
+
+
+def road_rings(polygons: np.ndarray) -> RoadRings:
+    """Edges of (multi)polygons, vectorised over all rings (no per-vertex Python work)."""
+    parts = shapely.get_parts(np.asarray(polygons, dtype=object))
+    parts = parts[shapely.get_type_id(parts) == shapely.GeometryType.POLYGON]
+    if len(parts) == 0:
+        empty = np.zeros((0, 2))
+        return RoadRings(empty, empty)
+    rings, owner = shapely.get_rings(parts, return_index=True)
+    # get_rings lists each polygon's exterior first, then its holes.
+    ring_is_exterior = np.ones(len(rings), dtype=bool)
+    ring_is_exterior[1:] = owner[1:] != owner[:-1]
+    coords, ring_index = shapely.get_coordinates(rings, return_index=True)
+    same = ring_index[1:] == ring_index[:-1]
+    start, end = coords[:-1][same], coords[1:][same]
+    edge_ring = ring_index[:-1][same]
+    # Shoelace per ring: positive = counter-clockwise in (x east, y north).
+    cross = start[:, 0] * end[:, 1] - end[:, 0] * start[:, 1]
+    area2 = np.bincount(edge_ring, weights=cross, minlength=len(rings))
+    flip = (area2 > 0) != ring_is_exterior  # exteriors CCW, holes CW
+    edge_flip = flip[edge_ring]
+    start, end = np.where(edge_flip[:, None], end, start), np.where(edge_flip[:, None], start, end)
+    return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end))
+
+
+class FovRasterizer:
+    """Rasterises map road area into a :class:`~mapval_ros.bev.BevGrid` at a vehicle pose.
+
+    The pose is the vehicle frame's origin (on the ground below the rear axle) in the
+    tile's local frame with its ENU yaw; grid x is the heading, grid y its left.
+    """
+
+    def __init__(self, grid: BevGrid) -> None:
+        self.grid = grid
+        rows, cols = grid.shape
+        self._bins = rows * (cols + 1)
+
+    def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
+        """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = self.grid.corners()
+        local = np.stack([x + c * corners[:, 0] - s * corners[:, 1],
+                          y + s * corners[:, 0] + c * corners[:, 1]], axis=1)
+        return shapely.Polygon(local)
+
+    def rasterize(self, tile: MapTile, pose: GeoPose, out: np.ndarray | None = None) -> np.ndarray:
+        """Map road cells (bool, ``grid.shape``) for a vehicle at ``pose`` on ``tile``."""
+        px, py = tile.to_local(pose.lat, pose.lon)
+        return self.rasterize_local(tile, float(px), float(py), pose.yaw, out)
+
+    def rasterize_local(self, tile: MapTile, x: float, y: float, yaw: float,
+                        out: np.ndarray | None = None) -> np.ndarray:
+        """As :meth:`rasterize` with the pose in the tile's local metres."""
+        polygons = tile.polygons_in(self.footprint(x, y, yaw))
+        return self.rasterize_rings(road_rings(polygons), x, y, yaw, out)
+
+    def rasterize_rings(self, rings: RoadRings, x: float, y: float, yaw: float,
+                        out: np.ndarray | None = None) -> np.ndarray:
+        """Scanline fill of ``rings`` at a pose: cell centres with nonzero winding are road."""
+        grid = self.grid
+        rows, cols = grid.shape
+        if out is None:
+            out = np.empty(grid.shape, dtype=bool)
+        if len(rings) == 0:
+            out[:] = False
+            return out
+        # local → vehicle → grid (col, row): one affine map for both edge ends.
+        c, s = math.cos(yaw), math.sin(yaw)
+        inv = 1.0 / grid.cell
+        a = np.array([[s * inv, -c * inv], [-c * inv, -s * inv]])  # rows: d col, d row per (dx, dy)
+        b = np.array([grid.half_width * inv - 0.5 - (s * x - c * y) * inv,
+                      grid.x_max * inv - 0.5 + (c * x + s * y) * inv])
+        p0 = rings.start @ a.T + b
+        p1 = rings.end @ a.T + b
+        r0, r1 = p0[:, 1], p1[:, 1]
+        lo = np.ceil(np.minimum(r0, r1))
+        hi = np.ceil(np.maximum(r0, r1))  # rows lo ≤ r < hi cross the edge (half-open)
+        lo_c = np.clip(lo, 0, rows).astype(np.int64)
+        hi_c = np.clip(hi, 0, rows).astype(np.int64)
+        count = hi_c - lo_c
+        keep = count > 0
+        if not keep.any():
+            out[:] = False
+            return out
+        count = count[keep]
+        edge = np.repeat(np.flatnonzero(keep), count)
+        offset = np.arange(edge.size) - np.repeat(np.cumsum(count) - count, count)
+        row = lo_c[keep].repeat(count) + offset
+        t = (row - r0[edge]) / (r1[edge] - r0[edge])
+        col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
+        first = np.clip(np.ceil(col_x), 0, cols).astype(np.int64)  # first cell centre right of the crossing
+        weight = np.where(r1[edge] > r0[edge], 1.0, -1.0)
+        winding = np.bincount(row * (cols + 1) + first, weights=weight, minlength=self._bins)
+        winding = np.cumsum(winding.reshape(rows, cols + 1)[:, :cols], axis=1)
+        np.not_equal(np.rint(winding), 0.0, out=out)
+        return out
