@@ -36,7 +36,9 @@ def test_straight_road_width_in_bev_matches_truth() -> None:
     bev = warp.warp(labels)
     assert bev.shape == warp.grid.shape and bev.dtype == np.uint8
     x, y = warp.grid.centres()
-    for i in np.flatnonzero((x[:, 0] > 8) & (x[:, 0] < 38)):
+    whole = (warp.visible | (y < -2.7) | (y > 4.8)).all(axis=1)  # rows that see the road's full width
+    assert whole.sum() > 140
+    for i in np.flatnonzero(whole):
         cols = np.flatnonzero((bev[i] == ROAD) & warp.visible[i])
         width = len(cols) * warp.grid.cell
         assert abs(width - 7.0) <= warp.grid.cell + 1e-9, (x[i, 0], width)
