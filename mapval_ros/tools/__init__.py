@@ -1,0 +1,1 @@
+"""Command-line ROS tools beside the node: the bag replayer and the diagnostics monitor (rclpy)."""
