@@ -88,14 +88,14 @@ class TopicNames:
 #: The message type of each stream, in the order a frame's messages are written.
 TOPIC_TYPES = {
     "tf_static": msgs.TF_MESSAGE,
-    "camera_info": msgs.CAMERA_INFO,
-    "image": msgs.IMAGE,
-    "ground_truth": msgs.IMAGE,
-    "prediction": msgs.IMAGE,
     "fix": msgs.NAV_SAT_FIX,
     "fix_corrected": msgs.NAV_SAT_FIX,
     "heading": msgs.IMU,
     "twist": msgs.TWIST_STAMPED,
+    "camera_info": msgs.CAMERA_INFO,
+    "image": msgs.IMAGE,
+    "ground_truth": msgs.IMAGE,
+    "prediction": msgs.IMAGE,
 }
 
 
@@ -161,14 +161,21 @@ FrameMessages = list[tuple[str, bytearray]]
 def encode_frame(job: FrameJob) -> FrameMessages:
     """Decode one frame's PNGs and build its messages (runs in a worker process).
 
-    A missing or undecodable file raises DatasetError naming it. CameraInfo
-    describes the ground-truth image: the calibration is for Cityscapes' 2048×1024,
-    and a smaller image (same camera, resized) gets scaled intrinsics.
+    Pose messages come first, so an online consumer has the pose of time t when
+    the images of time t arrive. A missing or undecodable file raises
+    DatasetError naming it. CameraInfo describes the ground-truth image: the
+    calibration is for Cityscapes' 2048×1024, and a smaller image (the same
+    camera, resized) gets scaled intrinsics.
     """
     ref, ns = job.ref, job.stamp_ns
     labels = read_label_png(ref.label_ids, "labelIds")
     height, width = labels.shape
-    out: FrameMessages = []
+    lat, lon, yaw, speed, yaw_rate = job.vehicle
+    out: FrameMessages = [("fix", _cdr(msgs.nav_sat_fix(ns, lat, lon)))]
+    if job.corrected is not None:
+        out.append(("fix_corrected", _cdr(msgs.nav_sat_fix(ns, job.corrected.lat, job.corrected.lon))))
+    out.append(("heading", _cdr(msgs.heading_imu(ns, yaw_to_quaternion(yaw), yaw_rate))))
+    out.append(("twist", _cdr(msgs.twist(ns, speed, yaw_rate))))
     camera = job.camera if job.camera.image_size == (width, height) else job.camera.scaled(width, height)
     out.append(("camera_info", _cdr(msgs.camera_info(ns, width, height, camera.fx, camera.fy, camera.u0, camera.v0))))
     if job.images:
@@ -181,12 +188,6 @@ def encode_frame(job: FrameJob) -> FrameMessages:
     if job.prediction is not None:
         predicted = read_label_png(job.prediction, job.prediction_encoding)
         out.append(("prediction", _cdr(msgs.image(ns, array_to_image(predicted, "mono8")))))
-    lat, lon, yaw, speed, yaw_rate = job.vehicle
-    out.append(("fix", _cdr(msgs.nav_sat_fix(ns, lat, lon))))
-    if job.corrected is not None:
-        out.append(("fix_corrected", _cdr(msgs.nav_sat_fix(ns, job.corrected.lat, job.corrected.lon))))
-    out.append(("heading", _cdr(msgs.heading_imu(ns, yaw_to_quaternion(yaw), yaw_rate))))
-    out.append(("twist", _cdr(msgs.twist(ns, speed, yaw_rate))))
     return out
 
 
@@ -364,9 +365,9 @@ class Converter:
     def _write_bag(self, pool, workers: int, city: str, bag_dir: Path, jobs: list[FrameJob],
                    reference: CameraModel, summary: BagSummary) -> None:
         opts = self.options
-        keys = ["tf_static", "camera_info"] + (["image"] if opts.images else []) + ["ground_truth"]
-        keys += (["prediction"] if self.predictions is not None else []) + ["fix"]
-        keys += (["fix_corrected"] if self.poses is not None else []) + ["heading", "twist"]
+        keys = ["tf_static", "fix"] + (["fix_corrected"] if self.poses is not None else [])
+        keys += ["heading", "twist", "camera_info"] + (["image"] if opts.images else []) + ["ground_truth"]
+        keys += ["prediction"] if self.predictions is not None else []
         writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
         if opts.compress == "zstd":
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)

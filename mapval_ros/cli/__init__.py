@@ -16,6 +16,8 @@ from ..errors import MapvalError
 
 _COMMAND_MODULES: tuple[str, ...] = (
     "map_cmd",
+    "convert_cmd",
+    "replay_cmd",
 )
 
 
