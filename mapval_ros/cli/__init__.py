@@ -18,6 +18,8 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "map_cmd",
     "convert_cmd",
     "replay_cmd",
+    "node_cmd",
+    "monitor_cmd",
 )
 
 
