@@ -218,8 +218,8 @@ def read_osm(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, ReadCoun
         raise MapError(f"{path}: not a readable OSM file (corrupt or truncated?): {exc}") from exc
     roads = collector.arrays()
     if len(roads) == 0 and roads.n_areas == 0:
-        counts = collector.counts
-        seen = sum(counts.skipped.values())
-        raise MapError(f"{path}: no roads of the configured classes in this file "
-                       f"({seen} highway objects seen, all left out: {dict(counts.skipped) or 'none'})")
+        skipped = collector.counts.skipped
+        detail = (f"{sum(skipped.values())} highway objects, all left out: "
+                  + ", ".join(f"{k} {v}" for k, v in sorted(skipped.items()))) if skipped else "no highway objects at all"
+        raise MapError(f"{path}: no roads of the configured classes in this file ({detail})")
     return roads, collector.counts
