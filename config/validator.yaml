@@ -1,0 +1,46 @@
+# Default parameters of the mapval validator node (node name mapval_validator).
+# The node reads its defaults from this file (so `ros2 run mapval_ros validator` and
+# `mapval node` agree); pass your own with `--ros-args --params-file FILE`, or single
+# values with `-p name:=value`. Parameters marked [run time] can be changed while the
+# node runs; the others are read once at start. See README, "The validator node".
+mapval_validator:
+  ros__parameters:
+    # Road map: .osm, .osm.pbf or a road index built by `mapval map index`. "" = no map (ERROR "no map").
+    map_file: ""
+    # Segmentation labels: labelIds | trainIds (mono8/8UC1) | color (rgb8/bgr8, Cityscapes palette). [run time]
+    label_encoding: labelIds
+    # Labels that hide the ground behind them: ground (everything not flat ground) | paper. [run time]
+    occluders: ground
+    # Camera pose in the Cityscapes vehicle frame (ISO 8855: x forward, y left, z up; metres, radians).
+    # The intrinsics come from camera_info. Defaults: the Cityscapes example calibration. [run time]
+    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, pitch: 0.038, yaw: -0.0195}
+    # Bird's-eye-view grid in the vehicle frame (metres).
+    bev: {x_min: 5.0, x_max: 40.0, half_width: 18.0, cell: 0.2}
+    # Region of interest in the mask, as fractions of its height (rows top <= v/h < bottom),
+    # and/or a mask image (non-zero = inside; "" = none). Cityscapes predictions: bottom 0.78 drops the hood.
+    roi: {top: 0.0, bottom: 1.0, mask_file: ""}
+    # A frame takes the fix and heading nearest in stamp within this many seconds. [run time]
+    max_pose_age: 0.3
+    # Map tile held in memory (radius around its centre) and how early the next one is loaded:
+    # a new tile is loaded when the view comes within tile_prefetch_m of the current tile's edge.
+    tile_radius_m: 400.0
+    tile_prefetch_m: 150.0
+    # Alarms: a metric below warn/error is bad; raised after raise_k of the last window_n frames,
+    # cleared after clear_m consecutive good frames. [run time]
+    alarms:
+      ios_warn: 0.85
+      ios_error: 0.70
+      iom_warn: 0.85
+      iom_error: 0.70
+      dice_warn: 0.85
+      dice_error: 0.70
+      raise_k: 3
+      window_n: 5
+      clear_m: 5
+    # Inputs older than this (seconds, wall clock) are stale; statuses go STALE and are republished at 1 Hz. [run time]
+    stale_timeout_s: 2.0
+    # Overlays: ~/overlay (BEV) and ~/overlay_camera (camera view), rgb8; computed only while subscribed. [run time]
+    publish_overlay: true
+    publish_camera_overlay: true
+    # Subscription QoS: reliable | best_effort, and the queue depth (see README on best-effort publishers).
+    qos: {reliability: reliable, depth: 5}

@@ -1,0 +1,159 @@
+"""The validator node's parameters: names, ranges, defaults (from ``config/validator.yaml``) and checks.
+
+ROS-free, so the checks are tested without a node. The defaults are read from
+the shipped ``validator.yaml``, the one place they are written, so a node
+started without a parameters file and one started with the default file agree.
+Every value a user can set is checked here once: ranges per parameter (also
+given to ROS as descriptor ranges, so ``ros2 param describe`` shows them) and
+the relations between parameters (error ≤ warn threshold, raise_k ≤ window_n).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import yaml
+
+from ..alarms import Debounce, MetricAlarm, default_alarms
+from ..errors import ConfigError
+from ..labels import OCCLUDER_SETS
+from ..resources import config_path
+
+NODE_NAME = "mapval_validator"
+LABEL_ENCODINGS = ("labelIds", "trainIds", "color")
+RELIABILITIES = ("reliable", "best_effort")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: its description, and a numeric range or a set of choices."""
+
+    name: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    runtime: bool = False
+
+
+_ANGLE = math.pi
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("map_file", "road map: .osm, .osm.pbf or a road index; empty = no map"),
+    ParamSpec("label_encoding", "how the segmentation encodes labels", choices=LABEL_ENCODINGS, runtime=True),
+    ParamSpec("occluders", "labels that hide the ground behind them", choices=tuple(sorted(OCCLUDER_SETS)), runtime=True),
+    ParamSpec("camera.x", "camera position forward of the rear axle, m (Cityscapes vehicle frame)", -10.0, 10.0, runtime=True),
+    ParamSpec("camera.y", "camera position to the left, m", -5.0, 5.0, runtime=True),
+    ParamSpec("camera.z", "camera height above the ground, m", 0.05, 10.0, runtime=True),
+    ParamSpec("camera.roll", "camera roll, rad", -_ANGLE, _ANGLE, runtime=True),
+    ParamSpec("camera.pitch", "camera pitch (positive looks down), rad", -_ANGLE / 2, _ANGLE / 2, runtime=True),
+    ParamSpec("camera.yaw", "camera yaw (positive looks left), rad", -_ANGLE, _ANGLE, runtime=True),
+    ParamSpec("bev.x_min", "near edge of the bird's-eye view, m ahead", 0.0, 200.0),
+    ParamSpec("bev.x_max", "far edge of the bird's-eye view, m ahead", 0.5, 200.0),
+    ParamSpec("bev.half_width", "half width of the bird's-eye view, m", 0.5, 100.0),
+    ParamSpec("bev.cell", "bird's-eye-view cell size, m", 0.02, 5.0),
+    ParamSpec("roi.top", "region of interest: first row, fraction of the mask height", 0.0, 1.0),
+    ParamSpec("roi.bottom", "region of interest: end row, fraction of the mask height", 0.0, 1.0),
+    ParamSpec("roi.mask_file", "region of interest mask image (non-zero = inside); empty = none"),
+    ParamSpec("max_pose_age", "largest stamp difference between a frame and its fix/heading, s", 0.001, 10.0, runtime=True),
+    ParamSpec("tile_radius_m", "radius of the map tile held in memory, m", 100.0, 20000.0),
+    ParamSpec("tile_prefetch_m", "load the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
+    *(ParamSpec(f"alarms.{metric}_{level}", f"{label} {level} threshold (a frame below it is bad)", 0.0, 1.0, runtime=True)
+      for metric, label in (("ios", "IoS"), ("iom", "IoM"), ("dice", "dice")) for level in ("warn", "error")),
+    ParamSpec("alarms.raise_k", "raise an alarm when this many of the last window_n frames are bad", 1, 1000, runtime=True),
+    ParamSpec("alarms.window_n", "frames in the raise window", 1, 1000, runtime=True),
+    ParamSpec("alarms.clear_m", "clear an alarm after this many consecutive good frames", 1, 1000, runtime=True),
+    ParamSpec("stale_timeout_s", "an input silent this long (s) is stale", 0.1, 600.0, runtime=True),
+    ParamSpec("publish_overlay", "publish ~/overlay (BEV overlay, rgb8)", runtime=True),
+    ParamSpec("publish_camera_overlay", "publish ~/overlay_camera (camera-view overlay, rgb8)", runtime=True),
+    ParamSpec("qos.reliability", "subscription reliability", choices=RELIABILITIES),
+    ParamSpec("qos.depth", "subscription queue depth", 1, 100),
+)
+SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
+
+
+def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+@lru_cache(maxsize=1)
+def defaults() -> dict[str, Any]:
+    """The documented defaults, flattened (``camera.x``), from the shipped ``validator.yaml``."""
+    path = config_path("validator.yaml")
+    try:
+        tree = yaml.safe_load(path.read_text())[NODE_NAME]["ros__parameters"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{path}: not a {NODE_NAME} parameters file ({exc})") from exc
+    values = _flatten(tree)
+    if set(values) != set(SPEC_BY_NAME):
+        missing, extra = set(SPEC_BY_NAME) - set(values), set(values) - set(SPEC_BY_NAME)
+        raise ConfigError(f"{path}: parameters differ from the node's (missing {sorted(missing)}, extra {sorted(extra)})")
+    return values
+
+
+def check_value(name: str, value: Any) -> str:
+    """"" when ``value`` is acceptable for parameter ``name``, else the reason."""
+    spec = SPEC_BY_NAME.get(name)
+    if spec is None:
+        return f"unknown parameter {name!r}"
+    if spec.choices and value not in spec.choices:
+        return f"{name} must be one of {', '.join(spec.choices)}, got {value!r}"
+    if spec.low is not None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{name} must be a finite number, got {value!r}"
+        if not spec.low <= value <= spec.high:
+            return f"{name} must be in [{spec.low:g}, {spec.high:g}], got {value!r}"
+    return ""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """A consistent snapshot of all parameters, replaced as a whole when parameters change."""
+
+    values: dict[str, Any]
+    alarms: tuple[MetricAlarm, ...]
+    debounce: Debounce
+
+    @classmethod
+    def from_values(cls, values: dict[str, Any]) -> "Settings":
+        """Checks every value and the relations between them; raises ConfigError with the reason."""
+        for name, value in values.items():
+            reason = check_value(name, value)
+            if reason:
+                raise ConfigError(reason)
+        v = values
+        try:
+            alarms = default_alarms(ios=(v["alarms.ios_warn"], v["alarms.ios_error"]),
+                                    iom=(v["alarms.iom_warn"], v["alarms.iom_error"]),
+                                    dice=(v["alarms.dice_warn"], v["alarms.dice_error"]))
+            debounce = Debounce(int(v["alarms.raise_k"]), int(v["alarms.window_n"]), int(v["alarms.clear_m"]))
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        if v["roi.top"] >= v["roi.bottom"]:
+            raise ConfigError(f"roi.top ({v['roi.top']}) must be below roi.bottom ({v['roi.bottom']})")
+        if v["bev.x_min"] >= v["bev.x_max"]:
+            raise ConfigError(f"bev.x_min ({v['bev.x_min']}) must be less than bev.x_max ({v['bev.x_max']})")
+        view = math.hypot(v["bev.x_max"], v["bev.half_width"])
+        if v["tile_radius_m"] <= view + v["tile_prefetch_m"]:
+            raise ConfigError(f"tile_radius_m ({v['tile_radius_m']:g}) must exceed the view radius ({view:.1f} m) "
+                              f"plus tile_prefetch_m ({v['tile_prefetch_m']:g})")
+        return cls(dict(values), alarms, debounce)
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    @property
+    def view_radius_m(self) -> float:
+        """How far from the vehicle the bird's-eye view reaches: the tile must cover this circle."""
+        return math.hypot(self.values["bev.x_max"], self.values["bev.half_width"])
+
+    def camera_extrinsic(self) -> dict[str, float]:
+        return {k: float(self.values[f"camera.{k}"]) for k in ("x", "y", "z", "roll", "pitch", "yaw")}
