@@ -1,0 +1,234 @@
+"""Write a generated Cityscapes-layout dataset: poses along a map's roads, ray-cast frames, predictions, truths.
+
+The output is read by the same :class:`~mapval_ros.dataset.CityscapesDataset`
+that reads real Cityscapes, so every file follows Cityscapes' names and formats:
+``leftImg8bit``, ``gtFine`` (``labelIds`` and ``color``), ``camera`` and ``vehicle``
+JSON, all under ``<split>/<city>/<city>_<seq>_000019_*``. The vehicle JSON carries
+the GPS fix and heading *with* the requested noise, as a real receiver would;
+the true pose, the noise drawn and the injected prediction errors go to
+``ROOT/synth_truth.json`` (merged by frame name when the file exists).
+Predictions (labelIds, results convention) go to ``ROOT/predictions/<city>/``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import shapely
+
+from ..camera import CameraModel
+from ..dataset import VehicleState, write_vehicle
+from ..errors import ConfigError, DatasetError
+from ..geo import yaw_to_compass
+from ..map import open_map
+from ..map.tile import MapTile
+from .scene import (DEFAULT_CALIBRATION, GroundRaster, Pose2D, inject_error, palette_bgr, place_parked_cars,
+                    render)
+from .town import write_town
+
+TRUTH_FILE = "synth_truth.json"
+PREDICTIONS_DIR = "predictions"
+#: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
+FRAME_NUMBER = "000019"
+#: Prediction error kinds, in the order frames cycle through them.
+ERROR_KINDS = ("fp", "fn", "none")
+_CITY = re.compile(r"^[a-z][a-z0-9-]*$")
+_MIN_SEGMENT_M = 8.0
+#: A pose is kept when at least this share of the 6–30 m × ±2 m corridor ahead is road: the camera looks down a street.
+_MIN_ROAD_AHEAD = 0.6
+_POSE_TRIES = 500
+
+
+@dataclass(frozen=True)
+class SynthFrame:
+    """What was written for one frame, and the truths a test compares the validator with."""
+
+    name: str
+    split: str
+    city: str
+    true_lat: float
+    true_lon: float
+    true_heading_deg: float
+    gps_error_east_m: float
+    gps_error_north_m: float
+    heading_error_deg: float
+    road_width_m: float
+    parked_cars: int
+    prediction: str
+    errors: list[dict]
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"2048x1024"`` → (2048, 1024); the aspect ratio must be Cityscapes' 2:1 (the calibration is scaled)."""
+    match = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", text)
+    if not match:
+        raise ConfigError(f"image size must be WIDTHxHEIGHT, e.g. 1024x512, not {text!r}")
+    width, height = int(match[1]), int(match[2])
+    if width < 64 or height < 32 or width != 2 * height:
+        raise ConfigError(f"image size {width}x{height}: must be 2:1 (the Cityscapes calibration is 2048x1024) "
+                          "and at least 64x32")
+    return width, height
+
+
+def default_city(map_path: Path | None) -> str:
+    """The city folder name: ``darmstadt`` for the generated town, else the map file name's first word."""
+    if map_path is None:
+        return "darmstadt"
+    match = re.match(r"[a-z]+", map_path.name.lower())
+    return match[0] if match else "synth"
+
+
+def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tuple[Pose2D, float]]:
+    """``count`` poses on the right lane of the tile's roads, heading along the road: (pose, road width).
+
+    Segments are drawn by length; the direction of travel is either way along the
+    road (OSM one-way flags are not part of a tile); the vehicle keeps right of
+    the centre line by a quarter of the width. A pose is kept when the street ahead
+    is road for most of the view, so the camera does not face a wall at a dead end.
+    """
+    seg = tile.segments
+    usable = np.flatnonzero(seg.length >= _MIN_SEGMENT_M)
+    if len(usable) == 0:
+        raise DatasetError(f"the map has no road segment of at least {_MIN_SEGMENT_M:.0f} m to place a vehicle on")
+    weights = seg.length[usable] / seg.length[usable].sum()
+    corridor = shapely.box(6.0, -2.0, 30.0, 2.0)
+    corner = np.asarray(corridor.exterior.coords)
+    poses: list[tuple[Pose2D, float]] = []
+    for _ in range(_POSE_TRIES * count):
+        i = int(rng.choice(usable, p=weights))
+        direction = seg.direction[i] * (1.0 if rng.random() < 0.5 else -1.0)
+        t = float(rng.uniform(0.1, 0.9)) * seg.length[i]
+        width = float(seg.width[i])
+        right = np.array([direction[1], -direction[0]])
+        xy = seg.start[i] + seg.direction[i] * t + right * width / 4.0
+        pose = Pose2D(float(xy[0]), float(xy[1]), math.atan2(direction[1], direction[0]))
+        ahead = shapely.Polygon(np.column_stack(pose.to_world(corner[:, 0], corner[:, 1])))
+        if tile.road_area(ahead).area >= _MIN_ROAD_AHEAD * ahead.area:
+            poses.append((pose, width))
+            if len(poses) == count:
+                return poses
+    raise DatasetError(f"found only {len(poses)} of {count} poses with a street ahead on this map")
+
+
+def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | None = None, split: str = "val",
+               frames: int = 6, seed: int = 0, gps_noise_m: float = 0.0, heading_noise_deg: float = 0.0,
+               size: tuple[int, int] = (2048, 1024), calibration: dict | None = None,
+               progress=None) -> list[SynthFrame]:
+    """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
+
+    Without ``map_path`` the town (:mod:`mapval_ros.synth.town`) is written to
+    ``out/town.osm`` first and used. ``progress`` is called once per frame written.
+    """
+    out = Path(out)
+    if frames < 1:
+        raise ConfigError(f"--frames must be at least 1, got {frames}")
+    if gps_noise_m < 0 or heading_noise_deg < 0 or not (math.isfinite(gps_noise_m) and math.isfinite(heading_noise_deg)):
+        raise ConfigError("noise levels must be finite and non-negative")
+    if not re.fullmatch(r"[a-z][a-z0-9_]*", split):
+        raise ConfigError(f"split must be a lower-case folder name like val or train, not {split!r}")
+    if map_path is None:
+        map_path = write_town(out / "town.osm", seed=seed)
+        city = city or default_city(None)
+    map_path = Path(map_path)
+    city = city or default_city(map_path)
+    if not _CITY.match(city):
+        raise ConfigError(f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), "
+                          f"not {city!r}")
+    native = CameraModel.from_json(calibration or DEFAULT_CALIBRATION)
+    camera = native if size == native.image_size else native.scaled(*size)
+    camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
+
+    source = open_map(map_path)
+    min_lon, min_lat, max_lon, max_lat = source.bbox
+    lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
+    # A tile over the whole map (its half diagonal, with room for the view beyond the last pose).
+    half_diag = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
+                                 (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0)))
+    tile = source.tile(lat0, lon0, half_diag + 150.0)
+    rng = np.random.default_rng(seed)
+    written: list[SynthFrame] = []
+    for index, (pose, width) in enumerate(sample_poses(tile, frames, rng)):
+        name = f"{city}_{index:06d}_{FRAME_NUMBER}"
+        frame_rng = np.random.default_rng([seed, index])
+        raster = GroundRaster(tile, pose.x, pose.y)
+        cars = place_parked_cars(tile, pose, frame_rng)
+        frame = render(camera, raster, cars, pose, frame_rng)
+        kind = ERROR_KINDS[index % len(ERROR_KINDS)]
+        prediction, error = inject_error(camera, frame, raster, pose, kind, frame_rng)
+
+        sub = Path(split) / city
+        _write_png(out / "leftImg8bit" / sub / f"{name}_leftImg8bit.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        _write_png(out / "gtFine" / sub / f"{name}_gtFine_labelIds.png", frame.labels)
+        _write_png(out / "gtFine" / sub / f"{name}_gtFine_color.png", palette_bgr(frame.labels))
+        pred_rel = Path(PREDICTIONS_DIR) / city / f"{name}_pred_labelIds.png"
+        _write_png(out / pred_rel, prediction)
+        camera_path = out / "camera" / sub / f"{name}_camera.json"
+        camera_path.parent.mkdir(parents=True, exist_ok=True)
+        camera_path.write_text(camera_json)
+
+        true_lat, true_lon = (float(v) for v in tile.frame.to_geodetic(pose.x, pose.y))
+        true_heading = float(yaw_to_compass(pose.yaw))
+        east, north = (float(v) for v in frame_rng.normal(0.0, gps_noise_m, 2)) if gps_noise_m > 0 else (0.0, 0.0)
+        dheading = float(frame_rng.normal(0.0, heading_noise_deg)) if heading_noise_deg > 0 else 0.0
+        gps_lat, gps_lon = (float(v) for v in tile.frame.to_geodetic(pose.x + east, pose.y + north))
+        write_vehicle(out / "vehicle" / sub / f"{name}_vehicle.json", VehicleState(
+            lat=gps_lat, lon=gps_lon, heading_deg=float(np.mod(true_heading + dheading, 360.0)),
+            speed=round(float(frame_rng.uniform(2.0, 14.0)), 4), yaw_rate=round(float(frame_rng.normal(0.0, 0.02)), 5),
+            outside_temperature=round(float(frame_rng.uniform(5.0, 25.0)), 1)))
+        errors = [] if error is None else [{
+            "kind": error.kind, "label": error.label, "area_m2": error.area_m2,
+            "polygon_area_m2": error.polygon_area_m2, "polygon_vehicle": [list(p) for p in error.polygon]}]
+        written.append(SynthFrame(
+            name=name, split=split, city=city, true_lat=true_lat, true_lon=true_lon, true_heading_deg=true_heading,
+            gps_error_east_m=east, gps_error_north_m=north, heading_error_deg=dheading, road_width_m=width,
+            parked_cars=len(cars), prediction=pred_rel.as_posix(), errors=errors))
+        if progress is not None:
+            progress()
+    _merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg)
+    return written
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), image):
+        raise DatasetError(f"cannot write {path}")
+
+
+def _merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int, size: tuple[int, int],
+                 gps_noise_m: float, heading_noise_deg: float) -> None:
+    """Add this run's frames to the truth file (same-named frames are replaced)."""
+    existing: dict[str, dict] = {}
+    if path.is_file():
+        try:
+            existing = {f["name"]: f for f in json.loads(path.read_text())["frames"]}
+        except (ValueError, KeyError, TypeError) as exc:
+            raise DatasetError(f"{path}: not a synth truth file ({exc}); remove it or write elsewhere") from None
+    run = {"map": str(map_path), "seed": seed, "image_size": list(size), "gps_noise_m": gps_noise_m,
+           "heading_noise_deg": heading_noise_deg}
+    for frame in frames:
+        existing[frame.name] = {**asdict(frame), **run}
+    doc = {
+        "generator": "mapval synth",
+        "conventions": ("true_* is the vehicle origin (ground below the rear axle) and compass heading; the vehicle "
+                        "JSON holds true + gps_error (east/north m) and + heading_error; polygon_vehicle is in the "
+                        "vehicle frame (x forward, y left, m); area_m2 is the visible ground of the wrong kind "
+                        "inside it (fp: map non-road painted road; fn: map road painted non-road)"),
+        "frames": [existing[k] for k in sorted(existing)],
+    }
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def read_truth(root: str | Path) -> dict[str, dict]:
+    """The truth file of a generated dataset: frame name → its record."""
+    path = Path(root) / TRUTH_FILE
+    try:
+        return {f["name"]: f for f in json.loads(path.read_text())["frames"]}
+    except OSError as exc:
+        raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DatasetError(f"{path}: not a synth truth file ({exc})") from None
