@@ -1,0 +1,136 @@
+"""What people look at first: the BEV overlay (paper CM1/CM2) and the camera-view error overlay.
+
+BEV overlay: the segmentation in the Cityscapes palette, the map road as a
+translucent black area (over the whole grid, so the map is visible beyond the
+camera's view too), false positives orange red, false negatives pink red, a 10 m
+scale bar, the ego vehicle as a marker at its position below the grid, and a
+legend with the metrics. Camera overlay: the same error regions drawn back onto
+the image pixels that show them, over the RGB image when there is one, else over
+the segmentation colours, with the map road's outline.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import shapely
+
+from . import palette
+from .bev import BevGrid, BevWarp
+from .labels import PALETTE
+from .metrics import GROUND_CELL, ROAD_CELL, BevFrame, ErrorMasks, Metrics
+
+_LEGEND_HEIGHT = 34
+_SHIFT = 4
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
+_LIGHT_PALETTE = (PALETTE * (1.0 - palette.SEGMENTATION_LIGHTEN) + 255.0 * palette.SEGMENTATION_LIGHTEN).astype(np.uint8)
+
+
+def _pct(value: float) -> str:
+    return "n/a" if math.isnan(value) else f"{100 * value:.1f}%"
+
+
+def _project_outline(warp: BevWarp, area: shapely.Geometry, width: int, height: int) -> list[np.ndarray]:
+    """Boundaries of a vehicle-frame ground area as pixel polylines (fixed point, ``_SHIFT`` bits).
+
+    Ground lines project to image lines, and the grid lies in front of the camera,
+    so projecting the vertices is exact.
+    """
+    rings = shapely.get_rings(shapely.get_parts(area))
+    coords, index = shapely.get_coordinates(rings, return_index=True)
+    u, v, _ = warp.camera.project(np.column_stack([coords, np.zeros(len(coords))]))
+    sx, sy = width / warp.image_size[0], height / warp.image_size[1]
+    pix = np.column_stack([(u + 0.5) * sx - 0.5, (v + 0.5) * sy - 0.5])
+    fixed = np.rint(np.clip(pix, -1e5, 1e5) * (1 << _SHIFT)).astype(np.int32)
+    return np.split(fixed, np.flatnonzero(np.diff(index)) + 1)
+
+
+def _legend(canvas: np.ndarray, metrics: Metrics | None) -> None:
+    """Top strip: colour keys and the metrics, dark on light."""
+    canvas[:_LEGEND_HEIGHT] = (250, 250, 250)
+    x = 6
+    for colour, text in ((palette.FALSE_POSITIVE, "FP"), (palette.FALSE_NEGATIVE, "FN"), ((90, 90, 90), "map")):
+        cv2.rectangle(canvas, (x, 6), (x + 12, 18), colour, -1)
+        cv2.putText(canvas, text, (x + 16, 17), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+        x += 56
+    if metrics is not None:
+        text = f"IoS {_pct(metrics.ios)}  IoM {_pct(metrics.iom)}  dice {_pct(metrics.dice)}"
+        cv2.putText(canvas, text, (6, 30), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+
+
+def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid: BevGrid,
+                visible: np.ndarray, metrics: Metrics | None = None, scale: int = 2) -> np.ndarray:
+    """The BEV overlay as an RGB image (forward up), ``scale`` screen pixels per cell, legend on top."""
+    cells = _LIGHT_PALETTE[frame.labels]
+    cells[~visible] = palette.NOT_VISIBLE
+    dark = cells[map_road].astype(np.float32)
+    dark *= 1.0 - palette.MAP_ROAD_ALPHA
+    dark += np.float32(palette.MAP_ROAD_ALPHA) * np.asarray(palette.MAP_ROAD, dtype=np.float32)
+    cells[map_road] = dark.astype(np.uint8)
+    cells[errors.fp] = palette.FALSE_POSITIVE
+    cells[errors.fn] = palette.FALSE_NEGATIVE
+    rows, cols = grid.shape
+    ego_margin = max(12, int(round(min(grid.x_min, 3.0) / grid.cell * scale)))
+    canvas = np.full((_LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE,
+                     dtype=np.uint8)
+    body = canvas[_LEGEND_HEIGHT:_LEGEND_HEIGHT + rows * scale]
+    cv2.resize(cells, (cols * scale, rows * scale), dst=body, interpolation=cv2.INTER_NEAREST)
+    _legend(canvas, metrics)
+    px_per_m = scale / grid.cell
+    # Ego marker: a triangle at (x = 0, y = 0) pointing forward, clamped into the bottom margin.
+    col0 = (grid.half_width / grid.cell) * scale
+    base_y = canvas.shape[0] - 2
+    tip_y = canvas.shape[0] - ego_margin + 1
+    half = max(4, int(0.9 * px_per_m))
+    tri = np.array([[col0, tip_y], [col0 - half, base_y], [col0 + half, base_y]], dtype=np.int32)
+    cv2.fillConvexPoly(canvas, tri, palette.INK, cv2.LINE_AA)
+    # Scale bar: 10 m along the bottom-left of the grid.
+    bar = int(round(10.0 * px_per_m))
+    y_bar = _LEGEND_HEIGHT + rows * scale - 8
+    cv2.line(canvas, (8, y_bar), (8 + bar, y_bar), palette.INK, 2)
+    for end in (8, 8 + bar):
+        cv2.line(canvas, (end, y_bar - 4), (end, y_bar + 4), palette.INK, 2)
+    cv2.putText(canvas, "10 m", (12, y_bar - 6), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+    return canvas
+
+
+def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road: np.ndarray,
+                   errors: ErrorMasks, rgb: np.ndarray | None = None, metrics: Metrics | None = None,
+                   map_area: shapely.Geometry | None = None) -> np.ndarray:
+    """FP/FN regions drawn back into the camera view (RGB, the size of ``rgb`` or of ``labels``).
+
+    A pixel is coloured FP when it shows road and the ground cell it sees is FP, FN
+    when it shows non-road ground and its cell is FN. ``map_area`` (the map road in
+    the vehicle frame, inside the grid) is outlined in white, projected exactly.
+    """
+    codes = np.zeros(warp.grid.shape, dtype=np.uint8)
+    codes[map_road & frame.evaluated] = _CODE_MAP
+    codes[errors.fp] = _CODE_FP
+    codes[errors.fn] = _CODE_FN
+    pixel_codes = warp.to_image(codes)
+    shows = np.take(frame.cell_class, labels)  # what each pixel itself shows
+    fp = (pixel_codes == _CODE_FP) & (shows == ROAD_CELL)
+    fn = (pixel_codes == _CODE_FN) & (shows == GROUND_CELL)
+    base = PALETTE[labels] if rgb is None else np.ascontiguousarray(rgb)
+    height, width = base.shape[:2]
+    if (width, height) != warp.image_size:
+        fp, fn = (cv2.resize(m.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).view(bool)
+                  for m in (fp, fn))
+    out = base.copy()
+    for mask, colour in ((fp, palette.FALSE_POSITIVE), (fn, palette.FALSE_NEGATIVE)):
+        blend = out[mask].astype(np.float32) * (1.0 - palette.ERROR_ALPHA)
+        blend += palette.ERROR_ALPHA * np.asarray(colour, dtype=np.float32)
+        out[mask] = blend.astype(np.uint8)
+    thickness = max(1, width // 700)
+    if map_area is not None and not map_area.is_empty:
+        cv2.polylines(out, _project_outline(warp, map_area, width, height), True, palette.MAP_OUTLINE,
+                      thickness, cv2.LINE_AA, _SHIFT)
+    if metrics is not None:
+        text = f"IoS {_pct(metrics.ios)}  IoM {_pct(metrics.iom)}  dice {_pct(metrics.dice)}"
+        size = max(0.4, width / 2048 * 1.2)
+        (tw, th), _ = cv2.getTextSize(text, _FONT, size, thickness + 1)
+        cv2.rectangle(out, (0, 0), (tw + 2 * th, 2 * th), (20, 20, 20), -1)
+        cv2.putText(out, text, (th, int(1.5 * th)), _FONT, size, (255, 255, 255), thickness + 1, cv2.LINE_AA)
+    return out

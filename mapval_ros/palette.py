@@ -1,0 +1,20 @@
+"""Overlay colours, said once (paper, Fig. 2 and 4): RGB tuples; the label palette is ``labels.PALETTE``."""
+from __future__ import annotations
+
+#: False positive: road in the segmentation, not in the map.
+FALSE_POSITIVE = (255, 69, 0)  # orange red
+#: False negative: road in the map, not in the segmentation (and not occluded).
+FALSE_NEGATIVE = (255, 20, 147)  # deep pink
+#: The map road is drawn as translucent black: each colour is scaled by 1 − MAP_ROAD_ALPHA.
+MAP_ROAD = (0, 0, 0)
+MAP_ROAD_ALPHA = 0.45
+#: The segmentation under the BEV overlay is lightened by this much toward white, so that the
+#: saturated error colours stand out (Cityscapes' sidewalk pink is close to the FN colour).
+SEGMENTATION_LIGHTEN = 0.45
+#: Error regions over the camera image keep a little of the image underneath.
+ERROR_ALPHA = 0.7
+#: BEV cells the camera does not see.
+NOT_VISIBLE = (235, 235, 235)
+#: Map road outline, scale bar, ego marker and text.
+MAP_OUTLINE = (255, 255, 255)
+INK = (20, 20, 20)

@@ -1,0 +1,131 @@
+"""``FrameValidator``: one frame's segmentation against the map, the one code path for node, CLI and study.
+
+Built once per (camera, image size, grid, ROI, occluder set): the warp tables,
+the raster's grid and the label classification table. Per frame: warp the
+labels (C3), rasterise the map at the pose (M3), count (Sec. II-B), and draw
+overlays only when asked (CM1/CM2).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from time import perf_counter
+
+import numpy as np
+import shapely
+import shapely.affinity
+
+from .bev import BevGrid, BevWarp
+from .camera import CameraModel
+from .errors import DatasetError
+from .fov import FovRasterizer
+from .geo import GeoPose
+from .map.tile import MapTile
+from .metrics import BevFrame, ErrorMasks, Metrics, cell_class_table
+from . import overlay as overlays
+from .roi import Roi
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Wall time of one ``validate`` call per step, milliseconds."""
+
+    warp_ms: float
+    raster_ms: float
+    metrics_ms: float
+    overlay_ms: float
+
+    @property
+    def total_ms(self) -> float:
+        return self.warp_ms + self.raster_ms + self.metrics_ms + self.overlay_ms
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Metrics, the BEV layers they came from, the error regions, timing and (if asked) overlays."""
+
+    metrics: Metrics
+    frame: BevFrame
+    map_road: np.ndarray
+    errors: ErrorMasks
+    timing: Timing
+    bev_overlay: np.ndarray | None = None
+    camera_overlay: np.ndarray | None = None
+
+    @property
+    def bev_labels(self) -> np.ndarray:
+        return self.frame.labels
+
+
+class FrameValidator:
+    """Validates label images of one camera against map tiles.
+
+    ``image_size`` (w, h) is the size of the label images (the camera is scaled to it
+    when its calibration is for another size); ``grid`` defaults to
+    :class:`~mapval_ros.bev.BevGrid`'s defaults; ``roi`` limits the image;
+    ``occluders`` is ``"ground"`` (default) or ``"paper"``.
+    """
+
+    def __init__(self, camera: CameraModel, image_size: tuple[int, int], grid: BevGrid | None = None,
+                 roi: Roi | None = None, occluders: str = "ground") -> None:
+        self.grid = grid or BevGrid()
+        self.warp = BevWarp(camera, image_size, self.grid, roi)
+        self.camera = self.warp.camera
+        self.image_size = self.warp.image_size
+        self.occluders = occluders
+        self.cell_class = cell_class_table(occluders)
+        self.raster = FovRasterizer(self.grid)
+
+    @property
+    def visible(self) -> np.ndarray:
+        """Cells that project into the image, in front of the camera, inside the ROI."""
+        return self.warp.visible
+
+    def _check(self, labels: np.ndarray) -> None:
+        width, height = self.image_size
+        if labels.dtype != np.uint8 or labels.shape != (height, width):
+            raise DatasetError(f"labels must be {width}×{height} uint8 labelIds, got shape {labels.shape} "
+                               f"{labels.dtype}")
+
+    def bev_frame(self, labels: np.ndarray) -> BevFrame:
+        """Warp and classify one label image (labelIds): reusable for many map rasters."""
+        self._check(labels)
+        return BevFrame(self.warp.warp(labels), self.cell_class, self.grid.cell_area)
+
+    def map_road(self, tile: MapTile, pose: GeoPose, out: np.ndarray | None = None) -> np.ndarray:
+        """The map's road cells at ``pose`` (bool, grid shape)."""
+        return self.raster.rasterize(tile, pose, out)
+
+    def map_area(self, tile: MapTile, pose: GeoPose) -> shapely.Geometry:
+        """The map road inside the grid as a shapely area in the vehicle frame (for drawing, not scoring)."""
+        px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        footprint = self.raster.footprint(px, py, pose.yaw)
+        area = tile.road_area(footprint)
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        # local → vehicle: rotate by −yaw about the vehicle position.
+        return shapely.affinity.affine_transform(
+            area, [c, s, -s, c, -(c * px + s * py), s * px - c * py])
+
+    def validate(self, labels: np.ndarray, tile: MapTile, pose: GeoPose, overlay: bool = False,
+                 camera_overlay: bool = False, rgb: np.ndarray | None = None) -> ValidationResult:
+        """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked."""
+        t0 = perf_counter()
+        frame = self.bev_frame(labels)
+        t1 = perf_counter()
+        map_road = self.raster.rasterize(tile, pose)
+        t2 = perf_counter()
+        metrics = frame.score(map_road)
+        errors = frame.errors(map_road)
+        t3 = perf_counter()
+        bev_image = cam_image = None
+        if overlay:
+            bev_image = overlays.bev_overlay(frame, map_road, errors, self.grid, self.warp.visible, metrics)
+        if camera_overlay:
+            if rgb is not None and (rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8):
+                raise DatasetError(f"camera image must be H×W×3 uint8 RGB, got shape {rgb.shape} {rgb.dtype}")
+            cam_image = overlays.camera_overlay(self.warp, frame, labels, map_road, errors, rgb, metrics,
+                                                self.map_area(tile, pose))
+        t4 = perf_counter()
+        timing = Timing(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), 1e3 * (t4 - t3))
+        return ValidationResult(metrics, frame, map_road, errors, timing, bev_image, cam_image)
+
