@@ -21,6 +21,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "node_cmd",
     "monitor_cmd",
     "synth_cmd",
+    "validate_cmd",
 )
 
 

@@ -1,0 +1,229 @@
+"""``mapval validate``: score every frame of a Cityscapes-layout split against the street map, one CSV row each.
+
+The labels are the ground truth (``gtFine/*_gtFine_labelIds.png``) or, with
+``--predictions``, a results-convention folder. The pose of a frame comes from its
+vehicle JSON. The map is opened once; a tile is cut around the first frame and
+reused while it covers the next frame's view; one :class:`FrameValidator` is built
+per distinct calibration and image size. A frame whose files are missing or
+unreadable is skipped with a warning, and the skips are counted at the end; a
+fatal problem (no dataset, no map, an unwritable output) is one line and exit 2.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from collections import Counter
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..bev import BevGrid
+from ..camera import CameraModel
+from ..dataset import LABEL_ENCODINGS, CityscapesDataset, FrameRef, find_predictions, read_image, read_label_png, read_vehicle
+from ..errors import ConfigError, DatasetError, MapvalError
+from ..geo import GeoPose
+from ..labels import OCCLUDER_SETS
+from ..map import open_map
+from ..map.source import RoadSource
+from ..map.tile import MapTile
+from ..progress import Progress
+from ..roi import Roi
+from ..validator import FrameValidator
+
+COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
+           "fn_area_m2", "map_area_m2", "occluded_map_area_m2", "visible_area_m2", "note")
+#: Tile radius (m): a tile serves every frame within a few hundred metres, and is cut in milliseconds.
+TILE_RADIUS_M = 300.0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "validate", help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
+        description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
+                    "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.")
+    parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)")
+    parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
+    parser.add_argument("--city", action="append", default=None,
+                        help="only this city (repeat for several; default all cities of the split)")
+    parser.add_argument("--map", type=Path, required=True, help="OSM file or road index")
+    parser.add_argument("--predictions", type=Path, default=None,
+                        help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)")
+    parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
+                        help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)")
+    parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
+    parser.add_argument("--bev", type=BevGrid.parse, default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
+                        help=f"BEV grid in metres (default {_grid_text(BevGrid())})")
+    parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
+                        help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set")
+    parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
+    parser.add_argument("--overlays", type=Path, default=None,
+                        help="folder for per-frame overlays (<frame>_bev.png, <frame>_camera.png)")
+    # Issue 6 (localization correction) adds the pose sources here: --poses POSES.csv (poses
+    # from a file instead of the vehicle JSON) and --correct (search the corrected pose first).
+    parser.set_defaults(func=run)
+
+
+def _grid_text(grid: BevGrid) -> str:
+    return f"{grid.x_min:g},{grid.x_max:g},{grid.half_width:g},{grid.cell:g}"
+
+
+class VehiclePoses:
+    """Frame poses from the Cityscapes vehicle JSON (GNSS fix and compass heading).
+
+    The one place ``validate`` asks for a frame's pose; a pose file or the
+    localization correction (issue 6) are further sources with the same method.
+    """
+
+    def pose(self, frame: FrameRef) -> GeoPose:
+        if frame.vehicle is None:
+            raise DatasetError(f"no vehicle JSON for {frame.name}")
+        return read_vehicle(frame.vehicle).pose
+
+
+class TileCache:
+    """The map opened once; the current tile reused while it covers a frame's view."""
+
+    def __init__(self, source: RoadSource, reach_m: float, radius_m: float = TILE_RADIUS_M) -> None:
+        self.source = source
+        self.reach_m = reach_m
+        self.radius_m = max(radius_m, 2.0 * reach_m)
+        self.tile: MapTile | None = None
+        self.loads = 0
+
+    def around(self, pose: GeoPose) -> MapTile:
+        if self.tile is None or not self.tile.covers(pose.lat, pose.lon, self.reach_m):
+            self.tile = self.source.tile(pose.lat, pose.lon, self.radius_m)
+            self.loads += 1
+        return self.tile
+
+
+class ValidatorCache:
+    """One :class:`FrameValidator` per distinct calibration and label image size (building one costs the warp tables)."""
+
+    def __init__(self, grid: BevGrid | None, roi: Roi | None, occluders: str) -> None:
+        self.grid, self.roi, self.occluders = grid, roi, occluders
+        self._validators: dict[tuple, FrameValidator] = {}
+
+    def __len__(self) -> int:
+        return len(self._validators)
+
+    def get(self, camera: CameraModel, image_size: tuple[int, int]) -> FrameValidator:
+        key = (camera, image_size)
+        if key not in self._validators:
+            self._validators[key] = FrameValidator(camera, image_size, self.grid, self.roi, self.occluders)
+        return self._validators[key]
+
+
+def _warn(message: str) -> None:
+    print(f"mapval validate: warning: {message}", file=sys.stderr)
+
+
+def _fmt(value: float, digits: int) -> str:
+    return "nan" if math.isnan(value) else f"{value:.{digits}f}"
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.predictions is None and args.label_encoding != "labelIds":
+        raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
+    if not args.out.parent.is_dir():
+        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    dataset = CityscapesDataset(args.dataset)
+    frames = dataset.frames(args.split, args.city)
+    if not frames:
+        raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
+    predictions = find_predictions(args.predictions) if args.predictions is not None else None
+    roi = Roi.from_mask(args.roi) if args.roi is not None else None
+    grid = args.bev or BevGrid()
+    source = open_map(args.map)
+    if args.overlays is not None:
+        args.overlays.mkdir(parents=True, exist_ok=True)
+
+    poses = VehiclePoses()
+    tiles = TileCache(source, reach_m=math.hypot(max(abs(grid.x_min), abs(grid.x_max)), grid.half_width) + 5.0)
+    validators = ValidatorCache(grid, roi, args.occluders)
+    skipped: Counter[str] = Counter()
+    done = 0
+    dice: list[float] = []
+    bar = Progress(len(frames), label="validate")
+    try:
+        out = args.out.open("w", newline="")
+    except OSError as exc:
+        raise ConfigError(f"cannot write {args.out}: {exc.strerror or exc}") from None
+    with out:
+        writer = csv.writer(out)
+        writer.writerow(COLUMNS)
+        try:
+            for frame in frames:
+                try:
+                    row = _validate_frame(frame, args, predictions, poses, tiles, validators)
+                except MapvalError as exc:
+                    reason = type(exc).__name__
+                    skipped[reason] += 1
+                    _warn(f"skipping {frame.name}: {exc}")
+                    bar.update(note=f"{sum(skipped.values())} skipped")
+                    continue
+                writer.writerow(row)
+                done += 1
+                dice.append(float(row[COLUMNS.index("dice")]))
+                bar.update()
+        finally:
+            bar.close()
+    if predictions is not None:
+        names = {f.name for f in frames}
+        unmatched = sum(1 for name in predictions if name not in names)
+        if unmatched:
+            _warn(f"{unmatched} prediction(s) in {args.predictions} match no frame of the selection")
+    n_skip = sum(skipped.values())
+    if n_skip:
+        _warn(f"skipped {n_skip} of {len(frames)} frames (" + ", ".join(f"{n} {k}" for k, n in sorted(skipped.items())) + ")")
+    if done == 0:
+        raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped)")
+    finite = np.array([d for d in dice if math.isfinite(d)])
+    median = f"{np.median(finite):.3f}" if len(finite) else "n/a"
+    print(f"{args.out}: {done} frames validated, {n_skip} skipped; dice median {median}; "
+          f"{tiles.loads} map tile(s), {len(validators)} calibration(s)")
+    return 0
+
+
+def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict[str, Path] | None,
+                    poses: VehiclePoses, tiles: TileCache, validators: ValidatorCache) -> list[str]:
+    """One frame's CSV row; raises a MapvalError for anything that makes the frame unusable."""
+    if predictions is not None:
+        label_path = predictions.get(frame.name)
+        if label_path is None:
+            raise DatasetError(f"no prediction for {frame.name} in {args.predictions}")
+        labels = read_label_png(label_path, args.label_encoding)
+    else:
+        if frame.label_ids is None:
+            raise DatasetError(f"no gtFine labelIds for {frame.name}")
+        labels = read_label_png(frame.label_ids, "labelIds")
+    if frame.camera is None:
+        raise DatasetError(f"no camera JSON for {frame.name}")
+    camera = CameraModel.from_json(frame.camera)
+    pose = poses.pose(frame)
+    height, width = labels.shape
+    validator = validators.get(camera, (width, height))
+    tile = tiles.around(pose)
+    want_overlays = args.overlays is not None
+    rgb = None
+    if want_overlays and frame.image is not None:
+        try:
+            rgb = read_image(frame.image)
+        except DatasetError as exc:
+            _warn(f"{frame.name}: camera overlay over the segmentation: {exc}")
+        if rgb is not None and rgb.shape[:2] != labels.shape:
+            rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+    result = validator.validate(labels, tile, pose, overlay=want_overlays, camera_overlay=want_overlays, rgb=rgb)
+    if want_overlays:
+        for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
+            path = args.overlays / f"{frame.name}_{suffix}.png"
+            if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
+                raise ConfigError(f"cannot write overlay {path}")
+    m = result.metrics
+    return [frame.name, frame.split, frame.city, f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}",
+            _fmt(m.ios, 6), _fmt(m.iom, 6), _fmt(m.dice, 6), f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}",
+            f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
+            f"{m.visible_area_m2:.3f}", m.note]
