@@ -97,7 +97,10 @@ def render_tile(tile: MapTile, half_width_m: float, heading_deg: float | None = 
                f"{'heading %.0f deg up' % heading_deg if heading_deg is not None else 'north up'}  "
                f"{2 * half_width_m:.0f} m across  {len(tile)} roads")
     cv2.rectangle(image, (0, 0), (size_px, 26), (255, 255, 255), cv2.FILLED)
-    cv2.putText(image, caption, (8, 18), _FONT, 0.5, INK, 1, cv2.LINE_AA)
+    scale = 0.5
+    while scale > 0.25 and cv2.getTextSize(caption, _FONT, scale, 1)[0][0] > size_px - 16:
+        scale -= 0.05
+    cv2.putText(image, caption, (8, 18), _FONT, scale, INK, 1, cv2.LINE_AA)
     return image
 
 

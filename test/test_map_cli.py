@@ -1,0 +1,86 @@
+"""``mapval map info|index|render`` as a user runs them."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from mapval_ros.cli import main
+from test_map_geometry import LAT0, LAT1, LON, north_south
+
+
+def test_info_json_has_the_documented_keys(osm_dir, capsys):
+    assert main(["map", "info", str(osm_dir / "frankfurt-kreuz.osm.pbf"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    for key in ("road_ways", "length_km", "area_km2", "bbox", "ways_with_width_tag", "ways_with_lanes",
+                "ways_per_class", "skipped"):
+        assert key in info
+    assert info["road_ways"] > 1000 and info["ways_per_class"]["motorway"] > 0
+    min_lon, min_lat, max_lon, max_lat = info["bbox"]
+    assert 8.5 < min_lon < max_lon < 8.7 and 50.0 < min_lat < max_lat < 50.1
+    assert info["skipped"]["tunnel"] > 0
+
+
+def test_index_then_info_on_the_index(osm_dir, tmp_path, capsys):
+    out = tmp_path / "kreuz.roads.sqlite"
+    assert main(["map", "index", str(osm_dir / "frankfurt-kreuz.osm.pbf"), "-o", str(out)]) == 0
+    assert out.is_file()
+    capsys.readouterr()
+    assert main(["map", "info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["format"] == "index" and info["road_ways"] > 1000
+
+
+@pytest.mark.parametrize("content", [b"", b"\x00garbage" * 100, b"<osm version='0.6'><node id='1'", None])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, content):
+    path = tmp_path / "bad.osm"
+    if content is not None:
+        path.write_bytes(content)
+    result = subprocess.run([sys.executable, "-m", "mapval_ros", "map", "info", str(path)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mapval map: error:") and str(path) in lines[0]
+
+
+def test_roadless_file_and_empty_spot_are_errors(tmp_path, capsys):
+    roadless = tmp_path / "paths.osm"
+    roadless.write_text('<?xml version="1.0"?><osm version="0.6"><node id="1" lat="49.0" lon="8.0"/>'
+                        '<node id="2" lat="49.001" lon="8.0"/><way id="3"><nd ref="1"/><nd ref="2"/>'
+                        '<tag k="highway" v="cycleway"/></way></osm>')
+    assert main(["map", "info", str(roadless)]) == 2
+    assert "no roads" in capsys.readouterr().err
+    road = north_south(tmp_path)
+    assert main(["map", "render", str(road), "--lat", "10", "--lon", "10", "-o", str(tmp_path / "x.png")]) == 2
+    assert "no roads within" in capsys.readouterr().err
+    assert main(["map", "render", str(road), "--lat", str(LAT0), "--lon", str(LON), "--radius", "-1",
+                 "-o", str(tmp_path / "x.png")]) == 2
+
+
+def _dark(image: np.ndarray) -> np.ndarray:
+    return np.all(image < 100, axis=-1)
+
+
+def test_render_north_up_and_heading_up(tmp_path):
+    road = north_south(tmp_path)  # 8 m wide, north-south through the centre
+    lat = 0.5 * (LAT0 + LAT1)
+    north = tmp_path / "north.png"
+    east = tmp_path / "east.png"
+    assert main(["map", "render", str(road), "--lat", str(lat), "--lon", str(LON), "--radius", "50",
+                 "--size", "400", "-o", str(north)]) == 0
+    assert main(["map", "render", str(road), "--lat", str(lat), "--lon", str(LON), "--radius", "50", "--heading", "90",
+                 "--size", "400", "-o", str(east)]) == 0
+    a, b = cv2.imread(str(north)), cv2.imread(str(east))
+    assert a.shape == b.shape == (400, 400, 3)
+    # North up: a vertical band 8 m = 32 px wide in the middle rows; heading east up: the road runs across.
+    row = _dark(a[300])
+    cols = np.flatnonzero(row[100:300]) + 100
+    assert cols.min() == pytest.approx(200 - 16, abs=2) and cols.max() == pytest.approx(200 + 16, abs=2)
+    column = _dark(b[:, 300])
+    rows = np.flatnonzero(column[100:300]) + 100
+    assert rows.min() == pytest.approx(200 - 16, abs=2) and rows.max() == pytest.approx(200 + 16, abs=2)
