@@ -6,7 +6,7 @@ camera's view too), false positives orange red, false negatives pink red, a 10 m
 scale bar, the ego vehicle as a marker at its position below the grid, and a
 legend with the metrics. Camera overlay: the same error regions drawn back onto
 the image pixels that show them, over the RGB image when there is one, else over
-the segmentation colours, with the map road's outline.
+the (lightened) segmentation colours, with the map road's outline.
 """
 from __future__ import annotations
 
@@ -113,7 +113,7 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
     shows = np.take(frame.cell_class, labels)  # what each pixel itself shows
     fp = (pixel_codes == _CODE_FP) & (shows == ROAD_CELL)
     fn = (pixel_codes == _CODE_FN) & (shows == GROUND_CELL)
-    base = PALETTE[labels] if rgb is None else np.ascontiguousarray(rgb)
+    base = _LIGHT_PALETTE[labels] if rgb is None else np.ascontiguousarray(rgb)
     height, width = base.shape[:2]
     if (width, height) != warp.image_size:
         fp, fn = (cv2.resize(m.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).view(bool)
