@@ -1,0 +1,429 @@
+"""The online validator node ``mapval_validator`` (rclpy).
+
+Segmentation (``sensor_msgs/Image``), ``camera_info``, GPS ``fix`` and ``heading``
+(``sensor_msgs/Imu``, ENU yaw) come in; the BEV and camera-view overlays
+(``~/overlay``, ``~/overlay_camera``, rgb8) and ``/diagnostics`` go out. All the
+numbers come from the ROS-free core (:class:`~mapval_ros.validator.FrameValidator`,
+:class:`~mapval_ros.pose_buffer.PoseBuffer`, :class:`~mapval_ros.tile_holder.TileHolder`,
+:class:`~mapval_ros.alarms.AlarmTracker`); this module only moves messages.
+
+Threads: the executor runs the subscription callbacks, which only check and
+store (a fix or heading goes into the pose buffer, a segmentation into a
+one-slot mailbox); one worker thread validates the newest frame. A frame that
+arrives while the previous one is still in the mailbox replaces it (latest
+wins) and is counted in ``frames_dropped``, so the node's latency stays one
+frame's processing time however fast frames come. Map tiles load on the tile
+holder's own thread.
+"""
+from __future__ import annotations
+
+import array
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
+
+from diagnostic_msgs.msg import DiagnosticArray
+
+from ..alarms import AlarmTracker, Level
+from ..camera import CameraModel
+from ..errors import MapvalError
+from ..geo import quaternion_to_yaw
+from ..labels import decode_labels
+from ..pose_buffer import PoseBuffer
+from ..rosimage import image_to_array
+from ..tile_holder import TileHolder, TileState
+from .diagnostics import StatusBuilder, make_array
+from .inputs import InputMonitor
+from .settings import NODE_NAME, SPECS, Settings, check_value, defaults
+from .frame import FrameProcessor, FrameOutcome
+
+#: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
+_ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
+_FIX_STATUS = {NavSatStatus.STATUS_NO_FIX: "NO_FIX"}
+
+
+def stamp_seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+class Mailbox:
+    """One slot: ``put`` replaces what is there (counting it as dropped), ``take`` waits for a message."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item: Any = None
+        self._closed = False
+        self.dropped = 0
+
+    def put(self, item: Any) -> None:
+        with self._cond:
+            if self._item is not None:
+                self.dropped += 1
+            self._item = item
+            self._cond.notify()
+
+    def take(self, timeout: float) -> Any:
+        with self._cond:
+            if self._item is None and not self._closed:
+                self._cond.wait(timeout)
+            item, self._item = self._item, None
+            return item
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+
+@dataclass
+class _Arrival:
+    msg: Image
+    received: float
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    spec = next(s for s in SPECS if s.name == name)
+    extra = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
+    desc = ParameterDescriptor(description=spec.description + extra, read_only=not spec.runtime)
+    if spec.low is not None:
+        if isinstance(spec.low, int) and isinstance(spec.high, int):
+            desc.integer_range = [IntegerRange(from_value=spec.low, to_value=spec.high, step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+    return desc
+
+
+class ValidatorNode(Node):
+    """``mapval_validator``: see the module docstring and the README section on the node."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        for name, value in defaults().items():
+            self.declare_parameter(name, value, _descriptor(name))
+        self.settings = Settings.from_values({p.name: p.value for p in self.get_parameters([s.name for s in SPECS])})
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        s = self.settings
+        self.poses = PoseBuffer(s["max_pose_age"])
+        self.alarms = AlarmTracker(s.alarms, s.debounce)
+        map_file = s["map_file"]
+        self.tiles = TileHolder(lambda: _open_map(map_file), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"])
+        self.processor = FrameProcessor(s)
+
+        qos = QoSProfile(depth=int(s["qos.depth"]), history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE if s["qos.reliability"] == "reliable"
+                         else ReliabilityPolicy.BEST_EFFORT)
+        self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos)
+        self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos)
+        self._sub_fix = self.create_subscription(NavSatFix, "fix", self._on_fix, qos)
+        self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos)
+        self.inputs = InputMonitor({
+            "segmentation": self._sub_seg.topic_name, "camera_info": self._sub_info.topic_name,
+            "fix": self._sub_fix.topic_name, "heading": self._sub_heading.topic_name})
+        self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
+        self.pub_camera_overlay = self.create_publisher(Image, "~/overlay_camera", 2)
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+        self._camera_info: CameraInfo | None = None
+        self._last_frame_stamp = -math.inf
+        self._last_published = time.monotonic()
+        self._last_validation: StatusBuilder | None = None
+        self._publish_lock = threading.Lock()
+        self.frames_validated = 0
+        self.frames_processed = 0
+        self.mailbox = Mailbox()
+        self._running = True
+        self._worker = threading.Thread(target=self._work, name="mapval-validate", daemon=True)
+        self._worker.start()
+        self._timer = self.create_timer(1.0, self._on_timer)
+        self.get_logger().info(
+            f"validating {self._sub_seg.topic_name} against {map_file or '(no map)'}; "
+            f"diagnostics on /diagnostics, overlays on {self.pub_overlay.topic_name}")
+
+    # -- parameters -------------------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = dict(self.settings.values)
+        for p in params:
+            reason = check_value(p.name, p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            values[p.name] = p.value
+        try:
+            settings = Settings.from_values(values)
+        except MapvalError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.settings = settings
+        self.poses.max_pose_age = settings["max_pose_age"]
+        self.alarms.configure(settings.alarms, settings.debounce)
+        self.processor.configure(settings)
+        return SetParametersResult(successful=True)
+
+    # -- callbacks: check and store, never process ------------------------------------------------
+    def _on_segmentation(self, msg: Image) -> None:
+        self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation")))
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        self.inputs.arrived("camera_info")
+        self._camera_info = msg
+
+    def _on_fix(self, msg: NavSatFix) -> None:
+        self.inputs.arrived("fix")
+        reason = fix_problem(msg)
+        if reason:
+            self.inputs.reject("fix", reason)
+            return
+        self.poses.add_fix(stamp_seconds(msg.header.stamp), msg.latitude, msg.longitude)
+
+    def _on_heading(self, msg: Imu) -> None:
+        self.inputs.arrived("heading")
+        try:
+            yaw = heading_yaw(msg)
+        except ValueError as exc:
+            self.inputs.reject("heading", str(exc))
+            return
+        self.poses.add_heading(stamp_seconds(msg.header.stamp), yaw)
+
+    # -- the worker ---------------------------------------------------------------------------------
+    def _work(self) -> None:
+        while self._running:
+            arrival = self.mailbox.take(timeout=0.5)
+            if arrival is None:
+                continue
+            try:
+                self._process(arrival)
+            except Exception as exc:  # noqa: BLE001 - the node must outlive any one frame; say what happened
+                self.get_logger().error(f"frame processing failed: {type(exc).__name__}: {exc}")
+                status = StatusBuilder(f"{NODE_NAME}: road validation", arrival.msg.header.frame_id)
+                status.summary(Level.ERROR, f"internal error: {type(exc).__name__}: {exc}")
+                self._publish(arrival.msg.header.stamp, status)
+
+    def _process(self, arrival: _Arrival) -> None:
+        msg = arrival.msg
+        start = time.perf_counter()
+        self.frames_processed += 1
+        stamp = stamp_seconds(msg.header.stamp)
+        if stamp < self._last_frame_stamp:
+            self.alarms.reset()
+        self._last_frame_stamp = stamp
+        settings = self.settings
+        status = StatusBuilder(f"{NODE_NAME}: road validation", msg.header.frame_id)
+        outcome = self._validate(msg, settings, status)
+        processing_ms = 1e3 * (time.perf_counter() - start)
+        if outcome is not None:
+            self.frames_validated += 1
+            report = self.alarms.update(outcome.metrics)
+            for alarm in report.raised_now:
+                self.get_logger().warning(f"alarm raised: {alarm.message}")
+            if report.level != Level.OK:
+                status.summary(report.level, report.message)
+            else:
+                m = outcome.metrics
+                status.summary(Level.OK, f"IoS {m['ios']:.3f}, IoM {m['iom']:.3f}, dice {m['dice']:.3f}")
+            if outcome.note:
+                status.merge_summary(Level.OK, outcome.note)
+            for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):
+                status.add(key, float(outcome.metrics[key]))
+            status.add("pose_age_s", outcome.pose_age_s)
+            status.add("processing_ms", processing_ms)
+            status.add("validate_ms", outcome.validate_ms)
+            status.add("latitude", outcome.pose.lat)
+            status.add("longitude", outcome.pose.lon)
+            status.add("yaw_rad", outcome.pose.yaw)
+            status.add("pose_interpolated", outcome.interpolated)
+            status.add("alarm_level", report.level.name)
+            status.add("alarms_raised", self.alarms.raised_count)
+            self._publish_overlays(msg, outcome, settings)
+        else:
+            status.add("processing_ms", processing_ms)
+        status.add("frames_processed", self.frames_processed)
+        status.add("frames_validated", self.frames_validated)
+        status.add("frames_dropped", self.mailbox.dropped)
+        status.add("tile_loads", self.tiles.loads)
+        tile = outcome.tile if outcome is not None else self.tiles.tile
+        if tile is not None:  # the tile this frame was validated on (a newer one may have arrived since)
+            status.add("tile_center", f"{tile.center_lat!r},{tile.center_lon!r}")
+        status.add("latency_ms", 1e3 * (time.monotonic() - arrival.received))
+        self._publish(msg.header.stamp, status)
+
+    def _validate(self, msg: Image, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
+        """The outcome of one frame, or None after putting the reason into ``status``."""
+        encoding = settings["label_encoding"]
+        try:
+            if msg.encoding not in _ACCEPTED[encoding]:
+                raise MapvalError(f"image encoding {msg.encoding!r} does not carry label_encoding {encoding!r} "
+                                  f"(expected {' or '.join(_ACCEPTED[encoding])})")
+            pixels = image_to_array(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data)
+            labels = decode_labels(pixels, "color_bgr" if msg.encoding == "bgr8" else encoding)
+        except MapvalError as exc:
+            self.inputs.reject("segmentation", str(exc))
+            status.summary(Level.ERROR, f"segmentation rejected: {exc}")
+            return None
+        info = self._camera_info
+        if info is None:
+            status.summary(Level.WARN, f"no camera_info received on {self._sub_info.topic_name}")
+            return None
+        try:
+            camera = self.processor.camera_for(info, settings, (msg.width, msg.height))
+        except MapvalError as exc:
+            self.inputs.reject("camera_info", str(exc))
+            status.summary(Level.ERROR, f"camera_info unusable: {exc}")
+            return None
+        match = self.poses.match(stamp_seconds(msg.header.stamp))
+        if match.pose is None:
+            reasons = [match.reason]
+            for key in ("fix", "heading"):
+                error = self.inputs.last_error(key)
+                if error:
+                    reasons.append(f"last {key} rejected: {error}")
+            status.summary(Level.WARN, "no pose for the frame: " + "; ".join(reasons))
+            if math.isfinite(match.age_s):
+                status.add("pose_age_s", match.age_s)
+            return None
+        found = self.tiles.lookup(match.pose.lat, match.pose.lon)
+        if found.state != TileState.READY:
+            status.summary(Level.ERROR if found.state == TileState.NO_MAP else Level.WARN, found.reason)
+            return None
+        want_overlay = settings["publish_overlay"] and self.pub_overlay.get_subscription_count() > 0
+        want_camera = settings["publish_camera_overlay"] and self.pub_camera_overlay.get_subscription_count() > 0
+        try:
+            return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera)
+        except MapvalError as exc:
+            status.summary(Level.ERROR, f"validation failed: {exc}")
+            return None
+
+    # -- publishing -------------------------------------------------------------------------------
+    def _publish_overlays(self, msg: Image, outcome: FrameOutcome, settings: Settings) -> None:
+        for image, publisher in ((outcome.overlay, self.pub_overlay), (outcome.camera_overlay, self.pub_camera_overlay)):
+            if image is None:
+                continue
+            out = Image()
+            out.header = msg.header
+            out.height, out.width = int(image.shape[0]), int(image.shape[1])
+            out.encoding = "rgb8"
+            out.is_bigendian = 0
+            out.step = out.width * 3
+            data = array.array("B")
+            data.frombytes(memoryview(image.reshape(-1)))  # one memcpy; assigning bytes would go element-wise
+            out.data = data
+            publisher.publish(out)
+
+    def _inputs_status(self, settings: Settings, frame_id: str) -> StatusBuilder:
+        status = StatusBuilder(f"{NODE_NAME}: inputs", frame_id)
+        stale = self.inputs.stale(settings["stale_timeout_s"])
+        if stale:
+            status.summary(Level.STALE, "; ".join(stale))
+        else:
+            status.summary(Level.OK, "all inputs arriving")
+        for key, value in self.inputs.values():
+            status.add(key, value)
+        status.add("pose_resets", self.poses.resets)
+        status.add("map_file", settings["map_file"])
+        if self.tiles.map_error:
+            status.merge_summary(Level.ERROR, f"no map: {self.tiles.map_error}")
+        return status
+
+    def _publish(self, stamp, validation: StatusBuilder) -> None:
+        inputs = self._inputs_status(self.settings, validation.hardware_id)
+        with self._publish_lock:
+            self.pub_diagnostics.publish(make_array(stamp, [validation, inputs]))
+            self._last_published = time.monotonic()
+            self._last_validation = validation
+
+    def _on_timer(self) -> None:
+        """While no frames come, republish the statuses as STALE once a second, with the reason."""
+        timeout = self.settings["stale_timeout_s"]
+        idle = time.monotonic() - self._last_published
+        if idle < min(timeout, 1.0) - 0.05:
+            return
+        last = self._last_validation
+        seg_age = self.inputs.inputs["segmentation"].age_s(time.monotonic())
+        if not math.isinf(seg_age) and seg_age < timeout:
+            return  # frames are arriving; the worker publishes for each one
+        status = StatusBuilder(f"{NODE_NAME}: road validation", last.hardware_id if last else "")
+        reason = (f"no segmentation received on {self._sub_seg.topic_name}" if math.isinf(seg_age)
+                  else f"no segmentation for {seg_age:.1f} s on {self._sub_seg.topic_name}")
+        if self.tiles.map_error:
+            reason += f"; no map: {self.tiles.map_error}"
+        status.summary(Level.STALE, reason)
+        if last is not None:
+            status.values = [kv for kv in last.values if kv[0] != "frames_dropped"]
+        status.add("frames_dropped", self.mailbox.dropped)
+        inputs = self._inputs_status(self.settings, status.hardware_id)
+        with self._publish_lock:
+            self.pub_diagnostics.publish(make_array(self.get_clock().now().to_msg(), [status, inputs]))
+            self._last_published = time.monotonic()
+
+    def destroy_node(self) -> None:
+        self._running = False
+        self.mailbox.close()
+        self._worker.join(timeout=5.0)
+        self.tiles.close()
+        super().destroy_node()
+
+
+def fix_problem(msg: NavSatFix) -> str:
+    """Why a fix cannot place the vehicle ("" when it can)."""
+    if msg.status.status < NavSatStatus.STATUS_FIX:
+        return f"status {_FIX_STATUS.get(msg.status.status, msg.status.status)}: no position"
+    if not (math.isfinite(msg.latitude) and math.isfinite(msg.longitude)):
+        return f"non-finite position: latitude {msg.latitude}, longitude {msg.longitude}"
+    if abs(msg.latitude) > 90.0 or abs(msg.longitude) > 180.0:
+        return f"position out of range: latitude {msg.latitude}, longitude {msg.longitude}"
+    return ""
+
+
+def heading_yaw(msg: Imu) -> float:
+    """ENU yaw of an Imu orientation; ValueError with the reason when it has none or is not a rotation."""
+    if msg.orientation_covariance[0] == -1.0:
+        raise ValueError("orientation_covariance[0] is -1: the message carries no orientation")
+    q = msg.orientation
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if math.isfinite(norm) and norm > 1e-9 and abs(norm - 1.0) > 0.01:
+        raise ValueError(f"orientation quaternion has norm {norm:.4g}, not 1: not a rotation")
+    return quaternion_to_yaw(q.x, q.y, q.z, q.w)
+
+
+def _open_map(path: str):
+    from ..errors import MapError
+    from ..map import open_map
+
+    if not path:
+        raise MapError("parameter map_file is empty")
+    return open_map(Path(path))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run mapval_ros validator [--ros-args ...]`` / ``mapval node``."""
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    try:
+        node = ValidatorNode()
+    except (MapvalError, rclpy.exceptions.ParameterException) as exc:
+        print(f"mapval_validator: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+"""Support for the validator node tests: the node in its own process, a probe node in the test process.
+
+The probe publishes camera_info, fixes, headings and segmentation frames the way
+a perception stack would, and collects /diagnostics and the overlays. Every wait
+is for a condition with a timeout (discovery, a diagnostic with a given stamp),
+never a fixed sleep.
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
+
+from mapval_ros.geo import GeoPose, yaw_to_quaternion
+from mapval_ros.rosimage import array_to_image
+
+CALIBRATION = {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}
+EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+REMAPS = ["-r", "segmentation:=/probe/segmentation", "-r", "camera_info:=/probe/camera_info",
+          "-r", "fix:=/probe/fix", "-r", "heading:=/probe/heading"]
+VALIDATION = "mapval_validator: road validation"
+INPUTS = "mapval_validator: inputs"
+
+
+def to_time(stamp: float) -> Time:
+    sec = int(math.floor(stamp))
+    return Time(sec=sec, nanosec=int(round((stamp - sec) * 1e9)) % 1_000_000_000)
+
+
+def camera_info(width: int = 2048, height: int = 1024, k: list[float] | None = None) -> CameraInfo:
+    info = CameraInfo()
+    info.header.frame_id = "camera"
+    info.width, info.height = width, height
+    c = CALIBRATION
+    info.k = k if k is not None else [c["fx"], 0.0, c["u0"], 0.0, c["fy"], c["v0"], 0.0, 0.0, 1.0]
+    info.p = [c["fx"], 0.0, c["u0"], 0.0, 0.0, c["fy"], c["v0"], 0.0, 0.0, 0.0, 1.0, 0.0]
+    info.distortion_model = "plumb_bob"
+    info.d = [0.0] * 5
+    return info
+
+
+def fix_msg(stamp: float, lat: float, lon: float, status: int = NavSatStatus.STATUS_FIX) -> NavSatFix:
+    msg = NavSatFix()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = "gps"
+    msg.status.status = status
+    msg.status.service = NavSatStatus.SERVICE_GPS
+    msg.latitude, msg.longitude, msg.altitude = lat, lon, 100.0
+    return msg
+
+
+def heading_msg(stamp: float, quaternion: tuple[float, float, float, float]) -> Imu:
+    msg = Imu()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = "gps"
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = quaternion
+    return msg
+
+
+def image_msg(stamp: float, labels: np.ndarray, encoding: str = "mono8") -> Image:
+    fields = array_to_image(labels, encoding)
+    msg = Image()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = "camera"
+    msg.height, msg.width, msg.encoding = fields.height, fields.width, fields.encoding
+    msg.is_bigendian, msg.step = fields.is_bigendian, fields.step
+    msg.data = fields.data
+    return msg
+
+
+def ros_env() -> dict[str, str]:
+    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_PYTHON_CHECK_FIELDS="1",
+                PYTHONUNBUFFERED="1")
+
+
+def start_node(map_file: Path | str, *params: str, log: Path) -> subprocess.Popen:
+    """``mapval node`` in its own process with the probe's remaps and extra ``-p`` parameters."""
+    args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args", *REMAPS]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, stdout=log.open("w"), stderr=subprocess.STDOUT, env=ros_env())
+
+
+def stop_node(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        proc.send_signal(2)  # SIGINT, as Ctrl-C
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+class Probe:
+    """Publishes the node's inputs and records its outputs, spinning on its own thread."""
+
+    def __init__(self, name: str = "probe", reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        qos = QoSProfile(depth=10, reliability=reliability)
+        self.pub_seg = self.node.create_publisher(Image, "/probe/segmentation", qos)
+        self.pub_info = self.node.create_publisher(CameraInfo, "/probe/camera_info", qos)
+        self.pub_fix = self.node.create_publisher(NavSatFix, "/probe/fix", qos)
+        self.pub_heading = self.node.create_publisher(Imu, "/probe/heading", qos)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.overlays: dict[str, list[Image]] = {"bev": [], "camera": []}
+        self._cond = threading.Condition()
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=200))
+        self.node.create_subscription(Image, "/mapval_validator/overlay", lambda m: self._on_overlay("bev", m), 10)
+        self.node.create_subscription(Image, "/mapval_validator/overlay_camera",
+                                      lambda m: self._on_overlay("camera", m), 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - the context was shut down
+            pass
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        with self._cond:
+            self.diagnostics.append(msg)
+            self._cond.notify_all()
+
+    def _on_overlay(self, kind: str, msg: Image) -> None:
+        with self._cond:
+            self.overlays[kind].append(msg)
+            self._cond.notify_all()
+
+    def wait(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not predicate():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                self._cond.wait(min(left, 0.1))
+
+    def wait_for_node(self, timeout: float = 30.0, overlays: bool = True) -> None:
+        """Discovery: every input matched by the node and its outputs matched by us."""
+        pubs = [self.pub_seg, self.pub_info, self.pub_fix, self.pub_heading]
+        self.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs)
+                  and (not overlays or self.node.count_publishers("/mapval_validator/overlay") > 0)
+                  and self.node.count_publishers("/diagnostics") > 0, timeout, "the node's topics to match")
+
+    def send_pose(self, stamp: float, pose: GeoPose) -> None:
+        self.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
+        self.pub_heading.publish(heading_msg(stamp, yaw_to_quaternion(pose.yaw)))
+
+    def diagnostic_at(self, stamp: float, timeout: float = 20.0) -> DiagnosticArray:
+        """The DiagnosticArray whose header stamp is ``stamp`` (one per processed frame)."""
+        t = to_time(stamp)
+        found: list[DiagnosticArray] = []
+
+        def ready() -> bool:
+            found[:] = [d for d in self.diagnostics if d.header.stamp == t]
+            return bool(found)
+
+        self.wait(ready, timeout, f"diagnostics stamped {stamp}")
+        return found[0]
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5)
+
+
+def status_of(array: DiagnosticArray, name: str):
+    return next(s for s in array.status if s.name == name)
+
+
+def values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+class TownFrames:
+    """The synthetic town's map and ray-cast label frames at poses on its roads (labelIds, any size)."""
+
+    def __init__(self, directory: Path, count: int = 3, size: tuple[int, int] = (512, 256), seed: int = 3) -> None:
+        from mapval_ros.camera import CameraModel
+        from mapval_ros.map import open_map
+        from mapval_ros.synth.generate import sample_poses
+        from mapval_ros.synth.scene import GroundRaster, place_parked_cars, render
+        from mapval_ros.synth.town import write_town
+
+        self.map_file = write_town(Path(directory) / "town.osm")
+        self.source = open_map(self.map_file)
+        min_lon, min_lat, max_lon, max_lat = self.source.bbox
+        self.center = (0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
+        big = self.source.tile(*self.center, 800.0)
+        self.camera = CameraModel.from_json({"extrinsic": EXTRINSIC, "intrinsic": CALIBRATION}).scaled(*size)
+        rng = np.random.default_rng(seed)
+        self.poses: list[GeoPose] = []
+        self.labels: list[np.ndarray] = []
+        for pose, _ in sample_poses(big, count, rng):
+            frame = render(self.camera, GroundRaster(big, pose.x, pose.y), place_parked_cars(big, pose, rng), pose, rng)
+            lat, lon = big.frame.to_geodetic(pose.x, pose.y)
+            self.poses.append(GeoPose(float(lat), float(lon), pose.yaw))
+            self.labels.append(frame.labels)

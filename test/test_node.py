@@ -1,0 +1,179 @@
+"""The validator node in its own process against a probe in this one: metrics, overlays, alarms, parameters, STALE.
+
+One node process serves the whole module (checks run in file order, each with
+stamps later than the last, so the pose buffer never sees stamps go backwards).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
+from mapval_ros.validator import FrameValidator
+
+from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, image_msg, start_node, status_of,
+                         stop_node, to_time, values)
+
+SIDEWALK, ROAD = 8, 7
+_stamps = itertools.count(1000)
+
+
+def next_stamp() -> float:
+    """Frame stamps 0.1 s apart, increasing over the whole module."""
+    return 1_700_000_000.0 + 0.1 * next(_stamps)
+
+
+@pytest.fixture(scope="module")
+def town(tmp_path_factory) -> TownFrames:
+    return TownFrames(tmp_path_factory.mktemp("town"), count=3)
+
+
+@pytest.fixture(scope="module")
+def probe(town, tmp_path_factory):
+    log = tmp_path_factory.mktemp("node") / "node.log"
+    proc = start_node(town.map_file, "alarms.raise_k:=2", "alarms.window_n:=3", "alarms.clear_m:=2",
+                      "stale_timeout_s:=0.5", log=log)
+    probe = Probe("probe_node_test")
+    try:
+        probe.wait_for_node(timeout=30)
+        yield probe
+    finally:
+        probe.close()
+        code = stop_node(proc)
+        assert code == 0, log.read_text()
+
+
+def send_frame(probe: Probe, labels: np.ndarray, pose: GeoPose) -> tuple[float, object]:
+    stamp = next_stamp()
+    probe.pub_info.publish(camera_info())
+    probe.send_pose(stamp, pose)
+    probe.pub_seg.publish(image_msg(stamp, labels))
+    return stamp, probe.diagnostic_at(stamp)
+
+
+def validated(probe: Probe, labels: np.ndarray, pose: GeoPose, attempts: int = 40):
+    """Send the frame until the node has a tile for it (the first frames find the map tile loading)."""
+    for _ in range(attempts):
+        stamp, array = send_frame(probe, labels, pose)
+        status = status_of(array, VALIDATION)
+        if "ios" in values(status):
+            return stamp, array
+        assert "map tile loading" in status.message, status.message
+    raise AssertionError("no frame was validated")
+
+
+def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
+    validator = FrameValidator(town.camera, (512, 256))
+    for labels, pose in zip(town.labels, town.poses):
+        stamp, array = validated(probe, labels, pose)
+        status = status_of(array, VALIDATION)
+        got = values(status)
+        assert status.hardware_id == "camera"
+        assert isinstance(status.level, bytes)
+        lat, lon = (float(v) for v in got["tile_center"].split(","))
+        tile = town.source.tile(lat, lon, 400.0)
+        yaw = quaternion_to_yaw(*yaw_to_quaternion(pose.yaw))
+        expected = validator.validate(labels, tile, GeoPose(pose.lat, pose.lon, math.atan2(math.sin(yaw), math.cos(yaw))))
+        m = expected.metrics
+        for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):
+            assert float(got[key]) == pytest.approx(getattr(m, key), rel=1e-5, abs=1e-9), key
+        assert m.ios > 0.9 and m.iom > 0.9, "the town frames at their true poses agree with the map"
+        assert float(got["pose_age_s"]) == 0.0
+        assert float(got["processing_ms"]) > 0 and got["frames_dropped"] == "0"
+        inputs = values(status_of(array, INPUTS))
+        assert int(inputs["fix_received"]) >= 1 and inputs["fix_rejected"] == "0"
+
+
+def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
+    stamp, array = validated(probe, town.labels[0], town.poses[0])
+    t = to_time(stamp)
+    probe.wait(lambda: any(m.header.stamp == t for m in probe.overlays["bev"])
+               and any(m.header.stamp == t for m in probe.overlays["camera"]), 10, "both overlays of the frame")
+    bev = next(m for m in probe.overlays["bev"] if m.header.stamp == t)
+    cam = next(m for m in probe.overlays["camera"] if m.header.stamp == t)
+    lat, lon = (float(v) for v in values(status_of(array, VALIDATION))["tile_center"].split(","))
+    yaw = quaternion_to_yaw(*yaw_to_quaternion(town.poses[0].yaw))
+    pose = GeoPose(town.poses[0].lat, town.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
+    expected = FrameValidator(town.camera, (512, 256)).validate(
+        town.labels[0], town.source.tile(lat, lon, 400.0), pose, overlay=True, camera_overlay=True)
+    for msg, image in ((bev, expected.bev_overlay), (cam, expected.camera_overlay)):
+        h, w = image.shape[:2]
+        assert (msg.encoding, msg.height, msg.width, msg.step, msg.is_bigendian) == ("rgb8", h, w, 3 * w, 0)
+        assert msg.header.frame_id == "camera"
+        np.testing.assert_array_equal(np.frombuffer(msg.data, np.uint8).reshape(h, w, 3), image)
+    assert (cam.height, cam.width) == (256, 512)
+
+
+def test_alarm_raises_after_k_of_n_and_clears_after_m_good(probe: Probe, town: TownFrames) -> None:
+    good = town.labels[1]
+    bad = np.where(good == SIDEWALK, ROAD, good).astype(np.uint8)  # sidewalks called road: false-positive road
+    pose = town.poses[1]
+    validated(probe, good, pose)
+    levels, messages = [], []
+    for labels in (good, bad, good, bad, good, good):
+        _, array = send_frame(probe, labels, pose)
+        status = status_of(array, VALIDATION)
+        levels.append(status.level)
+        messages.append(status.message)
+    ok = DiagnosticStatus.OK
+    assert levels[:3] == [ok, ok, ok], messages
+    assert levels[3] in (DiagnosticStatus.WARN, DiagnosticStatus.ERROR), messages
+    assert messages[3].startswith("false-positive road: IoS ") and " < 0." in messages[3]
+    assert levels[4] == levels[3] and "clears after 1 more good frame" in messages[4]
+    assert levels[5] == ok, messages
+
+
+def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe) -> None:
+    client = AsyncParameterClient(probe.node, "mapval_validator")
+    assert client.wait_for_services(timeout_sec=20)
+
+    def set_one(name: str, value) -> object:
+        future = client.set_parameters([Parameter(name, value=value)])
+        probe.wait(lambda: future.done(), 10, f"setting {name}")
+        return future.result().results[0]
+
+    rejected = set_one("alarms.ios_warn", 1.5)
+    assert not rejected.successful and "out of range" in rejected.reason
+    rejected = set_one("alarms.ios_error", 0.9)
+    assert not rejected.successful and rejected.reason == "ios: error threshold 0.9 is above warn threshold 0.85"
+    rejected = set_one("label_encoding", "rgb")
+    assert not rejected.successful and "label_encoding must be one of" in rejected.reason
+    rejected = set_one("map_file", "/elsewhere.osm")
+    assert not rejected.successful and "read-only" in rejected.reason
+    accepted = set_one("alarms.ios_warn", 0.9)
+    assert accepted.successful
+    future = client.get_parameters(["alarms.ios_warn", "alarms.ios_error"])
+    probe.wait(lambda: future.done(), 10, "reading parameters")
+    assert [v.double_value for v in future.result().values] == [0.9, 0.7]
+    assert set_one("alarms.ios_warn", 0.85).successful
+
+
+def test_frame_without_a_pose_says_why(probe: Probe, town: TownFrames) -> None:
+    stamp = next_stamp() + 50.0  # no fix or heading near this stamp
+    probe.pub_info.publish(camera_info())
+    probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
+    status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+    assert status.level == DiagnosticStatus.WARN
+    assert status.message.startswith("no pose for the frame: GPS fix: nearest is ")
+    assert "max_pose_age 0.3 s" in status.message and "ios" not in values(status)
+
+
+def test_statuses_go_stale_at_1hz_when_frames_stop(probe: Probe, town: TownFrames) -> None:
+    validated(probe, town.labels[0], town.poses[0])
+    start = len(probe.diagnostics)
+    probe.wait(lambda: sum(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
+                           for d in probe.diagnostics[start:]) >= 2, 10, "two STALE republishes")
+    stale = [d for d in probe.diagnostics[start:] if status_of(d, VALIDATION).level == DiagnosticStatus.STALE]
+    status = status_of(stale[-1], VALIDATION)
+    assert status.message.startswith("no segmentation for ") and "/probe/segmentation" in status.message
+    assert "ios" in values(status), "the last values are republished with the STALE level"
+    assert status_of(stale[-1], INPUTS).level == DiagnosticStatus.STALE
+    gap = (stale[-1].header.stamp.sec + 1e-9 * stale[-1].header.stamp.nanosec
+           - stale[-2].header.stamp.sec - 1e-9 * stale[-2].header.stamp.nanosec)
+    assert 0.8 < gap < 1.3
