@@ -88,6 +88,24 @@ def test_junctions_leave_no_gap(tmp_path):
     assert beyond < 1e-6
 
 
+def test_roundabout_is_a_ring_without_spikes(tmp_path):
+    # A closed 16-node roundabout of radius ~20 m, 6 m wide, with one street leaving it.
+    frame = LocalFrame(LAT0, LON)
+    angle = np.linspace(0.0, 2 * np.pi, 17)[:-1]
+    lat, lon = frame.to_geodetic(20.0 * np.cos(angle), 20.0 * np.sin(angle))
+    nodes = {i + 1: (float(a), float(o)) for i, (a, o) in enumerate(zip(lat, lon))}
+    far_lat, far_lon = frame.to_geodetic(0.0, 80.0)
+    nodes[99] = (float(far_lat), float(far_lon))
+    ways = [(1, list(range(1, 17)) + [1], {"highway": "primary", "junction": "roundabout", "width": "6"}),
+            (2, [5, 99], {"highway": "residential", "width": "5"})]
+    tile = open_map(write_osm(tmp_path / "r.osm", nodes, ways)).tile(LAT0, LON, 300.0)
+    ring = tile.polygons[list(tile.way_ids).index(1)]
+    assert len(shapely.get_parts(ring)) == 1 and shapely.get_num_interior_rings(ring) == 1
+    radius = np.hypot(*shapely.get_coordinates(ring).T)
+    assert radius.max() <= 23.0 + 1e-6 and radius.min() >= 17.0 * np.cos(np.pi / 16) - 1e-6
+    assert ring.area == pytest.approx(np.pi * (23.0**2 - 17.0**2), rel=0.03)
+
+
 def test_ways_with_missing_nodes_are_cut_into_pieces(tmp_path):
     nodes = {i: (LAT0 + 0.0005 * i, LON) for i in (1, 2, 4, 5, 6)}  # node 3 is outside the extract
     ways = [(10, [1, 2, 3, 4, 5, 6], {"highway": "tertiary"}),

@@ -174,8 +174,11 @@ class _Collector:
         refs = np.frombuffer(self.refs, dtype=np.int64)
         joins = np.zeros(len(lengths), dtype=np.uint8)
         if len(lengths):
-            ends = refs[np.concatenate([offsets[:-1], offsets[1:] - 1])]
-            unique, count = np.unique(refs, return_counts=True)
+            first, last = refs[offsets[:-1]], refs[offsets[1:] - 1]
+            ends = np.concatenate([first, last])
+            # A closed piece's closing node is not a join: GEOS buffers a closed line as a ring.
+            counted = np.delete(refs, (offsets[1:] - 1)[first == last])
+            unique, count = np.unique(counted, return_counts=True)
             shared = count[np.searchsorted(unique, ends)] >= 2
             joins |= np.where(shared[: len(lengths)], JOIN_START, 0).astype(np.uint8)
             joins |= np.where(shared[len(lengths):], JOIN_END, 0).astype(np.uint8)

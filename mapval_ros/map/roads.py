@@ -9,10 +9,10 @@ identical.
 
 Road area geometry: each road piece is its centreline buffered by width/2 with
 round joins and flat caps, so a dead end or an extract border stops at its last
-node. Where an end node is shared with another road piece (a junction, a way split,
-the closing node of a loop) the centreline is first extended by width/2 beyond
-it: the polygon then contains the whole disc of radius width/2 around the node,
-as a round cap would, and junctions leave no gap.
+node. Where an end node is shared with another road piece (a junction, a way
+split) the centreline is first extended by width/2 beyond it: the polygon then
+contains the whole disc of radius width/2 around the node, as a round cap would,
+and junctions leave no gap. A closed way (a roundabout) is buffered as a ring.
 """
 from __future__ import annotations
 
