@@ -1,0 +1,256 @@
+"""A dense localization search: every translation in the radius at once, by template matching.
+
+For a fixed heading, moving the vehicle by (dx, dy) in its own frame moves the
+map under the BEV grid by whole cells when the shift is whole cells. With the map
+rasterised once into a grid larger than the BEV by the search radius (M), the
+validator's counts for every shift are two cross-correlations::
+
+    TP(shift)         = corr(S_R, M)(shift)
+    |M ∩ V ∩ ¬S_D|    = corr(V·¬S_D, M)(shift)
+    dice(shift)       = 2·TP / (|S_R| + |M ∩ V ∩ ¬S_D|)
+
+exactly :meth:`~mapval_ros.metrics.BevFrame.dice` at the shifted pose (the test
+checks it cell for cell). Coarse to fine:
+
+1. Headings: the GPS heading and each road direction within
+   :data:`ROAD_HEADING_WINDOW_DEG` of it, each ± :data:`HEADING_SPAN_DEG` in
+   :data:`HEADING_STEP_DEG` steps (the GPS heading is wrong too; a vehicle
+   follows its road).
+2. Coarse: the BEV masks summed over :data:`COARSE`² blocks against the map
+   rasterised at block centres, the whole radius for every heading; the
+   correlations by ``cv2.dft`` with the template spectra computed once per frame
+   (six times faster than two ``cv2.matchTemplate`` calls per heading here).
+3. Fine: the best :data:`HYPOTHESES` coarse peaks at full resolution in a window
+   of a coarse cell either way, at the peak's heading and ± :data:`FINE_HEADING_STEP_DEG`.
+4. Sub-cell: a parabola through the best fine score and its neighbours, in each
+   axis and in heading; kept only if the validator scores it at least as high.
+
+The GPS pose itself is a candidate, so the dice after is never below the dice before.
+"""
+from __future__ import annotations
+
+import math
+from time import perf_counter
+
+import cv2
+import numpy as np
+
+from ..bev import BevGrid
+from ..fov import FovRasterizer
+from ..geo import GeoPose
+from ..map.tile import MapTile
+from ..metrics import BevFrame
+from ..validator import FrameValidator
+from .result import LocalizationResult
+from .search import DEFAULT_RADIUS_M, SearchArea, confidence, dice_at, finish, precheck, road_yaw_near, wrap
+
+METHOD = "dense"
+#: Coarse cells are COARSE × COARSE BEV cells (0.4 m at the default 0.2 m): 16× less correlation work.
+COARSE = 2
+HEADING_SPAN_DEG = 2.0
+HEADING_STEP_DEG = 1.0
+ROAD_HEADING_WINDOW_DEG = 15.0
+FINE_HEADING_STEP_DEG = 0.5
+HYPOTHESES = 2
+#: At most this many fine heading steps away from a coarse peak's heading.
+MAX_HEADING_CLIMB = 4
+
+
+def _parabola(left: float, centre: float, right: float) -> float:
+    """Vertex offset (in steps, within ±½) of the parabola through three equally spaced scores."""
+    curvature = left - 2.0 * centre + right
+    if not (curvature < 0.0 and math.isfinite(curvature)):
+        return 0.0
+    return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
+
+
+class DenseSearch:
+    """The dense search for one validator and radius; rasters and tables are built once and reused."""
+
+    def __init__(self, validator: FrameValidator, radius: float = DEFAULT_RADIUS_M) -> None:
+        self.validator = validator
+        self.radius = float(radius)
+        grid = validator.grid
+        cell = grid.cell
+        rows, cols = grid.shape
+        # Margin in fine cells, a multiple of COARSE so that the zero shift is a coarse cell.
+        self.margin = COARSE * math.ceil(self.radius / (cell * COARSE))
+        pad = self.margin * cell
+        # The template is padded with zero rows/cols at the bottom/right to whole coarse blocks; the coarse map
+        # grid has one cell per block of the (padded) grid larger than the BEV by the margin. A symmetric
+        # BevGrid cannot be off-centre, so an odd column count is met by rasterising at a pose moved sideways.
+        self._pad = (-rows % COARSE, -cols % COARSE)
+        coarse_cell = cell * COARSE
+        rows_c = (rows + 2 * self.margin + self._pad[0]) // COARSE
+        cols_c = (cols + 2 * self.margin + self._pad[1]) // COARSE
+        x_max = grid.x_max + pad
+        self.coarse = FovRasterizer(BevGrid(x_max - rows_c * coarse_cell, x_max, 0.5 * cols_c * coarse_cell,
+                                            coarse_cell))
+        self._coarse_left = grid.half_width + pad - 0.5 * cols_c * coarse_cell
+        self._template_shape = ((rows + self._pad[0]) // COARSE, (cols + self._pad[1]) // COARSE)
+        self._dft_shape = (cv2.getOptimalDFTSize(rows_c), cv2.getOptimalDFTSize(cols_c))
+        self._dft_in = np.zeros(self._dft_shape, dtype=np.float32)
+        self.window_cells = COARSE + 1
+        window = self.window_cells * cell
+        self.window = FovRasterizer(BevGrid(grid.x_min - window, grid.x_max + window, grid.half_width + window, cell))
+        # Coarse shift (row, col) → vehicle-frame shift (forward, left) metres, and the circle of the radius.
+        n = 2 * self.margin // COARSE + 1
+        steps = (self.margin - COARSE * np.arange(n)) * cell
+        self.shift_x = np.broadcast_to(steps[:, None], (n, n))
+        self.shift_y = np.broadcast_to(steps[None, :], (n, n))
+        self.inside = np.hypot(self.shift_x, self.shift_y) <= self.radius + 1e-9
+        self._coarse_buf = np.empty(self.coarse.grid.shape, dtype=bool)
+        self._win_buf = np.empty(self.window.grid.shape, dtype=bool)
+        self._scratch = np.empty(grid.shape, dtype=bool)
+
+    def _spectrum(self, mask: np.ndarray) -> np.ndarray:
+        """DFT of a BEV mask summed over COARSE × COARSE blocks (zero-padded to the DFT size)."""
+        padded = np.pad(mask.astype(np.float32), ((0, self._pad[0]), (0, self._pad[1])))
+        blocks = padded.reshape(self._template_shape[0], COARSE, self._template_shape[1], COARSE).sum(axis=(1, 3))
+        self._dft_in[:] = 0.0
+        self._dft_in[:blocks.shape[0], :blocks.shape[1]] = blocks
+        return cv2.dft(self._dft_in)
+
+    def _correlate(self, spectrum: np.ndarray, template: np.ndarray) -> np.ndarray:
+        """Cross-correlation of the map (its spectrum) with a template spectrum, for every coarse shift."""
+        product = cv2.mulSpectrums(spectrum, template, 0, conjB=True)
+        full = cv2.dft(product, flags=cv2.DFT_INVERSE | cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
+        n = self.shift_x.shape[0]
+        return full[:n, :n]
+
+    def headings(self, area: SearchArea) -> np.ndarray:
+        """Candidate yaws: road directions near the GPS heading and the GPS heading, each with a span either side.
+
+        Road directions come first and are kept exact (a vehicle mostly follows its
+        road); a candidate within a quarter step of an earlier one is dropped.
+        """
+        seg = area.tile.segments
+        bases = []
+        for yaw in seg.yaw[area.segments]:
+            for candidate in (float(yaw), wrap(float(yaw) + math.pi)):
+                if abs(math.degrees(wrap(candidate - area.yaw))) <= ROAD_HEADING_WINDOW_DEG:
+                    bases.append(wrap(candidate - area.yaw))
+        bases.append(0.0)
+        offsets = np.deg2rad(np.arange(-HEADING_SPAN_DEG, HEADING_SPAN_DEG + 1e-9, HEADING_STEP_DEG))
+        offsets = offsets[np.argsort(np.abs(offsets), kind="stable")]
+        tolerance = math.radians(HEADING_STEP_DEG / 4)
+        kept: list[float] = []
+        for base in bases:
+            for offset in offsets:
+                candidate = base + float(offset)
+                if all(abs(candidate - other) > tolerance for other in kept):
+                    kept.append(candidate)
+        return area.yaw + np.array(kept)
+
+    def __call__(self, frame: BevFrame, tile: MapTile, gps: GeoPose) -> LocalizationResult:
+        """Correct ``gps`` with the reference BEV ``frame`` (the validator's :meth:`~FrameValidator.bev_frame`)."""
+        start = perf_counter()
+        area = precheck(frame, self.validator.grid, tile, gps, self.radius, METHOD)
+        if isinstance(area, LocalizationResult):
+            return area.with_time(perf_counter() - start)
+        raster = self.validator.raster
+        dice_before = dice_at(frame, raster, area, area.x, area.y, area.yaw, self._scratch)
+        road_spectrum, counted_spectrum = self._spectrum(frame.road), self._spectrum(frame.unoccluded)
+        road_cells = float(frame.road_cells)
+
+        # Coarse: every shift in the radius, every heading.
+        yaws = self.headings(area)
+        peaks = []
+        surfaces = []
+        rows_c, cols_c = self.coarse.grid.shape
+        for yaw in yaws:
+            c, s = math.cos(yaw), math.sin(yaw)
+            big = self.coarse.rasterize_rings(area.rings, area.x - s * self._coarse_left,
+                                              area.y + c * self._coarse_left, yaw, self._coarse_buf)
+            self._dft_in[:] = 0.0
+            self._dft_in[:rows_c, :cols_c] = big
+            spectrum = cv2.dft(self._dft_in)
+            tp = self._correlate(spectrum, road_spectrum)
+            denominator = road_cells + self._correlate(spectrum, counted_spectrum)
+            dice = np.where(self.inside, 2.0 * tp / np.maximum(denominator, 1e-9), -1.0)
+            surfaces.append(dice)
+            index = np.unravel_index(int(np.argmax(dice)), dice.shape)
+            peaks.append((float(dice[index]), float(yaw), index))
+        peaks.sort(key=lambda p: -p[0])
+        candidates = len(yaws) * int(np.count_nonzero(self.inside))
+
+        # Fine: full resolution around the best coarse peaks, climbing in heading from the peak's.
+        best = (dice_before, area.x, area.y, area.yaw)
+        fine = None
+        for _, yaw, (i, j) in peaks[:HYPOTHESES]:
+            c, s = math.cos(yaw), math.sin(yaw)
+            dx, dy = float(self.shift_x[i, j]), float(self.shift_y[i, j])
+            hypothesis = self._fine(frame, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy, yaw)
+            candidates += hypothesis[-1]
+            if fine is None or hypothesis[0] > fine[0]:
+                fine = hypothesis
+        score, x, y, yaw, (du, dv, dk), _ = fine
+        if score > best[0]:
+            best = (score, x, y, yaw)
+        # Sub-cell and sub-step: the parabola vertices, kept if the validator agrees.
+        if du or dv or dk:
+            c, s = math.cos(yaw), math.sin(yaw)
+            cell = self.validator.grid.cell
+            sx, sy = x - (c * du - s * dv) * cell, y - (s * du + c * dv) * cell
+            syaw = yaw + dk * math.radians(FINE_HEADING_STEP_DEG)
+            refined = dice_at(frame, raster, area, sx, sy, syaw, self._scratch)
+            candidates += 1
+            if refined >= best[0]:
+                best = (refined, sx, sy, syaw)
+
+        _, bx, by, byaw = best
+        dice_after = dice_at(frame, raster, area, bx, by, byaw, self._scratch)
+        margins = self._confidence(area, surfaces[int(np.argmin(np.abs(yaws - peaks[0][1])))], peaks[0][1], bx, by,
+                                   byaw)
+        result = finish(area, METHOD, bx, by, byaw, dice_before, dice_after, margins, candidates)
+        return result.with_time(perf_counter() - start)
+
+    def _fine(self, frame: BevFrame, area: SearchArea, px: float, py: float, yaw: float):
+        """Full-resolution scores in a window around (px, py), hill-climbing the heading in fine steps.
+
+        Returns (dice, x, y, yaw of the best cell, parabola offsets (rows, cols, heading steps), cells scored).
+        """
+        road, counted = frame.road.view(np.uint8).astype(np.float32), frame.unoccluded.view(np.uint8).astype(np.float32)
+        step = math.radians(FINE_HEADING_STEP_DEG)
+        planes: dict[int, np.ndarray] = {}
+
+        def plane(k: int) -> np.ndarray:
+            if k not in planes:
+                big = self.window.rasterize_rings(area.rings, px, py, yaw + k * step, self._win_buf)
+                big = big.view(np.uint8).astype(np.float32)
+                tp = cv2.matchTemplate(big, road, cv2.TM_CCORR)
+                denominator = frame.road_cells + cv2.matchTemplate(big, counted, cv2.TM_CCORR)
+                planes[k] = 2.0 * tp / np.maximum(denominator, 1e-9)
+            return planes[k]
+
+        k = 0
+        for _ in range(MAX_HEADING_CLIMB):
+            left, here, right = plane(k - 1).max(), plane(k).max(), plane(k + 1).max()
+            if here >= left and here >= right:
+                break
+            k += 1 if right > left else -1
+        best = plane(k)
+        u, v = np.unravel_index(int(np.argmax(best)), best.shape)
+        du = _parabola(best[u - 1, v], best[u, v], best[u + 1, v]) if 0 < u < best.shape[0] - 1 else 0.0
+        dv = _parabola(best[u, v - 1], best[u, v], best[u, v + 1]) if 0 < v < best.shape[1] - 1 else 0.0
+        dk = _parabola(float(plane(k - 1).max()), float(best[u, v]), float(plane(k + 1).max()))
+        yaw_k = yaw + k * step
+        c, s = math.cos(yaw_k), math.sin(yaw_k)
+        cell = self.validator.grid.cell
+        dx, dy = (self.window_cells - u) * cell, (self.window_cells - v) * cell
+        return (float(best[u, v]), px + c * dx - s * dy, py + s * dx + c * dy, yaw_k, (du, dv, dk),
+                sum(p.size for p in planes.values()))
+
+    def _confidence(self, area: SearchArea, surface: np.ndarray, yaw: float, x: float, y: float, best_yaw: float
+                    ) -> tuple[float, float, float]:
+        """Margins on the coarse surface of the best heading, over the whole radius."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        sx, sy = self.shift_x[self.inside], self.shift_y[self.inside]
+        xy = np.stack([area.x + c * sx - s * sy, area.y + s * sx + c * sy], axis=1)
+        return confidence(xy, surface[self.inside], road_yaw_near(area, x, y, best_yaw))
+
+
+def dense_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: GeoPose,
+                 radius: float = DEFAULT_RADIUS_M) -> LocalizationResult:
+    """One-off dense search (build a :class:`DenseSearch` once to correct many frames)."""
+    return DenseSearch(validator, radius)(frame, tile, gps)
