@@ -54,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
                         help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)")
     parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
-    parser.add_argument("--bev", type=BevGrid.parse, default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
+    parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
                         help=f"BEV grid in metres (default {_grid_text(BevGrid())})")
     parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
                         help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set")
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
     predictions = find_predictions(args.predictions) if args.predictions is not None else None
     roi = Roi.from_mask(args.roi) if args.roi is not None else None
-    grid = args.bev or BevGrid()
+    grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
     source = open_map(args.map)
     if args.overlays is not None:
         args.overlays.mkdir(parents=True, exist_ok=True)
