@@ -22,6 +22,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "monitor_cmd",
     "synth_cmd",
     "validate_cmd",
+    "localize_cmd",
 )
 
 

@@ -1,0 +1,152 @@
+"""``mapval localize``: correct each frame's GPS pose against its ground truth (paper Sec. III), write ``poses.csv``.
+
+As in the paper, the reference segmentation is the ground truth (gtFine
+labelIds): it should match the map up to the map's own errors, so the pose that
+fits it best is the pose at which the predictions of the same frame are then
+validated (``mapval validate --poses``, or ``--correct`` in one go).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..bev import BevGrid
+from ..camera import CameraModel
+from ..dataset import CityscapesDataset, FrameRef, read_label_png, read_vehicle
+from ..errors import ConfigError, DatasetError, MapvalError
+from ..labels import OCCLUDER_SETS
+from ..localize import DEFAULT_RADIUS_M, METHODS, DenseSearch, LocalizationResult, grid_search
+from ..localize.poses import PosesWriter
+from ..localize.search import grid_reach
+from ..map import open_map
+from ..map.source import RoadSource
+from ..progress import Progress
+from ..roi import Roi
+from .validate_cmd import TileCache, ValidatorCache
+
+#: The radius is bounded: beyond ~50 m the search reaches parallel streets and costs grow with its square.
+MAX_RADIUS_M = 50.0
+
+
+def add_search_options(parser: argparse.ArgumentParser) -> None:
+    """``--method`` and ``--search-radius``: shared with ``mapval validate --correct``."""
+    parser.add_argument("--method", choices=METHODS, default="dense",
+                        help="dense: all shifts by correlation (default); grid: the paper's grid over the roads")
+    parser.add_argument("--search-radius", type=float, default=DEFAULT_RADIUS_M, metavar="M",
+                        help=f"GPS error the search may undo, metres (default {DEFAULT_RADIUS_M:g})")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "localize", help="correct GPS poses by fitting the map to the ground truth; write poses.csv",
+        description="For every frame, search the pose within --search-radius of the GPS fix whose map best fits the "
+                    "ground-truth segmentation (dice), and write one poses.csv row: the corrected pose, the shift, "
+                    "dice before and after, and a confidence (low where the road does not fix the position).")
+    parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root")
+    parser.add_argument("--split", required=True, help="split folder, or 'all'")
+    parser.add_argument("--city", action="append", default=None, help="only this city (repeatable)")
+    parser.add_argument("--map", type=Path, required=True, help="OSM file or road index")
+    add_search_options(parser)
+    parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
+    parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL", help="BEV grid in metres")
+    parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
+                        help="labels that hide the ground (default 'ground')")
+    parser.add_argument("--out", type=Path, required=True, help="poses CSV to write")
+    parser.set_defaults(func=run)
+
+
+class CorrectedPoses:
+    """Frame poses corrected against the frame's ground truth; the pose source of ``validate --correct`` too."""
+
+    def __init__(self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str,
+                 radius: float) -> None:
+        if not (0.0 < radius <= MAX_RADIUS_M) or not math.isfinite(radius):
+            raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
+        self.method = method
+        self.radius = radius
+        self.validators = validators
+        self.tiles = TileCache(source, reach_m=radius + grid_reach(grid) + 5.0)
+        self._dense: dict[int, DenseSearch] = {}
+        self.results: dict[str, LocalizationResult] = {}
+
+    def result(self, frame: FrameRef) -> LocalizationResult:
+        if frame.name in self.results:
+            return self.results[frame.name]
+        if frame.label_ids is None:
+            raise DatasetError(f"no gtFine labelIds for {frame.name}: the correction needs the ground truth")
+        if frame.camera is None:
+            raise DatasetError(f"no camera JSON for {frame.name}")
+        if frame.vehicle is None:
+            raise DatasetError(f"no vehicle JSON for {frame.name}")
+        labels = read_label_png(frame.label_ids, "labelIds")
+        gps = read_vehicle(frame.vehicle).pose
+        validator = self.validators.get(CameraModel.from_json(frame.camera), (labels.shape[1], labels.shape[0]))
+        tile = self.tiles.around(gps)
+        reference = validator.bev_frame(labels)
+        if self.method == "grid":
+            result = grid_search(validator, reference, tile, gps, self.radius)
+        else:
+            search = self._dense.get(id(validator))
+            if search is None:
+                search = self._dense[id(validator)] = DenseSearch(validator, self.radius)
+            result = search(reference, tile, gps)
+        self.results[frame.name] = result
+        return result
+
+    def pose(self, frame: FrameRef):
+        return self.result(frame).pose
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.out.parent.is_dir():
+        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    dataset = CityscapesDataset(args.dataset)
+    frames = dataset.frames(args.split, args.city)
+    if not frames:
+        raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
+    roi = Roi.from_mask(args.roi) if args.roi is not None else None
+    grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
+    poses = CorrectedPoses(open_map(args.map), ValidatorCache(grid, roi, args.occluders), grid, args.method,
+                           args.search_radius)
+    skipped = 0
+    results: list[LocalizationResult] = []
+    bar = Progress(len(frames), label="localize")
+    with PosesWriter(args.out) as writer:
+        try:
+            for frame in frames:
+                try:
+                    result = poses.result(frame)
+                except MapvalError as exc:
+                    skipped += 1
+                    print(f"mapval localize: warning: skipping {frame.name}: {exc}", file=sys.stderr)
+                    bar.update(note=f"{skipped} skipped")
+                    continue
+                writer.write(frame.name, result)
+                results.append(result)
+                bar.update()
+        finally:
+            bar.close()
+    if not results:
+        raise DatasetError(f"no frame of split {args.split!r} could be localized ({skipped} skipped)")
+    print(summary(args.out, results, skipped))
+    return 0
+
+
+def summary(path: Path, results: list[LocalizationResult], skipped: int) -> str:
+    """One line: frames corrected, dice before/after as mean ± std (the paper's form), time per frame."""
+    corrected = [r for r in results if r.corrected]
+    text = f"{path}: {len(corrected)} of {len(results)} frames corrected, {skipped} skipped"
+    if corrected:
+        before = np.array([r.dice_before for r in corrected], dtype=float)
+        after = np.array([r.dice_after for r in corrected], dtype=float)
+        time_ms = 1e3 * np.median([r.time_s for r in results])
+        text += (f"; dice {np.nanmean(before):.2f} ± {np.nanstd(before):.2f} before, "
+                 f"{np.nanmean(after):.2f} ± {np.nanstd(after):.2f} after; {time_ms:.0f} ms per frame (median)")
+    reasons = sorted({r.reason for r in results if not r.corrected})
+    if reasons:
+        text += "; not corrected: " + ", ".join(f"{sum(r.reason == k for r in results)} {k}" for k in reasons)
+    return text

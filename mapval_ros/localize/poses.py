@@ -1,0 +1,131 @@
+"""``poses.csv``: corrected poses per frame, written by ``mapval localize``, read by ``validate --poses`` and the converter.
+
+The first eight columns are the contract (``frame,lat,lon,heading_deg,shift_m,
+dice_before,dice_after,confidence``); the rest say why and how sure. A frame
+that could not be corrected keeps its GPS pose in ``lat,lon,heading_deg``,
+``corrected`` is 0 and ``reason`` says why, so a reader may use every row's
+pose as it stands. Headings are compass degrees (clockwise from north), as in
+the Cityscapes vehicle JSON; ``heading_change_deg`` is the ENU yaw change
+(counter-clockwise positive).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+from ..errors import DatasetError
+from ..geo import GeoPose
+from .result import LocalizationResult
+
+COLUMNS = ("frame", "lat", "lon", "heading_deg", "shift_m", "dice_before", "dice_after", "confidence",
+           "corrected", "reason", "method", "shift_along_m", "shift_across_m", "heading_change_deg",
+           "confidence_along", "confidence_across", "gps_lat", "gps_lon", "gps_heading_deg", "candidates", "time_ms")
+REQUIRED = ("frame", "lat", "lon", "heading_deg")
+
+
+def _fmt(value: float, digits: int) -> str:
+    return "nan" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def result_row(frame: str, result: LocalizationResult) -> list[str]:
+    """One ``poses.csv`` row (the ``COLUMNS`` order)."""
+    r = result
+    return [frame, f"{r.pose.lat:.9f}", f"{r.pose.lon:.9f}", f"{r.pose.heading_deg:.4f}", _fmt(r.shift_m, 3),
+            _fmt(r.dice_before, 6), _fmt(r.dice_after, 6), _fmt(r.confidence, 6), str(int(r.corrected)), r.reason,
+            r.method, _fmt(r.shift_along_m, 3), _fmt(r.shift_across_m, 3), _fmt(r.heading_change_deg, 4),
+            _fmt(r.confidence_along, 6), _fmt(r.confidence_across, 6), f"{r.gps.lat:.9f}", f"{r.gps.lon:.9f}",
+            f"{r.gps.heading_deg:.4f}", str(r.candidates), _fmt(1e3 * r.time_s, 2)]
+
+
+class PosesWriter:
+    """Writes ``poses.csv`` row by row (flushed, so an interrupted run keeps what it corrected)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self._file = self.path.open("w", newline="")
+        except OSError as exc:
+            raise DatasetError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(COLUMNS)
+
+    def write(self, frame: str, result: LocalizationResult) -> None:
+        self._writer.writerow(result_row(frame, result))
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "PosesWriter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def write_poses(path: str | Path, results: Iterable[tuple[str, LocalizationResult]]) -> None:
+    with PosesWriter(path) as writer:
+        for frame, result in results:
+            writer.write(frame, result)
+
+
+@dataclass(frozen=True)
+class PoseRecord:
+    """One row of a poses file: the pose to use and, where the file has them, how it was found."""
+
+    frame: str
+    pose: GeoPose
+    corrected: bool
+    fields: dict[str, str]
+
+
+def read_poses(path: str | Path) -> dict[str, PoseRecord]:
+    """Frame name → its record. Needs at least ``frame,lat,lon,heading_deg``; other columns are kept as text.
+
+    Raises :class:`~mapval_ros.errors.DatasetError` for a missing file, a missing
+    column, a duplicate frame or a pose that is not a finite number.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            text = f.read()
+    except OSError as exc:
+        raise DatasetError(f"cannot read poses file {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a poses file (not text)") from None
+    reader = csv.DictReader(io.StringIO(text))
+    missing = [c for c in REQUIRED if c not in (reader.fieldnames or ())]
+    if missing:
+        raise DatasetError(f"{path}: not a poses file, missing column(s) {', '.join(missing)}")
+    records: dict[str, PoseRecord] = {}
+    for line, row in enumerate(reader, start=2):
+        name = (row["frame"] or "").strip()
+        try:
+            lat, lon, heading = (float(row[c]) for c in ("lat", "lon", "heading_deg"))
+        except (TypeError, ValueError):
+            lat = lon = heading = math.nan
+        if not name or not all(math.isfinite(v) for v in (lat, lon, heading)) or abs(lat) > 90 or abs(lon) > 180:
+            raise DatasetError(f"{path}:{line}: needs a frame name and a finite lat, lon, heading_deg")
+        if name in records:
+            raise DatasetError(f"{path}:{line}: frame {name} appears twice")
+        corrected = (row.get("corrected") or "1").strip() not in ("0", "false", "False")
+        records[name] = PoseRecord(name, GeoPose.from_compass(lat, lon, heading), corrected, dict(row))
+    return records
+
+
+class PoseFile:
+    """The poses of a ``poses.csv`` as a pose source: ``pose(frame)`` for a frame (anything with ``.name``)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.records = read_poses(self.path)
+
+    def pose(self, frame) -> GeoPose:
+        record = self.records.get(frame.name)
+        if record is None:
+            raise DatasetError(f"no pose for {frame.name} in {self.path}")
+        return record.pose
