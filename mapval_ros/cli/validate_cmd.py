@@ -35,6 +35,10 @@ from ..validator import FrameValidator
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
            "fn_area_m2", "map_area_m2", "occluded_map_area_m2", "visible_area_m2", "note")
+#: With ``--correct``: the columns of ``poses.csv`` after frame and pose.
+CORRECTION_COLUMNS = ("shift_m", "dice_before", "dice_after", "confidence", "corrected", "reason", "method",
+                      "shift_along_m", "shift_across_m", "heading_change_deg", "confidence_along", "confidence_across",
+                      "gps_lat", "gps_lon", "gps_heading_deg", "candidates", "time_ms")
 #: Tile radius (m): a tile serves every frame within a few hundred metres, and is cut in milliseconds.
 TILE_RADIUS_M = 300.0
 
@@ -61,8 +65,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
     parser.add_argument("--overlays", type=Path, default=None,
                         help="folder for per-frame overlays (<frame>_bev.png, <frame>_camera.png)")
-    # Issue 6 (localization correction) adds the pose sources here: --poses POSES.csv (poses
-    # from a file instead of the vehicle JSON) and --correct (search the corrected pose first).
+    pose_source = parser.add_mutually_exclusive_group()
+    pose_source.add_argument("--poses", type=Path, default=None,
+                             help="poses.csv of mapval localize: validate at these poses, not the vehicle JSON's")
+    pose_source.add_argument("--correct", action="store_true",
+                             help="correct each pose against the frame's ground truth first (as mapval localize) "
+                                  "and add the correction's columns")
+    from .localize_cmd import add_search_options  # localize_cmd imports this module's caches
+    add_search_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -141,9 +151,10 @@ def run(args: argparse.Namespace) -> int:
     if args.overlays is not None:
         args.overlays.mkdir(parents=True, exist_ok=True)
 
-    poses = VehiclePoses()
     tiles = TileCache(source, reach_m=math.hypot(max(abs(grid.x_min), abs(grid.x_max)), grid.half_width) + 5.0)
     validators = ValidatorCache(grid, roi, args.occluders)
+    poses = _pose_source(args, source, grid, validators)
+    columns = COLUMNS + (CORRECTION_COLUMNS if args.correct else ())
     skipped: Counter[str] = Counter()
     done = 0
     dice: list[float] = []
@@ -154,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"cannot write {args.out}: {exc.strerror or exc}") from None
     with out:
         writer = csv.writer(out)
-        writer.writerow(COLUMNS)
+        writer.writerow(columns)
         try:
             for frame in frames:
                 try:
@@ -186,6 +197,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"{args.out}: {done} frames validated, {n_skip} skipped; dice median {median}; "
           f"{tiles.loads} map tile(s), {len(validators)} calibration(s)")
     return 0
+
+
+def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache):
+    """Where frame poses come from: the vehicle JSON, a poses file (``--poses``) or the correction (``--correct``)."""
+    if args.poses is not None:
+        from ..localize.poses import PoseFile
+        return PoseFile(args.poses)
+    if args.correct:
+        from .localize_cmd import CorrectedPoses
+        return CorrectedPoses(source, validators, grid, args.method, args.search_radius)
+    return VehiclePoses()
 
 
 def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict[str, Path] | None,
@@ -226,4 +248,10 @@ def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict
     return [frame.name, frame.split, frame.city, f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}",
             _fmt(m.ios, 6), _fmt(m.iom, 6), _fmt(m.dice, 6), f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}",
             f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
-            f"{m.visible_area_m2:.3f}", m.note]
+            f"{m.visible_area_m2:.3f}", m.note] + (_correction_row(frame, poses) if args.correct else [])
+
+
+def _correction_row(frame: FrameRef, poses) -> list[str]:
+    """The ``--correct`` columns: ``poses.csv``'s after its pose (which the row already has)."""
+    from ..localize.poses import result_row
+    return result_row(frame.name, poses.result(frame))[4:]

@@ -34,7 +34,7 @@ def _fmt(value: float, digits: int) -> str:
 def result_row(frame: str, result: LocalizationResult) -> list[str]:
     """One ``poses.csv`` row (the ``COLUMNS`` order)."""
     r = result
-    return [frame, f"{r.pose.lat:.9f}", f"{r.pose.lon:.9f}", f"{r.pose.heading_deg:.4f}", _fmt(r.shift_m, 3),
+    return [frame, f"{r.pose.lat:.10f}", f"{r.pose.lon:.10f}", f"{r.pose.heading_deg:.6f}", _fmt(r.shift_m, 3),
             _fmt(r.dice_before, 6), _fmt(r.dice_after, 6), _fmt(r.confidence, 6), str(int(r.corrected)), r.reason,
             r.method, _fmt(r.shift_along_m, 3), _fmt(r.shift_across_m, 3), _fmt(r.heading_change_deg, 4),
             _fmt(r.confidence_along, 6), _fmt(r.confidence_across, 6), f"{r.gps.lat:.9f}", f"{r.gps.lon:.9f}",
