@@ -61,15 +61,15 @@ class BevGrid:
             raise ConfigError(f"BEV grid must be XMIN,XMAX,HALFWIDTH,CELL in metres, got {text!r}")
         return cls(*values)
 
-    @property
+    @cached_property
     def rows(self) -> int:
         return int(round((self.x_max - self.x_min) / self.cell))
 
-    @property
+    @cached_property
     def cols(self) -> int:
         return int(round(2 * self.half_width / self.cell))
 
-    @property
+    @cached_property
     def shape(self) -> tuple[int, int]:
         return (self.rows, self.cols)
 

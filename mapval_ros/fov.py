@@ -24,6 +24,8 @@ from .bev import BevGrid
 from .geo import GeoPose
 from .map.tile import MapTile
 
+_POLYGON = int(shapely.GeometryType.POLYGON)
+
 
 @dataclass(frozen=True)
 class RoadRings:
@@ -43,7 +45,7 @@ class RoadRings:
 def road_rings(polygons: np.ndarray) -> RoadRings:
     """Edges of (multi)polygons, vectorised over all rings (no per-vertex Python work)."""
     parts = shapely.get_parts(np.asarray(polygons, dtype=object))
-    parts = parts[shapely.get_type_id(parts) == shapely.GeometryType.POLYGON]
+    parts = parts[shapely.get_type_id(parts) == _POLYGON]
     if len(parts) == 0:
         empty = np.zeros((0, 2))
         return RoadRings(empty, empty)
@@ -74,7 +76,9 @@ class FovRasterizer:
     def __init__(self, grid: BevGrid) -> None:
         self.grid = grid
         rows, cols = grid.shape
-        self._bins = rows * (cols + 1)
+        # Winding increments per (row, first cell right of a crossing) and their running sum.
+        self._increments = np.zeros((rows, cols + 1), dtype=np.int16)
+        self._winding = np.empty((rows, cols + 1), dtype=np.int16)
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
         """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
@@ -130,8 +134,12 @@ class FovRasterizer:
         t = (row - r0[edge]) / (r1[edge] - r0[edge])
         col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
         first = np.clip(np.ceil(col_x), 0, cols).astype(np.int64)  # first cell centre right of the crossing
-        weight = np.where(r1[edge] > r0[edge], 1.0, -1.0)
-        winding = np.bincount(row * (cols + 1) + first, weights=weight, minlength=self._bins)
-        winding = np.cumsum(winding.reshape(rows, cols + 1)[:, :cols], axis=1)
-        np.not_equal(np.rint(winding), 0.0, out=out)
+        weight = np.where(r1[edge] > r0[edge], 1, -1).astype(np.int16)
+        increments = self._increments
+        increments.fill(0)
+        np.add.at(increments.reshape(-1), row * (cols + 1) + first, weight)
+        # Every row's increments sum to zero (closed rings), so one flat running sum is the
+        # per-row winding number; the last column only collects crossings right of the grid.
+        np.cumsum(increments.reshape(-1), out=self._winding.reshape(-1))
+        np.not_equal(self._winding[:, :cols], 0, out=out)
         return out

@@ -26,6 +26,7 @@ _SHIFT = 4
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
 _LIGHT_PALETTE = (PALETTE * (1.0 - palette.SEGMENTATION_LIGHTEN) + 255.0 * palette.SEGMENTATION_LIGHTEN).astype(np.uint8)
+_LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
 
 
 def _pct(value: float) -> str:
@@ -110,19 +111,23 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
     codes[errors.fp] = _CODE_FP
     codes[errors.fn] = _CODE_FN
     pixel_codes = warp.to_image(codes)
-    shows = np.take(frame.cell_class, labels)  # what each pixel itself shows
-    fp = (pixel_codes == _CODE_FP) & (shows == ROAD_CELL)
-    fn = (pixel_codes == _CODE_FN) & (shows == GROUND_CELL)
-    base = _LIGHT_PALETTE[labels] if rgb is None else np.ascontiguousarray(rgb)
-    height, width = base.shape[:2]
+    shows = cv2.LUT(labels, frame.cell_class.view(np.uint8))  # what each pixel itself shows
+    fp = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ), cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ))
+    fn = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ), cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ))
+    if rgb is None:
+        out = cv2.LUT(cv2.merge([labels, labels, labels]), _LIGHT_LUT)
+    else:
+        out = np.array(rgb, dtype=np.uint8, order="C", copy=True)
+    height, width = out.shape[:2]
     if (width, height) != warp.image_size:
-        fp, fn = (cv2.resize(m.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).view(bool)
-                  for m in (fp, fn))
-    out = base.copy()
+        fp, fn = (cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST) for m in (fp, fn))
     for mask, colour in ((fp, palette.FALSE_POSITIVE), (fn, palette.FALSE_NEGATIVE)):
-        blend = out[mask].astype(np.float32) * (1.0 - palette.ERROR_ALPHA)
-        blend += palette.ERROR_ALPHA * np.asarray(colour, dtype=np.float32)
-        out[mask] = blend.astype(np.uint8)
+        x, y, w, h = cv2.boundingRect(mask)  # error regions are small: blend only their box
+        if w == 0:
+            continue
+        box, where = out[y:y + h, x:x + w], mask[y:y + h, x:x + w]
+        tinted = cv2.addWeighted(box, 1.0 - palette.ERROR_ALPHA, np.full_like(box, colour), palette.ERROR_ALPHA, 0.0)
+        cv2.copyTo(tinted, where, box)
     thickness = max(1, width // 700)
     if map_area is not None and not map_area.is_empty:
         cv2.polylines(out, _project_outline(warp, map_area, width, height), True, palette.MAP_OUTLINE,

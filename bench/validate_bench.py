@@ -1,0 +1,152 @@
+"""Per-frame ``FrameValidator.validate`` speed and memory on one core.
+
+    python bench/validate_bench.py [--frames 400] [--map OSM] [--labels PNG] [--bev XMIN,XMAX,HALFWIDTH,CELL]
+
+Labels: a real 2048×1024 PIDNet prediction (colour, decoded once to labelIds) from
+``../shared/data`` when present, else a ray-cast road scene. Map: a real OSM extract
+(default ``../shared/data/osm/darmstadt-luisenplatz.osm.pbf``), one 300 m tile; the
+poses walk along its road segments, so each frame rasterises a different piece of
+map. Prints p50/p99 per step (warp, raster, metrics, overlay; wall clock), the
+whole call's wall time and its thread CPU time (what the call costs when other
+processes share the core), without overlays, with the BEV overlay, and with both
+overlays, and the peak memory. The process is pinned to one CPU and OpenCV to one
+thread; the load average is printed because p99 wall time on a shared machine
+measures the neighbours as much as this code.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import resource
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from mapval_ros.bev import BevGrid  # noqa: E402
+from mapval_ros.camera import CameraModel  # noqa: E402
+from mapval_ros.geo import GeoPose  # noqa: E402
+from mapval_ros.labels import decode_labels  # noqa: E402
+from mapval_ros.map import open_map  # noqa: E402
+from mapval_ros.validator import FrameValidator  # noqa: E402
+
+SHARED = ROOT.parent / "shared" / "data"
+AACHEN = {"extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1,
+                        "yaw": -0.0195, "z": 1.22},
+          "intrinsic": {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}}
+
+
+def synthetic_labels(cam: CameraModel) -> np.ndarray:
+    """A 7 m road straight ahead, sidewalk beside it, sky above the horizon."""
+    u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
+    x, y, down = cam.ground_points(u, v)
+    labels = np.full(u.shape, 23, dtype=np.uint8)
+    labels[down] = np.where(np.abs(y[down]) < 3.5, 7, 8)
+    return labels
+
+
+def poses_along(tile, count: int) -> list[GeoPose]:
+    """Poses on segment midpoints, heading along the segment, cycling through the tile."""
+    seg = tile.segments
+    if len(seg) == 0:
+        raise SystemExit("map tile has no road segments")
+    order = np.argsort(-seg.length)[: max(1, min(len(seg), 200))]
+    poses = []
+    for k in range(count):
+        i = order[k % len(order)]
+        mid = 0.5 * (seg.start[i] + seg.end[i])
+        lat, lon = tile.frame.to_geodetic(mid[0], mid[1])
+        poses.append(GeoPose(float(lat), float(lon), float(seg.yaw[i])))
+    return poses
+
+
+def run(validator: FrameValidator, labels: np.ndarray, tile, poses, **kwargs) -> dict[str, np.ndarray]:
+    steps = {"warp": [], "raster": [], "metrics": [], "overlay": [], "wall": [], "cpu": []}
+    for pose in poses:
+        cpu = time.thread_time()
+        start = time.perf_counter()
+        result = validator.validate(labels, tile, pose, **kwargs)
+        wall = 1e3 * (time.perf_counter() - start)
+        cpu = 1e3 * (time.thread_time() - cpu)
+        t = result.timing
+        for name, value in (("warp", t.warp_ms), ("raster", t.raster_ms), ("metrics", t.metrics_ms),
+                            ("overlay", t.overlay_ms), ("wall", wall), ("cpu", cpu)):
+            steps[name].append(value)
+    return {name: np.array(values) for name, values in steps.items()}
+
+
+def report(title: str, steps: dict[str, np.ndarray]) -> None:
+    cells = "  ".join(f"{name} {np.percentile(v, 50):6.3f}/{np.percentile(v, 99):6.3f}" for name, v in steps.items())
+    print(f"{title:<28} p50/p99 ms  {cells}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=400)
+    parser.add_argument("--map", type=Path, default=SHARED / "osm" / "darmstadt-luisenplatz.osm.pbf")
+    parser.add_argument("--labels", type=Path,
+                        default=SHARED / "cityscapes" / "pidnet_predictions" / "frankfurt_000000_002196_leftImg8bit.png")
+    parser.add_argument("--bev", type=BevGrid.parse, default=BevGrid())
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    cv2.setNumThreads(1)
+
+    cam = CameraModel.from_json(AACHEN)
+    if args.labels.is_file():
+        labels = decode_labels(cv2.cvtColor(cv2.imread(str(args.labels)), cv2.COLOR_BGR2RGB), "color")
+        source = f"PIDNet prediction {args.labels.name}"
+    else:
+        labels = synthetic_labels(cam)
+        source = "ray-cast straight road"
+    if not args.map.is_file():
+        raise SystemExit(f"no map at {args.map}: pass --map OSM")
+    roads = open_map(args.map)
+    lon0, lat0, lon1, lat1 = roads.bbox
+    tile = roads.tile(0.5 * (lat0 + lat1), 0.5 * (lon0 + lon1), 300.0)
+    poses = poses_along(tile, args.frames)
+    print(f"labels: {source}, {labels.shape[1]}×{labels.shape[0]} labelIds; map: {args.map.name}, "
+          f"{len(tile)} roads in a 300 m tile; {args.frames} frames; grid {args.bev} = "
+          f"{args.bev.rows}×{args.bev.cols} cells; one core, cv2 threads {cv2.getNumThreads()}")
+
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    start = time.perf_counter()
+    validator = FrameValidator(cam, (labels.shape[1], labels.shape[0]), args.bev)
+    print(f"set-up (warp tables): {1e3 * (time.perf_counter() - start):.1f} ms")
+    run(validator, labels, tile, poses[:20], overlay=True, camera_overlay=True)  # warm-up, lazy tables
+    tracemalloc.start()
+    plain = run(validator, labels, tile, poses)
+    _, peak_plain = tracemalloc.get_traced_memory()
+    tracemalloc.reset_peak()
+    bev = run(validator, labels, tile, poses, overlay=True)
+    _, peak_bev = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    both = run(validator, labels, tile, poses[: max(20, args.frames // 4)], overlay=True, camera_overlay=True)
+    report("no overlay", plain)
+    report("BEV overlay", bev)
+    report("BEV + camera overlay", both)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak Python allocations per validate call: {peak_plain / 1e6:.2f} MB (no overlay), "
+          f"{peak_bev / 1e6:.2f} MB (BEV overlay); process peak RSS {rss:.0f} MB "
+          f"({rss - rss_before:+.0f} MB from set-up and the run)")
+    dice = [validator.validate(labels, tile, p).metrics.dice for p in poses[:50]]
+    print(f"sanity: dice over the first 50 poses (prediction and map do not belong together): "
+          f"median {np.nanmedian(dice):.3f}, NaN {int(np.sum(np.isnan(dice)))}")
+    for clock in ("wall", "cpu"):
+        ok = (np.percentile(plain[clock], 50) <= 5 and np.percentile(plain[clock], 99) <= 10
+              and np.percentile(bev[clock], 99) <= 12)
+        print(f"targets (p50 ≤ 5 ms, p99 ≤ 10 ms without overlays, p99 ≤ 12 ms with the BEV overlay), {clock}:",
+              "met" if ok else "NOT met")
+    print(f"load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    return 0 if math.isfinite(np.percentile(plain["wall"], 50)) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
