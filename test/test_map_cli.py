@@ -84,3 +84,30 @@ def test_render_north_up_and_heading_up(tmp_path):
     column = _dark(b[:, 300])
     rows = np.flatnonzero(column[100:300]) + 100
     assert rows.min() == pytest.approx(200 - 16, abs=2) and rows.max() == pytest.approx(200 + 16, abs=2)
+
+
+def test_config_option_changes_what_counts_as_road(osm_dir, tmp_path, capsys):
+    import yaml
+
+    from mapval_ros.resources import config_path
+
+    data = yaml.safe_load(config_path("roads.yaml").read_text())
+    data["road_classes"].remove("service")
+    del data["default_width_m"]["service"]
+    custom = tmp_path / "no_service.yaml"
+    custom.write_text(yaml.safe_dump(data))
+    path = str(osm_dir / "berlin-miraustr.osm.pbf")
+    assert main(["map", "info", path, "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert main(["map", "info", path, "--json", "--config", str(custom)]) == 0
+    narrowed = json.loads(capsys.readouterr().out)
+    assert "service" not in narrowed["ways_per_class"]
+    assert narrowed["road_ways"] == default["road_ways"] - default["ways_per_class"]["service"]
+
+
+def test_index_refuses_an_index_as_input_and_its_own_source(osm_dir, tmp_path, capsys):
+    out = tmp_path / "a.sqlite"
+    assert main(["map", "index", str(osm_dir / "darmstadt-luisenplatz.osm.pbf"), "-o", str(out)]) == 0
+    assert main(["map", "index", str(out), "-o", str(tmp_path / "b.sqlite")]) == 2
+    assert "already a road index" in capsys.readouterr().err
+    assert main(["map", "index", str(out), "-o", str(out)]) == 2

@@ -94,3 +94,16 @@ def test_index_with_another_config_is_refused(berlin):
     with pytest.raises(MapError, match="different road configuration"):
         open_map(path, other)
     open_map(path, default).close()
+
+
+def test_index_tiles_from_several_threads(berlin):
+    from concurrent.futures import ThreadPoolExecutor
+
+    source, path = berlin
+    min_lon, min_lat, max_lon, max_lat = source.bbox
+    rng = np.random.default_rng(11)
+    centres = list(zip(rng.uniform(min_lat, max_lat, 16), rng.uniform(min_lon, max_lon, 16)))
+    with open_map(path) as index, ThreadPoolExecutor(4) as pool:
+        tiles = list(pool.map(lambda c: index.tile(c[0], c[1], 300.0), centres))
+    for (lat, lon), tile in zip(centres, tiles):
+        assert_same_tile(source.tile(lat, lon, 300.0), tile)
