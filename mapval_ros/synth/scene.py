@@ -308,7 +308,7 @@ def _march_walls(raster: GroundRaster, pose: Pose2D, tx: float, ty: float,
 
     The march runs to the raster's corner distance, so no ground hit inside the raster lies beyond it.
     """
-    steps = np.arange(0.0, raster.shape[0] * raster.cell * 0.75, raster.cell)
+    steps = np.arange(0.0, raster.shape[0] * raster.cell * 0.75, 2.0 * raster.cell)
     ca, sa = np.cos(azimuths), np.sin(azimuths)
     vx = tx + steps[None, :] * ca[:, None]
     vy = ty + steps[None, :] * sa[:, None]
@@ -436,31 +436,56 @@ def visible_area(camera: CameraModel, frame: Render, raster: GroundRaster, pose:
     return float(np.count_nonzero(seen & (is_road == want_road))) * step_m * step_m
 
 
-def inject_error(camera: CameraModel, frame: Render, raster: GroundRaster, pose: Pose2D, kind: str,
-                 rng: np.random.Generator, min_area_m2: float = 4.0) -> tuple[np.ndarray, InjectedError | None]:
-    """A prediction: the ground truth with a false-positive (``"fp"``: non-road ground painted road)
-    or false-negative (``"fn"``: road painted sidewalk/terrain) patch; ``"none"`` keeps it clean.
+#: Injected error patches: length along the road and width across it (m).
+ERROR_PATCH_M = (8.0, 3.0)
+_PATCH_STARTS_M = (9.0, 13.0, 7.0, 17.0)
 
-    Candidate rectangles ahead of the vehicle are tried in a seeded order; the
-    first with at least ``min_area_m2`` of visible ground of the right kind is used.
-    Only pixels that show ground inside the polygon are painted.
+
+def _road_edge(raster: GroundRaster, pose: Pose2D, x: float, side: float, reach_m: float = 12.0) -> float | None:
+    """Lateral distance (vehicle frame, m) from the vehicle's centre line to the road edge at ``x`` on one side."""
+    offsets = np.arange(0.0, reach_m, 0.05)
+    wx, wy = pose.to_world(np.full_like(offsets, x), side * offsets)
+    off_road = np.flatnonzero(raster.lookup(wx, wy) != ROAD)
+    return float(offsets[off_road[0]]) if len(off_road) and off_road[0] > 0 else None
+
+
+def _candidates(raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Generator) -> list[shapely.Polygon]:
+    """Patches to try, in a seeded order: for ``fp`` bands just outside the road edge on either side
+    (road bleeding into the sidewalk); for ``fn`` patches on the vehicle's lane ahead."""
+    length, width = ERROR_PATCH_M
+    patches = []
+    for x0 in _PATCH_STARTS_M:
+        if kind == "fp":
+            for side in rng.permutation([-1.0, 1.0]):
+                edge = _road_edge(raster, pose, x0 + length / 2, side)
+                if edge is not None:
+                    y0, y1 = sorted((side * edge, side * (edge + width)))
+                    patches.append(shapely.box(x0, y0, x0 + length, y1))
+        else:
+            for dy in (0.0, 0.75, -0.75):
+                patches.append(shapely.box(x0, dy - width / 2, x0 + length, dy + width / 2))
+    return patches
+
+
+def inject_error(camera: CameraModel, frame: Render, raster: GroundRaster, pose: Pose2D, kind: str,
+                 rng: np.random.Generator, min_area_m2: float = 8.0) -> tuple[np.ndarray, InjectedError | None]:
+    """A prediction: the ground truth with a false-positive (``"fp"``: non-road ground beside the road
+    painted road) or false-negative (``"fn"``: road ahead painted sidewalk or terrain) patch;
+    ``"none"`` keeps it clean.
+
+    The first candidate patch with at least ``min_area_m2`` of visible ground of the
+    right kind is used (None when no candidate has). Only pixels that show ground
+    inside the polygon are painted, so the patch's area on the ground is what a
+    bird's-eye view of the prediction shows.
     """
     labels = frame.labels.copy()
     if kind == "none":
         return labels, None
-    if kind == "fp":
-        # A band beside the road on either side: it covers sidewalk and terrain, maybe a little road.
-        candidates = [shapely.box(x0, y0, x0 + 6.0, y0 + 3.0) if side > 0 else shapely.box(x0, -y0 - 3.0, x0 + 6.0, -y0)
-                      for x0 in (9.0, 13.0, 7.0, 18.0) for side in (-1, 1) for y0 in (2.5, 4.0, 6.0)]
-        paint, want_road = ROAD, False
-    elif kind == "fn":
-        candidates = [shapely.box(x0, -1.5 + dy, x0 + 5.0, 1.5 + dy) for x0 in (10.0, 14.0, 7.0, 18.0)
-                      for dy in (0.0, 1.0, -1.0)]
-        paint, want_road = (SIDEWALK if rng.random() < 0.5 else TERRAIN), True
-    else:
+    if kind not in ("fp", "fn"):
         raise ValueError(f"unknown error kind {kind!r}")
-    for index in rng.permutation(len(candidates)):
-        polygon = candidates[index]
+    want_road = kind == "fn"
+    paint = ROAD if kind == "fp" else (SIDEWALK if rng.random() < 0.5 else TERRAIN)
+    for polygon in _candidates(raster, pose, kind, rng):
         area = visible_area(camera, frame, raster, pose, polygon, want_road)
         if area < min_area_m2:
             continue
