@@ -124,23 +124,30 @@ class _Collector:
         """Append the runs of located nodes (two or more, not all at one point); return (runs, was cut)."""
         runs = 0
         cut = False
-        run: list[tuple[int, float, float]] = []
-        for node in list(nodes) + [None]:
-            loc = node.location if node is not None else None
-            if loc is not None and loc.valid():
-                run.append((node.ref, loc.lon, loc.lat))
-                continue
-            if node is not None:
+        refs: list[int] = []
+        lons: list[float] = []
+        lats: list[float] = []
+        for node in nodes:
+            loc = node.location
+            if loc.valid():
+                refs.append(node.ref)
+                lons.append(loc.lon)
+                lats.append(loc.lat)
+            else:
                 cut = True
-            if len(run) >= 2 and len({(lon, lat) for _, lon, lat in run}) > 1:
-                for ref, lon, lat in run:
-                    self.refs.append(ref)
-                    self.lon.append(lon)
-                    self.lat.append(lat)
-                self.lengths.append(len(run))
-                runs += 1
-            run = []
+                runs += self._append_run(refs, lons, lats)
+                refs, lons, lats = [], [], []
+        runs += self._append_run(refs, lons, lats)
         return runs, cut
+
+    def _append_run(self, refs: list[int], lons: list[float], lats: list[float]) -> int:
+        if len(refs) < 2 or (min(lons) == max(lons) and min(lats) == max(lats)):
+            return 0
+        self.refs.extend(refs)
+        self.lon.extend(lons)
+        self.lat.extend(lats)
+        self.lengths.append(len(refs))
+        return 1
 
     def area(self, a: osmium.osm.Area) -> None:
         tags = a.tags
