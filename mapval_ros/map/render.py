@@ -14,9 +14,9 @@ import shapely
 
 from .tile import MapTile
 
-BACKGROUND = (236, 236, 236)
+BACKGROUND = (236, 236, 236)  # colours are BGR (OpenCV)
 ROAD = (70, 70, 70)
-AREA_EDGE = (40, 120, 220)
+AREA_EDGE = (220, 120, 40)  # BGR: blue
 CENTRELINE = (125, 125, 125)
 INK = (20, 20, 20)
 VEHICLE = (0, 0, 230)
