@@ -19,13 +19,17 @@ checks it cell for cell). Coarse to fine:
 2. Coarse: the BEV masks summed over :data:`COARSE`² blocks against the map
    rasterised at block centres, the whole radius for every heading; the
    correlations by ``cv2.dft`` with the template spectra computed once per frame
-   (six times faster than two ``cv2.matchTemplate`` calls per heading here).
-3. Fine: the best :data:`HYPOTHESES` coarse peaks at full resolution in a window
-   of a coarse cell either way, at the peak's heading and ± :data:`FINE_HEADING_STEP_DEG`.
+   (six times faster than two ``cv2.matchTemplate`` calls per heading, measured).
+3. Fine: full resolution in a window of a coarse cell either way around two
+   hypotheses, climbing the heading in :data:`FINE_HEADING_STEP_DEG` steps: the
+   best coarse candidate and, among those within :data:`EQUAL_DICE` of it, the one
+   nearest the GPS pose (a straight road does not fix the position along it: the
+   smallest correction that fits as well is the most likely one).
 4. Sub-cell: a parabola through the best fine score and its neighbours, in each
    axis and in heading; kept only if the validator scores it at least as high.
 
-The GPS pose itself is a candidate, so the dice after is never below the dice before.
+The GPS pose stands unless a pose beats it by :data:`EQUAL_DICE`, so the dice
+after is never below the dice before and a correct pose is not moved.
 """
 from __future__ import annotations
 
@@ -51,7 +55,11 @@ HEADING_SPAN_DEG = 2.0
 HEADING_STEP_DEG = 1.0
 ROAD_HEADING_WINDOW_DEG = 15.0
 FINE_HEADING_STEP_DEG = 0.5
-HYPOTHESES = 2
+#: Dice differences below this are discretisation noise (a BEV with ~5000 road cells changes by 0.002 for ~5
+#: cells): among fits this close the one nearest the GPS pose is taken, and the GPS pose is kept unless beaten.
+EQUAL_DICE = 0.002
+#: Metres of position change one radian of heading change counts as when choosing the nearest of equal fits.
+HEADING_LEVER_M = 20.0
 #: At most this many fine heading steps away from a coarse peak's heading.
 MAX_HEADING_CLIMB = 4
 
@@ -62,6 +70,31 @@ def _parabola(left: float, centre: float, right: float) -> float:
     if not (curvature < 0.0 and math.isfinite(curvature)):
         return 0.0
     return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
+
+
+class _Correlator:
+    """Cross-correlations of images of one size with templates of one size, through ``cv2.dft``.
+
+    corr(u, v) = Σ template[i, j]·image[i + u, j + v] for every shift with the
+    template inside the image: the product of the image's spectrum with the
+    conjugate template spectrum, inverted. Spectra are zero-padded to a fast DFT
+    size at least the image size, so no shift wraps around.
+    """
+
+    def __init__(self, image_shape: tuple[int, int], template_shape: tuple[int, int]) -> None:
+        self.out_shape = (image_shape[0] - template_shape[0] + 1, image_shape[1] - template_shape[1] + 1)
+        self._buffer = np.zeros((cv2.getOptimalDFTSize(image_shape[0]), cv2.getOptimalDFTSize(image_shape[1])),
+                                dtype=np.float32)
+
+    def spectrum(self, array: np.ndarray) -> np.ndarray:
+        self._buffer[:] = 0.0
+        self._buffer[:array.shape[0], :array.shape[1]] = array
+        return cv2.dft(self._buffer)
+
+    def correlate(self, image_spectrum: np.ndarray, template_spectrum: np.ndarray) -> np.ndarray:
+        product = cv2.mulSpectrums(image_spectrum, template_spectrum, 0, conjB=True)
+        full = cv2.dft(product, flags=cv2.DFT_INVERSE | cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
+        return full[:self.out_shape[0], :self.out_shape[1]]
 
 
 class DenseSearch:
@@ -88,11 +121,11 @@ class DenseSearch:
                                             coarse_cell))
         self._coarse_left = grid.half_width + pad - 0.5 * cols_c * coarse_cell
         self._template_shape = ((rows + self._pad[0]) // COARSE, (cols + self._pad[1]) // COARSE)
-        self._dft_shape = (cv2.getOptimalDFTSize(rows_c), cv2.getOptimalDFTSize(cols_c))
-        self._dft_in = np.zeros(self._dft_shape, dtype=np.float32)
+        self._coarse_dft = _Correlator((rows_c, cols_c), self._template_shape)
         self.window_cells = COARSE + 1
         window = self.window_cells * cell
         self.window = FovRasterizer(BevGrid(grid.x_min - window, grid.x_max + window, grid.half_width + window, cell))
+        self._fine_dft = _Correlator(self.window.grid.shape, grid.shape)
         # Coarse shift (row, col) → vehicle-frame shift (forward, left) metres, and the circle of the radius.
         n = 2 * self.margin // COARSE + 1
         steps = (self.margin - COARSE * np.arange(n)) * cell
@@ -103,20 +136,10 @@ class DenseSearch:
         self._win_buf = np.empty(self.window.grid.shape, dtype=bool)
         self._scratch = np.empty(grid.shape, dtype=bool)
 
-    def _spectrum(self, mask: np.ndarray) -> np.ndarray:
-        """DFT of a BEV mask summed over COARSE × COARSE blocks (zero-padded to the DFT size)."""
-        padded = np.pad(mask.astype(np.float32), ((0, self._pad[0]), (0, self._pad[1])))
-        blocks = padded.reshape(self._template_shape[0], COARSE, self._template_shape[1], COARSE).sum(axis=(1, 3))
-        self._dft_in[:] = 0.0
-        self._dft_in[:blocks.shape[0], :blocks.shape[1]] = blocks
-        return cv2.dft(self._dft_in)
-
-    def _correlate(self, spectrum: np.ndarray, template: np.ndarray) -> np.ndarray:
-        """Cross-correlation of the map (its spectrum) with a template spectrum, for every coarse shift."""
-        product = cv2.mulSpectrums(spectrum, template, 0, conjB=True)
-        full = cv2.dft(product, flags=cv2.DFT_INVERSE | cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
-        n = self.shift_x.shape[0]
-        return full[:n, :n]
+    def _blocks(self, mask: np.ndarray) -> np.ndarray:
+        """A BEV mask summed over COARSE × COARSE blocks (zero-padded at the bottom/right)."""
+        padded = np.pad(mask.view(np.uint8).astype(np.float32), ((0, self._pad[0]), (0, self._pad[1])))
+        return padded.reshape(self._template_shape[0], COARSE, self._template_shape[1], COARSE).sum(axis=(1, 3))
 
     def headings(self, area: SearchArea) -> np.ndarray:
         """Candidate yaws: road directions near the GPS heading and the GPS heading, each with a span either side.
@@ -150,43 +173,44 @@ class DenseSearch:
             return area.with_time(perf_counter() - start)
         raster = self.validator.raster
         dice_before = dice_at(frame, raster, area, area.x, area.y, area.yaw, self._scratch)
-        road_spectrum, counted_spectrum = self._spectrum(frame.road), self._spectrum(frame.unoccluded)
+        coarse, fine_dft = self._coarse_dft, self._fine_dft
+        road_spectrum, counted_spectrum = coarse.spectrum(self._blocks(frame.road)), \
+            coarse.spectrum(self._blocks(frame.unoccluded))
+        spectra = (fine_dft.spectrum(frame.road.view(np.uint8)), fine_dft.spectrum(frame.unoccluded.view(np.uint8)))
         road_cells = float(frame.road_cells)
 
         # Coarse: every shift in the radius, every heading.
         yaws = self.headings(area)
-        peaks = []
-        surfaces = []
-        rows_c, cols_c = self.coarse.grid.shape
-        for yaw in yaws:
+        surfaces = np.empty((len(yaws),) + self.inside.shape)
+        for h, yaw in enumerate(yaws):
             c, s = math.cos(yaw), math.sin(yaw)
             big = self.coarse.rasterize_rings(area.rings, area.x - s * self._coarse_left,
                                               area.y + c * self._coarse_left, yaw, self._coarse_buf)
-            self._dft_in[:] = 0.0
-            self._dft_in[:rows_c, :cols_c] = big
-            spectrum = cv2.dft(self._dft_in)
-            tp = self._correlate(spectrum, road_spectrum)
-            denominator = road_cells + self._correlate(spectrum, counted_spectrum)
-            dice = np.where(self.inside, 2.0 * tp / np.maximum(denominator, 1e-9), -1.0)
-            surfaces.append(dice)
-            index = np.unravel_index(int(np.argmax(dice)), dice.shape)
-            peaks.append((float(dice[index]), float(yaw), index))
-        peaks.sort(key=lambda p: -p[0])
+            spectrum = coarse.spectrum(big)
+            tp = coarse.correlate(spectrum, road_spectrum)
+            denominator = road_cells + coarse.correlate(spectrum, counted_spectrum)
+            surfaces[h] = np.where(self.inside, 2.0 * tp / np.maximum(denominator, 1e-9), -1.0)
         candidates = len(yaws) * int(np.count_nonzero(self.inside))
+        # Hypotheses: the candidate nearest the GPS pose among those as good as the best, and the best.
+        top = float(surfaces.max())
+        change = (np.hypot(self.shift_x, self.shift_y)[None, :, :]
+                  + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None])
+        nearest = np.unravel_index(int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf))),
+                                   surfaces.shape)
+        hypotheses = [nearest]
+        best_index = np.unravel_index(int(np.argmax(surfaces)), surfaces.shape)
+        if best_index != nearest:
+            hypotheses.append(best_index)
 
-        # Fine: full resolution around the best coarse peaks, climbing in heading from the peak's.
-        best = (dice_before, area.x, area.y, area.yaw)
-        fine = None
-        for _, yaw, (i, j) in peaks[:HYPOTHESES]:
-            c, s = math.cos(yaw), math.sin(yaw)
+        # Fine: full resolution around each hypothesis, climbing in heading from its heading.
+        fine = []
+        for h, i, j in hypotheses:
+            c, s = math.cos(yaws[h]), math.sin(yaws[h])
             dx, dy = float(self.shift_x[i, j]), float(self.shift_y[i, j])
-            hypothesis = self._fine(frame, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy, yaw)
-            candidates += hypothesis[-1]
-            if fine is None or hypothesis[0] > fine[0]:
-                fine = hypothesis
-        score, x, y, yaw, (du, dv, dk), _ = fine
-        if score > best[0]:
-            best = (score, x, y, yaw)
+            fine.append(self._fine(frame, spectra, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy, float(yaws[h])))
+            candidates += fine[-1][-1]
+        best_fine = max(f[0] for f in fine)
+        score, x, y, yaw, (du, dv, dk), _ = next(f for f in fine if f[0] >= best_fine - EQUAL_DICE)
         # Sub-cell and sub-step: the parabola vertices, kept if the validator agrees.
         if du or dv or dk:
             c, s = math.cos(yaw), math.sin(yaw)
@@ -195,31 +219,32 @@ class DenseSearch:
             syaw = yaw + dk * math.radians(FINE_HEADING_STEP_DEG)
             refined = dice_at(frame, raster, area, sx, sy, syaw, self._scratch)
             candidates += 1
-            if refined >= best[0]:
-                best = (refined, sx, sy, syaw)
-
-        _, bx, by, byaw = best
-        dice_after = dice_at(frame, raster, area, bx, by, byaw, self._scratch)
-        margins = self._confidence(area, surfaces[int(np.argmin(np.abs(yaws - peaks[0][1])))], peaks[0][1], bx, by,
-                                   byaw)
-        result = finish(area, METHOD, bx, by, byaw, dice_before, dice_after, margins, candidates)
+            if refined >= score:
+                score, x, y, yaw = refined, sx, sy, syaw
+        if score < dice_before + EQUAL_DICE:
+            # No clearly better fit: the GPS pose stands.
+            score, x, y, yaw = dice_before, area.x, area.y, area.yaw
+        dice_after = dice_at(frame, raster, area, x, y, yaw, self._scratch)
+        h, i, j = nearest
+        margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), x, y, yaw)
+        result = finish(area, METHOD, x, y, yaw, dice_before, dice_after, margins, candidates)
         return result.with_time(perf_counter() - start)
 
-    def _fine(self, frame: BevFrame, area: SearchArea, px: float, py: float, yaw: float):
+    def _fine(self, frame: BevFrame, spectra: tuple[np.ndarray, np.ndarray], area: SearchArea, px: float, py: float,
+              yaw: float):
         """Full-resolution scores in a window around (px, py), hill-climbing the heading in fine steps.
 
         Returns (dice, x, y, yaw of the best cell, parabola offsets (rows, cols, heading steps), cells scored).
         """
-        road, counted = frame.road.view(np.uint8).astype(np.float32), frame.unoccluded.view(np.uint8).astype(np.float32)
         step = math.radians(FINE_HEADING_STEP_DEG)
         planes: dict[int, np.ndarray] = {}
 
         def plane(k: int) -> np.ndarray:
             if k not in planes:
                 big = self.window.rasterize_rings(area.rings, px, py, yaw + k * step, self._win_buf)
-                big = big.view(np.uint8).astype(np.float32)
-                tp = cv2.matchTemplate(big, road, cv2.TM_CCORR)
-                denominator = frame.road_cells + cv2.matchTemplate(big, counted, cv2.TM_CCORR)
+                spectrum = self._fine_dft.spectrum(big.view(np.uint8))
+                tp = self._fine_dft.correlate(spectrum, spectra[0])
+                denominator = frame.road_cells + self._fine_dft.correlate(spectrum, spectra[1])
                 planes[k] = 2.0 * tp / np.maximum(denominator, 1e-9)
             return planes[k]
 
@@ -241,13 +266,14 @@ class DenseSearch:
         return (float(best[u, v]), px + c * dx - s * dy, py + s * dx + c * dy, yaw_k, (du, dv, dk),
                 sum(p.size for p in planes.values()))
 
-    def _confidence(self, area: SearchArea, surface: np.ndarray, yaw: float, x: float, y: float, best_yaw: float
-                    ) -> tuple[float, float, float]:
-        """Margins on the coarse surface of the best heading, over the whole radius."""
+    def _confidence(self, area: SearchArea, surface: np.ndarray, yaw: float, chosen: tuple[int, int], x: float,
+                    y: float, best_yaw: float) -> tuple[float, float, float]:
+        """Margins on the coarse surface of the chosen heading, over the whole radius, around the chosen shift."""
         c, s = math.cos(yaw), math.sin(yaw)
         sx, sy = self.shift_x[self.inside], self.shift_y[self.inside]
         xy = np.stack([area.x + c * sx - s * sy, area.y + s * sx + c * sy], axis=1)
-        return confidence(xy, surface[self.inside], road_yaw_near(area, x, y, best_yaw))
+        index = int(np.flatnonzero(self.inside.ravel()).searchsorted(np.ravel_multi_index(chosen, surface.shape)))
+        return confidence(xy, surface[self.inside], road_yaw_near(area, x, y, best_yaw), index)
 
 
 def dense_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: GeoPose,

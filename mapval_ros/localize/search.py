@@ -101,15 +101,17 @@ def along_across(dx: np.ndarray | float, dy: np.ndarray | float, road_yaw: float
     return c * np.asarray(dx) + s * np.asarray(dy), -s * np.asarray(dx) + c * np.asarray(dy)
 
 
-def confidence(xy: np.ndarray, score: np.ndarray, road_yaw: float) -> tuple[float, float, float]:
-    """Dice margins (overall, along, across) between the best of ``score`` and its best rival.
+def confidence(xy: np.ndarray, score: np.ndarray, road_yaw: float, chosen: int | None = None
+               ) -> tuple[float, float, float]:
+    """Dice margins (overall, along, across) between the chosen candidate (default: the best) and its best rival.
 
-    A rival lies at least :data:`NEIGHBOURHOOD_M` from the best position; along
-    the road, it also lies within :data:`BAND_M` of the road line through the best
+    A rival lies at least :data:`NEIGHBOURHOOD_M` from the chosen position; along
+    the road, it also lies within :data:`BAND_M` of the road line through it
     (across: of the perpendicular). NaN where no candidate qualifies (e.g. a road
-    narrower than the neighbourhood has no rival across it).
+    narrower than the neighbourhood has no rival across it); negative where a
+    rival scores higher.
     """
-    best = int(np.argmax(score))
+    best = int(np.argmax(score)) if chosen is None else int(chosen)
     along, across = along_across(xy[:, 0] - xy[best, 0], xy[:, 1] - xy[best, 1], road_yaw)
     far = np.hypot(along, across) >= NEIGHBOURHOOD_M
     top = float(score[best])
