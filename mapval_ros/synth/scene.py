@@ -438,7 +438,7 @@ def visible_area(camera: CameraModel, frame: Render, raster: GroundRaster, pose:
 
 #: Injected error patches: length along the road and width across it (m).
 ERROR_PATCH_M = (8.0, 3.0)
-_PATCH_STARTS_M = (9.0, 13.0, 7.0, 17.0)
+_PATCH_STARTS_M = (9.0, 13.0, 7.0, 17.0, 21.0)
 
 
 def _road_edge(raster: GroundRaster, pose: Pose2D, x: float, side: float, reach_m: float = 12.0) -> float | None:
