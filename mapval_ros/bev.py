@@ -133,7 +133,7 @@ class BevWarp:
         if labels.shape[:2] != (self.image_size[1], self.image_size[0]):
             raise DatasetError(f"label image is {labels.shape[1]}×{labels.shape[0]}, the warp was built for "
                                f"{self.image_size[0]}×{self.image_size[1]}")
-        return cv2.remap(labels, self._map, None, cv2.INTER_NEAREST, dst=out,
+        return cv2.remap(np.ascontiguousarray(labels), self._map, None, cv2.INTER_NEAREST, dst=out,
                          borderMode=cv2.BORDER_CONSTANT, borderValue=OUTSIDE_LABEL)
 
     @cached_property
@@ -144,14 +144,20 @@ class BevWarp:
         (read 0). Used to draw grid results back into the camera view; built on first use.
         """
         width, height = self.image_size
-        u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-        x, y, down = self.camera.ground_points(u, v)
-        col, row = self.grid.to_pixel(np.where(down, x, np.nan), np.where(down, y, np.nan))
-        inside = down & (col >= -0.5) & (col < self.grid.cols - 0.5) & (row >= -0.5) & (row < self.grid.rows - 0.5)
-        if self.roi_mask is not None:
-            inside &= self.roi_mask
-        map_x = np.where(inside, col, -10.0).astype(np.float32)
-        map_y = np.where(inside, row, -10.0).astype(np.float32)
+        map_x = np.full((height, width), -10.0, dtype=np.float32)
+        map_y = np.full((height, width), -10.0, dtype=np.float32)
+        u = np.arange(width, dtype=np.float64)
+        for top in range(0, height, 128):  # blocks of rows keep the float64 temporaries small
+            rows = slice(top, min(top + 128, height))
+            uu, vv = np.meshgrid(u, np.arange(rows.start, rows.stop, dtype=np.float64))
+            x, y, down = self.camera.ground_points(uu, vv)
+            col, row = self.grid.to_pixel(np.where(down, x, np.nan), np.where(down, y, np.nan))
+            with np.errstate(invalid="ignore"):
+                inside = down & (col >= -0.5) & (col < self.grid.cols - 0.5) & (row >= -0.5) & (row < self.grid.rows - 0.5)
+            if self.roi_mask is not None:
+                inside &= self.roi_mask[rows]
+            map_x[rows][inside] = col[inside]
+            map_y[rows][inside] = row[inside]
         table, _ = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2, nninterpolation=True)
         return table
 
