@@ -103,7 +103,7 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
     """FP/FN regions drawn back into the camera view (RGB, the size of ``rgb`` or of ``labels``).
 
     A pixel is coloured FP when it shows road and the ground cell it sees is FP, FN
-    when it shows non-road ground and its cell is FN. ``map_area`` (the map road in
+    when it shows non-road ground and its cell is FN; pixels outside the ROI are dimmed. ``map_area`` (the map road in
     the vehicle frame, inside the grid) is outlined in white, projected exactly.
     """
     codes = np.zeros(warp.grid.shape, dtype=np.uint8)
@@ -128,6 +128,11 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
         box, where = out[y:y + h, x:x + w], mask[y:y + h, x:x + w]
         tinted = cv2.addWeighted(box, 1.0 - palette.ERROR_ALPHA, np.full_like(box, colour), palette.ERROR_ALPHA, 0.0)
         cv2.copyTo(tinted, where, box)
+    if warp.roi_mask is not None:  # dim what the ROI leaves out, so nobody reads errors into it
+        outside = ~warp.roi_mask
+        if (width, height) != warp.image_size:
+            outside = cv2.resize(outside.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).view(bool)
+        out[outside] = out[outside] // 2
     thickness = max(1, width // 700)
     if map_area is not None and not map_area.is_empty:
         cv2.polylines(out, _project_outline(warp, map_area, width, height), True, palette.MAP_OUTLINE,

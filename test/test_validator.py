@@ -112,6 +112,7 @@ def test_full_resolution_with_roi_and_overlays(scene) -> None:
     assert result.metrics.dice >= 0.95
     assert result.bev_overlay.dtype == np.uint8 and result.bev_overlay.shape[2] == 3
     assert result.camera_overlay.shape == (1024, 2048, 3)
+    assert result.camera_overlay[950:].max() <= 128 < result.camera_overlay[800:900].max()  # outside the ROI: dimmed
     assert result.timing.overlay_ms > 0
     with pytest.raises(DatasetError):
         validator.validate(labels[::2, ::2].copy(), tile, pose)
