@@ -101,20 +101,22 @@ def main() -> int:
     print(f"{len(rows['grid'])} frames on {', '.join(p.name if p else 'the town' for p in maps)}; radius "
           f"{args.radius:g} m; GPS noise σ {args.gps_noise:g} m, heading σ {args.heading_noise:g}°; {size[0]}x{size[1]} "
           f"labels; scenes in {work}; load average {os.getloadavg()[0]:.1f}")
-    print(f"{'method':7} {'across p50/p90 m':>17} {'along p50/p90 m':>16} {'heading p50 °':>13} "
+    print(f"{'method':7} {'position p50 m':>14} {'across p50/p90 m':>17} {'along p50/p90 m':>16} {'heading p50 °':>13} "
           f"{'dice before':>12} {'dice after':>12} {'after>=before':>13} {'wall p50/p90 ms':>16} {'cpu p50 ms':>10} "
           f"{'candidates':>10}")
     medians = {}
     for method, data in rows.items():
         a = np.array(data, dtype=float)
-        medians[method] = (np.median(a[:, 1]), np.median(a[:, 6]))
-        print(f"{method:7} {np.median(a[:, 1]):8.3f}/{np.percentile(a[:, 1], 90):<8.3f} "
+        position = np.median(np.hypot(a[:, 0], a[:, 1]))
+        medians[method] = (np.median(a[:, 1]), np.median(a[:, 6]), position)
+        print(f"{method:7} {position:14.3f} {np.median(a[:, 1]):8.3f}/{np.percentile(a[:, 1], 90):<8.3f} "
               f"{np.median(a[:, 0]):7.2f}/{np.percentile(a[:, 0], 90):<8.2f} {np.median(a[:, 2]):13.2f} "
               f"{np.mean(a[:, 3]):6.2f}±{np.std(a[:, 3]):<5.2f} {np.mean(a[:, 4]):6.3f}±{np.std(a[:, 4]):<5.3f} "
               f"{np.mean(a[:, 4] >= a[:, 3]):13.2f} {1e3 * np.median(a[:, 5]):7.1f}/{1e3 * np.percentile(a[:, 5], 90):<8.1f} "
               f"{1e3 * np.median(a[:, 6]):10.1f} {np.mean(a[:, 7]):10.0f}")
     print(f"dense vs grid: {medians['grid'][1] / medians['dense'][1]:.1f}x less CPU per frame (median); "
-          f"median across-road error {medians['dense'][0]:.3f} m vs {medians['grid'][0]:.3f} m")
+          f"median position error {medians['dense'][2]:.3f} m vs {medians['grid'][2]:.3f} m, "
+          f"across the road {medians['dense'][0]:.3f} m vs {medians['grid'][0]:.3f} m")
     return 0
 
 

@@ -72,6 +72,15 @@ def _parabola(left: float, centre: float, right: float) -> float:
     return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
 
 
+def _rotate_about(x: float, y: float, yaw: float, turn: float, pivot: tuple[float, float]
+                  ) -> tuple[float, float, float]:
+    """The pose (x, y, yaw) turned by ``turn`` about the point ``pivot`` of its vehicle frame (which stays put)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    wx, wy = x + c * pivot[0] - s * pivot[1], y + s * pivot[0] + c * pivot[1]
+    c, s = math.cos(yaw + turn), math.sin(yaw + turn)
+    return wx - (c * pivot[0] - s * pivot[1]), wy - (s * pivot[0] + c * pivot[1]), yaw + turn
+
+
 class _Correlator:
     """Cross-correlations of images of one size with templates of one size, through ``cv2.dft``.
 
@@ -135,6 +144,7 @@ class DenseSearch:
         self._coarse_buf = np.empty(self.coarse.grid.shape, dtype=bool)
         self._win_buf = np.empty(self.window.grid.shape, dtype=bool)
         self._scratch = np.empty(grid.shape, dtype=bool)
+        self._centre_x, self._centre_y = (np.ascontiguousarray(a) for a in grid.centres())
 
     def _blocks(self, mask: np.ndarray) -> np.ndarray:
         """A BEV mask summed over COARSE × COARSE blocks (zero-padded at the bottom/right)."""
@@ -202,12 +212,16 @@ class DenseSearch:
         if best_index != nearest:
             hypotheses.append(best_index)
 
-        # Fine: full resolution around each hypothesis, climbing in heading from its heading.
+        # Fine: full resolution around each hypothesis, climbing in heading from its heading. The heading turns
+        # about the centroid of the segmentation's road, not the rear axle: turning about the axle swings the far
+        # road sideways, so heading and lateral position would trade off and a climb in heading alone would stall.
+        pivot = (float(self._centre_x[frame.road].mean()), float(self._centre_y[frame.road].mean()))
         fine = []
         for h, i, j in hypotheses:
             c, s = math.cos(yaws[h]), math.sin(yaws[h])
             dx, dy = float(self.shift_x[i, j]), float(self.shift_y[i, j])
-            fine.append(self._fine(frame, spectra, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy, float(yaws[h])))
+            fine.append(self._fine(frame, spectra, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy,
+                                   float(yaws[h]), pivot))
             candidates += fine[-1][-1]
         best_fine = max(f[0] for f in fine)
         score, x, y, yaw, (du, dv, dk), _ = next(f for f in fine if f[0] >= best_fine - EQUAL_DICE)
@@ -215,11 +229,11 @@ class DenseSearch:
         if du or dv or dk:
             c, s = math.cos(yaw), math.sin(yaw)
             cell = self.validator.grid.cell
-            sx, sy = x - (c * du - s * dv) * cell, y - (s * du + c * dv) * cell
-            syaw = yaw + dk * math.radians(FINE_HEADING_STEP_DEG)
+            sx, sy, syaw = _rotate_about(x - (c * du - s * dv) * cell, y - (s * du + c * dv) * cell, yaw,
+                                         dk * math.radians(FINE_HEADING_STEP_DEG), pivot)
             refined = dice_at(frame, raster, area, sx, sy, syaw, self._scratch)
             candidates += 1
-            if refined >= score:
+            if refined > score:
                 score, x, y, yaw = refined, sx, sy, syaw
         if score < dice_before + EQUAL_DICE:
             # No clearly better fit: the GPS pose stands.
@@ -231,8 +245,8 @@ class DenseSearch:
         return result.with_time(perf_counter() - start)
 
     def _fine(self, frame: BevFrame, spectra: tuple[np.ndarray, np.ndarray], area: SearchArea, px: float, py: float,
-              yaw: float):
-        """Full-resolution scores in a window around (px, py), hill-climbing the heading in fine steps.
+              yaw: float, pivot: tuple[float, float]):
+        """Full-resolution scores in a window around (px, py), hill-climbing the heading (about ``pivot``) in fine steps.
 
         Returns (dice, x, y, yaw of the best cell, parabola offsets (rows, cols, heading steps), cells scored).
         """
@@ -241,7 +255,8 @@ class DenseSearch:
 
         def plane(k: int) -> np.ndarray:
             if k not in planes:
-                big = self.window.rasterize_rings(area.rings, px, py, yaw + k * step, self._win_buf)
+                big = self.window.rasterize_rings(area.rings, *_rotate_about(px, py, yaw, k * step, pivot),
+                                                  self._win_buf)
                 spectrum = self._fine_dft.spectrum(big.view(np.uint8))
                 tp = self._fine_dft.correlate(spectrum, spectra[0])
                 denominator = frame.road_cells + self._fine_dft.correlate(spectrum, spectra[1])
@@ -259,11 +274,11 @@ class DenseSearch:
         du = _parabola(best[u - 1, v], best[u, v], best[u + 1, v]) if 0 < u < best.shape[0] - 1 else 0.0
         dv = _parabola(best[u, v - 1], best[u, v], best[u, v + 1]) if 0 < v < best.shape[1] - 1 else 0.0
         dk = _parabola(float(plane(k - 1).max()), float(best[u, v]), float(plane(k + 1).max()))
-        yaw_k = yaw + k * step
+        cx, cy, yaw_k = _rotate_about(px, py, yaw, k * step, pivot)
         c, s = math.cos(yaw_k), math.sin(yaw_k)
         cell = self.validator.grid.cell
         dx, dy = (self.window_cells - u) * cell, (self.window_cells - v) * cell
-        return (float(best[u, v]), px + c * dx - s * dy, py + s * dx + c * dy, yaw_k, (du, dv, dk),
+        return (float(best[u, v]), cx + c * dx - s * dy, cy + s * dx + c * dy, yaw_k, (du, dv, dk),
                 sum(p.size for p in planes.values()))
 
     def _confidence(self, area: SearchArea, surface: np.ndarray, yaw: float, chosen: tuple[int, int], x: float,
