@@ -101,7 +101,15 @@ def main() -> int:
 
     cam = CameraModel.from_json(AACHEN)
     if args.labels.is_file():
-        labels = decode_labels(cv2.cvtColor(cv2.imread(str(args.labels)), cv2.COLOR_BGR2RGB), "color")
+        rgb = cv2.cvtColor(cv2.imread(str(args.labels)), cv2.COLOR_BGR2RGB)
+        decode_labels(rgb[:1, :1], "color")  # builds the packed-RGB table once
+        decode_ms = []
+        for _ in range(50):
+            start = time.perf_counter()
+            labels = decode_labels(rgb, "color")
+            decode_ms.append(1e3 * (time.perf_counter() - start))
+        print(f"colour decode 2048×1024: p50 {np.percentile(decode_ms, 50):.2f} ms, "
+              f"p99 {np.percentile(decode_ms, 99):.2f} ms")
         source = f"PIDNet prediction {args.labels.name}"
     else:
         labels = synthetic_labels(cam)
