@@ -153,7 +153,8 @@ class BevWarp:
             x, y, down = self.camera.ground_points(uu, vv)
             col, row = self.grid.to_pixel(np.where(down, x, np.nan), np.where(down, y, np.nan))
             with np.errstate(invalid="ignore"):
-                inside = down & (col >= -0.5) & (col < self.grid.cols - 0.5) & (row >= -0.5) & (row < self.grid.rows - 0.5)
+                inside = (down & (col >= -0.5) & (col < self.grid.cols - 0.5)
+                          & (row >= -0.5) & (row < self.grid.rows - 0.5))
             if self.roi_mask is not None:
                 inside &= self.roi_mask[rows]
             map_x[rows][inside] = col[inside]

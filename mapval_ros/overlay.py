@@ -25,7 +25,8 @@ _LEGEND_HEIGHT = 34
 _SHIFT = 4
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
-_LIGHT_PALETTE = (PALETTE * (1.0 - palette.SEGMENTATION_LIGHTEN) + 255.0 * palette.SEGMENTATION_LIGHTEN).astype(np.uint8)
+_LIGHT_PALETTE = (PALETTE * (1.0 - palette.SEGMENTATION_LIGHTEN)
+                  + 255.0 * palette.SEGMENTATION_LIGHTEN).astype(np.uint8)
 _LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
 
 
