@@ -15,7 +15,7 @@ from mapval_ros.map import open_map
 from mapval_ros.synth.generate import parse_size, read_truth, synthesize
 from mapval_ros.synth.scene import (BORDER, BUILDING, CAR, DEFAULT_CALIBRATION, EGO_VEHICLE, SKY, GroundRaster,
                                     ParkedCar, Pose2D, ego_mask, render)
-from mapval_ros.synth.town import FOOTWAY_LOCAL, TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
+from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
 
 ROAD, SIDEWALK, TERRAIN = 7, 8, 22
 
@@ -69,15 +69,12 @@ def test_town_has_the_promised_features(town):
     # The map reader sees the drivable classes but not the footway.
     assert set(tile.highway) == {"residential", "secondary", "tertiary", "service"}
     assert "footway" not in set(tile.highway)
-    # The footway's middle lies in no road area (the town is rotated: use the same rotation).
-    (x0, y0), (x1, y1) = FOOTWAY_LOCAL
-    foot = np.array(coords)  # rotated node coordinates; find the footway's nodes by its tags
+    # The footway's middle lies in no road area.
     refs = next(r for r, t in ways if t["highway"] == "footway")
-    mid = foot[np.array(refs) - 1].mean(axis=0)
+    mid = np.array(coords)[np.array(refs) - 1].mean(axis=0)
     lat, lon = LocalFrame(TOWN_LAT, TOWN_LON).to_geodetic(mid[0], mid[1])
     fx, fy = tile.to_local(lat, lon)
     assert not shapely.contains_xy(tile.road_area(), float(fx), float(fy))
-    assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(80.0)
     # The roundabout ring is road and its island is not.
     rx, ry = (np.array(coords)[np.array(next(r for r, t in ways if t.get("junction"))) - 1]).mean(axis=0)
     lat, lon = LocalFrame(TOWN_LAT, TOWN_LON).to_geodetic(rx, ry)
@@ -231,3 +228,8 @@ def test_bad_synth_arguments(tmp_path):
     with pytest.raises(ConfigError, match="noise"):
         synthesize(tmp_path, frames=1, gps_noise_m=-1.0, size=(256, 128))
     assert parse_size("1024x512") == (1024, 512)
+
+
+def test_default_calibration_is_the_real_aachen_file(cityscapes_dir):
+    real = json.loads((cityscapes_dir / "camera" / "aachen_000001_000019_camera.json").read_text())
+    assert real == DEFAULT_CALIBRATION

@@ -1,7 +1,5 @@
 """``mapval validate`` end to end on generated datasets (the town and every real OSM extract) and bad input."""
 import csv
-import json
-import math
 import shutil
 import subprocess
 import sys

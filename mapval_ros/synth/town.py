@@ -140,10 +140,6 @@ def town_layout(seed: int = 0) -> tuple[list[tuple[float, float]], list[tuple[li
     return coords, b.ways
 
 
-#: The footway's centre line (local metres, before rotation): tests check it is not in the road area.
-FOOTWAY_LOCAL = ((-140.0, 100.0), (-60.0, 100.0))
-
-
 def town_osm(seed: int = 0, lat: float = TOWN_LAT, lon: float = TOWN_LON) -> str:
     """The town as OSM XML (API 0.6) text, centred on (lat, lon)."""
     coords, ways = town_layout(seed)
