@@ -42,6 +42,10 @@ _MIN_SEGMENT_M = 8.0
 #: A pose is kept when at least this share of the 6–30 m × ±2 m corridor ahead is road: the camera looks down a street.
 _MIN_ROAD_AHEAD = 0.6
 _POSE_TRIES = 500
+#: Poses are drawn within this radius of the map's centre (a city-sized extract needs no city-sized tile).
+SAMPLE_RADIUS_M = 3000.0
+#: Poses keep this far inside the tile: the world raster around a vehicle reaches 90 m (+ the march to its corner).
+_VIEW_MARGIN_M = 150.0
 
 
 @dataclass(frozen=True)
@@ -90,11 +94,16 @@ def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tu
     road (OSM one-way flags are not part of a tile); the vehicle keeps right of
     the centre line by a quarter of the width. A pose is kept when the street ahead
     is road for most of the view, so the camera does not face a wall at a dead end.
+    Only segments at least the view margin inside the tile are used, so every road
+    the camera can see is in the tile.
     """
     seg = tile.segments
-    usable = np.flatnonzero(seg.length >= _MIN_SEGMENT_M)
+    middle = 0.5 * (seg.start + seg.end)
+    inside = np.hypot(middle[:, 0] - tile.center_xy[0], middle[:, 1] - tile.center_xy[1]) <= tile.radius_m - _VIEW_MARGIN_M
+    usable = np.flatnonzero((seg.length >= _MIN_SEGMENT_M) & inside)
     if len(usable) == 0:
-        raise DatasetError(f"the map has no road segment of at least {_MIN_SEGMENT_M:.0f} m to place a vehicle on")
+        raise DatasetError(f"the map has no road segment of at least {_MIN_SEGMENT_M:.0f} m, {_VIEW_MARGIN_M:.0f} m "
+                           "inside the tile, to place a vehicle on")
     weights = seg.length[usable] / seg.length[usable].sum()
     corridor = shapely.box(6.0, -2.0, 30.0, 2.0)
     corner = np.asarray(corridor.exterior.coords)
@@ -146,10 +155,11 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
     source = open_map(map_path)
     min_lon, min_lat, max_lon, max_lat = source.bbox
     lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
-    # A tile over the whole map (its half diagonal, with room for the view beyond the last pose).
+    # A tile over the whole map (its half diagonal, with room for the view beyond the last pose),
+    # at most SAMPLE_RADIUS_M around the centre.
     half_diag = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
                                  (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0)))
-    tile = source.tile(lat0, lon0, half_diag + 150.0)
+    tile = source.tile(lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M))
     rng = np.random.default_rng(seed)
     written: list[SynthFrame] = []
     for index, (pose, width) in enumerate(sample_poses(tile, frames, rng)):
