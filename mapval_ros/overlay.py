@@ -21,7 +21,8 @@ from .bev import BevGrid, BevWarp
 from .labels import PALETTE
 from .metrics import GROUND_CELL, ROAD_CELL, BevFrame, ErrorMasks, Metrics
 
-_LEGEND_HEIGHT = 34
+#: Height of the legend strip on top of the BEV overlay, pixels.
+LEGEND_HEIGHT = 40
 _SHIFT = 4
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
@@ -51,7 +52,7 @@ def _project_outline(warp: BevWarp, area: shapely.Geometry, width: int, height: 
 
 def _legend(canvas: np.ndarray, metrics: Metrics | None) -> None:
     """Top strip: colour keys and the metrics, dark on light."""
-    canvas[:_LEGEND_HEIGHT] = (250, 250, 250)
+    canvas[:LEGEND_HEIGHT] = (250, 250, 250)
     x = 6
     for colour, text in ((palette.FALSE_POSITIVE, "FP"), (palette.FALSE_NEGATIVE, "FN"), ((90, 90, 90), "map")):
         cv2.rectangle(canvas, (x, 6), (x + 12, 18), colour, -1)
@@ -59,7 +60,7 @@ def _legend(canvas: np.ndarray, metrics: Metrics | None) -> None:
         x += 56
     if metrics is not None:
         text = f"IoS {_pct(metrics.ios)}  IoM {_pct(metrics.iom)}  dice {_pct(metrics.dice)}"
-        cv2.putText(canvas, text, (6, 30), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+        cv2.putText(canvas, text, (6, 34), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
 
 
 def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid: BevGrid,
@@ -75,10 +76,15 @@ def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid:
     cells[errors.fn] = palette.FALSE_NEGATIVE
     rows, cols = grid.shape
     ego_margin = max(12, int(round(min(grid.x_min, 3.0) / grid.cell * scale)))
-    canvas = np.full((_LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE,
+    canvas = np.full((LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE,
                      dtype=np.uint8)
-    body = canvas[_LEGEND_HEIGHT:_LEGEND_HEIGHT + rows * scale]
+    body = canvas[LEGEND_HEIGHT:LEGEND_HEIGHT + rows * scale]
     cv2.resize(cells, (cols * scale, rows * scale), dst=body, interpolation=cv2.INTER_NEAREST)
+    for mask in (errors.fp, errors.fn):  # a dark edge keeps the error regions apart from similar labels
+        if mask.any():
+            big = cv2.resize(mask.view(np.uint8), (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
+            contours, _ = cv2.findContours(big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            cv2.drawContours(body, contours, -1, palette.INK, 1)
     _legend(canvas, metrics)
     px_per_m = scale / grid.cell
     # Ego marker: a triangle at (x = 0, y = 0) pointing forward, clamped into the bottom margin.
@@ -90,7 +96,7 @@ def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid:
     cv2.fillConvexPoly(canvas, tri, palette.INK, cv2.LINE_AA)
     # Scale bar: 10 m along the bottom-left of the grid.
     bar = int(round(10.0 * px_per_m))
-    y_bar = _LEGEND_HEIGHT + rows * scale - 8
+    y_bar = LEGEND_HEIGHT + rows * scale - 8
     cv2.line(canvas, (8, y_bar), (8 + bar, y_bar), palette.INK, 2)
     for end in (8, 8 + bar):
         cv2.line(canvas, (end, y_bar - 4), (end, y_bar + 4), palette.INK, 2)

@@ -11,6 +11,7 @@ import shapely
 
 from _scenes import EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
 from mapval_ros import palette
+from mapval_ros.overlay import LEGEND_HEIGHT
 from mapval_ros.validator import FrameValidator
 
 TERRAIN = 22
@@ -37,14 +38,19 @@ def result():
 def test_bev_overlay_colours_and_geometry(result, tmp_path: Path) -> None:
     validator, out, _ = result
     image = out.bev_overlay
-    grid, scale, legend = validator.grid, 2, 34
+    grid, scale, legend = validator.grid, 2, LEGEND_HEIGHT
     body = image[legend:legend + grid.rows * scale]
     assert body.shape[:2] == (grid.rows * scale, grid.cols * scale)
     cells = body[::scale, ::scale]
     fp, fn = out.errors.fp, out.errors.fn
     assert fp.sum() * grid.cell_area == pytest.approx(12.0, rel=0.15)
     assert fn.sum() * grid.cell_area == pytest.approx(20.0, rel=0.15)
-    assert np.all(cells[fp] == palette.FALSE_POSITIVE) and np.all(cells[fn] == palette.FALSE_NEGATIVE)
+    # Error cells carry the paper's colours; their outermost cells carry the dark outline.
+    inner_fp = cv2.erode(fp.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+    inner_fn = cv2.erode(fn.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+    assert inner_fp.sum() > 0.5 * fp.sum() and inner_fn.sum() > 0.5 * fn.sum()
+    assert np.all(cells[inner_fp] == palette.FALSE_POSITIVE) and np.all(cells[inner_fn] == palette.FALSE_NEGATIVE)
+    assert np.all(np.isin(cells[fp].reshape(-1, 3) @ [65536, 256, 1], [0xFF4500, 0x141414]))
     # FP is on the left of the BEV, FN on the right, as in the vehicle frame.
     assert np.flatnonzero(fp.any(axis=0)).max() < grid.cols // 2 < np.flatnonzero(fn.any(axis=0)).min()
     # Map road (translucent black) is darker than the same label off the map; unseen cells are grey.
