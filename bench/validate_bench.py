@@ -129,11 +129,14 @@ def main() -> int:
     validator = FrameValidator(cam, (labels.shape[1], labels.shape[0]), args.bev)
     print(f"set-up (warp tables): {1e3 * (time.perf_counter() - start):.1f} ms")
     run(validator, labels, tile, poses[:20], overlay=True, camera_overlay=True)  # warm-up, lazy tables
-    tracemalloc.start()
     plain = run(validator, labels, tile, poses)
+    bev = run(validator, labels, tile, poses, overlay=True)
+    # Memory in separate passes: tracemalloc slows every allocation and would distort the times.
+    tracemalloc.start()
+    run(validator, labels, tile, poses[:50])
     _, peak_plain = tracemalloc.get_traced_memory()
     tracemalloc.reset_peak()
-    bev = run(validator, labels, tile, poses, overlay=True)
+    run(validator, labels, tile, poses[:50], overlay=True)
     _, peak_bev = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     both = run(validator, labels, tile, poses[: max(20, args.frames // 4)], overlay=True, camera_overlay=True)
