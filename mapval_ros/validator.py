@@ -63,7 +63,8 @@ class FrameValidator:
     ``image_size`` (w, h) is the size of the label images (the camera is scaled to it
     when its calibration is for another size); ``grid`` defaults to
     :class:`~mapval_ros.bev.BevGrid`'s defaults; ``roi`` limits the image;
-    ``occluders`` is ``"ground"`` (default) or ``"paper"``.
+    ``occluders`` is ``"ground"`` (default) or ``"paper"``. The map raster keeps scratch
+    buffers between calls, so one validator serves one thread at a time.
     """
 
     def __init__(self, camera: CameraModel, image_size: tuple[int, int], grid: BevGrid | None = None,
