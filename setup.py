@@ -13,11 +13,11 @@ from setuptools.command.build_py import build_py
 
 PACKAGE = "mapval_ros"
 HERE = Path(__file__).resolve().parent
-CONFIG_FILES = sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml"))
+CONFIG_FILES = sorted(str(p.relative_to(HERE)) for p in (HERE / "config").iterdir() if p.suffix in (".yaml", ".xml"))
 
 
 class BuildPyWithConfig(build_py):
-    """Copy ``config/*.yaml`` into the built package so wheels carry the defaults."""
+    """Copy ``config/*.yaml`` and ``*.xml`` into the built package so wheels carry the defaults."""
 
     def run(self) -> None:
         super().run()

@@ -28,13 +28,15 @@ class PoseMatch:
     """The pose for one frame, or why there is none.
 
     ``age_s`` is the largest time between the frame and a sample that was used
-    (for an interpolated value: the nearer of its two neighbours).
+    (for an interpolated value: the nearer of its two neighbours); ``missing``
+    names the streams without a match ("fix", "heading").
     """
 
     pose: GeoPose | None
     age_s: float
     reason: str = ""
     interpolated: bool = False
+    missing: tuple[str, ...] = ()
 
 
 def _wrap(angle: float) -> float:
@@ -122,14 +124,16 @@ class PoseBuffer:
         with self._lock:
             fix = self._lookup(self._fixes, stamp, angular=False)
             heading = self._lookup(self._headings, stamp, angular=True)
-        problems = []
+        problems, missing = [], []
         if isinstance(fix, str):
             problems.append(f"GPS fix: {fix}")
+            missing.append("fix")
         if isinstance(heading, str):
             problems.append(f"heading: {heading}")
+            missing.append("heading")
         if problems:
             ages = [m[1] for m in (fix, heading) if not isinstance(m, str)]
-            return PoseMatch(None, max(ages) if ages else math.nan, "; ".join(problems))
+            return PoseMatch(None, max(ages) if ages else math.nan, "; ".join(problems), missing=tuple(missing))
         (lat, lon), fix_age, fix_interp = fix
         (yaw,), heading_age, heading_interp = heading
         return PoseMatch(GeoPose(lat, lon, _wrap(yaw)), max(fix_age, heading_age), "", fix_interp or heading_interp)

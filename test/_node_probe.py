@@ -7,6 +7,7 @@ never a fixed sleep.
 """
 from __future__ import annotations
 
+import array
 import math
 import os
 import subprocess
@@ -25,7 +26,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.geo import GeoPose, yaw_to_quaternion
+from mapval_ros.resources import config_path
 from mapval_ros.rosimage import array_to_image
+
+#: A DDS domain of this test run's own, so nodes of other test runs on this machine are not in our graph.
+DOMAIN_ID = os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+#: The shipped Fast DDS profile (16 MiB shared memory), as README recommends for images between processes:
+#: with the default 512 KiB segment, bursts of frames overflow it and reliable QoS repairs the lost
+#: samples (also small ones like fixes on the same connection) only hundreds of milliseconds later.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds_localhost.xml")))
 
 CALIBRATION = {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}
 EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
@@ -77,7 +86,7 @@ def image_msg(stamp: float, labels: np.ndarray, encoding: str = "mono8") -> Imag
     msg.header.frame_id = "camera"
     msg.height, msg.width, msg.encoding = fields.height, fields.width, fields.encoding
     msg.is_bigendian, msg.step = fields.is_bigendian, fields.step
-    msg.data = fields.data
+    msg.data = array.array("B", fields.data)  # one copy; assigning bytes converts element by element
     return msg
 
 
@@ -176,6 +185,26 @@ class Probe:
 
         self.wait(ready, timeout, f"diagnostics stamped {stamp}")
         return found[0]
+
+    def send_frame(self, stamp: float, labels: np.ndarray, pose: GeoPose) -> DiagnosticArray:
+        """camera_info, fix, heading and the frame at ``stamp``; returns the frame's diagnostics."""
+        self.pub_info.publish(camera_info())
+        self.send_pose(stamp, pose)
+        self.pub_seg.publish(image_msg(stamp, labels))
+        return self.diagnostic_at(stamp)
+
+    def send_until_validated(self, stamps: Callable[[], float], labels: np.ndarray, pose: GeoPose,
+                             attempts: int = 40) -> tuple[float, DiagnosticArray]:
+        """Send the frame (a new stamp each time) until it is validated: the first frames find the tile loading."""
+        for _ in range(attempts):
+            stamp = stamps()
+            array = self.send_frame(stamp, labels, pose)
+            status = status_of(array, VALIDATION)
+            if "ios" in values(status):
+                return stamp, array
+            # the tile is loading, or this first frame overtook its camera_info or pose on another topic
+            assert status.message.startswith(("map tile loading", "no camera_info", "no pose")), status.message
+        raise AssertionError(f"no frame validated in {attempts} attempts")
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)

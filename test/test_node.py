@@ -51,21 +51,11 @@ def probe(town, tmp_path_factory):
 
 def send_frame(probe: Probe, labels: np.ndarray, pose: GeoPose) -> tuple[float, object]:
     stamp = next_stamp()
-    probe.pub_info.publish(camera_info())
-    probe.send_pose(stamp, pose)
-    probe.pub_seg.publish(image_msg(stamp, labels))
-    return stamp, probe.diagnostic_at(stamp)
+    return stamp, probe.send_frame(stamp, labels, pose)
 
 
-def validated(probe: Probe, labels: np.ndarray, pose: GeoPose, attempts: int = 40):
-    """Send the frame until the node has a tile for it (the first frames find the map tile loading)."""
-    for _ in range(attempts):
-        stamp, array = send_frame(probe, labels, pose)
-        status = status_of(array, VALIDATION)
-        if "ios" in values(status):
-            return stamp, array
-        assert "map tile loading" in status.message, status.message
-    raise AssertionError("no frame was validated")
+def validated(probe: Probe, labels: np.ndarray, pose: GeoPose):
+    return probe.send_until_validated(next_stamp, labels, pose)
 
 
 def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFrames) -> None:

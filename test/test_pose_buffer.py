@@ -56,7 +56,7 @@ def test_no_match_gives_the_reason() -> None:
     buf.add_fix(0.0, 49.0, 8.0)
     buf.add_heading(0.95, 0.0)
     m = buf.match(1.0)
-    assert m.pose is None
+    assert m.pose is None and m.missing == ("fix",)
     assert "GPS fix: nearest is 1.000 s from the frame (max_pose_age 0.2 s)" in m.reason
     assert "heading" not in m.reason
     assert m.age_s == pytest.approx(0.05)

@@ -283,7 +283,7 @@ class ValidatorNode(Node):
         match = self.poses.match(stamp_seconds(msg.header.stamp))
         if match.pose is None:
             reasons = [match.reason]
-            for key in ("fix", "heading"):
+            for key in match.missing:
                 error = self.inputs.last_error(key)
                 if error:
                     reasons.append(f"last {key} rejected: {error}")

@@ -1,0 +1,223 @@
+"""The node under bad input: every kind of malformed message gets a clear diagnostic, a flood of them
+does not stop it, and a missing or corrupt map leaves it running with ERROR "no map"."""
+from __future__ import annotations
+
+import array
+import itertools
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from sensor_msgs.msg import Image, NavSatStatus
+
+from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg, image_msg,
+                         start_node, status_of, stop_node, to_time, values)
+from mapval_ros.geo import yaw_to_quaternion
+
+_stamps = itertools.count(1)
+
+
+def far_stamp() -> float:
+    """Stamps 100 s apart: a bad fix or heading at one is never near a good one at another."""
+    return 1_600_000_000.0 + 100.0 * next(_stamps)
+
+
+@pytest.fixture(scope="module")
+def town(tmp_path_factory) -> TownFrames:
+    return TownFrames(tmp_path_factory.mktemp("town"), count=1)
+
+
+@pytest.fixture(scope="module")
+def probe(town, tmp_path_factory):
+    log = tmp_path_factory.mktemp("node") / "node.log"
+    proc = start_node(town.map_file, "qos.depth:=50", log=log)  # room for the bursts below
+    probe = Probe("probe_robust")
+    try:
+        probe.wait_for_node(timeout=30)
+        yield probe
+        assert proc.poll() is None, "the node died: " + log.read_text()
+    finally:
+        probe.close()
+        code = stop_node(proc)
+        assert code == 0, log.read_text()
+
+
+def raw_image(stamp: float, height: int, width: int, encoding: str, step: int, data: bytes) -> Image:
+    msg = Image()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = "camera"
+    msg.height, msg.width, msg.encoding, msg.step, msg.is_bigendian = height, width, encoding, step, 0
+    msg.data = array.array("B", data)  # one copy; assigning bytes converts element by element
+    return msg
+
+
+def bad_images(stamp: float, labels: np.ndarray) -> dict[str, Image]:
+    h, w = labels.shape
+    good = labels.tobytes()
+    return {
+        "image encoding 'rgb8' does not carry label_encoding 'labelIds'": raw_image(stamp, h, w, "rgb8", 3 * w, good * 3),
+        "image encoding 'mono16' does not carry": raw_image(stamp, h, w, "mono16", 2 * w, good * 2),
+        "image encoding 'jpeg' does not carry": raw_image(stamp, h, w, "jpeg", w, good),
+        f"step {w - 1} is smaller than width {w}": raw_image(stamp, h, w, "mono8", w - 1, good),
+        f"data is {h * w - 100} bytes, expected step {w} x height {h}": raw_image(stamp, h, w, "mono8", w, good[:-100]),
+        f"data is {h * w} bytes, expected step {w + 8} x height {h}": raw_image(stamp, h, w, "mono8", w + 8, good),
+        "empty image: 0x0": raw_image(stamp, 0, 0, "mono8", 0, b""),
+    }
+
+
+def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFrames) -> None:
+    labels, pose = town.labels[0], town.poses[0]
+    # camera_info missing: nothing has been sent yet
+    stamp = far_stamp()
+    probe.send_pose(stamp, pose)
+    probe.pub_seg.publish(image_msg(stamp, labels))
+    status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+    assert (status.level, status.message) == (DiagnosticStatus.WARN, "no camera_info received on /probe/camera_info")
+
+    for expected, msg in bad_images(far_stamp(), labels).items():
+        msg.header.stamp = to_time(stamp := far_stamp())
+        probe.pub_info.publish(camera_info())
+        probe.pub_seg.publish(msg)
+        status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+        assert status.level == DiagnosticStatus.ERROR
+        assert status.message.startswith("segmentation rejected: ") and expected in status.message, status.message
+
+    bad_infos = {
+        "camera_info K must be 9 finite numbers": camera_info(k=[math.nan] * 9),
+        "focal lengths must be positive": camera_info(k=[0.0, 0.0, 1096.98, 0.0, 0.0, 513.1, 0.0, 0.0, 1.0]),
+        "camera_info image size 0x0 is empty": camera_info(width=0, height=0),
+        "mask 512x256 is not a resize of the 1000x1000 camera_info image": camera_info(width=1000, height=1000),
+        "is not a pinhole matrix": camera_info(k=[2262.5, 0.0, 1096.98, 0.0, 2265.3, 513.1, 0.0, 0.0, 0.0]),
+    }
+    for expected, info in bad_infos.items():
+        stamp = far_stamp()
+        probe.pub_info.publish(info)
+        probe.send_pose(stamp, pose)
+        probe.pub_seg.publish(image_msg(stamp, labels))
+        status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+        assert status.level == DiagnosticStatus.ERROR and status.message.startswith("camera_info unusable: ")
+        assert expected in status.message, status.message
+
+    bad_fixes = {
+        "last fix rejected: status NO_FIX: no position": fix_msg(0, pose.lat, pose.lon, NavSatStatus.STATUS_NO_FIX),
+        "last fix rejected: non-finite position: latitude nan": fix_msg(0, math.nan, pose.lon),
+        "last fix rejected: non-finite position: latitude 49": fix_msg(0, pose.lat, math.inf),
+        "last fix rejected: position out of range: latitude 91": fix_msg(0, 91.0, pose.lon),
+    }
+    for expected, fix in bad_fixes.items():
+        stamp = far_stamp()
+        fix.header.stamp = to_time(stamp)
+        probe.pub_info.publish(camera_info())
+        probe.pub_fix.publish(fix)
+        probe.pub_heading.publish(heading_msg(stamp, yaw_to_quaternion(pose.yaw)))
+        probe.pub_seg.publish(image_msg(stamp, labels))
+        array = probe.diagnostic_at(stamp)
+        status = status_of(array, VALIDATION)
+        assert status.level == DiagnosticStatus.WARN and status.message.startswith("no pose for the frame: GPS fix: ")
+        assert expected in status.message, status.message
+
+    bad_headings = {
+        "has no orientation": (0.0, 0.0, 0.0, 0.0),
+        "orientation quaternion has norm 2, not 1": (0.0, 0.0, 0.0, 2.0),
+        "last heading rejected: quaternion (nan, 0.0, 0.0, 1.0) has no orientation": (math.nan, 0.0, 0.0, 1.0),
+    }
+    for expected, q in bad_headings.items():
+        stamp = far_stamp()
+        probe.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
+        probe.pub_heading.publish(heading_msg(stamp, q))
+        probe.pub_seg.publish(image_msg(stamp, labels))
+        status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+        assert status.level == DiagnosticStatus.WARN and "heading: " in status.message
+        assert expected in status.message and "fix rejected" not in status.message, status.message
+    no_orientation = heading_msg(stamp := far_stamp(), yaw_to_quaternion(pose.yaw))
+    no_orientation.orientation_covariance[0] = -1.0
+    probe.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
+    probe.pub_heading.publish(no_orientation)
+    probe.pub_seg.publish(image_msg(stamp, labels))
+    status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+    assert "orientation_covariance[0] is -1: the message carries no orientation" in status.message
+
+
+def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Probe, town: TownFrames) -> None:
+    """1200 malformed messages in batches of 4, each batch followed by good input: the good frames are
+    validated and the node received (and rejected) every bad message."""
+    labels, pose = town.labels[0], town.poses[0]
+    rng = np.random.default_rng(5)
+    images = list(bad_images(0.0, labels).values())
+    _, array = probe.send_until_validated(far_stamp, labels, pose)
+    before = values(status_of(array, INPUTS))
+    sent = {"segmentation": 0, "fix": 0, "heading": 0, "camera_info": 0}
+    validated = bad = 0
+    for batch in range(300):
+        for i in range(4):
+            stamp = far_stamp()
+            kind = int(rng.integers(0, 5))
+            if kind == 0:
+                image = images[int(rng.integers(0, len(images)))]
+                image.header.stamp = to_time(stamp)
+                probe.pub_seg.publish(image)
+            elif kind == 1:
+                probe.pub_fix.publish(fix_msg(stamp, math.nan if i % 2 else pose.lat, pose.lon,
+                                              NavSatStatus.STATUS_FIX if i % 2 else NavSatStatus.STATUS_NO_FIX))
+            elif kind == 2:
+                probe.pub_heading.publish(heading_msg(stamp, (0.0, 0.0, 0.0, 0.0) if i % 2 else (0.0, 0.0, 3.0, 3.0)))
+            elif kind == 3:
+                probe.pub_info.publish(camera_info(width=0, height=0) if i % 2 else camera_info(k=[math.inf] * 9))
+            else:
+                probe.pub_seg.publish(raw_image(stamp, 4, 4, "mono8", 4, bytes(int(rng.integers(0, 16)))))
+            sent[("segmentation", "fix", "heading", "camera_info", "segmentation")[kind]] += 1
+            bad += 1
+        good_stamp = far_stamp()
+        probe.pub_info.publish(camera_info())
+        probe.send_pose(good_stamp, pose)
+        # Topics are not ordered against each other (and the node's callbacks share the GIL with its worker):
+        # should the frame overtake its fix, heading or camera_info, send it again until they are in.
+        for attempt in range(200):
+            stamp = good_stamp + 0.001 * attempt
+            probe.pub_seg.publish(image_msg(stamp, labels))
+            sent["segmentation"] += 1
+            array = probe.diagnostic_at(stamp)
+            status = status_of(array, VALIDATION)
+            if not status.message.startswith(("no pose", "camera_info unusable")):
+                break
+        assert "ios" in values(status), f"batch {batch}: {status.message}"
+        assert float(values(status)["ios"]) > 0.9
+        validated += 1
+    assert bad == 1200 and validated == 300
+    inputs = values(status_of(array, INPUTS))
+    good = {"segmentation": 0, "fix": 300, "heading": 300, "camera_info": 300}  # good messages besides the frames
+    for key, count in sent.items():
+        received = int(inputs[f"{key}_received"]) - int(before[f"{key}_received"])
+        assert received == count + good[key], (key, received, count)
+    assert int(inputs["fix_rejected"]) - int(before["fix_rejected"]) == sent["fix"]
+    assert int(inputs["heading_rejected"]) - int(before["heading_rejected"]) == sent["heading"]
+
+
+@pytest.mark.parametrize("broken", ["missing", "corrupt"])
+def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: TownFrames, broken: str) -> None:
+    if broken == "missing":
+        map_file = tmp_path / "nowhere.osm.pbf"
+    else:
+        map_file = tmp_path / "corrupt.osm.pbf"
+        map_file.write_bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    proc = start_node(map_file, log=tmp_path / "node.log")
+    probe = Probe(f"probe_nomap_{broken}")
+    try:
+        probe.wait_for_node(timeout=30)
+        probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
+                               and "no map: " in status_of(d, VALIDATION).message for d in probe.diagnostics),
+                   10, "the STALE status with no map before any frame")
+        stamp = far_stamp()
+        probe.pub_info.publish(camera_info())
+        probe.send_pose(stamp, town.poses[0])
+        probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
+        array = probe.diagnostic_at(stamp)
+        status = status_of(array, VALIDATION)
+        assert status.level == DiagnosticStatus.ERROR and status.message.startswith("no map: "), status.message
+        assert str(map_file) in status.message
+        assert status_of(array, INPUTS).level == DiagnosticStatus.ERROR
+        assert proc.poll() is None, "the node keeps running"
+    finally:
+        probe.close()
+        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()
