@@ -1,5 +1,6 @@
 """``mapval validate`` end to end on generated datasets (the town and every real OSM extract) and bad input."""
 import csv
+import json
 import shutil
 import subprocess
 import sys
@@ -229,3 +230,22 @@ def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town, tmp_path,
         # Real predictions see a real street, not the town: the numbers are defined and in range.
         assert 0.0 <= float(row["ios"]) <= 1.0 and float(row["visible_area_m2"]) > 100.0
         assert float(row["tp_area_m2"]) + float(row["fp_area_m2"]) > 50.0
+
+
+def test_two_calibrations_in_one_split_get_one_validator_each(cityscapes_dir, tmp_path, capsys):
+    """The hamburg calibration (pitch 0.05, z 1.18, y −0.1) beside the default aachen one: both score high."""
+    root = tmp_path / "two"
+    synthesize(root, frames=2, seed=7, size=(512, 256))
+    code = main(["synth", "--map", str(root / "town.osm"), "--out", str(root), "--city", "hamburg", "--frames", "2",
+                 "--seed", "8", "--size", "512x256", "--camera",
+                 str(cityscapes_dir / "camera" / "hamburg_000000_046078_camera.json")])
+    assert code == 0
+    capsys.readouterr()
+    hamburg = json.loads((root / "camera" / "val" / "hamburg" / "hamburg_000000_000019_camera.json").read_text())
+    assert hamburg["extrinsic"]["pitch"] == 0.05 and hamburg["intrinsic"]["u0"] == 1048.64
+    code, stdout, _ = _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"),
+                                "--out", str(tmp_path / "m.csv"))
+    assert code == 0 and "4 frames validated" in stdout and "2 calibration(s)" in stdout
+    rows = _rows(tmp_path / "m.csv")
+    assert sorted({r["city"] for r in rows.values()}) == ["darmstadt", "hamburg"]
+    assert all(float(r["dice"]) >= 0.97 for r in rows.values()), rows
