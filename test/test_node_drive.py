@@ -1,0 +1,52 @@
+"""The node's map tile follows the vehicle across the map: replaced in the background before it stops
+covering the view, so no frame on the drive waits for a tile."""
+from __future__ import annotations
+
+import itertools
+import math
+
+from mapval_ros.geo import GeoPose, LocalFrame
+
+from _node_probe import VALIDATION, Probe, TownFrames, start_node, status_of, stop_node, values
+
+_stamps = itertools.count(1)
+
+
+def next_stamp() -> float:
+    return 1_650_000_000.0 + 0.1 * next(_stamps)
+
+
+def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
+    town = TownFrames(tmp_path, count=1)
+    # A small tile (120 m; the view reaches 44 m; the next tile loads 30 m before the view leaves it).
+    proc = start_node(town.map_file, "tile_radius_m:=120.0", "tile_prefetch_m:=30.0", log=tmp_path / "node.log")
+    probe = Probe("probe_drive")
+    try:
+        probe.wait_for_node(timeout=30)
+        lat0, lon0 = town.center
+        frame = LocalFrame(lat0, lon0)
+        route = []
+        for step in range(81):  # 400 m west to east through the town centre, 5 m per frame
+            lat, lon = frame.to_geodetic(-200.0 + 5.0 * step, 0.0)
+            route.append(GeoPose(float(lat), float(lon), 0.0))
+        probe.send_until_validated(next_stamp, town.labels[0], route[0])
+        centres, loads, messages = [], [], []
+        for pose in route[1:]:
+            status = status_of(probe.send_frame(next_stamp(), town.labels[0], pose), VALIDATION)
+            got = values(status)
+            messages.append(status.message)
+            if "ios" in got:
+                centres.append(got["tile_center"])
+                loads.append(int(got["tile_loads"]))
+        assert len(centres) == len(route) - 1, [m for m in messages if "tile" in m]
+        distinct = list(dict.fromkeys(centres))
+        assert len(distinct) >= 4, distinct
+        assert loads == sorted(loads) and loads[-1] >= len(distinct)
+        # every tile was used only where it covers the view: its centre within 120 - 44 m of the vehicle
+        for centre, pose in zip(centres, route[1:]):
+            lat, lon = (float(v) for v in centre.split(","))
+            x, y = LocalFrame(lat, lon).to_local(pose.lat, pose.lon)
+            assert math.hypot(float(x), float(y)) <= 120.0 - math.hypot(40.0, 18.0) + 1e-6
+    finally:
+        probe.close()
+        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()
