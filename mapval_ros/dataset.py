@@ -261,7 +261,8 @@ def read_label_png(path: str | Path, encoding: str = "labelIds") -> np.ndarray:
     if encoding == "color":
         return decode_labels(image, "color_bgr")
     if image.ndim == 3:
-        raise DatasetError(f"{path}: a {encoding} label PNG must have one channel, it has {image.shape[2]}")
+        raise DatasetError(f"{path}: a {encoding} label PNG must have one channel (8-bit grey), it has "
+                           f"{image.shape[2]} (an RGB or palette PNG; for colour-coded labels use the color encoding)")
     if image.dtype != np.uint8:
         raise DatasetError(f"{path}: a {encoding} label PNG must be 8-bit, it is {image.dtype}")
     return decode_labels(image, encoding)
