@@ -28,7 +28,7 @@ checks it cell for cell). Coarse to fine:
 4. Sub-cell: a parabola through the best fine score and its neighbours, in each
    axis and in heading; kept only if the validator scores it at least as high.
 
-The GPS pose stands unless a pose beats it by :data:`EQUAL_DICE`, so the dice
+The GPS pose stands unless a pose beats it by :data:`MIN_GAIN`, so the dice
 after is never below the dice before and a correct pose is not moved.
 """
 from __future__ import annotations
@@ -58,6 +58,9 @@ FINE_HEADING_STEP_DEG = 0.5
 #: Dice differences below this are discretisation noise (a BEV with ~5000 road cells changes by 0.002 for ~5
 #: cells): among fits this close the one nearest the GPS pose is taken, and the GPS pose is kept unless beaten.
 EQUAL_DICE = 0.002
+#: The GPS pose is kept unless a pose beats its dice by this much: smaller gains are within what the scene
+#: and the map disagree by anyway (generated scenes at their true pose have up to 0.007 to gain 0.4 m away).
+MIN_GAIN = 0.01
 #: Metres of position change one radian of heading change counts as when choosing the nearest of equal fits.
 HEADING_LEVER_M = 20.0
 #: At most this many fine heading steps away from a coarse peak's heading.
@@ -235,13 +238,12 @@ class DenseSearch:
             candidates += 1
             if refined > score:
                 score, x, y, yaw = refined, sx, sy, syaw
-        if score < dice_before + EQUAL_DICE:
+        if score < dice_before + MIN_GAIN:
             # No clearly better fit: the GPS pose stands.
             score, x, y, yaw = dice_before, area.x, area.y, area.yaw
-        dice_after = dice_at(frame, raster, area, x, y, yaw, self._scratch)
         h, i, j = nearest
         margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), x, y, yaw)
-        result = finish(area, METHOD, x, y, yaw, dice_before, dice_after, margins, candidates)
+        result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates)
         return result.with_time(perf_counter() - start)
 
     def _fine(self, frame: BevFrame, spectra: tuple[np.ndarray, np.ndarray], area: SearchArea, px: float, py: float,

@@ -96,6 +96,6 @@ def grid_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: 
     fine = np.array([dice_at(frame, raster, area, fx[k], fy[k], yaw[best], scratch) for k in range(len(fx))])
     fine = np.nan_to_num(fine, nan=-1.0)
     k = int(np.argmax(fine))
-    result = finish(area, METHOD, float(fx[k]), float(fy[k]), float(yaw[best]), dice_before, float(fine[k]),
-                    margins, len(x) + len(fx))
+    result = finish(area, frame, raster, METHOD, float(fx[k]), float(fy[k]), float(yaw[best]), dice_before, margins,
+                    len(x) + len(fx))
     return result.with_time(perf_counter() - start)

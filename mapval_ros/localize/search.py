@@ -42,6 +42,8 @@ class SearchArea:
     segments: np.ndarray
 
     def pose(self, x: float, y: float, yaw: float) -> GeoPose:
+        if (x, y, yaw) == (self.x, self.y, self.yaw):
+            return self.gps
         lat, lon = self.tile.frame.to_geodetic(x, y)
         return GeoPose(float(lat), float(lon), wrap(yaw))
 
@@ -122,14 +124,19 @@ def confidence(xy: np.ndarray, score: np.ndarray, road_yaw: float, chosen: int |
     return (margin(far), margin(far & (np.abs(across) <= BAND_M)), margin(far & (np.abs(along) <= BAND_M)))
 
 
-def finish(area: SearchArea, method: str, x: float, y: float, yaw: float,
-           dice_before: float, dice_after: float, margins: tuple[float, float, float], candidates: int
-           ) -> LocalizationResult:
-    """The corrected result at local pose (x, y, yaw), with shifts split along/across the road there."""
+def finish(area: SearchArea, frame: BevFrame, rasterizer: FovRasterizer, method: str, x: float, y: float,
+           yaw: float, dice_before: float, margins: tuple[float, float, float], candidates: int) -> LocalizationResult:
+    """The corrected result at local pose (x, y, yaw), with shifts split along/across the road there.
+
+    The dice after is the validator's at the pose as reported (latitude/longitude), not the search's score at
+    (x, y): a cell centre exactly on a road edge can tip either way in the round trip.
+    """
+    pose = area.pose(x, y, yaw)
+    dice_after = frame.dice(rasterizer.rasterize(area.tile, pose))
     road_yaw = road_yaw_near(area, x, y, yaw)
     along, across = along_across(x - area.x, y - area.y, road_yaw)
     return LocalizationResult(
-        corrected=True, reason="", method=method, gps=area.gps, pose=area.pose(x, y, yaw),
+        corrected=True, reason="", method=method, gps=area.gps, pose=pose,
         shift_m=math.hypot(x - area.x, y - area.y), shift_along_m=float(along), shift_across_m=float(across),
         heading_change_deg=math.degrees(wrap(yaw - area.yaw)),
         dice_before=dice_before, dice_after=dice_after,
