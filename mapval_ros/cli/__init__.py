@@ -20,6 +20,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "replay_cmd",
     "node_cmd",
     "monitor_cmd",
+    "demo_cmd",
     "synth_cmd",
     "validate_cmd",
     "localize_cmd",

@@ -185,6 +185,7 @@ class ValidatorNode(Node):
             self.inputs.reject("fix", reason)
             return
         self.poses.add_fix(stamp_seconds(msg.header.stamp), msg.latitude, msg.longitude)
+        self.tiles.lookup(msg.latitude, msg.longitude)  # starts the first or next tile's load before a frame needs it
 
     def _on_heading(self, msg: Imu) -> None:
         self.inputs.arrived("heading")

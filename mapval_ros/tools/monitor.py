@@ -118,12 +118,13 @@ class DiagnosticsView:
 
 
 def run_monitor(topic: str = "/diagnostics", prefix: str = "", duration: float = math.inf, once: bool = False,
-                stream: IO[str] | None = None, on_array: Callable | None = None, stop: Callable[[], bool] | None = None
-                ) -> DiagnosticsView:
+                stream: IO[str] | None = None, on_array: Callable | None = None, stop: Callable[[], bool] | None = None,
+                node=None) -> DiagnosticsView:
     """Subscribe to ``topic`` and show it until ``duration`` s, the first array (``once``), ``stop()`` or Ctrl-C.
 
     Assumes ``rclpy.init()`` was called. ``on_array`` sees every received array (the demo uses it
-    for its summary).
+    for its summary); ``node`` is a node of the caller's to subscribe with and spin (the demo adds
+    its own subscriptions to it), else the monitor makes and destroys its own.
     """
     from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
@@ -132,13 +133,14 @@ def run_monitor(topic: str = "/diagnostics", prefix: str = "", duration: float =
     stream = stream if stream is not None else sys.stdout
     tty = bool(getattr(stream, "isatty", lambda: False)())
     view = DiagnosticsView(topic=topic, prefix=prefix)
-    node = rclpy.create_node("mapval_monitor")
+    own_node = node is None
+    node = rclpy.create_node("mapval_monitor") if own_node else node
     received: list = []
 
     def on_message(msg: DiagnosticArray) -> None:
         received.append(msg)
 
-    node.create_subscription(DiagnosticArray, topic, on_message, QoSProfile(depth=100))
+    subscription = node.create_subscription(DiagnosticArray, topic, on_message, QoSProfile(depth=100))
     deadline = time.monotonic() + duration
     last_draw = 0.0
     try:
@@ -159,5 +161,8 @@ def run_monitor(topic: str = "/diagnostics", prefix: str = "", duration: float =
             if once and view.arrays:
                 break
     finally:
-        node.destroy_node()
+        if own_node:
+            node.destroy_node()
+        else:
+            node.destroy_subscription(subscription)
     return view

@@ -1,0 +1,270 @@
+"""``mapval demo``: the validator node and the replayer as separate processes, watched like a user would.
+
+The demo finds the sample bag (``bags/`` in the source tree, or one given), or
+generates one on the spot from the synthetic town (``mapval synth`` then
+``mapval convert``), then:
+
+1. starts ``mapval node`` (its own process) with the bag's ``mapval_params.yaml`` and
+   remaps onto the bag's topics;
+2. waits for the node to appear in the graph (discovery, with a timeout);
+3. starts ``mapval replay`` (its own process) on the topics the node reads;
+4. shows ``/diagnostics`` with the monitor and writes every overlay as a PNG;
+5. when the replay is over and every frame is accounted for, stops the node with
+   SIGINT (as Ctrl-C) and writes a summary (frames, alarms raised, mean metrics).
+
+Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and, unless
+the caller chose another, the shipped Fast DDS profile with a 16 MiB
+shared-memory segment (README: images between processes).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+import yaml
+
+from ..errors import ConfigError, MapvalError
+from ..resources import config_path
+
+#: The topics of a converted bag the node reads, by the node's (remappable) input name.
+BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading": "/gps/heading"}
+SEGMENTATION_TOPICS = {"prediction": "/segmentation/prediction", "ground_truth": "/segmentation/ground_truth"}
+VALIDATION = "mapval_validator: road validation"
+
+
+class DemoError(MapvalError):
+    """The demo could not run: no sample, a process that did not start or died."""
+
+
+@dataclass(frozen=True)
+class Sample:
+    bag: Path
+    map_file: Path
+    params: Path | None
+
+
+@dataclass
+class DemoSummary:
+    bag: str
+    map_file: str
+    segmentation_topic: str
+    frames_in_bag: int
+    frames_processed: int = 0
+    frames_validated: int = 0
+    frames_dropped: int = 0
+    alarms_raised: int = 0
+    alarm_messages: list[str] = field(default_factory=list)
+    mean_ios: float = math.nan
+    mean_iom: float = math.nan
+    mean_dice: float = math.nan
+    overlays_written: int = 0
+    out: str = ""
+    frames: list[dict] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        alarms = f"{self.alarms_raised}" + (f" ({'; '.join(self.alarm_messages)})" if self.alarm_messages else "")
+        return [
+            f"mapval demo: {self.bag} against {self.map_file} ({self.segmentation_topic})",
+            f"  frames: {self.frames_in_bag} in the bag, {self.frames_processed} processed, "
+            f"{self.frames_validated} validated, {self.frames_dropped} dropped",
+            f"  alarms raised: {alarms}",
+            f"  mean IoS {self.mean_ios:.3f}  IoM {self.mean_iom:.3f}  dice {self.mean_dice:.3f}",
+            f"  overlays: {self.overlays_written} PNG in {Path(self.out) / 'overlays'}",
+            f"  summary: {Path(self.out) / 'summary.json'}",
+        ]
+
+
+def bag_message_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic from a rosbag2 ``metadata.yaml``."""
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise DemoError(f"{bag}: not a rosbag2 bag ({exc})") from exc
+
+
+def find_sample(root: Path) -> Sample | None:
+    """The first bag under ``root`` (a folder with metadata.yaml) with an OSM map in it or beside it."""
+    if not root.is_dir():
+        return None
+    for metadata in sorted(root.rglob("metadata.yaml")):
+        bag = metadata.parent
+        maps = sorted(bag.glob("*.osm")) or sorted(bag.parent.glob("*.osm"))
+        if maps:
+            params = bag / "mapval_params.yaml"
+            return Sample(bag, maps[0], params if params.is_file() else None)
+    return None
+
+
+def generate_sample(work: Path, frames: int = 8, size: tuple[int, int] = (1024, 512)) -> Sample:
+    """A bag from the synthetic town, made here and now: ``mapval synth`` then ``mapval convert``."""
+    from ..bag.convert import ConvertOptions, convert
+    from ..synth.generate import PREDICTIONS_DIR, synthesize
+
+    dataset = work / "cityscapes"
+    synthesize(dataset, frames=frames, seed=0, size=size)
+    bags = work / "bags"
+    convert(dataset, ConvertOptions(out=bags, predictions=dataset / PREDICTIONS_DIR, force=True))
+    metadata = sorted(bags.rglob("metadata.yaml"))
+    if not metadata:
+        raise DemoError(f"converting the generated dataset in {dataset} wrote no bag")
+    bag = metadata[0].parent
+    params = bag / "mapval_params.yaml"
+    return Sample(bag, dataset / "town.osm", params if params.is_file() else None)
+
+
+def ros_environment() -> dict[str, str]:
+    """The environment of every process the demo starts (and of the demo itself)."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds_localhost.xml")))
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def _stamp_key(stamp) -> str:
+    return f"{stamp.sec}.{stamp.nanosec:09d}"
+
+
+def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: float = 1.0,
+             stream: IO[str] | None = None, discovery_timeout: float = 30.0) -> DemoSummary:
+    """Run node + replayer on ``sample``, show the monitor on ``stream``, write overlays and the summary to ``out``."""
+    import cv2
+    import rclpy
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import Image
+
+    from ..node.diagnostics import values_of
+    from .monitor import level_of, run_monitor
+
+    stream = stream if stream is not None else sys.stdout
+    if not (math.isfinite(rate) and rate > 0):
+        raise ConfigError(f"--rate must be positive, got {rate}")
+    seg_topic = SEGMENTATION_TOPICS[segmentation]
+    counts = bag_message_counts(sample.bag)
+    if seg_topic not in counts:
+        raise DemoError(f"{sample.bag} has no {seg_topic} (topics: {', '.join(sorted(counts))})")
+    summary = DemoSummary(str(sample.bag), str(sample.map_file), seg_topic, counts[seg_topic], out=str(out))
+    overlays = out / "overlays"
+    overlays.mkdir(parents=True, exist_ok=True)
+    env = ros_environment()
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+
+    node_cmd = [sys.executable, "-m", "mapval_ros", "node", "--map", str(sample.map_file)]
+    if sample.params is not None:
+        node_cmd += ["--params-file", str(sample.params)]
+    node_cmd += ["--ros-args", "-r", f"segmentation:={seg_topic}"]
+    for name, topic in BAG_TOPICS.items():
+        node_cmd += ["-r", f"{name}:={topic}"]
+    node_log = out / "node.log"
+    replay_log = out / "replay.log"
+    node_proc = subprocess.Popen(node_cmd, stdout=node_log.open("w"), stderr=subprocess.STDOUT, env=env)
+    replay_proc: subprocess.Popen | None = None
+    rclpy.init()
+    try:
+        node = rclpy.create_node("mapval_demo")
+        written = {"n": 0}
+
+        def save(kind: str, msg: Image) -> None:
+            if msg.encoding != "rgb8":
+                return
+            rgb = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, 3)
+            cv2.imwrite(str(overlays / f"{_stamp_key(msg.header.stamp)}_{kind}.png"), rgb[:, :, ::-1])
+            written["n"] += 1
+
+        node.create_subscription(Image, "/mapval_validator/overlay", lambda m: save("bev", m), QoSProfile(depth=10))
+        node.create_subscription(Image, "/mapval_validator/overlay_camera", lambda m: save("camera", m),
+                                 QoSProfile(depth=10))
+        deadline = time.monotonic() + discovery_timeout
+        while not (node.count_subscribers(seg_topic) > 0 and node.count_publishers("/diagnostics") > 0
+                   and node.count_publishers("/mapval_validator/overlay") > 0):
+            if node_proc.poll() is not None:
+                raise DemoError(f"the validator node exited with code {node_proc.returncode}:\n{_tail(node_log)}")
+            if time.monotonic() > deadline:
+                raise DemoError(f"the validator node did not appear within {discovery_timeout:g} s:\n{_tail(node_log)}")
+            rclpy.spin_once(node, timeout_sec=0.1)
+        print(f"mapval demo: validator node up (pid {node_proc.pid}); replaying {sample.bag} at {rate:g}x",
+              file=stream, flush=True)
+
+        replay_cmd = [sys.executable, "-m", "mapval_ros", "replay", str(sample.bag), "--rate", str(rate),
+                      "--topics", seg_topic, *BAG_TOPICS.values(), "--wait-for-subscribers", "1",
+                      "--wait-timeout", str(discovery_timeout)]
+        replay_proc = subprocess.Popen(replay_cmd, stdout=replay_log.open("w"), stderr=subprocess.STDOUT, env=env)
+        frames: dict[str, dict] = {}
+        state = {"replay_done": math.inf}
+
+        def on_array(array) -> None:
+            for status in array.status:
+                if status.name != VALIDATION:
+                    continue
+                got = values_of(status)
+                level = level_of(status.level)
+                if "frames_processed" in got and "latency_ms" in got:  # a frame's status, not a STALE republish
+                    frames[_stamp_key(array.header.stamp)] = {
+                        "stamp": _stamp_key(array.header.stamp), "level": level.name, "message": status.message,
+                        **{k: float(got[k]) for k in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2") if k in got}}
+                    summary.frames_processed = int(got["frames_processed"])
+                    summary.frames_validated = int(got["frames_validated"])
+                    summary.frames_dropped = int(got["frames_dropped"])
+                    raised = int(got.get("alarms_raised", summary.alarms_raised))
+                    if raised > summary.alarms_raised:
+                        summary.alarm_messages.append(status.message)
+                    summary.alarms_raised = raised
+
+        def finished() -> bool:
+            if replay_proc.poll() is not None and math.isinf(state["replay_done"]):
+                state["replay_done"] = time.monotonic()
+            if node_proc.poll() is not None:
+                return True
+            accounted = summary.frames_processed + summary.frames_dropped >= summary.frames_in_bag
+            return not math.isinf(state["replay_done"]) and (accounted or time.monotonic() - state["replay_done"] > 10)
+
+        run_monitor("/diagnostics", prefix="mapval_validator", stream=stream, on_array=on_array, stop=finished,
+                    node=node)
+        # the overlays of the last frame may still be on their way
+        for _ in range(10):
+            rclpy.spin_once(node, timeout_sec=0.05)
+        summary.overlays_written = written["n"]
+        node.destroy_node()
+    finally:
+        if replay_proc is not None:
+            _stop(replay_proc)
+        node_code = _stop(node_proc)
+        rclpy.try_shutdown()
+    if replay_proc.returncode != 0:
+        raise DemoError(f"the replayer failed (exit {replay_proc.returncode}):\n{_tail(replay_log)}")
+    if node_code != 0:
+        raise DemoError(f"the validator node exited with code {node_code}:\n{_tail(node_log)}")
+    summary.frames = sorted(frames.values(), key=lambda f: f["stamp"])
+    for key in ("ios", "iom", "dice"):
+        numbers = [f[key] for f in summary.frames if key in f and math.isfinite(f[key])]
+        setattr(summary, f"mean_{key}", float(np.mean(numbers)) if numbers else math.nan)
+    (out / "summary.json").write_text(json.dumps(asdict(summary), indent=2) + "\n")
+    return summary
