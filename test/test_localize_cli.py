@@ -98,8 +98,10 @@ def test_bad_pose_files_are_one_line_errors(noisy_town, tmp_path, capsys):
 def test_poses_file_round_trip_and_checks(tmp_path):
     gps = GeoPose.from_compass(49.87, 8.65, 30.0)
     moved = GeoPose.from_compass(49.87001, 8.65002, 31.5)
-    good = LocalizationResult(True, "", "dense", gps, moved, 2.1, 0.5, -2.0, -1.5, 0.4, 0.98, 0.01, 0.001, 0.2,
-                              40000, 0.012)
+    good = LocalizationResult(True, "", "dense", gps, moved, shift_m=2.1, shift_along_m=0.5, shift_across_m=-2.0,
+                              heading_change_deg=-1.5, dice_before=0.4, dice_after=0.98, confidence=0.01,
+                              confidence_along=0.001, confidence_across=0.2, road_yaw=0.9, candidates=40000,
+                              time_s=0.012)
     bad = LocalizationResult.not_corrected("dense", gps, NO_ROAD_IN_RADIUS, 0.1, 0.001)
     path = tmp_path / "poses.csv"
     write_poses(path, [("a_000000_000019", good), ("b_000000_000019", bad)])

@@ -26,7 +26,7 @@ class LocalizationResult:
 
     ``shift_m`` is the distance from the GPS position to the corrected one;
     ``shift_along_m``/``shift_across_m`` split it along and across (to the left
-    of) the road at the corrected position. ``confidence`` is the dice margin
+    of) the road at the corrected position, whose ENU yaw is ``road_yaw``. ``confidence`` is the dice margin
     between the best candidate and the best one at least
     :data:`~mapval_ros.localize.search.NEIGHBOURHOOD_M` away from it;
     ``confidence_along``/``confidence_across`` restrict the rival to a band along
@@ -48,6 +48,7 @@ class LocalizationResult:
     confidence: float = NAN
     confidence_along: float = NAN
     confidence_across: float = NAN
+    road_yaw: float = NAN
     candidates: int = 0
     time_s: float = NAN
 

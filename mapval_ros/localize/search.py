@@ -140,7 +140,8 @@ def finish(area: SearchArea, frame: BevFrame, rasterizer: FovRasterizer, method:
         shift_m=math.hypot(x - area.x, y - area.y), shift_along_m=float(along), shift_across_m=float(across),
         heading_change_deg=math.degrees(wrap(yaw - area.yaw)),
         dice_before=dice_before, dice_after=dice_after,
-        confidence=margins[0], confidence_along=margins[1], confidence_across=margins[2], candidates=candidates)
+        confidence=margins[0], confidence_along=margins[1], confidence_across=margins[2], road_yaw=road_yaw,
+        candidates=candidates)
 
 
 def dice_at(frame: BevFrame, rasterizer: FovRasterizer, area: SearchArea, x: float, y: float, yaw: float,

@@ -1,0 +1,117 @@
+"""The self-correction tracker: offsets learnt only in the directions a scene fixes, jumps gated out."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mapval_ros.camera import CameraModel
+from mapval_ros.geo import GeoPose, LocalFrame
+from mapval_ros.localize import DenseSearch
+from mapval_ros.localize.result import NO_ROAD_IN_RADIUS, LocalizationResult
+from mapval_ros.localize.tracker import OffsetTracker
+from mapval_ros.map import open_map
+from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, render
+from mapval_ros.validator import FrameValidator
+
+FRAME = LocalFrame(49.87, 8.65)
+
+
+def _pose(x: float, y: float, yaw: float) -> GeoPose:
+    lat, lon = FRAME.to_geodetic(x, y)
+    return GeoPose(float(lat), float(lon), yaw)
+
+
+def _result(gps_xy, true_xy, road_yaw, along_conf, across_conf, turn_deg=0.0) -> LocalizationResult:
+    """A correction that moved the fix at ``gps_xy`` to ``true_xy`` on a road of ``road_yaw``."""
+    gps = _pose(*gps_xy, road_yaw)
+    return LocalizationResult(True, "", "dense", gps, _pose(*true_xy, road_yaw + math.radians(turn_deg)),
+                              confidence=min(along_conf, across_conf), confidence_along=along_conf,
+                              confidence_across=across_conf, road_yaw=road_yaw,
+                              heading_change_deg=turn_deg)
+
+
+def _xy(pose: GeoPose) -> np.ndarray:
+    return np.array([float(v) for v in FRAME.to_local(pose.lat, pose.lon)])
+
+
+def test_straight_road_fixes_only_the_across_offset():
+    bias = np.array([2.0, 1.5])  # the GPS reads 2 m east and 1.5 m north of the truth
+    tracker = OffsetTracker()
+    rng = np.random.default_rng(0)
+    north = math.pi / 2
+    for k in range(10):
+        true = np.array([0.0, 10.0 * k])
+        measured = true + np.array([rng.normal(0, 0.1), rng.normal(0, 3.0)])  # along: anywhere (ambiguous)
+        assert tracker.update(_result(true + bias, measured, north, 0.0005, 0.15), stamp=0.1 * k, frame=FRAME)
+    corrected = _xy(tracker.apply(_pose(*(np.array([0.0, 100.0]) + bias), north), FRAME))
+    assert corrected[0] == pytest.approx(0.0, abs=0.15)  # across (east): learnt
+    assert corrected[1] == pytest.approx(100.0 + bias[1], abs=0.01)  # along (north): untouched
+    # Then a street east-west: now north is across and gets fixed, east stays.
+    east = 0.0
+    for k in range(10):
+        true = np.array([10.0 * k, 100.0])
+        measured = true + np.array([rng.normal(0, 3.0), rng.normal(0, 0.1)])
+        tracker.update(_result(true + bias, measured, east, 0.0005, 0.15), stamp=1.0 + 0.1 * k, frame=FRAME)
+    corrected = _xy(tracker.apply(_pose(*(np.array([100.0, 100.0]) + bias), east), FRAME))
+    assert corrected == pytest.approx([100.0, 100.0], abs=0.2)
+    assert tracker.accepted == 20 and tracker.rejected == 0
+
+
+def test_rejects_ambiguous_uncorrected_and_jumps():
+    tracker = OffsetTracker()
+    north = math.pi / 2
+    for k in range(5):
+        tracker.update(_result((1.0, 10.0 * k), (0.0, 10.0 * k), north, 0.05, 0.15, turn_deg=-1.0), 0.1 * k, FRAME)
+    assert tracker.offset == pytest.approx([-1.0, 0.0], abs=0.05)
+    assert math.degrees(tracker.yaw_offset) == pytest.approx(-1.0, abs=0.1)
+    before = tracker.offset.copy()
+    # The next street, 12 m away, fits as well: a jump far beyond the tracked uncertainty.
+    assert not tracker.update(_result((1.0, 50.0), (-11.0, 50.0), north, 0.05, 0.15), 0.6, FRAME)
+    assert "gated out" in tracker.last_reason
+    assert not tracker.update(_result((1.0, 60.0), (0.0, 60.0), north, 0.001, 0.002), 0.7, FRAME)
+    assert "ambiguous" in tracker.last_reason
+    gps = _pose(1.0, 70.0, north)
+    assert not tracker.update(LocalizationResult.not_corrected("dense", gps, NO_ROAD_IN_RADIUS), 0.8, FRAME)
+    assert NO_ROAD_IN_RADIUS in tracker.last_reason
+    assert tracker.offset == pytest.approx(before)
+    assert tracker.rejected == 3
+    # The uncertainty grows while nothing is learnt.
+    std = tracker.std_m
+    tracker.update(LocalizationResult.not_corrected("dense", gps, NO_ROAD_IN_RADIUS), 60.8, FRAME)
+    assert tracker.std_m[0] > std[0] + 1.0
+
+
+def test_dense_results_on_a_drive_converge(tmp_path):
+    """Driving north towards a crossing with a constant GPS bias: across first, along once the crossing shows."""
+    lat, lon = 49.87, 8.65
+    frame = LocalFrame(lat, lon)
+    xs, ys = np.array([0.0, 0.0, 0.0, -300.0, 300.0]), np.array([-300.0, 0.0, 300.0, 0.0, 0.0])
+    lats, lons = frame.to_geodetic(xs, ys)
+    nodes = "".join(f'<node id="{i + 1}" version="1" lat="{a:.9f}" lon="{b:.9f}"/>' for i, (a, b) in
+                    enumerate(zip(lats, lons)))
+    tags = '<tag k="highway" v="residential"/><tag k="width" v="8"/>'
+    ways = (f'<way id="1" version="1"><nd ref="1"/><nd ref="2"/><nd ref="3"/>{tags}</way>'
+            f'<way id="2" version="1"><nd ref="4"/><nd ref="2"/><nd ref="5"/>{tags}</way>')
+    (tmp_path / "cross.osm").write_text(f"<?xml version='1.0'?><osm version=\"0.6\">{nodes}{ways}</osm>")
+    tile = open_map(tmp_path / "cross.osm").tile(lat, lon, 400.0)
+    validator = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), (1024, 512))
+    search = DenseSearch(validator, 5.0)
+    tracker = OffsetTracker()
+    bias = np.array([1.2, -2.0])
+    yaw = math.pi / 2
+    along_used = []
+    for k, y in enumerate((-90.0, -80.0, -70.0, -30.0, -25.0, -20.0)):
+        raster = GroundRaster(tile, 2.0, y)
+        labels = render(validator.camera, raster, [], Pose2D(2.0, y, yaw), np.random.default_rng(k)).labels
+        gps = GeoPose(*(float(v) for v in tile.frame.to_geodetic(2.0 + bias[0], y + bias[1])), yaw)
+        # As the node does: search around the tracked pose, measure the offset from the raw fix.
+        result = search(validator.bev_frame(labels), tile, tracker.apply(gps, tile.frame))
+        assert tracker.update(result, stamp=float(k), frame=tile.frame, fix=gps), tracker.last_reason
+        along_used.append("along" in tracker.last_reason)
+    est = tracker.apply(GeoPose(*(float(v) for v in tile.frame.to_geodetic(2.0 + bias[0], bias[1])), yaw), tile.frame)
+    x, y = (float(v) for v in tile.frame.to_local(est.lat, est.lon))
+    assert x == pytest.approx(2.0, abs=0.2)  # across: learnt on the straight part
+    assert y == pytest.approx(0.0, abs=0.5)  # along: learnt once the crossing is in view
+    assert along_used[:3] == [False, False, False] and any(along_used[3:])
