@@ -13,6 +13,8 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
 
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.validator import FrameValidator
@@ -167,3 +169,21 @@ def test_statuses_go_stale_at_1hz_when_frames_stop(probe: Probe, town: TownFrame
     gap = (stale[-1].header.stamp.sec + 1e-9 * stale[-1].header.stamp.nanosec
            - stale[-2].header.stamp.sec - 1e-9 * stale[-2].header.stamp.nanosec)
     assert 0.8 < gap < 1.3
+
+
+def test_a_best_effort_publisher_is_reported_as_incompatible(probe: Probe) -> None:
+    best_effort = probe.node.create_publisher(Image, "/probe/segmentation",
+                                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    try:
+        def reported() -> bool:
+            return any("incompatible" in values(status_of(d, INPUTS)).get("segmentation_last_error", "")
+                       for d in probe.diagnostics[-3:])
+
+        probe.wait(reported, 10, "the inputs status to report the incompatible publisher")
+        error = next(values(status_of(d, INPUTS))["segmentation_last_error"] for d in reversed(probe.diagnostics)
+                     if "incompatible" in values(status_of(d, INPUTS)).get("segmentation_last_error", ""))
+        assert error == ("a publisher's QoS is incompatible (RELIABILITY); this subscription is reliable; "
+                         "set qos.reliability:=best_effort to accept best-effort publishers")
+        assert best_effort.get_subscription_count() == 0
+    finally:
+        probe.node.destroy_publisher(best_effort)

@@ -22,6 +22,7 @@ class InputStats:
     arrivals: deque = field(default_factory=deque)
     received: int = 0
     rejected: int = 0
+    lost: int = 0
     last_error: str = ""
     last_arrival: float = -math.inf
 
@@ -66,6 +67,11 @@ class InputMonitor:
         with self._lock:
             self.inputs[key].reject(reason)
 
+    def lost(self, key: str, count: int) -> None:
+        """Messages the middleware reports lost on the way (best-effort QoS, full queues)."""
+        with self._lock:
+            self.inputs[key].lost += count
+
     def last_error(self, key: str) -> str:
         with self._lock:
             return self.inputs[key].last_error
@@ -92,7 +98,8 @@ class InputMonitor:
                 age = stats.age_s(now)
                 out += [(f"{key}_topic", stats.topic), (f"{key}_rate_hz", stats.rate_hz(now)),
                         (f"{key}_age_s", age if math.isfinite(age) else math.nan),
-                        (f"{key}_received", stats.received), (f"{key}_rejected", stats.rejected)]
+                        (f"{key}_received", stats.received), (f"{key}_rejected", stats.rejected),
+                        (f"{key}_lost", stats.lost)]
                 if stats.last_error:
                     out.append((f"{key}_last_error", stats.last_error))
         return out

@@ -31,7 +31,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -125,13 +126,16 @@ class ValidatorNode(Node):
         qos = QoSProfile(depth=int(s["qos.depth"]), history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE if s["qos.reliability"] == "reliable"
                          else ReliabilityPolicy.BEST_EFFORT)
-        self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos)
-        self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos)
-        self._sub_fix = self.create_subscription(NavSatFix, "fix", self._on_fix, qos)
-        self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos)
-        self.inputs = InputMonitor({
-            "segmentation": self._sub_seg.topic_name, "camera_info": self._sub_info.topic_name,
-            "fix": self._sub_fix.topic_name, "heading": self._sub_heading.topic_name})
+        self.inputs = InputMonitor({key: self.resolve_topic_name(key) for key in
+                                    ("segmentation", "camera_info", "fix", "heading")})
+        self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos,
+                                                 event_callbacks=self._qos_events("segmentation"))
+        self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos,
+                                                  event_callbacks=self._qos_events("camera_info"))
+        self._sub_fix = self.create_subscription(NavSatFix, "fix", self._on_fix, qos,
+                                                 event_callbacks=self._qos_events("fix"))
+        self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos,
+                                                     event_callbacks=self._qos_events("heading"))
         self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
         self.pub_camera_overlay = self.create_publisher(Image, "~/overlay_camera", 2)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -169,6 +173,23 @@ class ValidatorNode(Node):
         self.alarms.configure(settings.alarms, settings.debounce)
         self.processor.configure(settings)
         return SetParametersResult(successful=True)
+
+    def _qos_events(self, key: str) -> SubscriptionEventCallbacks:
+        """Say so when a publisher cannot connect (e.g. best-effort against our reliable) or messages are lost."""
+        reliability = self.settings["qos.reliability"]
+
+        def incompatible(info) -> None:
+            policy = qos_policy_name_from_kind(info.last_policy_kind)
+            reason = (f"a publisher's QoS is incompatible ({policy}); this subscription is {reliability}"
+                      + ("; set qos.reliability:=best_effort to accept best-effort publishers"
+                         if policy == "RELIABILITY" else ""))
+            self.inputs.reject(key, reason)
+            self.get_logger().warning(f"{self.inputs.inputs[key].topic}: {reason}")
+
+        def lost(info) -> None:
+            self.inputs.lost(key, info.total_count_change)
+
+        return SubscriptionEventCallbacks(incompatible_qos=incompatible, message_lost=lost)
 
     # -- callbacks: check and store, never process ------------------------------------------------
     def _on_segmentation(self, msg: Image) -> None:
