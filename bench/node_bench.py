@@ -10,6 +10,7 @@ and RSS are read from the node's /proc entries.
     python bench/node_bench.py                      # 10 Hz and 30 Hz, 60 s each, then a 600 s soak at 30 Hz
     python bench/node_bench.py --seconds 20 --soak 120
     python bench/node_bench.py --default-transport  # without the shipped Fast DDS profile
+    python bench/node_bench.py --best-effort        # best-effort publishers and subscriptions
 
 Figures go to stdout (and, with --json, to a file). Runs on the synthetic town.
 """
@@ -78,12 +79,12 @@ def make_frames(work: Path, count: int) -> tuple[Path, list, list[np.ndarray]]:
 
 
 class Bench:
-    def __init__(self, node_pid: int, overlays: bool) -> None:
+    def __init__(self, node_pid: int, overlays: bool, best_effort: bool) -> None:
         import rclpy
         from builtin_interfaces.msg import Time
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
         self.rclpy, self.Time, self.Image, self.Imu, self.NavSatFix = rclpy, Time, Image, Imu, NavSatFix
@@ -91,7 +92,7 @@ class Bench:
         self.pid = node_pid
         rclpy.init()
         self.node = rclpy.create_node("mapval_bench")
-        qos = QoSProfile(depth=5)
+        qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE)
         self.pub_seg = self.node.create_publisher(Image, "/bench/segmentation", qos)
         self.pub_info = self.node.create_publisher(CameraInfo, "/bench/camera_info", qos)
         self.pub_fix = self.node.create_publisher(NavSatFix, "/bench/fix", qos)
@@ -224,6 +225,7 @@ def main() -> int:
     parser.add_argument("--soak", type=float, default=600.0, help="seconds of the RSS loop at the highest rate (0: none)")
     parser.add_argument("--overlays", action="store_true", help="also subscribe to both overlays")
     parser.add_argument("--default-transport", action="store_true", help="do not use config/fastdds_localhost.xml")
+    parser.add_argument("--best-effort", action="store_true", help="best-effort publishers and node subscriptions")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args()
 
@@ -241,11 +243,13 @@ def main() -> int:
     log = (work / "node.log").open("w")
     node = subprocess.Popen([sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args",
                              "-r", "segmentation:=/bench/segmentation", "-r", "camera_info:=/bench/camera_info",
-                             "-r", "fix:=/bench/fix", "-r", "heading:=/bench/heading"],
+                             "-r", "fix:=/bench/fix", "-r", "heading:=/bench/heading",
+                             "-p", f"qos.reliability:={'best_effort' if args.best_effort else 'reliable'}"],
                             stdout=log, stderr=subprocess.STDOUT, env=env)
     results: dict = {"transport": "default" if args.default_transport else "fastdds_localhost.xml (16 MiB SHM)",
+                     "qos": "best_effort" if args.best_effort else "reliable",
                      "overlays_subscribed": args.overlays, "image": "2048x1024 mono8", "runs": []}
-    bench = Bench(node.pid, args.overlays)
+    bench = Bench(node.pid, args.overlays, args.best_effort)
     try:
         bench.wait_for_node()
         images = bench.image_msgs(labels)

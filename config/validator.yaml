@@ -42,5 +42,8 @@ mapval_validator:
     # Overlays: ~/overlay (BEV) and ~/overlay_camera (camera view), rgb8; computed only while subscribed. [run time]
     publish_overlay: true
     publish_camera_overlay: true
+    # Draw the camera overlay on the camera image (topic `image`, rgb8/bgr8, matched to the frame by stamp)
+    # instead of on the label colours. Off by default: every image is 6 MB to receive even when no one looks.
+    camera_image: false
     # Subscription QoS: reliable | best_effort, and the queue depth (see README on best-effort publishers).
     qos: {reliability: reliable, depth: 5}

@@ -39,7 +39,7 @@ os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds
 CALIBRATION = {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}
 EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
 REMAPS = ["-r", "segmentation:=/probe/segmentation", "-r", "camera_info:=/probe/camera_info",
-          "-r", "fix:=/probe/fix", "-r", "heading:=/probe/heading"]
+          "-r", "fix:=/probe/fix", "-r", "heading:=/probe/heading", "-r", "image:=/probe/image"]
 VALIDATION = "mapval_validator: road validation"
 INPUTS = "mapval_validator: inputs"
 
@@ -126,6 +126,7 @@ class Probe:
         self.pub_info = self.node.create_publisher(CameraInfo, "/probe/camera_info", qos)
         self.pub_fix = self.node.create_publisher(NavSatFix, "/probe/fix", qos)
         self.pub_heading = self.node.create_publisher(Imu, "/probe/heading", qos)
+        self.pub_image = self.node.create_publisher(Image, "/probe/image", qos)
         self.diagnostics: list[DiagnosticArray] = []
         self.overlays: dict[str, list[Image]] = {"bev": [], "camera": []}
         self._cond = threading.Condition()

@@ -6,7 +6,6 @@ import subprocess
 import sys
 import time
 
-import pytest
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import math
 
+import cv2
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -40,7 +41,7 @@ def town(tmp_path_factory) -> TownFrames:
 def probe(town, tmp_path_factory):
     log = tmp_path_factory.mktemp("node") / "node.log"
     proc = start_node(town.map_file, "alarms.raise_k:=2", "alarms.window_n:=3", "alarms.clear_m:=2",
-                      "stale_timeout_s:=0.5", log=log)
+                      "stale_timeout_s:=0.5", "camera_image:=true", log=log)
     probe = Probe("probe_node_test")
     try:
         probe.wait_for_node(timeout=30)
@@ -83,7 +84,13 @@ def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFr
 
 
 def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
-    stamp, array = validated(probe, town.labels[0], town.poses[0])
+    """The camera overlay is drawn on the camera image of the same stamp, sent at twice the mask's size."""
+    validated(probe, town.labels[0], town.poses[0])
+    camera_rgb = np.random.default_rng(2).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
+    stamp = next_stamp()
+    probe.pub_image.publish(image_msg(stamp, camera_rgb, "rgb8"))
+    array = probe.send_frame(stamp, town.labels[0], town.poses[0])
+    assert "ios" in values(status_of(array, VALIDATION))
     t = to_time(stamp)
     probe.wait(lambda: any(m.header.stamp == t for m in probe.overlays["bev"])
                and any(m.header.stamp == t for m in probe.overlays["camera"]), 10, "both overlays of the frame")
@@ -92,8 +99,9 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
     lat, lon = (float(v) for v in values(status_of(array, VALIDATION))["tile_center"].split(","))
     yaw = quaternion_to_yaw(*yaw_to_quaternion(town.poses[0].yaw))
     pose = GeoPose(town.poses[0].lat, town.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
+    rgb = cv2.resize(camera_rgb, (512, 256), interpolation=cv2.INTER_AREA)
     expected = FrameValidator(town.camera, (512, 256)).validate(
-        town.labels[0], town.source.tile(lat, lon, 400.0), pose, overlay=True, camera_overlay=True)
+        town.labels[0], town.source.tile(lat, lon, 400.0), pose, overlay=True, camera_overlay=True, rgb=rgb)
     for msg, image in ((bev, expected.bev_overlay), (cam, expected.camera_overlay)):
         h, w = image.shape[:2]
         assert (msg.encoding, msg.height, msg.width, msg.step, msg.is_bigendian) == ("rgb8", h, w, 3 * w, 0)

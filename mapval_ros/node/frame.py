@@ -114,11 +114,11 @@ class FrameProcessor:
         return self._validator
 
     def validate(self, camera: CameraModel, labels: np.ndarray, tile: MapTile, match: PoseMatch,
-                 overlay: bool, camera_overlay: bool) -> FrameOutcome:
+                 overlay: bool, camera_overlay: bool, rgb: np.ndarray | None = None) -> FrameOutcome:
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
         start = time.perf_counter()
-        result = validator.validate(labels, tile, match.pose, overlay=overlay, camera_overlay=camera_overlay)
+        result = validator.validate(labels, tile, match.pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb)
         validate_ms = 1e3 * (time.perf_counter() - start)
         metrics = {key: float(getattr(result.metrics, key)) for key in METRIC_KEYS}
         return FrameOutcome(metrics, result.metrics.note, match.pose, tile, match.age_s, match.interpolated, validate_ms,

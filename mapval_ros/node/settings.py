@@ -67,6 +67,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("stale_timeout_s", "an input silent this long (s) is stale", 0.1, 600.0, runtime=True),
     ParamSpec("publish_overlay", "publish ~/overlay (BEV overlay, rgb8)", runtime=True),
     ParamSpec("publish_camera_overlay", "publish ~/overlay_camera (camera-view overlay, rgb8)", runtime=True),
+    ParamSpec("camera_image", "subscribe to 'image' (the camera image, same stamps) and draw the camera overlay on it"),
     ParamSpec("qos.reliability", "subscription reliability", choices=RELIABILITIES),
     ParamSpec("qos.depth", "subscription queue depth", 1, 100),
 )

@@ -26,33 +26,35 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+import cv2
+import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
-from diagnostic_msgs.msg import DiagnosticArray
-
 from ..alarms import AlarmTracker, Level
-from ..camera import CameraModel
 from ..errors import MapvalError
 from ..geo import quaternion_to_yaw
 from ..labels import decode_labels
 from ..pose_buffer import PoseBuffer
-from ..rosimage import image_to_array
+from ..rosimage import image_to_array, to_rgb
 from ..tile_holder import TileHolder, TileState
 from .diagnostics import StatusBuilder, make_array
+from .frame import FrameOutcome, FrameProcessor
 from .inputs import InputMonitor
 from .settings import NODE_NAME, SPECS, Settings, check_value, defaults
-from .frame import FrameProcessor, FrameOutcome
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
 _ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
 _FIX_STATUS = {NavSatStatus.STATUS_NO_FIX: "NO_FIX"}
+#: Camera images kept for stamp matching: the frame usually comes a few tens of milliseconds after its image.
+_CAMERA_IMAGES_KEPT = 8
 
 
 def stamp_seconds(stamp) -> float:
@@ -136,6 +138,9 @@ class ValidatorNode(Node):
                                                  event_callbacks=self._qos_events("fix"))
         self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos,
                                                      event_callbacks=self._qos_events("heading"))
+        self._camera_images: dict[tuple[int, int], Image] = {}
+        if s["camera_image"]:
+            self.create_subscription(Image, "image", self._on_camera_image, qos)
         self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
         self.pub_camera_overlay = self.create_publisher(Image, "~/overlay_camera", 2)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -194,6 +199,13 @@ class ValidatorNode(Node):
     # -- callbacks: check and store, never process ------------------------------------------------
     def _on_segmentation(self, msg: Image) -> None:
         self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation")))
+
+    def _on_camera_image(self, msg: Image) -> None:
+        """Keep the last few camera images by stamp; the frame with the same stamp draws its overlay on one."""
+        images = self._camera_images
+        images[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
+        while len(images) > _CAMERA_IMAGES_KEPT:
+            images.pop(next(iter(images)))
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         self.inputs.arrived("camera_info")
@@ -319,11 +331,30 @@ class ValidatorNode(Node):
             return None
         want_overlay = settings["publish_overlay"] and self.pub_overlay.get_subscription_count() > 0
         want_camera = settings["publish_camera_overlay"] and self.pub_camera_overlay.get_subscription_count() > 0
+        rgb = self._camera_rgb(msg, status) if want_camera else None
         try:
-            return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera)
+            return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera, rgb)
         except MapvalError as exc:
             status.summary(Level.ERROR, f"validation failed: {exc}")
             return None
+
+    def _camera_rgb(self, msg: Image, status: StatusBuilder) -> np.ndarray | None:
+        """The camera image with the frame's stamp as RGB at the mask's size, or None (overlay on label colours)."""
+        if not self.settings["camera_image"]:
+            return None
+        image = self._camera_images.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        if image is None:
+            status.add("camera_image", "none with the frame's stamp")
+            return None
+        try:
+            rgb = to_rgb(image_to_array(image.height, image.width, image.encoding, image.is_bigendian,
+                                        image.step, image.data), image.encoding)
+        except MapvalError as exc:
+            status.add("camera_image", f"rejected: {exc}")
+            return None
+        if rgb.shape[:2] != (msg.height, msg.width):
+            rgb = cv2.resize(rgb, (msg.width, msg.height), interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(rgb)
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish_overlays(self, msg: Image, outcome: FrameOutcome, settings: Settings) -> None:

@@ -37,6 +37,7 @@ from ..resources import config_path
 
 #: The topics of a converted bag the node reads, by the node's (remappable) input name.
 BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading": "/gps/heading"}
+CAMERA_IMAGE_TOPIC = "/camera/image_raw"
 SEGMENTATION_TOPICS = {"prediction": "/segmentation/prediction", "ground_truth": "/segmentation/ground_truth"}
 VALIDATION = "mapval_validator: road validation"
 
@@ -183,6 +184,10 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
     node_cmd += ["--ros-args", "-r", f"segmentation:={seg_topic}"]
     for name, topic in BAG_TOPICS.items():
         node_cmd += ["-r", f"{name}:={topic}"]
+    replayed = [seg_topic, *BAG_TOPICS.values()]
+    if CAMERA_IMAGE_TOPIC in counts:  # draw the camera overlay on the camera image
+        node_cmd += ["-r", f"image:={CAMERA_IMAGE_TOPIC}", "-p", "camera_image:=true"]
+        replayed.append(CAMERA_IMAGE_TOPIC)
     node_log = out / "node.log"
     replay_log = out / "replay.log"
     node_proc = subprocess.Popen(node_cmd, stdout=node_log.open("w"), stderr=subprocess.STDOUT, env=env)
@@ -214,7 +219,7 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
               file=stream, flush=True)
 
         replay_cmd = [sys.executable, "-m", "mapval_ros", "replay", str(sample.bag), "--rate", str(rate),
-                      "--topics", seg_topic, *BAG_TOPICS.values(), "--wait-for-subscribers", "1",
+                      "--topics", *replayed, "--wait-for-subscribers", "1",
                       "--wait-timeout", str(discovery_timeout)]
         replay_proc = subprocess.Popen(replay_cmd, stdout=replay_log.open("w"), stderr=subprocess.STDOUT, env=env)
         frames: dict[str, dict] = {}
