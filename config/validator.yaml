@@ -45,5 +45,8 @@ mapval_validator:
     # Draw the camera overlay on the camera image (topic `image`, rgb8/bgr8, matched to the frame by stamp)
     # instead of on the label colours. Off by default: every image is 6 MB to receive even when no one looks.
     camera_image: false
+    # Frames waiting for the worker thread; when full the oldest is dropped (counted in frames_dropped).
+    # 1 = always the latest frame only; 2 also absorbs one slow frame without a drop.
+    frame_queue: 2
     # Subscription QoS: reliable | best_effort, and the queue depth (see README on best-effort publishers).
     qos: {reliability: reliable, depth: 5}

@@ -68,6 +68,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("publish_overlay", "publish ~/overlay (BEV overlay, rgb8)", runtime=True),
     ParamSpec("publish_camera_overlay", "publish ~/overlay_camera (camera-view overlay, rgb8)", runtime=True),
     ParamSpec("camera_image", "subscribe to 'image' (the camera image, same stamps) and draw the camera overlay on it"),
+    ParamSpec("frame_queue", "frames waiting for the worker; when full the oldest is dropped (1 = latest only)", 1, 10),
     ParamSpec("qos.reliability", "subscription reliability", choices=RELIABILITIES),
     ParamSpec("qos.depth", "subscription queue depth", 1, 100),
 )

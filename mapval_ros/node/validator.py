@@ -8,12 +8,11 @@ numbers come from the ROS-free core (:class:`~mapval_ros.validator.FrameValidato
 :class:`~mapval_ros.alarms.AlarmTracker`); this module only moves messages.
 
 Threads: the executor runs the subscription callbacks, which only check and
-store (a fix or heading goes into the pose buffer, a segmentation into a
-one-slot mailbox); one worker thread validates the newest frame. A frame that
-arrives while the previous one is still in the mailbox replaces it (latest
-wins) and is counted in ``frames_dropped``, so the node's latency stays one
-frame's processing time however fast frames come. Map tiles load on the tile
-holder's own thread.
+store (a fix or heading goes into the pose buffer, a segmentation into a short
+queue of ``frame_queue`` frames); one worker thread validates the frames. A
+frame that arrives while the queue is full pushes the oldest waiting one out
+(latest wins), counted in ``frames_dropped``, so the node's latency stays
+bounded however fast frames come. Map tiles load on the tile holder's own thread.
 """
 from __future__ import annotations
 
@@ -22,6 +21,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -62,27 +62,32 @@ def stamp_seconds(stamp) -> float:
 
 
 class Mailbox:
-    """One slot: ``put`` replaces what is there (counting it as dropped), ``take`` waits for a message."""
+    """A bounded frame queue: ``put`` drops the oldest waiting frame when full (counted), ``take`` waits for one.
 
-    def __init__(self) -> None:
+    Capacity 1 is pure latest-wins; 2 (the default) also rides out one slow frame (a GC pause, a
+    busy core) without a drop, at the price of one frame of extra latency while it catches up.
+    """
+
+    def __init__(self, capacity: int) -> None:
         self._cond = threading.Condition()
-        self._item: Any = None
+        self._items: deque = deque()
+        self.capacity = capacity
         self._closed = False
         self.dropped = 0
 
     def put(self, item: Any) -> None:
         with self._cond:
-            if self._item is not None:
+            while len(self._items) >= self.capacity:
+                self._items.popleft()
                 self.dropped += 1
-            self._item = item
+            self._items.append(item)
             self._cond.notify()
 
     def take(self, timeout: float) -> Any:
         with self._cond:
-            if self._item is None and not self._closed:
+            if not self._items and not self._closed:
                 self._cond.wait(timeout)
-            item, self._item = self._item, None
-            return item
+            return self._items.popleft() if self._items else None
 
     def close(self) -> None:
         with self._cond:
@@ -152,7 +157,7 @@ class ValidatorNode(Node):
         self._publish_lock = threading.Lock()
         self.frames_validated = 0
         self.frames_processed = 0
-        self.mailbox = Mailbox()
+        self.mailbox = Mailbox(int(s["frame_queue"]))
         self._running = True
         self._worker = threading.Thread(target=self._work, name="mapval-validate", daemon=True)
         self._worker.start()

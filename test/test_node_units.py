@@ -1,0 +1,91 @@
+"""The node's pieces without a running node: the frame queue, fix and heading checks, camera from camera_info."""
+from __future__ import annotations
+
+import math
+import threading
+
+import pytest
+from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
+
+from mapval_ros.errors import CalibrationError
+from mapval_ros.geo import yaw_to_quaternion
+from mapval_ros.node.frame import camera_from_info
+from mapval_ros.node.validator import Mailbox, fix_problem, heading_yaw
+
+K = [2262.52, 0.0, 1096.98, 0.0, 2265.30, 513.137, 0.0, 0.0, 1.0]
+EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+
+
+def test_mailbox_latest_wins_and_counts_drops() -> None:
+    box = Mailbox(1)
+    for i in range(5):
+        box.put(i)
+    assert box.take(0.0) == 4 and box.dropped == 4
+    assert box.take(0.0) is None
+    box = Mailbox(2)
+    for i in range(5):
+        box.put(i)
+    assert (box.take(0.0), box.take(0.0), box.dropped) == (3, 4, 3)
+
+
+def test_mailbox_take_wakes_on_put_and_on_close() -> None:
+    box = Mailbox(2)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(box.take(10.0)))
+    reader.start()
+    box.put("frame")
+    reader.join(5)
+    assert got == ["frame"]
+    reader = threading.Thread(target=lambda: got.append(box.take(10.0)))
+    reader.start()
+    box.close()
+    reader.join(5)
+    assert not reader.is_alive() and got[-1] is None
+
+
+def fix(lat: float, lon: float, status: int = NavSatStatus.STATUS_FIX) -> NavSatFix:
+    msg = NavSatFix(latitude=lat, longitude=lon)
+    msg.status.status = status
+    return msg
+
+
+def test_fix_checks() -> None:
+    assert fix_problem(fix(49.87, 8.65)) == ""
+    assert fix_problem(fix(49.87, 8.65, NavSatStatus.STATUS_GBAS_FIX)) == ""
+    assert fix_problem(fix(49.87, 8.65, NavSatStatus.STATUS_NO_FIX)) == "status NO_FIX: no position"
+    assert fix_problem(fix(math.nan, 8.65)).startswith("non-finite position")
+    assert fix_problem(fix(49.87, -math.inf)).startswith("non-finite position")
+    assert fix_problem(fix(-90.5, 8.65)).startswith("position out of range")
+
+
+def imu(q: tuple[float, float, float, float], covariance0: float = 0.0) -> Imu:
+    msg = Imu()
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
+    msg.orientation_covariance[0] = covariance0
+    return msg
+
+
+def test_heading_checks_hand_worked() -> None:
+    # REP-103: yaw 90 degrees = facing north; quaternion (0, 0, sin 45°, cos 45°)
+    assert heading_yaw(imu((0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)))) == pytest.approx(math.pi / 2)
+    assert heading_yaw(imu(yaw_to_quaternion(-2.0))) == pytest.approx(-2.0)
+    assert heading_yaw(imu((0.0, 0.0, 0.0, 1.004))) == pytest.approx(0.0)  # float32-level norm error is fine
+    with pytest.raises(ValueError, match="has no orientation"):
+        heading_yaw(imu((0.0, 0.0, 0.0, 0.0)))
+    with pytest.raises(ValueError, match="norm 2, not 1"):
+        heading_yaw(imu((0.0, 0.0, 0.0, 2.0)))
+    with pytest.raises(ValueError, match="carries no orientation"):
+        heading_yaw(imu((0.0, 0.0, 0.0, 1.0), covariance0=-1.0))
+
+
+def test_camera_from_camera_info_scales_to_the_mask() -> None:
+    full = camera_from_info(K, 2048, 1024, EXTRINSIC, (2048, 1024))
+    assert (full.fx, full.u0, full.image_size) == (2262.52, 1096.98, (2048, 1024))
+    half = camera_from_info(K, 2048, 1024, EXTRINSIC, (1024, 512))
+    assert half.image_size == (1024, 512) and half.fx == pytest.approx(2262.52 / 2)
+    assert half.u0 == pytest.approx((1096.98 + 0.5) / 2 - 0.5)
+    assert (half.x, half.pitch) == (1.7, 0.038)
+    with pytest.raises(CalibrationError, match="not a resize"):
+        camera_from_info(K, 2048, 1024, EXTRINSIC, (1000, 1000))
+    with pytest.raises(CalibrationError, match="9 finite numbers"):
+        camera_from_info(K[:8], 2048, 1024, EXTRINSIC, (2048, 1024))
