@@ -262,4 +262,8 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
         assert result.reason == reason
         assert result.pose == gps
         assert math.isfinite(result.time_s)
+        if reason == NO_ROAD_IN_RADIUS:
+            assert result.dice_before == 0.0  # the segmentation's road, and no map road in view
+        if reason == TILE_TOO_SMALL:
+            assert math.isnan(result.dice_before)
     assert grid_reach(validator.grid) + RADIUS > 30.0

@@ -52,7 +52,7 @@ METHOD = "dense"
 #: Coarse cells are COARSE × COARSE BEV cells (0.4 m at the default 0.2 m): 16× less correlation work.
 COARSE = 2
 HEADING_SPAN_DEG = 2.0
-HEADING_STEP_DEG = 1.0
+HEADING_STEP_DEG = 2.0
 ROAD_HEADING_WINDOW_DEG = 15.0
 FINE_HEADING_STEP_DEG = 0.5
 #: Dice differences below this are discretisation noise (a BEV with ~5000 road cells changes by 0.002 for ~5
@@ -181,7 +181,7 @@ class DenseSearch:
     def __call__(self, frame: BevFrame, tile: MapTile, gps: GeoPose) -> LocalizationResult:
         """Correct ``gps`` with the reference BEV ``frame`` (the validator's :meth:`~FrameValidator.bev_frame`)."""
         start = perf_counter()
-        area = precheck(frame, self.validator.grid, tile, gps, self.radius, METHOD)
+        area = precheck(frame, self.validator.raster, tile, gps, self.radius, METHOD)
         if isinstance(area, LocalizationResult):
             return area.with_time(perf_counter() - start)
         raster = self.validator.raster
@@ -212,7 +212,9 @@ class DenseSearch:
                                    surfaces.shape)
         hypotheses = [nearest]
         best_index = np.unravel_index(int(np.argmax(surfaces)), surfaces.shape)
-        if best_index != nearest:
+        # The best needs its own fine search only where the nearest's window and heading climb do not reach it.
+        if (abs(best_index[1] - nearest[1]) > 1 or abs(best_index[2] - nearest[2]) > 1
+                or abs(yaws[best_index[0]] - yaws[nearest[0]]) > math.radians(HEADING_STEP_DEG) + 1e-9):
             hypotheses.append(best_index)
 
         # Fine: full resolution around each hypothesis, climbing in heading from its heading. The heading turns

@@ -68,7 +68,7 @@ def grid_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: 
                 across_step: float = ACROSS_STEP_M) -> LocalizationResult:
     """Correct ``gps`` by the paper's coarse-to-fine grid over the roads; ``frame`` is the reference BEV."""
     start = perf_counter()
-    area = precheck(frame, validator.grid, tile, gps, radius, METHOD)
+    area = precheck(frame, validator.raster, tile, gps, radius, METHOD)
     if isinstance(area, LocalizationResult):
         return area.with_time(perf_counter() - start)
     raster = validator.raster

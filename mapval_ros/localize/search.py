@@ -66,15 +66,21 @@ def search_area(tile: MapTile, gps: GeoPose, radius: float, grid: BevGrid) -> Se
     return SearchArea(tile, gps, x, y, gps.yaw, radius, road_rings(polygons), near)
 
 
-def precheck(frame: BevFrame, grid: BevGrid, tile: MapTile, gps: GeoPose, radius: float, method: str
+def precheck(frame: BevFrame, rasterizer: FovRasterizer, tile: MapTile, gps: GeoPose, radius: float, method: str
              ) -> SearchArea | LocalizationResult:
-    """The search area, or the uncorrected result saying why there is nothing to search."""
-    if frame.road_cells == 0:
-        return LocalizationResult.not_corrected(method, gps, EMPTY_SEGMENTATION)
-    area = search_area(tile, gps, radius, grid)
-    if isinstance(area, str):
-        return LocalizationResult.not_corrected(method, gps, area)
-    return area
+    """The search area, or the uncorrected result saying why there is nothing to search.
+
+    The uncorrected result has the dice at the GPS pose where the tile reaches that far.
+    """
+    reason = EMPTY_SEGMENTATION if frame.road_cells == 0 else ""
+    area = search_area(tile, gps, radius, rasterizer.grid)
+    if isinstance(area, SearchArea) and not reason:
+        return area
+    reason = reason or area
+    dice = math.nan
+    if tile.covers(gps.lat, gps.lon, grid_reach(rasterizer.grid)):
+        dice = frame.dice(rasterizer.rasterize(tile, gps))
+    return LocalizationResult.not_corrected(method, gps, reason, dice)
 
 
 def wrap(angle: float) -> float:
