@@ -115,3 +115,34 @@ def test_dense_results_on_a_drive_converge(tmp_path):
     assert x == pytest.approx(2.0, abs=0.2)  # across: learnt on the straight part
     assert y == pytest.approx(0.0, abs=0.5)  # along: learnt once the crossing is in view
     assert along_used[:3] == [False, False, False] and any(along_used[3:])
+
+
+def test_self_correction_follows_a_drive_and_resets_when_time_goes_back(tmp_path):
+    from mapval_ros.localize.tracker import SelfCorrection
+
+    lat, lon = 49.87, 8.65
+    frame = LocalFrame(lat, lon)
+    lats, lons = frame.to_geodetic(np.array([0.0, 0.0, -300.0, 300.0]), np.array([-300.0, 300.0, 40.0, 40.0]))
+    nodes = "".join(f'<node id="{i + 1}" version="1" lat="{a:.9f}" lon="{b:.9f}"/>' for i, (a, b) in
+                    enumerate(zip(lats, lons)))
+    tags = '<tag k="highway" v="residential"/><tag k="width" v="7"/>'
+    ways = (f'<way id="1" version="1"><nd ref="1"/><nd ref="2"/>{tags}</way>'
+            f'<way id="2" version="1"><nd ref="3"/><nd ref="4"/>{tags}</way>')
+    (tmp_path / "t.osm").write_text(f"<?xml version='1.0'?><osm version=\"0.6\">{nodes}{ways}</osm>")
+    tile = open_map(tmp_path / "t.osm").tile(lat, lon, 400.0)
+    validator = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), (1024, 512))
+    correction = SelfCorrection()
+    bias = (2.5, -1.0)
+    yaw = math.pi / 2
+    for k, y in enumerate((-40.0, -30.0, -20.0, -10.0)):
+        labels = render(validator.camera, GroundRaster(tile, 1.75, y), [], Pose2D(1.75, y, yaw),
+                        np.random.default_rng(k)).labels
+        fix = GeoPose(*(float(v) for v in tile.frame.to_geodetic(1.75 + bias[0], y + bias[1])), yaw + 0.03)
+        pose, result = correction.correct(validator, labels, tile, fix, stamp=100.0 + k)
+        assert result.corrected
+    x, _ = (float(v) for v in tile.frame.to_local(pose.lat, pose.lon))
+    assert x == pytest.approx(1.75, abs=0.2)
+    assert pose.yaw == pytest.approx(yaw, abs=math.radians(0.3))
+    assert correction.tracker.accepted == 4
+    correction.correct(validator, labels, tile, fix, stamp=5.0)  # a bag played again from the start
+    assert correction.tracker.accepted == 1

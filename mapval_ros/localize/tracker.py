@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geo import GeoPose, LocalFrame
+from .dense import DenseSearch
 from .result import LocalizationResult
 
 
@@ -140,3 +141,41 @@ class OffsetTracker:
         x, y = frame.to_local(gps.lat, gps.lon)
         lat, lon = frame.to_geodetic(float(x) + self.offset[0], float(y) + self.offset[1])
         return GeoPose(float(lat), float(lon), math.remainder(gps.yaw + self.yaw_offset, 2 * math.pi))
+
+
+#: Search radius of the node's self-correction (m): the search starts at the tracked pose, so once the
+#: tracker has converged it only needs to cover the drift between frames; 8 m also catches a first fix
+#: 1.6σ off for a 5 m GNSS error, at a third of the cost of the 15 m offline default.
+SELF_RADIUS_M = 8.0
+
+
+class SelfCorrection:
+    """The node's ``correction: self``: a dense search on the incoming segmentation, smoothed over time.
+
+    Each frame is searched around the tracked pose (the fix plus the offset so
+    far) within ``radius``; the tracker learns the offset from the raw fix. The
+    pose to validate at is the tracked one, never the frame's own best fit: a
+    frame is not validated against the map pulled onto itself (README).
+    """
+
+    def __init__(self, radius: float = SELF_RADIUS_M, config: TrackerConfig | None = None) -> None:
+        self.radius = float(radius)
+        self.config = config
+        self.tracker = OffsetTracker(config)
+        self._search: DenseSearch | None = None
+
+    def reset(self) -> None:
+        self.tracker = OffsetTracker(self.config)
+
+    def correct(self, validator, labels: np.ndarray, tile, fix: GeoPose, stamp: float
+                ) -> tuple[GeoPose, LocalizationResult]:
+        """(pose to validate at, this frame's correction) for the label image ``labels`` with GPS ``fix``."""
+        if self.tracker.stamp is not None and stamp < self.tracker.stamp - 1.0:
+            self.reset()  # time went backwards (a bag restarted): the old offset belongs to another drive
+        if self._search is None or self._search.validator is not validator:
+            self._search = DenseSearch(validator, self.radius)  # the node rebuilt its validator
+        search = self._search
+        start = self.tracker.apply(fix, tile.frame)
+        result = search(validator.bev_frame(labels), tile, start)
+        self.tracker.update(result, stamp, tile.frame, fix=fix)
+        return self.tracker.apply(fix, tile.frame), result
