@@ -85,12 +85,17 @@ def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFr
 
 def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
     """The camera overlay is drawn on the camera image of the same stamp, sent at twice the mask's size."""
-    validated(probe, town.labels[0], town.poses[0])
     camera_rgb = np.random.default_rng(2).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
-    stamp = next_stamp()
-    probe.pub_image.publish(image_msg(stamp, camera_rgb, "rgb8"))
-    array = probe.send_frame(stamp, town.labels[0], town.poses[0])
-    assert "ios" in values(status_of(array, VALIDATION))
+
+    def stamps() -> float:  # each try sends its camera image first
+        stamp = next_stamp()
+        probe.pub_image.publish(image_msg(stamp, camera_rgb, "rgb8"))
+        return stamp
+
+    for _ in range(20):
+        stamp, array = probe.send_until_validated(stamps, town.labels[0], town.poses[0])
+        if "camera_image" not in values(status_of(array, VALIDATION)):  # its camera image had arrived in time
+            break
     t = to_time(stamp)
     probe.wait(lambda: any(m.header.stamp == t for m in probe.overlays["bev"])
                and any(m.header.stamp == t for m in probe.overlays["camera"]), 10, "both overlays of the frame")

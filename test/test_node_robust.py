@@ -5,14 +5,16 @@ from __future__ import annotations
 import array
 import itertools
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import Image, NavSatStatus
 
-from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg, image_msg,
-                         start_node, status_of, stop_node, to_time, values)
+from _node_probe import (INPUTS, REMAPS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg,
+                         image_msg, ros_env, start_node, status_of, stop_node, to_time, values)
 from mapval_ros.geo import yaw_to_quaternion
 
 _stamps = itertools.count(1)
@@ -66,6 +68,18 @@ def bad_images(stamp: float, labels: np.ndarray) -> dict[str, Image]:
     }
 
 
+def frame_until(probe: Probe, stamp: float, labels: np.ndarray, expected: str):
+    """Send the frame until its status mentions ``expected``: the bad message on another topic just
+    before it may not have been taken yet (topics are not ordered against each other)."""
+    for attempt in range(100):
+        t = stamp + 0.001 * attempt
+        probe.pub_seg.publish(image_msg(t, labels))
+        status = status_of(probe.diagnostic_at(t), VALIDATION)
+        if expected in status.message:
+            break
+    return status
+
+
 def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFrames) -> None:
     labels, pose = town.labels[0], town.poses[0]
     # camera_info missing: nothing has been sent yet
@@ -94,8 +108,7 @@ def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFra
         stamp = far_stamp()
         probe.pub_info.publish(info)
         probe.send_pose(stamp, pose)
-        probe.pub_seg.publish(image_msg(stamp, labels))
-        status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+        status = frame_until(probe, stamp, labels, expected)
         assert status.level == DiagnosticStatus.ERROR and status.message.startswith("camera_info unusable: ")
         assert expected in status.message, status.message
 
@@ -111,9 +124,7 @@ def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFra
         probe.pub_info.publish(camera_info())
         probe.pub_fix.publish(fix)
         probe.pub_heading.publish(heading_msg(stamp, yaw_to_quaternion(pose.yaw)))
-        probe.pub_seg.publish(image_msg(stamp, labels))
-        array = probe.diagnostic_at(stamp)
-        status = status_of(array, VALIDATION)
+        status = frame_until(probe, stamp, labels, expected)
         assert status.level == DiagnosticStatus.WARN and status.message.startswith("no pose for the frame: GPS fix: ")
         assert expected in status.message, status.message
 
@@ -126,17 +137,15 @@ def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFra
         stamp = far_stamp()
         probe.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
         probe.pub_heading.publish(heading_msg(stamp, q))
-        probe.pub_seg.publish(image_msg(stamp, labels))
-        status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+        status = frame_until(probe, stamp, labels, expected)
         assert status.level == DiagnosticStatus.WARN and "heading: " in status.message
         assert expected in status.message and "fix rejected" not in status.message, status.message
     no_orientation = heading_msg(stamp := far_stamp(), yaw_to_quaternion(pose.yaw))
     no_orientation.orientation_covariance[0] = -1.0
     probe.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
     probe.pub_heading.publish(no_orientation)
-    probe.pub_seg.publish(image_msg(stamp, labels))
-    status = status_of(probe.diagnostic_at(stamp), VALIDATION)
-    assert "orientation_covariance[0] is -1: the message carries no orientation" in status.message
+    expected = "orientation_covariance[0] is -1: the message carries no orientation"
+    assert expected in frame_until(probe, stamp, labels, expected).message
 
 
 def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Probe, town: TownFrames) -> None:
@@ -197,11 +206,18 @@ def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Pro
 @pytest.mark.parametrize("broken", ["missing", "corrupt"])
 def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: TownFrames, broken: str) -> None:
     if broken == "missing":
+        # the `validator` entry point (`ros2 run mapval_ros validator`) with a converter-style parameters file
         map_file = tmp_path / "nowhere.osm.pbf"
+        params = tmp_path / "mapval_params.yaml"
+        params.write_text("mapval_validator:\n  ros__parameters:\n    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, "
+                          "pitch: 0.038, yaw: -0.0195}\n    label_encoding: labelIds\n")
+        proc = subprocess.Popen([sys.executable, "-m", "mapval_ros.node.validator", "--ros-args",
+                                 "--params-file", str(params), "-p", f"map_file:={map_file}", *REMAPS],
+                                stdout=(tmp_path / "node.log").open("w"), stderr=subprocess.STDOUT, env=ros_env())
     else:
         map_file = tmp_path / "corrupt.osm.pbf"
         map_file.write_bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes())
-    proc = start_node(map_file, log=tmp_path / "node.log")
+        proc = start_node(map_file, log=tmp_path / "node.log")
     probe = Probe(f"probe_nomap_{broken}")
     try:
         probe.wait_for_node(timeout=30)

@@ -118,6 +118,9 @@ class ValidatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        # diagnostic_updater names statuses after the node as it runs (a remapped name included)
+        self._validation_name = f"{self.get_name()}: road validation"
+        self._inputs_name = f"{self.get_name()}: inputs"
         for name, value in defaults().items():
             self.declare_parameter(name, value, _descriptor(name))
         self.settings = Settings.from_values({p.name: p.value for p in self.get_parameters([s.name for s in SPECS])})
@@ -244,7 +247,7 @@ class ValidatorNode(Node):
                 self._process(arrival)
             except Exception as exc:  # noqa: BLE001 - the node must outlive any one frame; say what happened
                 self.get_logger().error(f"frame processing failed: {type(exc).__name__}: {exc}")
-                status = StatusBuilder(f"{NODE_NAME}: road validation", arrival.msg.header.frame_id)
+                status = StatusBuilder(self._validation_name, arrival.msg.header.frame_id)
                 status.summary(Level.ERROR, f"internal error: {type(exc).__name__}: {exc}")
                 self._publish(arrival.msg.header.stamp, status)
 
@@ -257,7 +260,7 @@ class ValidatorNode(Node):
             self.alarms.reset()
         self._last_frame_stamp = stamp
         settings = self.settings
-        status = StatusBuilder(f"{NODE_NAME}: road validation", msg.header.frame_id)
+        status = StatusBuilder(self._validation_name, msg.header.frame_id)
         outcome = self._validate(msg, settings, status)
         processing_ms = 1e3 * (time.perf_counter() - start)
         if outcome is not None:
@@ -378,7 +381,7 @@ class ValidatorNode(Node):
             publisher.publish(out)
 
     def _inputs_status(self, settings: Settings, frame_id: str) -> StatusBuilder:
-        status = StatusBuilder(f"{NODE_NAME}: inputs", frame_id)
+        status = StatusBuilder(self._inputs_name, frame_id)
         stale = self.inputs.stale(settings["stale_timeout_s"])
         if stale:
             status.summary(Level.STALE, "; ".join(stale))
@@ -409,7 +412,7 @@ class ValidatorNode(Node):
         seg_age = self.inputs.inputs["segmentation"].age_s(time.monotonic())
         if not math.isinf(seg_age) and seg_age < timeout:
             return  # frames are arriving; the worker publishes for each one
-        status = StatusBuilder(f"{NODE_NAME}: road validation", last.hardware_id if last else "")
+        status = StatusBuilder(self._validation_name, last.hardware_id if last else "")
         reason = (f"no segmentation received on {self._sub_seg.topic_name}" if math.isinf(seg_age)
                   else f"no segmentation for {seg_age:.1f} s on {self._sub_seg.topic_name}")
         if self.tiles.map_error:
