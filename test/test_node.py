@@ -159,6 +159,28 @@ def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe)
     assert set_one("alarms.ios_warn", 0.85).successful
 
 
+def test_camera_parameters_apply_at_run_time(probe: Probe, town: TownFrames) -> None:
+    client = AsyncParameterClient(probe.node, "mapval_validator")
+    assert client.wait_for_services(timeout_sec=20)
+
+    def set_pitch(value: float) -> None:
+        future = client.set_parameters([Parameter("camera.pitch", value=value)])
+        probe.wait(lambda: future.done(), 10, "setting camera.pitch")
+        assert future.result().results[0].successful
+
+    _, array = validated(probe, town.labels[0], town.poses[0])
+    before = float(values(status_of(array, VALIDATION))["dice"])
+    set_pitch(0.09)  # the frames were rendered at 0.038: a wrong pitch misplaces the road in the BEV
+    try:
+        _, array = validated(probe, town.labels[0], town.poses[0])
+        tilted = float(values(status_of(array, VALIDATION))["dice"])
+    finally:
+        set_pitch(0.038)
+    _, array = validated(probe, town.labels[0], town.poses[0])
+    assert tilted < before - 0.05
+    assert float(values(status_of(array, VALIDATION))["dice"]) == before
+
+
 def test_frame_without_a_pose_says_why(probe: Probe, town: TownFrames) -> None:
     stamp = next_stamp() + 50.0  # no fix or heading near this stamp
     probe.pub_info.publish(camera_info())
