@@ -467,7 +467,11 @@ def _open_map(path: str):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run mapval_ros validator [--ros-args ...]`` / ``mapval node``."""
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    try:
+        rclpy.init(args=list(args) if args is not None else sys.argv)
+    except rclpy._rclpy_pybind11.RCLError as exc:  # a malformed -p, -r or --params-file
+        print(f"mapval_validator: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return 2
     try:
         node = ValidatorNode()
     except (MapvalError, rclpy.exceptions.ParameterException) as exc:
