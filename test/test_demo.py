@@ -27,3 +27,10 @@ def test_demo_runs_the_sample_and_writes_overlays_and_summary(tmp_path) -> None:
     assert len(bev) == summary["frames_validated"] and len(camera) == summary["frames_validated"]
     assert f"frames: {summary['frames_in_bag']} in the bag" in proc.stdout
     assert "alarms raised: " in proc.stdout and "mean IoS " in proc.stdout
+
+
+def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "demo", "--bag", str(tmp_path), "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, env=ros_env(), timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"mapval demo: error: {tmp_path} is not a rosbag2 bag (no metadata.yaml)"

@@ -29,17 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..tools.demo import Sample, find_sample, generate_sample, run_demo
+    from ..tools.demo import find_sample, generate_sample, run_demo, sample_at
 
-    if args.bag is not None:
-        sample = find_sample(args.bag.parent) if args.map is None else None
-        if args.map is not None:
-            params = args.bag / "mapval_params.yaml"
-            sample = Sample(args.bag, args.map, params if params.is_file() else None)
-        elif sample is None or sample.bag != args.bag:
-            raise ConfigError(f"no map found in or beside {args.bag}; pass --map")
-    else:
-        sample = find_sample(SAMPLE_DIR)
+    if args.map is not None and args.bag is None:
+        raise ConfigError("--map needs --bag")
+    sample = sample_at(args.bag, args.map) if args.bag is not None else find_sample(SAMPLE_DIR)
     args.out.mkdir(parents=True, exist_ok=True)
     if sample is None:
         print(f"mapval demo: no sample bag in {SAMPLE_DIR}; generating one from the synthetic town ...",

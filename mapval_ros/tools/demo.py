@@ -93,16 +93,29 @@ def bag_message_counts(bag: Path) -> dict[str, int]:
         raise DemoError(f"{bag}: not a rosbag2 bag ({exc})") from exc
 
 
+def sample_at(bag: Path, map_file: Path | None = None) -> Sample:
+    """The bag ``bag`` with ``map_file``, or the OSM map in the bag folder or beside it."""
+    if not (bag / "metadata.yaml").is_file():
+        raise DemoError(f"{bag} is not a rosbag2 bag (no metadata.yaml)")
+    if map_file is None:
+        maps = [p for folder in (bag, bag.parent) for p in sorted(folder.iterdir())
+                if p.is_file() and p.name.endswith((".osm", ".osm.pbf", ".sqlite"))]
+        if not maps:
+            raise DemoError(f"no map (.osm, .osm.pbf, .sqlite) in or beside {bag}; pass --map")
+        map_file = maps[0]
+    params = bag / "mapval_params.yaml"
+    return Sample(bag, map_file, params if params.is_file() else None)
+
+
 def find_sample(root: Path) -> Sample | None:
-    """The first bag under ``root`` (a folder with metadata.yaml) with an OSM map in it or beside it."""
+    """The first bag under ``root`` (a folder with metadata.yaml) with a map in it or beside it."""
     if not root.is_dir():
         return None
     for metadata in sorted(root.rglob("metadata.yaml")):
-        bag = metadata.parent
-        maps = sorted(bag.glob("*.osm")) or sorted(bag.parent.glob("*.osm"))
-        if maps:
-            params = bag / "mapval_params.yaml"
-            return Sample(bag, maps[0], params if params.is_file() else None)
+        try:
+            return sample_at(metadata.parent)
+        except DemoError:
+            continue
     return None
 
 
