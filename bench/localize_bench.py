@@ -131,6 +131,14 @@ def main() -> int:
               f"{np.nanmean(a[:, 3]):6.2f}±{np.nanstd(a[:, 3]):<5.2f} {np.nanmean(a[:, 4]):6.3f}±{np.nanstd(a[:, 4]):<5.3f} "
               f"{np.mean(a[:, 4] >= a[:, 3] - 1e-12):13.2f} {1e3 * np.median(a[:, 5]):7.1f}/{1e3 * np.percentile(a[:, 5], 90):<8.1f} "
               f"{1e3 * np.median(a[:, 6]):10.1f} {np.mean(a[:, 7]):10.0f} {uncorrected[method]:11d}")
+    for method, data in rows.items():
+        a = np.array(data, dtype=float)
+        sure = a[:, 8] >= 0.01
+        print(f"{method}: confidence along ≥ 0.01 in {sure.sum()} frames, along error p50/p90 "
+              f"{np.median(a[sure, 0]) if sure.any() else math.nan:.2f}/"
+              f"{np.percentile(a[sure, 0], 90) if sure.any() else math.nan:.2f} m; in the other {(~sure).sum()} "
+              f"{np.median(a[~sure, 0]) if (~sure).any() else math.nan:.2f}/"
+              f"{np.percentile(a[~sure, 0], 90) if (~sure).any() else math.nan:.2f} m")
     print(f"dense vs grid: {medians['grid'][1] / medians['dense'][1]:.1f}x less CPU per frame (median); "
           f"median position error {medians['dense'][2]:.3f} m vs {medians['grid'][2]:.3f} m, "
           f"across the road {medians['dense'][0]:.3f} m vs {medians['grid'][0]:.3f} m")
