@@ -33,6 +33,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
+import cv2
 import yaml
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
@@ -245,9 +246,14 @@ def _calibration_key(camera: CameraModel) -> tuple[float, ...]:
     return tuple(getattr(camera, n) for n in ("fx", "fy", "u0", "v0", "x", "y", "z", "roll", "pitch", "yaw"))
 
 
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them and removes the partial bag."""
+def _init_worker() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them and removes the partial bag.
+
+    OpenCV runs single-threaded in a worker: the pool already uses every core,
+    and more threads per process would only compete for them.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    cv2.setNumThreads(1)
 
 
 class Converter:
@@ -277,7 +283,8 @@ class Converter:
             raise BagError(f"{', '.join(existing)} exist(s); use --force to overwrite")
         out.mkdir(parents=True, exist_ok=True)
         workers = self.options.workers or os.cpu_count() or 1
-        pool = multiprocessing.get_context("fork").Pool(workers, initializer=_ignore_sigint)
+        # forkserver, not fork: a forked child of a process whose OpenCV thread pool has run can hang.
+        pool = multiprocessing.get_context("forkserver").Pool(workers, initializer=_init_worker)
         try:
             summaries = [self._convert_city(pool, workers, city, out / city) for city in cities]
             pool.close()

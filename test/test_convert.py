@@ -1,0 +1,306 @@
+"""mapval convert: Cityscapes-layout frames → per-city MCAP bags, read back with rosbags and with mcap."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader
+
+from mapval_ros.bag import messages as msgs
+from mapval_ros.bag.convert import START_NS, BagError, ConvertOptions, Converter, TopicNames, convert
+from mapval_ros.camera import CameraModel
+from mapval_ros.dataset import VehicleState, write_vehicle
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+
+CAMERA = {"extrinsic": {"baseline": 0.22, "pitch": 0.038, "roll": 0.0, "yaw": -0.0195, "x": 1.7, "y": 0.1, "z": 1.22},
+          "intrinsic": {"fx": 2262.52, "fy": 2265.3, "u0": 1096.98, "v0": 513.137}}
+#: Compass headings of the three frames: north-bound, east-bound, south-west-bound.
+HEADINGS = (0.0, 90.0, 225.0)
+SIZE = (64, 32)
+
+
+def _frame_files(root: Path, split: str, city: str, name: str) -> dict[str, Path]:
+    return {folder: root / folder / split / city / f"{name}{suffix}" for folder, suffix in (
+        ("leftImg8bit", "_leftImg8bit.png"), ("gtFine", "_gtFine_labelIds.png"),
+        ("camera", "_camera.json"), ("vehicle", "_vehicle.json"))}
+
+
+def make_dataset(root: Path, city: str = "testcity", frames: int = 3, size: tuple[int, int] = SIZE,
+                 camera: dict | None = None, seed: int = 0) -> list[str]:
+    """A Cityscapes-layout dataset of real PNG/JSON files; labelIds predictions in root/predictions."""
+    rng = np.random.default_rng(seed)
+    width, height = size
+    names = []
+    for i in range(frames):
+        name = f"{city}_{i:06d}_000019"
+        files = _frame_files(root, "train", city, name)
+        for path in files.values():
+            path.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(files["leftImg8bit"]), rng.integers(0, 256, (height, width, 3), dtype=np.uint8))
+        cv2.imwrite(str(files["gtFine"]), rng.integers(0, 34, (height, width), dtype=np.uint8))
+        files["camera"].write_text(json.dumps(camera or CAMERA))
+        write_vehicle(files["vehicle"], VehicleState(49.8721 + 1e-4 * i, 8.6512 - 1e-4 * i,
+                                                     HEADINGS[i % len(HEADINGS)], 4.5 + i, 0.01 * i, 11.0))
+        prediction = root / "predictions" / city / f"{name}_pred_labelIds.png"
+        prediction.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(prediction), rng.integers(0, 34, (height, width), dtype=np.uint8))
+        names.append(name)
+    return names
+
+
+def read_bag(path: Path) -> dict[str, list]:
+    """topic → [(bag time, message)] with rosbags' Reader and the Jazzy typestore."""
+    out: dict[str, list] = {}
+    with Reader(path) as reader:
+        for connection, ns, data in reader.messages():
+            out.setdefault(connection.topic, []).append((ns, msgs.TYPESTORE.deserialize_cdr(data, connection.msgtype)))
+    return out
+
+
+@pytest.fixture
+def dataset(tmp_path: Path) -> Path:
+    make_dataset(tmp_path / "cs")
+    return tmp_path / "cs"
+
+
+def test_bag_reads_back_with_rosbags(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "bags"
+    [summary] = convert(dataset, ConvertOptions(out=out, predictions=dataset / "predictions"), progress=False)
+    assert summary.frames == 3 and not summary.skipped and not summary.warnings
+    bag = read_bag(out / "testcity")
+    topics = TopicNames()
+    assert set(bag) == {topics.tf_static, topics.fix, topics.heading, topics.twist, topics.camera_info,
+                        topics.image, topics.ground_truth, topics.prediction}
+
+    names = sorted(p.name[:-len("_vehicle.json")] for p in (dataset / "vehicle/train/testcity").iterdir())
+    for k, name in enumerate(names):
+        expected_ns = START_NS + k * 1_000_000_000
+        state = json.loads((dataset / "vehicle/train/testcity" / f"{name}_vehicle.json").read_text())
+        ns, fix = bag[topics.fix][k]
+        assert ns == expected_ns and fix.header.stamp.sec * 10**9 + fix.header.stamp.nanosec == ns
+        assert fix.latitude == state["gpsLatitude"] and fix.longitude == state["gpsLongitude"]
+        assert fix.status.status == 0 and fix.status.service == 1 and math.isnan(fix.altitude)
+        assert fix.position_covariance_type == 1 and fix.position_covariance[0] == 25.0
+
+        labels = cv2.imread(str(dataset / "gtFine/train/testcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED)
+        ns, gt = bag[topics.ground_truth][k]
+        assert ns == expected_ns and gt.encoding == "mono8" and (gt.width, gt.height) == SIZE
+        assert gt.step == SIZE[0] and bytes(gt.data) == labels.tobytes()
+        prediction = cv2.imread(str(dataset / "predictions/testcity" / f"{name}_pred_labelIds.png"), cv2.IMREAD_UNCHANGED)
+        assert bytes(bag[topics.prediction][k][1].data) == prediction.tobytes()
+        rgb = cv2.imread(str(dataset / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png"))[:, :, ::-1]
+        image = bag[topics.image][k][1]
+        assert image.encoding == "rgb8" and image.step == 3 * SIZE[0] and bytes(image.data) == rgb.tobytes()
+
+        ns, info = bag[topics.camera_info][k]
+        scaled = CameraModel.from_json(CAMERA).scaled(*SIZE)
+        assert info.header.frame_id == msgs.FRAME_OPTICAL and (info.width, info.height) == SIZE
+        np.testing.assert_array_equal(info.k, [scaled.fx, 0, scaled.u0, 0, scaled.fy, scaled.v0, 0, 0, 1])
+        np.testing.assert_array_equal(info.p, [scaled.fx, 0, scaled.u0, 0, 0, scaled.fy, scaled.v0, 0, 0, 0, 1, 0])
+        assert info.distortion_model == "plumb_bob" and not info.d.any()
+
+        twist = bag[topics.twist][k][1].twist
+        assert twist.linear.x == state["speed"] and twist.angular.z == state["yawRate"]
+
+    # Heading, by hand: north-bound (compass 0°) is ENU yaw +90°, east-bound (90°) is yaw 0.
+    s = math.sqrt(0.5)
+    north, east, south_west = (bag[topics.heading][k][1] for k in range(3))
+    assert (north.orientation.z, north.orientation.w) == pytest.approx((s, s))
+    assert (east.orientation.z, east.orientation.w) == pytest.approx((0.0, 1.0))
+    # compass 225° (south-west) is ENU yaw −135°
+    assert (south_west.orientation.z, south_west.orientation.w) == pytest.approx(
+        (math.sin(math.radians(-67.5)), math.cos(math.radians(-67.5))))
+    assert north.header.frame_id == "base_link" and north.linear_acceleration_covariance[0] == -1.0
+    assert north.orientation_covariance[8] == pytest.approx(msgs.HEADING_SIGMA_RAD ** 2)
+
+    stamps = [ns for ns, _ in bag[topics.fix]]
+    assert stamps == sorted(stamps) and len(set(stamps)) == 3
+    [(ns, tf)] = bag[topics.tf_static]
+    assert ns == START_NS
+    mount, optical = tf.transforms
+    assert (mount.header.frame_id, mount.child_frame_id) == ("base_link", "camera")
+    t = mount.transform.translation
+    assert (t.x, t.y, t.z) == (1.7, 0.1, 1.22)
+    q = mount.transform.rotation
+    rotated = _rotate((q.x, q.y, q.z, q.w), np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(rotated, CameraModel.from_json(CAMERA).rotation[:, 0], atol=1e-12)
+    assert (optical.child_frame_id, optical.transform.rotation.w) == ("camera_optical", 0.5)
+
+
+def _rotate(q: tuple[float, float, float, float], v: np.ndarray) -> np.ndarray:
+    x, y, z, w = q
+    u = np.array([x, y, z])
+    return 2 * u.dot(v) * u + (w * w - u.dot(u)) * v + 2 * w * np.cross(u, v)
+
+
+def test_metadata_params_and_mcap_reader(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "bags"
+    convert(dataset, ConvertOptions(out=out, compress="zstd"), progress=False)
+    bag_dir = out / "testcity"
+    assert sorted(p.name for p in bag_dir.iterdir()) == ["mapval_params.yaml", "metadata.yaml", "testcity.mcap"]
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["relative_file_paths"] == ["testcity.mcap"] and info["message_count"] == 1 + 3 * 6
+    assert info["starting_time"]["nanoseconds_since_epoch"] == START_NS
+    assert info["duration"]["nanoseconds"] == 2_000_000_000
+    by_topic = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert by_topic["/tf_static"]["topic_metadata"]["type"] == "tf2_msgs/msg/TFMessage"
+    assert by_topic["/tf_static"]["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
+    assert by_topic["/camera/image_raw"]["message_count"] == 3
+    assert by_topic["/gps/heading"]["topic_metadata"]["type"] == "sensor_msgs/msg/Imu"
+    assert all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_") for t in by_topic.values())
+
+    params = yaml.safe_load((bag_dir / "mapval_params.yaml").read_text())
+    camera = params["mapval_validator"]["ros__parameters"]["camera"]
+    assert camera == {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+    assert all(isinstance(v, float) for v in camera.values())
+    assert params["mapval_validator"]["ros__parameters"]["label_encoding"] == "labelIds"
+
+    rosbags_view = read_bag(bag_dir)
+    with (bag_dir / "testcity.mcap").open("rb") as handle:
+        decoded = list(make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert len(decoded) == 1 + 3 * 6
+    fixes = [(m.log_time, ros.latitude, ros.longitude) for _, ch, m, ros in decoded if ch.topic == "/gps/fix"]
+    assert fixes == [(ns, f.latitude, f.longitude) for ns, f in rosbags_view["/gps/fix"]]
+    labels = [bytes(ros.data) for _, ch, _, ros in decoded if ch.topic == "/segmentation/ground_truth"]
+    assert labels == [bytes(m.data) for _, m in rosbags_view["/segmentation/ground_truth"]]
+    tf = next(ros for _, ch, _, ros in decoded if ch.topic == "/tf_static")
+    assert tf.transforms[0].child_frame_id == "camera"
+
+
+def test_refuses_to_overwrite_without_force(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "bags"
+    convert(dataset, ConvertOptions(out=out, images=False), progress=False)
+    before = (out / "testcity" / "testcity.mcap").stat().st_mtime_ns
+    with pytest.raises(BagError, match="--force"):
+        convert(dataset, ConvertOptions(out=out), progress=False)
+    assert (out / "testcity" / "testcity.mcap").stat().st_mtime_ns == before
+    [summary] = convert(dataset, ConvertOptions(out=out, force=True), progress=False)
+    assert "/camera/image_raw" in summary.messages and "/camera/image_raw" in read_bag(out / "testcity")
+    assert sorted(p.name for p in out.iterdir()) == ["testcity"]  # no temporary folder left
+
+
+def test_error_during_writing_leaves_no_bag(dataset: Path, tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "bags"
+    calls = []
+
+    def interrupted(self, *args):
+        calls.append(1)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Converter, "_write_frame", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        convert(dataset, ConvertOptions(out=out), progress=False)
+    assert calls and list(out.iterdir()) == []
+
+
+def test_ctrl_c_leaves_no_bag(tmp_path: Path) -> None:
+    """A real SIGINT in the middle of a conversion: exit 130, no bag, no temporary folder."""
+    root = tmp_path / "cs"
+    make_dataset(root, frames=150, size=(512, 256))
+    out = tmp_path / "bags"
+    process = subprocess.Popen([sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root),
+                                "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and process.poll() is None:
+        partial = list(out.glob(".testcity.*.partial/testcity/*.mcap")) if out.is_dir() else []
+        if partial and partial[0].stat().st_size > 0:
+            break
+        time.sleep(0.01)
+    assert process.poll() is None, f"conversion ended before it could be interrupted: {process.communicate()}"
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "interrupted" in stderr
+    assert list(out.iterdir()) == []
+
+
+def test_missing_and_corrupt_files_skip_or_fail(dataset: Path, tmp_path: Path) -> None:
+    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    (dataset / "leftImg8bit/train/testcity" / f"{names[0]}_leftImg8bit.png").unlink()
+    corrupt = dataset / "gtFine/train/testcity" / f"{names[2]}_gtFine_labelIds.png"
+    corrupt.write_bytes(b"\x89PNG\r\n\x1a\n not really a PNG")
+    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "a"), progress=False)
+    assert summary.frames == 1
+    reasons = dict(summary.skipped)
+    assert "missing leftImg8bit image" in reasons[names[0]]
+    assert str(corrupt) in reasons[names[2]]
+    # The remaining frame keeps its slot: the missing image took none, so it is the first.
+    assert [ns for ns, _ in read_bag(tmp_path / "a" / "testcity")["/gps/fix"]] == [START_NS]
+    with pytest.raises(BagError, match="missing leftImg8bit image"):
+        convert(dataset, ConvertOptions(out=tmp_path / "b", strict=True), progress=False)
+    assert not (tmp_path / "b" / "testcity").exists()
+    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "c", images=False), progress=False)
+    with pytest.raises(BagError, match=str(corrupt)):
+        convert(dataset, ConvertOptions(out=tmp_path / "d", images=False, strict=True), progress=False)
+    assert list((tmp_path / "d").iterdir()) == []
+
+
+def test_one_bag_per_city_and_calibration_disagreement_warns(tmp_path: Path) -> None:
+    root = tmp_path / "cs"
+    make_dataset(root, city="aaa", frames=2)
+    odd = json.loads(json.dumps(CAMERA))
+    odd["extrinsic"]["pitch"] = 0.05
+    make_dataset(root, city="bbb", frames=3)
+    odd_name = "bbb_000001_000019"
+    (root / "camera/train/bbb" / f"{odd_name}_camera.json").write_text(json.dumps(odd))
+    warnings: list[str] = []
+    summaries = convert(root, ConvertOptions(out=tmp_path / "bags", images=False), warn=warnings.append,
+                        progress=False)
+    assert [(s.city, s.frames) for s in summaries] == [("aaa", 2), ("bbb", 3)]
+    assert len(warnings) == 1 and "bbb" in warnings[0] and odd_name in warnings[0]
+    params = yaml.safe_load((tmp_path / "bags/bbb/mapval_params.yaml").read_text())
+    assert params["mapval_validator"]["ros__parameters"]["camera"]["pitch"] == 0.038  # the majority
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "only", cities=["aaa"], images=False), progress=False)
+    assert summary.city == "aaa" and sorted(p.name for p in (tmp_path / "only").iterdir()) == ["aaa"]
+
+
+def test_corrected_poses_and_topic_names(dataset: Path, tmp_path: Path) -> None:
+    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    poses = tmp_path / "poses.csv"
+    poses.write_text("frame,lat,lon,heading_deg,dice\n"
+                     f"{names[0]},49.5,8.5,0.0,0.9\n{names[2]},49.6,8.6,90.0,0.8\n")
+    warnings: list[str] = []
+    topics = TopicNames().with_overrides({"fix_corrected": "/loc/fix", "image": "/cam/rgb"})
+    convert(dataset, ConvertOptions(out=tmp_path / "bags", poses=poses, topics=topics), warn=warnings.append,
+            progress=False)
+    bag = read_bag(tmp_path / "bags" / "testcity")
+    corrected = [(ns, m.latitude, m.longitude) for ns, m in bag["/loc/fix"]]
+    assert corrected == [(START_NS, 49.5, 8.5), (START_NS + 2 * 10**9, 49.6, 8.6)]
+    assert "/cam/rgb" in bag and "/camera/image_raw" not in bag
+    assert any("1 of 3 frames have no corrected pose" in w for w in warnings)
+    with pytest.raises(BagError, match="unknown topic key"):
+        TopicNames().with_overrides({"imgae": "/x"})
+
+
+def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
+    """mapval synth (its own town) → mapval convert, the way bags/ is made; exit 2 on an existing bag."""
+    env = dict(os.environ)
+    root, out = tmp_path / "syn", tmp_path / "bags"
+    run = lambda *args: subprocess.run([sys.executable, "-m", "mapval_ros", *args], capture_output=True, text=True,
+                                       env=env, timeout=120)
+    result = run("synth", "--out", str(root), "--frames", "2", "--size", "256x128")
+    assert result.returncode == 0, result.stderr
+    result = run("convert", "--cityscapes", str(root), "--out", str(out), "--predictions", str(root / "predictions"),
+                 "--compress", "zstd", "--rate", "2")
+    assert result.returncode == 0, result.stderr
+    assert "2 frames" in result.stdout and "/segmentation/prediction: 2 messages" in result.stdout
+    [bag_dir] = list(out.iterdir())
+    bag = read_bag(bag_dir)
+    assert [ns for ns, _ in bag["/gps/fix"]] == [START_NS, START_NS + 500_000_000]
+    assert bag["/camera/camera_info"][0][1].width == 256
+    result = run("convert", "--cityscapes", str(root), "--out", str(out))
+    assert result.returncode == 2 and "--force" in result.stderr and result.stderr.count("\n") == 1
