@@ -267,3 +267,15 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
         if reason == TILE_TOO_SMALL:
             assert math.isnan(result.dice_before)
     assert grid_reach(validator.grid) + RADIUS > 30.0
+
+
+def test_dense_with_odd_grid_dimensions(handmade):
+    """An odd number of BEV rows and columns (coarse blocks padded, coarse grid off-centre) corrects as well."""
+    from mapval_ros.bev import BevGrid
+    odd = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), SIZE, grid=BevGrid(5.0, 40.0, 18.1, 0.2))
+    assert odd.grid.rows % 2 and odd.grid.cols % 2
+    tile, labels, true = handmade["cross"]
+    result = DenseSearch(odd, 10.0)(odd.bev_frame(labels), tile, _shifted(tile, true, -2.2, 3.1))
+    assert result.corrected
+    assert result.shift_m == pytest.approx(math.hypot(2.2, 3.1), abs=0.25)
+    assert result.dice_after > 0.98

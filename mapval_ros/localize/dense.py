@@ -26,7 +26,8 @@ checks it cell for cell). Coarse to fine:
    nearest the GPS pose (a straight road does not fix the position along it: the
    smallest correction that fits as well is the most likely one).
 4. Sub-cell: a parabola through the best fine score and its neighbours, in each
-   axis and in heading; kept only if the validator scores it at least as high.
+   axis and in heading; kept if the validator scores it at least as high (on a
+   plateau of equal scores, where whole-cell shifts cannot tell, the vertex is its middle).
 
 The GPS pose stands unless a pose beats it by :data:`MIN_GAIN`, so the dice
 after is never below the dice before and a correct pose is not moved.
@@ -238,7 +239,7 @@ class DenseSearch:
                                          dk * math.radians(FINE_HEADING_STEP_DEG), pivot)
             refined = dice_at(frame, raster, area, sx, sy, syaw, self._scratch)
             candidates += 1
-            if refined > score:
+            if refined >= score:  # on a plateau of equal scores the vertex is its middle
                 score, x, y, yaw = refined, sx, sy, syaw
         if score < dice_before + MIN_GAIN:
             # No clearly better fit: the GPS pose stands.
