@@ -1,0 +1,110 @@
+"""mapval replay: a bag played by one process arrives whole, in order, with its stamps, in another."""
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+from mapval_ros.bag import messages as msgs
+from mapval_ros.bag.convert import START_NS, ConvertOptions, convert
+from mapval_ros.tools.replay import ReplayError, ReplayOptions, parse_remaps
+
+from test_convert import make_dataset
+
+PROBE = Path(__file__).resolve().parent / "replay_probe.py"
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("replay")
+    make_dataset(root / "cs", frames=3)
+    convert(root / "cs", ConvertOptions(out=root / "bags", predictions=root / "cs" / "predictions"), progress=False)
+    return root / "bags" / "testcity"
+
+
+def bag_contents(path: Path) -> dict[str, list]:
+    """topic → [[header stamp ns, sha1 of the CDR bytes]], as the probe reports them."""
+    out: dict[str, list] = {}
+    with Reader(path) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for connection, _, data in reader.messages():
+            if connection.topic == "/tf_static":
+                continue
+            stamp = msgs.TYPESTORE.deserialize_cdr(data, connection.msgtype).header.stamp
+            out.setdefault(connection.topic, []).append(
+                [stamp.sec * 1_000_000_000 + stamp.nanosec, hashlib.sha1(data).hexdigest()])
+    return out, types
+
+
+def expected_sizes(path: Path, topic: str) -> list[tuple[int, int]]:
+    with Reader(path) as reader:
+        return [(len(data), ns) for c, ns, data in reader.messages() if c.topic == topic]
+
+
+def run_probe_and_replay(tmp_path: Path, specs: list[str], replay_args: list[str]) -> tuple[dict, subprocess.CompletedProcess]:
+    result_file = tmp_path / "probe.json"
+    probe = subprocess.Popen([sys.executable, str(PROBE), str(result_file), "60", *specs],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
+        replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", *replay_args,
+                                 "--wait-for-subscribers", "1", "--wait-timeout", "30"],
+                                capture_output=True, text=True, timeout=120)
+        _, probe_err = probe.communicate(timeout=90)
+    except subprocess.TimeoutExpired:
+        probe.kill()
+        pytest.fail(f"probe or replay did not finish; probe: {probe.communicate()[1]}")
+    assert probe.returncode == 0, probe_err
+    return json.loads(result_file.read_text()), replay
+
+
+def test_every_message_arrives_in_order_with_its_stamps(bag: Path, tmp_path: Path) -> None:
+    expected, types = bag_contents(bag)
+    specs = [f"{topic}={types[topic]}:{len(items)}" for topic, items in expected.items()]
+    received, replay = run_probe_and_replay(tmp_path, specs, [str(bag), "--rate", "10"])
+    assert replay.returncode == 0, replay.stderr
+    assert "tf2_msgs/msg/TFMessage is not installed" in replay.stderr  # skipped with a warning, not fatal
+    assert {t: [m[:2] for m in items] for t, items in received.items()} == expected
+    for topic, items in received.items():  # the bytes as sent, at most padded to 4-byte alignment
+        sizes = [n for n, _ in expected_sizes(bag, topic)]
+        assert [m[2] for m in items] == [n + (-n % 4) for n in sizes]
+    assert len(received) == 7 and all(len(v) == 3 for v in received.values())
+    assert f"published {7 * 3} messages" in replay.stdout
+
+
+def test_topics_remap_clock_and_start_offset(bag: Path, tmp_path: Path) -> None:
+    expected, types = bag_contents(bag)
+    specs = ["/probe/fix=sensor_msgs/msg/NavSatFix:2", "/segmentation/ground_truth=sensor_msgs/msg/Image:2",
+             "/clock=rosgraph_msgs/msg/Clock:2"]
+    received, replay = run_probe_and_replay(tmp_path, specs, [
+        str(bag), "--topics", "/gps/fix", "/segmentation/ground_truth", "--remap", "/gps/fix:=/probe/fix",
+        "--clock", "--start-offset", "1", "--rate", "4", "--qos", "reliable"])
+    assert replay.returncode == 0, replay.stderr
+    assert [m[:2] for m in received["/probe/fix"]] == expected["/gps/fix"][1:]
+    assert [m[:2] for m in received["/segmentation/ground_truth"]] == expected["/segmentation/ground_truth"][1:]
+    clock = [m[0] for m in received["/clock"]]
+    assert clock == sorted(clock) and START_NS + 10**9 <= clock[0] and clock[-1] <= START_NS + 2 * 10**9
+    assert "published 4 messages" in replay.stdout
+
+
+def test_no_subscriber_within_the_timeout_is_an_error(bag: Path) -> None:
+    replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/gps/fix",
+                             "--remap", "/gps/fix:=/nobody/listens", "--wait-for-subscribers", "1",
+                             "--wait-timeout", "1"], capture_output=True, text=True, timeout=60)
+    assert replay.returncode == 2
+    assert "no 1 subscriber(s) within 1 s on /nobody/listens" in replay.stderr
+
+
+def test_bad_options_are_errors(bag: Path) -> None:
+    with pytest.raises(ReplayError):
+        parse_remaps(["/a=/b"])
+    with pytest.raises(ReplayError):
+        ReplayOptions(bag=bag, rate=0.0)
+    replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/nope"],
+                            capture_output=True, text=True, timeout=60)
+    assert replay.returncode == 2 and "/nope not in" in replay.stderr
