@@ -48,5 +48,11 @@ mapval_validator:
     # Frames waiting for the worker thread; when full the oldest is dropped (counted in frames_dropped).
     # 1 = always the latest frame only; 2 also absorbs one slow frame without a drop.
     frame_queue: 2
+    # Localization correction: none | self. self = a dense search (radius correction_radius_m, m) on the incoming
+    # segmentation around the tracked pose; the GPS offset is smoothed over time, ambiguous fixes are rejected,
+    # frames are validated at the tracked pose and it is published on ~/corrected_fix. It pulls the map toward
+    # the segmentation it checks: read README, "Localization correction", before using it. [run time]
+    correction: none
+    correction_radius_m: 8.0
     # Subscription QoS: reliable | best_effort, and the queue depth (see README on best-effort publishers).
     qos: {reliability: reliable, depth: 5}

@@ -20,6 +20,8 @@ from ..bev import BevGrid
 from ..camera import CameraModel
 from ..errors import CalibrationError
 from ..geo import GeoPose
+from ..localize.result import LocalizationResult
+from ..localize.tracker import OffsetTracker, SelfCorrection
 from ..map.tile import MapTile
 from ..pose_buffer import PoseMatch
 from ..roi import Roi
@@ -44,6 +46,9 @@ class FrameOutcome:
     validate_ms: float
     overlay: np.ndarray | None
     camera_overlay: np.ndarray | None
+    #: With ``correction: self``: this frame's search (``pose`` is then the tracked pose, not the fix).
+    correction: LocalizationResult | None = None
+    tracker: OffsetTracker | None = None
 
 
 def camera_from_info(k: Sequence[float], width: int, height: int, extrinsic: dict[str, float],
@@ -73,6 +78,7 @@ class FrameProcessor:
     """Caches the camera and the validator for the node's worker thread."""
 
     def __init__(self, settings: Settings) -> None:
+        self.correction: SelfCorrection | None = None
         self.configure(settings)
         self._camera_key: tuple | None = None
         self._camera: CameraModel | None = None
@@ -87,6 +93,10 @@ class FrameProcessor:
         self.extrinsic = s.camera_extrinsic()
         self.occluders = s["occluders"]
         self.roi_spec = (s["roi.top"], s["roi.bottom"], s["roi.mask_file"])
+        if s["correction"] != "self":
+            self.correction = None
+        elif self.correction is None or self.correction.radius != s["correction_radius_m"]:
+            self.correction = SelfCorrection(s["correction_radius_m"])
 
     def camera_for(self, info, settings: Settings, mask_size: tuple[int, int]) -> CameraModel:
         key = (tuple(info.k), info.width, info.height, tuple(self.extrinsic.items()), mask_size)
@@ -114,12 +124,19 @@ class FrameProcessor:
         return self._validator
 
     def validate(self, camera: CameraModel, labels: np.ndarray, tile: MapTile, match: PoseMatch,
-                 overlay: bool, camera_overlay: bool, rgb: np.ndarray | None = None) -> FrameOutcome:
+                 overlay: bool, camera_overlay: bool, rgb: np.ndarray | None = None, stamp: float = 0.0
+                 ) -> FrameOutcome:
+        """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` drives the tracker)."""
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
+        pose, correction, tracker = match.pose, None, None
+        corrector = self.correction  # read once: a parameter change may replace it meanwhile
+        if corrector is not None:
+            pose, correction = corrector.correct(validator, labels, tile, match.pose, stamp)
+            tracker = corrector.tracker
         start = time.perf_counter()
-        result = validator.validate(labels, tile, match.pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb)
+        result = validator.validate(labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb)
         validate_ms = 1e3 * (time.perf_counter() - start)
         metrics = {key: float(getattr(result.metrics, key)) for key in METRIC_KEYS}
-        return FrameOutcome(metrics, result.metrics.note, match.pose, tile, match.age_s, match.interpolated, validate_ms,
-                            result.bev_overlay, result.camera_overlay)
+        return FrameOutcome(metrics, result.metrics.note, pose, tile, match.age_s, match.interpolated, validate_ms,
+                            result.bev_overlay, result.camera_overlay, correction, tracker)

@@ -24,6 +24,7 @@ from ..resources import config_path
 NODE_NAME = "mapval_validator"
 LABEL_ENCODINGS = ("labelIds", "trainIds", "color")
 RELIABILITIES = ("reliable", "best_effort")
+CORRECTIONS = ("none", "self")
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("publish_camera_overlay", "publish ~/overlay_camera (camera-view overlay, rgb8)", runtime=True),
     ParamSpec("camera_image", "subscribe to 'image' (the camera image, same stamps) and draw the camera overlay on it"),
     ParamSpec("frame_queue", "frames waiting for the worker; when full the oldest is dropped (1 = latest only)", 1, 10),
+    ParamSpec("correction", "localization correction: none, or self (dense search on the incoming segmentation, "
+              "smoothed over time; biases the validation, see README)", choices=CORRECTIONS, runtime=True),
+    ParamSpec("correction_radius_m", "search radius of the self-correction around the tracked pose, m", 1.0, 50.0,
+              runtime=True),
     ParamSpec("qos.reliability", "subscription reliability", choices=RELIABILITIES),
     ParamSpec("qos.depth", "subscription queue depth", 1, 100),
 )

@@ -151,6 +151,7 @@ class ValidatorNode(Node):
             self.create_subscription(Image, "image", self._on_camera_image, qos)
         self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
         self.pub_camera_overlay = self.create_publisher(Image, "~/overlay_camera", 2)
+        self.pub_corrected_fix = self.create_publisher(NavSatFix, "~/corrected_fix", 10)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
         self._camera_info: CameraInfo | None = None
@@ -287,6 +288,8 @@ class ValidatorNode(Node):
             status.add("alarm_level", report.level.name)
             status.add("alarms_raised", self.alarms.raised_count)
             self._publish_overlays(msg, outcome, settings)
+            if outcome.correction is not None:
+                self._publish_correction(msg, outcome, status)
         else:
             status.add("processing_ms", processing_ms)
         status.add("frames_processed", self.frames_processed)
@@ -341,7 +344,8 @@ class ValidatorNode(Node):
         want_camera = settings["publish_camera_overlay"] and self.pub_camera_overlay.get_subscription_count() > 0
         rgb = self._camera_rgb(msg, status) if want_camera else None
         try:
-            return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera, rgb)
+            return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera, rgb,
+                                           stamp=stamp_seconds(msg.header.stamp))
         except MapvalError as exc:
             status.summary(Level.ERROR, f"validation failed: {exc}")
             return None
@@ -379,6 +383,29 @@ class ValidatorNode(Node):
             data.frombytes(memoryview(image.reshape(-1)))  # one memcpy; assigning bytes would go element-wise
             out.data = data
             publisher.publish(out)
+
+    def _publish_correction(self, msg: Image, outcome: FrameOutcome, status: StatusBuilder) -> None:
+        """``correction: self``: the tracker's state on the diagnostics, the tracked pose on ``~/corrected_fix``."""
+        tracker, result = outcome.tracker, outcome.correction
+        status.add("correction_accepted", tracker.accepted)
+        status.add("correction_rejected", tracker.rejected)
+        status.add("correction_last", tracker.last_reason)
+        status.add("correction_offset_east_m", float(tracker.offset[0]))
+        status.add("correction_offset_north_m", float(tracker.offset[1]))
+        status.add("correction_offset_yaw_rad", tracker.yaw_offset)
+        status.add("correction_ms", 1e3 * result.time_s)
+        if not tracker.initialised:
+            return  # nothing learnt yet: the tracked pose is the fix itself
+        fix = NavSatFix()
+        fix.header.stamp = msg.header.stamp
+        fix.header.frame_id = "base_link"  # the corrected position is the vehicle origin, not the antenna
+        fix.status.status = NavSatStatus.STATUS_FIX
+        fix.latitude, fix.longitude, fix.altitude = outcome.pose.lat, outcome.pose.lon, math.nan
+        cov = tracker.covariance
+        fix.position_covariance = [float(cov[0, 0]), float(cov[0, 1]), 0.0, float(cov[1, 0]), float(cov[1, 1]), 0.0,
+                                   0.0, 0.0, 0.0]
+        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_APPROXIMATED
+        self.pub_corrected_fix.publish(fix)
 
     def _inputs_status(self, settings: Settings, frame_id: str) -> StatusBuilder:
         status = StatusBuilder(self._inputs_name, frame_id)

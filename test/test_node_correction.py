@@ -1,0 +1,73 @@
+"""The node's ``correction: self``: frames validated at the tracked pose, published on ``~/corrected_fix``."""
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+
+import numpy as np
+from sensor_msgs.msg import NavSatFix
+
+from mapval_ros.geo import GeoPose, LocalFrame
+from mapval_ros.validator import FrameValidator
+
+from _node_probe import VALIDATION, Probe, TownFrames, start_node, status_of, stop_node, values
+
+_stamps = itertools.count(1)
+BIAS_EAST, BIAS_NORTH = 2.0, -1.5
+
+
+def next_stamp() -> float:
+    return round(1_660_000_000.0 + 0.1 * next(_stamps), 3)
+
+
+def _seconds(msg: NavSatFix) -> float:
+    return round(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, 3)
+
+
+def _biased(pose: GeoPose) -> GeoPose:
+    frame = LocalFrame(pose.lat, pose.lon)
+    lat, lon = frame.to_geodetic(BIAS_EAST, BIAS_NORTH)
+    return GeoPose(float(lat), float(lon), pose.yaw + math.radians(1.0))
+
+
+def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
+    town = TownFrames(tmp_path, count=3, size=(1024, 512))
+    proc = start_node(town.map_file, "correction:=self", log=tmp_path / "node.log")
+    probe = Probe("probe_correction")
+    fixes: list[NavSatFix] = []
+    lock = threading.Lock()
+
+    def on_fix(msg: NavSatFix) -> None:
+        with lock:
+            fixes.append(msg)
+
+    probe.node.create_subscription(NavSatFix, "/mapval_validator/corrected_fix", on_fix, 10)
+    try:
+        probe.wait_for_node(timeout=30)
+        probe.send_until_validated(next_stamp, town.labels[0], _biased(town.poses[0]))
+        last = None
+        for _ in range(2):
+            for labels, pose in zip(town.labels, town.poses):
+                stamp = next_stamp()
+                last = (stamp, values(status_of(probe.send_frame(stamp, labels, _biased(pose)), VALIDATION)), pose)
+        stamp, got, true = last
+        assert int(got["correction_accepted"]) >= 3, got.get("correction_last")
+        assert float(got["correction_offset_east_m"]) < -1.0  # learnt against the bias
+        probe.wait(lambda: any(_seconds(f) == stamp for f in fixes), 10.0, "the corrected fix of the last frame")
+        with lock:
+            fix = next(f for f in fixes if _seconds(f) == stamp)
+        assert fix.header.frame_id == "base_link" and math.isnan(fix.altitude)
+        assert fix.position_covariance[0] > 0.0
+        assert fix.position_covariance_type == NavSatFix.COVARIANCE_TYPE_APPROXIMATED
+        # Validated at the tracked pose: across the road it is back on the true pose, and the dice shows it.
+        frame = LocalFrame(true.lat, true.lon)
+        x, y = (float(v) for v in frame.to_local(fix.latitude, fix.longitude))
+        assert abs(-math.sin(true.yaw) * x + math.cos(true.yaw) * y) < 0.3, (x, y)
+        validator = FrameValidator(town.camera, (1024, 512))
+        tile = town.source.tile(true.lat, true.lon, 200.0)
+        at_fix = validator.validate(town.labels[-1], tile, _biased(true)).metrics.dice
+        assert float(got["dice"]) > 0.95 > at_fix
+    finally:
+        probe.close()
+        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()
