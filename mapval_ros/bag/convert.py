@@ -12,8 +12,9 @@ is written once, at the first frame's time. A frame skipped before decoding
 (a file missing) takes no slot; one whose PNG turns out unreadable leaves a gap.
 
 Work split: PNG decoding dominates, so a process pool over all cores decodes
-each frame and returns its messages already CDR-serialised; the parent only
-writes bytes in frame order, with a bounded number of frames in flight.
+each frame and puts its messages, already CDR-serialised, into a shared-memory
+slot; the parent only writes those bytes in frame order, with a bounded number
+of frames (one per slot) in flight.
 
 Nothing half-written: each bag is written into a temporary directory beside the
 destination and renamed into place once complete; an error or Ctrl-C removes it.
@@ -246,18 +247,70 @@ def _calibration_key(camera: CameraModel) -> tuple[float, ...]:
     return tuple(getattr(camera, n) for n in ("fx", "fy", "u0", "v0", "x", "y", "z", "roll", "pitch", "yaw"))
 
 
-def _init_worker() -> None:
+_SHARED: memoryview | None = None  # the worker's view of the parent's frame slots
+
+
+def _init_worker(shared) -> None:
     """Workers leave Ctrl-C to the parent, which stops them and removes the partial bag.
 
     OpenCV runs single-threaded in a worker: the pool already uses every core,
     and more threads per process would only compete for them.
     """
+    global _SHARED
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
+    _SHARED = memoryview(shared).cast("B")
+
+
+def encode_frame_to_slot(job: FrameJob, offset: int, capacity: int) -> FrameMessages | list[tuple[str, int, int]]:
+    """:func:`encode_frame` into the shared slot at ``offset``: returns (key, start, length) per message.
+
+    Megabytes of pixels then never go through a pipe (pickling and two copies
+    per frame, measured at a third of the pool's throughput). A frame larger than
+    its slot (the PNG headers under-promised) returns its bytes instead.
+    """
+    messages = encode_frame(job)
+    if sum(len(data) for _, data in messages) > capacity:
+        return messages
+    placed, cursor = [], offset
+    for key, data in messages:
+        _SHARED[cursor:cursor + len(data)] = data
+        placed.append((key, cursor, len(data)))
+        cursor += len(data)
+    return placed
+
+
+def _png_size(path: Path | None) -> tuple[int, int] | None:
+    """Width and height from a PNG's IHDR chunk (24 bytes read), or None if it is not a PNG."""
+    if path is None:
+        return None
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def frame_bytes(job: FrameJob) -> int:
+    """An upper bound of a frame's serialised size from its PNG headers (0 when a header is unreadable)."""
+    sizes = [(_png_size(job.ref.label_ids), 1)]
+    if job.images:
+        sizes.append((_png_size(job.ref.image), 3))
+    if job.prediction is not None:
+        sizes.append((_png_size(job.prediction), 1))
+    if any(size is None for size, _ in sizes):
+        return 0
+    return sum(w * h * channels + 256 for (w, h), channels in sizes) + 4096  # + headers and small messages
 
 
 class Converter:
-    """Converts the cities of one dataset; one worker pool for all of them."""
+    """Converts the cities of one dataset, one after the other, each with its own worker pool.
+
+    A pool per city, because its shared frame slots are sized for that city's images.
+    """
 
     def __init__(self, dataset: CityscapesDataset, options: ConvertOptions,
                  warn: Callable[[str], None] = lambda text: None, progress: bool = True) -> None:
@@ -282,16 +335,7 @@ class Converter:
         if existing and not self.options.force:
             raise BagError(f"{', '.join(existing)} exist(s); use --force to overwrite")
         out.mkdir(parents=True, exist_ok=True)
-        workers = self.options.workers or os.cpu_count() or 1
-        # forkserver, not fork: a forked child of a process whose OpenCV thread pool has run can hang.
-        pool = multiprocessing.get_context("forkserver").Pool(workers, initializer=_init_worker)
-        try:
-            summaries = [self._convert_city(pool, workers, city, out / city) for city in cities]
-            pool.close()
-            return summaries
-        finally:
-            pool.terminate()
-            pool.join()
+        return [self._convert_city(city, out / city) for city in cities]
 
     def _plan(self, city: str, summary: BagSummary) -> tuple[list[FrameJob], CameraModel | None]:
         """Check files, calibrations and vehicle JSON in the parent; return the frames to decode."""
@@ -348,28 +392,39 @@ class Converter:
             raise BagError(f"frame {name}: {reason} (--strict)")
         summary.skipped.append((name, reason))
 
-    def _convert_city(self, pool, workers: int, city: str, dest: Path) -> BagSummary:
+    def _convert_city(self, city: str, dest: Path) -> BagSummary:
         started = time.monotonic()
         summary = BagSummary(city, dest)
         jobs, reference = self._plan(city, summary)
         if reference is None:
             raise BagError(f"{city}: no frame can be converted "
                            f"({'; '.join(f'{n}: {r}' for n, r in summary.skipped[:3])})")
+        workers = self.options.workers or os.cpu_count() or 1
+        slots = 2 * workers + 1  # frames in flight: keeps every worker busy, bounds memory
+        capacity = max(frame_bytes(job) for job in jobs)
+        # forkserver, not fork: a forked child of a process whose OpenCV thread pool has run can hang.
+        context = multiprocessing.get_context("forkserver")
+        shared = context.RawArray("B", max(1, slots * capacity))
+        pool = context.Pool(workers, initializer=_init_worker, initargs=(shared,))
         tmp = Path(tempfile.mkdtemp(prefix=f".{city}.", suffix=".partial", dir=dest.parent))
         try:
             bag_dir = tmp / city
-            self._write_bag(pool, workers, city, bag_dir, jobs, reference, summary)
+            self._write_bag(pool, _FrameSlots(memoryview(shared).cast("B"), slots, capacity), city, bag_dir,
+                            jobs, reference, summary)
+            pool.close()
             (bag_dir / PARAMS_FILE).write_text(params_yaml(reference))
             if dest.exists():  # only with --force (checked before starting)
                 dest.rename(tmp / "replaced")
             bag_dir.rename(dest)
         finally:
+            pool.terminate()
+            pool.join()
             shutil.rmtree(tmp, ignore_errors=True)
         summary.size_bytes = sum(p.stat().st_size for p in dest.iterdir() if p.is_file())
         summary.seconds = time.monotonic() - started
         return summary
 
-    def _write_bag(self, pool, workers: int, city: str, bag_dir: Path, jobs: list[FrameJob],
+    def _write_bag(self, pool, slots: "_FrameSlots", city: str, bag_dir: Path, jobs: list[FrameJob],
                    reference: CameraModel, summary: BagSummary) -> None:
         opts = self.options
         keys = ["tf_static", "fix"] + (["fix_corrected"] if self.poses is not None else [])
@@ -391,17 +446,17 @@ class Converter:
             first_ns = jobs[0].stamp_ns
             writer.write(connections["tf_static"], first_ns, msgs.serialize(tf_static_message(reference, first_ns)))
             counts["tf_static"] += 1
+            # Frame i uses slot i mod n; it is submitted after frame i − n was written, so its slot is free.
             pending: deque = deque()
-            queue = iter(jobs)
-            window = 2 * workers + 1  # frames in flight: keeps every worker busy, bounds memory
-            for job in queue:
-                pending.append((job, pool.apply_async(encode_frame, (job,))))
-                if len(pending) >= window:
-                    self._write_frame(writer, connections, counts, summary, *pending.popleft())
+            for i, job in enumerate(jobs):
+                offset = (i % slots.count) * slots.capacity
+                pending.append((job, pool.apply_async(encode_frame_to_slot, (job, offset, slots.capacity))))
+                if len(pending) >= slots.count:
+                    self._write_frame(writer, connections, counts, summary, slots, *pending.popleft())
                     if bar:
                         bar.update()
             while pending:
-                self._write_frame(writer, connections, counts, summary, *pending.popleft())
+                self._write_frame(writer, connections, counts, summary, slots, *pending.popleft())
                 if bar:
                     bar.update()
         except BaseException:
@@ -413,16 +468,27 @@ class Converter:
         writer.close()
         summary.messages = {getattr(opts.topics, k): n for k, n in counts.items()}
 
-    def _write_frame(self, writer, connections, counts, summary: BagSummary, job: FrameJob, result) -> None:
+    def _write_frame(self, writer, connections, counts, summary: BagSummary, slots: "_FrameSlots",
+                     job: FrameJob, result) -> None:
         try:
             frame_messages = result.get()
         except DatasetError as exc:
             self._skip(summary, job.ref.name, str(exc))
             return
-        for key, data in frame_messages:
+        for key, *where in frame_messages:
+            data = slots.buffer[where[0]:where[0] + where[1]] if len(where) == 2 else where[0]
             writer.write(connections[key], job.stamp_ns, data)
             counts[key] += 1
         summary.frames += 1
+
+
+@dataclass(frozen=True)
+class _FrameSlots:
+    """The parent's view of the shared frame slots: ``count`` slots of ``capacity`` bytes."""
+
+    buffer: memoryview
+    count: int
+    capacity: int
 
 
 def convert(root: str | Path, options: ConvertOptions, warn: Callable[[str], None] = lambda text: None,
