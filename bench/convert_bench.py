@@ -10,8 +10,12 @@ on a warm page cache and with one process per core:
 - ``convert``: the full conversion (decode, build, serialise, write the MCAP).
 
 each with and without the RGB images; the ratio is the figure of merit (target ≥ 80 %).
+The converter's rate is its steady state, (N − n) / (t(N) − t(n)) for a
+conversion of N and of n = 4 frames, because the decode bound's pool is also
+started and warmed before its clock starts; the fixed cost per bag (pool
+start, bag open and close), t(n) − n / rate, is printed beside it.
 
-    python bench/convert_bench.py [--frames 60] [--compress none|zstd]
+    python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
 """
 from __future__ import annotations
 
@@ -35,7 +39,7 @@ from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # no
 SHARED = ROOT.parent / "shared" / "data" / "cityscapes"
 
 
-def build_dataset(root: Path, frames: int) -> Path:
+def build_dataset(root: Path, frames: int, prediction_encoding: str = "color") -> Path:
     images = sorted((SHARED / "leftImg8bit").glob("*.png"))
     predictions = sorted((SHARED / "pidnet_predictions").glob("*.png"))
     camera = SHARED / "camera" / "aachen_000001_000019_camera.json"
@@ -53,7 +57,9 @@ def build_dataset(root: Path, frames: int) -> Path:
         for folder, suffix, source in (("leftImg8bit", "_leftImg8bit.png", images[i % len(images)]),
                                        ("gtFine", "_gtFine_labelIds.png", label_pngs[i % len(label_pngs)]),
                                        ("camera", "_camera.json", camera),
-                                       ("predictions", "_prediction.png", predictions[i % len(predictions)])):
+                                       ("predictions", "_prediction.png",
+                                        (predictions if prediction_encoding == "color" else label_pngs)[
+                                            i % len(predictions)])):
             target = root / folder / city / f"{name}{suffix}"
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source, target)
@@ -66,13 +72,14 @@ def _decode(files: list[tuple[str, int]]) -> int:
     return sum(cv2.imread(path, flag).nbytes for path, flag in files)
 
 
-def decode_bound(root: Path, frames: int, images: bool, workers: int) -> float:
+def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: str) -> float:
     """Frames per second of only decoding each frame's PNGs (labels, prediction, image) in a pool."""
     jobs = []
     for i in range(frames):
         name = f"benchcity_000000_{i:06d}"
         files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED),
-                 (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"), cv2.IMREAD_COLOR)]
+                 (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
+                  cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED)]
         if images:
             files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"), cv2.IMREAD_COLOR))
         jobs.append(files)
@@ -83,32 +90,43 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int) -> float:
         return frames / (time.perf_counter() - start)
 
 
-def convert_rate(root: Path, out: Path, images: bool, compress: str) -> tuple[float, float]:
-    options = ConvertOptions(out=out, predictions=root / "predictions", prediction_encoding="color",
+def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: str):
+    options = ConvertOptions(out=out, predictions=root / "predictions", prediction_encoding=encoding,
                              images=images, compress=compress, force=True)
     start = time.perf_counter()
     [summary] = convert(root, options, progress=False)
-    seconds = time.perf_counter() - start
-    return summary.frames / seconds, summary.size_bytes / 1e6
+    return time.perf_counter() - start, summary
+
+
+def convert_rate(root: Path, small: Path, out: Path, images: bool, compress: str,
+                 encoding: str) -> tuple[float, float, float]:
+    """Steady-state frames/s, fixed cost per bag (s), bag size (MB)."""
+    t_small, small_summary = convert_time(small, out / "small", images, compress, encoding)
+    t_full, summary = convert_time(root, out / "full", images, compress, encoding)
+    rate = (summary.frames - small_summary.frames) / (t_full - t_small)
+    return rate, t_small - small_summary.frames / rate, summary.size_bytes / 1e6
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--compress", default="none", choices=("none", "zstd"))
+    parser.add_argument("--predictions", default="color", choices=("color", "labelIds"),
+                        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted)")
     args = parser.parse_args()
     workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="convert_bench.") as tmp:
-        root = build_dataset(Path(tmp) / "cityscapes", args.frames)
-        print(f"{args.frames} frames 2048×1024 (image, labelIds, colour prediction), {workers} cores, "
+        root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
+        small = build_dataset(Path(tmp) / "small", 4, args.predictions)
+        print(f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
               f"compress {args.compress}")
-        convert_rate(root, Path(tmp) / "warm", False, args.compress)  # page cache, imports
+        convert_time(root, Path(tmp) / "warm", True, args.compress, args.predictions)  # page cache, imports
         for images in (True, False):
-            bound = decode_bound(root, args.frames, images, workers)
-            rate, size = convert_rate(root, Path(tmp) / "bags", images, args.compress)
+            bound = decode_bound(root, args.frames, images, workers, args.predictions)
+            rate, fixed, size = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
             what = "with RGB   " if images else "without RGB"
-            print(f"{what}: convert {rate:6.1f} frames/s, decode bound {bound:6.1f} frames/s, "
-                  f"ratio {100 * rate / bound:5.1f} %, bag {size:7.1f} MB")
+            print(f"{what}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound {bound:6.1f} "
+                  f"frames/s, ratio {100 * rate / bound:5.1f} %, bag {size:7.1f} MB")
 
 
 if __name__ == "__main__":

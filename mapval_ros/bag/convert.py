@@ -404,6 +404,7 @@ class Converter:
         capacity = max(frame_bytes(job) for job in jobs)
         # forkserver, not fork: a forked child of a process whose OpenCV thread pool has run can hang.
         context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload([__name__])  # workers fork with the imports done: a fast start per city
         shared = context.RawArray("B", max(1, slots * capacity))
         pool = context.Pool(workers, initializer=_init_worker, initargs=(shared,))
         tmp = Path(tempfile.mkdtemp(prefix=f".{city}.", suffix=".partial", dir=dest.parent))
