@@ -42,6 +42,9 @@ mapval_validator:
     # Overlays: ~/overlay (BEV) and ~/overlay_camera (camera view), rgb8; computed only while subscribed. [run time]
     publish_overlay: true
     publish_camera_overlay: true
+    # Overlays for at most this many frames a second (0 = every frame): a 2048x1024 camera overlay costs
+    # ~25 ms to draw and 6 MB to send, more than validating the frame; metrics stay at the full rate. [run time]
+    overlay_max_hz: 5.0
     # Draw the camera overlay on the camera image (topic `image`, rgb8/bgr8, matched to the frame by stamp)
     # instead of on the label colours. Off by default: every image is 6 MB to receive even when no one looks.
     camera_image: false

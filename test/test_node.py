@@ -41,7 +41,7 @@ def town(tmp_path_factory) -> TownFrames:
 def probe(town, tmp_path_factory):
     log = tmp_path_factory.mktemp("node") / "node.log"
     proc = start_node(town.map_file, "alarms.raise_k:=2", "alarms.window_n:=3", "alarms.clear_m:=2",
-                      "stale_timeout_s:=0.5", "camera_image:=true", log=log)
+                      "stale_timeout_s:=0.5", "camera_image:=true", "overlay_max_hz:=0.0", log=log)
     probe = Probe("probe_node_test")
     try:
         probe.wait_for_node(timeout=30)
@@ -113,6 +113,26 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
         assert msg.header.frame_id == "camera"
         np.testing.assert_array_equal(np.frombuffer(msg.data, np.uint8).reshape(h, w, 3), image)
     assert (cam.height, cam.width) == (256, 512)
+
+
+def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town: TownFrames) -> None:
+    client = AsyncParameterClient(probe.node, "mapval_validator")
+    assert client.wait_for_services(timeout_sec=20)
+
+    def set_rate(value: float) -> None:
+        future = client.set_parameters([Parameter("overlay_max_hz", value=value)])
+        probe.wait(lambda: future.done(), 10, "setting overlay_max_hz")
+        assert future.result().results[0].successful
+
+    set_rate(0.5)  # at most one overlay every 2 s; the frames below take a fraction of that
+    try:
+        stamps = [to_time(validated(probe, town.labels[0], town.poses[0])[0]) for _ in range(5)]
+    finally:
+        set_rate(0.0)
+    stamp, _ = validated(probe, town.labels[0], town.poses[0])
+    probe.wait(lambda: any(m.header.stamp == to_time(stamp) for m in probe.overlays["bev"]), 10,
+               "the overlay of a frame after the throttle is off again")
+    assert sum(m.header.stamp in stamps for m in probe.overlays["bev"]) <= 1
 
 
 def test_alarm_raises_after_k_of_n_and_clears_after_m_good(probe: Probe, town: TownFrames) -> None:

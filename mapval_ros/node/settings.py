@@ -68,6 +68,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("stale_timeout_s", "an input silent this long (s) is stale", 0.1, 600.0, runtime=True),
     ParamSpec("publish_overlay", "publish ~/overlay (BEV overlay, rgb8)", runtime=True),
     ParamSpec("publish_camera_overlay", "publish ~/overlay_camera (camera-view overlay, rgb8)", runtime=True),
+    ParamSpec("overlay_max_hz", "draw and publish the overlays for at most this many frames a second (0 = every frame)",
+              0.0, 100.0, runtime=True),
     ParamSpec("camera_image", "subscribe to 'image' (the camera image, same stamps) and draw the camera overlay on it"),
     ParamSpec("frame_queue", "frames waiting for the worker; when full the oldest is dropped (1 = latest only)", 1, 10),
     ParamSpec("correction", "localization correction: none, or self (dense search on the incoming segmentation, "

@@ -157,6 +157,7 @@ class ValidatorNode(Node):
         self._camera_info: CameraInfo | None = None
         self._last_frame_stamp = -math.inf
         self._last_published = time.monotonic()
+        self._last_overlay = -math.inf
         self._last_validation: StatusBuilder | None = None
         self._publish_lock = threading.Lock()
         self.frames_validated = 0
@@ -340,8 +341,13 @@ class ValidatorNode(Node):
         if found.state != TileState.READY:
             status.summary(Level.ERROR if found.state == TileState.NO_MAP else Level.WARN, found.reason)
             return None
-        want_overlay = settings["publish_overlay"] and self.pub_overlay.get_subscription_count() > 0
-        want_camera = settings["publish_camera_overlay"] and self.pub_camera_overlay.get_subscription_count() > 0
+        max_hz = settings["overlay_max_hz"]
+        overlay_due = max_hz == 0 or time.monotonic() - self._last_overlay >= 1.0 / max_hz
+        want_overlay = overlay_due and settings["publish_overlay"] and self.pub_overlay.get_subscription_count() > 0
+        want_camera = (overlay_due and settings["publish_camera_overlay"]
+                       and self.pub_camera_overlay.get_subscription_count() > 0)
+        if want_overlay or want_camera:
+            self._last_overlay = time.monotonic()
         rgb = self._camera_rgb(msg, status) if want_camera else None
         try:
             return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera, rgb,

@@ -194,7 +194,7 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
     node_cmd = [sys.executable, "-m", "mapval_ros", "node", "--map", str(sample.map_file)]
     if sample.params is not None:
         node_cmd += ["--params-file", str(sample.params)]
-    node_cmd += ["--ros-args", "-r", f"segmentation:={seg_topic}"]
+    node_cmd += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-r", f"segmentation:={seg_topic}"]  # every overlay
     for name, topic in BAG_TOPICS.items():
         node_cmd += ["-r", f"{name}:={topic}"]
     replayed = [seg_topic, *BAG_TOPICS.values()]
