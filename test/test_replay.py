@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -108,3 +109,25 @@ def test_bad_options_are_errors(bag: Path) -> None:
     replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/nope"],
                             capture_output=True, text=True, timeout=60)
     assert replay.returncode == 2 and "/nope not in" in replay.stderr
+
+
+def test_ctrl_c_stops_a_looping_replay_cleanly(bag: Path, tmp_path: Path) -> None:
+    result_file = tmp_path / "probe.json"
+    probe = subprocess.Popen([sys.executable, str(PROBE), str(result_file), "60", "/gps/fix=sensor_msgs/msg/NavSatFix:4"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    replay = None
+    try:
+        assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
+        replay = subprocess.Popen([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/gps/fix",
+                                   "--loop", "--rate", "10", "--wait-for-subscribers", "1"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        probe.communicate(timeout=60)  # 4 fixes of a 3-fix bag: the replay is in its second loop
+        assert probe.returncode == 0 and replay.poll() is None
+        replay.send_signal(signal.SIGINT)
+        _, stderr = replay.communicate(timeout=30)
+    finally:
+        for process in (probe, replay):
+            if process is not None and process.poll() is None:
+                process.kill()
+    assert replay.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr, stderr
+    assert len(json.loads(result_file.read_text())["/gps/fix"]) == 4
