@@ -13,13 +13,15 @@ each with and without the RGB images; the ratio is the figure of merit (target �
 The converter's rate is its steady state, (N − n) / (t(N) − t(n)) for a
 conversion of N and of n = 4 frames, because the decode bound's pool is also
 started and warmed before its clock starts; the fixed cost per bag (pool
-start, bag open and close), t(n) − n / rate, is printed beside it.
+start, bag open and close), t(n) − n / rate, is printed beside it. Every time
+is the best of three runs.
 
     python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
 """
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing
 import os
 import shutil
@@ -37,6 +39,8 @@ from mapval_ros.bag.convert import ConvertOptions, convert  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data" / "cityscapes"
+#: Every time is the best of this many runs: the machine may be shared, and interference only slows.
+REPEATS = 3
 
 
 def build_dataset(root: Path, frames: int, prediction_encoding: str = "color") -> Path:
@@ -85,9 +89,12 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
         jobs.append(files)
     with multiprocessing.get_context("fork").Pool(workers) as pool:
         pool.map(_decode, jobs[:workers])  # warm-up: workers started, files cached
-        start = time.perf_counter()
-        pool.map(_decode, jobs, chunksize=1)
-        return frames / (time.perf_counter() - start)
+        best = math.inf
+        for _ in range(REPEATS):
+            start = time.perf_counter()
+            pool.map(_decode, jobs, chunksize=1)
+            best = min(best, time.perf_counter() - start)
+        return frames / best
 
 
 def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: str):
@@ -101,8 +108,12 @@ def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: s
 def convert_rate(root: Path, small: Path, out: Path, images: bool, compress: str,
                  encoding: str) -> tuple[float, float, float]:
     """Steady-state frames/s, fixed cost per bag (s), bag size (MB)."""
-    t_small, small_summary = convert_time(small, out / "small", images, compress, encoding)
-    t_full, summary = convert_time(root, out / "full", images, compress, encoding)
+    t_small = t_full = math.inf
+    for _ in range(REPEATS):
+        seconds, small_summary = convert_time(small, out / "small", images, compress, encoding)
+        t_small = min(t_small, seconds)
+        seconds, summary = convert_time(root, out / "full", images, compress, encoding)
+        t_full = min(t_full, seconds)
     rate = (summary.frames - small_summary.frames) / (t_full - t_small)
     return rate, t_small - small_summary.frames / rate, summary.size_bytes / 1e6
 
