@@ -1,20 +1,18 @@
-"""The node under bad input: every kind of malformed message gets a clear diagnostic, a flood of them
-does not stop it, and a missing or corrupt map leaves it running with ERROR "no map"."""
+"""The node under bad input: every kind of malformed message gets a clear diagnostic, and a flood of
+them does not stop it (a missing or corrupt map: test_node_nomap.py)."""
 from __future__ import annotations
 
 import array
 import itertools
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import Image, NavSatStatus
 
-from _node_probe import (INPUTS, REMAPS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg,
-                         image_msg, ros_env, start_node, status_of, stop_node, to_time, values)
+from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg, image_msg,
+                         start_node, status_of, stop_node, to_time, values)
 from mapval_ros.geo import yaw_to_quaternion
 
 _stamps = itertools.count(1)
@@ -201,39 +199,3 @@ def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Pro
         assert received == count + good[key], (key, received, count)
     assert int(inputs["fix_rejected"]) - int(before["fix_rejected"]) == sent["fix"]
     assert int(inputs["heading_rejected"]) - int(before["heading_rejected"]) == sent["heading"]
-
-
-@pytest.mark.parametrize("broken", ["missing", "corrupt"])
-def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: TownFrames, broken: str) -> None:
-    if broken == "missing":
-        # the `validator` entry point (`ros2 run mapval_ros validator`) with a converter-style parameters file
-        map_file = tmp_path / "nowhere.osm.pbf"
-        params = tmp_path / "mapval_params.yaml"
-        params.write_text("mapval_validator:\n  ros__parameters:\n    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, "
-                          "pitch: 0.038, yaw: -0.0195}\n    label_encoding: labelIds\n")
-        proc = subprocess.Popen([sys.executable, "-m", "mapval_ros.node.validator", "--ros-args",
-                                 "--params-file", str(params), "-p", f"map_file:={map_file}", *REMAPS],
-                                stdout=(tmp_path / "node.log").open("w"), stderr=subprocess.STDOUT, env=ros_env())
-    else:
-        map_file = tmp_path / "corrupt.osm.pbf"
-        map_file.write_bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes())
-        proc = start_node(map_file, log=tmp_path / "node.log")
-    probe = Probe(f"probe_nomap_{broken}")
-    try:
-        probe.wait_for_node(timeout=30)
-        probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
-                               and "no map: " in status_of(d, VALIDATION).message for d in probe.diagnostics),
-                   10, "the STALE status with no map before any frame")
-        stamp = far_stamp()
-        probe.pub_info.publish(camera_info())
-        probe.send_pose(stamp, town.poses[0])
-        probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
-        array = probe.diagnostic_at(stamp)
-        status = status_of(array, VALIDATION)
-        assert status.level == DiagnosticStatus.ERROR and status.message.startswith("no map: "), status.message
-        assert str(map_file) in status.message
-        assert status_of(array, INPUTS).level == DiagnosticStatus.ERROR
-        assert proc.poll() is None, "the node keeps running"
-    finally:
-        probe.close()
-        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()

@@ -316,6 +316,9 @@ class ValidatorNode(Node):
             self.inputs.reject("segmentation", str(exc))
             status.summary(Level.ERROR, f"segmentation rejected: {exc}")
             return None
+        if self.tiles.map_error:  # nothing can be validated; say that first, whatever else is missing
+            status.summary(Level.ERROR, f"no map: {self.tiles.map_error}")
+            return None
         info = self._camera_info
         if info is None:
             status.summary(Level.WARN, f"no camera_info received on {self._sub_info.topic_name}")
