@@ -21,7 +21,6 @@ destination and renamed into place once complete; an error or Ctrl-C removes it.
 """
 from __future__ import annotations
 
-import csv
 import math
 import multiprocessing
 import os
@@ -43,6 +42,7 @@ from ..camera import CameraModel
 from ..dataset import CityscapesDataset, FrameRef, LABEL_ENCODINGS, find_predictions, read_image, read_label_png, read_vehicle
 from ..errors import CalibrationError, DatasetError, MapvalError
 from ..geo import GeoPose, yaw_to_quaternion
+from ..localize.poses import read_poses
 from ..progress import Progress
 from ..rosimage import array_to_image
 from . import messages as msgs
@@ -220,29 +220,6 @@ def params_yaml(camera: CameraModel) -> str:
     return head + yaml.safe_dump(params, sort_keys=False, default_flow_style=False)
 
 
-def read_poses(path: Path) -> dict[str, GeoPose]:
-    """Corrected poses: a CSV with columns ``frame,lat,lon,heading_deg`` (more columns allowed)."""
-    try:
-        handle = path.open(newline="")
-    except OSError as exc:
-        raise DatasetError(f"cannot read poses {path}: {exc.strerror or exc}") from None
-    with handle:
-        reader = csv.DictReader(handle)
-        missing = {"frame", "lat", "lon", "heading_deg"} - set(reader.fieldnames or ())
-        if missing:
-            raise DatasetError(f"{path}: poses CSV lacks column(s) {', '.join(sorted(missing))}")
-        poses: dict[str, GeoPose] = {}
-        for row in reader:
-            try:
-                lat, lon, heading = float(row["lat"]), float(row["lon"]), float(row["heading_deg"])
-            except (TypeError, ValueError):
-                raise DatasetError(f"{path}, line {reader.line_num}: lat/lon/heading_deg not numbers") from None
-            if not all(math.isfinite(v) for v in (lat, lon, heading)) or abs(lat) > 90 or abs(lon) > 180:
-                raise DatasetError(f"{path}, line {reader.line_num}: pose out of range")
-            poses[row["frame"]] = GeoPose.from_compass(lat, lon, heading)
-    return poses
-
-
 def _calibration_key(camera: CameraModel) -> tuple[float, ...]:
     return tuple(getattr(camera, n) for n in ("fx", "fy", "u0", "v0", "x", "y", "z", "roll", "pitch", "yaw"))
 
@@ -319,7 +296,8 @@ class Converter:
         self.warn = warn
         self.progress = progress
         self.predictions = find_predictions(options.predictions) if options.predictions else None
-        self.poses = read_poses(options.poses) if options.poses else None
+        self.poses = ({name: record.pose for name, record in read_poses(options.poses).items()}
+                      if options.poses else None)
 
     def cities(self) -> list[str]:
         cities = list(self.options.cities) if self.options.cities else self.dataset.cities(self.options.split)
