@@ -21,6 +21,9 @@ mapval_validator:
     roi: {top: 0.0, bottom: 1.0, mask_file: ""}
     # A frame takes the fix and heading nearest in stamp within this many seconds. [run time]
     max_pose_age: 0.3
+    # A frame that finds no pose because its fix or heading has not arrived yet (topics are not ordered
+    # against each other) waits at most this long for them; frames with a pose never wait. [run time]
+    pose_wait_s: 0.1
     # Map tile held in memory (radius around its centre) and how early the next one is loaded:
     # a new tile is loaded when the view comes within tile_prefetch_m of the current tile's edge.
     tile_radius_m: 400.0

@@ -88,6 +88,7 @@ class PoseBuffer:
         self._fixes = _Series(capacity)
         self._headings = _Series(capacity)
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)
 
     @property
     def max_pose_age(self) -> float:
@@ -108,16 +109,30 @@ class PoseBuffer:
         """A GPS position (degrees) at ``stamp`` (seconds). The caller has checked it is a real fix."""
         with self._lock:
             self._fixes.add(stamp, (lat, lon))
+            self._arrived.notify_all()
 
     def add_heading(self, stamp: float, yaw: float) -> None:
         """An ENU yaw (radians, CCW from east) at ``stamp`` (seconds)."""
         with self._lock:
             self._headings.add(stamp, (yaw,))
+            self._arrived.notify_all()
 
     def clear(self) -> None:
         with self._lock:
             self._fixes.clear()
             self._headings.clear()
+
+    def wait_for(self, stamp: float, timeout: float) -> bool:
+        """Wait up to ``timeout`` s until both streams have a sample at or after ``stamp``; True if they do.
+
+        For a frame that found no pose because its fix or heading is still on the way (topics are not
+        ordered against each other): the node waits this briefly before giving up on the frame.
+        """
+        def caught_up() -> bool:
+            return all(series.stamps and series.stamps[-1] >= stamp for series in (self._fixes, self._headings))
+
+        with self._arrived:
+            return self._arrived.wait_for(caught_up, timeout)
 
     def match(self, stamp: float) -> PoseMatch:
         """The pose at ``stamp``, or a :class:`PoseMatch` without pose and with the reason."""

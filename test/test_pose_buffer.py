@@ -88,3 +88,26 @@ def test_capacity_bounds_memory_and_rejects_bad_age() -> None:
         PoseBuffer(max_pose_age=0.0)
     with pytest.raises(ValueError):
         buf.max_pose_age = math.nan
+
+
+def test_wait_for_returns_when_the_late_samples_arrive() -> None:
+    import threading
+    import time
+
+    buf = PoseBuffer(max_pose_age=0.2)
+    buf.add_fix(9.0, 49.0, 8.0)
+    buf.add_heading(9.0, 0.0)
+    assert buf.match(10.0).pose is None
+    start = time.monotonic()
+    assert not buf.wait_for(10.0, 0.05)
+    assert time.monotonic() - start >= 0.04
+
+    def late() -> None:
+        buf.add_fix(10.0, 49.0, 8.0)
+        buf.add_heading(10.0, 0.5)
+
+    timer = threading.Timer(0.05, late)
+    timer.start()
+    assert buf.wait_for(10.0, 5.0)
+    timer.join()
+    assert buf.match(10.0).pose.yaw == 0.5

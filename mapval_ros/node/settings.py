@@ -58,6 +58,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("roi.bottom", "region of interest: end row, fraction of the mask height", 0.0, 1.0),
     ParamSpec("roi.mask_file", "region of interest mask image (non-zero = inside); empty = none"),
     ParamSpec("max_pose_age", "largest stamp difference between a frame and its fix/heading, s", 0.001, 10.0, runtime=True),
+    ParamSpec("pose_wait_s", "a frame without a pose waits this long (s) for a fix/heading still on the way", 0.0, 1.0,
+              runtime=True),
     ParamSpec("tile_radius_m", "radius of the map tile held in memory, m", 100.0, 20000.0),
     ParamSpec("tile_prefetch_m", "load the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
     *(ParamSpec(f"alarms.{metric}_{level}", f"{label} {level} threshold (a frame below it is bad)", 0.0, 1.0, runtime=True)

@@ -329,7 +329,10 @@ class ValidatorNode(Node):
             self.inputs.reject("camera_info", str(exc))
             status.summary(Level.ERROR, f"camera_info unusable: {exc}")
             return None
-        match = self.poses.match(stamp_seconds(msg.header.stamp))
+        stamp = stamp_seconds(msg.header.stamp)
+        match = self.poses.match(stamp)
+        if match.pose is None and settings["pose_wait_s"] > 0 and self.poses.wait_for(stamp, settings["pose_wait_s"]):
+            match = self.poses.match(stamp)  # the frame had overtaken its fix or heading
         if match.pose is None:
             reasons = [match.reason]
             for key in match.missing:

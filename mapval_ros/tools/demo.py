@@ -194,7 +194,10 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
     node_cmd = [sys.executable, "-m", "mapval_ros", "node", "--map", str(sample.map_file)]
     if sample.params is not None:
         node_cmd += ["--params-file", str(sample.params)]
-    node_cmd += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-r", f"segmentation:={seg_topic}"]  # every overlay
+    # Every overlay is written; and one tile for the whole sample, whose frames are poses all over its
+    # town rather than a drive (a jump of hundreds of metres between frames would find the next tile loading).
+    node_cmd += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-p", "tile_radius_m:=1500.0",
+                 "-r", f"segmentation:={seg_topic}"]
     for name, topic in BAG_TOPICS.items():
         node_cmd += ["-r", f"{name}:={topic}"]
     replayed = [seg_topic, *BAG_TOPICS.values()]
