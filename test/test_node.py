@@ -78,6 +78,7 @@ def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFr
             assert float(got[key]) == pytest.approx(getattr(m, key), rel=1e-5, abs=1e-9), key
         assert m.ios > 0.9 and m.iom > 0.9, "the town frames at their true poses agree with the map"
         assert float(got["pose_age_s"]) == 0.0
+        assert abs(float(got["latitude"]) - pose.lat) < 1e-7 and abs(float(got["longitude"]) - pose.lon) < 1e-7
         assert float(got["processing_ms"]) > 0 and got["frames_dropped"] == "0"
         inputs = values(status_of(array, INPUTS))
         assert int(inputs["fix_received"]) >= 1 and inputs["fix_rejected"] == "0"

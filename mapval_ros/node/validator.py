@@ -282,8 +282,9 @@ class ValidatorNode(Node):
             status.add("pose_age_s", outcome.pose_age_s)
             status.add("processing_ms", processing_ms)
             status.add("validate_ms", outcome.validate_ms)
-            status.add("latitude", outcome.pose.lat)
-            status.add("longitude", outcome.pose.lon)
+            # Degrees to 1e-8 (about 1 mm): diagnostic_updater's 6 significant digits would be 11 m.
+            status.add("latitude", f"{outcome.pose.lat:.8f}")
+            status.add("longitude", f"{outcome.pose.lon:.8f}")
             status.add("yaw_rad", outcome.pose.yaw)
             status.add("pose_interpolated", outcome.interpolated)
             status.add("alarm_level", report.level.name)
