@@ -6,7 +6,7 @@ camera's view too), false positives orange red, false negatives pink red, a 10 m
 scale bar, the ego vehicle as a marker at its position below the grid, and a
 legend with the metrics. Camera overlay: the same error regions drawn back onto
 the image pixels that show them, over the RGB image when there is one, else over
-the (lightened) segmentation colours, with the map road's outline.
+the (washed-out) segmentation colours, with the map road's outline.
 """
 from __future__ import annotations
 
@@ -26,8 +26,7 @@ LEGEND_HEIGHT = 40
 _SHIFT = 4
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
-_LIGHT_PALETTE = (PALETTE * (1.0 - palette.SEGMENTATION_LIGHTEN)
-                  + 255.0 * palette.SEGMENTATION_LIGHTEN).astype(np.uint8)
+_LIGHT_PALETTE = palette.washed_out(PALETTE)
 _LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
 
 

@@ -1,6 +1,8 @@
 """Overlay colours, said once (paper, Fig. 2 and 4): RGB tuples; the label palette is ``labels.PALETTE``."""
 from __future__ import annotations
 
+import numpy as np
+
 #: False positive: road in the segmentation, not in the map.
 FALSE_POSITIVE = (255, 69, 0)  # orange red
 #: False negative: road in the map, not in the segmentation (and not occluded).
@@ -8,8 +10,10 @@ FALSE_NEGATIVE = (255, 20, 147)  # deep pink
 #: The map road is drawn as translucent black: each colour is scaled by 1 − MAP_ROAD_ALPHA.
 MAP_ROAD = (0, 0, 0)
 MAP_ROAD_ALPHA = 0.45
-#: The segmentation under the BEV overlay is lightened by this much toward white, so that the
-#: saturated error colours stand out (Cityscapes' sidewalk pink is close to the FN colour).
+#: The segmentation under the overlays is washed out, so that the saturated error colours stand out
+#: (Cityscapes' sidewalk pink is close to the FN colour): moved this far toward its own grey ...
+SEGMENTATION_DESATURATE = 0.5
+#: ... then this far toward white.
 SEGMENTATION_LIGHTEN = 0.45
 #: Error regions over the camera image keep a little of the image underneath.
 ERROR_ALPHA = 0.7
@@ -18,3 +22,11 @@ NOT_VISIBLE = (235, 235, 235)
 #: Map road outline, scale bar, ego marker and text.
 MAP_OUTLINE = (255, 255, 255)
 INK = (20, 20, 20)
+
+
+def washed_out(rgb: np.ndarray) -> np.ndarray:
+    """Segmentation colours (..., 3) as drawn under the error regions: desaturated, then lightened (uint8)."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    grey = rgb @ np.array([0.299, 0.587, 0.114])
+    muted = rgb + SEGMENTATION_DESATURATE * (grey[..., None] - rgb)
+    return (muted * (1.0 - SEGMENTATION_LIGHTEN) + 255.0 * SEGMENTATION_LIGHTEN).astype(np.uint8)

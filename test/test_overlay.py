@@ -56,7 +56,7 @@ def test_bev_overlay_colours_and_geometry(result, tmp_path: Path) -> None:
     # Map road (translucent black) is darker than the same label off the map; unseen cells are grey.
     tp = out.errors.tp
     road_on_map = cells[tp].astype(int).sum(axis=1).mean()
-    road_colour_light = np.array([128, 64, 128]) * (1 - palette.SEGMENTATION_LIGHTEN) + 255 * palette.SEGMENTATION_LIGHTEN
+    road_colour_light = palette.washed_out(np.array([128, 64, 128])).astype(float)
     assert road_on_map == pytest.approx(road_colour_light.sum() * (1 - palette.MAP_ROAD_ALPHA), rel=0.02)
     unseen = ~validator.visible & ~out.map_road
     unseen[-12:] = False  # the scale bar is drawn over the bottom rows

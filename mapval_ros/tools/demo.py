@@ -32,6 +32,7 @@ from typing import IO
 import numpy as np
 import yaml
 
+from ..alarms import Level
 from ..errors import ConfigError, MapvalError
 from ..resources import config_path
 
@@ -247,7 +248,8 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
                     continue
                 got = values_of(status)
                 level = level_of(status.level)
-                if "frames_processed" in got and "latency_ms" in got:  # a frame's status, not a STALE republish
+                # A frame's status; the 1 Hz STALE republish repeats the last frame's values under a wall-clock stamp.
+                if level is not Level.STALE and "frames_processed" in got and "latency_ms" in got:
                     frames[_stamp_key(array.header.stamp)] = {
                         "stamp": _stamp_key(array.header.stamp), "level": level.name, "message": status.message,
                         **{k: float(got[k]) for k in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2") if k in got}}
