@@ -17,10 +17,9 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
-  <exec_depend>python3-osmium</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- osmium (pyosmium), rosbags, mcap and mcap-ros2-support have no rosdep keys we can rely on:
+       they are install_requires in setup.py; on a ROS install: pip install osmium rosbags mcap mcap-ros2-support -->
 
   <test_depend>python3-pytest</test_depend>
 
