@@ -16,16 +16,15 @@ import numpy as np
 
 from ..bev import BevGrid
 from ..camera import CameraModel
-from ..dataset import CityscapesDataset, FrameRef, read_label_png, read_vehicle
+from ..dataset import FrameRef, read_label_png, read_vehicle
 from ..errors import ConfigError, DatasetError, MapvalError
-from ..labels import OCCLUDER_SETS
 from ..localize import DEFAULT_RADIUS_M, METHODS, DenseSearch, LocalizationResult, grid_search
 from ..localize.poses import PosesWriter
 from ..localize.search import grid_reach
 from ..map import open_map
 from ..map.source import RoadSource
 from ..progress import Progress
-from ..roi import Roi
+from .dataset_args import add_dataset_options, open_dataset_run
 from .validate_cmd import TileCache, ValidatorCache
 
 #: The radius is bounded: beyond ~50 m the search reaches parallel streets and costs grow with its square.
@@ -46,15 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="For every frame, search the pose within --search-radius of the GPS fix whose map best fits the "
                     "ground-truth segmentation (dice), and write one poses.csv row: the corrected pose, the shift, "
                     "dice before and after, and a confidence (low where the road does not fix the position).")
-    parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root")
-    parser.add_argument("--split", required=True, help="split folder, or 'all'")
-    parser.add_argument("--city", action="append", default=None, help="only this city (repeatable)")
-    parser.add_argument("--map", type=Path, required=True, help="OSM file or road index")
+    add_dataset_options(parser)
     add_search_options(parser)
-    parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
-    parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL", help="BEV grid in metres")
-    parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
-                        help="labels that hide the ground (default 'ground')")
     parser.add_argument("--out", type=Path, required=True, help="poses CSV to write")
     parser.set_defaults(func=run)
 
@@ -102,14 +94,7 @@ class CorrectedPoses:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.out.parent.is_dir():
-        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
-    dataset = CityscapesDataset(args.dataset)
-    frames = dataset.frames(args.split, args.city)
-    if not frames:
-        raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
-    roi = Roi.from_mask(args.roi) if args.roi is not None else None
-    grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
+    frames, roi, grid = open_dataset_run(args)
     poses = CorrectedPoses(open_map(args.map), ValidatorCache(grid, roi, args.occluders), grid, args.method,
                            args.search_radius)
     skipped = 0

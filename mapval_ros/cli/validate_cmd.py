@@ -22,16 +22,16 @@ import numpy as np
 
 from ..bev import BevGrid
 from ..camera import CameraModel
-from ..dataset import LABEL_ENCODINGS, CityscapesDataset, FrameRef, find_predictions, read_image, read_label_png, read_vehicle
+from ..dataset import LABEL_ENCODINGS, FrameRef, find_predictions, read_image, read_label_png, read_vehicle
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..geo import GeoPose
-from ..labels import OCCLUDER_SETS
 from ..map import open_map
 from ..map.source import RoadSource
 from ..map.tile import MapTile
 from ..progress import Progress
 from ..roi import Roi
 from ..validator import FrameValidator
+from .dataset_args import add_dataset_options, open_dataset_run
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
            "fn_area_m2", "map_area_m2", "occluded_map_area_m2", "visible_area_m2", "note")
@@ -48,20 +48,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "validate", help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
         description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
                     "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.")
-    parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)")
-    parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
-    parser.add_argument("--city", action="append", default=None,
-                        help="only this city (repeat for several; default all cities of the split)")
-    parser.add_argument("--map", type=Path, required=True, help="OSM file or road index")
+    add_dataset_options(parser)
     parser.add_argument("--predictions", type=Path, default=None,
                         help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)")
     parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
                         help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)")
-    parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
-    parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
-                        help=f"BEV grid in metres (default {_grid_text(BevGrid())})")
-    parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
-                        help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set")
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
     parser.add_argument("--overlays", type=Path, default=None,
                         help="folder for per-frame overlays (<frame>_bev.png, <frame>_camera.png)")
@@ -74,10 +65,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from .localize_cmd import add_search_options  # localize_cmd imports this module's caches
     add_search_options(parser)
     parser.set_defaults(func=run)
-
-
-def _grid_text(grid: BevGrid) -> str:
-    return f"{grid.x_min:g},{grid.x_max:g},{grid.half_width:g},{grid.cell:g}"
 
 
 class VehiclePoses:
@@ -138,15 +125,8 @@ def _fmt(value: float, digits: int) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.predictions is None and args.label_encoding != "labelIds":
         raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
-    if not args.out.parent.is_dir():
-        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
-    dataset = CityscapesDataset(args.dataset)
-    frames = dataset.frames(args.split, args.city)
-    if not frames:
-        raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
+    frames, roi, grid = open_dataset_run(args)
     predictions = find_predictions(args.predictions) if args.predictions is not None else None
-    roi = Roi.from_mask(args.roi) if args.roi is not None else None
-    grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
     source = open_map(args.map)
     if args.overlays is not None:
         args.overlays.mkdir(parents=True, exist_ok=True)

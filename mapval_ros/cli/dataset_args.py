@@ -1,0 +1,51 @@
+"""The dataset options that ``mapval validate`` and ``mapval localize`` share, and what they set up.
+
+Both walk a Cityscapes-layout split frame by frame against one map, on one BEV
+grid with one ROI and occluder set; the options and their checks live here once.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import NamedTuple
+
+from ..bev import BevGrid
+from ..dataset import CityscapesDataset, FrameRef
+from ..errors import ConfigError, DatasetError
+from ..labels import OCCLUDER_SETS
+from ..roi import Roi
+
+
+def add_dataset_options(parser: argparse.ArgumentParser) -> None:
+    """``--dataset --split --city --map --roi --bev --occluders``."""
+    grid = BevGrid()
+    parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)")
+    parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
+    parser.add_argument("--city", action="append", default=None,
+                        help="only this city (repeat for several; default all cities of the split)")
+    parser.add_argument("--map", type=Path, required=True, help="OSM file or road index")
+    parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
+    parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
+                        help=f"BEV grid in metres (default {grid.x_min:g},{grid.x_max:g},{grid.half_width:g},{grid.cell:g})")
+    parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
+                        help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set")
+
+
+class DatasetRun(NamedTuple):
+    """What the dataset options select: the frames, and the ROI and grid to validate them on."""
+
+    frames: list[FrameRef]
+    roi: Roi | None
+    grid: BevGrid
+
+
+def open_dataset_run(args: argparse.Namespace) -> DatasetRun:
+    """Check ``--out`` and the dataset options; raises a MapvalError (one line, exit 2) for a user's mistake."""
+    if not args.out.parent.is_dir():
+        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    frames = CityscapesDataset(args.dataset).frames(args.split, args.city)
+    if not frames:
+        raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
+    roi = Roi.from_mask(args.roi) if args.roi is not None else None
+    grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
+    return DatasetRun(frames, roi, grid)
