@@ -5,7 +5,6 @@ import itertools
 import math
 import threading
 
-import numpy as np
 from sensor_msgs.msg import NavSatFix
 
 from mapval_ros.geo import GeoPose, LocalFrame
