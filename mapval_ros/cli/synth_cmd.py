@@ -7,7 +7,7 @@ from pathlib import Path
 from ..camera import CameraModel
 from ..errors import ConfigError
 from ..progress import Progress
-from ..synth.generate import PREDICTIONS_DIR, TRUTH_FILE, parse_size, synthesize
+from ..synth.generate import DEFAULT_ERRORS, PREDICTIONS_DIR, TRUTH_FILE, parse_errors, parse_size, synthesize
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,11 +31,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--size", default="2048x1024", help="image size WIDTHxHEIGHT, 2:1 (default 2048x1024)")
     parser.add_argument("--camera", type=Path, default=None,
                         help="a Cityscapes camera JSON to use (default: the aachen_000001_000019 calibration)")
+    parser.add_argument("--errors", default=DEFAULT_ERRORS, metavar="SCHEDULE",
+                        help="prediction error per frame, repeated cyclically: a comma list of fp (false-positive "
+                             "road), fn (false-negative road) or none, each optionally with :LENGTHxWIDTH metres "
+                             f"(default 8x3) and *COUNT, e.g. none*2,fp:16x5*4,none*5 (default {DEFAULT_ERRORS})")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
+    schedule = parse_errors(args.errors)
     calibration = None
     if args.camera is not None:
         calibration = CameraModel.from_json(args.camera).to_json_dict()
@@ -45,12 +50,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         frames = synthesize(args.out, args.map, city=args.city, split=args.split, frames=args.frames,
                             seed=args.seed, gps_noise_m=args.gps_noise, heading_noise_deg=args.heading_noise,
-                            size=size, calibration=calibration, progress=bar.update)
+                            size=size, calibration=calibration, errors=schedule, progress=bar.update)
     finally:
         bar.close()
     kinds = [e["kind"] for f in frames for e in f.errors]
     print(f"{args.out}: {len(frames)} frames of {size[0]}x{size[1]} in {args.split}/{frames[0].city} "
           f"({kinds.count('fp')} with false-positive road, {kinds.count('fn')} with false-negative road), "
           f"truths in {args.out / TRUTH_FILE}")
+    missed = [f for f in frames if not f.scheduled_error.startswith("none") and not f.errors]
+    for frame in missed:
+        print(f"  {frame.name}: no place for the scheduled {frame.scheduled_error} error (the prediction is clean); "
+              "try another --seed or a smaller patch")
     return 0
 

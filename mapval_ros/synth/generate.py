@@ -27,16 +27,17 @@ from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
 from ..map import open_map
 from ..map.tile import MapTile
-from .scene import (DEFAULT_CALIBRATION, GroundRaster, Pose2D, inject_error, palette_bgr, place_parked_cars,
-                    render)
+from .scene import (DEFAULT_CALIBRATION, ERROR_PATCH_M, GroundRaster, Pose2D, inject_error, palette_bgr,
+                    place_parked_cars, render)
 from .town import write_town
 
 TRUTH_FILE = "synth_truth.json"
 PREDICTIONS_DIR = "predictions"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
 FRAME_NUMBER = "000019"
-#: Prediction error kinds, in the order frames cycle through them.
-ERROR_KINDS = ("fp", "fn", "none")
+#: The error schedule frames cycle through unless one is given (``--errors``).
+DEFAULT_ERRORS = "fp,fn,none"
+_ERROR_ITEM = re.compile(r"(fp|fn|none)(?::(\d+(?:\.\d*)?)[xX×](\d+(?:\.\d*)?))?(?:\*(\d+))?")
 _CITY = re.compile(r"^[a-z][a-z0-9-]*$")
 _MIN_SEGMENT_M = 8.0
 #: A pose is kept when at least this share of the 6–30 m × ±2 m corridor ahead is road: the camera looks down a street.
@@ -64,7 +65,47 @@ class SynthFrame:
     road_width_m: float
     parked_cars: int
     prediction: str
+    scheduled_error: str
     errors: list[dict]
+
+
+@dataclass(frozen=True)
+class ErrorSpec:
+    """One entry of an error schedule: the kind and the patch size (length along the road, width across, m)."""
+
+    kind: str
+    length_m: float = ERROR_PATCH_M[0]
+    width_m: float = ERROR_PATCH_M[1]
+
+    def __str__(self) -> str:
+        return self.kind if self.kind == "none" else f"{self.kind}:{self.length_m:g}x{self.width_m:g}"
+
+
+def parse_errors(text: str) -> list[ErrorSpec]:
+    """An error schedule: a comma list of ``fp``, ``fn`` or ``none``, each optionally with a patch size
+    ``:LENGTHxWIDTH`` in metres and a repeat count ``*N``; frames take the entries in turn, cyclically.
+
+    ``"none*3,fp:16x5*5"`` is three clean frames then five with a 16 × 5 m false-positive patch.
+    Without a size a patch is 8 × 3 m.
+    """
+    schedule: list[ErrorSpec] = []
+    for item in text.split(","):
+        match = _ERROR_ITEM.fullmatch(item.strip())
+        if not match:
+            raise ConfigError(f"error schedule entry {item.strip()!r}: expected fp, fn or none, optionally "
+                              "with :LENGTHxWIDTH metres and *COUNT, e.g. fp:12x4*3")
+        kind, length, width, count = match.groups()
+        if kind == "none" and length is not None:
+            raise ConfigError(f"error schedule entry {item.strip()!r}: 'none' takes no patch size")
+        size = ERROR_PATCH_M if length is None else (float(length), float(width))
+        if not (1.0 <= size[0] <= 30.0 and 0.5 <= size[1] <= 15.0):
+            raise ConfigError(f"error schedule entry {item.strip()!r}: a patch must be 1–30 m long and "
+                              "0.5–15 m wide")
+        repeat = 1 if count is None else int(count)
+        if repeat < 1:
+            raise ConfigError(f"error schedule entry {item.strip()!r}: the count must be at least 1")
+        schedule += [ErrorSpec(kind, *size)] * repeat
+    return schedule
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -127,13 +168,17 @@ def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tu
 def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | None = None, split: str = "val",
                frames: int = 6, seed: int = 0, gps_noise_m: float = 0.0, heading_noise_deg: float = 0.0,
                size: tuple[int, int] = (2048, 1024), calibration: dict | None = None,
-               progress=None) -> list[SynthFrame]:
+               errors: str | list[ErrorSpec] = DEFAULT_ERRORS, progress=None) -> list[SynthFrame]:
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
+    Frame ``i`` gets entry ``i mod len(errors)`` of the error schedule (:func:`parse_errors`).
     Without ``map_path`` the town (:mod:`mapval_ros.synth.town`) is written to
     ``out/town.osm`` first and used. ``progress`` is called once per frame written.
     """
     out = Path(out)
+    schedule = parse_errors(errors) if isinstance(errors, str) else list(errors)
+    if not schedule:
+        raise ConfigError("the error schedule is empty")
     if frames < 1:
         raise ConfigError(f"--frames must be at least 1, got {frames}")
     if gps_noise_m < 0 or heading_noise_deg < 0 or not (math.isfinite(gps_noise_m) and math.isfinite(heading_noise_deg)):
@@ -168,8 +213,9 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
         raster = GroundRaster(tile, pose.x, pose.y)
         cars = place_parked_cars(tile, pose, frame_rng)
         frame = render(camera, raster, cars, pose, frame_rng)
-        kind = ERROR_KINDS[index % len(ERROR_KINDS)]
-        prediction, error = inject_error(camera, frame, raster, pose, kind, frame_rng)
+        spec = schedule[index % len(schedule)]
+        prediction, error = inject_error(camera, frame, raster, pose, spec.kind, frame_rng,
+                                         patch_m=(spec.length_m, spec.width_m))
 
         sub = Path(split) / city
         _write_png(out / "leftImg8bit" / sub / f"{name}_leftImg8bit.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
@@ -196,7 +242,7 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
         written.append(SynthFrame(
             name=name, split=split, city=city, true_lat=true_lat, true_lon=true_lon, true_heading_deg=true_heading,
             gps_error_east_m=east, gps_error_north_m=north, heading_error_deg=dheading, road_width_m=width,
-            parked_cars=len(cars), prediction=pred_rel.as_posix(), errors=errors))
+            parked_cars=len(cars), prediction=pred_rel.as_posix(), scheduled_error=str(spec), errors=errors))
         if progress is not None:
             progress()
     _merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg)

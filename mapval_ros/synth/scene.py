@@ -436,7 +436,7 @@ def visible_area(camera: CameraModel, frame: Render, raster: GroundRaster, pose:
     return float(np.count_nonzero(seen & (is_road == want_road))) * step_m * step_m
 
 
-#: Injected error patches: length along the road and width across it (m).
+#: Injected error patches by default: length along the road and width across it (m).
 ERROR_PATCH_M = (8.0, 3.0)
 _PATCH_STARTS_M = (9.0, 13.0, 7.0, 17.0, 21.0)
 
@@ -449,10 +449,11 @@ def _road_edge(raster: GroundRaster, pose: Pose2D, x: float, side: float, reach_
     return float(offsets[off_road[0]]) if len(off_road) and off_road[0] > 0 else None
 
 
-def _candidates(raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Generator) -> list[shapely.Polygon]:
-    """Patches to try, in a seeded order: for ``fp`` bands just outside the road edge on either side
-    (road bleeding into the sidewalk); for ``fn`` patches on the vehicle's lane ahead."""
-    length, width = ERROR_PATCH_M
+def _candidates(raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Generator,
+                patch_m: tuple[float, float]) -> list[shapely.Polygon]:
+    """Patches of ``patch_m`` (length, width) to try, in a seeded order: for ``fp`` bands just outside the
+    road edge on either side (road bleeding into the sidewalk); for ``fn`` patches on the vehicle's lane ahead."""
+    length, width = patch_m
     patches = []
     for x0 in _PATCH_STARTS_M:
         if kind == "fp":
@@ -468,10 +469,11 @@ def _candidates(raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Ge
 
 
 def inject_error(camera: CameraModel, frame: Render, raster: GroundRaster, pose: Pose2D, kind: str,
-                 rng: np.random.Generator, min_area_m2: float = 8.0) -> tuple[np.ndarray, InjectedError | None]:
+                 rng: np.random.Generator, min_area_m2: float = 8.0,
+                 patch_m: tuple[float, float] = ERROR_PATCH_M) -> tuple[np.ndarray, InjectedError | None]:
     """A prediction: the ground truth with a false-positive (``"fp"``: non-road ground beside the road
-    painted road) or false-negative (``"fn"``: road ahead painted sidewalk or terrain) patch;
-    ``"none"`` keeps it clean.
+    painted road) or false-negative (``"fn"``: road ahead painted sidewalk or terrain) patch of
+    ``patch_m`` (length along the road, width across it, m); ``"none"`` keeps it clean.
 
     The first candidate patch with at least ``min_area_m2`` of visible ground of the
     right kind is used (None when no candidate has). Only pixels that show ground
@@ -485,7 +487,7 @@ def inject_error(camera: CameraModel, frame: Render, raster: GroundRaster, pose:
         raise ValueError(f"unknown error kind {kind!r}")
     want_road = kind == "fn"
     paint = ROAD if kind == "fp" else (SIDEWALK if rng.random() < 0.5 else TERRAIN)
-    for polygon in _candidates(raster, pose, kind, rng):
+    for polygon in _candidates(raster, pose, kind, rng, patch_m):
         area = visible_area(camera, frame, raster, pose, polygon, want_road)
         if area < min_area_m2:
             continue
