@@ -10,7 +10,7 @@ generates one on the spot from the synthetic town (``mapval synth`` then
 3. starts ``mapval replay`` (its own process) on the topics the node reads;
 4. shows ``/diagnostics`` with the monitor and writes every overlay as a PNG;
 5. when the replay is over and every frame is accounted for, stops the node with
-   SIGINT (as Ctrl-C) and writes a summary (frames, alarms raised, mean metrics).
+   SIGINT (as Ctrl-C) and writes a summary (frames, alarms raised and cleared, mean metrics).
 
 Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and, unless
 the caller chose another, the shipped Fast DDS profile with a 16 MiB
@@ -32,7 +32,7 @@ from typing import IO
 import numpy as np
 import yaml
 
-from ..alarms import Level
+from ..alarms import Level, default_alarms
 from ..errors import ConfigError, MapvalError
 from ..resources import config_path
 
@@ -41,6 +41,8 @@ BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading"
 CAMERA_IMAGE_TOPIC = "/camera/image_raw"
 SEGMENTATION_TOPICS = {"prediction": "/segmentation/prediction", "ground_truth": "/segmentation/ground_truth"}
 VALIDATION = "mapval_validator: road validation"
+#: What each alarm's message starts with ("false-positive road: IoS 0.78 < 0.85"): how a status names its alarms.
+ALARM_MEANINGS = tuple(a.meaning for a in default_alarms())
 
 
 class DemoError(MapvalError):
@@ -65,6 +67,8 @@ class DemoSummary:
     frames_dropped: int = 0
     alarms_raised: int = 0
     alarm_messages: list[str] = field(default_factory=list)
+    alarms_cleared: int = 0
+    cleared_alarms: list[str] = field(default_factory=list)
     mean_ios: float = math.nan
     mean_iom: float = math.nan
     mean_dice: float = math.nan
@@ -79,6 +83,8 @@ class DemoSummary:
             f"  frames: {self.frames_in_bag} in the bag, {self.frames_processed} processed, "
             f"{self.frames_validated} validated, {self.frames_dropped} dropped",
             f"  alarms raised: {alarms}",
+            f"  alarms cleared: {self.alarms_cleared}"
+            + (f" ({'; '.join(self.cleared_alarms)})" if self.cleared_alarms else ""),
             f"  mean IoS {self.mean_ios:.3f}  IoM {self.mean_iom:.3f}  dice {self.mean_dice:.3f}",
             f"  overlays: {self.overlays_written} PNG in {Path(self.out) / 'overlays'}",
             f"  summary: {Path(self.out) / 'summary.json'}",
@@ -168,6 +174,12 @@ def _stamp_key(stamp) -> str:
     return f"{stamp.sec}.{stamp.nanosec:09d}"
 
 
+def active_alarms(message: str) -> set[str]:
+    """The alarms a validation status reports as raised, by meaning: its message lists one
+    ``"<meaning>: ..."`` part per raised alarm, joined by ``"; "`` (an OK frame's message names none)."""
+    return {meaning for part in message.split("; ") for meaning in ALARM_MEANINGS if part.startswith(meaning + ":")}
+
+
 def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: float = 1.0,
              stream: IO[str] | None = None, discovery_timeout: float = 30.0) -> DemoSummary:
     """Run node + replayer on ``sample``, show the monitor on ``stream``, write overlays and the summary to ``out``."""
@@ -240,7 +252,7 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
                       "--wait-timeout", str(discovery_timeout)]
         replay_proc = subprocess.Popen(replay_cmd, stdout=replay_log.open("w"), stderr=subprocess.STDOUT, env=env)
         frames: dict[str, dict] = {}
-        state = {"replay_done": math.inf}
+        state = {"replay_done": math.inf, "active": set()}
 
         def on_array(array) -> None:
             for status in array.status:
@@ -260,6 +272,12 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
                     if raised > summary.alarms_raised:
                         summary.alarm_messages.append(status.message)
                     summary.alarms_raised = raised
+                    if "ios" in got:  # a validated frame: an alarm it no longer lists has cleared
+                        active = active_alarms(status.message)
+                        for meaning in sorted(state["active"] - active):
+                            summary.alarms_cleared += 1
+                            summary.cleared_alarms.append(f"{meaning} at {_stamp_key(array.header.stamp)}")
+                        state["active"] = active
 
         def finished() -> bool:
             if replay_proc.poll() is not None and math.isinf(state["replay_done"]):
