@@ -12,7 +12,7 @@ from mapval_ros.dataset import CityscapesDataset, find_predictions, read_label_p
 from mapval_ros.errors import ConfigError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
-from mapval_ros.synth.generate import parse_size, read_truth, synthesize
+from mapval_ros.synth.generate import ErrorSpec, parse_errors, parse_size, read_truth, synthesize
 from mapval_ros.synth.scene import (BORDER, BUILDING, CAR, DEFAULT_CALIBRATION, EGO_VEHICLE, SKY, GroundRaster,
                                     ParkedCar, Pose2D, ego_mask, render)
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
@@ -228,6 +228,39 @@ def test_bad_synth_arguments(tmp_path):
     with pytest.raises(ConfigError, match="noise"):
         synthesize(tmp_path, frames=1, gps_noise_m=-1.0, size=(256, 128))
     assert parse_size("1024x512") == (1024, 512)
+
+
+def test_error_schedule_syntax():
+    assert parse_errors("fp,fn,none") == [ErrorSpec("fp", 8.0, 3.0), ErrorSpec("fn", 8.0, 3.0), ErrorSpec("none")]
+    assert parse_errors(" none*2, fp:16x4.5*2 ,fn:12X3") == [
+        ErrorSpec("none"), ErrorSpec("none"), ErrorSpec("fp", 16.0, 4.5), ErrorSpec("fp", 16.0, 4.5),
+        ErrorSpec("fn", 12.0, 3.0)]
+    assert [str(e) for e in parse_errors("fp:16x4,none")] == ["fp:16x4", "none"]
+    for bad in ("", "fx", "fp,", "none:3x2", "fp:0x1", "fp:12x40", "fp*0", "fp:12", "fp*2*2"):
+        with pytest.raises(ConfigError, match="error schedule"):
+            parse_errors(bad)
+
+
+def test_synth_error_schedule_chooses_kind_and_patch_size_per_frame(tmp_path):
+    frames = synthesize(tmp_path, frames=4, seed=0, size=(256, 128), errors="none,fp:14x4,fn:12x2.5")
+    assert [f.scheduled_error for f in frames] == ["none", "fp:14x4", "fn:12x2.5", "none"]
+    assert [f.errors[0]["kind"] if f.errors else "none" for f in frames] == ["none", "fp", "fn", "none"]
+    for frame, (length, width) in ((frames[1], (14.0, 4.0)), (frames[2], (12.0, 2.5))):
+        ring = np.array(frame.errors[0]["polygon_vehicle"])
+        # The patch is length along the road (vehicle x) by width across it (vehicle y).
+        assert np.ptp(ring[:, 0]) == pytest.approx(length) and np.ptp(ring[:, 1]) == pytest.approx(width)
+        assert frame.errors[0]["polygon_area_m2"] == pytest.approx(length * width)
+        assert 8.0 <= frame.errors[0]["area_m2"] <= length * width
+    truth = read_truth(tmp_path)
+    assert [truth[f.name]["scheduled_error"] for f in frames] == ["none", "fp:14x4", "fn:12x2.5", "none"]
+    with pytest.raises(ConfigError, match="error schedule"):
+        synthesize(tmp_path / "bad", frames=1, size=(256, 128), errors="fp:12")
+
+
+def test_synth_default_schedule_is_fp_fn_none_of_8x3(tmp_path):
+    frames = synthesize(tmp_path, frames=3, seed=0, size=(256, 128))
+    assert [f.scheduled_error for f in frames] == ["fp:8x3", "fn:8x3", "none"]
+    assert [f.errors[0]["polygon_area_m2"] if f.errors else None for f in frames] == [24.0, 24.0, None]
 
 
 def test_default_calibration_is_the_real_aachen_file(cityscapes_dir):
