@@ -2,17 +2,26 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
+import pytest
 from _node_probe import ros_env
 
 
-def test_demo_runs_the_sample_and_writes_overlays_and_summary(tmp_path) -> None:
-    out = tmp_path / "demo"
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    """One ``mapval demo`` on the sample in bags/ (about 10 s), shared by the tests that read its output."""
+    out = tmp_path_factory.mktemp("demo") / "demo"
     proc = subprocess.run([sys.executable, "-m", "mapval_ros", "demo", "--out", str(out), "--rate", "4"],
                           capture_output=True, text=True, env=ros_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return out, proc
+
+
+def test_demo_runs_the_sample_and_writes_overlays_and_summary(demo_run) -> None:
+    out, proc = demo_run
     lines = proc.stdout.splitlines()
     assert any(line.startswith("[OK   ] mapval_validator: road validation: IoS ") for line in lines), proc.stdout
     assert "\033[" not in proc.stdout, "plain lines when stdout is not a terminal"
@@ -26,7 +35,29 @@ def test_demo_runs_the_sample_and_writes_overlays_and_summary(tmp_path) -> None:
     camera = sorted((out / "overlays").glob("*_camera.png"))
     assert len(bev) == summary["frames_validated"] and len(camera) == summary["frames_validated"]
     assert f"frames: {summary['frames_in_bag']} in the bag" in proc.stdout
-    assert "alarms raised: " in proc.stdout and "mean IoS " in proc.stdout
+    assert "alarms raised: " in proc.stdout and "alarms cleared: " in proc.stdout and "mean IoS " in proc.stdout
+
+
+def test_demo_on_the_sample_raises_and_clears_the_fp_and_fn_alarms(demo_run) -> None:
+    """The sample's schedule (bags/README.md): a false-positive stretch, clean frames, a false-negative
+    stretch, clean frames; with the node's default alarm parameters both alarms are raised, then cleared."""
+    out, proc = demo_run
+    summary = json.loads((out / "summary.json").read_text())
+    raised = " ".join(summary["alarm_messages"])
+    assert re.search(r"false-positive road: IoS 0\.\d+ < 0\.85", raised), summary["alarm_messages"]
+    assert re.search(r"false-negative road: IoM 0\.\d+ < 0\.85", raised), summary["alarm_messages"]
+    assert summary["alarms_raised"] >= 2
+    cleared = [c.split(" at ")[0] for c in summary["cleared_alarms"]]
+    assert {"false-positive road", "false-negative road"} <= set(cleared), summary["cleared_alarms"]
+    assert summary["alarms_cleared"] == len(summary["cleared_alarms"])
+    # The FP alarm is raised during the FP stretch and cleared before the FN one is raised.
+    levels = [f["level"] for f in summary["frames"]]
+    assert levels[-1] == "OK" and "WARN" in levels
+    first_fn = next(i for i, f in enumerate(summary["frames"]) if f["message"].startswith("false-negative road"))
+    assert any(f["message"].startswith("false-positive road") for f in summary["frames"][:first_fn])
+    assert summary["frames"][first_fn - 1]["level"] == "OK"
+    assert f"alarms raised: {summary['alarms_raised']} (" in proc.stdout
+    assert f"alarms cleared: {summary['alarms_cleared']} (" in proc.stdout
 
 
 def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
