@@ -35,7 +35,7 @@ import cv2
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.bag.convert import ConvertOptions, convert  # noqa: E402
+from mapval_ros.bag.convert import ConvertOptions, convert, keep_freed_buffers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data" / "cityscapes"
@@ -87,7 +87,8 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
         if images:
             files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"), cv2.IMREAD_COLOR))
         jobs.append(files)
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
+    # The converter's malloc setting, so that the bound gets its buffer reuse too.
+    with multiprocessing.get_context("fork").Pool(workers, initializer=keep_freed_buffers) as pool:
         pool.map(_decode, jobs[:workers])  # warm-up: workers started, files cached
         best = math.inf
         for _ in range(REPEATS):

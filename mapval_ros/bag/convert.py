@@ -21,6 +21,7 @@ destination and renamed into place once complete; an error or Ctrl-C removes it.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import multiprocessing
 import os
@@ -225,6 +226,28 @@ def _calibration_key(camera: CameraModel) -> tuple[float, ...]:
 
 
 _SHARED: memoryview | None = None  # the worker's view of the parent's frame slots
+#: glibc's mallopt parameters and the values :func:`keep_freed_buffers` sets.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_BYTES, _TRIM_THRESHOLD_BYTES = 32 << 20, 256 << 20
+
+
+def keep_freed_buffers() -> None:
+    """Let glibc reuse freed image-sized buffers instead of returning them to the kernel.
+
+    By default glibc maps each multi-megabyte buffer (a decoded image, its CDR
+    bytes, rosbags' chunk copies) with mmap and unmaps it when freed, so every
+    frame faults in fresh zeroed pages again; on this 2-core VM that costs more
+    than the copies themselves (bench/convert_bench.py without RGB: 56–59 % of
+    the decode bound by default, 67–68 % with these thresholds). A process-wide
+    setting: it only makes freed memory (≤ 256 MB) stay in the heap for reuse.
+    Without glibc (no ``mallopt``) nothing changes.
+    """
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
+    mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES)
 
 
 def _init_worker(shared) -> None:
@@ -236,6 +259,7 @@ def _init_worker(shared) -> None:
     global _SHARED
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
+    keep_freed_buffers()
     _SHARED = memoryview(shared).cast("B")
 
 
@@ -313,6 +337,7 @@ class Converter:
         if existing and not self.options.force:
             raise BagError(f"{', '.join(existing)} exist(s); use --force to overwrite")
         out.mkdir(parents=True, exist_ok=True)
+        keep_freed_buffers()
         return [self._convert_city(city, out / city) for city in cities]
 
     def _plan(self, city: str, summary: BagSummary) -> tuple[list[FrameJob], CameraModel | None]:
