@@ -2,7 +2,10 @@
 
 Every ROS process started by the tests inherits these variables: Fast DDS must not
 multicast off this machine, and rclpy must reject wrongly typed message fields
-(without the check, an int diagnostic level serialises garbage silently).
+(without the check, an int diagnostic level serialises garbage silently). Each
+pytest run also takes a ROS domain of its own, so a demo, a bench or another test
+run on the same machine cannot publish into its probes (seen: a second replayer's
+messages counted by the replay test).
 """
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
