@@ -26,6 +26,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.geo import GeoPose, yaw_to_quaternion
+from mapval_ros.node.diagnostics import values_of as values
 from mapval_ros.resources import config_path
 from mapval_ros.rosimage import array_to_image
 
@@ -222,10 +223,6 @@ class Probe:
 
 def status_of(array: DiagnosticArray, name: str):
     return next(s for s in array.status if s.name == name)
-
-
-def values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
 
 
 class TownFrames:

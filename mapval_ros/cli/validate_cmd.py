@@ -25,6 +25,7 @@ from ..camera import CameraModel
 from ..dataset import LABEL_ENCODINGS, FrameRef, find_predictions, read_image, read_label_png, read_vehicle
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..geo import GeoPose
+from ..localize.poses import format_number
 from ..map import open_map
 from ..map.source import RoadSource
 from ..map.tile import MapTile
@@ -116,10 +117,6 @@ class ValidatorCache:
 
 def _warn(message: str) -> None:
     print(f"mapval validate: warning: {message}", file=sys.stderr)
-
-
-def _fmt(value: float, digits: int) -> str:
-    return "nan" if math.isnan(value) else f"{value:.{digits}f}"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -226,8 +223,8 @@ def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict
                 raise ConfigError(f"cannot write overlay {path}")
     m = result.metrics
     return [frame.name, frame.split, frame.city, f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}",
-            _fmt(m.ios, 6), _fmt(m.iom, 6), _fmt(m.dice, 6), f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}",
-            f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
+            format_number(m.ios, 6), format_number(m.iom, 6), format_number(m.dice, 6),
+            f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}", f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
             f"{m.visible_area_m2:.3f}", m.note] + (_correction_row(frame, poses) if args.correct else [])
 
 

@@ -27,18 +27,19 @@ COLUMNS = ("frame", "lat", "lon", "heading_deg", "shift_m", "dice_before", "dice
 REQUIRED = ("frame", "lat", "lon", "heading_deg")
 
 
-def _fmt(value: float, digits: int) -> str:
+def format_number(value: float, digits: int) -> str:
+    """A CSV number with ``digits`` decimals; NaN (and inf) as ``nan``, the way readers expect an undefined metric."""
     return "nan" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
 def result_row(frame: str, result: LocalizationResult) -> list[str]:
     """One ``poses.csv`` row (the ``COLUMNS`` order)."""
     r = result
-    return [frame, f"{r.pose.lat:.10f}", f"{r.pose.lon:.10f}", f"{r.pose.heading_deg:.6f}", _fmt(r.shift_m, 3),
-            _fmt(r.dice_before, 6), _fmt(r.dice_after, 6), _fmt(r.confidence, 6), str(int(r.corrected)), r.reason,
-            r.method, _fmt(r.shift_along_m, 3), _fmt(r.shift_across_m, 3), _fmt(r.heading_change_deg, 4),
-            _fmt(r.confidence_along, 6), _fmt(r.confidence_across, 6), f"{r.gps.lat:.9f}", f"{r.gps.lon:.9f}",
-            f"{r.gps.heading_deg:.4f}", str(r.candidates), _fmt(1e3 * r.time_s, 2)]
+    return [frame, f"{r.pose.lat:.10f}", f"{r.pose.lon:.10f}", f"{r.pose.heading_deg:.6f}", format_number(r.shift_m, 3),
+            format_number(r.dice_before, 6), format_number(r.dice_after, 6), format_number(r.confidence, 6), str(int(r.corrected)), r.reason,
+            r.method, format_number(r.shift_along_m, 3), format_number(r.shift_across_m, 3), format_number(r.heading_change_deg, 4),
+            format_number(r.confidence_along, 6), format_number(r.confidence_across, 6), f"{r.gps.lat:.9f}", f"{r.gps.lon:.9f}",
+            f"{r.gps.heading_deg:.4f}", str(r.candidates), format_number(1e3 * r.time_s, 2)]
 
 
 class PosesWriter:
