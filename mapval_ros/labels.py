@@ -155,6 +155,8 @@ def _colour_owner() -> dict[int, int]:
 
 _TRAINID_LUT = _build_trainid_lut()
 _LABELID_LUT = _build_labelid_lut()
+#: The largest labelId but the license plate's (-1, stored as 255).
+_MAX_LABEL_ID = max(label.id for label in LABELS)
 COLOR_TO_ID: dict[int, int] = _colour_owner()
 
 
@@ -188,9 +190,11 @@ def _decode_colour(image: np.ndarray, bgr: bool) -> np.ndarray:
 
 
 def decode_labels(image: np.ndarray, encoding: str) -> np.ndarray:
-    """A label image in ``encoding`` to Cityscapes labelIds (uint8, H×W, a new array).
+    """A label image in ``encoding`` to Cityscapes labelIds (uint8, H×W).
 
     - ``labelIds``: mono8 ids 0–33 (255 = license plate); any other value → unlabeled (0).
+      An image that is already clean (contiguous, every id ≤ 33) is returned as it is,
+      not copied: its maximum costs a sixth of the table lookup.
     - ``trainIds``: mono8 trainIds 0–18; 255 (ignore) and any other value → unlabeled.
     - ``color``: H×W×3 RGB in the 34-class or the 19-class palette; ``color_bgr`` the same in
       OpenCV's channel order. A colour that is in no palette → unlabeled.
@@ -198,6 +202,8 @@ def decode_labels(image: np.ndarray, encoding: str) -> np.ndarray:
     image = np.asarray(image)
     if encoding == "labelIds":
         _check_mono(image, encoding)
+        if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
+            return image
         return cv2.LUT(image, _LABELID_LUT)  # 0.6 ms for 2048×1024; fancy indexing takes 5
     if encoding == "trainIds":
         _check_mono(image, encoding)

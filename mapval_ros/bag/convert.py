@@ -35,18 +35,20 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import cv2
+import numpy as np
 import yaml
-from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
 from ..camera import CameraModel
-from ..dataset import CityscapesDataset, FrameRef, LABEL_ENCODINGS, find_predictions, read_image, read_label_png, read_vehicle
+from ..dataset import (CityscapesDataset, FrameRef, LABEL_ENCODINGS, find_predictions, read_image_bgr, read_label_png,
+                       read_vehicle)
 from ..errors import CalibrationError, DatasetError, MapvalError
 from ..geo import GeoPose, yaw_to_quaternion
 from ..localize.poses import read_poses
 from ..progress import Progress
-from ..rosimage import array_to_image
 from . import messages as msgs
+from .storage import BagWriter
+from .workers import OrderedWorkers
 
 #: Bag time of the first frame: 2015-01-01T00:00:00Z (fixed, so a conversion is reproducible byte for byte).
 START_NS = 1_420_070_400 * 1_000_000_000
@@ -157,8 +159,38 @@ class FrameJob:
     images: bool
 
 
-#: Serialised messages of one frame: (stream key, CDR bytes), in writing order.
-FrameMessages = list[tuple[str, bytearray]]
+@dataclass(frozen=True)
+class ImagePart:
+    """An Image message as its CDR head and its decoded pixels, joined only where they are written.
+
+    So the pixels are copied once, into the shared slot, instead of into a
+    message, its CDR buffer and then the slot.
+    """
+
+    head: bytes
+    pixels: np.ndarray
+    swap_rb: bool = False  # OpenCV decodes colour PNGs as BGR; rgb8 wants RGB
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.head) + self.pixels.nbytes
+
+    def write_into(self, out: memoryview) -> None:
+        out[:len(self.head)] = self.head
+        pixels = np.frombuffer(out, np.uint8, self.pixels.nbytes, len(self.head)).reshape(self.pixels.shape)
+        if self.swap_rb:
+            cv2.cvtColor(self.pixels, cv2.COLOR_BGR2RGB, dst=pixels)
+        else:
+            np.copyto(pixels, self.pixels)
+
+    def to_bytes(self) -> bytearray:
+        out = bytearray(self.nbytes)
+        self.write_into(memoryview(out))
+        return out
+
+
+#: The messages of one frame: (stream key, CDR bytes or an image still to be joined), in writing order.
+FrameMessages = list[tuple[str, "bytes | ImagePart"]]
 
 
 def encode_frame(job: FrameJob) -> FrameMessages:
@@ -182,23 +214,20 @@ def encode_frame(job: FrameJob) -> FrameMessages:
     camera = job.camera if job.camera.image_size == (width, height) else job.camera.scaled(width, height)
     out.append(("camera_info", _cdr(msgs.camera_info(ns, width, height, camera.fx, camera.fy, camera.u0, camera.v0))))
     if job.images:
-        rgb = read_image(ref.image)
-        if rgb.shape[:2] != labels.shape:
-            raise DatasetError(f"{ref.image}: image is {rgb.shape[1]}×{rgb.shape[0]} but its labels "
+        bgr = read_image_bgr(ref.image)
+        if bgr.shape[:2] != labels.shape:
+            raise DatasetError(f"{ref.image}: image is {bgr.shape[1]}×{bgr.shape[0]} but its labels "
                                f"{ref.label_ids} are {width}×{height}")
-        out.append(("image", _cdr(msgs.image(ns, array_to_image(rgb, "rgb8")))))
-    out.append(("ground_truth", _cdr(msgs.image(ns, array_to_image(labels, "mono8")))))
+        out.append(("image", ImagePart(msgs.image_head(ns, height, width, "rgb8"), bgr, swap_rb=True)))
+    out.append(("ground_truth", ImagePart(msgs.image_head(ns, height, width, "mono8"), labels)))
     if job.prediction is not None:
         predicted = read_label_png(job.prediction, job.prediction_encoding)
-        out.append(("prediction", _cdr(msgs.image(ns, array_to_image(predicted, "mono8")))))
+        out.append(("prediction", ImagePart(msgs.image_head(ns, *predicted.shape, "mono8"), predicted)))
     return out
 
 
-def _cdr(msg: object) -> bytearray:
-    """CDR bytes as a bytearray (picklable, unlike the memoryview rosbags returns; no copy when it spans it)."""
-    view = msgs.serialize(msg)
-    owner = view.obj
-    return owner if isinstance(owner, bytearray) and len(owner) == view.nbytes else bytearray(view)
+def _cdr(msg: object) -> bytes:
+    return bytes(msgs.serialize(msg))
 
 
 def tf_static_message(camera: CameraModel, ns: int) -> object:
@@ -263,7 +292,8 @@ def _init_worker(shared) -> None:
     _SHARED = memoryview(shared).cast("B")
 
 
-def encode_frame_to_slot(job: FrameJob, offset: int, capacity: int) -> FrameMessages | list[tuple[str, int, int]]:
+def encode_frame_to_slot(job: FrameJob, offset: int,
+                         capacity: int) -> list[tuple[str, int, int]] | list[tuple[str, bytes | bytearray]]:
     """:func:`encode_frame` into the shared slot at ``offset``: returns (key, start, length) per message.
 
     Megabytes of pixels then never go through a pipe (pickling and two copies
@@ -271,13 +301,17 @@ def encode_frame_to_slot(job: FrameJob, offset: int, capacity: int) -> FrameMess
     its slot (the PNG headers under-promised) returns its bytes instead.
     """
     messages = encode_frame(job)
-    if sum(len(data) for _, data in messages) > capacity:
-        return messages
+    if sum(len(part) if isinstance(part, bytes) else part.nbytes for _, part in messages) > capacity:
+        return [(key, part if isinstance(part, bytes) else part.to_bytes()) for key, part in messages]
     placed, cursor = [], offset
-    for key, data in messages:
-        _SHARED[cursor:cursor + len(data)] = data
-        placed.append((key, cursor, len(data)))
-        cursor += len(data)
+    for key, part in messages:
+        size = len(part) if isinstance(part, bytes) else part.nbytes
+        if isinstance(part, bytes):
+            _SHARED[cursor:cursor + size] = part
+        else:
+            part.write_into(_SHARED[cursor:cursor + size])
+        placed.append((key, cursor, size))
+        cursor += size
     return placed
 
 
@@ -409,7 +443,7 @@ class Converter:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload([__name__])  # workers fork with the imports done: a fast start per city
         shared = context.RawArray("B", max(1, slots * capacity))
-        pool = context.Pool(workers, initializer=_init_worker, initargs=(shared,))
+        pool = OrderedWorkers(context, workers, _init_worker, (shared,))
         tmp = Path(tempfile.mkdtemp(prefix=f".{city}.", suffix=".partial", dir=dest.parent))
         try:
             bag_dir = tmp / city
@@ -422,19 +456,18 @@ class Converter:
             bag_dir.rename(dest)
         finally:
             pool.terminate()
-            pool.join()
             shutil.rmtree(tmp, ignore_errors=True)
         summary.size_bytes = sum(p.stat().st_size for p in dest.iterdir() if p.is_file())
         summary.seconds = time.monotonic() - started
         return summary
 
-    def _write_bag(self, pool, slots: "_FrameSlots", city: str, bag_dir: Path, jobs: list[FrameJob],
+    def _write_bag(self, pool: OrderedWorkers, slots: "_FrameSlots", city: str, bag_dir: Path, jobs: list[FrameJob],
                    reference: CameraModel, summary: BagSummary) -> None:
         opts = self.options
         keys = ["tf_static", "fix"] + (["fix_corrected"] if self.poses is not None else [])
         keys += ["heading", "twist", "camera_info"] + (["image"] if opts.images else []) + ["ground_truth"]
         keys += ["prediction"] if self.predictions is not None else []
-        writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer = BagWriter(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
         if opts.compress == "zstd":
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.open()
@@ -451,16 +484,16 @@ class Converter:
             writer.write(connections["tf_static"], first_ns, msgs.serialize(tf_static_message(reference, first_ns)))
             counts["tf_static"] += 1
             # Frame i uses slot i mod n; it is submitted after frame i − n was written, so its slot is free.
-            pending: deque = deque()
+            pending: deque[FrameJob] = deque()
             for i, job in enumerate(jobs):
-                offset = (i % slots.count) * slots.capacity
-                pending.append((job, pool.apply_async(encode_frame_to_slot, (job, offset, slots.capacity))))
+                pool.submit(encode_frame_to_slot, job, (i % slots.count) * slots.capacity, slots.capacity)
+                pending.append(job)
                 if len(pending) >= slots.count:
-                    self._write_frame(writer, connections, counts, summary, slots, *pending.popleft())
+                    self._write_frame(writer, connections, counts, summary, slots, pool, pending.popleft())
                     if bar:
                         bar.update()
             while pending:
-                self._write_frame(writer, connections, counts, summary, slots, *pending.popleft())
+                self._write_frame(writer, connections, counts, summary, slots, pool, pending.popleft())
                 if bar:
                     bar.update()
         except BaseException:
@@ -473,9 +506,9 @@ class Converter:
         summary.messages = {getattr(opts.topics, k): n for k, n in counts.items()}
 
     def _write_frame(self, writer, connections, counts, summary: BagSummary, slots: "_FrameSlots",
-                     job: FrameJob, result) -> None:
+                     pool: OrderedWorkers, job: FrameJob) -> None:
         try:
-            frame_messages = result.get()
+            frame_messages = pool.result()
         except DatasetError as exc:
             self._skip(summary, job.ref.name, str(exc))
             return

@@ -25,7 +25,7 @@ import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_typestore
 
-from ..rosimage import ImageFields
+from ..rosimage import ENCODINGS
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _T = TYPESTORE.types
@@ -82,12 +82,21 @@ def header(ns: int, frame_id: str) -> Any:
     return _T["std_msgs/msg/Header"](stamp=stamp(ns), frame_id=frame_id)
 
 
-def image(ns: int, fields: ImageFields, frame_id: str = FRAME_OPTICAL) -> Any:
-    """``sensor_msgs/Image`` from :func:`mapval_ros.rosimage.array_to_image` fields (no pixel copy here)."""
-    return _T[IMAGE](
-        header=header(ns, frame_id), height=fields.height, width=fields.width, encoding=fields.encoding,
-        is_bigendian=fields.is_bigendian, step=fields.step, data=np.frombuffer(fields.data, dtype=np.uint8),
-    )
+def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = FRAME_OPTICAL) -> bytes:
+    """The CDR bytes of a ``sensor_msgs/Image`` up to its pixels (little-endian, no row padding).
+
+    ``data`` is the message's last field, a ``uint8`` sequence (a 4-byte length,
+    no alignment), so the whole message is these bytes followed by the pixels:
+    the converter writes the pixels straight into their destination instead of
+    building the message and copying it.
+    """
+    spec = ENCODINGS[encoding]
+    step = width * spec.channels * spec.dtype.itemsize
+    empty = _T[IMAGE](header=header(ns, frame_id), height=height, width=width, encoding=encoding,
+                      is_bigendian=0, step=step, data=np.empty(0, dtype=np.uint8))
+    head = bytearray(serialize(empty))
+    head[-4:] = (step * height).to_bytes(4, "little")
+    return bytes(head)
 
 
 def camera_info(ns: int, width: int, height: int, fx: float, fy: float, u0: float, v0: float,
