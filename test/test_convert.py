@@ -181,6 +181,35 @@ def test_metadata_params_and_mcap_reader(dataset: Path, tmp_path: Path) -> None:
     assert tf.transforms[0].child_frame_id == "camera"
 
 
+def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
+    """Frames whose images exceed a chunk go the streaming path: the same bytes for rosbags, mcap and the PNGs."""
+    root = tmp_path / "cs"
+    size = (1536, 768)  # RGB 3.4 MiB, labels 1.1 MiB: each its own chunk
+    names = make_dataset(root, frames=2, size=size)
+    out = tmp_path / "bags"
+    convert(root, ConvertOptions(out=out, predictions=root / "predictions"), progress=False)
+    bag_dir = out / "testcity"
+    bag = read_bag(bag_dir)
+    with (bag_dir / "testcity.mcap").open("rb") as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        decoded = {(ch.topic, m.log_time): bytes(ros.data) for _, ch, m, ros in reader.iter_decoded_messages()
+                   if ch.topic.startswith(("/camera/image", "/segmentation"))}
+    assert summary.statistics.message_count == 1 + 2 * 7
+    assert summary.statistics.message_start_time == START_NS
+    assert summary.statistics.message_end_time == START_NS + 1_000_000_000
+    for k, name in enumerate(names):
+        files = _frame_files(root, "train", "testcity", name)
+        rgb = cv2.imread(str(files["leftImg8bit"]))[:, :, ::-1]
+        labels = cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED)
+        prediction = cv2.imread(str(root / "predictions/testcity" / f"{name}_pred_labelIds.png"), cv2.IMREAD_UNCHANGED)
+        for topic, pixels in (("/camera/image_raw", rgb), ("/segmentation/ground_truth", labels),
+                              ("/segmentation/prediction", prediction)):
+            ns, message = bag[topic][k]
+            assert (message.width, message.height) == size
+            assert bytes(message.data) == pixels.tobytes() == decoded[(topic, ns)]
+
+
 def test_refuses_to_overwrite_without_force(dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "bags"
     convert(dataset, ConvertOptions(out=out, images=False), progress=False)
