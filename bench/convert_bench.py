@@ -10,6 +10,9 @@ on a warm page cache and with one process per core:
 - ``convert``: the full conversion (decode, build, serialise, write the MCAP).
 
 each with and without the RGB images; the ratio is the figure of merit (target ≥ 80 %).
+With colour predictions a second bound adds the palette lookup (colour → labelIds,
+``labels.decode_labels``): work the prediction message needs and bare decoding
+leaves out, so that ratio shows the converter's own overhead.
 The converter's rate is its steady state, (N − n) / (t(N) − t(n)) for a
 conversion of N and of n = 4 frames, because the decode bound's pool is also
 started and warmed before its clock starts; the fixed cost per bag (pool
@@ -37,6 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 from mapval_ros.bag.convert import ConvertOptions, convert, keep_freed_buffers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
+from mapval_ros.labels import decode_labels  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data" / "cityscapes"
 #: Every time is the best of this many runs: the machine may be shared, and interference only slows.
@@ -72,20 +76,28 @@ def build_dataset(root: Path, frames: int, prediction_encoding: str = "color") -
     return root
 
 
-def _decode(files: list[tuple[str, int]]) -> int:
-    return sum(cv2.imread(path, flag).nbytes for path, flag in files)
+def _decode(files: list[tuple[str, int, bool]]) -> int:
+    total = 0
+    for path, flag, palette in files:
+        image = cv2.imread(path, flag)
+        total += (decode_labels(image, "color_bgr") if palette else image).nbytes
+    return total
 
 
-def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: str) -> float:
-    """Frames per second of only decoding each frame's PNGs (labels, prediction, image) in a pool."""
+def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: str, palette: bool = False) -> float:
+    """Frames per second of only decoding each frame's PNGs (labels, prediction, image) in a pool.
+
+    ``palette``: colour predictions are also looked up into labelIds.
+    """
     jobs = []
     for i in range(frames):
         name = f"benchcity_000000_{i:06d}"
-        files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED),
+        files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False),
                  (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
-                  cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED)]
+                  cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette)]
         if images:
-            files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"), cv2.IMREAD_COLOR))
+            files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"), cv2.IMREAD_COLOR,
+                          False))
         jobs.append(files)
     # The converter's malloc setting, so that the bound gets its buffer reuse too.
     with multiprocessing.get_context("fork").Pool(workers, initializer=keep_freed_buffers) as pool:
@@ -137,8 +149,12 @@ def main() -> None:
             bound = decode_bound(root, args.frames, images, workers, args.predictions)
             rate, fixed, size = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
             what = "with RGB   " if images else "without RGB"
-            print(f"{what}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound {bound:6.1f} "
-                  f"frames/s, ratio {100 * rate / bound:5.1f} %, bag {size:7.1f} MB")
+            line = (f"{what}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound {bound:6.1f} "
+                    f"frames/s, ratio {100 * rate / bound:5.1f} %")
+            if args.predictions == "color":
+                with_palette = decode_bound(root, args.frames, images, workers, args.predictions, palette=True)
+                line += f" (bound with the palette lookup {with_palette:6.1f} frames/s, ratio {100 * rate / with_palette:5.1f} %)"
+            print(f"{line}, bag {size:7.1f} MB")
 
 
 if __name__ == "__main__":
