@@ -19,7 +19,12 @@ started and warmed before its clock starts; the fixed cost per bag (pool
 start, bag open and close), t(n) − n / rate, is printed beside it. Every time
 is the best of three runs.
 
+``--ablate disk`` replaces the bag file's writes by nothing (the bytes are still
+built and copied), ``--ablate bag`` writes no message at all: what is left of
+the gap to the bound is then the workers' and the parent's own work.
+
     python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
+                                  [--ablate disk|bag]
 """
 from __future__ import annotations
 
@@ -38,6 +43,7 @@ import cv2
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from mapval_ros.bag import storage  # noqa: E402
 from mapval_ros.bag.convert import ConvertOptions, convert, keep_freed_buffers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
 from mapval_ros.labels import decode_labels  # noqa: E402
@@ -137,13 +143,18 @@ def main() -> None:
     parser.add_argument("--compress", default="none", choices=("none", "zstd"))
     parser.add_argument("--predictions", default="color", choices=("color", "labelIds"),
                         help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted)")
+    parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")
     args = parser.parse_args()
+    if args.ablate == "disk":
+        storage.DirectFile._write_out = lambda self, length: None
+    elif args.ablate == "bag":
+        storage.StreamingMcapWriter.write = lambda self, connection, timestamp, data: None
     workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="convert_bench.") as tmp:
         root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
         small = build_dataset(Path(tmp) / "small", 4, args.predictions)
         print(f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
-              f"compress {args.compress}")
+              f"compress {args.compress}" + (f", ablated: {args.ablate}" if args.ablate else ""))
         convert_time(root, Path(tmp) / "warm", True, args.compress, args.predictions)  # page cache, imports
         for images in (True, False):
             bound = decode_bound(root, args.frames, images, workers, args.predictions)
