@@ -5,9 +5,12 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from _node_probe import ros_env
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -65,3 +68,19 @@ def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
                            str(tmp_path / "out")], capture_output=True, text=True, env=ros_env(), timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"mapval demo: error: {tmp_path} is not a rosbag2 bag (no metadata.yaml)"
+
+
+def test_without_bags_the_demo_makes_the_same_sample(tmp_path) -> None:
+    """An install without bags/ generates the sample: the same messages and map, so the same alarms."""
+    from rosbags.rosbag2 import Reader
+
+    from mapval_ros.tools.demo import generate_sample
+
+    def messages(bag):
+        with Reader(bag) as reader:
+            return [(c.topic, ns, bytes(data)) for c, ns, data in reader.messages()]
+
+    sample = generate_sample(tmp_path)
+    shipped = PROJECT_ROOT / "bags"
+    assert messages(sample.bag) == messages(shipped / "darmstadt")
+    assert sample.map_file.read_bytes() == (shipped / "town.osm").read_bytes()

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     sample = sample_at(args.bag, args.map) if args.bag is not None else find_sample(SAMPLE_DIR)
     args.out.mkdir(parents=True, exist_ok=True)
     if sample is None:
-        print(f"mapval demo: no sample bag in {SAMPLE_DIR}; generating one from the synthetic town ...",
+        print(f"mapval demo: no sample bag in {SAMPLE_DIR}; making it from the synthetic town ...",
               file=sys.stderr, flush=True)
         sample = generate_sample(Path(tempfile.mkdtemp(prefix="sample_", dir=args.out)))
     summary = run_demo(sample, args.out, args.segmentation, args.rate)

@@ -126,15 +126,21 @@ def find_sample(root: Path) -> Sample | None:
     return None
 
 
-def generate_sample(work: Path, frames: int = 8, size: tuple[int, int] = (1024, 512)) -> Sample:
-    """A bag from the synthetic town, made here and now: ``mapval synth`` then ``mapval convert``."""
+#: How the sample bag in bags/ was made (bags/README.md has the same as commands): ``mapval synth``
+#: with these arguments, then ``mapval convert --compress zstd``. Its error schedule makes the demo
+#: raise and clear a false-positive and a false-negative alarm.
+SAMPLE_SYNTH = {"frames": 20, "size": (416, 208), "seed": 5, "errors": "none*2,fp:16x4*4,none*5,fn:16x3*4,none*5"}
+
+
+def generate_sample(work: Path) -> Sample:
+    """The sample bag of bags/, made here and now (the same messages): for an install without bags/."""
     from ..bag.convert import ConvertOptions, convert
     from ..synth.generate import PREDICTIONS_DIR, synthesize
 
     dataset = work / "cityscapes"
-    synthesize(dataset, frames=frames, seed=0, size=size)
+    synthesize(dataset, **SAMPLE_SYNTH)
     bags = work / "bags"
-    convert(dataset, ConvertOptions(out=bags, predictions=dataset / PREDICTIONS_DIR, force=True))
+    convert(dataset, ConvertOptions(out=bags, predictions=dataset / PREDICTIONS_DIR, compress="zstd", force=True))
     metadata = sorted(bags.rglob("metadata.yaml"))
     if not metadata:
         raise DemoError(f"converting the generated dataset in {dataset} wrote no bag")
