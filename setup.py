@@ -44,7 +44,8 @@ setup(
         "pyproj>=3.4",
         "osmium>=3.6",
         "pyyaml>=6",
-        "rosbags>=0.10",
+        # mapval_ros/bag/storage.py subclasses rosbags' MCAP storage writer (internals, not API): tested with 0.11.
+        "rosbags>=0.11,<0.12",
         "mcap>=1.1",
         "mcap-ros2-support>=0.5",
     ],

@@ -19,7 +19,9 @@ memory goes back to the host, the kernel's page-cache copy alone was
   (tmpfs, some network file systems) the same buffer is written normally.
 
 Everything else (schemas, channels, summary, footer, ``metadata.yaml``) is
-rosbags' code.
+rosbags' code. The subclass uses rosbags' storage internals (its pending
+chunk, chunk index list and record helpers), so setup.py pins rosbags to the
+minor version it was tested with (0.11).
 """
 from __future__ import annotations
 
