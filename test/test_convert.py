@@ -333,3 +333,22 @@ def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
     assert bag["/camera/camera_info"][0][1].width == 256
     result = run("convert", "--cityscapes", str(root), "--out", str(out))
     assert result.returncode == 2 and "--force" in result.stderr and result.stderr.count("\n") == 1
+
+
+def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_path: Path, monkeypatch) -> None:
+    """The same messages whether a frame fits its shared slot or not (its bytes then travel by pipe)."""
+    from mapval_ros.bag import convert as convert_module
+    from mapval_ros.bag.convert import BagSummary, encode_frame_to_slot, frame_bytes
+    from mapval_ros.dataset import CityscapesDataset
+
+    converter = Converter(CityscapesDataset(dataset), ConvertOptions(out=tmp_path, predictions=dataset / "predictions"))
+    jobs, _ = converter._plan("testcity", BagSummary("testcity", tmp_path))
+    capacity = frame_bytes(jobs[0])
+    shared = bytearray(capacity + 16)
+    monkeypatch.setattr(convert_module, "_SHARED", memoryview(shared))
+    placed = encode_frame_to_slot(jobs[0], 16, capacity)
+    in_slot = [(key, bytes(shared[start:start + length])) for key, start, length in placed]
+    as_bytes = encode_frame_to_slot(jobs[0], 0, 100)
+    assert [key for key, _ in in_slot] == ["fix", "heading", "twist", "camera_info", "image", "ground_truth",
+                                           "prediction"]
+    assert [(key, bytes(data)) for key, data in as_bytes] == in_slot

@@ -11,10 +11,12 @@ message of a frame has that time as bag time and header stamp; ``/tf_static``
 is written once, at the first frame's time. A frame skipped before decoding
 (a file missing) takes no slot; one whose PNG turns out unreadable leaves a gap.
 
-Work split: PNG decoding dominates, so a process pool over all cores decodes
-each frame and puts its messages, already CDR-serialised, into a shared-memory
-slot; the parent only writes those bytes in frame order, with a bounded number
-of frames (one per slot) in flight.
+Work split: PNG decoding dominates, so worker processes over all cores
+(``workers.OrderedWorkers``) decode each frame and put its messages, already
+CDR-serialised, into a shared-memory slot, the pixels copied once; the parent
+only writes those bytes in frame order (``storage.BagWriter``: image-sized
+messages go from the slot to the file with one copy), with a bounded number of
+frames (one per slot) in flight.
 
 Nothing half-written: each bag is written into a temporary directory beside the
 destination and renamed into place once complete; an error or Ctrl-C removes it.
@@ -301,11 +303,11 @@ def encode_frame_to_slot(job: FrameJob, offset: int,
     its slot (the PNG headers under-promised) returns its bytes instead.
     """
     messages = encode_frame(job)
-    if sum(len(part) if isinstance(part, bytes) else part.nbytes for _, part in messages) > capacity:
+    sizes = [len(part) if isinstance(part, bytes) else part.nbytes for _, part in messages]
+    if sum(sizes) > capacity:
         return [(key, part if isinstance(part, bytes) else part.to_bytes()) for key, part in messages]
     placed, cursor = [], offset
-    for key, part in messages:
-        size = len(part) if isinstance(part, bytes) else part.nbytes
+    for (key, part), size in zip(messages, sizes):
         if isinstance(part, bytes):
             _SHARED[cursor:cursor + size] = part
         else:
