@@ -61,3 +61,18 @@ def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: Tow
     finally:
         probe.close()
         assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()
+
+
+def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town: TownFrames) -> None:
+    """The STALE republish is a watchdog on the steady clock: it must not wait for a /clock that never comes."""
+    proc = start_node(town.map_file, "use_sim_time:=true", log=tmp_path / "node.log")
+    probe = Probe("probe_sim_time")
+    try:
+        probe.wait_for_node(timeout=30)
+        probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
+                               and "no segmentation received" in status_of(d, VALIDATION).message
+                               for d in probe.diagnostics),
+                   10, "a STALE status without /clock")
+    finally:
+        probe.close()
+        stop_node(proc)

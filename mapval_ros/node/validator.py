@@ -31,6 +31,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -166,7 +167,9 @@ class ValidatorNode(Node):
         self._running = True
         self._worker = threading.Thread(target=self._work, name="mapval-validate", daemon=True)
         self._worker.start()
-        self._timer = self.create_timer(1.0, self._on_timer)
+        # A watchdog on the steady clock: with use_sim_time the node's clock stops when /clock does
+        # (or never starts), and that is when STALE must be said.
+        self._timer = self.create_timer(1.0, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"validating {self._sub_seg.topic_name} against {map_file or '(no map)'}; "
             f"diagnostics on /diagnostics, overlays on {self.pub_overlay.topic_name}")
