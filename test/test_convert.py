@@ -333,6 +333,10 @@ def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
     assert bag["/camera/camera_info"][0][1].width == 256
     result = run("convert", "--cityscapes", str(root), "--out", str(out))
     assert result.returncode == 2 and "--force" in result.stderr and result.stderr.count("\n") == 1
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    result = run("convert", "--cityscapes", str(root), "--out", str(blocked / "bags"))
+    assert result.returncode == 1 and str(blocked) in result.stderr and result.stderr.count("\n") == 1  # no traceback
 
 
 def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_path: Path, monkeypatch) -> None:

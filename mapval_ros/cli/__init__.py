@@ -46,6 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MapvalError as exc:
         print(f"mapval {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the machine, not the input: a full disk, a folder that cannot be written
+        print(f"mapval {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"mapval {args.command}: interrupted", file=sys.stderr)
         return 130
