@@ -39,7 +39,7 @@ setup(
     python_requires=">=3.10",
     install_requires=[
         "numpy>=1.24",
-        "opencv-python-headless>=4.8",
+        "opencv-python-headless>=4.11",  # IMREAD_COLOR_RGB
         "shapely>=2.0",
         "pyproj>=3.4",
         "osmium>=3.6",

@@ -102,8 +102,8 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
                  (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
                   cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette)]
         if images:
-            files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"), cv2.IMREAD_COLOR,
-                          False))
+            files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"),
+                          cv2.IMREAD_COLOR_RGB, False))  # the order the message needs, as the converter decodes
         jobs.append(files)
     # The converter's malloc setting, so that the bound gets its buffer reuse too.
     with multiprocessing.get_context("fork").Pool(workers, initializer=keep_freed_buffers) as pool:

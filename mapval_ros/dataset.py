@@ -269,13 +269,8 @@ def read_label_png(path: str | Path, encoding: str = "labelIds") -> np.ndarray:
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """A camera image (``leftImg8bit``) as H×W×3 RGB uint8."""
-    return cv2.cvtColor(read_image_bgr(path), cv2.COLOR_BGR2RGB)
-
-
-def read_image_bgr(path: str | Path) -> np.ndarray:
-    """A camera image as OpenCV decodes it, H×W×3 BGR uint8 (for a caller that swaps it into its own buffer)."""
-    return _imread(Path(path), cv2.IMREAD_COLOR)
+    """A camera image (``leftImg8bit``) as H×W×3 RGB uint8 (decoded in that order: no channel swap)."""
+    return _imread(Path(path), cv2.IMREAD_COLOR_RGB)
 
 
 def _imread(path: Path, flag: int) -> np.ndarray:
@@ -289,5 +284,5 @@ def _imread(path: Path, flag: int) -> np.ndarray:
 
 __all__ = [
     "ALL", "FINE_SPLITS", "LABEL_ENCODINGS", "CityscapesDataset", "FrameRef", "VehicleState", "find_predictions",
-    "parse_name", "read_image", "read_image_bgr", "read_label_png", "read_vehicle", "write_vehicle",
+    "parse_name", "read_image", "read_label_png", "read_vehicle", "write_vehicle",
 ]

@@ -42,7 +42,7 @@ import yaml
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
 from ..camera import CameraModel
-from ..dataset import (CityscapesDataset, FrameRef, LABEL_ENCODINGS, find_predictions, read_image_bgr, read_label_png,
+from ..dataset import (CityscapesDataset, FrameRef, LABEL_ENCODINGS, find_predictions, read_image, read_label_png,
                        read_vehicle)
 from ..errors import CalibrationError, DatasetError, MapvalError
 from ..geo import GeoPose, yaw_to_quaternion
@@ -171,7 +171,6 @@ class ImagePart:
 
     head: bytes
     pixels: np.ndarray
-    swap_rb: bool = False  # OpenCV decodes colour PNGs as BGR; rgb8 wants RGB
 
     @property
     def nbytes(self) -> int:
@@ -179,11 +178,8 @@ class ImagePart:
 
     def write_into(self, out: memoryview) -> None:
         out[:len(self.head)] = self.head
-        pixels = np.frombuffer(out, np.uint8, self.pixels.nbytes, len(self.head)).reshape(self.pixels.shape)
-        if self.swap_rb:
-            cv2.cvtColor(self.pixels, cv2.COLOR_BGR2RGB, dst=pixels)
-        else:
-            np.copyto(pixels, self.pixels)
+        np.copyto(np.frombuffer(out, np.uint8, self.pixels.nbytes, len(self.head)).reshape(self.pixels.shape),
+                  self.pixels)
 
     def to_bytes(self) -> bytearray:
         out = bytearray(self.nbytes)
@@ -216,11 +212,11 @@ def encode_frame(job: FrameJob) -> FrameMessages:
     camera = job.camera if job.camera.image_size == (width, height) else job.camera.scaled(width, height)
     out.append(("camera_info", _cdr(msgs.camera_info(ns, width, height, camera.fx, camera.fy, camera.u0, camera.v0))))
     if job.images:
-        bgr = read_image_bgr(ref.image)
-        if bgr.shape[:2] != labels.shape:
-            raise DatasetError(f"{ref.image}: image is {bgr.shape[1]}×{bgr.shape[0]} but its labels "
+        rgb = read_image(ref.image)
+        if rgb.shape[:2] != labels.shape:
+            raise DatasetError(f"{ref.image}: image is {rgb.shape[1]}×{rgb.shape[0]} but its labels "
                                f"{ref.label_ids} are {width}×{height}")
-        out.append(("image", ImagePart(msgs.image_head(ns, height, width, "rgb8"), bgr, swap_rb=True)))
+        out.append(("image", ImagePart(msgs.image_head(ns, height, width, "rgb8"), rgb)))
     out.append(("ground_truth", ImagePart(msgs.image_head(ns, height, width, "mono8"), labels)))
     if job.prediction is not None:
         predicted = read_label_png(job.prediction, job.prediction_encoding)
