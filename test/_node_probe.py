@@ -14,14 +14,17 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
@@ -214,11 +217,37 @@ class Probe:
             assert status.message.startswith(("map tile loading", "no camera_info", "no pose")), status.message
         raise AssertionError(f"no frame validated in {attempts} attempts")
 
+    def set_parameter(self, name: str, value, node: str = "mapval_validator"):
+        """Set one parameter of ``node`` through its parameter services; the SetParametersResult."""
+        client = AsyncParameterClient(self.node, node)
+        assert client.wait_for_services(timeout_sec=20), f"{node}'s parameter services"
+        future = client.set_parameters([Parameter(name, value=value)])
+        self.wait(lambda: future.done(), 10, f"setting {name}")
+        return future.result().results[0]
+
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self._thread.join(timeout=5)
+
+
+@contextmanager
+def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str) -> Iterator[Probe]:
+    """``mapval node`` in its own process and a :class:`Probe` matched with it.
+
+    After the body the node must still be running, and it must stop cleanly (exit 0) on SIGINT.
+    """
+    proc = start_node(map_file, *params, log=log)
+    probe = Probe(name)
+    try:
+        probe.wait_for_node(timeout=30)
+        yield probe
+        assert proc.poll() is None, "the node died: " + log.read_text()
+    finally:
+        probe.close()
+        code = stop_node(proc)
+        assert code == 0, log.read_text()
 
 
 def status_of(array: DiagnosticArray, name: str):

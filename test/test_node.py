@@ -12,7 +12,6 @@ import cv2
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
@@ -20,8 +19,8 @@ from sensor_msgs.msg import Image
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.validator import FrameValidator
 
-from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, image_msg, start_node, status_of,
-                         stop_node, to_time, values)
+from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, image_msg, node_and_probe, status_of,
+                         to_time, values)
 
 SIDEWALK, ROAD = 8, 7
 _stamps = itertools.count(1000)
@@ -39,17 +38,10 @@ def town(tmp_path_factory) -> TownFrames:
 
 @pytest.fixture(scope="module")
 def probe(town, tmp_path_factory):
-    log = tmp_path_factory.mktemp("node") / "node.log"
-    proc = start_node(town.map_file, "alarms.raise_k:=2", "alarms.window_n:=3", "alarms.clear_m:=2",
-                      "stale_timeout_s:=0.5", "camera_image:=true", "overlay_max_hz:=0.0", log=log)
-    probe = Probe("probe_node_test")
-    try:
-        probe.wait_for_node(timeout=30)
+    with node_and_probe(town.map_file, "alarms.raise_k:=2", "alarms.window_n:=3", "alarms.clear_m:=2",
+                        "stale_timeout_s:=0.5", "camera_image:=true", "overlay_max_hz:=0.0",
+                        log=tmp_path_factory.mktemp("node") / "node.log", name="probe_node_test") as probe:
         yield probe
-    finally:
-        probe.close()
-        code = stop_node(proc)
-        assert code == 0, log.read_text()
 
 
 def send_frame(probe: Probe, labels: np.ndarray, pose: GeoPose) -> tuple[float, object]:
@@ -117,13 +109,8 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
 
 
 def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town: TownFrames) -> None:
-    client = AsyncParameterClient(probe.node, "mapval_validator")
-    assert client.wait_for_services(timeout_sec=20)
-
     def set_rate(value: float) -> None:
-        future = client.set_parameters([Parameter("overlay_max_hz", value=value)])
-        probe.wait(lambda: future.done(), 10, "setting overlay_max_hz")
-        assert future.result().results[0].successful
+        assert probe.set_parameter("overlay_max_hz", value).successful
 
     set_rate(0.5)  # at most one overlay every 2 s; the frames below take a fraction of that
     try:
@@ -156,14 +143,7 @@ def test_alarm_raises_after_k_of_n_and_clears_after_m_good(probe: Probe, town: T
 
 
 def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe) -> None:
-    client = AsyncParameterClient(probe.node, "mapval_validator")
-    assert client.wait_for_services(timeout_sec=20)
-
-    def set_one(name: str, value) -> object:
-        future = client.set_parameters([Parameter(name, value=value)])
-        probe.wait(lambda: future.done(), 10, f"setting {name}")
-        return future.result().results[0]
-
+    set_one = probe.set_parameter
     rejected = set_one("alarms.ios_warn", 1.5)
     assert not rejected.successful and "out of range" in rejected.reason
     rejected = set_one("alarms.ios_error", 0.9)
@@ -174,6 +154,8 @@ def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe)
     assert not rejected.successful and "read-only" in rejected.reason
     accepted = set_one("alarms.ios_warn", 0.9)
     assert accepted.successful
+    client = AsyncParameterClient(probe.node, "mapval_validator")
+    assert client.wait_for_services(timeout_sec=20)
     future = client.get_parameters(["alarms.ios_warn", "alarms.ios_error"])
     probe.wait(lambda: future.done(), 10, "reading parameters")
     assert [v.double_value for v in future.result().values] == [0.9, 0.7]
@@ -181,13 +163,8 @@ def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe)
 
 
 def test_camera_parameters_apply_at_run_time(probe: Probe, town: TownFrames) -> None:
-    client = AsyncParameterClient(probe.node, "mapval_validator")
-    assert client.wait_for_services(timeout_sec=20)
-
     def set_pitch(value: float) -> None:
-        future = client.set_parameters([Parameter("camera.pitch", value=value)])
-        probe.wait(lambda: future.done(), 10, "setting camera.pitch")
-        assert future.result().results[0].successful
+        assert probe.set_parameter("camera.pitch", value).successful
 
     _, array = validated(probe, town.labels[0], town.poses[0])
     before = float(values(status_of(array, VALIDATION))["dice"])

@@ -10,7 +10,7 @@ from sensor_msgs.msg import NavSatFix
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.validator import FrameValidator
 
-from _node_probe import VALIDATION, Probe, TownFrames, start_node, status_of, stop_node, values
+from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
 
 _stamps = itertools.count(1)
 BIAS_EAST, BIAS_NORTH = 2.0, -1.5
@@ -32,8 +32,6 @@ def _biased(pose: GeoPose) -> GeoPose:
 
 def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
     town = TownFrames(tmp_path, count=3, size=(1024, 512))
-    proc = start_node(town.map_file, "correction:=self", log=tmp_path / "node.log")
-    probe = Probe("probe_correction")
     fixes: list[NavSatFix] = []
     lock = threading.Lock()
 
@@ -41,9 +39,9 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         with lock:
             fixes.append(msg)
 
-    probe.node.create_subscription(NavSatFix, "/mapval_validator/corrected_fix", on_fix, 10)
-    try:
-        probe.wait_for_node(timeout=30)
+    with node_and_probe(town.map_file, "correction:=self", log=tmp_path / "node.log", name="probe_correction") as probe:
+        corrected = probe.node.create_subscription(NavSatFix, "/mapval_validator/corrected_fix", on_fix, 10)
+        probe.wait(lambda: corrected.get_publisher_count() > 0, 10, "the corrected fix topic to match")
         probe.send_until_validated(next_stamp, town.labels[0], _biased(town.poses[0]))
         last = None
         for _ in range(2):
@@ -67,6 +65,3 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         tile = town.source.tile(true.lat, true.lon, 200.0)
         at_fix = validator.validate(town.labels[-1], tile, _biased(true)).metrics.dice
         assert float(got["dice"]) > 0.95 > at_fix
-    finally:
-        probe.close()
-        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()

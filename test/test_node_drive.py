@@ -7,7 +7,7 @@ import math
 
 from mapval_ros.geo import GeoPose, LocalFrame
 
-from _node_probe import VALIDATION, Probe, TownFrames, start_node, status_of, stop_node, values
+from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
 
 _stamps = itertools.count(1)
 
@@ -19,10 +19,8 @@ def next_stamp() -> float:
 def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
     town = TownFrames(tmp_path, count=1)
     # A small tile (120 m; the view reaches 44 m; the next tile loads 30 m before the view leaves it).
-    proc = start_node(town.map_file, "tile_radius_m:=120.0", "tile_prefetch_m:=30.0", log=tmp_path / "node.log")
-    probe = Probe("probe_drive")
-    try:
-        probe.wait_for_node(timeout=30)
+    with node_and_probe(town.map_file, "tile_radius_m:=120.0", "tile_prefetch_m:=30.0", log=tmp_path / "node.log",
+                        name="probe_drive") as probe:
         lat0, lon0 = town.center
         frame = LocalFrame(lat0, lon0)
         route = []
@@ -47,6 +45,3 @@ def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
             lat, lon = (float(v) for v in centre.split(","))
             x, y = LocalFrame(lat, lon).to_local(pose.lat, pose.lon)
             assert math.hypot(float(x), float(y)) <= 120.0 - math.hypot(40.0, 18.0) + 1e-6
-    finally:
-        probe.close()
-        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()

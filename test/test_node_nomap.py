@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from _node_probe import (INPUTS, REMAPS, VALIDATION, Probe, TownFrames, camera_info, image_msg, ros_env, start_node,
-                         status_of, stop_node)
+from _node_probe import (INPUTS, REMAPS, VALIDATION, Probe, TownFrames, camera_info, image_msg, node_and_probe, ros_env,
+                         start_node, status_of, stop_node)
 
 _stamps = itertools.count(1)
 
@@ -65,14 +65,8 @@ def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: Tow
 
 def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town: TownFrames) -> None:
     """The STALE republish is a watchdog on the steady clock: it must not wait for a /clock that never comes."""
-    proc = start_node(town.map_file, "use_sim_time:=true", log=tmp_path / "node.log")
-    probe = Probe("probe_sim_time")
-    try:
-        probe.wait_for_node(timeout=30)
+    with node_and_probe(town.map_file, "use_sim_time:=true", log=tmp_path / "node.log", name="probe_sim_time") as probe:
         probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
                                and "no segmentation received" in status_of(d, VALIDATION).message
                                for d in probe.diagnostics),
                    10, "a STALE status without /clock")
-    finally:
-        probe.close()
-        stop_node(proc)

@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import Image, NavSatStatus
 
 from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg, image_msg,
-                         start_node, status_of, stop_node, to_time, values)
+                         node_and_probe, status_of, to_time, values)
 from mapval_ros.geo import yaw_to_quaternion
 
 _stamps = itertools.count(1)
@@ -30,17 +30,9 @@ def town(tmp_path_factory) -> TownFrames:
 
 @pytest.fixture(scope="module")
 def probe(town, tmp_path_factory):
-    log = tmp_path_factory.mktemp("node") / "node.log"
-    proc = start_node(town.map_file, "qos.depth:=50", log=log)  # room for the bursts below
-    probe = Probe("probe_robust")
-    try:
-        probe.wait_for_node(timeout=30)
+    with node_and_probe(town.map_file, "qos.depth:=50",  # room for the bursts below
+                        log=tmp_path_factory.mktemp("node") / "node.log", name="probe_robust") as probe:
         yield probe
-        assert proc.poll() is None, "the node died: " + log.read_text()
-    finally:
-        probe.close()
-        code = stop_node(proc)
-        assert code == 0, log.read_text()
 
 
 def raw_image(stamp: float, height: int, width: int, encoding: str, step: int, data: bytes) -> Image:
