@@ -15,7 +15,7 @@ import pytest
 
 from mapval_ros.camera import CameraModel
 from mapval_ros.dataset import CityscapesDataset, read_label_png
-from mapval_ros.geo import GeoPose, LocalFrame
+from mapval_ros.geo import GeoPose
 from mapval_ros.localize import DenseSearch, grid_search
 from mapval_ros.localize.dense import _Correlator
 from mapval_ros.localize.result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL
@@ -25,6 +25,8 @@ from mapval_ros.metrics import BevFrame
 from mapval_ros.synth.generate import read_truth, synthesize
 from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, render
 from mapval_ros.validator import FrameValidator
+
+from _osm import CROSSROADS, local_roads
 
 SIZE = (1024, 512)
 RADIUS = 15.0
@@ -185,18 +187,8 @@ def test_no_noise_grid_moves_mostly_along_the_road(validator, scenes):
 
 def _osm(tmp_path, lat, lon, cross: bool):
     """A 600 m north-south street 8 m wide through (lat, lon); with ``cross`` an east-west one crossing it."""
-    frame = LocalFrame(lat, lon)
-    xs = np.array([0.0, 0.0, 0.0, -300.0, 300.0])
-    ys = np.array([-300.0, 0.0, 300.0, 0.0, 0.0])
-    lats, lons = frame.to_geodetic(xs, ys)
-    nodes = "".join(f'<node id="{i + 1}" version="1" lat="{a:.9f}" lon="{b:.9f}"/>' for i, (a, b) in
-                    enumerate(zip(lats, lons)))
-    tags = '<tag k="highway" v="residential"/><tag k="width" v="8"/>'
-    ways = f'<way id="1" version="1"><nd ref="1"/><nd ref="2"/><nd ref="3"/>{tags}</way>'
-    if cross:
-        ways += f'<way id="2" version="1"><nd ref="4"/><nd ref="2"/><nd ref="5"/>{tags}</way>'
     path = tmp_path / ("cross.osm" if cross else "straight.osm")
-    path.write_text(f"<?xml version='1.0' encoding='UTF-8'?><osm version=\"0.6\">{nodes}{ways}</osm>")
+    local_roads(path, lat, lon, CROSSROADS, [[1, 2, 3]] + ([[4, 2, 5]] if cross else []), 8)
     return open_map(path).tile(lat, lon, 400.0)
 
 

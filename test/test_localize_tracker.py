@@ -15,6 +15,8 @@ from mapval_ros.map import open_map
 from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, render
 from mapval_ros.validator import FrameValidator
 
+from _osm import CROSSROADS, local_roads
+
 FRAME = LocalFrame(49.87, 8.65)
 
 
@@ -86,16 +88,8 @@ def test_rejects_ambiguous_uncorrected_and_jumps():
 def test_dense_results_on_a_drive_converge(tmp_path):
     """Driving north towards a crossing with a constant GPS bias: across first, along once the crossing shows."""
     lat, lon = 49.87, 8.65
-    frame = LocalFrame(lat, lon)
-    xs, ys = np.array([0.0, 0.0, 0.0, -300.0, 300.0]), np.array([-300.0, 0.0, 300.0, 0.0, 0.0])
-    lats, lons = frame.to_geodetic(xs, ys)
-    nodes = "".join(f'<node id="{i + 1}" version="1" lat="{a:.9f}" lon="{b:.9f}"/>' for i, (a, b) in
-                    enumerate(zip(lats, lons)))
-    tags = '<tag k="highway" v="residential"/><tag k="width" v="8"/>'
-    ways = (f'<way id="1" version="1"><nd ref="1"/><nd ref="2"/><nd ref="3"/>{tags}</way>'
-            f'<way id="2" version="1"><nd ref="4"/><nd ref="2"/><nd ref="5"/>{tags}</way>')
-    (tmp_path / "cross.osm").write_text(f"<?xml version='1.0'?><osm version=\"0.6\">{nodes}{ways}</osm>")
-    tile = open_map(tmp_path / "cross.osm").tile(lat, lon, 400.0)
+    tile = open_map(local_roads(tmp_path / "cross.osm", lat, lon, CROSSROADS, [[1, 2, 3], [4, 2, 5]], 8)).tile(
+        lat, lon, 400.0)
     validator = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), (1024, 512))
     search = DenseSearch(validator, 5.0)
     tracker = OffsetTracker()
@@ -121,15 +115,8 @@ def test_self_correction_follows_a_drive_and_resets_when_time_goes_back(tmp_path
     from mapval_ros.localize.tracker import SelfCorrection
 
     lat, lon = 49.87, 8.65
-    frame = LocalFrame(lat, lon)
-    lats, lons = frame.to_geodetic(np.array([0.0, 0.0, -300.0, 300.0]), np.array([-300.0, 300.0, 40.0, 40.0]))
-    nodes = "".join(f'<node id="{i + 1}" version="1" lat="{a:.9f}" lon="{b:.9f}"/>' for i, (a, b) in
-                    enumerate(zip(lats, lons)))
-    tags = '<tag k="highway" v="residential"/><tag k="width" v="7"/>'
-    ways = (f'<way id="1" version="1"><nd ref="1"/><nd ref="2"/>{tags}</way>'
-            f'<way id="2" version="1"><nd ref="3"/><nd ref="4"/>{tags}</way>')
-    (tmp_path / "t.osm").write_text(f"<?xml version='1.0'?><osm version=\"0.6\">{nodes}{ways}</osm>")
-    tile = open_map(tmp_path / "t.osm").tile(lat, lon, 400.0)
+    points = ((0.0, -300.0), (0.0, 300.0), (-300.0, 40.0), (300.0, 40.0))  # a street, and one crossing 40 m north
+    tile = open_map(local_roads(tmp_path / "t.osm", lat, lon, points, [[1, 2], [3, 4]], 7)).tile(lat, lon, 400.0)
     validator = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), (1024, 512))
     correction = SelfCorrection()
     bias = (2.5, -1.0)

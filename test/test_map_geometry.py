@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 import pytest
@@ -12,24 +11,9 @@ from pyproj import Geod
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 
+from _osm import write_osm
+
 GEOD = Geod(ellps="WGS84")
-
-
-def write_osm(path: Path, nodes: dict[int, tuple[float, float]], ways: list[tuple[int, list[int], dict]],
-              relations: list[tuple[int, list[tuple[int, str]], dict]] = ()) -> Path:
-    """An OSM XML file: nodes {id: (lat, lon)}, ways [(id, node ids, tags)], relations [(id, [(way id, role)], tags)]."""
-    def tags(t: dict) -> str:
-        return "".join(f"<tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in t.items())
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="test">']
-    lines += [f'<node id="{i}" version="1" lat="{lat!r}" lon="{lon!r}"/>' for i, (lat, lon) in nodes.items()]
-    lines += [f'<way id="{i}" version="1">' + "".join(f'<nd ref="{n}"/>' for n in nds) + tags(t) + "</way>"
-              for i, nds, t in ways]
-    lines += [f'<relation id="{i}" version="1">' + "".join(f'<member type="way" ref="{w}" role="{r}"/>' for w, r in members)
-              + tags(t) + "</relation>" for i, members, t in relations]
-    lines.append("</osm>")
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
-
 
 LON = 8.65
 LAT0, LAT1 = 49.87, 49.88

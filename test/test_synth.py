@@ -17,6 +17,8 @@ from mapval_ros.synth.scene import (BORDER, BUILDING, CAR, DEFAULT_CALIBRATION, 
                                     ParkedCar, Pose2D, ego_mask, render)
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
 
+from _osm import local_roads
+
 ROAD, SIDEWALK, TERRAIN = 7, 8, 22
 
 
@@ -30,16 +32,8 @@ def town(tmp_path_factory):
 def _roads(tmp_path, width=6.0, cross=False, lat=49.87, lon=8.65):
     """A 400 m north-south residential way of ``width`` m through (lat, lon) as OSM XML; with ``cross``
     also a way from 200 m west ending on it (a T-junction). Returns the tile centred on (lat, lon)."""
-    frame = LocalFrame(lat, lon)
-    lats, lons = frame.to_geodetic(np.array([0.0, 0.0, -200.0, 0.0]), np.array([-200.0, 200.0, 0.0, 0.0]))
-    nodes = "".join(f"  <node id=\"{i + 1}\" version=\"1\" lat=\"{la:.9f}\" lon=\"{lo:.9f}\"/>\n"
-                    for i, (la, lo) in enumerate(zip(lats, lons)))
-    tags = f"<tag k=\"highway\" v=\"residential\"/><tag k=\"width\" v=\"{width}\"/>"
-    ways = f"  <way id=\"1\" version=\"1\"><nd ref=\"1\"/><nd ref=\"4\"/><nd ref=\"2\"/>{tags}</way>\n"
-    if cross:
-        ways += f"  <way id=\"2\" version=\"1\"><nd ref=\"3\"/><nd ref=\"4\"/>{tags}</way>\n"
-    path = tmp_path / "roads.osm"
-    path.write_text(f"<?xml version='1.0' encoding='UTF-8'?>\n<osm version=\"0.6\">\n{nodes}{ways}</osm>\n")
+    points = ((0.0, -200.0), (0.0, 200.0), (-200.0, 0.0), (0.0, 0.0))
+    path = local_roads(tmp_path / "roads.osm", lat, lon, points, [[1, 4, 2]] + ([[3, 4]] if cross else []), width)
     return open_map(path).tile(lat, lon, 300.0)
 
 
