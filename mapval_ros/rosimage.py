@@ -26,6 +26,11 @@ class Encoding:
     channels: int
     dtype: np.dtype
 
+    @property
+    def pixel_bytes(self) -> int:
+        """Bytes of one pixel; a row without padding is ``width`` times this (its ``step``)."""
+        return self.channels * self.dtype.itemsize
+
 
 ENCODINGS: dict[str, Encoding] = {
     "mono8": Encoding(1, np.dtype(np.uint8)),
@@ -59,10 +64,10 @@ def image_to_array(height: int, width: int, encoding: str, is_bigendian: int, st
         raise ImageEncodingError(f"unsupported image encoding {encoding!r} (supported: {', '.join(ENCODINGS)})")
     if height <= 0 or width <= 0:
         raise ImageEncodingError(f"empty image: {width}x{height}")
-    pixel_bytes = spec.channels * spec.dtype.itemsize
-    row_bytes = width * pixel_bytes
+    row_bytes = width * spec.pixel_bytes
     if step < row_bytes:
-        raise ImageEncodingError(f"step {step} is smaller than width {width} x {pixel_bytes} bytes per pixel = {row_bytes}")
+        raise ImageEncodingError(f"step {step} is smaller than width {width} x {spec.pixel_bytes} bytes per pixel = "
+                                 f"{row_bytes}")
     if step % spec.dtype.itemsize:
         raise ImageEncodingError(f"step {step} is not a multiple of the {spec.dtype.itemsize}-byte channel size")
     buffer = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
@@ -85,8 +90,7 @@ def array_to_image(array: np.ndarray, encoding: str) -> ImageFields:
         raise ImageEncodingError(f"array {array.shape} {array.dtype} does not fit encoding {encoding!r}")
     height, width = array.shape[:2]
     contiguous = np.ascontiguousarray(array, dtype=spec.dtype.newbyteorder("<"))
-    step = width * spec.channels * spec.dtype.itemsize
-    return ImageFields(height, width, encoding, 0, step, contiguous.tobytes())
+    return ImageFields(height, width, encoding, 0, width * spec.pixel_bytes, contiguous.tobytes())
 
 
 def to_rgb(pixels: np.ndarray, encoding: str) -> np.ndarray:

@@ -90,8 +90,7 @@ def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = 
     the converter writes the pixels straight into their destination instead of
     building the message and copying it.
     """
-    spec = ENCODINGS[encoding]
-    step = width * spec.channels * spec.dtype.itemsize
+    step = width * ENCODINGS[encoding].pixel_bytes
     empty = _T[IMAGE](header=header(ns, frame_id), height=height, width=width, encoding=encoding,
                       is_bigendian=0, step=step, data=np.empty(0, dtype=np.uint8))
     head = bytearray(serialize(empty))
