@@ -44,7 +44,7 @@ from ..errors import MapvalError
 from ..geo import quaternion_to_yaw
 from ..labels import decode_labels
 from ..pose_buffer import PoseBuffer
-from ..rosimage import image_to_array, to_rgb
+from ..rosimage import ENCODINGS, image_to_array, to_rgb
 from ..tile_holder import TileHolder, TileState
 from .diagnostics import StatusBuilder, make_array
 from .frame import FrameOutcome, FrameProcessor
@@ -394,7 +394,7 @@ class ValidatorNode(Node):
             out.height, out.width = int(image.shape[0]), int(image.shape[1])
             out.encoding = "rgb8"
             out.is_bigendian = 0
-            out.step = out.width * 3
+            out.step = out.width * ENCODINGS["rgb8"].pixel_bytes
             data = array.array("B")
             data.frombytes(memoryview(image.reshape(-1)))  # one memcpy; assigning bytes would go element-wise
             out.data = data
