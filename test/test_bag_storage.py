@@ -103,7 +103,8 @@ def test_direct_file_writes_exactly_what_it_is_given(tmp_path: Path, io_mode: st
     path.write_bytes(b"old")
     chunks = _payloads(sizes)
     out = DirectFile(path, b"head")
-    assert out.direct == (io_mode == "direct") or io_mode == "direct"  # a file system may still refuse it
+    if io_mode == "buffered":  # (with O_DIRECT available, a file system may still refuse it)
+        assert not out.direct
     for chunk in chunks:
         assert out.write(memoryview(chunk)) == len(chunk)
     assert out.tell() == 4 + sum(sizes)

@@ -57,7 +57,6 @@ class DirectFile:
     BLOCK_BYTES = 4096
 
     def __init__(self, path: Path, head: bytes = b"") -> None:
-        self.path = path
         self.direct = hasattr(os, "O_DIRECT")
         flags = os.O_WRONLY | getattr(os, "O_CLOEXEC", 0)
         try:
