@@ -16,7 +16,9 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import os
 import sys
+import threading
 import time
 
 import rclpy
@@ -26,7 +28,7 @@ from rosbags.typesys import Stores, get_typestore
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-def main() -> int:
+def main() -> None:
     out, timeout, specs = sys.argv[1], float(sys.argv[2]), sys.argv[3:]
     rclpy.init()
     node = rclpy.create_node("replay_probe")
@@ -56,10 +58,20 @@ def main() -> int:
     with open(out, "w") as handle:
         json.dump(received, handle)
     print(f"done: {', '.join(f'{t} {len(v)}/{expected[t]}' for t, v in received.items())}", file=sys.stderr, flush=True)
+    # The results are written. rclpy's teardown (destroy_node) blocked for good in 2 of 60 runs
+    # (faulthandler: inside rclpy/node.py destroy_node, the replayer still waiting for acknowledgements),
+    # and the test then timed out on a probe that had received everything. So the teardown runs on a
+    # thread, and the probe leaves after it or after 10 s, whichever comes first.
+    closer = threading.Thread(target=_teardown, args=(node,), daemon=True)
+    closer.start()
+    closer.join(timeout=10.0)
+    sys.stdout.flush()
+    os._exit(0)
+
+
+def _teardown(node) -> None:
     node.destroy_node()
     rclpy.shutdown()
-    return 0
-
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
