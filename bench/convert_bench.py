@@ -117,11 +117,20 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
 
 
 def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: str):
+    """Seconds of one conversion into a new folder, removed afterwards, untimed.
+
+    Not ``--force`` into the same folder: that would time deleting the previous
+    run's bag too (87 ms for a 120-frame, 500 MB bag, against 3.5 ms for 4 frames),
+    which grows with the frames and so would be counted as per-frame work.
+    """
+    shutil.rmtree(out, ignore_errors=True)
     options = ConvertOptions(out=out, predictions=root / "predictions", prediction_encoding=encoding,
-                             images=images, compress=compress, force=True)
+                             images=images, compress=compress)
     start = time.perf_counter()
     [summary] = convert(root, options, progress=False)
-    return time.perf_counter() - start, summary
+    seconds = time.perf_counter() - start
+    shutil.rmtree(out)
+    return seconds, summary
 
 
 def convert_rate(root: Path, small: Path, out: Path, images: bool, compress: str,
