@@ -30,6 +30,7 @@ from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.geo import GeoPose, yaw_to_quaternion
 from mapval_ros.node.diagnostics import values_of as values
+from mapval_ros.node.teardown import shut_down
 from mapval_ros.resources import config_path
 from mapval_ros.rosimage import array_to_image
 
@@ -227,8 +228,7 @@ class Probe:
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        shut_down(self.node, context=self.context)
         self._thread.join(timeout=5)
 
 
@@ -237,6 +237,8 @@ def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str) -> 
     """``mapval node`` in its own process and a :class:`Probe` matched with it.
 
     After the body the node must still be running, and it must stop cleanly (exit 0) on SIGINT.
+    The node stops before the probe leaves ROS, so that neither tears down its participant while
+    the other removes its endpoints (Fast DDS can deadlock then: mapval_ros/node/teardown.py).
     """
     proc = start_node(map_file, *params, log=log)
     probe = Probe(name)
@@ -245,8 +247,8 @@ def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str) -> 
         yield probe
         assert proc.poll() is None, "the node died: " + log.read_text()
     finally:
-        probe.close()
         code = stop_node(proc)
+        probe.close()
         assert code == 0, log.read_text()
 
 

@@ -10,20 +10,27 @@ its canonical CDR (re-serialised by rosbags: the middleware pads a payload to a
 multiple of 4 bytes and notes that in the encapsulation options, so the raw
 bytes received can be longer than those sent), the received length and the
 4-byte encapsulation header (hex).
+
+Then it waits until its standard input closes before it leaves ROS: the test
+closes it once the replayer has exited, so the two never tear down their
+participants at the same time (Fast DDS can deadlock then:
+mapval_ros/node/teardown.py).
 """
 from __future__ import annotations
 
 import hashlib
 import importlib
 import json
-import os
 import sys
-import threading
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.typesys import Stores, get_typestore
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the project, installed or not
+from mapval_ros.node.teardown import shut_down  # noqa: E402
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -58,20 +65,9 @@ def main() -> None:
     with open(out, "w") as handle:
         json.dump(received, handle)
     print(f"done: {', '.join(f'{t} {len(v)}/{expected[t]}' for t, v in received.items())}", file=sys.stderr, flush=True)
-    # The results are written. rclpy's teardown (destroy_node) blocked for good in 2 of 60 runs
-    # (faulthandler: inside rclpy/node.py destroy_node, the replayer still waiting for acknowledgements),
-    # and the test then timed out on a probe that had received everything. So the teardown runs on a
-    # thread, and the probe leaves after it or after 10 s, whichever comes first.
-    closer = threading.Thread(target=_teardown, args=(node,), daemon=True)
-    closer.start()
-    closer.join(timeout=10.0)
-    sys.stdout.flush()
-    os._exit(0)
+    sys.stdin.read()
+    shut_down(node)
 
-
-def _teardown(node) -> None:
-    node.destroy_node()
-    rclpy.shutdown()
 
 if __name__ == "__main__":
     main()

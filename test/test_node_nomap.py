@@ -59,8 +59,9 @@ def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: Tow
         assert status_of(array, INPUTS).level == DiagnosticStatus.ERROR
         assert proc.poll() is None, "the node keeps running"
     finally:
+        code = stop_node(proc)
         probe.close()
-        assert stop_node(proc) == 0, (tmp_path / "node.log").read_text()
+        assert code == 0, (tmp_path / "node.log").read_text()
 
 
 def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town: TownFrames) -> None:

@@ -50,13 +50,13 @@ def expected_sizes(path: Path, topic: str) -> list[tuple[int, int]]:
 def run_probe_and_replay(tmp_path: Path, specs: list[str], replay_args: list[str]) -> tuple[dict, subprocess.CompletedProcess]:
     result_file = tmp_path / "probe.json"
     probe = subprocess.Popen([sys.executable, str(PROBE), str(result_file), "60", *specs],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
         replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", *replay_args,
                                  "--wait-for-subscribers", "1", "--wait-timeout", "30"],
                                 capture_output=True, text=True, timeout=120)
-        _, probe_err = probe.communicate(timeout=90)
+        _, probe_err = probe.communicate(timeout=90)  # closes its stdin: the replayer has gone, the probe may leave
     except subprocess.TimeoutExpired:
         probe.kill()
         pytest.fail(f"probe or replay did not finish; probe: {probe.communicate()[1]}")
@@ -113,8 +113,9 @@ def test_bad_options_are_errors(bag: Path) -> None:
 
 def test_ctrl_c_stops_a_looping_replay_cleanly(bag: Path, tmp_path: Path) -> None:
     result_file = tmp_path / "probe.json"
+    # The probe leaves while the replayer goes on (stdin closed from the start); the replayer leaves later, alone.
     probe = subprocess.Popen([sys.executable, str(PROBE), str(result_file), "60", "/gps/fix=sensor_msgs/msg/NavSatFix:4"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     replay = None
     try:
         assert probe.stdout.readline().strip() == "ready", probe.stderr.read()

@@ -24,11 +24,14 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration must be positive, got {args.duration}")
     import rclpy
 
+    from ..node.teardown import shut_down
     from ..tools.monitor import run_monitor
 
     rclpy.init()
+    node = None
     try:
-        view = run_monitor(args.topic, args.prefix, args.duration, args.once)
+        node = rclpy.create_node("mapval_monitor")
+        view = run_monitor(node, args.topic, args.prefix, args.duration, args.once)
     finally:
-        rclpy.try_shutdown()
+        shut_down(*([] if node is None else [node]))
     return 0 if view.arrays or not args.once else 1

@@ -50,6 +50,7 @@ from .diagnostics import StatusBuilder, make_array
 from .frame import FrameOutcome, FrameProcessor
 from .inputs import InputMonitor
 from .settings import NODE_NAME, SPECS, Settings, check_value, defaults
+from .teardown import shut_down
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
 _ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
@@ -519,7 +520,7 @@ def main(args: Sequence[str] | None = None) -> int:
         node = ValidatorNode()
     except (MapvalError, rclpy.exceptions.ParameterException) as exc:
         print(f"mapval_validator: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
+        shut_down()
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -528,8 +529,7 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        shut_down(node)
     return 0
 
 

@@ -34,6 +34,7 @@ import yaml
 
 from ..alarms import Level, default_alarms
 from ..errors import ConfigError, MapvalError
+from ..node.teardown import shut_down
 from ..resources import config_path
 
 #: The topics of a converted bag the node reads, by the node's (remappable) input name.
@@ -228,6 +229,7 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
     node_proc = subprocess.Popen(node_cmd, stdout=node_log.open("w"), stderr=subprocess.STDOUT, env=env)
     replay_proc: subprocess.Popen | None = None
     rclpy.init()
+    node = None
     try:
         node = rclpy.create_node("mapval_demo")
         written = {"n": 0}
@@ -293,18 +295,19 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
             accounted = summary.frames_processed + summary.frames_dropped >= summary.frames_in_bag
             return not math.isinf(state["replay_done"]) and (accounted or time.monotonic() - state["replay_done"] > 10)
 
-        run_monitor("/diagnostics", prefix="mapval_validator", stream=stream, on_array=on_array, stop=finished,
-                    node=node)
+        run_monitor(node, "/diagnostics", prefix="mapval_validator", stream=stream, on_array=on_array,
+                    stop=finished)
         # the overlays of the last frame may still be on their way
         for _ in range(10):
             rclpy.spin_once(node, timeout_sec=0.05)
         summary.overlays_written = written["n"]
-        node.destroy_node()
     finally:
+        # The replayer and the node leave first, while this process's participant is idle, then this one:
+        # Fast DDS can deadlock destroying a participant while another removes its endpoints (node/teardown.py).
         if replay_proc is not None:
             _stop(replay_proc)
         node_code = _stop(node_proc)
-        rclpy.try_shutdown()
+        shut_down(*([] if node is None else [node]))
     if replay_proc.returncode != 0:
         raise DemoError(f"the replayer failed (exit {replay_proc.returncode}):\n{_tail(replay_log)}")
     if node_code != 0:

@@ -117,14 +117,14 @@ class DiagnosticsView:
         return "\n".join(rows)
 
 
-def run_monitor(topic: str = "/diagnostics", prefix: str = "", duration: float = math.inf, once: bool = False,
-                stream: IO[str] | None = None, on_array: Callable | None = None, stop: Callable[[], bool] | None = None,
-                node=None) -> DiagnosticsView:
+def run_monitor(node, topic: str = "/diagnostics", prefix: str = "", duration: float = math.inf, once: bool = False,
+                stream: IO[str] | None = None, on_array: Callable | None = None,
+                stop: Callable[[], bool] | None = None) -> DiagnosticsView:
     """Subscribe to ``topic`` and show it until ``duration`` s, the first array (``once``), ``stop()`` or Ctrl-C.
 
-    Assumes ``rclpy.init()`` was called. ``on_array`` sees every received array (the demo uses it
-    for its summary); ``node`` is a node of the caller's to subscribe with and spin (the demo adds
-    its own subscriptions to it), else the monitor makes and destroys its own.
+    ``node`` is the caller's node to subscribe with and spin (the demo adds its own subscriptions
+    to it); the caller destroys it. ``on_array`` sees every received array (the demo uses it for
+    its summary).
     """
     from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
@@ -133,8 +133,6 @@ def run_monitor(topic: str = "/diagnostics", prefix: str = "", duration: float =
     stream = stream if stream is not None else sys.stdout
     tty = bool(getattr(stream, "isatty", lambda: False)())
     view = DiagnosticsView(topic=topic, prefix=prefix)
-    own_node = node is None
-    node = rclpy.create_node("mapval_monitor") if own_node else node
     received: list = []
 
     def on_message(msg: DiagnosticArray) -> None:
@@ -161,8 +159,5 @@ def run_monitor(topic: str = "/diagnostics", prefix: str = "", duration: float =
             if once and view.arrays:
                 break
     finally:
-        if own_node:
-            node.destroy_node()
-        else:
-            node.destroy_subscription(subscription)
+        node.destroy_subscription(subscription)
     return view

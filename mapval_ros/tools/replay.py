@@ -32,6 +32,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
 from ..errors import MapvalError
+from ..node.teardown import shut_down
 from ..progress import Progress
 
 #: How often /clock is published while waiting for the next message (ros2 bag play's default is 40 Hz).
@@ -171,9 +172,7 @@ def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: No
         return report
     finally:
         reader.close()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        shut_down(*([] if node is None else [node]))
 
 
 def _select(reader: Reader, options: ReplayOptions) -> list:
