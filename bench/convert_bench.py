@@ -155,7 +155,7 @@ def main() -> None:
     parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")
     args = parser.parse_args()
     if args.ablate == "disk":
-        storage.DirectFile._write_out = lambda self, length: None
+        storage.DirectFile._pwrite = lambda self, views, offset: None
     elif args.ablate == "bag":
         storage.StreamingMcapWriter.write = lambda self, connection, timestamp, data: None
     workers = os.cpu_count() or 1

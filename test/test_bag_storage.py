@@ -174,3 +174,25 @@ def test_unguarded_script_fails_instead_of_respawning_workers(tmp_path: Path) ->
     assert "WorkerError" in result.stderr and "__main__" in result.stderr
     assert len(list(runs.iterdir())) <= 3  # the script and at most its two workers, once each
     assert not list((tmp_path / "bags").glob("testcity*"))
+
+
+@pytest.mark.parametrize("aligned", [True, False])
+def test_direct_file_writes_large_data_uncopied_when_aligned(tmp_path: Path, io_mode: str, aligned: bool) -> None:
+    """write_large writes the same bytes as write; from the caller's memory when address and position agree."""
+    block = DirectFile.BLOCK_BYTES
+    path = tmp_path / "f.bin"
+    path.write_bytes(b"")
+    memory = np.frombuffer(_payloads((6 * block,))[0], np.uint8).copy()
+    out = DirectFile(path, b"head")
+    out.write(b"x" * 1000)  # position 1004: 3092 bytes to the next block
+    position = out.tell()
+    start = (position - memory.ctypes.data) % block + (0 if aligned else 1)  # address ≡ position (mod block)
+    data = memoryview(memory)[start:start + 4 * block + 17]
+    assert out.write_large(data) == len(data)
+    out.write_large(memoryview(b"small"))  # shorter than a block: copied
+    assert out.tell() == position + len(data) + 5
+    out.close()
+    assert path.read_bytes() == b"head" + b"x" * 1000 + bytes(data) + b"small"
+    # Uncopied: the whole blocks after the file's next block boundary, 3 of them here (4 blocks + 17 bytes
+    # starting 3092 bytes before a boundary); unaligned, nothing.
+    assert out.uncopied_bytes == (3 * block if aligned else 0)

@@ -20,6 +20,7 @@ from rosbags.rosbag2 import Reader
 
 from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.convert import START_NS, BagError, ConvertOptions, Converter, TopicNames, convert
+from mapval_ros.bag.storage import DirectFile
 from mapval_ros.camera import CameraModel
 from mapval_ros.dataset import VehicleState, write_vehicle
 
@@ -350,9 +351,45 @@ def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_pat
     capacity = frame_bytes(jobs[0])
     shared = bytearray(capacity + 16)
     monkeypatch.setattr(convert_module, "_SHARED", memoryview(shared))
-    placed = encode_frame_to_slot(jobs[0], 16, capacity)
+    placed = encode_frame_to_slot(jobs[0], 16, capacity, {})
     in_slot = [(key, bytes(shared[start:start + length])) for key, start, length in placed]
-    as_bytes = encode_frame_to_slot(jobs[0], 0, 100)
+    as_bytes = encode_frame_to_slot(jobs[0], 0, 100, {})
     assert [key for key, _ in in_slot] == ["fix", "heading", "twist", "camera_info", "image", "ground_truth",
                                            "prediction"]
     assert [(key, bytes(data)) for key, data in as_bytes] == in_slot
+    # Placed for uncopied writing: each image where it was asked to start, modulo a block; the same bytes.
+    phases = {"image": 4095, "ground_truth": 0, "prediction": 1234}
+    aligned = encode_frame_to_slot(jobs[0], 16, capacity, phases)
+    starts = {key: start for key, start, _ in aligned}
+    assert {key: starts[key] % DirectFile.BLOCK_BYTES for key in phases} == phases
+    assert [(key, bytes(shared[start:start + length])) for key, start, length in aligned] == in_slot
+
+
+def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, monkeypatch) -> None:
+    """After the first frames, the workers place images where the writer can take them uncopied; same bytes."""
+    from mapval_ros.bag import storage
+
+    uncopied = []
+    close = storage.DirectFile.close
+
+    def counting_close(self) -> None:
+        uncopied.append(self.uncopied_bytes)
+        close(self)
+
+    monkeypatch.setattr(storage.DirectFile, "close", counting_close)
+    frames = 12
+    names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 1024))
+    [summary] = convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "bags", predictions=tmp_path / "cs" / "predictions",
+                                                       workers=2), progress=False)
+    assert summary.frames == frames
+    bag = read_bag(tmp_path / "bags" / "testcity")
+    for name, (_, gt), (_, image) in zip(names, bag["/segmentation/ground_truth"], bag["/camera/image_raw"]):
+        files = _frame_files(tmp_path / "cs", "train", "testcity", name)
+        assert bytes(gt.data) == cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED).tobytes()
+        assert bytes(image.data) == cv2.imread(str(files["leftImg8bit"]), cv2.IMREAD_COLOR_RGB).tobytes()
+    # 2 workers, 5 slots: frame 6 is the first placed from a frame of the steady size (frame 1; frame 0 also
+    # carries the schemas), so frames 6–11 go uncopied but for a block at each end of each image (an earlier
+    # frame's image may happen to be aligned by chance).
+    per_frame = (3 + 1 + 1) * 1024 * 1024
+    [total] = uncopied
+    assert 0.99 * 6 * per_frame <= total <= frames * per_frame

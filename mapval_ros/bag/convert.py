@@ -14,9 +14,11 @@ is written once, at the first frame's time. A frame skipped before decoding
 Work split: PNG decoding dominates, so worker processes over all cores
 (``workers.OrderedWorkers``) decode each frame and put its messages, already
 CDR-serialised, into a shared-memory slot, the pixels copied once; the parent
-only writes those bytes in frame order (``storage.BagWriter``: image-sized
-messages go from the slot to the file with one copy), with a bounded number of
-frames (one per slot) in flight.
+only writes those bytes in frame order, with a bounded number of frames (one
+per slot) in flight. Image-sized messages go from the slot to the file
+uncopied (``storage.DirectFile.write_large``) when the worker placed them at the
+offset within a block that their place in the file has: :class:`_Placement`
+predicts that place from the frames already written.
 
 Nothing half-written: each bag is written into a temporary directory beside the
 destination and renamed into place once complete; an error or Ctrl-C removes it.
@@ -49,7 +51,7 @@ from ..geo import GeoPose, yaw_to_quaternion
 from ..localize.poses import read_poses
 from ..progress import Progress
 from . import messages as msgs
-from .storage import BagWriter
+from .storage import LARGE_MESSAGE_BYTES, BagWriter, DirectFile
 from .workers import OrderedWorkers
 
 #: Bag time of the first frame: 2015-01-01T00:00:00Z (fixed, so a conversion is reproducible byte for byte).
@@ -290,20 +292,24 @@ def _init_worker(shared) -> None:
     _SHARED = memoryview(shared).cast("B")
 
 
-def encode_frame_to_slot(job: FrameJob, offset: int,
-                         capacity: int) -> list[tuple[str, int, int]] | list[tuple[str, bytes | bytearray]]:
+def encode_frame_to_slot(job: FrameJob, offset: int, capacity: int, phases: dict[str, int]
+                         ) -> list[tuple[str, int, int]] | list[tuple[str, bytes | bytearray]]:
     """:func:`encode_frame` into the shared slot at ``offset``: returns (key, start, length) per message.
 
     Megabytes of pixels then never go through a pipe (pickling and two copies
-    per frame, measured at a third of the pool's throughput). A frame larger than
-    its slot (the PNG headers under-promised) returns its bytes instead.
+    per frame, measured at a third of the pool's throughput). A message whose
+    key is in ``phases`` starts at a buffer offset ≡ ``phases[key]`` modulo the
+    block size (see :class:`_Placement`). A frame larger than its slot (the PNG
+    headers under-promised) returns its bytes instead.
     """
     messages = encode_frame(job)
     sizes = [len(part) if isinstance(part, bytes) else part.nbytes for _, part in messages]
-    if sum(sizes) > capacity:
+    if sum(sizes) + len(phases) * DirectFile.BLOCK_BYTES > capacity:
         return [(key, part if isinstance(part, bytes) else part.to_bytes()) for key, part in messages]
     placed, cursor = [], offset
     for (key, part), size in zip(messages, sizes):
+        if key in phases:
+            cursor += (phases[key] - cursor) % DirectFile.BLOCK_BYTES
         if isinstance(part, bytes):
             _SHARED[cursor:cursor + size] = part
         else:
@@ -328,7 +334,11 @@ def _png_size(path: Path | None) -> tuple[int, int] | None:
 
 
 def frame_bytes(job: FrameJob) -> int:
-    """An upper bound of a frame's serialised size from its PNG headers (0 when a header is unreadable)."""
+    """An upper bound of a frame's serialised size from its PNG headers (0 when a header is unreadable).
+
+    Per image: its pixels, 256 bytes of message head, and a block for the place
+    :func:`encode_frame_to_slot` may skip to align it.
+    """
     sizes = [(_png_size(job.ref.label_ids), 1)]
     if job.images:
         sizes.append((_png_size(job.ref.image), 3))
@@ -336,7 +346,7 @@ def frame_bytes(job: FrameJob) -> int:
         sizes.append((_png_size(job.prediction), 1))
     if any(size is None for size, _ in sizes):
         return 0
-    return sum(w * h * channels + 256 for (w, h), channels in sizes) + 4096  # + headers and small messages
+    return sum(w * h * channels + 256 + DirectFile.BLOCK_BYTES for (w, h), channels in sizes) + 4096  # + small messages
 
 
 class Converter:
@@ -445,7 +455,9 @@ class Converter:
         tmp = Path(tempfile.mkdtemp(prefix=f".{city}.", suffix=".partial", dir=dest.parent))
         try:
             bag_dir = tmp / city
-            self._write_bag(pool, _FrameSlots(memoryview(shared).cast("B"), slots, capacity), city, bag_dir,
+            view = memoryview(shared).cast("B")
+            placement = _Placement(np.frombuffer(view, np.uint8).ctypes.data)
+            self._write_bag(pool, _FrameSlots(view, slots, capacity, placement), city, bag_dir,
                             jobs, reference, summary)
             pool.close()
             (bag_dir / PARAMS_FILE).write_text(params_yaml(reference))
@@ -482,16 +494,17 @@ class Converter:
             writer.write(connections["tf_static"], first_ns, msgs.serialize(tf_static_message(reference, first_ns)))
             counts["tf_static"] += 1
             # Frame i uses slot i mod n; it is submitted after frame i − n was written, so its slot is free.
-            pending: deque[FrameJob] = deque()
+            pending: deque[tuple[int, FrameJob]] = deque()
             for i, job in enumerate(jobs):
-                pool.submit(encode_frame_to_slot, job, (i % slots.count) * slots.capacity, slots.capacity)
-                pending.append(job)
+                pool.submit(encode_frame_to_slot, job, (i % slots.count) * slots.capacity, slots.capacity,
+                            slots.placement.phases(i))
+                pending.append((i, job))
                 if len(pending) >= slots.count:
-                    self._write_frame(writer, connections, counts, summary, slots, pool, pending.popleft())
+                    self._write_frame(writer, connections, counts, summary, slots, pool, *pending.popleft())
                     if bar:
                         bar.update()
             while pending:
-                self._write_frame(writer, connections, counts, summary, slots, pool, pending.popleft())
+                self._write_frame(writer, connections, counts, summary, slots, pool, *pending.popleft())
                 if bar:
                     bar.update()
         except BaseException:
@@ -503,18 +516,52 @@ class Converter:
         writer.close()
         summary.messages = {getattr(opts.topics, k): n for k, n in counts.items()}
 
-    def _write_frame(self, writer, connections, counts, summary: BagSummary, slots: "_FrameSlots",
-                     pool: OrderedWorkers, job: FrameJob) -> None:
+    def _write_frame(self, writer: BagWriter, connections, counts, summary: BagSummary, slots: "_FrameSlots",
+                     pool: OrderedWorkers, index: int, job: FrameJob) -> None:
         try:
             frame_messages = pool.result()
         except DatasetError as exc:
             self._skip(summary, job.ref.name, str(exc))
             return
+        start = writer.file_position()
+        large = {}
         for key, *where in frame_messages:
             data = slots.buffer[where[0]:where[0] + where[1]] if len(where) == 2 else where[0]
             writer.write(connections[key], job.stamp_ns, data)
+            offset = writer.large_data_offset(connections[key]) if len(data) >= LARGE_MESSAGE_BYTES else None
+            if offset is not None:
+                large[key] = offset
             counts[key] += 1
+        slots.placement.observe(index, writer.file_position() - start, large)
         summary.frames += 1
+
+
+class _Placement:
+    """Where the next frames' large messages will start in the bag file, modulo a block.
+
+    The frames of one bag have the same messages of the same sizes, so frame
+    j's bytes lie (j − w) frame sizes after those of w, the last frame written;
+    a worker that starts a message at that offset within a block lets the
+    writer take it from the slot uncopied. A wrong guess (after a skipped
+    frame, or from the first frame, which also carries the schemas) costs one
+    copy, nothing else: the writer checks the alignment itself.
+    """
+
+    def __init__(self, base_address: int) -> None:
+        self._base = base_address  # the parent's address of the slots' first byte
+        self._last: tuple[int, int, dict[str, int]] | None = None  # frame index, its size, key → data offset
+
+    def observe(self, index: int, size: int, offsets: dict[str, int]) -> None:
+        """Frame ``index`` took ``size`` bytes of the file; its large messages' data start at ``offsets``."""
+        self._last = (index, size, offsets)
+
+    def phases(self, index: int) -> dict[str, int]:
+        """key → the slot-buffer offset, modulo the block size, at which frame ``index``'s message should start."""
+        if self._last is None:
+            return {}
+        written, size, offsets = self._last
+        shift = (index - written) * size
+        return {key: (offset + shift - self._base) % DirectFile.BLOCK_BYTES for key, offset in offsets.items()}
 
 
 @dataclass(frozen=True)
@@ -524,6 +571,7 @@ class _FrameSlots:
     buffer: memoryview
     count: int
     capacity: int
+    placement: _Placement
 
 
 def convert(root: str | Path, options: ConvertOptions, warn: Callable[[str], None] = lambda text: None,

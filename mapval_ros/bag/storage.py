@@ -16,7 +16,11 @@ memory goes back to the host, the kernel's page-cache copy alone was
 - the file is written by :class:`DirectFile`: through one reused, page-aligned
   buffer with ``O_DIRECT``, so no page cache is allocated for a bag that is
   written once and read later; where the file system refuses ``O_DIRECT``
-  (tmpfs, some network file systems) the same buffer is written normally.
+  (tmpfs, some network file systems) the same buffer is written normally;
+- a large message whose memory lies at the same offset within a block as its
+  place in the file does (the converter's workers place them so) goes to the
+  file from the caller's memory, not copied into that buffer first:
+  ``DirectFile.write_large``.
 
 Everything else (schemas, channels, summary, footer, ``metadata.yaml``) is
 rosbags' code. The subclass uses rosbags' storage internals (its pending
@@ -32,6 +36,7 @@ import os
 from io import BytesIO
 from pathlib import Path
 
+import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionMode, StoragePlugin
@@ -48,8 +53,10 @@ class DirectFile:
     """A write-only file written in whole blocks from one page-aligned buffer, with ``O_DIRECT`` if allowed.
 
     The file-like subset rosbags' MCAP storage uses: ``write``, ``tell``,
-    ``close``. The last partial block is written padded and the file then
-    truncated to its true length, so every write is block-aligned.
+    ``close``; and :meth:`write_large`. The last partial block is written
+    padded and the file then truncated to its true length, so every write is
+    block-aligned: the bytes before the buffer (``_written``) are always whole
+    blocks.
     """
 
     #: Buffer size: a multiple of every logical block size in use (512 B, 4 KiB).
@@ -70,6 +77,7 @@ class DirectFile:
         self._view = memoryview(self._buffer)
         self._fill = 0
         self._written = 0  # bytes of the file before the buffer
+        self.uncopied_bytes = 0  # written by write_large straight from the caller's memory
         self.write(head)
 
     def write(self, data: bytes | bytearray | memoryview) -> int:
@@ -81,10 +89,30 @@ class DirectFile:
             self._fill += take
             view = view[take:]
             if self._fill == self.BUFFER_BYTES:
-                self._write_out(self.BUFFER_BYTES)
-                self._written += self.BUFFER_BYTES
-                self._fill = 0
+                self._flush()
         return size
+
+    def write_large(self, data: bytes | bytearray | memoryview) -> int:
+        """:meth:`write`, but the whole blocks of ``data`` go to the file from ``data``'s own memory.
+
+        Possible when ``data``'s address and the file position are at the same
+        offset within a block (``O_DIRECT`` needs both block-aligned): then the
+        bytes up to the file's next block boundary fill the buffer, the buffer
+        and the whole blocks of ``data`` that follow are written in one call, and
+        the rest starts the buffer anew. Otherwise ``data`` is copied as by :meth:`write`.
+        """
+        view = memoryview(data).cast("B")
+        head = -self.tell() % self.BLOCK_BYTES  # bytes to the file's next block boundary
+        if len(view) < head + self.BLOCK_BYTES or (_address(view) + head) % self.BLOCK_BYTES:
+            return self.write(view)
+        self.write(view[:head])
+        middle = (len(view) - head) // self.BLOCK_BYTES * self.BLOCK_BYTES
+        self._pwrite([self._view[:self._fill], view[head:head + middle]], self._written)
+        self._written += self._fill + middle
+        self._fill = 0
+        self.uncopied_bytes += middle
+        self.write(view[head + middle:])
+        return len(view)
 
     def tell(self) -> int:
         return self._written + self._fill
@@ -97,7 +125,7 @@ class DirectFile:
             size = self.tell()
             padded = -(-self._fill // self.BLOCK_BYTES) * self.BLOCK_BYTES
             self._view[self._fill:padded] = bytes(padded - self._fill)
-            self._write_out(padded)
+            self._pwrite([self._view[:padded]], self._written)
             os.ftruncate(self._fd, size)
         finally:
             self.discard()
@@ -110,18 +138,30 @@ class DirectFile:
             self._view.release()
             self._buffer.close()
 
-    def _write_out(self, length: int) -> None:
-        """Write the first ``length`` bytes of the buffer at the file position of the buffer."""
-        done = 0
-        while done < length:
+    def _flush(self) -> None:
+        """Write the buffer, which holds whole blocks, and empty it."""
+        self._pwrite([self._view[:self._fill]], self._written)
+        self._written += self._fill
+        self._fill = 0
+
+    def _pwrite(self, views: list[memoryview], offset: int) -> None:
+        """Write ``views`` one after the other from ``offset`` (whole blocks, block-aligned), all of them."""
+        views = [view for view in views if len(view)]
+        while views:
             try:
-                done += os.pwrite(self._fd, self._view[done:length], self._written + done)
+                done = os.pwritev(self._fd, views, offset)
             except OSError as exc:
                 # Some file systems open with O_DIRECT and refuse the write: go on without it.
                 if exc.errno != errno.EINVAL or not self.direct:
                     raise
                 fcntl.fcntl(self._fd, fcntl.F_SETFL, fcntl.fcntl(self._fd, fcntl.F_GETFL) & ~os.O_DIRECT)
                 self.direct = False
+                continue
+            offset += done
+            while views and done >= len(views[0]):
+                done -= len(views.pop(0))
+            if views:
+                views[0] = views[0][done:]
 
 
 class StreamingMcapWriter(McapWriter):
@@ -131,6 +171,8 @@ class StreamingMcapWriter(McapWriter):
         super().__init__(path, compression)
         self.bio.close()  # rosbags has written the magic and the header record through a normal file
         self.bio = DirectFile(self.path, self.path.read_bytes())
+        #: channel id → file offset of the data of the last large message written on it
+        self.large_offsets: dict[int, int] = {}
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         size = memoryview(data).nbytes
@@ -166,7 +208,8 @@ class StreamingMcapWriter(McapWriter):
         write_uint64(head, timestamp)  # publish time
         chunk_start = self.bio.tell()
         self.bio.write(head.getbuffer())
-        self.bio.write(data)
+        self.large_offsets[channel] = self.bio.tell()
+        self.bio.write_large(data)
         chunk_end = self.bio.tell()
 
         index = BytesIO()
@@ -197,6 +240,23 @@ class StreamingMcapWriter(McapWriter):
 
 
 class BagWriter(Writer):
-    """rosbags' rosbag2 ``Writer`` whose MCAP storage is :class:`StreamingMcapWriter`."""
+    """rosbags' rosbag2 ``Writer`` whose MCAP storage is :class:`StreamingMcapWriter`.
+
+    The two queries are for a caller that places large messages in memory so
+    that they are written uncopied (:meth:`DirectFile.write_large`).
+    """
 
     STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: StreamingMcapWriter}
+
+    def file_position(self) -> int:
+        """Bytes in the ``.mcap`` file so far (rosbags' pending chunk of small messages not counted)."""
+        return self.storage.bio.tell()
+
+    def large_data_offset(self, connection: Connection) -> int | None:
+        """File offset of the data of the last large message written on ``connection`` (None: none yet)."""
+        return self.storage.large_offsets.get(connection.id)
+
+
+def _address(view: memoryview) -> int:
+    """The memory address of ``view``'s first byte."""
+    return np.frombuffer(view, np.uint8).ctypes.data
