@@ -33,5 +33,5 @@ def run(args: argparse.Namespace) -> int:
         node = rclpy.create_node("mapval_monitor")
         view = run_monitor(node, args.topic, args.prefix, args.duration, args.once)
     finally:
-        shut_down(*([] if node is None else [node]))
+        shut_down(node)
     return 0 if view.arrays or not args.once else 1

@@ -26,6 +26,7 @@ TEARDOWN_TIMEOUT_S = 10.0
 def shut_down(*nodes, context=None, timeout: float = TEARDOWN_TIMEOUT_S) -> None:
     """Destroy ``nodes`` and shut down their rclpy ``context`` (default: the global one), or end the process.
 
+    A node that is None (its creation failed or never came) is skipped.
     Process-wide: it ends the whole process if the teardown hangs, and it
     replaces any other ``faulthandler.dump_traceback_later`` timer.
     """
@@ -34,7 +35,8 @@ def shut_down(*nodes, context=None, timeout: float = TEARDOWN_TIMEOUT_S) -> None
     faulthandler.dump_traceback_later(timeout, exit=True)
     try:
         for node in nodes:
-            node.destroy_node()
+            if node is not None:
+                node.destroy_node()
         rclpy.try_shutdown(context=context)
     finally:
         faulthandler.cancel_dump_traceback_later()

@@ -307,7 +307,7 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
         if replay_proc is not None:
             _stop(replay_proc)
         node_code = _stop(node_proc)
-        shut_down(*([] if node is None else [node]))
+        shut_down(node)
     if replay_proc.returncode != 0:
         raise DemoError(f"the replayer failed (exit {replay_proc.returncode}):\n{_tail(replay_log)}")
     if node_code != 0:

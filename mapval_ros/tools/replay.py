@@ -172,7 +172,7 @@ def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: No
         return report
     finally:
         reader.close()
-        shut_down(*([] if node is None else [node]))
+        shut_down(node)
 
 
 def _select(reader: Reader, options: ReplayOptions) -> list:
