@@ -393,3 +393,10 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
     per_frame = (3 + 1 + 1) * 1024 * 1024
     [total] = uncopied
     assert 0.99 * 6 * per_frame <= total <= frames * per_frame
+    # And the file is the one the copying path writes, byte for byte.
+    monkeypatch.setattr(storage.DirectFile, "write_large", storage.DirectFile.write)
+    convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "copied", predictions=tmp_path / "cs" / "predictions",
+                                            workers=2), progress=False)
+    assert uncopied[1] == 0
+    assert ((tmp_path / "copied" / "testcity" / "testcity.mcap").read_bytes()
+            == (tmp_path / "bags" / "testcity" / "testcity.mcap").read_bytes())
