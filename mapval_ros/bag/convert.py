@@ -51,7 +51,7 @@ from ..geo import GeoPose, yaw_to_quaternion
 from ..localize.poses import read_poses
 from ..progress import Progress
 from . import messages as msgs
-from .storage import LARGE_MESSAGE_BYTES, BagWriter, DirectFile
+from .storage import BagWriter, DirectFile, address_of
 from .workers import OrderedWorkers
 
 #: Bag time of the first frame: 2015-01-01T00:00:00Z (fixed, so a conversion is reproducible byte for byte).
@@ -456,7 +456,7 @@ class Converter:
         try:
             bag_dir = tmp / city
             view = memoryview(shared).cast("B")
-            placement = _Placement(np.frombuffer(view, np.uint8).ctypes.data)
+            placement = _Placement(address_of(view))
             self._write_bag(pool, _FrameSlots(view, slots, capacity, placement), city, bag_dir,
                             jobs, reference, summary)
             pool.close()
@@ -528,7 +528,7 @@ class Converter:
         for key, *where in frame_messages:
             data = slots.buffer[where[0]:where[0] + where[1]] if len(where) == 2 else where[0]
             writer.write(connections[key], job.stamp_ns, data)
-            offset = writer.large_data_offset(connections[key]) if len(data) >= LARGE_MESSAGE_BYTES else None
+            offset = writer.last_large_offset()
             if offset is not None:
                 large[key] = offset
             counts[key] += 1

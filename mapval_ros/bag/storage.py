@@ -103,7 +103,7 @@ class DirectFile:
         """
         view = memoryview(data).cast("B")
         head = -self.tell() % self.BLOCK_BYTES  # bytes to the file's next block boundary
-        if len(view) < head + self.BLOCK_BYTES or (_address(view) + head) % self.BLOCK_BYTES:
+        if len(view) < head + self.BLOCK_BYTES or (address_of(view) + head) % self.BLOCK_BYTES:
             return self.write(view)
         self.write(view[:head])
         middle = (len(view) - head) // self.BLOCK_BYTES * self.BLOCK_BYTES
@@ -171,12 +171,13 @@ class StreamingMcapWriter(McapWriter):
         super().__init__(path, compression)
         self.bio.close()  # rosbags has written the magic and the header record through a normal file
         self.bio = DirectFile(self.path, self.path.read_bytes())
-        #: channel id → file offset of the data of the last large message written on it
-        self.large_offsets: dict[int, int] = {}
+        #: File offset of the last message's data if it was written as a chunk of its own, else None.
+        self.last_large_offset: int | None = None
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         size = memoryview(data).nbytes
         if self.compression or size < LARGE_MESSAGE_BYTES:
+            self.last_large_offset = None
             super().write(connection, timestamp, data)
             return
         if self.chunk.bio.tell():
@@ -208,7 +209,7 @@ class StreamingMcapWriter(McapWriter):
         write_uint64(head, timestamp)  # publish time
         chunk_start = self.bio.tell()
         self.bio.write(head.getbuffer())
-        self.large_offsets[channel] = self.bio.tell()
+        self.last_large_offset = self.bio.tell()
         self.bio.write_large(data)
         chunk_end = self.bio.tell()
 
@@ -252,11 +253,11 @@ class BagWriter(Writer):
         """Bytes in the ``.mcap`` file so far (rosbags' pending chunk of small messages not counted)."""
         return self.storage.bio.tell()
 
-    def large_data_offset(self, connection: Connection) -> int | None:
-        """File offset of the data of the last large message written on ``connection`` (None: none yet)."""
-        return self.storage.large_offsets.get(connection.id)
+    def last_large_offset(self) -> int | None:
+        """File offset of the data of the message just written, if it went uncompressed in a chunk of its own."""
+        return self.storage.last_large_offset
 
 
-def _address(view: memoryview) -> int:
-    """The memory address of ``view``'s first byte."""
+def address_of(view: memoryview) -> int:
+    """The memory address of ``view``'s first byte (what ``O_DIRECT`` needs aligned)."""
     return np.frombuffer(view, np.uint8).ctypes.data
