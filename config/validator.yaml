@@ -19,15 +19,25 @@ mapval_validator:
     # Region of interest in the mask, as fractions of its height (rows top <= v/h < bottom),
     # and/or a mask image (non-zero = inside; "" = none). Cityscapes predictions: bottom 0.78 drops the hood.
     roi: {top: 0.0, bottom: 1.0, mask_file: ""}
-    # A frame takes the fix and heading nearest in stamp within this many seconds. [run time]
+    # A frame is validated at the pose of its stamp: the fix and heading stamped like it, else the two
+    # around it (each within max_pose_age s) interpolated, else one within max_nearest_age s (keep it
+    # below the frame interval, so a frame never takes the previous frame's fix). [run time]
     max_pose_age: 0.3
-    # A frame that finds no pose because its fix or heading has not arrived yet (topics are not ordered
-    # against each other) waits at most this long for them; frames with a pose never wait. [run time]
+    max_nearest_age: 0.02
+    # A frame whose fix or heading after its stamp has not arrived yet (topics are not ordered against
+    # each other) waits at most this long for it; a frame with its pose never waits. [run time]
     pose_wait_s: 0.1
-    # Map tile held in memory (radius around its centre) and how early the next one is loaded:
-    # a new tile is loaded when the view comes within tile_prefetch_m of the current tile's edge.
+    # Two fixes implying more than max_speed_mps, or headings turning faster than max_yaw_rate (rad/s),
+    # are not one trajectory (a replay jumping between places): no pose is taken across them. [run time]
+    max_speed_mps: 70.0
+    max_yaw_rate: 2.0
+    # Map tiles held in memory (radius around their centre) and how early the next one is cut:
+    # when the view comes within tile_prefetch_m of the current tile's edge, and around every new fix.
     tile_radius_m: 400.0
     tile_prefetch_m: 150.0
+    # A frame whose view no tile in memory covers gets its tile cut at once; it waits at most this long
+    # for the map file to open or for a cut already under way. [run time]
+    tile_wait_s: 1.0
     # Alarms: a metric below warn/error is bad; raised after raise_k of the last window_n frames,
     # cleared after clear_m consecutive good frames. [run time]
     alarms:

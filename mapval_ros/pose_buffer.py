@@ -1,26 +1,65 @@
 """Time matching of GPS fixes and headings to segmentation frames (no ROS).
 
 A segmentation frame is stamped when its camera image was taken; the GPS fix and
-the heading arrive on their own topics at their own rates. Each frame takes the
-pose nearest in stamp within ``max_pose_age`` seconds. Where fixes exist on both
-sides of the frame within that age, the position is interpolated linearly in
-time (a vehicle at 15 m/s moves 1.5 m between 10 Hz fixes, the width of a lane
-marking's error budget); the heading is interpolated the short way round. A
-frame never waits for a later sample: whatever has arrived is used, so the
-latency of the node does not depend on the GPS rate.
+the heading arrive on their own topics, at their own rates and in no fixed order
+against the frame. A frame is validated at the pose of its own stamp, or not at all:
+
+- a sample stamped exactly like the frame is its pose;
+- otherwise the samples that bracket the stamp, both within ``max_pose_age``, are
+  interpolated linearly in time (the heading the short way round). A frame whose
+  later sample has not arrived yet waits for it (:meth:`PoseBuffer.wait_for`);
+- a single sample serves only within ``max_nearest_age`` of the frame, which is
+  kept below the frame interval: the previous frame's fix is never this frame's pose;
+- two neighbouring samples that imply an impossible motion (faster than
+  ``max_speed_mps``, or turning faster than ``max_yaw_rate``) are not one
+  trajectory: a replayed dataset whose consecutive frames are hundreds of metres
+  apart, or a driver that jumped. No pose is taken across such a jump, neither
+  interpolated nor nearest; the frame between them gets the reason instead.
+
+The speed and turn limits allow for the scatter of the measurements themselves
+(``POSITION_SLACK_M``, ``YAW_SLACK_RAD``): two fixes of a standing receiver 10 ms
+apart differ by a metre, which is no 100 m/s drive.
 
 When a stream's stamps go backwards (a bag that loops, a restarted driver), that
 stream's history is dropped, so a frame is never matched against samples of a
-previous pass.
+previous pass. A jump keeps the samples on both sides (frames of the old place may
+still be queued), but never combines them.
 """
 from __future__ import annotations
 
 import bisect
 import math
 import threading
+import time
 from dataclasses import dataclass
 
 from .geo import GeoPose
+
+#: Position scatter of consecutive fixes allowed on top of the speed limit (m).
+POSITION_SLACK_M = 3.0
+#: Heading scatter of consecutive headings allowed on top of the turn-rate limit (rad).
+YAW_SLACK_RAD = 0.1
+#: Mean Earth radius (m); jump tests need distances to a few per cent, not geodesy.
+_EARTH_RADIUS_M = 6_371_008.8
+
+
+@dataclass(frozen=True)
+class PoseRules:
+    """How far a frame may be from its samples in time, and what motion is possible between two samples."""
+
+    max_pose_age: float = 0.3
+    max_nearest_age: float = 0.02
+    max_speed_mps: float = 70.0
+    max_yaw_rate: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_pose_age", "max_speed_mps", "max_yaw_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value}")
+        if not (math.isfinite(self.max_nearest_age) and 0 <= self.max_nearest_age <= self.max_pose_age):
+            raise ValueError(f"max_nearest_age must be in [0, max_pose_age {self.max_pose_age:g}] s, "
+                             f"got {self.max_nearest_age}")
 
 
 @dataclass(frozen=True)
@@ -29,7 +68,9 @@ class PoseMatch:
 
     ``age_s`` is the largest time between the frame and a sample that was used
     (for an interpolated value: the nearer of its two neighbours); ``missing``
-    names the streams without a match ("fix", "heading").
+    names the streams without a match ("fix", "heading"); ``waiting_for`` the
+    streams with no sample at or after the frame yet, whose later sample could
+    still come (a frame may wait for it).
     """
 
     pose: GeoPose | None
@@ -37,22 +78,50 @@ class PoseMatch:
     reason: str = ""
     interpolated: bool = False
     missing: tuple[str, ...] = ()
+    waiting_for: tuple[str, ...] = ()
 
 
 def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
+def fix_distance_m(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    """Ground distance between two (lat, lon) fixes in degrees (equirectangular: enough to tell a jump)."""
+    mean_lat = math.radians(0.5 * (a[0] + b[0]))
+    north = math.radians(b[0] - a[0])
+    east = math.radians(b[1] - a[1]) * math.cos(mean_lat)
+    return _EARTH_RADIUS_M * math.hypot(north, east)
+
+
+def motion_problem(angular: bool, a: tuple[float, ...], b: tuple[float, ...], dt: float, rules: PoseRules) -> str:
+    """Why samples ``a`` and then ``b``, ``dt`` s later, cannot be one vehicle's motion ("" when they can)."""
+    if angular:
+        turn = abs(_wrap(b[0] - a[0]))
+        if turn > rules.max_yaw_rate * dt + YAW_SLACK_RAD:
+            return (f"the headings around the frame are not one trajectory: {math.degrees(turn):.0f}° in {dt:.3f} s "
+                    f"(more than max_yaw_rate {rules.max_yaw_rate:g} rad/s)")
+        return ""
+    distance = fix_distance_m(a, b)
+    if distance > rules.max_speed_mps * dt + POSITION_SLACK_M:
+        return (f"the fixes around the frame are not one trajectory: {distance:.0f} m in {dt:.3f} s "
+                f"(more than max_speed_mps {rules.max_speed_mps:g} m/s)")
+    return ""
+
+
 class _Series:
     """Stamped samples of one stream in stamp order, bounded in length."""
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, capacity: int, angular: bool) -> None:
         self.capacity = capacity
+        self.angular = angular
         self.stamps: list[float] = []
         self.values: list[tuple[float, ...]] = []
         self.resets = 0
+        self.jumps = 0
+        self.last_arrival = time.monotonic()  # a stream that never delivers goes silent silent_s after the start
 
-    def add(self, stamp: float, value: tuple[float, ...]) -> None:
+    def add(self, stamp: float, value: tuple[float, ...], rules: PoseRules) -> None:
+        self.last_arrival = time.monotonic()
         if self.stamps and stamp < self.stamps[-1]:
             self.stamps.clear()
             self.values.clear()
@@ -60,6 +129,8 @@ class _Series:
         if self.stamps and stamp == self.stamps[-1]:
             self.values[-1] = value
             return
+        if self.stamps and motion_problem(self.angular, self.values[-1], value, stamp - self.stamps[-1], rules):
+            self.jumps += 1
         self.stamps.append(stamp)
         self.values.append(value)
         if len(self.stamps) > self.capacity:
@@ -70,10 +141,32 @@ class _Series:
         self.stamps.clear()
         self.values.clear()
 
-    def neighbours(self, stamp: float) -> tuple[int | None, int | None]:
-        """Indices of the last sample at or before ``stamp`` and the first after it."""
+    def lookup(self, stamp: float, rules: PoseRules) -> tuple[tuple[float, ...], float, bool] | str:
+        """(value, age, interpolated) at ``stamp``, or the reason there is none."""
+        if not self.stamps:
+            return "none received"
         i = bisect.bisect_right(self.stamps, stamp)
-        return (i - 1 if i > 0 else None), (i if i < len(self.stamps) else None)
+        before, after = (i - 1 if i > 0 else None), (i if i < len(self.stamps) else None)
+        if before is not None and self.stamps[before] == stamp:
+            return self.values[before], 0.0, False
+        if before is not None and after is not None:
+            t0, t1 = self.stamps[before], self.stamps[after]
+            v0, v1 = self.values[before], self.values[after]
+            jump = motion_problem(self.angular, v0, v1, t1 - t0, rules)
+            if jump:
+                return jump
+            if stamp - t0 <= rules.max_pose_age and t1 - stamp <= rules.max_pose_age:
+                w = (stamp - t0) / (t1 - t0)
+                step = (lambda a, b: _wrap(b - a)) if self.angular else (lambda a, b: b - a)
+                return tuple(a + w * step(a, b) for a, b in zip(v0, v1)), min(stamp - t0, t1 - stamp), True
+        gaps = [(stamp - self.stamps[before], "before", before)] if before is not None else []
+        if after is not None:
+            gaps.append((self.stamps[after] - stamp, "after", after))
+        gap, side, nearest = min(gaps)
+        if gap <= rules.max_nearest_age:
+            return self.values[nearest], gap, False
+        return (f"nearest is {gap:.3f} s {side} the frame (one sample serves within max_nearest_age "
+                f"{rules.max_nearest_age:g} s, two around it within max_pose_age {rules.max_pose_age:g} s)")
 
 
 class PoseBuffer:
@@ -83,38 +176,35 @@ class PoseBuffer:
     matches frames.
     """
 
-    def __init__(self, max_pose_age: float, capacity: int = 512) -> None:
-        self.max_pose_age = max_pose_age
-        self._fixes = _Series(capacity)
-        self._headings = _Series(capacity)
+    def __init__(self, rules: PoseRules | None = None, capacity: int = 512) -> None:
+        self.rules = rules or PoseRules()
+        self._fixes = _Series(capacity, angular=False)
+        self._headings = _Series(capacity, angular=True)
         self._lock = threading.Lock()
         self._arrived = threading.Condition(self._lock)
-
-    @property
-    def max_pose_age(self) -> float:
-        return self._max_pose_age
-
-    @max_pose_age.setter
-    def max_pose_age(self, value: float) -> None:
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"max_pose_age must be a positive number of seconds, got {value}")
-        self._max_pose_age = float(value)
+        self.waits = 0
+        self.wait_seconds = 0.0
 
     @property
     def resets(self) -> int:
         """How often a stream's stamps went backwards and its history was dropped."""
         return self._fixes.resets + self._headings.resets
 
+    @property
+    def jumps(self) -> int:
+        """How often a sample implied an impossible motion from the one before it."""
+        return self._fixes.jumps + self._headings.jumps
+
     def add_fix(self, stamp: float, lat: float, lon: float) -> None:
         """A GPS position (degrees) at ``stamp`` (seconds). The caller has checked it is a real fix."""
         with self._lock:
-            self._fixes.add(stamp, (lat, lon))
+            self._fixes.add(stamp, (lat, lon), self.rules)
             self._arrived.notify_all()
 
     def add_heading(self, stamp: float, yaw: float) -> None:
         """An ENU yaw (radians, CCW from east) at ``stamp`` (seconds)."""
         with self._lock:
-            self._headings.add(stamp, (yaw,))
+            self._headings.add(stamp, (yaw,), self.rules)
             self._arrived.notify_all()
 
     def clear(self) -> None:
@@ -122,55 +212,50 @@ class PoseBuffer:
             self._fixes.clear()
             self._headings.clear()
 
-    def wait_for(self, stamp: float, timeout: float) -> bool:
-        """Wait up to ``timeout`` s until both streams have a sample at or after ``stamp``; True if they do.
+    def _streams(self) -> tuple[tuple[str, _Series], ...]:
+        return ("fix", self._fixes), ("heading", self._headings)
 
-        For a frame that found no pose because its fix or heading is still on the way (topics are not
-        ordered against each other): the node waits this briefly before giving up on the frame.
+    def wait_for(self, stamp: float, timeout: float, silent_s: float) -> float:
+        """Wait up to ``timeout`` s until each stream has a sample at or after ``stamp``; the seconds waited.
+
+        For a frame whose later fix or heading is still on the way (topics are not ordered against
+        each other). A stream that has delivered nothing for ``silent_s`` seconds (or never, that
+        long after the buffer was made) is not waited for: nothing is on the way. Waits that
+        blocked are counted in :attr:`waits` and :attr:`wait_seconds`.
         """
-        def caught_up() -> bool:
-            return all(series.stamps and series.stamps[-1] >= stamp for series in (self._fixes, self._headings))
+        def settled() -> bool:
+            now = time.monotonic()
+            return all((series.stamps and series.stamps[-1] >= stamp) or now - series.last_arrival > silent_s
+                       for _, series in self._streams())
 
+        start = time.monotonic()
+        deadline = start + timeout
         with self._arrived:
-            return self._arrived.wait_for(caught_up, timeout)
+            if settled():
+                return 0.0
+            while not settled():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._arrived.wait(left)
+            waited = time.monotonic() - start
+            self.waits += 1
+            self.wait_seconds += waited
+            return waited
 
     def match(self, stamp: float) -> PoseMatch:
         """The pose at ``stamp``, or a :class:`PoseMatch` without pose and with the reason."""
+        rules = self.rules
         with self._lock:
-            fix = self._lookup(self._fixes, stamp, angular=False)
-            heading = self._lookup(self._headings, stamp, angular=True)
-        problems, missing = [], []
-        if isinstance(fix, str):
-            problems.append(f"GPS fix: {fix}")
-            missing.append("fix")
-        if isinstance(heading, str):
-            problems.append(f"heading: {heading}")
-            missing.append("heading")
-        if problems:
-            ages = [m[1] for m in (fix, heading) if not isinstance(m, str)]
-            return PoseMatch(None, max(ages) if ages else math.nan, "; ".join(problems), missing=tuple(missing))
-        (lat, lon), fix_age, fix_interp = fix
-        (yaw,), heading_age, heading_interp = heading
-        return PoseMatch(GeoPose(lat, lon, _wrap(yaw)), max(fix_age, heading_age), "", fix_interp or heading_interp)
-
-    def _lookup(self, series: _Series, stamp: float, angular: bool) -> tuple[tuple[float, ...], float, bool] | str:
-        if not series.stamps:
-            return "none received"
-        before, after = series.neighbours(stamp)
-        limit = self._max_pose_age
-        gap_before = stamp - series.stamps[before] if before is not None else math.inf
-        gap_after = series.stamps[after] - stamp if after is not None else math.inf
-        if gap_before <= limit and gap_after <= limit:
-            t0, t1 = series.stamps[before], series.stamps[after]
-            w = (stamp - t0) / (t1 - t0)
-            v0, v1 = series.values[before], series.values[after]
-            if angular:
-                value = tuple(a + w * _wrap(b - a) for a, b in zip(v0, v1))
-            else:
-                value = tuple(a + w * (b - a) for a, b in zip(v0, v1))
-            return value, min(gap_before, gap_after), True
-        nearest = before if gap_before <= gap_after else after
-        gap = min(gap_before, gap_after)
-        if gap > limit:
-            return f"nearest is {gap:.3f} s from the frame (max_pose_age {limit:g} s)"
-        return series.values[nearest], gap, False
+            found = {key: series.lookup(stamp, rules) for key, series in self._streams()}
+            waiting = tuple(key for key, series in self._streams() if not (series.stamps and series.stamps[-1] >= stamp))
+        labels = {"fix": "GPS fix", "heading": "heading"}
+        missing = tuple(key for key, value in found.items() if isinstance(value, str))
+        if missing:
+            ages = [value[1] for value in found.values() if not isinstance(value, str)]
+            reason = "; ".join(f"{labels[key]}: {found[key]}" for key in missing)
+            return PoseMatch(None, max(ages) if ages else math.nan, reason, missing=missing, waiting_for=waiting)
+        (lat, lon), fix_age, fix_interp = found["fix"]
+        (yaw,), heading_age, heading_interp = found["heading"]
+        return PoseMatch(GeoPose(lat, lon, _wrap(yaw)), max(fix_age, heading_age), "", fix_interp or heading_interp,
+                         waiting_for=waiting)

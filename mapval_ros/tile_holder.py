@@ -1,27 +1,37 @@
-"""The map tile around the vehicle, held in memory and replaced in the background (no ROS).
+"""The map tiles around the vehicle, held in memory, cut ahead of need (no ROS).
 
-A frame must never wait for the map. The holder answers :meth:`TileHolder.lookup`
-at once: the tile in memory when it covers the camera's view around the vehicle,
-otherwise no tile and the reason ("map tile loading", "no map: ..."). Loading runs
-on one background thread: opening the map file once, then cutting a tile of
-``tile_radius_m`` around the vehicle whenever the vehicle comes within
-``prefetch_m`` of the edge of the current tile's usable area, so the next tile is
-normally in memory before the old one stops covering the view.
+Every frame is validated on a tile that covers its view, or says why the map has
+none. :meth:`TileHolder.tile_for` answers at once from the tiles in memory when one
+covers the camera's view around the pose; when none does, the frame's own tile is
+cut on the spot (a tile of ``tile_radius_m`` takes milliseconds from a map in
+memory), or, when the loader thread is already cutting it, waited for, at most
+``wait_s``. Skipping a frame to spare it that wait would buy nothing.
+
+The loader thread opens the map file once and cuts tiles ahead of need: around a
+new fix (:meth:`TileHolder.prefetch`, called as fixes arrive, usually before their
+frame does), and whenever the vehicle comes within ``prefetch_m`` of the edge of the
+tile it is on, so a drive finds the next tile in memory before the old one stops
+covering the view. A replay whose frames are hundreds of metres apart finds each
+frame's tile cut while its image was still on the way. The last ``capacity`` tiles
+are kept: frames still queued for an earlier place keep theirs.
 
 A tile is usable at a position when the circle of ``view_radius_m`` (the reach of
-the bird's-eye view) around it lies inside the tile (:meth:`MapTile.covers`).
+the bird's-eye view) around it lies inside the tile (:meth:`MapTile.covers`). A
+tile without any road means the map has no coverage there; a cut that fails is
+retried after ``retry_s`` seconds, not on every frame.
 """
 from __future__ import annotations
 
 import math
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Callable, Protocol
 
 from .errors import MapvalError
+from .geo import LocalFrame
 from .map.tile import MapTile
 
 
@@ -38,127 +48,212 @@ class TileState(Enum):
 
 @dataclass(frozen=True)
 class TileLookup:
-    """What the holder has for a position: a tile (READY) or the reason there is none."""
+    """What the holder has for a position: a tile (READY) or the reason there is none.
+
+    ``wait_s`` is how long the lookup spent cutting or waiting for the tile (0 when one was in memory).
+    """
 
     state: TileState
     tile: MapTile | None
     reason: str = ""
+    wait_s: float = 0.0
+
+
+class _Cut:
+    """One tile cut around (lat, lon): queued, running, then done with a tile or a failure."""
+
+    def __init__(self, lat: float, lon: float) -> None:
+        self.lat, self.lon = lat, lon
+        self.frame = LocalFrame(lat, lon)
+        self.tile: MapTile | None = None
+        self.failure = ""
+        self.done = False
+        self.finished_at = math.inf
+
+    def covers(self, lat: float, lon: float, radius_m: float, tile_radius_m: float) -> bool:
+        x, y = self.frame.to_local(lat, lon)
+        return math.hypot(float(x), float(y)) + radius_m <= tile_radius_m
 
 
 class TileHolder:
-    """Holds one :class:`MapTile`; replaces it on a background thread before the vehicle leaves it.
+    """Holds the last ``capacity`` tiles; cuts a frame's tile on demand, the next ones on its loader thread.
 
     ``open_source`` opens the map (it may take seconds for a large file and may raise
     :class:`~mapval_ros.errors.MapvalError`); it is called once, on the loader thread.
-    A failed tile load is retried after ``retry_s`` seconds, not on every frame.
     """
 
     def __init__(self, open_source: Callable[[], RoadSourceLike], tile_radius_m: float, view_radius_m: float,
-                 prefetch_m: float, retry_s: float = 5.0) -> None:
+                 prefetch_m: float, capacity: int = 4, retry_s: float = 5.0) -> None:
         if not (view_radius_m > 0 and prefetch_m >= 0 and tile_radius_m > view_radius_m + prefetch_m):
             raise ValueError(f"need tile_radius_m ({tile_radius_m}) > view_radius_m ({view_radius_m}) + "
                              f"prefetch_m ({prefetch_m}) >= 0")
+        if capacity < 1:
+            raise ValueError(f"capacity must be at least 1, got {capacity}")
         self.tile_radius_m = float(tile_radius_m)
         self.view_radius_m = float(view_radius_m)
         self.prefetch_m = float(prefetch_m)
+        self.capacity = capacity
         self.retry_s = float(retry_s)
         self._open_source = open_source
-        self._lock = threading.Lock()
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mapval-tile")
+        self._cond = threading.Condition()
         self._source: RoadSourceLike | None = None
-        self._source_error: str = ""
-        self._tile: MapTile | None = None
-        self._pending: Future | None = None
-        self._failed_at = -math.inf
-        self._failure = ""
+        self._source_error = ""
+        self._held: deque[_Cut] = deque()  # done cuts, most recently used first
+        self._queued: _Cut | None = None  # the next cut for the loader thread (a newer prefetch replaces it)
+        self._running: list[_Cut] = []  # cuts in progress, on the loader thread or on a frame's thread
+        self._closed = False
         self.loads = 0
-        self.load_seconds: float = math.nan
-        self._executor.submit(self._open)
-
-    def _open(self) -> None:
-        try:
-            source = self._open_source()
-        except (MapvalError, OSError, ValueError) as exc:
-            with self._lock:
-                self._source_error = str(exc) or type(exc).__name__
-            return
-        with self._lock:
-            self._source = source
+        self.waits = 0
+        self.wait_seconds = 0.0
+        self._thread = threading.Thread(target=self._loader, name="mapval-tile", daemon=True)
+        self._thread.start()
 
     @property
     def tile(self) -> MapTile | None:
-        return self._tile
+        """The most recently used tile (None before the first)."""
+        with self._cond:
+            return next((cut.tile for cut in self._held if cut.tile is not None), None)
 
     @property
     def map_error(self) -> str:
         """Why the map could not be opened ("" while opening or when open)."""
         return self._source_error
 
-    def lookup(self, lat: float, lon: float) -> TileLookup:
-        """The tile to validate a frame at (lat, lon) with, at once; starts a load when one is due."""
-        with self._lock:
+    # -- the loader thread ------------------------------------------------------------------------
+    def _loader(self) -> None:
+        try:
+            source = self._open_source()
+        except (MapvalError, OSError, ValueError) as exc:
+            with self._cond:
+                self._source_error = str(exc) or type(exc).__name__
+                self._cond.notify_all()
+            return
+        with self._cond:
+            self._source = source
+            self._cond.notify_all()
+        while True:
+            with self._cond:
+                while self._queued is None and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                cut, self._queued = self._queued, None
+                self._running.append(cut)
+            self._cut(cut)
+
+    def _cut(self, cut: _Cut) -> None:
+        """Cut the tile of ``cut`` (registered as running) and hold it; on any thread, without the lock."""
+        failure, tile = "", None
+        try:
+            tile = self._source.tile(cut.lat, cut.lon, self.tile_radius_m)
+        except (MapvalError, ValueError) as exc:
+            failure = f"no map coverage at {cut.lat:.6f}, {cut.lon:.6f}: {exc}"
+        with self._cond:
+            cut.tile, cut.failure, cut.done, cut.finished_at = tile, failure, True, time.monotonic()
+            self._running.remove(cut)
+            if tile is not None:
+                self.loads += 1
+            self._held.appendleft(cut)
+            while len(self._held) > self.capacity:
+                self._held.pop()
+            self._cond.notify_all()
+
+    # -- lookups (lock held) ----------------------------------------------------------------------
+    def _held_covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
+        now = time.monotonic()
+        for cut in list(self._held):
+            if cut.tile is None and now - cut.finished_at >= self.retry_s:
+                self._held.remove(cut)  # a failed cut is tried again after retry_s
+            elif cut.covers(lat, lon, radius_m, self.tile_radius_m):
+                return cut
+        return None
+
+    def _pending_covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
+        for cut in (*self._running, *([self._queued] if self._queued else [])):
+            if cut.covers(lat, lon, radius_m, self.tile_radius_m):
+                return cut
+        return None
+
+    def _queue_prefetch(self, lat: float, lon: float) -> None:
+        reach = self.view_radius_m + self.prefetch_m
+        if self._source_error or self._held_covering(lat, lon, reach) or self._pending_covering(lat, lon, reach):
+            return
+        self._queued = _Cut(lat, lon)
+        self._cond.notify_all()
+
+    def _answer(self, cut: _Cut, lat: float, lon: float, wait_s: float) -> TileLookup:
+        if cut in self._held:  # most recently used first (a burst of newer cuts may have pushed it out)
+            self._held.remove(cut)
+            self._held.appendleft(cut)
+        if cut.tile is None:
+            return TileLookup(TileState.NO_COVERAGE, None, cut.failure, wait_s)
+        if len(cut.tile) == 0:
+            return TileLookup(TileState.NO_COVERAGE, None, f"no map coverage at {lat:.6f}, {lon:.6f}: no roads "
+                              f"within {self.tile_radius_m:g} m of {cut.lat:.6f}, {cut.lon:.6f} in the map", wait_s)
+        if not cut.covers(lat, lon, self.view_radius_m + self.prefetch_m, self.tile_radius_m):
+            self._queue_prefetch(lat, lon)
+        return TileLookup(TileState.READY, cut.tile, "", wait_s)
+
+    # -- the public calls -------------------------------------------------------------------------
+    def prefetch(self, lat: float, lon: float) -> None:
+        """Cut the tile around (lat, lon) on the loader thread unless one in memory or on the way covers it."""
+        with self._cond:
+            self._queue_prefetch(lat, lon)
+
+    def tile_for(self, lat: float, lon: float, wait_s: float) -> TileLookup:
+        """The tile to validate a frame at (lat, lon) with: from memory, else cut now or waited for (≤ ``wait_s``)."""
+        start = time.perf_counter()
+        with self._cond:
             if self._source_error:
                 return TileLookup(TileState.NO_MAP, None, f"no map: {self._source_error}")
-            tile = self._tile
-            usable = tile is not None and tile.covers(lat, lon, self.view_radius_m)
-            if tile is None or not tile.covers(lat, lon, self.view_radius_m + self.prefetch_m):
-                self._start_load(lat, lon)
-            if usable:
-                return TileLookup(TileState.READY, tile)
-            if self._source is None:
-                return TileLookup(TileState.LOADING, None, "map tile loading: opening the map file")
-            if self._pending is not None:
-                return TileLookup(TileState.LOADING, None, "map tile loading")
-            if self._failure:
-                return TileLookup(TileState.NO_COVERAGE, None, self._failure)
-            return TileLookup(TileState.LOADING, None, "map tile loading")
+            held = self._held_covering(lat, lon, self.view_radius_m)
+            if held is not None:
+                return self._answer(held, lat, lon, 0.0)
+            self.waits += 1
+            outcome = self._wait_or_claim(lat, lon, time.monotonic() + wait_s, wait_s)
+        if isinstance(outcome, _Cut) and not outcome.done:
+            self._cut(outcome)
+        with self._cond:
+            waited = time.perf_counter() - start
+            self.wait_seconds += waited
+            if isinstance(outcome, TileLookup):
+                return replace(outcome, wait_s=waited)
+            return self._answer(outcome, lat, lon, waited)
 
-    def _start_load(self, lat: float, lon: float) -> None:
-        """Queue a tile load around (lat, lon) unless one is queued or a failure is too recent (lock held)."""
-        if self._pending is not None or time.monotonic() - self._failed_at < self.retry_s:
-            return
-        self._pending = self._executor.submit(self._load, lat, lon)
-
-    def _load(self, lat: float, lon: float) -> None:
-        start = time.perf_counter()
-        with self._lock:
-            source = self._source
-        if source is None:  # opening the map failed (loads queue behind the open on this thread)
-            with self._lock:
-                self._pending = None
-            return
-        failure = ""
-        try:
-            tile = source.tile(lat, lon, self.tile_radius_m)
-        except (MapvalError, ValueError) as exc:
-            failure = f"no map coverage at {lat:.6f}, {lon:.6f}: {exc}"
-        else:
-            if len(tile) == 0:
-                failure = (f"no map coverage at {lat:.6f}, {lon:.6f}: no roads within "
-                           f"{self.tile_radius_m:g} m in the map")
-        with self._lock:
-            self._pending = None
-            if failure:
-                self._failure = failure
-                self._failed_at = time.monotonic()
-                self._tile = None
-                return
-            self._failure = ""
-            self._failed_at = -math.inf
-            self._tile = tile
-            self.loads += 1
-            self.load_seconds = time.perf_counter() - start
+    def _wait_or_claim(self, lat: float, lon: float, deadline: float, wait_s: float) -> _Cut | TileLookup:
+        """(Lock held.) A done cut covering the view, one this thread is now to cut, or why there is none in time."""
+        while True:
+            if self._source_error:
+                return TileLookup(TileState.NO_MAP, None, f"no map: {self._source_error}")
+            held = self._held_covering(lat, lon, self.view_radius_m)
+            if held is not None:
+                return held
+            if self._source is not None:
+                pending = self._pending_covering(lat, lon, self.view_radius_m)
+                if pending is None or pending is self._queued:  # nobody is cutting it yet: this thread does
+                    cut = pending or _Cut(lat, lon)
+                    if cut is self._queued:
+                        self._queued = None
+                    self._running.append(cut)
+                    return cut
+            left = deadline - time.monotonic()
+            if left <= 0:
+                what = "the map file is still opening" if self._source is None else "its tile is still being cut"
+                return TileLookup(TileState.LOADING, None, f"map tile not ready after {wait_s:g} s (tile_wait_s): {what}")
+            self._cond.wait(left)
 
     def wait_idle(self, timeout: float) -> bool:
-        """Block until no load is queued (for tools and tests; the node never calls it)."""
+        """Block until no cut is queued or running and the map is open or failed (for tools and tests)."""
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self._lock:
-                idle = self._pending is None and (self._source is not None or self._source_error)
-            if idle:
-                return True
-            time.sleep(0.01)
-        return False
+        with self._cond:
+            while self._queued is not None or self._running or (self._source is None and not self._source_error):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+            return True
 
     def close(self) -> None:
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()

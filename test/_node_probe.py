@@ -201,21 +201,18 @@ class Probe:
 
     def send_until_validated(self, stamps: Callable[[], float], labels: np.ndarray, pose: GeoPose,
                              attempts: int = 40) -> tuple[float, DiagnosticArray]:
-        """Send the frame (a new stamp each time) until it is validated with the pose of its own stamp.
+        """Send the frame (a new stamp each time) until it is validated, always at the pose of its own stamp.
 
-        The first frames may find the tile loading; and topics are not ordered against each other, so
-        a frame can overtake its fix and be validated with the previous one (pose_age_s > 0).
+        Topics are not ordered against each other: the first frame may overtake the first camera_info.
         """
         for _ in range(attempts):
             stamp = stamps()
             array = self.send_frame(stamp, labels, pose)
             status = status_of(array, VALIDATION)
-            if "ios" in values(status) and float(values(status)["pose_age_s"]) == 0.0:
-                return stamp, array
             if "ios" in values(status):
-                continue
-            # the tile is loading, or this first frame overtook its camera_info or pose on another topic
-            assert status.message.startswith(("map tile loading", "no camera_info", "no pose")), status.message
+                assert float(values(status)["pose_age_s"]) == 0.0, values(status)
+                return stamp, array
+            assert status.message.startswith("no camera_info"), status.message
         raise AssertionError(f"no frame validated in {attempts} attempts")
 
     def set_parameter(self, name: str, value, node: str = "mapval_validator"):

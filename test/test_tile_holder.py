@@ -1,4 +1,5 @@
-"""TileHolder: never blocks a frame, prefetches before the vehicle leaves the tile, reports why there is no tile."""
+"""TileHolder: every frame gets a tile covering its view (from memory, cut on the spot, or waited for, bounded),
+tiles are cut ahead of need, and the reasons when the map has none."""
 from __future__ import annotations
 
 import threading
@@ -18,112 +19,175 @@ METRE_LAT = 1.0 / 111_200.0  # degrees of latitude per metre, near enough for te
 
 
 class GatedSource:
-    """A road source whose tile loads wait for a gate, to show that lookups never wait with them."""
+    """A road source whose cuts wait for a gate (to hold a cut "running"), recording who asked where."""
 
-    def __init__(self, empty_beyond_m: float = 1e9) -> None:
+    def __init__(self, empty_beyond_m: float = 1e9, fail_beyond_m: float = 1e9) -> None:
         self.gate = threading.Event()
         self.gate.set()
-        self.calls: list[tuple[float, float]] = []
+        self.calls: list[tuple[float, float, str]] = []
+        self.started = threading.Event()
         self.empty_beyond_m = empty_beyond_m
+        self.fail_beyond_m = fail_beyond_m
 
     def tile(self, lat: float, lon: float, radius_m: float) -> MapTile:
+        self.calls.append((lat, lon, threading.current_thread().name))
+        self.started.set()
         self.gate.wait()
-        self.calls.append((lat, lon))
-        frame = LocalFrame(lat, lon)
         north_m = (lat - LAT0) / METRE_LAT
+        if north_m > self.fail_beyond_m:
+            raise MapError("road index query failed: disk I/O error")
         if north_m > self.empty_beyond_m:
             polygons = np.array([], dtype=object)
         else:
             polygons = np.array([shapely.box(-4, -radius_m, 4, radius_m)], dtype=object)
         n = len(polygons)
-        return MapTile(frame, lat, lon, radius_m, polygons, np.arange(n), np.array(["residential"] * n, dtype=object),
-                       RoadSegments.empty())
+        return MapTile(LocalFrame(lat, lon), lat, lon, radius_m, polygons, np.arange(n),
+                       np.array(["residential"] * n, dtype=object), RoadSegments.empty())
 
 
-def wait_for(predicate, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return False
+def north(metres: float) -> tuple[float, float]:
+    return LAT0 + metres * METRE_LAT, LON0
 
 
-def test_first_lookup_starts_a_load_and_does_not_wait() -> None:
+def holder_of(source, **kwargs) -> TileHolder:
+    opener = source if callable(source) else (lambda: source)
+    return TileHolder(opener, tile_radius_m=300, view_radius_m=60, prefetch_m=100, **kwargs)
+
+
+def test_a_frame_without_a_tile_in_memory_gets_its_own_at_once() -> None:
     source = GatedSource()
-    source.gate.clear()
-    holder = TileHolder(lambda: source, tile_radius_m=300, view_radius_m=60, prefetch_m=100)
-    start = time.perf_counter()
-    first = holder.lookup(LAT0, LON0)
-    assert time.perf_counter() - start < 0.05
-    assert first.state == TileState.LOADING and first.tile is None and "map tile loading" in first.reason
-    source.gate.set()
-    assert wait_for(lambda: holder.lookup(LAT0, LON0).state == TileState.READY)
+    holder = holder_of(source)
+    found = holder.tile_for(*north(0), wait_s=5.0)
+    assert found.state == TileState.READY and found.tile.covers(*north(0), 60) and found.wait_s > 0
+    # it was cut on the frame's own thread, not queued behind anything
+    assert source.calls == [(*north(0), threading.current_thread().name)]
+    assert (holder.loads, holder.waits) == (1, 1)
+    again = holder.tile_for(*north(10), wait_s=5.0)
+    assert again.tile is found.tile and again.wait_s == 0.0 and holder.waits == 1
     holder.close()
 
 
-def test_tile_is_replaced_before_the_vehicle_leaves_it() -> None:
+def test_a_frame_waits_for_the_map_to_open_bounded() -> None:
+    opened = threading.Event()
     source = GatedSource()
-    holder = TileHolder(lambda: source, tile_radius_m=300, view_radius_m=60, prefetch_m=100)
-    holder.lookup(LAT0, LON0)
-    assert holder.wait_idle(5)
-    first = holder.tile
-    # drive north 1 km in 5 m steps; every frame must get a tile, none may wait for a load
-    source.gate.clear()
-    blocked_steps = 0
-    for step in range(200):
-        lat = LAT0 + step * 5 * METRE_LAT
-        found = holder.lookup(lat, LON0)
-        if found.state != TileState.READY:
-            blocked_steps += 1
-        if source.gate.is_set() is False and holder._pending is not None:
-            source.gate.set()  # the load finishes while the vehicle keeps driving
-            wait_for(lambda: holder._pending is None)
-            source.gate.clear()
-    source.gate.set()
-    assert blocked_steps == 0
-    assert holder.loads >= 4
-    assert holder.tile is not first
+
+    def slow_open():
+        opened.wait()
+        return source
+
+    holder = holder_of(slow_open)
+    start = time.monotonic()
+    found = holder.tile_for(*north(0), wait_s=0.1)
+    assert time.monotonic() - start == pytest.approx(0.1, abs=0.08)
+    assert found.state == TileState.LOADING
+    assert found.reason == "map tile not ready after 0.1 s (tile_wait_s): the map file is still opening"
+    threading.Timer(0.05, opened.set).start()
+    found = holder.tile_for(*north(0), wait_s=5.0)
+    assert found.state == TileState.READY and 0.02 < found.wait_s < 4.0
+    assert holder.waits == 2 and holder.wait_seconds >= found.wait_s
     holder.close()
 
 
-def test_old_tile_is_used_while_it_covers_the_view_then_loading() -> None:
+def test_a_frame_waits_for_the_cut_already_running_instead_of_cutting_twice() -> None:
     source = GatedSource()
-    holder = TileHolder(lambda: source, tile_radius_m=300, view_radius_m=60, prefetch_m=100)
-    holder.lookup(LAT0, LON0)
+    holder = holder_of(source)
     assert holder.wait_idle(5)
     source.gate.clear()
-    # 150 m north: inside the prefetch band, the old tile still covers the view; a load starts
-    near = holder.lookup(LAT0 + 150 * METRE_LAT, LON0)
-    assert near.state == TileState.READY and holder._pending is not None
-    # 260 m north: the old tile no longer covers the view and the load is still running
-    far = holder.lookup(LAT0 + 260 * METRE_LAT, LON0)
-    assert far.state == TileState.LOADING and far.reason == "map tile loading"
+    holder.prefetch(*north(0))  # the fix came first: the loader thread starts this frame's tile
+    assert source.started.wait(5)
+    results = []
+    frame = threading.Thread(target=lambda: results.append(holder.tile_for(*north(5), wait_s=5.0)))
+    frame.start()
+    time.sleep(0.05)
+    assert not results, "the frame waits for the running cut"
+    source.gate.set()
+    frame.join(5)
+    assert results[0].state == TileState.READY and results[0].wait_s >= 0.04
+    assert len(source.calls) == 1 and source.calls[0][2] == "mapval-tile"
+    holder.close()
+
+
+def test_the_wait_for_a_running_cut_is_bounded() -> None:
+    source = GatedSource()
+    holder = holder_of(source)
+    assert holder.wait_idle(5)
+    source.gate.clear()
+    holder.prefetch(*north(0))
+    assert source.started.wait(5)
+    found = holder.tile_for(*north(0), wait_s=0.05)
+    assert found.state == TileState.LOADING
+    assert found.reason == "map tile not ready after 0.05 s (tile_wait_s): its tile is still being cut"
     source.gate.set()
     holder.close()
 
 
-def test_no_map_and_no_coverage_reasons() -> None:
+def test_a_prefetched_tile_is_in_memory_when_its_frame_comes() -> None:
+    source = GatedSource()
+    holder = holder_of(source)
+    holder.prefetch(*north(0))
+    assert holder.wait_idle(5)
+    found = holder.tile_for(*north(0), wait_s=5.0)
+    assert found.state == TileState.READY and found.wait_s == 0.0 and holder.waits == 0
+    holder.close()
+
+
+def test_drive_the_next_tile_is_cut_before_the_vehicle_leaves_the_old_one() -> None:
+    source = GatedSource()
+    holder = holder_of(source)
+    used = []
+    for step in range(200):  # 1 km north in 5 m steps; each fix arrives, then (a little later) its frame
+        position = north(5.0 * step)
+        holder.prefetch(*position)
+        assert holder.wait_idle(5)
+        found = holder.tile_for(*position, wait_s=5.0)
+        assert found.state == TileState.READY and found.tile.covers(*position, 60)
+        used.append(found.tile)
+    assert holder.waits == 0
+    assert holder.loads >= 4 and len({id(t) for t in used}) == holder.loads
+    # each new tile was cut 100 m (tile_prefetch_m) before the old one stopped covering the view
+    assert all(call[2] == "mapval-tile" for call in source.calls)
+    holder.close()
+
+
+def test_replay_frames_far_apart_each_find_their_tile_while_earlier_ones_keep_theirs() -> None:
+    source = GatedSource()
+    holder = holder_of(source)
+    places = [north(d) for d in (0.0, 700.0, 1400.0)]
+    for place in places:  # three fixes arrive before the first of their frames is validated
+        holder.prefetch(*place)
+        assert holder.wait_idle(5)
+    for place in places:
+        found = holder.tile_for(*place, wait_s=5.0)
+        assert found.state == TileState.READY and found.wait_s == 0.0 and found.tile.covers(*place, 60)
+    assert holder.waits == 0 and len(source.calls) == 3
+    holder.close()
+
+
+def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame() -> None:
     def broken():
         raise MapError("cannot read /nope.osm: No such file or directory")
 
-    holder = TileHolder(broken, tile_radius_m=300, view_radius_m=60, prefetch_m=100)
+    holder = holder_of(broken)
     assert holder.wait_idle(5)
-    found = holder.lookup(LAT0, LON0)
+    found = holder.tile_for(*north(0), wait_s=5.0)
     assert found.state == TileState.NO_MAP and found.reason.startswith("no map: cannot read /nope.osm")
+    assert holder.map_error.startswith("cannot read /nope.osm")
     holder.close()
 
-    source = GatedSource(empty_beyond_m=500)
-    holder = TileHolder(lambda: source, tile_radius_m=300, view_radius_m=60, prefetch_m=100, retry_s=60)
-    lat = LAT0 + 1000 * METRE_LAT
-    holder.lookup(lat, LON0)
-    assert holder.wait_idle(5)
-    found = holder.lookup(lat, LON0)
+    source = GatedSource(empty_beyond_m=500, fail_beyond_m=5000)
+    holder = holder_of(source, retry_s=0.2)
+    found = holder.tile_for(*north(1000), wait_s=5.0)
     assert found.state == TileState.NO_COVERAGE and "no roads within 300 m" in found.reason
-    # failures are not retried on every frame
-    for _ in range(10):
-        holder.lookup(lat, LON0)
-    assert holder.wait_idle(5) and len(source.calls) == 1
+    for _ in range(10):  # the map does not change: the empty tile answers the next frames there
+        assert holder.tile_for(*north(1010), wait_s=5.0).state == TileState.NO_COVERAGE
+    assert len(source.calls) == 1
+    failed = holder.tile_for(*north(6000), wait_s=5.0)
+    assert failed.state == TileState.NO_COVERAGE and "disk I/O error" in failed.reason
+    holder.tile_for(*north(6000), wait_s=5.0)
+    assert len(source.calls) == 2, "a failed cut is not tried again on every frame"
+    time.sleep(0.25)
+    holder.tile_for(*north(6000), wait_s=5.0)
+    assert len(source.calls) == 3, "but again after retry_s"
     holder.close()
 
 

@@ -19,6 +19,7 @@ import yaml
 from ..alarms import Debounce, MetricAlarm, default_alarms
 from ..errors import ConfigError
 from ..labels import OCCLUDER_SETS
+from ..pose_buffer import PoseRules
 from ..resources import config_path
 
 NODE_NAME = "mapval_validator"
@@ -58,10 +59,18 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("roi.bottom", "region of interest: end row, fraction of the mask height", 0.0, 1.0),
     ParamSpec("roi.mask_file", "region of interest mask image (non-zero = inside); empty = none"),
     ParamSpec("max_pose_age", "largest stamp difference between a frame and its fix/heading, s", 0.001, 10.0, runtime=True),
-    ParamSpec("pose_wait_s", "a frame without a pose waits this long (s) for a fix/heading still on the way", 0.0, 1.0,
+    ParamSpec("max_nearest_age", "a single fix/heading serves a frame only this close in stamp, s (below the frame "
+              "interval)", 0.0, 10.0, runtime=True),
+    ParamSpec("pose_wait_s", "a frame waits this long (s) for the fix/heading after its stamp still on the way",
+              0.0, 1.0, runtime=True),
+    ParamSpec("max_speed_mps", "two fixes implying a faster motion (m/s) are not one trajectory", 1.0, 1000.0,
+              runtime=True),
+    ParamSpec("max_yaw_rate", "two headings implying a faster turn (rad/s) are not one trajectory", 0.1, 100.0,
               runtime=True),
     ParamSpec("tile_radius_m", "radius of the map tile held in memory, m", 100.0, 20000.0),
     ParamSpec("tile_prefetch_m", "load the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
+    ParamSpec("tile_wait_s", "a frame waits at most this long (s) for the map to open or its tile to be cut", 0.0, 60.0,
+              runtime=True),
     *(ParamSpec(f"alarms.{metric}_{level}", f"{label} {level} threshold (a frame below it is bad)", 0.0, 1.0, runtime=True)
       for metric, label in (("ios", "IoS"), ("iom", "IoM"), ("dice", "dice")) for level in ("warn", "error")),
     ParamSpec("alarms.raise_k", "raise an alarm when this many of the last window_n frames are bad", 1, 1000, runtime=True),
@@ -152,6 +161,9 @@ class Settings:
             raise ConfigError(f"roi.top ({v['roi.top']}) must be below roi.bottom ({v['roi.bottom']})")
         if v["bev.x_min"] >= v["bev.x_max"]:
             raise ConfigError(f"bev.x_min ({v['bev.x_min']}) must be less than bev.x_max ({v['bev.x_max']})")
+        if v["max_nearest_age"] > v["max_pose_age"]:
+            raise ConfigError(f"max_nearest_age ({v['max_nearest_age']:g}) must not exceed max_pose_age "
+                              f"({v['max_pose_age']:g})")
         view = math.hypot(v["bev.x_max"], v["bev.half_width"])
         if v["tile_radius_m"] <= view + v["tile_prefetch_m"]:
             raise ConfigError(f"tile_radius_m ({v['tile_radius_m']:g}) must exceed the view radius ({view:.1f} m) "
@@ -165,6 +177,10 @@ class Settings:
     def view_radius_m(self) -> float:
         """How far from the vehicle the bird's-eye view reaches: the tile must cover this circle."""
         return math.hypot(self.values["bev.x_max"], self.values["bev.half_width"])
+
+    def pose_rules(self) -> PoseRules:
+        v = self.values
+        return PoseRules(v["max_pose_age"], v["max_nearest_age"], v["max_speed_mps"], v["max_yaw_rate"])
 
     def camera_extrinsic(self) -> dict[str, float]:
         return {k: float(self.values[f"camera.{k}"]) for k in ("x", "y", "z", "roll", "pitch", "yaw")}

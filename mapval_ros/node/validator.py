@@ -12,7 +12,10 @@ store (a fix or heading goes into the pose buffer, a segmentation into a short
 queue of ``frame_queue`` frames); one worker thread validates the frames. A
 frame that arrives while the queue is full pushes the oldest waiting one out
 (latest wins), counted in ``frames_dropped``, so the node's latency stays
-bounded however fast frames come. Map tiles load on the tile holder's own thread.
+bounded however fast frames come. The worker validates each frame at the pose of
+its stamp (waiting, bounded, for a fix or heading still on the way) on a tile that
+covers its view (cut at once, or waited for, when none in memory does); tiles are
+cut ahead of need on the tile holder's own thread as fixes arrive.
 """
 from __future__ import annotations
 
@@ -129,7 +132,7 @@ class ValidatorNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         s = self.settings
-        self.poses = PoseBuffer(s["max_pose_age"])
+        self.poses = PoseBuffer(s.pose_rules())
         self.alarms = AlarmTracker(s.alarms, s.debounce)
         map_file = s["map_file"]
         self.tiles = TileHolder(lambda: _open_map(map_file), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"])
@@ -188,7 +191,7 @@ class ValidatorNode(Node):
         except MapvalError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.settings = settings
-        self.poses.max_pose_age = settings["max_pose_age"]
+        self.poses.rules = settings.pose_rules()
         self.alarms.configure(settings.alarms, settings.debounce)
         self.processor.configure(settings)
         return SetParametersResult(successful=True)
@@ -232,7 +235,7 @@ class ValidatorNode(Node):
             self.inputs.reject("fix", reason)
             return
         self.poses.add_fix(stamp_seconds(msg.header.stamp), msg.latitude, msg.longitude)
-        self.tiles.lookup(msg.latitude, msg.longitude)  # starts the first or next tile's load before a frame needs it
+        self.tiles.prefetch(msg.latitude, msg.longitude)  # the frame of this fix usually comes after it
 
     def _on_heading(self, msg: Imu) -> None:
         self.inputs.arrived("heading")
@@ -301,7 +304,11 @@ class ValidatorNode(Node):
         status.add("frames_processed", self.frames_processed)
         status.add("frames_validated", self.frames_validated)
         status.add("frames_dropped", self.mailbox.dropped)
+        status.add("pose_waits", self.poses.waits)
+        status.add("pose_wait_total_s", self.poses.wait_seconds)
         status.add("tile_loads", self.tiles.loads)
+        status.add("tile_waits", self.tiles.waits)
+        status.add("tile_wait_total_s", self.tiles.wait_seconds)
         tile = outcome.tile if outcome is not None else self.tiles.tile
         if tile is not None:  # the tile this frame was validated on (a newer one may have arrived since)
             status.add("tile_center", f"{tile.center_lat!r},{tile.center_lon!r}")
@@ -336,8 +343,10 @@ class ValidatorNode(Node):
             return None
         stamp = stamp_seconds(msg.header.stamp)
         match = self.poses.match(stamp)
-        if match.pose is None and settings["pose_wait_s"] > 0 and self.poses.wait_for(stamp, settings["pose_wait_s"]):
-            match = self.poses.match(stamp)  # the frame had overtaken its fix or heading
+        if match.waiting_for and settings["pose_wait_s"] > 0:  # the frame overtook its fix or heading
+            waited = self.poses.wait_for(stamp, settings["pose_wait_s"], settings["stale_timeout_s"])
+            status.add("pose_wait_ms", 1e3 * waited)
+            match = self.poses.match(stamp)
         if match.pose is None:
             reasons = [match.reason]
             for key in match.missing:
@@ -348,7 +357,9 @@ class ValidatorNode(Node):
             if math.isfinite(match.age_s):
                 status.add("pose_age_s", match.age_s)
             return None
-        found = self.tiles.lookup(match.pose.lat, match.pose.lon)
+        found = self.tiles.tile_for(match.pose.lat, match.pose.lon, settings["tile_wait_s"])
+        if found.wait_s > 0:
+            status.add("tile_wait_ms", 1e3 * found.wait_s)
         if found.state != TileState.READY:
             status.summary(Level.ERROR if found.state == TileState.NO_MAP else Level.WARN, found.reason)
             return None
@@ -434,6 +445,7 @@ class ValidatorNode(Node):
         for key, value in self.inputs.values():
             status.add(key, value)
         status.add("pose_resets", self.poses.resets)
+        status.add("pose_jumps", self.poses.jumps)
         status.add("map_file", settings["map_file"])
         if self.tiles.map_error:
             status.merge_summary(Level.ERROR, f"no map: {self.tiles.map_error}")
