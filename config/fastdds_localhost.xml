@@ -5,8 +5,8 @@
   processes through shared memory without overflowing the segment (an overflow drops the sample
   and reliable QoS repairs it only on the next heartbeat, hundreds of milliseconds later).
   UDP on the loopback interface stays for discovery and as the fallback.
-  Use: export FASTRTPS_DEFAULT_PROFILES_FILE=$(python -c "from mapval_ros.resources import config_path; print(config_path('fastdds_localhost.xml'))")
-  (mapval demo and bench/node_bench.py set it for the processes they start.)
+  mapval node, mapval replay and mapval demo use it unless FASTRTPS_DEFAULT_PROFILES_FILE is set.
+  For your own publishers of images: export FASTRTPS_DEFAULT_PROFILES_FILE=$(python -c "from mapval_ros.resources import config_path; print(config_path('fastdds_localhost.xml'))")
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

@@ -54,6 +54,7 @@ from .frame import FrameOutcome, FrameProcessor
 from .inputs import InputMonitor
 from .settings import NODE_NAME, SPECS, Settings, check_value, defaults
 from .teardown import shut_down
+from .transport import use_shipped_profile
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
 _ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
@@ -523,6 +524,7 @@ def _open_map(path: str):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run mapval_ros validator [--ros-args ...]`` / ``mapval node``."""
+    use_shipped_profile()  # the overlays are 6 MiB: node/transport.py
     try:
         rclpy.init(args=list(args) if args is not None else sys.argv)
     except rclpy._rclpy_pybind11.RCLError as exc:  # a malformed -p, -r or --params-file

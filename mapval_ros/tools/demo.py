@@ -35,7 +35,7 @@ import yaml
 from ..alarms import Level, default_alarms
 from ..errors import ConfigError, MapvalError
 from ..node.teardown import shut_down
-from ..resources import config_path
+from ..node.transport import PROFILES_VARIABLE, use_shipped_profile
 
 #: The topics of a converted bag the node reads, by the node's (remappable) input name.
 BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading": "/gps/heading"}
@@ -154,7 +154,7 @@ def ros_environment() -> dict[str, str]:
     """The environment of every process the demo starts (and of the demo itself)."""
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds_localhost.xml")))
+    use_shipped_profile(env)
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -209,15 +209,12 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
     overlays = out / "overlays"
     overlays.mkdir(parents=True, exist_ok=True)
     env = ros_environment()
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", PROFILES_VARIABLE)})
 
     node_cmd = [sys.executable, "-m", "mapval_ros", "node", "--map", str(sample.map_file)]
     if sample.params is not None:
         node_cmd += ["--params-file", str(sample.params)]
-    # Every overlay is written; and one tile for the whole sample, whose frames are poses all over its
-    # town rather than a drive (a jump of hundreds of metres between frames would find the next tile loading).
-    node_cmd += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-p", "tile_radius_m:=1500.0",
-                 "-r", f"segmentation:={seg_topic}"]
+    node_cmd += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-r", f"segmentation:={seg_topic}"]  # every overlay written
     for name, topic in BAG_TOPICS.items():
         node_cmd += ["-r", f"{name}:={topic}"]
     replayed = [seg_topic, *BAG_TOPICS.values()]

@@ -33,6 +33,7 @@ from rosbags.rosbag2.errors import ReaderError
 
 from ..errors import MapvalError
 from ..node.teardown import shut_down
+from ..node.transport import use_shipped_profile
 from ..progress import Progress
 
 #: How often /clock is published while waiting for the next message (ros2 bag play's default is 40 Hz).
@@ -134,6 +135,7 @@ def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: No
     except (ReaderError, OSError) as exc:
         raise ReplayError(f"cannot open bag {options.bag}: {exc}") from None
     report = ReplayReport()
+    use_shipped_profile()  # a sender of images needs the big segment, for its small messages too
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
