@@ -1,18 +1,32 @@
-"""Validator node speed and memory, end to end between processes.
+"""Validator node speed and memory, end to end between processes, against a node that does nothing.
 
-The node runs as ``mapval node`` in its own process; this process publishes
-2048×1024 mono8 labelIds frames (with camera_info, fix and heading stamped like
-the frame) at a fixed rate and receives /diagnostics. Latency is from just
+Two nodes run in their own processes: the validator (``mapval node``) and
+``bench/noop_node.py``, which only answers each frame (same inputs, same QoS).
+This process publishes 2048×1024 mono8 labelIds frames with camera_info, fix and
+heading stamped like the frame, at a fixed rate, in two patterns:
+
+- ``drive``: the vehicle drives a straight line back and forth through the map's
+  centre at 15 m/s, a new pose every frame; the next tile is cut ahead as it goes;
+- ``replay``: places hundreds of metres apart, one per frame, as consecutive
+  Cityscapes frames are; the validator's tile radius is set (at most the default
+  400 m) so that no two consecutive places share a tile: every frame needs its own.
+
+Each pattern and rate runs in rounds that alternate between the no-op node and
+the validator (same publisher, same transport, same machine load), so the
+difference of their latencies is the validator's own cost. Latency is from just
 before ``publish`` of the segmentation to the arrival of the DiagnosticArray
 stamped with that frame, both on this process's monotonic clock. CPU per frame
-and RSS are read from the node's /proc entries.
+and RSS are read from each node's /proc entries. The frames are ray-cast over the
+map at 1024×512 and upsampled; the drive shows one frame's labels at every pose
+(what the labels show does not change the work).
 
-    python bench/node_bench.py                      # 10 Hz and 30 Hz, 60 s each, then a 600 s soak at 30 Hz
-    python bench/node_bench.py --seconds 20 --soak 120
-    python bench/node_bench.py --default-transport  # without the shipped Fast DDS profile
+    python bench/node_bench.py                      # both patterns, 10 and 30 Hz, 60 s each, then a 600 s soak
+    python bench/node_bench.py --seconds 30 --rates 30 --soak 0
+    python bench/node_bench.py --map ../shared/data/osm/berlin-miraustr.osm.pbf   # a real city, 400 m tiles
+    python bench/node_bench.py --default-transport  # Fast DDS defaults (512 KiB segment) for every process
     python bench/node_bench.py --best-effort        # best-effort publishers and subscriptions
 
-Figures go to stdout (and, with --json, to a file). Runs on the synthetic town.
+Figures go to stdout (and, with --json, to a file). Without --map it runs on the generated town.
 """
 from __future__ import annotations
 
@@ -34,12 +48,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.resources import config_path  # noqa: E402
+from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile  # noqa: E402
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 VALIDATION = "mapval_validator: road validation"
+NOOP_ANSWER = "mapval_noop: answer"
 CALIBRATION = {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}
 EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+DEFAULT_TILE_RADIUS_M = 400.0
+VIEW_RADIUS_M = math.hypot(40.0, 18.0)
+DRIVE_SPEED_MPS = 15.0
+#: A participant profile with Fast DDS's built-in transports (UDP and a 512 KiB shared-memory segment).
+FASTDDS_DEFAULTS = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="fastdds_defaults" is_default_profile="true"><rtps/></participant>
+</profiles>
+"""
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -54,8 +78,8 @@ def proc_rss_mb(pid: int) -> float:
     return math.nan
 
 
-def make_frames(work: Path, count: int) -> tuple[Path, list, list[np.ndarray]]:
-    """The town map, poses on its roads, and ray-cast labels (rendered at 1024×512, upsampled to 2048×1024)."""
+def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, list, list[np.ndarray], object]:
+    """The map, ``count`` poses on its roads and their ray-cast labels (rendered at 1024×512, upsampled to 2048×1024)."""
     from mapval_ros.camera import CameraModel
     from mapval_ros.geo import GeoPose
     from mapval_ros.map import open_map
@@ -63,10 +87,13 @@ def make_frames(work: Path, count: int) -> tuple[Path, list, list[np.ndarray]]:
     from mapval_ros.synth.scene import GroundRaster, place_parked_cars, render
     from mapval_ros.synth.town import write_town
 
-    map_file = write_town(work / "town.osm")
+    map_file = map_path or write_town(work / "town.osm")
     source = open_map(map_file)
     min_lon, min_lat, max_lon, max_lat = source.bbox
-    tile = source.tile(0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon), 800.0)
+    centre = (0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
+    half_diagonal = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
+                                     (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(centre[0])))
+    tile = source.tile(*centre, min(half_diagonal + 100.0, 1500.0))
     camera = CameraModel.from_json({"extrinsic": EXTRINSIC, "intrinsic": CALIBRATION}).scaled(1024, 512)
     rng = np.random.default_rng(1)
     poses, labels = [], []
@@ -75,11 +102,48 @@ def make_frames(work: Path, count: int) -> tuple[Path, list, list[np.ndarray]]:
         lat, lon = tile.frame.to_geodetic(pose.x, pose.y)
         poses.append(GeoPose(float(lat), float(lon), pose.yaw))
         labels.append(cv2.resize(frame.labels, (2048, 1024), interpolation=cv2.INTER_NEAREST))
-    return map_file, poses, labels
+    return Path(map_file), poses, labels, (tile.frame, half_diagonal)
+
+
+def drive_poses(frame, half_extent_m: float, rate_hz: float, count: int) -> list:
+    """A straight drive east and west through the map's centre at DRIVE_SPEED_MPS, turning at ±(extent − 50 m)."""
+    from mapval_ros.geo import GeoPose
+
+    reach = max(half_extent_m - 50.0, 50.0)
+    step = DRIVE_SPEED_MPS / rate_hz
+    poses = []
+    for i in range(count):
+        s = (i * step) % (4.0 * reach)  # out and back: -reach → +reach → -reach
+        x, yaw = (-reach + s, 0.0) if s < 2.0 * reach else (3.0 * reach - s, math.pi)
+        lat, lon = frame.to_geodetic(x, 0.0)
+        poses.append(GeoPose(float(lat), float(lon), yaw))
+    return poses
+
+
+def replay_order(poses: list) -> tuple[list[int], float]:
+    """An order of the places (best of some thousand shuffles) whose shortest step, back to the first too, is longest."""
+    from mapval_ros.pose_buffer import fix_distance_m
+
+    apart = np.array([[fix_distance_m((a.lat, a.lon), (b.lat, b.lon)) for b in poses] for a in poses])
+    rng = np.random.default_rng(0)
+    best = max((rng.permutation(len(poses)) for _ in range(3000)), key=lambda p: apart[p, np.roll(p, -1)].min())
+    return [int(i) for i in best], float(apart[best, np.roll(best, -1)].min())
+
+
+class Target:
+    """One node under test: its topics, the status name that answers a frame, and its process."""
+
+    def __init__(self, name: str, prefix: str, answer: str) -> None:
+        self.name, self.prefix, self.answer = name, prefix, answer
+        self.proc: subprocess.Popen | None = None
+
+    def remaps(self) -> list[str]:
+        return [arg for key in ("segmentation", "camera_info", "fix", "heading")
+                for arg in ("-r", f"{key}:={self.prefix}/{key}")]
 
 
 class Bench:
-    def __init__(self, node_pid: int, overlays: bool, best_effort: bool) -> None:
+    def __init__(self, targets: list[Target], overlays: bool, best_effort: bool) -> None:
         import rclpy
         from builtin_interfaces.msg import Time
         from diagnostic_msgs.msg import DiagnosticArray
@@ -89,20 +153,19 @@ class Bench:
 
         self.rclpy, self.Time, self.Image, self.Imu, self.NavSatFix = rclpy, Time, Image, Imu, NavSatFix
         self.NavSatStatus = NavSatStatus
-        self.pid = node_pid
         rclpy.init()
         self.node = rclpy.create_node("mapval_bench")
         qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE)
-        self.pub_seg = self.node.create_publisher(Image, "/bench/segmentation", qos)
-        self.pub_info = self.node.create_publisher(CameraInfo, "/bench/camera_info", qos)
-        self.pub_fix = self.node.create_publisher(NavSatFix, "/bench/fix", qos)
-        self.pub_heading = self.node.create_publisher(Imu, "/bench/heading", qos)
+        self.pubs = {t.name: {key: self.node.create_publisher(kind, f"{t.prefix}/{key}", qos)
+                              for key, kind in (("segmentation", Image), ("camera_info", CameraInfo),
+                                                ("fix", NavSatFix), ("heading", Imu))} for t in targets}
+        self.answers = {t.answer: t.name for t in targets}
         self.info = CameraInfo(width=2048, height=1024)
         c = CALIBRATION
         self.info.k = [c["fx"], 0.0, c["u0"], 0.0, c["fy"], c["v0"], 0.0, 0.0, 1.0]
-        self.sent: dict[tuple[int, int], float] = {}
-        self.latency_ms: dict[tuple[int, int], float] = {}
-        self.last_values: dict[str, str] = {}
+        self.sent: dict[tuple[str, int, int], float] = {}
+        self.latency_ms: dict[tuple[str, int, int], float] = {}
+        self.values: dict[tuple[str, int, int], dict[str, str]] = {}
         self.lock = threading.Lock()
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=100))
         self.overlay_count = 0
@@ -119,22 +182,21 @@ class Bench:
 
     def _on_diag(self, msg) -> None:
         now = time.monotonic()
-        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         for status in msg.status:
-            if status.name == VALIDATION:
-                with self.lock:
-                    if key in self.sent and key not in self.latency_ms:
-                        self.latency_ms[key] = 1e3 * (now - self.sent[key])
-                        values = {kv.key: kv.value for kv in status.values}
-                        if "ios" in values:
-                            self.last_values = values
+            target = self.answers.get(status.name)
+            if target is None:
+                continue
+            key = (target, msg.header.stamp.sec, msg.header.stamp.nanosec)
+            with self.lock:
+                if key in self.sent and key not in self.latency_ms:
+                    self.latency_ms[key] = 1e3 * (now - self.sent[key])
+                    self.values[key] = {kv.key: kv.value for kv in status.values}
 
-    def wait_for_node(self, timeout: float = 60.0) -> None:
+    def wait_for(self, target: Target, timeout: float = 60.0) -> None:
         deadline = time.monotonic() + timeout
-        pubs = [self.pub_seg, self.pub_info, self.pub_fix, self.pub_heading]
-        while not all(p.get_subscription_count() > 0 for p in pubs):
-            if time.monotonic() > deadline:
-                raise RuntimeError("the node did not subscribe in time")
+        while not all(p.get_subscription_count() > 0 for p in self.pubs[target.name].values()):
+            if time.monotonic() > deadline or target.proc.poll() is not None:
+                raise RuntimeError(f"the {target.name} node did not subscribe in time")
             time.sleep(0.05)
 
     def image_msgs(self, labels: list[np.ndarray]) -> list:
@@ -146,9 +208,10 @@ class Bench:
             msgs.append(msg)
         return msgs
 
-    def publish(self, stamp: float, image, pose) -> tuple[int, int]:
+    def publish(self, target: Target, stamp: float, image, pose) -> tuple[str, int, int]:
         from mapval_ros.geo import yaw_to_quaternion
 
+        pubs = self.pubs[target.name]
         sec = int(stamp)
         t = self.Time(sec=sec, nanosec=int(round((stamp - sec) * 1e9)))
         fix = self.NavSatFix(latitude=pose.lat, longitude=pose.lon)
@@ -159,33 +222,33 @@ class Bench:
         heading.orientation.x, heading.orientation.y, heading.orientation.z, heading.orientation.w = \
             yaw_to_quaternion(pose.yaw)
         self.info.header.stamp = t
-        self.pub_fix.publish(fix)
-        self.pub_heading.publish(heading)
-        self.pub_info.publish(self.info)
+        pubs["fix"].publish(fix)
+        pubs["heading"].publish(heading)
+        pubs["camera_info"].publish(self.info)
         image.header.stamp = t
-        key = (t.sec, t.nanosec)
+        key = (target.name, t.sec, t.nanosec)
         with self.lock:
             self.sent[key] = time.monotonic()
-        self.pub_seg.publish(image)
+        pubs["segmentation"].publish(image)
         return key
 
-    def run(self, rate_hz: float, seconds: float, images: list, poses: list, stamp0: float,
+    def run(self, target: Target, rate_hz: float, seconds: float, frames: list, stamp0: float,
             sample_rss: list | None = None) -> dict:
+        """Publish ``frames`` ((image, pose), cycled) at ``rate_hz`` for ``seconds``; the raw figures of the run."""
         n = int(round(rate_hz * seconds))
         keys = []
-        cpu0 = proc_cpu_s(self.pid)
+        cpu0 = proc_cpu_s(target.proc.pid)
         start = time.monotonic()
         pause = threading.Event()
         next_rss = start
         for i in range(n):
-            target = start + i / rate_hz
-            delay = target - time.monotonic()
+            delay = start + i / rate_hz - time.monotonic()
             if delay > 0:
                 pause.wait(delay)
-            k = i % len(images)
-            keys.append(self.publish(stamp0 + i / rate_hz, images[k], poses[k]))
+            image, pose = frames[i % len(frames)]
+            keys.append(self.publish(target, stamp0 + i / rate_hz, image, pose))
             if sample_rss is not None and time.monotonic() >= next_rss:
-                sample_rss.append((time.monotonic() - start, proc_rss_mb(self.pid)))
+                sample_rss.append((time.monotonic() - start, proc_rss_mb(target.proc.pid)))
                 next_rss += 5.0
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline:
@@ -193,24 +256,14 @@ class Bench:
                 if all(k in self.latency_ms for k in keys[-3:]):
                     break
             time.sleep(0.01)
-        cpu = proc_cpu_s(self.pid) - cpu0
+        cpu = proc_cpu_s(target.proc.pid) - cpu0
         elapsed = time.monotonic() - start
         with self.lock:
-            lat = np.array([self.latency_ms[k] for k in keys if k in self.latency_ms])
-            values = dict(self.last_values)
-        answered = len(lat)
-        return {
-            "rate_hz": rate_hz, "frames_sent": n, "frames_answered": answered, "frames_unanswered": n - answered,
-            "achieved_rate_hz": n / elapsed,
-            "latency_p50_ms": float(np.percentile(lat, 50)) if answered else math.nan,
-            "latency_p99_ms": float(np.percentile(lat, 99)) if answered else math.nan,
-            "latency_max_ms": float(lat.max()) if answered else math.nan,
-            "cpu_ms_per_frame": 1e3 * cpu / n, "node_cpu_percent": 100.0 * cpu / elapsed,
-            "node_frames_dropped_total": int(values.get("frames_dropped", -1)),
-            "node_processing_ms_last": float(values.get("processing_ms", "nan")),
-            "node_validate_ms_last": float(values.get("validate_ms", "nan")),
-            "rss_mb": proc_rss_mb(self.pid),
-        }
+            latency = [self.latency_ms[k] for k in keys if k in self.latency_ms]
+            answered = [self.values[k] for k in keys if k in self.values]
+        return {"sent": n, "latency_ms": latency, "validated": sum("ios" in v for v in answered),
+                "cpu_s": cpu, "elapsed_s": elapsed, "last": answered[-1] if answered else {},
+                "rss_mb": proc_rss_mb(target.proc.pid)}
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -218,62 +271,124 @@ class Bench:
         self.rclpy.try_shutdown()
 
 
+def summary(runs: list[dict], target: Target) -> dict:
+    """Figures over the rounds of one target: latency percentiles, answers, drops, CPU."""
+    latency = np.array([v for r in runs for v in r["latency_ms"]])
+    sent = sum(r["sent"] for r in runs)
+    out = {"frames_sent": sent, "frames_answered": len(latency),
+           "latency_p50_ms": float(np.percentile(latency, 50)) if len(latency) else math.nan,
+           "latency_p99_ms": float(np.percentile(latency, 99)) if len(latency) else math.nan,
+           "latency_max_ms": float(latency.max()) if len(latency) else math.nan,
+           "cpu_ms_per_frame": 1e3 * sum(r["cpu_s"] for r in runs) / sent,
+           "cpu_percent": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["elapsed_s"] for r in runs),
+           "rss_mb": runs[-1]["rss_mb"]}
+    if target.answer == VALIDATION:
+        last = runs[-1]["last"]
+        out.update({"frames_validated": sum(r["validated"] for r in runs),
+                    "node_frames_dropped_total": int(last.get("frames_dropped", -1)),
+                    "node_tile_waits_total": int(last.get("tile_waits", -1)),
+                    "node_pose_waits_total": int(last.get("pose_waits", -1)),
+                    "node_processing_ms_last": float(last.get("processing_ms", "nan"))})
+    return out
+
+
+def start(target: Target, args: list[str], env: dict, log: Path) -> None:
+    target.proc = subprocess.Popen([sys.executable, *args, "--ros-args", *target.remaps()],
+                                   stdout=log.open("w"), stderr=subprocess.STDOUT, env=env)
+
+
+def stop(target: Target) -> None:
+    if target.proc is not None and target.proc.poll() is None:
+        target.proc.send_signal(2)
+        target.proc.wait(timeout=20)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=60.0, help="seconds per rate (default 60)")
+    parser.add_argument("--seconds", type=float, default=60.0, help="seconds per pattern, rate and node (default 60)")
     parser.add_argument("--rates", type=float, nargs="+", default=[10.0, 30.0])
-    parser.add_argument("--soak", type=float, default=600.0, help="seconds of the RSS loop at the highest rate (0: none)")
+    parser.add_argument("--patterns", nargs="+", choices=("drive", "replay"), default=["drive", "replay"])
+    parser.add_argument("--rounds", type=int, default=3, help="alternations between the no-op and the validator")
+    parser.add_argument("--places", type=int, default=8, help="places of the replay pattern (default 8)")
+    parser.add_argument("--map", type=Path, help="OSM map or road index (default: the generated town)")
+    parser.add_argument("--soak", type=float, default=600.0,
+                        help="seconds of the RSS loop (drive, highest rate) after the patterns (0: none)")
     parser.add_argument("--overlays", action="store_true", help="also subscribe to both overlays")
-    parser.add_argument("--default-transport", action="store_true", help="do not use config/fastdds_localhost.xml")
+    parser.add_argument("--default-transport", action="store_true",
+                        help="Fast DDS's defaults instead of config/fastdds_localhost.xml, for every process")
     parser.add_argument("--best-effort", action="store_true", help="best-effort publishers and node subscriptions")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args()
 
+    work = Path(tempfile.mkdtemp(prefix="node_bench_"))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     if args.default_transport:
-        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-    else:
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(config_path("fastdds_localhost.xml"))
+        (work / "fastdds_defaults.xml").write_text(FASTDDS_DEFAULTS)
+        env[PROFILES_VARIABLE] = str(work / "fastdds_defaults.xml")
+    profile = use_shipped_profile(env)
     os.environ.clear()
     os.environ.update(env)
 
-    work = Path(tempfile.mkdtemp(prefix="node_bench_"))
-    map_file, poses, labels = make_frames(work, 4)
-    log = (work / "node.log").open("w")
-    node = subprocess.Popen([sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args",
-                             "-r", "segmentation:=/bench/segmentation", "-r", "camera_info:=/bench/camera_info",
-                             "-r", "fix:=/bench/fix", "-r", "heading:=/bench/heading",
-                             "-p", f"qos.reliability:={'best_effort' if args.best_effort else 'reliable'}"],
-                            stdout=log, stderr=subprocess.STDOUT, env=env)
-    results: dict = {"transport": "default" if args.default_transport else "fastdds_localhost.xml (16 MiB SHM)",
-                     "qos": "best_effort" if args.best_effort else "reliable",
-                     "overlays_subscribed": args.overlays, "image": "2048x1024 mono8", "runs": []}
-    bench = Bench(node.pid, args.overlays, args.best_effort)
+    map_file, places, labels, (frame, half_extent) = make_frames(work, args.places, args.map)
+    order, shortest_jump = replay_order(places)
+    # every replay frame needs its own tile: consecutive places farther apart than a tile serves
+    replay_tile = min(DEFAULT_TILE_RADIUS_M, shortest_jump + VIEW_RADIUS_M - 5.0)
+    qos = "best_effort" if args.best_effort else "reliable"
+    results: dict = {"transport": profile, "qos": qos, "map": str(map_file), "overlays_subscribed": args.overlays,
+                     "image": "2048x1024 mono8", "load_before": os.getloadavg(), "patterns": {}}
+    validator, noop = Target("validator", "/bench/validator", VALIDATION), Target("noop", "/bench/noop", NOOP_ANSWER)
+    start(noop, [str(ROOT / "bench" / "noop_node.py")], env, work / "noop.log")
+    bench = Bench([validator, noop], args.overlays, args.best_effort)
+    stamp = 1_700_000_000.0
     try:
-        bench.wait_for_node()
+        bench.wait_for(noop)
         images = bench.image_msgs(labels)
-        stamp = 1_700_000_000.0
-        bench.run(10.0, 3.0, images, poses, stamp)  # warm-up: tile load, validator tables
-        stamp += 10.0
-        for rate in args.rates:
-            result = bench.run(rate, args.seconds, images, poses, stamp)
-            stamp += args.seconds + 10.0
-            results["runs"].append(result)
-            print(json.dumps(result), flush=True)
-        if args.soak > 0:
-            rss: list = []
-            soak = bench.run(max(args.rates), args.soak, images, poses, stamp, sample_rss=rss)
-            first = next(v for t, v in rss if t >= min(30.0, args.soak / 4))
-            soak.update({"seconds": args.soak, "rss_start_mb": first, "rss_end_mb": rss[-1][1],
-                         "rss_max_mb": max(v for _, v in rss), "rss_growth_percent": 100.0 * (rss[-1][1] / first - 1.0),
-                         "rss_samples": rss})
-            results["soak"] = soak
-            print(json.dumps({k: v for k, v in soak.items() if k != "rss_samples"}), flush=True)
-    finally:
+        for pattern in args.patterns:
+            tile_radius = DEFAULT_TILE_RADIUS_M if pattern == "drive" else replay_tile
+            node_args = ["-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args",
+                         "-p", f"qos.reliability:={qos}", "-p", f"tile_radius_m:={tile_radius}",
+                         "-p", f"tile_prefetch_m:={min(150.0, tile_radius - VIEW_RADIUS_M - 1.0)}"]
+            start(validator, node_args, env, work / f"node_{pattern}.log")
+            bench.wait_for(validator)
+            for rate in args.rates:
+                n = int(round(rate * args.seconds / args.rounds))
+                if pattern == "drive":
+                    frames = list(zip([images[0]] * n, drive_poses(frame, half_extent, rate, n)))
+                else:
+                    frames = [(images[i], places[i]) for i in order]
+                for target in (noop, validator):  # warm-up: tiles, validator tables, allocator pools
+                    bench.run(target, 10.0, 3.0, frames, stamp)
+                    stamp += 20.0
+                runs: dict[str, list] = {"noop": [], "validator": []}
+                for _ in range(args.rounds):
+                    for target in (noop, validator):
+                        runs[target.name].append(bench.run(target, rate, args.seconds / args.rounds, frames, stamp))
+                        stamp += args.seconds + 20.0
+                figures = {"rate_hz": rate, "tile_radius_m": tile_radius, "load": os.getloadavg(),
+                           "noop": summary(runs["noop"], noop), "validator": summary(runs["validator"], validator)}
+                figures["p50_over_noop_ms"] = figures["validator"]["latency_p50_ms"] - figures["noop"]["latency_p50_ms"]
+                results["patterns"].setdefault(pattern, []).append(figures)
+                print(json.dumps({"pattern": pattern, **figures}), flush=True)
+            if args.soak > 0 and pattern == "drive":
+                rate = max(args.rates)
+                n = int(round(rate * args.soak))
+                frames = list(zip([images[0]] * n, drive_poses(frame, half_extent, rate, n)))
+                rss: list = []
+                soak = bench.run(validator, rate, args.soak, frames, stamp, sample_rss=rss)
+                stamp += args.soak + 20.0
+                first = next(v for t, v in rss if t >= min(30.0, args.soak / 4))
+                figures = {**summary([soak], validator), "seconds": args.soak, "rss_start_mb": first,
+                           "rss_end_mb": rss[-1][1], "rss_max_mb": max(v for _, v in rss),
+                           "rss_growth_percent": 100.0 * (rss[-1][1] / first - 1.0)}
+                results["soak"] = {**figures, "rss_samples": rss}
+                print(json.dumps({"soak": figures}), flush=True)
+            stop(validator)
+    finally:  # the nodes leave first, this observer last (node/teardown.py: Fast DDS can deadlock otherwise)
+        stop(validator)
+        stop(noop)
         bench.close()
-        node.send_signal(2)
-        node.wait(timeout=20)
+    results["load_after"] = os.getloadavg()
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return 0

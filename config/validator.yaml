@@ -62,8 +62,9 @@ mapval_validator:
     # instead of on the label colours. Off by default: every image is 6 MB to receive even when no one looks.
     camera_image: false
     # Frames waiting for the worker thread; when full the oldest is dropped (counted in frames_dropped).
-    # 1 = always the latest frame only; 2 also absorbs one slow frame without a drop.
-    frame_queue: 2
+    # 1 = always the latest frame only; 4 rides out a frame that waits for its fix (up to pose_wait_s)
+    # and a stall of the machine together, at 30 Hz.
+    frame_queue: 4
     # Localization correction: none | self. self = a dense search (radius correction_radius_m, m) on the incoming
     # segmentation around the tracked pose; the GPS offset is smoothed over time, ambiguous fixes are rejected,
     # frames are validated at the tracked pose and it is published on ~/corrected_fix. It pulls the map toward

@@ -13,7 +13,8 @@ against the frame. A frame is validated at the pose of its own stamp, or not at 
 - two neighbouring samples that imply an impossible motion (faster than
   ``max_speed_mps``, or turning faster than ``max_yaw_rate``) are not one
   trajectory: a replayed dataset whose consecutive frames are hundreds of metres
-  apart, or a driver that jumped. No pose is taken across such a jump, neither
+  apart, or a driver that jumped. No sample is used across such a jump, in either
+  stream (a heading is not interpolated across a jump of the fixes), neither
   interpolated nor nearest; the frame between them gets the reason instead.
 
 The speed and turn limits allow for the scatter of the measurements themselves
@@ -39,6 +40,7 @@ from .geo import GeoPose
 POSITION_SLACK_M = 3.0
 #: Heading scatter of consecutive headings allowed on top of the turn-rate limit (rad).
 YAW_SLACK_RAD = 0.1
+_LABELS = {"fix": "GPS fix", "heading": "heading"}
 #: Mean Earth radius (m); jump tests need distances to a few per cent, not geodesy.
 _EARTH_RADIUS_M = 6_371_008.8
 
@@ -141,32 +143,48 @@ class _Series:
         self.stamps.clear()
         self.values.clear()
 
-    def lookup(self, stamp: float, rules: PoseRules) -> tuple[tuple[float, ...], float, bool] | str:
-        """(value, age, interpolated) at ``stamp``, or the reason there is none."""
+    def lookup(self, stamp: float, rules: PoseRules) -> tuple[tuple[float, ...], float, bool, tuple[float, float]] | str:
+        """(value, age, interpolated, span of stamps it rests on) at ``stamp``, or the reason there is none."""
         if not self.stamps:
             return "none received"
         i = bisect.bisect_right(self.stamps, stamp)
         before, after = (i - 1 if i > 0 else None), (i if i < len(self.stamps) else None)
         if before is not None and self.stamps[before] == stamp:
-            return self.values[before], 0.0, False
+            return self.values[before], 0.0, False, (stamp, stamp)
         if before is not None and after is not None:
             t0, t1 = self.stamps[before], self.stamps[after]
-            v0, v1 = self.values[before], self.values[after]
-            jump = motion_problem(self.angular, v0, v1, t1 - t0, rules)
-            if jump:
-                return jump
             if stamp - t0 <= rules.max_pose_age and t1 - stamp <= rules.max_pose_age:
+                v0, v1 = self.values[before], self.values[after]
                 w = (stamp - t0) / (t1 - t0)
                 step = (lambda a, b: _wrap(b - a)) if self.angular else (lambda a, b: b - a)
-                return tuple(a + w * step(a, b) for a, b in zip(v0, v1)), min(stamp - t0, t1 - stamp), True
+                return tuple(a + w * step(a, b) for a, b in zip(v0, v1)), min(stamp - t0, t1 - stamp), True, (t0, t1)
         gaps = [(stamp - self.stamps[before], "before", before)] if before is not None else []
         if after is not None:
             gaps.append((self.stamps[after] - stamp, "after", after))
         gap, side, nearest = min(gaps)
         if gap <= rules.max_nearest_age:
-            return self.values[nearest], gap, False
+            t = self.stamps[nearest]
+            return self.values[nearest], gap, False, (min(t, stamp), max(t, stamp))
         return (f"nearest is {gap:.3f} s {side} the frame (one sample serves within max_nearest_age "
                 f"{rules.max_nearest_age:g} s, two around it within max_pose_age {rules.max_pose_age:g} s)")
+
+    def jump_within(self, start: float, end: float, rules: PoseRules) -> str:
+        """Why this stream is not one trajectory between stamps ``start`` and ``end`` ("" when it is).
+
+        Any two neighbouring samples whose interval meets (start, end) and that imply an impossible
+        motion: the jump happened somewhere between them, so possibly between ``start`` and ``end``.
+        """
+        if end <= start:
+            return ""
+        i = max(bisect.bisect_right(self.stamps, start) - 1, 0)
+        while i + 1 < len(self.stamps) and self.stamps[i] < end:
+            if self.stamps[i + 1] > start:
+                problem = motion_problem(self.angular, self.values[i], self.values[i + 1],
+                                         self.stamps[i + 1] - self.stamps[i], rules)
+                if problem:
+                    return problem
+            i += 1
+        return ""
 
 
 class PoseBuffer:
@@ -248,14 +266,20 @@ class PoseBuffer:
         rules = self.rules
         with self._lock:
             found = {key: series.lookup(stamp, rules) for key, series in self._streams()}
+            for key, value in found.items():  # a sample serves only if neither stream jumped between it and the frame
+                if not isinstance(value, str):
+                    jump = next(filter(None, (series.jump_within(*value[3], rules) for _, series in self._streams())), "")
+                    found[key] = jump or value
             waiting = tuple(key for key, series in self._streams() if not (series.stamps and series.stamps[-1] >= stamp))
-        labels = {"fix": "GPS fix", "heading": "heading"}
         missing = tuple(key for key, value in found.items() if isinstance(value, str))
         if missing:
             ages = [value[1] for value in found.values() if not isinstance(value, str)]
-            reason = "; ".join(f"{labels[key]}: {found[key]}" for key in missing)
+            by_reason: dict[str, list[str]] = {}  # one jump can refuse both streams: say it once
+            for key in missing:
+                by_reason.setdefault(found[key], []).append(_LABELS[key])
+            reason = "; ".join(f"{' and '.join(names)}: {text}" for text, names in by_reason.items())
             return PoseMatch(None, max(ages) if ages else math.nan, reason, missing=missing, waiting_for=waiting)
-        (lat, lon), fix_age, fix_interp = found["fix"]
-        (yaw,), heading_age, heading_interp = found["heading"]
+        (lat, lon), fix_age, fix_interp, _ = found["fix"]
+        (yaw,), heading_age, heading_interp, _ = found["heading"]
         return PoseMatch(GeoPose(lat, lon, _wrap(yaw)), max(fix_age, heading_age), "", fix_interp or heading_interp,
                          waiting_for=waiting)

@@ -100,9 +100,12 @@ def ros_env() -> dict[str, str]:
                 PYTHONUNBUFFERED="1")
 
 
-def start_node(map_file: Path | str, *params: str, log: Path) -> subprocess.Popen:
-    """``mapval node`` in its own process with the probe's remaps and extra ``-p`` parameters."""
-    args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args", *REMAPS]
+def start_node(map_file: Path | str, *params: str, log: Path, params_file: Path | None = None,
+               remaps: list[str] = REMAPS) -> subprocess.Popen:
+    """``mapval node`` in its own process with the probe's remaps, a parameters file and extra ``-p`` parameters."""
+    args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file)]
+    args += ["--params-file", str(params_file)] if params_file is not None else []
+    args += ["--ros-args", *remaps]
     for p in params:
         args += ["-p", p]
     return subprocess.Popen(args, stdout=log.open("w"), stderr=subprocess.STDOUT, env=ros_env())
@@ -122,7 +125,9 @@ def stop_node(proc: subprocess.Popen) -> int:
 class Probe:
     """Publishes the node's inputs and records its outputs, spinning on its own thread."""
 
-    def __init__(self, name: str = "probe", reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE) -> None:
+    def __init__(self, name: str = "probe", reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE,
+                 overlays: bool = True) -> None:
+        """``overlays``: subscribe to both overlays (the node draws them only while someone does)."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
@@ -136,9 +141,10 @@ class Probe:
         self.overlays: dict[str, list[Image]] = {"bev": [], "camera": []}
         self._cond = threading.Condition()
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=200))
-        self.node.create_subscription(Image, "/mapval_validator/overlay", lambda m: self._on_overlay("bev", m), 10)
-        self.node.create_subscription(Image, "/mapval_validator/overlay_camera",
-                                      lambda m: self._on_overlay("camera", m), 10)
+        if overlays:
+            self.node.create_subscription(Image, "/mapval_validator/overlay", lambda m: self._on_overlay("bev", m), 10)
+            self.node.create_subscription(Image, "/mapval_validator/overlay_camera",
+                                          lambda m: self._on_overlay("camera", m), 10)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -230,17 +236,18 @@ class Probe:
 
 
 @contextmanager
-def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str) -> Iterator[Probe]:
+def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str,
+                   params_file: Path | None = None, overlays: bool = True) -> Iterator[Probe]:
     """``mapval node`` in its own process and a :class:`Probe` matched with it.
 
     After the body the node must still be running, and it must stop cleanly (exit 0) on SIGINT.
     The node stops before the probe leaves ROS, so that neither tears down its participant while
     the other removes its endpoints (Fast DDS can deadlock then: mapval_ros/node/teardown.py).
     """
-    proc = start_node(map_file, *params, log=log)
-    probe = Probe(name)
+    proc = start_node(map_file, *params, log=log, params_file=params_file)
+    probe = Probe(name, overlays=overlays)
     try:
-        probe.wait_for_node(timeout=30)
+        probe.wait_for_node(timeout=30, overlays=overlays)
         yield probe
         assert proc.poll() is None, "the node died: " + log.read_text()
     finally:

@@ -185,7 +185,7 @@ def test_frame_without_a_pose_says_why(probe: Probe, town: TownFrames) -> None:
     probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
     status = status_of(probe.diagnostic_at(stamp), VALIDATION)
     assert status.level == DiagnosticStatus.WARN
-    assert status.message.startswith("no pose for the frame: GPS fix: nearest is ")
+    assert status.message.startswith("no pose for the frame: GPS fix and heading: nearest is ")
     assert "max_pose_age 0.3 s" in status.message and "ios" not in values(status)
 
 

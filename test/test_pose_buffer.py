@@ -61,8 +61,9 @@ def test_impossible_speed_between_fixes_gives_no_pose_with_the_reason() -> None:
     # 1e-4 degrees (11.12 m) in 0.1 s: more than the 10 m allowed. 0.8e-4 degrees (8.90 m) is allowed.
     jump = buffer_with([(10.0, 49.0, 8.0), (10.1, 49.0001, 8.0)], [(10.0, 0.0), (10.1, 0.0)])
     m = jump.match(10.05)
-    assert m.pose is None and m.missing == ("fix",) and m.waiting_for == ()
-    assert m.reason == ("GPS fix: the fixes around the frame are not one trajectory: 11 m in 0.100 s "
+    assert m.pose is None and m.missing == ("fix", "heading") and m.waiting_for == ()
+    # nor is the heading interpolated across the jump of the fixes
+    assert m.reason == ("GPS fix and heading: the fixes around the frame are not one trajectory: 11 m in 0.100 s "
                         "(more than max_speed_mps 70 m/s)")
     assert jump.jumps == 1
     # nor a single sample across the jump, however near the frame is to it
@@ -77,8 +78,8 @@ def test_impossible_turn_between_headings_gives_no_pose() -> None:
     # 0.35 rad in 0.1 s is more than the 0.3 rad allowed; 0.25 rad is allowed.
     jump = buffer_with([(10.0, 49.0, 8.0), (10.1, 49.0, 8.0)], [(10.0, 0.0), (10.1, 0.35)])
     m = jump.match(10.05)
-    assert m.pose is None and m.missing == ("heading",)
-    assert m.reason == ("heading: the headings around the frame are not one trajectory: 20° in 0.100 s "
+    assert m.pose is None and m.missing == ("fix", "heading")
+    assert m.reason == ("GPS fix and heading: the headings around the frame are not one trajectory: 20° in 0.100 s "
                         "(more than max_yaw_rate 2 rad/s)")
     fine = buffer_with([(10.0, 49.0, 8.0), (10.1, 49.0, 8.0)], [(10.0, 0.0), (10.1, 0.25)])
     assert fine.match(10.05).pose.yaw == pytest.approx(0.125)
@@ -91,7 +92,8 @@ def test_a_frame_never_takes_the_previous_frames_fix() -> None:
     m = buf.match(100.0 + FRAME)
     # the previous fix is 0.033 s old: more than max_nearest_age, and no later sample yet
     assert m.pose is None and m.waiting_for == ("fix", "heading")
-    assert "GPS fix: nearest is 0.033 s before the frame (one sample serves within max_nearest_age 0.02 s" in m.reason
+    assert m.reason == ("GPS fix and heading: nearest is 0.033 s before the frame (one sample serves within "
+                        "max_nearest_age 0.02 s, two around it within max_pose_age 0.2 s)")
     # its own fix and heading arrive: the frame's pose, exactly
     buf.add_fix(100.0 + FRAME, 49.0 + lat_step, 8.0)
     buf.add_heading(100.0 + FRAME, -1.0)
@@ -103,7 +105,15 @@ def test_a_frame_never_takes_the_previous_frames_fix() -> None:
     m = buf.match(100.0 + 2 * FRAME)
     assert m.pose is None and m.missing == ("fix",) and m.waiting_for == ()
     assert m.reason.startswith("GPS fix: the fixes around the frame are not one trajectory: 800 m in 0.067 s")
-    assert buf.jumps == 4  # each fix and each heading after the first is a jump here
+    # frame 4's heading never comes, frame 5's does: not interpolated across the fixes' jumps either
+    buf.add_fix(100.0 + 4 * FRAME, 49.0 + 4 * lat_step, 8.0)
+    buf.add_heading(100.0 + 3 * FRAME, 2.05)
+    buf.add_heading(100.0 + 5 * FRAME, 2.1)  # a slow turn: the headings alone would be one trajectory
+    buf.add_fix(100.0 + 5 * FRAME, 49.0 + 5 * lat_step, 8.0)
+    m = buf.match(100.0 + 4 * FRAME)
+    assert m.pose is None and m.missing == ("heading",)
+    assert m.reason.startswith("heading: the fixes around the frame are not one trajectory: 400 m in 0.033 s")
+    assert buf.jumps == 6  # each fix after the first, and the headings of frames 1 and 2
 
 
 def test_a_single_sample_serves_within_max_nearest_age() -> None:
@@ -121,14 +131,14 @@ def test_beyond_max_pose_age_no_interpolation() -> None:
     buf = buffer_with([(10.0, 49.0, 8.0), (10.5, 49.0, 8.0)], [(10.0, 0.0), (10.5, 0.0)])
     m = buf.match(10.15)
     assert m.pose is None
-    assert m.reason.startswith("GPS fix: nearest is 0.150 s before the frame")
+    assert m.reason.startswith("GPS fix and heading: nearest is 0.150 s before the frame")
     assert "two around it within max_pose_age 0.2 s" in m.reason
 
 
 def test_no_sample_gives_the_reason() -> None:
     buf = PoseBuffer(RULES)
     m = buf.match(1.0)
-    assert m.pose is None and "GPS fix: none received" in m.reason and "heading: none received" in m.reason
+    assert m.pose is None and m.reason == "GPS fix and heading: none received"
     assert m.missing == ("fix", "heading") and m.waiting_for == ("fix", "heading")
 
 

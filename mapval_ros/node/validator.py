@@ -70,8 +70,8 @@ def stamp_seconds(stamp) -> float:
 class Mailbox:
     """A bounded frame queue: ``put`` drops the oldest waiting frame when full (counted), ``take`` waits for one.
 
-    Capacity 1 is pure latest-wins; 2 (the default) also rides out one slow frame (a GC pause, a
-    busy core) without a drop, at the price of one frame of extra latency while it catches up.
+    Capacity 1 is pure latest-wins; more rides out slow frames (one waiting for its fix, a GC pause,
+    a busy core) without a drop, at the price of that many frames of extra latency while it catches up.
     """
 
     def __init__(self, capacity: int) -> None:
