@@ -35,6 +35,7 @@ import array
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -49,6 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile  # noqa: E402
+from transport_bench import FASTDDS_DEFAULTS  # noqa: E402  (beside this script)
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 VALIDATION = "mapval_validator: road validation"
@@ -58,12 +60,6 @@ EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": 
 DEFAULT_TILE_RADIUS_M = 400.0
 VIEW_RADIUS_M = math.hypot(40.0, 18.0)
 DRIVE_SPEED_MPS = 15.0
-#: A participant profile with Fast DDS's built-in transports (UDP and a 512 KiB shared-memory segment).
-FASTDDS_DEFAULTS = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <participant profile_name="fastdds_defaults" is_default_profile="true"><rtps/></participant>
-</profiles>
-"""
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -266,9 +262,11 @@ class Bench:
                 "rss_mb": proc_rss_mb(target.proc.pid)}
 
     def close(self) -> None:
+        from mapval_ros.node.teardown import shut_down
+
         self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
+        self.spinner.join(timeout=5.0)
+        shut_down(self.node)
 
 
 def summary(runs: list[dict], target: Target) -> dict:
@@ -388,6 +386,7 @@ def main() -> int:
         stop(validator)
         stop(noop)
         bench.close()
+        shutil.rmtree(work, ignore_errors=True)
     results["load_after"] = os.getloadavg()
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
