@@ -118,9 +118,9 @@ def drive_poses(frame, half_extent_m: float, rate_hz: float, count: int) -> list
 
 def replay_order(poses: list) -> tuple[list[int], float]:
     """An order of the places (best of some thousand shuffles) whose shortest step, back to the first too, is longest."""
-    from mapval_ros.pose_buffer import fix_distance_m
+    from mapval_ros.geo import ground_distance_m
 
-    apart = np.array([[fix_distance_m((a.lat, a.lon), (b.lat, b.lon)) for b in poses] for a in poses])
+    apart = np.array([[ground_distance_m(a.lat, a.lon, b.lat, b.lon) for b in poses] for a in poses])
     rng = np.random.default_rng(0)
     best = max((rng.permutation(len(poses)) for _ in range(3000)), key=lambda p: apart[p, np.roll(p, -1)].min())
     return [int(i) for i in best], float(apart[best, np.roll(best, -1)].min())
@@ -356,7 +356,7 @@ def main() -> int:
                 else:
                     frames = [(images[i], places[i]) for i in order]
                 for target in (noop, validator):  # warm-up: tiles, validator tables, allocator pools
-                    bench.run(target, 10.0, 3.0, frames, stamp)
+                    bench.run(target, rate, 5.0, frames, stamp)
                     stamp += 20.0
                 runs: dict[str, list] = {"noop": [], "validator": []}
                 for _ in range(args.rounds):

@@ -22,12 +22,11 @@ ANSWER = f"{NAME}: answer"
 def main() -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
     from mapval_ros.node.settings import defaults
-    from mapval_ros.node.teardown import shut_down
+    from mapval_ros.node.teardown import spin
     from mapval_ros.node.transport import use_shipped_profile
 
     use_shipped_profile()  # as the validator does
@@ -49,14 +48,7 @@ def main() -> int:
     node.create_subscription(Image, "segmentation", answer, qos)
     for kind, topic in ((CameraInfo, "camera_info"), (NavSatFix, "fix"), (Imu, "heading")):
         node.create_subscription(kind, topic, lambda msg: None, qos)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        shut_down(node)
+    spin(node)
     return 0
 
 

@@ -34,15 +34,13 @@ import threading
 import time
 from dataclasses import dataclass
 
-from .geo import GeoPose
+from .geo import GeoPose, ground_distance_m
 
 #: Position scatter of consecutive fixes allowed on top of the speed limit (m).
 POSITION_SLACK_M = 3.0
 #: Heading scatter of consecutive headings allowed on top of the turn-rate limit (rad).
 YAW_SLACK_RAD = 0.1
 _LABELS = {"fix": "GPS fix", "heading": "heading"}
-#: Mean Earth radius (m); jump tests need distances to a few per cent, not geodesy.
-_EARTH_RADIUS_M = 6_371_008.8
 
 
 @dataclass(frozen=True)
@@ -87,14 +85,6 @@ def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-def fix_distance_m(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    """Ground distance between two (lat, lon) fixes in degrees (equirectangular: enough to tell a jump)."""
-    mean_lat = math.radians(0.5 * (a[0] + b[0]))
-    north = math.radians(b[0] - a[0])
-    east = math.radians(b[1] - a[1]) * math.cos(mean_lat)
-    return _EARTH_RADIUS_M * math.hypot(north, east)
-
-
 def motion_problem(angular: bool, a: tuple[float, ...], b: tuple[float, ...], dt: float, rules: PoseRules) -> str:
     """Why samples ``a`` and then ``b``, ``dt`` s later, cannot be one vehicle's motion ("" when they can)."""
     if angular:
@@ -103,7 +93,7 @@ def motion_problem(angular: bool, a: tuple[float, ...], b: tuple[float, ...], dt
             return (f"the headings around the frame are not one trajectory: {math.degrees(turn):.0f}° in {dt:.3f} s "
                     f"(more than max_yaw_rate {rules.max_yaw_rate:g} rad/s)")
         return ""
-    distance = fix_distance_m(a, b)
+    distance = ground_distance_m(a[0], a[1], b[0], b[1])
     if distance > rules.max_speed_mps * dt + POSITION_SLACK_M:
         return (f"the fixes around the frame are not one trajectory: {distance:.0f} m in {dt:.3f} s "
                 f"(more than max_speed_mps {rules.max_speed_mps:g} m/s)")

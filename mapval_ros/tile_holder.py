@@ -31,7 +31,7 @@ from enum import Enum
 from typing import Callable, Protocol
 
 from .errors import MapvalError
-from .geo import LocalFrame
+from .geo import ground_distance_m
 from .map.tile import MapTile
 
 
@@ -64,15 +64,14 @@ class _Cut:
 
     def __init__(self, lat: float, lon: float) -> None:
         self.lat, self.lon = lat, lon
-        self.frame = LocalFrame(lat, lon)
         self.tile: MapTile | None = None
         self.failure = ""
         self.done = False
         self.finished_at = math.inf
 
     def covers(self, lat: float, lon: float, radius_m: float, tile_radius_m: float) -> bool:
-        x, y = self.frame.to_local(lat, lon)
-        return math.hypot(float(x), float(y)) + radius_m <= tile_radius_m
+        """Whether the circle of ``radius_m`` around (lat, lon) lies inside this cut's tile (as MapTile.covers)."""
+        return ground_distance_m(self.lat, self.lon, lat, lon) + radius_m <= tile_radius_m
 
 
 class TileHolder:
@@ -148,6 +147,8 @@ class TileHolder:
             tile = self._source.tile(cut.lat, cut.lon, self.tile_radius_m)
         except (MapvalError, ValueError) as exc:
             failure = f"no map coverage at {cut.lat:.6f}, {cut.lon:.6f}: {exc}"
+        except Exception as exc:  # noqa: BLE001 - a cut left running would hold every frame there; say why instead
+            failure = f"cutting the map tile at {cut.lat:.6f}, {cut.lon:.6f} failed: {type(exc).__name__}: {exc}"
         with self._cond:
             cut.tile, cut.failure, cut.done, cut.finished_at = tile, failure, True, time.monotonic()
             self._running.remove(cut)

@@ -33,7 +33,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
 from mapval_ros.bag.convert import ConvertOptions, convert
-from mapval_ros.pose_buffer import fix_distance_m
+from mapval_ros.geo import ground_distance_m
 from mapval_ros.synth.generate import synthesize
 
 from _node_probe import (VALIDATION, Probe, node_and_probe, ros_env, start_node, status_of, stop_node, to_time,
@@ -90,7 +90,7 @@ def data(tmp_path_factory) -> ReplayData:
     frames = []
     for ns, msgs in sorted(by_time.items()):
         fix = msgs["fix"]
-        row = min(rows, key=lambda r: fix_distance_m((float(r["lat"]), float(r["lon"])), (fix.latitude, fix.longitude)))
+        row = min(rows, key=lambda r: ground_distance_m(float(r["lat"]), float(r["lon"]), fix.latitude, fix.longitude))
         frames.append(BagFrame(row["frame"], ns, msgs))
     assert len({f.name for f in frames}) == FRAMES
     expected = {r["frame"]: {k: float(r[k]) for k in ("ios", "iom", "dice")} for r in rows}
@@ -100,7 +100,7 @@ def data(tmp_path_factory) -> ReplayData:
 def jump_order(frames: list[BagFrame]) -> list[BagFrame]:
     """The frames in the order (of some thousand shuffles) whose shortest step, the last back to the first too, is longest."""
     where = [(f.msgs["fix"].latitude, f.msgs["fix"].longitude) for f in frames]
-    apart = np.array([[fix_distance_m(a, b) for b in where] for a in where])
+    apart = np.array([[ground_distance_m(*a, *b) for b in where] for a in where])
     rng = np.random.default_rng(0)
     best = max((rng.permutation(len(frames)) for _ in range(3000)), key=lambda p: apart[p, np.roll(p, -1)].min())
     return [frames[i] for i in best]
@@ -145,7 +145,7 @@ def case_of(i: int) -> str:
 def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: ReplayData, tmp_path: Path) -> None:
     order = jump_order(data.frames)
     where = [(f.msgs["fix"].latitude, f.msgs["fix"].longitude) for f in order]
-    jumps = [fix_distance_m(a, b) for a, b in zip(where, where[1:] + where[:1])]
+    jumps = [ground_distance_m(*a, *b) for a, b in zip(where, where[1:] + where[:1])]
     assert min(jumps) > 100.0 and sorted(jumps)[len(jumps) // 2] > 200.0, jumps
     # frame_queue 10: on this shared machine a stall of a few frames must not drop one (the bench measures
     # drops at the defaults); what this test checks is that every frame gets its own pose or none.

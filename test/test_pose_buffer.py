@@ -7,9 +7,11 @@ import time
 
 import pytest
 
-from mapval_ros.pose_buffer import POSITION_SLACK_M, YAW_SLACK_RAD, PoseBuffer, PoseRules, fix_distance_m
+from mapval_ros.geo import ground_distance_m
+from mapval_ros.pose_buffer import POSITION_SLACK_M, YAW_SLACK_RAD, PoseBuffer, PoseRules
 
-# Hand-worked numbers: 1e-4 degrees of latitude are 6 371 008.8 m * pi / 180 * 1e-4 = 11.12 m.
+# Hand-worked numbers: at 49° N the meridian's radius of curvature is a (1 - e²) / (1 - e² sin² 49°)^1.5
+# = 6 371 848 m (WGS84 a = 6 378 137 m, e² = 0.00669438), so 1e-4 degrees of latitude are 11.12 m.
 # Two samples 0.1 s apart may differ by at most 70 m/s * 0.1 s + 3 m = 10 m, and turn by at most
 # 2 rad/s * 0.1 s + 0.1 rad = 0.3 rad.
 RULES = PoseRules(max_pose_age=0.2, max_nearest_age=0.02, max_speed_mps=70.0, max_yaw_rate=2.0)
@@ -27,9 +29,9 @@ def buffer_with(fixes: list[tuple[float, float, float]], headings: list[tuple[fl
 
 def test_the_numbers_used_by_hand() -> None:
     assert POSITION_SLACK_M == 3.0 and YAW_SLACK_RAD == 0.1
-    assert fix_distance_m((49.0, 8.0), (49.0001, 8.0)) == pytest.approx(11.1195, abs=1e-3)
-    # east: times cos(49°) = 0.65606
-    assert fix_distance_m((49.0, 8.0), (49.0, 8.0001)) == pytest.approx(11.1195 * 0.65606, abs=1e-3)
+    assert ground_distance_m(49.0, 8.0, 49.0001, 8.0) == pytest.approx(11.121, abs=1e-3)
+    # east: the prime vertical's radius a / (1 - e² sin² 49°)^0.5 = 6 390 332 m, times cos 49° = 0.656059
+    assert ground_distance_m(49.0, 8.0, 49.0, 8.0001) == pytest.approx(7.317, abs=1e-3)
 
 
 def test_interpolates_position_and_heading_between_neighbours() -> None:

@@ -34,6 +34,8 @@ class GatedSource:
         self.started.set()
         self.gate.wait()
         north_m = (lat - LAT0) / METRE_LAT
+        if north_m > 2 * self.fail_beyond_m:
+            raise RuntimeError("GEOS said no")
         if north_m > self.fail_beyond_m:
             raise MapError("road index query failed: disk I/O error")
         if north_m > self.empty_beyond_m:
@@ -188,6 +190,12 @@ def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame() -> None:
     time.sleep(0.25)
     holder.tile_for(*north(6000), wait_s=5.0)
     assert len(source.calls) == 3, "but again after retry_s"
+    # an unexpected error in a cut is a reason too, and the cut does not stay "running"
+    odd = holder.tile_for(*north(20000), wait_s=5.0)
+    assert odd.state == TileState.NO_COVERAGE and odd.reason.endswith("failed: RuntimeError: GEOS said no")
+    holder.prefetch(*north(30000))
+    assert holder.wait_idle(5)
+    assert holder.tile_for(*north(30000), wait_s=5.0).reason.endswith("GEOS said no")
     holder.close()
 
 

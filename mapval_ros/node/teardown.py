@@ -23,6 +23,20 @@ import faulthandler
 TEARDOWN_TIMEOUT_S = 10.0
 
 
+def spin(node) -> None:
+    """Spin ``node`` on a single-threaded executor until Ctrl-C or a shutdown, then leave ROS (:func:`shut_down`)."""
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        shut_down(node)
+
+
 def shut_down(*nodes, context=None, timeout: float = TEARDOWN_TIMEOUT_S) -> None:
     """Destroy ``nodes`` and shut down their rclpy ``context`` (default: the global one), or end the process.
 

@@ -36,7 +36,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
@@ -53,7 +52,7 @@ from .diagnostics import StatusBuilder, make_array
 from .frame import FrameOutcome, FrameProcessor
 from .inputs import InputMonitor
 from .settings import NODE_NAME, SPECS, Settings, check_value, defaults
-from .teardown import shut_down
+from .teardown import shut_down, spin
 from .transport import use_shipped_profile
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
@@ -144,14 +143,16 @@ class ValidatorNode(Node):
                          else ReliabilityPolicy.BEST_EFFORT)
         self.inputs = InputMonitor({key: self.resolve_topic_name(key) for key in
                                     ("segmentation", "camera_info", "fix", "heading")})
-        self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos,
-                                                 event_callbacks=self._qos_events("segmentation"))
-        self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos,
-                                                  event_callbacks=self._qos_events("camera_info"))
+        # The executor takes ready messages in subscription order: a fix that came with its frame is
+        # stored (and its tile cut started) before the frame is queued, so the frame need not wait for it.
         self._sub_fix = self.create_subscription(NavSatFix, "fix", self._on_fix, qos,
                                                  event_callbacks=self._qos_events("fix"))
         self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos,
                                                      event_callbacks=self._qos_events("heading"))
+        self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos,
+                                                  event_callbacks=self._qos_events("camera_info"))
+        self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos,
+                                                 event_callbacks=self._qos_events("segmentation"))
         self._camera_images: dict[tuple[int, int], Image] = {}
         if s["camera_image"]:
             self.create_subscription(Image, "image", self._on_camera_image, qos)
@@ -536,14 +537,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"mapval_validator: error: {exc}", file=sys.stderr)
         shut_down()
         return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        shut_down(node)
+    spin(node)
     return 0
 
 
