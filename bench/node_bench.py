@@ -5,8 +5,8 @@ Two nodes run in their own processes: the validator (``mapval node``) and
 This process publishes 2048×1024 mono8 labelIds frames with camera_info, fix and
 heading stamped like the frame, at a fixed rate, in two patterns:
 
-- ``drive``: the vehicle drives a straight line back and forth through the map's
-  centre at 15 m/s, a new pose every frame; the next tile is cut ahead as it goes;
+- ``drive``: the vehicle drives a straight line east from the map's centre and
+  back, at 15 m/s, a new pose every frame; the next tile is cut ahead as it goes;
 - ``replay``: places hundreds of metres apart, one per frame, as consecutive
   Cityscapes frames are; the validator's tile radius is set (at most the default
   400 m) so that no two consecutive places share a tile: every frame needs its own.
@@ -87,8 +87,8 @@ def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, li
     source = open_map(map_file)
     min_lon, min_lat, max_lon, max_lat = source.bbox
     centre = (0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
-    half_diagonal = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
-                                     (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(centre[0])))
+    half_width = 0.5 * (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(centre[0]))
+    half_diagonal = math.hypot(half_width, 0.5 * (max_lat - min_lat) * 111_320.0)
     tile = source.tile(*centre, min(half_diagonal + 100.0, 1500.0))
     camera = CameraModel.from_json({"extrinsic": EXTRINSIC, "intrinsic": CALIBRATION}).scaled(1024, 512)
     rng = np.random.default_rng(1)
@@ -98,20 +98,21 @@ def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, li
         lat, lon = tile.frame.to_geodetic(pose.x, pose.y)
         poses.append(GeoPose(float(lat), float(lon), pose.yaw))
         labels.append(cv2.resize(frame.labels, (2048, 1024), interpolation=cv2.INTER_NEAREST))
-    return Path(map_file), poses, labels, (tile.frame, half_diagonal)
+    return Path(map_file), poses, labels, (tile.frame, half_width)
 
 
-def drive_poses(frame, half_extent_m: float, rate_hz: float, count: int) -> list:
-    """A straight drive east and west through the map's centre at DRIVE_SPEED_MPS, turning at ±(extent − 50 m)."""
+def drive_poses(frame, half_width_m: float, rate_hz: float, count: int) -> list:
+    """A straight drive at DRIVE_SPEED_MPS from the map's centre east, back west and east again, turning
+    100 m inside the map's edge (at most 1 km out)."""
     from mapval_ros.geo import GeoPose
 
-    reach = max(half_extent_m - 50.0, 50.0)
+    reach = min(max(half_width_m - 100.0, 50.0), 1000.0)
     step = DRIVE_SPEED_MPS / rate_hz
     poses = []
     for i in range(count):
-        s = (i * step) % (4.0 * reach)  # out and back: -reach → +reach → -reach
-        x, yaw = (-reach + s, 0.0) if s < 2.0 * reach else (3.0 * reach - s, math.pi)
-        lat, lon = frame.to_geodetic(x, 0.0)
+        phase = (i * step / reach) % 4.0  # 0 → 1 (east) → 0 → -1 (west) → 0
+        x, yaw = (phase, 0.0) if phase < 1.0 else (2.0 - phase, math.pi) if phase < 3.0 else (phase - 4.0, 0.0)
+        lat, lon = frame.to_geodetic(reach * x, 0.0)
         poses.append(GeoPose(float(lat), float(lon), yaw))
     return poses
 
@@ -328,7 +329,7 @@ def main() -> int:
     os.environ.clear()
     os.environ.update(env)
 
-    map_file, places, labels, (frame, half_extent) = make_frames(work, args.places, args.map)
+    map_file, places, labels, (frame, half_width) = make_frames(work, args.places, args.map)
     order, shortest_jump = replay_order(places)
     # every replay frame needs its own tile: consecutive places farther apart than a tile serves
     replay_tile = min(DEFAULT_TILE_RADIUS_M, shortest_jump + VIEW_RADIUS_M - 5.0)
@@ -351,15 +352,16 @@ def main() -> int:
             bench.wait_for(validator)
             for rate in args.rates:
                 n = int(round(rate * args.seconds / args.rounds))
-                if pattern == "drive":
-                    frames = list(zip([images[0]] * n, drive_poses(frame, half_extent, rate, n)))
+                if pattern == "drive":  # each round drives on; the no-op and the validator see the same poses
+                    drive = drive_poses(frame, half_width, rate, n * args.rounds)
+                    rounds = [[(images[0], pose) for pose in drive[k * n:(k + 1) * n]] for k in range(args.rounds)]
                 else:
-                    frames = [(images[i], places[i]) for i in order]
+                    rounds = [[(images[i], places[i]) for i in order]] * args.rounds
                 for target in (noop, validator):  # warm-up: tiles, validator tables, allocator pools
-                    bench.run(target, rate, 5.0, frames, stamp)
+                    bench.run(target, rate, 5.0, rounds[0], stamp)
                     stamp += 20.0
                 runs: dict[str, list] = {"noop": [], "validator": []}
-                for _ in range(args.rounds):
+                for frames in rounds:
                     for target in (noop, validator):
                         runs[target.name].append(bench.run(target, rate, args.seconds / args.rounds, frames, stamp))
                         stamp += args.seconds + 20.0
@@ -371,7 +373,7 @@ def main() -> int:
             if args.soak > 0 and pattern == "drive":
                 rate = max(args.rates)
                 n = int(round(rate * args.soak))
-                frames = list(zip([images[0]] * n, drive_poses(frame, half_extent, rate, n)))
+                frames = list(zip([images[0]] * n, drive_poses(frame, half_width, rate, n)))
                 rss: list = []
                 soak = bench.run(validator, rate, args.soak, frames, stamp, sample_rss=rss)
                 stamp += args.soak + 20.0

@@ -3,22 +3,29 @@
 Every frame is validated on a tile that covers its view, or says why the map has
 none. :meth:`TileHolder.tile_for` answers at once from the tiles in memory when one
 covers the camera's view around the pose; when none does, the frame's own tile is
-cut on the spot (a tile of ``tile_radius_m`` takes milliseconds from a map in
-memory), or, when the loader thread is already cutting it, waited for, at most
-``wait_s``. Skipping a frame to spare it that wait would buy nothing.
+cut on the spot (milliseconds from a map in memory), or, when the loader thread is
+already cutting it, waited for, at most ``wait_s``. Skipping a frame to spare it
+that wait would buy nothing.
 
-The loader thread opens the map file once and cuts tiles ahead of need: around a
-new fix (:meth:`TileHolder.prefetch`, called as fixes arrive, usually before their
-frame does), and whenever the vehicle comes within ``prefetch_m`` of the edge of the
-tile it is on, so a drive finds the next tile in memory before the old one stops
-covering the view. A replay whose frames are hundreds of metres apart finds each
-frame's tile cut while its image was still on the way. The last ``capacity`` tiles
-are kept: frames still queued for an earlier place keep theirs.
+The loader thread opens the map file once and cuts tiles ahead of need, around
+each fix (:meth:`TileHolder.prefetch`, called as fixes arrive, usually before their
+frame does) that the tiles in memory do not cover with ``prefetch_m`` to spare:
 
-A tile is usable at a position when the circle of ``view_radius_m`` (the reach of
-the bird's-eye view) around it lies inside the tile (:meth:`MapTile.covers`). A
-tile without any road means the map has no coverage there; a cut that fails is
-retried after ``retry_s`` seconds, not on every frame.
+- a fix on a tile in memory, within ``prefetch_m`` of the edge of what it covers:
+  a drive. The next tile, of ``tile_radius_m``, is cut around it, so the drive
+  finds it in memory before the old one stops covering the view;
+- a fix at a place no tile in memory covers: a replay jumping hundreds of metres,
+  or the first fix. The tile cut there just covers the view
+  (``view_radius_m`` + ``FIRST_MARGIN_M``): it is a third of the work of a 400 m
+  tile in a city, and all a replay's frame needs. Should the vehicle then drive
+  on, its next fix is on that tile and brings the full one.
+
+The last ``capacity`` tiles are kept: frames still queued for an earlier place
+keep theirs. A tile is usable at a position when the circle of ``view_radius_m``
+(the reach of the bird's-eye view) around it lies inside the tile. A
+``tile_radius_m`` tile without any road means the map has no coverage there (a
+small tile without roads is cut again at the full radius to tell); a cut that
+fails is retried after ``retry_s`` seconds, not on every frame.
 """
 from __future__ import annotations
 
@@ -59,19 +66,24 @@ class TileLookup:
     wait_s: float = 0.0
 
 
-class _Cut:
-    """One tile cut around (lat, lon): queued, running, then done with a tile or a failure."""
+#: How far beyond the view a tile cut at a new place reaches (m): half a second at 20 m/s, while
+#: the full tile of a drive that starts there is cut.
+FIRST_MARGIN_M = 10.0
 
-    def __init__(self, lat: float, lon: float) -> None:
-        self.lat, self.lon = lat, lon
+
+class _Cut:
+    """One tile of ``radius_m`` cut around (lat, lon): queued, running, then done with a tile or a failure."""
+
+    def __init__(self, lat: float, lon: float, radius_m: float) -> None:
+        self.lat, self.lon, self.radius_m = lat, lon, radius_m
         self.tile: MapTile | None = None
         self.failure = ""
         self.done = False
         self.finished_at = math.inf
 
-    def covers(self, lat: float, lon: float, radius_m: float, tile_radius_m: float) -> bool:
+    def covers(self, lat: float, lon: float, radius_m: float) -> bool:
         """Whether the circle of ``radius_m`` around (lat, lon) lies inside this cut's tile (as MapTile.covers)."""
-        return ground_distance_m(self.lat, self.lon, lat, lon) + radius_m <= tile_radius_m
+        return ground_distance_m(self.lat, self.lon, lat, lon) + radius_m <= self.radius_m
 
 
 class TileHolder:
@@ -82,7 +94,7 @@ class TileHolder:
     """
 
     def __init__(self, open_source: Callable[[], RoadSourceLike], tile_radius_m: float, view_radius_m: float,
-                 prefetch_m: float, capacity: int = 4, retry_s: float = 5.0) -> None:
+                 prefetch_m: float, capacity: int = 8, retry_s: float = 5.0) -> None:
         if not (view_radius_m > 0 and prefetch_m >= 0 and tile_radius_m > view_radius_m + prefetch_m):
             raise ValueError(f"need tile_radius_m ({tile_radius_m}) > view_radius_m ({view_radius_m}) + "
                              f"prefetch_m ({prefetch_m}) >= 0")
@@ -91,6 +103,7 @@ class TileHolder:
         self.tile_radius_m = float(tile_radius_m)
         self.view_radius_m = float(view_radius_m)
         self.prefetch_m = float(prefetch_m)
+        self.first_radius_m = min(self.view_radius_m + FIRST_MARGIN_M, self.tile_radius_m)
         self.capacity = capacity
         self.retry_s = float(retry_s)
         self._open_source = open_source
@@ -144,7 +157,10 @@ class TileHolder:
         """Cut the tile of ``cut`` (registered as running) and hold it; on any thread, without the lock."""
         failure, tile = "", None
         try:
-            tile = self._source.tile(cut.lat, cut.lon, self.tile_radius_m)
+            tile = self._source.tile(cut.lat, cut.lon, cut.radius_m)
+            if len(tile) == 0 and cut.radius_m < self.tile_radius_m:  # no road in view: is there a map here?
+                cut.radius_m = self.tile_radius_m
+                tile = self._source.tile(cut.lat, cut.lon, cut.radius_m)
         except (MapvalError, ValueError) as exc:
             failure = f"no map coverage at {cut.lat:.6f}, {cut.lon:.6f}: {exc}"
         except Exception as exc:  # noqa: BLE001 - a cut left running would hold every frame there; say why instead
@@ -165,21 +181,24 @@ class TileHolder:
         for cut in list(self._held):
             if cut.tile is None and now - cut.finished_at >= self.retry_s:
                 self._held.remove(cut)  # a failed cut is tried again after retry_s
-            elif cut.covers(lat, lon, radius_m, self.tile_radius_m):
+            elif cut.covers(lat, lon, radius_m):
                 return cut
         return None
 
     def _pending_covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
         for cut in (*self._running, *([self._queued] if self._queued else [])):
-            if cut.covers(lat, lon, radius_m, self.tile_radius_m):
+            if cut.covers(lat, lon, radius_m):
                 return cut
         return None
 
+    def _covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
+        return self._held_covering(lat, lon, radius_m) or self._pending_covering(lat, lon, radius_m)
+
     def _queue_prefetch(self, lat: float, lon: float) -> None:
-        reach = self.view_radius_m + self.prefetch_m
-        if self._source_error or self._held_covering(lat, lon, reach) or self._pending_covering(lat, lon, reach):
+        if self._source_error or self._covering(lat, lon, self.view_radius_m + self.prefetch_m):
             return
-        self._queued = _Cut(lat, lon)
+        driving = self._covering(lat, lon, self.view_radius_m) is not None  # on a tile, nearing its edge
+        self._queued = _Cut(lat, lon, self.tile_radius_m if driving else self.first_radius_m)
         self._cond.notify_all()
 
     def _answer(self, cut: _Cut, lat: float, lon: float, wait_s: float) -> TileLookup:
@@ -190,9 +209,7 @@ class TileHolder:
             return TileLookup(TileState.NO_COVERAGE, None, cut.failure, wait_s)
         if len(cut.tile) == 0:
             return TileLookup(TileState.NO_COVERAGE, None, f"no map coverage at {lat:.6f}, {lon:.6f}: no roads "
-                              f"within {self.tile_radius_m:g} m of {cut.lat:.6f}, {cut.lon:.6f} in the map", wait_s)
-        if not cut.covers(lat, lon, self.view_radius_m + self.prefetch_m, self.tile_radius_m):
-            self._queue_prefetch(lat, lon)
+                              f"within {cut.radius_m:g} m of {cut.lat:.6f}, {cut.lon:.6f} in the map", wait_s)
         return TileLookup(TileState.READY, cut.tile, "", wait_s)
 
     # -- the public calls -------------------------------------------------------------------------
@@ -232,7 +249,7 @@ class TileHolder:
             if self._source is not None:
                 pending = self._pending_covering(lat, lon, self.view_radius_m)
                 if pending is None or pending is self._queued:  # nobody is cutting it yet: this thread does
-                    cut = pending or _Cut(lat, lon)
+                    cut = pending or _Cut(lat, lon, self.first_radius_m)
                     if cut is self._queued:
                         self._queued = None
                     self._running.append(cut)

@@ -21,13 +21,14 @@ METRE_LAT = 1.0 / 111_200.0  # degrees of latitude per metre, near enough for te
 class GatedSource:
     """A road source whose cuts wait for a gate (to hold a cut "running"), recording who asked where."""
 
-    def __init__(self, empty_beyond_m: float = 1e9, fail_beyond_m: float = 1e9) -> None:
+    def __init__(self, empty_beyond_m: float = 1e9, fail_beyond_m: float = 1e9, road_east_m: float = 0.0) -> None:
         self.gate = threading.Event()
         self.gate.set()
         self.calls: list[tuple[float, float, str]] = []
         self.started = threading.Event()
         self.empty_beyond_m = empty_beyond_m
         self.fail_beyond_m = fail_beyond_m
+        self.road_east_m = road_east_m  # a north-south road this far east of every tile centre
 
     def tile(self, lat: float, lon: float, radius_m: float) -> MapTile:
         self.calls.append((lat, lon, threading.current_thread().name))
@@ -38,10 +39,11 @@ class GatedSource:
             raise RuntimeError("GEOS said no")
         if north_m > self.fail_beyond_m:
             raise MapError("road index query failed: disk I/O error")
-        if north_m > self.empty_beyond_m:
+        if north_m > self.empty_beyond_m or self.road_east_m - 4 > radius_m:
             polygons = np.array([], dtype=object)
         else:
-            polygons = np.array([shapely.box(-4, -radius_m, 4, radius_m)], dtype=object)
+            polygons = np.array([shapely.box(self.road_east_m - 4, -radius_m, self.road_east_m + 4, radius_m)],
+                                dtype=object)
         n = len(polygons)
         return MapTile(LocalFrame(lat, lon), lat, lon, radius_m, polygons, np.arange(n),
                        np.array(["residential"] * n, dtype=object), RoadSegments.empty())
@@ -61,10 +63,10 @@ def test_a_frame_without_a_tile_in_memory_gets_its_own_at_once() -> None:
     holder = holder_of(source)
     found = holder.tile_for(*north(0), wait_s=5.0)
     assert found.state == TileState.READY and found.tile.covers(*north(0), 60) and found.wait_s > 0
-    # it was cut on the frame's own thread, not queued behind anything
-    assert source.calls == [(*north(0), threading.current_thread().name)]
+    # it was cut on the frame's own thread, not queued behind anything, just covering the view (60 + 10 m)
+    assert source.calls == [(*north(0), threading.current_thread().name)] and found.tile.radius_m == 70
     assert (holder.loads, holder.waits) == (1, 1)
-    again = holder.tile_for(*north(10), wait_s=5.0)
+    again = holder.tile_for(*north(8), wait_s=5.0)
     assert again.tile is found.tile and again.wait_s == 0.0 and holder.waits == 1
     holder.close()
 
@@ -144,24 +146,27 @@ def test_drive_the_next_tile_is_cut_before_the_vehicle_leaves_the_old_one() -> N
         found = holder.tile_for(*position, wait_s=5.0)
         assert found.state == TileState.READY and found.tile.covers(*position, 60)
         used.append(found.tile)
-    assert holder.waits == 0
-    assert holder.loads >= 4 and len({id(t) for t in used}) == holder.loads
-    # each new tile was cut 100 m (tile_prefetch_m) before the old one stopped covering the view
-    assert all(call[2] == "mapval-tile" for call in source.calls)
+    assert holder.waits == 0 and all(call[2] == "mapval-tile" for call in source.calls)
+    # the first fix gets a tile just covering its view; the second, on it, the full 300 m one; then a full
+    # tile each time the vehicle comes within 100 m (tile_prefetch_m) of what the current one covers
+    radii = [t.radius_m for t in dict.fromkeys(used)]
+    assert radii[0] == 70 and set(radii[1:]) == {300} and len(radii) >= 5 and len(radii) == holder.loads
+    assert used[1].radius_m == 300
     holder.close()
 
 
 def test_replay_frames_far_apart_each_find_their_tile_while_earlier_ones_keep_theirs() -> None:
     source = GatedSource()
     holder = holder_of(source)
-    places = [north(d) for d in (0.0, 700.0, 1400.0)]
-    for place in places:  # three fixes arrive before the first of their frames is validated
+    places = [north(d) for d in (0.0, 700.0, 1400.0, 2100.0, 2800.0)]
+    for place in places:  # five fixes arrive before the first of their frames is validated
         holder.prefetch(*place)
         assert holder.wait_idle(5)
     for place in places:
         found = holder.tile_for(*place, wait_s=5.0)
         assert found.state == TileState.READY and found.wait_s == 0.0 and found.tile.covers(*place, 60)
-    assert holder.waits == 0 and len(source.calls) == 3
+        assert found.tile.radius_m == 70, "a replay's frame needs no more than its view"
+    assert holder.waits == 0 and len(source.calls) == 5
     holder.close()
 
 
@@ -179,23 +184,33 @@ def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame() -> None:
     source = GatedSource(empty_beyond_m=500, fail_beyond_m=5000)
     holder = holder_of(source, retry_s=0.2)
     found = holder.tile_for(*north(1000), wait_s=5.0)
+    # no road in the view's tile, nor in the full 300 m one cut then to tell
     assert found.state == TileState.NO_COVERAGE and "no roads within 300 m" in found.reason
+    assert len(source.calls) == 2
     for _ in range(10):  # the map does not change: the empty tile answers the next frames there
         assert holder.tile_for(*north(1010), wait_s=5.0).state == TileState.NO_COVERAGE
-    assert len(source.calls) == 1
+    assert len(source.calls) == 2
     failed = holder.tile_for(*north(6000), wait_s=5.0)
     assert failed.state == TileState.NO_COVERAGE and "disk I/O error" in failed.reason
     holder.tile_for(*north(6000), wait_s=5.0)
-    assert len(source.calls) == 2, "a failed cut is not tried again on every frame"
+    assert len(source.calls) == 3, "a failed cut is not tried again on every frame"
     time.sleep(0.25)
     holder.tile_for(*north(6000), wait_s=5.0)
-    assert len(source.calls) == 3, "but again after retry_s"
+    assert len(source.calls) == 4, "but again after retry_s"
     # an unexpected error in a cut is a reason too, and the cut does not stay "running"
     odd = holder.tile_for(*north(20000), wait_s=5.0)
     assert odd.state == TileState.NO_COVERAGE and odd.reason.endswith("failed: RuntimeError: GEOS said no")
     holder.prefetch(*north(30000))
     assert holder.wait_idle(5)
     assert holder.tile_for(*north(30000), wait_s=5.0).reason.endswith("GEOS said no")
+    holder.close()
+
+
+def test_a_place_without_a_road_in_view_is_validated_on_the_full_tile() -> None:
+    source = GatedSource(road_east_m=150.0)  # no road in the 70 m tile of the view, one in the 300 m tile
+    holder = holder_of(source)
+    found = holder.tile_for(*north(0), wait_s=5.0)
+    assert found.state == TileState.READY and found.tile.radius_m == 300 and len(found.tile) == 1
     holder.close()
 
 
