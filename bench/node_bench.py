@@ -292,7 +292,8 @@ def summary(runs: list[dict], target: Target) -> dict:
 
 
 def start(target: Target, args: list[str], env: dict, log: Path) -> None:
-    target.proc = subprocess.Popen([sys.executable, *args, "--ros-args", *target.remaps()],
+    """``args`` (a script or module and its arguments, ending in ``--ros-args ...``) with the target's remaps."""
+    target.proc = subprocess.Popen([sys.executable, *args, *target.remaps()],
                                    stdout=log.open("w"), stderr=subprocess.STDOUT, env=env)
 
 
@@ -337,7 +338,8 @@ def main() -> int:
     results: dict = {"transport": profile, "qos": qos, "map": str(map_file), "overlays_subscribed": args.overlays,
                      "image": "2048x1024 mono8", "load_before": os.getloadavg(), "patterns": {}}
     validator, noop = Target("validator", "/bench/validator", VALIDATION), Target("noop", "/bench/noop", NOOP_ANSWER)
-    start(noop, [str(ROOT / "bench" / "noop_node.py")], env, work / "noop.log")
+    start(noop, [str(ROOT / "bench" / "noop_node.py"), "--ros-args", "-p", f"qos.reliability:={qos}"], env,
+          work / "noop.log")
     bench = Bench([validator, noop], args.overlays, args.best_effort)
     stamp = 1_700_000_000.0
     try:
