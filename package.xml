@@ -7,21 +7,29 @@
   <maintainer email="mapval@example.org">mapval_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- What the code imports: the rclpy layer, and the message packages of the topics it uses
+       (the replayer imports the types a converted bag holds: sensor_msgs, geometry_msgs, tf2_msgs). -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- launch/validator.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- osmium (pyosmium), rosbags, mcap and mcap-ros2-support have no rosdep keys we can rely on:
-       they are install_requires in setup.py; on a ROS install: pip install osmium rosbags mcap mcap-ros2-support -->
+  <!-- osmium (pyosmium) and rosbags have no rosdep keys we can rely on: they are install_requires in
+       setup.py; on a ROS install: pip install osmium rosbags (and for the tests: mcap mcap-ros2-support) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -4,12 +4,22 @@ The default configuration lives once, in ``config/``. A ROS install finds it in
 ``share/mapval_ros/config`` (data_files); a wheel carries a copy as package data
 (``mapval_ros/config``, copied at build time) because pip installs do not place
 data_files where code can find them; an editable install reads the source tree.
+
+The node's executable is ``mapval_validator`` (a console script on every pip
+user's PATH must say whose it is). ``ros2 run mapval_ros validator`` keeps
+working: where setuptools itself writes the console scripts, into setup.cfg's
+ROS script dir ``lib/mapval_ros`` (colcon's install and symlink install), a
+copy named ``validator`` is written beside it. Wheels and pip's editable
+installs take their scripts from the entry points alone, so no bare
+``validator`` reaches a PATH.
 """
 from pathlib import Path
 import shutil
 
 from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py
+from setuptools.command.develop import develop
+from setuptools.command.install_scripts import install_scripts
 
 PACKAGE = "mapval_ros"
 HERE = Path(__file__).resolve().parent
@@ -27,6 +37,18 @@ class BuildPyWithConfig(build_py):
             shutil.copy2(HERE / name, target / Path(name).name)
 
 
+def _with_validator_alias(command: type) -> type:
+    """``command`` that also writes the ``mapval_validator`` script as ``validator`` (see the module docstring)."""
+
+    class WithValidatorAlias(command):
+        def write_script(self, script_name: str, contents, *args, **kwargs) -> None:
+            super().write_script(script_name, contents, *args, **kwargs)
+            if script_name == "mapval_validator":
+                super().write_script("validator", contents, *args, **kwargs)
+
+    return WithValidatorAlias
+
+
 setup(
     name=PACKAGE,
     version="0.1.0",
@@ -35,6 +57,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", CONFIG_FILES),
+        (f"share/{PACKAGE}/launch", ["launch/validator.launch.py"]),
     ],
     python_requires=">=3.10",
     install_requires=[
@@ -46,8 +69,6 @@ setup(
         "pyyaml>=6",
         # mapval_ros/bag/storage.py subclasses rosbags' MCAP storage writer (internals, not API): tested with 0.11.
         "rosbags>=0.11,<0.12",
-        "mcap>=1.1",
-        "mcap-ros2-support>=0.5",
     ],
     extras_require={
         # Only for machines without a ROS 2 Jazzy install: the PyPI wheels of rclpy and messages.
@@ -56,18 +77,20 @@ setup(
             "ros-jazzy-common-interfaces",
             "ros-jazzy-diagnostic-msgs",
         ],
-        "test": ["pytest>=7", "colcon-common-extensions", "colcon-ros"],
+        # mcap reads the converter's bags independently of rosbags in the tests.
+        "test": ["pytest>=7", "colcon-common-extensions", "colcon-ros", "mcap>=1.1", "mcap-ros2-support>=0.5"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",
     maintainer_email="mapval@example.org",
     description="Street-map based validation of semantic segmentation, online as a ROS 2 node.",
     license="Apache-2.0",
-    cmdclass={"build_py": BuildPyWithConfig},
+    cmdclass={"build_py": BuildPyWithConfig, "install_scripts": _with_validator_alias(install_scripts),
+              "develop": _with_validator_alias(develop)},
     entry_points={
         "console_scripts": [
             "mapval = mapval_ros.cli:main",
-            "validator = mapval_ros.node.validator:main",
+            "mapval_validator = mapval_ros.node.validator:main",
         ],
     },
 )

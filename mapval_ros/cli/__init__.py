@@ -12,6 +12,7 @@ import importlib
 import sys
 from typing import Sequence
 
+from .. import __version__
 from ..errors import MapvalError
 
 _COMMAND_MODULES: tuple[str, ...] = (
@@ -32,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mapval",
         description="Street-map based validation of semantic segmentation (von Rueden et al., ICPR 2020).",
     )
+    parser.add_argument("--version", action="version", version=f"mapval {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in _COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
