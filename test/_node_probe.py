@@ -100,9 +100,10 @@ def ros_env() -> dict[str, str]:
                 PYTHONUNBUFFERED="1")
 
 
-def start_node(map_file: Path | str, *params: str, log: Path) -> subprocess.Popen:
-    """``mapval node`` in its own process with the probe's remaps and extra ``-p`` parameters."""
-    args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args", *REMAPS]
+def start_node(map_file: Path | str | None, *params: str, log: Path) -> subprocess.Popen:
+    """``mapval node`` in its own process with the probe's remaps and extra ``-p`` parameters (no --map for None)."""
+    args = [sys.executable, "-m", "mapval_ros", "node", *(["--map", str(map_file)] if map_file is not None else []),
+            "--ros-args", *REMAPS]
     for p in params:
         args += ["-p", p]
     return subprocess.Popen(args, stdout=log.open("w"), stderr=subprocess.STDOUT, env=ros_env())
@@ -233,7 +234,7 @@ class Probe:
 
 
 @contextmanager
-def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str) -> Iterator[Probe]:
+def node_and_probe(map_file: Path | str | None, *params: str, log: Path, name: str) -> Iterator[Probe]:
     """``mapval node`` in its own process and a :class:`Probe` matched with it.
 
     After the body the node must still be running, and it must stop cleanly (exit 0) on SIGINT.

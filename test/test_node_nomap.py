@@ -1,4 +1,5 @@
-"""A missing or corrupt map at start: the node starts, reports ERROR "no map" and keeps running.
+"""The map at start and later: a missing or unreadable map file stops the start (one line, exit 2); no map given
+and a map that fails later (a tile that cannot be read) are diagnostics, and the node keeps running.
 
 Its own module, so that no other node of the tests is running in the same graph meanwhile.
 """
@@ -7,13 +8,15 @@ from __future__ import annotations
 import itertools
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from _node_probe import (INPUTS, REMAPS, VALIDATION, Probe, TownFrames, camera_info, image_msg, node_and_probe, ros_env,
-                         start_node, status_of, stop_node)
+from _node_probe import (INPUTS, REMAPS, VALIDATION, TownFrames, camera_info, image_msg, node_and_probe, ros_env,
+                         status_of)
+from mapval_ros.map import open_map, write_index
 
 _stamps = itertools.count(1)
 
@@ -27,24 +30,41 @@ def town(tmp_path_factory) -> TownFrames:
     return TownFrames(tmp_path_factory.mktemp("town"), count=1)
 
 
-@pytest.mark.parametrize("broken", ["missing", "corrupt"])
-def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: TownFrames, broken: str) -> None:
+def _broken_map(tmp_path: Path, broken: str) -> Path:
     if broken == "missing":
-        # the `validator` entry point (`ros2 run mapval_ros validator`) with a converter-style parameters file
-        map_file = tmp_path / "nowhere.osm.pbf"
+        return tmp_path / "nowhere.osm.pbf"
+    if broken == "directory":
+        path = tmp_path / "maps.osm"
+        path.mkdir()
+        return path
+    path = tmp_path / "corrupt.osm.pbf"
+    path.write_bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    return path
+
+
+@pytest.mark.parametrize("entry", ["mapval node", "validator"])
+@pytest.mark.parametrize("broken", ["missing", "directory", "corrupt"])
+def test_a_missing_or_unreadable_map_stops_the_start_with_one_line(tmp_path, broken: str, entry: str) -> None:
+    map_file = _broken_map(tmp_path, broken)
+    if entry == "mapval node":
+        args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args", *REMAPS]
+    else:  # the executable ros2 run starts, with a converter-style parameters file
         params = tmp_path / "mapval_params.yaml"
         params.write_text("mapval_validator:\n  ros__parameters:\n    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, "
                           "pitch: 0.038, yaw: -0.0195}\n    label_encoding: labelIds\n")
-        proc = subprocess.Popen([sys.executable, "-m", "mapval_ros.node.validator", "--ros-args",
-                                 "--params-file", str(params), "-p", f"map_file:={map_file}", *REMAPS],
-                                stdout=(tmp_path / "node.log").open("w"), stderr=subprocess.STDOUT, env=ros_env())
-    else:
-        map_file = tmp_path / "corrupt.osm.pbf"
-        map_file.write_bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes())
-        proc = start_node(map_file, log=tmp_path / "node.log")
-    probe = Probe(f"probe_nomap_{broken}")
-    try:
-        probe.wait_for_node(timeout=30)
+        args = [sys.executable, "-m", "mapval_ros.node.validator", "--ros-args", "--params-file", str(params),
+                "-p", f"map_file:={map_file}", *REMAPS]
+    before = sorted(tmp_path.iterdir())
+    proc = subprocess.run(args, capture_output=True, text=True, env=ros_env(), timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mapval_validator: error: {map_file}"), proc.stderr
+    assert proc.stdout == ""
+    assert sorted(tmp_path.iterdir()) == before
+
+
+def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town: TownFrames) -> None:
+    with node_and_probe(None, log=tmp_path / "node.log", name="probe_nomap_empty") as probe:
         probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
                                and "no map: " in status_of(d, VALIDATION).message for d in probe.diagnostics),
                    10, "the STALE status with no map before any frame")
@@ -54,14 +74,27 @@ def test_node_starts_without_a_usable_map_and_reports_no_map(tmp_path, town: Tow
         probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
         array = probe.diagnostic_at(stamp)
         status = status_of(array, VALIDATION)
-        assert status.level == DiagnosticStatus.ERROR and status.message.startswith("no map: "), status.message
-        assert str(map_file) in status.message
+        assert status.level == DiagnosticStatus.ERROR, status.message
+        assert status.message == "no map: parameter map_file is empty"
         assert status_of(array, INPUTS).level == DiagnosticStatus.ERROR
-        assert proc.poll() is None, "the node keeps running"
-    finally:
-        code = stop_node(proc)
-        probe.close()
-        assert code == 0, (tmp_path / "node.log").read_text()
+
+
+def test_a_tile_that_cannot_be_read_later_is_a_diagnostic(tmp_path, town: TownFrames) -> None:
+    """The index opens at start; overwritten while the node runs, its next tile query fails: a WARN, no exit."""
+    index = tmp_path / "town.roads.sqlite"
+    write_index(open_map(town.map_file), index)
+    with node_and_probe(index, log=tmp_path / "node.log", name="probe_nomap_later") as probe:
+        index.write_bytes(bytes(index.stat().st_size))
+        for _ in range(20):  # until the failed load is reported (the first frames may find it still loading)
+            stamp = far_stamp()
+            probe.pub_info.publish(camera_info())
+            probe.send_pose(stamp, town.poses[0])
+            probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
+            status = status_of(probe.diagnostic_at(stamp), VALIDATION)
+            if not status.message.startswith(("map tile loading", "no camera_info", "no pose")):
+                break
+        assert status.level == DiagnosticStatus.WARN, status.message
+        assert status.message.startswith("no map coverage at ") and "road index query failed" in status.message
 
 
 def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town: TownFrames) -> None:

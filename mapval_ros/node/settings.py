@@ -6,13 +6,17 @@ started without a parameters file and one started with the default file agree.
 Every value a user can set is checked here once: ranges per parameter (also
 given to ROS as descriptor ranges, so ``ros2 param describe`` shows them) and
 the relations between parameters (error ≤ warn threshold, raise_k ≤ window_n).
+A parameter the node does not declare (a typo on the command line or in a
+file) is an error too: ROS would keep it silently and the node would run with
+the default the user meant to change.
 """
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, Iterable
 
 import yaml
 
@@ -108,6 +112,31 @@ def defaults() -> dict[str, Any]:
         missing, extra = set(SPEC_BY_NAME) - set(values), set(values) - set(SPEC_BY_NAME)
         raise ConfigError(f"{path}: parameters differ from the node's (missing {sorted(missing)}, extra {sorted(extra)})")
     return values
+
+
+def unknown_parameter(name: str, known: Iterable[str]) -> str:
+    """The reason a parameter given to the node is not one of ``known``, naming the nearest known one."""
+    nearest = difflib.get_close_matches(name, sorted(known), n=1, cutoff=0.6)
+    hint = f"did you mean {nearest[0]}?" if nearest else f"{NODE_NAME} --help lists the parameters"
+    return f"unknown parameter {name!r}; {hint}"
+
+
+def parameter_lines() -> list[str]:
+    """One line per parameter for ``--help``: name, default, range or choices, whether it can change at run time."""
+    values = defaults()
+    lines = []
+    for spec in SPECS:
+        if spec.choices:
+            allowed = " | ".join(spec.choices)
+        elif spec.low is not None:
+            allowed = f"{spec.low:g} .. {spec.high:g}"
+        else:
+            allowed = ""
+        default = values[spec.name]
+        shown = f'"{default}"' if default == "" else str(default).lower() if isinstance(default, bool) else str(default)
+        runtime = " [run time]" if spec.runtime else ""
+        lines.append(f"  {spec.name:<24} {shown:<10} {allowed:<22} {spec.description}{runtime}")
+    return lines
 
 
 def check_value(name: str, value: Any) -> str:

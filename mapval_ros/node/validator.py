@@ -16,6 +16,7 @@ bounded however fast frames come. Map tiles load on the tile holder's own thread
 """
 from __future__ import annotations
 
+import argparse
 import array
 import math
 import sys
@@ -24,7 +25,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import cv2
 import numpy as np
@@ -37,20 +38,23 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from ..alarms import AlarmTracker, Level
-from ..errors import MapvalError
+from ..errors import ConfigError, MapError, MapvalError
 from ..geo import quaternion_to_yaw
 from ..labels import decode_labels
+from ..map import RoadSource, open_map
 from ..pose_buffer import PoseBuffer
 from ..rosimage import ENCODINGS, image_to_array, to_rgb
 from ..tile_holder import TileHolder, TileState
 from .diagnostics import StatusBuilder, make_array
 from .frame import FrameOutcome, FrameProcessor
 from .inputs import InputMonitor
-from .settings import NODE_NAME, SPECS, Settings, check_value, defaults
+from .settings import NODE_NAME, SPECS, Settings, check_value, defaults, unknown_parameter
 from .teardown import shut_down
+from .usage import DESCRIPTION, usage_epilog
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
 _ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
@@ -125,6 +129,11 @@ class ValidatorNode(Node):
         self._inputs_name = f"{self.get_name()}: inputs"
         for name, value in defaults().items():
             self.declare_parameter(name, value, _descriptor(name))
+        # rclpy keeps the parameters of --params-file and -p in _parameter_overrides (there is no public getter);
+        # one the node never declared would otherwise be dropped without a word.
+        for name in self._parameter_overrides:
+            if not self.has_parameter(name):
+                raise ConfigError(unknown_parameter(name, [p.name for p in self._parameters.values()]))
         self.settings = Settings.from_values({p.name: p.value for p in self.get_parameters([s.name for s in SPECS])})
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -132,7 +141,7 @@ class ValidatorNode(Node):
         self.poses = PoseBuffer(s["max_pose_age"])
         self.alarms = AlarmTracker(s.alarms, s.debounce)
         map_file = s["map_file"]
-        self.tiles = TileHolder(lambda: _open_map(map_file), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"])
+        self.tiles = TileHolder(_map_opener(map_file), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"])
         self.processor = FrameProcessor(s)
 
         qos = QoSProfile(depth=int(s["qos.depth"]), history=HistoryPolicy.KEEP_LAST,
@@ -500,26 +509,45 @@ def heading_yaw(msg: Imu) -> float:
     return quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
-def _open_map(path: str):
-    from ..errors import MapError
-    from ..map import open_map
-
+def _map_opener(path: str) -> Callable[[], RoadSource]:
+    """What the tile holder opens the map with. The file is opened here, before the node spins: a map that
+    is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
+    An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
     if not path:
-        raise MapError("parameter map_file is empty")
-    return open_map(Path(path))
+        def no_map() -> RoadSource:
+            raise MapError("parameter map_file is empty")
+        return no_map
+    source = open_map(Path(path))
+    return lambda: source
+
+
+def _argument_parser() -> argparse.ArgumentParser:
+    """The node's own command line: nothing but --help; everything for ROS goes after --ros-args."""
+    return argparse.ArgumentParser(prog=NODE_NAME, description=DESCRIPTION, epilog=usage_epilog(),
+                                   usage=f"{NODE_NAME} [-h] [--ros-args ...]",
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run mapval_ros validator [--ros-args ...]`` / ``mapval node``."""
+    """``ros2 run mapval_ros mapval_validator [--ros-args ...]`` (also ``validator``) / ``mapval node``."""
+    argv = list(args) if args is not None else sys.argv
     try:
-        rclpy.init(args=list(args) if args is not None else sys.argv)
+        own = remove_ros_args(argv)[1:]
+        _, unknown = _argument_parser().parse_known_args(own)  # --help prints the usage and exits 0 here
+        if unknown:
+            raise ConfigError(f"unrecognized arguments: {' '.join(unknown)} (ROS arguments go after --ros-args; "
+                              "see --help)")
+        rclpy.init(args=argv)
     except rclpy._rclpy_pybind11.RCLError as exc:  # a malformed -p, -r or --params-file
-        print(f"mapval_validator: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        print(f"{NODE_NAME}: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return 2
+    except ConfigError as exc:
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         return 2
     try:
         node = ValidatorNode()
     except (MapvalError, rclpy.exceptions.ParameterException) as exc:
-        print(f"mapval_validator: error: {exc}", file=sys.stderr)
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         shut_down()
         return 2
     executor = SingleThreadedExecutor()
