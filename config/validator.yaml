@@ -51,6 +51,10 @@ mapval_validator:
     # Draw the camera overlay on the camera image (topic `image`, rgb8/bgr8, matched to the frame by stamp)
     # instead of on the label colours. Off by default: every image is 6 MB to receive even when no one looks.
     camera_image: false
+    # How the camera image comes, in image_transport's terms: raw (`image`, sensor_msgs/Image) or compressed
+    # (`image/compressed` after remapping `image`, sensor_msgs/CompressedImage, PNG or JPEG as compressed_image_transport
+    # writes it; decoded only for the frames whose camera overlay is drawn).
+    image_transport: raw
     # Frames waiting for the worker thread; when full the oldest is dropped (counted in frames_dropped).
     # 1 = always the latest frame only; 2 also absorbs one slow frame without a drop.
     frame_queue: 2

@@ -29,6 +29,8 @@ NODE_NAME = "mapval_validator"
 LABEL_ENCODINGS = ("labelIds", "trainIds", "color")
 RELIABILITIES = ("reliable", "best_effort")
 CORRECTIONS = ("none", "self")
+#: image_transport's names for the two ways a camera image can come (its parameter is also image_transport).
+IMAGE_TRANSPORTS = ("raw", "compressed")
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("overlay_max_hz", "draw and publish the overlays for at most this many frames a second (0 = every frame)",
               0.0, 100.0, runtime=True),
     ParamSpec("camera_image", "subscribe to 'image' (the camera image, same stamps) and draw the camera overlay on it"),
+    ParamSpec("image_transport", "how the camera image comes: raw ('image', sensor_msgs/Image) or compressed "
+              "('image/compressed', sensor_msgs/CompressedImage, PNG or JPEG)", choices=IMAGE_TRANSPORTS),
     ParamSpec("frame_queue", "frames waiting for the worker; when full the oldest is dropped (1 = latest only)", 1, 10),
     ParamSpec("correction", "localization correction: none, or self (dense search on the incoming segmentation, "
               "smoothed over time; biases the validation, see README)", choices=CORRECTIONS, runtime=True),

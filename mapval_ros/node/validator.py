@@ -39,9 +39,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from rclpy.utilities import remove_ros_args
-from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix, NavSatStatus
 
 from ..alarms import AlarmTracker, Level
+from ..compressed_image import compressed_to_rgb
 from ..errors import ConfigError, MapError, MapvalError
 from ..geo import quaternion_to_yaw
 from ..labels import decode_labels
@@ -157,8 +158,11 @@ class ValidatorNode(Node):
                                                  event_callbacks=self._qos_events("fix"))
         self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos,
                                                      event_callbacks=self._qos_events("heading"))
-        self._camera_images: dict[tuple[int, int], Image] = {}
-        if s["camera_image"]:
+        self._camera_images: dict[tuple[int, int], Image | CompressedImage] = {}
+        if s["camera_image"] and s["image_transport"] == "compressed":  # image_transport: <base topic>/compressed
+            self.create_subscription(CompressedImage, f"{self.resolve_topic_name('image')}/compressed",
+                                     self._on_camera_image, qos)
+        elif s["camera_image"]:
             self.create_subscription(Image, "image", self._on_camera_image, qos)
         self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
         self.pub_camera_overlay = self.create_publisher(Image, "~/overlay_camera", 2)
@@ -223,7 +227,7 @@ class ValidatorNode(Node):
     def _on_segmentation(self, msg: Image) -> None:
         self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation")))
 
-    def _on_camera_image(self, msg: Image) -> None:
+    def _on_camera_image(self, msg: Image | CompressedImage) -> None:
         """Keep the last few camera images by stamp; the frame with the same stamp draws its overlay on one."""
         images = self._camera_images
         images[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
@@ -385,8 +389,11 @@ class ValidatorNode(Node):
             status.add("camera_image", "none with the frame's stamp")
             return None
         try:
-            rgb = to_rgb(image_to_array(image.height, image.width, image.encoding, image.is_bigendian,
-                                        image.step, image.data), image.encoding)
+            if isinstance(image, CompressedImage):
+                rgb = compressed_to_rgb(image.format, image.data)
+            else:
+                rgb = to_rgb(image_to_array(image.height, image.width, image.encoding, image.is_bigendian,
+                                            image.step, image.data), image.encoding)
         except MapvalError as exc:
             status.add("camera_image", f"rejected: {exc}")
             return None
