@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from _node_probe import ros_env
 
+from mapval_ros.tools.demo import DemoPlan, Sample, node_command, replayed_topics
+
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -43,24 +45,28 @@ def test_demo_runs_the_sample_and_writes_overlays_and_summary(demo_run) -> None:
 
 def test_demo_on_the_sample_raises_and_clears_the_fp_and_fn_alarms(demo_run) -> None:
     """The sample's schedule (bags/README.md): a false-positive stretch, clean frames, a false-negative
-    stretch, clean frames; with the node's default alarm parameters both alarms are raised, then cleared."""
+    stretch, clean frames; with the node's default alarm parameters the FP alarm is raised at frame 4 and
+    cleared at frame 10, the FN and dice alarms raised at frame 13 and cleared at 19; each said on its own."""
     out, proc = demo_run
     summary = json.loads((out / "summary.json").read_text())
-    raised = " ".join(summary["alarm_messages"])
-    assert re.search(r"false-positive road: IoS 0\.\d+ < 0\.85", raised), summary["alarm_messages"]
-    assert re.search(r"false-negative road: IoM 0\.\d+ < 0\.85", raised), summary["alarm_messages"]
-    assert summary["alarms_raised"] >= 2
-    cleared = [c.split(" at ")[0] for c in summary["cleared_alarms"]]
-    assert {"false-positive road", "false-negative road"} <= set(cleared), summary["cleared_alarms"]
-    assert summary["alarms_cleared"] == len(summary["cleared_alarms"])
-    # The FP alarm is raised during the FP stretch and cleared before the FN one is raised.
+    raised = [(r["alarm"], r["metric"], r["frame"]) for r in summary["raised"]]
+    assert raised == [("false-positive road", "IoS", 4), ("false-negative road", "IoM", 13),
+                      ("road disagreement", "dice", 13)], summary["raised"]
+    assert re.fullmatch(r"IoS 0\.\d+ < 0\.85", summary["raised"][0]["message"])
+    assert summary["alarms_raised"] == len(summary["raised"])
+    cleared = [(c["alarm"], c["frame"]) for c in summary["cleared"]]
+    assert cleared == [("false-positive road", 10), ("false-negative road", 19), ("road disagreement", 19)]
+    assert summary["alarms_cleared"] == len(summary["cleared"])
     levels = [f["level"] for f in summary["frames"]]
     assert levels[-1] == "OK" and "WARN" in levels
-    first_fn = next(i for i, f in enumerate(summary["frames"]) if f["message"].startswith("false-negative road"))
-    assert any(f["message"].startswith("false-positive road") for f in summary["frames"][:first_fn])
-    assert summary["frames"][first_fn - 1]["level"] == "OK"
-    assert f"alarms raised: {summary['alarms_raised']} (" in proc.stdout
-    assert f"alarms cleared: {summary['alarms_cleared']} (" in proc.stdout
+    assert [f["frame"] for f in summary["frames"]] == sorted(f["frame"] for f in summary["frames"])
+    lines = proc.stdout.splitlines()
+    at = lines.index(f"  alarms raised: {summary['alarms_raised']}")
+    assert lines[at + 1] == (f"    false-positive road at frame 4 ({summary['raised'][0]['stamp']}): "
+                             f"{summary['raised'][0]['message']}")
+    assert f"    road disagreement at frame 19 ({summary['cleared'][2]['stamp']})" in lines
+    frame4 = next(f for f in summary["frames"] if f["frame"] == 4)
+    assert (out / "overlays" / f"frame0004_{frame4['stamp']}_bev.png").is_file()
 
 
 def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
@@ -68,6 +74,48 @@ def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
                            str(tmp_path / "out")], capture_output=True, text=True, env=ros_env(), timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"mapval demo: error: {tmp_path} is not a rosbag2 bag (no metadata.yaml)"
+
+
+@pytest.mark.parametrize("case", ["missing map", "corrupt map", "out is a file", "negative rate"])
+def test_bad_demo_input_is_one_line_before_anything_starts_or_is_written(tmp_path, case: str) -> None:
+    """Checked before the node starts: no 30 s of "no map" per frame, no folder left behind, no raw errno."""
+    bag = PROJECT_ROOT / "bags" / "darmstadt"
+    out = tmp_path / "out"
+    args = ["--bag", str(bag), "--out", str(out)]
+    if case == "missing map":
+        args += ["--map", str(tmp_path / "missing.osm")]
+        expected = f"{tmp_path / 'missing.osm'}: no such file"
+    elif case == "corrupt map":
+        (tmp_path / "bad.osm.pbf").write_bytes(b"junk" * 100)
+        args += ["--map", str(tmp_path / "bad.osm.pbf")]
+        expected = f"{tmp_path / 'bad.osm.pbf'}: not a readable OSM file"
+    elif case == "out is a file":
+        out.write_text("mine")
+        expected = f"--out {out} exists and is not a folder"
+    else:
+        args += ["--rate", "-2"]
+        expected = "--rate must be a positive factor, got -2"
+    before = sorted(tmp_path.rglob("*"))
+    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "demo", *args], capture_output=True, text=True,
+                          env=ros_env(), timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mapval demo: error: {expected}"), proc.stderr
+    assert proc.stdout == "" and sorted(tmp_path.rglob("*")) == before
+    if case == "out is a file":
+        assert out.read_text() == "mine"
+
+
+def test_the_node_takes_the_camera_image_raw_or_compressed_as_the_bag_holds_it() -> None:
+    sample = Sample(Path("bag"), Path("town.osm"), None)
+    base = {"/segmentation/prediction": 20, "/camera/camera_info": 20, "/gps/fix": 20, "/gps/heading": 20}
+    for topic, transport in (("/camera/image_raw", "raw"), ("/camera/image_raw/compressed", "compressed")):
+        plan = DemoPlan(sample, "/segmentation/prediction", {**base, topic: 20}, (), 1.0)
+        command = node_command(plan)
+        assert "image:=/camera/image_raw" in command and f"image_transport:={transport}" in command
+        assert topic in replayed_topics(plan)
+    plan = DemoPlan(sample, "/segmentation/prediction", base, (), 1.0)
+    assert "camera_image:=true" not in node_command(plan) and len(replayed_topics(plan)) == 4
 
 
 def test_without_bags_the_demo_makes_the_same_sample(tmp_path) -> None:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -29,17 +30,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..tools.demo import find_sample, generate_sample, run_demo, sample_at
+    from ..tools.demo import find_sample, generate_sample, prepare, run_demo, sample_at
 
+    # Every input is checked before a process starts or a file is written.
     if args.map is not None and args.bag is None:
         raise ConfigError("--map needs --bag")
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise ConfigError(f"--rate must be a positive factor, got {args.rate:g}")
+    if args.out.exists() and not args.out.is_dir():
+        raise ConfigError(f"--out {args.out} exists and is not a folder")
     sample = sample_at(args.bag, args.map) if args.bag is not None else find_sample(SAMPLE_DIR)
+    plan = prepare(sample, args.segmentation, args.rate) if sample is not None else None
     args.out.mkdir(parents=True, exist_ok=True)
-    if sample is None:
+    if plan is None:
         print(f"mapval demo: no sample bag in {SAMPLE_DIR}; making it from the synthetic town ...",
               file=sys.stderr, flush=True)
-        sample = generate_sample(Path(tempfile.mkdtemp(prefix="sample_", dir=args.out)))
-    summary = run_demo(sample, args.out, args.segmentation, args.rate)
+        plan = prepare(generate_sample(Path(tempfile.mkdtemp(prefix="sample_", dir=args.out))), args.segmentation,
+                       args.rate)
+    summary = run_demo(plan, args.out)
     for line in summary.lines():
         print(line)
     return 0 if summary.frames_validated > 0 else 1

@@ -2,7 +2,8 @@
 
 The demo finds the sample bag (``bags/`` in the source tree, or one given), or
 generates one on the spot from the synthetic town (``mapval synth`` then
-``mapval convert``), then:
+``mapval convert``), checks everything it needs before it starts anything
+(:func:`prepare`: the bag, its topics, the map), then:
 
 1. starts ``mapval node`` (its own process) with the bag's ``mapval_params.yaml`` and
    remaps onto the bag's topics;
@@ -10,7 +11,10 @@ generates one on the spot from the synthetic town (``mapval synth`` then
 3. starts ``mapval replay`` (its own process) on the topics the node reads;
 4. shows ``/diagnostics`` with the monitor and writes every overlay as a PNG;
 5. when the replay is over and every frame is accounted for, stops the node with
-   SIGINT (as Ctrl-C) and writes a summary (frames, alarms raised and cleared, mean metrics).
+   SIGINT (as Ctrl-C) and writes a summary (frames, each alarm raised and cleared, mean metrics).
+
+Frames are named by their index in the bag (the order of the segmentation
+messages, as the README's tables count them) beside their header stamp.
 
 Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and, unless
 the caller chose another, the shipped Fast DDS profile with a 16 MiB
@@ -21,11 +25,13 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import IO
 
@@ -33,7 +39,7 @@ import numpy as np
 import yaml
 
 from ..alarms import Level, default_alarms
-from ..errors import ConfigError, MapvalError
+from ..errors import MapvalError
 from ..node.teardown import shut_down
 from ..resources import config_path
 
@@ -42,8 +48,10 @@ BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading"
 CAMERA_IMAGE_TOPIC = "/camera/image_raw"
 SEGMENTATION_TOPICS = {"prediction": "/segmentation/prediction", "ground_truth": "/segmentation/ground_truth"}
 VALIDATION = "mapval_validator: road validation"
-#: What each alarm's message starts with ("false-positive road: IoS 0.78 < 0.85"): how a status names its alarms.
-ALARM_MEANINGS = tuple(a.meaning for a in default_alarms())
+#: One raised alarm in a validation status's message ("false-positive road: IoS 0.78 < 0.85", parts joined by
+#: "; "): its meaning, the metric and value against the threshold of its level (WARN's, or ERROR's, lower).
+_ALARM_PART = re.compile(r"(?P<meaning>{}): (?P<text>(?P<label>\S+) \S+ (?:<|>=) (?P<threshold>[0-9.]+))".format(
+    "|".join(re.escape(a.meaning) for a in default_alarms())))
 
 
 class DemoError(MapvalError):
@@ -57,6 +65,26 @@ class Sample:
     params: Path | None
 
 
+@dataclass(frozen=True)
+class DemoPlan:
+    """What the demo will play, checked before anything starts: the sample, the topic, the frames' stamps."""
+
+    sample: Sample
+    segmentation_topic: str
+    counts: dict[str, int]
+    #: Header stamps (``sec.nanosec``) of the segmentation frames in bag order: frame k is the k-th.
+    frame_stamps: tuple[str, ...]
+    rate: float
+
+    def frame_of(self, stamp: str) -> int | None:
+        return self._index.get(stamp)
+
+    @cached_property
+    def _index(self) -> dict[str, int]:
+        return {s: k for k, s in enumerate(self.frame_stamps)}
+
+
+
 @dataclass
 class DemoSummary:
     bag: str
@@ -67,9 +95,11 @@ class DemoSummary:
     frames_validated: int = 0
     frames_dropped: int = 0
     alarms_raised: int = 0
-    alarm_messages: list[str] = field(default_factory=list)
+    #: One entry per alarm raised (an alarm that goes from WARN to ERROR is raised again): alarm, metric and
+    #: value against its threshold, frame index, stamp.
+    raised: list[dict] = field(default_factory=list)
     alarms_cleared: int = 0
-    cleared_alarms: list[str] = field(default_factory=list)
+    cleared: list[dict] = field(default_factory=list)
     mean_ios: float = math.nan
     mean_iom: float = math.nan
     mean_dice: float = math.nan
@@ -78,14 +108,17 @@ class DemoSummary:
     frames: list[dict] = field(default_factory=list)
 
     def lines(self) -> list[str]:
-        alarms = f"{self.alarms_raised}" + (f" ({'; '.join(self.alarm_messages)})" if self.alarm_messages else "")
+        def at(event: dict) -> str:
+            return f"frame {event['frame']} ({event['stamp']})" if event["frame"] is not None else event["stamp"]
+
         return [
             f"mapval demo: {self.bag} against {self.map_file} ({self.segmentation_topic})",
             f"  frames: {self.frames_in_bag} in the bag, {self.frames_processed} processed, "
             f"{self.frames_validated} validated, {self.frames_dropped} dropped",
-            f"  alarms raised: {alarms}",
-            f"  alarms cleared: {self.alarms_cleared}"
-            + (f" ({'; '.join(self.cleared_alarms)})" if self.cleared_alarms else ""),
+            f"  alarms raised: {self.alarms_raised}",
+            *(f"    {event['alarm']} at {at(event)}: {event['message']}" for event in self.raised),
+            f"  alarms cleared: {self.alarms_cleared}",
+            *(f"    {event['alarm']} at {at(event)}" for event in self.cleared),
             f"  mean IoS {self.mean_ios:.3f}  IoM {self.mean_iom:.3f}  dice {self.mean_dice:.3f}",
             f"  overlays: {self.overlays_written} PNG in {Path(self.out) / 'overlays'}",
             f"  summary: {Path(self.out) / 'summary.json'}",
@@ -105,14 +138,18 @@ def sample_at(bag: Path, map_file: Path | None = None) -> Sample:
     """The bag ``bag`` with ``map_file``, or the OSM map in the bag folder or beside it."""
     if not (bag / "metadata.yaml").is_file():
         raise DemoError(f"{bag} is not a rosbag2 bag (no metadata.yaml)")
-    if map_file is None:
-        maps = [p for folder in (bag, bag.parent) for p in sorted(folder.iterdir())
-                if p.is_file() and p.name.endswith((".osm", ".osm.pbf", ".sqlite"))]
-        if not maps:
-            raise DemoError(f"no map (.osm, .osm.pbf, .sqlite) in or beside {bag}; pass --map")
-        map_file = maps[0]
+    if map_file is not None:
+        return Sample(bag, map_file, _params_of(bag))
+    maps = [p for folder in (bag, bag.parent) for p in sorted(folder.iterdir())
+            if p.is_file() and p.name.endswith((".osm", ".osm.pbf", ".sqlite"))]
+    if not maps:
+        raise DemoError(f"no map (.osm, .osm.pbf, .sqlite) in or beside {bag}; pass --map")
+    return Sample(bag, maps[0], _params_of(bag))
+
+
+def _params_of(bag: Path) -> Path | None:
     params = bag / "mapval_params.yaml"
-    return Sample(bag, map_file, params if params.is_file() else None)
+    return params if params.is_file() else None
 
 
 def find_sample(root: Path) -> Sample | None:
@@ -146,8 +183,60 @@ def generate_sample(work: Path) -> Sample:
     if not metadata:
         raise DemoError(f"converting the generated dataset in {dataset} wrote no bag")
     bag = metadata[0].parent
-    params = bag / "mapval_params.yaml"
-    return Sample(bag, dataset / "town.osm", params if params.is_file() else None)
+    return Sample(bag, dataset / "town.osm", _params_of(bag))
+
+
+def frame_stamps(bag: Path, topic: str) -> tuple[str, ...]:
+    """Header stamps of the messages on ``topic`` in bag order (what the node's diagnostics are stamped with)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    from ..bag.messages import TYPESTORE
+
+    try:
+        with Reader(bag) as reader:
+            connections = [c for c in reader.connections if c.topic == topic]
+            return tuple(_stamp_key(TYPESTORE.deserialize_cdr(data, conn.msgtype).header.stamp)
+                         for conn, _, data in reader.messages(connections=connections))
+    except (ReaderError, OSError) as exc:
+        raise DemoError(f"cannot read {bag}: {exc}") from None
+
+
+def prepare(sample: Sample, segmentation: str = "prediction", rate: float = 1.0) -> DemoPlan:
+    """Check what the demo needs before it starts a process or writes a file: the bag and its topic, the map
+    (opened once, as the node will); a :class:`MapvalError` with the reason otherwise."""
+    from ..map import open_map
+
+    seg_topic = SEGMENTATION_TOPICS[segmentation]
+    counts = bag_message_counts(sample.bag)
+    if seg_topic not in counts:
+        raise DemoError(f"{sample.bag} has no {seg_topic} (topics: {', '.join(sorted(counts))})")
+    open_map(sample.map_file).close()
+    return DemoPlan(sample, seg_topic, counts, frame_stamps(sample.bag, seg_topic), rate)
+
+
+def node_command(plan: DemoPlan) -> list[str]:
+    """``mapval node`` with the bag's parameters and remaps onto its topics; the camera image raw or compressed."""
+    sample, counts = plan.sample, plan.counts
+    command = [sys.executable, "-m", "mapval_ros", "node", "--map", str(sample.map_file)]
+    if sample.params is not None:
+        command += ["--params-file", str(sample.params)]
+    # Every overlay is written; and one tile for the whole sample, whose frames are poses all over its
+    # town rather than a drive (a jump of hundreds of metres between frames would find the next tile loading).
+    command += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-p", "tile_radius_m:=1500.0",
+                "-r", f"segmentation:={plan.segmentation_topic}"]
+    for name, topic in BAG_TOPICS.items():
+        command += ["-r", f"{name}:={topic}"]
+    if CAMERA_IMAGE_TOPIC in counts or f"{CAMERA_IMAGE_TOPIC}/compressed" in counts:  # the camera overlay on it
+        transport = "raw" if CAMERA_IMAGE_TOPIC in counts else "compressed"
+        command += ["-r", f"image:={CAMERA_IMAGE_TOPIC}", "-p", "camera_image:=true",
+                    "-p", f"image_transport:={transport}"]
+    return command
+
+
+def replayed_topics(plan: DemoPlan) -> list[str]:
+    camera = [t for t in (CAMERA_IMAGE_TOPIC, f"{CAMERA_IMAGE_TOPIC}/compressed") if t in plan.counts][:1]
+    return [plan.segmentation_topic, *BAG_TOPICS.values(), *camera]
 
 
 def ros_environment() -> dict[str, str]:
@@ -181,15 +270,21 @@ def _stamp_key(stamp) -> str:
     return f"{stamp.sec}.{stamp.nanosec:09d}"
 
 
-def active_alarms(message: str) -> set[str]:
+def active_alarms(message: str) -> dict[str, re.Match]:
     """The alarms a validation status reports as raised, by meaning: its message lists one
     ``"<meaning>: ..."`` part per raised alarm, joined by ``"; "`` (an OK frame's message names none)."""
-    return {meaning for part in message.split("; ") for meaning in ALARM_MEANINGS if part.startswith(meaning + ":")}
+    return {match["meaning"]: match for match in map(_ALARM_PART.match, message.split("; ")) if match}
 
 
-def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: float = 1.0,
-             stream: IO[str] | None = None, discovery_timeout: float = 30.0) -> DemoSummary:
-    """Run node + replayer on ``sample``, show the monitor on ``stream``, write overlays and the summary to ``out``."""
+def _node_error(log: Path) -> str:
+    """The node's own one-line reason for not starting, from its log ("" when it gave none)."""
+    lines = [line for line in _tail(log, 50).splitlines() if line.startswith("mapval_validator: error: ")]
+    return lines[-1].removeprefix("mapval_validator: error: ") if lines else ""
+
+
+def run_demo(plan: DemoPlan, out: Path, stream: IO[str] | None = None,
+             discovery_timeout: float = 30.0) -> DemoSummary:
+    """Run node + replayer on ``plan``, show the monitor on ``stream``, write overlays and the summary to ``out``."""
     import cv2
     import rclpy
     from rclpy.qos import QoSProfile
@@ -199,34 +294,15 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
     from .monitor import level_of, run_monitor
 
     stream = stream if stream is not None else sys.stdout
-    if not (math.isfinite(rate) and rate > 0):
-        raise ConfigError(f"--rate must be positive, got {rate}")
-    seg_topic = SEGMENTATION_TOPICS[segmentation]
-    counts = bag_message_counts(sample.bag)
-    if seg_topic not in counts:
-        raise DemoError(f"{sample.bag} has no {seg_topic} (topics: {', '.join(sorted(counts))})")
-    summary = DemoSummary(str(sample.bag), str(sample.map_file), seg_topic, counts[seg_topic], out=str(out))
+    sample, seg_topic, rate = plan.sample, plan.segmentation_topic, plan.rate
+    summary = DemoSummary(str(sample.bag), str(sample.map_file), seg_topic, plan.counts[seg_topic], out=str(out))
     overlays = out / "overlays"
     overlays.mkdir(parents=True, exist_ok=True)
     env = ros_environment()
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")})
-
-    node_cmd = [sys.executable, "-m", "mapval_ros", "node", "--map", str(sample.map_file)]
-    if sample.params is not None:
-        node_cmd += ["--params-file", str(sample.params)]
-    # Every overlay is written; and one tile for the whole sample, whose frames are poses all over its
-    # town rather than a drive (a jump of hundreds of metres between frames would find the next tile loading).
-    node_cmd += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-p", "tile_radius_m:=1500.0",
-                 "-r", f"segmentation:={seg_topic}"]
-    for name, topic in BAG_TOPICS.items():
-        node_cmd += ["-r", f"{name}:={topic}"]
-    replayed = [seg_topic, *BAG_TOPICS.values()]
-    if CAMERA_IMAGE_TOPIC in counts:  # draw the camera overlay on the camera image
-        node_cmd += ["-r", f"image:={CAMERA_IMAGE_TOPIC}", "-p", "camera_image:=true"]
-        replayed.append(CAMERA_IMAGE_TOPIC)
     node_log = out / "node.log"
     replay_log = out / "replay.log"
-    node_proc = subprocess.Popen(node_cmd, stdout=node_log.open("w"), stderr=subprocess.STDOUT, env=env)
+    node_proc = subprocess.Popen(node_command(plan), stdout=node_log.open("w"), stderr=subprocess.STDOUT, env=env)
     replay_proc: subprocess.Popen | None = None
     rclpy.init()
     node = None
@@ -238,7 +314,10 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
             if msg.encoding != "rgb8":
                 return
             rgb = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, 3)
-            cv2.imwrite(str(overlays / f"{_stamp_key(msg.header.stamp)}_{kind}.png"), rgb[:, :, ::-1])
+            stamp = _stamp_key(msg.header.stamp)
+            index = plan.frame_of(stamp)
+            name = f"frame{index:04d}_{stamp}" if index is not None else stamp
+            cv2.imwrite(str(overlays / f"{name}_{kind}.png"), rgb[:, :, ::-1])
             written["n"] += 1
 
         node.create_subscription(Image, "/mapval_validator/overlay", lambda m: save("bev", m), QoSProfile(depth=10))
@@ -248,7 +327,9 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
         while not (node.count_subscribers(seg_topic) > 0 and node.count_publishers("/diagnostics") > 0
                    and node.count_publishers("/mapval_validator/overlay") > 0):
             if node_proc.poll() is not None:
-                raise DemoError(f"the validator node exited with code {node_proc.returncode}:\n{_tail(node_log)}")
+                reason = _node_error(node_log)
+                raise DemoError(f"the validator node did not start: {reason}" if reason else
+                                f"the validator node exited with code {node_proc.returncode}:\n{_tail(node_log)}")
             if time.monotonic() > deadline:
                 raise DemoError(f"the validator node did not appear within {discovery_timeout:g} s:\n{_tail(node_log)}")
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -256,11 +337,11 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
               file=stream, flush=True)
 
         replay_cmd = [sys.executable, "-m", "mapval_ros", "replay", str(sample.bag), "--rate", str(rate),
-                      "--topics", *replayed, "--wait-for-subscribers", "1",
+                      "--topics", *replayed_topics(plan), "--wait-for-subscribers", "1",
                       "--wait-timeout", str(discovery_timeout)]
         replay_proc = subprocess.Popen(replay_cmd, stdout=replay_log.open("w"), stderr=subprocess.STDOUT, env=env)
         frames: dict[str, dict] = {}
-        state = {"replay_done": math.inf, "active": set()}
+        state: dict = {"replay_done": math.inf, "active": {}}
 
         def on_array(array) -> None:
             for status in array.status:
@@ -270,21 +351,26 @@ def run_demo(sample: Sample, out: Path, segmentation: str = "prediction", rate: 
                 level = level_of(status.level)
                 # A frame's status; the 1 Hz STALE republish repeats the last frame's values under a wall-clock stamp.
                 if level is not Level.STALE and "frames_processed" in got and "latency_ms" in got:
-                    frames[_stamp_key(array.header.stamp)] = {
-                        "stamp": _stamp_key(array.header.stamp), "level": level.name, "message": status.message,
+                    stamp = _stamp_key(array.header.stamp)
+                    frame = plan.frame_of(stamp)
+                    frames[stamp] = {
+                        "frame": frame, "stamp": stamp, "level": level.name, "message": status.message,
                         **{k: float(got[k]) for k in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2") if k in got}}
                     summary.frames_processed = int(got["frames_processed"])
                     summary.frames_validated = int(got["frames_validated"])
                     summary.frames_dropped = int(got["frames_dropped"])
-                    raised = int(got.get("alarms_raised", summary.alarms_raised))
-                    if raised > summary.alarms_raised:
-                        summary.alarm_messages.append(status.message)
-                    summary.alarms_raised = raised
-                    if "ios" in got:  # a validated frame: an alarm it no longer lists has cleared
+                    summary.alarms_raised = int(got.get("alarms_raised", summary.alarms_raised))
+                    if "ios" in got:  # a validated frame: the alarms it lists against the last validated one's
                         active = active_alarms(status.message)
-                        for meaning in sorted(state["active"] - active):
+                        for meaning, part in active.items():
+                            before = state["active"].get(meaning)
+                            # new, or now at the lower (ERROR) threshold: raised; back at WARN's is ERROR clearing
+                            if before is None or float(part["threshold"]) < float(before["threshold"]):
+                                summary.raised.append({"alarm": meaning, "metric": part["label"], "frame": frame,
+                                                       "stamp": stamp, "message": part["text"]})
+                        for meaning in [m for m in state["active"] if m not in active]:
                             summary.alarms_cleared += 1
-                            summary.cleared_alarms.append(f"{meaning} at {_stamp_key(array.header.stamp)}")
+                            summary.cleared.append({"alarm": meaning, "frame": frame, "stamp": stamp})
                         state["active"] = active
 
         def finished() -> bool:
