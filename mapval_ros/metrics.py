@@ -46,6 +46,12 @@ def cell_class_table(occluders: str = "ground") -> np.ndarray:
     return table
 
 
+def metrics_text(ios: float, iom: float, dice: float) -> str:
+    """IoS, IoM and dice as every text shows them (node status, overlays, demo): fractions to 3 decimals, as the
+    parameters' thresholds are written."""
+    return f"IoS {ios:.3f}, IoM {iom:.3f}, dice {dice:.3f}"
+
+
 @dataclass(frozen=True)
 class Metrics:
     """Validation metrics of one frame. Counts are BEV cells; areas are m²."""

@@ -1,16 +1,16 @@
 """What people look at first: the BEV overlay (paper CM1/CM2) and the camera-view error overlay.
 
-BEV overlay: the segmentation in the Cityscapes palette, the map road as a
-translucent black area (over the whole grid, so the map is visible beyond the
-camera's view too), false positives orange red, false negatives pink red, a 10 m
-scale bar, the ego vehicle as a marker at its position below the grid, and a
-legend with the metrics. Camera overlay: the same error regions drawn back onto
-the image pixels that show them, over the RGB image when there is one, else over
-the (washed-out) segmentation colours, with the map road's outline.
+BEV overlay: the segmentation in the Cityscapes palette, washed out, the map road
+as a translucent black area (over the whole grid, so the map is visible beyond
+the camera's view too), false positives orange red, false negatives pink red, a
+10 m scale bar, the ego vehicle as a marker at its position below the grid, and a
+legend: the error, map and unseen colours, the washed-out colours of the labels
+that cover most of the view, and the metrics. Camera overlay: the same error
+regions drawn back onto the image pixels that show them, over the RGB image when
+there is one, else over the (washed-out) segmentation colours, with the map
+road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.metrics.metrics_text`).
 """
 from __future__ import annotations
-
-import math
 
 import cv2
 import numpy as np
@@ -18,20 +18,19 @@ import shapely
 
 from . import palette
 from .bev import BevGrid, BevWarp
-from .labels import PALETTE
-from .metrics import GROUND_CELL, ROAD_CELL, BevFrame, ErrorMasks, Metrics
+from .labels import LABELS, PALETTE
+from .metrics import GROUND_CELL, ROAD_CELL, BevFrame, ErrorMasks, Metrics, metrics_text
 
-#: Height of the legend strip on top of the BEV overlay, pixels.
-LEGEND_HEIGHT = 40
+#: Height of the legend strip on top of the BEV overlay, pixels: colour keys, label keys, metrics.
+LEGEND_HEIGHT = 58
+_KEY = 12  # side of a colour key, pixels
 _SHIFT = 4
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
 _LIGHT_PALETTE = palette.washed_out(PALETTE)
 _LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
-
-
-def _pct(value: float) -> str:
-    return "n/a" if math.isnan(value) else f"{100 * value:.1f}%"
+#: Label id (uint8, license plate at 255) → name, for the legend.
+LABEL_NAMES = {label.id % 256: label.name for label in LABELS}
 
 
 def _project_outline(warp: BevWarp, area: shapely.Geometry, width: int, height: int) -> list[np.ndarray]:
@@ -49,17 +48,37 @@ def _project_outline(warp: BevWarp, area: shapely.Geometry, width: int, height: 
     return np.split(fixed, np.flatnonzero(np.diff(index)) + 1)
 
 
-def _legend(canvas: np.ndarray, metrics: Metrics | None) -> None:
-    """Top strip: colour keys and the metrics, dark on light."""
-    canvas[:LEGEND_HEIGHT] = (250, 250, 250)
-    x = 6
-    for colour, text in ((palette.FALSE_POSITIVE, "FP"), (palette.FALSE_NEGATIVE, "FN"), ((90, 90, 90), "map")):
-        cv2.rectangle(canvas, (x, 6), (x + 12, 18), colour, -1)
-        cv2.putText(canvas, text, (x + 16, 17), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
-        x += 56
+def _keys(canvas: np.ndarray, top: int, keys: list[tuple[tuple[int, int, int], str]]) -> list[str]:
+    """Colour keys with their names in one row from the left, as many as fit; the names drawn."""
+    x, drawn = 6, []
+    for colour, text in keys:
+        width = _KEY + 4 + cv2.getTextSize(text, _FONT, 0.4, 1)[0][0]
+        if x + width > canvas.shape[1] - 4:
+            break
+        cv2.rectangle(canvas, (x, top), (x + _KEY, top + _KEY), tuple(int(c) for c in colour), -1)
+        cv2.rectangle(canvas, (x, top), (x + _KEY, top + _KEY), palette.INK, 1)
+        cv2.putText(canvas, text, (x + _KEY + 4, top + _KEY - 1), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+        drawn.append(text)
+        x += width + 10
+    return drawn
+
+
+def legend_labels(labels: np.ndarray, visible: np.ndarray) -> list[int]:
+    """Label ids seen in the view, most cells first: the ones the legend keys, as many as fit."""
+    counts = np.bincount(labels[visible].ravel(), minlength=256)
+    order = np.argsort(-counts, kind="stable")
+    return [int(i) for i in order if counts[i] > 0]
+
+
+def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
+    """Top strip, dark on light: error, map and unseen keys; the labels' washed-out colours; the metrics."""
+    canvas[:LEGEND_HEIGHT] = palette.LEGEND_BACKGROUND
+    _keys(canvas, 5, [(palette.FALSE_POSITIVE, "FP"), (palette.FALSE_NEGATIVE, "FN"),
+                      (palette.MAP_ROAD_KEY, "map road"), (palette.NOT_VISIBLE, "not seen")])
+    _keys(canvas, 23, [(_LIGHT_PALETTE[i], LABEL_NAMES[i]) for i in label_ids])
     if metrics is not None:
-        text = f"IoS {_pct(metrics.ios)}  IoM {_pct(metrics.iom)}  dice {_pct(metrics.dice)}"
-        cv2.putText(canvas, text, (6, 34), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+        cv2.putText(canvas, metrics_text(metrics.ios, metrics.iom, metrics.dice), (6, 52), _FONT, 0.4, palette.INK,
+                    1, cv2.LINE_AA)
 
 
 def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid: BevGrid,
@@ -84,7 +103,7 @@ def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid:
             big = cv2.resize(mask.view(np.uint8), (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
             contours, _ = cv2.findContours(big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             cv2.drawContours(body, contours, -1, palette.INK, 1)
-    _legend(canvas, metrics)
+    _legend(canvas, metrics, legend_labels(frame.labels, visible))
     px_per_m = scale / grid.cell
     # Ego marker: a triangle at (x = 0, y = 0) pointing forward, clamped into the bottom margin.
     col0 = (grid.half_width / grid.cell) * scale
@@ -144,7 +163,7 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
         cv2.polylines(out, _project_outline(warp, map_area, width, height), True, palette.MAP_OUTLINE,
                       thickness, cv2.LINE_AA, _SHIFT)
     if metrics is not None:
-        text = f"IoS {_pct(metrics.ios)}  IoM {_pct(metrics.iom)}  dice {_pct(metrics.dice)}"
+        text = metrics_text(metrics.ios, metrics.iom, metrics.dice)
         size = max(0.4, width / 2048 * 1.2)
         (tw, th), _ = cv2.getTextSize(text, _FONT, size, thickness + 1)
         cv2.rectangle(out, (0, 0), (tw + 2 * th, 2 * th), (20, 20, 20), -1)

@@ -22,6 +22,9 @@ NOT_VISIBLE = (235, 235, 235)
 #: Map road outline, scale bar, ego marker and text.
 MAP_OUTLINE = (255, 255, 255)
 INK = (20, 20, 20)
+#: The legend strip, and its key for the map road: the translucent black over a mid grey.
+LEGEND_BACKGROUND = (250, 250, 250)
+MAP_ROAD_KEY = (90, 90, 90)
 
 
 def washed_out(rgb: np.ndarray) -> np.ndarray:

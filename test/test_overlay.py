@@ -11,7 +11,8 @@ import shapely
 
 from _scenes import EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
 from mapval_ros import palette
-from mapval_ros.overlay import LEGEND_HEIGHT
+from mapval_ros.labels import PALETTE
+from mapval_ros.overlay import LEGEND_HEIGHT, legend_labels
 from mapval_ros.validator import FrameValidator
 
 TERRAIN = 22
@@ -92,3 +93,28 @@ def test_camera_overlay_marks_the_error_pixels(result) -> None:
     untouched = ~(is_fp | is_fn)
     untouched[:80] = False
     assert np.mean(np.all(image[untouched] == 90, axis=1)) > 0.97
+
+
+def test_bev_legend_keys_the_label_colours_in_view_and_shows_fractions(result) -> None:
+    """The washed-out label colours under the errors are keyed (road, sidewalk, terrain here), beside FP, FN, map
+    road and not seen; the metrics read as fractions, like the node's status and the demo's console."""
+    validator, out, _ = result
+    image = out.bev_overlay
+    legend = image[:LEGEND_HEIGHT]
+    shown = legend_labels(out.frame.labels, validator.visible)
+    assert set(shown[:3]) == {ROAD, SIDEWALK, TERRAIN}, shown
+
+    def has_key(colour) -> bool:
+        block = np.all(legend == np.asarray(colour, dtype=np.uint8), axis=2).view(np.uint8)
+        return cv2.erode(block, np.ones((9, 9), np.uint8)).any()  # a filled key, not a stray pixel
+
+    for label in (ROAD, SIDEWALK, TERRAIN):
+        assert has_key(palette.washed_out(np.array(PALETTE[label]))), label
+    for colour in (palette.FALSE_POSITIVE, palette.FALSE_NEGATIVE, palette.MAP_ROAD_KEY, palette.NOT_VISIBLE):
+        assert has_key(colour), colour
+    m = out.metrics
+    expected = np.zeros((LEGEND_HEIGHT, image.shape[1], 3), np.uint8)
+    expected[:] = palette.LEGEND_BACKGROUND
+    cv2.putText(expected, f"IoS {m.ios:.3f}, IoM {m.iom:.3f}, dice {m.dice:.3f}", (6, 52), cv2.FONT_HERSHEY_SIMPLEX,
+                0.4, palette.INK, 1, cv2.LINE_AA)
+    np.testing.assert_array_equal(legend[40:], expected[40:])

@@ -47,6 +47,7 @@ from ..errors import ConfigError, MapError, MapvalError
 from ..geo import quaternion_to_yaw
 from ..labels import decode_labels
 from ..map import RoadSource, open_map
+from ..metrics import metrics_text
 from ..pose_buffer import PoseBuffer
 from ..rosimage import ENCODINGS, image_to_array, to_rgb
 from ..tile_holder import TileHolder, TileState
@@ -291,7 +292,7 @@ class ValidatorNode(Node):
                 status.summary(report.level, report.message)
             else:
                 m = outcome.metrics
-                status.summary(Level.OK, f"IoS {m['ios']:.3f}, IoM {m['iom']:.3f}, dice {m['dice']:.3f}")
+                status.summary(Level.OK, metrics_text(m["ios"], m["iom"], m["dice"]))
             if outcome.note:
                 status.merge_summary(Level.OK, outcome.note)
             for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):

@@ -40,6 +40,7 @@ import yaml
 
 from ..alarms import Level, default_alarms
 from ..errors import MapvalError
+from ..metrics import metrics_text
 from ..node.teardown import shut_down
 from ..resources import config_path
 
@@ -119,7 +120,7 @@ class DemoSummary:
             *(f"    {event['alarm']} at {at(event)}: {event['message']}" for event in self.raised),
             f"  alarms cleared: {self.alarms_cleared}",
             *(f"    {event['alarm']} at {at(event)}" for event in self.cleared),
-            f"  mean IoS {self.mean_ios:.3f}  IoM {self.mean_iom:.3f}  dice {self.mean_dice:.3f}",
+            f"  mean {metrics_text(self.mean_ios, self.mean_iom, self.mean_dice)}",
             f"  overlays: {self.overlays_written} PNG in {Path(self.out) / 'overlays'}",
             f"  summary: {Path(self.out) / 'summary.json'}",
         ]
