@@ -1,5 +1,5 @@
 # Default parameters of the mapval validator node (node name mapval_validator).
-# The node reads its defaults from this file (so `ros2 run mapval_ros validator` and
+# The node reads its defaults from this file (so `ros2 run mapval_ros mapval_validator` and
 # `mapval node` agree); pass your own with `--ros-args --params-file FILE`, or single
 # values with `-p name:=value`. Parameters marked [run time] can be changed while the
 # node runs; the others are read once at start. See README, "The validator node".
