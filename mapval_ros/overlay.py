@@ -65,9 +65,9 @@ def _keys(canvas: np.ndarray, top: int, keys: list[tuple[tuple[int, int, int], s
 
 def legend_labels(labels: np.ndarray, visible: np.ndarray) -> list[int]:
     """Label ids seen in the view, most cells first: the ones the legend keys, as many as fit."""
-    counts = np.bincount(labels[visible].ravel(), minlength=256)
+    counts = cv2.calcHist([labels], [0], visible.view(np.uint8), [256], [0, 256]).ravel()
     order = np.argsort(-counts, kind="stable")
-    return [int(i) for i in order if counts[i] > 0]
+    return order[counts[order] > 0].tolist()
 
 
 def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
