@@ -1,4 +1,4 @@
-"""``mapval node``: run the validator node (the same as ``ros2 run mapval_ros validator``)."""
+"""``mapval node``: run the validator node (the same as ``ros2 run mapval_ros mapval_validator``)."""
 from __future__ import annotations
 
 import argparse
@@ -13,7 +13,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the validator node. Defaults come from the shipped config/validator.yaml; "
                     "everything after --ros-args is passed to ROS (--params-file, -p name:=value, "
                     "-r from:=to remaps). Example: mapval node --map town.osm --ros-args "
-                    "-r segmentation:=/segmentation/prediction -r fix:=/gps/fix")
+                    "-r segmentation:=/segmentation/prediction -r fix:=/gps/fix. "
+                    "mapval_validator --help lists the parameters and topics.")
     parser.add_argument("--map", type=Path, help="road map (.osm, .osm.pbf or road index); sets -p map_file:=PATH")
     parser.add_argument("--params-file", type=Path, action="append", default=[],
                         help="a ROS parameters file (repeatable; later files override earlier ones)")

@@ -135,7 +135,7 @@ class ValidatorNode(Node):
         # one the node never declared would otherwise be dropped without a word.
         for name in self._parameter_overrides:
             if not self.has_parameter(name):
-                raise ConfigError(unknown_parameter(name, [p.name for p in self._parameters.values()]))
+                raise ConfigError(unknown_parameter(name, self.list_parameters([], 0).names))
         self.settings = Settings.from_values({p.name: p.value for p in self.get_parameters([s.name for s in SPECS])})
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
