@@ -100,10 +100,11 @@ def ros_env() -> dict[str, str]:
                 PYTHONUNBUFFERED="1")
 
 
-def start_node(map_file: Path | str, *params: str, log: Path, params_file: Path | None = None,
+def start_node(map_file: Path | str | None, *params: str, log: Path, params_file: Path | None = None,
                remaps: list[str] = REMAPS) -> subprocess.Popen:
-    """``mapval node`` in its own process with the probe's remaps, a parameters file and extra ``-p`` parameters."""
-    args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file)]
+    """``mapval node`` in its own process with the probe's remaps, a parameters file and extra ``-p`` parameters
+    (no --map for None)."""
+    args = [sys.executable, "-m", "mapval_ros", "node", *(["--map", str(map_file)] if map_file is not None else [])]
     args += ["--params-file", str(params_file)] if params_file is not None else []
     args += ["--ros-args", *remaps]
     for p in params:
@@ -236,7 +237,7 @@ class Probe:
 
 
 @contextmanager
-def node_and_probe(map_file: Path | str, *params: str, log: Path, name: str,
+def node_and_probe(map_file: Path | str | None, *params: str, log: Path, name: str,
                    params_file: Path | None = None, overlays: bool = True) -> Iterator[Probe]:
     """``mapval node`` in its own process and a :class:`Probe` matched with it.
 
