@@ -31,8 +31,9 @@ mapval_validator:
     # are not one trajectory (a replay jumping between places): no pose is taken across them. [run time]
     max_speed_mps: 70.0
     max_yaw_rate: 2.0
-    # Map tiles held in memory (radius around their centre) and how early the next one is cut:
-    # when the view comes within tile_prefetch_m of the current tile's edge, and around every new fix.
+    # Map tiles: a drive holds tiles of tile_radius_m and the next one is cut when its view comes within
+    # tile_prefetch_m of the current tile's edge; a fix at a new place (a replay jumping, the first fix)
+    # first gets a tile just covering its view. The last 8 tiles stay in memory.
     tile_radius_m: 400.0
     tile_prefetch_m: 150.0
     # A frame whose view no tile in memory covers gets its tile cut at once; it waits at most this long

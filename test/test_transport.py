@@ -15,6 +15,7 @@ import pytest
 
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile
 from mapval_ros.resources import config_path
+from mapval_ros.synth.town import write_town
 
 from _node_probe import ros_env
 
@@ -101,7 +102,7 @@ def test_use_shipped_profile_keeps_the_users_choice() -> None:
 @pytest.mark.parametrize("command", ["node", "replay"])
 def test_node_and_replay_use_the_shipped_segment_unasked_and_the_users_when_set(command: str, bag: Path,
                                                                                tmp_path: Path) -> None:
-    args = (["node", "--map", str(tmp_path / "none.osm")] if command == "node"
+    args = (["node", "--map", str(write_town(tmp_path / "town.osm"))] if command == "node"
             else ["replay", str(bag), "--wait-for-subscribers", "1", "--wait-timeout", "30"])
     started = "validating" if command == "node" else ""
     log = tmp_path / "log.txt"

@@ -73,8 +73,8 @@ SPECS: tuple[ParamSpec, ...] = (
               runtime=True),
     ParamSpec("max_yaw_rate", "two headings implying a faster turn (rad/s) are not one trajectory", 0.1, 100.0,
               runtime=True),
-    ParamSpec("tile_radius_m", "radius of the map tile held in memory, m", 100.0, 20000.0),
-    ParamSpec("tile_prefetch_m", "load the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
+    ParamSpec("tile_radius_m", "radius of the map tiles a drive holds in memory, m", 100.0, 20000.0),
+    ParamSpec("tile_prefetch_m", "cut the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
     ParamSpec("tile_wait_s", "a frame waits at most this long (s) for the map to open or its tile to be cut", 0.0, 60.0,
               runtime=True),
     *(ParamSpec(f"alarms.{metric}_{level}", f"{label} {level} threshold (a frame below it is bad)", 0.0, 1.0, runtime=True)
