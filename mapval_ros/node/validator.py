@@ -361,8 +361,9 @@ class ValidatorNode(Node):
         match = self.poses.match(stamp)
         if match.waiting_for and settings["pose_wait_s"] > 0:  # the frame overtook its fix or heading
             waited = self.poses.wait_for(stamp, settings["pose_wait_s"], settings["stale_timeout_s"])
-            status.add("pose_wait_ms", 1e3 * waited)
-            match = self.poses.match(stamp)
+            if waited > 0:
+                status.add("pose_wait_ms", 1e3 * waited)
+            match = self.poses.match(stamp)  # samples may have come meanwhile, waited for or not
         if match.pose is None:
             reasons = [match.reason]
             for key in match.missing:
