@@ -210,7 +210,8 @@ class Probe:
                              attempts: int = 40) -> tuple[float, DiagnosticArray]:
         """Send the frame (a new stamp each time) until it is validated, always at the pose of its own stamp.
 
-        Topics are not ordered against each other: the first frame may overtake the first camera_info.
+        Topics are not ordered against each other: a first frame may overtake the first camera_info, and
+        the first messages after discovery can take a heartbeat longer than pose_wait_s (then "no pose").
         """
         for _ in range(attempts):
             stamp = stamps()
@@ -219,7 +220,7 @@ class Probe:
             if "ios" in values(status):
                 assert float(values(status)["pose_age_s"]) == 0.0, values(status)
                 return stamp, array
-            assert status.message.startswith("no camera_info"), status.message
+            assert status.message.startswith(("no camera_info", "no pose")), status.message
         raise AssertionError(f"no frame validated in {attempts} attempts")
 
     def set_parameter(self, name: str, value, node: str = "mapval_validator"):
