@@ -35,10 +35,20 @@ def test_index_then_info_on_the_index(osm_dir, tmp_path, capsys):
     assert info["format"] == "index" and info["road_ways"] > 1000
 
 
-@pytest.mark.parametrize("content", [b"", b"\x00garbage" * 100, b"<osm version='0.6'><node id='1'", None])
+_WAY = b"<node id='2' lat='49.1' lon='8.0'/><way id='3'><nd ref='1'/><nd ref='2'/><tag k='highway' v='primary'/></way>"
+
+
+@pytest.mark.parametrize("content", [
+    b"", b"\x00garbage" * 100, b"<osm version='0.6'><node id='1'", None, "directory",
+    b"<osm version='0.6'><node id='1' lat='abc' lon='8.0'/>" + _WAY + b"</osm>",
+    b"<osm version='0.6'><node id='1' lat='nan' lon='8.0'/>" + _WAY + b"</osm>",
+    b"<osm version='0.6'><node id='1' lat='49.0' lon='8.0' timestamp='2015-21-01T00:00:00Z'/>" + _WAY + b"</osm>",
+])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, content):
     path = tmp_path / "bad.osm"
-    if content is not None:
+    if content == "directory":
+        path.mkdir()
+    elif content is not None:
         path.write_bytes(content)
     result = subprocess.run([sys.executable, "-m", "mapval_ros", "map", "info", str(path)],
                             capture_output=True, text=True, timeout=120)
@@ -46,6 +56,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, content):
     assert result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mapval map: error:") and str(path) in lines[0]
+    assert ("is a directory" in lines[0]) == (content == "directory")
 
 
 def test_roadless_file_and_empty_spot_are_errors(tmp_path, capsys):

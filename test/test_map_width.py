@@ -31,16 +31,28 @@ def test_parse_lanes(config):
 
 
 def test_width_tag_wins_and_junk_falls_back(config):
-    assert way_width({"width": "7"}, "residential", config) == (7.0, WidthSource.TAG, False)
-    assert way_width({"width": "7,5", "lanes": "4"}, "primary", config) == (7.5, WidthSource.TAG, False)
+    assert way_width({"width": "7"}, "residential", config) == (7.0, WidthSource.TAG, False, False)
+    assert way_width({"width": "7,5", "lanes": "4"}, "primary", config) == (7.5, WidthSource.TAG, False, False)
     assert way_width({"width:carriageway": "6.5", "width": "12"}, "secondary", config)[0] == 6.5
-    width, source, rejected = way_width({"width": "narrow"}, "residential", config)
-    assert (width, source, rejected) == (4.5, WidthSource.DEFAULT, True)
+    assert way_width({"width": "narrow"}, "residential", config) == (4.5, WidthSource.DEFAULT, True, False)
+    assert way_width({"width:lanes": "3|x"}, "residential", config) == (4.5, WidthSource.DEFAULT, True, False)
+
+
+@pytest.mark.parametrize("tags", [{"lanes": "many"}, {"lanes": "40"}, {"lanes": "2;3"}, {"lanes:forward": "x"},
+                                  {"lanes:forward": "8", "lanes:backward": "8"}])
+def test_junk_lanes_fall_back_to_the_class_default_and_say_so(config, tags):
+    assert way_width(tags, "residential", config) == (4.5, WidthSource.DEFAULT, False, True)
+
+
+def test_junk_lanes_beside_a_usable_lane_count_are_still_reported(config):
+    width, source, _, lanes_rejected = way_width({"lanes": "x", "lanes:forward": "1", "lanes:backward": "1"},
+                                                 "residential", config)
+    assert (source, lanes_rejected) == (WidthSource.LANES, True) and width == pytest.approx(2 * config.lane_width_m)
 
 
 @pytest.mark.parametrize("absurd", ["0", "200 m", "0.5", "51"])
 def test_absurd_width_is_rejected(config, absurd):
-    width, source, rejected = way_width({"width": absurd, "lanes": "2"}, "residential", config)
+    width, source, rejected, _ = way_width({"width": absurd, "lanes": "2"}, "residential", config)
     assert rejected and source is WidthSource.LANES and width == pytest.approx(2 * config.lane_width_m)
 
 

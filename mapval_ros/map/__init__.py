@@ -10,7 +10,7 @@ from pathlib import Path
 from ..errors import MapError
 from .config import RoadConfig
 from .index import IndexRoadSource, write_index
-from .osm_reader import OSM_SUFFIXES, is_osm_path
+from .osm_reader import OSM_SUFFIXES, is_osm_path, require_file
 from .source import OsmRoadSource, RoadSource
 from .stats import MapStats
 from .tile import MapTile, RoadSegments
@@ -28,11 +28,11 @@ def open_map(path: str | Path, config: RoadConfig | None = None) -> RoadSource:
     index carries the configuration it was built with; a different one is an
     error. A file is recognised as an index by SQLite's header, whatever its name.
     Raises :class:`~mapval_ros.errors.MapError` for a missing, unreadable,
-    truncated, empty or roadless file and for an index of another schema version.
+    truncated, empty or roadless file, a directory, and an index of another
+    schema version.
     """
     path = Path(path)
-    if not path.is_file():
-        raise MapError(f"{path}: no such file")
+    require_file(path)
     try:
         with path.open("rb") as f:
             head = f.read(len(SQLITE_MAGIC))

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import MapError
 from .config import RoadConfig
+from .osm_reader import require_file
 from .roads import RoadArrays
 from .source import OsmRoadSource, RoadSource
 from .stats import MapStats
@@ -93,8 +94,7 @@ class IndexRoadSource(RoadSource):
 
     def __init__(self, path: str | Path, config: RoadConfig | None = None) -> None:
         path = Path(path)
-        if not path.is_file():
-            raise MapError(f"{path}: no such file")
+        require_file(path)
         try:
             self._con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, check_same_thread=False)
             version = self._con.execute("PRAGMA user_version").fetchone()[0]

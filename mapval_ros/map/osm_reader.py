@@ -5,9 +5,17 @@ ways and multipolygon relations). Only objects with a ``highway`` or
 ``area:highway`` key reach Python. Ways cut by the extract border (nodes without
 a location) are split at the gaps into pieces; every decision is counted in
 :class:`ReadCounts`, which ``mapval map info`` reports.
+
+That pass needs a file sorted by type and id, with positive ids, each object
+once. A file that is not (an OSM website export, a JOSM file, a joined file) is
+first rewritten into that form (:mod:`.osm_rewrite`) and read the same way, so
+it gives the roads a sorted copy of it gives. An XML file is scanned for that
+up front; in any format the pass itself notices ways out of order, negative ids
+and a road way seen twice, and starts over on the rewritten file.
 """
 from __future__ import annotations
 
+import tempfile
 from array import array
 from collections import Counter
 from dataclasses import dataclass, field
@@ -18,10 +26,15 @@ import osmium
 
 from ..errors import MapError
 from .config import RoadConfig
+from .osm_rewrite import RewriteCounts, is_xml_path, rewrite, scan_xml, unreadable
 from .roads import JOIN_END, JOIN_START, RoadArrays
 from .width import WidthSource, way_width
 
 OSM_SUFFIXES = (".osm", ".osm.pbf", ".pbf", ".osm.gz", ".osm.bz2")
+#: libosmium's coordinate of a node location it never saw (a node missing from the file).
+_UNDEFINED = osmium.osm.Location().x
+#: What libosmium raises for a file it cannot parse (besides its own InvalidLocationError).
+_PARSE_ERRORS = (RuntimeError, ValueError, OverflowError, IndexError, osmium.InvalidLocationError)
 
 
 @dataclass
@@ -34,13 +47,32 @@ class ReadCounts:
     width_tag_rejected: int = 0
     lane_widths: int = 0
     lanes: int = 0
+    lanes_tag_rejected: int = 0
     ways_cut: int = 0
+    #: Road nodes with a coordinate outside ±90° / ±180°: left out, their ways cut there.
+    coordinates_rejected: int = 0
     skipped: Counter = field(default_factory=Counter)
     areas_per_class: Counter = field(default_factory=Counter)
+    #: Set when the file was read through a sorted copy (:mod:`.osm_rewrite`).
+    rewritten: RewriteCounts | None = None
+
+
+class _NeedsRewrite(MapError):
+    """The file breaks an assumption of the fast pass; raised to start over on a rewritten copy."""
 
 
 def is_osm_path(path: Path) -> bool:
     return path.name.lower().endswith(OSM_SUFFIXES)
+
+
+def require_file(path: Path) -> None:
+    """Raise MapError for a path that is not a file a map can be read from, saying what it is."""
+    if path.is_dir():
+        raise MapError(f"{path}: is a directory, not a map file")
+    if not path.exists():
+        raise MapError(f"{path}: no such file")
+    if not path.is_file():
+        raise MapError(f"{path}: not a regular file")
 
 
 def _excluded(tags: osmium.osm.TagList, config: RoadConfig) -> str | None:
@@ -77,6 +109,7 @@ class _Collector:
         self.area_highway = array("h")
         self.area_wkb: list[bytes] = []
         self.wkb = osmium.geom.WKBFactory()
+        self.seen_ways: set[int] = set()
 
     def way(self, w: osmium.osm.Way) -> None:
         tags = w.tags
@@ -92,13 +125,16 @@ class _Collector:
         if reason:
             counts.skipped[reason] += 1
             return
+        if w.id < 0 or w.id in self.seen_ways:
+            raise _NeedsRewrite(f"way {w.id}: a new or repeated id")
+        self.seen_ways.add(w.id)
         nodes = w.nodes
         if len(nodes) < 2:
             counts.skipped["fewer_than_2_nodes"] += 1
             return
         if tags.get("area") == "yes" and nodes[0].ref == nodes[-1].ref:
             return  # a road area: it arrives as an area object
-        width, source, rejected = way_width(tags, highway, self.config)
+        width, source, rejected, lanes_rejected = way_width(tags, highway, self.config)
         n_pieces, cut = self._pieces(nodes)
         if cut:
             counts.ways_cut += 1
@@ -108,6 +144,7 @@ class _Collector:
         counts.road_ways += 1
         counts.ways_per_class[highway] += 1
         counts.width_tag_rejected += rejected
+        counts.lanes_tag_rejected += lanes_rejected
         if source is WidthSource.TAG:
             counts.width_tag += 1
         elif source is WidthSource.LANE_WIDTHS:
@@ -121,7 +158,11 @@ class _Collector:
             self.width_source.append(int(source))
 
     def _pieces(self, nodes: osmium.osm.WayNodeList) -> tuple[int, bool]:
-        """Append the runs of located nodes (two or more, not all at one point); return (runs, was cut)."""
+        """Append the runs of located nodes (two or more, not all at one point); return (runs, was cut).
+
+        A node the file does not hold cuts the way (the extract border); so does
+        one with an impossible coordinate, which is counted apart.
+        """
         runs = 0
         cut = False
         refs: list[int] = []
@@ -133,10 +174,15 @@ class _Collector:
                 refs.append(node.ref)
                 lons.append(loc.lon)
                 lats.append(loc.lat)
-            else:
+                continue
+            if node.ref < 0:
+                raise _NeedsRewrite(f"node {node.ref}: a new id")
+            if loc.x == _UNDEFINED or loc.y == _UNDEFINED:
                 cut = True
-                runs += self._append_run(refs, lons, lats)
-                refs, lons, lats = [], [], []
+            else:
+                self.counts.coordinates_rejected += 1
+            runs += self._append_run(refs, lons, lats)
+            refs, lons, lats = [], [], []
         runs += self._append_run(refs, lons, lats)
         return runs, cut
 
@@ -169,6 +215,8 @@ class _Collector:
         except RuntimeError:
             self.counts.skipped["area_invalid_geometry"] += 1
             return
+        if a.orig_id() < 0:
+            raise _NeedsRewrite(f"area {a.orig_id()}: a new id")
         self.area_id.append(a.orig_id() if a.from_way() else -a.orig_id())
         self.area_highway.append(code)
         self.area_wkb.append(wkb)
@@ -209,10 +257,28 @@ class _Collector:
 def read_osm(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, ReadCounts]:
     """Parse an OSM file into road arrays; raises MapError for a missing, unreadable, truncated or roadless file."""
     path = Path(path)
-    if not path.is_file():
-        raise MapError(f"{path}: no such file")
+    require_file(path)
     if path.stat().st_size == 0:
         raise MapError(f"{path}: file is empty")
+    scan = scan_xml(path) if is_xml_path(path) else None
+    if scan is None or not scan.irregular:
+        try:
+            return _read(path, path, config)
+        except _NeedsRewrite:
+            pass
+    with tempfile.TemporaryDirectory(prefix="mapval-osm-") as tmp:
+        copy = Path(tmp) / "sorted.osm.pbf"
+        rewritten = rewrite(path, copy, scan.deleted if scan is not None else set())
+        try:
+            roads, counts = _read(copy, path, config)
+        except _NeedsRewrite as exc:  # cannot happen for a file rewrite() wrote: say so rather than loop
+            raise MapError(f"{path}: the sorted copy still has {exc}") from None
+    counts.rewritten = rewritten
+    return roads, counts
+
+
+def _read(path: Path, source: Path, config: RoadConfig) -> tuple[RoadArrays, ReadCounts]:
+    """One pass of the fast path over ``path``; errors name ``source`` (the user's file)."""
     collector = _Collector(config)
     processor = (osmium.FileProcessor(str(path))
                  .with_locations()
@@ -225,11 +291,16 @@ def read_osm(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, ReadCoun
             elif obj.is_area():
                 collector.area(obj)
     except RuntimeError as exc:
-        raise MapError(f"{path}: not a readable OSM file (corrupt or truncated?): {exc}") from exc
+        # libosmium's area assembler needs ways in id order, each once (its out_of_order_error).
+        if "out of order" in str(exc) or "twice in input" in str(exc):
+            raise _NeedsRewrite(str(exc)) from None
+        raise unreadable(source, exc) from None
+    except _PARSE_ERRORS as exc:
+        raise unreadable(source, exc) from None
     roads = collector.arrays()
     if len(roads) == 0 and roads.n_areas == 0:
         skipped = collector.counts.skipped
         detail = (f"{sum(skipped.values())} highway objects, all left out: "
                   + ", ".join(f"{k} {v}" for k, v in sorted(skipped.items()))) if skipped else "no highway objects at all"
-        raise MapError(f"{path}: no roads of the configured classes in this file ({detail})")
+        raise MapError(f"{source}: no roads of the configured classes in this file ({detail})")
     return roads, collector.counts

@@ -40,6 +40,13 @@ class MapStats:
     ways_per_class: dict[str, int]
     areas_per_class: dict[str, int]
     skipped: dict[str, int]
+    # Added after the first index schema: an older index lacks them and reads them as 0.
+    lanes_tags_rejected: int = 0
+    coordinates_rejected: int = 0
+    read_through_sorted_copy: bool = False
+    duplicate_ids: int = 0
+    deleted_objects_left_out: int = 0
+    new_objects_renumbered: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -62,17 +69,24 @@ class MapStats:
             f"area            {self.area_km2:.4f} km2 (width x length; junction overlaps counted twice)",
             f"bbox (lon/lat)  {b[0]:.6f} {b[1]:.6f} {b[2]:.6f} {b[3]:.6f}",
             f"width from      width tag {self.ways_with_width_tag} (rejected tags {self.width_tags_rejected}), "
-            f"width:lanes {self.ways_with_lane_widths}, lanes {self.ways_with_lanes}, class default the rest",
-            f"cut at missing nodes  {self.ways_cut_at_missing_nodes} ways",
+            f"width:lanes {self.ways_with_lane_widths}, lanes {self.ways_with_lanes} (rejected lanes tags "
+            f"{self.lanes_tags_rejected}), class default the rest",
+            f"cut at missing nodes  {self.ways_cut_at_missing_nodes} ways; "
+            f"road nodes with impossible coordinates {self.coordinates_rejected} (left out)",
             "ways per class  " + ", ".join(f"{k} {v}" for k, v in sorted(self.ways_per_class.items(), key=lambda kv: -kv[1])),
         ]
         if self.areas_per_class:
             out.append("areas per class " + ", ".join(f"{k} {v}" for k, v in sorted(self.areas_per_class.items())))
         out.append("left out        " + (", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items())) or "nothing"))
+        if self.read_through_sorted_copy:
+            out.append(f"read sorted     the file is not in id order or has editor ids: read through a sorted copy; "
+                       f"{self.deleted_objects_left_out} deleted objects left out, {self.duplicate_ids} repeated ids "
+                       f"(first kept), {self.new_objects_renumbered} new (negative) ids renumbered")
         return out
 
 
 def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) -> MapStats:
+    rewritten = counts.rewritten
     lonlat = roads.lonlat
     length_km = 0.0
     area_m2 = 0.0
@@ -102,4 +116,9 @@ def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) 
         ways_cut_at_missing_nodes=counts.ways_cut,
         ways_per_class=dict(counts.ways_per_class), areas_per_class=dict(counts.areas_per_class),
         skipped=dict(counts.skipped),
+        lanes_tags_rejected=counts.lanes_tag_rejected, coordinates_rejected=counts.coordinates_rejected,
+        read_through_sorted_copy=rewritten is not None,
+        duplicate_ids=rewritten.duplicates if rewritten else 0,
+        deleted_objects_left_out=rewritten.deleted if rewritten else 0,
+        new_objects_renumbered=rewritten.new_objects if rewritten else 0,
     )

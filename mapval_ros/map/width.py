@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from enum import IntEnum
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 from .config import RoadConfig
 
@@ -77,47 +77,61 @@ def _plausible(width: float | None, config: RoadConfig) -> float | None:
     return width if width is not None and lo <= width <= hi else None
 
 
-def _lane_count(tags: Mapping[str, str], oneway: bool, config: RoadConfig) -> int | None:
-    """``lanes`` (all directions); else ``lanes:forward`` + ``lanes:backward`` (+ ``lanes:both_ways``).
+_LANE_KEYS = ("lanes", "lanes:forward", "lanes:backward", "lanes:both_ways")
 
-    On a two-way road with only one of forward/backward tagged, the other direction
-    counts as one lane.
+
+def _lane_count(tags: Mapping[str, str], oneway: bool, config: RoadConfig) -> tuple[int | None, bool]:
+    """(lane count or None, whether a lanes tag was present but junk).
+
+    ``lanes`` (all directions); else ``lanes:forward`` + ``lanes:backward`` (+
+    ``lanes:both_ways``). On a two-way road with only one of forward/backward
+    tagged, the other direction counts as one lane. A sum above ``max_lanes`` is
+    junk too.
     """
-    lanes = parse_lanes(tags.get("lanes"), config.max_lanes)
-    if lanes is not None:
-        return lanes
-    forward = parse_lanes(tags.get("lanes:forward"), config.max_lanes)
-    backward = parse_lanes(tags.get("lanes:backward"), config.max_lanes)
+    parsed = {key: parse_lanes(tags.get(key), config.max_lanes) for key in _LANE_KEYS}
+    junk = any(key in tags and parsed[key] is None for key in _LANE_KEYS)
+    if parsed["lanes"] is not None:
+        return parsed["lanes"], junk
+    forward, backward = parsed["lanes:forward"], parsed["lanes:backward"]
     if forward is None and backward is None:
-        return None
+        return None, junk
     if oneway:
         total = (forward or 0) + (backward or 0)
     else:
         total = (forward or 1) + (backward or 1)
-    total += parse_lanes(tags.get("lanes:both_ways"), config.max_lanes) or 0
-    return total if total <= config.max_lanes else None
+    total += parsed["lanes:both_ways"] or 0
+    return (total, junk) if total <= config.max_lanes else (None, True)
 
 
-def way_width(tags: Mapping[str, str], highway: str, config: RoadConfig) -> tuple[float, WidthSource, bool]:
-    """(width in metres, its source, whether a width tag was present but rejected) for a road way."""
+class WayWidth(NamedTuple):
+    """A road way's width, where it came from, and which of its tags were present but rejected."""
+
+    width: float
+    source: WidthSource
+    width_rejected: bool
+    lanes_rejected: bool = False
+
+
+def way_width(tags: Mapping[str, str], highway: str, config: RoadConfig) -> WayWidth:
+    """The width of a road way; a tag is looked at (and can be rejected) only when no earlier source gave a width."""
     rejected = False
     for key in ("width:carriageway", "width"):
         if key in tags:
             width = _plausible(parse_length(tags[key]), config)
             if width is not None:
-                return width, WidthSource.TAG, rejected
+                return WayWidth(width, WidthSource.TAG, rejected)
             rejected = True
     if "width:lanes" in tags:
         parts = [parse_length(p) for p in tags["width:lanes"].split("|")]
-        if parts and all(p is not None and p > 0 for p in parts):
-            width = _plausible(sum(parts), config)
-            if width is not None:
-                return width, WidthSource.LANE_WIDTHS, rejected
+        width = _plausible(sum(parts), config) if all(p is not None and p > 0 for p in parts) else None
+        if width is not None:
+            return WayWidth(width, WidthSource.LANE_WIDTHS, rejected)
+        rejected = True
     oneway = is_oneway(tags, highway, config)
-    lanes = _lane_count(tags, oneway, config)
+    lanes, lanes_rejected = _lane_count(tags, oneway, config)
     if lanes is not None:
         width = _plausible(lanes * config.lane_width_m, config)
         if width is not None:
-            return width, WidthSource.LANES, rejected
+            return WayWidth(width, WidthSource.LANES, rejected, lanes_rejected)
     two_way, one_way = config.default_width_m[highway]
-    return (one_way if oneway else two_way), WidthSource.DEFAULT, rejected
+    return WayWidth(one_way if oneway else two_way, WidthSource.DEFAULT, rejected, lanes_rejected)
