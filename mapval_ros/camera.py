@@ -22,6 +22,12 @@ from .errors import CalibrationError
 DEFAULT_IMAGE_SIZE = (2048, 1024)
 _EXTRINSIC = ("pitch", "roll", "yaw", "x", "y", "z")
 _INTRINSIC = ("fx", "fy", "u0", "v0")
+#: Where a camera on a vehicle can be (vehicle frame, metres and radians); the node's parameter ranges are these.
+MOUNT_LIMITS = {"x": (-10.0, 10.0), "y": (-5.0, 5.0), "z": (0.0, 10.0), "roll": (-math.pi, math.pi),
+                "pitch": (-math.pi / 2, math.pi / 2), "yaw": (-math.pi, math.pi)}
+#: Field of view (degrees, each axis) a rectified pinhole camera can have: beyond it the focal
+#: lengths belong to another image size or are corrupt (fx 1e308 sees 0°, and every pixel one spot).
+FOV_LIMITS_DEG = (5.0, 170.0)
 
 
 def rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -69,6 +75,17 @@ class CameraModel:
             raise CalibrationError(f"focal lengths must be positive, got fx {self.fx}, fy {self.fy}")
         if self.z <= 0:
             raise CalibrationError(f"camera height z = {self.z} m: the camera must be above the ground")
+        outside = [f"{name} {getattr(self, name):g}" for name, (lo, hi) in MOUNT_LIMITS.items()
+                   if not lo <= getattr(self, name) <= hi]
+        if outside:
+            raise CalibrationError(f"camera mounting outside what a vehicle carries ({', '.join(outside)}; limits "
+                                   + ", ".join(f"{n} {lo:g}..{hi:g}" for n, (lo, hi) in MOUNT_LIMITS.items()) + ")")
+        fov = self.field_of_view_deg
+        lo, hi = FOV_LIMITS_DEG
+        if not all(lo <= f <= hi for f in fov):
+            raise CalibrationError(f"field of view {fov[0]:.3g}° × {fov[1]:.3g}° (fx {self.fx:g}, fy {self.fy:g} on "
+                                   f"{self.width}×{self.height}) is outside {lo:g}–{hi:g}°: intrinsics of another image "
+                                   "size, or corrupt")
         # The principal point of a rectified camera lies near the image centre; half an
         # image outside means the intrinsics belong to another image size.
         if not (-0.5 * self.width <= self.u0 <= 1.5 * self.width
@@ -119,6 +136,13 @@ class CameraModel:
     @property
     def image_size(self) -> tuple[int, int]:
         return (self.width, self.height)
+
+    @property
+    def field_of_view_deg(self) -> tuple[float, float]:
+        """Horizontal and vertical angle the image spans, degrees (the principal point need not be central)."""
+        def span(f: float, c: float, size: int) -> float:
+            return math.degrees(math.atan((c + 0.5) / f) + math.atan((size - 0.5 - c) / f))
+        return span(self.fx, self.u0, self.width), span(self.fy, self.v0, self.height)
 
     @property
     def rotation(self) -> np.ndarray:

@@ -213,6 +213,56 @@ def decode_labels(image: np.ndarray, encoding: str) -> np.ndarray:
     raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
 
 
+def _invalid_table(valid: set[int]) -> np.ndarray:
+    table = np.ones(256, dtype=np.uint8)
+    table[sorted(valid)] = 0
+    table.flags.writeable = False
+    return table
+
+
+#: Per mono encoding, 1 for a value that is no label of it (a labelIds image holds 0–33 and 255 for the plate).
+_INVALID_VALUE = {
+    "labelIds": _invalid_table({_u8(label.id) for label in LABELS}),
+    "trainIds": _invalid_table({label.train_id for label in LABELS if 0 <= label.train_id < 255} | {255}),
+}
+
+
+@functools.cache
+def _known_colour() -> np.ndarray:
+    """Packed 0xRRGGBB → 1 for a colour of the 34-class or 19-class palette (built on the first check)."""
+    table = np.zeros(1 << 24, dtype=np.uint8)
+    table[np.fromiter(COLOR_TO_ID.keys(), dtype=np.int64)] = 1
+    table.flags.writeable = False
+    return table
+
+
+def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | None]:
+    """(pixels whose value is no label of ``encoding``, one such value) for an undecoded label image.
+
+    :func:`decode_labels` maps such pixels to unlabeled, which suits a live stream;
+    a label file holding them is corrupt or of another encoding (a lossy JPEG
+    saved as PNG, a mask of another label set). For colours the value is 0xRRGGBB.
+    """
+    image = np.asarray(image)
+    if encoding in _INVALID_VALUE:
+        _check_mono(image, encoding)
+        if encoding == "labelIds" and image.size and int(image.max()) <= _MAX_LABEL_ID:
+            return 0, None
+        bad = cv2.LUT(image, _INVALID_VALUE[encoding])
+        values = image
+    elif encoding in ("color", "color_bgr"):
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise DatasetError(f"colour label image must be H×W×3 uint8, got shape {image.shape} {image.dtype}")
+        bgra = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2BGRA if encoding == "color_bgr"
+                            else cv2.COLOR_RGB2BGRA)
+        values = bgra.view("<u4")[..., 0] & 0xFFFFFF
+        bad = 1 - np.take(_known_colour(), values)
+    else:
+        raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
+    count = int(cv2.countNonZero(bad))
+    return count, (int(values.flat[int(np.argmax(bad))]) if count else None)
+
+
 def colorize(label_ids: np.ndarray) -> np.ndarray:
     """labelIds (H×W uint8) → the Cityscapes palette image (H×W×3 RGB)."""
     return PALETTE[label_ids]

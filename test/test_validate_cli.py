@@ -162,7 +162,7 @@ def test_missing_and_corrupt_files_skip_the_frame(town, tmp_path, capsys):
     assert code == 0
     assert sorted(_rows(out)) == [names[2]]
     assert f"skipping {names[0]}: no vehicle JSON" in err
-    assert f"skipping {names[1]}: cannot decode image" in err
+    assert f"skipping {names[1]}: " in err and "a PNG without its header" in err
     assert "skipped 2 of 3 frames" in err
     assert "1 frames validated, 2 skipped" in stdout
     # A prediction missing for one frame skips that frame only; a bad vehicle JSON names its file.

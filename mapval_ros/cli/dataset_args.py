@@ -6,14 +6,18 @@ grid with one ROI and occluder set; the options and their checks live here once.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import NamedTuple
 
 from ..bev import BevGrid
 from ..dataset import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
+from ..geo import GeoPose
 from ..labels import OCCLUDER_SETS
 from ..roi import Roi
+
+_M_PER_DEG_LAT = 111_320.0
 
 
 def add_dataset_options(parser: argparse.ArgumentParser) -> None:
@@ -49,3 +53,30 @@ def open_dataset_run(args: argparse.Namespace) -> DatasetRun:
     roi = Roi.from_mask(args.roi) if args.roi is not None else None
     grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
     return DatasetRun(frames, roi, grid)
+
+
+class MapExtent:
+    """The map's road extent grown by how far a frame can reach (its view, plus a search radius when correcting).
+
+    A pose outside it cannot see a road of the map: its vehicle JSON (or pose
+    file) is wrong for this map, and a number computed there would say nothing.
+    """
+
+    def __init__(self, bbox: tuple[float, float, float, float], reach_m: float) -> None:
+        self.bbox = bbox
+        self.reach_m = reach_m
+        min_lon, min_lat, max_lon, max_lat = bbox
+        dlat = reach_m / _M_PER_DEG_LAT
+        # A degree of longitude is shortest at the box's highest latitude: its margin is the widest, so no
+        # pose within reach anywhere along the box is refused.
+        coslat = max(math.cos(math.radians(max(abs(min_lat), abs(max_lat)))), 1e-6)
+        dlon = reach_m / (_M_PER_DEG_LAT * coslat)
+        self._box = (min_lon - dlon, min_lat - dlat, max_lon + dlon, max_lat + dlat)
+
+    def check(self, name: str, pose: GeoPose) -> None:
+        """Raise DatasetError when ``pose`` lies outside the grown extent."""
+        min_lon, min_lat, max_lon, max_lat = self._box
+        if not (min_lat <= pose.lat <= max_lat and min_lon <= pose.lon <= max_lon):
+            b = self.bbox
+            raise DatasetError(f"{name}: position {pose.lat:.6f}, {pose.lon:.6f} is more than {self.reach_m:.0f} m "
+                               f"outside the map's roads (lat {b[1]:.5f}..{b[3]:.5f}, lon {b[0]:.5f}..{b[2]:.5f})")

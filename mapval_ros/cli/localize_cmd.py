@@ -4,6 +4,9 @@ As in the paper, the reference segmentation is the ground truth (gtFine
 labelIds): it should match the map up to the map's own errors, so the pose that
 fits it best is the pose at which the predictions of the same frame are then
 validated (``mapval validate --poses``, or ``--correct`` in one go).
+
+Frames are checked and skipped as ``validate`` does; ``poses.csv`` appears
+complete or not at all, and SIGINT or SIGTERM keep the frames done.
 """
 from __future__ import annotations
 
@@ -14,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic_output import AtomicOutput, StopSignals
 from ..bev import BevGrid
-from ..camera import CameraModel
-from ..dataset import FrameRef, read_label_png, read_vehicle
+from ..dataset import FrameRef, check_frame, read_label_png
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize import DEFAULT_RADIUS_M, METHODS, DenseSearch, LocalizationResult, grid_search
 from ..localize.poses import PosesWriter
@@ -24,7 +27,7 @@ from ..localize.search import grid_reach
 from ..map import open_map
 from ..map.source import RoadSource
 from ..progress import Progress
-from .dataset_args import add_dataset_options, open_dataset_run
+from .dataset_args import MapExtent, add_dataset_options, open_dataset_run
 from .validate_cmd import TileCache, ValidatorCache
 
 #: The radius is bounded: beyond ~50 m the search reaches parallel streets and costs grow with its square.
@@ -62,6 +65,7 @@ class CorrectedPoses:
         self.radius = radius
         self.validators = validators
         self.tiles = TileCache(source, reach_m=radius + grid_reach(grid) + 5.0)
+        self.extent = MapExtent(source.bbox, self.tiles.reach_m)
         self._dense: dict[int, DenseSearch] = {}
         self.results: dict[str, LocalizationResult] = {}
 
@@ -70,13 +74,11 @@ class CorrectedPoses:
             return self.results[frame.name]
         if frame.label_ids is None:
             raise DatasetError(f"no gtFine labelIds for {frame.name}: the correction needs the ground truth")
-        if frame.camera is None:
-            raise DatasetError(f"no camera JSON for {frame.name}")
-        if frame.vehicle is None:
-            raise DatasetError(f"no vehicle JSON for {frame.name}")
+        check = check_frame(frame)
+        gps = check.vehicle.pose
+        self.extent.check(frame.name, gps)
         labels = read_label_png(frame.label_ids, "labelIds")
-        gps = read_vehicle(frame.vehicle).pose
-        validator = self.validators.get(CameraModel.from_json(frame.camera), (labels.shape[1], labels.shape[0]))
+        validator = self.validators.get(check.camera, (labels.shape[1], labels.shape[0]))
         tile = self.tiles.around(gps)
         reference = validator.bev_frame(labels)
         if self.method == "grid":
@@ -100,14 +102,17 @@ def run(args: argparse.Namespace) -> int:
     skipped = 0
     results: list[LocalizationResult] = []
     bar = Progress(len(frames), label="localize")
-    with PosesWriter(args.out) as writer:
+    with AtomicOutput(args.out) as out, StopSignals() as stop:
+        writer = PosesWriter(out.file)
         try:
             for frame in frames:
+                if stop.received:
+                    break
                 try:
                     result = poses.result(frame)
                 except MapvalError as exc:
                     skipped += 1
-                    print(f"mapval localize: warning: skipping {frame.name}: {exc}", file=sys.stderr)
+                    _warn(f"skipping {frame.name}: {exc}")
                     bar.update(note=f"{skipped} skipped")
                     continue
                 writer.write(frame.name, result)
@@ -115,10 +120,23 @@ def run(args: argparse.Namespace) -> int:
                 bar.update()
         finally:
             bar.close()
-    if not results:
-        raise DatasetError(f"no frame of split {args.split!r} could be localized ({skipped} skipped)")
+        if stop.received:
+            if results:
+                out.commit()
+            _warn(f"stopped by {stop.name}: " + (f"{args.out} holds the {len(results)} frames localized of "
+                                                 f"{len(frames)}, the rest are missing" if results else
+                                                 f"no frame localized, {args.out} not written"))
+            return stop.exit_code
+        if not results:
+            raise DatasetError(f"no frame of split {args.split!r} could be localized ({skipped} skipped); "
+                               f"{args.out} not written")
+        out.commit()
     print(summary(args.out, results, skipped))
     return 0
+
+
+def _warn(message: str) -> None:
+    print(f"mapval localize: warning: {message}", file=sys.stderr)
 
 
 def summary(path: Path, results: list[LocalizationResult], skipped: int) -> str:

@@ -5,8 +5,12 @@ The labels are the ground truth (``gtFine/*_gtFine_labelIds.png``) or, with
 vehicle JSON. The map is opened once; a tile is cut around the first frame and
 reused while it covers the next frame's view; one :class:`FrameValidator` is built
 per distinct calibration and image size. A frame whose files are missing or
-unreadable is skipped with a warning, and the skips are counted at the end; a
-fatal problem (no dataset, no map, an unwritable output) is one line and exit 2.
+unreadable, or whose files say impossible things (:func:`~mapval_ros.dataset.check_frame`,
+a position outside the map), is skipped with a warning, and the skips are
+counted at the end; a fatal problem (no dataset, no map, an unwritable output)
+is one line and exit 2. The CSV appears complete or not at all
+(:class:`~mapval_ros.atomic_output.AtomicOutput`); SIGINT or SIGTERM stop after
+the frame in progress and keep the frames done, saying so.
 """
 from __future__ import annotations
 
@@ -20,9 +24,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..atomic_output import AtomicOutput, StopSignals
 from ..bev import BevGrid
 from ..camera import CameraModel
-from ..dataset import LABEL_ENCODINGS, FrameRef, find_predictions, read_image, read_label_png, read_vehicle
+from ..dataset import (LABEL_ENCODINGS, FrameRef, check_frame, find_predictions, read_image, read_label_png,
+                       read_vehicle)
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..geo import GeoPose
 from ..localize.poses import format_number
@@ -32,7 +38,7 @@ from ..map.tile import MapTile
 from ..progress import Progress
 from ..roi import Roi
 from ..validator import FrameValidator
-from .dataset_args import add_dataset_options, open_dataset_run
+from .dataset_args import MapExtent, add_dataset_options, open_dataset_run
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
            "fn_area_m2", "map_area_m2", "occluded_map_area_m2", "visible_area_m2", "note")
@@ -129,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
         args.overlays.mkdir(parents=True, exist_ok=True)
 
     tiles = TileCache(source, reach_m=math.hypot(max(abs(grid.x_min), abs(grid.x_max)), grid.half_width) + 5.0)
+    extent = MapExtent(source.bbox, tiles.reach_m)
     validators = ValidatorCache(grid, roi, args.occluders)
     poses = _pose_source(args, source, grid, validators)
     columns = COLUMNS + (CORRECTION_COLUMNS if args.correct else ())
@@ -136,17 +143,15 @@ def run(args: argparse.Namespace) -> int:
     done = 0
     dice: list[float] = []
     bar = Progress(len(frames), label="validate")
-    try:
-        out = args.out.open("w", newline="")
-    except OSError as exc:
-        raise ConfigError(f"cannot write {args.out}: {exc.strerror or exc}") from None
-    with out:
-        writer = csv.writer(out)
+    with AtomicOutput(args.out) as out, StopSignals() as stop:
+        writer = csv.writer(out.file)
         writer.writerow(columns)
         try:
             for frame in frames:
+                if stop.received:
+                    break
                 try:
-                    row = _validate_frame(frame, args, predictions, poses, tiles, validators)
+                    row = _validate_frame(frame, args, predictions, poses, tiles, validators, extent)
                 except MapvalError as exc:
                     reason = type(exc).__name__
                     skipped[reason] += 1
@@ -159,16 +164,26 @@ def run(args: argparse.Namespace) -> int:
                 bar.update()
         finally:
             bar.close()
+        if stop.received:
+            if done:
+                out.commit()
+            _warn(f"stopped by {stop.name}: " + (f"{args.out} holds the {done} frames validated of {len(frames)}, "
+                                                 "the rest are missing" if done else f"no frame validated, {args.out} "
+                                                 "not written"))
+            return stop.exit_code
+        n_skip = sum(skipped.values())
+        if n_skip:
+            _warn(f"skipped {n_skip} of {len(frames)} frames ("
+                  + ", ".join(f"{n} {k}" for k, n in sorted(skipped.items())) + ")")
+        if done == 0:
+            raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped); "
+                               f"{args.out} not written")
+        out.commit()
     if predictions is not None:
         names = {f.name for f in frames}
         unmatched = sum(1 for name in predictions if name not in names)
         if unmatched:
             _warn(f"{unmatched} prediction(s) in {args.predictions} match no frame of the selection")
-    n_skip = sum(skipped.values())
-    if n_skip:
-        _warn(f"skipped {n_skip} of {len(frames)} frames (" + ", ".join(f"{n} {k}" for k, n in sorted(skipped.items())) + ")")
-    if done == 0:
-        raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped)")
     finite = np.array([d for d in dice if math.isfinite(d)])
     median = f"{np.median(finite):.3f}" if len(finite) else "n/a"
     print(f"{args.out}: {done} frames validated, {n_skip} skipped; dice median {median}; "
@@ -188,21 +203,22 @@ def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, va
 
 
 def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict[str, Path] | None,
-                    poses: VehiclePoses, tiles: TileCache, validators: ValidatorCache) -> list[str]:
-    """One frame's CSV row; raises a MapvalError for anything that makes the frame unusable."""
+                    poses: VehiclePoses, tiles: TileCache, validators: ValidatorCache, extent: MapExtent) -> list[str]:
+    """One frame's CSV row; raises a MapvalError for anything that makes the frame unusable.
+
+    The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
+    """
     if predictions is not None:
         label_path = predictions.get(frame.name)
         if label_path is None:
             raise DatasetError(f"no prediction for {frame.name} in {args.predictions}")
+        camera = check_frame(frame, label_path, ground_truth=False, vehicle=False).camera
         labels = read_label_png(label_path, args.label_encoding)
     else:
-        if frame.label_ids is None:
-            raise DatasetError(f"no gtFine labelIds for {frame.name}")
+        camera = check_frame(frame, vehicle=False).camera
         labels = read_label_png(frame.label_ids, "labelIds")
-    if frame.camera is None:
-        raise DatasetError(f"no camera JSON for {frame.name}")
-    camera = CameraModel.from_json(frame.camera)
     pose = poses.pose(frame)
+    extent.check(frame.name, pose)
     height, width = labels.shape
     validator = validators.get(camera, (width, height))
     tile = tiles.around(pose)

@@ -15,8 +15,9 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import IO, Iterable
 
+from ..atomic_output import AtomicOutput
 from ..errors import DatasetError
 from ..geo import GeoPose
 from .result import LocalizationResult
@@ -43,35 +44,23 @@ def result_row(frame: str, result: LocalizationResult) -> list[str]:
 
 
 class PosesWriter:
-    """Writes ``poses.csv`` row by row (flushed, so an interrupted run keeps what it corrected)."""
+    """Writes ``poses.csv`` rows into a text stream (opened with ``newline=""``), the header first."""
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        try:
-            self._file = self.path.open("w", newline="")
-        except OSError as exc:
-            raise DatasetError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        self._writer = csv.writer(self._file)
+    def __init__(self, stream: IO[str]) -> None:
+        self._writer = csv.writer(stream)
         self._writer.writerow(COLUMNS)
 
     def write(self, frame: str, result: LocalizationResult) -> None:
         self._writer.writerow(result_row(frame, result))
-        self._file.flush()
-
-    def close(self) -> None:
-        self._file.close()
-
-    def __enter__(self) -> "PosesWriter":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def write_poses(path: str | Path, results: Iterable[tuple[str, LocalizationResult]]) -> None:
-    with PosesWriter(path) as writer:
+    """A whole ``poses.csv`` at ``path``, replacing it only once complete."""
+    with AtomicOutput(path) as out:
+        writer = PosesWriter(out.file)
         for frame, result in results:
             writer.write(frame, result)
+        out.commit()
 
 
 @dataclass(frozen=True)
