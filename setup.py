@@ -56,7 +56,7 @@ setup(
             "ros-jazzy-common-interfaces",
             "ros-jazzy-diagnostic-msgs",
         ],
-        "test": ["pytest>=7", "colcon-common-extensions", "colcon-ros"],
+        "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",

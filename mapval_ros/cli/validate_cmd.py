@@ -172,12 +172,12 @@ def run(args: argparse.Namespace) -> int:
                                                  "not written"))
             return stop.exit_code
         n_skip = sum(skipped.values())
-        if n_skip:
-            _warn(f"skipped {n_skip} of {len(frames)} frames ("
-                  + ", ".join(f"{n} {k}" for k, n in sorted(skipped.items())) + ")")
+        reasons = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
         if done == 0:
-            raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped); "
+            raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped: {reasons}); "
                                f"{args.out} not written")
+        if n_skip:
+            _warn(f"skipped {n_skip} of {len(frames)} frames ({reasons})")
         out.commit()
     if predictions is not None:
         names = {f.name for f in frames}
