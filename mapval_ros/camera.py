@@ -30,6 +30,11 @@ MOUNT_LIMITS = {"x": (-10.0, 10.0), "y": (-5.0, 5.0), "z": (0.0, 10.0), "roll": 
 FOV_LIMITS_DEG = (5.0, 170.0)
 
 
+def _is_number(value: object) -> bool:
+    """A number (numpy's included), not text or a bool: a calibration file holds numbers."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
     """R = Rz(yaw)·Ry(pitch)·Rx(roll): camera axes expressed in the vehicle frame."""
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -66,6 +71,8 @@ class CameraModel:
 
     def __post_init__(self) -> None:
         numbers = {name: getattr(self, name) for name in _INTRINSIC + _EXTRINSIC}
+        if self.baseline is not None:
+            numbers["baseline"] = self.baseline
         bad = [name for name, value in numbers.items() if not math.isfinite(value)]
         if bad:
             raise CalibrationError(f"camera calibration has non-finite {', '.join(bad)}")
@@ -109,18 +116,25 @@ class CameraModel:
         else:
             where = str(source)
             try:
-                data = json.loads(Path(source).read_text())
+                data = json.loads(Path(source).read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
                 raise CalibrationError(f"cannot read camera calibration {where}: {exc}") from exc
         try:
             extrinsic, intrinsic = data["extrinsic"], data["intrinsic"]
-            values = {name: float(extrinsic[name]) for name in _EXTRINSIC}
-            values.update({name: float(intrinsic[name]) for name in _INTRINSIC})
-        except (KeyError, TypeError) as exc:
+            raw = {name: extrinsic[name] for name in _EXTRINSIC}
+            raw.update({name: intrinsic[name] for name in _INTRINSIC})
+            baseline = extrinsic.get("baseline")
+        except KeyError as exc:
             raise CalibrationError(f"{where}: missing calibration field {exc}") from None
-        except ValueError as exc:
-            raise CalibrationError(f"{where}: calibration value is not a number ({exc})") from None
-        baseline = extrinsic.get("baseline")
+        except (TypeError, AttributeError):
+            raise CalibrationError(f"{where}: expected the objects extrinsic and intrinsic of a Cityscapes "
+                                   "camera JSON") from None
+        if baseline is not None:
+            raw["baseline"] = baseline
+        text = [f"{name} {value!r}" for name, value in raw.items() if not _is_number(value)]
+        if text:
+            raise CalibrationError(f"{where}: calibration value is not a number ({', '.join(text)})")
+        values = {name: float(value) for name, value in raw.items() if name != "baseline"}
         width, height = (int(s) for s in image_size)
         return cls(width=width, height=height,
                    baseline=None if baseline is None else float(baseline), **values)

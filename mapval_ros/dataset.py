@@ -220,10 +220,10 @@ def read_vehicle(path: str | Path) -> VehicleState:
     for key, attr in VEHICLE_FIELDS:
         if key not in data:
             raise DatasetError(f"{path}: vehicle JSON has no {key!r}")
-        try:
-            value = float(data[key])
-        except (TypeError, ValueError):
-            raise DatasetError(f"{path}: {key} is not a number: {data[key]!r}") from None
+        raw = data[key]
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):  # Cityscapes writes numbers, never text
+            raise DatasetError(f"{path}: {key} is not a number: {raw!r}")
+        value = float(raw)
         if not math.isfinite(value):
             raise DatasetError(f"{path}: {key} is not finite: {value}")
         values[attr] = value
@@ -251,9 +251,11 @@ def write_vehicle(path: str | Path, state: VehicleState) -> None:
 
 def _read_json(path: Path) -> dict:
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise DatasetError(f"{path}: not a JSON text (byte {exc.start} is not UTF-8)") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

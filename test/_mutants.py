@@ -1,0 +1,149 @@
+"""Seeded mutants of real input files, for the property tests and ``bench/fuzz.py``.
+
+Each mutator takes the file's bytes and a ``random.Random`` and returns
+``(mutant, corrupt)``: ``corrupt`` is True when the mutant certainly holds a value
+no reader may accept (a JPEG for a label PNG, a heading of 1e308, a deleted
+required key), so a run that still produces numbers from it is a bug; False when
+the mutant may be harmless (a flipped bit in an ancillary PNG chunk, a changed
+digit of a latitude).
+"""
+from __future__ import annotations
+
+import json
+import random
+import re
+
+import cv2
+import numpy as np
+
+#: Values that no numeric field of a Cityscapes JSON can hold.
+IMPOSSIBLE = [1e308, -1e308, float("nan"), float("inf"), "abc", "", None, True, [], {}, [1.0], "12.5"]
+#: XML attribute values to put where a number or a time belongs.
+XML_JUNK = [b"abc", b"nan", b"inf", b"-inf", b"95", b"-181", b"1e308", b"", b"0", b"-1", b"99999999999999999999",
+            b"2015-13-45T25:61:00Z", b"\xff\xfe", b"&amp;", b"1,5", b"   "]
+
+
+def mutate_bytes(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """A structure-blind change: flipped bits, overwritten, inserted, deleted or repeated bytes, a truncation."""
+    data = bytearray(data)
+    kind = rng.choice(["flip", "overwrite", "insert", "delete", "repeat", "truncate", "swap"])
+    n = len(data)
+    if n == 0:
+        return bytes(rng.randbytes(rng.randint(1, 64))), False
+    at = rng.randrange(n)
+    size = min(n - at, rng.choice([1, 2, 4, 16, 64, 256, 1024, 4096]))
+    if kind == "flip":
+        for _ in range(rng.randint(1, 8)):
+            data[rng.randrange(n)] ^= 1 << rng.randrange(8)
+    elif kind == "overwrite":
+        data[at:at + size] = rng.randbytes(size)
+    elif kind == "insert":
+        data[at:at] = rng.randbytes(size)
+    elif kind == "delete":
+        del data[at:at + size]
+    elif kind == "repeat":
+        data[at:at] = data[at:at + size]
+    elif kind == "truncate":
+        del data[rng.randrange(n):]
+    else:
+        other = rng.randrange(n)
+        a, b = sorted((at, other))
+        size = min(size, b - a, n - b)
+        if size > 0:
+            data[a:a + size], data[b:b + size] = data[b:b + size], data[a:a + size]
+    return bytes(data), False
+
+
+_ATTRIBUTE = re.compile(rb"""\b(lat|lon|id|ref|version|timestamp|k|v|changeset|uid|visible|action)=(["'])(.*?)\2""")
+_ELEMENT = re.compile(rb"<(node|way|relation|nd|tag|member)\b[^>]*/?>")
+
+
+def mutate_osm_xml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """OSM XML with an attribute value replaced, an element repeated, dropped or moved; else a byte-level change."""
+    kind = rng.choice(["attribute", "attribute", "element_repeat", "element_drop", "element_move", "bytes"])
+    if kind == "attribute":
+        matches = list(_ATTRIBUTE.finditer(data))
+        if matches:
+            m = rng.choice(matches)
+            value = rng.choice(XML_JUNK + [m.group(3)[::-1], m.group(3) + m.group(3)])
+            return data[:m.start(3)] + value + data[m.end(3):], False
+    elif kind.startswith("element"):
+        matches = list(_ELEMENT.finditer(data))
+        if matches:
+            m = rng.choice(matches)
+            element = data[m.start():m.end()]
+            if kind == "element_repeat":
+                return data[:m.end()] + element + data[m.end():], False
+            rest = data[:m.start()] + data[m.end():]
+            if kind == "element_drop":
+                return rest, False
+            to = rng.choice(list(_ELEMENT.finditer(rest)) or [m]).start()
+            return rest[:to] + element + rest[to:], False
+    return mutate_bytes(data, rng)
+
+
+def _paths(value, prefix=()) -> list[tuple]:
+    if isinstance(value, dict):
+        out = []
+        for key, item in value.items():
+            out.append(prefix + (key,))
+            out += _paths(item, prefix + (key,))
+        return out
+    return []
+
+
+def mutate_json(data: bytes, rng: random.Random, optional: tuple[str, ...] = ()) -> tuple[bytes, bool]:
+    """A Cityscapes JSON with a field set to an impossible value or deleted (corrupt), or a byte-level change.
+
+    ``optional`` names keys whose deletion is harmless (the camera's ``baseline``).
+    """
+    try:
+        doc = json.loads(data)
+    except ValueError:
+        return mutate_bytes(data, rng)
+    paths = _paths(doc)
+    kind = rng.choice(["value", "value", "delete", "type", "bytes"])
+    if not paths or kind == "bytes":
+        return mutate_bytes(data, rng)
+    path = rng.choice(paths)
+    parent = doc
+    for key in path[:-1]:
+        parent = parent[key]
+    key = path[-1]
+    if kind == "delete":
+        del parent[key]
+        return json.dumps(doc).encode(), key not in optional
+    if kind == "type":
+        doc = rng.choice([[], "text", 1.0, None])
+        return json.dumps(doc).encode(), True
+    parent[key] = rng.choice(IMPOSSIBLE)  # a number no field can hold, or a section without its fields
+    return json.dumps(doc, allow_nan=True).encode(), key not in optional
+
+
+def mutate_label_png(data: bytes, rng: random.Random, valid_max: int = 33) -> tuple[bytes, bool]:
+    """A labelIds PNG re-encoded as JPEG, given values that are no label, resized or cropped; else byte-level."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    kind = rng.choice(["jpeg", "foreign_ids", "resize", "crop", "colour", "bytes", "bytes"])
+    if image is None or kind == "bytes":
+        return mutate_bytes(data, rng)
+    h, w = image.shape[:2]
+    if kind == "jpeg":
+        ok, out = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, rng.randint(10, 100)])
+        return out.tobytes(), True
+    if kind == "foreign_ids":
+        image = image.copy()
+        y, x = rng.randrange(h), rng.randrange(w)
+        image[y:y + rng.randint(1, 20), x:x + rng.randint(1, 20)] = rng.randint(valid_max + 1, 254)
+        corrupt = True
+    elif kind == "resize":
+        size = (max(1, w + rng.choice([-1, 1]) * rng.randint(1, w // 2)), max(1, h + rng.choice([-1, 1]) * rng.randint(1, h // 2)))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_NEAREST)
+        corrupt = True  # the ground truth no longer matches its camera image
+    elif kind == "crop":
+        image = image[rng.randrange(h // 2):, rng.randrange(1, w // 2):]
+        corrupt = True
+    else:
+        image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image
+        corrupt = True  # a labelIds PNG has one channel
+    ok, out = cv2.imencode(".png", image)
+    return out.tobytes(), corrupt
