@@ -24,7 +24,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -297,17 +300,9 @@ def read_label_png(path: str | Path, encoding: str = "labelIds") -> np.ndarray:
     path = Path(path)
     if encoding not in LABEL_ENCODINGS:
         raise DatasetError(f"label encoding must be labelIds, trainIds or color, not {encoding!r}")
-    if not path.is_file():
-        raise DatasetError(f"missing file {path}")
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as exc:
-        raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
+    data = _read_bytes(path)
     _require_png(path, data[:8].tobytes())
-    flag = cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED
-    image = cv2.imdecode(data, flag)
-    if image is None:
-        raise DatasetError(f"cannot decode image {path}")
+    image = _decode(path, data, cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED)
     if encoding != "color" and image.ndim == 3:
         raise DatasetError(f"{path}: a {encoding} label PNG must have one channel (8-bit grey), it has "
                            f"{image.shape[2]} (an RGB or palette PNG; for colour-coded labels use the color encoding)")
@@ -419,16 +414,39 @@ def _check_label_size(path: Path, camera: CameraModel) -> tuple[int, int]:
 
 def read_image(path: str | Path) -> np.ndarray:
     """A camera image (``leftImg8bit``) as H×W×3 RGB uint8 (decoded in that order: no channel swap)."""
-    return _imread(Path(path), cv2.IMREAD_COLOR_RGB)
+    path = Path(path)
+    return _decode(path, _read_bytes(path), cv2.IMREAD_COLOR_RGB)
 
 
-def _imread(path: Path, flag: int) -> np.ndarray:
+def _read_bytes(path: Path) -> np.ndarray:
     if not path.is_file():
         raise DatasetError(f"missing file {path}")
-    image = cv2.imread(str(path), flag)
-    if image is None:
-        raise DatasetError(f"cannot decode image {path}")
-    return image
+    try:
+        return np.fromfile(path, dtype=np.uint8)
+    except OSError as exc:
+        raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def _decode(path: Path, data: np.ndarray, flag: int) -> np.ndarray:
+    """Decode with OpenCV; what libpng or libjpeg print about a damaged file goes into the error, not on stderr.
+
+    The codecs write to the process's stderr (file descriptor 2) directly, so it
+    is pointed at a temporary file for the call: one thread decodes at a time.
+    """
+    with tempfile.TemporaryFile() as captured:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)
+        try:
+            image = cv2.imdecode(data, flag) if data.size else None
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if image is not None:
+            return image
+        captured.seek(0)
+        said = " ".join(captured.read(400).decode(errors="replace").split())
+    raise DatasetError(f"cannot decode image {path}" + (f" ({said})" if said else ""))
 
 
 __all__ = [
