@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT / "test"))
 
 import osmium  # noqa: E402
 
-from _mutants import mutate_bytes, mutate_json, mutate_label_png, mutate_osm_xml  # noqa: E402
+from _mutants import mutate_bytes, mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml  # noqa: E402
 from mapval_ros.dataset import CityscapesDataset  # noqa: E402
 from mapval_ros.synth.generate import synthesize  # noqa: E402
 
@@ -82,14 +82,6 @@ def _extract_xml(work: Path) -> bytes:
     return path.read_bytes()
 
 
-def _mutate_gz(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
-    """Half the mutants damage the compressed stream, half compress a mutated XML text."""
-    if rng.random() < 0.5:
-        return mutate_bytes(data, rng)
-    mutant, corrupt = mutate_osm_xml(gzip.decompress(data), rng)
-    return gzip.compress(mutant, mtime=0), corrupt
-
-
 def _frame_seed(which: str) -> Callable[[Path], Seed]:
     """A per-frame file of a one-frame generated dataset; the mutant replaces it and ``mapval validate`` reads the frame."""
     def make(work: Path) -> Seed:
@@ -114,7 +106,7 @@ def _frame_seed(which: str) -> Callable[[Path], Seed]:
 FORMATS: dict[str, Format] = {f.name: f for f in (
     Format("osm", _map_seed(".osm", _extract_xml), mutate_osm_xml),
     Format("pbf", _map_seed(".osm.pbf", lambda work: EXTRACT.read_bytes()), mutate_bytes),
-    Format("osm.gz", _map_seed(".osm.gz", lambda work: gzip.compress(_extract_xml(work), mtime=0)), _mutate_gz),
+    Format("osm.gz", _map_seed(".osm.gz", lambda work: gzip.compress(_extract_xml(work), mtime=0)), mutate_gzip_xml),
     Format("camera", _frame_seed("camera"), lambda data, rng: mutate_json(data, rng, optional=("baseline",))),
     Format("vehicle", _frame_seed("vehicle"), mutate_json),
     Format("label_png", _frame_seed("label_ids"), mutate_label_png),

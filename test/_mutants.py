@@ -9,6 +9,7 @@ digit of a latitude).
 """
 from __future__ import annotations
 
+import gzip
 import json
 import random
 import re
@@ -80,6 +81,14 @@ def mutate_osm_xml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
             to = rng.choice(list(_ELEMENT.finditer(rest)) or [m]).start()
             return rest[:to] + element + rest[to:], False
     return mutate_bytes(data, rng)
+
+
+def mutate_gzip_xml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """A gzip OSM XML: half the mutants damage the compressed stream, half compress a mutated XML text."""
+    if rng.random() < 0.5:
+        return mutate_bytes(data, rng)
+    mutant, corrupt = mutate_osm_xml(gzip.decompress(data), rng)
+    return gzip.compress(mutant, mtime=0), corrupt
 
 
 def _paths(value, prefix=()) -> list[tuple]:

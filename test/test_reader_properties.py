@@ -20,7 +20,7 @@ import osmium
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from _mutants import mutate_bytes, mutate_json, mutate_label_png, mutate_osm_xml
+from _mutants import mutate_bytes, mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml
 from mapval_ros.cli import main
 from mapval_ros.dataset import CityscapesDataset
 from mapval_ros.synth.generate import synthesize
@@ -64,33 +64,23 @@ def osm_files(osm_dir, tmp_path_factory):
     with osmium.SimpleWriter(str(xml)) as writer:
         for obj in osmium.FileProcessor(str(osm_dir / EXTRACT)):
             writer.add(obj)
-    return Files(pbf=(osm_dir / EXTRACT).read_bytes(), xml=xml.read_bytes())
+    return Files(pbf=(osm_dir / EXTRACT).read_bytes(), xml=xml.read_bytes(), gz=gzip.compress(xml.read_bytes(), mtime=0))
 
 
+#: Map file suffix → how a mutant of it is made from the seed files.
+MAP_MUTANTS = {
+    ".osm": lambda files, rng: mutate_osm_xml(files["xml"], rng)[0],
+    ".osm.pbf": lambda files, rng: mutate_bytes(files["pbf"], rng)[0],
+    ".osm.gz": lambda files, rng: mutate_gzip_xml(files["gz"], rng)[0],
+}
+
+
+@pytest.mark.parametrize("suffix", MAP_MUTANTS)
 @PROPERTY
 @given(rng=st.randoms(use_true_random=False))
-def test_mutated_osm_xml(osm_files, tmp_path, capsys, rng: random.Random):
-    path = tmp_path / "mutant.osm"
-    path.write_bytes(mutate_osm_xml(osm_files["xml"], rng)[0])
-    _check_map_info(capsys, path)
-
-
-@PROPERTY
-@given(rng=st.randoms(use_true_random=False))
-def test_mutated_osm_pbf(osm_files, tmp_path, capsys, rng: random.Random):
-    path = tmp_path / "mutant.osm.pbf"
-    path.write_bytes(mutate_bytes(osm_files["pbf"], rng)[0])
-    _check_map_info(capsys, path)
-
-
-@PROPERTY
-@given(rng=st.randoms(use_true_random=False), compressed_side=st.booleans())
-def test_mutated_osm_gz(osm_files, tmp_path, capsys, rng: random.Random, compressed_side: bool):
-    path = tmp_path / "mutant.osm.gz"
-    if compressed_side:
-        path.write_bytes(mutate_bytes(gzip.compress(osm_files["xml"], mtime=0), rng)[0])
-    else:
-        path.write_bytes(gzip.compress(mutate_osm_xml(osm_files["xml"], rng)[0], mtime=0))
+def test_mutated_map(osm_files, tmp_path, capsys, suffix: str, rng: random.Random):
+    path = tmp_path / f"mutant{suffix}"
+    path.write_bytes(MAP_MUTANTS[suffix](osm_files, rng))
     _check_map_info(capsys, path)
 
 
@@ -132,19 +122,8 @@ def _validate_mutant(frame_dataset, capsys, which: str, rng: random.Random) -> N
             assert not out.exists()
 
 
+@pytest.mark.parametrize("which", MUTATORS)
 @PROPERTY
 @given(rng=st.randoms(use_true_random=False))
-def test_mutated_camera_json(frame_dataset, capsys, rng: random.Random):
-    _validate_mutant(frame_dataset, capsys, "camera", rng)
-
-
-@PROPERTY
-@given(rng=st.randoms(use_true_random=False))
-def test_mutated_vehicle_json(frame_dataset, capsys, rng: random.Random):
-    _validate_mutant(frame_dataset, capsys, "vehicle", rng)
-
-
-@PROPERTY
-@given(rng=st.randoms(use_true_random=False))
-def test_mutated_label_png(frame_dataset, capsys, rng: random.Random):
-    _validate_mutant(frame_dataset, capsys, "label_ids", rng)
+def test_mutated_frame_file(frame_dataset, capsys, which: str, rng: random.Random):
+    _validate_mutant(frame_dataset, capsys, which, rng)
