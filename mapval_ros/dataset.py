@@ -439,6 +439,9 @@ def _decode(path: Path, data: np.ndarray, flag: int) -> np.ndarray:
         os.dup2(captured.fileno(), 2)
         try:
             image = cv2.imdecode(data, flag) if data.size else None
+        except cv2.error as exc:  # e.g. a header promising more pixels than OpenCV decodes
+            image = None
+            captured.write(" ".join(str(exc).split()).encode())
         finally:
             os.dup2(saved, 2)
             os.close(saved)
