@@ -38,7 +38,6 @@ _CHUNK_BYTES = 16 << 20
 _OBJECT = re.compile(rb"<(node|way|relation)\s[^>]*?\bid\s*=\s*[\"'](-?\d+)[\"']")
 _DELETED = re.compile(rb"<(node|way|relation)\s[^>]*?\baction\s*=\s*[\"']delete[\"'][^>]*>")
 _ID = re.compile(rb"\bid\s*=\s*[\"'](-?\d+)[\"']")
-_NEGATIVE_REF = re.compile(rb"\bref\s*=\s*[\"']-\d")
 _KIND = {b"node": "n", b"way": "w", b"relation": "r"}
 _KIND_ORDER = {b"node": 0, b"way": 1, b"relation": 2}
 
@@ -101,20 +100,19 @@ def scan_xml(path: Path) -> XmlScan:
                     object_id = _ID.search(match.group(0))
                     if object_id is not None:
                         scan.deleted.add((_KIND[match.group(1)], int(object_id.group(1))))
-            if not scan.negative_ids and _NEGATIVE_REF.search(chunk):
-                scan.negative_ids = True
     except (OSError, EOFError, zlib.error) as exc:
         raise unreadable(path, exc) from None
     if not ids:
         return scan
     kind = np.concatenate(kinds)
     object_id = np.concatenate(ids)
-    scan.negative_ids |= bool((object_id < 0).any())
+    # A negative reference without its negative object is a missing node: the fast path cuts the way there.
+    scan.negative_ids = bool((object_id < 0).any())
     # Sorted means by type (nodes, ways, relations), then by id; equal neighbours are repeats.
     same_kind = kind[1:] == kind[:-1]
     scan.out_of_order = bool((kind[1:] < kind[:-1]).any() or (same_kind & (object_id[1:] < object_id[:-1])).any())
-    keys = np.unique(np.stack([kind.astype(np.int64), object_id]), axis=1)
-    scan.duplicates = len(object_id) - keys.shape[1]
+    keys = object_id * 4 + kind  # one integer per (type, id): OSM ids stay far below 2**61
+    scan.duplicates = len(keys) - len(np.unique(keys))
     return scan
 
 
