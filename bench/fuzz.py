@@ -4,7 +4,8 @@
 
 For each format, ``--mutants`` mutants of a real seed file (``test/_mutants.py``:
 byte flips, truncations, repeated and moved blocks, edited attributes, impossible
-JSON values, label PNGs re-encoded or resized) each run in a fresh
+JSON values, label PNGs re-encoded or resized, PBF blocks repeated, dropped or
+moved) each run in a fresh
 ``python -m mapval_ros`` process, with a timeout. Printed per format: the
 exit-code histogram, tracebacks, hangs, runs with more than two stderr lines, and
 mutants certain to be corrupt that still gave numbers (exit 0). Mutant ``i`` of a
@@ -40,7 +41,7 @@ sys.path.insert(0, str(ROOT / "test"))
 
 import osmium  # noqa: E402
 
-from _mutants import mutate_bytes, mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml  # noqa: E402
+from _mutants import mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml, mutate_pbf  # noqa: E402
 from mapval_ros.dataset import CityscapesDataset  # noqa: E402
 from mapval_ros.synth.generate import synthesize  # noqa: E402
 
@@ -105,7 +106,7 @@ def _frame_seed(which: str) -> Callable[[Path], Seed]:
 #: The formats, by name: add an entry to fuzz another reader.
 FORMATS: dict[str, Format] = {f.name: f for f in (
     Format("osm", _map_seed(".osm", _extract_xml), mutate_osm_xml),
-    Format("pbf", _map_seed(".osm.pbf", lambda work: EXTRACT.read_bytes()), mutate_bytes),
+    Format("pbf", _map_seed(".osm.pbf", lambda work: EXTRACT.read_bytes()), mutate_pbf),
     Format("osm.gz", _map_seed(".osm.gz", lambda work: gzip.compress(_extract_xml(work), mtime=0)), mutate_gzip_xml),
     Format("camera", _frame_seed("camera"), lambda data, rng: mutate_json(data, rng, optional=("baseline",))),
     Format("vehicle", _frame_seed("vehicle"), mutate_json),

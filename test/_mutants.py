@@ -83,6 +83,62 @@ def mutate_osm_xml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
     return mutate_bytes(data, rng)
 
 
+def _varint(data: bytes, at: int) -> tuple[int, int]:
+    value = shift = 0
+    while True:
+        byte = data[at]
+        at += 1
+        value |= (byte & 0x7F) << shift
+        shift += 7
+        if byte < 0x80:
+            return value, at
+
+
+def pbf_blocks(data: bytes) -> list[bytes] | None:
+    """A PBF file split into its blocks (4-byte length, BlobHeader, Blob), or None when it does not split cleanly."""
+    blocks, at = [], 0
+    try:
+        while at < len(data):
+            size = int.from_bytes(data[at:at + 4], "big")
+            header, i, datasize = data[at + 4:at + 4 + size], 0, None
+            while i < len(header):  # BlobHeader fields; datasize is field 3, a varint
+                tag, i = _varint(header, i)
+                if tag & 7 == 0:
+                    value, i = _varint(header, i)
+                    datasize = value if tag >> 3 == 3 else datasize
+                elif tag & 7 == 2:
+                    length, i = _varint(header, i)
+                    i += length
+                else:
+                    return None
+            if datasize is None:
+                return None
+            end = at + 4 + size + datasize
+            blocks.append(data[at:end])
+            at = end
+    except IndexError:
+        return None
+    return blocks if at == len(data) else None
+
+
+def mutate_pbf(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """A PBF with a data block repeated, dropped or moved (each block stays intact), or a byte-level change."""
+    blocks = pbf_blocks(data)
+    if not blocks or len(blocks) < 3 or rng.random() < 0.4:
+        return mutate_bytes(data, rng)
+    header, body = blocks[0], blocks[1:]
+    k = rng.randrange(len(body))
+    kind = rng.choice(["repeat", "drop", "move"])
+    if kind == "repeat":
+        body.insert(rng.randrange(len(body) + 1), body[k])
+    elif kind == "drop":
+        del body[k]
+    else:
+        block = body.pop(k)
+        body.insert(rng.randrange(len(body) + 1), block)
+    return header + b"".join(body), False
+
+
 def mutate_gzip_xml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
     """A gzip OSM XML: half the mutants damage the compressed stream, half compress a mutated XML text."""
     if rng.random() < 0.5:

@@ -20,7 +20,7 @@ import osmium
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from _mutants import mutate_bytes, mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml
+from _mutants import mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml, mutate_pbf
 from mapval_ros.cli import main
 from mapval_ros.dataset import CityscapesDataset
 from mapval_ros.synth.generate import synthesize
@@ -70,7 +70,7 @@ def osm_files(osm_dir, tmp_path_factory):
 #: Map file suffix → how a mutant of it is made from the seed files.
 MAP_MUTANTS = {
     ".osm": lambda files, rng: mutate_osm_xml(files["xml"], rng)[0],
-    ".osm.pbf": lambda files, rng: mutate_bytes(files["pbf"], rng)[0],
+    ".osm.pbf": lambda files, rng: mutate_pbf(files["pbf"], rng)[0],
     ".osm.gz": lambda files, rng: mutate_gzip_xml(files["gz"], rng)[0],
 }
 
