@@ -111,3 +111,19 @@ def test_impossible_coordinates_and_junk_lanes_are_counted(tmp_path):
     assert stats.coordinates_rejected == 1 and stats.lanes_tags_rejected == 1 and stats.ways_with_lanes == 1
     assert stats.road_pieces == 3  # way 10 is cut at its impossible node, into 1-2 and 4-5
     assert stats.ways_cut_at_missing_nodes == 0
+
+
+def test_a_new_node_does_not_take_the_id_of_a_node_the_extract_lacks(tmp_path):
+    """Way 3 names node 10, cut off by the extract border; JOSM's new node -1 must not become node 10."""
+    path = tmp_path / "edited.osm"
+    path.write_text("<?xml version='1.0'?><osm version='0.6' generator='JOSM'>"
+                    "<node id='-1' action='modify' lat='50.01' lon='8.0'/>"
+                    "<node id='1' lat='50.0' lon='8.0'/><node id='2' lat='50.001' lon='8.0'/>"
+                    "<node id='9' lat='50.002' lon='8.0'/>"
+                    "<way id='3'><nd ref='1'/><nd ref='2'/><nd ref='9'/><nd ref='10'/>"
+                    "<tag k='highway' v='residential'/></way>"
+                    "<way id='-2' action='modify'><nd ref='9'/><nd ref='-1'/><tag k='highway' v='service'/></way></osm>")
+    source = open_map(path)
+    assert source.stats.new_objects_renumbered == 2 and source.stats.ways_cut_at_missing_nodes == 1
+    lat = source.roads.lonlat[:, 1]
+    assert sorted(lat.tolist()) == [50.0, 50.001, 50.002, 50.002, 50.01]  # 50.01 only once: in way -2's piece

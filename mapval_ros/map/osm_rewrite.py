@@ -149,12 +149,16 @@ class _Objects:
         return unique, first
 
     @staticmethod
-    def renumber(ids: np.ndarray) -> np.ndarray:
-        """Negative ids become ids above the largest positive one, in the order of their absolute value."""
+    def renumber(ids: np.ndarray, referenced: int) -> np.ndarray:
+        """Negative ids become ids above the largest positive one, in the order of their absolute value.
+
+        ``referenced`` is the largest id any object refers to: a way cut at the extract
+        border names nodes the file lacks, and a new node must not take such an id.
+        """
         negative = ids < 0
         if not negative.any():
             return ids
-        top = int(ids.max(initial=0)) if (~negative).any() else 0
+        top = max(int(ids.max()), referenced, 0)
         out = ids.copy()
         order = np.argsort(-ids[negative], kind="stable")
         new = np.empty(int(negative.sum()), dtype=np.int64)
@@ -176,6 +180,7 @@ def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCoun
     """
     counts = RewriteCounts()
     objects = {"n": _Objects(), "w": _Objects(), "r": _Objects()}
+    referenced = dict.fromkeys(objects, 0)
     gone = {kind: {i for k, i in deleted if k == kind} for kind in objects}
     try:
         for obj in osmium.FileProcessor(str(path)):
@@ -191,14 +196,20 @@ def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCoun
                 loc = obj.location
                 group.data.append((loc.x, loc.y))
             elif kind == "w":
-                group.data.append(([n.ref for n in obj.nodes], _road_tags(obj)))
+                refs = [n.ref for n in obj.nodes]
+                referenced["n"] = max(referenced["n"], max(refs, default=0))
+                group.data.append((refs, _road_tags(obj)))
             else:
                 tags = _road_tags(obj)
-                group.data.append(([(m.type, m.ref, m.role) for m in obj.members] if tags else [], tags))
+                members = [(m.type, m.ref, m.role) for m in obj.members] if tags else []
+                for member_kind, ref, _ in members:
+                    if member_kind in referenced:
+                        referenced[member_kind] = max(referenced[member_kind], ref)
+                group.data.append((members, tags))
     except (RuntimeError, ValueError, OverflowError, IndexError, osmium.InvalidLocationError) as exc:
         raise unreadable(path, exc) from None
     kept = {kind: group.keep(counts) for kind, group in objects.items()}
-    new_ids = {kind: _Objects.renumber(ids) for kind, (ids, _) in kept.items()}
+    new_ids = {kind: _Objects.renumber(ids, referenced[kind]) for kind, (ids, _) in kept.items()}
     counts.new_objects = sum(int((ids < 0).sum()) for ids, _ in kept.values())
     renamed = {kind: _mapping(kept[kind][0], new_ids[kind]) for kind in objects}
     undefined = osmium.osm.Location()
