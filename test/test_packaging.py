@@ -32,7 +32,7 @@ ROSDEP_KEYS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "shapely": "py
 #: Modules without a rosdep key we can rely on, by their pip name: install_requires in setup.py (package.xml says
 #: so in a comment), and what only the tests import, in the test extra.
 PIP_ONLY = {"osmium": "osmium", "rosbags": "rosbags"}
-PIP_TEST_ONLY = {"mcap": "mcap", "mcap_ros2": "mcap-ros2-support"}
+PIP_TEST_ONLY = {"mcap": "mcap", "mcap_ros2": "mcap-ros2-support", "hypothesis": "hypothesis"}
 
 
 def imported_modules(paths) -> set[str]:
