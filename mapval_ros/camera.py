@@ -87,6 +87,9 @@ class CameraModel:
         if outside:
             raise CalibrationError(f"camera mounting outside what a vehicle carries ({', '.join(outside)}; limits "
                                    + ", ".join(f"{n} {lo:g}..{hi:g}" for n, (lo, hi) in MOUNT_LIMITS.items()) + ")")
+        if self.baseline is not None and not 0.0 < self.baseline <= MOUNT_LIMITS["x"][1]:
+            raise CalibrationError(f"stereo baseline {self.baseline:g} m is not a camera pair on a vehicle "
+                                   f"(0 < baseline ≤ {MOUNT_LIMITS['x'][1]:g} m)")
         fov = self.field_of_view_deg
         lo, hi = FOV_LIMITS_DEG
         if not all(lo <= f <= hi for f in fov):
