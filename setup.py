@@ -78,7 +78,8 @@ setup(
             "ros-jazzy-diagnostic-msgs",
         ],
         # mcap reads the converter's bags independently of rosbags in the tests.
-        "test": ["pytest>=7", "colcon-common-extensions", "colcon-ros", "mcap>=1.1", "mcap-ros2-support>=0.5"],
+        "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros", "mcap>=1.1",
+                 "mcap-ros2-support>=0.5"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",

@@ -22,6 +22,17 @@ from .errors import CalibrationError
 DEFAULT_IMAGE_SIZE = (2048, 1024)
 _EXTRINSIC = ("pitch", "roll", "yaw", "x", "y", "z")
 _INTRINSIC = ("fx", "fy", "u0", "v0")
+#: Where a camera on a vehicle can be (vehicle frame, metres and radians); the node's parameter ranges are these.
+MOUNT_LIMITS = {"x": (-10.0, 10.0), "y": (-5.0, 5.0), "z": (0.0, 10.0), "roll": (-math.pi, math.pi),
+                "pitch": (-math.pi / 2, math.pi / 2), "yaw": (-math.pi, math.pi)}
+#: Field of view (degrees, each axis) a rectified pinhole camera can have: beyond it the focal
+#: lengths belong to another image size or are corrupt (fx 1e308 sees 0°, and every pixel one spot).
+FOV_LIMITS_DEG = (5.0, 170.0)
+
+
+def _is_number(value: object) -> bool:
+    """A number (numpy's included), not text or a bool: a calibration file holds numbers."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 def rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -60,6 +71,8 @@ class CameraModel:
 
     def __post_init__(self) -> None:
         numbers = {name: getattr(self, name) for name in _INTRINSIC + _EXTRINSIC}
+        if self.baseline is not None:
+            numbers["baseline"] = self.baseline
         bad = [name for name, value in numbers.items() if not math.isfinite(value)]
         if bad:
             raise CalibrationError(f"camera calibration has non-finite {', '.join(bad)}")
@@ -69,6 +82,20 @@ class CameraModel:
             raise CalibrationError(f"focal lengths must be positive, got fx {self.fx}, fy {self.fy}")
         if self.z <= 0:
             raise CalibrationError(f"camera height z = {self.z} m: the camera must be above the ground")
+        outside = [f"{name} {getattr(self, name):g}" for name, (lo, hi) in MOUNT_LIMITS.items()
+                   if not lo <= getattr(self, name) <= hi]
+        if outside:
+            raise CalibrationError(f"camera mounting outside what a vehicle carries ({', '.join(outside)}; limits "
+                                   + ", ".join(f"{n} {lo:g}..{hi:g}" for n, (lo, hi) in MOUNT_LIMITS.items()) + ")")
+        if self.baseline is not None and not 0.0 < self.baseline <= MOUNT_LIMITS["x"][1]:
+            raise CalibrationError(f"stereo baseline {self.baseline:g} m is not a camera pair on a vehicle "
+                                   f"(0 < baseline ≤ {MOUNT_LIMITS['x'][1]:g} m)")
+        fov = self.field_of_view_deg
+        lo, hi = FOV_LIMITS_DEG
+        if not all(lo <= f <= hi for f in fov):
+            raise CalibrationError(f"field of view {fov[0]:.3g}° × {fov[1]:.3g}° (fx {self.fx:g}, fy {self.fy:g} on "
+                                   f"{self.width}×{self.height}) is outside {lo:g}–{hi:g}°: intrinsics of another image "
+                                   "size, or corrupt")
         # The principal point of a rectified camera lies near the image centre; half an
         # image outside means the intrinsics belong to another image size.
         if not (-0.5 * self.width <= self.u0 <= 1.5 * self.width
@@ -92,18 +119,25 @@ class CameraModel:
         else:
             where = str(source)
             try:
-                data = json.loads(Path(source).read_text())
+                data = json.loads(Path(source).read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
                 raise CalibrationError(f"cannot read camera calibration {where}: {exc}") from exc
         try:
             extrinsic, intrinsic = data["extrinsic"], data["intrinsic"]
-            values = {name: float(extrinsic[name]) for name in _EXTRINSIC}
-            values.update({name: float(intrinsic[name]) for name in _INTRINSIC})
-        except (KeyError, TypeError) as exc:
+            raw = {name: extrinsic[name] for name in _EXTRINSIC}
+            raw.update({name: intrinsic[name] for name in _INTRINSIC})
+            baseline = extrinsic.get("baseline")
+        except KeyError as exc:
             raise CalibrationError(f"{where}: missing calibration field {exc}") from None
-        except ValueError as exc:
-            raise CalibrationError(f"{where}: calibration value is not a number ({exc})") from None
-        baseline = extrinsic.get("baseline")
+        except (TypeError, AttributeError):
+            raise CalibrationError(f"{where}: expected the objects extrinsic and intrinsic of a Cityscapes "
+                                   "camera JSON") from None
+        if baseline is not None:
+            raw["baseline"] = baseline
+        text = [f"{name} {value!r}" for name, value in raw.items() if not _is_number(value)]
+        if text:
+            raise CalibrationError(f"{where}: calibration value is not a number ({', '.join(text)})")
+        values = {name: float(value) for name, value in raw.items() if name != "baseline"}
         width, height = (int(s) for s in image_size)
         return cls(width=width, height=height,
                    baseline=None if baseline is None else float(baseline), **values)
@@ -119,6 +153,13 @@ class CameraModel:
     @property
     def image_size(self) -> tuple[int, int]:
         return (self.width, self.height)
+
+    @property
+    def field_of_view_deg(self) -> tuple[float, float]:
+        """Horizontal and vertical angle the image spans, degrees (the principal point need not be central)."""
+        def span(f: float, c: float, size: int) -> float:
+            return math.degrees(math.atan((c + 0.5) / f) + math.atan((size - 0.5 - c) / f))
+        return span(self.fx, self.u0, self.width), span(self.fy, self.v0, self.height)
 
     @property
     def rotation(self) -> np.ndarray:
