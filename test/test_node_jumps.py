@@ -66,11 +66,13 @@ class ReplayData:
 def data(tmp_path_factory) -> ReplayData:
     root = tmp_path_factory.mktemp("jumps")
     dataset = root / "cityscapes"
-    # Rendered small, then enlarged: the same 2048×1024 label PNGs go to mapval validate and the bag.
+    # Rendered small, then enlarged (labels and camera images alike): the same 2048×1024 label PNGs go to
+    # mapval validate and the bag.
     synthesize(dataset, frames=FRAMES, seed=11, size=(512, 256), errors="none")
-    for path in sorted(dataset.glob("gtFine/val/*/*_gtFine_labelIds.png")):
-        labels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        cv2.imwrite(str(path), cv2.resize(labels, SIZE, interpolation=cv2.INTER_NEAREST))
+    for pattern in ("gtFine/val/*/*_gtFine_labelIds.png", "leftImg8bit/val/*/*_leftImg8bit.png"):
+        for path in sorted(dataset.glob(pattern)):
+            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            cv2.imwrite(str(path), cv2.resize(image, SIZE, interpolation=cv2.INTER_NEAREST))
     convert(dataset, ConvertOptions(out=root / "bags", images=False), progress=False)
     bag = root / "bags" / "darmstadt"
     csv_path = root / "metrics.csv"
