@@ -44,10 +44,11 @@ setup(
         "pyproj>=3.4",
         "osmium>=3.6",
         "pyyaml>=6",
-        # mapval_ros/bag/storage.py subclasses rosbags' MCAP storage writer (internals, not API): tested with 0.11.
-        "rosbags>=0.11,<0.12",
-        "mcap>=1.1",
+        "rosbags>=0.11",  # the Jazzy typestore: CDR, message definitions, type hashes
+        "mcap>=1.1",  # its record API writes and reads the bags' .mcap files
         "mcap-ros2-support>=0.5",
+        "zstandard>=0.19",  # MCAP chunk compression (what mcap itself uses)
+        "isal>=1.6",  # CRC-32 at memory speed for the bags' chunk and data CRCs
     ],
     extras_require={
         # Only for machines without a ROS 2 Jazzy install: the PyPI wheels of rclpy and messages.
@@ -56,7 +57,7 @@ setup(
             "ros-jazzy-common-interfaces",
             "ros-jazzy-diagnostic-msgs",
         ],
-        "test": ["pytest>=7", "colcon-common-extensions", "colcon-ros"],
+        "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",

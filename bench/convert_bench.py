@@ -9,7 +9,9 @@ on a warm page cache and with one process per core:
 - decode bound: only ``cv2.imread`` of the same PNGs a frame needs;
 - ``convert``: the full conversion (decode, build, serialise, write the MCAP).
 
-each with and without the RGB images; the ratio is the figure of merit (target ≥ 80 %).
+for each ``--images`` mode: ``raw`` (camera images decoded to rgb8), ``png`` (their PNG files stored as
+they are: the bound reads them instead of decoding), ``none``; the ratio is the figure of merit (target
+≥ 80 %), and with both ``raw`` and ``png`` the bench prints how much faster and smaller ``png`` is.
 With colour predictions a second bound adds the palette lookup (colour → labelIds,
 ``labels.decode_labels``): work the prediction message needs and bare decoding
 leaves out, so that ratio shows the converter's own overhead.
@@ -24,7 +26,7 @@ built and copied), ``--ablate bag`` writes no message at all: what is left of
 the gap to the bound is then the workers' and the parent's own work.
 
     python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
-                                  [--ablate disk|bag]
+                                  [--images raw png none] [--ablate disk|bag]
 """
 from __future__ import annotations
 
@@ -43,8 +45,10 @@ import cv2
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.bag import storage  # noqa: E402
-from mapval_ros.bag.convert import ConvertOptions, convert, keep_freed_buffers  # noqa: E402
+from mapval_ros.bag import direct_file, writer  # noqa: E402
+from mapval_ros.bag.convert import convert  # noqa: E402
+from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
+from mapval_ros.bag.options import IMAGE_MODES, ConvertOptions  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
 from mapval_ros.labels import decode_labels  # noqa: E402
 
@@ -82,15 +86,19 @@ def build_dataset(root: Path, frames: int, prediction_encoding: str = "color") -
     return root
 
 
-def _decode(files: list[tuple[str, int, bool]]) -> int:
+def _decode(files: list[tuple[str, int | None, bool]]) -> int:
+    """Decode each file (``flag`` None: only read its bytes, as --images png does)."""
     total = 0
     for path, flag, palette in files:
+        if flag is None:
+            total += len(Path(path).read_bytes())
+            continue
         image = cv2.imread(path, flag)
         total += (decode_labels(image, "color_bgr") if palette else image).nbytes
     return total
 
 
-def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: str, palette: bool = False) -> float:
+def decode_bound(root: Path, frames: int, images: str, workers: int, encoding: str, palette: bool = False) -> float:
     """Frames per second of only decoding each frame's PNGs (labels, prediction, image) in a pool.
 
     ``palette``: colour predictions are also looked up into labelIds.
@@ -101,9 +109,9 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
         files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False),
                  (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
                   cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette)]
-        if images:
+        if images != "none":  # decoded in the order the message needs, as the converter decodes; or only read
             files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"),
-                          cv2.IMREAD_COLOR_RGB, False))  # the order the message needs, as the converter decodes
+                          cv2.IMREAD_COLOR_RGB if images == "raw" else None, False))
         jobs.append(files)
     # The converter's malloc setting, so that the bound gets its buffer reuse too.
     with multiprocessing.get_context("fork").Pool(workers, initializer=keep_freed_buffers) as pool:
@@ -116,7 +124,7 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
         return frames / best
 
 
-def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: str):
+def convert_time(root: Path, out: Path, images: str, compress: str, encoding: str):
     """Seconds of one conversion into a new folder, removed afterwards, untimed.
 
     Not ``--force`` into the same folder: that would time deleting the previous
@@ -133,7 +141,7 @@ def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: s
     return seconds, summary
 
 
-def convert_rate(root: Path, small: Path, out: Path, images: bool, compress: str,
+def convert_rate(root: Path, small: Path, out: Path, images: str, compress: str,
                  encoding: str) -> tuple[float, float, float]:
     """Steady-state frames/s, fixed cost per bag (s), bag size (MB)."""
     t_small = t_full = math.inf
@@ -152,29 +160,35 @@ def main() -> None:
     parser.add_argument("--compress", default="none", choices=("none", "zstd"))
     parser.add_argument("--predictions", default="color", choices=("color", "labelIds"),
                         help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted)")
+    parser.add_argument("--images", nargs="+", default=list(IMAGE_MODES), choices=IMAGE_MODES,
+                        help="the --images modes to measure (default: all)")
     parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")
     args = parser.parse_args()
     if args.ablate == "disk":
-        storage.DirectFile._pwrite = lambda self, views, offset: None
+        direct_file.DirectFile._pwrite = lambda self, views, offset: None
     elif args.ablate == "bag":
-        storage.StreamingMcapWriter.write = lambda self, connection, timestamp, data: None
+        writer.BagWriter.write = lambda self, channel, timestamp, data, crc=None: None
     workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="convert_bench.") as tmp:
         root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
         small = build_dataset(Path(tmp) / "small", 4, args.predictions)
         print(f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
               f"compress {args.compress}" + (f", ablated: {args.ablate}" if args.ablate else ""))
-        convert_time(root, Path(tmp) / "warm", True, args.compress, args.predictions)  # page cache, imports
-        for images in (True, False):
+        convert_time(root, Path(tmp) / "warm", "raw", args.compress, args.predictions)  # page cache, imports
+        measured = {}
+        for images in args.images:
             bound = decode_bound(root, args.frames, images, workers, args.predictions)
             rate, fixed, size = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
-            what = "with RGB   " if images else "without RGB"
-            line = (f"{what}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound {bound:6.1f} "
-                    f"frames/s, ratio {100 * rate / bound:5.1f} %")
+            measured[images] = rate, size
+            line = (f"--images {images:4}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound "
+                    f"{bound:6.1f} frames/s, ratio {100 * rate / bound:5.1f} %")
             if args.predictions == "color":
                 with_palette = decode_bound(root, args.frames, images, workers, args.predictions, palette=True)
                 line += f" (bound with the palette lookup {with_palette:6.1f} frames/s, ratio {100 * rate / with_palette:5.1f} %)"
-            print(f"{line}, bag {size:7.1f} MB")
+            print(f"{line}, bag {size:7.1f} MB", flush=True)
+        if "raw" in measured and "png" in measured:
+            (raw_rate, raw_size), (png_rate, png_size) = measured["raw"], measured["png"]
+            print(f"png against raw: {png_rate / raw_rate:.2f}× the frames/s, {png_size / raw_size:.2f}× the bag size")
 
 
 if __name__ == "__main__":

@@ -19,8 +19,10 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
 from mapval_ros.bag import messages as msgs
-from mapval_ros.bag.convert import START_NS, BagError, ConvertOptions, Converter, TopicNames, convert
-from mapval_ros.bag.storage import DirectFile
+from mapval_ros.bag.convert import Converter, convert
+from mapval_ros.bag.direct_file import DirectFile
+from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
+from mapval_ros.bag.plan import START_NS
 from mapval_ros.camera import CameraModel
 from mapval_ros.dataset import VehicleState, write_vehicle
 
@@ -213,7 +215,7 @@ def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
 
 def test_refuses_to_overwrite_without_force(dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "bags"
-    convert(dataset, ConvertOptions(out=out, images=False), progress=False)
+    convert(dataset, ConvertOptions(out=out, images="none"), progress=False)
     before = (out / "testcity" / "testcity.mcap").stat().st_mtime_ns
     with pytest.raises(BagError, match="--force"):
         convert(dataset, ConvertOptions(out=out), progress=False)
@@ -273,9 +275,9 @@ def test_missing_and_corrupt_files_skip_or_fail(dataset: Path, tmp_path: Path) -
     with pytest.raises(BagError, match="missing leftImg8bit image"):
         convert(dataset, ConvertOptions(out=tmp_path / "b", strict=True), progress=False)
     assert not (tmp_path / "b" / "testcity").exists()
-    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "c", images=False), progress=False)
+    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "c", images="none"), progress=False)
     with pytest.raises(BagError, match=str(corrupt)):
-        convert(dataset, ConvertOptions(out=tmp_path / "d", images=False, strict=True), progress=False)
+        convert(dataset, ConvertOptions(out=tmp_path / "d", images="none", strict=True), progress=False)
     assert list((tmp_path / "d").iterdir()) == []
 
 
@@ -288,13 +290,13 @@ def test_one_bag_per_city_and_calibration_disagreement_warns(tmp_path: Path) -> 
     odd_name = "bbb_000001_000019"
     (root / "camera/train/bbb" / f"{odd_name}_camera.json").write_text(json.dumps(odd))
     warnings: list[str] = []
-    summaries = convert(root, ConvertOptions(out=tmp_path / "bags", images=False), warn=warnings.append,
+    summaries = convert(root, ConvertOptions(out=tmp_path / "bags", images="none"), warn=warnings.append,
                         progress=False)
     assert [(s.city, s.frames) for s in summaries] == [("aaa", 2), ("bbb", 3)]
     assert len(warnings) == 1 and "bbb" in warnings[0] and odd_name in warnings[0]
     params = yaml.safe_load((tmp_path / "bags/bbb/mapval_params.yaml").read_text())
     assert params["mapval_validator"]["ros__parameters"]["camera"]["pitch"] == 0.038  # the majority
-    [summary] = convert(root, ConvertOptions(out=tmp_path / "only", cities=["aaa"], images=False), progress=False)
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "only", cities=["aaa"], images="none"), progress=False)
     assert summary.city == "aaa" and sorted(p.name for p in (tmp_path / "only").iterdir()) == ["aaa"]
 
 
@@ -342,41 +344,44 @@ def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
 
 def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_path: Path, monkeypatch) -> None:
     """The same messages whether a frame fits its shared slot or not (its bytes then travel by pipe)."""
-    from mapval_ros.bag import convert as convert_module
-    from mapval_ros.bag.convert import BagSummary, encode_frame_to_slot, frame_bytes
-    from mapval_ros.dataset import CityscapesDataset
+    from mapval_ros.bag import slots
+    from mapval_ros.bag.plan import plan_city
+    from mapval_ros.dataset import CityscapesDataset, find_predictions
 
-    converter = Converter(CityscapesDataset(dataset), ConvertOptions(out=tmp_path, predictions=dataset / "predictions"))
-    jobs, _ = converter._plan("testcity", BagSummary("testcity", tmp_path))
-    capacity = frame_bytes(jobs[0])
+    options = ConvertOptions(out=tmp_path, predictions=dataset / "predictions")
+    plan = plan_city(CityscapesDataset(dataset), "testcity", options, find_predictions(dataset / "predictions"), None,
+                     skip=lambda name, reason: pytest.fail(f"{name} skipped: {reason}"))
+    job = plan.jobs[0]
+    capacity = slots.frame_bytes(job)
     shared = bytearray(capacity + 16)
-    monkeypatch.setattr(convert_module, "_SHARED", memoryview(shared))
-    placed = encode_frame_to_slot(jobs[0], 16, capacity, {})
-    in_slot = [(key, bytes(shared[start:start + length])) for key, start, length in placed]
-    as_bytes = encode_frame_to_slot(jobs[0], 0, 100, {})
+    monkeypatch.setattr(slots, "_SHARED", memoryview(shared))
+    placed = slots.encode_frame_to_slot(job, 16, capacity, {})
+    in_slot = [(key, bytes(shared[start:start + length])) for key, start, length, _ in placed]
+    assert all(crc is None for *_, crc in placed)  # small messages: the writer computes their chunk's CRC
+    as_bytes = slots.encode_frame_to_slot(job, 0, 100, {})
     assert [key for key, _ in in_slot] == ["fix", "heading", "twist", "camera_info", "image", "ground_truth",
                                            "prediction"]
     assert [(key, bytes(data)) for key, data in as_bytes] == in_slot
     # Placed for uncopied writing: each image where it was asked to start, modulo a block; the same bytes.
     phases = {"image": 4095, "ground_truth": 0, "prediction": 1234}
-    aligned = encode_frame_to_slot(jobs[0], 16, capacity, phases)
-    starts = {key: start for key, start, _ in aligned}
+    aligned = slots.encode_frame_to_slot(job, 16, capacity, phases)
+    starts = {key: start for key, start, _, _ in aligned}
     assert {key: starts[key] % DirectFile.BLOCK_BYTES for key in phases} == phases
-    assert [(key, bytes(shared[start:start + length])) for key, start, length in aligned] == in_slot
+    assert [(key, bytes(shared[start:start + length])) for key, start, length, _ in aligned] == in_slot
 
 
 def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, monkeypatch) -> None:
     """After the first frames, the workers place images where the writer can take them uncopied; same bytes."""
-    from mapval_ros.bag import storage
+    from mapval_ros.bag import direct_file
 
     uncopied = []
-    close = storage.DirectFile.close
+    close = direct_file.DirectFile.close
 
     def counting_close(self) -> None:
         uncopied.append(self.uncopied_bytes)
         close(self)
 
-    monkeypatch.setattr(storage.DirectFile, "close", counting_close)
+    monkeypatch.setattr(direct_file.DirectFile, "close", counting_close)
     frames = 12
     names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 1024))
     [summary] = convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "bags", predictions=tmp_path / "cs" / "predictions",
@@ -388,13 +393,13 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
         assert bytes(gt.data) == cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED).tobytes()
         assert bytes(image.data) == cv2.imread(str(files["leftImg8bit"]), cv2.IMREAD_COLOR_RGB).tobytes()
     # 2 workers, 5 slots: frame 6 is the first placed from a frame of the steady size (frame 1; frame 0 also
-    # carries the schemas), so frames 6–11 go uncopied but for a block at each end of each image (an earlier
+    # carries /tf_static), so frames 6–11 go uncopied but for a block at each end of each image (an earlier
     # frame's image may happen to be aligned by chance).
     per_frame = (3 + 1 + 1) * 1024 * 1024
     [total] = uncopied
     assert 0.99 * 6 * per_frame <= total <= frames * per_frame
     # And the file is the one the copying path writes, byte for byte.
-    monkeypatch.setattr(storage.DirectFile, "write_large", storage.DirectFile.write)
+    monkeypatch.setattr(direct_file.DirectFile, "write_large", direct_file.DirectFile.write)
     convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "copied", predictions=tmp_path / "cs" / "predictions",
                                             workers=2), progress=False)
     assert uncopied[1] == 0

@@ -12,7 +12,9 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from mapval_ros.bag import messages as msgs
-from mapval_ros.bag.convert import START_NS, ConvertOptions, convert
+from mapval_ros.bag.convert import convert
+from mapval_ros.bag.options import ConvertOptions
+from mapval_ros.bag.plan import START_NS
 from mapval_ros.tools.replay import ReplayError, ReplayOptions, parse_remaps
 
 from test_convert import make_dataset

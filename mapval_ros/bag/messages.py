@@ -22,7 +22,6 @@ import math
 from typing import Any, Sequence
 
 import numpy as np
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_typestore
 
 from ..rosimage import ENCODINGS
@@ -31,6 +30,7 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _T = TYPESTORE.types
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
 IMU = "sensor_msgs/msg/Imu"
@@ -58,13 +58,33 @@ YAW_RATE_SIGMA_RAD_S = 0.01
 #: (``-1`` in element 0 would declare the *whole* field unknown, yaw included.)
 UNMEASURED_VARIANCE = 1.0e6
 
-_INFINITE = QosTime(0, 0)  # rmw "unspecified": the default, i.e. infinite deadline/lifespan/lease
+
+
+def _qos(depth: int, durability: str) -> dict:
+    """A reliable keep-last profile as rosbag2 records offered QoS (metadata version 9).
+
+    Deadline, lifespan and lease 0 s: rmw's "unspecified", i.e. the defaults (infinite).
+    """
+    unspecified = {"sec": 0, "nsec": 0}
+    return {"history": "keep_last", "depth": depth, "reliability": "reliable", "durability": durability,
+            "deadline": unspecified, "lifespan": unspecified, "liveliness": "automatic",
+            "liveliness_lease_duration": unspecified, "avoid_ros_namespace_conventions": False}
+
+
 #: Sensor topics: reliable, volatile, keep last 10 (what a camera/GNSS driver offers).
-SENSOR_QOS = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
-                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+SENSOR_QOS = _qos(10, "volatile")
 #: /tf_static: reliable, transient local, depth 1, as tf2's StaticTransformBroadcaster offers it.
-STATIC_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
-                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+STATIC_QOS = _qos(1, "transient_local")
+
+#: ``CompressedImage.format`` of an rgb8 image stored as PNG, as compressed_image_transport writes it: the
+#: image encoding, then what was compressed (OpenCV's BGR order, which a PNG file holds as RGB).
+PNG_FORMAT = "rgb8; png compressed bgr8"
+
+
+def type_description(msgtype: str) -> tuple[str, str]:
+    """The ``ros2msg`` definition of ``msgtype`` (with its dependencies) and its RIHS01 type hash."""
+    msgdef, _ = TYPESTORE.generate_msgdef(msgtype, ros_version=2)
+    return msgdef, TYPESTORE.hash_rihs01(msgtype)
 
 
 def serialize(msg: Any) -> memoryview:
@@ -95,6 +115,19 @@ def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = 
                       is_bigendian=0, step=step, data=np.empty(0, dtype=np.uint8))
     head = bytearray(serialize(empty))
     head[-4:] = (step * height).to_bytes(4, "little")
+    return bytes(head)
+
+
+def compressed_image_head(ns: int, data_bytes: int, image_format: str = PNG_FORMAT,
+                          frame_id: str = FRAME_OPTICAL) -> bytes:
+    """The CDR bytes of a ``sensor_msgs/CompressedImage`` up to its ``data`` (the compressed file's bytes).
+
+    As :func:`image_head`: ``data`` is the last field, so the message is these
+    bytes followed by the file's bytes, read straight into their destination.
+    """
+    empty = _T[COMPRESSED_IMAGE](header=header(ns, frame_id), format=image_format, data=np.empty(0, dtype=np.uint8))
+    head = bytearray(serialize(empty))
+    head[-4:] = data_bytes.to_bytes(4, "little")
     return bytes(head)
 
 

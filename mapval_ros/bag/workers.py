@@ -14,9 +14,17 @@ Why not ``multiprocessing.Pool``:
 
 Frames of one dataset cost about the same to decode, so dealing them
 round-robin keeps every worker busy without a scheduler.
+
+Ctrl-C is the parent's: SIGINT is blocked while the workers (and the
+forkserver, which starts with the first of them) come up, because a Ctrl-C
+reaches every process of the terminal's process group, and a forkserver or
+worker still importing would die of it with a traceback of its own; a
+blocked signal is inherited, so they start with it blocked and then ignore
+it, and the parent takes a pending Ctrl-C as soon as they are up.
 """
 from __future__ import annotations
 
+import signal
 from collections import deque
 from typing import Any, Callable
 
@@ -57,14 +65,18 @@ class OrderedWorkers:
         self._pending: deque[int] = deque()
         self._submitted = 0
         try:
-            for k in range(count):
-                parent_end, child_end = context.Pipe()
-                process = context.Process(target=_serve, args=(child_end, initializer, initargs),
-                                          name=f"mapval-convert-{k}", daemon=True)
-                process.start()
-                child_end.close()  # so that the worker's death reads as end-of-file here
-                self._processes.append(process)
-                self._conns.append(parent_end)
+            blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                for k in range(count):
+                    parent_end, child_end = context.Pipe()
+                    process = context.Process(target=_serve, args=(child_end, initializer, initargs),
+                                              name=f"mapval-convert-{k}", daemon=True)
+                    process.start()
+                    child_end.close()  # so that the worker's death reads as end-of-file here
+                    self._processes.append(process)
+                    self._conns.append(parent_end)
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         except BaseException:
             self.terminate()
             raise

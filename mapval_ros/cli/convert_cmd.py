@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..bag.convert import COMPRESSIONS, BagError, BagSummary, ConvertOptions, TopicNames, convert
+from ..bag.convert import BagSummary, convert
+from ..bag.options import COMPRESSIONS, IMAGE_MODES, BagError, ConvertOptions, TopicNames
 from ..dataset import ALL, FINE_SPLITS, LABEL_ENCODINGS
 
 
@@ -25,7 +26,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="how the prediction PNGs encode classes (default: labelIds); written as labelIds")
     parser.add_argument("--poses", type=Path, metavar="CSV",
                         help="corrected poses (frame,lat,lon,heading_deg,...) → /gps/fix_corrected")
-    parser.add_argument("--no-images", action="store_true", help="leave out the camera images")
+    parser.add_argument("--images", default="raw", choices=IMAGE_MODES,
+                        help="camera images as decoded sensor_msgs/Image rgb8 (raw, default), as the dataset's PNG "
+                             "bytes in sensor_msgs/CompressedImage on <image topic>/compressed (png), or not at all")
     parser.add_argument("--compress", default="none", choices=COMPRESSIONS,
                         help="MCAP chunk compression (default: none)")
     parser.add_argument("--rate", type=float, default=1.0, metavar="HZ",
@@ -61,7 +64,7 @@ def format_summary(summary: BagSummary) -> str:
 def run(args: argparse.Namespace) -> int:
     options = ConvertOptions(
         out=args.out, split=args.split, cities=args.city, predictions=args.predictions,
-        prediction_encoding=args.prediction_encoding, poses=args.poses, images=not args.no_images,
+        prediction_encoding=args.prediction_encoding, poses=args.poses, images=args.images,
         compress=args.compress, rate=args.rate, force=args.force, strict=args.strict,
         topics=TopicNames().with_overrides(_topic_overrides(args.topic)),
     )

@@ -1,0 +1,87 @@
+"""Planning a city's bag in the parent: which frames, with which calibration, at which bag times.
+
+Files, calibrations and vehicle JSON are checked here, before any worker
+starts, so a frame with a missing file takes no time slot. Cities were
+recorded with different calibrations, and a bag carries one ``/tf_static``
+and one parameters file: the most common calibration of the city goes there,
+and a warning names the frames that differ (their CameraInfo keeps their own).
+
+Time: gtFine frames are single frames of separate snippets, so they get
+synthetic times: sorted by frame name, frame k at ``START_NS + k / rate``.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from ..camera import CameraModel
+from ..dataset import CityscapesDataset, FrameRef, read_vehicle
+from ..errors import CalibrationError, DatasetError
+from ..geo import GeoPose
+from .frames import PARAMS_FILE, FrameJob
+from .options import ConvertOptions
+
+#: Bag time of the first frame: 2015-01-01T00:00:00Z (fixed, so a conversion is reproducible byte for byte).
+START_NS = 1_420_070_400 * 1_000_000_000
+
+
+@dataclass
+class CityPlan:
+    """The frames of one city to decode, in bag order, and the calibration of its ``/tf_static``."""
+
+    jobs: list[FrameJob] = field(default_factory=list)
+    reference: CameraModel | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def plan_city(dataset: CityscapesDataset, city: str, options: ConvertOptions, predictions: dict[str, Path] | None,
+              poses: dict[str, GeoPose] | None, skip: Callable[[str, str], None]) -> CityPlan:
+    """The city's frames that can be converted; ``skip(frame name, reason)`` is told of each that cannot."""
+    planned: list[tuple[FrameRef, CameraModel, tuple[float, float, float, float, float], Path | None]] = []
+    for ref in dataset.frames(options.split, [city]):
+        needed = {"gtFine labelIds": ref.label_ids, "camera JSON": ref.camera, "vehicle JSON": ref.vehicle}
+        if options.images != "none":
+            needed["leftImg8bit image"] = ref.image
+        prediction = None
+        if predictions is not None:
+            prediction = predictions.get(ref.name)
+            needed["prediction"] = prediction
+        missing = [what for what, path in needed.items() if path is None]
+        try:
+            if missing:
+                raise DatasetError(f"missing {', '.join(missing)}")
+            camera = CameraModel.from_json(ref.camera)
+            state = read_vehicle(ref.vehicle)
+        except (DatasetError, CalibrationError) as exc:
+            skip(ref.name, str(exc))
+            continue
+        planned.append((ref, camera, (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate), prediction))
+    plan = CityPlan()
+    if not planned:
+        return plan
+    counts = Counter(_calibration_key(camera) for _, camera, _, _ in planned)
+    reference_key = counts.most_common(1)[0][0]
+    plan.reference = next(camera for _, camera, _, _ in planned if _calibration_key(camera) == reference_key)
+    odd = [ref.name for ref, camera, _, _ in planned if _calibration_key(camera) != reference_key]
+    if odd:
+        shown = ", ".join(odd[:8]) + (f" and {len(odd) - 8} more" if len(odd) > 8 else "")
+        plan.warnings.append(f"{city}: {len(odd)} of {len(planned)} frames have a calibration that differs from the "
+                             f"one in /tf_static and {PARAMS_FILE}: {shown} (their CameraInfo keeps their own "
+                             "intrinsics)")
+    period_ns = 1e9 / options.rate
+    for k, (ref, camera, vehicle, prediction) in enumerate(planned):
+        corrected = poses.get(ref.name) if poses is not None else None
+        plan.jobs.append(FrameJob(ref, START_NS + round(k * period_ns), camera, vehicle, prediction,
+                                  options.prediction_encoding, corrected, options.images))
+    if poses is not None:
+        unposed = sum(1 for job in plan.jobs if job.corrected is None)
+        if unposed:
+            plan.warnings.append(f"{city}: {unposed} of {len(plan.jobs)} frames have no corrected pose in "
+                                 f"{options.poses}")
+    return plan
+
+
+def _calibration_key(camera: CameraModel) -> tuple[float, ...]:
+    return tuple(getattr(camera, n) for n in ("fx", "fy", "u0", "v0", "x", "y", "z", "roll", "pitch", "yaw"))
