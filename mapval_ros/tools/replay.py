@@ -1,11 +1,15 @@
 """``mapval replay``: play a rosbag2 bag into ROS 2 with rclpy, without ``ros2 bag play``.
 
-Each message is published as the raw CDR bytes stored in the bag
-(``Publisher.publish(bytes)``, rclpy's ``publish_raw``): nothing is
-deserialised, so a 6 MB image costs one copy, whatever its type. A publisher
-still needs the message class, for the type support that names the type on
-the wire; it is imported from the installed message packages, and a topic whose
-type is not installed (here: ``tf2_msgs``) is skipped with a warning.
+The bag is read by :class:`mapval_ros.bag.reader.BagReader` (ROS-free, and
+trusting nothing in the files: a damaged chunk is skipped and counted, any
+other fault is one line). Each message is published as the raw CDR bytes
+stored in the bag (``Publisher.publish(bytes)``, rclpy's ``publish_raw``):
+nothing is deserialised, so a 6 MB image costs one copy, whatever its type. A
+publisher still needs the message class, for the type support that names the
+type on the wire; it is imported from the installed message packages, and a
+topic whose type is not installed (here: ``tf2_msgs``) is skipped with a warning.
+What is wrong with a bag is said in at most two warnings: one at the start
+(skipped topics, metadata that contradicts the files), one at the end (damaged chunks).
 
 Timing is the bag's: a message of bag time t goes out at wall time
 ``start + (t − t0) / rate``. Like ``ros2 bag play`` it does not wait for
@@ -27,10 +31,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from rosbags.interfaces import QosDurability, QosHistory, QosReliability
-from rosbags.rosbag2 import Reader
-from rosbags.rosbag2.errors import ReaderError
-
+from ..bag.metadata import RecordedQos
+from ..bag.reader import BagReader, Connection
 from ..errors import MapvalError
 from ..node.teardown import shut_down
 from ..progress import Progress
@@ -91,22 +93,15 @@ def message_class(msgtype: str) -> type | None:
     return getattr(module, name, None)
 
 
-def _qos_profile(offered: list, override: str | None):
-    """The rclpy QoS profile of a recorded topic (the first offered profile; defaults without one)."""
+def _qos_profile(recorded: RecordedQos, override: str | None):
+    """The rclpy QoS profile of a recorded topic."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-    if offered:
-        recorded = offered[0]
-        if recorded.history == QosHistory.KEEP_ALL:
-            profile.history = HistoryPolicy.KEEP_ALL
-        elif recorded.depth > 0:
-            profile.depth = recorded.depth
-        if recorded.reliability == QosReliability.BEST_EFFORT:
-            profile.reliability = ReliabilityPolicy.BEST_EFFORT
-        if recorded.durability == QosDurability.TRANSIENT_LOCAL:
-            profile.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL if recorded.keep_all else HistoryPolicy.KEEP_LAST,
+                         depth=recorded.depth,
+                         reliability=ReliabilityPolicy.RELIABLE if recorded.reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if recorded.transient_local
+                         else DurabilityPolicy.VOLATILE)
     if override == "reliable":
         profile.reliability = ReliabilityPolicy.RELIABLE
     elif override == "best_effort":
@@ -128,54 +123,60 @@ def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: No
     from rclpy.duration import Duration
     from rclpy.signals import SignalHandlerOptions
 
-    try:
-        reader = Reader(options.bag)
-        reader.open()
-    except (ReaderError, OSError) as exc:
-        raise ReplayError(f"cannot open bag {options.bag}: {exc}") from None
+    reader = BagReader(options.bag)
+    connections = _select(reader, options)
     report = ReplayReport()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        connections = _select(reader, options)
         node = rclpy.create_node("mapval_replay")
         publishers = {}
         for conn in connections:
             cls = message_class(conn.msgtype)
             if cls is None:
                 report.skipped_topics[conn.topic] = f"type {conn.msgtype} is not installed"
-                warn(f"{conn.topic}: message type {conn.msgtype} is not installed; skipping the topic")
                 continue
             topic = options.remap.get(conn.topic, conn.topic)
             key = (topic, conn.msgtype)
             if key not in publishers:
-                publishers[key] = node.create_publisher(
-                    cls, topic, _qos_profile(conn.ext.offered_qos_profiles, options.qos))
+                publishers[key] = node.create_publisher(cls, topic, _qos_profile(conn.qos, options.qos))
             report.published.setdefault(topic, 0)
+        notes = [f"skipping {topic} (message {reason})" for topic, reason in report.skipped_topics.items()]
+        if reader.disagreements:
+            notes.append(f"metadata.yaml disagrees with the MCAP files, which are played as they are: "
+                         f"{reader.disagreements}")
+        if notes:
+            warn("; ".join(notes))
         playable = [c for c in connections if c.topic not in report.skipped_topics]
         if not playable:
             raise ReplayError(f"nothing to play in {options.bag}: {report.skipped_topics}")
-        route = {c.id: (publishers[(options.remap.get(c.topic, c.topic), c.msgtype)],
-                        options.remap.get(c.topic, c.topic)) for c in playable}
+        route = {c: (publishers[(options.remap.get(c.topic, c.topic), c.msgtype)],
+                     options.remap.get(c.topic, c.topic)) for c in playable}
         clock = _clock_publisher(node) if options.clock else None
         if options.wait_for_subscribers:
             _wait_for_subscribers(list(publishers.items()), options)
         start_ns = reader.start_time + round(options.start_offset * 1e9)
-        total = sum(c.msgcount for c in playable)
-        while True:
-            _play_once(reader, playable, route, start_ns, options, clock, report, total if progress else None)
-            report.loops += 1
-            if not options.loop:
-                break
-        for publisher in publishers.values():
-            publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        total = sum(reader.message_counts[c] for c in playable) if reader.message_counts is not None else None
+        try:
+            while True:
+                _play_once(reader, playable, route, start_ns, options, clock, report, total if progress else None)
+                report.loops += 1
+                if not options.loop:
+                    break
+            for publisher in publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        finally:
+            damage = reader.damage
+            if damage.chunks:
+                warn(f"skipped {damage.chunks} damaged chunk(s) of {options.bag}"
+                     + (f" ({', '.join(sorted(damage.topics))})" if damage.topics else "")
+                     + f": their messages were not published; the first: {damage.first_reason}")
         return report
     finally:
-        reader.close()
         shut_down(node)
 
 
-def _select(reader: Reader, options: ReplayOptions) -> list:
+def _select(reader: BagReader, options: ReplayOptions) -> list[Connection]:
     connections = list(reader.connections)
     if options.topics:
         present = {c.topic for c in connections}
@@ -215,12 +216,12 @@ def _wait_for_subscribers(publishers: list, options: ReplayOptions) -> None:
         time.sleep(0.02)
 
 
-def _play_once(reader: Reader, connections: list, route: dict, start_ns: int, options: ReplayOptions,
+def _play_once(reader: BagReader, connections: list[Connection], route: dict, start_ns: int, options: ReplayOptions,
                clock: Callable[[int], None] | None, report: ReplayReport, total: int | None) -> None:
     bar = Progress(total, label=f"replay {options.bag.name}", unit="msgs") if total is not None else None
     wall0 = time.monotonic()
     try:
-        for conn, ns, data in reader.messages(connections=connections, start=start_ns):
+        for conn, ns, data in reader.messages(connections, start_ns):
             due = wall0 + (ns - start_ns) / 1e9 / options.rate
             while True:
                 now = time.monotonic()
@@ -233,11 +234,12 @@ def _play_once(reader: Reader, connections: list, route: dict, start_ns: int, op
                     time.sleep(due - now)
             if clock is not None:
                 clock(ns)
-            publisher, topic = route[conn.id]
-            publisher.publish(data if isinstance(data, bytes) else bytes(data))
+            publisher, topic = route[conn]
+            publisher.publish(bytes(data))
             report.published[topic] += 1
             if bar:
-                bar.update(note=f"t={(ns - start_ns) / 1e9:.1f} s")
+                damaged = f", {reader.damage.chunks} damaged chunks skipped" if reader.damage.chunks else ""
+                bar.update(note=f"t={(ns - start_ns) / 1e9:.1f} s{damaged}")
     finally:
         if bar:
             bar.close()
