@@ -1,0 +1,164 @@
+"""Property tests: a mutated .mcap or metadata.yaml is read to the end or refused in one line, never played damaged.
+
+Mutations are what real files suffer: flipped bytes (biased towards the
+file's head and its summary, where a flip changes a length or an offset),
+8-byte values overwritten (a flipped length or offset), zeroed runs,
+duplicated blocks and truncations; for metadata.yaml, edited, dropped,
+repeated and truncated lines. The properties: reading ends in success or in
+one BagReadError whose text is one line; every message played is a message
+of the original bag (CRCs keep damaged data out); and, through the real
+``mapval replay`` command, exit 0 or 2 with at most two lines on stderr.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mapval_ros.bag.convert import convert
+from mapval_ros.bag.metadata import BagReadError
+from mapval_ros.bag.options import ConvertOptions
+from mapval_ros.bag.reader import BagReader
+
+from test_convert import make_dataset
+
+SETTINGS = dict(derandomize=True, database=None, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+#: Values a damaged metadata.yaml holds instead of the right one.
+JUNK = ["abc", "-1", "1e400", "99999999999999999999999", "[", "{a: b", "null", "''", "/bad topic", "\"\\x00\"",
+        "sensor_msgs/msg/Nope", "!!python/object:os.system", "*alias", "- - -", "&a [*a]", "\t"]
+
+
+class Original(NamedTuple):
+    """The .mcap and metadata.yaml bytes of a bag, and its messages."""
+
+    mcap: bytes
+    metadata: bytes
+    messages: set
+
+    def __repr__(self) -> str:  # what Hypothesis prints of a failing example: not megabytes
+        return f"Original({len(self.mcap)} + {len(self.metadata)} bytes)"
+
+
+@pytest.fixture(scope="module")
+def original(tmp_path_factory) -> Original:
+    """A 2-frame bag with image chunks."""
+    root = tmp_path_factory.mktemp("fuzz")
+    make_dataset(root / "cs", frames=2, size=(768, 512))
+    convert(root / "cs", ConvertOptions(out=root / "bags", predictions=root / "cs" / "predictions"), progress=False)
+    bag = root / "bags" / "testcity"
+    return Original((bag / "testcity.mcap").read_bytes(), (bag / "metadata.yaml").read_bytes(), set(_read(bag)))
+
+
+def _read(bag: Path) -> list[tuple[str, int, bytes]]:
+    reader = BagReader(bag)
+    messages = [(c.topic, ns, bytes(data)) for c, ns, data in reader.messages(reader.connections, reader.start_time)]
+    assert "\n" not in reader.disagreements and "\n" not in reader.damage.first_reason
+    return messages
+
+
+@st.composite
+def mutated(draw, data: bytes) -> bytes:
+    out = bytearray(data)
+    for _ in range(draw(st.integers(1, 4))):
+        size = len(out)
+        if size == 0:
+            break
+        where = draw(st.one_of(st.integers(0, min(size, 4096) - 1), st.integers(max(0, size - 8192), size - 1),
+                               st.integers(0, size - 1)))
+        kind = draw(st.sampled_from(["flip", "flip", "set8", "zero", "duplicate", "truncate"]))
+        if kind == "flip":
+            out[where] ^= draw(st.integers(1, 255))
+        elif kind == "set8":
+            out[where:where + 8] = draw(st.integers(0, 2**64 - 1)).to_bytes(8, "little")
+        elif kind == "zero":
+            length = draw(st.integers(1, 64))
+            out[where:where + length] = bytes(len(out[where:where + length]))
+        elif kind == "duplicate":
+            length = draw(st.integers(1, 4096))
+            out[where:where] = out[draw(st.integers(0, size - 1)):][:length]
+        else:
+            del out[where:]
+    return bytes(out)
+
+
+@st.composite
+def mutated_yaml(draw, data: bytes) -> bytes:
+    lines = data.decode().splitlines(keepends=True)
+    for _ in range(draw(st.integers(1, 3))):
+        if not lines:
+            break
+        k = draw(st.integers(0, len(lines) - 1))
+        kind = draw(st.sampled_from(["value", "value", "drop", "repeat", "truncate", "flip"]))
+        if kind == "value":
+            head, sep, _ = lines[k].partition(": ")
+            lines[k] = (head + sep if sep else lines[k][:len(lines[k]) - len(lines[k].lstrip())] + "- ") \
+                + draw(st.sampled_from(JUNK)) + "\n"
+        elif kind == "drop":
+            del lines[k]
+        elif kind == "repeat":
+            lines.insert(k, lines[k])
+        elif kind == "truncate":
+            lines[k:] = [lines[k][:draw(st.integers(0, len(lines[k])))]]
+        elif lines[k]:
+            raw = bytearray(lines[k].encode("utf-8", errors="surrogateescape"))
+            raw[draw(st.integers(0, len(raw) - 1))] ^= draw(st.integers(1, 255))
+            lines[k] = raw.decode("utf-8", errors="surrogateescape")
+    return "".join(lines).encode("utf-8", errors="surrogateescape")
+
+
+def _bag(folder: Path, mcap: bytes, metadata: bytes) -> Path:
+    bag = folder / "testcity"
+    bag.mkdir()
+    (bag / "testcity.mcap").write_bytes(mcap)
+    (bag / "metadata.yaml").write_bytes(metadata)
+    return bag
+
+
+def _check(bag: Path, original_messages: set) -> None:
+    try:
+        messages = _read(bag)
+    except BagReadError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert set(messages) <= original_messages
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(data=st.data())
+def test_a_mutated_mcap_is_read_or_refused_never_played_damaged(original, data) -> None:
+    mcap, metadata, messages = original
+    with tempfile.TemporaryDirectory() as folder:
+        _check(_bag(Path(folder), data.draw(mutated(mcap)), metadata), messages)
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(data=st.data())
+def test_a_mutated_metadata_yaml_is_read_or_refused(original, data) -> None:
+    mcap, metadata, messages = original
+    with tempfile.TemporaryDirectory() as folder:
+        _check(_bag(Path(folder), mcap, data.draw(mutated_yaml(metadata))), messages)
+
+
+@settings(max_examples=8, **SETTINGS)
+@given(data=st.data())
+def test_mapval_replay_on_mutants_exits_0_or_2_in_at_most_two_lines(original, data) -> None:
+    """The command as a user runs it (a real process with ROS), on both kinds of mutants."""
+    mcap, metadata, _ = original
+    if data.draw(st.booleans()):
+        mcap = data.draw(mutated(mcap))
+    else:
+        metadata = data.draw(mutated_yaml(metadata))
+    with tempfile.TemporaryDirectory() as folder:
+        bag = _bag(Path(folder), mcap, metadata)
+        result = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--rate", "1000"],
+                                capture_output=True, text=True, timeout=120, env=dict(os.environ))
+    assert result.returncode in (0, 2), result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.splitlines()) <= 2, result.stderr
