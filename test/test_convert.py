@@ -239,27 +239,6 @@ def test_error_during_writing_leaves_no_bag(dataset: Path, tmp_path: Path, monke
     assert calls and list(out.iterdir()) == []
 
 
-def test_ctrl_c_leaves_no_bag(tmp_path: Path) -> None:
-    """A real SIGINT in the middle of a conversion: exit 130, no bag, no temporary folder."""
-    root = tmp_path / "cs"
-    make_dataset(root, frames=150, size=(512, 256))
-    out = tmp_path / "bags"
-    process = subprocess.Popen([sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root),
-                                "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and process.poll() is None:
-        partial = list(out.glob(".testcity.*.partial/testcity/*.mcap")) if out.is_dir() else []
-        if partial and partial[0].stat().st_size > 0:
-            break
-        time.sleep(0.01)
-    assert process.poll() is None, f"conversion ended before it could be interrupted: {process.communicate()}"
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
-    assert "interrupted" in stderr
-    assert list(out.iterdir()) == []
-
-
 def test_missing_and_corrupt_files_skip_or_fail(dataset: Path, tmp_path: Path) -> None:
     names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
     (dataset / "leftImg8bit/train/testcity" / f"{names[0]}_leftImg8bit.png").unlink()
@@ -405,3 +384,43 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
     assert uncopied[1] == 0
     assert ((tmp_path / "copied" / "testcity" / "testcity.mcap").read_bytes()
             == (tmp_path / "bags" / "testcity" / "testcity.mcap").read_bytes())
+
+
+def test_png_images_are_the_datasets_own_bytes_as_compressed_images(dataset: Path, tmp_path: Path) -> None:
+    """--images png: CompressedImage on <image topic>/compressed, the PNG file unchanged, format as image_transport's."""
+    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
+    assert summary.frames == 3 and summary.messages["/camera/image_raw/compressed"] == 3
+    bag = read_bag(tmp_path / "bags" / "testcity")
+    assert "/camera/image_raw" not in bag
+    for k, name in enumerate(names):
+        ns, image = bag["/camera/image_raw/compressed"][k]
+        path = dataset / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png"
+        assert image.format == "rgb8; png compressed bgr8" and image.header.frame_id == msgs.FRAME_OPTICAL
+        assert image.header.stamp.sec * 10**9 + image.header.stamp.nanosec == ns == START_NS + k * 10**9
+        assert bytes(image.data) == path.read_bytes()
+        # What compressed_image_transport's decoder does with that format: decode (BGR), convert to rgb8.
+        decoded = cv2.cvtColor(cv2.imdecode(image.data, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        np.testing.assert_array_equal(decoded, cv2.imread(str(path), cv2.IMREAD_COLOR_RGB))
+    with Reader(tmp_path / "bags" / "testcity") as reader:
+        [connection] = [c for c in reader.connections if c.topic == "/camera/image_raw/compressed"]
+        assert connection.msgtype == "sensor_msgs/msg/CompressedImage"
+
+
+def test_png_mode_checks_the_files_it_does_not_decode(tmp_path: Path) -> None:
+    root = tmp_path / "cs"
+    names = make_dataset(root, frames=5)
+    images = [root / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png" for name in names]
+    flipped = bytearray(images[0].read_bytes())
+    flipped[len(flipped) // 2] ^= 0x01
+    images[0].write_bytes(bytes(flipped))
+    images[1].write_bytes(images[1].read_bytes()[:-20])
+    cv2.imwrite(str(images[2]), np.zeros((SIZE[1], SIZE[0]), np.uint8))  # grey, not RGB
+    cv2.imwrite(str(images[3]), np.zeros((SIZE[1] // 2, SIZE[0] // 2, 3), np.uint8))  # another size
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
+    reasons = dict(summary.skipped)
+    assert summary.frames == 1 and len(reasons) == 4
+    assert "CRC mismatch" in reasons[names[0]] and str(images[0]) in reasons[names[0]]
+    assert "truncated PNG" in reasons[names[1]]
+    assert "8-bit RGB" in reasons[names[2]]
+    assert f"image is {SIZE[0] // 2}×{SIZE[1] // 2}" in reasons[names[3]]

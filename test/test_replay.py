@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -134,3 +135,51 @@ def test_ctrl_c_stops_a_looping_replay_cleanly(bag: Path, tmp_path: Path) -> Non
                 process.kill()
     assert replay.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr, stderr
     assert len(json.loads(result_file.read_text())["/gps/fix"]) == 4
+
+
+def test_png_bags_play_their_compressed_images(tmp_path: Path) -> None:
+    make_dataset(tmp_path / "cs", frames=2)
+    convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
+    bag = tmp_path / "bags" / "testcity"
+    expected, types = bag_contents(bag)
+    assert types["/camera/image_raw/compressed"] == "sensor_msgs/msg/CompressedImage"
+    received, replay = run_probe_and_replay(tmp_path, ["/camera/image_raw/compressed=sensor_msgs/msg/CompressedImage:2"],
+                                            [str(bag), "--rate", "10", "--topics", "/camera/image_raw/compressed"])
+    assert replay.returncode == 0, replay.stderr
+    assert [m[:2] for m in received["/camera/image_raw/compressed"]] == expected["/camera/image_raw/compressed"]
+
+
+def _replay(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mapval_ros", "replay", *args, "--rate", "100"],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_a_damaged_chunk_is_skipped_with_one_warning(bag: Path, tmp_path: Path) -> None:
+    damaged = Path(shutil.copytree(bag, tmp_path / "testcity"))
+    path = damaged / "testcity.mcap"
+    content = bytearray(path.read_bytes())
+    content[content.index(b"camera_optical", 4096) + 200] ^= 0x40  # inside message data, far from the header
+    path.write_bytes(bytes(content))
+    result = _replay(str(damaged))
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "skipping /tf_static (message type tf2_msgs/msg/TFMessage is not installed)" in lines[0]
+    assert "skipped 1 damaged chunk(s)" in lines[1] and "CRC mismatch" in lines[1]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "eight bytes", "bad yaml", "sqlite"])
+def test_an_unreadable_bag_is_one_line_and_exit_2(bag: Path, tmp_path: Path, damage: str) -> None:
+    broken = Path(shutil.copytree(bag, tmp_path / "testcity"))
+    mcap, metadata = broken / "testcity.mcap", broken / "metadata.yaml"
+    if damage == "truncated":
+        mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])
+    elif damage == "eight bytes":
+        mcap.write_bytes(mcap.read_bytes()[:8])
+    elif damage == "bad yaml":
+        metadata.write_text(metadata.read_text().replace("message_count: 3", "message_count: [3", 1))
+    else:
+        metadata.write_text(metadata.read_text().replace("storage_identifier: mcap", "storage_identifier: sqlite3"))
+    result = _replay(str(broken))
+    assert result.returncode == 2 and len(result.stderr.splitlines()) == 1, result.stderr
+    assert result.stderr.startswith("mapval replay: error: ")

@@ -83,11 +83,12 @@ class Converter:
         """Convert every city; refuses to start if any destination exists (unless ``force``)."""
         out = Path(self.options.out)
         cities = self.cities()
+        if out.is_dir():  # first, as a dead conversion with --force may have left the bag it was replacing
+            self._report_stale_partials(out)
         existing = [str(out / c) for c in cities if (out / c).exists()]
         if existing and not self.options.force:
             raise BagError(f"{', '.join(existing)} exist(s); use --force to overwrite")
         out.mkdir(parents=True, exist_ok=True)
-        self._report_stale_partials(out)
         keep_freed_buffers()
         return [self._convert_city(city, out / city) for city in cities]
 
@@ -96,7 +97,9 @@ class Converter:
         removed = [s for s in stale if s.ours]
         if removed:
             self.warn(f"removed {len(removed)} partial bag folder(s) of interrupted conversions from {out} "
-                      f"({sum(s.size_bytes for s in removed) / 1e6:.1f} MB)")
+                      f"({sum(s.size_bytes for s in removed) / 1e6:.1f} MB)"
+                      + "".join(f"; put back {s.restored}, which a conversion with --force was replacing"
+                                for s in removed if s.restored))
         for unknown in (s for s in stale if not s.ours):
             self.warn(f"{unknown.path} ({unknown.size_bytes / 1e6:.1f} MB) looks like a partial bag but holds no "
                       "lock file of mapval convert; left in place")

@@ -53,6 +53,7 @@ class StalePartial:
     path: Path
     size_bytes: int
     ours: bool  # made by a conversion of ours that has died: removed
+    restored: Path | None = None  # the bag it was replacing, put back at its place
 
 
 def clean_stale_partials(out: Path) -> list[StalePartial]:
@@ -75,19 +76,21 @@ def clean_stale_partials(out: Path) -> list[StalePartial]:
             except BlockingIOError:
                 continue  # a conversion that is still running
             size = _size(folder)
-            _restore_replaced(folder, out, lock_path.read_text().strip())
+            restored = _restore_replaced(folder, out, lock_path.read_text().strip())
             shutil.rmtree(folder, ignore_errors=True)
-            found.append(StalePartial(folder, size, ours=True))
+            found.append(StalePartial(folder, size, ours=True, restored=restored))
         finally:
             os.close(lock)
     return found
 
 
-def _restore_replaced(folder: Path, out: Path, name: str) -> None:
+def _restore_replaced(folder: Path, out: Path, name: str) -> Path | None:
     """A conversion with --force killed between moving the old bag aside and the new one in: put the old one back."""
     replaced = folder / _REPLACED
     if replaced.is_dir() and name and Path(name).name == name and not (out / name).exists():
         replaced.rename(out / name)
+        return out / name
+    return None
 
 
 def _size(folder: Path) -> int:

@@ -42,11 +42,14 @@ def init_worker(shared) -> None:
     """Workers leave Ctrl-C to the parent, which stops them and removes the partial bag.
 
     OpenCV runs single-threaded in a worker: the workers already use every
-    core, and more threads per process would only compete for them.
+    core, and more threads per process would only compete for them. Its log is
+    silenced: an undecodable PNG is a skipped frame with its reason in the
+    summary, not also lines of decoder messages on stderr.
     """
     global _SHARED
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     keep_freed_buffers()
     _SHARED = memoryview(shared).cast("B")
 

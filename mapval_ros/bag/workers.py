@@ -20,11 +20,13 @@ forkserver, which starts with the first of them) come up, because a Ctrl-C
 reaches every process of the terminal's process group, and a forkserver or
 worker still importing would die of it with a traceback of its own; a
 blocked signal is inherited, so they start with it blocked and then ignore
-it, and the parent takes a pending Ctrl-C as soon as they are up.
+it, and the parent takes a pending Ctrl-C as soon as they are up. The
+resource tracker is started before that: starting it unblocks SIGINT.
 """
 from __future__ import annotations
 
 import signal
+from multiprocessing import resource_tracker
 from collections import deque
 from typing import Any, Callable
 
@@ -65,6 +67,8 @@ class OrderedWorkers:
         self._pending: deque[int] = deque()
         self._submitted = 0
         try:
+            if context.get_start_method() != "fork":
+                resource_tracker.ensure_running()
             blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
             try:
                 for k in range(count):
