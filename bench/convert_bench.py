@@ -24,9 +24,11 @@ is the best of three runs.
 ``--ablate disk`` replaces the bag file's writes by nothing (the bytes are still
 built and copied), ``--ablate bag`` writes no message at all: what is left of
 the gap to the bound is then the workers' and the parent's own work.
+``--io buffered`` writes the bag through the page cache instead of with
+``O_DIRECT`` (the same buffer and calls otherwise): what direct I/O buys.
 
     python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
-                                  [--images raw png none] [--ablate disk|bag]
+                                  [--images raw png none] [--ablate disk|bag] [--io direct|buffered]
 """
 from __future__ import annotations
 
@@ -163,7 +165,11 @@ def main() -> None:
     parser.add_argument("--images", nargs="+", default=list(IMAGE_MODES), choices=IMAGE_MODES,
                         help="the --images modes to measure (default: all)")
     parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")
+    parser.add_argument("--io", choices=("direct", "buffered"), default="direct",
+                        help="write the bag with O_DIRECT (the converter's way) or through the page cache")
     args = parser.parse_args()
+    if args.io == "buffered" and hasattr(os, "O_DIRECT"):
+        del os.O_DIRECT  # DirectFile then writes the same buffer through the page cache
     if args.ablate == "disk":
         direct_file.DirectFile._pwrite = lambda self, views, offset: None
     elif args.ablate == "bag":
@@ -173,7 +179,7 @@ def main() -> None:
         root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
         small = build_dataset(Path(tmp) / "small", 4, args.predictions)
         print(f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
-              f"compress {args.compress}" + (f", ablated: {args.ablate}" if args.ablate else ""))
+              f"compress {args.compress}, {args.io} I/O" + (f", ablated: {args.ablate}" if args.ablate else ""))
         convert_time(root, Path(tmp) / "warm", "raw", args.compress, args.predictions)  # page cache, imports
         measured = {}
         for images in args.images:

@@ -1,4 +1,4 @@
-"""What writing a bag costs on this machine: page cache against O_DIRECT, and the decoders' slowdown.
+"""What writing a bag costs on this machine: page cache against O_DIRECT, the decoders' slowdown, the writers.
 
 1. Kernel CPU per MB of 4 MiB ``pwrite`` calls into a new file: buffered into
    fresh pages (after a pause, so memory freed earlier has been handed back to
@@ -8,8 +8,13 @@
 2. Two processes decoding the real PNG predictions, alone and while a third
    process writes ``--rate`` MB/s with ``O_DIRECT``: the slowdown is what disk
    writes cost the decoders, a cost the converter's decode bound does not contain.
+3. CPU per frame of writing a Cityscapes frame's messages (a 6 MiB image, two
+   2 MiB label images, five small messages) into a ``DirectFile``: with
+   ``mcap.writer.Writer`` (chunk CRCs, and with the data section's CRC as the
+   converter writes it), and with ``mapval_ros.bag.writer.BagWriter`` given
+   the images' CRCs (as the converter's workers compute them) or not.
 
-    python bench/write_bench.py [--mb 600] [--rate 450] [--dir bench-output-folder]
+    python bench/write_bench.py [--mb 600] [--rate 450] [--frames 80] [--dir bench-output-folder]
 """
 from __future__ import annotations
 
@@ -21,11 +26,21 @@ import resource
 import sys
 import tempfile
 import time
+import zlib
 from pathlib import Path
 
 import cv2
+import numpy as np
+from mcap.writer import CompressionType, Writer
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from mapval_ros.bag import messages as msgs  # noqa: E402
+from mapval_ros.bag.direct_file import DirectFile  # noqa: E402
+from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
+from mapval_ros.bag.writer import BagWriter  # noqa: E402
+
 PNGS = sorted((ROOT.parent / "shared" / "data" / "cityscapes" / "pidnet_predictions").glob("*.png"))
 BLOCK = 4 << 20
 
@@ -89,6 +104,47 @@ def decode_ms(frames: int, writer_path: Path | None, rate: float) -> float:
     return sum(times) / len(times)
 
 
+#: One frame's messages: the RGB image, ground truth and prediction, then the small ones.
+FRAME_SIZES = (6 << 20, 2 << 20, 2 << 20, 300, 300, 700, 600, 400)
+WRITER_FRAMES = 60
+
+
+def writer_ms(folder: Path, kind: str) -> float:
+    """CPU ms (user + system) per frame of writing WRITER_FRAMES frames with one writer, best of three."""
+    rng = np.random.default_rng(0)
+    payloads = [rng.bytes(n) for n in FRAME_SIZES]
+    crcs = [zlib.crc32(p) for p in payloads]
+    best = float("inf")
+    for run in range(3):
+        target = folder / f"{kind}{run}"
+        before = resource.getrusage(resource.RUSAGE_SELF)
+        if kind.startswith("mcap"):
+            out = DirectFile(target)
+            writer = Writer(out, compression=CompressionType.NONE, enable_crcs=True,
+                            enable_data_crcs=kind == "mcap+data")
+            writer.start("ros2", "bench")
+            schema = writer.register_schema(msgs.IMAGE, "ros2msg", msgs.type_description(msgs.IMAGE)[0].encode())
+            channels = [writer.register_channel(f"/t{k}", "cdr", schema) for k in range(len(payloads))]
+            for frame in range(WRITER_FRAMES):
+                for channel, data in zip(channels, payloads):
+                    writer.add_message(channel, frame, data, frame)
+            writer.finish()
+            out.close()
+        else:
+            writer = BagWriter(target)
+            description = msgs.type_description(msgs.IMAGE)
+            channels = [writer.add_topic(f"/t{k}", msgs.IMAGE, [msgs.SENSOR_QOS], *description)
+                        for k in range(len(payloads))]
+            for frame in range(WRITER_FRAMES):
+                for channel, data, crc in zip(channels, payloads, crcs):
+                    writer.write(channel, frame, data, crc if kind == "ours, CRCs given" else None)
+            writer.close()
+        after = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+        best = min(best, 1000 * cpu / WRITER_FRAMES)
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--mb", type=int, default=600)
@@ -115,6 +171,12 @@ def main() -> None:
         beside = decode_ms(args.frames, target, args.rate)
         print(f"two PNG decoders: {alone:.2f} ms per PNG alone, {beside:.2f} ms beside an O_DIRECT writer at "
               f"{args.rate:.0f} MB/s ({100 * (beside / alone - 1):+.1f} %)")
+        keep_freed_buffers()  # as in the converter's parent
+        kinds = ("mcap", "mcap+data", "ours", "ours, CRCs given")
+        costs = {kind: writer_ms(Path(tmp), kind) for kind in kinds}
+        print("CPU per frame written (6 + 2 + 2 MiB and 5 small messages): "
+              f"mcap Writer {costs['mcap']:.1f} ms (with the data CRC {costs['mcap+data']:.1f} ms), "
+              f"BagWriter {costs['ours']:.1f} ms ({costs['ours, CRCs given']:.1f} ms given the images' CRCs)")
 
 
 if __name__ == "__main__":
