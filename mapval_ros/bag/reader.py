@@ -205,7 +205,10 @@ def _parse_summary(path: Path, summary: bytes, summary_start: int) -> McapFile:
         qos = parse_qos(channel.metadata.get("offered_qos_profiles")) or RecordedQos()
         connections[channel.id] = Connection(channel.topic, schema.name, qos)
     counts = dict(statistics.channel_message_counts) if statistics is not None else None
-    start = statistics.message_start_time if statistics is not None and statistics.message_count else None
+    if statistics is not None and statistics.message_count:
+        start = statistics.message_start_time
+    else:
+        start = min((index.message_start_time for index in chunks), default=None)
     return McapFile(path, connections, chunks, counts, start)
 
 
@@ -238,14 +241,16 @@ def _read_chunk(handle: BinaryIO, mcap: McapFile, index: ChunkIndex) -> list[tup
             raise BagReadError(f"{where}: {len(data)} bytes of records, {size} announced")
         if expected_crc and crc32(data) != expected_crc:
             raise BagReadError(f"{where}: CRC mismatch")
-        return _messages_in(data, mcap, where)
+        return _messages_in(data, mcap, index, where)
     except BagReadError:
         raise
     except Exception as exc:  # struct.error, UnicodeDecodeError, zstd and lz4 errors, MemoryError of a huge size
         raise BagReadError(f"{where}: {_describe(exc)}") from None
 
 
-def _messages_in(records: memoryview, mcap: McapFile, where: str) -> list[tuple[int, int, memoryview]]:
+def _messages_in(records: memoryview, mcap: McapFile, index: ChunkIndex, where: str
+                 ) -> list[tuple[int, int, memoryview]]:
+    """The chunk's messages; one of an unknown channel, or outside the chunk's time span, is damage."""
     found = []
     position = 0
     while position < len(records):
@@ -257,6 +262,8 @@ def _messages_in(records: memoryview, mcap: McapFile, where: str) -> list[tuple[
             channel, _, log_time, _ = _MESSAGE_FIELDS.unpack_from(records, body)
             if channel not in mcap.channels:
                 raise BagReadError(f"{where}: a message of unknown channel {channel}")
+            if not index.message_start_time <= log_time <= index.message_end_time:
+                raise BagReadError(f"{where}: a message's time lies outside the chunk's")
             found.append((log_time, channel, records[body + _MESSAGE_FIELDS.size:body + length]))
         position = body + length
     return found

@@ -12,7 +12,7 @@ What is wrong with a bag is said in at most two warnings: one at the start
 (skipped topics, metadata that contradicts the files), one at the end (damaged chunks).
 
 Timing is the bag's: a message of bag time t goes out at wall time
-``start + (t − t0) / rate``. Like ``ros2 bag play`` it does not wait for
+``start + (t − t0) / rate``, t0 the first message played. Like ``ros2 bag play`` it does not wait for
 subscribers unless asked: ``wait_for_subscribers`` = N waits (up to a timeout)
 until every publisher has N matched subscriptions, so a test or a demo loses
 nothing at the start; at the end it waits (bounded) until reliable
@@ -220,15 +220,20 @@ def _play_once(reader: BagReader, connections: list[Connection], route: dict, st
                clock: Callable[[int], None] | None, report: ReplayReport, total: int | None) -> None:
     bar = Progress(total, label=f"replay {options.bag.name}", unit="msgs") if total is not None else None
     wall0 = time.monotonic()
+    # Wall time wall0 is the first message's bag time, not the start time: a damaged summary's start time
+    # long before the messages would otherwise be waited for.
+    anchor = None
     try:
         for conn, ns, data in reader.messages(connections, start_ns):
-            due = wall0 + (ns - start_ns) / 1e9 / options.rate
+            if anchor is None:
+                anchor = ns
+            due = wall0 + (ns - anchor) / 1e9 / options.rate
             while True:
                 now = time.monotonic()
                 if now >= due:
                     break
                 if clock is not None:
-                    clock(start_ns + round((now - wall0) * options.rate * 1e9))
+                    clock(anchor + round((now - wall0) * options.rate * 1e9))
                     time.sleep(min(due - now, 1.0 / CLOCK_HZ))
                 else:
                     time.sleep(due - now)
@@ -239,7 +244,7 @@ def _play_once(reader: BagReader, connections: list[Connection], route: dict, st
             report.published[topic] += 1
             if bar:
                 damaged = f", {reader.damage.chunks} damaged chunks skipped" if reader.damage.chunks else ""
-                bar.update(note=f"t={(ns - start_ns) / 1e9:.1f} s{damaged}")
+                bar.update(note=f"t={(ns - anchor) / 1e9:.1f} s{damaged}")
     finally:
         if bar:
             bar.close()
