@@ -27,7 +27,7 @@ the gap to the bound is then the workers' and the parent's own work.
 ``--io buffered`` writes the bag through the page cache instead of with
 ``O_DIRECT`` (the same buffer and calls otherwise): what direct I/O buys.
 
-    python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
+    python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds|none]
                                   [--images raw png none] [--ablate disk|bag] [--io direct|buffered]
 """
 from __future__ import annotations
@@ -108,9 +108,10 @@ def decode_bound(root: Path, frames: int, images: str, workers: int, encoding: s
     jobs = []
     for i in range(frames):
         name = f"benchcity_000000_{i:06d}"
-        files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False),
-                 (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
-                  cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette)]
+        files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False)]
+        if encoding != "none":
+            files.append((str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
+                          cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette))
         if images != "none":  # decoded in the order the message needs, as the converter decodes; or only read
             files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"),
                           cv2.IMREAD_COLOR_RGB if images == "raw" else None, False))
@@ -134,7 +135,8 @@ def convert_time(root: Path, out: Path, images: str, compress: str, encoding: st
     which grows with the frames and so would be counted as per-frame work.
     """
     shutil.rmtree(out, ignore_errors=True)
-    options = ConvertOptions(out=out, predictions=root / "predictions", prediction_encoding=encoding,
+    options = ConvertOptions(out=out, predictions=None if encoding == "none" else root / "predictions",
+                             prediction_encoding="labelIds" if encoding == "none" else encoding,
                              images=images, compress=compress)
     start = time.perf_counter()
     [summary] = convert(root, options, progress=False)
@@ -160,8 +162,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--compress", default="none", choices=("none", "zstd"))
-    parser.add_argument("--predictions", default="color", choices=("color", "labelIds"),
-                        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted)")
+    parser.add_argument("--predictions", default="color", choices=("color", "labelIds", "none"),
+                        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted; "
+                             "none: no predictions)")
     parser.add_argument("--images", nargs="+", default=list(IMAGE_MODES), choices=IMAGE_MODES,
                         help="the --images modes to measure (default: all)")
     parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")

@@ -27,7 +27,7 @@ from typing import Callable
 
 from ..camera import CameraModel
 from ..dataset import CityscapesDataset, find_predictions
-from ..errors import DatasetError
+from ..errors import CalibrationError, DatasetError
 from ..localize.poses import read_poses
 from ..progress import Progress
 from . import messages as msgs
@@ -189,7 +189,7 @@ class Converter:
                      slots: FrameSlots, pool: OrderedWorkers, index: int, job: FrameJob) -> None:
         try:
             frame_messages = pool.result()
-        except DatasetError as exc:
+        except (DatasetError, CalibrationError) as exc:
             self._skip(summary, job.ref.name, str(exc))
             return
         start = writer.file_position()

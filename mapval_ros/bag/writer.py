@@ -13,7 +13,7 @@ Small messages collect in a chunk that is closed once it passes 1 MiB (what
 rosbag2 and rosbags do). A message of at least :data:`LARGE_MESSAGE_BYTES`
 (an image) is a chunk of its own, written from the caller's memory
 (:meth:`DirectFile.write_large`), not copied into a chunk, a record and a
-file buffer as ``mcap.writer.Writer`` does (``bench/write_bench.py --writers``
+file buffer as ``mcap.writer.Writer`` does (``bench/write_bench.py``
 compares the two); its caller may pass the CRC of its bytes (the converter's
 workers compute it in parallel), which is combined with the CRCs of the record
 heads instead of reading the message once more here.
