@@ -15,6 +15,7 @@ from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import Reader
 
 from mapval_ros.bag import messages as msgs
+from mapval_ros.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.writer import LARGE_MESSAGE_BYTES, BagWriter
 
@@ -183,7 +184,7 @@ def test_image_heads_are_the_messages_without_their_payload() -> None:
     assert head + pixels.tobytes() == bytes(msgs.serialize(full))
     png = b"\x89PNG\r\n\x1a\n" + bytes(range(37))
     compressed = msgs.TYPESTORE.types[msgs.COMPRESSED_IMAGE](
-        header=msgs.header(1_420_070_400_123_456_789, msgs.FRAME_OPTICAL), format=msgs.PNG_FORMAT,
+        header=msgs.header(1_420_070_400_123_456_789, msgs.FRAME_OPTICAL), format=PNG_RGB8_FORMAT,
         data=np.frombuffer(png, np.uint8))
     assert msgs.compressed_image_head(1_420_070_400_123_456_789, len(png)) + png == bytes(msgs.serialize(compressed))
 

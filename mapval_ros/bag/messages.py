@@ -24,6 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from ..compressed_image import PNG_RGB8_FORMAT
 from ..rosimage import ENCODINGS
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -59,7 +60,6 @@ YAW_RATE_SIGMA_RAD_S = 0.01
 UNMEASURED_VARIANCE = 1.0e6
 
 
-
 def _qos(depth: int, durability: str) -> dict:
     """A reliable keep-last profile as rosbag2 records offered QoS (metadata version 9).
 
@@ -75,10 +75,6 @@ def _qos(depth: int, durability: str) -> dict:
 SENSOR_QOS = _qos(10, "volatile")
 #: /tf_static: reliable, transient local, depth 1, as tf2's StaticTransformBroadcaster offers it.
 STATIC_QOS = _qos(1, "transient_local")
-
-#: ``CompressedImage.format`` of an rgb8 image stored as PNG, as compressed_image_transport writes it: the
-#: image encoding, then what was compressed (OpenCV's BGR order, which a PNG file holds as RGB).
-PNG_FORMAT = "rgb8; png compressed bgr8"
 
 
 def type_description(msgtype: str) -> tuple[str, str]:
@@ -118,7 +114,7 @@ def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = 
     return bytes(head)
 
 
-def compressed_image_head(ns: int, data_bytes: int, image_format: str = PNG_FORMAT,
+def compressed_image_head(ns: int, data_bytes: int, image_format: str = PNG_RGB8_FORMAT,
                           frame_id: str = FRAME_OPTICAL) -> bytes:
     """The CDR bytes of a ``sensor_msgs/CompressedImage`` up to its ``data`` (the compressed file's bytes).
 
