@@ -11,6 +11,7 @@ import resource
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -137,10 +138,15 @@ def test_a_bag_being_replaced_when_the_run_was_killed_is_put_back(tmp_path: Path
     out = tmp_path / "bags"
     convert(root, ConvertOptions(out=out, images="none"), progress=False)
     old = (out / "testcity" / "testcity.mcap").read_bytes()
-    # The state such a kill leaves: the old bag inside a dead partial folder, nothing at the destination.
-    partial = PartialBag(out / "testcity")
-    (out / "testcity").rename(partial.dir / "replaced")
-    os.close(partial._lock)  # the conversion died: its lock is gone
+    # The state such a kill leaves, made by a process that then dies: the old bag inside its partial
+    # folder, nothing at the destination.
+    subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
+        import os, pathlib
+        from mapval_ros.bag.partial import PartialBag
+        partial = PartialBag(pathlib.Path({str(out / 'testcity')!r}))
+        pathlib.Path({str(out / 'testcity')!r}).rename(partial.dir / "replaced")
+        os._exit(0)
+    """)], check=True, timeout=60)
     warnings: list[str] = []
     with pytest.raises(BagError, match="--force"):  # the old bag is back, so a conversion without --force refuses
         convert(root, ConvertOptions(out=out), warn=warnings.append, progress=False)

@@ -30,12 +30,17 @@ class PartialBag:
     def __init__(self, dest: Path) -> None:
         self.dest = dest
         self.dir = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=_SUFFIX, dir=dest.parent))
-        # Locked before it gets its name, so that no cleaner ever sees our lock file unlocked.
-        unnamed = self.dir / (LOCK_FILE + ".new")
-        self._lock = os.open(unnamed, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
-        fcntl.flock(self._lock, fcntl.LOCK_EX)
-        os.write(self._lock, f"{dest.name}\n".encode())
-        unnamed.rename(self.dir / LOCK_FILE)
+        self._lock = -1
+        try:
+            # Locked before it gets its name, so that no cleaner ever sees our lock file unlocked.
+            unnamed = self.dir / (LOCK_FILE + ".new")
+            self._lock = os.open(unnamed, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+            fcntl.flock(self._lock, fcntl.LOCK_EX)
+            os.write(self._lock, f"{dest.name}\n".encode())
+            unnamed.rename(self.dir / LOCK_FILE)
+        except BaseException:
+            self.remove()
+            raise
 
     def commit(self, bag_dir: Path) -> None:
         """Put the complete bag ``bag_dir`` (inside this folder) at the destination, replacing what is there."""
@@ -45,7 +50,9 @@ class PartialBag:
 
     def remove(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
-        os.close(self._lock)
+        if self._lock >= 0:
+            os.close(self._lock)
+            self._lock = -1
 
 
 @dataclass(frozen=True)
