@@ -12,6 +12,7 @@ of the original bag (CRCs keep damaged data out); and, through the real
 from __future__ import annotations
 
 import os
+import random
 import subprocess
 import sys
 import tempfile
@@ -64,54 +65,57 @@ def _read(bag: Path) -> list[tuple[str, int, bytes]]:
     return messages
 
 
-@st.composite
-def mutated(draw, data: bytes) -> bytes:
+def mutate_mcap(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """Up to four changes, half of them in the file's head or summary (where a byte is a length or an offset).
+
+    Returns the mutant and False: a mutant may still play (a flip in a message index, which replay does not
+    read), so corruption is not certain.
+    """
     out = bytearray(data)
-    for _ in range(draw(st.integers(1, 4))):
+    for _ in range(rng.randint(1, 4)):
         size = len(out)
         if size == 0:
             break
-        where = draw(st.one_of(st.integers(0, min(size, 4096) - 1), st.integers(max(0, size - 8192), size - 1),
-                               st.integers(0, size - 1)))
-        kind = draw(st.sampled_from(["flip", "flip", "set8", "zero", "duplicate", "truncate"]))
+        where = rng.choice([rng.randrange(min(size, 4096)), rng.randrange(max(0, size - 8192), size),
+                            rng.randrange(size)])
+        kind = rng.choice(["flip", "flip", "set8", "zero", "duplicate", "truncate"])
         if kind == "flip":
-            out[where] ^= draw(st.integers(1, 255))
+            out[where] ^= rng.randint(1, 255)
         elif kind == "set8":
-            out[where:where + 8] = draw(st.integers(0, 2**64 - 1)).to_bytes(8, "little")
+            out[where:where + 8] = rng.getrandbits(64).to_bytes(8, "little")
         elif kind == "zero":
-            length = draw(st.integers(1, 64))
+            length = rng.randint(1, 64)
             out[where:where + length] = bytes(len(out[where:where + length]))
         elif kind == "duplicate":
-            length = draw(st.integers(1, 4096))
-            out[where:where] = out[draw(st.integers(0, size - 1)):][:length]
+            out[where:where] = out[rng.randrange(size):][:rng.randint(1, 4096)]
         else:
             del out[where:]
-    return bytes(out)
+    return bytes(out), False
 
 
-@st.composite
-def mutated_yaml(draw, data: bytes) -> bytes:
-    lines = data.decode().splitlines(keepends=True)
-    for _ in range(draw(st.integers(1, 3))):
+def mutate_metadata_yaml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """Up to three lines edited (a junk value), dropped, repeated, cut or bit-flipped; False as for mutate_mcap."""
+    lines = data.decode("utf-8", errors="surrogateescape").splitlines(keepends=True)
+    for _ in range(rng.randint(1, 3)):
         if not lines:
             break
-        k = draw(st.integers(0, len(lines) - 1))
-        kind = draw(st.sampled_from(["value", "value", "drop", "repeat", "truncate", "flip"]))
+        k = rng.randrange(len(lines))
+        kind = rng.choice(["value", "value", "drop", "repeat", "truncate", "flip"])
         if kind == "value":
             head, sep, _ = lines[k].partition(": ")
-            lines[k] = (head + sep if sep else lines[k][:len(lines[k]) - len(lines[k].lstrip())] + "- ") \
-                + draw(st.sampled_from(JUNK)) + "\n"
+            indent = lines[k][:len(lines[k]) - len(lines[k].lstrip())]
+            lines[k] = (head + sep if sep else indent + "- ") + rng.choice(JUNK) + "\n"
         elif kind == "drop":
             del lines[k]
         elif kind == "repeat":
             lines.insert(k, lines[k])
         elif kind == "truncate":
-            lines[k:] = [lines[k][:draw(st.integers(0, len(lines[k])))]]
+            lines[k:] = [lines[k][:rng.randint(0, len(lines[k]))]]
         elif lines[k]:
             raw = bytearray(lines[k].encode("utf-8", errors="surrogateescape"))
-            raw[draw(st.integers(0, len(raw) - 1))] ^= draw(st.integers(1, 255))
+            raw[rng.randrange(len(raw))] ^= rng.randint(1, 255)
             lines[k] = raw.decode("utf-8", errors="surrogateescape")
-    return "".join(lines).encode("utf-8", errors="surrogateescape")
+    return "".join(lines).encode("utf-8", errors="surrogateescape"), False
 
 
 def _bag(folder: Path, mcap: bytes, metadata: bytes) -> Path:
@@ -131,31 +135,34 @@ def _check(bag: Path, original_messages: set) -> None:
     assert set(messages) <= original_messages
 
 
-@settings(max_examples=150, **SETTINGS)
-@given(data=st.data())
-def test_a_mutated_mcap_is_read_or_refused_never_played_damaged(original, data) -> None:
-    mcap, metadata, messages = original
-    with tempfile.TemporaryDirectory() as folder:
-        _check(_bag(Path(folder), data.draw(mutated(mcap)), metadata), messages)
+SEEDS = st.integers(0, 2**32 - 1)
 
 
 @settings(max_examples=150, **SETTINGS)
-@given(data=st.data())
-def test_a_mutated_metadata_yaml_is_read_or_refused(original, data) -> None:
-    mcap, metadata, messages = original
+@given(seed=SEEDS)
+def test_a_mutated_mcap_is_read_or_refused_never_played_damaged(original, seed) -> None:
+    mutant, _ = mutate_mcap(original.mcap, random.Random(seed))
     with tempfile.TemporaryDirectory() as folder:
-        _check(_bag(Path(folder), mcap, data.draw(mutated_yaml(metadata))), messages)
+        _check(_bag(Path(folder), mutant, original.metadata), original.messages)
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(seed=SEEDS)
+def test_a_mutated_metadata_yaml_is_read_or_refused(original, seed) -> None:
+    mutant, _ = mutate_metadata_yaml(original.metadata, random.Random(seed))
+    with tempfile.TemporaryDirectory() as folder:
+        _check(_bag(Path(folder), original.mcap, mutant), original.messages)
 
 
 @settings(max_examples=8, **SETTINGS)
-@given(data=st.data())
-def test_mapval_replay_on_mutants_exits_0_or_2_in_at_most_two_lines(original, data) -> None:
+@given(seed=SEEDS, which=st.booleans())
+def test_mapval_replay_on_mutants_exits_0_or_2_in_at_most_two_lines(original, seed, which) -> None:
     """The command as a user runs it (a real process with ROS), on both kinds of mutants."""
-    mcap, metadata, _ = original
-    if data.draw(st.booleans()):
-        mcap = data.draw(mutated(mcap))
+    mcap, metadata = original.mcap, original.metadata
+    if which:
+        mcap, _ = mutate_mcap(mcap, random.Random(seed))
     else:
-        metadata = data.draw(mutated_yaml(metadata))
+        metadata, _ = mutate_metadata_yaml(metadata, random.Random(seed))
     with tempfile.TemporaryDirectory() as folder:
         bag = _bag(Path(folder), mcap, metadata)
         result = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--rate", "1000"],
