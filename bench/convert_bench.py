@@ -27,6 +27,13 @@ the gap to the bound is then the workers' and the parent's own work.
 ``--io buffered`` writes the bag through the page cache instead of with
 ``O_DIRECT`` (the same buffer and calls otherwise): what direct I/O buys.
 
+Beside each rate: the CPU per frame of the whole conversion (parent and
+workers, the workers' read from ``/proc`` before they exit) and of the parent
+alone, also steady-state and the lowest of three runs. On a shared machine
+CPU time is the steadier figure: other processes slow a run's wall clock far
+more than they inflate its CPU time (2 cores / CPU per frame is then the rate
+a quiet machine would give, when the conversion is CPU-bound).
+
     python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds|none]
                                   [--images raw png none] [--ablate disk|bag] [--io direct|buffered]
 """
@@ -36,6 +43,7 @@ import argparse
 import math
 import multiprocessing
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -51,6 +59,7 @@ from mapval_ros.bag import direct_file, writer  # noqa: E402
 from mapval_ros.bag.convert import convert  # noqa: E402
 from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
 from mapval_ros.bag.options import IMAGE_MODES, ConvertOptions  # noqa: E402
+from mapval_ros.bag.workers import OrderedWorkers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
 from mapval_ros.labels import decode_labels  # noqa: E402
 
@@ -138,24 +147,52 @@ def convert_time(root: Path, out: Path, images: str, compress: str, encoding: st
     options = ConvertOptions(out=out, predictions=None if encoding == "none" else root / "predictions",
                              prediction_encoding="labelIds" if encoding == "none" else encoding,
                              images=images, compress=compress)
+    before = resource.getrusage(resource.RUSAGE_SELF)
     start = time.perf_counter()
     [summary] = convert(root, options, progress=False)
     seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_SELF)
     shutil.rmtree(out)
-    return seconds, summary
+    parent = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return seconds, parent, WORKER_CPU.pop(), summary
 
 
-def convert_rate(root: Path, small: Path, out: Path, images: str, compress: str,
-                 encoding: str) -> tuple[float, float, float]:
-    """Steady-state frames/s, fixed cost per bag (s), bag size (MB)."""
-    t_small = t_full = math.inf
+#: CPU seconds of each conversion's workers, appended when its pool closes.
+WORKER_CPU: list[float] = []
+
+
+def _close_counting_cpu(close):
+    """OrderedWorkers.close that first reads its workers' CPU time (user + system) from /proc."""
+    tick = os.sysconf("SC_CLK_TCK")
+
+    def counting(self) -> None:
+        total = 0.0
+        for process in self._processes:
+            with open(f"/proc/{process.pid}/stat") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        WORKER_CPU.append(total)
+        close(self)
+
+    return counting
+
+
+def convert_rate(root: Path, small: Path, out: Path, images: str, compress: str, encoding: str) -> dict[str, float]:
+    """Steady-state frames/s, fixed cost per bag (s), CPU ms per frame (all, parent), bag size (MB)."""
+    best = {"small": (math.inf,) * 3, "full": (math.inf,) * 3}
     for _ in range(REPEATS):
-        seconds, small_summary = convert_time(small, out / "small", images, compress, encoding)
-        t_small = min(t_small, seconds)
-        seconds, summary = convert_time(root, out / "full", images, compress, encoding)
-        t_full = min(t_full, seconds)
-    rate = (summary.frames - small_summary.frames) / (t_full - t_small)
-    return rate, t_small - small_summary.frames / rate, summary.size_bytes / 1e6
+        for name, dataset in (("small", small), ("full", root)):
+            seconds, parent, workers, summary = convert_time(dataset, out / name, images, compress, encoding)
+            best[name] = tuple(min(a, b) for a, b in zip(best[name], (seconds, parent + workers, parent)))
+            if name == "small":
+                frames_small = summary.frames
+            else:
+                frames_full, size = summary.frames, summary.size_bytes
+    (t_small, cpu_small, parent_small), (t_full, cpu_full, parent_full) = best["small"], best["full"]
+    added = frames_full - frames_small
+    rate = added / (t_full - t_small)
+    return {"rate": rate, "fixed": t_small - frames_small / rate, "cpu_ms": 1000 * (cpu_full - cpu_small) / added,
+            "parent_ms": 1000 * (parent_full - parent_small) / added, "size_mb": size / 1e6}
 
 
 def main() -> None:
@@ -177,6 +214,7 @@ def main() -> None:
         direct_file.DirectFile._pwrite = lambda self, views, offset: None
     elif args.ablate == "bag":
         writer.BagWriter.write = lambda self, channel, timestamp, data, crc=None: None
+    OrderedWorkers.close = _close_counting_cpu(OrderedWorkers.close)
     workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="convert_bench.") as tmp:
         root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
@@ -187,17 +225,20 @@ def main() -> None:
         measured = {}
         for images in args.images:
             bound = decode_bound(root, args.frames, images, workers, args.predictions)
-            rate, fixed, size = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
-            measured[images] = rate, size
-            line = (f"--images {images:4}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound "
+            result = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
+            rate, size = result["rate"], result["size_mb"]
+            measured[images] = rate, size, result["cpu_ms"]
+            line = (f"--images {images:4}: convert {rate:6.1f} frames/s (+ {result['fixed']:.2f} s per bag), "
+                    f"CPU per frame {result['cpu_ms']:6.1f} ms (parent {result['parent_ms']:4.1f} ms), decode bound "
                     f"{bound:6.1f} frames/s, ratio {100 * rate / bound:5.1f} %")
             if args.predictions == "color":
                 with_palette = decode_bound(root, args.frames, images, workers, args.predictions, palette=True)
                 line += f" (bound with the palette lookup {with_palette:6.1f} frames/s, ratio {100 * rate / with_palette:5.1f} %)"
             print(f"{line}, bag {size:7.1f} MB", flush=True)
         if "raw" in measured and "png" in measured:
-            (raw_rate, raw_size), (png_rate, png_size) = measured["raw"], measured["png"]
-            print(f"png against raw: {png_rate / raw_rate:.2f}× the frames/s, {png_size / raw_size:.2f}× the bag size")
+            (raw_rate, raw_size, raw_cpu), (png_rate, png_size, png_cpu) = measured["raw"], measured["png"]
+            print(f"png against raw: {png_rate / raw_rate:.2f}× the frames/s, {raw_cpu / png_cpu:.2f}× less CPU per "
+                  f"frame, {png_size / raw_size:.2f}× the bag size")
 
 
 if __name__ == "__main__":
