@@ -52,7 +52,7 @@ class Original(NamedTuple):
 def original(tmp_path_factory) -> Original:
     """A 2-frame bag with image chunks."""
     root = tmp_path_factory.mktemp("fuzz")
-    make_dataset(root / "cs", frames=2, size=(768, 512))
+    make_dataset(root / "cs", frames=2, size=(1024, 512))
     convert(root / "cs", ConvertOptions(out=root / "bags", predictions=root / "cs" / "predictions"), progress=False)
     bag = root / "bags" / "testcity"
     return Original((bag / "testcity.mcap").read_bytes(), (bag / "metadata.yaml").read_bytes(), set(_read(bag)))

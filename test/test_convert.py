@@ -32,7 +32,7 @@ CAMERA = {"extrinsic": {"baseline": 0.22, "pitch": 0.038, "roll": 0.0, "yaw": -0
           "intrinsic": {"fx": 2262.52, "fy": 2265.3, "u0": 1096.98, "v0": 513.137}}
 #: Compass headings of the three frames: north-bound, east-bound, south-west-bound.
 HEADINGS = (0.0, 90.0, 225.0)
-SIZE = (64, 32)
+SIZE = (128, 64)  # the calibrated 2048×1024 divided by 16
 
 
 def _frame_files(root: Path, split: str, city: str, name: str) -> dict[str, Path]:
@@ -187,7 +187,7 @@ def test_metadata_params_and_mcap_reader(dataset: Path, tmp_path: Path) -> None:
 def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
     """Frames whose images exceed a chunk go the streaming path: the same bytes for rosbags, mcap and the PNGs."""
     root = tmp_path / "cs"
-    size = (1536, 768)  # RGB 3.4 MiB, labels 1.1 MiB: each its own chunk
+    size = (2048, 1024)  # RGB 6 MiB, labels 2 MiB: each its own chunk
     names = make_dataset(root, frames=2, size=size)
     out = tmp_path / "bags"
     convert(root, ConvertOptions(out=out, predictions=root / "predictions"), progress=False)
@@ -362,7 +362,7 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
 
     monkeypatch.setattr(direct_file.DirectFile, "close", counting_close)
     frames = 12
-    names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 1024))
+    names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 512))
     [summary] = convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "bags", predictions=tmp_path / "cs" / "predictions",
                                                        workers=2), progress=False)
     assert summary.frames == frames
@@ -373,8 +373,8 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
         assert bytes(image.data) == cv2.imread(str(files["leftImg8bit"]), cv2.IMREAD_COLOR_RGB).tobytes()
     # 2 workers, 5 slots: frame 6 is the first placed from a frame of the steady size (frame 1; frame 0 also
     # carries /tf_static), so frames 6–11 go uncopied but for a block at each end of each image (an earlier
-    # frame's image may happen to be aligned by chance).
-    per_frame = (3 + 1 + 1) * 1024 * 1024
+    # frame's image may happen to be aligned by chance). At 1024×512 only the RGB image (1.5 MiB) is large.
+    per_frame = 3 * 1024 * 512
     [total] = uncopied
     assert 0.99 * 6 * per_frame <= total <= frames * per_frame
     # And the file is the one the copying path writes, byte for byte.
@@ -423,4 +423,28 @@ def test_png_mode_checks_the_files_it_does_not_decode(tmp_path: Path) -> None:
     assert "CRC mismatch" in reasons[names[0]] and str(images[0]) in reasons[names[0]]
     assert "truncated PNG" in reasons[names[1]]
     assert "8-bit RGB" in reasons[names[2]]
-    assert f"image is {SIZE[0] // 2}×{SIZE[1] // 2}" in reasons[names[3]]
+    assert f"its camera image {images[3]} is {SIZE[0] // 2}×{SIZE[1] // 2}" in reasons[names[3]]
+
+
+def test_frames_with_implausible_fields_are_skipped_with_their_reasons(tmp_path: Path) -> None:
+    """The dataset reader's plausibility check (check_frame) in the converter: no fx 1e308 or fix at 0,0 in a bag."""
+    root = tmp_path / "cs"
+    names = make_dataset(root, frames=5)
+    files = [_frame_files(root, "train", "testcity", name) for name in names]
+    camera = json.loads(json.dumps(CAMERA))
+    camera["intrinsic"]["fx"] = 1e308
+    files[0]["camera"].write_text(json.dumps(camera))
+    for k, changes in ((1, {"gpsLatitude": 0.0, "gpsLongitude": 0.0}), (2, {"gpsHeading": 1e308})):
+        state = json.loads(files[k]["vehicle"].read_text())
+        files[k]["vehicle"].write_text(json.dumps({**state, **changes}))
+    cv2.imwrite(str(files[3]["gtFine"]), np.zeros((2 * SIZE[1], 2 * SIZE[0] + 4), np.uint8))  # not a downscale
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "bags"), progress=False)
+    reasons = dict(summary.skipped)
+    assert summary.frames == 1 and sorted(reasons) == names[:4]
+    assert "fx 1e+308" in reasons[names[0]] and "GPS position is 0, 0" in reasons[names[1]]
+    assert "not a compass heading" in reasons[names[2]] and "not the calibrated 2048×1024" in reasons[names[3]]
+    bag = read_bag(tmp_path / "bags" / "testcity")
+    [(_, fix)] = bag["/gps/fix"]
+    assert (fix.latitude, fix.longitude) != (0.0, 0.0) and bag["/camera/camera_info"][0][1].k[0] < 1e6
+    with pytest.raises(BagError, match="fx 1e\\+308.*--strict"):
+        convert(root, ConvertOptions(out=tmp_path / "strict", strict=True), progress=False)

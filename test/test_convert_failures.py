@@ -96,7 +96,8 @@ def test_no_decodable_frame_is_an_error_not_an_empty_bag(tmp_path: Path) -> None
     root = tmp_path / "cs"
     make_dataset(root, frames=3)
     for label in (root / "gtFine").rglob("*.png"):
-        label.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 100)  # present (planning passes), undecodable
+        data = label.read_bytes()
+        label.write_bytes(data[:33] + bytes(len(data) - 33))  # its header whole (planning passes), no image data
     with pytest.raises(BagError, match="no frame could be converted, no bag written"):
         convert(root, ConvertOptions(out=tmp_path / "bags"), progress=False)
     assert list((tmp_path / "bags").iterdir()) == []

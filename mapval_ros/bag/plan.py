@@ -1,7 +1,9 @@
 """Planning a city's bag in the parent: which frames, with which calibration, at which bag times.
 
-Files, calibrations and vehicle JSON are checked here, before any worker
-starts, so a frame with a missing file takes no time slot. Cities were
+Each frame's files are checked here (``dataset.check_frame``: present, a
+calibration that projects, a plausible vehicle state, label images of the
+calibrated size or an integer downscale of it), before any worker starts,
+so a frame skipped for what its files say takes no time slot. Cities were
 recorded with different calibrations, and a bag carries one ``/tf_static``
 and one parameters file: the most common calibration of the city goes there,
 and a warning names the frames that differ (their CameraInfo keeps their own).
@@ -17,7 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..camera import CameraModel
-from ..dataset import CityscapesDataset, FrameRef, read_vehicle
+from ..dataset import CityscapesDataset, FrameRef, check_frame
 from ..errors import CalibrationError, DatasetError
 from ..geo import GeoPose
 from .frames import PARAMS_FILE, FrameJob
@@ -41,23 +43,19 @@ def plan_city(dataset: CityscapesDataset, city: str, options: ConvertOptions, pr
     """The city's frames that can be converted; ``skip(frame name, reason)`` is told of each that cannot."""
     planned: list[tuple[FrameRef, CameraModel, tuple[float, float, float, float, float], Path | None]] = []
     for ref in dataset.frames(options.split, [city]):
-        needed = {"gtFine labelIds": ref.label_ids, "camera JSON": ref.camera, "vehicle JSON": ref.vehicle}
-        if options.images != "none":
-            needed["leftImg8bit image"] = ref.image
-        prediction = None
-        if predictions is not None:
-            prediction = predictions.get(ref.name)
-            needed["prediction"] = prediction
-        missing = [what for what, path in needed.items() if path is None]
+        prediction = predictions.get(ref.name) if predictions is not None else None
         try:
-            if missing:
-                raise DatasetError(f"missing {', '.join(missing)}")
-            camera = CameraModel.from_json(ref.camera)
-            state = read_vehicle(ref.vehicle)
+            if options.images != "none" and ref.image is None:
+                raise DatasetError("missing leftImg8bit image")
+            if predictions is not None and prediction is None:
+                raise DatasetError("missing prediction")
+            checked = check_frame(ref, prediction)
         except (DatasetError, CalibrationError) as exc:
             skip(ref.name, str(exc))
             continue
-        planned.append((ref, camera, (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate), prediction))
+        state = checked.vehicle
+        planned.append((ref, checked.camera, (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate),
+                        prediction))
     plan = CityPlan()
     if not planned:
         return plan
