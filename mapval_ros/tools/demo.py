@@ -167,8 +167,8 @@ def find_sample(root: Path) -> Sample | None:
 
 #: How the sample bag in bags/ was made (bags/README.md has the same as commands): ``mapval synth``
 #: with these arguments, then ``mapval convert --compress zstd``. Its error schedule makes the demo
-#: raise and clear a false-positive and a false-negative alarm.
-SAMPLE_SYNTH = {"frames": 20, "size": (416, 208), "seed": 5, "errors": "none*2,fp:16x4*4,none*5,fn:16x3*4,none*5"}
+#: raise and clear a false-positive and a false-negative alarm, and with the latter the dice alarm.
+SAMPLE_SYNTH = {"frames": 20, "size": (512, 256), "seed": 5, "errors": "none*2,fp:16x4*4,none*5,fn:16x3.5*4,none*5"}
 
 
 def generate_sample(work: Path) -> Sample:
