@@ -13,9 +13,12 @@ format is the same on every run (its random generator is seeded by
 ``seed:format:i``); ``--keep`` saves every failing mutant and its stderr there.
 
 Seed files: the real extract ``darmstadt-komponistenviertel.osm.pbf`` of
-``../shared/data/osm`` (as PBF, OSM XML and gzip XML) and one generated
+``../shared/data/osm`` (as PBF, OSM XML and gzip XML), one generated
 Cityscapes frame (``mapval synth``, 512×256) for the camera JSON, vehicle JSON
-and label PNG. A format is one entry of :data:`FORMATS`: how to make its seed,
+and label PNG, and a bag converted from two generated frames (1024×512, its
+images chunks of their own) for its ``.mcap`` and ``metadata.yaml``, read by
+``mapval replay`` (publishing with no subscriber, on localhost: run it with
+your own ``ROS_DOMAIN_ID``). A format is one entry of :data:`FORMATS`: how to make its seed,
 how to mutate it, and which command reads the mutant.
 """
 from __future__ import annotations
@@ -41,9 +44,12 @@ sys.path.insert(0, str(ROOT / "test"))
 
 import osmium  # noqa: E402
 
-from _mutants import mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml, mutate_pbf  # noqa: E402
+from _mutants import (mutate_gzip_xml, mutate_json, mutate_label_png, mutate_mcap,  # noqa: E402
+                      mutate_metadata_yaml, mutate_osm_xml, mutate_pbf)
+from mapval_ros.bag.convert import convert  # noqa: E402
+from mapval_ros.bag.options import ConvertOptions  # noqa: E402
 from mapval_ros.dataset import CityscapesDataset  # noqa: E402
-from mapval_ros.synth.generate import synthesize  # noqa: E402
+from mapval_ros.synth.generate import PREDICTIONS_DIR, synthesize  # noqa: E402
 
 EXTRACT = ROOT.parent / "shared" / "data" / "osm" / "darmstadt-komponistenviertel.osm.pbf"
 Mutator = Callable[[bytes, random.Random], "tuple[bytes, bool]"]
@@ -55,6 +61,7 @@ class Seed:
 
     data: bytes
     place: Callable[[bytes, Path], list[str]]
+    env: dict[str, str] = field(default_factory=dict)  # set for the command, over this process's environment
 
 
 @dataclass
@@ -103,6 +110,26 @@ def _frame_seed(which: str) -> Callable[[Path], Seed]:
     return make
 
 
+def _bag_seed(which: str) -> Callable[[Path], Seed]:
+    """A file of a converted bag; the mutant replaces it and ``mapval replay`` plays the bag (fast, on localhost)."""
+    def make(work: Path) -> Seed:
+        dataset = work / "dataset"
+        synthesize(dataset, frames=2, seed=11, size=(1024, 512))
+        [summary] = convert(dataset, ConvertOptions(out=work / "bags", predictions=dataset / PREDICTIONS_DIR),
+                            progress=False)
+        bag = summary.path
+        name = f"{bag.name}.mcap" if which == "mcap" else which
+
+        def place(mutant: bytes, scratch: Path) -> list[str]:
+            copy = scratch / bag.name
+            shutil.copytree(bag, copy, copy_function=os.link)
+            (copy / name).unlink()
+            (copy / name).write_bytes(mutant)
+            return ["replay", str(copy), "--rate", "1000"]
+        return Seed((bag / name).read_bytes(), place, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    return make
+
+
 #: The formats, by name: add an entry to fuzz another reader.
 FORMATS: dict[str, Format] = {f.name: f for f in (
     Format("osm", _map_seed(".osm", _extract_xml), mutate_osm_xml),
@@ -111,6 +138,8 @@ FORMATS: dict[str, Format] = {f.name: f for f in (
     Format("camera", _frame_seed("camera"), lambda data, rng: mutate_json(data, rng, optional=("baseline",))),
     Format("vehicle", _frame_seed("vehicle"), mutate_json),
     Format("label_png", _frame_seed("label_ids"), mutate_label_png),
+    Format("mcap", _bag_seed("mcap"), mutate_mcap),
+    Format("metadata.yaml", _bag_seed("metadata.yaml"), mutate_metadata_yaml),
 )}
 
 
@@ -149,7 +178,7 @@ def run_mutant(fmt: Format, seed: Seed, base_seed: int, index: int, timeout: flo
         start = time.monotonic()
         try:
             result = subprocess.run([sys.executable, "-m", "mapval_ros", *argv], capture_output=True, text=True,
-                                    errors="replace", timeout=timeout, cwd=scratch)
+                                    errors="replace", timeout=timeout, cwd=scratch, env={**os.environ, **seed.env})
             code, stderr = result.returncode, result.stderr
         except subprocess.TimeoutExpired as exc:
             code = None

@@ -212,3 +212,68 @@ def mutate_label_png(data: bytes, rng: random.Random, valid_max: int = 33) -> tu
         corrupt = True  # a labelIds PNG has one channel
     ok, out = cv2.imencode(".png", image)
     return out.tobytes(), corrupt
+
+
+#: Values a damaged metadata.yaml holds instead of the right one.
+JUNK = ["abc", "-1", "1e400", "99999999999999999999999", "[", "{a: b", "null", "''", "/bad topic", "\"\\x00\"",
+        "sensor_msgs/msg/Nope", "!!python/object:os.system", "*alias", "- - -", "&a [*a]", "\t"]
+
+
+def mutate_mcap(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """Up to four changes, two in three in the file's first 4 KiB or last 8 KiB (its header, schemas and
+    channels; its summary and footer), where a byte is a length, an offset or a CRC: flipped bytes, an
+    8-byte value overwritten, a zeroed run, a duplicated block, a truncation.
+
+    One in four is :func:`mutate_bytes` instead (an insertion or deletion shifts every offset after it).
+    Not certainly corrupt: a flip in a message index, which a replay does not read, leaves a playable bag.
+    """
+    if rng.random() < 0.25:
+        return mutate_bytes(data, rng)
+    out = bytearray(data)
+    for _ in range(rng.randint(1, 4)):
+        size = len(out)
+        if size == 0:
+            break
+        where = rng.choice([rng.randrange(min(size, 4096)), rng.randrange(max(0, size - 8192), size),
+                            rng.randrange(size)])
+        kind = rng.choice(["flip", "flip", "set8", "zero", "duplicate", "truncate"])
+        if kind == "flip":
+            out[where] ^= rng.randint(1, 255)
+        elif kind == "set8":
+            out[where:where + 8] = rng.getrandbits(64).to_bytes(8, "little")
+        elif kind == "zero":
+            length = rng.randint(1, 64)
+            out[where:where + length] = bytes(len(out[where:where + length]))
+        elif kind == "duplicate":
+            out[where:where] = out[rng.randrange(size):][:rng.randint(1, 4096)]
+        else:
+            del out[where:]
+    return bytes(out), False
+
+
+def mutate_metadata_yaml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """A rosbag2 metadata.yaml with up to three lines given a junk value, dropped, repeated, cut or bit-flipped.
+
+    Not certainly corrupt: the .mcap files describe themselves, so most such bags still play (with a warning).
+    """
+    lines = data.decode("utf-8", errors="surrogateescape").splitlines(keepends=True)
+    for _ in range(rng.randint(1, 3)):
+        if not lines:
+            break
+        k = rng.randrange(len(lines))
+        kind = rng.choice(["value", "value", "drop", "repeat", "truncate", "flip"])
+        if kind == "value":
+            head, sep, _ = lines[k].partition(": ")
+            indent = lines[k][:len(lines[k]) - len(lines[k].lstrip())]
+            lines[k] = (head + sep if sep else indent + "- ") + rng.choice(JUNK) + "\n"
+        elif kind == "drop":
+            del lines[k]
+        elif kind == "repeat":
+            lines.insert(k, lines[k])
+        elif kind == "truncate":
+            lines[k:] = [lines[k][:rng.randint(0, len(lines[k]))]]
+        elif lines[k]:
+            raw = bytearray(lines[k].encode("utf-8", errors="surrogateescape"))
+            raw[rng.randrange(len(raw))] ^= rng.randint(1, 255)
+            lines[k] = raw.decode("utf-8", errors="surrogateescape")
+    return "".join(lines).encode("utf-8", errors="surrogateescape"), False

@@ -28,15 +28,11 @@ from mapval_ros.bag.metadata import BagReadError
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.reader import BagReader
 
+from _mutants import mutate_mcap, mutate_metadata_yaml
 from test_convert import make_dataset
 
 SETTINGS = dict(derandomize=True, database=None, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-#: Values a damaged metadata.yaml holds instead of the right one.
-JUNK = ["abc", "-1", "1e400", "99999999999999999999999", "[", "{a: b", "null", "''", "/bad topic", "\"\\x00\"",
-        "sensor_msgs/msg/Nope", "!!python/object:os.system", "*alias", "- - -", "&a [*a]", "\t"]
-
-
 class Original(NamedTuple):
     """The .mcap and metadata.yaml bytes of a bag, and its messages."""
 
@@ -63,59 +59,6 @@ def _read(bag: Path) -> list[tuple[str, int, bytes]]:
     messages = [(c.topic, ns, bytes(data)) for c, ns, data in reader.messages(reader.connections, reader.start_time)]
     assert "\n" not in reader.disagreements and "\n" not in reader.damage.first_reason
     return messages
-
-
-def mutate_mcap(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
-    """Up to four changes, half of them in the file's head or summary (where a byte is a length or an offset).
-
-    Returns the mutant and False: a mutant may still play (a flip in a message index, which replay does not
-    read), so corruption is not certain.
-    """
-    out = bytearray(data)
-    for _ in range(rng.randint(1, 4)):
-        size = len(out)
-        if size == 0:
-            break
-        where = rng.choice([rng.randrange(min(size, 4096)), rng.randrange(max(0, size - 8192), size),
-                            rng.randrange(size)])
-        kind = rng.choice(["flip", "flip", "set8", "zero", "duplicate", "truncate"])
-        if kind == "flip":
-            out[where] ^= rng.randint(1, 255)
-        elif kind == "set8":
-            out[where:where + 8] = rng.getrandbits(64).to_bytes(8, "little")
-        elif kind == "zero":
-            length = rng.randint(1, 64)
-            out[where:where + length] = bytes(len(out[where:where + length]))
-        elif kind == "duplicate":
-            out[where:where] = out[rng.randrange(size):][:rng.randint(1, 4096)]
-        else:
-            del out[where:]
-    return bytes(out), False
-
-
-def mutate_metadata_yaml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
-    """Up to three lines edited (a junk value), dropped, repeated, cut or bit-flipped; False as for mutate_mcap."""
-    lines = data.decode("utf-8", errors="surrogateescape").splitlines(keepends=True)
-    for _ in range(rng.randint(1, 3)):
-        if not lines:
-            break
-        k = rng.randrange(len(lines))
-        kind = rng.choice(["value", "value", "drop", "repeat", "truncate", "flip"])
-        if kind == "value":
-            head, sep, _ = lines[k].partition(": ")
-            indent = lines[k][:len(lines[k]) - len(lines[k].lstrip())]
-            lines[k] = (head + sep if sep else indent + "- ") + rng.choice(JUNK) + "\n"
-        elif kind == "drop":
-            del lines[k]
-        elif kind == "repeat":
-            lines.insert(k, lines[k])
-        elif kind == "truncate":
-            lines[k:] = [lines[k][:rng.randint(0, len(lines[k]))]]
-        elif lines[k]:
-            raw = bytearray(lines[k].encode("utf-8", errors="surrogateescape"))
-            raw[rng.randrange(len(raw))] ^= rng.randint(1, 255)
-            lines[k] = raw.decode("utf-8", errors="surrogateescape")
-    return "".join(lines).encode("utf-8", errors="surrogateescape"), False
 
 
 def _bag(folder: Path, mcap: bytes, metadata: bytes) -> Path:
