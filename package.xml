@@ -25,8 +25,9 @@
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- osmium (pyosmium) and rosbags have no rosdep keys we can rely on: they are install_requires in
-       setup.py; on a ROS install: pip install osmium rosbags (and for the tests: mcap mcap-ros2-support) -->
+  <!-- osmium (pyosmium), rosbags, mcap, zstandard, lz4 and isal have no rosdep keys we can rely on: they are
+       install_requires in setup.py; on a ROS install: pip install osmium rosbags mcap zstandard lz4 isal
+       (and for the tests: hypothesis mcap-ros2-support) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>builtin_interfaces</test_depend>

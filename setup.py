@@ -67,8 +67,11 @@ setup(
         "pyproj>=3.4",
         "osmium>=3.6",
         "pyyaml>=6",
-        # mapval_ros/bag/storage.py subclasses rosbags' MCAP storage writer (internals, not API): tested with 0.11.
-        "rosbags>=0.11,<0.12",
+        "rosbags>=0.11",  # the Jazzy typestore: CDR, message definitions, type hashes
+        "mcap>=1.1",  # its record API writes and reads the bags' .mcap files
+        "zstandard>=0.19",  # MCAP chunk compression (what mcap itself uses)
+        "lz4>=4",  # the other MCAP chunk compression, in bags recorded elsewhere
+        "isal>=1.6",  # CRC-32 at memory speed for the bags' chunk and data CRCs
     ],
     extras_require={
         # Only for machines without a ROS 2 Jazzy install: the PyPI wheels of rclpy and messages.
@@ -77,9 +80,8 @@ setup(
             "ros-jazzy-common-interfaces",
             "ros-jazzy-diagnostic-msgs",
         ],
-        # mcap reads the converter's bags independently of rosbags in the tests.
-        "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros", "mcap>=1.1",
-                 "mcap-ros2-support>=0.5"],
+        # mcap_ros2 decodes the converter's bags independently of rosbags in the tests.
+        "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros", "mcap-ros2-support>=0.5"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",

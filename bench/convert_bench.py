@@ -9,7 +9,9 @@ on a warm page cache and with one process per core:
 - decode bound: only ``cv2.imread`` of the same PNGs a frame needs;
 - ``convert``: the full conversion (decode, build, serialise, write the MCAP).
 
-each with and without the RGB images; the ratio is the figure of merit (target ≥ 80 %).
+for each ``--images`` mode: ``raw`` (camera images decoded to rgb8), ``png`` (their PNG files stored as
+they are: the bound reads them instead of decoding), ``none``; the ratio is the figure of merit (target
+≥ 80 %), and with both ``raw`` and ``png`` the bench prints how much faster and smaller ``png`` is.
 With colour predictions a second bound adds the palette lookup (colour → labelIds,
 ``labels.decode_labels``): work the prediction message needs and bare decoding
 leaves out, so that ratio shows the converter's own overhead.
@@ -22,9 +24,18 @@ is the best of three runs.
 ``--ablate disk`` replaces the bag file's writes by nothing (the bytes are still
 built and copied), ``--ablate bag`` writes no message at all: what is left of
 the gap to the bound is then the workers' and the parent's own work.
+``--io buffered`` writes the bag through the page cache instead of with
+``O_DIRECT`` (the same buffer and calls otherwise): what direct I/O buys.
 
-    python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds]
-                                  [--ablate disk|bag]
+Beside each rate: the CPU per frame of the whole conversion (parent and
+workers, the workers' read from ``/proc`` before they exit) and of the parent
+alone, also steady-state and the lowest of three runs. On a shared machine
+CPU time is the steadier figure: other processes slow a run's wall clock far
+more than they inflate its CPU time (2 cores / CPU per frame is then the rate
+a quiet machine would give, when the conversion is CPU-bound).
+
+    python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds|none]
+                                  [--images raw png none] [--ablate disk|bag] [--io direct|buffered]
 """
 from __future__ import annotations
 
@@ -32,6 +43,7 @@ import argparse
 import math
 import multiprocessing
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -43,8 +55,11 @@ import cv2
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.bag import storage  # noqa: E402
-from mapval_ros.bag.convert import ConvertOptions, convert, keep_freed_buffers  # noqa: E402
+from mapval_ros.bag import direct_file, writer  # noqa: E402
+from mapval_ros.bag.convert import convert  # noqa: E402
+from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
+from mapval_ros.bag.options import IMAGE_MODES, ConvertOptions  # noqa: E402
+from mapval_ros.bag.workers import OrderedWorkers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
 from mapval_ros.labels import decode_labels  # noqa: E402
 
@@ -82,15 +97,19 @@ def build_dataset(root: Path, frames: int, prediction_encoding: str = "color") -
     return root
 
 
-def _decode(files: list[tuple[str, int, bool]]) -> int:
+def _decode(files: list[tuple[str, int | None, bool]]) -> int:
+    """Decode each file (``flag`` None: only read its bytes, as --images png does)."""
     total = 0
     for path, flag, palette in files:
+        if flag is None:
+            total += len(Path(path).read_bytes())
+            continue
         image = cv2.imread(path, flag)
         total += (decode_labels(image, "color_bgr") if palette else image).nbytes
     return total
 
 
-def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: str, palette: bool = False) -> float:
+def decode_bound(root: Path, frames: int, images: str, workers: int, encoding: str, palette: bool = False) -> float:
     """Frames per second of only decoding each frame's PNGs (labels, prediction, image) in a pool.
 
     ``palette``: colour predictions are also looked up into labelIds.
@@ -98,12 +117,13 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
     jobs = []
     for i in range(frames):
         name = f"benchcity_000000_{i:06d}"
-        files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False),
-                 (str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
-                  cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette)]
-        if images:
+        files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False)]
+        if encoding != "none":
+            files.append((str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
+                          cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette))
+        if images != "none":  # decoded in the order the message needs, as the converter decodes; or only read
             files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"),
-                          cv2.IMREAD_COLOR_RGB, False))  # the order the message needs, as the converter decodes
+                          cv2.IMREAD_COLOR_RGB if images == "raw" else None, False))
         jobs.append(files)
     # The converter's malloc setting, so that the bound gets its buffer reuse too.
     with multiprocessing.get_context("fork").Pool(workers, initializer=keep_freed_buffers) as pool:
@@ -116,7 +136,7 @@ def decode_bound(root: Path, frames: int, images: bool, workers: int, encoding: 
         return frames / best
 
 
-def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: str):
+def convert_time(root: Path, out: Path, images: str, compress: str, encoding: str):
     """Seconds of one conversion into a new folder, removed afterwards, untimed.
 
     Not ``--force`` into the same folder: that would time deleting the previous
@@ -124,57 +144,101 @@ def convert_time(root: Path, out: Path, images: bool, compress: str, encoding: s
     which grows with the frames and so would be counted as per-frame work.
     """
     shutil.rmtree(out, ignore_errors=True)
-    options = ConvertOptions(out=out, predictions=root / "predictions", prediction_encoding=encoding,
+    options = ConvertOptions(out=out, predictions=None if encoding == "none" else root / "predictions",
+                             prediction_encoding="labelIds" if encoding == "none" else encoding,
                              images=images, compress=compress)
+    before = resource.getrusage(resource.RUSAGE_SELF)
     start = time.perf_counter()
     [summary] = convert(root, options, progress=False)
     seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_SELF)
     shutil.rmtree(out)
-    return seconds, summary
+    parent = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return seconds, parent, WORKER_CPU.pop(), summary
 
 
-def convert_rate(root: Path, small: Path, out: Path, images: bool, compress: str,
-                 encoding: str) -> tuple[float, float, float]:
-    """Steady-state frames/s, fixed cost per bag (s), bag size (MB)."""
-    t_small = t_full = math.inf
+#: CPU seconds of each conversion's workers, appended when its pool closes.
+WORKER_CPU: list[float] = []
+
+
+def _close_counting_cpu(close):
+    """OrderedWorkers.close that first reads its workers' CPU time (user + system) from /proc."""
+    tick = os.sysconf("SC_CLK_TCK")
+
+    def counting(self) -> None:
+        total = 0.0
+        for process in self._processes:
+            with open(f"/proc/{process.pid}/stat") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        WORKER_CPU.append(total)
+        close(self)
+
+    return counting
+
+
+def convert_rate(root: Path, small: Path, out: Path, images: str, compress: str, encoding: str) -> dict[str, float]:
+    """Steady-state frames/s, fixed cost per bag (s), CPU ms per frame (all, parent), bag size (MB)."""
+    best = {"small": (math.inf,) * 3, "full": (math.inf,) * 3}
     for _ in range(REPEATS):
-        seconds, small_summary = convert_time(small, out / "small", images, compress, encoding)
-        t_small = min(t_small, seconds)
-        seconds, summary = convert_time(root, out / "full", images, compress, encoding)
-        t_full = min(t_full, seconds)
-    rate = (summary.frames - small_summary.frames) / (t_full - t_small)
-    return rate, t_small - small_summary.frames / rate, summary.size_bytes / 1e6
+        for name, dataset in (("small", small), ("full", root)):
+            seconds, parent, workers, summary = convert_time(dataset, out / name, images, compress, encoding)
+            best[name] = tuple(min(a, b) for a, b in zip(best[name], (seconds, parent + workers, parent)))
+            if name == "small":
+                frames_small = summary.frames
+            else:
+                frames_full, size = summary.frames, summary.size_bytes
+    (t_small, cpu_small, parent_small), (t_full, cpu_full, parent_full) = best["small"], best["full"]
+    added = frames_full - frames_small
+    rate = added / (t_full - t_small)
+    return {"rate": rate, "fixed": t_small - frames_small / rate, "cpu_ms": 1000 * (cpu_full - cpu_small) / added,
+            "parent_ms": 1000 * (parent_full - parent_small) / added, "size_mb": size / 1e6}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--compress", default="none", choices=("none", "zstd"))
-    parser.add_argument("--predictions", default="color", choices=("color", "labelIds"),
-                        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted)")
+    parser.add_argument("--predictions", default="color", choices=("color", "labelIds", "none"),
+                        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted; "
+                             "none: no predictions)")
+    parser.add_argument("--images", nargs="+", default=list(IMAGE_MODES), choices=IMAGE_MODES,
+                        help="the --images modes to measure (default: all)")
     parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")
+    parser.add_argument("--io", choices=("direct", "buffered"), default="direct",
+                        help="write the bag with O_DIRECT (the converter's way) or through the page cache")
     args = parser.parse_args()
+    if args.io == "buffered" and hasattr(os, "O_DIRECT"):
+        del os.O_DIRECT  # DirectFile then writes the same buffer through the page cache
     if args.ablate == "disk":
-        storage.DirectFile._pwrite = lambda self, views, offset: None
+        direct_file.DirectFile._pwrite = lambda self, views, offset: None
     elif args.ablate == "bag":
-        storage.StreamingMcapWriter.write = lambda self, connection, timestamp, data: None
+        writer.BagWriter.write = lambda self, channel, timestamp, data, crc=None: None
+    OrderedWorkers.close = _close_counting_cpu(OrderedWorkers.close)
     workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="convert_bench.") as tmp:
         root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
         small = build_dataset(Path(tmp) / "small", 4, args.predictions)
         print(f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
-              f"compress {args.compress}" + (f", ablated: {args.ablate}" if args.ablate else ""))
-        convert_time(root, Path(tmp) / "warm", True, args.compress, args.predictions)  # page cache, imports
-        for images in (True, False):
+              f"compress {args.compress}, {args.io} I/O" + (f", ablated: {args.ablate}" if args.ablate else ""))
+        convert_time(root, Path(tmp) / "warm", "raw", args.compress, args.predictions)  # page cache, imports
+        measured = {}
+        for images in args.images:
             bound = decode_bound(root, args.frames, images, workers, args.predictions)
-            rate, fixed, size = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
-            what = "with RGB   " if images else "without RGB"
-            line = (f"{what}: convert {rate:6.1f} frames/s (+ {fixed:.2f} s per bag), decode bound {bound:6.1f} "
-                    f"frames/s, ratio {100 * rate / bound:5.1f} %")
+            result = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
+            rate, size = result["rate"], result["size_mb"]
+            measured[images] = rate, size, result["cpu_ms"]
+            line = (f"--images {images:4}: convert {rate:6.1f} frames/s (+ {result['fixed']:.2f} s per bag), "
+                    f"CPU per frame {result['cpu_ms']:6.1f} ms (parent {result['parent_ms']:4.1f} ms), decode bound "
+                    f"{bound:6.1f} frames/s, ratio {100 * rate / bound:5.1f} %")
             if args.predictions == "color":
                 with_palette = decode_bound(root, args.frames, images, workers, args.predictions, palette=True)
                 line += f" (bound with the palette lookup {with_palette:6.1f} frames/s, ratio {100 * rate / with_palette:5.1f} %)"
-            print(f"{line}, bag {size:7.1f} MB")
+            print(f"{line}, bag {size:7.1f} MB", flush=True)
+        if "raw" in measured and "png" in measured:
+            (raw_rate, raw_size, raw_cpu), (png_rate, png_size, png_cpu) = measured["raw"], measured["png"]
+            print(f"png against raw: {png_rate / raw_rate:.2f}× the frames/s, {raw_cpu / png_cpu:.2f}× less CPU per "
+                  f"frame, {png_size / raw_size:.2f}× the bag size")
 
 
 if __name__ == "__main__":

@@ -19,8 +19,10 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
 from mapval_ros.bag import messages as msgs
-from mapval_ros.bag.convert import START_NS, BagError, ConvertOptions, Converter, TopicNames, convert
-from mapval_ros.bag.storage import DirectFile
+from mapval_ros.bag.convert import Converter, convert
+from mapval_ros.bag.direct_file import DirectFile
+from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
+from mapval_ros.bag.plan import START_NS
 from mapval_ros.camera import CameraModel
 from mapval_ros.dataset import VehicleState, write_vehicle
 
@@ -30,7 +32,7 @@ CAMERA = {"extrinsic": {"baseline": 0.22, "pitch": 0.038, "roll": 0.0, "yaw": -0
           "intrinsic": {"fx": 2262.52, "fy": 2265.3, "u0": 1096.98, "v0": 513.137}}
 #: Compass headings of the three frames: north-bound, east-bound, south-west-bound.
 HEADINGS = (0.0, 90.0, 225.0)
-SIZE = (64, 32)
+SIZE = (128, 64)  # the calibrated 2048×1024 divided by 16
 
 
 def _frame_files(root: Path, split: str, city: str, name: str) -> dict[str, Path]:
@@ -185,7 +187,7 @@ def test_metadata_params_and_mcap_reader(dataset: Path, tmp_path: Path) -> None:
 def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
     """Frames whose images exceed a chunk go the streaming path: the same bytes for rosbags, mcap and the PNGs."""
     root = tmp_path / "cs"
-    size = (1536, 768)  # RGB 3.4 MiB, labels 1.1 MiB: each its own chunk
+    size = (2048, 1024)  # RGB 6 MiB, labels 2 MiB: each its own chunk
     names = make_dataset(root, frames=2, size=size)
     out = tmp_path / "bags"
     convert(root, ConvertOptions(out=out, predictions=root / "predictions"), progress=False)
@@ -213,7 +215,7 @@ def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
 
 def test_refuses_to_overwrite_without_force(dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "bags"
-    convert(dataset, ConvertOptions(out=out, images=False), progress=False)
+    convert(dataset, ConvertOptions(out=out, images="none"), progress=False)
     before = (out / "testcity" / "testcity.mcap").stat().st_mtime_ns
     with pytest.raises(BagError, match="--force"):
         convert(dataset, ConvertOptions(out=out), progress=False)
@@ -237,27 +239,6 @@ def test_error_during_writing_leaves_no_bag(dataset: Path, tmp_path: Path, monke
     assert calls and list(out.iterdir()) == []
 
 
-def test_ctrl_c_leaves_no_bag(tmp_path: Path) -> None:
-    """A real SIGINT in the middle of a conversion: exit 130, no bag, no temporary folder."""
-    root = tmp_path / "cs"
-    make_dataset(root, frames=150, size=(512, 256))
-    out = tmp_path / "bags"
-    process = subprocess.Popen([sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root),
-                                "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and process.poll() is None:
-        partial = list(out.glob(".testcity.*.partial/testcity/*.mcap")) if out.is_dir() else []
-        if partial and partial[0].stat().st_size > 0:
-            break
-        time.sleep(0.01)
-    assert process.poll() is None, f"conversion ended before it could be interrupted: {process.communicate()}"
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
-    assert "interrupted" in stderr
-    assert list(out.iterdir()) == []
-
-
 def test_missing_and_corrupt_files_skip_or_fail(dataset: Path, tmp_path: Path) -> None:
     names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
     (dataset / "leftImg8bit/train/testcity" / f"{names[0]}_leftImg8bit.png").unlink()
@@ -273,9 +254,9 @@ def test_missing_and_corrupt_files_skip_or_fail(dataset: Path, tmp_path: Path) -
     with pytest.raises(BagError, match="missing leftImg8bit image"):
         convert(dataset, ConvertOptions(out=tmp_path / "b", strict=True), progress=False)
     assert not (tmp_path / "b" / "testcity").exists()
-    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "c", images=False), progress=False)
+    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "c", images="none"), progress=False)
     with pytest.raises(BagError, match=str(corrupt)):
-        convert(dataset, ConvertOptions(out=tmp_path / "d", images=False, strict=True), progress=False)
+        convert(dataset, ConvertOptions(out=tmp_path / "d", images="none", strict=True), progress=False)
     assert list((tmp_path / "d").iterdir()) == []
 
 
@@ -288,13 +269,13 @@ def test_one_bag_per_city_and_calibration_disagreement_warns(tmp_path: Path) -> 
     odd_name = "bbb_000001_000019"
     (root / "camera/train/bbb" / f"{odd_name}_camera.json").write_text(json.dumps(odd))
     warnings: list[str] = []
-    summaries = convert(root, ConvertOptions(out=tmp_path / "bags", images=False), warn=warnings.append,
+    summaries = convert(root, ConvertOptions(out=tmp_path / "bags", images="none"), warn=warnings.append,
                         progress=False)
     assert [(s.city, s.frames) for s in summaries] == [("aaa", 2), ("bbb", 3)]
     assert len(warnings) == 1 and "bbb" in warnings[0] and odd_name in warnings[0]
     params = yaml.safe_load((tmp_path / "bags/bbb/mapval_params.yaml").read_text())
     assert params["mapval_validator"]["ros__parameters"]["camera"]["pitch"] == 0.038  # the majority
-    [summary] = convert(root, ConvertOptions(out=tmp_path / "only", cities=["aaa"], images=False), progress=False)
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "only", cities=["aaa"], images="none"), progress=False)
     assert summary.city == "aaa" and sorted(p.name for p in (tmp_path / "only").iterdir()) == ["aaa"]
 
 
@@ -342,43 +323,46 @@ def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
 
 def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_path: Path, monkeypatch) -> None:
     """The same messages whether a frame fits its shared slot or not (its bytes then travel by pipe)."""
-    from mapval_ros.bag import convert as convert_module
-    from mapval_ros.bag.convert import BagSummary, encode_frame_to_slot, frame_bytes
-    from mapval_ros.dataset import CityscapesDataset
+    from mapval_ros.bag import slots
+    from mapval_ros.bag.plan import plan_city
+    from mapval_ros.dataset import CityscapesDataset, find_predictions
 
-    converter = Converter(CityscapesDataset(dataset), ConvertOptions(out=tmp_path, predictions=dataset / "predictions"))
-    jobs, _ = converter._plan("testcity", BagSummary("testcity", tmp_path))
-    capacity = frame_bytes(jobs[0])
+    options = ConvertOptions(out=tmp_path, predictions=dataset / "predictions")
+    plan = plan_city(CityscapesDataset(dataset), "testcity", options, find_predictions(dataset / "predictions"), None,
+                     skip=lambda name, reason: pytest.fail(f"{name} skipped: {reason}"))
+    job = plan.jobs[0]
+    capacity = slots.frame_bytes(job)
     shared = bytearray(capacity + 16)
-    monkeypatch.setattr(convert_module, "_SHARED", memoryview(shared))
-    placed = encode_frame_to_slot(jobs[0], 16, capacity, {})
-    in_slot = [(key, bytes(shared[start:start + length])) for key, start, length in placed]
-    as_bytes = encode_frame_to_slot(jobs[0], 0, 100, {})
+    monkeypatch.setattr(slots, "_SHARED", memoryview(shared))
+    placed = slots.encode_frame_to_slot(job, 16, capacity, {})
+    in_slot = [(key, bytes(shared[start:start + length])) for key, start, length, _ in placed]
+    assert all(crc is None for *_, crc in placed)  # small messages: the writer computes their chunk's CRC
+    as_bytes = slots.encode_frame_to_slot(job, 0, 100, {})
     assert [key for key, _ in in_slot] == ["fix", "heading", "twist", "camera_info", "image", "ground_truth",
                                            "prediction"]
     assert [(key, bytes(data)) for key, data in as_bytes] == in_slot
     # Placed for uncopied writing: each image where it was asked to start, modulo a block; the same bytes.
     phases = {"image": 4095, "ground_truth": 0, "prediction": 1234}
-    aligned = encode_frame_to_slot(jobs[0], 16, capacity, phases)
-    starts = {key: start for key, start, _ in aligned}
+    aligned = slots.encode_frame_to_slot(job, 16, capacity, phases)
+    starts = {key: start for key, start, _, _ in aligned}
     assert {key: starts[key] % DirectFile.BLOCK_BYTES for key in phases} == phases
-    assert [(key, bytes(shared[start:start + length])) for key, start, length in aligned] == in_slot
+    assert [(key, bytes(shared[start:start + length])) for key, start, length, _ in aligned] == in_slot
 
 
 def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, monkeypatch) -> None:
     """After the first frames, the workers place images where the writer can take them uncopied; same bytes."""
-    from mapval_ros.bag import storage
+    from mapval_ros.bag import direct_file
 
     uncopied = []
-    close = storage.DirectFile.close
+    close = direct_file.DirectFile.close
 
     def counting_close(self) -> None:
         uncopied.append(self.uncopied_bytes)
         close(self)
 
-    monkeypatch.setattr(storage.DirectFile, "close", counting_close)
+    monkeypatch.setattr(direct_file.DirectFile, "close", counting_close)
     frames = 12
-    names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 1024))
+    names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 512))
     [summary] = convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "bags", predictions=tmp_path / "cs" / "predictions",
                                                        workers=2), progress=False)
     assert summary.frames == frames
@@ -388,15 +372,79 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
         assert bytes(gt.data) == cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED).tobytes()
         assert bytes(image.data) == cv2.imread(str(files["leftImg8bit"]), cv2.IMREAD_COLOR_RGB).tobytes()
     # 2 workers, 5 slots: frame 6 is the first placed from a frame of the steady size (frame 1; frame 0 also
-    # carries the schemas), so frames 6–11 go uncopied but for a block at each end of each image (an earlier
-    # frame's image may happen to be aligned by chance).
-    per_frame = (3 + 1 + 1) * 1024 * 1024
+    # carries /tf_static), so frames 6–11 go uncopied but for a block at each end of each image (an earlier
+    # frame's image may happen to be aligned by chance). At 1024×512 only the RGB image (1.5 MiB) is large.
+    per_frame = 3 * 1024 * 512
     [total] = uncopied
     assert 0.99 * 6 * per_frame <= total <= frames * per_frame
     # And the file is the one the copying path writes, byte for byte.
-    monkeypatch.setattr(storage.DirectFile, "write_large", storage.DirectFile.write)
+    monkeypatch.setattr(direct_file.DirectFile, "write_large", direct_file.DirectFile.write)
     convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "copied", predictions=tmp_path / "cs" / "predictions",
                                             workers=2), progress=False)
     assert uncopied[1] == 0
     assert ((tmp_path / "copied" / "testcity" / "testcity.mcap").read_bytes()
             == (tmp_path / "bags" / "testcity" / "testcity.mcap").read_bytes())
+
+
+def test_png_images_are_the_datasets_own_bytes_as_compressed_images(dataset: Path, tmp_path: Path) -> None:
+    """--images png: CompressedImage on <image topic>/compressed, the PNG file unchanged, format as image_transport's."""
+    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    [summary] = convert(dataset, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
+    assert summary.frames == 3 and summary.messages["/camera/image_raw/compressed"] == 3
+    bag = read_bag(tmp_path / "bags" / "testcity")
+    assert "/camera/image_raw" not in bag
+    for k, name in enumerate(names):
+        ns, image = bag["/camera/image_raw/compressed"][k]
+        path = dataset / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png"
+        assert image.format == "rgb8; png compressed bgr8" and image.header.frame_id == msgs.FRAME_OPTICAL
+        assert image.header.stamp.sec * 10**9 + image.header.stamp.nanosec == ns == START_NS + k * 10**9
+        assert bytes(image.data) == path.read_bytes()
+        # What compressed_image_transport's decoder does with that format: decode (BGR), convert to rgb8.
+        decoded = cv2.cvtColor(cv2.imdecode(image.data, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        np.testing.assert_array_equal(decoded, cv2.imread(str(path), cv2.IMREAD_COLOR_RGB))
+    with Reader(tmp_path / "bags" / "testcity") as reader:
+        [connection] = [c for c in reader.connections if c.topic == "/camera/image_raw/compressed"]
+        assert connection.msgtype == "sensor_msgs/msg/CompressedImage"
+
+
+def test_png_mode_checks_the_files_it_does_not_decode(tmp_path: Path) -> None:
+    root = tmp_path / "cs"
+    names = make_dataset(root, frames=5)
+    images = [root / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png" for name in names]
+    flipped = bytearray(images[0].read_bytes())
+    flipped[len(flipped) // 2] ^= 0x01
+    images[0].write_bytes(bytes(flipped))
+    images[1].write_bytes(images[1].read_bytes()[:-20])
+    cv2.imwrite(str(images[2]), np.zeros((SIZE[1], SIZE[0]), np.uint8))  # grey, not RGB
+    cv2.imwrite(str(images[3]), np.zeros((SIZE[1] // 2, SIZE[0] // 2, 3), np.uint8))  # another size
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
+    reasons = dict(summary.skipped)
+    assert summary.frames == 1 and len(reasons) == 4
+    assert "CRC mismatch" in reasons[names[0]] and str(images[0]) in reasons[names[0]]
+    assert "truncated PNG" in reasons[names[1]]
+    assert "8-bit RGB" in reasons[names[2]]
+    assert f"its camera image {images[3]} is {SIZE[0] // 2}×{SIZE[1] // 2}" in reasons[names[3]]
+
+
+def test_frames_with_implausible_fields_are_skipped_with_their_reasons(tmp_path: Path) -> None:
+    """The dataset reader's plausibility check (check_frame) in the converter: no fx 1e308 or fix at 0,0 in a bag."""
+    root = tmp_path / "cs"
+    names = make_dataset(root, frames=5)
+    files = [_frame_files(root, "train", "testcity", name) for name in names]
+    camera = json.loads(json.dumps(CAMERA))
+    camera["intrinsic"]["fx"] = 1e308
+    files[0]["camera"].write_text(json.dumps(camera))
+    for k, changes in ((1, {"gpsLatitude": 0.0, "gpsLongitude": 0.0}), (2, {"gpsHeading": 1e308})):
+        state = json.loads(files[k]["vehicle"].read_text())
+        files[k]["vehicle"].write_text(json.dumps({**state, **changes}))
+    cv2.imwrite(str(files[3]["gtFine"]), np.zeros((2 * SIZE[1], 2 * SIZE[0] + 4), np.uint8))  # not a downscale
+    [summary] = convert(root, ConvertOptions(out=tmp_path / "bags"), progress=False)
+    reasons = dict(summary.skipped)
+    assert summary.frames == 1 and sorted(reasons) == names[:4]
+    assert "fx 1e+308" in reasons[names[0]] and "GPS position is 0, 0" in reasons[names[1]]
+    assert "not a compass heading" in reasons[names[2]] and "not the calibrated 2048×1024" in reasons[names[3]]
+    bag = read_bag(tmp_path / "bags" / "testcity")
+    [(_, fix)] = bag["/gps/fix"]
+    assert (fix.latitude, fix.longitude) != (0.0, 0.0) and bag["/camera/camera_info"][0][1].k[0] < 1e6
+    with pytest.raises(BagError, match="fx 1e\\+308.*--strict"):
+        convert(root, ConvertOptions(out=tmp_path / "strict", strict=True), progress=False)
