@@ -7,7 +7,8 @@ coordinates (stored as little-endian blobs), so both give the same tile.
 Schema (``PRAGMA user_version`` = :data:`SCHEMA_VERSION`): ``meta(key, value)``
 with the road configuration, class names, maximum width and the map statistics
 as JSON; ``pieces`` (one row per road piece, ``id`` = its position in the source,
-1-based) with ``pieces_rtree``; ``areas`` (WKB in lon/lat) with ``areas_rtree``.
+1-based; ``surface`` the piece's own surface as WKB in lon/lat, NULL for a buffered
+centreline) with ``pieces_rtree``; ``areas`` (WKB in lon/lat) with ``areas_rtree``.
 """
 from __future__ import annotations
 
@@ -24,24 +25,24 @@ from ..errors import MapError
 from .config import RoadConfig
 from .osm_reader import require_file
 from .roads import RoadArrays
-from .source import OsmRoadSource, RoadSource
+from .source import FileRoadSource, RoadSource
 from .stats import MapStats
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 _F8 = np.dtype("<f8")
 
 _SCHEMA = """
 CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE pieces(id INTEGER PRIMARY KEY, way_id INTEGER NOT NULL, highway INTEGER NOT NULL,
                     width REAL NOT NULL, width_source INTEGER NOT NULL, joins INTEGER NOT NULL,
-                    lonlat BLOB NOT NULL);
+                    lonlat BLOB NOT NULL, surface BLOB);
 CREATE VIRTUAL TABLE pieces_rtree USING rtree(id, min_lon, max_lon, min_lat, max_lat);
 CREATE TABLE areas(id INTEGER PRIMARY KEY, area_id INTEGER NOT NULL, highway INTEGER NOT NULL, wkb BLOB NOT NULL);
 CREATE VIRTUAL TABLE areas_rtree USING rtree(id, min_lon, max_lon, min_lat, max_lat);
 """
 
 
-def write_index(source: OsmRoadSource, out: str | Path) -> float:
+def write_index(source: FileRoadSource, out: str | Path) -> float:
     """Write ``source``'s roads to a new index at ``out`` (replaced atomically); return the seconds it took."""
     out = Path(out)
     start = time.perf_counter()
@@ -67,9 +68,10 @@ def write_index(source: OsmRoadSource, out: str | Path) -> float:
             lonlat = roads.lonlat.astype(_F8, copy=False)
             offsets = roads.offsets
             ids = np.arange(1, len(roads) + 1)
-            con.executemany("INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?)", (
+            con.executemany("INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?)", (
                 (int(ids[i]), int(roads.way_id[i]), int(roads.highway[i]), float(roads.width[i]),
-                 int(roads.width_source[i]), int(roads.joins[i]), lonlat[offsets[i]:offsets[i + 1]].tobytes())
+                 int(roads.width_source[i]), int(roads.joins[i]), lonlat[offsets[i]:offsets[i + 1]].tobytes(),
+                 roads.surface_wkb[i])
                 for i in range(len(roads))))
             box = source.piece_boxes
             con.executemany("INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
@@ -133,7 +135,7 @@ class IndexRoadSource(RoadSource):
         try:
             with self._lock:
                 pieces = self._con.execute(
-                    "SELECT p.way_id, p.highway, p.width, p.width_source, p.joins, p.lonlat FROM pieces p "
+                    "SELECT p.way_id, p.highway, p.width, p.width_source, p.joins, p.lonlat, p.surface FROM pieces p "
                     "JOIN pieces_rtree r ON p.id = r.id WHERE r.max_lon >= ? AND r.min_lon <= ? "
                     "AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY p.id", window).fetchall()
                 areas = self._con.execute(
@@ -157,6 +159,8 @@ def _arrays(classes: tuple[str, ...], pieces: list[tuple], areas: list[tuple]) -
     lonlat = np.frombuffer(b"".join(blobs), dtype=_F8).reshape(-1, 2).astype(np.float64)
     wkb = np.empty(len(areas), dtype=object)
     wkb[:] = [row[2] for row in areas]
+    surface = np.empty(len(pieces), dtype=object)
+    surface[:] = [row[6] for row in pieces]
     return RoadArrays(
         classes=classes,
         way_id=np.array([r[0] for r in pieces], dtype=np.int64),
@@ -169,4 +173,5 @@ def _arrays(classes: tuple[str, ...], pieces: list[tuple], areas: list[tuple]) -
         area_id=np.array([r[0] for r in areas], dtype=np.int64),
         area_highway=np.array([r[1] for r in areas], dtype=np.int16),
         area_wkb=wkb,
+        surface_wkb=surface,
     )

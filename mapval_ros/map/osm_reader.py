@@ -55,6 +55,12 @@ class ReadCounts:
     areas_per_class: Counter = field(default_factory=Counter)
     #: Set when the file was read through a sorted copy (:mod:`.osm_rewrite`).
     rewritten: RewriteCounts | None = None
+    #: A Lanelet2 map (:mod:`.lanelet_reader`): its road lanelets (then ``road_ways`` is 0 and
+    #: ``ways_per_class`` counts lanelets per subtype), the problems the Lanelet2 library reported
+    #: while reading, and the self-intersecting lanelet polygons that were made valid.
+    road_lanelets: int = 0
+    reader_errors: int = 0
+    polygons_repaired: int = 0
 
 
 class _NeedsRewrite(MapError):
@@ -251,6 +257,7 @@ class _Collector:
             area_id=np.array(self.area_id, dtype=np.int64),
             area_highway=np.array(self.area_highway, dtype=np.int16),
             area_wkb=wkb,
+            surface_wkb=np.empty(len(lengths), dtype=object),
         )
 
 

@@ -13,6 +13,8 @@ node. Where an end node is shared with another road piece (a junction, a way
 split) the centreline is first extended by width/2 beyond it: the polygon then
 contains the whole disc of radius width/2 around the node, as a round cap would,
 and junctions leave no gap. A closed way (a roundabout) is buffered as a ring.
+A piece that brings its own surface (an HD map's lane, the polygon between its
+bounds) keeps that polygon instead; its centreline still gives the segments.
 """
 from __future__ import annotations
 
@@ -46,6 +48,8 @@ class RoadArrays:
     JOIN_END bits: end node shared with another piece). Areas are
     ``area:highway`` (or ``highway`` + ``area=yes``) polygons as WKB in lon/lat,
     ``area_id`` the way id, or minus the relation id for multipolygons.
+    ``surface_wkb[i]`` is piece ``i``'s own road surface (WKB polygon in lon/lat,
+    a Lanelet2 lanelet's), or None where the surface is the buffered centreline.
     """
 
     classes: tuple[str, ...]
@@ -59,6 +63,7 @@ class RoadArrays:
     area_id: np.ndarray
     area_highway: np.ndarray
     area_wkb: np.ndarray
+    surface_wkb: np.ndarray
 
     def __len__(self) -> int:
         return len(self.way_id)
@@ -73,13 +78,23 @@ class RoadArrays:
         return np.diff(self.offsets)
 
     def piece_bbox(self) -> np.ndarray:
-        """(n, 4) min_lon, min_lat, max_lon, max_lat of every piece."""
+        """(n, 4) min_lon, min_lat, max_lon, max_lat of every piece (of its own surface too, where it has one)."""
         if len(self) == 0:
             return np.zeros((0, 4))
         starts = self.offsets[:-1]
         lo = np.minimum.reduceat(self.lonlat, starts, axis=0)
         hi = np.maximum.reduceat(self.lonlat, starts, axis=0)
-        return np.column_stack([lo, hi])
+        box = np.column_stack([lo, hi])
+        own = self.has_surface
+        if own.any():
+            surface = shapely.bounds(shapely.from_wkb(self.surface_wkb[own]))
+            box[own] = np.column_stack([np.minimum(box[own, :2], surface[:, :2]), np.maximum(box[own, 2:], surface[:, 2:])])
+        return box
+
+    @property
+    def has_surface(self) -> np.ndarray:
+        """Which pieces bring their own surface polygon."""
+        return np.not_equal(self.surface_wkb, None)
 
     def area_bbox(self) -> np.ndarray:
         """(k, 4) bounding boxes of the area polygons."""
@@ -98,6 +113,7 @@ class RoadArrays:
             width_source=self.width_source[pieces], joins=self.joins[pieces],
             offsets=offsets, lonlat=self.lonlat[vertex],
             area_id=self.area_id[areas], area_highway=self.area_highway[areas], area_wkb=self.area_wkb[areas],
+            surface_wkb=self.surface_wkb[pieces],
         )
 
     @property
@@ -156,9 +172,10 @@ def _extend_ends(xy: np.ndarray, offsets: np.ndarray, joins: np.ndarray, width: 
 def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> MapTile:
     """The tile of radius ``radius_m`` around (lat, lon) from candidate roads (any superset of the answer).
 
-    A piece is in the tile when its road area (centreline ± width/2) comes within
-    ``radius_m`` of the centre; an area polygon when it does. Pieces keep their
-    whole geometry (not clipped), in the order of ``roads``, followed by the areas.
+    A piece is in the tile when its road area (centreline ± width/2, or its own
+    surface) comes within ``radius_m`` of the centre; an area polygon when it does.
+    Pieces keep their whole geometry (not clipped), in the order of ``roads``,
+    followed by the areas.
     """
     frame = LocalFrame(lat, lon)
     n = len(roads)
@@ -173,14 +190,23 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
         seg_start = np.flatnonzero(seg_mask)
         dist = _segment_distance_to_origin(xy[seg_start], xy[seg_start + 1])
         nearest = np.minimum.reduceat(dist, roads.offsets[:-1] - np.arange(n))
-        keep = np.flatnonzero(nearest <= radius_m + 0.5 * roads.width)
+        reach = nearest <= radius_m + 0.5 * roads.width
+        own = roads.has_surface
+        surfaces = np.empty(n, dtype=object)
+        if own.any():
+            surfaces[own] = shapely.transform(shapely.from_wkb(roads.surface_wkb[own]), _to_local(frame))
+            reach[own] = shapely.distance(surfaces[own], shapely.Point(0.0, 0.0)) <= radius_m
+        keep = np.flatnonzero(reach)
     if len(keep):
         vertex, offsets = _vertex_index(roads.offsets, keep)
         kxy = xy[vertex]
         width = roads.width[keep]
         piece_of_vertex = np.repeat(np.arange(len(keep)), np.diff(offsets))
         lines = shapely.linestrings(_extend_ends(kxy, offsets, roads.joins[keep], width), indices=piece_of_vertex)
-        road_polygons = shapely.buffer(lines, 0.5 * width, quad_segs=_QUAD_SEGS, cap_style="flat", join_style="round")
+        road_polygons = surfaces[keep]
+        buffered = ~own[keep]
+        road_polygons[buffered] = shapely.buffer(lines[buffered], 0.5 * width[buffered], quad_segs=_QUAD_SEGS,
+                                                 cap_style="flat", join_style="round")
         seg_mask = np.ones(len(kxy) - 1, dtype=bool)
         seg_mask[offsets[1:-1] - 1] = False
         s = np.flatnonzero(seg_mask)
@@ -198,14 +224,18 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
     )
 
 
-def _tile_areas(roads: RoadArrays, frame: LocalFrame, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-    if roads.n_areas == 0:
-        return np.zeros(0, dtype=object), np.zeros(0, dtype=np.int64)
-
+def _to_local(frame: LocalFrame):
+    """A shapely.transform function: (n, 2) lon/lat to the frame's local metres."""
     def project(lonlat: np.ndarray) -> np.ndarray:
         x, y = frame.to_local(lonlat[:, 1], lonlat[:, 0])
         return np.column_stack([x, y])
 
-    geoms = shapely.transform(shapely.from_wkb(roads.area_wkb), project)
+    return project
+
+
+def _tile_areas(roads: RoadArrays, frame: LocalFrame, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    if roads.n_areas == 0:
+        return np.zeros(0, dtype=object), np.zeros(0, dtype=np.int64)
+    geoms = shapely.transform(shapely.from_wkb(roads.area_wkb), _to_local(frame))
     keep = np.flatnonzero(shapely.distance(geoms, shapely.Point(0.0, 0.0)) <= radius_m)
     return geoms[keep], keep

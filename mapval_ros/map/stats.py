@@ -21,7 +21,11 @@ class MapStats:
     ``length_km`` is the geodesic length of all road centrelines; ``area_km2`` is
     width × length summed over pieces plus the ``area:highway`` polygons' geodesic
     area, so overlaps at junctions count twice (a few per cent high in a city);
-    it is cheap on a country extract, where the exact union is not.
+    it is cheap on a country extract, where the exact union is not. Pieces with
+    their own surface (Lanelet2 lanelets, which overlap wherever lanes cross) add
+    the geodesic area of their union instead: an HD map is city-sized.
+    ``road_lanelets`` > 0 marks a map read from Lanelet2 (``ways_per_class`` then
+    counts lanelets per subtype).
     """
 
     source: str
@@ -47,6 +51,9 @@ class MapStats:
     duplicate_ids: int = 0
     deleted_objects_left_out: int = 0
     new_objects_renumbered: int = 0
+    road_lanelets: int = 0
+    lanelet_reader_errors: int = 0
+    lanelet_polygons_repaired: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -61,6 +68,8 @@ class MapStats:
 
     def lines(self) -> list[str]:
         """A human-readable summary, one fact per line."""
+        if self.road_lanelets:
+            return self._lanelet_lines()
         b = self.bbox
         out = [
             f"source          {self.source} ({self.format})",
@@ -84,6 +93,20 @@ class MapStats:
                        f"(first kept), {self.new_objects_renumbered} new (negative) ids renumbered")
         return out
 
+    def _lanelet_lines(self) -> list[str]:
+        b = self.bbox
+        return [
+            f"source          {self.source} ({self.format})",
+            f"road lanelets   {self.road_lanelets} ("
+            + ", ".join(f"{k} {v}" for k, v in sorted(self.ways_per_class.items(), key=lambda kv: -kv[1])) + ")",
+            f"length          {self.length_km:.3f} km of lanelet centrelines",
+            f"area            {self.area_km2:.4f} km2 (union of the road lanelets)",
+            f"bbox (lon/lat)  {b[0]:.6f} {b[1]:.6f} {b[2]:.6f} {b[3]:.6f}",
+            "left out        " + (", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items())) or "nothing"),
+            f"reader          {self.lanelet_reader_errors} problems reported by Lanelet2; "
+            f"{self.lanelet_polygons_repaired} self-intersecting lanelet polygons made valid",
+        ]
+
 
 def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) -> MapStats:
     rewritten = counts.rewritten
@@ -97,9 +120,13 @@ def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) 
         s = np.flatnonzero(seg_mask)
         _, _, dist = _GEOD.inv(lonlat[s, 0], lonlat[s, 1], lonlat[s + 1, 0], lonlat[s + 1, 1])
         piece = np.searchsorted(roads.offsets, s, side="right") - 1
+        own = roads.has_surface
         length_km = float(np.sum(dist)) / 1000.0
-        area_m2 = float(np.sum(dist * roads.width[piece]))
-        boxes.append(np.concatenate([lonlat.min(axis=0), lonlat.max(axis=0)]))
+        area_m2 = float(np.sum(np.where(own[piece], 0.0, dist * roads.width[piece])))
+        if own.any():
+            area_m2 += abs(_GEOD.geometry_area_perimeter(shapely.union_all(shapely.from_wkb(roads.surface_wkb[own])))[0])
+        box = roads.piece_bbox()
+        boxes.append(np.concatenate([box[:, :2].min(axis=0), box[:, 2:].max(axis=0)]))
     if roads.n_areas:
         geoms = shapely.from_wkb(roads.area_wkb)
         area_m2 += sum(abs(_GEOD.geometry_area_perimeter(g)[0]) for g in geoms)
@@ -121,4 +148,6 @@ def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) 
         duplicate_ids=rewritten.duplicates if rewritten else 0,
         deleted_objects_left_out=rewritten.deleted if rewritten else 0,
         new_objects_renumbered=rewritten.new_objects if rewritten else 0,
+        road_lanelets=counts.road_lanelets, lanelet_reader_errors=counts.reader_errors,
+        lanelet_polygons_repaired=counts.polygons_repaired,
     )

@@ -31,6 +31,8 @@ class WidthSource(IntEnum):
     TAG = 1
     LANE_WIDTHS = 2
     LANES = 3
+    #: A Lanelet2 lanelet: the mean distance between its bounds (its surface is the polygon between them).
+    BOUNDS = 4
 
 
 def parse_length(text: str | None) -> float | None:
