@@ -1,4 +1,4 @@
-# Which OpenStreetMap ways are road surface, and how wide they are.
+# Which OpenStreetMap ways (and Lanelet2 lanelets) are road surface, and how wide they are.
 # Read by mapval_ros.map.config.RoadConfig; the README section "Street map" explains every entry.
 
 # highway=* values (and area:highway=* values) that are drivable carriageway (METHOD.md).
@@ -19,6 +19,11 @@ road_classes:
   - living_street
   - service
   - busway
+
+# Lanelet2 HD maps: lanelet subtype=* values that are drivable carriageway (the Lanelet2 tagging
+# specification's vehicle lanelets). bicycle_lane, walkway, crosswalk, stairs, rail ... are not road.
+# A lanelet's surface is the polygon between its bounds: no width table applies.
+lanelet_subtypes: [road, highway, bus_lane, play_street, emergency_lane]
 
 # Ways (and areas) with a tunnel=* value outside this list are left out: the camera cannot see them.
 # building_passage is a street through a building at ground level: visible road surface.

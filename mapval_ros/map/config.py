@@ -1,4 +1,4 @@
-"""``RoadConfig``: which OSM ways count as road and the width table, from ``config/roads.yaml``.
+"""``RoadConfig``: which OSM ways and Lanelet2 lanelets count as road, and the width table, from ``config/roads.yaml``.
 
 The defaults live in the YAML file only (one place); this module checks that a
 configuration is complete and sane, so a typo fails at load and not as a wrong map.
@@ -16,7 +16,7 @@ import yaml
 from ..errors import ConfigError
 from ..resources import config_path
 
-_KEYS = ("road_classes", "tunnel_values_kept", "skip_negative_layer", "implied_oneway", "lane_width_m",
+_KEYS = ("road_classes", "lanelet_subtypes", "tunnel_values_kept", "skip_negative_layer", "implied_oneway", "lane_width_m",
          "width_range_m", "max_lanes", "default_width_m")
 
 
@@ -25,6 +25,7 @@ class RoadConfig:
     """What counts as road and how wide it is; see ``config/roads.yaml`` for the meaning of each field."""
 
     road_classes: tuple[str, ...]
+    lanelet_subtypes: tuple[str, ...]
     tunnel_values_kept: tuple[str, ...]
     skip_negative_layer: bool
     implied_oneway: tuple[str, ...]
@@ -53,9 +54,8 @@ class RoadConfig:
         unknown = sorted(set(data) - set(_KEYS))
         if missing or unknown:
             raise ConfigError(f"{source}: missing keys {missing}, unknown keys {unknown}")
-        classes = tuple(str(c) for c in data["road_classes"])
-        if not classes or len(set(classes)) != len(classes):
-            raise ConfigError(f"{source}: road_classes must be a non-empty list without repeats")
+        classes = _names(data, "road_classes", source)
+        subtypes = _names(data, "lanelet_subtypes", source)
         try:
             lo, hi = (float(v) for v in data["width_range_m"])
             lane = float(data["lane_width_m"])
@@ -77,6 +77,7 @@ class RoadConfig:
             raise ConfigError(f"{source}: default widths outside width_range_m: {bad}")
         return cls(
             road_classes=classes,
+            lanelet_subtypes=subtypes,
             tunnel_values_kept=tuple(str(v) for v in data["tunnel_values_kept"]),
             skip_negative_layer=bool(data["skip_negative_layer"]),
             implied_oneway=tuple(str(v) for v in data["implied_oneway"]),
@@ -89,3 +90,12 @@ class RoadConfig:
     def to_json(self) -> str:
         """A canonical text form: the road index stores it to know which configuration built it."""
         return json.dumps(asdict(self), sort_keys=True)
+
+
+def _names(data: Mapping[str, Any], key: str, source: str) -> tuple[str, ...]:
+    """A non-empty list of distinct names (road classes, lanelet subtypes)."""
+    value = data[key]
+    names = tuple(str(c) for c in value) if isinstance(value, (list, tuple)) else ()
+    if not names or len(set(names)) != len(names):
+        raise ConfigError(f"{source}: {key} must be a non-empty list without repeats")
+    return names

@@ -1,4 +1,4 @@
-"""``RoadSource``: a map that serves tiles, opened from an OSM file or a road index by :func:`open_map`.
+"""``RoadSource``: a map that serves tiles, opened from an OSM file, a Lanelet2 map or a road index by :func:`open_map`.
 
 A source is immutable after opening, so :meth:`RoadSource.tile` may be called
 from any thread (the node loads the next tile in a background thread). A file
@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .config import RoadConfig
+from .lanelet_reader import read_lanelet2
 from .osm_reader import read_osm
 from .roads import RoadArrays, build_tile, search_box
 from .stats import MapStats, compute_stats
@@ -63,14 +64,21 @@ class RoadSource(ABC):
         return f"{type(self).__name__}({str(self.path)!r}, {self.stats.road_pieces} pieces, {self.stats.road_areas} areas)"
 
 
-class OsmRoadSource(RoadSource):
-    """A map parsed once from an OSM file; tiles are cut from the in-memory arrays."""
+class FileRoadSource(RoadSource):
+    """A map parsed once from a file; tiles are cut from the in-memory arrays."""
 
     def __init__(self, path: Path, config: RoadConfig, roads: RoadArrays, stats: MapStats) -> None:
         super().__init__(path, config, stats, roads.max_width)
         self.roads = roads
         self.piece_boxes = roads.piece_bbox()
         self.area_boxes = roads.area_bbox()
+
+    def candidates(self, box: tuple[float, float, float, float]) -> RoadArrays:
+        return self.roads.subset(_meets(self.piece_boxes, box), _meets(self.area_boxes, box))
+
+
+class OsmRoadSource(FileRoadSource):
+    """The roads of an OpenStreetMap file (:mod:`.osm_reader`)."""
 
     @classmethod
     def load(cls, path: str | Path, config: RoadConfig | None = None) -> "OsmRoadSource":
@@ -79,8 +87,16 @@ class OsmRoadSource(RoadSource):
         roads, counts = read_osm(path, config)
         return cls(path, config, roads, compute_stats(roads, counts, str(path), "osm"))
 
-    def candidates(self, box: tuple[float, float, float, float]) -> RoadArrays:
-        return self.roads.subset(_meets(self.piece_boxes, box), _meets(self.area_boxes, box))
+
+class LaneletRoadSource(FileRoadSource):
+    """The drivable lanelets of a Lanelet2 HD map (:mod:`.lanelet_reader`)."""
+
+    @classmethod
+    def load(cls, path: str | Path, config: RoadConfig | None = None) -> "LaneletRoadSource":
+        path = Path(path)
+        config = config or RoadConfig.default()
+        roads, counts = read_lanelet2(path, config)
+        return cls(path, config, roads, compute_stats(roads, counts, str(path), "lanelet2"))
 
 
 def _meets(bboxes: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
