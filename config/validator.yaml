@@ -5,8 +5,11 @@
 # node runs; the others are read once at start. See README, "The validator node".
 mapval_validator:
   ros__parameters:
-    # Road map: .osm, .osm.pbf or a road index built by `mapval map index`. "" = no map (ERROR "no map").
+    # Road map: .osm, .osm.pbf, a Lanelet2 HD map (.osm) or a road index built by `mapval map index`.
+    # "" = no map (ERROR "no map").
     map_file: ""
+    # How map_file is read: auto (a .osm with type=lanelet relations is Lanelet2) | osm | lanelet2.
+    map_format: auto
     # Segmentation labels: labelIds | trainIds (mono8/8UC1) | color (rgb8/bgr8, Cityscapes palette). [run time]
     label_encoding: labelIds
     # Labels that hide the ground behind them: ground (everything not flat ground) | paper. [run time]

@@ -16,18 +16,20 @@ from ..errors import ConfigError, DatasetError
 from ..geo import GeoPose
 from ..labels import OCCLUDER_SETS
 from ..roi import Roi
+from .map_format import add_map_format_option
 
 _M_PER_DEG_LAT = 111_320.0
 
 
 def add_dataset_options(parser: argparse.ArgumentParser) -> None:
-    """``--dataset --split --city --map --roi --bev --occluders``."""
+    """``--dataset --split --city --map --map-format --roi --bev --occluders``."""
     grid = BevGrid()
     parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)")
     parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
     parser.add_argument("--city", action="append", default=None,
                         help="only this city (repeat for several; default all cities of the split)")
-    parser.add_argument("--map", type=Path, required=True, help="OSM file or road index")
+    parser.add_argument("--map", type=Path, required=True, help="OSM file, Lanelet2 map (.osm) or road index")
+    add_map_format_option(parser)
     parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
     parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
                         help=f"BEV grid in metres (default {grid.x_min:g},{grid.x_max:g},{grid.half_width:g},{grid.cell:g})")

@@ -97,8 +97,8 @@ class CorrectedPoses:
 
 def run(args: argparse.Namespace) -> int:
     frames, roi, grid = open_dataset_run(args)
-    poses = CorrectedPoses(open_map(args.map), ValidatorCache(grid, roi, args.occluders), grid, args.method,
-                           args.search_radius)
+    source = open_map(args.map, map_format=args.map_format)
+    poses = CorrectedPoses(source, ValidatorCache(grid, roi, args.occluders), grid, args.method, args.search_radius)
     skipped = 0
     results: list[LocalizationResult] = []
     bar = Progress(len(frames), label="localize")

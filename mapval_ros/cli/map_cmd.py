@@ -9,29 +9,32 @@ from pathlib import Path
 import cv2
 
 from ..errors import ConfigError, MapError
-from ..map import IndexRoadSource, OsmRoadSource, RoadConfig, open_map, write_index
+from ..map import FileRoadSource, IndexRoadSource, RoadConfig, open_map, write_index
 from ..map.render import render_tile
+from .map_format import add_map_format_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("map", help="street map: info, road index, picture",
-                                   description="OpenStreetMap roads: statistics, a road index for fast tiles, a picture.")
+                                   description="OpenStreetMap roads or Lanelet2 lanes: statistics, a road index for fast "
+                                               "tiles, a picture.")
     sub = parser.add_subparsers(dest="map_command", metavar="ACTION", required=True)
 
     info = sub.add_parser("info", help="roads, length, area, bbox, width sources, what was left out")
-    info.add_argument("file", type=Path, help=".osm, .osm.pbf, .osm.gz, .osm.bz2 or a road index (.sqlite)")
+    info.add_argument("file", type=Path,
+                      help=".osm, .osm.pbf, .osm.gz, .osm.bz2, a Lanelet2 map (.osm) or a road index (.sqlite)")
     info.add_argument("--json", action="store_true", help="print the statistics as JSON")
     _config_arg(info)
     info.set_defaults(func=run_info)
 
     index = sub.add_parser("index", help="write the roads once into a SQLite road index")
-    index.add_argument("file", type=Path, help=".osm, .osm.pbf, .osm.gz or .osm.bz2")
+    index.add_argument("file", type=Path, help=".osm, .osm.pbf, .osm.gz, .osm.bz2 or a Lanelet2 map (.osm)")
     index.add_argument("-o", "--output", type=Path, required=True, help="the index to write (e.g. REGION.roads.sqlite)")
     _config_arg(index)
     index.set_defaults(func=run_index)
 
     render = sub.add_parser("render", help="draw the road area around a point as a PNG")
-    render.add_argument("file", type=Path, help="an OSM file or a road index")
+    render.add_argument("file", type=Path, help="an OSM file, a Lanelet2 map or a road index")
     render.add_argument("--lat", type=float, required=True, help="centre latitude (degrees)")
     render.add_argument("--lon", type=float, required=True, help="centre longitude (degrees)")
     render.add_argument("--heading", type=float, default=None,
@@ -45,15 +48,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _config_arg(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None,
-                        help="road classes and width table (default: the packaged config/roads.yaml)")
+                        help="road classes, lanelet subtypes and width table (default: the packaged config/roads.yaml)")
+    add_map_format_option(parser)
 
 
-def _config(args: argparse.Namespace) -> RoadConfig | None:
-    return RoadConfig.load(args.config) if args.config is not None else None
+def _open(args: argparse.Namespace):
+    config = RoadConfig.load(args.config) if args.config is not None else None
+    return open_map(args.file, config, args.map_format)
 
 
 def run_info(args: argparse.Namespace) -> int:
-    with open_map(args.file, _config(args)) as source:
+    with _open(args) as source:
         stats = source.stats
     if args.json:
         print(json.dumps(stats.to_dict(), indent=2, sort_keys=True))
@@ -67,15 +72,17 @@ def run_index(args: argparse.Namespace) -> int:
         raise MapError(f"{args.output}: the index would overwrite its source")
     if not args.output.parent.is_dir():
         raise MapError(f"{args.output}: directory {args.output.parent} does not exist")
-    source = open_map(args.file, _config(args))
+    source = _open(args)
     if isinstance(source, IndexRoadSource):
         source.close()
-        raise MapError(f"{args.file}: is already a road index; give the OSM file it was built from")
-    assert isinstance(source, OsmRoadSource)
+        raise MapError(f"{args.file}: is already a road index; give the map file it was built from")
+    assert isinstance(source, FileRoadSource)
     seconds = write_index(source, args.output)
-    rate = source.stats.road_pieces / seconds if seconds > 0 else math.inf
-    print(f"{args.output}: {source.stats.road_ways} road ways ({source.stats.road_pieces} pieces), "
-          f"{source.stats.road_areas} areas, written in {seconds:.2f} s ({rate:.0f} pieces/s)")
+    stats = source.stats
+    rate = stats.road_pieces / seconds if seconds > 0 else math.inf
+    roads = (f"{stats.road_lanelets} road lanelets" if stats.road_lanelets
+             else f"{stats.road_ways} road ways ({stats.road_pieces} pieces), {stats.road_areas} areas")
+    print(f"{args.output}: {roads}, written in {seconds:.2f} s ({rate:.0f} pieces/s)")
     return 0
 
 
@@ -88,7 +95,7 @@ def run_render(args: argparse.Namespace) -> int:
         raise ConfigError(f"--heading must be a number of degrees, got {args.heading}")
     if args.output.suffix.lower() != ".png":
         raise ConfigError(f"{args.output}: the picture is written as PNG; name it .png")
-    with open_map(args.file, _config(args)) as source:
+    with _open(args) as source:
         min_lon, min_lat, max_lon, max_lat = source.bbox
         tile = source.tile(args.lat, args.lon, args.radius * math.sqrt(2.0))
     if len(tile) == 0:

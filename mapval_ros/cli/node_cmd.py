@@ -5,6 +5,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..map import MAP_FORMATS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -15,7 +16,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "-r from:=to remaps). Example: mapval node --map town.osm --ros-args "
                     "-r segmentation:=/segmentation/prediction -r fix:=/gps/fix. "
                     "mapval_validator --help lists the parameters and topics.")
-    parser.add_argument("--map", type=Path, help="road map (.osm, .osm.pbf or road index); sets -p map_file:=PATH")
+    parser.add_argument("--map", type=Path,
+                        help="road map (.osm, .osm.pbf, Lanelet2 .osm or road index); sets -p map_file:=PATH")
+    parser.add_argument("--map-format", choices=MAP_FORMATS, default=None,
+                        help="how to read the map (auto, osm, lanelet2); sets -p map_format:=FORMAT")
     parser.add_argument("--params-file", type=Path, action="append", default=[],
                         help="a ROS parameters file (repeatable; later files override earlier ones)")
     parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[], metavar="ARG",
@@ -32,6 +36,8 @@ def node_argv(args: argparse.Namespace) -> list[str]:
         ros += ["--params-file", str(path)]
     if args.map is not None:
         ros += ["-p", f"map_file:={args.map}"]
+    if args.map_format is not None:
+        ros += ["-p", f"map_format:={args.map_format}"]
     return ["mapval_validator"] + ros + list(args.ros_args)
 
 

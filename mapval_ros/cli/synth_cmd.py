@@ -8,6 +8,7 @@ from ..camera import CameraModel
 from ..errors import ConfigError
 from ..progress import Progress
 from ..synth.generate import DEFAULT_ERRORS, PREDICTIONS_DIR, TRUTH_FILE, parse_errors, parse_size, synthesize
+from .map_format import add_map_format_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,7 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "PNGs, camera images, camera and vehicle JSON in the Cityscapes layout, predictions with injected "
                     f"false-positive/false-negative road in ROOT/{PREDICTIONS_DIR}/, truths in ROOT/{TRUTH_FILE}. "
                     "Without --map a small town of its own is written to ROOT/town.osm and used.")
-    parser.add_argument("--map", type=Path, default=None, help="OSM file or road index (default: write the town)")
+    parser.add_argument("--map", type=Path, default=None,
+                        help="OSM file, Lanelet2 map (.osm) or road index (default: write the town)")
+    add_map_format_option(parser)
     parser.add_argument("--out", type=Path, required=True, help="dataset root to write (created)")
     parser.add_argument("--city", default=None,
                         help="city folder and name prefix (default: darmstadt for the town, else the map name's first word)")
@@ -50,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         frames = synthesize(args.out, args.map, city=args.city, split=args.split, frames=args.frames,
                             seed=args.seed, gps_noise_m=args.gps_noise, heading_noise_deg=args.heading_noise,
-                            size=size, calibration=calibration, errors=schedule, progress=bar.update)
+                            size=size, calibration=calibration, errors=schedule, progress=bar.update,
+                            map_format=args.map_format)
     finally:
         bar.close()
     kinds = [e["kind"] for f in frames for e in f.errors]

@@ -130,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
     frames, roi, grid = open_dataset_run(args)
     predictions = find_predictions(args.predictions) if args.predictions is not None else None
-    source = open_map(args.map)
+    source = open_map(args.map, map_format=args.map_format)
     if args.overlays is not None:
         args.overlays.mkdir(parents=True, exist_ok=True)
 

@@ -23,6 +23,7 @@ import yaml
 from ..alarms import Debounce, MetricAlarm, default_alarms
 from ..errors import ConfigError
 from ..labels import OCCLUDER_SETS
+from ..map import MAP_FORMATS
 from ..resources import config_path
 
 NODE_NAME = "mapval_validator"
@@ -47,7 +48,9 @@ class ParamSpec:
 
 _ANGLE = math.pi
 SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("map_file", "road map: .osm, .osm.pbf or a road index; empty = no map"),
+    ParamSpec("map_file", "road map: .osm, .osm.pbf, a Lanelet2 .osm or a road index; empty = no map"),
+    ParamSpec("map_format", "how map_file is read: auto (recognised from its content), osm or lanelet2",
+              choices=MAP_FORMATS),
     ParamSpec("label_encoding", "how the segmentation encodes labels", choices=LABEL_ENCODINGS, runtime=True),
     ParamSpec("occluders", "labels that hide the ground behind them", choices=tuple(sorted(OCCLUDER_SETS)), runtime=True),
     ParamSpec("camera.x", "camera position forward of the rear axle, m (Cityscapes vehicle frame)", -10.0, 10.0, runtime=True),

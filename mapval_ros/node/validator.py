@@ -143,7 +143,8 @@ class ValidatorNode(Node):
         self.poses = PoseBuffer(s["max_pose_age"])
         self.alarms = AlarmTracker(s.alarms, s.debounce)
         map_file = s["map_file"]
-        self.tiles = TileHolder(_map_opener(map_file), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"])
+        self.tiles = TileHolder(_map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.view_radius_m,
+                                s["tile_prefetch_m"])
         self.processor = FrameProcessor(s)
 
         qos = QoSProfile(depth=int(s["qos.depth"]), history=HistoryPolicy.KEEP_LAST,
@@ -517,7 +518,7 @@ def heading_yaw(msg: Imu) -> float:
     return quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
-def _map_opener(path: str) -> Callable[[], RoadSource]:
+def _map_opener(path: str, map_format: str) -> Callable[[], RoadSource]:
     """What the tile holder opens the map with. The file is opened here, before the node spins: a map that
     is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
     An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
@@ -525,7 +526,7 @@ def _map_opener(path: str) -> Callable[[], RoadSource]:
         def no_map() -> RoadSource:
             raise MapError("parameter map_file is empty")
         return no_map
-    source = open_map(Path(path))
+    source = open_map(Path(path), map_format=map_format)
     return lambda: source
 
 

@@ -25,7 +25,7 @@ from ..camera import CameraModel
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
-from ..map import open_map
+from ..map import RoadSource, open_map
 from ..map.tile import MapTile
 from .scene import (DEFAULT_CALIBRATION, ERROR_PATCH_M, GroundRaster, Pose2D, inject_error, palette_bgr,
                     place_parked_cars, render)
@@ -165,15 +165,27 @@ def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tu
     raise DatasetError(f"found only {len(poses)} of {count} poses with a street ahead on this map")
 
 
+def whole_map_tile(source: RoadSource) -> MapTile:
+    """A tile over the whole map (its half diagonal, with room for the view beyond the last pose),
+    at most :data:`SAMPLE_RADIUS_M` around the map's centre: where poses are drawn."""
+    min_lon, min_lat, max_lon, max_lat = source.bbox
+    lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
+    half_diag = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
+                                 (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0)))
+    return source.tile(lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M))
+
+
 def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | None = None, split: str = "val",
                frames: int = 6, seed: int = 0, gps_noise_m: float = 0.0, heading_noise_deg: float = 0.0,
                size: tuple[int, int] = (2048, 1024), calibration: dict | None = None,
-               errors: str | list[ErrorSpec] = DEFAULT_ERRORS, progress=None) -> list[SynthFrame]:
+               errors: str | list[ErrorSpec] = DEFAULT_ERRORS, progress=None,
+               map_format: str = "auto") -> list[SynthFrame]:
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
     Frame ``i`` gets entry ``i mod len(errors)`` of the error schedule (:func:`parse_errors`).
     Without ``map_path`` the town (:mod:`mapval_ros.synth.town`) is written to
-    ``out/town.osm`` first and used. ``progress`` is called once per frame written.
+    ``out/town.osm`` first and used; ``map_format`` is :func:`~mapval_ros.map.open_map`'s.
+    ``progress`` is called once per frame written.
     """
     out = Path(out)
     schedule = parse_errors(errors) if isinstance(errors, str) else list(errors)
@@ -197,14 +209,7 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
     camera = native if size == native.image_size else native.scaled(*size)
     camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
 
-    source = open_map(map_path)
-    min_lon, min_lat, max_lon, max_lat = source.bbox
-    lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
-    # A tile over the whole map (its half diagonal, with room for the view beyond the last pose),
-    # at most SAMPLE_RADIUS_M around the centre.
-    half_diag = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
-                                 (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0)))
-    tile = source.tile(lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M))
+    tile = whole_map_tile(open_map(map_path, map_format=map_format))
     rng = np.random.default_rng(seed)
     written: list[SynthFrame] = []
     for index, (pose, width) in enumerate(sample_poses(tile, frames, rng)):
