@@ -26,7 +26,9 @@
   <exec_depend>python3-pyproj</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- osmium (pyosmium) and rosbags have no rosdep keys we can rely on: they are install_requires in
-       setup.py; on a ROS install: pip install osmium rosbags (and for the tests: mcap mcap-ros2-support) -->
+       setup.py; on a ROS install: pip install osmium rosbags (and for the tests: mcap mcap-ros2-support).
+       Lanelet2 HD maps need the optional lanelet2 Python package (setup.py's hdmap extra: pip install
+       lanelet2, or the ROS package lanelet2_python) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>builtin_interfaces</test_depend>

@@ -77,6 +77,8 @@ setup(
             "ros-jazzy-common-interfaces",
             "ros-jazzy-diagnostic-msgs",
         ],
+        # Lanelet2 HD maps as the road source (mapval_ros/map/lanelet_reader.py imports it when such a map is read).
+        "hdmap": ["lanelet2>=1.2.3"],
         # mcap reads the converter's bags independently of rosbags in the tests.
         "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros", "mcap>=1.1",
                  "mcap-ros2-support>=0.5"],

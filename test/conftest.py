@@ -44,3 +44,24 @@ def cityscapes_dir(shared_data: Path) -> Path:
     if not path.is_dir():
         pytest.skip(f"no Cityscapes material at {path}")
     return path
+
+
+@pytest.fixture(scope="session")
+def lanelet2_library() -> None:
+    """The lanelet2 package (the ``hdmap`` extra). Without it the Lanelet2 tests skip, except under CI (``CI`` set),
+    where they fail: CI installs the extra, so a skip there would hide that the tests never ran."""
+    try:
+        import lanelet2  # noqa: F401
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but lanelet2 is not installed ({exc}); install the hdmap extra")
+        pytest.skip(f"lanelet2 is not installed ({exc}): pip install -e '.[hdmap]'")
+
+
+@pytest.fixture(scope="session")
+def lanelet2_map(shared_data: Path, lanelet2_library: None) -> Path:
+    """The Lanelet2 project's example map (Karlsruhe)."""
+    path = shared_data / "lanelet2" / "mapping_example.osm"
+    if not path.is_file():
+        pytest.skip(f"no Lanelet2 map at {path}")
+    return path

@@ -33,6 +33,8 @@ ROSDEP_KEYS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "shapely": "py
 #: so in a comment), and what only the tests import, in the test extra.
 PIP_ONLY = {"osmium": "osmium", "rosbags": "rosbags"}
 PIP_TEST_ONLY = {"mcap": "mcap", "mcap_ros2": "mcap-ros2-support", "hypothesis": "hypothesis"}
+#: Optional modules, imported only where their feature is used, by their pip name and extra (package.xml says so).
+PIP_EXTRA = {"lanelet2": ("lanelet2", "hdmap")}
 
 
 def imported_modules(paths) -> set[str]:
@@ -69,17 +71,21 @@ def test_package_xml_lists_what_the_code_imports():
     code = imported_modules([*(PROJECT_ROOT / "mapval_ros").rglob("*.py"), *(PROJECT_ROOT / "launch").glob("*.py")])
     code -= {"mapval_ros"}
     assert set(PIP_ONLY) <= code, "a pip-only dependency is no longer used: drop it here and in setup.py"
-    ros = code - set(ROSDEP_KEYS) - set(PIP_ONLY)
+    assert set(PIP_EXTRA) <= code, "an optional dependency is no longer used: drop it here and in setup.py"
+    ros = code - set(ROSDEP_KEYS) - set(PIP_ONLY) - set(PIP_EXTRA)
     assert depends == ros | bag_message_packages() | {ROSDEP_KEYS[m] for m in code & set(ROSDEP_KEYS)}
     requires = importlib.metadata.requires("mapval_ros") or []
     required = {re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in requires if "extra ==" not in r}
     for_tests = {re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in requires if 'extra == "test"' in r}
     assert set(PIP_ONLY.values()) <= required and set(PIP_TEST_ONLY.values()) <= for_tests
+    for name, extra in PIP_EXTRA.values():
+        assert name not in required
+        assert name in {re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in requires if f'extra == "{extra}"' in r}
     tests = imported_modules([*(PROJECT_ROOT / "test").glob("*.py")])
     tests -= {"mapval_ros", "pytest", "conftest", *(p.stem for p in (PROJECT_ROOT / "test").glob("*.py"))}
     assert set(PIP_TEST_ONLY) <= tests and not set(PIP_TEST_ONLY) & code
     test_depends = {e.text for e in root.findall("test_depend")}
-    assert tests - set(ROSDEP_KEYS) - set(PIP_ONLY) - set(PIP_TEST_ONLY) <= depends | test_depends
+    assert tests - set(ROSDEP_KEYS) - set(PIP_ONLY) - set(PIP_TEST_ONLY) - set(PIP_EXTRA) <= depends | test_depends
 
 
 def test_version_is_the_same_everywhere():
