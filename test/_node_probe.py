@@ -258,20 +258,21 @@ def status_of(array: DiagnosticArray, name: str):
 
 
 class TownFrames:
-    """The synthetic town's map and ray-cast label frames at poses on its roads (labelIds, any size)."""
+    """The synthetic town's map (or the given map) and ray-cast label frames at poses on its roads (labelIds)."""
 
-    def __init__(self, directory: Path, count: int = 3, size: tuple[int, int] = (512, 256), seed: int = 3) -> None:
+    def __init__(self, directory: Path, count: int = 3, size: tuple[int, int] = (512, 256), seed: int = 3,
+                 map_file: Path | None = None) -> None:
         from mapval_ros.camera import CameraModel
         from mapval_ros.map import open_map
-        from mapval_ros.synth.generate import sample_poses
+        from mapval_ros.synth.generate import sample_poses, whole_map_tile
         from mapval_ros.synth.scene import GroundRaster, place_parked_cars, render
         from mapval_ros.synth.town import write_town
 
-        self.map_file = write_town(Path(directory) / "town.osm")
+        self.map_file = map_file or write_town(Path(directory) / "town.osm")
         self.source = open_map(self.map_file)
         min_lon, min_lat, max_lon, max_lat = self.source.bbox
         self.center = (0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
-        big = self.source.tile(*self.center, 800.0)
+        big = self.source.tile(*self.center, 800.0) if map_file is None else whole_map_tile(self.source)
         self.camera = CameraModel.from_json({"extrinsic": EXTRINSIC, "intrinsic": CALIBRATION}).scaled(*size)
         rng = np.random.default_rng(seed)
         self.poses: list[GeoPose] = []

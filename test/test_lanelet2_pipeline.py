@@ -1,0 +1,124 @@
+"""Generated frames over the real Lanelet2 map, through the commands as users run them: synth, validate,
+localize, map render, map index."""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import shapely
+
+from mapval_ros.cli import main
+from mapval_ros.geo import LocalFrame, compass_to_yaw
+from mapval_ros.map import open_map
+from mapval_ros.map.render import ROAD
+from mapval_ros.synth.generate import read_truth
+
+
+def _rows(path: Path) -> dict[str, dict[str, str]]:
+    with path.open(newline="") as f:
+        return {row["frame"]: row for row in csv.DictReader(f)}
+
+
+@pytest.fixture(scope="module")
+def lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
+    """Four frames over the example map with the default error schedule (fp, fn, none, fp), no GPS noise."""
+    root = tmp_path_factory.mktemp("lanes")
+    assert main(["synth", "--map", str(lanelet2_map), "--out", str(root), "--frames", "4", "--seed", "4",
+                 "--size", "1024x512"]) == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def noisy_lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("noisy_lanes")
+    assert main(["synth", "--map", str(lanelet2_map), "--out", str(root), "--frames", "4", "--seed", "5",
+                 "--size", "1024x512", "--gps-noise", "2", "--heading-noise", "2", "--errors", "none"]) == 0
+    return root
+
+
+def test_synth_places_its_frames_on_the_lanelets(lanes: Path, lanelet2_map: Path) -> None:
+    truth = read_truth(lanes)
+    assert len(truth) == 4 and {f["city"] for f in truth.values()} == {"mapping"}
+    source = open_map(lanelet2_map)
+    for frame in truth.values():
+        tile = source.tile(frame["true_lat"], frame["true_lon"], 30.0)
+        assert len(tile) > 0 and tile.road_area().contains(shapely.Point(0.0, 0.0)), frame["name"]
+        assert 1.0 < frame["road_width_m"] < 10.0  # a lanelet's width, not a street's
+
+
+def test_ground_truth_at_the_true_pose_gives_dice_near_1(lanes: Path, lanelet2_map: Path, tmp_path: Path,
+                                                         capsys) -> None:
+    out = tmp_path / "gt.csv"
+    assert main(["validate", "--dataset", str(lanes), "--split", "val", "--map", str(lanelet2_map),
+                 "--map-format", "lanelet2", "--out", str(out)]) == 0
+    assert "4 frames validated, 0 skipped" in capsys.readouterr().out
+    for row in _rows(out).values():
+        assert float(row["dice"]) >= 0.98 and float(row["ios"]) >= 0.98 and float(row["iom"]) >= 0.98, row
+        assert float(row["visible_area_m2"]) > 200.0 and row["note"] == ""
+
+
+def test_predictions_show_the_injected_errors(lanes: Path, lanelet2_map: Path, tmp_path: Path) -> None:
+    gt_out, pred_out = tmp_path / "gt.csv", tmp_path / "pred.csv"
+    common = ["--dataset", str(lanes), "--split", "val", "--map", str(lanelet2_map)]
+    assert main(["validate", *common, "--out", str(gt_out)]) == 0
+    assert main(["validate", *common, "--predictions", str(lanes / "predictions"), "--out", str(pred_out)]) == 0
+    gt, pred, truth = _rows(gt_out), _rows(pred_out), read_truth(lanes)
+    for name, frame in truth.items():
+        injected = sum(e["area_m2"] for e in frame["errors"])
+        kinds = {e["kind"] for e in frame["errors"]}
+        fp_added = float(pred[name]["fp_area_m2"]) - float(gt[name]["fp_area_m2"])
+        fn_added = float(pred[name]["fn_area_m2"]) - float(gt[name]["fn_area_m2"])
+        if kinds == {"fp"}:
+            assert fp_added == pytest.approx(injected, abs=0.5) and float(pred[name]["ios"]) < float(gt[name]["ios"])
+        elif kinds == {"fn"}:
+            assert fn_added == pytest.approx(injected, abs=0.5) and float(pred[name]["iom"]) < float(gt[name]["iom"])
+        else:
+            assert pred[name]["dice"] == gt[name]["dice"]
+    assert {e["kind"] for f in truth.values() for e in f["errors"]} == {"fp", "fn"}
+
+
+def test_localize_corrects_the_gps_across_the_lane(noisy_lanes: Path, lanelet2_map: Path, tmp_path: Path,
+                                                    capsys) -> None:
+    """The lateral position and the heading come back to the truth; along a straight lane the map cannot tell."""
+    poses = tmp_path / "poses.csv"
+    assert main(["localize", "--dataset", str(noisy_lanes), "--split", "val", "--map", str(lanelet2_map),
+                 "--out", str(poses)]) == 0
+    assert "4 of 4 frames corrected" in capsys.readouterr().out
+    truth = read_truth(noisy_lanes)
+    for name, row in _rows(poses).items():
+        frame = truth[name]
+        assert float(row["dice_after"]) >= float(row["dice_before"]) and float(row["dice_after"]) > 0.95, row
+        local = LocalFrame(frame["true_lat"], frame["true_lon"])
+        yaw = compass_to_yaw(frame["true_heading_deg"])
+        x, y = (float(v) for v in local.to_local(float(row["lat"]), float(row["lon"])))
+        gx, gy = (float(v) for v in local.to_local(float(row["gps_lat"]), float(row["gps_lon"])))
+        across, gps_across = -x * math.sin(yaw) + y * math.cos(yaw), -gx * math.sin(yaw) + gy * math.cos(yaw)
+        assert abs(across) < 0.3 and abs(across) <= abs(gps_across) + 0.05, (name, across, gps_across)
+        heading_error = (float(row["heading_deg"]) - frame["true_heading_deg"] + 180.0) % 360.0 - 180.0
+        assert abs(heading_error) < 0.5, (name, heading_error)
+
+
+def test_map_render_draws_the_lanelets(lanelet2_map: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "lanes.png"
+    # On the four-lane highway at the map's east end, heading along it.
+    assert main(["map", "render", str(lanelet2_map), "--lat", "49.00834216", "--lon", "8.45855119",
+                 "--heading", "219", "--radius", "60", "--size", "400", "-o", str(out)]) == 0
+    assert "heading 219.0 deg up" in capsys.readouterr().out
+    image = cv2.imread(str(out))
+    road = np.all(image == ROAD, axis=2)
+    assert road[200, 190:210].any() and road.mean() > 0.05
+    assert not road[200, :100].any() and not road[200, 300:].any()  # the highway is 14 m wide, 120 m across
+
+
+def test_index_of_the_lanelet2_map_validates_the_same(lanes: Path, lanelet2_map: Path, tmp_path: Path) -> None:
+    index = tmp_path / "lanes.sqlite"
+    assert main(["map", "index", str(lanelet2_map), "-o", str(index)]) == 0
+    from_file, from_index = tmp_path / "file.csv", tmp_path / "index.csv"
+    common = ["--dataset", str(lanes), "--split", "val", "--predictions", str(lanes / "predictions")]
+    assert main(["validate", *common, "--map", str(lanelet2_map), "--out", str(from_file)]) == 0
+    assert main(["validate", *common, "--map", str(index), "--out", str(from_index)]) == 0
+    assert _rows(from_file) == _rows(from_index)
