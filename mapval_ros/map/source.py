@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ConfigError
 from .config import RoadConfig
 from .lanelet_reader import read_lanelet2
-from .osm_reader import read_osm
+from .osm_reader import ReadCounts, read_osm
 from .roads import RoadArrays, build_tile, search_box
 from .stats import MapStats, compute_stats
 from .tile import MapTile
@@ -65,13 +65,28 @@ class RoadSource(ABC):
 
 
 class FileRoadSource(RoadSource):
-    """A map parsed once from a file; tiles are cut from the in-memory arrays."""
+    """A map parsed once from a file by the subclass's reader; tiles are cut from the in-memory arrays."""
+
+    #: ``MapStats.format`` of the maps this source reads.
+    FORMAT = ""
 
     def __init__(self, path: Path, config: RoadConfig, roads: RoadArrays, stats: MapStats) -> None:
         super().__init__(path, config, stats, roads.max_width)
         self.roads = roads
         self.piece_boxes = roads.piece_bbox()
         self.area_boxes = roads.area_bbox()
+
+    @staticmethod
+    @abstractmethod
+    def read(path: Path, config: RoadConfig) -> tuple[RoadArrays, ReadCounts]:
+        """The file's road arrays and what the reader counted."""
+
+    @classmethod
+    def load(cls, path: str | Path, config: RoadConfig | None = None) -> "FileRoadSource":
+        path = Path(path)
+        config = config or RoadConfig.default()
+        roads, counts = cls.read(path, config)
+        return cls(path, config, roads, compute_stats(roads, counts, str(path), cls.FORMAT))
 
     def candidates(self, box: tuple[float, float, float, float]) -> RoadArrays:
         return self.roads.subset(_meets(self.piece_boxes, box), _meets(self.area_boxes, box))
@@ -80,23 +95,15 @@ class FileRoadSource(RoadSource):
 class OsmRoadSource(FileRoadSource):
     """The roads of an OpenStreetMap file (:mod:`.osm_reader`)."""
 
-    @classmethod
-    def load(cls, path: str | Path, config: RoadConfig | None = None) -> "OsmRoadSource":
-        path = Path(path)
-        config = config or RoadConfig.default()
-        roads, counts = read_osm(path, config)
-        return cls(path, config, roads, compute_stats(roads, counts, str(path), "osm"))
+    FORMAT = "osm"
+    read = staticmethod(read_osm)
 
 
 class LaneletRoadSource(FileRoadSource):
     """The drivable lanelets of a Lanelet2 HD map (:mod:`.lanelet_reader`)."""
 
-    @classmethod
-    def load(cls, path: str | Path, config: RoadConfig | None = None) -> "LaneletRoadSource":
-        path = Path(path)
-        config = config or RoadConfig.default()
-        roads, counts = read_lanelet2(path, config)
-        return cls(path, config, roads, compute_stats(roads, counts, str(path), "lanelet2"))
+    FORMAT = "lanelet2"
+    read = staticmethod(read_lanelet2)
 
 
 def _meets(bboxes: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
