@@ -27,7 +27,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- osmium (pyosmium), rosbags, mcap, zstandard, lz4 and isal have no rosdep keys we can rely on: they are
        install_requires in setup.py; on a ROS install: pip install osmium rosbags mcap zstandard lz4 isal
-       (and for the tests: hypothesis mcap-ros2-support) -->
+       (and for the tests: hypothesis mcap-ros2-support). Lanelet2 HD maps need the optional lanelet2 Python
+       package (setup.py's hdmap extra: pip install lanelet2, or the ROS package lanelet2_python) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>builtin_interfaces</test_depend>
