@@ -61,7 +61,7 @@ from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
 from mapval_ros.bag.options import IMAGE_MODES, ConvertOptions  # noqa: E402
 from mapval_ros.bag.workers import OrderedWorkers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
-from mapval_ros.labels import decode_labels  # noqa: E402
+from mapval_ros.validation.labels import decode_labels  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data" / "cityscapes"
 #: Every time is the best of this many runs: the machine may be shared, and interference only slows.

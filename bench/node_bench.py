@@ -76,7 +76,7 @@ def proc_rss_mb(pid: int) -> float:
 
 def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, list, list[np.ndarray], object]:
     """The map, ``count`` poses on its roads and their ray-cast labels (rendered at 1024×512, upsampled to 2048×1024)."""
-    from mapval_ros.camera import CameraModel
+    from mapval_ros.validation.camera import CameraModel
     from mapval_ros.geo import GeoPose
     from mapval_ros.map import open_map
     from mapval_ros.synth.generate import sample_poses

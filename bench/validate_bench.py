@@ -30,12 +30,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.bev import BevGrid  # noqa: E402
-from mapval_ros.camera import CameraModel  # noqa: E402
+from mapval_ros.validation.bev import BevGrid  # noqa: E402
+from mapval_ros.validation.camera import CameraModel  # noqa: E402
 from mapval_ros.geo import GeoPose  # noqa: E402
-from mapval_ros.labels import decode_labels  # noqa: E402
+from mapval_ros.validation.labels import decode_labels  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
-from mapval_ros.validator import FrameValidator  # noqa: E402
+from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 AACHEN = {"extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1,

@@ -16,7 +16,7 @@ Cityscapes results convention: one folder, possibly nested, of
 
 A corrupted file must not become plausible numbers, so the readers check each
 field for what it can be (:func:`read_vehicle`, :func:`read_label_png`,
-:class:`~mapval_ros.camera.CameraModel`) and :func:`check_frame` checks a frame's
+:class:`~mapval_ros.validation.camera.CameraModel`) and :func:`check_frame` checks a frame's
 files against each other; every command that reads frames (validate, localize,
 the converter) skips a frame that fails, with the reason.
 """
@@ -35,10 +35,10 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from .camera import CameraModel
+from .validation.camera import CameraModel
 from .errors import DatasetError
 from .geo import GeoPose
-from .labels import decode_labels, invalid_label_pixels
+from .validation.labels import decode_labels, invalid_label_pixels
 
 #: ``<city>_<seq>_<frame>``: seq and frame are six digits in Cityscapes; a city name has no underscore.
 _NAME = re.compile(r"(?P<city>[^_/\\]+)_(?P<seq>\d{6})_(?P<frame>\d{6})")

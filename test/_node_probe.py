@@ -267,7 +267,7 @@ class TownFrames:
 
     def __init__(self, directory: Path, count: int = 3, size: tuple[int, int] = (512, 256), seed: int = 3,
                  map_file: Path | None = None) -> None:
-        from mapval_ros.camera import CameraModel
+        from mapval_ros.validation.camera import CameraModel
         from mapval_ros.map import open_map
         from mapval_ros.synth.generate import sample_poses, whole_map_tile
         from mapval_ros.synth.scene import GroundRaster, place_parked_cars, render

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import shapely
 
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.map.tile import MapTile, RoadSegments
 

@@ -8,9 +8,9 @@ import pytest
 import shapely
 
 from _scenes import ROAD, SIDEWALK, camera, render
-from mapval_ros.bev import BevGrid, BevWarp
+from mapval_ros.validation.bev import BevGrid, BevWarp
 from mapval_ros.errors import ConfigError, DatasetError
-from mapval_ros.roi import Roi
+from mapval_ros.validation.roi import Roi
 
 
 def test_grid_geometry() -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mapval_ros.camera import CameraModel, rotation
+from mapval_ros.validation.camera import CameraModel, rotation
 from mapval_ros.errors import CalibrationError
 
 AACHEN = {

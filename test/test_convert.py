@@ -23,7 +23,7 @@ from mapval_ros.bag.convert import Converter, convert
 from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
 from mapval_ros.bag.plan import START_NS
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.dataset import VehicleState, write_vehicle
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent

@@ -10,7 +10,7 @@ import pytest
 from mapval_ros.dataset import (CityscapesDataset, FrameRef, VehicleState, find_predictions, parse_name,
                                 read_image, read_label_png, read_vehicle, write_vehicle)
 from mapval_ros.errors import DatasetError
-from mapval_ros.labels import PALETTE
+from mapval_ros.validation.labels import PALETTE
 
 VEHICLE = {"gpsHeading": 90.0, "gpsLatitude": 49.8728, "gpsLongitude": 8.6512,
            "outsideTemperature": 12.5, "speed": 8.3, "yawRate": -0.01}

@@ -8,8 +8,8 @@ import pytest
 import shapely
 
 from _scenes import make_tile, pose_at, vehicle_to_local
-from mapval_ros.bev import BevGrid
-from mapval_ros.fov import FovRasterizer, road_rings
+from mapval_ros.validation.bev import BevGrid
+from mapval_ros.validation.fov import FovRasterizer, road_rings
 
 
 def _brute_force(grid: BevGrid, area: shapely.Geometry, px: float, py: float, yaw: float) -> np.ndarray:

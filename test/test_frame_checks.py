@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.cli import main
 from mapval_ros.dataset import CityscapesDataset, check_frame, read_label_png, read_vehicle
 from mapval_ros.errors import CalibrationError, DatasetError

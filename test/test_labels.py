@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros import labels as L
+from mapval_ros.validation import labels as L
 from mapval_ros.errors import ConfigError, DatasetError
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.dataset import CityscapesDataset, read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.localize import DenseSearch, grid_search
@@ -21,10 +21,10 @@ from mapval_ros.localize.dense import _Correlator
 from mapval_ros.localize.result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL
 from mapval_ros.localize.search import along_across, grid_reach
 from mapval_ros.map import open_map
-from mapval_ros.metrics import BevFrame
+from mapval_ros.validation.metrics import BevFrame
 from mapval_ros.synth.generate import read_truth, synthesize
 from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, render
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 from _osm import CROSSROADS, local_roads
 
@@ -263,7 +263,7 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
 
 def test_dense_with_odd_grid_dimensions(handmade):
     """An odd number of BEV rows and columns (coarse blocks padded, coarse grid off-centre) corrects as well."""
-    from mapval_ros.bev import BevGrid
+    from mapval_ros.validation.bev import BevGrid
     odd = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), SIZE, grid=BevGrid(5.0, 40.0, 18.1, 0.2))
     assert odd.grid.rows % 2 and odd.grid.cols % 2
     tile, labels, true = handmade["cross"]

@@ -8,8 +8,8 @@ import pytest
 import shapely
 
 from _scenes import BUILDING, CAR, camera, make_tile, pose_at, render
-from mapval_ros.metrics import GROUND_CELL, OCCLUDER_CELL, OUTSIDE, ROAD_CELL, BevFrame, Metrics, cell_class_table
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.metrics import GROUND_CELL, OCCLUDER_CELL, OUTSIDE, ROAD_CELL, BevFrame, Metrics, cell_class_table
+from mapval_ros.validation.validator import FrameValidator
 
 R, S, C, B, U = 7, 8, 26, 11, 0  # road, sidewalk, car, building, unlabeled
 

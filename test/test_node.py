@@ -17,7 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, image_msg, node_and_probe, status_of,
                          to_time, values)

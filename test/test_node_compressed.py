@@ -15,7 +15,7 @@ from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, to_ti
 from mapval_ros.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.node.usage import INPUTS
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 _stamps = itertools.count(1)
 

@@ -8,7 +8,7 @@ import threading
 from sensor_msgs.msg import NavSatFix
 
 from mapval_ros.geo import GeoPose, LocalFrame
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
 

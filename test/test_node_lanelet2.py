@@ -14,7 +14,7 @@ import pytest
 
 from _node_probe import REMAPS, VALIDATION, Probe, TownFrames, node_and_probe, ros_env, status_of, values
 from mapval_ros.geo import GeoPose
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 _stamps = itertools.count(1)
 

@@ -10,10 +10,10 @@ import pytest
 import shapely
 
 from _scenes import EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
-from mapval_ros import palette
-from mapval_ros.labels import PALETTE
-from mapval_ros.overlay import LEGEND_HEIGHT, legend_labels
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation import palette
+from mapval_ros.validation.labels import PALETTE
+from mapval_ros.validation.overlay import LEGEND_HEIGHT, legend_labels
+from mapval_ros.validation.validator import FrameValidator
 
 TERRAIN = 22
 ROADS = [shapely.box(-3.5, -300, 3.5, 300)]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import shapely
 
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.dataset import CityscapesDataset, find_predictions, read_label_png, read_vehicle
 from mapval_ros.errors import ConfigError
 from mapval_ros.geo import LocalFrame

@@ -10,12 +10,12 @@ import pytest
 import shapely
 
 from _scenes import CAR, EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
-from mapval_ros.bev import BevGrid
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.bev import BevGrid
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.errors import DatasetError
-from mapval_ros.labels import decode_labels
-from mapval_ros.roi import Roi
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.labels import decode_labels
+from mapval_ros.validation.roi import Roi
+from mapval_ros.validation.validator import FrameValidator
 
 TERRAIN = 22
 MAIN = shapely.box(-3.5, -300, 3.4, 300)

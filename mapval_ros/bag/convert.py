@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..camera import CameraModel
+from ..validation.camera import CameraModel
 from ..dataset import CityscapesDataset, find_predictions
 from ..errors import CalibrationError, DatasetError
 from ..localize.poses import read_poses

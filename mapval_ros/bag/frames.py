@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..camera import CameraModel
+from ..validation.camera import CameraModel
 from ..dataset import FrameRef, read_image, read_label_png
 from ..errors import DatasetError
 from ..geo import GeoPose, yaw_to_quaternion

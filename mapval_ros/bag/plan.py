@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..camera import CameraModel
+from ..validation.camera import CameraModel
 from ..dataset import CityscapesDataset, FrameRef, check_frame
 from ..errors import CalibrationError, DatasetError
 from ..geo import GeoPose

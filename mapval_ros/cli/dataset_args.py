@@ -10,12 +10,12 @@ import math
 from pathlib import Path
 from typing import NamedTuple
 
-from ..bev import BevGrid
+from ..validation.bev import BevGrid
 from ..dataset import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
 from ..geo import GeoPose
-from ..labels import OCCLUDER_SETS
-from ..roi import Roi
+from ..validation.labels import OCCLUDER_SETS
+from ..validation.roi import Roi
 from .map_format import add_map_format_option
 
 _M_PER_DEG_LAT = 111_320.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..camera import CameraModel
+from ..validation.camera import CameraModel
 from ..errors import ConfigError
 from ..progress import Progress
 from ..synth.generate import DEFAULT_ERRORS, PREDICTIONS_DIR, TRUTH_FILE, parse_errors, parse_size, synthesize

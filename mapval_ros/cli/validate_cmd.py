@@ -25,8 +25,8 @@ import cv2
 import numpy as np
 
 from ..atomic_output import AtomicOutput, StopSignals
-from ..bev import BevGrid
-from ..camera import CameraModel
+from ..validation.bev import BevGrid
+from ..validation.camera import CameraModel
 from ..dataset import (LABEL_ENCODINGS, FrameRef, check_frame, find_predictions, read_image, read_label_png,
                        read_vehicle)
 from ..errors import ConfigError, DatasetError, MapvalError
@@ -36,8 +36,8 @@ from ..map import open_map
 from ..map.source import RoadSource
 from ..map.tile import MapTile
 from ..progress import Progress
-from ..roi import Roi
-from ..validator import FrameValidator
+from ..validation.roi import Roi
+from ..validation.validator import FrameValidator
 from .dataset_args import MapExtent, add_dataset_options, open_dataset_run
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",

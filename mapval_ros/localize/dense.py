@@ -9,7 +9,7 @@ validator's counts for every shift are two cross-correlations::
     |M ∩ V ∩ ¬S_D|    = corr(V·¬S_D, M)(shift)
     dice(shift)       = 2·TP / (|S_R| + |M ∩ V ∩ ¬S_D|)
 
-exactly :meth:`~mapval_ros.metrics.BevFrame.dice` at the shifted pose (the test
+exactly :meth:`~mapval_ros.validation.metrics.BevFrame.dice` at the shifted pose (the test
 checks it cell for cell). Coarse to fine:
 
 1. Headings: the GPS heading and each road direction within
@@ -40,12 +40,12 @@ from time import perf_counter
 import cv2
 import numpy as np
 
-from ..bev import BevGrid
-from ..fov import FovRasterizer
+from ..validation.bev import BevGrid
+from ..validation.fov import FovRasterizer
 from ..geo import GeoPose
 from ..map.tile import MapTile
-from ..metrics import BevFrame
-from ..validator import FrameValidator
+from ..validation.metrics import BevFrame
+from ..validation.validator import FrameValidator
 from .result import LocalizationResult
 from .search import DEFAULT_RADIUS_M, SearchArea, confidence, dice_at, finish, precheck, road_yaw_near, wrap
 

@@ -21,8 +21,8 @@ import numpy as np
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
-from ..metrics import BevFrame
-from ..validator import FrameValidator
+from ..validation.metrics import BevFrame
+from ..validation.validator import FrameValidator
 from .result import NO_ROAD_IN_RADIUS, LocalizationResult
 from .search import DEFAULT_RADIUS_M, SearchArea, confidence, dice_at, finish, precheck, road_yaw_near, wrap
 

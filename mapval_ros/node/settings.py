@@ -22,7 +22,7 @@ import yaml
 
 from ..alarms import Debounce, MetricAlarm, default_alarms
 from ..errors import ConfigError
-from ..labels import OCCLUDER_SETS
+from ..validation.labels import OCCLUDER_SETS
 from ..map import MAP_FORMATS
 from ..pose_buffer import PoseRules
 from ..resources import config_path

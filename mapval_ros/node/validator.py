@@ -3,7 +3,7 @@
 Segmentation (``sensor_msgs/Image``), ``camera_info``, GPS ``fix`` and ``heading``
 (``sensor_msgs/Imu``, ENU yaw) come in; the BEV and camera-view overlays
 (``~/overlay``, ``~/overlay_camera``, rgb8) and ``/diagnostics`` go out. All the
-numbers come from the ROS-free core (:class:`~mapval_ros.validator.FrameValidator`,
+numbers come from the ROS-free core (:class:`~mapval_ros.validation.validator.FrameValidator`,
 :class:`~mapval_ros.pose_buffer.PoseBuffer`, :class:`~mapval_ros.tile_holder.TileHolder`,
 :class:`~mapval_ros.alarms.AlarmTracker`); this module only moves messages.
 
@@ -47,9 +47,9 @@ from ..alarms import AlarmTracker, Level
 from ..compressed_image import compressed_to_rgb
 from ..errors import ConfigError, MapError, MapvalError
 from ..geo import quaternion_to_yaw
-from ..labels import decode_labels
+from ..validation.labels import decode_labels
 from ..map import RoadSource, open_map
-from ..metrics import metrics_text
+from ..validation.metrics import metrics_text
 from ..pose_buffer import PoseBuffer
 from ..rosimage import ENCODINGS, image_to_array, to_rgb
 from ..tile_holder import TileHolder, TileState

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 import shapely
 
-from ..camera import CameraModel
+from ..validation.camera import CameraModel
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass

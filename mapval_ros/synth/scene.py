@@ -1,6 +1,6 @@
 """Ray-cast Cityscapes-like frames over a map's roads: labels, a camera image and ground truths.
 
-Every pixel's viewing ray (the real Cityscapes calibration, :mod:`mapval_ros.camera`)
+Every pixel's viewing ray (the real Cityscapes calibration, :mod:`mapval_ros.validation.camera`)
 is followed through a simple world built around the map's road area:
 
 - the ground plane z = 0, classified on a fine world raster: road where the map
@@ -27,8 +27,8 @@ import cv2
 import numpy as np
 import shapely
 
-from ..camera import CameraModel
-from ..labels import ROAD, colorize
+from ..validation.camera import CameraModel
+from ..validation.labels import ROAD, colorize
 from ..map.tile import MapTile
 
 #: The calibration of Cityscapes frame aachen_000001_000019 (camera/aachen_000001_000019_camera.json).

@@ -40,7 +40,7 @@ import yaml
 
 from ..alarms import Level, default_alarms
 from ..errors import MapvalError
-from ..metrics import metrics_text
+from ..validation.metrics import metrics_text
 from ..node.teardown import shut_down
 from ..node.transport import PROFILES_VARIABLE, use_shipped_profile
 

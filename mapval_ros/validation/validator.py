@@ -17,10 +17,10 @@ import shapely.affinity
 
 from .bev import BevGrid, BevWarp
 from .camera import CameraModel
-from .errors import DatasetError
+from ..errors import DatasetError
 from .fov import FovRasterizer
-from .geo import GeoPose
-from .map.tile import MapTile
+from ..geo import GeoPose
+from ..map.tile import MapTile
 from .metrics import BevFrame, ErrorMasks, Metrics, cell_class_table
 from . import overlay as overlays
 from .roi import Roi
@@ -62,7 +62,7 @@ class FrameValidator:
 
     ``image_size`` (w, h) is the size of the label images (the camera is scaled to it
     when its calibration is for another size); ``grid`` defaults to
-    :class:`~mapval_ros.bev.BevGrid`'s defaults; ``roi`` limits the image;
+    :class:`~mapval_ros.validation.bev.BevGrid`'s defaults; ``roi`` limits the image;
     ``occluders`` is ``"ground"`` (default) or ``"paper"``. The map raster keeps scratch
     buffers between calls, so one validator serves one thread at a time.
     """

@@ -8,7 +8,7 @@ legend: the error, map and unseen colours, the washed-out colours of the labels
 that cover most of the view, and the metrics. Camera overlay: the same error
 regions drawn back onto the image pixels that show them, over the RGB image when
 there is one, else over the (washed-out) segmentation colours, with the map
-road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.metrics.metrics_text`).
+road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.validation.metrics.metrics_text`).
 """
 from __future__ import annotations
 

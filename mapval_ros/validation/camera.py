@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CalibrationError
+from ..errors import CalibrationError
 
 DEFAULT_IMAGE_SIZE = (2048, 1024)
 _EXTRINSIC = ("pitch", "roll", "yaw", "x", "y", "z")

@@ -21,8 +21,8 @@ import numpy as np
 import shapely
 
 from .bev import BevGrid
-from .geo import GeoPose
-from .map.tile import MapTile
+from ..geo import GeoPose
+from ..map.tile import MapTile
 
 _POLYGON = int(shapely.GeometryType.POLYGON)
 
@@ -67,7 +67,7 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
 
 
 class FovRasterizer:
-    """Rasterises map road area into a :class:`~mapval_ros.bev.BevGrid` at a vehicle pose.
+    """Rasterises map road area into a :class:`~mapval_ros.validation.bev.BevGrid` at a vehicle pose.
 
     The pose is the vehicle frame's origin (on the ground below the rear axle) in the
     tile's local frame with its ENU yaw; grid x is the heading, grid y its left.

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from .camera import CameraModel
-from .errors import ConfigError, DatasetError
+from ..errors import ConfigError, DatasetError
 from .roi import Roi
 
 #: Label written where a cell sees nothing (unlabeled: outside the evaluation).
