@@ -25,7 +25,7 @@ def main() -> int:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
-    from mapval_ros.node.settings import defaults
+    from mapval_ros.runtime.settings import defaults
     from mapval_ros.node.teardown import spin
     from mapval_ros.node.transport import use_shipped_profile
 

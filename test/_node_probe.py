@@ -32,7 +32,7 @@ from mapval_ros.geo import GeoPose, yaw_to_quaternion
 from mapval_ros.node.diagnostics import values_of as values
 from mapval_ros.node.teardown import shut_down
 from mapval_ros.resources import config_path
-from mapval_ros.rosimage import array_to_image
+from mapval_ros.runtime.rosimage import array_to_image
 
 #: A DDS domain of this test run's own, so nodes of other test runs on this machine are not in our graph.
 DOMAIN_ID = os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from mapval_ros.alarms import AlarmTracker, Debounce, Level, MetricAlarm, default_alarms
+from mapval_ros.runtime.alarms import AlarmTracker, Debounce, Level, MetricAlarm, default_alarms
 
 GOOD = {"ios": 0.95, "iom": 0.95, "dice": 0.95}
 

@@ -15,7 +15,7 @@ from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import Reader
 
 from mapval_ros.bag import messages as msgs
-from mapval_ros.compressed_image import PNG_RGB8_FORMAT
+from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.writer import LARGE_MESSAGE_BYTES, BagWriter
 

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from mapval_ros.errors import ConfigError
-from mapval_ros.node.settings import SPEC_BY_NAME, Settings, check_value, defaults
+from mapval_ros.runtime.settings import SPEC_BY_NAME, Settings, check_value, defaults
 from mapval_ros.resources import config_path
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from _node_probe import ros_env
-from mapval_ros.node.settings import SPECS, defaults
+from mapval_ros.runtime.settings import SPECS, defaults
 from mapval_ros.node.usage import INPUTS
 
 VALIDATOR = [sys.executable, "-m", "mapval_ros.node.validator"]

@@ -8,7 +8,7 @@ import time
 import pytest
 
 from mapval_ros.geo import ground_distance_m
-from mapval_ros.pose_buffer import POSITION_SLACK_M, YAW_SLACK_RAD, PoseBuffer, PoseRules
+from mapval_ros.runtime.pose_buffer import POSITION_SLACK_M, YAW_SLACK_RAD, PoseBuffer, PoseRules
 
 # Hand-worked numbers: at 49° N the meridian's radius of curvature is a (1 - e²) / (1 - e² sin² 49°)^1.5
 # = 6 371 848 m (WGS84 a = 6 378 137 m, e² = 0.00669438), so 1e-4 degrees of latitude are 11.12 m.

@@ -12,7 +12,7 @@ import shapely
 from mapval_ros.errors import MapError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map.tile import MapTile, RoadSegments
-from mapval_ros.tile_holder import TileHolder, TileState
+from mapval_ros.runtime.tile_holder import TileHolder, TileState
 
 LAT0, LON0 = 49.8728, 8.6512
 METRE_LAT = 1.0 / 111_200.0  # degrees of latitude per metre, near enough for test positions

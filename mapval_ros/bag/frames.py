@@ -17,7 +17,7 @@ from ..validation.camera import CameraModel
 from ..dataset import FrameRef, read_image, read_label_png
 from ..errors import DatasetError
 from ..geo import GeoPose, yaw_to_quaternion
-from ..node.settings import NODE_NAME
+from ..runtime.settings import NODE_NAME
 from . import messages as msgs
 from . import png
 

@@ -24,8 +24,8 @@ from typing import Any, Sequence
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from ..compressed_image import PNG_RGB8_FORMAT
-from ..rosimage import ENCODINGS
+from ..runtime.compressed_image import PNG_RGB8_FORMAT
+from ..runtime.rosimage import ENCODINGS
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _T = TYPESTORE.types

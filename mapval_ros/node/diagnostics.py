@@ -14,7 +14,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from ..alarms import Level
+from ..runtime.alarms import Level
 
 _LEVELS = {
     Level.OK: DiagnosticStatus.OK,

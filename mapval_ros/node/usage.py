@@ -6,7 +6,7 @@ subscriptions of a running node.
 """
 from __future__ import annotations
 
-from .settings import NODE_NAME, parameter_lines
+from ..runtime.settings import NODE_NAME, parameter_lines
 
 INPUTS: dict[str, str] = {
     "segmentation": "sensor_msgs/Image      the mask: mono8/8UC1 labelIds or trainIds, or rgb8/bgr8 colours",

@@ -4,8 +4,8 @@ Segmentation (``sensor_msgs/Image``), ``camera_info``, GPS ``fix`` and ``heading
 (``sensor_msgs/Imu``, ENU yaw) come in; the BEV and camera-view overlays
 (``~/overlay``, ``~/overlay_camera``, rgb8) and ``/diagnostics`` go out. All the
 numbers come from the ROS-free core (:class:`~mapval_ros.validation.validator.FrameValidator`,
-:class:`~mapval_ros.pose_buffer.PoseBuffer`, :class:`~mapval_ros.tile_holder.TileHolder`,
-:class:`~mapval_ros.alarms.AlarmTracker`); this module only moves messages.
+:class:`~mapval_ros.runtime.pose_buffer.PoseBuffer`, :class:`~mapval_ros.runtime.tile_holder.TileHolder`,
+:class:`~mapval_ros.runtime.alarms.AlarmTracker`); this module only moves messages.
 
 Threads: the executor runs the subscription callbacks, which only check and
 store (a fix or heading goes into the pose buffer, a segmentation into a short
@@ -43,20 +43,20 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_n
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix, NavSatStatus
 
-from ..alarms import AlarmTracker, Level
-from ..compressed_image import compressed_to_rgb
+from ..runtime.alarms import AlarmTracker, Level
+from ..runtime.compressed_image import compressed_to_rgb
 from ..errors import ConfigError, MapError, MapvalError
 from ..geo import quaternion_to_yaw
 from ..validation.labels import decode_labels
 from ..map import RoadSource, open_map
 from ..validation.metrics import metrics_text
-from ..pose_buffer import PoseBuffer
-from ..rosimage import ENCODINGS, image_to_array, to_rgb
-from ..tile_holder import TileHolder, TileState
+from ..runtime.pose_buffer import PoseBuffer
+from ..runtime.rosimage import ENCODINGS, image_to_array, to_rgb
+from ..runtime.tile_holder import TileHolder, TileState
 from .diagnostics import StatusBuilder, make_array
-from .frame import FrameOutcome, FrameProcessor
-from .inputs import InputMonitor
-from .settings import NODE_NAME, SPECS, Settings, check_value, defaults, unknown_parameter
+from ..runtime.frame import FrameOutcome, FrameProcessor
+from ..runtime.inputs import InputMonitor
+from ..runtime.settings import NODE_NAME, SPECS, Settings, check_value, defaults, unknown_parameter
 from .teardown import shut_down, spin
 from .transport import use_shipped_profile
 from .usage import DESCRIPTION, usage_epilog

@@ -38,7 +38,7 @@ from typing import IO
 import numpy as np
 import yaml
 
-from ..alarms import Level, default_alarms
+from ..runtime.alarms import Level, default_alarms
 from ..errors import MapvalError
 from ..validation.metrics import metrics_text
 from ..node.teardown import shut_down

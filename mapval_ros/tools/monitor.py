@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import IO, Callable
 
-from ..alarms import Level
+from ..runtime.alarms import Level
 
 #: ANSI SGR colours per level: green, yellow, red, grey.
 _COLOURS = {Level.OK: "\033[32m", Level.WARN: "\033[33m", Level.ERROR: "\033[1;31m", Level.STALE: "\033[90m"}

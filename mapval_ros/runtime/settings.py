@@ -20,11 +20,11 @@ from typing import Any, Iterable
 
 import yaml
 
-from ..alarms import Debounce, MetricAlarm, default_alarms
+from .alarms import Debounce, MetricAlarm, default_alarms
 from ..errors import ConfigError
 from ..validation.labels import OCCLUDER_SETS
 from ..map import MAP_FORMATS
-from ..pose_buffer import PoseRules
+from .pose_buffer import PoseRules
 from ..resources import config_path
 
 NODE_NAME = "mapval_validator"

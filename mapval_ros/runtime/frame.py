@@ -23,7 +23,7 @@ from ..geo import GeoPose
 from ..localize.result import LocalizationResult
 from ..localize.tracker import OffsetTracker, SelfCorrection
 from ..map.tile import MapTile
-from ..pose_buffer import PoseMatch
+from .pose_buffer import PoseMatch
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
 from .settings import Settings

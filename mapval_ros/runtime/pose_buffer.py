@@ -34,7 +34,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from .geo import GeoPose, ground_distance_m
+from ..geo import GeoPose, ground_distance_m
 
 #: Position scatter of consecutive fixes allowed on top of the speed limit (m).
 POSITION_SLACK_M = 3.0

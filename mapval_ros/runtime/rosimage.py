@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import MapvalError
+from ..errors import MapvalError
 
 
 class ImageEncodingError(MapvalError):

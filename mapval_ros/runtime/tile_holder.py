@@ -37,9 +37,9 @@ from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Callable, Protocol
 
-from .errors import MapvalError
-from .geo import ground_distance_m
-from .map.tile import MapTile
+from ..errors import MapvalError
+from ..geo import ground_distance_m
+from ..map.tile import MapTile
 
 
 class RoadSourceLike(Protocol):
