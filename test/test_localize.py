@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.dataset import CityscapesDataset, read_label_png
+from mapval_ros.dataset.cityscapes import CityscapesDataset, read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.localize import DenseSearch, grid_search
 from mapval_ros.localize.dense import _Correlator

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from ..validation.bev import BevGrid
-from ..dataset import CityscapesDataset, FrameRef
+from ..dataset.cityscapes import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
 from ..geo import GeoPose
 from ..validation.labels import OCCLUDER_SETS

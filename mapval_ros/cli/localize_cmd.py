@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic_output import AtomicOutput, StopSignals
+from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..validation.bev import BevGrid
-from ..dataset import FrameRef, check_frame, read_label_png
+from ..dataset.cityscapes import FrameRef, check_frame, read_label_png
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize import DEFAULT_RADIUS_M, METHODS, DenseSearch, LocalizationResult, grid_search
 from ..localize.poses import PosesWriter

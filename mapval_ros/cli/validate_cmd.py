@@ -5,11 +5,11 @@ The labels are the ground truth (``gtFine/*_gtFine_labelIds.png``) or, with
 vehicle JSON. The map is opened once; a tile is cut around the first frame and
 reused while it covers the next frame's view; one :class:`FrameValidator` is built
 per distinct calibration and image size. A frame whose files are missing or
-unreadable, or whose files say impossible things (:func:`~mapval_ros.dataset.check_frame`,
+unreadable, or whose files say impossible things (:func:`~mapval_ros.dataset.cityscapes.check_frame`,
 a position outside the map), is skipped with a warning, and the skips are
 counted at the end; a fatal problem (no dataset, no map, an unwritable output)
 is one line and exit 2. The CSV appears complete or not at all
-(:class:`~mapval_ros.atomic_output.AtomicOutput`); SIGINT or SIGTERM stop after
+(:class:`~mapval_ros.dataset.atomic_output.AtomicOutput`); SIGINT or SIGTERM stop after
 the frame in progress and keep the frames done, saying so.
 """
 from __future__ import annotations
@@ -24,10 +24,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..atomic_output import AtomicOutput, StopSignals
+from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..validation.bev import BevGrid
 from ..validation.camera import CameraModel
-from ..dataset import (LABEL_ENCODINGS, FrameRef, check_frame, find_predictions, read_image, read_label_png,
+from ..dataset.cityscapes import (LABEL_ENCODINGS, FrameRef, check_frame, find_predictions, read_image, read_label_png,
                        read_vehicle)
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..geo import GeoPose

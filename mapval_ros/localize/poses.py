@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Iterable
 
-from ..atomic_output import AtomicOutput
+from ..dataset.atomic_output import AtomicOutput
 from ..errors import DatasetError
 from ..geo import GeoPose
 from .result import LocalizationResult

@@ -22,7 +22,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 _SUFFIX = ".partial"
 

@@ -35,10 +35,10 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from .validation.camera import CameraModel
-from .errors import DatasetError
-from .geo import GeoPose
-from .validation.labels import decode_labels, invalid_label_pixels
+from ..validation.camera import CameraModel
+from ..errors import DatasetError
+from ..geo import GeoPose
+from ..validation.labels import decode_labels, invalid_label_pixels
 
 #: ``<city>_<seq>_<frame>``: seq and frame are six digits in Cityscapes; a city name has no underscore.
 _NAME = re.compile(r"(?P<city>[^_/\\]+)_(?P<seq>\d{6})_(?P<frame>\d{6})")
