@@ -48,7 +48,7 @@ from _mutants import (mutate_gzip_xml, mutate_json, mutate_label_png, mutate_mca
                       mutate_metadata_yaml, mutate_osm_xml, mutate_pbf)
 from mapval_ros.bag.convert import convert  # noqa: E402
 from mapval_ros.bag.options import ConvertOptions  # noqa: E402
-from mapval_ros.dataset.cityscapes import CityscapesDataset  # noqa: E402
+from mapval_ros.dataset import CityscapesDataset  # noqa: E402
 from mapval_ros.synth.generate import PREDICTIONS_DIR, synthesize  # noqa: E402
 
 EXTRACT = ROOT.parent / "shared" / "data" / "osm" / "darmstadt-komponistenviertel.osm.pbf"

@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from mapval_ros.validation.camera import CameraModel  # noqa: E402
 from mapval_ros.geo import GeoPose  # noqa: E402
 from mapval_ros.localize import DenseSearch, grid_search  # noqa: E402
-from mapval_ros.localize.search import along_across, grid_reach  # noqa: E402
+from mapval_ros.localize.search import along_across  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
 from mapval_ros.synth.generate import parse_size, sample_poses  # noqa: E402
 from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, place_parked_cars, render  # noqa: E402
@@ -99,7 +99,7 @@ def main() -> int:
     for map_path in maps:
         source = open_map(map_path)
         for labels, true in scenes(source, per_map, camera, rng, args.lateral_jitter, args.heading_jitter):
-            tile = source.tile(true.lat, true.lon, 2 * args.radius + grid_reach(validator.grid) + 10)
+            tile = source.tile(true.lat, true.lon, 2 * args.radius + validator.grid.reach_m + 10)
             gps = noisy(true, tile.frame, rng, args.gps_noise, args.heading_noise)
             frame = validator.bev_frame(labels)
             tx, ty = tile.to_local(true.lat, true.lon)

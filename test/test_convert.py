@@ -24,7 +24,7 @@ from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
 from mapval_ros.bag.plan import START_NS
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.dataset.cityscapes import VehicleState, write_vehicle
+from mapval_ros.dataset import VehicleState, write_vehicle
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -325,7 +325,7 @@ def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_pat
     """The same messages whether a frame fits its shared slot or not (its bytes then travel by pipe)."""
     from mapval_ros.bag import slots
     from mapval_ros.bag.plan import plan_city
-    from mapval_ros.dataset.cityscapes import CityscapesDataset, find_predictions
+    from mapval_ros.dataset import CityscapesDataset, find_predictions
 
     options = ConvertOptions(out=tmp_path, predictions=dataset / "predictions")
     plan = plan_city(CityscapesDataset(dataset), "testcity", options, find_predictions(dataset / "predictions"), None,

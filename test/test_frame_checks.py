@@ -12,7 +12,7 @@ import pytest
 
 from mapval_ros.validation.camera import CameraModel
 from mapval_ros.cli import main
-from mapval_ros.dataset.cityscapes import CityscapesDataset, check_frame, read_label_png, read_vehicle
+from mapval_ros.dataset import CityscapesDataset, check_frame, read_label_png, read_vehicle
 from mapval_ros.errors import CalibrationError, DatasetError
 from mapval_ros.synth.generate import synthesize
 

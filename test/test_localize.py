@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.dataset.cityscapes import CityscapesDataset, read_label_png
+from mapval_ros.dataset import CityscapesDataset, read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.localize import DenseSearch, grid_search
 from mapval_ros.localize.dense import _Correlator
 from mapval_ros.localize.result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL
-from mapval_ros.localize.search import along_across, grid_reach
+from mapval_ros.localize.search import along_across
 from mapval_ros.map import open_map
 from mapval_ros.validation.metrics import BevFrame
 from mapval_ros.synth.generate import read_truth, synthesize
@@ -258,7 +258,7 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
             assert result.dice_before == 0.0  # the segmentation's road, and no map road in view
         if reason == TILE_TOO_SMALL:
             assert math.isnan(result.dice_before)
-    assert grid_reach(validator.grid) + RADIUS > 30.0
+    assert validator.grid.reach_m + RADIUS > 30.0
 
 
 def test_dense_with_odd_grid_dimensions(handmade):

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from _mutants import mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml, mutate_pbf
 from mapval_ros.cli import main
-from mapval_ros.dataset.cityscapes import CityscapesDataset
+from mapval_ros.dataset import CityscapesDataset
 from mapval_ros.synth.generate import synthesize
 
 PROPERTY = settings(max_examples=25, derandomize=True, deadline=None, database=None,

@@ -8,7 +8,7 @@ import pytest
 import shapely
 
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.dataset.cityscapes import CityscapesDataset, find_predictions, read_label_png, read_vehicle
+from mapval_ros.dataset import CityscapesDataset, find_predictions, read_label_png, read_vehicle
 from mapval_ros.errors import ConfigError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map

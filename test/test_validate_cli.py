@@ -12,7 +12,7 @@ import pytest
 
 from mapval_ros.cli import main
 from mapval_ros.cli.validate_cmd import COLUMNS
-from mapval_ros.dataset.cityscapes import VehicleState, write_vehicle
+from mapval_ros.dataset import VehicleState, write_vehicle
 from mapval_ros.synth.generate import read_truth, synthesize
 
 OSM_EXTRACTS = ["darmstadt-luisenplatz.osm.pbf", "darmstadt-bismarckstr.osm.pbf", "darmstadt-komponistenviertel.osm.pbf",

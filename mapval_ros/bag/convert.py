@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..validation.camera import CameraModel
-from ..dataset.cityscapes import CityscapesDataset, find_predictions
+from ..dataset import CityscapesDataset, find_predictions
 from ..errors import CalibrationError, DatasetError
 from ..localize.poses import read_poses
 from ..progress import Progress

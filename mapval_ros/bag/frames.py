@@ -14,7 +14,7 @@ import numpy as np
 import yaml
 
 from ..validation.camera import CameraModel
-from ..dataset.cityscapes import FrameRef, read_image, read_label_png
+from ..dataset import FrameRef, read_image, read_label_png
 from ..errors import DatasetError
 from ..geo import GeoPose, yaw_to_quaternion
 from ..runtime.settings import NODE_NAME

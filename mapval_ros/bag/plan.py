@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..validation.camera import CameraModel
-from ..dataset.cityscapes import CityscapesDataset, FrameRef, check_frame
+from ..dataset import CityscapesDataset, FrameRef, check_frame
 from ..errors import CalibrationError, DatasetError
 from ..geo import GeoPose
 from .frames import PARAMS_FILE, FrameJob

@@ -11,35 +11,20 @@ complete or not at all, and SIGINT or SIGTERM keep the frames done.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..dataset.atomic_output import AtomicOutput, StopSignals
-from ..validation.bev import BevGrid
-from ..dataset.cityscapes import FrameRef, check_frame, read_label_png
-from ..errors import ConfigError, DatasetError, MapvalError
-from ..localize import DEFAULT_RADIUS_M, METHODS, DenseSearch, LocalizationResult, grid_search
+from ..dataset.caches import ValidatorCache
+from ..errors import DatasetError, MapvalError
+from ..localize import LocalizationResult
+from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PosesWriter
-from ..localize.search import grid_reach
 from ..map import open_map
-from ..map.source import RoadSource
 from ..progress import Progress
-from .dataset_args import MapExtent, add_dataset_options, open_dataset_run
-from .validate_cmd import TileCache, ValidatorCache
-
-#: The radius is bounded: beyond ~50 m the search reaches parallel streets and costs grow with its square.
-MAX_RADIUS_M = 50.0
-
-
-def add_search_options(parser: argparse.ArgumentParser) -> None:
-    """``--method`` and ``--search-radius``: shared with ``mapval validate --correct``."""
-    parser.add_argument("--method", choices=METHODS, default="dense",
-                        help="dense: all shifts by correlation (default); grid: the paper's grid over the roads")
-    parser.add_argument("--search-radius", type=float, default=DEFAULT_RADIUS_M, metavar="M",
-                        help=f"GPS error the search may undo, metres (default {DEFAULT_RADIUS_M:g})")
+from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,47 +37,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_search_options(parser)
     parser.add_argument("--out", type=Path, required=True, help="poses CSV to write")
     parser.set_defaults(func=run)
-
-
-class CorrectedPoses:
-    """Frame poses corrected against the frame's ground truth; the pose source of ``validate --correct`` too."""
-
-    def __init__(self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str,
-                 radius: float) -> None:
-        if not (0.0 < radius <= MAX_RADIUS_M) or not math.isfinite(radius):
-            raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
-        self.method = method
-        self.radius = radius
-        self.validators = validators
-        self.tiles = TileCache(source, reach_m=radius + grid_reach(grid) + 5.0)
-        self.extent = MapExtent(source.bbox, self.tiles.reach_m)
-        self._dense: dict[int, DenseSearch] = {}
-        self.results: dict[str, LocalizationResult] = {}
-
-    def result(self, frame: FrameRef) -> LocalizationResult:
-        if frame.name in self.results:
-            return self.results[frame.name]
-        if frame.label_ids is None:
-            raise DatasetError(f"no gtFine labelIds for {frame.name}: the correction needs the ground truth")
-        check = check_frame(frame)
-        gps = check.vehicle.pose
-        self.extent.check(frame.name, gps)
-        labels = read_label_png(frame.label_ids, "labelIds")
-        validator = self.validators.get(check.camera, (labels.shape[1], labels.shape[0]))
-        tile = self.tiles.around(gps)
-        reference = validator.bev_frame(labels)
-        if self.method == "grid":
-            result = grid_search(validator, reference, tile, gps, self.radius)
-        else:
-            search = self._dense.get(id(validator))
-            if search is None:
-                search = self._dense[id(validator)] = DenseSearch(validator, self.radius)
-            result = search(reference, tile, gps)
-        self.results[frame.name] = result
-        return result
-
-    def pose(self, frame: FrameRef):
-        return self.result(frame).pose
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,7 +5,7 @@ The labels are the ground truth (``gtFine/*_gtFine_labelIds.png``) or, with
 vehicle JSON. The map is opened once; a tile is cut around the first frame and
 reused while it covers the next frame's view; one :class:`FrameValidator` is built
 per distinct calibration and image size. A frame whose files are missing or
-unreadable, or whose files say impossible things (:func:`~mapval_ros.dataset.cityscapes.check_frame`,
+unreadable, or whose files say impossible things (:func:`~mapval_ros.dataset.check_frame`,
 a position outside the map), is skipped with a warning, and the skips are
 counted at the end; a fatal problem (no dataset, no map, an unwritable output)
 is one line and exit 2. The CSV appears complete or not at all
@@ -24,21 +24,18 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..dataset import (LABEL_ENCODINGS, FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image,
+                       read_label_png)
 from ..dataset.atomic_output import AtomicOutput, StopSignals
-from ..validation.bev import BevGrid
-from ..validation.camera import CameraModel
-from ..dataset.cityscapes import (LABEL_ENCODINGS, FrameRef, check_frame, find_predictions, read_image, read_label_png,
-                       read_vehicle)
+from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
-from ..geo import GeoPose
-from ..localize.poses import format_number
+from ..localize.corrected import CorrectedPoses
+from ..localize.poses import PoseFile, format_number, result_row
 from ..map import open_map
 from ..map.source import RoadSource
-from ..map.tile import MapTile
 from ..progress import Progress
-from ..validation.roi import Roi
-from ..validation.validator import FrameValidator
-from .dataset_args import MapExtent, add_dataset_options, open_dataset_run
+from ..validation.bev import BevGrid
+from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
            "fn_area_m2", "map_area_m2", "occluded_map_area_m2", "visible_area_m2", "note")
@@ -46,8 +43,6 @@ COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", 
 CORRECTION_COLUMNS = ("shift_m", "dice_before", "dice_after", "confidence", "corrected", "reason", "method",
                       "shift_along_m", "shift_across_m", "heading_change_deg", "confidence_along", "confidence_across",
                       "gps_lat", "gps_lon", "gps_heading_deg", "candidates", "time_ms")
-#: Tile radius (m): a tile serves every frame within a few hundred metres, and is cut in milliseconds.
-TILE_RADIUS_M = 300.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -69,56 +64,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pose_source.add_argument("--correct", action="store_true",
                              help="correct each pose against the frame's ground truth first (as mapval localize) "
                                   "and add the correction's columns")
-    from .localize_cmd import add_search_options  # localize_cmd imports this module's caches
     add_search_options(parser)
     parser.set_defaults(func=run)
-
-
-class VehiclePoses:
-    """Frame poses from the Cityscapes vehicle JSON (GNSS fix and compass heading).
-
-    The one place ``validate`` asks for a frame's pose; a pose file or the
-    localization correction (issue 6) are further sources with the same method.
-    """
-
-    def pose(self, frame: FrameRef) -> GeoPose:
-        if frame.vehicle is None:
-            raise DatasetError(f"no vehicle JSON for {frame.name}")
-        return read_vehicle(frame.vehicle).pose
-
-
-class TileCache:
-    """The map opened once; the current tile reused while it covers a frame's view."""
-
-    def __init__(self, source: RoadSource, reach_m: float, radius_m: float = TILE_RADIUS_M) -> None:
-        self.source = source
-        self.reach_m = reach_m
-        self.radius_m = max(radius_m, 2.0 * reach_m)
-        self.tile: MapTile | None = None
-        self.loads = 0
-
-    def around(self, pose: GeoPose) -> MapTile:
-        if self.tile is None or not self.tile.covers(pose.lat, pose.lon, self.reach_m):
-            self.tile = self.source.tile(pose.lat, pose.lon, self.radius_m)
-            self.loads += 1
-        return self.tile
-
-
-class ValidatorCache:
-    """One :class:`FrameValidator` per distinct calibration and label image size (building one costs the warp tables)."""
-
-    def __init__(self, grid: BevGrid | None, roi: Roi | None, occluders: str) -> None:
-        self.grid, self.roi, self.occluders = grid, roi, occluders
-        self._validators: dict[tuple, FrameValidator] = {}
-
-    def __len__(self) -> int:
-        return len(self._validators)
-
-    def get(self, camera: CameraModel, image_size: tuple[int, int]) -> FrameValidator:
-        key = (camera, image_size)
-        if key not in self._validators:
-            self._validators[key] = FrameValidator(camera, image_size, self.grid, self.roi, self.occluders)
-        return self._validators[key]
 
 
 def _warn(message: str) -> None:
@@ -134,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if args.overlays is not None:
         args.overlays.mkdir(parents=True, exist_ok=True)
 
-    tiles = TileCache(source, reach_m=math.hypot(max(abs(grid.x_min), abs(grid.x_max)), grid.half_width) + 5.0)
+    tiles = TileCache(source, reach_m=grid.reach_m + 5.0)
     extent = MapExtent(source.bbox, tiles.reach_m)
     validators = ValidatorCache(grid, roi, args.occluders)
     poses = _pose_source(args, source, grid, validators)
@@ -191,19 +138,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache):
+def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache
+                 ) -> PoseSource:
     """Where frame poses come from: the vehicle JSON, a poses file (``--poses``) or the correction (``--correct``)."""
     if args.poses is not None:
-        from ..localize.poses import PoseFile
         return PoseFile(args.poses)
     if args.correct:
-        from .localize_cmd import CorrectedPoses
         return CorrectedPoses(source, validators, grid, args.method, args.search_radius)
     return VehiclePoses()
 
 
 def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict[str, Path] | None,
-                    poses: VehiclePoses, tiles: TileCache, validators: ValidatorCache, extent: MapExtent) -> list[str]:
+                    poses: PoseSource, tiles: TileCache, validators: ValidatorCache, extent: MapExtent) -> list[str]:
     """One frame's CSV row; raises a MapvalError for anything that makes the frame unusable.
 
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
@@ -244,7 +190,6 @@ def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict
             f"{m.visible_area_m2:.3f}", m.note] + (_correction_row(frame, poses) if args.correct else [])
 
 
-def _correction_row(frame: FrameRef, poses) -> list[str]:
+def _correction_row(frame: FrameRef, poses: CorrectedPoses) -> list[str]:
     """The ``--correct`` columns: ``poses.csv``'s after its pose (which the row already has)."""
-    from ..localize.poses import result_row
     return result_row(frame.name, poses.result(frame))[4:]

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import IO, Iterable
 
 from ..dataset.atomic_output import AtomicOutput
+from ..dataset import FrameRef
 from ..errors import DatasetError
 from ..geo import GeoPose
 from .result import LocalizationResult
@@ -108,13 +109,13 @@ def read_poses(path: str | Path) -> dict[str, PoseRecord]:
 
 
 class PoseFile:
-    """The poses of a ``poses.csv`` as a pose source: ``pose(frame)`` for a frame (anything with ``.name``)."""
+    """The poses of a ``poses.csv`` as a :class:`~mapval_ros.dataset.PoseSource`."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.records = read_poses(self.path)
 
-    def pose(self, frame) -> GeoPose:
+    def pose(self, frame: FrameRef) -> GeoPose:
         record = self.records.get(frame.name)
         if record is None:
             raise DatasetError(f"no pose for {frame.name} in {self.path}")

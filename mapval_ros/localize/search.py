@@ -48,14 +48,9 @@ class SearchArea:
         return GeoPose(float(lat), float(lon), wrap(yaw))
 
 
-def grid_reach(grid: BevGrid) -> float:
-    """Distance from the vehicle origin to the farthest BEV corner: how far the map must reach."""
-    return math.hypot(max(abs(grid.x_min), abs(grid.x_max)), grid.half_width)
-
-
 def search_area(tile: MapTile, gps: GeoPose, radius: float, grid: BevGrid) -> SearchArea | str:
     """The area to search, or the reason there is none (a :mod:`~mapval_ros.localize.result` reason)."""
-    reach = grid_reach(grid)
+    reach = grid.reach_m
     if not tile.covers(gps.lat, gps.lon, radius + reach):
         return TILE_TOO_SMALL
     x, y = (float(v) for v in tile.to_local(gps.lat, gps.lon))
@@ -78,7 +73,7 @@ def precheck(frame: BevFrame, rasterizer: FovRasterizer, tile: MapTile, gps: Geo
         return area
     reason = reason or area
     dice = math.nan
-    if tile.covers(gps.lat, gps.lon, grid_reach(rasterizer.grid)):
+    if tile.covers(gps.lat, gps.lon, rasterizer.grid.reach_m):
         dice = frame.dice(rasterizer.rasterize(tile, gps))
     return LocalizationResult.not_corrected(method, gps, reason, dice)
 

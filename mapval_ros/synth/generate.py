@@ -1,6 +1,6 @@
 """Write a generated Cityscapes-layout dataset: poses along a map's roads, ray-cast frames, predictions, truths.
 
-The output is read by the same :class:`~mapval_ros.dataset.cityscapes.CityscapesDataset`
+The output is read by the same :class:`~mapval_ros.dataset.CityscapesDataset`
 that reads real Cityscapes, so every file follows Cityscapes' names and formats:
 ``leftImg8bit``, ``gtFine`` (``labelIds`` and ``color``), ``camera`` and ``vehicle``
 JSON, all under ``<split>/<city>/<city>_<seq>_000019_*``. The vehicle JSON carries
@@ -22,7 +22,7 @@ import numpy as np
 import shapely
 
 from ..validation.camera import CameraModel
-from ..dataset.cityscapes import VehicleState, write_vehicle
+from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
 from ..map import RoadSource, open_map

@@ -78,6 +78,11 @@ class BevGrid:
         """Ground area of one cell, m²: every cell has the same, so counts are areas."""
         return self.cell * self.cell
 
+    @property
+    def reach_m(self) -> float:
+        """Distance from the vehicle origin to the farthest grid corner: how far the map must reach around a pose."""
+        return math.hypot(max(abs(self.x_min), abs(self.x_max)), self.half_width)
+
     def to_pixel(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vehicle (x, y) metres → grid (column, row) coordinates, cell centres at integers."""
         col = (self.half_width - np.asarray(y, dtype=np.float64)) / self.cell - 0.5

@@ -1,0 +1,67 @@
+"""Frame poses corrected against the frame's ground truth: the pose source of ``localize`` and ``validate --correct``.
+
+As in the paper, the reference segmentation is the ground truth (gtFine
+labelIds): it should match the map up to the map's own errors, so the pose that
+fits it best is the pose at which the predictions of the same frame are validated.
+"""
+from __future__ import annotations
+
+import math
+
+from ..dataset import FrameRef, check_frame, read_label_png
+from ..dataset.caches import MapExtent, TileCache, ValidatorCache
+from ..errors import ConfigError, DatasetError
+from ..geo import GeoPose
+from ..map.source import RoadSource
+from ..validation.bev import BevGrid
+from .dense import DenseSearch
+from .grid import grid_search
+from .result import LocalizationResult
+
+#: The radius is bounded: beyond ~50 m the search reaches parallel streets and costs grow with its square.
+MAX_RADIUS_M = 50.0
+
+
+class CorrectedPoses:
+    """A :class:`~mapval_ros.dataset.PoseSource`: each frame's GPS pose corrected by ``method`` within ``radius`` m.
+
+    Results are kept per frame, so the pose and the correction's columns of one
+    frame come from one search.
+    """
+
+    def __init__(self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str,
+                 radius: float) -> None:
+        if not (0.0 < radius <= MAX_RADIUS_M) or not math.isfinite(radius):
+            raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
+        self.method = method
+        self.radius = radius
+        self.validators = validators
+        self.tiles = TileCache(source, reach_m=radius + grid.reach_m + 5.0)
+        self.extent = MapExtent(source.bbox, self.tiles.reach_m)
+        self._dense: dict[int, DenseSearch] = {}
+        self.results: dict[str, LocalizationResult] = {}
+
+    def result(self, frame: FrameRef) -> LocalizationResult:
+        if frame.name in self.results:
+            return self.results[frame.name]
+        if frame.label_ids is None:
+            raise DatasetError(f"no gtFine labelIds for {frame.name}: the correction needs the ground truth")
+        check = check_frame(frame)
+        gps = check.vehicle.pose
+        self.extent.check(frame.name, gps)
+        labels = read_label_png(frame.label_ids, "labelIds")
+        validator = self.validators.get(check.camera, (labels.shape[1], labels.shape[0]))
+        tile = self.tiles.around(gps)
+        reference = validator.bev_frame(labels)
+        if self.method == "grid":
+            result = grid_search(validator, reference, tile, gps, self.radius)
+        else:
+            search = self._dense.get(id(validator))
+            if search is None:
+                search = self._dense[id(validator)] = DenseSearch(validator, self.radius)
+            result = search(reference, tile, gps)
+        self.results[frame.name] = result
+        return result
+
+    def pose(self, frame: FrameRef) -> GeoPose:
+        return self.result(frame).pose
