@@ -5,6 +5,7 @@ import argparse
 import math
 
 from ..errors import ConfigError
+from ..tools.monitor import monitor
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,16 +23,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.duration > 0:
         raise ConfigError(f"--duration must be positive, got {args.duration}")
-    import rclpy
-
-    from ..node.teardown import shut_down
-    from ..tools.monitor import run_monitor
-
-    rclpy.init()
-    node = None
-    try:
-        node = rclpy.create_node("mapval_monitor")
-        view = run_monitor(node, args.topic, args.prefix, args.duration, args.once)
-    finally:
-        shut_down(node)
+    view = monitor(args.topic, args.prefix, args.duration, args.once)
     return 0 if view.arrays or not args.once else 1

@@ -161,3 +161,18 @@ def run_monitor(node, topic: str = "/diagnostics", prefix: str = "", duration: f
     finally:
         node.destroy_subscription(subscription)
     return view
+
+
+def monitor(topic: str, prefix: str, duration: float, once: bool) -> DiagnosticsView:
+    """``mapval monitor``: rclpy started, a node of its own watching ``topic`` (see :func:`run_monitor`), all shut down."""
+    import rclpy
+
+    from ..node.teardown import shut_down
+
+    rclpy.init()
+    node = None
+    try:
+        node = rclpy.create_node("mapval_monitor")
+        return run_monitor(node, topic, prefix, duration, once)
+    finally:
+        shut_down(node)
