@@ -38,7 +38,9 @@ from mapval_ros.localize import DenseSearch, grid_search  # noqa: E402
 from mapval_ros.localize.search import along_across  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
 from mapval_ros.synth.generate import parse_size, sample_poses  # noqa: E402
-from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, place_parked_cars, render  # noqa: E402
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
+from mapval_ros.synth.world import GroundRaster, Pose2D, place_parked_cars  # noqa: E402
+from mapval_ros.synth.raycast import render  # noqa: E402
 from mapval_ros.synth.town import write_town  # noqa: E402
 from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
@@ -89,7 +91,7 @@ def main() -> int:
     if not maps:
         maps = [write_town(Path(os.environ.get("TMPDIR", "/tmp")) / "localize_bench_town.osm")]
     size = parse_size(args.size)
-    camera = CameraModel.from_json(DEFAULT_CALIBRATION).scaled(*size)
+    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(*size)
     validator = FrameValidator(camera, size)
     dense = DenseSearch(validator, args.radius)
     per_map = max(1, math.ceil(args.frames / len(maps)))

@@ -80,7 +80,8 @@ def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, li
     from mapval_ros.geo import GeoPose
     from mapval_ros.map import open_map
     from mapval_ros.synth.generate import sample_poses
-    from mapval_ros.synth.scene import GroundRaster, place_parked_cars, render
+    from mapval_ros.synth.world import GroundRaster, place_parked_cars
+    from mapval_ros.synth.raycast import render
     from mapval_ros.synth.town import write_town
 
     map_file = map_path or write_town(work / "town.osm")

@@ -270,7 +270,8 @@ class TownFrames:
         from mapval_ros.validation.camera import CameraModel
         from mapval_ros.map import open_map
         from mapval_ros.synth.generate import sample_poses, whole_map_tile
-        from mapval_ros.synth.scene import GroundRaster, place_parked_cars, render
+        from mapval_ros.synth.world import GroundRaster, place_parked_cars
+        from mapval_ros.synth.raycast import render
         from mapval_ros.synth.town import write_town
 
         self.map_file = map_file or write_town(Path(directory) / "town.osm")

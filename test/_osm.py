@@ -149,3 +149,14 @@ def write_josm_file(source: Path, path: Path, seed: int = 0, new_fraction: float
     objects = tuple(sorted(group, key=josm_order) for group in (nodes, ways, relations))
     path.write_text(_xml(objects, "'", "JOSM", " upload='false'"), encoding="utf-8")
     return path, deleted
+
+
+#: A straight north-south residential road (:func:`north_south`): its longitude and end latitudes.
+LON = 8.65
+LAT0, LAT1 = 49.87, 49.88
+
+
+def north_south(tmp_path: Path, width: str = "8") -> Path:
+    """``ns.osm`` in ``tmp_path``: the road from LAT0 to LAT1 along LON in ten segments, ``width`` tagged."""
+    nodes = {i + 1: (LAT0 + (LAT1 - LAT0) * i / 10, LON) for i in range(11)}
+    return write_osm(tmp_path / "ns.osm", nodes, [(100, list(nodes), {"highway": "residential", "width": width})])

@@ -82,8 +82,8 @@ def test_package_xml_lists_what_the_code_imports():
     for name, extra in PIP_EXTRA.values():
         assert name not in required
         assert name in {re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in requires if f'extra == "{extra}"' in r}
-    tests = imported_modules([*(PROJECT_ROOT / "test").glob("*.py")])
-    tests -= {"mapval_ros", "pytest", "conftest", *(p.stem for p in (PROJECT_ROOT / "test").glob("*.py"))}
+    tests = imported_modules([*(PROJECT_ROOT / "test").rglob("*.py")])
+    tests -= {"mapval_ros", "pytest", "conftest", *(p.stem for p in (PROJECT_ROOT / "test").rglob("*.py"))}
     assert set(PIP_TEST_ONLY) <= tests and not set(PIP_TEST_ONLY) & code
     test_depends = {e.text for e in root.findall("test_depend")}
     assert tests - set(ROSDEP_KEYS) - set(PIP_ONLY) - set(PIP_TEST_ONLY) - set(PIP_EXTRA) <= depends | test_depends

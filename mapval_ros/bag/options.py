@@ -6,7 +6,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Sequence
 
-from ..dataset import LABEL_ENCODINGS
+from ..validation.labels import LABEL_ENCODINGS
 from ..errors import MapvalError
 from . import messages as msgs
 

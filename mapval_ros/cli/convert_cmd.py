@@ -7,7 +7,8 @@ from pathlib import Path
 
 from ..bag.convert import BagSummary, convert
 from ..bag.options import COMPRESSIONS, IMAGE_MODES, BagError, ConvertOptions, TopicNames
-from ..dataset import ALL, FINE_SPLITS, LABEL_ENCODINGS
+from ..dataset import ALL, FINE_SPLITS
+from ..validation.labels import LABEL_ENCODINGS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..tools.demo import find_sample, generate_sample, prepare, run_demo, sample_at
+    from ..tools.demo import run_demo
+    from ..tools.demo_plan import find_sample, generate_sample, prepare, sample_at
 
     # Every input is checked before a process starts or a file is written.
     if args.map is not None and args.bag is None:

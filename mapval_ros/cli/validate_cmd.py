@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..dataset import (LABEL_ENCODINGS, FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image,
+from ..dataset import (FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image,
                        read_label_png)
 from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..dataset.caches import MapExtent, TileCache, ValidatorCache
@@ -35,6 +35,7 @@ from ..map import open_map
 from ..map.source import RoadSource
 from ..progress import Progress
 from ..validation.bev import BevGrid
+from ..validation.labels import LABEL_ENCODINGS
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",

@@ -8,12 +8,12 @@ frames (:mod:`.caches`); :mod:`.atomic_output` writes its output whole or not at
 """
 from .checks import MAX_LABEL_DOWNSCALE, FrameCheck, check_frame
 from .cityscapes import ALL, FINE_SPLITS, CityscapesDataset, FrameRef, find_predictions, parse_name
-from .images import LABEL_ENCODINGS, png_size, read_image, read_label_png
+from .images import png_size, read_image, read_label_png
 from .sources import PoseSource, VehiclePoses
 from .vehicle import VehicleState, read_vehicle, write_vehicle
 
 __all__ = [
-    "ALL", "FINE_SPLITS", "LABEL_ENCODINGS", "MAX_LABEL_DOWNSCALE", "CityscapesDataset", "FrameCheck", "FrameRef",
+    "ALL", "FINE_SPLITS", "MAX_LABEL_DOWNSCALE", "CityscapesDataset", "FrameCheck", "FrameRef",
     "PoseSource", "VehiclePoses", "VehicleState", "check_frame", "find_predictions", "parse_name", "png_size",
     "read_image", "read_label_png", "read_vehicle", "write_vehicle",
 ]

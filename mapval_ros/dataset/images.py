@@ -15,10 +15,8 @@ import cv2
 import numpy as np
 
 from ..errors import DatasetError
-from ..validation.labels import decode_labels, invalid_label_pixels
+from ..validation.labels import LABEL_ENCODINGS, decode_labels, invalid_label_pixels
 
-#: The label encodings a label PNG on disk can have (the ``--label-encoding`` choices).
-LABEL_ENCODINGS = ("labelIds", "trainIds", "color")
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_SIGNATURE = b"\xff\xd8\xff"
 

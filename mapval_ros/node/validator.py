@@ -20,90 +20,42 @@ cut ahead of need on the tile holder's own thread as fixes arrive.
 from __future__ import annotations
 
 import argparse
-import array
 import math
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
-import cv2
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from rclpy.utilities import remove_ros_args
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix, NavSatStatus
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix
 
+from ..errors import ConfigError, MapvalError
 from ..runtime.alarms import AlarmTracker, Level
-from ..runtime.compressed_image import compressed_to_rgb
-from ..errors import ConfigError, MapError, MapvalError
-from ..geo import quaternion_to_yaw
-from ..validation.labels import decode_labels
-from ..map import RoadSource, open_map
-from ..validation.metrics import metrics_text
-from ..runtime.pose_buffer import PoseBuffer
-from ..runtime.rosimage import ENCODINGS, image_to_array, to_rgb
-from ..runtime.tile_holder import TileHolder, TileState
-from .diagnostics import StatusBuilder, make_array
 from ..runtime.frame import FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
-from ..runtime.settings import NODE_NAME, SPECS, Settings, check_value, defaults, unknown_parameter
+from ..runtime.locate import frame_pose, frame_tile
+from ..runtime.mailbox import Mailbox
+from ..runtime.pose_buffer import PoseBuffer
+from ..runtime.settings import NODE_NAME, Settings
+from ..runtime.status import (INPUTS_TASK, VALIDATION_TASK, StatusBuilder, add_correction_values, add_counters,
+                              add_frame_values, inputs_status, stale_status, status_name)
+from ..runtime.tile_holder import TileHolder, map_opener
+from .diagnostics import make_array
+from .messages import (CameraImages, corrected_fix, fix_problem, heading_yaw, rgb8_image, segmentation_labels,
+                       stamp_seconds)
+from .parameters import changed_settings, declare_settings
+from .qos import input_events, subscription_qos
 from .teardown import shut_down, spin
 from .transport import use_shipped_profile
 from .usage import DESCRIPTION, usage_epilog
-
-#: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
-_ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
-_FIX_STATUS = {NavSatStatus.STATUS_NO_FIX: "NO_FIX"}
-#: Camera images kept for stamp matching: the frame usually comes a few tens of milliseconds after its image.
-_CAMERA_IMAGES_KEPT = 8
-
-
-def stamp_seconds(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
-class Mailbox:
-    """A bounded frame queue: ``put`` drops the oldest waiting frame when full (counted), ``take`` waits for one.
-
-    Capacity 1 is pure latest-wins; more rides out slow frames (one waiting for its fix, a GC pause,
-    a busy core) without a drop, at the price of that many frames of extra latency while it catches up.
-    """
-
-    def __init__(self, capacity: int) -> None:
-        self._cond = threading.Condition()
-        self._items: deque = deque()
-        self.capacity = capacity
-        self._closed = False
-        self.dropped = 0
-
-    def put(self, item: Any) -> None:
-        with self._cond:
-            while len(self._items) >= self.capacity:
-                self._items.popleft()
-                self.dropped += 1
-            self._items.append(item)
-            self._cond.notify()
-
-    def take(self, timeout: float) -> Any:
-        with self._cond:
-            if not self._items and not self._closed:
-                self._cond.wait(timeout)
-            return self._items.popleft() if self._items else None
-
-    def close(self) -> None:
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
 
 
 @dataclass
@@ -112,60 +64,39 @@ class _Arrival:
     received: float
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    spec = next(s for s in SPECS if s.name == name)
-    extra = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
-    desc = ParameterDescriptor(description=spec.description + extra, read_only=not spec.runtime)
-    if spec.low is not None:
-        if isinstance(spec.low, int) and isinstance(spec.high, int):
-            desc.integer_range = [IntegerRange(from_value=spec.low, to_value=spec.high, step=1)]
-        else:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    return desc
-
-
 class ValidatorNode(Node):
     """``mapval_validator``: see the module docstring and the README section on the node."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         # diagnostic_updater names statuses after the node as it runs (a remapped name included)
-        self._validation_name = f"{self.get_name()}: road validation"
-        self._inputs_name = f"{self.get_name()}: inputs"
-        for name, value in defaults().items():
-            self.declare_parameter(name, value, _descriptor(name))
-        # rclpy keeps the parameters of --params-file and -p in _parameter_overrides (there is no public getter);
-        # one the node never declared would otherwise be dropped without a word.
-        for name in self._parameter_overrides:
-            if not self.has_parameter(name):
-                raise ConfigError(unknown_parameter(name, self.list_parameters([], 0).names))
-        self.settings = Settings.from_values({p.name: p.value for p in self.get_parameters([s.name for s in SPECS])})
+        self._validation_name = status_name(self.get_name(), VALIDATION_TASK)
+        self._inputs_name = status_name(self.get_name(), INPUTS_TASK)
+        self.settings = declare_settings(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         s = self.settings
         self.poses = PoseBuffer(s.pose_rules())
         self.alarms = AlarmTracker(s.alarms, s.debounce)
         map_file = s["map_file"]
-        self.tiles = TileHolder(_map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.view_radius_m,
+        self.tiles = TileHolder(map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.view_radius_m,
                                 s["tile_prefetch_m"])
         self.processor = FrameProcessor(s)
 
-        qos = QoSProfile(depth=int(s["qos.depth"]), history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE if s["qos.reliability"] == "reliable"
-                         else ReliabilityPolicy.BEST_EFFORT)
+        qos = subscription_qos(s)
         self.inputs = InputMonitor({key: self.resolve_topic_name(key) for key in
                                     ("segmentation", "camera_info", "fix", "heading")})
         # The executor takes ready messages in subscription order: a fix that came with its frame is
         # stored (and its tile cut started) before the frame is queued, so the frame need not wait for it.
         self._sub_fix = self.create_subscription(NavSatFix, "fix", self._on_fix, qos,
-                                                 event_callbacks=self._qos_events("fix"))
+                                                 event_callbacks=self._input_events("fix"))
         self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos,
-                                                     event_callbacks=self._qos_events("heading"))
+                                                     event_callbacks=self._input_events("heading"))
         self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos,
-                                                  event_callbacks=self._qos_events("camera_info"))
+                                                  event_callbacks=self._input_events("camera_info"))
         self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos,
-                                                 event_callbacks=self._qos_events("segmentation"))
-        self._camera_images: dict[tuple[int, int], Image | CompressedImage] = {}
+                                                 event_callbacks=self._input_events("segmentation"))
+        self._camera_images = CameraImages()
         if s["camera_image"] and s["image_transport"] == "compressed":  # image_transport: <base topic>/compressed
             self.create_subscription(CompressedImage, f"{self.resolve_topic_name('image')}/compressed",
                                      self._on_camera_image, qos)
@@ -197,49 +128,24 @@ class ValidatorNode(Node):
 
     # -- parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        values = dict(self.settings.values)
-        for p in params:
-            reason = check_value(p.name, p.value)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-            values[p.name] = p.value
-        try:
-            settings = Settings.from_values(values)
-        except MapvalError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+        result, settings = changed_settings(self.settings, params)
+        if settings is None:
+            return result
         self.settings = settings
         self.poses.rules = settings.pose_rules()
         self.alarms.configure(settings.alarms, settings.debounce)
         self.processor.configure(settings)
-        return SetParametersResult(successful=True)
+        return result
 
-    def _qos_events(self, key: str) -> SubscriptionEventCallbacks:
-        """Say so when a publisher cannot connect (e.g. best-effort against our reliable) or messages are lost."""
-        reliability = self.settings["qos.reliability"]
-
-        def incompatible(info) -> None:
-            policy = qos_policy_name_from_kind(info.last_policy_kind)
-            reason = (f"a publisher's QoS is incompatible ({policy}); this subscription is {reliability}"
-                      + ("; set qos.reliability:=best_effort to accept best-effort publishers"
-                         if policy == "RELIABILITY" else ""))
-            self.inputs.reject(key, reason)
-            self.get_logger().warning(f"{self.inputs.inputs[key].topic}: {reason}")
-
-        def lost(info) -> None:
-            self.inputs.lost(key, info.total_count_change)
-
-        return SubscriptionEventCallbacks(incompatible_qos=incompatible, message_lost=lost)
+    def _input_events(self, key: str):
+        return input_events(self.inputs, key, self.settings["qos.reliability"], self.get_logger().warning)
 
     # -- callbacks: check and store, never process ------------------------------------------------
     def _on_segmentation(self, msg: Image) -> None:
         self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation")))
 
     def _on_camera_image(self, msg: Image | CompressedImage) -> None:
-        """Keep the last few camera images by stamp; the frame with the same stamp draws its overlay on one."""
-        images = self._camera_images
-        images[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
-        while len(images) > _CAMERA_IMAGES_KEPT:
-            images.pop(next(iter(images)))
+        self._camera_images.keep(msg)
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         self.inputs.arrived("camera_info")
@@ -294,53 +200,21 @@ class ValidatorNode(Node):
             report = self.alarms.update(outcome.metrics)
             for alarm in report.raised_now:
                 self.get_logger().warning(f"alarm raised: {alarm.message}")
-            if report.level != Level.OK:
-                status.summary(report.level, report.message)
-            else:
-                m = outcome.metrics
-                status.summary(Level.OK, metrics_text(m["ios"], m["iom"], m["dice"]))
-            if outcome.note:
-                status.merge_summary(Level.OK, outcome.note)
-            for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):
-                status.add(key, float(outcome.metrics[key]))
-            status.add("pose_age_s", outcome.pose_age_s)
-            status.add("processing_ms", processing_ms)
-            status.add("validate_ms", outcome.validate_ms)
-            # Degrees to 1e-8 (about 1 mm): diagnostic_updater's 6 significant digits would be 11 m.
-            status.add("latitude", f"{outcome.pose.lat:.8f}")
-            status.add("longitude", f"{outcome.pose.lon:.8f}")
-            status.add("yaw_rad", outcome.pose.yaw)
-            status.add("pose_interpolated", outcome.interpolated)
-            status.add("alarm_level", report.level.name)
-            status.add("alarms_raised", self.alarms.raised_count)
+            add_frame_values(status, outcome, report, self.alarms.raised_count, processing_ms)
             self._publish_overlays(msg, outcome, settings)
             if outcome.correction is not None:
-                self._publish_correction(msg, outcome, status)
+                add_correction_values(status, outcome.tracker, outcome.correction)
+                self._publish_correction(msg, outcome)
         else:
             status.add("processing_ms", processing_ms)
-        status.add("frames_processed", self.frames_processed)
-        status.add("frames_validated", self.frames_validated)
-        status.add("frames_dropped", self.mailbox.dropped)
-        status.add("pose_waits", self.poses.waits)
-        status.add("pose_wait_total_s", self.poses.wait_seconds)
-        status.add("tile_loads", self.tiles.loads)
-        status.add("tile_waits", self.tiles.waits)
-        status.add("tile_wait_total_s", self.tiles.wait_seconds)
-        tile = outcome.tile if outcome is not None else self.tiles.tile
-        if tile is not None:  # the tile this frame was validated on (a newer one may have arrived since)
-            status.add("tile_center", f"{tile.center_lat!r},{tile.center_lon!r}")
-        status.add("latency_ms", 1e3 * (time.monotonic() - arrival.received))
+        add_counters(status, self.frames_processed, self.frames_validated, self.mailbox.dropped, self.poses,
+                     self.tiles, outcome, 1e3 * (time.monotonic() - arrival.received))
         self._publish(msg.header.stamp, status)
 
     def _validate(self, msg: Image, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
         """The outcome of one frame, or None after putting the reason into ``status``."""
-        encoding = settings["label_encoding"]
         try:
-            if msg.encoding not in _ACCEPTED[encoding]:
-                raise MapvalError(f"image encoding {msg.encoding!r} does not carry label_encoding {encoding!r} "
-                                  f"(expected {' or '.join(_ACCEPTED[encoding])})")
-            pixels = image_to_array(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data)
-            labels = decode_labels(pixels, "color_bgr" if msg.encoding == "bgr8" else encoding)
+            labels = segmentation_labels(msg, settings["label_encoding"])
         except MapvalError as exc:
             self.inputs.reject("segmentation", str(exc))
             status.summary(Level.ERROR, f"segmentation rejected: {exc}")
@@ -358,28 +232,9 @@ class ValidatorNode(Node):
             self.inputs.reject("camera_info", str(exc))
             status.summary(Level.ERROR, f"camera_info unusable: {exc}")
             return None
-        stamp = stamp_seconds(msg.header.stamp)
-        match = self.poses.match(stamp)
-        if match.waiting_for and settings["pose_wait_s"] > 0:  # the frame overtook its fix or heading
-            waited = self.poses.wait_for(stamp, settings["pose_wait_s"], settings["stale_timeout_s"])
-            if waited > 0:
-                status.add("pose_wait_ms", 1e3 * waited)
-            match = self.poses.match(stamp)  # samples may have come meanwhile, waited for or not
-        if match.pose is None:
-            reasons = [match.reason]
-            for key in match.missing:
-                error = self.inputs.last_error(key)
-                if error:
-                    reasons.append(f"last {key} rejected: {error}")
-            status.summary(Level.WARN, "no pose for the frame: " + "; ".join(reasons))
-            if math.isfinite(match.age_s):
-                status.add("pose_age_s", match.age_s)
-            return None
-        found = self.tiles.tile_for(match.pose.lat, match.pose.lon, settings["tile_wait_s"])
-        if found.wait_s > 0:
-            status.add("tile_wait_ms", 1e3 * found.wait_s)
-        if found.state != TileState.READY:
-            status.summary(Level.ERROR if found.state == TileState.NO_MAP else Level.WARN, found.reason)
+        match = frame_pose(self.poses, self.inputs, stamp_seconds(msg.header.stamp), settings, status)
+        tile = frame_tile(self.tiles, match, settings, status) if match is not None else None
+        if tile is None:
             return None
         max_hz = settings["overlay_max_hz"]
         overlay_due = max_hz == 0 or time.monotonic() - self._last_overlay >= 1.0 / max_hz
@@ -390,7 +245,7 @@ class ValidatorNode(Node):
             self._last_overlay = time.monotonic()
         rgb = self._camera_rgb(msg, status) if want_camera else None
         try:
-            return self.processor.validate(camera, labels, found.tile, match, want_overlay, want_camera, rgb,
+            return self.processor.validate(camera, labels, tile, match, want_overlay, want_camera, rgb,
                                            stamp=stamp_seconds(msg.header.stamp))
         except MapvalError as exc:
             status.summary(Level.ERROR, f"validation failed: {exc}")
@@ -400,77 +255,25 @@ class ValidatorNode(Node):
         """The camera image with the frame's stamp as RGB at the mask's size, or None (overlay on label colours)."""
         if not self.settings["camera_image"]:
             return None
-        image = self._camera_images.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
-        if image is None:
-            status.add("camera_image", "none with the frame's stamp")
-            return None
-        try:
-            if isinstance(image, CompressedImage):
-                rgb = compressed_to_rgb(image.format, image.data)
-            else:
-                rgb = to_rgb(image_to_array(image.height, image.width, image.encoding, image.is_bigendian,
-                                            image.step, image.data), image.encoding)
-        except MapvalError as exc:
-            status.add("camera_image", f"rejected: {exc}")
-            return None
-        if rgb.shape[:2] != (msg.height, msg.width):
-            rgb = cv2.resize(rgb, (msg.width, msg.height), interpolation=cv2.INTER_AREA)
-        return np.ascontiguousarray(rgb)
+        rgb, why_not = self._camera_images.rgb_for(msg)
+        if rgb is None:
+            status.add("camera_image", why_not)
+        return rgb
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish_overlays(self, msg: Image, outcome: FrameOutcome, settings: Settings) -> None:
         for image, publisher in ((outcome.overlay, self.pub_overlay), (outcome.camera_overlay, self.pub_camera_overlay)):
-            if image is None:
-                continue
-            out = Image()
-            out.header = msg.header
-            out.height, out.width = int(image.shape[0]), int(image.shape[1])
-            out.encoding = "rgb8"
-            out.is_bigendian = 0
-            out.step = out.width * ENCODINGS["rgb8"].pixel_bytes
-            data = array.array("B")
-            data.frombytes(memoryview(image.reshape(-1)))  # one memcpy; assigning bytes would go element-wise
-            out.data = data
-            publisher.publish(out)
+            if image is not None:
+                publisher.publish(rgb8_image(msg.header, image))
 
-    def _publish_correction(self, msg: Image, outcome: FrameOutcome, status: StatusBuilder) -> None:
-        """``correction: self``: the tracker's state on the diagnostics, the tracked pose on ``~/corrected_fix``."""
-        tracker, result = outcome.tracker, outcome.correction
-        status.add("correction_accepted", tracker.accepted)
-        status.add("correction_rejected", tracker.rejected)
-        status.add("correction_last", tracker.last_reason)
-        status.add("correction_offset_east_m", float(tracker.offset[0]))
-        status.add("correction_offset_north_m", float(tracker.offset[1]))
-        status.add("correction_offset_yaw_rad", tracker.yaw_offset)
-        status.add("correction_ms", 1e3 * result.time_s)
-        if not tracker.initialised:
-            return  # nothing learnt yet: the tracked pose is the fix itself
-        fix = NavSatFix()
-        fix.header.stamp = msg.header.stamp
-        fix.header.frame_id = "base_link"  # the corrected position is the vehicle origin, not the antenna
-        fix.status.status = NavSatStatus.STATUS_FIX
-        fix.latitude, fix.longitude, fix.altitude = outcome.pose.lat, outcome.pose.lon, math.nan
-        cov = tracker.covariance
-        fix.position_covariance = [float(cov[0, 0]), float(cov[0, 1]), 0.0, float(cov[1, 0]), float(cov[1, 1]), 0.0,
-                                   0.0, 0.0, 0.0]
-        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_APPROXIMATED
-        self.pub_corrected_fix.publish(fix)
+    def _publish_correction(self, msg: Image, outcome: FrameOutcome) -> None:
+        """``correction: self``: the tracked pose on ``~/corrected_fix`` once the tracker has learnt an offset."""
+        if outcome.tracker.initialised:  # before, the tracked pose is the fix itself
+            self.pub_corrected_fix.publish(corrected_fix(msg.header.stamp, outcome.pose, outcome.tracker.covariance))
 
     def _inputs_status(self, settings: Settings, frame_id: str) -> StatusBuilder:
-        status = StatusBuilder(self._inputs_name, frame_id)
-        stale = self.inputs.stale(settings["stale_timeout_s"])
-        if stale:
-            status.summary(Level.STALE, "; ".join(stale))
-        else:
-            status.summary(Level.OK, "all inputs arriving")
-        for key, value in self.inputs.values():
-            status.add(key, value)
-        status.add("pose_resets", self.poses.resets)
-        status.add("pose_jumps", self.poses.jumps)
-        status.add("map_file", settings["map_file"])
-        if self.tiles.map_error:
-            status.merge_summary(Level.ERROR, f"no map: {self.tiles.map_error}")
-        return status
+        return inputs_status(self._inputs_name, frame_id, self.inputs, settings["stale_timeout_s"], self.poses,
+                             self.tiles, settings["map_file"])
 
     def _publish(self, stamp, validation: StatusBuilder) -> None:
         inputs = self._inputs_status(self.settings, validation.hardware_id)
@@ -489,15 +292,11 @@ class ValidatorNode(Node):
         seg_age = self.inputs.inputs["segmentation"].age_s(time.monotonic())
         if not math.isinf(seg_age) and seg_age < timeout:
             return  # frames are arriving; the worker publishes for each one
-        status = StatusBuilder(self._validation_name, last.hardware_id if last else "")
         reason = (f"no segmentation received on {self._sub_seg.topic_name}" if math.isinf(seg_age)
                   else f"no segmentation for {seg_age:.1f} s on {self._sub_seg.topic_name}")
         if self.tiles.map_error:
             reason += f"; no map: {self.tiles.map_error}"
-        status.summary(Level.STALE, reason)
-        if last is not None:
-            status.values = [kv for kv in last.values if kv[0] != "frames_dropped"]
-        status.add("frames_dropped", self.mailbox.dropped)
+        status = stale_status(self._validation_name, last, reason, self.mailbox.dropped)
         inputs = self._inputs_status(self.settings, status.hardware_id)
         with self._publish_lock:
             self.pub_diagnostics.publish(make_array(self.get_clock().now().to_msg(), [status, inputs]))
@@ -509,40 +308,6 @@ class ValidatorNode(Node):
         self._worker.join(timeout=5.0)
         self.tiles.close()
         super().destroy_node()
-
-
-def fix_problem(msg: NavSatFix) -> str:
-    """Why a fix cannot place the vehicle ("" when it can)."""
-    if msg.status.status < NavSatStatus.STATUS_FIX:
-        return f"status {_FIX_STATUS.get(msg.status.status, msg.status.status)}: no position"
-    if not (math.isfinite(msg.latitude) and math.isfinite(msg.longitude)):
-        return f"non-finite position: latitude {msg.latitude}, longitude {msg.longitude}"
-    if abs(msg.latitude) > 90.0 or abs(msg.longitude) > 180.0:
-        return f"position out of range: latitude {msg.latitude}, longitude {msg.longitude}"
-    return ""
-
-
-def heading_yaw(msg: Imu) -> float:
-    """ENU yaw of an Imu orientation; ValueError with the reason when it has none or is not a rotation."""
-    if msg.orientation_covariance[0] == -1.0:
-        raise ValueError("orientation_covariance[0] is -1: the message carries no orientation")
-    q = msg.orientation
-    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-    if math.isfinite(norm) and norm > 1e-9 and abs(norm - 1.0) > 0.01:
-        raise ValueError(f"orientation quaternion has norm {norm:.4g}, not 1: not a rotation")
-    return quaternion_to_yaw(q.x, q.y, q.z, q.w)
-
-
-def _map_opener(path: str, map_format: str) -> Callable[[], RoadSource]:
-    """What the tile holder opens the map with. The file is opened here, before the node spins: a map that
-    is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
-    An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
-    if not path:
-        def no_map() -> RoadSource:
-            raise MapError("parameter map_file is empty")
-        return no_map
-    source = open_map(Path(path), map_format=map_format)
-    return lambda: source
 
 
 def _argument_parser() -> argparse.ArgumentParser:

@@ -22,13 +22,12 @@ import yaml
 
 from .alarms import Debounce, MetricAlarm, default_alarms
 from ..errors import ConfigError
-from ..validation.labels import OCCLUDER_SETS
+from ..validation.labels import LABEL_ENCODINGS, OCCLUDER_SETS
 from ..map import MAP_FORMATS
 from .pose_buffer import PoseRules
 from ..resources import config_path
 
 NODE_NAME = "mapval_validator"
-LABEL_ENCODINGS = ("labelIds", "trainIds", "color")
 RELIABILITIES = ("reliable", "best_effort")
 CORRECTIONS = ("none", "self")
 #: image_transport's names for the two ways a camera image can come (its parameter is also image_transport).

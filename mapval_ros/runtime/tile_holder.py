@@ -35,10 +35,12 @@ import time
 from collections import deque
 from dataclasses import dataclass, replace
 from enum import Enum
+from pathlib import Path
 from typing import Callable, Protocol
 
-from ..errors import MapvalError
+from ..errors import MapError, MapvalError
 from ..geo import ground_distance_m
+from ..map import open_map
 from ..map.tile import MapTile
 
 
@@ -275,3 +277,15 @@ class TileHolder:
         with self._cond:
             self._closed = True
             self._cond.notify_all()
+
+
+def map_opener(path: str, map_format: str) -> Callable[[], RoadSourceLike]:
+    """What the tile holder opens the map with. The file is opened here, before the node spins: a map that
+    is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
+    An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
+    if not path:
+        def no_map() -> RoadSourceLike:
+            raise MapError("parameter map_file is empty")
+        return no_map
+    source = open_map(Path(path), map_format=map_format)
+    return lambda: source

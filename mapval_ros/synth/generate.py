@@ -27,8 +27,10 @@ from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
 from ..map import RoadSource, open_map
 from ..map.tile import MapTile
-from .scene import (DEFAULT_CALIBRATION, ERROR_PATCH_M, GroundRaster, Pose2D, inject_error, palette_bgr,
-                    place_parked_cars, render)
+from ..validation.camera import EXAMPLE_CALIBRATION
+from .injection import ERROR_PATCH_M, inject_error
+from .world import GroundRaster, Pose2D, place_parked_cars
+from .raycast import palette_bgr, render
 from .town import write_town
 
 TRUTH_FILE = "synth_truth.json"
@@ -205,7 +207,7 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
     if not _CITY.match(city):
         raise ConfigError(f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), "
                           f"not {city!r}")
-    native = CameraModel.from_json(calibration or DEFAULT_CALIBRATION)
+    native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
     camera = native if size == native.image_size else native.scaled(*size)
     camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
 

@@ -20,6 +20,12 @@ import numpy as np
 from ..errors import CalibrationError
 
 DEFAULT_IMAGE_SIZE = (2048, 1024)
+#: A real Cityscapes calibration (``camera/aachen_000001_000019_camera.json``), the example camera everywhere
+#: one is needed without a dataset: the generated scenes, the shipped node parameters, tests and benches.
+EXAMPLE_CALIBRATION: dict = {
+    "extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1, "yaw": -0.0195, "z": 1.22},
+    "intrinsic": {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137},
+}
 _EXTRINSIC = ("pitch", "roll", "yaw", "x", "y", "z")
 _INTRINSIC = ("fx", "fy", "u0", "v0")
 #: Where a camera on a vehicle can be (vehicle frame, metres and radians); the node's parameter ranges are these.

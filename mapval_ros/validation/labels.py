@@ -71,13 +71,18 @@ LABELS: tuple[Label, ...] = (
     Label("license plate", -1, -1, "vehicle", 7, False, True, (0, 0, 142)),
 )
 
+#: Label id by Cityscapes name: code names a label (``NAME_TO_ID["car"]``), never its number.
 NAME_TO_ID: dict[str, int] = {label.name: label.id for label in LABELS}
-UNLABELED = 0
-EGO_VEHICLE = 1
-ROAD = 7
+UNLABELED = NAME_TO_ID["unlabeled"]
+EGO_VEHICLE = NAME_TO_ID["ego vehicle"]
+ROAD = NAME_TO_ID["road"]
 #: How license plate (id −1) appears in a uint8 labelIds image.
 LICENSE_PLATE_U8 = 255
-ENCODINGS = ("labelIds", "trainIds", "color", "color_bgr")
+#: The encodings a label image can have, on disk or in a message (the ``--label-encoding`` and
+#: ``label_encoding`` choices).
+LABEL_ENCODINGS = ("labelIds", "trainIds", "color")
+#: What :func:`decode_labels` reads: those, and colour in OpenCV's BGR channel order.
+ENCODINGS = LABEL_ENCODINGS + ("color_bgr",)
 
 
 def _u8(label_id: int) -> int:

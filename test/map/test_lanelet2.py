@@ -17,6 +17,7 @@ import pytest
 import shapely
 from pyproj import Transformer
 
+from conftest import PROJECT_ROOT
 from _lanelet2 import (BICYCLE_LANE_AREA_M2, CROSSING_WIDTH_M, DRIVABLE, LANE_WIDTH_M, ORIGIN, ROAD_LENGTH_M,
                        TWO_LANE_AREA_M2, rectangle, reference_lanelets, two_lane_road)
 from mapval_ros.cli import main
@@ -171,7 +172,7 @@ def test_drivable_subtypes_are_configurable(tmp_path: Path, lanelet2_library: No
     only_bikes = replace(default, lanelet_subtypes=("bicycle_lane",))
     assert open_map(path, only_bikes).stats.road_lanelets == 1
     bad = tmp_path / "roads.yaml"
-    text = Path(__file__).resolve().parent.parent.joinpath("config", "roads.yaml").read_text()
+    text = PROJECT_ROOT.joinpath("config", "roads.yaml").read_text()
     bad.write_text(text.replace("lanelet_subtypes: [road, highway, bus_lane, play_street, emergency_lane]",
                                 "lanelet_subtypes: road"))
     with pytest.raises(Exception, match="lanelet_subtypes must be a non-empty list"):

@@ -10,7 +10,8 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from mapval_ros.errors import CalibrationError
 from mapval_ros.geo import yaw_to_quaternion
 from mapval_ros.runtime.frame import camera_from_info
-from mapval_ros.node.validator import Mailbox, fix_problem, heading_yaw
+from mapval_ros.node.messages import fix_problem, heading_yaw
+from mapval_ros.runtime.mailbox import Mailbox
 
 K = [2262.52, 0.0, 1096.98, 0.0, 2265.30, 513.137, 0.0, 0.0, 1.0]
 EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}

@@ -12,7 +12,9 @@ from mapval_ros.localize import DenseSearch
 from mapval_ros.localize.result import NO_ROAD_IN_RADIUS, LocalizationResult
 from mapval_ros.localize.tracker import OffsetTracker
 from mapval_ros.map import open_map
-from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, render
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
+from mapval_ros.synth.world import GroundRaster, Pose2D
+from mapval_ros.synth.raycast import render
 from mapval_ros.validation.validator import FrameValidator
 
 from _osm import CROSSROADS, local_roads
@@ -90,7 +92,7 @@ def test_dense_results_on_a_drive_converge(tmp_path):
     lat, lon = 49.87, 8.65
     tile = open_map(local_roads(tmp_path / "cross.osm", lat, lon, CROSSROADS, [[1, 2, 3], [4, 2, 5]], 8)).tile(
         lat, lon, 400.0)
-    validator = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), (1024, 512))
+    validator = FrameValidator(CameraModel.from_json(EXAMPLE_CALIBRATION), (1024, 512))
     search = DenseSearch(validator, 5.0)
     tracker = OffsetTracker()
     bias = np.array([1.2, -2.0])
@@ -117,7 +119,7 @@ def test_self_correction_follows_a_drive_and_resets_when_time_goes_back(tmp_path
     lat, lon = 49.87, 8.65
     points = ((0.0, -300.0), (0.0, 300.0), (-300.0, 40.0), (300.0, 40.0))  # a street, and one crossing 40 m north
     tile = open_map(local_roads(tmp_path / "t.osm", lat, lon, points, [[1, 2], [3, 4]], 7)).tile(lat, lon, 400.0)
-    validator = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), (1024, 512))
+    validator = FrameValidator(CameraModel.from_json(EXAMPLE_CALIBRATION), (1024, 512))
     correction = SelfCorrection()
     bias = (2.5, -1.0)
     yaw = math.pi / 2

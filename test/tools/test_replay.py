@@ -18,9 +18,11 @@ from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.plan import START_NS
 from mapval_ros.tools.replay import ReplayError, ReplayOptions, parse_remaps
 
-from test_convert import make_dataset
+from _datasets import make_dataset
 
-PROBE = Path(__file__).resolve().parent / "replay_probe.py"
+from conftest import PROJECT_ROOT
+
+PROBE = PROJECT_ROOT / "test" / "replay_probe.py"
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import BagError, ConvertOptions
 from mapval_ros.bag.partial import LOCK_FILE, PartialBag
 
-from test_convert import make_dataset
+from _datasets import make_dataset
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import PROJECT_ROOT
 from _node_probe import ros_env
 
-from mapval_ros.tools.demo import DemoPlan, Sample, node_command, replayed_topics
+from mapval_ros.tools.demo import node_command, replayed_topics
+from mapval_ros.tools.demo_plan import DemoPlan, Sample
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +123,7 @@ def test_without_bags_the_demo_makes_the_same_sample(tmp_path) -> None:
     """An install without bags/ generates the sample: the same messages and map, so the same alarms."""
     from rosbags.rosbag2 import Reader
 
-    from mapval_ros.tools.demo import generate_sample
+    from mapval_ros.tools.demo_plan import generate_sample
 
     def messages(bag):
         with Reader(bag) as reader:

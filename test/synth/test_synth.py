@@ -13,8 +13,10 @@ from mapval_ros.errors import ConfigError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.synth.generate import ErrorSpec, parse_errors, parse_size, read_truth, synthesize
-from mapval_ros.synth.scene import (BORDER, BUILDING, CAR, DEFAULT_CALIBRATION, EGO_VEHICLE, SKY, GroundRaster,
-                                    ParkedCar, Pose2D, ego_mask, render)
+from mapval_ros.synth.raycast import BORDER, CAR, SKY, ego_mask, render
+from mapval_ros.synth.world import BUILDING, GroundRaster, ParkedCar, Pose2D
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
+from mapval_ros.validation.labels import EGO_VEHICLE
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
 
 from _osm import local_roads
@@ -81,7 +83,7 @@ def test_town_has_the_promised_features(town):
 def test_straight_road_width_in_the_image_matches_the_projection(tmp_path):
     """Hand-worked: a 6 m road straight ahead; the labels' road edges on a row are where the camera projects them."""
     tile = _roads(tmp_path, width=6.0)
-    camera = CameraModel.from_json(DEFAULT_CALIBRATION).scaled(1024, 512)
+    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(1024, 512)
     # Heading north along the road, on its centre line (x = 0 in the tile frame, which is centred on the road).
     pose = Pose2D(0.0, -20.0, math.pi / 2)
     raster = GroundRaster(tile, pose.x, pose.y)
@@ -107,7 +109,7 @@ def test_straight_road_width_in_the_image_matches_the_projection(tmp_path):
 
 def test_heading_east_sees_the_north_south_road_crossing(tmp_path):
     tile = _roads(tmp_path, width=8.0, cross=True)
-    camera = CameraModel.from_json(DEFAULT_CALIBRATION).scaled(1024, 512)
+    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(1024, 512)
     # On the side road 15 m west of the north-south road, heading east: it crosses the view 15 m ahead.
     pose = Pose2D(-15.0, 0.0, 0.0)
     frame = render(camera, GroundRaster(tile, pose.x, pose.y), [], pose, np.random.default_rng(0))
@@ -126,7 +128,7 @@ def test_heading_east_sees_the_north_south_road_crossing(tmp_path):
 
 def test_parked_car_occludes_the_road_behind_it(tmp_path):
     tile = _roads(tmp_path, width=8.0)
-    camera = CameraModel.from_json(DEFAULT_CALIBRATION).scaled(512, 256)
+    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(512, 256)
     pose = Pose2D(0.0, -20.0, math.pi / 2)
     car = ParkedCar(x=-2.0, y=0.0, yaw=math.pi / 2, length=4.5, width=1.8, height=1.5, color=(200, 0, 0))
     raster = GroundRaster(tile, pose.x, pose.y)
@@ -172,7 +174,7 @@ def test_synth_dataset_layout_truths_and_noise(tmp_path):
     rgb = cv2.imread(str(refs[0].image))
     assert rgb.shape == (256, 512, 3) and rgb.std() > 10
     # The camera JSON is the full-size aachen calibration, as Cityscapes ships it.
-    assert json.loads(refs[0].camera.read_text()) == DEFAULT_CALIBRATION
+    assert json.loads(refs[0].camera.read_text()) == EXAMPLE_CALIBRATION
     truth = read_truth(root)
     assert [truth[r.name]["errors"][0]["kind"] if truth[r.name]["errors"] else "none" for r in refs] == ["fp", "fn", "none"]
     frame = LocalFrame(TOWN_LAT, TOWN_LON)
@@ -259,4 +261,4 @@ def test_synth_default_schedule_is_fp_fn_none_of_8x3(tmp_path):
 
 def test_default_calibration_is_the_real_aachen_file(cityscapes_dir):
     real = json.loads((cityscapes_dir / "camera" / "aachen_000001_000019_camera.json").read_text())
-    assert real == DEFAULT_CALIBRATION
+    assert real == EXAMPLE_CALIBRATION

@@ -4,10 +4,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -24,44 +22,8 @@ from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
 from mapval_ros.bag.plan import START_NS
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.dataset import VehicleState, write_vehicle
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-
-CAMERA = {"extrinsic": {"baseline": 0.22, "pitch": 0.038, "roll": 0.0, "yaw": -0.0195, "x": 1.7, "y": 0.1, "z": 1.22},
-          "intrinsic": {"fx": 2262.52, "fy": 2265.3, "u0": 1096.98, "v0": 513.137}}
-#: Compass headings of the three frames: north-bound, east-bound, south-west-bound.
-HEADINGS = (0.0, 90.0, 225.0)
-SIZE = (128, 64)  # the calibrated 2048×1024 divided by 16
-
-
-def _frame_files(root: Path, split: str, city: str, name: str) -> dict[str, Path]:
-    return {folder: root / folder / split / city / f"{name}{suffix}" for folder, suffix in (
-        ("leftImg8bit", "_leftImg8bit.png"), ("gtFine", "_gtFine_labelIds.png"),
-        ("camera", "_camera.json"), ("vehicle", "_vehicle.json"))}
-
-
-def make_dataset(root: Path, city: str = "testcity", frames: int = 3, size: tuple[int, int] = SIZE,
-                 camera: dict | None = None, seed: int = 0) -> list[str]:
-    """A Cityscapes-layout dataset of real PNG/JSON files; labelIds predictions in root/predictions."""
-    rng = np.random.default_rng(seed)
-    width, height = size
-    names = []
-    for i in range(frames):
-        name = f"{city}_{i:06d}_000019"
-        files = _frame_files(root, "train", city, name)
-        for path in files.values():
-            path.parent.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(files["leftImg8bit"]), rng.integers(0, 256, (height, width, 3), dtype=np.uint8))
-        cv2.imwrite(str(files["gtFine"]), rng.integers(0, 34, (height, width), dtype=np.uint8))
-        files["camera"].write_text(json.dumps(camera or CAMERA))
-        write_vehicle(files["vehicle"], VehicleState(49.8721 + 1e-4 * i, 8.6512 - 1e-4 * i,
-                                                     HEADINGS[i % len(HEADINGS)], 4.5 + i, 0.01 * i, 11.0))
-        prediction = root / "predictions" / city / f"{name}_pred_labelIds.png"
-        prediction.parent.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(prediction), rng.integers(0, 34, (height, width), dtype=np.uint8))
-        names.append(name)
-    return names
+from _datasets import CAMERA, SIZE, frame_files, make_dataset
 
 
 def read_bag(path: Path) -> dict[str, list]:
@@ -202,7 +164,7 @@ def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
     assert summary.statistics.message_start_time == START_NS
     assert summary.statistics.message_end_time == START_NS + 1_000_000_000
     for k, name in enumerate(names):
-        files = _frame_files(root, "train", "testcity", name)
+        files = frame_files(root, "train", "testcity", name)
         rgb = cv2.imread(str(files["leftImg8bit"]))[:, :, ::-1]
         labels = cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED)
         prediction = cv2.imread(str(root / "predictions/testcity" / f"{name}_pred_labelIds.png"), cv2.IMREAD_UNCHANGED)
@@ -368,7 +330,7 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
     assert summary.frames == frames
     bag = read_bag(tmp_path / "bags" / "testcity")
     for name, (_, gt), (_, image) in zip(names, bag["/segmentation/ground_truth"], bag["/camera/image_raw"]):
-        files = _frame_files(tmp_path / "cs", "train", "testcity", name)
+        files = frame_files(tmp_path / "cs", "train", "testcity", name)
         assert bytes(gt.data) == cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED).tobytes()
         assert bytes(image.data) == cv2.imread(str(files["leftImg8bit"]), cv2.IMREAD_COLOR_RGB).tobytes()
     # 2 workers, 5 slots: frame 6 is the first placed from a frame of the steady size (frame 1; frame 0 also
@@ -430,7 +392,7 @@ def test_frames_with_implausible_fields_are_skipped_with_their_reasons(tmp_path:
     """The dataset reader's plausibility check (check_frame) in the converter: no fx 1e308 or fix at 0,0 in a bag."""
     root = tmp_path / "cs"
     names = make_dataset(root, frames=5)
-    files = [_frame_files(root, "train", "testcity", name) for name in names]
+    files = [frame_files(root, "train", "testcity", name) for name in names]
     camera = json.loads(json.dumps(CAMERA))
     camera["intrinsic"]["fx"] = 1e308
     files[0]["camera"].write_text(json.dumps(camera))

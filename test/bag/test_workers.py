@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from mapval_ros.bag.workers import OrderedWorkers, WorkerError
-from test_convert import PROJECT_ROOT, make_dataset
+from _datasets import make_dataset
+from conftest import PROJECT_ROOT
 
 
 @pytest.fixture

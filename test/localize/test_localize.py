@@ -23,7 +23,9 @@ from mapval_ros.localize.search import along_across
 from mapval_ros.map import open_map
 from mapval_ros.validation.metrics import BevFrame
 from mapval_ros.synth.generate import read_truth, synthesize
-from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, render
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
+from mapval_ros.synth.world import GroundRaster, Pose2D
+from mapval_ros.synth.raycast import render
 from mapval_ros.validation.validator import FrameValidator
 
 from _osm import CROSSROADS, local_roads
@@ -57,7 +59,7 @@ def _scenes(root, map_path, frames, seed):
 
 @pytest.fixture(scope="module")
 def validator():
-    return FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), SIZE)
+    return FrameValidator(CameraModel.from_json(EXAMPLE_CALIBRATION), SIZE)
 
 
 @pytest.fixture(scope="module")
@@ -264,7 +266,7 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
 def test_dense_with_odd_grid_dimensions(handmade):
     """An odd number of BEV rows and columns (coarse blocks padded, coarse grid off-centre) corrects as well."""
     from mapval_ros.validation.bev import BevGrid
-    odd = FrameValidator(CameraModel.from_json(DEFAULT_CALIBRATION), SIZE, grid=BevGrid(5.0, 40.0, 18.1, 0.2))
+    odd = FrameValidator(CameraModel.from_json(EXAMPLE_CALIBRATION), SIZE, grid=BevGrid(5.0, 40.0, 18.1, 0.2))
     assert odd.grid.rows % 2 and odd.grid.cols % 2
     tile, labels, true = handmade["cross"]
     result = DenseSearch(odd, 10.0)(odd.bev_frame(labels), tile, _shifted(tile, true, -2.2, 3.1))

@@ -29,7 +29,7 @@ from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.reader import BagReader
 
 from _mutants import mutate_mcap, mutate_metadata_yaml
-from test_convert import make_dataset
+from _datasets import make_dataset
 
 SETTINGS = dict(derandomize=True, database=None, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

@@ -17,6 +17,7 @@ from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile
 from mapval_ros.resources import config_path
 from mapval_ros.synth.town import write_town
 
+from conftest import PROJECT_ROOT
 from _node_probe import ros_env
 
 SHIPPED_SEGMENT = 16 * 1024 * 1024
@@ -86,7 +87,7 @@ def run_and_look(args: list[str], env: dict[str, str], log: Path, started: str =
 
 @pytest.fixture(scope="module")
 def bag() -> Path:
-    found = sorted((Path(__file__).resolve().parents[1] / "bags").rglob("metadata.yaml"))
+    found = sorted((PROJECT_ROOT / "bags").rglob("metadata.yaml"))
     if not found:
         pytest.skip("no sample bag in bags/")
     return found[0].parent

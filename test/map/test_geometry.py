@@ -1,8 +1,6 @@
 """Map geometry on small hand-written OSM files: conventions, areas, caps and joins, cut ways, exclusions."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import shapely
@@ -11,17 +9,9 @@ from pyproj import Geod
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 
-from _osm import write_osm
+from _osm import LAT0, LAT1, LON, north_south, write_osm
 
 GEOD = Geod(ellps="WGS84")
-
-LON = 8.65
-LAT0, LAT1 = 49.87, 49.88
-
-
-def north_south(tmp_path: Path, width: str = "8") -> Path:
-    nodes = {i + 1: (LAT0 + (LAT1 - LAT0) * i / 10, LON) for i in range(11)}
-    return write_osm(tmp_path / "ns.osm", nodes, [(100, list(nodes), {"highway": "residential", "width": width})])
 
 
 def test_north_south_road_lies_on_the_local_y_axis(tmp_path):

@@ -16,7 +16,7 @@ from mapval_ros.bag.metadata import BagReadError
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.reader import BagReader
 
-from test_convert import make_dataset
+from _datasets import make_dataset
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mapval_ros.cli import main
-from test_map_geometry import LAT0, LAT1, LON, north_south
+from _osm import LAT0, LAT1, LON, north_south
 
 
 def test_info_json_has_the_documented_keys(osm_dir, capsys):
