@@ -32,16 +32,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.validation.camera import CameraModel  # noqa: E402
 from mapval_ros.geo import GeoPose  # noqa: E402
 from mapval_ros.localize import DenseSearch, grid_search  # noqa: E402
 from mapval_ros.localize.search import along_across  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
 from mapval_ros.synth.generate import parse_size, sample_poses  # noqa: E402
-from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
-from mapval_ros.synth.world import GroundRaster, Pose2D, place_parked_cars  # noqa: E402
 from mapval_ros.synth.raycast import render  # noqa: E402
 from mapval_ros.synth.town import write_town  # noqa: E402
+from mapval_ros.synth.world import GroundRaster, Pose2D, place_parked_cars  # noqa: E402
+from mapval_ros.validation.camera import CameraModel  # noqa: E402
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
 from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
 OSM = ROOT.parent / "shared" / "data" / "osm"

@@ -50,13 +50,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile  # noqa: E402
+from mapval_ros.runtime.settings import NODE_NAME  # noqa: E402
+from mapval_ros.runtime.status import VALIDATION_TASK, status_name  # noqa: E402
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
 from transport_bench import FASTDDS_DEFAULTS  # noqa: E402  (beside this script)
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-VALIDATION = "mapval_validator: road validation"
+VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
 NOOP_ANSWER = "mapval_noop: answer"
-CALIBRATION = {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}
-EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+CALIBRATION = EXAMPLE_CALIBRATION["intrinsic"]
+EXTRINSIC = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "baseline"}
 DEFAULT_TILE_RADIUS_M = 400.0
 VIEW_RADIUS_M = math.hypot(40.0, 18.0)
 DRIVE_SPEED_MPS = 15.0
@@ -168,7 +171,7 @@ class Bench:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=100))
         self.overlay_count = 0
         if overlays:
-            for topic in ("/mapval_validator/overlay", "/mapval_validator/overlay_camera"):
+            for topic in (f"/{NODE_NAME}/overlay", f"/{NODE_NAME}/overlay_camera"):
                 self.node.create_subscription(Image, topic, self._on_overlay, QoSProfile(depth=2))
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)

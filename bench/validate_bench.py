@@ -30,25 +30,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.validation.bev import BevGrid  # noqa: E402
-from mapval_ros.validation.camera import CameraModel  # noqa: E402
 from mapval_ros.geo import GeoPose  # noqa: E402
-from mapval_ros.validation.labels import decode_labels  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
+from mapval_ros.validation.bev import BevGrid  # noqa: E402
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel  # noqa: E402
+from mapval_ros.validation.labels import NAME_TO_ID, decode_labels  # noqa: E402
 from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
-AACHEN = {"extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1,
-                        "yaw": -0.0195, "z": 1.22},
-          "intrinsic": {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}}
 
 
 def synthetic_labels(cam: CameraModel) -> np.ndarray:
     """A 7 m road straight ahead, sidewalk beside it, sky above the horizon."""
     u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
     x, y, down = cam.ground_points(u, v)
-    labels = np.full(u.shape, 23, dtype=np.uint8)
-    labels[down] = np.where(np.abs(y[down]) < 3.5, 7, 8)
+    labels = np.full(u.shape, NAME_TO_ID["sky"], dtype=np.uint8)
+    labels[down] = np.where(np.abs(y[down]) < 3.5, NAME_TO_ID["road"], NAME_TO_ID["sidewalk"])
     return labels
 
 
@@ -99,7 +96,7 @@ def main() -> int:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
 
-    cam = CameraModel.from_json(AACHEN)
+    cam = CameraModel.from_json(EXAMPLE_CALIBRATION)
     if args.labels.is_file():
         rgb = cv2.cvtColor(cv2.imread(str(args.labels)), cv2.COLOR_BGR2RGB)
         decode_labels(rgb[:1, :1], "color")  # builds the packed-RGB table once

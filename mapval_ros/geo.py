@@ -29,8 +29,8 @@ class LocalFrame:
         self.lat0 = float(lat0)
         self.lon0 = float(lon0)
         # An explicit PROJ pipeline (degrees -> tmerc metres): the same numbers as
-        # from_crs("EPSG:4326", tmerc) but built in ~0.1 ms instead of ~30 ms (no CRS
-        # database search), which matters because every map tile makes a new frame.
+        # from_crs("EPSG:4326", tmerc) but built without a search of the CRS database,
+        # which matters because every map tile makes a new frame.
         tmerc = f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84"
         deg = "+proj=unitconvert +xy_in=deg +xy_out=rad"
         self._forward = Transformer.from_pipeline(f"+proj=pipeline +step {deg} +step {tmerc}")

@@ -33,6 +33,9 @@ from mapval_ros.node.diagnostics import values_of as values
 from mapval_ros.node.teardown import shut_down
 from mapval_ros.resources import config_path
 from mapval_ros.runtime.rosimage import array_to_image
+from mapval_ros.runtime.settings import NODE_NAME
+from mapval_ros.runtime.status import INPUTS_TASK, VALIDATION_TASK, status_name
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
 #: A DDS domain of this test run's own, so nodes of other test runs on this machine are not in our graph.
 DOMAIN_ID = os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
@@ -41,12 +44,12 @@ DOMAIN_ID = os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 #: samples (also small ones like fixes on the same connection) only hundreds of milliseconds later.
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds_localhost.xml")))
 
-CALIBRATION = {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137}
-EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+CALIBRATION = EXAMPLE_CALIBRATION["intrinsic"]
+EXTRINSIC = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "baseline"}
 REMAPS = ["-r", "segmentation:=/probe/segmentation", "-r", "camera_info:=/probe/camera_info",
           "-r", "fix:=/probe/fix", "-r", "heading:=/probe/heading", "-r", "image:=/probe/image"]
-VALIDATION = "mapval_validator: road validation"
-INPUTS = "mapval_validator: inputs"
+VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
+INPUTS = status_name(NODE_NAME, INPUTS_TASK)
 
 
 def to_time(stamp: float) -> Time:
@@ -143,8 +146,8 @@ class Probe:
         self._cond = threading.Condition()
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=200))
         if overlays:
-            self.node.create_subscription(Image, "/mapval_validator/overlay", lambda m: self._on_overlay("bev", m), 10)
-            self.node.create_subscription(Image, "/mapval_validator/overlay_camera",
+            self.node.create_subscription(Image, f"/{NODE_NAME}/overlay", lambda m: self._on_overlay("bev", m), 10)
+            self.node.create_subscription(Image, f"/{NODE_NAME}/overlay_camera",
                                           lambda m: self._on_overlay("camera", m), 10)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -180,7 +183,7 @@ class Probe:
         """Discovery: every input matched by the node and its outputs matched by us."""
         pubs = [self.pub_seg, self.pub_info, self.pub_fix, self.pub_heading]
         self.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs)
-                  and (not overlays or self.node.count_publishers("/mapval_validator/overlay") > 0)
+                  and (not overlays or self.node.count_publishers(f"/{NODE_NAME}/overlay") > 0)
                   and self.node.count_publishers("/diagnostics") > 0, timeout, "the node's topics to match")
 
     def send_pose(self, stamp: float, pose: GeoPose) -> None:
@@ -223,7 +226,7 @@ class Probe:
             assert status.message.startswith(("no camera_info", "no pose")), status.message
         raise AssertionError(f"no frame validated in {attempts} attempts")
 
-    def set_parameter(self, name: str, value, node: str = "mapval_validator"):
+    def set_parameter(self, name: str, value, node: str = NODE_NAME):
         """Set one parameter of ``node`` through its parameter services; the SetParametersResult."""
         client = AsyncParameterClient(self.node, node)
         assert client.wait_for_services(timeout_sec=20), f"{node}'s parameter services"

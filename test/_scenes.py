@@ -7,22 +7,19 @@ import math
 import numpy as np
 import shapely
 
-from mapval_ros.validation.camera import CameraModel
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.map.tile import MapTile, RoadSegments
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
+from mapval_ros.validation.labels import NAME_TO_ID
 
 LAT, LON = 49.8728, 8.6512  # Darmstadt
 
-AACHEN = {
-    "extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1,
-                  "yaw": -0.0195, "z": 1.22},
-    "intrinsic": {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137},
-}
-ROAD, SIDEWALK, BUILDING, FENCE, SKY, CAR, VEGETATION, EGO = 7, 8, 11, 13, 23, 26, 21, 1
+ROAD, SIDEWALK, BUILDING, FENCE, SKY, CAR, VEGETATION, EGO = (NAME_TO_ID[name] for name in (
+    "road", "sidewalk", "building", "fence", "sky", "car", "vegetation", "ego vehicle"))
 
 
 def camera(width: int = 2048, height: int = 1024) -> CameraModel:
-    cam = CameraModel.from_json(AACHEN)
+    cam = CameraModel.from_json(EXAMPLE_CALIBRATION)
     return cam if (width, height) == cam.image_size else cam.scaled(width, height)
 
 

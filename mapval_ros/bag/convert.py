@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..validation.camera import CameraModel
 from ..dataset import CityscapesDataset, find_predictions
 from ..errors import CalibrationError, DatasetError
 from ..localize.poses import read_poses
 from ..progress import Progress
+from ..validation.camera import CameraModel
 from . import messages as msgs
 from .direct_file import address_of
 from .frames import PARAMS_FILE, FrameJob, params_yaml, tf_static_message

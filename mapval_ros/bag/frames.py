@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..validation.camera import CameraModel
 from ..dataset import FrameRef, read_image, read_label_png
 from ..errors import DatasetError
 from ..geo import GeoPose, yaw_to_quaternion
 from ..runtime.settings import NODE_NAME
+from ..validation.camera import CameraModel
 from . import messages as msgs
 from . import png
 

@@ -6,8 +6,8 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Sequence
 
-from ..validation.labels import LABEL_ENCODINGS
 from ..errors import MapvalError
+from ..validation.labels import LABEL_ENCODINGS
 from . import messages as msgs
 
 COMPRESSIONS = ("none", "zstd")
@@ -24,7 +24,7 @@ class BagError(MapvalError):
 
 @dataclass(frozen=True)
 class TopicNames:
-    """The topic of each stream; the defaults are those of the issue and the node."""
+    """The topic of each stream; the demo remaps the node's inputs onto the defaults."""
 
     image: str = "/camera/image_raw"
     camera_info: str = "/camera/camera_info"

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..validation.camera import CameraModel
 from ..dataset import CityscapesDataset, FrameRef, check_frame
 from ..errors import CalibrationError, DatasetError
 from ..geo import GeoPose
+from ..validation.camera import CameraModel
 from .frames import PARAMS_FILE, FrameJob
 from .options import ConvertOptions
 

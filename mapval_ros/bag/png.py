@@ -3,7 +3,7 @@
 ``--images png`` stores the dataset's PNG files as they are, so nothing
 decodes them; a bit flip or a truncated file is still caught here, by the
 CRC every PNG chunk carries (CRC-32 of its type and data) and the IEND chunk
-that ends every PNG: about 0.2 ms for a 2 MB file, against ~50 ms to decode it.
+that ends every PNG, at a small fraction of the cost of decoding it.
 """
 from __future__ import annotations
 

@@ -9,10 +9,10 @@ import argparse
 from pathlib import Path
 from typing import NamedTuple
 
-from ..validation.bev import BevGrid
 from ..dataset import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
 from ..localize import DEFAULT_RADIUS_M, METHODS
+from ..validation.bev import BevGrid
 from ..validation.labels import OCCLUDER_SETS
 from ..validation.roi import Roi
 from .map_format import add_map_format_option

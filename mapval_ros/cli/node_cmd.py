@@ -6,6 +6,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..map import MAP_FORMATS
+from ..runtime.settings import NODE_NAME
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +39,7 @@ def node_argv(args: argparse.Namespace) -> list[str]:
         ros += ["-p", f"map_file:={args.map}"]
     if args.map_format is not None:
         ros += ["-p", f"map_format:={args.map_format}"]
-    return ["mapval_validator"] + ros + list(args.ros_args)
+    return [NODE_NAME] + ros + list(args.ros_args)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,10 +4,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..validation.camera import CameraModel
 from ..errors import ConfigError
 from ..progress import Progress
 from ..synth.generate import DEFAULT_ERRORS, PREDICTIONS_DIR, TRUTH_FILE, parse_errors, parse_size, synthesize
+from ..validation.camera import CameraModel
 from .map_format import add_map_format_option
 
 

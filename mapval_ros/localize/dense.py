@@ -19,7 +19,7 @@ checks it cell for cell). Coarse to fine:
 2. Coarse: the BEV masks summed over :data:`COARSE`² blocks against the map
    rasterised at block centres, the whole radius for every heading; the
    correlations by ``cv2.dft`` with the template spectra computed once per frame
-   (six times faster than two ``cv2.matchTemplate`` calls per heading, measured).
+   (cheaper than two ``cv2.matchTemplate`` calls per heading).
 3. Fine: full resolution in a window of a coarse cell either way around two
    hypotheses, climbing the heading in :data:`FINE_HEADING_STEP_DEG` steps: the
    best coarse candidate and, among those within :data:`EQUAL_DICE` of it, the one
@@ -40,10 +40,10 @@ from time import perf_counter
 import cv2
 import numpy as np
 
-from ..validation.bev import BevGrid
-from ..validation.fov import FovRasterizer
 from ..geo import GeoPose
 from ..map.tile import MapTile
+from ..validation.bev import BevGrid
+from ..validation.fov import FovRasterizer
 from ..validation.metrics import BevFrame
 from ..validation.validator import FrameValidator
 from .result import LocalizationResult

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Iterable
 
-from ..dataset.atomic_output import AtomicOutput
 from ..dataset import FrameRef
+from ..dataset.atomic_output import AtomicOutput
 from ..errors import DatasetError
 from ..geo import GeoPose
 from .result import LocalizationResult

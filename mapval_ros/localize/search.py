@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from ..validation.bev import BevGrid
-from ..validation.fov import FovRasterizer, RoadRings, road_rings
 from ..geo import GeoPose
 from ..map.tile import MapTile
+from ..validation.bev import BevGrid
+from ..validation.fov import FovRasterizer, RoadRings, road_rings
 from ..validation.metrics import BevFrame
 from .result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL, LocalizationResult
 

@@ -63,9 +63,9 @@ def _mapped(path: Path) -> mmap.mmap | None:
 def is_lanelet2_map(path: Path) -> bool:
     """True for a plain ``.osm`` file that holds a ``type=lanelet`` relation tag.
 
-    A byte search for "lanelet", each hit checked against the tag pattern: an
-    OSM extract of a city costs a few milliseconds (relations come last, so a
-    Lanelet2 map is read to its end).
+    A byte search for "lanelet", each hit checked against the tag pattern: cheap
+    even on a city's OSM extract (relations come last, so a Lanelet2 map is read to
+    its end).
     """
     if not path.name.lower().endswith(LANELET2_SUFFIX):
         return False

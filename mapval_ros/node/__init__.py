@@ -1,1 +1,1 @@
-"""The rclpy layer: the validator node and its diagnostics (everything else is the ROS-free core)."""
+"""The rclpy layer: the validator node, its parameters, QoS, messages and diagnostics (the rest is ROS-free)."""

@@ -1,7 +1,7 @@
 """One frame through the core validator, with the camera and validator built once and reused (no ROS).
 
 Building a :class:`~mapval_ros.validation.validator.FrameValidator` precomputes the
-image→BEV remap tables (tens of milliseconds); the node rebuilds it only when
+image→BEV remap tables (far more than a frame's work); the node rebuilds it only when
 something it depends on changes: the camera_info intrinsics or size, the mask
 size, the extrinsic parameters, the occluder set. Everything else per frame is
 the validator's hot path.
@@ -16,16 +16,16 @@ from typing import Sequence
 
 import numpy as np
 
-from ..validation.bev import BevGrid
-from ..validation.camera import CameraModel
 from ..errors import CalibrationError
 from ..geo import GeoPose
 from ..localize.result import LocalizationResult
 from ..localize.tracker import OffsetTracker, SelfCorrection
 from ..map.tile import MapTile
-from .pose_buffer import PoseMatch
+from ..validation.bev import BevGrid
+from ..validation.camera import CameraModel
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
+from .pose_buffer import PoseMatch
 from .settings import Settings
 
 #: Relative aspect-ratio difference up to which a mask is taken as a resize of the calibrated image.

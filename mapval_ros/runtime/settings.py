@@ -20,12 +20,12 @@ from typing import Any, Iterable
 
 import yaml
 
-from .alarms import Debounce, MetricAlarm, default_alarms
 from ..errors import ConfigError
-from ..validation.labels import LABEL_ENCODINGS, OCCLUDER_SETS
 from ..map import MAP_FORMATS
-from .pose_buffer import PoseRules
 from ..resources import config_path
+from ..validation.labels import LABEL_ENCODINGS, OCCLUDER_SETS
+from .alarms import Debounce, MetricAlarm, default_alarms
+from .pose_buffer import PoseRules
 
 NODE_NAME = "mapval_validator"
 RELIABILITIES = ("reliable", "best_effort")

@@ -21,17 +21,17 @@ import cv2
 import numpy as np
 import shapely
 
-from ..validation.camera import CameraModel
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
 from ..map import RoadSource, open_map
 from ..map.tile import MapTile
+from ..validation.camera import CameraModel
 from ..validation.camera import EXAMPLE_CALIBRATION
 from .injection import ERROR_PATCH_M, inject_error
-from .world import GroundRaster, Pose2D, place_parked_cars
 from .raycast import palette_bgr, render
 from .town import write_town
+from .world import GroundRaster, Pose2D, place_parked_cars
 
 TRUTH_FILE = "synth_truth.json"
 PREDICTIONS_DIR = "predictions"

@@ -16,13 +16,14 @@ from dataclasses import dataclass, field
 from typing import IO, Callable
 
 from ..runtime.alarms import Level
+from ..runtime.frame import METRIC_KEYS
 
 #: ANSI SGR colours per level: green, yellow, red, grey.
 _COLOURS = {Level.OK: "\033[32m", Level.WARN: "\033[33m", Level.ERROR: "\033[1;31m", Level.STALE: "\033[90m"}
 _RESET = "\033[0m"
 #: Keys shown first, in this order, when a status has them.
-_PRIMARY = ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2", "pose_age_s", "processing_ms",
-            "latency_ms", "frames_validated", "frames_dropped", "alarms_raised")
+_PRIMARY = METRIC_KEYS + ("pose_age_s", "processing_ms", "latency_ms", "frames_validated", "frames_dropped",
+                          "alarms_raised")
 _SHORT = {"fp_area_m2": "fp m²", "fn_area_m2": "fn m²", "visible_area_m2": "visible m²", "pose_age_s": "pose age s",
           "processing_ms": "proc ms", "latency_ms": "latency ms", "frames_validated": "validated",
           "frames_dropped": "dropped", "alarms_raised": "alarms"}

@@ -20,8 +20,8 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from .camera import CameraModel
 from ..errors import ConfigError, DatasetError
+from .camera import CameraModel
 from .roi import Roi
 
 #: Label written where a cell sees nothing (unlabeled: outside the evaluation).

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from .bev import BevGrid
 from ..geo import GeoPose
 from ..map.tile import MapTile
+from .bev import BevGrid
 
 _POLYGON = int(shapely.GeometryType.POLYGON)
 

@@ -209,7 +209,7 @@ def decode_labels(image: np.ndarray, encoding: str) -> np.ndarray:
         _check_mono(image, encoding)
         if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
             return image
-        return cv2.LUT(image, _LABELID_LUT)  # 0.6 ms for 2048×1024; fancy indexing takes 5
+        return cv2.LUT(image, _LABELID_LUT)  # a LUT, not fancy indexing: the hot path of every frame
     if encoding == "trainIds":
         _check_mono(image, encoding)
         return cv2.LUT(image, _TRAINID_LUT)

@@ -15,14 +15,14 @@ import numpy as np
 import shapely
 import shapely.affinity
 
-from .bev import BevGrid, BevWarp
-from .camera import CameraModel
 from ..errors import DatasetError
-from .fov import FovRasterizer
 from ..geo import GeoPose
 from ..map.tile import MapTile
-from .metrics import BevFrame, ErrorMasks, Metrics, cell_class_table
 from . import overlay as overlays
+from .bev import BevGrid, BevWarp
+from .camera import CameraModel
+from .fov import FovRasterizer
+from .metrics import BevFrame, ErrorMasks, Metrics, cell_class_table
 from .roi import Roi
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from mapval_ros.dataset.atomic_output import AtomicOutput, StopSignals
 from mapval_ros.cli import main
+from mapval_ros.dataset.atomic_output import AtomicOutput, StopSignals
 from mapval_ros.synth.generate import synthesize
 
 OLD = "an earlier run's output\n"

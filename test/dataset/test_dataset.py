@@ -10,7 +10,7 @@ import pytest
 from mapval_ros.dataset import (CityscapesDataset, FrameRef, VehicleState, find_predictions, parse_name,
                                 read_image, read_label_png, read_vehicle, write_vehicle)
 from mapval_ros.errors import DatasetError
-from mapval_ros.validation.labels import PALETTE
+from mapval_ros.validation.labels import EGO_VEHICLE, LABELS, NAME_TO_ID, PALETTE, ROAD, UNLABELED
 
 VEHICLE = {"gpsHeading": 90.0, "gpsLatitude": 49.8728, "gpsLongitude": 8.6512,
            "outsideTemperature": 12.5, "speed": 8.3, "yawRate": -0.01}
@@ -32,7 +32,7 @@ def _touch_frame(root: Path, split: str, city: str, seq: str, frame: str, parts=
         elif key == "camera":
             path.write_text("{}")
         else:
-            cv2.imwrite(str(path), np.full((4, 8), 7, np.uint8))
+            cv2.imwrite(str(path), np.full((4, 8), NAME_TO_ID["road"], np.uint8))
     return files
 
 
@@ -117,17 +117,18 @@ def test_bad_vehicle_json_names_the_file(tmp_path, content, message):
 
 
 def test_label_png_encodings_and_bad_files(tmp_path):
-    ids = np.array([[7, 8, 26, 23], [1, 0, 11, 22]], np.uint8)
+    ids = np.array([[NAME_TO_ID[n] for n in ("road", "sidewalk", "car", "sky")],
+                    [NAME_TO_ID[n] for n in ("ego vehicle", "unlabeled", "building", "terrain")]], np.uint8)
     cv2.imwrite(str(tmp_path / "ids.png"), ids)
     assert np.array_equal(read_label_png(tmp_path / "ids.png", "labelIds"), ids)
     # Colour PNG in the RGB palette; cv2 wants BGR to write it.
     cv2.imwrite(str(tmp_path / "color.png"), cv2.cvtColor(PALETTE[ids], cv2.COLOR_RGB2BGR))
     decoded = read_label_png(tmp_path / "color.png", "color")
     # Black ids (ego vehicle, unlabeled) all decode to unlabeled; the rest exactly.
-    assert np.array_equal(decoded, np.where(ids == 1, 0, ids))
+    assert np.array_equal(decoded, np.where(ids == EGO_VEHICLE, UNLABELED, ids))
     train = np.array([[0, 1, 13, 10], [255, 255, 2, 9]], np.uint8)
     cv2.imwrite(str(tmp_path / "train.png"), train)
-    assert np.array_equal(read_label_png(tmp_path / "train.png", "trainIds"), np.where(ids == 1, 0, ids))
+    assert np.array_equal(read_label_png(tmp_path / "train.png", "trainIds"), np.where(ids == EGO_VEHICLE, UNLABELED, ids))
     (tmp_path / "corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)
     with pytest.raises(DatasetError, match="cannot decode image .*corrupt.png"):
         read_label_png(tmp_path / "corrupt.png")
@@ -166,9 +167,9 @@ def test_real_pseudo_gtfine_tree(cityscapes_dir):
     labels = read_label_png(frame.label_ids)
     assert labels.shape == (128, 256)
     # The real labelIds hold road, sidewalk, car, sky and the ego vehicle among others.
-    assert {1, 7, 8, 23, 26} <= set(np.unique(labels).tolist())
+    assert {NAME_TO_ID[n] for n in ("ego vehicle", "road", "sidewalk", "sky", "car")} <= set(np.unique(labels).tolist())
     train = read_label_png(frame.label_ids.with_name("frankfurt_000000_000294_gtFine_labelTrainIds.png"), "trainIds")
-    trained = np.isin(labels, [7, 8, 11, 12, 13, 17, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 31, 32, 33])
+    trained = np.isin(labels, [label.id for label in LABELS if 0 <= label.train_id < 255])
     assert np.mean(train[trained] == labels[trained]) > 0.99
     assert read_image(frame.image).shape == (128, 256, 3)
 
@@ -181,4 +182,4 @@ def test_real_pidnet_predictions_found_and_decoded(cityscapes_dir):
         assert labels.shape == (1024, 2048)
         assert np.mean(labels != 0) >= 0.999
         # Road fills a large part of the lower half of a driving scene.
-        assert np.mean(labels[600:] == 7) > 0.2
+        assert np.mean(labels[600:] == ROAD) > 0.2

@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros.validation.camera import CameraModel
 from mapval_ros.cli import main
 from mapval_ros.dataset import CityscapesDataset, check_frame, read_label_png, read_vehicle
 from mapval_ros.errors import CalibrationError, DatasetError
 from mapval_ros.synth.generate import synthesize
+from mapval_ros.validation.camera import CameraModel
 
 
 def _json_edit(path: Path, section: str | None, key: str, value) -> None:

@@ -17,12 +17,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
+from mapval_ros.runtime.frame import METRIC_KEYS
+from mapval_ros.validation.labels import NAME_TO_ID
 from mapval_ros.validation.validator import FrameValidator
 
 from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, image_msg, node_and_probe, status_of,
                          to_time, values)
 
-SIDEWALK, ROAD = 8, 7
+SIDEWALK, ROAD = NAME_TO_ID["sidewalk"], NAME_TO_ID["road"]
 _stamps = itertools.count(1000)
 
 
@@ -66,7 +68,7 @@ def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFr
         yaw = quaternion_to_yaw(*yaw_to_quaternion(pose.yaw))
         expected = validator.validate(labels, tile, GeoPose(pose.lat, pose.lon, math.atan2(math.sin(yaw), math.cos(yaw))))
         m = expected.metrics
-        for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):
+        for key in METRIC_KEYS:
             assert float(got[key]) == pytest.approx(getattr(m, key), rel=1e-5, abs=1e-9), key
         assert m.ios > 0.9 and m.iom > 0.9, "the town frames at their true poses agree with the map"
         assert float(got["pose_age_s"]) == 0.0

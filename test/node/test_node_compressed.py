@@ -12,9 +12,9 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CompressedImage
 
 from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, to_time, values
-from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.node.usage import INPUTS
+from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.validation.validator import FrameValidator
 
 _stamps = itertools.count(1)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from _node_probe import ros_env
-from mapval_ros.runtime.settings import SPECS, defaults
 from mapval_ros.node.usage import INPUTS
+from mapval_ros.runtime.settings import SPECS, defaults
 
 VALIDATOR = [sys.executable, "-m", "mapval_ros.node.validator"]
 NODE = [sys.executable, "-m", "mapval_ros", "node"]

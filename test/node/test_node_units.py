@@ -9,8 +9,8 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.errors import CalibrationError
 from mapval_ros.geo import yaw_to_quaternion
-from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.node.messages import fix_problem, heading_yaw
+from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.runtime.mailbox import Mailbox
 
 K = [2262.52, 0.0, 1096.98, 0.0, 2265.30, 513.137, 0.0, 0.0, 1.0]

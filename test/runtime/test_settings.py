@@ -7,8 +7,8 @@ import pytest
 import yaml
 
 from mapval_ros.errors import ConfigError
-from mapval_ros.runtime.settings import SPEC_BY_NAME, Settings, check_value, defaults
 from mapval_ros.resources import config_path
+from mapval_ros.runtime.settings import SPEC_BY_NAME, Settings, check_value, defaults
 
 
 def test_default_file_names_every_parameter_once_and_is_valid() -> None:

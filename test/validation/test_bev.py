@@ -8,8 +8,8 @@ import pytest
 import shapely
 
 from _scenes import ROAD, SIDEWALK, camera, render
-from mapval_ros.validation.bev import BevGrid, BevWarp
 from mapval_ros.errors import ConfigError, DatasetError
+from mapval_ros.validation.bev import BevGrid, BevWarp
 from mapval_ros.validation.roi import Roi
 
 

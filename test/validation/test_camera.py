@@ -8,14 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mapval_ros.validation.camera import CameraModel, rotation
 from mapval_ros.errors import CalibrationError
-
-AACHEN = {
-    "extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1,
-                  "yaw": -0.0195, "z": 1.22},
-    "intrinsic": {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137},
-}
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel, rotation
 
 
 def _cameras(cityscapes_dir: Path) -> list[Path]:
@@ -68,7 +62,7 @@ def test_projection_hand_worked() -> None:
 
 
 def test_ground_points_round_trip_real_camera() -> None:
-    cam = CameraModel.from_json(AACHEN)
+    cam = CameraModel.from_json(EXAMPLE_CALIBRATION)
     rng = np.random.default_rng(3)
     u = rng.uniform(0, 2047, 500)
     v = rng.uniform(440, 1023, 500)
@@ -81,7 +75,7 @@ def test_ground_points_round_trip_real_camera() -> None:
 
 
 def test_scaled_intrinsics_match_a_resized_image() -> None:
-    cam = CameraModel.from_json(AACHEN)
+    cam = CameraModel.from_json(EXAMPLE_CALIBRATION)
     small = cam.scaled(256, 128)
     assert small.image_size == (256, 128) and small.fx == pytest.approx(2262.52 / 8)
     pts = np.array([[8.0, 1.0, 0.0], [25.0, -4.0, 0.0], [15.0, 3.0, 1.0]])
@@ -92,16 +86,16 @@ def test_scaled_intrinsics_match_a_resized_image() -> None:
 
 
 def test_json_round_trip(tmp_path: Path) -> None:
-    cam = CameraModel.from_json(AACHEN)
+    cam = CameraModel.from_json(EXAMPLE_CALIBRATION)
     path = tmp_path / "x_camera.json"
     path.write_text(json.dumps(cam.to_json_dict()))
     again = CameraModel.from_json(path)
     assert again == cam
-    assert cam.to_json_dict() == AACHEN
+    assert cam.to_json_dict() == EXAMPLE_CALIBRATION
 
 
 def _broken(section: str, field: str, value) -> dict:
-    data = json.loads(json.dumps(AACHEN))
+    data = json.loads(json.dumps(EXAMPLE_CALIBRATION))
     if value is None:
         del data[section][field]
     else:

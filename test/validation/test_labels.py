@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros.validation import labels as L
 from mapval_ros.errors import ConfigError, DatasetError
+from mapval_ros.validation import labels as L
 
 
 def _reference(cityscapes_dir: Path):

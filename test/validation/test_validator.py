@@ -10,14 +10,15 @@ import pytest
 import shapely
 
 from _scenes import CAR, EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
+from mapval_ros.errors import DatasetError
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.errors import DatasetError
 from mapval_ros.validation.labels import decode_labels
+from mapval_ros.validation.labels import NAME_TO_ID
 from mapval_ros.validation.roi import Roi
 from mapval_ros.validation.validator import FrameValidator
 
-TERRAIN = 22
+TERRAIN = NAME_TO_ID["terrain"]
 MAIN = shapely.box(-3.5, -300, 3.4, 300)
 SIDE = shapely.box(3.4, 24.0, 300, 30.5)
 POSE = (0.55, -3.0, math.pi / 2 + 0.03)  # local x, y, yaw: northbound, slightly right of centre
