@@ -12,9 +12,11 @@ from mapval_ros.geo import yaw_to_quaternion
 from mapval_ros.node.messages import fix_problem, heading_yaw
 from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.runtime.mailbox import Mailbox
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
-K = [2262.52, 0.0, 1096.98, 0.0, 2265.30, 513.137, 0.0, 0.0, 1.0]
-EXTRINSIC = {"x": 1.7, "y": 0.1, "z": 1.22, "roll": 0.0, "pitch": 0.038, "yaw": -0.0195}
+INTRINSIC = EXAMPLE_CALIBRATION["intrinsic"]
+K = [INTRINSIC["fx"], 0.0, INTRINSIC["u0"], 0.0, INTRINSIC["fy"], INTRINSIC["v0"], 0.0, 0.0, 1.0]
+EXTRINSIC = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "baseline"}
 
 
 def test_mailbox_latest_wins_and_counts_drops() -> None:
@@ -81,10 +83,10 @@ def test_heading_checks_hand_worked() -> None:
 
 def test_camera_from_camera_info_scales_to_the_mask() -> None:
     full = camera_from_info(K, 2048, 1024, EXTRINSIC, (2048, 1024))
-    assert (full.fx, full.u0, full.image_size) == (2262.52, 1096.98, (2048, 1024))
+    assert (full.fx, full.u0, full.image_size) == (INTRINSIC["fx"], INTRINSIC["u0"], (2048, 1024))
     half = camera_from_info(K, 2048, 1024, EXTRINSIC, (1024, 512))
-    assert half.image_size == (1024, 512) and half.fx == pytest.approx(2262.52 / 2)
-    assert half.u0 == pytest.approx((1096.98 + 0.5) / 2 - 0.5)
+    assert half.image_size == (1024, 512) and half.fx == pytest.approx(INTRINSIC["fx"] / 2)
+    assert half.u0 == pytest.approx((INTRINSIC["u0"] + 0.5) / 2 - 0.5)
     assert (half.x, half.pitch) == (1.7, 0.038)
     with pytest.raises(CalibrationError, match="not a resize"):
         camera_from_info(K, 2048, 1024, EXTRINSIC, (1000, 1000))
