@@ -32,6 +32,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
@@ -137,7 +138,7 @@ class ValidatorNode(Node):
         self.processor.configure(settings)
         return result
 
-    def _input_events(self, key: str):
+    def _input_events(self, key: str) -> SubscriptionEventCallbacks:
         return input_events(self.inputs, key, self.settings["qos.reliability"], self.get_logger().warning)
 
     # -- callbacks: check and store, never process ------------------------------------------------
