@@ -7,7 +7,7 @@ loaded in a fresh child process, so its peak RSS is its own; a Lanelet2 map's ro
 time to import the lanelet2 library, paid once per process and not part of its load time.
 ``--replicate N`` also builds an index from N×N shifted copies of the largest
 extract (a region of N² cities) to time R*Tree tiles on an index far larger than
-any test file. Prints one table; figures go to the README.
+any test file. Prints one table; figures go to docs/benchmarks.md.
 """
 from __future__ import annotations
 

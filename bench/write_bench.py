@@ -4,7 +4,7 @@
    fresh pages (after a pause, so memory freed earlier has been handed back to
    the host, as a VM with free-page reporting does), buffered into pages freed
    just before, and with ``O_DIRECT`` from one page-aligned buffer (what
-   ``mapval_ros.bag.storage.DirectFile`` does).
+   ``mapval_ros.bag.direct_file.DirectFile`` does).
 2. Two processes decoding the real PNG predictions, alone and while a third
    process writes ``--rate`` MB/s with ``O_DIRECT``: the slowdown is what disk
    writes cost the decoders, a cost the converter's decode bound does not contain.

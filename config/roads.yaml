@@ -1,5 +1,5 @@
 # Which OpenStreetMap ways (and Lanelet2 lanelets) are road surface, and how wide they are.
-# Read by mapval_ros.map.config.RoadConfig; the README section "Street map" explains every entry.
+# Read by mapval_ros.map.config.RoadConfig; docs/map.md explains every entry.
 
 # highway=* values (and area:highway=* values) that are drivable carriageway (METHOD.md).
 # footway, cycleway, path, steps, track, pedestrian, bridleway, platform, construction ... are not road.

@@ -2,7 +2,7 @@
 # The node reads its defaults from this file (so `ros2 run mapval_ros mapval_validator` and
 # `mapval node` agree); pass your own with `--ros-args --params-file FILE`, or single
 # values with `-p name:=value`. Parameters marked [run time] can be changed while the
-# node runs; the others are read once at start. See README, "The validator node".
+# node runs; the others are read once at start. See docs/node.md.
 mapval_validator:
   ros__parameters:
     # Road map: .osm, .osm.pbf, a Lanelet2 HD map (.osm) or a road index built by `mapval map index`.
@@ -76,8 +76,8 @@ mapval_validator:
     # Localization correction: none | self. self = a dense search (radius correction_radius_m, m) on the incoming
     # segmentation around the tracked pose; the GPS offset is smoothed over time, ambiguous fixes are rejected,
     # frames are validated at the tracked pose and it is published on ~/corrected_fix. It pulls the map toward
-    # the segmentation it checks: read README, "Localization correction", before using it. [run time]
+    # the segmentation it checks: read docs/localization.md, "Self-correction in the node", before using it. [run time]
     correction: none
     correction_radius_m: 8.0
-    # Subscription QoS: reliable | best_effort, and the queue depth (see README on best-effort publishers).
+    # Subscription QoS: reliable | best_effort, and the queue depth (see docs/node.md on best-effort publishers).
     qos: {reliability: reliable, depth: 5}
