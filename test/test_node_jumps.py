@@ -73,7 +73,7 @@ def data(tmp_path_factory) -> ReplayData:
         for path in sorted(dataset.glob(pattern)):
             image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             cv2.imwrite(str(path), cv2.resize(image, SIZE, interpolation=cv2.INTER_NEAREST))
-    convert(dataset, ConvertOptions(out=root / "bags", images=False), progress=False)
+    convert(dataset, ConvertOptions(out=root / "bags", images="none"), progress=False)
     bag = root / "bags" / "darmstadt"
     csv_path = root / "metrics.csv"
     done = subprocess.run([sys.executable, "-m", "mapval_ros", "validate", "--dataset", str(dataset), "--split", "val",
