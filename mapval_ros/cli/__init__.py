@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from typing import Sequence
 
@@ -41,24 +42,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    command = "mapval"
     try:
-        parser = build_parser()  # imports every command: a Ctrl-C may come in the middle
-    except KeyboardInterrupt:
-        print("mapval: interrupted", file=sys.stderr)
-        return 130
-    args = parser.parse_args(argv)
-    try:
+        # A Ctrl-C in the middle of an import can land in importlib's lock bookkeeping, where Python
+        # prints "Exception ignored" and carries on; held back until every command is imported, it
+        # arrives as an ordinary KeyboardInterrupt.
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            parser = build_parser()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        args = parser.parse_args(argv)
+        command = f"mapval {args.command}"
         return int(args.func(args) or 0)
     except MapvalError as exc:
-        print(f"mapval {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{command}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # the machine, not the input: a full disk, a folder that cannot be written
-        print(f"mapval {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"mapval {args.command}: interrupted", file=sys.stderr)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
-
 
 if __name__ == "__main__":
     sys.exit(main())
