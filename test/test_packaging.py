@@ -19,12 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import PROJECT_ROOT
-
 import mapval_ros
+from conftest import PROJECT_ROOT
 from mapval_ros.node.usage import INPUTS as NODE_INPUTS
 from mapval_ros.resources import config_path
-
 
 #: Python modules with a rosdep key, by the key package.xml names them with.
 ROSDEP_KEYS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "shapely": "python3-shapely",
@@ -138,7 +136,8 @@ def test_colcon_builds_an_install_that_ros2_run_and_launch_can_use(tmp_path: Pat
     source = workspace / "src" / "mapval_ros"
     shutil.copytree(
         PROJECT_ROOT, source,
-        ignore=shutil.ignore_patterns(".git", "build", "install", "log", "*.egg-info", "__pycache__", "bags", ".pytest_cache"),
+        ignore=shutil.ignore_patterns(".git", "build", "install", "log", "*.egg-info", "__pycache__", "bags", ".pytest_cache",
+                                      ".mypy_cache", ".ruff_cache"),
     )
     done = subprocess.run(
         ["colcon", "build", "--packages-select", "mapval_ros", *(["--symlink-install"] if symlink else [])],
