@@ -13,8 +13,8 @@ copy named ``validator`` is written beside it. Wheels and pip's editable
 installs take their scripts from the entry points alone, so no bare
 ``validator`` reaches a PATH.
 """
-from pathlib import Path
 import shutil
+from pathlib import Path
 
 from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py

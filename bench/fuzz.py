@@ -24,6 +24,7 @@ how to mutate it, and which command reads the mutant.
 from __future__ import annotations
 
 import argparse
+import functools
 import gzip
 import os
 import random
@@ -33,10 +34,10 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -44,8 +45,15 @@ sys.path.insert(0, str(ROOT / "test"))
 
 import osmium  # noqa: E402
 
-from _mutants import (mutate_gzip_xml, mutate_json, mutate_label_png, mutate_mcap,  # noqa: E402
-                      mutate_metadata_yaml, mutate_osm_xml, mutate_pbf)
+from _mutants import (  # noqa: E402
+    mutate_gzip_xml,
+    mutate_json,
+    mutate_label_png,
+    mutate_mcap,
+    mutate_metadata_yaml,
+    mutate_osm_xml,
+    mutate_pbf,
+)
 from mapval_ros.bag.convert import convert  # noqa: E402
 from mapval_ros.bag.options import ConvertOptions  # noqa: E402
 from mapval_ros.dataset import CityscapesDataset  # noqa: E402
@@ -220,7 +228,7 @@ def main() -> int:
             folder.mkdir()
             seed = fmt.make_seed(folder)
             with ThreadPoolExecutor(args.jobs) as pool:
-                outcomes = list(pool.map(lambda i: run_mutant(fmt, seed, args.seed, i, args.timeout),
+                outcomes = list(pool.map(functools.partial(run_mutant, fmt, seed, args.seed, timeout=args.timeout),
                                          range(args.mutants)))
             codes = Counter("hang" if o.code is None else o.code for o in outcomes)
             row = Counter(tracebacks=sum(o.traceback for o in outcomes), hangs=codes.get("hang", 0),

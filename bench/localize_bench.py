@@ -40,8 +40,7 @@ from mapval_ros.synth.generate import parse_size, sample_poses  # noqa: E402
 from mapval_ros.synth.raycast import render  # noqa: E402
 from mapval_ros.synth.town import write_town  # noqa: E402
 from mapval_ros.synth.world import GroundRaster, Pose2D, place_parked_cars  # noqa: E402
-from mapval_ros.validation.camera import CameraModel  # noqa: E402
-from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel  # noqa: E402
 from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
 OSM = ROOT.parent / "shared" / "data" / "osm"
@@ -53,7 +52,7 @@ def scenes(source, count: int, camera: CameraModel, rng: np.random.Generator, la
     min_lon, min_lat, max_lon, max_lat = source.bbox
     tile = source.tile(0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon), 800.0)
     out = []
-    for pose, width in sample_poses(tile, count, rng):
+    for pose, _width in sample_poses(tile, count, rng):
         side = rng.uniform(-lateral_m, lateral_m) if lateral_m else 0.0
         turn = math.radians(rng.normal(0.0, heading_deg)) if heading_deg else 0.0
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)

@@ -44,7 +44,7 @@ def measure_one(path: Path, tiles: int, radius: float) -> dict:
     import_s = float("nan")
     if is_lanelet2_map(path):
         start = time.perf_counter()
-        import lanelet2.io  # noqa: F401
+        import lanelet2.io
         import lanelet2.projection  # noqa: F401
         import_s = time.perf_counter() - start
     start = time.perf_counter()

@@ -49,11 +49,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from transport_bench import FASTDDS_DEFAULTS  # noqa: E402  (beside this script)
+
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile  # noqa: E402
 from mapval_ros.runtime.settings import NODE_NAME  # noqa: E402
 from mapval_ros.runtime.status import VALIDATION_TASK, status_name  # noqa: E402
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
-from transport_bench import FASTDDS_DEFAULTS  # noqa: E402  (beside this script)
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
@@ -79,13 +80,13 @@ def proc_rss_mb(pid: int) -> float:
 
 def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, list, list[np.ndarray], object]:
     """The map, ``count`` poses on its roads and their ray-cast labels (rendered at 1024×512, upsampled to 2048×1024)."""
-    from mapval_ros.validation.camera import CameraModel
     from mapval_ros.geo import GeoPose
     from mapval_ros.map import open_map
     from mapval_ros.synth.generate import sample_poses
-    from mapval_ros.synth.world import GroundRaster, place_parked_cars
     from mapval_ros.synth.raycast import render
     from mapval_ros.synth.town import write_town
+    from mapval_ros.synth.world import GroundRaster, place_parked_cars
+    from mapval_ros.validation.camera import CameraModel
 
     map_file = map_path or write_town(work / "town.osm")
     source = open_map(map_file)

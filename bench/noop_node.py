@@ -25,9 +25,9 @@ def main() -> int:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
-    from mapval_ros.runtime.settings import defaults
     from mapval_ros.node.teardown import spin
     from mapval_ros.node.transport import use_shipped_profile
+    from mapval_ros.runtime.settings import defaults
 
     use_shipped_profile()  # as the validator does
     rclpy.init(args=sys.argv)

@@ -8,12 +8,13 @@ only the parameters it changes (the node reads its defaults from the shipped
 file either way). The four inputs are remapped to the topics given, each
 defaulting to the node's own name for it.
 """
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
+
+from launch import LaunchDescription
 
 INPUTS = {
     "segmentation": "segmentation mask topic (sensor_msgs/Image)",

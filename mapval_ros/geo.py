@@ -110,7 +110,7 @@ class GeoPose:
     yaw: float
 
     @classmethod
-    def from_compass(cls, lat: float, lon: float, heading_deg: float) -> "GeoPose":
+    def from_compass(cls, lat: float, lon: float, heading_deg: float) -> GeoPose:
         """From a GNSS fix and a compass heading (degrees clockwise from north), e.g. Cityscapes vehicle JSON."""
         return cls(float(lat), float(lon), float(compass_to_yaw(heading_deg)))
 

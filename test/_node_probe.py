@@ -14,9 +14,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 import rclpy
@@ -157,7 +157,7 @@ class Probe:
     def _spin(self) -> None:
         try:
             self.executor.spin()
-        except Exception:  # noqa: BLE001 - the context was shut down
+        except Exception:
             pass
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
@@ -270,12 +270,12 @@ class TownFrames:
 
     def __init__(self, directory: Path, count: int = 3, size: tuple[int, int] = (512, 256), seed: int = 3,
                  map_file: Path | None = None) -> None:
-        from mapval_ros.validation.camera import CameraModel
         from mapval_ros.map import open_map
         from mapval_ros.synth.generate import sample_poses, whole_map_tile
-        from mapval_ros.synth.world import GroundRaster, place_parked_cars
         from mapval_ros.synth.raycast import render
         from mapval_ros.synth.town import write_town
+        from mapval_ros.synth.world import GroundRaster, place_parked_cars
+        from mapval_ros.validation.camera import CameraModel
 
         self.map_file = map_file or write_town(Path(directory) / "town.osm")
         self.source = open_map(self.map_file)

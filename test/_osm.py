@@ -1,8 +1,8 @@
 """Small hand-written OpenStreetMap files for the tests: real OSM XML, opened by the project's own reader."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 from xml.sax.saxutils import quoteattr
 
 import numpy as np

@@ -30,7 +30,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.typesys import Stores, get_typestore
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the project, installed or not
-from mapval_ros.node.teardown import shut_down  # noqa: E402
+from mapval_ros.node.teardown import shut_down
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -21,9 +21,9 @@ import multiprocessing
 import os
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from ..dataset import CityscapesDataset, find_predictions
 from ..errors import CalibrationError, DatasetError

@@ -19,7 +19,8 @@ and documented in the README (section *Bags*).
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Sequence
 
 from ..errors import MapvalError
 from ..validation.labels import LABEL_ENCODINGS
@@ -40,7 +40,7 @@ class TopicNames:
     def keys(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
 
-    def with_overrides(self, overrides: dict[str, str]) -> "TopicNames":
+    def with_overrides(self, overrides: dict[str, str]) -> TopicNames:
         unknown = sorted(set(overrides) - set(self.keys()))
         if unknown:
             raise BagError(f"unknown topic key {', '.join(unknown)} (keys: {', '.join(self.keys())})")

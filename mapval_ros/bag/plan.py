@@ -14,9 +14,9 @@ synthetic times: sorted by frame name, frame k at ``START_NS + k / rate``.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from ..dataset import CityscapesDataset, FrameRef, check_frame
 from ..errors import CalibrationError, DatasetError

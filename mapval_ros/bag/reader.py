@@ -24,9 +24,10 @@ from __future__ import annotations
 import heapq
 import io
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import BinaryIO
 
 import lz4.frame
 import zstandard

@@ -26,9 +26,10 @@ resource tracker is started before that: starting it unblocks SIGINT.
 from __future__ import annotations
 
 import signal
-from multiprocessing import resource_tracker
 from collections import deque
-from typing import Any, Callable
+from collections.abc import Callable
+from multiprocessing import resource_tracker
+from typing import Any
 
 from ..errors import MapvalError
 

@@ -17,6 +17,7 @@ from ..validation.labels import OCCLUDER_SETS
 from ..validation.roi import Roi
 from .map_format import add_map_format_option
 
+
 def add_dataset_options(parser: argparse.ArgumentParser) -> None:
     """``--dataset --split --city --map --map-format --roi --bev --occluders``."""
     grid = BevGrid()

@@ -109,5 +109,5 @@ def run_render(args: argparse.Namespace) -> int:
     if not ok:
         raise MapError(f"{args.output}: cannot write the picture (does the directory exist?)")
     print(f"{args.output}: {len(tile)} roads within {args.radius:.0f} m, "
-          f"{'heading %.1f deg up' % args.heading if args.heading is not None else 'north up'}")
+          f"{f'heading {args.heading:.1f} deg up' if args.heading is not None else 'north up'}")
     return 0

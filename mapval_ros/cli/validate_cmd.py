@@ -24,8 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..dataset import (FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image,
-                       read_label_png)
+from ..dataset import FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image, read_label_png
 from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError

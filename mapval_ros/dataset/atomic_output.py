@@ -58,7 +58,7 @@ class AtomicOutput:
         self.tmp: Path | None = None
         self.committed = False
 
-    def __enter__(self) -> "AtomicOutput":
+    def __enter__(self) -> AtomicOutput:
         folder = self.path.parent
         if not folder.is_dir():
             raise ConfigError(f"{self.path}: directory {folder} does not exist")
@@ -126,7 +126,7 @@ class StopSignals:
             raise KeyboardInterrupt
         self.received = signum
 
-    def __enter__(self) -> "StopSignals":
+    def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
             for sig in self.SIGNALS:
                 self._previous[sig] = signal.signal(sig, self._handle)

@@ -19,9 +19,9 @@ contents are read, each field checked, by :mod:`.vehicle` and :mod:`.images`, an
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from ..errors import DatasetError
 

@@ -13,9 +13,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Iterable
+from typing import IO
 
 from ..dataset import FrameRef
 from ..dataset.atomic_output import AtomicOutput

@@ -54,10 +54,10 @@ class LocalizationResult:
 
     @classmethod
     def not_corrected(cls, method: str, gps: GeoPose, reason: str, dice_before: float = NAN,
-                      time_s: float = NAN) -> "LocalizationResult":
+                      time_s: float = NAN) -> LocalizationResult:
         """The GPS pose kept, with the reason; dice after equals dice before."""
         return cls(False, reason, method, gps, gps, 0.0, NAN, NAN, 0.0, dice_before, dice_before,
                    time_s=time_s)
 
-    def with_time(self, time_s: float) -> "LocalizationResult":
+    def with_time(self, time_s: float) -> LocalizationResult:
         return replace(self, time_s=time_s)

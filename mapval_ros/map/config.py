@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -35,11 +36,11 @@ class RoadConfig:
     default_width_m: Mapping[str, tuple[float, float]]
 
     @classmethod
-    def default(cls) -> "RoadConfig":
+    def default(cls) -> RoadConfig:
         return cls.load(config_path("roads.yaml"))
 
     @classmethod
-    def load(cls, path: str | Path) -> "RoadConfig":
+    def load(cls, path: str | Path) -> RoadConfig:
         try:
             data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
         except (OSError, yaml.YAMLError) as exc:
@@ -47,7 +48,7 @@ class RoadConfig:
         return cls.from_dict(data, source=str(path))
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "road config") -> "RoadConfig":
+    def from_dict(cls, data: Any, source: str = "road config") -> RoadConfig:
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: expected a mapping with keys {', '.join(_KEYS)}")
         missing = [k for k in _KEYS if k not in data]

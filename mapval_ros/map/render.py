@@ -94,7 +94,7 @@ def render_tile(tile: MapTile, half_width_m: float, heading_deg: float | None = 
     _scale_bar(image, view)
     _north_arrow(image, view)
     caption = (f"{tile.center_lat:.6f}, {tile.center_lon:.6f}  "
-               f"{'heading %.0f deg up' % heading_deg if heading_deg is not None else 'north up'}  "
+               f"{f'heading {heading_deg:.0f} deg up' if heading_deg is not None else 'north up'}  "
                f"{2 * half_width_m:.0f} m across  {len(tile)} roads")
     cv2.rectangle(image, (0, 0), (size_px, 26), (255, 255, 255), cv2.FILLED)
     scale = 0.5

@@ -102,7 +102,7 @@ class RoadArrays:
             return np.zeros((0, 4))
         return shapely.bounds(shapely.from_wkb(self.area_wkb))
 
-    def subset(self, pieces: np.ndarray, areas: np.ndarray) -> "RoadArrays":
+    def subset(self, pieces: np.ndarray, areas: np.ndarray) -> RoadArrays:
         """The given pieces and areas (index arrays, kept in the given order)."""
         pieces = np.asarray(pieces, dtype=np.int64)
         areas = np.asarray(areas, dtype=np.int64)

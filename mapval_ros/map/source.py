@@ -51,10 +51,10 @@ class RoadSource(ABC):
     def candidates(self, box: tuple[float, float, float, float]) -> RoadArrays:
         """Pieces and areas whose bounding box meets ``box`` (lon/lat), in their stored order."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook: a file source holds nothing open, so not abstract
         """Release what the source holds open (nothing for a file source)."""
 
-    def __enter__(self) -> "RoadSource":
+    def __enter__(self) -> RoadSource:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -82,7 +82,7 @@ class FileRoadSource(RoadSource):
         """The file's road arrays and what the reader counted."""
 
     @classmethod
-    def load(cls, path: str | Path, config: RoadConfig | None = None) -> "FileRoadSource":
+    def load(cls, path: str | Path, config: RoadConfig | None = None) -> FileRoadSource:
         path = Path(path)
         config = config or RoadConfig.default()
         roads, counts = cls.read(path, config)

@@ -61,7 +61,7 @@ class MapStats:
         return data
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "MapStats":
+    def from_dict(cls, data: dict[str, Any]) -> MapStats:
         values = dict(data)
         values["bbox"] = tuple(float(v) for v in values["bbox"])
         return cls(**values)

@@ -30,7 +30,7 @@ class RoadSegments:
     road: np.ndarray
 
     @classmethod
-    def empty(cls) -> "RoadSegments":
+    def empty(cls) -> RoadSegments:
         return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64))
 
     def __len__(self) -> int:
@@ -70,7 +70,7 @@ class RoadSegments:
         nearest = self.start + t[:, None] * v
         return np.hypot(nearest[:, 0] - x, nearest[:, 1] - y)
 
-    def subset(self, index: np.ndarray) -> "RoadSegments":
+    def subset(self, index: np.ndarray) -> RoadSegments:
         return RoadSegments(self.start[index], self.end[index], self.width[index], self.road[index])
 
 

@@ -9,8 +9,9 @@ is tried, so a typo never becomes a 200 m road.
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from enum import IntEnum
-from typing import Mapping, NamedTuple
+from typing import NamedTuple
 
 from .config import RoadConfig
 

@@ -6,7 +6,7 @@ the reason into the inputs status and the log, so a user sees why nothing arrive
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind

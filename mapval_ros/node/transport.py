@@ -12,7 +12,7 @@ before ROS starts, so no user has to know; a user's own
 from __future__ import annotations
 
 import os
-from typing import MutableMapping
+from collections.abc import MutableMapping
 
 from ..resources import config_path
 

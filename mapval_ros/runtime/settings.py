@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Iterable
+from typing import Any
 
 import yaml
 
@@ -178,7 +179,7 @@ class Settings:
     debounce: Debounce
 
     @classmethod
-    def from_values(cls, values: dict[str, Any]) -> "Settings":
+    def from_values(cls, values: dict[str, Any]) -> Settings:
         """Checks every value and the relations between them; raises ConfigError with the reason."""
         for name, value in values.items():
             reason = check_value(name, value)

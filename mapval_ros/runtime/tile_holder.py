@@ -33,10 +33,11 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 from ..errors import MapError, MapvalError
 from ..geo import ground_distance_m
@@ -165,7 +166,7 @@ class TileHolder:
                 tile = self._source.tile(cut.lat, cut.lon, cut.radius_m)
         except (MapvalError, ValueError) as exc:
             failure = f"no map coverage at {cut.lat:.6f}, {cut.lon:.6f}: {exc}"
-        except Exception as exc:  # noqa: BLE001 - a cut left running would hold every frame there; say why instead
+        except Exception as exc:
             failure = f"cutting the map tile at {cut.lat:.6f}, {cut.lon:.6f} failed: {type(exc).__name__}: {exc}"
         with self._cond:
             cut.tile, cut.failure, cut.done, cut.finished_at = tile, failure, True, time.monotonic()

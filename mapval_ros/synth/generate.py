@@ -26,8 +26,7 @@ from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
 from ..map import RoadSource, open_map
 from ..map.tile import MapTile
-from ..validation.camera import CameraModel
-from ..validation.camera import EXAMPLE_CALIBRATION
+from ..validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from .injection import ERROR_PATCH_M, inject_error
 from .raycast import palette_bgr, render
 from .town import write_town

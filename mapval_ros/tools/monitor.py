@@ -12,8 +12,9 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import IO, Callable
+from typing import IO
 
 from ..runtime.alarms import Level
 from ..runtime.frame import METRIC_KEYS
@@ -127,8 +128,8 @@ def run_monitor(node, topic: str = "/diagnostics", prefix: str = "", duration: f
     to it); the caller destroys it. ``on_array`` sees every received array (the demo uses it for
     its summary).
     """
-    from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile
 
     stream = stream if stream is not None else sys.stdout

@@ -27,9 +27,9 @@ from __future__ import annotations
 import importlib
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
 
 from ..bag.metadata import RecordedQos
 from ..bag.reader import BagReader, Connection

@@ -51,7 +51,7 @@ class BevGrid:
             raise ConfigError(f"BEV grid of {self.rows}×{self.cols} cells is too large")
 
     @classmethod
-    def parse(cls, text: str) -> "BevGrid":
+    def parse(cls, text: str) -> BevGrid:
         """From ``"XMIN,XMAX,HALFWIDTH,CELL"`` in metres (the ``--bev`` option)."""
         try:
             values = [float(part) for part in text.split(",")]

@@ -118,7 +118,7 @@ class CameraModel:
 
     @classmethod
     def from_json(cls, source: str | Path | dict, image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
-                  ) -> "CameraModel":
+                  ) -> CameraModel:
         """From a Cityscapes ``*_camera.json`` (path or parsed dict) for images of ``image_size`` (w, h)."""
         if isinstance(source, dict):
             data, where = source, "camera calibration"
@@ -175,7 +175,7 @@ class CameraModel:
     def position(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z])
 
-    def scaled(self, width: int, height: int) -> "CameraModel":
+    def scaled(self, width: int, height: int) -> CameraModel:
         """The same camera for an image resized to ``width`` × ``height`` (e.g. a 1024×512 mask).
 
         With pixel centres at integer coordinates a resize maps u to (u + 0.5)·s − 0.5.

@@ -92,7 +92,7 @@ class Metrics:
 
     @classmethod
     def from_counts(cls, tp: int, fp: int, fn: int, map_cells: int, occluded_map_cells: int,
-                    visible_ground_cells: int, cell_area: float) -> "Metrics":
+                    visible_ground_cells: int, cell_area: float) -> Metrics:
         notes = []
         ios = tp / (tp + fp) if tp + fp else math.nan
         if not tp + fp:

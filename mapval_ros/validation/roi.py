@@ -33,7 +33,7 @@ class Roi:
         return (self.mask.shape[1], self.mask.shape[0])
 
     @classmethod
-    def from_mask(cls, source: str | Path | np.ndarray) -> "Roi":
+    def from_mask(cls, source: str | Path | np.ndarray) -> Roi:
         """From a mask image (a PNG path or an array): any non-zero pixel is inside."""
         if isinstance(source, np.ndarray):
             image = source
@@ -46,7 +46,7 @@ class Roi:
         return cls(image != 0)
 
     @classmethod
-    def from_rows(cls, image_size: tuple[int, int], top: int = 0, bottom: int | None = None) -> "Roi":
+    def from_rows(cls, image_size: tuple[int, int], top: int = 0, bottom: int | None = None) -> Roi:
         """Rows ``top`` ≤ v < ``bottom`` of a ``image_size`` (w, h) image, e.g. all rows above the hood."""
         width, height = image_size
         bottom = height if bottom is None else bottom
@@ -57,7 +57,7 @@ class Roi:
         return cls(mask)
 
     @classmethod
-    def from_polygon(cls, points: np.ndarray, image_size: tuple[int, int]) -> "Roi":
+    def from_polygon(cls, points: np.ndarray, image_size: tuple[int, int]) -> Roi:
         """The inside of a polygon of (u, v) pixel vertices in a ``image_size`` (w, h) image."""
         points = np.asarray(points, dtype=np.float64)
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 3:

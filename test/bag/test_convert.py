@@ -16,14 +16,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
+from _datasets import CAMERA, SIZE, frame_files, make_dataset
 from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.convert import Converter, convert
 from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
 from mapval_ros.bag.plan import START_NS
 from mapval_ros.validation.camera import CameraModel
-
-from _datasets import CAMERA, SIZE, frame_files, make_dataset
 
 
 def read_bag(path: Path) -> dict[str, list]:
@@ -263,8 +262,11 @@ def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
     """mapval synth (its own town) → mapval convert, the way bags/ is made; exit 2 on an existing bag."""
     env = dict(os.environ)
     root, out = tmp_path / "syn", tmp_path / "bags"
-    run = lambda *args: subprocess.run([sys.executable, "-m", "mapval_ros", *args], capture_output=True, text=True,
-                                       env=env, timeout=120)
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "mapval_ros", *args], capture_output=True, text=True, env=env,
+                              timeout=120)
+
     result = run("synth", "--out", str(root), "--frames", "2", "--size", "256x128")
     assert result.returncode == 0, result.stderr
     result = run("convert", "--cityscapes", str(root), "--out", str(out), "--predictions", str(root / "predictions"),

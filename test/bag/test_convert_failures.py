@@ -17,11 +17,10 @@ from pathlib import Path
 
 import pytest
 
+from _datasets import make_dataset
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import BagError, ConvertOptions
 from mapval_ros.bag.partial import LOCK_FILE, PartialBag
-
-from _datasets import make_dataset
 
 
 @pytest.fixture(scope="module")

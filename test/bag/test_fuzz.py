@@ -23,13 +23,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from _datasets import make_dataset
+from _mutants import mutate_mcap, mutate_metadata_yaml
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.metadata import BagReadError
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.reader import BagReader
-
-from _mutants import mutate_mcap, mutate_metadata_yaml
-from _datasets import make_dataset
 
 SETTINGS = dict(derandomize=True, database=None, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

@@ -11,12 +11,11 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 
+from _datasets import make_dataset
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.metadata import BagReadError
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.reader import BagReader
-
-from _datasets import make_dataset
 
 
 @pytest.fixture(scope="module")

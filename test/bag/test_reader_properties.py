@@ -18,7 +18,8 @@ from pathlib import Path
 
 import osmium
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from _mutants import mutate_gzip_xml, mutate_json, mutate_label_png, mutate_osm_xml, mutate_pbf
 from mapval_ros.cli import main

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from mapval_ros.bag.workers import OrderedWorkers, WorkerError
 from _datasets import make_dataset
 from conftest import PROJECT_ROOT
+from mapval_ros.bag.workers import OrderedWorkers, WorkerError
 
 
 @pytest.fixture

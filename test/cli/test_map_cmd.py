@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros.cli import main
 from _osm import LAT0, LAT1, LON, north_south
+from mapval_ros.cli import main
 
 
 def test_info_json_has_the_documented_keys(osm_dir, capsys):

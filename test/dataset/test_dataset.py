@@ -7,8 +7,17 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros.dataset import (CityscapesDataset, FrameRef, VehicleState, find_predictions, parse_name,
-                                read_image, read_label_png, read_vehicle, write_vehicle)
+from mapval_ros.dataset import (
+    CityscapesDataset,
+    FrameRef,
+    VehicleState,
+    find_predictions,
+    parse_name,
+    read_image,
+    read_label_png,
+    read_vehicle,
+    write_vehicle,
+)
 from mapval_ros.errors import DatasetError
 from mapval_ros.validation.labels import EGO_VEHICLE, LABELS, NAME_TO_ID, PALETTE, ROAD, UNLABELED
 

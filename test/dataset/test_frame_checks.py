@@ -3,11 +3,9 @@ from __future__ import annotations
 
 import csv
 import json
-import shutil
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 from mapval_ros.cli import main
@@ -99,7 +97,7 @@ def test_every_corrupted_frame_is_skipped_with_its_reason(corrupted, tmp_path, c
     with out.open(newline="") as f:
         assert [row["frame"] for row in csv.DictReader(f)] == [clean]
     for kind, name in targets.items():
-        line = next((l for l in err.splitlines() if f"skipping {name}:" in l), "")
+        line = next((ln for ln in err.splitlines() if f"skipping {name}:" in ln), "")
         assert CORRUPTIONS[kind][1] in line, (kind, line)
     assert (f"skipped {len(targets)} of {len(targets) + 1}" in err if command == "validate"
             else f"{len(targets)} skipped" in stdout)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from _osm import CROSSROADS, local_roads
 from mapval_ros.dataset import CityscapesDataset, read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.localize import DenseSearch, grid_search
@@ -23,13 +24,10 @@ from mapval_ros.map import open_map
 from mapval_ros.synth.generate import read_truth, synthesize
 from mapval_ros.synth.raycast import render
 from mapval_ros.synth.world import GroundRaster, Pose2D
-from mapval_ros.validation.camera import CameraModel
-from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from mapval_ros.validation.labels import NAME_TO_ID
 from mapval_ros.validation.metrics import BevFrame
 from mapval_ros.validation.validator import FrameValidator
-
-from _osm import CROSSROADS, local_roads
 
 SIZE = (1024, 512)
 RADIUS = 15.0

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from _osm import CROSSROADS, local_roads
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.localize import DenseSearch
 from mapval_ros.localize.result import NO_ROAD_IN_RADIUS, LocalizationResult
@@ -13,11 +14,8 @@ from mapval_ros.localize.tracker import OffsetTracker
 from mapval_ros.map import open_map
 from mapval_ros.synth.raycast import render
 from mapval_ros.synth.world import GroundRaster, Pose2D
-from mapval_ros.validation.camera import CameraModel
-from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from mapval_ros.validation.validator import FrameValidator
-
-from _osm import CROSSROADS, local_roads
 
 FRAME = LocalFrame(49.87, 8.65)
 

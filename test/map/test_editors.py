@@ -20,8 +20,10 @@ def _same_roads(a, b) -> None:
     for key in SAME:
         assert getattr(a.stats, key) == getattr(b.stats, key), key
     # The same pieces: compare the vertices of every piece, whatever its id.
-    pieces = lambda s: sorted(s.roads.lonlat[s.roads.offsets[i]:s.roads.offsets[i + 1]].tobytes()
-                              for i in range(len(s.roads)))
+
+    def pieces(s) -> list[bytes]:
+        return sorted(s.roads.lonlat[s.roads.offsets[i]:s.roads.offsets[i + 1]].tobytes() for i in range(len(s.roads)))
+
     assert pieces(a) == pieces(b)
 
 

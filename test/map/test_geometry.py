@@ -6,10 +6,9 @@ import pytest
 import shapely
 from pyproj import Geod
 
+from _osm import LAT0, LAT1, LON, north_south, write_osm
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
-
-from _osm import LAT0, LAT1, LON, north_south, write_osm
 
 GEOD = Geod(ellps="WGS84")
 

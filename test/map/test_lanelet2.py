@@ -17,9 +17,19 @@ import pytest
 import shapely
 from pyproj import Transformer
 
+from _lanelet2 import (
+    BICYCLE_LANE_AREA_M2,
+    CROSSING_WIDTH_M,
+    DRIVABLE,
+    LANE_WIDTH_M,
+    ORIGIN,
+    ROAD_LENGTH_M,
+    TWO_LANE_AREA_M2,
+    rectangle,
+    reference_lanelets,
+    two_lane_road,
+)
 from conftest import PROJECT_ROOT
-from _lanelet2 import (BICYCLE_LANE_AREA_M2, CROSSING_WIDTH_M, DRIVABLE, LANE_WIDTH_M, ORIGIN, ROAD_LENGTH_M,
-                       TWO_LANE_AREA_M2, rectangle, reference_lanelets, two_lane_road)
 from mapval_ros.cli import main
 from mapval_ros.errors import MapError
 from mapval_ros.map import IndexRoadSource, LaneletRoadSource, OsmRoadSource, RoadConfig, open_map, write_index
@@ -265,7 +275,7 @@ def test_unreadable_lanelet2_files_are_one_line_errors(tmp_path: Path, lanelet2_
     with pytest.raises(MapError, match=r"files named \*\.osm"):
         open_map(gz, map_format="lanelet2")
     only_bikes = two_lane_road()
-    for rid, (members, tags) in only_bikes.map.relations.items():
+    for _rid, (_members, tags) in only_bikes.map.relations.items():
         tags["subtype"] = "walkway"
     with pytest.raises(MapError, match="no lanelets of the drivable subtypes.*subtype_walkway 4"):
         open_map(only_bikes.map.write(tmp_path / "walkways.osm"))

@@ -84,7 +84,7 @@ def test_every_road_class_has_a_plausible_default(config):
 
 
 def test_config_errors_are_typed(config, tmp_path):
-    data = {k: v for k, v in config.__dict__.items()}
+    data = dict(config.__dict__.items())
     broken = dict(data, default_width_m={k: v for k, v in data["default_width_m"].items() if k != "service"})
     with pytest.raises(ConfigError, match="service"):
         RoadConfig.from_dict(broken)

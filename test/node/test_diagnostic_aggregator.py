@@ -53,7 +53,7 @@ class GenericAnalyzer:
     remove_prefix: list[str] = field(default_factory=list)
 
     @classmethod
-    def from_params(cls, params: dict, base_path: str = "") -> "GenericAnalyzer":
+    def from_params(cls, params: dict, base_path: str = "") -> GenericAnalyzer:
         assert params["type"] == "diagnostic_aggregator/GenericAnalyzer"
         for key in MATCH_KEYS:
             if key in params:

@@ -16,13 +16,22 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
+from _node_probe import (
+    INPUTS,
+    VALIDATION,
+    Probe,
+    TownFrames,
+    camera_info,
+    image_msg,
+    node_and_probe,
+    status_of,
+    to_time,
+    values,
+)
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.runtime.frame import METRIC_KEYS
 from mapval_ros.validation.labels import NAME_TO_ID
 from mapval_ros.validation.validator import FrameValidator
-
-from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, image_msg, node_and_probe, status_of,
-                         to_time, values)
 
 SIDEWALK, ROAD = NAME_TO_ID["sidewalk"], NAME_TO_ID["road"]
 _stamps = itertools.count(1000)

@@ -7,10 +7,9 @@ import threading
 
 from sensor_msgs.msg import NavSatFix
 
+from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.validation.validator import FrameValidator
-
-from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
 
 _stamps = itertools.count(1)
 BIAS_EAST, BIAS_NORTH = 2.0, -1.5

@@ -5,9 +5,8 @@ from __future__ import annotations
 import itertools
 import math
 
-from mapval_ros.geo import GeoPose, LocalFrame
-
 from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
+from mapval_ros.geo import GeoPose, LocalFrame
 
 _stamps = itertools.count(1)
 

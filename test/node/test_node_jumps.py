@@ -32,12 +32,10 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
+from _node_probe import VALIDATION, Probe, node_and_probe, ros_env, start_node, status_of, stop_node, to_time, values
 from mapval_ros.bag.convert import ConvertOptions, convert
 from mapval_ros.geo import ground_distance_m
 from mapval_ros.synth.generate import synthesize
-
-from _node_probe import (VALIDATION, Probe, node_and_probe, ros_env, start_node, status_of, stop_node, to_time,
-                         values)
 
 SIZE = (2048, 1024)
 FRAMES = 12

@@ -14,8 +14,17 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from _node_probe import (INPUTS, REMAPS, VALIDATION, TownFrames, camera_info, image_msg, node_and_probe, ros_env,
-                         status_of)
+from _node_probe import (
+    INPUTS,
+    REMAPS,
+    VALIDATION,
+    TownFrames,
+    camera_info,
+    image_msg,
+    node_and_probe,
+    ros_env,
+    status_of,
+)
 from mapval_ros.map import open_map, write_index
 
 _stamps = itertools.count(1)

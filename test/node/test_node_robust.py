@@ -11,8 +11,20 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import Image, NavSatStatus
 
-from _node_probe import (INPUTS, VALIDATION, Probe, TownFrames, camera_info, fix_msg, heading_msg, image_msg,
-                         node_and_probe, status_of, to_time, values)
+from _node_probe import (
+    INPUTS,
+    VALIDATION,
+    Probe,
+    TownFrames,
+    camera_info,
+    fix_msg,
+    heading_msg,
+    image_msg,
+    node_and_probe,
+    status_of,
+    to_time,
+    values,
+)
 from mapval_ros.geo import yaw_to_quaternion
 
 _stamps = itertools.count(1)

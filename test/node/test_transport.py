@@ -13,12 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from _node_probe import ros_env
+from conftest import PROJECT_ROOT
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile
 from mapval_ros.resources import config_path
 from mapval_ros.synth.town import write_town
-
-from conftest import PROJECT_ROOT
-from _node_probe import ros_env
 
 SHIPPED_SEGMENT = 16 * 1024 * 1024
 USER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>

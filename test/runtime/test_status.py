@@ -9,8 +9,15 @@ from mapval_ros.runtime.alarms import Level
 from mapval_ros.runtime.inputs import InputMonitor
 from mapval_ros.runtime.pose_buffer import PoseBuffer
 from mapval_ros.runtime.settings import NODE_NAME
-from mapval_ros.runtime.status import (INPUTS_TASK, VALIDATION_TASK, StatusBuilder, format_value, inputs_status,
-                                       stale_status, status_name)
+from mapval_ros.runtime.status import (
+    INPUTS_TASK,
+    VALIDATION_TASK,
+    StatusBuilder,
+    format_value,
+    inputs_status,
+    stale_status,
+    status_name,
+)
 from mapval_ros.runtime.tile_holder import TileHolder
 
 

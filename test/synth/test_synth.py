@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import shapely
 
+from _osm import local_roads
 from mapval_ros.dataset import CityscapesDataset, find_predictions, read_label_png, read_vehicle
 from mapval_ros.errors import ConfigError
 from mapval_ros.geo import LocalFrame
@@ -15,11 +16,8 @@ from mapval_ros.synth.generate import ErrorSpec, parse_errors, parse_size, read_
 from mapval_ros.synth.raycast import BORDER, CAR, SKY, ego_mask, render
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
 from mapval_ros.synth.world import BUILDING, GroundRaster, ParkedCar, Pose2D
-from mapval_ros.validation.camera import CameraModel
-from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from mapval_ros.validation.labels import EGO_VEHICLE, NAME_TO_ID
-
-from _osm import local_roads
 
 ROAD, SIDEWALK, TERRAIN = NAME_TO_ID["road"], NAME_TO_ID["sidewalk"], NAME_TO_ID["terrain"]
 

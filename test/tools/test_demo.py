@@ -8,12 +8,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import PROJECT_ROOT
-from _node_probe import ros_env
 
+from _node_probe import ros_env
+from conftest import PROJECT_ROOT
 from mapval_ros.tools.demo import node_command, replayed_topics
 from mapval_ros.tools.demo_plan import DemoPlan, Sample
-
 
 
 @pytest.fixture(scope="module")

@@ -12,15 +12,13 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
+from _datasets import make_dataset
+from conftest import PROJECT_ROOT
 from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.plan import START_NS
 from mapval_ros.tools.replay import ReplayError, ReplayOptions, parse_remaps
-
-from _datasets import make_dataset
-
-from conftest import PROJECT_ROOT
 
 PROBE = PROJECT_ROOT / "test" / "replay_probe.py"
 

@@ -9,7 +9,15 @@ import shapely
 
 from _scenes import BUILDING, CAR, camera, make_tile, pose_at, render
 from mapval_ros.validation.labels import NAME_TO_ID
-from mapval_ros.validation.metrics import GROUND_CELL, OCCLUDER_CELL, OUTSIDE, ROAD_CELL, BevFrame, Metrics, cell_class_table
+from mapval_ros.validation.metrics import (
+    GROUND_CELL,
+    OCCLUDER_CELL,
+    OUTSIDE,
+    ROAD_CELL,
+    BevFrame,
+    Metrics,
+    cell_class_table,
+)
 from mapval_ros.validation.validator import FrameValidator
 
 R, S, C, B, U = (NAME_TO_ID[name] for name in ("road", "sidewalk", "car", "building", "unlabeled"))

@@ -11,8 +11,7 @@ import shapely
 
 from _scenes import EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
 from mapval_ros.validation import palette
-from mapval_ros.validation.labels import PALETTE
-from mapval_ros.validation.labels import NAME_TO_ID
+from mapval_ros.validation.labels import NAME_TO_ID, PALETTE
 from mapval_ros.validation.overlay import LEGEND_HEIGHT, legend_labels
 from mapval_ros.validation.validator import FrameValidator
 

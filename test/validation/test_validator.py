@@ -13,8 +13,7 @@ from _scenes import CAR, EGO, ROAD, SIDEWALK, camera, make_tile, pose_at, render
 from mapval_ros.errors import DatasetError
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.camera import CameraModel
-from mapval_ros.validation.labels import decode_labels
-from mapval_ros.validation.labels import NAME_TO_ID
+from mapval_ros.validation.labels import NAME_TO_ID, decode_labels
 from mapval_ros.validation.roi import Roi
 from mapval_ros.validation.validator import FrameValidator
 
