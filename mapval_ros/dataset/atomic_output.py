@@ -18,11 +18,15 @@ import os
 import signal
 import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
-from typing import IO
+from typing import IO, Any
 
 from ..errors import ConfigError
+
+#: What ``signal.signal`` takes and returns: a handler, SIG_DFL/SIG_IGN, or None (set outside Python).
+_Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 _SUFFIX = ".partial"
 
@@ -90,7 +94,7 @@ class AtomicOutput:
         self.committed = True
 
     def __exit__(self, *exc: object) -> None:
-        if self.committed or self.file is None:
+        if self.committed or self.file is None or self.tmp is None:
             return
         try:
             self.file.close()
@@ -110,7 +114,7 @@ class StopSignals:
 
     def __init__(self) -> None:
         self.received: int | None = None
-        self._previous: dict[int, object] = {}
+        self._previous: dict[int, _Handler] = {}
 
     @property
     def name(self) -> str:

@@ -44,7 +44,7 @@ class ValidatorCache:
 
     def __init__(self, grid: BevGrid | None, roi: Roi | None, occluders: str) -> None:
         self.grid, self.roi, self.occluders = grid, roi, occluders
-        self._validators: dict[tuple, FrameValidator] = {}
+        self._validators: dict[tuple[CameraModel, tuple[int, int]], FrameValidator] = {}
 
     def __len__(self) -> int:
         return len(self._validators)

@@ -138,7 +138,9 @@ class CityscapesDataset:
                         if parts[0] != city_dir.name:
                             raise DatasetError(f"{path} is named for city {parts[0]!r} but lies in {city_dir.name!r}")
                         found.setdefault(parts, {})[key] = path
-            refs.extend(FrameRef(split_name, *parts, **paths) for parts, paths in found.items())
+            refs.extend(FrameRef(split_name, *parts, image=paths.get("image"), label_ids=paths.get("label_ids"),
+                              camera=paths.get("camera"), vehicle=paths.get("vehicle"))
+                     for parts, paths in found.items())
         refs.sort(key=lambda r: (r.name, r.split))
         return refs
 

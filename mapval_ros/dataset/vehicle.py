@@ -9,6 +9,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import DatasetError
 from ..geo import GeoPose
@@ -99,7 +100,7 @@ def write_vehicle(path: str | Path, state: VehicleState) -> None:
     path.write_text(json.dumps(state.to_json_dict(), indent=4, sort_keys=True) + "\n")
 
 
-def _read_json(path: Path) -> dict:
+def _read_json(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
