@@ -39,6 +39,7 @@ from time import perf_counter
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
@@ -153,7 +154,9 @@ class DenseSearch:
     def _blocks(self, mask: np.ndarray) -> np.ndarray:
         """A BEV mask summed over COARSE × COARSE blocks (zero-padded at the bottom/right)."""
         padded = np.pad(mask.view(np.uint8).astype(np.float32), ((0, self._pad[0]), (0, self._pad[1])))
-        return padded.reshape(self._template_shape[0], COARSE, self._template_shape[1], COARSE).sum(axis=(1, 3))
+        blocks: NDArray[np.float32] = padded.reshape(self._template_shape[0], COARSE, self._template_shape[1],
+                                                     COARSE).sum(axis=(1, 3))
+        return blocks
 
     def headings(self, area: SearchArea) -> np.ndarray:
         """Candidate yaws: road directions near the GPS heading and the GPS heading, each with a span either side.
@@ -209,10 +212,10 @@ class DenseSearch:
         top = float(surfaces.max())
         change = (np.hypot(self.shift_x, self.shift_y)[None, :, :]
                   + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None])
-        nearest = np.unravel_index(int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf))),
-                                   surfaces.shape)
+        nearest = tuple(map(int, np.unravel_index(int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf))),
+                                                  surfaces.shape)))
         hypotheses = [nearest]
-        best_index = np.unravel_index(int(np.argmax(surfaces)), surfaces.shape)
+        best_index = tuple(map(int, np.unravel_index(int(np.argmax(surfaces)), surfaces.shape)))
         # The best needs its own fine search only where the nearest's window and heading climb do not reach it.
         if (abs(best_index[1] - nearest[1]) > 1 or abs(best_index[2] - nearest[2]) > 1
                 or abs(yaws[best_index[0]] - yaws[nearest[0]]) > math.radians(HEADING_STEP_DEG) + 1e-9):
@@ -250,7 +253,8 @@ class DenseSearch:
         return result.with_time(perf_counter() - start)
 
     def _fine(self, frame: BevFrame, spectra: tuple[np.ndarray, np.ndarray], area: SearchArea, px: float, py: float,
-              yaw: float, pivot: tuple[float, float]):
+              yaw: float, pivot: tuple[float, float]
+              ) -> tuple[float, float, float, float, tuple[float, float, float], int]:
         """Full-resolution scores in a window around (px, py), hill-climbing the heading (about ``pivot``) in fine steps.
 
         Returns (dice, x, y, yaw of the best cell, parabola offsets (rows, cols, heading steps), cells scored).

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
@@ -72,7 +73,8 @@ def precheck(frame: BevFrame, rasterizer: FovRasterizer, tile: MapTile, gps: Geo
     area = search_area(tile, gps, radius, rasterizer.grid)
     if isinstance(area, SearchArea) and not reason:
         return area
-    reason = reason or area
+    if isinstance(area, str):
+        reason = reason or area
     dice = math.nan
     if tile.covers(gps.lat, gps.lon, rasterizer.grid.reach_m):
         dice = frame.dice(rasterizer.rasterize(tile, gps))
@@ -99,7 +101,8 @@ def road_yaw_near(area: SearchArea, x: float, y: float, yaw: float) -> float:
     return road if abs(wrap(road - yaw)) <= math.pi / 2 else wrap(road + math.pi)
 
 
-def along_across(dx: np.ndarray | float, dy: np.ndarray | float, road_yaw: float):
+def along_across(dx: NDArray[np.float64] | float, dy: NDArray[np.float64] | float, road_yaw: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """A world displacement split into along the road (forward) and across it (to its left), metres."""
     c, s = math.cos(road_yaw), math.sin(road_yaw)
     return c * np.asarray(dx) + s * np.asarray(dy), -s * np.asarray(dx) + c * np.asarray(dy)

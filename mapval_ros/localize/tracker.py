@@ -17,8 +17,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..geo import GeoPose, LocalFrame
+from ..map.tile import MapTile
+from ..validation.validator import FrameValidator
 from .dense import DenseSearch
 from .result import LocalizationResult
 
@@ -167,7 +170,7 @@ class SelfCorrection:
     def reset(self) -> None:
         self.tracker = OffsetTracker(self.config)
 
-    def correct(self, validator, labels: np.ndarray, tile, fix: GeoPose, stamp: float
+    def correct(self, validator: FrameValidator, labels: NDArray[np.uint8], tile: MapTile, fix: GeoPose, stamp: float
                 ) -> tuple[GeoPose, LocalizationResult]:
         """(pose to validate at, this frame's correction) for the label image ``labels`` with GPS ``fix``."""
         if self.tracker.stamp is not None and stamp < self.tracker.stamp - 1.0:
