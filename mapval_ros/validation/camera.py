@@ -14,15 +14,17 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import CalibrationError
 
 DEFAULT_IMAGE_SIZE = (2048, 1024)
 #: A real Cityscapes calibration (``camera/aachen_000001_000019_camera.json``), the example camera everywhere
 #: one is needed without a dataset: the generated scenes, the shipped node parameters, tests and benches.
-EXAMPLE_CALIBRATION: dict = {
+EXAMPLE_CALIBRATION: dict[str, dict[str, float]] = {
     "extrinsic": {"baseline": 0.209313, "pitch": 0.038, "roll": 0.0, "x": 1.7, "y": 0.1, "yaw": -0.0195, "z": 1.22},
     "intrinsic": {"fx": 2262.52, "fy": 2265.3017905988554, "u0": 1096.98, "v0": 513.137},
 }
@@ -49,7 +51,8 @@ def rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
+    rotation: NDArray[np.float64] = rz @ ry @ rx
+    return rotation
 
 
 @dataclass(frozen=True)
@@ -117,7 +120,7 @@ class CameraModel:
                 "it looks away from the ground plane")
 
     @classmethod
-    def from_json(cls, source: str | Path | dict, image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
+    def from_json(cls, source: str | Path | dict[str, Any], image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
                   ) -> CameraModel:
         """From a Cityscapes ``*_camera.json`` (path or parsed dict) for images of ``image_size`` (w, h)."""
         if isinstance(source, dict):
@@ -148,7 +151,7 @@ class CameraModel:
         return cls(width=width, height=height,
                    baseline=None if baseline is None else float(baseline), **values)
 
-    def to_json_dict(self) -> dict:
+    def to_json_dict(self) -> dict[str, dict[str, float]]:
         """The Cityscapes camera JSON layout (for the calibration's own image size)."""
         extrinsic = {name: getattr(self, name) for name in _EXTRINSIC}
         if self.baseline is not None:
@@ -200,12 +203,13 @@ class CameraModel:
             valid = in_front & (u >= -0.5) & (u < self.width - 0.5) & (v >= -0.5) & (v < self.height - 0.5)
         return u, v, valid
 
-    def rays(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def rays(self, u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Viewing directions (N, 3) in the vehicle frame: d = R·(1, −(u−u0)/fx, −(v−v0)/fy)."""
         u = np.asarray(u, dtype=np.float64).ravel()
         v = np.asarray(v, dtype=np.float64).ravel()
         local = np.stack([np.ones_like(u), -(u - self.u0) / self.fx, -(v - self.v0) / self.fy], axis=1)
-        return local @ self.rotation.T
+        rays: NDArray[np.float64] = local @ self.rotation.T
+        return rays
 
     def ground_points(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where pixels' rays meet the ground z = 0: vehicle (x, y) and ``valid`` (ray points down)."""

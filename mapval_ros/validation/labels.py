@@ -12,10 +12,12 @@ classified with one ``table[image]`` (or ``cv2.LUT``).
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import NamedTuple
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import ConfigError, DatasetError
 
@@ -89,7 +91,7 @@ def _u8(label_id: int) -> int:
     return label_id & 0xFF
 
 
-def _table(predicate) -> np.ndarray:
+def _table(predicate: Callable[[Label], bool]) -> NDArray[np.bool_]:
     table = np.zeros(256, dtype=bool)
     for label in LABELS:
         if predicate(label):
@@ -268,6 +270,7 @@ def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | N
     return count, (int(values.flat[int(np.argmax(bad))]) if count else None)
 
 
-def colorize(label_ids: np.ndarray) -> np.ndarray:
+def colorize(label_ids: NDArray[np.uint8]) -> NDArray[np.uint8]:
     """labelIds (H×W uint8) → the Cityscapes palette image (H×W×3 RGB)."""
-    return PALETTE[label_ids]
+    rgb: NDArray[np.uint8] = PALETTE[label_ids]
+    return rgb

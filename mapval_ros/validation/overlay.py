@@ -67,7 +67,8 @@ def legend_labels(labels: np.ndarray, visible: np.ndarray) -> list[int]:
     """Label ids seen in the view, most cells first: the ones the legend keys, as many as fit."""
     counts = cv2.calcHist([labels], [0], visible.view(np.uint8), [256], [0, 256]).ravel()
     order = np.argsort(-counts, kind="stable")
-    return order[counts[order] > 0].tolist()
+    seen: list[int] = order[counts[order] > 0].tolist()
+    return seen
 
 
 def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
@@ -137,8 +138,11 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
     codes[errors.fn] = _CODE_FN
     pixel_codes = warp.to_image(codes)
     shows = cv2.LUT(labels, frame.cell_class.view(np.uint8))  # what each pixel itself shows
-    fp = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ), cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ))
-    fn = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ), cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ))
+    # cv2's stubs lack compare's scalar second operand, which OpenCV takes (and broadcasts) at runtime.
+    fp = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ),  # type: ignore[call-overload]
+                         cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ))  # type: ignore[call-overload]
+    fn = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ),  # type: ignore[call-overload]
+                         cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ))  # type: ignore[call-overload]
     if rgb is None:
         out = cv2.LUT(cv2.merge([labels, labels, labels]), _LIGHT_LUT)
     else:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 #: False positive: road in the segmentation, not in the map.
 FALSE_POSITIVE = (255, 69, 0)  # orange red
@@ -27,9 +28,10 @@ LEGEND_BACKGROUND = (250, 250, 250)
 MAP_ROAD_KEY = (90, 90, 90)
 
 
-def washed_out(rgb: np.ndarray) -> np.ndarray:
+def washed_out(rgb: NDArray[np.uint8]) -> NDArray[np.uint8]:
     """Segmentation colours (..., 3) as drawn under the error regions: desaturated, then lightened (uint8)."""
     rgb = np.asarray(rgb, dtype=np.float64)
     grey = rgb @ np.array([0.299, 0.587, 0.114])
     muted = rgb + SEGMENTATION_DESATURATE * (grey[..., None] - rgb)
-    return (muted * (1.0 - SEGMENTATION_LIGHTEN) + 255.0 * SEGMENTATION_LIGHTEN).astype(np.uint8)
+    washed: NDArray[np.uint8] = (muted * (1.0 - SEGMENTATION_LIGHTEN) + 255.0 * SEGMENTATION_LIGHTEN).astype(np.uint8)
+    return washed

@@ -35,15 +35,11 @@ class Roi:
     @classmethod
     def from_mask(cls, source: str | Path | np.ndarray) -> Roi:
         """From a mask image (a PNG path or an array): any non-zero pixel is inside."""
-        if isinstance(source, np.ndarray):
-            image = source
-        else:
-            image = cv2.imread(str(source), cv2.IMREAD_UNCHANGED)
-            if image is None:
-                raise ConfigError(f"cannot read ROI mask {source}")
-        if image.ndim == 3:
-            image = image.any(axis=2)
-        return cls(image != 0)
+        image = source if isinstance(source, np.ndarray) else cv2.imread(str(source), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise ConfigError(f"cannot read ROI mask {source}")
+        inside = image != 0
+        return cls(np.asarray(inside.any(axis=2)) if inside.ndim == 3 else inside)
 
     @classmethod
     def from_rows(cls, image_size: tuple[int, int], top: int = 0, bottom: int | None = None) -> Roi:
