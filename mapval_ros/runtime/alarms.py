@@ -83,7 +83,7 @@ class Debounce:
 class _Debouncer:
     raised: bool = False
     good_run: int = 0
-    window: deque = field(default_factory=deque)
+    window: deque[bool] = field(default_factory=deque)
 
     def update(self, bad: bool, rule: Debounce) -> bool:
         """Feed one frame; True when this frame raised the alarm."""

@@ -13,6 +13,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -74,15 +75,23 @@ def camera_from_info(k: Sequence[float], width: int, height: int, extrinsic: dic
     return camera if (width, height) == (mask_w, mask_h) else camera.scaled(mask_w, mask_h)
 
 
+class CameraInfoLike(Protocol):
+    """What the camera takes from a ``sensor_msgs/CameraInfo`` (this layer imports no message package)."""
+
+    k: Sequence[float]
+    width: int
+    height: int
+
+
 class FrameProcessor:
     """Caches the camera and the validator for the node's worker thread."""
 
     def __init__(self, settings: Settings) -> None:
         self.correction: SelfCorrection | None = None
         self.configure(settings)
-        self._camera_key: tuple | None = None
+        self._camera_key: tuple[object, ...] | None = None
         self._camera: CameraModel | None = None
-        self._validator_key: tuple | None = None
+        self._validator_key: tuple[object, ...] | None = None
         self._validator: FrameValidator | None = None
         self.validators_built = 0
 
@@ -98,12 +107,13 @@ class FrameProcessor:
         elif self.correction is None or self.correction.radius != s["correction_radius_m"]:
             self.correction = SelfCorrection(s["correction_radius_m"])
 
-    def camera_for(self, info, settings: Settings, mask_size: tuple[int, int]) -> CameraModel:
+    def camera_for(self, info: CameraInfoLike, settings: Settings, mask_size: tuple[int, int]) -> CameraModel:
         key = (tuple(info.k), info.width, info.height, tuple(self.extrinsic.items()), mask_size)
-        if key != self._camera_key:
-            self._camera = camera_from_info(info.k, info.width, info.height, self.extrinsic, mask_size)
+        camera = self._camera
+        if key != self._camera_key or camera is None:
+            camera = self._camera = camera_from_info(info.k, info.width, info.height, self.extrinsic, mask_size)
             self._camera_key = key
-        return self._camera
+        return camera
 
     def _roi(self, mask_size: tuple[int, int]) -> Roi | None:
         top, bottom, mask_file = self.roi_spec
@@ -116,12 +126,13 @@ class FrameProcessor:
 
     def validator_for(self, camera: CameraModel, mask_size: tuple[int, int]) -> FrameValidator:
         key = (camera, mask_size, self.grid, self.occluders, self.roi_spec)
-        if key != self._validator_key:
-            self._validator = FrameValidator(camera, mask_size, grid=self.grid, roi=self._roi(mask_size),
-                                             occluders=self.occluders)
+        validator = self._validator
+        if key != self._validator_key or validator is None:
+            validator = self._validator = FrameValidator(camera, mask_size, grid=self.grid, roi=self._roi(mask_size),
+                                                         occluders=self.occluders)
             self._validator_key = key
             self.validators_built += 1
-        return self._validator
+        return validator
 
     def validate(self, camera: CameraModel, labels: np.ndarray, tile: MapTile, match: PoseMatch,
                  overlay: bool, camera_overlay: bool, rgb: np.ndarray | None = None, stamp: float = 0.0
@@ -130,9 +141,10 @@ class FrameProcessor:
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
         pose, correction, tracker = match.pose, None, None
+        assert pose is not None  # only a frame with a matched pose reaches validation
         corrector = self.correction  # read once: a parameter change may replace it meanwhile
         if corrector is not None:
-            pose, correction = corrector.correct(validator, labels, tile, match.pose, stamp)
+            pose, correction = corrector.correct(validator, labels, tile, pose, stamp)
             tracker = corrector.tracker
         start = time.perf_counter()
         result = validator.validate(labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb)

@@ -19,7 +19,7 @@ class InputStats:
 
     topic: str
     window_s: float = 5.0
-    arrivals: deque = field(default_factory=deque)
+    arrivals: deque[float] = field(default_factory=deque)
     received: int = 0
     rejected: int = 0
     lost: int = 0

@@ -41,6 +41,7 @@ def frame_pose(poses: PoseBuffer, inputs: InputMonitor, stamp: float, settings: 
 
 def frame_tile(tiles: TileHolder, match: PoseMatch, settings: Settings, status: StatusBuilder) -> MapTile | None:
     """The tile covering the frame's view at ``match.pose``, or None after the reason in ``status``."""
+    assert match.pose is not None  # frame_pose returned the match because it has a pose
     found = tiles.tile_for(match.pose.lat, match.pose.lon, settings["tile_wait_s"])
     if found.wait_s > 0:
         status.add("tile_wait_ms", 1e3 * found.wait_s)

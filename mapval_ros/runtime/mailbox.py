@@ -15,7 +15,7 @@ class Mailbox:
 
     def __init__(self, capacity: int) -> None:
         self._cond = threading.Condition()
-        self._items: deque = deque()
+        self._items: deque[Any] = deque()
         self.capacity = capacity
         self._closed = False
         self.dropped = 0

@@ -261,15 +261,17 @@ class PoseBuffer:
                     jump = next(filter(None, (series.jump_within(*value[3], rules) for _, series in self._streams())), "")
                     found[key] = jump or value
             waiting = tuple(key for key, series in self._streams() if not (series.stamps and series.stamps[-1] >= stamp))
-        missing = tuple(key for key, value in found.items() if isinstance(value, str))
+        reasons = {key: value for key, value in found.items() if isinstance(value, str)}
+        samples = {key: value for key, value in found.items() if not isinstance(value, str)}
+        missing = tuple(reasons)
         if missing:
-            ages = [value[1] for value in found.values() if not isinstance(value, str)]
+            ages = [value[1] for value in samples.values()]
             by_reason: dict[str, list[str]] = {}  # one jump can refuse both streams: say it once
             for key in missing:
-                by_reason.setdefault(found[key], []).append(_LABELS[key])
+                by_reason.setdefault(reasons[key], []).append(_LABELS[key])
             reason = "; ".join(f"{' and '.join(names)}: {text}" for text, names in by_reason.items())
             return PoseMatch(None, max(ages) if ages else math.nan, reason, missing=missing, waiting_for=waiting)
-        (lat, lon), fix_age, fix_interp, _ = found["fix"]
-        (yaw,), heading_age, heading_interp, _ = found["heading"]
+        (lat, lon), fix_age, fix_interp, _ = samples["fix"]
+        (yaw,), heading_age, heading_interp, _ = samples["heading"]
         return PoseMatch(GeoPose(lat, lon, _wrap(yaw)), max(fix_age, heading_age), "", fix_interp or heading_interp,
                          waiting_for=waiting)

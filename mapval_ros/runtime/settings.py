@@ -104,7 +104,7 @@ SPECS: tuple[ParamSpec, ...] = (
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 
 
-def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for key, value in tree.items():
         name = f"{prefix}{key}"
@@ -162,7 +162,7 @@ def check_value(name: str, value: Any) -> str:
         return f"unknown parameter {name!r}"
     if spec.choices and value not in spec.choices:
         return f"{name} must be one of {', '.join(spec.choices)}, got {value!r}"
-    if spec.low is not None:
+    if spec.low is not None and spec.high is not None:  # a numeric parameter has both bounds
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             return f"{name} must be a finite number, got {value!r}"
         if not spec.low <= value <= spec.high:

@@ -150,20 +150,22 @@ class TileHolder:
             with self._cond:
                 while self._queued is None and not self._closed:
                     self._cond.wait()
-                if self._closed:
+                cut = self._queued
+                if self._closed or cut is None:  # woken with a cut queued, or closed
                     return
-                cut, self._queued = self._queued, None
+                self._queued = None
                 self._running.append(cut)
             self._cut(cut)
 
     def _cut(self, cut: _Cut) -> None:
         """Cut the tile of ``cut`` (registered as running) and hold it; on any thread, without the lock."""
-        failure, tile = "", None
+        failure, tile, source = "", None, self._source
+        assert source is not None  # opened before the first cut is taken
         try:
-            tile = self._source.tile(cut.lat, cut.lon, cut.radius_m)
+            tile = source.tile(cut.lat, cut.lon, cut.radius_m)
             if len(tile) == 0 and cut.radius_m < self.tile_radius_m:  # no road in view: is there a map here?
                 cut.radius_m = self.tile_radius_m
-                tile = self._source.tile(cut.lat, cut.lon, cut.radius_m)
+                tile = source.tile(cut.lat, cut.lon, cut.radius_m)
         except (MapvalError, ValueError) as exc:
             failure = f"no map coverage at {cut.lat:.6f}, {cut.lon:.6f}: {exc}"
         except Exception as exc:
