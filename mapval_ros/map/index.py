@@ -18,6 +18,7 @@ import sqlite3
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -151,7 +152,8 @@ class IndexRoadSource(RoadSource):
             self._con.close()
 
 
-def _arrays(classes: tuple[str, ...], pieces: list[tuple], areas: list[tuple]) -> RoadArrays:
+def _arrays(classes: tuple[str, ...], pieces: list[tuple[Any, ...]], areas: list[tuple[Any, ...]]) -> RoadArrays:
+    """Road arrays from the index's rows (sqlite3 rows: untyped tuples)."""
     blobs = [row[5] for row in pieces]
     lengths = np.fromiter((len(b) // 16 for b in blobs), dtype=np.int64, count=len(blobs))
     offsets = np.zeros(len(blobs) + 1, dtype=np.int64)

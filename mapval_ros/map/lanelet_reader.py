@@ -25,7 +25,10 @@ from __future__ import annotations
 import mmap
 import re
 from collections import Counter
+from collections.abc import Iterable
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 import shapely
@@ -95,7 +98,7 @@ def _first_node_position(path: Path, data: mmap.mmap) -> tuple[float, float]:
     raise MapError(f"{path}: no node with a lat/lon position: not a Lanelet2 map")
 
 
-def _library(path: Path):
+def _library(path: Path) -> tuple[ModuleType, ModuleType]:
     """The lanelet2 modules, or a MapError that says how to install them."""
     try:
         import lanelet2.io
@@ -124,7 +127,7 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
     except RuntimeError as exc:
         raise MapError(f"{path}: not a readable Lanelet2 map (corrupt or truncated?): {' '.join(str(exc).split())}") from None
 
-    def lonlat_of(points) -> list[tuple[float, float]]:
+    def lonlat_of(points: Iterable[Any]) -> list[tuple[float, float]]:  # lanelet2's points (untyped)
         gps = [projector.reverse(p.basicPoint()) for p in points]
         return [(g.lon, g.lat) for g in gps]
 
@@ -144,8 +147,8 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
             counts.skipped["lanelet_without_bounds"] += 1
             continue
         ring = bounds[0] + bounds[1][::-1]
-        points = [position.get(i) for i in ring]
-        if any(p is None or (abs(p[0]) < _NO_POSITION_DEG and abs(p[1]) < _NO_POSITION_DEG) for p in points):
+        points = [position[i] for i in ring if i in position]
+        if len(points) < len(ring) or any(abs(p[0]) < _NO_POSITION_DEG and abs(p[1]) < _NO_POSITION_DEG for p in points):
             counts.skipped["lanelet_with_unlocated_nodes"] += 1
             continue
         try:

@@ -42,7 +42,7 @@ class ReadCounts:
     """What the reader kept and left out, and why."""
 
     road_ways: int = 0
-    ways_per_class: Counter = field(default_factory=Counter)
+    ways_per_class: Counter[str] = field(default_factory=Counter)
     width_tag: int = 0
     width_tag_rejected: int = 0
     lane_widths: int = 0
@@ -51,8 +51,8 @@ class ReadCounts:
     ways_cut: int = 0
     #: Road nodes with a coordinate outside ±90° / ±180°: left out, their ways cut there.
     coordinates_rejected: int = 0
-    skipped: Counter = field(default_factory=Counter)
-    areas_per_class: Counter = field(default_factory=Counter)
+    skipped: Counter[str] = field(default_factory=Counter)
+    areas_per_class: Counter[str] = field(default_factory=Counter)
     #: Set when the file was read through a sorted copy (:mod:`.osm_rewrite`).
     rewritten: RewriteCounts | None = None
     #: A Lanelet2 map (:mod:`.lanelet_reader`): its road lanelets (then ``road_ways`` is 0 and
@@ -87,7 +87,7 @@ def _excluded(tags: osmium.osm.TagList, config: RoadConfig) -> str | None:
     if tunnel is not None and tunnel not in config.tunnel_values_kept:
         return "tunnel"
     if config.skip_negative_layer:
-        layer = tags.get("layer", "0").strip()
+        layer = (tags.get("layer") or "0").strip()
         try:
             if int(layer) < 0:
                 return "negative_layer"
@@ -293,9 +293,9 @@ def _read(path: Path, source: Path, config: RoadConfig) -> tuple[RoadArrays, Rea
                  .with_filter(osmium.filter.KeyFilter("highway", "area:highway")))
     try:
         for obj in processor:
-            if obj.is_way():
+            if isinstance(obj, osmium.osm.Way):
                 collector.way(obj)
-            elif obj.is_area():
+            elif isinstance(obj, osmium.osm.Area):
                 collector.area(obj)
     except RuntimeError as exc:
         # libosmium's area assembler needs ways in id order, each once (its out_of_order_error).

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import osmium
+from numpy.typing import NDArray
 from osmium.osm import mutable
 
 from ..errors import MapError
@@ -97,9 +98,9 @@ def scan_xml(path: Path) -> XmlScan:
                 ids.append(np.fromiter((int(i) for _, i in found), np.int64, len(found)))
             if b"action" in chunk:
                 for match in _DELETED.finditer(chunk):
-                    object_id = _ID.search(match.group(0))
-                    if object_id is not None:
-                        scan.deleted.add((_KIND[match.group(1)], int(object_id.group(1))))
+                    id_match = _ID.search(match.group(0))
+                    if id_match is not None:
+                        scan.deleted.add((_KIND[match.group(1)], int(id_match.group(1))))
     except (OSError, EOFError, zlib.error) as exc:
         raise unreadable(path, exc) from None
     if not ids:
@@ -129,7 +130,7 @@ class RewriteCounts:
 _ROAD_KEYS = ("highway", "area:highway")
 
 
-def _road_tags(obj: osmium.osm.OSMObject) -> dict[str, str]:
+def _road_tags(obj: osmium.osm.Way | osmium.osm.Relation) -> dict[str, str]:
     tags = obj.tags
     return {t.k: t.v for t in tags} if any(key in tags for key in _ROAD_KEYS) else {}
 
@@ -149,7 +150,7 @@ class _Objects:
         return unique, first
 
     @staticmethod
-    def renumber(ids: np.ndarray, referenced: int) -> np.ndarray:
+    def renumber(ids: NDArray[np.int64], referenced: int) -> NDArray[np.int64]:
         """Negative ids become ids above the largest positive one, in the order of their absolute value.
 
         ``referenced`` is the largest id any object refers to: a way cut at the extract
@@ -159,7 +160,7 @@ class _Objects:
         if not negative.any():
             return ids
         top = max(int(ids.max()), referenced, 0)
-        out = ids.copy()
+        out: NDArray[np.int64] = ids.copy()
         order = np.argsort(-ids[negative], kind="stable")
         new = np.empty(int(negative.sum()), dtype=np.int64)
         new[order] = top + 1 + np.arange(len(order))
@@ -169,7 +170,8 @@ class _Objects:
 
 def _mapping(old: np.ndarray, new: np.ndarray) -> dict[int, int]:
     changed = old != new
-    return dict(zip(old[changed].tolist(), new[changed].tolist()))
+    mapping: dict[int, int] = dict(zip(old[changed].tolist(), new[changed].tolist()))
+    return mapping
 
 
 def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCounts:
@@ -184,18 +186,18 @@ def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCoun
     gone = {kind: {i for k, i in deleted if k == kind} for kind in objects}
     try:
         for obj in osmium.FileProcessor(str(path)):
+            if not isinstance(obj, (osmium.osm.Node, osmium.osm.Way, osmium.osm.Relation)):
+                continue  # changesets
             kind = obj.type_str()
-            group = objects.get(kind)
-            if group is None:
-                continue
+            group = objects[kind]
             if obj.id in gone[kind] or not obj.visible:
                 counts.deleted += 1
                 continue
             group.ids.append(obj.id)
-            if kind == "n":
+            if isinstance(obj, osmium.osm.Node):
                 loc = obj.location
                 group.data.append((loc.x, loc.y))
-            elif kind == "w":
+            elif isinstance(obj, osmium.osm.Way):
                 refs = [n.ref for n in obj.nodes]
                 referenced["n"] = max(referenced["n"], max(refs, default=0))
                 group.data.append((refs, _road_tags(obj)))

@@ -19,10 +19,12 @@ bounds) keeps that polygon instead; its centreline still gives the segments.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 
 from ..geo import LocalFrame
 from .tile import MapTile, RoadSegments
@@ -92,15 +94,18 @@ class RoadArrays:
         return box
 
     @property
-    def has_surface(self) -> np.ndarray:
+    def has_surface(self) -> NDArray[np.bool_]:
         """Which pieces bring their own surface polygon."""
-        return np.not_equal(self.surface_wkb, None)
+        # elementwise "is not None" over the object array; numpy's stubs take no None operand
+        has: NDArray[np.bool_] = np.not_equal(self.surface_wkb, None)  # type: ignore[call-overload]
+        return has
 
-    def area_bbox(self) -> np.ndarray:
+    def area_bbox(self) -> NDArray[np.float64]:
         """(k, 4) bounding boxes of the area polygons."""
         if self.n_areas == 0:
             return np.zeros((0, 4))
-        return shapely.bounds(shapely.from_wkb(self.area_wkb))
+        bounds: NDArray[np.float64] = shapely.bounds(shapely.from_wkb(self.area_wkb))
+        return bounds
 
     def subset(self, pieces: np.ndarray, areas: np.ndarray) -> RoadArrays:
         """The given pieces and areas (index arrays, kept in the given order)."""
@@ -143,19 +148,21 @@ def search_box(lat: float, lon: float, reach_m: float) -> tuple[float, float, fl
     return (lon - dlon, lat - dlat, lon + dlon, lat + dlat)
 
 
-def _segment_distance_to_origin(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _segment_distance_to_origin(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     v = b - a
     length2 = np.einsum("ij,ij->i", v, v)
     with np.errstate(invalid="ignore", divide="ignore"):
         t = np.clip(-np.einsum("ij,ij->i", a, v) / length2, 0.0, 1.0)
     t[length2 == 0] = 0.0
     nearest = a + t[:, None] * v
-    return np.hypot(nearest[:, 0], nearest[:, 1])
+    distance: NDArray[np.float64] = np.hypot(nearest[:, 0], nearest[:, 1])
+    return distance
 
 
-def _extend_ends(xy: np.ndarray, offsets: np.ndarray, joins: np.ndarray, width: np.ndarray) -> np.ndarray:
+def _extend_ends(xy: NDArray[np.float64], offsets: NDArray[np.int64], joins: NDArray[np.uint8], width: NDArray[np.float64]
+                 ) -> NDArray[np.float64]:
     """A copy of the vertices with the joined ends pushed width/2 outward along their end segment."""
-    out = xy.copy()
+    out: NDArray[np.float64] = xy.copy()
     for flag, end, inner in ((JOIN_START, offsets[:-1], offsets[:-1] + 1), (JOIN_END, offsets[1:] - 1, offsets[1:] - 2)):
         sel = (joins & flag) != 0
         if not sel.any():
@@ -224,11 +231,12 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
     )
 
 
-def _to_local(frame: LocalFrame):
+def _to_local(frame: LocalFrame) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
     """A shapely.transform function: (n, 2) lon/lat to the frame's local metres."""
-    def project(lonlat: np.ndarray) -> np.ndarray:
+    def project(lonlat: NDArray[np.float64]) -> NDArray[np.float64]:
         x, y = frame.to_local(lonlat[:, 1], lonlat[:, 0])
-        return np.column_stack([x, y])
+        local: NDArray[np.float64] = np.column_stack([x, y])
+        return local
 
     return project
 

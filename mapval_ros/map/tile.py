@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 from shapely import STRtree
 
 from ..geo import LocalFrame
@@ -24,10 +25,10 @@ class RoadSegments:
     ``road`` the index of the segment's road in the tile (into ``MapTile.way_ids``).
     """
 
-    start: np.ndarray
-    end: np.ndarray
-    width: np.ndarray
-    road: np.ndarray
+    start: NDArray[np.float64]
+    end: NDArray[np.float64]
+    width: NDArray[np.float64]
+    road: NDArray[np.int64]
 
     @classmethod
     def empty(cls) -> RoadSegments:
@@ -37,15 +38,16 @@ class RoadSegments:
         return len(self.width)
 
     @property
-    def vector(self) -> np.ndarray:
+    def vector(self) -> NDArray[np.float64]:
         return self.end - self.start
 
     @property
-    def length(self) -> np.ndarray:
-        return np.hypot(self.vector[:, 0], self.vector[:, 1])
+    def length(self) -> NDArray[np.float64]:
+        length: NDArray[np.float64] = np.hypot(self.vector[:, 0], self.vector[:, 1])
+        return length
 
     @property
-    def direction(self) -> np.ndarray:
+    def direction(self) -> NDArray[np.float64]:
         """Unit vectors from start to end; zero-length segments give (0, 0)."""
         length = self.length
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -54,12 +56,13 @@ class RoadSegments:
         return unit
 
     @property
-    def yaw(self) -> np.ndarray:
+    def yaw(self) -> NDArray[np.float64]:
         """ENU yaw of each segment (start to end), radians."""
         v = self.vector
-        return np.arctan2(v[:, 1], v[:, 0])
+        yaw: NDArray[np.float64] = np.arctan2(v[:, 1], v[:, 0])
+        return yaw
 
-    def distance_to(self, x: float, y: float) -> np.ndarray:
+    def distance_to(self, x: float, y: float) -> NDArray[np.float64]:
         """Distance (m) from the point (x, y) to every segment."""
         p = np.array([x, y], dtype=np.float64)
         v = self.vector
@@ -68,7 +71,8 @@ class RoadSegments:
             t = np.clip(np.einsum("ij,ij->i", p - self.start, v) / length2, 0.0, 1.0)
         t[length2 == 0] = 0.0
         nearest = self.start + t[:, None] * v
-        return np.hypot(nearest[:, 0] - x, nearest[:, 1] - y)
+        distance: NDArray[np.float64] = np.hypot(nearest[:, 0] - x, nearest[:, 1] - y)
+        return distance
 
     def subset(self, index: np.ndarray) -> RoadSegments:
         return RoadSegments(self.start[index], self.end[index], self.width[index], self.road[index])
@@ -125,9 +129,10 @@ class MapTile:
         """Indices of the roads whose area intersects ``geometry`` (local metres), sorted."""
         return np.sort(self.tree.query(geometry, predicate="intersects"))
 
-    def polygons_in(self, geometry: shapely.Geometry) -> np.ndarray:
+    def polygons_in(self, geometry: shapely.Geometry) -> NDArray[np.object_]:
         """Road-area polygons that intersect ``geometry`` (unclipped)."""
-        return self.polygons[self.query(geometry)]
+        polygons: NDArray[np.object_] = self.polygons[self.query(geometry)]
+        return polygons
 
     def query_rect(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
         """Indices of the roads intersecting an axis-aligned rectangle in local metres."""

@@ -9,11 +9,18 @@ is tried, so a typo never becomes a 200 m road.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
 from enum import IntEnum
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 from .config import RoadConfig
+
+
+class Tags(Protocol):
+    """Read access to a way's tags: a dict, or osmium's TagList (which is no Mapping)."""
+
+    def __contains__(self, key: str, /) -> bool: ...
+    def __getitem__(self, key: str, /) -> str: ...
+    def get(self, key: str, default: str | None = None, /) -> str | None: ...
 
 FOOT_M = 0.3048
 INCH_M = 0.0254
@@ -67,7 +74,7 @@ def parse_lanes(text: str | None, max_lanes: int) -> int | None:
     return n if 1 <= n <= max_lanes else None
 
 
-def is_oneway(tags: Mapping[str, str], highway: str, config: RoadConfig) -> bool:
+def is_oneway(tags: Tags, highway: str, config: RoadConfig) -> bool:
     """One-way for the width table: an explicit oneway tag, a roundabout, or a class that implies it."""
     value = tags.get("oneway")
     if value is not None:
@@ -83,7 +90,7 @@ def _plausible(width: float | None, config: RoadConfig) -> float | None:
 _LANE_KEYS = ("lanes", "lanes:forward", "lanes:backward", "lanes:both_ways")
 
 
-def _lane_count(tags: Mapping[str, str], oneway: bool, config: RoadConfig) -> tuple[int | None, bool]:
+def _lane_count(tags: Tags, oneway: bool, config: RoadConfig) -> tuple[int | None, bool]:
     """(lane count or None, whether a lanes tag was present but junk).
 
     ``lanes`` (all directions); else ``lanes:forward`` + ``lanes:backward`` (+
@@ -115,7 +122,7 @@ class WayWidth(NamedTuple):
     lanes_rejected: bool = False
 
 
-def way_width(tags: Mapping[str, str], highway: str, config: RoadConfig) -> WayWidth:
+def way_width(tags: Tags, highway: str, config: RoadConfig) -> WayWidth:
     """The width of a road way; a tag is looked at (and can be rejected) only when no earlier source gave a width."""
     rejected = False
     for key in ("width:carriageway", "width"):
@@ -126,7 +133,8 @@ def way_width(tags: Mapping[str, str], highway: str, config: RoadConfig) -> WayW
             rejected = True
     if "width:lanes" in tags:
         parts = [parse_length(p) for p in tags["width:lanes"].split("|")]
-        width = _plausible(sum(parts), config) if all(p is not None and p > 0 for p in parts) else None
+        widths = [p for p in parts if p is not None and p > 0]
+        width = _plausible(sum(widths), config) if len(widths) == len(parts) else None
         if width is not None:
             return WayWidth(width, WidthSource.LANE_WIDTHS, rejected)
         rejected = True
