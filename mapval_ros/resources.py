@@ -22,7 +22,7 @@ def _candidates(name: str) -> list[Path]:
         from ament_index_python.packages import get_package_share_directory
 
         found.append(Path(get_package_share_directory("mapval_ros")) / "config" / name)
-    except Exception:
+    except Exception:  # noqa: BLE001 - no ament index, or the package is not registered there
         pass
     return found
 

@@ -157,7 +157,7 @@ class Probe:
     def _spin(self) -> None:
         try:
             self.executor.spin()
-        except Exception:
+        except Exception:  # noqa: BLE001 - the context was shut down
             pass
 
     def _on_diag(self, msg: DiagnosticArray) -> None:

@@ -175,7 +175,7 @@ def _read_summary(path: Path) -> McapFile:
         return _parse_summary(path, summary, summary_start)
     except BagReadError:
         raise
-    except Exception as exc:  # whatever the mcap parser raises on bytes that are not what they claim
+    except Exception as exc:  # noqa: BLE001 - whatever the mcap parser raises on bytes that are not what they claim
         raise BagReadError(f"{path}: the summary is damaged ({_describe(exc)})") from None
 
 
@@ -245,7 +245,7 @@ def _read_chunk(handle: BinaryIO, mcap: McapFile, index: ChunkIndex) -> list[tup
         return _messages_in(data, mcap, index, where)
     except BagReadError:
         raise
-    except Exception as exc:  # struct.error, UnicodeDecodeError, zstd and lz4 errors, MemoryError of a huge size
+    except Exception as exc:  # noqa: BLE001 - struct.error, UnicodeDecodeError, zstd and lz4 errors, MemoryError of a huge size
         raise BagReadError(f"{where}: {_describe(exc)}") from None
 
 

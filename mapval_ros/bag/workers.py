@@ -51,11 +51,11 @@ def _serve(conn, initializer: Callable[..., None], initargs: tuple) -> None:
         function, args = task
         try:
             reply = (True, function(*args))
-        except Exception as exc:  # sent to the parent, which raises it in the caller's context
+        except Exception as exc:  # noqa: BLE001 - sent to the parent, which raises it in the caller's context
             reply = (False, exc)
         try:
             conn.send(reply)
-        except Exception as exc:  # an exception that cannot be pickled
+        except Exception as exc:  # noqa: BLE001 - an exception that cannot be pickled
             conn.send((False, RuntimeError(f"{type(exc).__name__}: {exc}")))
 
 

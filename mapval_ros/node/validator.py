@@ -47,28 +47,12 @@ from ..runtime.locate import frame_pose, frame_tile
 from ..runtime.mailbox import Mailbox
 from ..runtime.pose_buffer import PoseBuffer
 from ..runtime.settings import NODE_NAME, Settings
-from ..runtime.status import (
-    INPUTS_TASK,
-    VALIDATION_TASK,
-    StatusBuilder,
-    add_correction_values,
-    add_counters,
-    add_frame_values,
-    inputs_status,
-    stale_status,
-    status_name,
-)
+from ..runtime.status import (INPUTS_TASK, VALIDATION_TASK, StatusBuilder, add_correction_values, add_counters,
+                              add_frame_values, inputs_status, stale_status, status_name)
 from ..runtime.tile_holder import TileHolder, map_opener
 from .diagnostics import make_array
-from .messages import (
-    CameraImages,
-    corrected_fix,
-    fix_problem,
-    heading_yaw,
-    rgb8_image,
-    segmentation_labels,
-    stamp_seconds,
-)
+from .messages import (CameraImages, corrected_fix, fix_problem, heading_yaw, rgb8_image, segmentation_labels,
+                       stamp_seconds)
 from .parameters import changed_settings, declare_settings
 from .qos import input_events, subscription_qos
 from .teardown import shut_down, spin
@@ -195,7 +179,7 @@ class ValidatorNode(Node):
                 continue
             try:
                 self._process(arrival)
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - the node must outlive any one frame; say what happened
                 self.get_logger().error(f"frame processing failed: {type(exc).__name__}: {exc}")
                 status = StatusBuilder(self._validation_name, arrival.msg.header.frame_id)
                 status.summary(Level.ERROR, f"internal error: {type(exc).__name__}: {exc}")

@@ -168,7 +168,7 @@ class TileHolder:
                 tile = source.tile(cut.lat, cut.lon, cut.radius_m)
         except (MapvalError, ValueError) as exc:
             failure = f"no map coverage at {cut.lat:.6f}, {cut.lon:.6f}: {exc}"
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - a cut left running would hold every frame there; say why instead
             failure = f"cutting the map tile at {cut.lat:.6f}, {cut.lon:.6f} failed: {type(exc).__name__}: {exc}"
         with self._cond:
             cut.tile, cut.failure, cut.done, cut.finished_at = tile, failure, True, time.monotonic()
