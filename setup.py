@@ -84,6 +84,8 @@ setup(
         "hdmap": ["lanelet2>=1.2.3"],
         # mcap_ros2 decodes the converter's bags independently of rosbags in the tests.
         "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros", "mcap-ros2-support>=0.5"],
+        # .ci/run's linter and type checker (configured in pyproject.toml), pinned: a new release brings new findings.
+        "lint": ["ruff==0.17.7", "mypy==2.4.1", "types-PyYAML==6.0.12.20261206"],
     },
     zip_safe=False,
     maintainer="mapval_ros maintainers",

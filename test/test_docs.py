@@ -122,3 +122,17 @@ def test_every_mapval_command_named_exists(page: Path):
                 named.add((command,))
     unknown = sorted(" ".join(words) for words in named if not _is_command(list(words)))
     assert not unknown, f"{page.name} names commands mapval does not have: {unknown}"
+
+
+def test_ci_runs_the_readme_test_command():
+    """.ci/run runs the README's test command (same pytest options, environment and extras): CI checks what readers run."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    command = re.search(r"^pip install -e '\.\[([\w,]+)\]' && ((?:\w+=\S+ )*)(python -m pytest.*)$", readme, re.MULTILINE)
+    assert command, "no test command (pip install -e '.[...]' && ... python -m pytest ...) in the README"
+    extras, environment, tests = command.groups()
+    assert re.search(rf"^{re.escape(tests)}$", ci, re.MULTILINE), f".ci/run does not run {tests!r}"
+    for assignment in environment.split():
+        assert re.search(rf"^export {re.escape(assignment)}$", ci, re.MULTILINE), f".ci/run does not export {assignment}"
+    installed = re.search(r"^pip install -q -e '\.\[([\w,]+)\]'$", ci, re.MULTILINE)
+    assert installed and set(extras.split(",")) <= set(installed.group(1).split(",")), "extras the README installs"
