@@ -105,6 +105,7 @@ def replicated(path: Path, n: int, tiles: int, radius: float) -> dict:
         lonlat=np.concatenate([r.lonlat + s for s in shifts]),
         area_id=np.zeros(0, dtype=np.int64), area_highway=np.zeros(0, dtype=np.int16),
         area_wkb=np.zeros(0, dtype=object), surface_wkb=np.empty(len(shifts) * len(r), dtype=object),
+        name=np.tile(r.name, len(shifts)), area_name=np.zeros(0, dtype=object),
     )
     counts = ReadCounts(road_ways=len(roads), ways_per_class=Counter())
     source = OsmRoadSource(path, RoadConfig.default(), roads, compute_stats(roads, counts, str(path), "osm"))

@@ -8,7 +8,8 @@ Schema (``PRAGMA user_version`` = :data:`SCHEMA_VERSION`): ``meta(key, value)``
 with the road configuration, class names, maximum width and the map statistics
 as JSON; ``pieces`` (one row per road piece, ``id`` = its position in the source,
 1-based; ``surface`` the piece's own surface as WKB in lon/lat, NULL for a buffered
-centreline) with ``pieces_rtree``; ``areas`` (WKB in lon/lat) with ``areas_rtree``.
+centreline; ``name`` its name) with ``pieces_rtree``; ``areas`` (WKB in lon/lat, ``name``)
+with ``areas_rtree``.
 """
 from __future__ import annotations
 
@@ -24,20 +25,21 @@ import numpy as np
 from ..errors import MapError
 from .config import RoadConfig
 from .osm_reader import require_file
-from .roads import RoadArrays
+from .roads import RoadArrays, names_array
 from .source import FileRoadSource, RoadSource
 from .stats import MapStats
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 _F8 = np.dtype("<f8")
 
 _SCHEMA = """
 CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE pieces(id INTEGER PRIMARY KEY, way_id INTEGER NOT NULL, highway INTEGER NOT NULL,
                     width REAL NOT NULL, width_source INTEGER NOT NULL, joins INTEGER NOT NULL,
-                    lonlat BLOB NOT NULL, surface BLOB);
+                    lonlat BLOB NOT NULL, surface BLOB, name TEXT NOT NULL);
 CREATE VIRTUAL TABLE pieces_rtree USING rtree(id, min_lon, max_lon, min_lat, max_lat);
-CREATE TABLE areas(id INTEGER PRIMARY KEY, area_id INTEGER NOT NULL, highway INTEGER NOT NULL, wkb BLOB NOT NULL);
+CREATE TABLE areas(id INTEGER PRIMARY KEY, area_id INTEGER NOT NULL, highway INTEGER NOT NULL, wkb BLOB NOT NULL,
+                   name TEXT NOT NULL);
 CREATE VIRTUAL TABLE areas_rtree USING rtree(id, min_lon, max_lon, min_lat, max_lat);
 """
 
@@ -68,17 +70,18 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
             lonlat = roads.lonlat.astype(_F8, copy=False)
             offsets = roads.offsets
             ids = np.arange(1, len(roads) + 1)
-            con.executemany("INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?)", (
+            con.executemany("INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", (
                 (int(ids[i]), int(roads.way_id[i]), int(roads.highway[i]), float(roads.width[i]),
                  int(roads.width_source[i]), int(roads.joins[i]), lonlat[offsets[i]:offsets[i + 1]].tobytes(),
-                 roads.surface_wkb[i])
+                 roads.surface_wkb[i], roads.name[i])
                 for i in range(len(roads))))
             box = source.piece_boxes
             con.executemany("INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
                             zip(ids.tolist(), box[:, 0].tolist(), box[:, 2].tolist(), box[:, 1].tolist(), box[:, 3].tolist()))
             aids = np.arange(1, roads.n_areas + 1)
-            con.executemany("INSERT INTO areas VALUES (?, ?, ?, ?)", zip(
-                aids.tolist(), roads.area_id.tolist(), roads.area_highway.tolist(), roads.area_wkb.tolist()))
+            con.executemany("INSERT INTO areas VALUES (?, ?, ?, ?, ?)", zip(
+                aids.tolist(), roads.area_id.tolist(), roads.area_highway.tolist(), roads.area_wkb.tolist(),
+                roads.area_name.tolist()))
             abox = source.area_boxes
             con.executemany("INSERT INTO areas_rtree VALUES (?, ?, ?, ?, ?)",
                             zip(aids.tolist(), abox[:, 0].tolist(), abox[:, 2].tolist(), abox[:, 1].tolist(), abox[:, 3].tolist()))
@@ -135,11 +138,11 @@ class IndexRoadSource(RoadSource):
         try:
             with self._lock:
                 pieces = self._con.execute(
-                    "SELECT p.way_id, p.highway, p.width, p.width_source, p.joins, p.lonlat, p.surface FROM pieces p "
-                    "JOIN pieces_rtree r ON p.id = r.id WHERE r.max_lon >= ? AND r.min_lon <= ? "
+                    "SELECT p.way_id, p.highway, p.width, p.width_source, p.joins, p.lonlat, p.surface, p.name "
+                    "FROM pieces p JOIN pieces_rtree r ON p.id = r.id WHERE r.max_lon >= ? AND r.min_lon <= ? "
                     "AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY p.id", window).fetchall()
                 areas = self._con.execute(
-                    "SELECT a.area_id, a.highway, a.wkb FROM areas a JOIN areas_rtree r ON a.id = r.id "
+                    "SELECT a.area_id, a.highway, a.wkb, a.name FROM areas a JOIN areas_rtree r ON a.id = r.id "
                     "WHERE r.max_lon >= ? AND r.min_lon <= ? AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY a.id",
                     window).fetchall()
         except sqlite3.Error as exc:
@@ -174,4 +177,6 @@ def _arrays(classes: tuple[str, ...], pieces: list[tuple], areas: list[tuple]) -
         area_highway=np.array([r[1] for r in areas], dtype=np.int16),
         area_wkb=wkb,
         surface_wkb=surface,
+        name=names_array([row[7] for row in pieces]),
+        area_name=names_array([row[3] for row in areas]),
     )

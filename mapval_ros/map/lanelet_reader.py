@@ -5,7 +5,9 @@ Each lanelet whose ``subtype`` is drivable (``lanelet_subtypes`` in
 subtype its class, its own surface the polygon of the left bound followed by the
 reversed right bound (Lanelet2 has aligned the two), its centreline Lanelet2's
 (a mapped one where the relation has it: what localization walks along and
-synth drives on), and its width the polygon's area over the centreline's length.
+synth drives on), its width the polygon's area over the centreline's length,
+and its name the lanelet's ``name`` (or ``ref``) attribute where it has one
+(most maps have none: a lanelet is then known by its id).
 
 Where a node is: its ``lat``/``lon``. That is a node's position in the OSM
 format and what Lanelet2's own reader projects; ``local_x``/``local_y`` (written
@@ -34,7 +36,7 @@ from ..errors import MapError
 from ..geo import LocalFrame
 from .config import RoadConfig
 from .osm_reader import ReadCounts, require_file
-from .roads import RoadArrays
+from .roads import RoadArrays, names_array, road_name
 from .width import WidthSource
 
 LANELET2_SUFFIX = ".osm"
@@ -132,7 +134,7 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
     position = dict(zip((p.id for p in located), lonlat_of(located)))
     code = {s: i for i, s in enumerate(config.lanelet_subtypes)}
     counts = ReadCounts(reader_errors=max(len(problems) - 1, 0))
-    way_id, highway, rings, centrelines = [], [], [], []
+    way_id, highway, rings, centrelines, names = [], [], [], [], []
     for lanelet in lanelet_map.laneletLayer:
         attributes = lanelet.attributes
         subtype = attributes["subtype"] if "subtype" in attributes else None
@@ -156,6 +158,7 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
             counts.skipped["lanelet_without_centreline"] += 1
             continue
         way_id.append(lanelet.id)
+        names.append(road_name(*(attributes[k] if k in attributes else None for k in ("name", "ref"))))
         highway.append(code[subtype])
         rings.append(points)
         centrelines.append(centre)
@@ -191,6 +194,8 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         area_id=np.zeros(0, dtype=np.int64), area_highway=np.zeros(0, dtype=np.int16),
         area_wkb=np.zeros(0, dtype=object),
         surface_wkb=surface_wkb,
+        name=names_array([names[i] for i in keep]),
+        area_name=np.zeros(0, dtype=object),
     )
     return roads, counts
 

@@ -27,7 +27,7 @@ import osmium
 from ..errors import MapError
 from .config import RoadConfig
 from .osm_rewrite import RewriteCounts, is_xml_path, rewrite, scan_xml, unreadable
-from .roads import JOIN_END, JOIN_START, RoadArrays
+from .roads import JOIN_END, JOIN_START, RoadArrays, names_array, road_name
 from .width import WidthSource, way_width
 
 OSM_SUFFIXES = (".osm", ".osm.pbf", ".pbf", ".osm.gz", ".osm.bz2")
@@ -114,6 +114,8 @@ class _Collector:
         self.area_id = array("q")
         self.area_highway = array("h")
         self.area_wkb: list[bytes] = []
+        self.name: list[str] = []
+        self.area_name: list[str] = []
         self.wkb = osmium.geom.WKBFactory()
         self.seen_ways: set[int] = set()
 
@@ -157,6 +159,8 @@ class _Collector:
             counts.lane_widths += 1
         elif source is WidthSource.LANES:
             counts.lanes += 1
+        name = road_name(tags.get("name"), tags.get("ref"))
+        self.name.extend([name] * n_pieces)
         for _ in range(n_pieces):
             self.way_id.append(w.id)
             self.highway.append(code)
@@ -226,6 +230,7 @@ class _Collector:
         self.area_id.append(a.orig_id() if a.from_way() else -a.orig_id())
         self.area_highway.append(code)
         self.area_wkb.append(wkb)
+        self.area_name.append(road_name(tags.get("name"), tags.get("ref")))
         self.counts.areas_per_class[highway] += 1
 
     def arrays(self) -> RoadArrays:
@@ -258,6 +263,8 @@ class _Collector:
             area_highway=np.array(self.area_highway, dtype=np.int16),
             area_wkb=wkb,
             surface_wkb=np.empty(len(lengths), dtype=object),
+            name=names_array(self.name),
+            area_name=names_array(self.area_name),
         )
 
 

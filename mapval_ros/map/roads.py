@@ -50,6 +50,8 @@ class RoadArrays:
     ``area_id`` the way id, or minus the relation id for multipolygons.
     ``surface_wkb[i]`` is piece ``i``'s own road surface (WKB polygon in lon/lat,
     a Lanelet2 lanelet's), or None where the surface is the buffered centreline.
+    ``name``/``area_name`` are what people call a piece or area (:func:`road_name`),
+    so an error can be reported on the street it is on.
     """
 
     classes: tuple[str, ...]
@@ -64,6 +66,8 @@ class RoadArrays:
     area_highway: np.ndarray
     area_wkb: np.ndarray
     surface_wkb: np.ndarray
+    name: np.ndarray
+    area_name: np.ndarray
 
     def __len__(self) -> int:
         return len(self.way_id)
@@ -113,12 +117,24 @@ class RoadArrays:
             width_source=self.width_source[pieces], joins=self.joins[pieces],
             offsets=offsets, lonlat=self.lonlat[vertex],
             area_id=self.area_id[areas], area_highway=self.area_highway[areas], area_wkb=self.area_wkb[areas],
-            surface_wkb=self.surface_wkb[pieces],
+            surface_wkb=self.surface_wkb[pieces], name=self.name[pieces], area_name=self.area_name[areas],
         )
 
     @property
     def max_width(self) -> float:
         return float(self.width.max()) if len(self) else 0.0
+
+
+def road_name(name: str | None, ref: str | None) -> str:
+    """A road's name for people: its ``name`` tag, else its ``ref`` (a motorway's "A 5"), else ""."""
+    return name or ref or ""
+
+
+def names_array(names: list[str]) -> np.ndarray:
+    """Names as the object array ``RoadArrays`` keeps them in (one Python str per entry)."""
+    out = np.empty(len(names), dtype=object)
+    out[:] = names
+    return out
 
 
 def _vertex_index(offsets: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -221,6 +237,7 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
         highway=np.array([roads.classes[c] for c in roads.highway[keep]]
                          + [roads.classes[c] for c in roads.area_highway[area_keep]], dtype=object),
         segments=segments,
+        names=np.concatenate([roads.name[keep], roads.area_name[area_keep]]),
     )
 
 

@@ -79,7 +79,8 @@ class MapTile:
 
     ``polygons[i]`` is the drivable surface of road ``i`` (a buffered way or an
     ``area:highway`` polygon), ``way_ids[i]`` its OSM id (negative for areas made
-    from relations), ``highway[i]`` its class. The STRtree answers rectangle and
+    from relations), ``highway[i]`` its class, ``names[i]`` its name ("" when it
+    has none; :func:`~mapval_ros.map.roads.road_name`). The STRtree answers rectangle and
     polygon queries; :meth:`covers` says whether a circle lies inside the tile, so
     a holder knows when to load the next one.
     """
@@ -94,6 +95,7 @@ class MapTile:
         way_ids: np.ndarray,
         highway: np.ndarray,
         segments: RoadSegments,
+        names: np.ndarray | None = None,
     ) -> None:
         if radius_m <= 0 or not math.isfinite(radius_m):
             raise ValueError(f"tile radius must be positive, got {radius_m}")
@@ -105,8 +107,9 @@ class MapTile:
         self.way_ids = np.asarray(way_ids, dtype=np.int64)
         self.highway = np.asarray(highway, dtype=object)
         self.segments = segments
-        if not (len(self.polygons) == len(self.way_ids) == len(self.highway)):
-            raise ValueError("polygons, way_ids and highway must have one entry per road")
+        self.names = np.full(len(self.polygons), "", dtype=object) if names is None else np.asarray(names, dtype=object)
+        if not (len(self.polygons) == len(self.way_ids) == len(self.highway) == len(self.names)):
+            raise ValueError("polygons, way_ids, highway and names must have one entry per road")
         self.tree = STRtree(self.polygons)
         cx, cy = frame.to_local(self.center_lat, self.center_lon)
         self.center_xy = (float(cx), float(cy))
