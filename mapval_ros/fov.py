@@ -32,23 +32,38 @@ class RoadRings:
     """Polygon boundaries as directed edges in local metres, holes oriented against exteriors.
 
     ``start``/``end`` are (E, 2); walking every edge start→end keeps road on one
-    side, so a winding count is nonzero exactly inside the union of the polygons.
+    side, so a winding count is nonzero exactly inside the union of the polygons,
+    and the edges of one polygon alone (``road``: the polygon each edge belongs
+    to, an index into the polygons given) count inside that polygon.
     """
 
     start: np.ndarray
     end: np.ndarray
+    road: np.ndarray
 
     def __len__(self) -> int:
         return len(self.start)
 
 
+@dataclass(frozen=True)
+class Crossings:
+    """Where edges cross the rows of cell centres: in ``row``, cells from ``first`` on are right of the
+    crossing (``first`` in [0, cols]); ``weight`` is +1 or -1 by the edge's direction; ``edge`` indexes the rings."""
+
+    row: np.ndarray
+    first: np.ndarray
+    weight: np.ndarray
+    edge: np.ndarray
+
+
 def road_rings(polygons: np.ndarray) -> RoadRings:
     """Edges of (multi)polygons, vectorised over all rings (no per-vertex Python work)."""
-    parts = shapely.get_parts(np.asarray(polygons, dtype=object))
-    parts = parts[shapely.get_type_id(parts) == _POLYGON]
+    parts, road = shapely.get_parts(np.asarray(polygons, dtype=object), return_index=True)
+    is_polygon = shapely.get_type_id(parts) == _POLYGON
+    parts, road = parts[is_polygon], road[is_polygon]
     if len(parts) == 0:
         empty = np.zeros((0, 2))
-        return RoadRings(empty, empty)
+        return RoadRings(empty, empty, np.zeros(0, dtype=np.int64))
     rings, owner = shapely.get_rings(parts, return_index=True)
     # get_rings lists each polygon's exterior first, then its holes.
     ring_is_exterior = np.ones(len(rings), dtype=bool)
@@ -63,7 +78,41 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
     flip = (area2 > 0) != ring_is_exterior  # exteriors CCW, holes CW
     edge_flip = flip[edge_ring]
     start, end = np.where(edge_flip[:, None], end, start), np.where(edge_flip[:, None], start, end)
-    return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end))
+    return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end), road[owner[edge_ring]])
+
+
+def scanline_crossings(grid: BevGrid, rings: RoadRings, x: float, y: float, yaw: float) -> Crossings | None:
+    """The crossings of ``rings`` with the rows of ``grid``'s cell centres for a vehicle at (x, y, yaw)
+    in local metres (rows are half-open: an edge crosses rows lo ≤ r < hi); None when no edge crosses a row."""
+    rows, cols = grid.shape
+    if len(rings) == 0:
+        return None
+    # local → vehicle → grid (col, row): one affine map for both edge ends.
+    c, s = math.cos(yaw), math.sin(yaw)
+    inv = 1.0 / grid.cell
+    a = np.array([[s * inv, -c * inv], [-c * inv, -s * inv]])  # rows: d col, d row per (dx, dy)
+    b = np.array([grid.half_width * inv - 0.5 - (s * x - c * y) * inv,
+                  grid.x_max * inv - 0.5 + (c * x + s * y) * inv])
+    p0 = rings.start @ a.T + b
+    p1 = rings.end @ a.T + b
+    r0, r1 = p0[:, 1], p1[:, 1]
+    lo = np.ceil(np.minimum(r0, r1))
+    hi = np.ceil(np.maximum(r0, r1))
+    lo_c = np.clip(lo, 0, rows).astype(np.int64)
+    hi_c = np.clip(hi, 0, rows).astype(np.int64)
+    count = hi_c - lo_c
+    keep = count > 0
+    if not keep.any():
+        return None
+    count = count[keep]
+    edge = np.repeat(np.flatnonzero(keep), count)
+    offset = np.arange(edge.size) - np.repeat(np.cumsum(count) - count, count)
+    row = lo_c[keep].repeat(count) + offset
+    t = (row - r0[edge]) / (r1[edge] - r0[edge])
+    col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
+    first = np.clip(np.ceil(col_x), 0, cols).astype(np.int64)  # first cell centre right of the crossing
+    weight = np.where(r1[edge] > r0[edge], 1, -1).astype(np.int16)
+    return Crossings(row, first, weight, edge)
 
 
 class FovRasterizer:
@@ -102,42 +151,16 @@ class FovRasterizer:
     def rasterize_rings(self, rings: RoadRings, x: float, y: float, yaw: float,
                         out: np.ndarray | None = None) -> np.ndarray:
         """Scanline fill of ``rings`` at a pose: cell centres with nonzero winding are road."""
-        grid = self.grid
-        rows, cols = grid.shape
+        cols = self.grid.cols
         if out is None:
-            out = np.empty(grid.shape, dtype=bool)
-        if len(rings) == 0:
+            out = np.empty(self.grid.shape, dtype=bool)
+        crossings = scanline_crossings(self.grid, rings, x, y, yaw)
+        if crossings is None:
             out[:] = False
             return out
-        # local → vehicle → grid (col, row): one affine map for both edge ends.
-        c, s = math.cos(yaw), math.sin(yaw)
-        inv = 1.0 / grid.cell
-        a = np.array([[s * inv, -c * inv], [-c * inv, -s * inv]])  # rows: d col, d row per (dx, dy)
-        b = np.array([grid.half_width * inv - 0.5 - (s * x - c * y) * inv,
-                      grid.x_max * inv - 0.5 + (c * x + s * y) * inv])
-        p0 = rings.start @ a.T + b
-        p1 = rings.end @ a.T + b
-        r0, r1 = p0[:, 1], p1[:, 1]
-        lo = np.ceil(np.minimum(r0, r1))
-        hi = np.ceil(np.maximum(r0, r1))  # rows lo ≤ r < hi cross the edge (half-open)
-        lo_c = np.clip(lo, 0, rows).astype(np.int64)
-        hi_c = np.clip(hi, 0, rows).astype(np.int64)
-        count = hi_c - lo_c
-        keep = count > 0
-        if not keep.any():
-            out[:] = False
-            return out
-        count = count[keep]
-        edge = np.repeat(np.flatnonzero(keep), count)
-        offset = np.arange(edge.size) - np.repeat(np.cumsum(count) - count, count)
-        row = lo_c[keep].repeat(count) + offset
-        t = (row - r0[edge]) / (r1[edge] - r0[edge])
-        col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
-        first = np.clip(np.ceil(col_x), 0, cols).astype(np.int64)  # first cell centre right of the crossing
-        weight = np.where(r1[edge] > r0[edge], 1, -1).astype(np.int16)
         increments = self._increments
         increments.fill(0)
-        np.add.at(increments.reshape(-1), row * (cols + 1) + first, weight)
+        np.add.at(increments.reshape(-1), crossings.row * (cols + 1) + crossings.first, crossings.weight)
         # Every row's increments sum to zero (closed rings), so one flat running sum is the
         # per-row winding number; the last column only collects crossings right of the grid.
         np.cumsum(increments.reshape(-1), out=self._winding.reshape(-1))
