@@ -81,6 +81,15 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
     return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end), road[owner[edge_ring]])
 
 
+def grid_footprint(grid: BevGrid, x: float, y: float, yaw: float) -> shapely.Polygon:
+    """``grid``'s outline in local metres for a vehicle at (x, y) with ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = grid.corners()
+    local = np.stack([x + c * corners[:, 0] - s * corners[:, 1],
+                      y + s * corners[:, 0] + c * corners[:, 1]], axis=1)
+    return shapely.Polygon(local)
+
+
 def scanline_crossings(grid: BevGrid, rings: RoadRings, x: float, y: float, yaw: float) -> Crossings | None:
     """The crossings of ``rings`` with the rows of ``grid``'s cell centres for a vehicle at (x, y, yaw)
     in local metres (rows are half-open: an edge crosses rows lo ≤ r < hi); None when no edge crosses a row."""
@@ -131,11 +140,7 @@ class FovRasterizer:
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
         """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        corners = self.grid.corners()
-        local = np.stack([x + c * corners[:, 0] - s * corners[:, 1],
-                          y + s * corners[:, 0] + c * corners[:, 1]], axis=1)
-        return shapely.Polygon(local)
+        return grid_footprint(self.grid, x, y, yaw)
 
     def rasterize(self, tile: MapTile, pose: GeoPose, out: np.ndarray | None = None) -> np.ndarray:
         """Map road cells (bool, ``grid.shape``) for a vehicle at ``pose`` on ``tile``."""

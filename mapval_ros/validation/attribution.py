@@ -1,0 +1,236 @@
+"""Errors named by their road: each false-negative and false-positive cell of a frame given to a map road.
+
+An alarm says how much road the segmentation missed or invented; the next
+question is where. A false negative is map road the segmentation did not see,
+so its cell lies on the map: it goes to the road whose area holds the cell
+centre. A false positive is road where the map has none: it goes to the nearest
+map road when that is within ``max_distance_m`` (road bleeding over a kerb, a
+junction drawn too wide), else to *off-map* (road invented in a car park or a
+field). Roads are the tile's: an OSM way (pieces of one way add up) or a
+Lanelet2 lanelet, with the id, name and class the tile keeps.
+
+Per frame, only when the frame has error cells:
+
+- a road raster: every road polygon near the view scan-filled on its own, with
+  the crossings of the map raster's exact fill (:mod:`mapval_ros.fov`), so a
+  cell is in a road exactly when its centre is, as in the map raster. Where road
+  areas overlap (a junction, lanelets that cross) the cell goes to the widest
+  road (the first listed of equally wide ones): the carriageway a side street's
+  mouth runs into belongs to the main road.
+  The raster reaches ``max_distance_m`` beyond the BEV grid on every side, so a
+  false positive at the edge of the view still finds a road just outside it.
+- false positives: the nearest road by ``cv2.distanceTransformWithLabels`` on a
+  copy of the raster in cells of about :data:`NEAR_CELL_M` (a cell of the copy
+  belongs to the widest road in it). On the BEV cells themselves the labelled
+  distance transform would cost more than the rest of the validation; on the
+  coarse copy the nearest road and the distance limit are right to about one
+  coarse cell.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..bev import BevGrid
+from ..fov import grid_footprint, road_rings, scanline_crossings
+from ..geo import GeoPose
+from ..map.tile import MapTile
+
+#: How far (m) from a map road a false positive still counts as that road's.
+NEAR_ROAD_M = 4.0
+#: Cell size (m) of the raster the nearest road of a false positive is looked up in.
+NEAR_CELL_M = 0.4
+OFF_MAP = "off-map"
+#: Roads the raster tells apart (its cells are uint16 ranks, 0 = no road).
+_MAX_ROADS = 65535
+
+
+@dataclass(frozen=True)
+class RoadError:
+    """False-positive and false-negative area (m²) of one map road in one frame; ``way_id`` None is off-map."""
+
+    way_id: int | None
+    name: str
+    highway: str
+    fp_m2: float
+    fn_m2: float
+
+    @property
+    def off_map(self) -> bool:
+        return self.way_id is None
+
+    @property
+    def label(self) -> str:
+        """How a message names the road: "Wilhelminenstraße (way 4312)", "way 4312", or "off-map"."""
+        if self.way_id is None:
+            return OFF_MAP
+        return f"{self.name} (way {self.way_id})" if self.name else f"way {self.way_id}"
+
+
+@dataclass(frozen=True)
+class Attribution:
+    """A frame's error areas by road: every road with FP or FN cells (and off-map FP), most error first."""
+
+    roads: tuple[RoadError, ...]
+
+    @classmethod
+    def empty(cls) -> "Attribution":
+        return cls(())
+
+    def top_fn(self, n: int = 3) -> list[RoadError]:
+        """The ``n`` roads with the most false-negative area (off-map has none), largest first."""
+        return sorted((r for r in self.roads if r.fn_m2 > 0), key=_by("fn_m2"))[:n]
+
+    def top_fp(self, n: int = 3) -> list[RoadError]:
+        """The ``n`` roads (off-map among them) with the most false-positive area, largest first."""
+        return sorted((r for r in self.roads if r.fp_m2 > 0), key=_by("fp_m2"))[:n]
+
+    @property
+    def worst_fn(self) -> RoadError | None:
+        top = self.top_fn(1)
+        return top[0] if top else None
+
+    @property
+    def worst_fp(self) -> RoadError | None:
+        top = self.top_fp(1)
+        return top[0] if top else None
+
+
+def _by(field: str):
+    """Sort key: that area descending, then way id (off-map last among equals) for a stable order."""
+    return lambda r: (-getattr(r, field), r.way_id is None, r.way_id or 0)
+
+
+class RoadAttributor:
+    """Gives the error cells of frames on one :class:`~mapval_ros.bev.BevGrid` to the roads of a tile.
+
+    Keeps scratch rasters between calls, so one attributor serves one thread at a time.
+    """
+
+    def __init__(self, grid: BevGrid, max_distance_m: float = NEAR_ROAD_M) -> None:
+        if not (math.isfinite(max_distance_m) and max_distance_m >= 0):
+            raise ValueError(f"max_distance_m must be finite and non-negative, got {max_distance_m}")
+        self.grid = grid
+        self.max_distance_m = float(max_distance_m)
+        self.factor = max(1, int(round(NEAR_CELL_M / grid.cell)))
+        coarse_cell = self.factor * grid.cell
+        #: BEV cells the road raster reaches beyond the grid on each side (whole coarse cells).
+        self.margin = self.factor * int(math.ceil(max_distance_m / coarse_cell))
+        m = self.margin * grid.cell
+        self.outer = BevGrid(grid.x_min - m, grid.x_max + m, grid.half_width + m, grid.cell)
+        rows, cols = self.outer.shape
+        k = self.factor
+        self._padded = (-(-rows // k) * k, -(-cols // k) * k)
+        self._rank = np.zeros(self._padded, dtype=np.uint16)
+        self._coarse = np.empty(self._padded, dtype=np.uint16)
+        self._block = np.ones((k, k), dtype=np.uint8)
+        self._limit = max_distance_m / coarse_cell
+        # Grid cell (flat) → its cell in the padded road raster, and in the coarse raster.
+        row, col = np.divmod(np.arange(grid.rows * grid.cols), grid.cols)
+        self._outer_of = ((row + self.margin) * self._padded[1] + col + self.margin).astype(np.int32)
+        self._coarse_of = (((row + self.margin) // k) * (self._padded[1] // k) + (col + self.margin) // k).astype(np.int32)
+        self._widths: tuple[MapTile, np.ndarray] | None = None
+
+    def attribute(self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray) -> Attribution:
+        """The roads of ``tile`` that the FP and FN cells (bool, grid shape) of a frame at ``pose`` belong to."""
+        x, y = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        return self.attribute_local(tile, x, y, pose.yaw, fp, fn)
+
+    def attribute_local(self, tile: MapTile, x: float, y: float, yaw: float, fp: np.ndarray,
+                        fn: np.ndarray) -> Attribution:
+        """As :meth:`attribute` with the pose in the tile's local metres."""
+        if fp.shape != self.grid.shape or fn.shape != self.grid.shape:
+            raise ValueError(f"FP and FN masks must have the grid's shape {self.grid.shape}, got {fp.shape}, {fn.shape}")
+        fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
+        if len(fp_cells) == 0 and len(fn_cells) == 0:
+            return Attribution.empty()
+        roads = tile.query(grid_footprint(self.outer, x, y, yaw))
+        if len(roads) > _MAX_ROADS:
+            raise ValueError(f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds")
+        # Ranks by width, and among equally wide roads the one listed first in the tile ranks higher.
+        by_width = np.lexsort((-roads, self._road_widths(tile)[roads]))
+        order = roads[by_width]  # the road of rank r is order[r - 1]
+        rank = self._paint(tile, roads, by_width, x, y, yaw)
+        fp_road = self._nearest(rank, fp_cells, self._limit)
+        fn_road = rank.reshape(-1)[self._outer_of[fn_cells]].astype(np.int64) - 1
+        missing = fn_road < 0  # a map cell the raster put just outside every road (a rounding at an edge)
+        if missing.any():
+            fn_road[missing] = self._nearest(rank, fn_cells[missing], math.inf)
+        return self._summary(tile, order, fp_road, fn_road)
+
+    def _road_widths(self, tile: MapTile) -> np.ndarray:
+        """Carriageway width per road of the tile (0 for areas, which have no centreline): the overlap priority."""
+        if self._widths is None or self._widths[0] is not tile:
+            widths = np.zeros(len(tile))
+            widths[tile.segments.road] = tile.segments.width
+            self._widths = (tile, widths)
+        return self._widths[1]
+
+    def _paint(self, tile: MapTile, roads: np.ndarray, by_width: np.ndarray, x: float, y: float,
+               yaw: float) -> np.ndarray:
+        """The road raster: per cell 0 (no road) or the rank of its widest road (``roads[by_width]`` are ranks 1, 2, ...)."""
+        rank = self._rank
+        rank.fill(0)
+        rings = road_rings(tile.polygons[roads])
+        crossings = scanline_crossings(self.outer, rings, x, y, yaw)
+        if crossings is None:
+            return rank
+        rank_of = np.empty(len(roads), dtype=np.uint16)
+        rank_of[by_width] = np.arange(1, len(roads) + 1)
+        road = rings.road[crossings.edge]
+        # Each road's crossings in one row, left to right: its winding number is the running sum
+        # (every row of a closed ring sums to zero), and the cells between a crossing where the
+        # winding becomes nonzero and the next crossing are inside that road.
+        sort = np.lexsort((crossings.first, crossings.row, road))
+        first, row, road = crossings.first[sort], crossings.row[sort], road[sort]
+        inside = np.flatnonzero(np.cumsum(crossings.weight[sort]) != 0)
+        start, length = first[inside], first[inside + 1] - first[inside]
+        total = int(length.sum())
+        if total == 0:
+            return rank
+        run_start = np.cumsum(length) - length
+        cells = np.repeat(row[inside] * self._padded[1] + start - run_start, length) + np.arange(total)
+        np.maximum.at(rank.reshape(-1), cells, np.repeat(rank_of[road[inside]], length))
+        return rank
+
+    def _nearest(self, rank: np.ndarray, cells: np.ndarray, limit: float) -> np.ndarray:
+        """Rank - 1 of the nearest road on the coarse raster for each grid cell; -1 beyond ``limit`` coarse cells."""
+        if len(cells) == 0:
+            return np.zeros(0, dtype=np.int64)
+        k = self.factor
+        # A coarse cell's road: the widest in its k × k block (a dilation anchored at the block's corner).
+        cv2.dilate(rank, self._block, dst=self._coarse, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        roads = np.ascontiguousarray(self._coarse[::k, ::k])
+        where = np.flatnonzero(roads)
+        if len(where) == 0:
+            return np.full(len(cells), -1, dtype=np.int64)
+        distance, label = cv2.distanceTransformWithLabels((roads == 0).view(np.uint8), cv2.DIST_L2, 5,
+                                                          labelType=cv2.DIST_LABEL_PIXEL)
+        # With DIST_LABEL_PIXEL the road cells are labelled 1, 2, ... in row-major order.
+        coarse = self._coarse_of[cells]
+        near = roads.reshape(-1)[where[label.reshape(-1)[coarse] - 1]].astype(np.int64) - 1
+        near[distance.reshape(-1)[coarse] > limit] = -1
+        return near
+
+    def _summary(self, tile: MapTile, order: np.ndarray, fp_road: np.ndarray, fn_road: np.ndarray) -> Attribution:
+        """Cell counts per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
+        n = len(order)
+        fp_count = np.bincount(fp_road + 1, minlength=n + 1)
+        fn_count = np.bincount(fn_road + 1, minlength=n + 1)
+        hit = np.flatnonzero(fp_count[1:] + fn_count[1:])
+        cell_area = self.grid.cell_area
+        out = []
+        if len(hit):
+            index = order[hit]
+            ways, first, way_of = np.unique(tile.way_ids[index], return_index=True, return_inverse=True)
+            fp_way = np.bincount(way_of, weights=fp_count[1:][hit], minlength=len(ways))
+            fn_way = np.bincount(way_of, weights=fn_count[1:][hit], minlength=len(ways))
+            for w, f, p, q in zip(ways.tolist(), index[first].tolist(), fp_way.tolist(), fn_way.tolist()):
+                out.append(RoadError(w, str(tile.names[f]), str(tile.highway[f]), p * cell_area, q * cell_area))
+        if fp_count[0]:
+            out.append(RoadError(None, "", "", float(fp_count[0]) * cell_area, 0.0))
+        out.sort(key=lambda r: (-(r.fp_m2 + r.fn_m2), r.way_id is None, r.way_id or 0))
+        return Attribution(tuple(out))
