@@ -19,11 +19,13 @@ Per frame, only when the frame has error cells:
   mouth runs into belongs to the main road.
   The raster reaches ``max_distance_m`` beyond the BEV grid on every side, so a
   false positive at the edge of the view still finds a road just outside it.
-- false positives: the nearest road by ``cv2.distanceTransformWithLabels`` on a
-  copy of the raster in cells of about :data:`NEAR_CELL_M` (a cell of the copy
-  belongs to the widest road in it). On the BEV cells themselves the labelled
-  distance transform would cost more than the rest of the validation; on the
-  coarse copy the nearest road and the distance limit are right to about one
+- false positives: the nearest road on a copy of the raster in cells of about
+  :data:`NEAR_CELL_M` (a cell of the copy belongs to the widest road in it), the
+  roads grown outward cell by cell up to ``max_distance_m`` (alternating 4- and
+  8-neighbour steps: distances within 8 % of Euclidean). A distance transform
+  with labels (``cv2.distanceTransformWithLabels``) on the BEV cells would cost
+  more than the rest of the validation, and several times the growth on the
+  copy; there, the nearest road and the distance limit are right to about one
   coarse cell.
 """
 from __future__ import annotations
@@ -35,7 +37,7 @@ import cv2
 import numpy as np
 
 from ..bev import BevGrid
-from ..fov import grid_footprint, road_rings, scanline_crossings
+from ..fov import RoadRings, grid_footprint, road_rings, scanline_crossings
 from ..geo import GeoPose
 from ..map.tile import MapTile
 
@@ -104,6 +106,17 @@ def _by(field: str):
     return lambda r: (-getattr(r, field), r.way_id is None, r.way_id or 0)
 
 
+@dataclass(frozen=True)
+class RoadsAround:
+    """The roads near one pose (in local metres): tile indices, and their edges with ``rings.road`` into ``roads``."""
+
+    x: float
+    y: float
+    yaw: float
+    roads: np.ndarray
+    rings: RoadRings
+
+
 class RoadAttributor:
     """Gives the error cells of frames on one :class:`~mapval_ros.bev.BevGrid` to the roads of a tile.
 
@@ -125,40 +138,56 @@ class RoadAttributor:
         k = self.factor
         self._padded = (-(-rows // k) * k, -(-cols // k) * k)
         self._rank = np.zeros(self._padded, dtype=np.uint16)
-        self._coarse = np.empty(self._padded, dtype=np.uint16)
+        self._blocks = np.empty(self._padded, dtype=np.uint16)
         self._block = np.ones((k, k), dtype=np.uint8)
-        self._limit = max_distance_m / coarse_cell
+        self._coarse_shape = (self._padded[0] // k, self._padded[1] // k)
+        self._grown = np.empty(self._coarse_shape, dtype=np.uint16)
+        self._front = np.empty(self._coarse_shape, dtype=np.uint16)
+        #: Growth steps to reach max_distance_m, alternately 4- and 8-neighbour (an octagon, within 8 % of a circle).
+        self._steps = int(math.ceil(max_distance_m / coarse_cell - 1e-9))
+        self._kernels = (cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)), np.ones((3, 3), dtype=np.uint8))
         # Grid cell (flat) → its cell in the padded road raster, and in the coarse raster.
         row, col = np.divmod(np.arange(grid.rows * grid.cols), grid.cols)
         self._outer_of = ((row + self.margin) * self._padded[1] + col + self.margin).astype(np.int32)
         self._coarse_of = (((row + self.margin) // k) * (self._padded[1] // k) + (col + self.margin) // k).astype(np.int32)
         self._widths: tuple[MapTile, np.ndarray] | None = None
 
+    def around(self, tile: MapTile, x: float, y: float, yaw: float) -> RoadsAround:
+        """The roads of ``tile`` within reach of the grid for a vehicle at (x, y, yaw) in local metres.
+
+        Their rings give the map raster too (:meth:`~mapval_ros.fov.FovRasterizer.rasterize_rings`:
+        roads beyond the grid add nothing to it), so a validator looks the roads up once.
+        """
+        roads = tile.query(grid_footprint(self.outer, x, y, yaw))
+        if len(roads) > _MAX_ROADS:
+            raise ValueError(f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds")
+        return RoadsAround(x, y, yaw, roads, road_rings(tile.polygons[roads]))
+
     def attribute(self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray) -> Attribution:
         """The roads of ``tile`` that the FP and FN cells (bool, grid shape) of a frame at ``pose`` belong to."""
         x, y = (float(v) for v in tile.to_local(pose.lat, pose.lon))
-        return self.attribute_local(tile, x, y, pose.yaw, fp, fn)
+        return self.attribute_around(tile, self.around(tile, x, y, pose.yaw), fp, fn)
 
-    def attribute_local(self, tile: MapTile, x: float, y: float, yaw: float, fp: np.ndarray,
-                        fn: np.ndarray) -> Attribution:
-        """As :meth:`attribute` with the pose in the tile's local metres."""
+    def attribute_around(self, tile: MapTile, around: RoadsAround, fp: np.ndarray, fn: np.ndarray) -> Attribution:
+        """As :meth:`attribute`, with the roads around the pose already looked up (:meth:`around`)."""
         if fp.shape != self.grid.shape or fn.shape != self.grid.shape:
             raise ValueError(f"FP and FN masks must have the grid's shape {self.grid.shape}, got {fp.shape}, {fn.shape}")
         fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
         if len(fp_cells) == 0 and len(fn_cells) == 0:
             return Attribution.empty()
-        roads = tile.query(grid_footprint(self.outer, x, y, yaw))
-        if len(roads) > _MAX_ROADS:
-            raise ValueError(f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds")
+        roads = around.roads
         # Ranks by width, and among equally wide roads the one listed first in the tile ranks higher.
         by_width = np.lexsort((-roads, self._road_widths(tile)[roads]))
         order = roads[by_width]  # the road of rank r is order[r - 1]
-        rank = self._paint(tile, roads, by_width, x, y, yaw)
-        fp_road = self._nearest(rank, fp_cells, self._limit)
+        rank = self._paint(around, by_width)
         fn_road = rank.reshape(-1)[self._outer_of[fn_cells]].astype(np.int64) - 1
         missing = fn_road < 0  # a map cell the raster put just outside every road (a rounding at an edge)
-        if missing.any():
-            fn_road[missing] = self._nearest(rank, fn_cells[missing], math.inf)
+        if len(fp_cells) or missing.any():
+            near = self._near(rank).reshape(-1)
+            fp_road = near[self._coarse_of[fp_cells]].astype(np.int64) - 1
+            fn_road[missing] = near[self._coarse_of[fn_cells[missing]]].astype(np.int64) - 1
+        else:
+            fp_road = fn_road[:0]
         return self._summary(tile, order, fp_road, fn_road)
 
     def _road_widths(self, tile: MapTile) -> np.ndarray:
@@ -169,18 +198,16 @@ class RoadAttributor:
             self._widths = (tile, widths)
         return self._widths[1]
 
-    def _paint(self, tile: MapTile, roads: np.ndarray, by_width: np.ndarray, x: float, y: float,
-               yaw: float) -> np.ndarray:
+    def _paint(self, around: RoadsAround, by_width: np.ndarray) -> np.ndarray:
         """The road raster: per cell 0 (no road) or the rank of its widest road (``roads[by_width]`` are ranks 1, 2, ...)."""
         rank = self._rank
         rank.fill(0)
-        rings = road_rings(tile.polygons[roads])
-        crossings = scanline_crossings(self.outer, rings, x, y, yaw)
+        crossings = scanline_crossings(self.outer, around.rings, around.x, around.y, around.yaw)
         if crossings is None:
             return rank
-        rank_of = np.empty(len(roads), dtype=np.uint16)
-        rank_of[by_width] = np.arange(1, len(roads) + 1)
-        road = rings.road[crossings.edge]
+        rank_of = np.empty(len(around.roads), dtype=np.uint16)
+        rank_of[by_width] = np.arange(1, len(around.roads) + 1)
+        road = around.rings.road[crossings.edge]
         # Each road's crossings in one row, left to right: its winding number is the running sum
         # (every row of a closed ring sums to zero), and the cells between a crossing where the
         # winding becomes nonzero and the next crossing are inside that road.
@@ -196,41 +223,39 @@ class RoadAttributor:
         np.maximum.at(rank.reshape(-1), cells, np.repeat(rank_of[road[inside]], length))
         return rank
 
-    def _nearest(self, rank: np.ndarray, cells: np.ndarray, limit: float) -> np.ndarray:
-        """Rank - 1 of the nearest road on the coarse raster for each grid cell; -1 beyond ``limit`` coarse cells."""
-        if len(cells) == 0:
-            return np.zeros(0, dtype=np.int64)
+    def _near(self, rank: np.ndarray) -> np.ndarray:
+        """The coarse raster of the nearest road's rank within ``max_distance_m`` (0: none that near).
+
+        A coarse cell starts with the widest road among its fine cells; then the roads grow
+        outward one coarse cell per step, each cell taking the first road to reach it (the
+        widest where several arrive at once), so after the steps every cell holds the nearest
+        road within reach.
+        """
         k = self.factor
-        # A coarse cell's road: the widest in its k × k block (a dilation anchored at the block's corner).
-        cv2.dilate(rank, self._block, dst=self._coarse, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        roads = np.ascontiguousarray(self._coarse[::k, ::k])
-        where = np.flatnonzero(roads)
-        if len(where) == 0:
-            return np.full(len(cells), -1, dtype=np.int64)
-        distance, label = cv2.distanceTransformWithLabels((roads == 0).view(np.uint8), cv2.DIST_L2, 5,
-                                                          labelType=cv2.DIST_LABEL_PIXEL)
-        # With DIST_LABEL_PIXEL the road cells are labelled 1, 2, ... in row-major order.
-        coarse = self._coarse_of[cells]
-        near = roads.reshape(-1)[where[label.reshape(-1)[coarse] - 1]].astype(np.int64) - 1
-        near[distance.reshape(-1)[coarse] > limit] = -1
-        return near
+        # The widest road of each k × k block: a dilation anchored at the block's corner, read at the corners.
+        cv2.dilate(rank, self._block, dst=self._blocks, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        grown, front = self._grown, self._front
+        np.copyto(grown, self._blocks[::k, ::k])
+        for step in range(self._steps):
+            cv2.dilate(grown, self._kernels[step % 2], dst=front, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+            cv2.copyTo(front, cv2.compare(grown, 0, cv2.CMP_EQ), grown)
+        return grown
 
     def _summary(self, tile: MapTile, order: np.ndarray, fp_road: np.ndarray, fn_road: np.ndarray) -> Attribution:
         """Cell counts per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
         n = len(order)
-        fp_count = np.bincount(fp_road + 1, minlength=n + 1)
-        fn_count = np.bincount(fn_road + 1, minlength=n + 1)
-        hit = np.flatnonzero(fp_count[1:] + fn_count[1:])
-        cell_area = self.grid.cell_area
-        out = []
-        if len(hit):
-            index = order[hit]
-            ways, first, way_of = np.unique(tile.way_ids[index], return_index=True, return_inverse=True)
-            fp_way = np.bincount(way_of, weights=fp_count[1:][hit], minlength=len(ways))
-            fn_way = np.bincount(way_of, weights=fn_count[1:][hit], minlength=len(ways))
-            for w, f, p, q in zip(ways.tolist(), index[first].tolist(), fp_way.tolist(), fn_way.tolist()):
-                out.append(RoadError(w, str(tile.names[f]), str(tile.highway[f]), p * cell_area, q * cell_area))
+        fp_count = np.bincount(fp_road + 1, minlength=n + 1).tolist()
+        fn_count = np.bincount(fn_road + 1, minlength=n + 1).tolist()
+        cells: dict[int, list] = {}  # way id → [fp cells, fn cells, first road of the way]
+        for road, fp, fn in zip(order.tolist(), fp_count[1:], fn_count[1:]):
+            if fp or fn:
+                way = cells.setdefault(int(tile.way_ids[road]), [0, 0, road])
+                way[0] += fp
+                way[1] += fn
+        area = self.grid.cell_area
+        out = [RoadError(way, str(tile.names[road]), str(tile.highway[road]), fp * area, fn * area)
+               for way, (fp, fn, road) in cells.items()]
         if fp_count[0]:
-            out.append(RoadError(None, "", "", float(fp_count[0]) * cell_area, 0.0))
+            out.append(RoadError(None, "", "", fp_count[0] * area, 0.0))
         out.sort(key=lambda r: (-(r.fp_m2 + r.fn_m2), r.way_id is None, r.way_id or 0))
         return Attribution(tuple(out))

@@ -155,3 +155,22 @@ def test_an_error_injected_on_a_side_street_of_a_generated_frame_is_named_by_tha
     assert area == pytest.approx(error.area_m2, rel=0.1)
     total = result.metrics.fn_area_m2 if kind == "fn" else result.metrics.fp_area_m2
     assert area >= 0.9 * total  # the injected patch is (nearly) all of that kind of error in the frame
+
+
+def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_the_same_map_raster(
+        osm_dir: Path) -> None:
+    tile = open_map(osm_dir / "darmstadt-luisenplatz.osm.pbf").tile(49.8728, 8.6512, 300.0)
+    raster, attributor = FovRasterizer(GRID), RoadAttributor(GRID)
+    seg = tile.segments
+    none = np.zeros(GRID.shape, bool)
+    rng = np.random.default_rng(3)
+    for i in rng.choice(len(seg), 60, replace=False):
+        x, y = (float(v) for v in 0.5 * (seg.start[i] + seg.end[i]))
+        yaw = float(seg.yaw[i] + rng.uniform(-0.5, 0.5))
+        around = attributor.around(tile, x, y, yaw)
+        map_road = raster.rasterize_local(tile, x, y, yaw)
+        assert np.array_equal(raster.rasterize_rings(around.rings, x, y, yaw), map_road)
+        result = attributor.attribute_around(tile, around, none, map_road)
+        assert all(r.way_id is not None for r in result.roads)
+        assert sum(r.fn_m2 for r in result.roads) == pytest.approx(map_road.sum() * CELL_M2)
+        assert {r.way_id for r in result.roads} <= set(tile.way_ids[around.roads].tolist())
