@@ -31,7 +31,7 @@ Per frame, only when the frame has error cells:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -52,17 +52,27 @@ _MAX_ROADS = 65535
 
 @dataclass(frozen=True)
 class RoadError:
-    """False-positive and false-negative area (m²) of one map road in one frame; ``way_id`` None is off-map."""
+    """False-positive and false-negative area (m²) of one map road in one frame; ``way_id`` None is off-map.
+
+    ``fp_at``/``fn_at`` are the mean grid (row, column) of the road's FP/FN cells (None without any):
+    where an overlay writes the road's name.
+    """
 
     way_id: int | None
     name: str
     highway: str
     fp_m2: float
     fn_m2: float
+    fp_at: tuple[float, float] | None = field(default=None, compare=False)
+    fn_at: tuple[float, float] | None = field(default=None, compare=False)
 
     @property
     def off_map(self) -> bool:
         return self.way_id is None
+
+    @property
+    def total_m2(self) -> float:
+        return self.fp_m2 + self.fn_m2
 
     @property
     def label(self) -> str:
@@ -70,6 +80,14 @@ class RoadError:
         if self.way_id is None:
             return OFF_MAP
         return f"{self.name} (way {self.way_id})" if self.name else f"way {self.way_id}"
+
+    def place(self, area_m2: float) -> str:
+        """Where an error of ``area_m2`` is, for a sentence: "on Wilhelminenstraße (way 4312, 21 m²)",
+        "on way 4312 (21 m²)", "off the map (34 m²)"."""
+        area = f"{area_m2:.0f} m²" if area_m2 >= 10 else f"{area_m2:.1f} m²"
+        if self.way_id is None:
+            return f"off the map ({area})"
+        return f"on {self.name} (way {self.way_id}, {area})" if self.name else f"on way {self.way_id} ({area})"
 
 
 @dataclass(frozen=True)
@@ -99,6 +117,11 @@ class Attribution:
     def worst_fp(self) -> RoadError | None:
         top = self.top_fp(1)
         return top[0] if top else None
+
+    @property
+    def worst(self) -> RoadError | None:
+        """The road (or off-map) with the most FP and FN area together."""
+        return self.roads[0] if self.roads else None
 
 
 def _by(field: str):
@@ -188,7 +211,7 @@ class RoadAttributor:
             fn_road[missing] = near[self._coarse_of[fn_cells[missing]]].astype(np.int64) - 1
         else:
             fp_road = fn_road[:0]
-        return self._summary(tile, order, fp_road, fn_road)
+        return self._summary(tile, order, fp_cells, fp_road, fn_cells, fn_road)
 
     def _road_widths(self, tile: MapTile) -> np.ndarray:
         """Carriageway width per road of the tile (0 for areas, which have no centreline): the overlap priority."""
@@ -241,21 +264,30 @@ class RoadAttributor:
             cv2.copyTo(front, cv2.compare(grown, 0, cv2.CMP_EQ), grown)
         return grown
 
-    def _summary(self, tile: MapTile, order: np.ndarray, fp_road: np.ndarray, fn_road: np.ndarray) -> Attribution:
-        """Cell counts per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
-        n = len(order)
-        fp_count = np.bincount(fp_road + 1, minlength=n + 1).tolist()
-        fn_count = np.bincount(fn_road + 1, minlength=n + 1).tolist()
-        cells: dict[int, list] = {}  # way id → [fp cells, fn cells, first road of the way]
-        for road, fp, fn in zip(order.tolist(), fp_count[1:], fn_count[1:]):
-            if fp or fn:
-                way = cells.setdefault(int(tile.way_ids[road]), [0, 0, road])
-                way[0] += fp
-                way[1] += fn
+    def _summary(self, tile: MapTile, order: np.ndarray, fp_cells: np.ndarray, fp_road: np.ndarray,
+                 fn_cells: np.ndarray, fn_road: np.ndarray) -> Attribution:
+        """Cell counts and mean positions per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
+        n, cols = len(order), self.grid.cols
+        sums = []  # per kind: cells, row sum, column sum per road rank (0 = off-map)
+        for cells, road in ((fp_cells, fp_road), (fn_cells, fn_road)):
+            row, col = np.divmod(cells, cols)
+            sums.append([np.bincount(road + 1, weights=w, minlength=n + 1).tolist() for w in (None, row, col)])
+        ways: dict[int, list] = {}  # way id → [first road of the way, then per kind cells, row sum, column sum]
+        for k, road in enumerate(order.tolist(), start=1):
+            if sums[0][0][k] or sums[1][0][k]:
+                way = ways.setdefault(int(tile.way_ids[road]), [road, 0, 0, 0, 0, 0, 0])
+                for j, value in enumerate((s[k] for kind in sums for s in kind), start=1):
+                    way[j] += value
         area = self.grid.cell_area
-        out = [RoadError(way, str(tile.names[road]), str(tile.highway[road]), fp * area, fn * area)
-               for way, (fp, fn, road) in cells.items()]
-        if fp_count[0]:
-            out.append(RoadError(None, "", "", fp_count[0] * area, 0.0))
-        out.sort(key=lambda r: (-(r.fp_m2 + r.fn_m2), r.way_id is None, r.way_id or 0))
+        out = [RoadError(way, str(tile.names[road]), str(tile.highway[road]), fp * area, fn * area,
+                         _mean(fp, fp_r, fp_c), _mean(fn, fn_r, fn_c))
+               for way, (road, fp, fp_r, fp_c, fn, fn_r, fn_c) in ways.items()]
+        off_map = sums[0][0][0]
+        if off_map:
+            out.append(RoadError(None, "", "", off_map * area, 0.0, _mean(off_map, sums[0][1][0], sums[0][2][0])))
+        out.sort(key=lambda r: (-r.total_m2, r.way_id is None, r.way_id or 0))
         return Attribution(tuple(out))
+
+
+def _mean(cells: float, row_sum: float, col_sum: float) -> tuple[float, float] | None:
+    return (row_sum / cells, col_sum / cells) if cells else None

@@ -62,7 +62,10 @@ def test_fn_cells_split_between_two_ways_are_counted_as_by_hand(three_streets: M
     # Kasinostraße −12 < y < −8 has 20 (y −11.9 … −8.1): 1500 and 1000 cells of 0.04 m².
     assert result.top_fn(5) == [RoadError(WILHELMINEN, "Wilhelminenstraße", "residential", 0.0, pytest.approx(60.0)),
                                 RoadError(KASINO, "Kasinostraße", "tertiary", 0.0, pytest.approx(40.0))]
-    assert result.worst_fn.label == f"Wilhelminenstraße (way {WILHELMINEN})"
+    worst = result.worst_fn
+    assert worst.label == f"Wilhelminenstraße (way {WILHELMINEN})" and worst is result.worst
+    assert worst.place(worst.fn_m2) == f"on Wilhelminenstraße (way {WILHELMINEN}, 60 m²)"
+    assert worst.fn_at == pytest.approx((124.5, 89.5)) and worst.fp_at is None  # rows 100–149, columns 75–104
     assert result.worst_fp is None
 
 
@@ -79,7 +82,10 @@ def test_fp_cells_go_to_the_nearest_road_within_reach_even_beyond_the_view_else_
     assert by_way == {WILHELMINEN: pytest.approx(10.0), KASINO: pytest.approx(10.0), None: pytest.approx(30.0),
                       RHEIN: pytest.approx(4.0)}
     worst = result.worst_fp
-    assert worst.off_map and worst.label == "off-map"
+    assert worst.off_map and worst.label == "off-map" and worst.place(worst.fp_m2) == "off the map (30 m²)"
+    assert worst.fp_at == pytest.approx((124.5, 7.0))  # rows 100–149, columns 0–14
+    rhein = next(r for r in result.roads if r.way_id == RHEIN)
+    assert rhein.place(rhein.fp_m2) == f"on B 26 (way {RHEIN}, 4.0 m²)"
     assert [r.label for r in result.top_fp(4)][1:] == [f"Kasinostraße (way {KASINO})",
                                                        f"Wilhelminenstraße (way {WILHELMINEN})",
                                                        f"B 26 (way {RHEIN})"]
