@@ -8,8 +8,10 @@ Labels: a real 2048×1024 PIDNet prediction (colour, decoded once to labelIds) f
 poses walk along its road segments, so each frame rasterises a different piece of
 map. Prints p50/p99 per step (warp, raster, metrics, overlay; wall clock), the
 whole call's wall time and its thread CPU time (what the call costs when other
-processes share the core), without overlays, with the BEV overlay, and with both
-overlays, and the peak memory. The process is pinned to one CPU and OpenCV to one
+processes share the core), without overlays, with the road attribution (errors
+named by their road; run alternately with the plain call on each pose, so the two
+see the same load), with the BEV overlay, and with both overlays, and the peak
+memory. The process is pinned to one CPU and OpenCV to one
 thread; the load average is printed because p99 wall time on a shared machine
 measures the neighbours as much as this code.
 """
@@ -65,18 +67,29 @@ def poses_along(tile, count: int) -> list[GeoPose]:
 
 
 def run(validator: FrameValidator, labels: np.ndarray, tile, poses, **kwargs) -> dict[str, np.ndarray]:
-    steps = {"warp": [], "raster": [], "metrics": [], "overlay": [], "wall": [], "cpu": []}
+    """Per-step times (ms) of ``validate`` with ``kwargs`` over the poses."""
+    return run_alternating(validator, labels, tile, poses, [kwargs])[0]
+
+
+def run_alternating(validator: FrameValidator, labels: np.ndarray, tile, poses,
+                    configs: list[dict]) -> list[dict[str, np.ndarray]]:
+    """Each pose validated once per configuration (keyword sets) in turn: one table per configuration, measured
+    under the same load."""
+    steps = [{"warp": [], "raster": [], "metrics": [], "attribution": [], "overlay": [], "wall": [], "cpu": []}
+             for _ in configs]
     for pose in poses:
-        cpu = time.thread_time()
-        start = time.perf_counter()
-        result = validator.validate(labels, tile, pose, **kwargs)
-        wall = 1e3 * (time.perf_counter() - start)
-        cpu = 1e3 * (time.thread_time() - cpu)
-        t = result.timing
-        for name, value in (("warp", t.warp_ms), ("raster", t.raster_ms), ("metrics", t.metrics_ms),
-                            ("overlay", t.overlay_ms), ("wall", wall), ("cpu", cpu)):
-            steps[name].append(value)
-    return {name: np.array(values) for name, values in steps.items()}
+        for config, table in zip(configs, steps):
+            cpu = time.thread_time()
+            start = time.perf_counter()
+            result = validator.validate(labels, tile, pose, **config)
+            wall = 1e3 * (time.perf_counter() - start)
+            cpu = 1e3 * (time.thread_time() - cpu)
+            t = result.timing
+            for name, value in (("warp", t.warp_ms), ("raster", t.raster_ms), ("metrics", t.metrics_ms),
+                                ("attribution", t.attribution_ms), ("overlay", t.overlay_ms), ("wall", wall),
+                                ("cpu", cpu)):
+                table[name].append(value)
+    return [{name: np.array(values) for name, values in table.items()} for table in steps]
 
 
 def report(title: str, steps: dict[str, np.ndarray]) -> None:
@@ -126,7 +139,7 @@ def main() -> int:
     validator = FrameValidator(cam, (labels.shape[1], labels.shape[0]), args.bev)
     print(f"set-up (warp tables): {1e3 * (time.perf_counter() - start):.1f} ms")
     run(validator, labels, tile, poses[:20], overlay=True, camera_overlay=True)  # warm-up, lazy tables
-    plain = run(validator, labels, tile, poses)
+    plain, attributed = run_alternating(validator, labels, tile, poses, [{}, {"attribution": True}])
     bev = run(validator, labels, tile, poses, overlay=True)
     # Memory in separate passes: tracemalloc slows every allocation and would distort the times.
     tracemalloc.start()
@@ -138,6 +151,7 @@ def main() -> int:
     tracemalloc.stop()
     both = run(validator, labels, tile, poses[: max(20, args.frames // 4)], overlay=True, camera_overlay=True)
     report("no overlay", plain)
+    report("no overlay, attribution", attributed)
     report("BEV overlay", bev)
     report("BEV + camera overlay", both)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -147,6 +161,10 @@ def main() -> int:
     dice = [validator.validate(labels, tile, p).metrics.dice for p in poses[:50]]
     print(f"sanity: dice over the first 50 poses (prediction and map do not belong together): "
           f"median {np.nanmedian(dice):.3f}, NaN {int(np.sum(np.isnan(dice)))}")
+    added = {clock: np.percentile(attributed[clock], 50) - np.percentile(plain[clock], 50) for clock in ("wall", "cpu")}
+    print(f"attribution adds p50 {added['wall']:+.3f} ms wall, {added['cpu']:+.3f} ms CPU "
+          f"(x{np.percentile(attributed['cpu'], 50) / np.percentile(plain['cpu'], 50):.2f} of the plain call's CPU); "
+          f"target ≤ 1 ms p50:", "met" if max(added.values()) <= 1.0 else "NOT met")
     for clock in ("wall", "cpu"):
         ok = (np.percentile(plain[clock], 50) <= 5 and np.percentile(plain[clock], 99) <= 10
               and np.percentile(bev[clock], 99) <= 12)

@@ -4,7 +4,9 @@ The labels are the ground truth (``gtFine/*_gtFine_labelIds.png``) or, with
 ``--predictions``, a results-convention folder. The pose of a frame comes from its
 vehicle JSON. The map is opened once; a tile is cut around the first frame and
 reused while it covers the next frame's view; one :class:`FrameValidator` is built
-per distinct calibration and image size. A frame whose files are missing or
+per distinct calibration and image size. With ``--attribution`` a second CSV names
+the map roads each frame's errors are on, one row per road (and one for
+false positives off the map). A frame whose files are missing or
 unreadable, or whose files say impossible things (:func:`~mapval_ros.dataset.check_frame`,
 a position outside the map), is skipped with a warning, and the skips are
 counted at the end; a fatal problem (no dataset, no map, an unwritable output)
@@ -19,6 +21,7 @@ import csv
 import math
 import sys
 from collections import Counter
+from contextlib import ExitStack
 from pathlib import Path
 
 import cv2
@@ -36,6 +39,7 @@ from ..map.source import RoadSource
 from ..progress import Progress
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
+from ..validation.attribution import Attribution
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
@@ -44,6 +48,8 @@ COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", 
 CORRECTION_COLUMNS = ("shift_m", "dice_before", "dice_after", "confidence", "corrected", "reason", "method",
                       "shift_along_m", "shift_across_m", "heading_change_deg", "confidence_along", "confidence_across",
                       "gps_lat", "gps_lon", "gps_heading_deg", "candidates", "time_ms")
+#: ``--attribution``: one row per frame and road with errors; way_id and highway are empty for FP off the map.
+ATTRIBUTION_COLUMNS = ("frame", "way_id", "name", "highway", "fp_m2", "fn_m2")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,6 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
                         help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)")
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
+    parser.add_argument("--attribution", type=Path, default=None, metavar="ROADS_CSV",
+                        help="also write the map roads each frame's errors are on: frame, way_id, name, highway, "
+                             "fp_m2, fn_m2 (FN on the road they lie on, FP on the nearest road within 4 m, else "
+                             "a row named off-map)")
     parser.add_argument("--overlays", type=Path, default=None,
                         help="folder for per-frame overlays (<frame>_bev.png, <frame>_camera.png)")
     pose_source = parser.add_mutually_exclusive_group()
@@ -91,15 +101,20 @@ def run(args: argparse.Namespace) -> int:
     done = 0
     dice: list[float] = []
     bar = Progress(len(frames), label="validate")
-    with AtomicOutput(args.out) as out, StopSignals() as stop:
-        writer = csv.writer(out.file)
+    with ExitStack() as stack:
+        outputs = [stack.enter_context(AtomicOutput(path)) for path in (args.out, args.attribution) if path]
+        stop = stack.enter_context(StopSignals())
+        writer = csv.writer(outputs[0].file)
         writer.writerow(columns)
+        road_writer = csv.writer(outputs[1].file) if args.attribution else None
+        if road_writer:
+            road_writer.writerow(ATTRIBUTION_COLUMNS)
         try:
             for frame in frames:
                 if stop.received:
                     break
                 try:
-                    row = _validate_frame(frame, args, predictions, poses, tiles, validators, extent)
+                    row, roads = _validate_frame(frame, args, predictions, poses, tiles, validators, extent)
                 except MapvalError as exc:
                     reason = type(exc).__name__
                     skipped[reason] += 1
@@ -107,26 +122,30 @@ def run(args: argparse.Namespace) -> int:
                     bar.update(note=f"{sum(skipped.values())} skipped")
                     continue
                 writer.writerow(row)
+                if road_writer:
+                    road_writer.writerows(roads)
                 done += 1
                 dice.append(float(row[COLUMNS.index("dice")]))
                 bar.update()
         finally:
             bar.close()
+        written = " and ".join(str(out.path) for out in outputs)
         if stop.received:
-            if done:
+            for out in outputs if done else ():
                 out.commit()
-            _warn(f"stopped by {stop.name}: " + (f"{args.out} holds the {done} frames validated of {len(frames)}, "
-                                                 "the rest are missing" if done else f"no frame validated, {args.out} "
+            _warn(f"stopped by {stop.name}: " + (f"{written} hold the {done} frames validated of {len(frames)}, "
+                                                 "the rest are missing" if done else f"no frame validated, {written} "
                                                  "not written"))
             return stop.exit_code
         n_skip = sum(skipped.values())
         reasons = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
         if done == 0:
             raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped: {reasons}); "
-                               f"{args.out} not written")
+                               f"{written} not written")
         if n_skip:
             _warn(f"skipped {n_skip} of {len(frames)} frames ({reasons})")
-        out.commit()
+        for out in outputs:
+            out.commit()
     if predictions is not None:
         names = {f.name for f in frames}
         unmatched = sum(1 for name in predictions if name not in names)
@@ -150,8 +169,10 @@ def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, va
 
 
 def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict[str, Path] | None,
-                    poses: PoseSource, tiles: TileCache, validators: ValidatorCache, extent: MapExtent) -> list[str]:
-    """One frame's CSV row; raises a MapvalError for anything that makes the frame unusable.
+                    poses: PoseSource, tiles: TileCache, validators: ValidatorCache, extent: MapExtent
+                    ) -> tuple[list[str], list[list[str]]]:
+    """One frame's CSV row and its ``--attribution`` rows; raises a MapvalError for anything that makes the frame
+    unusable.
 
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
     """
@@ -178,17 +199,25 @@ def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict
             _warn(f"{frame.name}: camera overlay over the segmentation: {exc}")
         if rgb is not None and rgb.shape[:2] != labels.shape:
             rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
-    result = validator.validate(labels, tile, pose, overlay=want_overlays, camera_overlay=want_overlays, rgb=rgb)
+    result = validator.validate(labels, tile, pose, overlay=want_overlays, camera_overlay=want_overlays, rgb=rgb,
+                                attribution=want_overlays or args.attribution is not None)
     if want_overlays:
         for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
             path = args.overlays / f"{frame.name}_{suffix}.png"
             if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
                 raise ConfigError(f"cannot write overlay {path}")
     m = result.metrics
-    return [frame.name, frame.split, frame.city, f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}",
-            format_number(m.ios, 6), format_number(m.iom, 6), format_number(m.dice, 6),
-            f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}", f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
-            f"{m.visible_area_m2:.3f}", m.note] + (_correction_row(frame, poses) if args.correct else [])
+    row = [frame.name, frame.split, frame.city, f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}",
+           format_number(m.ios, 6), format_number(m.iom, 6), format_number(m.dice, 6),
+           f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}", f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
+           f"{m.visible_area_m2:.3f}", m.note] + (_correction_row(frame, poses) if args.correct else [])
+    return row, _road_rows(frame.name, result.attribution) if args.attribution else []
+
+
+def _road_rows(name: str, attribution: Attribution) -> list[list[str]]:
+    """The ``--attribution`` rows of a frame, most error first; FP off the map has no way id and no class."""
+    return [[name, "" if r.off_map else str(r.way_id), r.label if r.off_map else r.name, r.highway,
+             f"{r.fp_m2:.3f}", f"{r.fn_m2:.3f}"] for r in attribution.roads]
 
 
 def _correction_row(frame: FrameRef, poses: CorrectedPoses) -> list[str]:

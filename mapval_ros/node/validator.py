@@ -198,7 +198,7 @@ class ValidatorNode(Node):
         processing_ms = 1e3 * (time.perf_counter() - start)
         if outcome is not None:
             self.frames_validated += 1
-            report = self.alarms.update(outcome.metrics)
+            report = self.alarms.update(outcome.metrics, outcome.alarm_places())
             for alarm in report.raised_now:
                 self.get_logger().warning(f"alarm raised: {alarm.message}")
             add_frame_values(status, outcome, report, self.alarms.raised_count, processing_ms)

@@ -141,6 +141,7 @@ class AlarmTracker:
         self.debounce = debounce if debounce is not None else Debounce()
         self._state = {(a.metric, lvl): _Debouncer() for a in self.alarms for lvl in (Level.WARN, Level.ERROR)}
         self._last: dict[str, float] = {}
+        self._places: dict[str, str] = {}
         self.raised_count = 0
 
     def configure(self, alarms: tuple[MetricAlarm, ...] | None = None, debounce: Debounce | None = None) -> None:
@@ -158,15 +159,19 @@ class AlarmTracker:
             state.good_run = 0
             state.window.clear()
         self._last.clear()
+        self._places.clear()
 
-    def update(self, metrics: dict[str, float]) -> AlarmReport:
-        """Feed the metrics of one frame (NaN = undefined) and get the alarm state."""
+    def update(self, metrics: dict[str, float], places: dict[str, str] | None = None) -> AlarmReport:
+        """Feed the metrics of one frame (NaN = undefined) and get the alarm state. ``places`` says per metric
+        where in the frame most of its error is ("on Wilhelminenstraße (way 4312, 21 m²)"); a message
+        below its threshold ends with it ("..., mostly on Wilhelminenstraße (way 4312, 21 m²)")."""
         raised_now = []
         for alarm in self.alarms:
             value = float(metrics.get(alarm.metric, math.nan))
             if math.isnan(value):
                 continue
             self._last[alarm.metric] = value
+            self._places[alarm.metric] = (places or {}).get(alarm.metric, "")
             frame_level = alarm.level_of(value)
             for level in (Level.WARN, Level.ERROR):
                 if self._state[(alarm.metric, level)].update(frame_level >= level, self.debounce):
@@ -194,7 +199,8 @@ class AlarmTracker:
         threshold = alarm.threshold(level)
         shown, limit = _pair(value, threshold)
         if value < threshold:
-            return f"{alarm.meaning}: {alarm.label} {shown} < {limit}"
+            place = self._places.get(alarm.metric)
+            return f"{alarm.meaning}: {alarm.label} {shown} < {limit}" + (f", mostly {place}" if place else "")
         state = self._state[(alarm.metric, level)]
         remaining = self.debounce.clear_m - state.good_run
         return (f"{alarm.meaning}: {alarm.label} {shown} >= {limit}, "

@@ -23,6 +23,7 @@ from ..localize.tracker import OffsetTracker, SelfCorrection
 from ..map.tile import MapTile
 from ..validation.bev import BevGrid
 from ..validation.camera import CameraModel
+from ..validation.attribution import Attribution
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
 from .pose_buffer import PoseMatch
@@ -46,9 +47,18 @@ class FrameOutcome:
     validate_ms: float
     overlay: np.ndarray | None
     camera_overlay: np.ndarray | None
+    #: The map roads the frame's errors are on.
+    attribution: Attribution
     #: With ``correction: self``: this frame's search (``pose`` is then the tracked pose, not the fix).
     correction: LocalizationResult | None = None
     tracker: OffsetTracker | None = None
+
+    def alarm_places(self) -> dict[str, str]:
+        """Per alarm metric, where most of its error is ("on Wilhelminenstraße (way 4312, 21 m²)"): IoS is hurt by
+        false positives, IoM by false negatives, dice by both."""
+        a = self.attribution
+        worst = {"ios": (a.worst_fp, "fp_m2"), "iom": (a.worst_fn, "fn_m2"), "dice": (a.worst, "total_m2")}
+        return {metric: road.place(getattr(road, area)) for metric, (road, area) in worst.items() if road is not None}
 
 
 def camera_from_info(k: Sequence[float], width: int, height: int, extrinsic: dict[str, float],
@@ -135,8 +145,9 @@ class FrameProcessor:
             pose, correction = corrector.correct(validator, labels, tile, match.pose, stamp)
             tracker = corrector.tracker
         start = time.perf_counter()
-        result = validator.validate(labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb)
+        result = validator.validate(labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb,
+                                    attribution=True)
         validate_ms = 1e3 * (time.perf_counter() - start)
         metrics = {key: float(getattr(result.metrics, key)) for key in METRIC_KEYS}
         return FrameOutcome(metrics, result.metrics.note, pose, tile, match.age_s, match.interpolated, validate_ms,
-                            result.bev_overlay, result.camera_overlay, correction, tracker)
+                            result.bev_overlay, result.camera_overlay, result.attribution, correction, tracker)

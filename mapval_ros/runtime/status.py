@@ -81,6 +81,10 @@ def add_frame_values(status: StatusBuilder, outcome: FrameOutcome, report: Alarm
         status.merge_summary(Level.OK, outcome.note)
     for key in METRIC_KEYS:
         status.add(key, float(outcome.metrics[key]))
+    for kind, road in (("fn", outcome.attribution.worst_fn), ("fp", outcome.attribution.worst_fp)):
+        status.add(f"worst_{kind}_way", "" if road is None or road.off_map else road.way_id)
+        status.add(f"worst_{kind}_name", "" if road is None else road.label if road.off_map else road.name)
+        status.add(f"worst_{kind}_m2", 0.0 if road is None else getattr(road, f"{kind}_m2"))
     status.add("pose_age_s", outcome.pose_age_s)
     status.add("processing_ms", processing_ms)
     status.add("validate_ms", outcome.validate_ms)

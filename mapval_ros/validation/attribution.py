@@ -12,7 +12,7 @@ Lanelet2 lanelet, with the id, name and class the tile keeps.
 Per frame, only when the frame has error cells:
 
 - a road raster: every road polygon near the view scan-filled on its own, with
-  the crossings of the map raster's exact fill (:mod:`mapval_ros.fov`), so a
+  the crossings of the map raster's exact fill (:mod:`mapval_ros.validation.fov`), so a
   cell is in a road exactly when its centre is, as in the map raster. Where road
   areas overlap (a junction, lanelets that cross) the cell goes to the widest
   road (the first listed of equally wide ones): the carriageway a side street's
@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ..bev import BevGrid
-from ..fov import RoadRings, grid_footprint, road_rings, scanline_crossings
+from .bev import BevGrid
+from .fov import RoadRings, grid_footprint, road_rings, scanline_crossings
 from ..geo import GeoPose
 from ..map.tile import MapTile
 
@@ -141,7 +141,7 @@ class RoadsAround:
 
 
 class RoadAttributor:
-    """Gives the error cells of frames on one :class:`~mapval_ros.bev.BevGrid` to the roads of a tile.
+    """Gives the error cells of frames on one :class:`~mapval_ros.validation.bev.BevGrid` to the roads of a tile.
 
     Keeps scratch rasters between calls, so one attributor serves one thread at a time.
     """
@@ -178,7 +178,7 @@ class RoadAttributor:
     def around(self, tile: MapTile, x: float, y: float, yaw: float) -> RoadsAround:
         """The roads of ``tile`` within reach of the grid for a vehicle at (x, y, yaw) in local metres.
 
-        Their rings give the map raster too (:meth:`~mapval_ros.fov.FovRasterizer.rasterize_rings`:
+        Their rings give the map raster too (:meth:`~mapval_ros.validation.fov.FovRasterizer.rasterize_rings`:
         roads beyond the grid add nothing to it), so a validator looks the roads up once.
         """
         roads = tile.query(grid_footprint(self.outer, x, y, yaw))

@@ -3,14 +3,18 @@
 BEV overlay: the segmentation in the Cityscapes palette, washed out, the map road
 as a translucent black area (over the whole grid, so the map is visible beyond
 the camera's view too), false positives orange red, false negatives pink red, a
-10 m scale bar, the ego vehicle as a marker at its position below the grid, and a
+10 m scale bar, the ego vehicle as a marker at its position below the grid, a
 legend: the error, map and unseen colours, the washed-out colours of the labels
-that cover most of the view, and the metrics. Camera overlay: the same error
+that cover most of the view, and the metrics; and, when the errors were
+attributed to roads, the roads with the most FN and FP area named at their error
+regions ("FN Wilhelminenstrasse 21 m2": OpenCV's fonts are ASCII). Camera overlay: the same error
 regions drawn back onto the image pixels that show them, over the RGB image when
 there is one, else over the (washed-out) segmentation colours, with the map
 road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.validation.metrics.metrics_text`).
 """
 from __future__ import annotations
+
+import unicodedata
 
 import cv2
 import numpy as np
@@ -20,6 +24,7 @@ from . import palette
 from .bev import BevGrid, BevWarp
 from .labels import LABELS, PALETTE
 from .metrics import GROUND_CELL, ROAD_CELL, BevFrame, ErrorMasks, Metrics, metrics_text
+from .attribution import Attribution
 
 #: Height of the legend strip on top of the BEV overlay, pixels: colour keys, label keys, metrics.
 LEGEND_HEIGHT = 58
@@ -31,6 +36,17 @@ _LIGHT_PALETTE = palette.washed_out(PALETTE)
 _LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
 #: Label id (uint8, license plate at 255) → name, for the legend.
 LABEL_NAMES = {label.id % 256: label.name for label in LABELS}
+#: Roads named on the BEV overlay per error kind, and the least area (m²) worth a name (less is a few edge cells).
+ROAD_LABELS_PER_KIND = 2
+ROAD_LABEL_MIN_M2 = 1.0
+_SPELLED_OUT = str.maketrans({"ß": "ss", "ẞ": "SS", "Ä": "Ae", "Ö": "Oe", "Ü": "Ue",
+                              "ä": "ae", "ö": "oe", "ü": "ue"})
+
+
+def ascii_text(text: str) -> str:
+    """``text`` as OpenCV's Hershey fonts can draw it: umlauts and ß spelled out, other accents dropped."""
+    folded = unicodedata.normalize("NFKD", text.translate(_SPELLED_OUT))
+    return "".join(c for c in folded if c.isascii() and not unicodedata.combining(c))
 
 
 def _project_outline(warp: BevWarp, area: shapely.Geometry, width: int, height: int) -> list[np.ndarray]:
@@ -81,9 +97,29 @@ def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -
                     1, cv2.LINE_AA)
 
 
+def _road_labels(body: np.ndarray, attribution: Attribution, scale: int) -> None:
+    """The roads with the most FN and FP area, named at the mean position of their error cells, on a light box."""
+    height, width = body.shape[:2]
+    top = ROAD_LABELS_PER_KIND
+    for kind, roads in (("FN", attribution.top_fn(top)), ("FP", attribution.top_fp(top))):
+        for road in roads:
+            area, at = (road.fn_m2, road.fn_at) if kind == "FN" else (road.fp_m2, road.fp_at)
+            if area < ROAD_LABEL_MIN_M2:
+                continue
+            name = road.name or ("off-map" if road.off_map else f"way {road.way_id}")
+            text = f"{kind} {ascii_text(name)} {area:.0f} m2"
+            (tw, th), base = cv2.getTextSize(text, _FONT, 0.4, 1)
+            x = int(np.clip((at[1] + 0.5) * scale - tw / 2, 2, max(2, width - tw - 2)))
+            y = int(np.clip((at[0] + 0.5) * scale + th / 2, th + 2, height - base - 2))
+            cv2.rectangle(body, (x - 2, y - th - 2), (x + tw + 2, y + base + 1), palette.LEGEND_BACKGROUND, -1)
+            cv2.putText(body, text, (x, y), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+
+
 def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid: BevGrid,
-                visible: np.ndarray, metrics: Metrics | None = None, scale: int = 2) -> np.ndarray:
-    """The BEV overlay as an RGB image (forward up), ``scale`` screen pixels per cell, legend on top."""
+                visible: np.ndarray, metrics: Metrics | None = None, scale: int = 2,
+                attribution: Attribution | None = None) -> np.ndarray:
+    """The BEV overlay as an RGB image (forward up), ``scale`` screen pixels per cell, legend on top;
+    with ``attribution`` the roads the errors are on named over them."""
     cells = _LIGHT_PALETTE[frame.labels]
     cells[~visible] = palette.NOT_VISIBLE
     dark = cells[map_road].astype(np.float32)
@@ -103,6 +139,8 @@ def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid:
             big = cv2.resize(mask.view(np.uint8), (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
             contours, _ = cv2.findContours(big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             cv2.drawContours(body, contours, -1, palette.INK, 1)
+    if attribution is not None:
+        _road_labels(body, attribution, scale)
     _legend(canvas, metrics, legend_labels(frame.labels, visible))
     px_per_m = scale / grid.cell
     # Ego marker: a triangle at (x = 0, y = 0) pointing forward, clamped into the bottom margin.

@@ -2,8 +2,9 @@
 
 Built once per (camera, image size, grid, ROI, occluder set): the warp tables,
 the raster's grid and the label classification table. Per frame: warp the
-labels (C3), rasterise the map at the pose (M3), count (Sec. II-B), and draw
-overlays only when asked (CM1/CM2).
+labels (C3), rasterise the map at the pose (M3), count (Sec. II-B), name the
+roads the errors are on when asked (:mod:`~mapval_ros.validation.attribution`),
+and draw overlays only when asked (CM1/CM2).
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from .camera import CameraModel
 from .fov import FovRasterizer
 from .metrics import BevFrame, ErrorMasks, Metrics, cell_class_table
 from .roi import Roi
+from .attribution import Attribution, RoadAttributor
 
 
 @dataclass(frozen=True)
@@ -33,16 +35,18 @@ class Timing:
     warp_ms: float
     raster_ms: float
     metrics_ms: float
+    attribution_ms: float
     overlay_ms: float
 
     @property
     def total_ms(self) -> float:
-        return self.warp_ms + self.raster_ms + self.metrics_ms + self.overlay_ms
+        return self.warp_ms + self.raster_ms + self.metrics_ms + self.attribution_ms + self.overlay_ms
 
 
 @dataclass(frozen=True)
 class ValidationResult:
-    """Metrics, the BEV layers they came from, the error regions, timing and (if asked) overlays."""
+    """Metrics, the BEV layers they came from, the error regions, timing and (if asked) the roads the errors
+    are on and overlays."""
 
     metrics: Metrics
     frame: BevFrame
@@ -51,6 +55,7 @@ class ValidationResult:
     timing: Timing
     bev_overlay: np.ndarray | None = None
     camera_overlay: np.ndarray | None = None
+    attribution: Attribution | None = None
 
     @property
     def bev_labels(self) -> np.ndarray:
@@ -76,6 +81,7 @@ class FrameValidator:
         self.occluders = occluders
         self.cell_class = cell_class_table(occluders)
         self.raster = FovRasterizer(self.grid)
+        self.attributor = RoadAttributor(self.grid)
 
     @property
     def visible(self) -> np.ndarray:
@@ -108,25 +114,34 @@ class FrameValidator:
             area, [c, s, -s, c, -(c * px + s * py), s * px - c * py])
 
     def validate(self, labels: np.ndarray, tile: MapTile, pose: GeoPose, overlay: bool = False,
-                 camera_overlay: bool = False, rgb: np.ndarray | None = None) -> ValidationResult:
-        """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked."""
+                 camera_overlay: bool = False, rgb: np.ndarray | None = None,
+                 attribution: bool = False) -> ValidationResult:
+        """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked;
+        with ``attribution`` the roads the errors are on (the BEV overlay then names them)."""
         t0 = perf_counter()
         frame = self.bev_frame(labels)
         t1 = perf_counter()
-        map_road = self.raster.rasterize(tile, pose)
+        if attribution:  # the roads around the view, looked up once, give the map raster too
+            px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+            around = self.attributor.around(tile, px, py, pose.yaw)
+            map_road = self.raster.rasterize_rings(around.rings, px, py, pose.yaw)
+        else:
+            map_road = self.raster.rasterize(tile, pose)
         t2 = perf_counter()
         metrics = frame.score(map_road)
         errors = frame.errors(map_road)
         t3 = perf_counter()
+        roads = self.attributor.attribute_around(tile, around, errors.fp, errors.fn) if attribution else None
+        t4 = perf_counter()
         bev_image = cam_image = None
         if overlay:
-            bev_image = overlays.bev_overlay(frame, map_road, errors, self.grid, self.warp.visible, metrics)
+            bev_image = overlays.bev_overlay(frame, map_road, errors, self.grid, self.warp.visible, metrics,
+                                             attribution=roads)
         if camera_overlay:
             if rgb is not None and (rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8):
                 raise DatasetError(f"camera image must be H×W×3 uint8 RGB, got shape {rgb.shape} {rgb.dtype}")
             cam_image = overlays.camera_overlay(self.warp, frame, labels, map_road, errors, rgb, metrics,
                                                 self.map_area(tile, pose))
-        t4 = perf_counter()
-        timing = Timing(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), 1e3 * (t4 - t3))
-        return ValidationResult(metrics, frame, map_road, errors, timing, bev_image, cam_image)
-
+        t5 = perf_counter()
+        timing = Timing(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), 1e3 * (t4 - t3), 1e3 * (t5 - t4))
+        return ValidationResult(metrics, frame, map_road, errors, timing, bev_image, cam_image, roads)

@@ -9,16 +9,20 @@ import pytest
 from _lanelet2 import ORIGIN, two_lane_road
 from _osm import write_osm
 
-from mapval_ros.bev import BevGrid
-from mapval_ros.fov import FovRasterizer
+from mapval_ros.validation.bev import BevGrid
+from mapval_ros.validation.fov import FovRasterizer
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.map.tile import MapTile
-from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, inject_error, render
+from mapval_ros.synth.injection import inject_error
+from mapval_ros.synth.raycast import render
+from mapval_ros.synth.world import GroundRaster, Pose2D
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, write_town
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
+from mapval_ros.validation import palette
+from mapval_ros.validation.overlay import LEGEND_HEIGHT, ascii_text
 from mapval_ros.validation.attribution import RoadAttributor, RoadError
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 GRID = BevGrid()  # 5–40 m ahead, ±18 m, 0.2 m cells: cell centres at odd tenths of a metre
 CELL_M2 = 0.04
@@ -139,7 +143,7 @@ def _town_frame(kind: str, tile: MapTile, street: str, size=(1024, 512)):
     right = np.array([direction[1], -direction[0]])
     xy = start + 5.0 * direction + right * float(segments.width[0]) / 4.0
     pose = Pose2D(float(xy[0]), float(xy[1]), math.atan2(direction[1], direction[0]))
-    camera = CameraModel.from_json(DEFAULT_CALIBRATION).scaled(*size)
+    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(*size)
     raster = GroundRaster(tile, pose.x, pose.y)
     rng = np.random.default_rng(7)
     frame = render(camera, raster, [], pose, rng)
@@ -180,3 +184,33 @@ def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_t
         assert all(r.way_id is not None for r in result.roads)
         assert sum(r.fn_m2 for r in result.roads) == pytest.approx(map_road.sum() * CELL_M2)
         assert {r.way_id for r in result.roads} <= set(tile.way_ids[around.roads].tolist())
+
+
+def test_the_validator_attributes_when_asked_with_the_same_metrics_and_names_roads_on_the_bev_overlay(
+        tmp_path: Path) -> None:
+    tile = open_map(write_town(tmp_path / "town.osm")).tile(TOWN_LAT, TOWN_LON, 400.0)
+    camera, labels, error, pose, way = _town_frame("fn", tile, "Sackgasse")
+    validator = FrameValidator(camera, camera.image_size)
+    plain = validator.validate(labels, tile, pose, overlay=True)
+    named = validator.validate(labels, tile, pose, overlay=True, attribution=True)
+    assert plain.attribution is None
+    assert named.metrics == plain.metrics and np.array_equal(named.map_road, plain.map_road)
+    assert named.attribution == RoadAttributor(GRID).attribute(tile, pose, plain.errors.fp, plain.errors.fn)
+    worst = named.attribution.worst_fn
+    assert worst.way_id == way and named.timing.attribution_ms > 0.0
+    # The label box ("FN Sackgasse 23 m2", dark on light) sits on the FN region; without attribution it is pink.
+    row, col = (int(round((v + 0.5) * 2)) for v in worst.fn_at)
+    box = (slice(LEGEND_HEIGHT + row - 3, LEGEND_HEIGHT + row + 4), slice(col - 20, col + 21))
+    assert (plain.bev_overlay[box] == palette.FALSE_NEGATIVE).all(axis=2).mean() > 0.5
+    labelled = named.bev_overlay[box]
+    assert not (labelled == palette.FALSE_NEGATIVE).all(axis=2).any()
+    assert (labelled == palette.LEGEND_BACKGROUND).all(axis=2).mean() > 0.3
+    assert (labelled.max(axis=2) < 100).any()  # ink
+    differs = np.flatnonzero((named.bev_overlay != plain.bev_overlay).any(axis=(1, 2)))
+    assert LEGEND_HEIGHT + row - 12 <= differs.min() and differs.max() <= LEGEND_HEIGHT + row + 12
+
+
+def test_overlay_text_is_ascii_with_german_letters_spelled_out() -> None:
+    assert ascii_text("Wilhelminenstraße") == "Wilhelminenstrasse"
+    assert ascii_text("Öhringer Straße Süd") == "Oehringer Strasse Sued"
+    assert ascii_text("Rue de l'Église, Zürich–Höngg") == "Rue de l'Eglise, ZuerichHoengg"  # the dash has no ASCII
