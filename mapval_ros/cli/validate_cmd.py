@@ -133,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
         if stop.received:
             for out in outputs if done else ():
                 out.commit()
-            _warn(f"stopped by {stop.name}: " + (f"{written} hold the {done} frames validated of {len(frames)}, "
+            hold = "holds" if len(outputs) == 1 else "hold"
+            _warn(f"stopped by {stop.name}: " + (f"{written} {hold} the {done} frames validated of {len(frames)}, "
                                                  "the rest are missing" if done else f"no frame validated, {written} "
                                                  "not written"))
             return stop.exit_code
