@@ -8,20 +8,17 @@ import numpy as np
 import pytest
 from _lanelet2 import ORIGIN, two_lane_road
 from _osm import write_osm
+from _side_street import street_frame
 
-from mapval_ros.validation.bev import BevGrid
-from mapval_ros.validation.fov import FovRasterizer
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.map.tile import MapTile
-from mapval_ros.synth.injection import inject_error
-from mapval_ros.synth.raycast import render
-from mapval_ros.synth.world import GroundRaster, Pose2D
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, write_town
-from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from mapval_ros.validation import palette
-from mapval_ros.validation.overlay import LEGEND_HEIGHT, ascii_text
 from mapval_ros.validation.attribution import RoadAttributor, RoadError
+from mapval_ros.validation.bev import BevGrid
+from mapval_ros.validation.fov import FovRasterizer
+from mapval_ros.validation.overlay import LEGEND_HEIGHT, ascii_text
 from mapval_ros.validation.validator import FrameValidator
 
 GRID = BevGrid()  # 5–40 m ahead, ±18 m, 0.2 m cells: cell centres at odd tenths of a metre
@@ -134,29 +131,12 @@ def test_lanelets_are_named_by_their_lanelet_id(tmp_path: Path, lanelet2_library
                           road.west: ("road", pytest.approx(18 * 50 * CELL_M2))}
 
 
-def _town_frame(kind: str, tile: MapTile, street: str, size=(1024, 512)):
-    """A ray-cast frame on ``street`` of the generated town, 5 m in from its first node, heading along it,
-    with an error of ``kind`` injected on the lane ahead (fn) or beside the road (fp)."""
-    road = int(np.flatnonzero(tile.names == street)[0])
-    segments = tile.segments.subset(np.flatnonzero(tile.segments.road == road))
-    start, direction = segments.start[0], segments.direction[0]
-    right = np.array([direction[1], -direction[0]])
-    xy = start + 5.0 * direction + right * float(segments.width[0]) / 4.0
-    pose = Pose2D(float(xy[0]), float(xy[1]), math.atan2(direction[1], direction[0]))
-    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(*size)
-    raster = GroundRaster(tile, pose.x, pose.y)
-    rng = np.random.default_rng(7)
-    frame = render(camera, raster, [], pose, rng)
-    labels, error = inject_error(camera, frame, raster, pose, kind, rng)
-    assert error is not None
-    return camera, labels, error, _pose(tile, pose.x, pose.y, pose.yaw), tile.way_ids[road]
-
-
 @pytest.mark.parametrize("kind", ["fn", "fp"])
 def test_an_error_injected_on_a_side_street_of_a_generated_frame_is_named_by_that_way(
         tmp_path: Path, kind: str) -> None:
     tile = open_map(write_town(tmp_path / "town.osm")).tile(TOWN_LAT, TOWN_LON, 400.0)
-    camera, labels, error, pose, way = _town_frame(kind, tile, "Sackgasse")
+    f = street_frame(tile, "Sackgasse", kind)
+    camera, labels, error, pose, way = f.camera, f.labels, f.error, f.pose, f.way_id
     result = FrameValidator(camera, camera.image_size).validate(labels, tile, pose)
     attribution = RoadAttributor(GRID).attribute(tile, pose, result.errors.fp, result.errors.fn)
     worst = attribution.worst_fn if kind == "fn" else attribution.worst_fp
@@ -189,7 +169,8 @@ def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_t
 def test_the_validator_attributes_when_asked_with_the_same_metrics_and_names_roads_on_the_bev_overlay(
         tmp_path: Path) -> None:
     tile = open_map(write_town(tmp_path / "town.osm")).tile(TOWN_LAT, TOWN_LON, 400.0)
-    camera, labels, error, pose, way = _town_frame("fn", tile, "Sackgasse")
+    f = street_frame(tile, "Sackgasse", "fn")
+    camera, labels, pose, way = f.camera, f.labels, f.pose, f.way_id
     validator = FrameValidator(camera, camera.image_size)
     plain = validator.validate(labels, tile, pose, overlay=True)
     named = validator.validate(labels, tile, pose, overlay=True, attribution=True)
