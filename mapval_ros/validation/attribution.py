@@ -44,7 +44,7 @@ from ..map.tile import MapTile
 #: How far (m) from a map road a false positive still counts as that road's.
 NEAR_ROAD_M = 4.0
 #: Cell size (m) of the raster the nearest road of a false positive is looked up in.
-NEAR_CELL_M = 0.4
+NEAR_CELL_M = 0.8
 OFF_MAP = "off-map"
 #: Roads the raster tells apart (its cells are uint16 ranks, 0 = no road).
 _MAX_ROADS = 65535
@@ -172,7 +172,8 @@ class RoadAttributor:
         # Grid cell (flat) → its cell in the padded road raster, and in the coarse raster.
         row, col = np.divmod(np.arange(grid.rows * grid.cols), grid.cols)
         self._outer_of = ((row + self.margin) * self._padded[1] + col + self.margin).astype(np.int32)
-        self._coarse_of = (((row + self.margin) // k) * (self._padded[1] // k) + (col + self.margin) // k).astype(np.int32)
+        coarse_cols = self._padded[1] // k
+        self._coarse_of = (((row + self.margin) // k) * coarse_cols + (col + self.margin) // k).astype(np.int32)
         self._widths: tuple[MapTile, np.ndarray] | None = None
 
     def around(self, tile: MapTile, x: float, y: float, yaw: float) -> RoadsAround:
@@ -183,18 +184,23 @@ class RoadAttributor:
         """
         roads = tile.query(grid_footprint(self.outer, x, y, yaw))
         if len(roads) > _MAX_ROADS:
-            raise ValueError(f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds")
+            raise ValueError(f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} "
+                             "the road raster holds")
         return RoadsAround(x, y, yaw, roads, road_rings(tile.polygons[roads]))
 
-    def attribute(self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray) -> Attribution:
-        """The roads of ``tile`` that the FP and FN cells (bool, grid shape) of a frame at ``pose`` belong to."""
+    def attribute(self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray,
+                  positions: bool = False) -> Attribution:
+        """The roads of ``tile`` that the FP and FN cells (bool, grid shape) of a frame at ``pose`` belong to;
+        with ``positions`` also where each road's error cells are (``RoadError.fp_at``/``fn_at``, for an overlay)."""
         x, y = (float(v) for v in tile.to_local(pose.lat, pose.lon))
-        return self.attribute_around(tile, self.around(tile, x, y, pose.yaw), fp, fn)
+        return self.attribute_around(tile, self.around(tile, x, y, pose.yaw), fp, fn, positions)
 
-    def attribute_around(self, tile: MapTile, around: RoadsAround, fp: np.ndarray, fn: np.ndarray) -> Attribution:
+    def attribute_around(self, tile: MapTile, around: RoadsAround, fp: np.ndarray, fn: np.ndarray,
+                         positions: bool = False) -> Attribution:
         """As :meth:`attribute`, with the roads around the pose already looked up (:meth:`around`)."""
         if fp.shape != self.grid.shape or fn.shape != self.grid.shape:
-            raise ValueError(f"FP and FN masks must have the grid's shape {self.grid.shape}, got {fp.shape}, {fn.shape}")
+            raise ValueError(f"FP and FN masks must have the grid's shape {self.grid.shape}, "
+                             f"got {fp.shape}, {fn.shape}")
         fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
         if len(fp_cells) == 0 and len(fn_cells) == 0:
             return Attribution.empty()
@@ -211,7 +217,7 @@ class RoadAttributor:
             fn_road[missing] = near[self._coarse_of[fn_cells[missing]]].astype(np.int64) - 1
         else:
             fp_road = fn_road[:0]
-        return self._summary(tile, order, fp_cells, fp_road, fn_cells, fn_road)
+        return self._summary(tile, order, fp_cells, fp_road, fn_cells, fn_road, positions)
 
     def _road_widths(self, tile: MapTile) -> np.ndarray:
         """Carriageway width per road of the tile (0 for areas, which have no centreline): the overlap priority."""
@@ -222,7 +228,8 @@ class RoadAttributor:
         return self._widths[1]
 
     def _paint(self, around: RoadsAround, by_width: np.ndarray) -> np.ndarray:
-        """The road raster: per cell 0 (no road) or the rank of its widest road (``roads[by_width]`` are ranks 1, 2, ...)."""
+        """The road raster: per cell 0 (no road) or the rank of its widest road (``roads[by_width]`` are ranks
+        1, 2, ...)."""
         rank = self._rank
         rank.fill(0)
         crossings = scanline_crossings(self.outer, around.rings, around.x, around.y, around.yaw)
@@ -265,28 +272,35 @@ class RoadAttributor:
         return grown
 
     def _summary(self, tile: MapTile, order: np.ndarray, fp_cells: np.ndarray, fp_road: np.ndarray,
-                 fn_cells: np.ndarray, fn_road: np.ndarray) -> Attribution:
-        """Cell counts and mean positions per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
+                 fn_cells: np.ndarray, fn_road: np.ndarray, positions: bool) -> Attribution:
+        """Cell counts (and mean positions) per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
         n, cols = len(order), self.grid.cols
-        sums = []  # per kind: cells, row sum, column sum per road rank (0 = off-map)
-        for cells, road in ((fp_cells, fp_road), (fn_cells, fn_road)):
-            row, col = np.divmod(cells, cols)
-            sums.append([np.bincount(road + 1, weights=w, minlength=n + 1).tolist() for w in (None, row, col)])
-        ways: dict[int, list] = {}  # way id → [first road of the way, then per kind cells, row sum, column sum]
+        fp = _per_road(fp_cells, fp_road, n, cols, positions)
+        fn = _per_road(fn_cells, fn_road, n, cols, positions)
+        ways: dict[int, list] = {}  # way id → [its first road, FP cells, row sum, column sum, FN the same]
         for k, road in enumerate(order.tolist(), start=1):
-            if sums[0][0][k] or sums[1][0][k]:
+            if fp[0][k] or fn[0][k]:
                 way = ways.setdefault(int(tile.way_ids[road]), [road, 0, 0, 0, 0, 0, 0])
-                for j, value in enumerate((s[k] for kind in sums for s in kind), start=1):
-                    way[j] += value
+                for j, column in enumerate((*fp, *fn), start=1):
+                    way[j] += column[k]
         area = self.grid.cell_area
-        out = [RoadError(way, str(tile.names[road]), str(tile.highway[road]), fp * area, fn * area,
-                         _mean(fp, fp_r, fp_c), _mean(fn, fn_r, fn_c))
-               for way, (road, fp, fp_r, fp_c, fn, fn_r, fn_c) in ways.items()]
-        off_map = sums[0][0][0]
-        if off_map:
-            out.append(RoadError(None, "", "", off_map * area, 0.0, _mean(off_map, sums[0][1][0], sums[0][2][0])))
+        out = [RoadError(way, str(tile.names[road]), str(tile.highway[road]), p * area, q * area,
+                         _mean(p, p_row, p_col) if positions else None, _mean(q, q_row, q_col) if positions else None)
+               for way, (road, p, p_row, p_col, q, q_row, q_col) in ways.items()]
+        if fp[0][0]:
+            out.append(RoadError(None, "", "", fp[0][0] * area, 0.0,
+                                 _mean(fp[0][0], fp[1][0], fp[2][0]) if positions else None))
         out.sort(key=lambda r: (-r.total_m2, r.way_id is None, r.way_id or 0))
         return Attribution(tuple(out))
+
+
+def _per_road(cells: np.ndarray, road: np.ndarray, n: int, cols: int, positions: bool) -> tuple[list, list, list]:
+    """Per road rank (index 0: off-map) the number of ``cells`` and, with ``positions``, their row and column sums."""
+    count = np.bincount(road + 1, minlength=n + 1).tolist()
+    if not positions:
+        return count, count, count  # placeholders the caller does not read
+    row, col = np.divmod(cells, cols)
+    return count, np.bincount(road + 1, row, n + 1).tolist(), np.bincount(road + 1, col, n + 1).tolist()
 
 
 def _mean(cells: float, row_sum: float, col_sum: float) -> tuple[float, float] | None:

@@ -131,7 +131,8 @@ class FrameValidator:
         metrics = frame.score(map_road)
         errors = frame.errors(map_road)
         t3 = perf_counter()
-        roads = self.attributor.attribute_around(tile, around, errors.fp, errors.fn) if attribution else None
+        roads = self.attributor.attribute_around(tile, around, errors.fp, errors.fn, positions=overlay) \
+            if attribution else None
         t4 = perf_counter()
         bev_image = cam_image = None
         if overlay:

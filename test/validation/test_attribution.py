@@ -58,7 +58,7 @@ def test_fn_cells_split_between_two_ways_are_counted_as_by_hand(three_streets: M
     pose = _pose(tile, 0.0, 0.0, math.pi / 2)  # heading north: left is west, Kasinostraße is on the right
     map_road = FovRasterizer(GRID).rasterize(tile, pose)
     fn = _band((10.0, 20.0), (-18.0, 18.0)) & map_road  # the segmentation missed all road 10–20 m ahead
-    result = RoadAttributor(GRID).attribute(tile, pose, np.zeros(GRID.shape, bool), fn)
+    result = RoadAttributor(GRID).attribute(tile, pose, np.zeros(GRID.shape, bool), fn, positions=True)
     # By hand: 50 rows (x 10.1 … 19.9); Wilhelminenstraße |y| < 3 has 30 columns (y −2.9 … 2.9),
     # Kasinostraße −12 < y < −8 has 20 (y −11.9 … −8.1): 1500 and 1000 cells of 0.04 m².
     assert result.top_fn(5) == [RoadError(WILHELMINEN, "Wilhelminenstraße", "residential", 0.0, pytest.approx(60.0)),
@@ -78,7 +78,7 @@ def test_fp_cells_go_to_the_nearest_road_within_reach_even_beyond_the_view_else_
           | _band((10.0, 20.0), (-7.4, -6.4))  # 0.6–1.4 m from Kasinostraße, 3.6–4.4 m from Wilhelminenstraße
           | _band((10.0, 20.0), (15.0, 18.0))  # 12 m from any road: 15 × 50 cells off the map
           | _band((39.0, 40.0), (8.0, 12.0)))  # 1–2 m before Rheinstraße, which is outside the grid: 5 × 20
-    result = RoadAttributor(GRID).attribute(tile, pose, fp, np.zeros(GRID.shape, bool))
+    result = RoadAttributor(GRID).attribute(tile, pose, fp, np.zeros(GRID.shape, bool), positions=True)
     by_way = {r.way_id: r.fp_m2 for r in result.roads}
     assert by_way == {WILHELMINEN: pytest.approx(10.0), KASINO: pytest.approx(10.0), None: pytest.approx(30.0),
                       RHEIN: pytest.approx(4.0)}
@@ -177,6 +177,7 @@ def test_the_validator_attributes_when_asked_with_the_same_metrics_and_names_roa
     assert plain.attribution is None
     assert named.metrics == plain.metrics and np.array_equal(named.map_road, plain.map_road)
     assert named.attribution == RoadAttributor(GRID).attribute(tile, pose, plain.errors.fp, plain.errors.fn)
+    assert all(r.fn_at is None for r in validator.validate(labels, tile, pose, attribution=True).attribution.roads)
     worst = named.attribution.worst_fn
     assert worst.way_id == way and named.timing.attribution_ms > 0.0
     # The label box ("FN Sackgasse 23 m2", dark on light) sits on the FN region; without attribution it is pink.
