@@ -7,7 +7,9 @@ from pathlib import Path
 from ..camera import CameraModel
 from ..errors import ConfigError
 from ..progress import Progress
-from ..synth.generate import DEFAULT_ERRORS, PREDICTIONS_DIR, TRUTH_FILE, parse_errors, parse_size, synthesize
+from ..synth.generate import (DEFAULT_ERRORS, ERROR_MAP_FILE, PREDICTIONS_DIR, TRUTH_FILE, parse_errors, parse_size,
+                              synthesize)
+from ..synth.map_error import MapError
 from .map_format import add_map_format_option
 
 
@@ -38,12 +40,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="prediction error per frame, repeated cyclically: a comma list of fp (false-positive "
                              "road), fn (false-negative road) or none, each optionally with :LENGTHxWIDTH metres "
                              f"(default 8x3) and *COUNT, e.g. none*2,fp:16x5*4,none*5 (default {DEFAULT_ERRORS})")
+    world = parser.add_argument_group(
+        "map error", "draw the frames from a world that differs from the map the way real OSM does (seeded)")
+    world.add_argument("--map-shift", type=float, default=0.0, metavar="M",
+                       help="σ of each road's lateral offset in the world, metres (default 0)")
+    world.add_argument("--map-width", default="1,1", metavar="LOW,HIGH",
+                       help="each road's world width is its map width times a factor uniform in LOW..HIGH (default 1,1)")
+    world.add_argument("--unmapped-service", type=float, default=0.0, metavar="SHARE",
+                       help="share of the service roads the map lacks (0–1, default 0): the map to validate with is "
+                            f"then written to ROOT/{ERROR_MAP_FILE}")
     parser.set_defaults(func=run)
+
+
+def _map_error(args: argparse.Namespace) -> MapError:
+    try:
+        low, high = (float(v) for v in args.map_width.split(","))
+    except ValueError:
+        raise ConfigError(f"--map-width must be LOW,HIGH, e.g. 0.75,1.3, not {args.map_width!r}") from None
+    return MapError(args.map_shift, (low, high), args.unmapped_service)
 
 
 def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     schedule = parse_errors(args.errors)
+    map_error = _map_error(args)
     calibration = None
     if args.camera is not None:
         calibration = CameraModel.from_json(args.camera).to_json_dict()
@@ -54,13 +74,15 @@ def run(args: argparse.Namespace) -> int:
         frames = synthesize(args.out, args.map, city=args.city, split=args.split, frames=args.frames,
                             seed=args.seed, gps_noise_m=args.gps_noise, heading_noise_deg=args.heading_noise,
                             size=size, calibration=calibration, errors=schedule, progress=bar.update,
-                            map_format=args.map_format)
+                            map_format=args.map_format, map_error=map_error)
     finally:
         bar.close()
     kinds = [e["kind"] for f in frames for e in f.errors]
     print(f"{args.out}: {len(frames)} frames of {size[0]}x{size[1]} in {args.split}/{frames[0].city} "
           f"({kinds.count('fp')} with false-positive road, {kinds.count('fn')} with false-negative road), "
           f"truths in {args.out / TRUTH_FILE}")
+    if map_error.unmapped_service > 0:
+        print(f"  the map lacks some service roads of the world: validate against {args.out / ERROR_MAP_FILE}")
     missed = [f for f in frames if not f.scheduled_error.startswith("none") and not f.errors]
     for frame in missed:
         print(f"  {frame.name}: no place for the scheduled {frame.scheduled_error} error (the prediction is clean); "

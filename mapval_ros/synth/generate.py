@@ -25,13 +25,18 @@ from ..camera import CameraModel
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
 from ..geo import yaw_to_compass
-from ..map import RoadSource, open_map
+from ..geo import LocalFrame
+from ..map import OsmRoadSource, RoadSource, open_map
+from ..map.roads import build_tile, search_box
 from ..map.tile import MapTile
+from .map_error import MapError, write_map_without
 from .scene import (DEFAULT_CALIBRATION, ERROR_PATCH_M, GroundRaster, Pose2D, inject_error, palette_bgr,
                     place_parked_cars, render)
 from .town import write_town
 
 TRUTH_FILE = "synth_truth.json"
+#: With service roads left unmapped (``MapError.unmapped_service``): the map to validate against, in ROOT.
+ERROR_MAP_FILE = "map.osm.pbf"
 PREDICTIONS_DIR = "predictions"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
 FRAME_NUMBER = "000019"
@@ -165,27 +170,45 @@ def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tu
     raise DatasetError(f"found only {len(poses)} of {count} poses with a street ahead on this map")
 
 
-def whole_map_tile(source: RoadSource) -> MapTile:
-    """A tile over the whole map (its half diagonal, with room for the view beyond the last pose),
-    at most :data:`SAMPLE_RADIUS_M` around the map's centre: where poses are drawn."""
+def _whole_map_circle(source: RoadSource) -> tuple[float, float, float]:
+    """Centre (lat, lon) and radius (m) of the circle over the whole map (its half diagonal, with room for the view
+    beyond the last pose), at most :data:`SAMPLE_RADIUS_M`: where poses are drawn."""
     min_lon, min_lat, max_lon, max_lat = source.bbox
     lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
     half_diag = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
                                  (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0)))
-    return source.tile(lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M))
+    return lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M)
+
+
+def whole_map_tile(source: RoadSource) -> MapTile:
+    """A tile over the whole map (:func:`_whole_map_circle`)."""
+    return source.tile(*_whole_map_circle(source))
+
+
+def world_tile(source: RoadSource, error: MapError, rng: np.random.Generator) -> tuple[MapTile, np.ndarray]:
+    """The tile of the world the frames are drawn from: the whole map with ``error`` applied (no error: the map's
+    own tile), and the ids of the ways the map lacks."""
+    lat0, lon0, radius = _whole_map_circle(source)
+    if not error.any:
+        return source.tile(lat0, lon0, radius), np.zeros(0, dtype=np.int64)
+    roads = source.candidates(search_box(lat0, lon0, radius + 0.5 * source.max_width))
+    world, unmapped = error.perturb(roads, LocalFrame(lat0, lon0), rng)
+    return build_tile(world, lat0, lon0, radius), unmapped
 
 
 def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | None = None, split: str = "val",
                frames: int = 6, seed: int = 0, gps_noise_m: float = 0.0, heading_noise_deg: float = 0.0,
                size: tuple[int, int] = (2048, 1024), calibration: dict | None = None,
                errors: str | list[ErrorSpec] = DEFAULT_ERRORS, progress=None,
-               map_format: str = "auto") -> list[SynthFrame]:
+               map_format: str = "auto", map_error: MapError = MapError()) -> list[SynthFrame]:
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
     Frame ``i`` gets entry ``i mod len(errors)`` of the error schedule (:func:`parse_errors`).
     Without ``map_path`` the town (:mod:`mapval_ros.synth.town`) is written to
     ``out/town.osm`` first and used; ``map_format`` is :func:`~mapval_ros.map.open_map`'s.
-    ``progress`` is called once per frame written.
+    ``progress`` is called once per frame written. With ``map_error`` the frames are drawn from a world that
+    differs from the map (:mod:`.map_error`); when it leaves service roads unmapped, the map to validate against
+    is written to ``out/map.osm.pbf`` (an OSM input only) and the truth file names it.
     """
     out = Path(out)
     schedule = parse_errors(errors) if isinstance(errors, str) else list(errors)
@@ -209,7 +232,12 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
     camera = native if size == native.image_size else native.scaled(*size)
     camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
 
-    tile = whole_map_tile(open_map(map_path, map_format=map_format))
+    source = open_map(map_path, map_format=map_format)
+    if map_error.unmapped_service > 0 and not isinstance(source, OsmRoadSource):
+        raise ConfigError(f"{map_path}: unmapped service roads need an OpenStreetMap file (its ways are left out)")
+    tile, unmapped = world_tile(source, map_error, np.random.default_rng([seed, 1 << 20]))
+    if map_error.unmapped_service > 0:
+        map_path = write_map_without(map_path, out / ERROR_MAP_FILE, unmapped)
     rng = np.random.default_rng(seed)
     written: list[SynthFrame] = []
     for index, (pose, width) in enumerate(sample_poses(tile, frames, rng)):
@@ -250,7 +278,8 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
             parked_cars=len(cars), prediction=pred_rel.as_posix(), scheduled_error=str(spec), errors=errors))
         if progress is not None:
             progress()
-    _merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg)
+    _merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg,
+                 {**asdict(map_error), "unmapped_way_ids": [int(w) for w in unmapped]})
     return written
 
 
@@ -261,7 +290,7 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 
 
 def _merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int, size: tuple[int, int],
-                 gps_noise_m: float, heading_noise_deg: float) -> None:
+                 gps_noise_m: float, heading_noise_deg: float, map_error: dict) -> None:
     """Add this run's frames to the truth file (same-named frames are replaced)."""
     existing: dict[str, dict] = {}
     if path.is_file():
@@ -270,7 +299,7 @@ def _merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int
         except (ValueError, KeyError, TypeError) as exc:
             raise DatasetError(f"{path}: not a synth truth file ({exc}); remove it or write elsewhere") from None
     run = {"map": str(map_path), "seed": seed, "image_size": list(size), "gps_noise_m": gps_noise_m,
-           "heading_noise_deg": heading_noise_deg}
+           "heading_noise_deg": heading_noise_deg, "map_error": map_error}
     for frame in frames:
         existing[frame.name] = {**asdict(frame), **run}
     doc = {
