@@ -25,6 +25,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "synth_cmd",
     "validate_cmd",
     "localize_cmd",
+    "study_cmd",
 )
 
 

@@ -21,14 +21,16 @@ from .map_format import add_map_format_option
 _M_PER_DEG_LAT = 111_320.0
 
 
-def add_dataset_options(parser: argparse.ArgumentParser) -> None:
-    """``--dataset --split --city --map --map-format --roi --bev --occluders``."""
+def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False) -> None:
+    """``--dataset --split --city --map --map-format --roi --bev --occluders``; ``several_maps``: ``--map`` repeats."""
     grid = BevGrid()
     parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)")
     parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
     parser.add_argument("--city", action="append", default=None,
                         help="only this city (repeat for several; default all cities of the split)")
-    parser.add_argument("--map", type=Path, required=True, help="OSM file, Lanelet2 map (.osm) or road index")
+    parser.add_argument("--map", type=Path, required=True, action="append" if several_maps else "store",
+                        help="OSM file, Lanelet2 map (.osm) or road index"
+                             + ("; repeat for several, each frame uses the first that covers it" if several_maps else ""))
     add_map_format_option(parser)
     parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
     parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",

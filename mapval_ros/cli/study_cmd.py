@@ -1,0 +1,93 @@
+"""``mapval study``: the paper's dataset study (Sec. IV) over Cityscapes-layout splits; the work is in :mod:`mapval_ros.study`."""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+
+from ..bev import BevGrid
+from ..dataset import LABEL_ENCODINGS, CityscapesDataset, FrameRef, find_predictions
+from ..errors import ConfigError, DatasetError
+from .dataset_args import add_dataset_options
+from .localize_cmd import MAX_RADIUS_M, add_search_options
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "study", help="the paper's dataset study: correction, metrics, thresholds for the node, precision/recall",
+        description="Clean the frames (ground truth with the label ground), correct every pose on its ground truth, "
+                    "validate ground truth and prediction there, derive the node's alarm thresholds from the ground "
+                    "truth's boxes, report the frames whose prediction falls below them (fp/fn), and score the "
+                    "identified error cells against the true ones. Writes report.md, frames.csv, summary.json, "
+                    "thresholds.yaml and the figures to --out.")
+    add_dataset_options(parser, several_maps=True)
+    parser.add_argument("--predictions", type=Path, required=True,
+                        help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)")
+    parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
+                        help="encoding of the prediction PNGs (default labelIds)")
+    parser.add_argument("--poses", type=Path, default=None,
+                        help="poses.csv of mapval localize: take these poses instead of correcting")
+    add_search_options(parser)
+    parser.add_argument("--out", type=Path, required=True, help="report folder to write (created)")
+    parser.add_argument("--min-dice", type=float, default=None,
+                        help="keep frames whose ground-truth dice after correction is above this for the thresholds "
+                             "(default: the median)")
+    parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)),
+                        help="worker processes (default: the CPUs this process may use)")
+    parser.add_argument("--executor", choices=("process", "dask"), default="process",
+                        help="process: a local process pool (default); dask: a Dask distributed cluster")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="with --executor dask: the scheduler to use (default: a local cluster of --workers)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the study in --out: frames already done there are not computed again")
+    parser.add_argument("--examples", type=int, default=3, metavar="N",
+                        help="example panels of the N worst false-positive and N worst false-negative frames (default 3)")
+    parser.set_defaults(func=run)
+
+
+def select_frames(root: Path, splits: list[str], cities: list[str] | None) -> list[FrameRef]:
+    """The frames of the comma-separated splits (a city need be in one of them only)."""
+    dataset = CityscapesDataset(root)
+    if cities is not None:
+        known = {c for s in splits for c in dataset.cities(s)}
+        missing = [c for c in cities if c not in known]
+        if missing:
+            raise DatasetError(f"city {', '.join(missing)} in none of the splits {', '.join(splits)} of {root}")
+    frames: list[FrameRef] = []
+    for split in splits:
+        wanted = None if cities is None else [c for c in cities if c in dataset.cities(split)]
+        if wanted != []:
+            frames += dataset.frames(split, wanted)
+    return frames
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..study.config import StudyConfig
+    from ..study.run import StudyOptions, run_study
+
+    if args.out.exists() and not args.out.is_dir():
+        raise ConfigError(f"--out {args.out} exists and is not a folder")
+    if not args.out.parent.is_dir():
+        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    if args.min_dice is not None and not (0.0 <= args.min_dice < 1.0):
+        raise ConfigError(f"--min-dice must be in [0, 1), got {args.min_dice}")
+    if args.poses is None and not (0.0 < args.search_radius <= MAX_RADIUS_M and math.isfinite(args.search_radius)):
+        raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {args.search_radius}")
+    if args.examples < 0:
+        raise ConfigError(f"--examples must be at least 0, got {args.examples}")
+    splits = [s.strip() for s in args.split.split(",") if s.strip()]
+    frames = select_frames(args.dataset, splits, args.city)
+    if not frames:
+        raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
+    predictions = find_predictions(args.predictions)
+    grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
+    config = StudyConfig(args.dataset, args.predictions, tuple(args.map), args.map_format, args.label_encoding,
+                         args.poses, args.method, args.search_radius, args.roi, grid, args.occluders)
+    options = StudyOptions(args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples)
+    inputs = {"dataset": str(args.dataset), "split": args.split, "cities": args.city,
+              "maps": [str(m) for m in args.map], "predictions": str(args.predictions),
+              "poses": str(args.poses) if args.poses is not None else f"the correction ({args.method})",
+              "label_encoding": args.label_encoding, "occluders": args.occluders,
+              "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell], "min_dice": args.min_dice}
+    return run_study(config, frames, predictions, args.out, options, inputs)

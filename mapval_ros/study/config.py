@@ -1,0 +1,42 @@
+"""What a study run is given: everything a worker needs to compute a frame, and what makes two runs the same."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..bev import BevGrid
+from ..localize.search import DEFAULT_RADIUS_M
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """The inputs and options of a study; picklable, so workers (processes, Dask) rebuild their context from it.
+
+    ``poses`` is a ``poses.csv`` to take instead of correcting; ``maps`` are tried in
+    order and a frame uses the first that covers it. Paths must be readable where
+    the workers run (on a cluster: a shared file system).
+    """
+
+    dataset: Path
+    predictions: Path
+    maps: tuple[Path, ...]
+    map_format: str = "auto"
+    label_encoding: str = "labelIds"
+    poses: Path | None = None
+    method: str = "dense"
+    search_radius: float = DEFAULT_RADIUS_M
+    roi: Path | None = None
+    grid: BevGrid = BevGrid()
+    occluders: str = "ground"
+
+    def key(self) -> dict[str, object]:
+        """What a frame's result depends on, as JSON values: a resumed run must have the same."""
+        g = self.grid
+        return {"dataset": str(self.dataset.resolve()), "predictions": str(self.predictions.resolve()),
+                "maps": [str(p.resolve()) for p in self.maps], "map_format": self.map_format,
+                "label_encoding": self.label_encoding,
+                "poses": str(self.poses.resolve()) if self.poses is not None else None,
+                "method": self.method if self.poses is None else None,
+                "search_radius": self.search_radius if self.poses is None else None,
+                "roi": str(self.roi.resolve()) if self.roi is not None else None,
+                "bev": [g.x_min, g.x_max, g.half_width, g.cell], "occluders": self.occluders}

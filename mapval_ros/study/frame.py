@@ -1,0 +1,163 @@
+"""One frame of the study: cleaning, pose, ground truth and prediction at that pose, error cells.
+
+The frame's files go through the dataset reader's checks (:func:`check_frame`),
+its pose through the same sources ``mapval validate`` and ``mapval localize``
+use (:class:`CorrectedPoses`, :class:`PoseFile`), its labels through the one
+:class:`FrameValidator` per calibration and size (:class:`ValidatorCache`). A
+frame that cannot be studied (a missing or corrupt file, a position on none of
+the maps) gives a record with ``dropped = error`` and the reason, so a resumed
+run does not try it again; a bug raises.
+
+A :class:`StudyContext` holds the caches and serves one thread: a worker builds
+one from the :class:`~.config.StudyConfig` (:func:`context_for`).
+"""
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import asdict
+from pathlib import Path
+
+from ..dataset import FrameRef, check_frame, read_label_png
+from ..errors import DatasetError, MapvalError
+from ..geo import GeoPose
+from ..localize.poses import PoseFile
+from ..localize.search import grid_reach
+from ..map import open_map
+from ..roi import Roi
+from ..cli.dataset_args import MapExtent
+from ..cli.localize_cmd import CorrectedPoses
+from ..cli.validate_cmd import TileCache, ValidatorCache, VehiclePoses
+from .cleaning import DROPPED_GROUND, ground_pixels
+from .config import StudyConfig
+from .pixels import pixel_counts
+
+#: ``dropped`` of a frame that is in the study, and of one that could not be studied (reason in ``note``).
+STUDIED = "no"
+UNUSABLE = "error"
+#: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``).
+FIELDS = ("frame", "split", "city", "dropped", "map", "lat", "lon", "heading_deg", "corrected", "shift_m",
+          "confidence", "dice_before", "dice_gt", "ios_gt", "iom_gt", "dice_pred", "ios_pred", "iom_pred",
+          "fp_area_m2", "fn_area_m2", "ident_fp_cells", "ident_fn_cells", "true_fp_cells", "true_fn_cells",
+          "hit_fp_cells", "hit_fn_cells", "cell_area_m2", "note")
+
+
+class _MapSlot:
+    """One map of the study: its tiles for validation, its extent, and its correction."""
+
+    def __init__(self, config: StudyConfig, index: int, validators: ValidatorCache) -> None:
+        self.index = index
+        self.source = open_map(config.maps[index], map_format=config.map_format)
+        self.tiles = TileCache(self.source, reach_m=grid_reach(config.grid) + 5.0)
+        self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
+        self.corrector = None if config.poses is not None else CorrectedPoses(
+            self.source, validators, config.grid, config.method, config.search_radius)
+
+    def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
+        extent = self.corrector.extent if correcting else self.extent
+        try:
+            extent.check(name, pose)
+        except DatasetError:
+            return False
+        return True
+
+
+class StudyContext:
+    """The maps, caches and pose source of a study, for one thread at a time (the validators keep scratch buffers)."""
+
+    def __init__(self, config: StudyConfig) -> None:
+        self.config = config
+        roi = Roi.from_mask(config.roi) if config.roi is not None else None
+        self.validators = ValidatorCache(config.grid, roi, config.occluders)
+        self.maps = [_MapSlot(config, i, self.validators) for i in range(len(config.maps))]
+        self.pose_file = PoseFile(config.poses) if config.poses is not None else None
+        self.vehicle = VehiclePoses()
+
+    def _locate(self, frame: FrameRef, gps: GeoPose | None) -> tuple[_MapSlot, GeoPose, dict]:
+        """The map, the pose to validate at, and the correction's fields (dice before it among them)."""
+        if self.pose_file is None:
+            slot = self._slot(frame, gps, correcting=True)
+            result = slot.corrector.result(frame)
+            return slot, result.pose, {"corrected": int(result.corrected), "shift_m": result.shift_m,
+                                       "confidence": result.confidence, "dice_before": result.dice_before,
+                                       "note": "" if result.corrected else result.reason}
+        pose = self.pose_file.pose(frame)
+        slot = self._slot(frame, pose, correcting=False)
+        record = self.pose_file.records[frame.name]
+        return slot, pose, {"corrected": int(record.corrected), "shift_m": _number(record.fields.get("shift_m")),
+                            "confidence": _number(record.fields.get("confidence")), "dice_before": math.nan,
+                            "note": ""}
+
+    def _slot(self, frame: FrameRef, pose: GeoPose, correcting: bool) -> _MapSlot:
+        for slot in self.maps:
+            if slot.reaches(frame.name, pose, correcting):
+                return slot
+        raise DatasetError(f"{frame.name}: position {pose.lat:.6f}, {pose.lon:.6f} is on none of the maps")
+
+    def measure(self, frame: FrameRef, prediction: str | None) -> dict:
+        """The frame's record (:data:`FIELDS`); a frame that cannot be studied gives ``dropped = error``."""
+        record = {"frame": frame.name, "split": frame.split, "city": frame.city}
+        try:
+            return {**record, **self._measure(frame, prediction)}
+        except MapvalError as exc:
+            return {**record, "dropped": UNUSABLE, "note": f"{type(exc).__name__}: {exc}"}
+
+    def _measure(self, frame: FrameRef, prediction: str | None) -> dict:
+        if prediction is None:
+            raise DatasetError(f"no prediction for {frame.name} in {self.config.predictions}")
+        correcting = self.pose_file is None
+        check = check_frame(frame, Path(prediction), vehicle=correcting)
+        gt = read_label_png(frame.label_ids, "labelIds")
+        ground = ground_pixels(gt)
+        if ground:
+            return {"dropped": DROPPED_GROUND, "note": f"{ground} ground-truth pixels labelled ground"}
+        pred = read_label_png(prediction, self.config.label_encoding)
+        gps = check.vehicle.pose if correcting else None
+        slot, pose, correction = self._locate(frame, gps)
+        gt_validator = self.validators.get(check.camera, (gt.shape[1], gt.shape[0]))
+        if not correcting and frame.vehicle is not None:
+            correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
+        tile = slot.tiles.around(pose)
+        truth = gt_validator.validate(gt, tile, pose)
+        result = self.validators.get(check.camera, (pred.shape[1], pred.shape[0])).validate(pred, tile, pose)
+        counts = pixel_counts(truth.frame, result.frame, result.errors)
+        t, p = truth.metrics, result.metrics
+        return {"dropped": STUDIED, "map": slot.index, "lat": pose.lat, "lon": pose.lon,
+                "heading_deg": pose.heading_deg, **correction,
+                "dice_gt": t.dice, "ios_gt": t.ios, "iom_gt": t.iom, "dice_pred": p.dice, "ios_pred": p.ios,
+                "iom_pred": p.iom, "fp_area_m2": p.fp_area_m2, "fn_area_m2": p.fn_area_m2,
+                **{f"{k}_cells": v for k, v in asdict(counts).items()}, "cell_area_m2": p.cell_area,
+                "note": "; ".join(n for n in (correction["note"], p.note) if n)}
+
+    def _dice_at_vehicle_pose(self, frame: FrameRef, slot: _MapSlot, validator, gt) -> float:
+        """With ``--poses``: the ground truth's dice at the vehicle JSON's pose, the 'before' of the correction."""
+        try:
+            gps = self.vehicle.pose(frame)
+        except DatasetError:
+            return math.nan
+        if not slot.reaches(frame.name, gps, correcting=False):
+            return math.nan
+        return validator.bev_frame(gt).dice(validator.map_road(slot.tiles.around(gps), gps))
+
+
+def _number(text: str | None) -> float:
+    try:
+        return float(text) if text not in (None, "") else math.nan
+    except ValueError:
+        return math.nan
+
+
+_local = threading.local()
+
+
+def context_for(config: StudyConfig) -> StudyContext:
+    """This thread's context for ``config``, built on first use (a worker process or Dask thread keeps it)."""
+    held = getattr(_local, "context", None)
+    if held is None or held.config != config:
+        held = _local.context = StudyContext(config)
+    return held
+
+
+def measure_frame(config: StudyConfig, frame: FrameRef, prediction: str | None) -> dict:
+    """The task every executor runs: one frame's record, in the calling thread's context."""
+    return context_for(config).measure(frame, prediction)

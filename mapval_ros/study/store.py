@@ -1,0 +1,90 @@
+"""Per-frame records written as they finish (``REPORT_DIR/frames.jsonl``), so a stopped study resumes.
+
+One JSON object a line: first a header with the study's options
+(:meth:`StudyConfig.key`), then one record per frame, each flushed when written.
+A run killed outright may leave a last line cut short; it is ignored (that
+frame is computed again). A resumed run must have the options of the header,
+or it would mix frames of two different studies.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import IO
+
+from ..errors import ConfigError
+
+FILE = "frames.jsonl"
+_FORMAT = "mapval study frames 1"
+
+
+def _json_value(value: object) -> object:
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _from_json(record: dict) -> dict:
+    return {k: (math.nan if v is None and k != "map" else v) for k, v in record.items()}
+
+
+class ResultStore:
+    """The records of one study's REPORT_DIR: those found when resuming, and the ones appended since."""
+
+    def __init__(self, folder: Path, key: dict, resume: bool) -> None:
+        self.path = folder / FILE
+        self.key = key
+        self.records: dict[str, dict] = {}
+        self.resumed = 0
+        self._file: IO[str] | None = None
+        if self.path.exists() and not resume:
+            raise ConfigError(f"{folder} already holds the frames of a study ({self.path.name}): pass --resume to "
+                              "continue it, or give another --out")
+        if resume and self.path.exists():
+            self._load()
+        else:
+            self._file = self.path.open("w", encoding="utf-8")
+            self._write({"format": _FORMAT, "options": key})
+        self.resumed = len(self.records)
+
+    def _load(self) -> None:
+        lines = self.path.read_text(encoding="utf-8").split("\n")
+        try:
+            header = json.loads(lines[0])
+        except ValueError:
+            header = None
+        if not isinstance(header, dict) or header.get("format") != _FORMAT:
+            raise ConfigError(f"{self.path}: not the frames file of a mapval study; remove it or give another --out")
+        if header.get("options") != self.key:
+            differ = sorted(k for k in set(self.key) | set(header.get("options", {}))
+                            if header["options"].get(k) != self.key.get(k))
+            raise ConfigError(f"{self.path}: that study had other options ({', '.join(differ)}); "
+                              "resume with the same ones, or give another --out")
+        good = 1
+        for line in lines[1:]:
+            try:
+                record = json.loads(line)
+            except ValueError:
+                break  # a last line cut short by a kill
+            self.records[record["frame"]] = _from_json(record)
+            good += 1
+        kept = "\n".join(lines[:good]) + "\n"
+        with self.path.open("r+", encoding="utf-8") as f:  # drop a cut line, so appends start on a line of their own
+            f.truncate(len(kept.encode("utf-8")))
+        self._file = self.path.open("a", encoding="utf-8")
+
+    def _write(self, obj: dict) -> None:
+        assert self._file is not None
+        self._file.write(json.dumps({k: _json_value(v) for k, v in obj.items()}, allow_nan=False) + "\n")
+        self._file.flush()
+
+    def add(self, record: dict) -> None:
+        self.records[record["frame"]] = record
+        self._write(record)
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+            self._file = None
