@@ -4,9 +4,12 @@ A frame is reported when the prediction's dice is below the set's dice
 threshold (the paper's ``dice_pred,max``); undefined dice is no evidence and
 reports nothing. Its type: ``fp`` when IoS is below the set's IoS threshold
 (false-positive road), ``fn`` when IoM is below its IoM threshold, ``fp+fn``
-when both are. A frame whose dice is low while neither IoS nor IoM crosses its own
-threshold (both a little low) takes the type of the one further below its
-threshold in proportion.
+when both are. Shortfalls are measured in proportion to the threshold
+(1 − value/threshold). Where thresholds are tight (a map that fits its ground
+truth closely), a false-negative patch also costs IoS a little (TP shrinks) and a
+frame's own map error a little IoM, so a shortfall below 1/:data:`DOMINANCE` of
+the other's does not name a type. A frame whose dice is low while neither crosses
+its threshold (both a little low) takes the type of the larger shortfall.
 """
 from __future__ import annotations
 
@@ -16,19 +19,21 @@ from .thresholds import ThresholdSet
 
 NONE, FP, FN, BOTH = "none", "fp", "fn", "fp+fn"
 TYPES = (FP, FN, BOTH)
+#: A shortfall names a type beside a larger one only when at least 1/DOMINANCE of it.
+DOMINANCE = 3.0
 
 
 def error_types(dice: np.ndarray, ios: np.ndarray, iom: np.ndarray, thresholds: ThresholdSet) -> np.ndarray:
     """The type of every frame (``none``, ``fp``, ``fn``, ``fp+fn``) against one threshold set, as a str array."""
     dice, ios, iom = (np.asarray(a, dtype=float) for a in (dice, ios, iom))
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
         reported = dice < thresholds.dice
-        low_ios = ios < thresholds.ios
-        low_iom = iom < thresholds.iom
-        ios_share = np.where(np.isfinite(ios), ios / thresholds.ios, np.inf)
-        iom_share = np.where(np.isfinite(iom), iom / thresholds.iom, np.inf)
-    fp_like = np.where(low_ios | low_iom, low_ios, ios_share < iom_share)
-    fn_like = np.where(low_ios | low_iom, low_iom, ~(ios_share < iom_share))
+        ios_short = np.where(np.isfinite(ios), 1.0 - ios / thresholds.ios, -np.inf)
+        iom_short = np.where(np.isfinite(iom), 1.0 - iom / thresholds.iom, -np.inf)
+    larger = np.maximum(ios_short, iom_short)
+    counts = (larger <= 0) | np.greater_equal(np.maximum(np.minimum(ios_short, iom_short), 0.0) * DOMINANCE, larger)
+    fp_like = (ios_short >= iom_short) | ((ios_short > 0) & counts)
+    fn_like = (iom_short >= ios_short) | ((iom_short > 0) & counts)
     types = np.full(dice.shape, NONE, dtype=object)
     types[reported & fp_like & ~fn_like] = FP
     types[reported & fn_like & ~fp_like] = FN

@@ -1,0 +1,84 @@
+"""Generated datasets for the study tests, made once per session on a real OSM extract.
+
+``clean``: frames drawn from their own map (GPS noise 3 m / 2°), two of them with
+``ground`` painted into the ground truth (data cleaning must drop them).
+``erroneous``: a world that differs from its map as real OSM does (per-road shifts
+σ 0.8 m, widths ×0.75–1.3, a third of the service roads unmapped; GPS 5 m / 4°).
+Both carry injected false-positive and false-negative predictions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import pytest
+
+from mapval_ros.cli import main
+from mapval_ros.synth.generate import read_truth, synthesize
+from mapval_ros.synth.map_error import MapError
+
+EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
+SIZE = (256, 128)
+SCHEDULE = "fp:12x4,none,fn:12x4,none"
+#: Frames whose ground truth gets a patch of the label ground in the clean dataset.
+GROUND_FRAMES = (1, 5)
+
+
+@dataclass(frozen=True)
+class Generated:
+    root: Path
+    map_file: Path
+    truth: dict[str, dict]
+
+    @property
+    def predictions(self) -> Path:
+        return self.root / "predictions"
+
+    def study_args(self, out: Path, *extra: str) -> list[str]:
+        return ["study", "--dataset", str(self.root), "--split", "val", "--map", str(self.map_file),
+                "--predictions", str(self.predictions), "--out", str(out), "--workers", "1", *extra]
+
+    def injected(self, kind: str) -> set[str]:
+        """Frames whose prediction carries an injected error of ``kind`` (fp or fn)."""
+        return {name for name, t in self.truth.items() if any(e["kind"] == kind for e in t["errors"])}
+
+
+def _paint_ground(root: Path, index: int) -> None:
+    path = next((root / "gtFine" / "val").rglob(f"*_{index:06d}_000019_gtFine_labelIds.png"))
+    labels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    labels[-30:-20, 100:140] = 6
+    assert cv2.imwrite(str(path), labels)
+
+
+@pytest.fixture(scope="session")
+def clean(tmp_path_factory, osm_dir: Path) -> Generated:
+    root = tmp_path_factory.mktemp("study_clean")
+    synthesize(root, osm_dir / EXTRACT, frames=26, seed=4, gps_noise_m=3.0, heading_noise_deg=2.0, size=SIZE,
+               errors=SCHEDULE)
+    for index in GROUND_FRAMES:
+        _paint_ground(root, index)
+    return Generated(root, osm_dir / EXTRACT, read_truth(root))
+
+
+@pytest.fixture(scope="session")
+def erroneous(tmp_path_factory, osm_dir: Path) -> Generated:
+    root = tmp_path_factory.mktemp("study_error")
+    synthesize(root, osm_dir / EXTRACT, frames=20, seed=5, gps_noise_m=5.0, heading_noise_deg=4.0, size=SIZE,
+               errors=SCHEDULE, map_error=MapError(0.8, (0.75, 1.3), 1 / 3))
+    truth = read_truth(root)
+    return Generated(root, Path(next(iter(truth.values()))["map"]), truth)
+
+
+@pytest.fixture(scope="session")
+def clean_report(clean: Generated, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("clean_report") / "report"
+    assert main(clean.study_args(out)) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def erroneous_report(erroneous: Generated, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("error_report") / "report"
+    assert main(erroneous.study_args(out)) == 0
+    return out
