@@ -9,7 +9,9 @@ the maps) gives a record with ``dropped = error`` and the reason, so a resumed
 run does not try it again; a bug raises.
 
 A :class:`StudyContext` holds the caches and serves one thread: a worker builds
-one from the :class:`~.config.StudyConfig` (:func:`context_for`).
+one from the :class:`~.config.StudyConfig` (:func:`context_for`). Its tiles are
+cut on a fixed grid (:mod:`.tiles`), so a frame's record is the same whichever
+worker computes it after whichever frames.
 """
 from __future__ import annotations
 
@@ -27,10 +29,11 @@ from ..map import open_map
 from ..roi import Roi
 from ..cli.dataset_args import MapExtent
 from ..cli.localize_cmd import CorrectedPoses
-from ..cli.validate_cmd import TileCache, ValidatorCache, VehiclePoses
+from ..cli.validate_cmd import ValidatorCache, VehiclePoses
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
+from .tiles import SnappedTiles
 
 #: ``dropped`` of a frame that is in the study, and of one that could not be studied (reason in ``note``).
 STUDIED = "no"
@@ -48,10 +51,13 @@ class _MapSlot:
     def __init__(self, config: StudyConfig, index: int, validators: ValidatorCache) -> None:
         self.index = index
         self.source = open_map(config.maps[index], map_format=config.map_format)
-        self.tiles = TileCache(self.source, reach_m=grid_reach(config.grid) + 5.0)
+        self.tiles = SnappedTiles(self.source, reach_m=grid_reach(config.grid) + 5.0)
         self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
-        self.corrector = None if config.poses is not None else CorrectedPoses(
-            self.source, validators, config.grid, config.method, config.search_radius)
+        self.corrector = None
+        if config.poses is None:
+            self.corrector = CorrectedPoses(self.source, validators, config.grid, config.method, config.search_radius)
+            # The correction's tiles too depend on the pose alone (:mod:`.tiles`).
+            self.corrector.tiles = SnappedTiles(self.source, self.corrector.tiles.reach_m)
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
         extent = self.corrector.extent if correcting else self.extent

@@ -1,0 +1,94 @@
+"""The executors give the same frames.csv; a stopped study resumes without recomputing what is done."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mapval_ros.cli import main
+
+from .conftest import Generated
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """A Dask cluster in this process (threads): no worker processes to leave behind, closed after the module."""
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_process_pool_and_dask_give_the_same_frames_csv(clean: Generated, clean_report: Path, tmp_path: Path,
+                                                        dask_cluster) -> None:
+    pool = tmp_path / "pool"
+    dask = tmp_path / "dask"
+    assert main(clean.study_args(pool, "--workers", "2", "--examples", "0")) == 0
+    assert main(clean.study_args(dask, "--executor", "dask", "--scheduler", dask_cluster.scheduler_address,
+                                 "--examples", "0")) == 0
+    serial = (clean_report / "frames.csv").read_bytes()
+    assert (pool / "frames.csv").read_bytes() == serial
+    assert (dask / "frames.csv").read_bytes() == serial
+    assert (dask / "thresholds.yaml").read_text() == (clean_report / "thresholds.yaml").read_text()
+
+
+def _lines(path: Path) -> list[str]:
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def test_a_study_stopped_halfway_resumes_without_recomputing_finished_frames(clean: Generated, clean_report: Path,
+                                                                            tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    args = [sys.executable, "-m", "mapval_ros", *clean.study_args(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while len(_lines(out / "frames.jsonl")) < 1 + 5 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert "run again with --resume" in err
+    first = _lines(out / "frames.jsonl")
+    total = len(clean.truth)
+    assert 1 + 5 <= len(first) < 1 + total
+    assert not (out / "frames.csv").exists()  # no report from half a study
+
+    again = subprocess.run(args, capture_output=True, text=True)
+    assert again.returncode == 2 and "pass --resume" in again.stderr
+
+    resumed = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"({len(first) - 1} resumed)" in resumed.stdout
+    lines = _lines(out / "frames.jsonl")
+    assert lines[:len(first)] == first  # what was done is kept as it was
+    names = [json.loads(line)["frame"] for line in lines[1:]]
+    assert sorted(names) == sorted(clean.truth) and len(names) == total  # each frame computed once
+    assert (out / "frames.csv").read_bytes() == (clean_report / "frames.csv").read_bytes()
+
+
+def test_resuming_with_other_options_is_refused(clean: Generated, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "report"
+    assert main(clean.study_args(out, "--city", "darmstadt", "--examples", "0")) == 0
+    assert main(clean.study_args(out, "--resume", "--examples", "0")) == 0  # nothing to do: reports again
+    assert main(clean.study_args(out, "--resume", "--occluders", "paper")) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("mapval study: error:") and "occluders" in err[-1]
+
+
+def test_a_cut_last_line_is_computed_again(clean: Generated, clean_report: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    out.mkdir()
+    lines = _lines(clean_report / "frames.jsonl")
+    (out / "frames.jsonl").write_text("\n".join(lines[:4]) + "\n" + lines[4][: len(lines[4]) // 2])
+    assert main(clean.study_args(out, "--resume", "--examples", "0")) == 0
+    assert (out / "frames.csv").read_bytes() == (clean_report / "frames.csv").read_bytes()
+    assert len(_lines(out / "frames.jsonl")) == len(lines)
+    assert os.path.getsize(out / "frames.jsonl") > 0
