@@ -1,0 +1,52 @@
+"""``thresholds.yaml`` from a study is a parameters file the validator node loads, and it changes the node's alarms."""
+from __future__ import annotations
+
+import csv
+import itertools
+from pathlib import Path
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.parameter_client import AsyncParameterClient
+
+from _node_probe import VALIDATION, node_and_probe, status_of, values
+from mapval_ros.dataset import read_label_png
+from mapval_ros.geo import GeoPose
+
+from .conftest import Generated
+
+_stamps = itertools.count(1)
+
+
+def _stamp() -> float:
+    return 1_800_000_000.0 + 0.1 * next(_stamps)
+
+
+def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(clean: Generated, clean_report: Path,
+                                                                tmp_path: Path) -> None:
+    thresholds = clean_report / "thresholds.yaml"
+    alarms = yaml.safe_load(thresholds.read_text())["mapval_validator"]["ros__parameters"]["alarms"]
+    with (clean_report / "frames.csv").open(newline="") as f:
+        fp_frame = next(r["frame"] for r in csv.DictReader(f) if r["kept"] == "1" and r["reported"] == "fp")
+    truth = clean.truth[fp_frame]
+    labels = read_label_png(clean.root / truth["prediction"])
+    pose = GeoPose.from_compass(truth["true_lat"], truth["true_lon"], truth["true_heading_deg"])
+    with node_and_probe(clean.map_file, log=tmp_path / "node.log", name="probe_study",
+                        params_file=thresholds) as probe:
+        client = AsyncParameterClient(probe.node, "mapval_validator")
+        assert client.wait_for_services(timeout_sec=20)
+        names = [f"alarms.{k}" for k in alarms]
+        future = client.get_parameters(names)
+        probe.wait(future.done, 10, "the node's alarm parameters")
+        loaded = {n: v.double_value for n, v in zip(names, future.result().values)}
+        assert loaded == {f"alarms.{k}": float(v) for k, v in alarms.items()}
+
+        _, array = probe.send_until_validated(_stamp, labels, pose)
+        for _ in range(2):  # raise_k = 3 bad frames of the last 5
+            array = probe.send_frame(_stamp(), labels, pose)
+    status = status_of(array, VALIDATION)
+    ios = float(values(status)["ios"])
+    # The default thresholds (IoS warn 0.85, error 0.70) make this frame a WARN at most; the study's an ERROR.
+    assert ios >= 0.70 and ios < alarms["ios_error"]
+    assert status.level == DiagnosticStatus.ERROR, status.message
+    assert "false-positive road: IoS" in status.message
