@@ -28,7 +28,8 @@
   <!-- osmium (pyosmium), rosbags, mcap, zstandard, lz4 and isal have no rosdep keys we can rely on: they are
        install_requires in setup.py; on a ROS install: pip install osmium rosbags mcap zstandard lz4 isal
        (and for the tests: hypothesis mcap-ros2-support). Lanelet2 HD maps need the optional lanelet2 Python
-       package (setup.py's hdmap extra: pip install lanelet2, or the ROS package lanelet2_python) -->
+       package (setup.py's hdmap extra: pip install lanelet2, or the ROS package lanelet2_python). mapval study
+       needs matplotlib and Dask distributed (setup.py's study extra: pip install matplotlib distributed) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>builtin_interfaces</test_depend>

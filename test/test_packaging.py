@@ -35,7 +35,8 @@ PIP_ONLY = {"osmium": "osmium", "rosbags": "rosbags", "mcap": "mcap", "zstandard
             "lz4": "lz4"}
 PIP_TEST_ONLY = {"mcap_ros2": "mcap-ros2-support", "hypothesis": "hypothesis"}
 #: Optional modules, imported only where their feature is used, by their pip name and extra (package.xml says so).
-PIP_EXTRA = {"lanelet2": ("lanelet2", "hdmap")}
+PIP_EXTRA = {"lanelet2": ("lanelet2", "hdmap"), "matplotlib": ("matplotlib", "study"),
+             "distributed": ("distributed", "study")}
 
 
 def imported_modules(paths) -> set[str]:

@@ -63,8 +63,11 @@ def select_frames(root: Path, splits: list[str], cities: list[str] | None) -> li
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        from ..study.run import StudyOptions, run_study
+    except ImportError as exc:  # matplotlib, from the study extra
+        raise ConfigError(f"mapval study needs the study extra (pip install 'mapval_ros[study]'): {exc}") from None
     from ..study.config import StudyConfig
-    from ..study.run import StudyOptions, run_study
 
     if args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out} exists and is not a folder")
