@@ -1,0 +1,122 @@
+"""``mapval study`` throughput on full-size (2048×1024) generated frames: frames/s and the time for the paper's 3475.
+
+    python bench/study_bench.py [--map OSM] [--frames 16] [--copies 8] [--workers 1 2] [--data DIR] [--seed 1]
+
+Frames: ``--frames`` distinct frames from ``mapval synth`` at 2048×1024 on a real
+extract, with the map error of real OSM (lateral shift σ 0.8 m, widths ×0.75–1.3,
+a third of the service roads unmapped) and GPS noise σ 5 m / 4°, predictions with
+injected errors. Ray casting a full-size frame takes seconds, so each frame is
+then hard-linked under ``--copies`` sequence numbers: every copy is read, decoded,
+corrected and validated again like any frame (the study caches nothing by
+content; copies share map tiles as a drive's neighbouring frames do).
+
+Two runs of the whole study (correction included, figures and report at the end),
+per worker count: on a tenth of the frames and on all, each a fresh process. The
+marginal rate (extra frames / extra time) is the per-frame throughput; what the
+small run takes beyond its frames is the fixed cost (start-up, pool, map, figures),
+and the projection for 3475 frames is fixed + 3475 / rate. The load average is
+printed before and after: on a shared machine the neighbours' work is in every
+figure.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+OSM = ROOT.parent / "shared" / "data" / "osm"
+PAPER_FRAMES = 3475
+LAYOUT = ("leftImg8bit", "gtFine", "camera", "vehicle", "predictions")
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def mapval(*args: str) -> tuple[float, float]:
+    """Wall time and CPU time (the command and its workers, which it waits for) of one ``mapval`` run."""
+    start, cpu = time.perf_counter(), _children_cpu()
+    subprocess.run([sys.executable, "-m", "mapval_ros", *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - start, _children_cpu() - cpu
+
+
+def replicate(source: Path, target: Path, copies: int, frames: int) -> int:
+    """A tree of the first ``frames`` × ``copies`` frames, copy k of frame i named with sequence i + k·1000."""
+    if target.exists():
+        shutil.rmtree(target)
+    count = 0
+    for path in sorted(source.rglob("*_000019_*")):
+        rel = path.relative_to(source)
+        if rel.parts[0] not in LAYOUT:
+            continue
+        city, seq, rest = path.name.split("_", 2)
+        if int(seq) >= frames:
+            continue
+        for k in range(copies):
+            out = target / rel.parent / f"{city}_{int(seq) + 1000 * k:06d}_{rest}"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            os.link(path, out)
+            count += rel.parts[0] == "gtFine" and rest.endswith("labelIds.png")
+    return count
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--map", type=Path, default=OSM / "darmstadt-komponistenviertel.osm.pbf")
+    parser.add_argument("--frames", type=int, default=16, help="distinct full-size frames to generate")
+    parser.add_argument("--copies", type=int, default=8, help="names each frame is studied under")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--data", type=Path, default=Path("/tmp/mapval_study_bench"),
+                        help="work folder; the generated frames are kept there and reused")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+
+    generated = args.data / "generated"
+    truth = generated / "synth_truth.json"
+    if not truth.exists():
+        print(f"generating {args.frames} frames of 2048x1024 (load {load()}) ...", flush=True)
+        took = mapval("synth", "--map", str(args.map), "--out", str(generated), "--frames", str(args.frames),
+                      "--seed", str(args.seed), "--gps-noise", "5", "--heading-noise", "4", "--map-shift", "0.8",
+                      "--map-width", "0.75,1.3", "--unmapped-service", "0.33", "--errors", "fp:12x4,none,fn:12x4,none")
+        print(f"  {took[0]:.0f} s")
+    study_map = generated / "map.osm.pbf"
+    small_n = max(1, args.copies // 10 or 1)
+    trees = {}
+    for name, copies in (("small", small_n), ("full", args.copies)):
+        trees[name] = (args.data / name, replicate(generated, args.data / name, copies, args.frames))
+    print(f"study frames: {trees['small'][1]} (small run), {trees['full'][1]} (full run); load {load()}")
+    for workers in args.workers:
+        wall, cpu = {}, {}
+        for name, (tree, count) in trees.items():
+            out = args.data / f"report_{name}_{workers}"
+            shutil.rmtree(out, ignore_errors=True)
+            wall[name], cpu[name] = mapval("study", "--dataset", str(tree), "--split", "val", "--map", str(study_map),
+                                           "--predictions", str(tree / "predictions"), "--out", str(out),
+                                           "--workers", str(workers))
+        n_small, n_full = trees["small"][1], trees["full"][1]
+        rate = (n_full - n_small) / max(wall["full"] - wall["small"], 1e-9)
+        fixed = wall["full"] - n_full / rate
+        cpu_frame = (cpu["full"] - cpu["small"]) / (n_full - n_small)
+        cpu_fixed = cpu["full"] - n_full * cpu_frame
+        print(f"workers {workers}: {n_small} frames {wall['small']:.1f} s, {n_full} frames {wall['full']:.1f} s wall; "
+              f"{rate:.2f} frames/s marginal, fixed {fixed:.1f} s; {PAPER_FRAMES} frames: "
+              f"{(fixed + PAPER_FRAMES / rate) / 60:.1f} min wall at this load. CPU {1e3 * cpu_frame:.0f} ms a frame, "
+              f"{cpu_fixed:.1f} s fixed: {PAPER_FRAMES} frames on {workers} free core(s) "
+              f"{(cpu_fixed + PAPER_FRAMES * cpu_frame / workers) / 60:.1f} min "
+              f"(load {load()})", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
