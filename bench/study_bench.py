@@ -14,9 +14,10 @@ Two runs of the whole study (correction included, figures and report at the end)
 per worker count: on a tenth of the frames and on all, each a fresh process. The
 marginal rate (extra frames / extra time) is the per-frame throughput; what the
 small run takes beyond its frames is the fixed cost (start-up, pool, map, figures),
-and the projection for 3475 frames is fixed + 3475 / rate. The load average is
-printed before and after: on a shared machine the neighbours' work is in every
-figure.
+and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU time
+(the command and the workers it waits for): CPU a frame and fixed CPU, and what
+they take on free cores. The load average is printed: on a shared machine the
+neighbours' work is in every wall figure.
 """
 from __future__ import annotations
 

@@ -38,15 +38,22 @@ def _worker_init() -> None:
     cv2.setNumThreads(1)
 
 
+def check(executor: str, workers: int, scheduler: str | None) -> None:
+    """Raise ConfigError for options that cannot run (before anything is written)."""
+    if executor not in EXECUTORS:
+        raise ConfigError(f"executor must be one of {', '.join(EXECUTORS)}, not {executor!r}")
+    if workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    if executor != "dask" and scheduler is not None:
+        raise ConfigError("--scheduler is the address of a Dask scheduler: it needs --executor dask")
+
+
 def run_tasks(config: StudyConfig, tasks: Sequence[Task], executor: str, workers: int, scheduler: str | None,
               stopped: Callable[[], bool]) -> Iterator[dict]:
     """The records of ``tasks`` in the order they finish; stops submitting once ``stopped()`` says so."""
-    if workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    check(executor, workers, scheduler)
     if executor == "dask":
         yield from _dask(config, tasks, workers, scheduler, stopped)
-    elif scheduler is not None:
-        raise ConfigError("--scheduler is the address of a Dask scheduler: it needs --executor dask")
     elif workers == 1:
         for frame, prediction in tasks:
             if stopped():

@@ -10,10 +10,9 @@ from ..atomic_output import StopSignals
 from ..dataset import FrameRef
 from ..errors import DatasetError
 from ..progress import Progress
-from . import examples, plots, report
+from . import examples, executors, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
-from .executors import run_tasks
 from .store import ResultStore
 
 
@@ -36,6 +35,7 @@ def _warn(message: str) -> None:
 def run_study(config: StudyConfig, frames: Sequence[FrameRef], predictions: dict[str, Path], out: Path,
               options: StudyOptions, inputs: dict) -> int:
     """Compute, store and report; returns the exit code (128 + signal when stopped, with the records kept)."""
+    executors.check(options.executor, options.workers, options.scheduler)
     out.mkdir(parents=True, exist_ok=True)
     store = ResultStore(out, config.key(), options.resume)
     try:
@@ -45,7 +45,7 @@ def run_study(config: StudyConfig, frames: Sequence[FrameRef], predictions: dict
         bar.update(store.resumed)
         with StopSignals() as stop:
             try:
-                for record in run_tasks(config, todo, options.executor, options.workers, options.scheduler,
+                for record in executors.run_tasks(config, todo, options.executor, options.workers, options.scheduler,
                                         lambda: stop.received is not None):
                     store.add(record)
                     bar.update()
