@@ -32,15 +32,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mapval_ros.camera import CameraModel  # noqa: E402
 from mapval_ros.geo import GeoPose  # noqa: E402
 from mapval_ros.localize import DenseSearch, grid_search  # noqa: E402
-from mapval_ros.localize.search import along_across, grid_reach  # noqa: E402
+from mapval_ros.localize.search import along_across  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
 from mapval_ros.synth.generate import parse_size, sample_poses  # noqa: E402
-from mapval_ros.synth.scene import DEFAULT_CALIBRATION, GroundRaster, Pose2D, place_parked_cars, render  # noqa: E402
+from mapval_ros.synth.raycast import render  # noqa: E402
 from mapval_ros.synth.town import write_town  # noqa: E402
-from mapval_ros.validator import FrameValidator  # noqa: E402
+from mapval_ros.synth.world import GroundRaster, Pose2D, place_parked_cars  # noqa: E402
+from mapval_ros.validation.camera import CameraModel  # noqa: E402
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
+from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
 OSM = ROOT.parent / "shared" / "data" / "osm"
 DEFAULT_MAPS = ("darmstadt-komponistenviertel.osm.pbf", "darmstadt-bismarckstr.osm.pbf", "berlin-miraustr.osm.pbf")
@@ -89,7 +91,7 @@ def main() -> int:
     if not maps:
         maps = [write_town(Path(os.environ.get("TMPDIR", "/tmp")) / "localize_bench_town.osm")]
     size = parse_size(args.size)
-    camera = CameraModel.from_json(DEFAULT_CALIBRATION).scaled(*size)
+    camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(*size)
     validator = FrameValidator(camera, size)
     dense = DenseSearch(validator, args.radius)
     per_map = max(1, math.ceil(args.frames / len(maps)))
@@ -99,7 +101,7 @@ def main() -> int:
     for map_path in maps:
         source = open_map(map_path)
         for labels, true in scenes(source, per_map, camera, rng, args.lateral_jitter, args.heading_jitter):
-            tile = source.tile(true.lat, true.lon, 2 * args.radius + grid_reach(validator.grid) + 10)
+            tile = source.tile(true.lat, true.lon, 2 * args.radius + validator.grid.reach_m + 10)
             gps = noisy(true, tile.frame, rng, args.gps_noise, args.heading_noise)
             frame = validator.bev_frame(labels)
             tx, ty = tile.to_local(true.lat, true.lon)

@@ -6,11 +6,12 @@ import math
 import os
 from pathlib import Path
 
-from ..bev import BevGrid
-from ..dataset import LABEL_ENCODINGS, CityscapesDataset, FrameRef, find_predictions
+from ..dataset import CityscapesDataset, FrameRef, find_predictions
 from ..errors import ConfigError, DatasetError
-from .dataset_args import add_dataset_options
-from .localize_cmd import MAX_RADIUS_M, add_search_options
+from ..localize.corrected import MAX_RADIUS_M
+from ..validation.bev import BevGrid
+from ..validation.labels import LABEL_ENCODINGS
+from .dataset_args import add_dataset_options, add_search_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..labels import NAME_TO_ID
+from ..validation.labels import NAME_TO_ID
 
 GROUND = NAME_TO_ID["ground"]
 #: The reason a dropped frame gets in ``frames.csv`` (column ``dropped``).

@@ -4,8 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..bev import BevGrid
 from ..localize.search import DEFAULT_RADIUS_M
+from ..validation.bev import BevGrid
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import numpy as np
 from ..dataset import FrameRef, check_frame, read_image, read_label_png
 from ..errors import DatasetError
 from ..geo import GeoPose
-from ..palette import FALSE_NEGATIVE, FALSE_POSITIVE, NOT_VISIBLE
+from ..validation.palette import FALSE_NEGATIVE, FALSE_POSITIVE, NOT_VISIBLE
 from .analysis import Analysis
 from .classify import BOTH, FN, FP
 from .config import StudyConfig

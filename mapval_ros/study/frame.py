@@ -20,16 +20,14 @@ import threading
 from dataclasses import asdict
 from pathlib import Path
 
-from ..dataset import FrameRef, check_frame, read_label_png
+from ..dataset import FrameRef, VehiclePoses, check_frame, read_label_png
+from ..dataset.caches import MapExtent, ValidatorCache
 from ..errors import DatasetError, MapvalError
 from ..geo import GeoPose
+from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PoseFile
-from ..localize.search import grid_reach
 from ..map import open_map
-from ..roi import Roi
-from ..cli.dataset_args import MapExtent
-from ..cli.localize_cmd import CorrectedPoses
-from ..cli.validate_cmd import ValidatorCache, VehiclePoses
+from ..validation.roi import Roi
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
@@ -51,7 +49,7 @@ class _MapSlot:
     def __init__(self, config: StudyConfig, index: int, validators: ValidatorCache) -> None:
         self.index = index
         self.source = open_map(config.maps[index], map_format=config.map_format)
-        self.tiles = SnappedTiles(self.source, reach_m=grid_reach(config.grid) + 5.0)
+        self.tiles = SnappedTiles(self.source, reach_m=config.grid.reach_m + 5.0)
         self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
         self.corrector = None
         if config.poses is None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import BevFrame, ErrorMasks
+from ..validation.metrics import BevFrame, ErrorMasks
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 import numpy as np  # noqa: E402
 
-from ..atomic_output import AtomicOutput  # noqa: E402
+from ..dataset.atomic_output import AtomicOutput  # noqa: E402
 from .analysis import Analysis, Curves  # noqa: E402
 from .classify import BOTH, FN, FP  # noqa: E402
 from .thresholds import BoxStats  # noqa: E402

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic_output import AtomicOutput
-from ..bev import BevGrid
+from ..dataset.atomic_output import AtomicOutput
 from ..localize.poses import format_number
+from ..validation.bev import BevGrid
 from .analysis import TRUE_ERROR_M2, Analysis, Curves
 from .classify import BOTH, FN, FP
 from .frame import FIELDS

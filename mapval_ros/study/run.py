@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from ..atomic_output import StopSignals
 from ..dataset import FrameRef
+from ..dataset.atomic_output import StopSignals
 from ..errors import DatasetError
 from ..progress import Progress
 from . import examples, executors, plots, report

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..bev import BevGrid
+from ..validation.bev import BevGrid
 
 METRICS = ("dice", "ios", "iom")
 WHISKER_IQR = 1.5

@@ -24,7 +24,7 @@ MIN_RADIUS_M = 300.0
 
 
 class SnappedTiles:
-    """``around(pose)`` as :class:`~mapval_ros.cli.validate_cmd.TileCache` has it, from tiles on a fixed grid."""
+    """``around(pose)`` as :class:`~mapval_ros.dataset.caches.TileCache` has it, from tiles on a fixed grid."""
 
     def __init__(self, source: RoadSource, reach_m: float) -> None:
         self.source = source

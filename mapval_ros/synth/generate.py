@@ -21,18 +21,19 @@ import cv2
 import numpy as np
 import shapely
 
-from ..camera import CameraModel
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
-from ..geo import yaw_to_compass
-from ..geo import LocalFrame
+from ..geo import LocalFrame, yaw_to_compass
 from ..map import OsmRoadSource, RoadSource, open_map
 from ..map.roads import build_tile, search_box
 from ..map.tile import MapTile
+from ..validation.camera import CameraModel
+from ..validation.camera import EXAMPLE_CALIBRATION
+from .injection import ERROR_PATCH_M, inject_error
 from .map_error import MapError, write_map_without
-from .scene import (DEFAULT_CALIBRATION, ERROR_PATCH_M, GroundRaster, Pose2D, inject_error, palette_bgr,
-                    place_parked_cars, render)
+from .raycast import palette_bgr, render
 from .town import write_town
+from .world import GroundRaster, Pose2D, place_parked_cars
 
 TRUTH_FILE = "synth_truth.json"
 #: With service roads left unmapped (``MapError.unmapped_service``): the map to validate against, in ROOT.
@@ -228,7 +229,7 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
     if not _CITY.match(city):
         raise ConfigError(f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), "
                           f"not {city!r}")
-    native = CameraModel.from_json(calibration or DEFAULT_CALIBRATION)
+    native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
     camera = native if size == native.image_size else native.scaled(*size)
     camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
 

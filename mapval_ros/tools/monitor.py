@@ -15,14 +15,15 @@ import time
 from dataclasses import dataclass, field
 from typing import IO, Callable
 
-from ..alarms import Level
+from ..runtime.alarms import Level
+from ..runtime.frame import METRIC_KEYS
 
 #: ANSI SGR colours per level: green, yellow, red, grey.
 _COLOURS = {Level.OK: "\033[32m", Level.WARN: "\033[33m", Level.ERROR: "\033[1;31m", Level.STALE: "\033[90m"}
 _RESET = "\033[0m"
 #: Keys shown first, in this order, when a status has them.
-_PRIMARY = ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2", "pose_age_s", "processing_ms",
-            "latency_ms", "frames_validated", "frames_dropped", "alarms_raised")
+_PRIMARY = METRIC_KEYS + ("pose_age_s", "processing_ms", "latency_ms", "frames_validated", "frames_dropped",
+                          "alarms_raised")
 _SHORT = {"fp_area_m2": "fp m²", "fn_area_m2": "fn m²", "visible_area_m2": "visible m²", "pose_age_s": "pose age s",
           "processing_ms": "proc ms", "latency_ms": "latency ms", "frames_validated": "validated",
           "frames_dropped": "dropped", "alarms_raised": "alarms"}
@@ -161,3 +162,18 @@ def run_monitor(node, topic: str = "/diagnostics", prefix: str = "", duration: f
     finally:
         node.destroy_subscription(subscription)
     return view
+
+
+def monitor(topic: str, prefix: str, duration: float, once: bool) -> DiagnosticsView:
+    """``mapval monitor``: rclpy started, a node of its own watching ``topic`` (see :func:`run_monitor`), all shut down."""
+    import rclpy
+
+    from ..node.teardown import shut_down
+
+    rclpy.init()
+    node = None
+    try:
+        node = rclpy.create_node("mapval_monitor")
+        return run_monitor(node, topic, prefix, duration, once)
+    finally:
+        shut_down(node)

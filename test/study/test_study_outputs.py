@@ -11,13 +11,13 @@ import numpy as np
 import shapely
 import yaml
 
-from mapval_ros.bev import BevGrid
-from mapval_ros.camera import CameraModel
+from mapval_ros.validation.bev import BevGrid
+from mapval_ros.validation.camera import CameraModel
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.map import open_map
 from mapval_ros.study.report import CSV_COLUMNS
-from mapval_ros.validator import FrameValidator
+from mapval_ros.validation.validator import FrameValidator
 
 from .conftest import GROUND_FRAMES, Generated
 

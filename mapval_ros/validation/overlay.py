@@ -1,0 +1,171 @@
+"""What people look at first: the BEV overlay (paper CM1/CM2) and the camera-view error overlay.
+
+BEV overlay: the segmentation in the Cityscapes palette, washed out, the map road
+as a translucent black area (over the whole grid, so the map is visible beyond
+the camera's view too), false positives orange red, false negatives pink red, a
+10 m scale bar, the ego vehicle as a marker at its position below the grid, and a
+legend: the error, map and unseen colours, the washed-out colours of the labels
+that cover most of the view, and the metrics. Camera overlay: the same error
+regions drawn back onto the image pixels that show them, over the RGB image when
+there is one, else over the (washed-out) segmentation colours, with the map
+road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.validation.metrics.metrics_text`).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import shapely
+
+from . import palette
+from .bev import BevGrid, BevWarp
+from .labels import LABELS, PALETTE
+from .metrics import GROUND_CELL, ROAD_CELL, BevFrame, ErrorMasks, Metrics, metrics_text
+
+#: Height of the legend strip on top of the BEV overlay, pixels: colour keys, label keys, metrics.
+LEGEND_HEIGHT = 58
+_KEY = 12  # side of a colour key, pixels
+_SHIFT = 4
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
+_LIGHT_PALETTE = palette.washed_out(PALETTE)
+_LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
+#: Label id (uint8, license plate at 255) → name, for the legend.
+LABEL_NAMES = {label.id % 256: label.name for label in LABELS}
+
+
+def _project_outline(warp: BevWarp, area: shapely.Geometry, width: int, height: int) -> list[np.ndarray]:
+    """Boundaries of a vehicle-frame ground area as pixel polylines (fixed point, ``_SHIFT`` bits).
+
+    Ground lines project to image lines, and the grid lies in front of the camera,
+    so projecting the vertices is exact.
+    """
+    rings = shapely.get_rings(shapely.get_parts(area))
+    coords, index = shapely.get_coordinates(rings, return_index=True)
+    u, v, _ = warp.camera.project(np.column_stack([coords, np.zeros(len(coords))]))
+    sx, sy = width / warp.image_size[0], height / warp.image_size[1]
+    pix = np.column_stack([(u + 0.5) * sx - 0.5, (v + 0.5) * sy - 0.5])
+    fixed = np.rint(np.clip(pix, -1e5, 1e5) * (1 << _SHIFT)).astype(np.int32)
+    return np.split(fixed, np.flatnonzero(np.diff(index)) + 1)
+
+
+def _keys(canvas: np.ndarray, top: int, keys: list[tuple[tuple[int, int, int], str]]) -> list[str]:
+    """Colour keys with their names in one row from the left, as many as fit; the names drawn."""
+    x, drawn = 6, []
+    for colour, text in keys:
+        width = _KEY + 4 + cv2.getTextSize(text, _FONT, 0.4, 1)[0][0]
+        if x + width > canvas.shape[1] - 4:
+            break
+        cv2.rectangle(canvas, (x, top), (x + _KEY, top + _KEY), tuple(int(c) for c in colour), -1)
+        cv2.rectangle(canvas, (x, top), (x + _KEY, top + _KEY), palette.INK, 1)
+        cv2.putText(canvas, text, (x + _KEY + 4, top + _KEY - 1), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+        drawn.append(text)
+        x += width + 10
+    return drawn
+
+
+def legend_labels(labels: np.ndarray, visible: np.ndarray) -> list[int]:
+    """Label ids seen in the view, most cells first: the ones the legend keys, as many as fit."""
+    counts = cv2.calcHist([labels], [0], visible.view(np.uint8), [256], [0, 256]).ravel()
+    order = np.argsort(-counts, kind="stable")
+    return order[counts[order] > 0].tolist()
+
+
+def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
+    """Top strip, dark on light: error, map and unseen keys; the labels' washed-out colours; the metrics."""
+    canvas[:LEGEND_HEIGHT] = palette.LEGEND_BACKGROUND
+    _keys(canvas, 5, [(palette.FALSE_POSITIVE, "FP"), (palette.FALSE_NEGATIVE, "FN"),
+                      (palette.MAP_ROAD_KEY, "map road"), (palette.NOT_VISIBLE, "not seen")])
+    _keys(canvas, 23, [(_LIGHT_PALETTE[i], LABEL_NAMES[i]) for i in label_ids])
+    if metrics is not None:
+        cv2.putText(canvas, metrics_text(metrics.ios, metrics.iom, metrics.dice), (6, 52), _FONT, 0.4, palette.INK,
+                    1, cv2.LINE_AA)
+
+
+def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid: BevGrid,
+                visible: np.ndarray, metrics: Metrics | None = None, scale: int = 2) -> np.ndarray:
+    """The BEV overlay as an RGB image (forward up), ``scale`` screen pixels per cell, legend on top."""
+    cells = _LIGHT_PALETTE[frame.labels]
+    cells[~visible] = palette.NOT_VISIBLE
+    dark = cells[map_road].astype(np.float32)
+    dark *= 1.0 - palette.MAP_ROAD_ALPHA
+    dark += np.float32(palette.MAP_ROAD_ALPHA) * np.asarray(palette.MAP_ROAD, dtype=np.float32)
+    cells[map_road] = dark.astype(np.uint8)
+    cells[errors.fp] = palette.FALSE_POSITIVE
+    cells[errors.fn] = palette.FALSE_NEGATIVE
+    rows, cols = grid.shape
+    ego_margin = max(12, int(round(min(grid.x_min, 3.0) / grid.cell * scale)))
+    canvas = np.full((LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE,
+                     dtype=np.uint8)
+    body = canvas[LEGEND_HEIGHT:LEGEND_HEIGHT + rows * scale]
+    cv2.resize(cells, (cols * scale, rows * scale), dst=body, interpolation=cv2.INTER_NEAREST)
+    for mask in (errors.fp, errors.fn):  # a dark edge keeps the error regions apart from similar labels
+        if mask.any():
+            big = cv2.resize(mask.view(np.uint8), (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
+            contours, _ = cv2.findContours(big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            cv2.drawContours(body, contours, -1, palette.INK, 1)
+    _legend(canvas, metrics, legend_labels(frame.labels, visible))
+    px_per_m = scale / grid.cell
+    # Ego marker: a triangle at (x = 0, y = 0) pointing forward, clamped into the bottom margin.
+    col0 = (grid.half_width / grid.cell) * scale
+    base_y = canvas.shape[0] - 2
+    tip_y = canvas.shape[0] - ego_margin + 1
+    half = max(4, int(0.9 * px_per_m))
+    tri = np.array([[col0, tip_y], [col0 - half, base_y], [col0 + half, base_y]], dtype=np.int32)
+    cv2.fillConvexPoly(canvas, tri, palette.INK, cv2.LINE_AA)
+    # Scale bar: 10 m along the bottom-left of the grid.
+    bar = int(round(10.0 * px_per_m))
+    y_bar = LEGEND_HEIGHT + rows * scale - 8
+    cv2.line(canvas, (8, y_bar), (8 + bar, y_bar), palette.INK, 2)
+    for end in (8, 8 + bar):
+        cv2.line(canvas, (end, y_bar - 4), (end, y_bar + 4), palette.INK, 2)
+    cv2.putText(canvas, "10 m", (12, y_bar - 6), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
+    return canvas
+
+
+def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road: np.ndarray,
+                   errors: ErrorMasks, rgb: np.ndarray | None = None, metrics: Metrics | None = None,
+                   map_area: shapely.Geometry | None = None) -> np.ndarray:
+    """FP/FN regions drawn back into the camera view (RGB, the size of ``rgb`` or of ``labels``).
+
+    A pixel is coloured FP when it shows road and the ground cell it sees is FP, FN
+    when it shows non-road ground and its cell is FN; pixels outside the ROI are dimmed. ``map_area`` (the map road in
+    the vehicle frame, inside the grid) is outlined in white, projected exactly.
+    """
+    codes = np.zeros(warp.grid.shape, dtype=np.uint8)
+    codes[map_road & frame.evaluated] = _CODE_MAP
+    codes[errors.fp] = _CODE_FP
+    codes[errors.fn] = _CODE_FN
+    pixel_codes = warp.to_image(codes)
+    shows = cv2.LUT(labels, frame.cell_class.view(np.uint8))  # what each pixel itself shows
+    fp = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ), cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ))
+    fn = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ), cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ))
+    if rgb is None:
+        out = cv2.LUT(cv2.merge([labels, labels, labels]), _LIGHT_LUT)
+    else:
+        out = np.array(rgb, dtype=np.uint8, order="C", copy=True)
+    height, width = out.shape[:2]
+    if (width, height) != warp.image_size:
+        fp, fn = (cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST) for m in (fp, fn))
+    for mask, colour in ((fp, palette.FALSE_POSITIVE), (fn, palette.FALSE_NEGATIVE)):
+        x, y, w, h = cv2.boundingRect(mask)  # error regions are small: blend only their box
+        if w == 0:
+            continue
+        box, where = out[y:y + h, x:x + w], mask[y:y + h, x:x + w]
+        tinted = cv2.addWeighted(box, 1.0 - palette.ERROR_ALPHA, np.full_like(box, colour), palette.ERROR_ALPHA, 0.0)
+        cv2.copyTo(tinted, where, box)
+    if warp.roi_mask is not None:  # dim what the ROI leaves out, so nobody reads errors into it
+        outside = ~warp.roi_mask
+        if (width, height) != warp.image_size:
+            outside = cv2.resize(outside.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).view(bool)
+        out[outside] = out[outside] // 2
+    thickness = max(1, width // 700)
+    if map_area is not None and not map_area.is_empty:
+        cv2.polylines(out, _project_outline(warp, map_area, width, height), True, palette.MAP_OUTLINE,
+                      thickness, cv2.LINE_AA, _SHIFT)
+    if metrics is not None:
+        text = metrics_text(metrics.ios, metrics.iom, metrics.dice)
+        size = max(0.4, width / 2048 * 1.2)
+        (tw, th), _ = cv2.getTextSize(text, _FONT, size, thickness + 1)
+        cv2.rectangle(out, (0, 0), (tw + 2 * th, 2 * th), (20, 20, 20), -1)
+        cv2.putText(out, text, (th, int(1.5 * th)), _FONT, size, (255, 255, 255), thickness + 1, cv2.LINE_AA)
+    return out
