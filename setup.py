@@ -99,7 +99,7 @@ setup(
     entry_points={
         "console_scripts": [
             "mapval = mapval_ros.cli:main",
-            "mapval_validator = mapval_ros.node.validator:main",
+            "mapval_validator = mapval_ros.node.main:main",
         ],
     },
 )

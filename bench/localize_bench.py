@@ -36,7 +36,8 @@ from mapval_ros.geo import GeoPose  # noqa: E402
 from mapval_ros.localize import DenseSearch, grid_search  # noqa: E402
 from mapval_ros.localize.search import along_across  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
-from mapval_ros.synth.generate import parse_size, sample_poses  # noqa: E402
+from mapval_ros.synth.generate import sample_poses  # noqa: E402
+from mapval_ros.synth.options import parse_size  # noqa: E402
 from mapval_ros.synth.raycast import render  # noqa: E402
 from mapval_ros.synth.town import write_town  # noqa: E402
 from mapval_ros.synth.world import GroundRaster, Pose2D, place_parked_cars  # noqa: E402

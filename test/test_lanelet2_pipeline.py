@@ -15,7 +15,7 @@ from mapval_ros.cli import main
 from mapval_ros.geo import LocalFrame, compass_to_yaw
 from mapval_ros.map import open_map
 from mapval_ros.map.render import ROAD
-from mapval_ros.synth.generate import read_truth
+from mapval_ros.synth.truth import read_truth
 
 
 def _rows(path: Path) -> dict[str, dict[str, str]]:

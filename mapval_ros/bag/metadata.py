@@ -5,6 +5,9 @@ one of those is an error. What it says of each topic (type, QoS, message
 count) is checked against the MCAP files, which describe themselves and are
 what gets played: a topic entry that is malformed or disagrees with the
 files is reported, not obeyed (``reader``).
+
+Written (:func:`bag_information`) as rosbag2 Jazzy writes it, version
+:data:`METADATA_VERSION`, for the converter's ``writer``.
 """
 from __future__ import annotations
 
@@ -167,3 +170,42 @@ def _lookup(table: dict, value: object, default: bool) -> bool:
         return table.get(value, default)
     except TypeError:  # an unhashable value (a list, a mapping)
         return default
+
+
+#: rosbag2's metadata version of these bags (Jazzy writes 9).
+METADATA_VERSION = 9
+
+
+class _YamlDumper(yaml.SafeDumper):
+    """Plain YAML: every value written out where it is used (no anchors and aliases for repeated values)."""
+
+    def ignore_aliases(self, data: object) -> bool:
+        return True
+
+
+def plain_yaml(data: object) -> str:
+    """``data`` as block YAML without aliases and without line folding, as rosbag2 writes its metadata."""
+    return yaml.dump(data, Dumper=_YamlDumper, default_flow_style=False, width=1000)
+
+
+def bag_information(file_name: str, topics: list[dict], counts: dict[int, int], start: int, end: int) -> dict:
+    """``metadata.yaml`` of one MCAP file ``file_name``: ``topics`` by channel id - 1, ``counts`` by channel id,
+    ``start`` and ``end`` the first and last log time (ns)."""
+    duration = {"nanoseconds": end - start}
+    count = sum(counts.values())
+    return {"rosbag2_bagfile_information": {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "relative_file_paths": [file_name],
+        "duration": duration,
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": count,
+        "topics_with_message_count": [{"topic_metadata": topic, "message_count": counts[k + 1]}
+                                      for k, topic in enumerate(topics)],
+        "compression_format": "",
+        "compression_mode": "",
+        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": duration, "message_count": count}],
+        "custom_data": None,
+        "ros_distro": "jazzy",
+    }}

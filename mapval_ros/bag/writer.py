@@ -24,7 +24,6 @@ import struct
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
 import zstandard
 from isal.isal_zlib import crc32, crc32_combine
 from mcap.data_stream import RecordBuilder
@@ -47,29 +46,17 @@ from mcap.records import (
 
 from .. import __version__
 from .direct_file import DirectFile
+from .metadata import bag_information, plain_yaml
 
 #: A message this large gets a chunk of its own; smaller ones share a chunk closed once it passes this size.
 LARGE_MESSAGE_BYTES = 1 << 20
 MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = f"mapval_ros {__version__}"
-#: rosbag2's metadata version of these bags (Jazzy writes 9).
-METADATA_VERSION = 9
 #: Chunk record up to its records: opcode, length, start and end time, uncompressed size, CRC, compression
 #: (a length-prefixed string) and the records' length.
 _CHUNK_HEAD = struct.Struct("<BQQQQI")
 #: Message record up to its data: opcode, length, channel id, sequence, log time, publish time.
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
-
-
-class _YamlDumper(yaml.SafeDumper):
-    """Plain YAML: every value written out where it is used (no anchors and aliases for repeated values)."""
-
-    def ignore_aliases(self, data) -> bool:
-        return True
-
-
-def _yaml(data: object) -> str:
-    return yaml.dump(data, Dumper=_YamlDumper, default_flow_style=False, width=1000)
 
 
 class BagWriter:
@@ -108,7 +95,7 @@ class BagWriter:
             schema = Schema(id=len(self._schemas) + 1, name=msgtype, encoding="ros2msg", data=msgdef.encode())
             self._schemas[msgtype] = schema
             self._emit_record(schema)
-        qos_text = _yaml(list(offered_qos)).strip()
+        qos_text = plain_yaml(list(offered_qos)).strip()
         channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding="cdr", schema_id=schema.id,
                           metadata={"offered_qos_profiles": qos_text, "topic_type_hash": type_hash})
         self._channels.append(channel)
@@ -154,7 +141,7 @@ class BagWriter:
         metadata_yaml = self._metadata()
         metadata_start = self._file.tell()
         self._emit_record(Metadata(name="rosbag2", metadata={
-            "serialized_metadata": _yaml(metadata_yaml["rosbag2_bagfile_information"])}))
+            "serialized_metadata": plain_yaml(metadata_yaml["rosbag2_bagfile_information"])}))
         metadata_index = MetadataIndex(offset=metadata_start, length=self._file.tell() - metadata_start,
                                        name="rosbag2")
         self._emit_record(DataEnd(data_section_crc=self._crc))
@@ -183,7 +170,7 @@ class BagWriter:
                summary_crc=crc32(footer_head, crc32(summary_bytes))).write(footer)
         self._file.write(footer.end() + MAGIC)
         self._file.close()
-        (self.bag_dir / "metadata.yaml").write_text(_yaml(metadata_yaml))
+        (self.bag_dir / "metadata.yaml").write_text(plain_yaml(metadata_yaml))
 
     def abort(self) -> None:
         """Stop writing; the caller throws the directory away."""
@@ -252,26 +239,8 @@ class BagWriter:
                           message_end_time=self._end or 0, channel_message_counts=dict(self._counts))
 
     def _metadata(self) -> dict:
-        """``metadata.yaml`` (rosbag2 version 9) of what was written."""
-        start = self._start or 0
-        duration = {"nanoseconds": (self._end or 0) - start}
-        count = sum(self._counts.values())
-        return {"rosbag2_bagfile_information": {
-            "version": METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "relative_file_paths": [self.path.name],
-            "duration": duration,
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": count,
-            "topics_with_message_count": [{"topic_metadata": topic, "message_count": self._counts[k + 1]}
-                                          for k, topic in enumerate(self._topics)],
-            "compression_format": "",
-            "compression_mode": "",
-            "files": [{"path": self.path.name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": duration, "message_count": count}],
-            "custom_data": None,
-            "ros_distro": "jazzy",
-        }}
+        """``metadata.yaml`` of what was written."""
+        return bag_information(self.path.name, self._topics, self._counts, self._start or 0, self._end or 0)
 
     def _emit(self, data: bytes | bytearray | memoryview) -> None:
         """Write bytes of the data section, keeping its CRC."""

@@ -43,6 +43,6 @@ def node_argv(args: argparse.Namespace) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..node.validator import main
+    from ..node.main import main
 
     return main(node_argv(args))

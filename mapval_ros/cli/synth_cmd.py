@@ -6,16 +6,10 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..progress import Progress
-from ..synth.generate import (
-    DEFAULT_ERRORS,
-    ERROR_MAP_FILE,
-    PREDICTIONS_DIR,
-    TRUTH_FILE,
-    parse_errors,
-    parse_size,
-    synthesize,
-)
+from ..synth.generate import ERROR_MAP_FILE, PREDICTIONS_DIR, synthesize
 from ..synth.map_error import MapError
+from ..synth.options import DEFAULT_ERRORS, parse_errors, parse_size
+from ..synth.truth import TRUTH_FILE
 from ..validation.camera import CameraModel
 from .map_format import add_map_format_option
 

@@ -37,7 +37,6 @@ from __future__ import annotations
 import math
 from time import perf_counter
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -47,6 +46,7 @@ from ..validation.bev import BevGrid
 from ..validation.fov import FovRasterizer
 from ..validation.metrics import BevFrame
 from ..validation.validator import FrameValidator
+from .correlation import Correlator, parabola_vertex, rotate_about
 from .result import LocalizationResult
 from .search import DEFAULT_RADIUS_M, SearchArea, confidence, dice_at, finish, precheck, road_yaw_near, wrap
 
@@ -67,48 +67,6 @@ MIN_GAIN = 0.01
 HEADING_LEVER_M = 20.0
 #: At most this many fine heading steps away from a coarse peak's heading.
 MAX_HEADING_CLIMB = 4
-
-
-def _parabola(left: float, centre: float, right: float) -> float:
-    """Vertex offset (in steps, within ±½) of the parabola through three equally spaced scores."""
-    curvature = left - 2.0 * centre + right
-    if not (curvature < 0.0 and math.isfinite(curvature)):
-        return 0.0
-    return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
-
-
-def _rotate_about(x: float, y: float, yaw: float, turn: float, pivot: tuple[float, float]
-                  ) -> tuple[float, float, float]:
-    """The pose (x, y, yaw) turned by ``turn`` about the point ``pivot`` of its vehicle frame (which stays put)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    wx, wy = x + c * pivot[0] - s * pivot[1], y + s * pivot[0] + c * pivot[1]
-    c, s = math.cos(yaw + turn), math.sin(yaw + turn)
-    return wx - (c * pivot[0] - s * pivot[1]), wy - (s * pivot[0] + c * pivot[1]), yaw + turn
-
-
-class _Correlator:
-    """Cross-correlations of images of one size with templates of one size, through ``cv2.dft``.
-
-    corr(u, v) = Σ template[i, j]·image[i + u, j + v] for every shift with the
-    template inside the image: the product of the image's spectrum with the
-    conjugate template spectrum, inverted. Spectra are zero-padded to a fast DFT
-    size at least the image size, so no shift wraps around.
-    """
-
-    def __init__(self, image_shape: tuple[int, int], template_shape: tuple[int, int]) -> None:
-        self.out_shape = (image_shape[0] - template_shape[0] + 1, image_shape[1] - template_shape[1] + 1)
-        self._buffer = np.zeros((cv2.getOptimalDFTSize(image_shape[0]), cv2.getOptimalDFTSize(image_shape[1])),
-                                dtype=np.float32)
-
-    def spectrum(self, array: np.ndarray) -> np.ndarray:
-        self._buffer[:] = 0.0
-        self._buffer[:array.shape[0], :array.shape[1]] = array
-        return cv2.dft(self._buffer)
-
-    def correlate(self, image_spectrum: np.ndarray, template_spectrum: np.ndarray) -> np.ndarray:
-        product = cv2.mulSpectrums(image_spectrum, template_spectrum, 0, conjB=True)
-        full = cv2.dft(product, flags=cv2.DFT_INVERSE | cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
-        return full[:self.out_shape[0], :self.out_shape[1]]
 
 
 class DenseSearch:
@@ -135,11 +93,11 @@ class DenseSearch:
                                             coarse_cell))
         self._coarse_left = grid.half_width + pad - 0.5 * cols_c * coarse_cell
         self._template_shape = ((rows + self._pad[0]) // COARSE, (cols + self._pad[1]) // COARSE)
-        self._coarse_dft = _Correlator((rows_c, cols_c), self._template_shape)
+        self._coarse_dft = Correlator((rows_c, cols_c), self._template_shape)
         self.window_cells = COARSE + 1
         window = self.window_cells * cell
         self.window = FovRasterizer(BevGrid(grid.x_min - window, grid.x_max + window, grid.half_width + window, cell))
-        self._fine_dft = _Correlator(self.window.grid.shape, grid.shape)
+        self._fine_dft = Correlator(self.window.grid.shape, grid.shape)
         # Coarse shift (row, col) → vehicle-frame shift (forward, left) metres, and the circle of the radius.
         n = 2 * self.margin // COARSE + 1
         steps = (self.margin - COARSE * np.arange(n)) * cell
@@ -238,7 +196,7 @@ class DenseSearch:
         if du or dv or dk:
             c, s = math.cos(yaw), math.sin(yaw)
             cell = self.validator.grid.cell
-            sx, sy, syaw = _rotate_about(x - (c * du - s * dv) * cell, y - (s * du + c * dv) * cell, yaw,
+            sx, sy, syaw = rotate_about(x - (c * du - s * dv) * cell, y - (s * du + c * dv) * cell, yaw,
                                          dk * math.radians(FINE_HEADING_STEP_DEG), pivot)
             refined = dice_at(frame, raster, area, sx, sy, syaw, self._scratch)
             candidates += 1
@@ -264,7 +222,7 @@ class DenseSearch:
 
         def plane(k: int) -> np.ndarray:
             if k not in planes:
-                big = self.window.rasterize_rings(area.rings, *_rotate_about(px, py, yaw, k * step, pivot),
+                big = self.window.rasterize_rings(area.rings, *rotate_about(px, py, yaw, k * step, pivot),
                                                   self._win_buf)
                 spectrum = self._fine_dft.spectrum(big.view(np.uint8))
                 tp = self._fine_dft.correlate(spectrum, spectra[0])
@@ -280,10 +238,10 @@ class DenseSearch:
             k += 1 if right > left else -1
         best = plane(k)
         u, v = np.unravel_index(int(np.argmax(best)), best.shape)
-        du = _parabola(best[u - 1, v], best[u, v], best[u + 1, v]) if 0 < u < best.shape[0] - 1 else 0.0
-        dv = _parabola(best[u, v - 1], best[u, v], best[u, v + 1]) if 0 < v < best.shape[1] - 1 else 0.0
-        dk = _parabola(float(plane(k - 1).max()), float(best[u, v]), float(plane(k + 1).max()))
-        cx, cy, yaw_k = _rotate_about(px, py, yaw, k * step, pivot)
+        du = parabola_vertex(best[u - 1, v], best[u, v], best[u + 1, v]) if 0 < u < best.shape[0] - 1 else 0.0
+        dv = parabola_vertex(best[u, v - 1], best[u, v], best[u, v + 1]) if 0 < v < best.shape[1] - 1 else 0.0
+        dk = parabola_vertex(float(plane(k - 1).max()), float(best[u, v]), float(plane(k + 1).max()))
+        cx, cy, yaw_k = rotate_about(px, py, yaw, k * step, pivot)
         c, s = math.cos(yaw_k), math.sin(yaw_k)
         cell = self.validator.grid.cell
         dx, dy = (self.window_cells - u) * cell, (self.window_cells - v) * cell

@@ -5,7 +5,8 @@ Segmentation (``sensor_msgs/Image``), ``camera_info``, GPS ``fix`` and ``heading
 (``~/overlay``, ``~/overlay_camera``, rgb8) and ``/diagnostics`` go out. All the
 numbers come from the ROS-free core (:class:`~mapval_ros.validation.validator.FrameValidator`,
 :class:`~mapval_ros.runtime.pose_buffer.PoseBuffer`, :class:`~mapval_ros.runtime.tile_holder.TileHolder`,
-:class:`~mapval_ros.runtime.alarms.AlarmTracker`); this module only moves messages.
+:class:`~mapval_ros.runtime.alarms.AlarmTracker`); this module only moves messages, and
+:mod:`.main` runs it as a process.
 
 Threads: the executor runs the subscription callbacks, which only check and
 store (a fix or heading goes into the pose buffer, a segmentation into a short
@@ -19,27 +20,22 @@ cut ahead of need on the tile holder's own thread as fixes arrive.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import threading
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix
 
-from ..errors import ConfigError, MapvalError
+from ..errors import MapvalError
 from ..runtime.alarms import AlarmTracker, Level
 from ..runtime.frame import FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
@@ -47,17 +43,31 @@ from ..runtime.locate import frame_pose, frame_tile
 from ..runtime.mailbox import Mailbox
 from ..runtime.pose_buffer import PoseBuffer
 from ..runtime.settings import NODE_NAME, Settings
-from ..runtime.status import (INPUTS_TASK, VALIDATION_TASK, StatusBuilder, add_correction_values, add_counters,
-                              add_frame_values, inputs_status, stale_status, status_name)
+from ..runtime.status import (
+    INPUTS_TASK,
+    VALIDATION_TASK,
+    StatusBuilder,
+    add_correction_values,
+    add_counters,
+    add_frame_values,
+    inputs_status,
+    stale_reason,
+    stale_status,
+    status_name,
+)
 from ..runtime.tile_holder import TileHolder, map_opener
 from .diagnostics import make_array
-from .messages import (CameraImages, corrected_fix, fix_problem, heading_yaw, rgb8_image, segmentation_labels,
-                       stamp_seconds)
+from .messages import (
+    CameraImages,
+    corrected_fix,
+    fix_problem,
+    heading_yaw,
+    rgb8_image,
+    segmentation_labels,
+    stamp_seconds,
+)
 from .parameters import changed_settings, declare_settings
 from .qos import input_events, subscription_qos
-from .teardown import shut_down, spin
-from .transport import use_shipped_profile
-from .usage import DESCRIPTION, usage_epilog
 
 
 @dataclass
@@ -290,15 +300,11 @@ class ValidatorNode(Node):
         idle = time.monotonic() - self._last_published
         if idle < min(timeout, 1.0) - 0.05:
             return
-        last = self._last_validation
         seg_age = self.inputs.inputs["segmentation"].age_s(time.monotonic())
-        if not math.isinf(seg_age) and seg_age < timeout:
-            return  # frames are arriving; the worker publishes for each one
-        reason = (f"no segmentation received on {self._sub_seg.topic_name}" if math.isinf(seg_age)
-                  else f"no segmentation for {seg_age:.1f} s on {self._sub_seg.topic_name}")
-        if self.tiles.map_error:
-            reason += f"; no map: {self.tiles.map_error}"
-        status = stale_status(self._validation_name, last, reason, self.mailbox.dropped)
+        reason = stale_reason(seg_age, timeout, self._sub_seg.topic_name, self.tiles.map_error)
+        if reason is None:
+            return
+        status = stale_status(self._validation_name, self._last_validation, reason, self.mailbox.dropped)
         inputs = self._inputs_status(self.settings, status.hardware_id)
         with self._publish_lock:
             self.pub_diagnostics.publish(make_array(self.get_clock().now().to_msg(), [status, inputs]))
@@ -310,41 +316,3 @@ class ValidatorNode(Node):
         self._worker.join(timeout=5.0)
         self.tiles.close()
         super().destroy_node()
-
-
-def _argument_parser() -> argparse.ArgumentParser:
-    """The node's own command line: nothing but --help; everything for ROS goes after --ros-args."""
-    return argparse.ArgumentParser(prog=NODE_NAME, description=DESCRIPTION, epilog=usage_epilog(),
-                                   usage=f"{NODE_NAME} [-h] [--ros-args ...]",
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
-
-
-def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run mapval_ros mapval_validator [--ros-args ...]`` (also ``validator``) / ``mapval node``."""
-    argv = list(args) if args is not None else sys.argv
-    use_shipped_profile()  # the overlays are 6 MiB: node/transport.py
-    try:
-        own = remove_ros_args(argv)[1:]
-        _, unknown = _argument_parser().parse_known_args(own)  # --help prints the usage and exits 0 here
-        if unknown:
-            raise ConfigError(f"unrecognized arguments: {' '.join(unknown)} (ROS arguments go after --ros-args; "
-                              "see --help)")
-        rclpy.init(args=argv)
-    except rclpy._rclpy_pybind11.RCLError as exc:  # a malformed -p, -r or --params-file
-        print(f"{NODE_NAME}: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
-        return 2
-    except ConfigError as exc:
-        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
-        return 2
-    try:
-        node = ValidatorNode()
-    except (MapvalError, rclpy.exceptions.ParameterException) as exc:
-        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
-        shut_down()
-        return 2
-    spin(node)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

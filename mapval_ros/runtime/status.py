@@ -152,3 +152,18 @@ def stale_status(name: str, last: StatusBuilder | None, reason: str, frames_drop
         status.values = [kv for kv in last.values if kv[0] != "frames_dropped"]
     status.add("frames_dropped", frames_dropped)
     return status
+
+
+def stale_reason(segmentation_age_s: float, timeout_s: float, topic: str, map_error: str) -> str | None:
+    """Why ``<node>: road validation`` is STALE, or None while frames still arrive (each one gets its status).
+
+    ``segmentation_age_s`` is infinite before the first frame; ``map_error`` (empty if none) is said too, as it
+    would be the first thing a frame reported.
+    """
+    if not math.isinf(segmentation_age_s) and segmentation_age_s < timeout_s:
+        return None
+    if math.isinf(segmentation_age_s):
+        reason = f"no segmentation received on {topic}"
+    else:
+        reason = f"no segmentation for {segmentation_age_s:.1f} s on {topic}"
+    return f"{reason}; no map: {map_error}" if map_error else reason

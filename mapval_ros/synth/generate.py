@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import cv2
@@ -28,22 +28,19 @@ from ..map import OsmRoadSource, RoadSource, open_map
 from ..map.roads import build_tile, search_box
 from ..map.tile import MapTile
 from ..validation.camera import EXAMPLE_CALIBRATION, CameraModel
-from .injection import ERROR_PATCH_M, inject_error
+from .injection import inject_error
 from .map_error import MapError, write_map_without
+from .options import CITY_NAME, DEFAULT_ERRORS, ErrorSpec, default_city, parse_errors
 from .raycast import palette_bgr, render
 from .town import write_town
+from .truth import TRUTH_FILE, SynthFrame, merge_truth
 from .world import GroundRaster, Pose2D, place_parked_cars
 
-TRUTH_FILE = "synth_truth.json"
 #: With service roads left unmapped (``MapError.unmapped_service``): the map to validate against, in ROOT.
 ERROR_MAP_FILE = "map.osm.pbf"
 PREDICTIONS_DIR = "predictions"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
 FRAME_NUMBER = "000019"
-#: The error schedule frames cycle through unless one is given (``--errors``).
-DEFAULT_ERRORS = "fp,fn,none"
-_ERROR_ITEM = re.compile(r"(fp|fn|none)(?::(\d+(?:\.\d*)?)[xX×](\d+(?:\.\d*)?))?(?:\*(\d+))?")
-_CITY = re.compile(r"^[a-z][a-z0-9-]*$")
 _MIN_SEGMENT_M = 8.0
 #: A pose is kept when at least this share of the 6–30 m × ±2 m corridor ahead is road: the camera looks down a street.
 _MIN_ROAD_AHEAD = 0.6
@@ -52,85 +49,6 @@ _POSE_TRIES = 500
 SAMPLE_RADIUS_M = 3000.0
 #: Poses keep this far inside the tile: the world raster around a vehicle reaches 90 m (+ the march to its corner).
 _VIEW_MARGIN_M = 150.0
-
-
-@dataclass(frozen=True)
-class SynthFrame:
-    """What was written for one frame, and the truths a test compares the validator with."""
-
-    name: str
-    split: str
-    city: str
-    true_lat: float
-    true_lon: float
-    true_heading_deg: float
-    gps_error_east_m: float
-    gps_error_north_m: float
-    heading_error_deg: float
-    road_width_m: float
-    parked_cars: int
-    prediction: str
-    scheduled_error: str
-    errors: list[dict]
-
-
-@dataclass(frozen=True)
-class ErrorSpec:
-    """One entry of an error schedule: the kind and the patch size (length along the road, width across, m)."""
-
-    kind: str
-    length_m: float = ERROR_PATCH_M[0]
-    width_m: float = ERROR_PATCH_M[1]
-
-    def __str__(self) -> str:
-        return self.kind if self.kind == "none" else f"{self.kind}:{self.length_m:g}x{self.width_m:g}"
-
-
-def parse_errors(text: str) -> list[ErrorSpec]:
-    """An error schedule: a comma list of ``fp``, ``fn`` or ``none``, each optionally with a patch size
-    ``:LENGTHxWIDTH`` in metres and a repeat count ``*N``; frames take the entries in turn, cyclically.
-
-    ``"none*3,fp:16x5*5"`` is three clean frames then five with a 16 × 5 m false-positive patch.
-    Without a size a patch is 8 × 3 m.
-    """
-    schedule: list[ErrorSpec] = []
-    for item in text.split(","):
-        match = _ERROR_ITEM.fullmatch(item.strip())
-        if not match:
-            raise ConfigError(f"error schedule entry {item.strip()!r}: expected fp, fn or none, optionally "
-                              "with :LENGTHxWIDTH metres and *COUNT, e.g. fp:12x4*3")
-        kind, length, width, count = match.groups()
-        if kind == "none" and length is not None:
-            raise ConfigError(f"error schedule entry {item.strip()!r}: 'none' takes no patch size")
-        size = ERROR_PATCH_M if length is None else (float(length), float(width))
-        if not (1.0 <= size[0] <= 30.0 and 0.5 <= size[1] <= 15.0):
-            raise ConfigError(f"error schedule entry {item.strip()!r}: a patch must be 1–30 m long and "
-                              "0.5–15 m wide")
-        repeat = 1 if count is None else int(count)
-        if repeat < 1:
-            raise ConfigError(f"error schedule entry {item.strip()!r}: the count must be at least 1")
-        schedule += [ErrorSpec(kind, *size)] * repeat
-    return schedule
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """``"2048x1024"`` → (2048, 1024); the aspect ratio must be Cityscapes' 2:1 (the calibration is scaled)."""
-    match = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", text)
-    if not match:
-        raise ConfigError(f"image size must be WIDTHxHEIGHT, e.g. 1024x512, not {text!r}")
-    width, height = int(match[1]), int(match[2])
-    if width < 64 or height < 32 or width != 2 * height:
-        raise ConfigError(f"image size {width}x{height}: must be 2:1 (the Cityscapes calibration is 2048x1024) "
-                          "and at least 64x32")
-    return width, height
-
-
-def default_city(map_path: Path | None) -> str:
-    """The city folder name: ``darmstadt`` for the generated town, else the map file name's first word."""
-    if map_path is None:
-        return "darmstadt"
-    match = re.match(r"[a-z]+", map_path.name.lower())
-    return match[0] if match else "synth"
 
 
 def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tuple[Pose2D, float]]:
@@ -225,7 +143,7 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
         city = city or default_city(None)
     map_path = Path(map_path)
     city = city or default_city(map_path)
-    if not _CITY.match(city):
+    if not CITY_NAME.match(city):
         raise ConfigError(f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), "
                           f"not {city!r}")
     native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
@@ -278,7 +196,7 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
             parked_cars=len(cars), prediction=pred_rel.as_posix(), scheduled_error=str(spec), errors=errors))
         if progress is not None:
             progress()
-    _merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg,
+    merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg,
                  {**asdict(map_error), "unmapped_way_ids": [int(w) for w in unmapped]})
     return written
 
@@ -289,36 +207,3 @@ def _write_png(path: Path, image: np.ndarray) -> None:
         raise DatasetError(f"cannot write {path}")
 
 
-def _merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int, size: tuple[int, int],
-                 gps_noise_m: float, heading_noise_deg: float, map_error: dict) -> None:
-    """Add this run's frames to the truth file (same-named frames are replaced)."""
-    existing: dict[str, dict] = {}
-    if path.is_file():
-        try:
-            existing = {f["name"]: f for f in json.loads(path.read_text())["frames"]}
-        except (ValueError, KeyError, TypeError) as exc:
-            raise DatasetError(f"{path}: not a synth truth file ({exc}); remove it or write elsewhere") from None
-    run = {"map": str(map_path), "seed": seed, "image_size": list(size), "gps_noise_m": gps_noise_m,
-           "heading_noise_deg": heading_noise_deg, "map_error": map_error}
-    for frame in frames:
-        existing[frame.name] = {**asdict(frame), **run}
-    doc = {
-        "generator": "mapval synth",
-        "conventions": ("true_* is the vehicle origin (ground below the rear axle) and compass heading; the vehicle "
-                        "JSON holds true + gps_error (east/north m) and + heading_error; polygon_vehicle is in the "
-                        "vehicle frame (x forward, y left, m); area_m2 is the visible ground of the wrong kind "
-                        "inside it (fp: map non-road painted road; fn: map road painted non-road)"),
-        "frames": [existing[k] for k in sorted(existing)],
-    }
-    path.write_text(json.dumps(doc, indent=1) + "\n")
-
-
-def read_truth(root: str | Path) -> dict[str, dict]:
-    """The truth file of a generated dataset: frame name → its record."""
-    path = Path(root) / TRUTH_FILE
-    try:
-        return {f["name"]: f for f in json.loads(path.read_text())["frames"]}
-    except OSError as exc:
-        raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (ValueError, KeyError, TypeError) as exc:
-        raise DatasetError(f"{path}: not a synth truth file ({exc})") from None

@@ -9,8 +9,9 @@ import pytest
 
 from mapval_ros.cli import main
 from mapval_ros.cli.validate_cmd import ATTRIBUTION_COLUMNS
-from mapval_ros.synth.generate import read_truth, synthesize
+from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.town import town_layout
+from mapval_ros.synth.truth import read_truth
 
 STREETS = {tags["name"] for _, tags in town_layout(1)[1] if "name" in tags}
 

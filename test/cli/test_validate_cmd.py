@@ -13,7 +13,8 @@ import pytest
 from mapval_ros.cli import main
 from mapval_ros.cli.validate_cmd import COLUMNS
 from mapval_ros.dataset import VehicleState, write_vehicle
-from mapval_ros.synth.generate import read_truth, synthesize
+from mapval_ros.synth.generate import synthesize
+from mapval_ros.synth.truth import read_truth
 
 OSM_EXTRACTS = ["darmstadt-luisenplatz.osm.pbf", "darmstadt-bismarckstr.osm.pbf", "darmstadt-komponistenviertel.osm.pbf",
                 "darmstadt-hbf.osm", "berlin-miraustr.osm.pbf", "hamburg-hafen.osm.pbf", "frankfurt-kreuz.osm.pbf"]

@@ -17,12 +17,13 @@ from _osm import CROSSROADS, local_roads
 from mapval_ros.dataset import CityscapesDataset, read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.localize import DenseSearch, grid_search
-from mapval_ros.localize.dense import _Correlator
+from mapval_ros.localize.correlation import Correlator
 from mapval_ros.localize.result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL
 from mapval_ros.localize.search import along_across
 from mapval_ros.map import open_map
-from mapval_ros.synth.generate import read_truth, synthesize
+from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.raycast import render
+from mapval_ros.synth.truth import read_truth
 from mapval_ros.synth.world import GroundRaster, Pose2D
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from mapval_ros.validation.labels import NAME_TO_ID
@@ -102,7 +103,7 @@ def test_dense_correlation_is_the_validators_dice(validator, dense, scenes):
     grid = validator.grid
     margin = 3
     window = dense.window  # the BEV grid plus 3 cells each side
-    correlator = _Correlator(window.grid.shape, grid.shape)
+    correlator = Correlator(window.grid.shape, grid.shape)
     x0, y0 = (float(v) for v in scene.tile.to_local(scene.true.lat, scene.true.lon))
     x0 += 0.7
     yaw = scene.true.yaw + math.radians(1.3)

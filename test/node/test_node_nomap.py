@@ -61,7 +61,7 @@ def test_a_missing_or_unreadable_map_stops_the_start_with_one_line(tmp_path, bro
         params = tmp_path / "mapval_params.yaml"
         params.write_text("mapval_validator:\n  ros__parameters:\n    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, "
                           "pitch: 0.038, yaw: -0.0195}\n    label_encoding: labelIds\n")
-        args = [sys.executable, "-m", "mapval_ros.node.validator", "--ros-args", "--params-file", str(params),
+        args = [sys.executable, "-m", "mapval_ros.node.main", "--ros-args", "--params-file", str(params),
                 "-p", f"map_file:={map_file}", *REMAPS]
     before = sorted(tmp_path.iterdir())
     proc = subprocess.run(args, capture_output=True, text=True, env=ros_env(), timeout=60)

@@ -11,7 +11,7 @@ from _node_probe import ros_env
 from mapval_ros.node.usage import INPUTS
 from mapval_ros.runtime.settings import SPECS, defaults
 
-VALIDATOR = [sys.executable, "-m", "mapval_ros.node.validator"]
+VALIDATOR = [sys.executable, "-m", "mapval_ros.node.main"]
 NODE = [sys.executable, "-m", "mapval_ros", "node"]
 
 

@@ -15,6 +15,7 @@ from mapval_ros.runtime.status import (
     StatusBuilder,
     format_value,
     inputs_status,
+    stale_reason,
     stale_status,
     status_name,
 )
@@ -45,6 +46,14 @@ def test_stale_status_keeps_the_last_frame_values_with_the_current_drop_count():
     assert (stale.level, stale.message, stale.hardware_id) == (Level.STALE, "no segmentation for 2.0 s", "camera")
     assert stale.values == [("ios", "0.9"), ("frames_dropped", "4")]
     assert stale_status(last.name, None, "none yet", 0).values == [("frames_dropped", "0")]
+
+
+def test_stale_reason_is_said_once_frames_stop_and_names_a_missing_map():
+    assert stale_reason(0.5, 2.0, "/seg", "") is None  # frames arrive: each one has its own status
+    assert stale_reason(2.0, 2.0, "/seg", "") == "no segmentation for 2.0 s on /seg"
+    assert stale_reason(math.inf, 2.0, "/seg", "") == "no segmentation received on /seg"
+    assert stale_reason(math.inf, 2.0, "/seg", "x.osm: no such file") == (
+        "no segmentation received on /seg; no map: x.osm: no such file")
 
 
 def _no_map():

@@ -15,8 +15,9 @@ import cv2
 import pytest
 
 from mapval_ros.cli import main
-from mapval_ros.synth.generate import read_truth, synthesize
+from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.truth import read_truth
 
 EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
 SIZE = (256, 128)

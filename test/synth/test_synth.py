@@ -12,9 +12,11 @@ from mapval_ros.dataset import CityscapesDataset, find_predictions, read_label_p
 from mapval_ros.errors import ConfigError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
-from mapval_ros.synth.generate import ErrorSpec, parse_errors, parse_size, read_truth, synthesize
+from mapval_ros.synth.generate import synthesize
+from mapval_ros.synth.options import ErrorSpec, parse_errors, parse_size
 from mapval_ros.synth.raycast import BORDER, CAR, SKY, ego_mask, render
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, town_layout, town_osm, write_town
+from mapval_ros.synth.truth import read_truth
 from mapval_ros.synth.world import BUILDING, GroundRaster, ParkedCar, Pose2D
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from mapval_ros.validation.labels import EGO_VEHICLE, NAME_TO_ID

@@ -10,8 +10,9 @@ import pytest
 from mapval_ros.cli import main
 from mapval_ros.errors import ConfigError
 from mapval_ros.map import open_map
-from mapval_ros.synth.generate import read_truth, world_tile
+from mapval_ros.synth.generate import world_tile
 from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.truth import read_truth
 
 EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
 

@@ -1,0 +1,69 @@
+"""The truth file of a generated dataset (``synth_truth.json``): what was drawn for each frame.
+
+The true pose, the GPS and heading noise added, and the injected prediction
+errors, which the tests and the study compare the validator's findings with.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..errors import DatasetError
+
+TRUTH_FILE = "synth_truth.json"
+
+
+@dataclass(frozen=True)
+class SynthFrame:
+    """What was written for one frame, and the truths a test compares the validator with."""
+
+    name: str
+    split: str
+    city: str
+    true_lat: float
+    true_lon: float
+    true_heading_deg: float
+    gps_error_east_m: float
+    gps_error_north_m: float
+    heading_error_deg: float
+    road_width_m: float
+    parked_cars: int
+    prediction: str
+    scheduled_error: str
+    errors: list[dict]
+
+
+def merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int, size: tuple[int, int],
+                 gps_noise_m: float, heading_noise_deg: float, map_error: dict) -> None:
+    """Add this run's frames to the truth file (same-named frames are replaced)."""
+    existing: dict[str, dict] = {}
+    if path.is_file():
+        try:
+            existing = {f["name"]: f for f in json.loads(path.read_text())["frames"]}
+        except (ValueError, KeyError, TypeError) as exc:
+            raise DatasetError(f"{path}: not a synth truth file ({exc}); remove it or write elsewhere") from None
+    run = {"map": str(map_path), "seed": seed, "image_size": list(size), "gps_noise_m": gps_noise_m,
+           "heading_noise_deg": heading_noise_deg, "map_error": map_error}
+    for frame in frames:
+        existing[frame.name] = {**asdict(frame), **run}
+    doc = {
+        "generator": "mapval synth",
+        "conventions": ("true_* is the vehicle origin (ground below the rear axle) and compass heading; the vehicle "
+                        "JSON holds true + gps_error (east/north m) and + heading_error; polygon_vehicle is in the "
+                        "vehicle frame (x forward, y left, m); area_m2 is the visible ground of the wrong kind "
+                        "inside it (fp: map non-road painted road; fn: map road painted non-road)"),
+        "frames": [existing[k] for k in sorted(existing)],
+    }
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def read_truth(root: str | Path) -> dict[str, dict]:
+    """The truth file of a generated dataset: frame name → its record."""
+    path = Path(root) / TRUTH_FILE
+    try:
+        return {f["name"]: f for f in json.loads(path.read_text())["frames"]}
+    except OSError as exc:
+        raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DatasetError(f"{path}: not a synth truth file ({exc})") from None
