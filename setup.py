@@ -13,6 +13,7 @@ copy named ``validator`` is written beside it. Wheels and pip's editable
 installs take their scripts from the entry points alone, so no bare
 ``validator`` reaches a PATH.
 """
+
 import shutil
 from pathlib import Path
 
@@ -94,8 +95,11 @@ setup(
     maintainer_email="mapval@example.org",
     description="Street-map based validation of semantic segmentation, online as a ROS 2 node.",
     license="Apache-2.0",
-    cmdclass={"build_py": BuildPyWithConfig, "install_scripts": _with_validator_alias(install_scripts),
-              "develop": _with_validator_alias(develop)},
+    cmdclass={
+        "build_py": BuildPyWithConfig,
+        "install_scripts": _with_validator_alias(install_scripts),
+        "develop": _with_validator_alias(develop),
+    },
     entry_points={
         "console_scripts": [
             "mapval = mapval_ros.cli:main",

@@ -37,6 +37,7 @@ a quiet machine would give, when the conversion is CPU-bound).
     python bench/convert_bench.py [--frames 60] [--compress none|zstd] [--predictions color|labelIds|none]
                                   [--images raw png none] [--ablate disk|bag] [--io direct|buffered]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -83,17 +84,23 @@ def build_dataset(root: Path, frames: int, prediction_encoding: str = "color") -
     for i in range(frames):
         name = f"benchcity_000000_{i:06d}"
         city = Path("train") / "benchcity"
-        for folder, suffix, source in (("leftImg8bit", "_leftImg8bit.png", images[i % len(images)]),
-                                       ("gtFine", "_gtFine_labelIds.png", label_pngs[i % len(label_pngs)]),
-                                       ("camera", "_camera.json", camera),
-                                       ("predictions", "_prediction.png",
-                                        (predictions if prediction_encoding == "color" else label_pngs)[
-                                            i % len(predictions)])):
+        for folder, suffix, source in (
+            ("leftImg8bit", "_leftImg8bit.png", images[i % len(images)]),
+            ("gtFine", "_gtFine_labelIds.png", label_pngs[i % len(label_pngs)]),
+            ("camera", "_camera.json", camera),
+            (
+                "predictions",
+                "_prediction.png",
+                (predictions if prediction_encoding == "color" else label_pngs)[i % len(predictions)],
+            ),
+        ):
             target = root / folder / city / f"{name}{suffix}"
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source, target)
-        write_vehicle(root / "vehicle" / city / f"{name}_vehicle.json",
-                      VehicleState(49.87 + 1e-4 * i, 8.64, 10.0 * i % 360, 8.0, 0.02, 12.0))
+        write_vehicle(
+            root / "vehicle" / city / f"{name}_vehicle.json",
+            VehicleState(49.87 + 1e-4 * i, 8.64, 10.0 * i % 360, 8.0, 0.02, 12.0),
+        )
     return root
 
 
@@ -119,11 +126,21 @@ def decode_bound(root: Path, frames: int, images: str, workers: int, encoding: s
         name = f"benchcity_000000_{i:06d}"
         files = [(str(root / "gtFine/train/benchcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED, False)]
         if encoding != "none":
-            files.append((str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
-                          cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED, palette))
+            files.append(
+                (
+                    str(root / "predictions/train/benchcity" / f"{name}_prediction.png"),
+                    cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED,
+                    palette,
+                )
+            )
         if images != "none":  # decoded in the order the message needs, as the converter decodes; or only read
-            files.append((str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"),
-                          cv2.IMREAD_COLOR_RGB if images == "raw" else None, False))
+            files.append(
+                (
+                    str(root / "leftImg8bit/train/benchcity" / f"{name}_leftImg8bit.png"),
+                    cv2.IMREAD_COLOR_RGB if images == "raw" else None,
+                    False,
+                )
+            )
         jobs.append(files)
     # The converter's malloc setting, so that the bound gets its buffer reuse too.
     with multiprocessing.get_context("fork").Pool(workers, initializer=keep_freed_buffers) as pool:
@@ -144,9 +161,13 @@ def convert_time(root: Path, out: Path, images: str, compress: str, encoding: st
     which grows with the frames and so would be counted as per-frame work.
     """
     shutil.rmtree(out, ignore_errors=True)
-    options = ConvertOptions(out=out, predictions=None if encoding == "none" else root / "predictions",
-                             prediction_encoding="labelIds" if encoding == "none" else encoding,
-                             images=images, compress=compress)
+    options = ConvertOptions(
+        out=out,
+        predictions=None if encoding == "none" else root / "predictions",
+        prediction_encoding="labelIds" if encoding == "none" else encoding,
+        images=images,
+        compress=compress,
+    )
     before = resource.getrusage(resource.RUSAGE_SELF)
     start = time.perf_counter()
     [summary] = convert(root, options, progress=False)
@@ -191,22 +212,40 @@ def convert_rate(root: Path, small: Path, out: Path, images: str, compress: str,
     (t_small, cpu_small, parent_small), (t_full, cpu_full, parent_full) = best["small"], best["full"]
     added = frames_full - frames_small
     rate = added / (t_full - t_small)
-    return {"rate": rate, "fixed": t_small - frames_small / rate, "cpu_ms": 1000 * (cpu_full - cpu_small) / added,
-            "parent_ms": 1000 * (parent_full - parent_small) / added, "size_mb": size / 1e6}
+    return {
+        "rate": rate,
+        "fixed": t_small - frames_small / rate,
+        "cpu_ms": 1000 * (cpu_full - cpu_small) / added,
+        "parent_ms": 1000 * (parent_full - parent_small) / added,
+        "size_mb": size / 1e6,
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--compress", default="none", choices=("none", "zstd"))
-    parser.add_argument("--predictions", default="color", choices=("color", "labelIds", "none"),
-                        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted; "
-                             "none: no predictions)")
-    parser.add_argument("--images", nargs="+", default=list(IMAGE_MODES), choices=IMAGE_MODES,
-                        help="the --images modes to measure (default: all)")
+    parser.add_argument(
+        "--predictions",
+        default="color",
+        choices=("color", "labelIds", "none"),
+        help="encoding of the prediction PNGs (colour: PIDNet's own; labelIds: the same, converted; "
+        "none: no predictions)",
+    )
+    parser.add_argument(
+        "--images",
+        nargs="+",
+        default=list(IMAGE_MODES),
+        choices=IMAGE_MODES,
+        help="the --images modes to measure (default: all)",
+    )
     parser.add_argument("--ablate", choices=("disk", "bag"), help="measure without the disk writes, or without the bag")
-    parser.add_argument("--io", choices=("direct", "buffered"), default="direct",
-                        help="write the bag with O_DIRECT (the converter's way) or through the page cache")
+    parser.add_argument(
+        "--io",
+        choices=("direct", "buffered"),
+        default="direct",
+        help="write the bag with O_DIRECT (the converter's way) or through the page cache",
+    )
     args = parser.parse_args()
     if args.io == "buffered" and hasattr(os, "O_DIRECT"):
         del os.O_DIRECT  # DirectFile then writes the same buffer through the page cache
@@ -219,8 +258,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="convert_bench.") as tmp:
         root = build_dataset(Path(tmp) / "cityscapes", args.frames, args.predictions)
         small = build_dataset(Path(tmp) / "small", 4, args.predictions)
-        print(f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
-              f"compress {args.compress}, {args.io} I/O" + (f", ablated: {args.ablate}" if args.ablate else ""))
+        print(
+            f"{args.frames} frames 2048×1024 (image, labelIds, {args.predictions} prediction), {workers} cores, "
+            f"compress {args.compress}, {args.io} I/O" + (f", ablated: {args.ablate}" if args.ablate else "")
+        )
         convert_time(root, Path(tmp) / "warm", "raw", args.compress, args.predictions)  # page cache, imports
         measured = {}
         for images in args.images:
@@ -228,17 +269,21 @@ def main() -> None:
             result = convert_rate(root, small, Path(tmp) / "bags", images, args.compress, args.predictions)
             rate, size = result["rate"], result["size_mb"]
             measured[images] = rate, size, result["cpu_ms"]
-            line = (f"--images {images:4}: convert {rate:6.1f} frames/s (+ {result['fixed']:.2f} s per bag), "
-                    f"CPU per frame {result['cpu_ms']:6.1f} ms (parent {result['parent_ms']:4.1f} ms), decode bound "
-                    f"{bound:6.1f} frames/s, ratio {100 * rate / bound:5.1f} %")
+            line = (
+                f"--images {images:4}: convert {rate:6.1f} frames/s (+ {result['fixed']:.2f} s per bag), "
+                f"CPU per frame {result['cpu_ms']:6.1f} ms (parent {result['parent_ms']:4.1f} ms), decode bound "
+                f"{bound:6.1f} frames/s, ratio {100 * rate / bound:5.1f} %"
+            )
             if args.predictions == "color":
                 with_palette = decode_bound(root, args.frames, images, workers, args.predictions, palette=True)
                 line += f" (bound with the palette lookup {with_palette:6.1f} frames/s, ratio {100 * rate / with_palette:5.1f} %)"
             print(f"{line}, bag {size:7.1f} MB", flush=True)
         if "raw" in measured and "png" in measured:
             (raw_rate, raw_size, raw_cpu), (png_rate, png_size, png_cpu) = measured["raw"], measured["png"]
-            print(f"png against raw: {png_rate / raw_rate:.2f}× the frames/s, {raw_cpu / png_cpu:.2f}× less CPU per "
-                  f"frame, {png_size / raw_size:.2f}× the bag size")
+            print(
+                f"png against raw: {png_rate / raw_rate:.2f}× the frames/s, {raw_cpu / png_cpu:.2f}× less CPU per "
+                f"frame, {png_size / raw_size:.2f}× the bag size"
+            )
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ images chunks of their own) for its ``.mcap`` and ``metadata.yaml``, read by
 your own ``ROS_DOMAIN_ID``). A format is one entry of :data:`FORMATS`: how to make its seed,
 how to mutate it, and which command reads the mutant.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -81,12 +82,15 @@ class Format:
 
 def _map_seed(suffix: str, source: Callable[[Path], bytes]) -> Callable[[Path], Seed]:
     """A map format: the mutant is written as ``mutant<suffix>`` and read by ``mapval map info``."""
+
     def make(work: Path) -> Seed:
         def place(mutant: bytes, scratch: Path) -> list[str]:
             path = scratch / f"mutant{suffix}"
             path.write_bytes(mutant)
             return ["map", "info", str(path)]
+
         return Seed(source(work), place)
+
     return make
 
 
@@ -100,6 +104,7 @@ def _extract_xml(work: Path) -> bytes:
 
 def _frame_seed(which: str) -> Callable[[Path], Seed]:
     """A per-frame file of a one-frame generated dataset; the mutant replaces it and ``mapval validate`` reads the frame."""
+
     def make(work: Path) -> Seed:
         root = work / "dataset"
         synthesize(root, frames=1, seed=11, size=(512, 256))
@@ -112,19 +117,32 @@ def _frame_seed(which: str) -> Callable[[Path], Seed]:
             target = copy / relative
             target.unlink()
             target.write_bytes(mutant)
-            return ["validate", "--dataset", str(copy), "--split", "val", "--map", str(copy / "town.osm"),
-                    "--out", str(scratch / "metrics.csv")]
+            return [
+                "validate",
+                "--dataset",
+                str(copy),
+                "--split",
+                "val",
+                "--map",
+                str(copy / "town.osm"),
+                "--out",
+                str(scratch / "metrics.csv"),
+            ]
+
         return Seed((root / relative).read_bytes(), place)
+
     return make
 
 
 def _bag_seed(which: str) -> Callable[[Path], Seed]:
     """A file of a converted bag; the mutant replaces it and ``mapval replay`` plays the bag (fast, on localhost)."""
+
     def make(work: Path) -> Seed:
         dataset = work / "dataset"
         synthesize(dataset, frames=2, seed=11, size=(1024, 512))
-        [summary] = convert(dataset, ConvertOptions(out=work / "bags", predictions=dataset / PREDICTIONS_DIR),
-                            progress=False)
+        [summary] = convert(
+            dataset, ConvertOptions(out=work / "bags", predictions=dataset / PREDICTIONS_DIR), progress=False
+        )
         bag = summary.path
         name = f"{bag.name}.mcap" if which == "mcap" else which
 
@@ -134,21 +152,28 @@ def _bag_seed(which: str) -> Callable[[Path], Seed]:
             (copy / name).unlink()
             (copy / name).write_bytes(mutant)
             return ["replay", str(copy), "--rate", "1000"]
+
         return Seed((bag / name).read_bytes(), place, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+
     return make
 
 
 #: The formats, by name: add an entry to fuzz another reader.
-FORMATS: dict[str, Format] = {f.name: f for f in (
-    Format("osm", _map_seed(".osm", _extract_xml), mutate_osm_xml),
-    Format("pbf", _map_seed(".osm.pbf", lambda work: EXTRACT.read_bytes()), mutate_pbf),
-    Format("osm.gz", _map_seed(".osm.gz", lambda work: gzip.compress(_extract_xml(work), mtime=0)), mutate_gzip_xml),
-    Format("camera", _frame_seed("camera"), lambda data, rng: mutate_json(data, rng, optional=("baseline",))),
-    Format("vehicle", _frame_seed("vehicle"), mutate_json),
-    Format("label_png", _frame_seed("label_ids"), mutate_label_png),
-    Format("mcap", _bag_seed("mcap"), mutate_mcap),
-    Format("metadata.yaml", _bag_seed("metadata.yaml"), mutate_metadata_yaml),
-)}
+FORMATS: dict[str, Format] = {
+    f.name: f
+    for f in (
+        Format("osm", _map_seed(".osm", _extract_xml), mutate_osm_xml),
+        Format("pbf", _map_seed(".osm.pbf", lambda work: EXTRACT.read_bytes()), mutate_pbf),
+        Format(
+            "osm.gz", _map_seed(".osm.gz", lambda work: gzip.compress(_extract_xml(work), mtime=0)), mutate_gzip_xml
+        ),
+        Format("camera", _frame_seed("camera"), lambda data, rng: mutate_json(data, rng, optional=("baseline",))),
+        Format("vehicle", _frame_seed("vehicle"), mutate_json),
+        Format("label_png", _frame_seed("label_ids"), mutate_label_png),
+        Format("mcap", _bag_seed("mcap"), mutate_mcap),
+        Format("metadata.yaml", _bag_seed("metadata.yaml"), mutate_metadata_yaml),
+    )
+}
 
 
 @dataclass
@@ -174,8 +199,13 @@ class Outcome:
 
     @property
     def failed(self) -> bool:
-        return (self.code is None or self.code not in (0, 2) or self.traceback or self.too_many_lines
-                or self.corrupt_accepted)
+        return (
+            self.code is None
+            or self.code not in (0, 2)
+            or self.traceback
+            or self.too_many_lines
+            or self.corrupt_accepted
+        )
 
 
 def run_mutant(fmt: Format, seed: Seed, base_seed: int, index: int, timeout: float) -> Outcome:
@@ -185,8 +215,15 @@ def run_mutant(fmt: Format, seed: Seed, base_seed: int, index: int, timeout: flo
         argv = seed.place(mutant, Path(scratch))
         start = time.monotonic()
         try:
-            result = subprocess.run([sys.executable, "-m", "mapval_ros", *argv], capture_output=True, text=True,
-                                    errors="replace", timeout=timeout, cwd=scratch, env={**os.environ, **seed.env})
+            result = subprocess.run(
+                [sys.executable, "-m", "mapval_ros", *argv],
+                capture_output=True,
+                text=True,
+                errors="replace",
+                timeout=timeout,
+                cwd=scratch,
+                env={**os.environ, **seed.env},
+            )
             code, stderr = result.returncode, result.stderr
         except subprocess.TimeoutExpired as exc:
             code = None
@@ -216,10 +253,14 @@ def main() -> int:
         parser.error(f"unknown format(s) {', '.join(unknown)}; known: {', '.join(FORMATS)}")
     if not EXTRACT.is_file():
         parser.error(f"the seed extract {EXTRACT} is missing")
-    print(f"load average {os.getloadavg()[0]:.2f}; {args.mutants} mutants per format, seed {args.seed}, "
-          f"timeout {args.timeout:g} s, {args.jobs} jobs")
-    print(f"{'format':<10} {'runs':>5} {'exit codes':<28} {'tracebacks':>10} {'hangs':>6} {'>2 lines':>8} "
-          f"{'corrupt→0':>9} {'s/run':>6}")
+    print(
+        f"load average {os.getloadavg()[0]:.2f}; {args.mutants} mutants per format, seed {args.seed}, "
+        f"timeout {args.timeout:g} s, {args.jobs} jobs"
+    )
+    print(
+        f"{'format':<10} {'runs':>5} {'exit codes':<28} {'tracebacks':>10} {'hangs':>6} {'>2 lines':>8} "
+        f"{'corrupt→0':>9} {'s/run':>6}"
+    )
     totals = Counter()
     with tempfile.TemporaryDirectory(prefix="mapval-fuzz-seeds-") as work:
         for name in names:
@@ -228,26 +269,38 @@ def main() -> int:
             folder.mkdir()
             seed = fmt.make_seed(folder)
             with ThreadPoolExecutor(args.jobs) as pool:
-                outcomes = list(pool.map(functools.partial(run_mutant, fmt, seed, args.seed, timeout=args.timeout),
-                                         range(args.mutants)))
+                outcomes = list(
+                    pool.map(
+                        functools.partial(run_mutant, fmt, seed, args.seed, timeout=args.timeout), range(args.mutants)
+                    )
+                )
             codes = Counter("hang" if o.code is None else o.code for o in outcomes)
-            row = Counter(tracebacks=sum(o.traceback for o in outcomes), hangs=codes.get("hang", 0),
-                          other=sum(o.code is not None and o.code not in (0, 2) for o in outcomes),
-                          lines=sum(o.too_many_lines for o in outcomes),
-                          corrupt=sum(o.corrupt_accepted for o in outcomes), runs=len(outcomes))
+            row = Counter(
+                tracebacks=sum(o.traceback for o in outcomes),
+                hangs=codes.get("hang", 0),
+                other=sum(o.code is not None and o.code not in (0, 2) for o in outcomes),
+                lines=sum(o.too_many_lines for o in outcomes),
+                corrupt=sum(o.corrupt_accepted for o in outcomes),
+                runs=len(outcomes),
+            )
             totals.update(row)
             histogram = " ".join(f"{k}:{v}" for k, v in sorted(codes.items(), key=lambda kv: str(kv[0])))
             mean = sum(o.seconds for o in outcomes) / max(1, len(outcomes))
-            print(f"{name:<10} {row['runs']:>5} {histogram:<28} {row['tracebacks']:>10} {row['hangs']:>6} "
-                  f"{row['lines']:>8} {row['corrupt']:>9} {mean:>6.2f}", flush=True)
+            print(
+                f"{name:<10} {row['runs']:>5} {histogram:<28} {row['tracebacks']:>10} {row['hangs']:>6} "
+                f"{row['lines']:>8} {row['corrupt']:>9} {mean:>6.2f}",
+                flush=True,
+            )
             for outcome in outcomes:
                 if outcome.failed:
                     last = outcome.stderr.strip().splitlines()[-1:] or [""]
                     print(f"    {name} mutant {outcome.index}: exit {outcome.code}: {last[0][:160]}")
                     if args.keep is not None:
                         _keep(args.keep, fmt, outcome)
-    print(f"{'total':<10} {totals['runs']:>5} {'':<28} {totals['tracebacks']:>10} {totals['hangs']:>6} "
-          f"{totals['lines']:>8} {totals['corrupt']:>9}")
+    print(
+        f"{'total':<10} {totals['runs']:>5} {'':<28} {totals['tracebacks']:>10} {totals['hangs']:>6} "
+        f"{totals['lines']:>8} {totals['corrupt']:>9}"
+    )
     return 0 if not any(totals[k] for k in ("tracebacks", "hangs", "other", "lines", "corrupt")) else 1
 
 

@@ -17,6 +17,7 @@ true pose along and across the true heading. The process is pinned to one CPU an
 OpenCV to one thread; besides wall time the thread CPU time is printed, since on
 a shared machine the wall time measures the neighbours too (load average printed).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -107,43 +108,65 @@ def main() -> int:
             tx, ty = tile.to_local(true.lat, true.lon)
             for method in ("grid", "dense"):
                 wall, cpu = time.perf_counter(), time.thread_time()
-                result = grid_search(validator, frame, tile, gps, args.radius) if method == "grid" \
+                result = (
+                    grid_search(validator, frame, tile, gps, args.radius)
+                    if method == "grid"
                     else dense(frame, tile, gps)
+                )
                 wall, cpu = time.perf_counter() - wall, time.thread_time() - cpu
                 uncorrected[method] += not result.corrected
                 x, y = tile.to_local(result.pose.lat, result.pose.lon)
                 along, across = along_across(float(x - tx), float(y - ty), true.yaw)
-                rows[method].append((abs(float(along)), abs(float(across)),
-                                     abs(math.degrees(math.remainder(result.pose.yaw - true.yaw, 2 * math.pi))),
-                                     result.dice_before, result.dice_after, wall, cpu, result.candidates,
-                                     result.confidence_along))
-    print(f"{len(rows['grid'])} frames on {', '.join(p.name for p in maps)}; radius {args.radius:g} m; GPS noise "
-          f"σ {args.gps_noise:g} m, heading σ {args.heading_noise:g}°; true poses jittered ±{args.lateral_jitter:g} m, "
-          f"σ {args.heading_jitter:g}°; {size[0]}x{size[1]} labels; load average {os.getloadavg()[0]:.1f}")
-    print(f"{'method':7} {'position p50 m':>14} {'across p50/p90 m':>17} {'along p50/p90 m':>16} {'heading p50 °':>13} "
-          f"{'dice before':>12} {'dice after':>12} {'after>=before':>13} {'wall p50/p90 ms':>16} {'cpu p50 ms':>10} "
-          f"{'candidates':>10} {'uncorrected':>11}")
+                rows[method].append(
+                    (
+                        abs(float(along)),
+                        abs(float(across)),
+                        abs(math.degrees(math.remainder(result.pose.yaw - true.yaw, 2 * math.pi))),
+                        result.dice_before,
+                        result.dice_after,
+                        wall,
+                        cpu,
+                        result.candidates,
+                        result.confidence_along,
+                    )
+                )
+    print(
+        f"{len(rows['grid'])} frames on {', '.join(p.name for p in maps)}; radius {args.radius:g} m; GPS noise "
+        f"σ {args.gps_noise:g} m, heading σ {args.heading_noise:g}°; true poses jittered ±{args.lateral_jitter:g} m, "
+        f"σ {args.heading_jitter:g}°; {size[0]}x{size[1]} labels; load average {os.getloadavg()[0]:.1f}"
+    )
+    print(
+        f"{'method':7} {'position p50 m':>14} {'across p50/p90 m':>17} {'along p50/p90 m':>16} {'heading p50 °':>13} "
+        f"{'dice before':>12} {'dice after':>12} {'after>=before':>13} {'wall p50/p90 ms':>16} {'cpu p50 ms':>10} "
+        f"{'candidates':>10} {'uncorrected':>11}"
+    )
     medians = {}
     for method, data in rows.items():
         a = np.array(data, dtype=float)
         position = np.median(np.hypot(a[:, 0], a[:, 1]))
         medians[method] = (np.median(a[:, 1]), np.median(a[:, 6]), position)
-        print(f"{method:7} {position:14.3f} {np.median(a[:, 1]):8.3f}/{np.percentile(a[:, 1], 90):<8.3f} "
-              f"{np.median(a[:, 0]):7.2f}/{np.percentile(a[:, 0], 90):<8.2f} {np.median(a[:, 2]):13.2f} "
-              f"{np.nanmean(a[:, 3]):6.2f}±{np.nanstd(a[:, 3]):<5.2f} {np.nanmean(a[:, 4]):6.3f}±{np.nanstd(a[:, 4]):<5.3f} "
-              f"{np.mean(a[:, 4] >= a[:, 3] - 1e-12):13.2f} {1e3 * np.median(a[:, 5]):7.1f}/{1e3 * np.percentile(a[:, 5], 90):<8.1f} "
-              f"{1e3 * np.median(a[:, 6]):10.1f} {np.mean(a[:, 7]):10.0f} {uncorrected[method]:11d}")
+        print(
+            f"{method:7} {position:14.3f} {np.median(a[:, 1]):8.3f}/{np.percentile(a[:, 1], 90):<8.3f} "
+            f"{np.median(a[:, 0]):7.2f}/{np.percentile(a[:, 0], 90):<8.2f} {np.median(a[:, 2]):13.2f} "
+            f"{np.nanmean(a[:, 3]):6.2f}±{np.nanstd(a[:, 3]):<5.2f} {np.nanmean(a[:, 4]):6.3f}±{np.nanstd(a[:, 4]):<5.3f} "
+            f"{np.mean(a[:, 4] >= a[:, 3] - 1e-12):13.2f} {1e3 * np.median(a[:, 5]):7.1f}/{1e3 * np.percentile(a[:, 5], 90):<8.1f} "
+            f"{1e3 * np.median(a[:, 6]):10.1f} {np.mean(a[:, 7]):10.0f} {uncorrected[method]:11d}"
+        )
     for method, data in rows.items():
         a = np.array(data, dtype=float)
         sure = a[:, 8] >= 0.01
-        print(f"{method}: confidence along ≥ 0.01 in {sure.sum()} frames, along error p50/p90 "
-              f"{np.median(a[sure, 0]) if sure.any() else math.nan:.2f}/"
-              f"{np.percentile(a[sure, 0], 90) if sure.any() else math.nan:.2f} m; in the other {(~sure).sum()} "
-              f"{np.median(a[~sure, 0]) if (~sure).any() else math.nan:.2f}/"
-              f"{np.percentile(a[~sure, 0], 90) if (~sure).any() else math.nan:.2f} m")
-    print(f"dense vs grid: {medians['grid'][1] / medians['dense'][1]:.1f}x less CPU per frame (median); "
-          f"median position error {medians['dense'][2]:.3f} m vs {medians['grid'][2]:.3f} m, "
-          f"across the road {medians['dense'][0]:.3f} m vs {medians['grid'][0]:.3f} m")
+        print(
+            f"{method}: confidence along ≥ 0.01 in {sure.sum()} frames, along error p50/p90 "
+            f"{np.median(a[sure, 0]) if sure.any() else math.nan:.2f}/"
+            f"{np.percentile(a[sure, 0], 90) if sure.any() else math.nan:.2f} m; in the other {(~sure).sum()} "
+            f"{np.median(a[~sure, 0]) if (~sure).any() else math.nan:.2f}/"
+            f"{np.percentile(a[~sure, 0], 90) if (~sure).any() else math.nan:.2f} m"
+        )
+    print(
+        f"dense vs grid: {medians['grid'][1] / medians['dense'][1]:.1f}x less CPU per frame (median); "
+        f"median position error {medians['dense'][2]:.3f} m vs {medians['grid'][2]:.3f} m, "
+        f"across the road {medians['dense'][0]:.3f} m vs {medians['grid'][0]:.3f} m"
+    )
     return 0
 
 

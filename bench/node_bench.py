@@ -28,6 +28,7 @@ map at 1024×512 and upsampled; the drive shows one frame's labels at every pose
 
 Figures go to stdout (and, with --json, to a file). Without --map it runs on the generated town.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -140,8 +141,11 @@ class Target:
         self.proc: subprocess.Popen | None = None
 
     def remaps(self) -> list[str]:
-        return [arg for key in ("segmentation", "camera_info", "fix", "heading")
-                for arg in ("-r", f"{key}:={self.prefix}/{key}")]
+        return [
+            arg
+            for key in ("segmentation", "camera_info", "fix", "heading")
+            for arg in ("-r", f"{key}:={self.prefix}/{key}")
+        ]
 
 
 class Bench:
@@ -157,10 +161,21 @@ class Bench:
         self.NavSatStatus = NavSatStatus
         rclpy.init()
         self.node = rclpy.create_node("mapval_bench")
-        qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE)
-        self.pubs = {t.name: {key: self.node.create_publisher(kind, f"{t.prefix}/{key}", qos)
-                              for key, kind in (("segmentation", Image), ("camera_info", CameraInfo),
-                                                ("fix", NavSatFix), ("heading", Imu))} for t in targets}
+        qos = QoSProfile(
+            depth=5, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE
+        )
+        self.pubs = {
+            t.name: {
+                key: self.node.create_publisher(kind, f"{t.prefix}/{key}", qos)
+                for key, kind in (
+                    ("segmentation", Image),
+                    ("camera_info", CameraInfo),
+                    ("fix", NavSatFix),
+                    ("heading", Imu),
+                )
+            }
+            for t in targets
+        }
         self.answers = {t.answer: t.name for t in targets}
         self.info = CameraInfo(width=2048, height=1024)
         c = CALIBRATION
@@ -221,8 +236,9 @@ class Bench:
         fix.status.status = self.NavSatStatus.STATUS_FIX
         heading = self.Imu()
         heading.header.stamp = t
-        heading.orientation.x, heading.orientation.y, heading.orientation.z, heading.orientation.w = \
-            yaw_to_quaternion(pose.yaw)
+        heading.orientation.x, heading.orientation.y, heading.orientation.z, heading.orientation.w = yaw_to_quaternion(
+            pose.yaw
+        )
         self.info.header.stamp = t
         pubs["fix"].publish(fix)
         pubs["heading"].publish(heading)
@@ -234,8 +250,15 @@ class Bench:
         pubs["segmentation"].publish(image)
         return key
 
-    def run(self, target: Target, rate_hz: float, seconds: float, frames: list, stamp0: float,
-            sample_rss: list | None = None) -> dict:
+    def run(
+        self,
+        target: Target,
+        rate_hz: float,
+        seconds: float,
+        frames: list,
+        stamp0: float,
+        sample_rss: list | None = None,
+    ) -> dict:
         """Publish ``frames`` ((image, pose), cycled) at ``rate_hz`` for ``seconds``; the raw figures of the run."""
         n = int(round(rate_hz * seconds))
         keys = []
@@ -263,9 +286,15 @@ class Bench:
         with self.lock:
             latency = [self.latency_ms[k] for k in keys if k in self.latency_ms]
             answered = [self.values[k] for k in keys if k in self.values]
-        return {"sent": n, "latency_ms": latency, "validated": sum("ios" in v for v in answered),
-                "cpu_s": cpu, "elapsed_s": elapsed, "last": answered[-1] if answered else {},
-                "rss_mb": proc_rss_mb(target.proc.pid)}
+        return {
+            "sent": n,
+            "latency_ms": latency,
+            "validated": sum("ios" in v for v in answered),
+            "cpu_s": cpu,
+            "elapsed_s": elapsed,
+            "last": answered[-1] if answered else {},
+            "rss_mb": proc_rss_mb(target.proc.pid),
+        }
 
     def close(self) -> None:
         from mapval_ros.node.teardown import shut_down
@@ -279,27 +308,35 @@ def summary(runs: list[dict], target: Target) -> dict:
     """Figures over the rounds of one target: latency percentiles, answers, drops, CPU."""
     latency = np.array([v for r in runs for v in r["latency_ms"]])
     sent = sum(r["sent"] for r in runs)
-    out = {"frames_sent": sent, "frames_answered": len(latency),
-           "latency_p50_ms": float(np.percentile(latency, 50)) if len(latency) else math.nan,
-           "latency_p99_ms": float(np.percentile(latency, 99)) if len(latency) else math.nan,
-           "latency_max_ms": float(latency.max()) if len(latency) else math.nan,
-           "cpu_ms_per_frame": 1e3 * sum(r["cpu_s"] for r in runs) / sent,
-           "cpu_percent": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["elapsed_s"] for r in runs),
-           "rss_mb": runs[-1]["rss_mb"]}
+    out = {
+        "frames_sent": sent,
+        "frames_answered": len(latency),
+        "latency_p50_ms": float(np.percentile(latency, 50)) if len(latency) else math.nan,
+        "latency_p99_ms": float(np.percentile(latency, 99)) if len(latency) else math.nan,
+        "latency_max_ms": float(latency.max()) if len(latency) else math.nan,
+        "cpu_ms_per_frame": 1e3 * sum(r["cpu_s"] for r in runs) / sent,
+        "cpu_percent": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["elapsed_s"] for r in runs),
+        "rss_mb": runs[-1]["rss_mb"],
+    }
     if target.answer == VALIDATION:
         last = runs[-1]["last"]
-        out.update({"frames_validated": sum(r["validated"] for r in runs),
-                    "node_frames_dropped_total": int(last.get("frames_dropped", -1)),
-                    "node_tile_waits_total": int(last.get("tile_waits", -1)),
-                    "node_pose_waits_total": int(last.get("pose_waits", -1)),
-                    "node_processing_ms_last": float(last.get("processing_ms", "nan"))})
+        out.update(
+            {
+                "frames_validated": sum(r["validated"] for r in runs),
+                "node_frames_dropped_total": int(last.get("frames_dropped", -1)),
+                "node_tile_waits_total": int(last.get("tile_waits", -1)),
+                "node_pose_waits_total": int(last.get("pose_waits", -1)),
+                "node_processing_ms_last": float(last.get("processing_ms", "nan")),
+            }
+        )
     return out
 
 
 def start(target: Target, args: list[str], env: dict, log: Path) -> None:
     """``args`` (a script or module and its arguments, ending in ``--ros-args ...``) with the target's remaps."""
-    target.proc = subprocess.Popen([sys.executable, *args, *target.remaps()],
-                                   stdout=log.open("w"), stderr=subprocess.STDOUT, env=env)
+    target.proc = subprocess.Popen(
+        [sys.executable, *args, *target.remaps()], stdout=log.open("w"), stderr=subprocess.STDOUT, env=env
+    )
 
 
 def stop(target: Target) -> None:
@@ -316,11 +353,18 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=3, help="alternations between the no-op and the validator")
     parser.add_argument("--places", type=int, default=8, help="places of the replay pattern (default 8)")
     parser.add_argument("--map", type=Path, help="OSM map or road index (default: the generated town)")
-    parser.add_argument("--soak", type=float, default=600.0,
-                        help="seconds of the RSS loop (drive, highest rate) after the patterns (0: none)")
+    parser.add_argument(
+        "--soak",
+        type=float,
+        default=600.0,
+        help="seconds of the RSS loop (drive, highest rate) after the patterns (0: none)",
+    )
     parser.add_argument("--overlays", action="store_true", help="also subscribe to both overlays")
-    parser.add_argument("--default-transport", action="store_true",
-                        help="Fast DDS's defaults instead of config/fastdds_localhost.xml, for every process")
+    parser.add_argument(
+        "--default-transport",
+        action="store_true",
+        help="Fast DDS's defaults instead of config/fastdds_localhost.xml, for every process",
+    )
     parser.add_argument("--best-effort", action="store_true", help="best-effort publishers and node subscriptions")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args()
@@ -340,11 +384,22 @@ def main() -> int:
     # every replay frame needs its own tile: consecutive places farther apart than a tile serves
     replay_tile = min(DEFAULT_TILE_RADIUS_M, shortest_jump + VIEW_RADIUS_M - 5.0)
     qos = "best_effort" if args.best_effort else "reliable"
-    results: dict = {"transport": profile, "qos": qos, "map": str(map_file), "overlays_subscribed": args.overlays,
-                     "image": "2048x1024 mono8", "load_before": os.getloadavg(), "patterns": {}}
+    results: dict = {
+        "transport": profile,
+        "qos": qos,
+        "map": str(map_file),
+        "overlays_subscribed": args.overlays,
+        "image": "2048x1024 mono8",
+        "load_before": os.getloadavg(),
+        "patterns": {},
+    }
     validator, noop = Target("validator", "/bench/validator", VALIDATION), Target("noop", "/bench/noop", NOOP_ANSWER)
-    start(noop, [str(ROOT / "bench" / "noop_node.py"), "--ros-args", "-p", f"qos.reliability:={qos}"], env,
-          work / "noop.log")
+    start(
+        noop,
+        [str(ROOT / "bench" / "noop_node.py"), "--ros-args", "-p", f"qos.reliability:={qos}"],
+        env,
+        work / "noop.log",
+    )
     bench = Bench([validator, noop], args.overlays, args.best_effort)
     stamp = 1_700_000_000.0
     try:
@@ -352,16 +407,27 @@ def main() -> int:
         images = bench.image_msgs(labels)
         for pattern in args.patterns:
             tile_radius = DEFAULT_TILE_RADIUS_M if pattern == "drive" else replay_tile
-            node_args = ["-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args",
-                         "-p", f"qos.reliability:={qos}", "-p", f"tile_radius_m:={tile_radius}",
-                         "-p", f"tile_prefetch_m:={min(150.0, tile_radius - VIEW_RADIUS_M - 1.0)}"]
+            node_args = [
+                "-m",
+                "mapval_ros",
+                "node",
+                "--map",
+                str(map_file),
+                "--ros-args",
+                "-p",
+                f"qos.reliability:={qos}",
+                "-p",
+                f"tile_radius_m:={tile_radius}",
+                "-p",
+                f"tile_prefetch_m:={min(150.0, tile_radius - VIEW_RADIUS_M - 1.0)}",
+            ]
             start(validator, node_args, env, work / f"node_{pattern}.log")
             bench.wait_for(validator)
             for rate in args.rates:
                 n = int(round(rate * args.seconds / args.rounds))
                 if pattern == "drive":  # each round drives on; the no-op and the validator see the same poses
                     drive = drive_poses(frame, half_width, rate, n * args.rounds)
-                    rounds = [[(images[0], pose) for pose in drive[k * n:(k + 1) * n]] for k in range(args.rounds)]
+                    rounds = [[(images[0], pose) for pose in drive[k * n : (k + 1) * n]] for k in range(args.rounds)]
                 else:
                     rounds = [[(images[i], places[i]) for i in order]] * args.rounds
                 for target in (noop, validator):  # warm-up: tiles, validator tables, allocator pools
@@ -372,8 +438,13 @@ def main() -> int:
                     for target in (noop, validator):
                         runs[target.name].append(bench.run(target, rate, args.seconds / args.rounds, frames, stamp))
                         stamp += args.seconds + 20.0
-                figures = {"rate_hz": rate, "tile_radius_m": tile_radius, "load": os.getloadavg(),
-                           "noop": summary(runs["noop"], noop), "validator": summary(runs["validator"], validator)}
+                figures = {
+                    "rate_hz": rate,
+                    "tile_radius_m": tile_radius,
+                    "load": os.getloadavg(),
+                    "noop": summary(runs["noop"], noop),
+                    "validator": summary(runs["validator"], validator),
+                }
                 figures["p50_over_noop_ms"] = figures["validator"]["latency_p50_ms"] - figures["noop"]["latency_p50_ms"]
                 results["patterns"].setdefault(pattern, []).append(figures)
                 print(json.dumps({"pattern": pattern, **figures}), flush=True)
@@ -385,9 +456,14 @@ def main() -> int:
                 soak = bench.run(validator, rate, args.soak, frames, stamp, sample_rss=rss)
                 stamp += args.soak + 20.0
                 first = next(v for t, v in rss if t >= min(30.0, args.soak / 4))
-                figures = {**summary([soak], validator), "seconds": args.soak, "rss_start_mb": first,
-                           "rss_end_mb": rss[-1][1], "rss_max_mb": max(v for _, v in rss),
-                           "rss_growth_percent": 100.0 * (rss[-1][1] / first - 1.0)}
+                figures = {
+                    **summary([soak], validator),
+                    "seconds": args.soak,
+                    "rss_start_mb": first,
+                    "rss_end_mb": rss[-1][1],
+                    "rss_max_mb": max(v for _, v in rss),
+                    "rss_growth_percent": 100.0 * (rss[-1][1] / first - 1.0),
+                }
                 results["soak"] = {**figures, "rss_samples": rss}
                 print(json.dumps({"soak": figures}), flush=True)
             stop(validator)

@@ -7,6 +7,7 @@ above this node's is the validator's own work.
 
     python bench/noop_node.py --ros-args -r segmentation:=/bench/noop/segmentation ... [-p qos.reliability:=best_effort]
 """
+
 from __future__ import annotations
 
 import sys
@@ -34,15 +35,21 @@ def main() -> int:
     node = rclpy.create_node(NAME)
     node.declare_parameter("qos.reliability", defaults()["qos.reliability"])
     reliable = node.get_parameter("qos.reliability").value == "reliable"
-    qos = QoSProfile(depth=int(defaults()["qos.depth"]), history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+    qos = QoSProfile(
+        depth=int(defaults()["qos.depth"]),
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+    )
     publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
     def answer(msg: Image) -> None:
         array = DiagnosticArray()
         array.header.stamp = msg.header.stamp
-        array.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name=ANSWER, message="received",
-                                         hardware_id=msg.header.frame_id)]
+        array.status = [
+            DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=ANSWER, message="received", hardware_id=msg.header.frame_id
+            )
+        ]
         publisher.publish(array)
 
     node.create_subscription(Image, "segmentation", answer, qos)

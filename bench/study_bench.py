@@ -19,6 +19,7 @@ and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU tim
 they take on free cores. The load average is printed: on a shared machine the
 neighbours' work is in every wall figure.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -78,8 +79,12 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=16, help="distinct full-size frames to generate")
     parser.add_argument("--copies", type=int, default=8, help="names each frame is studied under")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--data", type=Path, default=Path("/tmp/mapval_study_bench"),
-                        help="work folder; the generated frames are kept there and reused")
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=Path("/tmp/mapval_study_bench"),
+        help="work folder; the generated frames are kept there and reused",
+    )
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
 
@@ -87,9 +92,29 @@ def main() -> int:
     truth = generated / "synth_truth.json"
     if not truth.exists():
         print(f"generating {args.frames} frames of 2048x1024 (load {load()}) ...", flush=True)
-        took = mapval("synth", "--map", str(args.map), "--out", str(generated), "--frames", str(args.frames),
-                      "--seed", str(args.seed), "--gps-noise", "5", "--heading-noise", "4", "--map-shift", "0.8",
-                      "--map-width", "0.75,1.3", "--unmapped-service", "0.33", "--errors", "fp:12x4,none,fn:12x4,none")
+        took = mapval(
+            "synth",
+            "--map",
+            str(args.map),
+            "--out",
+            str(generated),
+            "--frames",
+            str(args.frames),
+            "--seed",
+            str(args.seed),
+            "--gps-noise",
+            "5",
+            "--heading-noise",
+            "4",
+            "--map-shift",
+            "0.8",
+            "--map-width",
+            "0.75,1.3",
+            "--unmapped-service",
+            "0.33",
+            "--errors",
+            "fp:12x4,none,fn:12x4,none",
+        )
         print(f"  {took[0]:.0f} s")
     study_map = generated / "map.osm.pbf"
     small_n = max(1, args.copies // 10 or 1)
@@ -102,20 +127,35 @@ def main() -> int:
         for name, (tree, _count) in trees.items():
             out = args.data / f"report_{name}_{workers}"
             shutil.rmtree(out, ignore_errors=True)
-            wall[name], cpu[name] = mapval("study", "--dataset", str(tree), "--split", "val", "--map", str(study_map),
-                                           "--predictions", str(tree / "predictions"), "--out", str(out),
-                                           "--workers", str(workers))
+            wall[name], cpu[name] = mapval(
+                "study",
+                "--dataset",
+                str(tree),
+                "--split",
+                "val",
+                "--map",
+                str(study_map),
+                "--predictions",
+                str(tree / "predictions"),
+                "--out",
+                str(out),
+                "--workers",
+                str(workers),
+            )
         n_small, n_full = trees["small"][1], trees["full"][1]
         rate = (n_full - n_small) / max(wall["full"] - wall["small"], 1e-9)
         fixed = wall["full"] - n_full / rate
         cpu_frame = (cpu["full"] - cpu["small"]) / (n_full - n_small)
         cpu_fixed = cpu["full"] - n_full * cpu_frame
-        print(f"workers {workers}: {n_small} frames {wall['small']:.1f} s, {n_full} frames {wall['full']:.1f} s wall; "
-              f"{rate:.2f} frames/s marginal, fixed {fixed:.1f} s; {PAPER_FRAMES} frames: "
-              f"{(fixed + PAPER_FRAMES / rate) / 60:.1f} min wall at this load. CPU {1e3 * cpu_frame:.0f} ms a frame, "
-              f"{cpu_fixed:.1f} s fixed: {PAPER_FRAMES} frames on {workers} free core(s) "
-              f"{(cpu_fixed + PAPER_FRAMES * cpu_frame / workers) / 60:.1f} min "
-              f"(load {load()})", flush=True)
+        print(
+            f"workers {workers}: {n_small} frames {wall['small']:.1f} s, {n_full} frames {wall['full']:.1f} s wall; "
+            f"{rate:.2f} frames/s marginal, fixed {fixed:.1f} s; {PAPER_FRAMES} frames: "
+            f"{(fixed + PAPER_FRAMES / rate) / 60:.1f} min wall at this load. CPU {1e3 * cpu_frame:.0f} ms a frame, "
+            f"{cpu_fixed:.1f} s fixed: {PAPER_FRAMES} frames on {workers} free core(s) "
+            f"{(cpu_fixed + PAPER_FRAMES * cpu_frame / workers) / 60:.1f} min "
+            f"(load {load()})",
+            flush=True,
+        )
     return 0
 
 

@@ -11,6 +11,7 @@ transports (a 512 KiB shared-memory segment) or the shipped
     python bench/transport_bench.py                   # 5 and 30 Hz, 24 and 96 frames
     python bench/transport_bench.py --rates 30 --frames 300
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,6 +63,7 @@ def receive() -> int:
     def counter(topic: str):
         def count(msg) -> None:  # both processes stamp with the system clock of this machine
             delays[topic].append(time.time() - (msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec))
+
         return count
 
     for topic, kind in zip(TOPICS, (Image, NavSatFix, Imu)):
@@ -74,8 +76,15 @@ def receive() -> int:
     sys.stdin.read()  # the sender has gone
     executor.shutdown()
     spinner.join(timeout=5.0)
-    print(json.dumps({topic.rsplit("/", 1)[1]: [len(d), 1e3 * float(np.median(d)) if d else None,
-                                                 1e3 * max(d) if d else None] for topic, d in delays.items()}), flush=True)
+    print(
+        json.dumps(
+            {
+                topic.rsplit("/", 1)[1]: [len(d), 1e3 * float(np.median(d)) if d else None, 1e3 * max(d) if d else None]
+                for topic, d in delays.items()
+            }
+        ),
+        flush=True,
+    )
     shut_down(node)
     return 0
 
@@ -128,20 +137,34 @@ def profile_env(kind: str, work: Path) -> dict[str, str]:
 
 def one_run(sender: str, receiver: str, rate: float, frames: int, work: Path) -> dict:
     script = str(Path(__file__).resolve())
-    recv = subprocess.Popen([sys.executable, script, "--role", "receive"], env=profile_env(receiver, work),
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    recv = subprocess.Popen(
+        [sys.executable, script, "--role", "receive"],
+        env=profile_env(receiver, work),
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert recv.stdout.readline().strip() == "ready"
-        subprocess.run([sys.executable, script, "--role", "send", "--rates", str(rate), "--frames", str(frames)],
-                       env=profile_env(sender, work), check=True, timeout=120)
+        subprocess.run(
+            [sys.executable, script, "--role", "send", "--rates", str(rate), "--frames", str(frames)],
+            env=profile_env(sender, work),
+            check=True,
+            timeout=120,
+        )
         out, _ = recv.communicate("", timeout=60)  # the sender has left: the receiver may
     finally:
         if recv.poll() is None:
             recv.kill()
     got = json.loads(out.strip().splitlines()[-1])
-    return {"sender": sender, "receiver": receiver, "rate_hz": rate, "frames": frames,
-            **{f"{name}_received": n for name, (n, _, _) in got.items()},
-            **{f"{name}_delay_p50_max_ms": [p50, worst] for name, (_, p50, worst) in got.items()}}
+    return {
+        "sender": sender,
+        "receiver": receiver,
+        "rate_hz": rate,
+        "frames": frames,
+        **{f"{name}_received": n for name, (n, _, _) in got.items()},
+        **{f"{name}_delay_p50_max_ms": [p50, worst] for name, (_, p50, worst) in got.items()},
+    }
 
 
 def main() -> int:

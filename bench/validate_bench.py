@@ -15,6 +15,7 @@ memory. The process is pinned to one CPU and OpenCV to one
 thread; the load average is printed because p99 wall time on a shared machine
 measures the neighbours as much as this code.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -71,12 +72,15 @@ def run(validator: FrameValidator, labels: np.ndarray, tile, poses, **kwargs) ->
     return run_alternating(validator, labels, tile, poses, [kwargs])[0]
 
 
-def run_alternating(validator: FrameValidator, labels: np.ndarray, tile, poses,
-                    configs: list[dict]) -> list[dict[str, np.ndarray]]:
+def run_alternating(
+    validator: FrameValidator, labels: np.ndarray, tile, poses, configs: list[dict]
+) -> list[dict[str, np.ndarray]]:
     """Each pose validated once per configuration (keyword sets) in turn: one table per configuration, measured
     under the same load."""
-    steps = [{"warp": [], "raster": [], "metrics": [], "attribution": [], "overlay": [], "wall": [], "cpu": []}
-             for _ in configs]
+    steps = [
+        {"warp": [], "raster": [], "metrics": [], "attribution": [], "overlay": [], "wall": [], "cpu": []}
+        for _ in configs
+    ]
     for pose in poses:
         for config, table in zip(configs, steps):
             cpu = time.thread_time()
@@ -85,9 +89,15 @@ def run_alternating(validator: FrameValidator, labels: np.ndarray, tile, poses,
             wall = 1e3 * (time.perf_counter() - start)
             cpu = 1e3 * (time.thread_time() - cpu)
             t = result.timing
-            for name, value in (("warp", t.warp_ms), ("raster", t.raster_ms), ("metrics", t.metrics_ms),
-                                ("attribution", t.attribution_ms), ("overlay", t.overlay_ms), ("wall", wall),
-                                ("cpu", cpu)):
+            for name, value in (
+                ("warp", t.warp_ms),
+                ("raster", t.raster_ms),
+                ("metrics", t.metrics_ms),
+                ("attribution", t.attribution_ms),
+                ("overlay", t.overlay_ms),
+                ("wall", wall),
+                ("cpu", cpu),
+            ):
                 table[name].append(value)
     return [{name: np.array(values) for name, values in table.items()} for table in steps]
 
@@ -101,8 +111,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=400)
     parser.add_argument("--map", type=Path, default=SHARED / "osm" / "darmstadt-luisenplatz.osm.pbf")
-    parser.add_argument("--labels", type=Path,
-                        default=SHARED / "cityscapes" / "pidnet_predictions" / "frankfurt_000000_002196_leftImg8bit.png")
+    parser.add_argument(
+        "--labels",
+        type=Path,
+        default=SHARED / "cityscapes" / "pidnet_predictions" / "frankfurt_000000_002196_leftImg8bit.png",
+    )
     parser.add_argument("--bev", type=BevGrid.parse, default=BevGrid())
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
@@ -118,8 +131,10 @@ def main() -> int:
             start = time.perf_counter()
             labels = decode_labels(rgb, "color")
             decode_ms.append(1e3 * (time.perf_counter() - start))
-        print(f"colour decode 2048×1024: p50 {np.percentile(decode_ms, 50):.2f} ms, "
-              f"p99 {np.percentile(decode_ms, 99):.2f} ms")
+        print(
+            f"colour decode 2048×1024: p50 {np.percentile(decode_ms, 50):.2f} ms, "
+            f"p99 {np.percentile(decode_ms, 99):.2f} ms"
+        )
         source = f"PIDNet prediction {args.labels.name}"
     else:
         labels = synthetic_labels(cam)
@@ -130,9 +145,11 @@ def main() -> int:
     lon0, lat0, lon1, lat1 = roads.bbox
     tile = roads.tile(0.5 * (lat0 + lat1), 0.5 * (lon0 + lon1), 300.0)
     poses = poses_along(tile, args.frames)
-    print(f"labels: {source}, {labels.shape[1]}×{labels.shape[0]} labelIds; map: {args.map.name}, "
-          f"{len(tile)} roads in a 300 m tile; {args.frames} frames; grid {args.bev} = "
-          f"{args.bev.rows}×{args.bev.cols} cells; one core, cv2 threads {cv2.getNumThreads()}")
+    print(
+        f"labels: {source}, {labels.shape[1]}×{labels.shape[0]} labelIds; map: {args.map.name}, "
+        f"{len(tile)} roads in a 300 m tile; {args.frames} frames; grid {args.bev} = "
+        f"{args.bev.rows}×{args.bev.cols} cells; one core, cv2 threads {cv2.getNumThreads()}"
+    )
 
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     start = time.perf_counter()
@@ -155,21 +172,33 @@ def main() -> int:
     report("BEV overlay", bev)
     report("BEV + camera overlay", both)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak Python allocations per validate call: {peak_plain / 1e6:.2f} MB (no overlay), "
-          f"{peak_bev / 1e6:.2f} MB (BEV overlay); process peak RSS {rss:.0f} MB "
-          f"({rss - rss_before:+.0f} MB from set-up and the run)")
+    print(
+        f"peak Python allocations per validate call: {peak_plain / 1e6:.2f} MB (no overlay), "
+        f"{peak_bev / 1e6:.2f} MB (BEV overlay); process peak RSS {rss:.0f} MB "
+        f"({rss - rss_before:+.0f} MB from set-up and the run)"
+    )
     dice = [validator.validate(labels, tile, p).metrics.dice for p in poses[:50]]
-    print(f"sanity: dice over the first 50 poses (prediction and map do not belong together): "
-          f"median {np.nanmedian(dice):.3f}, NaN {int(np.sum(np.isnan(dice)))}")
+    print(
+        f"sanity: dice over the first 50 poses (prediction and map do not belong together): "
+        f"median {np.nanmedian(dice):.3f}, NaN {int(np.sum(np.isnan(dice)))}"
+    )
     added = {clock: np.percentile(attributed[clock], 50) - np.percentile(plain[clock], 50) for clock in ("wall", "cpu")}
-    print(f"attribution adds p50 {added['wall']:+.3f} ms wall, {added['cpu']:+.3f} ms CPU "
-          f"(x{np.percentile(attributed['cpu'], 50) / np.percentile(plain['cpu'], 50):.2f} of the plain call's CPU); "
-          f"target ≤ 1 ms p50:", "met" if max(added.values()) <= 1.0 else "NOT met")
+    print(
+        f"attribution adds p50 {added['wall']:+.3f} ms wall, {added['cpu']:+.3f} ms CPU "
+        f"(x{np.percentile(attributed['cpu'], 50) / np.percentile(plain['cpu'], 50):.2f} of the plain call's CPU); "
+        f"target ≤ 1 ms p50:",
+        "met" if max(added.values()) <= 1.0 else "NOT met",
+    )
     for clock in ("wall", "cpu"):
-        ok = (np.percentile(plain[clock], 50) <= 5 and np.percentile(plain[clock], 99) <= 10
-              and np.percentile(bev[clock], 99) <= 12)
-        print(f"targets (p50 ≤ 5 ms, p99 ≤ 10 ms without overlays, p99 ≤ 12 ms with the BEV overlay), {clock}:",
-              "met" if ok else "NOT met")
+        ok = (
+            np.percentile(plain[clock], 50) <= 5
+            and np.percentile(plain[clock], 99) <= 10
+            and np.percentile(bev[clock], 99) <= 12
+        )
+        print(
+            f"targets (p50 ≤ 5 ms, p99 ≤ 10 ms without overlays, p99 ≤ 12 ms with the BEV overlay), {clock}:",
+            "met" if ok else "NOT met",
+        )
     print(f"load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     return 0 if math.isfinite(np.percentile(plain["wall"], 50)) else 1
 

@@ -16,6 +16,7 @@
 
     python bench/write_bench.py [--mb 600] [--rate 450] [--frames 80] [--dir bench-output-folder]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -120,8 +121,9 @@ def writer_ms(folder: Path, kind: str) -> float:
         before = resource.getrusage(resource.RUSAGE_SELF)
         if kind.startswith("mcap"):
             out = DirectFile(target)
-            writer = Writer(out, compression=CompressionType.NONE, enable_crcs=True,
-                            enable_data_crcs=kind == "mcap+data")
+            writer = Writer(
+                out, compression=CompressionType.NONE, enable_crcs=True, enable_data_crcs=kind == "mcap+data"
+            )
             writer.start("ros2", "bench")
             schema = writer.register_schema(msgs.IMAGE, "ros2msg", msgs.type_description(msgs.IMAGE)[0].encode())
             channels = [writer.register_channel(f"/t{k}", "cdr", schema) for k in range(len(payloads))]
@@ -133,8 +135,9 @@ def writer_ms(folder: Path, kind: str) -> float:
         else:
             writer = BagWriter(target)
             description = msgs.type_description(msgs.IMAGE)
-            channels = [writer.add_topic(f"/t{k}", msgs.IMAGE, [msgs.SENSOR_QOS], *description)
-                        for k in range(len(payloads))]
+            channels = [
+                writer.add_topic(f"/t{k}", msgs.IMAGE, [msgs.SENSOR_QOS], *description) for k in range(len(payloads))
+            ]
             for frame in range(WRITER_FRAMES):
                 for channel, data, crc in zip(channels, payloads, crcs):
                     writer.write(channel, frame, data, crc if kind == "ours, CRCs given" else None)
@@ -165,18 +168,24 @@ def main() -> None:
         target.unlink()
         direct = write_cost(target, args.mb, direct=True)
         target.unlink()
-        print(f"kernel CPU per MB written: buffered into fresh pages {fresh:.2f} ms, into just-freed pages "
-              f"{reused:.2f} ms, O_DIRECT {direct:.3f} ms")
+        print(
+            f"kernel CPU per MB written: buffered into fresh pages {fresh:.2f} ms, into just-freed pages "
+            f"{reused:.2f} ms, O_DIRECT {direct:.3f} ms"
+        )
         alone = decode_ms(args.frames, None, args.rate)
         beside = decode_ms(args.frames, target, args.rate)
-        print(f"two PNG decoders: {alone:.2f} ms per PNG alone, {beside:.2f} ms beside an O_DIRECT writer at "
-              f"{args.rate:.0f} MB/s ({100 * (beside / alone - 1):+.1f} %)")
+        print(
+            f"two PNG decoders: {alone:.2f} ms per PNG alone, {beside:.2f} ms beside an O_DIRECT writer at "
+            f"{args.rate:.0f} MB/s ({100 * (beside / alone - 1):+.1f} %)"
+        )
         keep_freed_buffers()  # as in the converter's parent
         kinds = ("mcap", "mcap+data", "ours", "ours, CRCs given")
         costs = {kind: writer_ms(Path(tmp), kind) for kind in kinds}
-        print("CPU per frame written (6 + 2 + 2 MiB and 5 small messages): "
-              f"mcap Writer {costs['mcap']:.1f} ms (with the data CRC {costs['mcap+data']:.1f} ms), "
-              f"BagWriter {costs['ours']:.1f} ms ({costs['ours, CRCs given']:.1f} ms given the images' CRCs)")
+        print(
+            "CPU per frame written (6 + 2 + 2 MiB and 5 small messages): "
+            f"mcap Writer {costs['mcap']:.1f} ms (with the data CRC {costs['mcap+data']:.1f} ms), "
+            f"BagWriter {costs['ours']:.1f} ms ({costs['ours, CRCs given']:.1f} ms given the images' CRCs)"
+        )
 
 
 if __name__ == "__main__":

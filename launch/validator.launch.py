@@ -8,6 +8,7 @@ only the parameters it changes (the node reads its defaults from the shipped
 file either way). The four inputs are remapped to the topics given, each
 defaulting to the node's own name for it.
 """
+
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
@@ -28,8 +29,10 @@ def generate_launch_description() -> LaunchDescription:
     arguments = [
         DeclareLaunchArgument("map_file", description="road map: .osm, .osm.pbf or a road index (mapval map index)"),
         DeclareLaunchArgument(
-            "params_file", description="parameters file of the node",
-            default_value=PathJoinSubstitution([FindPackageShare("mapval_ros"), "config", "validator.yaml"])),
+            "params_file",
+            description="parameters file of the node",
+            default_value=PathJoinSubstitution([FindPackageShare("mapval_ros"), "config", "validator.yaml"]),
+        ),
         *(DeclareLaunchArgument(name, default_value=name, description=text) for name, text in INPUTS.items()),
     ]
     node = Node(
@@ -38,8 +41,10 @@ def generate_launch_description() -> LaunchDescription:
         name="mapval_validator",
         output="screen",
         # A file name is a string whatever it looks like (YAML would read "2024" as a number).
-        parameters=[LaunchConfiguration("params_file"),
-                    {"map_file": ParameterValue(LaunchConfiguration("map_file"), value_type=str)}],
+        parameters=[
+            LaunchConfiguration("params_file"),
+            {"map_file": ParameterValue(LaunchConfiguration("map_file"), value_type=str)},
+        ],
         remappings=[(name, LaunchConfiguration(name)) for name in INPUTS],
     )
     return LaunchDescription([*arguments, node])

@@ -1,4 +1,5 @@
 """``python -m mapval_ros`` is the ``mapval`` command."""
+
 import signal
 import sys
 

@@ -4,6 +4,7 @@ REP-103: the local frame is ENU (x east, y north, metres); yaw is counter-clockw
 from east, in radians. GNSS headings (Cityscapes ``gpsHeading``) are compass
 degrees, clockwise from north. Every conversion between these lives here.
 """
+
 from __future__ import annotations
 
 import math
@@ -65,7 +66,7 @@ def ground_distance_m(lat0: float, lon0: float, lat1: float, lon1: float) -> flo
     """
     mean = math.radians(0.5 * (lat0 + lat1))
     w = 1.0 - _WGS84_E2 * math.sin(mean) ** 2
-    north = math.radians(lat1 - lat0) * _WGS84_A * (1.0 - _WGS84_E2) / w ** 1.5
+    north = math.radians(lat1 - lat0) * _WGS84_A * (1.0 - _WGS84_E2) / w**1.5
     east = math.radians(lon1 - lon0) * _WGS84_A / math.sqrt(w) * math.cos(mean)
     return math.hypot(east, north)
 

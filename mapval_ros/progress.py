@@ -3,6 +3,7 @@
 It draws only when the stream is a terminal, so logs and CI output stay clean;
 the caller prints its own summary at the end either way.
 """
+
 from __future__ import annotations
 
 import sys
@@ -44,8 +45,10 @@ class Progress:
             width = 24
             filled = int(width * self.count / self.total)
             eta = (self.total - self.count) / rate if rate > 0 else float("nan")
-            text = (f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.count}/{self.total} "
-                    f"{rate:.1f} {self.unit}/s eta {eta:.0f}s {note}")
+            text = (
+                f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.count}/{self.total} "
+                f"{rate:.1f} {self.unit}/s eta {eta:.0f}s {note}"
+            )
         else:
             text = f"\r{self.label} {self.count} {self.unit} {rate:.1f} {self.unit}/s {note}"
         self.stream.write(text[:160].ljust(80))

@@ -4,6 +4,7 @@ One copy lives in the source tree's ``config/``. A ROS install (colcon) puts it
 in ``share/mapval_ros/config``; a wheel carries it as package data in
 ``mapval_ros/config``; an editable install reads the source tree itself.
 """
+
 from __future__ import annotations
 
 import sys

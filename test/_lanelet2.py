@@ -6,6 +6,7 @@ at :data:`ORIGIN`), ways and ``type=lanelet`` relations, and writes OSM XML.
 :func:`reference_lanelets` reads a real Lanelet2 file with the standard library
 alone (no Lanelet2, no mapval), to check the reader's figures against.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,8 +27,11 @@ LANE_WIDTH_M = 3.5
 CROSSING_WIDTH_M = 4.0
 CROSSING_HALF_LENGTH_M = 20.0
 #: Two 3.5 m lanes over 200 m, and a 4 m crossing road 40 m long that overlaps them over its 7 m middle.
-TWO_LANE_AREA_M2 = (ROAD_LENGTH_M * 2 * LANE_WIDTH_M + 2 * CROSSING_HALF_LENGTH_M * CROSSING_WIDTH_M
-                    - 2 * LANE_WIDTH_M * CROSSING_WIDTH_M)
+TWO_LANE_AREA_M2 = (
+    ROAD_LENGTH_M * 2 * LANE_WIDTH_M
+    + 2 * CROSSING_HALF_LENGTH_M * CROSSING_WIDTH_M
+    - 2 * LANE_WIDTH_M * CROSSING_WIDTH_M
+)
 #: The 1.5 m bicycle lane beside them adds its area outside the crossing, which runs over it too.
 BICYCLE_LANE_AREA_M2 = (ROAD_LENGTH_M - CROSSING_WIDTH_M) * 1.5
 
@@ -130,9 +134,13 @@ def two_lane_road() -> TwoLaneRoad:
     h, c = CROSSING_HALF_LENGTH_M, 0.5 * CROSSING_WIDTH_M
     crossing_left = m.line([(100.0 - c, -h), (100.0 - c, 0.0), (100.0 - c, h)])
     crossing_right = m.line([(100.0 + c, h), (100.0 + c, 0.0), (100.0 + c, -h)])
-    return TwoLaneRoad(m, east=m.lanelet(north, middle), west=m.lanelet(south, middle_back),
-                       crossing=m.lanelet(crossing_left, crossing_right),
-                       bicycle=m.lanelet(kerb, north_again, subtype="bicycle_lane"))
+    return TwoLaneRoad(
+        m,
+        east=m.lanelet(north, middle),
+        west=m.lanelet(south, middle_back),
+        crossing=m.lanelet(crossing_left, crossing_right),
+        bicycle=m.lanelet(kerb, north_again, subtype="bicycle_lane"),
+    )
 
 
 def rectangle(x0: float, y0: float, x1: float, y1: float) -> shapely.Polygon:
@@ -151,10 +159,16 @@ def reference_lanelets(path: Path) -> list[ReferenceLanelet]:
     """Every ``type=lanelet`` relation of an OSM XML file, its polygon from lat/lon: left bound, then the right
     bound reversed, the right bound first turned round where its start is nearer the left bound's end."""
     root = ET.parse(path).getroot()
-    nodes = {int(n.get("id")): (float(n.get("lon")), float(n.get("lat"))) for n in root.iter("node")
-             if n.get("action") != "delete"}
-    ways = {int(w.get("id")): [int(nd.get("ref")) for nd in w.iter("nd")] for w in root.iter("way")
-            if w.get("action") != "delete"}
+    nodes = {
+        int(n.get("id")): (float(n.get("lon")), float(n.get("lat")))
+        for n in root.iter("node")
+        if n.get("action") != "delete"
+    }
+    ways = {
+        int(w.get("id")): [int(nd.get("ref")) for nd in w.iter("nd")]
+        for w in root.iter("way")
+        if w.get("action") != "delete"
+    }
     out = []
     for rel in root.iter("relation"):
         tags = {t.get("k"): t.get("v") for t in rel.iter("tag")}
@@ -163,8 +177,9 @@ def reference_lanelets(path: Path) -> list[ReferenceLanelet]:
         roles = {m.get("role"): int(m.get("ref")) for m in rel.iter("member")}
         left = [nodes[i] for i in ways[roles["left"]]]
         right = [nodes[i] for i in ways[roles["right"]]]
-        if (math.dist(left[0], right[-1]) + math.dist(left[-1], right[0])
-                < math.dist(left[0], right[0]) + math.dist(left[-1], right[-1])):
+        if math.dist(left[0], right[-1]) + math.dist(left[-1], right[0]) < math.dist(left[0], right[0]) + math.dist(
+            left[-1], right[-1]
+        ):
             right = right[::-1]
         ring = left + right[::-1]
         out.append(ReferenceLanelet(int(rel.get("id")), tags.get("subtype"), shapely.Polygon(ring), tuple(ring)))

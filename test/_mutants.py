@@ -7,6 +7,7 @@ required key), so a run that still produces numbers from it is a bug; False when
 the mutant may be harmless (a flipped bit in an ancillary PNG chunk, a changed
 digit of a latitude).
 """
+
 from __future__ import annotations
 
 import gzip
@@ -20,8 +21,24 @@ import numpy as np
 #: Values that no numeric field of a Cityscapes JSON can hold.
 IMPOSSIBLE = [1e308, -1e308, float("nan"), float("inf"), "abc", "", None, True, [], {}, [1.0], "12.5"]
 #: XML attribute values to put where a number or a time belongs.
-XML_JUNK = [b"abc", b"nan", b"inf", b"-inf", b"95", b"-181", b"1e308", b"", b"0", b"-1", b"99999999999999999999",
-            b"2015-13-45T25:61:00Z", b"\xff\xfe", b"&amp;", b"1,5", b"   "]
+XML_JUNK = [
+    b"abc",
+    b"nan",
+    b"inf",
+    b"-inf",
+    b"95",
+    b"-181",
+    b"1e308",
+    b"",
+    b"0",
+    b"-1",
+    b"99999999999999999999",
+    b"2015-13-45T25:61:00Z",
+    b"\xff\xfe",
+    b"&amp;",
+    b"1,5",
+    b"   ",
+]
 
 
 def mutate_bytes(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
@@ -37,21 +54,21 @@ def mutate_bytes(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
         for _ in range(rng.randint(1, 8)):
             data[rng.randrange(n)] ^= 1 << rng.randrange(8)
     elif kind == "overwrite":
-        data[at:at + size] = rng.randbytes(size)
+        data[at : at + size] = rng.randbytes(size)
     elif kind == "insert":
         data[at:at] = rng.randbytes(size)
     elif kind == "delete":
-        del data[at:at + size]
+        del data[at : at + size]
     elif kind == "repeat":
-        data[at:at] = data[at:at + size]
+        data[at:at] = data[at : at + size]
     elif kind == "truncate":
-        del data[rng.randrange(n):]
+        del data[rng.randrange(n) :]
     else:
         other = rng.randrange(n)
         a, b = sorted((at, other))
         size = min(size, b - a, n - b)
         if size > 0:
-            data[a:a + size], data[b:b + size] = data[b:b + size], data[a:a + size]
+            data[a : a + size], data[b : b + size] = data[b : b + size], data[a : a + size]
     return bytes(data), False
 
 
@@ -67,15 +84,15 @@ def mutate_osm_xml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
         if matches:
             m = rng.choice(matches)
             value = rng.choice(XML_JUNK + [m.group(3)[::-1], m.group(3) + m.group(3)])
-            return data[:m.start(3)] + value + data[m.end(3):], False
+            return data[: m.start(3)] + value + data[m.end(3) :], False
     elif kind.startswith("element"):
         matches = list(_ELEMENT.finditer(data))
         if matches:
             m = rng.choice(matches)
-            element = data[m.start():m.end()]
+            element = data[m.start() : m.end()]
             if kind == "element_repeat":
-                return data[:m.end()] + element + data[m.end():], False
-            rest = data[:m.start()] + data[m.end():]
+                return data[: m.end()] + element + data[m.end() :], False
+            rest = data[: m.start()] + data[m.end() :]
             if kind == "element_drop":
                 return rest, False
             to = rng.choice(list(_ELEMENT.finditer(rest)) or [m]).start()
@@ -99,8 +116,8 @@ def pbf_blocks(data: bytes) -> list[bytes] | None:
     blocks, at = [], 0
     try:
         while at < len(data):
-            size = int.from_bytes(data[at:at + 4], "big")
-            header, i, datasize = data[at + 4:at + 4 + size], 0, None
+            size = int.from_bytes(data[at : at + 4], "big")
+            header, i, datasize = data[at + 4 : at + 4 + size], 0, None
             while i < len(header):  # BlobHeader fields; datasize is field 3, a varint
                 tag, i = _varint(header, i)
                 if tag & 7 == 0:
@@ -198,14 +215,17 @@ def mutate_label_png(data: bytes, rng: random.Random, valid_max: int = 33) -> tu
     if kind == "foreign_ids":
         image = image.copy()
         y, x = rng.randrange(h), rng.randrange(w)
-        image[y:y + rng.randint(1, 20), x:x + rng.randint(1, 20)] = rng.randint(valid_max + 1, 254)
+        image[y : y + rng.randint(1, 20), x : x + rng.randint(1, 20)] = rng.randint(valid_max + 1, 254)
         corrupt = True
     elif kind == "resize":
-        size = (max(1, w + rng.choice([-1, 1]) * rng.randint(1, w // 2)), max(1, h + rng.choice([-1, 1]) * rng.randint(1, h // 2)))
+        size = (
+            max(1, w + rng.choice([-1, 1]) * rng.randint(1, w // 2)),
+            max(1, h + rng.choice([-1, 1]) * rng.randint(1, h // 2)),
+        )
         image = cv2.resize(image, size, interpolation=cv2.INTER_NEAREST)
         corrupt = True  # the ground truth no longer matches its camera image
     elif kind == "crop":
-        image = image[rng.randrange(h // 2):, rng.randrange(1, w // 2):]
+        image = image[rng.randrange(h // 2) :, rng.randrange(1, w // 2) :]
         corrupt = True
     else:
         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image
@@ -215,8 +235,24 @@ def mutate_label_png(data: bytes, rng: random.Random, valid_max: int = 33) -> tu
 
 
 #: Values a damaged metadata.yaml holds instead of the right one.
-JUNK = ["abc", "-1", "1e400", "99999999999999999999999", "[", "{a: b", "null", "''", "/bad topic", "\"\\x00\"",
-        "sensor_msgs/msg/Nope", "!!python/object:os.system", "*alias", "- - -", "&a [*a]", "\t"]
+JUNK = [
+    "abc",
+    "-1",
+    "1e400",
+    "99999999999999999999999",
+    "[",
+    "{a: b",
+    "null",
+    "''",
+    "/bad topic",
+    '"\\x00"',
+    "sensor_msgs/msg/Nope",
+    "!!python/object:os.system",
+    "*alias",
+    "- - -",
+    "&a [*a]",
+    "\t",
+]
 
 
 def mutate_mcap(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
@@ -234,18 +270,19 @@ def mutate_mcap(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
         size = len(out)
         if size == 0:
             break
-        where = rng.choice([rng.randrange(min(size, 4096)), rng.randrange(max(0, size - 8192), size),
-                            rng.randrange(size)])
+        where = rng.choice(
+            [rng.randrange(min(size, 4096)), rng.randrange(max(0, size - 8192), size), rng.randrange(size)]
+        )
         kind = rng.choice(["flip", "flip", "set8", "zero", "duplicate", "truncate"])
         if kind == "flip":
             out[where] ^= rng.randint(1, 255)
         elif kind == "set8":
-            out[where:where + 8] = rng.getrandbits(64).to_bytes(8, "little")
+            out[where : where + 8] = rng.getrandbits(64).to_bytes(8, "little")
         elif kind == "zero":
             length = rng.randint(1, 64)
-            out[where:where + length] = bytes(len(out[where:where + length]))
+            out[where : where + length] = bytes(len(out[where : where + length]))
         elif kind == "duplicate":
-            out[where:where] = out[rng.randrange(size):][:rng.randint(1, 4096)]
+            out[where:where] = out[rng.randrange(size) :][: rng.randint(1, 4096)]
         else:
             del out[where:]
     return bytes(out), False
@@ -264,14 +301,14 @@ def mutate_metadata_yaml(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
         kind = rng.choice(["value", "value", "drop", "repeat", "truncate", "flip"])
         if kind == "value":
             head, sep, _ = lines[k].partition(": ")
-            indent = lines[k][:len(lines[k]) - len(lines[k].lstrip())]
+            indent = lines[k][: len(lines[k]) - len(lines[k].lstrip())]
             lines[k] = (head + sep if sep else indent + "- ") + rng.choice(JUNK) + "\n"
         elif kind == "drop":
             del lines[k]
         elif kind == "repeat":
             lines.insert(k, lines[k])
         elif kind == "truncate":
-            lines[k:] = [lines[k][:rng.randint(0, len(lines[k]))]]
+            lines[k:] = [lines[k][: rng.randint(0, len(lines[k]))]]
         elif lines[k]:
             raw = bytearray(lines[k].encode("utf-8", errors="surrogateescape"))
             raw[rng.randrange(len(raw))] ^= rng.randint(1, 255)

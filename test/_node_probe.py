@@ -5,6 +5,7 @@ a perception stack would, and collects /diagnostics and the overlays. Every wait
 is for a condition with a timeout (discovery, a diagnostic with a given stamp),
 never a fixed sleep.
 """
+
 from __future__ import annotations
 
 import array
@@ -46,8 +47,18 @@ os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds
 
 CALIBRATION = EXAMPLE_CALIBRATION["intrinsic"]
 EXTRINSIC = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "baseline"}
-REMAPS = ["-r", "segmentation:=/probe/segmentation", "-r", "camera_info:=/probe/camera_info",
-          "-r", "fix:=/probe/fix", "-r", "heading:=/probe/heading", "-r", "image:=/probe/image"]
+REMAPS = [
+    "-r",
+    "segmentation:=/probe/segmentation",
+    "-r",
+    "camera_info:=/probe/camera_info",
+    "-r",
+    "fix:=/probe/fix",
+    "-r",
+    "heading:=/probe/heading",
+    "-r",
+    "image:=/probe/image",
+]
 VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
 INPUTS = status_name(NODE_NAME, INPUTS_TASK)
 
@@ -99,12 +110,14 @@ def image_msg(stamp: float, labels: np.ndarray, encoding: str = "mono8") -> Imag
 
 
 def ros_env() -> dict[str, str]:
-    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_PYTHON_CHECK_FIELDS="1",
-                PYTHONUNBUFFERED="1")
+    return dict(
+        os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_PYTHON_CHECK_FIELDS="1", PYTHONUNBUFFERED="1"
+    )
 
 
-def start_node(map_file: Path | str | None, *params: str, log: Path, params_file: Path | None = None,
-               remaps: list[str] = REMAPS) -> subprocess.Popen:
+def start_node(
+    map_file: Path | str | None, *params: str, log: Path, params_file: Path | None = None, remaps: list[str] = REMAPS
+) -> subprocess.Popen:
     """``mapval node`` in its own process with the probe's remaps, a parameters file and extra ``-p`` parameters
     (no --map for None)."""
     args = [sys.executable, "-m", "mapval_ros", "node", *(["--map", str(map_file)] if map_file is not None else [])]
@@ -129,8 +142,9 @@ def stop_node(proc: subprocess.Popen) -> int:
 class Probe:
     """Publishes the node's inputs and records its outputs, spinning on its own thread."""
 
-    def __init__(self, name: str = "probe", reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE,
-                 overlays: bool = True) -> None:
+    def __init__(
+        self, name: str = "probe", reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE, overlays: bool = True
+    ) -> None:
         """``overlays``: subscribe to both overlays (the node draws them only while someone does)."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -147,8 +161,9 @@ class Probe:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=200))
         if overlays:
             self.node.create_subscription(Image, f"/{NODE_NAME}/overlay", lambda m: self._on_overlay("bev", m), 10)
-            self.node.create_subscription(Image, f"/{NODE_NAME}/overlay_camera",
-                                          lambda m: self._on_overlay("camera", m), 10)
+            self.node.create_subscription(
+                Image, f"/{NODE_NAME}/overlay_camera", lambda m: self._on_overlay("camera", m), 10
+            )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -182,9 +197,15 @@ class Probe:
     def wait_for_node(self, timeout: float = 30.0, overlays: bool = True) -> None:
         """Discovery: every input matched by the node and its outputs matched by us."""
         pubs = [self.pub_seg, self.pub_info, self.pub_fix, self.pub_heading]
-        self.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs)
-                  and (not overlays or self.node.count_publishers(f"/{NODE_NAME}/overlay") > 0)
-                  and self.node.count_publishers("/diagnostics") > 0, timeout, "the node's topics to match")
+        self.wait(
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in pubs)
+                and (not overlays or self.node.count_publishers(f"/{NODE_NAME}/overlay") > 0)
+                and self.node.count_publishers("/diagnostics") > 0
+            ),
+            timeout,
+            "the node's topics to match",
+        )
 
     def send_pose(self, stamp: float, pose: GeoPose) -> None:
         self.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
@@ -209,8 +230,9 @@ class Probe:
         self.pub_seg.publish(image_msg(stamp, labels))
         return self.diagnostic_at(stamp)
 
-    def send_until_validated(self, stamps: Callable[[], float], labels: np.ndarray, pose: GeoPose,
-                             attempts: int = 40) -> tuple[float, DiagnosticArray]:
+    def send_until_validated(
+        self, stamps: Callable[[], float], labels: np.ndarray, pose: GeoPose, attempts: int = 40
+    ) -> tuple[float, DiagnosticArray]:
         """Send the frame (a new stamp each time) until it is validated, always at the pose of its own stamp.
 
         Topics are not ordered against each other: a first frame may overtake the first camera_info, and
@@ -241,8 +263,14 @@ class Probe:
 
 
 @contextmanager
-def node_and_probe(map_file: Path | str | None, *params: str, log: Path, name: str,
-                   params_file: Path | None = None, overlays: bool = True) -> Iterator[Probe]:
+def node_and_probe(
+    map_file: Path | str | None,
+    *params: str,
+    log: Path,
+    name: str,
+    params_file: Path | None = None,
+    overlays: bool = True,
+) -> Iterator[Probe]:
     """``mapval node`` in its own process and a :class:`Probe` matched with it.
 
     After the body the node must still be running, and it must stop cleanly (exit 0) on SIGINT.
@@ -268,8 +296,14 @@ def status_of(array: DiagnosticArray, name: str):
 class TownFrames:
     """The synthetic town's map (or the given map) and ray-cast label frames at poses on its roads (labelIds)."""
 
-    def __init__(self, directory: Path, count: int = 3, size: tuple[int, int] = (512, 256), seed: int = 3,
-                 map_file: Path | None = None) -> None:
+    def __init__(
+        self,
+        directory: Path,
+        count: int = 3,
+        size: tuple[int, int] = (512, 256),
+        seed: int = 3,
+        map_file: Path | None = None,
+    ) -> None:
         from mapval_ros.map import open_map
         from mapval_ros.synth.generate import sample_poses, whole_map_tile
         from mapval_ros.synth.raycast import render

@@ -1,4 +1,5 @@
 """Small hand-written OpenStreetMap files for the tests: real OSM XML, opened by the project's own reader."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -10,17 +11,30 @@ import numpy as np
 from mapval_ros.geo import LocalFrame
 
 
-def write_osm(path: Path, nodes: dict[int, tuple[float, float]], ways: list[tuple[int, list[int], dict]],
-              relations: list[tuple[int, list[tuple[int, str]], dict]] = ()) -> Path:
+def write_osm(
+    path: Path,
+    nodes: dict[int, tuple[float, float]],
+    ways: list[tuple[int, list[int], dict]],
+    relations: list[tuple[int, list[tuple[int, str]], dict]] = (),
+) -> Path:
     """An OSM XML file: nodes {id: (lat, lon)}, ways [(id, node ids, tags)], relations [(id, [(way id, role)], tags)]."""
+
     def tags(t: dict) -> str:
         return "".join(f"<tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in t.items())
+
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="test">']
     lines += [f'<node id="{i}" version="1" lat="{lat!r}" lon="{lon!r}"/>' for i, (lat, lon) in nodes.items()]
-    lines += [f'<way id="{i}" version="1">' + "".join(f'<nd ref="{n}"/>' for n in nds) + tags(t) + "</way>"
-              for i, nds, t in ways]
-    lines += [f'<relation id="{i}" version="1">' + "".join(f'<member type="way" ref="{w}" role="{r}"/>' for w, r in members)
-              + tags(t) + "</relation>" for i, members, t in relations]
+    lines += [
+        f'<way id="{i}" version="1">' + "".join(f'<nd ref="{n}"/>' for n in nds) + tags(t) + "</way>"
+        for i, nds, t in ways
+    ]
+    lines += [
+        f'<relation id="{i}" version="1">'
+        + "".join(f'<member type="way" ref="{w}" role="{r}"/>' for w, r in members)
+        + tags(t)
+        + "</relation>"
+        for i, members, t in relations
+    ]
     lines.append("</osm>")
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
@@ -30,8 +44,15 @@ def write_osm(path: Path, nodes: dict[int, tuple[float, float]], ways: list[tupl
 CROSSROADS = ((0.0, -300.0), (0.0, 0.0), (0.0, 300.0), (-300.0, 0.0), (300.0, 0.0))
 
 
-def local_roads(path: Path, lat: float, lon: float, points: Sequence[tuple[float, float]],
-                ways: Sequence[Sequence[int]], width: float | str, highway: str = "residential") -> Path:
+def local_roads(
+    path: Path,
+    lat: float,
+    lon: float,
+    points: Sequence[tuple[float, float]],
+    ways: Sequence[Sequence[int]],
+    width: float | str,
+    highway: str = "residential",
+) -> Path:
     """Ways of ``width`` m through ``points`` given in metres (east, north) of (lat, lon); node ids count from 1."""
     east, north = np.array(points, dtype=float).T
     lats, lons = LocalFrame(lat, lon).to_geodetic(east, north)
@@ -61,6 +82,7 @@ _MEMBER_TYPE = {"n": "node", "w": "way", "r": "relation"}
 
 def _xml(objects: tuple[list[dict], list[dict], list[dict]], q: str, generator: str, extra: str = "") -> str:
     """OSM XML with attribute quote ``q`` (CGImap writes ", JOSM ')."""
+
     def attrs(o: dict, *keys: str) -> str:
         out = [f"id={q}{o['id']}{q}"]
         if "action" in o:
@@ -75,7 +97,10 @@ def _xml(objects: tuple[list[dict], list[dict], list[dict]], q: str, generator: 
         return "".join(f"\n    <tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in o["tags"].items())
 
     nodes, ways, relations = objects
-    lines = [f"<?xml version={q}1.0{q} encoding={q}UTF-8{q}?>", f"<osm version={q}0.6{q} generator={q}{generator}{q}{extra}>"]
+    lines = [
+        f"<?xml version={q}1.0{q} encoding={q}UTF-8{q}?>",
+        f"<osm version={q}0.6{q} generator={q}{generator}{q}{extra}>",
+    ]
     for n in nodes:
         body = tags(n)
         lines.append(f"  <node {attrs(n, 'lat', 'lon')}" + (f">{body}\n  </node>" if body else "/>"))
@@ -83,8 +108,10 @@ def _xml(objects: tuple[list[dict], list[dict], list[dict]], q: str, generator: 
         nds = "".join(f"\n    <nd ref={q}{r}{q}/>" for r in w["nodes"])
         lines.append(f"  <way {attrs(w)}>{nds}{tags(w)}\n  </way>")
     for r in relations:
-        members = "".join(f"\n    <member type={q}{_MEMBER_TYPE[t]}{q} ref={q}{ref}{q} role={quoteattr(role)}/>"
-                          for t, ref, role in r["members"])
+        members = "".join(
+            f"\n    <member type={q}{_MEMBER_TYPE[t]}{q} ref={q}{ref}{q} role={quoteattr(role)}/>"
+            for t, ref, role in r["members"]
+        )
         lines.append(f"  <relation {attrs(r)}>{members}{tags(r)}\n  </relation>")
     lines.append("</osm>")
     return "\n".join(lines) + "\n"
@@ -94,8 +121,15 @@ def write_cgimap_export(source: Path, path: Path, seed: int = 0) -> Path:
     """``source`` as older CGImap versions (openstreetmap.org's Export) write it: nodes, ways, relations, each out of id order."""
     rng = np.random.default_rng(seed)
     objects = tuple([group[i] for i in rng.permutation(len(group))] for group in _xml_objects(source))
-    path.write_text(_xml(objects, '"', "CGImap 0.5.6 (1234 thorn-01.openstreetmap.org)",
-                         ' copyright="OpenStreetMap and contributors"'), encoding="utf-8")
+    path.write_text(
+        _xml(
+            objects,
+            '"',
+            "CGImap 0.5.6 (1234 thorn-01.openstreetmap.org)",
+            ' copyright="OpenStreetMap and contributors"',
+        ),
+        encoding="utf-8",
+    )
     return path
 
 
@@ -136,8 +170,9 @@ def write_josm_file(source: Path, path: Path, seed: int = 0, new_fraction: float
             n = by_id[ref] if ref in by_id else None
             if n is None:
                 continue
-            nodes.append({"id": top_node, "version": 1, "tags": {}, "lat": n["lat"] + 0.001, "lon": n["lon"],
-                          "action": "delete"})
+            nodes.append(
+                {"id": top_node, "version": 1, "tags": {}, "lat": n["lat"] + 0.001, "lon": n["lon"], "action": "delete"}
+            )
             twin_nodes.append(top_node)
         top_way += 1
         ways.append({"id": top_way, "version": 2, "tags": dict(w["tags"]), "nodes": twin_nodes, "action": "delete"})

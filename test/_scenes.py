@@ -1,5 +1,6 @@
 """Hand-built scenes for the validation tests: a tile from shapely polygons, label images ray-cast
 with the camera model (road from the polygons, vertical boxes for cars and walls, sky above)."""
+
 from __future__ import annotations
 
 import math
@@ -14,8 +15,9 @@ from mapval_ros.validation.labels import NAME_TO_ID
 
 LAT, LON = 49.8728, 8.6512  # Darmstadt
 
-ROAD, SIDEWALK, BUILDING, FENCE, SKY, CAR, VEGETATION, EGO = (NAME_TO_ID[name] for name in (
-    "road", "sidewalk", "building", "fence", "sky", "car", "vegetation", "ego vehicle"))
+ROAD, SIDEWALK, BUILDING, FENCE, SKY, CAR, VEGETATION, EGO = (
+    NAME_TO_ID[name] for name in ("road", "sidewalk", "building", "fence", "sky", "car", "vegetation", "ego vehicle")
+)
 
 
 def camera(width: int = 2048, height: int = 1024) -> CameraModel:
@@ -25,8 +27,16 @@ def camera(width: int = 2048, height: int = 1024) -> CameraModel:
 
 def make_tile(polygons: list[shapely.Geometry], radius: float = 300.0) -> MapTile:
     n = len(polygons)
-    return MapTile(LocalFrame(LAT, LON), LAT, LON, radius, np.array(polygons, dtype=object),
-                   np.arange(1, n + 1), np.array(["residential"] * n, dtype=object), RoadSegments.empty())
+    return MapTile(
+        LocalFrame(LAT, LON),
+        LAT,
+        LON,
+        radius,
+        np.array(polygons, dtype=object),
+        np.arange(1, n + 1),
+        np.array(["residential"] * n, dtype=object),
+        RoadSegments.empty(),
+    )
 
 
 def pose_at(tile: MapTile, x: float, y: float, yaw: float) -> GeoPose:
@@ -39,9 +49,14 @@ def vehicle_to_local(x: np.ndarray, y: np.ndarray, px: float, py: float, yaw: fl
     return px + c * x - s * y, py + s * x + c * y
 
 
-def render(cam: CameraModel, road: shapely.Geometry, pose_xy_yaw: tuple[float, float, float],
-           boxes: list[tuple[float, float, float, float, float, int]] = (),
-           off_road: int = SIDEWALK, ground_label=None) -> np.ndarray:
+def render(
+    cam: CameraModel,
+    road: shapely.Geometry,
+    pose_xy_yaw: tuple[float, float, float],
+    boxes: list[tuple[float, float, float, float, float, int]] = (),
+    off_road: int = SIDEWALK,
+    ground_label=None,
+) -> np.ndarray:
     """labelIds seen by ``cam`` for a vehicle at (x, y, yaw) in local metres.
 
     Ground points inside ``road`` (local metres) are road, others ``off_road`` (or
@@ -58,8 +73,11 @@ def render(cam: CameraModel, road: shapely.Geometry, pose_xy_yaw: tuple[float, f
     labels = np.full(u.size, SKY, dtype=np.uint8)
     lx, ly = vehicle_to_local(gx[down], gy[down], px, py, yaw)
     on_road = shapely.contains_xy(road, lx, ly)
-    other = np.full(on_road.shape, off_road, dtype=np.uint8) if ground_label is None \
+    other = (
+        np.full(on_road.shape, off_road, dtype=np.uint8)
+        if ground_label is None
         else ground_label(gx[down], gy[down]).astype(np.uint8)
+    )
     labels[down] = np.where(on_road, ROAD, other)
     hit_t = lam.copy()
     for x0, x1, y0, y1, h, label in boxes:

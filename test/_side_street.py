@@ -1,5 +1,6 @@
 """A ray-cast frame of the generated town on one of its streets, with an error injected where the synth puts one:
 what the attribution tests (core and node) name a road from."""
+
 from __future__ import annotations
 
 import math
@@ -24,8 +25,13 @@ class StreetFrame:
     way_id: int
 
 
-def street_frame(tile: MapTile, street: str, kind: str, size: tuple[int, int] = (1024, 512),
-                 patch_m: tuple[float, float] = (8.0, 3.0)) -> StreetFrame:
+def street_frame(
+    tile: MapTile,
+    street: str,
+    kind: str,
+    size: tuple[int, int] = (1024, 512),
+    patch_m: tuple[float, float] = (8.0, 3.0),
+) -> StreetFrame:
     """On ``street``, 5 m in from its first node on the right-hand lane, heading along it, with an error of ``kind``
     (``fn``: on the lane ahead; ``fp``: beside the road) of ``patch_m`` (length, width)."""
     road = int(np.flatnonzero(tile.names == street)[0])
@@ -37,8 +43,9 @@ def street_frame(tile: MapTile, street: str, kind: str, size: tuple[int, int] = 
     camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(*size)
     raster = GroundRaster(tile, pose.x, pose.y)
     rng = np.random.default_rng(7)
-    labels, error = inject_error(camera, render(camera, raster, [], pose, rng), raster, pose, kind, rng,
-                                 patch_m=patch_m)
+    labels, error = inject_error(
+        camera, render(camera, raster, [], pose, rng), raster, pose, kind, rng, patch_m=patch_m
+    )
     assert error is not None, f"no {kind} patch fits on {street}"
     lat, lon = tile.frame.to_geodetic(pose.x, pose.y)
     return StreetFrame(camera, labels, error, GeoPose(float(lat), float(lon), pose.yaw), int(tile.way_ids[road]))

@@ -7,6 +7,7 @@ pytest run also takes a ROS domain of its own, so a demo, a bench or another tes
 run on the same machine cannot publish into its probes (seen: a second replayer's
 messages counted by the replay test).
 """
+
 from __future__ import annotations
 
 import os

@@ -16,6 +16,7 @@ closes it once the replayer has exited, so the two never tear down their
 participants at the same time (Fast DDS can deadlock then:
 mapval_ros/node/teardown.py).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -54,8 +55,14 @@ def main() -> None:
             msg = TYPESTORE.deserialize_cdr(data, msgtype)
             stamp = msg.clock if msgtype == "rosgraph_msgs/msg/Clock" else msg.header.stamp
             canonical = bytes(TYPESTORE.serialize_cdr(msg, msgtype))
-            received[topic].append([stamp.sec * 1_000_000_000 + stamp.nanosec, hashlib.sha1(canonical).hexdigest(),
-                                    len(data), data[:4].hex()])
+            received[topic].append(
+                [
+                    stamp.sec * 1_000_000_000 + stamp.nanosec,
+                    hashlib.sha1(canonical).hexdigest(),
+                    len(data),
+                    data[:4].hex(),
+                ]
+            )
 
         node.create_subscription(cls, topic, callback, qos, raw=True)
     print("ready", flush=True)

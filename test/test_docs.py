@@ -4,6 +4,7 @@ Documentation rots when code moves; these checks make a renamed page, a retitled
 section, a deleted bench script or a renamed command fail here instead of
 misleading a reader.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -128,11 +129,15 @@ def test_ci_runs_the_readme_test_command():
     """.ci/run runs the README's test command (same pytest options, environment and extras): CI checks what readers run."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
-    command = re.search(r"^pip install -e '\.\[([\w,]+)\]' && ((?:\w+=\S+ )*)(python -m pytest.*)$", readme, re.MULTILINE)
+    command = re.search(
+        r"^pip install -e '\.\[([\w,]+)\]' && ((?:\w+=\S+ )*)(python -m pytest.*)$", readme, re.MULTILINE
+    )
     assert command, "no test command (pip install -e '.[...]' && ... python -m pytest ...) in the README"
     extras, environment, tests = command.groups()
     assert re.search(rf"^{re.escape(tests)}$", ci, re.MULTILINE), f".ci/run does not run {tests!r}"
     for assignment in environment.split():
-        assert re.search(rf"^export {re.escape(assignment)}$", ci, re.MULTILINE), f".ci/run does not export {assignment}"
+        assert re.search(rf"^export {re.escape(assignment)}$", ci, re.MULTILINE), (
+            f".ci/run does not export {assignment}"
+        )
     installed = re.search(r"^pip install -q -e '\.\[([\w,]+)\]'$", ci, re.MULTILINE)
     assert installed and set(extras.split(",")) <= set(installed.group(1).split(",")), "extras the README installs"

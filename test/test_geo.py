@@ -1,4 +1,5 @@
 """The geodetic conventions against cases worked by hand."""
+
 import math
 
 import numpy as np
@@ -40,7 +41,14 @@ def test_frame_rejects_bad_centre():
 
 @pytest.mark.parametrize(
     "heading, yaw",
-    [(0.0, math.pi / 2), (90.0, 0.0), (180.0, -math.pi / 2), (270.0, math.pi), (45.0, math.pi / 4), (360.0, math.pi / 2)],
+    [
+        (0.0, math.pi / 2),
+        (90.0, 0.0),
+        (180.0, -math.pi / 2),
+        (270.0, math.pi),
+        (45.0, math.pi / 4),
+        (360.0, math.pi / 2),
+    ],
 )
 def test_compass_to_enu_yaw(heading, yaw):
     assert compass_to_yaw(heading) == pytest.approx(yaw)

@@ -1,5 +1,6 @@
 """Generated frames over the real Lanelet2 map, through the commands as users run them: synth, validate,
 localize, map render, map index."""
+
 from __future__ import annotations
 
 import csv
@@ -27,16 +28,54 @@ def _rows(path: Path) -> dict[str, dict[str, str]]:
 def lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
     """Four frames over the example map with the default error schedule (fp, fn, none, fp), no GPS noise."""
     root = tmp_path_factory.mktemp("lanes")
-    assert main(["synth", "--map", str(lanelet2_map), "--out", str(root), "--frames", "4", "--seed", "4",
-                 "--size", "1024x512"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--map",
+                str(lanelet2_map),
+                "--out",
+                str(root),
+                "--frames",
+                "4",
+                "--seed",
+                "4",
+                "--size",
+                "1024x512",
+            ]
+        )
+        == 0
+    )
     return root
 
 
 @pytest.fixture(scope="module")
 def noisy_lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("noisy_lanes")
-    assert main(["synth", "--map", str(lanelet2_map), "--out", str(root), "--frames", "4", "--seed", "5",
-                 "--size", "1024x512", "--gps-noise", "2", "--heading-noise", "2", "--errors", "none"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--map",
+                str(lanelet2_map),
+                "--out",
+                str(root),
+                "--frames",
+                "4",
+                "--seed",
+                "5",
+                "--size",
+                "1024x512",
+                "--gps-noise",
+                "2",
+                "--heading-noise",
+                "2",
+                "--errors",
+                "none",
+            ]
+        )
+        == 0
+    )
     return root
 
 
@@ -50,11 +89,28 @@ def test_synth_places_its_frames_on_the_lanelets(lanes: Path, lanelet2_map: Path
         assert 1.0 < frame["road_width_m"] < 10.0  # a lanelet's width, not a street's
 
 
-def test_ground_truth_at_the_true_pose_gives_dice_near_1(lanes: Path, lanelet2_map: Path, tmp_path: Path,
-                                                         capsys) -> None:
+def test_ground_truth_at_the_true_pose_gives_dice_near_1(
+    lanes: Path, lanelet2_map: Path, tmp_path: Path, capsys
+) -> None:
     out = tmp_path / "gt.csv"
-    assert main(["validate", "--dataset", str(lanes), "--split", "val", "--map", str(lanelet2_map),
-                 "--map-format", "lanelet2", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--dataset",
+                str(lanes),
+                "--split",
+                "val",
+                "--map",
+                str(lanelet2_map),
+                "--map-format",
+                "lanelet2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "4 frames validated, 0 skipped" in capsys.readouterr().out
     for row in _rows(out).values():
         assert float(row["dice"]) >= 0.98 and float(row["ios"]) >= 0.98 and float(row["iom"]) >= 0.98, row
@@ -81,12 +137,27 @@ def test_predictions_show_the_injected_errors(lanes: Path, lanelet2_map: Path, t
     assert {e["kind"] for f in truth.values() for e in f["errors"]} == {"fp", "fn"}
 
 
-def test_localize_corrects_the_gps_across_the_lane(noisy_lanes: Path, lanelet2_map: Path, tmp_path: Path,
-                                                    capsys) -> None:
+def test_localize_corrects_the_gps_across_the_lane(
+    noisy_lanes: Path, lanelet2_map: Path, tmp_path: Path, capsys
+) -> None:
     """The lateral position and the heading come back to the truth; along a straight lane the map cannot tell."""
     poses = tmp_path / "poses.csv"
-    assert main(["localize", "--dataset", str(noisy_lanes), "--split", "val", "--map", str(lanelet2_map),
-                 "--out", str(poses)]) == 0
+    assert (
+        main(
+            [
+                "localize",
+                "--dataset",
+                str(noisy_lanes),
+                "--split",
+                "val",
+                "--map",
+                str(lanelet2_map),
+                "--out",
+                str(poses),
+            ]
+        )
+        == 0
+    )
     assert "4 of 4 frames corrected" in capsys.readouterr().out
     truth = read_truth(noisy_lanes)
     for name, row in _rows(poses).items():
@@ -105,8 +176,28 @@ def test_localize_corrects_the_gps_across_the_lane(noisy_lanes: Path, lanelet2_m
 def test_map_render_draws_the_lanelets(lanelet2_map: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "lanes.png"
     # On the four-lane highway at the map's east end, heading along it.
-    assert main(["map", "render", str(lanelet2_map), "--lat", "49.00834216", "--lon", "8.45855119",
-                 "--heading", "219", "--radius", "60", "--size", "400", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "map",
+                "render",
+                str(lanelet2_map),
+                "--lat",
+                "49.00834216",
+                "--lon",
+                "8.45855119",
+                "--heading",
+                "219",
+                "--radius",
+                "60",
+                "--size",
+                "400",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "heading 219.0 deg up" in capsys.readouterr().out
     image = cv2.imread(str(out))
     road = np.all(image == ROAD, axis=2)

@@ -3,6 +3,7 @@
 Every module's imports are read with ``ast`` (including those inside functions),
 so the checks see what Python would import, without importing anything.
 """
+
 from __future__ import annotations
 
 import ast
@@ -104,8 +105,7 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_the_package_is_found_whole():
     assert {"mapval_ros", "mapval_ros.node.validator", "mapval_ros.validation.validator"} <= set(MODULES)
-    assert all(_layer(m) in ROS_FREE + ROS_LAYER + CLI + ("",) for m in MODULES), sorted(
-        {_layer(m) for m in MODULES})
+    assert all(_layer(m) in ROS_FREE + ROS_LAYER + CLI + ("",) for m in MODULES), sorted({_layer(m) for m in MODULES})
 
 
 def test_no_import_circle_between_modules():
@@ -128,13 +128,19 @@ def test_only_node_and_tools_import_ros():
         top = module.split(".")[0]
         return top in ROS_IMPORTS or top.endswith("_msgs")
 
-    offenders = {name: sorted(filter(ros, imported)) for name, imported in IMPORTS.items()
-                 if _layer(name) not in ROS_LAYER and any(map(ros, imported))}
+    offenders = {
+        name: sorted(filter(ros, imported))
+        for name, imported in IMPORTS.items()
+        if _layer(name) not in ROS_LAYER and any(map(ros, imported))
+    }
     assert offenders == {}
 
 
 def test_ros_free_layers_import_nothing_above_them():
     above = ROS_LAYER + CLI
-    offenders = {name: sorted(m for m in imported if m.startswith("mapval_ros.") and _layer(m) in above)
-                 for name, imported in IMPORTS.items() if _layer(name) in ROS_FREE + ("",)}
+    offenders = {
+        name: sorted(m for m in imported if m.startswith("mapval_ros.") and _layer(m) in above)
+        for name, imported in IMPORTS.items()
+        if _layer(name) in ROS_FREE + ("",)
+    }
     assert {name: found for name, found in offenders.items() if found} == {}

@@ -5,6 +5,7 @@ No ``ros2`` CLI and no ``launch`` are installed here, so the tests check what th
 ``share/mapval_ros/package.xml``, the configs, and the launch file with every
 executable and file it names; ``package.xml`` lists what the code imports.
 """
+
 from __future__ import annotations
 
 import ast
@@ -25,16 +26,30 @@ from mapval_ros.node.usage import INPUTS as NODE_INPUTS
 from mapval_ros.resources import config_path
 
 #: Python modules with a rosdep key, by the key package.xml names them with.
-ROSDEP_KEYS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "shapely": "python3-shapely",
-               "pyproj": "python3-pyproj", "yaml": "python3-yaml"}
+ROSDEP_KEYS = {
+    "numpy": "python3-numpy",
+    "cv2": "python3-opencv",
+    "shapely": "python3-shapely",
+    "pyproj": "python3-pyproj",
+    "yaml": "python3-yaml",
+}
 #: Modules without a rosdep key we can rely on, by their pip name: install_requires in setup.py (package.xml says
 #: so in a comment), and what only the tests import, in the test extra.
-PIP_ONLY = {"osmium": "osmium", "rosbags": "rosbags", "mcap": "mcap", "zstandard": "zstandard", "isal": "isal",
-            "lz4": "lz4"}
+PIP_ONLY = {
+    "osmium": "osmium",
+    "rosbags": "rosbags",
+    "mcap": "mcap",
+    "zstandard": "zstandard",
+    "isal": "isal",
+    "lz4": "lz4",
+}
 PIP_TEST_ONLY = {"mcap_ros2": "mcap-ros2-support", "hypothesis": "hypothesis"}
 #: Optional modules, imported only where their feature is used, by their pip name and extra (package.xml says so).
-PIP_EXTRA = {"lanelet2": ("lanelet2", "hdmap"), "matplotlib": ("matplotlib", "study"),
-             "distributed": ("distributed", "study")}
+PIP_EXTRA = {
+    "lanelet2": ("lanelet2", "hdmap"),
+    "matplotlib": ("matplotlib", "study"),
+    "distributed": ("distributed", "study"),
+}
 
 
 def imported_modules(paths) -> set[str]:
@@ -53,8 +68,11 @@ def bag_message_packages() -> set[str]:
     """Packages of the message types the converter writes: the replayer imports them to publish a bag."""
     from mapval_ros.bag import messages
 
-    return {value.split("/")[0] for value in vars(messages).values()
-            if isinstance(value, str) and re.fullmatch(r"\w+/msg/\w+", value)}
+    return {
+        value.split("/")[0]
+        for value in vars(messages).values()
+        if isinstance(value, str) and re.fullmatch(r"\w+/msg/\w+", value)
+    }
 
 
 def test_package_xml_is_format_3_ament_python():
@@ -114,19 +132,29 @@ def check_launch_file(path: Path, prefix: Path) -> None:
     """``path`` compiles and every executable and file it names is in the install ``prefix``."""
     compile(path.read_text(), str(path), "exec")
     calls = launch_calls(path)
-    keywords = {k.arg: ast.literal_eval(k.value) for call in calls["Node"] for k in call.keywords
-                if k.arg in ("package", "executable")}
+    keywords = {
+        k.arg: ast.literal_eval(k.value)
+        for call in calls["Node"]
+        for k in call.keywords
+        if k.arg in ("package", "executable")
+    }
     assert (prefix / "lib" / keywords["package"] / keywords["executable"]).is_file(), keywords
     for call in calls["PathJoinSubstitution"]:
         share, *parts = call.args[0].elts
         assert share.func.id == "FindPackageShare"
         package = ast.literal_eval(share.args[0])
         assert (prefix / "share" / package / Path(*map(ast.literal_eval, parts))).is_file()
-    declared = {ast.literal_eval(call.args[0]) for call in calls["DeclareLaunchArgument"]
-                if isinstance(call.args[0], ast.Constant)}
+    declared = {
+        ast.literal_eval(call.args[0])
+        for call in calls["DeclareLaunchArgument"]
+        if isinstance(call.args[0], ast.Constant)
+    }
     assert {"map_file", "params_file"} <= declared
-    inputs = next(node.value for node in ast.parse(path.read_text()).body
-                  if isinstance(node, ast.Assign) and node.targets[0].id == "INPUTS")
+    inputs = next(
+        node.value
+        for node in ast.parse(path.read_text()).body
+        if isinstance(node, ast.Assign) and node.targets[0].id == "INPUTS"
+    )
     assert {ast.literal_eval(key) for key in inputs.keys} == set(NODE_INPUTS), "the node's four inputs"
 
 
@@ -136,13 +164,27 @@ def test_colcon_builds_an_install_that_ros2_run_and_launch_can_use(tmp_path: Pat
     workspace = tmp_path / "ws"
     source = workspace / "src" / "mapval_ros"
     shutil.copytree(
-        PROJECT_ROOT, source,
-        ignore=shutil.ignore_patterns(".git", "build", "install", "log", "*.egg-info", "__pycache__", "bags", ".pytest_cache",
-                                      ".mypy_cache", ".ruff_cache"),
+        PROJECT_ROOT,
+        source,
+        ignore=shutil.ignore_patterns(
+            ".git",
+            "build",
+            "install",
+            "log",
+            "*.egg-info",
+            "__pycache__",
+            "bags",
+            ".pytest_cache",
+            ".mypy_cache",
+            ".ruff_cache",
+        ),
     )
     done = subprocess.run(
         ["colcon", "build", "--packages-select", "mapval_ros", *(["--symlink-install"] if symlink else [])],
-        cwd=workspace, capture_output=True, text=True, timeout=300,
+        cwd=workspace,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert done.returncode == 0, done.stdout + done.stderr
     prefix = workspace / "install" / "mapval_ros"
@@ -158,15 +200,21 @@ def test_colcon_builds_an_install_that_ros2_run_and_launch_can_use(tmp_path: Pat
     assert launch.read_bytes() == (PROJECT_ROOT / "launch" / "validator.launch.py").read_bytes()
     check_launch_file(launch, prefix)
     site = next(prefix.glob("lib/python3*/site-packages"), None) or source
-    helped = subprocess.run([str(prefix / "lib" / "mapval_ros" / "validator"), "--help"], capture_output=True,
-                            text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(site)})
+    helped = subprocess.run(
+        [str(prefix / "lib" / "mapval_ros" / "validator"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PYTHONPATH": str(site)},
+    )
     assert helped.returncode == 0 and helped.stdout.startswith("usage: mapval_validator"), helped.stderr
 
 
 def test_pip_puts_mapval_validator_on_path_and_no_bare_validator():
     """pip (wheel or editable) writes the console scripts from the entry points alone, into bin/."""
-    scripts = {ep.name for ep in importlib.metadata.distribution("mapval_ros").entry_points
-               if ep.group == "console_scripts"}
+    scripts = {
+        ep.name for ep in importlib.metadata.distribution("mapval_ros").entry_points if ep.group == "console_scripts"
+    }
     assert scripts == {"mapval", "mapval_validator"}
     bin_dir = Path(sys.executable).parent
     assert (bin_dir / "mapval_validator").is_file() and not (bin_dir / "validator").exists()

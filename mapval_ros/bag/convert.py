@@ -15,6 +15,7 @@ Nothing half-written (``partial``): each bag is written into a hidden folder
 beside the destination and renamed into place once complete; an error or
 Ctrl-C removes it, and a city of which no frame could be converted is an error.
 """
+
 from __future__ import annotations
 
 import multiprocessing
@@ -62,15 +63,21 @@ class Converter:
     A pool per city, because its shared frame slots are sized for that city's images.
     """
 
-    def __init__(self, dataset: CityscapesDataset, options: ConvertOptions,
-                 warn: Callable[[str], None] = lambda text: None, progress: bool = True) -> None:
+    def __init__(
+        self,
+        dataset: CityscapesDataset,
+        options: ConvertOptions,
+        warn: Callable[[str], None] = lambda text: None,
+        progress: bool = True,
+    ) -> None:
         self.dataset = dataset
         self.options = options
         self.warn = warn
         self.progress = progress
         self.predictions = find_predictions(options.predictions) if options.predictions else None
-        self.poses = ({name: record.pose for name, record in read_poses(options.poses).items()}
-                      if options.poses else None)
+        self.poses = (
+            {name: record.pose for name, record in read_poses(options.poses).items()} if options.poses else None
+        )
         self.streams = options.streams(corrected=self.poses is not None)
 
     def cities(self) -> list[str]:
@@ -96,13 +103,20 @@ class Converter:
         stale = clean_stale_partials(out)
         removed = [s for s in stale if s.ours]
         if removed:
-            self.warn(f"removed {len(removed)} partial bag folder(s) of interrupted conversions from {out} "
-                      f"({sum(s.size_bytes for s in removed) / 1e6:.1f} MB)"
-                      + "".join(f"; put back {s.restored}, which a conversion with --force was replacing"
-                                for s in removed if s.restored))
+            self.warn(
+                f"removed {len(removed)} partial bag folder(s) of interrupted conversions from {out} "
+                f"({sum(s.size_bytes for s in removed) / 1e6:.1f} MB)"
+                + "".join(
+                    f"; put back {s.restored}, which a conversion with --force was replacing"
+                    for s in removed
+                    if s.restored
+                )
+            )
         for unknown in (s for s in stale if not s.ours):
-            self.warn(f"{unknown.path} ({unknown.size_bytes / 1e6:.1f} MB) looks like a partial bag but holds no "
-                      "lock file of mapval convert; left in place")
+            self.warn(
+                f"{unknown.path} ({unknown.size_bytes / 1e6:.1f} MB) looks like a partial bag but holds no "
+                "lock file of mapval convert; left in place"
+            )
 
     def _skip(self, summary: BagSummary, name: str, reason: str) -> None:
         if self.options.strict:
@@ -112,8 +126,14 @@ class Converter:
     def _convert_city(self, city: str, dest: Path) -> BagSummary:
         started = time.monotonic()
         summary = BagSummary(city, dest)
-        plan = plan_city(self.dataset, city, self.options, self.predictions, self.poses,
-                         lambda name, reason: self._skip(summary, name, reason))
+        plan = plan_city(
+            self.dataset,
+            city,
+            self.options,
+            self.predictions,
+            self.poses,
+            lambda name, reason: self._skip(summary, name, reason),
+        )
         for text in plan.warnings:
             summary.warnings.append(text)
             self.warn(text)
@@ -132,8 +152,14 @@ class Converter:
             partial = PartialBag(dest)
             bag_dir = partial.dir / city
             view = memoryview(shared).cast("B")
-            self._write_bag(pool, FrameSlots(view, slots, capacity, Placement(address_of(view))), bag_dir,
-                            plan.jobs, plan.reference, summary)
+            self._write_bag(
+                pool,
+                FrameSlots(view, slots, capacity, Placement(address_of(view))),
+                bag_dir,
+                plan.jobs,
+                plan.reference,
+                summary,
+            )
             pool.close()
             if summary.frames == 0:
                 raise BagError(f"{city}: no frame could be converted, no bag written ({_reasons(summary)})")
@@ -149,15 +175,27 @@ class Converter:
         summary.seconds = time.monotonic() - started
         return summary
 
-    def _write_bag(self, pool: OrderedWorkers, slots: FrameSlots, bag_dir: Path, jobs: list[FrameJob],
-                   reference: CameraModel, summary: BagSummary) -> None:
+    def _write_bag(
+        self,
+        pool: OrderedWorkers,
+        slots: FrameSlots,
+        bag_dir: Path,
+        jobs: list[FrameJob],
+        reference: CameraModel,
+        summary: BagSummary,
+    ) -> None:
         writer = BagWriter(bag_dir, compress=self.options.compress == "zstd")
         bar = Progress(len(jobs), label=f"convert {summary.city}") if self.progress else None
         try:
-            channels = {key: writer.add_topic(topic, msgtype,
-                                              [msgs.STATIC_QOS if key == "tf_static" else msgs.SENSOR_QOS],
-                                              *msgs.type_description(msgtype))
-                        for key, (topic, msgtype) in self.streams.items()}
+            channels = {
+                key: writer.add_topic(
+                    topic,
+                    msgtype,
+                    [msgs.STATIC_QOS if key == "tf_static" else msgs.SENSOR_QOS],
+                    *msgs.type_description(msgtype),
+                )
+                for key, (topic, msgtype) in self.streams.items()
+            }
             counts = dict.fromkeys(channels, 0)
             first_ns = jobs[0].stamp_ns
             writer.write(channels["tf_static"], first_ns, msgs.serialize(tf_static_message(reference, first_ns)))
@@ -165,8 +203,13 @@ class Converter:
             # Frame i uses slot i mod n; it is submitted after frame i − n was written, so its slot is free.
             pending: deque[tuple[int, FrameJob]] = deque()
             for i, job in enumerate(jobs):
-                pool.submit(encode_frame_to_slot, job, (i % slots.count) * slots.capacity, slots.capacity,
-                            slots.placement.phases(i))
+                pool.submit(
+                    encode_frame_to_slot,
+                    job,
+                    (i % slots.count) * slots.capacity,
+                    slots.capacity,
+                    slots.placement.phases(i),
+                )
                 pending.append((i, job))
                 if len(pending) >= slots.count:
                     self._write_frame(writer, channels, counts, summary, slots, pool, *pending.popleft())
@@ -185,8 +228,17 @@ class Converter:
                 bar.close()
         summary.messages = {self.streams[key][0]: n for key, n in counts.items()}
 
-    def _write_frame(self, writer: BagWriter, channels: dict[str, int], counts: dict[str, int], summary: BagSummary,
-                     slots: FrameSlots, pool: OrderedWorkers, index: int, job: FrameJob) -> None:
+    def _write_frame(
+        self,
+        writer: BagWriter,
+        channels: dict[str, int],
+        counts: dict[str, int],
+        summary: BagSummary,
+        slots: FrameSlots,
+        pool: OrderedWorkers,
+        index: int,
+        job: FrameJob,
+    ) -> None:
         try:
             frame_messages = pool.result()
         except (DatasetError, CalibrationError) as exc:
@@ -197,7 +249,7 @@ class Converter:
         for key, *where in frame_messages:
             if len(where) == 3:  # in the slot: start, length, CRC
                 begin, length, crc = where
-                offset = writer.write(channels[key], job.stamp_ns, slots.buffer[begin:begin + length], crc)
+                offset = writer.write(channels[key], job.stamp_ns, slots.buffer[begin : begin + length], crc)
             else:
                 offset = writer.write(channels[key], job.stamp_ns, where[0])
             if offset is not None:
@@ -213,7 +265,8 @@ def _reasons(summary: BagSummary) -> str:
     return shown + (f"; and {more} more" if more > 0 else "")
 
 
-def convert(root: str | Path, options: ConvertOptions, warn: Callable[[str], None] = lambda text: None,
-            progress: bool = True) -> list[BagSummary]:
+def convert(
+    root: str | Path, options: ConvertOptions, warn: Callable[[str], None] = lambda text: None, progress: bool = True
+) -> list[BagSummary]:
     """Convert the Cityscapes-layout dataset at ``root``: one bag per city under ``options.out``."""
     return Converter(CityscapesDataset(root), options, warn, progress).run()

@@ -9,6 +9,7 @@ normally. :meth:`DirectFile.write_large` writes the whole blocks of a large
 message straight from the caller's memory when its address and the file
 position agree modulo a block (the converter's workers place images so).
 """
+
 from __future__ import annotations
 
 import errno
@@ -55,7 +56,7 @@ class DirectFile:
         size = len(view)
         while view:
             take = min(len(view), self.BUFFER_BYTES - self._fill)
-            self._view[self._fill:self._fill + take] = view[:take]
+            self._view[self._fill : self._fill + take] = view[:take]
             self._fill += take
             view = view[take:]
             if self._fill == self.BUFFER_BYTES:
@@ -77,11 +78,11 @@ class DirectFile:
             return self.write(view)
         self.write(view[:head])
         middle = (len(view) - head) // self.BLOCK_BYTES * self.BLOCK_BYTES
-        self._pwrite([self._view[:self._fill], view[head:head + middle]], self._written)
+        self._pwrite([self._view[: self._fill], view[head : head + middle]], self._written)
         self._written += self._fill + middle
         self._fill = 0
         self.uncopied_bytes += middle
-        self.write(view[head + middle:])
+        self.write(view[head + middle :])
         return len(view)
 
     def tell(self) -> int:
@@ -94,7 +95,7 @@ class DirectFile:
         try:
             size = self.tell()
             padded = -(-self._fill // self.BLOCK_BYTES) * self.BLOCK_BYTES
-            self._view[self._fill:padded] = bytes(padded - self._fill)
+            self._view[self._fill : padded] = bytes(padded - self._fill)
             self._pwrite([self._view[:padded]], self._written)
             os.ftruncate(self._fd, size)
         finally:
@@ -114,7 +115,7 @@ class DirectFile:
 
     def _flush(self) -> None:
         """Write the buffer, which holds whole blocks, and empty it."""
-        self._pwrite([self._view[:self._fill]], self._written)
+        self._pwrite([self._view[: self._fill]], self._written)
         self._written += self._fill
         self._fill = 0
 

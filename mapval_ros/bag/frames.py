@@ -5,6 +5,7 @@ stay in two parts, their CDR head and their payload (decoded pixels, or a PNG
 file's bytes), joined only where they are written (a shared slot), so the
 payload is copied once instead of into a message, its CDR buffer and then the slot.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -50,9 +51,10 @@ class ImagePart:
         return len(self.head) + self.pixels.nbytes
 
     def write_into(self, out: memoryview) -> None:
-        out[:len(self.head)] = self.head
-        np.copyto(np.frombuffer(out, np.uint8, self.pixels.nbytes, len(self.head)).reshape(self.pixels.shape),
-                  self.pixels)
+        out[: len(self.head)] = self.head
+        np.copyto(
+            np.frombuffer(out, np.uint8, self.pixels.nbytes, len(self.head)).reshape(self.pixels.shape), self.pixels
+        )
 
 
 @dataclass(frozen=True)
@@ -68,8 +70,8 @@ class PngFilePart:
         return len(self.head) + self.size
 
     def write_into(self, out: memoryview) -> None:
-        out[:len(self.head)] = self.head
-        data = out[len(self.head):self.nbytes]
+        out[: len(self.head)] = self.head
+        data = out[len(self.head) : self.nbytes]
         try:
             with open(self.path, "rb", buffering=0) as handle:
                 read = handle.readinto(data)
@@ -132,8 +134,10 @@ def png_image_part(ref: FrameRef, ns: int, width: int, height: int) -> PngFilePa
     if header is None:
         raise DatasetError(f"{ref.image}: not a readable PNG file")
     if (header.bit_depth, header.color_type) != (8, png.COLOR_RGB):
-        raise DatasetError(f"{ref.image}: --images png stores 8-bit RGB PNGs as they are; this one has bit depth "
-                           f"{header.bit_depth}, colour type {header.color_type} (use --images raw)")
+        raise DatasetError(
+            f"{ref.image}: --images png stores 8-bit RGB PNGs as they are; this one has bit depth "
+            f"{header.bit_depth}, colour type {header.color_type} (use --images raw)"
+        )
     _check_size(ref, header.width, header.height, width, height)
     size = ref.image.stat().st_size
     return PngFilePart(msgs.compressed_image_head(ns, size), ref.image, size)
@@ -141,8 +145,9 @@ def png_image_part(ref: FrameRef, ns: int, width: int, height: int) -> PngFilePa
 
 def _check_size(ref: FrameRef, image_width: int, image_height: int, width: int, height: int) -> None:
     if (image_width, image_height) != (width, height):
-        raise DatasetError(f"{ref.image}: image is {image_width}×{image_height} but its labels "
-                           f"{ref.label_ids} are {width}×{height}")
+        raise DatasetError(
+            f"{ref.image}: image is {image_width}×{image_height} but its labels {ref.label_ids} are {width}×{height}"
+        )
 
 
 def _cdr(msg: object) -> bytes:
@@ -151,19 +156,27 @@ def _cdr(msg: object) -> bytes:
 
 def tf_static_message(camera: CameraModel, ns: int) -> object:
     """base_link → camera from the extrinsics (R = Rz·Ry·Rx, camera.py), camera → camera_optical fixed."""
-    mount = msgs.transform(ns, msgs.FRAME_BASE, msgs.FRAME_CAMERA, camera.position,
-                           msgs.rotation_to_quaternion(camera.rotation))
-    optical = msgs.transform(ns, msgs.FRAME_CAMERA, msgs.FRAME_OPTICAL, (0.0, 0.0, 0.0),
-                             msgs.rotation_to_quaternion(msgs.OPTICAL_IN_CAMERA))
+    mount = msgs.transform(
+        ns, msgs.FRAME_BASE, msgs.FRAME_CAMERA, camera.position, msgs.rotation_to_quaternion(camera.rotation)
+    )
+    optical = msgs.transform(
+        ns, msgs.FRAME_CAMERA, msgs.FRAME_OPTICAL, (0.0, 0.0, 0.0), msgs.rotation_to_quaternion(msgs.OPTICAL_IN_CAMERA)
+    )
     return msgs.tf_message([mount, optical])
 
 
 def params_yaml(camera: CameraModel) -> str:
     """The node's parameters file: camera extrinsics (floats, as ROS parameter types are strict)."""
-    params = {NODE_NAME: {"ros__parameters": {
-        "camera": {name: float(getattr(camera, name)) for name in ("x", "y", "z", "roll", "pitch", "yaw")},
-        "label_encoding": "labelIds",
-    }}}
-    head = ("# Camera extrinsics of this bag (Cityscapes vehicle frame: x forward, y left, z up, origin on the\n"
-            "# ground below the rear axle; metres and radians). Load with: --ros-args --params-file <this file>\n")
+    params = {
+        NODE_NAME: {
+            "ros__parameters": {
+                "camera": {name: float(getattr(camera, name)) for name in ("x", "y", "z", "roll", "pitch", "yaw")},
+                "label_encoding": "labelIds",
+            }
+        }
+    }
+    head = (
+        "# Camera extrinsics of this bag (Cityscapes vehicle frame: x forward, y left, z up, origin on the\n"
+        "# ground below the rear axle; metres and radians). Load with: --ros-args --params-file <this file>\n"
+    )
     return head + yaml.safe_dump(params, sort_keys=False, default_flow_style=False)

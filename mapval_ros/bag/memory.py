@@ -1,4 +1,5 @@
 """Allocator tuning for image-sized buffers (glibc ``mallopt``), for the converter's parent and workers."""
+
 from __future__ import annotations
 
 import ctypes

@@ -16,6 +16,7 @@ field means when Cityscapes does not measure it. Frames (REP-105):
 Uncertainties Cityscapes does not provide are stated here once, as constants,
 and documented in the README (section *Bags*).
 """
+
 from __future__ import annotations
 
 import math
@@ -67,9 +68,17 @@ def _qos(depth: int, durability: str) -> dict:
     Deadline, lifespan and lease 0 s: rmw's "unspecified", i.e. the defaults (infinite).
     """
     unspecified = {"sec": 0, "nsec": 0}
-    return {"history": "keep_last", "depth": depth, "reliability": "reliable", "durability": durability,
-            "deadline": unspecified, "lifespan": unspecified, "liveliness": "automatic",
-            "liveliness_lease_duration": unspecified, "avoid_ros_namespace_conventions": False}
+    return {
+        "history": "keep_last",
+        "depth": depth,
+        "reliability": "reliable",
+        "durability": durability,
+        "deadline": unspecified,
+        "lifespan": unspecified,
+        "liveliness": "automatic",
+        "liveliness_lease_duration": unspecified,
+        "avoid_ros_namespace_conventions": False,
+    }
 
 
 #: Sensor topics: reliable, volatile, keep last 10 (what a camera/GNSS driver offers).
@@ -108,15 +117,23 @@ def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = 
     building the message and copying it.
     """
     step = width * ENCODINGS[encoding].pixel_bytes
-    empty = _T[IMAGE](header=header(ns, frame_id), height=height, width=width, encoding=encoding,
-                      is_bigendian=0, step=step, data=np.empty(0, dtype=np.uint8))
+    empty = _T[IMAGE](
+        header=header(ns, frame_id),
+        height=height,
+        width=width,
+        encoding=encoding,
+        is_bigendian=0,
+        step=step,
+        data=np.empty(0, dtype=np.uint8),
+    )
     head = bytearray(serialize(empty))
     head[-4:] = (step * height).to_bytes(4, "little")
     return bytes(head)
 
 
-def compressed_image_head(ns: int, data_bytes: int, image_format: str = PNG_RGB8_FORMAT,
-                          frame_id: str = FRAME_OPTICAL) -> bytes:
+def compressed_image_head(
+    ns: int, data_bytes: int, image_format: str = PNG_RGB8_FORMAT, frame_id: str = FRAME_OPTICAL
+) -> bytes:
     """The CDR bytes of a ``sensor_msgs/CompressedImage`` up to its ``data`` (the compressed file's bytes).
 
     As :func:`image_head`: ``data`` is the last field, so the message is these
@@ -128,8 +145,9 @@ def compressed_image_head(ns: int, data_bytes: int, image_format: str = PNG_RGB8
     return bytes(head)
 
 
-def camera_info(ns: int, width: int, height: int, fx: float, fy: float, u0: float, v0: float,
-                frame_id: str = FRAME_OPTICAL) -> Any:
+def camera_info(
+    ns: int, width: int, height: int, fx: float, fy: float, u0: float, v0: float, frame_id: str = FRAME_OPTICAL
+) -> Any:
     """A rectified pinhole camera: K from the intrinsics, D = 0 (plumb_bob), R = I, P = [K | 0].
 
     Cityscapes images are rectified, so the distortion is zero and the projection
@@ -139,9 +157,17 @@ def camera_info(ns: int, width: int, height: int, fx: float, fy: float, u0: floa
     p = np.array([fx, 0.0, u0, 0.0, 0.0, fy, v0, 0.0, 0.0, 0.0, 1.0, 0.0], dtype=np.float64)
     roi = _T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
     return _T[CAMERA_INFO](
-        header=header(ns, frame_id), height=int(height), width=int(width), distortion_model="plumb_bob",
-        d=np.zeros(5, dtype=np.float64), k=k, r=np.eye(3, dtype=np.float64).reshape(-1), p=p,
-        binning_x=0, binning_y=0, roi=roi,
+        header=header(ns, frame_id),
+        height=int(height),
+        width=int(width),
+        distortion_model="plumb_bob",
+        d=np.zeros(5, dtype=np.float64),
+        k=k,
+        r=np.eye(3, dtype=np.float64).reshape(-1),
+        p=p,
+        binning_x=0,
+        binning_y=0,
+        roi=roi,
     )
 
 
@@ -154,12 +180,14 @@ def nav_sat_fix(ns: int, lat: float, lon: float, frame_id: str = FRAME_GPS) -> A
     """
     fix = _T[NAV_SAT_FIX]
     status = _T["sensor_msgs/msg/NavSatStatus"]
-    variance = GPS_HORIZONTAL_SIGMA_M ** 2
+    variance = GPS_HORIZONTAL_SIGMA_M**2
     covariance = np.diag([variance, variance, GPS_ALTITUDE_VARIANCE_M2]).reshape(-1)
     return fix(
         header=header(ns, frame_id),
         status=status(status=status.STATUS_FIX, service=status.SERVICE_GPS),
-        latitude=float(lat), longitude=float(lon), altitude=math.nan,
+        latitude=float(lat),
+        longitude=float(lon),
+        altitude=math.nan,
         position_covariance=covariance.astype(np.float64),
         position_covariance_type=fix.COVARIANCE_TYPE_APPROXIMATED,
     )
@@ -180,10 +208,11 @@ def heading_imu(ns: int, quaternion: Sequence[float], yaw_rate: float, frame_id:
     return _T[IMU](
         header=header(ns, frame_id),
         orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
-        orientation_covariance=np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, HEADING_SIGMA_RAD ** 2]).reshape(-1),
+        orientation_covariance=np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, HEADING_SIGMA_RAD**2]).reshape(-1),
         angular_velocity=vector3(x=0.0, y=0.0, z=float(yaw_rate)),
-        angular_velocity_covariance=np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE,
-                                             YAW_RATE_SIGMA_RAD_S ** 2]).reshape(-1),
+        angular_velocity_covariance=np.diag(
+            [UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, YAW_RATE_SIGMA_RAD_S**2]
+        ).reshape(-1),
         linear_acceleration=vector3(x=0.0, y=0.0, z=0.0),
         linear_acceleration_covariance=no_acceleration,
     )
@@ -194,8 +223,9 @@ def twist(ns: int, speed: float, yaw_rate: float, frame_id: str = FRAME_BASE) ->
     vector3 = _T["geometry_msgs/msg/Vector3"]
     return _T[TWIST_STAMPED](
         header=header(ns, frame_id),
-        twist=_T["geometry_msgs/msg/Twist"](linear=vector3(x=float(speed), y=0.0, z=0.0),
-                                            angular=vector3(x=0.0, y=0.0, z=float(yaw_rate))),
+        twist=_T["geometry_msgs/msg/Twist"](
+            linear=vector3(x=float(speed), y=0.0, z=0.0), angular=vector3(x=0.0, y=0.0, z=float(yaw_rate))
+        ),
     )
 
 
@@ -204,7 +234,8 @@ def transform(ns: int, parent: str, child: str, translation: Sequence[float], qu
     tx, ty, tz = (float(v) for v in translation)
     qx, qy, qz, qw = (float(v) for v in quaternion)
     return _T["geometry_msgs/msg/TransformStamped"](
-        header=header(ns, parent), child_frame_id=child,
+        header=header(ns, parent),
+        child_frame_id=child,
         transform=_T["geometry_msgs/msg/Transform"](
             translation=_T["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
             rotation=_T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
@@ -217,9 +248,7 @@ def tf_message(transforms: Sequence[Any]) -> Any:
 
 
 #: The optical axes (z forward, x right, y down) as columns in the camera frame (x forward, y left, z up).
-OPTICAL_IN_CAMERA = np.array([[0.0, 0.0, 1.0],
-                              [-1.0, 0.0, 0.0],
-                              [0.0, -1.0, 0.0]])
+OPTICAL_IN_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 def rotation_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:

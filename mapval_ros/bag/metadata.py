@@ -9,6 +9,7 @@ files is reported, not obeyed (``reader``).
 Written (:func:`bag_information`) as rosbag2 Jazzy writes it, version
 :data:`METADATA_VERSION`, for the converter's ``writer``.
 """
+
 from __future__ import annotations
 
 import re
@@ -61,8 +62,9 @@ def read_metadata(bag: Path) -> BagMetadata:
     """``bag/metadata.yaml``: its files (inside ``bag``) and its topic entries; BagReadError if it is unusable."""
     path = bag / "metadata.yaml"
     if not path.is_file():
-        raise BagReadError(f"{bag} is not a rosbag2 bag (no metadata.yaml)" if bag.is_dir()
-                           else f"{bag} is not a rosbag2 bag folder")
+        raise BagReadError(
+            f"{bag} is not a rosbag2 bag (no metadata.yaml)" if bag.is_dir() else f"{bag} is not a rosbag2 bag folder"
+        )
     try:
         text = path.read_bytes().decode("utf-8")
         tree = yaml.safe_load(text)
@@ -73,7 +75,9 @@ def read_metadata(bag: Path) -> BagMetadata:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise BagReadError(f"{path}: not valid YAML ({getattr(exc, 'problem', None) or 'syntax error'}{where})") from None
+        raise BagReadError(
+            f"{path}: not valid YAML ({getattr(exc, 'problem', None) or 'syntax error'}{where})"
+        ) from None
     except RecursionError:
         raise BagReadError(f"{path}: not valid YAML (nested too deeply)") from None
     info = tree.get("rosbag2_bagfile_information") if isinstance(tree, dict) else None
@@ -83,8 +87,9 @@ def read_metadata(bag: Path) -> BagMetadata:
     if storage != "mcap":
         raise BagReadError(f"{path}: storage {storage!r} is not supported (mapval replay plays MCAP bags)")
     if info.get("compression_mode") not in (None, "", "none"):
-        raise BagReadError(f"{path}: compression mode {info['compression_mode']!r} is not supported "
-                           "(MCAP chunk compression is)")
+        raise BagReadError(
+            f"{path}: compression mode {info['compression_mode']!r} is not supported (MCAP chunk compression is)"
+        )
     names = info.get("relative_file_paths")
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise BagReadError(f"{path}: relative_file_paths is not a list of file names")
@@ -193,19 +198,28 @@ def bag_information(file_name: str, topics: list[dict], counts: dict[int, int], 
     ``start`` and ``end`` the first and last log time (ns)."""
     duration = {"nanoseconds": end - start}
     count = sum(counts.values())
-    return {"rosbag2_bagfile_information": {
-        "version": METADATA_VERSION,
-        "storage_identifier": "mcap",
-        "relative_file_paths": [file_name],
-        "duration": duration,
-        "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": count,
-        "topics_with_message_count": [{"topic_metadata": topic, "message_count": counts[k + 1]}
-                                      for k, topic in enumerate(topics)],
-        "compression_format": "",
-        "compression_mode": "",
-        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": duration, "message_count": count}],
-        "custom_data": None,
-        "ros_distro": "jazzy",
-    }}
+    return {
+        "rosbag2_bagfile_information": {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [file_name],
+            "duration": duration,
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {"topic_metadata": topic, "message_count": counts[k + 1]} for k, topic in enumerate(topics)
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [
+                {
+                    "path": file_name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": duration,
+                    "message_count": count,
+                }
+            ],
+            "custom_data": None,
+            "ros_distro": "jazzy",
+        }
+    }

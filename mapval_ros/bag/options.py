@@ -1,4 +1,5 @@
 """What a conversion is asked to do: the options of ``mapval convert``, its topics, and their checks."""
+
 from __future__ import annotations
 
 import math

@@ -9,6 +9,7 @@ partial folders whose lock is free (dead conversions of ours) and leaves
 those still locked (running) alone; a partial folder without the lock file is
 not known to be ours, so it is only reported, with its size.
 """
+
 from __future__ import annotations
 
 import fcntl

@@ -11,6 +11,7 @@ and a warning names the frames that differ (their CameraInfo keeps their own).
 Time: gtFine frames are single frames of separate snippets, so they get
 synthetic times: sorted by frame name, frame k at ``START_NS + k / rate``.
 """
+
 from __future__ import annotations
 
 from collections import Counter
@@ -38,8 +39,14 @@ class CityPlan:
     warnings: list[str] = field(default_factory=list)
 
 
-def plan_city(dataset: CityscapesDataset, city: str, options: ConvertOptions, predictions: dict[str, Path] | None,
-              poses: dict[str, GeoPose] | None, skip: Callable[[str, str], None]) -> CityPlan:
+def plan_city(
+    dataset: CityscapesDataset,
+    city: str,
+    options: ConvertOptions,
+    predictions: dict[str, Path] | None,
+    poses: dict[str, GeoPose] | None,
+    skip: Callable[[str, str], None],
+) -> CityPlan:
     """The city's frames that can be converted; ``skip(frame name, reason)`` is told of each that cannot."""
     planned: list[tuple[FrameRef, CameraModel, tuple[float, float, float, float, float], Path | None]] = []
     for ref in dataset.frames(options.split, [city]):
@@ -54,8 +61,9 @@ def plan_city(dataset: CityscapesDataset, city: str, options: ConvertOptions, pr
             skip(ref.name, str(exc))
             continue
         state = checked.vehicle
-        planned.append((ref, checked.camera, (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate),
-                        prediction))
+        planned.append(
+            (ref, checked.camera, (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate), prediction)
+        )
     plan = CityPlan()
     if not planned:
         return plan
@@ -65,19 +73,32 @@ def plan_city(dataset: CityscapesDataset, city: str, options: ConvertOptions, pr
     odd = [ref.name for ref, camera, _, _ in planned if _calibration_key(camera) != reference_key]
     if odd:
         shown = ", ".join(odd[:8]) + (f" and {len(odd) - 8} more" if len(odd) > 8 else "")
-        plan.warnings.append(f"{city}: {len(odd)} of {len(planned)} frames have a calibration that differs from the "
-                             f"one in /tf_static and {PARAMS_FILE}: {shown} (their CameraInfo keeps their own "
-                             "intrinsics)")
+        plan.warnings.append(
+            f"{city}: {len(odd)} of {len(planned)} frames have a calibration that differs from the "
+            f"one in /tf_static and {PARAMS_FILE}: {shown} (their CameraInfo keeps their own "
+            "intrinsics)"
+        )
     period_ns = 1e9 / options.rate
     for k, (ref, camera, vehicle, prediction) in enumerate(planned):
         corrected = poses.get(ref.name) if poses is not None else None
-        plan.jobs.append(FrameJob(ref, START_NS + round(k * period_ns), camera, vehicle, prediction,
-                                  options.prediction_encoding, corrected, options.images))
+        plan.jobs.append(
+            FrameJob(
+                ref,
+                START_NS + round(k * period_ns),
+                camera,
+                vehicle,
+                prediction,
+                options.prediction_encoding,
+                corrected,
+                options.images,
+            )
+        )
     if poses is not None:
         unposed = sum(1 for job in plan.jobs if job.corrected is None)
         if unposed:
-            plan.warnings.append(f"{city}: {unposed} of {len(plan.jobs)} frames have no corrected pose in "
-                                 f"{options.poses}")
+            plan.warnings.append(
+                f"{city}: {unposed} of {len(plan.jobs)} frames have no corrected pose in {options.poses}"
+            )
     return plan
 
 

@@ -5,6 +5,7 @@ decodes them; a bit flip or a truncated file is still caught here, by the
 CRC every PNG chunk carries (CRC-32 of its type and data) and the IEND chunk
 that ends every PNG, at a small fraction of the cost of decoding it.
 """
+
 from __future__ import annotations
 
 import struct
@@ -57,7 +58,7 @@ def check_container(data: bytes | bytearray | memoryview, path: Path) -> None:
         if end + 4 > len(view):
             raise DatasetError(f"{path}: truncated PNG (chunk {kind!r} at byte {position} runs past the end)")
         (stored,) = struct.unpack_from(">I", view, end)
-        if crc32(view[position + 4:end]) != stored:
+        if crc32(view[position + 4 : end]) != stored:
             raise DatasetError(f"{path}: damaged PNG (CRC mismatch in chunk {kind!r} at byte {position})")
         position = end + 4
         if kind == b"IEND":

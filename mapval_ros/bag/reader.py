@@ -19,6 +19,7 @@ chunks that overlap in time), in file order among equal times.
 the topics is compared with the files, which are what gets played, and every
 disagreement is reported in one warning.
 """
+
 from __future__ import annotations
 
 import heapq
@@ -114,11 +115,18 @@ class BagReader:
                 channels = {cid for cid, connection in mcap.channels.items() if connection in wanted}
                 yield from self._file_messages(handle, mcap, channels, start_ns)
 
-    def _file_messages(self, handle: BinaryIO, mcap: McapFile, channels: set[int], start_ns: int
-                       ) -> Iterator[tuple[Connection, int, memoryview]]:
-        chunks = sorted((index for index in mcap.chunks if index.message_end_time >= start_ns
-                         and (not index.message_index_offsets or channels & set(index.message_index_offsets))),
-                        key=lambda index: (index.message_start_time, index.chunk_start_offset))
+    def _file_messages(
+        self, handle: BinaryIO, mcap: McapFile, channels: set[int], start_ns: int
+    ) -> Iterator[tuple[Connection, int, memoryview]]:
+        chunks = sorted(
+            (
+                index
+                for index in mcap.chunks
+                if index.message_end_time >= start_ns
+                and (not index.message_index_offsets or channels & set(index.message_index_offsets))
+            ),
+            key=lambda index: (index.message_start_time, index.chunk_start_offset),
+        )
         queue: list[tuple[int, int, int, int, memoryview]] = []  # log time, chunk order, position, channel, data
         loaded = 0
         while loaded < len(chunks) or queue:
@@ -159,7 +167,7 @@ def _read_summary(path: Path) -> McapFile:
             if head != MAGIC:
                 raise BagReadError(f"{path}: not an MCAP file (no MCAP magic at its start)")
             opcode, length, summary_start, _, summary_crc = _FOOTER.unpack_from(tail)
-            if tail[-len(MAGIC):] != MAGIC or opcode != Opcode.FOOTER or length != _FOOTER.size - 9:
+            if tail[-len(MAGIC) :] != MAGIC or opcode != Opcode.FOOTER or length != _FOOTER.size - 9:
                 raise BagReadError(f"{path}: no MCAP footer at its end (a truncated or unfinished file)")
             if summary_start == 0:
                 raise BagReadError(f"{path}: the MCAP file has no summary (an unindexed file cannot be played)")
@@ -169,7 +177,7 @@ def _read_summary(path: Path) -> McapFile:
             summary = handle.read(size - summary_start)
     except OSError as exc:
         raise BagReadError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if summary_crc and crc32(summary[:-len(MAGIC) - 4]) != summary_crc:
+    if summary_crc and crc32(summary[: -len(MAGIC) - 4]) != summary_crc:
         raise BagReadError(f"{path}: the summary is damaged (CRC mismatch)")
     try:
         return _parse_summary(path, summary, summary_start)
@@ -190,8 +198,10 @@ def _parse_summary(path: Path, summary: bytes, summary_start: int) -> McapFile:
         elif isinstance(record, Channel):
             channels.append(record)
         elif isinstance(record, ChunkIndex):
-            if not (len(MAGIC) <= record.chunk_start_offset
-                    and record.chunk_start_offset + record.chunk_length <= summary_start):
+            if not (
+                len(MAGIC) <= record.chunk_start_offset
+                and record.chunk_start_offset + record.chunk_length <= summary_start
+            ):
                 raise BagReadError(f"{path}: a chunk index points outside the data section (damaged)")
             chunks.append(record)
         elif isinstance(record, Statistics):
@@ -227,9 +237,9 @@ def _read_chunk(handle: BinaryIO, mcap: McapFile, index: ChunkIndex) -> list[tup
             raise BagReadError(f"{where}: not a chunk record")
         _, _, size, expected_crc = _CHUNK_FIELDS.unpack_from(record, 9)
         (name_length,) = struct.unpack_from("<I", record, 37)
-        compression = bytes(record[41:41 + name_length]).decode()
+        compression = bytes(record[41 : 41 + name_length]).decode()
         (stored,) = struct.unpack_from("<Q", record, 41 + name_length)
-        data = record[49 + name_length:]
+        data = record[49 + name_length :]
         if stored != len(data):
             raise BagReadError(f"{where}: its records' length is wrong")
         if compression == "zstd":
@@ -249,8 +259,9 @@ def _read_chunk(handle: BinaryIO, mcap: McapFile, index: ChunkIndex) -> list[tup
         raise BagReadError(f"{where}: {_describe(exc)}") from None
 
 
-def _messages_in(records: memoryview, mcap: McapFile, index: ChunkIndex, where: str
-                 ) -> list[tuple[int, int, memoryview]]:
+def _messages_in(
+    records: memoryview, mcap: McapFile, index: ChunkIndex, where: str
+) -> list[tuple[int, int, memoryview]]:
     """The chunk's messages; one of an unknown channel, or outside the chunk's time span, is damage."""
     found = []
     position = 0
@@ -265,7 +276,7 @@ def _messages_in(records: memoryview, mcap: McapFile, index: ChunkIndex, where: 
                 raise BagReadError(f"{where}: a message of unknown channel {channel}")
             if not index.message_start_time <= log_time <= index.message_end_time:
                 raise BagReadError(f"{where}: a message's time lies outside the chunk's")
-            found.append((log_time, channel, records[body + _MESSAGE_FIELDS.size:body + length]))
+            found.append((log_time, channel, records[body + _MESSAGE_FIELDS.size : body + length]))
         position = body + length
     return found
 
@@ -276,8 +287,7 @@ def _describe(exc: Exception) -> str:
     return f"{type(exc).__name__}: {text[:160]}" if text else type(exc).__name__
 
 
-def _disagreements(metadata: BagMetadata, connections: list[Connection], counts: dict[Connection, int] | None
-                   ) -> str:
+def _disagreements(metadata: BagMetadata, connections: list[Connection], counts: dict[Connection, int] | None) -> str:
     """What metadata.yaml says that the files contradict, in one line ('' when they agree)."""
     found = list(metadata.problems)
     in_files: dict[str, list[Connection]] = {}

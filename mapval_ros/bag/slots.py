@@ -14,6 +14,7 @@ starts each large message there. A wrong guess (after a skipped frame, or from
 the first frame, which also carries the schemas) costs one copy, nothing else:
 the writer checks the alignment itself.
 """
+
 from __future__ import annotations
 
 import signal
@@ -54,8 +55,9 @@ def init_worker(shared) -> None:
     _SHARED = memoryview(shared).cast("B")
 
 
-def encode_frame_to_slot(job: FrameJob, offset: int, capacity: int, phases: dict[str, int]
-                         ) -> list[Placed] | list[tuple[str, bytes | bytearray]]:
+def encode_frame_to_slot(
+    job: FrameJob, offset: int, capacity: int, phases: dict[str, int]
+) -> list[Placed] | list[tuple[str, bytes | bytearray]]:
     """:func:`encode_frame` into the shared slot at ``offset``: returns where each message lies.
 
     A message whose key is in ``phases`` starts at a buffer offset ≡
@@ -71,7 +73,7 @@ def encode_frame_to_slot(job: FrameJob, offset: int, capacity: int, phases: dict
     for (key, part), size in zip(messages, sizes):
         if key in phases:
             cursor += (phases[key] - cursor) % DirectFile.BLOCK_BYTES
-        where = _SHARED[cursor:cursor + size]
+        where = _SHARED[cursor : cursor + size]
         if isinstance(part, bytes):
             where[:] = part
         else:
@@ -130,4 +132,3 @@ class FrameSlots:
     count: int
     capacity: int
     placement: Placement
-

@@ -23,6 +23,7 @@ blocked signal is inherited, so they start with it blocked and then ignore
 it, and the parent takes a pending Ctrl-C as soon as they are up. The
 resource tracker is started before that: starting it unblocks SIGINT.
 """
+
 from __future__ import annotations
 
 import signal
@@ -74,8 +75,9 @@ class OrderedWorkers:
             try:
                 for k in range(count):
                     parent_end, child_end = context.Pipe()
-                    process = context.Process(target=_serve, args=(child_end, initializer, initargs),
-                                              name=f"mapval-convert-{k}", daemon=True)
+                    process = context.Process(
+                        target=_serve, args=(child_end, initializer, initargs), name=f"mapval-convert-{k}", daemon=True
+                    )
                     process.start()
                     child_end.close()  # so that the worker's death reads as end-of-file here
                     self._processes.append(process)
@@ -111,7 +113,8 @@ class OrderedWorkers:
         process.join(timeout=1.0)
         return WorkerError(
             f"converter worker {process.name} died (exit code {process.exitcode}). If convert() is called from a "
-            "script, the script must guard its entry point with `if __name__ == \"__main__\":` (workers import it)")
+            'script, the script must guard its entry point with `if __name__ == "__main__":` (workers import it)'
+        )
 
     def close(self) -> None:
         """Let the workers finish and exit."""

@@ -18,6 +18,7 @@ compares the two); its caller may pass the CRC of its bytes (the converter's
 workers compute it in parallel), which is combined with the CRCs of the record
 heads instead of reading the message once more here.
 """
+
 from __future__ import annotations
 
 import struct
@@ -96,12 +97,24 @@ class BagWriter:
             self._schemas[msgtype] = schema
             self._emit_record(schema)
         qos_text = plain_yaml(list(offered_qos)).strip()
-        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding="cdr", schema_id=schema.id,
-                          metadata={"offered_qos_profiles": qos_text, "topic_type_hash": type_hash})
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=schema.id,
+            metadata={"offered_qos_profiles": qos_text, "topic_type_hash": type_hash},
+        )
         self._channels.append(channel)
         self._emit_record(channel)
-        self._topics.append({"name": topic, "type": msgtype, "serialization_format": "cdr",
-                             "offered_qos_profiles": list(offered_qos), "type_description_hash": type_hash})
+        self._topics.append(
+            {
+                "name": topic,
+                "type": msgtype,
+                "serialization_format": "cdr",
+                "offered_qos_profiles": list(offered_qos),
+                "type_description_hash": type_hash,
+            }
+        )
         self._counts[channel.id] = 0
         return channel.id
 
@@ -109,8 +122,9 @@ class BagWriter:
         """Bytes in the ``.mcap`` file so far (the pending chunk of small messages not counted)."""
         return self._file.tell()
 
-    def write(self, channel: int, timestamp: int, data: bytes | bytearray | memoryview, crc: int | None = None
-              ) -> int | None:
+    def write(
+        self, channel: int, timestamp: int, data: bytes | bytearray | memoryview, crc: int | None = None
+    ) -> int | None:
         """Write one message (log and publish time ``timestamp``); ``crc``, if given, is ``crc32(data)``.
 
         Returns the file offset of ``data`` if it went into a chunk of its own
@@ -127,8 +141,9 @@ class BagWriter:
             start, end = self._chunk_times or (timestamp, timestamp)
             self._chunk_times = (min(start, timestamp), max(end, timestamp))
             self._chunk_messages.setdefault(channel, []).append((timestamp, self._chunk.count))
-            Message(channel_id=channel, log_time=timestamp, data=view, publish_time=timestamp,
-                    sequence=0).write(self._chunk)
+            Message(channel_id=channel, log_time=timestamp, data=view, publish_time=timestamp, sequence=0).write(
+                self._chunk
+            )
             if self._chunk.count > LARGE_MESSAGE_BYTES:
                 self._close_chunk()
             return None
@@ -140,24 +155,36 @@ class BagWriter:
         self._close_chunk()
         metadata_yaml = self._metadata()
         metadata_start = self._file.tell()
-        self._emit_record(Metadata(name="rosbag2", metadata={
-            "serialized_metadata": plain_yaml(metadata_yaml["rosbag2_bagfile_information"])}))
-        metadata_index = MetadataIndex(offset=metadata_start, length=self._file.tell() - metadata_start,
-                                       name="rosbag2")
+        self._emit_record(
+            Metadata(
+                name="rosbag2",
+                metadata={"serialized_metadata": plain_yaml(metadata_yaml["rosbag2_bagfile_information"])},
+            )
+        )
+        metadata_index = MetadataIndex(offset=metadata_start, length=self._file.tell() - metadata_start, name="rosbag2")
         self._emit_record(DataEnd(data_section_crc=self._crc))
 
         summary_start = self._file.tell()
         summary = RecordBuilder()
         offsets = []
-        groups = ((Opcode.SCHEMA, list(self._schemas.values())), (Opcode.CHANNEL, self._channels),
-                  (Opcode.STATISTICS, [self._statistics()]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
-                  (Opcode.METADATA_INDEX, [metadata_index]))
+        groups = (
+            (Opcode.SCHEMA, list(self._schemas.values())),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [self._statistics()]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.METADATA_INDEX, [metadata_index]),
+        )
         for opcode, records in groups:
             group_start = summary.count
             for record in records:
                 record.write(summary)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start,
-                                         group_length=summary.count - group_start))
+            offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + group_start,
+                    group_length=summary.count - group_start,
+                )
+            )
         summary_offset_start = summary_start + summary.count
         for offset in offsets:
             offset.write(summary)
@@ -166,8 +193,11 @@ class BagWriter:
         # The summary CRC covers the summary and the footer up to the CRC itself.
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
         footer = RecordBuilder()
-        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-               summary_crc=crc32(footer_head, crc32(summary_bytes))).write(footer)
+        Footer(
+            summary_start=summary_start,
+            summary_offset_start=summary_offset_start,
+            summary_crc=crc32(footer_head, crc32(summary_bytes)),
+        ).write(footer)
         self._file.write(footer.end() + MAGIC)
         self._file.close()
         (self.bag_dir / "metadata.yaml").write_text(plain_yaml(metadata_yaml))
@@ -188,9 +218,19 @@ class BagWriter:
             compressed = compressor.compress(message_head) + compressor.compress(data) + compressor.flush()
             stored = len(compressed)
         compression = self._compression.encode()
-        chunk_head = (_CHUNK_HEAD.pack(Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(compression) + 8 + stored,
-                                       timestamp, timestamp, records_size, records_crc)
-                      + struct.pack("<I", len(compression)) + compression + struct.pack("<Q", stored))
+        chunk_head = (
+            _CHUNK_HEAD.pack(
+                Opcode.CHUNK,
+                8 + 8 + 8 + 4 + 4 + len(compression) + 8 + stored,
+                timestamp,
+                timestamp,
+                records_size,
+                records_crc,
+            )
+            + struct.pack("<I", len(compression))
+            + compression
+            + struct.pack("<Q", stored)
+        )
         chunk_start = self._file.tell()
         offset = None
         if self._compressor is None:
@@ -211,32 +251,55 @@ class BagWriter:
         stored = records if self._compressor is None else self._compressor.compress(records)
         start, end = self._chunk_times
         chunk_start = self._file.tell()
-        self._emit_record(Chunk(compression=self._compression, data=stored, message_start_time=start,
-                                message_end_time=end, uncompressed_crc=crc32(records),
-                                uncompressed_size=len(records)))
+        self._emit_record(
+            Chunk(
+                compression=self._compression,
+                data=stored,
+                message_start_time=start,
+                message_end_time=end,
+                uncompressed_crc=crc32(records),
+                uncompressed_size=len(records),
+            )
+        )
         self._finish_chunk(chunk_start, start, end, self._chunk_messages, len(stored), len(records))
         self._chunk_messages = {}
         self._chunk_times = None
 
-    def _finish_chunk(self, chunk_start: int, start: int, end: int, messages: dict[int, list[tuple[int, int]]],
-                      stored: int, size: int) -> None:
+    def _finish_chunk(
+        self, chunk_start: int, start: int, end: int, messages: dict[int, list[tuple[int, int]]], stored: int, size: int
+    ) -> None:
         """The chunk's message indexes (one per channel), and its entry for the summary's chunk indexes."""
         chunk_end = self._file.tell()
         offsets = {}
         for channel in sorted(messages):
             offsets[channel] = self._file.tell()
             self._emit_record(MessageIndex(channel_id=channel, records=messages[channel]))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
-            chunk_length=chunk_end - chunk_start, message_index_offsets=offsets,
-            message_index_length=self._file.tell() - chunk_end, compression=self._compression,
-            compressed_size=stored, uncompressed_size=size))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start,
+                message_end_time=end,
+                chunk_start_offset=chunk_start,
+                chunk_length=chunk_end - chunk_start,
+                message_index_offsets=offsets,
+                message_index_length=self._file.tell() - chunk_end,
+                compression=self._compression,
+                compressed_size=stored,
+                uncompressed_size=size,
+            )
+        )
 
     def _statistics(self) -> Statistics:
-        return Statistics(message_count=sum(self._counts.values()), schema_count=len(self._schemas),
-                          channel_count=len(self._channels), attachment_count=0, metadata_count=1,
-                          chunk_count=len(self._chunk_indexes), message_start_time=self._start or 0,
-                          message_end_time=self._end or 0, channel_message_counts=dict(self._counts))
+        return Statistics(
+            message_count=sum(self._counts.values()),
+            schema_count=len(self._schemas),
+            channel_count=len(self._channels),
+            attachment_count=0,
+            metadata_count=1,
+            chunk_count=len(self._chunk_indexes),
+            message_start_time=self._start or 0,
+            message_end_time=self._end or 0,
+            channel_message_counts=dict(self._counts),
+        )
 
     def _metadata(self) -> dict:
         """``metadata.yaml`` of what was written."""

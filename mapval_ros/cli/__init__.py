@@ -5,6 +5,7 @@ parser and sets ``func`` to a ``run(args) -> int``. A user's mistake (a
 :class:`~mapval_ros.errors.MapvalError`) prints one line on stderr and exits 2;
 Ctrl-C exits 130.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -65,6 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{command}: interrupted", file=sys.stderr)
         return 130
+
 
 if __name__ == "__main__":
     sys.exit(main())

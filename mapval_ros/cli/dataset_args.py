@@ -3,6 +3,7 @@
 Both walk a Cityscapes-layout split frame by frame against one map, on one BEV
 grid with one ROI and occluder set; the options and their checks live here once.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,27 +22,55 @@ from .map_format import add_map_format_option
 def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False) -> None:
     """``--dataset --split --city --map --map-format --roi --bev --occluders``; ``several_maps``: ``--map`` repeats."""
     grid = BevGrid()
-    parser.add_argument("--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)")
+    parser.add_argument(
+        "--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)"
+    )
     parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
-    parser.add_argument("--city", action="append", default=None,
-                        help="only this city (repeat for several; default all cities of the split)")
-    parser.add_argument("--map", type=Path, required=True, action="append" if several_maps else "store",
-                        help="OSM file, Lanelet2 map (.osm) or road index"
-                             + ("; repeat for several, each frame uses the first that covers it" if several_maps else ""))
+    parser.add_argument(
+        "--city",
+        action="append",
+        default=None,
+        help="only this city (repeat for several; default all cities of the split)",
+    )
+    parser.add_argument(
+        "--map",
+        type=Path,
+        required=True,
+        action="append" if several_maps else "store",
+        help="OSM file, Lanelet2 map (.osm) or road index"
+        + ("; repeat for several, each frame uses the first that covers it" if several_maps else ""),
+    )
     add_map_format_option(parser)
     parser.add_argument("--roi", type=Path, default=None, help="region-of-interest mask PNG, non-zero inside")
-    parser.add_argument("--bev", default=None, metavar="XMIN,XMAX,HALFWIDTH,CELL",
-                        help=f"BEV grid in metres (default {grid.x_min:g},{grid.x_max:g},{grid.half_width:g},{grid.cell:g})")
-    parser.add_argument("--occluders", choices=sorted(OCCLUDER_SETS), default="ground",
-                        help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set")
+    parser.add_argument(
+        "--bev",
+        default=None,
+        metavar="XMIN,XMAX,HALFWIDTH,CELL",
+        help=f"BEV grid in metres (default {grid.x_min:g},{grid.x_max:g},{grid.half_width:g},{grid.cell:g})",
+    )
+    parser.add_argument(
+        "--occluders",
+        choices=sorted(OCCLUDER_SETS),
+        default="ground",
+        help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set",
+    )
 
 
 def add_search_options(parser: argparse.ArgumentParser) -> None:
     """``--method`` and ``--search-radius``: ``mapval localize``'s, and ``mapval validate --correct``'s."""
-    parser.add_argument("--method", choices=METHODS, default="dense",
-                        help="dense: all shifts by correlation (default); grid: the paper's grid over the roads")
-    parser.add_argument("--search-radius", type=float, default=DEFAULT_RADIUS_M, metavar="M",
-                        help=f"GPS error the search may undo, metres (default {DEFAULT_RADIUS_M:g})")
+    parser.add_argument(
+        "--method",
+        choices=METHODS,
+        default="dense",
+        help="dense: all shifts by correlation (default); grid: the paper's grid over the roads",
+    )
+    parser.add_argument(
+        "--search-radius",
+        type=float,
+        default=DEFAULT_RADIUS_M,
+        metavar="M",
+        help=f"GPS error the search may undo, metres (default {DEFAULT_RADIUS_M:g})",
+    )
 
 
 class DatasetRun(NamedTuple):

@@ -8,6 +8,7 @@ validated (``mapval validate --poses``, or ``--correct`` in one go).
 Frames are checked and skipped as ``validate`` does; ``poses.csv`` appears
 complete or not at all, and SIGINT or SIGTERM keep the frames done.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,10 +30,12 @@ from .dataset_args import add_dataset_options, add_search_options, open_dataset_
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "localize", help="correct GPS poses by fitting the map to the ground truth; write poses.csv",
+        "localize",
+        help="correct GPS poses by fitting the map to the ground truth; write poses.csv",
         description="For every frame, search the pose within --search-radius of the GPS fix whose map best fits the "
-                    "ground-truth segmentation (dice), and write one poses.csv row: the corrected pose, the shift, "
-                    "dice before and after, and a confidence (low where the road does not fix the position).")
+        "ground-truth segmentation (dice), and write one poses.csv row: the corrected pose, the shift, "
+        "dice before and after, and a confidence (low where the road does not fix the position).",
+    )
     add_dataset_options(parser)
     add_search_options(parser)
     parser.add_argument("--out", type=Path, required=True, help="poses CSV to write")
@@ -67,13 +70,19 @@ def run(args: argparse.Namespace) -> int:
         if stop.received:
             if results:
                 out.commit()
-            _warn(f"stopped by {stop.name}: " + (f"{args.out} holds the {len(results)} frames localized of "
-                                                 f"{len(frames)}, the rest are missing" if results else
-                                                 f"no frame localized, {args.out} not written"))
+            _warn(
+                f"stopped by {stop.name}: "
+                + (
+                    f"{args.out} holds the {len(results)} frames localized of {len(frames)}, the rest are missing"
+                    if results
+                    else f"no frame localized, {args.out} not written"
+                )
+            )
             return stop.exit_code
         if not results:
-            raise DatasetError(f"no frame of split {args.split!r} could be localized ({skipped} skipped); "
-                               f"{args.out} not written")
+            raise DatasetError(
+                f"no frame of split {args.split!r} could be localized ({skipped} skipped); {args.out} not written"
+            )
         out.commit()
     print(summary(args.out, results, skipped))
     return 0
@@ -91,8 +100,10 @@ def summary(path: Path, results: list[LocalizationResult], skipped: int) -> str:
         before = np.array([r.dice_before for r in corrected], dtype=float)
         after = np.array([r.dice_after for r in corrected], dtype=float)
         time_ms = 1e3 * np.median([r.time_s for r in results])
-        text += (f"; dice {np.nanmean(before):.2f} ± {np.nanstd(before):.2f} before, "
-                 f"{np.nanmean(after):.2f} ± {np.nanstd(after):.2f} after; {time_ms:.0f} ms per frame (median)")
+        text += (
+            f"; dice {np.nanmean(before):.2f} ± {np.nanstd(before):.2f} before, "
+            f"{np.nanmean(after):.2f} ± {np.nanstd(after):.2f} after; {time_ms:.0f} ms per frame (median)"
+        )
     reasons = sorted({r.reason for r in results if not r.corrected})
     if reasons:
         text += "; not corrected: " + ", ".join(f"{sum(r.reason == k for r in results)} {k}" for k in reasons)

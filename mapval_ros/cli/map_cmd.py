@@ -1,4 +1,5 @@
 """``mapval map info|index|render``: look into a street map, index it once, draw it around a point."""
+
 from __future__ import annotations
 
 import argparse
@@ -15,14 +16,17 @@ from .map_format import add_map_format_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("map", help="street map: info, road index, picture",
-                                   description="OpenStreetMap roads or Lanelet2 lanes: statistics, a road index for fast "
-                                               "tiles, a picture.")
+    parser = subparsers.add_parser(
+        "map",
+        help="street map: info, road index, picture",
+        description="OpenStreetMap roads or Lanelet2 lanes: statistics, a road index for fast tiles, a picture.",
+    )
     sub = parser.add_subparsers(dest="map_command", metavar="ACTION", required=True)
 
     info = sub.add_parser("info", help="roads, length, area, bbox, width sources, what was left out")
-    info.add_argument("file", type=Path,
-                      help=".osm, .osm.pbf, .osm.gz, .osm.bz2, a Lanelet2 map (.osm) or a road index (.sqlite)")
+    info.add_argument(
+        "file", type=Path, help=".osm, .osm.pbf, .osm.gz, .osm.bz2, a Lanelet2 map (.osm) or a road index (.sqlite)"
+    )
     info.add_argument("--json", action="store_true", help="print the statistics as JSON")
     _config_arg(info)
     info.set_defaults(func=run_info)
@@ -37,8 +41,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("file", type=Path, help="an OSM file, a Lanelet2 map or a road index")
     render.add_argument("--lat", type=float, required=True, help="centre latitude (degrees)")
     render.add_argument("--lon", type=float, required=True, help="centre longitude (degrees)")
-    render.add_argument("--heading", type=float, default=None,
-                        help="compass heading (degrees clockwise from north) to point up; default north up")
+    render.add_argument(
+        "--heading",
+        type=float,
+        default=None,
+        help="compass heading (degrees clockwise from north) to point up; default north up",
+    )
     render.add_argument("--radius", type=float, default=100.0, help="half the picture's width, metres (default 100)")
     render.add_argument("--size", type=int, default=800, help="picture width and height in pixels (default 800)")
     render.add_argument("-o", "--output", type=Path, required=True, help="the PNG to write")
@@ -47,8 +55,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _config_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", type=Path, default=None,
-                        help="road classes, lanelet subtypes and width table (default: the packaged config/roads.yaml)")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="road classes, lanelet subtypes and width table (default: the packaged config/roads.yaml)",
+    )
     add_map_format_option(parser)
 
 
@@ -80,8 +92,11 @@ def run_index(args: argparse.Namespace) -> int:
     seconds = write_index(source, args.output)
     stats = source.stats
     rate = stats.road_pieces / seconds if seconds > 0 else math.inf
-    roads = (f"{stats.road_lanelets} road lanelets" if stats.road_lanelets
-             else f"{stats.road_ways} road ways ({stats.road_pieces} pieces), {stats.road_areas} areas")
+    roads = (
+        f"{stats.road_lanelets} road lanelets"
+        if stats.road_lanelets
+        else f"{stats.road_ways} road ways ({stats.road_pieces} pieces), {stats.road_areas} areas"
+    )
     print(f"{args.output}: {roads}, written in {seconds:.2f} s ({rate:.0f} pieces/s)")
     return 0
 
@@ -99,8 +114,10 @@ def run_render(args: argparse.Namespace) -> int:
         min_lon, min_lat, max_lon, max_lat = source.bbox
         tile = source.tile(args.lat, args.lon, args.radius * math.sqrt(2.0))
     if len(tile) == 0:
-        raise MapError(f"no roads within {args.radius:.0f} m of {args.lat:.6f}, {args.lon:.6f}; the map's roads span "
-                       f"lon {min_lon:.5f}..{max_lon:.5f}, lat {min_lat:.5f}..{max_lat:.5f}")
+        raise MapError(
+            f"no roads within {args.radius:.0f} m of {args.lat:.6f}, {args.lon:.6f}; the map's roads span "
+            f"lon {min_lon:.5f}..{max_lon:.5f}, lat {min_lat:.5f}..{max_lat:.5f}"
+        )
     image = render_tile(tile, args.radius, args.heading, args.size)
     try:
         ok = cv2.imwrite(str(args.output), image)
@@ -108,6 +125,8 @@ def run_render(args: argparse.Namespace) -> int:
         raise MapError(f"{args.output}: cannot write the picture: {exc}") from exc
     if not ok:
         raise MapError(f"{args.output}: cannot write the picture (does the directory exist?)")
-    print(f"{args.output}: {len(tile)} roads within {args.radius:.0f} m, "
-          f"{f'heading {args.heading:.1f} deg up' if args.heading is not None else 'north up'}")
+    print(
+        f"{args.output}: {len(tile)} roads within {args.radius:.0f} m, "
+        f"{f'heading {args.heading:.1f} deg up' if args.heading is not None else 'north up'}"
+    )
     return 0

@@ -1,4 +1,5 @@
 """``mapval monitor``: a live terminal view of the validator's diagnostics."""
+
 from __future__ import annotations
 
 import argparse
@@ -10,11 +11,15 @@ from ..tools.monitor import monitor
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "monitor", help="live view of /diagnostics (levels in colour on a terminal)",
+        "monitor",
+        help="live view of /diagnostics (levels in colour on a terminal)",
         description="Show the newest status of every diagnostic name on the topic. On a terminal the view "
-                    "redraws in place; otherwise one plain line per status when its level or message changes.")
+        "redraws in place; otherwise one plain line per status when its level or message changes.",
+    )
     parser.add_argument("--topic", default="/diagnostics", help="DiagnosticArray topic (default: /diagnostics)")
-    parser.add_argument("--prefix", default="", help="only statuses whose name starts with this (e.g. mapval_validator)")
+    parser.add_argument(
+        "--prefix", default="", help="only statuses whose name starts with this (e.g. mapval_validator)"
+    )
     parser.add_argument("--duration", type=float, default=math.inf, help="stop after this many seconds")
     parser.add_argument("--once", action="store_true", help="stop after the first DiagnosticArray")
     parser.set_defaults(func=run)

@@ -1,4 +1,5 @@
 """``mapval node``: run the validator node (the same as ``ros2 run mapval_ros mapval_validator``)."""
+
 from __future__ import annotations
 
 import argparse
@@ -11,20 +12,38 @@ from ..runtime.settings import NODE_NAME
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "node", help="run the online validator node (mapval_validator)",
+        "node",
+        help="run the online validator node (mapval_validator)",
         description="Run the validator node. Defaults come from the shipped config/validator.yaml; "
-                    "everything after --ros-args is passed to ROS (--params-file, -p name:=value, "
-                    "-r from:=to remaps). Example: mapval node --map town.osm --ros-args "
-                    "-r segmentation:=/segmentation/prediction -r fix:=/gps/fix. "
-                    "mapval_validator --help lists the parameters and topics.")
-    parser.add_argument("--map", type=Path,
-                        help="road map (.osm, .osm.pbf, Lanelet2 .osm or road index); sets -p map_file:=PATH")
-    parser.add_argument("--map-format", choices=MAP_FORMATS, default=None,
-                        help="how to read the map (auto, osm, lanelet2); sets -p map_format:=FORMAT")
-    parser.add_argument("--params-file", type=Path, action="append", default=[],
-                        help="a ROS parameters file (repeatable; later files override earlier ones)")
-    parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[], metavar="ARG",
-                        help="everything after it goes to ROS: --params-file F, -p name:=value, -r from:=to")
+        "everything after --ros-args is passed to ROS (--params-file, -p name:=value, "
+        "-r from:=to remaps). Example: mapval node --map town.osm --ros-args "
+        "-r segmentation:=/segmentation/prediction -r fix:=/gps/fix. "
+        "mapval_validator --help lists the parameters and topics.",
+    )
+    parser.add_argument(
+        "--map", type=Path, help="road map (.osm, .osm.pbf, Lanelet2 .osm or road index); sets -p map_file:=PATH"
+    )
+    parser.add_argument(
+        "--map-format",
+        choices=MAP_FORMATS,
+        default=None,
+        help="how to read the map (auto, osm, lanelet2); sets -p map_format:=FORMAT",
+    )
+    parser.add_argument(
+        "--params-file",
+        type=Path,
+        action="append",
+        default=[],
+        help="a ROS parameters file (repeatable; later files override earlier ones)",
+    )
+    parser.add_argument(
+        "--ros-args",
+        dest="ros_args",
+        nargs=argparse.REMAINDER,
+        default=[],
+        metavar="ARG",
+        help="everything after it goes to ROS: --params-file F, -p name:=value, -r from:=to",
+    )
     parser.set_defaults(func=run)
 
 

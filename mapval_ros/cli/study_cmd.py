@@ -1,4 +1,5 @@
 """``mapval study``: the paper's dataset study (Sec. IV) over Cityscapes-layout splits; the work is in :mod:`mapval_ros.study`."""
+
 from __future__ import annotations
 
 import argparse
@@ -16,34 +17,69 @@ from .dataset_args import add_dataset_options, add_search_options
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "study", help="the paper's dataset study: correction, metrics, thresholds for the node, precision/recall",
+        "study",
+        help="the paper's dataset study: correction, metrics, thresholds for the node, precision/recall",
         description="Clean the frames (ground truth with the label ground), correct every pose on its ground truth, "
-                    "validate ground truth and prediction there, derive the node's alarm thresholds from the ground "
-                    "truth's boxes, report the frames whose prediction falls below them (fp/fn), and score the "
-                    "identified error cells against the true ones. Writes report.md, frames.csv, summary.json, "
-                    "thresholds.yaml and the figures to --out.")
+        "validate ground truth and prediction there, derive the node's alarm thresholds from the ground "
+        "truth's boxes, report the frames whose prediction falls below them (fp/fn), and score the "
+        "identified error cells against the true ones. Writes report.md, frames.csv, summary.json, "
+        "thresholds.yaml and the figures to --out.",
+    )
     add_dataset_options(parser, several_maps=True)
-    parser.add_argument("--predictions", type=Path, required=True,
-                        help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)")
-    parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
-                        help="encoding of the prediction PNGs (default labelIds)")
-    parser.add_argument("--poses", type=Path, default=None,
-                        help="poses.csv of mapval localize: take these poses instead of correcting")
+    parser.add_argument(
+        "--predictions",
+        type=Path,
+        required=True,
+        help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)",
+    )
+    parser.add_argument(
+        "--label-encoding",
+        choices=LABEL_ENCODINGS,
+        default="labelIds",
+        help="encoding of the prediction PNGs (default labelIds)",
+    )
+    parser.add_argument(
+        "--poses", type=Path, default=None, help="poses.csv of mapval localize: take these poses instead of correcting"
+    )
     add_search_options(parser)
     parser.add_argument("--out", type=Path, required=True, help="report folder to write (created)")
-    parser.add_argument("--min-dice", type=float, default=None,
-                        help="keep frames whose ground-truth dice after correction is above this for the thresholds "
-                             "(default: the median)")
-    parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)),
-                        help="worker processes (default: the CPUs this process may use)")
-    parser.add_argument("--executor", choices=("process", "dask"), default="process",
-                        help="process: a local process pool (default); dask: a Dask distributed cluster")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="with --executor dask: the scheduler to use (default: a local cluster of --workers)")
-    parser.add_argument("--resume", action="store_true",
-                        help="continue the study in --out: frames already done there are not computed again")
-    parser.add_argument("--examples", type=int, default=3, metavar="N",
-                        help="example panels of the N worst false-positive and N worst false-negative frames (default 3)")
+    parser.add_argument(
+        "--min-dice",
+        type=float,
+        default=None,
+        help="keep frames whose ground-truth dice after correction is above this for the thresholds "
+        "(default: the median)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=len(os.sched_getaffinity(0)),
+        help="worker processes (default: the CPUs this process may use)",
+    )
+    parser.add_argument(
+        "--executor",
+        choices=("process", "dask"),
+        default="process",
+        help="process: a local process pool (default); dask: a Dask distributed cluster",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="with --executor dask: the scheduler to use (default: a local cluster of --workers)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the study in --out: frames already done there are not computed again",
+    )
+    parser.add_argument(
+        "--examples",
+        type=int,
+        default=3,
+        metavar="N",
+        help="example panels of the N worst false-positive and N worst false-negative frames (default 3)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -86,12 +122,30 @@ def run(args: argparse.Namespace) -> int:
         raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
     predictions = find_predictions(args.predictions)
     grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
-    config = StudyConfig(args.dataset, args.predictions, tuple(args.map), args.map_format, args.label_encoding,
-                         args.poses, args.method, args.search_radius, args.roi, grid, args.occluders)
+    config = StudyConfig(
+        args.dataset,
+        args.predictions,
+        tuple(args.map),
+        args.map_format,
+        args.label_encoding,
+        args.poses,
+        args.method,
+        args.search_radius,
+        args.roi,
+        grid,
+        args.occluders,
+    )
     options = StudyOptions(args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples)
-    inputs = {"dataset": str(args.dataset), "split": args.split, "cities": args.city,
-              "maps": [str(m) for m in args.map], "predictions": str(args.predictions),
-              "poses": str(args.poses) if args.poses is not None else f"the correction ({args.method})",
-              "label_encoding": args.label_encoding, "occluders": args.occluders,
-              "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell], "min_dice": args.min_dice}
+    inputs = {
+        "dataset": str(args.dataset),
+        "split": args.split,
+        "cities": args.city,
+        "maps": [str(m) for m in args.map],
+        "predictions": str(args.predictions),
+        "poses": str(args.poses) if args.poses is not None else f"the correction ({args.method})",
+        "label_encoding": args.label_encoding,
+        "occluders": args.occluders,
+        "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell],
+        "min_dice": args.min_dice,
+    }
     return run_study(config, frames, predictions, args.out, options, inputs)

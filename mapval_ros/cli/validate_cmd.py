@@ -14,6 +14,7 @@ is one line and exit 2. The CSV appears complete or not at all
 (:class:`~mapval_ros.dataset.atomic_output.AtomicOutput`); SIGINT or SIGTERM stop after
 the frame in progress and keep the frames done, saying so.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,39 +42,97 @@ from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
-COLUMNS = ("frame", "split", "city", "lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2",
-           "fn_area_m2", "map_area_m2", "occluded_map_area_m2", "visible_area_m2", "note")
+COLUMNS = (
+    "frame",
+    "split",
+    "city",
+    "lat",
+    "lon",
+    "heading_deg",
+    "ios",
+    "iom",
+    "dice",
+    "tp_area_m2",
+    "fp_area_m2",
+    "fn_area_m2",
+    "map_area_m2",
+    "occluded_map_area_m2",
+    "visible_area_m2",
+    "note",
+)
 #: With ``--correct``: the columns of ``poses.csv`` after frame and pose.
-CORRECTION_COLUMNS = ("shift_m", "dice_before", "dice_after", "confidence", "corrected", "reason", "method",
-                      "shift_along_m", "shift_across_m", "heading_change_deg", "confidence_along", "confidence_across",
-                      "gps_lat", "gps_lon", "gps_heading_deg", "candidates", "time_ms")
+CORRECTION_COLUMNS = (
+    "shift_m",
+    "dice_before",
+    "dice_after",
+    "confidence",
+    "corrected",
+    "reason",
+    "method",
+    "shift_along_m",
+    "shift_across_m",
+    "heading_change_deg",
+    "confidence_along",
+    "confidence_across",
+    "gps_lat",
+    "gps_lon",
+    "gps_heading_deg",
+    "candidates",
+    "time_ms",
+)
 #: ``--attribution``: one row per frame and road with errors; way_id and highway are empty for FP off the map.
 ATTRIBUTION_COLUMNS = ("frame", "way_id", "name", "highway", "fp_m2", "fn_m2")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "validate", help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
+        "validate",
+        help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
         description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
-                    "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.")
+        "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.",
+    )
     add_dataset_options(parser)
-    parser.add_argument("--predictions", type=Path, default=None,
-                        help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)")
-    parser.add_argument("--label-encoding", choices=LABEL_ENCODINGS, default="labelIds",
-                        help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)")
+    parser.add_argument(
+        "--predictions",
+        type=Path,
+        default=None,
+        help="folder of predictions, Cityscapes results convention (<city>_<seq>_<frame>*.png)",
+    )
+    parser.add_argument(
+        "--label-encoding",
+        choices=LABEL_ENCODINGS,
+        default="labelIds",
+        help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
-    parser.add_argument("--attribution", type=Path, default=None, metavar="ROADS_CSV",
-                        help="also write the map roads each frame's errors are on: frame, way_id, name, highway, "
-                             "fp_m2, fn_m2 (FN on the road they lie on, FP on the nearest road within 4 m, else "
-                             "a row named off-map)")
-    parser.add_argument("--overlays", type=Path, default=None,
-                        help="folder for per-frame overlays (<frame>_bev.png, <frame>_camera.png)")
+    parser.add_argument(
+        "--attribution",
+        type=Path,
+        default=None,
+        metavar="ROADS_CSV",
+        help="also write the map roads each frame's errors are on: frame, way_id, name, highway, "
+        "fp_m2, fn_m2 (FN on the road they lie on, FP on the nearest road within 4 m, else "
+        "a row named off-map)",
+    )
+    parser.add_argument(
+        "--overlays",
+        type=Path,
+        default=None,
+        help="folder for per-frame overlays (<frame>_bev.png, <frame>_camera.png)",
+    )
     pose_source = parser.add_mutually_exclusive_group()
-    pose_source.add_argument("--poses", type=Path, default=None,
-                             help="poses.csv of mapval localize: validate at these poses, not the vehicle JSON's")
-    pose_source.add_argument("--correct", action="store_true",
-                             help="correct each pose against the frame's ground truth first (as mapval localize) "
-                                  "and add the correction's columns")
+    pose_source.add_argument(
+        "--poses",
+        type=Path,
+        default=None,
+        help="poses.csv of mapval localize: validate at these poses, not the vehicle JSON's",
+    )
+    pose_source.add_argument(
+        "--correct",
+        action="store_true",
+        help="correct each pose against the frame's ground truth first (as mapval localize) "
+        "and add the correction's columns",
+    )
     add_search_options(parser)
     parser.set_defaults(func=run)
 
@@ -133,15 +192,22 @@ def run(args: argparse.Namespace) -> int:
             for out in outputs if done else ():
                 out.commit()
             hold = "holds" if len(outputs) == 1 else "hold"
-            _warn(f"stopped by {stop.name}: " + (f"{written} {hold} the {done} frames validated of {len(frames)}, "
-                                                 "the rest are missing" if done else f"no frame validated, {written} "
-                                                 "not written"))
+            _warn(
+                f"stopped by {stop.name}: "
+                + (
+                    f"{written} {hold} the {done} frames validated of {len(frames)}, the rest are missing"
+                    if done
+                    else f"no frame validated, {written} not written"
+                )
+            )
             return stop.exit_code
         n_skip = sum(skipped.values())
         reasons = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
         if done == 0:
-            raise DatasetError(f"no frame of split {args.split!r} could be validated ({n_skip} skipped: {reasons}); "
-                               f"{written} not written")
+            raise DatasetError(
+                f"no frame of split {args.split!r} could be validated ({n_skip} skipped: {reasons}); "
+                f"{written} not written"
+            )
         if n_skip:
             _warn(f"skipped {n_skip} of {len(frames)} frames ({reasons})")
         for out in outputs:
@@ -153,13 +219,14 @@ def run(args: argparse.Namespace) -> int:
             _warn(f"{unmatched} prediction(s) in {args.predictions} match no frame of the selection")
     finite = np.array([d for d in dice if math.isfinite(d)])
     median = f"{np.median(finite):.3f}" if len(finite) else "n/a"
-    print(f"{args.out}: {done} frames validated, {n_skip} skipped; dice median {median}; "
-          f"{tiles.loads} map tile(s), {len(validators)} calibration(s)")
+    print(
+        f"{args.out}: {done} frames validated, {n_skip} skipped; dice median {median}; "
+        f"{tiles.loads} map tile(s), {len(validators)} calibration(s)"
+    )
     return 0
 
 
-def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache
-                 ) -> PoseSource:
+def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache) -> PoseSource:
     """Where frame poses come from: the vehicle JSON, a poses file (``--poses``) or the correction (``--correct``)."""
     if args.poses is not None:
         return PoseFile(args.poses)
@@ -168,9 +235,15 @@ def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, va
     return VehiclePoses()
 
 
-def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict[str, Path] | None,
-                    poses: PoseSource, tiles: TileCache, validators: ValidatorCache, extent: MapExtent
-                    ) -> tuple[list[str], list[list[str]]]:
+def _validate_frame(
+    frame: FrameRef,
+    args: argparse.Namespace,
+    predictions: dict[str, Path] | None,
+    poses: PoseSource,
+    tiles: TileCache,
+    validators: ValidatorCache,
+    extent: MapExtent,
+) -> tuple[list[str], list[list[str]]]:
     """One frame's CSV row and its ``--attribution`` rows; raises a MapvalError for anything that makes the frame
     unusable.
 
@@ -199,25 +272,55 @@ def _validate_frame(frame: FrameRef, args: argparse.Namespace, predictions: dict
             _warn(f"{frame.name}: camera overlay over the segmentation: {exc}")
         if rgb is not None and rgb.shape[:2] != labels.shape:
             rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
-    result = validator.validate(labels, tile, pose, overlay=want_overlays, camera_overlay=want_overlays, rgb=rgb,
-                                attribution=want_overlays or args.attribution is not None)
+    result = validator.validate(
+        labels,
+        tile,
+        pose,
+        overlay=want_overlays,
+        camera_overlay=want_overlays,
+        rgb=rgb,
+        attribution=want_overlays or args.attribution is not None,
+    )
     if want_overlays:
         for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
             path = args.overlays / f"{frame.name}_{suffix}.png"
             if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
                 raise ConfigError(f"cannot write overlay {path}")
     m = result.metrics
-    row = [frame.name, frame.split, frame.city, f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}",
-           format_number(m.ios, 6), format_number(m.iom, 6), format_number(m.dice, 6),
-           f"{m.tp_area_m2:.3f}", f"{m.fp_area_m2:.3f}", f"{m.fn_area_m2:.3f}", f"{m.map_cells * m.cell_area:.3f}", f"{m.occluded_map_cells * m.cell_area:.3f}",
-           f"{m.visible_area_m2:.3f}", m.note] + (_correction_row(frame, poses) if args.correct else [])
+    row = [
+        frame.name,
+        frame.split,
+        frame.city,
+        f"{pose.lat:.8f}",
+        f"{pose.lon:.8f}",
+        f"{pose.heading_deg:.4f}",
+        format_number(m.ios, 6),
+        format_number(m.iom, 6),
+        format_number(m.dice, 6),
+        f"{m.tp_area_m2:.3f}",
+        f"{m.fp_area_m2:.3f}",
+        f"{m.fn_area_m2:.3f}",
+        f"{m.map_cells * m.cell_area:.3f}",
+        f"{m.occluded_map_cells * m.cell_area:.3f}",
+        f"{m.visible_area_m2:.3f}",
+        m.note,
+    ] + (_correction_row(frame, poses) if args.correct else [])
     return row, _road_rows(frame.name, result.attribution) if args.attribution else []
 
 
 def _road_rows(name: str, attribution: Attribution) -> list[list[str]]:
     """The ``--attribution`` rows of a frame, most error first; FP off the map has no way id and no class."""
-    return [[name, "" if r.off_map else str(r.way_id), r.label if r.off_map else r.name, r.highway,
-             f"{r.fp_m2:.3f}", f"{r.fn_m2:.3f}"] for r in attribution.roads]
+    return [
+        [
+            name,
+            "" if r.off_map else str(r.way_id),
+            r.label if r.off_map else r.name,
+            r.highway,
+            f"{r.fp_m2:.3f}",
+            f"{r.fn_m2:.3f}",
+        ]
+        for r in attribution.roads
+    ]
 
 
 def _correction_row(frame: FrameRef, poses: CorrectedPoses) -> list[str]:

@@ -11,6 +11,7 @@ checks between items, so the item in progress is finished and only complete
 items are ever written; the writer then decides to commit what is done (and
 says so) or not. A second signal interrupts at once.
 """
+
 from __future__ import annotations
 
 import glob
@@ -80,7 +81,7 @@ class AtomicOutput:
 
     def _remove_stale(self) -> None:
         for stale in self.path.parent.glob(f".{glob.escape(self.path.name)}.*{_SUFFIX}"):
-            pid = stale.name[len(self.path.name) + 2:].split(".", 1)[0]
+            pid = stale.name[len(self.path.name) + 2 :].split(".", 1)[0]
             if pid.isdigit() and not _alive(int(pid)):
                 stale.unlink(missing_ok=True)
 

@@ -4,6 +4,7 @@
 consecutive frames lie close together, so one tile serves many of them, and
 frames share a few calibrations, so one :class:`FrameValidator` serves each.
 """
+
 from __future__ import annotations
 
 import math
@@ -79,5 +80,7 @@ class MapExtent:
         min_lon, min_lat, max_lon, max_lat = self._box
         if not (min_lat <= pose.lat <= max_lat and min_lon <= pose.lon <= max_lon):
             b = self.bbox
-            raise DatasetError(f"{name}: position {pose.lat:.6f}, {pose.lon:.6f} is more than {self.reach_m:.0f} m "
-                               f"outside the map's roads (lat {b[1]:.5f}..{b[3]:.5f}, lon {b[0]:.5f}..{b[2]:.5f})")
+            raise DatasetError(
+                f"{name}: position {pose.lat:.6f}, {pose.lon:.6f} is more than {self.reach_m:.0f} m "
+                f"outside the map's roads (lat {b[1]:.5f}..{b[3]:.5f}, lon {b[0]:.5f}..{b[2]:.5f})"
+            )

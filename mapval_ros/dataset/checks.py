@@ -3,6 +3,7 @@
 Every command that reads frames (validate, localize, the converter) calls
 :func:`check_frame` and skips a frame that fails, with the reason.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,8 +28,9 @@ class FrameCheck:
     vehicle: VehicleState | None
 
 
-def check_frame(frame: FrameRef, prediction: Path | None = None, *, ground_truth: bool = True,
-                vehicle: bool = True) -> FrameCheck:
+def check_frame(
+    frame: FrameRef, prediction: Path | None = None, *, ground_truth: bool = True, vehicle: bool = True
+) -> FrameCheck:
     """Check what a frame's files say before any is decoded; raise DatasetError (or CalibrationError) with the reason.
 
     - the camera JSON: present, and a calibration that projects (:class:`CameraModel`);
@@ -54,13 +56,17 @@ def check_frame(frame: FrameRef, prediction: Path | None = None, *, ground_truth
             raise DatasetError(f"no gtFine labelIds for {frame.name}")
         size = _check_label_size(frame.label_ids, camera)
         if image_size is not None and size != image_size:
-            raise DatasetError(f"{frame.label_ids}: ground truth is {size[0]}×{size[1]} but its camera image "
-                               f"{frame.image} is {image_size[0]}×{image_size[1]}")
+            raise DatasetError(
+                f"{frame.label_ids}: ground truth is {size[0]}×{size[1]} but its camera image "
+                f"{frame.image} is {image_size[0]}×{image_size[1]}"
+            )
     if prediction is not None:
         size = _check_label_size(prediction, camera)
         if image_size is not None and _downscale(size, image_size) is None:
-            raise DatasetError(f"{prediction}: prediction is {size[0]}×{size[1]}, not the size of the camera image "
-                               f"{frame.image} ({image_size[0]}×{image_size[1]}) or an integer downscale of it")
+            raise DatasetError(
+                f"{prediction}: prediction is {size[0]}×{size[1]}, not the size of the camera image "
+                f"{frame.image} ({image_size[0]}×{image_size[1]}) or an integer downscale of it"
+            )
     return FrameCheck(camera, state)
 
 
@@ -85,6 +91,8 @@ def _check_label_size(path: Path, camera: CameraModel) -> tuple[int, int]:
     size = png_size(path)
     if _downscale(size, camera.image_size) is None:
         w, h = camera.image_size
-        raise DatasetError(f"{path}: label image is {size[0]}×{size[1]}, not the calibrated {w}×{h} or that divided "
-                           f"by an integer up to {MAX_LABEL_DOWNSCALE}")
+        raise DatasetError(
+            f"{path}: label image is {size[0]}×{size[1]}, not the calibrated {w}×{h} or that divided "
+            f"by an integer up to {MAX_LABEL_DOWNSCALE}"
+        )
     return size

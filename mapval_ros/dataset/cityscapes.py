@@ -16,6 +16,7 @@ Cityscapes results convention: one folder, possibly nested, of
 contents are read, each field checked, by :mod:`.vehicle` and :mod:`.images`, and
 :mod:`.checks` checks a frame's files against each other.
 """
+
 from __future__ import annotations
 
 import re
@@ -73,8 +74,9 @@ class CityscapesDataset:
         if not self.root.is_dir():
             raise DatasetError(f"dataset root {self.root} is not a directory")
         if not any((self.root / folder).is_dir() for folder, _ in _LAYOUT.values()):
-            raise DatasetError(f"{self.root} has none of the Cityscapes folders "
-                               f"{', '.join(folder for folder, _ in _LAYOUT.values())}")
+            raise DatasetError(
+                f"{self.root} has none of the Cityscapes folders {', '.join(folder for folder, _ in _LAYOUT.values())}"
+            )
 
     def __repr__(self) -> str:
         return f"CityscapesDataset({str(self.root)!r})"
@@ -119,8 +121,10 @@ class CityscapesDataset:
             known = set(self.cities(split))
             missing = [c for c in wanted if c not in known]
             if missing:
-                raise DatasetError(f"city {', '.join(missing)} not in split {split!r} of {self.root} "
-                                   f"(present: {', '.join(sorted(known)) or 'none'})")
+                raise DatasetError(
+                    f"city {', '.join(missing)} not in split {split!r} of {self.root} "
+                    f"(present: {', '.join(sorted(known)) or 'none'})"
+                )
         refs: list[FrameRef] = []
         for split_name in names:
             found: dict[tuple[str, str, str], dict[str, Path]] = {}
@@ -138,9 +142,17 @@ class CityscapesDataset:
                         if parts[0] != city_dir.name:
                             raise DatasetError(f"{path} is named for city {parts[0]!r} but lies in {city_dir.name!r}")
                         found.setdefault(parts, {})[key] = path
-            refs.extend(FrameRef(split_name, *parts, image=paths.get("image"), label_ids=paths.get("label_ids"),
-                              camera=paths.get("camera"), vehicle=paths.get("vehicle"))
-                     for parts, paths in found.items())
+            refs.extend(
+                FrameRef(
+                    split_name,
+                    *parts,
+                    image=paths.get("image"),
+                    label_ids=paths.get("label_ids"),
+                    camera=paths.get("camera"),
+                    vehicle=paths.get("vehicle"),
+                )
+                for parts, paths in found.items()
+            )
         refs.sort(key=lambda r: (r.name, r.split))
         return refs
 

@@ -4,6 +4,7 @@ A corrupted file must not become plausible numbers: a label PNG that is not a
 PNG (a renamed JPEG is lossy, its edges are colours no label has) or that holds a
 value no label of its encoding has is a :class:`~mapval_ros.errors.DatasetError`.
 """
+
 from __future__ import annotations
 
 import os
@@ -36,16 +37,20 @@ def read_label_png(path: str | Path, encoding: str = "labelIds") -> np.ndarray:
     _require_png(path, data[:8].tobytes())
     image = _decode(path, data, cv2.IMREAD_COLOR if encoding == "color" else cv2.IMREAD_UNCHANGED)
     if encoding != "color" and image.ndim == 3:
-        raise DatasetError(f"{path}: a {encoding} label PNG must have one channel (8-bit grey), it has "
-                           f"{image.shape[2]} (an RGB or palette PNG; for colour-coded labels use the color encoding)")
+        raise DatasetError(
+            f"{path}: a {encoding} label PNG must have one channel (8-bit grey), it has "
+            f"{image.shape[2]} (an RGB or palette PNG; for colour-coded labels use the color encoding)"
+        )
     if image.dtype != np.uint8:
         raise DatasetError(f"{path}: a {encoding} label PNG must be 8-bit, it is {image.dtype}")
     decoded_as = "color_bgr" if encoding == "color" else encoding
     count, example = invalid_label_pixels(image, decoded_as)
     if count:
         shown = f"#{example:06x}" if encoding == "color" else str(example)
-        raise DatasetError(f"{path}: {count} pixels ({100.0 * count / (image.shape[0] * image.shape[1]):.2g} %) "
-                           f"hold no {encoding} label (e.g. {shown}): corrupt, or another encoding")
+        raise DatasetError(
+            f"{path}: {count} pixels ({100.0 * count / (image.shape[0] * image.shape[1]):.2g} %) "
+            f"hold no {encoding} label (e.g. {shown}): corrupt, or another encoding"
+        )
     return decode_labels(image, decoded_as)
 
 

@@ -4,6 +4,7 @@ The vehicle JSON (:class:`VehiclePoses`), a ``poses.csv``
 (:class:`~mapval_ros.localize.poses.PoseFile`) and the localization correction
 (:class:`~mapval_ros.localize.corrected.CorrectedPoses`) all answer it the same way.
 """
+
 from __future__ import annotations
 
 from typing import Protocol

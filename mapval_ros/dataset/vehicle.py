@@ -3,6 +3,7 @@
 A corrupted file must not become a plausible pose: a field that no receiver or
 car can produce is a :class:`~mapval_ros.errors.DatasetError` with the reason.
 """
+
 from __future__ import annotations
 
 import json

@@ -6,6 +6,7 @@ correlation and is faster and more precise. Both return a
 :class:`LocalizationResult`; ``poses.csv`` files are read and written by
 :mod:`~mapval_ros.localize.poses`.
 """
+
 from .dense import DenseSearch, dense_search
 from .grid import grid_search
 from .result import LocalizationResult

@@ -4,6 +4,7 @@ As in the paper, the reference segmentation is the ground truth (gtFine
 labelIds): it should match the map up to the map's own errors, so the pose that
 fits it best is the pose at which the predictions of the same frame are validated.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,8 +30,9 @@ class CorrectedPoses:
     frame come from one search.
     """
 
-    def __init__(self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str,
-                 radius: float) -> None:
+    def __init__(
+        self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str, radius: float
+    ) -> None:
         if not (0.0 < radius <= MAX_RADIUS_M) or not math.isfinite(radius):
             raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
         self.method = method

@@ -4,6 +4,7 @@ Kept apart from the search's strategy because each piece is exact arithmetic: th
 correlation equals the validator's dice at every shifted pose, cell for cell
 (``test/localize/test_localize.py``).
 """
+
 from __future__ import annotations
 
 import math
@@ -20,8 +21,7 @@ def parabola_vertex(left: float, centre: float, right: float) -> float:
     return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
 
 
-def rotate_about(x: float, y: float, yaw: float, turn: float, pivot: tuple[float, float]
-                  ) -> tuple[float, float, float]:
+def rotate_about(x: float, y: float, yaw: float, turn: float, pivot: tuple[float, float]) -> tuple[float, float, float]:
     """The pose (x, y, yaw) turned by ``turn`` about the point ``pivot`` of its vehicle frame (which stays put)."""
     c, s = math.cos(yaw), math.sin(yaw)
     wx, wy = x + c * pivot[0] - s * pivot[1], y + s * pivot[0] + c * pivot[1]
@@ -40,15 +40,16 @@ class Correlator:
 
     def __init__(self, image_shape: tuple[int, int], template_shape: tuple[int, int]) -> None:
         self.out_shape = (image_shape[0] - template_shape[0] + 1, image_shape[1] - template_shape[1] + 1)
-        self._buffer = np.zeros((cv2.getOptimalDFTSize(image_shape[0]), cv2.getOptimalDFTSize(image_shape[1])),
-                                dtype=np.float32)
+        self._buffer = np.zeros(
+            (cv2.getOptimalDFTSize(image_shape[0]), cv2.getOptimalDFTSize(image_shape[1])), dtype=np.float32
+        )
 
     def spectrum(self, array: np.ndarray) -> np.ndarray:
         self._buffer[:] = 0.0
-        self._buffer[:array.shape[0], :array.shape[1]] = array
+        self._buffer[: array.shape[0], : array.shape[1]] = array
         return cv2.dft(self._buffer)
 
     def correlate(self, image_spectrum: np.ndarray, template_spectrum: np.ndarray) -> np.ndarray:
         product = cv2.mulSpectrums(image_spectrum, template_spectrum, 0, conjB=True)
         full = cv2.dft(product, flags=cv2.DFT_INVERSE | cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
-        return full[:self.out_shape[0], :self.out_shape[1]]
+        return full[: self.out_shape[0], : self.out_shape[1]]

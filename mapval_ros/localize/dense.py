@@ -32,6 +32,7 @@ checks it cell for cell). Coarse to fine:
 The GPS pose stands unless a pose beats it by :data:`MIN_GAIN`, so the dice
 after is never below the dice before and a correct pose is not moved.
 """
+
 from __future__ import annotations
 
 import math
@@ -89,8 +90,9 @@ class DenseSearch:
         rows_c = (rows + 2 * self.margin + self._pad[0]) // COARSE
         cols_c = (cols + 2 * self.margin + self._pad[1]) // COARSE
         x_max = grid.x_max + pad
-        self.coarse = FovRasterizer(BevGrid(x_max - rows_c * coarse_cell, x_max, 0.5 * cols_c * coarse_cell,
-                                            coarse_cell))
+        self.coarse = FovRasterizer(
+            BevGrid(x_max - rows_c * coarse_cell, x_max, 0.5 * cols_c * coarse_cell, coarse_cell)
+        )
         self._coarse_left = grid.half_width + pad - 0.5 * cols_c * coarse_cell
         self._template_shape = ((rows + self._pad[0]) // COARSE, (cols + self._pad[1]) // COARSE)
         self._coarse_dft = Correlator((rows_c, cols_c), self._template_shape)
@@ -112,8 +114,9 @@ class DenseSearch:
     def _blocks(self, mask: np.ndarray) -> np.ndarray:
         """A BEV mask summed over COARSE × COARSE blocks (zero-padded at the bottom/right)."""
         padded = np.pad(mask.view(np.uint8).astype(np.float32), ((0, self._pad[0]), (0, self._pad[1])))
-        blocks: NDArray[np.float32] = padded.reshape(self._template_shape[0], COARSE, self._template_shape[1],
-                                                     COARSE).sum(axis=(1, 3))
+        blocks: NDArray[np.float32] = padded.reshape(
+            self._template_shape[0], COARSE, self._template_shape[1], COARSE
+        ).sum(axis=(1, 3))
         return blocks
 
     def headings(self, area: SearchArea) -> np.ndarray:
@@ -149,8 +152,10 @@ class DenseSearch:
         raster = self.validator.raster
         dice_before = dice_at(frame, raster, area, area.x, area.y, area.yaw, self._scratch)
         coarse, fine_dft = self._coarse_dft, self._fine_dft
-        road_spectrum, counted_spectrum = coarse.spectrum(self._blocks(frame.road)), \
-            coarse.spectrum(self._blocks(frame.unoccluded))
+        road_spectrum, counted_spectrum = (
+            coarse.spectrum(self._blocks(frame.road)),
+            coarse.spectrum(self._blocks(frame.unoccluded)),
+        )
         spectra = (fine_dft.spectrum(frame.road.view(np.uint8)), fine_dft.spectrum(frame.unoccluded.view(np.uint8)))
         road_cells = float(frame.road_cells)
 
@@ -159,8 +164,9 @@ class DenseSearch:
         surfaces = np.empty((len(yaws),) + self.inside.shape)
         for h, yaw in enumerate(yaws):
             c, s = math.cos(yaw), math.sin(yaw)
-            big = self.coarse.rasterize_rings(area.rings, area.x - s * self._coarse_left,
-                                              area.y + c * self._coarse_left, yaw, self._coarse_buf)
+            big = self.coarse.rasterize_rings(
+                area.rings, area.x - s * self._coarse_left, area.y + c * self._coarse_left, yaw, self._coarse_buf
+            )
             spectrum = coarse.spectrum(big)
             tp = coarse.correlate(spectrum, road_spectrum)
             denominator = road_cells + coarse.correlate(spectrum, counted_spectrum)
@@ -168,15 +174,25 @@ class DenseSearch:
         candidates = len(yaws) * int(np.count_nonzero(self.inside))
         # Hypotheses: the candidate nearest the GPS pose among those as good as the best, and the best.
         top = float(surfaces.max())
-        change = (np.hypot(self.shift_x, self.shift_y)[None, :, :]
-                  + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None])
-        nearest = tuple(map(int, np.unravel_index(int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf))),
-                                                  surfaces.shape)))
+        change = (
+            np.hypot(self.shift_x, self.shift_y)[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
+        )
+        nearest = tuple(
+            map(
+                int,
+                np.unravel_index(
+                    int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf))), surfaces.shape
+                ),
+            )
+        )
         hypotheses = [nearest]
         best_index = tuple(map(int, np.unravel_index(int(np.argmax(surfaces)), surfaces.shape)))
         # The best needs its own fine search only where the nearest's window and heading climb do not reach it.
-        if (abs(best_index[1] - nearest[1]) > 1 or abs(best_index[2] - nearest[2]) > 1
-                or abs(yaws[best_index[0]] - yaws[nearest[0]]) > math.radians(HEADING_STEP_DEG) + 1e-9):
+        if (
+            abs(best_index[1] - nearest[1]) > 1
+            or abs(best_index[2] - nearest[2]) > 1
+            or abs(yaws[best_index[0]] - yaws[nearest[0]]) > math.radians(HEADING_STEP_DEG) + 1e-9
+        ):
             hypotheses.append(best_index)
 
         # Fine: full resolution around each hypothesis, climbing in heading from its heading. The heading turns
@@ -187,8 +203,11 @@ class DenseSearch:
         for h, i, j in hypotheses:
             c, s = math.cos(yaws[h]), math.sin(yaws[h])
             dx, dy = float(self.shift_x[i, j]), float(self.shift_y[i, j])
-            fine.append(self._fine(frame, spectra, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy,
-                                   float(yaws[h]), pivot))
+            fine.append(
+                self._fine(
+                    frame, spectra, area, area.x + c * dx - s * dy, area.y + s * dx + c * dy, float(yaws[h]), pivot
+                )
+            )
             candidates += fine[-1][-1]
         best_fine = max(f[0] for f in fine)
         score, x, y, yaw, (du, dv, dk), _ = next(f for f in fine if f[0] >= best_fine - EQUAL_DICE)
@@ -196,8 +215,13 @@ class DenseSearch:
         if du or dv or dk:
             c, s = math.cos(yaw), math.sin(yaw)
             cell = self.validator.grid.cell
-            sx, sy, syaw = rotate_about(x - (c * du - s * dv) * cell, y - (s * du + c * dv) * cell, yaw,
-                                         dk * math.radians(FINE_HEADING_STEP_DEG), pivot)
+            sx, sy, syaw = rotate_about(
+                x - (c * du - s * dv) * cell,
+                y - (s * du + c * dv) * cell,
+                yaw,
+                dk * math.radians(FINE_HEADING_STEP_DEG),
+                pivot,
+            )
             refined = dice_at(frame, raster, area, sx, sy, syaw, self._scratch)
             candidates += 1
             if refined >= score:  # on a plateau of equal scores the vertex is its middle
@@ -210,9 +234,16 @@ class DenseSearch:
         result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates)
         return result.with_time(perf_counter() - start)
 
-    def _fine(self, frame: BevFrame, spectra: tuple[np.ndarray, np.ndarray], area: SearchArea, px: float, py: float,
-              yaw: float, pivot: tuple[float, float]
-              ) -> tuple[float, float, float, float, tuple[float, float, float], int]:
+    def _fine(
+        self,
+        frame: BevFrame,
+        spectra: tuple[np.ndarray, np.ndarray],
+        area: SearchArea,
+        px: float,
+        py: float,
+        yaw: float,
+        pivot: tuple[float, float],
+    ) -> tuple[float, float, float, float, tuple[float, float, float], int]:
         """Full-resolution scores in a window around (px, py), hill-climbing the heading (about ``pivot``) in fine steps.
 
         Returns (dice, x, y, yaw of the best cell, parabola offsets (rows, cols, heading steps), cells scored).
@@ -222,8 +253,9 @@ class DenseSearch:
 
         def plane(k: int) -> np.ndarray:
             if k not in planes:
-                big = self.window.rasterize_rings(area.rings, *rotate_about(px, py, yaw, k * step, pivot),
-                                                  self._win_buf)
+                big = self.window.rasterize_rings(
+                    area.rings, *rotate_about(px, py, yaw, k * step, pivot), self._win_buf
+                )
                 spectrum = self._fine_dft.spectrum(big.view(np.uint8))
                 tp = self._fine_dft.correlate(spectrum, spectra[0])
                 denominator = frame.road_cells + self._fine_dft.correlate(spectrum, spectra[1])
@@ -245,11 +277,25 @@ class DenseSearch:
         c, s = math.cos(yaw_k), math.sin(yaw_k)
         cell = self.validator.grid.cell
         dx, dy = (self.window_cells - u) * cell, (self.window_cells - v) * cell
-        return (float(best[u, v]), cx + c * dx - s * dy, cy + s * dx + c * dy, yaw_k, (du, dv, dk),
-                sum(p.size for p in planes.values()))
+        return (
+            float(best[u, v]),
+            cx + c * dx - s * dy,
+            cy + s * dx + c * dy,
+            yaw_k,
+            (du, dv, dk),
+            sum(p.size for p in planes.values()),
+        )
 
-    def _confidence(self, area: SearchArea, surface: np.ndarray, yaw: float, chosen: tuple[int, int], x: float,
-                    y: float, best_yaw: float) -> tuple[float, float, float]:
+    def _confidence(
+        self,
+        area: SearchArea,
+        surface: np.ndarray,
+        yaw: float,
+        chosen: tuple[int, int],
+        x: float,
+        y: float,
+        best_yaw: float,
+    ) -> tuple[float, float, float]:
         """Margins on the coarse surface of the chosen heading, over the whole radius, around the chosen shift."""
         c, s = math.cos(yaw), math.sin(yaw)
         sx, sy = self.shift_x[self.inside], self.shift_y[self.inside]
@@ -258,7 +304,8 @@ class DenseSearch:
         return confidence(xy, surface[self.inside], road_yaw_near(area, x, y, best_yaw), index)
 
 
-def dense_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: GeoPose,
-                 radius: float = DEFAULT_RADIUS_M) -> LocalizationResult:
+def dense_search(
+    validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: GeoPose, radius: float = DEFAULT_RADIUS_M
+) -> LocalizationResult:
     """One-off dense search (build a :class:`DenseSearch` once to correct many frames)."""
     return DenseSearch(validator, radius)(frame, tile, gps)

@@ -12,6 +12,7 @@
 Every candidate costs one map raster, so the cost grows with the road length in
 the radius times its width; the heading is never refined beyond the road's.
 """
+
 from __future__ import annotations
 
 import math
@@ -34,8 +35,9 @@ ACROSS_STEP_M = 0.5
 FINE_DIVISIONS = 4
 
 
-def _candidates(area: SearchArea, along_step: float, across_step: float
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _candidates(
+    area: SearchArea, along_step: float, across_step: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Coarse positions on the segments in reach, within the radius: x, y, yaw and the segment of each."""
     seg = area.tile.segments
     xs, ys, yaws, owners = [np.zeros(0)], [np.zeros(0)], [np.zeros(0)], [np.zeros(0, dtype=np.int64)]
@@ -63,9 +65,15 @@ def _candidates(area: SearchArea, along_step: float, across_step: float
     return cat(xs), cat(ys), cat(yaws), cat(owners)
 
 
-def grid_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: GeoPose,
-                radius: float = DEFAULT_RADIUS_M, along_step: float = ALONG_STEP_M,
-                across_step: float = ACROSS_STEP_M) -> LocalizationResult:
+def grid_search(
+    validator: FrameValidator,
+    frame: BevFrame,
+    tile: MapTile,
+    gps: GeoPose,
+    radius: float = DEFAULT_RADIUS_M,
+    along_step: float = ALONG_STEP_M,
+    across_step: float = ACROSS_STEP_M,
+) -> LocalizationResult:
     """Correct ``gps`` by the paper's coarse-to-fine grid over the roads; ``frame`` is the reference BEV."""
     start = perf_counter()
     area = precheck(frame, validator.raster, tile, gps, radius, METHOD)
@@ -77,8 +85,7 @@ def grid_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: 
     x, y, yaw, owner = _candidates(area, along_step, across_step)
     if len(x) == 0:
         # Segments that only graze the radius: none of their sampled positions lies inside it.
-        return LocalizationResult.not_corrected(METHOD, gps, NO_ROAD_IN_RADIUS, dice_before,
-                                                perf_counter() - start)
+        return LocalizationResult.not_corrected(METHOD, gps, NO_ROAD_IN_RADIUS, dice_before, perf_counter() - start)
     score = np.array([dice_at(frame, raster, area, x[k], y[k], yaw[k], scratch) for k in range(len(x))])
     score = np.nan_to_num(score, nan=-1.0)
     best = int(np.argmax(score))
@@ -96,6 +103,16 @@ def grid_search(validator: FrameValidator, frame: BevFrame, tile: MapTile, gps: 
     fine = np.array([dice_at(frame, raster, area, fx[k], fy[k], yaw[best], scratch) for k in range(len(fx))])
     fine = np.nan_to_num(fine, nan=-1.0)
     k = int(np.argmax(fine))
-    result = finish(area, frame, raster, METHOD, float(fx[k]), float(fy[k]), float(yaw[best]), dice_before, margins,
-                    len(x) + len(fx))
+    result = finish(
+        area,
+        frame,
+        raster,
+        METHOD,
+        float(fx[k]),
+        float(fy[k]),
+        float(yaw[best]),
+        dice_before,
+        margins,
+        len(x) + len(fx),
+    )
     return result.with_time(perf_counter() - start)

@@ -8,6 +8,7 @@ pose as it stands. Headings are compass degrees (clockwise from north), as in
 the Cityscapes vehicle JSON; ``heading_change_deg`` is the ENU yaw change
 (counter-clockwise positive).
 """
+
 from __future__ import annotations
 
 import csv
@@ -24,9 +25,29 @@ from ..errors import DatasetError
 from ..geo import GeoPose
 from .result import LocalizationResult
 
-COLUMNS = ("frame", "lat", "lon", "heading_deg", "shift_m", "dice_before", "dice_after", "confidence",
-           "corrected", "reason", "method", "shift_along_m", "shift_across_m", "heading_change_deg",
-           "confidence_along", "confidence_across", "gps_lat", "gps_lon", "gps_heading_deg", "candidates", "time_ms")
+COLUMNS = (
+    "frame",
+    "lat",
+    "lon",
+    "heading_deg",
+    "shift_m",
+    "dice_before",
+    "dice_after",
+    "confidence",
+    "corrected",
+    "reason",
+    "method",
+    "shift_along_m",
+    "shift_across_m",
+    "heading_change_deg",
+    "confidence_along",
+    "confidence_across",
+    "gps_lat",
+    "gps_lon",
+    "gps_heading_deg",
+    "candidates",
+    "time_ms",
+)
 REQUIRED = ("frame", "lat", "lon", "heading_deg")
 
 
@@ -38,11 +59,29 @@ def format_number(value: float, digits: int) -> str:
 def result_row(frame: str, result: LocalizationResult) -> list[str]:
     """One ``poses.csv`` row (the ``COLUMNS`` order)."""
     r = result
-    return [frame, f"{r.pose.lat:.10f}", f"{r.pose.lon:.10f}", f"{r.pose.heading_deg:.6f}", format_number(r.shift_m, 3),
-            format_number(r.dice_before, 6), format_number(r.dice_after, 6), format_number(r.confidence, 6), str(int(r.corrected)), r.reason,
-            r.method, format_number(r.shift_along_m, 3), format_number(r.shift_across_m, 3), format_number(r.heading_change_deg, 4),
-            format_number(r.confidence_along, 6), format_number(r.confidence_across, 6), f"{r.gps.lat:.9f}", f"{r.gps.lon:.9f}",
-            f"{r.gps.heading_deg:.4f}", str(r.candidates), format_number(1e3 * r.time_s, 2)]
+    return [
+        frame,
+        f"{r.pose.lat:.10f}",
+        f"{r.pose.lon:.10f}",
+        f"{r.pose.heading_deg:.6f}",
+        format_number(r.shift_m, 3),
+        format_number(r.dice_before, 6),
+        format_number(r.dice_after, 6),
+        format_number(r.confidence, 6),
+        str(int(r.corrected)),
+        r.reason,
+        r.method,
+        format_number(r.shift_along_m, 3),
+        format_number(r.shift_across_m, 3),
+        format_number(r.heading_change_deg, 4),
+        format_number(r.confidence_along, 6),
+        format_number(r.confidence_across, 6),
+        f"{r.gps.lat:.9f}",
+        f"{r.gps.lon:.9f}",
+        f"{r.gps.heading_deg:.4f}",
+        str(r.candidates),
+        format_number(1e3 * r.time_s, 2),
+    ]
 
 
 class PosesWriter:

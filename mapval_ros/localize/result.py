@@ -5,6 +5,7 @@ the search radius, a segmentation without road, or a map tile that does not
 reach far enough give ``corrected=False`` with a reason, and the GPS pose as the
 pose, so a caller can always validate at :attr:`LocalizationResult.pose`.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,11 +54,11 @@ class LocalizationResult:
     time_s: float = NAN
 
     @classmethod
-    def not_corrected(cls, method: str, gps: GeoPose, reason: str, dice_before: float = NAN,
-                      time_s: float = NAN) -> LocalizationResult:
+    def not_corrected(
+        cls, method: str, gps: GeoPose, reason: str, dice_before: float = NAN, time_s: float = NAN
+    ) -> LocalizationResult:
         """The GPS pose kept, with the reason; dice after equals dice before."""
-        return cls(False, reason, method, gps, gps, 0.0, NAN, NAN, 0.0, dice_before, dice_before,
-                   time_s=time_s)
+        return cls(False, reason, method, gps, gps, 0.0, NAN, NAN, 0.0, dice_before, dice_before, time_s=time_s)
 
     def with_time(self, time_s: float) -> LocalizationResult:
         return replace(self, time_s=time_s)

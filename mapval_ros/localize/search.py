@@ -5,6 +5,7 @@ The search radius bounds the GPS error the correction can undo. The default,
 the GPS pose) and still small enough that a parallel street (typically 40 m or
 more away in a town) stays out of reach; the README gives the measurements.
 """
+
 from __future__ import annotations
 
 import math
@@ -63,8 +64,9 @@ def search_area(tile: MapTile, gps: GeoPose, radius: float, grid: BevGrid) -> Se
     return SearchArea(tile, gps, x, y, gps.yaw, radius, road_rings(polygons), near)
 
 
-def precheck(frame: BevFrame, rasterizer: FovRasterizer, tile: MapTile, gps: GeoPose, radius: float, method: str
-             ) -> SearchArea | LocalizationResult:
+def precheck(
+    frame: BevFrame, rasterizer: FovRasterizer, tile: MapTile, gps: GeoPose, radius: float, method: str
+) -> SearchArea | LocalizationResult:
     """The search area, or the uncorrected result saying why there is nothing to search.
 
     The uncorrected result has the dice at the GPS pose where the tile reaches that far.
@@ -101,15 +103,17 @@ def road_yaw_near(area: SearchArea, x: float, y: float, yaw: float) -> float:
     return road if abs(wrap(road - yaw)) <= math.pi / 2 else wrap(road + math.pi)
 
 
-def along_across(dx: NDArray[np.float64] | float, dy: NDArray[np.float64] | float, road_yaw: float
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def along_across(
+    dx: NDArray[np.float64] | float, dy: NDArray[np.float64] | float, road_yaw: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """A world displacement split into along the road (forward) and across it (to its left), metres."""
     c, s = math.cos(road_yaw), math.sin(road_yaw)
     return c * np.asarray(dx) + s * np.asarray(dy), -s * np.asarray(dx) + c * np.asarray(dy)
 
 
-def confidence(xy: np.ndarray, score: np.ndarray, road_yaw: float, chosen: int | None = None
-               ) -> tuple[float, float, float]:
+def confidence(
+    xy: np.ndarray, score: np.ndarray, road_yaw: float, chosen: int | None = None
+) -> tuple[float, float, float]:
     """Dice margins (overall, along, across) between the chosen candidate (default: the best) and its best rival.
 
     A rival lies at least :data:`NEIGHBOURHOOD_M` from the chosen position; along
@@ -129,8 +133,18 @@ def confidence(xy: np.ndarray, score: np.ndarray, road_yaw: float, chosen: int |
     return (margin(far), margin(far & (np.abs(across) <= BAND_M)), margin(far & (np.abs(along) <= BAND_M)))
 
 
-def finish(area: SearchArea, frame: BevFrame, rasterizer: FovRasterizer, method: str, x: float, y: float,
-           yaw: float, dice_before: float, margins: tuple[float, float, float], candidates: int) -> LocalizationResult:
+def finish(
+    area: SearchArea,
+    frame: BevFrame,
+    rasterizer: FovRasterizer,
+    method: str,
+    x: float,
+    y: float,
+    yaw: float,
+    dice_before: float,
+    margins: tuple[float, float, float],
+    candidates: int,
+) -> LocalizationResult:
     """The corrected result at local pose (x, y, yaw), with shifts split along/across the road there.
 
     The dice after is the validator's at the pose as reported (latitude/longitude), not the search's score at
@@ -141,15 +155,33 @@ def finish(area: SearchArea, frame: BevFrame, rasterizer: FovRasterizer, method:
     road_yaw = road_yaw_near(area, x, y, yaw)
     along, across = along_across(x - area.x, y - area.y, road_yaw)
     return LocalizationResult(
-        corrected=True, reason="", method=method, gps=area.gps, pose=pose,
-        shift_m=math.hypot(x - area.x, y - area.y), shift_along_m=float(along), shift_across_m=float(across),
+        corrected=True,
+        reason="",
+        method=method,
+        gps=area.gps,
+        pose=pose,
+        shift_m=math.hypot(x - area.x, y - area.y),
+        shift_along_m=float(along),
+        shift_across_m=float(across),
         heading_change_deg=math.degrees(wrap(yaw - area.yaw)),
-        dice_before=dice_before, dice_after=dice_after,
-        confidence=margins[0], confidence_along=margins[1], confidence_across=margins[2], road_yaw=road_yaw,
-        candidates=candidates)
+        dice_before=dice_before,
+        dice_after=dice_after,
+        confidence=margins[0],
+        confidence_along=margins[1],
+        confidence_across=margins[2],
+        road_yaw=road_yaw,
+        candidates=candidates,
+    )
 
 
-def dice_at(frame: BevFrame, rasterizer: FovRasterizer, area: SearchArea, x: float, y: float, yaw: float,
-            out: np.ndarray | None = None) -> float:
+def dice_at(
+    frame: BevFrame,
+    rasterizer: FovRasterizer,
+    area: SearchArea,
+    x: float,
+    y: float,
+    yaw: float,
+    out: np.ndarray | None = None,
+) -> float:
     """The validator's dice (:meth:`BevFrame.dice`) with the map rasterised at local pose (x, y, yaw)."""
     return frame.dice(rasterizer.rasterize_rings(area.rings, x, y, yaw, out))

@@ -11,6 +11,7 @@ innovation beyond the gate (a jump to the next street) is rejected.
 
 ROS-free: the node feeds it results and stamps and publishes :meth:`OffsetTracker.apply`.
 """
+
 from __future__ import annotations
 
 import math
@@ -52,9 +53,9 @@ class OffsetTracker:
         self.config = config or TrackerConfig()
         c = self.config
         self.offset = np.zeros(2)
-        self.covariance = np.eye(2) * c.initial_m ** 2
+        self.covariance = np.eye(2) * c.initial_m**2
         self.yaw_offset = 0.0
-        self.yaw_variance = c.initial_rad ** 2
+        self.yaw_variance = c.initial_rad**2
         self.stamp: float | None = None
         self.accepted = 0
         self.rejected = 0
@@ -72,8 +73,8 @@ class OffsetTracker:
     def _predict(self, stamp: float) -> None:
         if self.stamp is not None:
             dt = max(0.0, stamp - self.stamp)
-            self.covariance += np.eye(2) * self.config.drift_m ** 2 * dt
-            self.yaw_variance += self.config.drift_rad ** 2 * dt
+            self.covariance += np.eye(2) * self.config.drift_m**2 * dt
+            self.yaw_variance += self.config.drift_rad**2 * dt
         self.stamp = stamp if self.stamp is None else max(self.stamp, stamp)
 
     def _update(self, direction: np.ndarray, innovation: float, variance: float) -> None:
@@ -82,8 +83,9 @@ class OffsetTracker:
         self.offset = self.offset + gain * innovation
         self.covariance = self.covariance - np.outer(gain, direction @ self.covariance)
 
-    def update(self, result: LocalizationResult, stamp: float, frame: LocalFrame | None = None,
-               fix: GeoPose | None = None) -> bool:
+    def update(
+        self, result: LocalizationResult, stamp: float, frame: LocalFrame | None = None, fix: GeoPose | None = None
+    ) -> bool:
         """Feed one frame's correction taken at ``stamp`` seconds; returns whether it was used.
 
         The measured offset is ``result.pose`` minus ``fix`` (default ``result.gps``):
@@ -106,17 +108,19 @@ class OffsetTracker:
         along = np.array([math.cos(result.road_yaw), math.sin(result.road_yaw)])
         across = np.array([-along[1], along[0]])
         measured = []
-        for name, direction, confidence in (("across", across, result.confidence_across),
-                                            ("along", along, result.confidence_along)):
+        for name, direction, confidence in (
+            ("across", across, result.confidence_across),
+            ("along", along, result.confidence_along),
+        ):
             if confidence >= c.min_confidence:  # NaN fails too
                 innovation = float(direction @ (shift - self.offset))
-                variance = float(direction @ self.covariance @ direction) + c.measurement_m ** 2
+                variance = float(direction @ self.covariance @ direction) + c.measurement_m**2
                 measured.append((name, direction, innovation, variance))
         if not measured:
             self.rejected += 1
             self.last_reason = "ambiguous: confidence below threshold in both directions"
             return False
-        jumps = [m[0] for m in measured if m[2] ** 2 > c.gate_sigma ** 2 * m[3]]
+        jumps = [m[0] for m in measured if m[2] ** 2 > c.gate_sigma**2 * m[3]]
         if jumps:
             self.rejected += 1
             self.last_reason = f"gated out: {' and '.join(jumps)} jump beyond {c.gate_sigma:g} σ"
@@ -124,13 +128,13 @@ class OffsetTracker:
         for _, direction, _, _ in measured:
             # Sequential scalar updates; each recomputes its innovation with the offset so far.
             innovation = float(direction @ (shift - self.offset))
-            variance = float(direction @ self.covariance @ direction) + c.measurement_m ** 2
+            variance = float(direction @ self.covariance @ direction) + c.measurement_m**2
             self._update(direction, innovation, variance)
         if measured[0][0] == "across":
             turn = math.radians(result.heading_change_deg) + math.remainder(result.gps.yaw - fix.yaw, 2 * math.pi)
             innovation = turn - self.yaw_offset
-            variance = self.yaw_variance + c.measurement_rad ** 2
-            if innovation * innovation <= c.gate_sigma ** 2 * variance:
+            variance = self.yaw_variance + c.measurement_rad**2
+            if innovation * innovation <= c.gate_sigma**2 * variance:
                 gain = self.yaw_variance / variance
                 self.yaw_offset += gain * innovation
                 self.yaw_variance *= 1.0 - gain
@@ -170,8 +174,9 @@ class SelfCorrection:
     def reset(self) -> None:
         self.tracker = OffsetTracker(self.config)
 
-    def correct(self, validator: FrameValidator, labels: NDArray[np.uint8], tile: MapTile, fix: GeoPose, stamp: float
-                ) -> tuple[GeoPose, LocalizationResult]:
+    def correct(
+        self, validator: FrameValidator, labels: NDArray[np.uint8], tile: MapTile, fix: GeoPose, stamp: float
+    ) -> tuple[GeoPose, LocalizationResult]:
         """(pose to validate at, this frame's correction) for the label image ``labels`` with GPS ``fix``."""
         if self.tracker.stamp is not None and stamp < self.tracker.stamp - 1.0:
             self.reset()  # time went backwards (a bag restarted): the old offset belongs to another drive

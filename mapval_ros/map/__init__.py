@@ -4,6 +4,7 @@
 :class:`RoadSource`; ``source.tile(lat, lon, radius_m)`` gives the :class:`MapTile`
 around a pose.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -22,8 +23,20 @@ SQLITE_MAGIC = b"SQLite format 3\x00"
 MAP_FORMATS = ("auto", "osm", "lanelet2")
 _FORMAT_NAMES = {"osm": "an OpenStreetMap file", "lanelet2": "a Lanelet2 map"}
 
-__all__ = ["open_map", "MAP_FORMATS", "RoadSource", "FileRoadSource", "OsmRoadSource", "LaneletRoadSource",
-           "IndexRoadSource", "RoadConfig", "MapStats", "MapTile", "RoadSegments", "write_index"]
+__all__ = [
+    "open_map",
+    "MAP_FORMATS",
+    "RoadSource",
+    "FileRoadSource",
+    "OsmRoadSource",
+    "LaneletRoadSource",
+    "IndexRoadSource",
+    "RoadConfig",
+    "MapStats",
+    "MapTile",
+    "RoadSegments",
+    "write_index",
+]
 
 
 def open_map(path: str | Path, config: RoadConfig | None = None, map_format: str = "auto") -> RoadSource:
@@ -53,8 +66,9 @@ def open_map(path: str | Path, config: RoadConfig | None = None, map_format: str
         built_from = "lanelet2" if index.stats.road_lanelets else "osm"
         if map_format not in ("auto", built_from):
             index.close()
-            raise MapError(f"{path}: a road index built from {_FORMAT_NAMES[built_from]}, "
-                           f"not {_FORMAT_NAMES[map_format]}")
+            raise MapError(
+                f"{path}: a road index built from {_FORMAT_NAMES[built_from]}, not {_FORMAT_NAMES[map_format]}"
+            )
         return index
     if map_format == "lanelet2" or (map_format == "auto" and is_lanelet2_map(path)):
         return LaneletRoadSource.load(path, config)

@@ -3,6 +3,7 @@
 The defaults live in the YAML file only (one place); this module checks that a
 configuration is complete and sane, so a typo fails at load and not as a wrong map.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,8 +18,17 @@ import yaml
 from ..errors import ConfigError
 from ..resources import config_path
 
-_KEYS = ("road_classes", "lanelet_subtypes", "tunnel_values_kept", "skip_negative_layer", "implied_oneway", "lane_width_m",
-         "width_range_m", "max_lanes", "default_width_m")
+_KEYS = (
+    "road_classes",
+    "lanelet_subtypes",
+    "tunnel_values_kept",
+    "skip_negative_layer",
+    "implied_oneway",
+    "lane_width_m",
+    "width_range_m",
+    "max_lanes",
+    "default_width_m",
+)
 
 
 @dataclass(frozen=True)

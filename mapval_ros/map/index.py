@@ -11,6 +11,7 @@ as JSON; ``pieces`` (one row per road piece, ``id`` = its position in the source
 centreline; ``name`` its name) with ``pieces_rtree``; ``areas`` (WKB in lon/lat, ``name``)
 with ``areas_rtree``.
 """
+
 from __future__ import annotations
 
 import json
@@ -71,21 +72,44 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
             lonlat = roads.lonlat.astype(_F8, copy=False)
             offsets = roads.offsets
             ids = np.arange(1, len(roads) + 1)
-            con.executemany("INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", (
-                (int(ids[i]), int(roads.way_id[i]), int(roads.highway[i]), float(roads.width[i]),
-                 int(roads.width_source[i]), int(roads.joins[i]), lonlat[offsets[i]:offsets[i + 1]].tobytes(),
-                 roads.surface_wkb[i], roads.name[i])
-                for i in range(len(roads))))
+            con.executemany(
+                "INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    (
+                        int(ids[i]),
+                        int(roads.way_id[i]),
+                        int(roads.highway[i]),
+                        float(roads.width[i]),
+                        int(roads.width_source[i]),
+                        int(roads.joins[i]),
+                        lonlat[offsets[i] : offsets[i + 1]].tobytes(),
+                        roads.surface_wkb[i],
+                        roads.name[i],
+                    )
+                    for i in range(len(roads))
+                ),
+            )
             box = source.piece_boxes
-            con.executemany("INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
-                            zip(ids.tolist(), box[:, 0].tolist(), box[:, 2].tolist(), box[:, 1].tolist(), box[:, 3].tolist()))
+            con.executemany(
+                "INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
+                zip(ids.tolist(), box[:, 0].tolist(), box[:, 2].tolist(), box[:, 1].tolist(), box[:, 3].tolist()),
+            )
             aids = np.arange(1, roads.n_areas + 1)
-            con.executemany("INSERT INTO areas VALUES (?, ?, ?, ?, ?)", zip(
-                aids.tolist(), roads.area_id.tolist(), roads.area_highway.tolist(), roads.area_wkb.tolist(),
-                roads.area_name.tolist()))
+            con.executemany(
+                "INSERT INTO areas VALUES (?, ?, ?, ?, ?)",
+                zip(
+                    aids.tolist(),
+                    roads.area_id.tolist(),
+                    roads.area_highway.tolist(),
+                    roads.area_wkb.tolist(),
+                    roads.area_name.tolist(),
+                ),
+            )
             abox = source.area_boxes
-            con.executemany("INSERT INTO areas_rtree VALUES (?, ?, ?, ?, ?)",
-                            zip(aids.tolist(), abox[:, 0].tolist(), abox[:, 2].tolist(), abox[:, 1].tolist(), abox[:, 3].tolist()))
+            con.executemany(
+                "INSERT INTO areas_rtree VALUES (?, ?, ?, ?, ?)",
+                zip(aids.tolist(), abox[:, 0].tolist(), abox[:, 2].tolist(), abox[:, 1].tolist(), abox[:, 3].tolist()),
+            )
     except sqlite3.Error as exc:
         con.close()
         tmp.unlink(missing_ok=True)
@@ -105,8 +129,10 @@ class IndexRoadSource(RoadSource):
             self._con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, check_same_thread=False)
             version = self._con.execute("PRAGMA user_version").fetchone()[0]
             if version != SCHEMA_VERSION:
-                raise MapError(f"{path}: road index schema version {version}, this mapval reads version "
-                               f"{SCHEMA_VERSION}: rebuild it with `mapval map index`")
+                raise MapError(
+                    f"{path}: road index schema version {version}, this mapval reads version "
+                    f"{SCHEMA_VERSION}: rebuild it with `mapval map index`"
+                )
             meta = dict(self._con.execute("SELECT key, value FROM meta").fetchall())
             stored = RoadConfig.from_dict(json.loads(meta["config"]), source=f"{path} (stored config)")
             classes = tuple(json.loads(meta["classes"]))
@@ -121,8 +147,10 @@ class IndexRoadSource(RoadSource):
             raise MapError(f"{path}: not a readable mapval road index: {exc}") from exc
         if config is not None and config.to_json() != stored.to_json():
             self._close_quietly()
-            raise MapError(f"{path}: the index was built with a different road configuration; rebuild it "
-                           "with `mapval map index` and this configuration")
+            raise MapError(
+                f"{path}: the index was built with a different road configuration; rebuild it "
+                "with `mapval map index` and this configuration"
+            )
         super().__init__(path, stored, stats, max_width)
         self.stats = MapStats.from_dict({**stats.to_dict(), "source": str(path), "format": "index"})
         self.classes = classes
@@ -141,11 +169,14 @@ class IndexRoadSource(RoadSource):
                 pieces = self._con.execute(
                     "SELECT p.way_id, p.highway, p.width, p.width_source, p.joins, p.lonlat, p.surface, p.name "
                     "FROM pieces p JOIN pieces_rtree r ON p.id = r.id WHERE r.max_lon >= ? AND r.min_lon <= ? "
-                    "AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY p.id", window).fetchall()
+                    "AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY p.id",
+                    window,
+                ).fetchall()
                 areas = self._con.execute(
                     "SELECT a.area_id, a.highway, a.wkb, a.name FROM areas a JOIN areas_rtree r ON a.id = r.id "
                     "WHERE r.max_lon >= ? AND r.min_lon <= ? AND r.max_lat >= ? AND r.min_lat <= ? ORDER BY a.id",
-                    window).fetchall()
+                    window,
+                ).fetchall()
         except sqlite3.Error as exc:
             raise MapError(f"{self.path}: road index query failed: {exc}") from exc
         return _arrays(self.classes, pieces, areas)

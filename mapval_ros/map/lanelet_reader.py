@@ -22,6 +22,7 @@ representation (lon/lat, projected per tile into the tile's ``LocalFrame``).
 The library is the optional ``hdmap`` extra: it is imported only when a
 Lanelet2 map is read, and its absence is a one-line :class:`MapError`.
 """
+
 from __future__ import annotations
 
 import mmap
@@ -45,8 +46,10 @@ from .width import WidthSource
 LANELET2_SUFFIX = ".osm"
 INSTALL_HINT = "pip install 'mapval_ros[hdmap]' (or: pip install lanelet2)"
 #: A relation tag ``type=lanelet``, with either attribute order and quote style.
-_LANELET_TAG = re.compile(rb"""<tag\s+(?:k\s*=\s*["']type["']\s+v\s*=\s*["']lanelet["']"""
-                          rb"""|v\s*=\s*["']lanelet["']\s+k\s*=\s*["']type["'])""")
+_LANELET_TAG = re.compile(
+    rb"""<tag\s+(?:k\s*=\s*["']type["']\s+v\s*=\s*["']lanelet["']"""
+    rb"""|v\s*=\s*["']lanelet["']\s+k\s*=\s*["']type["'])"""
+)
 _NODE = re.compile(rb"<node\s[^>]*>")
 _LAT = re.compile(rb"""\blat\s*=\s*["']([-+0-9.eE]+)["']""")
 _LON = re.compile(rb"""\blon\s*=\s*["']([-+0-9.eE]+)["']""")
@@ -80,7 +83,7 @@ def is_lanelet2_map(path: Path) -> bool:
     with data:
         hit = data.find(b"lanelet")
         while hit >= 0:
-            window = data[max(0, hit - 64):hit + 64]
+            window = data[max(0, hit - 64) : hit + 64]
             if _LANELET_TAG.search(window):
                 return True
             hit = data.find(b"lanelet", hit + 1)
@@ -115,8 +118,10 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
     path = Path(path)
     require_file(path)
     if not path.name.endswith(LANELET2_SUFFIX):
-        raise MapError(f"{path}: the Lanelet2 library reads maps from files named *{LANELET2_SUFFIX} (plain XML); "
-                       "rename or decompress it")
+        raise MapError(
+            f"{path}: the Lanelet2 library reads maps from files named *{LANELET2_SUFFIX} (plain XML); "
+            "rename or decompress it"
+        )
     data = _mapped(path)
     if data is None:
         raise MapError(f"{path}: file is empty")
@@ -127,7 +132,9 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
     try:
         lanelet_map, problems = io.loadRobust(str(path), projector)
     except RuntimeError as exc:
-        raise MapError(f"{path}: not a readable Lanelet2 map (corrupt or truncated?): {' '.join(str(exc).split())}") from None
+        raise MapError(
+            f"{path}: not a readable Lanelet2 map (corrupt or truncated?): {' '.join(str(exc).split())}"
+        ) from None
 
     def lonlat_of(points: Iterable[Any]) -> list[tuple[float, float]]:  # lanelet2's points (untyped)
         gps = [projector.reverse(p.basicPoint()) for p in points]
@@ -150,7 +157,9 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
             continue
         ring = bounds[0] + bounds[1][::-1]
         points = [position[i] for i in ring if i in position]
-        if len(points) < len(ring) or any(abs(p[0]) < _NO_POSITION_DEG and abs(p[1]) < _NO_POSITION_DEG for p in points):
+        if len(points) < len(ring) or any(
+            abs(p[0]) < _NO_POSITION_DEG and abs(p[1]) < _NO_POSITION_DEG for p in points
+        ):
             counts.skipped["lanelet_with_unlocated_nodes"] += 1
             continue
         try:
@@ -167,8 +176,10 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         centrelines.append(centre)
     if not way_id:
         detail = ", ".join(f"{k} {v}" for k, v in sorted(counts.skipped.items())) or "no lanelets at all"
-        raise MapError(f"{path}: no lanelets of the drivable subtypes ({', '.join(config.lanelet_subtypes)}) in this "
-                       f"Lanelet2 map ({detail})")
+        raise MapError(
+            f"{path}: no lanelets of the drivable subtypes ({', '.join(config.lanelet_subtypes)}) in this "
+            f"Lanelet2 map ({detail})"
+        )
     surfaces, has_area, counts.polygons_repaired = _surfaces(rings)
     keep = np.flatnonzero(has_area)
     if len(keep) == 0:
@@ -194,7 +205,8 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         joins=np.zeros(len(keep), dtype=np.uint8),
         offsets=offsets,
         lonlat=lonlat,
-        area_id=np.zeros(0, dtype=np.int64), area_highway=np.zeros(0, dtype=np.int16),
+        area_id=np.zeros(0, dtype=np.int64),
+        area_highway=np.zeros(0, dtype=np.int16),
         area_wkb=np.zeros(0, dtype=object),
         surface_wkb=surface_wkb,
         name=names_array([names[i] for i in keep]),

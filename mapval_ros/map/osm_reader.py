@@ -13,6 +13,7 @@ it gives the roads a sorted copy of it gives. An XML file is scanned for that
 up front; in any format the pass itself notices ways out of order, negative ids
 and a road way seen twice, and starts over on the rewritten file.
 """
+
 from __future__ import annotations
 
 import tempfile
@@ -247,7 +248,7 @@ class _Collector:
             unique, count = np.unique(counted, return_counts=True)
             shared = count[np.searchsorted(unique, ends)] >= 2
             joins |= np.where(shared[: len(lengths)], JOIN_START, 0).astype(np.uint8)
-            joins |= np.where(shared[len(lengths):], JOIN_END, 0).astype(np.uint8)
+            joins |= np.where(shared[len(lengths) :], JOIN_END, 0).astype(np.uint8)
         wkb = np.empty(len(self.area_wkb), dtype=object)
         wkb[:] = self.area_wkb
         return RoadArrays(
@@ -258,7 +259,9 @@ class _Collector:
             width_source=np.array(self.width_source, dtype=np.int8),
             joins=joins,
             offsets=offsets,
-            lonlat=np.column_stack([np.frombuffer(self.lon, dtype=np.float64), np.frombuffer(self.lat, dtype=np.float64)]),
+            lonlat=np.column_stack(
+                [np.frombuffer(self.lon, dtype=np.float64), np.frombuffer(self.lat, dtype=np.float64)]
+            ),
             area_id=np.array(self.area_id, dtype=np.int64),
             area_highway=np.array(self.area_highway, dtype=np.int16),
             area_wkb=wkb,
@@ -294,10 +297,12 @@ def read_osm(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, ReadCoun
 def _read(path: Path, source: Path, config: RoadConfig) -> tuple[RoadArrays, ReadCounts]:
     """One pass of the fast path over ``path``; errors name ``source`` (the user's file)."""
     collector = _Collector(config)
-    processor = (osmium.FileProcessor(str(path))
-                 .with_locations()
-                 .with_areas(osmium.filter.KeyFilter("area:highway", "highway"))
-                 .with_filter(osmium.filter.KeyFilter("highway", "area:highway")))
+    processor = (
+        osmium.FileProcessor(str(path))
+        .with_locations()
+        .with_areas(osmium.filter.KeyFilter("area:highway", "highway"))
+        .with_filter(osmium.filter.KeyFilter("highway", "area:highway"))
+    )
     try:
         for obj in processor:
             if isinstance(obj, osmium.osm.Way):
@@ -314,7 +319,13 @@ def _read(path: Path, source: Path, config: RoadConfig) -> tuple[RoadArrays, Rea
     roads = collector.arrays()
     if len(roads) == 0 and roads.n_areas == 0:
         skipped = collector.counts.skipped
-        detail = (f"{sum(skipped.values())} highway objects, all left out: "
-                  + ", ".join(f"{k} {v}" for k, v in sorted(skipped.items()))) if skipped else "no highway objects at all"
+        detail = (
+            (
+                f"{sum(skipped.values())} highway objects, all left out: "
+                + ", ".join(f"{k} {v}" for k, v in sorted(skipped.items()))
+            )
+            if skipped
+            else "no highway objects at all"
+        )
         raise MapError(f"{source}: no roads of the configured classes in this file ({detail})")
     return roads, collector.counts

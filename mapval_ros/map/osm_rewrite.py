@@ -17,6 +17,7 @@ deleted objects and later copies of an id (the first in the file is kept); it
 holds the whole file in memory, which suits the exports and editor files that
 need it. New objects get ids above the file's largest of their type.
 """
+
 from __future__ import annotations
 
 import bz2
@@ -225,19 +226,31 @@ def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCoun
                     object_id = int(new[k])
                     if kind == "n":
                         x, y = item
-                        location = (undefined if x == undefined.x or y == undefined.y
-                                    else osmium.osm.Location(x / 1e7, y / 1e7))
+                        location = (
+                            undefined if x == undefined.x or y == undefined.y else osmium.osm.Location(x / 1e7, y / 1e7)
+                        )
                         writer.add_node(mutable.Node(id=object_id, version=1, location=location))
                     elif kind == "w":
                         refs, tags = item
                         nodes = renamed["n"]
-                        writer.add_way(mutable.Way(id=object_id, version=1, tags=tags,
-                                                   nodes=[nodes.get(r, r) for r in refs] if nodes else refs))
+                        writer.add_way(
+                            mutable.Way(
+                                id=object_id,
+                                version=1,
+                                tags=tags,
+                                nodes=[nodes.get(r, r) for r in refs] if nodes else refs,
+                            )
+                        )
                     else:
                         members, tags = item
-                        writer.add_relation(mutable.Relation(
-                            id=object_id, version=1, tags=tags,
-                            members=[(t, renamed[t].get(ref, ref), role) for t, ref, role in members]))
+                        writer.add_relation(
+                            mutable.Relation(
+                                id=object_id,
+                                version=1,
+                                tags=tags,
+                                members=[(t, renamed[t].get(ref, ref), role) for t, ref, role in members],
+                            )
+                        )
     except (RuntimeError, ValueError, OverflowError) as exc:
         raise unreadable(path, exc) from None
     return counts

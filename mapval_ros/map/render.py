@@ -4,6 +4,7 @@ North up, or heading up (the vehicle's forward direction points to the top of th
 image, as in the bird's-eye view). A scale bar, a north arrow and a caption say
 how to read it; the tile's centre carries a vehicle marker.
 """
+
 from __future__ import annotations
 
 import math
@@ -59,8 +60,11 @@ def _fill(image: np.ndarray, view: _View, geometry: shapely.Geometry, colour: tu
     """Fill a (multi)polygon: exteriors in ``colour``, holes back in the background."""
     polygons = shapely.get_parts(geometry)
     exteriors = [_fixed(view.pixels(shapely.get_coordinates(shapely.get_exterior_ring(p)))) for p in polygons]
-    holes = [_fixed(view.pixels(shapely.get_coordinates(r))) for p in polygons
-             for r in shapely.get_interior_ring(p, np.arange(shapely.get_num_interior_rings(p)))]
+    holes = [
+        _fixed(view.pixels(shapely.get_coordinates(r)))
+        for p in polygons
+        for r in shapely.get_interior_ring(p, np.arange(shapely.get_num_interior_rings(p)))
+    ]
     if exteriors:
         cv2.fillPoly(image, exteriors, colour, cv2.LINE_AA, _SHIFT)
     if holes:
@@ -93,9 +97,11 @@ def render_tile(tile: MapTile, half_width_m: float, heading_deg: float | None = 
     _vehicle(image, view, heading_deg)
     _scale_bar(image, view)
     _north_arrow(image, view)
-    caption = (f"{tile.center_lat:.6f}, {tile.center_lon:.6f}  "
-               f"{f'heading {heading_deg:.0f} deg up' if heading_deg is not None else 'north up'}  "
-               f"{2 * half_width_m:.0f} m across  {len(tile)} roads")
+    caption = (
+        f"{tile.center_lat:.6f}, {tile.center_lon:.6f}  "
+        f"{f'heading {heading_deg:.0f} deg up' if heading_deg is not None else 'north up'}  "
+        f"{2 * half_width_m:.0f} m across  {len(tile)} roads"
+    )
     cv2.rectangle(image, (0, 0), (size_px, 26), (255, 255, 255), cv2.FILLED)
     scale = 0.5
     while scale > 0.25 and cv2.getTextSize(caption, _FONT, scale, 1)[0][0] > size_px - 16:
@@ -133,6 +139,8 @@ def _north_arrow(image: np.ndarray, view: _View) -> None:
     normal = np.array([-d[1], d[0]])
     cv2.circle(image, tuple(int(v) for v in centre), 34, (255, 255, 255), cv2.FILLED, cv2.LINE_AA)
     tip, tail = centre + 14 * d, centre - 16 * d
-    cv2.fillPoly(image, [_fixed(np.array([tip, tail + 8 * normal, centre - 6 * d, tail - 8 * normal]))], INK, cv2.LINE_AA, _SHIFT)
+    cv2.fillPoly(
+        image, [_fixed(np.array([tip, tail + 8 * normal, centre - 6 * d, tail - 8 * normal]))], INK, cv2.LINE_AA, _SHIFT
+    )
     label = centre + 25 * d - np.array([6.0, -6.0])
     cv2.putText(image, "N", (int(label[0]), int(label[1])), _FONT, 0.55, INK, 2, cv2.LINE_AA)

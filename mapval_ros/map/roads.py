@@ -16,6 +16,7 @@ and junctions leave no gap. A closed way (a roundabout) is buffered as a ring.
 A piece that brings its own surface (an HD map's lane, the polygon between its
 bounds) keeps that polygon instead; its centreline still gives the segments.
 """
+
 from __future__ import annotations
 
 import math
@@ -94,7 +95,9 @@ class RoadArrays:
         own = self.has_surface
         if own.any():
             surface = shapely.bounds(shapely.from_wkb(self.surface_wkb[own]))
-            box[own] = np.column_stack([np.minimum(box[own, :2], surface[:, :2]), np.maximum(box[own, 2:], surface[:, 2:])])
+            box[own] = np.column_stack(
+                [np.minimum(box[own, :2], surface[:, :2]), np.maximum(box[own, 2:], surface[:, 2:])]
+            )
         return box
 
     @property
@@ -118,11 +121,19 @@ class RoadArrays:
         vertex, offsets = _vertex_index(self.offsets, pieces)
         return RoadArrays(
             classes=self.classes,
-            way_id=self.way_id[pieces], highway=self.highway[pieces], width=self.width[pieces],
-            width_source=self.width_source[pieces], joins=self.joins[pieces],
-            offsets=offsets, lonlat=self.lonlat[vertex],
-            area_id=self.area_id[areas], area_highway=self.area_highway[areas], area_wkb=self.area_wkb[areas],
-            surface_wkb=self.surface_wkb[pieces], name=self.name[pieces], area_name=self.area_name[areas],
+            way_id=self.way_id[pieces],
+            highway=self.highway[pieces],
+            width=self.width[pieces],
+            width_source=self.width_source[pieces],
+            joins=self.joins[pieces],
+            offsets=offsets,
+            lonlat=self.lonlat[vertex],
+            area_id=self.area_id[areas],
+            area_highway=self.area_highway[areas],
+            area_wkb=self.area_wkb[areas],
+            surface_wkb=self.surface_wkb[pieces],
+            name=self.name[pieces],
+            area_name=self.area_name[areas],
         )
 
     @property
@@ -175,11 +186,15 @@ def _segment_distance_to_origin(a: NDArray[np.float64], b: NDArray[np.float64]) 
     return distance
 
 
-def _extend_ends(xy: NDArray[np.float64], offsets: NDArray[np.int64], joins: NDArray[np.uint8], width: NDArray[np.float64]
-                 ) -> NDArray[np.float64]:
+def _extend_ends(
+    xy: NDArray[np.float64], offsets: NDArray[np.int64], joins: NDArray[np.uint8], width: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """A copy of the vertices with the joined ends pushed width/2 outward along their end segment."""
     out: NDArray[np.float64] = xy.copy()
-    for flag, end, inner in ((JOIN_START, offsets[:-1], offsets[:-1] + 1), (JOIN_END, offsets[1:] - 1, offsets[1:] - 2)):
+    for flag, end, inner in (
+        (JOIN_START, offsets[:-1], offsets[:-1] + 1),
+        (JOIN_END, offsets[1:] - 1, offsets[1:] - 2),
+    ):
         sel = (joins & flag) != 0
         if not sel.any():
             continue
@@ -228,8 +243,9 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
         lines = shapely.linestrings(_extend_ends(kxy, offsets, roads.joins[keep], width), indices=piece_of_vertex)
         road_polygons = surfaces[keep]
         buffered = ~own[keep]
-        road_polygons[buffered] = shapely.buffer(lines[buffered], 0.5 * width[buffered], quad_segs=_QUAD_SEGS,
-                                                 cap_style="flat", join_style="round")
+        road_polygons[buffered] = shapely.buffer(
+            lines[buffered], 0.5 * width[buffered], quad_segs=_QUAD_SEGS, cap_style="flat", join_style="round"
+        )
         seg_mask = np.ones(len(kxy) - 1, dtype=bool)
         seg_mask[offsets[1:-1] - 1] = False
         s = np.flatnonzero(seg_mask)
@@ -238,11 +254,16 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
         segments = RoadSegments(kxy[s], kxy[s + 1], width[seg_piece], seg_piece.astype(np.int64))
     area_polygons, area_keep = _tile_areas(roads, frame, radius_m)
     return MapTile(
-        frame, lat, lon, radius_m,
+        frame,
+        lat,
+        lon,
+        radius_m,
         polygons=np.concatenate([road_polygons, area_polygons]),
         way_ids=np.concatenate([roads.way_id[keep], roads.area_id[area_keep]]),
-        highway=np.array([roads.classes[c] for c in roads.highway[keep]]
-                         + [roads.classes[c] for c in roads.area_highway[area_keep]], dtype=object),
+        highway=np.array(
+            [roads.classes[c] for c in roads.highway[keep]] + [roads.classes[c] for c in roads.area_highway[area_keep]],
+            dtype=object,
+        ),
         segments=segments,
         names=np.concatenate([roads.name[keep], roads.area_name[area_keep]]),
     )
@@ -250,6 +271,7 @@ def build_tile(roads: RoadArrays, lat: float, lon: float, radius_m: float) -> Ma
 
 def _to_local(frame: LocalFrame) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
     """A shapely.transform function: (n, 2) lon/lat to the frame's local metres."""
+
     def project(lonlat: NDArray[np.float64]) -> NDArray[np.float64]:
         x, y = frame.to_local(lonlat[:, 1], lonlat[:, 0])
         local: NDArray[np.float64] = np.column_stack([x, y])

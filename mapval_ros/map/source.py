@@ -5,6 +5,7 @@ from any thread (the node loads the next tile in a background thread). A file
 source holds the parsed arrays in memory and never reads the file again; an index
 source asks SQLite's R*Tree for the candidates of each tile.
 """
+
 from __future__ import annotations
 
 import math
@@ -61,7 +62,9 @@ class RoadSource(ABC):
         self.close()
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({str(self.path)!r}, {self.stats.road_pieces} pieces, {self.stats.road_areas} areas)"
+        return (
+            f"{type(self).__name__}({str(self.path)!r}, {self.stats.road_pieces} pieces, {self.stats.road_areas} areas)"
+        )
 
 
 class FileRoadSource(RoadSource):
@@ -108,5 +111,6 @@ class LaneletRoadSource(FileRoadSource):
 
 def _meets(bboxes: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
     min_lon, min_lat, max_lon, max_lat = box
-    return np.flatnonzero((bboxes[:, 2] >= min_lon) & (bboxes[:, 0] <= max_lon)
-                          & (bboxes[:, 3] >= min_lat) & (bboxes[:, 1] <= max_lat))
+    return np.flatnonzero(
+        (bboxes[:, 2] >= min_lon) & (bboxes[:, 0] <= max_lon) & (bboxes[:, 3] >= min_lat) & (bboxes[:, 1] <= max_lat)
+    )

@@ -1,4 +1,5 @@
 """``MapStats``: what a map holds and what was left out, for ``mapval map info`` and the index."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -82,15 +83,18 @@ class MapStats:
             f"{self.lanes_tags_rejected}), class default the rest",
             f"cut at missing nodes  {self.ways_cut_at_missing_nodes} ways; "
             f"road nodes with impossible coordinates {self.coordinates_rejected} (left out)",
-            "ways per class  " + ", ".join(f"{k} {v}" for k, v in sorted(self.ways_per_class.items(), key=lambda kv: -kv[1])),
+            "ways per class  "
+            + ", ".join(f"{k} {v}" for k, v in sorted(self.ways_per_class.items(), key=lambda kv: -kv[1])),
         ]
         if self.areas_per_class:
             out.append("areas per class " + ", ".join(f"{k} {v}" for k, v in sorted(self.areas_per_class.items())))
         out.append("left out        " + (", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items())) or "nothing"))
         if self.read_through_sorted_copy:
-            out.append(f"read sorted     the file is not in id order or has editor ids: read through a sorted copy; "
-                       f"{self.deleted_objects_left_out} deleted objects left out, {self.duplicate_ids} repeated ids "
-                       f"(first kept), {self.new_objects_renumbered} new (negative) ids renumbered")
+            out.append(
+                f"read sorted     the file is not in id order or has editor ids: read through a sorted copy; "
+                f"{self.deleted_objects_left_out} deleted objects left out, {self.duplicate_ids} repeated ids "
+                f"(first kept), {self.new_objects_renumbered} new (negative) ids renumbered"
+            )
         return out
 
     def _lanelet_lines(self) -> list[str]:
@@ -98,7 +102,8 @@ class MapStats:
         return [
             f"source          {self.source} ({self.format})",
             f"road lanelets   {self.road_lanelets} ("
-            + ", ".join(f"{k} {v}" for k, v in sorted(self.ways_per_class.items(), key=lambda kv: -kv[1])) + ")",
+            + ", ".join(f"{k} {v}" for k, v in sorted(self.ways_per_class.items(), key=lambda kv: -kv[1]))
+            + ")",
             f"length          {self.length_km:.3f} km of lanelet centrelines",
             f"area            {self.area_km2:.4f} km2 (union of the road lanelets)",
             f"bbox (lon/lat)  {b[0]:.6f} {b[1]:.6f} {b[2]:.6f} {b[3]:.6f}",
@@ -124,7 +129,9 @@ def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) 
         length_km = float(np.sum(dist)) / 1000.0
         area_m2 = float(np.sum(np.where(own[piece], 0.0, dist * roads.width[piece])))
         if own.any():
-            area_m2 += abs(_GEOD.geometry_area_perimeter(shapely.union_all(shapely.from_wkb(roads.surface_wkb[own])))[0])
+            area_m2 += abs(
+                _GEOD.geometry_area_perimeter(shapely.union_all(shapely.from_wkb(roads.surface_wkb[own])))[0]
+            )
         box = roads.piece_bbox()
         boxes.append(np.concatenate([box[:, :2].min(axis=0), box[:, 2:].max(axis=0)]))
     if roads.n_areas:
@@ -135,19 +142,29 @@ def compute_stats(roads: RoadArrays, counts: ReadCounts, source: str, fmt: str) 
     box = np.vstack(boxes)
     bbox = (float(box[:, 0].min()), float(box[:, 1].min()), float(box[:, 2].max()), float(box[:, 3].max()))
     return MapStats(
-        source=source, format=fmt,
-        road_ways=counts.road_ways, road_pieces=len(roads), road_areas=roads.n_areas,
-        length_km=round(length_km, 6), area_km2=round(area_m2 / 1e6, 8), bbox=bbox,
-        ways_with_width_tag=counts.width_tag, width_tags_rejected=counts.width_tag_rejected,
-        ways_with_lane_widths=counts.lane_widths, ways_with_lanes=counts.lanes,
+        source=source,
+        format=fmt,
+        road_ways=counts.road_ways,
+        road_pieces=len(roads),
+        road_areas=roads.n_areas,
+        length_km=round(length_km, 6),
+        area_km2=round(area_m2 / 1e6, 8),
+        bbox=bbox,
+        ways_with_width_tag=counts.width_tag,
+        width_tags_rejected=counts.width_tag_rejected,
+        ways_with_lane_widths=counts.lane_widths,
+        ways_with_lanes=counts.lanes,
         ways_cut_at_missing_nodes=counts.ways_cut,
-        ways_per_class=dict(counts.ways_per_class), areas_per_class=dict(counts.areas_per_class),
+        ways_per_class=dict(counts.ways_per_class),
+        areas_per_class=dict(counts.areas_per_class),
         skipped=dict(counts.skipped),
-        lanes_tags_rejected=counts.lanes_tag_rejected, coordinates_rejected=counts.coordinates_rejected,
+        lanes_tags_rejected=counts.lanes_tag_rejected,
+        coordinates_rejected=counts.coordinates_rejected,
         read_through_sorted_copy=rewritten is not None,
         duplicate_ids=rewritten.duplicates if rewritten else 0,
         deleted_objects_left_out=rewritten.deleted if rewritten else 0,
         new_objects_renumbered=rewritten.new_objects if rewritten else 0,
-        road_lanelets=counts.road_lanelets, lanelet_reader_errors=counts.reader_errors,
+        road_lanelets=counts.road_lanelets,
+        lanelet_reader_errors=counts.reader_errors,
         lanelet_polygons_repaired=counts.polygons_repaired,
     )

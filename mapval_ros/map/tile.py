@@ -4,6 +4,7 @@ Everything downstream (field-of-view raster, localization, the node) asks a
 tile "which road area is here"; it never touches OSM files. Coordinates are the
 tile's :class:`~mapval_ros.geo.LocalFrame` (x east, y north, metres).
 """
+
 from __future__ import annotations
 
 import math
@@ -122,8 +123,10 @@ class MapTile:
         return len(self.polygons)
 
     def __repr__(self) -> str:
-        return (f"MapTile({len(self)} roads, {len(self.segments)} segments, centre "
-                f"{self.center_lat:.6f},{self.center_lon:.6f}, radius {self.radius_m:.0f} m)")
+        return (
+            f"MapTile({len(self)} roads, {len(self.segments)} segments, centre "
+            f"{self.center_lat:.6f},{self.center_lon:.6f}, radius {self.radius_m:.0f} m)"
+        )
 
     def to_local(self, lat: float | np.ndarray, lon: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.frame.to_local(lat, lon)

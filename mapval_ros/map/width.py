@@ -6,6 +6,7 @@ count × lane width, then the per-class default for a one- or two-way road. A ta
 that does not parse or gives an implausible value is rejected and the next source
 is tried, so a typo never becomes a 200 m road.
 """
+
 from __future__ import annotations
 
 import re
@@ -22,12 +23,22 @@ class Tags(Protocol):
     def __getitem__(self, key: str, /) -> str: ...
     def get(self, key: str, default: str | None = None, /) -> str | None: ...
 
+
 FOOT_M = 0.3048
 INCH_M = 0.0254
 
 _METRIC = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)\s*(m|meters?|metres?|cm|km)?$")
 _IMPERIAL = re.compile(r"^(?:(\d+(?:\.\d*)?)\s*(?:'|ft|feet|foot))?\s*(?:(\d+(?:\.\d*)?)\s*(?:\"|''|in|inch|inches))?$")
-_METRIC_SCALE = {None: 1.0, "m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0, "cm": 0.01, "km": 1000.0}
+_METRIC_SCALE = {
+    None: 1.0,
+    "m": 1.0,
+    "meter": 1.0,
+    "meters": 1.0,
+    "metre": 1.0,
+    "metres": 1.0,
+    "cm": 0.01,
+    "km": 1000.0,
+}
 _ONEWAY_YES = frozenset({"yes", "true", "1", "-1", "reversible", "alternating"})
 _ONEWAY_JUNCTIONS = frozenset({"roundabout", "circular"})
 

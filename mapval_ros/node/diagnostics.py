@@ -4,6 +4,7 @@ Levels are the message's own constants, which are ``bytes`` in rclpy: a plain
 int would be rejected with ``ROS_PYTHON_CHECK_FIELDS=1`` and serialise garbage
 without it, so :func:`to_level` is the one place a level becomes a message value.
 """
+
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,8 +26,13 @@ def to_level(level: Level) -> bytes:
 
 
 def to_msg(status: StatusBuilder) -> DiagnosticStatus:
-    return DiagnosticStatus(level=to_level(status.level), name=status.name, message=status.message,
-                            hardware_id=status.hardware_id, values=[KeyValue(key=k, value=v) for k, v in status.values])
+    return DiagnosticStatus(
+        level=to_level(status.level),
+        name=status.name,
+        message=status.message,
+        hardware_id=status.hardware_id,
+        values=[KeyValue(key=k, value=v) for k, v in status.values],
+    )
 
 
 def make_array(stamp, statuses: list[StatusBuilder]) -> DiagnosticArray:

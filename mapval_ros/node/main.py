@@ -4,6 +4,7 @@ Its own command line is only ``--help``; everything for ROS goes after
 ``--ros-args``. Errors in either, and a node that cannot start (a bad
 parameter, an unreadable map), are one line on stderr and exit status 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,9 +25,13 @@ from .validator import ValidatorNode
 
 def _argument_parser() -> argparse.ArgumentParser:
     """The node's own command line: nothing but --help; everything for ROS goes after --ros-args."""
-    return argparse.ArgumentParser(prog=NODE_NAME, description=DESCRIPTION, epilog=usage_epilog(),
-                                   usage=f"{NODE_NAME} [-h] [--ros-args ...]",
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    return argparse.ArgumentParser(
+        prog=NODE_NAME,
+        description=DESCRIPTION,
+        epilog=usage_epilog(),
+        usage=f"{NODE_NAME} [-h] [--ros-args ...]",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -37,8 +42,9 @@ def main(args: Sequence[str] | None = None) -> int:
         own = remove_ros_args(argv)[1:]
         _, unknown = _argument_parser().parse_known_args(own)  # --help prints the usage and exits 0 here
         if unknown:
-            raise ConfigError(f"unrecognized arguments: {' '.join(unknown)} (ROS arguments go after --ros-args; "
-                              "see --help)")
+            raise ConfigError(
+                f"unrecognized arguments: {' '.join(unknown)} (ROS arguments go after --ros-args; see --help)"
+            )
         rclpy.init(args=argv)
     except _rclpy.RCLError as exc:  # a malformed -p, -r or --params-file
         print(f"{NODE_NAME}: error: {str(exc).split(', at ')[0]}", file=sys.stderr)

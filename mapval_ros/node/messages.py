@@ -4,6 +4,7 @@ Reading (:func:`fix_problem`, :func:`heading_yaw`, :func:`segmentation_labels`,
 :func:`camera_rgb`) only checks and converts, with the reason for a message
 that cannot be used; the pixel conventions are :mod:`mapval_ros.runtime.rosimage`'s.
 """
+
 from __future__ import annotations
 
 import array
@@ -53,8 +54,10 @@ def heading_yaw(msg: Imu) -> float:
 def segmentation_labels(msg: Image, encoding: str) -> np.ndarray:
     """The labelIds of a segmentation image in label ``encoding``; MapvalError when the message cannot carry them."""
     if msg.encoding not in _ACCEPTED[encoding]:
-        raise MapvalError(f"image encoding {msg.encoding!r} does not carry label_encoding {encoding!r} "
-                          f"(expected {' or '.join(_ACCEPTED[encoding])})")
+        raise MapvalError(
+            f"image encoding {msg.encoding!r} does not carry label_encoding {encoding!r} "
+            f"(expected {' or '.join(_ACCEPTED[encoding])})"
+        )
     pixels = image_to_array(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data)
     return decode_labels(pixels, "color_bgr" if msg.encoding == "bgr8" else encoding)
 
@@ -64,8 +67,10 @@ def camera_rgb(image: Image | CompressedImage, width: int, height: int) -> np.nd
     if isinstance(image, CompressedImage):
         rgb = compressed_to_rgb(image.format, image.data)
     else:
-        rgb = to_rgb(image_to_array(image.height, image.width, image.encoding, image.is_bigendian,
-                                    image.step, image.data), image.encoding)
+        rgb = to_rgb(
+            image_to_array(image.height, image.width, image.encoding, image.is_bigendian, image.step, image.data),
+            image.encoding,
+        )
     if rgb.shape[:2] != (height, width):
         rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
     return np.ascontiguousarray(rgb)
@@ -93,8 +98,17 @@ def corrected_fix(stamp, pose: GeoPose, covariance: np.ndarray) -> NavSatFix:
     fix.status.status = NavSatStatus.STATUS_FIX
     fix.latitude, fix.longitude, fix.altitude = pose.lat, pose.lon, math.nan
     cov = covariance
-    fix.position_covariance = [float(cov[0, 0]), float(cov[0, 1]), 0.0, float(cov[1, 0]), float(cov[1, 1]), 0.0,
-                               0.0, 0.0, 0.0]
+    fix.position_covariance = [
+        float(cov[0, 0]),
+        float(cov[0, 1]),
+        0.0,
+        float(cov[1, 0]),
+        float(cov[1, 1]),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ]
     fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_APPROXIMATED
     return fix
 

@@ -3,6 +3,7 @@
 Values and their checks are ROS-free (:mod:`mapval_ros.runtime.settings`); here
 they become ``ParameterDescriptor`` ranges and ``SetParametersResult`` reasons.
 """
+
 from __future__ import annotations
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -22,8 +23,9 @@ def descriptor(name: str) -> ParameterDescriptor:
         if isinstance(spec.low, int) and isinstance(spec.high, int):
             desc.integer_range = [IntegerRange(from_value=spec.low, to_value=spec.high, step=1)]
         else:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high),
-                                                            step=0.0)]
+            desc.floating_point_range = [
+                FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)
+            ]
     return desc
 
 

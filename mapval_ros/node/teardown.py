@@ -15,6 +15,7 @@ Our own processes also end in an order that avoids the race (the demo stops
 its node and replayer before it leaves ROS itself); this is the bound for
 whatever order a user's processes end in.
 """
+
 from __future__ import annotations
 
 import faulthandler

@@ -9,6 +9,7 @@ they never come. The shipped ``config/fastdds_localhost.xml`` sets a 16 MiB segm
 before ROS starts, so no user has to know; a user's own
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` is left as it is.
 """
+
 from __future__ import annotations
 
 import os

@@ -4,6 +4,7 @@
 (``-r segmentation:=/my/seg``); the node test checks them against the
 subscriptions of a running node.
 """
+
 from __future__ import annotations
 
 from ..runtime.settings import NODE_NAME, parameter_lines
@@ -16,9 +17,9 @@ INPUTS: dict[str, str] = {
 }
 CAMERA_IMAGE = {
     "image": "sensor_msgs/Image      camera image (rgb8/bgr8) under the camera overlay "
-             "(camera_image: true, image_transport: raw)",
+    "(camera_image: true, image_transport: raw)",
     "image/compressed": "sensor_msgs/CompressedImage the same, PNG or JPEG as image_transport's compressed "
-                        "transport sends it (image_transport: compressed)",
+    "transport sends it (image_transport: compressed)",
 }
 OUTPUTS = {
     "~/overlay": "sensor_msgs/Image      BEV overlay, rgb8",
@@ -27,14 +28,19 @@ OUTPUTS = {
     "/diagnostics": "diagnostic_msgs/DiagnosticArray  metrics, alarms, input health",
 }
 
-DESCRIPTION = (f"The online validator node {NODE_NAME}: segmentation masks against the street map, "
-               "metrics and alarms on /diagnostics.")
+DESCRIPTION = (
+    f"The online validator node {NODE_NAME}: segmentation masks against the street map, "
+    "metrics and alarms on /diagnostics."
+)
 
 
 def usage_epilog() -> str:
     """Topics and parameters, as lines under the argument help."""
-    lines = ["ROS arguments go after --ros-args: --params-file FILE, -p NAME:=VALUE, -r FROM:=TO.",
-             "", "subscribed topics (relative names, remap with -r NAME:=TOPIC):"]
+    lines = [
+        "ROS arguments go after --ros-args: --params-file FILE, -p NAME:=VALUE, -r FROM:=TO.",
+        "",
+        "subscribed topics (relative names, remap with -r NAME:=TOPIC):",
+    ]
     lines += [f"  {name:<18} {text}" for name, text in {**INPUTS, **CAMERA_IMAGE}.items()]
     lines += ["", "published topics:"]
     lines += [f"  {name:<18} {text}" for name, text in OUTPUTS.items()]

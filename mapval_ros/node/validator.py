@@ -18,6 +18,7 @@ its stamp (waiting, bounded, for a fix or heading still on the way) on a tile th
 covers its view (cut at once, or waited for, when none in memory does); tiles are
 cut ahead of need on the tile holder's own thread as fixes arrive.
 """
+
 from __future__ import annotations
 
 import math
@@ -91,27 +92,34 @@ class ValidatorNode(Node):
         self.poses = PoseBuffer(s.pose_rules())
         self.alarms = AlarmTracker(s.alarms, s.debounce)
         map_file = s["map_file"]
-        self.tiles = TileHolder(map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.view_radius_m,
-                                s["tile_prefetch_m"])
+        self.tiles = TileHolder(
+            map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"]
+        )
         self.processor = FrameProcessor(s)
 
         qos = subscription_qos(s)
-        self.inputs = InputMonitor({key: self.resolve_topic_name(key) for key in
-                                    ("segmentation", "camera_info", "fix", "heading")})
+        self.inputs = InputMonitor(
+            {key: self.resolve_topic_name(key) for key in ("segmentation", "camera_info", "fix", "heading")}
+        )
         # The executor takes ready messages in subscription order: a fix that came with its frame is
         # stored (and its tile cut started) before the frame is queued, so the frame need not wait for it.
-        self._sub_fix = self.create_subscription(NavSatFix, "fix", self._on_fix, qos,
-                                                 event_callbacks=self._input_events("fix"))
-        self._sub_heading = self.create_subscription(Imu, "heading", self._on_heading, qos,
-                                                     event_callbacks=self._input_events("heading"))
-        self._sub_info = self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos,
-                                                  event_callbacks=self._input_events("camera_info"))
-        self._sub_seg = self.create_subscription(Image, "segmentation", self._on_segmentation, qos,
-                                                 event_callbacks=self._input_events("segmentation"))
+        self._sub_fix = self.create_subscription(
+            NavSatFix, "fix", self._on_fix, qos, event_callbacks=self._input_events("fix")
+        )
+        self._sub_heading = self.create_subscription(
+            Imu, "heading", self._on_heading, qos, event_callbacks=self._input_events("heading")
+        )
+        self._sub_info = self.create_subscription(
+            CameraInfo, "camera_info", self._on_camera_info, qos, event_callbacks=self._input_events("camera_info")
+        )
+        self._sub_seg = self.create_subscription(
+            Image, "segmentation", self._on_segmentation, qos, event_callbacks=self._input_events("segmentation")
+        )
         self._camera_images = CameraImages()
         if s["camera_image"] and s["image_transport"] == "compressed":  # image_transport: <base topic>/compressed
-            self.create_subscription(CompressedImage, f"{self.resolve_topic_name('image')}/compressed",
-                                     self._on_camera_image, qos)
+            self.create_subscription(
+                CompressedImage, f"{self.resolve_topic_name('image')}/compressed", self._on_camera_image, qos
+            )
         elif s["camera_image"]:
             self.create_subscription(Image, "image", self._on_camera_image, qos)
         self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
@@ -136,7 +144,8 @@ class ValidatorNode(Node):
         self._timer = self.create_timer(1.0, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"validating {self._sub_seg.topic_name} against {map_file or '(no map)'}; "
-            f"diagnostics on /diagnostics, overlays on {self.pub_overlay.topic_name}")
+            f"diagnostics on /diagnostics, overlays on {self.pub_overlay.topic_name}"
+        )
 
     # -- parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -219,8 +228,16 @@ class ValidatorNode(Node):
                 self._publish_correction(msg, outcome)
         else:
             status.add("processing_ms", processing_ms)
-        add_counters(status, self.frames_processed, self.frames_validated, self.mailbox.dropped, self.poses,
-                     self.tiles, outcome, 1e3 * (time.monotonic() - arrival.received))
+        add_counters(
+            status,
+            self.frames_processed,
+            self.frames_validated,
+            self.mailbox.dropped,
+            self.poses,
+            self.tiles,
+            outcome,
+            1e3 * (time.monotonic() - arrival.received),
+        )
         self._publish(msg.header.stamp, status)
 
     def _validate(self, msg: Image, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
@@ -251,14 +268,16 @@ class ValidatorNode(Node):
         max_hz = settings["overlay_max_hz"]
         overlay_due = max_hz == 0 or time.monotonic() - self._last_overlay >= 1.0 / max_hz
         want_overlay = overlay_due and settings["publish_overlay"] and self.pub_overlay.get_subscription_count() > 0
-        want_camera = (overlay_due and settings["publish_camera_overlay"]
-                       and self.pub_camera_overlay.get_subscription_count() > 0)
+        want_camera = (
+            overlay_due and settings["publish_camera_overlay"] and self.pub_camera_overlay.get_subscription_count() > 0
+        )
         if want_overlay or want_camera:
             self._last_overlay = time.monotonic()
         rgb = self._camera_rgb(msg, status) if want_camera else None
         try:
-            return self.processor.validate(camera, labels, tile, match, want_overlay, want_camera, rgb,
-                                           stamp=stamp_seconds(msg.header.stamp))
+            return self.processor.validate(
+                camera, labels, tile, match, want_overlay, want_camera, rgb, stamp=stamp_seconds(msg.header.stamp)
+            )
         except MapvalError as exc:
             status.summary(Level.ERROR, f"validation failed: {exc}")
             return None
@@ -274,7 +293,10 @@ class ValidatorNode(Node):
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish_overlays(self, msg: Image, outcome: FrameOutcome, settings: Settings) -> None:
-        for image, publisher in ((outcome.overlay, self.pub_overlay), (outcome.camera_overlay, self.pub_camera_overlay)):
+        for image, publisher in (
+            (outcome.overlay, self.pub_overlay),
+            (outcome.camera_overlay, self.pub_camera_overlay),
+        ):
             if image is not None:
                 publisher.publish(rgb8_image(msg.header, image))
 
@@ -284,8 +306,15 @@ class ValidatorNode(Node):
             self.pub_corrected_fix.publish(corrected_fix(msg.header.stamp, outcome.pose, outcome.tracker.covariance))
 
     def _inputs_status(self, settings: Settings, frame_id: str) -> StatusBuilder:
-        return inputs_status(self._inputs_name, frame_id, self.inputs, settings["stale_timeout_s"], self.poses,
-                             self.tiles, settings["map_file"])
+        return inputs_status(
+            self._inputs_name,
+            frame_id,
+            self.inputs,
+            settings["stale_timeout_s"],
+            self.poses,
+            self.tiles,
+            settings["map_file"],
+        )
 
     def _publish(self, stamp, validation: StatusBuilder) -> None:
         inputs = self._inputs_status(self.settings, validation.hardware_id)

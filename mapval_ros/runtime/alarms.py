@@ -10,6 +10,7 @@ leaves the debouncers as they are.
 Levels are ordered like ``diagnostic_msgs/DiagnosticStatus`` (OK < WARN < ERROR);
 the ROS layer maps them to the message constants.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,8 +55,11 @@ class MetricAlarm:
         return self.error if level == Level.ERROR else self.warn
 
 
-def default_alarms(ios: tuple[float, float] = (0.85, 0.7), iom: tuple[float, float] = (0.85, 0.7),
-                   dice: tuple[float, float] = (0.85, 0.7)) -> tuple[MetricAlarm, ...]:
+def default_alarms(
+    ios: tuple[float, float] = (0.85, 0.7),
+    iom: tuple[float, float] = (0.85, 0.7),
+    dice: tuple[float, float] = (0.85, 0.7),
+) -> tuple[MetricAlarm, ...]:
     """The three alarms with (warn, error) thresholds."""
     return (
         MetricAlarm("ios", "IoS", "false-positive road", *ios),
@@ -203,5 +207,7 @@ class AlarmTracker:
             return f"{alarm.meaning}: {alarm.label} {shown} < {limit}" + (f", mostly {place}" if place else "")
         state = self._state[(alarm.metric, level)]
         remaining = self.debounce.clear_m - state.good_run
-        return (f"{alarm.meaning}: {alarm.label} {shown} >= {limit}, "
-                f"clears after {remaining} more good frame{'s' if remaining != 1 else ''}")
+        return (
+            f"{alarm.meaning}: {alarm.label} {shown} >= {limit}, "
+            f"clears after {remaining} more good frame{'s' if remaining != 1 else ''}"
+        )

@@ -10,6 +10,7 @@ its bytes into a bag unchanged with :data:`PNG_RGB8_FORMAT`. Older publishers
 write only the codec (``"jpeg"``); a target of ``rgb`` means the pixels went
 into the file with red and blue swapped.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -39,9 +40,13 @@ def compressed_to_rgb(fmt: str, data: bytes | bytearray | memoryview | np.ndarra
     """The pixels of a compressed image as RGB (H, W, 3) uint8; :class:`ImageEncodingError` with the reason if not."""
     codec, swapped = _codec_and_swap(fmt)
     if codec not in CODECS:
-        raise ImageEncodingError(f"unsupported CompressedImage format {fmt!r} (expected {' or '.join(CODECS)}, "
-                                 f"as image_transport's compressed transport writes it)")
-    buffer = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+        raise ImageEncodingError(
+            f"unsupported CompressedImage format {fmt!r} (expected {' or '.join(CODECS)}, "
+            f"as image_transport's compressed transport writes it)"
+        )
+    buffer = (
+        np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+    )
     rgb = cv2.imdecode(buffer, cv2.IMREAD_COLOR_RGB) if buffer.size else None
     if rgb is None:
         raise ImageEncodingError(f"CompressedImage data ({buffer.size} bytes) is not a readable {codec} file")

@@ -6,6 +6,7 @@ something it depends on changes: the camera_info intrinsics or size, the mask
 size, the extrinsic parameters, the occluder set. Everything else per frame is
 the validator's hot path.
 """
+
 from __future__ import annotations
 
 import math
@@ -62,8 +63,9 @@ class FrameOutcome:
         return {metric: road.place(getattr(road, area)) for metric, (road, area) in worst.items() if road is not None}
 
 
-def camera_from_info(k: Sequence[float], width: int, height: int, extrinsic: dict[str, float],
-                     mask_size: tuple[int, int]) -> CameraModel:
+def camera_from_info(
+    k: Sequence[float], width: int, height: int, extrinsic: dict[str, float], mask_size: tuple[int, int]
+) -> CameraModel:
     """The camera of a mask of ``mask_size`` (w, h) from a CameraInfo's K, size and the extrinsic parameters.
 
     A mask at another resolution than camera_info (a network at 1024×512 on a 2048×1024
@@ -80,8 +82,9 @@ def camera_from_info(k: Sequence[float], width: int, height: int, extrinsic: dic
     mask_w, mask_h = mask_size
     if abs((mask_w / mask_h) / (width / height) - 1.0) > _ASPECT_TOLERANCE:
         raise CalibrationError(f"mask {mask_w}x{mask_h} is not a resize of the {width}x{height} camera_info image")
-    camera = CameraModel.from_json({"extrinsic": extrinsic, "intrinsic": {"fx": k[0], "fy": k[4], "u0": k[2], "v0": k[5]}},
-                                   (width, height))
+    camera = CameraModel.from_json(
+        {"extrinsic": extrinsic, "intrinsic": {"fx": k[0], "fy": k[4], "u0": k[2], "v0": k[5]}}, (width, height)
+    )
     return camera if (width, height) == (mask_w, mask_h) else camera.scaled(mask_w, mask_h)
 
 
@@ -138,15 +141,24 @@ class FrameProcessor:
         key = (camera, mask_size, self.grid, self.occluders, self.roi_spec)
         validator = self._validator
         if key != self._validator_key or validator is None:
-            validator = self._validator = FrameValidator(camera, mask_size, grid=self.grid, roi=self._roi(mask_size),
-                                                         occluders=self.occluders)
+            validator = self._validator = FrameValidator(
+                camera, mask_size, grid=self.grid, roi=self._roi(mask_size), occluders=self.occluders
+            )
             self._validator_key = key
             self.validators_built += 1
         return validator
 
-    def validate(self, camera: CameraModel, labels: np.ndarray, tile: MapTile, match: PoseMatch,
-                 overlay: bool, camera_overlay: bool, rgb: np.ndarray | None = None, stamp: float = 0.0
-                 ) -> FrameOutcome:
+    def validate(
+        self,
+        camera: CameraModel,
+        labels: np.ndarray,
+        tile: MapTile,
+        match: PoseMatch,
+        overlay: bool,
+        camera_overlay: bool,
+        rgb: np.ndarray | None = None,
+        stamp: float = 0.0,
+    ) -> FrameOutcome:
         """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` drives the tracker)."""
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
@@ -157,9 +169,22 @@ class FrameProcessor:
             pose, correction = corrector.correct(validator, labels, tile, pose, stamp)
             tracker = corrector.tracker
         start = time.perf_counter()
-        result = validator.validate(labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb,
-                                    attribution=True)
+        result = validator.validate(
+            labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb, attribution=True
+        )
         validate_ms = 1e3 * (time.perf_counter() - start)
         metrics = {key: float(getattr(result.metrics, key)) for key in METRIC_KEYS}
-        return FrameOutcome(metrics, result.metrics.note, pose, tile, match.age_s, match.interpolated, validate_ms,
-                            result.bev_overlay, result.camera_overlay, result.attribution, correction, tracker)
+        return FrameOutcome(
+            metrics,
+            result.metrics.note,
+            pose,
+            tile,
+            match.age_s,
+            match.interpolated,
+            validate_ms,
+            result.bev_overlay,
+            result.camera_overlay,
+            result.attribution,
+            correction,
+            tracker,
+        )

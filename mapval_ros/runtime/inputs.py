@@ -4,6 +4,7 @@ Times are the node's monotonic wall clock at arrival, not message stamps: a
 replayed bag's stamps are hours old, but whether data still arrives is a
 question about now.
 """
+
 from __future__ import annotations
 
 import math
@@ -96,10 +97,14 @@ class InputMonitor:
         with self._lock:
             for key, stats in self.inputs.items():
                 age = stats.age_s(now)
-                out += [(f"{key}_topic", stats.topic), (f"{key}_rate_hz", stats.rate_hz(now)),
-                        (f"{key}_age_s", age if math.isfinite(age) else math.nan),
-                        (f"{key}_received", stats.received), (f"{key}_rejected", stats.rejected),
-                        (f"{key}_lost", stats.lost)]
+                out += [
+                    (f"{key}_topic", stats.topic),
+                    (f"{key}_rate_hz", stats.rate_hz(now)),
+                    (f"{key}_age_s", age if math.isfinite(age) else math.nan),
+                    (f"{key}_received", stats.received),
+                    (f"{key}_rejected", stats.rejected),
+                    (f"{key}_lost", stats.lost),
+                ]
                 if stats.last_error:
                     out.append((f"{key}_last_error", stats.last_error))
         return out

@@ -4,6 +4,7 @@ A frame may overtake its fix or heading (they come on other topics), so the pose
 buffer is waited on, bounded, for a sample still on its way; a tile not yet in
 memory is cut at once or waited for. Both waits are counted in the status.
 """
+
 from __future__ import annotations
 
 import math
@@ -17,8 +18,9 @@ from .status import StatusBuilder
 from .tile_holder import TileHolder, TileState
 
 
-def frame_pose(poses: PoseBuffer, inputs: InputMonitor, stamp: float, settings: Settings,
-               status: StatusBuilder) -> PoseMatch | None:
+def frame_pose(
+    poses: PoseBuffer, inputs: InputMonitor, stamp: float, settings: Settings, status: StatusBuilder
+) -> PoseMatch | None:
     """The pose match for a frame stamped ``stamp`` (s), or None after a WARN with the reason in ``status``."""
     match = poses.match(stamp)
     if match.waiting_for and settings["pose_wait_s"] > 0:  # the frame overtook its fix or heading

@@ -1,4 +1,5 @@
 """The node's frame queue between the subscription callbacks and the validating worker."""
+
 from __future__ import annotations
 
 import threading

@@ -26,6 +26,7 @@ stream's history is dropped, so a frame is never matched against samples of a
 previous pass. A jump keeps the samples on both sides (frames of the old place may
 still be queued), but never combines them.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -58,8 +59,9 @@ class PoseRules:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
         if not (math.isfinite(self.max_nearest_age) and 0 <= self.max_nearest_age <= self.max_pose_age):
-            raise ValueError(f"max_nearest_age must be in [0, max_pose_age {self.max_pose_age:g}] s, "
-                             f"got {self.max_nearest_age}")
+            raise ValueError(
+                f"max_nearest_age must be in [0, max_pose_age {self.max_pose_age:g}] s, got {self.max_nearest_age}"
+            )
 
 
 @dataclass(frozen=True)
@@ -90,13 +92,17 @@ def motion_problem(angular: bool, a: tuple[float, ...], b: tuple[float, ...], dt
     if angular:
         turn = abs(_wrap(b[0] - a[0]))
         if turn > rules.max_yaw_rate * dt + YAW_SLACK_RAD:
-            return (f"the headings around the frame are not one trajectory: {math.degrees(turn):.0f}° in {dt:.3f} s "
-                    f"(more than max_yaw_rate {rules.max_yaw_rate:g} rad/s)")
+            return (
+                f"the headings around the frame are not one trajectory: {math.degrees(turn):.0f}° in {dt:.3f} s "
+                f"(more than max_yaw_rate {rules.max_yaw_rate:g} rad/s)"
+            )
         return ""
     distance = ground_distance_m(a[0], a[1], b[0], b[1])
     if distance > rules.max_speed_mps * dt + POSITION_SLACK_M:
-        return (f"the fixes around the frame are not one trajectory: {distance:.0f} m in {dt:.3f} s "
-                f"(more than max_speed_mps {rules.max_speed_mps:g} m/s)")
+        return (
+            f"the fixes around the frame are not one trajectory: {distance:.0f} m in {dt:.3f} s "
+            f"(more than max_speed_mps {rules.max_speed_mps:g} m/s)"
+        )
     return ""
 
 
@@ -133,7 +139,9 @@ class _Series:
         self.stamps.clear()
         self.values.clear()
 
-    def lookup(self, stamp: float, rules: PoseRules) -> tuple[tuple[float, ...], float, bool, tuple[float, float]] | str:
+    def lookup(
+        self, stamp: float, rules: PoseRules
+    ) -> tuple[tuple[float, ...], float, bool, tuple[float, float]] | str:
         """(value, age, interpolated, span of stamps it rests on) at ``stamp``, or the reason there is none."""
         if not self.stamps:
             return "none received"
@@ -155,8 +163,10 @@ class _Series:
         if gap <= rules.max_nearest_age:
             t = self.stamps[nearest]
             return self.values[nearest], gap, False, (min(t, stamp), max(t, stamp))
-        return (f"nearest is {gap:.3f} s {side} the frame (one sample serves within max_nearest_age "
-                f"{rules.max_nearest_age:g} s, two around it within max_pose_age {rules.max_pose_age:g} s)")
+        return (
+            f"nearest is {gap:.3f} s {side} the frame (one sample serves within max_nearest_age "
+            f"{rules.max_nearest_age:g} s, two around it within max_pose_age {rules.max_pose_age:g} s)"
+        )
 
     def jump_within(self, start: float, end: float, rules: PoseRules) -> str:
         """Why this stream is not one trajectory between stamps ``start`` and ``end`` ("" when it is).
@@ -169,8 +179,9 @@ class _Series:
         i = max(bisect.bisect_right(self.stamps, start) - 1, 0)
         while i + 1 < len(self.stamps) and self.stamps[i] < end:
             if self.stamps[i + 1] > start:
-                problem = motion_problem(self.angular, self.values[i], self.values[i + 1],
-                                         self.stamps[i + 1] - self.stamps[i], rules)
+                problem = motion_problem(
+                    self.angular, self.values[i], self.values[i + 1], self.stamps[i + 1] - self.stamps[i], rules
+                )
                 if problem:
                     return problem
             i += 1
@@ -231,10 +242,13 @@ class PoseBuffer:
         long after the buffer was made) is not waited for: nothing is on the way. Waits that
         blocked are counted in :attr:`waits` and :attr:`wait_seconds`.
         """
+
         def settled() -> bool:
             now = time.monotonic()
-            return all((series.stamps and series.stamps[-1] >= stamp) or now - series.last_arrival > silent_s
-                       for _, series in self._streams())
+            return all(
+                (series.stamps and series.stamps[-1] >= stamp) or now - series.last_arrival > silent_s
+                for _, series in self._streams()
+            )
 
         start = time.monotonic()
         deadline = start + timeout
@@ -258,9 +272,13 @@ class PoseBuffer:
             found = {key: series.lookup(stamp, rules) for key, series in self._streams()}
             for key, value in found.items():  # a sample serves only if neither stream jumped between it and the frame
                 if not isinstance(value, str):
-                    jump = next(filter(None, (series.jump_within(*value[3], rules) for _, series in self._streams())), "")
+                    jump = next(
+                        filter(None, (series.jump_within(*value[3], rules) for _, series in self._streams())), ""
+                    )
                     found[key] = jump or value
-            waiting = tuple(key for key, series in self._streams() if not (series.stamps and series.stamps[-1] >= stamp))
+            waiting = tuple(
+                key for key, series in self._streams() if not (series.stamps and series.stamps[-1] >= stamp)
+            )
         reasons = {key: value for key, value in found.items() if isinstance(value, str)}
         samples = {key: value for key, value in found.items() if not isinstance(value, str)}
         missing = tuple(reasons)
@@ -273,5 +291,10 @@ class PoseBuffer:
             return PoseMatch(None, max(ages) if ages else math.nan, reason, missing=missing, waiting_for=waiting)
         (lat, lon), fix_age, fix_interp, _ = samples["fix"]
         (yaw,), heading_age, heading_interp, _ = samples["heading"]
-        return PoseMatch(GeoPose(lat, lon, _wrap(yaw)), max(fix_age, heading_age), "", fix_interp or heading_interp,
-                         waiting_for=waiting)
+        return PoseMatch(
+            GeoPose(lat, lon, _wrap(yaw)),
+            max(fix_age, heading_age),
+            "",
+            fix_interp or heading_interp,
+            waiting_for=waiting,
+        )

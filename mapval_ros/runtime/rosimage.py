@@ -8,6 +8,7 @@ channels. A message that breaks these rules raises :class:`ImageEncodingError`
 with what was wrong, so a node can report it and go on. Used by the converter
 (rosbags messages) and the node (rclpy messages) alike.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -57,7 +58,14 @@ class ImageFields:
     data: bytes
 
 
-def image_to_array(height: int, width: int, encoding: str, is_bigendian: int, step: int, data: bytes | bytearray | memoryview | np.ndarray) -> np.ndarray:
+def image_to_array(
+    height: int,
+    width: int,
+    encoding: str,
+    is_bigendian: int,
+    step: int,
+    data: bytes | bytearray | memoryview | np.ndarray,
+) -> np.ndarray:
     """The pixels of an image message as an (H, W) or (H, W, C) array, a view of ``data`` where possible."""
     spec = ENCODINGS.get(encoding)
     if spec is None:
@@ -66,13 +74,18 @@ def image_to_array(height: int, width: int, encoding: str, is_bigendian: int, st
         raise ImageEncodingError(f"empty image: {width}x{height}")
     row_bytes = width * spec.pixel_bytes
     if step < row_bytes:
-        raise ImageEncodingError(f"step {step} is smaller than width {width} x {spec.pixel_bytes} bytes per pixel = "
-                                 f"{row_bytes}")
+        raise ImageEncodingError(
+            f"step {step} is smaller than width {width} x {spec.pixel_bytes} bytes per pixel = {row_bytes}"
+        )
     if step % spec.dtype.itemsize:
         raise ImageEncodingError(f"step {step} is not a multiple of the {spec.dtype.itemsize}-byte channel size")
-    buffer = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+    buffer = (
+        np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+    )
     if buffer.size != step * height:
-        raise ImageEncodingError(f"data is {buffer.size} bytes, expected step {step} x height {height} = {step * height}")
+        raise ImageEncodingError(
+            f"data is {buffer.size} bytes, expected step {step} x height {height} = {step * height}"
+        )
     rows = buffer.reshape(height, step)[:, :row_bytes]
     dtype = spec.dtype.newbyteorder(">" if is_bigendian else "<") if spec.dtype.itemsize > 1 else spec.dtype
     pixels = rows.view(dtype) if rows.flags.c_contiguous else np.ascontiguousarray(rows).view(dtype)

@@ -10,6 +10,7 @@ A parameter the node does not declare (a typo on the command line or in a
 file) is an error too: ROS would keep it silently and the node would run with
 the default the user meant to change.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -50,11 +51,16 @@ class ParamSpec:
 _ANGLE = math.pi
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("map_file", "road map: .osm, .osm.pbf, a Lanelet2 .osm or a road index; empty = no map"),
-    ParamSpec("map_format", "how map_file is read: auto (recognised from its content), osm or lanelet2",
-              choices=MAP_FORMATS),
+    ParamSpec(
+        "map_format", "how map_file is read: auto (recognised from its content), osm or lanelet2", choices=MAP_FORMATS
+    ),
     ParamSpec("label_encoding", "how the segmentation encodes labels", choices=LABEL_ENCODINGS, runtime=True),
-    ParamSpec("occluders", "labels that hide the ground behind them", choices=tuple(sorted(OCCLUDER_SETS)), runtime=True),
-    ParamSpec("camera.x", "camera position forward of the rear axle, m (Cityscapes vehicle frame)", -10.0, 10.0, runtime=True),
+    ParamSpec(
+        "occluders", "labels that hide the ground behind them", choices=tuple(sorted(OCCLUDER_SETS)), runtime=True
+    ),
+    ParamSpec(
+        "camera.x", "camera position forward of the rear axle, m (Cityscapes vehicle frame)", -10.0, 10.0, runtime=True
+    ),
     ParamSpec("camera.y", "camera position to the left, m", -5.0, 5.0, runtime=True),
     ParamSpec("camera.z", "camera height above the ground, m", 0.05, 10.0, runtime=True),
     ParamSpec("camera.roll", "camera roll, rad", -_ANGLE, _ANGLE, runtime=True),
@@ -67,37 +73,82 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("roi.top", "region of interest: first row, fraction of the mask height", 0.0, 1.0),
     ParamSpec("roi.bottom", "region of interest: end row, fraction of the mask height", 0.0, 1.0),
     ParamSpec("roi.mask_file", "region of interest mask image (non-zero = inside); empty = none"),
-    ParamSpec("max_pose_age", "largest stamp difference between a frame and its fix/heading, s", 0.001, 10.0, runtime=True),
-    ParamSpec("max_nearest_age", "a single fix/heading serves a frame only this close in stamp, s (below the frame "
-              "interval)", 0.0, 10.0, runtime=True),
-    ParamSpec("pose_wait_s", "a frame waits this long (s) for the fix/heading after its stamp still on the way",
-              0.0, 1.0, runtime=True),
-    ParamSpec("max_speed_mps", "two fixes implying a faster motion (m/s) are not one trajectory", 1.0, 1000.0,
-              runtime=True),
-    ParamSpec("max_yaw_rate", "two headings implying a faster turn (rad/s) are not one trajectory", 0.1, 100.0,
-              runtime=True),
+    ParamSpec(
+        "max_pose_age", "largest stamp difference between a frame and its fix/heading, s", 0.001, 10.0, runtime=True
+    ),
+    ParamSpec(
+        "max_nearest_age",
+        "a single fix/heading serves a frame only this close in stamp, s (below the frame interval)",
+        0.0,
+        10.0,
+        runtime=True,
+    ),
+    ParamSpec(
+        "pose_wait_s",
+        "a frame waits this long (s) for the fix/heading after its stamp still on the way",
+        0.0,
+        1.0,
+        runtime=True,
+    ),
+    ParamSpec(
+        "max_speed_mps", "two fixes implying a faster motion (m/s) are not one trajectory", 1.0, 1000.0, runtime=True
+    ),
+    ParamSpec(
+        "max_yaw_rate", "two headings implying a faster turn (rad/s) are not one trajectory", 0.1, 100.0, runtime=True
+    ),
     ParamSpec("tile_radius_m", "radius of the map tiles a drive holds in memory, m", 100.0, 20000.0),
     ParamSpec("tile_prefetch_m", "cut the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
-    ParamSpec("tile_wait_s", "a frame waits at most this long (s) for the map to open or its tile to be cut", 0.0, 60.0,
-              runtime=True),
-    *(ParamSpec(f"alarms.{metric}_{level}", f"{label} {level} threshold (a frame below it is bad)", 0.0, 1.0, runtime=True)
-      for metric, label in (("ios", "IoS"), ("iom", "IoM"), ("dice", "dice")) for level in ("warn", "error")),
-    ParamSpec("alarms.raise_k", "raise an alarm when this many of the last window_n frames are bad", 1, 1000, runtime=True),
+    ParamSpec(
+        "tile_wait_s",
+        "a frame waits at most this long (s) for the map to open or its tile to be cut",
+        0.0,
+        60.0,
+        runtime=True,
+    ),
+    *(
+        ParamSpec(
+            f"alarms.{metric}_{level}", f"{label} {level} threshold (a frame below it is bad)", 0.0, 1.0, runtime=True
+        )
+        for metric, label in (("ios", "IoS"), ("iom", "IoM"), ("dice", "dice"))
+        for level in ("warn", "error")
+    ),
+    ParamSpec(
+        "alarms.raise_k", "raise an alarm when this many of the last window_n frames are bad", 1, 1000, runtime=True
+    ),
     ParamSpec("alarms.window_n", "frames in the raise window", 1, 1000, runtime=True),
     ParamSpec("alarms.clear_m", "clear an alarm after this many consecutive good frames", 1, 1000, runtime=True),
     ParamSpec("stale_timeout_s", "an input silent this long (s) is stale", 0.1, 600.0, runtime=True),
     ParamSpec("publish_overlay", "publish ~/overlay (BEV overlay, rgb8)", runtime=True),
     ParamSpec("publish_camera_overlay", "publish ~/overlay_camera (camera-view overlay, rgb8)", runtime=True),
-    ParamSpec("overlay_max_hz", "draw and publish the overlays for at most this many frames a second (0 = every frame)",
-              0.0, 100.0, runtime=True),
+    ParamSpec(
+        "overlay_max_hz",
+        "draw and publish the overlays for at most this many frames a second (0 = every frame)",
+        0.0,
+        100.0,
+        runtime=True,
+    ),
     ParamSpec("camera_image", "subscribe to 'image' (the camera image, same stamps) and draw the camera overlay on it"),
-    ParamSpec("image_transport", "how the camera image comes: raw ('image', sensor_msgs/Image) or compressed "
-              "('image/compressed', sensor_msgs/CompressedImage, PNG or JPEG)", choices=IMAGE_TRANSPORTS),
+    ParamSpec(
+        "image_transport",
+        "how the camera image comes: raw ('image', sensor_msgs/Image) or compressed "
+        "('image/compressed', sensor_msgs/CompressedImage, PNG or JPEG)",
+        choices=IMAGE_TRANSPORTS,
+    ),
     ParamSpec("frame_queue", "frames waiting for the worker; when full the oldest is dropped (1 = latest only)", 1, 10),
-    ParamSpec("correction", "localization correction: none, or self (dense search on the incoming segmentation, "
-              "smoothed over time; biases the validation, see README)", choices=CORRECTIONS, runtime=True),
-    ParamSpec("correction_radius_m", "search radius of the self-correction around the tracked pose, m", 1.0, 50.0,
-              runtime=True),
+    ParamSpec(
+        "correction",
+        "localization correction: none, or self (dense search on the incoming segmentation, "
+        "smoothed over time; biases the validation, see README)",
+        choices=CORRECTIONS,
+        runtime=True,
+    ),
+    ParamSpec(
+        "correction_radius_m",
+        "search radius of the self-correction around the tracked pose, m",
+        1.0,
+        50.0,
+        runtime=True,
+    ),
     ParamSpec("qos.reliability", "subscription reliability", choices=RELIABILITIES),
     ParamSpec("qos.depth", "subscription queue depth", 1, 100),
 )
@@ -126,7 +177,9 @@ def defaults() -> dict[str, Any]:
     values = _flatten(tree)
     if set(values) != set(SPEC_BY_NAME):
         missing, extra = set(SPEC_BY_NAME) - set(values), set(values) - set(SPEC_BY_NAME)
-        raise ConfigError(f"{path}: parameters differ from the node's (missing {sorted(missing)}, extra {sorted(extra)})")
+        raise ConfigError(
+            f"{path}: parameters differ from the node's (missing {sorted(missing)}, extra {sorted(extra)})"
+        )
     return values
 
 
@@ -156,7 +209,7 @@ def parameter_lines() -> list[str]:
 
 
 def check_value(name: str, value: Any) -> str:
-    """"" when ``value`` is acceptable for parameter ``name``, else the reason."""
+    """ "" when ``value`` is acceptable for parameter ``name``, else the reason."""
     spec = SPEC_BY_NAME.get(name)
     if spec is None:
         return f"unknown parameter {name!r}"
@@ -187,9 +240,11 @@ class Settings:
                 raise ConfigError(reason)
         v = values
         try:
-            alarms = default_alarms(ios=(v["alarms.ios_warn"], v["alarms.ios_error"]),
-                                    iom=(v["alarms.iom_warn"], v["alarms.iom_error"]),
-                                    dice=(v["alarms.dice_warn"], v["alarms.dice_error"]))
+            alarms = default_alarms(
+                ios=(v["alarms.ios_warn"], v["alarms.ios_error"]),
+                iom=(v["alarms.iom_warn"], v["alarms.iom_error"]),
+                dice=(v["alarms.dice_warn"], v["alarms.dice_error"]),
+            )
             debounce = Debounce(int(v["alarms.raise_k"]), int(v["alarms.window_n"]), int(v["alarms.clear_m"]))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
@@ -198,12 +253,15 @@ class Settings:
         if v["bev.x_min"] >= v["bev.x_max"]:
             raise ConfigError(f"bev.x_min ({v['bev.x_min']}) must be less than bev.x_max ({v['bev.x_max']})")
         if v["max_nearest_age"] > v["max_pose_age"]:
-            raise ConfigError(f"max_nearest_age ({v['max_nearest_age']:g}) must not exceed max_pose_age "
-                              f"({v['max_pose_age']:g})")
+            raise ConfigError(
+                f"max_nearest_age ({v['max_nearest_age']:g}) must not exceed max_pose_age ({v['max_pose_age']:g})"
+            )
         view = math.hypot(v["bev.x_max"], v["bev.half_width"])
         if v["tile_radius_m"] <= view + v["tile_prefetch_m"]:
-            raise ConfigError(f"tile_radius_m ({v['tile_radius_m']:g}) must exceed the view radius ({view:.1f} m) "
-                              f"plus tile_prefetch_m ({v['tile_prefetch_m']:g})")
+            raise ConfigError(
+                f"tile_radius_m ({v['tile_radius_m']:g}) must exceed the view radius ({view:.1f} m) "
+                f"plus tile_prefetch_m ({v['tile_prefetch_m']:g})"
+            )
         return cls(dict(values), alarms, debounce)
 
     def __getitem__(self, name: str) -> Any:

@@ -11,6 +11,7 @@ Each validated frame gives ``<node>: road validation`` (:func:`add_frame_values`
 :func:`add_correction_values`, :func:`add_counters`); every status goes out with
 ``<node>: inputs`` (:func:`inputs_status`).
 """
+
 from __future__ import annotations
 
 import math
@@ -69,8 +70,9 @@ class StatusBuilder:
         self.values.append((key, format_value(value)))
 
 
-def add_frame_values(status: StatusBuilder, outcome: FrameOutcome, report: AlarmReport, alarms_raised: int,
-                     processing_ms: float) -> None:
+def add_frame_values(
+    status: StatusBuilder, outcome: FrameOutcome, report: AlarmReport, alarms_raised: int, processing_ms: float
+) -> None:
     """A validated frame: the alarm level (or the metrics) as summary, the metrics, its pose and timing."""
     if report.level != Level.OK:
         status.summary(report.level, report.message)
@@ -108,8 +110,16 @@ def add_correction_values(status: StatusBuilder, tracker: OffsetTracker, result:
     status.add("correction_ms", 1e3 * result.time_s)
 
 
-def add_counters(status: StatusBuilder, frames_processed: int, frames_validated: int, frames_dropped: int,
-                 poses: PoseBuffer, tiles: TileHolder, outcome: FrameOutcome | None, latency_ms: float) -> None:
+def add_counters(
+    status: StatusBuilder,
+    frames_processed: int,
+    frames_validated: int,
+    frames_dropped: int,
+    poses: PoseBuffer,
+    tiles: TileHolder,
+    outcome: FrameOutcome | None,
+    latency_ms: float,
+) -> None:
     """Every frame's status, validated or not: the counters, the tile it was validated on, its latency."""
     status.add("frames_processed", frames_processed)
     status.add("frames_validated", frames_validated)
@@ -125,8 +135,15 @@ def add_counters(status: StatusBuilder, frames_processed: int, frames_validated:
     status.add("latency_ms", latency_ms)
 
 
-def inputs_status(name: str, frame_id: str, inputs: InputMonitor, stale_timeout_s: float, poses: PoseBuffer,
-                  tiles: TileHolder, map_file: str) -> StatusBuilder:
+def inputs_status(
+    name: str,
+    frame_id: str,
+    inputs: InputMonitor,
+    stale_timeout_s: float,
+    poses: PoseBuffer,
+    tiles: TileHolder,
+    map_file: str,
+) -> StatusBuilder:
     """``<node>: inputs``: STALE naming every input that stopped, rates and ages, pose resets, the map."""
     status = StatusBuilder(name, frame_id)
     stale = inputs.stale(stale_timeout_s)

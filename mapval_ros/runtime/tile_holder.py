@@ -27,6 +27,7 @@ keep theirs. A tile is usable at a position when the circle of ``view_radius_m``
 small tile without roads is cut again at the full radius to tell); a cut that
 fails is retried after ``retry_s`` seconds, not on every frame.
 """
+
 from __future__ import annotations
 
 import math
@@ -96,11 +97,20 @@ class TileHolder:
     :class:`~mapval_ros.errors.MapvalError`); it is called once, on the loader thread.
     """
 
-    def __init__(self, open_source: Callable[[], RoadSourceLike], tile_radius_m: float, view_radius_m: float,
-                 prefetch_m: float, capacity: int = 8, retry_s: float = 5.0) -> None:
+    def __init__(
+        self,
+        open_source: Callable[[], RoadSourceLike],
+        tile_radius_m: float,
+        view_radius_m: float,
+        prefetch_m: float,
+        capacity: int = 8,
+        retry_s: float = 5.0,
+    ) -> None:
         if not (view_radius_m > 0 and prefetch_m >= 0 and tile_radius_m > view_radius_m + prefetch_m):
-            raise ValueError(f"need tile_radius_m ({tile_radius_m}) > view_radius_m ({view_radius_m}) + "
-                             f"prefetch_m ({prefetch_m}) >= 0")
+            raise ValueError(
+                f"need tile_radius_m ({tile_radius_m}) > view_radius_m ({view_radius_m}) + "
+                f"prefetch_m ({prefetch_m}) >= 0"
+            )
         if capacity < 1:
             raise ValueError(f"capacity must be at least 1, got {capacity}")
         self.tile_radius_m = float(tile_radius_m)
@@ -213,8 +223,13 @@ class TileHolder:
         if cut.tile is None:
             return TileLookup(TileState.NO_COVERAGE, None, cut.failure, wait_s)
         if len(cut.tile) == 0:
-            return TileLookup(TileState.NO_COVERAGE, None, f"no map coverage at {lat:.6f}, {lon:.6f}: no roads "
-                              f"within {cut.radius_m:g} m of {cut.lat:.6f}, {cut.lon:.6f} in the map", wait_s)
+            return TileLookup(
+                TileState.NO_COVERAGE,
+                None,
+                f"no map coverage at {lat:.6f}, {lon:.6f}: no roads "
+                f"within {cut.radius_m:g} m of {cut.lat:.6f}, {cut.lon:.6f} in the map",
+                wait_s,
+            )
         return TileLookup(TileState.READY, cut.tile, "", wait_s)
 
     # -- the public calls -------------------------------------------------------------------------
@@ -262,7 +277,9 @@ class TileHolder:
             left = deadline - time.monotonic()
             if left <= 0:
                 what = "the map file is still opening" if self._source is None else "its tile is still being cut"
-                return TileLookup(TileState.LOADING, None, f"map tile not ready after {wait_s:g} s (tile_wait_s): {what}")
+                return TileLookup(
+                    TileState.LOADING, None, f"map tile not ready after {wait_s:g} s (tile_wait_s): {what}"
+                )
             self._cond.wait(left)
 
     def wait_idle(self, timeout: float) -> bool:
@@ -287,8 +304,10 @@ def map_opener(path: str, map_format: str) -> Callable[[], RoadSourceLike]:
     is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
     An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
     if not path:
+
         def no_map() -> RoadSourceLike:
             raise MapError("parameter map_file is empty")
+
         return no_map
     source = open_map(Path(path), map_format=map_format)
     return lambda: source

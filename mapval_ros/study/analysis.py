@@ -11,6 +11,7 @@ A prediction *has a true error* when it differs from its ground truth on at
 least :data:`TRUE_ERROR_M2` of BEV ground; the others *agree with the ground
 truth*, and reporting one of them is a false alarm caused by the map.
 """
+
 from __future__ import annotations
 
 import math
@@ -48,10 +49,13 @@ class Rates:
     any_metric_below: int
 
     def to_dict(self) -> dict:
-        return {**self.__dict__, "reported_share": _share(self.reported, self.frames),
-                "detection_rate": _share(self.with_true_error_reported, self.with_true_error),
-                "false_alarm_rate": _share(self.agreeing_reported, self.agreeing),
-                "any_metric_below_share": _share(self.any_metric_below, self.frames)}
+        return {
+            **self.__dict__,
+            "reported_share": _share(self.reported, self.frames),
+            "detection_rate": _share(self.with_true_error_reported, self.with_true_error),
+            "false_alarm_rate": _share(self.agreeing_reported, self.agreeing),
+            "any_metric_below_share": _share(self.any_metric_below, self.frames),
+        }
 
 
 def _share(part: int, whole: int) -> float:
@@ -79,16 +83,30 @@ class Analysis:
         self.dropped_ground = list(self.names[dropped == DROPPED_GROUND])
         self.unusable = [(r["frame"], r.get("note", "")) for r in self.records if r["dropped"] == UNUSABLE]
         self.studied = dropped == STUDIED
-        self.values = {name: _column(self.records, name) for name in (
-            "dice_before", "dice_gt", "ios_gt", "iom_gt", "dice_pred", "ios_pred", "iom_pred", "corrected",
-            "cell_area_m2", *(f"{c}_cells" for c in _COUNTS))}
+        self.values = {
+            name: _column(self.records, name)
+            for name in (
+                "dice_before",
+                "dice_gt",
+                "ios_gt",
+                "iom_gt",
+                "dice_pred",
+                "ios_pred",
+                "iom_pred",
+                "corrected",
+                "cell_area_m2",
+                *(f"{c}_cells" for c in _COUNTS),
+            )
+        }
         v = self.values
         dice_gt = np.where(self.studied, v["dice_gt"], np.nan)
         self.kept, self.cut = kept_frames(dice_gt, min_dice)
         self.boxes = {who: {m: BoxStats.of(v[f"{m}_{who}"][self.kept]) for m in METRICS} for who in ("gt", "pred")}
         self.error, self.warn = threshold_sets(self.boxes["gt"])
-        self.types = {s.name: np.where(self.studied, error_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s),
-                                       "") for s in (self.error, self.warn)}
+        self.types = {
+            s.name: np.where(self.studied, error_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s), "")
+            for s in (self.error, self.warn)
+        }
         area = np.nan_to_num(v["cell_area_m2"])
         self.true_error = (v["true_fp_cells"] + v["true_fn_cells"]) * area >= TRUE_ERROR_M2
 
@@ -98,8 +116,10 @@ class Analysis:
 
     def dice_change(self) -> tuple[BoxStats, BoxStats]:
         """The ground truth's dice before and after the correction, over the studied frames (paper Fig. 8)."""
-        return (BoxStats.of(self.values["dice_before"][self.studied]),
-                BoxStats.of(self.values["dice_gt"][self.studied]))
+        return (
+            BoxStats.of(self.values["dice_before"][self.studied]),
+            BoxStats.of(self.values["dice_gt"][self.studied]),
+        )
 
     def rates(self, threshold_set: ThresholdSet, population: np.ndarray) -> Rates:
         v = self.values
@@ -107,11 +127,21 @@ class Analysis:
         reported = types != NONE
         truth = self.true_error[population]
         with np.errstate(invalid="ignore"):
-            any_below = ((v["ios_pred"] < threshold_set.ios) | (v["iom_pred"] < threshold_set.iom)
-                         | (v["dice_pred"] < threshold_set.dice))[population]
-        return Rates(int(population.sum()), int(reported.sum()), {t: int((types == t).sum()) for t in (FP, FN, BOTH)},
-                     int(truth.sum()), int((truth & reported).sum()), int((~truth).sum()),
-                     int((~truth & reported).sum()), int(any_below.sum()))
+            any_below = (
+                (v["ios_pred"] < threshold_set.ios)
+                | (v["iom_pred"] < threshold_set.iom)
+                | (v["dice_pred"] < threshold_set.dice)
+            )[population]
+        return Rates(
+            int(population.sum()),
+            int(reported.sum()),
+            {t: int((types == t).sum()) for t in (FP, FN, BOTH)},
+            int(truth.sum()),
+            int((truth & reported).sum()),
+            int((~truth).sum()),
+            int((~truth & reported).sum()),
+            int(any_below.sum()),
+        )
 
     def curves(self) -> Curves:
         """Relative count and precision/recall against ``dice_pred,max`` over the kept frames, typed with the error
@@ -134,10 +164,15 @@ class Analysis:
         relative.update({t: cumulative((types == t).astype(float)) / total for t in (FP, FN, BOTH)})
         precision, recall = {}, {}
         for name, hit, ident, true in (
-                ("all", counts["hit_fp"] + counts["hit_fn"], counts["ident_fp"] + counts["ident_fn"],
-                 counts["true_fp"] + counts["true_fn"]),
-                (FP, counts["hit_fp"] * has_fp, counts["ident_fp"] * has_fp, counts["true_fp"] * has_fp),
-                (FN, counts["hit_fn"] * has_fn, counts["ident_fn"] * has_fn, counts["true_fn"] * has_fn)):
+            (
+                "all",
+                counts["hit_fp"] + counts["hit_fn"],
+                counts["ident_fp"] + counts["ident_fn"],
+                counts["true_fp"] + counts["true_fn"],
+            ),
+            (FP, counts["hit_fp"] * has_fp, counts["ident_fp"] * has_fp, counts["true_fp"] * has_fp),
+            (FN, counts["hit_fn"] * has_fn, counts["ident_fn"] * has_fn, counts["true_fn"] * has_fn),
+        ):
             precision[name] = ratio(cumulative(hit), cumulative(ident))
             recall[name] = ratio(cumulative(hit), cumulative(true))
         return Curves(CURVE_THRESHOLDS, relative, precision, recall)
@@ -148,14 +183,18 @@ class Analysis:
         types = self.types[threshold_set.name]
         out = {}
         for name, sel, hit, ident, true in (
-                ("all", types != NONE, ("hit_fp", "hit_fn"), ("ident_fp", "ident_fn"), ("true_fp", "true_fn")),
-                (FP, (types == FP) | (types == BOTH), ("hit_fp",), ("ident_fp",), ("true_fp",)),
-                (FN, (types == FN) | (types == BOTH), ("hit_fn",), ("ident_fn",), ("true_fn",))):
+            ("all", types != NONE, ("hit_fp", "hit_fn"), ("ident_fp", "ident_fn"), ("true_fp", "true_fn")),
+            (FP, (types == FP) | (types == BOTH), ("hit_fp",), ("ident_fp",), ("true_fp",)),
+            (FN, (types == FN) | (types == BOTH), ("hit_fn",), ("ident_fn",), ("true_fn",)),
+        ):
             frames = self.kept & self.studied & sel
 
             def total(columns: tuple[str, ...]) -> float:
                 return float(sum(v[f"{c}_cells"][frames].sum() for c in columns))  # noqa: B023 - called in this iteration
 
-            out[name] = {"frames": int(frames.sum()), "precision": float(ratio(total(hit), total(ident))),
-                         "recall": float(ratio(total(hit), total(true)))}
+            out[name] = {
+                "frames": int(frames.sum()),
+                "precision": float(ratio(total(hit), total(ident))),
+                "recall": float(ratio(total(hit), total(true))),
+            }
         return out

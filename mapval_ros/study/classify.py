@@ -11,6 +11,7 @@ frame's own map error a little IoM, so a shortfall below 1/:data:`DOMINANCE` of
 the other's does not name a type. A frame whose dice is low while neither crosses
 its threshold (both a little low) takes the type of the larger shortfall.
 """
+
 from __future__ import annotations
 
 import numpy as np

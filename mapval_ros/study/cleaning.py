@@ -4,6 +4,7 @@
 (courtyards, some squares). It is neither road nor not-road, which the whole
 method is about, so the paper removes every scene that has any pixel of it.
 """
+
 from __future__ import annotations
 
 import numpy as np

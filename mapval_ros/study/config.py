@@ -1,4 +1,5 @@
 """What a study run is given: everything a worker needs to compute a frame, and what makes two runs the same."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,11 +33,16 @@ class StudyConfig:
     def key(self) -> dict[str, object]:
         """What a frame's result depends on, as JSON values: a resumed run must have the same."""
         g = self.grid
-        return {"dataset": str(self.dataset.resolve()), "predictions": str(self.predictions.resolve()),
-                "maps": [str(p.resolve()) for p in self.maps], "map_format": self.map_format,
-                "label_encoding": self.label_encoding,
-                "poses": str(self.poses.resolve()) if self.poses is not None else None,
-                "method": self.method if self.poses is None else None,
-                "search_radius": self.search_radius if self.poses is None else None,
-                "roi": str(self.roi.resolve()) if self.roi is not None else None,
-                "bev": [g.x_min, g.x_max, g.half_width, g.cell], "occluders": self.occluders}
+        return {
+            "dataset": str(self.dataset.resolve()),
+            "predictions": str(self.predictions.resolve()),
+            "maps": [str(p.resolve()) for p in self.maps],
+            "map_format": self.map_format,
+            "label_encoding": self.label_encoding,
+            "poses": str(self.poses.resolve()) if self.poses is not None else None,
+            "method": self.method if self.poses is None else None,
+            "search_radius": self.search_radius if self.poses is None else None,
+            "roi": str(self.roi.resolve()) if self.roi is not None else None,
+            "bev": [g.x_min, g.x_max, g.half_width, g.cell],
+            "occluders": self.occluders,
+        }

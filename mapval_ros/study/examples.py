@@ -6,6 +6,7 @@ The third panel colours BEV cells by agreement: identified and true (green),
 identified only (the error colour: a map error or a missed truth), true only
 (blue: an error the map cannot show).
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -42,8 +43,9 @@ def worst(analysis: Analysis, count: int) -> list[tuple[int, str]]:
     return chosen
 
 
-def agreement_image(identified_fp: np.ndarray, identified_fn: np.ndarray, true_fp: np.ndarray, true_fn: np.ndarray,
-                    visible: np.ndarray) -> np.ndarray:
+def agreement_image(
+    identified_fp: np.ndarray, identified_fn: np.ndarray, true_fp: np.ndarray, true_fn: np.ndarray, visible: np.ndarray
+) -> np.ndarray:
     """BEV RGB: identified ∩ true, identified only (FP/FN colour), true only, the rest white, unseen grey."""
     image = np.full(visible.shape + (3,), BACKGROUND, dtype=np.uint8)
     image[~visible] = NOT_VISIBLE
@@ -56,8 +58,14 @@ def agreement_image(identified_fp: np.ndarray, identified_fn: np.ndarray, true_f
     return image
 
 
-def draw_worst(config: StudyConfig, analysis: Analysis, frames: Sequence[FrameRef], predictions: dict[str, Path],
-               folder: Path, count: int) -> list[tuple[str, str, str]]:
+def draw_worst(
+    config: StudyConfig,
+    analysis: Analysis,
+    frames: Sequence[FrameRef],
+    predictions: dict[str, Path],
+    folder: Path,
+    count: int,
+) -> list[tuple[str, str, str]]:
     """Panels of :func:`worst` as ``example_<frame>.png``; returns (file, frame, type) for the report."""
     chosen = worst(analysis, count) if count > 0 else []
     if not chosen:
@@ -95,14 +103,19 @@ def _panel(context: StudyContext, frame: FrameRef, prediction: Path, record: dic
     recall = float(ratio(hit, np.count_nonzero(true_fp | true_fn)))
     m = result.metrics
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), gridspec_kw={"width_ratios": [2.0, 1.0, 1.0]})
-    for ax, image, title in ((axes[0], result.camera_overlay, "camera view: prediction, map error regions"),
-                             (axes[1], result.bev_overlay, "BEV overlay"),
-                             (axes[2], agreement, "identified (green: also true) / true only (blue)")):
+    for ax, image, title in (
+        (axes[0], result.camera_overlay, "camera view: prediction, map error regions"),
+        (axes[1], result.bev_overlay, "BEV overlay"),
+        (axes[2], agreement, "identified (green: also true) / true only (blue)"),
+    ):
         ax.imshow(image)
         ax.set_title(title, fontsize=9)
         ax.axis("off")
-    fig.suptitle(f"{frame.name}: {kind}; IoS {m.ios:.3f}, IoM {m.iom:.3f}, dice {m.dice:.3f}; "
-                 f"pixel precision {precision:.2f}, recall {recall:.2f}", fontsize=10)
+    fig.suptitle(
+        f"{frame.name}: {kind}; IoS {m.ios:.3f}, IoM {m.iom:.3f}, dice {m.dice:.3f}; "
+        f"pixel precision {precision:.2f}, recall {recall:.2f}",
+        fontsize=10,
+    )
     fig.tight_layout()
     name = f"example_{frame.name}.png"
     save(fig, folder / name)

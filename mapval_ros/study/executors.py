@@ -12,6 +12,7 @@ Dask (``--executor dask``): without ``--scheduler`` a ``LocalCluster`` of
 whose workers must import mapval_ros and read the dataset, maps and predictions
 at the same paths.
 """
+
 from __future__ import annotations
 
 import multiprocessing
@@ -48,8 +49,14 @@ def check(executor: str, workers: int, scheduler: str | None) -> None:
         raise ConfigError("--scheduler is the address of a Dask scheduler: it needs --executor dask")
 
 
-def run_tasks(config: StudyConfig, tasks: Sequence[Task], executor: str, workers: int, scheduler: str | None,
-              stopped: Callable[[], bool]) -> Iterator[dict]:
+def run_tasks(
+    config: StudyConfig,
+    tasks: Sequence[Task],
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    stopped: Callable[[], bool],
+) -> Iterator[dict]:
     """The records of ``tasks`` in the order they finish; stops submitting once ``stopped()`` says so."""
     check(executor, workers, scheduler)
     if executor == "dask":
@@ -85,8 +92,9 @@ def _pool(config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Cal
                 future.cancel()
 
 
-def _dask(config: StudyConfig, tasks: Sequence[Task], workers: int, scheduler: str | None,
-          stopped: Callable[[], bool]) -> Iterator[dict]:
+def _dask(
+    config: StudyConfig, tasks: Sequence[Task], workers: int, scheduler: str | None, stopped: Callable[[], bool]
+) -> Iterator[dict]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:
@@ -117,4 +125,3 @@ def _dask(config: StudyConfig, tasks: Sequence[Task], workers: int, scheduler: s
     finally:
         if cluster is not None:
             cluster.close()
-

@@ -13,6 +13,7 @@ one from the :class:`~.config.StudyConfig` (:func:`context_for`). Its tiles are
 cut on a fixed grid (:mod:`.tiles`), so a frame's record is the same whichever
 worker computes it after whichever frames.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,10 +38,36 @@ from .tiles import SnappedTiles
 STUDIED = "no"
 UNUSABLE = "error"
 #: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``).
-FIELDS = ("frame", "split", "city", "dropped", "map", "lat", "lon", "heading_deg", "corrected", "shift_m",
-          "confidence", "dice_before", "dice_gt", "ios_gt", "iom_gt", "dice_pred", "ios_pred", "iom_pred",
-          "fp_area_m2", "fn_area_m2", "ident_fp_cells", "ident_fn_cells", "true_fp_cells", "true_fn_cells",
-          "hit_fp_cells", "hit_fn_cells", "cell_area_m2", "note")
+FIELDS = (
+    "frame",
+    "split",
+    "city",
+    "dropped",
+    "map",
+    "lat",
+    "lon",
+    "heading_deg",
+    "corrected",
+    "shift_m",
+    "confidence",
+    "dice_before",
+    "dice_gt",
+    "ios_gt",
+    "iom_gt",
+    "dice_pred",
+    "ios_pred",
+    "iom_pred",
+    "fp_area_m2",
+    "fn_area_m2",
+    "ident_fp_cells",
+    "ident_fn_cells",
+    "true_fp_cells",
+    "true_fn_cells",
+    "hit_fp_cells",
+    "hit_fn_cells",
+    "cell_area_m2",
+    "note",
+)
 
 
 class _MapSlot:
@@ -82,15 +109,31 @@ class StudyContext:
         if self.pose_file is None:
             slot = self._slot(frame, gps, correcting=True)
             result = slot.corrector.result(frame)
-            return slot, result.pose, {"corrected": int(result.corrected), "shift_m": result.shift_m,
-                                       "confidence": result.confidence, "dice_before": result.dice_before,
-                                       "note": "" if result.corrected else result.reason}
+            return (
+                slot,
+                result.pose,
+                {
+                    "corrected": int(result.corrected),
+                    "shift_m": result.shift_m,
+                    "confidence": result.confidence,
+                    "dice_before": result.dice_before,
+                    "note": "" if result.corrected else result.reason,
+                },
+            )
         pose = self.pose_file.pose(frame)
         slot = self._slot(frame, pose, correcting=False)
         record = self.pose_file.records[frame.name]
-        return slot, pose, {"corrected": int(record.corrected), "shift_m": _number(record.fields.get("shift_m")),
-                            "confidence": _number(record.fields.get("confidence")), "dice_before": math.nan,
-                            "note": ""}
+        return (
+            slot,
+            pose,
+            {
+                "corrected": int(record.corrected),
+                "shift_m": _number(record.fields.get("shift_m")),
+                "confidence": _number(record.fields.get("confidence")),
+                "dice_before": math.nan,
+                "note": "",
+            },
+        )
 
     def _slot(self, frame: FrameRef, pose: GeoPose, correcting: bool) -> _MapSlot:
         for slot in self.maps:
@@ -126,12 +169,25 @@ class StudyContext:
         result = self.validators.get(check.camera, (pred.shape[1], pred.shape[0])).validate(pred, tile, pose)
         counts = pixel_counts(truth.frame, result.frame, result.errors)
         t, p = truth.metrics, result.metrics
-        return {"dropped": STUDIED, "map": slot.index, "lat": pose.lat, "lon": pose.lon,
-                "heading_deg": pose.heading_deg, **correction,
-                "dice_gt": t.dice, "ios_gt": t.ios, "iom_gt": t.iom, "dice_pred": p.dice, "ios_pred": p.ios,
-                "iom_pred": p.iom, "fp_area_m2": p.fp_area_m2, "fn_area_m2": p.fn_area_m2,
-                **{f"{k}_cells": v for k, v in asdict(counts).items()}, "cell_area_m2": p.cell_area,
-                "note": "; ".join(n for n in (correction["note"], p.note) if n)}
+        return {
+            "dropped": STUDIED,
+            "map": slot.index,
+            "lat": pose.lat,
+            "lon": pose.lon,
+            "heading_deg": pose.heading_deg,
+            **correction,
+            "dice_gt": t.dice,
+            "ios_gt": t.ios,
+            "iom_gt": t.iom,
+            "dice_pred": p.dice,
+            "ios_pred": p.ios,
+            "iom_pred": p.iom,
+            "fp_area_m2": p.fp_area_m2,
+            "fn_area_m2": p.fn_area_m2,
+            **{f"{k}_cells": v for k, v in asdict(counts).items()},
+            "cell_area_m2": p.cell_area,
+            "note": "; ".join(n for n in (correction["note"], p.note) if n),
+        }
 
     def _dice_at_vehicle_pose(self, frame: FrameRef, slot: _MapSlot, validator, gt) -> float:
         """With ``--poses``: the ground truth's dice at the vehicle JSON's pose, the 'before' of the correction."""

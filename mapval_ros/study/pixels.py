@@ -14,6 +14,7 @@ likewise for the true ones, so the overall counts are the sums of the per-type
 counts. Over a set of frames, precision = Σ hit / Σ identified and recall =
 Σ hit / Σ true, per type and overall; an empty denominator gives NaN.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -46,9 +47,13 @@ def pixel_counts(ground_truth: BevFrame, prediction: BevFrame, identified: Error
     """The counts of one frame: ``identified`` are the prediction's error regions against the map."""
     true_fp, true_fn = true_errors(ground_truth, prediction)
     return PixelCounts(
-        int(np.count_nonzero(identified.fp)), int(np.count_nonzero(identified.fn)),
-        int(np.count_nonzero(true_fp)), int(np.count_nonzero(true_fn)),
-        int(np.count_nonzero(identified.fp & true_fp)), int(np.count_nonzero(identified.fn & true_fn)))
+        int(np.count_nonzero(identified.fp)),
+        int(np.count_nonzero(identified.fn)),
+        int(np.count_nonzero(true_fp)),
+        int(np.count_nonzero(true_fn)),
+        int(np.count_nonzero(identified.fp & true_fp)),
+        int(np.count_nonzero(identified.fn & true_fn)),
+    )
 
 
 def ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:

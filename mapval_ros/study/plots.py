@@ -4,6 +4,7 @@ Each figure is written whole or not at all (:class:`AtomicOutput`). The box plot
 are drawn from the study's own :class:`~.thresholds.BoxStats` (``Axes.bxp``), so
 the whiskers in the figure are the thresholds in ``thresholds.yaml``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -57,8 +58,15 @@ def dice_correction(analysis: Analysis, path: Path) -> Path:
 
 def _bxp_stats(box: BoxStats, values: np.ndarray, label: str) -> dict:
     v = values[np.isfinite(values)]
-    return {"label": label, "med": box.median, "q1": box.q1, "q3": box.q3, "whislo": box.lower_whisker,
-            "whishi": box.upper_whisker, "fliers": v[(v < box.lower_whisker) | (v > box.upper_whisker)]}
+    return {
+        "label": label,
+        "med": box.median,
+        "q1": box.q1,
+        "q3": box.q3,
+        "whislo": box.lower_whisker,
+        "whishi": box.upper_whisker,
+        "fliers": v[(v < box.lower_whisker) | (v > box.upper_whisker)],
+    }
 
 
 def metric_boxes(analysis: Analysis, path: Path) -> Path:
@@ -86,8 +94,13 @@ def relative_count(analysis: Analysis, curves: Curves, path: Path) -> Path:
     """Fig. 10: share of kept frames reported against the threshold on the prediction's dice, by type."""
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for name, values in curves.relative_count.items():
-        ax.plot(curves.thresholds, values, color=_TYPE_COLOUR[name], label="all reported" if name == "all" else name,
-                linewidth=2 if name == "all" else 1)
+        ax.plot(
+            curves.thresholds,
+            values,
+            color=_TYPE_COLOUR[name],
+            label="all reported" if name == "all" else name,
+            linewidth=2 if name == "all" else 1,
+        )
     _mark_thresholds(ax, analysis)
     ax.set_xlabel("threshold dice_pred,max")
     ax.set_ylabel("relative count of reported frames")
@@ -102,8 +115,9 @@ def precision_recall(analysis: Analysis, curves: Curves, path: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.6), sharey=True)
     for ax, (title, series) in zip(axes, (("precision", curves.precision), ("recall", curves.recall))):
         for name, values in series.items():
-            ax.plot(curves.thresholds, values, color=_TYPE_COLOUR[name], label=name,
-                    linewidth=2 if name == "all" else 1)
+            ax.plot(
+                curves.thresholds, values, color=_TYPE_COLOUR[name], label=name, linewidth=2 if name == "all" else 1
+            )
         _mark_thresholds(ax, analysis)
         ax.set_title(f"pixel {title}")
         ax.set_xlabel("threshold dice_pred,max")
@@ -122,15 +136,19 @@ def _zoom(analysis: Analysis) -> tuple[float, float]:
     return max(0.0, np.floor((low - 0.05) * 20) / 20), 1.0
 
 
-FIGURES = {"dice_correction.png": "Fig. 8: the ground truth's dice before and after the localization correction",
-           "metric_boxes.png": "Fig. 9: dice, IoM and IoS of ground truth and prediction, kept frames",
-           "relative_count.png": "Fig. 10: share of kept frames reported against the threshold",
-           "precision_recall.png": "Fig. 11: pixel precision and recall against the threshold"}
+FIGURES = {
+    "dice_correction.png": "Fig. 8: the ground truth's dice before and after the localization correction",
+    "metric_boxes.png": "Fig. 9: dice, IoM and IoS of ground truth and prediction, kept frames",
+    "relative_count.png": "Fig. 10: share of kept frames reported against the threshold",
+    "precision_recall.png": "Fig. 11: pixel precision and recall against the threshold",
+}
 
 
 def draw_all(analysis: Analysis, curves: Curves, folder: Path) -> list[Path]:
     """Every figure of :data:`FIGURES` into ``folder``."""
-    return [dice_correction(analysis, folder / "dice_correction.png"),
-            metric_boxes(analysis, folder / "metric_boxes.png"),
-            relative_count(analysis, curves, folder / "relative_count.png"),
-            precision_recall(analysis, curves, folder / "precision_recall.png")]
+    return [
+        dice_correction(analysis, folder / "dice_correction.png"),
+        metric_boxes(analysis, folder / "metric_boxes.png"),
+        relative_count(analysis, curves, folder / "relative_count.png"),
+        precision_recall(analysis, curves, folder / "precision_recall.png"),
+    ]

@@ -3,6 +3,7 @@
 Each is written whole or not at all (:class:`AtomicOutput`). ``summary.json``
 holds every number ``report.md`` shows; ``report.md`` shows the figures inline.
 """
+
 from __future__ import annotations
 
 import csv
@@ -46,8 +47,12 @@ def write_frames_csv(analysis: Analysis, path: Path) -> None:
         writer.writerow(CSV_COLUMNS)
         for i, record in enumerate(analysis.records):
             studied = bool(analysis.studied[i])
-            row = {**record, "kept": int(analysis.kept[i]) if studied else None,
-                   "reported": error[i] if studied else "", "reported_warn": warn[i] if studied else ""}
+            row = {
+                **record,
+                "kept": int(analysis.kept[i]) if studied else None,
+                "reported": error[i] if studied else "",
+                "reported_warn": warn[i] if studied else "",
+            }
             writer.writerow([_cell(c, row.get(c)) for c in CSV_COLUMNS])
         out.commit()
 
@@ -68,24 +73,41 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
     """Every number of the report, as JSON values (NaN as null)."""
     before, after = analysis.dice_change()
     everything = analysis.studied
-    return _json_safe({
-        "inputs": inputs,
-        "frames": {"total": len(analysis.records), "studied": int(everything.sum()),
-                   "dropped_ground": len(analysis.dropped_ground), "unusable": len(analysis.unusable),
-                   "kept": int(analysis.kept.sum()), "kept_above_dice": analysis.cut,
-                   "corrected": int(np.nansum(analysis.values["corrected"][everything]))},
-        "dropped_ground": analysis.dropped_ground,
-        "unusable": [{"frame": f, "reason": r} for f, r in analysis.unusable],
-        "dice_before": before.to_dict(), "dice_after": after.to_dict(),
-        "boxes": {who: {m: b.to_dict() for m, b in boxes.items()} for who, boxes in analysis.boxes.items()},
-        "thresholds": {s.name: s.to_dict() for s in (analysis.error, analysis.warn)},
-        "true_error_m2": TRUE_ERROR_M2,
-        "rates": {s.name: {"kept": analysis.rates(s, analysis.kept).to_dict(),
-                           "studied": analysis.rates(s, everything).to_dict()} for s in (analysis.error, analysis.warn)},
-        "pixels": {s.name: analysis.pixel_scores(s) for s in (analysis.error, analysis.warn)},
-        "curves": {"thresholds": curves.thresholds, "relative_count": curves.relative_count,
-                   "precision": curves.precision, "recall": curves.recall},
-    })
+    return _json_safe(
+        {
+            "inputs": inputs,
+            "frames": {
+                "total": len(analysis.records),
+                "studied": int(everything.sum()),
+                "dropped_ground": len(analysis.dropped_ground),
+                "unusable": len(analysis.unusable),
+                "kept": int(analysis.kept.sum()),
+                "kept_above_dice": analysis.cut,
+                "corrected": int(np.nansum(analysis.values["corrected"][everything])),
+            },
+            "dropped_ground": analysis.dropped_ground,
+            "unusable": [{"frame": f, "reason": r} for f, r in analysis.unusable],
+            "dice_before": before.to_dict(),
+            "dice_after": after.to_dict(),
+            "boxes": {who: {m: b.to_dict() for m, b in boxes.items()} for who, boxes in analysis.boxes.items()},
+            "thresholds": {s.name: s.to_dict() for s in (analysis.error, analysis.warn)},
+            "true_error_m2": TRUE_ERROR_M2,
+            "rates": {
+                s.name: {
+                    "kept": analysis.rates(s, analysis.kept).to_dict(),
+                    "studied": analysis.rates(s, everything).to_dict(),
+                }
+                for s in (analysis.error, analysis.warn)
+            },
+            "pixels": {s.name: analysis.pixel_scores(s) for s in (analysis.error, analysis.warn)},
+            "curves": {
+                "thresholds": curves.thresholds,
+                "relative_count": curves.relative_count,
+                "precision": curves.precision,
+                "recall": curves.recall,
+            },
+        }
+    )
 
 
 def write_summary(data: dict, path: Path) -> None:
@@ -95,14 +117,17 @@ def write_summary(data: dict, path: Path) -> None:
         out.commit()
 
 
-def write_thresholds(analysis: Analysis, grid: BevGrid, occluders: str, roi: Path | None, dataset: str,
-                     path: Path) -> None:
+def write_thresholds(
+    analysis: Analysis, grid: BevGrid, occluders: str, roi: Path | None, dataset: str, path: Path
+) -> None:
     kept = int(analysis.kept.sum())
-    header = (f"Alarm thresholds of the validator node from `mapval study` on {dataset}:\n"
-              f"{kept} frames kept (ground-truth dice after the localization correction > {analysis.cut:.3f}).\n"
-              "warn = lower quartile, error = lower whisker of the ground truth's IoS, IoM and dice boxes.\n"
-              "They hold for the BEV grid, occluder set and ROI below and an accurately localized vehicle.\n"
-              "Load with: --ros-args --params-file thresholds.yaml")
+    header = (
+        f"Alarm thresholds of the validator node from `mapval study` on {dataset}:\n"
+        f"{kept} frames kept (ground-truth dice after the localization correction > {analysis.cut:.3f}).\n"
+        "warn = lower quartile, error = lower whisker of the ground truth's IoS, IoM and dice boxes.\n"
+        "They hold for the BEV grid, occluder set and ROI below and an accurately localized vehicle.\n"
+        "Load with: --ros-args --params-file thresholds.yaml"
+    )
     with AtomicOutput(path) as out:
         out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, roi, header))
         out.commit()
@@ -117,9 +142,11 @@ def _num(x: float, digits: int = 3) -> str:
 
 
 def _rates_table(data: dict, population: str) -> list[str]:
-    lines = ["| set | thresholds (dice / IoS / IoM) | reported | fp | fn | fp+fn | predictions with a true error "
-             "reported | predictions agreeing with the truth reported | frames with any metric below (node) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| set | thresholds (dice / IoS / IoM) | reported | fp | fn | fp+fn | predictions with a true error "
+        "reported | predictions agreeing with the truth reported | frames with any metric below (node) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name in ("error", "warn"):
         t = data["thresholds"][name]
         r = data["rates"][name][population]
@@ -128,7 +155,8 @@ def _rates_table(data: dict, population: str) -> list[str]:
             f"{r['reported']} of {r['frames']} ({_pct(r['reported_share'])}) | {r['by_type'][FP]} | {r['by_type'][FN]} | "
             f"{r['by_type'][BOTH]} | {r['with_true_error_reported']} of {r['with_true_error']} "
             f"({_pct(r['detection_rate'])}) | {r['agreeing_reported']} of {r['agreeing']} "
-            f"({_pct(r['false_alarm_rate'])}) | {r['any_metric_below']} ({_pct(r['any_metric_below_share'])}) |")
+            f"({_pct(r['false_alarm_rate'])}) | {r['any_metric_below']} ({_pct(r['any_metric_below_share'])}) |"
+        )
     return lines
 
 
@@ -136,67 +164,110 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     """``report.md``: every table of the study, the figures inline; ``examples`` are (file, frame, type)."""
     f = data["frames"]
     b, a = data["dice_before"], data["dice_after"]
-    lines = ["# Street-map validation study", "",
-             f"Dataset `{data['inputs']['dataset']}`, split {data['inputs']['split']}, "
-             f"map(s) {', '.join(f'`{m}`' for m in data['inputs']['maps'])}, predictions "
-             f"`{data['inputs']['predictions']}`, poses from {data['inputs']['poses']}.", "",
-             "## Frames", "",
-             "| frames | dropped (label ground) | unusable | studied | localization corrected | kept for the thresholds |",
-             "|---|---|---|---|---|---|",
-             f"| {f['total']} | {f['dropped_ground']} | {f['unusable']} | {f['studied']} | {f['corrected']} | "
-             f"{f['kept']} (ground-truth dice > {_num(f['kept_above_dice'])}) |", ""]
+    lines = [
+        "# Street-map validation study",
+        "",
+        f"Dataset `{data['inputs']['dataset']}`, split {data['inputs']['split']}, "
+        f"map(s) {', '.join(f'`{m}`' for m in data['inputs']['maps'])}, predictions "
+        f"`{data['inputs']['predictions']}`, poses from {data['inputs']['poses']}.",
+        "",
+        "## Frames",
+        "",
+        "| frames | dropped (label ground) | unusable | studied | localization corrected | kept for the thresholds |",
+        "|---|---|---|---|---|---|",
+        f"| {f['total']} | {f['dropped_ground']} | {f['unusable']} | {f['studied']} | {f['corrected']} | "
+        f"{f['kept']} (ground-truth dice > {_num(f['kept_above_dice'])}) |",
+        "",
+    ]
     if data["dropped_ground"]:
-        lines += ["<details><summary>Frames dropped because their ground truth holds the label ground</summary>", "",
-                  ", ".join(data["dropped_ground"]), "", "</details>", ""]
+        lines += [
+            "<details><summary>Frames dropped because their ground truth holds the label ground</summary>",
+            "",
+            ", ".join(data["dropped_ground"]),
+            "",
+            "</details>",
+            "",
+        ]
     if data["unusable"]:
         lines += ["Frames that could not be studied:", ""]
         lines += [f"- {u['frame']}: {u['reason']}" for u in data["unusable"]] + [""]
-    lines += ["## Localization correction", "",
-              f"Ground-truth dice against the map, studied frames: **{_num(b['mean'], 2)} ± {_num(b['std'], 2)} "
-              f"before, {_num(a['mean'], 2)} ± {_num(a['std'], 2)} after** the correction "
-              f"(median {_num(b['median'])} → {_num(a['median'])}).", "",
-              "![dice before and after the correction](dice_correction.png)", "",
-              "## Validation metrics and thresholds", "",
-              "| metric | who | n | mean ± std | lower whisker | lower quartile | median | upper quartile |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "## Localization correction",
+        "",
+        f"Ground-truth dice against the map, studied frames: **{_num(b['mean'], 2)} ± {_num(b['std'], 2)} "
+        f"before, {_num(a['mean'], 2)} ± {_num(a['std'], 2)} after** the correction "
+        f"(median {_num(b['median'])} → {_num(a['median'])}).",
+        "",
+        "![dice before and after the correction](dice_correction.png)",
+        "",
+        "## Validation metrics and thresholds",
+        "",
+        "| metric | who | n | mean ± std | lower whisker | lower quartile | median | upper quartile |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for metric in METRICS:
         for who, name in (("gt", "ground truth"), ("pred", "prediction")):
             s = data["boxes"][who][metric]
-            lines.append(f"| {metric} | {name} | {s['n']} | {_num(s['mean'])} ± {_num(s['std'])} | "
-                         f"{_num(s['lower_whisker'])} | {_num(s['q1'])} | {_num(s['median'])} | {_num(s['q3'])} |")
-    lines += ["", "![box plots of the metrics](metric_boxes.png)", "",
-              "`thresholds.yaml` sets the node's `alarms.*_warn` to the ground truth's lower quartiles and "
-              "`alarms.*_error` to its lower whiskers (rounded to 3 decimals; the study counts with the rounded "
-              "values).", "",
-              "## Reported frames", "",
-              "A frame is reported when the prediction's dice is below the set's dice threshold; its type is `fp` "
-              "(IoS below its threshold), `fn` (IoM below) or `fp+fn`. A prediction *has a true error* when it "
-              f"differs from its ground truth on at least {data['true_error_m2']:g} m² of BEV ground; reporting one "
-              "that agrees with the truth is a false alarm caused by the map. The last column is what the node "
-              "would flag per frame (any of IoS, IoM, dice below its threshold, before debouncing).", "",
-              "Kept frames:", ""]
+            lines.append(
+                f"| {metric} | {name} | {s['n']} | {_num(s['mean'])} ± {_num(s['std'])} | "
+                f"{_num(s['lower_whisker'])} | {_num(s['q1'])} | {_num(s['median'])} | {_num(s['q3'])} |"
+            )
+    lines += [
+        "",
+        "![box plots of the metrics](metric_boxes.png)",
+        "",
+        "`thresholds.yaml` sets the node's `alarms.*_warn` to the ground truth's lower quartiles and "
+        "`alarms.*_error` to its lower whiskers (rounded to 3 decimals; the study counts with the rounded "
+        "values).",
+        "",
+        "## Reported frames",
+        "",
+        "A frame is reported when the prediction's dice is below the set's dice threshold; its type is `fp` "
+        "(IoS below its threshold), `fn` (IoM below) or `fp+fn`. A prediction *has a true error* when it "
+        f"differs from its ground truth on at least {data['true_error_m2']:g} m² of BEV ground; reporting one "
+        "that agrees with the truth is a false alarm caused by the map. The last column is what the node "
+        "would flag per frame (any of IoS, IoM, dice below its threshold, before debouncing).",
+        "",
+        "Kept frames:",
+        "",
+    ]
     lines += _rates_table(data, "kept")
     lines += ["", "All studied frames (the node meets these on a drive):", ""]
     lines += _rates_table(data, "studied")
-    lines += ["", "![relative count of reported frames](relative_count.png)", "",
-              "## Identified against true error cells", "",
-              "Pixel (BEV cell) precision = identified ∩ true / identified, recall = identified ∩ true / true, over "
-              "the kept frames a set reports; identified = prediction against the map, true = prediction against "
-              "the ground truth.", "",
-              "| set | type | frames | precision | recall |", "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "![relative count of reported frames](relative_count.png)",
+        "",
+        "## Identified against true error cells",
+        "",
+        "Pixel (BEV cell) precision = identified ∩ true / identified, recall = identified ∩ true / true, over "
+        "the kept frames a set reports; identified = prediction against the map, true = prediction against "
+        "the ground truth.",
+        "",
+        "| set | type | frames | precision | recall |",
+        "|---|---|---|---|---|",
+    ]
     for name in ("error", "warn"):
         for kind in ("all", FP, FN):
             p = data["pixels"][name][kind]
             lines.append(f"| {name} | {kind} | {p['frames']} | {_pct(p['precision'])} | {_pct(p['recall'])} |")
     lines += ["", "![pixel precision and recall](precision_recall.png)", ""]
     if examples:
-        lines += ["## Examples: the worst reported frames", "",
-                  "Camera view with the prediction and the map's error regions; BEV overlay; identified against true "
-                  "error cells.", ""]
+        lines += [
+            "## Examples: the worst reported frames",
+            "",
+            "Camera view with the prediction and the map's error regions; BEV overlay; identified against true "
+            "error cells.",
+            "",
+        ]
         for file, frame, kind in examples:
             lines += [f"### {frame} ({kind})", "", f"![{frame}]({file})", ""]
-    lines += ["## Files", "", "- `frames.csv`: one row a frame; `summary.json`: every number above; "
-              "`thresholds.yaml`: the node's parameters; `frames.jsonl`: the per-frame records (for `--resume`)."]
+    lines += [
+        "## Files",
+        "",
+        "- `frames.csv`: one row a frame; `summary.json`: every number above; "
+        "`thresholds.yaml`: the node's parameters; `frames.jsonl`: the per-frame records (for `--resume`).",
+    ]
     lines += [f"- `{name}`: {what}" for name, what in FIGURES.items()]
     return "\n".join(lines) + "\n"
 

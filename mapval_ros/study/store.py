@@ -6,6 +6,7 @@ A run killed outright may leave a last line cut short; it is ignored (that
 frame is computed again). A resumed run must have the options of the header,
 or it would mix frames of two different studies.
 """
+
 from __future__ import annotations
 
 import json
@@ -38,8 +39,10 @@ class ResultStore:
         self.resumed = 0
         self._file: IO[str] | None = None
         if self.path.exists() and not resume:
-            raise ConfigError(f"{folder} already holds the frames of a study ({self.path.name}): pass --resume to "
-                              "continue it, or give another --out")
+            raise ConfigError(
+                f"{folder} already holds the frames of a study ({self.path.name}): pass --resume to "
+                "continue it, or give another --out"
+            )
         if resume and self.path.exists():
             self._load()
         else:
@@ -56,10 +59,13 @@ class ResultStore:
         if not isinstance(header, dict) or header.get("format") != _FORMAT:
             raise ConfigError(f"{self.path}: not the frames file of a mapval study; remove it or give another --out")
         if header.get("options") != self.key:
-            differ = sorted(k for k in set(self.key) | set(header.get("options", {}))
-                            if header["options"].get(k) != self.key.get(k))
-            raise ConfigError(f"{self.path}: that study had other options ({', '.join(differ)}); "
-                              "resume with the same ones, or give another --out")
+            differ = sorted(
+                k for k in set(self.key) | set(header.get("options", {})) if header["options"].get(k) != self.key.get(k)
+            )
+            raise ConfigError(
+                f"{self.path}: that study had other options ({', '.join(differ)}); "
+                "resume with the same ones, or give another --out"
+            )
         good = 1
         for line in lines[1:]:
             try:

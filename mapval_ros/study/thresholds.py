@@ -9,6 +9,7 @@ the *lower quartile* (warn). Thresholds are rounded to the 3 decimals the node's
 parameters are written with, and the study classifies with the rounded values,
 so ``thresholds.yaml`` does online what the study counted offline.
 """
+
 from __future__ import annotations
 
 import math
@@ -88,26 +89,29 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
     With few frames the lower whisker can lie above the lower quartile (the points between are outliers); the
     error threshold is then the quartile, as the node requires error <= warn.
     """
-    error = ThresholdSet("error", "lower whisker",
-                         *(_rounded(min(boxes[m].lower_whisker, boxes[m].q1)) for m in METRICS))
+    error = ThresholdSet(
+        "error", "lower whisker", *(_rounded(min(boxes[m].lower_whisker, boxes[m].q1)) for m in METRICS)
+    )
     warn = ThresholdSet("warn", "lower quartile", *(_rounded(boxes[m].q1) for m in METRICS))
     return error, warn
 
 
-def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str,
-               roi_mask: Path | None) -> dict:
+def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None) -> dict:
     """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they were measured on."""
     alarms = {f"{m}_{level.name}": float(getattr(level, m)) for m in ("ios", "iom", "dice") for level in (warn, error)}
-    params: dict = {"occluders": occluders,
-                    "bev": {"x_min": grid.x_min, "x_max": grid.x_max, "half_width": grid.half_width, "cell": grid.cell},
-                    "alarms": alarms}
+    params: dict = {
+        "occluders": occluders,
+        "bev": {"x_min": grid.x_min, "x_max": grid.x_max, "half_width": grid.half_width, "cell": grid.cell},
+        "alarms": alarms,
+    }
     if roi_mask is not None:
         params["roi"] = {"mask_file": str(roi_mask.resolve())}
     return {NODE: {"ros__parameters": params}}
 
 
-def thresholds_yaml(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None,
-                    header: str) -> str:
+def thresholds_yaml(
+    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None, header: str
+) -> str:
     """``thresholds.yaml``: a ROS parameters file (``--ros-args --params-file``), ``header`` as its comment."""
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     return comment + yaml.safe_dump(parameters(error, warn, grid, occluders, roi_mask), sort_keys=False)

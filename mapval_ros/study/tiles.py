@@ -8,6 +8,7 @@ would give other numbers on every run. Here the tile serving a pose is the one
 centred on the cell of a fixed :data:`SNAP_M` grid (in the map's own frame) that
 holds the pose; the last few are kept.
 """
+
 from __future__ import annotations
 
 import math

@@ -9,6 +9,7 @@ the true pose, the noise drawn and the injected prediction errors go to
 ``ROOT/synth_truth.json`` (merged by frame name when the file exists).
 Predictions (labelIds, results convention) go to ``ROOT/predictions/<city>/``.
 """
+
 from __future__ import annotations
 
 import json
@@ -63,11 +64,15 @@ def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tu
     """
     seg = tile.segments
     middle = 0.5 * (seg.start + seg.end)
-    inside = np.hypot(middle[:, 0] - tile.center_xy[0], middle[:, 1] - tile.center_xy[1]) <= tile.radius_m - _VIEW_MARGIN_M
+    inside = (
+        np.hypot(middle[:, 0] - tile.center_xy[0], middle[:, 1] - tile.center_xy[1]) <= tile.radius_m - _VIEW_MARGIN_M
+    )
     usable = np.flatnonzero((seg.length >= _MIN_SEGMENT_M) & inside)
     if len(usable) == 0:
-        raise DatasetError(f"the map has no road segment of at least {_MIN_SEGMENT_M:.0f} m, {_VIEW_MARGIN_M:.0f} m "
-                           "inside the tile, to place a vehicle on")
+        raise DatasetError(
+            f"the map has no road segment of at least {_MIN_SEGMENT_M:.0f} m, {_VIEW_MARGIN_M:.0f} m "
+            "inside the tile, to place a vehicle on"
+        )
     weights = seg.length[usable] / seg.length[usable].sum()
     corridor = shapely.box(6.0, -2.0, 30.0, 2.0)
     corner = np.asarray(corridor.exterior.coords)
@@ -93,8 +98,9 @@ def _whole_map_circle(source: RoadSource) -> tuple[float, float, float]:
     beyond the last pose), at most :data:`SAMPLE_RADIUS_M`: where poses are drawn."""
     min_lon, min_lat, max_lon, max_lat = source.bbox
     lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
-    half_diag = 0.5 * math.hypot((max_lat - min_lat) * 111_320.0,
-                                 (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0)))
+    half_diag = 0.5 * math.hypot(
+        (max_lat - min_lat) * 111_320.0, (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0))
+    )
     return lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M)
 
 
@@ -114,11 +120,22 @@ def world_tile(source: RoadSource, error: MapError, rng: np.random.Generator) ->
     return build_tile(world, lat0, lon0, radius), unmapped
 
 
-def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | None = None, split: str = "val",
-               frames: int = 6, seed: int = 0, gps_noise_m: float = 0.0, heading_noise_deg: float = 0.0,
-               size: tuple[int, int] = (2048, 1024), calibration: dict | None = None,
-               errors: str | list[ErrorSpec] = DEFAULT_ERRORS, progress=None,
-               map_format: str = "auto", map_error: MapError = MapError()) -> list[SynthFrame]:  # noqa: B008 - frozen, so a shared default is safe
+def synthesize(
+    out: str | Path,
+    map_path: str | Path | None = None,
+    city: str | None = None,
+    split: str = "val",
+    frames: int = 6,
+    seed: int = 0,
+    gps_noise_m: float = 0.0,
+    heading_noise_deg: float = 0.0,
+    size: tuple[int, int] = (2048, 1024),
+    calibration: dict | None = None,
+    errors: str | list[ErrorSpec] = DEFAULT_ERRORS,
+    progress=None,
+    map_format: str = "auto",
+    map_error: MapError = MapError(),
+) -> list[SynthFrame]:  # noqa: B008 - frozen, so a shared default is safe
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
     Frame ``i`` gets entry ``i mod len(errors)`` of the error schedule (:func:`parse_errors`).
@@ -134,7 +151,11 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
         raise ConfigError("the error schedule is empty")
     if frames < 1:
         raise ConfigError(f"--frames must be at least 1, got {frames}")
-    if gps_noise_m < 0 or heading_noise_deg < 0 or not (math.isfinite(gps_noise_m) and math.isfinite(heading_noise_deg)):
+    if (
+        gps_noise_m < 0
+        or heading_noise_deg < 0
+        or not (math.isfinite(gps_noise_m) and math.isfinite(heading_noise_deg))
+    ):
         raise ConfigError("noise levels must be finite and non-negative")
     if not re.fullmatch(r"[a-z][a-z0-9_]*", split):
         raise ConfigError(f"split must be a lower-case folder name like val or train, not {split!r}")
@@ -144,8 +165,9 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
     map_path = Path(map_path)
     city = city or default_city(map_path)
     if not CITY_NAME.match(city):
-        raise ConfigError(f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), "
-                          f"not {city!r}")
+        raise ConfigError(
+            f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), not {city!r}"
+        )
     native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
     camera = native if size == native.image_size else native.scaled(*size)
     camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
@@ -165,8 +187,9 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
         cars = place_parked_cars(tile, pose, frame_rng)
         frame = render(camera, raster, cars, pose, frame_rng)
         spec = schedule[index % len(schedule)]
-        prediction, error = inject_error(camera, frame, raster, pose, spec.kind, frame_rng,
-                                         patch_m=(spec.length_m, spec.width_m))
+        prediction, error = inject_error(
+            camera, frame, raster, pose, spec.kind, frame_rng, patch_m=(spec.length_m, spec.width_m)
+        )
 
         sub = Path(split) / city
         _write_png(out / "leftImg8bit" / sub / f"{name}_leftImg8bit.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
@@ -183,21 +206,60 @@ def synthesize(out: str | Path, map_path: str | Path | None = None, city: str | 
         east, north = (float(v) for v in frame_rng.normal(0.0, gps_noise_m, 2)) if gps_noise_m > 0 else (0.0, 0.0)
         dheading = float(frame_rng.normal(0.0, heading_noise_deg)) if heading_noise_deg > 0 else 0.0
         gps_lat, gps_lon = (float(v) for v in tile.frame.to_geodetic(pose.x + east, pose.y + north))
-        write_vehicle(out / "vehicle" / sub / f"{name}_vehicle.json", VehicleState(
-            lat=gps_lat, lon=gps_lon, heading_deg=float(np.mod(true_heading + dheading, 360.0)),
-            speed=round(float(frame_rng.uniform(2.0, 14.0)), 4), yaw_rate=round(float(frame_rng.normal(0.0, 0.02)), 5),
-            outside_temperature=round(float(frame_rng.uniform(5.0, 25.0)), 1)))
-        errors = [] if error is None else [{
-            "kind": error.kind, "label": error.label, "area_m2": error.area_m2,
-            "polygon_area_m2": error.polygon_area_m2, "polygon_vehicle": [list(p) for p in error.polygon]}]
-        written.append(SynthFrame(
-            name=name, split=split, city=city, true_lat=true_lat, true_lon=true_lon, true_heading_deg=true_heading,
-            gps_error_east_m=east, gps_error_north_m=north, heading_error_deg=dheading, road_width_m=width,
-            parked_cars=len(cars), prediction=pred_rel.as_posix(), scheduled_error=str(spec), errors=errors))
+        write_vehicle(
+            out / "vehicle" / sub / f"{name}_vehicle.json",
+            VehicleState(
+                lat=gps_lat,
+                lon=gps_lon,
+                heading_deg=float(np.mod(true_heading + dheading, 360.0)),
+                speed=round(float(frame_rng.uniform(2.0, 14.0)), 4),
+                yaw_rate=round(float(frame_rng.normal(0.0, 0.02)), 5),
+                outside_temperature=round(float(frame_rng.uniform(5.0, 25.0)), 1),
+            ),
+        )
+        errors = (
+            []
+            if error is None
+            else [
+                {
+                    "kind": error.kind,
+                    "label": error.label,
+                    "area_m2": error.area_m2,
+                    "polygon_area_m2": error.polygon_area_m2,
+                    "polygon_vehicle": [list(p) for p in error.polygon],
+                }
+            ]
+        )
+        written.append(
+            SynthFrame(
+                name=name,
+                split=split,
+                city=city,
+                true_lat=true_lat,
+                true_lon=true_lon,
+                true_heading_deg=true_heading,
+                gps_error_east_m=east,
+                gps_error_north_m=north,
+                heading_error_deg=dheading,
+                road_width_m=width,
+                parked_cars=len(cars),
+                prediction=pred_rel.as_posix(),
+                scheduled_error=str(spec),
+                errors=errors,
+            )
+        )
         if progress is not None:
             progress()
-    merge_truth(out / TRUTH_FILE, written, map_path, seed, size, gps_noise_m, heading_noise_deg,
-                 {**asdict(map_error), "unmapped_way_ids": [int(w) for w in unmapped]})
+    merge_truth(
+        out / TRUTH_FILE,
+        written,
+        map_path,
+        seed,
+        size,
+        gps_noise_m,
+        heading_noise_deg,
+        {**asdict(map_error), "unmapped_way_ids": [int(w) for w in unmapped]},
+    )
     return written
 
 
@@ -205,5 +267,3 @@ def _write_png(path: Path, image: np.ndarray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(path), image):
         raise DatasetError(f"cannot write {path}")
-
-

@@ -6,6 +6,7 @@ false negative (road ahead painted sidewalk or terrain). Its visible area of the
 wrong kind is measured on the ground (:func:`visible_area`), so a test can compare
 it with the validator's FP/FN areas.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,8 +32,15 @@ class InjectedError:
     polygon_area_m2: float
 
 
-def visible_area(camera: CameraModel, frame: Render, raster: GroundRaster, pose: Pose2D,
-                 polygon: shapely.Polygon, want_road: bool, step_m: float = 0.05) -> float:
+def visible_area(
+    camera: CameraModel,
+    frame: Render,
+    raster: GroundRaster,
+    pose: Pose2D,
+    polygon: shapely.Polygon,
+    want_road: bool,
+    step_m: float = 0.05,
+) -> float:
     """Ground area (m²) inside ``polygon`` that the camera shows and whose map class is (not) road.
 
     Sampled on a ``step_m`` grid of ground points: each is projected into the image
@@ -65,8 +73,9 @@ def _road_edge(raster: GroundRaster, pose: Pose2D, x: float, side: float, reach_
     return float(offsets[off_road[0]]) if len(off_road) and off_road[0] > 0 else None
 
 
-def _candidates(raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Generator,
-                patch_m: tuple[float, float]) -> list[shapely.Polygon]:
+def _candidates(
+    raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Generator, patch_m: tuple[float, float]
+) -> list[shapely.Polygon]:
     """Patches of ``patch_m`` (length, width) to try, in a seeded order: for ``fp`` bands just outside the
     road edge on either side (road bleeding into the sidewalk); for ``fn`` patches on the vehicle's lane ahead."""
     length, width = patch_m
@@ -84,9 +93,16 @@ def _candidates(raster: GroundRaster, pose: Pose2D, kind: str, rng: np.random.Ge
     return patches
 
 
-def inject_error(camera: CameraModel, frame: Render, raster: GroundRaster, pose: Pose2D, kind: str,
-                 rng: np.random.Generator, min_area_m2: float = 8.0,
-                 patch_m: tuple[float, float] = ERROR_PATCH_M) -> tuple[np.ndarray, InjectedError | None]:
+def inject_error(
+    camera: CameraModel,
+    frame: Render,
+    raster: GroundRaster,
+    pose: Pose2D,
+    kind: str,
+    rng: np.random.Generator,
+    min_area_m2: float = 8.0,
+    patch_m: tuple[float, float] = ERROR_PATCH_M,
+) -> tuple[np.ndarray, InjectedError | None]:
     """A prediction: the ground truth with a false-positive (``"fp"``: non-road ground beside the road
     painted road) or false-negative (``"fn"``: road ahead painted sidewalk or terrain) patch of
     ``patch_m`` (length along the road, width across it, m); ``"none"`` keeps it clean.
@@ -107,8 +123,9 @@ def inject_error(camera: CameraModel, frame: Render, raster: GroundRaster, pose:
         area = visible_area(camera, frame, raster, pose, polygon, want_road)
         if area < min_area_m2:
             continue
-        inside = frame.shows_ground & shapely.contains_xy(polygon, np.nan_to_num(frame.ground_x, nan=-1e9),
-                                                          np.nan_to_num(frame.ground_y, nan=-1e9))
+        inside = frame.shows_ground & shapely.contains_xy(
+            polygon, np.nan_to_num(frame.ground_x, nan=-1e9), np.nan_to_num(frame.ground_y, nan=-1e9)
+        )
         labels[inside] = paint
         ring = tuple((round(float(x), 3), round(float(y), 3)) for x, y in polygon.exterior.coords[:-1])
         return labels, InjectedError(kind, ring, paint, round(area, 3), round(float(polygon.area), 3))

@@ -15,6 +15,7 @@ arrays into the *world* the frames are drawn from, seeded:
 
 Area polygons (``area:highway``) and HD-map lane surfaces keep their geometry.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace

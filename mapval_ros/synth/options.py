@@ -3,6 +3,7 @@
 Parsed here, once, for ``mapval synth`` and for :func:`~.generate.synthesize`
 (which takes the schedule as text or as parsed entries).
 """
+
 from __future__ import annotations
 
 import re
@@ -42,15 +43,16 @@ def parse_errors(text: str) -> list[ErrorSpec]:
     for item in text.split(","):
         match = _ERROR_ITEM.fullmatch(item.strip())
         if not match:
-            raise ConfigError(f"error schedule entry {item.strip()!r}: expected fp, fn or none, optionally "
-                              "with :LENGTHxWIDTH metres and *COUNT, e.g. fp:12x4*3")
+            raise ConfigError(
+                f"error schedule entry {item.strip()!r}: expected fp, fn or none, optionally "
+                "with :LENGTHxWIDTH metres and *COUNT, e.g. fp:12x4*3"
+            )
         kind, length, width, count = match.groups()
         if kind == "none" and length is not None:
             raise ConfigError(f"error schedule entry {item.strip()!r}: 'none' takes no patch size")
         size = ERROR_PATCH_M if length is None else (float(length), float(width))
         if not (1.0 <= size[0] <= 30.0 and 0.5 <= size[1] <= 15.0):
-            raise ConfigError(f"error schedule entry {item.strip()!r}: a patch must be 1–30 m long and "
-                              "0.5–15 m wide")
+            raise ConfigError(f"error schedule entry {item.strip()!r}: a patch must be 1–30 m long and 0.5–15 m wide")
         repeat = 1 if count is None else int(count)
         if repeat < 1:
             raise ConfigError(f"error schedule entry {item.strip()!r}: the count must be at least 1")
@@ -65,8 +67,9 @@ def parse_size(text: str) -> tuple[int, int]:
         raise ConfigError(f"image size must be WIDTHxHEIGHT, e.g. 1024x512, not {text!r}")
     width, height = int(match[1]), int(match[2])
     if width < 64 or height < 32 or width != 2 * height:
-        raise ConfigError(f"image size {width}x{height}: must be 2:1 (the Cityscapes calibration is 2048x1024) "
-                          "and at least 64x32")
+        raise ConfigError(
+            f"image size {width}x{height}: must be 2:1 (the Cityscapes calibration is 2048x1024) and at least 64x32"
+        )
     return width, height
 
 

@@ -8,6 +8,7 @@ or the sky above everything. The ego vehicle's hood at the bottom rows and the
 rectification border at the image edges are drawn as real Cityscapes ground
 truth has them.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,12 +55,13 @@ def ego_mask(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     band = max(1, round(width / 256))
     border = np.zeros((height, width), bool)
     border[:, :band] = border[:, -band:] = True
-    border[-max(1, band // 2):, :] = True
+    border[-max(1, band // 2) :, :] = True
     return hood, border
 
 
-def render(camera: CameraModel, raster: GroundRaster, cars: list[ParkedCar], pose: Pose2D,
-           rng: np.random.Generator) -> Render:
+def render(
+    camera: CameraModel, raster: GroundRaster, cars: list[ParkedCar], pose: Pose2D, rng: np.random.Generator
+) -> Render:
     """Ray-cast one frame of ``camera.width`` × ``camera.height`` at ``pose``."""
     w, h = camera.width, camera.height
     uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
@@ -119,12 +121,18 @@ def render(camera: CameraModel, raster: GroundRaster, cars: list[ParkedCar], pos
     shows_ground &= ~(hood | border)
 
     rgb = _camera_image(labels, lam_ground, roof[bins], z_wall, car_id, cars, vv, rng)
-    return Render(labels=labels, rgb=rgb, ground_x=gx.astype(np.float32), ground_y=gy.astype(np.float32),
-                  shows_ground=shows_ground)
+    return Render(
+        labels=labels,
+        rgb=rgb,
+        ground_x=gx.astype(np.float32),
+        ground_y=gy.astype(np.float32),
+        shows_ground=shows_ground,
+    )
 
 
-def _march_walls(raster: GroundRaster, pose: Pose2D, tx: float, ty: float,
-                 azimuths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _march_walls(
+    raster: GroundRaster, pose: Pose2D, tx: float, ty: float, azimuths: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Horizontal distance from the camera to the first building cell per azimuth (inf: none) and its roof height.
 
     The march runs to the raster's corner distance, so no ground hit inside the raster lies beyond it.
@@ -141,7 +149,9 @@ def _march_walls(raster: GroundRaster, pose: Pose2D, tx: float, ty: float,
     distance = np.where(found, steps[first], np.inf)
     hx = wx[np.arange(len(azimuths)), first]
     hy = wy[np.arange(len(azimuths)), first]
-    facade = (np.floor(hx / FACADE_M).astype(np.int64) * 73856093) ^ (np.floor(hy / FACADE_M).astype(np.int64) * 19349663)
+    facade = (np.floor(hx / FACADE_M).astype(np.int64) * 73856093) ^ (
+        np.floor(hy / FACADE_M).astype(np.int64) * 19349663
+    )
     frac = (facade % 9973) / 9973.0
     roof = ROOF_HEIGHT_M[0] + (ROOF_HEIGHT_M[1] - ROOF_HEIGHT_M[0]) * frac
     return distance, roof
@@ -166,8 +176,9 @@ def _car_pixels(camera: CameraModel, pose: Pose2D, car: ParkedCar) -> tuple[int,
     return r0, r1, c0, c1
 
 
-def _ray_box(car: ParkedCar, pose: Pose2D, origin: tuple[float, float, float],
-             dx: np.ndarray, dy: np.ndarray, dz: np.ndarray) -> np.ndarray:
+def _ray_box(
+    car: ParkedCar, pose: Pose2D, origin: tuple[float, float, float], dx: np.ndarray, dy: np.ndarray, dz: np.ndarray
+) -> np.ndarray:
     """Ray parameter at which rays from ``origin`` (vehicle frame) enter the car's box (inf: miss); slab method."""
     cvx, cvy = pose.to_vehicle(np.array([car.x]), np.array([car.y]))
     rel = car.yaw - pose.yaw
@@ -179,8 +190,11 @@ def _ray_box(car: ParkedCar, pose: Pose2D, origin: tuple[float, float, float],
     enter = np.zeros(dx.shape)
     leave = np.full(dx.shape, np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
-        for o, dvec, lo, hi in ((lox, ldx, -car.length / 2, car.length / 2), (loy, ldy, -car.width / 2, car.width / 2),
-                                (origin[2], dz, 0.0, car.height)):
+        for o, dvec, lo, hi in (
+            (lox, ldx, -car.length / 2, car.length / 2),
+            (loy, ldy, -car.width / 2, car.width / 2),
+            (origin[2], dz, 0.0, car.height),
+        ):
             t1 = (lo - o) / dvec
             t2 = (hi - o) / dvec
             near = np.minimum(t1, t2)
@@ -196,13 +210,29 @@ def _ray_box(car: ParkedCar, pose: Pose2D, origin: tuple[float, float, float],
 
 #: Photo-like colours (RGB) per label for the camera image; the label palette would be too clean.
 _PHOTO = np.zeros((256, 3), np.float32)
-for _id, _rgb in {ROAD: (88, 88, 92), SIDEWALK: (150, 142, 140), TERRAIN: (92, 118, 58), BUILDING: (148, 126, 108),
-                  SKY: (168, 196, 228), CAR: (60, 60, 60), EGO_VEHICLE: (24, 26, 30), BORDER: (0, 0, 0)}.items():
+for _id, _rgb in {
+    ROAD: (88, 88, 92),
+    SIDEWALK: (150, 142, 140),
+    TERRAIN: (92, 118, 58),
+    BUILDING: (148, 126, 108),
+    SKY: (168, 196, 228),
+    CAR: (60, 60, 60),
+    EGO_VEHICLE: (24, 26, 30),
+    BORDER: (0, 0, 0),
+}.items():
     _PHOTO[_id] = _rgb
 
 
-def _camera_image(labels: np.ndarray, lam_ground: np.ndarray, roof: np.ndarray, z_wall: np.ndarray,
-                  car_id: np.ndarray, cars: list[ParkedCar], vv: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _camera_image(
+    labels: np.ndarray,
+    lam_ground: np.ndarray,
+    roof: np.ndarray,
+    z_wall: np.ndarray,
+    car_id: np.ndarray,
+    cars: list[ParkedCar],
+    vv: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """A plausible RGB image: per-class colours, distance haze on the ground, facade tints, sensor noise."""
     img = _PHOTO[labels].copy()
     ground = np.isin(labels, (ROAD, SIDEWALK, TERRAIN))

@@ -8,6 +8,7 @@ road. Streets share their junction nodes, as OSM ways do. The layout is fixed;
 the seed varies the rotation, the widths, lane counts and which street is one-way,
 so different seeds give different but always well-formed towns.
 """
+
 from __future__ import annotations
 
 import math
@@ -74,8 +75,19 @@ def town_layout(seed: int = 0) -> tuple[list[tuple[float, float]], list[tuple[li
     """
     rng = np.random.default_rng(seed)
     b = _Builder()
-    names = iter(["Rheinstraße", "Heinrichstraße", "Landwehrstraße", "Kasinostraße", "Frankfurter Straße",
-                  "Dieburger Straße", "Lagerhausstraße", "Mathildenstraße", "Pankratiusstraße"])
+    names = iter(
+        [
+            "Rheinstraße",
+            "Heinrichstraße",
+            "Landwehrstraße",
+            "Kasinostraße",
+            "Frankfurter Straße",
+            "Dieburger Straße",
+            "Lagerhausstraße",
+            "Mathildenstraße",
+            "Pankratiusstraße",
+        ]
+    )
     cx, cy = _ROUNDABOUT_CENTER
     r = _ROUNDABOUT_RADIUS
     lo, hi = _GRID[0], _GRID[-1]
@@ -119,16 +131,29 @@ def town_layout(seed: int = 0) -> tuple[list[tuple[float, float]], list[tuple[li
     # 28 vertices: a multiple of four, so the arms' junction nodes (at 0, 90, 180, 270 degrees) are on it.
     ring = [(cx + r * math.cos(a), cy + r * math.sin(a)) for a in np.arange(28) * (2.0 * math.pi / 28)]
     ring.append(ring[0])
-    b.way(ring, {"highway": "tertiary", "junction": "roundabout", "width": f"{rng.uniform(6.5, 8.0):.1f}",
-                 "name": "Platz der Synthese"})
+    b.way(
+        ring,
+        {
+            "highway": "tertiary",
+            "junction": "roundabout",
+            "width": f"{rng.uniform(6.5, 8.0):.1f}",
+            "name": "Platz der Synthese",
+        },
+    )
     # A curved road: a quarter circle leaving the grid's south-east corner and joining the east street.
-    b.way(_arc(hi, lo + 100.0, 100.0, -math.pi / 2, 0.0, step_m=6.0),
-          {"highway": "residential", "name": "Bogenweg", "width": f"{rng.uniform(5.5, 7.0):.1f}"})
-    b.way([(hi + 100.0, lo + 100.0), (hi + 100.0, 50.0), (hi, 50.0)],
-          {"highway": "residential", "name": "Ostring", "lanes": "2"})
+    b.way(
+        _arc(hi, lo + 100.0, 100.0, -math.pi / 2, 0.0, step_m=6.0),
+        {"highway": "residential", "name": "Bogenweg", "width": f"{rng.uniform(5.5, 7.0):.1f}"},
+    )
+    b.way(
+        [(hi + 100.0, lo + 100.0), (hi + 100.0, 50.0), (hi, 50.0)],
+        {"highway": "residential", "name": "Ostring", "lanes": "2"},
+    )
     # A side street: a T-junction off the x = -150 street, ending blind in the block.
-    b.way(_densify([(-150.0, 0.0), (-95.0, 0.0)]), {"highway": "residential", "name": "Sackgasse",
-                                                      "width": f"{rng.uniform(4.5, 5.5):.1f}"})
+    b.way(
+        _densify([(-150.0, 0.0), (-95.0, 0.0)]),
+        {"highway": "residential", "name": "Sackgasse", "width": f"{rng.uniform(4.5, 5.5):.1f}"},
+    )
     # A service alley through the south-east block, without width or lanes (class default).
     b.way(_densify([(50.0, -100.0), (150.0, -100.0)]), {"highway": "service", "service": "alley"})
     # A footway across the north-west block: a path, not road; it must not appear in the road area.
@@ -146,15 +171,17 @@ def town_osm(seed: int = 0, lat: float = TOWN_LAT, lon: float = TOWN_LON) -> str
     frame = LocalFrame(lat, lon)
     xy = np.array(coords)
     lats, lons = frame.to_geodetic(xy[:, 0], xy[:, 1])
-    lines = ["<?xml version='1.0' encoding='UTF-8'?>",
-             "<osm version=\"0.6\" generator=\"mapval synth\">",
-             f"  <bounds minlat=\"{lats.min():.7f}\" minlon=\"{lons.min():.7f}\" "
-             f"maxlat=\"{lats.max():.7f}\" maxlon=\"{lons.max():.7f}\"/>"]
+    lines = [
+        "<?xml version='1.0' encoding='UTF-8'?>",
+        '<osm version="0.6" generator="mapval synth">',
+        f'  <bounds minlat="{lats.min():.7f}" minlon="{lons.min():.7f}" '
+        f'maxlat="{lats.max():.7f}" maxlon="{lons.max():.7f}"/>',
+    ]
     for i, (la, lo) in enumerate(zip(lats, lons), start=1):
-        lines.append(f"  <node id=\"{i}\" version=\"1\" lat=\"{la:.7f}\" lon=\"{lo:.7f}\"/>")
+        lines.append(f'  <node id="{i}" version="1" lat="{la:.7f}" lon="{lo:.7f}"/>')
     for w, (refs, tags) in enumerate(ways, start=1):
-        lines.append(f"  <way id=\"{w}\" version=\"1\">")
-        lines.extend(f"    <nd ref=\"{ref}\"/>" for ref in refs)
+        lines.append(f'  <way id="{w}" version="1">')
+        lines.extend(f'    <nd ref="{ref}"/>' for ref in refs)
         lines.extend(f"    <tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in tags.items())
         lines.append("  </way>")
     lines.append("</osm>")

@@ -3,6 +3,7 @@
 The true pose, the GPS and heading noise added, and the injected prediction
 errors, which the tests and the study compare the validator's findings with.
 """
+
 from __future__ import annotations
 
 import json
@@ -34,8 +35,16 @@ class SynthFrame:
     errors: list[dict]
 
 
-def merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int, size: tuple[int, int],
-                 gps_noise_m: float, heading_noise_deg: float, map_error: dict) -> None:
+def merge_truth(
+    path: Path,
+    frames: list[SynthFrame],
+    map_path: Path,
+    seed: int,
+    size: tuple[int, int],
+    gps_noise_m: float,
+    heading_noise_deg: float,
+    map_error: dict,
+) -> None:
     """Add this run's frames to the truth file (same-named frames are replaced)."""
     existing: dict[str, dict] = {}
     if path.is_file():
@@ -43,16 +52,24 @@ def merge_truth(path: Path, frames: list[SynthFrame], map_path: Path, seed: int,
             existing = {f["name"]: f for f in json.loads(path.read_text())["frames"]}
         except (ValueError, KeyError, TypeError) as exc:
             raise DatasetError(f"{path}: not a synth truth file ({exc}); remove it or write elsewhere") from None
-    run = {"map": str(map_path), "seed": seed, "image_size": list(size), "gps_noise_m": gps_noise_m,
-           "heading_noise_deg": heading_noise_deg, "map_error": map_error}
+    run = {
+        "map": str(map_path),
+        "seed": seed,
+        "image_size": list(size),
+        "gps_noise_m": gps_noise_m,
+        "heading_noise_deg": heading_noise_deg,
+        "map_error": map_error,
+    }
     for frame in frames:
         existing[frame.name] = {**asdict(frame), **run}
     doc = {
         "generator": "mapval synth",
-        "conventions": ("true_* is the vehicle origin (ground below the rear axle) and compass heading; the vehicle "
-                        "JSON holds true + gps_error (east/north m) and + heading_error; polygon_vehicle is in the "
-                        "vehicle frame (x forward, y left, m); area_m2 is the visible ground of the wrong kind "
-                        "inside it (fp: map non-road painted road; fn: map road painted non-road)"),
+        "conventions": (
+            "true_* is the vehicle origin (ground below the rear axle) and compass heading; the vehicle "
+            "JSON holds true + gps_error (east/north m) and + heading_error; polygon_vehicle is in the "
+            "vehicle frame (x forward, y left, m); area_m2 is the visible ground of the wrong kind "
+            "inside it (fp: map non-road painted road; fn: map road painted non-road)"
+        ),
         "frames": [existing[k] for k in sorted(existing)],
     }
     path.write_text(json.dumps(doc, indent=1) + "\n")

@@ -11,6 +11,7 @@
 Because the road of the world comes from the same map the validator reads, a
 frame rendered at its true pose (:mod:`.raycast`) scores near 1.
 """
+
 from __future__ import annotations
 
 import math
@@ -75,8 +76,9 @@ class GroundRaster:
     the raster the ground is terrain and there are no buildings.
     """
 
-    def __init__(self, tile: MapTile, cx: float, cy: float, radius_m: float = VIEW_RADIUS_M,
-                 cell_m: float = RASTER_CELL_M) -> None:
+    def __init__(
+        self, tile: MapTile, cx: float, cy: float, radius_m: float = VIEW_RADIUS_M, cell_m: float = RASTER_CELL_M
+    ) -> None:
         self.cell = cell_m
         self.x0 = cx - radius_m
         self.y0 = cy - radius_m
@@ -152,7 +154,9 @@ class ParkedCar:
     def footprint(self) -> shapely.Polygon:
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         hl, hw = self.length / 2, self.width / 2
-        corners = [(self.x + c * a - s * b, self.y + s * a + c * b) for a, b in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))]
+        corners = [
+            (self.x + c * a - s * b, self.y + s * a + c * b) for a, b in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))
+        ]
         return shapely.Polygon(corners)
 
 
@@ -178,11 +182,21 @@ def place_parked_cars(tile: MapTile, pose: Pose2D, rng: np.random.Generator, rea
             while t < length:
                 car_len = float(rng.uniform(*CAR_LENGTH_M))
                 centre = seg.start[i] + direction * t + normal * side * (width / 2 - CAR_WIDTH_M / 2 - 0.15)
-                car = ParkedCar(float(centre[0]), float(centre[1]), yaw, car_len, CAR_WIDTH_M,
-                                float(rng.uniform(*CAR_HEIGHT_M)), palette[int(rng.integers(len(palette)))])
+                car = ParkedCar(
+                    float(centre[0]),
+                    float(centre[1]),
+                    yaw,
+                    car_len,
+                    CAR_WIDTH_M,
+                    float(rng.uniform(*CAR_HEIGHT_M)),
+                    palette[int(rng.integers(len(palette)))],
+                )
                 fp = car.footprint
-                if (shapely.within(fp, road_area) and not shapely.intersects(fp, corridor)
-                        and not any(shapely.intersects(fp, other) for other in footprints)):
+                if (
+                    shapely.within(fp, road_area)
+                    and not shapely.intersects(fp, corridor)
+                    and not any(shapely.intersects(fp, other) for other in footprints)
+                ):
                     cars.append(car)
                     footprints.append(fp)
                 t += car_len + float(rng.uniform(*CAR_SPACING_M))

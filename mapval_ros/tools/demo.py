@@ -15,6 +15,7 @@ Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and, unless
 the caller chose another, the shipped Fast DDS profile with a 16 MiB
 shared-memory segment (:mod:`mapval_ros.node.transport`).
 """
+
 from __future__ import annotations
 
 import math
@@ -51,8 +52,14 @@ def node_command(plan: DemoPlan) -> list[str]:
         command += ["-r", f"{name}:={topic}"]
     if CAMERA_IMAGE_TOPIC in counts or f"{CAMERA_IMAGE_TOPIC}/compressed" in counts:  # the camera overlay on it
         transport = "raw" if CAMERA_IMAGE_TOPIC in counts else "compressed"
-        command += ["-r", f"image:={CAMERA_IMAGE_TOPIC}", "-p", "camera_image:=true",
-                    "-p", f"image_transport:={transport}"]
+        command += [
+            "-r",
+            f"image:={CAMERA_IMAGE_TOPIC}",
+            "-p",
+            "camera_image:=true",
+            "-p",
+            f"image_transport:={transport}",
+        ]
     return command
 
 
@@ -94,8 +101,6 @@ def _node_error(log: Path) -> str:
     return lines[-1].removeprefix(f"{NODE_NAME}: error: ") if lines else ""
 
 
-
-
 class _OverlayWriter:
     """Writes every overlay the node publishes as ``overlays/frame<k>_<stamp>_<kind>.png``."""
 
@@ -128,12 +133,18 @@ def _wait_for_node(node, node_proc: subprocess.Popen, plan: DemoPlan, log: Path,
     import rclpy
 
     deadline = time.monotonic() + timeout
-    while not (node.count_subscribers(plan.segmentation_topic) > 0 and node.count_publishers("/diagnostics") > 0
-               and node.count_publishers(OVERLAY_TOPICS["bev"]) > 0):
+    while not (
+        node.count_subscribers(plan.segmentation_topic) > 0
+        and node.count_publishers("/diagnostics") > 0
+        and node.count_publishers(OVERLAY_TOPICS["bev"]) > 0
+    ):
         if node_proc.poll() is not None:
             reason = _node_error(log)
-            raise DemoError(f"the validator node did not start: {reason}" if reason else
-                            f"the validator node exited with code {node_proc.returncode}:\n{_tail(log)}")
+            raise DemoError(
+                f"the validator node did not start: {reason}"
+                if reason
+                else f"the validator node exited with code {node_proc.returncode}:\n{_tail(log)}"
+            )
         if time.monotonic() > deadline:
             raise DemoError(f"the validator node did not appear within {timeout:g} s:\n{_tail(log)}")
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -141,12 +152,26 @@ def _wait_for_node(node, node_proc: subprocess.Popen, plan: DemoPlan, log: Path,
 
 def replay_command(plan: DemoPlan, discovery_timeout: float) -> list[str]:
     """``mapval replay`` of the topics the node reads, once the node subscribes."""
-    return [sys.executable, "-m", "mapval_ros", "replay", str(plan.sample.bag), "--rate", str(plan.rate),
-            "--topics", *replayed_topics(plan), "--wait-for-subscribers", "1", "--wait-timeout", str(discovery_timeout)]
+    return [
+        sys.executable,
+        "-m",
+        "mapval_ros",
+        "replay",
+        str(plan.sample.bag),
+        "--rate",
+        str(plan.rate),
+        "--topics",
+        *replayed_topics(plan),
+        "--wait-for-subscribers",
+        "1",
+        "--wait-timeout",
+        str(discovery_timeout),
+    ]
 
 
-def _watch(node, record: DemoRecord, node_proc: subprocess.Popen, replay_proc: subprocess.Popen,
-           stream: IO[str]) -> None:
+def _watch(
+    node, record: DemoRecord, node_proc: subprocess.Popen, replay_proc: subprocess.Popen, stream: IO[str]
+) -> None:
     """The monitor on ``stream`` until the replay is over and every frame is accounted for (or 10 s more)."""
     import rclpy
 
@@ -174,15 +199,15 @@ def _watch(node, record: DemoRecord, node_proc: subprocess.Popen, replay_proc: s
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
-def run_demo(plan: DemoPlan, out: Path, stream: IO[str] | None = None,
-             discovery_timeout: float = 30.0) -> DemoSummary:
+def run_demo(plan: DemoPlan, out: Path, stream: IO[str] | None = None, discovery_timeout: float = 30.0) -> DemoSummary:
     """Run node + replayer on ``plan``, show the monitor on ``stream``, write overlays and the summary to ``out``."""
     import rclpy
 
     stream = stream if stream is not None else sys.stdout
     sample, seg_topic = plan.sample, plan.segmentation_topic
-    record = DemoRecord(plan, DemoSummary(str(sample.bag), str(sample.map_file), seg_topic, plan.counts[seg_topic],
-                                          out=str(out)))
+    record = DemoRecord(
+        plan, DemoSummary(str(sample.bag), str(sample.map_file), seg_topic, plan.counts[seg_topic], out=str(out))
+    )
     overlays = _OverlayWriter(plan, out / "overlays")
     env = ros_environment()
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", PROFILES_VARIABLE)})
@@ -195,10 +220,14 @@ def run_demo(plan: DemoPlan, out: Path, stream: IO[str] | None = None,
         node = rclpy.create_node("mapval_demo")
         overlays.subscribe(node)
         _wait_for_node(node, node_proc, plan, node_log, discovery_timeout)
-        print(f"mapval demo: validator node up (pid {node_proc.pid}); replaying {sample.bag} at {plan.rate:g}x",
-              file=stream, flush=True)
-        replay_proc = subprocess.Popen(replay_command(plan, discovery_timeout), stdout=replay_log.open("w"),
-                                       stderr=subprocess.STDOUT, env=env)
+        print(
+            f"mapval demo: validator node up (pid {node_proc.pid}); replaying {sample.bag} at {plan.rate:g}x",
+            file=stream,
+            flush=True,
+        )
+        replay_proc = subprocess.Popen(
+            replay_command(plan, discovery_timeout), stdout=replay_log.open("w"), stderr=subprocess.STDOUT, env=env
+        )
         _watch(node, record, node_proc, replay_proc, stream)
         record.summary.overlays_written = overlays.written
     finally:

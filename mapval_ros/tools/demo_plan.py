@@ -6,6 +6,7 @@ bags/README.md says). :func:`prepare` checks the bag, its topics and the map;
 frames are named by their index in the bag (the order of the segmentation
 messages) beside their header stamp. No ROS here: the bag is read with rosbags.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -67,8 +68,12 @@ def sample_at(bag: Path, map_file: Path | None = None) -> Sample:
         raise DemoError(f"{bag} is not a rosbag2 bag (no metadata.yaml)")
     if map_file is not None:
         return Sample(bag, map_file, _params_of(bag))
-    maps = [p for folder in (bag, bag.parent) for p in sorted(folder.iterdir())
-            if p.is_file() and p.name.endswith((".osm", ".osm.pbf", ".sqlite"))]
+    maps = [
+        p
+        for folder in (bag, bag.parent)
+        for p in sorted(folder.iterdir())
+        if p.is_file() and p.name.endswith((".osm", ".osm.pbf", ".sqlite"))
+    ]
     if not maps:
         raise DemoError(f"no map (.osm, .osm.pbf, .sqlite) in or beside {bag}; pass --map")
     return Sample(bag, maps[0], _params_of(bag))
@@ -123,8 +128,10 @@ def frame_stamps(bag: Path, topic: str) -> tuple[str, ...]:
     try:
         with Reader(bag) as reader:
             connections = [c for c in reader.connections if c.topic == topic]
-            return tuple(stamp_key(TYPESTORE.deserialize_cdr(data, conn.msgtype).header.stamp)
-                         for conn, _, data in reader.messages(connections=connections))
+            return tuple(
+                stamp_key(TYPESTORE.deserialize_cdr(data, conn.msgtype).header.stamp)
+                for conn, _, data in reader.messages(connections=connections)
+            )
     except (ReaderError, OSError) as exc:
         raise DemoError(f"cannot read {bag}: {exc}") from None
 

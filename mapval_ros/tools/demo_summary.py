@@ -4,6 +4,7 @@ The validator's status message lists one ``"<meaning>: ..."`` part per raised
 alarm (:mod:`mapval_ros.runtime.alarms`); comparing each validated frame's list
 with the previous one's gives the alarms raised and cleared, and at which frame.
 """
+
 from __future__ import annotations
 
 import json
@@ -21,8 +22,11 @@ from .demo_plan import DemoPlan
 
 #: One raised alarm in a validation status's message ("false-positive road: IoS 0.78 < 0.85", parts joined by
 #: "; "): its meaning, the metric and value against the threshold of its level (WARN's, or ERROR's, lower).
-_ALARM_PART = re.compile(r"(?P<meaning>{}): (?P<text>(?P<label>\S+) \S+ (?:<|>=) (?P<threshold>[0-9.]+))".format(
-    "|".join(re.escape(a.meaning) for a in default_alarms())))
+_ALARM_PART = re.compile(
+    r"(?P<meaning>{}): (?P<text>(?P<label>\S+) \S+ (?:<|>=) (?P<threshold>[0-9.]+))".format(
+        "|".join(re.escape(a.meaning) for a in default_alarms())
+    )
+)
 
 
 @dataclass
@@ -87,8 +91,13 @@ class DemoRecord:
             return
         summary = self.summary
         frame = self.plan.frame_of(stamp)
-        self.frames[stamp] = {"frame": frame, "stamp": stamp, "level": level.name, "message": message,
-                              **{k: float(values[k]) for k in METRIC_KEYS if k in values}}
+        self.frames[stamp] = {
+            "frame": frame,
+            "stamp": stamp,
+            "level": level.name,
+            "message": message,
+            **{k: float(values[k]) for k in METRIC_KEYS if k in values},
+        }
         summary.frames_processed = int(values["frames_processed"])
         summary.frames_validated = int(values["frames_validated"])
         summary.frames_dropped = int(values["frames_dropped"])
@@ -101,8 +110,9 @@ class DemoRecord:
             before = self._active.get(meaning)
             # new, or now at the lower (ERROR) threshold: raised; back at WARN's is ERROR clearing
             if before is None or float(part["threshold"]) < float(before["threshold"]):
-                summary.raised.append({"alarm": meaning, "metric": part["label"], "frame": frame, "stamp": stamp,
-                                       "message": part["text"]})
+                summary.raised.append(
+                    {"alarm": meaning, "metric": part["label"], "frame": frame, "stamp": stamp, "message": part["text"]}
+                )
         for meaning in [m for m in self._active if m not in active]:
             summary.alarms_cleared += 1
             summary.cleared.append({"alarm": meaning, "frame": frame, "stamp": stamp})

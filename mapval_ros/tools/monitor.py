@@ -7,6 +7,7 @@ anywhere else (a pipe, a log, CI) it prints one plain line per status whenever
 its level or message changes, and at most every ``line_every_s`` seconds
 otherwise, so logs stay readable.
 """
+
 from __future__ import annotations
 
 import math
@@ -23,11 +24,25 @@ from ..runtime.frame import METRIC_KEYS
 _COLOURS = {Level.OK: "\033[32m", Level.WARN: "\033[33m", Level.ERROR: "\033[1;31m", Level.STALE: "\033[90m"}
 _RESET = "\033[0m"
 #: Keys shown first, in this order, when a status has them.
-_PRIMARY = METRIC_KEYS + ("pose_age_s", "processing_ms", "latency_ms", "frames_validated", "frames_dropped",
-                          "alarms_raised")
-_SHORT = {"fp_area_m2": "fp m²", "fn_area_m2": "fn m²", "visible_area_m2": "visible m²", "pose_age_s": "pose age s",
-          "processing_ms": "proc ms", "latency_ms": "latency ms", "frames_validated": "validated",
-          "frames_dropped": "dropped", "alarms_raised": "alarms"}
+_PRIMARY = METRIC_KEYS + (
+    "pose_age_s",
+    "processing_ms",
+    "latency_ms",
+    "frames_validated",
+    "frames_dropped",
+    "alarms_raised",
+)
+_SHORT = {
+    "fp_area_m2": "fp m²",
+    "fn_area_m2": "fn m²",
+    "visible_area_m2": "visible m²",
+    "pose_age_s": "pose age s",
+    "processing_ms": "proc ms",
+    "latency_ms": "latency ms",
+    "frames_validated": "validated",
+    "frames_dropped": "dropped",
+    "alarms_raised": "alarms",
+}
 
 
 def level_of(value: bytes | int) -> Level:
@@ -67,8 +82,15 @@ class DiagnosticsView:
         for status in array.status:
             if self.prefix and not status.name.startswith(self.prefix):
                 continue
-            entry = StatusEntry(status.name, level_of(status.level), status.message, status.hardware_id,
-                                {kv.key: kv.value for kv in status.values}, stamp, now)
+            entry = StatusEntry(
+                status.name,
+                level_of(status.level),
+                status.message,
+                status.hardware_id,
+                {kv.key: kv.value for kv in status.values},
+                stamp,
+                now,
+            )
             self.entries[entry.name] = entry
             changed.append(entry)
         return changed
@@ -88,8 +110,12 @@ class DiagnosticsView:
         out = []
         for entry in entries:
             last = self._last_line.get(entry.name)
-            if (last is None or last[0] != entry.level or last[1] != entry.message
-                    or entry.received - last[2] >= self.line_every_s):
+            if (
+                last is None
+                or last[0] != entry.level
+                or last[1] != entry.message
+                or entry.received - last[2] >= self.line_every_s
+            ):
                 self._last_line[entry.name] = (entry.level, entry.message, entry.received)
                 out.append(self.line(entry))
         return out
@@ -97,8 +123,7 @@ class DiagnosticsView:
     # -- full screen (TTY) -----------------------------------------------------------------------
     def render(self, colour: bool = True, width: int = 100) -> str:
         now = time.monotonic()
-        head = (f"mapval monitor  {self.topic}  {self.arrays} arrays  {self.rate_hz():.1f} Hz  "
-                f"(Ctrl-C to quit)")
+        head = f"mapval monitor  {self.topic}  {self.arrays} arrays  {self.rate_hz():.1f} Hz  (Ctrl-C to quit)"
         rows = [head, "=" * min(width, len(head))]
         if not self.entries:
             rows.append(f"waiting for diagnostics on {self.topic} ...")
@@ -114,14 +139,21 @@ class DiagnosticsView:
             column = max((len(c) for c in cells), default=0) + 2
             per_row = max(1, (width - 6) // max(column, 1))
             for i in range(0, len(cells), per_row):
-                rows.append("      " + "".join(c.ljust(column) for c in cells[i:i + per_row]).rstrip())
+                rows.append("      " + "".join(c.ljust(column) for c in cells[i : i + per_row]).rstrip())
             rows.append("")
         return "\n".join(rows)
 
 
-def run_monitor(node, topic: str = "/diagnostics", prefix: str = "", duration: float = math.inf, once: bool = False,
-                stream: IO[str] | None = None, on_array: Callable | None = None,
-                stop: Callable[[], bool] | None = None) -> DiagnosticsView:
+def run_monitor(
+    node,
+    topic: str = "/diagnostics",
+    prefix: str = "",
+    duration: float = math.inf,
+    once: bool = False,
+    stream: IO[str] | None = None,
+    on_array: Callable | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> DiagnosticsView:
     """Subscribe to ``topic`` and show it until ``duration`` s, the first array (``once``), ``stop()`` or Ctrl-C.
 
     ``node`` is the caller's node to subscribe with and spin (the demo adds its own subscriptions

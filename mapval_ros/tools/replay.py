@@ -22,6 +22,7 @@ QoS: each topic is offered with the profile recorded in the bag (so
 ``/tf_static`` stays transient local); ``qos`` overrides the reliability.
 rclpy is imported when playing starts, so the ``mapval`` command works without it.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -98,11 +99,12 @@ def _qos_profile(recorded: RecordedQos, override: str | None):
     """The rclpy QoS profile of a recorded topic."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL if recorded.keep_all else HistoryPolicy.KEEP_LAST,
-                         depth=recorded.depth,
-                         reliability=ReliabilityPolicy.RELIABLE if recorded.reliable else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if recorded.transient_local
-                         else DurabilityPolicy.VOLATILE)
+    profile = QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if recorded.keep_all else HistoryPolicy.KEEP_LAST,
+        depth=recorded.depth,
+        reliability=ReliabilityPolicy.RELIABLE if recorded.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if recorded.transient_local else DurabilityPolicy.VOLATILE,
+    )
     if override == "reliable":
         profile.reliability = ReliabilityPolicy.RELIABLE
     elif override == "best_effort":
@@ -117,8 +119,9 @@ class ReplayReport:
     loops: int = 0
 
 
-def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: None,
-           progress: bool = True) -> ReplayReport:
+def replay(
+    options: ReplayOptions, warn: Callable[[str], None] = lambda text: None, progress: bool = True
+) -> ReplayReport:
     """Play ``options.bag``; returns what was published. Ctrl-C stops it cleanly (KeyboardInterrupt propagates)."""
     import rclpy
     from rclpy.duration import Duration
@@ -145,15 +148,18 @@ def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: No
             report.published.setdefault(topic, 0)
         notes = [f"skipping {topic} (message {reason})" for topic, reason in report.skipped_topics.items()]
         if reader.disagreements:
-            notes.append(f"metadata.yaml disagrees with the MCAP files, which are played as they are: "
-                         f"{reader.disagreements}")
+            notes.append(
+                f"metadata.yaml disagrees with the MCAP files, which are played as they are: {reader.disagreements}"
+            )
         if notes:
             warn("; ".join(notes))
         playable = [c for c in connections if c.topic not in report.skipped_topics]
         if not playable:
             raise ReplayError(f"nothing to play in {options.bag}: {report.skipped_topics}")
-        route = {c: (publishers[(options.remap.get(c.topic, c.topic), c.msgtype)],
-                     options.remap.get(c.topic, c.topic)) for c in playable}
+        route = {
+            c: (publishers[(options.remap.get(c.topic, c.topic), c.msgtype)], options.remap.get(c.topic, c.topic))
+            for c in playable
+        }
         clock = _clock_publisher(node) if options.clock else None
         if options.wait_for_subscribers:
             _wait_for_subscribers(list(publishers.items()), options)
@@ -170,9 +176,11 @@ def replay(options: ReplayOptions, warn: Callable[[str], None] = lambda text: No
         finally:
             damage = reader.damage
             if damage.chunks:
-                warn(f"skipped {damage.chunks} damaged chunk(s) of {options.bag}"
-                     + (f" ({', '.join(sorted(damage.topics))})" if damage.topics else "")
-                     + f": their messages were not published; the first: {damage.first_reason}")
+                warn(
+                    f"skipped {damage.chunks} damaged chunk(s) of {options.bag}"
+                    + (f" ({', '.join(sorted(damage.topics))})" if damage.topics else "")
+                    + f": their messages were not published; the first: {damage.first_reason}"
+                )
         return report
     finally:
         shut_down(node)
@@ -184,8 +192,9 @@ def _select(reader: BagReader, options: ReplayOptions) -> list[Connection]:
         present = {c.topic for c in connections}
         unknown = [t for t in options.topics if t not in present]
         if unknown:
-            raise ReplayError(f"topic(s) {', '.join(unknown)} not in {options.bag} "
-                              f"(present: {', '.join(sorted(present))})")
+            raise ReplayError(
+                f"topic(s) {', '.join(unknown)} not in {options.bag} (present: {', '.join(sorted(present))})"
+            )
         connections = [c for c in connections if c.topic in options.topics]
     return connections
 
@@ -213,13 +222,23 @@ def _wait_for_subscribers(publishers: list, options: ReplayOptions) -> None:
         if not short:
             return
         if time.monotonic() > deadline:
-            raise ReplayError(f"no {options.wait_for_subscribers} subscriber(s) within {options.wait_timeout:g} s "
-                              f"on {', '.join(short)}")
+            raise ReplayError(
+                f"no {options.wait_for_subscribers} subscriber(s) within {options.wait_timeout:g} s "
+                f"on {', '.join(short)}"
+            )
         time.sleep(0.02)
 
 
-def _play_once(reader: BagReader, connections: list[Connection], route: dict, start_ns: int, options: ReplayOptions,
-               clock: Callable[[int], None] | None, report: ReplayReport, total: int | None) -> None:
+def _play_once(
+    reader: BagReader,
+    connections: list[Connection],
+    route: dict,
+    start_ns: int,
+    options: ReplayOptions,
+    clock: Callable[[int], None] | None,
+    report: ReplayReport,
+    total: int | None,
+) -> None:
     bar = Progress(total, label=f"replay {options.bag.name}", unit="msgs") if total is not None else None
     wall0 = time.monotonic()
     # Wall time wall0 is the first message's bag time, not the start time: a damaged summary's start time

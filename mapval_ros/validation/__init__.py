@@ -6,6 +6,7 @@ map at the vehicle's pose and scores the overlay (:mod:`.metrics`), drawing
 overlays when asked (:mod:`.overlay`, colours in :mod:`.palette`). The Cityscapes
 label table and its encodings are :mod:`.labels`; a region of interest is a :class:`Roi`.
 """
+
 from .bev import BevGrid
 from .camera import CameraModel
 from .roi import Roi

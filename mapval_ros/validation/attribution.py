@@ -28,6 +28,7 @@ Per frame, only when the frame has error cells:
   copy; there, the nearest road and the distance limit are right to about one
   coarse cell.
 """
+
 from __future__ import annotations
 
 import math
@@ -184,23 +185,27 @@ class RoadAttributor:
         """
         roads = tile.query(grid_footprint(self.outer, x, y, yaw))
         if len(roads) > _MAX_ROADS:
-            raise ValueError(f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} "
-                             "the road raster holds")
+            raise ValueError(
+                f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds"
+            )
         return RoadsAround(x, y, yaw, roads, road_rings(tile.polygons[roads]))
 
-    def attribute(self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray,
-                  positions: bool = False) -> Attribution:
+    def attribute(
+        self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray, positions: bool = False
+    ) -> Attribution:
         """The roads of ``tile`` that the FP and FN cells (bool, grid shape) of a frame at ``pose`` belong to;
         with ``positions`` also where each road's error cells are (``RoadError.fp_at``/``fn_at``, for an overlay)."""
         x, y = (float(v) for v in tile.to_local(pose.lat, pose.lon))
         return self.attribute_around(tile, self.around(tile, x, y, pose.yaw), fp, fn, positions)
 
-    def attribute_around(self, tile: MapTile, around: RoadsAround, fp: np.ndarray, fn: np.ndarray,
-                         positions: bool = False) -> Attribution:
+    def attribute_around(
+        self, tile: MapTile, around: RoadsAround, fp: np.ndarray, fn: np.ndarray, positions: bool = False
+    ) -> Attribution:
         """As :meth:`attribute`, with the roads around the pose already looked up (:meth:`around`)."""
         if fp.shape != self.grid.shape or fn.shape != self.grid.shape:
-            raise ValueError(f"FP and FN masks must have the grid's shape {self.grid.shape}, "
-                             f"got {fp.shape}, {fn.shape}")
+            raise ValueError(
+                f"FP and FN masks must have the grid's shape {self.grid.shape}, got {fp.shape}, {fn.shape}"
+            )
         fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
         if len(fp_cells) == 0 and len(fn_cells) == 0:
             return Attribution.empty()
@@ -271,8 +276,16 @@ class RoadAttributor:
             cv2.copyTo(front, cv2.compare(grown, 0, cv2.CMP_EQ), grown)
         return grown
 
-    def _summary(self, tile: MapTile, order: np.ndarray, fp_cells: np.ndarray, fp_road: np.ndarray,
-                 fn_cells: np.ndarray, fn_road: np.ndarray, positions: bool) -> Attribution:
+    def _summary(
+        self,
+        tile: MapTile,
+        order: np.ndarray,
+        fp_cells: np.ndarray,
+        fp_road: np.ndarray,
+        fn_cells: np.ndarray,
+        fn_road: np.ndarray,
+        positions: bool,
+    ) -> Attribution:
         """Cell counts (and mean positions) per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
         n, cols = len(order), self.grid.cols
         fp = _per_road(fp_cells, fp_road, n, cols, positions)
@@ -284,12 +297,24 @@ class RoadAttributor:
                 for j, column in enumerate((*fp, *fn), start=1):
                     way[j] += column[k]
         area = self.grid.cell_area
-        out = [RoadError(way, str(tile.names[road]), str(tile.highway[road]), p * area, q * area,
-                         _mean(p, p_row, p_col) if positions else None, _mean(q, q_row, q_col) if positions else None)
-               for way, (road, p, p_row, p_col, q, q_row, q_col) in ways.items()]
+        out = [
+            RoadError(
+                way,
+                str(tile.names[road]),
+                str(tile.highway[road]),
+                p * area,
+                q * area,
+                _mean(p, p_row, p_col) if positions else None,
+                _mean(q, q_row, q_col) if positions else None,
+            )
+            for way, (road, p, p_row, p_col, q, q_row, q_col) in ways.items()
+        ]
         if fp[0][0]:
-            out.append(RoadError(None, "", "", fp[0][0] * area, 0.0,
-                                 _mean(fp[0][0], fp[1][0], fp[2][0]) if positions else None))
+            out.append(
+                RoadError(
+                    None, "", "", fp[0][0] * area, 0.0, _mean(fp[0][0], fp[1][0], fp[2][0]) if positions else None
+                )
+            )
         out.sort(key=lambda r: (-r.total_m2, r.way_id is None, r.way_id or 0))
         return Attribution(tuple(out))
 

@@ -11,6 +11,7 @@ Cityscapes camera (1.2 m high, fy ≈ 2265 px, pitch ≈ 0.04) first sees the gr
 6 m ahead of the rear axle; at 40 m one image row spans 0.53 m of ground, about
 the uncertainty of an OSM road width, and the image is ±17.8 m wide there.
 """
+
 from __future__ import annotations
 
 import math
@@ -97,8 +98,14 @@ class BevGrid:
 
     def corners(self) -> np.ndarray:
         """The grid's outline in the vehicle frame, (4, 2): near-left, far-left, far-right, near-right."""
-        return np.array([[self.x_min, self.half_width], [self.x_max, self.half_width],
-                         [self.x_max, -self.half_width], [self.x_min, -self.half_width]])
+        return np.array(
+            [
+                [self.x_min, self.half_width],
+                [self.x_max, self.half_width],
+                [self.x_max, -self.half_width],
+                [self.x_min, -self.half_width],
+            ]
+        )
 
 
 class BevWarp:
@@ -110,8 +117,9 @@ class BevWarp:
     with fixed-point maps.
     """
 
-    def __init__(self, camera: CameraModel, image_size: tuple[int, int], grid: BevGrid | None = None,
-                 roi: Roi | None = None) -> None:
+    def __init__(
+        self, camera: CameraModel, image_size: tuple[int, int], grid: BevGrid | None = None, roi: Roi | None = None
+    ) -> None:
         width, height = (int(s) for s in image_size)
         if camera.image_size != (width, height):
             camera = camera.scaled(width, height)
@@ -136,10 +144,19 @@ class BevWarp:
     def warp(self, labels: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """A label image (H×W, ``image_size``) → labels per grid cell (``grid.shape``, same dtype)."""
         if labels.shape[:2] != (self.image_size[1], self.image_size[0]):
-            raise DatasetError(f"label image is {labels.shape[1]}×{labels.shape[0]}, the warp was built for "
-                               f"{self.image_size[0]}×{self.image_size[1]}")
-        return cv2.remap(np.ascontiguousarray(labels), self._map, None, cv2.INTER_NEAREST, dst=out,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=OUTSIDE_LABEL)
+            raise DatasetError(
+                f"label image is {labels.shape[1]}×{labels.shape[0]}, the warp was built for "
+                f"{self.image_size[0]}×{self.image_size[1]}"
+            )
+        return cv2.remap(
+            np.ascontiguousarray(labels),
+            self._map,
+            None,
+            cv2.INTER_NEAREST,
+            dst=out,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=OUTSIDE_LABEL,
+        )
 
     @cached_property
     def image_to_grid(self) -> np.ndarray:
@@ -158,8 +175,9 @@ class BevWarp:
             x, y, down = self.camera.ground_points(uu, vv)
             col, row = self.grid.to_pixel(np.where(down, x, np.nan), np.where(down, y, np.nan))
             with np.errstate(invalid="ignore"):
-                inside = (down & (col >= -0.5) & (col < self.grid.cols - 0.5)
-                          & (row >= -0.5) & (row < self.grid.rows - 0.5))
+                inside = (
+                    down & (col >= -0.5) & (col < self.grid.cols - 0.5) & (row >= -0.5) & (row < self.grid.rows - 0.5)
+                )
             if self.roi_mask is not None:
                 inside &= self.roi_mask[rows]
             map_x[rows][inside] = col[inside]
@@ -169,5 +187,12 @@ class BevWarp:
 
     def to_image(self, grid_values: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Per-cell values (``grid.shape``) → per-pixel values in the camera image (0 off the grid)."""
-        return cv2.remap(grid_values, self.image_to_grid, None, cv2.INTER_NEAREST, dst=out,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        return cv2.remap(
+            grid_values,
+            self.image_to_grid,
+            None,
+            cv2.INTER_NEAREST,
+            dst=out,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )

@@ -8,6 +8,7 @@ projects as c = Rᵀ(p − t), u = u0 − fx·c_y/c_x, v = v0 − fy·c_z/c_x. P
 has its centre at u = i, v = j (OpenCV's convention), so the image spans
 [−0.5, W − 0.5) × [−0.5, H − 0.5).
 """
+
 from __future__ import annotations
 
 import json
@@ -31,8 +32,14 @@ EXAMPLE_CALIBRATION: dict[str, dict[str, float]] = {
 _EXTRINSIC = ("pitch", "roll", "yaw", "x", "y", "z")
 _INTRINSIC = ("fx", "fy", "u0", "v0")
 #: Where a camera on a vehicle can be (vehicle frame, metres and radians); the node's parameter ranges are these.
-MOUNT_LIMITS = {"x": (-10.0, 10.0), "y": (-5.0, 5.0), "z": (0.0, 10.0), "roll": (-math.pi, math.pi),
-                "pitch": (-math.pi / 2, math.pi / 2), "yaw": (-math.pi, math.pi)}
+MOUNT_LIMITS = {
+    "x": (-10.0, 10.0),
+    "y": (-5.0, 5.0),
+    "z": (0.0, 10.0),
+    "roll": (-math.pi, math.pi),
+    "pitch": (-math.pi / 2, math.pi / 2),
+    "yaw": (-math.pi, math.pi),
+}
 #: Field of view (degrees, each axis) a rectified pinhole camera can have: beyond it the focal
 #: lengths belong to another image size or are corrupt (fx 1e308 sees 0°, and every pixel one spot).
 FOV_LIMITS_DEG = (5.0, 170.0)
@@ -91,37 +98,51 @@ class CameraModel:
             raise CalibrationError(f"focal lengths must be positive, got fx {self.fx}, fy {self.fy}")
         if self.z <= 0:
             raise CalibrationError(f"camera height z = {self.z} m: the camera must be above the ground")
-        outside = [f"{name} {getattr(self, name):g}" for name, (lo, hi) in MOUNT_LIMITS.items()
-                   if not lo <= getattr(self, name) <= hi]
+        outside = [
+            f"{name} {getattr(self, name):g}"
+            for name, (lo, hi) in MOUNT_LIMITS.items()
+            if not lo <= getattr(self, name) <= hi
+        ]
         if outside:
-            raise CalibrationError(f"camera mounting outside what a vehicle carries ({', '.join(outside)}; limits "
-                                   + ", ".join(f"{n} {lo:g}..{hi:g}" for n, (lo, hi) in MOUNT_LIMITS.items()) + ")")
+            raise CalibrationError(
+                f"camera mounting outside what a vehicle carries ({', '.join(outside)}; limits "
+                + ", ".join(f"{n} {lo:g}..{hi:g}" for n, (lo, hi) in MOUNT_LIMITS.items())
+                + ")"
+            )
         if self.baseline is not None and not 0.0 < self.baseline <= MOUNT_LIMITS["x"][1]:
-            raise CalibrationError(f"stereo baseline {self.baseline:g} m is not a camera pair on a vehicle "
-                                   f"(0 < baseline ≤ {MOUNT_LIMITS['x'][1]:g} m)")
+            raise CalibrationError(
+                f"stereo baseline {self.baseline:g} m is not a camera pair on a vehicle "
+                f"(0 < baseline ≤ {MOUNT_LIMITS['x'][1]:g} m)"
+            )
         fov = self.field_of_view_deg
         lo, hi = FOV_LIMITS_DEG
         if not all(lo <= f <= hi for f in fov):
-            raise CalibrationError(f"field of view {fov[0]:.3g}° × {fov[1]:.3g}° (fx {self.fx:g}, fy {self.fy:g} on "
-                                   f"{self.width}×{self.height}) is outside {lo:g}–{hi:g}°: intrinsics of another image "
-                                   "size, or corrupt")
+            raise CalibrationError(
+                f"field of view {fov[0]:.3g}° × {fov[1]:.3g}° (fx {self.fx:g}, fy {self.fy:g} on "
+                f"{self.width}×{self.height}) is outside {lo:g}–{hi:g}°: intrinsics of another image "
+                "size, or corrupt"
+            )
         # The principal point of a rectified camera lies near the image centre; half an
         # image outside means the intrinsics belong to another image size.
-        if not (-0.5 * self.width <= self.u0 <= 1.5 * self.width
-                and -0.5 * self.height <= self.v0 <= 1.5 * self.height):
+        if not (
+            -0.5 * self.width <= self.u0 <= 1.5 * self.width and -0.5 * self.height <= self.v0 <= 1.5 * self.height
+        ):
             raise CalibrationError(
                 f"principal point ({self.u0}, {self.v0}) is far outside the {self.width}×{self.height} image "
-                "(intrinsics for another image size?)")
+                "(intrinsics for another image size?)"
+            )
         bottom = np.array([-0.5, 0.5 * (self.width - 1), self.width - 0.5])
         _, _, valid = self.ground_points(bottom, np.full(3, self.height - 0.5))
         if not valid.any():
             raise CalibrationError(
                 f"the camera sees no ground (pitch {self.pitch:.3f} rad, roll {self.roll:.3f} rad): "
-                "it looks away from the ground plane")
+                "it looks away from the ground plane"
+            )
 
     @classmethod
-    def from_json(cls, source: str | Path | dict[str, Any], image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
-                  ) -> CameraModel:
+    def from_json(
+        cls, source: str | Path | dict[str, Any], image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
+    ) -> CameraModel:
         """From a Cityscapes ``*_camera.json`` (path or parsed dict) for images of ``image_size`` (w, h)."""
         if isinstance(source, dict):
             data, where = source, "camera calibration"
@@ -139,8 +160,9 @@ class CameraModel:
         except KeyError as exc:
             raise CalibrationError(f"{where}: missing calibration field {exc}") from None
         except (TypeError, AttributeError):
-            raise CalibrationError(f"{where}: expected the objects extrinsic and intrinsic of a Cityscapes "
-                                   "camera JSON") from None
+            raise CalibrationError(
+                f"{where}: expected the objects extrinsic and intrinsic of a Cityscapes camera JSON"
+            ) from None
         if baseline is not None:
             raw["baseline"] = baseline
         text = [f"{name} {value!r}" for name, value in raw.items() if not _is_number(value)]
@@ -148,16 +170,17 @@ class CameraModel:
             raise CalibrationError(f"{where}: calibration value is not a number ({', '.join(text)})")
         values = {name: float(value) for name, value in raw.items() if name != "baseline"}
         width, height = (int(s) for s in image_size)
-        return cls(width=width, height=height,
-                   baseline=None if baseline is None else float(baseline), **values)
+        return cls(width=width, height=height, baseline=None if baseline is None else float(baseline), **values)
 
     def to_json_dict(self) -> dict[str, dict[str, float]]:
         """The Cityscapes camera JSON layout (for the calibration's own image size)."""
         extrinsic = {name: getattr(self, name) for name in _EXTRINSIC}
         if self.baseline is not None:
             extrinsic["baseline"] = self.baseline
-        return {"extrinsic": dict(sorted(extrinsic.items())),
-                "intrinsic": {name: getattr(self, name) for name in _INTRINSIC}}
+        return {
+            "extrinsic": dict(sorted(extrinsic.items())),
+            "intrinsic": {name: getattr(self, name) for name in _INTRINSIC},
+        }
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -166,8 +189,10 @@ class CameraModel:
     @property
     def field_of_view_deg(self) -> tuple[float, float]:
         """Horizontal and vertical angle the image spans, degrees (the principal point need not be central)."""
+
         def span(f: float, c: float, size: int) -> float:
             return math.degrees(math.atan((c + 0.5) / f) + math.atan((size - 0.5 - c) / f))
+
         return span(self.fx, self.u0, self.width), span(self.fy, self.v0, self.height)
 
     @property
@@ -184,10 +209,21 @@ class CameraModel:
         With pixel centres at integer coordinates a resize maps u to (u + 0.5)·s − 0.5.
         """
         sx, sy = width / self.width, height / self.height
-        return CameraModel(fx=self.fx * sx, fy=self.fy * sy, u0=(self.u0 + 0.5) * sx - 0.5,
-                           v0=(self.v0 + 0.5) * sy - 0.5, x=self.x, y=self.y, z=self.z, yaw=self.yaw,
-                           pitch=self.pitch, roll=self.roll, width=int(width), height=int(height),
-                           baseline=self.baseline)
+        return CameraModel(
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            u0=(self.u0 + 0.5) * sx - 0.5,
+            v0=(self.v0 + 0.5) * sy - 0.5,
+            x=self.x,
+            y=self.y,
+            z=self.z,
+            yaw=self.yaw,
+            pitch=self.pitch,
+            roll=self.roll,
+            width=int(width),
+            height=int(height),
+            baseline=self.baseline,
+        )
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vehicle-frame points (N, 3) → pixel (u, v) and ``valid`` (in front and inside the image)."""

@@ -12,6 +12,7 @@ Two steps, so the localization search can reuse the first for many poses:
 :func:`road_rings` flattens polygons into edge arrays once (local metres);
 :meth:`FovRasterizer.rasterize_rings` rasterises them at a pose with numpy only.
 """
+
 from __future__ import annotations
 
 import math
@@ -85,8 +86,7 @@ def grid_footprint(grid: BevGrid, x: float, y: float, yaw: float) -> shapely.Pol
     """``grid``'s outline in local metres for a vehicle at (x, y) with ``yaw``."""
     c, s = math.cos(yaw), math.sin(yaw)
     corners = grid.corners()
-    local = np.stack([x + c * corners[:, 0] - s * corners[:, 1],
-                      y + s * corners[:, 0] + c * corners[:, 1]], axis=1)
+    local = np.stack([x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]], axis=1)
     return shapely.Polygon(local)
 
 
@@ -100,8 +100,7 @@ def scanline_crossings(grid: BevGrid, rings: RoadRings, x: float, y: float, yaw:
     c, s = math.cos(yaw), math.sin(yaw)
     inv = 1.0 / grid.cell
     a = np.array([[s * inv, -c * inv], [-c * inv, -s * inv]])  # rows: d col, d row per (dx, dy)
-    b = np.array([grid.half_width * inv - 0.5 - (s * x - c * y) * inv,
-                  grid.x_max * inv - 0.5 + (c * x + s * y) * inv])
+    b = np.array([grid.half_width * inv - 0.5 - (s * x - c * y) * inv, grid.x_max * inv - 0.5 + (c * x + s * y) * inv])
     p0 = rings.start @ a.T + b
     p1 = rings.end @ a.T + b
     r0, r1 = p0[:, 1], p1[:, 1]
@@ -147,14 +146,16 @@ class FovRasterizer:
         px, py = tile.to_local(pose.lat, pose.lon)
         return self.rasterize_local(tile, float(px), float(py), pose.yaw, out)
 
-    def rasterize_local(self, tile: MapTile, x: float, y: float, yaw: float,
-                        out: np.ndarray | None = None) -> np.ndarray:
+    def rasterize_local(
+        self, tile: MapTile, x: float, y: float, yaw: float, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """As :meth:`rasterize` with the pose in the tile's local metres."""
         polygons = tile.polygons_in(self.footprint(x, y, yaw))
         return self.rasterize_rings(road_rings(polygons), x, y, yaw, out)
 
-    def rasterize_rings(self, rings: RoadRings, x: float, y: float, yaw: float,
-                        out: np.ndarray | None = None) -> np.ndarray:
+    def rasterize_rings(
+        self, rings: RoadRings, x: float, y: float, yaw: float, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """Scanline fill of ``rings`` at a pose: cell centres with nonzero winding are road."""
         cols = self.grid.cols
         if out is None:

@@ -9,6 +9,7 @@ below are 256 long and index 255 is the license plate.
 The label sets are boolean tables indexed by label id, so a whole image is
 classified with one ``table[image]`` (or ``cv2.LUT``).
 """
+
 from __future__ import annotations
 
 import functools
@@ -111,8 +112,9 @@ ROAD_LABELS = _table(lambda lab: lab.name == "road")
 #: Flat ground: pixels that show the ground plane itself (category ``flat`` plus terrain and ground).
 FLAT_GROUND = _table(lambda lab: lab.category == "flat" or lab.name in ("terrain", "ground"))
 #: Pixels that never show ground and so are outside the evaluation.
-NEVER_GROUND = _table(lambda lab: lab.name in ("unlabeled", "ego vehicle", "rectification border",
-                                               "out of roi", "license plate"))
+NEVER_GROUND = _table(
+    lambda lab: lab.name in ("unlabeled", "ego vehicle", "rectification border", "out of roi", "license plate")
+)
 #: The paper's occluders (Sec. II-A): dynamic objects (vehicles, humans) and vegetation.
 PAPER_OCCLUDERS = _table(lambda lab: lab.category in ("vehicle", "human") or lab.name == "vegetation")
 #: The ground-visibility occluders (default): whatever stands up hides the ground behind it.
@@ -260,8 +262,9 @@ def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | N
     elif encoding in ("color", "color_bgr"):
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise DatasetError(f"colour label image must be H×W×3 uint8, got shape {image.shape} {image.dtype}")
-        bgra = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2BGRA if encoding == "color_bgr"
-                            else cv2.COLOR_RGB2BGRA)
+        bgra = cv2.cvtColor(
+            np.ascontiguousarray(image), cv2.COLOR_BGR2BGRA if encoding == "color_bgr" else cv2.COLOR_RGB2BGRA
+        )
         values = bgra.view("<u4")[..., 0] & 0xFFFFFF
         bad = 1 - np.take(_known_colour(), values)
     else:

@@ -19,6 +19,7 @@ ground says nothing about the ground behind anything standing up (a building
 corner smears over the side street behind it); ``"paper"`` is the paper's list
 (vehicles, humans, vegetation) and turns such smears into false negatives.
 """
+
 from __future__ import annotations
 
 import math
@@ -91,8 +92,16 @@ class Metrics:
         return self.visible_ground_cells * self.cell_area
 
     @classmethod
-    def from_counts(cls, tp: int, fp: int, fn: int, map_cells: int, occluded_map_cells: int,
-                    visible_ground_cells: int, cell_area: float) -> Metrics:
+    def from_counts(
+        cls,
+        tp: int,
+        fp: int,
+        fn: int,
+        map_cells: int,
+        occluded_map_cells: int,
+        visible_ground_cells: int,
+        cell_area: float,
+    ) -> Metrics:
         notes = []
         ios = tp / (tp + fp) if tp + fp else math.nan
         if not tp + fp:
@@ -103,8 +112,19 @@ class Metrics:
         dice = 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else math.nan
         if not tp + fp + fn:
             notes.append("dice undefined: no road in the segmentation or the map")
-        return cls(ios, iom, dice, int(tp), int(fp), int(fn), int(map_cells), int(occluded_map_cells),
-                   int(visible_ground_cells), float(cell_area), "; ".join(notes))
+        return cls(
+            ios,
+            iom,
+            dice,
+            int(tp),
+            int(fp),
+            int(fn),
+            int(map_cells),
+            int(occluded_map_cells),
+            int(visible_ground_cells),
+            float(cell_area),
+            "; ".join(notes),
+        )
 
 
 @dataclass(frozen=True)
@@ -148,8 +168,15 @@ class BevFrame:
         tp = self._count_and(map_road, self.road)
         unoccluded_map = self._count_and(map_road, self.unoccluded)
         occluded_map = self._count_and(map_road, self.occluder)
-        return Metrics.from_counts(tp, self.road_cells - tp, unoccluded_map - tp, unoccluded_map + occluded_map,
-                                   occluded_map, self.visible_ground_cells, self.cell_area)
+        return Metrics.from_counts(
+            tp,
+            self.road_cells - tp,
+            unoccluded_map - tp,
+            unoccluded_map + occluded_map,
+            occluded_map,
+            self.visible_ground_cells,
+            self.cell_area,
+        )
 
     def dice(self, map_road: np.ndarray) -> float:
         """Only dice (the localization's score): two counts; NaN when neither has road."""

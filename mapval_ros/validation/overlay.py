@@ -12,6 +12,7 @@ regions drawn back onto the image pixels that show them, over the RGB image when
 there is one, else over the (washed-out) segmentation colours, with the map
 road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.validation.metrics.metrics_text`).
 """
+
 from __future__ import annotations
 
 import unicodedata
@@ -39,8 +40,7 @@ LABEL_NAMES = {label.id % 256: label.name for label in LABELS}
 #: Roads named on the BEV overlay per error kind, and the least area (m²) worth a name (less is a few edge cells).
 ROAD_LABELS_PER_KIND = 2
 ROAD_LABEL_MIN_M2 = 1.0
-_SPELLED_OUT = str.maketrans({"ß": "ss", "ẞ": "SS", "Ä": "Ae", "Ö": "Oe", "Ü": "Ue",
-                              "ä": "ae", "ö": "oe", "ü": "ue"})
+_SPELLED_OUT = str.maketrans({"ß": "ss", "ẞ": "SS", "Ä": "Ae", "Ö": "Oe", "Ü": "Ue", "ä": "ae", "ö": "oe", "ü": "ue"})
 
 
 def ascii_text(text: str) -> str:
@@ -90,12 +90,28 @@ def legend_labels(labels: np.ndarray, visible: np.ndarray) -> list[int]:
 def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
     """Top strip, dark on light: error, map and unseen keys; the labels' washed-out colours; the metrics."""
     canvas[:LEGEND_HEIGHT] = palette.LEGEND_BACKGROUND
-    _keys(canvas, 5, [(palette.FALSE_POSITIVE, "FP"), (palette.FALSE_NEGATIVE, "FN"),
-                      (palette.MAP_ROAD_KEY, "map road"), (palette.NOT_VISIBLE, "not seen")])
+    _keys(
+        canvas,
+        5,
+        [
+            (palette.FALSE_POSITIVE, "FP"),
+            (palette.FALSE_NEGATIVE, "FN"),
+            (palette.MAP_ROAD_KEY, "map road"),
+            (palette.NOT_VISIBLE, "not seen"),
+        ],
+    )
     _keys(canvas, 23, [(_LIGHT_PALETTE[i], LABEL_NAMES[i]) for i in label_ids])
     if metrics is not None:
-        cv2.putText(canvas, metrics_text(metrics.ios, metrics.iom, metrics.dice), (6, 52), _FONT, 0.4, palette.INK,
-                    1, cv2.LINE_AA)
+        cv2.putText(
+            canvas,
+            metrics_text(metrics.ios, metrics.iom, metrics.dice),
+            (6, 52),
+            _FONT,
+            0.4,
+            palette.INK,
+            1,
+            cv2.LINE_AA,
+        )
 
 
 def _road_labels(body: np.ndarray, attribution: Attribution, scale: int) -> None:
@@ -116,9 +132,16 @@ def _road_labels(body: np.ndarray, attribution: Attribution, scale: int) -> None
             cv2.putText(body, text, (x, y), _FONT, 0.4, palette.INK, 1, cv2.LINE_AA)
 
 
-def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid: BevGrid,
-                visible: np.ndarray, metrics: Metrics | None = None, scale: int = 2,
-                attribution: Attribution | None = None) -> np.ndarray:
+def bev_overlay(
+    frame: BevFrame,
+    map_road: np.ndarray,
+    errors: ErrorMasks,
+    grid: BevGrid,
+    visible: np.ndarray,
+    metrics: Metrics | None = None,
+    scale: int = 2,
+    attribution: Attribution | None = None,
+) -> np.ndarray:
     """The BEV overlay as an RGB image (forward up), ``scale`` screen pixels per cell, legend on top;
     with ``attribution`` the roads the errors are on named over them."""
     cells = _LIGHT_PALETTE[frame.labels]
@@ -131,9 +154,8 @@ def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid:
     cells[errors.fn] = palette.FALSE_NEGATIVE
     rows, cols = grid.shape
     ego_margin = max(12, int(round(min(grid.x_min, 3.0) / grid.cell * scale)))
-    canvas = np.full((LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE,
-                     dtype=np.uint8)
-    body = canvas[LEGEND_HEIGHT:LEGEND_HEIGHT + rows * scale]
+    canvas = np.full((LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE, dtype=np.uint8)
+    body = canvas[LEGEND_HEIGHT : LEGEND_HEIGHT + rows * scale]
     cv2.resize(cells, (cols * scale, rows * scale), dst=body, interpolation=cv2.INTER_NEAREST)
     for mask in (errors.fp, errors.fn):  # a dark edge keeps the error regions apart from similar labels
         if mask.any():
@@ -161,9 +183,16 @@ def bev_overlay(frame: BevFrame, map_road: np.ndarray, errors: ErrorMasks, grid:
     return canvas
 
 
-def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road: np.ndarray,
-                   errors: ErrorMasks, rgb: np.ndarray | None = None, metrics: Metrics | None = None,
-                   map_area: shapely.Geometry | None = None) -> np.ndarray:
+def camera_overlay(
+    warp: BevWarp,
+    frame: BevFrame,
+    labels: np.ndarray,
+    map_road: np.ndarray,
+    errors: ErrorMasks,
+    rgb: np.ndarray | None = None,
+    metrics: Metrics | None = None,
+    map_area: shapely.Geometry | None = None,
+) -> np.ndarray:
     """FP/FN regions drawn back into the camera view (RGB, the size of ``rgb`` or of ``labels``).
 
     A pixel is coloured FP when it shows road and the ground cell it sees is FP, FN
@@ -177,10 +206,14 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
     pixel_codes = warp.to_image(codes)
     shows = cv2.LUT(labels, frame.cell_class.view(np.uint8))  # what each pixel itself shows
     # cv2's stubs lack compare's scalar second operand, which OpenCV takes (and broadcasts) at runtime.
-    fp = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ),  # type: ignore[call-overload]
-                         cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ))  # type: ignore[call-overload]
-    fn = cv2.bitwise_and(cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ),  # type: ignore[call-overload]
-                         cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ))  # type: ignore[call-overload]
+    fp = cv2.bitwise_and(
+        cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ),  # type: ignore[call-overload]
+        cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ),
+    )  # type: ignore[call-overload]
+    fn = cv2.bitwise_and(
+        cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ),  # type: ignore[call-overload]
+        cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ),
+    )  # type: ignore[call-overload]
     if rgb is None:
         out = cv2.LUT(cv2.merge([labels, labels, labels]), _LIGHT_LUT)
     else:
@@ -192,7 +225,7 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
         x, y, w, h = cv2.boundingRect(mask)  # error regions are small: blend only their box
         if w == 0:
             continue
-        box, where = out[y:y + h, x:x + w], mask[y:y + h, x:x + w]
+        box, where = out[y : y + h, x : x + w], mask[y : y + h, x : x + w]
         tinted = cv2.addWeighted(box, 1.0 - palette.ERROR_ALPHA, np.full_like(box, colour), palette.ERROR_ALPHA, 0.0)
         cv2.copyTo(tinted, where, box)
     if warp.roi_mask is not None:  # dim what the ROI leaves out, so nobody reads errors into it
@@ -202,8 +235,15 @@ def camera_overlay(warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road:
         out[outside] = out[outside] // 2
     thickness = max(1, width // 700)
     if map_area is not None and not map_area.is_empty:
-        cv2.polylines(out, _project_outline(warp, map_area, width, height), True, palette.MAP_OUTLINE,
-                      thickness, cv2.LINE_AA, _SHIFT)
+        cv2.polylines(
+            out,
+            _project_outline(warp, map_area, width, height),
+            True,
+            palette.MAP_OUTLINE,
+            thickness,
+            cv2.LINE_AA,
+            _SHIFT,
+        )
     if metrics is not None:
         text = metrics_text(metrics.ios, metrics.iom, metrics.dice)
         size = max(0.4, width / 2048 * 1.2)

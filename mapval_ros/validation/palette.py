@@ -1,4 +1,5 @@
 """Overlay colours, said once (paper, Fig. 2 and 4): RGB tuples; the label palette is ``labels.PALETTE``."""
+
 from __future__ import annotations
 
 import numpy as np

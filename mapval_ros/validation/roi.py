@@ -6,6 +6,7 @@ removes it, and everything else the camera always sees but that is not the scene
 from the evaluation. The ROI is defined once at some image size and resampled to
 the size of each mask (a network may run at 1024×512).
 """
+
 from __future__ import annotations
 
 from pathlib import Path

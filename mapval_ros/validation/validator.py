@@ -6,6 +6,7 @@ labels (C3), rasterise the map at the pose (M3), count (Sec. II-B), name the
 roads the errors are on when asked (:mod:`~mapval_ros.validation.attribution`),
 and draw overlays only when asked (CM1/CM2).
 """
+
 from __future__ import annotations
 
 import math
@@ -72,8 +73,14 @@ class FrameValidator:
     buffers between calls, so one validator serves one thread at a time.
     """
 
-    def __init__(self, camera: CameraModel, image_size: tuple[int, int], grid: BevGrid | None = None,
-                 roi: Roi | None = None, occluders: str = "ground") -> None:
+    def __init__(
+        self,
+        camera: CameraModel,
+        image_size: tuple[int, int],
+        grid: BevGrid | None = None,
+        roi: Roi | None = None,
+        occluders: str = "ground",
+    ) -> None:
         self.grid = grid or BevGrid()
         self.warp = BevWarp(camera, image_size, self.grid, roi)
         self.camera = self.warp.camera
@@ -91,8 +98,9 @@ class FrameValidator:
     def _check(self, labels: np.ndarray) -> None:
         width, height = self.image_size
         if labels.dtype != np.uint8 or labels.shape != (height, width):
-            raise DatasetError(f"labels must be {width}×{height} uint8 labelIds, got shape {labels.shape} "
-                               f"{labels.dtype}")
+            raise DatasetError(
+                f"labels must be {width}×{height} uint8 labelIds, got shape {labels.shape} {labels.dtype}"
+            )
 
     def bev_frame(self, labels: np.ndarray) -> BevFrame:
         """Warp and classify one label image (labelIds): reusable for many map rasters."""
@@ -110,12 +118,18 @@ class FrameValidator:
         area = tile.road_area(footprint)
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
         # local → vehicle: rotate by −yaw about the vehicle position.
-        return shapely.affinity.affine_transform(
-            area, [c, s, -s, c, -(c * px + s * py), s * px - c * py])
+        return shapely.affinity.affine_transform(area, [c, s, -s, c, -(c * px + s * py), s * px - c * py])
 
-    def validate(self, labels: np.ndarray, tile: MapTile, pose: GeoPose, overlay: bool = False,
-                 camera_overlay: bool = False, rgb: np.ndarray | None = None,
-                 attribution: bool = False) -> ValidationResult:
+    def validate(
+        self,
+        labels: np.ndarray,
+        tile: MapTile,
+        pose: GeoPose,
+        overlay: bool = False,
+        camera_overlay: bool = False,
+        rgb: np.ndarray | None = None,
+        attribution: bool = False,
+    ) -> ValidationResult:
         """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked;
         with ``attribution`` the roads the errors are on (the BEV overlay then names them)."""
         t0 = perf_counter()
@@ -131,18 +145,23 @@ class FrameValidator:
         metrics = frame.score(map_road)
         errors = frame.errors(map_road)
         t3 = perf_counter()
-        roads = self.attributor.attribute_around(tile, around, errors.fp, errors.fn, positions=overlay) \
-            if attribution else None
+        roads = (
+            self.attributor.attribute_around(tile, around, errors.fp, errors.fn, positions=overlay)
+            if attribution
+            else None
+        )
         t4 = perf_counter()
         bev_image = cam_image = None
         if overlay:
-            bev_image = overlays.bev_overlay(frame, map_road, errors, self.grid, self.warp.visible, metrics,
-                                             attribution=roads)
+            bev_image = overlays.bev_overlay(
+                frame, map_road, errors, self.grid, self.warp.visible, metrics, attribution=roads
+            )
         if camera_overlay:
             if rgb is not None and (rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8):
                 raise DatasetError(f"camera image must be H×W×3 uint8 RGB, got shape {rgb.shape} {rgb.dtype}")
-            cam_image = overlays.camera_overlay(self.warp, frame, labels, map_road, errors, rgb, metrics,
-                                                self.map_area(tile, pose))
+            cam_image = overlays.camera_overlay(
+                self.warp, frame, labels, map_road, errors, rgb, metrics, self.map_area(tile, pose)
+            )
         t5 = perf_counter()
         timing = Timing(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), 1e3 * (t4 - t3), 1e3 * (t5 - t4))
         return ValidationResult(metrics, frame, map_road, errors, timing, bev_image, cam_image, roads)

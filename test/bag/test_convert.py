@@ -1,4 +1,5 @@
 """mapval convert: Cityscapes-layout frames → per-city MCAP bags, read back with rosbags and with mcap."""
+
 from __future__ import annotations
 
 import json
@@ -46,10 +47,18 @@ def test_bag_reads_back_with_rosbags(dataset: Path, tmp_path: Path) -> None:
     assert summary.frames == 3 and not summary.skipped and not summary.warnings
     bag = read_bag(out / "testcity")
     topics = TopicNames()
-    assert set(bag) == {topics.tf_static, topics.fix, topics.heading, topics.twist, topics.camera_info,
-                        topics.image, topics.ground_truth, topics.prediction}
+    assert set(bag) == {
+        topics.tf_static,
+        topics.fix,
+        topics.heading,
+        topics.twist,
+        topics.camera_info,
+        topics.image,
+        topics.ground_truth,
+        topics.prediction,
+    }
 
-    names = sorted(p.name[:-len("_vehicle.json")] for p in (dataset / "vehicle/train/testcity").iterdir())
+    names = sorted(p.name[: -len("_vehicle.json")] for p in (dataset / "vehicle/train/testcity").iterdir())
     for k, name in enumerate(names):
         expected_ns = START_NS + k * 1_000_000_000
         state = json.loads((dataset / "vehicle/train/testcity" / f"{name}_vehicle.json").read_text())
@@ -59,11 +68,15 @@ def test_bag_reads_back_with_rosbags(dataset: Path, tmp_path: Path) -> None:
         assert fix.status.status == 0 and fix.status.service == 1 and math.isnan(fix.altitude)
         assert fix.position_covariance_type == 1 and fix.position_covariance[0] == 25.0
 
-        labels = cv2.imread(str(dataset / "gtFine/train/testcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED)
+        labels = cv2.imread(
+            str(dataset / "gtFine/train/testcity" / f"{name}_gtFine_labelIds.png"), cv2.IMREAD_UNCHANGED
+        )
         ns, gt = bag[topics.ground_truth][k]
         assert ns == expected_ns and gt.encoding == "mono8" and (gt.width, gt.height) == SIZE
         assert gt.step == SIZE[0] and bytes(gt.data) == labels.tobytes()
-        prediction = cv2.imread(str(dataset / "predictions/testcity" / f"{name}_pred_labelIds.png"), cv2.IMREAD_UNCHANGED)
+        prediction = cv2.imread(
+            str(dataset / "predictions/testcity" / f"{name}_pred_labelIds.png"), cv2.IMREAD_UNCHANGED
+        )
         assert bytes(bag[topics.prediction][k][1].data) == prediction.tobytes()
         rgb = cv2.imread(str(dataset / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png"))[:, :, ::-1]
         image = bag[topics.image][k][1]
@@ -86,9 +99,10 @@ def test_bag_reads_back_with_rosbags(dataset: Path, tmp_path: Path) -> None:
     assert (east.orientation.z, east.orientation.w) == pytest.approx((0.0, 1.0))
     # compass 225° (south-west) is ENU yaw −135°
     assert (south_west.orientation.z, south_west.orientation.w) == pytest.approx(
-        (math.sin(math.radians(-67.5)), math.cos(math.radians(-67.5))))
+        (math.sin(math.radians(-67.5)), math.cos(math.radians(-67.5)))
+    )
     assert north.header.frame_id == "base_link" and north.linear_acceleration_covariance[0] == -1.0
-    assert north.orientation_covariance[8] == pytest.approx(msgs.HEADING_SIGMA_RAD ** 2)
+    assert north.orientation_covariance[8] == pytest.approx(msgs.HEADING_SIGMA_RAD**2)
 
     stamps = [ns for ns, _ in bag[topics.fix]]
     assert stamps == sorted(stamps) and len(set(stamps)) == 3
@@ -157,8 +171,11 @@ def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
     with (bag_dir / "testcity.mcap").open("rb") as handle:
         reader = make_reader(handle, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        decoded = {(ch.topic, m.log_time): bytes(ros.data) for _, ch, m, ros in reader.iter_decoded_messages()
-                   if ch.topic.startswith(("/camera/image", "/segmentation"))}
+        decoded = {
+            (ch.topic, m.log_time): bytes(ros.data)
+            for _, ch, m, ros in reader.iter_decoded_messages()
+            if ch.topic.startswith(("/camera/image", "/segmentation"))
+        }
     assert summary.statistics.message_count == 1 + 2 * 7
     assert summary.statistics.message_start_time == START_NS
     assert summary.statistics.message_end_time == START_NS + 1_000_000_000
@@ -167,8 +184,11 @@ def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
         rgb = cv2.imread(str(files["leftImg8bit"]))[:, :, ::-1]
         labels = cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED)
         prediction = cv2.imread(str(root / "predictions/testcity" / f"{name}_pred_labelIds.png"), cv2.IMREAD_UNCHANGED)
-        for topic, pixels in (("/camera/image_raw", rgb), ("/segmentation/ground_truth", labels),
-                              ("/segmentation/prediction", prediction)):
+        for topic, pixels in (
+            ("/camera/image_raw", rgb),
+            ("/segmentation/ground_truth", labels),
+            ("/segmentation/prediction", prediction),
+        ):
             ns, message = bag[topic][k]
             assert (message.width, message.height) == size
             assert bytes(message.data) == pixels.tobytes() == decoded[(topic, ns)]
@@ -201,7 +221,7 @@ def test_error_during_writing_leaves_no_bag(dataset: Path, tmp_path: Path, monke
 
 
 def test_missing_and_corrupt_files_skip_or_fail(dataset: Path, tmp_path: Path) -> None:
-    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    names = sorted(p.name[: -len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
     (dataset / "leftImg8bit/train/testcity" / f"{names[0]}_leftImg8bit.png").unlink()
     corrupt = dataset / "gtFine/train/testcity" / f"{names[2]}_gtFine_labelIds.png"
     corrupt.write_bytes(b"\x89PNG\r\n\x1a\n not really a PNG")
@@ -230,8 +250,9 @@ def test_one_bag_per_city_and_calibration_disagreement_warns(tmp_path: Path) -> 
     odd_name = "bbb_000001_000019"
     (root / "camera/train/bbb" / f"{odd_name}_camera.json").write_text(json.dumps(odd))
     warnings: list[str] = []
-    summaries = convert(root, ConvertOptions(out=tmp_path / "bags", images="none"), warn=warnings.append,
-                        progress=False)
+    summaries = convert(
+        root, ConvertOptions(out=tmp_path / "bags", images="none"), warn=warnings.append, progress=False
+    )
     assert [(s.city, s.frames) for s in summaries] == [("aaa", 2), ("bbb", 3)]
     assert len(warnings) == 1 and "bbb" in warnings[0] and odd_name in warnings[0]
     params = yaml.safe_load((tmp_path / "bags/bbb/mapval_params.yaml").read_text())
@@ -241,14 +262,14 @@ def test_one_bag_per_city_and_calibration_disagreement_warns(tmp_path: Path) -> 
 
 
 def test_corrected_poses_and_topic_names(dataset: Path, tmp_path: Path) -> None:
-    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    names = sorted(p.name[: -len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
     poses = tmp_path / "poses.csv"
-    poses.write_text("frame,lat,lon,heading_deg,dice\n"
-                     f"{names[0]},49.5,8.5,0.0,0.9\n{names[2]},49.6,8.6,90.0,0.8\n")
+    poses.write_text(f"frame,lat,lon,heading_deg,dice\n{names[0]},49.5,8.5,0.0,0.9\n{names[2]},49.6,8.6,90.0,0.8\n")
     warnings: list[str] = []
     topics = TopicNames().with_overrides({"fix_corrected": "/loc/fix", "image": "/cam/rgb"})
-    convert(dataset, ConvertOptions(out=tmp_path / "bags", poses=poses, topics=topics), warn=warnings.append,
-            progress=False)
+    convert(
+        dataset, ConvertOptions(out=tmp_path / "bags", poses=poses, topics=topics), warn=warnings.append, progress=False
+    )
     bag = read_bag(tmp_path / "bags" / "testcity")
     corrected = [(ns, m.latitude, m.longitude) for ns, m in bag["/loc/fix"]]
     assert corrected == [(START_NS, 49.5, 8.5), (START_NS + 2 * 10**9, 49.6, 8.6)]
@@ -264,13 +285,25 @@ def test_cli_on_a_synthesized_dataset(tmp_path: Path) -> None:
     root, out = tmp_path / "syn", tmp_path / "bags"
 
     def run(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "mapval_ros", *args], capture_output=True, text=True, env=env,
-                              timeout=120)
+        return subprocess.run(
+            [sys.executable, "-m", "mapval_ros", *args], capture_output=True, text=True, env=env, timeout=120
+        )
 
     result = run("synth", "--out", str(root), "--frames", "2", "--size", "256x128")
     assert result.returncode == 0, result.stderr
-    result = run("convert", "--cityscapes", str(root), "--out", str(out), "--predictions", str(root / "predictions"),
-                 "--compress", "zstd", "--rate", "2")
+    result = run(
+        "convert",
+        "--cityscapes",
+        str(root),
+        "--out",
+        str(out),
+        "--predictions",
+        str(root / "predictions"),
+        "--compress",
+        "zstd",
+        "--rate",
+        "2",
+    )
     assert result.returncode == 0, result.stderr
     assert "2 frames" in result.stdout and "/segmentation/prediction: 2 messages" in result.stdout
     [bag_dir] = list(out.iterdir())
@@ -292,25 +325,38 @@ def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_pat
     from mapval_ros.dataset import CityscapesDataset, find_predictions
 
     options = ConvertOptions(out=tmp_path, predictions=dataset / "predictions")
-    plan = plan_city(CityscapesDataset(dataset), "testcity", options, find_predictions(dataset / "predictions"), None,
-                     skip=lambda name, reason: pytest.fail(f"{name} skipped: {reason}"))
+    plan = plan_city(
+        CityscapesDataset(dataset),
+        "testcity",
+        options,
+        find_predictions(dataset / "predictions"),
+        None,
+        skip=lambda name, reason: pytest.fail(f"{name} skipped: {reason}"),
+    )
     job = plan.jobs[0]
     capacity = slots.frame_bytes(job)
     shared = bytearray(capacity + 16)
     monkeypatch.setattr(slots, "_SHARED", memoryview(shared))
     placed = slots.encode_frame_to_slot(job, 16, capacity, {})
-    in_slot = [(key, bytes(shared[start:start + length])) for key, start, length, _ in placed]
+    in_slot = [(key, bytes(shared[start : start + length])) for key, start, length, _ in placed]
     assert all(crc is None for *_, crc in placed)  # small messages: the writer computes their chunk's CRC
     as_bytes = slots.encode_frame_to_slot(job, 0, 100, {})
-    assert [key for key, _ in in_slot] == ["fix", "heading", "twist", "camera_info", "image", "ground_truth",
-                                           "prediction"]
+    assert [key for key, _ in in_slot] == [
+        "fix",
+        "heading",
+        "twist",
+        "camera_info",
+        "image",
+        "ground_truth",
+        "prediction",
+    ]
     assert [(key, bytes(data)) for key, data in as_bytes] == in_slot
     # Placed for uncopied writing: each image where it was asked to start, modulo a block; the same bytes.
     phases = {"image": 4095, "ground_truth": 0, "prediction": 1234}
     aligned = slots.encode_frame_to_slot(job, 16, capacity, phases)
     starts = {key: start for key, start, _, _ in aligned}
     assert {key: starts[key] % DirectFile.BLOCK_BYTES for key in phases} == phases
-    assert [(key, bytes(shared[start:start + length])) for key, start, length, _ in aligned] == in_slot
+    assert [(key, bytes(shared[start : start + length])) for key, start, length, _ in aligned] == in_slot
 
 
 def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, monkeypatch) -> None:
@@ -327,8 +373,11 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
     monkeypatch.setattr(direct_file.DirectFile, "close", counting_close)
     frames = 12
     names = make_dataset(tmp_path / "cs", frames=frames, size=(1024, 512))
-    [summary] = convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "bags", predictions=tmp_path / "cs" / "predictions",
-                                                       workers=2), progress=False)
+    [summary] = convert(
+        tmp_path / "cs",
+        ConvertOptions(out=tmp_path / "bags", predictions=tmp_path / "cs" / "predictions", workers=2),
+        progress=False,
+    )
     assert summary.frames == frames
     bag = read_bag(tmp_path / "bags" / "testcity")
     for name, (_, gt), (_, image) in zip(names, bag["/segmentation/ground_truth"], bag["/camera/image_raw"]):
@@ -343,16 +392,20 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
     assert 0.99 * 6 * per_frame <= total <= frames * per_frame
     # And the file is the one the copying path writes, byte for byte.
     monkeypatch.setattr(direct_file.DirectFile, "write_large", direct_file.DirectFile.write)
-    convert(tmp_path / "cs", ConvertOptions(out=tmp_path / "copied", predictions=tmp_path / "cs" / "predictions",
-                                            workers=2), progress=False)
+    convert(
+        tmp_path / "cs",
+        ConvertOptions(out=tmp_path / "copied", predictions=tmp_path / "cs" / "predictions", workers=2),
+        progress=False,
+    )
     assert uncopied[1] == 0
-    assert ((tmp_path / "copied" / "testcity" / "testcity.mcap").read_bytes()
-            == (tmp_path / "bags" / "testcity" / "testcity.mcap").read_bytes())
+    assert (tmp_path / "copied" / "testcity" / "testcity.mcap").read_bytes() == (
+        tmp_path / "bags" / "testcity" / "testcity.mcap"
+    ).read_bytes()
 
 
 def test_png_images_are_the_datasets_own_bytes_as_compressed_images(dataset: Path, tmp_path: Path) -> None:
     """--images png: CompressedImage on <image topic>/compressed, the PNG file unchanged, format as image_transport's."""
-    names = sorted(p.name[:-len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
+    names = sorted(p.name[: -len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
     [summary] = convert(dataset, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
     assert summary.frames == 3 and summary.messages["/camera/image_raw/compressed"] == 3
     bag = read_bag(tmp_path / "bags" / "testcity")

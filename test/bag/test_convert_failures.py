@@ -4,6 +4,7 @@ Real processes and real signals: the command is started as a user starts it,
 in a session of its own so that a Ctrl-C can go to its whole process group, as
 a terminal sends it (the workers and the forkserver get it too).
 """
+
 from __future__ import annotations
 
 import os
@@ -32,9 +33,14 @@ def big_dataset(tmp_path_factory) -> Path:
 
 
 def _start(root: Path, out: Path, *extra: str, **popen) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root), "--out", str(out),
-                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, **popen)
+    return subprocess.Popen(
+        [sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root), "--out", str(out), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        **popen,
+    )
 
 
 def _wait_for_writing(process: subprocess.Popen, out: Path) -> None:
@@ -79,6 +85,7 @@ def test_ctrl_c_while_starting_is_one_line(big_dataset: Path, tmp_path: Path, de
 
 def test_a_full_disk_is_one_line_exit_1_and_no_partial(big_dataset: Path, tmp_path: Path) -> None:
     """The file-size limit makes writes fail as a full disk does (EFBIG instead of ENOSPC, the same path)."""
+
     def small_disk() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (8 << 20, 8 << 20))
@@ -100,8 +107,12 @@ def test_no_decodable_frame_is_an_error_not_an_empty_bag(tmp_path: Path) -> None
     with pytest.raises(BagError, match="no frame could be converted, no bag written"):
         convert(root, ConvertOptions(out=tmp_path / "bags"), progress=False)
     assert list((tmp_path / "bags").iterdir()) == []
-    result = subprocess.run([sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root),
-                             "--out", str(tmp_path / "cli")], capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root), "--out", str(tmp_path / "cli")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2 and len(result.stderr.splitlines()) == 1, result.stderr
     assert list((tmp_path / "cli").iterdir()) == []
 
@@ -120,8 +131,7 @@ def test_partials_of_killed_runs_are_removed_live_and_foreign_ones_left(big_data
     (foreign / "data").write_bytes(b"x" * 3_000_000)
     try:
         warnings: list[str] = []
-        [summary] = convert(big_dataset, ConvertOptions(out=out, images="none"), warn=warnings.append,
-                            progress=False)
+        [summary] = convert(big_dataset, ConvertOptions(out=out, images="none"), warn=warnings.append, progress=False)
         assert summary.frames == 150 and not dead.exists()
         assert live.dir.is_dir() and foreign.is_dir()
         assert any(f"removed 1 partial bag folder(s) of interrupted conversions from {out}" in w for w in warnings)
@@ -140,13 +150,21 @@ def test_a_bag_being_replaced_when_the_run_was_killed_is_put_back(tmp_path: Path
     old = (out / "testcity" / "testcity.mcap").read_bytes()
     # The state such a kill leaves, made by a process that then dies: the old bag inside its partial
     # folder, nothing at the destination.
-    subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
         import os, pathlib
         from mapval_ros.bag.partial import PartialBag
-        partial = PartialBag(pathlib.Path({str(out / 'testcity')!r}))
-        pathlib.Path({str(out / 'testcity')!r}).rename(partial.dir / "replaced")
+        partial = PartialBag(pathlib.Path({str(out / "testcity")!r}))
+        pathlib.Path({str(out / "testcity")!r}).rename(partial.dir / "replaced")
         os._exit(0)
-    """)], check=True, timeout=60)
+    """),
+        ],
+        check=True,
+        timeout=60,
+    )
     warnings: list[str] = []
     with pytest.raises(BagError, match="--force"):  # the old bag is back, so a conversion without --force refuses
         convert(root, ConvertOptions(out=out), warn=warnings.append, progress=False)

@@ -9,6 +9,7 @@ one BagReadError whose text is one line; every message played is a message
 of the original bag (CRCs keep damaged data out); and, through the real
 ``mapval replay`` command, exit 0 or 2 with at most two lines on stderr.
 """
+
 from __future__ import annotations
 
 import os
@@ -30,8 +31,14 @@ from mapval_ros.bag.metadata import BagReadError
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.reader import BagReader
 
-SETTINGS = dict(derandomize=True, database=None, deadline=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = dict(
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+
+
 class Original(NamedTuple):
     """The .mcap and metadata.yaml bytes of a bag, and its messages."""
 
@@ -107,7 +114,12 @@ def test_mapval_replay_on_mutants_exits_0_or_2_in_at_most_two_lines(original, se
         metadata, _ = mutate_metadata_yaml(metadata, random.Random(seed))
     with tempfile.TemporaryDirectory() as folder:
         bag = _bag(Path(folder), mcap, metadata)
-        result = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--rate", "1000"],
-                                capture_output=True, text=True, timeout=120, env=dict(os.environ))
+        result = subprocess.run(
+            [sys.executable, "-m", "mapval_ros", "replay", str(bag), "--rate", "1000"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=dict(os.environ),
+        )
     assert result.returncode in (0, 2), result.stderr
     assert "Traceback" not in result.stderr and len(result.stderr.splitlines()) <= 2, result.stderr

@@ -1,4 +1,5 @@
 """bag.reader and bag.metadata on real converted bags, whole and damaged in the ways real files get damaged."""
+
 from __future__ import annotations
 
 import shutil
@@ -48,7 +49,7 @@ def _chunk_of(bag: Path, topic: str) -> tuple[int, int]:
 
 def _edit(path: Path, offset: int, data: bytes) -> None:
     content = bytearray(path.read_bytes())
-    content[offset:offset + len(data)] = data
+    content[offset : offset + len(data)] = data
     path.write_bytes(bytes(content))
 
 
@@ -87,7 +88,9 @@ def test_start_time_and_topic_selection(source_bag: Path) -> None:
     reader = BagReader(source_bag)
     fix = [c for c in reader.connections if c.topic == "/gps/fix"]
     assert [(c.topic, ns - reader.start_time) for c, ns, _ in reader.messages(fix, reader.start_time + 10**9)] == [
-        ("/gps/fix", 10**9), ("/gps/fix", 2 * 10**9)]
+        ("/gps/fix", 10**9),
+        ("/gps/fix", 2 * 10**9),
+    ]
 
 
 def test_a_bit_flip_in_an_image_skips_its_chunk_and_nothing_else(source_bag: Path, bag: Path) -> None:
@@ -97,7 +100,7 @@ def test_a_bit_flip_in_an_image_skips_its_chunk_and_nothing_else(source_bag: Pat
     _edit(path, offset + length // 2, bytes([path.read_bytes()[offset + length // 2] ^ 0x10]))
     reader = BagReader(bag)
     first_image = next(k for k, (topic, _, _) in enumerate(whole) if topic == "/camera/image_raw")
-    assert played(reader) == whole[:first_image] + whole[first_image + 1:]
+    assert played(reader) == whole[:first_image] + whole[first_image + 1 :]
     assert reader.damage.chunks == 1 and reader.damage.topics == {"/camera/image_raw"}
     assert "CRC mismatch" in reader.damage.first_reason
 
@@ -137,7 +140,7 @@ def test_a_file_too_short_to_be_mcap_is_one_error(bag: Path, size: int) -> None:
 
 def test_a_truncated_file_is_an_error_naming_it(bag: Path) -> None:
     path = bag / "testcity.mcap"
-    path.write_bytes(path.read_bytes()[:path.stat().st_size // 2])
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     with pytest.raises(BagReadError, match="no MCAP footer.*truncated"):
         BagReader(bag)
 
@@ -188,23 +191,33 @@ def test_metadata_counts_and_types_that_contradict_the_file_are_one_warning(sour
     assert played(reader) == played(BagReader(source_bag))  # the files are played as they are
     text = reader.disagreements
     assert "\n" not in text
-    for part in ("message_count 'abc' is not a count", "invalid topic name '/vehicle/ twist'",
-                 "/gps/fix: 7 messages, the files hold 3",
-                 "/gps/heading: type sensor_msgs/msg/NavSatFix, the files hold sensor_msgs/msg/Imu"):
+    for part in (
+        "message_count 'abc' is not a count",
+        "invalid topic name '/vehicle/ twist'",
+        "/gps/fix: 7 messages, the files hold 3",
+        "/gps/heading: type sensor_msgs/msg/NavSatFix, the files hold sensor_msgs/msg/Imu",
+    ):
         assert part in text
     assert "and 1 more" in text  # /vehicle/twist is in the files, not listed
 
 
-@pytest.mark.parametrize("text, match", [
-    ("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: [mcap\n", "not valid YAML .*line"),
-    ("just a string\n", "no rosbag2_bagfile_information"),
-    ("rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n", "storage 'sqlite3' is not supported"),
-    ("rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: 5\n", "relative_file_paths"),
-    ("rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [../../etc/passwd]\n",
-     "does not lie in the bag folder"),
-    ("rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [other.mcap]\n",
-     "cannot read .*other.mcap"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: [mcap\n", "not valid YAML .*line"),
+        ("just a string\n", "no rosbag2_bagfile_information"),
+        ("rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n", "storage 'sqlite3' is not supported"),
+        ("rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: 5\n", "relative_file_paths"),
+        (
+            "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [../../etc/passwd]\n",
+            "does not lie in the bag folder",
+        ),
+        (
+            "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [other.mcap]\n",
+            "cannot read .*other.mcap",
+        ),
+    ],
+)
 def test_unusable_metadata_is_one_line(bag: Path, text: str, match: str) -> None:
     (bag / "metadata.yaml").write_text(text)
     with pytest.raises(BagReadError, match=match) as error:

@@ -5,6 +5,7 @@ a generated Cityscapes frame's camera and vehicle JSON and label PNG) through
 ``_mutants``; a mutant certain to be corrupt must never give numbers. Examples
 are bounded and derandomized, so a run is fast and the same every time.
 """
+
 from __future__ import annotations
 
 import csv
@@ -26,8 +27,13 @@ from mapval_ros.cli import main
 from mapval_ros.dataset import CityscapesDataset
 from mapval_ros.synth.generate import synthesize
 
-PROPERTY = settings(max_examples=25, derandomize=True, deadline=None, database=None,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+PROPERTY = settings(
+    max_examples=25,
+    derandomize=True,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
 
 
@@ -65,7 +71,9 @@ def osm_files(osm_dir, tmp_path_factory):
     with osmium.SimpleWriter(str(xml)) as writer:
         for obj in osmium.FileProcessor(str(osm_dir / EXTRACT)):
             writer.add(obj)
-    return Files(pbf=(osm_dir / EXTRACT).read_bytes(), xml=xml.read_bytes(), gz=gzip.compress(xml.read_bytes(), mtime=0))
+    return Files(
+        pbf=(osm_dir / EXTRACT).read_bytes(), xml=xml.read_bytes(), gz=gzip.compress(xml.read_bytes(), mtime=0)
+    )
 
 
 #: Map file suffix → how a mutant of it is made from the seed files.
@@ -110,8 +118,10 @@ def _validate_mutant(frame_dataset, capsys, which: str, rng: random.Random) -> N
         mutant, corrupt = MUTATORS[which](target.read_bytes(), rng)
         target.write_bytes(mutant)
         out = Path(tmp) / "metrics.csv"
-        code, _ = _run(capsys, ["validate", "--dataset", str(copy), "--split", "val", "--map", str(copy / "town.osm"),
-                                "--out", str(out)])
+        code, _ = _run(
+            capsys,
+            ["validate", "--dataset", str(copy), "--split", "val", "--map", str(copy / "town.osm"), "--out", str(out)],
+        )
         if corrupt:
             assert code == 2 and not out.exists(), "a certainly corrupt frame gave numbers"
         if code == 0:

@@ -1,4 +1,5 @@
 """The converter's worker processes: results in order, errors raised where asked, no respawning."""
+
 from __future__ import annotations
 
 import multiprocessing
@@ -47,12 +48,14 @@ def test_unguarded_script_fails_instead_of_respawning_workers(tmp_path: Path) ->
     runs = tmp_path / "runs"
     runs.mkdir()
     script = tmp_path / "unguarded.py"
-    script.write_text(textwrap.dedent(f"""
+    script.write_text(
+        textwrap.dedent(f"""
         import os, pathlib
         from mapval_ros.bag.convert import ConvertOptions, convert
         pathlib.Path({str(runs)!r}, str(os.getpid())).touch()  # one file per run of this script
-        convert({str(tmp_path / 'cs')!r}, ConvertOptions(out=pathlib.Path({str(tmp_path / 'bags')!r})), progress=False)
-    """))
+        convert({str(tmp_path / "cs")!r}, ConvertOptions(out=pathlib.Path({str(tmp_path / "bags")!r})), progress=False)
+    """)
+    )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(PROJECT_ROOT), os.environ.get("PYTHONPATH")]))}
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, env=env)
     assert result.returncode != 0

@@ -1,4 +1,5 @@
 """The bag writer (mcap record API, CRCs, single-message chunks) and DirectFile, read back by rosbags and mcap."""
+
 from __future__ import annotations
 
 import os
@@ -20,8 +21,16 @@ from mapval_ros.bag.writer import LARGE_MESSAGE_BYTES, BagWriter
 from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 
 #: Around the size at which a message gets a chunk of its own, and one larger than DirectFile's buffer.
-SIZES = (10, LARGE_MESSAGE_BYTES + 7, 5, 3 * LARGE_MESSAGE_BYTES, LARGE_MESSAGE_BYTES - 1, LARGE_MESSAGE_BYTES,
-         DirectFile.BUFFER_BYTES + 4099, 100)
+SIZES = (
+    10,
+    LARGE_MESSAGE_BYTES + 7,
+    5,
+    3 * LARGE_MESSAGE_BYTES,
+    LARGE_MESSAGE_BYTES - 1,
+    LARGE_MESSAGE_BYTES,
+    DirectFile.BUFFER_BYTES + 4099,
+    100,
+)
 
 
 def _payloads(sizes=SIZES) -> list[bytes]:
@@ -55,8 +64,9 @@ def io_mode(request, monkeypatch) -> str:
 
 @pytest.mark.parametrize("compress", [False, True])
 @pytest.mark.parametrize("first_large", [False, True])
-def test_bag_reads_back_with_rosbags_and_mcap_crcs_checked(tmp_path: Path, io_mode: str, first_large: bool,
-                                                            compress: bool) -> None:
+def test_bag_reads_back_with_rosbags_and_mcap_crcs_checked(
+    tmp_path: Path, io_mode: str, first_large: bool, compress: bool
+) -> None:
     payloads = _payloads()
     if first_large:  # no small message before the first large one
         payloads = payloads[1:] + payloads[:1]
@@ -84,10 +94,10 @@ def test_bag_reads_back_with_rosbags_and_mcap_crcs_checked(tmp_path: Path, io_mo
     chunks = [r for r in records if isinstance(r, Chunk)]
     assert all(chunk.uncompressed_crc != 0 for chunk in chunks)
     [data_end] = [r for r in records if isinstance(r, DataEnd)]
-    assert data_end.data_section_crc == zlib.crc32(mcap_file.read_bytes()[:_offset_of_data_end(mcap_file)])
+    assert data_end.data_section_crc == zlib.crc32(mcap_file.read_bytes()[: _offset_of_data_end(mcap_file)])
     footer = records[-1]
     assert isinstance(footer, Footer)
-    summary_bytes = mcap_file.read_bytes()[footer.summary_start:-8 - 4]  # up to the footer's CRC field
+    summary_bytes = mcap_file.read_bytes()[footer.summary_start : -8 - 4]  # up to the footer's CRC field
     assert footer.summary_crc == zlib.crc32(summary_bytes)
 
 
@@ -141,8 +151,10 @@ def test_an_existing_bag_folder_is_not_overwritten(tmp_path: Path) -> None:
         BagWriter(tmp_path / "bag")
 
 
-@pytest.mark.parametrize("sizes", [(0,), (1,), (DirectFile.BLOCK_BYTES,), (DirectFile.BUFFER_BYTES,),
-                                   (3, DirectFile.BUFFER_BYTES - 3, 4096 * 3 + 1)])
+@pytest.mark.parametrize(
+    "sizes",
+    [(0,), (1,), (DirectFile.BLOCK_BYTES,), (DirectFile.BUFFER_BYTES,), (3, DirectFile.BUFFER_BYTES - 3, 4096 * 3 + 1)],
+)
 def test_direct_file_writes_exactly_what_it_is_given(tmp_path: Path, io_mode: str, sizes) -> None:
     path = tmp_path / "f.bin"
     chunks = _payloads(sizes)
@@ -178,14 +190,22 @@ def test_direct_file_discard_writes_nothing_more_even_with_its_buffer_still_in_u
 def test_image_heads_are_the_messages_without_their_payload() -> None:
     pixels = np.arange(5 * 7 * 3, dtype=np.uint8).reshape(5, 7, 3)
     full = msgs.TYPESTORE.types[msgs.IMAGE](
-        header=msgs.header(1_420_070_400_123_456_789, msgs.FRAME_OPTICAL), height=5, width=7, encoding="rgb8",
-        is_bigendian=0, step=21, data=pixels.ravel())
+        header=msgs.header(1_420_070_400_123_456_789, msgs.FRAME_OPTICAL),
+        height=5,
+        width=7,
+        encoding="rgb8",
+        is_bigendian=0,
+        step=21,
+        data=pixels.ravel(),
+    )
     head = msgs.image_head(1_420_070_400_123_456_789, 5, 7, "rgb8")
     assert head + pixels.tobytes() == bytes(msgs.serialize(full))
     png = b"\x89PNG\r\n\x1a\n" + bytes(range(37))
     compressed = msgs.TYPESTORE.types[msgs.COMPRESSED_IMAGE](
-        header=msgs.header(1_420_070_400_123_456_789, msgs.FRAME_OPTICAL), format=PNG_RGB8_FORMAT,
-        data=np.frombuffer(png, np.uint8))
+        header=msgs.header(1_420_070_400_123_456_789, msgs.FRAME_OPTICAL),
+        format=PNG_RGB8_FORMAT,
+        data=np.frombuffer(png, np.uint8),
+    )
     assert msgs.compressed_image_head(1_420_070_400_123_456_789, len(png)) + png == bytes(msgs.serialize(compressed))
 
 
@@ -199,7 +219,7 @@ def test_direct_file_writes_large_data_uncopied_when_aligned(tmp_path: Path, io_
     out.write(b"head" + b"x" * 1000)  # position 1004: 3092 bytes to the next block
     position = out.tell()
     start = (position - memory.ctypes.data) % block + (0 if aligned else 1)  # address ≡ position (mod block)
-    data = memoryview(memory)[start:start + 4 * block + 17]
+    data = memoryview(memory)[start : start + 4 * block + 17]
     assert out.write_large(data) == len(data)
     out.write_large(memoryview(b"small"))  # shorter than a block: copied
     assert out.tell() == position + len(data) + 5

@@ -1,4 +1,5 @@
 """``mapval localize``, ``mapval validate --poses/--correct`` and the poses.csv format."""
+
 from __future__ import annotations
 
 import csv
@@ -23,8 +24,26 @@ def _rows(path: Path) -> dict[str, dict[str, str]]:
 def noisy_town(tmp_path_factory) -> Path:
     """Four frames in the generated town with Cityscapes-like GPS noise, written by ``mapval synth``."""
     root = tmp_path_factory.mktemp("noisy")
-    assert main(["synth", "--out", str(root), "--frames", "4", "--seed", "2", "--gps-noise", "5",
-                 "--heading-noise", "4", "--size", "1024x512"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--out",
+                str(root),
+                "--frames",
+                "4",
+                "--seed",
+                "2",
+                "--gps-noise",
+                "5",
+                "--heading-noise",
+                "4",
+                "--size",
+                "1024x512",
+            ]
+        )
+        == 0
+    )
     return root
 
 
@@ -45,10 +64,41 @@ def test_localize_then_validate_at_the_poses(noisy_town, tmp_path, capsys):
     # The ground truth validated at the corrected poses scores what the correction reported.
     at_gps, at_poses, corrected = tmp_path / "gps.csv", tmp_path / "at_poses.csv", tmp_path / "corrected.csv"
     assert main(["validate", "--dataset", str(root), "--split", "val", "--map", str(town), "--out", str(at_gps)]) == 0
-    assert main(["validate", "--dataset", str(root), "--split", "val", "--map", str(town), "--out", str(at_poses),
-                 "--poses", str(poses)]) == 0
-    assert main(["validate", "--dataset", str(root), "--split", "val", "--map", str(town), "--out", str(corrected),
-                 "--correct"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--dataset",
+                str(root),
+                "--split",
+                "val",
+                "--map",
+                str(town),
+                "--out",
+                str(at_poses),
+                "--poses",
+                str(poses),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "validate",
+                "--dataset",
+                str(root),
+                "--split",
+                "val",
+                "--map",
+                str(town),
+                "--out",
+                str(corrected),
+                "--correct",
+            ]
+        )
+        == 0
+    )
     gps_rows, pose_rows, correct_rows = _rows(at_gps), _rows(at_poses), _rows(corrected)
     # Not to the last digit: validate cuts its own tiles (another local frame, micrometres apart), and a generated
     # scene's road edges can run exactly through a row of cell centres, which then tips either way (±0.003).
@@ -61,28 +111,89 @@ def test_localize_then_validate_at_the_poses(noisy_town, tmp_path, capsys):
 
     # Predictions at the corrected poses: the same poses, other labels.
     preds = tmp_path / "preds.csv"
-    assert main(["validate", "--dataset", str(root), "--split", "val", "--map", str(town), "--out", str(preds),
-                 "--poses", str(poses), "--predictions", str(root / "predictions")]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--dataset",
+                str(root),
+                "--split",
+                "val",
+                "--map",
+                str(town),
+                "--out",
+                str(preds),
+                "--poses",
+                str(poses),
+                "--predictions",
+                str(root / "predictions"),
+            ]
+        )
+        == 0
+    )
     assert set(_rows(preds)) == set(rows)
 
 
 def test_grid_method_and_radius_option(noisy_town, tmp_path, capsys):
     poses = tmp_path / "grid.csv"
-    assert main(["localize", "--dataset", str(noisy_town), "--split", "val", "--map", str(noisy_town / "town.osm"),
-                 "--method", "grid", "--search-radius", "20", "--out", str(poses)]) == 0
+    assert (
+        main(
+            [
+                "localize",
+                "--dataset",
+                str(noisy_town),
+                "--split",
+                "val",
+                "--map",
+                str(noisy_town / "town.osm"),
+                "--method",
+                "grid",
+                "--search-radius",
+                "20",
+                "--out",
+                str(poses),
+            ]
+        )
+        == 0
+    )
     rows = _rows(poses)
     assert {row["method"] for row in rows.values()} == {"grid"}
     assert all(float(row["dice_after"]) > 0.9 for row in rows.values())
     capsys.readouterr()
-    assert main(["localize", "--dataset", str(noisy_town), "--split", "val", "--map", str(noisy_town / "town.osm"),
-                 "--search-radius", "0", "--out", str(poses)]) == 2
+    assert (
+        main(
+            [
+                "localize",
+                "--dataset",
+                str(noisy_town),
+                "--split",
+                "val",
+                "--map",
+                str(noisy_town / "town.osm"),
+                "--search-radius",
+                "0",
+                "--out",
+                str(poses),
+            ]
+        )
+        == 2
+    )
     assert "--search-radius" in capsys.readouterr().err
 
 
 def test_bad_pose_files_are_one_line_errors(noisy_town, tmp_path, capsys):
     town = noisy_town / "town.osm"
-    base = ["validate", "--dataset", str(noisy_town), "--split", "val", "--map", str(town), "--out",
-            str(tmp_path / "out.csv")]
+    base = [
+        "validate",
+        "--dataset",
+        str(noisy_town),
+        "--split",
+        "val",
+        "--map",
+        str(town),
+        "--out",
+        str(tmp_path / "out.csv"),
+    ]
     assert main(base + ["--poses", str(tmp_path / "missing.csv")]) == 2
     assert "cannot read poses file" in capsys.readouterr().err
     partial = tmp_path / "partial.csv"
@@ -98,10 +209,25 @@ def test_bad_pose_files_are_one_line_errors(noisy_town, tmp_path, capsys):
 def test_poses_file_round_trip_and_checks(tmp_path):
     gps = GeoPose.from_compass(49.87, 8.65, 30.0)
     moved = GeoPose.from_compass(49.87001, 8.65002, 31.5)
-    good = LocalizationResult(True, "", "dense", gps, moved, shift_m=2.1, shift_along_m=0.5, shift_across_m=-2.0,
-                              heading_change_deg=-1.5, dice_before=0.4, dice_after=0.98, confidence=0.01,
-                              confidence_along=0.001, confidence_across=0.2, road_yaw=0.9, candidates=40000,
-                              time_s=0.012)
+    good = LocalizationResult(
+        True,
+        "",
+        "dense",
+        gps,
+        moved,
+        shift_m=2.1,
+        shift_along_m=0.5,
+        shift_across_m=-2.0,
+        heading_change_deg=-1.5,
+        dice_before=0.4,
+        dice_after=0.98,
+        confidence=0.01,
+        confidence_along=0.001,
+        confidence_across=0.2,
+        road_yaw=0.9,
+        candidates=40000,
+        time_s=0.012,
+    )
     bad = LocalizationResult.not_corrected("dense", gps, NO_ROAD_IN_RADIUS, 0.1, 0.001)
     path = tmp_path / "poses.csv"
     write_poses(path, [("a_000000_000019", good), ("b_000000_000019", bad)])
@@ -117,12 +243,15 @@ def test_poses_file_round_trip_and_checks(tmp_path):
 
     class Ref:
         name = "a_000000_000019"
+
     assert PoseFile(path).pose(Ref()) == a.pose
 
-    for text, message in [("frame,lat,lon\nx,1,2\n", "missing column"),
-                          ("frame,lat,lon,heading_deg\nx,nan,2,3\n", "finite"),
-                          ("frame,lat,lon,heading_deg\nx,1,2,3\nx,1,2,3\n", "twice"),
-                          ("frame,lat,lon,heading_deg\nx,abc,2,3\n", "finite")]:
+    for text, message in [
+        ("frame,lat,lon\nx,1,2\n", "missing column"),
+        ("frame,lat,lon,heading_deg\nx,nan,2,3\n", "finite"),
+        ("frame,lat,lon,heading_deg\nx,1,2,3\nx,1,2,3\n", "twice"),
+        ("frame,lat,lon,heading_deg\nx,abc,2,3\n", "finite"),
+    ]:
         path.write_text(text)
         with pytest.raises(DatasetError, match=message):
             read_poses(path)

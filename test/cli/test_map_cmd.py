@@ -1,4 +1,5 @@
 """``mapval map info|index|render`` as a user runs them."""
+
 from __future__ import annotations
 
 import json
@@ -16,8 +17,16 @@ from mapval_ros.cli import main
 def test_info_json_has_the_documented_keys(osm_dir, capsys):
     assert main(["map", "info", str(osm_dir / "frankfurt-kreuz.osm.pbf"), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    for key in ("road_ways", "length_km", "area_km2", "bbox", "ways_with_width_tag", "ways_with_lanes",
-                "ways_per_class", "skipped"):
+    for key in (
+        "road_ways",
+        "length_km",
+        "area_km2",
+        "bbox",
+        "ways_with_width_tag",
+        "ways_with_lanes",
+        "ways_per_class",
+        "skipped",
+    ):
         assert key in info
     assert info["road_ways"] > 1000 and info["ways_per_class"]["motorway"] > 0
     min_lon, min_lat, max_lon, max_lat = info["bbox"]
@@ -38,20 +47,28 @@ def test_index_then_info_on_the_index(osm_dir, tmp_path, capsys):
 _WAY = b"<node id='2' lat='49.1' lon='8.0'/><way id='3'><nd ref='1'/><nd ref='2'/><tag k='highway' v='primary'/></way>"
 
 
-@pytest.mark.parametrize("content", [
-    b"", b"\x00garbage" * 100, b"<osm version='0.6'><node id='1'", None, "directory",
-    b"<osm version='0.6'><node id='1' lat='abc' lon='8.0'/>" + _WAY + b"</osm>",
-    b"<osm version='0.6'><node id='1' lat='nan' lon='8.0'/>" + _WAY + b"</osm>",
-    b"<osm version='0.6'><node id='1' lat='49.0' lon='8.0' timestamp='2015-21-01T00:00:00Z'/>" + _WAY + b"</osm>",
-])
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"",
+        b"\x00garbage" * 100,
+        b"<osm version='0.6'><node id='1'",
+        None,
+        "directory",
+        b"<osm version='0.6'><node id='1' lat='abc' lon='8.0'/>" + _WAY + b"</osm>",
+        b"<osm version='0.6'><node id='1' lat='nan' lon='8.0'/>" + _WAY + b"</osm>",
+        b"<osm version='0.6'><node id='1' lat='49.0' lon='8.0' timestamp='2015-21-01T00:00:00Z'/>" + _WAY + b"</osm>",
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(tmp_path, content):
     path = tmp_path / "bad.osm"
     if content == "directory":
         path.mkdir()
     elif content is not None:
         path.write_bytes(content)
-    result = subprocess.run([sys.executable, "-m", "mapval_ros", "map", "info", str(path)],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "map", "info", str(path)], capture_output=True, text=True, timeout=120
+    )
     assert result.returncode == 2
     assert result.stdout == ""
     lines = result.stderr.strip().splitlines()
@@ -61,16 +78,34 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, content):
 
 def test_roadless_file_and_empty_spot_are_errors(tmp_path, capsys):
     roadless = tmp_path / "paths.osm"
-    roadless.write_text('<?xml version="1.0"?><osm version="0.6"><node id="1" lat="49.0" lon="8.0"/>'
-                        '<node id="2" lat="49.001" lon="8.0"/><way id="3"><nd ref="1"/><nd ref="2"/>'
-                        '<tag k="highway" v="cycleway"/></way></osm>')
+    roadless.write_text(
+        '<?xml version="1.0"?><osm version="0.6"><node id="1" lat="49.0" lon="8.0"/>'
+        '<node id="2" lat="49.001" lon="8.0"/><way id="3"><nd ref="1"/><nd ref="2"/>'
+        '<tag k="highway" v="cycleway"/></way></osm>'
+    )
     assert main(["map", "info", str(roadless)]) == 2
     assert "no roads" in capsys.readouterr().err
     road = north_south(tmp_path)
     assert main(["map", "render", str(road), "--lat", "10", "--lon", "10", "-o", str(tmp_path / "x.png")]) == 2
     assert "no roads within" in capsys.readouterr().err
-    assert main(["map", "render", str(road), "--lat", str(LAT0), "--lon", str(LON), "--radius", "-1",
-                 "-o", str(tmp_path / "x.png")]) == 2
+    assert (
+        main(
+            [
+                "map",
+                "render",
+                str(road),
+                "--lat",
+                str(LAT0),
+                "--lon",
+                str(LON),
+                "--radius",
+                "-1",
+                "-o",
+                str(tmp_path / "x.png"),
+            ]
+        )
+        == 2
+    )
 
 
 def _dark(image: np.ndarray) -> np.ndarray:
@@ -82,10 +117,48 @@ def test_render_north_up_and_heading_up(tmp_path):
     lat = 0.5 * (LAT0 + LAT1)
     north = tmp_path / "north.png"
     east = tmp_path / "east.png"
-    assert main(["map", "render", str(road), "--lat", str(lat), "--lon", str(LON), "--radius", "50",
-                 "--size", "400", "-o", str(north)]) == 0
-    assert main(["map", "render", str(road), "--lat", str(lat), "--lon", str(LON), "--radius", "50", "--heading", "90",
-                 "--size", "400", "-o", str(east)]) == 0
+    assert (
+        main(
+            [
+                "map",
+                "render",
+                str(road),
+                "--lat",
+                str(lat),
+                "--lon",
+                str(LON),
+                "--radius",
+                "50",
+                "--size",
+                "400",
+                "-o",
+                str(north),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "map",
+                "render",
+                str(road),
+                "--lat",
+                str(lat),
+                "--lon",
+                str(LON),
+                "--radius",
+                "50",
+                "--heading",
+                "90",
+                "--size",
+                "400",
+                "-o",
+                str(east),
+            ]
+        )
+        == 0
+    )
     a, b = cv2.imread(str(north)), cv2.imread(str(east))
     assert a.shape == b.shape == (400, 400, 3)
     # North up: a vertical band 8 m = 32 px wide in the middle rows; heading east up: the road runs across.

@@ -1,4 +1,5 @@
 """``mapval validate --attribution``: the map roads each frame's errors are on, beside the metrics CSV."""
+
 from __future__ import annotations
 
 import csv
@@ -24,8 +25,20 @@ def town(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _run(capsys, town: Path, *args: str) -> tuple[int, str]:
-    code = main(["validate", "--dataset", str(town), "--split", "val", "--map", str(town / "town.osm"),
-                 "--predictions", str(town / "predictions"), *args])
+    code = main(
+        [
+            "validate",
+            "--dataset",
+            str(town),
+            "--split",
+            "val",
+            "--map",
+            str(town / "town.osm"),
+            "--predictions",
+            str(town / "predictions"),
+            *args,
+        ]
+    )
     return code, capsys.readouterr().err
 
 
@@ -46,7 +59,8 @@ def test_every_error_square_metre_is_on_a_named_street_or_off_map(town: Path, tm
         rows = roads[name]
         for kind in ("fp", "fn"):  # the rows split the frame's FP and FN area without losing any
             assert sum(float(r[f"{kind}_m2"]) for r in rows) == pytest.approx(
-                float(metrics[name][f"{kind}_area_m2"]), abs=1e-3 * (len(rows) + 1))
+                float(metrics[name][f"{kind}_area_m2"]), abs=1e-3 * (len(rows) + 1)
+            )
         for r in rows:
             if r["way_id"]:
                 assert int(r["way_id"]) > 0 and r["highway"] in ("residential", "secondary", "tertiary", "service")

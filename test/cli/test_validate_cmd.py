@@ -1,4 +1,5 @@
 """``mapval validate`` end to end on generated datasets (the town and every real OSM extract) and bad input."""
+
 import csv
 import json
 import shutil
@@ -16,8 +17,15 @@ from mapval_ros.dataset import VehicleState, write_vehicle
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.truth import read_truth
 
-OSM_EXTRACTS = ["darmstadt-luisenplatz.osm.pbf", "darmstadt-bismarckstr.osm.pbf", "darmstadt-komponistenviertel.osm.pbf",
-                "darmstadt-hbf.osm", "berlin-miraustr.osm.pbf", "hamburg-hafen.osm.pbf", "frankfurt-kreuz.osm.pbf"]
+OSM_EXTRACTS = [
+    "darmstadt-luisenplatz.osm.pbf",
+    "darmstadt-bismarckstr.osm.pbf",
+    "darmstadt-komponistenviertel.osm.pbf",
+    "darmstadt-hbf.osm",
+    "berlin-miraustr.osm.pbf",
+    "hamburg-hafen.osm.pbf",
+    "frankfurt-kreuz.osm.pbf",
+]
 
 
 def _rows(path: Path) -> dict[str, dict[str, str]]:
@@ -42,8 +50,9 @@ def town(tmp_path_factory):
 
 def test_ground_truth_at_the_true_pose_scores_high(town, tmp_path, capsys):
     out = tmp_path / "gt.csv"
-    code, stdout, _ = _validate(capsys, "--dataset", str(town), "--split", "val", "--map", str(town / "town.osm"),
-                                "--out", str(out))
+    code, stdout, _ = _validate(
+        capsys, "--dataset", str(town), "--split", "val", "--map", str(town / "town.osm"), "--out", str(out)
+    )
     assert code == 0 and "3 frames validated, 0 skipped" in stdout
     rows = _rows(out)
     truth = read_truth(town)
@@ -100,8 +109,20 @@ def test_gps_noise_lowers_dice(tmp_path, capsys):
     synthesize(clean, frames=3, seed=5, size=(512, 256))
     synthesize(noisy, frames=3, seed=5, size=(512, 256), gps_noise_m=3.0, heading_noise_deg=3.0)
     for root in (clean, noisy):
-        assert _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"),
-                         "--out", str(root / "m.csv"))[0] == 0
+        assert (
+            _validate(
+                capsys,
+                "--dataset",
+                str(root),
+                "--split",
+                "val",
+                "--map",
+                str(root / "town.osm"),
+                "--out",
+                str(root / "m.csv"),
+            )[0]
+            == 0
+        )
     a, b = _rows(clean / "m.csv"), _rows(noisy / "m.csv")
     dice_clean = np.array([float(a[k]["dice"]) for k in sorted(a)])
     dice_noisy = np.array([float(b[k]["dice"]) for k in sorted(a)])
@@ -118,8 +139,19 @@ def test_generated_dataset_on_real_extract(osm_dir, tmp_path, capsys, extract):
     frames = synthesize(root, map_path=path, frames=2, seed=11, size=(512, 256))
     assert frames[0].city == extract.split("-")[0]
     out = tmp_path / "m.csv"
-    code, stdout, _ = _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(path),
-                                "--predictions", str(root / "predictions"), "--out", str(out))
+    code, stdout, _ = _validate(
+        capsys,
+        "--dataset",
+        str(root),
+        "--split",
+        "val",
+        "--map",
+        str(path),
+        "--predictions",
+        str(root / "predictions"),
+        "--out",
+        str(out),
+    )
     assert code == 0
     gt_out = tmp_path / "gt.csv"
     assert _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(path), "--out", str(gt_out))[0] == 0
@@ -136,7 +168,9 @@ def test_overlays_bev_and_roi_options(town, tmp_path, capsys):
     overlays = tmp_path / "ov"
     assert _validate(capsys, *common, "--out", str(tmp_path / "a.csv"), "--overlays", str(overlays))[0] == 0
     names = sorted(read_truth(town))
-    assert sorted(p.name for p in overlays.iterdir()) == sorted(f"{n}_{k}.png" for n in names for k in ("bev", "camera"))
+    assert sorted(p.name for p in overlays.iterdir()) == sorted(
+        f"{n}_{k}.png" for n in names for k in ("bev", "camera")
+    )
     camera_view = cv2.imread(str(overlays / f"{names[0]}_camera.png"))
     assert camera_view.shape == (512, 1024, 3)
     # A narrower, shorter grid and an ROI of the left half both see less ground.
@@ -158,8 +192,9 @@ def test_missing_and_corrupt_files_skip_the_frame(town, tmp_path, capsys):
     (root / "vehicle" / "val" / "darmstadt" / f"{names[0]}_vehicle.json").unlink()
     (root / "gtFine" / "val" / "darmstadt" / f"{names[1]}_gtFine_labelIds.png").write_bytes(b"\x89PNG\r\n\x1a\nbroken")
     out = tmp_path / "m.csv"
-    code, stdout, err = _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"),
-                                  "--out", str(out))
+    code, stdout, err = _validate(
+        capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"), "--out", str(out)
+    )
     assert code == 0
     assert sorted(_rows(out)) == [names[2]]
     assert f"skipping {names[0]}: no vehicle JSON" in err
@@ -168,23 +203,37 @@ def test_missing_and_corrupt_files_skip_the_frame(town, tmp_path, capsys):
     assert "1 frames validated, 2 skipped" in stdout
     # A prediction missing for one frame skips that frame only; a bad vehicle JSON names its file.
     (root / "predictions" / "darmstadt" / f"{names[2]}_pred_labelIds.png").unlink()
-    (root / "vehicle" / "val" / "darmstadt" / f"{names[1]}_vehicle.json").write_text("{\"gpsLatitude\": 1}")
-    code, _, err = _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"),
-                             "--predictions", str(root / "predictions"), "--out", str(out))
+    (root / "vehicle" / "val" / "darmstadt" / f"{names[1]}_vehicle.json").write_text('{"gpsLatitude": 1}')
+    code, _, err = _validate(
+        capsys,
+        "--dataset",
+        str(root),
+        "--split",
+        "val",
+        "--map",
+        str(root / "town.osm"),
+        "--predictions",
+        str(root / "predictions"),
+        "--out",
+        str(out),
+    )
     assert code == 2
     assert f"no prediction for {names[2]}" in err and f"{names[1]}_vehicle.json: vehicle JSON has no" in err
     assert err.strip().splitlines()[-1].startswith("mapval validate: error: no frame of split 'val' could be validated")
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"--map": "missing.osm"}, "missing.osm: no such file"),
-    ({"--dataset": "nowhere"}, "is not a directory"),
-    ({"--split": "train"}, "split 'train' not in"),
-    ({"--out": "no/such/dir/m.csv"}, "does not exist"),
-    ({"--bev": "5,40,18"}, "XMIN,XMAX,HALFWIDTH,CELL"),
-    ({"--bev": "5,40,18,0.3"}, "not a whole number"),
-    ({"--label-encoding": "color"}, "applies to --predictions"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"--map": "missing.osm"}, "missing.osm: no such file"),
+        ({"--dataset": "nowhere"}, "is not a directory"),
+        ({"--split": "train"}, "split 'train' not in"),
+        ({"--out": "no/such/dir/m.csv"}, "does not exist"),
+        ({"--bev": "5,40,18"}, "XMIN,XMAX,HALFWIDTH,CELL"),
+        ({"--bev": "5,40,18,0.3"}, "not a whole number"),
+        ({"--label-encoding": "color"}, "applies to --predictions"),
+    ],
+)
 def test_fatal_errors_exit_2_with_one_line(town, tmp_path, capsys, change, message):
     args = {"--dataset": str(town), "--split": "val", "--map": str(town / "town.osm"), "--out": str(tmp_path / "m.csv")}
     for key, value in change.items():
@@ -197,16 +246,41 @@ def test_fatal_errors_exit_2_with_one_line(town, tmp_path, capsys, change, messa
 
 
 def test_entry_point_reports_a_missing_map_in_one_line(town, tmp_path):
-    result = subprocess.run([sys.executable, "-m", "mapval_ros", "validate", "--dataset", str(town), "--split", "val",
-                             "--map", str(tmp_path / "nope.osm.pbf"), "--out", str(tmp_path / "m.csv")],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapval_ros",
+            "validate",
+            "--dataset",
+            str(town),
+            "--split",
+            "val",
+            "--map",
+            str(tmp_path / "nope.osm.pbf"),
+            "--out",
+            str(tmp_path / "m.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [f"mapval validate: error: {tmp_path / 'nope.osm.pbf'}: no such file"]
 
 
 def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_dir, town, tmp_path, capsys):
-    code, _, err = _validate(capsys, "--dataset", str(cityscapes_dir / "pseudo_gtFine"), "--split", "val",
-                             "--map", str(town / "town.osm"), "--out", str(tmp_path / "m.csv"))
+    code, _, err = _validate(
+        capsys,
+        "--dataset",
+        str(cityscapes_dir / "pseudo_gtFine"),
+        "--split",
+        "val",
+        "--map",
+        str(town / "town.osm"),
+        "--out",
+        str(tmp_path / "m.csv"),
+    )
     assert code == 2
     assert "skipping frankfurt_000000_000294: no camera JSON" in err
 
@@ -219,12 +293,26 @@ def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town, tmp_path,
         cam = root / "camera" / "val" / "frankfurt" / f"{name}_camera.json"
         cam.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(cityscapes_dir / "camera" / "aachen_000001_000019_camera.json", cam)
-        write_vehicle(root / "vehicle" / "val" / "frankfurt" / f"{name}_vehicle.json",
-                      VehicleState(truth["true_lat"], truth["true_lon"], truth["true_heading_deg"], 5.0, 0.0, 15.0))
+        write_vehicle(
+            root / "vehicle" / "val" / "frankfurt" / f"{name}_vehicle.json",
+            VehicleState(truth["true_lat"], truth["true_lon"], truth["true_heading_deg"], 5.0, 0.0, 15.0),
+        )
     out = tmp_path / "m.csv"
-    code, stdout, _ = _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(town / "town.osm"),
-                                "--predictions", str(cityscapes_dir / "pidnet_predictions"), "--label-encoding", "color",
-                                "--out", str(out))
+    code, stdout, _ = _validate(
+        capsys,
+        "--dataset",
+        str(root),
+        "--split",
+        "val",
+        "--map",
+        str(town / "town.osm"),
+        "--predictions",
+        str(cityscapes_dir / "pidnet_predictions"),
+        "--label-encoding",
+        "color",
+        "--out",
+        str(out),
+    )
     assert code == 0 and "2 frames validated" in stdout
     rows = _rows(out)
     for row in rows.values():
@@ -237,15 +325,40 @@ def test_two_calibrations_in_one_split_get_one_validator_each(cityscapes_dir, tm
     """The hamburg calibration (pitch 0.05, z 1.18, y −0.1) beside the default aachen one: both score high."""
     root = tmp_path / "two"
     synthesize(root, frames=2, seed=7, size=(512, 256))
-    code = main(["synth", "--map", str(root / "town.osm"), "--out", str(root), "--city", "hamburg", "--frames", "2",
-                 "--seed", "8", "--size", "512x256", "--camera",
-                 str(cityscapes_dir / "camera" / "hamburg_000000_046078_camera.json")])
+    code = main(
+        [
+            "synth",
+            "--map",
+            str(root / "town.osm"),
+            "--out",
+            str(root),
+            "--city",
+            "hamburg",
+            "--frames",
+            "2",
+            "--seed",
+            "8",
+            "--size",
+            "512x256",
+            "--camera",
+            str(cityscapes_dir / "camera" / "hamburg_000000_046078_camera.json"),
+        ]
+    )
     assert code == 0
     capsys.readouterr()
     hamburg = json.loads((root / "camera" / "val" / "hamburg" / "hamburg_000000_000019_camera.json").read_text())
     assert hamburg["extrinsic"]["pitch"] == 0.05 and hamburg["intrinsic"]["u0"] == 1048.64
-    code, stdout, _ = _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"),
-                                "--out", str(tmp_path / "m.csv"))
+    code, stdout, _ = _validate(
+        capsys,
+        "--dataset",
+        str(root),
+        "--split",
+        "val",
+        "--map",
+        str(root / "town.osm"),
+        "--out",
+        str(tmp_path / "m.csv"),
+    )
     assert code == 0 and "4 frames validated" in stdout and "2 calibration(s)" in stdout
     rows = _rows(tmp_path / "m.csv")
     assert sorted({r["city"] for r in rows.values()}) == ["darmstadt", "hamburg"]

@@ -1,4 +1,5 @@
 """Outputs appear whole or not at all: ``AtomicOutput`` and the CSVs of validate and localize."""
+
 from __future__ import annotations
 
 import csv
@@ -77,24 +78,40 @@ def test_all_frames_skipped_leaves_an_existing_output(town, tmp_path, capsys, co
     shutil.rmtree(broken / "camera")
     out = tmp_path / "out.csv"
     out.write_text(OLD)
-    assert main([command, "--dataset", str(broken), "--split", "val", "--map", str(town / "town.osm"),
-                 "--out", str(out)]) == 2
+    assert (
+        main([command, "--dataset", str(broken), "--split", "val", "--map", str(town / "town.osm"), "--out", str(out)])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert "not written" in err[-1] and len(err) <= 7  # a warning per frame (6) and the error
     assert out.read_text() == OLD and _leftovers(tmp_path) == []
 
 
 def _command(town: Path, out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "mapval_ros", "validate", "--dataset", str(town), "--split", "val",
-            "--map", str(town / "town.osm"), "--out", str(out), *extra]
+    return [
+        sys.executable,
+        "-m",
+        "mapval_ros",
+        "validate",
+        "--dataset",
+        str(town),
+        "--split",
+        "val",
+        "--map",
+        str(town / "town.osm"),
+        "--out",
+        str(out),
+        *extra,
+    ]
 
 
 def test_sigterm_keeps_the_frames_done_under_the_final_name_and_says_so(town, tmp_path):
     out = tmp_path / "out.csv"
     out.write_text(OLD)
     overlays = tmp_path / "overlays"
-    proc = subprocess.Popen(_command(town, out, "--overlays", str(overlays)), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _command(town, out, "--overlays", str(overlays)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     deadline = time.monotonic() + 120
     while not (overlays.is_dir() and any(overlays.glob("*_camera.png"))):  # the first frame is being written
         assert proc.poll() is None and time.monotonic() < deadline

@@ -1,4 +1,5 @@
 """The Cityscapes reader on a generated tree and on the real material in ../shared/data/cityscapes."""
+
 import json
 import math
 from pathlib import Path
@@ -21,11 +22,19 @@ from mapval_ros.dataset import (
 from mapval_ros.errors import DatasetError
 from mapval_ros.validation.labels import EGO_VEHICLE, LABELS, NAME_TO_ID, PALETTE, ROAD, UNLABELED
 
-VEHICLE = {"gpsHeading": 90.0, "gpsLatitude": 49.8728, "gpsLongitude": 8.6512,
-           "outsideTemperature": 12.5, "speed": 8.3, "yawRate": -0.01}
+VEHICLE = {
+    "gpsHeading": 90.0,
+    "gpsLatitude": 49.8728,
+    "gpsLongitude": 8.6512,
+    "outsideTemperature": 12.5,
+    "speed": 8.3,
+    "yawRate": -0.01,
+}
 
 
-def _touch_frame(root: Path, split: str, city: str, seq: str, frame: str, parts=("image", "label", "camera", "vehicle")):
+def _touch_frame(
+    root: Path, split: str, city: str, seq: str, frame: str, parts=("image", "label", "camera", "vehicle")
+):
     name = f"{city}_{seq}_{frame}"
     files = {
         "image": root / "leftImg8bit" / split / city / f"{name}_leftImg8bit.png",
@@ -93,8 +102,14 @@ def test_parse_name():
 
 
 def test_vehicle_round_trip_and_pose(tmp_path):
-    state = VehicleState(lat=50.7809371, lon=6.0833728, heading_deg=124.19873, speed=3.2497637,
-                         yaw_rate=0.2014096, outside_temperature=19.5)
+    state = VehicleState(
+        lat=50.7809371,
+        lon=6.0833728,
+        heading_deg=124.19873,
+        speed=3.2497637,
+        yaw_rate=0.2014096,
+        outside_temperature=19.5,
+    )
     path = tmp_path / "vehicle" / "aachen_000000_000019_vehicle.json"
     write_vehicle(path, state)
     data = json.loads(path.read_text())
@@ -107,14 +122,17 @@ def test_vehicle_round_trip_and_pose(tmp_path):
     assert VehicleState(50.0, 6.0, 0.0, 0.0, 0.0, 0.0).pose.yaw == pytest.approx(math.pi / 2)
 
 
-@pytest.mark.parametrize("content, message", [
-    ("{", "not valid JSON"),
-    ("[1, 2]", "expected a JSON object"),
-    (json.dumps({k: v for k, v in VEHICLE.items() if k != "gpsHeading"}), "no 'gpsHeading'"),
-    (json.dumps({**VEHICLE, "gpsLatitude": "north"}), "gpsLatitude is not a number"),
-    (json.dumps({**VEHICLE, "gpsLatitude": float("nan")}), "not finite"),
-    (json.dumps({**VEHICLE, "gpsLatitude": 123.0}), "out of range"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{", "not valid JSON"),
+        ("[1, 2]", "expected a JSON object"),
+        (json.dumps({k: v for k, v in VEHICLE.items() if k != "gpsHeading"}), "no 'gpsHeading'"),
+        (json.dumps({**VEHICLE, "gpsLatitude": "north"}), "gpsLatitude is not a number"),
+        (json.dumps({**VEHICLE, "gpsLatitude": float("nan")}), "not finite"),
+        (json.dumps({**VEHICLE, "gpsLatitude": 123.0}), "out of range"),
+    ],
+)
 def test_bad_vehicle_json_names_the_file(tmp_path, content, message):
     path = tmp_path / "x_vehicle.json"
     path.write_text(content)
@@ -126,8 +144,13 @@ def test_bad_vehicle_json_names_the_file(tmp_path, content, message):
 
 
 def test_label_png_encodings_and_bad_files(tmp_path):
-    ids = np.array([[NAME_TO_ID[n] for n in ("road", "sidewalk", "car", "sky")],
-                    [NAME_TO_ID[n] for n in ("ego vehicle", "unlabeled", "building", "terrain")]], np.uint8)
+    ids = np.array(
+        [
+            [NAME_TO_ID[n] for n in ("road", "sidewalk", "car", "sky")],
+            [NAME_TO_ID[n] for n in ("ego vehicle", "unlabeled", "building", "terrain")],
+        ],
+        np.uint8,
+    )
     cv2.imwrite(str(tmp_path / "ids.png"), ids)
     assert np.array_equal(read_label_png(tmp_path / "ids.png", "labelIds"), ids)
     # Colour PNG in the RGB palette; cv2 wants BGR to write it.
@@ -137,7 +160,9 @@ def test_label_png_encodings_and_bad_files(tmp_path):
     assert np.array_equal(decoded, np.where(ids == EGO_VEHICLE, UNLABELED, ids))
     train = np.array([[0, 1, 13, 10], [255, 255, 2, 9]], np.uint8)
     cv2.imwrite(str(tmp_path / "train.png"), train)
-    assert np.array_equal(read_label_png(tmp_path / "train.png", "trainIds"), np.where(ids == EGO_VEHICLE, UNLABELED, ids))
+    assert np.array_equal(
+        read_label_png(tmp_path / "train.png", "trainIds"), np.where(ids == EGO_VEHICLE, UNLABELED, ids)
+    )
     (tmp_path / "corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)
     with pytest.raises(DatasetError, match="cannot decode image .*corrupt.png"):
         read_label_png(tmp_path / "corrupt.png")

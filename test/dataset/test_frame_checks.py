@@ -1,4 +1,5 @@
 """A corrupted frame is skipped with its reason by validate and localize, never turned into plausible numbers."""
+
 from __future__ import annotations
 
 import csv
@@ -23,10 +24,12 @@ def _json_edit(path: Path, section: str | None, key: str, value) -> None:
 
 def _files(root: Path, name: str) -> dict[str, Path]:
     city = name.split("_")[0]
-    return {"image": root / "leftImg8bit" / "val" / city / f"{name}_leftImg8bit.png",
-            "labels": root / "gtFine" / "val" / city / f"{name}_gtFine_labelIds.png",
-            "camera": root / "camera" / "val" / city / f"{name}_camera.json",
-            "vehicle": root / "vehicle" / "val" / city / f"{name}_vehicle.json"}
+    return {
+        "image": root / "leftImg8bit" / "val" / city / f"{name}_leftImg8bit.png",
+        "labels": root / "gtFine" / "val" / city / f"{name}_gtFine_labelIds.png",
+        "camera": root / "camera" / "val" / city / f"{name}_camera.json",
+        "vehicle": root / "vehicle" / "val" / city / f"{name}_vehicle.json",
+    }
 
 
 def _labels_1024_for_a_2048_image(f):
@@ -64,8 +67,13 @@ CORRUPTIONS = {
     "fx_1e308": (lambda f: _json_edit(f["camera"], "intrinsic", "fx", 1e308), "field of view"),
     "heading_1e308": (lambda f: _json_edit(f["vehicle"], None, "gpsHeading", 1e308), "not a compass heading"),
     "heading_360": (lambda f: _json_edit(f["vehicle"], None, "gpsHeading", 360.0), "not a compass heading"),
-    "position_0_0": (lambda f: (_json_edit(f["vehicle"], None, "gpsLatitude", 0.0),
-                                _json_edit(f["vehicle"], None, "gpsLongitude", 0.0)), "0, 0"),
+    "position_0_0": (
+        lambda f: (
+            _json_edit(f["vehicle"], None, "gpsLatitude", 0.0),
+            _json_edit(f["vehicle"], None, "gpsLongitude", 0.0),
+        ),
+        "0, 0",
+    ),
     "jpeg_labels": (_jpeg_labels, "a JPEG file"),
     "foreign_label_ids": (_foreign_ids, "hold no labelIds label (e.g. 200)"),
     "labels_not_a_scale_of_the_calibration": (_not_a_scale, "not the calibrated 2048×1024"),
@@ -99,8 +107,11 @@ def test_every_corrupted_frame_is_skipped_with_its_reason(corrupted, tmp_path, c
     for kind, name in targets.items():
         line = next((ln for ln in err.splitlines() if f"skipping {name}:" in ln), "")
         assert CORRUPTIONS[kind][1] in line, (kind, line)
-    assert (f"skipped {len(targets)} of {len(targets) + 1}" in err if command == "validate"
-            else f"{len(targets)} skipped" in stdout)
+    assert (
+        f"skipped {len(targets)} of {len(targets) + 1}" in err
+        if command == "validate"
+        else f"{len(targets)} skipped" in stdout
+    )
 
 
 def test_a_prediction_at_half_the_calibrated_size_is_validated(corrupted, tmp_path, capsys):
@@ -111,8 +122,26 @@ def test_a_prediction_at_half_the_calibrated_size_is_validated(corrupted, tmp_pa
     labels = cv2.imread(str(_files(root, clean)["labels"]), cv2.IMREAD_UNCHANGED)
     cv2.imwrite(str(predictions / f"{clean}_pred.png"), cv2.resize(labels, (512, 256), interpolation=cv2.INTER_NEAREST))
     out = tmp_path / "pred.csv"
-    assert main(["validate", "--dataset", str(root), "--split", "val", "--city", "darmstadt", "--map",
-                 str(root / "town.osm"), "--predictions", str(predictions), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--dataset",
+                str(root),
+                "--split",
+                "val",
+                "--city",
+                "darmstadt",
+                "--map",
+                str(root / "town.osm"),
+                "--predictions",
+                str(predictions),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     with out.open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["frame"] for r in rows] == [clean] and float(rows[0]["dice"]) > 0.9
@@ -123,8 +152,15 @@ def test_check_frame_is_what_the_converter_calls(corrupted):
     frames = {f.name: f for f in CityscapesDataset(root).frames("val")}
     check = check_frame(frames[clean])
     assert check.camera.image_size == (2048, 1024) and check.vehicle is not None
-    for kind in ("labels_1024_for_a_2048_image", "fx_1e308", "heading_1e308", "position_0_0", "jpeg_labels",
-                 "labels_not_a_scale_of_the_calibration", "camera_below_ground"):
+    for kind in (
+        "labels_1024_for_a_2048_image",
+        "fx_1e308",
+        "heading_1e308",
+        "position_0_0",
+        "jpeg_labels",
+        "labels_not_a_scale_of_the_calibration",
+        "camera_below_ground",
+    ):
         with pytest.raises((DatasetError, CalibrationError), match=CORRUPTIONS[kind][1].split(" (")[0]):
             check_frame(frames[targets[kind]])
     # Decoded values are checked where they are decoded (the converter's workers read labels this way).
@@ -142,14 +178,25 @@ def test_real_calibrations_and_predictions_pass(cityscapes_dir):
         read_label_png(path, "labelIds")
 
 
-@pytest.mark.parametrize("field, value, words", [
-    ("gpsHeading", -0.5, "compass heading"), ("gpsHeading", float("nan"), "not finite"),
-    ("yawRate", 1e6, "beyond any car"), ("outsideTemperature", 400.0, "outside -90..60"),
-])
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("gpsHeading", -0.5, "compass heading"),
+        ("gpsHeading", float("nan"), "not finite"),
+        ("yawRate", 1e6, "beyond any car"),
+        ("outsideTemperature", 400.0, "outside -90..60"),
+    ],
+)
 def test_vehicle_fields_have_bounds(tmp_path, field, value, words):
     path = tmp_path / "v.json"
-    data = {"gpsHeading": 10.0, "gpsLatitude": 49.87, "gpsLongitude": 8.65, "outsideTemperature": 12.0,
-            "speed": 8.0, "yawRate": 0.01}
+    data = {
+        "gpsHeading": 10.0,
+        "gpsLatitude": 49.87,
+        "gpsLongitude": 8.65,
+        "outsideTemperature": 12.0,
+        "speed": 8.0,
+        "yawRate": 0.01,
+    }
     path.write_text(json.dumps(dict(data, **{field: value})))
     with pytest.raises(DatasetError, match=words):
         read_vehicle(path)

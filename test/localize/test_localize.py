@@ -5,6 +5,7 @@ real OSM extract and over the generated town, once per module, without noise;
 each test draws its own seeded GPS noise around the true poses, so one set of
 scenes serves every noise level.
 """
+
 from __future__ import annotations
 
 import math
@@ -108,6 +109,7 @@ def test_dense_correlation_is_the_validators_dice(validator, dense, scenes):
     x0 += 0.7
     yaw = scene.true.yaw + math.radians(1.3)
     from mapval_ros.localize.search import search_area
+
     area = search_area(scene.tile, scene.true, RADIUS, grid)
     big = window.rasterize_rings(area.rings, x0, y0, yaw)
     spectrum = correlator.spectrum(big.view(np.uint8))
@@ -119,8 +121,9 @@ def test_dense_correlation_is_the_validators_dice(validator, dense, scenes):
         for v in range(2 * margin + 1):
             dx, dy = (margin - u) * grid.cell, (margin - v) * grid.cell
             pose = area.pose(x0 + c * dx - s * dy, y0 + s * dx + c * dy, yaw)
-            assert dice[u, v] == pytest.approx(validator.validate(scene.labels, scene.tile, pose).metrics.dice,
-                                               abs=1e-5)
+            assert dice[u, v] == pytest.approx(
+                validator.validate(scene.labels, scene.tile, pose).metrics.dice, abs=1e-5
+            )
 
 
 @pytest.mark.parametrize("method", ["grid", "dense"])
@@ -133,14 +136,17 @@ def test_gps_noise_3m_is_corrected(method, validator, dense, scenes):
         assert result.corrected, result.reason
         # The reported dice is the validator's at the reported pose.
         assert result.dice_after == pytest.approx(
-            validator.validate(scene.labels, scene.tile, result.pose).metrics.dice, abs=1e-9)
+            validator.validate(scene.labels, scene.tile, result.pose).metrics.dice, abs=1e-9
+        )
         a, c = _errors(scene, result)
         along.append(abs(a))
         across.append(abs(c))
         better.append(result.dice_after >= result.dice_before)
-    print(f"\n{method}, σ 3 m / 2°, {len(scenes)} frames: across-road error median {np.median(across):.3f} m "
-          f"(p90 {np.percentile(across, 90):.3f}), along-road median {np.median(along):.2f} m "
-          f"(p90 {np.percentile(along, 90):.2f}); dice after ≥ before in {np.mean(better):.0%}")
+    print(
+        f"\n{method}, σ 3 m / 2°, {len(scenes)} frames: across-road error median {np.median(across):.3f} m "
+        f"(p90 {np.percentile(across, 90):.3f}), along-road median {np.median(along):.2f} m "
+        f"(p90 {np.percentile(along, 90):.2f}); dice after ≥ before in {np.mean(better):.0%}"
+    )
     assert len(scenes) >= 30
     assert np.median(across) <= 0.5
     assert np.mean(better) >= 0.95
@@ -154,8 +160,10 @@ def test_cityscapes_like_gps_beats_the_paper(method, validator, dense, scenes):
         result = _correct(method, validator, dense, scene, _noisy(scene, rng, 5.0, 4.0))
         before.append(result.dice_before)
         after.append(result.dice_after)
-    print(f"\n{method}, σ 5 m / 4°: dice {np.mean(before):.2f} ± {np.std(before):.2f} before, "
-          f"{np.mean(after):.3f} ± {np.std(after):.3f} after (paper: 0.50 ± 0.28, 0.88 ± 0.11)")
+    print(
+        f"\n{method}, σ 5 m / 4°: dice {np.mean(before):.2f} ± {np.std(before):.2f} before, "
+        f"{np.mean(after):.3f} ± {np.std(after):.3f} after (paper: 0.50 ± 0.28, 0.88 ± 0.11)"
+    )
     assert np.mean(before) < 0.7  # the noise does ruin the fit at the GPS pose
     assert np.mean(after) > 0.88 and np.std(after) < 0.11
 
@@ -180,12 +188,15 @@ def test_no_noise_grid_moves_mostly_along_the_road(validator, scenes):
         a, c = _errors(scene, result)
         along.append(abs(a))
         across.append(abs(c))
-    print(f"\ngrid without noise: moved along the road by {np.median(along):.2f} m (median, max {max(along):.2f}), "
-          f"across by {np.median(across):.3f} m (max {max(across):.2f})")
+    print(
+        f"\ngrid without noise: moved along the road by {np.median(along):.2f} m (median, max {max(along):.2f}), "
+        f"across by {np.median(across):.3f} m (max {max(across):.2f})"
+    )
     assert np.median(across) < 0.3
 
 
 # --- hand-made roads: a straight street and a crossroads -------------------------------------------------
+
 
 def _osm(tmp_path, lat, lon, cross: bool):
     """A 600 m north-south street 8 m wide through (lat, lon); with ``cross`` an east-west one crossing it."""
@@ -223,8 +234,13 @@ def _shifted(tile, pose: GeoPose, east: float, north: float) -> GeoPose:
 def test_confidence_is_low_along_a_straight_road(method, validator, dense, handmade):
     margins = {}
     for kind, (tile, labels, true) in handmade.items():
-        result = _correct(method, validator, dense, Scene(kind, labels, validator.bev_frame(labels), tile, true),
-                          _shifted(tile, true, 1.5, 4.0))
+        result = _correct(
+            method,
+            validator,
+            dense,
+            Scene(kind, labels, validator.bev_frame(labels), tile, true),
+            _shifted(tile, true, 1.5, 4.0),
+        )
         assert result.corrected
         margins[kind] = result
     straight, cross = margins["straight"], margins["cross"]
@@ -246,8 +262,11 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
     cases = {
         NO_ROAD_IN_RADIUS: (frame, tile, far),
         EMPTY_SEGMENTATION: (validator.bev_frame(np.full_like(labels, SIDEWALK)), tile, true),
-        TILE_TOO_SMALL: (frame, open_map(osm_dir / "darmstadt-komponistenviertel.osm.pbf").tile(
-            49.8828, 8.6763, 30.0), GeoPose(49.8828, 8.6763, 0.0)),
+        TILE_TOO_SMALL: (
+            frame,
+            open_map(osm_dir / "darmstadt-komponistenviertel.osm.pbf").tile(49.8828, 8.6763, 30.0),
+            GeoPose(49.8828, 8.6763, 0.0),
+        ),
     }
     for reason, (f, t, gps) in cases.items():
         scene = Scene(reason, labels, f, t, gps)
@@ -266,6 +285,7 @@ def test_bad_input_gives_a_reason_not_an_exception(method, validator, dense, han
 def test_dense_with_odd_grid_dimensions(handmade):
     """An odd number of BEV rows and columns (coarse blocks padded, coarse grid off-centre) corrects as well."""
     from mapval_ros.validation.bev import BevGrid
+
     odd = FrameValidator(CameraModel.from_json(EXAMPLE_CALIBRATION), SIZE, grid=BevGrid(5.0, 40.0, 18.1, 0.2))
     assert odd.grid.rows % 2 and odd.grid.cols % 2
     tile, labels, true = handmade["cross"]

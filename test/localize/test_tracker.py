@@ -1,4 +1,5 @@
 """The self-correction tracker: offsets learnt only in the directions a scene fixes, jumps gated out."""
+
 from __future__ import annotations
 
 import math
@@ -28,10 +29,18 @@ def _pose(x: float, y: float, yaw: float) -> GeoPose:
 def _result(gps_xy, true_xy, road_yaw, along_conf, across_conf, turn_deg=0.0) -> LocalizationResult:
     """A correction that moved the fix at ``gps_xy`` to ``true_xy`` on a road of ``road_yaw``."""
     gps = _pose(*gps_xy, road_yaw)
-    return LocalizationResult(True, "", "dense", gps, _pose(*true_xy, road_yaw + math.radians(turn_deg)),
-                              confidence=min(along_conf, across_conf), confidence_along=along_conf,
-                              confidence_across=across_conf, road_yaw=road_yaw,
-                              heading_change_deg=turn_deg)
+    return LocalizationResult(
+        True,
+        "",
+        "dense",
+        gps,
+        _pose(*true_xy, road_yaw + math.radians(turn_deg)),
+        confidence=min(along_conf, across_conf),
+        confidence_along=along_conf,
+        confidence_across=across_conf,
+        road_yaw=road_yaw,
+        heading_change_deg=turn_deg,
+    )
 
 
 def _xy(pose: GeoPose) -> np.ndarray:
@@ -89,7 +98,8 @@ def test_dense_results_on_a_drive_converge(tmp_path):
     """Driving north towards a crossing with a constant GPS bias: across first, along once the crossing shows."""
     lat, lon = 49.87, 8.65
     tile = open_map(local_roads(tmp_path / "cross.osm", lat, lon, CROSSROADS, [[1, 2, 3], [4, 2, 5]], 8)).tile(
-        lat, lon, 400.0)
+        lat, lon, 400.0
+    )
     validator = FrameValidator(CameraModel.from_json(EXAMPLE_CALIBRATION), (1024, 512))
     search = DenseSearch(validator, 5.0)
     tracker = OffsetTracker()
@@ -122,8 +132,9 @@ def test_self_correction_follows_a_drive_and_resets_when_time_goes_back(tmp_path
     bias = (2.5, -1.0)
     yaw = math.pi / 2
     for k, y in enumerate((-40.0, -30.0, -20.0, -10.0)):
-        labels = render(validator.camera, GroundRaster(tile, 1.75, y), [], Pose2D(1.75, y, yaw),
-                        np.random.default_rng(k)).labels
+        labels = render(
+            validator.camera, GroundRaster(tile, 1.75, y), [], Pose2D(1.75, y, yaw), np.random.default_rng(k)
+        ).labels
         fix = GeoPose(*(float(v) for v in tile.frame.to_geodetic(1.75 + bias[0], y + bias[1])), yaw + 0.03)
         pose, result = correction.correct(validator, labels, tile, fix, stamp=100.0 + k)
         assert result.corrected

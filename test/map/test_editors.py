@@ -1,4 +1,5 @@
 """Maps users really have: openstreetmap.org exports (out of id order) and JOSM files, from the real extracts."""
+
 from __future__ import annotations
 
 import json
@@ -12,8 +13,19 @@ from mapval_ros.map import open_map
 from mapval_ros.map.osm_rewrite import scan_xml
 
 EXTRACTS = ["darmstadt-komponistenviertel.osm.pbf", "hamburg-hafen.osm.pbf"]
-SAME = ("road_ways", "road_pieces", "road_areas", "length_km", "area_km2", "bbox", "ways_per_class",
-        "areas_per_class", "ways_with_width_tag", "ways_with_lanes", "ways_cut_at_missing_nodes")
+SAME = (
+    "road_ways",
+    "road_pieces",
+    "road_areas",
+    "length_km",
+    "area_km2",
+    "bbox",
+    "ways_per_class",
+    "areas_per_class",
+    "ways_with_width_tag",
+    "ways_with_lanes",
+    "ways_cut_at_missing_nodes",
+)
 
 
 def _same_roads(a, b) -> None:
@@ -22,7 +34,9 @@ def _same_roads(a, b) -> None:
     # The same pieces: compare the vertices of every piece, whatever its id.
 
     def pieces(s) -> list[bytes]:
-        return sorted(s.roads.lonlat[s.roads.offsets[i]:s.roads.offsets[i + 1]].tobytes() for i in range(len(s.roads)))
+        return sorted(
+            s.roads.lonlat[s.roads.offsets[i] : s.roads.offsets[i + 1]].tobytes() for i in range(len(s.roads))
+        )
 
     assert pieces(a) == pieces(b)
 
@@ -64,10 +78,15 @@ def test_every_map_command_reads_the_export_and_the_josm_file(osm_dir, tmp_path,
         for target in (path, index):
             assert main(["map", "info", "--json", str(target)]) == 0
             info = json.loads(capsys.readouterr().out)
-            assert {k: info[k] for k in ("road_ways", "length_km", "bbox")} == \
-                   {k: reference[k] for k in ("road_ways", "length_km", "bbox")}
-            assert main(["map", "render", str(target), "--lat", str(lat), "--lon", str(lon),
-                         "-o", str(tmp_path / "r.png")]) == 0
+            assert {k: info[k] for k in ("road_ways", "length_km", "bbox")} == {
+                k: reference[k] for k in ("road_ways", "length_km", "bbox")
+            }
+            assert (
+                main(
+                    ["map", "render", str(target), "--lat", str(lat), "--lon", str(lon), "-o", str(tmp_path / "r.png")]
+                )
+                == 0
+            )
             capsys.readouterr()
 
 
@@ -82,10 +101,12 @@ def test_the_real_josm_file_of_lanelet2_has_its_deleted_way_found(shared_data):
 
 def test_a_repeated_node_keeps_its_first_location_and_is_counted(tmp_path):
     path = tmp_path / "repeated.osm"
-    path.write_text('<?xml version="1.0"?><osm version="0.6">'
-                    '<node id="1" lat="50.0" lon="8.0"/><node id="2" lat="50.001" lon="8.0"/>'
-                    '<node id="2" lat="51.0" lon="9.0"/>'
-                    '<way id="3"><nd ref="1"/><nd ref="2"/><tag k="highway" v="residential"/></way></osm>')
+    path.write_text(
+        '<?xml version="1.0"?><osm version="0.6">'
+        '<node id="1" lat="50.0" lon="8.0"/><node id="2" lat="50.001" lon="8.0"/>'
+        '<node id="2" lat="51.0" lon="9.0"/>'
+        '<way id="3"><nd ref="1"/><nd ref="2"/><tag k="highway" v="residential"/></way></osm>'
+    )
     source = open_map(path)
     assert source.stats.duplicate_ids == 1
     assert source.roads.lonlat.tolist() == [[8.0, 50.0], [8.0, 50.001]]
@@ -107,8 +128,14 @@ def test_a_road_way_twice_in_a_pbf_is_read_once(osm_dir, tmp_path):
 
 def test_impossible_coordinates_and_junk_lanes_are_counted(tmp_path):
     nodes = {1: (50.0, 8.0), 2: (50.001, 8.0), 3: (95.0, 8.0), 4: (50.002, 8.0), 5: (50.003, 8.0)}
-    path = write_osm(tmp_path / "odd.osm", nodes, [(10, [1, 2, 3, 4, 5], {"highway": "residential", "lanes": "many"}),
-                                                   (11, [1, 4], {"highway": "primary", "lanes": "2"})])
+    path = write_osm(
+        tmp_path / "odd.osm",
+        nodes,
+        [
+            (10, [1, 2, 3, 4, 5], {"highway": "residential", "lanes": "many"}),
+            (11, [1, 4], {"highway": "primary", "lanes": "2"}),
+        ],
+    )
     stats = open_map(path).stats
     assert stats.coordinates_rejected == 1 and stats.lanes_tags_rejected == 1 and stats.ways_with_lanes == 1
     assert stats.road_pieces == 3  # way 10 is cut at its impossible node, into 1-2 and 4-5
@@ -118,13 +145,15 @@ def test_impossible_coordinates_and_junk_lanes_are_counted(tmp_path):
 def test_a_new_node_does_not_take_the_id_of_a_node_the_extract_lacks(tmp_path):
     """Way 3 names node 10, cut off by the extract border; JOSM's new node -1 must not become node 10."""
     path = tmp_path / "edited.osm"
-    path.write_text("<?xml version='1.0'?><osm version='0.6' generator='JOSM'>"
-                    "<node id='-1' action='modify' lat='50.01' lon='8.0'/>"
-                    "<node id='1' lat='50.0' lon='8.0'/><node id='2' lat='50.001' lon='8.0'/>"
-                    "<node id='9' lat='50.002' lon='8.0'/>"
-                    "<way id='3'><nd ref='1'/><nd ref='2'/><nd ref='9'/><nd ref='10'/>"
-                    "<tag k='highway' v='residential'/></way>"
-                    "<way id='-2' action='modify'><nd ref='9'/><nd ref='-1'/><tag k='highway' v='service'/></way></osm>")
+    path.write_text(
+        "<?xml version='1.0'?><osm version='0.6' generator='JOSM'>"
+        "<node id='-1' action='modify' lat='50.01' lon='8.0'/>"
+        "<node id='1' lat='50.0' lon='8.0'/><node id='2' lat='50.001' lon='8.0'/>"
+        "<node id='9' lat='50.002' lon='8.0'/>"
+        "<way id='3'><nd ref='1'/><nd ref='2'/><nd ref='9'/><nd ref='10'/>"
+        "<tag k='highway' v='residential'/></way>"
+        "<way id='-2' action='modify'><nd ref='9'/><nd ref='-1'/><tag k='highway' v='service'/></way></osm>"
+    )
     source = open_map(path)
     assert source.stats.new_objects_renumbered == 2 and source.stats.ways_cut_at_missing_nodes == 1
     lat = source.roads.lonlat[:, 1]

@@ -1,4 +1,5 @@
 """Map geometry on small hand-written OSM files: conventions, areas, caps and joins, cut ways, exclusions."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,10 +44,12 @@ def test_junctions_leave_no_gap(tmp_path):
     # A north-south primary and a residential street meeting it at 30 degrees, ending on it (a T junction),
     # plus the primary split into two ways at a bend.
     d = 0.0005
-    nodes = {1: (49.870, LON), 2: (49.871, LON), 3: (49.872, LON + d),
-             4: (49.871 - d * 0.5, LON - d * 1.3)}
-    ways = [(1, [1, 2], {"highway": "primary", "width": "10"}), (2, [2, 3], {"highway": "primary", "width": "10"}),
-            (3, [4, 2], {"highway": "residential", "width": "6"})]
+    nodes = {1: (49.870, LON), 2: (49.871, LON), 3: (49.872, LON + d), 4: (49.871 - d * 0.5, LON - d * 1.3)}
+    ways = [
+        (1, [1, 2], {"highway": "primary", "width": "10"}),
+        (2, [2, 3], {"highway": "primary", "width": "10"}),
+        (3, [4, 2], {"highway": "residential", "width": "6"}),
+    ]
     tile = open_map(write_osm(tmp_path / "t.osm", nodes, ways)).tile(49.871, LON, 500.0)
     junction = shapely.Point(tile.to_local(49.871, LON))
     disc = junction.buffer(5.0, quad_segs=64)
@@ -69,8 +72,10 @@ def test_roundabout_is_a_ring_without_spikes(tmp_path):
     nodes = {i + 1: (float(a), float(o)) for i, (a, o) in enumerate(zip(lat, lon))}
     far_lat, far_lon = frame.to_geodetic(0.0, 80.0)
     nodes[99] = (float(far_lat), float(far_lon))
-    ways = [(1, list(range(1, 17)) + [1], {"highway": "primary", "junction": "roundabout", "width": "6"}),
-            (2, [5, 99], {"highway": "residential", "width": "5"})]
+    ways = [
+        (1, list(range(1, 17)) + [1], {"highway": "primary", "junction": "roundabout", "width": "6"}),
+        (2, [5, 99], {"highway": "residential", "width": "5"}),
+    ]
     tile = open_map(write_osm(tmp_path / "r.osm", nodes, ways)).tile(LAT0, LON, 300.0)
     ring = tile.polygons[list(tile.way_ids).index(1)]
     assert len(shapely.get_parts(ring)) == 1 and shapely.get_num_interior_rings(ring) == 1
@@ -81,9 +86,11 @@ def test_roundabout_is_a_ring_without_spikes(tmp_path):
 
 def test_ways_with_missing_nodes_are_cut_into_pieces(tmp_path):
     nodes = {i: (LAT0 + 0.0005 * i, LON) for i in (1, 2, 4, 5, 6)}  # node 3 is outside the extract
-    ways = [(10, [1, 2, 3, 4, 5, 6], {"highway": "tertiary"}),
-            (11, [7, 8, 9], {"highway": "tertiary"}),  # no node has a location
-            (12, [1, 2], {"highway": "service"})]
+    ways = [
+        (10, [1, 2, 3, 4, 5, 6], {"highway": "tertiary"}),
+        (11, [7, 8, 9], {"highway": "tertiary"}),  # no node has a location
+        (12, [1, 2], {"highway": "service"}),
+    ]
     source = open_map(write_osm(tmp_path / "cut.osm", nodes, ways))
     stats = source.stats
     assert stats.road_ways == 2 and stats.road_pieces == 3
@@ -98,13 +105,26 @@ def test_ways_with_missing_nodes_are_cut_into_pieces(tmp_path):
 
 def test_area_highway_polygons_from_ways_and_relations(tmp_path):
     d = 0.0002
-    nodes = {1: (LAT0, LON), 2: (LAT0, LON + d), 3: (LAT0 + d, LON + d), 4: (LAT0 + d, LON),
-             5: (LAT0 + 2 * d, LON), 6: (LAT0 + 2 * d, LON + d), 7: (LAT0 + 3 * d, LON + d), 8: (LAT0 + 3 * d, LON),
-             9: (LAT0 + 4 * d, LON), 10: (LAT0 + 4 * d, LON + d), 11: (LAT0 + 5 * d, LON + d), 12: (LAT0 + 5 * d, LON)}
-    ways = [(1, [1, 2, 3, 4, 1], {"area:highway": "primary"}),
-            (2, [5, 6, 7, 8, 5], {}),
-            (3, [9, 10, 11, 12, 9], {"area:highway": "footway"}),
-            (4, [1, 4, 5, 8], {"highway": "primary"})]
+    nodes = {
+        1: (LAT0, LON),
+        2: (LAT0, LON + d),
+        3: (LAT0 + d, LON + d),
+        4: (LAT0 + d, LON),
+        5: (LAT0 + 2 * d, LON),
+        6: (LAT0 + 2 * d, LON + d),
+        7: (LAT0 + 3 * d, LON + d),
+        8: (LAT0 + 3 * d, LON),
+        9: (LAT0 + 4 * d, LON),
+        10: (LAT0 + 4 * d, LON + d),
+        11: (LAT0 + 5 * d, LON + d),
+        12: (LAT0 + 5 * d, LON),
+    }
+    ways = [
+        (1, [1, 2, 3, 4, 1], {"area:highway": "primary"}),
+        (2, [5, 6, 7, 8, 5], {}),
+        (3, [9, 10, 11, 12, 9], {"area:highway": "footway"}),
+        (4, [1, 4, 5, 8], {"highway": "primary"}),
+    ]
     relations = [(50, [(2, "outer")], {"type": "multipolygon", "area:highway": "secondary"})]
     source = open_map(write_osm(tmp_path / "a.osm", nodes, ways, relations))
     assert source.stats.road_areas == 2 and source.stats.areas_per_class == {"primary": 1, "secondary": 1}
@@ -119,13 +139,15 @@ def test_area_highway_polygons_from_ways_and_relations(tmp_path):
 
 def test_tunnels_negative_layers_and_non_roads_are_left_out(tmp_path):
     nodes = {1: (LAT0, LON), 2: (LAT0 + 0.001, LON)}
-    ways = [(1, [1, 2], {"highway": "primary", "tunnel": "yes"}),
-            (2, [1, 2], {"highway": "primary", "layer": "-1"}),
-            (3, [1, 2], {"highway": "footway"}),
-            (4, [1, 2], {"highway": "pedestrian"}),
-            (5, [1, 2], {"highway": "service", "tunnel": "building_passage"}),
-            (6, [1, 2], {"highway": "secondary", "layer": "1", "bridge": "yes"}),
-            (7, [1, 2], {"highway": "busway", "covered": "yes"})]
+    ways = [
+        (1, [1, 2], {"highway": "primary", "tunnel": "yes"}),
+        (2, [1, 2], {"highway": "primary", "layer": "-1"}),
+        (3, [1, 2], {"highway": "footway"}),
+        (4, [1, 2], {"highway": "pedestrian"}),
+        (5, [1, 2], {"highway": "service", "tunnel": "building_passage"}),
+        (6, [1, 2], {"highway": "secondary", "layer": "1", "bridge": "yes"}),
+        (7, [1, 2], {"highway": "busway", "covered": "yes"}),
+    ]
     source = open_map(write_osm(tmp_path / "x.osm", nodes, ways))
     assert sorted(source.tile(LAT0, LON, 300.0).way_ids.tolist()) == [5, 6, 7]
     assert source.stats.skipped == {"tunnel": 1, "negative_layer": 1, "not_a_road_class": 2}

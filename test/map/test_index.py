@@ -1,4 +1,5 @@
 """The SQLite road index: same tiles as the source file, and clear errors for a bad or outdated index."""
+
 from __future__ import annotations
 
 import sqlite3
@@ -35,7 +36,9 @@ def test_index_tile_equals_file_tile(berlin):
     assert isinstance(index, IndexRoadSource)
     min_lon, min_lat, max_lon, max_lat = source.bbox
     rng = np.random.default_rng(3)
-    centres = list(zip(rng.uniform(min_lat, max_lat, 12), rng.uniform(min_lon, max_lon, 12), rng.uniform(30.0, 800.0, 12)))
+    centres = list(
+        zip(rng.uniform(min_lat, max_lat, 12), rng.uniform(min_lon, max_lon, 12), rng.uniform(30.0, 800.0, 12))
+    )
     # One tile on the extract's area:highway polygon, so areas are compared too.
     area_lon, area_lat = shapely.from_wkb(source.roads.area_wkb[0]).representative_point().coords[0]
     centres.append((area_lat, area_lon, 100.0))

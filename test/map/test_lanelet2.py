@@ -4,6 +4,7 @@ The real example map's figures are checked against the file read independently
 (standard-library XML, shapely, a UTM projection of pyproj's); hand-made maps
 have road areas known by hand, and carry the broken input a user's map can.
 """
+
 from __future__ import annotations
 
 import json
@@ -106,8 +107,12 @@ def test_tile_is_the_same_kind_of_maptile_with_lanelet_ids_and_classes(lanelet2_
     reference = [r for r in reference_lanelets(lanelet2_map) if r.subtype in DRIVABLE]
     to_local = tile.frame.to_local
     window = shapely.Point(0.0, 0.0).buffer(100.0)
-    expected = shapely.union_all([shapely.make_valid(shapely.transform(
-        r.polygon, lambda c: np.column_stack(to_local(c[:, 1], c[:, 0])))) for r in reference])
+    expected = shapely.union_all(
+        [
+            shapely.make_valid(shapely.transform(r.polygon, lambda c: np.column_stack(to_local(c[:, 1], c[:, 0]))))
+            for r in reference
+        ]
+    )
     got = tile.road_area(window)
     assert got.area == pytest.approx(shapely.intersection(expected, window).area, rel=1e-6)
 
@@ -131,14 +136,22 @@ def test_road_index_of_a_lanelet2_map_serves_the_same_tiles(lanelet2_map: Path, 
 
 
 def test_map_info_reports_road_lanelets_and_the_area_of_their_union(lanelet2_map: Path) -> None:
-    done = subprocess.run([sys.executable, "-m", "mapval_ros", "map", "info", str(lanelet2_map), "--json"],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "map", "info", str(lanelet2_map), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     info = json.loads(done.stdout)
     assert info["road_lanelets"] == 345 and info["ways_per_class"] == EXAMPLE_LANELETS
     assert info["area_km2"] == pytest.approx(0.018, abs=0.0005)
-    text = subprocess.run([sys.executable, "-m", "mapval_ros", "map", "info", str(lanelet2_map)],
-                          capture_output=True, text=True, timeout=120).stdout
+    text = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "map", "info", str(lanelet2_map)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
     assert "road lanelets   345 (road 337, highway 8)" in text
     assert f"area            {info['area_km2']:.4f} km2 (union of the road lanelets)" in text
 
@@ -183,8 +196,11 @@ def test_drivable_subtypes_are_configurable(tmp_path: Path, lanelet2_library: No
     assert open_map(path, only_bikes).stats.road_lanelets == 1
     bad = tmp_path / "roads.yaml"
     text = PROJECT_ROOT.joinpath("config", "roads.yaml").read_text()
-    bad.write_text(text.replace("lanelet_subtypes: [road, highway, bus_lane, play_street, emergency_lane]",
-                                "lanelet_subtypes: road"))
+    bad.write_text(
+        text.replace(
+            "lanelet_subtypes: [road, highway, bus_lane, play_street, emergency_lane]", "lanelet_subtypes: road"
+        )
+    )
     with pytest.raises(Exception, match="lanelet_subtypes must be a non-empty list"):
         RoadConfig.load(bad)
 
@@ -245,8 +261,12 @@ def test_broken_lanelets_are_left_out_and_counted(tmp_path: Path, lanelet2_libra
     m.lanelet(m.line([(0.0, 60.0), (50.0, 63.0)]), m.line([(0.0, 63.0), (50.0, 60.0)]))
     stats = open_map(m.write(tmp_path / "broken.osm")).stats
     assert stats.road_lanelets == 4
-    assert stats.skipped == {"subtype_bicycle_lane": 1, "lanelet_without_bounds": 1,
-                             "lanelet_with_unlocated_nodes": 1, "lanelet_without_subtype": 1}
+    assert stats.skipped == {
+        "subtype_bicycle_lane": 1,
+        "lanelet_without_bounds": 1,
+        "lanelet_with_unlocated_nodes": 1,
+        "lanelet_without_subtype": 1,
+    }
     assert stats.lanelet_reader_errors >= 1 and stats.lanelet_polygons_repaired == 1
     assert stats.area_km2 * 1e6 == pytest.approx(TWO_LANE_AREA_M2 + 75.0, rel=1e-3)
 
@@ -287,13 +307,16 @@ def test_a_lanelet2_map_without_the_library_says_how_to_install_it(tmp_path: Pat
     """The lanelet2 package hidden (as if not installed): one line, exit 2, the pip command."""
     path = two_lane_road().map.write(tmp_path / "road.osm")
     hide = "import sys; sys.modules['lanelet2'] = None; from mapval_ros.cli import main; sys.exit(main(sys.argv[1:]))"
-    done = subprocess.run([sys.executable, "-c", hide, "map", "info", str(path)], capture_output=True, text=True,
-                          timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", hide, "map", "info", str(path)], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 2 and done.stdout == ""
-    assert done.stderr.splitlines() == [f"mapval map: error: {path}: is a Lanelet2 map; reading it needs the lanelet2 "
-                                        f"package: {INSTALL_HINT}"]
+    assert done.stderr.splitlines() == [
+        f"mapval map: error: {path}: is a Lanelet2 map; reading it needs the lanelet2 package: {INSTALL_HINT}"
+    ]
     # An OSM map opens without it.
     town = write_town(tmp_path / "town.osm")
-    done = subprocess.run([sys.executable, "-c", hide, "map", "info", str(town)], capture_output=True, text=True,
-                          timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", hide, "map", "info", str(town)], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 0, done.stderr

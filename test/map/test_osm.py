@@ -1,4 +1,5 @@
 """The map layer on the real OSM extracts in ../shared/data/osm."""
+
 from __future__ import annotations
 
 import shutil
@@ -13,9 +14,15 @@ import shapely
 from mapval_ros.errors import MapError
 from mapval_ros.map import RoadConfig, open_map
 
-EXTRACTS = ["berlin-miraustr.osm.pbf", "darmstadt-bismarckstr.osm.pbf", "darmstadt-hbf.osm",
-            "darmstadt-komponistenviertel.osm.pbf", "darmstadt-luisenplatz.osm.pbf", "frankfurt-kreuz.osm.pbf",
-            "hamburg-hafen.osm.pbf"]
+EXTRACTS = [
+    "berlin-miraustr.osm.pbf",
+    "darmstadt-bismarckstr.osm.pbf",
+    "darmstadt-hbf.osm",
+    "darmstadt-komponistenviertel.osm.pbf",
+    "darmstadt-luisenplatz.osm.pbf",
+    "frankfurt-kreuz.osm.pbf",
+    "hamburg-hafen.osm.pbf",
+]
 
 
 class PlainCount(osmium.SimpleHandler):
@@ -143,9 +150,11 @@ def test_bad_files_raise_map_error(osm_dir, tmp_path, damage):
         path.write_bytes(bytes(data))
     elif damage == "roadless":
         path = tmp_path / "roadless.osm"
-        path.write_text('<?xml version="1.0"?><osm version="0.6"><node id="1" lat="49.0" lon="8.0"/>'
-                        '<node id="2" lat="49.1" lon="8.0"/><way id="3"><nd ref="1"/><nd ref="2"/>'
-                        '<tag k="highway" v="footway"/></way></osm>')
+        path.write_text(
+            '<?xml version="1.0"?><osm version="0.6"><node id="1" lat="49.0" lon="8.0"/>'
+            '<node id="2" lat="49.1" lon="8.0"/><way id="3"><nd ref="1"/><nd ref="2"/>'
+            '<tag k="highway" v="footway"/></way></osm>'
+        )
     elif damage == "unknown_suffix":
         path = tmp_path / "map.txt"
         shutil.copy(good, path)

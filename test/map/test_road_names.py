@@ -1,4 +1,5 @@
 """Road names (the ``name`` tag, else ``ref``) are kept from the map file to the tile, by every source."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -18,11 +19,13 @@ def _named_roads(path: Path) -> Path:
     points += [(-10.0, 80.0), (10.0, 80.0), (10.0, 95.0), (-10.0, 95.0)]
     lats, lons = frame.to_geodetic(*zip(*points))
     nodes = {i + 1: (float(a), float(b)) for i, (a, b) in enumerate(zip(lats, lons))}
-    ways = [(11, [1, 5], {"highway": "residential", "name": "Wilhelminenstraße"}),
-            (12, [2, 6], {"highway": "primary", "ref": "B 26"}),
-            (13, [3, 7], {"highway": "primary", "name": "Rheinstraße", "ref": "B 26"}),
-            (14, [4, 8], {"highway": "service"}),
-            (15, [9, 10, 11, 12, 9], {"area:highway": "residential", "name": "Luisenplatz"})]
+    ways = [
+        (11, [1, 5], {"highway": "residential", "name": "Wilhelminenstraße"}),
+        (12, [2, 6], {"highway": "primary", "ref": "B 26"}),
+        (13, [3, 7], {"highway": "primary", "name": "Rheinstraße", "ref": "B 26"}),
+        (14, [4, 8], {"highway": "service"}),
+        (15, [9, 10, 11, 12, 9], {"area:highway": "residential", "name": "Luisenplatz"}),
+    ]
     return write_osm(path, nodes, ways)
 
 
@@ -42,5 +45,8 @@ def test_lanelets_are_named_by_their_name_attribute_where_they_have_one(tmp_path
     source = open_map(road.map.write(tmp_path / "named.osm"))
     lat, lon = LocalFrame(49.0, 8.4).to_geodetic(100.0, 0.0)
     tile = source.tile(float(lat), float(lon), 150.0)
-    assert dict(zip(tile.way_ids.tolist(), tile.names.tolist())) == {road.east: "Kaiserstraße", road.west: "",
-                                                                     road.crossing: "L 605"}
+    assert dict(zip(tile.way_ids.tolist(), tile.names.tolist())) == {
+        road.east: "Kaiserstraße",
+        road.west: "",
+        road.crossing: "L 605",
+    }

@@ -1,4 +1,5 @@
 """Width and lane tags, and the road configuration, against hand-worked values."""
+
 import pytest
 
 from mapval_ros.errors import ConfigError
@@ -11,10 +12,21 @@ def config() -> RoadConfig:
     return RoadConfig.default()
 
 
-@pytest.mark.parametrize("text, metres", [
-    ("7", 7.0), ("7 m", 7.0), ("7.5m", 7.5), ("7,5", 7.5), (" 12 metres ", 12.0), ("450 cm", 4.5),
-    ("24'", 24 * 0.3048), ("24 ft", 24 * 0.3048), ("12'6\"", 12 * 0.3048 + 6 * 0.0254), (".5", 0.5),
-])
+@pytest.mark.parametrize(
+    "text, metres",
+    [
+        ("7", 7.0),
+        ("7 m", 7.0),
+        ("7.5m", 7.5),
+        ("7,5", 7.5),
+        (" 12 metres ", 12.0),
+        ("450 cm", 4.5),
+        ("24'", 24 * 0.3048),
+        ("24 ft", 24 * 0.3048),
+        ("12'6\"", 12 * 0.3048 + 6 * 0.0254),
+        (".5", 0.5),
+    ],
+)
 def test_parse_length_accepts_metric_and_imperial(text, metres):
     assert parse_length(text) == pytest.approx(metres, abs=1e-12)
 
@@ -38,15 +50,24 @@ def test_width_tag_wins_and_junk_falls_back(config):
     assert way_width({"width:lanes": "3|x"}, "residential", config) == (4.5, WidthSource.DEFAULT, True, False)
 
 
-@pytest.mark.parametrize("tags", [{"lanes": "many"}, {"lanes": "40"}, {"lanes": "2;3"}, {"lanes:forward": "x"},
-                                  {"lanes:forward": "8", "lanes:backward": "8"}])
+@pytest.mark.parametrize(
+    "tags",
+    [
+        {"lanes": "many"},
+        {"lanes": "40"},
+        {"lanes": "2;3"},
+        {"lanes:forward": "x"},
+        {"lanes:forward": "8", "lanes:backward": "8"},
+    ],
+)
 def test_junk_lanes_fall_back_to_the_class_default_and_say_so(config, tags):
     assert way_width(tags, "residential", config) == (4.5, WidthSource.DEFAULT, False, True)
 
 
 def test_junk_lanes_beside_a_usable_lane_count_are_still_reported(config):
-    width, source, _, lanes_rejected = way_width({"lanes": "x", "lanes:forward": "1", "lanes:backward": "1"},
-                                                 "residential", config)
+    width, source, _, lanes_rejected = way_width(
+        {"lanes": "x", "lanes:forward": "1", "lanes:backward": "1"}, "residential", config
+    )
     assert (source, lanes_rejected) == (WidthSource.LANES, True) and width == pytest.approx(2 * config.lane_width_m)
 
 

@@ -7,6 +7,7 @@ the reported name is ``<base path>/<path>/<name with "/" as " ">`` with each ``r
 removed from the start of its last part, then a leading ":" and spaces; ``find_and_remove_prefix``
 is ``startswith`` and ``remove_prefix`` at once. The matching parameters are read as string arrays.
 """
+
 from __future__ import annotations
 
 import re
@@ -33,11 +34,11 @@ def remove_leading_chaff(name: str, chaff: str) -> str:
     last = name.rfind("/")
     start = name[:last] + "/"
     if name.find(chaff, last + 1) == last + 1:
-        name = name[:last + 1] + name[last + 1 + len(chaff):]
+        name = name[: last + 1] + name[last + 1 + len(chaff) :]
     if name.find(":", last) == last + 1:
-        name = start + name[last + 2:]
+        name = start + name[last + 2 :]
     while name.find(" ", last) == last + 1:
-        name = start + name[last + 2:]
+        name = start + name[last + 2 :]
     return name
 
 
@@ -57,16 +58,18 @@ class GenericAnalyzer:
         assert params["type"] == "diagnostic_aggregator/GenericAnalyzer"
         for key in MATCH_KEYS:
             if key in params:
-                assert isinstance(params[key], list) and all(isinstance(v, str) for v in params[key]), \
+                assert isinstance(params[key], list) and all(isinstance(v, str) for v in params[key]), (
                     f"{key} must be a list of strings (read with as_string_array)"
+                )
         lists = {key: list(params.get(key, [])) for key in MATCH_KEYS}
         if lists["find_and_remove_prefix"]:
             lists["startswith"] = lists["startswith"] or lists["find_and_remove_prefix"]
             lists["remove_prefix"] = lists["remove_prefix"] or lists["find_and_remove_prefix"]
         del lists["find_and_remove_prefix"]
         analyzer = cls(path=params["path"], base_path=base_path, **lists)
-        assert any((analyzer.regex, analyzer.expected, analyzer.name, analyzer.startswith, analyzer.contains)), \
+        assert any((analyzer.regex, analyzer.expected, analyzer.name, analyzer.startswith, analyzer.contains)), (
             "not initialized with any way of checking diagnostics"
+        )
         return analyzer
 
     @property
@@ -75,8 +78,13 @@ class GenericAnalyzer:
         return path if path.startswith("/") else "/" + path
 
     def match(self, name: str) -> bool:
-        return (any(re.fullmatch(r, name) for r in self.regex) or name in self.expected or name in self.name
-                or any(name.startswith(s) for s in self.startswith) or any(c in name for c in self.contains))
+        return (
+            any(re.fullmatch(r, name) for r in self.regex)
+            or name in self.expected
+            or name in self.name
+            or any(name.startswith(s) for s in self.startswith)
+            or any(c in name for c in self.contains)
+        )
 
     def reported_name(self, name: str) -> str:
         shown = f"{self.full_path}/{output_name(name)}"
@@ -94,14 +102,17 @@ def shipped_analyzers() -> list[GenericAnalyzer]:
 
 def test_the_model_does_what_the_generic_analyzer_documentation_shows() -> None:
     """generic_analyzer.hpp's example: find_and_remove_prefix hokuyo_node under path Hokuyo."""
-    hokuyo = GenericAnalyzer.from_params({"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Hokuyo",
-                                          "find_and_remove_prefix": ["hokuyo_node"]})
+    hokuyo = GenericAnalyzer.from_params(
+        {"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Hokuyo", "find_and_remove_prefix": ["hokuyo_node"]}
+    )
     for task in ("Connection Status", "Frequency Status", "Driver Status"):
         assert hokuyo.match(f"hokuyo_node: {task}")
         assert hokuyo.reported_name(f"hokuyo_node: {task}") == f"/Hokuyo/{task}"
     assert not hokuyo.match("laser: hokuyo_node")
-    motors = GenericAnalyzer.from_params({"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Motors",
-                                          "contains": ["/motor"]}, base_path="Aggregation")
+    motors = GenericAnalyzer.from_params(
+        {"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Motors", "contains": ["/motor"]},
+        base_path="Aggregation",
+    )
     assert motors.match("/arms/left/motor") and not motors.match("/sensors/left/cam")
     assert motors.full_path == "/Aggregation/Motors"
     with pytest.raises(AssertionError, match="list of strings"):

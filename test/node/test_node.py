@@ -3,6 +3,7 @@
 One node process serves the whole module (checks run in file order, each with
 stamps later than the last, so the pose buffer never sees stamps go backwards).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -49,9 +50,17 @@ def town(tmp_path_factory) -> TownFrames:
 
 @pytest.fixture(scope="module")
 def probe(town, tmp_path_factory):
-    with node_and_probe(town.map_file, "alarms.raise_k:=2", "alarms.window_n:=3", "alarms.clear_m:=2",
-                        "stale_timeout_s:=0.5", "camera_image:=true", "overlay_max_hz:=0.0",
-                        log=tmp_path_factory.mktemp("node") / "node.log", name="probe_node_test") as probe:
+    with node_and_probe(
+        town.map_file,
+        "alarms.raise_k:=2",
+        "alarms.window_n:=3",
+        "alarms.clear_m:=2",
+        "stale_timeout_s:=0.5",
+        "camera_image:=true",
+        "overlay_max_hz:=0.0",
+        log=tmp_path_factory.mktemp("node") / "node.log",
+        name="probe_node_test",
+    ) as probe:
         yield probe
 
 
@@ -75,7 +84,9 @@ def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFr
         lat, lon = (float(v) for v in got["tile_center"].split(","))
         tile = town.source.tile(lat, lon, 400.0)
         yaw = quaternion_to_yaw(*yaw_to_quaternion(pose.yaw))
-        expected = validator.validate(labels, tile, GeoPose(pose.lat, pose.lon, math.atan2(math.sin(yaw), math.cos(yaw))))
+        expected = validator.validate(
+            labels, tile, GeoPose(pose.lat, pose.lon, math.atan2(math.sin(yaw), math.cos(yaw)))
+        )
         m = expected.metrics
         for key in METRIC_KEYS:
             assert float(got[key]) == pytest.approx(getattr(m, key), rel=1e-5, abs=1e-9), key
@@ -101,8 +112,14 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
         if "camera_image" not in values(status_of(array, VALIDATION)):  # its camera image had arrived in time
             break
     t = to_time(stamp)
-    probe.wait(lambda: any(m.header.stamp == t for m in probe.overlays["bev"])
-               and any(m.header.stamp == t for m in probe.overlays["camera"]), 10, "both overlays of the frame")
+    probe.wait(
+        lambda: (
+            any(m.header.stamp == t for m in probe.overlays["bev"])
+            and any(m.header.stamp == t for m in probe.overlays["camera"])
+        ),
+        10,
+        "both overlays of the frame",
+    )
     bev = next(m for m in probe.overlays["bev"] if m.header.stamp == t)
     cam = next(m for m in probe.overlays["camera"] if m.header.stamp == t)
     lat, lon = (float(v) for v in values(status_of(array, VALIDATION))["tile_center"].split(","))
@@ -110,7 +127,8 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
     pose = GeoPose(town.poses[0].lat, town.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
     rgb = cv2.resize(camera_rgb, (512, 256), interpolation=cv2.INTER_AREA)
     expected = FrameValidator(town.camera, (512, 256)).validate(
-        town.labels[0], town.source.tile(lat, lon, 400.0), pose, overlay=True, camera_overlay=True, rgb=rgb)
+        town.labels[0], town.source.tile(lat, lon, 400.0), pose, overlay=True, camera_overlay=True, rgb=rgb
+    )
     for msg, image in ((bev, expected.bev_overlay), (cam, expected.camera_overlay)):
         h, w = image.shape[:2]
         assert (msg.encoding, msg.height, msg.width, msg.step, msg.is_bigendian) == ("rgb8", h, w, 3 * w, 0)
@@ -129,8 +147,11 @@ def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town: TownFrames
     finally:
         set_rate(0.0)
     stamp, _ = validated(probe, town.labels[0], town.poses[0])
-    probe.wait(lambda: any(m.header.stamp == to_time(stamp) for m in probe.overlays["bev"]), 10,
-               "the overlay of a frame after the throttle is off again")
+    probe.wait(
+        lambda: any(m.header.stamp == to_time(stamp) for m in probe.overlays["bev"]),
+        10,
+        "the overlay of a frame after the throttle is off again",
+    )
     assert sum(m.header.stamp in stamps for m in probe.overlays["bev"]) <= 1
 
 
@@ -203,31 +224,47 @@ def test_frame_without_a_pose_says_why(probe: Probe, town: TownFrames) -> None:
 def test_statuses_go_stale_at_1hz_when_frames_stop(probe: Probe, town: TownFrames) -> None:
     validated(probe, town.labels[0], town.poses[0])
     start = len(probe.diagnostics)
-    probe.wait(lambda: sum(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
-                           for d in probe.diagnostics[start:]) >= 2, 10, "two STALE republishes")
+    probe.wait(
+        lambda: sum(status_of(d, VALIDATION).level == DiagnosticStatus.STALE for d in probe.diagnostics[start:]) >= 2,
+        10,
+        "two STALE republishes",
+    )
     stale = [d for d in probe.diagnostics[start:] if status_of(d, VALIDATION).level == DiagnosticStatus.STALE]
     status = status_of(stale[-1], VALIDATION)
     assert status.message.startswith("no segmentation for ") and "/probe/segmentation" in status.message
     assert "ios" in values(status), "the last values are republished with the STALE level"
     assert status_of(stale[-1], INPUTS).level == DiagnosticStatus.STALE
-    gap = (stale[-1].header.stamp.sec + 1e-9 * stale[-1].header.stamp.nanosec
-           - stale[-2].header.stamp.sec - 1e-9 * stale[-2].header.stamp.nanosec)
+    gap = (
+        stale[-1].header.stamp.sec
+        + 1e-9 * stale[-1].header.stamp.nanosec
+        - stale[-2].header.stamp.sec
+        - 1e-9 * stale[-2].header.stamp.nanosec
+    )
     assert 0.8 < gap < 1.3
 
 
 def test_a_best_effort_publisher_is_reported_as_incompatible(probe: Probe) -> None:
-    best_effort = probe.node.create_publisher(Image, "/probe/segmentation",
-                                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    best_effort = probe.node.create_publisher(
+        Image, "/probe/segmentation", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
     try:
+
         def reported() -> bool:
-            return any("incompatible" in values(status_of(d, INPUTS)).get("segmentation_last_error", "")
-                       for d in probe.diagnostics[-3:])
+            return any(
+                "incompatible" in values(status_of(d, INPUTS)).get("segmentation_last_error", "")
+                for d in probe.diagnostics[-3:]
+            )
 
         probe.wait(reported, 10, "the inputs status to report the incompatible publisher")
-        error = next(values(status_of(d, INPUTS))["segmentation_last_error"] for d in reversed(probe.diagnostics)
-                     if "incompatible" in values(status_of(d, INPUTS)).get("segmentation_last_error", ""))
-        assert error == ("a publisher's QoS is incompatible (RELIABILITY); this subscription is reliable; "
-                         "set qos.reliability:=best_effort to accept best-effort publishers")
+        error = next(
+            values(status_of(d, INPUTS))["segmentation_last_error"]
+            for d in reversed(probe.diagnostics)
+            if "incompatible" in values(status_of(d, INPUTS)).get("segmentation_last_error", "")
+        )
+        assert error == (
+            "a publisher's QoS is incompatible (RELIABILITY); this subscription is reliable; "
+            "set qos.reliability:=best_effort to accept best-effort publishers"
+        )
         assert best_effort.get_subscription_count() == 0
     finally:
         probe.node.destroy_publisher(best_effort)

@@ -4,6 +4,7 @@ Frames of the generated town on its dead-end side street (Sackgasse) with a fals
 then a false positive beside the road; one frame raises an alarm (raise_k 1 of window_n 1) and one good frame
 clears it, so each frame's message is its own.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -32,10 +33,18 @@ def town(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def probe(town: Path, tmp_path_factory):
-    with node_and_probe(town, "alarms.raise_k:=1", "alarms.window_n:=1", "alarms.clear_m:=1",
-                        "alarms.ios_warn:=0.97", "alarms.iom_warn:=0.97", "alarms.dice_warn:=0.5",
-                        "alarms.dice_error:=0.5", log=tmp_path_factory.mktemp("node") / "node.log",
-                        name="probe_attribution") as probe:
+    with node_and_probe(
+        town,
+        "alarms.raise_k:=1",
+        "alarms.window_n:=1",
+        "alarms.clear_m:=1",
+        "alarms.ios_warn:=0.97",
+        "alarms.iom_warn:=0.97",
+        "alarms.dice_warn:=0.5",
+        "alarms.dice_error:=0.5",
+        log=tmp_path_factory.mktemp("node") / "node.log",
+        name="probe_attribution",
+    ) as probe:
         yield probe
 
 
@@ -47,8 +56,9 @@ def _expected(town: Path, frame: StreetFrame, tile_center: str):
 
 @pytest.mark.parametrize("kind", ["fn", "fp"])
 def test_the_worst_road_is_in_the_status_and_the_alarm_names_it(probe: Probe, town: Path, kind: str) -> None:
-    frame = street_frame(open_map(town).tile(TOWN_LAT, TOWN_LON, 400.0), "Sackgasse", kind, size=SIZE,
-                         patch_m=(12.0, 3.0))
+    frame = street_frame(
+        open_map(town).tile(TOWN_LAT, TOWN_LON, 400.0), "Sackgasse", kind, size=SIZE, patch_m=(12.0, 3.0)
+    )
     _, array = probe.send_until_validated(next_stamp, frame.labels, frame.pose)
     status = status_of(array, VALIDATION)
     got = values(status)

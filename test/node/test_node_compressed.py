@@ -1,4 +1,5 @@
 """The camera overlay on a CompressedImage: image_transport's <image>/compressed topic, PNG bytes as published."""
+
 from __future__ import annotations
 
 import array
@@ -38,17 +39,31 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: 
     camera_rgb = np.random.default_rng(5).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
     ok, png = cv2.imencode(".png", camera_rgb[:, :, ::-1])
     assert ok
-    with node_and_probe(town.map_file, "camera_image:=true", "image_transport:=compressed", "overlay_max_hz:=0.0",
-                        log=tmp_path / "node.log", name="probe_compressed") as probe:
+    with node_and_probe(
+        town.map_file,
+        "camera_image:=true",
+        "image_transport:=compressed",
+        "overlay_max_hz:=0.0",
+        log=tmp_path / "node.log",
+        name="probe_compressed",
+    ) as probe:
         publisher = probe.node.create_publisher(CompressedImage, "/probe/image/compressed", QoSProfile(depth=10))
         probe.wait(lambda: publisher.get_subscription_count() > 0, 20, "the node to subscribe to image/compressed")
         # --help's input names, remapped by the probe's -r NAME:=/probe/NAME; the image under image_transport's name
         expected = {*(f"/probe/{name}" for name in INPUTS), "/probe/image/compressed"}
-        probe.wait(lambda: "mapval_validator" in probe.node.get_node_names()
-                   and {topic for topic, _ in probe.node.get_subscriber_names_and_types_by_node(
-                       "mapval_validator", "/")} == expected, 20, "the node's subscriptions in the graph")
-        assert ("/probe/image/compressed", ["sensor_msgs/msg/CompressedImage"]) in \
-            probe.node.get_subscriber_names_and_types_by_node("mapval_validator", "/")
+        probe.wait(
+            lambda: (
+                "mapval_validator" in probe.node.get_node_names()
+                and {topic for topic, _ in probe.node.get_subscriber_names_and_types_by_node("mapval_validator", "/")}
+                == expected
+            ),
+            20,
+            "the node's subscriptions in the graph",
+        )
+        assert (
+            "/probe/image/compressed",
+            ["sensor_msgs/msg/CompressedImage"],
+        ) in probe.node.get_subscriber_names_and_types_by_node("mapval_validator", "/")
 
         def stamps() -> float:  # each try sends its camera image first
             stamp = 1_650_000_000.0 + 0.1 * next(_stamps)
@@ -75,6 +90,9 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: 
     yaw = quaternion_to_yaw(*yaw_to_quaternion(town.poses[0].yaw))
     pose = GeoPose(town.poses[0].lat, town.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
     rgb = cv2.resize(camera_rgb, (512, 256), interpolation=cv2.INTER_AREA)
-    expected = FrameValidator(town.camera, (512, 256)).validate(
-        town.labels[0], town.source.tile(lat, lon, 400.0), pose, camera_overlay=True, rgb=rgb).camera_overlay
+    expected = (
+        FrameValidator(town.camera, (512, 256))
+        .validate(town.labels[0], town.source.tile(lat, lon, 400.0), pose, camera_overlay=True, rgb=rgb)
+        .camera_overlay
+    )
     np.testing.assert_array_equal(np.frombuffer(cam.data, np.uint8).reshape(expected.shape), expected)

@@ -1,4 +1,5 @@
 """The node's ``correction: self``: frames validated at the tracked pose, published on ``~/corrected_fix``."""
+
 from __future__ import annotations
 
 import itertools

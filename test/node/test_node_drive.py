@@ -1,5 +1,6 @@
 """The node's map tile follows the vehicle across the map: replaced in the background before it stops
 covering the view, so no frame on the drive waits for a tile."""
+
 from __future__ import annotations
 
 import itertools
@@ -18,8 +19,9 @@ def next_stamp() -> float:
 def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
     town = TownFrames(tmp_path, count=1)
     # A small tile (120 m; the view reaches 44 m; the next tile loads 30 m before the view leaves it).
-    with node_and_probe(town.map_file, "tile_radius_m:=120.0", "tile_prefetch_m:=30.0", log=tmp_path / "node.log",
-                        name="probe_drive") as probe:
+    with node_and_probe(
+        town.map_file, "tile_radius_m:=120.0", "tile_prefetch_m:=30.0", log=tmp_path / "node.log", name="probe_drive"
+    ) as probe:
         lat0, lon0 = town.center
         frame = LocalFrame(lat0, lon0)
         route = []

@@ -13,6 +13,7 @@ frame's metrics. Then, with the node in its own process:
 The node holds 100 m tiles (the town is smaller than one default 400 m tile), so
 every jump needs another tile.
 """
+
 from __future__ import annotations
 
 import csv
@@ -40,8 +41,12 @@ from mapval_ros.synth.generate import synthesize
 SIZE = (2048, 1024)
 FRAMES = 12
 TILE_PARAMS = ("tile_radius_m:=100.0", "tile_prefetch_m:=20.0")
-BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading": "/gps/heading",
-              "segmentation": "/segmentation/ground_truth"}
+BAG_TOPICS = {
+    "camera_info": "/camera/camera_info",
+    "fix": "/gps/fix",
+    "heading": "/gps/heading",
+    "segmentation": "/segmentation/ground_truth",
+}
 TYPES = {"camera_info": CameraInfo, "fix": NavSatFix, "heading": Imu, "segmentation": Image}
 
 
@@ -74,9 +79,25 @@ def data(tmp_path_factory) -> ReplayData:
     convert(dataset, ConvertOptions(out=root / "bags", images="none"), progress=False)
     bag = root / "bags" / "darmstadt"
     csv_path = root / "metrics.csv"
-    done = subprocess.run([sys.executable, "-m", "mapval_ros", "validate", "--dataset", str(dataset), "--split", "val",
-                           "--map", str(dataset / "town.osm"), "--out", str(csv_path)],
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapval_ros",
+            "validate",
+            "--dataset",
+            str(dataset),
+            "--split",
+            "val",
+            "--map",
+            str(dataset / "town.osm"),
+            "--out",
+            str(csv_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(csv_path.open()))
     assert len(rows) == FRAMES
@@ -149,8 +170,15 @@ def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: 
     assert min(jumps) > 100.0 and sorted(jumps)[len(jumps) // 2] > 200.0, jumps
     # frame_queue 10: on this shared machine a stall of a few frames must not drop one (the bench measures
     # drops at the defaults); what this test checks is that every frame gets its own pose or none.
-    with node_and_probe(data.map_file, *TILE_PARAMS, "frame_queue:=10", params_file=data.bag / "mapval_params.yaml",
-                        log=tmp_path / "node.log", name="probe_jumps", overlays=False) as probe:
+    with node_and_probe(
+        data.map_file,
+        *TILE_PARAMS,
+        "frame_queue:=10",
+        params_file=data.bag / "mapval_params.yaml",
+        log=tmp_path / "node.log",
+        name="probe_jumps",
+        overlays=False,
+    ) as probe:
         first = 1_600_000_000.0
         for attempt in range(20):  # the very first frame may overtake the first camera_info
             publish(probe, order[0], first + attempt, "normal")
@@ -175,8 +203,10 @@ def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: 
             probe.wait(all_answered, 30, "an answer to every frame")
         except AssertionError:
             last = values(list(answers.values())[-1])
-            pytest.fail(f"frames {[i for i, s in enumerate(stamps) if s not in answers]} of {n} not answered; "
-                        f"the node's counters: {last}")
+            pytest.fail(
+                f"frames {[i for i, s in enumerate(stamps) if s not in answers]} of {n} not answered; "
+                f"the node's counters: {last}"
+            )
         cases = {"normal": 0, "late": 0, "no_fix": 0, "no_heading": 0}
         for i, stamp in enumerate(stamps):
             status, frame, case = answers[stamp], order[i % FRAMES], case_of(i)
@@ -205,9 +235,27 @@ def test_replay_of_the_bag_at_rate_4_validates_every_frame(data: ReplayData, tmp
     probe = Probe("probe_replay_jumps", overlays=False)
     try:
         probe.wait(lambda: probe.node.count_publishers("/diagnostics") > 0, 30, "the node")
-        replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(data.bag), "--rate", "4",
-                                 "--topics", *BAG_TOPICS.values(), "--wait-for-subscribers", "1",
-                                 "--wait-timeout", "30"], capture_output=True, text=True, env=ros_env(), timeout=120)
+        replay = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mapval_ros",
+                "replay",
+                str(data.bag),
+                "--rate",
+                "4",
+                "--topics",
+                *BAG_TOPICS.values(),
+                "--wait-for-subscribers",
+                "1",
+                "--wait-timeout",
+                "30",
+            ],
+            capture_output=True,
+            text=True,
+            env=ros_env(),
+            timeout=120,
+        )
         assert replay.returncode == 0, replay.stderr
         for frame in data.frames:
             status = status_of(probe.diagnostic_at(frame.stamp_ns / 1e9), VALIDATION)

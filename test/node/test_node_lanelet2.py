@@ -2,6 +2,7 @@
 
 Its own module, so that no other node of the tests is running in the same graph meanwhile.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -30,8 +31,9 @@ def lanes(lanelet2_map: Path, tmp_path_factory) -> TownFrames:
 
 @pytest.fixture(scope="module")
 def probe(lanes: TownFrames, tmp_path_factory):
-    with node_and_probe(lanes.map_file, "map_format:=lanelet2", log=tmp_path_factory.mktemp("node") / "node.log",
-                        name="probe_lanelet2") as probe:
+    with node_and_probe(
+        lanes.map_file, "map_format:=lanelet2", log=tmp_path_factory.mktemp("node") / "node.log", name="probe_lanelet2"
+    ) as probe:
         yield probe
 
 
@@ -59,9 +61,26 @@ def test_a_pose_one_lane_off_scores_lower(probe: Probe, lanes: TownFrames) -> No
 
 
 def test_a_lanelet2_map_read_as_osm_stops_the_start_with_one_line(lanelet2_map: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "node", "--map", str(lanelet2_map), "--map-format",
-                           "osm", "--ros-args", *REMAPS], capture_output=True, text=True, env=ros_env(), timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapval_ros",
+            "node",
+            "--map",
+            str(lanelet2_map),
+            "--map-format",
+            "osm",
+            "--ros-args",
+            *REMAPS,
+        ],
+        capture_output=True,
+        text=True,
+        env=ros_env(),
+        timeout=60,
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert proc.stderr.strip().splitlines() == [
         f"mapval_validator: error: {lanelet2_map}: no roads of the configured classes in this file "
-        "(no highway objects at all)"]
+        "(no highway objects at all)"
+    ]

@@ -3,6 +3,7 @@ and a map that fails later (a tile that cannot be read) are diagnostics, and the
 
 Its own module, so that no other node of the tests is running in the same graph meanwhile.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -59,10 +60,21 @@ def test_a_missing_or_unreadable_map_stops_the_start_with_one_line(tmp_path, bro
         args = [sys.executable, "-m", "mapval_ros", "node", "--map", str(map_file), "--ros-args", *REMAPS]
     else:  # the executable ros2 run starts, with a converter-style parameters file
         params = tmp_path / "mapval_params.yaml"
-        params.write_text("mapval_validator:\n  ros__parameters:\n    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, "
-                          "pitch: 0.038, yaw: -0.0195}\n    label_encoding: labelIds\n")
-        args = [sys.executable, "-m", "mapval_ros.node.main", "--ros-args", "--params-file", str(params),
-                "-p", f"map_file:={map_file}", *REMAPS]
+        params.write_text(
+            "mapval_validator:\n  ros__parameters:\n    camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, "
+            "pitch: 0.038, yaw: -0.0195}\n    label_encoding: labelIds\n"
+        )
+        args = [
+            sys.executable,
+            "-m",
+            "mapval_ros.node.main",
+            "--ros-args",
+            "--params-file",
+            str(params),
+            "-p",
+            f"map_file:={map_file}",
+            *REMAPS,
+        ]
     before = sorted(tmp_path.iterdir())
     proc = subprocess.run(args, capture_output=True, text=True, env=ros_env(), timeout=60)
     assert proc.returncode == 2, proc.stdout + proc.stderr
@@ -74,9 +86,15 @@ def test_a_missing_or_unreadable_map_stops_the_start_with_one_line(tmp_path, bro
 
 def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town: TownFrames) -> None:
     with node_and_probe(None, log=tmp_path / "node.log", name="probe_nomap_empty") as probe:
-        probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
-                               and "no map: " in status_of(d, VALIDATION).message for d in probe.diagnostics),
-                   10, "the STALE status with no map before any frame")
+        probe.wait(
+            lambda: any(
+                status_of(d, VALIDATION).level == DiagnosticStatus.STALE
+                and "no map: " in status_of(d, VALIDATION).message
+                for d in probe.diagnostics
+            ),
+            10,
+            "the STALE status with no map before any frame",
+        )
         stamp = far_stamp()
         probe.pub_info.publish(camera_info())
         probe.send_pose(stamp, town.poses[0])
@@ -109,7 +127,12 @@ def test_a_tile_that_cannot_be_read_later_is_a_diagnostic(tmp_path, town: TownFr
 def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town: TownFrames) -> None:
     """The STALE republish is a watchdog on the steady clock: it must not wait for a /clock that never comes."""
     with node_and_probe(town.map_file, "use_sim_time:=true", log=tmp_path / "node.log", name="probe_sim_time") as probe:
-        probe.wait(lambda: any(status_of(d, VALIDATION).level == DiagnosticStatus.STALE
-                               and "no segmentation received" in status_of(d, VALIDATION).message
-                               for d in probe.diagnostics),
-                   10, "a STALE status without /clock")
+        probe.wait(
+            lambda: any(
+                status_of(d, VALIDATION).level == DiagnosticStatus.STALE
+                and "no segmentation received" in status_of(d, VALIDATION).message
+                for d in probe.diagnostics
+            ),
+            10,
+            "a STALE status without /clock",
+        )

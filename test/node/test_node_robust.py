@@ -1,5 +1,6 @@
 """The node under bad input: every kind of malformed message gets a clear diagnostic, and a flood of
 them does not stop it (a missing or corrupt map: test_node_nomap.py)."""
+
 from __future__ import annotations
 
 import array
@@ -42,8 +43,12 @@ def town(tmp_path_factory) -> TownFrames:
 
 @pytest.fixture(scope="module")
 def probe(town, tmp_path_factory):
-    with node_and_probe(town.map_file, "qos.depth:=50",  # room for the bursts below
-                        log=tmp_path_factory.mktemp("node") / "node.log", name="probe_robust") as probe:
+    with node_and_probe(
+        town.map_file,
+        "qos.depth:=50",  # room for the bursts below
+        log=tmp_path_factory.mktemp("node") / "node.log",
+        name="probe_robust",
+    ) as probe:
         yield probe
 
 
@@ -60,7 +65,9 @@ def bad_images(stamp: float, labels: np.ndarray) -> dict[str, Image]:
     h, w = labels.shape
     good = labels.tobytes()
     return {
-        "image encoding 'rgb8' does not carry label_encoding 'labelIds'": raw_image(stamp, h, w, "rgb8", 3 * w, good * 3),
+        "image encoding 'rgb8' does not carry label_encoding 'labelIds'": raw_image(
+            stamp, h, w, "rgb8", 3 * w, good * 3
+        ),
         "image encoding 'mono16' does not carry": raw_image(stamp, h, w, "mono16", 2 * w, good * 2),
         "image encoding 'jpeg' does not carry": raw_image(stamp, h, w, "jpeg", w, good),
         f"step {w - 1} is smaller than width {w}": raw_image(stamp, h, w, "mono8", w - 1, good),
@@ -169,8 +176,14 @@ def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Pro
                 image.header.stamp = to_time(stamp)
                 probe.pub_seg.publish(image)
             elif kind == 1:
-                probe.pub_fix.publish(fix_msg(stamp, math.nan if i % 2 else pose.lat, pose.lon,
-                                              NavSatStatus.STATUS_FIX if i % 2 else NavSatStatus.STATUS_NO_FIX))
+                probe.pub_fix.publish(
+                    fix_msg(
+                        stamp,
+                        math.nan if i % 2 else pose.lat,
+                        pose.lon,
+                        NavSatStatus.STATUS_FIX if i % 2 else NavSatStatus.STATUS_NO_FIX,
+                    )
+                )
             elif kind == 2:
                 probe.pub_heading.publish(heading_msg(stamp, (0.0, 0.0, 0.0, 0.0) if i % 2 else (0.0, 0.0, 3.0, 3.0)))
             elif kind == 3:

@@ -1,4 +1,5 @@
 """Starting the node as users do: --help, unknown parameters and arguments refused with one line, exit 2."""
+
 from __future__ import annotations
 
 import subprocess
@@ -48,8 +49,9 @@ def test_unknown_parameter_on_the_command_line_names_the_nearest_known_one() -> 
     line = one_error_line(run([*NODE, "--ros-args", "-p", "alarms.ios_wran:=0.9"]))
     assert line == "mapval_validator: error: unknown parameter 'alarms.ios_wran'; did you mean alarms.ios_warn?"
     line = one_error_line(run([*VALIDATOR, "--ros-args", "-p", "colour_mode:=1"]))
-    assert line == ("mapval_validator: error: unknown parameter 'colour_mode'; "
-                    "mapval_validator --help lists the parameters")
+    assert line == (
+        "mapval_validator: error: unknown parameter 'colour_mode'; mapval_validator --help lists the parameters"
+    )
 
 
 def test_misspelt_key_in_a_parameters_file_is_refused(tmp_path: Path) -> None:
@@ -64,8 +66,10 @@ def test_parameters_of_other_nodes_and_of_ros_itself_are_accepted_up_to_the_map(
     """A shared file's section of another node is not ours; use_sim_time is rclpy's own: the start goes on
     (here up to the missing map, the next check)."""
     params = tmp_path / "params.yaml"
-    params.write_text("other_node:\n  ros__parameters:\n    speed: 3\nmapval_validator:\n  ros__parameters:\n"
-                      "    use_sim_time: true\n    map_file: missing.osm\n")
+    params.write_text(
+        "other_node:\n  ros__parameters:\n    speed: 3\nmapval_validator:\n  ros__parameters:\n"
+        "    use_sim_time: true\n    map_file: missing.osm\n"
+    )
     line = one_error_line(run([*VALIDATOR, "--ros-args", "--params-file", str(params)], cwd=tmp_path))
     assert line == "mapval_validator: error: missing.osm: no such file"
 
@@ -73,5 +77,7 @@ def test_parameters_of_other_nodes_and_of_ros_itself_are_accepted_up_to_the_map(
 @pytest.mark.parametrize("args", [["--map", "town.osm"], ["foo"]])
 def test_arguments_outside_ros_args_are_refused(args: list[str]) -> None:
     line = one_error_line(run([*VALIDATOR, *args]))
-    assert line == (f"mapval_validator: error: unrecognized arguments: {' '.join(args)} "
-                    "(ROS arguments go after --ros-args; see --help)")
+    assert line == (
+        f"mapval_validator: error: unrecognized arguments: {' '.join(args)} "
+        "(ROS arguments go after --ros-args; see --help)"
+    )

@@ -1,4 +1,5 @@
 """The node's pieces without a running node: the frame queue, fix and heading checks, camera from camera_info."""
+
 from __future__ import annotations
 
 import math
@@ -94,21 +95,25 @@ def test_camera_from_camera_info_scales_to_the_mask() -> None:
         camera_from_info(K[:8], 2048, 1024, EXTRINSIC, (2048, 1024))
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--ros-args", "-p", "nonsense"], "Couldn't parse parameter override rule: '-p nonsense'"),
-    (["--ros-args", "-p", "alarms.ios_error:=0.9"], "ios: error threshold 0.9 is above warn threshold 0.85"),
-    (["--ros-args", "-p", "alarms.ios_warn:=2.0"], "Parameter alarms.ios_warn out of range Min: 0.0, Max: 1.0"),
-    (["--ros-args", "-p", "camera.x:=abc"], "Trying to set parameter 'camera.x' to 'abc' of type 'STRING'"),
-    (["--params-file", "/nonexistent/params.yaml"], "parameters file /nonexistent/params.yaml not found"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--ros-args", "-p", "nonsense"], "Couldn't parse parameter override rule: '-p nonsense'"),
+        (["--ros-args", "-p", "alarms.ios_error:=0.9"], "ios: error threshold 0.9 is above warn threshold 0.85"),
+        (["--ros-args", "-p", "alarms.ios_warn:=2.0"], "Parameter alarms.ios_warn out of range Min: 0.0, Max: 1.0"),
+        (["--ros-args", "-p", "camera.x:=abc"], "Trying to set parameter 'camera.x' to 'abc' of type 'STRING'"),
+        (["--params-file", "/nonexistent/params.yaml"], "parameters file /nonexistent/params.yaml not found"),
+    ],
+)
 def test_bad_start_arguments_fail_with_one_line(args: list[str], message: str) -> None:
     import subprocess
     import sys
 
     from _node_probe import ros_env
 
-    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "node", *args], capture_output=True, text=True,
-                          env=ros_env(), timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "node", *args], capture_output=True, text=True, env=ros_env(), timeout=60
+    )
     assert proc.returncode == 2, proc.stderr
     errors = [line for line in proc.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and message in errors[0], proc.stderr

@@ -1,4 +1,5 @@
 """node/teardown.py: a teardown that hangs holding the GIL still ends its process; a healthy one leaves no timer."""
+
 from __future__ import annotations
 
 import subprocess

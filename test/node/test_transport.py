@@ -2,6 +2,7 @@
 
 Checked on the running processes themselves: the Fast DDS segments they have mapped (``/proc/PID/maps``).
 """
+
 from __future__ import annotations
 
 import os
@@ -70,8 +71,9 @@ def environment(profile: Path | None) -> dict[str, str]:
 
 def run_and_look(args: list[str], env: dict[str, str], log: Path, started: str = "") -> set[int]:
     """Start ``mapval ARGS``, read its segments, stop it with SIGINT once its log shows ``started``."""
-    proc = subprocess.Popen([sys.executable, "-m", "mapval_ros", *args], env=env,
-                            stdout=log.open("w"), stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mapval_ros", *args], env=env, stdout=log.open("w"), stderr=subprocess.STDOUT
+    )
     try:
         sizes = segment_sizes(proc.pid)
         deadline = time.monotonic() + 30
@@ -100,10 +102,14 @@ def test_use_shipped_profile_keeps_the_users_choice() -> None:
 
 
 @pytest.mark.parametrize("command", ["node", "replay"])
-def test_node_and_replay_use_the_shipped_segment_unasked_and_the_users_when_set(command: str, bag: Path,
-                                                                               tmp_path: Path) -> None:
-    args = (["node", "--map", str(write_town(tmp_path / "town.osm"))] if command == "node"
-            else ["replay", str(bag), "--wait-for-subscribers", "1", "--wait-timeout", "30"])
+def test_node_and_replay_use_the_shipped_segment_unasked_and_the_users_when_set(
+    command: str, bag: Path, tmp_path: Path
+) -> None:
+    args = (
+        ["node", "--map", str(write_town(tmp_path / "town.osm"))]
+        if command == "node"
+        else ["replay", str(bag), "--wait-for-subscribers", "1", "--wait-timeout", "30"]
+    )
     started = "validating" if command == "node" else ""
     log = tmp_path / "log.txt"
     assert any(size >= SHIPPED_SEGMENT for size in run_and_look(args, environment(None), log, started))

@@ -1,4 +1,5 @@
 """AlarmTracker: k-of-n raise, m-good clear, levels, messages, NaN is no evidence."""
+
 from __future__ import annotations
 
 import math

@@ -1,4 +1,5 @@
 """CompressedImage decoding as compressed_image_transport writes the messages: format strings, real PNG bytes."""
+
 from __future__ import annotations
 
 import cv2
@@ -49,12 +50,15 @@ def test_mono_png_becomes_grey_rgb() -> None:
     np.testing.assert_array_equal(rgb, np.repeat(grey[:, :, None], 3, axis=2))
 
 
-@pytest.mark.parametrize("fmt, data, reason", [
-    ("16UC1; compressedDepth png", b"\x89PNG", "unsupported CompressedImage format '16UC1; compressedDepth png'"),
-    ("theora", b"\x00", "unsupported CompressedImage format 'theora'"),
-    (PNG_RGB8_FORMAT, b"not a png at all", "CompressedImage data (16 bytes) is not a readable png file"),
-    (PNG_RGB8_FORMAT, b"", "CompressedImage data (0 bytes) is not a readable png file"),
-])
+@pytest.mark.parametrize(
+    "fmt, data, reason",
+    [
+        ("16UC1; compressedDepth png", b"\x89PNG", "unsupported CompressedImage format '16UC1; compressedDepth png'"),
+        ("theora", b"\x00", "unsupported CompressedImage format 'theora'"),
+        (PNG_RGB8_FORMAT, b"not a png at all", "CompressedImage data (16 bytes) is not a readable png file"),
+        (PNG_RGB8_FORMAT, b"", "CompressedImage data (0 bytes) is not a readable png file"),
+    ],
+)
 def test_what_cannot_be_decoded_says_why(fmt: str, data: bytes, reason: str) -> None:
     with pytest.raises(ImageEncodingError, match=reason.replace("(", r"\(").replace(")", r"\)")):
         compressed_to_rgb(fmt, data)

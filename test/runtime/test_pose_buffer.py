@@ -1,4 +1,5 @@
 """PoseBuffer: the pose of a frame's own stamp or none; interpolation and the impossible-motion rule worked by hand."""
+
 from __future__ import annotations
 
 import math
@@ -65,8 +66,10 @@ def test_impossible_speed_between_fixes_gives_no_pose_with_the_reason() -> None:
     m = jump.match(10.05)
     assert m.pose is None and m.missing == ("fix", "heading") and m.waiting_for == ()
     # nor is the heading interpolated across the jump of the fixes
-    assert m.reason == ("GPS fix and heading: the fixes around the frame are not one trajectory: 11 m in 0.100 s "
-                        "(more than max_speed_mps 70 m/s)")
+    assert m.reason == (
+        "GPS fix and heading: the fixes around the frame are not one trajectory: 11 m in 0.100 s "
+        "(more than max_speed_mps 70 m/s)"
+    )
     assert jump.jumps == 1
     # nor a single sample across the jump, however near the frame is to it
     assert jump.match(10.099).pose is None and jump.match(10.001).pose is None
@@ -81,8 +84,10 @@ def test_impossible_turn_between_headings_gives_no_pose() -> None:
     jump = buffer_with([(10.0, 49.0, 8.0), (10.1, 49.0, 8.0)], [(10.0, 0.0), (10.1, 0.35)])
     m = jump.match(10.05)
     assert m.pose is None and m.missing == ("fix", "heading")
-    assert m.reason == ("GPS fix and heading: the headings around the frame are not one trajectory: 20° in 0.100 s "
-                        "(more than max_yaw_rate 2 rad/s)")
+    assert m.reason == (
+        "GPS fix and heading: the headings around the frame are not one trajectory: 20° in 0.100 s "
+        "(more than max_yaw_rate 2 rad/s)"
+    )
     fine = buffer_with([(10.0, 49.0, 8.0), (10.1, 49.0, 8.0)], [(10.0, 0.0), (10.1, 0.25)])
     assert fine.match(10.05).pose.yaw == pytest.approx(0.125)
 
@@ -94,8 +99,10 @@ def test_a_frame_never_takes_the_previous_frames_fix() -> None:
     m = buf.match(100.0 + FRAME)
     # the previous fix is 0.033 s old: more than max_nearest_age, and no later sample yet
     assert m.pose is None and m.waiting_for == ("fix", "heading")
-    assert m.reason == ("GPS fix and heading: nearest is 0.033 s before the frame (one sample serves within "
-                        "max_nearest_age 0.02 s, two around it within max_pose_age 0.2 s)")
+    assert m.reason == (
+        "GPS fix and heading: nearest is 0.033 s before the frame (one sample serves within "
+        "max_nearest_age 0.02 s, two around it within max_pose_age 0.2 s)"
+    )
     # its own fix and heading arrive: the frame's pose, exactly
     buf.add_fix(100.0 + FRAME, 49.0 + lat_step, 8.0)
     buf.add_heading(100.0 + FRAME, -1.0)
@@ -168,8 +175,9 @@ def test_capacity_bounds_memory() -> None:
     assert buf.match(95.0).pose is not None
 
 
-@pytest.mark.parametrize("changes", [{"max_pose_age": 0.0}, {"max_speed_mps": math.nan}, {"max_yaw_rate": -1.0},
-                                     {"max_nearest_age": 0.5}])
+@pytest.mark.parametrize(
+    "changes", [{"max_pose_age": 0.0}, {"max_speed_mps": math.nan}, {"max_yaw_rate": -1.0}, {"max_nearest_age": 0.5}]
+)
 def test_rules_reject_bad_values(changes: dict) -> None:
     with pytest.raises(ValueError):
         PoseRules(**{**RULES.__dict__, **changes})

@@ -1,4 +1,5 @@
 """Image message buffers: layouts worked by hand, and every way a message can be malformed."""
+
 import numpy as np
 import pytest
 

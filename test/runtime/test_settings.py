@@ -1,4 +1,5 @@
 """Validator node parameters: the shipped YAML is complete and valid; bad values are rejected with a reason."""
+
 from __future__ import annotations
 
 import math
@@ -23,24 +24,30 @@ def test_default_file_names_every_parameter_once_and_is_valid() -> None:
     assert list(tree) == ["mapval_validator"]
 
 
-@pytest.mark.parametrize("name, value, reason", [
-    ("alarms.ios_warn", 1.5, "alarms.ios_warn must be in [0, 1], got 1.5"),
-    ("camera.z", math.nan, "camera.z must be a finite number"),
-    ("label_encoding", "rgb", "label_encoding must be one of labelIds, trainIds, color, got 'rgb'"),
-    ("qos.reliability", "sometimes", "qos.reliability must be one of reliable, best_effort"),
-    ("max_pose_age", 0.0, "max_pose_age must be in [0.001, 10]"),
-    ("alarms.raise_k", True, "alarms.raise_k must be a finite number"),
-])
+@pytest.mark.parametrize(
+    "name, value, reason",
+    [
+        ("alarms.ios_warn", 1.5, "alarms.ios_warn must be in [0, 1], got 1.5"),
+        ("camera.z", math.nan, "camera.z must be a finite number"),
+        ("label_encoding", "rgb", "label_encoding must be one of labelIds, trainIds, color, got 'rgb'"),
+        ("qos.reliability", "sometimes", "qos.reliability must be one of reliable, best_effort"),
+        ("max_pose_age", 0.0, "max_pose_age must be in [0.001, 10]"),
+        ("alarms.raise_k", True, "alarms.raise_k must be a finite number"),
+    ],
+)
 def test_single_values_rejected_with_reason(name: str, value, reason: str) -> None:
     assert check_value(name, value).startswith(reason)
 
 
-@pytest.mark.parametrize("changes, reason", [
-    ({"alarms.ios_error": 0.9}, "error threshold 0.9 is above warn threshold 0.85"),
-    ({"alarms.raise_k": 6}, "need 1 <= raise_k <= window_n"),
-    ({"roi.top": 0.6, "roi.bottom": 0.5}, "roi.top (0.6) must be below roi.bottom (0.5)"),
-    ({"tile_radius_m": 150.0}, "tile_radius_m (150) must exceed the view radius"),
-])
+@pytest.mark.parametrize(
+    "changes, reason",
+    [
+        ({"alarms.ios_error": 0.9}, "error threshold 0.9 is above warn threshold 0.85"),
+        ({"alarms.raise_k": 6}, "need 1 <= raise_k <= window_n"),
+        ({"roi.top": 0.6, "roi.bottom": 0.5}, "roi.top (0.6) must be below roi.bottom (0.5)"),
+        ({"tile_radius_m": 150.0}, "tile_radius_m (150) must exceed the view radius"),
+    ],
+)
 def test_relations_between_values_are_checked(changes: dict, reason: str) -> None:
     with pytest.raises(ConfigError, match=reason.replace("(", r"\(").replace(")", r"\)")):
         Settings.from_values({**defaults(), **changes})

@@ -1,4 +1,5 @@
 """The validator's statuses assembled without ROS, with diagnostic_updater's conventions."""
+
 from __future__ import annotations
 
 import math
@@ -24,7 +25,13 @@ from mapval_ros.runtime.tile_holder import TileHolder
 
 def test_values_are_written_as_diagnostic_updater_writes_them():
     assert [format_value(v) for v in (True, False, 0.1234567, math.nan, 3, "x")] == [
-        "True", "False", "0.123457", "nan", "3", "x"]
+        "True",
+        "False",
+        "0.123457",
+        "nan",
+        "3",
+        "x",
+    ]
     assert status_name(NODE_NAME, VALIDATION_TASK) == "mapval_validator: road validation"
 
 
@@ -53,7 +60,8 @@ def test_stale_reason_is_said_once_frames_stop_and_names_a_missing_map():
     assert stale_reason(2.0, 2.0, "/seg", "") == "no segmentation for 2.0 s on /seg"
     assert stale_reason(math.inf, 2.0, "/seg", "") == "no segmentation received on /seg"
     assert stale_reason(math.inf, 2.0, "/seg", "x.osm: no such file") == (
-        "no segmentation received on /seg; no map: x.osm: no such file")
+        "no segmentation received on /seg; no map: x.osm: no such file"
+    )
 
 
 def _no_map():
@@ -68,8 +76,9 @@ def test_inputs_status_names_silent_inputs_and_the_missing_map():
         deadline = time.monotonic() + 10.0
         while not tiles.map_error and time.monotonic() < deadline:  # the loader thread opens the map
             time.sleep(0.01)
-        status = inputs_status(status_name(NODE_NAME, INPUTS_TASK), "camera", inputs, 1.0, PoseBuffer(), tiles,
-                               map_file="")
+        status = inputs_status(
+            status_name(NODE_NAME, INPUTS_TASK), "camera", inputs, 1.0, PoseBuffer(), tiles, map_file=""
+        )
     finally:
         tiles.close()
     assert status.level == Level.STALE  # STALE ranks above ERROR, as in diagnostic_msgs

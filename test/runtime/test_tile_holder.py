@@ -1,5 +1,6 @@
 """TileHolder: every frame gets a tile covering its view (from memory, cut on the spot, or waited for, bounded),
 tiles are cut ahead of need, and the reasons when the map has none."""
+
 from __future__ import annotations
 
 import threading
@@ -42,11 +43,20 @@ class GatedSource:
         if north_m > self.empty_beyond_m or self.road_east_m - 4 > radius_m:
             polygons = np.array([], dtype=object)
         else:
-            polygons = np.array([shapely.box(self.road_east_m - 4, -radius_m, self.road_east_m + 4, radius_m)],
-                                dtype=object)
+            polygons = np.array(
+                [shapely.box(self.road_east_m - 4, -radius_m, self.road_east_m + 4, radius_m)], dtype=object
+            )
         n = len(polygons)
-        return MapTile(LocalFrame(lat, lon), lat, lon, radius_m, polygons, np.arange(n),
-                       np.array(["residential"] * n, dtype=object), RoadSegments.empty())
+        return MapTile(
+            LocalFrame(lat, lon),
+            lat,
+            lon,
+            radius_m,
+            polygons,
+            np.arange(n),
+            np.array(["residential"] * n, dtype=object),
+            RoadSegments.empty(),
+        )
 
 
 def north(metres: float) -> tuple[float, float]:

@@ -6,6 +6,7 @@
 σ 0.8 m, widths ×0.75–1.3, a third of the service roads unmapped; GPS 5 m / 4°).
 Both carry injected false-positive and false-negative predictions.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -37,8 +38,22 @@ class Generated:
         return self.root / "predictions"
 
     def study_args(self, out: Path, *extra: str) -> list[str]:
-        return ["study", "--dataset", str(self.root), "--split", "val", "--map", str(self.map_file),
-                "--predictions", str(self.predictions), "--out", str(out), "--workers", "1", *extra]
+        return [
+            "study",
+            "--dataset",
+            str(self.root),
+            "--split",
+            "val",
+            "--map",
+            str(self.map_file),
+            "--predictions",
+            str(self.predictions),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            *extra,
+        ]
 
     def injected(self, kind: str) -> set[str]:
         """Frames whose prediction carries an injected error of ``kind`` (fp or fn)."""
@@ -55,8 +70,9 @@ def _paint_ground(root: Path, index: int) -> None:
 @pytest.fixture(scope="session")
 def clean(tmp_path_factory, osm_dir: Path) -> Generated:
     root = tmp_path_factory.mktemp("study_clean")
-    synthesize(root, osm_dir / EXTRACT, frames=26, seed=4, gps_noise_m=3.0, heading_noise_deg=2.0, size=SIZE,
-               errors=SCHEDULE)
+    synthesize(
+        root, osm_dir / EXTRACT, frames=26, seed=4, gps_noise_m=3.0, heading_noise_deg=2.0, size=SIZE, errors=SCHEDULE
+    )
     for index in GROUND_FRAMES:
         _paint_ground(root, index)
     return Generated(root, osm_dir / EXTRACT, read_truth(root))
@@ -65,8 +81,17 @@ def clean(tmp_path_factory, osm_dir: Path) -> Generated:
 @pytest.fixture(scope="session")
 def erroneous(tmp_path_factory, osm_dir: Path) -> Generated:
     root = tmp_path_factory.mktemp("study_error")
-    synthesize(root, osm_dir / EXTRACT, frames=20, seed=5, gps_noise_m=5.0, heading_noise_deg=4.0, size=SIZE,
-               errors=SCHEDULE, map_error=MapError(0.8, (0.75, 1.3), 1 / 3))
+    synthesize(
+        root,
+        osm_dir / EXTRACT,
+        frames=20,
+        seed=5,
+        gps_noise_m=5.0,
+        heading_noise_deg=4.0,
+        size=SIZE,
+        errors=SCHEDULE,
+        map_error=MapError(0.8, (0.75, 1.3), 1 / 3),
+    )
     truth = read_truth(root)
     return Generated(root, Path(next(iter(truth.values()))["map"]), truth)
 

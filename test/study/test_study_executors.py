@@ -1,4 +1,5 @@
 """The executors give the same frames.csv; a stopped study resumes without recomputing what is done."""
+
 from __future__ import annotations
 
 import json
@@ -27,13 +28,20 @@ def dask_cluster():
         cluster.close()
 
 
-def test_process_pool_and_dask_give_the_same_frames_csv(clean: Generated, clean_report: Path, tmp_path: Path,
-                                                        dask_cluster) -> None:
+def test_process_pool_and_dask_give_the_same_frames_csv(
+    clean: Generated, clean_report: Path, tmp_path: Path, dask_cluster
+) -> None:
     pool = tmp_path / "pool"
     dask = tmp_path / "dask"
     assert main(clean.study_args(pool, "--workers", "2", "--examples", "0")) == 0
-    assert main(clean.study_args(dask, "--executor", "dask", "--scheduler", dask_cluster.scheduler_address,
-                                 "--examples", "0")) == 0
+    assert (
+        main(
+            clean.study_args(
+                dask, "--executor", "dask", "--scheduler", dask_cluster.scheduler_address, "--examples", "0"
+            )
+        )
+        == 0
+    )
     serial = (clean_report / "frames.csv").read_bytes()
     assert (pool / "frames.csv").read_bytes() == serial
     assert (dask / "frames.csv").read_bytes() == serial
@@ -44,8 +52,9 @@ def _lines(path: Path) -> list[str]:
     return path.read_text().splitlines() if path.exists() else []
 
 
-def test_a_study_stopped_halfway_resumes_without_recomputing_finished_frames(clean: Generated, clean_report: Path,
-                                                                            tmp_path: Path) -> None:
+def test_a_study_stopped_halfway_resumes_without_recomputing_finished_frames(
+    clean: Generated, clean_report: Path, tmp_path: Path
+) -> None:
     out = tmp_path / "report"
     args = [sys.executable, "-m", "mapval_ros", *clean.study_args(out)]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -68,7 +77,7 @@ def test_a_study_stopped_halfway_resumes_without_recomputing_finished_frames(cle
     assert resumed.returncode == 0, resumed.stderr
     assert f"({len(first) - 1} resumed)" in resumed.stdout
     lines = _lines(out / "frames.jsonl")
-    assert lines[:len(first)] == first  # what was done is kept as it was
+    assert lines[: len(first)] == first  # what was done is kept as it was
     names = [json.loads(line)["frame"] for line in lines[1:]]
     assert sorted(names) == sorted(clean.truth) and len(names) == total  # each frame computed once
     assert (out / "frames.csv").read_bytes() == (clean_report / "frames.csv").read_bytes()

@@ -1,5 +1,6 @@
 """``mapval study`` on frames whose world differs from their map as real OSM does: what the thresholds become,
 what they report, and the curves."""
+
 from __future__ import annotations
 
 import csv

@@ -1,4 +1,5 @@
 """``thresholds.yaml`` from a study is a parameters file the validator node loads, and it changes the node's alarms."""
+
 from __future__ import annotations
 
 import csv
@@ -22,8 +23,9 @@ def _stamp() -> float:
     return 1_800_000_000.0 + 0.1 * next(_stamps)
 
 
-def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(clean: Generated, clean_report: Path,
-                                                                tmp_path: Path) -> None:
+def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(
+    clean: Generated, clean_report: Path, tmp_path: Path
+) -> None:
     thresholds = clean_report / "thresholds.yaml"
     alarms = yaml.safe_load(thresholds.read_text())["mapval_validator"]["ros__parameters"]["alarms"]
     with (clean_report / "frames.csv").open(newline="") as f:
@@ -31,8 +33,7 @@ def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(clean: Generate
     truth = clean.truth[fp_frame]
     labels = read_label_png(clean.root / truth["prediction"])
     pose = GeoPose.from_compass(truth["true_lat"], truth["true_lon"], truth["true_heading_deg"])
-    with node_and_probe(clean.map_file, log=tmp_path / "node.log", name="probe_study",
-                        params_file=thresholds) as probe:
+    with node_and_probe(clean.map_file, log=tmp_path / "node.log", name="probe_study", params_file=thresholds) as probe:
         client = AsyncParameterClient(probe.node, "mapval_validator")
         assert client.wait_for_services(timeout_sec=20)
         names = [f"alarms.{k}" for k in alarms]

@@ -1,4 +1,5 @@
 """``mapval study`` end to end on a clean map: cleaning, reporting, outputs, and pixel scores against the generator."""
+
 from __future__ import annotations
 
 import csv
@@ -21,8 +22,17 @@ from mapval_ros.validation.validator import FrameValidator
 
 from .conftest import GROUND_FRAMES, Generated
 
-OUTPUTS = ("report.md", "frames.csv", "summary.json", "thresholds.yaml", "frames.jsonl", "dice_correction.png",
-           "metric_boxes.png", "relative_count.png", "precision_recall.png")
+OUTPUTS = (
+    "report.md",
+    "frames.csv",
+    "summary.json",
+    "thresholds.yaml",
+    "frames.jsonl",
+    "dice_correction.png",
+    "metric_boxes.png",
+    "relative_count.png",
+    "precision_recall.png",
+)
 
 
 def rows(report: Path) -> dict[str, dict[str, str]]:
@@ -49,13 +59,32 @@ def test_frames_csv_has_one_row_a_frame_with_the_issue_columns(clean_report: Pat
         reader = csv.DictReader(f)
         assert tuple(reader.fieldnames) == CSV_COLUMNS
         table = list(reader)
-    required = {"frame", "city", "dropped", "dice_before", "dice_gt", "ios_gt", "iom_gt", "dice_pred", "ios_pred",
-                "iom_pred", "fp_area_m2", "fn_area_m2", "reported", "reported_warn"}
+    required = {
+        "frame",
+        "city",
+        "dropped",
+        "dice_before",
+        "dice_gt",
+        "ios_gt",
+        "iom_gt",
+        "dice_pred",
+        "ios_pred",
+        "iom_pred",
+        "fp_area_m2",
+        "fn_area_m2",
+        "reported",
+        "reported_warn",
+    }
     assert required <= set(CSV_COLUMNS)
     assert [r["frame"] for r in table] == sorted(clean.truth)
     for r in table:
         if r["dropped"] == "no":
-            assert r["reported"] in ("none", "fp", "fn", "fp+fn") and r["reported_warn"] in ("none", "fp", "fn", "fp+fn")
+            assert r["reported"] in ("none", "fp", "fn", "fp+fn") and r["reported_warn"] in (
+                "none",
+                "fp",
+                "fn",
+                "fp+fn",
+            )
 
 
 def test_frames_with_the_label_ground_are_dropped_counted_and_listed(clean_report: Path, clean: Generated) -> None:
@@ -79,8 +108,9 @@ def test_the_correction_recovers_the_gps_error_on_a_clean_map(clean_report: Path
     assert f"{b['mean']:.2f} ± {b['std']:.2f} before, {a['mean']:.2f} ± {a['std']:.2f} after" in report
 
 
-def test_injected_errors_are_reported_with_their_type_and_clean_predictions_are_not(clean_report: Path,
-                                                                                     clean: Generated) -> None:
+def test_injected_errors_are_reported_with_their_type_and_clean_predictions_are_not(
+    clean_report: Path, clean: Generated
+) -> None:
     """On the kept frames (the paper's analysis set) at the error thresholds: every injected error is reported with
     its type, no clean prediction is."""
     table = {n: r for n, r in rows(clean_report).items() if r["kept"] == "1"}
@@ -106,8 +136,12 @@ def test_thresholds_yaml_is_a_params_file_of_the_study_thresholds(clean_report: 
         box = summary["boxes"]["gt"][metric]
         assert alarms[f"{metric}_warn"] == round(box["q1"], 3)
         assert alarms[f"{metric}_error"] == round(min(box["lower_whisker"], box["q1"]), 3)
-    assert params["occluders"] == "ground" and params["bev"] == {"x_min": 5.0, "x_max": 40.0, "half_width": 18.0,
-                                                                  "cell": 0.2}
+    assert params["occluders"] == "ground" and params["bev"] == {
+        "x_min": 5.0,
+        "x_max": 40.0,
+        "half_width": 18.0,
+        "cell": 0.2,
+    }
 
 
 def _cell_centres(grid: BevGrid, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -115,8 +149,9 @@ def _cell_centres(grid: BevGrid, shape: tuple[int, int]) -> tuple[np.ndarray, np
     return grid.x_max - (rows_ + 0.5) * grid.cell, grid.half_width - (cols + 0.5) * grid.cell
 
 
-def test_pixel_precision_and_recall_agree_with_a_count_from_the_generators_truths(clean_report: Path,
-                                                                                  clean: Generated) -> None:
+def test_pixel_precision_and_recall_agree_with_a_count_from_the_generators_truths(
+    clean_report: Path, clean: Generated
+) -> None:
     """True error cells counted here from the injected polygons (cell centres inside, ground of the wrong kind in
     the ground truth's BEV); identified cells from the prediction against the map at the study's pose."""
     summary = json.loads((clean_report / "summary.json").read_text())

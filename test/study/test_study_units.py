@@ -1,4 +1,5 @@
 """The study's pieces on hand-made numbers: box statistics, error types, curves."""
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,13 @@ def test_box_statistics_are_matplotlibs(seed: int) -> None:
     ours = BoxStats.of(values)
     theirs = cbook.boxplot_stats(values[np.isfinite(values)], whis=1.5)[0]
     assert ours.n == 199
-    for mine, key in ((ours.q1, "q1"), (ours.median, "med"), (ours.q3, "q3"), (ours.lower_whisker, "whislo"),
-                      (ours.upper_whisker, "whishi")):
+    for mine, key in (
+        (ours.q1, "q1"),
+        (ours.median, "med"),
+        (ours.q3, "q3"),
+        (ours.lower_whisker, "whislo"),
+        (ours.upper_whisker, "whishi"),
+    ):
         assert mine == pytest.approx(theirs[key]), key
 
 
@@ -41,16 +47,19 @@ def test_frames_above_the_median_are_kept() -> None:
 T = ThresholdSet("error", "lower whisker", 0.95, 0.99, 0.99)
 
 
-@pytest.mark.parametrize("dice, ios, iom, expected", [
-    (0.99, 0.99, 0.99, "none"),   # not below the dice threshold
-    (math.nan, 0.5, 0.5, "none"),  # undefined: no evidence
-    (0.87, 0.787, 0.999, "fp"),
-    (0.83, 0.984, 0.716, "fn"),    # a little IoS lost with the false-negative patch does not name fp
-    (0.80, 0.80, 0.80, "fp+fn"),
-    (0.94, 0.985, 0.984, "fp+fn"),  # both a little low
-    (0.94, 0.995, 0.992, "fn"),    # neither below its own: the smaller margin (in proportion) names it
-    (0.0, math.nan, 0.0, "fn"),    # no road in the prediction at all
-])
+@pytest.mark.parametrize(
+    "dice, ios, iom, expected",
+    [
+        (0.99, 0.99, 0.99, "none"),  # not below the dice threshold
+        (math.nan, 0.5, 0.5, "none"),  # undefined: no evidence
+        (0.87, 0.787, 0.999, "fp"),
+        (0.83, 0.984, 0.716, "fn"),  # a little IoS lost with the false-negative patch does not name fp
+        (0.80, 0.80, 0.80, "fp+fn"),
+        (0.94, 0.985, 0.984, "fp+fn"),  # both a little low
+        (0.94, 0.995, 0.992, "fn"),  # neither below its own: the smaller margin (in proportion) names it
+        (0.0, math.nan, 0.0, "fn"),  # no road in the prediction at all
+    ],
+)
 def test_error_types(dice: float, ios: float, iom: float, expected: str) -> None:
     assert error_types(np.array([dice]), np.array([ios]), np.array([iom]), T)[0] == expected
 

@@ -1,4 +1,5 @@
 """The generated town and the ray-cast scenes: well-formed map, Cityscapes geometry, truths that hold."""
+
 import json
 import math
 
@@ -176,7 +177,11 @@ def test_synth_dataset_layout_truths_and_noise(tmp_path):
     # The camera JSON is the full-size aachen calibration, as Cityscapes ships it.
     assert json.loads(refs[0].camera.read_text()) == EXAMPLE_CALIBRATION
     truth = read_truth(root)
-    assert [truth[r.name]["errors"][0]["kind"] if truth[r.name]["errors"] else "none" for r in refs] == ["fp", "fn", "none"]
+    assert [truth[r.name]["errors"][0]["kind"] if truth[r.name]["errors"] else "none" for r in refs] == [
+        "fp",
+        "fn",
+        "none",
+    ]
     frame = LocalFrame(TOWN_LAT, TOWN_LON)
     for ref in refs:
         t = truth[ref.name]
@@ -229,8 +234,12 @@ def test_bad_synth_arguments(tmp_path):
 def test_error_schedule_syntax():
     assert parse_errors("fp,fn,none") == [ErrorSpec("fp", 8.0, 3.0), ErrorSpec("fn", 8.0, 3.0), ErrorSpec("none")]
     assert parse_errors(" none*2, fp:16x4.5*2 ,fn:12X3") == [
-        ErrorSpec("none"), ErrorSpec("none"), ErrorSpec("fp", 16.0, 4.5), ErrorSpec("fp", 16.0, 4.5),
-        ErrorSpec("fn", 12.0, 3.0)]
+        ErrorSpec("none"),
+        ErrorSpec("none"),
+        ErrorSpec("fp", 16.0, 4.5),
+        ErrorSpec("fp", 16.0, 4.5),
+        ErrorSpec("fn", 12.0, 3.0),
+    ]
     assert [str(e) for e in parse_errors("fp:16x4,none")] == ["fp:16x4", "none"]
     for bad in ("", "fx", "fp,", "none:3x2", "fp:0x1", "fp:12x40", "fp*0", "fp:12", "fp*2*2"):
         with pytest.raises(ConfigError, match="error schedule"):

@@ -1,4 +1,5 @@
 """``mapval synth`` with map error: the world the frames are drawn from differs from the map, seeded."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -42,8 +43,30 @@ def test_the_world_differs_from_the_map_by_the_drawn_shifts_and_widths(osm_dir: 
 
 def test_unmapped_service_roads_are_in_the_world_not_in_the_written_map(tmp_path: Path, osm_dir: Path) -> None:
     out = tmp_path / "d"
-    assert main(["synth", "--map", str(osm_dir / EXTRACT), "--out", str(out), "--frames", "2", "--size", "256x128",
-                 "--seed", "1", "--map-shift", "0.8", "--map-width", "0.75,1.3", "--unmapped-service", "0.5"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--map",
+                str(osm_dir / EXTRACT),
+                "--out",
+                str(out),
+                "--frames",
+                "2",
+                "--size",
+                "256x128",
+                "--seed",
+                "1",
+                "--map-shift",
+                "0.8",
+                "--map-width",
+                "0.75,1.3",
+                "--unmapped-service",
+                "0.5",
+            ]
+        )
+        == 0
+    )
     truth = next(iter(read_truth(out).values()))
     unmapped = set(truth["map_error"]["unmapped_way_ids"])
     assert truth["map"] == str(out / "map.osm.pbf") and truth["map_error"]["shift_sigma_m"] == 0.8
@@ -55,12 +78,15 @@ def test_unmapped_service_roads_are_in_the_world_not_in_the_written_map(tmp_path
     assert unmapped <= service and 0.25 < len(unmapped) / len(service) < 0.75
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--map-width", "1.3,0.75"], "width factors"),
-    (["--map-width", "wide"], "--map-width must be LOW,HIGH"),
-    (["--map-shift", "-1"], "map shift"),
-    (["--unmapped-service", "2"], "unmapped share"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--map-width", "1.3,0.75"], "width factors"),
+        (["--map-width", "wide"], "--map-width must be LOW,HIGH"),
+        (["--map-shift", "-1"], "map shift"),
+        (["--unmapped-service", "2"], "unmapped share"),
+    ],
+)
 def test_bad_map_error_options_are_one_line(tmp_path: Path, capsys, args: list[str], message: str) -> None:
     assert main(["synth", "--out", str(tmp_path / "d"), "--frames", "1", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()

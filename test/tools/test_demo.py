@@ -1,4 +1,5 @@
 """mapval demo end to end: node and replayer as separate processes, monitor lines, overlays, summary, exit 0."""
+
 from __future__ import annotations
 
 import json
@@ -19,8 +20,13 @@ from mapval_ros.tools.demo_plan import DemoPlan, Sample
 def demo_run(tmp_path_factory):
     """One ``mapval demo`` on the sample in bags/ (about 10 s), shared by the tests that read its output."""
     out = tmp_path_factory.mktemp("demo") / "demo"
-    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "demo", "--out", str(out), "--rate", "4"],
-                          capture_output=True, text=True, env=ros_env(), timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "demo", "--out", str(out), "--rate", "4"],
+        capture_output=True,
+        text=True,
+        env=ros_env(),
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return out, proc
 
@@ -50,8 +56,11 @@ def test_demo_on_the_sample_raises_and_clears_the_fp_and_fn_alarms(demo_run) -> 
     out, proc = demo_run
     summary = json.loads((out / "summary.json").read_text())
     raised = [(r["alarm"], r["metric"], r["frame"]) for r in summary["raised"]]
-    assert raised == [("false-positive road", "IoS", 4), ("false-negative road", "IoM", 13),
-                      ("road disagreement", "dice", 13)], summary["raised"]
+    assert raised == [
+        ("false-positive road", "IoS", 4),
+        ("false-negative road", "IoM", 13),
+        ("road disagreement", "dice", 13),
+    ], summary["raised"]
     assert re.fullmatch(r"IoS 0\.\d+ < 0\.85", summary["raised"][0]["message"])
     assert summary["alarms_raised"] == len(summary["raised"])
     cleared = [(c["alarm"], c["frame"]) for c in summary["cleared"]]
@@ -62,16 +71,22 @@ def test_demo_on_the_sample_raises_and_clears_the_fp_and_fn_alarms(demo_run) -> 
     assert [f["frame"] for f in summary["frames"]] == sorted(f["frame"] for f in summary["frames"])
     lines = proc.stdout.splitlines()
     at = lines.index(f"  alarms raised: {summary['alarms_raised']}")
-    assert lines[at + 1] == (f"    false-positive road at frame 4 ({summary['raised'][0]['stamp']}): "
-                             f"{summary['raised'][0]['message']}")
+    assert lines[at + 1] == (
+        f"    false-positive road at frame 4 ({summary['raised'][0]['stamp']}): {summary['raised'][0]['message']}"
+    )
     assert f"    road disagreement at frame 19 ({summary['cleared'][2]['stamp']})" in lines
     frame4 = next(f for f in summary["frames"] if f["frame"] == 4)
     assert (out / "overlays" / f"frame0004_{frame4['stamp']}_bev.png").is_file()
 
 
 def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "demo", "--bag", str(tmp_path), "--out",
-                           str(tmp_path / "out")], capture_output=True, text=True, env=ros_env(), timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "demo", "--bag", str(tmp_path), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        env=ros_env(),
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"mapval demo: error: {tmp_path} is not a rosbag2 bag (no metadata.yaml)"
 
@@ -96,8 +111,9 @@ def test_bad_demo_input_is_one_line_before_anything_starts_or_is_written(tmp_pat
         args += ["--rate", "-2"]
         expected = "--rate must be a positive factor, got -2"
     before = sorted(tmp_path.rglob("*"))
-    proc = subprocess.run([sys.executable, "-m", "mapval_ros", "demo", *args], capture_output=True, text=True,
-                          env=ros_env(), timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "demo", *args], capture_output=True, text=True, env=ros_env(), timeout=60
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"mapval demo: error: {expected}"), proc.stderr

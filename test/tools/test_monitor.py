@@ -1,4 +1,5 @@
 """mapval monitor: the view's lines and screen, and the command against a real publisher in this process."""
+
 from __future__ import annotations
 
 import os
@@ -15,11 +16,20 @@ from mapval_ros.tools.monitor import DiagnosticsView
 def array(level: bytes, message: str, ios: str = "0.95", sec: int = 7) -> DiagnosticArray:
     msg = DiagnosticArray()
     msg.header.stamp = Time(sec=sec, nanosec=0)
-    msg.status = [DiagnosticStatus(level=level, name="mapval_validator: road validation", message=message,
-                                   hardware_id="camera", values=[KeyValue(key="ios", value=ios),
-                                                                 KeyValue(key="frames_dropped", value="0"),
-                                                                 KeyValue(key="zeta", value="z")]),
-                  DiagnosticStatus(level=DiagnosticStatus.OK, name="other: thing", message="fine")]
+    msg.status = [
+        DiagnosticStatus(
+            level=level,
+            name="mapval_validator: road validation",
+            message=message,
+            hardware_id="camera",
+            values=[
+                KeyValue(key="ios", value=ios),
+                KeyValue(key="frames_dropped", value="0"),
+                KeyValue(key="zeta", value="z"),
+            ],
+        ),
+        DiagnosticStatus(level=DiagnosticStatus.OK, name="other: thing", message="fine"),
+    ]
     return msg
 
 
@@ -29,7 +39,9 @@ def test_lines_only_on_change_and_prefix_filter() -> None:
     assert first == ["[OK   ] mapval_validator: road validation: IoS 0.950 | ios 0.95, dropped 0"]
     assert view.lines_due(view.update(array(DiagnosticStatus.OK, "IoS 0.950"))) == []
     raised = view.lines_due(view.update(array(DiagnosticStatus.WARN, "false-positive road: IoS 0.81 < 0.85", "0.81")))
-    assert raised == ["[WARN ] mapval_validator: road validation: false-positive road: IoS 0.81 < 0.85 | ios 0.81, dropped 0"]
+    assert raised == [
+        "[WARN ] mapval_validator: road validation: false-positive road: IoS 0.81 < 0.85 | ios 0.81, dropped 0"
+    ]
     assert list(view.entries) == ["mapval_validator: road validation"]
 
 
@@ -48,8 +60,13 @@ def test_monitor_command_prints_plain_lines_from_a_live_topic(tmp_path) -> None:
     import rclpy
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "mapval_ros", "monitor", "--once", "--duration", "30"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mapval_ros", "monitor", "--once", "--duration", "30"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     rclpy.init()
     try:
         node = rclpy.create_node("monitor_probe")

@@ -1,4 +1,5 @@
 """mapval replay: a bag played by one process arrives whole, in order, with its stamps, in another."""
+
 from __future__ import annotations
 
 import hashlib
@@ -41,7 +42,8 @@ def bag_contents(path: Path) -> dict[str, list]:
                 continue
             stamp = msgs.TYPESTORE.deserialize_cdr(data, connection.msgtype).header.stamp
             out.setdefault(connection.topic, []).append(
-                [stamp.sec * 1_000_000_000 + stamp.nanosec, hashlib.sha1(data).hexdigest()])
+                [stamp.sec * 1_000_000_000 + stamp.nanosec, hashlib.sha1(data).hexdigest()]
+            )
     return out, types
 
 
@@ -50,15 +52,35 @@ def expected_sizes(path: Path, topic: str) -> list[tuple[int, int]]:
         return [(len(data), ns) for c, ns, data in reader.messages() if c.topic == topic]
 
 
-def run_probe_and_replay(tmp_path: Path, specs: list[str], replay_args: list[str]) -> tuple[dict, subprocess.CompletedProcess]:
+def run_probe_and_replay(
+    tmp_path: Path, specs: list[str], replay_args: list[str]
+) -> tuple[dict, subprocess.CompletedProcess]:
     result_file = tmp_path / "probe.json"
-    probe = subprocess.Popen([sys.executable, str(PROBE), str(result_file), "60", *specs],
-                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    probe = subprocess.Popen(
+        [sys.executable, str(PROBE), str(result_file), "60", *specs],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
-        replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", *replay_args,
-                                 "--wait-for-subscribers", "1", "--wait-timeout", "30"],
-                                capture_output=True, text=True, timeout=120)
+        replay = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mapval_ros",
+                "replay",
+                *replay_args,
+                "--wait-for-subscribers",
+                "1",
+                "--wait-timeout",
+                "30",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         _, probe_err = probe.communicate(timeout=90)  # closes its stdin: the replayer has gone, the probe may leave
     except subprocess.TimeoutExpired:
         probe.kill()
@@ -83,11 +105,30 @@ def test_every_message_arrives_in_order_with_its_stamps(bag: Path, tmp_path: Pat
 
 def test_topics_remap_clock_and_start_offset(bag: Path, tmp_path: Path) -> None:
     expected, types = bag_contents(bag)
-    specs = ["/probe/fix=sensor_msgs/msg/NavSatFix:2", "/segmentation/ground_truth=sensor_msgs/msg/Image:2",
-             "/clock=rosgraph_msgs/msg/Clock:2"]
-    received, replay = run_probe_and_replay(tmp_path, specs, [
-        str(bag), "--topics", "/gps/fix", "/segmentation/ground_truth", "--remap", "/gps/fix:=/probe/fix",
-        "--clock", "--start-offset", "1", "--rate", "4", "--qos", "reliable"])
+    specs = [
+        "/probe/fix=sensor_msgs/msg/NavSatFix:2",
+        "/segmentation/ground_truth=sensor_msgs/msg/Image:2",
+        "/clock=rosgraph_msgs/msg/Clock:2",
+    ]
+    received, replay = run_probe_and_replay(
+        tmp_path,
+        specs,
+        [
+            str(bag),
+            "--topics",
+            "/gps/fix",
+            "/segmentation/ground_truth",
+            "--remap",
+            "/gps/fix:=/probe/fix",
+            "--clock",
+            "--start-offset",
+            "1",
+            "--rate",
+            "4",
+            "--qos",
+            "reliable",
+        ],
+    )
     assert replay.returncode == 0, replay.stderr
     assert [m[:2] for m in received["/probe/fix"]] == expected["/gps/fix"][1:]
     assert [m[:2] for m in received["/segmentation/ground_truth"]] == expected["/segmentation/ground_truth"][1:]
@@ -97,9 +138,26 @@ def test_topics_remap_clock_and_start_offset(bag: Path, tmp_path: Path) -> None:
 
 
 def test_no_subscriber_within_the_timeout_is_an_error(bag: Path) -> None:
-    replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/gps/fix",
-                             "--remap", "/gps/fix:=/nobody/listens", "--wait-for-subscribers", "1",
-                             "--wait-timeout", "1"], capture_output=True, text=True, timeout=60)
+    replay = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapval_ros",
+            "replay",
+            str(bag),
+            "--topics",
+            "/gps/fix",
+            "--remap",
+            "/gps/fix:=/nobody/listens",
+            "--wait-for-subscribers",
+            "1",
+            "--wait-timeout",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert replay.returncode == 2
     assert "no 1 subscriber(s) within 1 s on /nobody/listens" in replay.stderr
 
@@ -109,22 +167,47 @@ def test_bad_options_are_errors(bag: Path) -> None:
         parse_remaps(["/a=/b"])
     with pytest.raises(ReplayError):
         ReplayOptions(bag=bag, rate=0.0)
-    replay = subprocess.run([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/nope"],
-                            capture_output=True, text=True, timeout=60)
+    replay = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/nope"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert replay.returncode == 2 and "/nope not in" in replay.stderr
 
 
 def test_ctrl_c_stops_a_looping_replay_cleanly(bag: Path, tmp_path: Path) -> None:
     result_file = tmp_path / "probe.json"
     # The probe leaves while the replayer goes on (stdin closed from the start); the replayer leaves later, alone.
-    probe = subprocess.Popen([sys.executable, str(PROBE), str(result_file), "60", "/gps/fix=sensor_msgs/msg/NavSatFix:4"],
-                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    probe = subprocess.Popen(
+        [sys.executable, str(PROBE), str(result_file), "60", "/gps/fix=sensor_msgs/msg/NavSatFix:4"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     replay = None
     try:
         assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
-        replay = subprocess.Popen([sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/gps/fix",
-                                   "--loop", "--rate", "10", "--wait-for-subscribers", "1"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        replay = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "mapval_ros",
+                "replay",
+                str(bag),
+                "--topics",
+                "/gps/fix",
+                "--loop",
+                "--rate",
+                "10",
+                "--wait-for-subscribers",
+                "1",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         probe.communicate(timeout=60)  # 4 fixes of a 3-fix bag: the replay is in its second loop
         assert probe.returncode == 0 and replay.poll() is None
         replay.send_signal(signal.SIGINT)
@@ -143,15 +226,22 @@ def test_png_bags_play_their_compressed_images(tmp_path: Path) -> None:
     bag = tmp_path / "bags" / "testcity"
     expected, types = bag_contents(bag)
     assert types["/camera/image_raw/compressed"] == "sensor_msgs/msg/CompressedImage"
-    received, replay = run_probe_and_replay(tmp_path, ["/camera/image_raw/compressed=sensor_msgs/msg/CompressedImage:2"],
-                                            [str(bag), "--rate", "10", "--topics", "/camera/image_raw/compressed"])
+    received, replay = run_probe_and_replay(
+        tmp_path,
+        ["/camera/image_raw/compressed=sensor_msgs/msg/CompressedImage:2"],
+        [str(bag), "--rate", "10", "--topics", "/camera/image_raw/compressed"],
+    )
     assert replay.returncode == 0, replay.stderr
     assert [m[:2] for m in received["/camera/image_raw/compressed"]] == expected["/camera/image_raw/compressed"]
 
 
 def _replay(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mapval_ros", "replay", *args, "--rate", "100"],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "replay", *args, "--rate", "100"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_a_damaged_chunk_is_skipped_with_one_warning(bag: Path, tmp_path: Path) -> None:
@@ -173,7 +263,7 @@ def test_an_unreadable_bag_is_one_line_and_exit_2(bag: Path, tmp_path: Path, dam
     broken = Path(shutil.copytree(bag, tmp_path / "testcity"))
     mcap, metadata = broken / "testcity.mcap", broken / "metadata.yaml"
     if damage == "truncated":
-        mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])
+        mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
     elif damage == "eight bytes":
         mcap.write_bytes(mcap.read_bytes()[:8])
     elif damage == "bad yaml":

@@ -1,4 +1,5 @@
 """Errors named by their road: FN cells go to the road they lie on, FP cells to the nearest road or off-map."""
+
 from __future__ import annotations
 
 import math
@@ -46,10 +47,15 @@ def three_streets(tmp_path_factory: pytest.TempPathFactory) -> MapTile:
     points = [(0.0, -300.0), (0.0, 300.0), (10.0, -300.0), (10.0, 300.0), (-300.0, 43.0), (300.0, 43.0)]
     lats, lons = frame.to_geodetic(*zip(*points))
     nodes = {i + 1: (float(a), float(b)) for i, (a, b) in enumerate(zip(lats, lons))}
-    path = write_osm(tmp_path_factory.mktemp("osm") / "streets.osm", nodes, [
-        (WILHELMINEN, [1, 2], {"highway": "residential", "name": "Wilhelminenstraße", "width": "6"}),
-        (KASINO, [3, 4], {"highway": "tertiary", "name": "Kasinostraße", "width": "4"}),
-        (RHEIN, [5, 6], {"highway": "primary", "ref": "B 26", "width": "4"})])
+    path = write_osm(
+        tmp_path_factory.mktemp("osm") / "streets.osm",
+        nodes,
+        [
+            (WILHELMINEN, [1, 2], {"highway": "residential", "name": "Wilhelminenstraße", "width": "6"}),
+            (KASINO, [3, 4], {"highway": "tertiary", "name": "Kasinostraße", "width": "4"}),
+            (RHEIN, [5, 6], {"highway": "primary", "ref": "B 26", "width": "4"}),
+        ],
+    )
     return open_map(path).tile(LAT, LON, 400.0)
 
 
@@ -61,8 +67,10 @@ def test_fn_cells_split_between_two_ways_are_counted_as_by_hand(three_streets: M
     result = RoadAttributor(GRID).attribute(tile, pose, np.zeros(GRID.shape, bool), fn, positions=True)
     # By hand: 50 rows (x 10.1 … 19.9); Wilhelminenstraße |y| < 3 has 30 columns (y −2.9 … 2.9),
     # Kasinostraße −12 < y < −8 has 20 (y −11.9 … −8.1): 1500 and 1000 cells of 0.04 m².
-    assert result.top_fn(5) == [RoadError(WILHELMINEN, "Wilhelminenstraße", "residential", 0.0, pytest.approx(60.0)),
-                                RoadError(KASINO, "Kasinostraße", "tertiary", 0.0, pytest.approx(40.0))]
+    assert result.top_fn(5) == [
+        RoadError(WILHELMINEN, "Wilhelminenstraße", "residential", 0.0, pytest.approx(60.0)),
+        RoadError(KASINO, "Kasinostraße", "tertiary", 0.0, pytest.approx(40.0)),
+    ]
     worst = result.worst_fn
     assert worst.label == f"Wilhelminenstraße (way {WILHELMINEN})" and worst is result.worst
     assert worst.place(worst.fn_m2) == f"on Wilhelminenstraße (way {WILHELMINEN}, 60 m²)"
@@ -70,26 +78,33 @@ def test_fn_cells_split_between_two_ways_are_counted_as_by_hand(three_streets: M
     assert result.worst_fp is None
 
 
-def test_fp_cells_go_to_the_nearest_road_within_reach_even_beyond_the_view_else_off_map(
-        three_streets: MapTile) -> None:
+def test_fp_cells_go_to_the_nearest_road_within_reach_even_beyond_the_view_else_off_map(three_streets: MapTile) -> None:
     tile = three_streets
     pose = _pose(tile, 0.0, 0.0, math.pi / 2)
-    fp = (_band((10.0, 20.0), (3.0, 4.0))  # 0–1 m beyond Wilhelminenstraße's west edge: 5 × 50 cells
-          | _band((10.0, 20.0), (-7.4, -6.4))  # 0.6–1.4 m from Kasinostraße, 3.6–4.4 m from Wilhelminenstraße
-          | _band((10.0, 20.0), (15.0, 18.0))  # 12 m from any road: 15 × 50 cells off the map
-          | _band((39.0, 40.0), (8.0, 12.0)))  # 1–2 m before Rheinstraße, which is outside the grid: 5 × 20
+    fp = (
+        _band((10.0, 20.0), (3.0, 4.0))  # 0–1 m beyond Wilhelminenstraße's west edge: 5 × 50 cells
+        | _band((10.0, 20.0), (-7.4, -6.4))  # 0.6–1.4 m from Kasinostraße, 3.6–4.4 m from Wilhelminenstraße
+        | _band((10.0, 20.0), (15.0, 18.0))  # 12 m from any road: 15 × 50 cells off the map
+        | _band((39.0, 40.0), (8.0, 12.0))
+    )  # 1–2 m before Rheinstraße, which is outside the grid: 5 × 20
     result = RoadAttributor(GRID).attribute(tile, pose, fp, np.zeros(GRID.shape, bool), positions=True)
     by_way = {r.way_id: r.fp_m2 for r in result.roads}
-    assert by_way == {WILHELMINEN: pytest.approx(10.0), KASINO: pytest.approx(10.0), None: pytest.approx(30.0),
-                      RHEIN: pytest.approx(4.0)}
+    assert by_way == {
+        WILHELMINEN: pytest.approx(10.0),
+        KASINO: pytest.approx(10.0),
+        None: pytest.approx(30.0),
+        RHEIN: pytest.approx(4.0),
+    }
     worst = result.worst_fp
     assert worst.off_map and worst.label == "off-map" and worst.place(worst.fp_m2) == "off the map (30 m²)"
     assert worst.fp_at == pytest.approx((124.5, 7.0))  # rows 100–149, columns 0–14
     rhein = next(r for r in result.roads if r.way_id == RHEIN)
     assert rhein.place(rhein.fp_m2) == f"on B 26 (way {RHEIN}, 4.0 m²)"
-    assert [r.label for r in result.top_fp(4)][1:] == [f"Kasinostraße (way {KASINO})",
-                                                       f"Wilhelminenstraße (way {WILHELMINEN})",
-                                                       f"B 26 (way {RHEIN})"]
+    assert [r.label for r in result.top_fp(4)][1:] == [
+        f"Kasinostraße (way {KASINO})",
+        f"Wilhelminenstraße (way {WILHELMINEN})",
+        f"B 26 (way {RHEIN})",
+    ]
 
 
 def test_a_frame_without_errors_names_no_road(three_streets: MapTile) -> None:
@@ -127,13 +142,16 @@ def test_lanelets_are_named_by_their_lanelet_id(tmp_path: Path, lanelet2_library
     # Heading east, left is north: the eastbound lane (y 0..3.5) is lateral −0.05..3.45, 17 columns
     # (0.1 … 3.3); the westbound lane (y −3.5..0) is −3.55..−0.05, 18 columns (−0.1 … −3.5); 50 rows each.
     by_lanelet = {r.way_id: (r.highway, r.fn_m2) for r in result.roads}
-    assert by_lanelet == {road.east: ("road", pytest.approx(17 * 50 * CELL_M2)),
-                          road.west: ("road", pytest.approx(18 * 50 * CELL_M2))}
+    assert by_lanelet == {
+        road.east: ("road", pytest.approx(17 * 50 * CELL_M2)),
+        road.west: ("road", pytest.approx(18 * 50 * CELL_M2)),
+    }
 
 
 @pytest.mark.parametrize("kind", ["fn", "fp"])
 def test_an_error_injected_on_a_side_street_of_a_generated_frame_is_named_by_that_way(
-        tmp_path: Path, kind: str) -> None:
+    tmp_path: Path, kind: str
+) -> None:
     tile = open_map(write_town(tmp_path / "town.osm")).tile(TOWN_LAT, TOWN_LON, 400.0)
     f = street_frame(tile, "Sackgasse", kind)
     camera, labels, error, pose, way = f.camera, f.labels, f.error, f.pose, f.way_id
@@ -148,7 +166,8 @@ def test_an_error_injected_on_a_side_street_of_a_generated_frame_is_named_by_tha
 
 
 def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_the_same_map_raster(
-        osm_dir: Path) -> None:
+    osm_dir: Path,
+) -> None:
     tile = open_map(osm_dir / "darmstadt-luisenplatz.osm.pbf").tile(49.8728, 8.6512, 300.0)
     raster, attributor = FovRasterizer(GRID), RoadAttributor(GRID)
     seg = tile.segments
@@ -167,7 +186,8 @@ def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_t
 
 
 def test_the_validator_attributes_when_asked_with_the_same_metrics_and_names_roads_on_the_bev_overlay(
-        tmp_path: Path) -> None:
+    tmp_path: Path,
+) -> None:
     tile = open_map(write_town(tmp_path / "town.osm")).tile(TOWN_LAT, TOWN_LON, 400.0)
     f = street_frame(tile, "Sackgasse", "fn")
     camera, labels, pose, way = f.camera, f.labels, f.pose, f.way_id

@@ -1,4 +1,5 @@
 """BEV grid conventions and the image→grid warp against hand-worked scenes."""
+
 from __future__ import annotations
 
 import math
@@ -84,12 +85,15 @@ def test_roi_and_scaled_masks() -> None:
 
 def test_roi_from_png(tmp_path) -> None:
     import cv2
+
     mask = np.zeros((1024, 2048), dtype=np.uint8)
     mask[:850] = 255
     path = tmp_path / "roi.png"
     cv2.imwrite(str(path), mask)
     roi = Roi.from_mask(path)
-    assert roi.image_size == (2048, 1024) and roi.resized(1024, 512)[:425].all() and not roi.resized(1024, 512)[425:].any()
+    assert (
+        roi.image_size == (2048, 1024) and roi.resized(1024, 512)[:425].all() and not roi.resized(1024, 512)[425:].any()
+    )
     with pytest.raises(ConfigError):
         Roi.from_mask(tmp_path / "absent.png")
 

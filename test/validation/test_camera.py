@@ -1,4 +1,5 @@
 """Camera model: real Cityscapes calibrations, projection/ground-ray round trips, bad calibrations."""
+
 from __future__ import annotations
 
 import json
@@ -50,8 +51,7 @@ def test_rotation_convention() -> None:
 
 def test_projection_hand_worked() -> None:
     # Level camera 1.5 m up at the origin, fx = fy = 1000, principal point (500, 250).
-    cam = CameraModel(fx=1000, fy=1000, u0=500, v0=250, x=0, y=0, z=1.5, yaw=0, pitch=0, roll=0,
-                      width=1000, height=500)
+    cam = CameraModel(fx=1000, fy=1000, u0=500, v0=250, x=0, y=0, z=1.5, yaw=0, pitch=0, roll=0, width=1000, height=500)
     # 10 m ahead, 2 m left, on the ground: u = 500 − 1000·2/10 = 300, v = 250 + 1000·1.5/10 = 400.
     u, v, valid = cam.project(np.array([[10.0, 2.0, 0.0], [-5.0, 0.0, 0.0], [10.0, 20.0, 0.0]]))
     assert (u[0], v[0]) == pytest.approx((300.0, 400.0))
@@ -103,19 +103,22 @@ def _broken(section: str, field: str, value) -> dict:
     return data
 
 
-@pytest.mark.parametrize(("section", "field", "value", "message"), [
-    ("intrinsic", "fx", None, "missing"),
-    ("extrinsic", "pitch", None, "missing"),
-    ("intrinsic", "fy", float("nan"), "non-finite"),
-    ("extrinsic", "z", float("inf"), "non-finite"),
-    ("intrinsic", "fx", -2262.0, "focal"),
-    ("intrinsic", "fy", 0.0, "focal"),
-    ("extrinsic", "z", -1.2, "above the ground"),
-    ("intrinsic", "u0", 5000.0, "principal point"),
-    ("extrinsic", "pitch", -1.2, "looks away"),
-    ("extrinsic", "roll", math.pi, "looks away"),
-    ("intrinsic", "v0", "abc", "not a number"),
-])
+@pytest.mark.parametrize(
+    ("section", "field", "value", "message"),
+    [
+        ("intrinsic", "fx", None, "missing"),
+        ("extrinsic", "pitch", None, "missing"),
+        ("intrinsic", "fy", float("nan"), "non-finite"),
+        ("extrinsic", "z", float("inf"), "non-finite"),
+        ("intrinsic", "fx", -2262.0, "focal"),
+        ("intrinsic", "fy", 0.0, "focal"),
+        ("extrinsic", "z", -1.2, "above the ground"),
+        ("intrinsic", "u0", 5000.0, "principal point"),
+        ("extrinsic", "pitch", -1.2, "looks away"),
+        ("extrinsic", "roll", math.pi, "looks away"),
+        ("intrinsic", "v0", "abc", "not a number"),
+    ],
+)
 def test_bad_calibrations_raise(section: str, field: str, value, message: str) -> None:
     with pytest.raises(CalibrationError, match=message):
         CameraModel.from_json(_broken(section, field, value))

@@ -1,4 +1,5 @@
 """Map field of view: exact cell-centre raster, sub-cell placement, headings, unions and holes."""
+
 from __future__ import annotations
 
 import math
@@ -21,10 +22,12 @@ def _brute_force(grid: BevGrid, area: shapely.Geometry, px: float, py: float, ya
 def test_raster_equals_cell_centre_test_at_random_poses() -> None:
     rng = np.random.default_rng(7)
     grid = BevGrid()
-    polygons = [shapely.box(-3.5, -200, 3.5, 200),                        # N-S road
-                shapely.LineString([(-200, 30), (200, 55)]).buffer(4.0),   # a slanted crossing road
-                shapely.Point(10, 20).buffer(12.0).difference(shapely.Point(10, 20).buffer(6.0)),  # ring road
-                shapely.MultiPolygon([shapely.box(20, 0, 25, 10), shapely.box(-30, 10, -20, 12)])]
+    polygons = [
+        shapely.box(-3.5, -200, 3.5, 200),  # N-S road
+        shapely.LineString([(-200, 30), (200, 55)]).buffer(4.0),  # a slanted crossing road
+        shapely.Point(10, 20).buffer(12.0).difference(shapely.Point(10, 20).buffer(6.0)),  # ring road
+        shapely.MultiPolygon([shapely.box(20, 0, 25, 10), shapely.box(-30, 10, -20, 12)]),
+    ]
     union = shapely.union_all(polygons)
     tile = make_tile(polygons)
     raster = FovRasterizer(grid)
@@ -53,7 +56,8 @@ def test_sub_cell_shift_moves_the_edge_continuously() -> None:
     area = raster.rasterize_rings(slanted, 0.0, -15.0, math.pi / 2).sum() * grid.cell_area
     true_area = shapely.intersection(
         shapely.LineString([(-50, -38.7), (50, 38.7)]).buffer(3.0, cap_style="flat"),
-        raster.footprint(0.0, -15.0, math.pi / 2)).area
+        raster.footprint(0.0, -15.0, math.pi / 2),
+    ).area
     assert area == pytest.approx(true_area, rel=0.01)
 
 

@@ -1,4 +1,5 @@
 """The label table against cityscapesScripts, the decoders, and the label sets."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -24,10 +25,32 @@ def _reference(cityscapes_dir: Path):
 
 def test_table_matches_cityscapes_scripts(cityscapes_dir: Path) -> None:
     ref = _reference(cityscapes_dir)
-    ours = [(lab.name, lab.id, lab.train_id, lab.category, lab.cat_id, lab.has_instances,
-             lab.ignore_in_eval, tuple(lab.color)) for lab in L.LABELS]
-    theirs = [(lab.name, lab.id, lab.trainId, lab.category, lab.categoryId, lab.hasInstances,
-               lab.ignoreInEval, tuple(lab.color)) for lab in ref.labels]
+    ours = [
+        (
+            lab.name,
+            lab.id,
+            lab.train_id,
+            lab.category,
+            lab.cat_id,
+            lab.has_instances,
+            lab.ignore_in_eval,
+            tuple(lab.color),
+        )
+        for lab in L.LABELS
+    ]
+    theirs = [
+        (
+            lab.name,
+            lab.id,
+            lab.trainId,
+            lab.category,
+            lab.categoryId,
+            lab.hasInstances,
+            lab.ignoreInEval,
+            tuple(lab.color),
+        )
+        for lab in ref.labels
+    ]
     assert ours == theirs
 
 
@@ -59,8 +82,13 @@ def test_decode_label_ids_and_train_ids() -> None:
 
 
 def test_decode_colour_both_palettes_and_unknown() -> None:
-    colours = np.array([[[128, 64, 128], [0, 0, 142], [153, 153, 153], [81, 0, 81]],
-                        [[250, 170, 160], [1, 2, 3], [0, 0, 0], [119, 11, 32]]], dtype=np.uint8)
+    colours = np.array(
+        [
+            [[128, 64, 128], [0, 0, 142], [153, 153, 153], [81, 0, 81]],
+            [[250, 170, 160], [1, 2, 3], [0, 0, 0], [119, 11, 32]],
+        ],
+        dtype=np.uint8,
+    )
     expected = [[7, 26, 17, 6], [9, 0, 0, 33]]
     assert L.decode_labels(colours, "color").tolist() == expected
     assert L.decode_labels(np.ascontiguousarray(colours[..., ::-1]), "color_bgr").tolist() == expected

@@ -1,4 +1,5 @@
 """Metrics against hand counts, undefined cases, and why the occluder set matters."""
+
 from __future__ import annotations
 
 import math
@@ -28,13 +29,9 @@ def _frame(labels: list[list[int]], occluders: str = "ground") -> BevFrame:
 
 
 def test_counts_by_hand() -> None:
-    frame = _frame([[R, R, R, S],
-                    [R, C, S, S],
-                    [U, R, B, S]])
+    frame = _frame([[R, R, R, S], [R, C, S, S], [U, R, B, S]])
     # Map: the left three columns.
-    map_road = np.array([[1, 1, 1, 0],
-                         [1, 1, 1, 0],
-                         [1, 1, 1, 0]], dtype=bool)
+    map_road = np.array([[1, 1, 1, 0], [1, 1, 1, 0], [1, 1, 1, 0]], dtype=bool)
     m = frame.score(map_road)
     # S_R = 5 road cells, all inside the map: TP 5, FP 0. Map cells: 9, minus unlabeled (1) = 8
     # evaluated; car and building occlude (ground set): FN = the sidewalk at (1, 2) only.

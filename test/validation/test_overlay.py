@@ -1,4 +1,5 @@
 """Overlays: the paper's colours where the error regions are, the map darkened, scale and ego marker."""
+
 from __future__ import annotations
 
 import math
@@ -28,7 +29,7 @@ def result():
     labels[480:] = EGO
     u, v = np.meshgrid(np.arange(1024.0), np.arange(512.0))
     x, y, down = cam.ground_points(u, v)
-    labels[down & (x > 14) & (x < 20) & (y > 4.3) & (y < 6.3) & (labels == SIDEWALK)] = ROAD   # FP patch, left
+    labels[down & (x > 14) & (x < 20) & (y > 4.3) & (y < 6.3) & (labels == SIDEWALK)] = ROAD  # FP patch, left
     labels[down & (x > 20) & (x < 28) & (y > -3.0) & (y < -0.5) & (labels == ROAD)] = TERRAIN  # FN patch, right
     validator = FrameValidator(cam, cam.image_size)
     rgb = np.full((1024, 2048, 3), 90, dtype=np.uint8)  # a camera image at full size, labels at half
@@ -40,7 +41,7 @@ def test_bev_overlay_colours_and_geometry(result, tmp_path: Path) -> None:
     validator, out, _ = result
     image = out.bev_overlay
     grid, scale, legend = validator.grid, 2, LEGEND_HEIGHT
-    body = image[legend:legend + grid.rows * scale]
+    body = image[legend : legend + grid.rows * scale]
     assert body.shape[:2] == (grid.rows * scale, grid.cols * scale)
     cells = body[::scale, ::scale]
     fp, fn = out.errors.fp, out.errors.fn
@@ -63,7 +64,7 @@ def test_bev_overlay_colours_and_geometry(result, tmp_path: Path) -> None:
     unseen[-12:] = False  # the scale bar is drawn over the bottom rows
     assert np.all(cells[unseen] == palette.NOT_VISIBLE)
     # Ego marker below the grid on the centre line; a 10 m scale bar (100 px at 0.2 m × 2) in ink.
-    margin = image[legend + grid.rows * scale:]
+    margin = image[legend + grid.rows * scale :]
     ink = np.all(margin == palette.INK, axis=2)
     assert ink.any() and abs(np.flatnonzero(ink.any(axis=0)).mean() - grid.cols) < 2
     bar_row = body[grid.rows * scale - 8]
@@ -115,6 +116,14 @@ def test_bev_legend_keys_the_label_colours_in_view_and_shows_fractions(result) -
     m = out.metrics
     expected = np.zeros((LEGEND_HEIGHT, image.shape[1], 3), np.uint8)
     expected[:] = palette.LEGEND_BACKGROUND
-    cv2.putText(expected, f"IoS {m.ios:.3f}, IoM {m.iom:.3f}, dice {m.dice:.3f}", (6, 52), cv2.FONT_HERSHEY_SIMPLEX,
-                0.4, palette.INK, 1, cv2.LINE_AA)
+    cv2.putText(
+        expected,
+        f"IoS {m.ios:.3f}, IoM {m.iom:.3f}, dice {m.dice:.3f}",
+        (6, 52),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        palette.INK,
+        1,
+        cv2.LINE_AA,
+    )
     np.testing.assert_array_equal(legend[40:], expected[40:])

@@ -1,4 +1,5 @@
 """FrameValidator on hand-built scenes (true pose, parked cars, injected FP/FN) and the real pseudo GT."""
+
 from __future__ import annotations
 
 import math
@@ -133,8 +134,9 @@ def test_pseudo_ground_truth_validates_with_scaled_intrinsics(cityscapes_dir: Pa
     if not ids_path.is_file() or not calib.is_file():
         pytest.skip("pseudo ground truth or aachen calibration not present")
     small = decode_labels(cv2.imread(str(ids_path), cv2.IMREAD_UNCHANGED), "labelIds")
-    train = decode_labels(cv2.imread(str(base / "frankfurt_000000_000294_gtFine_labelTrainIds.png"),
-                                     cv2.IMREAD_UNCHANGED), "trainIds")
+    train = decode_labels(
+        cv2.imread(str(base / "frankfurt_000000_000294_gtFine_labelTrainIds.png"), cv2.IMREAD_UNCHANGED), "trainIds"
+    )
     # The two files were downscaled separately: a few dozen edge pixels differ.
     assert small.shape == (128, 256) and np.count_nonzero((small == ROAD) != (train == ROAD)) < 0.002 * small.size
     cam = CameraModel.from_json(calib)
