@@ -276,7 +276,10 @@ def main() -> None:
             )
             if args.predictions == "color":
                 with_palette = decode_bound(root, args.frames, images, workers, args.predictions, palette=True)
-                line += f" (bound with the palette lookup {with_palette:6.1f} frames/s, ratio {100 * rate / with_palette:5.1f} %)"
+                line += (
+                    f" (bound with the palette lookup {with_palette:6.1f} frames/s,"
+                    f" ratio {100 * rate / with_palette:5.1f} %)"
+                )
             print(f"{line}, bag {size:7.1f} MB", flush=True)
         if "raw" in measured and "png" in measured:
             (raw_rate, raw_size, raw_cpu), (png_rate, png_size, png_cpu) = measured["raw"], measured["png"]

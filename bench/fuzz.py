@@ -103,7 +103,7 @@ def _extract_xml(work: Path) -> bytes:
 
 
 def _frame_seed(which: str) -> Callable[[Path], Seed]:
-    """A per-frame file of a one-frame generated dataset; the mutant replaces it and ``mapval validate`` reads the frame."""
+    """A per-frame file of a one-frame generated dataset: the mutant replaces it, ``mapval validate`` reads it."""
 
     def make(work: Path) -> Seed:
         root = work / "dataset"

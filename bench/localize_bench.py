@@ -148,8 +148,10 @@ def main() -> int:
         print(
             f"{method:7} {position:14.3f} {np.median(a[:, 1]):8.3f}/{np.percentile(a[:, 1], 90):<8.3f} "
             f"{np.median(a[:, 0]):7.2f}/{np.percentile(a[:, 0], 90):<8.2f} {np.median(a[:, 2]):13.2f} "
-            f"{np.nanmean(a[:, 3]):6.2f}±{np.nanstd(a[:, 3]):<5.2f} {np.nanmean(a[:, 4]):6.3f}±{np.nanstd(a[:, 4]):<5.3f} "
-            f"{np.mean(a[:, 4] >= a[:, 3] - 1e-12):13.2f} {1e3 * np.median(a[:, 5]):7.1f}/{1e3 * np.percentile(a[:, 5], 90):<8.1f} "
+            f"{np.nanmean(a[:, 3]):6.2f}±{np.nanstd(a[:, 3]):<5.2f} "
+            f"{np.nanmean(a[:, 4]):6.3f}±{np.nanstd(a[:, 4]):<5.3f} "
+            f"{np.mean(a[:, 4] >= a[:, 3] - 1e-12):13.2f} "
+            f"{1e3 * np.median(a[:, 5]):7.1f}/{1e3 * np.percentile(a[:, 5], 90):<8.1f} "
             f"{1e3 * np.median(a[:, 6]):10.1f} {np.mean(a[:, 7]):10.0f} {uncorrected[method]:11d}"
         )
     for method, data in rows.items():

@@ -80,7 +80,7 @@ def proc_rss_mb(pid: int) -> float:
 
 
 def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, list, list[np.ndarray], object]:
-    """The map, ``count`` poses on its roads and their ray-cast labels (rendered at 1024×512, upsampled to 2048×1024)."""
+    """The map, ``count`` poses on its roads and their ray-cast labels (rendered at 1024×512, scaled to 2048×1024)."""
     from mapval_ros.geo import GeoPose
     from mapval_ros.map import open_map
     from mapval_ros.synth.generate import sample_poses
@@ -124,7 +124,7 @@ def drive_poses(frame, half_width_m: float, rate_hz: float, count: int) -> list:
 
 
 def replay_order(poses: list) -> tuple[list[int], float]:
-    """An order of the places (best of some thousand shuffles) whose shortest step, back to the first too, is longest."""
+    """An order of the places (best of some thousand shuffles) whose shortest step, last to first too, is longest."""
     from mapval_ros.geo import ground_distance_m
 
     apart = np.array([[ground_distance_m(a.lat, a.lon, b.lat, b.lon) for b in poses] for a in poses])

@@ -17,7 +17,7 @@ def write_osm(
     ways: list[tuple[int, list[int], dict]],
     relations: list[tuple[int, list[tuple[int, str]], dict]] = (),
 ) -> Path:
-    """An OSM XML file: nodes {id: (lat, lon)}, ways [(id, node ids, tags)], relations [(id, [(way id, role)], tags)]."""
+    """An OSM XML file: nodes {id: (lat, lon)}, ways [(id, node ids, tags)], relations [(id, [(way, role)], tags)]."""
 
     def tags(t: dict) -> str:
         return "".join(f"<tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in t.items())
@@ -118,7 +118,7 @@ def _xml(objects: tuple[list[dict], list[dict], list[dict]], q: str, generator: 
 
 
 def write_cgimap_export(source: Path, path: Path, seed: int = 0) -> Path:
-    """``source`` as older CGImap versions (openstreetmap.org's Export) write it: nodes, ways, relations, each out of id order."""
+    """``source`` as older CGImap versions (openstreetmap.org's Export) write it: each kind out of id order."""
     rng = np.random.default_rng(seed)
     objects = tuple([group[i] for i in rng.permutation(len(group))] for group in _xml_objects(source))
     path.write_text(

@@ -126,7 +126,7 @@ def test_every_mapval_command_named_exists(page: Path):
 
 
 def test_ci_runs_the_readme_test_command():
-    """.ci/run runs the README's test command (same pytest options, environment and extras): CI checks what readers run."""
+    """.ci/run runs the README's test command (same pytest options, environment, extras): CI checks what readers run."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     command = re.search(

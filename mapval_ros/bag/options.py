@@ -20,7 +20,7 @@ COMPRESSED_SUFFIX = "/compressed"
 
 
 class BagError(MapvalError):
-    """A conversion that cannot start or finish: existing output, bad options, no frame, a failed frame with --strict."""
+    """A conversion that cannot start or finish: output exists, bad options, no frame, a failed frame with --strict."""
 
 
 @dataclass(frozen=True)

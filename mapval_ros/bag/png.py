@@ -45,7 +45,7 @@ def read_header(path: Path | None) -> PngHeader | None:
 
 
 def check_container(data: bytes | bytearray | memoryview, path: Path) -> None:
-    """Raise DatasetError naming ``path`` unless ``data`` is a whole PNG: signature, chunks with good CRCs, IEND last."""
+    """Raise DatasetError on ``path`` unless ``data`` is a whole PNG: signature, chunks with good CRCs, IEND last."""
     view = memoryview(data).cast("B")
     if view[:8] != SIGNATURE:
         raise DatasetError(f"{path}: not a PNG file")

@@ -61,7 +61,7 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 
 
 class BagWriter:
-    """Writes one bag into ``bag_dir`` (made here; it must not exist): :meth:`add_topic`, :meth:`write`, :meth:`close`."""
+    """Writes one bag into ``bag_dir`` (made here; must not exist): :meth:`add_topic`, :meth:`write`, :meth:`close`."""
 
     def __init__(self, bag_dir: Path, compress: bool = False) -> None:
         bag_dir.mkdir()

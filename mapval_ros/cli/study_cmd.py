@@ -1,4 +1,4 @@
-"""``mapval study``: the paper's dataset study (Sec. IV) over Cityscapes-layout splits; the work is in :mod:`mapval_ros.study`."""
+"""``mapval study``: the paper's dataset study (Sec. IV) over Cityscapes-layout splits (:mod:`mapval_ros.study`)."""
 
 from __future__ import annotations
 

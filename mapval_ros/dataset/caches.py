@@ -41,7 +41,7 @@ class TileCache:
 
 
 class ValidatorCache:
-    """One :class:`FrameValidator` per distinct calibration and label image size (building one costs the warp tables)."""
+    """One :class:`FrameValidator` per distinct calibration and label image size (each one builds its warp tables)."""
 
     def __init__(self, grid: BevGrid | None, roi: Roi | None, occluders: str) -> None:
         self.grid, self.roi, self.occluders = grid, roi, occluders

@@ -244,7 +244,7 @@ class DenseSearch:
         yaw: float,
         pivot: tuple[float, float],
     ) -> tuple[float, float, float, float, tuple[float, float, float], int]:
-        """Full-resolution scores in a window around (px, py), hill-climbing the heading (about ``pivot``) in fine steps.
+        """Full-resolution scores in a window around (px, py), climbing the heading (about ``pivot``) in fine steps.
 
         Returns (dice, x, y, yaw of the best cell, parabola offsets (rows, cols, heading steps), cells scored).
         """

@@ -1,4 +1,4 @@
-"""``poses.csv``: corrected poses per frame, written by ``mapval localize``, read by ``validate --poses`` and the converter.
+"""``poses.csv``: corrected poses per frame, from ``mapval localize``, read by ``validate --poses`` and the converter.
 
 The first eight columns are the contract (``frame,lat,lon,heading_deg,shift_m,
 dice_before,dice_after,confidence``); the rest say why and how sure. A frame

@@ -159,7 +159,7 @@ class FrameProcessor:
         rgb: np.ndarray | None = None,
         stamp: float = 0.0,
     ) -> FrameOutcome:
-        """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` drives the tracker)."""
+        """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` moves it on)."""
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
         pose, correction, tracker = match.pose, None, None

@@ -152,7 +152,8 @@ def _rates_table(data: dict, population: str) -> list[str]:
         r = data["rates"][name][population]
         lines.append(
             f"| {name} ({t['source']}) | {_num(t['dice'])} / {_num(t['ios'])} / {_num(t['iom'])} | "
-            f"{r['reported']} of {r['frames']} ({_pct(r['reported_share'])}) | {r['by_type'][FP]} | {r['by_type'][FN]} | "
+            f"{r['reported']} of {r['frames']} ({_pct(r['reported_share'])}) | "
+            f"{r['by_type'][FP]} | {r['by_type'][FN]} | "
             f"{r['by_type'][BOTH]} | {r['with_true_error_reported']} of {r['with_true_error']} "
             f"({_pct(r['detection_rate'])}) | {r['agreeing_reported']} of {r['agreeing']} "
             f"({_pct(r['false_alarm_rate'])}) | {r['any_metric_below']} ({_pct(r['any_metric_below_share'])}) |"

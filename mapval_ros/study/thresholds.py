@@ -97,7 +97,7 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
 
 
 def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None) -> dict:
-    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they were measured on."""
+    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they come from."""
     alarms = {f"{m}_{level.name}": float(getattr(level, m)) for m in ("ios", "iom", "dice") for level in (warn, error)}
     params: dict = {
         "occluders": occluders,

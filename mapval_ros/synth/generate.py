@@ -134,8 +134,8 @@ def synthesize(
     errors: str | list[ErrorSpec] = DEFAULT_ERRORS,
     progress=None,
     map_format: str = "auto",
-    map_error: MapError = MapError(),
-) -> list[SynthFrame]:  # noqa: B008 - frozen, so a shared default is safe
+    map_error: MapError = MapError(),  # noqa: B008 - frozen, so a shared default is safe
+) -> list[SynthFrame]:
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
     Frame ``i`` gets entry ``i mod len(errors)`` of the error schedule (:func:`parse_errors`).

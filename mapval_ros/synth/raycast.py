@@ -1,4 +1,4 @@
-"""Ray-cast Cityscapes-like frames through the synthetic world: labels, a camera image and where each pixel meets the ground.
+"""Ray-cast Cityscapes-like frames through the synthetic world: labels, camera image, where each pixel meets the ground.
 
 Every pixel's viewing ray (the real Cityscapes calibration,
 :mod:`mapval_ros.validation.camera`) is followed through the world of

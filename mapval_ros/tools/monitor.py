@@ -198,7 +198,7 @@ def run_monitor(
 
 
 def monitor(topic: str, prefix: str, duration: float, once: bool) -> DiagnosticsView:
-    """``mapval monitor``: rclpy started, a node of its own watching ``topic`` (see :func:`run_monitor`), all shut down."""
+    """``mapval monitor``: rclpy started, a node of its own watching ``topic`` (:func:`run_monitor`), all shut down."""
     import rclpy
 
     from ..node.teardown import shut_down

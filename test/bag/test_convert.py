@@ -404,7 +404,7 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
 
 
 def test_png_images_are_the_datasets_own_bytes_as_compressed_images(dataset: Path, tmp_path: Path) -> None:
-    """--images png: CompressedImage on <image topic>/compressed, the PNG file unchanged, format as image_transport's."""
+    """--images png: CompressedImage on <image topic>/compressed, the PNG unchanged, format as image_transport's."""
     names = sorted(p.name[: -len("_camera.json")] for p in (dataset / "camera/train/testcity").iterdir())
     [summary] = convert(dataset, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
     assert summary.frames == 3 and summary.messages["/camera/image_raw/compressed"] == 3

@@ -286,7 +286,7 @@ def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_d
 
 
 def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town, tmp_path, capsys):
-    """The real 2048×1024 colour predictions through the CLI, with the real aachen calibration and a pose in the town."""
+    """The real 2048×1024 colour predictions through the CLI, with the real aachen calibration, a pose in the town."""
     root = tmp_path / "frankfurt"
     truth = next(iter(read_truth(town).values()))
     for name in ("frankfurt_000000_002196", "frankfurt_000000_003025"):

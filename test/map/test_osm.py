@@ -26,7 +26,7 @@ EXTRACTS = [
 
 
 class PlainCount(osmium.SimpleHandler):
-    """An independent count: ways of the road classes that are no tunnel, not below ground, and have two located nodes."""
+    """An independent count: ways of the road classes, no tunnel, not below ground, with two located nodes."""
 
     def __init__(self, classes: tuple[str, ...]) -> None:
         super().__init__()

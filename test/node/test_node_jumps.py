@@ -119,7 +119,7 @@ def data(tmp_path_factory) -> ReplayData:
 
 
 def jump_order(frames: list[BagFrame]) -> list[BagFrame]:
-    """The frames in the order (of some thousand shuffles) whose shortest step, the last back to the first too, is longest."""
+    """The frames in the order (of some thousand shuffles) whose shortest step, last to first too, is longest."""
     where = [(f.msgs["fix"].latitude, f.msgs["fix"].longitude) for f in frames]
     apart = np.array([[ground_distance_m(*a, *b) for b in where] for a in where])
     rng = np.random.default_rng(0)

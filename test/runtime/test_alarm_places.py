@@ -30,7 +30,8 @@ def test_a_raised_alarm_names_the_road_of_the_last_frame_with_a_value() -> None:
         "road disagreement: dice 0.60 < 0.70"
     )
     assert t.update({"ios": 0.6, "iom": 0.5, "dice": 0.6}).message == (
-        "false-positive road: IoS 0.60 < 0.70; false-negative road: IoM 0.50 < 0.70; road disagreement: dice 0.60 < 0.70"
+        "false-positive road: IoS 0.60 < 0.70; false-negative road: IoM 0.50 < 0.70; "
+        "road disagreement: dice 0.60 < 0.70"
     )
 
 
