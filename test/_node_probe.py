@@ -9,6 +9,7 @@ never a fixed sleep.
 from __future__ import annotations
 
 import array
+import itertools
 import math
 import os
 import subprocess
@@ -61,6 +62,26 @@ REMAPS = [
 ]
 VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
 INPUTS = status_name(NODE_NAME, INPUTS_TASK)
+
+
+#: A camera at 10 Hz: beyond the default max_nearest_age, so a frame never takes the previous frame's fix.
+FRAME_STEP_S = 0.1
+#: Beyond max_pose_age: no fix or heading (a bad one included) sent at one stamp serves a frame at another.
+FAR_STEP_S = 100.0
+
+
+class Stamps:
+    """Stamps ``base + step * n`` for n = 1, 2, ...: one object per test module, at the module's own base.
+
+    A node serving the whole module sees them increase across its tests. Rounded to the millisecond, so a stamp
+    equals a received header's ``sec + 1e-9 * nanosec`` rounded the same way.
+    """
+
+    def __init__(self, base: float, step: float = FRAME_STEP_S) -> None:
+        self._base, self._step, self._count = base, step, itertools.count(1)
+
+    def __call__(self) -> float:
+        return round(self._base + self._step * next(self._count), 3)
 
 
 def to_time(stamp: float) -> Time:

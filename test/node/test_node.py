@@ -6,7 +6,6 @@ stamps later than the last, so the pose buffer never sees stamps go backwards).
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import cv2
@@ -21,6 +20,7 @@ from _node_probe import (
     INPUTS,
     VALIDATION,
     Probe,
+    Stamps,
     TownFrames,
     camera_info,
     image_msg,
@@ -35,16 +35,12 @@ from mapval_ros.validation.labels import NAME_TO_ID
 from mapval_ros.validation.validator import FrameValidator
 
 SIDEWALK, ROAD = NAME_TO_ID["sidewalk"], NAME_TO_ID["road"]
-_stamps = itertools.count(1000)
-
-
-def next_stamp() -> float:
-    """Frame stamps 0.1 s apart, increasing over the whole module."""
-    return 1_700_000_000.0 + 0.1 * next(_stamps)
+next_stamp = Stamps(1_700_000_100.0)
 
 
 @pytest.fixture(scope="module")
 def town(tmp_path_factory) -> TownFrames:
+    """Three frames (conftest's town has one): the metrics check takes each, the alarm check its second."""
     return TownFrames(tmp_path_factory.mktemp("town"), count=3)
 
 

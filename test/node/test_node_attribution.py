@@ -7,23 +7,18 @@ clears it, so each frame's message is its own.
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import pytest
 
-from _node_probe import VALIDATION, Probe, node_and_probe, status_of, values
+from _node_probe import VALIDATION, Probe, Stamps, node_and_probe, status_of, values
 from _side_street import StreetFrame, street_frame
 from mapval_ros.map import open_map
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, write_town
 from mapval_ros.validation.validator import FrameValidator
 
-_stamps = itertools.count(1)
+next_stamp = Stamps(1_730_000_000.0)
 SIZE = (512, 256)
-
-
-def next_stamp() -> float:
-    return 1_730_000_000.0 + 0.1 * next(_stamps)
 
 
 @pytest.fixture(scope="module")

@@ -3,27 +3,20 @@
 from __future__ import annotations
 
 import array
-import itertools
 import math
 
 import cv2
 import numpy as np
-import pytest
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CompressedImage
 
-from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, to_time, values
+from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, to_time, values
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.node.usage import INPUTS
 from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.validation.validator import FrameValidator
 
-_stamps = itertools.count(1)
-
-
-@pytest.fixture(scope="module")
-def town(tmp_path_factory) -> TownFrames:
-    return TownFrames(tmp_path_factory.mktemp("town"), count=1)
+next_stamp = Stamps(1_650_000_000.0)
 
 
 def compressed_msg(stamp: float, data: bytes, fmt: str = PNG_RGB8_FORMAT) -> CompressedImage:
@@ -66,7 +59,7 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: 
         ) in probe.node.get_subscriber_names_and_types_by_node("mapval_validator", "/")
 
         def stamps() -> float:  # each try sends its camera image first
-            stamp = 1_650_000_000.0 + 0.1 * next(_stamps)
+            stamp = next_stamp()
             publisher.publish(compressed_msg(stamp, png.tobytes()))
             return stamp
 
@@ -80,7 +73,7 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: 
         cam = next(m for m in probe.overlays["camera"] if m.header.stamp == t)
 
         for _ in range(20):  # a broken image: the overlay falls back to the label colours and says why
-            bad = 1_650_000_000.0 + 0.1 * next(_stamps)
+            bad = next_stamp()
             publisher.publish(compressed_msg(bad, b"\x89PNG broken"))
             said = values(status_of(probe.send_frame(bad, town.labels[0], town.poses[0]), VALIDATION))
             if said.get("camera_image", "").startswith("rejected"):

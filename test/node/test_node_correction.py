@@ -2,22 +2,17 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 import threading
 
 from sensor_msgs.msg import NavSatFix
 
-from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
+from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, values
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.validation.validator import FrameValidator
 
-_stamps = itertools.count(1)
+next_stamp = Stamps(1_660_000_000.0)
 BIAS_EAST, BIAS_NORTH = 2.0, -1.5
-
-
-def next_stamp() -> float:
-    return round(1_660_000_000.0 + 0.1 * next(_stamps), 3)
 
 
 def _seconds(msg: NavSatFix) -> float:

@@ -3,17 +3,12 @@ covering the view, so no frame on the drive waits for a tile."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
-from _node_probe import VALIDATION, TownFrames, node_and_probe, status_of, values
+from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, values
 from mapval_ros.geo import GeoPose, LocalFrame
 
-_stamps = itertools.count(1)
-
-
-def next_stamp() -> float:
-    return 1_650_000_000.0 + 0.1 * next(_stamps)
+next_stamp = Stamps(1_650_000_000.0)
 
 
 def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:

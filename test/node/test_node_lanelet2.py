@@ -5,7 +5,6 @@ Its own module, so that no other node of the tests is running in the same graph 
 
 from __future__ import annotations
 
-import itertools
 import math
 import subprocess
 import sys
@@ -13,15 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from _node_probe import REMAPS, VALIDATION, Probe, TownFrames, node_and_probe, ros_env, status_of, values
+from _node_probe import REMAPS, VALIDATION, Probe, Stamps, TownFrames, node_and_probe, ros_env, status_of, values
 from mapval_ros.geo import GeoPose
 from mapval_ros.validation.validator import FrameValidator
 
-_stamps = itertools.count(1)
-
-
-def next_stamp() -> float:
-    return 1_720_000_000.0 + 0.1 * next(_stamps)
+next_stamp = Stamps(1_720_000_000.0)
 
 
 @pytest.fixture(scope="module")

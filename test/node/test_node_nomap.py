@@ -6,7 +6,6 @@ Its own module, so that no other node of the tests is running in the same graph 
 
 from __future__ import annotations
 
-import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +15,11 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from _node_probe import (
+    FAR_STEP_S,
     INPUTS,
     REMAPS,
     VALIDATION,
+    Stamps,
     TownFrames,
     camera_info,
     image_msg,
@@ -28,16 +29,7 @@ from _node_probe import (
 )
 from mapval_ros.map import open_map, write_index
 
-_stamps = itertools.count(1)
-
-
-def far_stamp() -> float:
-    return 1_610_000_000.0 + 100.0 * next(_stamps)
-
-
-@pytest.fixture(scope="module")
-def town(tmp_path_factory) -> TownFrames:
-    return TownFrames(tmp_path_factory.mktemp("town"), count=1)
+far_stamp = Stamps(1_610_000_000.0, FAR_STEP_S)
 
 
 def _broken_map(tmp_path: Path, broken: str) -> Path:

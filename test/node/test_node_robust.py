@@ -4,7 +4,6 @@ them does not stop it (a missing or corrupt map: test_node_nomap.py)."""
 from __future__ import annotations
 
 import array
-import itertools
 import math
 
 import numpy as np
@@ -13,9 +12,11 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import Image, NavSatStatus
 
 from _node_probe import (
+    FAR_STEP_S,
     INPUTS,
     VALIDATION,
     Probe,
+    Stamps,
     TownFrames,
     camera_info,
     fix_msg,
@@ -28,17 +29,7 @@ from _node_probe import (
 )
 from mapval_ros.geo import yaw_to_quaternion
 
-_stamps = itertools.count(1)
-
-
-def far_stamp() -> float:
-    """Stamps 100 s apart: a bad fix or heading at one is never near a good one at another."""
-    return 1_600_000_000.0 + 100.0 * next(_stamps)
-
-
-@pytest.fixture(scope="module")
-def town(tmp_path_factory) -> TownFrames:
-    return TownFrames(tmp_path_factory.mktemp("town"), count=1)
+far_stamp = Stamps(1_600_000_000.0, FAR_STEP_S)
 
 
 @pytest.fixture(scope="module")

@@ -3,24 +3,19 @@
 from __future__ import annotations
 
 import csv
-import itertools
 from pathlib import Path
 
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter_client import AsyncParameterClient
 
-from _node_probe import VALIDATION, node_and_probe, status_of, values
+from _node_probe import VALIDATION, Stamps, node_and_probe, status_of, values
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
 
 from .conftest import Generated
 
-_stamps = itertools.count(1)
-
-
-def _stamp() -> float:
-    return 1_800_000_000.0 + 0.1 * next(_stamps)
+_stamp = Stamps(1_800_000_000.0)
 
 
 def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(
