@@ -1,7 +1,7 @@
 """The ``mapval`` command line: one entry point, one module per subcommand.
 
 Each module in ``_COMMAND_MODULES`` has ``register(subparsers)``, which adds its
-parser and sets ``func`` to a ``run(args) -> int``. A user's mistake (a
+parser with :func:`~mapval_ros.cli.command.add_command`: ``func`` is its ``run(args) -> int``. A user's mistake (a
 :class:`~mapval_ros.errors.MapvalError`) prints one line on stderr and exits 2;
 Ctrl-C exits 130.
 """

@@ -10,11 +10,14 @@ from ..bag.convert import BagSummary, convert
 from ..bag.options import COMPRESSIONS, IMAGE_MODES, BagError, ConvertOptions, TopicNames
 from ..dataset import ALL, FINE_SPLITS
 from ..validation.labels import LABEL_ENCODINGS
+from .command import add_command
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "convert",
+        run,
         help="Cityscapes frames to rosbag2 MCAP bags, one per city",
         description="Write one rosbag2 bag (MCAP, version 9) per city under OUT/<city>/, with "
         "mapval_params.yaml for the validator node beside metadata.yaml.",
@@ -68,7 +71,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--strict", action="store_true", help="fail on a missing or unreadable file instead of skipping the frame"
     )
-    parser.set_defaults(func=run)
 
 
 def _topic_overrides(items: list[str]) -> dict[str, str]:

@@ -9,14 +9,17 @@ import tempfile
 from pathlib import Path
 
 from ..errors import ConfigError
+from .command import add_command
 
 #: The sample bag of a source checkout (``bags/`` beside the package).
 SAMPLE_DIR = Path(__file__).resolve().parents[2] / "bags"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "demo",
+        run,
         help="run the validator node on the sample bag and show its diagnostics",
         description="Start the validator node and the replayer as separate processes on localhost, show the "
         "node's diagnostics, write its overlays and a summary. The bag is --bag, else the sample in "
@@ -37,7 +40,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="which segmentation topic to validate (default: prediction)",
     )
     parser.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default: 1)")
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

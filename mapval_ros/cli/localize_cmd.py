@@ -25,12 +25,15 @@ from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PosesWriter
 from ..map import open_map
 from ..progress import Progress
+from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "localize",
+        run,
         help="correct GPS poses by fitting the map to the ground truth; write poses.csv",
         description="For every frame, search the pose within --search-radius of the GPS fix whose map best fits the "
         "ground-truth segmentation (dice), and write one poses.csv row: the corrected pose, the shift, "
@@ -39,7 +42,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_dataset_options(parser)
     add_search_options(parser)
     parser.add_argument("--out", type=Path, required=True, help="poses CSV to write")
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

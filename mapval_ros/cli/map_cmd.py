@@ -12,6 +12,7 @@ import cv2
 from ..errors import ConfigError, MapError
 from ..map import FileRoadSource, IndexRoadSource, RoadConfig, open_map, write_index
 from ..map.render import render_tile
+from .command import add_command
 from .map_format import add_map_format_option
 
 
@@ -23,21 +24,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sub = parser.add_subparsers(dest="map_command", metavar="ACTION", required=True)
 
-    info = sub.add_parser("info", help="roads, length, area, bbox, width sources, what was left out")
+    info = add_command(sub, "info", run_info, help="roads, length, area, bbox, width sources, what was left out")
     info.add_argument(
         "file", type=Path, help=".osm, .osm.pbf, .osm.gz, .osm.bz2, a Lanelet2 map (.osm) or a road index (.sqlite)"
     )
     info.add_argument("--json", action="store_true", help="print the statistics as JSON")
     _config_arg(info)
-    info.set_defaults(func=run_info)
 
-    index = sub.add_parser("index", help="write the roads once into a SQLite road index")
+    index = add_command(sub, "index", run_index, help="write the roads once into a SQLite road index")
     index.add_argument("file", type=Path, help=".osm, .osm.pbf, .osm.gz, .osm.bz2 or a Lanelet2 map (.osm)")
     index.add_argument("-o", "--output", type=Path, required=True, help="the index to write (e.g. REGION.roads.sqlite)")
     _config_arg(index)
-    index.set_defaults(func=run_index)
 
-    render = sub.add_parser("render", help="draw the road area around a point as a PNG")
+    render = add_command(sub, "render", run_render, help="draw the road area around a point as a PNG")
     render.add_argument("file", type=Path, help="an OSM file, a Lanelet2 map or a road index")
     render.add_argument("--lat", type=float, required=True, help="centre latitude (degrees)")
     render.add_argument("--lon", type=float, required=True, help="centre longitude (degrees)")
@@ -51,7 +50,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--size", type=int, default=800, help="picture width and height in pixels (default 800)")
     render.add_argument("-o", "--output", type=Path, required=True, help="the PNG to write")
     _config_arg(render)
-    render.set_defaults(func=run_render)
 
 
 def _config_arg(parser: argparse.ArgumentParser) -> None:

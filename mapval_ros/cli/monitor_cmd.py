@@ -7,11 +7,14 @@ import math
 
 from ..errors import ConfigError
 from ..tools.monitor import monitor
+from .command import add_command
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "monitor",
+        run,
         help="live view of /diagnostics (levels in colour on a terminal)",
         description="Show the newest status of every diagnostic name on the topic. On a terminal the view "
         "redraws in place; otherwise one plain line per status when its level or message changes.",
@@ -22,7 +25,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--duration", type=float, default=math.inf, help="stop after this many seconds")
     parser.add_argument("--once", action="store_true", help="stop after the first DiagnosticArray")
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

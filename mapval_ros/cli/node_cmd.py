@@ -8,11 +8,14 @@ from pathlib import Path
 from ..errors import ConfigError
 from ..map import MAP_FORMATS
 from ..runtime.settings import NODE_NAME
+from .command import add_command
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "node",
+        run,
         help="run the online validator node (mapval_validator)",
         description="Run the validator node. Defaults come from the shipped config/validator.yaml; "
         "everything after --ros-args is passed to ROS (--params-file, -p name:=value, "
@@ -44,7 +47,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ARG",
         help="everything after it goes to ROS: --params-file F, -p name:=value, -r from:=to",
     )
-    parser.set_defaults(func=run)
 
 
 def node_argv(args: argparse.Namespace) -> list[str]:

@@ -7,11 +7,14 @@ import sys
 from pathlib import Path
 
 from ..tools.replay import QOS_CHOICES, ReplayOptions, parse_remaps, replay
+from .command import add_command
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "replay",
+        run,
         help="play a rosbag2 bag into ROS 2 at bag timing (raw CDR, no deserialisation)",
         description="Publish every message of BAG at its bag time. Topics whose message type is not "
         "installed are skipped with a warning. Run with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
@@ -41,7 +44,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="give up waiting for subscribers after S seconds (exit 2; default: 30)",
     )
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

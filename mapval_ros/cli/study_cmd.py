@@ -12,12 +12,15 @@ from ..errors import ConfigError, DatasetError
 from ..localize.corrected import MAX_RADIUS_M
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
+from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "study",
+        run,
         help="the paper's dataset study: correction, metrics, thresholds for the node, precision/recall",
         description="Clean the frames (ground truth with the label ground), correct every pose on its ground truth, "
         "validate ground truth and prediction there, derive the node's alarm thresholds from the ground "
@@ -80,7 +83,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="N",
         help="example panels of the N worst false-positive and N worst false-negative frames (default 3)",
     )
-    parser.set_defaults(func=run)
 
 
 def select_frames(root: Path, splits: list[str], cities: list[str] | None) -> list[FrameRef]:

@@ -12,12 +12,15 @@ from ..synth.map_error import MapError
 from ..synth.options import DEFAULT_ERRORS, parse_errors, parse_size
 from ..synth.truth import TRUTH_FILE
 from ..validation.camera import CameraModel
+from .command import add_command
 from .map_format import add_map_format_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "synth",
+        run,
         help="generate ray-cast Cityscapes-like frames over a map (labels, images, JSON, predictions)",
         description="Ray-cast a real Cityscapes calibration over the map's roads: ground-truth labelIds and colour "
         "PNGs, camera images, camera and vehicle JSON in the Cityscapes layout, predictions with injected "
@@ -90,7 +93,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="share of the service roads the map lacks (0–1, default 0): the map to validate with is "
         f"then written to ROOT/{ERROR_MAP_FILE}",
     )
-    parser.set_defaults(func=run)
 
 
 def _map_error(args: argparse.Namespace) -> MapError:

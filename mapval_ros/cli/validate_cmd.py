@@ -40,6 +40,7 @@ from ..progress import Progress
 from ..validation.attribution import Attribution
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
+from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 COLUMNS = (
@@ -85,8 +86,10 @@ ATTRIBUTION_COLUMNS = ("frame", "way_id", "name", "highway", "fp_m2", "fn_m2")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "validate",
+        run,
         help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
         description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
         "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.",
@@ -134,7 +137,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and add the correction's columns",
     )
     add_search_options(parser)
-    parser.set_defaults(func=run)
 
 
 def _warn(message: str) -> None:
