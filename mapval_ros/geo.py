@@ -51,6 +51,11 @@ class LocalFrame:
         return f"LocalFrame(lat0={self.lat0:.7f}, lon0={self.lon0:.7f})"
 
 
+#: Metres in a degree of latitude, and of longitude at the equator, on a sphere: for a size or a margin, where
+#: being off by up to 0.7 % (the ellipsoid's degrees of latitude) does not matter. Positions and distances go
+#: through :class:`LocalFrame` or :func:`ground_distance_m`.
+M_PER_DEGREE = 111_320.0
+
 #: WGS84 semi-major axis (m) and first eccentricity squared.
 _WGS84_A = 6_378_137.0
 _WGS84_E2 = 6.69437999014e-3

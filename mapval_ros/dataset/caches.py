@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ..errors import DatasetError
-from ..geo import GeoPose
+from ..geo import M_PER_DEGREE, GeoPose
 from ..map.source import RoadSource
 from ..map.tile import MapTile
 from ..validation.bev import BevGrid
@@ -20,7 +20,6 @@ from ..validation.validator import FrameValidator
 
 #: Tile radius (m): a tile serves every frame within a few hundred metres.
 TILE_RADIUS_M = 300.0
-_M_PER_DEG_LAT = 111_320.0
 
 
 class TileCache:
@@ -68,11 +67,11 @@ class MapExtent:
         self.bbox = bbox
         self.reach_m = reach_m
         min_lon, min_lat, max_lon, max_lat = bbox
-        dlat = reach_m / _M_PER_DEG_LAT
+        dlat = reach_m / M_PER_DEGREE
         # A degree of longitude is shortest at the box's highest latitude: its margin is the widest, so no
         # pose within reach anywhere along the box is refused.
         coslat = max(math.cos(math.radians(max(abs(min_lat), abs(max_lat)))), 1e-6)
-        dlon = reach_m / (_M_PER_DEG_LAT * coslat)
+        dlon = reach_m / (M_PER_DEGREE * coslat)
         self._box = (min_lon - dlon, min_lat - dlat, max_lon + dlon, max_lat + dlat)
 
     def check(self, name: str, pose: GeoPose) -> None:

@@ -24,7 +24,7 @@ import shapely
 
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
-from ..geo import LocalFrame, yaw_to_compass
+from ..geo import M_PER_DEGREE, LocalFrame, yaw_to_compass
 from ..map import OsmRoadSource, RoadSource, open_map
 from ..map.roads import build_tile, search_box
 from ..map.tile import MapTile
@@ -99,7 +99,7 @@ def _whole_map_circle(source: RoadSource) -> tuple[float, float, float]:
     min_lon, min_lat, max_lon, max_lat = source.bbox
     lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
     half_diag = 0.5 * math.hypot(
-        (max_lat - min_lat) * 111_320.0, (max_lon - min_lon) * 111_320.0 * math.cos(math.radians(lat0))
+        (max_lat - min_lat) * M_PER_DEGREE, (max_lon - min_lon) * M_PER_DEGREE * math.cos(math.radians(lat0))
     )
     return lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M)
 
