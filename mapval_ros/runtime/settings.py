@@ -25,6 +25,7 @@ import yaml
 from ..errors import ConfigError
 from ..map import MAP_FORMATS
 from ..resources import config_path
+from ..validation.camera import MOUNT_LIMITS
 from ..validation.labels import LABEL_ENCODINGS, OCCLUDER_SETS
 from .alarms import Debounce, MetricAlarm, default_alarms
 from .pose_buffer import PoseRules
@@ -48,7 +49,6 @@ class ParamSpec:
     runtime: bool = False
 
 
-_ANGLE = math.pi
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("map_file", "road map: .osm, .osm.pbf, a Lanelet2 .osm or a road index; empty = no map"),
     ParamSpec(
@@ -58,14 +58,17 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "occluders", "labels that hide the ground behind them", choices=tuple(sorted(OCCLUDER_SETS)), runtime=True
     ),
-    ParamSpec(
-        "camera.x", "camera position forward of the rear axle, m (Cityscapes vehicle frame)", -10.0, 10.0, runtime=True
+    *(
+        ParamSpec(f"camera.{name}", description, *MOUNT_LIMITS[name], runtime=True)
+        for name, description in (
+            ("x", "camera position forward of the rear axle, m (Cityscapes vehicle frame)"),
+            ("y", "camera position to the left, m"),
+            ("z", "camera height above the ground, m"),
+            ("roll", "camera roll, rad"),
+            ("pitch", "camera pitch (positive looks down), rad"),
+            ("yaw", "camera yaw (positive looks left), rad"),
+        )
     ),
-    ParamSpec("camera.y", "camera position to the left, m", -5.0, 5.0, runtime=True),
-    ParamSpec("camera.z", "camera height above the ground, m", 0.05, 10.0, runtime=True),
-    ParamSpec("camera.roll", "camera roll, rad", -_ANGLE, _ANGLE, runtime=True),
-    ParamSpec("camera.pitch", "camera pitch (positive looks down), rad", -_ANGLE / 2, _ANGLE / 2, runtime=True),
-    ParamSpec("camera.yaw", "camera yaw (positive looks left), rad", -_ANGLE, _ANGLE, runtime=True),
     ParamSpec("bev.x_min", "near edge of the bird's-eye view, m ahead", 0.0, 200.0),
     ParamSpec("bev.x_max", "far edge of the bird's-eye view, m ahead", 0.5, 200.0),
     ParamSpec("bev.half_width", "half width of the bird's-eye view, m", 0.5, 100.0),

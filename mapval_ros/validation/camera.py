@@ -31,11 +31,12 @@ EXAMPLE_CALIBRATION: dict[str, dict[str, float]] = {
 }
 _EXTRINSIC = ("pitch", "roll", "yaw", "x", "y", "z")
 _INTRINSIC = ("fx", "fy", "u0", "v0")
-#: Where a camera on a vehicle can be (vehicle frame, metres and radians); the node's parameter ranges are these.
+#: Where a camera on a vehicle can be (vehicle frame, metres and radians); the node's camera.* parameter ranges
+#: are these (runtime/settings.py). At least 5 cm above the ground: lower is no camera on a vehicle.
 MOUNT_LIMITS = {
     "x": (-10.0, 10.0),
     "y": (-5.0, 5.0),
-    "z": (0.0, 10.0),
+    "z": (0.05, 10.0),
     "roll": (-math.pi, math.pi),
     "pitch": (-math.pi / 2, math.pi / 2),
     "yaw": (-math.pi, math.pi),
