@@ -10,44 +10,31 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import NamedTuple
 
 from isal.isal_zlib import crc32
 
+from ..dataset.images import PNG_SIGNATURE, PngHeader, png_header
 from ..errors import DatasetError
 
-SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: IHDR colour type of an RGB image without alpha.
 COLOR_RGB = 2
 _CHUNK_HEAD = struct.Struct(">I4s")
 
 
-class PngHeader(NamedTuple):
-    width: int
-    height: int
-    bit_depth: int
-    color_type: int
-
-
 def read_header(path: Path | None) -> PngHeader | None:
-    """The IHDR fields (26 bytes read), or None if the file is missing, unreadable or not a PNG."""
+    """The IHDR fields, or None if the file is missing, unreadable or not a PNG (the caller says what that means)."""
     if path is None:
         return None
     try:
-        with open(path, "rb") as handle:
-            head = handle.read(26)
-    except OSError:
+        return png_header(path)
+    except DatasetError:
         return None
-    if len(head) < 26 or head[:8] != SIGNATURE or head[12:16] != b"IHDR":
-        return None
-    width, height, depth, color = struct.unpack(">IIBB", head[16:26])
-    return PngHeader(width, height, depth, color)
 
 
 def check_container(data: bytes | bytearray | memoryview, path: Path) -> None:
     """Raise DatasetError on ``path`` unless ``data`` is a whole PNG: signature, chunks with good CRCs, IEND last."""
     view = memoryview(data).cast("B")
-    if view[:8] != SIGNATURE:
+    if view[:8] != PNG_SIGNATURE:
         raise DatasetError(f"{path}: not a PNG file")
     position = 8
     while True:

@@ -8,9 +8,11 @@ value no label of its encoding has is a :class:`~mapval_ros.errors.DatasetError`
 from __future__ import annotations
 
 import os
+import struct
 import sys
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -18,7 +20,7 @@ import numpy as np
 from ..errors import DatasetError
 from ..validation.labels import LABEL_ENCODINGS, decode_labels, invalid_label_pixels
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_SIGNATURE = b"\xff\xd8\xff"
 
 
@@ -55,27 +57,42 @@ def read_label_png(path: str | Path, encoding: str = "labelIds") -> np.ndarray:
 
 
 def _require_png(path: Path, head: bytes) -> None:
-    if head[:8] == _PNG_SIGNATURE:
+    if head[:8] == PNG_SIGNATURE:
         return
     kind = "a JPEG file" if head[:3] == _JPEG_SIGNATURE else "not a PNG file"
     raise DatasetError(f"{path}: {kind} (labels must be a lossless PNG)")
 
 
-def png_size(path: str | Path) -> tuple[int, int]:
-    """Width and height from a PNG's header (24 bytes read); DatasetError when it is not a PNG."""
+class PngHeader(NamedTuple):
+    """A PNG's IHDR fields that say what it holds."""
+
+    width: int
+    height: int
+    bit_depth: int
+    color_type: int
+
+
+def png_header(path: str | Path) -> PngHeader:
+    """The IHDR fields from a PNG's first 26 bytes, without decoding it; DatasetError when it is not a PNG."""
     path = Path(path)
     try:
         with path.open("rb") as f:
-            head = f.read(24)
+            head = f.read(26)
     except OSError as exc:
         raise DatasetError(f"cannot read {path}: {exc.strerror or exc}") from None
     _require_png(path, head)
-    if len(head) < 24 or head[12:16] != b"IHDR":
+    if len(head) < 26 or head[12:16] != b"IHDR":
         raise DatasetError(f"{path}: a PNG without its header (truncated?)")
-    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    if width == 0 or height == 0:
-        raise DatasetError(f"{path}: a PNG of {width}×{height} pixels")
-    return width, height
+    header = PngHeader(*struct.unpack(">IIBB", head[16:26]))
+    if header.width == 0 or header.height == 0:
+        raise DatasetError(f"{path}: a PNG of {header.width}×{header.height} pixels")
+    return header
+
+
+def png_size(path: str | Path) -> tuple[int, int]:
+    """Width and height from a PNG's header; DatasetError when it is not a PNG."""
+    header = png_header(path)
+    return header.width, header.height
 
 
 def read_image(path: str | Path) -> np.ndarray:
