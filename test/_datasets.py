@@ -9,11 +9,10 @@ import cv2
 import numpy as np
 
 from mapval_ros.dataset import VehicleState, write_vehicle
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
-CAMERA = {
-    "extrinsic": {"baseline": 0.22, "pitch": 0.038, "roll": 0.0, "yaw": -0.0195, "x": 1.7, "y": 0.1, "z": 1.22},
-    "intrinsic": {"fx": 2262.52, "fy": 2265.3, "u0": 1096.98, "v0": 513.137},
-}
+#: The camera JSON of every frame (``make_dataset`` without ``camera``).
+CAMERA = EXAMPLE_CALIBRATION
 #: Compass headings of the three frames: north-bound, east-bound, south-west-bound.
 HEADINGS = (0.0, 90.0, 225.0)
 SIZE = (128, 64)  # the calibrated 2048×1024 divided by 16
