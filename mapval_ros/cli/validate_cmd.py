@@ -33,7 +33,8 @@ from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize.corrected import CorrectedPoses
-from ..localize.poses import PoseFile, format_number, result_row
+from ..localize.poses import COLUMNS as POSES_COLUMNS
+from ..localize.poses import REQUIRED, PoseFile, format_number, result_row
 from ..map import open_map
 from ..map.source import RoadSource
 from ..progress import Progress
@@ -62,25 +63,7 @@ COLUMNS = (
     "note",
 )
 #: With ``--correct``: the columns of ``poses.csv`` after frame and pose.
-CORRECTION_COLUMNS = (
-    "shift_m",
-    "dice_before",
-    "dice_after",
-    "confidence",
-    "corrected",
-    "reason",
-    "method",
-    "shift_along_m",
-    "shift_across_m",
-    "heading_change_deg",
-    "confidence_along",
-    "confidence_across",
-    "gps_lat",
-    "gps_lon",
-    "gps_heading_deg",
-    "candidates",
-    "time_ms",
-)
+CORRECTION_COLUMNS = POSES_COLUMNS[len(REQUIRED) :]
 #: ``--attribution``: one row per frame and road with errors; way_id and highway are empty for FP off the map.
 ATTRIBUTION_COLUMNS = ("frame", "way_id", "name", "highway", "fp_m2", "fn_m2")
 
@@ -327,4 +310,4 @@ def _road_rows(name: str, attribution: Attribution) -> list[list[str]]:
 
 def _correction_row(frame: FrameRef, poses: CorrectedPoses) -> list[str]:
     """The ``--correct`` columns: ``poses.csv``'s after its pose (which the row already has)."""
-    return result_row(frame.name, poses.result(frame))[4:]
+    return result_row(frame.name, poses.result(frame))[len(REQUIRED) :]
