@@ -131,8 +131,14 @@ def occluder_table(name: str) -> np.ndarray:
         raise ConfigError(f"unknown occluder set {name!r}; choose one of {sorted(OCCLUDER_SETS)}") from None
 
 
+#: What the decoding tables give a value that is no label of the encoding, counted and then made unlabeled
+#: (no labelId is 254: they are 0–33 and the license plate's -1, stored as 255).
+_NOT_A_LABEL = 254
+
+
 def _build_trainid_lut() -> np.ndarray:
-    lut = np.zeros(256, dtype=np.uint8)
+    lut = np.full(256, _NOT_A_LABEL, dtype=np.uint8)
+    lut[255] = 0  # ignore: a value of the encoding that names no class
     for label in LABELS:
         if 0 <= label.train_id < 255:
             lut[label.train_id] = label.id
@@ -140,7 +146,7 @@ def _build_trainid_lut() -> np.ndarray:
 
 
 def _build_labelid_lut() -> np.ndarray:
-    lut = np.zeros(256, dtype=np.uint8)
+    lut = np.full(256, _NOT_A_LABEL, dtype=np.uint8)
     for label in LABELS:
         lut[_u8(label.id)] = _u8(label.id)
     return lut
@@ -174,9 +180,9 @@ def _colour_lut() -> np.ndarray:
     """Packed 0xRRGGBB → label id, all 2**24 colours (16 MiB, built on the first colour decode).
 
     One gather per pixel is what makes a 2048×1024 colour mask decode in a few ms; a
-    colour in no palette finds 0 (unlabeled).
+    colour in no palette finds the not-a-label value.
     """
-    lut = np.zeros(1 << 24, dtype=np.uint8)
+    lut = np.full(1 << 24, _NOT_A_LABEL, dtype=np.uint8)
     keys = np.fromiter(COLOR_TO_ID.keys(), dtype=np.int64)
     lut[keys] = np.fromiter(COLOR_TO_ID.values(), dtype=np.uint8)
     lut.flags.writeable = False
@@ -199,27 +205,46 @@ def _decode_colour(image: np.ndarray, bgr: bool) -> np.ndarray:
 
 
 def decode_labels(image: np.ndarray, encoding: str) -> np.ndarray:
-    """A label image in ``encoding`` to Cityscapes labelIds (uint8, H×W).
+    """A label image in ``encoding`` to Cityscapes labelIds (uint8, H×W); values that are no label → unlabeled.
 
-    - ``labelIds``: mono8 ids 0–33 (255 = license plate); any other value → unlabeled (0).
-      An image that is already clean (contiguous, every id ≤ 33) is returned as it is,
-      not copied: its maximum costs a sixth of the table lookup.
-    - ``trainIds``: mono8 trainIds 0–18; 255 (ignore) and any other value → unlabeled.
+    :func:`decode_labels_counted` also says how many pixels that was.
+    """
+    return decode_labels_counted(image, encoding)[0]
+
+
+def decode_labels_counted(image: np.ndarray, encoding: str) -> tuple[np.ndarray, int]:
+    """(labelIds, pixels whose value was no label of ``encoding``, made unlabeled (0)) of a label image.
+
+    - ``labelIds``: mono8 ids 0–33 (255 = license plate). An image that is already
+      clean (contiguous, every id ≤ 33) is returned as it is, not copied: its
+      maximum costs a sixth of the table lookup.
+    - ``trainIds``: mono8 trainIds 0–18; 255 (ignore) → unlabeled, and not counted.
     - ``color``: H×W×3 RGB in the 34-class or the 19-class palette; ``color_bgr`` the same in
-      OpenCV's channel order. A colour that is in no palette → unlabeled.
+      OpenCV's channel order.
+
+    A live stream keeps going on such pixels; the count is what lets the node say
+    that the mask is of another encoding or was resized with interpolation.
     """
     image = np.asarray(image)
     if encoding == "labelIds":
         _check_mono(image, encoding)
         if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
-            return image
-        return cv2.LUT(image, _LABELID_LUT)  # a LUT, not fancy indexing: the hot path of every frame
-    if encoding == "trainIds":
+            return image, 0
+        labels = cv2.LUT(image, _LABELID_LUT)  # a LUT, not fancy indexing: the hot path of every frame
+    elif encoding == "trainIds":
         _check_mono(image, encoding)
-        return cv2.LUT(image, _TRAINID_LUT)
-    if encoding in ("color", "color_bgr"):
-        return _decode_colour(image, bgr=encoding == "color_bgr")
-    raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
+        labels = cv2.LUT(image, _TRAINID_LUT)
+    elif encoding in ("color", "color_bgr"):
+        labels = _decode_colour(image, bgr=encoding == "color_bgr")
+    else:
+        raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
+    if labels.size == 0 or int(labels.max()) < _NOT_A_LABEL:  # no mask to allocate for a clean frame
+        return labels, 0
+    not_labels = labels == _NOT_A_LABEL
+    count = int(np.count_nonzero(not_labels))
+    if count:
+        labels[not_labels] = 0
+    return labels, count
 
 
 def _invalid_table(valid: set[int]) -> np.ndarray:
@@ -248,7 +273,7 @@ def _known_colour() -> np.ndarray:
 def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | None]:
     """(pixels whose value is no label of ``encoding``, one such value) for an undecoded label image.
 
-    :func:`decode_labels` maps such pixels to unlabeled, which suits a live stream;
+    :func:`decode_labels` maps such pixels to unlabeled (and counts them), which suits a live stream;
     a label file holding them is corrupt or of another encoding (a lossy JPEG
     saved as PNG, a mask of another label set). For colours the value is 0xRRGGBB.
     """

@@ -75,6 +75,11 @@ def test_decode_label_ids_and_train_ids() -> None:
     assert L.decode_labels(ids, "labelIds").tolist() == [[0, 7, 26, 33], [255, 0, 0, 6]]
     train = np.array([[0, 1, 13, 18], [255, 19, 10, 8]], dtype=np.uint8)
     assert L.decode_labels(train, "trainIds").tolist() == [[7, 8, 26, 33], [0, 0, 23, 21]]
+    # 34 and 200 are no labelId and 19 no trainId: counted (255, ignore, is a trainId value: not counted)
+    assert L.decode_labels_counted(ids, "labelIds")[1] == 2
+    assert L.decode_labels_counted(train, "trainIds")[1] == 1
+    clean = np.array([[0, 7], [33, 255]], dtype=np.uint8)
+    assert L.decode_labels_counted(clean, "labelIds")[1] == 0
     with pytest.raises(DatasetError):
         L.decode_labels(ids.astype(np.uint16), "labelIds")
     with pytest.raises(ConfigError):
@@ -92,6 +97,7 @@ def test_decode_colour_both_palettes_and_unknown() -> None:
     expected = [[7, 26, 17, 6], [9, 0, 0, 33]]
     assert L.decode_labels(colours, "color").tolist() == expected
     assert L.decode_labels(np.ascontiguousarray(colours[..., ::-1]), "color_bgr").tolist() == expected
+    assert L.decode_labels_counted(colours, "color")[1] == 1  # (1, 2, 3) is in no palette
     # Every label's own colour decodes to a label of that colour; the 19-class palette is a subset.
     for lab in L.LABELS:
         decoded = int(L.decode_labels(np.array([[lab.color]], dtype=np.uint8), "color")[0, 0])
