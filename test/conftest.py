@@ -6,11 +6,17 @@ multicast off this machine, and rclpy must reject wrongly typed message fields
 pytest run also takes a ROS domain of its own, so a demo, a bench or another test
 run on the same machine cannot publish into its probes (seen: a second replayer's
 messages counted by the replay test).
+
+Several tests stop a command with SIGINT, as a terminal's Ctrl-C does. A shell
+starts a background job (``pytest ... &``, nohup) with SIGINT ignored, and an
+ignored signal stays ignored across fork and exec: every command started would
+then run through its Ctrl-C. The tests run with the disposition a terminal gives.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -18,6 +24,8 @@ import pytest
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"

@@ -199,13 +199,21 @@ def test_colcon_builds_an_install_that_ros2_run_and_launch_can_use(tmp_path: Pat
     launch = prefix / "share" / "mapval_ros" / "launch" / "validator.launch.py"
     assert launch.read_bytes() == (PROJECT_ROOT / "launch" / "validator.launch.py").read_bytes()
     check_launch_file(launch, prefix)
-    site = next(prefix.glob("lib/python3*/site-packages"), None) or source
+    # As a user runs it: the workspace's setup script sourced (for a symlink install it is what puts the
+    # build directory on PYTHONPATH), then the executable ros2 run would start.
     helped = subprocess.run(
-        [str(prefix / "lib" / "mapval_ros" / "validator"), "--help"],
+        [
+            "bash",
+            "-c",
+            'source "$1" && exec "$2" --help',
+            "-",
+            str(workspace / "install" / "setup.bash"),
+            str(prefix / "lib" / "mapval_ros" / "validator"),
+        ],
         capture_output=True,
         text=True,
         timeout=60,
-        env={**os.environ, "PYTHONPATH": str(site)},
+        env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"},
     )
     assert helped.returncode == 0 and helped.stdout.startswith("usage: mapval_validator"), helped.stderr
 
