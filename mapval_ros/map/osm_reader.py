@@ -10,8 +10,9 @@ That pass needs a file sorted by type and id, with positive ids, each object
 once. A file that is not (an OSM website export, a JOSM file, a joined file) is
 first rewritten into that form (:mod:`.osm_rewrite`) and read the same way, so
 it gives the roads a sorted copy of it gives. An XML file is scanned for that
-up front; in any format the pass itself notices ways out of order, negative ids
-and a road way seen twice, and starts over on the rewritten file.
+up front; in any format the pass itself notices ways out of order, negative ids,
+a road way seen twice and nodes after ways (a tagged node after a way, or no
+road way with its node locations), and starts over on the rewritten file.
 """
 
 from __future__ import annotations
@@ -303,12 +304,18 @@ def _read(path: Path, source: Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         .with_areas(osmium.filter.KeyFilter("area:highway", "highway"))
         .with_filter(osmium.filter.KeyFilter("highway", "area:highway"))
     )
+    ways_begun = False
     try:
         for obj in processor:
             if isinstance(obj, osmium.osm.Way):
+                ways_begun = True
                 collector.way(obj)
             elif isinstance(obj, osmium.osm.Area):
                 collector.area(obj)
+            elif ways_begun and isinstance(obj, osmium.osm.Node):
+                # Only highway-tagged nodes (crossings, signals) reach here, which a town has many of: one
+                # after a way means nodes after ways, whose locations the ways before them never had.
+                raise _NeedsRewrite(f"node {obj.id} after the ways")
     except RuntimeError as exc:
         # libosmium's area assembler needs ways in id order, each once (its out_of_order_error).
         if "out of order" in str(exc) or "twice in input" in str(exc):
@@ -319,6 +326,8 @@ def _read(path: Path, source: Path, config: RoadConfig) -> tuple[RoadArrays, Rea
     roads = collector.arrays()
     if len(roads) == 0 and roads.n_areas == 0:
         skipped = collector.counts.skipped
+        if skipped["no_node_locations"] and path == source:  # every road before its nodes: not a sorted file
+            raise _NeedsRewrite("road ways without node locations")
         detail = (
             (
                 f"{sum(skipped.values())} highway objects, all left out: "

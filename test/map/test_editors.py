@@ -126,6 +126,26 @@ def test_a_road_way_twice_in_a_pbf_is_read_once(osm_dir, tmp_path):
     assert source.stats.duplicate_ids > 0
 
 
+@pytest.mark.parametrize("tagged_nodes", [True, False], ids=["with highway nodes", "untagged nodes only"])
+def test_a_pbf_with_its_nodes_after_its_ways_reads_as_the_sorted_file(osm_dir, tmp_path, tagged_nodes):
+    """A file written ways first (a tool that does not sort): the fast pass sees the ways without locations."""
+    import osmium
+
+    sorted_file = osm_dir / "darmstadt-luisenplatz.osm.pbf"
+    path = tmp_path / "ways-first.osm.pbf"
+    with osmium.SimpleWriter(str(path)) as writer:
+        for kind in ("w", "n", "r"):
+            for obj in osmium.FileProcessor(str(sorted_file)):
+                if obj.type_str() != kind:
+                    continue
+                if kind == "n" and not tagged_nodes:
+                    obj = obj.replace(tags={})
+                writer.add(obj)
+    source, reference = open_map(path), open_map(sorted_file)
+    _same_roads(source, reference)
+    assert source.stats.read_through_sorted_copy
+
+
 def test_impossible_coordinates_and_junk_lanes_are_counted(tmp_path):
     nodes = {1: (50.0, 8.0), 2: (50.001, 8.0), 3: (95.0, 8.0), 4: (50.002, 8.0), 5: (50.003, 8.0)}
     path = write_osm(
