@@ -9,24 +9,15 @@ junction drawn too wide), else to *off-map* (road invented in a car park or a
 field). Roads are the tile's: an OSM way (pieces of one way add up) or a
 Lanelet2 lanelet, with the id, name and class the tile keeps.
 
-Per frame, only when the frame has error cells:
-
-- a road raster: every road polygon near the view scan-filled on its own, with
-  the crossings of the map raster's exact fill (:mod:`mapval_ros.validation.fov`), so a
-  cell is in a road exactly when its centre is, as in the map raster. Where road
-  areas overlap (a junction, lanelets that cross) the cell goes to the widest
-  road (the first listed of equally wide ones): the carriageway a side street's
-  mouth runs into belongs to the main road.
-  The raster reaches ``max_distance_m`` beyond the BEV grid on every side, so a
-  false positive at the edge of the view still finds a road just outside it.
-- false positives: the nearest road on a copy of the raster in cells of about
-  :data:`NEAR_CELL_M` (a cell of the copy belongs to the widest road in it), the
-  roads grown outward cell by cell up to ``max_distance_m`` (alternating 4- and
-  8-neighbour steps: distances within 8 % of Euclidean). A distance transform
-  with labels (``cv2.distanceTransformWithLabels``) on the BEV cells would cost
-  more than the rest of the validation, and several times the growth on the
-  copy; there, the nearest road and the distance limit are right to about one
-  coarse cell.
+Per frame, one road raster (:mod:`~mapval_ros.validation.road_raster`) filled
+from the crossings of the roads near the view with the rows of cell centres;
+the same crossings give the map raster, so a validator asking for attribution
+fills roads once, not twice. Where road areas overlap (a junction, lanelets that
+cross) the cell goes to the widest road (the first listed of equally wide ones).
+The raster reaches ``max_distance_m`` beyond the BEV grid on every side, so a
+false positive at the edge of the view still finds a road just outside it;
+false positives find their road on its coarse copy in cells of about
+:data:`NEAR_CELL_M`, counted per coarse cell rather than one by one.
 """
 
 from __future__ import annotations
@@ -34,13 +25,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
 from .bev import BevGrid
-from .fov import RoadRings, grid_footprint, road_rings, scanline_crossings
+from .fov import Crossings, FovRasterizer, RoadRings, grid_footprint, road_rings, scanline_crossings
+from .road_raster import RoadRaster
 
 #: How far (m) from a map road a false positive still counts as that road's.
 NEAR_ROAD_M = 4.0
@@ -132,13 +123,17 @@ def _by(field: str):
 
 @dataclass(frozen=True)
 class RoadsAround:
-    """The roads near one pose (in local metres): tile indices, and their edges with ``rings.road`` into ``roads``."""
+    """The roads near one pose (in local metres): tile indices ``roads``, their edges with ``rings.road`` into
+    ``roads``, the edges' crossings with the rows of the attributor's road raster, and ``by_width``: positions in
+    ``roads`` from the lowest overlap priority to the highest (the road of rank r is ``roads[by_width[r - 1]]``)."""
 
     x: float
     y: float
     yaw: float
     roads: np.ndarray
     rings: RoadRings
+    crossings: Crossings | None
+    by_width: np.ndarray
 
 
 class RoadAttributor:
@@ -152,43 +147,45 @@ class RoadAttributor:
             raise ValueError(f"max_distance_m must be finite and non-negative, got {max_distance_m}")
         self.grid = grid
         self.max_distance_m = float(max_distance_m)
-        self.factor = max(1, int(round(NEAR_CELL_M / grid.cell)))
-        coarse_cell = self.factor * grid.cell
+        k = max(1, int(round(NEAR_CELL_M / grid.cell)))
         #: BEV cells the road raster reaches beyond the grid on each side (whole coarse cells).
-        self.margin = self.factor * int(math.ceil(max_distance_m / coarse_cell))
+        self.margin = k * int(math.ceil(max_distance_m / (k * grid.cell)))
         m = self.margin * grid.cell
         self.outer = BevGrid(grid.x_min - m, grid.x_max + m, grid.half_width + m, grid.cell)
-        rows, cols = self.outer.shape
-        k = self.factor
-        self._padded = (-(-rows // k) * k, -(-cols // k) * k)
-        self._rank = np.zeros(self._padded, dtype=np.uint16)
-        self._blocks = np.empty(self._padded, dtype=np.uint16)
-        self._block = np.ones((k, k), dtype=np.uint8)
-        self._coarse_shape = (self._padded[0] // k, self._padded[1] // k)
-        self._grown = np.empty(self._coarse_shape, dtype=np.uint16)
-        self._front = np.empty(self._coarse_shape, dtype=np.uint16)
-        #: Growth steps to reach max_distance_m, alternately 4- and 8-neighbour (an octagon, within 8 % of a circle).
-        self._steps = int(math.ceil(max_distance_m / coarse_cell - 1e-9))
-        self._kernels = (cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)), np.ones((3, 3), dtype=np.uint8))
-        # Grid cell (flat) → its cell in the padded road raster, and in the coarse raster.
+        self._raster = RoadRaster(grid, self.margin, k, self.max_distance_m)
+        self._map = FovRasterizer(grid)  # the map raster where roads' windings could cancel
+        self._filled: tuple[RoadsAround, bool] | None = None
+        # Grid cell (flat) → its cell in the padded road raster, and in the coarse raster (for positions).
         row, col = np.divmod(np.arange(grid.rows * grid.cols), grid.cols)
-        self._outer_of = ((row + self.margin) * self._padded[1] + col + self.margin).astype(np.int32)
-        coarse_cols = self._padded[1] // k
-        self._coarse_of = (((row + self.margin) // k) * coarse_cols + (col + self.margin) // k).astype(np.int32)
+        padded_cols = self._raster.padded[1]
+        self._outer_of = ((row + self.margin) * padded_cols + col + self.margin).astype(np.int32)
+        self._coarse_of = (((row + self.margin) // k) * (padded_cols // k) + (col + self.margin) // k).astype(np.int32)
         self._widths: tuple[MapTile, np.ndarray] | None = None
 
     def around(self, tile: MapTile, x: float, y: float, yaw: float) -> RoadsAround:
         """The roads of ``tile`` within reach of the grid for a vehicle at (x, y, yaw) in local metres.
 
-        Their rings give the map raster too (:meth:`~mapval_ros.validation.fov.FovRasterizer.rasterize_rings`:
-        roads beyond the grid add nothing to it), so a validator looks the roads up once.
+        They give the map raster too (:meth:`map_road`: roads beyond the grid add nothing to it),
+        so a validator looks the roads up once.
         """
         roads = tile.query(grid_footprint(self.outer, x, y, yaw))
         if len(roads) > _MAX_ROADS:
             raise ValueError(
                 f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds"
             )
-        return RoadsAround(x, y, yaw, roads, road_rings(tile.polygons[roads]))
+        rings = road_rings(tile.polygons[roads])
+        crossings = scanline_crossings(self.grid, rings, x, y, yaw, self.margin)
+        # Ranks by width, and among equally wide roads the one listed first in the tile ranks higher.
+        by_width = np.lexsort((-roads, self._road_widths(tile)[roads]))
+        return RoadsAround(x, y, yaw, roads, rings, crossings, by_width)
+
+    def map_road(self, around: RoadsAround, out: np.ndarray | None = None) -> np.ndarray:
+        """The map raster (bool, grid shape) at ``around``'s pose: the cells
+        :meth:`~mapval_ros.validation.fov.FovRasterizer.rasterize_rings` gives for its rings, from the road
+        raster that then serves :meth:`attribute_around` too."""
+        if self._fill(around):
+            return np.not_equal(self._raster.rank[self._raster.inner], 0, out=out)
+        return self._map.rasterize_crossings(around.crossings, out, self.margin)
 
     def attribute(
         self, tile: MapTile, pose: GeoPose, fp: np.ndarray, fn: np.ndarray, positions: bool = False
@@ -206,23 +203,42 @@ class RoadAttributor:
             raise ValueError(
                 f"FP and FN masks must have the grid's shape {self.grid.shape}, got {fp.shape}, {fn.shape}"
             )
-        fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
-        if len(fp_cells) == 0 and len(fn_cells) == 0:
+        if not (fp.any() or fn.any()):
             return Attribution.empty()
-        roads = around.roads
-        # Ranks by width, and among equally wide roads the one listed first in the tile ranks higher.
-        by_width = np.lexsort((-roads, self._road_widths(tile)[roads]))
-        order = roads[by_width]  # the road of rank r is order[r - 1]
-        rank = self._paint(around, by_width)
-        fn_road = rank.reshape(-1)[self._outer_of[fn_cells]].astype(np.int64) - 1
-        missing = fn_road < 0  # a map cell the raster put just outside every road (a rounding at an edge)
-        if len(fp_cells) or missing.any():
-            near = self._near(rank).reshape(-1)
-            fp_road = near[self._coarse_of[fp_cells]].astype(np.int64) - 1
-            fn_road[missing] = near[self._coarse_of[fn_cells[missing]]].astype(np.int64) - 1
-        else:
-            fp_road = fn_road[:0]
-        return self._summary(tile, order, fp_cells, fp_road, fn_cells, fn_road, positions)
+        self._fill(around)
+        raster, n = self._raster, len(around.roads)
+        # Per rank (0: none) FP cells, their row and column sums, and the same for FN.
+        stats = np.zeros((6, n + 1))
+        if positions:
+            fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
+            fn_road = raster.rank.reshape(-1)[self._outer_of[fn_cells]]
+            missing = fn_road == 0
+            if len(fp_cells) or missing.any():
+                near = raster.grow().reshape(-1)
+                fn_road[missing] = near[self._coarse_of[fn_cells[missing]]]
+                _per_road(stats[:3], fp_cells, near[self._coarse_of[fp_cells]], self.grid.cols)
+            _per_road(stats[3:], fn_cells, fn_road, self.grid.cols)
+        else:  # counts per coarse cell, not cell by cell
+            stats[3] = np.bincount(raster.rank[raster.inner][fn], minlength=n + 1)
+            lost = bool(stats[3, 0])  # map cells the raster put just outside every road (a rounding at an edge)
+            if lost or fp.any():
+                near = raster.grow()
+                stats[0] = np.bincount(
+                    near[raster.inner_blocks].reshape(-1), raster.block_counts(fp).reshape(-1), n + 1
+                )
+                if lost:
+                    cells = np.flatnonzero(fn & (raster.rank[raster.inner] == 0))
+                    stats[3, 0] = 0
+                    stats[3] += np.bincount(near.reshape(-1)[self._coarse_of[cells]], minlength=n + 1)
+        return self._summary(tile, around.roads[around.by_width], stats, positions)
+
+    def _fill(self, around: RoadsAround) -> bool:
+        """The road raster for ``around`` (filled once per ``around``); True when its roads' windings cannot cancel."""
+        if self._filled is None or self._filled[0] is not around:
+            rank_of = np.empty(len(around.roads), dtype=np.uint16)
+            rank_of[around.by_width] = np.arange(1, len(around.roads) + 1)
+            self._filled = (around, self._raster.fill(around.crossings, around.rings.road, rank_of))
+        return self._filled[1]
 
     def _road_widths(self, tile: MapTile) -> np.ndarray:
         """Carriageway width per road of the tile (0 for areas, which have no centreline): the overlap priority."""
@@ -232,101 +248,40 @@ class RoadAttributor:
             self._widths = (tile, widths)
         return self._widths[1]
 
-    def _paint(self, around: RoadsAround, by_width: np.ndarray) -> np.ndarray:
-        """The road raster: per cell 0 (no road) or the rank of its widest road (``roads[by_width]`` are ranks
-        1, 2, ...)."""
-        rank = self._rank
-        rank.fill(0)
-        crossings = scanline_crossings(self.outer, around.rings, around.x, around.y, around.yaw)
-        if crossings is None:
-            return rank
-        rank_of = np.empty(len(around.roads), dtype=np.uint16)
-        rank_of[by_width] = np.arange(1, len(around.roads) + 1)
-        road = around.rings.road[crossings.edge]
-        # Each road's crossings in one row, left to right: its winding number is the running sum
-        # (every row of a closed ring sums to zero), and the cells between a crossing where the
-        # winding becomes nonzero and the next crossing are inside that road.
-        sort = np.lexsort((crossings.first, crossings.row, road))
-        first, row, road = crossings.first[sort], crossings.row[sort], road[sort]
-        inside = np.flatnonzero(np.cumsum(crossings.weight[sort]) != 0)
-        start, length = first[inside], first[inside + 1] - first[inside]
-        total = int(length.sum())
-        if total == 0:
-            return rank
-        run_start = np.cumsum(length) - length
-        cells = np.repeat(row[inside] * self._padded[1] + start - run_start, length) + np.arange(total)
-        np.maximum.at(rank.reshape(-1), cells, np.repeat(rank_of[road[inside]], length))
-        return rank
-
-    def _near(self, rank: np.ndarray) -> np.ndarray:
-        """The coarse raster of the nearest road's rank within ``max_distance_m`` (0: none that near).
-
-        A coarse cell starts with the widest road among its fine cells; then the roads grow
-        outward one coarse cell per step, each cell taking the first road to reach it (the
-        widest where several arrive at once), so after the steps every cell holds the nearest
-        road within reach.
-        """
-        k = self.factor
-        # The widest road of each k × k block: a dilation anchored at the block's corner, read at the corners.
-        cv2.dilate(rank, self._block, dst=self._blocks, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        grown, front = self._grown, self._front
-        np.copyto(grown, self._blocks[::k, ::k])
-        for step in range(self._steps):
-            cv2.dilate(grown, self._kernels[step % 2], dst=front, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-            cv2.copyTo(front, cv2.compare(grown, 0, cv2.CMP_EQ), grown)
-        return grown
-
-    def _summary(
-        self,
-        tile: MapTile,
-        order: np.ndarray,
-        fp_cells: np.ndarray,
-        fp_road: np.ndarray,
-        fn_cells: np.ndarray,
-        fn_road: np.ndarray,
-        positions: bool,
-    ) -> Attribution:
-        """Cell counts (and mean positions) per road (``-1`` = off-map) summed per way into :class:`RoadError` s."""
-        n, cols = len(order), self.grid.cols
-        fp = _per_road(fp_cells, fp_road, n, cols, positions)
-        fn = _per_road(fn_cells, fn_road, n, cols, positions)
-        ways: dict[int, list] = {}  # way id → [its first road, FP cells, row sum, column sum, FN the same]
-        for k, road in enumerate(order.tolist(), start=1):
-            if fp[0][k] or fn[0][k]:
-                way = ways.setdefault(int(tile.way_ids[road]), [road, 0, 0, 0, 0, 0, 0])
-                for j, column in enumerate((*fp, *fn), start=1):
-                    way[j] += column[k]
+    def _summary(self, tile: MapTile, order: np.ndarray, stats: np.ndarray, positions: bool) -> Attribution:
+        """Per-rank ``stats`` (rank 0: off-map) summed per way into :class:`RoadError` s, most error first."""
+        per_rank = stats.T.tolist()
+        ways: dict[int, tuple[int, list[float]]] = {}  # way id → its first road, its six sums
+        for rank in (np.flatnonzero(stats[0, 1:] + stats[3, 1:]) + 1).tolist():
+            road = int(order[rank - 1])
+            way = int(tile.way_ids[road])
+            if way in ways:
+                ways[way] = (ways[way][0], [a + b for a, b in zip(ways[way][1], per_rank[rank])])
+            else:
+                ways[way] = (road, per_rank[rank])
         area = self.grid.cell_area
         out = [
-            RoadError(
-                way,
-                str(tile.names[road]),
-                str(tile.highway[road]),
-                p * area,
-                q * area,
-                _mean(p, p_row, p_col) if positions else None,
-                _mean(q, q_row, q_col) if positions else None,
-            )
-            for way, (road, p, p_row, p_col, q, q_row, q_col) in ways.items()
+            RoadError(way, str(tile.names[road]), str(tile.highway[road]), *_areas(sums, area, positions))
+            for way, (road, sums) in ways.items()
         ]
-        if fp[0][0]:
-            out.append(
-                RoadError(
-                    None, "", "", fp[0][0] * area, 0.0, _mean(fp[0][0], fp[1][0], fp[2][0]) if positions else None
-                )
-            )
+        if per_rank[0][0]:  # off the map: FP only (FN there is map road no road was found for)
+            out.append(RoadError(None, "", "", *_areas([*per_rank[0][:3], 0.0, 0.0, 0.0], area, positions)))
         out.sort(key=lambda r: (-r.total_m2, r.way_id is None, r.way_id or 0))
         return Attribution(tuple(out))
 
 
-def _per_road(cells: np.ndarray, road: np.ndarray, n: int, cols: int, positions: bool) -> tuple[list, list, list]:
-    """Per road rank (index 0: off-map) the number of ``cells`` and, with ``positions``, their row and column sums."""
-    count = np.bincount(road + 1, minlength=n + 1).tolist()
-    if not positions:
-        return count, count, count  # placeholders the caller does not read
+def _per_road(stats: np.ndarray, cells: np.ndarray, rank: np.ndarray, cols: int) -> None:
+    """Into ``stats`` (3, ranks): per rank the number of ``cells`` (flat grid indices) and their row and column sums."""
     row, col = np.divmod(cells, cols)
-    return count, np.bincount(road + 1, row, n + 1).tolist(), np.bincount(road + 1, col, n + 1).tolist()
+    n = stats.shape[1]
+    stats[0], stats[1], stats[2] = (np.bincount(rank, w, n) for w in (None, row, col))
 
 
-def _mean(cells: float, row_sum: float, col_sum: float) -> tuple[float, float] | None:
-    return (row_sum / cells, col_sum / cells) if cells else None
+def _areas(
+    sums: list[float], area: float, positions: bool
+) -> tuple[float, float, tuple[float, float] | None, tuple[float, float] | None]:
+    """FP and FN m² from (FP cells, rows, columns, FN cells, rows, columns), with their mean cells when asked."""
+    fp, fp_row, fp_col, fn, fn_row, fn_col = sums
+    fp_at = (fp_row / fp, fp_col / fp) if positions and fp else None
+    fn_at = (fn_row / fn, fn_col / fn) if positions and fn else None
+    return fp * area, fn * area, fp_at, fn_at

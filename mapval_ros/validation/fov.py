@@ -90,9 +90,17 @@ def grid_footprint(grid: BevGrid, x: float, y: float, yaw: float) -> shapely.Pol
     return shapely.Polygon(local)
 
 
-def scanline_crossings(grid: BevGrid, rings: RoadRings, x: float, y: float, yaw: float) -> Crossings | None:
+def scanline_crossings(
+    grid: BevGrid, rings: RoadRings, x: float, y: float, yaw: float, margin: int = 0
+) -> Crossings | None:
     """The crossings of ``rings`` with the rows of ``grid``'s cell centres for a vehicle at (x, y, yaw)
-    in local metres (rows are half-open: an edge crosses rows lo ≤ r < hi); None when no edge crosses a row."""
+    in local metres (rows are half-open: an edge crosses rows lo ≤ r < hi); None when no edge crosses a row.
+
+    With ``margin`` the rows and columns reach that many cells beyond the grid on every side, and
+    ``row``/``first`` index that larger grid; its crossings inside the grid are the very numbers
+    those of ``margin`` 0 are (the same arithmetic, shifted by a whole number of cells afterwards),
+    so one set serves the map raster and a raster around it.
+    """
     rows, cols = grid.shape
     if len(rings) == 0:
         return None
@@ -106,8 +114,8 @@ def scanline_crossings(grid: BevGrid, rings: RoadRings, x: float, y: float, yaw:
     r0, r1 = p0[:, 1], p1[:, 1]
     lo = np.ceil(np.minimum(r0, r1))
     hi = np.ceil(np.maximum(r0, r1))
-    lo_c = np.clip(lo, 0, rows).astype(np.int64)
-    hi_c = np.clip(hi, 0, rows).astype(np.int64)
+    lo_c = np.clip(lo, -margin, rows + margin).astype(np.int64)
+    hi_c = np.clip(hi, -margin, rows + margin).astype(np.int64)
     count = hi_c - lo_c
     keep = count > 0
     if not keep.any():
@@ -118,8 +126,10 @@ def scanline_crossings(grid: BevGrid, rings: RoadRings, x: float, y: float, yaw:
     row = lo_c[keep].repeat(count) + offset
     t = (row - r0[edge]) / (r1[edge] - r0[edge])
     col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
-    first = np.clip(np.ceil(col_x), 0, cols).astype(np.int64)  # first cell centre right of the crossing
+    first = np.clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
     weight = np.where(r1[edge] > r0[edge], 1, -1).astype(np.int16)
+    if margin:
+        row, first = row + margin, first + margin
     return Crossings(row, first, weight, edge)
 
 
@@ -157,16 +167,25 @@ class FovRasterizer:
         self, rings: RoadRings, x: float, y: float, yaw: float, out: np.ndarray | None = None
     ) -> np.ndarray:
         """Scanline fill of ``rings`` at a pose: cell centres with nonzero winding are road."""
-        cols = self.grid.cols
+        return self.rasterize_crossings(scanline_crossings(self.grid, rings, x, y, yaw), out)
+
+    def rasterize_crossings(
+        self, crossings: Crossings | None, out: np.ndarray | None = None, margin: int = 0
+    ) -> np.ndarray:
+        """The fill of crossings (:func:`scanline_crossings`, of the grid grown by ``margin`` cells)."""
+        rows, cols = self.grid.shape
         if out is None:
             out = np.empty(self.grid.shape, dtype=bool)
-        crossings = scanline_crossings(self.grid, rings, x, y, yaw)
         if crossings is None:
             out[:] = False
             return out
+        row, first, weight = crossings.row, crossings.first, crossings.weight
+        if margin:
+            keep = (row >= margin) & (row < rows + margin)
+            row, first, weight = row[keep] - margin, np.clip(first[keep] - margin, 0, cols), weight[keep]
         increments = self._increments
         increments.fill(0)
-        np.add.at(increments.reshape(-1), crossings.row * (cols + 1) + crossings.first, crossings.weight)
+        np.add.at(increments.reshape(-1), row * (cols + 1) + first, weight)
         # Every row's increments sum to zero (closed rings), so one flat running sum is the
         # per-row winding number; the last column only collects crossings right of the grid.
         np.cumsum(increments.reshape(-1), out=self._winding.reshape(-1))

@@ -135,10 +135,10 @@ class FrameValidator:
         t0 = perf_counter()
         frame = self.bev_frame(labels)
         t1 = perf_counter()
-        if attribution:  # the roads around the view, looked up once, give the map raster too
+        if attribution:  # the roads around the view, looked up and filled once, give the map raster too
             px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
             around = self.attributor.around(tile, px, py, pose.yaw)
-            map_road = self.raster.rasterize_rings(around.rings, px, py, pose.yaw)
+            map_road = self.attributor.map_road(around)
         else:
             map_road = self.raster.rasterize(tile, pose)
         t2 = perf_counter()

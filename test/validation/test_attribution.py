@@ -7,9 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 
 from _lanelet2 import ORIGIN, two_lane_road
 from _osm import write_osm
+from _scenes import make_tile
 from _side_street import street_frame
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.map import open_map
@@ -179,6 +181,7 @@ def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_t
         around = attributor.around(tile, x, y, yaw)
         map_road = raster.rasterize_local(tile, x, y, yaw)
         assert np.array_equal(raster.rasterize_rings(around.rings, x, y, yaw), map_road)
+        assert np.array_equal(attributor.map_road(around), map_road)  # read off the road raster
         result = attributor.attribute_around(tile, around, none, map_road)
         assert all(r.way_id is not None for r in result.roads)
         assert sum(r.fn_m2 for r in result.roads) == pytest.approx(map_road.sum() * CELL_M2)
@@ -216,3 +219,34 @@ def test_overlay_text_is_ascii_with_german_letters_spelled_out() -> None:
     assert ascii_text("Wilhelminenstraße") == "Wilhelminenstrasse"
     assert ascii_text("Öhringer Straße Süd") == "Oehringer Strasse Sued"
     assert ascii_text("Rue de l'Église, Zürich–Höngg") == "Rue de l'Eglise, ZuerichHoengg"  # the dash has no ASCII
+
+
+def test_where_two_roads_windings_cancel_the_map_raster_is_still_the_union_and_each_road_keeps_its_cells() -> None:
+    # A bow-tie (one ring crossing itself: its lobes wind +1 and −1) over a plain road: where its
+    # negative lobe lies on the road, the windings of all rings sum to zero, and the map raster,
+    # as before, says no road there; the attributor's copy of it must say the same.
+    bow_tie = shapely.Polygon([(-10, 10), (10, 30), (10, 10), (-10, 30)])
+    road = shapely.box(-2.0, 0.0, 2.0, 60.0)
+    tile = make_tile([road, bow_tie])
+    attributor, raster = RoadAttributor(GRID), FovRasterizer(GRID)
+    around = attributor.around(tile, 0.0, 0.0, math.pi / 2)
+    map_road = raster.rasterize_local(tile, 0.0, 0.0, math.pi / 2)
+    assert np.array_equal(attributor.map_road(around), map_road)
+    lone = raster.rasterize_local(make_tile([road]), 0.0, 0.0, math.pi / 2)
+    assert (lone & ~map_road).any()  # the cancelling is real
+    result = attributor.attribute_around(tile, around, np.zeros(GRID.shape, bool), map_road)
+    assert sum(r.fn_m2 for r in result.roads) == pytest.approx(map_road.sum() * CELL_M2)
+
+
+def test_counts_without_positions_are_those_with_positions(three_streets: MapTile) -> None:
+    tile = three_streets
+    pose = _pose(tile, 3.0, 17.0, 1.2)
+    map_road = FovRasterizer(GRID).rasterize(tile, pose)
+    rng = np.random.default_rng(5)
+    fn = map_road & (rng.random(GRID.shape) < 0.3)
+    fp = ~map_road & (rng.random(GRID.shape) < 0.3)
+    attributor = RoadAttributor(GRID)
+    counted = attributor.attribute(tile, pose, fp, fn)
+    placed = attributor.attribute(tile, pose, fp, fn, positions=True)
+    assert counted == placed and len(counted.roads) == 4
+    assert all(r.fp_at is None and r.fn_at is None for r in counted.roads)

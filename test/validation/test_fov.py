@@ -10,7 +10,7 @@ import shapely
 
 from _scenes import make_tile, pose_at, vehicle_to_local
 from mapval_ros.validation.bev import BevGrid
-from mapval_ros.validation.fov import FovRasterizer, road_rings
+from mapval_ros.validation.fov import FovRasterizer, road_rings, scanline_crossings
 
 
 def _brute_force(grid: BevGrid, area: shapely.Geometry, px: float, py: float, yaw: float) -> np.ndarray:
@@ -82,3 +82,16 @@ def test_empty_and_reused_output() -> None:
     assert raster.rasterize_local(make_tile([shapely.box(500, 500, 510, 510)], radius=800.0), 0, 0, 0, out) is out
     assert not out.any()
     assert len(road_rings(np.array([], dtype=object))) == 0
+
+
+def test_crossings_with_a_margin_are_those_of_the_grid_inside_it() -> None:
+    grid, margin = BevGrid(), 20
+    polygons = [shapely.LineString([(-200, 30), (200, 55)]).buffer(4.0), shapely.Point(10, 20).buffer(12.0)]
+    rings = road_rings(np.array(polygons, dtype=object))
+    raster = FovRasterizer(grid)
+    for x, y, yaw in [(0.0, 0.0, math.pi / 2), (3.3, -7.1, 0.4), (-12.0, 30.0, 2.9)]:
+        grown = scanline_crossings(grid, rings, x, y, yaw, margin)
+        assert grown is not None and ((grown.row < margin) | (grown.row >= grid.rows + margin)).any()  # beyond it
+        assert np.array_equal(
+            raster.rasterize_crossings(grown, margin=margin), raster.rasterize_rings(rings, x, y, yaw)
+        )
