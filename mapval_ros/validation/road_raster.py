@@ -8,9 +8,9 @@ second fill. Where road areas overlap the cell goes to the road of highest rank:
 width, so the carriageway a side street's mouth runs into belongs to the main road.
 
 For false positives, a copy in cells of ``factor`` × ``factor`` BEV cells (a coarse cell holds
-the highest rank among its fine cells) in which the roads grow outward cell by cell (alternating
-4- and 8-neighbour steps: distances within 8 % of Euclidean), each cell keeping the first road to
-reach it, the widest where several arrive at once. A distance transform with labels
+the highest rank among its fine cells) in which every road grows outward cell by cell (alternating
+4- and 8-neighbour steps: distances within 8 % of Euclidean); a cell goes to the roads that reach
+it in the fewest steps, the widest of them. A distance transform with labels
 (``cv2.distanceTransformWithLabels``) on the BEV cells would cost more than the rest of the
 validation, and several times the growth on the copy; there, the nearest road and the distance
 limit are right to about one coarse cell.
@@ -45,10 +45,9 @@ class RoadRaster:
         self._strip = np.empty((self.padded[0] // k, self.padded[1]), dtype=np.uint16)
         coarse = (self.padded[0] // k, self.padded[1] // k)
         self.near = np.empty(coarse, dtype=np.uint16)
-        self._front = np.empty(coarse, dtype=np.uint16)
-        self._unset = np.empty(coarse, dtype=np.uint8)  # cells no road has reached yet
         #: Growth steps to reach max_distance_m, alternately 4- and 8-neighbour (an octagon, within 8 % of a circle).
         self._steps = int(math.ceil(max_distance_m / (k * grid.cell) - 1e-9))
+        self._grown = np.empty((self._steps + 1, *coarse), dtype=np.uint16)  # the copy after 0, 1, ... steps
         self._kernels = (cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)), np.ones((3, 3), dtype=np.uint8))
         #: The grid's cells in ``rank``, and its k × k blocks (the grid starts on a block corner) in ``near``.
         rows, cols = grid.shape
@@ -56,9 +55,10 @@ class RoadRaster:
         b = margin // k
         self.inner_blocks = (slice(b, b + -(-rows // k)), slice(b, b + -(-cols // k)))
         blocks = (self.inner_blocks[0].stop - b, self.inner_blocks[1].stop - b)
-        self._mask = np.zeros((blocks[0] * k, blocks[1] * k), np.uint16)
-        self._mask_strip = np.empty((blocks[0], blocks[1] * k), np.uint16)
-        self._counts = np.empty(blocks, np.uint16)
+        count = np.uint8 if k * k <= np.iinfo(np.uint8).max else np.uint16
+        self._mask = np.zeros((blocks[0] * k, blocks[1] * k), count)
+        self._mask_strip = np.empty((blocks[0], blocks[1] * k), count)
+        self._counts = np.empty(blocks, count)
 
     def fill(self, crossings: Crossings | None, edge_road: np.ndarray, road_rank: NDArray[np.uint16]) -> bool:
         """``rank``: per cell 0 (no road) or the highest rank of the roads holding its centre; ``edge_road`` is
@@ -89,25 +89,31 @@ class RoadRaster:
         return bool(np.min(winding[inside], where=length > 0, initial=1) > 0)  # of the runs that hold cells
 
     def grow(self) -> NDArray[np.uint16]:
-        """``near`` from ``rank``: per coarse cell the rank of the nearest road within the steps (0: none that near)."""
-        near, front = self.near, self._front
-        _block_reduce(self.rank, self.factor, np.maximum, self._strip, near)  # the widest road of each block
-        for step in range(self._steps):
-            cv2.dilate(near, self._kernels[step % 2], dst=front, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-            np.equal(near, 0, out=self._unset.view(bool))
-            cv2.copyTo(front, self._unset, near)
-        return near
+        """``near`` from ``rank``: per coarse cell the rank of the nearest road within the steps (0: none that near).
 
-    def block_counts(self, mask: np.ndarray) -> NDArray[np.uint16]:
+        After t steps a cell holds the widest road within t steps; that never decreases with t, so the
+        value at the first step that reaches the cell (the widest of the nearest roads) is the
+        smallest nonzero one over the steps: the minimum once 0 has become the largest value.
+        """
+        grown = self._grown
+        _block_reduce(self.rank, self.factor, np.maximum, self._strip, grown[0])  # the widest road of each block
+        for step in range(self._steps):
+            cv2.dilate(
+                grown[step], self._kernels[step % 2], dst=grown[step + 1], borderType=cv2.BORDER_CONSTANT, borderValue=0
+            )
+        np.subtract(grown, 1, out=grown)  # no road (0) wraps round to the largest value
+        np.min(grown, axis=0, out=self.near)
+        np.add(self.near, 1, out=self.near)  # and back to 0
+        return self.near
+
+    def block_counts(self, mask: np.ndarray) -> np.ndarray:
         """The true cells of a grid mask per k × k block of the grid (its blocks in ``near`` are ``inner_blocks``)."""
         rows, cols = self.grid.shape
         self._mask[:rows, :cols] = mask
         return _block_reduce(self._mask, self.factor, np.add, self._mask_strip, self._counts)
 
 
-def _block_reduce(
-    a: np.ndarray, k: int, op: np.ufunc, strip: np.ndarray, out: NDArray[np.uint16]
-) -> NDArray[np.uint16]:
+def _block_reduce(a: np.ndarray, k: int, op: np.ufunc, strip: np.ndarray, out: np.ndarray) -> np.ndarray:
     """``op`` over each k × k block of ``a`` (both sides whole blocks) into ``out``: k − 1 whole-array steps over
     the rows into ``strip``, then over the columns (a reduction over the short block axes costs several times more)."""
     by_rows = a.reshape(-1, k, a.shape[1])
