@@ -23,6 +23,8 @@ class StreetFrame:
     error: InjectedError
     pose: GeoPose
     way_id: int
+    truth: np.ndarray  # the labels without the error
+    rgb: np.ndarray
 
 
 def street_frame(
@@ -31,21 +33,22 @@ def street_frame(
     kind: str,
     size: tuple[int, int] = (1024, 512),
     patch_m: tuple[float, float] = (8.0, 3.0),
+    along_m: float = 5.0,
 ) -> StreetFrame:
-    """On ``street``, 5 m in from its first node on the right-hand lane, heading along it, with an error of ``kind``
-    (``fn``: on the lane ahead; ``fp``: beside the road) of ``patch_m`` (length, width)."""
+    """On ``street``, ``along_m`` in from its first node on the right-hand lane, heading along it, with an error of
+    ``kind`` (``fn``: on the lane ahead; ``fp``: beside the road) of ``patch_m`` (length, width)."""
     road = int(np.flatnonzero(tile.names == street)[0])
     segments = tile.segments.subset(np.flatnonzero(tile.segments.road == road))
     start, direction = segments.start[0], segments.direction[0]
     right = np.array([direction[1], -direction[0]])
-    xy = start + 5.0 * direction + right * float(segments.width[0]) / 4.0
+    xy = start + along_m * direction + right * float(segments.width[0]) / 4.0
     pose = Pose2D(float(xy[0]), float(xy[1]), math.atan2(direction[1], direction[0]))
     camera = CameraModel.from_json(EXAMPLE_CALIBRATION).scaled(*size)
     raster = GroundRaster(tile, pose.x, pose.y)
     rng = np.random.default_rng(7)
-    labels, error = inject_error(
-        camera, render(camera, raster, [], pose, rng), raster, pose, kind, rng, patch_m=patch_m
-    )
+    clean = render(camera, raster, [], pose, rng)
+    labels, error = inject_error(camera, clean, raster, pose, kind, rng, patch_m=patch_m)
     assert error is not None, f"no {kind} patch fits on {street}"
     lat, lon = tile.frame.to_geodetic(pose.x, pose.y)
-    return StreetFrame(camera, labels, error, GeoPose(float(lat), float(lon), pose.yaw), int(tile.way_ids[road]))
+    geo = GeoPose(float(lat), float(lon), pose.yaw)
+    return StreetFrame(camera, labels, error, geo, int(tile.way_ids[road]), clean.labels, clean.rgb)

@@ -110,6 +110,10 @@ class Analysis:
         area = np.nan_to_num(v["cell_area_m2"])
         self.true_error = (v["true_fp_cells"] + v["true_fn_cells"]) * area >= TRUE_ERROR_M2
 
+    @property
+    def studied_records(self) -> list[dict]:
+        return [self.records[i] for i in np.flatnonzero(self.studied)]
+
     def reported(self, threshold_set: ThresholdSet) -> np.ndarray:
         """Each frame's type against a set: ``none``, ``fp``, ``fn``, ``fp+fn``; ``""`` for frames not studied."""
         return self.types[threshold_set.name]

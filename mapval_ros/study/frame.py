@@ -32,12 +32,14 @@ from ..validation.roi import Roi
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
+from .roads import frame_roads
 from .tiles import SnappedTiles
 
 #: ``dropped`` of a frame that is in the study, and of one that could not be studied (reason in ``note``).
 STUDIED = "no"
 UNUSABLE = "error"
-#: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``).
+#: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``); a
+#: studied frame's record also has ``roads``, its errors by road (:mod:`.roads`, ``roads.csv``).
 FIELDS = (
     "frame",
     "split",
@@ -166,7 +168,8 @@ class StudyContext:
             correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
         tile = slot.tiles.around(pose)
         truth = gt_validator.validate(gt, tile, pose)
-        result = self.validators.get(check.camera, (pred.shape[1], pred.shape[0])).validate(pred, tile, pose)
+        validator = self.validators.get(check.camera, (pred.shape[1], pred.shape[0]))
+        result = validator.validate(pred, tile, pose, attribution=True)
         counts = pixel_counts(truth.frame, result.frame, result.errors)
         t, p = truth.metrics, result.metrics
         return {
@@ -187,6 +190,7 @@ class StudyContext:
             **{f"{k}_cells": v for k, v in asdict(counts).items()},
             "cell_area_m2": p.cell_area,
             "note": "; ".join(n for n in (correction["note"], p.note) if n),
+            "roads": frame_roads(result.attribution) if result.attribution is not None else [],
         }
 
     def _dice_at_vehicle_pose(self, frame: FrameRef, slot: _MapSlot, validator, gt) -> float:

@@ -20,6 +20,7 @@ from .analysis import TRUE_ERROR_M2, Analysis, Curves
 from .classify import BOTH, FN, FP
 from .frame import FIELDS
 from .plots import FIGURES
+from .roads import roads_markdown, roads_summary
 from .thresholds import METRICS, thresholds_yaml
 
 CSV_COLUMNS = tuple(f for f in FIELDS if f != "note") + ("kept", "reported", "reported_warn", "note")
@@ -100,6 +101,7 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
                 for s in (analysis.error, analysis.warn)
             },
             "pixels": {s.name: analysis.pixel_scores(s) for s in (analysis.error, analysis.warn)},
+            "roads": roads_summary(analysis.studied_records),
             "curves": {
                 "thresholds": curves.thresholds,
                 "relative_count": curves.relative_count,
@@ -253,6 +255,7 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
             p = data["pixels"][name][kind]
             lines.append(f"| {name} | {kind} | {p['frames']} | {_pct(p['precision'])} | {_pct(p['recall'])} |")
     lines += ["", "![pixel precision and recall](precision_recall.png)", ""]
+    lines += roads_markdown(data["roads"])
     if examples:
         lines += [
             "## Examples: the worst reported frames",
@@ -266,7 +269,8 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     lines += [
         "## Files",
         "",
-        "- `frames.csv`: one row a frame; `summary.json`: every number above; "
+        "- `frames.csv`: one row a frame; `roads.csv`: one row per frame and road with errors; "
+        "`summary.json`: every number above; "
         "`thresholds.yaml`: the node's parameters; `frames.jsonl`: the per-frame records (for `--resume`).",
     ]
     lines += [f"- `{name}`: {what}" for name, what in FIGURES.items()]

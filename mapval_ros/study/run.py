@@ -14,6 +14,7 @@ from ..progress import Progress
 from . import examples, executors, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
+from .roads import write_roads_csv
 from .store import ResultStore
 
 
@@ -89,6 +90,7 @@ def run_study(
     shown = examples.draw_worst(config, analysis, frames, predictions, out, options.examples)
     data = report.summary(analysis, curves, inputs)
     report.write_frames_csv(analysis, out / "frames.csv")
+    write_roads_csv(analysis.studied_records, out / "roads.csv")
     report.write_summary(data, out / "summary.json")
     report.write_thresholds(
         analysis, config.grid, config.occluders, config.roi, inputs["dataset"], out / "thresholds.yaml"

@@ -18,7 +18,9 @@ from typing import IO
 from ..errors import ConfigError
 
 FILE = "frames.jsonl"
-_FORMAT = "mapval study frames 1"
+#: Format 2 records hold each studied frame's errors by road; format 1 records (before) lack them.
+_FORMAT = "mapval study frames 2"
+_EARLIER = ("mapval study frames 1",)
 
 
 def _json_value(value: object) -> object:
@@ -56,6 +58,11 @@ class ResultStore:
             header = json.loads(lines[0])
         except ValueError:
             header = None
+        if isinstance(header, dict) and header.get("format") in _EARLIER:
+            raise ConfigError(
+                f"{self.path}: written by an earlier mapval, without the roads of each frame's errors; "
+                "resuming would leave them out of the report: run the study again with another --out"
+            )
         if not isinstance(header, dict) or header.get("format") != _FORMAT:
             raise ConfigError(f"{self.path}: not the frames file of a mapval study; remove it or give another --out")
         if header.get("options") != self.key:

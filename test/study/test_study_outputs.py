@@ -28,6 +28,7 @@ OUTPUTS = (
     "summary.json",
     "thresholds.yaml",
     "frames.jsonl",
+    "roads.csv",
     "dice_correction.png",
     "metric_boxes.png",
     "relative_count.png",
