@@ -8,6 +8,7 @@ frames share a few calibrations, so one :class:`FrameValidator` serves each.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 from ..errors import DatasetError
 from ..geo import GeoPose
@@ -21,6 +22,14 @@ from ..validation.validator import FrameValidator
 #: Tile radius (m): a tile serves every frame within a few hundred metres.
 TILE_RADIUS_M = 300.0
 _M_PER_DEG_LAT = 111_320.0
+
+
+class Tiles(Protocol):
+    """Where a run gets the tile around a pose: :class:`TileCache`, or the study's tiles on a fixed grid."""
+
+    reach_m: float
+
+    def around(self, pose: GeoPose) -> MapTile: ...
 
 
 class TileCache:

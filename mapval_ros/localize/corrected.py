@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ..dataset import FrameRef, check_frame, read_label_png
-from ..dataset.caches import MapExtent, TileCache, ValidatorCache
+from ..dataset.caches import MapExtent, TileCache, Tiles, ValidatorCache
 from ..errors import ConfigError, DatasetError
 from ..geo import GeoPose
 from ..map.source import RoadSource
@@ -38,7 +38,7 @@ class CorrectedPoses:
         self.method = method
         self.radius = radius
         self.validators = validators
-        self.tiles = TileCache(source, reach_m=radius + grid.reach_m + 5.0)
+        self.tiles: Tiles = TileCache(source, reach_m=radius + grid.reach_m + 5.0)
         self.extent = MapExtent(source.bbox, self.tiles.reach_m)
         self._dense: dict[int, DenseSearch] = {}
         self.results: dict[str, LocalizationResult] = {}

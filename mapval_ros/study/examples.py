@@ -86,6 +86,7 @@ def draw_worst(
 
 def _panel(context: StudyContext, frame: FrameRef, prediction: Path, record: dict, kind: str, folder: Path) -> str:
     check = check_frame(frame, prediction, vehicle=False)
+    assert frame.label_ids is not None  # check_frame raised otherwise
     gt = read_label_png(frame.label_ids, "labelIds")
     pred = read_label_png(prediction, context.config.label_encoding)
     rgb = read_image(frame.image) if frame.image is not None else None

@@ -80,14 +80,17 @@ class _MapSlot:
         self.source = open_map(config.maps[index], map_format=config.map_format)
         self.tiles = SnappedTiles(self.source, reach_m=config.grid.reach_m + 5.0)
         self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
-        self.corrector = None
+        self.corrector: CorrectedPoses | None = None
         if config.poses is None:
             self.corrector = CorrectedPoses(self.source, validators, config.grid, config.method, config.search_radius)
             # The correction's tiles too depend on the pose alone (:mod:`.tiles`).
             self.corrector.tiles = SnappedTiles(self.source, self.corrector.tiles.reach_m)
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
-        extent = self.corrector.extent if correcting else self.extent
+        extent = self.extent
+        if correcting:
+            assert self.corrector is not None  # a study without --poses corrects on every map
+            extent = self.corrector.extent
         try:
             extent.check(name, pose)
         except DatasetError:
@@ -109,7 +112,9 @@ class StudyContext:
     def _locate(self, frame: FrameRef, gps: GeoPose | None) -> tuple[_MapSlot, GeoPose, dict]:
         """The map, the pose to validate at, and the correction's fields (dice before it among them)."""
         if self.pose_file is None:
+            assert gps is not None  # correcting: the vehicle JSON was read
             slot = self._slot(frame, gps, correcting=True)
+            assert slot.corrector is not None
             result = slot.corrector.result(frame)
             return (
                 slot,
@@ -156,12 +161,13 @@ class StudyContext:
             raise DatasetError(f"no prediction for {frame.name} in {self.config.predictions}")
         correcting = self.pose_file is None
         check = check_frame(frame, Path(prediction), vehicle=correcting)
+        assert frame.label_ids is not None  # check_frame raised otherwise
         gt = read_label_png(frame.label_ids, "labelIds")
         ground = ground_pixels(gt)
         if ground:
             return {"dropped": DROPPED_GROUND, "note": f"{ground} ground-truth pixels labelled ground"}
         pred = read_label_png(prediction, self.config.label_encoding)
-        gps = check.vehicle.pose if correcting else None
+        gps = check.vehicle.pose if check.vehicle is not None else None  # read when correcting
         slot, pose, correction = self._locate(frame, gps)
         gt_validator = self.validators.get(check.camera, (gt.shape[1], gt.shape[0]))
         if not correcting and frame.vehicle is not None:

@@ -7,6 +7,7 @@ the whiskers in the figure are the thresholds in ``thresholds.yaml``.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -28,6 +29,7 @@ _TYPE_COLOUR = {"all": "black", FP: "tab:orange", FN: "tab:purple", BOTH: "tab:g
 def save(fig, path: Path) -> Path:
     """Write ``fig`` as PNG to ``path`` atomically and close it."""
     with AtomicOutput(path) as out:
+        assert isinstance(out.file, io.TextIOWrapper)  # open from __enter__ on
         fig.savefig(out.file.buffer, format="png", dpi=DPI)
         out.commit()
     plt.close(fig)
@@ -45,8 +47,8 @@ def dice_correction(analysis: Analysis, path: Path) -> Path:
     sb, sa = analysis.dice_change()
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     bins = np.linspace(0.0, 1.0, 41)
-    ax.hist(before[np.isfinite(before)], bins=bins, alpha=0.6, label=f"before: {sb.mean:.2f} ± {sb.std:.2f}")
-    ax.hist(after[np.isfinite(after)], bins=bins, alpha=0.6, label=f"after: {sa.mean:.2f} ± {sa.std:.2f}")
+    ax.hist(before[np.isfinite(before)], bins=bins.tolist(), alpha=0.6, label=f"before: {sb.mean:.2f} ± {sb.std:.2f}")
+    ax.hist(after[np.isfinite(after)], bins=bins.tolist(), alpha=0.6, label=f"after: {sa.mean:.2f} ± {sa.std:.2f}")
     ax.axvline(analysis.cut, color="black", linewidth=1, label=f"kept above {analysis.cut:.3f}")
     ax.set_xlabel("dice, ground truth against the map")
     ax.set_ylabel("frames")

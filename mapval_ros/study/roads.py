@@ -15,10 +15,13 @@ import csv
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..dataset.atomic_output import AtomicOutput
 from ..validation.attribution import Attribution
 
+#: A frame's record, and its entries: JSON values.
+Record = dict[str, Any]
 #: Error area (m²) above which a frame counts for a road.
 FLOOR_M2 = 1.0
 #: Roads in each table of the report.
@@ -65,13 +68,13 @@ class RoadTotal:
         }
 
 
-def _entries(records: Iterable[dict]) -> Iterable[tuple[str, dict]]:
+def _entries(records: Iterable[Record]) -> Iterable[tuple[str, Record]]:
     for record in records:
         for entry in record.get("roads") or ():
             yield record["frame"], entry
 
 
-def most_often(records: Iterable[dict], kind: str, floor_m2: float = FLOOR_M2, top: int = TOP) -> list[RoadTotal]:
+def most_often(records: Iterable[Record], kind: str, floor_m2: float = FLOOR_M2, top: int = TOP) -> list[RoadTotal]:
     """The ``top`` map roads with ``kind`` (``fn`` or ``fp``) error above ``floor_m2`` in the most frames (then by
     total area, then by way id); roads that never pass the floor are left out."""
     roads: dict[int, RoadTotal] = {}
@@ -88,13 +91,13 @@ def most_often(records: Iterable[dict], kind: str, floor_m2: float = FLOOR_M2, t
     return ranked[:top]
 
 
-def off_map(records: Iterable[dict], floor_m2: float = FLOOR_M2) -> dict[str, object]:
+def off_map(records: Iterable[Record], floor_m2: float = FLOOR_M2) -> dict[str, object]:
     """FP off the map over the dataset: the frames with more than ``floor_m2`` of it, and its total area."""
     areas = [float(e["fp_m2"]) for _, e in _entries(records) if e["way_id"] is None]
     return {"frames": sum(a > floor_m2 for a in areas), "fp_m2": round(sum(areas), 3)}
 
 
-def roads_summary(records: list[dict]) -> dict[str, object]:
+def roads_summary(records: list[Record]) -> dict[str, object]:
     """The ``roads`` key of ``summary.json``: the most missed and most invented roads, and FP off the map."""
     return {
         "floor_m2": FLOOR_M2,
@@ -104,9 +107,10 @@ def roads_summary(records: list[dict]) -> dict[str, object]:
     }
 
 
-def write_roads_csv(records: list[dict], path: Path) -> None:
+def write_roads_csv(records: list[Record], path: Path) -> None:
     """``roads.csv``: every frame's roads with errors, frames by name, each frame's roads most error first."""
     with AtomicOutput(path) as out:
+        assert out.file is not None  # open from __enter__ on
         writer = csv.writer(out.file)
         writer.writerow(CSV_COLUMNS)
         for frame, e in sorted(_entries(records), key=lambda fe: fe[0]):
@@ -118,7 +122,7 @@ def write_roads_csv(records: list[dict], path: Path) -> None:
         out.commit()
 
 
-def roads_markdown(data: dict) -> list[str]:
+def roads_markdown(data: Record) -> list[str]:
     """The report's section on the roads most often missed and invented (``data``: :func:`roads_summary`)."""
     floor = data["floor_m2"]
     lines = [

@@ -23,6 +23,7 @@ false positives find their road on its coarse copy in cells of about
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -116,7 +117,7 @@ class Attribution:
         return self.roads[0] if self.roads else None
 
 
-def _by(field: str):
+def _by(field: str) -> Callable[[RoadError], tuple[float, bool, int]]:
     """Sort key: that area descending, then way id (off-map last among equals) for a stable order."""
     return lambda r: (-getattr(r, field), r.way_id is None, r.way_id or 0)
 
