@@ -32,12 +32,14 @@ from ..validation.roi import Roi
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
+from .roads import frame_roads
 from .tiles import SnappedTiles
 
 #: ``dropped`` of a frame that is in the study, and of one that could not be studied (reason in ``note``).
 STUDIED = "no"
 UNUSABLE = "error"
-#: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``).
+#: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``); a
+#: studied frame's record also has ``roads``, its errors by road (:mod:`.roads`, ``roads.csv``).
 FIELDS = (
     "frame",
     "split",
@@ -78,14 +80,17 @@ class _MapSlot:
         self.source = open_map(config.maps[index], map_format=config.map_format)
         self.tiles = SnappedTiles(self.source, reach_m=config.grid.reach_m + 5.0)
         self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
-        self.corrector = None
+        self.corrector: CorrectedPoses | None = None
         if config.poses is None:
             self.corrector = CorrectedPoses(self.source, validators, config.grid, config.method, config.search_radius)
             # The correction's tiles too depend on the pose alone (:mod:`.tiles`).
             self.corrector.tiles = SnappedTiles(self.source, self.corrector.tiles.reach_m)
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
-        extent = self.corrector.extent if correcting else self.extent
+        extent = self.extent
+        if correcting:
+            assert self.corrector is not None  # a study without --poses corrects on every map
+            extent = self.corrector.extent
         try:
             extent.check(name, pose)
         except DatasetError:
@@ -107,7 +112,9 @@ class StudyContext:
     def _locate(self, frame: FrameRef, gps: GeoPose | None) -> tuple[_MapSlot, GeoPose, dict]:
         """The map, the pose to validate at, and the correction's fields (dice before it among them)."""
         if self.pose_file is None:
+            assert gps is not None  # correcting: the vehicle JSON was read
             slot = self._slot(frame, gps, correcting=True)
+            assert slot.corrector is not None
             result = slot.corrector.result(frame)
             return (
                 slot,
@@ -154,19 +161,21 @@ class StudyContext:
             raise DatasetError(f"no prediction for {frame.name} in {self.config.predictions}")
         correcting = self.pose_file is None
         check = check_frame(frame, Path(prediction), vehicle=correcting)
+        assert frame.label_ids is not None  # check_frame raised otherwise
         gt = read_label_png(frame.label_ids, "labelIds")
         ground = ground_pixels(gt)
         if ground:
             return {"dropped": DROPPED_GROUND, "note": f"{ground} ground-truth pixels labelled ground"}
         pred = read_label_png(prediction, self.config.label_encoding)
-        gps = check.vehicle.pose if correcting else None
+        gps = check.vehicle.pose if check.vehicle is not None else None  # read when correcting
         slot, pose, correction = self._locate(frame, gps)
         gt_validator = self.validators.get(check.camera, (gt.shape[1], gt.shape[0]))
         if not correcting and frame.vehicle is not None:
             correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
         tile = slot.tiles.around(pose)
         truth = gt_validator.validate(gt, tile, pose)
-        result = self.validators.get(check.camera, (pred.shape[1], pred.shape[0])).validate(pred, tile, pose)
+        validator = self.validators.get(check.camera, (pred.shape[1], pred.shape[0]))
+        result = validator.validate(pred, tile, pose, attribution=True)
         counts = pixel_counts(truth.frame, result.frame, result.errors)
         t, p = truth.metrics, result.metrics
         return {
@@ -187,6 +196,7 @@ class StudyContext:
             **{f"{k}_cells": v for k, v in asdict(counts).items()},
             "cell_area_m2": p.cell_area,
             "note": "; ".join(n for n in (correction["note"], p.note) if n),
+            "roads": frame_roads(result.attribution) if result.attribution is not None else [],
         }
 
     def _dice_at_vehicle_pose(self, frame: FrameRef, slot: _MapSlot, validator, gt) -> float:

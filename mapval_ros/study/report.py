@@ -20,6 +20,7 @@ from .analysis import TRUE_ERROR_M2, Analysis, Curves
 from .classify import BOTH, FN, FP
 from .frame import FIELDS
 from .plots import FIGURES
+from .roads import roads_markdown, roads_summary
 from .thresholds import METRICS, thresholds_yaml
 
 CSV_COLUMNS = tuple(f for f in FIELDS if f != "note") + ("kept", "reported", "reported_warn", "note")
@@ -43,6 +44,7 @@ def write_frames_csv(analysis: Analysis, path: Path) -> None:
     """One row a frame, sorted by name, with whether it was kept and how each threshold set reports it."""
     error, warn = analysis.reported(analysis.error), analysis.reported(analysis.warn)
     with AtomicOutput(path) as out:
+        assert out.file is not None  # open from __enter__ on
         writer = csv.writer(out.file)
         writer.writerow(CSV_COLUMNS)
         for i, record in enumerate(analysis.records):
@@ -100,6 +102,7 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
                 for s in (analysis.error, analysis.warn)
             },
             "pixels": {s.name: analysis.pixel_scores(s) for s in (analysis.error, analysis.warn)},
+            "roads": roads_summary(analysis.studied_records),
             "curves": {
                 "thresholds": curves.thresholds,
                 "relative_count": curves.relative_count,
@@ -112,6 +115,7 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
 
 def write_summary(data: dict, path: Path) -> None:
     with AtomicOutput(path) as out:
+        assert out.file is not None  # open from __enter__ on
         json.dump(data, out.file, indent=1, allow_nan=False)
         out.file.write("\n")
         out.commit()
@@ -129,6 +133,7 @@ def write_thresholds(
         "Load with: --ros-args --params-file thresholds.yaml"
     )
     with AtomicOutput(path) as out:
+        assert out.file is not None  # open from __enter__ on
         out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, roi, header))
         out.commit()
 
@@ -253,6 +258,7 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
             p = data["pixels"][name][kind]
             lines.append(f"| {name} | {kind} | {p['frames']} | {_pct(p['precision'])} | {_pct(p['recall'])} |")
     lines += ["", "![pixel precision and recall](precision_recall.png)", ""]
+    lines += roads_markdown(data["roads"])
     if examples:
         lines += [
             "## Examples: the worst reported frames",
@@ -266,7 +272,8 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     lines += [
         "## Files",
         "",
-        "- `frames.csv`: one row a frame; `summary.json`: every number above; "
+        "- `frames.csv`: one row a frame; `roads.csv`: one row per frame and road with errors; "
+        "`summary.json`: every number above; "
         "`thresholds.yaml`: the node's parameters; `frames.jsonl`: the per-frame records (for `--resume`).",
     ]
     lines += [f"- `{name}`: {what}" for name, what in FIGURES.items()]
@@ -275,5 +282,6 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
 
 def write_report(text: str, path: Path) -> None:
     with AtomicOutput(path) as out:
+        assert out.file is not None  # open from __enter__ on
         out.file.write(text)
         out.commit()
