@@ -15,6 +15,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import TypeGuard
 
 import yaml
 
@@ -119,7 +120,9 @@ def read_metadata(bag: Path) -> BagMetadata:
 
 def _topic_entry(entry: object) -> tuple[TopicEntry | None, list[str]]:
     """The entry (None without a usable name: it cannot be matched to a file), and what is malformed in it."""
-    meta = entry.get("topic_metadata") if isinstance(entry, dict) else None
+    if not isinstance(entry, dict):
+        return None, ["no topic_metadata"]
+    meta = entry.get("topic_metadata")
     if not isinstance(meta, dict):
         return None, ["no topic_metadata"]
     name = meta.get("name")
@@ -137,7 +140,7 @@ def _topic_entry(entry: object) -> tuple[TopicEntry | None, list[str]]:
     return TopicEntry(name, msgtype, count, parse_qos(meta.get("offered_qos_profiles"))), problems
 
 
-def _is_count(value: object) -> bool:
+def _is_count(value: object) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 

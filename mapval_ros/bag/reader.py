@@ -216,6 +216,7 @@ def _parse_summary(path: Path, summary: bytes, summary_start: int) -> McapFile:
         qos = parse_qos(channel.metadata.get("offered_qos_profiles")) or RecordedQos()
         connections[channel.id] = Connection(channel.topic, schema.name, qos)
     counts = dict(statistics.channel_message_counts) if statistics is not None else None
+    start: int | None
     if statistics is not None and statistics.message_count:
         start = statistics.message_start_time
     else:

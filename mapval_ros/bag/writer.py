@@ -36,7 +36,6 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
-    Message,
     MessageIndex,
     Metadata,
     MetadataIndex,
@@ -75,7 +74,8 @@ class BagWriter:
         self._schemas: dict[str, Schema] = {}
         self._channels: list[Channel] = []
         self._counts: dict[int, int] = {}
-        self._start = self._end = None
+        self._start: int | None = None  # the earliest and the latest log time written
+        self._end: int | None = None
         self._chunk = RecordBuilder()  # the pending chunk of small messages
         self._chunk_messages: dict[int, list[tuple[int, int]]] = {}
         self._chunk_times: tuple[int, int] | None = None
@@ -141,9 +141,9 @@ class BagWriter:
             start, end = self._chunk_times or (timestamp, timestamp)
             self._chunk_times = (min(start, timestamp), max(end, timestamp))
             self._chunk_messages.setdefault(channel, []).append((timestamp, self._chunk.count))
-            Message(channel_id=channel, log_time=timestamp, data=view, publish_time=timestamp, sequence=0).write(
-                self._chunk
-            )
+            # The record head packed here, as for a large message: mcap's Message record takes ``bytes``, a copy.
+            self._chunk.write(_MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(view), channel, 0, timestamp, timestamp))
+            self._chunk.write(view)
             if self._chunk.count > LARGE_MESSAGE_BYTES:
                 self._close_chunk()
             return None

@@ -85,7 +85,7 @@ def rgb8_image(header, image: np.ndarray) -> Image:
     out.is_bigendian = 0
     out.step = out.width * ENCODINGS["rgb8"].pixel_bytes
     data = array.array("B")
-    data.frombytes(memoryview(image.reshape(-1)))  # one memcpy; assigning bytes would go element-wise
+    data.frombytes(image.reshape(-1).data)  # one memcpy; assigning bytes would go element-wise
     out.data = data
     return out
 
