@@ -20,17 +20,35 @@ and documented in the README (section *Bags*).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Iterable, Sequence
+from typing import ClassVar, Protocol
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores import ros2_jazzy
 
 from ..runtime.compressed_image import PNG_RGB8_FORMAT
 from ..runtime.rosimage import ENCODINGS
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-_T = TYPESTORE.types
+# The typestore's message classes are these static definitions (``TYPESTORE.types[name]`` is the same class),
+# so a type checker reads their fields.
+Time = ros2_jazzy.builtin_interfaces__msg__Time
+Quaternion = ros2_jazzy.geometry_msgs__msg__Quaternion
+Transform = ros2_jazzy.geometry_msgs__msg__Transform
+TransformStamped = ros2_jazzy.geometry_msgs__msg__TransformStamped
+Twist = ros2_jazzy.geometry_msgs__msg__Twist
+TwistStamped = ros2_jazzy.geometry_msgs__msg__TwistStamped
+Vector3 = ros2_jazzy.geometry_msgs__msg__Vector3
+CameraInfo = ros2_jazzy.sensor_msgs__msg__CameraInfo
+CompressedImage = ros2_jazzy.sensor_msgs__msg__CompressedImage
+Image = ros2_jazzy.sensor_msgs__msg__Image
+Imu = ros2_jazzy.sensor_msgs__msg__Imu
+NavSatFix = ros2_jazzy.sensor_msgs__msg__NavSatFix
+NavSatStatus = ros2_jazzy.sensor_msgs__msg__NavSatStatus
+RegionOfInterest = ros2_jazzy.sensor_msgs__msg__RegionOfInterest
+Header = ros2_jazzy.std_msgs__msg__Header
+TFMessage = ros2_jazzy.tf2_msgs__msg__TFMessage
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
@@ -93,19 +111,25 @@ def type_description(msgtype: str) -> tuple[str, str]:
     return msgdef, TYPESTORE.hash_rihs01(msgtype)
 
 
-def serialize(msg: Any) -> memoryview:
+class Message(Protocol):
+    """A typestore message: an instance of one of its classes, which name their type."""
+
+    __msgtype__: ClassVar[str]
+
+
+def serialize(msg: Message) -> memoryview:
     """CDR bytes of a typestore message (little-endian, with the 4-byte encapsulation header)."""
     return TYPESTORE.serialize_cdr(msg, msg.__msgtype__)
 
 
-def stamp(ns: int) -> Any:
+def stamp(ns: int) -> Time:
     """``builtin_interfaces/Time`` of a bag time in nanoseconds."""
     sec, nanosec = divmod(int(ns), 1_000_000_000)
-    return _T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+    return Time(sec=sec, nanosec=nanosec)
 
 
-def header(ns: int, frame_id: str) -> Any:
-    return _T["std_msgs/msg/Header"](stamp=stamp(ns), frame_id=frame_id)
+def header(ns: int, frame_id: str) -> Header:
+    return Header(stamp=stamp(ns), frame_id=frame_id)
 
 
 def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = FRAME_OPTICAL) -> bytes:
@@ -117,7 +141,7 @@ def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = 
     building the message and copying it.
     """
     step = width * ENCODINGS[encoding].pixel_bytes
-    empty = _T[IMAGE](
+    empty = Image(
         header=header(ns, frame_id),
         height=height,
         width=width,
@@ -139,7 +163,7 @@ def compressed_image_head(
     As :func:`image_head`: ``data`` is the last field, so the message is these
     bytes followed by the file's bytes, read straight into their destination.
     """
-    empty = _T[COMPRESSED_IMAGE](header=header(ns, frame_id), format=image_format, data=np.empty(0, dtype=np.uint8))
+    empty = CompressedImage(header=header(ns, frame_id), format=image_format, data=np.empty(0, dtype=np.uint8))
     head = bytearray(serialize(empty))
     head[-4:] = data_bytes.to_bytes(4, "little")
     return bytes(head)
@@ -147,7 +171,7 @@ def compressed_image_head(
 
 def camera_info(
     ns: int, width: int, height: int, fx: float, fy: float, u0: float, v0: float, frame_id: str = FRAME_OPTICAL
-) -> Any:
+) -> CameraInfo:
     """A rectified pinhole camera: K from the intrinsics, D = 0 (plumb_bob), R = I, P = [K | 0].
 
     Cityscapes images are rectified, so the distortion is zero and the projection
@@ -155,8 +179,8 @@ def camera_info(
     """
     k = np.array([fx, 0.0, u0, 0.0, fy, v0, 0.0, 0.0, 1.0], dtype=np.float64)
     p = np.array([fx, 0.0, u0, 0.0, 0.0, fy, v0, 0.0, 0.0, 0.0, 1.0, 0.0], dtype=np.float64)
-    roi = _T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-    return _T[CAMERA_INFO](
+    roi = RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    return CameraInfo(
         header=header(ns, frame_id),
         height=int(height),
         width=int(width),
@@ -171,29 +195,29 @@ def camera_info(
     )
 
 
-def nav_sat_fix(ns: int, lat: float, lon: float, frame_id: str = FRAME_GPS) -> Any:
+def nav_sat_fix(ns: int, lat: float, lon: float, frame_id: str = FRAME_GPS) -> NavSatFix:
     """A GPS fix: status FIX, service GPS, no altitude (NaN), covariance APPROXIMATED.
 
     The covariance is diagonal, σ = :data:`GPS_HORIZONTAL_SIGMA_M` east and north;
     it is APPROXIMATED rather than DIAGONAL_KNOWN because it is an assumption about
     the receiver class, not a variance the receiver reported.
     """
-    fix = _T[NAV_SAT_FIX]
-    status = _T["sensor_msgs/msg/NavSatStatus"]
     variance = GPS_HORIZONTAL_SIGMA_M**2
     covariance = np.diag([variance, variance, GPS_ALTITUDE_VARIANCE_M2]).reshape(-1)
-    return fix(
+    return NavSatFix(
         header=header(ns, frame_id),
-        status=status(status=status.STATUS_FIX, service=status.SERVICE_GPS),
+        # rosbags' Jazzy NavSatFix is its Dashing class, annotated with Dashing's NavSatStatus; Jazzy's (this
+        # typestore's) has the same fields and one constant more, so it serialises the same.
+        status=NavSatStatus(status=NavSatStatus.STATUS_FIX, service=NavSatStatus.SERVICE_GPS),  # type: ignore[arg-type]
         latitude=float(lat),
         longitude=float(lon),
         altitude=math.nan,
         position_covariance=covariance.astype(np.float64),
-        position_covariance_type=fix.COVARIANCE_TYPE_APPROXIMATED,
+        position_covariance_type=NavSatFix.COVARIANCE_TYPE_APPROXIMATED,
     )
 
 
-def heading_imu(ns: int, quaternion: Sequence[float], yaw_rate: float, frame_id: str = FRAME_BASE) -> Any:
+def heading_imu(ns: int, quaternion: Sequence[float], yaw_rate: float, frame_id: str = FRAME_BASE) -> Imu:
     """The GNSS heading as ``sensor_msgs/Imu``: orientation = the ENU yaw quaternion, in ``base_link``.
 
     Only yaw is measured. Element 0 = -1 would tell a consumer to ignore the whole
@@ -201,50 +225,48 @@ def heading_imu(ns: int, quaternion: Sequence[float], yaw_rate: float, frame_id:
     :data:`UNMEASURED_VARIANCE` and yaw its own variance. No acceleration is
     provided: ``linear_acceleration_covariance[0] = -1``, as the definition asks.
     """
-    vector3 = _T["geometry_msgs/msg/Vector3"]
     x, y, z, w = (float(c) for c in quaternion)
     no_acceleration = np.zeros(9, dtype=np.float64)
     no_acceleration[0] = -1.0
-    return _T[IMU](
+    return Imu(
         header=header(ns, frame_id),
-        orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+        orientation=Quaternion(x=x, y=y, z=z, w=w),
         orientation_covariance=np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, HEADING_SIGMA_RAD**2]).reshape(-1),
-        angular_velocity=vector3(x=0.0, y=0.0, z=float(yaw_rate)),
+        angular_velocity=Vector3(x=0.0, y=0.0, z=float(yaw_rate)),
         angular_velocity_covariance=np.diag(
             [UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, YAW_RATE_SIGMA_RAD_S**2]
         ).reshape(-1),
-        linear_acceleration=vector3(x=0.0, y=0.0, z=0.0),
+        linear_acceleration=Vector3(x=0.0, y=0.0, z=0.0),
         linear_acceleration_covariance=no_acceleration,
     )
 
 
-def twist(ns: int, speed: float, yaw_rate: float, frame_id: str = FRAME_BASE) -> Any:
+def twist(ns: int, speed: float, yaw_rate: float, frame_id: str = FRAME_BASE) -> TwistStamped:
     """Vehicle odometry as ``geometry_msgs/TwistStamped`` in ``base_link``: linear.x = speed, angular.z = yaw rate."""
-    vector3 = _T["geometry_msgs/msg/Vector3"]
-    return _T[TWIST_STAMPED](
+    return TwistStamped(
         header=header(ns, frame_id),
-        twist=_T["geometry_msgs/msg/Twist"](
-            linear=vector3(x=float(speed), y=0.0, z=0.0), angular=vector3(x=0.0, y=0.0, z=float(yaw_rate))
-        ),
+        twist=Twist(linear=Vector3(x=float(speed), y=0.0, z=0.0), angular=Vector3(x=0.0, y=0.0, z=float(yaw_rate))),
     )
 
 
-def transform(ns: int, parent: str, child: str, translation: Sequence[float], quaternion: Sequence[float]) -> Any:
+def transform(
+    ns: int, parent: str, child: str, translation: Iterable[float], quaternion: Iterable[float]
+) -> TransformStamped:
     """``geometry_msgs/TransformStamped``: the pose of ``child`` in ``parent``."""
     tx, ty, tz = (float(v) for v in translation)
     qx, qy, qz, qw = (float(v) for v in quaternion)
-    return _T["geometry_msgs/msg/TransformStamped"](
+    return TransformStamped(
         header=header(ns, parent),
         child_frame_id=child,
-        transform=_T["geometry_msgs/msg/Transform"](
-            translation=_T["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
-            rotation=_T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        transform=Transform(
+            translation=Vector3(x=tx, y=ty, z=tz),
+            rotation=Quaternion(x=qx, y=qy, z=qz, w=qw),
         ),
     )
 
 
-def tf_message(transforms: Sequence[Any]) -> Any:
-    return _T[TF_MESSAGE](transforms=list(transforms))
+def tf_message(transforms: Sequence[TransformStamped]) -> TFMessage:
+    return TFMessage(transforms=list(transforms))
 
 
 #: The optical axes (z forward, x right, y down) as columns in the camera frame (x forward, y left, z up).
