@@ -29,7 +29,9 @@ PARAMS_FILE = "mapval_params.yaml"
 class FrameJob:
     """Everything a worker needs to turn one frame into serialised messages (picklable)."""
 
-    ref: FrameRef
+    ref: FrameRef  # names the frame; its files, as checked, are the fields below
+    label_ids: Path
+    image: Path | None  # the camera image, None when the bag carries none (``images`` "none")
     stamp_ns: int
     camera: CameraModel
     vehicle: tuple[float, float, float, float, float]  # lat, lon, yaw (ENU rad), speed, yaw rate
@@ -104,8 +106,8 @@ def encode_frame(job: FrameJob) -> FrameMessages:
     calibration is for Cityscapes' 2048×1024, and a smaller image (the same
     camera, resized) gets scaled intrinsics.
     """
-    ref, ns = job.ref, job.stamp_ns
-    labels = read_label_png(ref.label_ids, "labelIds")
+    ns = job.stamp_ns
+    labels = read_label_png(job.label_ids, "labelIds")
     height, width = labels.shape
     lat, lon, yaw, speed, yaw_rate = job.vehicle
     out: FrameMessages = [("fix", _cdr(msgs.nav_sat_fix(ns, lat, lon)))]
@@ -115,46 +117,49 @@ def encode_frame(job: FrameJob) -> FrameMessages:
     out.append(("twist", _cdr(msgs.twist(ns, speed, yaw_rate))))
     camera = job.camera if job.camera.image_size == (width, height) else job.camera.scaled(width, height)
     out.append(("camera_info", _cdr(msgs.camera_info(ns, width, height, camera.fx, camera.fy, camera.u0, camera.v0))))
-    if job.images == "raw":
-        rgb = read_image(ref.image)
-        _check_size(ref, rgb.shape[1], rgb.shape[0], width, height)
+    if job.image is not None and job.images == "raw":
+        rgb = read_image(job.image)
+        _check_size(job, rgb.shape[1], rgb.shape[0], width, height)
         out.append(("image", ImagePart(msgs.image_head(ns, height, width, "rgb8"), rgb)))
-    elif job.images == "png":
-        out.append(("image", png_image_part(ref, ns, width, height)))
+    elif job.image is not None:
+        out.append(("image", png_image_part(job, job.image, ns, width, height)))
     out.append(("ground_truth", ImagePart(msgs.image_head(ns, height, width, "mono8"), labels)))
     if job.prediction is not None:
         predicted = read_label_png(job.prediction, job.prediction_encoding)
-        out.append(("prediction", ImagePart(msgs.image_head(ns, *predicted.shape, "mono8"), predicted)))
+        predicted_height, predicted_width = predicted.shape
+        out.append(
+            ("prediction", ImagePart(msgs.image_head(ns, predicted_height, predicted_width, "mono8"), predicted))
+        )
     return out
 
 
-def png_image_part(ref: FrameRef, ns: int, width: int, height: int) -> PngFilePart:
+def png_image_part(job: FrameJob, image: Path, ns: int, width: int, height: int) -> PngFilePart:
     """The camera image as its PNG file, which must hold 8-bit RGB (what the message's format string says)."""
-    header = png.read_header(ref.image)
+    header = png.read_header(image)
     if header is None:
-        raise DatasetError(f"{ref.image}: not a readable PNG file")
+        raise DatasetError(f"{image}: not a readable PNG file")
     if (header.bit_depth, header.color_type) != (8, png.COLOR_RGB):
         raise DatasetError(
-            f"{ref.image}: --images png stores 8-bit RGB PNGs as they are; this one has bit depth "
+            f"{image}: --images png stores 8-bit RGB PNGs as they are; this one has bit depth "
             f"{header.bit_depth}, colour type {header.color_type} (use --images raw)"
         )
-    _check_size(ref, header.width, header.height, width, height)
-    size = ref.image.stat().st_size
-    return PngFilePart(msgs.compressed_image_head(ns, size), ref.image, size)
+    _check_size(job, header.width, header.height, width, height)
+    size = image.stat().st_size
+    return PngFilePart(msgs.compressed_image_head(ns, size), image, size)
 
 
-def _check_size(ref: FrameRef, image_width: int, image_height: int, width: int, height: int) -> None:
+def _check_size(job: FrameJob, image_width: int, image_height: int, width: int, height: int) -> None:
     if (image_width, image_height) != (width, height):
         raise DatasetError(
-            f"{ref.image}: image is {image_width}×{image_height} but its labels {ref.label_ids} are {width}×{height}"
+            f"{job.image}: image is {image_width}×{image_height} but its labels {job.label_ids} are {width}×{height}"
         )
 
 
-def _cdr(msg: object) -> bytes:
+def _cdr(msg: msgs.Message) -> bytes:
     return bytes(msgs.serialize(msg))
 
 
-def tf_static_message(camera: CameraModel, ns: int) -> object:
+def tf_static_message(camera: CameraModel, ns: int) -> msgs.TFMessage:
     """base_link → camera from the extrinsics (R = Rz·Ry·Rx, camera.py), camera → camera_optical fixed."""
     mount = msgs.transform(
         ns, msgs.FRAME_BASE, msgs.FRAME_CAMERA, camera.position, msgs.rotation_to_quaternion(camera.rotation)

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ..dataset import CityscapesDataset, FrameRef, check_frame
+from ..dataset import CityscapesDataset, check_frame
 from ..errors import CalibrationError, DatasetError
 from ..geo import GeoPose
 from ..validation.camera import CameraModel
@@ -48,10 +48,12 @@ def plan_city(
     skip: Callable[[str, str], None],
 ) -> CityPlan:
     """The city's frames that can be converted; ``skip(frame name, reason)`` is told of each that cannot."""
-    planned: list[tuple[FrameRef, CameraModel, tuple[float, float, float, float, float], Path | None]] = []
+    planned: list[FrameJob] = []  # stamped and given their corrected pose below
     for ref in dataset.frames(options.split, [city]):
         prediction = predictions.get(ref.name) if predictions is not None else None
         try:
+            if ref.label_ids is None:
+                raise DatasetError("missing gtFine labelIds")
             if options.images != "none" and ref.image is None:
                 raise DatasetError("missing leftImg8bit image")
             if predictions is not None and prediction is None:
@@ -62,15 +64,26 @@ def plan_city(
             continue
         state = checked.vehicle
         planned.append(
-            (ref, checked.camera, (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate), prediction)
+            FrameJob(
+                ref,
+                ref.label_ids,
+                ref.image if options.images != "none" else None,
+                0,
+                checked.camera,
+                (state.lat, state.lon, state.pose.yaw, state.speed, state.yaw_rate),
+                prediction,
+                options.prediction_encoding,
+                None,
+                options.images,
+            )
         )
     plan = CityPlan()
     if not planned:
         return plan
-    counts = Counter(_calibration_key(camera) for _, camera, _, _ in planned)
+    counts = Counter(_calibration_key(job.camera) for job in planned)
     reference_key = counts.most_common(1)[0][0]
-    plan.reference = next(camera for _, camera, _, _ in planned if _calibration_key(camera) == reference_key)
-    odd = [ref.name for ref, camera, _, _ in planned if _calibration_key(camera) != reference_key]
+    plan.reference = next(job.camera for job in planned if _calibration_key(job.camera) == reference_key)
+    odd = [job.ref.name for job in planned if _calibration_key(job.camera) != reference_key]
     if odd:
         shown = ", ".join(odd[:8]) + (f" and {len(odd) - 8} more" if len(odd) > 8 else "")
         plan.warnings.append(
@@ -79,20 +92,9 @@ def plan_city(
             "intrinsics)"
         )
     period_ns = 1e9 / options.rate
-    for k, (ref, camera, vehicle, prediction) in enumerate(planned):
-        corrected = poses.get(ref.name) if poses is not None else None
-        plan.jobs.append(
-            FrameJob(
-                ref,
-                START_NS + round(k * period_ns),
-                camera,
-                vehicle,
-                prediction,
-                options.prediction_encoding,
-                corrected,
-                options.images,
-            )
-        )
+    for k, job in enumerate(planned):
+        corrected = poses.get(job.ref.name) if poses is not None else None
+        plan.jobs.append(replace(job, stamp_ns=START_NS + round(k * period_ns), corrected=corrected))
     if poses is not None:
         unposed = sum(1 for job in plan.jobs if job.corrected is None)
         if unposed:

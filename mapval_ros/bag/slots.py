@@ -64,6 +64,8 @@ def encode_frame_to_slot(
     ``phases[key]`` modulo the block size. A frame larger than its slot (the
     PNG headers under-promised) returns its messages' bytes instead.
     """
+    if _SHARED is None:
+        raise RuntimeError("encode_frame_to_slot runs in a converter worker, after init_worker")
     messages = encode_frame(job)
     sizes = [len(part) if isinstance(part, bytes) else part.nbytes for _, part in messages]
     if sum(sizes) + len(phases) * DirectFile.BLOCK_BYTES > capacity:
@@ -85,9 +87,9 @@ def encode_frame_to_slot(
 
 def frame_bytes(job: FrameJob) -> int:
     """An upper bound of a frame's serialised size from its PNG headers (0 when a header is unreadable)."""
-    decoded = [(job.ref.label_ids, 1)]
-    if job.images == "raw":
-        decoded.append((job.ref.image, 3))
+    decoded = [(job.label_ids, 1)]
+    if job.image is not None and job.images == "raw":
+        decoded.append((job.image, 3))
     if job.prediction is not None:
         decoded.append((job.prediction, 1))
     total = _SMALL_MESSAGES_BYTES
@@ -96,9 +98,9 @@ def frame_bytes(job: FrameJob) -> int:
         if header is None:
             return 0
         total += header.width * header.height * channels + _IMAGE_SLACK
-    if job.images == "png":
+    if job.image is not None and job.images == "png":
         try:
-            total += job.ref.image.stat().st_size + _IMAGE_SLACK
+            total += job.image.stat().st_size + _IMAGE_SLACK
         except OSError:
             return 0
     return total

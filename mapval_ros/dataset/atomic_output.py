@@ -59,9 +59,16 @@ class AtomicOutput:
     def __init__(self, path: str | Path, newline: str | None = "") -> None:
         self.path = Path(path)
         self.newline = newline
-        self.file: IO[str] | None = None
+        self._file: IO[str] | None = None  # open from __enter__ on
         self.tmp: Path | None = None
         self.committed = False
+
+    @property
+    def file(self) -> IO[str]:
+        """The temporary file to write (inside the ``with`` block only)."""
+        if self._file is None:
+            raise RuntimeError(f"{self.path}: AtomicOutput.file is there inside its with block only")
+        return self._file
 
     def __enter__(self) -> AtomicOutput:
         folder = self.path.parent
@@ -76,7 +83,7 @@ class AtomicOutput:
             raise ConfigError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self.tmp = Path(name)
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it 0600; the output gets the mode a plain open gives
-        self.file = os.fdopen(fd, "w", newline=self.newline, encoding="utf-8")
+        self._file = os.fdopen(fd, "w", newline=self.newline, encoding="utf-8")
         return self
 
     def _remove_stale(self) -> None:
@@ -87,7 +94,7 @@ class AtomicOutput:
 
     def commit(self) -> None:
         """Flush to disk and rename over the destination (an OSError, e.g. a full disk, leaves the old output)."""
-        assert self.file is not None and self.tmp is not None
+        assert self.tmp is not None
         self.file.flush()
         os.fsync(self.file.fileno())
         self.file.close()
@@ -95,10 +102,10 @@ class AtomicOutput:
         self.committed = True
 
     def __exit__(self, *exc: object) -> None:
-        if self.committed or self.file is None or self.tmp is None:
+        if self.committed or self._file is None or self.tmp is None:
             return
         try:
-            self.file.close()
+            self._file.close()
         except OSError:
             pass  # a full disk fails the final flush too; the file goes either way
         self.tmp.unlink(missing_ok=True)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, overload
 
 from ..errors import DatasetError
 from ..validation.camera import CameraModel
@@ -28,6 +29,21 @@ class FrameCheck:
     vehicle: VehicleState | None
 
 
+@dataclass(frozen=True)
+class VehicleFrameCheck(FrameCheck):
+    """A frame checked with its vehicle JSON (:func:`check_frame`'s default): the state is there."""
+
+    vehicle: VehicleState
+
+
+@overload
+def check_frame(
+    frame: FrameRef, prediction: Path | None = None, *, ground_truth: bool = True, vehicle: Literal[True] = True
+) -> VehicleFrameCheck: ...
+@overload
+def check_frame(
+    frame: FrameRef, prediction: Path | None = None, *, ground_truth: bool = True, vehicle: bool
+) -> FrameCheck: ...
 def check_frame(
     frame: FrameRef, prediction: Path | None = None, *, ground_truth: bool = True, vehicle: bool = True
 ) -> FrameCheck:
@@ -67,7 +83,7 @@ def check_frame(
                 f"{prediction}: prediction is {size[0]}×{size[1]}, not the size of the camera image "
                 f"{frame.image} ({image_size[0]}×{image_size[1]}) or an integer downscale of it"
             )
-    return FrameCheck(camera, state)
+    return FrameCheck(camera, None) if state is None else VehicleFrameCheck(camera, state)
 
 
 def _image_size(frame: FrameRef) -> tuple[int, int] | None:

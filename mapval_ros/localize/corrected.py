@@ -49,7 +49,6 @@ class CorrectedPoses:
         if frame.label_ids is None:
             raise DatasetError(f"no gtFine labelIds for {frame.name}: the correction needs the ground truth")
         check = check_frame(frame)
-        assert check.vehicle is not None  # check_frame reads the vehicle JSON unless told not to
         gps = check.vehicle.pose
         self.extent.check(frame.name, gps)
         labels = read_label_png(frame.label_ids, "labelIds")

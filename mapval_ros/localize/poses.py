@@ -98,7 +98,6 @@ class PosesWriter:
 def write_poses(path: str | Path, results: Iterable[tuple[str, LocalizationResult]]) -> None:
     """A whole ``poses.csv`` at ``path``, replacing it only once complete."""
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         writer = PosesWriter(out.file)
         for frame, result in results:
             writer.write(frame, result)
