@@ -121,7 +121,7 @@ def _road_labels(body: np.ndarray, attribution: Attribution, scale: int) -> None
     for kind, roads in (("FN", attribution.top_fn(top)), ("FP", attribution.top_fp(top))):
         for road in roads:
             area, at = (road.fn_m2, road.fn_at) if kind == "FN" else (road.fp_m2, road.fp_at)
-            if area < ROAD_LABEL_MIN_M2:
+            if area < ROAD_LABEL_MIN_M2 or at is None:  # no position: an attribution made without positions
                 continue
             name = road.name or ("off-map" if road.off_map else f"way {road.way_id}")
             text = f"{kind} {ascii_text(name)} {area:.0f} m2"
@@ -208,12 +208,12 @@ def camera_overlay(
     # cv2's stubs lack compare's scalar second operand, which OpenCV takes (and broadcasts) at runtime.
     fp = cv2.bitwise_and(
         cv2.compare(pixel_codes, _CODE_FP, cv2.CMP_EQ),  # type: ignore[call-overload]
-        cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ),
-    )  # type: ignore[call-overload]
+        cv2.compare(shows, ROAD_CELL, cv2.CMP_EQ),  # type: ignore[call-overload]
+    )
     fn = cv2.bitwise_and(
         cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ),  # type: ignore[call-overload]
-        cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ),
-    )  # type: ignore[call-overload]
+        cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ),  # type: ignore[call-overload]
+    )
     if rgb is None:
         out = cv2.LUT(cv2.merge([labels, labels, labels]), _LIGHT_LUT)
     else:

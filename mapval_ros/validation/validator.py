@@ -10,8 +10,9 @@ and draw overlays only when asked (CM1/CM2).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from time import perf_counter
+from typing import Literal, overload
 
 import numpy as np
 import shapely
@@ -61,6 +62,13 @@ class ValidationResult:
     @property
     def bev_labels(self) -> np.ndarray:
         return self.frame.labels
+
+
+@dataclass(frozen=True)
+class AttributedResult(ValidationResult):
+    """A result validated with ``attribution``: the roads are there."""
+
+    attribution: Attribution = field(kw_only=True)  # no default: always given
 
 
 class FrameValidator:
@@ -120,6 +128,29 @@ class FrameValidator:
         # local → vehicle: rotate by −yaw about the vehicle position.
         return shapely.affinity.affine_transform(area, [c, s, -s, c, -(c * px + s * py), s * px - c * py])
 
+    @overload
+    def validate(
+        self,
+        labels: np.ndarray,
+        tile: MapTile,
+        pose: GeoPose,
+        overlay: bool = False,
+        camera_overlay: bool = False,
+        rgb: np.ndarray | None = None,
+        *,
+        attribution: Literal[True],
+    ) -> AttributedResult: ...
+    @overload
+    def validate(
+        self,
+        labels: np.ndarray,
+        tile: MapTile,
+        pose: GeoPose,
+        overlay: bool = False,
+        camera_overlay: bool = False,
+        rgb: np.ndarray | None = None,
+        attribution: bool = False,
+    ) -> ValidationResult: ...
     def validate(
         self,
         labels: np.ndarray,
@@ -164,4 +195,6 @@ class FrameValidator:
             )
         t5 = perf_counter()
         timing = Timing(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), 1e3 * (t4 - t3), 1e3 * (t5 - t4))
-        return ValidationResult(metrics, frame, map_road, errors, timing, bev_image, cam_image, roads)
+        if roads is None:
+            return ValidationResult(metrics, frame, map_road, errors, timing, bev_image, cam_image)
+        return AttributedResult(metrics, frame, map_road, errors, timing, bev_image, cam_image, attribution=roads)
