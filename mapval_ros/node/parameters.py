@@ -19,7 +19,7 @@ def descriptor(name: str) -> ParameterDescriptor:
     spec = SPEC_BY_NAME[name]
     extra = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
     desc = ParameterDescriptor(description=spec.description + extra, read_only=not spec.runtime)
-    if spec.low is not None:
+    if spec.low is not None and spec.high is not None:  # a numeric parameter has both bounds
         if isinstance(spec.low, int) and isinstance(spec.high, int):
             desc.integer_range = [IntegerRange(from_value=spec.low, to_value=spec.high, step=1)]
         else:

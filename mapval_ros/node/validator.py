@@ -37,8 +37,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix
 
 from ..errors import MapvalError
+from ..geo import GeoPose
 from ..runtime.alarms import AlarmTracker, Level
-from ..runtime.frame import FrameOutcome, FrameProcessor
+from ..runtime.frame import Correction, FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
 from ..runtime.locate import frame_pose, frame_tile
 from ..runtime.mailbox import Mailbox
@@ -224,8 +225,8 @@ class ValidatorNode(Node):
             add_frame_values(status, outcome, report, self.alarms.raised_count, processing_ms)
             self._publish_overlays(msg, outcome, settings)
             if outcome.correction is not None:
-                add_correction_values(status, outcome.tracker, outcome.correction)
-                self._publish_correction(msg, outcome)
+                add_correction_values(status, outcome.correction.tracker, outcome.correction.search)
+                self._publish_correction(msg, outcome.pose, outcome.correction)
         else:
             status.add("processing_ms", processing_ms)
         add_counters(
@@ -263,7 +264,7 @@ class ValidatorNode(Node):
             return None
         match = frame_pose(self.poses, self.inputs, stamp_seconds(msg.header.stamp), settings, status)
         tile = frame_tile(self.tiles, match, settings, status) if match is not None else None
-        if tile is None:
+        if match is None or tile is None:
             return None
         max_hz = settings["overlay_max_hz"]
         overlay_due = max_hz == 0 or time.monotonic() - self._last_overlay >= 1.0 / max_hz
@@ -300,10 +301,10 @@ class ValidatorNode(Node):
             if image is not None:
                 publisher.publish(rgb8_image(msg.header, image))
 
-    def _publish_correction(self, msg: Image, outcome: FrameOutcome) -> None:
+    def _publish_correction(self, msg: Image, pose: GeoPose, correction: Correction) -> None:
         """``correction: self``: the tracked pose on ``~/corrected_fix`` once the tracker has learnt an offset."""
-        if outcome.tracker.initialised:  # before, the tracked pose is the fix itself
-            self.pub_corrected_fix.publish(corrected_fix(msg.header.stamp, outcome.pose, outcome.tracker.covariance))
+        if correction.tracker.initialised:  # before, the tracked pose is the fix itself
+            self.pub_corrected_fix.publish(corrected_fix(msg.header.stamp, pose, correction.tracker.covariance))
 
     def _inputs_status(self, settings: Settings, frame_id: str) -> StatusBuilder:
         return inputs_status(

@@ -37,6 +37,14 @@ METRIC_KEYS = ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m
 
 
 @dataclass(frozen=True)
+class Correction:
+    """``correction: self``: this frame's search, and the tracker that moved the pose on with it."""
+
+    search: LocalizationResult
+    tracker: OffsetTracker
+
+
+@dataclass(frozen=True)
 class FrameOutcome:
     """What one validated frame gives the node to publish."""
 
@@ -51,9 +59,8 @@ class FrameOutcome:
     camera_overlay: np.ndarray | None
     #: The map roads the frame's errors are on.
     attribution: Attribution
-    #: With ``correction: self``: this frame's search (``pose`` is then the tracked pose, not the fix).
-    correction: LocalizationResult | None = None
-    tracker: OffsetTracker | None = None
+    #: With ``correction: self`` (``pose`` is then the tracked pose, not the fix).
+    correction: Correction | None = None
 
     def alarm_places(self) -> dict[str, str]:
         """Per alarm metric, where most of its error is ("on Wilhelminenstraße (way 4312, 21 m²)"): IoS is hurt by
@@ -162,12 +169,12 @@ class FrameProcessor:
         """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` moves it on)."""
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
-        pose, correction, tracker = match.pose, None, None
+        pose, correction = match.pose, None
         assert pose is not None  # only a frame with a matched pose reaches validation
         corrector = self.correction  # read once: a parameter change may replace it meanwhile
         if corrector is not None:
-            pose, correction = corrector.correct(validator, labels, tile, pose, stamp)
-            tracker = corrector.tracker
+            pose, search = corrector.correct(validator, labels, tile, pose, stamp)
+            correction = Correction(search, corrector.tracker)
         start = time.perf_counter()
         result = validator.validate(
             labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb, attribution=True
@@ -186,5 +193,4 @@ class FrameProcessor:
             result.camera_overlay,
             result.attribution,
             correction,
-            tracker,
         )
