@@ -256,6 +256,8 @@ def _validate_frame(
         camera = check_frame(frame, label_path, ground_truth=False, vehicle=False).camera
         labels = read_label_png(label_path, args.label_encoding)
     else:
+        if frame.label_ids is None:
+            raise DatasetError(f"no gtFine labelIds for {frame.name}")
         camera = check_frame(frame, vehicle=False).camera
         labels = read_label_png(frame.label_ids, "labelIds")
     pose = poses.pose(frame)
@@ -283,6 +285,8 @@ def _validate_frame(
     )
     if want_overlays:
         for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
+            if image is None:  # validate draws each overlay it is asked for
+                raise RuntimeError(f"{frame.name}: validated without its {suffix} overlay")
             path = args.overlays / f"{frame.name}_{suffix}.png"
             if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
                 raise ConfigError(f"cannot write overlay {path}")
@@ -304,8 +308,9 @@ def _validate_frame(
         f"{m.occluded_map_cells * m.cell_area:.3f}",
         f"{m.visible_area_m2:.3f}",
         m.note,
-    ] + (_correction_row(frame, poses) if args.correct else [])
-    return row, _road_rows(frame.name, result.attribution) if args.attribution else []
+    ] + (_correction_row(frame, poses) if isinstance(poses, CorrectedPoses) else [])  # with --correct
+    roads = result.attribution  # there when --attribution asked for it (and with --overlays, which names roads)
+    return row, _road_rows(frame.name, roads) if args.attribution and roads is not None else []
 
 
 def _road_rows(name: str, attribution: Attribution) -> list[list[str]]:

@@ -217,7 +217,7 @@ def synthesize(
                 outside_temperature=round(float(frame_rng.uniform(5.0, 25.0)), 1),
             ),
         )
-        errors = (
+        injected: list[dict[str, object]] = (
             []
             if error is None
             else [
@@ -245,7 +245,7 @@ def synthesize(
                 parked_cars=len(cars),
                 prediction=pred_rel.as_posix(),
                 scheduled_error=str(spec),
-                errors=errors,
+                errors=injected,
             )
         )
         if progress is not None:

@@ -48,8 +48,8 @@ def visible_area(
     pixels covers.
     """
     xmin, ymin, xmax, ymax = polygon.bounds
-    gx, gy = np.meshgrid(np.arange(xmin + step_m / 2, xmax, step_m), np.arange(ymin + step_m / 2, ymax, step_m))
-    gx, gy = gx.ravel(), gy.ravel()
+    grid_x, grid_y = np.meshgrid(np.arange(xmin + step_m / 2, xmax, step_m), np.arange(ymin + step_m / 2, ymax, step_m))
+    gx, gy = grid_x.ravel(), grid_y.ravel()
     keep = shapely.contains_xy(polygon, gx, gy)
     gx, gy = gx[keep], gy[keep]
     u, v, valid = camera.project(np.column_stack([gx, gy, np.zeros_like(gx)]))

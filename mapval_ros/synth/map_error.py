@@ -101,7 +101,7 @@ def write_map_without(source: Path, out: Path, way_ids: np.ndarray) -> Path:
     out.unlink(missing_ok=True)
     with osmium.SimpleWriter(str(out)) as writer:
         for obj in osmium.FileProcessor(str(source)):
-            if obj.is_way() and obj.id in drop:
+            if isinstance(obj, osmium.osm.Way) and obj.id in drop:
                 continue
             writer.add(obj)
     return out

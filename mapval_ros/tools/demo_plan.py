@@ -12,10 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, TypedDict, cast
 
 import yaml
 
 from ..errors import MapvalError
+
+if TYPE_CHECKING:
+    from ..bag.messages import Header
 
 #: The topics of a converted bag the node reads, by the node's (remappable) input name.
 BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading": "/gps/heading"}
@@ -99,7 +103,19 @@ def find_sample(root: Path) -> Sample | None:
 #: How the sample bag in bags/ was made (bags/README.md has the same as commands): ``mapval synth``
 #: with these arguments, then ``mapval convert --compress zstd``. Its error schedule makes the demo
 #: raise and clear a false-positive and a false-negative alarm, and with the latter the dice alarm.
-SAMPLE_SYNTH = {"frames": 20, "size": (512, 256), "seed": 5, "errors": "none*2,fp:16x4*4,none*5,fn:16x3.5*4,none*5"}
+class _SynthArgs(TypedDict):
+    frames: int
+    size: tuple[int, int]
+    seed: int
+    errors: str
+
+
+SAMPLE_SYNTH: _SynthArgs = {
+    "frames": 20,
+    "size": (512, 256),
+    "seed": 5,
+    "errors": "none*2,fp:16x4*4,none*5,fn:16x3.5*4,none*5",
+}
 
 
 def generate_sample(work: Path) -> Sample:
@@ -118,6 +134,17 @@ def generate_sample(work: Path) -> Sample:
     return Sample(bag, dataset / "town.osm", _params_of(bag))
 
 
+class Stamp(Protocol):
+    """A ``builtin_interfaces/Time``, as rclpy and rosbags both give it."""
+
+    sec: int
+    nanosec: int
+
+
+class _Stamped(Protocol):
+    header: Header
+
+
 def frame_stamps(bag: Path, topic: str) -> tuple[str, ...]:
     """Header stamps of the messages on ``topic`` in bag order (what the node's diagnostics are stamped with)."""
     from rosbags.rosbag2 import Reader
@@ -129,14 +156,15 @@ def frame_stamps(bag: Path, topic: str) -> tuple[str, ...]:
         with Reader(bag) as reader:
             connections = [c for c in reader.connections if c.topic == topic]
             return tuple(
-                stamp_key(TYPESTORE.deserialize_cdr(data, conn.msgtype).header.stamp)
+                # deserialize_cdr gives an object of the topic's class; a frame topic's messages have a header.
+                stamp_key(cast(_Stamped, TYPESTORE.deserialize_cdr(data, conn.msgtype)).header.stamp)
                 for conn, _, data in reader.messages(connections=connections)
             )
     except (ReaderError, OSError) as exc:
         raise DemoError(f"cannot read {bag}: {exc}") from None
 
 
-def stamp_key(stamp) -> str:
+def stamp_key(stamp: Stamp) -> str:
     return f"{stamp.sec}.{stamp.nanosec:09d}"
 
 
