@@ -204,7 +204,7 @@ def convert_rate(root: Path, small: Path, out: Path, images: str, compress: str,
     for _ in range(REPEATS):
         for name, dataset in (("small", small), ("full", root)):
             seconds, parent, workers, summary = convert_time(dataset, out / name, images, compress, encoding)
-            best[name] = tuple(min(a, b) for a, b in zip(best[name], (seconds, parent + workers, parent)))
+            best[name] = tuple(min(a, b) for a, b in zip(best[name], (seconds, parent + workers, parent), strict=True))
             if name == "small":
                 frames_small = summary.frames
             else:

@@ -451,7 +451,7 @@ def main() -> int:
             if args.soak > 0 and pattern == "drive":
                 rate = max(args.rates)
                 n = int(round(rate * args.soak))
-                frames = list(zip([images[0]] * n, drive_poses(frame, half_width, rate, n)))
+                frames = [(images[0], pose) for pose in drive_poses(frame, half_width, rate, n)]
                 rss: list = []
                 soak = bench.run(validator, rate, args.soak, frames, stamp, sample_rss=rss)
                 stamp += args.soak + 20.0

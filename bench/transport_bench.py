@@ -66,7 +66,7 @@ def receive() -> int:
 
         return count
 
-    for topic, kind in zip(TOPICS, (Image, NavSatFix, Imu)):
+    for topic, kind in zip(TOPICS, (Image, NavSatFix, Imu), strict=True):
         node.create_subscription(kind, topic, counter(topic), _qos())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -99,7 +99,9 @@ def send(rate: float, frames: int) -> int:
 
     rclpy.init()
     node = rclpy.create_node("transport_bench_sender")
-    pubs = [node.create_publisher(kind, topic, _qos()) for topic, kind in zip(TOPICS, (Image, NavSatFix, Imu))]
+    pubs = [
+        node.create_publisher(kind, topic, _qos()) for topic, kind in zip(TOPICS, (Image, NavSatFix, Imu), strict=True)
+    ]
     deadline = time.monotonic() + 30.0
     while not all(p.get_subscription_count() > 0 for p in pubs):
         if time.monotonic() > deadline:
@@ -178,11 +180,13 @@ def main() -> int:
     if args.role == "send":
         return send(args.rates[0], args.frames[0])
     frames = args.frames or [24 if rate <= 5 else 96 for rate in args.rates]
+    if len(frames) != len(args.rates):
+        parser.error(f"--frames gives {len(frames)} counts for {len(args.rates)} rates")
     with tempfile.TemporaryDirectory(prefix="transport_bench_") as tmp:
         work = Path(tmp)
         (work / "fastdds_defaults.xml").write_text(FASTDDS_DEFAULTS)
         print(json.dumps({"load": os.getloadavg()}), flush=True)
-        for rate, n in zip(args.rates, frames):
+        for rate, n in zip(args.rates, frames, strict=True):
             for sender in ("default", "shipped"):
                 for receiver in ("default", "shipped"):
                     print(json.dumps(one_run(sender, receiver, rate, n, work)), flush=True)

@@ -82,7 +82,7 @@ def run_alternating(
         for _ in configs
     ]
     for pose in poses:
-        for config, table in zip(configs, steps):
+        for config, table in zip(configs, steps, strict=True):
             cpu = time.thread_time()
             start = time.perf_counter()
             result = validator.validate(labels, tile, pose, **config)

@@ -128,7 +128,7 @@ def writer_ms(folder: Path, kind: str) -> float:
             schema = writer.register_schema(msgs.IMAGE, "ros2msg", msgs.type_description(msgs.IMAGE)[0].encode())
             channels = [writer.register_channel(f"/t{k}", "cdr", schema) for k in range(len(payloads))]
             for frame in range(WRITER_FRAMES):
-                for channel, data in zip(channels, payloads):
+                for channel, data in zip(channels, payloads, strict=True):
                     writer.add_message(channel, frame, data, frame)
             writer.finish()
             out.close()
@@ -139,7 +139,7 @@ def writer_ms(folder: Path, kind: str) -> float:
                 writer.add_topic(f"/t{k}", msgs.IMAGE, [msgs.SENSOR_QOS], *description) for k in range(len(payloads))
             ]
             for frame in range(WRITER_FRAMES):
-                for channel, data, crc in zip(channels, payloads, crcs):
+                for channel, data, crc in zip(channels, payloads, crcs, strict=True):
                     writer.write(channel, frame, data, crc if kind == "ours, CRCs given" else None)
             writer.close()
         after = resource.getrusage(resource.RUSAGE_SELF)

@@ -56,7 +56,7 @@ def local_roads(
     """Ways of ``width`` m through ``points`` given in metres (east, north) of (lat, lon); node ids count from 1."""
     east, north = np.array(points, dtype=float).T
     lats, lons = LocalFrame(lat, lon).to_geodetic(east, north)
-    nodes = {i + 1: (float(a), float(b)) for i, (a, b) in enumerate(zip(lats, lons))}
+    nodes = {i + 1: (float(a), float(b)) for i, (a, b) in enumerate(zip(lats, lons, strict=True))}
     tags = {"highway": highway, "width": str(width)}
     return write_osm(path, nodes, [(k + 1, list(nds), tags) for k, nds in enumerate(ways)])
 

@@ -83,8 +83,8 @@ def test_ground_distance_agrees_with_the_local_frame():
     from mapval_ros.geo import ground_distance_m
 
     rng = np.random.default_rng(4)
-    for lat0, lon0 in zip(rng.uniform(-70, 70, 30), rng.uniform(-179, 179, 30)):
+    for lat0, lon0 in zip(rng.uniform(-70, 70, 30), rng.uniform(-179, 179, 30), strict=True):
         frame = LocalFrame(lat0, lon0)
-        for distance, angle in zip((5.0, 400.0, 3000.0), rng.uniform(0, 2 * math.pi, 3)):
+        for distance, angle in zip((5.0, 400.0, 3000.0), rng.uniform(0, 2 * math.pi, 3), strict=True):
             lat, lon = frame.to_geodetic(distance * math.cos(angle), distance * math.sin(angle))
             assert ground_distance_m(lat0, lon0, float(lat), float(lon)) == pytest.approx(distance, rel=1e-6)

@@ -72,7 +72,7 @@ def encode_frame_to_slot(
         return [(key, part_bytes(part)) for key, part in messages]
     placed: list[Placed] = []
     cursor = offset
-    for (key, part), size in zip(messages, sizes):
+    for (key, part), size in zip(messages, sizes, strict=True):
         if key in phases:
             cursor += (phases[key] - cursor) % DirectFile.BLOCK_BYTES
         where = _SHARED[cursor : cursor + size]

@@ -92,7 +92,14 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
             box = source.piece_boxes
             con.executemany(
                 "INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
-                zip(ids.tolist(), box[:, 0].tolist(), box[:, 2].tolist(), box[:, 1].tolist(), box[:, 3].tolist()),
+                zip(
+                    ids.tolist(),
+                    box[:, 0].tolist(),
+                    box[:, 2].tolist(),
+                    box[:, 1].tolist(),
+                    box[:, 3].tolist(),
+                    strict=True,
+                ),
             )
             aids = np.arange(1, roads.n_areas + 1)
             con.executemany(
@@ -103,12 +110,20 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
                     roads.area_highway.tolist(),
                     roads.area_wkb.tolist(),
                     roads.area_name.tolist(),
+                    strict=True,
                 ),
             )
             abox = source.area_boxes
             con.executemany(
                 "INSERT INTO areas_rtree VALUES (?, ?, ?, ?, ?)",
-                zip(aids.tolist(), abox[:, 0].tolist(), abox[:, 2].tolist(), abox[:, 1].tolist(), abox[:, 3].tolist()),
+                zip(
+                    aids.tolist(),
+                    abox[:, 0].tolist(),
+                    abox[:, 2].tolist(),
+                    abox[:, 1].tolist(),
+                    abox[:, 3].tolist(),
+                    strict=True,
+                ),
             )
     except sqlite3.Error as exc:
         con.close()

@@ -141,7 +141,7 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         return [(g.lon, g.lat) for g in gps]
 
     located = list(lanelet_map.pointLayer)
-    position = dict(zip((p.id for p in located), lonlat_of(located)))
+    position = dict(zip((p.id for p in located), lonlat_of(located), strict=True))
     code = {s: i for i, s in enumerate(config.lanelet_subtypes)}
     counts = ReadCounts(reader_errors=max(len(problems) - 1, 0))
     way_id, highway, rings, centrelines, names = [], [], [], [], []

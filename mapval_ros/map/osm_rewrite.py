@@ -171,7 +171,7 @@ class _Objects:
 
 def _mapping(old: np.ndarray, new: np.ndarray) -> dict[int, int]:
     changed = old != new
-    mapping: dict[int, int] = dict(zip(old[changed].tolist(), new[changed].tolist()))
+    mapping: dict[int, int] = dict(zip(old[changed].tolist(), new[changed].tolist(), strict=True))
     return mapping
 
 

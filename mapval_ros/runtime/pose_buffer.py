@@ -155,7 +155,12 @@ class _Series:
                 v0, v1 = self.values[before], self.values[after]
                 w = (stamp - t0) / (t1 - t0)
                 step = (lambda a, b: _wrap(b - a)) if self.angular else (lambda a, b: b - a)
-                return tuple(a + w * step(a, b) for a, b in zip(v0, v1)), min(stamp - t0, t1 - stamp), True, (t0, t1)
+                return (
+                    tuple(a + w * step(a, b) for a, b in zip(v0, v1, strict=True)),
+                    min(stamp - t0, t1 - stamp),
+                    True,
+                    (t0, t1),
+                )
         gaps = [(stamp - self.stamps[before], "before", before)] if before is not None else []
         if after is not None:
             gaps.append((self.stamps[after] - stamp, "after", after))

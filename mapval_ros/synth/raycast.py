@@ -163,7 +163,7 @@ def _car_pixels(camera: CameraModel, pose: Pose2D, car: ParkedCar) -> tuple[int,
     vx, vy = pose.to_vehicle(corners[:, 0], corners[:, 1])
     if (vx - camera.x).max() <= 0.3:
         return None
-    pts = np.array([[x, y, z] for x, y in zip(vx, vy) for z in (0.0, car.height)])
+    pts = np.array([[x, y, z] for x, y in zip(vx, vy, strict=True) for z in (0.0, car.height)])
     c = (pts - camera.position) @ camera.rotation
     if (c[:, 0] <= 0.05).any():
         # Partly behind the camera (very close): test every pixel.

@@ -11,6 +11,7 @@ so different seeds give different but always well-formed towns.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,7 +57,7 @@ class _Builder:
 def _densify(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
     """Insert nodes every ~_NODE_SPACING metres along a polyline (keeping its vertices)."""
     out = [points[0]]
-    for (x0, y0), (x1, y1) in zip(points[:-1], points[1:]):
+    for (x0, y0), (x1, y1) in itertools.pairwise(points):
         n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / _NODE_SPACING))
         out.extend((x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(1, n + 1))
     return out
@@ -177,7 +178,7 @@ def town_osm(seed: int = 0, lat: float = TOWN_LAT, lon: float = TOWN_LON) -> str
         f'  <bounds minlat="{lats.min():.7f}" minlon="{lons.min():.7f}" '
         f'maxlat="{lats.max():.7f}" maxlon="{lons.max():.7f}"/>',
     ]
-    for i, (la, lo) in enumerate(zip(lats, lons), start=1):
+    for i, (la, lo) in enumerate(zip(lats, lons, strict=True), start=1):
         lines.append(f'  <node id="{i}" version="1" lat="{la:.7f}" lon="{lo:.7f}"/>')
     for w, (refs, tags) in enumerate(ways, start=1):
         lines.append(f'  <way id="{w}" version="1">')

@@ -380,7 +380,9 @@ def test_large_images_go_from_the_slots_to_the_file_uncopied(tmp_path: Path, mon
     )
     assert summary.frames == frames
     bag = read_bag(tmp_path / "bags" / "testcity")
-    for name, (_, gt), (_, image) in zip(names, bag["/segmentation/ground_truth"], bag["/camera/image_raw"]):
+    for name, (_, gt), (_, image) in zip(
+        names, bag["/segmentation/ground_truth"], bag["/camera/image_raw"], strict=True
+    ):
         files = frame_files(tmp_path / "cs", "train", "testcity", name)
         assert bytes(gt.data) == cv2.imread(str(files["gtFine"]), cv2.IMREAD_UNCHANGED).tobytes()
         assert bytes(image.data) == cv2.imread(str(files["leftImg8bit"]), cv2.IMREAD_COLOR_RGB).tobytes()

@@ -89,7 +89,7 @@ def corrupted(tmp_path_factory):
     root = tmp_path_factory.mktemp("corrupted")
     synthesize(root, frames=len(CORRUPTIONS) + 1, seed=4, size=(1024, 512))
     names = [f.name for f in CityscapesDataset(root).frames("val")]
-    clean, targets = names[0], dict(zip(CORRUPTIONS, names[1:]))
+    clean, targets = names[0], dict(zip(CORRUPTIONS, names[1:], strict=True))
     for kind, name in targets.items():
         CORRUPTIONS[kind][0](_files(root, name))
     return root, clean, targets

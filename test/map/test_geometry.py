@@ -69,7 +69,7 @@ def test_roundabout_is_a_ring_without_spikes(tmp_path):
     frame = LocalFrame(LAT0, LON)
     angle = np.linspace(0.0, 2 * np.pi, 17)[:-1]
     lat, lon = frame.to_geodetic(20.0 * np.cos(angle), 20.0 * np.sin(angle))
-    nodes = {i + 1: (float(a), float(o)) for i, (a, o) in enumerate(zip(lat, lon))}
+    nodes = {i + 1: (float(a), float(o)) for i, (a, o) in enumerate(zip(lat, lon, strict=True))}
     far_lat, far_lon = frame.to_geodetic(0.0, 80.0)
     nodes[99] = (float(far_lat), float(far_lon))
     ways = [

@@ -37,7 +37,12 @@ def test_index_tile_equals_file_tile(berlin):
     min_lon, min_lat, max_lon, max_lat = source.bbox
     rng = np.random.default_rng(3)
     centres = list(
-        zip(rng.uniform(min_lat, max_lat, 12), rng.uniform(min_lon, max_lon, 12), rng.uniform(30.0, 800.0, 12))
+        zip(
+            rng.uniform(min_lat, max_lat, 12),
+            rng.uniform(min_lon, max_lon, 12),
+            rng.uniform(30.0, 800.0, 12),
+            strict=True,
+        )
     )
     # One tile on the extract's area:highway polygon, so areas are compared too.
     area_lon, area_lat = shapely.from_wkb(source.roads.area_wkb[0]).representative_point().coords[0]
@@ -105,8 +110,8 @@ def test_index_tiles_from_several_threads(berlin):
     source, path = berlin
     min_lon, min_lat, max_lon, max_lat = source.bbox
     rng = np.random.default_rng(11)
-    centres = list(zip(rng.uniform(min_lat, max_lat, 16), rng.uniform(min_lon, max_lon, 16)))
+    centres = list(zip(rng.uniform(min_lat, max_lat, 16), rng.uniform(min_lon, max_lon, 16), strict=True))
     with open_map(path) as index, ThreadPoolExecutor(4) as pool:
         tiles = list(pool.map(lambda c: index.tile(c[0], c[1], 300.0), centres))
-    for (lat, lon), tile in zip(centres, tiles):
+    for (lat, lon), tile in zip(centres, tiles, strict=True):
         assert_same_tile(source.tile(lat, lon, 300.0), tile)

@@ -82,7 +82,7 @@ def test_example_lanelets_are_the_polygons_between_their_bounds_at_the_nodes_lat
     exact = nearest < 1e-9
     # make_valid adds the crossing point of the one self-intersecting lanelet's bounds; every other vertex is a node.
     assert (~exact).sum() <= 2 and source.stats.lanelet_polygons_repaired == 1
-    for way_id, surface in zip(roads.way_id, surfaces):
+    for way_id, surface in zip(roads.way_id, surfaces, strict=True):
         expected = shapely.make_valid(reference[int(way_id)].polygon)
         assert _utm_area_m2(shapely.symmetric_difference(surface, expected)) < 1e-4, way_id
     # Each lanelet's centreline (Lanelet2's) runs inside its surface, and its width is the mean between the bounds.
@@ -127,7 +127,7 @@ def test_road_index_of_a_lanelet2_map_serves_the_same_tiles(lanelet2_map: Path, 
         for lat, lon in ((49.0052, 8.4158), (49.0083, 8.4585), (49.0065, 8.4358)):
             a, b = source.tile(lat, lon, 300.0), index.tile(lat, lon, 300.0)
             assert np.array_equal(a.way_ids, b.way_ids) and list(a.highway) == list(b.highway)
-            assert all(shapely.equals_exact(p, q, 0.0) for p, q in zip(a.polygons, b.polygons))
+            assert all(shapely.equals_exact(p, q, 0.0) for p, q in zip(a.polygons, b.polygons, strict=True))
             assert np.array_equal(a.segments.start, b.segments.start)
             assert np.array_equal(a.segments.width, b.segments.width)
     with pytest.raises(MapError, match="built from a Lanelet2 map, not an OpenStreetMap file"):
@@ -165,12 +165,12 @@ def test_hand_made_map_road_area_and_widths_are_what_was_drawn(tmp_path: Path, l
     assert stats.road_lanelets == 3 and stats.ways_per_class == {"road": 3}
     assert stats.skipped == {"subtype_bicycle_lane": 1} and stats.lanelet_reader_errors == 0
     assert stats.area_km2 * 1e6 == pytest.approx(TWO_LANE_AREA_M2, rel=1e-4)
-    width = dict(zip(source.roads.way_id.tolist(), source.roads.width))
+    width = dict(zip(source.roads.way_id.tolist(), source.roads.width, strict=True))
     assert width[road.east] == pytest.approx(LANE_WIDTH_M, abs=1e-3)
     assert width[road.west] == pytest.approx(LANE_WIDTH_M, abs=1e-3)
     assert width[road.crossing] == pytest.approx(CROSSING_WIDTH_M, abs=1e-3)
     tile = source.tile(*ORIGIN, 500.0)
-    polygon = dict(zip(tile.way_ids.tolist(), tile.polygons))
+    polygon = dict(zip(tile.way_ids.tolist(), tile.polygons, strict=True))
     assert shapely.symmetric_difference(polygon[road.east], rectangle(0, 0, ROAD_LENGTH_M, LANE_WIDTH_M)).area < 1e-3
     assert shapely.symmetric_difference(polygon[road.west], rectangle(0, -LANE_WIDTH_M, ROAD_LENGTH_M, 0)).area < 1e-3
     assert tile.road_area().area == pytest.approx(TWO_LANE_AREA_M2, rel=1e-6)

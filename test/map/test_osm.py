@@ -127,11 +127,11 @@ def test_tiles_from_several_threads_equal_serial_tiles(osm_dir):
     source = open_map(osm_dir / "berlin-miraustr.osm.pbf")
     min_lon, min_lat, max_lon, max_lat = source.bbox
     rng = np.random.default_rng(7)
-    centres = list(zip(rng.uniform(min_lat, max_lat, 16), rng.uniform(min_lon, max_lon, 16)))
+    centres = list(zip(rng.uniform(min_lat, max_lat, 16), rng.uniform(min_lon, max_lon, 16), strict=True))
     serial = [source.tile(lat, lon, 250.0) for lat, lon in centres]
     with ThreadPoolExecutor(4) as pool:
         parallel = list(pool.map(lambda c: source.tile(c[0], c[1], 250.0), centres))
-    for a, b in zip(serial, parallel):
+    for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a.way_ids, b.way_ids)
         assert all(shapely.equals_exact(a.polygons, b.polygons, 0.0))
 

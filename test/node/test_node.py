@@ -75,7 +75,7 @@ def validated(probe: Probe, labels: np.ndarray, pose: GeoPose):
 
 def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
     validator = FrameValidator(town.camera, (512, 256))
-    for labels, pose in zip(town.labels, town.poses):
+    for labels, pose in zip(town.labels, town.poses, strict=True):
         stamp, array = validated(probe, labels, pose)
         status = status_of(array, VALIDATION)
         got = values(status)

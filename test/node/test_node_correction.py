@@ -45,7 +45,7 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         probe.send_until_validated(next_stamp, town.labels[0], _biased(town.poses[0]))
         last = None
         for _ in range(2):
-            for labels, pose in zip(town.labels, town.poses):
+            for labels, pose in zip(town.labels, town.poses, strict=True):
                 stamp = next_stamp()
                 last = (stamp, values(status_of(probe.send_frame(stamp, labels, _biased(pose)), VALIDATION)), pose)
         stamp, got, true = last

@@ -42,7 +42,7 @@ def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
         assert len(distinct) >= 4, distinct
         assert loads == sorted(loads) and loads[-1] >= len(distinct)
         # every tile was used only where it covers the view: its centre within 120 - 44 m of the vehicle
-        for centre, pose in zip(centres, route[1:]):
+        for centre, pose in zip(centres, route[1:], strict=True):
             lat, lon = (float(v) for v in centre.split(","))
             x, y = LocalFrame(lat, lon).to_local(pose.lat, pose.lon)
             assert math.hypot(float(x), float(y)) <= 120.0 - math.hypot(40.0, 18.0) + 1e-6

@@ -166,7 +166,7 @@ def case_of(i: int) -> str:
 def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: ReplayData, tmp_path: Path) -> None:
     order = jump_order(data.frames)
     where = [(f.msgs["fix"].latitude, f.msgs["fix"].longitude) for f in order]
-    jumps = [ground_distance_m(*a, *b) for a, b in zip(where, where[1:] + where[:1])]
+    jumps = [ground_distance_m(*a, *b) for a, b in zip(where, where[1:] + where[:1], strict=True)]
     assert min(jumps) > 100.0 and sorted(jumps)[len(jumps) // 2] > 200.0, jumps
     # frame_queue 10: on this shared machine a stall of a few frames must not drop one (the bench measures
     # drops at the defaults); what this test checks is that every frame gets its own pose or none.

@@ -39,7 +39,7 @@ def probe(lanes: TownFrames, tmp_path_factory):
 
 def test_ground_truth_frames_score_near_1_and_as_the_frame_validator_does(probe: Probe, lanes: TownFrames) -> None:
     validator = FrameValidator(lanes.camera, (1024, 512))
-    for labels, pose in zip(lanes.labels, lanes.poses):
+    for labels, pose in zip(lanes.labels, lanes.poses, strict=True):
         _, array = probe.send_until_validated(next_stamp, labels, pose)
         got = values(status_of(array, VALIDATION))
         assert float(got["dice"]) >= 0.97 and float(got["ios"]) >= 0.97 and float(got["iom"]) >= 0.97, got

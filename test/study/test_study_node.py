@@ -39,7 +39,7 @@ def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(
         names = [f"alarms.{k}" for k in alarms]
         future = client.get_parameters(names)
         probe.wait(future.done, 10, "the node's alarm parameters")
-        loaded = {n: v.double_value for n, v in zip(names, future.result().values)}
+        loaded = {n: v.double_value for n, v in zip(names, future.result().values, strict=True)}
         assert loaded == {f"alarms.{k}": float(v) for k, v in alarms.items()}
 
         _, array = probe.send_until_validated(_stamp, labels, pose)

@@ -29,7 +29,7 @@ def test_the_world_differs_from_the_map_by_the_drawn_shifts_and_widths(osm_dir: 
     again, _ = world_tile(source, error, np.random.default_rng(3))
     plain, _ = world_tile(source, MapError(), np.random.default_rng(3))
     assert len(unmapped) == 0 and len(world) == len(plain)
-    assert all(a.equals(b) for a, b in zip(world.polygons, again.polygons))  # seeded
+    assert all(a.equals(b) for a, b in zip(world.polygons, again.polygons, strict=True))  # seeded
     ratio = world.segments.width / plain.segments.width
     assert ratio.min() >= 0.75 - 1e-9 and ratio.max() <= 1.3 + 1e-9 and ratio.std() > 0.1
     # Per way one lateral shift: the centreline midpoints move across the road, σ about 0.8 m.
@@ -74,7 +74,7 @@ def test_unmapped_service_roads_are_in_the_world_not_in_the_written_map(tmp_path
     assert unmapped and unmapped <= source_ways and not unmapped & map_ways
     assert map_ways == source_ways - unmapped
     roads = open_map(osm_dir / EXTRACT).roads
-    service = {int(w) for w, h in zip(roads.way_id, roads.highway) if roads.classes[h] == "service"}
+    service = {int(w) for w, h in zip(roads.way_id, roads.highway, strict=True) if roads.classes[h] == "service"}
     assert unmapped <= service and 0.25 < len(unmapped) / len(service) < 0.75
 
 

@@ -45,8 +45,8 @@ def three_streets(tmp_path_factory: pytest.TempPathFactory) -> MapTile:
     Rheinstraße (4 m, y 41..45) 1 m beyond the far edge of the view of a vehicle at (0, 0) heading north."""
     frame = LocalFrame(LAT, LON)
     points = [(0.0, -300.0), (0.0, 300.0), (10.0, -300.0), (10.0, 300.0), (-300.0, 43.0), (300.0, 43.0)]
-    lats, lons = frame.to_geodetic(*zip(*points))
-    nodes = {i + 1: (float(a), float(b)) for i, (a, b) in enumerate(zip(lats, lons))}
+    lats, lons = frame.to_geodetic(*zip(*points, strict=True))
+    nodes = {i + 1: (float(a), float(b)) for i, (a, b) in enumerate(zip(lats, lons, strict=True))}
     path = write_osm(
         tmp_path_factory.mktemp("osm") / "streets.osm",
         nodes,
