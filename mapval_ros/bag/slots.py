@@ -17,6 +17,7 @@ the writer checks the alignment itself.
 
 from __future__ import annotations
 
+import ctypes
 import signal
 from dataclasses import dataclass
 
@@ -39,7 +40,7 @@ _SMALL_MESSAGES_BYTES = 4096
 Placed = tuple[str, int, int, "int | None"]
 
 
-def init_worker(shared) -> None:
+def init_worker(shared: ctypes.Array[ctypes.c_ubyte]) -> None:
     """Workers leave Ctrl-C to the parent, which stops them and removes the partial bag.
 
     OpenCV runs single-threaded in a worker: the workers already use every

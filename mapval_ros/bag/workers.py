@@ -30,6 +30,8 @@ import signal
 from collections import deque
 from collections.abc import Callable
 from multiprocessing import resource_tracker
+from multiprocessing.connection import Connection
+from multiprocessing.context import ForkServerContext
 from typing import Any
 
 from ..errors import MapvalError
@@ -39,7 +41,7 @@ class WorkerError(MapvalError):
     """A worker process died or could not start."""
 
 
-def _serve(conn, initializer: Callable[..., None], initargs: tuple) -> None:
+def _serve(conn: Connection, initializer: Callable[..., None], initargs: tuple) -> None:
     """A worker's loop: run each (function, args) received and send back (ok, result or exception)."""
     initializer(*initargs)
     while True:
@@ -63,7 +65,9 @@ def _serve(conn, initializer: Callable[..., None], initargs: tuple) -> None:
 class OrderedWorkers:
     """``count`` processes of ``context``; :meth:`submit` deals jobs out, :meth:`result` returns them in order."""
 
-    def __init__(self, context, count: int, initializer: Callable[..., None], initargs: tuple = ()) -> None:
+    def __init__(
+        self, context: ForkServerContext, count: int, initializer: Callable[..., None], initargs: tuple = ()
+    ) -> None:
         self._processes = []
         self._conns = []
         self._pending: deque[int] = deque()

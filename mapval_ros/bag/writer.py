@@ -36,6 +36,7 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
+    McapRecord,
     MessageIndex,
     Metadata,
     MetadataIndex,
@@ -310,7 +311,7 @@ class BagWriter:
         self._crc = crc32(data, self._crc)
         self._file.write(data)
 
-    def _emit_record(self, record) -> None:
+    def _emit_record(self, record: McapRecord) -> None:
         builder = RecordBuilder()
         record.write(builder)
         self._emit(builder.end())

@@ -10,7 +10,7 @@ from pathlib import Path
 import cv2
 
 from ..errors import ConfigError, MapError
-from ..map import FileRoadSource, IndexRoadSource, RoadConfig, open_map, write_index
+from ..map import FileRoadSource, IndexRoadSource, RoadConfig, RoadSource, open_map, write_index
 from ..map.render import render_tile
 from .map_format import add_map_format_option
 
@@ -64,7 +64,7 @@ def _config_arg(parser: argparse.ArgumentParser) -> None:
     add_map_format_option(parser)
 
 
-def _open(args: argparse.Namespace):
+def _open(args: argparse.Namespace) -> RoadSource:
     config = RoadConfig.load(args.config) if args.config is not None else None
     return open_map(args.file, config, args.map_format)
 

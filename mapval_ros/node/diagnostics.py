@@ -7,6 +7,7 @@ without it, so :func:`to_level` is the one place a level becomes a message value
 
 from __future__ import annotations
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from ..runtime.alarms import Level
@@ -35,7 +36,7 @@ def to_msg(status: StatusBuilder) -> DiagnosticStatus:
     )
 
 
-def make_array(stamp, statuses: list[StatusBuilder]) -> DiagnosticArray:
+def make_array(stamp: Time, statuses: list[StatusBuilder]) -> DiagnosticArray:
     """A ``DiagnosticArray`` of the statuses with header stamp ``stamp`` (a builtin_interfaces Time)."""
     array = DiagnosticArray()
     array.header.stamp = stamp

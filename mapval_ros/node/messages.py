@@ -12,7 +12,9 @@ import math
 
 import cv2
 import numpy as np
+from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CompressedImage, Image, Imu, NavSatFix, NavSatStatus
+from std_msgs.msg import Header
 
 from ..errors import MapvalError
 from ..geo import GeoPose, quaternion_to_yaw
@@ -25,7 +27,7 @@ _ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "colo
 _FIX_STATUS = {NavSatStatus.STATUS_NO_FIX: "NO_FIX"}
 
 
-def stamp_seconds(stamp) -> float:
+def stamp_seconds(stamp: Time) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
@@ -76,7 +78,7 @@ def camera_rgb(image: Image | CompressedImage, width: int, height: int) -> np.nd
     return np.ascontiguousarray(rgb)
 
 
-def rgb8_image(header, image: np.ndarray) -> Image:
+def rgb8_image(header: Header, image: np.ndarray) -> Image:
     """An H×W×3 uint8 RGB array as an ``rgb8`` Image with ``header``."""
     out = Image()
     out.header = header
@@ -90,7 +92,7 @@ def rgb8_image(header, image: np.ndarray) -> Image:
     return out
 
 
-def corrected_fix(stamp, pose: GeoPose, covariance: np.ndarray) -> NavSatFix:
+def corrected_fix(stamp: Time, pose: GeoPose, covariance: np.ndarray) -> NavSatFix:
     """The tracked pose as a fix of the vehicle origin (``base_link``), its east/north covariance in m²."""
     fix = NavSatFix()
     fix.header.stamp = stamp

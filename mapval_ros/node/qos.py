@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import QoSMessageLostInfo, QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 
 from ..runtime.inputs import InputMonitor
@@ -31,7 +31,7 @@ def input_events(
 ) -> SubscriptionEventCallbacks:
     """Say so when a publisher cannot connect (e.g. best-effort against our reliable) or messages are lost."""
 
-    def incompatible(info) -> None:
+    def incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
         policy = qos_policy_name_from_kind(info.last_policy_kind)
         reason = f"a publisher's QoS is incompatible ({policy}); this subscription is {reliability}" + (
             "; set qos.reliability:=best_effort to accept best-effort publishers" if policy == "RELIABILITY" else ""
@@ -39,7 +39,7 @@ def input_events(
         inputs.reject(key, reason)
         warn(f"{inputs.inputs[key].topic}: {reason}")
 
-    def lost(info) -> None:
+    def lost(info: QoSMessageLostInfo) -> None:
         inputs.lost(key, info.total_count_change)
 
     return SubscriptionEventCallbacks(incompatible_qos=incompatible, message_lost=lost)

@@ -19,12 +19,17 @@ whatever order a user's processes end in.
 from __future__ import annotations
 
 import faulthandler
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.node import Node
 
 #: Seconds a teardown may take before the process is ended (a healthy one takes milliseconds).
 TEARDOWN_TIMEOUT_S = 10.0
 
 
-def spin(node) -> None:
+def spin(node: Node) -> None:
     """Spin ``node`` on a single-threaded executor until Ctrl-C or a shutdown, then leave ROS (:func:`shut_down`)."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -38,7 +43,7 @@ def spin(node) -> None:
         shut_down(node)
 
 
-def shut_down(*nodes, context=None, timeout: float = TEARDOWN_TIMEOUT_S) -> None:
+def shut_down(*nodes: Node | None, context: Context | None = None, timeout: float = TEARDOWN_TIMEOUT_S) -> None:
     """Destroy ``nodes`` and shut down their rclpy ``context`` (default: the global one), or end the process.
 
     A node that is None (its creation failed or never came) is skipped.

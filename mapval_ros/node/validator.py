@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -317,7 +318,7 @@ class ValidatorNode(Node):
             settings["map_file"],
         )
 
-    def _publish(self, stamp, validation: StatusBuilder) -> None:
+    def _publish(self, stamp: Time, validation: StatusBuilder) -> None:
         inputs = self._inputs_status(self.settings, validation.hardware_id)
         with self._publish_lock:
             self.pub_diagnostics.publish(make_array(stamp, [validation, inputs]))

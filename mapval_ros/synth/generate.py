@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -132,7 +133,7 @@ def synthesize(
     size: tuple[int, int] = (2048, 1024),
     calibration: dict | None = None,
     errors: str | list[ErrorSpec] = DEFAULT_ERRORS,
-    progress=None,
+    progress: Callable[[], None] | None = None,
     map_format: str = "auto",
     map_error: MapError = MapError(),  # noqa: B008 - frozen, so a shared default is safe
 ) -> list[SynthFrame]:

@@ -91,7 +91,7 @@ class GroundRaster:
         shift = 4  # cv2 fixed-point vertices: 1/16 cell
         scale = (1 << shift) / cell_m
 
-        def ring_pixels(ring) -> np.ndarray:
+        def ring_pixels(ring: shapely.LinearRing) -> np.ndarray:
             xy = np.asarray(ring.coords)[:, :2]
             # Cell (row, col) has its centre at (x0 + (col + 0.5) cell, y0 + (row + 0.5) cell).
             px = np.column_stack([(xy[:, 0] - self.x0) * scale, (xy[:, 1] - self.y0) * scale])

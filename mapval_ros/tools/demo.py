@@ -18,6 +18,7 @@ shared-memory segment (:mod:`mapval_ros.node.transport`).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import signal
@@ -25,7 +26,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,11 @@ from ..runtime.settings import NODE_NAME
 from ..runtime.status import VALIDATION_TASK, status_name
 from .demo_plan import BAG_TOPICS, CAMERA_IMAGE_TOPIC, DemoError, DemoPlan, stamp_key
 from .demo_summary import DemoRecord, DemoSummary
+
+if TYPE_CHECKING:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from sensor_msgs.msg import Image
 
 VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
 OVERLAY_TOPICS = {"bev": f"/{NODE_NAME}/overlay", "camera": f"/{NODE_NAME}/overlay_camera"}
@@ -108,14 +114,14 @@ class _OverlayWriter:
         self.plan, self.folder, self.written = plan, folder, 0
         folder.mkdir(parents=True, exist_ok=True)
 
-    def subscribe(self, node) -> None:
+    def subscribe(self, node: Node) -> None:
         from rclpy.qos import QoSProfile
         from sensor_msgs.msg import Image
 
         for kind, topic in OVERLAY_TOPICS.items():
-            node.create_subscription(Image, topic, lambda msg, kind=kind: self.save(kind, msg), QoSProfile(depth=10))
+            node.create_subscription(Image, topic, functools.partial(self.save, kind), QoSProfile(depth=10))
 
-    def save(self, kind: str, msg) -> None:
+    def save(self, kind: str, msg: Image) -> None:
         import cv2
 
         if msg.encoding != "rgb8":
@@ -128,7 +134,7 @@ class _OverlayWriter:
         self.written += 1
 
 
-def _wait_for_node(node, node_proc: subprocess.Popen, plan: DemoPlan, log: Path, timeout: float) -> None:
+def _wait_for_node(node: Node, node_proc: subprocess.Popen, plan: DemoPlan, log: Path, timeout: float) -> None:
     """Spin until the validator reads the segmentation topic and publishes diagnostics and overlays."""
     import rclpy
 
@@ -170,7 +176,7 @@ def replay_command(plan: DemoPlan, discovery_timeout: float) -> list[str]:
 
 
 def _watch(
-    node, record: DemoRecord, node_proc: subprocess.Popen, replay_proc: subprocess.Popen, stream: IO[str]
+    node: Node, record: DemoRecord, node_proc: subprocess.Popen, replay_proc: subprocess.Popen, stream: IO[str]
 ) -> None:
     """The monitor on ``stream`` until the replay is over and every frame is accounted for (or 10 s more)."""
     import rclpy
@@ -181,7 +187,7 @@ def _watch(
     summary = record.summary
     replay_done = [math.inf]
 
-    def on_array(array) -> None:
+    def on_array(array: DiagnosticArray) -> None:
         for status in array.status:
             if status.name == VALIDATION:
                 record.add(stamp_key(array.header.stamp), level_of(status.level), status.message, values_of(status))

@@ -15,10 +15,14 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ..runtime.alarms import Level
 from ..runtime.frame import METRIC_KEYS
+
+if TYPE_CHECKING:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
 
 #: ANSI SGR colours per level: green, yellow, red, grey.
 _COLOURS = {Level.OK: "\033[32m", Level.WARN: "\033[33m", Level.ERROR: "\033[1;31m", Level.STALE: "\033[90m"}
@@ -73,7 +77,7 @@ class DiagnosticsView:
     started: float = field(default_factory=time.monotonic)
     _last_line: dict[str, tuple[Level, str, float]] = field(default_factory=dict)
 
-    def update(self, array) -> list[StatusEntry]:
+    def update(self, array: DiagnosticArray) -> list[StatusEntry]:
         """Take one ``DiagnosticArray``; returns the entries it changed."""
         self.arrays += 1
         now = time.monotonic()
@@ -145,13 +149,13 @@ class DiagnosticsView:
 
 
 def run_monitor(
-    node,
+    node: Node,
     topic: str = "/diagnostics",
     prefix: str = "",
     duration: float = math.inf,
     once: bool = False,
     stream: IO[str] | None = None,
-    on_array: Callable | None = None,
+    on_array: Callable[[DiagnosticArray], None] | None = None,
     stop: Callable[[], bool] | None = None,
 ) -> DiagnosticsView:
     """Subscribe to ``topic`` and show it until ``duration`` s, the first array (``once``), ``stop()`` or Ctrl-C.

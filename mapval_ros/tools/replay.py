@@ -31,6 +31,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..bag.metadata import RecordedQos
 from ..bag.reader import BagReader, Connection
@@ -38,6 +39,10 @@ from ..errors import MapvalError
 from ..node.teardown import shut_down
 from ..node.transport import use_shipped_profile
 from ..progress import Progress
+
+if TYPE_CHECKING:  # rclpy is imported when playing starts (the module doc)
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
 
 #: How often /clock is published while waiting for the next message (ros2 bag play's default is 40 Hz).
 CLOCK_HZ = 40.0
@@ -95,7 +100,7 @@ def message_class(msgtype: str) -> type | None:
     return getattr(module, name, None)
 
 
-def _qos_profile(recorded: RecordedQos, override: str | None):
+def _qos_profile(recorded: RecordedQos, override: str | None) -> QoSProfile:
     """The rclpy QoS profile of a recorded topic."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -199,7 +204,7 @@ def _select(reader: BagReader, options: ReplayOptions) -> list[Connection]:
     return connections
 
 
-def _clock_publisher(node):
+def _clock_publisher(node: Node) -> Callable[[int], None]:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
