@@ -31,7 +31,7 @@ from collections import deque
 from collections.abc import Callable
 from multiprocessing import resource_tracker
 from multiprocessing.connection import Connection
-from multiprocessing.context import ForkServerContext
+from multiprocessing.context import ForkContext, ForkServerContext, SpawnContext
 from typing import Any
 
 from ..errors import MapvalError
@@ -66,7 +66,11 @@ class OrderedWorkers:
     """``count`` processes of ``context``; :meth:`submit` deals jobs out, :meth:`result` returns them in order."""
 
     def __init__(
-        self, context: ForkServerContext, count: int, initializer: Callable[..., None], initargs: tuple = ()
+        self,
+        context: ForkContext | ForkServerContext | SpawnContext,
+        count: int,
+        initializer: Callable[..., None],
+        initargs: tuple = (),
     ) -> None:
         self._processes = []
         self._conns = []
