@@ -7,6 +7,7 @@ the whiskers in the figure are the thresholds in ``thresholds.yaml``.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -14,6 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from ..dataset.atomic_output import AtomicOutput
 from .analysis import Analysis, Curves
@@ -25,16 +28,17 @@ _LABEL = {"dice": "dice", "ios": "IoS", "iom": "IoM"}
 _TYPE_COLOUR = {"all": "black", FP: "tab:orange", FN: "tab:purple", BOTH: "tab:gray"}
 
 
-def save(fig, path: Path) -> Path:
+def save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG to ``path`` atomically and close it."""
     with AtomicOutput(path) as out:
+        assert isinstance(out.file, io.TextIOWrapper)  # open from __enter__ on
         fig.savefig(out.file.buffer, format="png", dpi=DPI)
         out.commit()
     plt.close(fig)
     return path
 
 
-def _mark_thresholds(ax, analysis: Analysis) -> None:
+def _mark_thresholds(ax: Axes, analysis: Analysis) -> None:
     for s, style in ((analysis.error, "--"), (analysis.warn, ":")):
         ax.axvline(s.dice, color="tab:red", linestyle=style, linewidth=1.2, label=f"{s.source} {s.dice:.3f}")
 
@@ -45,8 +49,8 @@ def dice_correction(analysis: Analysis, path: Path) -> Path:
     sb, sa = analysis.dice_change()
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     bins = np.linspace(0.0, 1.0, 41)
-    ax.hist(before[np.isfinite(before)], bins=bins, alpha=0.6, label=f"before: {sb.mean:.2f} ± {sb.std:.2f}")
-    ax.hist(after[np.isfinite(after)], bins=bins, alpha=0.6, label=f"after: {sa.mean:.2f} ± {sa.std:.2f}")
+    ax.hist(before[np.isfinite(before)], bins=bins.tolist(), alpha=0.6, label=f"before: {sb.mean:.2f} ± {sb.std:.2f}")
+    ax.hist(after[np.isfinite(after)], bins=bins.tolist(), alpha=0.6, label=f"after: {sa.mean:.2f} ± {sa.std:.2f}")
     ax.axvline(analysis.cut, color="black", linewidth=1, label=f"kept above {analysis.cut:.3f}")
     ax.set_xlabel("dice, ground truth against the map")
     ax.set_ylabel("frames")
@@ -81,7 +85,8 @@ def metric_boxes(analysis: Analysis, path: Path) -> Path:
     drawn = [s for s in stats if np.isfinite(s["med"])]
     if drawn:
         parts = ax.bxp(drawn, patch_artist=True, flierprops={"markersize": 3})
-        for patch, colour in zip(parts["boxes"], [c for s, c in zip(stats, colours) if np.isfinite(s["med"])]):
+        shown = [c for s, c in zip(stats, colours, strict=True) if np.isfinite(s["med"])]
+        for patch, colour in zip(parts["boxes"], shown, strict=True):  # one box per drawn series
             patch.set_facecolor(colour)
             patch.set_alpha(0.5)
     ax.set_ylabel("metric")
@@ -113,7 +118,7 @@ def relative_count(analysis: Analysis, curves: Curves, path: Path) -> Path:
 def precision_recall(analysis: Analysis, curves: Curves, path: Path) -> Path:
     """Fig. 11: pixel precision and recall of the identified error cells over the reported frames."""
     fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.6), sharey=True)
-    for ax, (title, series) in zip(axes, (("precision", curves.precision), ("recall", curves.recall))):
+    for ax, (title, series) in zip(axes, (("precision", curves.precision), ("recall", curves.recall)), strict=True):
         for name, values in series.items():
             ax.plot(
                 curves.thresholds, values, color=_TYPE_COLOUR[name], label=name, linewidth=2 if name == "all" else 1
