@@ -15,6 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from ..dataset.atomic_output import AtomicOutput
 from .analysis import Analysis, Curves
@@ -26,7 +28,7 @@ _LABEL = {"dice": "dice", "ios": "IoS", "iom": "IoM"}
 _TYPE_COLOUR = {"all": "black", FP: "tab:orange", FN: "tab:purple", BOTH: "tab:gray"}
 
 
-def save(fig, path: Path) -> Path:
+def save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG to ``path`` atomically and close it."""
     with AtomicOutput(path) as out:
         assert isinstance(out.file, io.TextIOWrapper)  # open from __enter__ on
@@ -36,7 +38,7 @@ def save(fig, path: Path) -> Path:
     return path
 
 
-def _mark_thresholds(ax, analysis: Analysis) -> None:
+def _mark_thresholds(ax: Axes, analysis: Analysis) -> None:
     for s, style in ((analysis.error, "--"), (analysis.warn, ":")):
         ax.axvline(s.dice, color="tab:red", linestyle=style, linewidth=1.2, label=f"{s.source} {s.dice:.3f}")
 
@@ -83,7 +85,8 @@ def metric_boxes(analysis: Analysis, path: Path) -> Path:
     drawn = [s for s in stats if np.isfinite(s["med"])]
     if drawn:
         parts = ax.bxp(drawn, patch_artist=True, flierprops={"markersize": 3})
-        for patch, colour in zip(parts["boxes"], [c for s, c in zip(stats, colours) if np.isfinite(s["med"])]):
+        shown = [c for s, c in zip(stats, colours, strict=True) if np.isfinite(s["med"])]
+        for patch, colour in zip(parts["boxes"], shown, strict=True):  # one box per drawn series
             patch.set_facecolor(colour)
             patch.set_alpha(0.5)
     ax.set_ylabel("metric")
@@ -115,7 +118,7 @@ def relative_count(analysis: Analysis, curves: Curves, path: Path) -> Path:
 def precision_recall(analysis: Analysis, curves: Curves, path: Path) -> Path:
     """Fig. 11: pixel precision and recall of the identified error cells over the reported frames."""
     fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.6), sharey=True)
-    for ax, (title, series) in zip(axes, (("precision", curves.precision), ("recall", curves.recall))):
+    for ax, (title, series) in zip(axes, (("precision", curves.precision), ("recall", curves.recall)), strict=True):
         for name, values in series.items():
             ax.plot(
                 curves.thresholds, values, color=_TYPE_COLOUR[name], label=name, linewidth=2 if name == "all" else 1

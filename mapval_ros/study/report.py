@@ -10,6 +10,7 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,7 @@ _INTEGER = {"map", "corrected", "kept"} | {f for f in FIELDS if f.endswith("_cel
 _DIGITS = {"lat": 8, "lon": 8, "heading_deg": 4, "shift_m": 3, "fp_area_m2": 3, "fn_area_m2": 3, "cell_area_m2": 4}
 
 
-def _cell(name: str, value) -> str:
+def _cell(name: str, value: str | float | None) -> str:
     if value is None or name in _TEXT:
         return "" if value is None else str(value)
     value = float(value)
@@ -59,7 +60,7 @@ def write_frames_csv(analysis: Analysis, path: Path) -> None:
         out.commit()
 
 
-def _json_safe(value):
+def _json_safe(value: Any) -> Any:  # JSON-shaped data, nested: its leaves of any value type
     if isinstance(value, dict):
         return {str(k): _json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):

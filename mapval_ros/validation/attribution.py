@@ -257,7 +257,7 @@ class RoadAttributor:
             road = int(order[rank - 1])
             way = int(tile.way_ids[road])
             if way in ways:
-                ways[way] = (ways[way][0], [a + b for a, b in zip(ways[way][1], per_rank[rank])])
+                ways[way] = (ways[way][0], [a + b for a, b in zip(ways[way][1], per_rank[rank], strict=True)])
             else:
                 ways[way] = (road, per_rank[rank])
         area = self.grid.cell_area
