@@ -21,6 +21,8 @@ import threading
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from ..dataset import FrameRef, VehiclePoses, check_frame, read_label_png
 from ..dataset.caches import MapExtent, ValidatorCache
 from ..errors import DatasetError, MapvalError
@@ -29,6 +31,7 @@ from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PoseFile
 from ..map import open_map
 from ..validation.roi import Roi
+from ..validation.validator import FrameValidator
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
@@ -199,7 +202,9 @@ class StudyContext:
             "roads": frame_roads(result.attribution) if result.attribution is not None else [],
         }
 
-    def _dice_at_vehicle_pose(self, frame: FrameRef, slot: _MapSlot, validator, gt) -> float:
+    def _dice_at_vehicle_pose(
+        self, frame: FrameRef, slot: _MapSlot, validator: FrameValidator, gt: np.ndarray
+    ) -> float:
         """With ``--poses``: the ground truth's dice at the vehicle JSON's pose, the 'before' of the correction."""
         try:
             gps = self.vehicle.pose(frame)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -132,7 +133,7 @@ def synthesize(
     size: tuple[int, int] = (2048, 1024),
     calibration: dict | None = None,
     errors: str | list[ErrorSpec] = DEFAULT_ERRORS,
-    progress=None,
+    progress: Callable[[], None] | None = None,
     map_format: str = "auto",
     map_error: MapError = MapError(),  # noqa: B008 - frozen, so a shared default is safe
 ) -> list[SynthFrame]:
@@ -217,7 +218,7 @@ def synthesize(
                 outside_temperature=round(float(frame_rng.uniform(5.0, 25.0)), 1),
             ),
         )
-        errors = (
+        injected: list[dict[str, object]] = (
             []
             if error is None
             else [
@@ -245,7 +246,7 @@ def synthesize(
                 parked_cars=len(cars),
                 prediction=pred_rel.as_posix(),
                 scheduled_error=str(spec),
-                errors=errors,
+                errors=injected,
             )
         )
         if progress is not None:
