@@ -33,13 +33,15 @@ from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize.corrected import CorrectedPoses
-from ..localize.poses import PoseFile, format_number, result_row
+from ..localize.poses import COLUMNS as POSES_COLUMNS
+from ..localize.poses import REQUIRED, PoseFile, format_number, result_row
 from ..map import open_map
 from ..map.source import RoadSource
 from ..progress import Progress
 from ..validation.attribution import Attribution
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
+from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
 COLUMNS = (
@@ -61,32 +63,16 @@ COLUMNS = (
     "note",
 )
 #: With ``--correct``: the columns of ``poses.csv`` after frame and pose.
-CORRECTION_COLUMNS = (
-    "shift_m",
-    "dice_before",
-    "dice_after",
-    "confidence",
-    "corrected",
-    "reason",
-    "method",
-    "shift_along_m",
-    "shift_across_m",
-    "heading_change_deg",
-    "confidence_along",
-    "confidence_across",
-    "gps_lat",
-    "gps_lon",
-    "gps_heading_deg",
-    "candidates",
-    "time_ms",
-)
+CORRECTION_COLUMNS = POSES_COLUMNS[len(REQUIRED) :]
 #: ``--attribution``: one row per frame and road with errors; way_id and highway are empty for FP off the map.
 ATTRIBUTION_COLUMNS = ("frame", "way_id", "name", "highway", "fp_m2", "fn_m2")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "validate",
+        run,
         help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
         description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
         "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.",
@@ -134,7 +120,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and add the correction's columns",
     )
     add_search_options(parser)
-    parser.set_defaults(func=run)
 
 
 def _warn(message: str) -> None:
@@ -330,4 +315,4 @@ def _road_rows(name: str, attribution: Attribution) -> list[list[str]]:
 
 def _correction_row(frame: FrameRef, poses: CorrectedPoses) -> list[str]:
     """The ``--correct`` columns: ``poses.csv``'s after its pose (which the row already has)."""
-    return result_row(frame.name, poses.result(frame))[4:]
+    return result_row(frame.name, poses.result(frame))[len(REQUIRED) :]
