@@ -1,6 +1,6 @@
 """The node's sensor_msgs in and out: what a fix, heading, segmentation or camera image says; the messages it sends.
 
-Reading (:func:`fix_problem`, :func:`heading_yaw`, :func:`segmentation_labels`,
+Reading (:func:`fix_problem`, :func:`heading_yaw`, :func:`segmentation_labels`, :func:`frame_labels`,
 :func:`camera_rgb`) only checks and converts, with the reason for a message
 that cannot be used; the pixel conventions are :mod:`mapval_ros.runtime.rosimage`'s.
 """
@@ -18,9 +18,12 @@ from std_msgs.msg import Header
 
 from ..errors import MapvalError
 from ..geo import GeoPose, quaternion_to_yaw
+from ..runtime.alarms import Level
 from ..runtime.compressed_image import compressed_to_rgb
+from ..runtime.inputs import InputMonitor
 from ..runtime.rosimage import ENCODINGS, image_to_array, to_rgb
-from ..validation.labels import decode_labels
+from ..runtime.status import StatusBuilder, add_label_check
+from ..validation.labels import decode_labels_counted
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
 _ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
@@ -53,15 +56,29 @@ def heading_yaw(msg: Imu) -> float:
     return quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
-def segmentation_labels(msg: Image, encoding: str) -> np.ndarray:
-    """The labelIds of a segmentation image in label ``encoding``; MapvalError when the message cannot carry them."""
+def segmentation_labels(msg: Image, encoding: str) -> tuple[np.ndarray, int]:
+    """(labelIds, pixels that were no label of ``encoding``) of a segmentation image in label ``encoding``;
+    MapvalError when the message cannot carry them."""
     if msg.encoding not in _ACCEPTED[encoding]:
         raise MapvalError(
             f"image encoding {msg.encoding!r} does not carry label_encoding {encoding!r} "
             f"(expected {' or '.join(_ACCEPTED[encoding])})"
         )
     pixels = image_to_array(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data)
-    return decode_labels(pixels, "color_bgr" if msg.encoding == "bgr8" else encoding)
+    return decode_labels_counted(pixels, "color_bgr" if msg.encoding == "bgr8" else encoding)
+
+
+def frame_labels(msg: Image, encoding: str, inputs: InputMonitor, status: StatusBuilder) -> np.ndarray | None:
+    """The frame's labelIds, its unknown label values said in ``status`` (:func:`add_label_check`); or None after
+    rejecting a message that cannot carry labels (counted in ``inputs``, ERROR in ``status``)."""
+    try:
+        labels, unknown = segmentation_labels(msg, encoding)
+    except MapvalError as exc:
+        inputs.reject("segmentation", str(exc))
+        status.summary(Level.ERROR, f"segmentation rejected: {exc}")
+        return None
+    add_label_check(status, unknown, labels.size, encoding)
+    return labels
 
 
 def camera_rgb(image: Image | CompressedImage, width: int, height: int) -> np.ndarray:

@@ -64,9 +64,9 @@ from .messages import (
     CameraImages,
     corrected_fix,
     fix_problem,
+    frame_labels,
     heading_yaw,
     rgb8_image,
-    segmentation_labels,
     stamp_seconds,
 )
 from .parameters import changed_settings, declare_settings
@@ -244,11 +244,8 @@ class ValidatorNode(Node):
 
     def _validate(self, msg: Image, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
         """The outcome of one frame, or None after putting the reason into ``status``."""
-        try:
-            labels = segmentation_labels(msg, settings["label_encoding"])
-        except MapvalError as exc:
-            self.inputs.reject("segmentation", str(exc))
-            status.summary(Level.ERROR, f"segmentation rejected: {exc}")
+        labels = frame_labels(msg, settings["label_encoding"], self.inputs, status)
+        if labels is None:
             return None
         if self.tiles.map_error:  # nothing can be validated; say that first, whatever else is missing
             status.summary(Level.ERROR, f"no map: {self.tiles.map_error}")

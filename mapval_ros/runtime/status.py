@@ -70,10 +70,29 @@ class StatusBuilder:
         self.values.append((key, format_value(value)))
 
 
+#: From this share of a mask's pixels that are no label of its encoding, the frame's status is WARN: the mask
+#: is of another label set or encoding, or was resized with interpolation or compressed lossily.
+UNKNOWN_LABELS_WARN_SHARE = 0.01
+
+
+def add_label_check(status: StatusBuilder, unknown: int, pixels: int, encoding: str) -> None:
+    """``label_pixels_unknown``: the mask's pixels that were no label of ``encoding`` (validated as unlabeled),
+    and WARN from :data:`UNKNOWN_LABELS_WARN_SHARE` of the mask on."""
+    status.add("label_pixels_unknown", unknown)
+    if pixels and unknown >= UNKNOWN_LABELS_WARN_SHARE * pixels:
+        status.merge_summary(
+            Level.WARN,
+            f"{100.0 * unknown / pixels:.1f} % of the mask's pixels are no {encoding} label (read as unlabeled)",
+        )
+
+
 def add_frame_values(
     status: StatusBuilder, outcome: FrameOutcome, report: AlarmReport, alarms_raised: int, processing_ms: float
 ) -> None:
-    """A validated frame: the alarm level (or the metrics) as summary, the metrics, its pose and timing."""
+    """A validated frame: the alarm level (or the metrics) as summary, the metrics, its pose and timing.
+
+    What ``status`` already says (:func:`add_label_check`'s warning) is kept, after the frame's own summary."""
+    earlier = (status.level, status.message)
     if report.level != Level.OK:
         status.summary(report.level, report.message)
     else:
@@ -81,6 +100,8 @@ def add_frame_values(
         status.summary(Level.OK, metrics_text(m["ios"], m["iom"], m["dice"]))
     if outcome.note:
         status.merge_summary(Level.OK, outcome.note)
+    if earlier[1]:
+        status.merge_summary(*earlier)
     for key in METRIC_KEYS:
         status.add(key, float(outcome.metrics[key]))
     for kind, road in (("fn", outcome.attribution.worst_fn), ("fp", outcome.attribution.worst_fp)):

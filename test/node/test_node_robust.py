@@ -207,3 +207,24 @@ def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Pro
         assert received == count + good[key], (key, received, count)
     assert int(inputs["fix_rejected"]) - int(before["fix_rejected"]) == sent["fix"]
     assert int(inputs["heading_rejected"]) - int(before["heading_rejected"]) == sent["heading"]
+
+
+def test_a_mask_with_values_of_no_label_is_validated_and_says_so(probe: Probe, town: TownFrames) -> None:
+    """Values no label has (another label set, an interpolating resize) are read as unlabeled, counted, and from
+    1 % of the mask on make the frame WARN; the frame is still validated."""
+    labels, pose = town.labels[0], town.poses[0]
+    bad = labels.copy()
+    rows = bad.shape[0] // 20
+    bad[:rows] = 200  # about 5 % of the pixels, at the top of the image (sky, above the BEV's ground)
+    stamp = far_stamp()
+    probe.pub_info.publish(camera_info())
+    probe.send_pose(stamp, pose)
+    status = frame_until(probe, stamp, bad, "no labelIds label")
+    assert status.level == DiagnosticStatus.WARN, status.message
+    share = f"{100.0 * rows / bad.shape[0]:.1f} %"
+    assert f"{share} of the mask's pixels are no labelIds label (read as unlabeled)" in status.message, status.message
+    assert values(status)["label_pixels_unknown"] == str(rows * bad.shape[1]) and "ios" in values(status)
+    stamp = far_stamp()
+    probe.send_pose(stamp, pose)
+    clean = frame_until(probe, stamp, labels, "IoS")
+    assert clean.level == DiagnosticStatus.OK and values(clean)["label_pixels_unknown"] == "0", clean.message

@@ -12,8 +12,10 @@ from mapval_ros.runtime.pose_buffer import PoseBuffer
 from mapval_ros.runtime.settings import NODE_NAME
 from mapval_ros.runtime.status import (
     INPUTS_TASK,
+    UNKNOWN_LABELS_WARN_SHARE,
     VALIDATION_TASK,
     StatusBuilder,
+    add_label_check,
     format_value,
     inputs_status,
     stale_reason,
@@ -86,3 +88,17 @@ def test_inputs_status_names_silent_inputs_and_the_missing_map():
     values = dict(status.values)
     assert values["fix_received"] == "1" and values["segmentation_received"] == "0"
     assert (values["pose_resets"], values["pose_jumps"], values["map_file"]) == ("0", "0", "")
+
+
+def test_unknown_label_values_are_counted_and_warned_of_from_one_percent() -> None:
+    assert UNKNOWN_LABELS_WARN_SHARE == 0.01
+    below = StatusBuilder("n: road validation", "camera")
+    add_label_check(below, 99, 10_000, "labelIds")
+    assert (below.level, below.message, below.values) == (Level.OK, "", [("label_pixels_unknown", "99")])
+    at = StatusBuilder("n: road validation", "camera")
+    add_label_check(at, 100, 10_000, "color")
+    assert at.level == Level.WARN
+    assert at.message == "1.0 % of the mask's pixels are no color label (read as unlabeled)"
+    empty = StatusBuilder("n: road validation", "camera")
+    add_label_check(empty, 0, 0, "trainIds")
+    assert empty.level == Level.OK
