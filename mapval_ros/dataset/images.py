@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from ..errors import DatasetError
-from ..validation.labels import LABEL_ENCODINGS, decode_labels, invalid_label_pixels
+from ..validation.labels import LABEL_ENCODINGS, decode_labels_counted, invalid_label_pixels
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_SIGNATURE = b"\xff\xd8\xff"
@@ -46,14 +46,15 @@ def read_label_png(path: str | Path, encoding: str = "labelIds") -> np.ndarray:
     if image.dtype != np.uint8:
         raise DatasetError(f"{path}: a {encoding} label PNG must be 8-bit, it is {image.dtype}")
     decoded_as = "color_bgr" if encoding == "color" else encoding
-    count, example = invalid_label_pixels(image, decoded_as)
+    labels, count = decode_labels_counted(image, decoded_as)
     if count:
+        _, example = invalid_label_pixels(image, decoded_as)  # the value to name, on the error path only
         shown = f"#{example:06x}" if encoding == "color" else str(example)
         raise DatasetError(
             f"{path}: {count} pixels ({100.0 * count / (image.shape[0] * image.shape[1]):.2g} %) "
             f"hold no {encoding} label (e.g. {shown}): corrupt, or another encoding"
         )
-    return decode_labels(image, decoded_as)
+    return labels
 
 
 def _require_png(path: Path, head: bytes) -> None:

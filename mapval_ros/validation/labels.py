@@ -225,77 +225,54 @@ def decode_labels_counted(image: np.ndarray, encoding: str) -> tuple[np.ndarray,
     A live stream keeps going on such pixels; the count is what lets the node say
     that the mask is of another encoding or was resized with interpolation.
     """
-    image = np.asarray(image)
-    if encoding == "labelIds":
-        _check_mono(image, encoding)
-        if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
-            return image, 0
-        labels = cv2.LUT(image, _LABELID_LUT)  # a LUT, not fancy indexing: the hot path of every frame
-    elif encoding == "trainIds":
-        _check_mono(image, encoding)
-        labels = cv2.LUT(image, _TRAINID_LUT)
-    elif encoding in ("color", "color_bgr"):
-        labels = _decode_colour(image, bgr=encoding == "color_bgr")
-    else:
-        raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
-    if labels.size == 0 or int(labels.max()) < _NOT_A_LABEL:  # no mask to allocate for a clean frame
+    labels = _decode_marked(np.asarray(image), encoding)
+    not_labels = _not_labels(labels)
+    if not_labels is None:
         return labels, 0
-    not_labels = labels == _NOT_A_LABEL
     count = int(np.count_nonzero(not_labels))
-    if count:
-        labels[not_labels] = 0
+    labels[not_labels] = 0
     return labels, count
 
 
-def _invalid_table(valid: set[int]) -> np.ndarray:
-    table = np.ones(256, dtype=np.uint8)
-    table[sorted(valid)] = 0
-    table.flags.writeable = False
-    return table
-
-
-#: Per mono encoding, 1 for a value that is no label of it (a labelIds image holds 0–33 and 255 for the plate).
-_INVALID_VALUE = {
-    "labelIds": _invalid_table({_u8(label.id) for label in LABELS}),
-    "trainIds": _invalid_table({label.train_id for label in LABELS if 0 <= label.train_id < 255} | {255}),
-}
-
-
-@functools.cache
-def _known_colour() -> np.ndarray:
-    """Packed 0xRRGGBB → 1 for a colour of the 34-class or 19-class palette (built on the first check)."""
-    table = np.zeros(1 << 24, dtype=np.uint8)
-    table[np.fromiter(COLOR_TO_ID.keys(), dtype=np.int64)] = 1
-    table.flags.writeable = False
-    return table
-
-
 def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | None]:
-    """(pixels whose value is no label of ``encoding``, one such value) for an undecoded label image.
+    """(pixels whose value is no label of ``encoding``, the first such value) for an undecoded label image.
 
     :func:`decode_labels` maps such pixels to unlabeled (and counts them), which suits a live stream;
     a label file holding them is corrupt or of another encoding (a lossy JPEG
     saved as PNG, a mask of another label set). For colours the value is 0xRRGGBB.
     """
     image = np.asarray(image)
-    if encoding in _INVALID_VALUE:
+    not_labels = _not_labels(_decode_marked(image, encoding))
+    if not_labels is None:
+        return 0, None
+    pixel = image[np.unravel_index(int(np.argmax(not_labels)), not_labels.shape)]
+    if encoding == "color_bgr":
+        pixel = pixel[::-1]
+    value = (int(pixel[0]) << 16) | (int(pixel[1]) << 8) | int(pixel[2]) if image.ndim == 3 else int(pixel)
+    return int(np.count_nonzero(not_labels)), value
+
+
+def _decode_marked(image: np.ndarray, encoding: str) -> np.ndarray:
+    """labelIds with :data:`_NOT_A_LABEL` where the value is no label (the image itself when it is clean labelIds)."""
+    if encoding == "labelIds":
         _check_mono(image, encoding)
-        if encoding == "labelIds" and image.size and int(image.max()) <= _MAX_LABEL_ID:
-            return 0, None
-        bad = cv2.LUT(image, _INVALID_VALUE[encoding])
-        values = image
-    elif encoding in ("color", "color_bgr"):
-        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-            raise DatasetError(f"colour label image must be H×W×3 uint8, got shape {image.shape} {image.dtype}")
-        bgra = cv2.cvtColor(
-            np.ascontiguousarray(image), cv2.COLOR_BGR2BGRA if encoding == "color_bgr" else cv2.COLOR_RGB2BGRA
-        )
-        values = bgra.view("<u4")[..., 0] & 0xFFFFFF
-        bad = 1 - np.take(_known_colour(), values)
-    else:
-        raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
-    count = int(cv2.countNonZero(bad))
-    return count, (int(values.flat[int(np.argmax(bad))]) if count else None)
+        if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
+            return image
+        return cv2.LUT(image, _LABELID_LUT)  # a LUT, not fancy indexing: the hot path of every frame
+    if encoding == "trainIds":
+        _check_mono(image, encoding)
+        return cv2.LUT(image, _TRAINID_LUT)
+    if encoding in ("color", "color_bgr"):
+        return _decode_colour(image, bgr=encoding == "color_bgr")
+    raise ConfigError(f"unknown label encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
+
+
+def _not_labels(marked: np.ndarray) -> np.ndarray | None:
+    """Where ``marked`` holds :data:`_NOT_A_LABEL`, or None when nowhere (a clean frame allocates no mask)."""
+    if marked.size == 0 or int(marked.max()) < _NOT_A_LABEL:
+        return None
+    not_labels = marked == _NOT_A_LABEL
+    return not_labels if not_labels.any() else None
 
 
 def colorize(label_ids: NDArray[np.uint8]) -> NDArray[np.uint8]:
