@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset.atomic_output import AtomicOutput, StopSignals
+from ..dataset import FrameRef
 from ..dataset.caches import ValidatorCache
-from ..errors import DatasetError, MapvalError
+from ..errors import MapvalError
 from ..localize import LocalizationResult
 from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PosesWriter
 from ..map import open_map
-from ..progress import Progress
+from . import loop_report
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
@@ -45,48 +45,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..dataset.frame_loop import FrameLoop
+
     frames, roi, grid = open_dataset_run(args)
     source = open_map(args.map, map_format=args.map_format)
     poses = CorrectedPoses(source, ValidatorCache(grid, roi, args.occluders), grid, args.method, args.search_radius)
-    skipped = 0
     results: list[LocalizationResult] = []
-    bar = Progress(len(frames), label="localize")
-    with AtomicOutput(args.out) as out, StopSignals() as stop:
-        writer = PosesWriter(out.file)
-        try:
-            for frame in frames:
-                if stop.received:
-                    break
-                try:
-                    result = poses.result(frame)
-                except MapvalError as exc:
-                    skipped += 1
-                    _warn(f"skipping {frame.name}: {exc}")
-                    bar.update(note=f"{skipped} skipped")
-                    continue
-                writer.write(frame.name, result)
-                results.append(result)
-                bar.update()
-        finally:
-            bar.close()
-        if stop.received:
-            if results:
-                out.commit()
-            _warn(
-                f"stopped by {stop.name}: "
-                + (
-                    f"{args.out} holds the {len(results)} frames localized of {len(frames)}, the rest are missing"
-                    if results
-                    else f"no frame localized, {args.out} not written"
-                )
-            )
-            return stop.exit_code
-        if not results:
-            raise DatasetError(
-                f"no frame of split {args.split!r} could be localized ({skipped} skipped); {args.out} not written"
-            )
-        out.commit()
-    print(summary(args.out, results, skipped))
+
+    def skip(frame: FrameRef, exc: MapvalError) -> None:
+        _warn(f"skipping {frame.name}: {exc}")
+
+    with FrameLoop([args.out], label="localize") as loop:
+        writer = PosesWriter(loop.files[0])
+        for frame, result in loop.run(frames, poses.result, skip):
+            writer.write(frame.name, result)
+            results.append(result)
+    summary = loop.summary
+    stopped = loop_report.conclude(summary, "localized", f"split {args.split!r}", _warn)
+    if stopped is not None:
+        return stopped
+    print(summary_line(args.out, results, summary.n_skipped))
     return 0
 
 
@@ -94,7 +72,7 @@ def _warn(message: str) -> None:
     print(f"mapval localize: warning: {message}", file=sys.stderr)
 
 
-def summary(path: Path, results: list[LocalizationResult], skipped: int) -> str:
+def summary_line(path: Path, results: list[LocalizationResult], skipped: int) -> str:
     """One line: frames corrected, dice before/after as mean ± std (the paper's form), time per frame."""
     corrected = [r for r in results if r.corrected]
     text = f"{path}: {len(corrected)} of {len(results)} frames corrected, {skipped} skipped"

@@ -21,15 +21,12 @@ import argparse
 import csv
 import math
 import sys
-from collections import Counter
-from contextlib import ExitStack
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ..dataset import FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image, read_label_png
-from ..dataset.atomic_output import AtomicOutput, StopSignals
 from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize.corrected import CorrectedPoses
@@ -37,10 +34,10 @@ from ..localize.poses import COLUMNS as POSES_COLUMNS
 from ..localize.poses import REQUIRED, PoseFile, format_number, result_row
 from ..map import open_map
 from ..map.source import RoadSource
-from ..progress import Progress
 from ..validation.attribution import Attribution
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
+from . import loop_report
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 
@@ -127,6 +124,8 @@ def _warn(message: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..dataset.frame_loop import FrameLoop
+
     if args.predictions is None and args.label_encoding != "labelIds":
         raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
     frames, roi, grid = open_dataset_run(args)
@@ -140,63 +139,29 @@ def run(args: argparse.Namespace) -> int:
     validators = ValidatorCache(grid, roi, args.occluders)
     poses = _pose_source(args, source, grid, validators)
     columns = COLUMNS + (CORRECTION_COLUMNS if args.correct else ())
-    skipped: Counter[str] = Counter()
-    done = 0
     dice: list[float] = []
-    bar = Progress(len(frames), label="validate")
-    with ExitStack() as stack:
-        outputs = [stack.enter_context(AtomicOutput(path)) for path in (args.out, args.attribution) if path]
-        stop = stack.enter_context(StopSignals())
-        writer = csv.writer(outputs[0].file)
+
+    def validate(frame: FrameRef) -> tuple[list[str], list[list[str]]]:
+        return _validate_frame(frame, args, predictions, poses, tiles, validators, extent)
+
+    def skip(frame: FrameRef, exc: MapvalError) -> None:
+        _warn(f"skipping {frame.name}: {exc}")
+
+    with FrameLoop([path for path in (args.out, args.attribution) if path], label="validate") as loop:
+        writer = csv.writer(loop.files[0])
         writer.writerow(columns)
-        road_writer = csv.writer(outputs[1].file) if args.attribution else None
+        road_writer = csv.writer(loop.files[1]) if args.attribution else None
         if road_writer:
             road_writer.writerow(ATTRIBUTION_COLUMNS)
-        try:
-            for frame in frames:
-                if stop.received:
-                    break
-                try:
-                    row, roads = _validate_frame(frame, args, predictions, poses, tiles, validators, extent)
-                except MapvalError as exc:
-                    reason = type(exc).__name__
-                    skipped[reason] += 1
-                    _warn(f"skipping {frame.name}: {exc}")
-                    bar.update(note=f"{sum(skipped.values())} skipped")
-                    continue
-                writer.writerow(row)
-                if road_writer:
-                    road_writer.writerows(roads)
-                done += 1
-                dice.append(float(row[COLUMNS.index("dice")]))
-                bar.update()
-        finally:
-            bar.close()
-        written = " and ".join(str(out.path) for out in outputs)
-        if stop.received:
-            for out in outputs if done else ():
-                out.commit()
-            hold = "holds" if len(outputs) == 1 else "hold"
-            _warn(
-                f"stopped by {stop.name}: "
-                + (
-                    f"{written} {hold} the {done} frames validated of {len(frames)}, the rest are missing"
-                    if done
-                    else f"no frame validated, {written} not written"
-                )
-            )
-            return stop.exit_code
-        n_skip = sum(skipped.values())
-        reasons = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
-        if done == 0:
-            raise DatasetError(
-                f"no frame of split {args.split!r} could be validated ({n_skip} skipped: {reasons}); "
-                f"{written} not written"
-            )
-        if n_skip:
-            _warn(f"skipped {n_skip} of {len(frames)} frames ({reasons})")
-        for out in outputs:
-            out.commit()
+        for _, (row, roads) in loop.run(frames, validate, skip):
+            writer.writerow(row)
+            if road_writer:
+                road_writer.writerows(roads)
+            dice.append(float(row[COLUMNS.index("dice")]))
+    summary = loop.summary
+    stopped = loop_report.conclude(summary, "validated", f"split {args.split!r}", _warn)
+    if stopped is not None:
+        return stopped
     if predictions is not None:
         names = {f.name for f in frames}
         unmatched = sum(1 for name in predictions if name not in names)
@@ -205,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
     finite = np.array([d for d in dice if math.isfinite(d)])
     median = f"{np.median(finite):.3f}" if len(finite) else "n/a"
     print(
-        f"{args.out}: {done} frames validated, {n_skip} skipped; dice median {median}; "
+        f"{args.out}: {summary.done} frames validated, {summary.n_skipped} skipped; dice median {median}; "
         f"{tiles.loads} map tile(s), {len(validators)} calibration(s)"
     )
     return 0

@@ -4,7 +4,8 @@
 :mod:`.images` read their files, :func:`check_frame` checks them against each
 other (:mod:`.checks`). A run over many frames asks a :class:`PoseSource` for each
 frame's pose (:mod:`.sources`) and keeps its map tile and validators between
-frames (:mod:`.caches`); :mod:`.atomic_output` writes its output whole or not at all.
+frames (:mod:`.caches`); :mod:`.frame_loop` is the loop itself (skips, stops on a
+signal) and :mod:`.atomic_output` writes its output whole or not at all.
 """
 
 from .checks import MAX_LABEL_DOWNSCALE, FrameCheck, check_frame
