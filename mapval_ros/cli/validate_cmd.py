@@ -21,6 +21,7 @@ import argparse
 import csv
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -31,38 +32,18 @@ from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize.corrected import CorrectedPoses
 from ..localize.poses import COLUMNS as POSES_COLUMNS
-from ..localize.poses import REQUIRED, PoseFile, format_number, result_row
+from ..localize.poses import REQUIRED, PoseFile, result_row
 from ..map import open_map
 from ..map.source import RoadSource
-from ..validation.attribution import Attribution
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from . import loop_report
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
+from .validate_rows import ATTRIBUTION_COLUMNS, COLUMNS, MetricsRow, RoadRow, cells
 
-COLUMNS = (
-    "frame",
-    "split",
-    "city",
-    "lat",
-    "lon",
-    "heading_deg",
-    "ios",
-    "iom",
-    "dice",
-    "tp_area_m2",
-    "fp_area_m2",
-    "fn_area_m2",
-    "map_area_m2",
-    "occluded_map_area_m2",
-    "visible_area_m2",
-    "note",
-)
 #: With ``--correct``: the columns of ``poses.csv`` after frame and pose.
 CORRECTION_COLUMNS = POSES_COLUMNS[len(REQUIRED) :]
-#: ``--attribution``: one row per frame and road with errors; way_id and highway are empty for FP off the map.
-ATTRIBUTION_COLUMNS = ("frame", "way_id", "name", "highway", "fp_m2", "fn_m2")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -123,41 +104,86 @@ def _warn(message: str) -> None:
     print(f"mapval validate: warning: {message}", file=sys.stderr)
 
 
+@dataclass(frozen=True)
+class ValidateOptions:
+    """What ``mapval validate`` was asked for, read off the command line once (the dataset options apart)."""
+
+    out: Path
+    #: A results-convention folder, or None to validate the ground truth.
+    predictions: Path | None
+    label_encoding: str
+    attribution: Path | None
+    overlays: Path | None
+    #: Where poses come from: a ``poses.csv`` (``--poses``), the correction (``correct``), else the vehicle JSON.
+    poses: Path | None
+    correct: bool
+    method: str
+    search_radius: float
+
+    @classmethod
+    def of(cls, args: argparse.Namespace) -> ValidateOptions:
+        if args.predictions is None and args.label_encoding != "labelIds":
+            raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
+        return cls(
+            args.out,
+            args.predictions,
+            args.label_encoding,
+            args.attribution,
+            args.overlays,
+            args.poses,
+            args.correct,
+            args.method,
+            args.search_radius,
+        )
+
+    @property
+    def outputs(self) -> list[Path]:
+        """The CSVs to write: the metrics, and the roads with ``--attribution``."""
+        return [self.out] + ([self.attribution] if self.attribution is not None else [])
+
+
+@dataclass(frozen=True)
+class _Validated:
+    """One frame's rows: its metrics, the ``--correct`` columns (text from ``poses.csv``'s writer), its roads."""
+
+    row: MetricsRow
+    correction: list[str]
+    roads: list[RoadRow]
+
+
 def run(args: argparse.Namespace) -> int:
     from ..dataset.frame_loop import FrameLoop
 
-    if args.predictions is None and args.label_encoding != "labelIds":
-        raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
+    options = ValidateOptions.of(args)
     frames, roi, grid = open_dataset_run(args)
-    predictions = find_predictions(args.predictions) if args.predictions is not None else None
+    predictions = find_predictions(options.predictions) if options.predictions is not None else None
     source = open_map(args.map, map_format=args.map_format)
-    if args.overlays is not None:
-        args.overlays.mkdir(parents=True, exist_ok=True)
+    if options.overlays is not None:
+        options.overlays.mkdir(parents=True, exist_ok=True)
 
     tiles = TileCache(source, reach_m=grid.reach_m + 5.0)
     extent = MapExtent(source.bbox, tiles.reach_m)
     validators = ValidatorCache(grid, roi, args.occluders)
-    poses = _pose_source(args, source, grid, validators)
-    columns = COLUMNS + (CORRECTION_COLUMNS if args.correct else ())
+    poses = _pose_source(options, source, grid, validators)
     dice: list[float] = []
 
-    def validate(frame: FrameRef) -> tuple[list[str], list[list[str]]]:
-        return _validate_frame(frame, args, predictions, poses, tiles, validators, extent)
+    def validate(frame: FrameRef) -> _Validated:
+        return _validate_frame(frame, options, predictions, poses, tiles, validators, extent)
 
     def skip(frame: FrameRef, exc: MapvalError) -> None:
         _warn(f"skipping {frame.name}: {exc}")
 
-    with FrameLoop([path for path in (args.out, args.attribution) if path], label="validate") as loop:
+    with FrameLoop(options.outputs, label="validate") as loop:
         writer = csv.writer(loop.files[0])
-        writer.writerow(columns)
-        road_writer = csv.writer(loop.files[1]) if args.attribution else None
+        writer.writerow(COLUMNS + (CORRECTION_COLUMNS if options.correct else ()))
+        road_writer = csv.writer(loop.files[1]) if options.attribution is not None else None
         if road_writer:
             road_writer.writerow(ATTRIBUTION_COLUMNS)
-        for _, (row, roads) in loop.run(frames, validate, skip):
-            writer.writerow(row)
+        for _, validated in loop.run(frames, validate, skip):
+            writer.writerow(cells(validated.row) + validated.correction)
             if road_writer:
-                road_writer.writerows(roads)
-            dice.append(float(row[COLUMNS.index("dice")]))
+                road_writer.writerows(cells(road) for road in validated.roads)
+            dice.append(validated.row.dice)
     summary = loop.summary
     stopped = loop_report.conclude(summary, "validated", f"split {args.split!r}", _warn)
     if stopped is not None:
@@ -166,45 +192,44 @@ def run(args: argparse.Namespace) -> int:
         names = {f.name for f in frames}
         unmatched = sum(1 for name in predictions if name not in names)
         if unmatched:
-            _warn(f"{unmatched} prediction(s) in {args.predictions} match no frame of the selection")
+            _warn(f"{unmatched} prediction(s) in {options.predictions} match no frame of the selection")
     finite = np.array([d for d in dice if math.isfinite(d)])
     median = f"{np.median(finite):.3f}" if len(finite) else "n/a"
     print(
-        f"{args.out}: {summary.done} frames validated, {summary.n_skipped} skipped; dice median {median}; "
+        f"{options.out}: {summary.done} frames validated, {summary.n_skipped} skipped; dice median {median}; "
         f"{tiles.loads} map tile(s), {len(validators)} calibration(s)"
     )
     return 0
 
 
-def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache) -> PoseSource:
+def _pose_source(options: ValidateOptions, source: RoadSource, grid: BevGrid, validators: ValidatorCache) -> PoseSource:
     """Where frame poses come from: the vehicle JSON, a poses file (``--poses``) or the correction (``--correct``)."""
-    if args.poses is not None:
-        return PoseFile(args.poses)
-    if args.correct:
-        return CorrectedPoses(source, validators, grid, args.method, args.search_radius)
+    if options.poses is not None:
+        return PoseFile(options.poses)
+    if options.correct:
+        return CorrectedPoses(source, validators, grid, options.method, options.search_radius)
     return VehiclePoses()
 
 
 def _validate_frame(
     frame: FrameRef,
-    args: argparse.Namespace,
+    options: ValidateOptions,
     predictions: dict[str, Path] | None,
     poses: PoseSource,
     tiles: TileCache,
     validators: ValidatorCache,
     extent: MapExtent,
-) -> tuple[list[str], list[list[str]]]:
-    """One frame's CSV row and its ``--attribution`` rows; raises a MapvalError for anything that makes the frame
-    unusable.
+) -> _Validated:
+    """One frame's rows; raises a MapvalError for anything that makes the frame unusable.
 
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
     """
     if predictions is not None:
         label_path = predictions.get(frame.name)
         if label_path is None:
-            raise DatasetError(f"no prediction for {frame.name} in {args.predictions}")
+            raise DatasetError(f"no prediction for {frame.name} in {options.predictions}")
         camera = check_frame(frame, label_path, ground_truth=False, vehicle=False).camera
-        labels = read_label_png(label_path, args.label_encoding)
+        labels = read_label_png(label_path, options.label_encoding)
     else:
         if frame.label_ids is None:
             raise DatasetError(f"no gtFine labelIds for {frame.name}")
@@ -215,9 +240,9 @@ def _validate_frame(
     height, width = labels.shape
     validator = validators.get(camera, (width, height))
     tile = tiles.around(pose)
-    want_overlays = args.overlays is not None
+    overlays = options.overlays
     rgb = None
-    if want_overlays and frame.image is not None:
+    if overlays is not None and frame.image is not None:
         try:
             rgb = read_image(frame.image)
         except DatasetError as exc:
@@ -228,56 +253,22 @@ def _validate_frame(
         labels,
         tile,
         pose,
-        overlay=want_overlays,
-        camera_overlay=want_overlays,
+        overlay=overlays is not None,
+        camera_overlay=overlays is not None,
         rgb=rgb,
-        attribution=want_overlays or args.attribution is not None,
+        attribution=overlays is not None or options.attribution is not None,
     )
-    if want_overlays:
+    if overlays is not None:
         for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
             if image is None:  # validate draws each overlay it is asked for
                 raise RuntimeError(f"{frame.name}: validated without its {suffix} overlay")
-            path = args.overlays / f"{frame.name}_{suffix}.png"
+            path = overlays / f"{frame.name}_{suffix}.png"
             if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
                 raise ConfigError(f"cannot write overlay {path}")
-    m = result.metrics
-    row = [
-        frame.name,
-        frame.split,
-        frame.city,
-        f"{pose.lat:.8f}",
-        f"{pose.lon:.8f}",
-        f"{pose.heading_deg:.4f}",
-        format_number(m.ios, 6),
-        format_number(m.iom, 6),
-        format_number(m.dice, 6),
-        f"{m.tp_area_m2:.3f}",
-        f"{m.fp_area_m2:.3f}",
-        f"{m.fn_area_m2:.3f}",
-        f"{m.map_cells * m.cell_area:.3f}",
-        f"{m.occluded_map_cells * m.cell_area:.3f}",
-        f"{m.visible_area_m2:.3f}",
-        m.note,
-    ] + (_correction_row(frame, poses) if isinstance(poses, CorrectedPoses) else [])  # with --correct
-    roads = result.attribution  # there when --attribution asked for it (and with --overlays, which names roads)
-    return row, _road_rows(frame.name, roads) if args.attribution and roads is not None else []
-
-
-def _road_rows(name: str, attribution: Attribution) -> list[list[str]]:
-    """The ``--attribution`` rows of a frame, most error first; FP off the map has no way id and no class."""
-    return [
-        [
-            name,
-            "" if r.off_map else str(r.way_id),
-            r.label if r.off_map else r.name,
-            r.highway,
-            f"{r.fp_m2:.3f}",
-            f"{r.fn_m2:.3f}",
-        ]
-        for r in attribution.roads
-    ]
-
-
-def _correction_row(frame: FrameRef, poses: CorrectedPoses) -> list[str]:
-    """The ``--correct`` columns: ``poses.csv``'s after its pose (which the row already has)."""
-    return result_row(frame.name, poses.result(frame))[len(REQUIRED) :]
+    row = MetricsRow.of(frame.name, frame.split, frame.city, pose, result.metrics)
+    # With --correct, poses.csv's columns after its pose (which the row already has).
+    corrected = poses.result(frame) if isinstance(poses, CorrectedPoses) else None
+    correction = result_row(frame.name, corrected)[len(REQUIRED) :] if corrected is not None else []
+    # The roads are there when --attribution asked for them (and with --overlays, which names roads).
+    roads = result.attribution.roads if options.attribution is not None and result.attribution is not None else ()
+    return _Validated(row, correction, [RoadRow.of(frame.name, road) for road in roads])
