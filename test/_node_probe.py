@@ -31,10 +31,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.geo import GeoPose, yaw_to_quaternion
+from mapval_ros.image_messages.rosimage import array_to_image
 from mapval_ros.node.diagnostics import values_of as values
 from mapval_ros.node.teardown import shut_down
 from mapval_ros.resources import config_path
-from mapval_ros.runtime.rosimage import array_to_image
 from mapval_ros.runtime.settings import NODE_NAME
 from mapval_ros.runtime.status import INPUTS_TASK, VALIDATION_TASK, status_name
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION

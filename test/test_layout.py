@@ -17,7 +17,7 @@ ROS_LAYER = ("node", "tools")
 #: The command line, over both.
 CLI = ("cli",)
 #: The ROS-free subpackages: nothing in them imports the layers above.
-ROS_FREE = ("validation", "runtime", "dataset", "map", "localize", "bag", "synth", "study")
+ROS_FREE = ("validation", "runtime", "dataset", "map", "localize", "bag", "synth", "study", "image_messages")
 MAX_LINES = 350
 #: Top-level names of the ROS client library and of ROS message packages.
 ROS_IMPORTS = ("rclpy", "rcl_interfaces", "builtin_interfaces")

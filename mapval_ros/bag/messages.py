@@ -27,8 +27,8 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.stores import ros2_jazzy
 
-from ..runtime.compressed_image import PNG_RGB8_FORMAT
-from ..runtime.rosimage import ENCODINGS
+from ..image_messages.compressed_image import PNG_RGB8_FORMAT
+from ..image_messages.rosimage import ENCODINGS
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # The typestore's message classes are these static definitions (``TYPESTORE.types[name]`` is the same class),

@@ -1,33 +1,23 @@
-"""Outputs that appear whole or not at all, and runs that stop between items on SIGINT/SIGTERM.
+"""Outputs that appear whole or not at all.
 
 :class:`AtomicOutput` writes to a hidden temporary file beside the destination
 and renames it over the destination only when the writer commits: a failed run
 (an error, a full disk, no item written) leaves an existing output as it was and
 no half-written file. A run killed outright (SIGKILL) leaves its temporary file;
 the next output to the same name removes those of processes no longer alive.
-
-:class:`StopSignals` turns SIGINT and SIGTERM into a flag the writer's loop
-checks between items, so the item in progress is finished and only complete
-items are ever written; the writer then decides to commit what is done (and
-says so) or not. A second signal interrupts at once.
+A run that stops on a signal (:class:`~mapval_ros.signals.StopSignals`) decides
+to commit what it has done or not.
 """
 
 from __future__ import annotations
 
 import glob
 import os
-import signal
 import tempfile
-import threading
-from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
-from typing import IO, Any
+from typing import IO
 
 from ..errors import ConfigError
-
-#: What ``signal.signal`` takes and returns: a handler, SIG_DFL/SIG_IGN, or None (set outside Python).
-_Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 _SUFFIX = ".partial"
 
@@ -109,42 +99,3 @@ class AtomicOutput:
         except OSError:
             pass  # a full disk fails the final flush too; the file goes either way
         self.tmp.unlink(missing_ok=True)
-
-
-class StopSignals:
-    """While active (a context manager, main thread only), SIGINT and SIGTERM set :attr:`received` instead of stopping.
-
-    A second signal raises KeyboardInterrupt at once. Outside the main thread
-    (where Python cannot install handlers) it does nothing and signals act as usual.
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.received: int | None = None
-        self._previous: dict[int, _Handler] = {}
-
-    @property
-    def name(self) -> str:
-        return signal.Signals(self.received).name if self.received is not None else ""
-
-    @property
-    def exit_code(self) -> int:
-        """128 + the signal number, as a shell reports a process ended by it."""
-        return 128 + int(self.received or 0)
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        if self.received is not None:
-            raise KeyboardInterrupt
-        self.received = signum
-
-    def __enter__(self) -> StopSignals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in self.SIGNALS:
-                self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()

@@ -29,7 +29,8 @@ from typing import IO, TypeVar
 
 from ..errors import MapvalError
 from ..progress import Progress
-from .atomic_output import AtomicOutput, StopSignals
+from ..signals import StopSignals
+from .atomic_output import AtomicOutput
 
 T = TypeVar("T")
 R = TypeVar("R")

@@ -2,7 +2,7 @@
 
 Reading (:func:`fix_problem`, :func:`heading_yaw`, :func:`segmentation_labels`, :func:`frame_labels`,
 :func:`camera_rgb`) only checks and converts, with the reason for a message
-that cannot be used; the pixel conventions are :mod:`mapval_ros.runtime.rosimage`'s.
+that cannot be used; the pixel conventions are :mod:`mapval_ros.image_messages.rosimage`'s.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from std_msgs.msg import Header
 
 from ..errors import MapvalError
 from ..geo import GeoPose, quaternion_to_yaw
+from ..image_messages.compressed_image import compressed_to_rgb
+from ..image_messages.rosimage import ENCODINGS, image_to_array, to_rgb
 from ..runtime.alarms import Level
-from ..runtime.compressed_image import compressed_to_rgb
 from ..runtime.inputs import InputMonitor
-from ..runtime.rosimage import ENCODINGS, image_to_array, to_rgb
 from ..runtime.status import StatusBuilder, add_label_check
 from ..validation.labels import decode_labels_counted
 

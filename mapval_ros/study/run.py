@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..dataset import FrameRef
-from ..dataset.atomic_output import StopSignals
 from ..errors import DatasetError
 from ..progress import Progress
+from ..signals import StopSignals
 from . import examples, executors, plots, report
 from .analysis import Analysis
 from .config import StudyConfig

@@ -18,7 +18,7 @@ from rosbags.rosbag2 import Reader
 from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.writer import LARGE_MESSAGE_BYTES, BagWriter
-from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
+from mapval_ros.image_messages.compressed_image import PNG_RGB8_FORMAT
 
 #: Around the size at which a message gets a chunk of its own, and one larger than DirectFile's buffer.
 SIZES = (

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from mapval_ros.cli import main
-from mapval_ros.dataset.atomic_output import AtomicOutput, StopSignals
+from mapval_ros.dataset.atomic_output import AtomicOutput
 from mapval_ros.synth.generate import synthesize
 
 OLD = "an earlier run's output\n"
@@ -60,15 +60,6 @@ def test_a_killed_writers_partial_file_is_removed_by_the_next(tmp_path):
     with AtomicOutput(path) as out:
         out.commit()
     assert not stale.exists() and mine.exists()
-
-
-def test_stop_signals_become_a_flag_and_a_second_one_interrupts():
-    with StopSignals() as stop:
-        os.kill(os.getpid(), signal.SIGTERM)
-        assert stop.received == signal.SIGTERM and stop.exit_code == 143 and stop.name == "SIGTERM"
-        with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)
-    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
 
 
 @pytest.mark.parametrize("command", ["validate", "localize"])

@@ -12,8 +12,8 @@ from sensor_msgs.msg import CompressedImage
 
 from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, to_time, values
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
+from mapval_ros.image_messages.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.node.usage import INPUTS
-from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.validation.validator import FrameValidator
 
 next_stamp = Stamps(1_650_000_000.0)

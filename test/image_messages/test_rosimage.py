@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mapval_ros.runtime.rosimage import ImageEncodingError, array_to_image, image_to_array, to_rgb
+from mapval_ros.image_messages.rosimage import ImageEncodingError, array_to_image, image_to_array, to_rgb
 
 
 def test_mono8_with_row_padding_is_read_without_the_padding():

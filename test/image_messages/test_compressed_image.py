@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT, compressed_to_rgb
-from mapval_ros.runtime.rosimage import ImageEncodingError
+from mapval_ros.image_messages.compressed_image import PNG_RGB8_FORMAT, compressed_to_rgb
+from mapval_ros.image_messages.rosimage import ImageEncodingError
 
 RGB = np.random.default_rng(4).integers(0, 256, (48, 64, 3), dtype=np.uint8)
 
