@@ -81,7 +81,7 @@ def proc_rss_mb(pid: int) -> float:
 
 def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, list, list[np.ndarray], object]:
     """The map, ``count`` poses on its roads and their ray-cast labels (rendered at 1024×512, scaled to 2048×1024)."""
-    from mapval_ros.geo import M_PER_DEGREE, GeoPose
+    from mapval_ros.geo import GeoPose, box_circle, box_size_m
     from mapval_ros.map import open_map
     from mapval_ros.synth.generate import sample_poses
     from mapval_ros.synth.raycast import render
@@ -91,11 +91,9 @@ def make_frames(work: Path, count: int, map_path: Path | None) -> tuple[Path, li
 
     map_file = map_path or write_town(work / "town.osm")
     source = open_map(map_file)
-    min_lon, min_lat, max_lon, max_lat = source.bbox
-    centre = (0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
-    half_width = 0.5 * (max_lon - min_lon) * M_PER_DEGREE * math.cos(math.radians(centre[0]))
-    half_diagonal = math.hypot(half_width, 0.5 * (max_lat - min_lat) * M_PER_DEGREE)
-    tile = source.tile(*centre, min(half_diagonal + 100.0, 1500.0))
+    lat0, lon0, half_diagonal = box_circle(source.bbox)
+    half_width = 0.5 * box_size_m(source.bbox)[0]
+    tile = source.tile(lat0, lon0, min(half_diagonal + 100.0, 1500.0))
     camera = CameraModel.from_json({"extrinsic": EXTRINSIC, "intrinsic": CALIBRATION}).scaled(1024, 512)
     rng = np.random.default_rng(1)
     poses, labels = [], []

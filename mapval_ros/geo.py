@@ -59,6 +59,40 @@ M_PER_DEGREE = 111_320.0
 #: WGS84 semi-major axis (m) and first eccentricity squared.
 _WGS84_A = 6_378_137.0
 _WGS84_E2 = 6.69437999014e-3
+#: The smallest meridional radius of curvature (m), at the equator: a(1 - e²).
+_MIN_MERIDIAN_RADIUS = _WGS84_A * (1.0 - _WGS84_E2)
+
+#: A lon/lat box: (min_lon, min_lat, max_lon, max_lat), degrees.
+Box = tuple[float, float, float, float]
+
+
+def grow_box(box: Box, margin_m: float) -> Box:
+    """``box`` grown by ``margin_m`` on every side: it holds every point within ``margin_m`` of the box.
+
+    Uses the ellipsoid's smallest radii of curvature, a degree of longitude where it is
+    shortest (the latitude furthest from the equator) and 1 % slack, so the box is
+    always a little too large, never too small: for selecting candidates and refusing
+    positions far out, where the exact test happens in metres.
+    """
+    min_lon, min_lat, max_lon, max_lat = box
+    reach = margin_m * 1.01 + 1.0
+    dlat = math.degrees(reach / _MIN_MERIDIAN_RADIUS)
+    far_lat = min(max(abs(min_lat), abs(max_lat)) + dlat, 89.9)
+    dlon = math.degrees(reach / (_WGS84_A * math.cos(math.radians(far_lat))))
+    return (min_lon - dlon, min_lat - dlat, max_lon + dlon, max_lat + dlat)
+
+
+def box_size_m(box: Box) -> tuple[float, float]:
+    """A box's width (east-west, at its centre's latitude) and height in metres (a size: :data:`M_PER_DEGREE`)."""
+    min_lon, min_lat, max_lon, max_lat = box
+    coslat = math.cos(math.radians(0.5 * (min_lat + max_lat)))
+    return (max_lon - min_lon) * M_PER_DEGREE * coslat, (max_lat - min_lat) * M_PER_DEGREE
+
+
+def box_circle(box: Box) -> tuple[float, float, float]:
+    """The centre (lat, lon) of a box and the radius (m) of the circle about it through its corners."""
+    min_lon, min_lat, max_lon, max_lat = box
+    return 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon), 0.5 * math.hypot(*box_size_m(box))
 
 
 def ground_distance_m(lat0: float, lon0: float, lat1: float, lon1: float) -> float:

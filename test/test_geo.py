@@ -5,7 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from mapval_ros.geo import LocalFrame, compass_to_yaw, quaternion_to_yaw, yaw_to_compass, yaw_to_quaternion
+from mapval_ros.geo import (
+    LocalFrame,
+    box_circle,
+    compass_to_yaw,
+    grow_box,
+    quaternion_to_yaw,
+    yaw_to_compass,
+    yaw_to_quaternion,
+)
 
 
 def test_frame_centre_is_origin_and_axes_are_east_north():
@@ -88,3 +96,24 @@ def test_ground_distance_agrees_with_the_local_frame():
         for distance, angle in zip((5.0, 400.0, 3000.0), rng.uniform(0, 2 * math.pi, 3), strict=True):
             lat, lon = frame.to_geodetic(distance * math.cos(angle), distance * math.sin(angle))
             assert ground_distance_m(lat0, lon0, float(lat), float(lon)) == pytest.approx(distance, rel=1e-6)
+
+
+@pytest.mark.parametrize("lat", [0.0, 49.87, -70.0])
+def test_a_grown_box_holds_every_point_within_the_margin_and_little_more(lat):
+    box = (8.60, lat - 0.01, 8.62, lat + 0.01)
+    grown = grow_box(box, 250.0)
+    corners = [(box[1], box[0]), (box[1], box[2]), (box[3], box[0]), (box[3], box[2])]
+    for c_lat, c_lon in corners:
+        frame = LocalFrame(c_lat, c_lon)
+        angles = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        lats, lons = frame.to_geodetic(250.0 * np.cos(angles), 250.0 * np.sin(angles))
+        assert np.all((grown[0] < lons) & (lons < grown[2]) & (grown[1] < lats) & (lats < grown[3]))
+    north_m = (grown[3] - box[3]) * 111_000.0
+    assert 250.0 < north_m < 250.0 * 1.03 + 2.0
+
+
+def test_the_circle_of_a_box_passes_through_its_corners():
+    lat0, lon0, radius = box_circle((8.0, 49.0, 8.02, 49.01))
+    assert (lat0, lon0) == pytest.approx((49.005, 8.01))
+    corner = LocalFrame(lat0, lon0).to_local(49.01, 8.02)
+    assert radius == pytest.approx(math.hypot(*map(float, corner)), rel=0.01)

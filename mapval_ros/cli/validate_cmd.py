@@ -28,13 +28,14 @@ import cv2
 import numpy as np
 
 from ..dataset import FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image, read_label_png
-from ..dataset.caches import MapExtent, TileCache, ValidatorCache
+from ..dataset.caches import MapExtent, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
 from ..localize.corrected import CorrectedPoses
 from ..localize.poses import COLUMNS as POSES_COLUMNS
 from ..localize.poses import REQUIRED, PoseFile, result_row
 from ..map import open_map
 from ..map.source import RoadSource
+from ..map.tile_cache import REACH_MARGIN_M, TileCache
 from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from . import loop_report
@@ -161,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     if options.overlays is not None:
         options.overlays.mkdir(parents=True, exist_ok=True)
 
-    tiles = TileCache(source, reach_m=grid.reach_m + 5.0)
+    tiles = TileCache(source, reach_m=grid.reach_m + REACH_MARGIN_M)
     extent = MapExtent(source.bbox, tiles.reach_m)
     validators = ValidatorCache(grid, roi, args.occluders)
     poses = _pose_source(options, source, grid, validators)

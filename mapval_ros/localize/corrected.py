@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 
 from ..dataset import FrameRef, check_frame, read_label_png
-from ..dataset.caches import MapExtent, TileCache, Tiles, ValidatorCache
+from ..dataset.caches import MapExtent, ValidatorCache
 from ..errors import ConfigError, DatasetError
 from ..geo import GeoPose
 from ..map.source import RoadSource
+from ..map.tile_cache import REACH_MARGIN_M, TileCache
 from ..validation.bev import BevGrid
 from .dense import DenseSearch
 from .grid import grid_search
@@ -38,7 +39,7 @@ class CorrectedPoses:
         self.method = method
         self.radius = radius
         self.validators = validators
-        self.tiles: Tiles = TileCache(source, reach_m=radius + grid.reach_m + 5.0)
+        self.tiles = TileCache(source, reach_m=radius + grid.reach_m + REACH_MARGIN_M)
         self.extent = MapExtent(source.bbox, self.tiles.reach_m)
         self._dense: dict[int, DenseSearch] = {}
         self.results: dict[str, LocalizationResult] = {}

@@ -19,7 +19,6 @@ bounds) keeps that polygon instead; its centreline still gives the segments.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,10 +32,6 @@ from .tile import MapTile, RoadSegments
 JOIN_START = 1
 JOIN_END = 2
 _QUAD_SEGS = 4
-# Smallest radii of curvature of WGS84 (meridian at the equator; the equatorial radius for
-# parallels): a lon/lat box built with them around a circle always contains the circle.
-_MIN_MERIDIAN_RADIUS = 6335439.0
-_EQUATOR_RADIUS = 6378137.0
 
 
 @dataclass(frozen=True)
@@ -160,19 +155,6 @@ def _vertex_index(offsets: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, 
     np.cumsum(lengths, out=new_offsets[1:])
     vertex = np.repeat(offsets[:-1][pieces] - new_offsets[:-1], lengths) + np.arange(new_offsets[-1])
     return vertex, new_offsets
-
-
-def search_box(lat: float, lon: float, reach_m: float) -> tuple[float, float, float, float]:
-    """A lon/lat box (min_lon, min_lat, max_lon, max_lat) that contains every point within ``reach_m`` of (lat, lon).
-
-    Uses the smallest radii of curvature of the ellipsoid and 1 % slack, so it is
-    always a little too large, never too small; exact selection happens in metres.
-    """
-    reach = reach_m * 1.01 + 1.0
-    dlat = math.degrees(reach / _MIN_MERIDIAN_RADIUS)
-    far_lat = min(abs(lat) + dlat, 89.9)
-    dlon = math.degrees(reach / (_EQUATOR_RADIUS * math.cos(math.radians(far_lat))))
-    return (lon - dlon, lat - dlat, lon + dlon, lat + dlat)
 
 
 def _segment_distance_to_origin(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -15,10 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..geo import grow_box
 from .config import RoadConfig
 from .lanelet_reader import read_lanelet2
 from .osm_reader import ReadCounts, read_osm
-from .roads import RoadArrays, build_tile, search_box
+from .roads import RoadArrays, build_tile
 from .stats import MapStats, compute_stats
 from .tile import MapTile
 
@@ -45,7 +46,7 @@ class RoadSource(ABC):
             raise ConfigError(f"tile centre out of range: lat {lat}, lon {lon}")
         if not (0.0 < radius_m <= MAX_TILE_RADIUS_M):
             raise ConfigError(f"tile radius must be in (0, {MAX_TILE_RADIUS_M:.0f}] m, got {radius_m}")
-        box = search_box(lat, lon, radius_m + 0.5 * self.max_width)
+        box = grow_box((lon, lat, lon, lat), radius_m + 0.5 * self.max_width)
         return build_tile(self.candidates(box), lat, lon, radius_m)
 
     @abstractmethod

@@ -33,21 +33,16 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
-from typing import Protocol
 
 from ..errors import MapError, MapvalError
 from ..geo import ground_distance_m
 from ..map import open_map
 from ..map.tile import MapTile
-
-
-class RoadSourceLike(Protocol):
-    def tile(self, lat: float, lon: float, radius_m: float) -> MapTile: ...
+from ..map.tile_cache import RecentTiles, TileCutter
 
 
 class TileState(Enum):
@@ -99,7 +94,7 @@ class TileHolder:
 
     def __init__(
         self,
-        open_source: Callable[[], RoadSourceLike],
+        open_source: Callable[[], TileCutter],
         tile_radius_m: float,
         view_radius_m: float,
         prefetch_m: float,
@@ -111,19 +106,16 @@ class TileHolder:
                 f"need tile_radius_m ({tile_radius_m}) > view_radius_m ({view_radius_m}) + "
                 f"prefetch_m ({prefetch_m}) >= 0"
             )
-        if capacity < 1:
-            raise ValueError(f"capacity must be at least 1, got {capacity}")
         self.tile_radius_m = float(tile_radius_m)
         self.view_radius_m = float(view_radius_m)
         self.prefetch_m = float(prefetch_m)
         self.first_radius_m = min(self.view_radius_m + FIRST_MARGIN_M, self.tile_radius_m)
-        self.capacity = capacity
         self.retry_s = float(retry_s)
         self._open_source = open_source
         self._cond = threading.Condition()
-        self._source: RoadSourceLike | None = None
+        self._source: TileCutter | None = None
         self._source_error = ""
-        self._held: deque[_Cut] = deque()  # done cuts, most recently used first
+        self._held: RecentTiles[_Cut] = RecentTiles(capacity)  # done cuts
         self._queued: _Cut | None = None  # the next cut for the loader thread (a newer prefetch replaces it)
         self._running: list[_Cut] = []  # cuts in progress, on the loader thread or on a frame's thread
         self._closed = False
@@ -185,15 +177,13 @@ class TileHolder:
             self._running.remove(cut)
             if tile is not None:
                 self.loads += 1
-            self._held.appendleft(cut)
-            while len(self._held) > self.capacity:
-                self._held.pop()
+            self._held.add(cut)
             self._cond.notify_all()
 
     # -- lookups (lock held) ----------------------------------------------------------------------
     def _held_covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
         now = time.monotonic()
-        for cut in list(self._held):
+        for cut in self._held:
             if cut.tile is None and now - cut.finished_at >= self.retry_s:
                 self._held.remove(cut)  # a failed cut is tried again after retry_s
             elif cut.covers(lat, lon, radius_m):
@@ -217,9 +207,8 @@ class TileHolder:
         self._cond.notify_all()
 
     def _answer(self, cut: _Cut, lat: float, lon: float, wait_s: float) -> TileLookup:
-        if cut in self._held:  # most recently used first (a burst of newer cuts may have pushed it out)
-            self._held.remove(cut)
-            self._held.appendleft(cut)
+        if cut in self._held:  # a burst of newer cuts may have pushed it out
+            self._held.use(cut)
         if cut.tile is None:
             return TileLookup(TileState.NO_COVERAGE, None, cut.failure, wait_s)
         if len(cut.tile) == 0:
@@ -299,13 +288,13 @@ class TileHolder:
             self._cond.notify_all()
 
 
-def map_opener(path: str, map_format: str) -> Callable[[], RoadSourceLike]:
+def map_opener(path: str, map_format: str) -> Callable[[], TileCutter]:
     """What the tile holder opens the map with. The file is opened here, before the node spins: a map that
     is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
     An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
     if not path:
 
-        def no_map() -> RoadSourceLike:
+        def no_map() -> TileCutter:
             raise MapError("parameter map_file is empty")
 
         return no_map

@@ -30,13 +30,14 @@ from ..geo import GeoPose
 from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PoseFile
 from ..map import open_map
+from ..map.tile_cache import REACH_MARGIN_M
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
 from .roads import frame_roads
-from .tiles import SnappedTiles
+from .tiles import snapped_tiles
 
 #: ``dropped`` of a frame that is in the study, and of one that could not be studied (reason in ``note``).
 STUDIED = "no"
@@ -81,13 +82,13 @@ class _MapSlot:
     def __init__(self, config: StudyConfig, index: int, validators: ValidatorCache) -> None:
         self.index = index
         self.source = open_map(config.maps[index], map_format=config.map_format)
-        self.tiles = SnappedTiles(self.source, reach_m=config.grid.reach_m + 5.0)
+        self.tiles = snapped_tiles(self.source, reach_m=config.grid.reach_m + REACH_MARGIN_M)
         self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
         self.corrector: CorrectedPoses | None = None
         if config.poses is None:
             self.corrector = CorrectedPoses(self.source, validators, config.grid, config.method, config.search_radius)
             # The correction's tiles too depend on the pose alone (:mod:`.tiles`).
-            self.corrector.tiles = SnappedTiles(self.source, self.corrector.tiles.reach_m)
+            self.corrector.tiles = snapped_tiles(self.source, self.corrector.tiles.reach_m)
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
         extent = self.extent

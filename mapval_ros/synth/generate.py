@@ -25,9 +25,9 @@ import shapely
 
 from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
-from ..geo import M_PER_DEGREE, LocalFrame, yaw_to_compass
+from ..geo import LocalFrame, box_circle, grow_box, yaw_to_compass
 from ..map import OsmRoadSource, RoadSource, open_map
-from ..map.roads import build_tile, search_box
+from ..map.roads import build_tile
 from ..map.tile import MapTile
 from ..validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from .injection import inject_error
@@ -97,11 +97,7 @@ def sample_poses(tile: MapTile, count: int, rng: np.random.Generator) -> list[tu
 def _whole_map_circle(source: RoadSource) -> tuple[float, float, float]:
     """Centre (lat, lon) and radius (m) of the circle over the whole map (its half diagonal, with room for the view
     beyond the last pose), at most :data:`SAMPLE_RADIUS_M`: where poses are drawn."""
-    min_lon, min_lat, max_lon, max_lat = source.bbox
-    lat0, lon0 = 0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon)
-    half_diag = 0.5 * math.hypot(
-        (max_lat - min_lat) * M_PER_DEGREE, (max_lon - min_lon) * M_PER_DEGREE * math.cos(math.radians(lat0))
-    )
+    lat0, lon0, half_diag = box_circle(source.bbox)
     return lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M)
 
 
@@ -116,7 +112,7 @@ def world_tile(source: RoadSource, error: MapError, rng: np.random.Generator) ->
     lat0, lon0, radius = _whole_map_circle(source)
     if not error.any:
         return source.tile(lat0, lon0, radius), np.zeros(0, dtype=np.int64)
-    roads = source.candidates(search_box(lat0, lon0, radius + 0.5 * source.max_width))
+    roads = source.candidates(grow_box((lon0, lat0, lon0, lat0), radius + 0.5 * source.max_width))
     world, unmapped = error.perturb(roads, LocalFrame(lat0, lon0), rng)
     return build_tile(world, lat0, lon0, radius), unmapped
 
