@@ -3,19 +3,24 @@
 Each module in ``_COMMAND_MODULES`` has ``register(subparsers)``, which adds its
 parser with :func:`~mapval_ros.cli.command.add_command`: ``func`` is its ``run(args) -> int``. A user's mistake (a
 :class:`~mapval_ros.errors.MapvalError`) prints one line on stderr and exits 2;
-Ctrl-C exits 130.
+Ctrl-C exits 130. The library says things in its own terms: a
+:class:`~mapval_ros.errors.ParameterError` names the value by the library's name, which
+the command line words with the flag that set it; the library's warnings (``logging``)
+become ``mapval <command>: warning: ...`` lines on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from .. import __version__
-from ..errors import MapvalError
+from ..errors import MapvalError, ParameterError
 
 _COMMAND_MODULES: tuple[str, ...] = (
     "map_cmd",
@@ -45,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     command = "mapval"
+    args: argparse.Namespace | None = None
     try:
         # A Ctrl-C in the middle of an import can land in importlib's lock bookkeeping, where Python
         # prints "Exception ignored" and carries on; held back until every command is imported, it
@@ -56,9 +62,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         args = parser.parse_args(argv)
         command = f"mapval {args.command}"
-        return int(args.func(args) or 0)
+        with _library_warnings(command):
+            return int(args.func(args) or 0)
     except MapvalError as exc:
-        print(f"{command}: error: {exc}", file=sys.stderr)
+        print(f"{command}: error: {_worded(exc, args)}", file=sys.stderr)
         return 2
     except OSError as exc:  # the machine, not the input: a full disk, a folder that cannot be written
         print(f"{command}: error: {exc}", file=sys.stderr)
@@ -66,6 +73,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _worded(exc: MapvalError, args: argparse.Namespace | None) -> str:
+    """The error's message; a library parameter the command sets by a flag (``search_radius`` by
+    ``--search-radius``: argparse's dest is the flag's name) is named by that flag."""
+    if isinstance(exc, ParameterError) and args is not None and hasattr(args, exc.parameter):
+        return exc.worded("--" + exc.parameter.replace("_", "-"))
+    return str(exc)
+
+
+@contextlib.contextmanager
+def _library_warnings(command: str) -> Iterator[None]:
+    """While a command runs, the library's log records of WARNING and above are lines on stderr in its name."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setLevel(logging.WARNING)
+    handler.setFormatter(logging.Formatter(f"{command}: warning: %(message)s"))
+    logger = logging.getLogger("mapval_ros")
+    logger.addHandler(handler)
+    propagate, logger.propagate = logger.propagate, False  # said once, not again by a handler on the root
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import ConfigError
 from ..progress import Progress
 from ..synth.generate import ERROR_MAP_FILE, PREDICTIONS_DIR, synthesize
-from ..synth.map_error import MapError
+from ..synth.map_error import MapDistortion
 from ..synth.options import DEFAULT_ERRORS, parse_errors, parse_size
 from ..synth.truth import TRUTH_FILE
 from ..validation.camera import CameraModel
@@ -95,12 +95,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
 
 
-def _map_error(args: argparse.Namespace) -> MapError:
+def _map_error(args: argparse.Namespace) -> MapDistortion:
     try:
         low, high = (float(v) for v in args.map_width.split(","))
     except ValueError:
         raise ConfigError(f"--map-width must be LOW,HIGH, e.g. 0.75,1.3, not {args.map_width!r}") from None
-    return MapError(args.map_shift, (low, high), args.unmapped_service)
+    return MapDistortion(args.map_shift, (low, high), args.unmapped_service)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,7 +11,7 @@ import math
 
 from ..dataset import FrameRef, check_frame, read_label_png
 from ..dataset.caches import MapExtent, ValidatorCache
-from ..errors import ConfigError, DatasetError
+from ..errors import DatasetError, ParameterError
 from ..geo import GeoPose
 from ..map.source import RoadSource
 from ..map.tile_cache import REACH_MARGIN_M, TileCache
@@ -35,7 +35,7 @@ class CorrectedPoses:
         self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str, radius: float
     ) -> None:
         if not (0.0 < radius <= MAX_RADIUS_M) or not math.isfinite(radius):
-            raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
+            raise ParameterError("search_radius", f"must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
         self.method = method
         self.radius = radius
         self.validators = validators

@@ -9,6 +9,7 @@ identified only (the error colour: a map error or a missed truth), true only
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,6 +26,9 @@ from .config import StudyConfig
 from .frame import StudyContext
 from .pixels import ratio, true_errors
 from .plots import plt, save
+
+#: Warnings go to the command line, which words them.
+_log = logging.getLogger(__name__)
 
 BOTH_COLOUR = (40, 160, 60)
 TRUE_ONLY = (60, 110, 230)
@@ -78,7 +82,7 @@ def draw_worst(
         try:
             file = _panel(context, by_name[record["frame"]], predictions[record["frame"]], record, kind, folder)
         except DatasetError as exc:  # a file changed since the frame was studied
-            print(f"mapval study: warning: no example panel for {record['frame']}: {exc}")
+            _log.warning("no example panel for %s: %s", record["frame"], exc)
             continue
         shown.append((file, record["frame"], kind))
     return shown

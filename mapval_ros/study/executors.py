@@ -23,7 +23,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import cv2
 
 from ..dataset import FrameRef
-from ..errors import ConfigError
+from ..errors import ParameterError
 from .config import StudyConfig
 from .frame import measure_frame
 
@@ -42,11 +42,11 @@ def _worker_init() -> None:
 def check(executor: str, workers: int, scheduler: str | None) -> None:
     """Raise ConfigError for options that cannot run (before anything is written)."""
     if executor not in EXECUTORS:
-        raise ConfigError(f"executor must be one of {', '.join(EXECUTORS)}, not {executor!r}")
+        raise ParameterError("executor", f"must be one of {', '.join(EXECUTORS)}, not {executor!r}")
     if workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {workers}")
+        raise ParameterError("workers", f"must be at least 1, got {workers}")
     if executor != "dask" and scheduler is not None:
-        raise ConfigError("--scheduler is the address of a Dask scheduler: it needs --executor dask")
+        raise ParameterError("scheduler", "is the address of a Dask scheduler: it needs the dask executor")
 
 
 def run_tasks(
@@ -98,7 +98,9 @@ def _dask(
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:
-        raise ConfigError(f"--executor dask needs the study extra (pip install 'mapval_ros[study]'): {exc}") from None
+        raise ParameterError(
+            "executor", f"dask needs the study extra (pip install 'mapval_ros[study]'): {exc}"
+        ) from None
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)

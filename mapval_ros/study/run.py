@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import sys
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,8 +30,12 @@ class StudyOptions:
     examples: int = 3
 
 
+#: The study's warnings; the command line words them (``mapval study: warning: ...``).
+_log = logging.getLogger(__name__)
+
+
 def _warn(message: str) -> None:
-    print(f"mapval study: warning: {message}", file=sys.stderr)
+    _log.warning(message)
 
 
 def run_study(

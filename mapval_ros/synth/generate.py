@@ -24,21 +24,21 @@ import numpy as np
 import shapely
 
 from ..dataset import VehicleState, write_vehicle
-from ..errors import ConfigError, DatasetError
+from ..errors import ConfigError, DatasetError, ParameterError
 from ..geo import LocalFrame, box_circle, grow_box, yaw_to_compass
 from ..map import OsmRoadSource, RoadSource, open_map
 from ..map.roads import build_tile
 from ..map.tile import MapTile
 from ..validation.camera import EXAMPLE_CALIBRATION, CameraModel
 from .injection import inject_error
-from .map_error import MapError, write_map_without
+from .map_error import MapDistortion, write_map_without
 from .options import CITY_NAME, DEFAULT_ERRORS, ErrorSpec, default_city, parse_errors
 from .raycast import palette_bgr, render
 from .town import write_town
 from .truth import TRUTH_FILE, SynthFrame, merge_truth
 from .world import GroundRaster, Pose2D, place_parked_cars
 
-#: With service roads left unmapped (``MapError.unmapped_service``): the map to validate against, in ROOT.
+#: With service roads left unmapped (``MapDistortion.unmapped_service``): the map to validate against, in ROOT.
 ERROR_MAP_FILE = "map.osm.pbf"
 PREDICTIONS_DIR = "predictions"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
@@ -106,7 +106,7 @@ def whole_map_tile(source: RoadSource) -> MapTile:
     return source.tile(*_whole_map_circle(source))
 
 
-def world_tile(source: RoadSource, error: MapError, rng: np.random.Generator) -> tuple[MapTile, np.ndarray]:
+def world_tile(source: RoadSource, error: MapDistortion, rng: np.random.Generator) -> tuple[MapTile, np.ndarray]:
     """The tile of the world the frames are drawn from: the whole map with ``error`` applied (no error: the map's
     own tile), and the ids of the ways the map lacks."""
     lat0, lon0, radius = _whole_map_circle(source)
@@ -131,7 +131,7 @@ def synthesize(
     errors: str | list[ErrorSpec] = DEFAULT_ERRORS,
     progress: Callable[[], None] | None = None,
     map_format: str = "auto",
-    map_error: MapError = MapError(),  # noqa: B008 - frozen, so a shared default is safe
+    map_error: MapDistortion = MapDistortion(),  # noqa: B008 - frozen, so a shared default is safe
 ) -> list[SynthFrame]:
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
@@ -147,7 +147,7 @@ def synthesize(
     if not schedule:
         raise ConfigError("the error schedule is empty")
     if frames < 1:
-        raise ConfigError(f"--frames must be at least 1, got {frames}")
+        raise ParameterError("frames", f"must be at least 1, got {frames}")
     if (
         gps_noise_m < 0
         or heading_noise_deg < 0

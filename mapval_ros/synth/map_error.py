@@ -3,7 +3,7 @@
 Real OpenStreetMap roads sit up to a metre off, their widths are guesses and
 service roads are often missing. Frames ray-cast over the very map they are
 validated against score dice ≈ 1 at the true pose, so thresholds learnt on them
-would say nothing about a real city. :class:`MapError` perturbs the map's road
+would say nothing about a real city. :class:`MapDistortion` perturbs the map's road
 arrays into the *world* the frames are drawn from, seeded:
 
 - each way's centreline moves sideways by N(0, ``shift_sigma_m``²) metres (every
@@ -32,7 +32,7 @@ SERVICE = "service"
 
 
 @dataclass(frozen=True)
-class MapError:
+class MapDistortion:
     """How the world differs from the map: lateral shift σ (m), width factor range, share of service ways unmapped."""
 
     shift_sigma_m: float = 0.0

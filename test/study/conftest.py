@@ -17,7 +17,7 @@ import pytest
 
 from mapval_ros.cli import main
 from mapval_ros.synth.generate import synthesize
-from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
 
 EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
@@ -90,7 +90,7 @@ def erroneous(tmp_path_factory, osm_dir: Path) -> Generated:
         heading_noise_deg=4.0,
         size=SIZE,
         errors=SCHEDULE,
-        map_error=MapError(0.8, (0.75, 1.3), 1 / 3),
+        map_error=MapDistortion(0.8, (0.75, 1.3), 1 / 3),
     )
     truth = read_truth(root)
     return Generated(root, Path(next(iter(truth.values()))["map"]), truth)

@@ -71,7 +71,7 @@ def test_each_frame_uses_the_first_map_that_covers_it(
     "extra, message",
     [
         (["--workers", "0"], "--workers must be at least 1"),
-        (["--scheduler", "tcp://127.0.0.1:1"], "needs --executor dask"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "needs the dask executor"),
         (["--min-dice", "1.5"], "--min-dice must be in [0, 1)"),
         (["--city", "atlantis"], "city atlantis in none of the splits"),
         (["--search-radius", "80"], "--search-radius must be in (0, 50] m"),

@@ -12,7 +12,7 @@ from mapval_ros.cli import main
 from mapval_ros.errors import ConfigError
 from mapval_ros.map import open_map
 from mapval_ros.synth.generate import world_tile
-from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
 
 EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
@@ -24,10 +24,10 @@ def _way_ids(path: Path) -> set[int]:
 
 def test_the_world_differs_from_the_map_by_the_drawn_shifts_and_widths(osm_dir: Path) -> None:
     source = open_map(osm_dir / EXTRACT)
-    error = MapError(0.8, (0.75, 1.3), 0.0)
+    error = MapDistortion(0.8, (0.75, 1.3), 0.0)
     world, unmapped = world_tile(source, error, np.random.default_rng(3))
     again, _ = world_tile(source, error, np.random.default_rng(3))
-    plain, _ = world_tile(source, MapError(), np.random.default_rng(3))
+    plain, _ = world_tile(source, MapDistortion(), np.random.default_rng(3))
     assert len(unmapped) == 0 and len(world) == len(plain)
     assert all(a.equals(b) for a, b in zip(world.polygons, again.polygons, strict=True))  # seeded
     ratio = world.segments.width / plain.segments.width
@@ -92,4 +92,4 @@ def test_bad_map_error_options_are_one_line(tmp_path: Path, capsys, args: list[s
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     with pytest.raises(ConfigError):
-        MapError(0.0, (0.1, 1.0))
+        MapDistortion(0.0, (0.1, 1.0))
