@@ -8,10 +8,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterable, Iterator, Sized
-from typing import IO, TypeVar
-
-T = TypeVar("T")
+from typing import IO
 
 
 class Progress:
@@ -58,14 +55,3 @@ class Progress:
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
-
-
-def track(items: Iterable[T], total: int | None = None, label: str = "", unit: str = "frames") -> Iterator[T]:
-    """Iterate over ``items`` with a progress bar on stderr when it is a terminal."""
-    bar = Progress(total if total is not None else (len(items) if isinstance(items, Sized) else None), label, unit)
-    try:
-        for item in items:
-            yield item
-            bar.update()
-    finally:
-        bar.close()

@@ -326,7 +326,8 @@ class TownFrames:
         map_file: Path | None = None,
     ) -> None:
         from mapval_ros.map import open_map
-        from mapval_ros.synth.generate import sample_poses, whole_map_tile
+        from mapval_ros.synth.generate import sample_poses, world_tile
+        from mapval_ros.synth.map_error import MapDistortion
         from mapval_ros.synth.raycast import render
         from mapval_ros.synth.town import write_town
         from mapval_ros.synth.world import GroundRaster, place_parked_cars
@@ -336,7 +337,11 @@ class TownFrames:
         self.source = open_map(self.map_file)
         min_lon, min_lat, max_lon, max_lat = self.source.bbox
         self.center = (0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
-        big = self.source.tile(*self.center, 800.0) if map_file is None else whole_map_tile(self.source)
+        big = (
+            self.source.tile(*self.center, 800.0)
+            if map_file is None
+            else world_tile(self.source, MapDistortion(), np.random.default_rng(0))[0]  # the map as it is
+        )
         self.camera = CameraModel.from_json({"extrinsic": EXTRINSIC, "intrinsic": CALIBRATION}).scaled(*size)
         rng = np.random.default_rng(seed)
         self.poses: list[GeoPose] = []

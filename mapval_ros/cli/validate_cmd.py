@@ -37,7 +37,9 @@ from ..map import open_map
 from ..map.source import RoadSource
 from ..map.tile_cache import REACH_MARGIN_M, TileCache
 from ..validation.bev import BevGrid
+from ..validation.camera import CameraModel
 from ..validation.labels import LABEL_ENCODINGS
+from ..validation.validator import ValidationResult
 from . import loop_report
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
@@ -225,47 +227,24 @@ def _validate_frame(
 
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
     """
-    if predictions is not None:
-        label_path = predictions.get(frame.name)
-        if label_path is None:
-            raise DatasetError(f"no prediction for {frame.name} in {options.predictions}")
-        camera = check_frame(frame, label_path, ground_truth=False, vehicle=False).camera
-        labels = read_label_png(label_path, options.label_encoding)
-    else:
-        if frame.label_ids is None:
-            raise DatasetError(f"no gtFine labelIds for {frame.name}")
-        camera = check_frame(frame, vehicle=False).camera
-        labels = read_label_png(frame.label_ids, "labelIds")
+    labels, camera = _labels(frame, options, predictions)
     pose = poses.pose(frame)
     extent.check(frame.name, pose)
     height, width = labels.shape
     validator = validators.get(camera, (width, height))
     tile = tiles.around(pose)
     overlays = options.overlays
-    rgb = None
-    if overlays is not None and frame.image is not None:
-        try:
-            rgb = read_image(frame.image)
-        except DatasetError as exc:
-            _warn(f"{frame.name}: camera overlay over the segmentation: {exc}")
-        if rgb is not None and rgb.shape[:2] != labels.shape:
-            rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
     result = validator.validate(
         labels,
         tile,
         pose,
         overlay=overlays is not None,
         camera_overlay=overlays is not None,
-        rgb=rgb,
+        rgb=_camera_image(frame, labels.shape) if overlays is not None else None,
         attribution=overlays is not None or options.attribution is not None,
     )
     if overlays is not None:
-        for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
-            if image is None:  # validate draws each overlay it is asked for
-                raise RuntimeError(f"{frame.name}: validated without its {suffix} overlay")
-            path = overlays / f"{frame.name}_{suffix}.png"
-            if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
-                raise ConfigError(f"cannot write overlay {path}")
+        _write_overlays(frame.name, result, overlays)
     row = MetricsRow.of(frame.name, frame.split, frame.city, pose, result.metrics)
     # With --correct, poses.csv's columns after its pose (which the row already has).
     corrected = poses.result(frame) if isinstance(poses, CorrectedPoses) else None
@@ -273,3 +252,43 @@ def _validate_frame(
     # The roads are there when --attribution asked for them (and with --overlays, which names roads).
     roads = result.attribution.roads if options.attribution is not None and result.attribution is not None else ()
     return _Validated(row, correction, [RoadRow.of(frame.name, road) for road in roads])
+
+
+def _labels(
+    frame: FrameRef, options: ValidateOptions, predictions: dict[str, Path] | None
+) -> tuple[np.ndarray, CameraModel]:
+    """The frame's label image to validate (its prediction, or its ground truth) and its checked camera."""
+    if predictions is not None:
+        label_path = predictions.get(frame.name)
+        if label_path is None:
+            raise DatasetError(f"no prediction for {frame.name} in {options.predictions}")
+        camera = check_frame(frame, label_path, ground_truth=False, vehicle=False).camera
+        return read_label_png(label_path, options.label_encoding), camera
+    if frame.label_ids is None:
+        raise DatasetError(f"no gtFine labelIds for {frame.name}")
+    camera = check_frame(frame, vehicle=False).camera
+    return read_label_png(frame.label_ids, "labelIds"), camera
+
+
+def _camera_image(frame: FrameRef, shape: tuple[int, ...]) -> np.ndarray | None:
+    """The camera image under the camera overlay, at the labels' size; None (with a warning) when unreadable."""
+    if frame.image is None:
+        return None
+    try:
+        rgb = read_image(frame.image)
+    except DatasetError as exc:
+        _warn(f"{frame.name}: camera overlay over the segmentation: {exc}")
+        return None
+    if rgb.shape[:2] != shape:
+        rgb = cv2.resize(rgb, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
+    return rgb
+
+
+def _write_overlays(name: str, result: ValidationResult, folder: Path) -> None:
+    """``<frame>_bev.png`` and ``<frame>_camera.png`` in ``folder``."""
+    for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
+        if image is None:  # validate draws each overlay it is asked for
+            raise RuntimeError(f"{name}: validated without its {suffix} overlay")
+        path = folder / f"{name}_{suffix}.png"
+        if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
+            raise ConfigError(f"cannot write overlay {path}")

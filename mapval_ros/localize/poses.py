@@ -14,13 +14,11 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
 from ..dataset import FrameRef
-from ..dataset.atomic_output import AtomicOutput
 from ..errors import DatasetError
 from ..geo import GeoPose
 from .result import LocalizationResult
@@ -93,15 +91,6 @@ class PosesWriter:
 
     def write(self, frame: str, result: LocalizationResult) -> None:
         self._writer.writerow(result_row(frame, result))
-
-
-def write_poses(path: str | Path, results: Iterable[tuple[str, LocalizationResult]]) -> None:
-    """A whole ``poses.csv`` at ``path``, replacing it only once complete."""
-    with AtomicOutput(path) as out:
-        writer = PosesWriter(out.file)
-        for frame, result in results:
-            writer.write(frame, result)
-        out.commit()
 
 
 @dataclass(frozen=True)

@@ -62,11 +62,6 @@ class OffsetTracker:
         self.last_reason = "no correction yet"
 
     @property
-    def std_m(self) -> tuple[float, float]:
-        """Standard deviation of the east and north offset (m)."""
-        return float(math.sqrt(self.covariance[0, 0])), float(math.sqrt(self.covariance[1, 1]))
-
-    @property
     def initialised(self) -> bool:
         return self.accepted > 0
 

@@ -29,6 +29,7 @@ import mmap
 import re
 from collections import Counter
 from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -116,6 +117,32 @@ def _library(path: Path) -> tuple[ModuleType, ModuleType]:
 def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, ReadCounts]:
     """Parse a Lanelet2 map into road arrays; raises MapError for a missing, unreadable or roadless map."""
     path = Path(path)
+    lanelet_map, projector, problems = _load(path)
+    counts = ReadCounts(reader_errors=max(len(problems) - 1, 0))
+    lanelets = _drivable_lanelets(lanelet_map, projector, config, counts)
+    if not lanelets.way_id:
+        detail = ", ".join(f"{k} {v}" for k, v in sorted(counts.skipped.items())) or "no lanelets at all"
+        raise MapError(
+            f"{path}: no lanelets of the drivable subtypes ({', '.join(config.lanelet_subtypes)}) in this "
+            f"Lanelet2 map ({detail})"
+        )
+    surfaces, has_area, counts.polygons_repaired = _surfaces(lanelets.rings)
+    keep = np.flatnonzero(has_area)
+    if len(keep) == 0:
+        raise MapError(
+            f"{path}: none of the {len(lanelets.rings)} drivable lanelets has an area (their bounds coincide)"
+        )
+    if len(keep) < len(has_area):
+        counts.skipped["lanelet_without_area"] += len(has_area) - len(keep)
+    roads = _road_arrays(lanelets, surfaces, keep, config)
+    counts.road_lanelets = len(keep)
+    counts.ways_per_class = Counter(config.lanelet_subtypes[c] for c in roads.highway)
+    return roads, counts
+
+
+def _load(path: Path) -> tuple[Any, Any, list[str]]:
+    """The lanelet2 map of a ``.osm`` file, the projector it was read with (its origin the first node), and the
+    reader's problems; MapError for a file lanelet2 cannot read."""
     require_file(path)
     if not path.name.endswith(LANELET2_SUFFIX):
         raise MapError(
@@ -135,16 +162,32 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         raise MapError(
             f"{path}: not a readable Lanelet2 map (corrupt or truncated?): {' '.join(str(exc).split())}"
         ) from None
+    return lanelet_map, projector, problems
 
-    def lonlat_of(points: Iterable[Any]) -> list[tuple[float, float]]:  # lanelet2's points (untyped)
+
+@dataclass
+class _Lanelets:
+    """The drivable lanelets of a map, one entry each: id, subtype code, name, outline and centreline (lon/lat)."""
+
+    way_id: list[int] = field(default_factory=list)
+    highway: list[int] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    rings: list[list[tuple[float, float]]] = field(default_factory=list)
+    centrelines: list[list[tuple[float, float]]] = field(default_factory=list)
+
+
+def _drivable_lanelets(lanelet_map: Any, projector: Any, config: RoadConfig, counts: ReadCounts) -> _Lanelets:
+    """The lanelets of the drivable subtypes with bounds, located nodes and a centreline; the others counted
+    in ``counts.skipped`` by why. (lanelet2's objects are untyped.)"""
+
+    def lonlat_of(points: Iterable[Any]) -> list[tuple[float, float]]:
         gps = [projector.reverse(p.basicPoint()) for p in points]
         return [(g.lon, g.lat) for g in gps]
 
     located = list(lanelet_map.pointLayer)
     position = dict(zip((p.id for p in located), lonlat_of(located), strict=True))
     code = {s: i for i, s in enumerate(config.lanelet_subtypes)}
-    counts = ReadCounts(reader_errors=max(len(problems) - 1, 0))
-    way_id, highway, rings, centrelines, names = [], [], [], [], []
+    found = _Lanelets()
     for lanelet in lanelet_map.laneletLayer:
         attributes = lanelet.attributes
         subtype = attributes["subtype"] if "subtype" in attributes else None
@@ -169,37 +212,27 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         if len(centre) < 2:
             counts.skipped["lanelet_without_centreline"] += 1
             continue
-        way_id.append(lanelet.id)
-        names.append(road_name(*(attributes[k] if k in attributes else None for k in ("name", "ref"))))
-        highway.append(code[subtype])
-        rings.append(points)
-        centrelines.append(centre)
-    if not way_id:
-        detail = ", ".join(f"{k} {v}" for k, v in sorted(counts.skipped.items())) or "no lanelets at all"
-        raise MapError(
-            f"{path}: no lanelets of the drivable subtypes ({', '.join(config.lanelet_subtypes)}) in this "
-            f"Lanelet2 map ({detail})"
-        )
-    surfaces, has_area, counts.polygons_repaired = _surfaces(rings)
-    keep = np.flatnonzero(has_area)
-    if len(keep) == 0:
-        raise MapError(f"{path}: none of the {len(rings)} drivable lanelets has an area (their bounds coincide)")
-    if len(keep) < len(has_area):
-        counts.skipped["lanelet_without_area"] += len(has_area) - len(keep)
-    centrelines = [centrelines[i] for i in keep]
+        found.way_id.append(lanelet.id)
+        found.names.append(road_name(*(attributes[k] if k in attributes else None for k in ("name", "ref"))))
+        found.highway.append(code[subtype])
+        found.rings.append(points)
+        found.centrelines.append(centre)
+    return found
+
+
+def _road_arrays(lanelets: _Lanelets, surfaces: np.ndarray, keep: np.ndarray, config: RoadConfig) -> RoadArrays:
+    """The road arrays of the lanelets ``keep`` selects: centrelines as pieces, outlines as surfaces."""
+    centrelines = [lanelets.centrelines[i] for i in keep]
     lengths = np.array([len(c) for c in centrelines], dtype=np.int64)
     offsets = np.zeros(len(lengths) + 1, dtype=np.int64)
     np.cumsum(lengths, out=offsets[1:])
     lonlat = np.array([p for c in centrelines for p in c], dtype=np.float64).reshape(-1, 2)
     surface_wkb = np.empty(len(keep), dtype=object)
     surface_wkb[:] = list(shapely.to_wkb(surfaces[keep]))
-    classes = np.asarray(highway, dtype=np.int16)[keep]
-    counts.road_lanelets = len(keep)
-    counts.ways_per_class = Counter(config.lanelet_subtypes[c] for c in classes)
-    roads = RoadArrays(
+    return RoadArrays(
         classes=config.lanelet_subtypes,
-        way_id=np.asarray(way_id, dtype=np.int64)[keep],
-        highway=classes,
+        way_id=np.asarray(lanelets.way_id, dtype=np.int64)[keep],
+        highway=np.asarray(lanelets.highway, dtype=np.int16)[keep],
         width=_mean_widths(surfaces[keep], lonlat, offsets),
         width_source=np.full(len(keep), int(WidthSource.BOUNDS), dtype=np.int8),
         joins=np.zeros(len(keep), dtype=np.uint8),
@@ -209,10 +242,9 @@ def read_lanelet2(path: str | Path, config: RoadConfig) -> tuple[RoadArrays, Rea
         area_highway=np.zeros(0, dtype=np.int16),
         area_wkb=np.zeros(0, dtype=object),
         surface_wkb=surface_wkb,
-        name=names_array([names[i] for i in keep]),
+        name=names_array([lanelets.names[i] for i in keep]),
         area_name=np.zeros(0, dtype=object),
     )
-    return roads, counts
 
 
 def _surfaces(rings: list[list[tuple[float, float]]]) -> tuple[np.ndarray, np.ndarray, int]:

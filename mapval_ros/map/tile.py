@@ -140,10 +140,6 @@ class MapTile:
         polygons: NDArray[np.object_] = self.polygons[self.query(geometry)]
         return polygons
 
-    def query_rect(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
-        """Indices of the roads intersecting an axis-aligned rectangle in local metres."""
-        return self.query(shapely.box(xmin, ymin, xmax, ymax))
-
     def road_area(self, geometry: shapely.Geometry | None = None) -> shapely.Geometry:
         """The union of road area, clipped to ``geometry`` when given (for display and areas, not the hot path)."""
         polygons = self.polygons if geometry is None else self.polygons_in(geometry)

@@ -224,7 +224,7 @@ class ValidatorNode(Node):
             for alarm in report.raised_now:
                 self.get_logger().warning(f"alarm raised: {alarm.message}")
             add_frame_values(status, outcome, report, self.alarms.raised_count, processing_ms)
-            self._publish_overlays(msg, outcome, settings)
+            self._publish_overlays(msg, outcome)
             if outcome.correction is not None:
                 add_correction_values(status, outcome.correction.tracker, outcome.correction.search)
                 self._publish_correction(msg, outcome.pose, outcome.correction)
@@ -291,7 +291,7 @@ class ValidatorNode(Node):
         return rgb
 
     # -- publishing -------------------------------------------------------------------------------
-    def _publish_overlays(self, msg: Image, outcome: FrameOutcome, settings: Settings) -> None:
+    def _publish_overlays(self, msg: Image, outcome: FrameOutcome) -> None:
         for image, publisher in (
             (outcome.overlay, self.pub_overlay),
             (outcome.camera_overlay, self.pub_camera_overlay),

@@ -101,11 +101,6 @@ def _whole_map_circle(source: RoadSource) -> tuple[float, float, float]:
     return lat0, lon0, min(half_diag + 150.0, SAMPLE_RADIUS_M)
 
 
-def whole_map_tile(source: RoadSource) -> MapTile:
-    """A tile over the whole map (:func:`_whole_map_circle`)."""
-    return source.tile(*_whole_map_circle(source))
-
-
 def world_tile(source: RoadSource, error: MapDistortion, rng: np.random.Generator) -> tuple[MapTile, np.ndarray]:
     """The tile of the world the frames are drawn from: the whole map with ``error`` applied (no error: the map's
     own tile), and the ids of the ways the map lacks."""

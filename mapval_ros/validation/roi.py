@@ -53,18 +53,6 @@ class Roi:
         mask[top:bottom] = True
         return cls(mask)
 
-    @classmethod
-    def from_polygon(cls, points: np.ndarray, image_size: tuple[int, int]) -> Roi:
-        """The inside of a polygon of (u, v) pixel vertices in a ``image_size`` (w, h) image."""
-        points = np.asarray(points, dtype=np.float64)
-        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 3:
-            raise ConfigError(f"ROI polygon needs at least three (u, v) vertices, got shape {points.shape}")
-        width, height = image_size
-        mask = np.zeros((height, width), dtype=np.uint8)
-        shift = 8
-        cv2.fillPoly(mask, [np.round(points * (1 << shift)).astype(np.int32)], 1, cv2.LINE_8, shift)
-        return cls(mask)
-
     def resized(self, width: int, height: int) -> np.ndarray:
         """The mask resampled (nearest neighbour) to a ``width`` × ``height`` image."""
         if (width, height) == self.image_size:

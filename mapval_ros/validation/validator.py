@@ -40,10 +40,6 @@ class Timing:
     attribution_ms: float
     overlay_ms: float
 
-    @property
-    def total_ms(self) -> float:
-        return self.warp_ms + self.raster_ms + self.metrics_ms + self.attribution_ms + self.overlay_ms
-
 
 @dataclass(frozen=True)
 class ValidationResult:
@@ -58,10 +54,6 @@ class ValidationResult:
     bev_overlay: np.ndarray | None = None
     camera_overlay: np.ndarray | None = None
     attribution: Attribution | None = None
-
-    @property
-    def bev_labels(self) -> np.ndarray:
-        return self.frame.labels
 
 
 @dataclass(frozen=True)

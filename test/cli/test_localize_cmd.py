@@ -11,7 +11,7 @@ import pytest
 from mapval_ros.cli import main
 from mapval_ros.errors import DatasetError
 from mapval_ros.geo import GeoPose
-from mapval_ros.localize.poses import COLUMNS, PoseFile, read_poses, write_poses
+from mapval_ros.localize.poses import COLUMNS, PoseFile, PosesWriter, read_poses
 from mapval_ros.localize.result import NO_ROAD_IN_RADIUS, LocalizationResult
 
 
@@ -230,7 +230,10 @@ def test_poses_file_round_trip_and_checks(tmp_path):
     )
     bad = LocalizationResult.not_corrected("dense", gps, NO_ROAD_IN_RADIUS, 0.1, 0.001)
     path = tmp_path / "poses.csv"
-    write_poses(path, [("a_000000_000019", good), ("b_000000_000019", bad)])
+    with path.open("w", newline="") as f:
+        writer = PosesWriter(f)
+        writer.write("a_000000_000019", good)
+        writer.write("b_000000_000019", bad)
     records = read_poses(path)
     a, b = records["a_000000_000019"], records["b_000000_000019"]
     assert a.corrected and not b.corrected

@@ -89,9 +89,9 @@ def test_rejects_ambiguous_uncorrected_and_jumps():
     assert tracker.offset == pytest.approx(before)
     assert tracker.rejected == 3
     # The uncertainty grows while nothing is learnt.
-    std = tracker.std_m
+    std_east = math.sqrt(tracker.covariance[0, 0])
     tracker.update(LocalizationResult.not_corrected("dense", gps, NO_ROAD_IN_RADIUS), 60.8, FRAME)
-    assert tracker.std_m[0] > std[0] + 1.0
+    assert math.sqrt(tracker.covariance[0, 0]) > std_east + 1.0
 
 
 def test_dense_results_on_a_drive_converge(tmp_path):

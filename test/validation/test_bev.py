@@ -75,8 +75,6 @@ def test_roi_and_scaled_masks() -> None:
     assert cut.visible[x > near + 0.5].sum() == pytest.approx(full.visible[x > near + 0.5].sum(), rel=0.01)
     with pytest.raises(DatasetError):
         cut.warp(np.zeros((1024, 2048), dtype=np.uint8))
-    poly = Roi.from_polygon(np.array([[0, 0], [2048, 0], [2048, 600], [0, 600]]), (2048, 1024))
-    assert poly.mask[:600].all() and not poly.mask[601:].any()
     with pytest.raises(ConfigError):
         Roi.from_rows((2048, 1024), top=900, bottom=100)
     with pytest.raises(ConfigError):
