@@ -1,23 +1,41 @@
-"""The package's layout holds: layers import one way, no import circle, small modules, rclpy in two places only.
+"""The package's layout holds: floors import downwards only, no import circle, small modules, rclpy in two places.
 
 Every module's imports are read with ``ast`` (including those inside functions),
 so the checks see what Python would import, without importing anything.
+:data:`FLOORS` is the one statement of the layer order (the README's layout table
+follows it, and is checked against it).
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "mapval_ros"
+#: The floors of the package, bottom first: a module imports from its own subpackage and from lower floors
+#: only; packages on one floor do not import each other. ``""`` is the top-level modules (errors, geo, ...).
+FLOORS: tuple[tuple[str, ...], ...] = (
+    ("",),
+    ("map", "image_messages"),
+    ("validation",),
+    ("dataset",),
+    ("localize",),
+    ("runtime", "study", "synth"),
+    ("bag",),
+    ("node",),
+    ("tools",),
+    ("cli",),
+)
+FLOOR = {package: level for level, floor in enumerate(FLOORS) for package in floor}
 #: The rclpy layer: the node and the tools beside it.
 ROS_LAYER = ("node", "tools")
 #: The command line, over both.
 CLI = ("cli",)
-#: The ROS-free subpackages: nothing in them imports the layers above.
-ROS_FREE = ("validation", "runtime", "dataset", "map", "localize", "bag", "synth", "study", "image_messages")
+#: The ROS-free subpackages: every floor below the rclpy layer.
+ROS_FREE = tuple(p for floor in FLOORS[: FLOOR["node"]] for p in floor if p)
 MAX_LINES = 350
 #: Top-level names of the ROS client library and of ROS message packages.
 ROS_IMPORTS = ("rclpy", "rcl_interfaces", "builtin_interfaces")
@@ -136,11 +154,50 @@ def test_only_node_and_tools_import_ros():
     assert offenders == {}
 
 
-def test_ros_free_layers_import_nothing_above_them():
-    above = ROS_LAYER + CLI
-    offenders = {
-        name: sorted(m for m in imported if m.startswith("mapval_ros.") and _layer(m) in above)
-        for name, imported in IMPORTS.items()
-        if _layer(name) in ROS_FREE + ("",)
+def _upward(imports: dict[str, set[str]]) -> dict[str, list[str]]:
+    """Per module, the package modules it imports from its own floor (another package) or a higher one."""
+    found = {}
+    for name, imported in imports.items():
+        layer = _layer(name)
+        wrong = sorted(
+            m
+            for m in imported
+            if m.startswith("mapval_ros.") and _layer(m) != layer and FLOOR[_layer(m)] >= FLOOR[layer]
+        )
+        if wrong:
+            found[name] = wrong
+    return found
+
+
+def test_every_package_is_on_a_floor():
+    packages = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    assert packages | {""} == set(FLOOR), "a package missing from FLOORS, or a floor without its package"
+
+
+def test_every_module_imports_its_own_package_and_lower_floors_only():
+    assert _upward(IMPORTS) == {}
+
+
+def test_the_floor_check_sees_an_import_that_runs_up():
+    assert _upward({"mapval_ros.map.tile": {"mapval_ros.dataset.caches", "mapval_ros.geo"}}) == {
+        "mapval_ros.map.tile": ["mapval_ros.dataset.caches"]
     }
-    assert {name: found for name, found in offenders.items() if found} == {}
+    assert _upward({"mapval_ros.study.frame": {"mapval_ros.runtime.settings"}}) != {}  # one floor, two packages
+
+
+def _readme_layout_packages() -> list[str]:
+    """The packages the README's layout table names, in its order (``mapval_ros/`` top level as ``""``)."""
+    readme = (PACKAGE.parent / "README.md").read_text(encoding="utf-8")
+    table = readme.split("## Layout", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"^\| `mapval_ros/([a-z_]*)/?`", table, flags=re.MULTILINE)
+
+
+def test_the_readme_layout_table_lists_every_package_floor_by_floor():
+    rows = _readme_layout_packages()
+    assert sorted(rows) == sorted(FLOOR)
+    assert [FLOOR[p] for p in rows] == sorted(FLOOR[p] for p in rows), "README rows out of FLOORS order"
+
+
+def test_the_package_docstring_names_every_package():
+    doc = ast.get_docstring(ast.parse((PACKAGE / "__init__.py").read_text(encoding="utf-8"))) or ""
+    assert [p for p in FLOOR if p and f":mod:`~mapval_ros.{p}`" not in doc] == []
