@@ -52,7 +52,6 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
     start = time.perf_counter()
     tmp = out.with_name(out.name + ".tmp")
     tmp.unlink(missing_ok=True)
-    roads = source.roads
     try:
         con = sqlite3.connect(tmp)
     except sqlite3.Error as exc:
@@ -61,70 +60,9 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
         with con:
             con.executescript(_SCHEMA)
             con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-            meta = {
-                "schema_version": str(SCHEMA_VERSION),
-                "config": source.config.to_json(),
-                "classes": json.dumps(list(roads.classes)),
-                "max_width": repr(roads.max_width),
-                "stats": json.dumps(source.stats.to_dict()),
-            }
-            con.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
-            lonlat = roads.lonlat.astype(_F8, copy=False)
-            offsets = roads.offsets
-            ids = np.arange(1, len(roads) + 1)
-            con.executemany(
-                "INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    (
-                        int(ids[i]),
-                        int(roads.way_id[i]),
-                        int(roads.highway[i]),
-                        float(roads.width[i]),
-                        int(roads.width_source[i]),
-                        int(roads.joins[i]),
-                        lonlat[offsets[i] : offsets[i + 1]].tobytes(),
-                        roads.surface_wkb[i],
-                        roads.name[i],
-                    )
-                    for i in range(len(roads))
-                ),
-            )
-            box = source.piece_boxes
-            con.executemany(
-                "INSERT INTO pieces_rtree VALUES (?, ?, ?, ?, ?)",
-                zip(
-                    ids.tolist(),
-                    box[:, 0].tolist(),
-                    box[:, 2].tolist(),
-                    box[:, 1].tolist(),
-                    box[:, 3].tolist(),
-                    strict=True,
-                ),
-            )
-            aids = np.arange(1, roads.n_areas + 1)
-            con.executemany(
-                "INSERT INTO areas VALUES (?, ?, ?, ?, ?)",
-                zip(
-                    aids.tolist(),
-                    roads.area_id.tolist(),
-                    roads.area_highway.tolist(),
-                    roads.area_wkb.tolist(),
-                    roads.area_name.tolist(),
-                    strict=True,
-                ),
-            )
-            abox = source.area_boxes
-            con.executemany(
-                "INSERT INTO areas_rtree VALUES (?, ?, ?, ?, ?)",
-                zip(
-                    aids.tolist(),
-                    abox[:, 0].tolist(),
-                    abox[:, 2].tolist(),
-                    abox[:, 1].tolist(),
-                    abox[:, 3].tolist(),
-                    strict=True,
-                ),
-            )
+            _insert_meta(con, source)
+            _insert_pieces(con, source)
+            _insert_areas(con, source)
     except sqlite3.Error as exc:
         con.close()
         tmp.unlink(missing_ok=True)
@@ -132,6 +70,77 @@ def write_index(source: FileRoadSource, out: str | Path) -> float:
     con.close()
     os.replace(tmp, out)
     return time.perf_counter() - start
+
+
+def _insert_meta(con: sqlite3.Connection, source: FileRoadSource) -> None:
+    """What reading the index needs besides the roads: schema, road config, classes, widest road, statistics."""
+    meta = {
+        "schema_version": str(SCHEMA_VERSION),
+        "config": source.config.to_json(),
+        "classes": json.dumps(list(source.roads.classes)),
+        "max_width": repr(source.roads.max_width),
+        "stats": json.dumps(source.stats.to_dict()),
+    }
+    con.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+
+
+def _insert_pieces(con: sqlite3.Connection, source: FileRoadSource) -> None:
+    """The road pieces (ids from 1), each with its centreline as float64 lon/lat bytes, and their R*Tree."""
+    roads = source.roads
+    lonlat = roads.lonlat.astype(_F8, copy=False)
+    offsets = roads.offsets
+    ids = np.arange(1, len(roads) + 1)
+    con.executemany(
+        "INSERT INTO pieces VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        (
+            (
+                int(ids[i]),
+                int(roads.way_id[i]),
+                int(roads.highway[i]),
+                float(roads.width[i]),
+                int(roads.width_source[i]),
+                int(roads.joins[i]),
+                lonlat[offsets[i] : offsets[i + 1]].tobytes(),
+                roads.surface_wkb[i],
+                roads.name[i],
+            )
+            for i in range(len(roads))
+        ),
+    )
+    _insert_boxes(con, "pieces_rtree", ids, source.piece_boxes)
+
+
+def _insert_areas(con: sqlite3.Connection, source: FileRoadSource) -> None:
+    """The road areas (``area:highway`` polygons, ids from 1) and their R*Tree."""
+    roads = source.roads
+    ids = np.arange(1, roads.n_areas + 1)
+    con.executemany(
+        "INSERT INTO areas VALUES (?, ?, ?, ?, ?)",
+        zip(
+            ids.tolist(),
+            roads.area_id.tolist(),
+            roads.area_highway.tolist(),
+            roads.area_wkb.tolist(),
+            roads.area_name.tolist(),
+            strict=True,
+        ),
+    )
+    _insert_boxes(con, "areas_rtree", ids, source.area_boxes)
+
+
+def _insert_boxes(con: sqlite3.Connection, table: str, ids: np.ndarray, boxes: np.ndarray) -> None:
+    """Rows of an R*Tree: each id with its (min_lon, min_lat, max_lon, max_lat) box, in the table's column order."""
+    con.executemany(
+        f"INSERT INTO {table} VALUES (?, ?, ?, ?, ?)",
+        zip(
+            ids.tolist(),
+            boxes[:, 0].tolist(),
+            boxes[:, 2].tolist(),
+            boxes[:, 1].tolist(),
+            boxes[:, 3].tolist(),
+            strict=True,
+        ),
+    )
 
 
 class IndexRoadSource(RoadSource):

@@ -27,6 +27,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import osmium
@@ -182,6 +183,28 @@ def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCoun
     relation members, and the tags of objects with a road key.
     """
     counts = RewriteCounts()
+    objects, referenced = _read(path, deleted, counts)
+    kept = {kind: group.keep(counts) for kind, group in objects.items()}
+    new_ids = {kind: _Objects.renumber(ids, referenced[kind]) for kind, (ids, _) in kept.items()}
+    counts.new_objects = sum(int((ids < 0).sum()) for ids, _ in kept.values())
+    renamed = {kind: _mapping(kept[kind][0], new_ids[kind]) for kind in objects}
+    try:
+        with osmium.SimpleWriter(str(out), overwrite=True) as writer:
+            for kind, group in objects.items():
+                first = kept[kind][1]
+                new = new_ids[kind]
+                for k in np.argsort(new, kind="stable").tolist():
+                    _write_object(writer, kind, int(new[k]), group.data[first[k]], renamed)
+    except (RuntimeError, ValueError, OverflowError) as exc:
+        raise unreadable(path, exc) from None
+    return counts
+
+
+def _read(
+    path: Path, deleted: set[tuple[str, int]], counts: RewriteCounts
+) -> tuple[dict[str, _Objects], dict[str, int]]:
+    """The nodes, ways and relations of ``path`` (``deleted`` and invisible ones counted, not kept) and, per kind,
+    the highest id referenced from another object."""
     objects = {"n": _Objects(), "w": _Objects(), "r": _Objects()}
     referenced = dict.fromkeys(objects, 0)
     gone = {kind: {i for k, i in deleted if k == kind} for kind in objects}
@@ -211,46 +234,34 @@ def rewrite(path: Path, out: Path, deleted: set[tuple[str, int]]) -> RewriteCoun
                 group.data.append((members, tags))
     except (RuntimeError, ValueError, OverflowError, IndexError, osmium.InvalidLocationError) as exc:
         raise unreadable(path, exc) from None
-    kept = {kind: group.keep(counts) for kind, group in objects.items()}
-    new_ids = {kind: _Objects.renumber(ids, referenced[kind]) for kind, (ids, _) in kept.items()}
-    counts.new_objects = sum(int((ids < 0).sum()) for ids, _ in kept.values())
-    renamed = {kind: _mapping(kept[kind][0], new_ids[kind]) for kind in objects}
-    undefined = osmium.osm.Location()
-    try:
-        with osmium.SimpleWriter(str(out), overwrite=True) as writer:
-            for kind, group in objects.items():
-                ids, first = kept[kind]
-                new = new_ids[kind]
-                for k in np.argsort(new, kind="stable").tolist():
-                    item = group.data[first[k]]
-                    object_id = int(new[k])
-                    if kind == "n":
-                        x, y = item
-                        location = (
-                            undefined if x == undefined.x or y == undefined.y else osmium.osm.Location(x / 1e7, y / 1e7)
-                        )
-                        writer.add_node(mutable.Node(id=object_id, version=1, location=location))
-                    elif kind == "w":
-                        refs, tags = item
-                        nodes = renamed["n"]
-                        writer.add_way(
-                            mutable.Way(
-                                id=object_id,
-                                version=1,
-                                tags=tags,
-                                nodes=[nodes.get(r, r) for r in refs] if nodes else refs,
-                            )
-                        )
-                    else:
-                        members, tags = item
-                        writer.add_relation(
-                            mutable.Relation(
-                                id=object_id,
-                                version=1,
-                                tags=tags,
-                                members=[(t, renamed[t].get(ref, ref), role) for t, ref, role in members],
-                            )
-                        )
-    except (RuntimeError, ValueError, OverflowError) as exc:
-        raise unreadable(path, exc) from None
-    return counts
+    return objects, referenced
+
+
+#: A node without a position, as osmium marks it (its coordinates out of range).
+_UNDEFINED = osmium.osm.Location()
+
+
+def _write_object(
+    writer: osmium.SimpleWriter, kind: str, object_id: int, item: Any, renamed: dict[str, dict[int, int]]
+) -> None:
+    """One node, way or relation as read by :func:`_read`, under its new id and with its references renamed."""
+    if kind == "n":
+        x, y = item
+        location = _UNDEFINED if x == _UNDEFINED.x or y == _UNDEFINED.y else osmium.osm.Location(x / 1e7, y / 1e7)
+        writer.add_node(mutable.Node(id=object_id, version=1, location=location))
+    elif kind == "w":
+        refs, tags = item
+        nodes = renamed["n"]
+        writer.add_way(
+            mutable.Way(id=object_id, version=1, tags=tags, nodes=[nodes.get(r, r) for r in refs] if nodes else refs)
+        )
+    else:
+        members, tags = item
+        writer.add_relation(
+            mutable.Relation(
+                id=object_id,
+                version=1,
+                tags=tags,
+                members=[(t, renamed[t].get(ref, ref), role) for t, ref, role in members],
+            )
+        )
