@@ -151,49 +151,13 @@ class DenseSearch:
             return area.with_time(perf_counter() - start)
         raster = self.validator.raster
         dice_before = dice_at(frame, raster, area, area.x, area.y, area.yaw, self._scratch)
-        coarse, fine_dft = self._coarse_dft, self._fine_dft
-        road_spectrum, counted_spectrum = (
-            coarse.spectrum(self._blocks(frame.road)),
-            coarse.spectrum(self._blocks(frame.unoccluded)),
+        spectra = (
+            self._fine_dft.spectrum(frame.road.view(np.uint8)),
+            self._fine_dft.spectrum(frame.unoccluded.view(np.uint8)),
         )
-        spectra = (fine_dft.spectrum(frame.road.view(np.uint8)), fine_dft.spectrum(frame.unoccluded.view(np.uint8)))
-        road_cells = float(frame.road_cells)
-
-        # Coarse: every shift in the radius, every heading.
-        yaws = self.headings(area)
-        surfaces = np.empty((len(yaws),) + self.inside.shape)
-        for h, yaw in enumerate(yaws):
-            c, s = math.cos(yaw), math.sin(yaw)
-            big = self.coarse.rasterize_rings(
-                area.rings, area.x - s * self._coarse_left, area.y + c * self._coarse_left, yaw, self._coarse_buf
-            )
-            spectrum = coarse.spectrum(big)
-            tp = coarse.correlate(spectrum, road_spectrum)
-            denominator = road_cells + coarse.correlate(spectrum, counted_spectrum)
-            surfaces[h] = np.where(self.inside, 2.0 * tp / np.maximum(denominator, 1e-9), -1.0)
+        yaws, surfaces = self._coarse_surfaces(frame, area)
         candidates = len(yaws) * int(np.count_nonzero(self.inside))
-        # Hypotheses: the candidate nearest the GPS pose among those as good as the best, and the best.
-        top = float(surfaces.max())
-        change = (
-            np.hypot(self.shift_x, self.shift_y)[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
-        )
-        nearest = tuple(
-            map(
-                int,
-                np.unravel_index(
-                    int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf))), surfaces.shape
-                ),
-            )
-        )
-        hypotheses = [nearest]
-        best_index = tuple(map(int, np.unravel_index(int(np.argmax(surfaces)), surfaces.shape)))
-        # The best needs its own fine search only where the nearest's window and heading climb do not reach it.
-        if (
-            abs(best_index[1] - nearest[1]) > 1
-            or abs(best_index[2] - nearest[2]) > 1
-            or abs(yaws[best_index[0]] - yaws[nearest[0]]) > math.radians(HEADING_STEP_DEG) + 1e-9
-        ):
-            hypotheses.append(best_index)
+        nearest, hypotheses = self._hypotheses(surfaces, yaws, area)
 
         # Fine: full resolution around each hypothesis, climbing in heading from its heading. The heading turns
         # about the centroid of the segmentation's road, not the rear axle: turning about the axle swings the far
@@ -233,6 +197,44 @@ class DenseSearch:
         margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), x, y, yaw)
         result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates)
         return result.with_time(perf_counter() - start)
+
+    def _coarse_surfaces(self, frame: BevFrame, area: SearchArea) -> tuple[np.ndarray, np.ndarray]:
+        """The coarse search: the headings tried, and per heading the dice of every shift in the radius
+        (-1 outside it), by correlation on the coarse grid."""
+        coarse = self._coarse_dft
+        road_spectrum = coarse.spectrum(self._blocks(frame.road))
+        counted_spectrum = coarse.spectrum(self._blocks(frame.unoccluded))
+        road_cells = float(frame.road_cells)
+        yaws = self.headings(area)
+        surfaces = np.empty((len(yaws),) + self.inside.shape)
+        for h, yaw in enumerate(yaws):
+            c, s = math.cos(yaw), math.sin(yaw)
+            big = self.coarse.rasterize_rings(
+                area.rings, area.x - s * self._coarse_left, area.y + c * self._coarse_left, yaw, self._coarse_buf
+            )
+            spectrum = coarse.spectrum(big)
+            tp = coarse.correlate(spectrum, road_spectrum)
+            denominator = road_cells + coarse.correlate(spectrum, counted_spectrum)
+            surfaces[h] = np.where(self.inside, 2.0 * tp / np.maximum(denominator, 1e-9), -1.0)
+        return yaws, surfaces
+
+    def _hypotheses(
+        self, surfaces: np.ndarray, yaws: np.ndarray, area: SearchArea
+    ) -> tuple[tuple[int, int, int], list[tuple[int, int, int]]]:
+        """The coarse candidate nearest the GPS pose among those as good as the best, and the hypotheses the fine
+        search starts from: that one, and the best where the nearest's window and heading climb do not reach it."""
+        top = float(surfaces.max())
+        change = (
+            np.hypot(self.shift_x, self.shift_y)[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
+        )
+        flat_nearest = int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf)))
+        h, i, j = (int(v) for v in np.unravel_index(flat_nearest, surfaces.shape))
+        nearest = (h, i, j)
+        hypotheses = [nearest]
+        bh, bi, bj = (int(v) for v in np.unravel_index(int(np.argmax(surfaces)), surfaces.shape))
+        if abs(bi - i) > 1 or abs(bj - j) > 1 or abs(yaws[bh] - yaws[h]) > math.radians(HEADING_STEP_DEG) + 1e-9:
+            hypotheses.append((bh, bi, bj))
+        return nearest, hypotheses
 
     def _fine(
         self,
