@@ -48,7 +48,40 @@ def plan_city(
     skip: Callable[[str, str], None],
 ) -> CityPlan:
     """The city's frames that can be converted; ``skip(frame name, reason)`` is told of each that cannot."""
-    planned: list[FrameJob] = []  # stamped and given their corrected pose below
+    planned = _checked_jobs(dataset, city, options, predictions, skip)
+    plan = CityPlan()
+    if not planned:
+        return plan
+    plan.reference, odd = _reference_calibration(planned)
+    if odd:
+        shown = ", ".join(odd[:8]) + (f" and {len(odd) - 8} more" if len(odd) > 8 else "")
+        plan.warnings.append(
+            f"{city}: {len(odd)} of {len(planned)} frames have a calibration that differs from the "
+            f"one in /tf_static and {PARAMS_FILE}: {shown} (their CameraInfo keeps their own "
+            "intrinsics)"
+        )
+    period_ns = 1e9 / options.rate
+    for k, job in enumerate(planned):
+        corrected = poses.get(job.ref.name) if poses is not None else None
+        plan.jobs.append(replace(job, stamp_ns=START_NS + round(k * period_ns), corrected=corrected))
+    if poses is not None:
+        unposed = sum(1 for job in plan.jobs if job.corrected is None)
+        if unposed:
+            plan.warnings.append(
+                f"{city}: {unposed} of {len(plan.jobs)} frames have no corrected pose in {options.poses}"
+            )
+    return plan
+
+
+def _checked_jobs(
+    dataset: CityscapesDataset,
+    city: str,
+    options: ConvertOptions,
+    predictions: dict[str, Path] | None,
+    skip: Callable[[str, str], None],
+) -> list[FrameJob]:
+    """The city's frames whose files are there and pass the frame checks, in bag order, not yet stamped."""
+    planned: list[FrameJob] = []
     for ref in dataset.frames(options.split, [city]):
         prediction = predictions.get(ref.name) if predictions is not None else None
         try:
@@ -77,31 +110,15 @@ def plan_city(
                 options.images,
             )
         )
-    plan = CityPlan()
-    if not planned:
-        return plan
+    return planned
+
+
+def _reference_calibration(planned: list[FrameJob]) -> tuple[CameraModel, list[str]]:
+    """The calibration most frames share (the bag's ``/tf_static``), and the frames whose calibration differs."""
     counts = Counter(_calibration_key(job.camera) for job in planned)
     reference_key = counts.most_common(1)[0][0]
-    plan.reference = next(job.camera for job in planned if _calibration_key(job.camera) == reference_key)
-    odd = [job.ref.name for job in planned if _calibration_key(job.camera) != reference_key]
-    if odd:
-        shown = ", ".join(odd[:8]) + (f" and {len(odd) - 8} more" if len(odd) > 8 else "")
-        plan.warnings.append(
-            f"{city}: {len(odd)} of {len(planned)} frames have a calibration that differs from the "
-            f"one in /tf_static and {PARAMS_FILE}: {shown} (their CameraInfo keeps their own "
-            "intrinsics)"
-        )
-    period_ns = 1e9 / options.rate
-    for k, job in enumerate(planned):
-        corrected = poses.get(job.ref.name) if poses is not None else None
-        plan.jobs.append(replace(job, stamp_ns=START_NS + round(k * period_ns), corrected=corrected))
-    if poses is not None:
-        unposed = sum(1 for job in plan.jobs if job.corrected is None)
-        if unposed:
-            plan.warnings.append(
-                f"{city}: {unposed} of {len(plan.jobs)} frames have no corrected pose in {options.poses}"
-            )
-    return plan
+    reference = next(job.camera for job in planned if _calibration_key(job.camera) == reference_key)
+    return reference, [job.ref.name for job in planned if _calibration_key(job.camera) != reference_key]
 
 
 def _calibration_key(camera: CameraModel) -> tuple[float, ...]:

@@ -88,19 +88,7 @@ def render(
     z_wall = tz + lam_wall * dz
     hits_wall = np.isfinite(lam_wall) & (z_wall >= 0.0) & (z_wall <= roof[bins])
     lam_wall = np.where(hits_wall, lam_wall, np.inf)
-
-    # Parked cars: ray-box intersection in each car's frame, only over the car's image bounding box.
-    lam_car = np.full((h, w), np.inf)
-    car_id = np.full((h, w), -1, np.int32)
-    for k, car in enumerate(cars):
-        box = _car_pixels(camera, pose, car)
-        if box is None:
-            continue
-        r0, r1, c0, c1 = box
-        lam = _ray_box(car, pose, (tx, ty, tz), dx[r0:r1, c0:c1], dy[r0:r1, c0:c1], dz[r0:r1, c0:c1])
-        closer = lam < lam_car[r0:r1, c0:c1]
-        lam_car[r0:r1, c0:c1][closer] = lam[closer]
-        car_id[r0:r1, c0:c1][closer] = k
+    lam_car, car_id = _cast_cars(camera, pose, cars, dx, dy, dz)
 
     labels = np.full((h, w), SKY, np.uint8)
     shows_ground = down & (lam_ground < lam_wall) & (lam_ground < lam_car)
@@ -128,6 +116,26 @@ def render(
         ground_y=gy.astype(np.float32),
         shows_ground=shows_ground,
     )
+
+
+def _cast_cars(
+    camera: CameraModel, pose: Pose2D, cars: list[ParkedCar], dx: np.ndarray, dy: np.ndarray, dz: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, the ray length to the nearest parked car (inf for none) and that car's index (-1): a ray-box
+    intersection in each car's frame, only over the car's image bounding box."""
+    lam_car = np.full(dx.shape, np.inf)
+    car_id = np.full(dx.shape, -1, np.int32)
+    origin = (camera.x, camera.y, camera.z)
+    for k, car in enumerate(cars):
+        box = _car_pixels(camera, pose, car)
+        if box is None:
+            continue
+        r0, r1, c0, c1 = box
+        lam = _ray_box(car, pose, origin, dx[r0:r1, c0:c1], dy[r0:r1, c0:c1], dz[r0:r1, c0:c1])
+        closer = lam < lam_car[r0:r1, c0:c1]
+        lam_car[r0:r1, c0:c1][closer] = lam[closer]
+        car_id[r0:r1, c0:c1][closer] = k
+    return lam_car, car_id
 
 
 def _march_walls(
