@@ -23,27 +23,28 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 
-from ..dataset import FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image, read_label_png
-from ..dataset.caches import MapExtent, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
-from ..localize.corrected import CorrectedPoses
 from ..localize.poses import COLUMNS as POSES_COLUMNS
 from ..localize.poses import REQUIRED, PoseFile, result_row
 from ..map import open_map
-from ..map.source import RoadSource
-from ..map.tile_cache import REACH_MARGIN_M, TileCache
-from ..validation.bev import BevGrid
-from ..validation.camera import CameraModel
 from ..validation.labels import LABEL_ENCODINGS
-from ..validation.validator import ValidationResult
 from . import loop_report
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
 from .validate_rows import ATTRIBUTION_COLUMNS, COLUMNS, MetricsRow, RoadRow, cells
+
+if TYPE_CHECKING:  # the rest is imported where it is used: ``--help`` needs none of it (OpenCV, shapely, ...)
+    from ..dataset import FrameRef, PoseSource
+    from ..dataset.caches import MapExtent, ValidatorCache
+    from ..map.source import RoadSource
+    from ..map.tile_cache import TileCache
+    from ..validation.bev import BevGrid
+    from ..validation.camera import CameraModel
+    from ..validation.validator import ValidationResult
 
 #: With ``--correct``: the columns of ``poses.csv`` after frame and pose.
 CORRECTION_COLUMNS = POSES_COLUMNS[len(REQUIRED) :]
@@ -155,7 +156,10 @@ class _Validated:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..dataset import find_predictions
+    from ..dataset.caches import MapExtent, ValidatorCache
     from ..dataset.frame_loop import FrameLoop
+    from ..map.tile_cache import REACH_MARGIN_M, TileCache
 
     options = ValidateOptions.of(args)
     frames, roi, grid = open_dataset_run(args)
@@ -207,6 +211,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _pose_source(options: ValidateOptions, source: RoadSource, grid: BevGrid, validators: ValidatorCache) -> PoseSource:
     """Where frame poses come from: the vehicle JSON, a poses file (``--poses``) or the correction (``--correct``)."""
+    from ..dataset import VehiclePoses
+    from ..localize.corrected import CorrectedPoses
+
     if options.poses is not None:
         return PoseFile(options.poses)
     if options.correct:
@@ -227,6 +234,8 @@ def _validate_frame(
 
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
     """
+    from ..localize.corrected import CorrectedPoses
+
     labels, camera = _labels(frame, options, predictions)
     pose = poses.pose(frame)
     extent.check(frame.name, pose)
@@ -258,6 +267,8 @@ def _labels(
     frame: FrameRef, options: ValidateOptions, predictions: dict[str, Path] | None
 ) -> tuple[np.ndarray, CameraModel]:
     """The frame's label image to validate (its prediction, or its ground truth) and its checked camera."""
+    from ..dataset import check_frame, read_label_png
+
     if predictions is not None:
         label_path = predictions.get(frame.name)
         if label_path is None:
@@ -272,6 +283,10 @@ def _labels(
 
 def _camera_image(frame: FrameRef, shape: tuple[int, ...]) -> np.ndarray | None:
     """The camera image under the camera overlay, at the labels' size; None (with a warning) when unreadable."""
+    import cv2
+
+    from ..dataset import read_image
+
     if frame.image is None:
         return None
     try:
@@ -286,6 +301,8 @@ def _camera_image(frame: FrameRef, shape: tuple[int, ...]) -> np.ndarray | None:
 
 def _write_overlays(name: str, result: ValidationResult, folder: Path) -> None:
     """``<frame>_bev.png`` and ``<frame>_camera.png`` in ``folder``."""
+    import cv2
+
     for suffix, image in (("bev", result.bev_overlay), ("camera", result.camera_overlay)):
         if image is None:  # validate draws each overlay it is asked for
             raise RuntimeError(f"{name}: validated without its {suffix} overlay")
