@@ -69,26 +69,40 @@ def _arc(cx: float, cy: float, r: float, a0: float, a1: float, step_m: float = 4
     return [(cx + r * math.cos(a), cy + r * math.sin(a)) for a in np.linspace(a0, a1, n + 1)]
 
 
+#: The streets' names, given in the order the streets are laid.
+_STREET_NAMES = (
+    "Rheinstraße",
+    "Heinrichstraße",
+    "Landwehrstraße",
+    "Kasinostraße",
+    "Frankfurter Straße",
+    "Dieburger Straße",
+    "Lagerhausstraße",
+    "Mathildenstraße",
+    "Pankratiusstraße",
+)
+
+
 def town_layout(seed: int = 0) -> tuple[list[tuple[float, float]], list[tuple[list[int], dict[str, str]]]]:
     """The town in local metres before placing it on the globe: node coordinates and ways (refs, tags).
 
-    Node ids are 1-based indices into the coordinate list.
+    Node ids are 1-based indices into the coordinate list. Every random draw comes
+    from one generator in a fixed order, so a seed is one town.
     """
     rng = np.random.default_rng(seed)
     b = _Builder()
-    names = iter(
-        [
-            "Rheinstraße",
-            "Heinrichstraße",
-            "Landwehrstraße",
-            "Kasinostraße",
-            "Frankfurter Straße",
-            "Dieburger Straße",
-            "Lagerhausstraße",
-            "Mathildenstraße",
-            "Pankratiusstraße",
-        ]
-    )
+    _grid_streets(b, rng)
+    _other_roads(b, rng)
+    # Rotate the whole town about its centre, so no street is axis-aligned.
+    angle = math.radians(float(rng.uniform(8.0, 28.0)))
+    c, s = math.cos(angle), math.sin(angle)
+    coords = [(c * x - s * y, s * x + c * y) for x, y in b.coords]
+    return coords, b.ways
+
+
+def _grid_streets(b: _Builder, rng: np.random.Generator) -> None:
+    """The street grid, each street named and with one of the three width sources; split by the roundabout."""
+    names = iter(_STREET_NAMES)
     cx, cy = _ROUNDABOUT_CENTER
     r = _ROUNDABOUT_RADIUS
     lo, hi = _GRID[0], _GRID[-1]
@@ -128,6 +142,13 @@ def town_layout(seed: int = 0) -> tuple[list[tuple[float, float]], list[tuple[li
             b.way(_densify([(cx + r, y), (hi, y)]), dict(tags))
         else:
             b.way(_densify([(x, y) for x in _GRID]), tags)
+
+
+def _other_roads(b: _Builder, rng: np.random.Generator) -> None:
+    """What a real town has beside a grid: a roundabout, a curve, a dead end, a service alley, and a footway."""
+    cx, cy = _ROUNDABOUT_CENTER
+    r = _ROUNDABOUT_RADIUS
+    lo, hi = _GRID[0], _GRID[-1]
     # The roundabout: a closed counter-clockwise ring through the four arm junctions.
     # 28 vertices: a multiple of four, so the arms' junction nodes (at 0, 90, 180, 270 degrees) are on it.
     ring = [(cx + r * math.cos(a), cy + r * math.sin(a)) for a in np.arange(28) * (2.0 * math.pi / 28)]
@@ -159,11 +180,6 @@ def town_layout(seed: int = 0) -> tuple[list[tuple[float, float]], list[tuple[li
     b.way(_densify([(50.0, -100.0), (150.0, -100.0)]), {"highway": "service", "service": "alley"})
     # A footway across the north-west block: a path, not road; it must not appear in the road area.
     b.way(_densify([(-140.0, 100.0), (-60.0, 100.0)]), {"highway": "footway", "surface": "paving_stones"})
-    # Rotate the whole town about its centre, so no street is axis-aligned.
-    angle = math.radians(float(rng.uniform(8.0, 28.0)))
-    c, s = math.cos(angle), math.sin(angle)
-    coords = [(c * x - s * y, s * x + c * y) for x, y in b.coords]
-    return coords, b.ways
 
 
 def town_osm(seed: int = 0, lat: float = TOWN_LAT, lon: float = TOWN_LON) -> str:
