@@ -42,6 +42,7 @@ from ..progress import Progress
 
 if TYPE_CHECKING:  # rclpy is imported when playing starts (the module doc)
     from rclpy.node import Node
+    from rclpy.publisher import Publisher
     from rclpy.qos import QoSProfile
 
 #: How often /clock is published while waiting for the next message (ros2 bag play's default is 40 Hz).
@@ -140,17 +141,7 @@ def replay(
     node = None
     try:
         node = rclpy.create_node("mapval_replay")
-        publishers = {}
-        for conn in connections:
-            cls = message_class(conn.msgtype)
-            if cls is None:
-                report.skipped_topics[conn.topic] = f"type {conn.msgtype} is not installed"
-                continue
-            topic = options.remap.get(conn.topic, conn.topic)
-            key = (topic, conn.msgtype)
-            if key not in publishers:
-                publishers[key] = node.create_publisher(cls, topic, _qos_profile(conn.qos, options.qos))
-            report.published.setdefault(topic, 0)
+        publishers = _publishers(node, connections, options, report)
         notes = [f"skipping {topic} (message {reason})" for topic, reason in report.skipped_topics.items()]
         if reader.disagreements:
             notes.append(
@@ -189,6 +180,24 @@ def replay(
         return report
     finally:
         shut_down(node)
+
+
+def _publishers(
+    node: Node, connections: list[Connection], options: ReplayOptions, report: ReplayReport
+) -> dict[tuple[str, str], Publisher]:
+    """One publisher per (remapped topic, type) of the connections; a type not installed is a skipped topic."""
+    publishers: dict[tuple[str, str], Publisher] = {}
+    for conn in connections:
+        cls = message_class(conn.msgtype)
+        if cls is None:
+            report.skipped_topics[conn.topic] = f"type {conn.msgtype} is not installed"
+            continue
+        topic = options.remap.get(conn.topic, conn.topic)
+        key = (topic, conn.msgtype)
+        if key not in publishers:
+            publishers[key] = node.create_publisher(cls, topic, _qos_profile(conn.qos, options.qos))
+        report.published.setdefault(topic, 0)
+    return publishers
 
 
 def _select(reader: BagReader, options: ReplayOptions) -> list[Connection]:
