@@ -29,6 +29,7 @@ from pathlib import Path
 from ..dataset import CityscapesDataset, find_predictions
 from ..errors import CalibrationError, DatasetError
 from ..localize.poses import read_poses
+from ..phases import phase
 from ..progress import Progress
 from ..validation.camera import CameraModel
 from . import messages as msgs
@@ -125,6 +126,7 @@ class Converter:
 
     def _convert_city(self, city: str, dest: Path) -> BagSummary:
         started = time.monotonic()
+        phase("planning")
         summary = BagSummary(city, dest)
         plan = plan_city(
             self.dataset,
@@ -149,6 +151,7 @@ class Converter:
         pool = OrderedWorkers(context, workers, init_worker, (shared,))
         partial = None
         try:
+            phase("workers")  # started, maybe still importing
             partial = PartialBag(dest)
             bag_dir = partial.dir / city
             view = memoryview(shared).cast("B")

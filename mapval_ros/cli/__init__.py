@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import MapvalError
+from ..phases import phase
 
 _COMMAND_MODULES: tuple[str, ...] = (
     "map_cmd",
@@ -52,6 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             parser = build_parser()
+            phase("imports")
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         args = parser.parse_args(argv)

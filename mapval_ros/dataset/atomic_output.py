@@ -25,6 +25,7 @@ from types import FrameType
 from typing import IO, Any
 
 from ..errors import ConfigError
+from ..phases import phase
 
 #: What ``signal.signal`` takes and returns: a handler, SIG_DFL/SIG_IGN, or None (set outside Python).
 _Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
@@ -142,6 +143,7 @@ class StopSignals:
         if threading.current_thread() is threading.main_thread():
             for sig in self.SIGNALS:
                 self._previous[sig] = signal.signal(sig, self._handle)
+            phase("stop_signals")
         return self
 
     def __exit__(self, *exc: object) -> None:

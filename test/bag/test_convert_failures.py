@@ -13,12 +13,12 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
 
 from _datasets import make_dataset
+from _waiting import TIMEOUT_S, held_at, wait_until
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import BagError, ConvertOptions
 from mapval_ros.bag.partial import LOCK_FILE, PartialBag
@@ -32,9 +32,13 @@ def big_dataset(tmp_path_factory) -> Path:
     return root
 
 
+def _args(root: Path, out: Path, *extra: str) -> list[str]:
+    return ["convert", "--cityscapes", str(root), "--out", str(out), *extra]
+
+
 def _start(root: Path, out: Path, *extra: str, **popen) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root), "--out", str(out), *extra],
+        [sys.executable, "-m", "mapval_ros", *_args(root, out, *extra)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -44,20 +48,13 @@ def _start(root: Path, out: Path, *extra: str, **popen) -> subprocess.Popen:
 
 
 def _wait_for_writing(process: subprocess.Popen, out: Path) -> None:
-    """Until the partial bag has bytes in it."""
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and process.poll() is None:
+    """Until the partial bag has bytes in it (the dataset is big enough that the conversion is still going then)."""
+
+    def writing() -> bool:
         partial = list(out.glob(".testcity.*.partial/testcity/*.mcap")) if out.is_dir() else []
-        if partial and partial[0].stat().st_size > 0:
-            return
-        time.sleep(0.01)
-    pytest.fail(f"the conversion ended before it was writing: {process.communicate()}")
+        return bool(partial) and partial[0].stat().st_size > 0
 
-
-#: A Ctrl-C ends the command with status 130 for its shell: exit(130), or (when it came while Python was
-#: still importing, which leaves CPython's unhandled-interrupt flag set) death by SIGINT, which a shell also
-#: reports as 130.
-CTRL_C = (130, -signal.SIGINT)
+    wait_until(writing, "the partial bag to have bytes in it", process=process)
 
 
 @pytest.mark.parametrize("to_group", [False, True], ids=["to the process", "to its process group"])
@@ -71,15 +68,16 @@ def test_ctrl_c_while_writing_leaves_no_bag_and_one_line(big_dataset: Path, tmp_
     assert list(out.iterdir()) == []
 
 
-@pytest.mark.parametrize("delay", [0.4, 0.9, 1.4, 1.9])
-def test_ctrl_c_while_starting_is_one_line(big_dataset: Path, tmp_path: Path, delay: float) -> None:
-    """Whenever the Ctrl-C comes (imports, workers starting, first frames), one line and nothing left."""
+@pytest.mark.parametrize("phase", ["imports", "planning", "workers"])
+def test_ctrl_c_while_starting_is_one_line(big_dataset: Path, tmp_path: Path, phase: str) -> None:
+    """Whenever the Ctrl-C comes (Ctrl-C held back while importing, planning, workers coming up), one line and
+    nothing left. The command is held at each phase (mapval_ros/phases.py) until the Ctrl-C has come."""
     out = tmp_path / "bags"
-    process = _start(big_dataset, out)
-    time.sleep(delay)
+    process, stderr = held_at(phase, _args(big_dataset, out), start_new_session=True)
     os.killpg(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode in CTRL_C and len(stderr.splitlines()) == 1 and "interrupted" in stderr, stderr
+    process.wait(timeout=TIMEOUT_S)
+    lines = stderr.all()
+    assert process.returncode == 130 and len(lines) == 1 and lines[0].endswith(": interrupted\n"), lines
     assert not out.exists() or list(out.iterdir()) == []
 
 

@@ -9,11 +9,11 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from _waiting import TIMEOUT_S, held_at, wait_until
 from mapval_ros.cli import main
 from mapval_ros.dataset.atomic_output import AtomicOutput, StopSignals
 from mapval_ros.synth.generate import synthesize
@@ -88,10 +88,11 @@ def test_all_frames_skipped_leaves_an_existing_output(town, tmp_path, capsys, co
 
 
 def _command(town: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "mapval_ros", *_args(town, out, *extra)]
+
+
+def _args(town: Path, out: Path, *extra: str) -> list[str]:
     return [
-        sys.executable,
-        "-m",
-        "mapval_ros",
         "validate",
         "--dataset",
         str(town),
@@ -112,10 +113,9 @@ def test_sigterm_keeps_the_frames_done_under_the_final_name_and_says_so(town, tm
     proc = subprocess.Popen(
         _command(town, out, "--overlays", str(overlays)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-    deadline = time.monotonic() + 120
-    while not (overlays.is_dir() and any(overlays.glob("*_camera.png"))):  # the first frame is being written
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.005)
+    wait_until(
+        lambda: overlays.is_dir() and any(overlays.glob("*_camera.png")), "the first frame's overlays", process=proc
+    )
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 143, stderr
@@ -130,12 +130,12 @@ def test_sigterm_keeps_the_frames_done_under_the_final_name_and_says_so(town, tm
 def test_sigterm_before_the_first_frame_leaves_the_old_output(town, tmp_path):
     out = tmp_path / "out.csv"
     out.write_text(OLD)
-    proc = subprocess.Popen(_command(town, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    time.sleep(0.2)
+    proc, stderr = held_at("stop_signals", _args(town, out))  # SIGTERM now stops after the frame under way
     proc.send_signal(signal.SIGTERM)
-    proc.communicate(timeout=120)
-    assert proc.returncode in (-signal.SIGTERM, 143)
-    assert out.read_text() == OLD
+    proc.wait(timeout=TIMEOUT_S)
+    lines = stderr.all()
+    assert proc.returncode == 143 and len(lines) == 1 and "no frame validated" in lines[0], lines
+    assert out.read_text() == OLD and _leftovers(tmp_path) == []
 
 
 def test_a_full_disk_leaves_the_old_output_and_is_one_line(town, tmp_path):
