@@ -9,12 +9,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from _node_probe import ros_env
+from _waiting import wait_until
 from conftest import PROJECT_ROOT
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile
 from mapval_ros.resources import config_path
@@ -37,28 +37,28 @@ USER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-def segment_sizes(pid: int, timeout: float = 30.0) -> set[int]:
-    """Sizes of the Fast DDS data segments (/dev/shm/fastrtps_<id>) the process has mapped, once it has any."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+def _mapped_segments(pid: int) -> set[int]:
+    """Sizes of the Fast DDS data segments (/dev/shm/fastrtps_<id>) the process has mapped."""
+    try:
+        lines = Path(f"/proc/{pid}/maps").read_text().splitlines()
+    except OSError:
+        return set()
+    sizes = set()
+    for path in {line.split()[-1] for line in lines if "/dev/shm/fastrtps_" in line}:
+        name = Path(path).name
+        if name.startswith("fastrtps_port") or name.endswith("_el"):
+            continue
         try:
-            lines = Path(f"/proc/{pid}/maps").read_text().splitlines()
+            sizes.add(os.path.getsize(path))
         except OSError:
-            break
-        paths = {line.split()[-1] for line in lines if "/dev/shm/fastrtps_" in line}
-        sizes = set()
-        for path in paths:
-            name = Path(path).name
-            if name.startswith("fastrtps_port") or name.endswith("_el"):
-                continue
-            try:
-                sizes.add(os.path.getsize(path))
-            except OSError:
-                pass
-        if sizes:
-            return sizes
-        time.sleep(0.1)
-    raise AssertionError(f"process {pid} mapped no Fast DDS segment in {timeout} s")
+            pass
+    return sizes
+
+
+def segment_sizes(proc: subprocess.Popen) -> set[int]:
+    """The sizes of the Fast DDS data segments the running process has mapped, once it has any."""
+    wait_until(lambda: _mapped_segments(proc.pid), "a Fast DDS segment mapped", process=proc)
+    return _mapped_segments(proc.pid)  # mapped once, they stay mapped while it runs
 
 
 def environment(profile: Path | None) -> dict[str, str]:
@@ -75,10 +75,8 @@ def run_and_look(args: list[str], env: dict[str, str], log: Path, started: str =
         [sys.executable, "-m", "mapval_ros", *args], env=env, stdout=log.open("w"), stderr=subprocess.STDOUT
     )
     try:
-        sizes = segment_sizes(proc.pid)
-        deadline = time.monotonic() + 30
-        while started not in log.read_text() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
+        sizes = segment_sizes(proc)
+        wait_until(lambda: started in log.read_text(), f"{started!r} in the log", process=proc)
         return sizes
     finally:
         proc.send_signal(signal.SIGINT)

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-import time
 
+from _waiting import TIMEOUT_S
 from mapval_ros.errors import MapError
 from mapval_ros.runtime.alarms import Level
 from mapval_ros.runtime.inputs import InputMonitor
@@ -75,9 +75,7 @@ def test_inputs_status_names_silent_inputs_and_the_missing_map():
     inputs.arrived("fix")
     tiles = TileHolder(_no_map, 300.0, 60.0, 50.0)
     try:
-        deadline = time.monotonic() + 10.0
-        while not tiles.map_error and time.monotonic() < deadline:  # the loader thread opens the map
-            time.sleep(0.01)
+        assert tiles.wait_idle(TIMEOUT_S)  # the loader thread has tried to open the map
         status = inputs_status(
             status_name(NODE_NAME, INPUTS_TASK), "camera", inputs, 1.0, PoseBuffer(), tiles, map_file=""
         )

@@ -7,11 +7,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from _waiting import wait_until
 from mapval_ros.cli import main
 
 from .conftest import Generated
@@ -58,9 +58,8 @@ def test_a_study_stopped_halfway_resumes_without_recomputing_finished_frames(
     out = tmp_path / "report"
     args = [sys.executable, "-m", "mapval_ros", *clean.study_args(out)]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while len(_lines(out / "frames.jsonl")) < 1 + 5 and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    # 5 of its 26 frames stored: the other 21 are still to do when the SIGINT comes
+    wait_until(lambda: len(_lines(out / "frames.jsonl")) >= 1 + 5, "five frames stored", process=proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGINT, err
