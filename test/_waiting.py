@@ -98,3 +98,39 @@ def held_at(phase: str, args: list[str], **popen) -> tuple[subprocess.Popen, Lin
         process.wait()
         raise
     return process, stderr
+
+
+class ShiftedClock:
+    """The ``time`` of one module under test, moved on by hand (pytest's monkeypatch puts it back).
+
+    A rule about time (retry after retry_s, a stream silent for silent_s) is tested by moving the module's
+    clock past the limit, not by sleeping until it has passed.
+    """
+
+    def __init__(self, monkeypatch, module: object) -> None:
+        self.offset = 0.0
+        monkeypatch.setattr(module, "time", self)
+
+    def advance(self, seconds: float) -> None:
+        self.offset += seconds
+
+    def monotonic(self) -> float:
+        return time.monotonic() + self.offset
+
+    def perf_counter(self) -> float:
+        return time.perf_counter() + self.offset
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(time, name)
+
+
+class WatchedCondition(threading.Condition):
+    """A Condition that tells when a thread has begun to wait on it, so a test acts only once a waiter is blocked."""
+
+    def __init__(self, lock: threading.Lock) -> None:
+        super().__init__(lock)
+        self.waiting = threading.Event()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        self.waiting.set()  # the lock is still held: whatever the test does under it comes after the wait began
+        return super().wait(timeout)

@@ -28,9 +28,12 @@ from mapval_ros.node.teardown import shut_down
 
 rclpy.init()
 node = rclpy.create_node("teardown_probe")
-shut_down(node, timeout=0.5)
+deadline = time.monotonic() + 3.0  # far beyond a healthy teardown, on a busy machine too
+shut_down(node, timeout=3.0)
 assert not rclpy.ok()
-time.sleep(1.5)  # past the deadline: the watchdog was cancelled
+# What is tested is that nothing happens when the deadline passes (the watchdog was cancelled): the one
+# wait of the suite that is for time itself, as a timer that must not fire can only be seen not firing.
+time.sleep(max(0.0, deadline + 0.5 - time.monotonic()))
 print("still here", flush=True)
 """
 

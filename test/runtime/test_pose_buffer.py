@@ -8,7 +8,9 @@ import time
 
 import pytest
 
+from _waiting import TIMEOUT_S, ShiftedClock, WatchedCondition
 from mapval_ros.geo import ground_distance_m
+from mapval_ros.runtime import pose_buffer
 from mapval_ros.runtime.pose_buffer import POSITION_SLACK_M, YAW_SLACK_RAD, PoseBuffer, PoseRules
 
 # Hand-worked numbers: at 49° N the meridian's radius of curvature is a (1 - e²) / (1 - e² sin² 49°)^1.5
@@ -187,25 +189,25 @@ def test_wait_for_returns_when_the_late_samples_arrive() -> None:
     buf = buffer_with([(9.0, 49.0, 8.0)], [(9.0, 0.0)])
     assert buf.match(10.0).pose is None
     start = time.monotonic()
-    assert buf.wait_for(10.0, 0.05, silent_s=10.0) >= 0.04
+    assert buf.wait_for(10.0, 0.05, silent_s=TIMEOUT_S) >= 0.04  # nothing comes: the wait ends at its bound
     assert time.monotonic() - start >= 0.04 and buf.waits == 1
 
-    def late() -> None:
-        buf.add_fix(10.0, 49.0, 8.0)
-        buf.add_heading(10.0, 0.5)
-
-    timer = threading.Timer(0.05, late)
-    timer.start()
-    assert buf.wait_for(10.0, 5.0, silent_s=10.0) < 4.0
-    timer.join()
+    buf._arrived = arrived = WatchedCondition(buf._lock)  # to add the samples only once the frame waits for them
+    waited: list[float] = []
+    frame = threading.Thread(target=lambda: waited.append(buf.wait_for(10.0, TIMEOUT_S, silent_s=TIMEOUT_S)))
+    frame.start()
+    assert arrived.waiting.wait(TIMEOUT_S)
+    buf.add_fix(10.0, 49.0, 8.0)
+    buf.add_heading(10.0, 0.5)
+    frame.join(TIMEOUT_S)
+    assert waited and 0.0 < waited[0] < TIMEOUT_S and buf.waits == 2  # woken by the samples, not the bound
     assert buf.match(10.0).pose.yaw == 0.5
     assert buf.wait_for(10.0, 5.0, silent_s=10.0) == 0.0 and buf.waits == 2  # nothing to wait for: not a wait
 
 
-def test_a_silent_stream_is_not_waited_for() -> None:
+def test_a_silent_stream_is_not_waited_for(monkeypatch) -> None:
+    clock = ShiftedClock(monkeypatch, pose_buffer)
     buf = buffer_with([(9.0, 49.0, 8.0)], [])
-    time.sleep(0.06)
-    buf.add_fix(10.0, 49.0, 8.0)  # fixes keep coming; headings never came
-    start = time.monotonic()
-    buf.wait_for(10.0, 2.0, silent_s=0.05)
-    assert time.monotonic() - start < 1.0
+    clock.advance(1.0)  # a second on: headings never came
+    buf.add_fix(10.0, 49.0, 8.0)  # fixes keep coming
+    assert buf.wait_for(10.0, TIMEOUT_S, silent_s=0.5) == 0.0 and buf.waits == 0

@@ -4,15 +4,16 @@ tiles are cut ahead of need, and the reasons when the map has none."""
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 import pytest
 import shapely
 
+from _waiting import TIMEOUT_S, ShiftedClock, wait_until
 from mapval_ros.errors import MapError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map.tile import MapTile, RoadSegments
+from mapval_ros.runtime import tile_holder
 from mapval_ros.runtime.tile_holder import TileHolder, TileState
 
 LAT0, LON0 = 49.8728, 8.6512
@@ -90,15 +91,17 @@ def test_a_frame_waits_for_the_map_to_open_bounded() -> None:
         return source
 
     holder = holder_of(slow_open)
-    start = time.monotonic()
     found = holder.tile_for(*north(0), wait_s=0.1)
-    assert time.monotonic() - start == pytest.approx(0.1, abs=0.08)
-    assert found.state == TileState.LOADING
+    assert found.state == TileState.LOADING and found.wait_s >= 0.1  # the map never opens: the wait ends at its bound
     assert found.reason == "map tile not ready after 0.1 s (tile_wait_s): the map file is still opening"
-    threading.Timer(0.05, opened.set).start()
-    found = holder.tile_for(*north(0), wait_s=5.0)
-    assert found.state == TileState.READY and 0.02 < found.wait_s < 4.0
-    assert holder.waits == 2 and holder.wait_seconds >= found.wait_s
+    results = []
+    frame = threading.Thread(target=lambda: results.append(holder.tile_for(*north(0), wait_s=TIMEOUT_S)))
+    frame.start()
+    wait_until(lambda: holder.waits == 2, "the frame to wait for the map")
+    opened.set()
+    frame.join(TIMEOUT_S)
+    assert results[0].state == TileState.READY and 0.0 < results[0].wait_s < TIMEOUT_S
+    assert holder.waits == 2 and holder.wait_seconds >= results[0].wait_s
     holder.close()
 
 
@@ -110,13 +113,13 @@ def test_a_frame_waits_for_the_cut_already_running_instead_of_cutting_twice() ->
     holder.prefetch(*north(0))  # the fix came first: the loader thread starts this frame's tile
     assert source.started.wait(5)
     results = []
-    frame = threading.Thread(target=lambda: results.append(holder.tile_for(*north(5), wait_s=5.0)))
+    frame = threading.Thread(target=lambda: results.append(holder.tile_for(*north(5), wait_s=TIMEOUT_S)))
     frame.start()
-    time.sleep(0.05)
+    wait_until(lambda: holder.waits == 1, "the frame to ask for its tile")
     assert not results, "the frame waits for the running cut"
     source.gate.set()
-    frame.join(5)
-    assert results[0].state == TileState.READY and results[0].wait_s >= 0.04
+    frame.join(TIMEOUT_S)
+    assert results[0].state == TileState.READY and results[0].wait_s > 0
     assert len(source.calls) == 1 and source.calls[0][2] == "mapval-tile"
     holder.close()
 
@@ -180,7 +183,7 @@ def test_replay_frames_far_apart_each_find_their_tile_while_earlier_ones_keep_th
     holder.close()
 
 
-def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame() -> None:
+def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame(monkeypatch) -> None:
     def broken():
         raise MapError("cannot read /nope.osm: No such file or directory")
 
@@ -191,8 +194,9 @@ def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame() -> None:
     assert holder.map_error.startswith("cannot read /nope.osm")
     holder.close()
 
+    clock = ShiftedClock(monkeypatch, tile_holder)
     source = GatedSource(empty_beyond_m=500, fail_beyond_m=5000)
-    holder = holder_of(source, retry_s=0.2)
+    holder = holder_of(source, retry_s=60.0)
     found = holder.tile_for(*north(1000), wait_s=5.0)
     # no road in the view's tile, nor in the full 300 m one cut then to tell
     assert found.state == TileState.NO_COVERAGE and "no roads within 300 m" in found.reason
@@ -204,7 +208,7 @@ def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame() -> None:
     assert failed.state == TileState.NO_COVERAGE and "disk I/O error" in failed.reason
     holder.tile_for(*north(6000), wait_s=5.0)
     assert len(source.calls) == 3, "a failed cut is not tried again on every frame"
-    time.sleep(0.25)
+    clock.advance(60.0)
     holder.tile_for(*north(6000), wait_s=5.0)
     assert len(source.calls) == 4, "but again after retry_s"
     # an unexpected error in a cut is a reason too, and the cut does not stay "running"
