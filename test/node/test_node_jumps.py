@@ -12,6 +12,13 @@ frame's metrics. Then, with the node in its own process:
 
 The node holds 100 m tiles (the town is smaller than one default 400 m tile), so
 every jump needs another tile.
+
+Nothing here depends on how fast the machine is (this test failed at load 5 when
+it did): frames go out at up to 30 Hz but never more than ``AHEAD`` beyond the
+last answered one, so a slow node slows the sender instead of dropping frames
+from its queue; and the node's own waits (for a fix after its frame, for a tile,
+an input silent) are the generous ``PATIENT`` ones, so a stalled process makes a
+frame late, never "no pose" or "map tile not ready".
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ import math
 import subprocess
 import sys
 import threading
-import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +41,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
 from _node_probe import VALIDATION, Probe, node_and_probe, ros_env, start_node, status_of, stop_node, to_time, values
+from _waiting import TIMEOUT_S
 from mapval_ros.bag.convert import ConvertOptions, convert
 from mapval_ros.geo import ground_distance_m
 from mapval_ros.synth.generate import synthesize
@@ -41,6 +49,10 @@ from mapval_ros.synth.generate import synthesize
 SIZE = (2048, 1024)
 FRAMES = 12
 TILE_PARAMS = ("tile_radius_m:=100.0", "tile_prefetch_m:=20.0")
+#: The node's waits at their longest: what they bound is a stall of the machine, not what is checked here.
+PATIENT = ("pose_wait_s:=1.0", "tile_wait_s:=60.0", "stale_timeout_s:=600.0", "frame_queue:=10")
+#: Frames sent beyond the last answered one: fewer than frame_queue, so none is ever dropped.
+AHEAD = 4
 BAG_TOPICS = {
     "camera_info": "/camera/camera_info",
     "fix": "/gps/fix",
@@ -150,7 +162,6 @@ def publish(probe: Probe, frame: BagFrame, stamp: float, case: str) -> None:
             pub.publish(msg)
     probe.pub_seg.publish(frame.msgs["segmentation"])
     if case == "late":
-        time.sleep(0.012)
         for pub, msg in pose:
             pub.publish(msg)
 
@@ -168,12 +179,10 @@ def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: 
     where = [(f.msgs["fix"].latitude, f.msgs["fix"].longitude) for f in order]
     jumps = [ground_distance_m(*a, *b) for a, b in zip(where, where[1:] + where[:1], strict=True)]
     assert min(jumps) > 100.0 and sorted(jumps)[len(jumps) // 2] > 200.0, jumps
-    # frame_queue 10: on this shared machine a stall of a few frames must not drop one (the bench measures
-    # drops at the defaults); what this test checks is that every frame gets its own pose or none.
     with node_and_probe(
         data.map_file,
         *TILE_PARAMS,
-        "frame_queue:=10",
+        *PATIENT,
         params_file=data.bag / "mapval_params.yaml",
         log=tmp_path / "node.log",
         name="probe_jumps",
@@ -186,21 +195,28 @@ def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: 
             if not status.message.startswith("no camera_info"):
                 break
         assert_metrics_equal(status, data.expected[order[0].name], "first frame")
-        start, t0, n = time.monotonic(), first + 100.0, 8 * FRAMES
-        pause = threading.Event()
-        for i in range(n):
-            pause.wait(max(0.0, start + i / 30.0 - time.monotonic()))
-            publish(probe, order[i % FRAMES], t0 + i / 30.0, case_of(i))
+        t0, n = first + 100.0, 8 * FRAMES
         stamps = [(t.sec, t.nanosec) for t in (to_time(t0 + i / 30.0) for i in range(n))]
         answers: dict[tuple[int, int], DiagnosticStatus] = {}
 
-        def all_answered() -> bool:
-            for array in probe.diagnostics:
-                answers.setdefault((array.header.stamp.sec, array.header.stamp.nanosec), status_of(array, VALIDATION))
-            return all(s in answers for s in stamps)
+        def answered(count: int) -> Callable[[], bool]:
+            """Whether frames 0 .. count - 1 have their answers (collected into ``answers``)."""
 
+            def check() -> bool:
+                for array in probe.diagnostics:
+                    stamp = (array.header.stamp.sec, array.header.stamp.nanosec)
+                    answers.setdefault(stamp, status_of(array, VALIDATION))
+                return all(s in answers for s in stamps[:count])
+
+            return check
+
+        camera = threading.Event()  # never set: waiting on it is the camera's 1/30 s between frames
+        for i in range(n):
+            probe.wait(answered(max(0, i - AHEAD)), TIMEOUT_S, f"the answer to frame {i - AHEAD}")
+            camera.wait(1.0 / 30.0)
+            publish(probe, order[i % FRAMES], t0 + i / 30.0, case_of(i))
         try:
-            probe.wait(all_answered, 30, "an answer to every frame")
+            probe.wait(answered(n), TIMEOUT_S, "an answer to every frame")
         except AssertionError:
             last = values(list(answers.values())[-1])
             pytest.fail(
@@ -231,7 +247,8 @@ def test_frames_jumping_every_frame_at_30hz_with_racing_and_missing_fixes(data: 
 def test_replay_of_the_bag_at_rate_4_validates_every_frame(data: ReplayData, tmp_path: Path) -> None:
     log = tmp_path / "node.log"
     remaps = [arg for key, topic in BAG_TOPICS.items() for arg in ("-r", f"{key}:={topic}")]
-    node = start_node(data.map_file, *TILE_PARAMS, log=log, params_file=data.bag / "mapval_params.yaml", remaps=remaps)
+    params = data.bag / "mapval_params.yaml"
+    node = start_node(data.map_file, *TILE_PARAMS, *PATIENT, log=log, params_file=params, remaps=remaps)
     probe = Probe("probe_replay_jumps", overlays=False)
     try:
         probe.wait(lambda: probe.node.count_publishers("/diagnostics") > 0, 30, "the node")
