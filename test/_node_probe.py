@@ -70,15 +70,21 @@ FRAME_STEP_S = 0.1
 FAR_STEP_S = 100.0
 
 
+#: Where the first :class:`Stamps` begins; each further one begins ``STAMP_SPAN_S`` later, so no two meet.
+STAMP_BASE = 1_600_000_000.0
+STAMP_SPAN_S = 10_000_000.0
+_stamp_bases = itertools.count(STAMP_BASE, STAMP_SPAN_S)
+
+
 class Stamps:
-    """Stamps ``base + step * n`` for n = 1, 2, ...: one object per test module, at the module's own base.
+    """Stamps ``base + step * n`` for n = 1, 2, ...: one object per test module, each at a base of its own.
 
     A node serving the whole module sees them increase across its tests. Rounded to the millisecond, so a stamp
     equals a received header's ``sec + 1e-9 * nanosec`` rounded the same way.
     """
 
-    def __init__(self, base: float, step: float = FRAME_STEP_S) -> None:
-        self._base, self._step, self._count = base, step, itertools.count(1)
+    def __init__(self, step: float = FRAME_STEP_S) -> None:
+        self._base, self._step, self._count = next(_stamp_bases), step, itertools.count(1)
 
     def __call__(self) -> float:
         return round(self._base + self._step * next(self._count), 3)

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 import mapval_ros
-from conftest import PROJECT_ROOT
+from _paths import PROJECT_ROOT
 from mapval_ros.node.usage import INPUTS as NODE_INPUTS
 from mapval_ros.resources import config_path
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from _datasets import make_dataset
-from conftest import PROJECT_ROOT
+from _paths import PROJECT_ROOT
 from mapval_ros.bag.workers import OrderedWorkers, WorkerError
 
 

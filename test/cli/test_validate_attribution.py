@@ -18,33 +18,33 @@ STREETS = {tags["name"] for _, tags in town_layout(1)[1] if "name" in tags}
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def town_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("town")
     synthesize(root, frames=4, seed=1, size=(1024, 512), errors="fp,fn,none,fn:16x5")
     return root
 
 
-def _run(capsys, town: Path, *args: str) -> tuple[int, str]:
+def _run(capsys, town_root: Path, *args: str) -> tuple[int, str]:
     code = main(
         [
             "validate",
             "--dataset",
-            str(town),
+            str(town_root),
             "--split",
             "val",
             "--map",
-            str(town / "town.osm"),
+            str(town_root / "town.osm"),
             "--predictions",
-            str(town / "predictions"),
+            str(town_root / "predictions"),
             *args,
         ]
     )
     return code, capsys.readouterr().err
 
 
-def test_every_error_square_metre_is_on_a_named_street_or_off_map(town: Path, tmp_path: Path, capsys) -> None:
+def test_every_error_square_metre_is_on_a_named_street_or_off_map(town_root: Path, tmp_path: Path, capsys) -> None:
     metrics_csv, roads_csv = tmp_path / "m.csv", tmp_path / "roads.csv"
-    assert _run(capsys, town, "--out", str(metrics_csv), "--attribution", str(roads_csv))[0] == 0
+    assert _run(capsys, town_root, "--out", str(metrics_csv), "--attribution", str(roads_csv))[0] == 0
     with roads_csv.open(newline="") as f:
         reader = csv.DictReader(f)
         assert tuple(reader.fieldnames) == ATTRIBUTION_COLUMNS
@@ -53,7 +53,7 @@ def test_every_error_square_metre_is_on_a_named_street_or_off_map(town: Path, tm
             roads[row["frame"]].append(row)
     with metrics_csv.open(newline="") as f:
         metrics = {row["frame"]: row for row in csv.DictReader(f)}
-    truth = read_truth(town)
+    truth = read_truth(town_root)
     assert set(roads) <= set(metrics) == set(truth)
     for name, record in truth.items():
         rows = roads[name]
@@ -77,9 +77,9 @@ def test_every_error_square_metre_is_on_a_named_street_or_off_map(town: Path, tm
         assert float(top[f"{kind}_m2"]) >= 0.8 * error["area_m2"]
 
 
-def test_the_attribution_csv_is_written_whole_or_not_at_all(town: Path, tmp_path: Path, capsys) -> None:
+def test_the_attribution_csv_is_written_whole_or_not_at_all(town_root: Path, tmp_path: Path, capsys) -> None:
     metrics_csv = tmp_path / "m.csv"
-    code, err = _run(capsys, town, "--out", str(metrics_csv), "--attribution", str(tmp_path / "no" / "roads.csv"))
+    code, err = _run(capsys, town_root, "--out", str(metrics_csv), "--attribution", str(tmp_path / "no" / "roads.csv"))
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and "does not exist" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # neither output, nor a temporary file, is left

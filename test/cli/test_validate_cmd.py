@@ -42,20 +42,20 @@ def _validate(capsys, *args: str) -> tuple[int, str, str]:
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory):
+def town_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("town")
     synthesize(root, frames=3, seed=1, size=(1024, 512))
     return root
 
 
-def test_ground_truth_at_the_true_pose_scores_high(town, tmp_path, capsys):
+def test_ground_truth_at_the_true_pose_scores_high(town_root, tmp_path, capsys):
     out = tmp_path / "gt.csv"
     code, stdout, _ = _validate(
-        capsys, "--dataset", str(town), "--split", "val", "--map", str(town / "town.osm"), "--out", str(out)
+        capsys, "--dataset", str(town_root), "--split", "val", "--map", str(town_root / "town.osm"), "--out", str(out)
     )
     assert code == 0 and "3 frames validated, 0 skipped" in stdout
     rows = _rows(out)
-    truth = read_truth(town)
+    truth = read_truth(town_root)
     assert sorted(rows) == sorted(truth)
     for name, row in rows.items():
         assert float(row["dice"]) >= 0.98, row
@@ -67,14 +67,14 @@ def test_ground_truth_at_the_true_pose_scores_high(town, tmp_path, capsys):
         assert row["split"] == "val" and row["city"] == "darmstadt" and row["note"] == ""
 
 
-def test_predictions_show_the_injected_errors(town, tmp_path, capsys):
+def test_predictions_show_the_injected_errors(town_root, tmp_path, capsys):
     gt_csv, pred_csv = tmp_path / "gt.csv", tmp_path / "pred.csv"
-    common = ["--dataset", str(town), "--split", "val", "--map", str(town / "town.osm")]
+    common = ["--dataset", str(town_root), "--split", "val", "--map", str(town_root / "town.osm")]
     assert _validate(capsys, *common, "--out", str(gt_csv))[0] == 0
-    assert _validate(capsys, *common, "--predictions", str(town / "predictions"), "--out", str(pred_csv))[0] == 0
+    assert _validate(capsys, *common, "--predictions", str(town_root / "predictions"), "--out", str(pred_csv))[0] == 0
     gt, pred = _rows(gt_csv), _rows(pred_csv)
     kinds = set()
-    for name, record in read_truth(town).items():
+    for name, record in read_truth(town_root).items():
         g, p = gt[name], pred[name]
         if not record["errors"]:
             assert p["dice"] == g["dice"]
@@ -163,11 +163,20 @@ def test_generated_dataset_on_real_extract(osm_dir, tmp_path, capsys, extract):
     assert float(pred[frames[1].name]["iom"]) < float(gt[frames[1].name]["iom"])
 
 
-def test_overlays_bev_and_roi_options(town, tmp_path, capsys):
-    common = ["--dataset", str(town), "--split", "val", "--city", "darmstadt", "--map", str(town / "town.osm")]
+def test_overlays_bev_and_roi_options(town_root, tmp_path, capsys):
+    common = [
+        "--dataset",
+        str(town_root),
+        "--split",
+        "val",
+        "--city",
+        "darmstadt",
+        "--map",
+        str(town_root / "town.osm"),
+    ]
     overlays = tmp_path / "ov"
     assert _validate(capsys, *common, "--out", str(tmp_path / "a.csv"), "--overlays", str(overlays))[0] == 0
-    names = sorted(read_truth(town))
+    names = sorted(read_truth(town_root))
     assert sorted(p.name for p in overlays.iterdir()) == sorted(
         f"{n}_{k}.png" for n in names for k in ("bev", "camera")
     )
@@ -185,9 +194,9 @@ def test_overlays_bev_and_roi_options(town, tmp_path, capsys):
         assert float(half[name]["visible_area_m2"]) < 0.8 * float(full[name]["visible_area_m2"])
 
 
-def test_missing_and_corrupt_files_skip_the_frame(town, tmp_path, capsys):
+def test_missing_and_corrupt_files_skip_the_frame(town_root, tmp_path, capsys):
     root = tmp_path / "broken"
-    shutil.copytree(town, root)
+    shutil.copytree(town_root, root)
     names = sorted(read_truth(root))
     (root / "vehicle" / "val" / "darmstadt" / f"{names[0]}_vehicle.json").unlink()
     (root / "gtFine" / "val" / "darmstadt" / f"{names[1]}_gtFine_labelIds.png").write_bytes(b"\x89PNG\r\n\x1a\nbroken")
@@ -234,8 +243,13 @@ def test_missing_and_corrupt_files_skip_the_frame(town, tmp_path, capsys):
         ({"--label-encoding": "color"}, "applies to --predictions"),
     ],
 )
-def test_fatal_errors_exit_2_with_one_line(town, tmp_path, capsys, change, message):
-    args = {"--dataset": str(town), "--split": "val", "--map": str(town / "town.osm"), "--out": str(tmp_path / "m.csv")}
+def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, message):
+    args = {
+        "--dataset": str(town_root),
+        "--split": "val",
+        "--map": str(town_root / "town.osm"),
+        "--out": str(tmp_path / "m.csv"),
+    }
     for key, value in change.items():
         args[key] = value if key in ("--split", "--bev", "--label-encoding") else str(tmp_path / value)
     argv = [x for kv in args.items() for x in kv]
@@ -245,7 +259,7 @@ def test_fatal_errors_exit_2_with_one_line(town, tmp_path, capsys, change, messa
     assert len(lines) == 1 and lines[0].startswith("mapval validate: error:") and message in lines[0]
 
 
-def test_entry_point_reports_a_missing_map_in_one_line(town, tmp_path):
+def test_entry_point_reports_a_missing_map_in_one_line(town_root, tmp_path):
     result = subprocess.run(
         [
             sys.executable,
@@ -253,7 +267,7 @@ def test_entry_point_reports_a_missing_map_in_one_line(town, tmp_path):
             "mapval_ros",
             "validate",
             "--dataset",
-            str(town),
+            str(town_root),
             "--split",
             "val",
             "--map",
@@ -269,7 +283,7 @@ def test_entry_point_reports_a_missing_map_in_one_line(town, tmp_path):
     assert result.stderr.strip().splitlines() == [f"mapval validate: error: {tmp_path / 'nope.osm.pbf'}: no such file"]
 
 
-def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_dir, town, tmp_path, capsys):
+def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_dir, town_root, tmp_path, capsys):
     code, _, err = _validate(
         capsys,
         "--dataset",
@@ -277,7 +291,7 @@ def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_d
         "--split",
         "val",
         "--map",
-        str(town / "town.osm"),
+        str(town_root / "town.osm"),
         "--out",
         str(tmp_path / "m.csv"),
     )
@@ -285,10 +299,10 @@ def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_d
     assert "skipping frankfurt_000000_000294: no camera JSON" in err
 
 
-def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town, tmp_path, capsys):
+def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town_root, tmp_path, capsys):
     """The real 2048×1024 colour predictions through the CLI, with the real aachen calibration, a pose in the town."""
     root = tmp_path / "frankfurt"
-    truth = next(iter(read_truth(town).values()))
+    truth = next(iter(read_truth(town_root).values()))
     for name in ("frankfurt_000000_002196", "frankfurt_000000_003025"):
         cam = root / "camera" / "val" / "frankfurt" / f"{name}_camera.json"
         cam.parent.mkdir(parents=True, exist_ok=True)
@@ -305,7 +319,7 @@ def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town, tmp_path,
         "--split",
         "val",
         "--map",
-        str(town / "town.osm"),
+        str(town_root / "town.osm"),
         "--predictions",
         str(cityscapes_dir / "pidnet_predictions"),
         "--label-encoding",
@@ -316,7 +330,7 @@ def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town, tmp_path,
     assert code == 0 and "2 frames validated" in stdout
     rows = _rows(out)
     for row in rows.values():
-        # Real predictions see a real street, not the town: the numbers are defined and in range.
+        # Real predictions see a real street, not the town_root: the numbers are defined and in range.
         assert 0.0 <= float(row["ios"]) <= 1.0 and float(row["visible_area_m2"]) > 100.0
         assert float(row["tp_area_m2"]) + float(row["fp_area_m2"]) > 50.0
 

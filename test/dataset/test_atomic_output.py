@@ -22,7 +22,7 @@ OLD = "an earlier run's output\n"
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory):
+def town_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("town")
     synthesize(root, frames=6, seed=3, size=(1024, 512))
     return root
@@ -72,46 +72,44 @@ def test_stop_signals_become_a_flag_and_a_second_one_interrupts():
 
 
 @pytest.mark.parametrize("command", ["validate", "localize"])
-def test_all_frames_skipped_leaves_an_existing_output(town, tmp_path, capsys, command):
+def test_all_frames_skipped_leaves_an_existing_output(town_root, tmp_path, capsys, command):
     broken = tmp_path / "broken"
-    shutil.copytree(town, broken)
+    shutil.copytree(town_root, broken)
     shutil.rmtree(broken / "camera")
     out = tmp_path / "out.csv"
     out.write_text(OLD)
-    assert (
-        main([command, "--dataset", str(broken), "--split", "val", "--map", str(town / "town.osm"), "--out", str(out)])
-        == 2
-    )
+    assert main(_args(town_root, out, command=command, dataset=broken)) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "not written" in err[-1] and len(err) <= 7  # a warning per frame (6) and the error
     assert out.read_text() == OLD and _leftovers(tmp_path) == []
 
 
-def _command(town: Path, out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "mapval_ros", *_args(town, out, *extra)]
+def _command(town_root: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "mapval_ros", *_args(town_root, out, *extra)]
 
 
-def _args(town: Path, out: Path, *extra: str) -> list[str]:
+def _args(town_root: Path, out: Path, *extra: str, command: str = "validate", dataset: Path | None = None) -> list[str]:
+    """``mapval COMMAND`` on the town (or on ``dataset`` with the town's map) into ``out``."""
     return [
-        "validate",
+        command,
         "--dataset",
-        str(town),
+        str(dataset or town_root),
         "--split",
         "val",
         "--map",
-        str(town / "town.osm"),
+        str(town_root / "town.osm"),
         "--out",
         str(out),
         *extra,
     ]
 
 
-def test_sigterm_keeps_the_frames_done_under_the_final_name_and_says_so(town, tmp_path):
+def test_sigterm_keeps_the_frames_done_under_the_final_name_and_says_so(town_root, tmp_path):
     out = tmp_path / "out.csv"
     out.write_text(OLD)
     overlays = tmp_path / "overlays"
     proc = subprocess.Popen(
-        _command(town, out, "--overlays", str(overlays)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        _command(town_root, out, "--overlays", str(overlays)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     wait_until(
         lambda: overlays.is_dir() and any(overlays.glob("*_camera.png")), "the first frame's overlays", process=proc
@@ -127,10 +125,10 @@ def test_sigterm_keeps_the_frames_done_under_the_final_name_and_says_so(town, tm
     assert _leftovers(tmp_path) == []
 
 
-def test_sigterm_before_the_first_frame_leaves_the_old_output(town, tmp_path):
+def test_sigterm_before_the_first_frame_leaves_the_old_output(town_root, tmp_path):
     out = tmp_path / "out.csv"
     out.write_text(OLD)
-    proc, stderr = held_at("stop_signals", _args(town, out))  # SIGTERM now stops after the frame under way
+    proc, stderr = held_at("stop_signals", _args(town_root, out))  # SIGTERM now stops after the frame under way
     proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=TIMEOUT_S)
     lines = stderr.all()
@@ -138,7 +136,7 @@ def test_sigterm_before_the_first_frame_leaves_the_old_output(town, tmp_path):
     assert out.read_text() == OLD and _leftovers(tmp_path) == []
 
 
-def test_a_full_disk_leaves_the_old_output_and_is_one_line(town, tmp_path):
+def test_a_full_disk_leaves_the_old_output_and_is_one_line(town_root, tmp_path):
     """The file-size limit makes every write past 600 bytes fail as a full disk does (EFBIG instead of ENOSPC)."""
     out = tmp_path / "out.csv"
     out.write_text(OLD)
@@ -147,7 +145,7 @@ def test_a_full_disk_leaves_the_old_output_and_is_one_line(town, tmp_path):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (600, 600))
 
-    result = subprocess.run(_command(town, out), capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    result = subprocess.run(_command(town_root, out), capture_output=True, text=True, timeout=120, preexec_fn=limit)
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mapval validate: error:") and "File too large" in lines[0]

@@ -30,7 +30,7 @@ from _lanelet2 import (
     reference_lanelets,
     two_lane_road,
 )
-from conftest import PROJECT_ROOT
+from _paths import PROJECT_ROOT
 from mapval_ros.cli import main
 from mapval_ros.errors import MapError
 from mapval_ros.map import IndexRoadSource, LaneletRoadSource, OsmRoadSource, RoadConfig, open_map, write_index

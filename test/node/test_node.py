@@ -35,19 +35,19 @@ from mapval_ros.validation.labels import NAME_TO_ID
 from mapval_ros.validation.validator import FrameValidator
 
 SIDEWALK, ROAD = NAME_TO_ID["sidewalk"], NAME_TO_ID["road"]
-next_stamp = Stamps(1_700_000_100.0)
+next_stamp = Stamps()
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory) -> TownFrames:
-    """Three frames (conftest's town has one): the metrics check takes each, the alarm check its second."""
+def town_frames(tmp_path_factory) -> TownFrames:
+    """Three frames (conftest's town_frames has one): the metrics check takes each, the alarm check its second."""
     return TownFrames(tmp_path_factory.mktemp("town"), count=3)
 
 
 @pytest.fixture(scope="module")
-def probe(town, tmp_path_factory):
+def probe(town_frames, tmp_path_factory):
     with node_and_probe(
-        town.map_file,
+        town_frames.map_file,
         "alarms.raise_k:=2",
         "alarms.window_n:=3",
         "alarms.clear_m:=2",
@@ -64,16 +64,16 @@ def validated(probe: Probe, labels: np.ndarray, pose: GeoPose):
     return probe.send_until_validated(next_stamp, labels, pose)
 
 
-def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
-    validator = FrameValidator(town.camera, (512, 256))
-    for labels, pose in zip(town.labels, town.poses, strict=True):
+def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town_frames: TownFrames) -> None:
+    validator = FrameValidator(town_frames.camera, (512, 256))
+    for labels, pose in zip(town_frames.labels, town_frames.poses, strict=True):
         stamp, array = validated(probe, labels, pose)
         status = status_of(array, VALIDATION)
         got = values(status)
         assert status.hardware_id == "camera"
         assert isinstance(status.level, bytes)
         lat, lon = (float(v) for v in got["tile_center"].split(","))
-        tile = town.source.tile(lat, lon, 400.0)
+        tile = town_frames.source.tile(lat, lon, 400.0)
         yaw = quaternion_to_yaw(*yaw_to_quaternion(pose.yaw))
         expected = validator.validate(
             labels, tile, GeoPose(pose.lat, pose.lon, math.atan2(math.sin(yaw), math.cos(yaw)))
@@ -89,7 +89,9 @@ def test_metrics_on_diagnostics_equal_frame_validator(probe: Probe, town: TownFr
         assert int(inputs["fix_received"]) >= 1 and inputs["fix_rejected"] == "0"
 
 
-def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe: Probe, town: TownFrames) -> None:
+def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(
+    probe: Probe, town_frames: TownFrames
+) -> None:
     """The camera overlay is drawn on the camera image of the same stamp, sent at twice the mask's size."""
     camera_rgb = np.random.default_rng(2).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
 
@@ -99,7 +101,7 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
         return stamp
 
     for _ in range(20):
-        stamp, array = probe.send_until_validated(stamps, town.labels[0], town.poses[0])
+        stamp, array = probe.send_until_validated(stamps, town_frames.labels[0], town_frames.poses[0])
         if "camera_image" not in values(status_of(array, VALIDATION)):  # its camera image had arrived in time
             break
     t = to_time(stamp)
@@ -114,11 +116,16 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
     bev = next(m for m in probe.overlays["bev"] if m.header.stamp == t)
     cam = next(m for m in probe.overlays["camera"] if m.header.stamp == t)
     lat, lon = (float(v) for v in values(status_of(array, VALIDATION))["tile_center"].split(","))
-    yaw = quaternion_to_yaw(*yaw_to_quaternion(town.poses[0].yaw))
-    pose = GeoPose(town.poses[0].lat, town.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
+    yaw = quaternion_to_yaw(*yaw_to_quaternion(town_frames.poses[0].yaw))
+    pose = GeoPose(town_frames.poses[0].lat, town_frames.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
     rgb = cv2.resize(camera_rgb, (512, 256), interpolation=cv2.INTER_AREA)
-    expected = FrameValidator(town.camera, (512, 256)).validate(
-        town.labels[0], town.source.tile(lat, lon, 400.0), pose, overlay=True, camera_overlay=True, rgb=rgb
+    expected = FrameValidator(town_frames.camera, (512, 256)).validate(
+        town_frames.labels[0],
+        town_frames.source.tile(lat, lon, 400.0),
+        pose,
+        overlay=True,
+        camera_overlay=True,
+        rgb=rgb,
     )
     for msg, image in ((bev, expected.bev_overlay), (cam, expected.camera_overlay)):
         h, w = image.shape[:2]
@@ -128,16 +135,16 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(probe
     assert (cam.height, cam.width) == (256, 512)
 
 
-def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town: TownFrames) -> None:
+def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town_frames: TownFrames) -> None:
     def set_rate(value: float) -> None:
         assert probe.set_parameter("overlay_max_hz", value).successful
 
     set_rate(0.01)  # at most one overlay every 100 s: the frames below come well within that on any machine
     try:
-        stamps = [to_time(validated(probe, town.labels[0], town.poses[0])[0]) for _ in range(5)]
+        stamps = [to_time(validated(probe, town_frames.labels[0], town_frames.poses[0])[0]) for _ in range(5)]
     finally:
         set_rate(0.0)
-    stamp, _ = validated(probe, town.labels[0], town.poses[0])
+    stamp, _ = validated(probe, town_frames.labels[0], town_frames.poses[0])
     probe.wait(
         lambda: any(m.header.stamp == to_time(stamp) for m in probe.overlays["bev"]),
         10,
@@ -146,10 +153,10 @@ def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town: TownFrames
     assert sum(m.header.stamp in stamps for m in probe.overlays["bev"]) <= 1
 
 
-def test_alarm_raises_after_k_of_n_and_clears_after_m_good(probe: Probe, town: TownFrames) -> None:
-    good = town.labels[1]
+def test_alarm_raises_after_k_of_n_and_clears_after_m_good(probe: Probe, town_frames: TownFrames) -> None:
+    good = town_frames.labels[1]
     bad = np.where(good == SIDEWALK, ROAD, good).astype(np.uint8)  # sidewalks called road: false-positive road
-    pose = town.poses[1]
+    pose = town_frames.poses[1]
     validated(probe, good, pose)
     levels, messages = [], []
     for labels in (good, bad, good, bad, good, good):  # a frame without its pose in time is sent again
@@ -185,35 +192,35 @@ def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe)
     assert set_one("alarms.ios_warn", 0.85).successful
 
 
-def test_camera_parameters_apply_at_run_time(probe: Probe, town: TownFrames) -> None:
+def test_camera_parameters_apply_at_run_time(probe: Probe, town_frames: TownFrames) -> None:
     def set_pitch(value: float) -> None:
         assert probe.set_parameter("camera.pitch", value).successful
 
-    _, array = validated(probe, town.labels[0], town.poses[0])
+    _, array = validated(probe, town_frames.labels[0], town_frames.poses[0])
     before = float(values(status_of(array, VALIDATION))["dice"])
     set_pitch(0.09)  # the frames were rendered at 0.038: a wrong pitch misplaces the road in the BEV
     try:
-        _, array = validated(probe, town.labels[0], town.poses[0])
+        _, array = validated(probe, town_frames.labels[0], town_frames.poses[0])
         tilted = float(values(status_of(array, VALIDATION))["dice"])
     finally:
         set_pitch(0.038)
-    _, array = validated(probe, town.labels[0], town.poses[0])
+    _, array = validated(probe, town_frames.labels[0], town_frames.poses[0])
     assert tilted < before - 0.05
     assert float(values(status_of(array, VALIDATION))["dice"]) == before
 
 
-def test_frame_without_a_pose_says_why(probe: Probe, town: TownFrames) -> None:
+def test_frame_without_a_pose_says_why(probe: Probe, town_frames: TownFrames) -> None:
     stamp = next_stamp() + 50.0  # no fix or heading near this stamp
     probe.pub_info.publish(camera_info())
-    probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
+    probe.pub_seg.publish(image_msg(stamp, town_frames.labels[0]))
     status = status_of(probe.diagnostic_at(stamp), VALIDATION)
     assert status.level == DiagnosticStatus.WARN
     assert status.message.startswith("no pose for the frame: GPS fix and heading: nearest is ")
     assert "max_pose_age 0.3 s" in status.message and "ios" not in values(status)
 
 
-def test_statuses_go_stale_at_1hz_when_frames_stop(probe: Probe, town: TownFrames) -> None:
-    validated(probe, town.labels[0], town.poses[0])
+def test_statuses_go_stale_at_1hz_when_frames_stop(probe: Probe, town_frames: TownFrames) -> None:
+    validated(probe, town_frames.labels[0], town_frames.poses[0])
     start = len(probe.diagnostics)
     probe.wait(
         lambda: sum(status_of(d, VALIDATION).level == DiagnosticStatus.STALE for d in probe.diagnostics[start:]) >= 2,

@@ -17,19 +17,19 @@ from mapval_ros.map import open_map
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, write_town
 from mapval_ros.validation.validator import FrameValidator
 
-next_stamp = Stamps(1_730_000_000.0)
+next_stamp = Stamps()
 SIZE = (512, 256)
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory) -> Path:
+def town_osm(tmp_path_factory) -> Path:
     return write_town(tmp_path_factory.mktemp("town") / "town.osm")
 
 
 @pytest.fixture(scope="module")
-def probe(town: Path, tmp_path_factory):
+def probe(town_osm: Path, tmp_path_factory):
     with node_and_probe(
-        town,
+        town_osm,
         "alarms.raise_k:=1",
         "alarms.window_n:=1",
         "alarms.clear_m:=1",
@@ -43,21 +43,21 @@ def probe(town: Path, tmp_path_factory):
         yield probe
 
 
-def _expected(town: Path, frame: StreetFrame, tile_center: str):
+def _expected(town_osm: Path, frame: StreetFrame, tile_center: str):
     lat, lon = (float(v) for v in tile_center.split(","))
-    tile = open_map(town).tile(lat, lon, 400.0)
+    tile = open_map(town_osm).tile(lat, lon, 400.0)
     return FrameValidator(frame.camera, SIZE).validate(frame.labels, tile, frame.pose, attribution=True)
 
 
 @pytest.mark.parametrize("kind", ["fn", "fp"])
-def test_the_worst_road_is_in_the_status_and_the_alarm_names_it(probe: Probe, town: Path, kind: str) -> None:
+def test_the_worst_road_is_in_the_status_and_the_alarm_names_it(probe: Probe, town_osm: Path, kind: str) -> None:
     frame = street_frame(
-        open_map(town).tile(TOWN_LAT, TOWN_LON, 400.0), "Sackgasse", kind, size=SIZE, patch_m=(12.0, 3.0)
+        open_map(town_osm).tile(TOWN_LAT, TOWN_LON, 400.0), "Sackgasse", kind, size=SIZE, patch_m=(12.0, 3.0)
     )
     _, array = probe.send_until_validated(next_stamp, frame.labels, frame.pose)
     status = status_of(array, VALIDATION)
     got = values(status)
-    expected = _expected(town, frame, got["tile_center"])
+    expected = _expected(town_osm, frame, got["tile_center"])
     worst = expected.attribution.worst_fn if kind == "fn" else expected.attribution.worst_fp
     assert (worst.way_id, worst.name) == (frame.way_id, "Sackgasse")
     assert got[f"worst_{kind}_way"] == str(frame.way_id) and got[f"worst_{kind}_name"] == "Sackgasse"

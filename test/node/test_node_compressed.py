@@ -16,7 +16,7 @@ from mapval_ros.node.usage import INPUTS
 from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
 from mapval_ros.validation.validator import FrameValidator
 
-next_stamp = Stamps(1_650_000_000.0)
+next_stamp = Stamps()
 
 
 def compressed_msg(stamp: float, data: bytes, fmt: str = PNG_RGB8_FORMAT) -> CompressedImage:
@@ -28,12 +28,12 @@ def compressed_msg(stamp: float, data: bytes, fmt: str = PNG_RGB8_FORMAT) -> Com
     return msg
 
 
-def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: TownFrames) -> None:
+def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town_frames: TownFrames) -> None:
     camera_rgb = np.random.default_rng(5).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
     ok, png = cv2.imencode(".png", camera_rgb[:, :, ::-1])
     assert ok
     with node_and_probe(
-        town.map_file,
+        town_frames.map_file,
         "camera_image:=true",
         "image_transport:=compressed",
         "overlay_max_hz:=0.0",
@@ -64,7 +64,7 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: 
             return stamp
 
         for _ in range(20):
-            stamp, array_ = probe.send_until_validated(stamps, town.labels[0], town.poses[0])
+            stamp, array_ = probe.send_until_validated(stamps, town_frames.labels[0], town_frames.poses[0])
             if "camera_image" not in values(status_of(array_, VALIDATION)):  # its camera image had arrived in time
                 break
         assert "camera_image" not in values(status_of(array_, VALIDATION))
@@ -75,17 +75,17 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town: 
         for _ in range(20):  # a broken image: the overlay falls back to the label colours and says why
             bad = next_stamp()
             publisher.publish(compressed_msg(bad, b"\x89PNG broken"))
-            said = values(status_of(probe.send_frame(bad, town.labels[0], town.poses[0]), VALIDATION))
+            said = values(status_of(probe.send_frame(bad, town_frames.labels[0], town_frames.poses[0]), VALIDATION))
             if said.get("camera_image", "").startswith("rejected"):
                 break
         assert said["camera_image"] == "rejected: CompressedImage data (11 bytes) is not a readable png file"
     lat, lon = (float(v) for v in values(status_of(array_, VALIDATION))["tile_center"].split(","))
-    yaw = quaternion_to_yaw(*yaw_to_quaternion(town.poses[0].yaw))
-    pose = GeoPose(town.poses[0].lat, town.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
+    yaw = quaternion_to_yaw(*yaw_to_quaternion(town_frames.poses[0].yaw))
+    pose = GeoPose(town_frames.poses[0].lat, town_frames.poses[0].lon, math.atan2(math.sin(yaw), math.cos(yaw)))
     rgb = cv2.resize(camera_rgb, (512, 256), interpolation=cv2.INTER_AREA)
     expected = (
-        FrameValidator(town.camera, (512, 256))
-        .validate(town.labels[0], town.source.tile(lat, lon, 400.0), pose, camera_overlay=True, rgb=rgb)
+        FrameValidator(town_frames.camera, (512, 256))
+        .validate(town_frames.labels[0], town_frames.source.tile(lat, lon, 400.0), pose, camera_overlay=True, rgb=rgb)
         .camera_overlay
     )
     np.testing.assert_array_equal(np.frombuffer(cam.data, np.uint8).reshape(expected.shape), expected)

@@ -11,7 +11,7 @@ from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_o
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.validation.validator import FrameValidator
 
-next_stamp = Stamps(1_660_000_000.0)
+next_stamp = Stamps()
 BIAS_EAST, BIAS_NORTH = 2.0, -1.5
 
 
@@ -26,7 +26,7 @@ def _biased(pose: GeoPose) -> GeoPose:
 
 
 def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
-    town = TownFrames(tmp_path, count=3, size=(1024, 512))
+    town_frames = TownFrames(tmp_path, count=3, size=(1024, 512))
     fixes: list[NavSatFix] = []
     lock = threading.Lock()
 
@@ -34,13 +34,15 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         with lock:
             fixes.append(msg)
 
-    with node_and_probe(town.map_file, "correction:=self", log=tmp_path / "node.log", name="probe_correction") as probe:
+    with node_and_probe(
+        town_frames.map_file, "correction:=self", log=tmp_path / "node.log", name="probe_correction"
+    ) as probe:
         corrected = probe.node.create_subscription(NavSatFix, "/mapval_validator/corrected_fix", on_fix, 10)
         probe.wait(lambda: corrected.get_publisher_count() > 0, 10, "the corrected fix topic to match")
-        probe.send_until_validated(next_stamp, town.labels[0], _biased(town.poses[0]))
+        probe.send_until_validated(next_stamp, town_frames.labels[0], _biased(town_frames.poses[0]))
         last = None
         for _ in range(2):
-            for labels, pose in zip(town.labels, town.poses, strict=True):
+            for labels, pose in zip(town_frames.labels, town_frames.poses, strict=True):
                 stamp = next_stamp()
                 last = (stamp, values(status_of(probe.send_frame(stamp, labels, _biased(pose)), VALIDATION)), pose)
         stamp, got, true = last
@@ -56,7 +58,7 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         frame = LocalFrame(true.lat, true.lon)
         x, y = (float(v) for v in frame.to_local(fix.latitude, fix.longitude))
         assert abs(-math.sin(true.yaw) * x + math.cos(true.yaw) * y) < 0.3, (x, y)
-        validator = FrameValidator(town.camera, (1024, 512))
-        tile = town.source.tile(true.lat, true.lon, 200.0)
-        at_fix = validator.validate(town.labels[-1], tile, _biased(true)).metrics.dice
+        validator = FrameValidator(town_frames.camera, (1024, 512))
+        tile = town_frames.source.tile(true.lat, true.lon, 200.0)
+        at_fix = validator.validate(town_frames.labels[-1], tile, _biased(true)).metrics.dice
         assert float(got["dice"]) > 0.95 > at_fix

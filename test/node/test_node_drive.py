@@ -8,25 +8,29 @@ import math
 from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, values
 from mapval_ros.geo import GeoPose, LocalFrame
 
-next_stamp = Stamps(1_650_000_000.0)
+next_stamp = Stamps()
 
 
 def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
-    town = TownFrames(tmp_path, count=1)
+    town_frames = TownFrames(tmp_path, count=1)
     # A small tile (120 m; the view reaches 44 m; the next tile loads 30 m before the view leaves it).
     with node_and_probe(
-        town.map_file, "tile_radius_m:=120.0", "tile_prefetch_m:=30.0", log=tmp_path / "node.log", name="probe_drive"
+        town_frames.map_file,
+        "tile_radius_m:=120.0",
+        "tile_prefetch_m:=30.0",
+        log=tmp_path / "node.log",
+        name="probe_drive",
     ) as probe:
-        lat0, lon0 = town.center
+        lat0, lon0 = town_frames.center
         frame = LocalFrame(lat0, lon0)
         route = []
         for step in range(81):  # 400 m west to east through the town centre, 5 m per frame
             lat, lon = frame.to_geodetic(-200.0 + 5.0 * step, 0.0)
             route.append(GeoPose(float(lat), float(lon), 0.0))
-        probe.send_until_validated(next_stamp, town.labels[0], route[0])
+        probe.send_until_validated(next_stamp, town_frames.labels[0], route[0])
         centres, loads, messages = [], [], []
         for pose in route[1:]:
-            status = status_of(probe.send_frame(next_stamp(), town.labels[0], pose), VALIDATION)
+            status = status_of(probe.send_frame(next_stamp(), town_frames.labels[0], pose), VALIDATION)
             got = values(status)
             messages.append(status.message)
             if "ios" in got:

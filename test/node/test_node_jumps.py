@@ -1,7 +1,7 @@
 """The node validates every frame at its own pose when poses jump hundreds of metres every frame and topics race.
 
 A Cityscapes-layout dataset of 2048×1024 ground-truth frames at places all over the
-generated town, converted to a bag as a user would; ``mapval validate`` gives each
+generated town_frames, converted to a bag as a user would; ``mapval validate`` gives each
 frame's metrics. Then, with the node in its own process:
 
 - this process sends the bag's frames at 30 Hz with new stamps, fix and heading

@@ -16,7 +16,7 @@ from _node_probe import REMAPS, VALIDATION, Probe, Stamps, TownFrames, node_and_
 from mapval_ros.geo import GeoPose
 from mapval_ros.validation.validator import FrameValidator
 
-next_stamp = Stamps(1_720_000_000.0)
+next_stamp = Stamps()
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,7 @@ from _node_probe import (
 )
 from mapval_ros.map import open_map, write_index
 
-far_stamp = Stamps(1_610_000_000.0, FAR_STEP_S)
+far_stamp = Stamps(FAR_STEP_S)
 
 
 def _broken_map(tmp_path: Path, broken: str) -> Path:
@@ -76,7 +76,7 @@ def test_a_missing_or_unreadable_map_stops_the_start_with_one_line(tmp_path, bro
     assert sorted(tmp_path.iterdir()) == before
 
 
-def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town: TownFrames) -> None:
+def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town_frames: TownFrames) -> None:
     with node_and_probe(None, log=tmp_path / "node.log", name="probe_nomap_empty") as probe:
         probe.wait(
             lambda: any(
@@ -89,8 +89,8 @@ def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town: TownFr
         )
         stamp = far_stamp()
         probe.pub_info.publish(camera_info())
-        probe.send_pose(stamp, town.poses[0])
-        probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
+        probe.send_pose(stamp, town_frames.poses[0])
+        probe.pub_seg.publish(image_msg(stamp, town_frames.labels[0]))
         array = probe.diagnostic_at(stamp)
         status = status_of(array, VALIDATION)
         assert status.level == DiagnosticStatus.ERROR, status.message
@@ -98,17 +98,17 @@ def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town: TownFr
         assert status_of(array, INPUTS).level == DiagnosticStatus.ERROR
 
 
-def test_a_tile_that_cannot_be_read_later_is_a_diagnostic(tmp_path, town: TownFrames) -> None:
+def test_a_tile_that_cannot_be_read_later_is_a_diagnostic(tmp_path, town_frames: TownFrames) -> None:
     """The index opens at start; overwritten while the node runs, its next tile query fails: a WARN, no exit."""
     index = tmp_path / "town.roads.sqlite"
-    write_index(open_map(town.map_file), index)
+    write_index(open_map(town_frames.map_file), index)
     with node_and_probe(index, log=tmp_path / "node.log", name="probe_nomap_later") as probe:
         index.write_bytes(bytes(index.stat().st_size))
         for _ in range(20):  # until the failed load is reported (a first frame may overtake its camera_info)
             stamp = far_stamp()
             probe.pub_info.publish(camera_info())
-            probe.send_pose(stamp, town.poses[0])
-            probe.pub_seg.publish(image_msg(stamp, town.labels[0]))
+            probe.send_pose(stamp, town_frames.poses[0])
+            probe.pub_seg.publish(image_msg(stamp, town_frames.labels[0]))
             status = status_of(probe.diagnostic_at(stamp), VALIDATION)
             if not status.message.startswith(("no camera_info", "no pose")):
                 break
@@ -116,9 +116,11 @@ def test_a_tile_that_cannot_be_read_later_is_a_diagnostic(tmp_path, town: TownFr
         assert status.message.startswith("no map coverage at ") and "road index query failed" in status.message
 
 
-def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town: TownFrames) -> None:
+def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town_frames: TownFrames) -> None:
     """The STALE republish is a watchdog on the steady clock: it must not wait for a /clock that never comes."""
-    with node_and_probe(town.map_file, "use_sim_time:=true", log=tmp_path / "node.log", name="probe_sim_time") as probe:
+    with node_and_probe(
+        town_frames.map_file, "use_sim_time:=true", log=tmp_path / "node.log", name="probe_sim_time"
+    ) as probe:
         probe.wait(
             lambda: any(
                 status_of(d, VALIDATION).level == DiagnosticStatus.STALE

@@ -29,13 +29,13 @@ from _node_probe import (
 )
 from mapval_ros.geo import yaw_to_quaternion
 
-far_stamp = Stamps(1_600_000_000.0, FAR_STEP_S)
+far_stamp = Stamps(FAR_STEP_S)
 
 
 @pytest.fixture(scope="module")
-def probe(town, tmp_path_factory):
+def probe(town_frames, tmp_path_factory):
     with node_and_probe(
-        town.map_file,
+        town_frames.map_file,
         "qos.depth:=50",  # room for the bursts below
         log=tmp_path_factory.mktemp("node") / "node.log",
         name="probe_robust",
@@ -80,8 +80,8 @@ def frame_until(probe: Probe, stamp: float, labels: np.ndarray, expected: str):
     return status
 
 
-def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFrames) -> None:
-    labels, pose = town.labels[0], town.poses[0]
+def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town_frames: TownFrames) -> None:
+    labels, pose = town_frames.labels[0], town_frames.poses[0]
     # camera_info missing: nothing has been sent yet
     stamp = far_stamp()
     probe.send_pose(stamp, pose)
@@ -148,10 +148,10 @@ def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town: TownFra
     assert expected in frame_until(probe, stamp, labels, expected).message
 
 
-def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Probe, town: TownFrames) -> None:
+def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Probe, town_frames: TownFrames) -> None:
     """1200 malformed messages in batches of 4, each batch followed by good input: the good frames are
     validated and the node received (and rejected) every bad message."""
-    labels, pose = town.labels[0], town.poses[0]
+    labels, pose = town_frames.labels[0], town_frames.poses[0]
     rng = np.random.default_rng(5)
     images = list(bad_images(0.0, labels).values())
     _, array = probe.send_until_validated(far_stamp, labels, pose)
@@ -209,10 +209,10 @@ def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Pro
     assert int(inputs["heading_rejected"]) - int(before["heading_rejected"]) == sent["heading"]
 
 
-def test_a_mask_with_values_of_no_label_is_validated_and_says_so(probe: Probe, town: TownFrames) -> None:
+def test_a_mask_with_values_of_no_label_is_validated_and_says_so(probe: Probe, town_frames: TownFrames) -> None:
     """Values no label has (another label set, an interpolating resize) are read as unlabeled, counted, and from
     1 % of the mask on make the frame WARN; the frame is still validated."""
-    labels, pose = town.labels[0], town.poses[0]
+    labels, pose = town_frames.labels[0], town_frames.poses[0]
     bad = labels.copy()
     rows = bad.shape[0] // 20
     bad[:rows] = 200  # about 5 % of the pixels, at the top of the image (sky, above the BEV's ground)

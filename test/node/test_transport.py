@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from _node_probe import ros_env
+from _paths import PROJECT_ROOT
 from _waiting import wait_until
-from conftest import PROJECT_ROOT
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile
 from mapval_ros.resources import config_path
 from mapval_ros.synth.town import write_town

@@ -9,12 +9,12 @@ Both carry injected false-positive and false-negative predictions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import pytest
 
+from _study import GROUND_FRAMES, Generated
 from mapval_ros.cli import main
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapError
@@ -23,41 +23,6 @@ from mapval_ros.synth.truth import read_truth
 EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
 SIZE = (256, 128)
 SCHEDULE = "fp:12x4,none,fn:12x4,none"
-#: Frames whose ground truth gets a patch of the label ground in the clean dataset.
-GROUND_FRAMES = (1, 5)
-
-
-@dataclass(frozen=True)
-class Generated:
-    root: Path
-    map_file: Path
-    truth: dict[str, dict]
-
-    @property
-    def predictions(self) -> Path:
-        return self.root / "predictions"
-
-    def study_args(self, out: Path, *extra: str) -> list[str]:
-        return [
-            "study",
-            "--dataset",
-            str(self.root),
-            "--split",
-            "val",
-            "--map",
-            str(self.map_file),
-            "--predictions",
-            str(self.predictions),
-            "--out",
-            str(out),
-            "--workers",
-            "1",
-            *extra,
-        ]
-
-    def injected(self, kind: str) -> set[str]:
-        """Frames whose prediction carries an injected error of ``kind`` (fp or fn)."""
-        return {name for name, t in self.truth.items() if any(e["kind"] == kind for e in t["errors"])}
 
 
 def _paint_ground(root: Path, index: int) -> None:

@@ -11,10 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from _study import Generated
 from _waiting import wait_until
 from mapval_ros.cli import main
-
-from .conftest import Generated
 
 
 @pytest.fixture(scope="module")

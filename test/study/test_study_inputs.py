@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from _study import Generated
 from mapval_ros.cli import main
-
-from .conftest import Generated
 
 
 def _table(report: Path) -> dict[str, dict[str, str]]:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .conftest import Generated
+from _study import Generated
 
 
 def _summary(report: Path) -> dict:

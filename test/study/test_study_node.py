@@ -10,12 +10,11 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter_client import AsyncParameterClient
 
 from _node_probe import VALIDATION, Stamps, node_and_probe, status_of, values
+from _study import Generated
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
 
-from .conftest import Generated
-
-_stamp = Stamps(1_800_000_000.0)
+_stamp = Stamps()
 
 
 def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(

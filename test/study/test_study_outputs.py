@@ -12,6 +12,7 @@ import numpy as np
 import shapely
 import yaml
 
+from _study import GROUND_FRAMES, Generated
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.map import open_map
@@ -19,8 +20,6 @@ from mapval_ros.study.report import CSV_COLUMNS
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.camera import CameraModel
 from mapval_ros.validation.validator import FrameValidator
-
-from .conftest import GROUND_FRAMES, Generated
 
 OUTPUTS = (
     "report.md",

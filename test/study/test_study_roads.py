@@ -10,6 +10,7 @@ import cv2
 import pytest
 
 from _side_street import street_frame
+from _study import Generated
 from mapval_ros.cli import main
 from mapval_ros.dataset import VehicleState, write_vehicle
 from mapval_ros.geo import yaw_to_compass
@@ -18,8 +19,6 @@ from mapval_ros.study.roads import CSV_COLUMNS, most_often, off_map, roads_markd
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON
 from mapval_ros.synth.truth import read_truth
-
-from .conftest import Generated
 
 #: How many frames the network misses the side street in.
 MISSED = 3

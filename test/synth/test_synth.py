@@ -26,7 +26,7 @@ ROAD, SIDEWALK, TERRAIN = NAME_TO_ID["road"], NAME_TO_ID["sidewalk"], NAME_TO_ID
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory):
+def town_map(tmp_path_factory):
     path = write_town(tmp_path_factory.mktemp("town") / "town.osm", seed=3)
     source = open_map(path)
     return path, source, source.tile(TOWN_LAT, TOWN_LON, 450.0)
@@ -52,8 +52,8 @@ def test_town_is_deterministic_and_seed_varies_it():
     assert town_osm(5) != town_osm(6)
 
 
-def test_town_has_the_promised_features(town):
-    _, source, tile = town
+def test_town_has_the_promised_features(town_map):
+    _, source, tile = town_map
     coords, ways = town_layout(3)
     tags = [t for _, t in ways]
     assert {t["highway"] for t in tags} == {"residential", "secondary", "tertiary", "service", "footway"}

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from _node_probe import ros_env
-from conftest import PROJECT_ROOT
+from _paths import PROJECT_ROOT
 from mapval_ros.tools.demo import node_command, replayed_topics
 from mapval_ros.tools.demo_plan import DemoPlan, Sample
 

@@ -14,7 +14,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from _datasets import make_dataset
-from conftest import PROJECT_ROOT
+from _paths import PROJECT_ROOT
 from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import ConvertOptions
