@@ -4,7 +4,7 @@ Not for users, and inert for them. A test that sends Ctrl-C "while the command i
 starting" cannot tell from outside when that is: a signal sent after a guessed
 delay hits another phase, or the end, on a faster or a busier machine. With
 ``MAPVAL_TEST_PHASE=<name>`` in its environment, a command reaching
-:func:`phase` ``name`` writes ``mapval test phase: <name>`` on stderr and waits
+:func:`phase` ``name`` writes ``MAPVAL_TEST_PHASE reached: <name>`` on stderr and waits
 there until a signal comes, which then takes effect as if it had come at that
 moment. Without the variable, :func:`phase` returns at once.
 """
@@ -18,7 +18,7 @@ import sys
 #: The environment variable naming the phase to hold.
 VARIABLE = "MAPVAL_TEST_PHASE"
 #: The line written on stderr when the held phase is reached, before its name.
-ANNOUNCE = "mapval test phase: "
+ANNOUNCE = "MAPVAL_TEST_PHASE reached: "
 
 
 def phase(name: str) -> None:
