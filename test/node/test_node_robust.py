@@ -43,6 +43,16 @@ def probe(town_frames, tmp_path_factory):
         yield probe
 
 
+@pytest.fixture(scope="module", autouse=True)
+def first_frame(probe: Probe, town_frames: TownFrames) -> DiagnosticStatus:
+    """The node's answer to its very first frame, sent before any camera_info: autouse, so it is made before the
+    module's first test, whichever that is (in random order too)."""
+    stamp = far_stamp()
+    probe.send_pose(stamp, town_frames.poses[0])
+    probe.pub_seg.publish(image_msg(stamp, town_frames.labels[0]))
+    return status_of(probe.diagnostic_at(stamp), VALIDATION)
+
+
 def raw_image(stamp: float, height: int, width: int, encoding: str, step: int, data: bytes) -> Image:
     msg = Image()
     msg.header.stamp = to_time(stamp)
@@ -80,15 +90,15 @@ def frame_until(probe: Probe, stamp: float, labels: np.ndarray, expected: str):
     return status
 
 
+def test_a_frame_before_any_camera_info_says_so(first_frame: DiagnosticStatus) -> None:
+    assert (first_frame.level, first_frame.message) == (
+        DiagnosticStatus.WARN,
+        "no camera_info received on /probe/camera_info",
+    )
+
+
 def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town_frames: TownFrames) -> None:
     labels, pose = town_frames.labels[0], town_frames.poses[0]
-    # camera_info missing: nothing has been sent yet
-    stamp = far_stamp()
-    probe.send_pose(stamp, pose)
-    probe.pub_seg.publish(image_msg(stamp, labels))
-    status = status_of(probe.diagnostic_at(stamp), VALIDATION)
-    assert (status.level, status.message) == (DiagnosticStatus.WARN, "no camera_info received on /probe/camera_info")
-
     for expected, msg in bad_images(far_stamp(), labels).items():
         msg.header.stamp = to_time(stamp := far_stamp())
         probe.pub_info.publish(camera_info())
