@@ -210,6 +210,7 @@ def test_camera_parameters_apply_at_run_time(probe: Probe, town_frames: TownFram
 
 
 def test_frame_without_a_pose_says_why(probe: Probe, town_frames: TownFrames) -> None:
+    validated(probe, town_frames.labels[0], town_frames.poses[0])  # the node has its camera_info and poses
     stamp = next_stamp() + 50.0  # no fix or heading near this stamp
     probe.pub_info.publish(camera_info())
     probe.pub_seg.publish(image_msg(stamp, town_frames.labels[0]))
