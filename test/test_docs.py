@@ -11,6 +11,8 @@ import contextlib
 import functools
 import io
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -141,3 +143,11 @@ def test_ci_runs_the_readme_test_command():
         )
     installed = re.search(r"^pip install -q -e '\.\[([\w,]+)\]'$", ci, re.MULTILINE)
     assert installed and set(extras.split(",")) <= set(installed.group(1).split(",")), "extras the README installs"
+
+
+def test_the_node_parameter_table_is_written_from_the_specs():
+    """docs/node.md's parameter table is the specs' and the shipped defaults', not a hand copy that drifts."""
+    check = subprocess.run(
+        [sys.executable, str(DOCS / "parameters.py"), "--check"], capture_output=True, text=True, check=False
+    )
+    assert check.returncode == 0, check.stdout + check.stderr

@@ -141,7 +141,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "correction",
         "localization correction: none, or self (dense search on the incoming segmentation, "
-        "smoothed over time; biases the validation, see README)",
+        "smoothed over time; biases the validation, see docs/localization.md)",
         choices=CORRECTIONS,
         runtime=True,
     ),
@@ -193,22 +193,38 @@ def unknown_parameter(name: str, known: Iterable[str]) -> str:
     return f"unknown parameter {name!r}; {hint}"
 
 
+def _shown(value: Any) -> str:
+    """A default as a parameters file writes it: ``""`` for the empty string, booleans in lower case."""
+    return f'"{value}"' if value == "" else str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def _allowed(spec: ParamSpec, bar: str) -> str:
+    """The choices joined by ``bar``, or the numeric range, or "" for a free string or a boolean."""
+    if spec.choices:
+        return bar.join(spec.choices)
+    return f"{spec.low:g} .. {spec.high:g}" if spec.low is not None else ""
+
+
 def parameter_lines() -> list[str]:
     """One line per parameter for ``--help``: name, default, range or choices, whether it can change at run time."""
     values = defaults()
     lines = []
     for spec in SPECS:
-        if spec.choices:
-            allowed = " | ".join(spec.choices)
-        elif spec.low is not None:
-            allowed = f"{spec.low:g} .. {spec.high:g}"
-        else:
-            allowed = ""
-        default = values[spec.name]
-        shown = f'"{default}"' if default == "" else str(default).lower() if isinstance(default, bool) else str(default)
         runtime = " [run time]" if spec.runtime else ""
+        shown, allowed = _shown(values[spec.name]), _allowed(spec, " | ")
         lines.append(f"  {spec.name:<24} {shown:<10} {allowed:<22} {spec.description}{runtime}")
     return lines
+
+
+def parameter_table() -> str:
+    """The parameters as a markdown table: docs/node.md holds it, rewritten by ``python docs/parameters.py``."""
+    values = defaults()
+    rows = ["| parameter | default | range / choices | run time | meaning |", "|---|---|---|---|---|"]
+    for spec in SPECS:
+        runtime = "yes" if spec.runtime else ""
+        shown, allowed = _shown(values[spec.name]), _allowed(spec, " \\| ")
+        rows.append(f"| `{spec.name}` | `{shown}` | {allowed} | {runtime} | {spec.description} |")
+    return "\n".join(rows) + "\n"
 
 
 def check_value(name: str, value: Any) -> str:
