@@ -10,6 +10,7 @@ import yaml
 from mapval_ros.errors import ConfigError
 from mapval_ros.resources import config_path
 from mapval_ros.runtime.settings import SPEC_BY_NAME, Settings, check_value, defaults
+from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
 
 def test_default_file_names_every_parameter_once_and_is_valid() -> None:
@@ -22,6 +23,12 @@ def test_default_file_names_every_parameter_once_and_is_valid() -> None:
     assert settings.view_radius_m == pytest.approx(math.hypot(40.0, 18.0))
     tree = yaml.safe_load(config_path("validator.yaml").read_text())
     assert list(tree) == ["mapval_validator"]
+
+
+def test_default_camera_is_the_example_calibration() -> None:
+    """The docs call the camera.* defaults the Cityscapes example calibration: the shipped file and the code agree."""
+    extrinsic = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "baseline"}
+    assert Settings.from_values(defaults()).camera_extrinsic() == extrinsic
 
 
 @pytest.mark.parametrize(
