@@ -3,7 +3,7 @@
 Every frame is validated on a tile that covers its view, or says why the map has
 none. :meth:`TileHolder.tile_for` answers at once from the tiles in memory when one
 covers the camera's view around the pose; when none does, the frame's own tile is
-cut on the spot (milliseconds from a map in memory), or, when the loader thread is
+cut on the spot (its time: docs/benchmarks.md, *Map*), or, when the loader thread is
 already cutting it, waited for, at most ``wait_s``. Skipping a frame to spare it
 that wait would buy nothing.
 
@@ -16,7 +16,7 @@ frame does) that the tiles in memory do not cover with ``prefetch_m`` to spare:
   finds it in memory before the old one stops covering the view;
 - a fix at a place no tile in memory covers: a replay jumping hundreds of metres,
   or the first fix. The tile cut there just covers the view
-  (``view_radius_m`` + ``FIRST_MARGIN_M``): it is a third of the work of a 400 m
+  (``view_radius_m`` + ``FIRST_MARGIN_M``): it is a fraction of the work of a full
   tile in a city, and all a replay's frame needs. Should the vehicle then drive
   on, its next fix is on that tile and brings the full one.
 

@@ -179,7 +179,7 @@ COLOR_TO_ID: dict[int, int] = _colour_owner()
 def _colour_lut() -> np.ndarray:
     """Packed 0xRRGGBB → label id, all 2**24 colours (16 MiB, built on the first colour decode).
 
-    One gather per pixel is what makes a 2048×1024 colour mask decode in a few ms; a
+    One gather per pixel decodes a colour mask (timed in docs/benchmarks.md, *Validation*); a
     colour in no palette finds the not-a-label value.
     """
     lut = np.full(1 << 24, _NOT_A_LABEL, dtype=np.uint8)
@@ -217,7 +217,7 @@ def decode_labels_counted(image: np.ndarray, encoding: str) -> tuple[np.ndarray,
 
     - ``labelIds``: mono8 ids 0–33 (255 = license plate). An image that is already
       clean (contiguous, every id ≤ 33) is returned as it is, not copied: its
-      maximum costs a sixth of the table lookup.
+      maximum costs much less than the table lookup.
     - ``trainIds``: mono8 trainIds 0–18; 255 (ignore) → unlabeled, and not counted.
     - ``color``: H×W×3 RGB in the 34-class or the 19-class palette; ``color_bgr`` the same in
       OpenCV's channel order.
