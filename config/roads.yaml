@@ -1,7 +1,7 @@
 # Which OpenStreetMap ways (and Lanelet2 lanelets) are road surface, and how wide they are.
 # Read by mapval_ros.map.config.RoadConfig; docs/map.md explains every entry.
 
-# highway=* values (and area:highway=* values) that are drivable carriageway (METHOD.md).
+# highway=* values (and area:highway=* values) that are drivable carriageway (docs/map.md, What counts as road).
 # footway, cycleway, path, steps, track, pedestrian, bridleway, platform, construction ... are not road.
 road_classes:
   - motorway

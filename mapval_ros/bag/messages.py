@@ -14,7 +14,7 @@ field means when Cityscapes does not measure it. Frames (REP-105):
   carries no ``gps`` transform and the fix is taken as the vehicle position.
 
 Uncertainties Cityscapes does not provide are stated here once, as constants,
-and documented in the README (section *Bags*).
+and documented in docs/bags.md.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """What both searches share: the search area around a GPS fix, the reference masks, the confidence.
 
 The search radius bounds the GPS error the correction can undo. The default,
-15 m, is 3σ of a Cityscapes-like fix (σ ≈ 5 m, METHOD.md: dice 0.50 ± 0.28 at
+15 m, is 3σ of a Cityscapes-like fix (σ ≈ 5 m, paper Sec. IV-A: dice 0.50 ± 0.28 at
 the GPS pose) and still small enough that a parallel street (typically 40 m or
-more away in a town) stays out of reach; the README gives the measurements.
+more away in a town) stays out of reach; docs/localization.md gives the measurements.
 """
 
 from __future__ import annotations

@@ -162,7 +162,7 @@ class SelfCorrection:
     Each frame is searched around the tracked pose (the fix plus the offset so
     far) within ``radius``; the tracker learns the offset from the raw fix. The
     pose to validate at is the tracked one, never the frame's own best fit: a
-    frame is not validated against the map pulled onto itself (README).
+    frame is not validated against the map pulled onto itself (docs/localization.md, *Self-correction in the node*).
     """
 
     def __init__(self, radius: float = SELF_RADIUS_M, config: TrackerConfig | None = None) -> None:

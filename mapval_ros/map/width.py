@@ -1,6 +1,6 @@
 """Carriageway width of an OSM way from its tags: the one place that reads width and lanes tags.
 
-Order (METHOD.md): ``width:carriageway``, then ``width`` (both the paved surface
+Order (docs/map.md; the paper leaves it open): ``width:carriageway``, then ``width`` (both the paved surface
 for cars when mapped on a road), then the sum of ``width:lanes``, then the lane
 count × lane width, then the per-class default for a one- or two-way road. A tag
 that does not parse or gives an implausible value is rejected and the next source

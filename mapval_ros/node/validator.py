@@ -80,7 +80,7 @@ class _Arrival:
 
 
 class ValidatorNode(Node):
-    """``mapval_validator``: see the module docstring and the README section on the node."""
+    """``mapval_validator``: see the module docstring and docs/node.md."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)

@@ -6,7 +6,7 @@ column j) has its centre at x = x_max − (i + ½)·cell, y = half_width − (j 
 Every other module (map raster, overlays, localization) places things in the grid
 through :meth:`BevGrid.to_pixel` so the convention lives here only.
 
-Defaults (README, *Validation / Core*): 5–40 m forward, ±18 m, 0.2 m cells. A
+Defaults (docs/validation.md, *BEV defaults*): 5–40 m forward, ±18 m, 0.2 m cells. A
 Cityscapes camera (1.2 m high, fy ≈ 2265 px, pitch ≈ 0.04) first sees the ground
 6 m ahead of the rear axle; at 40 m one image row spans 0.53 m of ground, about
 the uncertainty of an OSM road width, and the image is ±17.8 m wide there.

@@ -1,6 +1,6 @@
 """The Cityscapes pinhole camera: calibration JSON, projection, ground rays, horizon.
 
-Conventions (cityscapesScripts ``box3dImageTransform.py``, METHOD.md), said once here:
+Conventions (cityscapesScripts ``box3dImageTransform.py``; paper Sec. II-A, step C3), said once here:
 the vehicle frame is ISO 8855 (origin on the ground below the rear axle, x forward,
 y left, z up); the camera frame has the same axis order; camera-to-vehicle rotation
 R = Rz(yaw)·Ry(pitch)·Rx(roll), camera position t = (x, y, z). A vehicle point p

@@ -1,4 +1,4 @@
-"""IoS, IoM, dice and the error regions (paper Sec. II-B, METHOD.md), on BEV cells.
+"""IoS, IoM, dice and the error regions (paper Sec. II-B), on BEV cells.
 
 Per cell, the warped label puts it in one of four classes:
 

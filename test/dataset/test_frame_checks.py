@@ -115,7 +115,7 @@ def test_every_corrupted_frame_is_skipped_with_its_reason(corrupted, tmp_path, c
 
 
 def test_a_prediction_at_half_the_calibrated_size_is_validated(corrupted, tmp_path, capsys):
-    """METHOD.md: a segmentation at a lower resolution than the calibration scales the intrinsics."""
+    """A segmentation at a lower resolution than the calibration scales the intrinsics."""
     root, clean, _ = corrupted
     predictions = tmp_path / "predictions"
     predictions.mkdir()
