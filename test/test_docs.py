@@ -1,8 +1,8 @@
-"""The README and docs/ point at things that exist: pages, headings, bench scripts, ``mapval`` commands.
+"""The README and docs/ point at things that exist (pages, headings, bench scripts, commands); node.md says the specs.
 
 Documentation rots when code moves; these checks make a renamed page, a retitled
-section, a deleted bench script or a renamed command fail here instead of
-misleading a reader.
+section, a deleted bench script, a renamed command or a changed parameter fail
+here instead of misleading a reader.
 """
 
 from __future__ import annotations
