@@ -66,7 +66,7 @@ def ground_distance_m(lat0: float, lon0: float, lat1: float, lon1: float) -> flo
 
     The meridional and prime-vertical radii of curvature at the mean latitude scale the
     differences: within a few kilometres this agrees with :class:`LocalFrame` distances to
-    1e-7 (relative), without the PROJ pipeline that makes a frame cost far more than this:
+    1e-7 (relative) at a small part of the cost of making a frame (docs/benchmarks.md, *Small calls*):
     for the coverage and motion checks done on every fix and frame.
     """
     mean = math.radians(0.5 * (lat0 + lat1))

@@ -217,7 +217,7 @@ def decode_labels_counted(image: np.ndarray, encoding: str) -> tuple[np.ndarray,
 
     - ``labelIds``: mono8 ids 0–33 (255 = license plate). An image that is already
       clean (contiguous, every id ≤ 33) is returned as it is, not copied: its
-      maximum costs much less than the table lookup.
+      maximum costs much less than the table lookup (docs/benchmarks.md, *Small calls*).
     - ``trainIds``: mono8 trainIds 0–18; 255 (ignore) → unlabeled, and not counted.
     - ``color``: H×W×3 RGB in the 34-class or the 19-class palette; ``color_bgr`` the same in
       OpenCV's channel order.
