@@ -17,8 +17,8 @@ from pathlib import Path
 from mapval_ros.runtime.settings import parameter_table
 
 PAGE = Path(__file__).resolve().parent / "node.md"
-BEGIN = "<!-- parameter table: written by `python docs/parameters.py` from mapval_ros/runtime/settings.py -->\n"
-END = "<!-- end of the parameter table -->\n"
+BEGIN = "<!-- parameter table: written by `python docs/parameters.py` from mapval_ros/runtime/settings.py -->\n\n"
+END = "\n<!-- end of the parameter table -->\n"
 
 
 def main(argv: list[str] | None = None) -> int:
