@@ -21,6 +21,7 @@ from collections.abc import Iterator, Sequence
 
 from .. import __version__
 from ..errors import MapvalError, ParameterError
+from ..phases import phase
 
 _COMMAND_MODULES: tuple[str, ...] = (
     "map_cmd",
@@ -58,6 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             parser = build_parser()
+            phase("imports")
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         args = parser.parse_args(argv)
