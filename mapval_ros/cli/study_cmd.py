@@ -83,6 +83,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="N",
         help="example panels of the N worst false-positive and N worst false-negative frames (default 3)",
     )
+    parser.add_argument(
+        "--no-repair",
+        action="store_true",
+        help="study the map as given: do not learn its errors from the ground truth (by default the frames are "
+        "studied again on the repaired map, written to --out as repaired.osm with map_changes.csv)",
+    )
 
 
 def select_frames(root: Path, splits: list[str], cities: list[str] | None) -> list[FrameRef]:
@@ -137,7 +143,9 @@ def run(args: argparse.Namespace) -> int:
         grid,
         args.occluders,
     )
-    options = StudyOptions(args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples)
+    options = StudyOptions(
+        args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples, not args.no_repair
+    )
     inputs = {
         "dataset": str(args.dataset),
         "split": args.split,

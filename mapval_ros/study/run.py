@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..dataset import FrameRef
@@ -14,6 +14,8 @@ from ..progress import Progress
 from . import examples, executors, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
+from .repair import REPAIRED_DIR, Repair, repair_map, why_not
+from .repair_report import repair_markdown, repair_summary
 from .roads import write_roads_csv
 from .store import ResultStore
 
@@ -28,6 +30,7 @@ class StudyOptions:
     resume: bool = False
     min_dice: float | None = None
     examples: int = 3
+    repair: bool = True
 
 
 def _warn(message: str) -> None:
@@ -42,9 +45,72 @@ def run_study(
     options: StudyOptions,
     inputs: dict,
 ) -> int:
-    """Compute, store and report; returns the exit code (128 + signal when stopped, with the records kept)."""
+    """Compute, store and report; returns the exit code (128 + signal when stopped, with the records kept).
+
+    With ``options.repair`` the frames are studied on the given map first
+    (``frames.jsonl``), the map is repaired from them (:mod:`.repair`), and
+    studied again on ``repaired.osm`` (``repaired/frames.jsonl``): the report is of
+    the repaired map, as the node will run with it.
+    """
     executors.check(options.executor, options.workers, options.scheduler)
     out.mkdir(parents=True, exist_ok=True)
+    computed = _compute(config, frames, predictions, out, options)
+    if isinstance(computed, int):
+        return computed
+    records, resumed = computed
+    repaired: Repair | None = None
+    if options.repair:
+        reason = why_not(config)
+        if reason is not None:
+            _warn(f"the map is not repaired: {reason}")
+        elif any(r.get("dropped") == "no" for r in records):
+            repaired = repair_map(config, frames, records, out)
+            given = records
+            config = replace(config, maps=(repaired.path,))
+            (out / REPAIRED_DIR).mkdir(exist_ok=True)
+            computed = _compute(config, frames, predictions, out / REPAIRED_DIR, options)
+            if isinstance(computed, int):
+                return computed
+            records = computed[0]
+    analysis = Analysis(records, options.min_dice)
+    if not analysis.studied.any():
+        reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])
+        raise DatasetError(
+            f"no frame could be studied ({len(analysis.dropped_ground)} dropped for the label ground, "
+            f"{len(analysis.unusable)} unusable{': ' + reasons if reasons else ''})"
+        )
+    curves = analysis.curves()
+    plots.draw_all(analysis, curves, out)
+    shown = examples.draw_worst(config, analysis, frames, predictions, out, options.examples)
+    data = report.summary(analysis, curves, inputs)
+    if repaired is not None:
+        data["repair"] = repair_summary(repaired, given, records)
+    report.write_frames_csv(analysis, out / "frames.csv")
+    write_roads_csv(analysis.studied_records, out / "roads.csv")
+    report.write_summary(data, out / "summary.json")
+    report.write_thresholds(
+        analysis, config.grid, config.occluders, config.roi, inputs["dataset"], out / "thresholds.yaml"
+    )
+    text = report.report_markdown(data, shown)
+    report.write_report(text + repair_markdown(data["repair"]) if repaired is not None else text, out / "report.md")
+    b, a = analysis.dice_change()
+    e = data["rates"]["error"]["kept"]
+    print(
+        f"{out}: {len(records)} frames ({resumed} resumed), {data['frames']['studied']} studied, "
+        f"{data['frames']['dropped_ground']} dropped (ground), {data['frames']['unusable']} unusable; "
+        f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
+        f"error thresholds dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / IoM "
+        f"{analysis.error.iom:.3f} report {e['reported']} of {e['frames']} kept frames"
+        + (f"; {repaired.line()}" if repaired is not None else "")
+    )
+    return 0
+
+
+def _compute(
+    config: StudyConfig, frames: Sequence[FrameRef], predictions: dict[str, Path], out: Path, options: StudyOptions
+) -> tuple[list[dict], int] | int:
+    """The records of ``frames`` in the store in ``out`` (computing those not there) and how many were there
+    already, or the exit code when stopped."""
     store = ResultStore(out, config.key(), options.resume)
     try:
         todo = [
@@ -77,32 +143,4 @@ def run_study(
     finally:
         store.close()
     names = {f.name for f in frames}
-    records = [r for name, r in store.records.items() if name in names]
-    analysis = Analysis(records, options.min_dice)
-    if not analysis.studied.any():
-        reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])
-        raise DatasetError(
-            f"no frame could be studied ({len(analysis.dropped_ground)} dropped for the label ground, "
-            f"{len(analysis.unusable)} unusable{': ' + reasons if reasons else ''})"
-        )
-    curves = analysis.curves()
-    plots.draw_all(analysis, curves, out)
-    shown = examples.draw_worst(config, analysis, frames, predictions, out, options.examples)
-    data = report.summary(analysis, curves, inputs)
-    report.write_frames_csv(analysis, out / "frames.csv")
-    write_roads_csv(analysis.studied_records, out / "roads.csv")
-    report.write_summary(data, out / "summary.json")
-    report.write_thresholds(
-        analysis, config.grid, config.occluders, config.roi, inputs["dataset"], out / "thresholds.yaml"
-    )
-    report.write_report(report.report_markdown(data, shown), out / "report.md")
-    b, a = analysis.dice_change()
-    e = data["rates"]["error"]["kept"]
-    print(
-        f"{out}: {len(records)} frames ({store.resumed} resumed), {data['frames']['studied']} studied, "
-        f"{data['frames']['dropped_ground']} dropped (ground), {data['frames']['unusable']} unusable; "
-        f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
-        f"error thresholds dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / IoM "
-        f"{analysis.error.iom:.3f} report {e['reported']} of {e['frames']} kept frames"
-    )
-    return 0
+    return [r for name, r in store.records.items() if name in names], store.resumed

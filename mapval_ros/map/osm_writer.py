@@ -1,0 +1,151 @@
+"""An OSM file copied with edits, in the form JOSM saves its own: what the study's map repair writes.
+
+JOSM's file format (OSM wiki, "JOSM file format") is OSM XML 0.6 with two
+additions that JOSM and every other editor read: an object the user changed
+carries ``action="modify"``, and a new object has a negative id (its nodes too,
+referenced by those ids). A file with edits that a camera inferred should not be
+uploaded without review, so the root says ``upload="false"`` (JOSM then warns
+before an upload). Objects keep their version, changeset, user and timestamp,
+so JOSM can tell the edits apart from the server's versions.
+
+The project's own reader takes such a file through its sorted copy
+(:mod:`.osm_rewrite`: negative ids are renumbered above the file's), and
+pyosmium reads it directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import osmium
+from numpy.typing import NDArray
+
+from .osm_rewrite import unreadable
+
+
+@dataclass(frozen=True)
+class NewWay:
+    """A way to add: its tags and its vertices (n, 2) in lon/lat degrees (new nodes are made for them)."""
+
+    tags: dict[str, str]
+    lonlat: NDArray[np.float64]
+
+
+@dataclass
+class MapEdits:
+    """What to change: node positions (id → lon, lat), tags to set on ways (id → tags), ways to add."""
+
+    moved_nodes: dict[int, tuple[float, float]] = field(default_factory=dict)
+    way_tags: dict[int, dict[str, str]] = field(default_factory=dict)
+    new_ways: list[NewWay] = field(default_factory=list)
+
+    def new_way_ids(self) -> list[int]:
+        """The ids the added ways get in the written file: -1, -2, ... in order."""
+        return [-(i + 1) for i in range(len(self.new_ways))]
+
+
+def _attributes(obj: osmium.osm.Node | osmium.osm.Way | osmium.osm.Relation, modified: bool) -> str:
+    parts = [f"id={quoteattr(str(obj.id))}"]
+    if obj.version > 0:
+        parts.append(f"version={quoteattr(str(obj.version))}")
+    if obj.timestamp is not None and obj.timestamp.timestamp() > 0:
+        parts.append(f"timestamp={quoteattr(obj.timestamp.strftime('%Y-%m-%dT%H:%M:%SZ'))}")
+    if obj.changeset > 0:
+        parts.append(f"changeset={quoteattr(str(obj.changeset))}")
+    if obj.uid > 0:
+        parts += [f"uid={quoteattr(str(obj.uid))}", f"user={quoteattr(obj.user)}"]
+    parts.append('visible="true"')
+    if modified:
+        parts.append('action="modify"')
+    return " ".join(parts)
+
+
+def _tags(tags: Iterable[tuple[str, str]]) -> str:
+    return "".join(f"\n    <tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in tags)
+
+
+def _close(tag: str, body: str) -> str:
+    return f">{body}\n  </{tag}>\n" if body else "/>\n"
+
+
+def _location(lon: float, lat: float) -> str:
+    return f"lat={quoteattr(f'{lat:.7f}')} lon={quoteattr(f'{lon:.7f}')}"
+
+
+class _Added:
+    """The new nodes and ways, numbered -1, -2, ... each, written where their type's block ends."""
+
+    def __init__(self, ways: list[NewWay]) -> None:
+        self.ways = ways
+        self.node_ids: list[list[int]] = []
+        n = 0
+        for way in ways:
+            self.node_ids.append(list(range(-n - 1, -n - 1 - len(way.lonlat), -1)))
+            n += len(way.lonlat)
+
+    def nodes(self) -> str:
+        return "".join(
+            f'  <node id="{i}" visible="true" {_location(float(lon), float(lat))}/>\n'
+            for way, ids in zip(self.ways, self.node_ids, strict=True)
+            for i, (lon, lat) in zip(ids, way.lonlat, strict=True)
+        )
+
+    def way_elements(self) -> str:
+        out = []
+        for k, (way, ids) in enumerate(zip(self.ways, self.node_ids, strict=True)):
+            body = "".join(f'\n    <nd ref="{i}"/>' for i in ids) + _tags(sorted(way.tags.items()))
+            out.append(f'  <way id="{-(k + 1)}" visible="true"' + _close("way", body))
+        return "".join(out)
+
+
+def write_edited_osm(source: Path, edits: MapEdits, out: IO[str]) -> None:
+    """Copy every node, way and relation of ``source`` to ``out`` as OSM XML, with ``edits`` applied.
+
+    A moved node and a way with new tags get ``action="modify"``; added ways and
+    their nodes get negative ids and are written after the last object of their type.
+    Raises :class:`~mapval_ros.errors.MapError` when ``source`` cannot be read.
+    """
+    added = _Added(edits.new_ways)
+    out.write('<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="mapval" upload="false">\n')
+    stage = 0  # 0: nodes, 1: ways, 2: relations; the added objects go in when a stage ends
+    try:
+        for obj in osmium.FileProcessor(str(source)):
+            if not isinstance(obj, (osmium.osm.Node, osmium.osm.Way, osmium.osm.Relation)):
+                continue
+            kind = {osmium.osm.Node: 0, osmium.osm.Way: 1, osmium.osm.Relation: 2}[type(obj)]
+            while stage < kind:
+                out.write(added.nodes() if stage == 0 else added.way_elements())
+                stage += 1
+            if isinstance(obj, osmium.osm.Node):
+                moved = edits.moved_nodes.get(obj.id)
+                lon, lat = moved if moved is not None else (obj.location.lon, obj.location.lat)
+                where = _location(lon, lat) if obj.location.valid() or moved is not None else ""
+                out.write(
+                    f"  <node {_attributes(obj, moved is not None)} {where}".rstrip()
+                    + _close("node", _tags((t.k, t.v) for t in obj.tags))
+                )
+            elif isinstance(obj, osmium.osm.Way):
+                change = edits.way_tags.get(obj.id)
+                tags = {t.k: t.v for t in obj.tags}
+                if change is not None:
+                    tags.update(change)
+                body = "".join(f'\n    <nd ref="{n.ref}"/>' for n in obj.nodes) + _tags(tags.items())
+                out.write(f"  <way {_attributes(obj, change is not None)}" + _close("way", body))
+            else:
+                body = "".join(
+                    f"\n    <member type={quoteattr({'n': 'node', 'w': 'way', 'r': 'relation'}[m.type])} "
+                    f"ref={quoteattr(str(m.ref))} role={quoteattr(m.role)}/>"
+                    for m in obj.members
+                ) + _tags((t.k, t.v) for t in obj.tags)
+                out.write(f"  <relation {_attributes(obj, False)}" + _close("relation", body))
+    except (RuntimeError, ValueError, OverflowError, osmium.InvalidLocationError) as exc:
+        raise unreadable(source, exc) from None
+    while stage < 2:
+        out.write(added.nodes() if stage == 0 else added.way_elements())
+        stage += 1
+    out.write("</osm>\n")

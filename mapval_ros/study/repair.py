@@ -1,0 +1,201 @@
+"""The study's map repair: the given map as the drive's ground truth saw it, written to ``repaired.osm``.
+
+From the studied frames' records (their corrected poses) and their ground
+truth, decoded here once more per frame into BEV road and ground cells: the
+joint fit of the ways' offsets, widths and the poses (:mod:`.repair_fit`, which
+says why the two are fitted together and how the drive is anchored), the roads
+the map lacks (:mod:`.repair_added`), and the edits of the map file
+(:mod:`.repair_edits`). Outputs, each written whole or not at all:
+``repaired.osm`` (JOSM's conventions, :mod:`~mapval_ros.map.osm_writer`),
+``map_changes.csv`` and ``map_changes.geojson`` (one row / feature per changed
+or added way) and ``map_repair.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from ..dataset import FrameRef, check_frame, read_label_png
+from ..dataset.atomic_output import AtomicOutput
+from ..dataset.caches import ValidatorCache
+from ..geo import GeoPose, LocalFrame
+from ..map import OsmRoadSource, open_map
+from ..map.osm_writer import write_edited_osm
+from ..map.roads import search_box
+from ..validation.metrics import GROUND_CELL
+from ..validation.roi import Roi
+from .config import StudyConfig
+from .repair_added import find_added
+from .repair_edits import WayChange, build_edits
+from .repair_fit import FrameCells, Ways
+from .repair_plot import draw_repair
+from .repair_solve import fit_jointly
+
+REPAIRED_MAP = "repaired.osm"
+#: Where the frames studied again on the repaired map are stored (``frames.jsonl`` holds those on the given map).
+REPAIRED_DIR = "repaired"
+CHANGES_CSV = "map_changes.csv"
+CHANGES_GEOJSON = "map_changes.geojson"
+FIGURE = "map_repair.png"
+CHANGE_FIELDS = (
+    "way_id",
+    "name",
+    "highway",
+    "change",
+    "width_before_m",
+    "width_after_m",
+    "offset_m",
+    "frames",
+    "residual_m",
+)
+
+
+@dataclass(frozen=True)
+class Repair:
+    """What the repair did: the repaired map, the changed and added ways, the frames it learnt from."""
+
+    path: Path
+    changes: list[WayChange]
+    frames: int
+    fitted_ways: int
+    gps_sigma_m: float
+
+    @property
+    def added(self) -> int:
+        return sum(1 for c in self.changes if c.change == "added")
+
+    def line(self) -> str:
+        """The repair as the study's last output line says it."""
+        return f"map repaired: {len(self.changes) - self.added} ways changed, {self.added} added → {self.path}"
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "map": str(self.path),
+            "frames": self.frames,
+            "ways_fitted": self.fitted_ways,
+            "ways_changed": len(self.changes) - self.added,
+            "ways_added": self.added,
+            "gps_sigma_m": self.gps_sigma_m,
+        }
+
+
+def why_not(config: StudyConfig) -> str | None:
+    """Why the study's map cannot be repaired, or None: the repair rewrites one OpenStreetMap file."""
+    if len(config.maps) != 1:
+        return "the map repair takes one --map"
+    name = config.maps[0].name.lower()
+    if config.map_format == "lanelet2" or not name.endswith((".osm", ".osm.pbf", ".pbf", ".osm.gz", ".osm.bz2")):
+        return f"{config.maps[0]} is no OpenStreetMap file (the repair writes one)"
+    return None
+
+
+def _cells(config: StudyConfig, frames: Sequence[FrameRef], records: list[dict], frame: LocalFrame) -> list[FrameCells]:
+    roi = Roi.from_mask(config.roi) if config.roi is not None else None
+    validators = ValidatorCache(config.grid, roi, config.occluders)
+    by_name = {f.name: f for f in frames}
+    x, y = (np.ascontiguousarray(a) for a in config.grid.centres())
+    out = []
+    for record in records:
+        ref = by_name[record["frame"]]
+        check = check_frame(ref, vehicle=ref.vehicle is not None)
+        assert ref.label_ids is not None  # a studied frame has its ground truth
+        labels = read_label_png(ref.label_ids, "labelIds")
+        bev = validators.get(check.camera, (labels.shape[1], labels.shape[0])).bev_frame(labels)
+        ground = bev.classes == GROUND_CELL
+        pose = GeoPose.from_compass(record["lat"], record["lon"], record["heading_deg"])
+        gps = check.vehicle.pose if check.vehicle is not None else pose
+        px, py = frame.to_local(pose.lat, pose.lon)
+        gx, gy = frame.to_local(gps.lat, gps.lon)
+        out.append(
+            FrameCells(
+                ref.name,
+                np.column_stack([x[bev.road], y[bev.road]]),
+                np.column_stack([x[ground], y[ground]]),
+                (float(px), float(py), pose.yaw),
+                (float(gx), float(gy)),
+            )
+        )
+    return out
+
+
+def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[dict], out: Path) -> Repair:
+    """Learn the map's errors from the studied ``records``; write the repaired map and its change lists to ``out``."""
+    studied = sorted((r for r in records if r.get("dropped") == "no"), key=lambda r: r["frame"])
+    source = open_map(config.maps[0], map_format=config.map_format)
+    assert isinstance(source, OsmRoadSource)  # why_not() said so
+    lat0 = float(np.mean([r["lat"] for r in studied]))
+    lon0 = float(np.mean([r["lon"] for r in studied]))
+    drive = LocalFrame(lat0, lon0)
+    cells = _cells(config, frames, studied, drive)
+    reach = max((math.hypot(c.pose[0], c.pose[1]) for c in cells), default=0.0)
+    roads = source.candidates(search_box(lat0, lon0, reach + config.grid.reach_m + 100.0))
+    own = roads.has_surface
+    roads = roads.subset(np.flatnonzero(~own), np.arange(roads.n_areas))
+    ways = Ways.from_roads(roads, drive)
+    fit = fit_jointly(cells, ways)
+    areas = None
+    if roads.n_areas:
+        polygons = shapely.from_wkb(roads.area_wkb)
+        local = shapely.transform(polygons, lambda ll: np.column_stack(drive.to_local(ll[:, 1], ll[:, 0])))
+        areas = shapely.union_all(local)
+    added = find_added(cells, fit, ways, areas)
+    edits, changes = build_edits(config.maps[0], drive, ways, fit.ways, added)
+    path = out / REPAIRED_MAP
+    with AtomicOutput(path, newline=None) as osm:
+        write_edited_osm(config.maps[0], edits, osm.file)
+        osm.commit()
+    _write_csv(changes, out / CHANGES_CSV)
+    _write_geojson(changes, out / CHANGES_GEOJSON)
+    draw_repair(drive, ways, fit, changes, cells, config.grid, out / FIGURE)
+    return Repair(path, changes, len(cells), int(fit.ways.fitted.sum()), fit.gps_sigma_m)
+
+
+def change_row(change: WayChange) -> dict[str, object]:
+    def number(v: float, digits: int) -> object:
+        return round(v, digits) if math.isfinite(v) else None
+
+    return {
+        "way_id": change.way_id,
+        "name": change.name,
+        "highway": change.highway,
+        "change": change.change,
+        "width_before_m": number(change.width_before_m, 2),
+        "width_after_m": number(change.width_after_m, 2),
+        "offset_m": number(change.offset_m, 3),
+        "frames": change.frames,
+        "residual_m": number(change.residual_m, 3),
+    }
+
+
+def _write_csv(changes: list[WayChange], path: Path) -> None:
+    with AtomicOutput(path) as out:
+        writer = csv.DictWriter(out.file, fieldnames=CHANGE_FIELDS)
+        writer.writeheader()
+        for change in changes:
+            writer.writerow({k: "" if v is None else v for k, v in change_row(change).items()})
+        out.commit()
+
+
+def _write_geojson(changes: list[WayChange], path: Path) -> None:
+    """The changed ways' new centrelines (lon, lat: RFC 7946) with the CSV's columns as properties."""
+    features = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "LineString", "coordinates": [[round(a, 8), round(b, 8)] for a, b in c.lonlat]},
+            "properties": change_row(c),
+        }
+        for c in changes
+        if len(c.lonlat) >= 2
+    ]
+    with AtomicOutput(path) as out:
+        json.dump({"type": "FeatureCollection", "features": features}, out.file, indent=1)
+        out.file.write("\n")
+        out.commit()

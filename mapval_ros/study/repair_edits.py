@@ -1,0 +1,168 @@
+"""The fit as edits of the OSM file: nodes moved across their ways, ``width`` and ``mapval:*`` tags, added ways.
+
+A way's offset moves each of its nodes along the way's normal there (the mean
+of the normals of the segments meeting at the node: a curve stays a curve). A
+node shared by several road ways must satisfy each of them: it goes to the
+least-squares point of their moved lines (two crossing ways: their new
+crossing), where a way left as mapped holds its line, so a junction stays a
+junction and an unchanged road is not dragged along.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import osmium
+from numpy.typing import NDArray
+
+from ..geo import LocalFrame
+from ..map.osm_writer import MapEdits, NewWay
+from .repair_added import AddedRoad
+from .repair_fit import Ways
+from .repair_solve import WayFit
+
+#: Changes below these are within a BEV cell (0.2 m) of the map: the way is left as it is.
+MIN_OFFSET_M = 0.1
+MIN_WIDTH_CHANGE_M = 0.2
+#: Widths are written to a decimetre, and inside what the map reader accepts (``config/roads.yaml``).
+WIDTH_LIMITS_M = (2.0, 50.0)
+TAG_PREFIX = "mapval:"
+
+
+@dataclass(frozen=True)
+class WayChange:
+    """One changed or added way, as ``map_changes.csv`` lists it (``way_id`` negative for an added way)."""
+
+    way_id: int
+    name: str
+    highway: str
+    change: str
+    width_before_m: float
+    width_after_m: float
+    offset_m: float
+    frames: int
+    residual_m: float
+    lonlat: NDArray[np.float64]
+
+
+def changed_ways(ways: Ways, fit: WayFit) -> NDArray[np.int64]:
+    """Indices of the fitted ways whose offset or width differs enough from the map."""
+    big = (np.abs(fit.offset) >= MIN_OFFSET_M) | (np.abs(fit.width - ways.width) >= MIN_WIDTH_CHANGE_M)
+    return np.flatnonzero(fit.fitted & big)
+
+
+def _way_nodes(path: Path, way_ids: set[int]) -> tuple[dict[int, list[int]], dict[int, tuple[float, float]], set[int]]:
+    """The node ids of the given ways, the locations (lon, lat) of those nodes, and which ways have a
+    ``width:carriageway`` tag (the reader prefers it to ``width``), from the file."""
+    refs: dict[int, list[int]] = {}
+    carriageway: set[int] = set()
+    for way in osmium.FileProcessor(str(path), osmium.osm.WAY):
+        if isinstance(way, osmium.osm.Way) and way.id in way_ids:
+            refs[way.id] = [n.ref for n in way.nodes]
+            if "width:carriageway" in way.tags:
+                carriageway.add(way.id)
+    wanted = {r for rs in refs.values() for r in rs}
+    where: dict[int, tuple[float, float]] = {}
+    for node in osmium.FileProcessor(str(path), osmium.osm.NODE):
+        if isinstance(node, osmium.osm.Node) and node.id in wanted and node.location.valid():
+            where[node.id] = (node.location.lon, node.location.lat)
+    return refs, where, carriageway
+
+
+def build_edits(
+    path: Path, frame: LocalFrame, ways: Ways, fit: WayFit, added: list[AddedRoad]
+) -> tuple[MapEdits, list[WayChange]]:
+    """The edits of the map file ``path`` and the rows of ``map_changes``."""
+    changed = changed_ways(ways, fit)
+    offset_of = {int(ways.ids[w]): float(fit.offset[w]) for w in changed}
+    refs, where, carriageway = _way_nodes(path, {int(i) for i in ways.ids})
+    node_ids = np.array(sorted(where), dtype=np.int64)
+    lonlat = np.array([where[i] for i in node_ids], dtype=np.float64).reshape(-1, 2)
+    x, y = frame.to_local(lonlat[:, 1], lonlat[:, 0])
+    xy = np.column_stack([x, y])
+    # Per node the normal equations of its ways' lines: Σ n nᵀ · move = Σ n · offset.
+    normal_eq = np.zeros((len(node_ids), 2, 2))
+    rhs = np.zeros((len(node_ids), 2))
+    touched = np.zeros(len(node_ids), dtype=bool)
+    for way_id, nodes in refs.items():
+        index = np.searchsorted(node_ids, [n for n in nodes if n in where])
+        if len(index) < 2:
+            continue
+        step = np.diff(xy[index], axis=0)
+        norm = np.hypot(step[:, 0], step[:, 1])
+        left = np.where(
+            norm[:, None] > 0, np.column_stack([-step[:, 1], step[:, 0]]) / np.maximum(norm, 1e-9)[:, None], 0.0
+        )
+        n = np.zeros((len(index), 2))
+        n[1:] += left
+        n[:-1] += left
+        n /= np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-9)[:, None]
+        np.add.at(normal_eq, index, n[:, :, None] * n[:, None, :])
+        if way_id in offset_of:
+            np.add.at(rhs, index, n * offset_of[way_id])
+            touched[index] = True
+    moved = np.flatnonzero(touched)
+    edits = MapEdits()
+    if len(moved):
+        ridge = 1e-6 * np.eye(2)
+        move = np.linalg.solve(normal_eq[moved] + ridge, rhs[moved][:, :, None])[:, :, 0]
+        lat, lon = frame.to_geodetic(xy[moved, 0] + move[:, 0], xy[moved, 1] + move[:, 1])
+        edits.moved_nodes = {int(i): (float(a), float(b)) for i, a, b in zip(node_ids[moved], lon, lat, strict=True)}
+    rows = []
+    for w in changed:
+        way_id, width = int(ways.ids[w]), float(np.clip(fit.width[w], *WIDTH_LIMITS_M))
+        kinds = [
+            k
+            for k, big in (
+                ("offset", abs(fit.offset[w]) >= MIN_OFFSET_M),
+                ("width", abs(fit.width[w] - ways.width[w]) >= MIN_WIDTH_CHANGE_M),
+            )
+            if big
+        ]
+        edits.way_tags[way_id] = {
+            "width": f"{width:.1f}",
+            f"{TAG_PREFIX}repair": ";".join(kinds),
+            f"{TAG_PREFIX}width_before": f"{ways.width[w]:.1f}",
+            f"{TAG_PREFIX}offset": f"{fit.offset[w]:+.2f}",
+            f"{TAG_PREFIX}frames": str(int(fit.frames[w])),
+        }
+        if way_id in carriageway:
+            edits.way_tags[way_id]["width:carriageway"] = f"{width:.1f}"
+        vertices = [edits.moved_nodes.get(n, where[n]) for n in refs.get(way_id, []) if n in where]
+        rows.append(
+            WayChange(
+                way_id,
+                str(ways.names[w]),
+                str(ways.highway[w]),
+                "+".join(kinds),
+                float(ways.width[w]),
+                width,
+                float(fit.offset[w]),
+                int(fit.frames[w]),
+                float(fit.residual[w]),
+                np.array(vertices).reshape(-1, 2),
+            )
+        )
+    for new_id, road in zip(range(-1, -len(added) - 1, -1), added, strict=True):
+        ends = np.array([road.start, road.end])
+        lat, lon = frame.to_geodetic(ends[:, 0], ends[:, 1])
+        line = np.column_stack([lon, lat])
+        width = round(road.width, 1)
+        edits.new_ways.append(
+            NewWay(
+                {
+                    "highway": "service",
+                    "width": f"{width:.1f}",
+                    "source": "mapval",
+                    f"{TAG_PREFIX}repair": "added",
+                    f"{TAG_PREFIX}frames": str(road.frames),
+                },
+                line,
+            )
+        )
+        rows.append(
+            WayChange(new_id, "", "service", "added", float("nan"), width, 0.0, road.frames, float("nan"), line)
+        )
+    return edits, rows

@@ -1,0 +1,279 @@
+"""Each mapped way's real width and lateral offset, from the ground truth, fitted together with the frames' poses.
+
+**Profiles.** A frame's ground-truth BEV cells (road, and ground that is not
+road) go to the drive's metric frame at the frame's pose. Each cell belongs to
+the way whose centreline is nearest; its signed lateral distance to that line is
+the profile coordinate, left of the way's direction (the order of its nodes)
+positive, as REP-103's y axis is left of x. Cells beyond a way's ends, or within
+:data:`JUNCTION_CLEAR_M` of another way's road, say nothing about this way's
+edges and are left out. Per frame and way the road occupies the interval of the
+profile that holds the most road cells less ground cells (a maximum-sum run):
+the 1-D road model that misclassifies fewest cells. Its middle is the road's
+lateral offset from the mapped line in that frame, its length the width; both
+edges need ground seen beyond them (:data:`MIN_EDGE_CELLS`) to count.
+
+**Why the poses are fitted with the map.** The correction on the given map
+moves each pose until the map fits the ground truth, and so takes a way's
+offset into the pose: a frame that sees one straight road cannot tell a road
+0.8 m left of its line from a GPS fix 0.8 m right. Offsets are told from pose
+errors only where the same way is seen from frames whose other roads (a
+junction, a way split along a street) or GPS fixes pin the pose otherwise. So
+the fit is one least-squares problem in both: per (frame, way) observation
+``offset[way] − normal · pose_change[frame]`` equals the measured offset; each
+way's offset has the prior N(0, :data:`MAP_SIGMA_M`²) (OpenStreetMap roads sit
+within about a metre), each frame's pose change the prior of its GPS fix
+(σ from the spread of the drive's corrections). It is solved, the poses moved,
+the profiles measured again, :data:`ITERATIONS` times (the nearest way of a cell
+and the lines' curvature depend on the pose).
+
+**The anchor.** Moving every pose and every way by the same vector changes no
+observation: the problem's overall position is fixed by the priors alone. A GPS
+that is off by the same few metres in every frame (a datum, a lever arm) would
+then drag the whole map with it. So the drive's mean pose change is held at
+zero (the drive stays where the correction on the given map put it: its GPS mean
+plus the mean correction), and the GPS priors keep only each frame's deviation
+from the drive's mean correction. The common GPS error stays in the poses; what
+moves into the map is what the frames disagree with the map about.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geo import LocalFrame
+from ..map.roads import RoadArrays
+
+#: The profile of a way reaches this far beyond its mapped half width (offsets and widths beyond it are not found).
+MARGIN_M = 3.0
+BIN_M = 0.1
+#: A cell this close to another way's road (beyond its half width) is at a junction, not on this way's profile.
+JUNCTION_CLEAR_M = 1.5
+#: Ground cells within this band outside an edge are what shows the edge.
+EDGE_BAND_M = 1.0
+MIN_EDGE_CELLS = 5
+MIN_ROAD_CELLS = 40
+#: A way seen (both edges) in fewer frames stays as mapped.
+MIN_FRAMES = 2
+#: σ of one frame's offset measurement (its pose's heading error swings the far road), of a mapped way's offset.
+PAIR_SIGMA_M = 0.15
+MAP_SIGMA_M = 1.0
+#: The GPS prior's σ is at least this (a drive whose corrections are all tiny still has GPS error).
+MIN_GPS_SIGMA_M = 0.5
+ITERATIONS = 3
+_CHUNK = 8192
+
+
+@dataclass(frozen=True)
+class FrameCells:
+    """One frame's ground-truth BEV cells (vehicle frame, m), its pose and GPS fix in the drive frame."""
+
+    name: str
+    road: NDArray[np.float64]
+    ground: NDArray[np.float64]
+    pose: tuple[float, float, float]
+    gps: tuple[float, float]
+
+    @property
+    def reach_m(self) -> float:
+        """How far from the vehicle its farthest cell lies: the map within this (and a profile's width) matters."""
+        far = [float(np.hypot(c[:, 0], c[:, 1]).max()) for c in (self.road, self.ground) if len(c)]
+        return max(far, default=0.0)
+
+    def to_drive(self, cells: NDArray[np.float64], pose: tuple[float, float, float]) -> NDArray[np.float64]:
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.column_stack([x + c * cells[:, 0] - s * cells[:, 1], y + s * cells[:, 0] + c * cells[:, 1]])
+
+
+@dataclass(frozen=True)
+class Ways:
+    """The mapped road ways near the drive: centreline segments in the drive frame, and per way its attributes."""
+
+    start: NDArray[np.float64]
+    end: NDArray[np.float64]
+    way: NDArray[np.int64]
+    piece_start: NDArray[np.bool_]
+    piece_end: NDArray[np.bool_]
+    ids: NDArray[np.int64]
+    names: NDArray[np.object_]
+    highway: NDArray[np.object_]
+    width: NDArray[np.float64]
+
+    @classmethod
+    def from_roads(cls, roads: RoadArrays, frame: LocalFrame) -> Ways:
+        ids, first, way_of_piece = np.unique(roads.way_id, return_index=True, return_inverse=True)
+        x, y = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])
+        xy = np.column_stack([x, y])
+        piece = np.repeat(np.arange(len(roads)), roads.lengths)
+        s = np.flatnonzero(piece[1:] == piece[:-1])
+        s = s[np.any(xy[s] != xy[s + 1], axis=1)]
+        starts, ends = roads.offsets[:-1], roads.offsets[1:] - 1
+        return cls(
+            xy[s],
+            xy[s + 1],
+            way_of_piece[piece[s]].astype(np.int64),
+            np.isin(s, starts),
+            np.isin(s + 1, ends),
+            ids.astype(np.int64),
+            roads.name[first],
+            np.array([roads.classes[h] for h in roads.highway[first]], dtype=object),
+            roads.width[first].astype(np.float64),
+        )
+
+    @property
+    def reach_m(self) -> float:
+        return float(self.width.max()) / 2 + MARGIN_M if len(self.width) else MARGIN_M
+
+    def near(self, x: float, y: float, radius: float) -> NDArray[np.int64]:
+        """Segments that come within ``radius`` of (x, y)."""
+        v = self.end - self.start
+        length2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)
+        t = np.clip(((x - self.start[:, 0]) * v[:, 0] + (y - self.start[:, 1]) * v[:, 1]) / length2, 0.0, 1.0)
+        d = np.hypot(self.start[:, 0] + t * v[:, 0] - x, self.start[:, 1] + t * v[:, 1] - y)
+        return np.flatnonzero(d <= radius)
+
+
+@dataclass(frozen=True)
+class Assigned:
+    """Cells on a way's profile: the way (index), lateral coordinate (m, left +), segment index."""
+
+    way: NDArray[np.int64]
+    lateral: NDArray[np.float64]
+    segment: NDArray[np.int64]
+
+
+def assign(
+    ways: Ways, segments: NDArray[np.int64], points: NDArray[np.float64], offset: NDArray[np.float64]
+) -> Assigned:
+    """The cells ``points`` (drive frame) that lie on a way's profile, with their way and lateral coordinate.
+
+    ``offset`` (per way, m) places each way's road for the junction test; the
+    lateral coordinate is from the mapped line.
+    """
+    ways_out, lateral_out, seg_out = [], [], []
+    a, v = ways.start[segments], ways.end[segments] - ways.start[segments]
+    length2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)
+    seg_way = ways.way[segments]
+    half = 0.5 * ways.width[seg_way]
+    for lo in range(0, len(points), _CHUNK):
+        p = points[lo : lo + _CHUNK]
+        dx, dy = p[:, 0:1] - a[None, :, 0], p[:, 1:2] - a[None, :, 1]
+        t_raw = (dx * v[None, :, 0] + dy * v[None, :, 1]) / length2[None, :]
+        t = np.clip(t_raw, 0.0, 1.0)
+        ex, ey = dx - t * v[None, :, 0], dy - t * v[None, :, 1]
+        dist = np.hypot(ex, ey)
+        cross = v[None, :, 0] * dy - v[None, :, 1] * dx
+        signed = np.where(cross >= 0, dist, -dist)
+        k = np.argmin(dist, axis=1)
+        rows = np.arange(len(p))
+        way, lat = seg_way[k], signed[rows, k]
+        # How far each cell is outside the road of every other way (that way's line moved by its offset).
+        outside = np.abs(signed - offset[seg_way][None, :]) - half[None, :]
+        outside = np.where(t_raw.clip(0, 1) == t_raw, outside, np.maximum(outside, dist - half[None, :]))
+        outside[seg_way[None, :] == way[:, None]] = np.inf
+        beyond = ((t_raw[rows, k] < 0) & ways.piece_start[segments][k]) | (
+            (t_raw[rows, k] > 1) & ways.piece_end[segments][k]
+        )
+        keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & (outside.min(axis=1, initial=np.inf) > JUNCTION_CLEAR_M)
+        ways_out.append(way[keep])
+        lateral_out.append(lat[keep])
+        seg_out.append(segments[k[keep]])
+    if not ways_out:
+        return Assigned(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+    return Assigned(np.concatenate(ways_out), np.concatenate(lateral_out), np.concatenate(seg_out))
+
+
+@dataclass(frozen=True)
+class Intervals:
+    """Per profile (a frame and way): the road interval [low, high] (m, left +), its cell counts, and validity."""
+
+    low: NDArray[np.float64]
+    high: NDArray[np.float64]
+    road_cells: NDArray[np.int64]
+    valid: NDArray[np.bool_]
+
+    @property
+    def centre(self) -> NDArray[np.float64]:
+        centre: NDArray[np.float64] = 0.5 * (self.low + self.high)
+        return centre
+
+    @property
+    def width(self) -> NDArray[np.float64]:
+        width: NDArray[np.float64] = self.high - self.low
+        return width
+
+
+def road_intervals(road: NDArray[np.float64], ground: NDArray[np.float64], edges: NDArray[np.float64]) -> Intervals:
+    """The maximum-sum run of (road − ground) cells per profile; ``road``/``ground`` are (profiles, bins) counts."""
+    gain = np.concatenate([np.zeros((len(road), 1)), np.cumsum(road - ground, axis=1)], axis=1)
+    lowest = np.minimum.accumulate(gain, axis=1)
+    hi = np.argmax(gain - lowest, axis=1)
+    columns = np.arange(gain.shape[1])[None, :]
+    lo = np.argmin(np.where(columns <= hi[:, None], gain, np.inf), axis=1)
+    band = int(round(EDGE_BAND_M / (edges[1] - edges[0])))
+    csum_road = np.concatenate([np.zeros((len(road), 1)), np.cumsum(road, axis=1)], axis=1)
+    csum_ground = np.concatenate([np.zeros((len(road), 1)), np.cumsum(ground, axis=1)], axis=1)
+    rows = np.arange(len(road))
+    last = gain.shape[1] - 1
+    inside = csum_road[rows, hi] - csum_road[rows, lo]
+    left_edge = csum_ground[rows, np.minimum(hi + band, last)] - csum_ground[rows, hi]
+    right_edge = csum_ground[rows, lo] - csum_ground[rows, np.maximum(lo - band, 0)]
+    valid = (inside >= MIN_ROAD_CELLS) & (left_edge >= MIN_EDGE_CELLS) & (right_edge >= MIN_EDGE_CELLS) & (hi > lo)
+    return Intervals(edges[lo], edges[hi], inside.astype(np.int64), valid)
+
+
+@dataclass(frozen=True)
+class Profiles:
+    """The (frame, way) profiles of one pass: intervals, and each profile's frame, way and the way's left normal."""
+
+    frame: NDArray[np.int64]
+    way: NDArray[np.int64]
+    normal: NDArray[np.float64]
+    intervals: Intervals
+
+
+def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
+    """Every frame's profiles at ``poses`` (frames × (x, y, yaw)), one histogram pass per frame."""
+    half_range = ways.reach_m
+    edges = np.arange(-half_range, half_range + BIN_M / 2, BIN_M)
+    bins = len(edges) - 1
+    direction = ways.end - ways.start
+    direction /= np.hypot(direction[:, 0], direction[:, 1])[:, None]
+    f_out, w_out, n_out, road_h, ground_h = [], [], [], [], []
+    for f, frame in enumerate(frames):
+        pose = (float(poses[f, 0]), float(poses[f, 1]), float(poses[f, 2]))
+        segments = ways.near(pose[0], pose[1], frame.reach_m + half_range)
+        if len(segments) == 0:
+            continue
+        road = assign(ways, segments, frame.to_drive(frame.road, pose), offset)
+        ground = assign(ways, segments, frame.to_drive(frame.ground, pose), offset)
+        seen = np.unique(road.way)
+        if len(seen) == 0:
+            continue
+        hist = []
+        for cells in (road, ground):
+            slot = np.searchsorted(seen, cells.way)
+            ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == cells.way)
+            b = np.clip(((cells.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
+            hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
+        # The way's direction here: its segment holding most of the frame's road cells on it.
+        counts = np.bincount(road.segment, minlength=len(ways.way))
+        best = np.zeros(len(seen), dtype=np.int64)
+        order = np.lexsort((counts[road.segment], road.way))
+        last_of_way = np.r_[np.flatnonzero(np.diff(road.way[order])), len(order) - 1]
+        best[:] = road.segment[order[last_of_way]]
+        d = direction[best]
+        f_out.append(np.full(len(seen), f))
+        w_out.append(seen)
+        n_out.append(np.column_stack([-d[:, 1], d[:, 0]]))
+        road_h.append(hist[0])
+        ground_h.append(hist[1])
+    if not f_out:
+        empty = Intervals(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
+        return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty)
+    intervals = road_intervals(np.concatenate(road_h), np.concatenate(ground_h), edges)
+    return Profiles(np.concatenate(f_out), np.concatenate(w_out), np.concatenate(n_out), intervals)

@@ -1,0 +1,108 @@
+"""``map_repair.png``: the map before and after the repair over the drive's area, with the frames' BEV footprints."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import shapely
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import PathPatch
+from matplotlib.path import Path as MplPath
+
+from ..geo import LocalFrame
+from ..validation.bev import BevGrid
+from .plots import save
+from .repair_edits import WayChange, changed_ways
+from .repair_fit import FrameCells, Ways
+from .repair_solve import JointFit
+
+
+def _roads(ways: Ways, offset: np.ndarray, width: np.ndarray) -> shapely.Geometry:
+    v = ways.end - ways.start
+    normal = np.column_stack([-v[:, 1], v[:, 0]]) / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)[:, None]
+    shift = normal * offset[ways.way][:, None]
+    lines = shapely.linestrings(np.stack([ways.start + shift, ways.end + shift], axis=1))
+    return shapely.union_all(shapely.buffer(lines, 0.5 * width[ways.way], cap_style="round"))
+
+
+def _fill(ax: Axes, area: shapely.Geometry, **style: object) -> None:
+    """Fill a (multi)polygon with its holes (a block inside a ring of streets is not road)."""
+    rings = [
+        MplPath(np.asarray(ring.coords)[:, :2], closed=True)
+        for polygon in getattr(area, "geoms", [area])
+        if polygon.geom_type == "Polygon" and not polygon.is_empty
+        for ring in (polygon.exterior, *polygon.interiors)
+    ]
+    if rings:
+        ax.add_patch(PathPatch(MplPath.make_compound_path(*rings), **style))
+
+
+def _footprints(ax: Axes, cells: list[FrameCells], poses: np.ndarray, grid: BevGrid) -> None:
+    corners = grid.corners()
+    for x, y, yaw in poses:
+        c, s = math.cos(yaw), math.sin(yaw)
+        px = x + c * corners[:, 0] - s * corners[:, 1]
+        py = y + s * corners[:, 0] + c * corners[:, 1]
+        ax.fill(px, py, facecolor="none", edgecolor="tab:blue", linewidth=0.4, alpha=0.5)
+    ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", markersize=2)
+
+
+def draw_repair(
+    drive: LocalFrame,
+    ways: Ways,
+    fit: JointFit,
+    changes: list[WayChange],
+    cells: list[FrameCells],
+    grid: BevGrid,
+    path: Path,
+) -> Path:
+    """Two panels over the frames' extent: the given map, and the repaired one (changed ways in orange, added
+    ways in green), the frames' BEV footprints at their fitted poses on both."""
+    fig = Figure(figsize=(12, 6))
+    before, after = fig.subplots(1, 2, sharex=True, sharey=True)
+    given = _roads(ways, np.zeros(len(ways.ids)), ways.width)
+    repaired = _roads(ways, fit.ways.offset, fit.ways.width)
+    _fill(before, given, facecolor="0.6", edgecolor="none")
+    _fill(after, repaired, facecolor="0.6", edgecolor="none")
+    changed = changed_ways(ways, fit.ways)
+    if len(changed):
+        mask = np.isin(ways.way, changed)
+        sub = Ways(
+            ways.start[mask],
+            ways.end[mask],
+            ways.way[mask],
+            ways.piece_start[mask],
+            ways.piece_end[mask],
+            ways.ids,
+            ways.names,
+            ways.highway,
+            ways.width,
+        )
+        _fill(after, _roads(sub, fit.ways.offset, fit.ways.width), facecolor="tab:orange", edgecolor="none", alpha=0.6)
+    for change in changes:
+        if change.change == "added" and len(change.lonlat) >= 2:
+            lat, lon = change.lonlat[:, 1], change.lonlat[:, 0]
+            x, y = drive.to_local(lat, lon)
+            line = shapely.buffer(shapely.linestrings(np.column_stack([x, y])), 0.5 * change.width_after_m)
+            _fill(after, line, facecolor="tab:green", edgecolor="none", alpha=0.8)
+    start = np.array([c.pose for c in cells]).reshape(-1, 3)
+    _footprints(before, cells, start, grid)
+    _footprints(after, cells, fit.poses, grid)
+    pad = grid.reach_m
+    for ax, title in (
+        (before, "given map, poses of the correction"),
+        (after, "repaired map (orange: changed, green: added), fitted poses"),
+    ):
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("east (m)")
+        if len(start):
+            ax.set_xlim(start[:, 0].min() - pad, start[:, 0].max() + pad)
+            ax.set_ylim(start[:, 1].min() - pad, start[:, 1].max() + pad)
+    before.set_ylabel("north (m)")
+    fig.suptitle(f"map repair: {len(changes)} ways changed or added, from {len(cells)} frames", fontsize=10)
+    fig.tight_layout()
+    return save(fig, path)
