@@ -21,19 +21,20 @@ junction, a way split along a street) or GPS fixes pin the pose otherwise. So
 the fit is one least-squares problem in both: per (frame, way) observation
 ``offset[way] − normal · pose_change[frame]`` equals the measured offset; each
 way's offset has the prior N(0, :data:`MAP_SIGMA_M`²) (OpenStreetMap roads sit
-within about a metre), each frame's pose change the prior of its GPS fix
-(σ from the spread of the drive's corrections). It is solved, the poses moved,
+within about a metre), each frame's pose the prior of its GPS fix (σ from the spread of the
+drive's corrections, robustly). It is solved, the poses moved,
 the profiles measured again, :data:`ITERATIONS` times (the nearest way of a cell
 and the lines' curvature depend on the pose).
 
 **The anchor.** Moving every pose and every way by the same vector changes no
-observation: the problem's overall position is fixed by the priors alone. A GPS
-that is off by the same few metres in every frame (a datum, a lever arm) would
-then drag the whole map with it. So the drive's mean pose change is held at
-zero (the drive stays where the correction on the given map put it: its GPS mean
-plus the mean correction), and the GPS priors keep only each frame's deviation
-from the drive's mean correction. The common GPS error stays in the poses; what
-moves into the map is what the frames disagree with the map about.
+profile: the drive's overall position is fixed by the priors alone. Each frame's
+GPS fix is its true position plus the GPS's common error of the drive (a datum,
+a lever arm, the same few metres in every frame) plus its own noise; the common
+error is an unknown of the fit, so the fixes pin the frames relative to each
+other and a way's offset is what those fixes, averaged over the frames that see
+it, say. What fixes the common position is the map's prior: its ways are right
+on average. A common GPS error therefore stays in the poses and never moves the
+map; what moves into the map is what the frames disagree with it about.
 """
 
 from __future__ import annotations
@@ -208,22 +209,31 @@ class Intervals:
 
 
 def road_intervals(road: NDArray[np.float64], ground: NDArray[np.float64], edges: NDArray[np.float64]) -> Intervals:
-    """The maximum-sum run of (road − ground) cells per profile; ``road``/``ground`` are (profiles, bins) counts."""
-    gain = np.concatenate([np.zeros((len(road), 1)), np.cumsum(road - ground, axis=1)], axis=1)
+    """The maximum-sum run of (road − ground) cells per profile; ``road``/``ground`` are (profiles, bins) counts.
+
+    An edge falls somewhere in the empty bins between the last road and the first ground cell: it is put in the
+    middle of them (cells are points 0.2 m apart, bins 0.1 m: most edges have an empty bin or two).
+    """
+    n, bins = road.shape
+    gain = np.concatenate([np.zeros((n, 1)), np.cumsum(road - ground, axis=1)], axis=1)
     lowest = np.minimum.accumulate(gain, axis=1)
     hi = np.argmax(gain - lowest, axis=1)
-    columns = np.arange(gain.shape[1])[None, :]
+    columns = np.arange(bins + 1)[None, :]
     lo = np.argmin(np.where(columns <= hi[:, None], gain, np.inf), axis=1)
+    # For every boundary the next bin holding a cell (``bins`` when none): the end of the gap an edge is in.
+    filled = np.concatenate([(road + ground) > 0, np.ones((n, 1), dtype=bool)], axis=1)
+    next_filled = np.minimum.accumulate(np.where(filled, columns, bins)[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(n)
+    low = edges[0] + 0.5 * (lo + next_filled[rows, lo]) * (edges[1] - edges[0])
+    high = edges[0] + 0.5 * (hi + next_filled[rows, hi]) * (edges[1] - edges[0])
     band = int(round(EDGE_BAND_M / (edges[1] - edges[0])))
-    csum_road = np.concatenate([np.zeros((len(road), 1)), np.cumsum(road, axis=1)], axis=1)
-    csum_ground = np.concatenate([np.zeros((len(road), 1)), np.cumsum(ground, axis=1)], axis=1)
-    rows = np.arange(len(road))
-    last = gain.shape[1] - 1
+    csum_road = np.concatenate([np.zeros((n, 1)), np.cumsum(road, axis=1)], axis=1)
+    csum_ground = np.concatenate([np.zeros((n, 1)), np.cumsum(ground, axis=1)], axis=1)
     inside = csum_road[rows, hi] - csum_road[rows, lo]
-    left_edge = csum_ground[rows, np.minimum(hi + band, last)] - csum_ground[rows, hi]
+    left_edge = csum_ground[rows, np.minimum(hi + band, bins)] - csum_ground[rows, hi]
     right_edge = csum_ground[rows, lo] - csum_ground[rows, np.maximum(lo - band, 0)]
     valid = (inside >= MIN_ROAD_CELLS) & (left_edge >= MIN_EDGE_CELLS) & (right_edge >= MIN_EDGE_CELLS) & (hi > lo)
-    return Intervals(edges[lo], edges[hi], inside.astype(np.int64), valid)
+    return Intervals(low, high, inside.astype(np.int64), valid)
 
 
 @dataclass(frozen=True)

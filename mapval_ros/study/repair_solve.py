@@ -1,11 +1,10 @@
 """The joint least-squares fit of way offsets and pose changes, and the ways' widths (:mod:`.repair_fit` says why).
 
 Unknowns: the lateral offset of each way seen in :data:`~.repair_fit.MIN_FRAMES`
-frames or more, and each such frame's position change. Rows, each weighted by
-its σ: every valid profile (``offset − normal · change = measured centre``), the
-map prior (``offset = 0``), each frame's GPS prior (``change`` = its GPS fix's
-deviation from the drive's mean correction, less what earlier passes moved it)
-and the anchor (the drive's mean change is zero, weighted as a hard constraint).
+frames or more, each such frame's position change, and the GPS's common error
+(one east/north vector for the drive). Rows, each weighted by its σ: every valid
+profile (``offset − normal · change = measured centre``), the map prior
+(``offset = 0``) and each frame's GPS fix (``pose + change + common error = fix``).
 """
 
 from __future__ import annotations
@@ -27,9 +26,6 @@ from .repair_fit import (
     Ways,
     measure,
 )
-
-#: The anchor's weight against one profile's: a constraint, not a prior.
-_ANCHOR_WEIGHT = 1e3
 
 
 @dataclass(frozen=True)
@@ -58,7 +54,7 @@ def _solve(
     ways: Ways,
     poses: NDArray[np.float64],
     start: NDArray[np.float64],
-    prior: NDArray[np.float64],
+    correction: NDArray[np.float64],
     gps_sigma: float,
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """One linearised solve: (fitted ways, offsets, pose changes (frames × 2), residual per profile, used profiles)."""
@@ -76,9 +72,9 @@ def _solve(
     frame_col = np.full(len(poses), -1)
     frame_col[frames_used] = np.arange(len(frames_used))
     n_o, n_f = int(fitted.sum()), len(frames_used)
-    cols = n_o + 2 * n_f
+    cols = n_o + 2 * n_f + 2  # the last two: the GPS's common error (east, north)
     p, f = len(used), frame_col[profiles.frame[used]]
-    rows = p + n_o + 2 * n_f + 2
+    rows = p + n_o + 2 * n_f
     a = np.zeros((rows, cols))
     b = np.zeros(rows)
     r = np.arange(p)
@@ -89,15 +85,14 @@ def _solve(
     a[p + np.arange(n_o), np.arange(n_o)] = 1.0 / MAP_SIGMA_M
     g = p + n_o + np.arange(2 * n_f)
     a[g, n_o + np.arange(2 * n_f)] = 1.0 / gps_sigma
+    a[g, cols - 2 + np.arange(2 * n_f) % 2] = 1.0 / gps_sigma
     moved = poses[frames_used, :2] - start[frames_used, :2]
-    b[g] = (prior[frames_used] - moved).ravel() / gps_sigma
-    weight = _ANCHOR_WEIGHT / PAIR_SIGMA_M
-    for axis in (0, 1):
-        a[rows - 2 + axis, n_o + axis :: 2] = weight
-        b[rows - 2 + axis] = -moved[:, axis].sum() * weight
-    solution = np.linalg.solve(a.T @ a, a.T @ b)  # well posed: every unknown has its prior
+    b[g] = (correction[frames_used] - moved).ravel() / gps_sigma
+    # Well posed: moving every pose and way together and the common error against them changes the profiles and
+    # the GPS rows by nothing, but the ways' prior by something.
+    solution = np.linalg.solve(a.T @ a, a.T @ b)
     offset[fitted] = solution[:n_o]
-    change[frames_used] = solution[n_o:].reshape(n_f, 2)
+    change[frames_used] = solution[n_o : n_o + 2 * n_f].reshape(n_f, 2)
     residual = (
         profiles.intervals.centre[used]
         - offset[profiles.way[used]]
@@ -118,20 +113,19 @@ def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
     """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`)."""
     start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
     gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 2)
-    # The drive's mean correction is the GPS's common error (see the anchor); the prior keeps each frame's deviation
-    # from it. Its σ is the spread of the corrections, robustly (a correction that jumped to the wrong street must
-    # not make every fix look that bad); they took the map's offsets in too, so it errs on the side of the map.
+    # The GPS fixes' σ: the spread of the corrections about their median, robustly (a correction that jumped to
+    # the wrong street must not make every fix look that bad); they took the map's offsets in too, so it errs on
+    # the side of the map.
     correction = gps - start[:, :2]
-    prior = correction - np.median(correction, axis=0) if len(frames) else correction
     gps_sigma = _robust_sigma(correction)
     poses = start.copy()
     offset = np.zeros(len(ways.ids))
     profiles = measure(frames, poses, ways, offset)
     for _ in range(ITERATIONS):
-        fitted, offset, change, residual, used = _solve(profiles, ways, poses, start, prior, gps_sigma)
+        fitted, offset, change, residual, used = _solve(profiles, ways, poses, start, correction, gps_sigma)
         poses[:, :2] += change
         profiles = measure(frames, poses, ways, offset)
-    fitted, offset, change, residual, used = _solve(profiles, ways, poses, start, prior, gps_sigma)
+    fitted, offset, change, residual, used = _solve(profiles, ways, poses, start, correction, gps_sigma)
     poses[:, :2] += change
     n_ways = len(ways.ids)
     width = ways.width.copy()

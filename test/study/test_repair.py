@@ -1,0 +1,231 @@
+"""The study's map repair end to end, on a generated world whose map is wrong in a known way.
+
+The world (``mapval synth`` on the real Komponistenviertel extract) moves each way sideways by N(0, 0.8²) m,
+scales its width by 0.75–1.3 and lacks half of the service roads in the map; the seed puts one of those service
+roads in view of three frames. The GPS is good (0.3 m, 1°): a way's offset is only known as well as the frames'
+GPS fixes, averaged over the frames that see it, say where the road is (docs/study.md, *Map repair*).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import osmium
+import pytest
+import shapely
+
+from mapval_ros.cli import main
+from mapval_ros.dataset.vehicle import read_vehicle, write_vehicle
+from mapval_ros.geo import LocalFrame
+from mapval_ros.map import open_map
+from mapval_ros.map.roads import search_box
+from mapval_ros.study.repair import CHANGE_FIELDS
+from mapval_ros.synth.generate import _whole_map_circle, synthesize
+from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.truth import read_truth
+
+from .conftest import EXTRACT, SIZE, Generated
+
+ERROR = MapError(0.8, (0.75, 1.3), 0.5)
+SEED = 4
+BIAS_EAST_M = 3.0
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory, osm_dir: Path) -> Generated:
+    root = tmp_path_factory.mktemp("repair_world")
+    synthesize(
+        root,
+        osm_dir / EXTRACT,
+        frames=30,
+        seed=SEED,
+        gps_noise_m=0.3,
+        heading_noise_deg=1.0,
+        size=SIZE,
+        errors="none",
+        map_error=ERROR,
+    )
+    truth = read_truth(root)
+    return Generated(root, Path(next(iter(truth.values()))["map"]), truth)
+
+
+def _study(data: Generated, out: Path, *extra: str) -> Path:
+    assert main(data.study_args(out, "--examples", "0", *extra)) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def report(world: Generated, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _study(world, tmp_path_factory.mktemp("repair_report") / "report")
+
+
+@pytest.fixture(scope="module")
+def biased_report(world: Generated, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same drive with every GPS fix 3 m further east (a datum error): files linked, vehicle JSONs rewritten."""
+    root = tmp_path_factory.mktemp("biased")
+    for path in world.root.rglob("*"):
+        if path.is_file():
+            target = root / path.relative_to(world.root)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if path.name.endswith("_vehicle.json"):
+                state = read_vehicle(path)
+                lat, lon = LocalFrame(state.lat, state.lon).to_geodetic(BIAS_EAST_M, 0.0)
+                write_vehicle(target, replace(state, lat=float(lat), lon=float(lon)))
+            else:
+                os.symlink(path, target)
+    return _study(Generated(root, world.map_file, world.truth), tmp_path_factory.mktemp("biased_report") / "report")
+
+
+def _changes(report: Path) -> list[dict[str, str]]:
+    with (report / "map_changes.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _world_ways(osm_dir: Path) -> dict[int, tuple[float, float, float]]:
+    """Per way of the world: (lateral shift m, left of the way +; world width; map width), from the generator's own
+    perturbation of the map (the same seed's draws)."""
+    source = open_map(osm_dir / EXTRACT)
+    lat0, lon0, radius = _whole_map_circle(source)
+    roads = source.candidates(search_box(lat0, lon0, radius + 0.5 * source.max_width))
+    frame = LocalFrame(lat0, lon0)
+    world, _ = ERROR.perturb(roads, frame, np.random.default_rng([SEED, 1 << 20]))
+    mx, my = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])
+    wx, wy = frame.to_local(world.lonlat[:, 1], world.lonlat[:, 0])
+    out = {}
+    for k in range(len(roads)):
+        a, b = roads.offsets[k], roads.offsets[k] + 1
+        step = np.array([mx[b] - mx[a], my[b] - my[a]])
+        left = np.array([-step[1], step[0]]) / np.hypot(*step)
+        out[int(roads.way_id[k])] = (
+            float(np.dot([wx[a] - mx[a], wy[a] - my[a]], left)),
+            world.width[k],
+            roads.width[k],
+        )
+    return out
+
+
+def test_the_repair_recovers_the_worlds_widths_and_offsets(report: Path, osm_dir: Path) -> None:
+    world = _world_ways(osm_dir)
+    rows = [r for r in _changes(report) if r["change"] != "added"]
+    assert len(rows) >= 5
+    shift, width, mapped = (np.array([world[int(r["way_id"])][i] for r in rows]) for i in range(3))
+    offset = np.array([float(r["offset_m"]) for r in rows])
+    after = np.array([float(r["width_after_m"]) for r in rows])
+    assert np.array([float(r["width_before_m"]) for r in rows]) == pytest.approx(mapped, abs=0.05)
+    width_error = np.abs(after - width)
+    assert np.median(width_error) < 0.25 and width_error.max() < 0.7
+    assert np.sqrt(np.mean((mapped - width) ** 2)) > 3 * np.sqrt(np.mean(width_error**2))  # the map was worse
+    offset_rms, shift_rms = np.sqrt(np.mean((offset - shift) ** 2)), np.sqrt(np.mean(shift**2))
+    assert offset_rms < 0.5 and offset_rms < 0.6 * shift_rms, (offset_rms, shift_rms)
+    assert all(int(r["frames"]) >= 2 for r in rows) and all(float(r["residual_m"]) < 0.2 for r in rows)
+
+
+def test_the_unmapped_service_road_seen_in_several_frames_is_added(
+    report: Path, world: Generated, osm_dir: Path
+) -> None:
+    added = [r for r in _changes(report) if r["change"] == "added"]
+    assert added and all(int(r["way_id"]) < 0 and int(r["frames"]) >= 2 for r in added)
+    unmapped = set(next(iter(world.truth.values()))["map_error"]["unmapped_way_ids"])
+    lines = {
+        int(f["properties"]["way_id"]): shapely.LineString(f["geometry"]["coordinates"])
+        for f in json.loads((report / "map_changes.geojson").read_text())["features"]
+    }
+    roads = open_map(osm_dir / EXTRACT).roads  # the world's ways, unmapped ones too, where the map had them
+    frame = LocalFrame(*(float(v) for v in (np.mean(roads.lonlat[:, 1]), np.mean(roads.lonlat[:, 0]))))
+    x, y = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])
+    piece = np.repeat(np.arange(len(roads)), roads.lengths)
+    centrelines = {
+        int(w): shapely.LineString(np.column_stack([x[piece == k], y[piece == k]])) for k, w in enumerate(roads.way_id)
+    }
+    for r in added:
+        coords = np.asarray(lines[int(r["way_id"])].coords)
+        ax, ay = frame.to_local(coords[:, 1], coords[:, 0])
+        middle = shapely.Point(ax.mean(), ay.mean())
+        nearest = min(centrelines, key=lambda w: centrelines[w].distance(middle))
+        assert nearest in unmapped and centrelines[nearest].distance(middle) < 2.0, r
+
+
+def _osm(path: Path) -> tuple[dict[int, tuple[float, float]], dict[int, tuple[list[int], dict[str, str]]]]:
+    nodes, ways = {}, {}
+    for obj in osmium.FileProcessor(str(path)):
+        if isinstance(obj, osmium.osm.Node):
+            nodes[obj.id] = (obj.location.lon, obj.location.lat)
+        elif isinstance(obj, osmium.osm.Way):
+            ways[obj.id] = ([n.ref for n in obj.nodes], dict(obj.tags))
+    return nodes, ways
+
+
+def test_ways_no_frame_saw_stay_as_mapped_and_changed_ways_say_so(report: Path, world: Generated) -> None:
+    given_nodes, given_ways = _osm(world.map_file)
+    nodes, ways = _osm(report / "repaired.osm")
+    changed = {int(r["way_id"]) for r in _changes(report)}
+    assert set(given_ways) == {w for w in ways if w > 0} and len(ways) - len(given_ways) == sum(w < 0 for w in changed)
+    moved = {n for n in given_nodes if nodes[n] != given_nodes[n]}
+    for way_id, (refs, tags) in given_ways.items():
+        if way_id in changed:
+            new_tags = ways[way_id][1]
+            assert new_tags["width"] == f"{float(new_tags['width']):.1f}" and "mapval:offset" in new_tags
+            assert {k: v for k, v in new_tags.items() if not k.startswith("mapval:") and k != "width"} == {
+                k: v for k, v in tags.items() if k != "width"
+            }
+        else:
+            assert ways[way_id] == (refs, tags)
+    # A node moves only for a changed way through it: every other way keeps its geometry where no changed way meets it.
+    through_changed = {n for w in changed if w > 0 for n in given_ways[w][0]}
+    assert moved and moved <= through_changed
+    text = (report / "repaired.osm").read_text()
+    assert text.count('action="modify"') == len(moved) + sum(w > 0 for w in changed)
+
+
+def test_repaired_osm_and_the_change_lists_are_read_by_every_reader(report: Path, world: Generated) -> None:
+    given, repaired = open_map(world.map_file), open_map(report / "repaired.osm")
+    rows = _changes(report)
+    added = sum(r["change"] == "added" for r in rows)
+    assert repaired.stats.road_ways == given.stats.road_ways + added
+    assert repaired.stats.new_objects_renumbered > 0  # the added ways' negative ids, as in a JOSM file
+    assert main(["map", "info", str(report / "repaired.osm")]) == 0
+    assert list(rows[0]) == list(CHANGE_FIELDS)
+    features = json.loads((report / "map_changes.geojson").read_text())["features"]
+    assert [f["properties"]["way_id"] for f in features] == [int(r["way_id"]) for r in rows]
+    assert all(f["geometry"]["type"] == "LineString" and len(f["geometry"]["coordinates"]) >= 2 for f in features)
+
+
+def test_the_study_is_reported_on_the_repaired_map(report: Path) -> None:
+    summary = json.loads((report / "summary.json").read_text())["repair"]
+    assert summary["ways_changed"] + summary["ways_added"] == len(_changes(report))
+    assert summary["dice_gt_repaired_map"]["mean"] > summary["dice_gt_given_map"]["mean"] + 0.01
+    assert (report / "repaired" / "frames.jsonl").is_file() and (report / "map_repair.png").is_file()
+    text = (report / "report.md").read_text()
+    assert "## Map repair" in text and "](map_repair.png)" in text
+    with (report / "frames.csv").open(newline="") as f:
+        dice = np.array([float(r["dice_gt"]) for r in csv.DictReader(f)])
+    assert np.nanmean(dice) == pytest.approx(summary["dice_gt_repaired_map"]["mean"], abs=1e-6)
+
+
+def test_a_common_gps_bias_does_not_move_the_map(report: Path, biased_report: Path) -> None:
+    plain = {int(r["way_id"]): r for r in _changes(report) if r["change"] != "added"}
+    biased = {int(r["way_id"]): r for r in _changes(biased_report) if r["change"] != "added"}
+    common = sorted(set(plain) & set(biased))
+    assert len(common) >= 4 and len(common) >= 0.6 * len(plain)
+    difference = np.array([float(biased[w]["offset_m"]) - float(plain[w]["offset_m"]) for w in common])
+    # A map that followed the fixes would move each way by the bias across it: 3 m × |east · its normal|.
+    _, ways = _osm(report / "repaired.osm")
+    nodes, _ = _osm(report / "repaired.osm")
+    across = []
+    for w in common:
+        (a, b), frame = [nodes[n] for n in ways[w][0][:2]], LocalFrame(49.87, 8.67)
+        x, y = frame.to_local(np.array([a[1], b[1]]), np.array([a[0], b[0]]))
+        across.append(BIAS_EAST_M * abs(float(y[1] - y[0])) / float(np.hypot(x[1] - x[0], y[1] - y[0])))
+    assert np.median(across) > 1.0  # the bias would show
+    assert np.median(np.abs(difference)) < 0.2 and np.abs(difference).max() < 0.6, difference
+
+
+def test_no_repair_studies_the_map_as_given(world: Generated, tmp_path: Path) -> None:
+    out = _study(world, tmp_path / "plain", "--no-repair")
+    assert not (out / "repaired.osm").exists() and not (out / "repaired").exists()
+    assert "repair" not in json.loads((out / "summary.json").read_text())

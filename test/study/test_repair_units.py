@@ -1,0 +1,84 @@
+"""The map repair's conventions on hand-worked cases: the lateral sign, the road interval, the edits of a real file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import osmium
+import pytest
+
+from _osm import local_roads
+from mapval_ros.geo import LocalFrame
+from mapval_ros.map import open_map
+from mapval_ros.map.osm_writer import MapEdits, NewWay, write_edited_osm
+from mapval_ros.study.repair_edits import build_edits
+from mapval_ros.study.repair_fit import FrameCells, Ways, measure
+from mapval_ros.study.repair_solve import WayFit
+
+LAT, LON = 49.87, 8.66
+
+
+def _grid(x: tuple[float, float], y: tuple[float, float]) -> np.ndarray:
+    xs, ys = np.meshgrid(np.arange(x[0], x[1], 0.2) + 0.1, np.arange(y[0], y[1], 0.2) + 0.1)
+    return np.column_stack([xs.ravel(), ys.ravel()])
+
+
+def _way_map(tmp_path: Path, west_to_east: bool) -> tuple[Path, Ways, LocalFrame]:
+    """One 4 m residential street along y = 0, its nodes west to east (or east to west)."""
+    points = [(-60.0, 0.0), (0.0, 0.0), (60.0, 0.0)]
+    path = local_roads(tmp_path / "one.osm", LAT, LON, points if west_to_east else points[::-1], [[1, 2, 3]], 4)
+    frame = LocalFrame(LAT, LON)
+    return path, Ways.from_roads(open_map(path).roads, frame), frame
+
+
+@pytest.mark.parametrize(("west_to_east", "sign"), [(True, 1.0), (False, -1.0)])
+def test_a_road_north_of_a_way_drawn_west_to_east_is_left_of_it_positive(
+    tmp_path: Path, west_to_east: bool, sign: float
+) -> None:
+    # The world's road is 4.4 m wide between y = 0.3 and y = 4.7 (centre 2.5 m north of the mapped line); ground
+    # (pavement) either side. Heading east (REP-103 yaw 0) north is left: the offset is +2.5 m; drawn the other
+    # way round the same road is right of the way, -2.5 m.
+    _, ways, _ = _way_map(tmp_path, west_to_east)
+    road = _grid((-20, 20), (0.3, 4.7))
+    ground = np.concatenate([_grid((-20, 20), (-2.5, 0.3)), _grid((-20, 20), (4.7, 6.5))])
+    frame = FrameCells("f", road, ground, (0.0, 0.0, 0.0), (0.0, 0.0))
+    profiles = measure([frame], np.array([frame.pose]), ways, np.zeros(len(ways.ids)))
+    assert len(profiles.way) == 1 and profiles.intervals.valid[0]
+    assert profiles.intervals.centre[0] == pytest.approx(sign * 2.5, abs=0.1)
+    assert profiles.intervals.width[0] == pytest.approx(4.4, abs=0.15)
+    assert np.allclose(
+        profiles.normal[0], [0.0, sign], atol=1e-4
+    )  # the way's left normal: north when drawn west to east
+
+
+def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path: Path) -> None:
+    path, ways, frame = _way_map(tmp_path, west_to_east=True)
+    fit = WayFit(np.array([True]), np.array([1.0]), np.array([5.2]), np.array([3]), np.array([0.05]))
+    added = []
+    edits, changes = build_edits(path, frame, ways, fit, added)
+    assert [c.change for c in changes] == ["offset+width"]
+    out = tmp_path / "repaired.osm"
+    with out.open("w") as f:
+        write_edited_osm(path, edits, f)
+    text = out.read_text()
+    assert 'upload="false"' in text and text.count('action="modify"') == 4  # three nodes and the way
+    roads = open_map(out).roads
+    x, y = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])
+    assert np.allclose(y, 1.0, atol=0.01) and np.allclose(x, [-60, 0, 60], atol=0.01)  # 1 m north: left of east
+    assert roads.width.tolist() == [pytest.approx(5.2)]
+    (tags,) = [dict(w.tags) for w in osmium.FileProcessor(str(out), osmium.osm.WAY)]
+    assert tags["width"] == "5.2" and tags["mapval:offset"] == "+1.00" and tags["mapval:frames"] == "3"
+
+
+def test_added_ways_get_negative_ids_and_every_reader_takes_them(tmp_path: Path) -> None:
+    path, _, frame = _way_map(tmp_path, west_to_east=True)
+    lat, lon = frame.to_geodetic(np.array([0.0, 0.0]), np.array([10.0, 40.0]))
+    edits = MapEdits(new_ways=[NewWay({"highway": "service", "width": "3.0", "source": "mapval"}, np.c_[lon, lat])])
+    out = tmp_path / "added.osm"
+    with out.open("w") as f:
+        write_edited_osm(path, edits, f)
+    ways = [(w.id, [n.ref for n in w.nodes], dict(w.tags)) for w in osmium.FileProcessor(str(out), osmium.osm.WAY)]
+    assert ways[-1] == (-1, [-1, -2], {"highway": "service", "width": "3.0", "source": "mapval"})
+    source = open_map(out)  # the project's reader renumbers the new objects (as for a JOSM file)
+    assert source.stats.road_ways == 2 and source.stats.new_objects_renumbered == 3
