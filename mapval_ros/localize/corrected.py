@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..dataset import FrameRef, check_frame, read_label_png
 from ..dataset.caches import MapExtent, TileCache, Tiles, ValidatorCache
 from ..errors import ConfigError, DatasetError
@@ -27,23 +29,41 @@ class CorrectedPoses:
     """A :class:`~mapval_ros.dataset.PoseSource`: each frame's GPS pose corrected by ``method`` within ``radius`` m.
 
     Results are kept per frame, so the pose and the correction's columns of one
-    frame come from one search.
+    frame come from one search. ``tiles`` serve the map around a GPS pose and must
+    reach :meth:`reach_m` (the view plus the search radius); by default a
+    :class:`TileCache` (``localize``, ``validate --correct``), the study passes tiles
+    on its fixed grid.
     """
 
     def __init__(
-        self, source: RoadSource, validators: ValidatorCache, grid: BevGrid, method: str, radius: float
+        self,
+        source: RoadSource,
+        validators: ValidatorCache,
+        grid: BevGrid,
+        method: str,
+        radius: float,
+        tiles: Tiles | None = None,
     ) -> None:
         if not (0.0 < radius <= MAX_RADIUS_M) or not math.isfinite(radius):
             raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {radius}")
         self.method = method
         self.radius = radius
         self.validators = validators
-        self.tiles: Tiles = TileCache(source, reach_m=radius + grid.reach_m + 5.0)
+        reach = self.reach_m(grid, radius)
+        self.tiles: Tiles = tiles if tiles is not None else TileCache(source, reach_m=reach)
+        if self.tiles.reach_m < reach:
+            raise ValueError(f"the correction's tiles reach {self.tiles.reach_m} m, it needs {reach} m")
         self.extent = MapExtent(source.bbox, self.tiles.reach_m)
         self._dense: dict[int, DenseSearch] = {}
         self.results: dict[str, LocalizationResult] = {}
 
-    def result(self, frame: FrameRef) -> LocalizationResult:
+    @staticmethod
+    def reach_m(grid: BevGrid, radius: float) -> float:
+        """How far from a GPS pose the search's tiles must hold the roads: the view, the radius and a margin."""
+        return radius + grid.reach_m + 5.0
+
+    def result(self, frame: FrameRef, labels: np.ndarray | None = None) -> LocalizationResult:
+        """The frame's correction; ``labels`` is its ground truth when the caller has decoded it already."""
         if frame.name in self.results:
             return self.results[frame.name]
         if frame.label_ids is None:
@@ -51,7 +71,8 @@ class CorrectedPoses:
         check = check_frame(frame)
         gps = check.vehicle.pose
         self.extent.check(frame.name, gps)
-        labels = read_label_png(frame.label_ids, "labelIds")
+        if labels is None:
+            labels = read_label_png(frame.label_ids, "labelIds")
         validator = self.validators.get(check.camera, (labels.shape[1], labels.shape[0]))
         tile = self.tiles.around(gps)
         reference = validator.bev_frame(labels)

@@ -21,8 +21,8 @@ import numpy as np
 
 from .classify import BOTH, FN, FP, NONE, error_types, reported_below
 from .cleaning import DROPPED_GROUND
-from .frame import STUDIED, UNUSABLE
 from .pixels import ratio
+from .record import STUDIED, UNUSABLE, FrameRecord
 from .thresholds import METRICS, BoxStats, ThresholdSet, kept_frames, threshold_sets
 
 TRUE_ERROR_M2 = 5.0
@@ -31,8 +31,8 @@ CURVE_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 201), 3)
 _COUNTS = ("ident_fp", "ident_fn", "true_fp", "true_fn", "hit_fp", "hit_fn")
 
 
-def _column(records: list[dict], name: str) -> np.ndarray:
-    return np.array([float(r.get(name, math.nan)) for r in records], dtype=float)
+def _column(records: list[FrameRecord], name: str) -> np.ndarray:
+    return np.array([r.number(name) for r in records], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -76,12 +76,12 @@ class Curves:
 class Analysis:
     """The records of a study (sorted by frame name) and what follows from them."""
 
-    def __init__(self, records: list[dict], min_dice: float | None = None) -> None:
-        self.records = sorted(records, key=lambda r: r["frame"])
-        dropped = np.array([r["dropped"] for r in self.records], dtype=object)
-        self.names = np.array([r["frame"] for r in self.records], dtype=object)
+    def __init__(self, records: list[FrameRecord], min_dice: float | None = None) -> None:
+        self.records = sorted(records, key=lambda r: r.frame)
+        dropped = np.array([r.dropped for r in self.records], dtype=object)
+        self.names = np.array([r.frame for r in self.records], dtype=object)
         self.dropped_ground = list(self.names[dropped == DROPPED_GROUND])
-        self.unusable = [(r["frame"], r.get("note", "")) for r in self.records if r["dropped"] == UNUSABLE]
+        self.unusable = [(r.frame, r.note) for r in self.records if r.dropped == UNUSABLE]
         self.studied = dropped == STUDIED
         self.values = {
             name: _column(self.records, name)
@@ -111,7 +111,7 @@ class Analysis:
         self.true_error = (v["true_fp_cells"] + v["true_fn_cells"]) * area >= TRUE_ERROR_M2
 
     @property
-    def studied_records(self) -> list[dict]:
+    def studied_records(self) -> list[FrameRecord]:
         return [self.records[i] for i in np.flatnonzero(self.studied)]
 
     def reported(self, threshold_set: ThresholdSet) -> np.ndarray:

@@ -25,6 +25,7 @@ from .config import StudyConfig
 from .frame import StudyContext
 from .pixels import ratio, true_errors
 from .plots import plt, save
+from .record import FrameRecord
 
 BOTH_COLOUR = (40, 160, 60)
 TRUE_ONLY = (60, 110, 230)
@@ -76,15 +77,17 @@ def draw_worst(
     for index, kind in chosen:
         record = analysis.records[index]
         try:
-            file = _panel(context, by_name[record["frame"]], predictions[record["frame"]], record, kind, folder)
+            file = _panel(context, by_name[record.frame], predictions[record.frame], record, kind, folder)
         except DatasetError as exc:  # a file changed since the frame was studied
-            print(f"mapval study: warning: no example panel for {record['frame']}: {exc}")
+            print(f"mapval study: warning: no example panel for {record.frame}: {exc}")
             continue
-        shown.append((file, record["frame"], kind))
+        shown.append((file, record.frame, kind))
     return shown
 
 
-def _panel(context: StudyContext, frame: FrameRef, prediction: Path, record: dict, kind: str, folder: Path) -> str:
+def _panel(
+    context: StudyContext, frame: FrameRef, prediction: Path, record: FrameRecord, kind: str, folder: Path
+) -> str:
     check = check_frame(frame, prediction, vehicle=False)
     assert frame.label_ids is not None  # check_frame raised otherwise
     gt = read_label_png(frame.label_ids, "labelIds")
@@ -92,8 +95,8 @@ def _panel(context: StudyContext, frame: FrameRef, prediction: Path, record: dic
     rgb = read_image(frame.image) if frame.image is not None else None
     if rgb is not None and rgb.shape[:2] != pred.shape:
         rgb = cv2.resize(rgb, (pred.shape[1], pred.shape[0]), interpolation=cv2.INTER_AREA)
-    pose = GeoPose.from_compass(record["lat"], record["lon"], record["heading_deg"])
-    tile = context.maps[int(record["map"])].tiles.around(pose)
+    pose = GeoPose.from_compass(record.number("lat"), record.number("lon"), record.number("heading_deg"))
+    tile = context.maps[int(record.number("map"))].tiles.around(pose)
     validator = context.validators.get(check.camera, (pred.shape[1], pred.shape[0]))
     result = validator.validate(pred, tile, pose, overlay=True, camera_overlay=True, rgb=rgb)
     truth = context.validators.get(check.camera, (gt.shape[1], gt.shape[0])).bev_frame(gt)

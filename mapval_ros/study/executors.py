@@ -26,6 +26,7 @@ from ..dataset import FrameRef
 from ..errors import ConfigError
 from .config import StudyConfig
 from .frame import measure_frame
+from .record import FrameRecord
 
 EXECUTORS = ("process", "dask")
 #: Tasks in flight per worker: enough to keep a worker busy while the parent stores a record.
@@ -56,7 +57,7 @@ def run_tasks(
     workers: int,
     scheduler: str | None,
     stopped: Callable[[], bool],
-) -> Iterator[dict]:
+) -> Iterator[FrameRecord]:
     """The records of ``tasks`` in the order they finish; stops submitting once ``stopped()`` says so."""
     check(executor, workers, scheduler)
     if executor == "dask":
@@ -70,7 +71,9 @@ def run_tasks(
         yield from _pool(config, tasks, workers, stopped)
 
 
-def _pool(config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Callable[[], bool]) -> Iterator[dict]:
+def _pool(
+    config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Callable[[], bool]
+) -> Iterator[FrameRecord]:
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init) as pool:
         pending = iter(tasks)
@@ -94,7 +97,7 @@ def _pool(config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Cal
 
 def _dask(
     config: StudyConfig, tasks: Sequence[Task], workers: int, scheduler: str | None, stopped: Callable[[], bool]
-) -> Iterator[dict]:
+) -> Iterator[FrameRecord]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:

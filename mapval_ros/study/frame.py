@@ -20,6 +20,7 @@ import math
 import threading
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,44 +36,9 @@ from ..validation.validator import FrameValidator
 from .cleaning import DROPPED_GROUND, ground_pixels
 from .config import StudyConfig
 from .pixels import pixel_counts
+from .record import STUDIED, UNUSABLE, FrameRecord
 from .roads import frame_roads
 from .tiles import SnappedTiles
-
-#: ``dropped`` of a frame that is in the study, and of one that could not be studied (reason in ``note``).
-STUDIED = "no"
-UNUSABLE = "error"
-#: The per-frame fields, in ``frames.csv`` order (the study adds ``kept``, ``reported``, ``reported_warn``); a
-#: studied frame's record also has ``roads``, its errors by road (:mod:`.roads`, ``roads.csv``).
-FIELDS = (
-    "frame",
-    "split",
-    "city",
-    "dropped",
-    "map",
-    "lat",
-    "lon",
-    "heading_deg",
-    "corrected",
-    "shift_m",
-    "confidence",
-    "dice_before",
-    "dice_gt",
-    "ios_gt",
-    "iom_gt",
-    "dice_pred",
-    "ios_pred",
-    "iom_pred",
-    "fp_area_m2",
-    "fn_area_m2",
-    "ident_fp_cells",
-    "ident_fn_cells",
-    "true_fp_cells",
-    "true_fn_cells",
-    "hit_fp_cells",
-    "hit_fn_cells",
-    "cell_area_m2",
-    "note",
-)
 
 
 class _MapSlot:
@@ -85,9 +51,11 @@ class _MapSlot:
         self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
         self.corrector: CorrectedPoses | None = None
         if config.poses is None:
-            self.corrector = CorrectedPoses(self.source, validators, config.grid, config.method, config.search_radius)
             # The correction's tiles too depend on the pose alone (:mod:`.tiles`).
-            self.corrector.tiles = SnappedTiles(self.source, self.corrector.tiles.reach_m)
+            tiles = SnappedTiles(self.source, CorrectedPoses.reach_m(config.grid, config.search_radius))
+            self.corrector = CorrectedPoses(
+                self.source, validators, config.grid, config.method, config.search_radius, tiles
+            )
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
         extent = self.extent
@@ -112,13 +80,13 @@ class StudyContext:
         self.pose_file = PoseFile(config.poses) if config.poses is not None else None
         self.vehicle = VehiclePoses()
 
-    def _locate(self, frame: FrameRef, gps: GeoPose | None) -> tuple[_MapSlot, GeoPose, dict]:
+    def _locate(self, frame: FrameRef, gps: GeoPose | None, gt: np.ndarray) -> tuple[_MapSlot, GeoPose, dict[str, Any]]:
         """The map, the pose to validate at, and the correction's fields (dice before it among them)."""
         if self.pose_file is None:
             assert gps is not None  # correcting: the vehicle JSON was read
             slot = self._slot(frame, gps, correcting=True)
             assert slot.corrector is not None
-            result = slot.corrector.result(frame)
+            result = slot.corrector.result(frame, gt)
             return (
                 slot,
                 result.pose,
@@ -151,15 +119,15 @@ class StudyContext:
                 return slot
         raise DatasetError(f"{frame.name}: position {pose.lat:.6f}, {pose.lon:.6f} is on none of the maps")
 
-    def measure(self, frame: FrameRef, prediction: str | None) -> dict:
-        """The frame's record (:data:`FIELDS`); a frame that cannot be studied gives ``dropped = error``."""
-        record = {"frame": frame.name, "split": frame.split, "city": frame.city}
+    def measure(self, frame: FrameRef, prediction: str | None) -> FrameRecord:
+        """The frame's record; a frame that cannot be studied gives ``dropped = error``."""
         try:
-            return {**record, **self._measure(frame, prediction)}
+            return FrameRecord(frame.name, frame.split, frame.city, **self._measure(frame, prediction))
         except MapvalError as exc:
-            return {**record, "dropped": UNUSABLE, "note": f"{type(exc).__name__}: {exc}"}
+            return FrameRecord(frame.name, frame.split, frame.city, UNUSABLE, note=f"{type(exc).__name__}: {exc}")
 
-    def _measure(self, frame: FrameRef, prediction: str | None) -> dict:
+    def _measure(self, frame: FrameRef, prediction: str | None) -> dict[str, Any]:
+        """The record's fields but the frame's name; the ground truth is decoded once, for every use."""
         if prediction is None:
             raise DatasetError(f"no prediction for {frame.name} in {self.config.predictions}")
         correcting = self.pose_file is None
@@ -171,7 +139,7 @@ class StudyContext:
             return {"dropped": DROPPED_GROUND, "note": f"{ground} ground-truth pixels labelled ground"}
         pred = read_label_png(prediction, self.config.label_encoding)
         gps = check.vehicle.pose if check.vehicle is not None else None  # read when correcting
-        slot, pose, correction = self._locate(frame, gps)
+        slot, pose, correction = self._locate(frame, gps, gt)
         gt_validator = self.validators.get(check.camera, (gt.shape[1], gt.shape[0]))
         if not correcting and frame.vehicle is not None:
             correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
@@ -233,6 +201,6 @@ def context_for(config: StudyConfig) -> StudyContext:
     return held
 
 
-def measure_frame(config: StudyConfig, frame: FrameRef, prediction: str | None) -> dict:
+def measure_frame(config: StudyConfig, frame: FrameRef, prediction: str | None) -> FrameRecord:
     """The task every executor runs: one frame's record, in the calling thread's context."""
     return context_for(config).measure(frame, prediction)

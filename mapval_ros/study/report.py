@@ -19,14 +19,15 @@ from ..localize.poses import format_number
 from ..validation.bev import BevGrid
 from .analysis import TRUE_ERROR_M2, Analysis, Curves
 from .classify import BOTH, FN, FP
-from .frame import FIELDS
 from .plots import FIGURES
+from .record import COLUMNS, INTEGER, TEXT
 from .roads import roads_markdown, roads_summary
 from .thresholds import METRICS, thresholds_yaml
 
-CSV_COLUMNS = tuple(f for f in FIELDS if f != "note") + ("kept", "reported", "reported_warn", "note")
-_TEXT = {"frame", "split", "city", "dropped", "note", "reported", "reported_warn"}
-_INTEGER = {"map", "corrected", "kept"} | {f for f in FIELDS if f.endswith("_cells")}
+#: The record's columns, then the study's own: whether the frame was kept, how each threshold set reports it.
+CSV_COLUMNS = COLUMNS + ("kept", "reported", "reported_warn", "note")
+_TEXT = TEXT | {"reported", "reported_warn"}
+_INTEGER = INTEGER | {"kept"}
 _DIGITS = {"lat": 8, "lon": 8, "heading_deg": 4, "shift_m": 3, "fp_area_m2": 3, "fn_area_m2": 3, "cell_area_m2": 4}
 
 
@@ -51,7 +52,7 @@ def write_frames_csv(analysis: Analysis, path: Path) -> None:
         for i, record in enumerate(analysis.records):
             studied = bool(analysis.studied[i])
             row = {
-                **record,
+                **vars(record),
                 "kept": int(analysis.kept[i]) if studied else None,
                 "reported": error[i] if studied else "",
                 "reported_warn": warn[i] if studied else "",

@@ -19,8 +19,9 @@ from typing import Any
 
 from ..dataset.atomic_output import AtomicOutput
 from ..validation.attribution import Attribution
+from .record import FrameRecord
 
-#: A frame's record, and its entries: JSON values.
+#: A road entry of a frame's record, and the roads summary: JSON values.
 Record = dict[str, Any]
 #: Error area (m²) above which a frame counts for a road.
 FLOOR_M2 = 1.0
@@ -68,13 +69,15 @@ class RoadTotal:
         }
 
 
-def _entries(records: Iterable[Record]) -> Iterable[tuple[str, Record]]:
+def _entries(records: Iterable[FrameRecord]) -> Iterable[tuple[str, Record]]:
     for record in records:
-        for entry in record.get("roads") or ():
-            yield record["frame"], entry
+        for entry in record.roads:
+            yield record.frame, entry
 
 
-def most_often(records: Iterable[Record], kind: str, floor_m2: float = FLOOR_M2, top: int = TOP) -> list[RoadTotal]:
+def most_often(
+    records: Iterable[FrameRecord], kind: str, floor_m2: float = FLOOR_M2, top: int = TOP
+) -> list[RoadTotal]:
     """The ``top`` map roads with ``kind`` (``fn`` or ``fp``) error above ``floor_m2`` in the most frames (then by
     total area, then by way id); roads that never pass the floor are left out."""
     roads: dict[int, RoadTotal] = {}
@@ -91,13 +94,13 @@ def most_often(records: Iterable[Record], kind: str, floor_m2: float = FLOOR_M2,
     return ranked[:top]
 
 
-def off_map(records: Iterable[Record], floor_m2: float = FLOOR_M2) -> dict[str, object]:
+def off_map(records: Iterable[FrameRecord], floor_m2: float = FLOOR_M2) -> dict[str, object]:
     """FP off the map over the dataset: the frames with more than ``floor_m2`` of it, and its total area."""
     areas = [float(e["fp_m2"]) for _, e in _entries(records) if e["way_id"] is None]
     return {"frames": sum(a > floor_m2 for a in areas), "fp_m2": round(sum(areas), 3)}
 
 
-def roads_summary(records: list[Record]) -> dict[str, object]:
+def roads_summary(records: list[FrameRecord]) -> dict[str, object]:
     """The ``roads`` key of ``summary.json``: the most missed and most invented roads, and FP off the map."""
     return {
         "floor_m2": FLOOR_M2,
@@ -107,7 +110,7 @@ def roads_summary(records: list[Record]) -> dict[str, object]:
     }
 
 
-def write_roads_csv(records: list[Record], path: Path) -> None:
+def write_roads_csv(records: list[FrameRecord], path: Path) -> None:
     """``roads.csv``: every frame's roads with errors, frames by name, each frame's roads most error first."""
     with AtomicOutput(path) as out:
         assert out.file is not None  # open from __enter__ on

@@ -10,25 +10,17 @@ or it would mix frames of two different studies.
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 from typing import IO
 
 from ..errors import ConfigError
+from .record import FrameRecord
 
 FILE = "frames.jsonl"
 #: Format 2 records hold each studied frame's errors by road; format 1 records (before) lack them.
 _FORMAT = "mapval study frames 2"
 _EARLIER = ("mapval study frames 1",)
-
-
-def _json_value(value: object) -> object:
-    return None if isinstance(value, float) and not math.isfinite(value) else value
-
-
-def _from_json(record: dict) -> dict:
-    return {k: (math.nan if v is None and k != "map" else v) for k, v in record.items()}
 
 
 class ResultStore:
@@ -37,7 +29,7 @@ class ResultStore:
     def __init__(self, folder: Path, key: dict, resume: bool) -> None:
         self.path = folder / FILE
         self.key = key
-        self.records: dict[str, dict] = {}
+        self.records: dict[str, FrameRecord] = {}
         self.resumed = 0
         self._file: IO[str] | None = None
         if self.path.exists() and not resume:
@@ -79,7 +71,7 @@ class ResultStore:
                 record = json.loads(line)
             except ValueError:
                 break  # a last line cut short by a kill
-            self.records[record["frame"]] = _from_json(record)
+            self.records[record["frame"]] = FrameRecord.from_json(record)
             good += 1
         kept = "\n".join(lines[:good]) + "\n"
         with self.path.open("r+", encoding="utf-8") as f:  # drop a cut line, so appends start on a line of their own
@@ -88,12 +80,12 @@ class ResultStore:
 
     def _write(self, obj: dict) -> None:
         assert self._file is not None
-        self._file.write(json.dumps({k: _json_value(v) for k, v in obj.items()}, allow_nan=False) + "\n")
+        self._file.write(json.dumps(obj, allow_nan=False) + "\n")
         self._file.flush()
 
-    def add(self, record: dict) -> None:
-        self.records[record["frame"]] = record
-        self._write(record)
+    def add(self, record: FrameRecord) -> None:
+        self.records[record.frame] = record
+        self._write(record.to_json())
 
     def close(self) -> None:
         if self._file is not None:

@@ -14,6 +14,7 @@ from mapval_ros.cli import main
 from mapval_ros.dataset import VehicleState, write_vehicle
 from mapval_ros.geo import yaw_to_compass
 from mapval_ros.map import open_map
+from mapval_ros.study.record import FrameRecord
 from mapval_ros.study.roads import CSV_COLUMNS, most_often, off_map, roads_markdown, roads_summary
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON
@@ -29,12 +30,16 @@ def _road(way, name, highway, fp, fn) -> dict:
     return {"way_id": way, "name": name, "highway": highway, "fp_m2": fp, "fn_m2": fn}
 
 
+def _record(frame: str, roads: list[dict]) -> FrameRecord:
+    return FrameRecord(frame, "val", "town", "no", roads=roads)
+
+
 RECORDS = [
-    {"frame": "a", "roads": [_road(7, "Lindenweg", "residential", 0.0, 12.0), _road(None, "", "", 3.0, 0.0)]},
-    {"frame": "b", "roads": [_road(7, "", "residential", 2.5, 0.5), _road(9, "", "service", 0.0, 4.0)]},
-    {"frame": "c", "roads": [_road(9, "", "service", 0.0, 2.0), _road(7, "Lindenweg", "residential", 0.0, 1.5)]},
-    {"frame": "d", "roads": [_road(9, "", "service", 0.2, 6.0), _road(None, "", "", 0.8, 0.0)]},
-    {"frame": "e", "roads": []},
+    _record("a", [_road(7, "Lindenweg", "residential", 0.0, 12.0), _road(None, "", "", 3.0, 0.0)]),
+    _record("b", [_road(7, "", "residential", 2.5, 0.5), _road(9, "", "service", 0.0, 4.0)]),
+    _record("c", [_road(9, "", "service", 0.0, 2.0), _road(7, "Lindenweg", "residential", 0.0, 1.5)]),
+    _record("d", [_road(9, "", "service", 0.2, 6.0), _road(None, "", "", 0.8, 0.0)]),
+    _record("e", []),
 ]
 
 
@@ -54,7 +59,7 @@ def test_the_report_section_shows_the_id_for_a_road_without_a_name() -> None:
     assert "| way 9 | 9 | service | 3 | 12.0 |" in text
     assert "| Lindenweg (way 7) | 7 | residential | 2 | 14.0 |" in text
     assert "False positives off the map: 3.8 m², above 1 m² in 1 frames." in text
-    empty = "\n".join(roads_markdown(roads_summary([{"frame": "x", "roads": []}])))
+    empty = "\n".join(roads_markdown(roads_summary([_record("x", [])])))
     assert empty.count("| none above 1 m² |") == 2
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from matplotlib import cbook
 
 from mapval_ros.study.classify import error_types, reported_below
 from mapval_ros.study.pixels import ratio
+from mapval_ros.study.record import FrameRecord
 from mapval_ros.study.thresholds import BoxStats, ThresholdSet, kept_frames, threshold_sets
 
 
@@ -68,3 +70,20 @@ def test_reported_below_counts_frames_strictly_below_each_threshold() -> None:
     counts = reported_below(np.array([0.5, 0.8, 0.8, np.nan, 0.9]), np.array([0.0, 0.8, 0.81, 1.0]))
     assert counts.tolist() == [0, 1, 3, 4]
     assert ratio(np.array([1, 0]), np.array([2, 0])).tolist()[0] == 0.5 and math.isnan(ratio(0, 0))
+
+
+def test_a_record_keeps_not_measured_apart_from_undefined_through_its_json_line() -> None:
+    dropped = FrameRecord("a", "val", "town", "ground", note="12 ground-truth pixels labelled ground")
+    studied = FrameRecord("b", "val", "town", "no", map=0, dice_gt=math.nan, ident_fp_cells=3, roads=[])
+    assert dropped.to_json() == {
+        "frame": "a",
+        "split": "val",
+        "city": "town",
+        "dropped": "ground",
+        "note": "12 ground-truth pixels labelled ground",
+    }
+    line = json.loads(json.dumps(studied.to_json(), allow_nan=False))
+    assert line["dice_gt"] is None and "dice_pred" not in line and line["roads"] == []
+    back = FrameRecord.from_json(line)
+    assert math.isnan(back.number("dice_gt")) and back.dice_gt is not None and back.dice_pred is None
+    assert back.ident_fp_cells == 3 and back.map == 0 and FrameRecord.from_json(dropped.to_json()) == dropped
