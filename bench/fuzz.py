@@ -58,7 +58,8 @@ from _mutants import (  # noqa: E402
 from mapval_ros.bag.convert import convert  # noqa: E402
 from mapval_ros.bag.options import ConvertOptions  # noqa: E402
 from mapval_ros.dataset import CityscapesDataset  # noqa: E402
-from mapval_ros.synth.generate import PREDICTIONS_DIR, synthesize  # noqa: E402
+from mapval_ros.synth.frame_files import PREDICTIONS_DIR  # noqa: E402
+from mapval_ros.synth.generate import synthesize  # noqa: E402
 
 EXTRACT = ROOT.parent / "shared" / "data" / "osm" / "darmstadt-komponistenviertel.osm.pbf"
 Mutator = Callable[[bytes, random.Random], "tuple[bytes, bool]"]

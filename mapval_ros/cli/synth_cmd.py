@@ -7,7 +7,8 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..progress import Progress
-from ..synth.generate import ERROR_MAP_FILE, PREDICTIONS_DIR, synthesize
+from ..synth.frame_files import PREDICTIONS_DIR
+from ..synth.generate import ERROR_MAP_FILE, synthesize
 from ..synth.map_error import MapError
 from ..synth.options import DEFAULT_ERRORS, parse_errors, parse_size
 from ..synth.truth import TRUTH_FILE
@@ -39,7 +40,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--split", default="val", help="split folder (default val)")
     parser.add_argument("--frames", type=int, default=6, help="number of frames (default 6)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed: poses, cars, errors, noise, the town")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="random seed of the drive: poses, parked cars, prediction errors, GPS noise"
+    )
+    parser.add_argument(
+        "--world-seed",
+        type=int,
+        default=None,
+        help="random seed of the world: the town and the map error (default --seed); several drives over one "
+        "erroneous world: the same --world-seed, another --seed each",
+    )
     parser.add_argument(
         "--gps-noise",
         type=float,
@@ -129,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
             progress=bar.update,
             map_format=args.map_format,
             map_error=map_error,
+            world_seed=args.world_seed,
         )
     finally:
         bar.close()

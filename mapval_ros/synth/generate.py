@@ -1,13 +1,10 @@
 """Write a generated Cityscapes-layout dataset: poses along a map's roads, ray-cast frames, predictions, truths.
 
 The output is read by the same :class:`~mapval_ros.dataset.CityscapesDataset`
-that reads real Cityscapes, so every file follows Cityscapes' names and formats:
-``leftImg8bit``, ``gtFine`` (``labelIds`` and ``color``), ``camera`` and ``vehicle``
-JSON, all under ``<split>/<city>/<city>_<seq>_000019_*``. The vehicle JSON carries
-the GPS fix and heading *with* the requested noise, as a real receiver would;
-the true pose, the noise drawn and the injected prediction errors go to
+that reads real Cityscapes, so every file follows Cityscapes' names and formats
+(:mod:`.frame_files`), all under ``<split>/<city>/<city>_<seq>_000019_*``; the
+true pose, the noise drawn and the injected prediction errors go to
 ``ROOT/synth_truth.json`` (merged by frame name when the file exists).
-Predictions (labelIds, results convention) go to ``ROOT/predictions/<city>/``.
 """
 
 from __future__ import annotations
@@ -16,31 +13,28 @@ import json
 import math
 import re
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 
-import cv2
 import numpy as np
 import shapely
 
-from ..dataset import VehicleState, write_vehicle
 from ..errors import ConfigError, DatasetError
-from ..geo import M_PER_DEGREE, LocalFrame, yaw_to_compass
+from ..geo import M_PER_DEGREE, LocalFrame
 from ..map import OsmRoadSource, RoadSource, open_map
 from ..map.roads import build_tile, search_box
 from ..map.tile import MapTile
 from ..validation.camera import EXAMPLE_CALIBRATION, CameraModel
+from .frame_files import GpsNoise, truth_entry, write_fix, write_images
 from .injection import inject_error
 from .map_error import MapError, write_map_without
 from .options import CITY_NAME, DEFAULT_ERRORS, ErrorSpec, default_city, parse_errors
-from .raycast import palette_bgr, render
+from .raycast import render
 from .town import write_town
-from .truth import TRUTH_FILE, SynthFrame, merge_truth
+from .truth import TRUTH_FILE, SynthFrame, TruthRun, merge_truth
 from .world import GroundRaster, Pose2D, place_parked_cars
 
 #: With service roads left unmapped (``MapError.unmapped_service``): the map to validate against, in ROOT.
 ERROR_MAP_FILE = "map.osm.pbf"
-PREDICTIONS_DIR = "predictions"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
 FRAME_NUMBER = "000019"
 _MIN_SEGMENT_M = 8.0
@@ -136,6 +130,7 @@ def synthesize(
     progress: Callable[[], None] | None = None,
     map_format: str = "auto",
     map_error: MapError = MapError(),  # noqa: B008 - frozen, so a shared default is safe
+    world_seed: int | None = None,
 ) -> list[SynthFrame]:
     """Generate ``frames`` frames into the Cityscapes tree ``out``; returns what was written.
 
@@ -145,8 +140,53 @@ def synthesize(
     ``progress`` is called once per frame written. With ``map_error`` the frames are drawn from a world that
     differs from the map (:mod:`.map_error`); when it leaves service roads unmapped, the map to validate against
     is written to ``out/map.osm.pbf`` (an OSM input only) and the truth file names it.
+
+    ``world_seed`` (default ``seed``) draws the world: the town and the map error. ``seed`` draws the drive:
+    poses, parked cars, prediction errors, GPS noise. Two runs with one world seed and two seeds are two
+    drives over the same erroneous world, as a fleet meets one real city twice.
     """
     out = Path(out)
+    schedule = _check_options(frames, gps_noise_m, heading_noise_deg, split, errors)
+    world_seed = seed if world_seed is None else world_seed
+    if map_path is None:
+        map_path = write_town(out / "town.osm", seed=world_seed)
+        city = city or default_city(None)
+    map_path = Path(map_path)
+    city = city or default_city(map_path)
+    if not CITY_NAME.match(city):
+        raise ConfigError(
+            f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), not {city!r}"
+        )
+    native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
+    camera = native if size == native.image_size else native.scaled(*size)
+    camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
+    tile, unmapped, map_path = _world(out, map_path, map_format, map_error, world_seed)
+    noise = GpsNoise(gps_noise_m, heading_noise_deg)
+    written: list[SynthFrame] = []
+    for index, (pose, width) in enumerate(sample_poses(tile, frames, np.random.default_rng(seed))):
+        name = f"{city}_{index:06d}_{FRAME_NUMBER}"
+        frame_rng = np.random.default_rng([seed, index])
+        raster = GroundRaster(tile, pose.x, pose.y)
+        cars = place_parked_cars(tile, pose, frame_rng)
+        frame = render(camera, raster, cars, pose, frame_rng)
+        spec = schedule[index % len(schedule)]
+        prediction, error = inject_error(
+            camera, frame, raster, pose, spec.kind, frame_rng, patch_m=(spec.length_m, spec.width_m)
+        )
+        pred_rel = write_images(out, split, city, name, frame, prediction, camera_json)
+        drawn = write_fix(out, split, city, name, tile, pose, noise, frame_rng)
+        written.append(truth_entry(name, split, city, tile, pose, drawn, width, len(cars), pred_rel, spec, error))
+        if progress is not None:
+            progress()
+    run = TruthRun(map_path, seed, world_seed, size, gps_noise_m, heading_noise_deg, map_error, unmapped)
+    merge_truth(out / TRUTH_FILE, written, run)
+    return written
+
+
+def _check_options(
+    frames: int, gps_noise_m: float, heading_noise_deg: float, split: str, errors: str | list[ErrorSpec]
+) -> list[ErrorSpec]:
+    """The error schedule; ConfigError for options no dataset can be made with."""
     schedule = parse_errors(errors) if isinstance(errors, str) else list(errors)
     if not schedule:
         raise ConfigError("the error schedule is empty")
@@ -160,111 +200,17 @@ def synthesize(
         raise ConfigError("noise levels must be finite and non-negative")
     if not re.fullmatch(r"[a-z][a-z0-9_]*", split):
         raise ConfigError(f"split must be a lower-case folder name like val or train, not {split!r}")
-    if map_path is None:
-        map_path = write_town(out / "town.osm", seed=seed)
-        city = city or default_city(None)
-    map_path = Path(map_path)
-    city = city or default_city(map_path)
-    if not CITY_NAME.match(city):
-        raise ConfigError(
-            f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), not {city!r}"
-        )
-    native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
-    camera = native if size == native.image_size else native.scaled(*size)
-    camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
+    return schedule
 
+
+def _world(
+    out: Path, map_path: Path, map_format: str, map_error: MapError, world_seed: int
+) -> tuple[MapTile, np.ndarray, Path]:
+    """The world's tile, the ways the map lacks, and the map to validate against (written when it lacks some)."""
     source = open_map(map_path, map_format=map_format)
     if map_error.unmapped_service > 0 and not isinstance(source, OsmRoadSource):
         raise ConfigError(f"{map_path}: unmapped service roads need an OpenStreetMap file (its ways are left out)")
-    tile, unmapped = world_tile(source, map_error, np.random.default_rng([seed, 1 << 20]))
+    tile, unmapped = world_tile(source, map_error, np.random.default_rng([world_seed, 1 << 20]))
     if map_error.unmapped_service > 0:
         map_path = write_map_without(map_path, out / ERROR_MAP_FILE, unmapped)
-    rng = np.random.default_rng(seed)
-    written: list[SynthFrame] = []
-    for index, (pose, width) in enumerate(sample_poses(tile, frames, rng)):
-        name = f"{city}_{index:06d}_{FRAME_NUMBER}"
-        frame_rng = np.random.default_rng([seed, index])
-        raster = GroundRaster(tile, pose.x, pose.y)
-        cars = place_parked_cars(tile, pose, frame_rng)
-        frame = render(camera, raster, cars, pose, frame_rng)
-        spec = schedule[index % len(schedule)]
-        prediction, error = inject_error(
-            camera, frame, raster, pose, spec.kind, frame_rng, patch_m=(spec.length_m, spec.width_m)
-        )
-
-        sub = Path(split) / city
-        _write_png(out / "leftImg8bit" / sub / f"{name}_leftImg8bit.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-        _write_png(out / "gtFine" / sub / f"{name}_gtFine_labelIds.png", frame.labels)
-        _write_png(out / "gtFine" / sub / f"{name}_gtFine_color.png", palette_bgr(frame.labels))
-        pred_rel = Path(PREDICTIONS_DIR) / city / f"{name}_pred_labelIds.png"
-        _write_png(out / pred_rel, prediction)
-        camera_path = out / "camera" / sub / f"{name}_camera.json"
-        camera_path.parent.mkdir(parents=True, exist_ok=True)
-        camera_path.write_text(camera_json)
-
-        true_lat, true_lon = (float(v) for v in tile.frame.to_geodetic(pose.x, pose.y))
-        true_heading = float(yaw_to_compass(pose.yaw))
-        east, north = (float(v) for v in frame_rng.normal(0.0, gps_noise_m, 2)) if gps_noise_m > 0 else (0.0, 0.0)
-        dheading = float(frame_rng.normal(0.0, heading_noise_deg)) if heading_noise_deg > 0 else 0.0
-        gps_lat, gps_lon = (float(v) for v in tile.frame.to_geodetic(pose.x + east, pose.y + north))
-        write_vehicle(
-            out / "vehicle" / sub / f"{name}_vehicle.json",
-            VehicleState(
-                lat=gps_lat,
-                lon=gps_lon,
-                heading_deg=float(np.mod(true_heading + dheading, 360.0)),
-                speed=round(float(frame_rng.uniform(2.0, 14.0)), 4),
-                yaw_rate=round(float(frame_rng.normal(0.0, 0.02)), 5),
-                outside_temperature=round(float(frame_rng.uniform(5.0, 25.0)), 1),
-            ),
-        )
-        injected: list[dict[str, object]] = (
-            []
-            if error is None
-            else [
-                {
-                    "kind": error.kind,
-                    "label": error.label,
-                    "area_m2": error.area_m2,
-                    "polygon_area_m2": error.polygon_area_m2,
-                    "polygon_vehicle": [list(p) for p in error.polygon],
-                }
-            ]
-        )
-        written.append(
-            SynthFrame(
-                name=name,
-                split=split,
-                city=city,
-                true_lat=true_lat,
-                true_lon=true_lon,
-                true_heading_deg=true_heading,
-                gps_error_east_m=east,
-                gps_error_north_m=north,
-                heading_error_deg=dheading,
-                road_width_m=width,
-                parked_cars=len(cars),
-                prediction=pred_rel.as_posix(),
-                scheduled_error=str(spec),
-                errors=injected,
-            )
-        )
-        if progress is not None:
-            progress()
-    merge_truth(
-        out / TRUTH_FILE,
-        written,
-        map_path,
-        seed,
-        size,
-        gps_noise_m,
-        heading_noise_deg,
-        {**asdict(map_error), "unmapped_way_ids": [int(w) for w in unmapped]},
-    )
-    return written
-
-
-def _write_png(path: Path, image: np.ndarray) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), image):
-        raise DatasetError(f"cannot write {path}")
+    return tile, unmapped, map_path

@@ -10,7 +10,10 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import DatasetError
+from .map_error import MapError
 
 TRUTH_FILE = "synth_truth.json"
 
@@ -35,16 +38,32 @@ class SynthFrame:
     errors: list[dict]
 
 
-def merge_truth(
-    path: Path,
-    frames: list[SynthFrame],
-    map_path: Path,
-    seed: int,
-    size: tuple[int, int],
-    gps_noise_m: float,
-    heading_noise_deg: float,
-    map_error: dict,
-) -> None:
+@dataclass(frozen=True)
+class TruthRun:
+    """What one ``synthesize`` run drew its frames with: the map, the seeds, the image size, the noise, the world."""
+
+    map_path: Path
+    seed: int
+    world_seed: int
+    size: tuple[int, int]
+    gps_noise_m: float
+    heading_noise_deg: float
+    map_error: MapError
+    unmapped: np.ndarray
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "map": str(self.map_path),
+            "seed": self.seed,
+            "world_seed": self.world_seed,
+            "image_size": list(self.size),
+            "gps_noise_m": self.gps_noise_m,
+            "heading_noise_deg": self.heading_noise_deg,
+            "map_error": {**asdict(self.map_error), "unmapped_way_ids": [int(w) for w in self.unmapped]},
+        }
+
+
+def merge_truth(path: Path, frames: list[SynthFrame], run: TruthRun) -> None:
     """Add this run's frames to the truth file (same-named frames are replaced)."""
     existing: dict[str, dict] = {}
     if path.is_file():
@@ -52,16 +71,8 @@ def merge_truth(
             existing = {f["name"]: f for f in json.loads(path.read_text())["frames"]}
         except (ValueError, KeyError, TypeError) as exc:
             raise DatasetError(f"{path}: not a synth truth file ({exc}); remove it or write elsewhere") from None
-    run = {
-        "map": str(map_path),
-        "seed": seed,
-        "image_size": list(size),
-        "gps_noise_m": gps_noise_m,
-        "heading_noise_deg": heading_noise_deg,
-        "map_error": map_error,
-    }
     for frame in frames:
-        existing[frame.name] = {**asdict(frame), **run}
+        existing[frame.name] = {**asdict(frame), **run.to_dict()}
     doc = {
         "generator": "mapval synth",
         "conventions": (

@@ -93,3 +93,21 @@ def test_bad_map_error_options_are_one_line(tmp_path: Path, capsys, args: list[s
     assert len(err) == 1 and message in err[0]
     with pytest.raises(ConfigError):
         MapError(0.0, (0.1, 1.0))
+
+
+def test_two_drives_over_one_world_share_its_map_error_not_their_poses(tmp_path: Path, osm_dir: Path) -> None:
+    def drive(name: str, seed: int, world_seed: int) -> dict[str, dict]:
+        args = ["synth", "--map", str(osm_dir / EXTRACT), "--out", str(tmp_path / name), "--frames", "2"]
+        args += ["--size", "128x64", "--seed", str(seed), "--world-seed", str(world_seed), "--map-shift", "0.8"]
+        assert main([*args, "--unmapped-service", "0.5"]) == 0
+        return read_truth(tmp_path / name)
+
+    first, second, other_world = drive("a", 1, 7), drive("b", 2, 7), drive("c", 1, 8)
+    one, two, three = (next(iter(t.values())) for t in (first, second, other_world))
+    assert one["world_seed"] == two["world_seed"] == 7 and (one["seed"], two["seed"]) == (1, 2)
+    assert one["map_error"]["unmapped_way_ids"] == two["map_error"]["unmapped_way_ids"]
+    assert one["map_error"]["unmapped_way_ids"] != three["map_error"]["unmapped_way_ids"]
+    assert _way_ids(tmp_path / "a" / "map.osm.pbf") == _way_ids(tmp_path / "b" / "map.osm.pbf")
+    assert {(f["true_lat"], f["true_lon"]) for f in first.values()}.isdisjoint(
+        (f["true_lat"], f["true_lon"]) for f in second.values()
+    )
