@@ -6,6 +6,7 @@ import argparse
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..dataset import CityscapesDataset, FrameRef, find_predictions
 from ..errors import ConfigError, DatasetError
@@ -14,6 +15,9 @@ from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options
+
+if TYPE_CHECKING:
+    from ..study.threshold_sets import ThresholdChoice
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,6 +56,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="keep frames whose ground-truth dice after correction is above this for the thresholds "
         "(default: the median)",
+    )
+    thresholds = parser.add_argument_group("thresholds", "how the node's alarm thresholds are set")
+    thresholds.add_argument(
+        "--false-alarm-rate",
+        type=float,
+        default=0.05,
+        metavar="RATE",
+        help="share of a perfect segmentation's frames (the ground truth, all studied frames) the error thresholds "
+        "may alarm on, split over IoS, IoM and dice (default 0.05); warn at twice that",
+    )
+    thresholds.add_argument(
+        "--thresholds-from",
+        choices=("false-alarm-rate", "paper"),
+        default="false-alarm-rate",
+        help="false-alarm-rate (default), or the paper's recipe: lower whisker and quartile of the frames whose "
+        "ground truth fits above the median",
+    )
+    thresholds.add_argument(
+        "--thresholds",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="apply the thresholds.yaml of another study (its BEV grid, occluders and ROI too) instead of deriving "
+        "them: judge these frames by it",
     )
     parser.add_argument(
         "--workers",
@@ -118,12 +146,19 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {args.search_radius}")
     if args.examples < 0:
         raise ConfigError(f"--examples must be at least 0, got {args.examples}")
+    if not (0.0 < args.false_alarm_rate < 1.0):
+        raise ConfigError(f"--false-alarm-rate must be in (0, 1), got {args.false_alarm_rate}")
+    choice, applied = _threshold_choice(args)
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     frames = select_frames(args.dataset, splits, args.city)
     if not frames:
         raise DatasetError(f"no frames in split {args.split!r} of {args.dataset}")
     predictions = find_predictions(args.predictions)
     grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
+    if applied is not None:
+        grid, roi, occluders = _applied_calibration(args, grid, applied)
+    else:
+        roi, occluders = args.roi, args.occluders
     config = StudyConfig(
         args.dataset,
         args.predictions,
@@ -133,11 +168,13 @@ def run(args: argparse.Namespace) -> int:
         args.poses,
         args.method,
         args.search_radius,
-        args.roi,
+        roi,
         grid,
-        args.occluders,
+        occluders,
     )
-    options = StudyOptions(args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples)
+    options = StudyOptions(
+        args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples, choice
+    )
     inputs = {
         "dataset": str(args.dataset),
         "split": args.split,
@@ -146,8 +183,40 @@ def run(args: argparse.Namespace) -> int:
         "predictions": str(args.predictions),
         "poses": str(args.poses) if args.poses is not None else f"the correction ({args.method})",
         "label_encoding": args.label_encoding,
-        "occluders": args.occluders,
+        "occluders": occluders,
+        "thresholds": str(args.thresholds) if args.thresholds is not None else args.thresholds_from,
+        "false_alarm_rate": args.false_alarm_rate,
         "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell],
         "min_dice": args.min_dice,
     }
     return run_study(config, frames, predictions, args.out, options, inputs)
+
+
+def _threshold_choice(args: argparse.Namespace) -> tuple[ThresholdChoice, dict | None]:
+    """How the thresholds are set, and with --thresholds the node parameters of that file."""
+    from ..study.threshold_sets import FILE, ThresholdChoice, read_thresholds
+
+    if args.thresholds is None:
+        return ThresholdChoice(args.thresholds_from, args.false_alarm_rate), None
+    sets, params = read_thresholds(args.thresholds)
+    return ThresholdChoice(FILE, args.false_alarm_rate, sets, str(args.thresholds)), params
+
+
+def _applied_calibration(args: argparse.Namespace, grid: BevGrid, params: dict) -> tuple[BevGrid, Path | None, str]:
+    """The BEV grid, ROI and occluders of an applied thresholds.yaml: the thresholds hold for them only, so options
+    that say otherwise are refused."""
+    try:
+        b = params["bev"]
+        applied_grid = BevGrid(float(b["x_min"]), float(b["x_max"]), float(b["half_width"]), float(b["cell"]))
+        occluders = str(params["occluders"])
+        mask = params.get("roi", {}).get("mask_file") or None
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ConfigError(f"--thresholds {args.thresholds}: no BEV grid and occluders in it ({exc})") from None
+    roi = None if mask is None else (args.thresholds.parent / mask)
+    if args.bev is not None and grid != applied_grid:
+        raise ConfigError(f"--bev {args.bev} differs from the grid of --thresholds {args.thresholds}")
+    if args.occluders != occluders and args.occluders != "ground":
+        raise ConfigError(f"--occluders {args.occluders} differs from {occluders} of --thresholds {args.thresholds}")
+    if args.roi is not None and (roi is None or args.roi.resolve() != roi.resolve()):
+        raise ConfigError(f"--roi {args.roi} differs from the ROI of --thresholds {args.thresholds}")
+    return applied_grid, roi, occluders

@@ -19,10 +19,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .classify import BOTH, FN, FP, NONE, error_types, reported_below
+from .calibration import ALARM_METRICS, CrossValidation, cross_validate, joint_share, sequence_of
+from .classify import BOTH, DICE, FN, FP, NONE, error_types, node_types, reported_below
 from .cleaning import DROPPED_GROUND
 from .pixels import ratio
 from .record import STUDIED, UNUSABLE, FrameRecord
+from .threshold_sets import FILE, PAPER, RATE, ThresholdChoice, paper_fit, rate_fit, rate_sets
 from .thresholds import METRICS, BoxStats, ThresholdSet, kept_frames, threshold_sets
 
 TRUE_ERROR_M2 = 5.0
@@ -46,7 +48,6 @@ class Rates:
     with_true_error_reported: int
     agreeing: int
     agreeing_reported: int
-    any_metric_below: int
 
     def to_dict(self) -> dict:
         return {
@@ -54,7 +55,6 @@ class Rates:
             "reported_share": _share(self.reported, self.frames),
             "detection_rate": _share(self.with_true_error_reported, self.with_true_error),
             "false_alarm_rate": _share(self.agreeing_reported, self.agreeing),
-            "any_metric_below_share": _share(self.any_metric_below, self.frames),
         }
 
 
@@ -76,7 +76,9 @@ class Curves:
 class Analysis:
     """The records of a study (sorted by frame name) and what follows from them."""
 
-    def __init__(self, records: list[FrameRecord], min_dice: float | None = None) -> None:
+    def __init__(
+        self, records: list[FrameRecord], min_dice: float | None = None, choice: ThresholdChoice | None = None
+    ) -> None:
         self.records = sorted(records, key=lambda r: r.frame)
         dropped = np.array([r.dropped for r in self.records], dtype=object)
         self.names = np.array([r.frame for r in self.records], dtype=object)
@@ -102,21 +104,48 @@ class Analysis:
         dice_gt = np.where(self.studied, v["dice_gt"], np.nan)
         self.kept, self.cut = kept_frames(dice_gt, min_dice)
         self.boxes = {who: {m: BoxStats.of(v[f"{m}_{who}"][self.kept]) for m in METRICS} for who in ("gt", "pred")}
-        self.error, self.warn = threshold_sets(self.boxes["gt"])
+        self.choice = choice if choice is not None else ThresholdChoice()
+        self._fit_sets(min_dice)
         self.types = {
-            s.name: np.where(self.studied, error_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s), "")
-            for s in (self.error, self.warn)
+            s: np.where(self.studied, node_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s), "")
+            for pair in self.sets.values()
+            for s in pair
         }
         area = np.nan_to_num(v["cell_area_m2"])
         self.true_error = (v["true_fp_cells"] + v["true_fn_cells"]) * area >= TRUE_ERROR_M2
+
+    def _fit_sets(self, min_dice: float | None) -> None:
+        """Both recipes' sets (and the applied one), the set written, and each error set's false-alarm rate on
+        the clean ground truth of the studied frames: fitted, and cross-validated over sequences."""
+        v = self.values
+        clean = {m: v[f"{m}_gt"][self.studied] for m in ALARM_METRICS}
+        rate_error, rate_warn, self.calibration = rate_sets(clean, self.choice.rate)
+        self.sets: dict[str, tuple[ThresholdSet, ThresholdSet]] = {
+            RATE: (rate_error, rate_warn),
+            PAPER: threshold_sets(self.boxes["gt"]),
+        }
+        if self.choice.applied is not None:
+            self.sets[FILE] = self.choice.applied
+        self.error, self.warn = self.sets[self.choice.recipe]
+        self.clean_alarms = {
+            name: joint_share(clean, {m: getattr(pair[0], m) for m in ALARM_METRICS})
+            for name, pair in self.sets.items()
+        }
+        sequences = np.array([sequence_of(str(n)) for n in self.names[self.studied]], dtype=object)
+        dice_gt = clean["dice"]
+        self.cross_validation: dict[str, CrossValidation] = {
+            RATE: cross_validate(sequences, clean, rate_fit(clean, self.choice.rate)),
+            PAPER: cross_validate(sequences, clean, paper_fit(dice_gt, clean, min_dice)),
+        }
 
     @property
     def studied_records(self) -> list[FrameRecord]:
         return [self.records[i] for i in np.flatnonzero(self.studied)]
 
     def reported(self, threshold_set: ThresholdSet) -> np.ndarray:
-        """Each frame's type against a set: ``none``, ``fp``, ``fn``, ``fp+fn``; ``""`` for frames not studied."""
-        return self.types[threshold_set.name]
+        """Each frame as the node judges it against a set (:func:`~.classify.node_types`): ``none``, ``fp``, ``fn``,
+        ``fp+fn``, ``dice``; ``""`` for frames not studied."""
+        return self.types[threshold_set]
 
     def dice_change(self) -> tuple[BoxStats, BoxStats]:
         """The ground truth's dice before and after the correction, over the studied frames (paper Fig. 8)."""
@@ -126,25 +155,17 @@ class Analysis:
         )
 
     def rates(self, threshold_set: ThresholdSet, population: np.ndarray) -> Rates:
-        v = self.values
-        types = self.types[threshold_set.name][population]
+        types = self.types[threshold_set][population]
         reported = types != NONE
         truth = self.true_error[population]
-        with np.errstate(invalid="ignore"):
-            any_below = (
-                (v["ios_pred"] < threshold_set.ios)
-                | (v["iom_pred"] < threshold_set.iom)
-                | (v["dice_pred"] < threshold_set.dice)
-            )[population]
         return Rates(
             int(population.sum()),
             int(reported.sum()),
-            {t: int((types == t).sum()) for t in (FP, FN, BOTH)},
+            {t: int((types == t).sum()) for t in (FP, FN, BOTH, DICE)},
             int(truth.sum()),
             int((truth & reported).sum()),
             int((~truth).sum()),
             int((~truth & reported).sum()),
-            int(any_below.sum()),
         )
 
     def curves(self) -> Curves:
@@ -184,7 +205,7 @@ class Analysis:
     def pixel_scores(self, threshold_set: ThresholdSet) -> dict[str, dict[str, float]]:
         """Pixel precision and recall over the kept frames the set reports: overall and per error type."""
         v = self.values
-        types = self.types[threshold_set.name]
+        types = self.types[threshold_set]
         out = {}
         for name, sel, hit, ident, true in (
             ("all", types != NONE, ("hit_fp", "hit_fn"), ("ident_fp", "ident_fn"), ("true_fp", "true_fn")),

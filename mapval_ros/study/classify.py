@@ -1,6 +1,12 @@
-"""Frames reported as validation errors and their type (paper Sec. IV-B, Fig. 10).
+"""Frames reported as validation errors and their type: the node's rule, and the paper's (Sec. IV-B, Fig. 10).
 
-A frame is reported when the prediction's dice is below the set's dice
+**The node's rule** (:func:`node_types`, the study's ``reported``): a frame is
+reported when any of IoS, IoM and dice is below its threshold, as the node flags
+it before debouncing; ``fp`` when IoS is below, ``fn`` when IoM is, ``fp+fn`` when
+both, ``dice`` when dice alone is. Undefined metrics are no evidence.
+
+**The paper's rule** (:func:`error_types`, the curves of Fig. 10 and 11 against
+``dice_pred,max``): a frame is reported when the prediction's dice is below the set's dice
 threshold (the paper's ``dice_pred,max``); undefined dice is no evidence and
 reports nothing. Its type: ``fp`` when IoS is below the set's IoS threshold
 (false-positive road), ``fn`` when IoM is below its IoM threshold, ``fp+fn``
@@ -18,10 +24,26 @@ import numpy as np
 
 from .thresholds import ThresholdSet
 
-NONE, FP, FN, BOTH = "none", "fp", "fn", "fp+fn"
+NONE, FP, FN, BOTH, DICE = "none", "fp", "fn", "fp+fn", "dice"
 TYPES = (FP, FN, BOTH)
+#: What ``reported`` can say of a frame (the node's rule).
+REPORTED = (NONE, FP, FN, BOTH, DICE)
 #: A shortfall names a type beside a larger one only when at least 1/DOMINANCE of it.
 DOMINANCE = 3.0
+
+
+def node_types(dice: np.ndarray, ios: np.ndarray, iom: np.ndarray, thresholds: ThresholdSet) -> np.ndarray:
+    """Each frame as the node judges it against one set: ``none``, ``fp``, ``fn``, ``fp+fn`` or ``dice``."""
+    with np.errstate(invalid="ignore"):
+        fp = np.asarray(ios, dtype=float) < thresholds.ios
+        fn = np.asarray(iom, dtype=float) < thresholds.iom
+        low_dice = np.asarray(dice, dtype=float) < thresholds.dice
+    types = np.full(fp.shape, NONE, dtype=object)
+    types[low_dice] = DICE
+    types[fp] = FP
+    types[fn] = FN
+    types[fp & fn] = BOTH
+    return types
 
 
 def error_types(dice: np.ndarray, ios: np.ndarray, iom: np.ndarray, thresholds: ThresholdSet) -> np.ndarray:

@@ -16,13 +16,13 @@ import numpy as np
 
 from ..dataset.atomic_output import AtomicOutput
 from ..localize.poses import format_number
-from ..validation.bev import BevGrid
 from .analysis import TRUE_ERROR_M2, Analysis, Curves
-from .classify import BOTH, FN, FP
+from .classify import BOTH, DICE, FN, FP
 from .plots import FIGURES
 from .record import COLUMNS, INTEGER, TEXT
 from .roads import roads_markdown, roads_summary
-from .thresholds import METRICS, thresholds_yaml
+from .threshold_report import false_alarm_markdown, false_alarms, num, pct
+from .thresholds import METRICS
 
 #: The record's columns, then the study's own: whether the frame was kept, how each threshold set reports it.
 CSV_COLUMNS = COLUMNS + ("kept", "reported", "reported_warn", "note")
@@ -95,6 +95,8 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
             "dice_after": after.to_dict(),
             "boxes": {who: {m: b.to_dict() for m, b in boxes.items()} for who, boxes in analysis.boxes.items()},
             "thresholds": {s.name: s.to_dict() for s in (analysis.error, analysis.warn)},
+            "threshold_sets": {r: {s.name: s.to_dict() for s in pair} for r, pair in analysis.sets.items()},
+            "false_alarms": false_alarms(analysis),
             "true_error_m2": TRUE_ERROR_M2,
             "rates": {
                 s.name: {
@@ -102,6 +104,9 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
                     "studied": analysis.rates(s, everything).to_dict(),
                 }
                 for s in (analysis.error, analysis.warn)
+            },
+            "rates_by_recipe": {
+                r: {s.name: analysis.rates(s, everything).to_dict() for s in pair} for r, pair in analysis.sets.items()
             },
             "pixels": {s.name: analysis.pixel_scores(s) for s in (analysis.error, analysis.warn)},
             "roads": roads_summary(analysis.studied_records),
@@ -123,47 +128,20 @@ def write_summary(data: dict, path: Path) -> None:
         out.commit()
 
 
-def write_thresholds(
-    analysis: Analysis, grid: BevGrid, occluders: str, roi: Path | None, dataset: str, path: Path
-) -> None:
-    kept = int(analysis.kept.sum())
-    header = (
-        f"Alarm thresholds of the validator node from `mapval study` on {dataset}:\n"
-        f"{kept} frames kept (ground-truth dice after the localization correction > {analysis.cut:.3f}).\n"
-        "warn = lower quartile, error = lower whisker of the ground truth's IoS, IoM and dice boxes.\n"
-        "They hold for the BEV grid, occluder set and ROI below and an accurately localized vehicle.\n"
-        "Load with: --ros-args --params-file thresholds.yaml"
-    )
-    with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
-        out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, roi, header))
-        out.commit()
-
-
-def _pct(x: float) -> str:
-    return "n/a" if x is None or not math.isfinite(x) else f"{100.0 * x:.1f} %"
-
-
-def _num(x: float, digits: int = 3) -> str:
-    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _rates_table(data: dict, population: str) -> list[str]:
+def _rates_table(rows: list[tuple[str, dict, dict]]) -> list[str]:
+    """One row per (label, thresholds, rates) of :meth:`Analysis.rates`."""
     lines = [
-        "| set | thresholds (dice / IoS / IoM) | reported | fp | fn | fp+fn | predictions with a true error "
-        "reported | predictions agreeing with the truth reported | frames with any metric below (node) |",
+        "| set | thresholds (dice / IoS / IoM) | reported | fp | fn | fp+fn | dice alone | predictions with a true "
+        "error reported | predictions agreeing with the truth reported |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name in ("error", "warn"):
-        t = data["thresholds"][name]
-        r = data["rates"][name][population]
+    for label, t, r in rows:
         lines.append(
-            f"| {name} ({t['source']}) | {_num(t['dice'])} / {_num(t['ios'])} / {_num(t['iom'])} | "
-            f"{r['reported']} of {r['frames']} ({_pct(r['reported_share'])}) | "
-            f"{r['by_type'][FP]} | {r['by_type'][FN]} | "
-            f"{r['by_type'][BOTH]} | {r['with_true_error_reported']} of {r['with_true_error']} "
-            f"({_pct(r['detection_rate'])}) | {r['agreeing_reported']} of {r['agreeing']} "
-            f"({_pct(r['false_alarm_rate'])}) | {r['any_metric_below']} ({_pct(r['any_metric_below_share'])}) |"
+            f"| {label} | {num(t['dice'])} / {num(t['ios'])} / {num(t['iom'])} | "
+            f"{r['reported']} of {r['frames']} ({pct(r['reported_share'])}) | "
+            f"{r['by_type'][FP]} | {r['by_type'][FN]} | {r['by_type'][BOTH]} | {r['by_type'][DICE]} | "
+            f"{r['with_true_error_reported']} of {r['with_true_error']} ({pct(r['detection_rate'])}) | "
+            f"{r['agreeing_reported']} of {r['agreeing']} ({pct(r['false_alarm_rate'])}) |"
         )
     return lines
 
@@ -184,7 +162,7 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
         "| frames | dropped (label ground) | unusable | studied | localization corrected | kept for the thresholds |",
         "|---|---|---|---|---|---|",
         f"| {f['total']} | {f['dropped_ground']} | {f['unusable']} | {f['studied']} | {f['corrected']} | "
-        f"{f['kept']} (ground-truth dice > {_num(f['kept_above_dice'])}) |",
+        f"{f['kept']} (ground-truth dice > {num(f['kept_above_dice'])}) |",
         "",
     ]
     if data["dropped_ground"]:
@@ -202,9 +180,9 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     lines += [
         "## Localization correction",
         "",
-        f"Ground-truth dice against the map, studied frames: **{_num(b['mean'], 2)} ± {_num(b['std'], 2)} "
-        f"before, {_num(a['mean'], 2)} ± {_num(a['std'], 2)} after** the correction "
-        f"(median {_num(b['median'])} → {_num(a['median'])}).",
+        f"Ground-truth dice against the map, studied frames: **{num(b['mean'], 2)} ± {num(b['std'], 2)} "
+        f"before, {num(a['mean'], 2)} ± {num(a['std'], 2)} after** the correction "
+        f"(median {num(b['median'])} → {num(a['median'])}).",
         "",
         "![dice before and after the correction](dice_correction.png)",
         "",
@@ -217,31 +195,36 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
         for who, name in (("gt", "ground truth"), ("pred", "prediction")):
             s = data["boxes"][who][metric]
             lines.append(
-                f"| {metric} | {name} | {s['n']} | {_num(s['mean'])} ± {_num(s['std'])} | "
-                f"{_num(s['lower_whisker'])} | {_num(s['q1'])} | {_num(s['median'])} | {_num(s['q3'])} |"
+                f"| {metric} | {name} | {s['n']} | {num(s['mean'])} ± {num(s['std'])} | "
+                f"{num(s['lower_whisker'])} | {num(s['q1'])} | {num(s['median'])} | {num(s['q3'])} |"
             )
     lines += [
         "",
         "![box plots of the metrics](metric_boxes.png)",
         "",
-        "`thresholds.yaml` sets the node's `alarms.*_warn` to the ground truth's lower quartiles and "
-        "`alarms.*_error` to its lower whiskers (rounded to 3 decimals; the study counts with the rounded "
-        "values).",
-        "",
+    ]
+    lines += false_alarm_markdown(data)
+    lines += [
         "## Reported frames",
         "",
-        "A frame is reported when the prediction's dice is below the set's dice threshold; its type is `fp` "
-        "(IoS below its threshold), `fn` (IoM below) or `fp+fn`. A prediction *has a true error* when it "
-        f"differs from its ground truth on at least {data['true_error_m2']:g} m² of BEV ground; reporting one "
-        "that agrees with the truth is a false alarm caused by the map. The last column is what the node "
-        "would flag per frame (any of IoS, IoM, dice below its threshold, before debouncing).",
+        "A frame is reported by the node's rule, as the node would flag it before debouncing: `fp` when IoS is "
+        "below its threshold, `fn` when IoM is, `fp+fn` when both are, `dice` when dice alone is. A prediction "
+        f"*has a true error* when it differs from its ground truth on at least {data['true_error_m2']:g} m² of "
+        "BEV ground; reporting one that agrees with the truth is a false alarm caused by the map.",
         "",
-        "Kept frames:",
+        "Kept frames, the written sets:",
         "",
     ]
-    lines += _rates_table(data, "kept")
-    lines += ["", "All studied frames (the node meets these on a drive):", ""]
-    lines += _rates_table(data, "studied")
+    written = [(f"{n} ({data['thresholds'][n]['source']})", data["thresholds"][n]) for n in ("error", "warn")]
+    lines += _rates_table([(label, t, data["rates"][t["name"]]["kept"]) for label, t in written])
+    lines += ["", "All studied frames (the node meets these on a drive), every set:", ""]
+    lines += _rates_table(
+        [
+            (f"{recipe} {name}", pair[name], data["rates_by_recipe"][recipe][name])
+            for recipe, pair in data["threshold_sets"].items()
+            for name in ("error", "warn")
+        ]
+    )
     lines += [
         "",
         "![relative count of reported frames](relative_count.png)",
@@ -258,7 +241,7 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     for name in ("error", "warn"):
         for kind in ("all", FP, FN):
             p = data["pixels"][name][kind]
-            lines.append(f"| {name} | {kind} | {p['frames']} | {_pct(p['precision'])} | {_pct(p['recall'])} |")
+            lines.append(f"| {name} | {kind} | {p['frames']} | {pct(p['precision'])} | {pct(p['recall'])} |")
     lines += ["", "![pixel precision and recall](precision_recall.png)", ""]
     lines += roads_markdown(data["roads"])
     if examples:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..dataset import FrameRef
@@ -16,6 +16,8 @@ from .analysis import Analysis
 from .config import StudyConfig
 from .roads import write_roads_csv
 from .store import ResultStore
+from .threshold_report import write_thresholds
+from .threshold_sets import ThresholdChoice
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,7 @@ class StudyOptions:
     resume: bool = False
     min_dice: float | None = None
     examples: int = 3
+    thresholds: ThresholdChoice = field(default_factory=ThresholdChoice)
 
 
 def _warn(message: str) -> None:
@@ -78,7 +81,7 @@ def run_study(
         store.close()
     names = {f.name for f in frames}
     records = [r for name, r in store.records.items() if name in names]
-    analysis = Analysis(records, options.min_dice)
+    analysis = Analysis(records, options.min_dice, options.thresholds)
     if not analysis.studied.any():
         reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])
         raise DatasetError(
@@ -92,17 +95,17 @@ def run_study(
     report.write_frames_csv(analysis, out / "frames.csv")
     write_roads_csv(analysis.studied_records, out / "roads.csv")
     report.write_summary(data, out / "summary.json")
-    report.write_thresholds(
-        analysis, config.grid, config.occluders, config.roi, inputs["dataset"], out / "thresholds.yaml"
-    )
+    write_thresholds(analysis, data, config.grid, config.occluders, config.roi, out / "thresholds.yaml")
     report.write_report(report.report_markdown(data, shown), out / "report.md")
     b, a = analysis.dice_change()
-    e = data["rates"]["error"]["kept"]
+    e = data["rates"]["error"]["studied"]
+    clean = data["false_alarms"]["ground_truth"][options.thresholds.recipe]
     print(
         f"{out}: {len(records)} frames ({store.resumed} resumed), {data['frames']['studied']} studied, "
         f"{data['frames']['dropped_ground']} dropped (ground), {data['frames']['unusable']} unusable; "
         f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
-        f"error thresholds dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / IoM "
-        f"{analysis.error.iom:.3f} report {e['reported']} of {e['frames']} kept frames"
+        f"error thresholds ({analysis.error.source}) dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / "
+        f"IoM {analysis.error.iom:.3f} report {e['reported']} of {e['frames']} studied frames and alarm on "
+        f"{clean['alarms']} of their ground truths"
     )
     return 0

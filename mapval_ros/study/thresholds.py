@@ -58,13 +58,15 @@ class BoxStats:
 
 @dataclass(frozen=True)
 class ThresholdSet:
-    """One threshold per metric: a frame below one is bad for it. ``name`` is ``error`` or ``warn``."""
+    """One threshold per metric: a frame below one is bad for it. ``name`` is ``error`` or ``warn``; ``recipe``
+    what made it (``paper``, ``false-alarm-rate``, ``file``)."""
 
     name: str
     source: str
     dice: float
     ios: float
     iom: float
+    recipe: str = "paper"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -89,10 +91,10 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
     With few frames the lower whisker can lie above the lower quartile (the points between are outliers); the
     error threshold is then the quartile, as the node requires error <= warn.
     """
-    error = ThresholdSet(
-        "error", "lower whisker", *(_rounded(min(boxes[m].lower_whisker, boxes[m].q1)) for m in METRICS)
-    )
-    warn = ThresholdSet("warn", "lower quartile", *(_rounded(boxes[m].q1) for m in METRICS))
+    lower = {m: _rounded(min(boxes[m].lower_whisker, boxes[m].q1)) for m in METRICS}
+    quartile = {m: _rounded(boxes[m].q1) for m in METRICS}
+    error = ThresholdSet("error", "lower whisker", lower["dice"], lower["ios"], lower["iom"])
+    warn = ThresholdSet("warn", "lower quartile", quartile["dice"], quartile["ios"], quartile["iom"])
     return error, warn
 
 

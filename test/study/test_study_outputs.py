@@ -15,6 +15,7 @@ import yaml
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
 from mapval_ros.map import open_map
+from mapval_ros.study.classify import REPORTED
 from mapval_ros.study.report import CSV_COLUMNS
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.camera import CameraModel
@@ -80,12 +81,7 @@ def test_frames_csv_has_one_row_a_frame_with_the_issue_columns(clean_report: Pat
     assert [r["frame"] for r in table] == sorted(clean.truth)
     for r in table:
         if r["dropped"] == "no":
-            assert r["reported"] in ("none", "fp", "fn", "fp+fn") and r["reported_warn"] in (
-                "none",
-                "fp",
-                "fn",
-                "fp+fn",
-            )
+            assert r["reported"] in REPORTED and r["reported_warn"] in REPORTED
 
 
 def test_frames_with_the_label_ground_are_dropped_counted_and_listed(clean_report: Path, clean: Generated) -> None:
@@ -134,9 +130,14 @@ def test_thresholds_yaml_is_a_params_file_of_the_study_thresholds(clean_report: 
         assert alarms[f"{metric}_warn"] == summary["thresholds"]["warn"][metric]
         assert alarms[f"{metric}_error"] == summary["thresholds"]["error"][metric]
         assert 0.0 <= alarms[f"{metric}_error"] <= alarms[f"{metric}_warn"] <= 1.0
-        box = summary["boxes"]["gt"][metric]
-        assert alarms[f"{metric}_warn"] == round(box["q1"], 3)
-        assert alarms[f"{metric}_error"] == round(min(box["lower_whisker"], box["q1"]), 3)
+        box, paper = summary["boxes"]["gt"][metric], summary["threshold_sets"]["paper"]
+        assert paper["warn"][metric] == round(box["q1"], 3)
+        assert paper["error"][metric] == round(min(box["lower_whisker"], box["q1"]), 3)
+    # The written (false-alarm-rate) error set alarms on at most 5 % of the ground truths, counted from frames.csv.
+    studied = [r for r in rows(clean_report).values() if r["dropped"] == "no"]
+    alarmed = [r for r in studied if any(float(r[f"{m}_gt"]) < alarms[f"{m}_error"] for m in ("ios", "iom", "dice"))]
+    assert len(alarmed) <= 0.05 * len(studied)
+    assert summary["false_alarms"]["ground_truth"]["false-alarm-rate"]["alarms"] == len(alarmed)
     assert params["occluders"] == "ground" and params["bev"] == {
         "x_min": 5.0,
         "x_max": 40.0,

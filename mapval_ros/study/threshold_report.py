@@ -1,0 +1,112 @@
+"""The thresholds the study writes and what they cost: ``thresholds.yaml`` and the report's false-alarm section.
+
+For each threshold set (the one written, and the others for comparison): the
+frames of the clean ground truth its error set alarms on (a perfect segmentation
+at the corrected pose: every alarm there is the map's), and for the derived sets
+the same counted on sequences held out of the fit (:mod:`.calibration`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ..dataset.atomic_output import AtomicOutput
+from ..validation.bev import BevGrid
+from .analysis import Analysis
+from .threshold_sets import FILE, PAPER, RATE
+from .thresholds import thresholds_yaml
+
+
+def pct(x: float) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{100.0 * x:.1f} %"
+
+
+def num(x: float, digits: int = 3) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def false_alarms(analysis: Analysis) -> dict:
+    """Per recipe: the error set's alarms on the clean ground truth of the studied frames (what the node would
+    raise on a perfect segmentation) and, for the derived sets, the cross-validated rate over sequences."""
+    c = analysis.calibration
+    out: dict = {
+        "written": analysis.choice.recipe,
+        "target_rate": c.rate,
+        "per_metric_share": c.per_metric_share,
+        "ground_truth": {},
+        "cross_validation": {r: cv.to_dict() for r, cv in analysis.cross_validation.items()},
+    }
+    for recipe, (alarms, frames) in analysis.clean_alarms.items():
+        out["ground_truth"][recipe] = {"alarms": alarms, "frames": frames, "rate": alarms / frames if frames else None}
+    return out
+
+
+def write_thresholds(
+    analysis: Analysis, data: dict, grid: BevGrid, occluders: str, roi: Path | None, path: Path
+) -> None:
+    """``thresholds.yaml``: the set the study chose (``analysis.error``/``warn``), its header saying where it comes
+    from and the false-alarm rates of the clean ground truth it gives, next to the paper's set."""
+    f = data["false_alarms"]
+    recipe = analysis.choice.recipe
+    if recipe == FILE:
+        made = f"applied from {analysis.choice.applied_from} (not fit on these frames)"
+    elif recipe == RATE:
+        made = (
+            f"error = the clean ground truth's false-alarm rate {f['target_rate']:g} over all "
+            f"{int(analysis.studied.sum())} studied frames (each metric at share {f['per_metric_share']:.4f}), "
+            "warn = twice that rate"
+        )
+    else:
+        made = (
+            f"the paper's recipe on {int(analysis.kept.sum())} kept frames (ground-truth dice > {analysis.cut:.3f}): "
+            "warn = lower quartile, error = lower whisker"
+        )
+    lines = [f"Alarm thresholds of the validator node from `mapval study` on {data['inputs']['dataset']}:", made + "."]
+    lines.append("Frames of a perfect segmentation (the ground truth) the error set alarms on, before debouncing:")
+    for name in (recipe, *(r for r in (RATE, PAPER) if r != recipe)):
+        g = f["ground_truth"][name]
+        cv = f["cross_validation"].get(name)
+        held = "" if cv is None else f"; cross-validated over {cv['folds']} folds of sequences: {pct(cv['rate'])}"
+        mark = " (this file)" if name == recipe else ""
+        lines.append(f"  {name}{mark}: {g['alarms']} of {g['frames']} ({pct(g['rate'])}){held}")
+    lines += [
+        "They hold for the BEV grid, occluder set and ROI below and an accurately localized vehicle.",
+        "Load with: --ros-args --params-file thresholds.yaml",
+    ]
+    with AtomicOutput(path) as out:
+        assert out.file is not None  # open from __enter__ on
+        out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, roi, "\n".join(lines)))
+        out.commit()
+
+
+def false_alarm_markdown(data: dict) -> list[str]:
+    """The report's section on the threshold sets and the false alarms of each on the clean ground truth."""
+    f = data["false_alarms"]
+    lines = [
+        "## Thresholds and false alarms",
+        "",
+        f"`thresholds.yaml` holds the **{f['written']}** set. The false-alarm-rate set puts the error thresholds "
+        f"where at most {pct(f['target_rate'])} of the clean ground truth (all studied frames, at the corrected "
+        "pose) has any metric below its threshold, each metric at the same share "
+        f"({pct(f['per_metric_share'])}); the warn set at twice that rate. The paper's set is the lower whisker "
+        "(error) and quartile (warn) of the kept frames. *Alarms on the ground truth* counts the frames a perfect "
+        "segmentation is alarmed on (the node's rule, before debouncing); *held out* the same on sequences "
+        "left out of the fit, pooled over the folds: what a new drive over these roads can expect.",
+        "",
+        "| set | error thresholds dice / IoS / IoM | warn thresholds dice / IoS / IoM | alarms on the ground truth "
+        "| held out |",
+        "|---|---|---|---|---|",
+    ]
+    for recipe, pair in data["threshold_sets"].items():
+        e, w = pair["error"], pair["warn"]
+        g = f["ground_truth"][recipe]
+        cv = f["cross_validation"].get(recipe)
+        held = "n/a (applied as given)" if cv is None else f"{cv['alarms']} of {cv['frames']} ({pct(cv['rate'])})"
+        mark = " (written)" if recipe == f["written"] else ""
+        lines.append(
+            f"| {recipe}{mark} | {num(e['dice'])} / {num(e['ios'])} / {num(e['iom'])} | "
+            f"{num(w['dice'])} / {num(w['ios'])} / {num(w['iom'])} | {g['alarms']} of {g['frames']} "
+            f"({pct(g['rate'])}) | {held} |"
+        )
+    return lines + [""]
