@@ -33,6 +33,7 @@ from ..map.roads import search_box
 from ..validation.metrics import GROUND_CELL
 from ..validation.roi import Roi
 from .config import StudyConfig
+from .record import FrameRecord
 from .repair_added import find_added
 from .repair_edits import WayChange, build_edits
 from .repair_fit import FrameCells, Ways
@@ -97,20 +98,22 @@ def why_not(config: StudyConfig) -> str | None:
     return None
 
 
-def _cells(config: StudyConfig, frames: Sequence[FrameRef], records: list[dict], frame: LocalFrame) -> list[FrameCells]:
+def _cells(
+    config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], frame: LocalFrame
+) -> list[FrameCells]:
     roi = Roi.from_mask(config.roi) if config.roi is not None else None
     validators = ValidatorCache(config.grid, roi, config.occluders)
     by_name = {f.name: f for f in frames}
     x, y = (np.ascontiguousarray(a) for a in config.grid.centres())
     out = []
     for record in records:
-        ref = by_name[record["frame"]]
+        ref = by_name[record.frame]
         check = check_frame(ref, vehicle=ref.vehicle is not None)
         assert ref.label_ids is not None  # a studied frame has its ground truth
         labels = read_label_png(ref.label_ids, "labelIds")
         bev = validators.get(check.camera, (labels.shape[1], labels.shape[0])).bev_frame(labels)
         ground = bev.classes == GROUND_CELL
-        pose = GeoPose.from_compass(record["lat"], record["lon"], record["heading_deg"])
+        pose = GeoPose.from_compass(record.number("lat"), record.number("lon"), record.number("heading_deg"))
         gps = check.vehicle.pose if check.vehicle is not None else pose
         px, py = frame.to_local(pose.lat, pose.lon)
         gx, gy = frame.to_local(gps.lat, gps.lon)
@@ -126,13 +129,13 @@ def _cells(config: StudyConfig, frames: Sequence[FrameRef], records: list[dict],
     return out
 
 
-def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[dict], out: Path) -> Repair:
+def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], out: Path) -> Repair:
     """Learn the map's errors from the studied ``records``; write the repaired map and its change lists to ``out``."""
-    studied = sorted((r for r in records if r.get("dropped") == "no"), key=lambda r: r["frame"])
+    studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
     source = open_map(config.maps[0], map_format=config.map_format)
     assert isinstance(source, OsmRoadSource)  # why_not() said so
-    lat0 = float(np.mean([r["lat"] for r in studied]))
-    lon0 = float(np.mean([r["lon"] for r in studied]))
+    lat0 = float(np.mean([r.number("lat") for r in studied]))
+    lon0 = float(np.mean([r.number("lon") for r in studied]))
     drive = LocalFrame(lat0, lon0)
     cells = _cells(config, frames, studied, drive)
     reach = max((math.hypot(c.pose[0], c.pose[1]) for c in cells), default=0.0)

@@ -6,21 +6,22 @@ import math
 
 import numpy as np
 
+from .record import FrameRecord
 from .repair import CHANGES_CSV, CHANGES_GEOJSON, FIGURE, REPAIRED_MAP, Repair, change_row
 
 #: The report lists this many changes (all are in ``map_changes.csv``).
 SHOWN = 20
 
 
-def _dice(records: list[dict]) -> dict[str, float]:
-    values = np.array([r["dice_gt"] for r in records if r.get("dropped") == "no"], dtype=np.float64)
+def _dice(records: list[FrameRecord]) -> dict[str, float]:
+    values = np.array([r.number("dice_gt") for r in records if r.studied], dtype=np.float64)
     values = values[np.isfinite(values)]
     if len(values) == 0:
         return {"mean": math.nan, "median": math.nan}
     return {"mean": float(values.mean()), "median": float(np.median(values))}
 
 
-def repair_summary(repair: Repair, given: list[dict], repaired: list[dict]) -> dict[str, object]:
+def repair_summary(repair: Repair, given: list[FrameRecord], repaired: list[FrameRecord]) -> dict[str, object]:
     """``summary.json``'s ``repair``: the counts, the ground truth's dice after correction on each map, the changes."""
     return {
         **repair.summary(),
