@@ -28,6 +28,8 @@ from ..dataset.atomic_output import AtomicOutput
 from ..dataset.caches import ValidatorCache
 from ..geo import GeoPose, LocalFrame
 from ..map import OsmRoadSource, open_map
+from ..map.lanelet_reader import is_lanelet2_map
+from ..map.osm_reader import is_osm_path
 from ..map.osm_writer import write_edited_osm
 from ..map.roads import search_box
 from ..validation.metrics import GROUND_CELL
@@ -54,6 +56,7 @@ CHANGE_FIELDS = (
     "width_before_m",
     "width_after_m",
     "offset_m",
+    "offset_sigma_m",
     "frames",
     "residual_m",
 )
@@ -92,9 +95,10 @@ def why_not(config: StudyConfig) -> str | None:
     """Why the study's map cannot be repaired, or None: the repair rewrites one OpenStreetMap file."""
     if len(config.maps) != 1:
         return "the map repair takes one --map"
-    name = config.maps[0].name.lower()
-    if config.map_format == "lanelet2" or not name.endswith((".osm", ".osm.pbf", ".pbf", ".osm.gz", ".osm.bz2")):
-        return f"{config.maps[0]} is no OpenStreetMap file (the repair writes one)"
+    path = config.maps[0]
+    lanelets = config.map_format == "lanelet2" or (config.map_format == "auto" and is_lanelet2_map(path))
+    if not is_osm_path(path) or lanelets:
+        return f"{path} is no OpenStreetMap file (the repair writes one)"
     return None
 
 
@@ -173,6 +177,7 @@ def change_row(change: WayChange) -> dict[str, object]:
         "width_before_m": number(change.width_before_m, 2),
         "width_after_m": number(change.width_after_m, 2),
         "offset_m": number(change.offset_m, 3),
+        "offset_sigma_m": number(change.offset_sigma_m, 3),
         "frames": change.frames,
         "residual_m": number(change.residual_m, 3),
     }

@@ -58,7 +58,7 @@ def _unexplained(
     v = ways.end - ways.start
     length = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)
     normal = np.column_stack([-v[:, 1], v[:, 0]]) / length[:, None]
-    shift = normal * fit.ways.offset[ways.way][:, None]
+    shift = normal * fit.ways.applied_offset[ways.way][:, None]
     a, b = ways.start + shift, ways.end + shift
     half = 0.5 * fit.ways.width[ways.way]
     out = np.zeros(len(points), dtype=bool)

@@ -42,6 +42,7 @@ class WayChange:
     width_before_m: float
     width_after_m: float
     offset_m: float
+    offset_sigma_m: float
     frames: int
     residual_m: float
     lonlat: NDArray[np.float64]
@@ -49,7 +50,7 @@ class WayChange:
 
 def changed_ways(ways: Ways, fit: WayFit) -> NDArray[np.int64]:
     """Indices of the fitted ways whose offset or width differs enough from the map."""
-    big = (np.abs(fit.offset) >= MIN_OFFSET_M) | (np.abs(fit.width - ways.width) >= MIN_WIDTH_CHANGE_M)
+    big = (np.abs(fit.applied_offset) >= MIN_OFFSET_M) | (np.abs(fit.width - ways.width) >= MIN_WIDTH_CHANGE_M)
     return np.flatnonzero(fit.fitted & big)
 
 
@@ -76,7 +77,8 @@ def build_edits(
 ) -> tuple[MapEdits, list[WayChange]]:
     """The edits of the map file ``path`` and the rows of ``map_changes``."""
     changed = changed_ways(ways, fit)
-    offset_of = {int(ways.ids[w]): float(fit.offset[w]) for w in changed}
+    offset = fit.applied_offset
+    offset_of = {int(ways.ids[w]): float(offset[w]) for w in changed if abs(offset[w]) >= MIN_OFFSET_M}
     refs, where, carriageway = _way_nodes(path, {int(i) for i in ways.ids})
     node_ids = np.array(sorted(where), dtype=np.int64)
     lonlat = np.array([where[i] for i in node_ids], dtype=np.float64).reshape(-1, 2)
@@ -108,6 +110,8 @@ def build_edits(
     if len(moved):
         ridge = 1e-6 * np.eye(2)
         move = np.linalg.solve(normal_eq[moved] + ridge, rhs[moved][:, :, None])[:, :, 0]
+        kept = np.hypot(move[:, 0], move[:, 1]) >= 1e-3  # a node held by its other ways stays as it was
+        moved, move = moved[kept], move[kept]
         lat, lon = frame.to_geodetic(xy[moved, 0] + move[:, 0], xy[moved, 1] + move[:, 1])
         edits.moved_nodes = {int(i): (float(a), float(b)) for i, a, b in zip(node_ids[moved], lon, lat, strict=True)}
     rows = []
@@ -116,7 +120,7 @@ def build_edits(
         kinds = [
             k
             for k, big in (
-                ("offset", abs(fit.offset[w]) >= MIN_OFFSET_M),
+                ("offset", abs(offset[w]) >= MIN_OFFSET_M),
                 ("width", abs(fit.width[w] - ways.width[w]) >= MIN_WIDTH_CHANGE_M),
             )
             if big
@@ -125,7 +129,7 @@ def build_edits(
             "width": f"{width:.1f}",
             f"{TAG_PREFIX}repair": ";".join(kinds),
             f"{TAG_PREFIX}width_before": f"{ways.width[w]:.1f}",
-            f"{TAG_PREFIX}offset": f"{fit.offset[w]:+.2f}",
+            f"{TAG_PREFIX}offset": f"{offset[w]:+.2f}",
             f"{TAG_PREFIX}frames": str(int(fit.frames[w])),
         }
         if way_id in carriageway:
@@ -139,7 +143,8 @@ def build_edits(
                 "+".join(kinds),
                 float(ways.width[w]),
                 width,
-                float(fit.offset[w]),
+                float(offset[w]),
+                float(fit.offset_sigma[w]),
                 int(fit.frames[w]),
                 float(fit.residual[w]),
                 np.array(vertices).reshape(-1, 2),
@@ -163,6 +168,8 @@ def build_edits(
             )
         )
         rows.append(
-            WayChange(new_id, "", "service", "added", float("nan"), width, 0.0, road.frames, float("nan"), line)
+            WayChange(
+                new_id, "", "service", "added", float("nan"), width, 0.0, float("nan"), road.frames, float("nan"), line
+            )
         )
     return edits, rows

@@ -64,7 +64,7 @@ def draw_repair(
     fig = Figure(figsize=(12, 6))
     before, after = fig.subplots(1, 2, sharex=True, sharey=True)
     given = _roads(ways, np.zeros(len(ways.ids)), ways.width)
-    repaired = _roads(ways, fit.ways.offset, fit.ways.width)
+    repaired = _roads(ways, fit.ways.applied_offset, fit.ways.width)
     _fill(before, given, facecolor="0.6", edgecolor="none")
     _fill(after, repaired, facecolor="0.6", edgecolor="none")
     changed = changed_ways(ways, fit.ways)
@@ -81,7 +81,13 @@ def draw_repair(
             ways.highway,
             ways.width,
         )
-        _fill(after, _roads(sub, fit.ways.offset, fit.ways.width), facecolor="tab:orange", edgecolor="none", alpha=0.6)
+        _fill(
+            after,
+            _roads(sub, fit.ways.applied_offset, fit.ways.width),
+            facecolor="tab:orange",
+            edgecolor="none",
+            alpha=0.6,
+        )
     for change in changes:
         if change.change == "added" and len(change.lonlat) >= 2:
             lat, lon = change.lonlat[:, 1], change.lonlat[:, 0]

@@ -27,17 +27,33 @@ from .repair_fit import (
     measure,
 )
 
+#: An offset is written when it is this many of its σ from zero.
+SIGNIFICANT = 2.0
+
 
 @dataclass(frozen=True)
 class WayFit:
-    """Per way (the order of :class:`~.repair_fit.Ways`): fitted or not, offset (m, left +), width (m), frames of
-    evidence, RMS residual of its profiles (m; NaN where not fitted)."""
+    """Per way (the order of :class:`~.repair_fit.Ways`): fitted or not, offset (m, left +) and its σ, width (m),
+    frames of evidence, RMS residual of its profiles (m; NaN where not fitted)."""
 
     fitted: NDArray[np.bool_]
     offset: NDArray[np.float64]
     width: NDArray[np.float64]
     frames: NDArray[np.int64]
     residual: NDArray[np.float64]
+    offset_sigma: NDArray[np.float64]
+
+    @property
+    def applied_offset(self) -> NDArray[np.float64]:
+        """The offsets the map gets: those beyond :data:`SIGNIFICANT` σ of their fit, else 0 (the line as mapped).
+
+        Where the GPS is poor a way's offset is barely known (docs/study.md, *Map repair*); moving the line by a
+        guess would trade the map's error for the fit's.
+        """
+        applied: NDArray[np.float64] = np.where(
+            self.fitted & (np.abs(self.offset) >= SIGNIFICANT * self.offset_sigma), self.offset, 0.0
+        )
+        return applied
 
 
 @dataclass(frozen=True)
@@ -56,8 +72,16 @@ def _solve(
     start: NDArray[np.float64],
     correction: NDArray[np.float64],
     gps_sigma: float,
-) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """One linearised solve: (fitted ways, offsets, pose changes (frames × 2), residual per profile, used profiles)."""
+) -> tuple[
+    NDArray[np.bool_],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+]:
+    """One linearised solve: (fitted ways, offsets, pose changes (frames × 2), residual per profile, used profiles,
+    the offsets' σ)."""
     n_ways = len(ways.ids)
     valid = profiles.intervals.valid
     frames_per_way = np.bincount(profiles.way[valid], minlength=n_ways)
@@ -65,8 +89,9 @@ def _solve(
     used = np.flatnonzero(valid & fitted[profiles.way])
     change = np.zeros((len(poses), 2))
     offset = np.zeros(n_ways)
+    sigma = np.full(n_ways, np.inf)
     if len(used) == 0:
-        return fitted, offset, change, np.zeros(0), used
+        return fitted, offset, change, np.zeros(0), used, sigma
     way_col = np.cumsum(fitted) - 1
     frames_used = np.unique(profiles.frame[used])
     frame_col = np.full(len(poses), -1)
@@ -90,15 +115,19 @@ def _solve(
     b[g] = (correction[frames_used] - moved).ravel() / gps_sigma
     # Well posed: moving every pose and way together and the common error against them changes the profiles and
     # the GPS rows by nothing, but the ways' prior by something.
-    solution = np.linalg.solve(a.T @ a, a.T @ b)
+    normal = a.T @ a
+    solution = np.linalg.solve(normal, a.T @ b)
     offset[fitted] = solution[:n_o]
+    # Each offset's σ given the common GPS error (which the ways' prior holds, for all ways at once): how well the
+    # frames place this way against the others.
+    sigma[fitted] = np.sqrt(np.diag(np.linalg.inv(normal[:-2, :-2]))[:n_o])
     change[frames_used] = solution[n_o : n_o + 2 * n_f].reshape(n_f, 2)
     residual = (
         profiles.intervals.centre[used]
         - offset[profiles.way[used]]
         + np.einsum("ij,ij->i", profiles.normal[used], change[profiles.frame[used]])
     )
-    return fitted, offset, change, residual, used
+    return fitted, offset, change, residual, used, sigma
 
 
 def _robust_sigma(deviation: NDArray[np.float64]) -> float:
@@ -122,10 +151,10 @@ def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
     offset = np.zeros(len(ways.ids))
     profiles = measure(frames, poses, ways, offset)
     for _ in range(ITERATIONS):
-        fitted, offset, change, residual, used = _solve(profiles, ways, poses, start, correction, gps_sigma)
+        fitted, offset, change, residual, used, sigma = _solve(profiles, ways, poses, start, correction, gps_sigma)
         poses[:, :2] += change
         profiles = measure(frames, poses, ways, offset)
-    fitted, offset, change, residual, used = _solve(profiles, ways, poses, start, correction, gps_sigma)
+    fitted, offset, change, residual, used, sigma = _solve(profiles, ways, poses, start, correction, gps_sigma)
     poses[:, :2] += change
     n_ways = len(ways.ids)
     width = ways.width.copy()
@@ -142,4 +171,4 @@ def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
         bounds = np.searchsorted(way_of[order], np.arange(n_ways + 1))
         for w in np.flatnonzero(fitted):  # a median per fitted way (a few dozen): robust to one bad profile
             width[w] = float(np.median(widths[order[bounds[w] : bounds[w + 1]]]))
-    return JointFit(WayFit(fitted, np.where(fitted, offset, 0.0), width, frames_seen, rms), poses, gps_sigma)
+    return JointFit(WayFit(fitted, np.where(fitted, offset, 0.0), width, frames_seen, rms, sigma), poses, gps_sigma)

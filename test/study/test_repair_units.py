@@ -54,7 +54,7 @@ def test_a_road_north_of_a_way_drawn_west_to_east_is_left_of_it_positive(
 
 def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path: Path) -> None:
     path, ways, frame = _way_map(tmp_path, west_to_east=True)
-    fit = WayFit(np.array([True]), np.array([1.0]), np.array([5.2]), np.array([3]), np.array([0.05]))
+    fit = WayFit(np.array([True]), np.array([1.0]), np.array([5.2]), np.array([3]), np.array([0.05]), np.array([0.1]))
     added = []
     edits, changes = build_edits(path, frame, ways, fit, added)
     assert [c.change for c in changes] == ["offset+width"]
