@@ -50,9 +50,7 @@ def test_poses_from_mapval_localize_give_the_corrections_numbers(
             assert 0.0 <= float(row["dice_before"]) < float(row["dice_gt"]) + 1e-9  # at the vehicle JSON's pose
 
 
-def test_each_frame_uses_the_first_map_that_covers_it(
-    clean: Generated, clean_report: Path, osm_dir: Path, tmp_path: Path
-) -> None:
+def test_each_frame_uses_the_first_map_that_covers_it(clean: Generated, osm_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     elsewhere = osm_dir / "hamburg-hafen.osm.pbf"
     assert main(clean.study_args(out, "--map", str(elsewhere), "--examples", "0")) == 0  # after the right one
@@ -64,7 +62,8 @@ def test_each_frame_uses_the_first_map_that_covers_it(
     assert main(args) == 0
     table = _table(out2)
     assert {r["map"] for r in table.values() if r["dropped"] == "no"} == {"1"}
-    assert [r["dice_pred"] for r in table.values()] == [r["dice_pred"] for r in _table(clean_report).values()]
+    # Both studies have two maps, so neither repairs one (that takes one map): the same map gives the same numbers.
+    assert [r["dice_pred"] for r in table.values()] == [r["dice_pred"] for r in _table(out).values()]
 
 
 @pytest.mark.parametrize(
