@@ -17,6 +17,7 @@ from rclpy.utilities import remove_ros_args
 
 from ..errors import ConfigError, MapvalError
 from ..runtime.settings import NODE_NAME
+from .param_files import resolve_param_files
 from .teardown import shut_down, spin
 from .transport import use_shipped_profile
 from .usage import DESCRIPTION, usage_epilog
@@ -36,7 +37,7 @@ def _argument_parser() -> argparse.ArgumentParser:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run mapval_ros mapval_validator [--ros-args ...]`` (also ``validator``) / ``mapval node``."""
-    argv = list(args) if args is not None else sys.argv
+    argv = resolve_param_files(list(args) if args is not None else sys.argv)
     use_shipped_profile()  # the overlays are 6 MiB: node/transport.py
     try:
         own = remove_ros_args(argv)[1:]

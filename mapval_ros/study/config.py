@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,7 +43,16 @@ class StudyConfig:
             "poses": str(self.poses.resolve()) if self.poses is not None else None,
             "method": self.method if self.poses is None else None,
             "search_radius": self.search_radius if self.poses is None else None,
-            "roi": str(self.roi.resolve()) if self.roi is not None else None,
+            "roi": _content(self.roi) if self.roi is not None else None,
             "bev": [g.x_min, g.x_max, g.half_width, g.cell],
             "occluders": self.occluders,
         }
+
+
+def _content(path: Path) -> str:
+    """What a frame's result depends on of a file: its bytes (a study's learned roi.png is in its own folder,
+    which a copied study is not), or its path when it cannot be read (the study will say why)."""
+    try:
+        return "sha1:" + hashlib.sha1(path.read_bytes()).hexdigest()
+    except OSError:
+        return str(path.resolve())

@@ -177,6 +177,16 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     if data["unusable"]:
         lines += ["Frames that could not be studied:", ""]
         lines += [f"- {u['frame']}: {u['reason']}" for u in data["unusable"]] + [""]
+    if data["inputs"].get("roi_learned"):
+        lines += [
+            "## Region of interest",
+            "",
+            "Learnt from the ground truth: pixels that never show ground (ego vehicle, borders) in most frames "
+            "are outside (black); every frame was measured with it, and `thresholds.yaml` names it.",
+            "",
+            f"![region of interest]({data['inputs']['roi_learned']})",
+            "",
+        ]
     lines += [
         "## Localization correction",
         "",

@@ -4,20 +4,20 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..dataset import FrameRef
 from ..dataset.atomic_output import StopSignals
 from ..errors import DatasetError
 from ..progress import Progress
-from . import examples, executors, plots, report
+from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
 from .roads import write_roads_csv
 from .store import ResultStore
 from .threshold_report import write_thresholds
-from .threshold_sets import ThresholdChoice
+from .threshold_sets import FILE, ThresholdChoice
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,13 @@ def run_study(
     """Compute, store and report; returns the exit code (128 + signal when stopped, with the records kept)."""
     executors.check(options.executor, options.workers, options.scheduler)
     out.mkdir(parents=True, exist_ok=True)
+    if config.roi is None and options.thresholds.recipe != FILE:  # an applied set holds for its own ROI
+        ResultStore.refuse_taken(out, options.resume)  # before roi.png replaces another study's
+        roi = learned_roi.learn_from_frames(frames, predictions, config.label_encoding)
+        if roi is not None:
+            learned_roi.write_roi(roi, out / learned_roi.FILE)
+            config = replace(config, roi=out / learned_roi.FILE)
+            inputs = {**inputs, "roi_learned": learned_roi.FILE}
     store = ResultStore(out, config.key(), options.resume)
     try:
         todo = [

@@ -32,17 +32,22 @@ class ResultStore:
         self.records: dict[str, FrameRecord] = {}
         self.resumed = 0
         self._file: IO[str] | None = None
-        if self.path.exists() and not resume:
-            raise ConfigError(
-                f"{folder} already holds the frames of a study ({self.path.name}): pass --resume to "
-                "continue it, or give another --out"
-            )
+        self.refuse_taken(folder, resume)
         if resume and self.path.exists():
             self._load()
         else:
             self._file = self.path.open("w", encoding="utf-8")
             self._write({"format": _FORMAT, "options": key})
         self.resumed = len(self.records)
+
+    @staticmethod
+    def refuse_taken(folder: Path, resume: bool) -> None:
+        """ConfigError when ``folder`` already holds a study and this is no resume (before anything is written)."""
+        if (folder / FILE).exists() and not resume:
+            raise ConfigError(
+                f"{folder} already holds the frames of a study ({FILE}): pass --resume to "
+                "continue it, or give another --out"
+            )
 
     def _load(self) -> None:
         lines = self.path.read_text(encoding="utf-8").split("\n")

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 import yaml
@@ -98,8 +97,9 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
     return error, warn
 
 
-def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None) -> dict:
-    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they come from."""
+def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: str | None) -> dict:
+    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they come from
+    (``roi_mask`` as the file should name it: the node reads a relative one from the file's folder)."""
     alarms = {f"{m}_{level.name}": float(getattr(level, m)) for m in ("ios", "iom", "dice") for level in (warn, error)}
     params: dict = {
         "occluders": occluders,
@@ -107,12 +107,12 @@ def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders
         "alarms": alarms,
     }
     if roi_mask is not None:
-        params["roi"] = {"mask_file": str(roi_mask.resolve())}
+        params["roi"] = {"mask_file": roi_mask}
     return {NODE: {"ros__parameters": params}}
 
 
 def thresholds_yaml(
-    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None, header: str
+    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: str | None, header: str
 ) -> str:
     """``thresholds.yaml``: a ROS parameters file (``--ros-args --params-file``), ``header`` as its comment."""
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())

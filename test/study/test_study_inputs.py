@@ -75,6 +75,8 @@ def test_each_frame_uses_the_first_map_that_covers_it(
         (["--min-dice", "1.5"], "--min-dice must be in [0, 1)"),
         (["--city", "atlantis"], "city atlantis in none of the splits"),
         (["--search-radius", "80"], "--search-radius must be in (0, 50] m"),
+        (["--false-alarm-rate", "1.5"], "--false-alarm-rate must be in (0, 1)"),
+        (["--thresholds", "/nonexistent/thresholds.yaml"], "cannot read thresholds /nonexistent/thresholds.yaml"),
     ],
 )
 def test_a_users_mistake_is_one_line_and_exit_2(

@@ -1,0 +1,86 @@
+"""Apply mode: the thresholds one drive's study learnt, judging a second drive over the same erroneous world."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mapval_ros.cli import main
+from mapval_ros.synth.generate import synthesize
+from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.truth import read_truth
+
+from .conftest import EXTRACT, SCHEDULE, SIZE, Generated
+
+METRICS = ("ios", "iom", "dice")
+
+
+@pytest.fixture(scope="module")
+def second_drive(tmp_path_factory, osm_dir: Path) -> Generated:
+    """Another drive (seed 15) over the world of the ``erroneous`` dataset (its seed 5 as the world seed)."""
+    root = tmp_path_factory.mktemp("second_drive")
+    synthesize(
+        root,
+        osm_dir / EXTRACT,
+        frames=12,
+        seed=15,
+        world_seed=5,
+        gps_noise_m=5.0,
+        heading_noise_deg=4.0,
+        size=SIZE,
+        errors=SCHEDULE,
+        map_error=MapError(0.8, (0.75, 1.3), 1 / 3),
+    )
+    truth = read_truth(root)
+    return Generated(root, Path(next(iter(truth.values()))["map"]), truth)
+
+
+def _params(report: Path) -> dict:
+    return yaml.safe_load((report / "thresholds.yaml").read_text())["mapval_validator"]["ros__parameters"]
+
+
+def _rows(report: Path) -> list[dict[str, str]]:
+    with (report / "frames.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _node_rule(row: dict[str, str], alarms: dict[str, float]) -> str:
+    below = {m: float(row[f"{m}_pred"]) < alarms[f"{m}_error"] for m in METRICS}  # nan is never below
+    if below["ios"] and below["iom"]:
+        return "fp+fn"
+    return "fp" if below["ios"] else "fn" if below["iom"] else "dice" if below["dice"] else "none"
+
+
+def test_a_second_drive_is_judged_by_the_first_drives_thresholds_not_its_own(
+    erroneous_report: Path, second_drive: Generated, tmp_path: Path
+) -> None:
+    learnt = erroneous_report / "thresholds.yaml"
+    applied, derived = tmp_path / "applied", tmp_path / "derived"
+    assert main(second_drive.study_args(applied, "--examples", "0", "--thresholds", str(learnt))) == 0
+    assert main(second_drive.study_args(derived, "--examples", "0")) == 0
+    first, used, own = _params(erroneous_report), _params(applied), _params(derived)
+    assert used["alarms"] == first["alarms"] and own["alarms"] != first["alarms"]  # nothing fit on these frames
+    # The ROI the thresholds hold for, the first study's: named from the second's folder by its absolute path.
+    assert first["roi"] == {"mask_file": "roi.png"} and not (applied / "roi.png").exists()
+    assert Path(used["roi"]["mask_file"]) == (erroneous_report / "roi.png").resolve()
+    rows = [r for r in _rows(applied) if r["dropped"] == "no"]
+    assert rows and all(r["reported"] == _node_rule(r, first["alarms"]) for r in rows)
+    # The same frames, measured alike: only the thresholds differ between the two studies.
+    assert [r["dice_pred"] for r in rows] == [r["dice_pred"] for r in _rows(derived) if r["dropped"] == "no"]
+    summary = json.loads((applied / "summary.json").read_text())
+    assert summary["false_alarms"]["written"] == "file" and "file" not in summary["false_alarms"]["cross_validation"]
+    header = (applied / "thresholds.yaml").read_text().split("mapval_validator:")[0]
+    assert f"applied from {learnt}" in header and "file (this file)" in header
+
+
+def test_an_applied_set_refuses_a_grid_it_was_not_measured_on(
+    erroneous_report: Path, second_drive: Generated, tmp_path: Path, capsys
+) -> None:
+    args = second_drive.study_args(tmp_path / "r", "--thresholds", str(erroneous_report / "thresholds.yaml"))
+    assert main([*args, "--bev", "5,30,12,0.25"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "differs from the grid of --thresholds" in err[0]
