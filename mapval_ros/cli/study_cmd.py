@@ -26,11 +26,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "study",
         run,
         help="the paper's dataset study: correction, metrics, thresholds for the node, precision/recall",
-        description="Clean the frames (ground truth with the label ground), correct every pose on its ground truth, "
-        "validate ground truth and prediction there, derive the node's alarm thresholds from the ground "
-        "truth's boxes, report the frames whose prediction falls below them (fp/fn), and score the "
+        description="Clean the frames (ground truth with the label ground), learn the camera's region of interest, "
+        "correct every pose on its ground truth, validate ground truth and prediction there, set the node's "
+        "alarm thresholds at a false-alarm rate of the ground truth (or by the paper's recipe, or apply "
+        "another study's), report the frames the node would alarm on (fp/fn/fp+fn/dice), and score the "
         "identified error cells against the true ones. Writes report.md, frames.csv, summary.json, "
-        "thresholds.yaml and the figures to --out.",
+        "thresholds.yaml, roi.png and the figures to --out.",
     )
     add_dataset_options(parser, several_maps=True)
     parser.add_argument(

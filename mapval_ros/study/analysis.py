@@ -2,10 +2,11 @@
 
 Populations: *studied* frames (not dropped by cleaning, not unusable) and among
 them the *kept* ones (ground-truth dice after correction above the cut,
-:func:`~.thresholds.kept_frames`). The boxes and thresholds come from the kept
-frames' ground truth; the paper's reporting, curves and precision/recall are over
-the kept frames, and the rates are also given over every studied frame (what a
-node would meet on the whole drive).
+:func:`~.thresholds.kept_frames`). The boxes and the paper's thresholds come from
+the kept frames' ground truth, the false-alarm-rate thresholds from every studied
+frame's (:mod:`.calibration`); the curves and precision/recall are over the kept
+frames, and the rates also over every studied frame (what a node would meet on
+the whole drive). Frames are reported by the node's rule (:func:`~.classify.node_types`).
 
 A prediction *has a true error* when it differs from its ground truth on at
 least :data:`TRUE_ERROR_M2` of BEV ground; the others *agree with the ground

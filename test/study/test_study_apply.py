@@ -84,3 +84,14 @@ def test_an_applied_set_refuses_a_grid_it_was_not_measured_on(
     assert main([*args, "--bev", "5,30,12,0.25"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "differs from the grid of --thresholds" in err[0]
+
+
+def test_the_papers_recipe_is_written_when_asked_for(second_drive: Generated, tmp_path: Path) -> None:
+    out = tmp_path / "paper"
+    assert main(second_drive.study_args(out, "--examples", "0", "--thresholds-from", "paper")) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    paper = summary["threshold_sets"]["paper"]
+    assert _params(out)["alarms"] == {f"{m}_{level}": paper[level][m] for m in METRICS for level in ("warn", "error")}
+    assert summary["false_alarms"]["written"] == "paper" and paper["error"]["source"] == "lower whisker"
+    header = (out / "thresholds.yaml").read_text().split("mapval_validator:")[0]
+    assert "the paper's recipe" in header and "paper (this file)" in header and "false-alarm-rate:" in header
