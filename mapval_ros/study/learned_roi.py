@@ -84,21 +84,24 @@ def sample(frames: Sequence[FrameRef], count: int = SAMPLE_FRAMES) -> list[Frame
 def learn_from_frames(frames: Sequence[FrameRef], predictions: dict[str, Path], encoding: str) -> Roi | None:
     """The ROI learned from a sample of the frames (None when no ROI is needed). Frames whose files cannot be
     read, or whose size differs from the first, are left out (the study reports them when it reaches them)."""
-    truths: list[np.ndarray] = []
-    preds: list[np.ndarray] = []
-    reference: tuple[int, ...] | None = None
-    for frame in sample(frames):
+    chosen = sample(frames)
+    truths = _stack([f.label_ids for f in chosen if f.label_ids is not None], "labelIds")
+    if truths:  # the ground truth decides; the predictions are decoded only without it
+        return learn_roi(truths, [])
+    return learn_roi([], _stack([predictions[f.name] for f in chosen if f.name in predictions], encoding))
+
+
+def _stack(paths: Sequence[Path], encoding: str) -> list[np.ndarray]:
+    """The label images that decode, of the first one's size."""
+    stack: list[np.ndarray] = []
+    for path in paths:
         try:
-            gt = read_label_png(frame.label_ids, "labelIds") if frame.label_ids is not None else None
-            pred = read_label_png(predictions[frame.name], encoding) if frame.name in predictions else None
+            labels = read_label_png(path, encoding)
         except MapvalError:
             continue
-        for image, stack in ((gt, truths), (pred, preds)):
-            if image is not None:
-                reference = image.shape if reference is None else reference
-                if image.shape == reference:
-                    stack.append(image)
-    return learn_roi(truths, preds)
+        if not stack or labels.shape == stack[0].shape:
+            stack.append(labels)
+    return stack
 
 
 def write_roi(roi: Roi, out: Path) -> None:
