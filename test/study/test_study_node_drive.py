@@ -4,8 +4,8 @@ The second drive crosses the world of the ``erroneous`` dataset (its seed as the
 poses (no GPS noise), in stretches: clean frames, then false-positive road, clean, false-negative road. It is
 converted to a bag as a user would (``mapval convert``) and played by ``mapval replay`` into ``mapval node``
 started with the bag's parameters and the study's ``thresholds.yaml``: separate processes, as on a vehicle.
-The node is given the map as mapped (map repair is not on main yet: with it, the learn drive's
-``repaired.osm``).
+The node is given the learn study's ``repaired.osm`` when the study repairs the map (the default once map
+repair is in), else the map as mapped.
 """
 
 from __future__ import annotations
@@ -84,7 +84,9 @@ def drive_bag(tmp_path_factory, osm_dir: Path) -> tuple[Path, Path, list[str]]:
 def test_the_node_alarms_with_the_type_on_errors_and_not_on_clean_stretches(
     drive_bag: tuple[Path, Path, list[str]], erroneous_report: Path, tmp_path: Path
 ) -> None:
-    bag, map_file, names = drive_bag
+    bag, given_map, names = drive_bag
+    repaired = erroneous_report / "repaired.osm"
+    map_file = repaired if repaired.is_file() else given_map
     log = tmp_path / "node.log"
     remaps = [arg for key, topic in BAG_TOPICS.items() for arg in ("-r", f"{key}:={topic}")]
     remaps += ["--params-file", str(erroneous_report / "thresholds.yaml")]  # after the bag's: its alarms win
