@@ -48,6 +48,11 @@ def _rows(report: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def _same(cell: str, value: float | None) -> bool:
+    """A frames.csv cell and a frames.jsonl value (None: NaN) are the same number."""
+    return cell == "nan" if value is None else abs(float(cell) - value) < 1e-6
+
+
 def _node_rule(row: dict[str, str], alarms: dict[str, float]) -> str:
     below = {m: float(row[f"{m}_pred"]) < alarms[f"{m}_error"] for m in METRICS}  # nan is never below
     if below["ios"] and below["iom"]:
@@ -69,8 +74,11 @@ def test_a_second_drive_is_judged_by_the_first_drives_thresholds_not_its_own(
     assert Path(used["roi"]["mask_file"]) == (erroneous_report / "roi.png").resolve()
     rows = [r for r in _rows(applied) if r["dropped"] == "no"]
     assert rows and all(r["reported"] == _node_rule(r, first["alarms"]) for r in rows)
-    # The same frames, measured alike: only the thresholds differ between the two studies.
-    assert [r["dice_pred"] for r in rows] == [r["dice_pred"] for r in _rows(derived) if r["dropped"] == "no"]
+    # Judged on the map as given: the frames' metrics are the derived study's on the given map (its frames.jsonl;
+    # a study that repairs the map reports the repaired one's), only the thresholds differ.
+    lines = (derived / "frames.jsonl").read_text().splitlines()[1:]
+    given = {r["frame"]: r.get("dice_pred") for r in map(json.loads, lines)}
+    assert all(_same(r["dice_pred"], given[r["frame"]]) for r in rows)
     summary = json.loads((applied / "summary.json").read_text())
     assert summary["false_alarms"]["written"] == "file" and "file" not in summary["false_alarms"]["cross_validation"]
     header = (applied / "thresholds.yaml").read_text().split("mapval_validator:")[0]
