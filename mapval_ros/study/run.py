@@ -11,7 +11,7 @@ from ..dataset import FrameRef
 from ..dataset.atomic_output import StopSignals
 from ..errors import DatasetError
 from ..progress import Progress
-from . import examples, executors, plots, report
+from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
 from .record import FrameRecord
@@ -20,7 +20,7 @@ from .repair_report import repair_markdown, repair_summary
 from .roads import write_roads_csv
 from .store import ResultStore
 from .threshold_report import write_thresholds
-from .threshold_sets import ThresholdChoice
+from .threshold_sets import FILE, ThresholdChoice
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,13 @@ def run_study(
     """
     executors.check(options.executor, options.workers, options.scheduler)
     out.mkdir(parents=True, exist_ok=True)
+    if config.roi is None and options.thresholds.recipe != FILE:  # an applied set holds for its own ROI
+        ResultStore.refuse_taken(out, options.resume)  # before roi.png replaces another study's
+        roi = learned_roi.learn_from_frames(frames, predictions, config.label_encoding)
+        if roi is not None:
+            learned_roi.write_roi(roi, out / learned_roi.FILE)
+            config = replace(config, roi=out / learned_roi.FILE)
+            inputs = {**inputs, "roi_learned": learned_roi.FILE}
     computed = _compute(config, frames, predictions, out, options)
     if isinstance(computed, int):
         return computed
