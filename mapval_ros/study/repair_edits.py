@@ -129,9 +129,10 @@ def build_edits(
             "width": f"{width:.1f}",
             f"{TAG_PREFIX}repair": ";".join(kinds),
             f"{TAG_PREFIX}width_before": f"{ways.width[w]:.1f}",
-            f"{TAG_PREFIX}offset": f"{offset[w]:+.2f}",
             f"{TAG_PREFIX}frames": str(int(fit.frames[w])),
         }
+        if "offset" in kinds:
+            edits.way_tags[way_id][f"{TAG_PREFIX}offset"] = f"{offset[w]:+.2f}"
         if way_id in carriageway:
             edits.way_tags[way_id]["width:carriageway"] = f"{width:.1f}"
         vertices = [edits.moved_nodes.get(n, where[n]) for n in refs.get(way_id, []) if n in where]

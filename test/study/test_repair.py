@@ -169,7 +169,8 @@ def test_ways_no_frame_saw_stay_as_mapped_and_changed_ways_say_so(report: Path, 
     for way_id, (refs, tags) in given_ways.items():
         if way_id in changed:
             new_tags = ways[way_id][1]
-            assert new_tags["width"] == f"{float(new_tags['width']):.1f}" and "mapval:offset" in new_tags
+            assert new_tags["width"] == f"{float(new_tags['width']):.1f}" and new_tags["mapval:repair"]
+            assert ("mapval:offset" in new_tags) == ("offset" in new_tags["mapval:repair"])
             assert {k: v for k, v in new_tags.items() if not k.startswith("mapval:") and k != "width"} == {
                 k: v for k, v in tags.items() if k != "width"
             }
