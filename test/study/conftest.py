@@ -105,6 +105,7 @@ def clean_report(clean: Generated, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def erroneous_report(erroneous: Generated, tmp_path_factory) -> Path:
+    """The study of the map as given (``--no-repair``): what map error does to it; the repair is test_repair.py's."""
     out = tmp_path_factory.mktemp("error_report") / "report"
-    assert main(erroneous.study_args(out)) == 0
+    assert main(erroneous.study_args(out, "--no-repair")) == 0
     return out
