@@ -1,6 +1,7 @@
 """Per-frame ``FrameValidator.validate`` speed and memory on one core.
 
     python bench/validate_bench.py [--frames 400] [--map OSM] [--labels PNG] [--bev XMIN,XMAX,HALFWIDTH,CELL]
+    python bench/validate_bench.py --profile plain|attribution|bev   # cProfile of that call only, top 20
 
 Labels: a real 2048×1024 PIDNet prediction (colour, decoded once to labelIds) from
 ``../shared/data`` when present, else a ray-cast road scene. Map: a real OSM extract
@@ -19,8 +20,11 @@ measures the neighbours as much as this code.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import math
+import io
 import os
+import pstats
 import resource
 import sys
 import time
@@ -107,6 +111,21 @@ def report(title: str, steps: dict[str, np.ndarray]) -> None:
     print(f"{title:<28} p50/p99 ms  {cells}")
 
 
+PROFILED = {"plain": {}, "attribution": {"attribution": True}, "bev": {"overlay": True}}
+
+
+def profile(validator: FrameValidator, labels: np.ndarray, tile, poses, name: str) -> None:
+    """The top of a cProfile of ``validate`` in one configuration, by own time (where the time goes)."""
+    profiler = cProfile.Profile()
+    profiler.enable()
+    run(validator, labels, tile, poses, **PROFILED[name])
+    profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).strip_dirs().sort_stats("tottime").print_stats(20)
+    print(f"cProfile of validate ({name}), {len(poses)} calls:")
+    print("\n".join(line for line in out.getvalue().splitlines() if line.strip())[:6000])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=400)
@@ -117,6 +136,7 @@ def main() -> int:
         default=SHARED / "cityscapes" / "pidnet_predictions" / "frankfurt_000000_002196_leftImg8bit.png",
     )
     parser.add_argument("--bev", type=BevGrid.parse, default=BevGrid())
+    parser.add_argument("--profile", choices=sorted(PROFILED), help="profile this call instead of timing them all")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -156,6 +176,9 @@ def main() -> int:
     validator = FrameValidator(cam, (labels.shape[1], labels.shape[0]), args.bev)
     print(f"set-up (warp tables): {1e3 * (time.perf_counter() - start):.1f} ms")
     run(validator, labels, tile, poses[:20], overlay=True, camera_overlay=True)  # warm-up, lazy tables
+    if args.profile:
+        profile(validator, labels, tile, poses, args.profile)
+        return 0
     plain, attributed = run_alternating(validator, labels, tile, poses, [{}, {"attribution": True}])
     bev = run(validator, labels, tile, poses, overlay=True)
     # Memory in separate passes: tracemalloc slows every allocation and would distort the times.

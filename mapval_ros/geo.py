@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pyproj import Transformer
 
 ArrayLike = float | np.ndarray
 
@@ -29,6 +28,8 @@ class LocalFrame:
             raise ValueError(f"frame centre out of range: lat {lat0}, lon {lon0}")
         self.lat0 = float(lat0)
         self.lon0 = float(lon0)
+        from pyproj import Transformer  # here, not at the top: the command line's parser imports this module
+
         # An explicit PROJ pipeline (degrees -> tmerc metres): the same numbers as
         # from_crs("EPSG:4326", tmerc) but built without a search of the CRS database,
         # which matters because every map tile makes a new frame.

@@ -29,6 +29,13 @@ from rosbags.typesys.stores import ros2_jazzy
 
 from ..runtime.compressed_image import PNG_RGB8_FORMAT
 from ..runtime.rosimage import ENCODINGS
+from .type_names import CAMERA_INFO as CAMERA_INFO  # the bag modules read the names from here
+from .type_names import COMPRESSED_IMAGE as COMPRESSED_IMAGE
+from .type_names import IMAGE as IMAGE
+from .type_names import IMU as IMU
+from .type_names import NAV_SAT_FIX as NAV_SAT_FIX
+from .type_names import TF_MESSAGE as TF_MESSAGE
+from .type_names import TWIST_STAMPED as TWIST_STAMPED
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # The typestore's message classes are these static definitions (``TYPESTORE.types[name]`` is the same class),
@@ -50,13 +57,6 @@ RegionOfInterest = ros2_jazzy.sensor_msgs__msg__RegionOfInterest
 Header = ros2_jazzy.std_msgs__msg__Header
 TFMessage = ros2_jazzy.tf2_msgs__msg__TFMessage
 
-IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
-CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
-NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
-IMU = "sensor_msgs/msg/Imu"
-TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
-TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 FRAME_BASE = "base_link"
 FRAME_CAMERA = "camera"

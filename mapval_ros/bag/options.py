@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import MapvalError
 from ..validation.labels import LABEL_ENCODINGS
-from . import messages as msgs
+from . import type_names as msgs
 
 COMPRESSIONS = ("none", "zstd")
 #: How camera images go into a bag: decoded ``sensor_msgs/Image`` rgb8, the dataset's own PNG bytes as

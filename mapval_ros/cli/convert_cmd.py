@@ -5,12 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..bag.convert import BagSummary, convert
 from ..bag.options import COMPRESSIONS, IMAGE_MODES, BagError, ConvertOptions, TopicNames
 from ..dataset import ALL, FINE_SPLITS
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
+
+if TYPE_CHECKING:
+    from ..bag.convert import BagSummary
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -97,6 +100,8 @@ def format_summary(summary: BagSummary) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..bag.convert import convert
+
     options = ConvertOptions(
         out=args.out,
         split=args.split,

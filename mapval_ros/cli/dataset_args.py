@@ -8,15 +8,17 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from ..dataset import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
 from ..localize import DEFAULT_RADIUS_M, METHODS
-from ..validation.bev import BevGrid
+from ..validation.grid import BevGrid
 from ..validation.labels import OCCLUDER_SETS
-from ..validation.roi import Roi
 from .map_format import add_map_format_option
+
+if TYPE_CHECKING:
+    from ..validation.roi import Roi
 
 
 def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False) -> None:
@@ -83,6 +85,8 @@ class DatasetRun(NamedTuple):
 
 def open_dataset_run(args: argparse.Namespace) -> DatasetRun:
     """Check ``--out`` and the dataset options; raises a MapvalError (one line, exit 2) for a user's mistake."""
+    from ..validation.roi import Roi
+
     if not args.out.parent.is_dir():
         raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
     frames = CityscapesDataset(args.dataset).frames(args.split, args.city)

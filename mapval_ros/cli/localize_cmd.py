@@ -14,19 +14,20 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..dataset.atomic_output import AtomicOutput, StopSignals
-from ..dataset.caches import ValidatorCache
 from ..errors import DatasetError, MapvalError
-from ..localize import LocalizationResult
-from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PosesWriter
 from ..map import open_map
 from ..progress import Progress
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
+
+if TYPE_CHECKING:
+    from ..localize import LocalizationResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..dataset.caches import ValidatorCache
+    from ..localize.corrected import CorrectedPoses
+
     frames, roi, grid = open_dataset_run(args)
     source = open_map(args.map, map_format=args.map_format)
     poses = CorrectedPoses(source, ValidatorCache(grid, roi, args.occluders), grid, args.method, args.search_radius)

@@ -6,14 +6,15 @@ import argparse
 import json
 import math
 from pathlib import Path
-
-import cv2
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError, MapError
-from ..map import FileRoadSource, IndexRoadSource, RoadConfig, RoadSource, open_map, write_index
-from ..map.render import render_tile
+from ..map import open_map
 from .command import add_command
 from .map_format import add_map_format_option
+
+if TYPE_CHECKING:
+    from ..map import RoadSource
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -63,6 +64,8 @@ def _config_arg(parser: argparse.ArgumentParser) -> None:
 
 
 def _open(args: argparse.Namespace) -> RoadSource:
+    from ..map import RoadConfig
+
     config = RoadConfig.load(args.config) if args.config is not None else None
     return open_map(args.file, config, args.map_format)
 
@@ -78,6 +81,8 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_index(args: argparse.Namespace) -> int:
+    from ..map import FileRoadSource, IndexRoadSource, write_index
+
     if args.output.resolve() == args.file.resolve():
         raise MapError(f"{args.output}: the index would overwrite its source")
     if not args.output.parent.is_dir():
@@ -100,6 +105,10 @@ def run_index(args: argparse.Namespace) -> int:
 
 
 def run_render(args: argparse.Namespace) -> int:
+    import cv2
+
+    from ..map.render import render_tile
+
     if not 0 < args.radius <= 5000 or not math.isfinite(args.radius):
         raise ConfigError(f"--radius must be in (0, 5000] m, got {args.radius}")
     if not 64 <= args.size <= 8192:

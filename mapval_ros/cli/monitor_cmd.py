@@ -6,7 +6,6 @@ import argparse
 import math
 
 from ..errors import ConfigError
-from ..tools.monitor import monitor
 from .command import add_command
 
 
@@ -28,6 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..tools.monitor import monitor
+
     if not args.duration > 0:
         raise ConfigError(f"--duration must be positive, got {args.duration}")
     view = monitor(args.topic, args.prefix, args.duration, args.once)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..tools.replay import QOS_CHOICES, ReplayOptions, parse_remaps, replay
+from ..runtime.settings import RELIABILITIES
 from .command import add_command
 
 
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds of the bag"
     )
-    parser.add_argument("--qos", choices=QOS_CHOICES, help="override the recorded reliability of every topic")
+    parser.add_argument("--qos", choices=RELIABILITIES, help="override the recorded reliability of every topic")
     parser.add_argument(
         "--wait-for-subscribers",
         type=int,
@@ -47,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..tools.replay import ReplayOptions, parse_remaps, replay
+
     options = ReplayOptions(
         bag=args.bag,
         rate=args.rate,

@@ -9,8 +9,7 @@ from pathlib import Path
 
 from ..dataset import CityscapesDataset, FrameRef, find_predictions
 from ..errors import ConfigError, DatasetError
-from ..localize.corrected import MAX_RADIUS_M
-from ..validation.bev import BevGrid
+from ..validation.grid import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options
@@ -106,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         from ..study.run import StudyOptions, run_study
     except ImportError as exc:  # matplotlib, from the study extra
         raise ConfigError(f"mapval study needs the study extra (pip install 'mapval_ros[study]'): {exc}") from None
+    from ..localize.corrected import MAX_RADIUS_M
     from ..study.config import StudyConfig
 
     if args.out.exists() and not args.out.is_dir():

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError
 from ..progress import Progress
-from ..synth.generate import ERROR_MAP_FILE, PREDICTIONS_DIR, synthesize
-from ..synth.map_error import MapError
 from ..synth.options import DEFAULT_ERRORS, parse_errors, parse_size
-from ..synth.truth import TRUTH_FILE
+from ..synth.truth import ERROR_MAP_FILE, PREDICTIONS_DIR, TRUTH_FILE
 from ..validation.camera import CameraModel
 from .command import add_command
 from .map_format import add_map_format_option
+
+if TYPE_CHECKING:
+    from ..synth.map_error import MapError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -100,10 +102,14 @@ def _map_error(args: argparse.Namespace) -> MapError:
         low, high = (float(v) for v in args.map_width.split(","))
     except ValueError:
         raise ConfigError(f"--map-width must be LOW,HIGH, e.g. 0.75,1.3, not {args.map_width!r}") from None
+    from ..synth.map_error import MapError
+
     return MapError(args.map_shift, (low, high), args.unmapped_service)
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..synth.generate import synthesize
+
     size = parse_size(args.size)
     schedule = parse_errors(args.errors)
     map_error = _map_error(args)

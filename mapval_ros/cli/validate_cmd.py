@@ -24,25 +24,28 @@ import sys
 from collections import Counter
 from contextlib import ExitStack
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 
-from ..dataset import FrameRef, PoseSource, VehiclePoses, check_frame, find_predictions, read_image, read_label_png
+from ..dataset import find_predictions
 from ..dataset.atomic_output import AtomicOutput, StopSignals
-from ..dataset.caches import MapExtent, TileCache, ValidatorCache
 from ..errors import ConfigError, DatasetError, MapvalError
-from ..localize.corrected import CorrectedPoses
 from ..localize.poses import COLUMNS as POSES_COLUMNS
 from ..localize.poses import REQUIRED, PoseFile, format_number, result_row
 from ..map import open_map
-from ..map.source import RoadSource
 from ..progress import Progress
-from ..validation.attribution import Attribution
-from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
+
+if TYPE_CHECKING:  # the rest is imported where it is used: ``--help`` needs none of it (OpenCV, shapely, ...)
+    from ..dataset import FrameRef, PoseSource
+    from ..dataset.caches import MapExtent, TileCache, ValidatorCache
+    from ..localize.corrected import CorrectedPoses
+    from ..map.source import RoadSource
+    from ..validation.attribution import Attribution
+    from ..validation.grid import BevGrid
 
 COLUMNS = (
     "frame",
@@ -129,6 +132,8 @@ def _warn(message: str) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.predictions is None and args.label_encoding != "labelIds":
         raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
+    from ..dataset.caches import MapExtent, TileCache, ValidatorCache
+
     frames, roi, grid = open_dataset_run(args)
     predictions = find_predictions(args.predictions) if args.predictions is not None else None
     source = open_map(args.map, map_format=args.map_format)
@@ -213,6 +218,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _pose_source(args: argparse.Namespace, source: RoadSource, grid: BevGrid, validators: ValidatorCache) -> PoseSource:
     """Where frame poses come from: the vehicle JSON, a poses file (``--poses``) or the correction (``--correct``)."""
+    from ..dataset import VehiclePoses
+    from ..localize.corrected import CorrectedPoses
+
     if args.poses is not None:
         return PoseFile(args.poses)
     if args.correct:
@@ -234,6 +242,11 @@ def _validate_frame(
 
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
     """
+    import cv2
+
+    from ..dataset import check_frame, read_image, read_label_png
+    from ..localize.corrected import CorrectedPoses
+
     if predictions is not None:
         label_path = predictions.get(frame.name)
         if label_path is None:

@@ -7,11 +7,18 @@ frame's pose (:mod:`.sources`) and keeps its map tile and validators between
 frames (:mod:`.caches`); :mod:`.atomic_output` writes its output whole or not at all.
 """
 
-from .checks import MAX_LABEL_DOWNSCALE, FrameCheck, check_frame
-from .cityscapes import ALL, FINE_SPLITS, CityscapesDataset, FrameRef, find_predictions, parse_name
-from .images import png_size, read_image, read_label_png
-from .sources import PoseSource, VehiclePoses
-from .vehicle import VehicleState, read_vehicle, write_vehicle
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .. import lazy
+
+if TYPE_CHECKING:
+    from .checks import MAX_LABEL_DOWNSCALE, FrameCheck, check_frame
+    from .cityscapes import ALL, FINE_SPLITS, CityscapesDataset, FrameRef, find_predictions, parse_name
+    from .images import png_size, read_image, read_label_png
+    from .sources import PoseSource, VehiclePoses
+    from .vehicle import VehicleState, read_vehicle, write_vehicle
 
 __all__ = [
     "ALL",
@@ -32,3 +39,26 @@ __all__ = [
     "read_vehicle",
     "write_vehicle",
 ]
+
+__getattr__ = lazy.exports(
+    __name__,
+    {
+        "MAX_LABEL_DOWNSCALE": ".checks",
+        "FrameCheck": ".checks",
+        "check_frame": ".checks",
+        "ALL": ".cityscapes",
+        "FINE_SPLITS": ".cityscapes",
+        "CityscapesDataset": ".cityscapes",
+        "FrameRef": ".cityscapes",
+        "find_predictions": ".cityscapes",
+        "parse_name": ".cityscapes",
+        "png_size": ".images",
+        "read_image": ".images",
+        "read_label_png": ".images",
+        "PoseSource": ".sources",
+        "VehiclePoses": ".sources",
+        "VehicleState": ".vehicle",
+        "read_vehicle": ".vehicle",
+        "write_vehicle": ".vehicle",
+    },
+)

@@ -7,11 +7,27 @@ correlation and is faster and more precise. Both return a
 :mod:`~mapval_ros.localize.poses`.
 """
 
-from .dense import DenseSearch, dense_search
-from .grid import grid_search
-from .result import LocalizationResult
-from .search import DEFAULT_RADIUS_M
+from __future__ import annotations
 
-METHODS = ("dense", "grid")
+from typing import TYPE_CHECKING
+
+from .. import lazy
+from .options import DEFAULT_RADIUS_M, METHODS
+
+if TYPE_CHECKING:
+    from .dense import DenseSearch, dense_search
+    from .grid import grid_search
+    from .result import LocalizationResult
+
 
 __all__ = ["DenseSearch", "dense_search", "grid_search", "LocalizationResult", "DEFAULT_RADIUS_M", "METHODS"]
+
+__getattr__ = lazy.exports(
+    __name__,
+    {
+        "DenseSearch": ".dense",
+        "dense_search": ".dense",
+        "grid_search": ".grid",
+        "LocalizationResult": ".result",
+    },
+)

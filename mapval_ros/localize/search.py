@@ -20,9 +20,9 @@ from ..map.tile import MapTile
 from ..validation.bev import BevGrid
 from ..validation.fov import FovRasterizer, RoadRings, road_rings
 from ..validation.metrics import BevFrame
+from .options import DEFAULT_RADIUS_M as DEFAULT_RADIUS_M  # where study/config.py and the searches read it
 from .result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL, LocalizationResult
 
-DEFAULT_RADIUS_M = 15.0
 #: A rival position must be at least this far from the best to count against it in the confidence.
 NEIGHBOURHOOD_M = 1.0
 #: Half width of the band along (or across) the road in which the directional rivals are sought.

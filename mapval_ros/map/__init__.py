@@ -8,15 +8,17 @@ around a pose.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from .. import lazy
 from ..errors import MapError
-from .config import RoadConfig
-from .index import IndexRoadSource, write_index
-from .lanelet_reader import is_lanelet2_map
-from .osm_reader import OSM_SUFFIXES, is_osm_path, require_file
-from .source import FileRoadSource, LaneletRoadSource, OsmRoadSource, RoadSource
-from .stats import MapStats
-from .tile import MapTile, RoadSegments
+
+if TYPE_CHECKING:
+    from .config import RoadConfig
+    from .index import IndexRoadSource, write_index
+    from .source import FileRoadSource, LaneletRoadSource, OsmRoadSource, RoadSource
+    from .stats import MapStats
+    from .tile import MapTile, RoadSegments
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
 #: What a map file is read as: recognised from its content, or said explicitly.
@@ -38,6 +40,22 @@ __all__ = [
     "write_index",
 ]
 
+__getattr__ = lazy.exports(
+    __name__,
+    {
+        "RoadConfig": ".config",
+        "IndexRoadSource": ".index",
+        "write_index": ".index",
+        "FileRoadSource": ".source",
+        "LaneletRoadSource": ".source",
+        "OsmRoadSource": ".source",
+        "RoadSource": ".source",
+        "MapStats": ".stats",
+        "MapTile": ".tile",
+        "RoadSegments": ".tile",
+    },
+)
+
 
 def open_map(path: str | Path, config: RoadConfig | None = None, map_format: str = "auto") -> RoadSource:
     """Open an OSM file (``.osm``, ``.osm.pbf``, ``.osm.gz``, ``.osm.bz2``), a Lanelet2 map (``.osm``) or a road index.
@@ -52,6 +70,11 @@ def open_map(path: str | Path, config: RoadConfig | None = None, map_format: str
     truncated, empty or roadless file, a directory, an index of another schema
     version, and a Lanelet2 map without the ``lanelet2`` package.
     """
+    from .index import IndexRoadSource
+    from .lanelet_reader import is_lanelet2_map
+    from .osm_reader import OSM_SUFFIXES, is_osm_path, require_file
+    from .source import LaneletRoadSource, OsmRoadSource
+
     if map_format not in MAP_FORMATS:
         raise MapError(f"map format {map_format!r}: expected one of {', '.join(MAP_FORMATS)}")
     path = Path(path)

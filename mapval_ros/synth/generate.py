@@ -35,12 +35,9 @@ from .map_error import MapError, write_map_without
 from .options import CITY_NAME, DEFAULT_ERRORS, ErrorSpec, default_city, parse_errors
 from .raycast import palette_bgr, render
 from .town import write_town
-from .truth import TRUTH_FILE, SynthFrame, merge_truth
+from .truth import ERROR_MAP_FILE, PREDICTIONS_DIR, TRUTH_FILE, SynthFrame, merge_truth
 from .world import GroundRaster, Pose2D, place_parked_cars
 
-#: With service roads left unmapped (``MapError.unmapped_service``): the map to validate against, in ROOT.
-ERROR_MAP_FILE = "map.osm.pbf"
-PREDICTIONS_DIR = "predictions"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
 FRAME_NUMBER = "000019"
 _MIN_SEGMENT_M = 8.0

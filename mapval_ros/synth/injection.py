@@ -16,6 +16,7 @@ import shapely
 
 from ..validation.camera import CameraModel
 from ..validation.labels import ROAD
+from .options import ERROR_PATCH_M
 from .raycast import Render
 from .world import SIDEWALK, TERRAIN, GroundRaster, Pose2D
 
@@ -60,8 +61,6 @@ def visible_area(
     return float(np.count_nonzero(seen & (is_road == want_road))) * step_m * step_m
 
 
-#: Injected error patches by default: length along the road and width across it (m).
-ERROR_PATCH_M = (8.0, 3.0)
 _PATCH_STARTS_M = (9.0, 13.0, 7.0, 17.0, 21.0)
 
 

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ConfigError
-from .injection import ERROR_PATCH_M
 
+#: Injected error patches by default: length along the road and width across it (m).
+ERROR_PATCH_M = (8.0, 3.0)
 #: The error schedule frames cycle through unless one is given (``--errors``).
 DEFAULT_ERRORS = "fp,fn,none"
 _ERROR_ITEM = re.compile(r"(fp|fn|none)(?::(\d+(?:\.\d*)?)[xX×](\d+(?:\.\d*)?))?(?:\*(\d+))?")

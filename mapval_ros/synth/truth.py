@@ -13,6 +13,10 @@ from pathlib import Path
 from ..errors import DatasetError
 
 TRUTH_FILE = "synth_truth.json"
+#: Beside it in ROOT; with service roads left unmapped (``MapError.unmapped_service``): the map to validate against.
+ERROR_MAP_FILE = "map.osm.pbf"
+#: The folder of the predictions, beside it in ROOT.
+PREDICTIONS_DIR = "predictions"
 
 
 @dataclass(frozen=True)

@@ -121,7 +121,8 @@ SAMPLE_SYNTH: _SynthArgs = {
 def generate_sample(work: Path) -> Sample:
     """The sample bag of bags/, made here and now (the same messages): for an install without bags/."""
     from ..bag.convert import ConvertOptions, convert
-    from ..synth.generate import PREDICTIONS_DIR, synthesize
+    from ..synth.generate import synthesize
+    from ..synth.truth import PREDICTIONS_DIR
 
     dataset = work / "cityscapes"
     synthesize(dataset, **SAMPLE_SYNTH)

@@ -39,6 +39,7 @@ from ..errors import MapvalError
 from ..node.teardown import shut_down
 from ..node.transport import use_shipped_profile
 from ..progress import Progress
+from ..runtime.settings import RELIABILITIES
 
 if TYPE_CHECKING:  # rclpy is imported when playing starts (the module doc)
     from rclpy.node import Node
@@ -48,7 +49,6 @@ if TYPE_CHECKING:  # rclpy is imported when playing starts (the module doc)
 CLOCK_HZ = 40.0
 #: Upper bound on waiting for acknowledgements after the last message.
 ACK_TIMEOUT_S = 5.0
-QOS_CHOICES = ("reliable", "best_effort")
 
 
 class ReplayError(MapvalError):
@@ -73,8 +73,8 @@ class ReplayOptions:
             raise ReplayError(f"--rate must be a positive factor, got {self.rate}")
         if not (math.isfinite(self.start_offset) and self.start_offset >= 0):
             raise ReplayError(f"--start-offset must be ≥ 0 seconds, got {self.start_offset}")
-        if self.qos is not None and self.qos not in QOS_CHOICES:
-            raise ReplayError(f"--qos must be one of {', '.join(QOS_CHOICES)}")
+        if self.qos is not None and self.qos not in RELIABILITIES:
+            raise ReplayError(f"--qos must be one of {', '.join(RELIABILITIES)}")
         if self.wait_for_subscribers < 0 or not self.wait_timeout > 0:
             raise ReplayError("--wait-for-subscribers must be ≥ 0 and --wait-timeout > 0")
 

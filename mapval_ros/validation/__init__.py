@@ -7,9 +7,27 @@ overlays when asked (:mod:`.overlay`, colours in :mod:`.palette`). The Cityscape
 label table and its encodings are :mod:`.labels`; a region of interest is a :class:`Roi`.
 """
 
-from .bev import BevGrid
-from .camera import CameraModel
-from .roi import Roi
-from .validator import FrameValidator, ValidationResult
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .. import lazy
+
+if TYPE_CHECKING:
+    from .camera import CameraModel
+    from .grid import BevGrid
+    from .roi import Roi
+    from .validator import FrameValidator, ValidationResult
 
 __all__ = ["BevGrid", "CameraModel", "FrameValidator", "Roi", "ValidationResult"]
+
+__getattr__ = lazy.exports(
+    __name__,
+    {
+        "BevGrid": ".grid",
+        "CameraModel": ".camera",
+        "Roi": ".roi",
+        "FrameValidator": ".validator",
+        "ValidationResult": ".validator",
+    },
+)

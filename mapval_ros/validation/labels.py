@@ -8,6 +8,9 @@ below are 256 long and index 255 is the license plate.
 
 The label sets are boolean tables indexed by label id, so a whole image is
 classified with one ``table[image]`` (or ``cv2.LUT``).
+
+OpenCV is imported by the two decoders that use it, not here: the command line
+reads the encodings and occluder sets from this module to build its parser.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -197,6 +199,8 @@ def _check_mono(image: np.ndarray, encoding: str) -> None:
 def _decode_colour(image: np.ndarray, bgr: bool) -> np.ndarray:
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise DatasetError(f"colour label image must be H×W×3 uint8, got shape {image.shape} {image.dtype}")
+    import cv2
+
     # BGRA viewed as little-endian uint32 is 0xAARRGGBB: mask alpha off, look up the rest.
     bgra = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2BGRA if bgr else cv2.COLOR_RGB2BGRA)
     packed = bgra.view("<u4")[..., 0]
@@ -254,6 +258,8 @@ def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | N
 
 def _decode_marked(image: np.ndarray, encoding: str) -> np.ndarray:
     """labelIds with :data:`_NOT_A_LABEL` where the value is no label (the image itself when it is clean labelIds)."""
+    import cv2
+
     if encoding == "labelIds":
         _check_mono(image, encoding)
         if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
