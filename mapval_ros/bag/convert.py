@@ -39,7 +39,7 @@ from .options import BagError, ConvertOptions
 from .partial import PartialBag, clean_stale_partials
 from .plan import plan_city
 from .slots import FrameSlots, Placement, encode_frame_to_slot, frame_bytes, init_worker
-from .workers import OrderedWorkers
+from .workers import OrderedWorkers, stop_helpers
 from .writer import BagWriter
 
 
@@ -269,4 +269,7 @@ def convert(
     root: str | Path, options: ConvertOptions, warn: Callable[[str], None] = lambda text: None, progress: bool = True
 ) -> list[BagSummary]:
     """Convert the Cityscapes-layout dataset at ``root``: one bag per city under ``options.out``."""
-    return Converter(CityscapesDataset(root), options, warn, progress).run()
+    try:
+        return Converter(CityscapesDataset(root), options, warn, progress).run()
+    finally:
+        stop_helpers()  # nothing of the conversion runs on once it has returned

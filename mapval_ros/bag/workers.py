@@ -29,7 +29,7 @@ from __future__ import annotations
 import signal
 from collections import deque
 from collections.abc import Callable
-from multiprocessing import resource_tracker
+from multiprocessing import forkserver, resource_tracker
 from multiprocessing.connection import Connection
 from multiprocessing.context import ForkContext, ForkServerContext, SpawnContext
 from typing import Any
@@ -145,3 +145,14 @@ class OrderedWorkers:
         for conn in self._conns:
             conn.close()
         self._processes, self._conns = [], []
+
+
+def stop_helpers() -> None:
+    """Stop the forkserver and the resource tracker that the workers started, and wait for them.
+
+    Each would notice its parent's exit and leave by itself, but only after it: the command would
+    have returned with its helpers still running. Their ``_stop`` closes the pipe each reads and
+    waits for the process (CPython's own tests stop them so); a later pool starts them anew.
+    """
+    forkserver._forkserver._stop()  # type: ignore[attr-defined]
+    resource_tracker._resource_tracker._stop()  # type: ignore[attr-defined]
