@@ -137,6 +137,8 @@ class ValidatorNode(Node):
         self._publish_lock = threading.Lock()
         self.frames_validated = 0
         self.frames_processed = 0
+        #: Overlay images drawn (and published): only while someone subscribes to them.
+        self.overlays_drawn = 0
         self.mailbox = Mailbox(int(s["frame_queue"]))
         self._running = True
         self._worker = threading.Thread(target=self._work, name="mapval-validate", daemon=True)
@@ -225,6 +227,7 @@ class ValidatorNode(Node):
                 self.get_logger().warning(f"alarm raised: {alarm.message}")
             add_frame_values(status, outcome, report, self.alarms.raised_count, processing_ms)
             self._publish_overlays(msg, outcome, settings)
+            status.add("overlays_drawn", self.overlays_drawn)
             if outcome.correction is not None:
                 add_correction_values(status, outcome.correction.tracker, outcome.correction.search)
                 self._publish_correction(msg, outcome.pose, outcome.correction)
@@ -298,6 +301,7 @@ class ValidatorNode(Node):
         ):
             if image is not None:
                 publisher.publish(rgb8_image(msg.header, image))
+                self.overlays_drawn += 1
 
     def _publish_correction(self, msg: Image, pose: GeoPose, correction: Correction) -> None:
         """``correction: self``: the tracked pose on ``~/corrected_fix`` once the tracker has learnt an offset."""

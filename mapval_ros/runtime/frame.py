@@ -28,6 +28,7 @@ from ..validation.bev import BevGrid
 from ..validation.camera import CameraModel
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
+from .alarms import Level
 from .pose_buffer import PoseMatch
 from .settings import Settings
 
@@ -57,8 +58,8 @@ class FrameOutcome:
     validate_ms: float
     overlay: np.ndarray | None
     camera_overlay: np.ndarray | None
-    #: The map roads the frame's errors are on.
-    attribution: Attribution
+    #: The map roads the frame's errors are on; None when nothing asked for them (see :meth:`FrameProcessor.validate`).
+    attribution: Attribution | None
     #: With ``correction: self`` (``pose`` is then the tracked pose, not the fix).
     correction: Correction | None = None
 
@@ -66,6 +67,8 @@ class FrameOutcome:
         """Per alarm metric, where most of its error is ("on Wilhelminenstraße (way 4312, 21 m²)"): IoS is hurt by
         false positives, IoM by false negatives, dice by both."""
         a = self.attribution
+        if a is None:
+            return {}
         worst = {"ios": (a.worst_fp, "fp_m2"), "iom": (a.worst_fn, "fn_m2"), "dice": (a.worst, "total_m2")}
         return {metric: road.place(getattr(road, area)) for metric, (road, area) in worst.items() if road is not None}
 
@@ -121,6 +124,7 @@ class FrameProcessor:
         self.grid = BevGrid(s["bev.x_min"], s["bev.x_max"], s["bev.half_width"], s["bev.cell"])
         self.extrinsic = s.camera_extrinsic()
         self.occluders = s["occluders"]
+        self.alarms = s.alarms
         self.roi_spec = (s["roi.top"], s["roi.bottom"], s["roi.mask_file"])
         if s["correction"] != "self":
             self.correction = None
@@ -166,7 +170,12 @@ class FrameProcessor:
         rgb: np.ndarray | None = None,
         stamp: float = 0.0,
     ) -> FrameOutcome:
-        """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` moves it on)."""
+        """Validate at the frame's pose, or with ``correction: self`` at the tracked pose (``stamp`` moves it on).
+
+        The roads the errors are on are named only when something will say them: a metric below its
+        warn threshold (the alarm message says where), or the BEV overlay (which labels them). A good
+        frame, the usual one, costs the plain validation alone.
+        """
         mask_size = (labels.shape[1], labels.shape[0])
         validator = self.validator_for(camera, mask_size)
         pose, correction = match.pose, None
@@ -177,8 +186,11 @@ class FrameProcessor:
             correction = Correction(search, corrector.tracker)
         start = time.perf_counter()
         result = validator.validate(
-            labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb, attribution=True
+            labels, tile, pose, overlay=overlay, camera_overlay=camera_overlay, rgb=rgb, attribution=overlay
         )
+        roads = result.attribution
+        if roads is None and any(a.level_of(getattr(result.metrics, a.metric)) != Level.OK for a in self.alarms):
+            roads = validator.attribute(tile, pose, result.errors)
         validate_ms = 1e3 * (time.perf_counter() - start)
         metrics = {key: float(getattr(result.metrics, key)) for key in METRIC_KEYS}
         return FrameOutcome(
@@ -191,6 +203,6 @@ class FrameProcessor:
             validate_ms,
             result.bev_overlay,
             result.camera_overlay,
-            result.attribution,
+            roads,
             correction,
         )

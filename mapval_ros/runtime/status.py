@@ -104,7 +104,8 @@ def add_frame_values(
         status.merge_summary(*earlier)
     for key in METRIC_KEYS:
         status.add(key, float(outcome.metrics[key]))
-    for kind, road in (("fn", outcome.attribution.worst_fn), ("fp", outcome.attribution.worst_fp)):
+    roads = outcome.attribution  # named only on a frame that calls for it: the keys are there when they were
+    for kind, road in (("fn", roads.worst_fn), ("fp", roads.worst_fp)) if roads is not None else ():
         status.add(f"worst_{kind}_way", "" if road is None or road.off_map else road.way_id)
         status.add(f"worst_{kind}_name", "" if road is None else road.label if road.off_map else road.name)
         status.add(f"worst_{kind}_m2", 0.0 if road is None else getattr(road, f"{kind}_m2"))

@@ -128,6 +128,13 @@ class FrameValidator:
         # local → vehicle: rotate by −yaw about the vehicle position.
         return shapely.affinity.affine_transform(area, [c, s, -s, c, -(c * px + s * py), s * px - c * py])
 
+    def attribute(self, tile: MapTile, pose: GeoPose, errors: ErrorMasks) -> Attribution:
+        """The roads the errors of a plain :meth:`validate` at ``pose`` are on: what ``attribution=True`` gives,
+        asked afterwards (the node names roads only for a frame whose metrics call for it)."""
+        px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        around = self.attributor.around(tile, px, py, pose.yaw)
+        return self.attributor.attribute_around(tile, around, errors.fp, errors.fn)
+
     @overload
     def validate(
         self,
