@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import math
 import io
+import math
 import os
 import pstats
 import resource

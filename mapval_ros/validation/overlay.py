@@ -15,6 +15,7 @@ road's outline. Metrics are fractions everywhere (:func:`~mapval_ros.validation.
 
 from __future__ import annotations
 
+import functools
 import unicodedata
 
 import cv2
@@ -35,6 +36,31 @@ _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _CODE_MAP, _CODE_FP, _CODE_FN = 1, 2, 3
 _LIGHT_PALETTE = palette.washed_out(PALETTE)
 _LIGHT_LUT = np.ascontiguousarray(_LIGHT_PALETTE.reshape(256, 1, 3))
+
+
+def _cell_palette() -> tuple[np.ndarray, np.ndarray]:
+    """(label id → cell code, cell code → RGB as a 3-channel ``cv2.LUT`` table) of the BEV overlay's cells.
+
+    Codes: each label's washed-out colour, then not seen; the same again darkened by the map road
+    (``code + _CODE_UNDER_MAP``: translucent black over either); the two error colours last.
+    """
+    ids = np.array([label.id % 256 for label in LABELS])
+    code = np.zeros(256, dtype=np.uint8)
+    code[ids] = np.arange(len(ids))
+    base = np.vstack([_LIGHT_PALETTE[ids], [palette.NOT_VISIBLE]])
+    dark = base.astype(np.float32) * np.float32(1.0 - palette.MAP_ROAD_ALPHA)
+    dark += np.float32(palette.MAP_ROAD_ALPHA) * np.asarray(palette.MAP_ROAD, dtype=np.float32)
+    colours = np.vstack([base, dark.astype(np.uint8), [palette.FALSE_POSITIVE], [palette.FALSE_NEGATIVE]])
+    table = np.zeros((256, 1, 3), dtype=np.uint8)
+    table[: len(colours), 0] = colours
+    return code.reshape(256, 1), table
+
+
+_CELL_CODE, _CELL_PALETTE = _cell_palette()
+_CODE_NOT_SEEN = len(LABELS)
+_CODE_UNDER_MAP = len(LABELS) + 1
+_CODE_FP_CELL = 2 * _CODE_UNDER_MAP
+_CODE_FN_CELL = _CODE_FP_CELL + 1
 #: Label id (uint8, license plate at 255) → name, for the legend.
 LABEL_NAMES = {label.id % 256: label.name for label in LABELS}
 #: Roads named on the BEV overlay per error kind, and the least area (m²) worth a name (less is a few edge cells).
@@ -87,11 +113,14 @@ def legend_labels(labels: np.ndarray, visible: np.ndarray) -> list[int]:
     return seen
 
 
-def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
-    """Top strip, dark on light: error, map and unseen keys; the labels' washed-out colours; the metrics."""
-    canvas[:LEGEND_HEIGHT] = palette.LEGEND_BACKGROUND
+@functools.lru_cache(maxsize=64)
+def _legend_keys(width: int, label_ids: tuple[int, ...]) -> np.ndarray:
+    """The legend strip but the metrics: its text costs more than the rest of the overlay, and a
+    stream's frames show the same labels in the same order again and again, so it is drawn once."""
+    strip = np.empty((LEGEND_HEIGHT, width, 3), dtype=np.uint8)
+    strip[:] = palette.LEGEND_BACKGROUND
     _keys(
-        canvas,
+        strip,
         5,
         [
             (palette.FALSE_POSITIVE, "FP"),
@@ -100,7 +129,14 @@ def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -
             (palette.NOT_VISIBLE, "not seen"),
         ],
     )
-    _keys(canvas, 23, [(_LIGHT_PALETTE[i], LABEL_NAMES[i]) for i in label_ids])
+    _keys(strip, 23, [(_LIGHT_PALETTE[i], LABEL_NAMES[i]) for i in label_ids])
+    strip.flags.writeable = False
+    return strip
+
+
+def _legend(canvas: np.ndarray, metrics: Metrics | None, label_ids: list[int]) -> None:
+    """Top strip, dark on light: error, map and unseen keys; the labels' washed-out colours; the metrics."""
+    canvas[:LEGEND_HEIGHT] = _legend_keys(canvas.shape[1], tuple(label_ids))
     if metrics is not None:
         cv2.putText(
             canvas,
@@ -143,20 +179,27 @@ def bev_overlay(
     attribution: Attribution | None = None,
 ) -> np.ndarray:
     """The BEV overlay as an RGB image (forward up), ``scale`` screen pixels per cell, legend on top;
-    with ``attribution`` the roads the errors are on named over them."""
-    cells = _LIGHT_PALETTE[frame.labels]
-    cells[~visible] = palette.NOT_VISIBLE
-    dark = cells[map_road].astype(np.float32)
-    dark *= 1.0 - palette.MAP_ROAD_ALPHA
-    dark += np.float32(palette.MAP_ROAD_ALPHA) * np.asarray(palette.MAP_ROAD, dtype=np.float32)
-    cells[map_road] = dark.astype(np.uint8)
-    cells[errors.fp] = palette.FALSE_POSITIVE
-    cells[errors.fn] = palette.FALSE_NEGATIVE
+    with ``attribution`` the roads the errors are on named over them.
+
+    Each cell gets an index into :data:`_CELL_PALETTE` (its label's washed-out colour, or not seen;
+    darkened where the map road is; or an error colour), with whole-array steps on the small grid;
+    one nearest-neighbour resize and one table lookup then paint the enlarged body, so no colour is
+    written per cell and channel.
+    """
+    codes = cv2.LUT(frame.labels, _CELL_CODE)
+    np.copyto(codes, _CODE_NOT_SEEN, where=~visible)
+    np.add(codes, _CODE_UNDER_MAP, out=codes, where=map_road)
+    np.copyto(codes, _CODE_FP_CELL, where=errors.fp)
+    np.copyto(codes, _CODE_FN_CELL, where=errors.fn)
     rows, cols = grid.shape
     ego_margin = max(12, int(round(min(grid.x_min, 3.0) / grid.cell * scale)))
-    canvas = np.full((LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), palette.NOT_VISIBLE, dtype=np.uint8)
+    # Legend and body are painted whole below; only the ego margin is filled (np.full with a colour
+    # broadcasts three values at a time over the whole canvas: a third of the overlay's time).
+    canvas = np.empty((LEGEND_HEIGHT + rows * scale + ego_margin, cols * scale, 3), dtype=np.uint8)
+    canvas[LEGEND_HEIGHT + rows * scale :] = palette.NOT_VISIBLE
     body = canvas[LEGEND_HEIGHT : LEGEND_HEIGHT + rows * scale]
-    cv2.resize(cells, (cols * scale, rows * scale), dst=body, interpolation=cv2.INTER_NEAREST)
+    big = cv2.resize(codes, (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
+    cv2.LUT(cv2.merge([big, big, big]), _CELL_PALETTE, dst=body)
     for mask in (errors.fp, errors.fn):  # a dark edge keeps the error regions apart from similar labels
         if mask.any():
             big = cv2.resize(mask.view(np.uint8), (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
