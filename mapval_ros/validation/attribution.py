@@ -31,7 +31,7 @@ import numpy as np
 from ..geo import GeoPose
 from ..map.tile import MapTile
 from .bev import BevGrid
-from .fov import Crossings, FovRasterizer, RoadRings, grid_footprint, road_rings, scanline_crossings
+from .fov import Crossings, FovRasterizer, RoadRings, TileRings, grid_footprint, scanline_crossings
 from .road_raster import RoadRaster
 
 #: How far (m) from a map road a false positive still counts as that road's.
@@ -155,6 +155,7 @@ class RoadAttributor:
         self.outer = BevGrid(grid.x_min - m, grid.x_max + m, grid.half_width + m, grid.cell)
         self._raster = RoadRaster(grid, self.margin, k, self.max_distance_m)
         self._map = FovRasterizer(grid)  # the map raster where roads' windings could cancel
+        self._rings = TileRings()
         self._filled: tuple[RoadsAround, bool] | None = None
         # Grid cell (flat) → its cell in the padded road raster, and in the coarse raster (for positions).
         row, col = np.divmod(np.arange(grid.rows * grid.cols), grid.cols)
@@ -174,7 +175,7 @@ class RoadAttributor:
             raise ValueError(
                 f"{len(roads)} map roads around the view: more than the {_MAX_ROADS} the road raster holds"
             )
-        rings = road_rings(tile.polygons[roads])
+        rings = self._rings.of(tile, roads)
         crossings = scanline_crossings(self.grid, rings, x, y, yaw, self.margin)
         # Ranks by width, and among equally wide roads the one listed first in the tile ranks higher.
         by_width = np.lexsort((-roads, self._road_widths(tile)[roads]))

@@ -82,6 +82,29 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
     return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end), road[owner[edge_ring]])
 
 
+class TileRings:
+    """The rings of a tile's roads, flattened once (a tile does not change), and those of any of its roads.
+
+    Holds the last tile it was asked about; one thread at a time, as the rasters that use it.
+    """
+
+    def __init__(self) -> None:
+        self._tile: MapTile | None = None
+        self._rings = RoadRings(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+
+    def of(self, tile: MapTile, roads: np.ndarray) -> RoadRings:
+        """What ``road_rings(tile.polygons[roads])`` gives when ``roads`` (indices into the tile) are sorted:
+        their edges in tile order, ``road`` the position in ``roads``."""
+        if tile is not self._tile:
+            self._tile, self._rings = tile, road_rings(tile.polygons)
+        rings = self._rings
+        position = np.full(len(tile), -1, dtype=np.int64)
+        position[roads] = np.arange(len(roads))
+        road = position[rings.road]
+        keep = road >= 0
+        return RoadRings(rings.start[keep], rings.end[keep], road[keep])
+
+
 def grid_footprint(grid: BevGrid, x: float, y: float, yaw: float) -> shapely.Polygon:
     """``grid``'s outline in local metres for a vehicle at (x, y) with ``yaw``."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -146,6 +169,7 @@ class FovRasterizer:
         # Winding increments per (row, first cell right of a crossing) and their running sum.
         self._increments = np.zeros((rows, cols + 1), dtype=np.int16)
         self._winding = np.empty((rows, cols + 1), dtype=np.int16)
+        self._tile_rings = TileRings()
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
         """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
@@ -160,8 +184,21 @@ class FovRasterizer:
         self, tile: MapTile, x: float, y: float, yaw: float, out: np.ndarray | None = None
     ) -> np.ndarray:
         """As :meth:`rasterize` with the pose in the tile's local metres."""
-        polygons = tile.polygons_in(self.footprint(x, y, yaw))
-        return self.rasterize_rings(road_rings(polygons), x, y, yaw, out)
+        return self.rasterize_rings(self.rings_near(tile, x, y, yaw), x, y, yaw, out)
+
+    def rings_near(self, tile: MapTile, x: float, y: float, yaw: float) -> RoadRings:
+        """The rings of the roads whose bounding boxes meet the grid's at the pose (``road`` indexes the tile).
+
+        A road that holds no cell centre adds nothing to any cell's winding (each of its rings
+        crosses a row of the grid as often one way as the other, all beside the cells), so the
+        bounding-box candidates fill the very cells the roads that intersect the grid do, and the
+        tile's rings are flattened once for all its frames instead of per frame.
+        """
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = self.grid.corners()
+        cx = x + c * corners[:, 0] - s * corners[:, 1]
+        cy = y + s * corners[:, 0] + c * corners[:, 1]
+        return self._tile_rings.of(tile, tile.tree.query(shapely.box(cx.min(), cy.min(), cx.max(), cy.max())))
 
     def rasterize_rings(
         self, rings: RoadRings, x: float, y: float, yaw: float, out: np.ndarray | None = None
