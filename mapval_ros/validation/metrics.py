@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from .labels import NEVER_GROUND, ROAD_LABELS, occluder_table
 
@@ -150,7 +151,7 @@ class BevFrame:
         #: Label id → cell class table this frame was classified with.
         self.cell_class = cell_class
         #: Cell classes (``OUTSIDE``, ``ROAD_CELL``, ``OCCLUDER_CELL``, ``GROUND_CELL``).
-        self.classes = cv2.LUT(labels, cell_class)  # a third of np.take's time
+        self.classes: NDArray[np.uint8] = cv2.LUT(labels, cell_class)  # a third of np.take's time
         self.road = self.classes == ROAD_CELL
         self.occluder = self.classes == OCCLUDER_CELL
         #: Cells where a map road counts (TP or FN): road or other ground (the odd classes).
