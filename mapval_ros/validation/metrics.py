@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -151,7 +152,7 @@ class BevFrame:
         #: Label id → cell class table this frame was classified with.
         self.cell_class = cell_class
         #: Cell classes (``OUTSIDE``, ``ROAD_CELL``, ``OCCLUDER_CELL``, ``GROUND_CELL``).
-        self.classes: NDArray[np.uint8] = cv2.LUT(labels, cell_class)  # a third of np.take's time
+        self.classes = cast(NDArray[np.uint8], cv2.LUT(labels, cell_class))  # a third of np.take's time
         self.road = self.classes == ROAD_CELL
         self.occluder = self.classes == OCCLUDER_CELL
         #: Cells where a map road counts (TP or FN): road or other ground (the odd classes).
