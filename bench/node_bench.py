@@ -25,6 +25,7 @@ map at 1024×512 and upsampled; the drive shows one frame's labels at every pose
     python bench/node_bench.py --map ../shared/data/osm/berlin-miraustr.osm.pbf   # a real city, 400 m tiles
     python bench/node_bench.py --default-transport  # Fast DDS defaults (512 KiB segment) for every process
     python bench/node_bench.py --best-effort        # best-effort publishers and subscriptions
+    python bench/node_bench.py --rates 30 --patterns drive --seconds 30 --soak 3600   # the 1 h soak: unloaded machine
 
 Figures go to stdout (and, with --json, to a file). Without --map it runs on the generated town.
 """
@@ -65,6 +66,8 @@ EXTRINSIC = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "
 DEFAULT_TILE_RADIUS_M = 400.0
 VIEW_RADIUS_M = math.hypot(40.0, 18.0)
 DRIVE_SPEED_MPS = 15.0
+#: The soak's targets are over its first and last 5 minutes (RSS growth after the first, p99 of the last).
+SOAK_WINDOW_S = 300.0
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -455,14 +458,21 @@ def main() -> int:
                 rss: list = []
                 soak = bench.run(validator, rate, args.soak, frames, stamp, sample_rss=rss)
                 stamp += args.soak + 20.0
-                first = next(v for t, v in rss if t >= min(30.0, args.soak / 4))
+                # The targets' windows: growth after the first 5 min, p99 of the last 5 min against the first
+                # (a quarter of the soak each when it is shorter than 20 min).
+                window_s = min(SOAK_WINDOW_S, args.soak / 4)
+                first = next(v for t, v in rss if t >= window_s)
+                latency, per_window = soak["latency_ms"], int(round(window_s * rate))
                 figures = {
                     **summary([soak], validator),
                     "seconds": args.soak,
+                    "window_s": window_s,
                     "rss_start_mb": first,
                     "rss_end_mb": rss[-1][1],
                     "rss_max_mb": max(v for _, v in rss),
                     "rss_growth_percent": 100.0 * (rss[-1][1] / first - 1.0),
+                    "p99_first_window_ms": float(np.percentile(latency[:per_window], 99)),
+                    "p99_last_window_ms": float(np.percentile(latency[-per_window:], 99)),
                 }
                 results["soak"] = {**figures, "rss_samples": rss}
                 print(json.dumps({"soak": figures}), flush=True)
