@@ -17,12 +17,12 @@ from _side_street import street_frame
 from mapval_ros.runtime.settings import NODE_NAME
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON
 
-next_stamp = Stamps(1_760_000_000.0)
+next_stamp = Stamps()
 SIZE = (512, 256)
 
 
-def test_no_overlay_drawn_without_a_subscriber_and_roads_named_on_demand(tmp_path) -> None:
-    town = TownFrames(tmp_path, count=1, size=SIZE)
+def test_no_overlay_drawn_without_a_subscriber_and_roads_named_on_demand(tmp_path, town_frames: TownFrames) -> None:
+    town = town_frames  # 512×256, the size of the street frame below
     with node_and_probe(
         town.map_file, "overlay_max_hz:=0.0", log=tmp_path / "node.log", name="probe_on_demand", overlays=False
     ) as probe:

@@ -20,11 +20,12 @@ SIZE = (512, 256)
 
 
 @pytest.fixture(scope="module")
-def town(tmp_path_factory) -> TownFrames:
+def town_frames(tmp_path_factory) -> TownFrames:
     return TownFrames(tmp_path_factory.mktemp("town"), count=1, size=SIZE)
 
 
-def test_roads_named_only_below_a_warn_threshold_or_with_the_bev_overlay(town: TownFrames) -> None:
+def test_roads_named_only_below_a_warn_threshold_or_with_the_bev_overlay(town_frames: TownFrames) -> None:
+    town = town_frames
     processor = FrameProcessor(Settings.from_values(defaults()))
     tile = town.source.tile(TOWN_LAT, TOWN_LON, 400.0)
 
