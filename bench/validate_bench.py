@@ -208,20 +208,17 @@ def main() -> int:
     added = {clock: np.percentile(attributed[clock], 50) - np.percentile(plain[clock], 50) for clock in ("wall", "cpu")}
     print(
         f"attribution adds p50 {added['wall']:+.3f} ms wall, {added['cpu']:+.3f} ms CPU "
-        f"(x{np.percentile(attributed['cpu'], 50) / np.percentile(plain['cpu'], 50):.2f} of the plain call's CPU); "
-        f"target ≤ 1 ms p50:",
-        "met" if max(added.values()) <= 1.0 else "NOT met",
+        f"(x{np.percentile(attributed['cpu'], 50) / np.percentile(plain['cpu'], 50):.2f} of the plain call's CPU)"
     )
-    for clock in ("wall", "cpu"):
-        ok = (
-            np.percentile(plain[clock], 50) <= 5
-            and np.percentile(plain[clock], 99) <= 10
-            and np.percentile(bev[clock], 99) <= 12
-        )
-        print(
-            f"targets (p50 ≤ 5 ms, p99 ≤ 10 ms without overlays, p99 ≤ 12 ms with the BEV overlay), {clock}:",
-            "met" if ok else "NOT met",
-        )
+    # Issue 23's targets: CPU p50 ≤ 0.5 ms without overlay, ≤ 1.0 ms with the roads named; BEV overlay p99 ≤ 10 ms.
+    for name, values, percentile, limit in (
+        ("no overlay, CPU p50", plain["cpu"], 50, 0.5),
+        ("roads named, CPU p50", attributed["cpu"], 50, 1.0),
+        ("BEV overlay, CPU p99", bev["cpu"], 99, 10.0),
+        ("BEV overlay, wall p99", bev["wall"], 99, 10.0),
+    ):
+        value = np.percentile(values, percentile)
+        print(f"target {name} ≤ {limit:g} ms: {value:.3f} ms,", "met" if value <= limit else "NOT met")
     print(f"load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     return 0 if math.isfinite(np.percentile(plain["wall"], 50)) else 1
 
