@@ -41,7 +41,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--split", default="val", help="split folder (default val)")
     parser.add_argument("--frames", type=int, default=6, help="number of frames (default 6)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed: poses, cars, errors, noise, the town")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="random seed of the drive: poses, parked cars, prediction errors, GPS noise"
+    )
+    parser.add_argument(
+        "--world-seed",
+        type=int,
+        default=None,
+        help="random seed of the world: the town and the map error (default --seed); several drives over one "
+        "erroneous world: the same --world-seed, another --seed each",
+    )
     parser.add_argument(
         "--gps-noise",
         type=float,
@@ -135,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
             progress=bar.update,
             map_format=args.map_format,
             map_error=map_error,
+            world_seed=args.world_seed,
         )
     finally:
         bar.close()
