@@ -111,6 +111,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="N",
         help="example panels of the N worst false-positive and N worst false-negative frames (default 3)",
     )
+    parser.add_argument(
+        "--no-repair",
+        action="store_true",
+        help="study the map as given: do not learn its errors from the ground truth (by default the frames are "
+        "studied again on the repaired map, written to --out as repaired.osm with map_changes.csv)",
+    )
 
 
 def select_frames(root: Path, splits: list[str], cities: list[str] | None) -> list[FrameRef]:
@@ -174,7 +180,14 @@ def run(args: argparse.Namespace) -> int:
         occluders,
     )
     options = StudyOptions(
-        args.executor, args.workers, args.scheduler, args.resume, args.min_dice, args.examples, choice
+        args.executor,
+        args.workers,
+        args.scheduler,
+        args.resume,
+        args.min_dice,
+        args.examples,
+        choice,
+        not args.no_repair,
     )
     inputs = {
         "dataset": str(args.dataset),
