@@ -22,10 +22,8 @@ from ..map.tile import MapTile
 from .injection import InjectedError
 from .options import ErrorSpec
 from .raycast import Render, palette_bgr
-from .truth import SynthFrame
+from .truth import PREDICTIONS_DIR, SynthFrame
 from .world import Pose2D
-
-PREDICTIONS_DIR = "predictions"
 
 
 @dataclass(frozen=True)

@@ -30,11 +30,9 @@ from .map_error import MapDistortion, write_map_without
 from .options import CITY_NAME, DEFAULT_ERRORS, ErrorSpec, default_city, parse_errors
 from .raycast import render
 from .town import write_town
-from .truth import TRUTH_FILE, SynthFrame, TruthRun, merge_truth
+from .truth import ERROR_MAP_FILE, TRUTH_FILE, SynthFrame, TruthRun, merge_truth
 from .world import GroundRaster, Pose2D, place_parked_cars
 
-#: With service roads left unmapped (``MapDistortion.unmapped_service``): the map to validate against, in ROOT.
-ERROR_MAP_FILE = "map.osm.pbf"
 #: Cityscapes annotates the 20th frame of each 30-frame snippet: every name ends in _000019.
 FRAME_NUMBER = "000019"
 _MIN_SEGMENT_M = 8.0

@@ -9,13 +9,20 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import DatasetError
-from .map_error import MapDistortion
+
+if TYPE_CHECKING:  # osmium and shapely: not for mapval synth --help, which reads this module's file names
+    from .map_error import MapDistortion
 
 TRUTH_FILE = "synth_truth.json"
+#: Beside it in ROOT, with service roads left unmapped (``MapDistortion.unmapped_service``): the map to validate with.
+ERROR_MAP_FILE = "map.osm.pbf"
+#: The folder of the predictions, beside it in ROOT.
+PREDICTIONS_DIR = "predictions"
 
 
 @dataclass(frozen=True)
