@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 19000000000
-    message_count: 141
+    message_count: 161
     path: darmstadt.mcap
     starting_time:
       nanoseconds_since_epoch: 1420070400000000000
-  message_count: 141
+  message_count: 161
   relative_file_paths:
   - darmstadt.mcap
   ros_distro: jazzy
@@ -41,6 +41,28 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: tf2_msgs/msg/TFMessage
       type_description_hash: RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 20
+    topic_metadata:
+      name: /mapval/frame_name
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
   - message_count: 20
     topic_metadata:
       name: /gps/fix

@@ -100,8 +100,8 @@ def part_bytes(part: bytes | ImagePart | PngFilePart) -> bytes | bytearray:
 def encode_frame(job: FrameJob) -> FrameMessages:
     """Decode one frame's label PNGs and build its messages (runs in a worker process).
 
-    Pose messages come first, so an online consumer has the pose of time t when
-    the images of time t arrive. A missing or undecodable file raises
+    The frame's name comes first, then the pose messages, so an online consumer has
+    the name and the pose of time t when the images of time t arrive. A missing or undecodable file raises
     DatasetError naming it. CameraInfo describes the ground-truth image: the
     calibration is for Cityscapes' 2048×1024, and a smaller image (the same
     camera, resized) gets scaled intrinsics.
@@ -110,7 +110,10 @@ def encode_frame(job: FrameJob) -> FrameMessages:
     labels = read_label_png(job.label_ids, "labelIds")
     height, width = labels.shape
     lat, lon, yaw, speed, yaw_rate = job.vehicle
-    out: FrameMessages = [("fix", _cdr(msgs.nav_sat_fix(ns, lat, lon)))]
+    out: FrameMessages = [
+        ("frame_name", _cdr(msgs.frame_name(job.ref.name))),
+        ("fix", _cdr(msgs.nav_sat_fix(ns, lat, lon))),
+    ]
     if job.corrected is not None:
         out.append(("fix_corrected", _cdr(msgs.nav_sat_fix(ns, job.corrected.lat, job.corrected.lon))))
     out.append(("heading", _cdr(msgs.heading_imu(ns, yaw_to_quaternion(yaw), yaw_rate))))

@@ -48,6 +48,7 @@ NavSatFix = ros2_jazzy.sensor_msgs__msg__NavSatFix
 NavSatStatus = ros2_jazzy.sensor_msgs__msg__NavSatStatus
 RegionOfInterest = ros2_jazzy.sensor_msgs__msg__RegionOfInterest
 Header = ros2_jazzy.std_msgs__msg__Header
+String = ros2_jazzy.std_msgs__msg__String
 TFMessage = ros2_jazzy.tf2_msgs__msg__TFMessage
 
 IMAGE = "sensor_msgs/msg/Image"
@@ -57,6 +58,7 @@ NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
 IMU = "sensor_msgs/msg/Imu"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+STRING = "std_msgs/msg/String"
 
 FRAME_BASE = "base_link"
 FRAME_CAMERA = "camera"
@@ -130,6 +132,12 @@ def stamp(ns: int) -> Time:
 
 def header(ns: int, frame_id: str) -> Header:
     return Header(stamp=stamp(ns), frame_id=frame_id)
+
+
+def frame_name(name: str) -> String:
+    """The frame's dataset name (``aachen_000001_000019``), written at the frame's bag time: ``std_msgs/String`` has
+    no header, so its bag time is what ties it to the frame, in any container the bag is converted to."""
+    return String(data=name)
 
 
 def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = FRAME_OPTICAL) -> bytes:

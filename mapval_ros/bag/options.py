@@ -36,6 +36,7 @@ class TopicNames:
     heading: str = "/gps/heading"
     twist: str = "/vehicle/twist"
     tf_static: str = "/tf_static"
+    frame_name: str = "/mapval/frame_name"
 
     @classmethod
     def keys(cls) -> tuple[str, ...]:
@@ -54,6 +55,7 @@ class TopicNames:
 #: The message type of each stream, in the order a frame's messages are written (``image`` with --images raw).
 TOPIC_TYPES = {
     "tf_static": msgs.TF_MESSAGE,
+    "frame_name": msgs.STRING,
     "fix": msgs.NAV_SAT_FIX,
     "fix_corrected": msgs.NAV_SAT_FIX,
     "heading": msgs.IMU,
@@ -95,7 +97,11 @@ class ConvertOptions:
 
     def streams(self, corrected: bool) -> dict[str, tuple[str, str]]:
         """key → (topic, message type) of every stream this conversion writes, in writing order."""
-        wanted = ["tf_static", "fix"] + (["fix_corrected"] if corrected else []) + ["heading", "twist", "camera_info"]
+        wanted = (
+            ["tf_static", "frame_name", "fix"]
+            + (["fix_corrected"] if corrected else [])
+            + ["heading", "twist", "camera_info"]
+        )
         wanted += (["image"] if self.images != "none" else []) + ["ground_truth"]
         wanted += ["prediction"] if self.predictions is not None else []
         streams = {key: (getattr(self.topics, key), TOPIC_TYPES[key]) for key in wanted}

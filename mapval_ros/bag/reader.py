@@ -40,7 +40,7 @@ from mcap.stream_reader import StreamReader
 from .metadata import BagMetadata, BagReadError, RecordedQos, parse_qos, read_metadata
 
 MAGIC = b"\x89MCAP0\r\n"
-_RECORD_HEAD = struct.Struct("<BQ")
+RECORD_HEAD = struct.Struct("<BQ")
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, summary CRC
 _CHUNK_FIELDS = struct.Struct("<QQQI")  # start, end, uncompressed size, uncompressed CRC
 _MESSAGE_FIELDS = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
@@ -78,10 +78,12 @@ class DamageReport:
 class BagReader:
     """A bag opened for playing: its connections and start time, its messages, what was found wrong."""
 
-    def __init__(self, bag: Path) -> None:
+    def __init__(self, bag: Path, files: list[McapFile] | None = None) -> None:
+        """The bag ``bag`` as its ``metadata.yaml`` lists it, or, given ``files`` (read by :func:`read_summary` or
+        :func:`~mapval_ros.bag.salvage.rebuild_summary`), those files as they are."""
         self.bag = bag
-        metadata = read_metadata(bag)
-        self.files = [_read_summary(path) for path in metadata.files]
+        metadata = read_metadata(bag) if files is None else None
+        self.files = [read_summary(path) for path in metadata.files] if metadata is not None else files or []
         self.connections: list[Connection] = []
         for mcap in self.files:
             for connection in mcap.channels.values():
@@ -90,7 +92,7 @@ class BagReader:
         self.message_counts = self._counts()
         starts = [mcap.start for mcap in self.files if mcap.start is not None]
         self.start_time = min(starts) if starts else 0
-        self.disagreements = _disagreements(metadata, self.connections, self.message_counts)
+        self.disagreements = _disagreements(metadata, self.connections, self.message_counts) if metadata else ""
         self.damage = DamageReport()
 
     def _counts(self) -> dict[Connection, int] | None:
@@ -153,7 +155,7 @@ class BagReader:
         self.damage.topics.update(mcap.channels[c].topic for c in index.message_index_offsets if c in mcap.channels)
 
 
-def _read_summary(path: Path) -> McapFile:
+def read_summary(path: Path) -> McapFile:
     """Footer, summary CRC and summary records of one file; BagReadError naming what is wrong."""
     try:
         with path.open("rb") as handle:
@@ -180,14 +182,14 @@ def _read_summary(path: Path) -> McapFile:
     if summary_crc and crc32(summary[: -len(MAGIC) - 4]) != summary_crc:
         raise BagReadError(f"{path}: the summary is damaged (CRC mismatch)")
     try:
-        return _parse_summary(path, summary, summary_start)
+        return parse_summary(path, summary, summary_start)
     except BagReadError:
         raise
     except Exception as exc:  # noqa: BLE001 - whatever the mcap parser raises on bytes that are not what they claim
         raise BagReadError(f"{path}: the summary is damaged ({_describe(exc)})") from None
 
 
-def _parse_summary(path: Path, summary: bytes, summary_start: int) -> McapFile:
+def parse_summary(path: Path, summary: bytes, summary_start: int) -> McapFile:
     schemas: dict[int, Schema] = {}
     channels: list[Channel] = []
     chunks: list[ChunkIndex] = []
@@ -233,8 +235,8 @@ def _read_chunk(handle: BinaryIO, mcap: McapFile, index: ChunkIndex) -> list[tup
         raise BagReadError(f"cannot read {mcap.path}: {exc.strerror or exc}") from None
     where = f"chunk at byte {index.chunk_start_offset}"
     try:
-        opcode, length = _RECORD_HEAD.unpack_from(record)
-        if opcode != Opcode.CHUNK or length != len(record) - _RECORD_HEAD.size:
+        opcode, length = RECORD_HEAD.unpack_from(record)
+        if opcode != Opcode.CHUNK or length != len(record) - RECORD_HEAD.size:
             raise BagReadError(f"{where}: not a chunk record")
         _, _, size, expected_crc = _CHUNK_FIELDS.unpack_from(record, 9)
         (name_length,) = struct.unpack_from("<I", record, 37)
@@ -267,8 +269,8 @@ def _messages_in(
     found = []
     position = 0
     while position < len(records):
-        opcode, length = _RECORD_HEAD.unpack_from(records, position)
-        body = position + _RECORD_HEAD.size
+        opcode, length = RECORD_HEAD.unpack_from(records, position)
+        body = position + RECORD_HEAD.size
         if body + length > len(records):
             raise BagReadError(f"{where}: a record runs past the chunk's end")
         if opcode == Opcode.MESSAGE:

@@ -19,13 +19,14 @@ from ..validation.roi import Roi
 from .map_format import add_map_format_option
 
 
-def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False) -> None:
-    """``--dataset --split --city --map --map-format --roi --bev --occluders``; ``several_maps``: ``--map`` repeats."""
+def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False, required: bool = True) -> None:
+    """``--dataset --split --city --map --map-format --roi --bev --occluders``; ``several_maps``: ``--map`` repeats;
+    ``required=False``: ``--dataset`` and ``--split`` may be left out (a command that reads bags instead checks)."""
     grid = BevGrid()
     parser.add_argument(
-        "--dataset", type=Path, required=True, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)"
+        "--dataset", type=Path, required=required, help="Cityscapes-layout root (leftImg8bit/, gtFine/, ...)"
     )
-    parser.add_argument("--split", required=True, help="split folder, or 'all' for train+val+test")
+    parser.add_argument("--split", required=required, help="split folder, or 'all' for train+val+test")
     parser.add_argument(
         "--city",
         action="append",

@@ -43,6 +43,8 @@ from ..validation.bev import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
+from .validate_bag_cmd import add_bag_options
+from .validate_bag_cmd import run as run_bag
 
 COLUMNS = (
     "frame",
@@ -73,11 +75,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         subparsers,
         "validate",
         run,
-        help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
+        help="validate a Cityscapes-layout split (ground truth or predictions), or recorded bags, against the map",
         description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
-        "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.",
+        "JSON. Without --predictions the ground truth (gtFine labelIds) is validated. With --bag instead of "
+        "--dataset: each frame of recorded bags through the validator node's runtime, with its status and alarms.",
     )
-    add_dataset_options(parser)
+    add_dataset_options(parser, required=False)
+    add_bag_options(parser)
     parser.add_argument(
         "--predictions",
         type=Path,
@@ -127,6 +131,10 @@ def _warn(message: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.bag:
+        return run_bag(args, COLUMNS)
+    if args.dataset is None or args.split is None:
+        raise ConfigError("give --dataset ROOT --split SPLIT, or --bag PATH")
     if args.predictions is None and args.label_encoding != "labelIds":
         raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
     frames, roi, grid = open_dataset_run(args)

@@ -37,14 +37,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix
 
-from ..errors import MapvalError
 from ..geo import GeoPose
 from ..runtime.alarms import AlarmTracker, Level
 from ..runtime.frame import Correction, FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
-from ..runtime.locate import frame_pose, frame_tile
 from ..runtime.mailbox import Mailbox
 from ..runtime.pose_buffer import PoseBuffer
+from ..runtime.reading import fix_problem, heading_yaw, stamp_seconds
 from ..runtime.settings import NODE_NAME, Settings
 from ..runtime.status import (
     INPUTS_TASK,
@@ -52,23 +51,15 @@ from ..runtime.status import (
     StatusBuilder,
     add_correction_values,
     add_counters,
-    add_frame_values,
     inputs_status,
     stale_reason,
     stale_status,
     status_name,
 )
+from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
 from ..runtime.tile_holder import TileHolder, map_opener
 from .diagnostics import make_array
-from .messages import (
-    CameraImages,
-    corrected_fix,
-    fix_problem,
-    frame_labels,
-    heading_yaw,
-    rgb8_image,
-    stamp_seconds,
-)
+from .messages import CameraImages, corrected_fix, rgb8_image
 from .parameters import changed_settings, declare_settings
 from .qos import input_events, subscription_qos
 
@@ -220,10 +211,9 @@ class ValidatorNode(Node):
         processing_ms = 1e3 * (time.perf_counter() - start)
         if outcome is not None:
             self.frames_validated += 1
-            report = self.alarms.update(outcome.metrics, outcome.alarm_places())
+            report = judge(outcome, self.alarms, status, processing_ms)
             for alarm in report.raised_now:
                 self.get_logger().warning(f"alarm raised: {alarm.message}")
-            add_frame_values(status, outcome, report, self.alarms.raised_count, processing_ms)
             self._publish_overlays(msg, outcome, settings)
             if outcome.correction is not None:
                 add_correction_values(status, outcome.correction.tracker, outcome.correction.search)
@@ -244,26 +234,16 @@ class ValidatorNode(Node):
 
     def _validate(self, msg: Image, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
         """The outcome of one frame, or None after putting the reason into ``status``."""
-        labels = frame_labels(msg, settings["label_encoding"], self.inputs, status)
-        if labels is None:
-            return None
-        if self.tiles.map_error:  # nothing can be validated; say that first, whatever else is missing
-            status.summary(Level.ERROR, f"no map: {self.tiles.map_error}")
-            return None
-        info = self._camera_info
-        if info is None:
-            status.summary(Level.WARN, f"no camera_info received on {self._sub_info.topic_name}")
-            return None
-        try:
-            camera = self.processor.camera_for(info, settings, (msg.width, msg.height))
-        except MapvalError as exc:
-            self.inputs.reject("camera_info", str(exc))
-            status.summary(Level.ERROR, f"camera_info unusable: {exc}")
-            return None
-        match = frame_pose(self.poses, self.inputs, stamp_seconds(msg.header.stamp), settings, status)
-        tile = frame_tile(self.tiles, match, settings, status) if match is not None else None
-        if match is None or tile is None:
-            return None
+        given = FrameInputs(
+            settings, self.processor, self.poses, self.tiles, self.inputs, self._camera_info, self._sub_info.topic_name
+        )
+        return frame_outcome(
+            msg, stamp_seconds(msg.header.stamp), given, status, lambda _size: self._overlays(msg, status)
+        )
+
+    def _overlays(self, msg: Image, status: StatusBuilder) -> Overlays:
+        """The overlays to draw for a frame: those subscribed to, at most ``overlay_max_hz`` frames a second."""
+        settings = self.settings
         max_hz = settings["overlay_max_hz"]
         overlay_due = max_hz == 0 or time.monotonic() - self._last_overlay >= 1.0 / max_hz
         want_overlay = overlay_due and settings["publish_overlay"] and self.pub_overlay.get_subscription_count() > 0
@@ -273,13 +253,7 @@ class ValidatorNode(Node):
         if want_overlay or want_camera:
             self._last_overlay = time.monotonic()
         rgb = self._camera_rgb(msg, status) if want_camera else None
-        try:
-            return self.processor.validate(
-                camera, labels, tile, match, want_overlay, want_camera, rgb, stamp=stamp_seconds(msg.header.stamp)
-            )
-        except MapvalError as exc:
-            status.summary(Level.ERROR, f"validation failed: {exc}")
-            return None
+        return Overlays(want_overlay, want_camera, rgb)
 
     def _camera_rgb(self, msg: Image, status: StatusBuilder) -> np.ndarray | None:
         """The camera image with the frame's stamp as RGB at the mask's size, or None (overlay on label colours)."""

@@ -185,6 +185,10 @@ class AlarmTracker:
         self.raised_count += len(new)
         return AlarmReport(report.level, report.active, new)
 
+    def raised(self) -> frozenset[tuple[str, Level]]:
+        """The (metric, level) of every alarm raised now (a metric at ERROR has its WARN alarm raised too)."""
+        return frozenset(key for key, state in self._state.items() if state.raised)
+
     def report(self) -> AlarmReport:
         """The current state without feeding a frame."""
         active = []

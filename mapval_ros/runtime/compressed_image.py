@@ -23,7 +23,7 @@ PNG_RGB8_FORMAT = "rgb8; png compressed bgr8"
 CODECS = ("png", "jpeg")
 
 
-def _codec_and_swap(fmt: str) -> tuple[str, bool]:
+def codec_and_swap(fmt: str) -> tuple[str, bool]:
     """The codec of a ``format`` string and whether red and blue were swapped before compressing."""
     raw, sep, transport = fmt.partition(";")
     if not sep:  # an older publisher: the codec alone
@@ -38,7 +38,7 @@ def _codec_and_swap(fmt: str) -> tuple[str, bool]:
 
 def compressed_to_rgb(fmt: str, data: bytes | bytearray | memoryview | np.ndarray) -> np.ndarray:
     """The pixels of a compressed image as RGB (H, W, 3) uint8; :class:`ImageEncodingError` with the reason if not."""
-    codec, swapped = _codec_and_swap(fmt)
+    codec, swapped = codec_and_swap(fmt)
     if codec not in CODECS:
         raise ImageEncodingError(
             f"unsupported CompressedImage format {fmt!r} (expected {' or '.join(CODECS)}, "

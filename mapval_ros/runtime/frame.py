@@ -26,6 +26,7 @@ from ..map.tile import MapTile
 from ..validation.attribution import Attribution
 from ..validation.bev import BevGrid
 from ..validation.camera import CameraModel
+from ..validation.metrics import Metrics
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
 from .pose_buffer import PoseMatch
@@ -61,6 +62,8 @@ class FrameOutcome:
     attribution: Attribution
     #: With ``correction: self`` (``pose`` is then the tracked pose, not the fix).
     correction: Correction | None = None
+    #: All the frame's counts and areas (``metrics`` holds the ones the node publishes).
+    scores: Metrics | None = None
 
     def alarm_places(self) -> dict[str, str]:
         """Per alarm metric, where most of its error is ("on Wilhelminenstraße (way 4312, 21 m²)"): IoS is hurt by
@@ -193,4 +196,5 @@ class FrameProcessor:
             result.camera_overlay,
             result.attribution,
             correction,
+            result.metrics,
         )

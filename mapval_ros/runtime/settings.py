@@ -158,12 +158,12 @@ SPECS: tuple[ParamSpec, ...] = (
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 
 
-def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten_parameters(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for key, value in tree.items():
         name = f"{prefix}{key}"
         if isinstance(value, dict):
-            flat.update(_flatten(value, f"{name}."))
+            flat.update(flatten_parameters(value, f"{name}."))
         else:
             flat[name] = value
     return flat
@@ -177,7 +177,7 @@ def defaults() -> dict[str, Any]:
         tree = yaml.safe_load(path.read_text())[NODE_NAME]["ros__parameters"]
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise ConfigError(f"{path}: not a {NODE_NAME} parameters file ({exc})") from exc
-    values = _flatten(tree)
+    values = flatten_parameters(tree)
     if set(values) != set(SPEC_BY_NAME):
         missing, extra = set(SPEC_BY_NAME) - set(values), set(values) - set(SPEC_BY_NAME)
         raise ConfigError(

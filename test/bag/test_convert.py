@@ -49,6 +49,7 @@ def test_bag_reads_back_with_rosbags(dataset: Path, tmp_path: Path) -> None:
     topics = TopicNames()
     assert set(bag) == {
         topics.tf_static,
+        topics.frame_name,
         topics.fix,
         topics.heading,
         topics.twist,
@@ -64,6 +65,7 @@ def test_bag_reads_back_with_rosbags(dataset: Path, tmp_path: Path) -> None:
         state = json.loads((dataset / "vehicle/train/testcity" / f"{name}_vehicle.json").read_text())
         ns, fix = bag[topics.fix][k]
         assert ns == expected_ns and fix.header.stamp.sec * 10**9 + fix.header.stamp.nanosec == ns
+        assert bag[topics.frame_name][k] == (expected_ns, msgs.String(data=name))  # the name at the frame's time
         assert fix.latitude == state["gpsLatitude"] and fix.longitude == state["gpsLongitude"]
         assert fix.status.status == 0 and fix.status.service == 1 and math.isnan(fix.altitude)
         assert fix.position_covariance_type == 1 and fix.position_covariance[0] == 25.0
@@ -131,7 +133,7 @@ def test_metadata_params_and_mcap_reader(dataset: Path, tmp_path: Path) -> None:
     assert sorted(p.name for p in bag_dir.iterdir()) == ["mapval_params.yaml", "metadata.yaml", "testcity.mcap"]
     info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
-    assert info["relative_file_paths"] == ["testcity.mcap"] and info["message_count"] == 1 + 3 * 6
+    assert info["relative_file_paths"] == ["testcity.mcap"] and info["message_count"] == 1 + 3 * 7
     assert info["starting_time"]["nanoseconds_since_epoch"] == START_NS
     assert info["duration"]["nanoseconds"] == 2_000_000_000
     by_topic = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
@@ -150,7 +152,7 @@ def test_metadata_params_and_mcap_reader(dataset: Path, tmp_path: Path) -> None:
     rosbags_view = read_bag(bag_dir)
     with (bag_dir / "testcity.mcap").open("rb") as handle:
         decoded = list(make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
-    assert len(decoded) == 1 + 3 * 6
+    assert len(decoded) == 1 + 3 * 7
     fixes = [(m.log_time, ros.latitude, ros.longitude) for _, ch, m, ros in decoded if ch.topic == "/gps/fix"]
     assert fixes == [(ns, f.latitude, f.longitude) for ns, f in rosbags_view["/gps/fix"]]
     labels = [bytes(ros.data) for _, ch, _, ros in decoded if ch.topic == "/segmentation/ground_truth"]
@@ -176,7 +178,7 @@ def test_image_sized_frames_read_back_byte_exact(tmp_path: Path) -> None:
             for _, ch, m, ros in reader.iter_decoded_messages()
             if ch.topic.startswith(("/camera/image", "/segmentation"))
         }
-    assert summary.statistics.message_count == 1 + 2 * 7
+    assert summary.statistics.message_count == 1 + 2 * 8
     assert summary.statistics.message_start_time == START_NS
     assert summary.statistics.message_end_time == START_NS + 1_000_000_000
     for k, name in enumerate(names):
@@ -342,6 +344,7 @@ def test_a_frame_larger_than_its_slot_comes_back_as_bytes(dataset: Path, tmp_pat
     assert all(crc is None for *_, crc in placed)  # small messages: the writer computes their chunk's CRC
     as_bytes = slots.encode_frame_to_slot(job, 0, 100, {})
     assert [key for key, _ in in_slot] == [
+        "frame_name",
         "fix",
         "heading",
         "twist",

@@ -10,9 +10,9 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.errors import CalibrationError
 from mapval_ros.geo import yaw_to_quaternion
-from mapval_ros.node.messages import fix_problem, heading_yaw
 from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.runtime.mailbox import Mailbox
+from mapval_ros.runtime.reading import fix_problem, heading_yaw
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
 INTRINSIC = EXAMPLE_CALIBRATION["intrinsic"]

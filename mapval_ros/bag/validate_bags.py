@@ -1,0 +1,132 @@
+"""Several recorded bags validated offline, one process per bag at a time (``mapval validate --bag``'s ``--workers``).
+
+A bag is a sequence (the alarms debounce over its frames in order), so the unit of
+work is a bag: each worker process opens the map once and validates whole bags
+(:class:`~mapval_ros.bag.offline.BagRun`), returning their rows in full; the results
+come back in the order the bags were given. A stop (SIGINT or SIGTERM to the caller)
+is an event the workers check between frames: each returns the frames it has done,
+marked as stopped. Workers ignore SIGINT themselves, so a Ctrl-C to the process group
+reaches only the caller, which decides.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import MapvalError
+from ..map import open_map
+from ..runtime.settings import Settings
+from ..runtime.tile_holder import RoadSourceLike
+from .offline import BagRun, FrameRow
+from .recording import Recording, is_bag
+
+#: The map of each (path, format) a process has opened: a worker validating several bags opens it once.
+_SOURCES: dict[tuple[Path, str], RoadSourceLike] = {}
+#: Set by the caller to stop the workers (given to each worker process when it starts).
+_STOP: Any = None
+
+
+@dataclass(frozen=True)
+class BagJob:
+    """One bag to validate, with its settings (the node's parameters for it) and where its overlays go."""
+
+    path: Path
+    settings: Settings
+    map_file: Path
+    map_format: str
+    topics: dict[str, str]
+    overlays: Path | None = None
+
+
+@dataclass
+class BagResult:
+    """A bag's frames, what could not be read of it (one line, "" when nothing), or why it could not be read at all."""
+
+    path: Path
+    rows: list[FrameRow] = field(default_factory=list)
+    loss: str = ""
+    error: str = ""
+    stopped: bool = False
+
+
+def find_bags(paths: list[Path]) -> list[Path]:
+    """Each path that is a bag, and the bags directly inside each path that is a folder of bags, in name order."""
+    found: list[Path] = []
+    for path in paths:
+        if is_bag(path):
+            found.append(path)
+        elif path.is_dir() and (inside := sorted(p for p in path.iterdir() if is_bag(p))):
+            found += inside
+        else:
+            raise MapvalError(f"--bag {path}: not a bag (rosbag2 folder, .mcap, .db3 or .bag) nor a folder of bags")
+    return found
+
+
+def _source(map_file: Path, map_format: str) -> RoadSourceLike:
+    key = (map_file, map_format)
+    if key not in _SOURCES:
+        _SOURCES[key] = open_map(map_file, map_format=map_format)
+    return _SOURCES[key]
+
+
+def validate_bag(job: BagJob, stopped: Callable[[], bool] = lambda: False) -> BagResult:
+    """Every frame of one bag, as the node would have reported it; a bag that cannot be read says why."""
+    result = BagResult(job.path)
+    try:
+        recording = Recording(job.path)
+        source = _source(job.map_file, job.map_format)
+        run = BagRun(recording, job.settings, lambda: source, job.topics, job.overlays)
+        for row in run.rows():
+            result.rows.append(row)
+            if stopped():
+                result.stopped = True
+                break
+        result.loss = recording.loss
+    except MapvalError as exc:
+        result.error = str(exc)
+    return result
+
+
+def _start_worker(stop: Any) -> None:
+    global _STOP
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _STOP = stop
+
+
+def _work(job: BagJob) -> BagResult:
+    return validate_bag(job, lambda: bool(_STOP is not None and _STOP.is_set()))
+
+
+def validate_bags(jobs: list[BagJob], workers: int, stopped: Callable[[], bool]) -> Iterator[BagResult]:
+    """The result of each job, in order; with ``workers`` > 1 and several bags, in that many processes."""
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield validate_bag(job, stopped)
+            if stopped():
+                return
+        return
+    context = multiprocessing.get_context("forkserver")
+    stop = context.Event()
+    with ProcessPoolExecutor(min(workers, len(jobs)), context, initializer=_start_worker, initargs=(stop,)) as pool:
+        futures = [pool.submit(_work, job) for job in jobs]
+        for future in futures:
+            while True:
+                try:
+                    yield future.result(timeout=0.2)
+                    break
+                except TimeoutError:
+                    if stopped():
+                        stop.set()
+                        for pending in futures:
+                            pending.cancel()
+            if stopped():
+                stop.set()
+                for pending in futures:
+                    pending.cancel()
+                return
