@@ -23,6 +23,7 @@ from .metadata import BagReadError
 from .reader import MAGIC, RECORD_HEAD, McapFile, parse_summary
 
 _CHUNK_TIMES = struct.Struct("<QQ")  # message start time, message end time
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, summary CRC
 #: Records a rosbag2 file holds before and between its chunks that the rebuilt summary needs.
 _KEPT = (Opcode.SCHEMA, Opcode.CHANNEL)
 
@@ -84,7 +85,13 @@ def _index(offset: int, length: int, start_time: int, end_time: int) -> ChunkInd
 
 
 def _summary(path: Path, records: bytes, chunks: list[ChunkIndex]) -> McapFile:
-    """The schemas and channels parsed as a summary's (with their checks), and the chunk indexes found."""
-    parsed = parse_summary(path, records, summary_start=0)
+    """The schemas and channels parsed as a summary's (with its checks), and the chunk indexes found."""
+    footer = _FOOTER.pack(Opcode.FOOTER, _FOOTER.size - RECORD_HEAD.size, 0, 0, 0) + MAGIC  # ends the records
+    try:
+        parsed = parse_summary(path, records + footer, summary_start=0)
+    except BagReadError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - whatever the mcap parser raises on a schema or channel that is damaged
+        raise BagReadError(f"{path}: a schema or channel record is damaged ({type(exc).__name__})") from None
     start = min((index.message_start_time for index in chunks), default=None)
     return McapFile(path, parsed.channels, chunks, None, start)
