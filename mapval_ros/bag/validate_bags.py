@@ -75,22 +75,16 @@ def _source(map_file: Path, map_format: str) -> RoadSourceLike:
     return _SOURCES[key]
 
 
-def validate_bag(job: BagJob, stopped: Callable[[], bool] = lambda: False) -> BagResult:
-    """Every frame of one bag, as the node would have reported it; a bag that cannot be read says why."""
-    result = BagResult(job.path)
+def bag_rows(job: BagJob, result: BagResult) -> Iterator[FrameRow]:
+    """Every frame of one bag as the node would have reported it, as it is validated; ``result`` gets what could not
+    be read (a bag that cannot be read at all: why)."""
     try:
         recording = Recording(job.path)
         source = _source(job.map_file, job.map_format)
-        run = BagRun(recording, job.settings, lambda: source, job.topics, job.overlays)
-        for row in run.rows():
-            result.rows.append(row)
-            if stopped():
-                result.stopped = True
-                break
+        yield from BagRun(recording, job.settings, lambda: source, job.topics, job.overlays).rows()
         result.loss = recording.loss
     except MapvalError as exc:
         result.error = str(exc)
-    return result
 
 
 def _start_worker(stop: Any) -> None:
@@ -100,33 +94,47 @@ def _start_worker(stop: Any) -> None:
 
 
 def _work(job: BagJob) -> BagResult:
-    return validate_bag(job, lambda: bool(_STOP is not None and _STOP.is_set()))
+    """A whole bag in a worker process, up to the frame in progress when the caller stops."""
+    result = BagResult(job.path)
+    for row in bag_rows(job, result):
+        result.rows.append(row)
+        if _STOP is not None and _STOP.is_set():
+            result.stopped = True
+            break
+    return result
 
 
-def validate_bags(jobs: list[BagJob], workers: int, stopped: Callable[[], bool]) -> Iterator[BagResult]:
-    """The result of each job, in order; with ``workers`` > 1 and several bags, in that many processes."""
+def validate_bags(
+    jobs: list[BagJob], workers: int, on_bag: Callable[[BagResult], None], stopping: Callable[[], bool]
+) -> Iterator[FrameRow]:
+    """The rows of every bag in order; ``on_bag`` hears of each bag done (without its rows). With ``workers`` > 1
+    and several bags, that many processes validate bags at once; closing the iterator, or ``stopping()`` turning
+    true while a bag is awaited, stops them after their frame in progress."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
-            yield validate_bag(job, stopped)
-            if stopped():
-                return
+            result = BagResult(job.path)
+            yield from bag_rows(job, result)
+            on_bag(result)
         return
     context = multiprocessing.get_context("forkserver")
     stop = context.Event()
     with ProcessPoolExecutor(min(workers, len(jobs)), context, initializer=_start_worker, initargs=(stop,)) as pool:
         futures = [pool.submit(_work, job) for job in jobs]
-        for future in futures:
-            while True:
-                try:
-                    yield future.result(timeout=0.2)
-                    break
-                except TimeoutError:
-                    if stopped():
-                        stop.set()
-                        for pending in futures:
-                            pending.cancel()
-            if stopped():
-                stop.set()
-                for pending in futures:
-                    pending.cancel()
-                return
+        try:
+            for future in futures:
+                while True:
+                    try:
+                        result = future.result(timeout=0.2)
+                        break
+                    except TimeoutError:
+                        if stopping():
+                            stop.set()
+                yield from result.rows
+                result.rows = []
+                on_bag(result)
+                if result.stopped:
+                    return
+        finally:
+            stop.set()
+            for future in futures:
+                future.cancel()

@@ -18,9 +18,8 @@ import math
 import os
 import re
 import sys
-from contextlib import ExitStack
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError
 
@@ -116,85 +115,71 @@ def _jobs(args: argparse.Namespace, bags: list[Path]) -> list[BagJob]:
 
 
 def _cells(row: FrameRow) -> list[str]:
-    from ..localize.poses import format_number
+    """A frame's CSV text: which frame of which bag, validate's columns (empty where it was not validated), the
+    node's status and alarms."""
+    from .validate_rows import COLUMNS, MetricsRow, cells
 
     named = _CITYSCAPES_NAME.match(row.name)
-    cells = [row.bag, str(row.index), row.stamp, row.name, "", named["city"] if named else ""]
-    m, pose = row.metrics, row.pose
-    if m is None or pose is None:
-        cells += ["", "", "", "nan", "nan", "nan", "", "", "", "", "", "", ""]
+    city = named["city"] if named else ""
+    if row.metrics is None or row.pose is None:
+        middle = [row.name, "", city] + [""] * 3 + ["nan"] * 3 + [""] * (len(COLUMNS) - 9)
     else:
-        cells += [f"{pose.lat:.8f}", f"{pose.lon:.8f}", f"{pose.heading_deg:.4f}"]
-        cells += [format_number(value, 6) for value in (m.ios, m.iom, m.dice)]
-        areas = (
-            m.tp_area_m2,
-            m.fp_area_m2,
-            m.fn_area_m2,
-            m.map_cells * m.cell_area,
-            m.occluded_map_cells * m.cell_area,
-        )
-        cells += [f"{area:.3f}" for area in areas] + [f"{m.visible_area_m2:.3f}", m.note]
-    return cells + [row.level.name, row.message, row.alarm_level.name, "; ".join(row.raised), "; ".join(row.cleared)]
+        middle = cells(MetricsRow.of(row.name, "", city, row.pose, row.metrics))
+    alarms = [row.alarm_level.name, "; ".join(row.raised), "; ".join(row.cleared)]
+    return [row.bag, str(row.index), row.stamp, *middle, row.level.name, row.message, *alarms]
 
 
 def _warn(message: str) -> None:
     print(f"mapval validate: warning: {message}", file=sys.stderr)
 
 
-def run(args: argparse.Namespace, columns: tuple[str, ...]) -> int:
-    """``columns``: ``mapval validate``'s, which each row has between the bag's and the node's."""
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ..bag.timeline import write_timeline
-    from ..bag.validate_bags import find_bags, validate_bags
-    from ..dataset.atomic_output import AtomicOutput, StopSignals
+    from ..bag.validate_bags import BagResult, find_bags, validate_bags
+    from ..dataset.frame_loop import FrameLoop
+    from . import loop_report
+    from .validate_rows import COLUMNS
 
     _check_options(args)
-    bags = find_bags(args.bag)
-    jobs = _jobs(args, bags)
+    jobs = _jobs(args, find_bags(args.bag))
     if args.overlays is not None:
         args.overlays.mkdir(parents=True, exist_ok=True)
-    workers = args.workers or os.cpu_count() or 1
-    incomplete = frames = validated = raised = 0
-    dice: list[float] = []
-    panels: list[tuple[str, list[Any]]] = []
-    with ExitStack() as stack:
-        out = stack.enter_context(AtomicOutput(args.out))
-        stop = stack.enter_context(StopSignals())
-        writer = csv.writer(out.file)
-        writer.writerow(LEADING + columns + TRAILING)
-        for result in validate_bags(jobs, workers, lambda: stop.received is not None):
-            if result.error:
-                incomplete += 1
-                if len(jobs) == 1:
-                    raise ConfigError(result.error)
-                _warn(f"skipping {result.path}: {result.error}")
-                continue
-            if result.loss:
-                incomplete += 1
-                _warn(f"{result.path}: incomplete: {result.loss}")
-            writer.writerows(_cells(row) for row in result.rows)
-            panels.append((result.rows[0].bag if result.rows else result.path.name, result.rows))
-            frames += len(result.rows)
-            validated += sum(row.metrics is not None for row in result.rows)
-            raised += sum(len(row.raised) for row in result.rows)
-            dice += [row.metrics.dice for row in result.rows if row.metrics and math.isfinite(row.metrics.dice)]
-        if stop.received is not None:
-            if frames:
-                out.commit()
+    rows: dict[str, list[FrameRow]] = {}
+    incomplete: list[BagResult] = []
+
+    def bag_done(result: BagResult) -> None:
+        if result.error and len(jobs) == 1:
+            raise ConfigError(result.error)  # the one bag asked for cannot be read: nothing is written
+        if result.error or result.loss:
+            incomplete.append(result)
             _warn(
-                f"stopped by {stop.name}: {args.out} holds the {frames} frames validated so far"
-                if frames
-                else f"stopped by {stop.name}: no frame validated, {args.out} not written"
+                f"skipping {result.path}: {result.error}"
+                if result.error
+                else f"{result.path}: incomplete: {result.loss}"
             )
-            return stop.exit_code
-        if not frames:
-            raise ConfigError(f"no segmentation frame in {len(jobs)} bag(s); {args.out} not written")
-        out.commit()
+
+    with FrameLoop([args.out], label="validate --bag") as loop:
+        writer = csv.writer(loop.files[0])
+        writer.writerow(LEADING + COLUMNS + TRAILING)
+        stream = validate_bags(jobs, args.workers or os.cpu_count() or 1, bag_done, lambda: loop.stopping)
+        for _, row in loop.run(stream, lambda row: row, lambda row, exc: None):
+            writer.writerow(_cells(row))
+            rows.setdefault(row.bag, []).append(row)
+    summary = loop.summary
+    stopped = loop_report.conclude(summary, "validated", f"{len(jobs)} bag(s)", _warn)
+    if stopped is not None:
+        return stopped
     if args.timeline is not None:
-        write_timeline(panels, jobs[0].settings.alarms, args.timeline)
-    median = f"{sorted(dice)[len(dice) // 2]:.3f}" if dice else "n/a"
+        write_timeline(list(rows.items()), jobs[0].settings.alarms, args.timeline)
+    frames = [row for bag in rows.values() for row in bag]
+    dice = np.array([row.metrics.dice for row in frames if row.metrics and math.isfinite(row.metrics.dice)])
+    median = f"{np.median(dice):.3f}" if len(dice) else "n/a"
+    validated = sum(row.metrics is not None for row in frames)
+    raised = sum(len(row.raised) for row in frames)
     print(
-        f"{args.out}: {frames} frames of {len(jobs) - incomplete if incomplete else len(jobs)} bag(s), "
-        f"{validated} validated; {raised} alarm(s) raised; dice median {median}"
-        + (f"; {incomplete} bag(s) incomplete" if incomplete else "")
+        f"{args.out}: {len(frames)} frames of {len(rows)} bag(s), {validated} validated, {raised} alarm(s) raised; "
+        f"dice median {median}" + (f"; {len(incomplete)} bag(s) incomplete" if incomplete else "")
     )
     return EXIT_INCOMPLETE if incomplete else 0

@@ -16,8 +16,8 @@ from std_msgs.msg import Header
 
 from ..errors import MapvalError
 from ..geo import GeoPose
+from ..image_messages.rosimage import ENCODINGS
 from ..runtime.reading import camera_rgb
-from ..runtime.rosimage import ENCODINGS
 
 
 def rgb8_image(header: Header, image: np.ndarray) -> Image:

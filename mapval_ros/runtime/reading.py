@@ -4,7 +4,7 @@ Messages are read by their fields only (duck-typed), so the same functions take
 rclpy's messages in the node and rosbags' deserialised ones in ``mapval validate
 --bag`` (ROS 2 and ROS 1 definitions alike: these fields are the same in both).
 Each check gives the reason a message cannot be used, so a caller can report it
-and go on; the pixel conventions are :mod:`.rosimage`'s and :mod:`.compressed_image`'s.
+and go on; the pixel conventions are :mod:`mapval_ros.image_messages`.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ import numpy as np
 
 from ..errors import MapvalError
 from ..geo import quaternion_to_yaw
+from ..image_messages.compressed_image import codec_and_swap, compressed_to_rgb
+from ..image_messages.rosimage import ImageEncodingError, image_to_array, to_rgb
 from ..validation.labels import decode_labels_counted
 from .alarms import Level
-from .compressed_image import codec_and_swap, compressed_to_rgb
 from .inputs import InputMonitor
-from .rosimage import ImageEncodingError, image_to_array, to_rgb
 from .status import StatusBuilder, add_label_check
 
 #: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
