@@ -222,8 +222,13 @@ class BagRun:
         return row
 
     def _alarm_names(self, alarms: frozenset[tuple[str, Level]]) -> tuple[str, ...]:
-        meaning = {alarm.metric: alarm.meaning for alarm in self.alarms.alarms}
-        return tuple(f"{meaning[metric]} {level.name}" for metric, level in sorted(alarms))
+        """``"false-positive road WARN"`` for each alarm, in the order the node's status message lists them."""
+        return tuple(
+            f"{alarm.meaning} {level.name}"
+            for alarm in self.alarms.alarms
+            for level in (Level.WARN, Level.ERROR)
+            if (alarm.metric, level) in alarms
+        )
 
     def _overlays(self, frame: _Waiting, size: tuple[int, int]) -> Overlays:
         if self.overlays is None:

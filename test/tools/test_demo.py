@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import subprocess
@@ -77,6 +78,41 @@ def test_demo_on_the_sample_raises_and_clears_the_fp_and_fn_alarms(demo_run) -> 
     assert f"    road disagreement at frame 19 ({summary['cleared'][2]['stamp']})" in lines
     frame4 = next(f for f in summary["frames"] if f["frame"] == 4)
     assert (out / "overlays" / f"frame0004_{frame4['stamp']}_bev.png").is_file()
+
+
+def test_online_equals_offline_every_frame_of_the_replayed_bag_as_validate_bag_says(demo_run, tmp_path) -> None:
+    """The node, fed by the replayer (separate processes), and ``mapval validate --bag`` on the same bag with the
+    same parameters: every frame the node validated has validate --bag's numbers, status and alarms at its stamp."""
+    out, _ = demo_run
+    summary = json.loads((out / "summary.json").read_text())
+    bags, offline = PROJECT_ROOT / "bags", tmp_path / "offline.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "validate", "--bag", str(bags / "darmstadt"),
+         "--map", str(bags / "town.osm"), "--out", str(offline)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    rows = {row["stamp"]: row for row in csv.DictReader(offline.open())}
+    assert len(rows) == summary["frames_in_bag"]
+    online = [frame for frame in summary["frames"] if "ios" in frame]
+    assert len(online) >= summary["frames_in_bag"] - 1  # the first frame may meet its tile still being cut
+    for frame in online:
+        row = rows[frame["stamp"]]
+        assert row["index"] == str(frame["frame"]) and (row["level"], row["message"]) == (
+            frame["level"],
+            frame["message"],
+        )
+        for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):  # diagnostics: 6 digits
+            assert float(row[key]) == pytest.approx(frame[key], rel=5e-6, abs=5e-4), (frame["frame"], key)
+    raised = [(r["alarm"], r["frame"]) for r in summary["raised"]]
+    cleared = [(c["alarm"], c["frame"]) for c in summary["cleared"]]
+    by_index = sorted(rows.values(), key=lambda row: int(row["index"]))
+    assert raised == [
+        (a.rsplit(" ", 1)[0], int(r["index"])) for r in by_index for a in r["alarms_raised"].split("; ") if a
+    ]
+    assert cleared == [
+        (a.rsplit(" ", 1)[0], int(r["index"])) for r in by_index for a in r["alarms_cleared"].split("; ") if a
+    ]
 
 
 def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
