@@ -36,6 +36,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix
+from std_msgs.msg import String
 
 from ..geo import GeoPose
 from ..runtime.alarms import AlarmTracker, Level
@@ -68,6 +69,7 @@ from .qos import input_events, subscription_qos
 class _Arrival:
     msg: Image
     received: float
+    name: str = ""  # the frame's name, when one came on ``frame_name`` just before it
 
 
 class ValidatorNode(Node):
@@ -105,6 +107,10 @@ class ValidatorNode(Node):
         self._sub_info = self.create_subscription(
             CameraInfo, "camera_info", self._on_camera_info, qos, event_callbacks=self._input_events("camera_info")
         )
+        # A converted bag names each frame (std_msgs/String, no header) just before its messages; taken in this
+        # order, the name is there when its frame is queued.
+        self._sub_name = self.create_subscription(String, "frame_name", self._on_frame_name, qos)
+        self._frame_name = ""
         self._sub_seg = self.create_subscription(
             Image, "segmentation", self._on_segmentation, qos, event_callbacks=self._input_events("segmentation")
         )
@@ -156,7 +162,11 @@ class ValidatorNode(Node):
 
     # -- callbacks: check and store, never process ------------------------------------------------
     def _on_segmentation(self, msg: Image) -> None:
-        self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation")))
+        name, self._frame_name = self._frame_name, ""  # a name serves one frame
+        self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation"), name))
+
+    def _on_frame_name(self, msg: String) -> None:
+        self._frame_name = msg.data
 
     def _on_camera_image(self, msg: Image | CompressedImage) -> None:
         self._camera_images.keep(msg)
@@ -207,6 +217,8 @@ class ValidatorNode(Node):
         self._last_frame_stamp = stamp
         settings = self.settings
         status = StatusBuilder(self._validation_name, msg.header.frame_id)
+        if arrival.name:
+            status.add("frame_name", arrival.name)
         outcome = self._validate(msg, settings, status)
         processing_ms = 1e3 * (time.perf_counter() - start)
         if outcome is not None:

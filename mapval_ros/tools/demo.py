@@ -34,7 +34,7 @@ from ..node.teardown import shut_down
 from ..node.transport import PROFILES_VARIABLE, use_shipped_profile
 from ..runtime.settings import NODE_NAME
 from ..runtime.status import VALIDATION_TASK, status_name
-from .demo_plan import BAG_TOPICS, CAMERA_IMAGE_TOPIC, DemoError, DemoPlan, stamp_key
+from .demo_plan import BAG_TOPICS, CAMERA_IMAGE_TOPIC, FRAME_NAME_TOPIC, DemoError, DemoPlan, stamp_key
 from .demo_summary import DemoRecord, DemoSummary
 
 if TYPE_CHECKING:
@@ -54,7 +54,7 @@ def node_command(plan: DemoPlan) -> list[str]:
         command += ["--params-file", str(sample.params)]
     # every overlay is drawn and written
     command += ["--ros-args", "-p", "overlay_max_hz:=0.0", "-r", f"segmentation:={plan.segmentation_topic}"]
-    for name, topic in BAG_TOPICS.items():
+    for name, topic in {**BAG_TOPICS, "frame_name": FRAME_NAME_TOPIC}.items():
         command += ["-r", f"{name}:={topic}"]
     if CAMERA_IMAGE_TOPIC in counts or f"{CAMERA_IMAGE_TOPIC}/compressed" in counts:  # the camera overlay on it
         transport = "raw" if CAMERA_IMAGE_TOPIC in counts else "compressed"
@@ -71,7 +71,8 @@ def node_command(plan: DemoPlan) -> list[str]:
 
 def replayed_topics(plan: DemoPlan) -> list[str]:
     camera = [t for t in (CAMERA_IMAGE_TOPIC, f"{CAMERA_IMAGE_TOPIC}/compressed") if t in plan.counts][:1]
-    return [plan.segmentation_topic, *BAG_TOPICS.values(), *camera]
+    names = [FRAME_NAME_TOPIC] if FRAME_NAME_TOPIC in plan.counts else []
+    return [plan.segmentation_topic, *BAG_TOPICS.values(), *camera, *names]
 
 
 def ros_environment() -> dict[str, str]:

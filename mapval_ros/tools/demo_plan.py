@@ -23,6 +23,8 @@ if TYPE_CHECKING:
 
 #: The topics of a converted bag the node reads, by the node's (remappable) input name.
 BAG_TOPICS = {"camera_info": "/camera/camera_info", "fix": "/gps/fix", "heading": "/gps/heading"}
+#: The frame names a converted bag carries (older bags have none), for the node to name each frame's status.
+FRAME_NAME_TOPIC = "/mapval/frame_name"
 CAMERA_IMAGE_TOPIC = "/camera/image_raw"
 SEGMENTATION_TOPICS = {"prediction": "/segmentation/prediction", "ground_truth": "/segmentation/ground_truth"}
 

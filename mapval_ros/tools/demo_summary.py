@@ -93,6 +93,7 @@ class DemoRecord:
         frame = self.plan.frame_of(stamp)
         self.frames[stamp] = {
             "frame": frame,
+            "name": values.get("frame_name", ""),
             "stamp": stamp,
             "level": level.name,
             "message": message,

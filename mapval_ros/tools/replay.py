@@ -33,7 +33,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..bag import messages as msgs
 from ..bag.metadata import RecordedQos
+from ..bag.options import TopicNames
 from ..bag.reader import BagReader, Connection
 from ..errors import MapvalError
 from ..node.teardown import shut_down
@@ -249,6 +251,7 @@ def _play_once(
     # Wall time wall0 is the first message's bag time, not the start time: a damaged summary's start time
     # long before the messages would otherwise be waited for.
     anchor = None
+    frame = ""  # the name of the frame being played, from a converted bag's frame names
     try:
         for conn, ns, data in reader.messages(connections, start_ns):
             if anchor is None:
@@ -268,9 +271,11 @@ def _play_once(
             publisher, topic = route[conn]
             publisher.publish(bytes(data))
             report.published[topic] += 1
+            if conn.topic == TopicNames.frame_name and conn.msgtype == msgs.STRING:
+                frame = str(msgs.TYPESTORE.deserialize_cdr(bytes(data), msgs.STRING).data)
             if bar:
                 damaged = f", {reader.damage.chunks} damaged chunks skipped" if reader.damage.chunks else ""
-                bar.update(note=f"t={(ns - anchor) / 1e9:.1f} s{damaged}")
+                bar.update(note=f"t={(ns - anchor) / 1e9:.1f} s {frame}{damaged}")
     finally:
         if bar:
             bar.close()

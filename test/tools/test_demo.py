@@ -102,6 +102,7 @@ def test_online_equals_offline_every_frame_of_the_replayed_bag_as_validate_bag_s
             frame["level"],
             frame["message"],
         )
+        assert frame["name"] == row["frame"] == f"darmstadt_{int(row['index']):06d}_000019"  # both name the frame
         for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):  # diagnostics: 6 digits
             assert float(row[key]) == pytest.approx(frame[key], rel=5e-6, abs=5e-4), (frame["frame"], key)
     raised = [(r["alarm"], r["frame"]) for r in summary["raised"]]
