@@ -140,6 +140,12 @@ def frame_name(name: str) -> String:
     return String(data=name)
 
 
+def read_frame_name(data: bytes) -> str:
+    """The name in a serialised :func:`frame_name` message."""
+    msg = TYPESTORE.deserialize_cdr(data, STRING)
+    return msg.data if isinstance(msg, String) else ""
+
+
 def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = FRAME_OPTICAL) -> bytes:
     """The CDR bytes of a ``sensor_msgs/Image`` up to its pixels (little-endian, no row padding).
 

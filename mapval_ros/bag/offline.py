@@ -37,6 +37,7 @@ from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
 from ..runtime.tile_holder import RoadSourceLike, TileHolder
 from ..validation.metrics import Metrics
 from .options import COMPRESSED_SUFFIX, BagError, TopicNames
+from .read_ahead import read_ahead
 from .recording import CameraInfoView, Recording, camera_info_of
 
 #: The inputs ``validate --bag`` reads: the node's four, the camera image (for ``--overlays``) and the frame names
@@ -139,7 +140,8 @@ class BagRun:
                 f"{', '.join(images) or 'none'}); choose one with --topic segmentation=NAME"
             )
         try:
-            for topic, log_ns, msg in self.recording.messages(set(by_topic)):
+            messages = read_ahead(self.recording.messages(set(by_topic)), self.topics["segmentation"])
+            for topic, log_ns, msg in messages:
                 self._take(by_topic[topic], log_ns, msg)
                 while self._waiting and self._ready(self._waiting[0], log_ns):
                     yield self._process(self._waiting.popleft())

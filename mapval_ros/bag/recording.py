@@ -18,7 +18,7 @@ What could not be read is one line in :attr:`Recording.loss` ("" when nothing wa
 from __future__ import annotations
 
 import sqlite3
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +29,11 @@ from .metadata import BagReadError
 from .reader import BagReader, McapFile, read_summary
 from .salvage import rebuild_summary
 
+#: A rosbag2 SQLite3 database's messages in log-time order, with their topics.
+_SQLITE_MESSAGES = (
+    "SELECT topics.name, topics.type, messages.timestamp, messages.data FROM messages "
+    "JOIN topics ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
+)
 #: The file endings of the three containers.
 CONTAINERS = {".mcap": "mcap", ".db3": "sqlite3", ".bag": "ros1"}
 
@@ -75,6 +80,7 @@ class Recording:
         self.name = path.stem if path.is_file() else path.name
         self.kind, self._files = _files(path)
         self._losses: list[str] = []
+        self._undecodable = 0
         self._mcap: BagReader | None = None
         if self.kind == "mcap":
             self._mcap = BagReader(path, [self._mcap_file(file) for file in self._files])
@@ -131,34 +137,49 @@ class Recording:
         return rows
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, Any]]:
-        """(topic, log time in ns, deserialised message) of every readable message on ``topics``, in log-time order."""
+        """(topic, log time in ns, deserialised message) of every readable message on ``topics``, in log-time order.
+
+        A message that does not deserialise is skipped and counted (in :attr:`loss`), as the node drops a
+        malformed message and goes on."""
         try:
-            if self._mcap is not None:
-                connections = [c for c in self._mcap.connections if c.topic in topics]
-                for connection, log_time, data in self._mcap.messages(connections, 0):
-                    yield connection.topic, log_time, TYPESTORE.deserialize_cdr(bytes(data), connection.msgtype)
-            elif self.kind == "sqlite3" and not (self.path / "metadata.yaml").is_file():
-                yield from self._sqlite_messages(topics)
-            else:
-                with self._any_reader() as reader:
-                    wanted = [c for c in reader.connections if c.topic in topics]
-                    for connection, log_time, data in reader.messages(wanted):
-                        yield connection.topic, log_time, reader.deserialize(data, connection.msgtype)
+            for topic, log_time, msg in self._decoded(topics):
+                if msg is not None:
+                    yield topic, log_time, msg
         except BagReadError:
             raise
-        except Exception as exc:  # noqa: BLE001 - rosbags, sqlite3 and the CDR decoder on bytes that are not what they claim
+        except Exception as exc:  # noqa: BLE001 - rosbags and sqlite3 on files that are not what they claim
             raise BagReadError(f"{self.path}: reading stopped: {type(exc).__name__}: {exc}") from None
+        if self._undecodable:
+            self._losses.append(f"{self._undecodable} message(s) that do not deserialise skipped")
 
-    def _sqlite_messages(self, topics: set[str]) -> Iterator[tuple[str, int, Any]]:
-        for file in self._files:
-            with closing(_open_db(file)) as db:
-                query = (
-                    "SELECT topics.name, topics.type, messages.timestamp, messages.data FROM messages "
-                    "JOIN topics ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
+    def _decoded(self, topics: set[str]) -> Iterator[tuple[str, int, Any]]:
+        """The messages on ``topics``, each deserialised or None."""
+        if self._mcap is not None:
+            connections = [c for c in self._mcap.connections if c.topic in topics]
+            for connection, log_time, data in self._mcap.messages(connections, 0):
+                yield (
+                    connection.topic,
+                    log_time,
+                    self._decode(TYPESTORE.deserialize_cdr, bytes(data), connection.msgtype),
                 )
-                for name, msgtype, log_time, data in db.execute(query):
-                    if name in topics:
-                        yield name, int(log_time), TYPESTORE.deserialize_cdr(bytes(data), msgtype)
+        elif self.kind == "sqlite3" and not (self.path / "metadata.yaml").is_file():
+            for file in self._files:
+                with closing(_open_db(file)) as db:
+                    for name, msgtype, log_time, data in db.execute(_SQLITE_MESSAGES):
+                        if name in topics:
+                            yield name, int(log_time), self._decode(TYPESTORE.deserialize_cdr, bytes(data), msgtype)
+        else:
+            with self._any_reader() as reader:
+                wanted = [c for c in reader.connections if c.topic in topics]
+                for connection, log_time, data in reader.messages(wanted):
+                    yield connection.topic, log_time, self._decode(reader.deserialize, data, connection.msgtype)
+
+    def _decode(self, deserialize: Callable[[bytes, str], Any], data: bytes, msgtype: str) -> Any:
+        try:
+            return deserialize(data, msgtype)
+        except Exception:  # noqa: BLE001 - the CDR and ROS 1 decoders on bytes that are not the type they claim
+            self._undecodable += 1
+            return None
 
 
 def _open_db(file: Path) -> sqlite3.Connection:

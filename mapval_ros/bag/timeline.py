@@ -56,7 +56,7 @@ def write_timeline(bags: list[tuple[str, list[FrameRow]]], alarms: tuple[MetricA
     import matplotlib.pyplot as plt
 
     shown = [(name, rows) for name, rows in bags if rows][:MAX_PANELS]
-    fig, axes = plt.subplots(len(shown), 1, figsize=(10, 2.8 * len(shown) + 0.9), squeeze=False)
+    fig, axes = plt.subplots(len(shown), 1, figsize=(10, 2.8 * len(shown) + 0.5), squeeze=False)
     for ax, (name, rows) in zip(axes[:, 0], shown, strict=True):
         t0 = rows[0].stamp_ns
         times = [(row.stamp_ns - t0) / 1e9 for row in rows]
@@ -67,6 +67,10 @@ def write_timeline(bags: list[tuple[str, list[FrameRow]]], alarms: tuple[MetricA
             values = [getattr(row.metrics, alarm.metric) if row.metrics else math.nan for row in rows]
             ax.plot(times, values, marker=".", color=_COLOUR[alarm.metric], label=alarm.label, linewidth=1.2)
         _thresholds(ax, alarms)
+        for time_s, row in zip(times, rows, strict=True):  # what was raised, where it was raised
+            if row.raised:
+                text = "\n".join(f"raised: {alarm}" for alarm in row.raised)
+                ax.annotate(text, (time_s, 0.04), fontsize=7, ha="left", va="bottom", color="dimgrey")
         raised = sum(len(row.raised) for row in rows)
         ax.set_title(f"{name}: {len(rows)} frames, {raised} alarm(s) raised", fontsize=10)
         ax.set_ylim(-0.02, 1.02)
@@ -77,7 +81,7 @@ def write_timeline(bags: list[tuple[str, list[FrameRow]]], alarms: tuple[MetricA
     handles, labels = axes[0, 0].get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
     fig.legend(unique.values(), unique.keys(), loc="lower center", ncol=6, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.9 / (2.8 * len(shown) + 0.9) + 0.02, 1, 1))
+    fig.tight_layout(rect=(0, 0.35 / (2.8 * len(shown) + 0.5), 1, 1))
     with AtomicOutput(path) as out:
         assert isinstance(out.file, io.TextIOWrapper)
         fig.savefig(out.file.buffer, format="png", dpi=100)

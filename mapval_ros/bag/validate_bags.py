@@ -15,6 +15,7 @@ import multiprocessing
 import signal
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,8 +89,12 @@ def bag_rows(job: BagJob, result: BagResult) -> Iterator[FrameRow]:
 
 
 def _start_worker(stop: Any) -> None:
+    """A worker ignores SIGINT (its caller decides) and runs OpenCV on one thread: one worker per core."""
     global _STOP
+    import cv2
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    cv2.setNumThreads(1)
     _STOP = stop
 
 
@@ -117,11 +122,12 @@ def validate_bags(
             on_bag(result)
         return
     context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])  # imported once in the server, not again in each worker
     stop = context.Event()
     with ProcessPoolExecutor(min(workers, len(jobs)), context, initializer=_start_worker, initargs=(stop,)) as pool:
         futures = [pool.submit(_work, job) for job in jobs]
         try:
-            for future in futures:
+            for job, future in zip(jobs, futures, strict=True):
                 while True:
                     try:
                         result = future.result(timeout=0.2)
@@ -129,6 +135,8 @@ def validate_bags(
                     except TimeoutError:
                         if stopping():
                             stop.set()
+                    except BrokenProcessPool as exc:  # killed from outside, out of memory: the machine, exit 1
+                        raise ChildProcessError(f"a worker process died validating {job.path}: {exc}") from None
                 yield from result.rows
                 result.rows = []
                 on_bag(result)

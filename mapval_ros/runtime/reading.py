@@ -60,7 +60,7 @@ def heading_yaw(msg: Any) -> float:
     return quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
-def _label_pixels(msg: Any) -> tuple[np.ndarray, str]:
+def label_pixels(msg: Any) -> tuple[np.ndarray, str]:
     """The pixels of a segmentation message and their image encoding.
 
     A ``sensor_msgs/CompressedImage`` must be PNG, which keeps label values exactly (a JPEG does not)."""
@@ -83,7 +83,7 @@ def _label_pixels(msg: Any) -> tuple[np.ndarray, str]:
 def segmentation_labels(msg: Any, encoding: str) -> tuple[np.ndarray, int]:
     """(labelIds, pixels that were no label of ``encoding``) of a segmentation image in label ``encoding``;
     MapvalError when the message cannot carry them."""
-    pixels, image_encoding = _label_pixels(msg)
+    pixels, image_encoding = label_pixels(msg)
     if image_encoding not in _ACCEPTED[encoding]:
         raise MapvalError(
             f"image encoding {image_encoding!r} does not carry label_encoding {encoding!r} "

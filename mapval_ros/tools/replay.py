@@ -272,7 +272,7 @@ def _play_once(
             publisher.publish(bytes(data))
             report.published[topic] += 1
             if conn.topic == TopicNames.frame_name and conn.msgtype == msgs.STRING:
-                frame = str(msgs.TYPESTORE.deserialize_cdr(bytes(data), msgs.STRING).data)
+                frame = msgs.read_frame_name(bytes(data))
             if bar:
                 damaged = f", {reader.damage.chunks} damaged chunks skipped" if reader.damage.chunks else ""
                 bar.update(note=f"t={(ns - anchor) / 1e9:.1f} s {frame}{damaged}")

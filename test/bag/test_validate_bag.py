@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import shutil
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -117,6 +118,17 @@ def test_the_same_bag_in_sqlite3_and_ros1_gives_the_same_rows(
     code, rows, stderr = validate_bag(tmp_path / "no_metadata.csv", sqlite, map_file=town)
     assert code == 3 and frame_part(rows) == frame_part(mcap_rows)
     assert stderr.count("\n") == 1 and "incomplete: no metadata.yaml" in stderr
+    # a message that does not deserialise (here a heading cut to 3 bytes) is skipped and counted, as the node drops
+    # a malformed message; its frame has no heading and says so
+    with sqlite3.connect(next(sqlite.glob("*.db3"))) as db:
+        db.execute(
+            "UPDATE messages SET data = x'000100' WHERE id = (SELECT messages.id FROM messages JOIN topics ON "
+            "topic_id = topics.id WHERE topics.name = '/gps/heading' ORDER BY timestamp LIMIT 1 OFFSET 4)"
+        )
+    code, rows, stderr = validate_bag(tmp_path / "bad_message.csv", sqlite, map_file=town)
+    assert code == 3 and "1 message(s) that do not deserialise skipped" in stderr and stderr.count("\n") == 1
+    assert rows[4]["level"] == "WARN" and rows[4]["message"].startswith("no pose for the frame: heading: ")
+    assert frame_part(rows[:4]) == frame_part(mcap_rows[:4]) and len(rows) == 9
 
 
 def test_a_bag_cut_short_is_read_up_to_its_last_whole_chunk(
