@@ -26,6 +26,7 @@ import cv2
 
 from ..errors import MapvalError
 from ..geo import GeoPose
+from ..map.tile_cache import TileCutter
 from ..runtime.alarms import AlarmTracker, Level
 from ..runtime.frame import FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
@@ -34,7 +35,7 @@ from ..runtime.reading import camera_rgb, fix_problem, heading_yaw, stamp_second
 from ..runtime.settings import NODE_NAME, Settings
 from ..runtime.status import VALIDATION_TASK, StatusBuilder, status_name
 from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
-from ..runtime.tile_holder import RoadSourceLike, TileHolder
+from ..runtime.tile_holder import TileHolder
 from ..validation.metrics import Metrics
 from .options import COMPRESSED_SUFFIX, BagError, TopicNames
 from .read_ahead import read_ahead
@@ -101,7 +102,7 @@ class BagRun:
         self,
         recording: Recording,
         settings: Settings,
-        open_source: Callable[[], RoadSourceLike],
+        open_source: Callable[[], TileCutter],
         topics: dict[str, str],
         overlays: Path | None = None,
     ) -> None:
