@@ -24,8 +24,12 @@ from .alarms import Level
 from .inputs import InputMonitor
 from .status import StatusBuilder, add_label_check
 
-#: Image encodings each label encoding accepts (mono labels as 8-bit, colour in either channel order).
-_ACCEPTED = {"labelIds": ("mono8", "8UC1"), "trainIds": ("mono8", "8UC1"), "color": ("rgb8", "bgr8", "8UC3")}
+#: Image encodings each label encoding accepts (mono labels as 8 or 16 bits, colour in either channel order).
+_MONO = ("mono8", "8UC1", "mono16", "16UC1")
+_ACCEPTED = {"labelIds": _MONO, "trainIds": _MONO, "color": ("rgb8", "bgr8", "8UC3")}
+#: What a 16-bit label value above 255 is read as: a value that is no label of either mono encoding, so it is
+#: counted with the others that are none (``label_pixels_unknown``).
+_NO_LABEL = 254
 #: ``sensor_msgs/NavSatStatus`` (the same values in ROS 1 and ROS 2).
 STATUS_NO_FIX, STATUS_FIX = -1, 0
 _FIX_STATUS = {STATUS_NO_FIX: "NO_FIX"}
@@ -87,8 +91,10 @@ def segmentation_labels(msg: Any, encoding: str) -> tuple[np.ndarray, int]:
     if image_encoding not in _ACCEPTED[encoding]:
         raise MapvalError(
             f"image encoding {image_encoding!r} does not carry label_encoding {encoding!r} "
-            f"(expected {' or '.join(_ACCEPTED[encoding])})"
+            f"(expected one of {', '.join(_ACCEPTED[encoding])})"
         )
+    if pixels.dtype.itemsize == 2:  # label values in 16 bits (some networks write them so)
+        pixels = np.where(pixels > 255, _NO_LABEL, pixels).astype(np.uint8)
     return decode_labels_counted(pixels, "color_bgr" if image_encoding == "bgr8" else encoding)
 
 

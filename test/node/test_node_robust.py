@@ -59,7 +59,7 @@ def bad_images(stamp: float, labels: np.ndarray) -> dict[str, Image]:
         "image encoding 'rgb8' does not carry label_encoding 'labelIds'": raw_image(
             stamp, h, w, "rgb8", 3 * w, good * 3
         ),
-        "image encoding 'mono16' does not carry": raw_image(stamp, h, w, "mono16", 2 * w, good * 2),
+        "image encoding 'rgba8' does not carry": raw_image(stamp, h, w, "rgba8", 4 * w, good * 4),
         "image encoding 'jpeg' does not carry": raw_image(stamp, h, w, "jpeg", w, good),
         f"step {w - 1} is smaller than width {w}": raw_image(stamp, h, w, "mono8", w - 1, good),
         f"data is {h * w - 100} bytes, expected step {w} x height {h}": raw_image(stamp, h, w, "mono8", w, good[:-100]),
