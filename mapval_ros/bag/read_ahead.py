@@ -19,7 +19,7 @@ from typing import Any
 
 from ..errors import MapvalError
 from ..image_messages.rosimage import array_to_image
-from ..runtime.reading import label_pixels
+from ..runtime.reading import png_label_pixels
 
 _END = object()
 
@@ -41,7 +41,7 @@ def _decoded(msg: Any) -> Any:
     if not hasattr(msg, "format"):
         return msg
     try:
-        pixels, encoding = label_pixels(msg)
+        pixels, encoding = png_label_pixels(msg)
         fields = array_to_image(pixels, encoding)
     except MapvalError:
         return msg

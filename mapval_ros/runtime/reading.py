@@ -64,12 +64,10 @@ def heading_yaw(msg: Any) -> float:
     return quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
-def label_pixels(msg: Any) -> tuple[np.ndarray, str]:
-    """The pixels of a segmentation message and their image encoding.
+def png_label_pixels(msg: Any) -> tuple[np.ndarray, str]:
+    """The pixels of a ``sensor_msgs/CompressedImage`` segmentation and the image encoding they have.
 
-    A ``sensor_msgs/CompressedImage`` must be PNG, which keeps label values exactly (a JPEG does not)."""
-    if not hasattr(msg, "format"):
-        return image_to_array(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data), msg.encoding
+    It must be PNG, which keeps label values exactly (a JPEG does not)."""
     codec, _ = codec_and_swap(msg.format)
     if codec != "png":
         raise ImageEncodingError(f"CompressedImage format {msg.format!r} is not PNG: only PNG keeps label values")
@@ -84,15 +82,24 @@ def label_pixels(msg: Any) -> tuple[np.ndarray, str]:
     return pixels, encoding
 
 
-def segmentation_labels(msg: Any, encoding: str) -> tuple[np.ndarray, int]:
-    """(labelIds, pixels that were no label of ``encoding``) of a segmentation image in label ``encoding``;
-    MapvalError when the message cannot carry them."""
-    pixels, image_encoding = label_pixels(msg)
+def _check_carries(image_encoding: str, encoding: str) -> None:
     if image_encoding not in _ACCEPTED[encoding]:
         raise MapvalError(
             f"image encoding {image_encoding!r} does not carry label_encoding {encoding!r} "
             f"(expected one of {', '.join(_ACCEPTED[encoding])})"
         )
+
+
+def segmentation_labels(msg: Any, encoding: str) -> tuple[np.ndarray, int]:
+    """(labelIds, pixels that were no label of ``encoding``) of a segmentation ``Image`` or PNG ``CompressedImage``
+    in label ``encoding``; MapvalError when the message cannot carry them (the encoding is checked first)."""
+    if hasattr(msg, "format"):
+        pixels, image_encoding = png_label_pixels(msg)
+        _check_carries(image_encoding, encoding)
+    else:
+        image_encoding = msg.encoding
+        _check_carries(image_encoding, encoding)
+        pixels = image_to_array(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data)
     if pixels.dtype.itemsize == 2:  # label values in 16 bits (some networks write them so)
         pixels = np.where(pixels > 255, _NO_LABEL, pixels).astype(np.uint8)
     return decode_labels_counted(pixels, "color_bgr" if image_encoding == "bgr8" else encoding)
