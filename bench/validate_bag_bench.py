@@ -101,7 +101,7 @@ def make_bag(path: Path, frames: list[dict[str, object]], count: int, png: bool)
 def timed(jobs: list[BagJob], workers: int) -> tuple[int, float, float]:
     """(frames, wall s, this process's CPU s) of validating ``jobs`` (worker processes' CPU not included)."""
     wall, cpu = time.perf_counter(), time.process_time()
-    frames = sum(1 for _ in validate_bags(jobs, workers, lambda result: None, lambda: False))
+    frames = sum(1 for validate in validate_bags(jobs, workers, lambda result: None, lambda: False) if validate())
     return frames, time.perf_counter() - wall, time.process_time() - cpu
 
 

@@ -59,6 +59,8 @@ REMAPS = [
     "heading:=/probe/heading",
     "-r",
     "image:=/probe/image",
+    "-r",
+    "frame_name:=/probe/frame_name",
 ]
 VALIDATION = status_name(NODE_NAME, VALIDATION_TASK)
 INPUTS = status_name(NODE_NAME, INPUTS_TASK)

@@ -19,6 +19,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -125,14 +126,16 @@ class BagRun:
         self._images: dict[int, Any] = {}
         self._waiting: deque[_Waiting] = deque()
         self._last_stamp = float("-inf")
-        self.frames = 0
+        self.received = 0  # segmentation frames so far
 
     def _image_topics(self) -> dict[str, str]:
         image = self.topics["image"]
         return {image: "image", image + COMPRESSED_SUFFIX: "image"} if self.overlays is not None else {}
 
-    def rows(self) -> Iterator[FrameRow]:
-        """Every segmentation frame's row, in the order the node would have processed them."""
+    def frames(self) -> Iterator[Callable[[], FrameRow]]:
+        """Each segmentation frame, in the order the node would have processed them, as the call that validates it
+        and gives its row; call each before asking for the next (the frames after it are read meanwhile). So a
+        caller that stops between frames (the frame loop) keeps the frame it validated last."""
         by_topic = {topic: key for key, topic in self.topics.items() if key != "image"} | self._image_topics()
         if self.topics["segmentation"] not in self.recording.topics:
             images = sorted(t for t, m in self.recording.topics.items() if m.endswith(("/Image", "/CompressedImage")))
@@ -145,9 +148,9 @@ class BagRun:
             for topic, log_ns, msg in messages:
                 self._take(by_topic[topic], log_ns, msg)
                 while self._waiting and self._ready(self._waiting[0], log_ns):
-                    yield self._process(self._waiting.popleft())
+                    yield partial(self._process, self._waiting.popleft())
             while self._waiting:
-                yield self._process(self._waiting.popleft())
+                yield partial(self._process, self._waiting.popleft())
         finally:
             self.tiles.close()
 
@@ -157,9 +160,9 @@ class BagRun:
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             self.inputs.arrived(key)
             self._waiting.append(
-                _Waiting(msg, stamp_seconds(msg.header.stamp), stamp_ns, log_ns, self._info, self.frames)
+                _Waiting(msg, stamp_seconds(msg.header.stamp), stamp_ns, log_ns, self._info, self.received)
             )
-            self.frames += 1
+            self.received += 1
         elif key == "camera_info":
             self.inputs.arrived(key)
             self._info = camera_info_of(msg)

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -76,16 +77,20 @@ def _source(map_file: Path, map_format: str) -> TileCutter:
     return _SOURCES[key]
 
 
-def bag_rows(job: BagJob, result: BagResult) -> Iterator[FrameRow]:
-    """Every frame of one bag as the node would have reported it, as it is validated; ``result`` gets what could not
+def bag_frames(job: BagJob, result: BagResult) -> Iterator[Callable[[], FrameRow]]:
+    """Every frame of one bag as the call that validates it (:meth:`BagRun.frames`); ``result`` gets what could not
     be read (a bag that cannot be read at all: why)."""
     try:
         recording = Recording(job.path)
         source = _source(job.map_file, job.map_format)
-        yield from BagRun(recording, job.settings, lambda: source, job.topics, job.overlays).rows()
+        yield from BagRun(recording, job.settings, lambda: source, job.topics, job.overlays).frames()
         result.loss = recording.loss
     except MapvalError as exc:
         result.error = str(exc)
+
+
+def _given(row: FrameRow) -> FrameRow:
+    return row
 
 
 def _start_worker(stop: Any) -> None:
@@ -101,8 +106,8 @@ def _start_worker(stop: Any) -> None:
 def _work(job: BagJob) -> BagResult:
     """A whole bag in a worker process, up to the frame in progress when the caller stops."""
     result = BagResult(job.path)
-    for row in bag_rows(job, result):
-        result.rows.append(row)
+    for validate in bag_frames(job, result):
+        result.rows.append(validate())
         if _STOP is not None and _STOP.is_set():
             result.stopped = True
             break
@@ -111,14 +116,16 @@ def _work(job: BagJob) -> BagResult:
 
 def validate_bags(
     jobs: list[BagJob], workers: int, on_bag: Callable[[BagResult], None], stopping: Callable[[], bool]
-) -> Iterator[FrameRow]:
-    """The rows of every bag in order; ``on_bag`` hears of each bag done (without its rows). With ``workers`` > 1
-    and several bags, that many processes validate bags at once; closing the iterator, or ``stopping()`` turning
-    true while a bag is awaited, stops them after their frame in progress."""
+) -> Iterator[Callable[[], FrameRow]]:
+    """Every frame of every bag in order, as the call that gives its row (call each before asking for the next);
+    ``on_bag`` hears of each bag done (without its rows). In one process each call validates its frame; with
+    ``workers`` > 1 and several bags, that many processes validate whole bags at once and the calls hand their
+    rows over; closing the iterator, or ``stopping()`` turning true while a bag is awaited, stops the workers
+    after their frame in progress."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             result = BagResult(job.path)
-            yield from bag_rows(job, result)
+            yield from bag_frames(job, result)
             on_bag(result)
         return
     context = multiprocessing.get_context("forkserver")
@@ -137,7 +144,7 @@ def validate_bags(
                             stop.set()
                     except BrokenProcessPool as exc:  # killed from outside, out of memory: the machine, exit 1
                         raise ChildProcessError(f"a worker process died validating {job.path}: {exc}") from None
-                yield from result.rows
+                yield from (partial(_given, row) for row in result.rows)
                 result.rows = []
                 on_bag(result)
                 if result.stopped:

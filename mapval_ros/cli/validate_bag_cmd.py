@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         writer = csv.writer(loop.files[0])
         writer.writerow(LEADING + COLUMNS + TRAILING)
         stream = validate_bags(jobs, args.workers or os.cpu_count() or 1, bag_done, lambda: loop.stopping)
-        for _, row in loop.run(stream, lambda row: row, lambda row, exc: None):
+        for _, row in loop.run(stream, lambda validate: validate(), lambda validate, exc: None):
             writer.writerow(_cells(row))
             rows.setdefault(row.bag, []).append(row)
     summary = loop.summary

@@ -14,6 +14,7 @@ INPUTS: dict[str, str] = {
     "camera_info": "sensor_msgs/CameraInfo intrinsics (K) of the camera the mask comes from",
     "fix": "sensor_msgs/NavSatFix  WGS84 position of the vehicle",
     "heading": "sensor_msgs/Imu        orientation as ENU yaw (REP-103)",
+    "frame_name": "std_msgs/String        optional: the name of the frame that comes next (a converted bag's)",
 }
 CAMERA_IMAGE = {
     "image": "sensor_msgs/Image      camera image (rgb8/bgr8) under the camera overlay "

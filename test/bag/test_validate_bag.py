@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import csv
 import shutil
+import signal
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import cv2
@@ -228,3 +230,28 @@ def test_a_thresholds_file_changes_the_alarms(drive: tuple[Path, Path, Path], tm
     code, rows, stderr = validate_bag(tmp_path / "t.csv", bag, map_file=town, extra=("--params-file", str(params)))
     assert code == 0 and stderr == ""
     assert not any(r["alarms_raised"] for r in rows) and {r["alarm_level"] for r in rows} == {"OK"}
+
+
+def test_sigterm_keeps_the_frames_validated_and_says_so(
+    drive: tuple[Path, Path, Path], mcap_rows: list[dict], tmp_path: Path
+) -> None:
+    """Stopped after the first overlays are written (the event that frames are being validated)."""
+    _, town, bag = drive
+    folder, overlays, out = tmp_path / "drives", tmp_path / "overlays", tmp_path / "stopped.csv"
+    for i in range(8):
+        shutil.copytree(bag, folder / f"day{i}")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "mapval_ros", "validate", "--bag", str(folder), "--map", str(town), "--out", str(out),
+         "--overlays", str(overlays), "--workers", "1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None and not any(overlays.glob("*_camera.png")):
+        time.sleep(0.01)
+    assert process.poll() is None, process.communicate()
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 128 + signal.SIGTERM and stderr.count("\n") == 1, stderr
+    rows = list(csv.DictReader(out.open()))
+    assert f"stopped by SIGTERM: {out} holds the {len(rows)} frames validated" in stderr
+    assert 0 < len(rows) < 8 * 9 and frame_part(rows[: min(len(rows), 9)]) == frame_part(mcap_rows[: len(rows)])
