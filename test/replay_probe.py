@@ -53,11 +53,12 @@ def main() -> None:
 
         def callback(data: bytes, topic: str = topic, msgtype: str = msgtype) -> None:
             msg = TYPESTORE.deserialize_cdr(data, msgtype)
-            stamp = msg.clock if msgtype == "rosgraph_msgs/msg/Clock" else msg.header.stamp
+            stamp = msg.clock if msgtype == "rosgraph_msgs/msg/Clock" else getattr(msg, "header", None)
+            stamp = getattr(stamp, "stamp", stamp)  # a header's stamp; a frame name (std_msgs/String) has none
             canonical = bytes(TYPESTORE.serialize_cdr(msg, msgtype))
             received[topic].append(
                 [
-                    stamp.sec * 1_000_000_000 + stamp.nanosec,
+                    stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else 0,
                     hashlib.sha1(canonical).hexdigest(),
                     len(data),
                     data[:4].hex(),

@@ -33,16 +33,17 @@ def bag(tmp_path_factory) -> Path:
 
 
 def bag_contents(path: Path) -> dict[str, list]:
-    """topic → [[header stamp ns, sha1 of the CDR bytes]], as the probe reports them."""
+    """topic → [[header stamp ns (0 without a header), sha1 of the CDR bytes]], as the probe reports them."""
     out: dict[str, list] = {}
     with Reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         for connection, _, data in reader.messages():
             if connection.topic == "/tf_static":
                 continue
-            stamp = msgs.TYPESTORE.deserialize_cdr(data, connection.msgtype).header.stamp
+            msg = msgs.TYPESTORE.deserialize_cdr(data, connection.msgtype)
+            stamp = msg.header.stamp if hasattr(msg, "header") else None  # a frame name has none
             out.setdefault(connection.topic, []).append(
-                [stamp.sec * 1_000_000_000 + stamp.nanosec, hashlib.sha1(data).hexdigest()]
+                [stamp.sec * 1_000_000_000 + stamp.nanosec if stamp else 0, hashlib.sha1(data).hexdigest()]
             )
     return out, types
 
@@ -99,8 +100,8 @@ def test_every_message_arrives_in_order_with_its_stamps(bag: Path, tmp_path: Pat
     for topic, items in received.items():  # the bytes as sent, at most padded to 4-byte alignment
         sizes = [n for n, _ in expected_sizes(bag, topic)]
         assert [m[2] for m in items] == [n + (-n % 4) for n in sizes]
-    assert len(received) == 7 and all(len(v) == 3 for v in received.values())
-    assert f"published {7 * 3} messages" in replay.stdout
+    assert len(received) == 8 and all(len(v) == 3 for v in received.values())  # 8 topics, 3 frames each
+    assert f"published {8 * 3} messages" in replay.stdout
 
 
 def test_topics_remap_clock_and_start_offset(bag: Path, tmp_path: Path) -> None:
