@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import math
 import os
 import re
@@ -86,6 +87,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError(f"--workers must be at least 0, got {args.workers}")
     if not args.out.parent.is_dir():
         raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    if args.timeline is not None and importlib.util.find_spec("matplotlib") is None:
+        raise ConfigError("--timeline draws with matplotlib, which is not installed (pip install 'mapval_ros[study]')")
 
 
 def _topic_overrides(items: list[str]) -> dict[str, str]:
