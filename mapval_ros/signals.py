@@ -15,6 +15,8 @@ from collections.abc import Callable
 from types import FrameType
 from typing import Any
 
+from .phases import phase
+
 #: What ``signal.signal`` takes and returns: a handler, SIG_DFL/SIG_IGN, or None (set outside Python).
 _Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
@@ -50,6 +52,7 @@ class StopSignals:
         if threading.current_thread() is threading.main_thread():
             for sig in self.SIGNALS:
                 self._previous[sig] = signal.signal(sig, self._handle)
+            phase("stop_signals")
         return self
 
     def __exit__(self, *exc: object) -> None:

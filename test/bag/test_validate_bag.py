@@ -19,7 +19,8 @@ from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import ConvertOptions
 from mapval_ros.bag.salvage import rebuild_summary
-from mapval_ros.synth.generate import PREDICTIONS_DIR, synthesize
+from mapval_ros.synth.frame_files import PREDICTIONS_DIR
+from mapval_ros.synth.generate import synthesize
 
 #: validate's columns that hold numbers the two paths must agree on (everything but split and note).
 NUMBERS = ("lat", "lon", "heading_deg", "ios", "iom", "dice", "tp_area_m2", "fp_area_m2", "fn_area_m2")
