@@ -29,11 +29,10 @@ import numpy as np
 from mapval_ros.cli import main
 from mapval_ros.dataset import read_label_png
 from mapval_ros.dataset.caches import ValidatorCache
-from mapval_ros.geo import GeoPose, LocalFrame
+from mapval_ros.geo import GeoPose, LocalFrame, grow_box
 from mapval_ros.map import open_map
-from mapval_ros.map.roads import search_box
 from mapval_ros.synth.generate import _whole_map_circle
-from mapval_ros.synth.map_error import MapError
+from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.camera import CameraModel
@@ -41,7 +40,7 @@ from mapval_ros.validation.camera import CameraModel
 EXTRACT = (
     Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "osm" / "darmstadt-komponistenviertel.osm.pbf"
 )
-ERROR = MapError(0.8, (0.75, 1.3), 0.1)
+ERROR = MapDistortion(0.8, (0.75, 1.3), 0.1)
 WORLD_SEED = 11
 
 
@@ -76,7 +75,7 @@ def world_ways() -> dict[int, tuple[float, float, float]]:
     """Per way: the world's lateral shift (left +), its width, the map's width (the generator's own draws)."""
     source = open_map(EXTRACT)
     lat0, lon0, radius = _whole_map_circle(source)
-    roads = source.candidates(search_box(lat0, lon0, radius + 0.5 * source.max_width))
+    roads = source.candidates(grow_box((lon0, lat0, lon0, lat0), radius + 0.5 * source.max_width))
     frame = LocalFrame(lat0, lon0)
     world, _ = ERROR.perturb(roads, frame, np.random.default_rng([WORLD_SEED, 1 << 20]))
     mx, my = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])

@@ -34,6 +34,7 @@ from .type_names import COMPRESSED_IMAGE as COMPRESSED_IMAGE
 from .type_names import IMAGE as IMAGE
 from .type_names import IMU as IMU
 from .type_names import NAV_SAT_FIX as NAV_SAT_FIX
+from .type_names import STRING as STRING
 from .type_names import TF_MESSAGE as TF_MESSAGE
 from .type_names import TWIST_STAMPED as TWIST_STAMPED
 
@@ -55,6 +56,7 @@ NavSatFix = ros2_jazzy.sensor_msgs__msg__NavSatFix
 NavSatStatus = ros2_jazzy.sensor_msgs__msg__NavSatStatus
 RegionOfInterest = ros2_jazzy.sensor_msgs__msg__RegionOfInterest
 Header = ros2_jazzy.std_msgs__msg__Header
+String = ros2_jazzy.std_msgs__msg__String
 TFMessage = ros2_jazzy.tf2_msgs__msg__TFMessage
 
 
@@ -130,6 +132,18 @@ def stamp(ns: int) -> Time:
 
 def header(ns: int, frame_id: str) -> Header:
     return Header(stamp=stamp(ns), frame_id=frame_id)
+
+
+def frame_name(name: str) -> String:
+    """The frame's dataset name (``aachen_000001_000019``), written at the frame's bag time: ``std_msgs/String`` has
+    no header, so its bag time is what ties it to the frame, in any container the bag is converted to."""
+    return String(data=name)
+
+
+def read_frame_name(data: bytes) -> str:
+    """The name in a serialised :func:`frame_name` message."""
+    msg = TYPESTORE.deserialize_cdr(data, STRING)
+    return msg.data if isinstance(msg, String) else ""
 
 
 def image_head(ns: int, height: int, width: int, encoding: str, frame_id: str = FRAME_OPTICAL) -> bytes:

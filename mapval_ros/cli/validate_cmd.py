@@ -35,6 +35,8 @@ from ..validation.labels import LABEL_ENCODINGS
 from . import loop_report
 from .command import add_command
 from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
+from .validate_bag_cmd import add_bag_options
+from .validate_bag_cmd import run as run_bag
 from .validate_rows import ATTRIBUTION_COLUMNS, COLUMNS, MetricsRow, RoadRow, cells
 
 if TYPE_CHECKING:  # the rest is imported where it is used: ``--help`` needs none of it (OpenCV, shapely, ...)
@@ -55,11 +57,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         subparsers,
         "validate",
         run,
-        help="validate a Cityscapes-layout split (ground truth or predictions) against the map",
+        help="validate a Cityscapes-layout split (ground truth or predictions), or recorded bags, against the map",
         description="One CSV row per frame: IoS, IoM, dice, FP/FN/visible areas at the pose in the frame's vehicle "
-        "JSON. Without --predictions the ground truth (gtFine labelIds) is validated.",
+        "JSON. Without --predictions the ground truth (gtFine labelIds) is validated. With --bag instead of "
+        "--dataset: each frame of recorded bags through the validator node's runtime, with its status and alarms.",
     )
-    add_dataset_options(parser)
+    add_dataset_options(parser, required=False)
+    add_bag_options(parser)
     parser.add_argument(
         "--predictions",
         type=Path,
@@ -156,6 +160,10 @@ class _Validated:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.bag:
+        return run_bag(args)
+    if args.dataset is None or args.split is None:
+        raise ConfigError("give --dataset ROOT --split SPLIT, or --bag PATH")
     from ..dataset import find_predictions
     from ..dataset.caches import MapExtent, ValidatorCache
     from ..dataset.frame_loop import FrameLoop

@@ -84,6 +84,11 @@ class FrameLoop:
         """The outputs' temporary files, in the order of the paths given (inside the ``with`` block)."""
         return [out.file for out in self._outputs]
 
+    @property
+    def stopping(self) -> bool:
+        """Whether a stop signal has come: for a caller that waits on other processes for its next item."""
+        return self._stop is not None and self._stop.received is not None
+
     def __enter__(self) -> FrameLoop:
         with ExitStack() as stack:
             self._outputs = [stack.enter_context(AtomicOutput(path)) for path in self.summary.paths]
