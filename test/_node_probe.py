@@ -39,6 +39,10 @@ from mapval_ros.runtime.settings import NODE_NAME
 from mapval_ros.runtime.status import INPUTS_TASK, VALIDATION_TASK, status_name
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
+#: How long the probe waits for an answer of the node: far beyond what a loaded machine takes, never reached when
+#: the node works (a stalled process on a busy 2-core machine was seen to take over 10 s).
+ANSWER_TIMEOUT_S = 60.0
+
 #: A DDS domain of this test run's own, so nodes of other test runs on this machine are not in our graph.
 DOMAIN_ID = os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 #: The shipped Fast DDS profile (16 MiB shared memory), as README recommends for images between processes:
@@ -221,7 +225,7 @@ class Probe:
                     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
                 self._cond.wait(min(left, 0.1))
 
-    def wait_for_node(self, timeout: float = 30.0, overlays: bool = True) -> None:
+    def wait_for_node(self, timeout: float = ANSWER_TIMEOUT_S, overlays: bool = True) -> None:
         """Discovery: every input matched by the node and its outputs matched by us."""
         pubs = [self.pub_seg, self.pub_info, self.pub_fix, self.pub_heading]
         self.wait(
@@ -238,7 +242,7 @@ class Probe:
         self.pub_fix.publish(fix_msg(stamp, pose.lat, pose.lon))
         self.pub_heading.publish(heading_msg(stamp, yaw_to_quaternion(pose.yaw)))
 
-    def diagnostic_at(self, stamp: float, timeout: float = 20.0) -> DiagnosticArray:
+    def diagnostic_at(self, stamp: float, timeout: float = ANSWER_TIMEOUT_S) -> DiagnosticArray:
         """The DiagnosticArray whose header stamp is ``stamp`` (one per processed frame)."""
         t = to_time(stamp)
         found: list[DiagnosticArray] = []
@@ -278,9 +282,9 @@ class Probe:
     def set_parameter(self, name: str, value, node: str = NODE_NAME):
         """Set one parameter of ``node`` through its parameter services; the SetParametersResult."""
         client = AsyncParameterClient(self.node, node)
-        assert client.wait_for_services(timeout_sec=20), f"{node}'s parameter services"
+        assert client.wait_for_services(timeout_sec=ANSWER_TIMEOUT_S), f"{node}'s parameter services"
         future = client.set_parameters([Parameter(name, value=value)])
-        self.wait(lambda: future.done(), 10, f"setting {name}")
+        self.wait(lambda: future.done(), ANSWER_TIMEOUT_S, f"setting {name}")
         return future.result().results[0]
 
     def close(self) -> None:
@@ -307,7 +311,7 @@ def node_and_probe(
     proc = start_node(map_file, *params, log=log, params_file=params_file)
     probe = Probe(name, overlays=overlays)
     try:
-        probe.wait_for_node(timeout=30, overlays=overlays)
+        probe.wait_for_node(overlays=overlays)
         yield probe
         assert proc.poll() is None, "the node died: " + log.read_text()
     finally:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import pytest
 import yaml
 
-from _node_probe import INPUTS, VALIDATION, node_and_probe
+from _node_probe import ANSWER_TIMEOUT_S, INPUTS, VALIDATION, node_and_probe
 from mapval_ros.resources import config_path
 
 MATCH_KEYS = ("regex", "expected", "name", "startswith", "contains", "remove_prefix", "find_and_remove_prefix")
@@ -128,7 +128,7 @@ def test_the_shipped_analyzers_parse_and_name_the_validation_group() -> None:
 def test_every_status_the_node_publishes_is_grouped_under_validation(tmp_path) -> None:
     """Both statuses come in every array, the 1 Hz STALE republish included: collect names from a few."""
     with node_and_probe(None, log=tmp_path / "node.log", name="probe_aggregator") as probe:
-        probe.wait(lambda: len(probe.diagnostics) >= 2, 10, "two diagnostic arrays")
+        probe.wait(lambda: len(probe.diagnostics) >= 2, ANSWER_TIMEOUT_S, "two diagnostic arrays")
         names = {status.name for array in probe.diagnostics for status in array.status}
     assert names == {VALIDATION, INPUTS}
     analyzers = shipped_analyzers()

@@ -17,6 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from _node_probe import (
+    ANSWER_TIMEOUT_S,
     INPUTS,
     VALIDATION,
     Probe,
@@ -110,7 +111,7 @@ def test_overlays_are_rgb8_with_the_frame_header_and_equal_frame_validator(
             any(m.header.stamp == t for m in probe.overlays["bev"])
             and any(m.header.stamp == t for m in probe.overlays["camera"])
         ),
-        10,
+        ANSWER_TIMEOUT_S,
         "both overlays of the frame",
     )
     bev = next(m for m in probe.overlays["bev"] if m.header.stamp == t)
@@ -147,7 +148,7 @@ def test_overlays_are_throttled_to_overlay_max_hz(probe: Probe, town_frames: Tow
     stamp, _ = validated(probe, town_frames.labels[0], town_frames.poses[0])
     probe.wait(
         lambda: any(m.header.stamp == to_time(stamp) for m in probe.overlays["bev"]),
-        10,
+        ANSWER_TIMEOUT_S,
         "the overlay of a frame after the throttle is off again",
     )
     assert sum(m.header.stamp in stamps for m in probe.overlays["bev"]) <= 1
@@ -187,7 +188,7 @@ def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe)
     client = AsyncParameterClient(probe.node, "mapval_validator")
     assert client.wait_for_services(timeout_sec=20)
     future = client.get_parameters(["alarms.ios_warn", "alarms.ios_error"])
-    probe.wait(lambda: future.done(), 10, "reading parameters")
+    probe.wait(lambda: future.done(), ANSWER_TIMEOUT_S, "reading parameters")
     assert [v.double_value for v in future.result().values] == [0.9, 0.7]
     assert set_one("alarms.ios_warn", 0.85).successful
 
@@ -225,7 +226,7 @@ def test_statuses_go_stale_at_1hz_when_frames_stop(probe: Probe, town_frames: To
     start = len(probe.diagnostics)
     probe.wait(
         lambda: sum(status_of(d, VALIDATION).level == DiagnosticStatus.STALE for d in probe.diagnostics[start:]) >= 2,
-        10,
+        ANSWER_TIMEOUT_S,
         "two STALE republishes",
     )
     stale = [d for d in probe.diagnostics[start:] if status_of(d, VALIDATION).level == DiagnosticStatus.STALE]
@@ -254,7 +255,7 @@ def test_a_best_effort_publisher_is_reported_as_incompatible(probe: Probe) -> No
                 for d in probe.diagnostics[-3:]
             )
 
-        probe.wait(reported, 10, "the inputs status to report the incompatible publisher")
+        probe.wait(reported, ANSWER_TIMEOUT_S, "the inputs status to report the incompatible publisher")
         error = next(
             values(status_of(d, INPUTS))["segmentation_last_error"]
             for d in reversed(probe.diagnostics)

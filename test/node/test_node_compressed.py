@@ -10,7 +10,7 @@ import numpy as np
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CompressedImage
 
-from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, to_time, values
+from _node_probe import ANSWER_TIMEOUT_S, VALIDATION, Stamps, TownFrames, node_and_probe, status_of, to_time, values
 from mapval_ros.geo import GeoPose, quaternion_to_yaw, yaw_to_quaternion
 from mapval_ros.node.usage import INPUTS
 from mapval_ros.runtime.compressed_image import PNG_RGB8_FORMAT
@@ -41,7 +41,11 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town_f
         name="probe_compressed",
     ) as probe:
         publisher = probe.node.create_publisher(CompressedImage, "/probe/image/compressed", QoSProfile(depth=10))
-        probe.wait(lambda: publisher.get_subscription_count() > 0, 20, "the node to subscribe to image/compressed")
+        probe.wait(
+            lambda: publisher.get_subscription_count() > 0,
+            ANSWER_TIMEOUT_S,
+            "the node to subscribe to image/compressed",
+        )
         # --help's input names, remapped by the probe's -r NAME:=/probe/NAME; the image under image_transport's name
         expected = {*(f"/probe/{name}" for name in INPUTS), "/probe/image/compressed"}
         probe.wait(
@@ -69,7 +73,9 @@ def test_camera_overlay_is_drawn_on_the_compressed_camera_image(tmp_path, town_f
                 break
         assert "camera_image" not in values(status_of(array_, VALIDATION))
         t = to_time(stamp)
-        probe.wait(lambda: any(m.header.stamp == t for m in probe.overlays["camera"]), 10, "the camera overlay")
+        probe.wait(
+            lambda: any(m.header.stamp == t for m in probe.overlays["camera"]), ANSWER_TIMEOUT_S, "the camera overlay"
+        )
         cam = next(m for m in probe.overlays["camera"] if m.header.stamp == t)
 
         for _ in range(20):  # a broken image: the overlay falls back to the label colours and says why

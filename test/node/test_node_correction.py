@@ -7,7 +7,7 @@ import threading
 
 from sensor_msgs.msg import NavSatFix
 
-from _node_probe import VALIDATION, Stamps, TownFrames, node_and_probe, status_of, values
+from _node_probe import ANSWER_TIMEOUT_S, VALIDATION, Stamps, TownFrames, node_and_probe, status_of, values
 from mapval_ros.geo import GeoPose, LocalFrame
 from mapval_ros.validation.validator import FrameValidator
 
@@ -38,7 +38,7 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         town_frames.map_file, "correction:=self", log=tmp_path / "node.log", name="probe_correction"
     ) as probe:
         corrected = probe.node.create_subscription(NavSatFix, "/mapval_validator/corrected_fix", on_fix, 10)
-        probe.wait(lambda: corrected.get_publisher_count() > 0, 10, "the corrected fix topic to match")
+        probe.wait(lambda: corrected.get_publisher_count() > 0, ANSWER_TIMEOUT_S, "the corrected fix topic to match")
         probe.send_until_validated(next_stamp, town_frames.labels[0], _biased(town_frames.poses[0]))
         last = None
         for _ in range(2):
@@ -48,7 +48,9 @@ def test_self_correction_validates_at_the_tracked_pose(tmp_path) -> None:
         stamp, got, true = last
         assert int(got["correction_accepted"]) >= 3, got.get("correction_last")
         assert float(got["correction_offset_east_m"]) < -1.0  # learnt against the bias
-        probe.wait(lambda: any(_seconds(f) == stamp for f in fixes), 10.0, "the corrected fix of the last frame")
+        probe.wait(
+            lambda: any(_seconds(f) == stamp for f in fixes), ANSWER_TIMEOUT_S, "the corrected fix of the last frame"
+        )
         with lock:
             fix = next(f for f in fixes if _seconds(f) == stamp)
         assert fix.header.frame_id == "base_link" and math.isnan(fix.altitude)

@@ -40,7 +40,18 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
-from _node_probe import VALIDATION, Probe, node_and_probe, ros_env, start_node, status_of, stop_node, to_time, values
+from _node_probe import (
+    ANSWER_TIMEOUT_S,
+    VALIDATION,
+    Probe,
+    node_and_probe,
+    ros_env,
+    start_node,
+    status_of,
+    stop_node,
+    to_time,
+    values,
+)
 from _waiting import TIMEOUT_S
 from mapval_ros.bag.convert import ConvertOptions, convert
 from mapval_ros.geo import ground_distance_m
@@ -251,7 +262,7 @@ def test_replay_of_the_bag_at_rate_4_validates_every_frame(data: ReplayData, tmp
     node = start_node(data.map_file, *TILE_PARAMS, *PATIENT, log=log, params_file=params, remaps=remaps)
     probe = Probe("probe_replay_jumps", overlays=False)
     try:
-        probe.wait(lambda: probe.node.count_publishers("/diagnostics") > 0, 30, "the node")
+        probe.wait(lambda: probe.node.count_publishers("/diagnostics") > 0, ANSWER_TIMEOUT_S, "the node")
         replay = subprocess.run(
             [
                 sys.executable,

@@ -15,6 +15,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from _node_probe import (
+    ANSWER_TIMEOUT_S,
     FAR_STEP_S,
     INPUTS,
     REMAPS,
@@ -84,7 +85,7 @@ def test_without_a_map_the_node_starts_and_reports_no_map(tmp_path, town_frames:
                 and "no map: " in status_of(d, VALIDATION).message
                 for d in probe.diagnostics
             ),
-            10,
+            ANSWER_TIMEOUT_S,
             "the STALE status with no map before any frame",
         )
         stamp = far_stamp()
@@ -127,6 +128,6 @@ def test_with_sim_time_and_no_clock_the_node_still_reports_stale(tmp_path, town_
                 and "no segmentation received" in status_of(d, VALIDATION).message
                 for d in probe.diagnostics
             ),
-            10,
+            ANSWER_TIMEOUT_S,
             "a STALE status without /clock",
         )

@@ -9,7 +9,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter_client import AsyncParameterClient
 
-from _node_probe import VALIDATION, Stamps, node_and_probe, status_of, values
+from _node_probe import ANSWER_TIMEOUT_S, VALIDATION, Stamps, node_and_probe, status_of, values
 from _study import Generated
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
@@ -32,7 +32,7 @@ def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(
         assert client.wait_for_services(timeout_sec=20)
         names = [f"alarms.{k}" for k in alarms]
         future = client.get_parameters(names)
-        probe.wait(future.done, 10, "the node's alarm parameters")
+        probe.wait(future.done, ANSWER_TIMEOUT_S, "the node's alarm parameters")
         loaded = {n: v.double_value for n, v in zip(names, future.result().values, strict=True)}
         assert loaded == {f"alarms.{k}": float(v) for k, v in alarms.items()}
 
