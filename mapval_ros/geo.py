@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pyproj import Transformer
 
 ArrayLike = float | np.ndarray
 
@@ -29,6 +28,8 @@ class LocalFrame:
             raise ValueError(f"frame centre out of range: lat {lat0}, lon {lon0}")
         self.lat0 = float(lat0)
         self.lon0 = float(lon0)
+        from pyproj import Transformer  # here, not at the top: the command line's parser imports this module
+
         # An explicit PROJ pipeline (degrees -> tmerc metres): the same numbers as
         # from_crs("EPSG:4326", tmerc) but built without a search of the CRS database,
         # which matters because every map tile makes a new frame.
@@ -66,7 +67,7 @@ def ground_distance_m(lat0: float, lon0: float, lat1: float, lon1: float) -> flo
 
     The meridional and prime-vertical radii of curvature at the mean latitude scale the
     differences: within a few kilometres this agrees with :class:`LocalFrame` distances to
-    1e-7 (relative), in microseconds, where making a frame would take most of a millisecond:
+    1e-7 (relative) at a small part of the cost of making a frame (docs/benchmarks.md, *Small calls*):
     for the coverage and motion checks done on every fix and frame.
     """
     mean = math.radians(0.5 * (lat0 + lat1))

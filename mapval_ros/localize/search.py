@@ -1,9 +1,9 @@
 """What both searches share: the search area around a GPS fix, the reference masks, the confidence.
 
 The search radius bounds the GPS error the correction can undo. The default,
-15 m, is 3σ of a Cityscapes-like fix (σ ≈ 5 m, METHOD.md: dice 0.50 ± 0.28 at
+15 m, is 3σ of a Cityscapes-like fix (σ ≈ 5 m, paper Sec. IV-A: dice 0.50 ± 0.28 at
 the GPS pose) and still small enough that a parallel street (typically 40 m or
-more away in a town) stays out of reach; the README gives the measurements.
+more away in a town) stays out of reach; docs/localization.md gives the measurements.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from ..map.tile import MapTile
 from ..validation.bev import BevGrid
 from ..validation.fov import FovRasterizer, RoadRings, road_rings
 from ..validation.metrics import BevFrame
+from .options import DEFAULT_RADIUS_M as DEFAULT_RADIUS_M  # where study/config.py and the searches read it
 from .result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL, LocalizationResult
 
-DEFAULT_RADIUS_M = 15.0
 #: A rival position must be at least this far from the best to count against it in the confidence.
 NEIGHBOURHOOD_M = 1.0
 #: Half width of the band along (or across) the road in which the directional rivals are sought.

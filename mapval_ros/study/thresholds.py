@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 import yaml
@@ -58,13 +57,15 @@ class BoxStats:
 
 @dataclass(frozen=True)
 class ThresholdSet:
-    """One threshold per metric: a frame below one is bad for it. ``name`` is ``error`` or ``warn``."""
+    """One threshold per metric: a frame below one is bad for it. ``name`` is ``error`` or ``warn``; ``recipe``
+    what made it (``paper``, ``false-alarm-rate``, ``file``)."""
 
     name: str
     source: str
     dice: float
     ios: float
     iom: float
+    recipe: str = "paper"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -89,15 +90,16 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
     With few frames the lower whisker can lie above the lower quartile (the points between are outliers); the
     error threshold is then the quartile, as the node requires error <= warn.
     """
-    error = ThresholdSet(
-        "error", "lower whisker", *(_rounded(min(boxes[m].lower_whisker, boxes[m].q1)) for m in METRICS)
-    )
-    warn = ThresholdSet("warn", "lower quartile", *(_rounded(boxes[m].q1) for m in METRICS))
+    lower = {m: _rounded(min(boxes[m].lower_whisker, boxes[m].q1)) for m in METRICS}
+    quartile = {m: _rounded(boxes[m].q1) for m in METRICS}
+    error = ThresholdSet("error", "lower whisker", lower["dice"], lower["ios"], lower["iom"])
+    warn = ThresholdSet("warn", "lower quartile", quartile["dice"], quartile["ios"], quartile["iom"])
     return error, warn
 
 
-def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None) -> dict:
-    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they come from."""
+def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: str | None) -> dict:
+    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they come from
+    (``roi_mask`` as the file should name it: the node reads a relative one from the file's folder)."""
     alarms = {f"{m}_{level.name}": float(getattr(level, m)) for m in ("ios", "iom", "dice") for level in (warn, error)}
     params: dict = {
         "occluders": occluders,
@@ -105,12 +107,12 @@ def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders
         "alarms": alarms,
     }
     if roi_mask is not None:
-        params["roi"] = {"mask_file": str(roi_mask.resolve())}
+        params["roi"] = {"mask_file": roi_mask}
     return {NODE: {"ros__parameters": params}}
 
 
 def thresholds_yaml(
-    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: Path | None, header: str
+    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: str | None, header: str
 ) -> str:
     """``thresholds.yaml``: a ROS parameters file (``--ros-args --params-file``), ``header`` as its comment."""
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())

@@ -8,6 +8,9 @@ below are 256 long and index 255 is the license plate.
 
 The label sets are boolean tables indexed by label id, so a whole image is
 classified with one ``table[image]`` (or ``cv2.LUT``).
+
+OpenCV is imported by the two decoders that use it, not here: the command line
+reads the encodings and occluder sets from this module to build its parser.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -179,7 +181,7 @@ COLOR_TO_ID: dict[int, int] = _colour_owner()
 def _colour_lut() -> np.ndarray:
     """Packed 0xRRGGBB → label id, all 2**24 colours (16 MiB, built on the first colour decode).
 
-    One gather per pixel is what makes a 2048×1024 colour mask decode in a few ms; a
+    One gather per pixel decodes a colour mask (timed in docs/benchmarks.md, *Validation*); a
     colour in no palette finds the not-a-label value.
     """
     lut = np.full(1 << 24, _NOT_A_LABEL, dtype=np.uint8)
@@ -197,6 +199,8 @@ def _check_mono(image: np.ndarray, encoding: str) -> None:
 def _decode_colour(image: np.ndarray, bgr: bool) -> np.ndarray:
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise DatasetError(f"colour label image must be H×W×3 uint8, got shape {image.shape} {image.dtype}")
+    import cv2
+
     # BGRA viewed as little-endian uint32 is 0xAARRGGBB: mask alpha off, look up the rest.
     bgra = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2BGRA if bgr else cv2.COLOR_RGB2BGRA)
     packed = bgra.view("<u4")[..., 0]
@@ -217,7 +221,7 @@ def decode_labels_counted(image: np.ndarray, encoding: str) -> tuple[np.ndarray,
 
     - ``labelIds``: mono8 ids 0–33 (255 = license plate). An image that is already
       clean (contiguous, every id ≤ 33) is returned as it is, not copied: its
-      maximum costs a sixth of the table lookup.
+      maximum costs much less than the table lookup (docs/benchmarks.md, *Small calls*).
     - ``trainIds``: mono8 trainIds 0–18; 255 (ignore) → unlabeled, and not counted.
     - ``color``: H×W×3 RGB in the 34-class or the 19-class palette; ``color_bgr`` the same in
       OpenCV's channel order.
@@ -254,6 +258,8 @@ def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | N
 
 def _decode_marked(image: np.ndarray, encoding: str) -> np.ndarray:
     """labelIds with :data:`_NOT_A_LABEL` where the value is no label (the image itself when it is clean labelIds)."""
+    import cv2
+
     if encoding == "labelIds":
         _check_mono(image, encoding)
         if image.flags.c_contiguous and image.size and int(image.max()) <= _MAX_LABEL_ID:
