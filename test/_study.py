@@ -6,6 +6,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+#: The real OSM extract the study datasets are generated on, their image size and error schedule.
+EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
+SIZE = (256, 128)
+SCHEDULE = "fp:12x4,none,fn:12x4,none"
 #: Frames whose ground truth gets a patch of the label ground in the clean dataset.
 GROUND_FRAMES = (1, 5)
 

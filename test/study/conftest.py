@@ -14,15 +14,11 @@ from pathlib import Path
 import cv2
 import pytest
 
-from _study import GROUND_FRAMES, Generated
+from _study import EXTRACT, GROUND_FRAMES, SCHEDULE, SIZE, Generated
 from mapval_ros.cli import main
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapError
 from mapval_ros.synth.truth import read_truth
-
-EXTRACT = "darmstadt-komponistenviertel.osm.pbf"
-SIZE = (256, 128)
-SCHEDULE = "fp:12x4,none,fn:12x4,none"
 
 
 def _paint_ground(root: Path, index: int) -> None:

@@ -19,7 +19,7 @@ import osmium
 import pytest
 import shapely
 
-from _study import Generated
+from _study import EXTRACT, SIZE, Generated
 from mapval_ros.cli import main
 from mapval_ros.dataset.vehicle import read_vehicle, write_vehicle
 from mapval_ros.geo import LocalFrame
@@ -29,8 +29,6 @@ from mapval_ros.study.repair import CHANGE_FIELDS
 from mapval_ros.synth.generate import _whole_map_circle, synthesize
 from mapval_ros.synth.map_error import MapError
 from mapval_ros.synth.truth import read_truth
-
-from .conftest import EXTRACT, SIZE
 
 ERROR = MapError(0.8, (0.75, 1.3), 0.5)
 SEED = 4

@@ -9,13 +9,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from _study import Generated
+from _study import EXTRACT, SCHEDULE, SIZE, Generated
 from mapval_ros.cli import main
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapError
 from mapval_ros.synth.truth import read_truth
-
-from .conftest import EXTRACT, SCHEDULE, SIZE
 
 METRICS = ("ios", "iom", "dice")
 

@@ -22,13 +22,12 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import NavSatFix
 
 from _node_probe import VALIDATION, Probe, ros_env, start_node, stop_node, values
+from _study import EXTRACT
 from mapval_ros.bag.convert import ConvertOptions, convert
 from mapval_ros.geo import ground_distance_m
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapError
 from mapval_ros.synth.truth import read_truth
-
-from .conftest import EXTRACT
 
 #: Clean, false-positive road, clean (long enough for the first alarm to clear: clear_m 5), false-negative road.
 STRETCHES = (("none", 6), ("fp:12x4", 5), ("none", 7), ("fn:12x4", 5))
