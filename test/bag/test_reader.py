@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import shutil
 import struct
-import time
+import tracemalloc
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -45,6 +48,27 @@ def _chunk_of(bag: Path, topic: str) -> tuple[int, int]:
     [channel] = [c.id for c in summary.channels.values() if c.topic == topic]
     index = next(i for i in summary.chunk_indexes if channel in i.message_index_offsets)
     return index.chunk_start_offset, index.chunk_length
+
+
+#: A damaged length must not become an allocation: reading the small test bag stays far below this.
+MAX_READ_ALLOCATION = 64 << 20
+
+
+@dataclass
+class _Peak:
+    bytes: int = 0
+
+
+@contextmanager
+def _peak_allocation() -> Iterator[_Peak]:
+    """The most memory Python held at once inside the block (tracemalloc: counts bytes, not seconds)."""
+    peak = _Peak()
+    tracemalloc.start()
+    try:
+        yield peak
+    finally:
+        peak.bytes = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
 
 
 def _edit(path: Path, offset: int, data: bytes) -> None:
@@ -123,10 +147,10 @@ def test_a_record_length_flipped_inside_a_chunk_is_damage_not_an_allocation(bag:
     records = offset + 49 + name_length
     _edit(path, offset + 33, b"\0\0\0\0")  # chunk CRC 0: not checked
     _edit(path, records + 1, struct.pack("<Q", 1 << 62))  # the first record's length
-    started = time.monotonic()
-    reader = BagReader(bag)
-    played(reader)
-    assert time.monotonic() - started < 5
+    with _peak_allocation() as peak:
+        reader = BagReader(bag)
+        played(reader)
+    assert peak.bytes < MAX_READ_ALLOCATION
     assert reader.damage.chunks == 1 and "runs past" in reader.damage.first_reason
 
 
@@ -160,10 +184,9 @@ def test_a_damaged_summary_is_found_by_its_crc_and_without_it_by_parsing(bag: Pa
 def test_a_huge_length_in_the_summary_is_an_error_not_an_allocation(bag: Path) -> None:
     _without_summary_crc(bag)
     _edit(bag / "testcity.mcap", _summary_start(bag) + 1, struct.pack("<Q", 1 << 62))
-    started = time.monotonic()
-    with pytest.raises(BagReadError, match="summary is damaged"):
+    with _peak_allocation() as peak, pytest.raises(BagReadError, match="summary is damaged"):
         BagReader(bag)
-    assert time.monotonic() - started < 5
+    assert peak.bytes < MAX_READ_ALLOCATION
 
 
 def test_a_chunk_index_pointing_outside_the_file_is_an_error(bag: Path) -> None:
