@@ -9,12 +9,12 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import pytest
 
+from _waiting import wait_until
 from mapval_ros.bag import messages as msgs
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import ConvertOptions
@@ -246,10 +246,7 @@ def test_sigterm_keeps_the_frames_validated_and_says_so(
          "--overlays", str(overlays), "--workers", "1"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and process.poll() is None and not any(overlays.glob("*_camera.png")):
-        time.sleep(0.01)
-    assert process.poll() is None, process.communicate()
+    wait_until(lambda: any(overlays.glob("*_camera.png")), "the first frame's overlays", process=process)
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 128 + signal.SIGTERM and stderr.count("\n") == 1, stderr
