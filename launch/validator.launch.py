@@ -5,7 +5,7 @@
 ``map_file`` is required (a node without a map validates nothing). ``params_file``
 defaults to the shipped ``config/validator.yaml``; a file of your own may hold
 only the parameters it changes (the node reads its defaults from the shipped
-file either way). The four inputs are remapped to the topics given, each
+file either way). The inputs are remapped to the topics given, each
 defaulting to the node's own name for it.
 """
 
@@ -22,6 +22,7 @@ INPUTS = {
     "camera_info": "camera calibration topic (sensor_msgs/CameraInfo)",
     "fix": "GPS fix topic (sensor_msgs/NavSatFix)",
     "heading": "heading topic (sensor_msgs/Imu, ENU yaw)",
+    "frame_name": "optional: the name of the frame that comes next (std_msgs/String, as a converted bag has it)",
 }
 
 

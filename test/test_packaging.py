@@ -155,7 +155,7 @@ def check_launch_file(path: Path, prefix: Path) -> None:
         for node in ast.parse(path.read_text()).body
         if isinstance(node, ast.Assign) and node.targets[0].id == "INPUTS"
     )
-    assert {ast.literal_eval(key) for key in inputs.keys} == set(NODE_INPUTS), "the node's four inputs"
+    assert {ast.literal_eval(key) for key in inputs.keys} == set(NODE_INPUTS), "the node's inputs"
 
 
 @pytest.mark.skipif(shutil.which("colcon") is None, reason="colcon is not installed")
