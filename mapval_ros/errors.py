@@ -1,8 +1,29 @@
 """Typed exceptions: the library raises these for bad input; the CLI turns them into one line and exit 2."""
 
+from collections.abc import Mapping, Sequence
+
 
 class MapvalError(Exception):
-    """Base of every error that a user's input (file, parameter, message) can cause."""
+    """Base of every error that a user's input (file, parameter, message) can cause.
+
+    A message that names the parameters which would set it right names each by the library's
+    name in braces, listed in ``parameters`` (``"... exist; use {force} to overwrite"``,
+    ``parameters=("force",)``): ``str()`` says ``force`` (``search_radius`` as ``search radius``);
+    a caller that knows them by other names words the message with :meth:`worded` (the command
+    line: ``use --force to overwrite``).
+    """
+
+    def __init__(self, message: str = "", *, parameters: Sequence[str] = ()) -> None:
+        self.template = message
+        self.parameters = tuple(parameters)
+        super().__init__(self.worded({}))
+
+    def worded(self, names: Mapping[str, str]) -> str:
+        """The message with the caller's ``names`` for the parameters it has them for, the library's for the rest."""
+        text = self.template
+        for parameter in self.parameters:
+            text = text.replace("{" + parameter + "}", names.get(parameter, parameter.replace("_", " ")))
+        return text
 
 
 class MapError(MapvalError):
@@ -26,15 +47,11 @@ class ParameterError(ConfigError):
 
     ``parameter`` is the library's name for the value (``"search_radius"``),
     ``requirement`` what it must be (``"must be in (0, 50] m, got 80"``). The message
-    is both (``search radius must be ...``); a caller that knows the value by
-    another name words it with :meth:`worded` (the command line: with its flag).
+    is both (``search radius must be ...``); the command line words it with the
+    flag (``--search-radius must be ...``), as any message that names parameters.
     """
 
     def __init__(self, parameter: str, requirement: str) -> None:
         self.parameter = parameter
         self.requirement = requirement
-        super().__init__(self.worded(parameter.replace("_", " ")))
-
-    def worded(self, name: str) -> str:
-        """The message with ``name`` for the value, e.g. ``--search-radius must be in (0, 50] m, got 80``."""
-        return f"{name} {self.requirement}"
+        super().__init__("{" + parameter + "} " + requirement, parameters=(parameter,))

@@ -95,7 +95,7 @@ class Converter:
             self._report_stale_partials(out)
         existing = [str(out / c) for c in cities if (out / c).exists()]
         if existing and not self.options.force:
-            raise BagError(f"{', '.join(existing)} exist(s); use --force to overwrite")
+            raise BagError(f"{', '.join(existing)} exist(s); use {{force}} to overwrite", parameters=("force",))
         out.mkdir(parents=True, exist_ok=True)
         keep_freed_buffers()
         return [self._convert_city(city, out / city) for city in cities]
@@ -121,7 +121,7 @@ class Converter:
 
     def _skip(self, summary: BagSummary, name: str, reason: str) -> None:
         if self.options.strict:
-            raise BagError(f"frame {name}: {reason} (--strict)")
+            raise BagError(f"frame {name}: {reason} ({{strict}})", parameters=("strict",))
         summary.skipped.append((name, reason))
 
     def _convert_city(self, city: str, dest: Path) -> BagSummary:

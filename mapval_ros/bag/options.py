@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
-from ..errors import MapvalError
+from ..errors import MapvalError, ParameterError
 from ..validation.labels import LABEL_ENCODINGS
 from . import type_names as msgs
 
@@ -20,7 +20,7 @@ COMPRESSED_SUFFIX = "/compressed"
 
 
 class BagError(MapvalError):
-    """A conversion that cannot start or finish: output exists, bad options, no frame, a failed frame with --strict."""
+    """A conversion that cannot start or finish: output exists, bad options, no frame, a failed frame with strict."""
 
 
 @dataclass(frozen=True)
@@ -85,11 +85,11 @@ class ConvertOptions:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate) and self.rate > 0):
-            raise BagError(f"--rate must be a positive number of frames per second, got {self.rate}")
+            raise ParameterError("rate", f"must be a positive number of frames per second, got {self.rate}")
         if self.compress not in COMPRESSIONS:
-            raise BagError(f"--compress must be one of {', '.join(COMPRESSIONS)}, got {self.compress!r}")
+            raise ParameterError("compress", f"must be one of {', '.join(COMPRESSIONS)}, got {self.compress!r}")
         if self.images not in IMAGE_MODES:
-            raise BagError(f"--images must be one of {', '.join(IMAGE_MODES)}, got {self.images!r}")
+            raise ParameterError("images", f"must be one of {', '.join(IMAGE_MODES)}, got {self.images!r}")
         if self.prediction_encoding not in LABEL_ENCODINGS:
             raise BagError(f"prediction encoding must be one of {', '.join(LABEL_ENCODINGS)}")
         if self.workers < 0:

@@ -3,9 +3,9 @@
 Each module in ``_COMMAND_MODULES`` has ``register(subparsers)``, which adds its
 parser with :func:`~mapval_ros.cli.command.add_command`: ``func`` is its ``run(args) -> int``. A user's mistake (a
 :class:`~mapval_ros.errors.MapvalError`) prints one line on stderr and exits 2;
-Ctrl-C exits 130. The library says things in its own terms: a
-:class:`~mapval_ros.errors.ParameterError` names the value by the library's name, which
-the command line words with the flag that set it; the library's warnings (``logging``)
+Ctrl-C exits 130. The library says things in its own terms: an error
+(:class:`~mapval_ros.errors.ParameterError` and any that names ``parameters``) names values
+by the library's names, which the command line words with the flags that set them; the library's warnings (``logging``)
 become ``mapval <command>: warning: ...`` lines on stderr.
 """
 
@@ -20,7 +20,7 @@ import sys
 from collections.abc import Iterator, Sequence
 
 from .. import __version__
-from ..errors import MapvalError, ParameterError
+from ..errors import MapvalError
 from ..phases import phase
 
 _COMMAND_MODULES: tuple[str, ...] = (
@@ -78,11 +78,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _worded(exc: MapvalError, args: argparse.Namespace | None) -> str:
-    """The error's message; a library parameter the command sets by a flag (``search_radius`` by
-    ``--search-radius``: argparse's dest is the flag's name) is named by that flag."""
-    if isinstance(exc, ParameterError) and args is not None and hasattr(args, exc.parameter):
-        return exc.worded("--" + exc.parameter.replace("_", "-"))
-    return str(exc)
+    """The error's message; a library parameter it names that the command sets by a flag (``search_radius``
+    by ``--search-radius``: argparse's dest is the flag's name) is named by that flag."""
+    flags = {p: "--" + p.replace("_", "-") for p in exc.parameters if args is not None and hasattr(args, p)}
+    return exc.worded(flags)
 
 
 @contextlib.contextmanager

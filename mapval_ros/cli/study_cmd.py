@@ -203,7 +203,10 @@ def run(args: argparse.Namespace) -> int:
         "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell],
         "min_dice": args.min_dice,
     }
-    return run_study(config, frames, predictions, args.out, options, inputs)
+    end = run_study(config, frames, predictions, args.out, options, inputs)
+    if end.summary is not None:
+        print(end.summary)
+    return end.exit_code
 
 
 def _threshold_choice(args: argparse.Namespace) -> tuple[ThresholdChoice, dict | None]:

@@ -37,6 +37,15 @@ class StudyOptions:
     repair: bool = True
 
 
+@dataclass(frozen=True)
+class StudyEnd:
+    """How a study ended: its exit code and, when it finished, the one line that sums it up (for the caller to
+    show: the command line prints it)."""
+
+    exit_code: int
+    summary: str | None = None
+
+
 #: The study's warnings; the command line words them (``mapval study: warning: ...``).
 _log = logging.getLogger(__name__)
 
@@ -52,8 +61,8 @@ def run_study(
     out: Path,
     options: StudyOptions,
     inputs: dict,
-) -> int:
-    """Compute, store and report; returns the exit code (128 + signal when stopped, with the records kept).
+) -> StudyEnd:
+    """Compute, store and report; the exit code is 128 + signal when stopped (with the records kept), else 0.
 
     With ``options.repair`` the frames are studied on the given map first
     (``frames.jsonl``), the map is repaired from them (:mod:`.repair`) and they
@@ -74,7 +83,7 @@ def run_study(
             inputs = {**inputs, "roi_learned": learned_roi.FILE}
     computed = _compute(config, frames, predictions, out, options)
     if isinstance(computed, int):
-        return computed
+        return StudyEnd(computed)
     records, resumed = computed
     repaired: Repair | None = None
     given = records
@@ -89,7 +98,7 @@ def run_study(
                 (out / REPAIRED_DIR).mkdir(exist_ok=True)
                 computed = _compute(config, frames, predictions, out / REPAIRED_DIR, options)
                 if isinstance(computed, int):
-                    return computed
+                    return StudyEnd(computed)
                 records = computed[0]
     analysis = Analysis(records, options.min_dice, options.thresholds)
     if not analysis.studied.any():
@@ -113,7 +122,7 @@ def run_study(
     b, a = analysis.dice_change()
     e = data["rates"]["error"]["studied"]
     clean = data["false_alarms"]["ground_truth"][options.thresholds.recipe]
-    print(
+    summary = (
         f"{out}: {len(records)} frames ({resumed} resumed), {data['frames']['studied']} studied, "
         f"{data['frames']['dropped_ground']} dropped (ground), {data['frames']['unusable']} unusable; "
         f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
@@ -121,7 +130,7 @@ def run_study(
         f"IoM {analysis.error.iom:.3f} report {e['reported']} of {e['frames']} studied frames and alarm on "
         f"{clean['alarms']} of their ground truths" + (f"; {repaired.line()}" if repaired is not None else "")
     )
-    return 0
+    return StudyEnd(0, summary)
 
 
 def _compute(

@@ -45,8 +45,9 @@ class ResultStore:
         """ConfigError when ``folder`` already holds a study and this is no resume (before anything is written)."""
         if (folder / FILE).exists() and not resume:
             raise ConfigError(
-                f"{folder} already holds the frames of a study ({FILE}): pass --resume to "
-                "continue it, or give another --out"
+                f"{folder} already holds the frames of a study ({FILE}): pass {{resume}} to "
+                "continue it, or give another {out}",
+                parameters=("resume", "out"),
             )
 
     def _load(self) -> None:
@@ -58,17 +59,22 @@ class ResultStore:
         if isinstance(header, dict) and header.get("format") in _EARLIER:
             raise ConfigError(
                 f"{self.path}: written by an earlier mapval, without the roads of each frame's errors; "
-                "resuming would leave them out of the report: run the study again with another --out"
+                "resuming would leave them out of the report: run the study again with another {out}",
+                parameters=("out",),
             )
         if not isinstance(header, dict) or header.get("format") != _FORMAT:
-            raise ConfigError(f"{self.path}: not the frames file of a mapval study; remove it or give another --out")
+            raise ConfigError(
+                f"{self.path}: not the frames file of a mapval study; remove it or give another {{out}}",
+                parameters=("out",),
+            )
         if header.get("options") != self.key:
             differ = sorted(
                 k for k in set(self.key) | set(header.get("options", {})) if header["options"].get(k) != self.key.get(k)
             )
             raise ConfigError(
                 f"{self.path}: that study had other options ({', '.join(differ)}); "
-                "resume with the same ones, or give another --out"
+                "resume with the same ones, or give another {out}",
+                parameters=("out",),
             )
         good = 1
         for line in lines[1:]:

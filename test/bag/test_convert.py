@@ -200,7 +200,7 @@ def test_refuses_to_overwrite_without_force(dataset: Path, tmp_path: Path) -> No
     out = tmp_path / "bags"
     convert(dataset, ConvertOptions(out=out, images="none"), progress=False)
     before = (out / "testcity" / "testcity.mcap").stat().st_mtime_ns
-    with pytest.raises(BagError, match="--force"):
+    with pytest.raises(BagError, match="exist\\(s\\); use force to overwrite$"):
         convert(dataset, ConvertOptions(out=out), progress=False)
     assert (out / "testcity" / "testcity.mcap").stat().st_mtime_ns == before
     [summary] = convert(dataset, ConvertOptions(out=out, force=True), progress=False)
@@ -468,5 +468,5 @@ def test_frames_with_implausible_fields_are_skipped_with_their_reasons(tmp_path:
     bag = read_bag(tmp_path / "bags" / "testcity")
     [(_, fix)] = bag["/gps/fix"]
     assert (fix.latitude, fix.longitude) != (0.0, 0.0) and bag["/camera/camera_info"][0][1].k[0] < 1e6
-    with pytest.raises(BagError, match="fx 1e\\+308.*--strict"):
+    with pytest.raises(BagError, match="fx 1e\\+308.*\\(strict\\)$"):
         convert(root, ConvertOptions(out=tmp_path / "strict", strict=True), progress=False)

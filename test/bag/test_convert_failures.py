@@ -164,7 +164,7 @@ def test_a_bag_being_replaced_when_the_run_was_killed_is_put_back(tmp_path: Path
         timeout=60,
     )
     warnings: list[str] = []
-    with pytest.raises(BagError, match="--force"):  # the old bag is back, so a conversion without --force refuses
+    with pytest.raises(BagError, match="use force to overwrite"):  # the old bag is back, so without force it refuses
         convert(root, ConvertOptions(out=out), warn=warnings.append, progress=False)
     assert (out / "testcity" / "testcity.mcap").read_bytes() == old
     assert sorted(p.name for p in out.iterdir()) == ["testcity"]
