@@ -32,7 +32,7 @@ from ..runtime.alarms import AlarmTracker, Level
 from ..runtime.frame import FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
 from ..runtime.pose_buffer import PoseBuffer
-from ..runtime.reading import camera_rgb, fix_problem, heading_yaw, stamp_seconds
+from ..runtime.reading import camera_rgb, stamp_seconds, take_fix, take_heading
 from ..runtime.settings import NODE_NAME, Settings
 from ..runtime.status import VALIDATION_TASK, StatusBuilder, status_name
 from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
@@ -169,11 +169,7 @@ class BagRun:
         elif key == "fix":
             self._fix(msg)
         elif key == "heading":
-            self.inputs.arrived(key)
-            try:
-                self.poses.add_heading(stamp_seconds(msg.header.stamp), heading_yaw(msg))
-            except ValueError as exc:
-                self.inputs.reject(key, str(exc))
+            take_heading(msg, self.inputs, self.poses)
         elif key == "frame_name":
             self._names[log_ns] = str(msg.data)
         elif key == "image":
@@ -182,12 +178,8 @@ class BagRun:
                 self._images.pop(next(iter(self._images)))
 
     def _fix(self, msg: Any) -> None:
-        self.inputs.arrived("fix")
-        reason = fix_problem(msg)
-        if reason:
-            self.inputs.reject("fix", reason)
+        if not take_fix(msg, self.inputs, self.poses):
             return
-        self.poses.add_fix(stamp_seconds(msg.header.stamp), msg.latitude, msg.longitude)
         self.tiles.prefetch(msg.latitude, msg.longitude)
         self.tiles.wait_idle(self.settings["tile_wait_s"] + 60.0)  # the loader keeps up, as it does online
 

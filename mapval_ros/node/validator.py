@@ -44,7 +44,7 @@ from ..runtime.frame import Correction, FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
 from ..runtime.mailbox import Mailbox
 from ..runtime.pose_buffer import PoseBuffer
-from ..runtime.reading import fix_problem, heading_yaw, stamp_seconds
+from ..runtime.reading import stamp_seconds, take_fix, take_heading
 from ..runtime.settings import NODE_NAME, Settings
 from ..runtime.status import (
     INPUTS_TASK,
@@ -178,22 +178,11 @@ class ValidatorNode(Node):
         self._camera_info = msg
 
     def _on_fix(self, msg: NavSatFix) -> None:
-        self.inputs.arrived("fix")
-        reason = fix_problem(msg)
-        if reason:
-            self.inputs.reject("fix", reason)
-            return
-        self.poses.add_fix(stamp_seconds(msg.header.stamp), msg.latitude, msg.longitude)
-        self.tiles.prefetch(msg.latitude, msg.longitude)  # the frame of this fix usually comes after it
+        if take_fix(msg, self.inputs, self.poses):
+            self.tiles.prefetch(msg.latitude, msg.longitude)  # the frame of this fix usually comes after it
 
     def _on_heading(self, msg: Imu) -> None:
-        self.inputs.arrived("heading")
-        try:
-            yaw = heading_yaw(msg)
-        except ValueError as exc:
-            self.inputs.reject("heading", str(exc))
-            return
-        self.poses.add_heading(stamp_seconds(msg.header.stamp), yaw)
+        take_heading(msg, self.inputs, self.poses)
 
     # -- the worker ---------------------------------------------------------------------------------
     def _work(self) -> None:

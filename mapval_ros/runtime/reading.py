@@ -22,6 +22,7 @@ from ..image_messages.rosimage import ImageEncodingError, image_to_array, to_rgb
 from ..validation.labels import decode_labels_counted
 from .alarms import Level
 from .inputs import InputMonitor
+from .pose_buffer import PoseBuffer
 from .status import StatusBuilder, add_label_check
 
 #: Image encodings each label encoding accepts (mono labels as 8 or 16 bits, colour in either channel order).
@@ -62,6 +63,28 @@ def heading_yaw(msg: Any) -> float:
     if math.isfinite(norm) and norm > 1e-9 and abs(norm - 1.0) > 0.01:
         raise ValueError(f"orientation quaternion has norm {norm:.4g}, not 1: not a rotation")
     return quaternion_to_yaw(q.x, q.y, q.z, q.w)
+
+
+def take_fix(msg: Any, inputs: InputMonitor, poses: PoseBuffer) -> bool:
+    """A fix as the node takes it: counted, rejected with the reason, or added to the poses; True when added."""
+    inputs.arrived("fix")
+    reason = fix_problem(msg)
+    if reason:
+        inputs.reject("fix", reason)
+        return False
+    poses.add_fix(stamp_seconds(msg.header.stamp), msg.latitude, msg.longitude)
+    return True
+
+
+def take_heading(msg: Any, inputs: InputMonitor, poses: PoseBuffer) -> None:
+    """A heading as the node takes it: counted, rejected with the reason, or added to the poses."""
+    inputs.arrived("heading")
+    try:
+        yaw = heading_yaw(msg)
+    except ValueError as exc:
+        inputs.reject("heading", str(exc))
+        return
+    poses.add_heading(stamp_seconds(msg.header.stamp), yaw)
 
 
 def png_label_pixels(msg: Any) -> tuple[np.ndarray, str]:
