@@ -148,14 +148,22 @@ def _rates_table(rows: list[tuple[str, dict, dict]]) -> list[str]:
 
 def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     """``report.md``: every table of the study, the figures inline; ``examples`` are (file, frame, type)."""
-    f = data["frames"]
-    b, a = data["dice_before"], data["dice_after"]
+    lines = _frames_markdown(data) + _roi_markdown(data) + _correction_markdown(data) + _metrics_markdown(data)
+    lines += false_alarm_markdown(data)
+    lines += _reported_markdown(data) + _pixels_markdown(data) + roads_markdown(data["roads"])
+    lines += _examples_markdown(examples) + _files_markdown()
+    return "\n".join(lines) + "\n"
+
+
+def _frames_markdown(data: dict) -> list[str]:
+    """The inputs and what became of the frames: the reader first learns what was studied and what was not."""
+    f, inputs = data["frames"], data["inputs"]
     lines = [
         "# Street-map validation study",
         "",
-        f"Dataset `{data['inputs']['dataset']}`, split {data['inputs']['split']}, "
-        f"map(s) {', '.join(f'`{m}`' for m in data['inputs']['maps'])}, predictions "
-        f"`{data['inputs']['predictions']}`, poses from {data['inputs']['poses']}.",
+        f"Dataset `{inputs['dataset']}`, split {inputs['split']}, "
+        f"map(s) {', '.join(f'`{m}`' for m in inputs['maps'])}, predictions "
+        f"`{inputs['predictions']}`, poses from {inputs['poses']}.",
         "",
         "## Frames",
         "",
@@ -177,17 +185,28 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
     if data["unusable"]:
         lines += ["Frames that could not be studied:", ""]
         lines += [f"- {u['frame']}: {u['reason']}" for u in data["unusable"]] + [""]
-    if data["inputs"].get("roi_learned"):
-        lines += [
-            "## Region of interest",
-            "",
-            "Learnt from the ground truth: pixels that never show ground (ego vehicle, borders) in most frames "
-            "are outside (black); every frame was measured with it, and `thresholds.yaml` names it.",
-            "",
-            f"![region of interest]({data['inputs']['roi_learned']})",
-            "",
-        ]
-    lines += [
+    return lines
+
+
+def _roi_markdown(data: dict) -> list[str]:
+    """The learnt region of interest, when there is one: every number below was measured inside it."""
+    if not data["inputs"].get("roi_learned"):
+        return []
+    return [
+        "## Region of interest",
+        "",
+        "Learnt from the ground truth: pixels that never show ground (ego vehicle, borders) in most frames "
+        "are outside (black); every frame was measured with it, and `thresholds.yaml` names it.",
+        "",
+        f"![region of interest]({data['inputs']['roi_learned']})",
+        "",
+    ]
+
+
+def _correction_markdown(data: dict) -> list[str]:
+    """Dice before and after the localization correction: how much of the map's disagreement was the pose."""
+    b, a = data["dice_before"], data["dice_after"]
+    return [
         "## Localization correction",
         "",
         f"Ground-truth dice against the map, studied frames: **{num(b['mean'], 2)} ± {num(b['std'], 2)} "
@@ -196,6 +215,12 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
         "",
         "![dice before and after the correction](dice_correction.png)",
         "",
+    ]
+
+
+def _metrics_markdown(data: dict) -> list[str]:
+    """The metrics' spread for ground truth and prediction, which the thresholds are read from."""
+    lines = [
         "## Validation metrics and thresholds",
         "",
         "| metric | who | n | mean ± std | lower whisker | lower quartile | median | upper quartile |",
@@ -208,13 +233,12 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
                 f"| {metric} | {name} | {s['n']} | {num(s['mean'])} ± {num(s['std'])} | "
                 f"{num(s['lower_whisker'])} | {num(s['q1'])} | {num(s['median'])} | {num(s['q3'])} |"
             )
-    lines += [
-        "",
-        "![box plots of the metrics](metric_boxes.png)",
-        "",
-    ]
-    lines += false_alarm_markdown(data)
-    lines += [
+    return lines + ["", "![box plots of the metrics](metric_boxes.png)", ""]
+
+
+def _reported_markdown(data: dict) -> list[str]:
+    """Which frames each threshold set reports, and how many of them carry a true error: the sets' worth."""
+    lines = [
         "## Reported frames",
         "",
         "A frame is reported by the node's rule, as the node would flag it before debouncing: `fp` when IoS is "
@@ -235,10 +259,12 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
             for name in ("error", "warn")
         ]
     )
-    lines += [
-        "",
-        "![relative count of reported frames](relative_count.png)",
-        "",
+    return lines + ["", "![relative count of reported frames](relative_count.png)", ""]
+
+
+def _pixels_markdown(data: dict) -> list[str]:
+    """Whether the cells a report points at are the wrong ones: what a user looking at the overlay is shown."""
+    lines = [
         "## Identified against true error cells",
         "",
         "Pixel (BEV cell) precision = identified ∩ true / identified, recall = identified ∩ true / true, over "
@@ -252,27 +278,35 @@ def report_markdown(data: dict, examples: list[tuple[str, str, str]]) -> str:
         for kind in ("all", FP, FN):
             p = data["pixels"][name][kind]
             lines.append(f"| {name} | {kind} | {p['frames']} | {pct(p['precision'])} | {pct(p['recall'])} |")
-    lines += ["", "![pixel precision and recall](precision_recall.png)", ""]
-    lines += roads_markdown(data["roads"])
-    if examples:
-        lines += [
-            "## Examples: the worst reported frames",
-            "",
-            "Camera view with the prediction and the map's error regions; BEV overlay; identified against true "
-            "error cells.",
-            "",
-        ]
-        for file, frame, kind in examples:
-            lines += [f"### {frame} ({kind})", "", f"![{frame}]({file})", ""]
-    lines += [
+    return lines + ["", "![pixel precision and recall](precision_recall.png)", ""]
+
+
+def _examples_markdown(examples: list[tuple[str, str, str]]) -> list[str]:
+    """The worst reported frames as pictures (file, frame, type), when the study drew any."""
+    if not examples:
+        return []
+    lines = [
+        "## Examples: the worst reported frames",
+        "",
+        "Camera view with the prediction and the map's error regions; BEV overlay; identified against true "
+        "error cells.",
+        "",
+    ]
+    for file, frame, kind in examples:
+        lines += [f"### {frame} ({kind})", "", f"![{frame}]({file})", ""]
+    return lines
+
+
+def _files_markdown() -> list[str]:
+    """What each file in REPORT_DIR holds, so a reader of report.md finds the numbers behind it."""
+    lines = [
         "## Files",
         "",
         "- `frames.csv`: one row a frame; `roads.csv`: one row per frame and road with errors; "
         "`summary.json`: every number above; "
         "`thresholds.yaml`: the node's parameters; `frames.jsonl`: the per-frame records (for `--resume`).",
     ]
-    lines += [f"- `{name}`: {what}" for name, what in FIGURES.items()]
-    return "\n".join(lines) + "\n"
+    return lines + [f"- `{name}`: {what}" for name, what in FIGURES.items()]
 
 
 def write_report(text: str, path: Path) -> None:
