@@ -13,6 +13,7 @@ import json
 import math
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -146,30 +147,56 @@ def synthesize(
         raise ConfigError(
             f"city must be lower-case letters, digits and '-' (no '_': it separates the name parts), not {city!r}"
         )
-    native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
-    camera = native if size == native.image_size else native.scaled(*size)
-    camera_json = json.dumps(native.to_json_dict(), indent=4) + "\n"
+    camera, camera_json = _camera(calibration, size)
     tile, unmapped, map_path = _world(out, map_path, map_format, map_error, world_seed)
-    noise = GpsNoise(gps_noise_m, heading_noise_deg)
+    drive = _Drive(out, split, city, camera, camera_json, tile, GpsNoise(gps_noise_m, heading_noise_deg), seed)
     written: list[SynthFrame] = []
     for index, (pose, width) in enumerate(sample_poses(tile, frames, np.random.default_rng(seed))):
-        name = f"{city}_{index:06d}_{FRAME_NUMBER}"
-        frame_rng = np.random.default_rng([seed, index])
-        raster = GroundRaster(tile, pose.x, pose.y)
-        cars = place_parked_cars(tile, pose, frame_rng)
-        frame = render(camera, raster, cars, pose, frame_rng)
-        spec = schedule[index % len(schedule)]
-        prediction, error = inject_error(
-            camera, frame, raster, pose, spec.kind, frame_rng, patch_m=(spec.length_m, spec.width_m)
-        )
-        pred_rel = write_images(out, split, city, name, frame, prediction, camera_json)
-        drawn = write_fix(out, split, city, name, tile, pose, noise, frame_rng)
-        written.append(truth_entry(name, split, city, tile, pose, drawn, width, len(cars), pred_rel, spec, error))
+        written.append(drive.write_frame(index, pose, width, schedule[index % len(schedule)]))
         if progress is not None:
             progress()
     run = TruthRun(map_path, seed, world_seed, size, gps_noise_m, heading_noise_deg, map_error, unmapped)
     merge_truth(out / TRUTH_FILE, written, run)
     return written
+
+
+def _camera(calibration: dict | None, size: tuple[int, int]) -> tuple[CameraModel, str]:
+    """The camera the frames are drawn with (the calibration scaled to ``size``), and the calibration's JSON
+    written beside every frame: at its native size, as Cityscapes ships it, so a reader scales it to the images
+    as it does for real Cityscapes."""
+    native = CameraModel.from_json(calibration or EXAMPLE_CALIBRATION)
+    camera = native if size == native.image_size else native.scaled(*size)
+    return camera, json.dumps(native.to_json_dict(), indent=4) + "\n"
+
+
+@dataclass(frozen=True)
+class _Drive:
+    """What every frame of one run is written with; ``seed`` with the frame's index seeds the frame's draws, so
+    a frame is the same whatever the frames before it drew."""
+
+    out: Path
+    split: str
+    city: str
+    camera: CameraModel
+    camera_json: str
+    tile: MapTile
+    noise: GpsNoise
+    seed: int
+
+    def write_frame(self, index: int, pose: Pose2D, width: float, spec: ErrorSpec) -> SynthFrame:
+        """Ray-cast frame ``index`` at ``pose``, inject ``spec``'s error into its prediction, write its files
+        and its noisy fix; returns its truth."""
+        name = f"{self.city}_{index:06d}_{FRAME_NUMBER}"
+        rng = np.random.default_rng([self.seed, index])
+        raster = GroundRaster(self.tile, pose.x, pose.y)
+        cars = place_parked_cars(self.tile, pose, rng)
+        frame = render(self.camera, raster, cars, pose, rng)
+        prediction, error = inject_error(
+            self.camera, frame, raster, pose, spec.kind, rng, patch_m=(spec.length_m, spec.width_m)
+        )
+        pred_rel = write_images(self.out, self.split, self.city, name, frame, prediction, self.camera_json)
+        drawn = write_fix(self.out, self.split, self.city, name, self.tile, pose, self.noise, rng)
+        return truth_entry(name, self.split, self.city, self.tile, pose, drawn, width, len(cars), pred_rel, spec, error)
 
 
 def _check_options(
