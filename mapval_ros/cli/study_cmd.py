@@ -140,21 +140,9 @@ def run(args: argparse.Namespace) -> int:
         from ..study.run import StudyOptions, run_study
     except ImportError as exc:  # matplotlib, from the study extra
         raise ConfigError(f"mapval study needs the study extra (pip install 'mapval_ros[study]'): {exc}") from None
-    from ..localize.corrected import MAX_RADIUS_M
     from ..study.config import StudyConfig
 
-    if args.out.exists() and not args.out.is_dir():
-        raise ConfigError(f"--out {args.out} exists and is not a folder")
-    if not args.out.parent.is_dir():
-        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
-    if args.min_dice is not None and not (0.0 <= args.min_dice < 1.0):
-        raise ConfigError(f"--min-dice must be in [0, 1), got {args.min_dice}")
-    if args.poses is None and not (0.0 < args.search_radius <= MAX_RADIUS_M and math.isfinite(args.search_radius)):
-        raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {args.search_radius}")
-    if args.examples < 0:
-        raise ConfigError(f"--examples must be at least 0, got {args.examples}")
-    if not (0.0 < args.false_alarm_rate < 1.0):
-        raise ConfigError(f"--false-alarm-rate must be in (0, 1), got {args.false_alarm_rate}")
+    _check_options(args)
     choice, applied = _threshold_choice(args)
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     frames = select_frames(args.dataset, splits, args.city)
@@ -189,7 +177,34 @@ def run(args: argparse.Namespace) -> int:
         choice,
         not args.no_repair,
     )
-    inputs = {
+    inputs = _inputs(args, grid, occluders)
+    end = run_study(config, frames, predictions, args.out, options, inputs)
+    if end.summary is not None:
+        print(end.summary)
+    return end.exit_code
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Refuse options no study can run with before any frame is read (ConfigError)."""
+    from ..localize.corrected import MAX_RADIUS_M
+
+    if args.out.exists() and not args.out.is_dir():
+        raise ConfigError(f"--out {args.out} exists and is not a folder")
+    if not args.out.parent.is_dir():
+        raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    if args.min_dice is not None and not (0.0 <= args.min_dice < 1.0):
+        raise ConfigError(f"--min-dice must be in [0, 1), got {args.min_dice}")
+    if args.poses is None and not (0.0 < args.search_radius <= MAX_RADIUS_M and math.isfinite(args.search_radius)):
+        raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {args.search_radius}")
+    if args.examples < 0:
+        raise ConfigError(f"--examples must be at least 0, got {args.examples}")
+    if not (0.0 < args.false_alarm_rate < 1.0):
+        raise ConfigError(f"--false-alarm-rate must be in (0, 1), got {args.false_alarm_rate}")
+
+
+def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str) -> dict:
+    """What the study was run on and with, for summary.json and the head of report.md."""
+    return {
         "dataset": str(args.dataset),
         "split": args.split,
         "cities": args.city,
@@ -203,10 +218,6 @@ def run(args: argparse.Namespace) -> int:
         "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell],
         "min_dice": args.min_dice,
     }
-    end = run_study(config, frames, predictions, args.out, options, inputs)
-    if end.summary is not None:
-        print(end.summary)
-    return end.exit_code
 
 
 def _threshold_choice(args: argparse.Namespace) -> tuple[ThresholdChoice, dict | None]:
