@@ -37,6 +37,19 @@ CLI = ("cli",)
 #: The ROS-free subpackages: every floor below the rclpy layer.
 ROS_FREE = tuple(p for floor in FLOORS[: FLOOR["node"]] for p in floor if p)
 MAX_LINES = 350
+#: The longest a function of the package may be, in lines from its ``def`` to its last line: past it, a
+#: function does several jobs, each of which wants a name and a docstring of its own.
+MAX_FUNCTION_LINES = 60
+#: Functions over the cap that are being split on other branches; each entry must still be over the cap (a
+#: stale one fails), so the list empties as the splits are merged.
+LONG_FUNCTIONS_BEING_SPLIT = {
+    "node/validator.py:ValidatorNode.__init__",
+    "validation/overlay.py:camera_overlay",
+    "study/run.py:run_study",
+    "study/repair_edits.py:build_edits",
+    "study/repair_solve.py:_solve",
+    "study/repair_plot.py:draw_repair",
+}
 #: Top-level names of the ROS client library and of ROS message packages.
 ROS_IMPORTS = ("rclpy", "rcl_interfaces", "builtin_interfaces")
 
@@ -139,6 +152,55 @@ def test_the_cycle_check_sees_a_circle():
 def test_module_is_small(name):
     lines = MODULES[name].read_text(encoding="utf-8").count("\n")
     assert lines <= MAX_LINES, f"{MODULES[name].relative_to(PACKAGE.parent)} has {lines} lines"
+
+
+def _declares_arguments_only(function: ast.FunctionDef) -> bool:
+    """Whether a function is nothing but calls, or names bound to calls: a command's argparse declarations,
+    as long as its options are many, with no logic to split."""
+    return all(
+        isinstance(statement, (ast.Expr, ast.Assign)) and isinstance(statement.value, ast.Call)
+        for statement in function.body
+    )
+
+
+def _long_functions(name: str, source: str) -> dict[str, int]:
+    """``file:qualified name`` → lines of every function over :data:`MAX_FUNCTION_LINES` in ``source`` (module
+    path ``name``, relative to the package); a ``register`` of cli/ that only declares arguments is exempt."""
+    found: dict[str, int] = {}
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = (child.end_lineno or child.lineno) - child.lineno + 1
+                exempt = name.startswith("cli/") and child.name == "register" and _declares_arguments_only(child)
+                if lines > MAX_FUNCTION_LINES and not exempt:
+                    found[f"{name}:{prefix}{child.name}"] = lines
+                visit(child, f"{prefix}{child.name}.")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, f"{prefix}{child.name}.")
+
+    visit(ast.parse(source), "")
+    return found
+
+
+def test_functions_are_short():
+    found: dict[str, int] = {}
+    for path in MODULES.values():
+        found.update(_long_functions(path.relative_to(PACKAGE).as_posix(), path.read_text(encoding="utf-8")))
+    assert {k: v for k, v in found.items() if k not in LONG_FUNCTIONS_BEING_SPLIT} == {}
+    assert sorted(LONG_FUNCTIONS_BEING_SPLIT - set(found)) == [], "split already: take it off the list"
+
+
+def test_the_function_check_sees_a_long_function_and_exempts_only_pure_declarations():
+    body = "".join(f"    parser.add_argument('--o{i}')\n" for i in range(MAX_FUNCTION_LINES))
+    declares = f"def register(subparsers):\n    parser = subparsers.add_parser('x')\n{body}"
+    decides = declares + "    if parser:\n        return\n"
+    assert _long_functions("cli/x_cmd.py", declares) == {}
+    assert _long_functions("cli/x_cmd.py", decides) == {"cli/x_cmd.py:register": MAX_FUNCTION_LINES + 4}
+    assert _long_functions("map/x.py", declares) == {"map/x.py:register": MAX_FUNCTION_LINES + 2}
+    method = "class A:\n    def f(self):\n" + "".join(f"        x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))
+    assert _long_functions("map/x.py", method) == {"map/x.py:A.f": MAX_FUNCTION_LINES + 1}
+    assert _long_functions("map/x.py", "def f():\n" + "    x = 1\n" * (MAX_FUNCTION_LINES - 1)) == {}
 
 
 def test_only_node_and_tools_import_ros():
