@@ -1,6 +1,7 @@
 """Typed exceptions: the library raises these for bad input; the CLI turns them into one line and exit 2."""
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 
 class MapvalError(Exception):
@@ -18,12 +19,28 @@ class MapvalError(Exception):
         self.parameters = tuple(parameters)
         super().__init__(self.worded({}))
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle the error whole, so that it crosses a process pool (a study's or ``validate --bag``'s workers).
+
+        Exception's own pickling makes the error again as ``type(self)(*self.args)``, the worded message its one
+        argument, which ``ParameterError`` (two arguments) refuses with a TypeError. The error is made again
+        without ``__init__`` instead, then given its arguments and attributes as they were.
+        """
+        return _restored, (type(self), self.args), self.__dict__
+
     def worded(self, names: Mapping[str, str]) -> str:
         """The message with the caller's ``names`` for the parameters it has them for, the library's for the rest."""
         text = self.template
         for parameter in self.parameters:
             text = text.replace("{" + parameter + "}", names.get(parameter, parameter.replace("_", " ")))
         return text
+
+
+def _restored(kind: type[MapvalError], args: tuple[Any, ...]) -> MapvalError:
+    """A :class:`MapvalError` of ``kind`` with ``args``, its attributes to be set by unpickling."""
+    error = kind.__new__(kind)
+    error.args = args
+    return error
 
 
 class MapError(MapvalError):
