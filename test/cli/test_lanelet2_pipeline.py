@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import shapely
 
-from mapval_ros.cli import main
+from _commands import mapval
 from mapval_ros.geo import LocalFrame, compass_to_yaw
 from mapval_ros.map import open_map
 from mapval_ros.map.render import ROAD
@@ -24,58 +24,23 @@ def _rows(path: Path) -> dict[str, dict[str, str]]:
         return {row["frame"]: row for row in csv.DictReader(f)}
 
 
+def _synth(lanelet2_map: Path, root: Path, seed: int, *extra: object) -> None:
+    """Four 1024×512 frames over the map into ``root``."""
+    mapval("synth", "--map", lanelet2_map, "--out", root, "--frames", 4, "--seed", seed, "--size", "1024x512", *extra)
+
+
 @pytest.fixture(scope="module")
 def lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
     """Four frames over the example map with the default error schedule (fp, fn, none, fp), no GPS noise."""
     root = tmp_path_factory.mktemp("lanes")
-    assert (
-        main(
-            [
-                "synth",
-                "--map",
-                str(lanelet2_map),
-                "--out",
-                str(root),
-                "--frames",
-                "4",
-                "--seed",
-                "4",
-                "--size",
-                "1024x512",
-            ]
-        )
-        == 0
-    )
+    _synth(lanelet2_map, root, 4)
     return root
 
 
 @pytest.fixture(scope="module")
 def noisy_lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("noisy_lanes")
-    assert (
-        main(
-            [
-                "synth",
-                "--map",
-                str(lanelet2_map),
-                "--out",
-                str(root),
-                "--frames",
-                "4",
-                "--seed",
-                "5",
-                "--size",
-                "1024x512",
-                "--gps-noise",
-                "2",
-                "--heading-noise",
-                "2",
-                "--errors",
-                "none",
-            ]
-        )
-        == 0
-    )
+    _synth(lanelet2_map, root, 5, "--gps-noise", 2, "--heading-noise", 2, "--errors", "none")
     return root
 
 
@@ -93,24 +58,8 @@ def test_ground_truth_at_the_true_pose_gives_dice_near_1(
     lanes: Path, lanelet2_map: Path, tmp_path: Path, capsys
 ) -> None:
     out = tmp_path / "gt.csv"
-    assert (
-        main(
-            [
-                "validate",
-                "--dataset",
-                str(lanes),
-                "--split",
-                "val",
-                "--map",
-                str(lanelet2_map),
-                "--map-format",
-                "lanelet2",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    common = ("--dataset", lanes, "--split", "val", "--map", lanelet2_map)
+    mapval("validate", *common, "--map-format", "lanelet2", "--out", out)
     assert "4 frames validated, 0 skipped" in capsys.readouterr().out
     for row in _rows(out).values():
         assert float(row["dice"]) >= 0.98 and float(row["ios"]) >= 0.98 and float(row["iom"]) >= 0.98, row
@@ -119,9 +68,9 @@ def test_ground_truth_at_the_true_pose_gives_dice_near_1(
 
 def test_predictions_show_the_injected_errors(lanes: Path, lanelet2_map: Path, tmp_path: Path) -> None:
     gt_out, pred_out = tmp_path / "gt.csv", tmp_path / "pred.csv"
-    common = ["--dataset", str(lanes), "--split", "val", "--map", str(lanelet2_map)]
-    assert main(["validate", *common, "--out", str(gt_out)]) == 0
-    assert main(["validate", *common, "--predictions", str(lanes / "predictions"), "--out", str(pred_out)]) == 0
+    common = ("--dataset", lanes, "--split", "val", "--map", lanelet2_map)
+    mapval("validate", *common, "--out", gt_out)
+    mapval("validate", *common, "--predictions", lanes / "predictions", "--out", pred_out)
     gt, pred, truth = _rows(gt_out), _rows(pred_out), read_truth(lanes)
     for name, frame in truth.items():
         injected = sum(e["area_m2"] for e in frame["errors"])
@@ -142,22 +91,7 @@ def test_localize_corrects_the_gps_across_the_lane(
 ) -> None:
     """The lateral position and the heading come back to the truth; along a straight lane the map cannot tell."""
     poses = tmp_path / "poses.csv"
-    assert (
-        main(
-            [
-                "localize",
-                "--dataset",
-                str(noisy_lanes),
-                "--split",
-                "val",
-                "--map",
-                str(lanelet2_map),
-                "--out",
-                str(poses),
-            ]
-        )
-        == 0
-    )
+    mapval("localize", "--dataset", noisy_lanes, "--split", "val", "--map", lanelet2_map, "--out", poses)
     assert "4 of 4 frames corrected" in capsys.readouterr().out
     truth = read_truth(noisy_lanes)
     for name, row in _rows(poses).items():
@@ -176,28 +110,8 @@ def test_localize_corrects_the_gps_across_the_lane(
 def test_map_render_draws_the_lanelets(lanelet2_map: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "lanes.png"
     # On the four-lane highway at the map's east end, heading along it.
-    assert (
-        main(
-            [
-                "map",
-                "render",
-                str(lanelet2_map),
-                "--lat",
-                "49.00834216",
-                "--lon",
-                "8.45855119",
-                "--heading",
-                "219",
-                "--radius",
-                "60",
-                "--size",
-                "400",
-                "-o",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    at = ("--lat", "49.00834216", "--lon", "8.45855119", "--heading", 219)
+    mapval("map", "render", lanelet2_map, *at, "--radius", 60, "--size", 400, "-o", out)
     assert "heading 219.0 deg up" in capsys.readouterr().out
     image = cv2.imread(str(out))
     road = np.all(image == ROAD, axis=2)
@@ -207,9 +121,9 @@ def test_map_render_draws_the_lanelets(lanelet2_map: Path, tmp_path: Path, capsy
 
 def test_index_of_the_lanelet2_map_validates_the_same(lanes: Path, lanelet2_map: Path, tmp_path: Path) -> None:
     index = tmp_path / "lanes.sqlite"
-    assert main(["map", "index", str(lanelet2_map), "-o", str(index)]) == 0
+    mapval("map", "index", lanelet2_map, "-o", index)
     from_file, from_index = tmp_path / "file.csv", tmp_path / "index.csv"
-    common = ["--dataset", str(lanes), "--split", "val", "--predictions", str(lanes / "predictions")]
-    assert main(["validate", *common, "--map", str(lanelet2_map), "--out", str(from_file)]) == 0
-    assert main(["validate", *common, "--map", str(index), "--out", str(from_index)]) == 0
+    common = ("--dataset", lanes, "--split", "val", "--predictions", lanes / "predictions")
+    mapval("validate", *common, "--map", lanelet2_map, "--out", from_file)
+    mapval("validate", *common, "--map", index, "--out", from_index)
     assert _rows(from_file) == _rows(from_index)
