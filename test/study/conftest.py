@@ -2,8 +2,8 @@
 
 ``clean``: frames drawn from their own map (GPS noise 3 m / 2°), two of them with
 ``ground`` painted into the ground truth (data cleaning must drop them).
-``erroneous``: a world that differs from its map as real OSM does (per-road shifts
-σ 0.8 m, widths ×0.75–1.3, a third of the service roads unmapped; GPS 5 m / 4°).
+``erroneous``: a drive over a world that differs from its map as real OSM does
+(:func:`_study.erroneous_drive`).
 Both carry injected false-positive and false-negative predictions.
 """
 
@@ -14,10 +14,9 @@ from pathlib import Path
 import cv2
 import pytest
 
-from _study import EXTRACT, GROUND_FRAMES, SCHEDULE, SIZE, Generated
+from _study import EXTRACT, GROUND_FRAMES, SCHEDULE, SIZE, Generated, erroneous_drive
 from mapval_ros.cli import main
 from mapval_ros.synth.generate import synthesize
-from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
 
 
@@ -41,20 +40,7 @@ def clean(tmp_path_factory, osm_dir: Path) -> Generated:
 
 @pytest.fixture(scope="session")
 def erroneous(tmp_path_factory, osm_dir: Path) -> Generated:
-    root = tmp_path_factory.mktemp("study_error")
-    synthesize(
-        root,
-        osm_dir / EXTRACT,
-        frames=20,
-        seed=5,
-        gps_noise_m=5.0,
-        heading_noise_deg=4.0,
-        size=SIZE,
-        errors=SCHEDULE,
-        map_error=MapDistortion(0.8, (0.75, 1.3), 1 / 3),
-    )
-    truth = read_truth(root)
-    return Generated(root, Path(next(iter(truth.values()))["map"]), truth)
+    return erroneous_drive(tmp_path_factory.mktemp("study_error"), osm_dir, frames=20, seed=5)
 
 
 @pytest.fixture(scope="session")

@@ -9,11 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from _study import EXTRACT, SCHEDULE, SIZE, Generated
+from _study import Generated, erroneous_drive
 from mapval_ros.cli import main
-from mapval_ros.synth.generate import synthesize
-from mapval_ros.synth.map_error import MapDistortion
-from mapval_ros.synth.truth import read_truth
 
 METRICS = ("ios", "iom", "dice")
 
@@ -21,21 +18,7 @@ METRICS = ("ios", "iom", "dice")
 @pytest.fixture(scope="module")
 def second_drive(tmp_path_factory, osm_dir: Path) -> Generated:
     """Another drive (seed 15) over the world of the ``erroneous`` dataset (its seed 5 as the world seed)."""
-    root = tmp_path_factory.mktemp("second_drive")
-    synthesize(
-        root,
-        osm_dir / EXTRACT,
-        frames=12,
-        seed=15,
-        world_seed=5,
-        gps_noise_m=5.0,
-        heading_noise_deg=4.0,
-        size=SIZE,
-        errors=SCHEDULE,
-        map_error=MapDistortion(0.8, (0.75, 1.3), 1 / 3),
-    )
-    truth = read_truth(root)
-    return Generated(root, Path(next(iter(truth.values()))["map"]), truth)
+    return erroneous_drive(tmp_path_factory.mktemp("second_drive"), osm_dir, frames=12, seed=15, world_seed=5)
 
 
 def _params(report: Path) -> dict:

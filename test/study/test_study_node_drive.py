@@ -22,11 +22,10 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import NavSatFix
 
 from _node_probe import VALIDATION, Probe, ros_env, start_node, stop_node, values
-from _study import EXTRACT
+from _study import EXTRACT, MAP_ERROR
 from mapval_ros.bag.convert import ConvertOptions, convert
 from mapval_ros.geo import ground_distance_m
 from mapval_ros.synth.generate import synthesize
-from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
 
 #: Clean, false-positive road, clean (long enough for the first alarm to clear: clear_m 5), false-negative road.
@@ -55,7 +54,7 @@ def drive_bag(tmp_path_factory, osm_dir: Path) -> tuple[Path, Path, list[str]]:
         world_seed=5,
         size=(256, 128),
         errors=schedule,
-        map_error=MapDistortion(0.8, (0.75, 1.3), 1 / 3),
+        map_error=MAP_ERROR,
     )
     # The bag carries the Cityscapes calibration at its 2048×1024: the frames are enlarged to it, as labels are.
     for pattern in ("gtFine/val/*/*_labelIds.png", "leftImg8bit/val/*/*.png", "predictions/*/*.png"):
