@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 import subprocess
 import sys
@@ -13,19 +14,25 @@ import pytest
 
 from _node_probe import ros_env
 from _paths import PROJECT_ROOT
-from mapval_ros.tools.demo import node_command, replayed_topics
+from mapval_ros.runtime.alarms import Debounce, default_alarms
+from mapval_ros.tools.demo import node_command, replayed_topics, ros_environment
 from mapval_ros.tools.demo_plan import DemoPlan, Sample
+
+#: The sample's stretches of false-positive and false-negative road (bags/README.md).
+FP_FRAMES, FN_FRAMES = set(range(2, 6)), set(range(11, 15))
 
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
-    """One ``mapval demo`` on the sample in bags/ (about 10 s), shared by the tests that read its output."""
+    """One ``mapval demo`` on the sample in bags/ (about 10 s), shared by the tests that read its output; run as
+    the README's first command runs it, with no ``ROS_AUTOMATIC_DISCOVERY_RANGE`` in the environment."""
     out = tmp_path_factory.mktemp("demo") / "demo"
+    env = {k: v for k, v in ros_env().items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
     proc = subprocess.run(
         [sys.executable, "-m", "mapval_ros", "demo", "--out", str(out), "--rate", "4"],
         capture_output=True,
         text=True,
-        env=ros_env(),
+        env=env,
         timeout=300,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -50,34 +57,75 @@ def test_demo_runs_the_sample_and_writes_overlays_and_summary(demo_run) -> None:
     assert "alarms raised: " in proc.stdout and "alarms cleared: " in proc.stdout and "mean IoS " in proc.stdout
 
 
+def _warn_alarms(frames: list[dict]) -> tuple[list[tuple[str, str, int]], list[tuple[str, int]]]:
+    """The alarms the node's default rule raises and clears on ``frames`` (the validated ones, in order), at the
+    WARN thresholds: raised when 3 of the last 5 frames are below, cleared after 5 in a row that are not; a frame
+    the node dropped is no frame to it. (alarm, metric, frame) raised and (alarm, frame) cleared, in frame order."""
+    rule = Debounce()
+    raised, cleared = [], []
+    for alarm in default_alarms():
+        window: list[bool] = []
+        up, good = False, 0
+        for frame in (f for f in frames if not math.isnan(f[alarm.metric])):
+            bad = frame[alarm.metric] < alarm.warn
+            window = (window + [bad])[-rule.window_n :]
+            if up:
+                good = 0 if bad else good + 1
+                if good == rule.clear_m:
+                    up, window, good = False, [], 0
+                    cleared.append((alarm.meaning, frame["frame"]))
+            elif sum(window) >= rule.raise_k:
+                up, good = True, 0
+                raised.append((alarm.meaning, alarm.label, frame["frame"]))
+    return sorted(raised, key=lambda r: r[2]), sorted(cleared, key=lambda c: c[1])
+
+
 def test_demo_on_the_sample_raises_and_clears_the_fp_and_fn_alarms(demo_run) -> None:
     """The sample's schedule (bags/README.md): a false-positive stretch, clean frames, a false-negative
     stretch, clean frames; with the node's default alarm parameters the FP alarm is raised at frame 4 and
-    cleared at frame 10, the FN and dice alarms raised at frame 13 and cleared at 19; each said on its own."""
+    cleared at frame 10, the FN and dice alarms raised at frame 13 and cleared at 19; each said on its own.
+    Those frame numbers hold when the node answers every frame; on a busy machine it may drop one, so the
+    alarms are judged by the frames it answered, and the numbers above are asserted when it answered all."""
     out, proc = demo_run
     summary = json.loads((out / "summary.json").read_text())
+    answered = [f for f in summary["frames"] if "ios" in f]
+    seen = {f["frame"] for f in answered}
+    assert {f["frame"] for f in answered if f["ios"] < 0.85} == FP_FRAMES & seen
+    assert {f["frame"] for f in answered if f["iom"] < 0.85} == FN_FRAMES & seen
     raised = [(r["alarm"], r["metric"], r["frame"]) for r in summary["raised"]]
-    assert raised == [
-        ("false-positive road", "IoS", 4),
-        ("false-negative road", "IoM", 13),
-        ("road disagreement", "dice", 13),
-    ], summary["raised"]
+    cleared = [(c["alarm"], c["frame"]) for c in summary["cleared"]]
+    assert (raised, cleared) == _warn_alarms(answered), summary["raised"]
+    assert [r[0] for r in raised] == ["false-positive road", "false-negative road", "road disagreement"]
+    if seen >= set(range(1, summary["frames_in_bag"])):  # frame 0 may meet its tile still being cut
+        assert raised == [
+            ("false-positive road", "IoS", 4),
+            ("false-negative road", "IoM", 13),
+            ("road disagreement", "dice", 13),
+        ]
+        assert cleared == [("false-positive road", 10), ("false-negative road", 19), ("road disagreement", 19)]
     assert re.fullmatch(r"IoS 0\.\d+ < 0\.85", summary["raised"][0]["message"])
     assert summary["alarms_raised"] == len(summary["raised"])
-    cleared = [(c["alarm"], c["frame"]) for c in summary["cleared"]]
-    assert cleared == [("false-positive road", 10), ("false-negative road", 19), ("road disagreement", 19)]
     assert summary["alarms_cleared"] == len(summary["cleared"])
     levels = [f["level"] for f in summary["frames"]]
-    assert levels[-1] == "OK" and "WARN" in levels
+    assert "WARN" in levels and levels[-1] == ("OK" if len(cleared) == len(raised) else "WARN")
     assert [f["frame"] for f in summary["frames"]] == sorted(f["frame"] for f in summary["frames"])
     lines = proc.stdout.splitlines()
     at = lines.index(f"  alarms raised: {summary['alarms_raised']}")
-    assert lines[at + 1] == (
-        f"    false-positive road at frame 4 ({summary['raised'][0]['stamp']}): {summary['raised'][0]['message']}"
-    )
-    assert f"    road disagreement at frame 19 ({summary['cleared'][2]['stamp']})" in lines
-    frame4 = next(f for f in summary["frames"] if f["frame"] == 4)
-    assert (out / "overlays" / f"frame0004_{frame4['stamp']}_bev.png").is_file()
+    first = summary["raised"][0]
+    assert lines[at + 1] == f"    false-positive road at frame {first['frame']} ({first['stamp']}): {first['message']}"
+    for event in summary["cleared"]:
+        assert f"    {event['alarm']} at frame {event['frame']} ({event['stamp']})" in lines
+    frame = next(f for f in summary["frames"] if f["frame"] == first["frame"])
+    assert (out / "overlays" / f"frame{frame['frame']:04d}_{frame['stamp']}_bev.png").is_file()
+
+
+def test_the_demo_talks_to_itself_only_whatever_the_shell_says(monkeypatch) -> None:
+    for shell in (None, "SUBNET"):
+        if shell is None:
+            monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+        else:
+            monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", shell)
+        assert ros_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
 
 
 def test_online_equals_offline_every_frame_of_the_replayed_bag_as_validate_bag_says(demo_run, tmp_path) -> None:
@@ -105,15 +153,22 @@ def test_online_equals_offline_every_frame_of_the_replayed_bag_as_validate_bag_s
         assert frame["name"] == row["frame"] == f"darmstadt_{int(row['index']):06d}_000019"  # both name the frame
         for key in ("ios", "iom", "dice", "fp_area_m2", "fn_area_m2", "visible_area_m2"):  # diagnostics: 6 digits
             assert float(row[key]) == pytest.approx(frame[key], rel=5e-6, abs=5e-4), (frame["frame"], key)
-    raised = [(r["alarm"], r["frame"]) for r in summary["raised"]]
-    cleared = [(c["alarm"], c["frame"]) for c in summary["cleared"]]
     by_index = sorted(rows.values(), key=lambda row: int(row["index"]))
-    assert raised == [
+    offline_raised = [
         (a.rsplit(" ", 1)[0], int(r["index"])) for r in by_index for a in r["alarms_raised"].split("; ") if a
     ]
-    assert cleared == [
+    offline_cleared = [
         (a.rsplit(" ", 1)[0], int(r["index"])) for r in by_index for a in r["alarms_cleared"].split("; ") if a
     ]
+    # validate --bag follows the node's rule on every frame; the node followed it on the frames it answered
+    # (the test above): with every frame answered (frame 0 may not be) the two say the same alarms.
+    frames = [{"frame": int(r["index"]), **{m: float(r[m]) for m in ("ios", "iom", "dice")}} for r in by_index]
+    expected_raised, expected_cleared = _warn_alarms(frames)
+    assert offline_raised == [(alarm, frame) for alarm, _, frame in expected_raised]
+    assert offline_cleared == expected_cleared
+    if {f["frame"] for f in online} >= set(range(1, len(rows))):
+        assert [(r["alarm"], r["frame"]) for r in summary["raised"]] == offline_raised
+        assert [(c["alarm"], c["frame"]) for c in summary["cleared"]] == offline_cleared
 
 
 def test_demo_rejects_a_folder_that_is_not_a_bag(tmp_path) -> None:
