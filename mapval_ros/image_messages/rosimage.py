@@ -94,7 +94,9 @@ def image_to_array(
 
 
 def array_to_image(array: np.ndarray, encoding: str) -> ImageFields:
-    """An array as image message fields (little-endian, no row padding)."""
+    """An array as image message fields (little-endian, no row padding): the inverse of reading an Image,
+    kept beside it; ``validate --bag`` decodes a PNG segmentation to these fields once, on its read-ahead thread
+    (:mod:`mapval_ros.bag.read_ahead`), so the frame is then read as a raw Image is."""
     spec = ENCODINGS.get(encoding)
     if spec is None:
         raise ImageEncodingError(f"unsupported image encoding {encoding!r}")

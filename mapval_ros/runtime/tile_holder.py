@@ -272,7 +272,9 @@ class TileHolder:
             self._cond.wait(left)
 
     def wait_idle(self, timeout: float) -> bool:
-        """Block until no cut is queued or running and the map is open or failed (for tools and tests)."""
+        """Block until no cut is queued or running and the map is open or failed: ``validate --bag`` waits on it
+        after each fix (:mod:`mapval_ros.bag.offline`), so the tile a frame needs is cut before the frame is
+        judged, as the node's loader, running beside the stream, has it in time online."""
         deadline = time.monotonic() + timeout
         with self._cond:
             while self._queued is not None or self._running or (self._source is None and not self._source_error):

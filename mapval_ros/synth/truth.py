@@ -94,7 +94,11 @@ def merge_truth(path: Path, frames: list[SynthFrame], run: TruthRun) -> None:
 
 
 def read_truth(root: str | Path) -> dict[str, dict]:
-    """The truth file of a generated dataset: frame name → its record."""
+    """The truth file of a generated dataset: frame name → its record.
+
+    The library writes the file (:func:`merge_truth`) and reads it here, so its format is known in one place;
+    what reads it is a user's check of the validator against what was drawn (docs/datasets.md), the benches
+    and the tests, none of them in the library."""
     path = Path(root) / TRUTH_FILE
     try:
         return {f["name"]: f for f in json.loads(path.read_text())["frames"]}
