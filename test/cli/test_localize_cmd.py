@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from _commands import mapval
 from mapval_ros.cli import main
 from mapval_ros.errors import DatasetError
 from mapval_ros.geo import GeoPose
@@ -24,34 +25,17 @@ def _rows(path: Path) -> dict[str, dict[str, str]]:
 def noisy_town(tmp_path_factory) -> Path:
     """Four frames in the generated town with Cityscapes-like GPS noise, written by ``mapval synth``."""
     root = tmp_path_factory.mktemp("noisy")
-    assert (
-        main(
-            [
-                "synth",
-                "--out",
-                str(root),
-                "--frames",
-                "4",
-                "--seed",
-                "2",
-                "--gps-noise",
-                "5",
-                "--heading-noise",
-                "4",
-                "--size",
-                "1024x512",
-            ]
-        )
-        == 0
+    mapval(
+        "synth", "--out", root, "--frames", 4, "--seed", 2, "--gps-noise", 5, "--heading-noise", 4, "--size", "1024x512"
     )
     return root
 
 
 def test_localize_then_validate_at_the_poses(noisy_town, tmp_path, capsys):
     root = noisy_town
-    town = root / "town.osm"
+    frames = ("--dataset", root, "--split", "val", "--map", root / "town.osm")
     poses = tmp_path / "poses.csv"
-    assert main(["localize", "--dataset", str(root), "--split", "val", "--map", str(town), "--out", str(poses)]) == 0
+    mapval("localize", *frames, "--out", poses)
     assert "4 of 4 frames corrected" in capsys.readouterr().out
     rows = _rows(poses)
     assert len(rows) == 4
@@ -63,42 +47,9 @@ def test_localize_then_validate_at_the_poses(noisy_town, tmp_path, capsys):
 
     # The ground truth validated at the corrected poses scores what the correction reported.
     at_gps, at_poses, corrected = tmp_path / "gps.csv", tmp_path / "at_poses.csv", tmp_path / "corrected.csv"
-    assert main(["validate", "--dataset", str(root), "--split", "val", "--map", str(town), "--out", str(at_gps)]) == 0
-    assert (
-        main(
-            [
-                "validate",
-                "--dataset",
-                str(root),
-                "--split",
-                "val",
-                "--map",
-                str(town),
-                "--out",
-                str(at_poses),
-                "--poses",
-                str(poses),
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(
-            [
-                "validate",
-                "--dataset",
-                str(root),
-                "--split",
-                "val",
-                "--map",
-                str(town),
-                "--out",
-                str(corrected),
-                "--correct",
-            ]
-        )
-        == 0
-    )
+    mapval("validate", *frames, "--out", at_gps)
+    mapval("validate", *frames, "--out", at_poses, "--poses", poses)
+    mapval("validate", *frames, "--out", corrected, "--correct")
     gps_rows, pose_rows, correct_rows = _rows(at_gps), _rows(at_poses), _rows(corrected)
     # Not to the last digit: validate cuts its own tiles (another local frame, micrometres apart), and a generated
     # scene's road edges can run exactly through a row of cell centres, which then tips either way (±0.003).
@@ -111,89 +62,25 @@ def test_localize_then_validate_at_the_poses(noisy_town, tmp_path, capsys):
 
     # Predictions at the corrected poses: the same poses, other labels.
     preds = tmp_path / "preds.csv"
-    assert (
-        main(
-            [
-                "validate",
-                "--dataset",
-                str(root),
-                "--split",
-                "val",
-                "--map",
-                str(town),
-                "--out",
-                str(preds),
-                "--poses",
-                str(poses),
-                "--predictions",
-                str(root / "predictions"),
-            ]
-        )
-        == 0
-    )
+    mapval("validate", *frames, "--out", preds, "--poses", poses, "--predictions", root / "predictions")
     assert set(_rows(preds)) == set(rows)
 
 
 def test_grid_method_and_radius_option(noisy_town, tmp_path, capsys):
     poses = tmp_path / "grid.csv"
-    assert (
-        main(
-            [
-                "localize",
-                "--dataset",
-                str(noisy_town),
-                "--split",
-                "val",
-                "--map",
-                str(noisy_town / "town.osm"),
-                "--method",
-                "grid",
-                "--search-radius",
-                "20",
-                "--out",
-                str(poses),
-            ]
-        )
-        == 0
-    )
+    frames = ["--dataset", str(noisy_town), "--split", "val", "--map", str(noisy_town / "town.osm")]
+    mapval("localize", *frames, "--method", "grid", "--search-radius", 20, "--out", poses)
     rows = _rows(poses)
     assert {row["method"] for row in rows.values()} == {"grid"}
     assert all(float(row["dice_after"]) > 0.9 for row in rows.values())
     capsys.readouterr()
-    assert (
-        main(
-            [
-                "localize",
-                "--dataset",
-                str(noisy_town),
-                "--split",
-                "val",
-                "--map",
-                str(noisy_town / "town.osm"),
-                "--search-radius",
-                "0",
-                "--out",
-                str(poses),
-            ]
-        )
-        == 2
-    )
+    assert main(["localize", *frames, "--search-radius", "0", "--out", str(poses)]) == 2
     assert "--search-radius" in capsys.readouterr().err
 
 
 def test_bad_pose_files_are_one_line_errors(noisy_town, tmp_path, capsys):
-    town = noisy_town / "town.osm"
-    base = [
-        "validate",
-        "--dataset",
-        str(noisy_town),
-        "--split",
-        "val",
-        "--map",
-        str(town),
-        "--out",
-        str(tmp_path / "out.csv"),
-    ]
+    base = ["validate", "--dataset", str(noisy_town), "--split", "val", "--map", str(noisy_town / "town.osm")]
+    base += ["--out", str(tmp_path / "out.csv")]
     assert main(base + ["--poses", str(tmp_path / "missing.csv")]) == 2
     assert "cannot read poses file" in capsys.readouterr().err
     partial = tmp_path / "partial.csv"

@@ -35,6 +35,11 @@ def _rows(path: Path) -> dict[str, dict[str, str]]:
         return {row["frame"]: row for row in reader}
 
 
+def _frames(dataset: Path, map_file: Path | None = None) -> list[str]:
+    """The arguments that choose the frames: split val of ``dataset``, against ``map_file`` (default its town)."""
+    return ["--dataset", str(dataset), "--split", "val", "--map", str(map_file or dataset / "town.osm")]
+
+
 def _validate(capsys, *args: str) -> tuple[int, str, str]:
     code = main(["validate", *args])
     out, err = capsys.readouterr()
@@ -50,9 +55,7 @@ def town_root(tmp_path_factory):
 
 def test_ground_truth_at_the_true_pose_scores_high(town_root, tmp_path, capsys):
     out = tmp_path / "gt.csv"
-    code, stdout, _ = _validate(
-        capsys, "--dataset", str(town_root), "--split", "val", "--map", str(town_root / "town.osm"), "--out", str(out)
-    )
+    code, stdout, _ = _validate(capsys, *_frames(town_root), "--out", str(out))
     assert code == 0 and "3 frames validated, 0 skipped" in stdout
     rows = _rows(out)
     truth = read_truth(town_root)
@@ -69,7 +72,7 @@ def test_ground_truth_at_the_true_pose_scores_high(town_root, tmp_path, capsys):
 
 def test_predictions_show_the_injected_errors(town_root, tmp_path, capsys):
     gt_csv, pred_csv = tmp_path / "gt.csv", tmp_path / "pred.csv"
-    common = ["--dataset", str(town_root), "--split", "val", "--map", str(town_root / "town.osm")]
+    common = _frames(town_root)
     assert _validate(capsys, *common, "--out", str(gt_csv))[0] == 0
     assert _validate(capsys, *common, "--predictions", str(town_root / "predictions"), "--out", str(pred_csv))[0] == 0
     gt, pred = _rows(gt_csv), _rows(pred_csv)
@@ -109,20 +112,7 @@ def test_gps_noise_lowers_dice(tmp_path, capsys):
     synthesize(clean, frames=3, seed=5, size=(512, 256))
     synthesize(noisy, frames=3, seed=5, size=(512, 256), gps_noise_m=3.0, heading_noise_deg=3.0)
     for root in (clean, noisy):
-        assert (
-            _validate(
-                capsys,
-                "--dataset",
-                str(root),
-                "--split",
-                "val",
-                "--map",
-                str(root / "town.osm"),
-                "--out",
-                str(root / "m.csv"),
-            )[0]
-            == 0
-        )
+        assert _validate(capsys, *_frames(root), "--out", str(root / "m.csv"))[0] == 0
     a, b = _rows(clean / "m.csv"), _rows(noisy / "m.csv")
     dice_clean = np.array([float(a[k]["dice"]) for k in sorted(a)])
     dice_noisy = np.array([float(b[k]["dice"]) for k in sorted(a)])
@@ -140,21 +130,11 @@ def test_generated_dataset_on_real_extract(osm_dir, tmp_path, capsys, extract):
     assert frames[0].city == extract.split("-")[0]
     out = tmp_path / "m.csv"
     code, stdout, _ = _validate(
-        capsys,
-        "--dataset",
-        str(root),
-        "--split",
-        "val",
-        "--map",
-        str(path),
-        "--predictions",
-        str(root / "predictions"),
-        "--out",
-        str(out),
+        capsys, *_frames(root, path), "--predictions", str(root / "predictions"), "--out", str(out)
     )
     assert code == 0
     gt_out = tmp_path / "gt.csv"
-    assert _validate(capsys, "--dataset", str(root), "--split", "val", "--map", str(path), "--out", str(gt_out))[0] == 0
+    assert _validate(capsys, *_frames(root, path), "--out", str(gt_out))[0] == 0
     gt, pred = _rows(gt_out), _rows(out)
     for frame in frames:
         assert float(gt[frame.name]["dice"]) >= 0.95, (extract, gt[frame.name])
@@ -201,9 +181,7 @@ def test_missing_and_corrupt_files_skip_the_frame(town_root, tmp_path, capsys):
     (root / "vehicle" / "val" / "darmstadt" / f"{names[0]}_vehicle.json").unlink()
     (root / "gtFine" / "val" / "darmstadt" / f"{names[1]}_gtFine_labelIds.png").write_bytes(b"\x89PNG\r\n\x1a\nbroken")
     out = tmp_path / "m.csv"
-    code, stdout, err = _validate(
-        capsys, "--dataset", str(root), "--split", "val", "--map", str(root / "town.osm"), "--out", str(out)
-    )
+    code, stdout, err = _validate(capsys, *_frames(root), "--out", str(out))
     assert code == 0
     assert sorted(_rows(out)) == [names[2]]
     assert f"skipping {names[0]}: no vehicle JSON" in err
@@ -213,19 +191,7 @@ def test_missing_and_corrupt_files_skip_the_frame(town_root, tmp_path, capsys):
     # A prediction missing for one frame skips that frame only; a bad vehicle JSON names its file.
     (root / "predictions" / "darmstadt" / f"{names[2]}_pred_labelIds.png").unlink()
     (root / "vehicle" / "val" / "darmstadt" / f"{names[1]}_vehicle.json").write_text('{"gpsLatitude": 1}')
-    code, _, err = _validate(
-        capsys,
-        "--dataset",
-        str(root),
-        "--split",
-        "val",
-        "--map",
-        str(root / "town.osm"),
-        "--predictions",
-        str(root / "predictions"),
-        "--out",
-        str(out),
-    )
+    code, _, err = _validate(capsys, *_frames(root), "--predictions", str(root / "predictions"), "--out", str(out))
     assert code == 2
     assert f"no prediction for {names[2]}" in err and f"{names[1]}_vehicle.json: vehicle JSON has no" in err
     assert err.strip().splitlines()[-1].startswith("mapval validate: error: no frame of split 'val' could be validated")
@@ -266,12 +232,7 @@ def test_entry_point_reports_a_missing_map_in_one_line(town_root, tmp_path):
             "-m",
             "mapval_ros",
             "validate",
-            "--dataset",
-            str(town_root),
-            "--split",
-            "val",
-            "--map",
-            str(tmp_path / "nope.osm.pbf"),
+            *_frames(town_root, tmp_path / "nope.osm.pbf"),
             "--out",
             str(tmp_path / "m.csv"),
         ],
@@ -285,15 +246,7 @@ def test_entry_point_reports_a_missing_map_in_one_line(town_root, tmp_path):
 
 def test_real_pseudo_gtfine_without_vehicle_data_is_skipped_clearly(cityscapes_dir, town_root, tmp_path, capsys):
     code, _, err = _validate(
-        capsys,
-        "--dataset",
-        str(cityscapes_dir / "pseudo_gtFine"),
-        "--split",
-        "val",
-        "--map",
-        str(town_root / "town.osm"),
-        "--out",
-        str(tmp_path / "m.csv"),
+        capsys, *_frames(cityscapes_dir / "pseudo_gtFine", town_root / "town.osm"), "--out", str(tmp_path / "m.csv")
     )
     assert code == 2
     assert "skipping frankfurt_000000_000294: no camera JSON" in err
@@ -314,12 +267,7 @@ def test_real_pidnet_colour_predictions_validate(cityscapes_dir, town_root, tmp_
     out = tmp_path / "m.csv"
     code, stdout, _ = _validate(
         capsys,
-        "--dataset",
-        str(root),
-        "--split",
-        "val",
-        "--map",
-        str(town_root / "town.osm"),
+        *_frames(root, town_root / "town.osm"),
         "--predictions",
         str(cityscapes_dir / "pidnet_predictions"),
         "--label-encoding",
@@ -362,17 +310,7 @@ def test_two_calibrations_in_one_split_get_one_validator_each(cityscapes_dir, tm
     capsys.readouterr()
     hamburg = json.loads((root / "camera" / "val" / "hamburg" / "hamburg_000000_000019_camera.json").read_text())
     assert hamburg["extrinsic"]["pitch"] == 0.05 and hamburg["intrinsic"]["u0"] == 1048.64
-    code, stdout, _ = _validate(
-        capsys,
-        "--dataset",
-        str(root),
-        "--split",
-        "val",
-        "--map",
-        str(root / "town.osm"),
-        "--out",
-        str(tmp_path / "m.csv"),
-    )
+    code, stdout, _ = _validate(capsys, *_frames(root), "--out", str(tmp_path / "m.csv"))
     assert code == 0 and "4 frames validated" in stdout and "2 calibration(s)" in stdout
     rows = _rows(tmp_path / "m.csv")
     assert sorted({r["city"] for r in rows.values()}) == ["darmstadt", "hamburg"]
