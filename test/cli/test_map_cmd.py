@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from _commands import mapval
 from _osm import LAT0, LAT1, LON, north_south
 from mapval_ros.cli import main
 
@@ -117,48 +118,9 @@ def test_render_north_up_and_heading_up(tmp_path):
     lat = 0.5 * (LAT0 + LAT1)
     north = tmp_path / "north.png"
     east = tmp_path / "east.png"
-    assert (
-        main(
-            [
-                "map",
-                "render",
-                str(road),
-                "--lat",
-                str(lat),
-                "--lon",
-                str(LON),
-                "--radius",
-                "50",
-                "--size",
-                "400",
-                "-o",
-                str(north),
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(
-            [
-                "map",
-                "render",
-                str(road),
-                "--lat",
-                str(lat),
-                "--lon",
-                str(LON),
-                "--radius",
-                "50",
-                "--heading",
-                "90",
-                "--size",
-                "400",
-                "-o",
-                str(east),
-            ]
-        )
-        == 0
-    )
+    at = ("map", "render", road, "--lat", lat, "--lon", LON, "--radius", 50, "--size", 400)
+    mapval(*at, "-o", north)
+    mapval(*at, "--heading", 90, "-o", east)
     a, b = cv2.imread(str(north)), cv2.imread(str(east))
     assert a.shape == b.shape == (400, 400, 3)
     # North up: a vertical band 8 m = 32 px wide in the middle rows; heading east up: the road runs across.
