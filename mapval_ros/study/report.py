@@ -46,7 +46,6 @@ def write_frames_csv(analysis: Analysis, path: Path) -> None:
     """One row a frame, sorted by name, with whether it was kept and how each threshold set reports it."""
     error, warn = analysis.reported(analysis.error), analysis.reported(analysis.warn)
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         writer = csv.writer(out.file)
         writer.writerow(CSV_COLUMNS)
         for i, record in enumerate(analysis.records):
@@ -122,7 +121,6 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
 
 def write_summary(data: dict, path: Path) -> None:
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         json.dump(data, out.file, indent=1, allow_nan=False)
         out.file.write("\n")
         out.commit()
@@ -311,6 +309,5 @@ def _files_markdown() -> list[str]:
 
 def write_report(text: str, path: Path) -> None:
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         out.file.write(text)
         out.commit()

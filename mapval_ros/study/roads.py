@@ -113,7 +113,6 @@ def roads_summary(records: list[FrameRecord]) -> dict[str, object]:
 def write_roads_csv(records: list[FrameRecord], path: Path) -> None:
     """``roads.csv``: every frame's roads with errors, frames by name, each frame's roads most error first."""
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         writer = csv.writer(out.file)
         writer.writerow(CSV_COLUMNS)
         for frame, e in sorted(_entries(records), key=lambda fe: fe[0]):

@@ -77,7 +77,6 @@ def write_thresholds(
     # The study's own roi.png by its name, so the folder can move (the node reads it beside the file).
     mask = None if roi is None else roi.name if roi.resolve().parent == path.resolve().parent else str(roi.resolve())
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, mask, "\n".join(lines)))
         out.commit()
 
