@@ -22,6 +22,7 @@ from mapval_ros.bag.plan import START_NS
 from mapval_ros.tools.replay import ReplayError, ReplayOptions, parse_remaps
 
 PROBE = PROJECT_ROOT / "test" / "replay_probe.py"
+REPLAY = [sys.executable, "-m", "mapval_ros", "replay"]
 
 
 @pytest.fixture(scope="module")
@@ -53,25 +54,28 @@ def expected_sizes(path: Path, topic: str) -> list[tuple[int, int]]:
         return [(len(data), ns) for c, ns, data in reader.messages() if c.topic == topic]
 
 
-def run_probe_and_replay(
-    tmp_path: Path, specs: list[str], replay_args: list[str]
-) -> tuple[dict, subprocess.CompletedProcess]:
-    result_file = tmp_path / "probe.json"
-    probe = subprocess.Popen(
+def _probe(result_file: Path, specs: list[str], stdin: int) -> subprocess.Popen:
+    """The probe (replay_probe.py) subscribed to ``specs``, writing what it received to ``result_file``; it
+    leaves ROS when ``stdin`` closes (a pipe: when the test closes it; DEVNULL: once it has its messages)."""
+    return subprocess.Popen(
         [sys.executable, str(PROBE), str(result_file), "60", *specs],
-        stdin=subprocess.PIPE,
+        stdin=stdin,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+def run_probe_and_replay(
+    tmp_path: Path, specs: list[str], replay_args: list[str]
+) -> tuple[dict, subprocess.CompletedProcess]:
+    result_file = tmp_path / "probe.json"
+    probe = _probe(result_file, specs, subprocess.PIPE)
     try:
         assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
         replay = subprocess.run(
             [
-                sys.executable,
-                "-m",
-                "mapval_ros",
-                "replay",
+                *REPLAY,
                 *replay_args,
                 "--wait-for-subscribers",
                 "1",
@@ -141,10 +145,7 @@ def test_topics_remap_clock_and_start_offset(bag: Path, tmp_path: Path) -> None:
 def test_no_subscriber_within_the_timeout_is_an_error(bag: Path) -> None:
     replay = subprocess.run(
         [
-            sys.executable,
-            "-m",
-            "mapval_ros",
-            "replay",
+            *REPLAY,
             str(bag),
             "--topics",
             "/gps/fix",
@@ -169,7 +170,7 @@ def test_bad_options_are_errors(bag: Path) -> None:
     with pytest.raises(ReplayError):
         ReplayOptions(bag=bag, rate=0.0)
     replay = subprocess.run(
-        [sys.executable, "-m", "mapval_ros", "replay", str(bag), "--topics", "/nope"],
+        [*REPLAY, str(bag), "--topics", "/nope"],
         capture_output=True,
         text=True,
         timeout=60,
@@ -180,22 +181,13 @@ def test_bad_options_are_errors(bag: Path) -> None:
 def test_ctrl_c_stops_a_looping_replay_cleanly(bag: Path, tmp_path: Path) -> None:
     result_file = tmp_path / "probe.json"
     # The probe leaves while the replayer goes on (stdin closed from the start); the replayer leaves later, alone.
-    probe = subprocess.Popen(
-        [sys.executable, str(PROBE), str(result_file), "60", "/gps/fix=sensor_msgs/msg/NavSatFix:4"],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    probe = _probe(result_file, ["/gps/fix=sensor_msgs/msg/NavSatFix:4"], subprocess.DEVNULL)
     replay = None
     try:
         assert probe.stdout.readline().strip() == "ready", probe.stderr.read()
         replay = subprocess.Popen(
             [
-                sys.executable,
-                "-m",
-                "mapval_ros",
-                "replay",
+                *REPLAY,
                 str(bag),
                 "--topics",
                 "/gps/fix",
@@ -238,7 +230,7 @@ def test_png_bags_play_their_compressed_images(tmp_path: Path) -> None:
 
 def _replay(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "mapval_ros", "replay", *args, "--rate", "100"],
+        [*REPLAY, *args, "--rate", "100"],
         capture_output=True,
         text=True,
         timeout=120,
