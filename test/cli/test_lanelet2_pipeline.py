@@ -3,7 +3,9 @@ localize, map render, map index."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import math
 from pathlib import Path
 
@@ -44,6 +46,21 @@ def noisy_lanes(lanelet2_map: Path, tmp_path_factory) -> Path:
     return root
 
 
+@pytest.fixture(scope="module")
+def validated(lanes: Path, lanelet2_map: Path, tmp_path_factory) -> dict[str, tuple[Path, str]]:
+    """``validate`` on the lanes, once for the tests that read it: ``gt`` the ground truth (the map's format
+    named), ``pred`` the predictions (the format found from the file); each its CSV and what it printed."""
+    out = tmp_path_factory.mktemp("validated")
+    common = ("--dataset", lanes, "--split", "val", "--map", lanelet2_map)
+    runs = {"gt": ("--map-format", "lanelet2"), "pred": ("--predictions", lanes / "predictions")}
+    found = {}
+    for name, extra in runs.items():
+        with contextlib.redirect_stdout(io.StringIO()) as printed:
+            mapval("validate", *common, *extra, "--out", out / f"{name}.csv")
+        found[name] = (out / f"{name}.csv", printed.getvalue())
+    return found
+
+
 def test_synth_places_its_frames_on_the_lanelets(lanes: Path, lanelet2_map: Path) -> None:
     truth = read_truth(lanes)
     assert len(truth) == 4 and {f["city"] for f in truth.values()} == {"mapping"}
@@ -54,24 +71,16 @@ def test_synth_places_its_frames_on_the_lanelets(lanes: Path, lanelet2_map: Path
         assert 1.0 < frame["road_width_m"] < 10.0  # a lanelet's width, not a street's
 
 
-def test_ground_truth_at_the_true_pose_gives_dice_near_1(
-    lanes: Path, lanelet2_map: Path, tmp_path: Path, capsys
-) -> None:
-    out = tmp_path / "gt.csv"
-    common = ("--dataset", lanes, "--split", "val", "--map", lanelet2_map)
-    mapval("validate", *common, "--map-format", "lanelet2", "--out", out)
-    assert "4 frames validated, 0 skipped" in capsys.readouterr().out
+def test_ground_truth_at_the_true_pose_gives_dice_near_1(validated) -> None:
+    out, printed = validated["gt"]
+    assert "4 frames validated, 0 skipped" in printed
     for row in _rows(out).values():
         assert float(row["dice"]) >= 0.98 and float(row["ios"]) >= 0.98 and float(row["iom"]) >= 0.98, row
         assert float(row["visible_area_m2"]) > 200.0 and row["note"] == ""
 
 
-def test_predictions_show_the_injected_errors(lanes: Path, lanelet2_map: Path, tmp_path: Path) -> None:
-    gt_out, pred_out = tmp_path / "gt.csv", tmp_path / "pred.csv"
-    common = ("--dataset", lanes, "--split", "val", "--map", lanelet2_map)
-    mapval("validate", *common, "--out", gt_out)
-    mapval("validate", *common, "--predictions", lanes / "predictions", "--out", pred_out)
-    gt, pred, truth = _rows(gt_out), _rows(pred_out), read_truth(lanes)
+def test_predictions_show_the_injected_errors(lanes: Path, validated) -> None:
+    gt, pred, truth = _rows(validated["gt"][0]), _rows(validated["pred"][0]), read_truth(lanes)
     for name, frame in truth.items():
         injected = sum(e["area_m2"] for e in frame["errors"])
         kinds = {e["kind"] for e in frame["errors"]}
@@ -119,11 +128,10 @@ def test_map_render_draws_the_lanelets(lanelet2_map: Path, tmp_path: Path, capsy
     assert not road[200, :100].any() and not road[200, 300:].any()  # the highway is 14 m wide, 120 m across
 
 
-def test_index_of_the_lanelet2_map_validates_the_same(lanes: Path, lanelet2_map: Path, tmp_path: Path) -> None:
+def test_index_of_the_lanelet2_map_validates_the_same(lanes: Path, lanelet2_map: Path, validated, tmp_path) -> None:
     index = tmp_path / "lanes.sqlite"
     mapval("map", "index", lanelet2_map, "-o", index)
-    from_file, from_index = tmp_path / "file.csv", tmp_path / "index.csv"
-    common = ("--dataset", lanes, "--split", "val", "--predictions", lanes / "predictions")
-    mapval("validate", *common, "--map", lanelet2_map, "--out", from_file)
-    mapval("validate", *common, "--map", index, "--out", from_index)
-    assert _rows(from_file) == _rows(from_index)
+    from_index = tmp_path / "index.csv"
+    frames = ("--dataset", lanes, "--split", "val", "--predictions", lanes / "predictions")
+    mapval("validate", *frames, "--map", index, "--out", from_index)
+    assert _rows(validated["pred"][0]) == _rows(from_index)
