@@ -7,9 +7,11 @@ roads unmapped). The study learns the repair from the first drive; printed:
 - the ground truth's dice at the *true* pose on the given and on the repaired map, for both drives (the second drive
   was not seen by the repair);
 - the repaired ways' widths and offsets against the world's (rms error before and after);
-- the repair's wall and CPU time against one study pass over the same frames (a relative figure: the machine is shared).
+- the repair's wall and CPU time against one study pass over the same frames (a relative figure: the machine is shared);
+- with ``--ceiling``, the apply drive on the given map with one cause of its error put right from the world's own draws
+  (widths, offsets, the unmapped roads): what each cause costs, and what a perfect repair would reach.
 
-    python bench/repair_bench.py --data /tmp/repair_bench [--gps-noise 5] [--learn 90] [--apply 60]
+    python bench/repair_bench.py --data /tmp/repair_bench [--gps-noise 5] [--learn 90] [--apply 60] [--ceiling]
 
 The drives are generated into ``--data`` once (a few minutes) and reused.
 """
@@ -22,6 +24,8 @@ import json
 import os
 import resource
 import time
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +33,14 @@ import numpy as np
 from mapval_ros.cli import main
 from mapval_ros.dataset import read_label_png
 from mapval_ros.dataset.caches import ValidatorCache
-from mapval_ros.geo import GeoPose, LocalFrame, grow_box
+from mapval_ros.geo import GeoPose
 from mapval_ros.map import open_map
-from mapval_ros.synth.generate import _whole_map_circle
+from mapval_ros.map.roads import RoadArrays, build_tile
+from mapval_ros.map.tile import MapTile
+from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
+from mapval_ros.synth.world_ways import WorldWays, world_ways
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.camera import CameraModel
 
@@ -42,21 +49,20 @@ EXTRACT = (
 )
 ERROR = MapDistortion(0.8, (0.75, 1.3), 0.1)
 WORLD_SEED = 11
+#: The tile the true-pose dice is taken on (m): the BEV grid's farthest corner is within 45 m.
+TILE_M = 120.0
 
 
 def _drive(root: Path, seed: int, frames: int, gps: float, heading: float) -> Path:
     if not (root / "synth_truth.json").is_file():
-        args = ["synth", "--map", str(EXTRACT), "--out", str(root), "--frames", str(frames), "--size", "256x128"]
-        args += ["--seed", str(seed), "--world-seed", str(WORLD_SEED), "--gps-noise", str(gps)]
-        args += ["--heading-noise", str(heading), "--map-shift", "0.8", "--map-width", "0.75,1.3"]
-        args += ["--unmapped-service", "0.1", "--errors", "fp:12x4,none,fn:12x4,none"]
-        assert main(args) == 0
+        synthesize(root, EXTRACT, frames=frames, seed=seed, world_seed=WORLD_SEED, gps_noise_m=gps,
+                   heading_noise_deg=heading, size=(256, 128), errors="fp:12x4,none,fn:12x4,none",
+                   map_error=ERROR)  # fmt: skip
     return root
 
 
-def true_pose_dice(root: Path, map_path: Path) -> np.ndarray:
-    """Each frame's ground truth against ``map_path`` at its true pose (the generator's)."""
-    source = open_map(map_path)
+def true_pose_dice(root: Path, tile_at: Callable[[float, float], MapTile]) -> np.ndarray:
+    """Each frame's ground truth against the map ``tile_at(lat, lon)`` gives, at its true pose (the generator's)."""
     validators = ValidatorCache(BevGrid(), None, "ground")
     dice = []
     for name, t in sorted(read_truth(root).items()):
@@ -67,30 +73,31 @@ def true_pose_dice(root: Path, map_path: Path) -> np.ndarray:
             CameraModel.from_json(json.loads(camera.read_text())), (labels.shape[1], labels.shape[0])
         )
         pose = GeoPose.from_compass(t["true_lat"], t["true_lon"], t["true_heading_deg"])
-        dice.append(validator.validate(labels, source.tile(pose.lat, pose.lon, 120.0), pose).metrics.dice)
+        dice.append(validator.validate(labels, tile_at(pose.lat, pose.lon), pose).metrics.dice)
     return np.array(dice)
 
 
-def world_ways() -> dict[int, tuple[float, float, float]]:
-    """Per way: the world's lateral shift (left +), its width, the map's width (the generator's own draws)."""
-    source = open_map(EXTRACT)
-    lat0, lon0, radius = _whole_map_circle(source)
-    roads = source.candidates(grow_box((lon0, lat0, lon0, lat0), radius + 0.5 * source.max_width))
-    frame = LocalFrame(lat0, lon0)
-    world, _ = ERROR.perturb(roads, frame, np.random.default_rng([WORLD_SEED, 1 << 20]))
-    mx, my = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])
-    wx, wy = frame.to_local(world.lonlat[:, 1], world.lonlat[:, 0])
-    out = {}
-    for k in range(len(roads)):
-        a = roads.offsets[k]
-        step = np.array([mx[a + 1] - mx[a], my[a + 1] - my[a]])
-        left = np.array([-step[1], step[0]]) / np.hypot(*step)
-        out[int(roads.way_id[k])] = (
-            float(np.dot([wx[a] - mx[a], wy[a] - my[a]], left)),
-            world.width[k],
-            roads.width[k],
-        )
-    return out
+def _file(path: Path) -> Callable[[float, float], MapTile]:
+    source = open_map(path)
+    return lambda lat, lon: source.tile(lat, lon, TILE_M)
+
+
+def _arrays(roads: RoadArrays) -> Callable[[float, float], MapTile]:
+    return lambda lat, lon: build_tile(roads, lat, lon, TILE_M)
+
+
+def ceilings(world: WorldWays) -> dict[str, RoadArrays]:
+    """Maps with the world's own errors put right, one cause at a time: what each cause costs the dice."""
+    m, w = world.map_roads, world.world_roads
+    mapped = np.flatnonzero(~np.isin(m.way_id, sorted(world.unmapped)))
+    areas = np.arange(m.n_areas)
+    return {
+        "the world's widths": replace(m, width=w.width).subset(mapped, areas),
+        "the world's offsets": replace(m, lonlat=w.lonlat).subset(mapped, areas),
+        "the world's widths and offsets": w.subset(mapped, areas),
+        "the unmapped roads added": m,
+        "the world itself (all three)": w,
+    }
 
 
 def _rms(values: np.ndarray) -> float:
@@ -109,6 +116,7 @@ def main_bench() -> None:
     parser.add_argument("--heading-noise", type=float, default=4.0)
     parser.add_argument("--learn", type=int, default=90)
     parser.add_argument("--apply", type=int, default=60)
+    parser.add_argument("--ceiling", action="store_true", help="also the apply drive on maps with causes put right")
     args = parser.parse_args()
     tag = f"gps{args.gps_noise:g}"
     learn = _drive(args.data / f"learn_{tag}", 1, args.learn, args.gps_noise, args.heading_noise)
@@ -135,17 +143,19 @@ def main_bench() -> None:
         f"{rc:.1f} s (repair + second pass: +{rw - gw:.1f} s wall, +{rc - gc:.1f} s CPU)"
     )
     for name, root in (("learn drive", learn), ("apply drive", apply)):
-        a, b = true_pose_dice(root, map_file), true_pose_dice(root, repaired)
+        a, b = true_pose_dice(root, _file(map_file)), true_pose_dice(root, _file(repaired))
         print(
             f"{name}: true-pose dice of the ground truth: given map {np.nanmean(a):.3f} ± {np.nanstd(a):.3f} "
             f"(median {np.nanmedian(a):.3f}), repaired {np.nanmean(b):.3f} ± {np.nanstd(b):.3f} "
             f"(median {np.nanmedian(b):.3f})"
         )
-    world = world_ways()
+    world = world_ways(EXTRACT, ERROR, WORLD_SEED)
     with (report / "map_changes.csv").open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["change"] != "added"]
     added = sum(1 for _ in csv.DictReader((report / "map_changes.csv").open())) - len(rows)
-    shift, width, mapped = (np.array([world[int(r["way_id"])][i] for r in rows]) for i in range(3))
+    ids = [int(r["way_id"]) for r in rows]
+    shift, width, mapped = (np.array([table[i] for i in ids]) for table in (world.shift, world.world_width,
+                                                                             world.map_width))  # fmt: skip
     offset = np.array([float(r["offset_m"]) for r in rows])
     after = np.array([float(r["width_after_m"]) for r in rows])
     print(
@@ -153,6 +163,10 @@ def main_bench() -> None:
         f"{_rms(after - width):.2f} m, "
         f"offset error rms {_rms(shift):.2f} m → {_rms(offset - shift):.2f} m"
     )
+    if args.ceiling:
+        for name, roads in ceilings(world).items():
+            dice = true_pose_dice(apply, _arrays(roads))
+            print(f"apply drive on the given map with {name}: {np.nanmean(dice):.3f} (median {np.nanmedian(dice):.3f})")
 
 
 if __name__ == "__main__":
