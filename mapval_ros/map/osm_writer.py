@@ -36,6 +36,11 @@ class NewWay:
     lonlat: NDArray[np.float64]
 
 
+def new_way_id(index: int) -> int:
+    """The id the ``index``-th added way gets in the written file: -1, -2, ... (JOSM's new objects)."""
+    return -(index + 1)
+
+
 @dataclass
 class MapEdits:
     """What to change: node positions (id → lon, lat), tags to set on ways (id → tags), ways to add."""
@@ -43,10 +48,6 @@ class MapEdits:
     moved_nodes: dict[int, tuple[float, float]] = field(default_factory=dict)
     way_tags: dict[int, dict[str, str]] = field(default_factory=dict)
     new_ways: list[NewWay] = field(default_factory=list)
-
-    def new_way_ids(self) -> list[int]:
-        """The ids the added ways get in the written file: -1, -2, ... in order."""
-        return [-(i + 1) for i in range(len(self.new_ways))]
 
 
 def _attributes(obj: osmium.osm.Node | osmium.osm.Way | osmium.osm.Relation, modified: bool) -> str:
@@ -99,7 +100,7 @@ class _Added:
         out = []
         for k, (way, ids) in enumerate(zip(self.ways, self.node_ids, strict=True)):
             body = "".join(f'\n    <nd ref="{i}"/>' for i in ids) + _tags(sorted(way.tags.items()))
-            out.append(f'  <way id="{-(k + 1)}" visible="true"' + _close("way", body))
+            out.append(f'  <way id="{new_way_id(k)}" visible="true"' + _close("way", body))
         return "".join(out)
 
 

@@ -8,7 +8,8 @@ the map lacks (:mod:`.repair_added`), and the edits of the map file
 (:mod:`.repair_edits`). Outputs, each written whole or not at all:
 ``repaired.osm`` (JOSM's conventions, :mod:`~mapval_ros.map.osm_writer`),
 ``map_changes.csv`` and ``map_changes.geojson`` (one row / feature per changed
-or added way) and ``map_repair.png``.
+or added way) and ``map_repair.png``; and per fold of the frames the map
+repaired from the other folds, which the study judges that fold on (:data:`FOLDS`).
 """
 
 from __future__ import annotations
@@ -39,11 +40,15 @@ from .repair_added import find_added
 from .repair_edits import WayChange, build_edits
 from .repair_fit import FrameCells, Ways
 from .repair_plot import draw_repair
-from .repair_solve import fit_jointly
+from .repair_solve import JointFit, fit_jointly
 
 REPAIRED_MAP = "repaired.osm"
-#: Where the frames studied again on the repaired map are stored (``frames.jsonl`` holds those on the given map).
+#: Where the frames are studied again, each fold on the map repaired from the others (``repaired/<fold>/``).
 REPAIRED_DIR = "repaired"
+#: The studied frames (sorted by name: a sequence's frames stay together) are judged again in this many folds, each
+#: on the map repaired from the other folds: a frame judged on a map fitted to its own ground truth would flatter
+#: the thresholds learnt from it, which later drives, over roads the repair never saw, do not meet.
+FOLDS = 2
 CHANGES_CSV = "map_changes.csv"
 CHANGES_GEOJSON = "map_changes.geojson"
 FIGURE = "map_repair.png"
@@ -62,14 +67,23 @@ CHANGE_FIELDS = (
 
 
 @dataclass(frozen=True)
+class Fold:
+    """Frames judged again on a map repaired without them: their folder (its ``repaired.osm``) and names."""
+
+    folder: Path
+    frames: frozenset[str]
+
+
+@dataclass(frozen=True)
 class Repair:
-    """What the repair did: the repaired map, the changed and added ways, the frames it learnt from."""
+    """What the repair did: the repaired map, the changed and added ways, the frames it learnt from, the folds."""
 
     path: Path
     changes: list[WayChange]
     frames: int
     fitted_ways: int
     gps_sigma_m: float
+    folds: list[Fold]
 
     @property
     def added(self) -> int:
@@ -126,15 +140,23 @@ def _cells(
                 np.column_stack([x[bev.road], y[bev.road]]),
                 np.column_stack([x[ground], y[ground]]),
                 (float(px), float(py), pose.yaw),
-                (float(gx), float(gy)),
+                (float(gx), float(gy), gps.yaw),
             )
         )
     return out
 
 
-def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], out: Path) -> Repair:
-    """Learn the map's errors from the studied ``records``; write the repaired map and its change lists to ``out``."""
-    studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
+@dataclass(frozen=True)
+class _Learnt:
+    """What every repair of one study shares: the drive's frame, the ways near it, the road areas, the frames' cells."""
+
+    drive: LocalFrame
+    ways: Ways
+    areas: shapely.Geometry | None
+    cells: list[FrameCells]
+
+
+def _learn(config: StudyConfig, frames: Sequence[FrameRef], studied: list[FrameRecord]) -> _Learnt:
     source = open_map(config.maps[0], map_format=config.map_format)
     assert isinstance(source, OsmRoadSource)  # why_not() said so
     lat0 = float(np.mean([r.number("lat") for r in studied]))
@@ -145,23 +167,47 @@ def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[Fr
     roads = source.candidates(grow_box((lon0, lat0, lon0, lat0), reach + config.grid.reach_m + 100.0))
     own = roads.has_surface
     roads = roads.subset(np.flatnonzero(~own), np.arange(roads.n_areas))
-    ways = Ways.from_roads(roads, drive)
-    fit = fit_jointly(cells, ways)
     areas = None
     if roads.n_areas:
         polygons = shapely.from_wkb(roads.area_wkb)
         local = shapely.transform(polygons, lambda ll: np.column_stack(drive.to_local(ll[:, 1], ll[:, 0])))
         areas = shapely.union_all(local)
-    added = find_added(cells, fit, ways, areas)
-    edits, changes = build_edits(config.maps[0], drive, ways, fit.ways, added)
-    path = out / REPAIRED_MAP
+    return _Learnt(drive, Ways.from_roads(roads, drive), areas, cells)
+
+
+def _write_map(
+    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], path: Path
+) -> tuple[JointFit, list[WayChange]]:
+    """Fit ``cells``, write the map repaired from them to ``path``; the fit and the changes."""
+    fit = fit_jointly(cells, learnt.ways)
+    added = find_added(cells, fit, learnt.ways, learnt.areas)
+    edits, changes = build_edits(config.maps[0], learnt.drive, learnt.ways, fit.ways, added)
     with AtomicOutput(path, newline=None) as osm:
         write_edited_osm(config.maps[0], edits, osm.file)
         osm.commit()
+    return fit, changes
+
+
+def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], out: Path) -> Repair:
+    """Learn the map's errors from the studied ``records``; write the repaired map and its change lists to ``out``,
+    and the maps the folds are judged on (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
+    studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
+    learnt = _learn(config, frames, studied)
+    fit, changes = _write_map(config, learnt, learnt.cells, out / REPAIRED_MAP)
     _write_csv(changes, out / CHANGES_CSV)
     _write_geojson(changes, out / CHANGES_GEOJSON)
-    draw_repair(drive, ways, fit, changes, cells, config.grid, out / FIGURE)
-    return Repair(path, changes, len(cells), int(fit.ways.fitted.sum()), fit.gps_sigma_m)
+    draw_repair(learnt.drive, learnt.ways, fit, changes, learnt.cells, config.grid, out / FIGURE)
+    folds = []
+    for k, held_out in enumerate(np.array_split(np.arange(len(studied)), min(FOLDS, len(studied)))):
+        left_out = set(held_out.tolist())
+        others = [c for i, c in enumerate(learnt.cells) if i not in left_out]
+        folder = out / REPAIRED_DIR / str(k + 1)
+        folder.mkdir(parents=True, exist_ok=True)
+        _write_map(config, learnt, others, folder / REPAIRED_MAP)
+        # The frames not studied (dropped, unusable) go with the first fold: they are set aside again on any map.
+        rest = {r.frame for r in records if not r.studied} if k == 0 else set()
+        folds.append(Fold(folder, frozenset(studied[i].frame for i in held_out) | rest))
+    return Repair(out / REPAIRED_MAP, changes, len(learnt.cells), int(fit.ways.fitted.sum()), fit.gps_sigma_m, folds)
 
 
 def change_row(change: WayChange) -> dict[str, object]:

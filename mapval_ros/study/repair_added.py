@@ -9,7 +9,8 @@ saw them, connected patches of at least :data:`MIN_AREA_M2` become new ways: a
 straight centreline along the patch's principal axis, its width the patch's area
 over its length (a driveway or a yard access road, the roads OpenStreetMap
 misses most, is short and straight). One frame is not enough: a frame's
-ground-truth label can be wrong, and its pose may still be off.
+ground-truth label can be wrong, and its pose may still be off. A frame the fit
+left out (its fix and its correction disagree: :mod:`.repair_solve`) adds nothing.
 """
 
 from __future__ import annotations
@@ -55,11 +56,7 @@ def _unexplained(
 ) -> NDArray[np.bool_]:
     """Which points (within ``reach`` of ``centre``) lie farther than :data:`EXPLAINED_M` outside every repaired
     road and outside the road areas."""
-    v = ways.end - ways.start
-    length = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)
-    normal = np.column_stack([-v[:, 1], v[:, 0]]) / length[:, None]
-    shift = normal * fit.ways.applied_offset[ways.way][:, None]
-    a, b = ways.start + shift, ways.end + shift
+    a, b = ways.moved(fit.ways.applied_offset)
     half = 0.5 * fit.ways.width[ways.way]
     out = np.zeros(len(points), dtype=bool)
     if len(points) == 0 or len(a) == 0:
@@ -84,6 +81,8 @@ def find_added(frames: list[FrameCells], fit: JointFit, ways: Ways, areas: shape
     """The roads the frames saw (in two frames or more) that no mapped way or area explains."""
     per_frame = []
     for f, frame in enumerate(frames):
+        if fit.outliers[f]:  # where it was is not known: its fix and its correction disagree
+            continue
         pose = (float(fit.poses[f, 0]), float(fit.poses[f, 1]), float(fit.poses[f, 2]))
         points = frame.to_drive(frame.road, pose)
         per_frame.append(points[_unexplained(points, pose[:2], frame.reach_m, ways, fit, areas)])

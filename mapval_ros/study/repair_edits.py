@@ -18,7 +18,7 @@ import osmium
 from numpy.typing import NDArray
 
 from ..geo import LocalFrame
-from ..map.osm_writer import MapEdits, NewWay
+from ..map.osm_writer import MapEdits, NewWay, new_way_id
 from .repair_added import AddedRoad
 from .repair_fit import Ways
 from .repair_solve import WayFit
@@ -72,14 +72,13 @@ def _way_nodes(path: Path, way_ids: set[int]) -> tuple[dict[int, list[int]], dic
     return refs, where, carriageway
 
 
-def build_edits(
-    path: Path, frame: LocalFrame, ways: Ways, fit: WayFit, added: list[AddedRoad]
-) -> tuple[MapEdits, list[WayChange]]:
-    """The edits of the map file ``path`` and the rows of ``map_changes``."""
-    changed = changed_ways(ways, fit)
-    offset = fit.applied_offset
-    offset_of = {int(ways.ids[w]): float(offset[w]) for w in changed if abs(offset[w]) >= MIN_OFFSET_M}
-    refs, where, carriageway = _way_nodes(path, {int(i) for i in ways.ids})
+def _node_moves(
+    frame: LocalFrame,
+    refs: dict[int, list[int]],
+    where: dict[int, tuple[float, float]],
+    offset_of: dict[int, float],
+) -> dict[int, tuple[float, float]]:
+    """The moved nodes' new (lon, lat): each node to the least-squares point of its ways' moved lines."""
     node_ids = np.array(sorted(where), dtype=np.int64)
     lonlat = np.array([where[i] for i in node_ids], dtype=np.float64).reshape(-1, 2)
     x, y = frame.to_local(lonlat[:, 1], lonlat[:, 0])
@@ -106,71 +105,91 @@ def build_edits(
             np.add.at(rhs, index, n * offset_of[way_id])
             touched[index] = True
     moved = np.flatnonzero(touched)
+    if len(moved) == 0:
+        return {}
+    move = np.linalg.solve(normal_eq[moved] + 1e-6 * np.eye(2), rhs[moved][:, :, None])[:, :, 0]
+    kept = np.hypot(move[:, 0], move[:, 1]) >= 1e-3  # a node held by its other ways stays as it was
+    moved, move = moved[kept], move[kept]
+    lat, lon = frame.to_geodetic(xy[moved, 0] + move[:, 0], xy[moved, 1] + move[:, 1])
+    return {int(i): (float(a), float(b)) for i, a, b in zip(node_ids[moved], lon, lat, strict=True)}
+
+
+def _changed(
+    w: int, ways: Ways, fit: WayFit, carriageway: bool, vertices: NDArray[np.float64]
+) -> tuple[dict[str, str], WayChange]:
+    """A changed way's new tags and its row of ``map_changes``."""
+    offset = float(fit.applied_offset[w])
+    width = float(np.clip(fit.width[w], *WIDTH_LIMITS_M))
+    kinds = [
+        k
+        for k, big in (
+            ("offset", abs(offset) >= MIN_OFFSET_M),
+            ("width", abs(fit.width[w] - ways.width[w]) >= MIN_WIDTH_CHANGE_M),
+        )
+        if big
+    ]
+    tags = {
+        "width": f"{width:.1f}",
+        f"{TAG_PREFIX}repair": ";".join(kinds),
+        f"{TAG_PREFIX}width_before": f"{ways.width[w]:.1f}",
+        f"{TAG_PREFIX}frames": str(int(fit.frames[w])),
+    }
+    if "offset" in kinds:
+        tags[f"{TAG_PREFIX}offset"] = f"{offset:+.2f}"
+    if carriageway:
+        tags["width:carriageway"] = f"{width:.1f}"
+    change = WayChange(
+        int(ways.ids[w]),
+        str(ways.names[w]),
+        str(ways.highway[w]),
+        "+".join(kinds),
+        float(ways.width[w]),
+        width,
+        offset,
+        float(fit.offset_sigma[w]),
+        int(fit.frames[w]),
+        float(fit.residual[w]),
+        vertices,
+    )
+    return tags, change
+
+
+def _added(frame: LocalFrame, new_id: int, road: AddedRoad) -> tuple[NewWay, WayChange]:
+    """An added road as a new way (a ``highway=service``, two nodes) and its row of ``map_changes``."""
+    ends = np.array([road.start, road.end])
+    lat, lon = frame.to_geodetic(ends[:, 0], ends[:, 1])
+    line = np.column_stack([lon, lat])
+    width = round(road.width, 1)
+    tags = {
+        "highway": "service",
+        "width": f"{width:.1f}",
+        "source": "mapval",
+        f"{TAG_PREFIX}repair": "added",
+        f"{TAG_PREFIX}frames": str(road.frames),
+    }
+    nan = float("nan")
+    return NewWay(tags, line), WayChange(new_id, "", "service", "added", nan, width, 0.0, nan, road.frames, nan, line)
+
+
+def build_edits(
+    path: Path, frame: LocalFrame, ways: Ways, fit: WayFit, added: list[AddedRoad]
+) -> tuple[MapEdits, list[WayChange]]:
+    """The edits of the map file ``path`` and the rows of ``map_changes``."""
+    changed = changed_ways(ways, fit)
+    offset = fit.applied_offset
+    offset_of = {int(ways.ids[w]): float(offset[w]) for w in changed if abs(offset[w]) >= MIN_OFFSET_M}
+    refs, where, carriageway = _way_nodes(path, {int(i) for i in ways.ids})
     edits = MapEdits()
-    if len(moved):
-        ridge = 1e-6 * np.eye(2)
-        move = np.linalg.solve(normal_eq[moved] + ridge, rhs[moved][:, :, None])[:, :, 0]
-        kept = np.hypot(move[:, 0], move[:, 1]) >= 1e-3  # a node held by its other ways stays as it was
-        moved, move = moved[kept], move[kept]
-        lat, lon = frame.to_geodetic(xy[moved, 0] + move[:, 0], xy[moved, 1] + move[:, 1])
-        edits.moved_nodes = {int(i): (float(a), float(b)) for i, a, b in zip(node_ids[moved], lon, lat, strict=True)}
+    edits.moved_nodes = _node_moves(frame, refs, where, offset_of)
     rows = []
     for w in changed:
-        way_id, width = int(ways.ids[w]), float(np.clip(fit.width[w], *WIDTH_LIMITS_M))
-        kinds = [
-            k
-            for k, big in (
-                ("offset", abs(offset[w]) >= MIN_OFFSET_M),
-                ("width", abs(fit.width[w] - ways.width[w]) >= MIN_WIDTH_CHANGE_M),
-            )
-            if big
-        ]
-        edits.way_tags[way_id] = {
-            "width": f"{width:.1f}",
-            f"{TAG_PREFIX}repair": ";".join(kinds),
-            f"{TAG_PREFIX}width_before": f"{ways.width[w]:.1f}",
-            f"{TAG_PREFIX}frames": str(int(fit.frames[w])),
-        }
-        if "offset" in kinds:
-            edits.way_tags[way_id][f"{TAG_PREFIX}offset"] = f"{offset[w]:+.2f}"
-        if way_id in carriageway:
-            edits.way_tags[way_id]["width:carriageway"] = f"{width:.1f}"
+        way_id = int(ways.ids[w])
         vertices = [edits.moved_nodes.get(n, where[n]) for n in refs.get(way_id, []) if n in where]
-        rows.append(
-            WayChange(
-                way_id,
-                str(ways.names[w]),
-                str(ways.highway[w]),
-                "+".join(kinds),
-                float(ways.width[w]),
-                width,
-                float(offset[w]),
-                float(fit.offset_sigma[w]),
-                int(fit.frames[w]),
-                float(fit.residual[w]),
-                np.array(vertices).reshape(-1, 2),
-            )
-        )
-    for new_id, road in zip(range(-1, -len(added) - 1, -1), added, strict=True):
-        ends = np.array([road.start, road.end])
-        lat, lon = frame.to_geodetic(ends[:, 0], ends[:, 1])
-        line = np.column_stack([lon, lat])
-        width = round(road.width, 1)
-        edits.new_ways.append(
-            NewWay(
-                {
-                    "highway": "service",
-                    "width": f"{width:.1f}",
-                    "source": "mapval",
-                    f"{TAG_PREFIX}repair": "added",
-                    f"{TAG_PREFIX}frames": str(road.frames),
-                },
-                line,
-            )
-        )
-        rows.append(
-            WayChange(
-                new_id, "", "service", "added", float("nan"), width, 0.0, float("nan"), road.frames, float("nan"), line
-            )
-        )
+        tags, row = _changed(w, ways, fit, way_id in carriageway, np.array(vertices).reshape(-1, 2))
+        edits.way_tags[way_id] = tags
+        rows.append(row)
+    for k, road in enumerate(added):
+        new_way, row = _added(frame, new_way_id(k), road)
+        edits.new_ways.append(new_way)
+        rows.append(row)
     return edits, rows

@@ -58,7 +58,7 @@ EDGE_BAND_M = 1.0
 MIN_EDGE_CELLS = 5
 MIN_ROAD_CELLS = 40
 #: A way seen (both edges) in fewer frames stays as mapped.
-MIN_FRAMES = 2
+MIN_FRAMES = 1
 #: σ of one frame's offset measurement (its pose's heading error swings the far road), of a mapped way's offset.
 PAIR_SIGMA_M = 0.15
 MAP_SIGMA_M = 1.0
@@ -70,13 +70,13 @@ _CHUNK = 8192
 
 @dataclass(frozen=True)
 class FrameCells:
-    """One frame's ground-truth BEV cells (vehicle frame, m), its pose and GPS fix in the drive frame."""
+    """One frame's ground-truth BEV cells (vehicle frame, m), its pose and GPS fix (x, y, yaw) in the drive frame."""
 
     name: str
     road: NDArray[np.float64]
     ground: NDArray[np.float64]
     pose: tuple[float, float, float]
-    gps: tuple[float, float]
+    gps: tuple[float, float, float]
 
     @property
     def reach_m(self) -> float:
@@ -129,6 +129,13 @@ class Ways:
     def reach_m(self) -> float:
         return float(self.width.max()) / 2 + MARGIN_M if len(self.width) else MARGIN_M
 
+    def moved(self, offset: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Every segment's ends with its way's line moved by ``offset`` (per way, m, left +)."""
+        v = self.end - self.start
+        normal = np.column_stack([-v[:, 1], v[:, 0]]) / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)[:, None]
+        shift = normal * offset[self.way][:, None]
+        return self.start + shift, self.end + shift
+
     def near(self, x: float, y: float, radius: float) -> NDArray[np.int64]:
         """Segments that come within ``radius`` of (x, y)."""
         v = self.end - self.start
@@ -136,6 +143,15 @@ class Ways:
         t = np.clip(((x - self.start[:, 0]) * v[:, 0] + (y - self.start[:, 1]) * v[:, 1]) / length2, 0.0, 1.0)
         d = np.hypot(self.start[:, 0] + t * v[:, 0] - x, self.start[:, 1] + t * v[:, 1] - y)
         return np.flatnonzero(d <= radius)
+
+
+def group_bounds(
+    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The order that sorts items by group, then ``value``; group ``g``'s items are ``order[bounds[g]:bounds[g+1]]``."""
+    order = np.lexsort((value, group))
+    bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
+    return order.astype(np.int64), bounds.astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -272,11 +288,8 @@ def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, of
             hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
         # The way's direction here: its segment holding most of the frame's road cells on it.
         counts = np.bincount(road.segment, minlength=len(ways.way))
-        best = np.zeros(len(seen), dtype=np.int64)
-        order = np.lexsort((counts[road.segment], road.way))
-        last_of_way = np.r_[np.flatnonzero(np.diff(road.way[order])), len(order) - 1]
-        best[:] = road.segment[order[last_of_way]]
-        d = direction[best]
+        order, bounds = group_bounds(np.searchsorted(seen, road.way), len(seen), counts[road.segment])
+        d = direction[road.segment[order[bounds[1:] - 1]]]
         f_out.append(np.full(len(seen), f))
         w_out.append(seen)
         n_out.append(np.column_stack([-d[:, 1], d[:, 0]]))

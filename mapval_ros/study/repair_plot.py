@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +22,7 @@ from .repair_solve import JointFit
 
 
 def _roads(ways: Ways, offset: np.ndarray, width: np.ndarray) -> shapely.Geometry:
-    v = ways.end - ways.start
-    normal = np.column_stack([-v[:, 1], v[:, 0]]) / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)[:, None]
-    shift = normal * offset[ways.way][:, None]
-    lines = shapely.linestrings(np.stack([ways.start + shift, ways.end + shift], axis=1))
+    lines = shapely.linestrings(np.stack(ways.moved(offset), axis=1))
     return shapely.union_all(shapely.buffer(lines, 0.5 * width[ways.way], cap_style="round"))
 
 
@@ -50,6 +48,28 @@ def _footprints(ax: Axes, cells: list[FrameCells], poses: np.ndarray, grid: BevG
     ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", markersize=2)
 
 
+def _changes(ax: Axes, drive: LocalFrame, ways: Ways, fit: JointFit, changes: list[WayChange]) -> None:
+    """The changed ways' repaired roads in orange, the added ways in green."""
+    changed = changed_ways(ways, fit.ways)
+    if len(changed):
+        mask = np.isin(ways.way, changed)
+        sub = replace(
+            ways,
+            start=ways.start[mask],
+            end=ways.end[mask],
+            way=ways.way[mask],
+            piece_start=ways.piece_start[mask],
+            piece_end=ways.piece_end[mask],
+        )
+        area = _roads(sub, fit.ways.applied_offset, fit.ways.width)
+        _fill(ax, area, facecolor="tab:orange", edgecolor="none", alpha=0.6)
+    for change in changes:
+        if change.change == "added" and len(change.lonlat) >= 2:
+            x, y = drive.to_local(change.lonlat[:, 1], change.lonlat[:, 0])
+            line = shapely.buffer(shapely.linestrings(np.column_stack([x, y])), 0.5 * change.width_after_m)
+            _fill(ax, line, facecolor="tab:green", edgecolor="none", alpha=0.8)
+
+
 def draw_repair(
     drive: LocalFrame,
     ways: Ways,
@@ -63,37 +83,9 @@ def draw_repair(
     ways in green), the frames' BEV footprints at their fitted poses on both."""
     fig = Figure(figsize=(12, 6))
     before, after = fig.subplots(1, 2, sharex=True, sharey=True)
-    given = _roads(ways, np.zeros(len(ways.ids)), ways.width)
-    repaired = _roads(ways, fit.ways.applied_offset, fit.ways.width)
-    _fill(before, given, facecolor="0.6", edgecolor="none")
-    _fill(after, repaired, facecolor="0.6", edgecolor="none")
-    changed = changed_ways(ways, fit.ways)
-    if len(changed):
-        mask = np.isin(ways.way, changed)
-        sub = Ways(
-            ways.start[mask],
-            ways.end[mask],
-            ways.way[mask],
-            ways.piece_start[mask],
-            ways.piece_end[mask],
-            ways.ids,
-            ways.names,
-            ways.highway,
-            ways.width,
-        )
-        _fill(
-            after,
-            _roads(sub, fit.ways.applied_offset, fit.ways.width),
-            facecolor="tab:orange",
-            edgecolor="none",
-            alpha=0.6,
-        )
-    for change in changes:
-        if change.change == "added" and len(change.lonlat) >= 2:
-            lat, lon = change.lonlat[:, 1], change.lonlat[:, 0]
-            x, y = drive.to_local(lat, lon)
-            line = shapely.buffer(shapely.linestrings(np.column_stack([x, y])), 0.5 * change.width_after_m)
-            _fill(after, line, facecolor="tab:green", edgecolor="none", alpha=0.8)
+    _fill(before, _roads(ways, np.zeros(len(ways.ids)), ways.width), facecolor="0.6", edgecolor="none")
+    _fill(after, _roads(ways, fit.ways.applied_offset, fit.ways.width), facecolor="0.6", edgecolor="none")
+    _changes(after, drive, ways, fit, changes)
     start = np.array([c.pose for c in cells]).reshape(-1, 3)
     _footprints(before, cells, start, grid)
     _footprints(after, cells, fit.poses, grid)

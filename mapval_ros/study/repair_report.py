@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from .record import FrameRecord
-from .repair import CHANGES_CSV, CHANGES_GEOJSON, FIGURE, REPAIRED_MAP, Repair, change_row
+from .repair import CHANGES_CSV, CHANGES_GEOJSON, FIGURE, FOLDS, REPAIRED_MAP, Repair, change_row
 
 #: The report lists this many changes (all are in ``map_changes.csv``).
 SHOWN = 20
@@ -46,7 +46,9 @@ def repair_markdown(data: dict) -> str:
         f"two frames or more), **{data['ways_changed']} changed, {data['ways_added']} added**; the GPS prior's σ "
         f"{data['gps_sigma_m']:.1f} m. Ground-truth dice after the correction: {_num(g['mean'], 3)} (median "
         f"{_num(g['median'], 3)}) on the given map, **{_num(r['mean'], 3)}** (median {_num(r['median'], 3)}) on "
-        f"`{REPAIRED_MAP}`, which every figure above is of. All changes: `{CHANGES_CSV}`, `{CHANGES_GEOJSON}`.",
+        f"the repaired map, each of {FOLDS} folds of the frames on the map repaired from the others (as a later drive "
+        f"meets `{REPAIRED_MAP}`): every figure above is of that pass. All changes: `{CHANGES_CSV}`, "
+        f"`{CHANGES_GEOJSON}`.",
         "",
         f"![the map before and after the repair]({FIGURE})",
         "",

@@ -4,7 +4,19 @@ Unknowns: the lateral offset of each way seen in :data:`~.repair_fit.MIN_FRAMES`
 frames or more, each such frame's position change, and the GPS's common error
 (one east/north vector for the drive). Rows, each weighted by its σ: every valid
 profile (``offset − normal · change = measured centre``), the map prior
-(``offset = 0``) and each frame's GPS fix (``pose + change + common error = fix``).
+(``offset = 0``), each frame's GPS fix (``pose + change + common error = fix``)
+and the common error's weak prior (``common error = 0``).
+
+**The GPS's σ** is what a way's offset is known to (docs/study.md, *Map
+repair*), so it is estimated from the fit itself, not from the corrections
+alone: a correction also holds the map's error (the pose moved until the map
+fitted), and their spread says the GPS is worse than it is. After each solve
+the fixes' residuals, each divided by its redundancy (the share of the row the
+fit does not explain, ``1 − h`` of the hat matrix: the variance-component
+estimate), give σ robustly (a median). A frame whose fix lies beyond
+:data:`OUTLIER_SIGMAS` σ of its fitted pose disagrees with its correction (the
+correction jumped to another street, or the fix did): it leaves the fit and the
+added roads, and is drawn at its fix.
 """
 
 from __future__ import annotations
@@ -24,11 +36,21 @@ from .repair_fit import (
     FrameCells,
     Profiles,
     Ways,
+    group_bounds,
     measure,
 )
 
-#: An offset is written when it is this many of its σ from zero.
-SIGNIFICANT = 2.0
+#: The prior of the GPS's common error of a drive (a datum, a lever arm): metres, not tens; far weaker than the
+#: map's, which holds the common position where the ways cross.
+COMMON_GPS_SIGMA_M = 10.0
+#: An offset is written when it is this many of its σ from zero: the fit knows the line's error better than its size.
+SIGNIFICANT = 1.0
+#: A fix this many σ from its frame's fitted pose is not a GPS error but a correction on the wrong street.
+OUTLIER_SIGMAS = 4.0
+#: GPS rows with less redundancy than this (the fit follows them) are left out of its σ.
+MIN_REDUNDANCY = 0.1
+#: The median of a χ²(1) variable: a robust σ² is the median of squared normalised residuals over it.
+_CHI2_1_MEDIAN = 0.4549
 
 
 @dataclass(frozen=True)
@@ -50,58 +72,67 @@ class WayFit:
         Where the GPS is poor a way's offset is barely known (docs/study.md, *Map repair*); moving the line by a
         guess would trade the map's error for the fit's.
         """
-        applied: NDArray[np.float64] = np.where(
-            self.fitted & (np.abs(self.offset) >= SIGNIFICANT * self.offset_sigma), self.offset, 0.0
-        )
+        known = self.fitted & np.isfinite(self.offset_sigma)
+        big = np.abs(self.offset) >= SIGNIFICANT * np.where(known, self.offset_sigma, np.inf)
+        applied: NDArray[np.float64] = np.where(known & big, self.offset, 0.0)
         return applied
 
 
 @dataclass(frozen=True)
 class JointFit:
-    """The ways' fit, the frames' poses after it (drive frame, (x, y, yaw)) and the GPS prior's σ used."""
+    """The ways' fit, the frames' poses after it (drive frame, (x, y, yaw)), the GPS's σ estimated and the frames
+    left out as corrected on the wrong street (they stand at their fixes)."""
 
     ways: WayFit
     poses: NDArray[np.float64]
     gps_sigma_m: float
+    outliers: NDArray[np.bool_]
 
 
-def _solve(
+@dataclass(frozen=True)
+class _Solution:
+    """One linearised solve: fitted ways, their offsets and σ, the frames' position changes, the profiles used and
+    their residuals, the GPS σ re-estimated and the frames whose fix is an outlier."""
+
+    fitted: NDArray[np.bool_]
+    offset: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    change: NDArray[np.float64]
+    used: NDArray[np.int64]
+    residual: NDArray[np.float64]
+    gps_sigma: float
+    outliers: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class _System:
+    """The weighted rows ``a x = b``: ``p`` profile rows, ``n_o`` prior rows, two GPS rows per frame, the common
+    error's two."""
+
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    p: int
+    n_o: int
+    frames_used: NDArray[np.int64]
+
+
+def _system(
     profiles: Profiles,
-    ways: Ways,
-    poses: NDArray[np.float64],
-    start: NDArray[np.float64],
-    correction: NDArray[np.float64],
+    used: NDArray[np.int64],
+    fitted: NDArray[np.bool_],
+    frames_used: NDArray[np.int64],
+    gps_rows: NDArray[np.float64],
     gps_sigma: float,
-) -> tuple[
-    NDArray[np.bool_],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.int64],
-    NDArray[np.float64],
-]:
-    """One linearised solve: (fitted ways, offsets, pose changes (frames × 2), residual per profile, used profiles,
-    the offsets' σ)."""
-    n_ways = len(ways.ids)
-    valid = profiles.intervals.valid
-    frames_per_way = np.bincount(profiles.way[valid], minlength=n_ways)
-    fitted = frames_per_way >= MIN_FRAMES
-    used = np.flatnonzero(valid & fitted[profiles.way])
-    change = np.zeros((len(poses), 2))
-    offset = np.zeros(n_ways)
-    sigma = np.full(n_ways, np.inf)
-    if len(used) == 0:
-        return fitted, offset, change, np.zeros(0), used, sigma
+) -> _System:
+    """Columns: the fitted ways' offsets, each used frame's (east, north) change, the GPS's common error."""
     way_col = np.cumsum(fitted) - 1
-    frames_used = np.unique(profiles.frame[used])
-    frame_col = np.full(len(poses), -1)
+    frame_col = np.full(int(profiles.frame.max(initial=0)) + 1, -1)
     frame_col[frames_used] = np.arange(len(frames_used))
     n_o, n_f = int(fitted.sum()), len(frames_used)
-    cols = n_o + 2 * n_f + 2  # the last two: the GPS's common error (east, north)
+    cols = n_o + 2 * n_f + 2
     p, f = len(used), frame_col[profiles.frame[used]]
-    rows = p + n_o + 2 * n_f
-    a = np.zeros((rows, cols))
-    b = np.zeros(rows)
+    a = np.zeros((p + n_o + 2 * n_f + 2, cols))
+    b = np.zeros(len(a))
     r = np.arange(p)
     a[r, way_col[profiles.way[used]]] = 1.0 / PAIR_SIGMA_M
     a[r, n_o + 2 * f] = -profiles.normal[used, 0] / PAIR_SIGMA_M
@@ -111,64 +142,113 @@ def _solve(
     g = p + n_o + np.arange(2 * n_f)
     a[g, n_o + np.arange(2 * n_f)] = 1.0 / gps_sigma
     a[g, cols - 2 + np.arange(2 * n_f) % 2] = 1.0 / gps_sigma
-    moved = poses[frames_used, :2] - start[frames_used, :2]
-    b[g] = (correction[frames_used] - moved).ravel() / gps_sigma
+    b[g] = gps_rows.ravel() / gps_sigma
+    a[-2:, -2:] = np.eye(2) / COMMON_GPS_SIGMA_M
+    return _System(a, b, p, n_o, frames_used)
+
+
+def _gps_sigma(
+    system: _System, solution: NDArray[np.float64], inverse: NDArray[np.float64], sigma: float
+) -> tuple[float, NDArray[np.float64]]:
+    """The GPS's σ from its rows' residuals over their redundancies, and each used frame's fix residual (σ units)."""
+    g = slice(system.p + system.n_o, len(system.b) - 2)
+    rows = system.a[g]
+    residual = (system.b[g] - rows @ solution) * sigma
+    redundancy = 1.0 - np.einsum("ij,jk,ik->i", rows, inverse, rows)
+    # A row the fit can follow freely (a fix along the only road a frame sees) has no redundancy: its zero residual
+    # says nothing about the GPS.
+    told = redundancy >= MIN_REDUNDANCY
+    if not told.any():
+        return sigma, np.hypot(residual[0::2], residual[1::2]) / sigma
+    estimate = math.sqrt(float(np.median(residual[told] ** 2 / redundancy[told])) / _CHI2_1_MEDIAN)
+    estimate = max(MIN_GPS_SIGMA_M, estimate)
+    per_frame = np.hypot(residual[0::2], residual[1::2]) / estimate
+    return estimate, per_frame
+
+
+def _solve(
+    profiles: Profiles, n_ways: int, gps_rows: NDArray[np.float64], gps_sigma: float, outliers: NDArray[np.bool_]
+) -> _Solution:
+    """One linearised solve; ``gps_rows`` (frames × 2) is each fix less the frame's current position."""
+    valid = profiles.intervals.valid & ~outliers[profiles.frame]
+    frames_per_way = np.bincount(profiles.way[valid], minlength=n_ways)
+    fitted = frames_per_way >= MIN_FRAMES
+    used = np.flatnonzero(valid & fitted[profiles.way])
+    change = np.zeros((len(gps_rows), 2))
+    offset = np.zeros(n_ways)
+    sigma = np.full(n_ways, np.inf)
+    if len(used) == 0:
+        return _Solution(fitted, offset, sigma, change, used, np.zeros(0), gps_sigma, outliers)
+    frames_used = np.unique(profiles.frame[used])
+    system = _system(profiles, used, fitted, frames_used, gps_rows[frames_used], gps_sigma)
     # Well posed: moving every pose and way together and the common error against them changes the profiles and
-    # the GPS rows by nothing, but the ways' prior by something.
-    normal = a.T @ a
-    solution = np.linalg.solve(normal, a.T @ b)
+    # the GPS rows by nothing, but the ways' prior by something; where no way crosses the others (every frame on
+    # parallel streets) nothing but the common error's own weak prior holds the poses along them.
+    normal = system.a.T @ system.a
+    inverse = np.linalg.inv(normal)
+    solution = inverse @ (system.a.T @ system.b)
+    n_o = system.n_o
     offset[fitted] = solution[:n_o]
     # Each offset's σ given the common GPS error (which the ways' prior holds, for all ways at once): how well the
     # frames place this way against the others.
     sigma[fitted] = np.sqrt(np.diag(np.linalg.inv(normal[:-2, :-2]))[:n_o])
-    change[frames_used] = solution[n_o : n_o + 2 * n_f].reshape(n_f, 2)
+    change[frames_used] = solution[n_o:-2].reshape(-1, 2)
+    estimate, far = _gps_sigma(system, solution, inverse, gps_sigma)
+    outliers = outliers.copy()
+    outliers[frames_used[far > OUTLIER_SIGMAS]] = True
     residual = (
         profiles.intervals.centre[used]
         - offset[profiles.way[used]]
         + np.einsum("ij,ij->i", profiles.normal[used], change[profiles.frame[used]])
     )
-    return fitted, offset, change, residual, used, sigma
+    return _Solution(fitted, offset, sigma, change, used, residual, estimate, outliers)
 
 
 def _robust_sigma(deviation: NDArray[np.float64]) -> float:
-    """σ of the GPS error per axis from the corrections (a median absolute deviation)."""
+    """σ of the GPS error per axis from the corrections (a median absolute deviation): the first solve's prior."""
     if len(deviation) == 0:
         return MIN_GPS_SIGMA_M
     spread = 1.4826 * float(np.median(np.abs(deviation - np.median(deviation, axis=0))))
     return max(MIN_GPS_SIGMA_M, spread)
 
 
-def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
-    """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`)."""
-    start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
-    gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 2)
-    # The GPS fixes' σ: the spread of the corrections about their median, robustly (a correction that jumped to
-    # the wrong street must not make every fix look that bad); they took the map's offsets in too, so it errs on
-    # the side of the map.
-    correction = gps - start[:, :2]
-    gps_sigma = _robust_sigma(correction)
-    poses = start.copy()
-    offset = np.zeros(len(ways.ids))
-    profiles = measure(frames, poses, ways, offset)
-    for _ in range(ITERATIONS):
-        fitted, offset, change, residual, used, sigma = _solve(profiles, ways, poses, start, correction, gps_sigma)
-        poses[:, :2] += change
-        profiles = measure(frames, poses, ways, offset)
-    fitted, offset, change, residual, used, sigma = _solve(profiles, ways, poses, start, correction, gps_sigma)
-    poses[:, :2] += change
+def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
+    """Per way: the solution's offset and σ, the median width of its profiles, frames and RMS residual."""
     n_ways = len(ways.ids)
     width = ways.width.copy()
     frames_seen = np.zeros(n_ways, dtype=np.int64)
     rms = np.full(n_ways, math.nan)
+    used = solution.used
     if len(used):
         way_of = profiles.way[used]
         frames_seen = np.bincount(way_of, minlength=n_ways)
-        rms_num = np.bincount(way_of, weights=residual**2, minlength=n_ways)
+        rms_num = np.bincount(way_of, weights=solution.residual**2, minlength=n_ways)
         with np.errstate(invalid="ignore", divide="ignore"):
             rms = np.where(frames_seen > 0, np.sqrt(rms_num / frames_seen), math.nan)
         widths = profiles.intervals.width[used]
-        order = np.lexsort((widths, way_of))
-        bounds = np.searchsorted(way_of[order], np.arange(n_ways + 1))
-        for w in np.flatnonzero(fitted):  # a median per fitted way (a few dozen): robust to one bad profile
+        order, bounds = group_bounds(way_of, n_ways, widths)
+        for w in np.flatnonzero(solution.fitted):  # a median per fitted way (a few dozen): robust to one bad profile
             width[w] = float(np.median(widths[order[bounds[w] : bounds[w + 1]]]))
-    return JointFit(WayFit(fitted, np.where(fitted, offset, 0.0), width, frames_seen, rms, sigma), poses, gps_sigma)
+    fitted = solution.fitted
+    return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
+
+
+def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
+    """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`)."""
+    start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
+    gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 3)
+    # The first solve's GPS σ: the spread of the corrections about their median, robustly (a correction that
+    # jumped to the wrong street must not make every fix look that bad); later solves estimate it from the fit.
+    gps_sigma = _robust_sigma(gps[:, :2] - start[:, :2])
+    poses = start.copy()
+    offset = np.zeros(len(ways.ids))
+    outliers = np.zeros(len(frames), dtype=bool)
+    for _ in range(ITERATIONS + 1):
+        profiles = measure(frames, poses, ways, offset)
+        solution = _solve(profiles, len(ways.ids), gps[:, :2] - poses[:, :2], gps_sigma, outliers)
+        poses[:, :2] += solution.change
+        offset, gps_sigma, outliers = solution.offset, solution.gps_sigma, solution.outliers
+    # A frame no fitted way held (its profiles all invalid) was not tested in the solve: it is here.
+    outliers |= np.hypot(*(gps[:, :2] - poses[:, :2]).T) > OUTLIER_SIGMAS * gps_sigma
+    poses[outliers] = gps[outliers]
+    return JointFit(_way_fit(ways, profiles, solution), poses, gps_sigma, outliers)

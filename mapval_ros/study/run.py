@@ -15,7 +15,7 @@ from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
 from .record import FrameRecord
-from .repair import REPAIRED_DIR, Repair, repair_map, why_not
+from .repair import REPAIRED_MAP, Repair, repair_map, why_not
 from .repair_report import repair_markdown, repair_summary
 from .roads import write_roads_csv
 from .store import ResultStore
@@ -66,8 +66,9 @@ def run_study(
 
     With ``options.repair`` the frames are studied on the given map first
     (``frames.jsonl``), the map is repaired from them (:mod:`.repair`) and they
-    are studied again on ``repaired.osm`` (``repaired/frames.jsonl``): the report
-    is of the repaired map, as the node will run with it. Applying another
+    are studied again, each fold of them on the map repaired from the others
+    (``repaired/<fold>/``): the report is of the repaired map, as the node will
+    run with it on roads the repair may not have seen. Applying another
     study's thresholds (``--thresholds FILE``), the frames are judged on the map as
     given: a repair learnt from them must not flatter their own figures, so it is
     written for later drives only.
@@ -94,12 +95,15 @@ def run_study(
         elif any(r.studied for r in records):
             repaired = repair_map(config, frames, records, out)
             if options.thresholds.applied is None:
+                records = []
+                for fold in repaired.folds:  # each fold on the map repaired without it (repair.FOLDS says why)
+                    judged = replace(config, maps=(fold.folder / REPAIRED_MAP,))
+                    held_out = [f for f in frames if f.name in fold.frames]
+                    computed = _compute(judged, held_out, predictions, fold.folder, options)
+                    if isinstance(computed, int):
+                        return StudyEnd(computed)
+                    records += computed[0]
                 config = replace(config, maps=(repaired.path,))
-                (out / REPAIRED_DIR).mkdir(exist_ok=True)
-                computed = _compute(config, frames, predictions, out / REPAIRED_DIR, options)
-                if isinstance(computed, int):
-                    return StudyEnd(computed)
-                records = computed[0]
     analysis = Analysis(records, options.min_dice, options.thresholds)
     if not analysis.studied.any():
         reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])

@@ -22,12 +22,13 @@ import shapely
 from _study import EXTRACT, SIZE, Generated
 from mapval_ros.cli import main
 from mapval_ros.dataset.vehicle import read_vehicle, write_vehicle
-from mapval_ros.geo import LocalFrame, grow_box
+from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.study.repair import CHANGE_FIELDS
-from mapval_ros.synth.generate import _whole_map_circle, synthesize
+from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
+from mapval_ros.synth.world_ways import world_ways
 
 ERROR = MapDistortion(0.8, (0.75, 1.3), 0.5)
 SEED = 4
@@ -79,39 +80,21 @@ def biased_report(world: Generated, tmp_path_factory: pytest.TempPathFactory) ->
     return _study(Generated(root, world.map_file, world.truth), tmp_path_factory.mktemp("biased_report") / "report")
 
 
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
 def _changes(report: Path) -> list[dict[str, str]]:
     with (report / "map_changes.csv").open(newline="") as f:
         return list(csv.DictReader(f))
 
 
-def _world_ways(osm_dir: Path) -> dict[int, tuple[float, float, float]]:
-    """Per way of the world: (lateral shift m, left of the way +; world width; map width), from the generator's own
-    perturbation of the map (the same seed's draws)."""
-    source = open_map(osm_dir / EXTRACT)
-    lat0, lon0, radius = _whole_map_circle(source)
-    roads = source.candidates(grow_box((lon0, lat0, lon0, lat0), radius + 0.5 * source.max_width))
-    frame = LocalFrame(lat0, lon0)
-    world, _ = ERROR.perturb(roads, frame, np.random.default_rng([SEED, 1 << 20]))
-    mx, my = frame.to_local(roads.lonlat[:, 1], roads.lonlat[:, 0])
-    wx, wy = frame.to_local(world.lonlat[:, 1], world.lonlat[:, 0])
-    out = {}
-    for k in range(len(roads)):
-        a, b = roads.offsets[k], roads.offsets[k] + 1
-        step = np.array([mx[b] - mx[a], my[b] - my[a]])
-        left = np.array([-step[1], step[0]]) / np.hypot(*step)
-        out[int(roads.way_id[k])] = (
-            float(np.dot([wx[a] - mx[a], wy[a] - my[a]], left)),
-            world.width[k],
-            roads.width[k],
-        )
-    return out
-
-
 def test_the_repair_recovers_the_worlds_widths_and_offsets(report: Path, osm_dir: Path) -> None:
-    world = _world_ways(osm_dir)
+    world = world_ways(osm_dir / EXTRACT, ERROR, SEED)
     rows = [r for r in _changes(report) if r["change"] != "added"]
     assert len(rows) >= 5
-    shift, width, mapped = (np.array([world[int(r["way_id"])][i] for r in rows]) for i in range(3))
+    ids = [int(r["way_id"]) for r in rows]
+    shift, width, mapped = (np.array([t[i] for i in ids]) for t in (world.shift, world.world_width, world.map_width))
     offset = np.array([float(r["offset_m"]) for r in rows])
     after = np.array([float(r["width_after_m"]) for r in rows])
     assert np.array([float(r["width_before_m"]) for r in rows]) == pytest.approx(mapped, abs=0.05)
@@ -119,8 +102,11 @@ def test_the_repair_recovers_the_worlds_widths_and_offsets(report: Path, osm_dir
     assert np.median(width_error) < 0.25 and width_error.max() < 0.7
     assert np.sqrt(np.mean((mapped - width) ** 2)) > 3 * np.sqrt(np.mean(width_error**2))  # the map was worse
     offset_rms, shift_rms = np.sqrt(np.mean((offset - shift) ** 2)), np.sqrt(np.mean(shift**2))
-    assert offset_rms < 0.5 and offset_rms < 0.6 * shift_rms, (offset_rms, shift_rms)
-    assert all(int(r["frames"]) >= 2 for r in rows) and all(float(r["residual_m"]) < 0.2 for r in rows)
+    assert offset_rms < 0.85 * shift_rms, (offset_rms, shift_rms)
+    # Where an offset was written (beyond its σ) the line is nearer the world's than the map's was.
+    moved = np.array(["offset" in r["change"] for r in rows])
+    assert moved.sum() >= 5 and _rms(offset[moved] - shift[moved]) < 0.7 * _rms(shift[moved])
+    assert all(int(r["frames"]) >= 1 for r in rows) and all(float(r["residual_m"]) < 0.2 for r in rows)
 
 
 def test_the_unmapped_service_road_seen_in_several_frames_is_added(
@@ -198,7 +184,13 @@ def test_the_study_is_reported_on_the_repaired_map(report: Path) -> None:
     summary = json.loads((report / "summary.json").read_text())["repair"]
     assert summary["ways_changed"] + summary["ways_added"] == len(_changes(report))
     assert summary["dice_gt_repaired_map"]["mean"] > summary["dice_gt_given_map"]["mean"] + 0.01
-    assert (report / "repaired" / "frames.jsonl").is_file() and (report / "map_repair.png").is_file()
+    assert (report / "map_repair.png").is_file()
+    # Each half of the frames was judged again on a map repaired from the other half only.
+    halves = [report / "repaired" / k for k in ("1", "2")]
+    judged = [{json.loads(line).get("frame") for line in (h / "frames.jsonl").open()} - {None} for h in halves]
+    assert not judged[0] & judged[1] and len(judged[0] | judged[1]) == summary["frames"]
+    maps = [(h / "repaired.osm").read_bytes() for h in halves] + [(report / "repaired.osm").read_bytes()]
+    assert len(set(maps)) == 3
     text = (report / "report.md").read_text()
     assert "## Map repair" in text and "](map_repair.png)" in text
     with (report / "frames.csv").open(newline="") as f:

@@ -42,7 +42,7 @@ def test_a_road_north_of_a_way_drawn_west_to_east_is_left_of_it_positive(
     _, ways, _ = _way_map(tmp_path, west_to_east)
     road = _grid((-20, 20), (0.3, 4.7))
     ground = np.concatenate([_grid((-20, 20), (-2.5, 0.3)), _grid((-20, 20), (4.7, 6.5))])
-    frame = FrameCells("f", road, ground, (0.0, 0.0, 0.0), (0.0, 0.0))
+    frame = FrameCells("f", road, ground, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     profiles = measure([frame], np.array([frame.pose]), ways, np.zeros(len(ways.ids)))
     assert len(profiles.way) == 1 and profiles.intervals.valid[0]
     assert profiles.intervals.centre[0] == pytest.approx(sign * 2.5, abs=0.1)
