@@ -11,7 +11,8 @@ roads unmapped). The study learns the repair from the first drive; printed:
 - with ``--ceiling``, the apply drive on the given map with one cause of its error put right from the world's own draws
   (widths, offsets, the unmapped roads): what each cause costs, and what a perfect repair would reach.
 
-    python bench/repair_bench.py --data /tmp/repair_bench [--gps-noise 5] [--learn 90] [--apply 60] [--ceiling]
+    python bench/repair_bench.py --data /tmp/repair_bench [--gps-noise 5] [--learn 90] [--apply 60] \
+        [--world-seed 11] [--ceiling]
 
 The drives are generated into ``--data`` once (a few minutes) and reused.
 """
@@ -53,9 +54,9 @@ WORLD_SEED = 11
 TILE_M = 120.0
 
 
-def _drive(root: Path, seed: int, frames: int, gps: float, heading: float) -> Path:
+def _drive(root: Path, seed: int, world_seed: int, frames: int, gps: float, heading: float) -> Path:
     if not (root / "synth_truth.json").is_file():
-        synthesize(root, EXTRACT, frames=frames, seed=seed, world_seed=WORLD_SEED, gps_noise_m=gps,
+        synthesize(root, EXTRACT, frames=frames, seed=seed, world_seed=world_seed, gps_noise_m=gps,
                    heading_noise_deg=heading, size=(256, 128), errors="fp:12x4,none,fn:12x4,none",
                    map_error=ERROR)  # fmt: skip
     return root
@@ -116,11 +117,12 @@ def main_bench() -> None:
     parser.add_argument("--heading-noise", type=float, default=4.0)
     parser.add_argument("--learn", type=int, default=90)
     parser.add_argument("--apply", type=int, default=60)
+    parser.add_argument("--world-seed", type=int, default=WORLD_SEED, help="another world over the same extract")
     parser.add_argument("--ceiling", action="store_true", help="also the apply drive on maps with causes put right")
     args = parser.parse_args()
-    tag = f"gps{args.gps_noise:g}"
-    learn = _drive(args.data / f"learn_{tag}", 1, args.learn, args.gps_noise, args.heading_noise)
-    apply = _drive(args.data / f"apply_{tag}", 2, args.apply, args.gps_noise, args.heading_noise)
+    tag = f"gps{args.gps_noise:g}" + ("" if args.world_seed == WORLD_SEED else f"_world{args.world_seed}")
+    learn = _drive(args.data / f"learn_{tag}", 1, args.world_seed, args.learn, args.gps_noise, args.heading_noise)
+    apply = _drive(args.data / f"apply_{tag}", 2, args.world_seed, args.apply, args.gps_noise, args.heading_noise)
     map_file = Path(next(iter(read_truth(learn).values()))["map"])
     timings = {}
     for name, extra in (("given", ["--no-repair"]), ("repaired", [])):
@@ -149,7 +151,7 @@ def main_bench() -> None:
             f"(median {np.nanmedian(a):.3f}), repaired {np.nanmean(b):.3f} ± {np.nanstd(b):.3f} "
             f"(median {np.nanmedian(b):.3f})"
         )
-    world = world_ways(EXTRACT, ERROR, WORLD_SEED)
+    world = world_ways(EXTRACT, ERROR, args.world_seed)
     with (report / "map_changes.csv").open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["change"] != "added"]
     added = sum(1 for _ in csv.DictReader((report / "map_changes.csv").open())) - len(rows)
