@@ -95,14 +95,10 @@ def run_study(
         elif any(r.studied for r in records):
             repaired = repair_map(config, frames, records, out)
             if options.thresholds.applied is None:
-                records = []
-                for fold in repaired.folds:  # each fold on the map repaired without it (repair.FOLDS says why)
-                    judged = replace(config, maps=(fold.folder / REPAIRED_MAP,))
-                    held_out = [f for f in frames if f.name in fold.frames]
-                    computed = _compute(judged, held_out, predictions, fold.folder, options)
-                    if isinstance(computed, int):
-                        return StudyEnd(computed)
-                    records += computed[0]
+                judged = _judge_folds(config, frames, predictions, repaired, options)
+                if isinstance(judged, int):
+                    return StudyEnd(judged)
+                records = judged
                 config = replace(config, maps=(repaired.path,))
     analysis = Analysis(records, options.min_dice, options.thresholds)
     if not analysis.studied.any():
@@ -135,6 +131,26 @@ def run_study(
         f"{clean['alarms']} of their ground truths" + (f"; {repaired.line()}" if repaired is not None else "")
     )
     return StudyEnd(0, summary)
+
+
+def _judge_folds(
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    predictions: dict[str, Path],
+    repaired: Repair,
+    options: StudyOptions,
+) -> list[FrameRecord] | int:
+    """Each fold's frames studied on the map repaired without them (:data:`~.repair.FOLDS` says why): their
+    records, or the exit code when stopped."""
+    records: list[FrameRecord] = []
+    for fold in repaired.folds:
+        judged = replace(config, maps=(fold.folder / REPAIRED_MAP,))
+        held_out = [f for f in frames if f.name in fold.frames]
+        computed = _compute(judged, held_out, predictions, fold.folder, options)
+        if isinstance(computed, int):
+            return computed
+        records += computed[0]
+    return records
 
 
 def _compute(
