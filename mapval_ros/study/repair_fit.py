@@ -16,15 +16,16 @@ edges need ground seen beyond them (:data:`MIN_EDGE_CELLS`) to count.
 moves each pose until the map fits the ground truth, and so takes a way's
 offset into the pose: a frame that sees one straight road cannot tell a road
 0.8 m left of its line from a GPS fix 0.8 m right. Offsets are told from pose
-errors only where the same way is seen from frames whose other roads (a
-junction, a way split along a street) or GPS fixes pin the pose otherwise. So
-the fit is one least-squares problem in both: per (frame, way) observation
+errors only where the same way is seen from frames whose other roads (a way
+split along a street) or GPS fixes pin the pose otherwise; a junction does not:
+two crossing lines fit any two offsets by moving the frame. So the fit is one
+least-squares problem in both: per (frame, way) observation
 ``offset[way] − normal · pose_change[frame]`` equals the measured offset; each
 way's offset has the prior N(0, :data:`MAP_SIGMA_M`²) (OpenStreetMap roads sit
-within about a metre), each frame's pose the prior of its GPS fix (σ from the spread of the
-drive's corrections, robustly). It is solved, the poses moved,
-the profiles measured again, :data:`ITERATIONS` times (the nearest way of a cell
-and the lines' curvature depend on the pose).
+within about a metre), each frame's pose the prior of its GPS fix (σ estimated
+from the fit: :mod:`.repair_solve`). It is solved, the poses moved, the
+profiles measured again, :data:`ITERATIONS` + 1 times (the nearest way of a
+cell and the lines' curvature depend on the pose).
 
 **The anchor.** Moving every pose and every way by the same vector changes no
 profile: the drive's overall position is fixed by the priors alone. Each frame's
@@ -57,7 +58,8 @@ JUNCTION_CLEAR_M = 1.5
 EDGE_BAND_M = 1.0
 MIN_EDGE_CELLS = 5
 MIN_ROAD_CELLS = 40
-#: A way seen (both edges) in fewer frames stays as mapped.
+#: A way seen (both edges) in fewer frames stays as mapped. One is enough: a width needs no pose, an offset is
+#: written only beyond its σ (:mod:`.repair_solve`), and the study judges no frame on a map fitted to it.
 MIN_FRAMES = 1
 #: σ of one frame's offset measurement (its pose's heading error swings the far road), of a mapped way's offset.
 PAIR_SIGMA_M = 0.15

@@ -43,7 +43,7 @@ def repair_markdown(data: dict) -> str:
         "## Map repair",
         "",
         f"Learnt from {data['frames']} frames: {data['ways_fitted']} ways seen well enough to fit (both edges in "
-        f"two frames or more), **{data['ways_changed']} changed, {data['ways_added']} added**; the GPS prior's σ "
+        f"a frame), **{data['ways_changed']} changed, {data['ways_added']} added**; the GPS's σ from the fit "
         f"{data['gps_sigma_m']:.1f} m. Ground-truth dice after the correction: {_num(g['mean'], 3)} (median "
         f"{_num(g['median'], 3)}) on the given map, **{_num(r['mean'], 3)}** (median {_num(r['median'], 3)}) on "
         f"the repaired map, each of {FOLDS} folds of the frames on the map repaired from the others (as a later drive "
