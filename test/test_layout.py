@@ -46,9 +46,6 @@ LONG_FUNCTIONS_BEING_SPLIT = {
     "node/validator.py:ValidatorNode.__init__",
     "validation/overlay.py:camera_overlay",
     "study/run.py:run_study",
-    "study/repair_edits.py:build_edits",
-    "study/repair_solve.py:_solve",
-    "study/repair_plot.py:draw_repair",
 }
 #: Top-level names of the ROS client library and of ROS message packages.
 ROS_IMPORTS = ("rclpy", "rcl_interfaces", "builtin_interfaces")
