@@ -226,22 +226,11 @@ def bev_overlay(
     return canvas
 
 
-def camera_overlay(
-    warp: BevWarp,
-    frame: BevFrame,
-    labels: np.ndarray,
-    map_road: np.ndarray,
-    errors: ErrorMasks,
-    rgb: np.ndarray | None = None,
-    metrics: Metrics | None = None,
-    map_area: shapely.Geometry | None = None,
-) -> np.ndarray:
-    """FP/FN regions drawn back into the camera view (RGB, the size of ``rgb`` or of ``labels``).
-
-    A pixel is coloured FP when it shows road and the ground cell it sees is FP, FN
-    when it shows non-road ground and its cell is FN; pixels outside the ROI are dimmed. ``map_area`` (the map road in
-    the vehicle frame, inside the grid) is outlined in white, projected exactly.
-    """
+def _error_pixels(
+    warp: BevWarp, frame: BevFrame, labels: np.ndarray, map_road: np.ndarray, errors: ErrorMasks
+) -> tuple[np.ndarray, np.ndarray]:
+    """The FP and FN pixels of the camera image (uint8 masks, 255 set): a pixel is FP when it shows road and the
+    ground cell it sees is FP, FN when it shows non-road ground and its cell is FN."""
     codes = np.zeros(warp.grid.shape, dtype=np.uint8)
     codes[map_road & frame.evaluated] = _CODE_MAP
     codes[errors.fp] = _CODE_FP
@@ -257,6 +246,35 @@ def camera_overlay(
         cv2.compare(pixel_codes, _CODE_FN, cv2.CMP_EQ),  # type: ignore[call-overload]
         cv2.compare(shows, GROUND_CELL, cv2.CMP_EQ),  # type: ignore[call-overload]
     )
+    return fp, fn
+
+
+def _tint(out: np.ndarray, mask: np.ndarray, colour: tuple[int, int, int]) -> None:
+    """Blend ``colour`` into ``out`` where ``mask`` is set; error regions are small, so only over their box."""
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0:
+        return
+    box, where = out[y : y + h, x : x + w], mask[y : y + h, x : x + w]
+    tinted = cv2.addWeighted(box, 1.0 - palette.ERROR_ALPHA, np.full_like(box, colour), palette.ERROR_ALPHA, 0.0)
+    cv2.copyTo(tinted, where, box)
+
+
+def camera_overlay(
+    warp: BevWarp,
+    frame: BevFrame,
+    labels: np.ndarray,
+    map_road: np.ndarray,
+    errors: ErrorMasks,
+    rgb: np.ndarray | None = None,
+    metrics: Metrics | None = None,
+    map_area: shapely.Geometry | None = None,
+) -> np.ndarray:
+    """FP/FN regions drawn back into the camera view (RGB, the size of ``rgb`` or of ``labels``).
+
+    FP and FN pixels as :func:`_error_pixels` finds them; pixels outside the ROI are dimmed. ``map_area`` (the map
+    road in the vehicle frame, inside the grid) is outlined in white, projected exactly.
+    """
+    fp, fn = _error_pixels(warp, frame, labels, map_road, errors)
     if rgb is None:
         out = cv2.LUT(cv2.merge([labels, labels, labels]), _LIGHT_LUT)
     else:
@@ -264,13 +282,8 @@ def camera_overlay(
     height, width = out.shape[:2]
     if (width, height) != warp.image_size:
         fp, fn = (cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST) for m in (fp, fn))
-    for mask, colour in ((fp, palette.FALSE_POSITIVE), (fn, palette.FALSE_NEGATIVE)):
-        x, y, w, h = cv2.boundingRect(mask)  # error regions are small: blend only their box
-        if w == 0:
-            continue
-        box, where = out[y : y + h, x : x + w], mask[y : y + h, x : x + w]
-        tinted = cv2.addWeighted(box, 1.0 - palette.ERROR_ALPHA, np.full_like(box, colour), palette.ERROR_ALPHA, 0.0)
-        cv2.copyTo(tinted, where, box)
+    _tint(out, fp, palette.FALSE_POSITIVE)
+    _tint(out, fn, palette.FALSE_NEGATIVE)
     if warp.roi_mask is not None:  # dim what the ROI leaves out, so nobody reads errors into it
         outside = ~warp.roi_mask
         if (width, height) != warp.image_size:
@@ -278,15 +291,8 @@ def camera_overlay(
         out[outside] = out[outside] // 2
     thickness = max(1, width // 700)
     if map_area is not None and not map_area.is_empty:
-        cv2.polylines(
-            out,
-            _project_outline(warp, map_area, width, height),
-            True,
-            palette.MAP_OUTLINE,
-            thickness,
-            cv2.LINE_AA,
-            _SHIFT,
-        )
+        outline = _project_outline(warp, map_area, width, height)
+        cv2.polylines(out, outline, True, palette.MAP_OUTLINE, thickness, cv2.LINE_AA, _SHIFT)
     if metrics is not None:
         text = metrics_text(metrics.ios, metrics.iom, metrics.dice)
         size = max(0.4, width / 2048 * 1.2)
