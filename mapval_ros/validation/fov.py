@@ -165,10 +165,6 @@ class FovRasterizer:
 
     def __init__(self, grid: BevGrid) -> None:
         self.grid = grid
-        rows, cols = grid.shape
-        # Winding increments per (row, first cell right of a crossing) and their running sum.
-        self._increments = np.zeros((rows, cols + 1), dtype=np.int16)
-        self._winding = np.empty((rows, cols + 1), dtype=np.int16)
         self._tile_rings = TileRings()
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
@@ -220,11 +216,13 @@ class FovRasterizer:
         if margin:
             keep = (row >= margin) & (row < rows + margin)
             row, first, weight = row[keep] - margin, np.clip(first[keep] - margin, 0, cols), weight[keep]
-        increments = self._increments
-        increments.fill(0)
-        np.add.at(increments.reshape(-1), row * (cols + 1) + first, weight)
-        # Every row's increments sum to zero (closed rings), so one flat running sum is the
-        # per-row winding number; the last column only collects crossings right of the grid.
-        np.cumsum(increments.reshape(-1), out=self._winding.reshape(-1))
-        np.not_equal(self._winding[:, :cols], 0, out=out)
+        # The cells row-major from each crossing on, to the next, share one winding number: the running sum of
+        # the weights in that order (every row's crossings sum to zero, so a row's winding starts at zero; a
+        # crossing right of the grid, at the next row's first cell, sorts with that row's and adds zero to it).
+        at = row * cols + first
+        order = np.argsort(at, kind="stable")
+        at = at[order]
+        inside = np.cumsum(weight[order]) != 0
+        lengths = np.diff(at, prepend=0, append=rows * cols)
+        out[...] = np.repeat(np.concatenate(([False], inside)), lengths).reshape(rows, cols)
         return out
