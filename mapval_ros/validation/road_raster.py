@@ -1,11 +1,10 @@
 """The road raster of :mod:`~mapval_ros.validation.attribution`: per cell the widest map road holding its centre.
 
 Filled from the crossings the map raster is filled from (:func:`~mapval_ros.validation.fov.scanline_crossings`
-with a margin), so a cell is in a road exactly when its centre is, as in the map raster; and,
-where no two roads' windings can cancel (every road's winding is positive inside it, as for any
-valid polygon), the map raster is simply the cells of some road, read off this raster instead of a
-second fill. Where road areas overlap the cell goes to the road of highest rank: ranks are by
-width, so the carriageway a side street's mouth runs into belongs to the main road.
+with a margin), so a cell is in a road exactly when its centre is, as in the map raster. Where
+road areas overlap the cell goes to the road of highest rank: ranks are by width, so the
+carriageway a side street's mouth runs into belongs to the main road. The tile raster
+(:mod:`~mapval_ros.validation.tile_raster`) fills its blocks with it.
 
 For false positives, a copy in cells of ``factor`` × ``factor`` BEV cells (a coarse cell holds
 the highest rank among its fine cells) in which every road grows outward cell by cell (alternating
@@ -54,20 +53,14 @@ class RoadRaster:
         self.inner = (slice(margin, margin + rows), slice(margin, margin + cols))
         b = margin // k
         self.inner_blocks = (slice(b, b + -(-rows // k)), slice(b, b + -(-cols // k)))
-        blocks = (self.inner_blocks[0].stop - b, self.inner_blocks[1].stop - b)
-        count = np.uint8 if k * k <= np.iinfo(np.uint8).max else np.uint16
-        self._mask = np.zeros((blocks[0] * k, blocks[1] * k), count)
-        self._mask_strip = np.empty((blocks[0], blocks[1] * k), count)
-        self._counts = np.empty(blocks, count)
 
-    def fill(self, crossings: Crossings | None, edge_road: np.ndarray, road_rank: NDArray[np.uint16]) -> bool:
+    def fill(self, crossings: Crossings | None, edge_road: np.ndarray, road_rank: NDArray[np.uint16]) -> None:
         """``rank``: per cell 0 (no road) or the highest rank of the roads holding its centre; ``edge_road`` is
-        the road (an index into ``road_rank``) of each ring edge. True when no two roads' windings can cancel
-        (every road's winding is positive inside it), so the union of the roads is ``rank != 0``."""
+        the road (an index into ``road_rank``) of each ring edge."""
         rank = self.rank
         rank.fill(0)
         if crossings is None:
-            return True
+            return
         # Each road's crossings in one row, left to right: its winding number is the running sum
         # (every row of a closed ring sums to zero), and the cells between a crossing where the
         # winding becomes nonzero and the next crossing are inside that road.
@@ -77,7 +70,7 @@ class RoadRaster:
         winding = np.cumsum(crossings.weight[sort])
         inside = np.flatnonzero(winding)
         if len(inside) == 0:
-            return True
+            return
         at, after = sort[inside], sort[inside + 1]
         start = crossings.first[at]
         length = crossings.first[after] - start
@@ -86,7 +79,6 @@ class RoadRaster:
             run_start = np.cumsum(length) - length
             cells = np.repeat(crossings.row[at] * self.padded[1] + start - run_start, length) + np.arange(total)
             np.maximum.at(rank.reshape(-1), cells, np.repeat(road_rank[road[at]], length))
-        return bool(np.min(winding[inside], where=length > 0, initial=1) > 0)  # of the runs that hold cells
 
     def grow(self) -> NDArray[np.uint16]:
         """``near`` from ``rank``: per coarse cell the rank of the nearest road within the steps (0: none that near).
@@ -105,12 +97,6 @@ class RoadRaster:
         np.min(grown, axis=0, out=self.near)
         np.add(self.near, 1, out=self.near)  # and back to 0
         return self.near
-
-    def block_counts(self, mask: np.ndarray) -> np.ndarray:
-        """The true cells of a grid mask per k × k block of the grid (its blocks in ``near`` are ``inner_blocks``)."""
-        rows, cols = self.grid.shape
-        self._mask[:rows, :cols] = mask
-        return _block_reduce(self._mask, self.factor, np.add, self._mask_strip, self._counts)
 
 
 def _block_reduce(a: np.ndarray, k: int, op: np.ufunc, strip: np.ndarray, out: np.ndarray) -> np.ndarray:

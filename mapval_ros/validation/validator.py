@@ -123,9 +123,7 @@ class FrameValidator:
     def attribute(self, tile: MapTile, pose: GeoPose, errors: ErrorMasks) -> Attribution:
         """The roads the errors of a plain :meth:`validate` at ``pose`` are on: what ``attribution=True`` gives,
         asked afterwards (the node names roads only for a frame whose metrics call for it)."""
-        px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
-        around = self.attributor.around(tile, px, py, pose.yaw)
-        return self.attributor.attribute_around(tile, around, errors.fp, errors.fn)
+        return self.attributor.attribute(tile, pose, errors.fp, errors.fn)
 
     @overload
     def validate(
@@ -165,21 +163,16 @@ class FrameValidator:
         t0 = perf_counter()
         frame = self.bev_frame(labels)
         t1 = perf_counter()
-        if attribution:  # the roads around the view, looked up and filled once, give the map raster too
-            px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
-            around = self.attributor.around(tile, px, py, pose.yaw)
-            map_road = self.attributor.map_road(around)
-        else:
-            map_road = self.raster.rasterize(tile, pose)
+        px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        map_road = self.raster.rasterize_local(tile, px, py, pose.yaw)
         t2 = perf_counter()
         metrics = frame.score(map_road)
         errors = frame.errors(map_road)
         t3 = perf_counter()
-        roads = (
-            self.attributor.attribute_around(tile, around, errors.fp, errors.fn, positions=overlay)
-            if attribution
-            else None
-        )
+        roads = None
+        if attribution:
+            view = self.attributor.view(tile, px, py, pose.yaw)
+            roads = self.attributor.attribute_view(view, errors.fp, errors.fn, positions=overlay)
         t4 = perf_counter()
         bev_image = cam_image = None
         if overlay:

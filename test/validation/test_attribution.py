@@ -167,9 +167,7 @@ def test_an_error_injected_on_a_side_street_of_a_generated_frame_is_named_by_tha
     assert area >= 0.9 * total  # the injected patch is (nearly) all of that kind of error in the frame
 
 
-def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_the_same_map_raster(
-    osm_dir: Path,
-) -> None:
+def test_on_a_real_map_every_map_cell_finds_its_road(osm_dir: Path) -> None:
     tile = open_map(osm_dir / "darmstadt-luisenplatz.osm.pbf").tile(49.8728, 8.6512, 300.0)
     raster, attributor = FovRasterizer(GRID), RoadAttributor(GRID)
     seg = tile.segments
@@ -178,14 +176,13 @@ def test_on_a_real_map_every_map_cell_finds_its_road_and_the_roads_around_give_t
     for i in rng.choice(len(seg), 60, replace=False):
         x, y = (float(v) for v in 0.5 * (seg.start[i] + seg.end[i]))
         yaw = float(seg.yaw[i] + rng.uniform(-0.5, 0.5))
-        around = attributor.around(tile, x, y, yaw)
         map_road = raster.rasterize_local(tile, x, y, yaw)
-        assert np.array_equal(raster.rasterize_rings(around.rings, x, y, yaw), map_road)
-        assert np.array_equal(attributor.map_road(around), map_road)  # read off the road raster
-        result = attributor.attribute_around(tile, around, none, map_road)
+        view = attributor.view(tile, x, y, yaw)
+        result = attributor.attribute_view(view, none, map_road)
         assert all(r.way_id is not None for r in result.roads)
         assert sum(r.fn_m2 for r in result.roads) == pytest.approx(map_road.sum() * CELL_M2)
-        assert {r.way_id for r in result.roads} <= set(tile.way_ids[around.roads].tolist())
+        ways = set(tile.way_ids[tile.query(raster.footprint(x, y, yaw))].tolist())
+        assert {r.way_id for r in result.roads} <= ways
 
 
 def test_the_validator_attributes_when_asked_with_the_same_metrics_and_names_roads_on_the_bev_overlay(
@@ -221,20 +218,19 @@ def test_overlay_text_is_ascii_with_german_letters_spelled_out() -> None:
     assert ascii_text("Rue de l'Église, Zürich–Höngg") == "Rue de l'Eglise, ZuerichHoengg"  # the dash has no ASCII
 
 
-def test_where_two_roads_windings_cancel_the_map_raster_is_still_the_union_and_each_road_keeps_its_cells() -> None:
+def test_where_two_roads_windings_cancel_each_map_cell_keeps_its_road() -> None:
     # A bow-tie (one ring crossing itself: its lobes wind +1 and −1) over a plain road: where its
-    # negative lobe lies on the road, the windings of all rings sum to zero, and the map raster,
-    # as before, says no road there; the attributor's copy of it must say the same.
+    # negative lobe lies on the road, the windings of all rings sum to zero, and the map raster
+    # says no road there; every cell it does call road is still given a road.
     bow_tie = shapely.Polygon([(-10, 10), (10, 30), (10, 10), (-10, 30)])
     road = shapely.box(-2.0, 0.0, 2.0, 60.0)
     tile = make_tile([road, bow_tie])
     attributor, raster = RoadAttributor(GRID), FovRasterizer(GRID)
-    around = attributor.around(tile, 0.0, 0.0, math.pi / 2)
+    view = attributor.view(tile, 0.0, 0.0, math.pi / 2)
     map_road = raster.rasterize_local(tile, 0.0, 0.0, math.pi / 2)
-    assert np.array_equal(attributor.map_road(around), map_road)
     lone = raster.rasterize_local(make_tile([road]), 0.0, 0.0, math.pi / 2)
     assert (lone & ~map_road).any()  # the cancelling is real
-    result = attributor.attribute_around(tile, around, np.zeros(GRID.shape, bool), map_road)
+    result = attributor.attribute_view(view, np.zeros(GRID.shape, bool), map_road)
     assert sum(r.fn_m2 for r in result.roads) == pytest.approx(map_road.sum() * CELL_M2)
 
 

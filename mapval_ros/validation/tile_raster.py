@@ -1,0 +1,195 @@
+"""A tile's roads for naming errors, rasterised once in the tile's frame and cut out at a pose by affine warps.
+
+What the attribution needs per cell (the widest road holding its centre; on a coarse copy, the
+nearest road within reach: :mod:`~mapval_ros.validation.road_raster`) was rasterised per frame from
+the polygons around the view, and grown cell by cell for the nearest road. A tile does not change,
+so both are rasterised once, in the tile's own local frame (x east, y north) at the BEV grid's cell
+size, and a frame reads them with one ``cv2.warpAffine`` each: the tile cell nearest each grid cell
+centre. The tile's cells are filled as the map raster fills grid cells (nonzero winding on cell
+centres, :func:`~mapval_ros.validation.fov.scanline_crossings`), so a grid cell's road differs
+from the exact raster's only where a road edge passes between its centre and the nearest tile cell
+centre (within √2/2 of a cell of the edge); the map raster itself, which the metrics count, stays
+the exact one (:class:`~mapval_ros.validation.fov.FovRasterizer`), and a map cell whose tile cell
+holds no road is given the nearest road, as a false positive is.
+
+The tile is filled in blocks of about :data:`BLOCK` × :data:`BLOCK` cells, anchored on the local
+origin, when a view first reaches them: a frame costs a block fill only where the drive is new,
+and memory grows with the ground driven, not with the tile (unfilled cells are never touched).
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from ..map.tile import MapTile
+from .bev import BevGrid
+from .fov import TileRings, scanline_crossings
+from .road_raster import RoadRaster
+
+#: Cells on a side of a block of the tile raster, about (rounded up to whole coarse cells).
+BLOCK = 256
+#: Tile raster cells on a side at most (``cv2.warpAffine`` indexes its source with 16-bit coordinates).
+MAX_CELLS = 32_000
+#: Roads a tile raster tells apart (its cells are uint16 ranks, 0 = no road).
+MAX_ROADS = 65535
+
+
+class TileRaster:
+    """The roads of one tile at ``cell`` metres: ``rank`` (the widest road holding the cell centre, 0 none;
+    ``order[rank - 1]`` is its index in the tile) and ``near`` (cells of ``factor`` × ``factor``: the rank of the
+    nearest road within ``max_distance_m``).
+
+    Row 0 is the north edge, column 0 the west edge; the arrays grow (by whole blocks) to hold every view asked for.
+    """
+
+    def __init__(self, tile: MapTile, cell: float, factor: int, max_distance_m: float) -> None:
+        if len(tile) > MAX_ROADS:
+            raise ValueError(f"{len(tile)} map roads in the tile: more than the {MAX_ROADS} the road raster holds")
+        self.tile, self.cell, self.factor = tile, float(cell), factor
+        self.block = factor * -(-BLOCK // factor)
+        self.span = self.block * self.cell
+        margin = factor * int(math.ceil(max_distance_m / (factor * cell) - 1e-9))
+        # One block as a grid seen from a vehicle at its south edge's middle heading north: row 0 north, column 0 west.
+        self._roads = RoadRaster(BevGrid(0.0, self.span, 0.5 * self.span, self.cell), margin, factor, max_distance_m)
+        self._reach = margin * self.cell
+        self._rings = TileRings()
+        widths = np.zeros(len(tile))
+        widths[tile.segments.road] = tile.segments.width
+        #: Tile indices from the lowest overlap priority to the highest: by width, the first listed of equals higher.
+        self.order = np.lexsort((-np.arange(len(tile)), widths))
+        self._rank_of = np.empty(len(tile), dtype=np.uint16)
+        self._rank_of[self.order] = np.arange(1, len(tile) + 1)
+        #: The north-west block: its column (west edge) and row (north edge), in blocks from the local origin.
+        self.first = (0, 0)
+        self.rank = np.zeros((0, 0), dtype=np.uint16)
+        self.near = np.zeros((0, 0), dtype=np.uint16)
+        self._filled = np.zeros((0, 0), dtype=bool)
+
+    def ensure(self, x_min: float, x_max: float, y_min: float, y_max: float) -> None:
+        """Fill every block that the box (local metres) reaches, growing the arrays to hold them."""
+        pad = 2 * self.cell  # a grid cell centre's nearest tile cell lies in the box grown by one cell
+        west, east = math.floor((x_min - pad) / self.span), math.floor((x_max + pad) / self.span)
+        north, south = math.ceil((y_max + pad) / self.span), math.ceil((y_min - pad) / self.span)
+        rows, cols = self._filled.shape
+        first_col, first_row = self.first
+        if not (cols and first_col <= west and east < first_col + cols and north <= first_row < south + rows):
+            self._grow(west, east, north, south)
+        c0, r0 = west - self.first[0], self.first[1] - north
+        blocks = self._filled[r0 : r0 + north - south + 1, c0 : c0 + east - west + 1]
+        if not blocks.all():
+            for r, c in np.argwhere(~blocks).tolist():
+                self._fill(r0 + r, c0 + c)
+
+    def _grow(self, bx0: int, bx1: int, by0: int, by1: int) -> None:
+        """The arrays grown to hold the block columns bx0..bx1 (west to east) and rows by0..by1 (by north edge,
+        north to south), the blocks filled so far kept."""
+        rows, cols = self._filled.shape
+        if cols:
+            bx0, bx1 = min(bx0, self.first[0]), max(bx1, self.first[0] + cols - 1)
+            by0, by1 = max(by0, self.first[1]), min(by1, self.first[1] - rows + 1)
+        shape = (by0 - by1 + 1, bx1 - bx0 + 1)
+        if max(shape) * self.block > MAX_CELLS:
+            raise ValueError(
+                f"a view {max(shape) * self.span:.0f} m from the rest of the tile's raster: "
+                f"more than the {MAX_CELLS} cells a side it holds (is the pose on this tile?)"
+            )
+        at = (by0 - self.first[1] if cols else 0, self.first[0] - bx0 if cols else 0)  # old blocks in the new
+        k = self.factor
+        for name, scale in (
+            ("_filled", 1),
+            ("rank", self.block),
+            ("near", self.block // k),
+        ):
+            old = getattr(self, name)
+            new = np.zeros((shape[0] * scale, shape[1] * scale), dtype=old.dtype)
+            new[at[0] * scale : at[0] * scale + old.shape[0], at[1] * scale : at[1] * scale + old.shape[1]] = old
+            setattr(self, name, new)
+        self.first = (bx0, by0)
+
+    def _fill(self, r: int, c: int) -> None:
+        """Block (row r, column c) of the arrays: its cells from the crossings of the roads within reach of it."""
+        west = (self.first[0] + c) * self.span
+        south = (self.first[1] - r - 1) * self.span
+        x, reach = west + 0.5 * self.span, self._reach
+        roads = np.sort(
+            self.tile.tree.query(
+                shapely.box(west - reach, south - reach, west + self.span + reach, south + self.span + reach)
+            )
+        )
+        rings = self._rings.of(self.tile, roads)
+        crossings = scanline_crossings(self._roads.grid, rings, x, south, math.pi / 2, self._roads.margin)
+        self._roads.fill(crossings, rings.road, self._rank_of[roads])
+        b = self.block
+        cells = (slice(r * b, (r + 1) * b), slice(c * b, (c + 1) * b))
+        self.rank[cells] = self._roads.rank[self._roads.inner]
+        n = b // self.factor
+        self.near[r * n : (r + 1) * n, c * n : (c + 1) * n] = self._roads.grow()[self._roads.inner_blocks]
+        self._filled[r, c] = True
+
+
+@dataclass(frozen=True)
+class TileView:
+    """A grid at one pose on a :class:`TileRaster`: ``to_rank`` and ``to_near`` map grid (column, row) to the cells
+    of those arrays (the 2 × 3 matrices of ``cv2.warpAffine``'s inverse map)."""
+
+    raster: TileRaster
+    grid: BevGrid
+    to_rank: NDArray[np.float64]
+    to_near: NDArray[np.float64]
+
+    def _sample(self, image: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+        rows, cols = self.grid.shape
+        return cv2.warpAffine(
+            image,
+            matrix,
+            (cols, rows),
+            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
+
+    def ranks(self) -> NDArray[np.uint16]:
+        """Per grid cell the rank of the widest road holding its tile cell's centre (0: none)."""
+        return self._sample(self.raster.rank, self.to_rank)
+
+    def near(self) -> NDArray[np.uint16]:
+        """Per grid cell the rank of the nearest road within reach, on the coarse copy (0: none that near)."""
+        return self._sample(self.raster.near, self.to_near)
+
+
+class TileRasters:
+    """The :class:`TileRaster` of each tile a grid is asked about (dropped with the tile); one thread at a time."""
+
+    def __init__(self, grid: BevGrid, factor: int, max_distance_m: float) -> None:
+        self.grid, self.factor, self.max_distance_m = grid, factor, max_distance_m
+        self._corners = [(float(a), float(b)) for a, b in grid.corners()]
+        self._rasters: weakref.WeakKeyDictionary[MapTile, TileRaster] = weakref.WeakKeyDictionary()
+
+    def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:
+        """The grid for a vehicle at (x, y) with ENU ``yaw`` in the tile's local metres, its blocks filled."""
+        raster = self._rasters.get(tile)
+        if raster is None:
+            raster = self._rasters[tile] = TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
+        g, cell = self.grid, self.grid.cell
+        c, s = math.cos(yaw), math.sin(yaw)
+        xs = [x + c * forward - s * left for forward, left in self._corners]
+        ys = [y + s * forward + c * left for forward, left in self._corners]
+        raster.ensure(min(xs), max(xs), min(ys), max(ys))
+        # Grid cell (column j, row i) has its centre at vehicle (x_max − (i + ½)·cell, half_width − (j + ½)·cell);
+        # local (X, Y) is in tile cell ((X − west) / cell − ½, (north − Y) / cell − ½).
+        west, north = raster.first[0] * raster.span, raster.first[1] * raster.span
+        fx, fy = g.x_max - 0.5 * cell, g.half_width - 0.5 * cell
+        col0 = (x + c * fx - s * fy - west) / cell - 0.5
+        row0 = (north - y - s * fx - c * fy) / cell - 0.5
+        to_rank = np.array([[s, -c, col0], [c, s, row0]])
+        # Tile cell (col, row) is in coarse cell ((col + ½) / k − ½, (row + ½) / k − ½).
+        to_near = to_rank / self.factor
+        to_near[:, 2] += 0.5 / self.factor - 0.5
+        return TileView(raster, g, to_rank, to_near)
