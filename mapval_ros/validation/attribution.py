@@ -156,18 +156,19 @@ class RoadAttributor:
         if not (fp.any() or fn.any()):
             return Attribution.empty()
         n = len(view.raster.tile)
-        fn_rank = view.ranks()[fn]
-        missing = fn_rank == 0  # map cells of a caller's mask that the tile raster put just outside every road
+        fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
+        fn_rank = view.ranks_at(fn_cells)
+        missing = fn_rank == 0  # map cells that the tile raster puts just outside every road (within a cell of it)
         fp_rank = np.zeros(0, dtype=np.uint16)
-        if missing.any() or fp.any():
-            near = view.near()
-            fn_rank[missing] = near[fn][missing]
-            fp_rank = near[fp]
+        if len(fp_cells) or missing.any():
+            near = view.near().reshape(-1)
+            fn_rank[missing] = near[fn_cells[missing]]
+            fp_rank = near[fp_cells]
         # Per rank (0: none) FP cells, their row and column sums, and the same for FN.
         stats = np.zeros((6, n + 1))
         if positions:
-            _per_road(stats[:3], np.flatnonzero(fp), fp_rank, self.grid.cols)
-            _per_road(stats[3:], np.flatnonzero(fn), fn_rank, self.grid.cols)
+            _per_road(stats[:3], fp_cells, fp_rank, self.grid.cols)
+            _per_road(stats[3:], fn_cells, fn_rank, self.grid.cols)
         else:
             stats[0] = np.bincount(fp_rank, minlength=n + 1)
             stats[3] = np.bincount(fn_rank, minlength=n + 1)
@@ -175,22 +176,22 @@ class RoadAttributor:
 
     def _summary(self, tile: MapTile, order: np.ndarray, stats: np.ndarray, positions: bool) -> Attribution:
         """Per-rank ``stats`` (rank 0: off-map) summed per way into :class:`RoadError` s, most error first."""
-        per_rank = stats.T.tolist()
+        ranks = np.flatnonzero(stats[0, 1:] + stats[3, 1:]) + 1
         ways: dict[int, tuple[int, list[float]]] = {}  # way id → its first road, its six sums
-        for rank in (np.flatnonzero(stats[0, 1:] + stats[3, 1:]) + 1).tolist():
+        for rank, sums in zip(ranks.tolist(), stats[:, ranks].T.tolist(), strict=True):
             road = int(order[rank - 1])
             way = int(tile.way_ids[road])
             if way in ways:
-                ways[way] = (ways[way][0], [a + b for a, b in zip(ways[way][1], per_rank[rank], strict=True)])
+                ways[way] = (ways[way][0], [a + b for a, b in zip(ways[way][1], sums, strict=True)])
             else:
-                ways[way] = (road, per_rank[rank])
+                ways[way] = (road, sums)
         area = self.grid.cell_area
         out = [
             RoadError(way, str(tile.names[road]), str(tile.highway[road]), *_areas(sums, area, positions))
             for way, (road, sums) in ways.items()
         ]
-        if per_rank[0][0]:  # off the map: FP only (FN there is map road no road was found for)
-            out.append(RoadError(None, "", "", *_areas([*per_rank[0][:3], 0.0, 0.0, 0.0], area, positions)))
+        if stats[0, 0]:  # off the map: FP only (FN there is map road no road was found for)
+            out.append(RoadError(None, "", "", *_areas([*stats[:3, 0].tolist(), 0.0, 0.0, 0.0], area, positions)))
         out.sort(key=lambda r: (-r.total_m2, r.way_id is None, r.way_id or 0))
         return Attribution(tuple(out))
 

@@ -91,18 +91,36 @@ class TileRings:
     def __init__(self) -> None:
         self._tile: MapTile | None = None
         self._rings = RoadRings(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+        self._first = self._count = np.zeros(0, dtype=np.int64)
+        self._bounds = np.zeros((4, 0))
+
+    def _flatten(self, tile: MapTile) -> None:
+        if tile is not self._tile:
+            self._tile, self._rings = tile, road_rings(tile.polygons)
+            # road_rings lists the edges road by road: road i's are first[i]:first[i] + count[i].
+            first = np.searchsorted(self._rings.road, np.arange(len(tile) + 1))
+            self._first, self._count = first[:-1], np.diff(first)
+            # Per road (min x, min y, −max x, −max y): a box meets the road's when all four are at most
+            # (max x, max y, −min x, −min y) of the box.
+            bounds = shapely.bounds(tile.polygons).T if len(tile) else np.zeros((4, 0))
+            self._bounds = np.ascontiguousarray(bounds * np.array([1.0, 1.0, -1.0, -1.0])[:, None])
+
+    def in_box(self, tile: MapTile, x_min: float, y_min: float, x_max: float, y_max: float) -> np.ndarray:
+        """The roads of ``tile`` whose bounding boxes meet the box (local metres), sorted."""
+        self._flatten(tile)
+        query = np.array([[x_max], [y_max], [-x_min], [-y_min]])
+        return np.flatnonzero((self._bounds <= query).all(axis=0))
 
     def of(self, tile: MapTile, roads: np.ndarray) -> RoadRings:
         """What ``road_rings(tile.polygons[roads])`` gives when ``roads`` (indices into the tile) are sorted:
         their edges in tile order, ``road`` the position in ``roads``."""
-        if tile is not self._tile:
-            self._tile, self._rings = tile, road_rings(tile.polygons)
+        self._flatten(tile)
+        start, count = self._first[roads], self._count[roads]
+        total = int(count.sum())
+        run = np.cumsum(count) - count
+        edge = np.repeat(start - run, count) + np.arange(total)
         rings = self._rings
-        position = np.full(len(tile), -1, dtype=np.int64)
-        position[roads] = np.arange(len(roads))
-        road = position[rings.road]
-        keep = road >= 0
-        return RoadRings(rings.start[keep], rings.end[keep], road[keep])
+        return RoadRings(rings.start[edge], rings.end[edge], np.repeat(np.arange(len(roads)), count))
 
 
 def grid_footprint(grid: BevGrid, x: float, y: float, yaw: float) -> shapely.Polygon:
@@ -166,6 +184,7 @@ class FovRasterizer:
     def __init__(self, grid: BevGrid) -> None:
         self.grid = grid
         self._tile_rings = TileRings()
+        self._corners = [(float(a), float(b)) for a, b in grid.corners()]
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
         """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
@@ -191,10 +210,9 @@ class FovRasterizer:
         tile's rings are flattened once for all its frames instead of per frame.
         """
         c, s = math.cos(yaw), math.sin(yaw)
-        corners = self.grid.corners()
-        cx = x + c * corners[:, 0] - s * corners[:, 1]
-        cy = y + s * corners[:, 0] + c * corners[:, 1]
-        return self._tile_rings.of(tile, tile.tree.query(shapely.box(cx.min(), cy.min(), cx.max(), cy.max())))
+        cx = [x + c * forward - s * left for forward, left in self._corners]
+        cy = [y + s * forward + c * left for forward, left in self._corners]
+        return self._tile_rings.of(tile, self._tile_rings.in_box(tile, min(cx), min(cy), max(cx), max(cy)))
 
     def rasterize_rings(
         self, rings: RoadRings, x: float, y: float, yaw: float, out: np.ndarray | None = None

@@ -22,10 +22,10 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
-import shapely
 from numpy.typing import NDArray
 
 from ..map.tile import MapTile
@@ -118,11 +118,8 @@ class TileRaster:
         west = (self.first[0] + c) * self.span
         south = (self.first[1] - r - 1) * self.span
         x, reach = west + 0.5 * self.span, self._reach
-        roads = np.sort(
-            self.tile.tree.query(
-                shapely.box(west - reach, south - reach, west + self.span + reach, south + self.span + reach)
-            )
-        )
+        east, north = west + self.span, south + self.span
+        roads = self._rings.in_box(self.tile, west - reach, south - reach, east + reach, north + reach)
         rings = self._rings.of(self.tile, roads)
         crossings = scanline_crossings(self._roads.grid, rings, x, south, math.pi / 2, self._roads.margin)
         self._roads.fill(crossings, rings.road, self._rank_of[roads])
@@ -137,31 +134,38 @@ class TileRaster:
 @dataclass(frozen=True)
 class TileView:
     """A grid at one pose on a :class:`TileRaster`: ``to_rank`` and ``to_near`` map grid (column, row) to the cells
-    of those arrays (the 2 × 3 matrices of ``cv2.warpAffine``'s inverse map)."""
+    of those arrays (2 × 3 affine matrices, ``cv2.warpAffine``'s inverse map)."""
 
     raster: TileRaster
     grid: BevGrid
     to_rank: NDArray[np.float64]
     to_near: NDArray[np.float64]
 
-    def _sample(self, image: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    def near(self) -> NDArray[np.uint16]:
+        """Per grid cell the rank of the nearest road within reach, on the coarse copy (0: none that near)."""
         rows, cols = self.grid.shape
-        return cv2.warpAffine(
-            image,
-            matrix,
+        near = cv2.warpAffine(
+            self.raster.near,
+            self.to_near,
             (cols, rows),
             flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0,
         )
+        return cast(NDArray[np.uint16], near)
 
-    def ranks(self) -> NDArray[np.uint16]:
-        """Per grid cell the rank of the widest road holding its tile cell's centre (0: none)."""
-        return self._sample(self.raster.rank, self.to_rank)
-
-    def near(self) -> NDArray[np.uint16]:
-        """Per grid cell the rank of the nearest road within reach, on the coarse copy (0: none that near)."""
-        return self._sample(self.raster.near, self.to_near)
+    def ranks_at(self, cells: np.ndarray) -> NDArray[np.uint16]:
+        """For grid cells (flat indices) the rank of the widest road holding their tile cells' centres (0: none);
+        looked up cell by cell, as the cells asked about (the false negatives) are usually a few of the grid's."""
+        row, col = np.divmod(cells, self.grid.cols)
+        (a, b, c), (d, e, f) = self.to_rank.tolist()
+        tile_col = np.floor(a * col + b * row + (c + 0.5)).astype(np.intp)
+        tile_row = np.floor(d * col + e * row + (f + 0.5)).astype(np.intp)
+        rank = self.raster.rank
+        inside = (tile_col >= 0) & (tile_col < rank.shape[1]) & (tile_row >= 0) & (tile_row < rank.shape[0])
+        out = np.zeros(len(cells), dtype=np.uint16)
+        out[inside] = rank[tile_row[inside], tile_col[inside]]
+        return out
 
 
 class TileRasters:

@@ -31,7 +31,7 @@ POLYGONS = [
 
 def _tile_road(attributor: RoadAttributor, tile, x: float, y: float, yaw: float) -> np.ndarray:
     """The cells the tile raster puts in a road at the pose."""
-    return attributor.view(tile, x, y, yaw).ranks() != 0
+    return (attributor.view(tile, x, y, yaw).ranks_at(np.arange(GRID.rows * GRID.cols)) != 0).reshape(GRID.shape)
 
 
 def _apart_only_at_edges(tile, x: float, y: float, yaw: float, edges: shapely.Geometry) -> tuple[int, int]:
