@@ -153,22 +153,21 @@ def scanline_crossings(
     p0 = rings.start @ a.T + b
     p1 = rings.end @ a.T + b
     r0, r1 = p0[:, 1], p1[:, 1]
-    lo = np.ceil(np.minimum(r0, r1))
-    hi = np.ceil(np.maximum(r0, r1))
-    lo_c = np.clip(lo, -margin, rows + margin).astype(np.int64)
-    hi_c = np.clip(hi, -margin, rows + margin).astype(np.int64)
-    count = hi_c - lo_c
-    keep = count > 0
-    if not keep.any():
+    lo = np.clip(np.ceil(np.minimum(r0, r1)), -margin, rows + margin).astype(np.int64)
+    count = np.clip(np.ceil(np.maximum(r0, r1)), -margin, rows + margin).astype(np.int64) - lo
+    kept = np.flatnonzero(count > 0)
+    if len(kept) == 0:
         return None
-    count = count[keep]
-    edge = np.repeat(np.flatnonzero(keep), count)
-    offset = np.arange(edge.size) - np.repeat(np.cumsum(count) - count, count)
-    row = lo_c[keep].repeat(count) + offset
-    t = (row - r0[edge]) / (r1[edge] - r0[edge])
-    col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
+    # Per kept edge what each of its crossings needs, then one gather per quantity (``run``: a crossing's edge).
+    count, r0k = count[kept], r0[kept]
+    dr, c0, dc = r1[kept] - r0k, p0[kept, 0], p1[kept, 0] - p0[kept, 0]
+    run = np.repeat(np.arange(len(kept)), count)
+    row = np.arange(run.size) + np.repeat(lo[kept] - (np.cumsum(count) - count), count)
+    t = (row - r0k[run]) / dr[run]
+    col_x = c0[run] + t * dc[run]
     first = np.clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
-    weight = np.where(r1[edge] > r0[edge], 1, -1).astype(np.int16)
+    weight = np.where(dr > 0, 1, -1).astype(np.int16)[run]
+    edge = kept[run]
     if margin:
         row, first = row + margin, first + margin
     return Crossings(row, first, weight, edge)
