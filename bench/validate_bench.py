@@ -2,6 +2,7 @@
 
     python bench/validate_bench.py [--frames 400] [--map OSM] [--labels PNG] [--bev XMIN,XMAX,HALFWIDTH,CELL]
     python bench/validate_bench.py --profile plain|attribution|bev   # cProfile of that call only, top 20
+    python bench/validate_bench.py --profile steps   # thread CPU p50 of each step, called one by one
 
 Labels: a real 2048×1024 PIDNet prediction (colour, decoded once to labelIds) from
 ``../shared/data`` when present, else a ray-cast road scene. Map: a real OSM extract
@@ -41,6 +42,7 @@ from mapval_ros.geo import GeoPose  # noqa: E402
 from mapval_ros.map import open_map  # noqa: E402
 from mapval_ros.validation.bev import BevGrid  # noqa: E402
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel  # noqa: E402
+from mapval_ros.validation.fov import scanline_crossings  # noqa: E402
 from mapval_ros.validation.labels import NAME_TO_ID, decode_labels  # noqa: E402
 from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
@@ -126,6 +128,39 @@ def profile(validator: FrameValidator, labels: np.ndarray, tile, poses, name: st
     print("\n".join(line for line in out.getvalue().splitlines() if line.strip())[:6000])
 
 
+def steps(validator: FrameValidator, labels: np.ndarray, tile, poses) -> None:
+    """Thread CPU time (p50 over the poses) of each step of ``validate``, each called alone on every pose in turn."""
+    frame = validator.bev_frame(labels)
+    raster, attributor = validator.raster, validator.attributor
+    local = []
+    for pose in poses:
+        x, y = tile.to_local(pose.lat, pose.lon)
+        local.append((float(x), float(y), pose.yaw))
+    rings = [raster.rings_near(tile, *xyz) for xyz in local]
+    crossings = [scanline_crossings(validator.grid, r, *xyz) for r, xyz in zip(rings, local, strict=True)]
+    maps = [raster.rasterize_crossings(c) for c in crossings]
+    errors = [frame.errors(m) for m in maps]
+    views = [attributor.view(tile, *xyz) for xyz in local]
+    table = {
+        "warp and classes (bev_frame)": lambda k: validator.bev_frame(labels),
+        "pose to the tile's metres": lambda k: tile.to_local(poses[k].lat, poses[k].lon),
+        "roads near and their edges": lambda k: raster.rings_near(tile, *local[k]),
+        "scanline crossings": lambda k: scanline_crossings(validator.grid, rings[k], *local[k]),
+        "fill": lambda k: raster.rasterize_crossings(crossings[k]),
+        "score and error masks": lambda k: (frame.score(maps[k]), frame.errors(maps[k])),
+        "attribution: view on the tile raster": lambda k: attributor.view(tile, *local[k]),
+        "attribution: roads of the errors": lambda k: attributor.attribute_view(views[k], errors[k].fp, errors[k].fn),
+    }
+    print(f"thread CPU p50 per step over {len(poses)} poses (ms):")
+    for name, call in table.items():
+        times = []
+        for k in range(len(poses)):
+            start = time.thread_time()
+            call(k)
+            times.append(1e3 * (time.thread_time() - start))
+        print(f"  {name:<40} {np.percentile(times, 50):.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=400)
@@ -136,7 +171,9 @@ def main() -> int:
         default=SHARED / "cityscapes" / "pidnet_predictions" / "frankfurt_000000_002196_leftImg8bit.png",
     )
     parser.add_argument("--bev", type=BevGrid.parse, default=BevGrid())
-    parser.add_argument("--profile", choices=sorted(PROFILED), help="profile this call instead of timing them all")
+    parser.add_argument(
+        "--profile", choices=[*sorted(PROFILED), "steps"], help="profile this call (or its steps) instead of timing"
+    )
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -176,6 +213,9 @@ def main() -> int:
     validator = FrameValidator(cam, (labels.shape[1], labels.shape[0]), args.bev)
     print(f"set-up (warp tables): {1e3 * (time.perf_counter() - start):.1f} ms")
     run(validator, labels, tile, poses[:20], overlay=True, camera_overlay=True)  # warm-up, lazy tables
+    if args.profile == "steps":
+        steps(validator, labels, tile, poses)
+        return 0
     if args.profile:
         profile(validator, labels, tile, poses, args.profile)
         return 0
