@@ -153,8 +153,8 @@ def scanline_crossings(
     p0 = rings.start @ a.T + b
     p1 = rings.end @ a.T + b
     r0, r1 = p0[:, 1], p1[:, 1]
-    lo = np.clip(np.ceil(np.minimum(r0, r1)), -margin, rows + margin).astype(np.int64)
-    count = np.clip(np.ceil(np.maximum(r0, r1)), -margin, rows + margin).astype(np.int64) - lo
+    lo = _clip(np.ceil(np.minimum(r0, r1)), -margin, rows + margin).astype(np.int64)
+    count = _clip(np.ceil(np.maximum(r0, r1)), -margin, rows + margin).astype(np.int64) - lo
     kept = np.flatnonzero(count > 0)
     if len(kept) == 0:
         return None
@@ -165,12 +165,19 @@ def scanline_crossings(
     row = np.arange(run.size) + np.repeat(lo[kept] - (np.cumsum(count) - count), count)
     t = (row - r0k[run]) / dr[run]
     col_x = c0[run] + t * dc[run]
-    first = np.clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
+    first = _clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
     weight = np.where(dr > 0, 1, -1).astype(np.int16)[run]
     edge = kept[run]
     if margin:
         row, first = row + margin, first + margin
     return Crossings(row, first, weight, edge)
+
+
+def _clip(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip`` in place on a temporary, without its Python wrapper (a third of its time on these small arrays)."""
+    np.maximum(a, lo, out=a)
+    np.minimum(a, hi, out=a)
+    return a
 
 
 class FovRasterizer:
@@ -233,13 +240,21 @@ class FovRasterizer:
         if margin:
             keep = (row >= margin) & (row < rows + margin)
             row, first, weight = row[keep] - margin, np.clip(first[keep] - margin, 0, cols), weight[keep]
+        if len(row) == 0:
+            out[:] = False
+            return out
         # The cells row-major from each crossing on, to the next, share one winding number: the running sum of
         # the weights in that order (every row's crossings sum to zero, so a row's winding starts at zero; a
         # crossing right of the grid, at the next row's first cell, sorts with that row's and adds zero to it).
         at = row * cols + first
         order = np.argsort(at, kind="stable")
         at = at[order]
-        inside = np.cumsum(weight[order]) != 0
-        lengths = np.diff(at, prepend=0, append=rows * cols)
-        out[...] = np.repeat(np.concatenate(([False], inside)), lengths).reshape(rows, cols)
+        n = len(at)
+        inside = np.empty(n + 1, dtype=bool)  # before the first crossing: outside
+        inside[0] = False
+        np.not_equal(np.cumsum(weight[order]), 0, out=inside[1:])
+        lengths = np.empty(n + 1, dtype=np.int64)  # of the runs between crossings, and before and after them
+        lengths[0], lengths[n] = at[0], rows * cols - at[-1]
+        np.subtract(at[1:], at[:-1], out=lengths[1:n])
+        out[...] = np.repeat(inside, lengths).reshape(rows, cols)
         return out
