@@ -71,12 +71,23 @@ class TileRaster:
         self.rank = np.zeros((0, 0), dtype=np.uint16)
         self.near = np.zeros((0, 0), dtype=np.uint16)
         self._filled = np.zeros((0, 0), dtype=bool)
+        # Room for the tile's circle from the start (untouched zeros cost no memory), so views on it never copy
+        # (a tile too large for that grows as views reach out).
+        (cx, cy), r = tile.center_xy, tile.radius_m
+        west, east, north, south = self._blocks(cx - r, cx + r, cy - r, cy + r)
+        if max(east - west + 1, north - south + 1) * self.block <= MAX_CELLS:
+            self._grow(west, east, north, south)
 
-    def ensure(self, x_min: float, x_max: float, y_min: float, y_max: float) -> None:
-        """Fill every block that the box (local metres) reaches, growing the arrays to hold them."""
+    def _blocks(self, x_min: float, x_max: float, y_min: float, y_max: float) -> tuple[int, int, int, int]:
+        """The block columns (west, east) and rows (north, south: by north edge) that the box reaches."""
         pad = 2 * self.cell  # a grid cell centre's nearest tile cell lies in the box grown by one cell
         west, east = math.floor((x_min - pad) / self.span), math.floor((x_max + pad) / self.span)
         north, south = math.ceil((y_max + pad) / self.span), math.ceil((y_min - pad) / self.span)
+        return west, east, north, south
+
+    def ensure(self, x_min: float, x_max: float, y_min: float, y_max: float) -> None:
+        """Fill every block that the box (local metres) reaches, growing the arrays to hold them."""
+        west, east, north, south = self._blocks(x_min, x_max, y_min, y_max)
         rows, cols = self._filled.shape
         first_col, first_row = self.first
         if not (cols and first_col <= west and east < first_col + cols and north <= first_row < south + rows):
