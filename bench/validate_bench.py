@@ -140,7 +140,13 @@ def steps(validator: FrameValidator, labels: np.ndarray, tile, poses) -> None:
     crossings = [scanline_crossings(validator.grid, r, *xyz) for r, xyz in zip(rings, local, strict=True)]
     maps = [raster.rasterize_crossings(c) for c in crossings]
     errors = [frame.errors(m) for m in maps]
-    views = [attributor.view(tile, *xyz) for xyz in local]
+    start = time.thread_time()
+    views = [attributor.view(tile, *xyz) for xyz in local]  # the first views fill the tile raster's blocks
+    filled = int(attributor.rasters.raster(tile).filled.sum())
+    print(
+        f"tile raster for the attribution: the {len(poses)} poses' first views fill {filled} blocks, "
+        f"{1e3 * (time.thread_time() - start) / max(filled, 1):.2f} ms CPU a block"
+    )
     table = {
         "warp and classes (bev_frame)": lambda k: validator.bev_frame(labels),
         "pose to the tile's metres": lambda k: tile.to_local(poses[k].lat, poses[k].lon),

@@ -156,18 +156,18 @@ class RoadAttributor:
         if not (fp.any() or fn.any()):
             return Attribution.empty()
         n = len(view.raster.tile)
-        fp_cells, fn_cells = np.flatnonzero(fp), np.flatnonzero(fn)
+        fn_cells = np.flatnonzero(fn)
         fn_rank = view.ranks_at(fn_cells)
         missing = fn_rank == 0  # map cells that the tile raster puts just outside every road (within a cell of it)
         fp_rank = np.zeros(0, dtype=np.uint16)
-        if len(fp_cells) or missing.any():
-            near = view.near().reshape(-1)
-            fn_rank[missing] = near[fn_cells[missing]]
-            fp_rank = near[fp_cells]
+        if missing.any() or fp.any():
+            near = view.near()
+            fn_rank[missing] = near.reshape(-1)[fn_cells[missing]]
+            fp_rank = near[fp]
         # Per rank (0: none) FP cells, their row and column sums, and the same for FN.
         stats = np.zeros((6, n + 1))
         if positions:
-            _per_road(stats[:3], fp_cells, fp_rank, self.grid.cols)
+            _per_road(stats[:3], np.flatnonzero(fp), fp_rank, self.grid.cols)
             _per_road(stats[3:], fn_cells, fn_rank, self.grid.cols)
         else:
             stats[0] = np.bincount(fp_rank, minlength=n + 1)

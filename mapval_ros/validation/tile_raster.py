@@ -37,6 +37,8 @@ from .road_raster import RoadRaster
 BLOCK = 256
 #: Tile raster cells on a side at most (``cv2.warpAffine`` indexes its source with 16-bit coordinates).
 MAX_CELLS = 32_000
+#: Blocks added beyond a view that reaches past the raster, on the side it does.
+SLACK = 2
 #: Roads a tile raster tells apart (its cells are uint16 ranks, 0 = no road).
 MAX_ROADS = 65535
 
@@ -70,7 +72,8 @@ class TileRaster:
         self.first = (0, 0)
         self.rank = np.zeros((0, 0), dtype=np.uint16)
         self.near = np.zeros((0, 0), dtype=np.uint16)
-        self._filled = np.zeros((0, 0), dtype=bool)
+        #: Which blocks are filled.
+        self.filled = np.zeros((0, 0), dtype=bool)
         # Room for the tile's circle from the start (untouched zeros cost no memory), so views on it never copy
         # (a tile too large for that grows as views reach out).
         (cx, cy), r = tile.center_xy, tile.radius_m
@@ -88,12 +91,12 @@ class TileRaster:
     def ensure(self, x_min: float, x_max: float, y_min: float, y_max: float) -> None:
         """Fill every block that the box (local metres) reaches, growing the arrays to hold them."""
         west, east, north, south = self._blocks(x_min, x_max, y_min, y_max)
-        rows, cols = self._filled.shape
+        rows, cols = self.filled.shape
         first_col, first_row = self.first
         if not (cols and first_col <= west and east < first_col + cols and north <= first_row < south + rows):
             self._grow(west, east, north, south)
         c0, r0 = west - self.first[0], self.first[1] - north
-        blocks = self._filled[r0 : r0 + north - south + 1, c0 : c0 + east - west + 1]
+        blocks = self.filled[r0 : r0 + north - south + 1, c0 : c0 + east - west + 1]
         if not blocks.all():
             for r, c in np.argwhere(~blocks).tolist():
                 self._fill(r0 + r, c0 + c)
@@ -101,10 +104,15 @@ class TileRaster:
     def _grow(self, bx0: int, bx1: int, by0: int, by1: int) -> None:
         """The arrays grown to hold the block columns bx0..bx1 (west to east) and rows by0..by1 (by north edge,
         north to south), the blocks filled so far kept."""
-        rows, cols = self._filled.shape
-        if cols:
-            bx0, bx1 = min(bx0, self.first[0]), max(bx1, self.first[0] + cols - 1)
-            by0, by1 = max(by0, self.first[1]), min(by1, self.first[1] - rows + 1)
+        rows, cols = self.filled.shape
+        if cols:  # a side that grows gets room for more views beyond it too (if it fits): a copy is rare
+            x0, x1, y0, y1 = self.first[0], self.first[0] + cols - 1, self.first[1], self.first[1] - rows + 1
+            for slack in (SLACK, 0):
+                w, e = (x0 if bx0 >= x0 else bx0 - slack), (x1 if bx1 <= x1 else bx1 + slack)
+                n, s = (y0 if by0 <= y0 else by0 + slack), (y1 if by1 >= y1 else by1 - slack)
+                if max(n - s + 1, e - w + 1) * self.block <= MAX_CELLS:
+                    break
+            bx0, bx1, by0, by1 = w, e, n, s
         shape = (by0 - by1 + 1, bx1 - bx0 + 1)
         if max(shape) * self.block > MAX_CELLS:
             raise ValueError(
@@ -114,7 +122,7 @@ class TileRaster:
         at = (by0 - self.first[1] if cols else 0, self.first[0] - bx0 if cols else 0)  # old blocks in the new
         k = self.factor
         for name, scale in (
-            ("_filled", 1),
+            ("filled", 1),
             ("rank", self.block),
             ("near", self.block // k),
         ):
@@ -139,7 +147,7 @@ class TileRaster:
         self.rank[cells] = self._roads.rank[self._roads.inner]
         n = b // self.factor
         self.near[r * n : (r + 1) * n, c * n : (c + 1) * n] = self._roads.grow()[self._roads.inner_blocks]
-        self._filled[r, c] = True
+        self.filled[r, c] = True
 
 
 @dataclass(frozen=True)
@@ -187,11 +195,16 @@ class TileRasters:
         self._corners = [(float(a), float(b)) for a, b in grid.corners()]
         self._rasters: weakref.WeakKeyDictionary[MapTile, TileRaster] = weakref.WeakKeyDictionary()
 
-    def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:
-        """The grid for a vehicle at (x, y) with ENU ``yaw`` in the tile's local metres, its blocks filled."""
+    def raster(self, tile: MapTile) -> TileRaster:
+        """The tile's raster, made (empty) on first asking."""
         raster = self._rasters.get(tile)
         if raster is None:
             raster = self._rasters[tile] = TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
+        return raster
+
+    def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:
+        """The grid for a vehicle at (x, y) with ENU ``yaw`` in the tile's local metres, its blocks filled."""
+        raster = self.raster(tile)
         g, cell = self.grid, self.grid.cell
         c, s = math.cos(yaw), math.sin(yaw)
         xs = [x + c * forward - s * left for forward, left in self._corners]
