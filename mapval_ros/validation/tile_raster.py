@@ -20,6 +20,7 @@ and memory grows with the ground driven, not with the tile (unfilled cells are n
 from __future__ import annotations
 
 import math
+import mmap
 import weakref
 from dataclasses import dataclass
 from typing import cast
@@ -44,7 +45,7 @@ MAX_ROADS = 65535
 
 
 class TileRaster:
-    """The roads of one tile at ``cell`` metres: ``rank`` (the widest road holding the cell centre, 0 none;
+    """The roads of one tile at ``cell`` metres: ``rank`` (the widest road holding a cell's centre, 0 none;
     ``order[rank - 1]`` is its index in the tile) and ``near`` (cells of ``factor`` × ``factor``: the rank of the
     nearest road within ``max_distance_m``).
 
@@ -70,7 +71,9 @@ class TileRaster:
         self._rank_of[self.order] = np.arange(1, len(tile) + 1)
         #: The north-west block: its column (west edge) and row (north edge), in blocks from the local origin.
         self.first = (0, 0)
-        self.rank = np.zeros((0, 0), dtype=np.uint16)
+        #: Per block (row, column) its cells' ranks: a block's cells together, so a filled block touches its own
+        #: memory only (row after row of the whole raster, it would touch a page of every row it crosses).
+        self.rank = np.zeros((0, 0, self.block, self.block), dtype=np.uint16)
         self.near = np.zeros((0, 0), dtype=np.uint16)
         #: Which blocks are filled.
         self.filled = np.zeros((0, 0), dtype=bool)
@@ -120,16 +123,18 @@ class TileRaster:
                 f"more than the {MAX_CELLS} cells a side it holds (is the pose on this tile?)"
             )
         at = (by0 - self.first[1] if cols else 0, self.first[0] - bx0 if cols else 0)  # old blocks in the new
-        k = self.factor
-        for name, scale in (
-            ("filled", 1),
-            ("rank", self.block),
-            ("near", self.block // k),
-        ):
-            old = getattr(self, name)
-            new = np.zeros((shape[0] * scale, shape[1] * scale), dtype=old.dtype)
-            new[at[0] * scale : at[0] * scale + old.shape[0], at[1] * scale : at[1] * scale + old.shape[1]] = old
-            setattr(self, name, new)
+        # Only the filled blocks are copied: untouched zeros stay untouched (and cost no memory).
+        old = (self.filled, self.rank, self.near)
+        self.filled = np.zeros(shape, dtype=bool)
+        self.rank = _untouched_zeros((*shape, self.block, self.block))
+        k = self.block // self.factor  # coarse cells a block
+        self.near = np.zeros((shape[0] * k, shape[1] * k), dtype=np.uint16)
+        for r, c in np.argwhere(old[0]).tolist():
+            self.filled[at[0] + r, at[1] + c] = True
+            self.rank[at[0] + r, at[1] + c] = old[1][r, c]
+            self.near[(at[0] + r) * k : (at[0] + r + 1) * k, (at[1] + c) * k : (at[1] + c + 1) * k] = old[2][
+                r * k : (r + 1) * k, c * k : (c + 1) * k
+            ]
         self.first = (bx0, by0)
 
     def _fill(self, r: int, c: int) -> None:
@@ -142,10 +147,8 @@ class TileRaster:
         rings = self._rings.of(self.tile, roads)
         crossings = scanline_crossings(self._roads.grid, rings, x, south, math.pi / 2, self._roads.margin)
         self._roads.fill(crossings, rings.road, self._rank_of[roads])
-        b = self.block
-        cells = (slice(r * b, (r + 1) * b), slice(c * b, (c + 1) * b))
-        self.rank[cells] = self._roads.rank[self._roads.inner]
-        n = b // self.factor
+        self.rank[r, c] = self._roads.rank[self._roads.inner]
+        n = self.block // self.factor
         self.near[r * n : (r + 1) * n, c * n : (c + 1) * n] = self._roads.grow()[self._roads.inner_blocks]
         self.filled[r, c] = True
 
@@ -180,11 +183,20 @@ class TileView:
         (a, b, c), (d, e, f) = self.to_rank.tolist()
         tile_col = np.floor(a * col + b * row + (c + 0.5)).astype(np.intp)
         tile_row = np.floor(d * col + e * row + (f + 0.5)).astype(np.intp)
-        rank = self.raster.rank
-        inside = (tile_col >= 0) & (tile_col < rank.shape[1]) & (tile_row >= 0) & (tile_row < rank.shape[0])
+        rank, size = self.raster.rank, self.raster.block
+        block_row, cell_row = np.divmod(tile_row, size)
+        block_col, cell_col = np.divmod(tile_col, size)
+        inside = (block_col >= 0) & (block_col < rank.shape[1]) & (block_row >= 0) & (block_row < rank.shape[0])
         out = np.zeros(len(cells), dtype=np.uint16)
-        out[inside] = rank[tile_row[inside], tile_col[inside]]
+        out[inside] = rank[block_row[inside], block_col[inside], cell_row[inside], cell_col[inside]]
         return out
+
+
+def _untouched_zeros(shape: tuple[int, ...]) -> NDArray[np.uint16]:
+    """uint16 zeros in pages of their own that the system maps only when written (an anonymous mapping): the
+    allocator may hand ``np.zeros`` memory it has to clear, and so touch, whole."""
+    size = math.prod(shape) * 2
+    return np.frombuffer(mmap.mmap(-1, max(size, 1)), dtype=np.uint16, count=size // 2).reshape(shape)
 
 
 class TileRasters:
