@@ -44,7 +44,6 @@ MAX_FUNCTION_LINES = 60
 #: stale one fails), so the list empties as the splits are merged.
 LONG_FUNCTIONS_BEING_SPLIT = {
     "node/validator.py:ValidatorNode.__init__",
-    "validation/overlay.py:camera_overlay",
     "study/run.py:run_study",
 }
 #: Top-level names of the ROS client library and of ROS message packages.
