@@ -7,12 +7,13 @@ The bags are made here from the sample in ``bags/`` (its 512×256 predictions sc
 nearest-neighbour, so they stay label images, and the camera_info of the calibrated 2048×1024
 camera): ``--distinct`` of its frames cycled to ``--frames`` frames at 10 Hz, each frame its name,
 fix, heading, camera_info and segmentation, as a recorded drive has them. The raw and the PNG bag
-are timed alternately (``--repeat`` times each), so both see the same load; then, for each kind,
-``--workers`` copies of the bag in ``--workers`` processes against the same copies one after the
-other in one process. Each figure is frames over the wall time of the library call (the bag's reading and
-validating included; with workers, their start too: a pool, its imports, each worker's map), with
-the CPU time per frame of the one process beside it; the load average
-is printed before and after, because on a shared machine the wall time measures the neighbours too.
+are timed alternately (``--repeat`` times each), each round followed by the PNG decoder alone
+(``cv2.imdecode`` of the same PNGs on 1 and on 2 threads: the bound of the PNG bag's rate), so all
+see the same load; then, for each kind, ``--workers`` copies of the bag in ``--workers`` processes
+against the same copies one after the other in one process. Each figure is frames over the wall
+time of the library call (the bag's reading and validating included; with workers, their start too:
+a pool, its imports, each worker's map), with the CPU time per frame of the one process beside it;
+the load average is printed before and after, because on a shared machine the wall time measures the neighbours too.
 """
 
 from __future__ import annotations
@@ -98,6 +99,22 @@ def make_bag(path: Path, frames: list[dict[str, object]], count: int, png: bool)
             writer.write(conns["segmentation"], ns, bytes(msgs.serialize(seg)))
 
 
+def decoder_rate(frames: list[dict[str, object]], count: int, threads: int) -> float:
+    """Frames/s of ``cv2.imdecode`` alone on the bench's label PNGs, ``threads`` at once (as the read-ahead has)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    encoded = []
+    for frame in frames:
+        image = frame["segmentation"]
+        big = cv2.resize(image.data.reshape(image.height, image.width), SIZE, interpolation=cv2.INTER_NEAREST)
+        encoded.append(cv2.imencode(".png", big)[1].reshape(-1))
+    with ThreadPoolExecutor(threads) as pool:
+        start = time.perf_counter()
+        for _ in pool.map(lambda i: cv2.imdecode(encoded[i % len(encoded)], cv2.IMREAD_UNCHANGED), range(count)):
+            pass
+        return count / (time.perf_counter() - start)
+
+
 def timed(jobs: list[BagJob], workers: int) -> tuple[int, float, float]:
     """(frames, wall s, this process's CPU s) of validating ``jobs`` (worker processes' CPU not included)."""
     wall, cpu = time.perf_counter(), time.process_time()
@@ -133,6 +150,8 @@ def main() -> None:
             for kind in ("raw", "png"):
                 n, wall, cpu = timed([job[kind]], 1)
                 print(f"  {kind:4s} {n / wall:7.1f} frames/s   {1e3 * cpu / n:6.2f} ms CPU/frame")
+            rates = [decoder_rate(frames, args.frames, threads) for threads in (1, 2)]
+            print(f"  PNG decoder alone: {rates[0]:7.1f} frames/s on 1 thread, {rates[1]:7.1f} on 2")
         print(f"{args.workers} bags ({args.workers * args.frames} frames), one process after the other or at once:")
         for kind in ("raw", "png"):
             copies = []

@@ -1,12 +1,16 @@
-"""A bag's messages read, deserialised and their PNG segmentations decoded on a thread ahead of the validation.
+"""A bag's messages read and deserialised on a thread ahead of the validation, their PNG segmentations decoded
+on a pool of threads beside it.
 
-Reading a chunk, decompressing it, deserialising a message and inflating a PNG all
-release the GIL (file reads, zstd, NumPy copies, OpenCV), so on a second core they
-overlap the validation of the frames before: a bag of PNG-compressed 2048×1024 masks,
-whose decoding costs more than validating them, runs at the rate of the slower of the
-two instead of their sum. At most ``depth`` messages wait, so memory stays bounded.
-A PNG that does not decode is passed on as it is, and the validation reports it as the
-node would.
+Reading a chunk, decompressing it and deserialising a message release the GIL for
+most of their time (file reads, zstd, NumPy copies), and OpenCV's PNG decoder for
+all of it, so they overlap the validation of the frames before. Inflating a 2048×1024
+label PNG costs more than validating it, so one decoder would bound the rate at its
+own; :data:`DECODERS` of them decode consecutive frames at once, and on two cores the
+rate is that of the CPU the whole frame costs, not of the decoder. The frames come
+out in the bag's order whatever order their decodes finish in: each waits in the
+queue as a future. At most ``depth`` messages wait (decoded or being decoded), so
+memory stays bounded. A PNG that does not decode is passed on as it is, and the
+validation reports it as the node would.
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import replace
 from typing import Any
 
 from ..errors import MapvalError
@@ -22,54 +27,45 @@ from ..image_messages.rosimage import array_to_image
 from ..runtime.reading import png_label_pixels
 
 _END = object()
-
-
-@dataclass(frozen=True)
-class DecodedSegmentation:
-    """A ``CompressedImage`` segmentation decoded: an ``Image``'s fields, with the message's header."""
-
-    header: Any
-    height: int
-    width: int
-    encoding: str
-    is_bigendian: int
-    step: int
-    data: bytes
+#: PNG decoders at once: one per core of the two the goal is set on (more only take turns on them).
+DECODERS = 2
 
 
 def _decoded(msg: Any) -> Any:
-    if not hasattr(msg, "format"):
-        return msg
+    """A ``CompressedImage`` segmentation as an ``Image``'s fields with its header; ``msg`` itself if not PNG."""
     try:
         pixels, encoding = png_label_pixels(msg)
-        fields = array_to_image(pixels, encoding)
+        return replace(array_to_image(pixels, encoding), header=msg.header)
     except MapvalError:
         return msg
-    return DecodedSegmentation(msg.header, fields.height, fields.width, encoding, 0, fields.step, fields.data)
 
 
 def read_ahead(
-    messages: Iterator[tuple[str, int, Any]], segmentation: str, depth: int = 16
+    messages: Iterator[tuple[str, int, Any]], segmentation: str, depth: int = 16, decoders: int = DECODERS
 ) -> Iterator[tuple[str, int, Any]]:
-    """``messages`` as they come, produced on a thread; the ``segmentation`` topic's PNGs decoded there."""
+    """``messages`` as they come, produced on a thread; the ``segmentation`` topic's PNGs decoded on ``decoders``."""
     waiting: queue.Queue[Any] = queue.Queue(depth)
     stop = threading.Event()
+    pool = ThreadPoolExecutor(decoders, thread_name_prefix="mapval-decode")
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                waiting.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
 
     def produce() -> None:
         try:
             for topic, log_ns, msg in messages:
-                item = (topic, log_ns, _decoded(msg) if topic == segmentation else msg)
-                while not stop.is_set():
-                    try:
-                        waiting.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
+                png = topic == segmentation and hasattr(msg, "format")
+                if not put((topic, log_ns, pool.submit(_decoded, msg) if png else msg)):
                     return
-            waiting.put(_END)
+            put(_END)
         except BaseException as exc:  # noqa: BLE001 - handed to the consumer, which raises it where it reads
-            waiting.put(exc)
+            put(exc)
 
     thread = threading.Thread(target=produce, name="mapval-read-ahead", daemon=True)
     thread.start()
@@ -80,7 +76,8 @@ def read_ahead(
                 return
             if isinstance(item, BaseException):
                 raise item
-            yield item
+            topic, log_ns, msg = item
+            yield topic, log_ns, msg.result() if isinstance(msg, Future) else msg
     finally:
         stop.set()
         while thread.is_alive():
@@ -89,3 +86,4 @@ def read_ahead(
             except queue.Empty:
                 pass
         thread.join()
+        pool.shutdown(cancel_futures=True)

@@ -12,6 +12,7 @@ with what was wrong, so a node can report it and go on. Used by the converter
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +49,8 @@ ENCODINGS: dict[str, Encoding] = {
 
 @dataclass(frozen=True)
 class ImageFields:
-    """The fields of a ``sensor_msgs/Image`` apart from the header."""
+    """The fields of a ``sensor_msgs/Image``; the header only where a message's is carried over (a decoded
+    ``CompressedImage``'s)."""
 
     height: int
     width: int
@@ -56,6 +58,7 @@ class ImageFields:
     is_bigendian: int
     step: int
     data: bytes
+    header: Any = None
 
 
 def image_to_array(
