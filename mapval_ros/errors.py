@@ -1,4 +1,7 @@
-"""Typed exceptions: the library raises these for bad input; the CLI turns them into one line and exit 2."""
+"""Typed exceptions: the library raises these for bad input; the CLI turns them into one line and exit 2. A warning
+that names parameters as they do is :class:`Worded`."""
+
+from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
@@ -20,10 +23,32 @@ class MapvalError(Exception):
 
     def worded(self, names: Mapping[str, str]) -> str:
         """The message with the caller's ``names`` for the parameters it has them for, the library's for the rest."""
-        text = self.template
-        for parameter in self.parameters:
-            text = text.replace("{" + parameter + "}", names.get(parameter, parameter.replace("_", " ")))
+        return _word(self.template, self.parameters, names)
+
+
+class Worded(str):
+    """A warning's text that names parameters as a :class:`MapvalError` does (``{force}``, in ``parameters``).
+
+    It is the library's wording as a ``str`` (``force``), so any caller can print it; one that knows
+    the parameters by other names words it with :meth:`worded` (the command line: ``--force``)."""
+
+    template: str
+    parameters: tuple[str, ...]
+
+    def __new__(cls, template: str, parameters: Sequence[str]) -> Worded:
+        text = super().__new__(cls, _word(template, tuple(parameters), {}))
+        text.template, text.parameters = template, tuple(parameters)
         return text
+
+    def worded(self, names: Mapping[str, str]) -> str:
+        """The text with the caller's ``names`` for the parameters it has them for, the library's for the rest."""
+        return _word(self.template, self.parameters, names)
+
+
+def _word(template: str, parameters: tuple[str, ...], names: Mapping[str, str]) -> str:
+    for parameter in parameters:
+        template = template.replace("{" + parameter + "}", names.get(parameter, parameter.replace("_", " ")))
+    return template
 
 
 class MapError(MapvalError):

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..dataset import CityscapesDataset, find_predictions
-from ..errors import CalibrationError, DatasetError
+from ..errors import CalibrationError, DatasetError, Worded
 from ..localize.poses import read_poses
 from ..phases import phase
 from ..progress import Progress
@@ -91,7 +91,7 @@ class Converter:
         """Convert every city; refuses to start if any destination exists (unless ``force``)."""
         out = Path(self.options.out)
         cities = self.cities()
-        if out.is_dir():  # first, as a dead conversion with --force may have left the bag it was replacing
+        if out.is_dir():  # first, as a dead conversion with force may have left the bag it was replacing
             self._report_stale_partials(out)
         existing = [str(out / c) for c in cities if (out / c).exists()]
         if existing and not self.options.force:
@@ -104,13 +104,13 @@ class Converter:
         stale = clean_stale_partials(out)
         removed = [s for s in stale if s.ours]
         if removed:
+            restored = [s.restored for s in removed if s.restored]
             self.warn(
-                f"removed {len(removed)} partial bag folder(s) of interrupted conversions from {out} "
-                f"({sum(s.size_bytes for s in removed) / 1e6:.1f} MB)"
-                + "".join(
-                    f"; put back {s.restored}, which a conversion with --force was replacing"
-                    for s in removed
-                    if s.restored
+                Worded(
+                    f"removed {len(removed)} partial bag folder(s) of interrupted conversions from {out} "
+                    f"({sum(s.size_bytes for s in removed) / 1e6:.1f} MB)"
+                    + "".join(f"; put back {bag}, which a conversion with {{force}} was replacing" for bag in restored),
+                    ("force",) if restored else (),
                 )
             )
         for unknown in (s for s in stale if not s.ours):

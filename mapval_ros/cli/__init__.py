@@ -20,7 +20,7 @@ import sys
 from collections.abc import Iterator, Sequence
 
 from .. import __version__
-from ..errors import MapvalError
+from ..errors import MapvalError, Worded
 from ..phases import phase
 
 _COMMAND_MODULES: tuple[str, ...] = (
@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _library_warnings(command):
             return int(args.func(args) or 0)
     except MapvalError as exc:
-        print(f"{command}: error: {_worded(exc, args)}", file=sys.stderr)
+        print(f"{command}: error: {worded(exc, args)}", file=sys.stderr)
         return 2
     except OSError as exc:  # the machine, not the input: a full disk, a folder that cannot be written
         print(f"{command}: error: {exc}", file=sys.stderr)
@@ -77,11 +77,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-def _worded(exc: MapvalError, args: argparse.Namespace | None) -> str:
-    """The error's message; a library parameter it names that the command sets by a flag (``search_radius``
-    by ``--search-radius``: argparse's dest is the flag's name) is named by that flag."""
-    flags = {p: "--" + p.replace("_", "-") for p in exc.parameters if args is not None and hasattr(args, p)}
-    return exc.worded(flags)
+def worded(said: MapvalError | str, args: argparse.Namespace | None) -> str:
+    """An error's message or a warning's text; a library parameter it names (:class:`~mapval_ros.errors.Worded`)
+    that the command sets by a flag (``search_radius`` by ``--search-radius``: argparse's dest is the flag's
+    name) is named by that flag."""
+    if not isinstance(said, (MapvalError, Worded)):
+        return said
+    flags = {p: "--" + p.replace("_", "-") for p in said.parameters if args is not None and hasattr(args, p)}
+    return said.worded(flags)
 
 
 @contextlib.contextmanager

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from ..bag.options import COMPRESSIONS, IMAGE_MODES, BagError, ConvertOptions, TopicNames
 from ..dataset import ALL, FINE_SPLITS
 from ..validation.labels import LABEL_ENCODINGS
+from . import worded
 from .command import add_command
 
 if TYPE_CHECKING:
@@ -117,7 +118,9 @@ def run(args: argparse.Namespace) -> int:
         topics=TopicNames().with_overrides(_topic_overrides(args.topic)),
     )
     summaries = convert(
-        args.cityscapes, options, warn=lambda text: print(f"mapval convert: warning: {text}", file=sys.stderr)
+        args.cityscapes,
+        options,
+        warn=lambda text: print(f"mapval convert: warning: {worded(text, args)}", file=sys.stderr),
     )
     for summary in summaries:
         print(format_summary(summary))

@@ -7,6 +7,7 @@ a terminal sends it (the workers and the forkserver get it too).
 
 from __future__ import annotations
 
+import argparse
 import os
 import resource
 import signal
@@ -19,6 +20,7 @@ import pytest
 
 from _datasets import make_dataset
 from _waiting import TIMEOUT_S, held_at, wait_until
+from mapval_ros import cli
 from mapval_ros.bag.convert import convert
 from mapval_ros.bag.options import BagError, ConvertOptions
 from mapval_ros.bag.partial import LOCK_FILE, PartialBag
@@ -168,4 +170,8 @@ def test_a_bag_being_replaced_when_the_run_was_killed_is_put_back(tmp_path: Path
         convert(root, ConvertOptions(out=out), warn=warnings.append, progress=False)
     assert (out / "testcity" / "testcity.mcap").read_bytes() == old
     assert sorted(p.name for p in out.iterdir()) == ["testcity"]
-    assert any(f"put back {out / 'testcity'}" in w for w in warnings)
+    [said] = [w for w in warnings if f"put back {out / 'testcity'}" in w]
+    # In the library's terms; the command line names the option by its flag.
+    assert said.endswith("which a conversion with force was replacing")
+    flagged = cli.worded(said, argparse.Namespace(force=False))
+    assert flagged == said.replace("with force was", "with --force was")
