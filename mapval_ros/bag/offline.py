@@ -27,7 +27,7 @@ import cv2
 
 from ..errors import MapvalError
 from ..geo import GeoPose
-from ..map.tile_cache import TileCutter
+from ..map.tile_cache import TileSource
 from ..runtime.alarms import AlarmTracker, Level
 from ..runtime.frame import FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
@@ -103,7 +103,7 @@ class BagRun:
         self,
         recording: Recording,
         settings: Settings,
-        open_source: Callable[[], TileCutter],
+        open_source: Callable[[], TileSource],
         topics: dict[str, str],
         overlays: Path | None = None,
     ) -> None:

@@ -23,13 +23,13 @@ from typing import Any
 
 from ..errors import MapvalError
 from ..map import open_map
-from ..map.tile_cache import TileCutter
+from ..map.tile_cache import TileSource
 from ..runtime.settings import Settings
 from .offline import BagRun, FrameRow
 from .recording import Recording, is_bag
 
 #: The map of each (path, format) a process has opened: a worker validating several bags opens it once.
-_SOURCES: dict[tuple[Path, str], TileCutter] = {}
+_SOURCES: dict[tuple[Path, str], TileSource] = {}
 #: Set by the caller to stop the workers (given to each worker process when it starts).
 _STOP: Any = None
 
@@ -70,7 +70,7 @@ def find_bags(paths: list[Path]) -> list[Path]:
     return found
 
 
-def _source(map_file: Path, map_format: str) -> TileCutter:
+def _source(map_file: Path, map_format: str) -> TileSource:
     key = (map_file, map_format)
     if key not in _SOURCES:
         _SOURCES[key] = open_map(map_file, map_format=map_format)

@@ -51,7 +51,7 @@ class CorrectedPoses:
         self.radius = radius
         self.validators = validators
         reach = self.reach_m(grid, radius)
-        self.tiles = tiles if tiles is not None else TileCache(source, reach_m=reach)
+        self.tiles = tiles if tiles is not None else TileCache(source, reach_m=reach, on_grid=False)
         if self.tiles.reach_m < reach:
             raise ValueError(f"the correction's tiles reach {self.tiles.reach_m} m, it needs {reach} m")
         self.extent = MapExtent(source.bbox, self.tiles.reach_m)

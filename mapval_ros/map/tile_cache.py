@@ -1,22 +1,22 @@
-"""Map tiles kept between frames: a run cuts a tile once and serves the frames near it from memory.
+"""Map tiles kept between frames, on one grid: a run cuts a tile once and serves the frames near it from memory.
+
+A tile's local frame is centred on the tile, and a map rasterised in two frames
+differs in the last cell of a road edge now and then; so that a frame gets the same
+numbers whichever run validates it (the node, ``mapval validate --bag`` or
+``--dataset``, the study on a pool or a cluster, whatever came before it), the tile
+a frame is validated on is a function of its position alone: :class:`TileGrid` lays
+a fixed grid of :data:`GRID_CELL_M` cells in the map's own frame, and a frame's
+tile is the one centred on the cell that holds it (what else the tile holds,
+beyond the frame's reach, does not change its numbers: pieces are not clipped).
 
 :class:`RecentTiles` is what every holder of tiles shares: the last few, most
 recently used first, the oldest dropped. :class:`TileCache` serves a run over
-frames (``mapval validate``, ``mapval localize``, the study) with it, in one of two ways:
-
-- as a drive goes (the default): any held tile that covers the pose's reach
-  serves; a new one is cut centred on the pose. Fewest cuts, but which tile a
-  frame gets depends on the frames before it;
-- on a fixed grid (``snap_m``): the tile serving a pose is the one centred on the
-  cell of a fixed grid, in the map's own frame, that holds the pose. A tile's
-  local frame is centred on the tile, and a map rasterised in two frames differs
-  in the last cell of a road edge now and then; where "the frame before" is
-  whatever a worker did before (the study on a pool or a cluster), only this
-  gives a frame the same numbers on every run.
-
-The node's :class:`~mapval_ros.runtime.tile_holder.TileHolder` keeps its cuts in a
-:class:`RecentTiles` too; it adds what a live node needs (a loader thread that
-cuts ahead of the vehicle, waits with a deadline).
+frames (``mapval validate``, ``mapval localize``, the study) with it, on the grid,
+or, for a search whose reach is no frame's view (the pose correction), as a drive
+goes: any held tile that covers the pose's reach serves, and a new one is cut
+centred on the pose. The node's :class:`~mapval_ros.runtime.tile_holder.TileHolder`
+keeps its cuts in a :class:`RecentTiles` on the same grid; it adds what a live
+node needs (a loader thread that cuts ahead of the vehicle, waits with a deadline).
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ TILE_RADIUS_M = 300.0
 #: How much further than the bird's-eye view's farthest corner a run's tile reaches (m): a road whose edge
 #: lies just past the view's corner is still in the tile.
 REACH_MARGIN_M = 5.0
+#: The side of the grid's cells (m): a tile reaches this much further than the frames it serves need.
+GRID_CELL_M = 100.0
 
 T = TypeVar("T")
 
@@ -83,12 +85,39 @@ class RecentTiles(Generic[T]):
         self._items.remove(item)
 
 
+class TileGrid:
+    """The fixed grid of ``cell_m`` cells, in a frame centred on the map's box, that tiles are centred on."""
+
+    def __init__(self, bbox: tuple[float, float, float, float], cell_m: float = GRID_CELL_M) -> None:
+        min_lon, min_lat, max_lon, max_lat = bbox
+        self.frame = LocalFrame(0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
+        self.cell_m = cell_m
+
+    def cell(self, lat: float, lon: float) -> tuple[int, int]:
+        """The cell that holds (lat, lon)."""
+        return self.local_cell(*(float(v) for v in self.frame.to_local(lat, lon)))
+
+    def local_cell(self, x: float, y: float) -> tuple[int, int]:
+        """The cell that holds (x, y) of the grid's frame (m)."""
+        return math.floor(x / self.cell_m), math.floor(y / self.cell_m)
+
+    def centre(self, cell: tuple[int, int]) -> tuple[float, float]:
+        """(lat, lon) of the cell's centre: where its tile is cut."""
+        lat, lon = self.frame.to_geodetic(*((i + 0.5) * self.cell_m for i in cell))
+        return float(lat), float(lon)
+
+    def radius_m(self, reach_m: float) -> float:
+        """The radius of a cell's tile for frames that need ``reach_m`` around them: every point of the cell is
+        within half its diagonal of the centre (a cell, to spare)."""
+        return reach_m + self.cell_m
+
+
 class TileCache:
     """The tiles of one map for a run over frames: :meth:`around` serves a pose from memory or cuts its tile.
 
     ``reach_m`` is how far around a pose its tile must hold roads; ``keep`` how
-    many tiles are held; ``snap_m`` the cell of the fixed grid tiles are centred
-    on (None: centred on the pose that needed a new one). A tile reaches at least
+    many tiles are held; ``on_grid`` whether tiles are the grid's (else centred on
+    the pose that needed a new one, of twice the reach). A tile reaches at least
     ``radius_m``, and far enough that every pose it serves sees ``reach_m`` inside it.
     """
 
@@ -98,20 +127,14 @@ class TileCache:
         reach_m: float,
         radius_m: float = TILE_RADIUS_M,
         keep: int = 1,
-        snap_m: float | None = None,
+        on_grid: bool = True,
     ) -> None:
         self.source = source
         self.reach_m = reach_m
-        self.snap_m = snap_m
-        # The poses a tile serves lie within reach_m of its centre as the drive goes (a tile of twice the
-        # reach), within a cell of it on the grid.
-        self.radius_m = max(radius_m, reach_m + (snap_m if snap_m is not None else reach_m))
+        self.grid = TileGrid(source.bbox) if on_grid else None
+        self.radius_m = max(radius_m, self.grid.radius_m(reach_m) if self.grid is not None else 2 * reach_m)
         # Each tile with the grid cell it is centred on (None: cut as the drive goes).
         self._tiles: RecentTiles[tuple[tuple[int, int] | None, MapTile]] = RecentTiles(keep)
-        self._frame: LocalFrame | None = None
-        if snap_m is not None:
-            min_lon, min_lat, max_lon, max_lat = source.bbox
-            self._frame = LocalFrame(0.5 * (min_lat + max_lat), 0.5 * (min_lon + max_lon))
         self.loads = 0
 
     @property
@@ -122,13 +145,12 @@ class TileCache:
     def around(self, pose: GeoPose) -> MapTile:
         lat, lon = pose.lat, pose.lon
         cell: tuple[int, int] | None = None
-        if self._frame is None or self.snap_m is None:
+        if self.grid is None:
             held = self._tiles.find(lambda held: held[1].covers(lat, lon, self.reach_m))
         else:
-            x, y = (float(v) for v in self._frame.to_local(lat, lon))
-            cell = (math.floor(x / self.snap_m), math.floor(y / self.snap_m))
+            cell = self.grid.cell(lat, lon)
             held = self._tiles.find(lambda held: held[0] == cell)
-            lat, lon = (float(v) for v in self._frame.to_geodetic(*((i + 0.5) * self.snap_m for i in cell)))
+            lat, lon = self.grid.centre(cell)
         if held is None:
             held = (cell, self.source.tile(lat, lon, self.radius_m))
             self.loads += 1

@@ -1,31 +1,27 @@
 """The map tiles around the vehicle, held in memory, cut ahead of need (no ROS).
 
-Every frame is validated on a tile that covers its view, or says why the map has
-none. :meth:`TileHolder.tile_for` answers at once from the tiles in memory when one
-covers the camera's view around the pose; when none does, the frame's own tile is
-cut on the spot (its time: docs/benchmarks.md, *Map*), or, when the loader thread is
-already cutting it, waited for, at most ``wait_s``. Skipping a frame to spare it
-that wait would buy nothing.
+Every frame is validated on the tile of the grid cell that holds its pose
+(:class:`~mapval_ros.map.tile_cache.TileGrid`, the grid ``mapval validate`` and the
+study cut on: so a frame gets the same numbers online, from a bag or from a dataset,
+whatever the node did before), or says why the map has none. :meth:`TileHolder.tile_for`
+answers at once when that tile is in memory; when not, it is cut on the spot (its
+time: docs/benchmarks.md, *Map*), or, when the loader thread is already cutting it,
+waited for, at most ``wait_s``. Skipping a frame to spare it that wait would buy nothing.
 
 The loader thread opens the map file once and cuts tiles ahead of need, around
 each fix (:meth:`TileHolder.prefetch`, called as fixes arrive, usually before their
-frame does) that the tiles in memory do not cover with ``prefetch_m`` to spare:
-
-- a fix on a tile in memory, within ``prefetch_m`` of the edge of what it covers:
-  a drive. The next tile, of ``tile_radius_m``, is cut around it, so the drive
-  finds it in memory before the old one stops covering the view;
-- a fix at a place no tile in memory covers: a replay jumping hundreds of metres,
-  or the first fix. The tile cut there just covers the view
-  (``view_radius_m`` + ``FIRST_MARGIN_M``): it is a fraction of the work of a full
-  tile in a city, and all a replay's frame needs. Should the vehicle then drive
-  on, its next fix is on that tile and brings the full one.
+frame does): the tile of the fix's cell, and, when the fix before was within
+``prefetch_m`` (a drive, not a replay jumping), those of the cells the vehicle reaches
+within ``prefetch_m`` if it goes on as it came, so a drive finds its next cell's tile
+in memory. A cell's tile reaches the view (``view_radius_m``,
+the reach of the bird's-eye view) from anywhere in the cell.
 
 The last ``capacity`` tiles are kept: frames still queued for an earlier place
-keep theirs. A tile is usable at a position when the circle of ``view_radius_m``
-(the reach of the bird's-eye view) around it lies inside the tile. A
-``tile_radius_m`` tile without any road means the map has no coverage there (a
-small tile without roads is cut again at the full radius to tell); a cut that
-fails is retried after ``retry_s`` seconds, not on every frame.
+keep theirs. A tile without any road means the map has no coverage there when the
+``tile_radius_m`` tile cut around the cell's centre to tell has none either (a
+place with roads within ``tile_radius_m`` but none in view is validated on that tile,
+which has the cell's centre too); a cut that fails is retried after ``retry_s``
+seconds, not on every frame.
 """
 
 from __future__ import annotations
@@ -39,10 +35,9 @@ from enum import Enum
 from pathlib import Path
 
 from ..errors import MapError, MapvalError
-from ..geo import ground_distance_m
 from ..map import open_map
 from ..map.tile import MapTile
-from ..map.tile_cache import RecentTiles, TileCutter
+from ..map.tile_cache import RecentTiles, TileGrid, TileSource
 
 
 class TileState(Enum):
@@ -65,24 +60,19 @@ class TileLookup:
     wait_s: float = 0.0
 
 
-#: How far beyond the view a tile cut at a new place reaches (m): half a second at 20 m/s, while
-#: the full tile of a drive that starts there is cut.
-FIRST_MARGIN_M = 10.0
+Cell = tuple[int, int]
 
 
 class _Cut:
-    """One tile of ``radius_m`` cut around (lat, lon): queued, running, then done with a tile or a failure."""
+    """The tile of one grid cell, cut around its centre (lat, lon): queued, running, then done with a tile or a
+    failure."""
 
-    def __init__(self, lat: float, lon: float, radius_m: float) -> None:
-        self.lat, self.lon, self.radius_m = lat, lon, radius_m
+    def __init__(self, cell: Cell, lat: float, lon: float, radius_m: float) -> None:
+        self.cell, self.lat, self.lon, self.radius_m = cell, lat, lon, radius_m
         self.tile: MapTile | None = None
         self.failure = ""
         self.done = False
         self.finished_at = math.inf
-
-    def covers(self, lat: float, lon: float, radius_m: float) -> bool:
-        """Whether the circle of ``radius_m`` around (lat, lon) lies inside this cut's tile (as MapTile.covers)."""
-        return ground_distance_m(self.lat, self.lon, lat, lon) + radius_m <= self.radius_m
 
 
 class TileHolder:
@@ -94,7 +84,7 @@ class TileHolder:
 
     def __init__(
         self,
-        open_source: Callable[[], TileCutter],
+        open_source: Callable[[], TileSource],
         tile_radius_m: float,
         view_radius_m: float,
         prefetch_m: float,
@@ -109,15 +99,16 @@ class TileHolder:
         self.tile_radius_m = float(tile_radius_m)
         self.view_radius_m = float(view_radius_m)
         self.prefetch_m = float(prefetch_m)
-        self.first_radius_m = min(self.view_radius_m + FIRST_MARGIN_M, self.tile_radius_m)
         self.retry_s = float(retry_s)
         self._open_source = open_source
         self._cond = threading.Condition()
-        self._source: TileCutter | None = None
+        self._source: TileSource | None = None
+        self._grid: TileGrid | None = None  # laid when the map is open
         self._source_error = ""
         self._held: RecentTiles[_Cut] = RecentTiles(capacity)  # done cuts
-        self._queued: _Cut | None = None  # the next cut for the loader thread (a newer prefetch replaces it)
+        self._queued: list[_Cut] = []  # the next cuts for the loader thread (a newer prefetch replaces them)
         self._running: list[_Cut] = []  # cuts in progress, on the loader thread or on a frame's thread
+        self._fixes: list[tuple[float, float]] = []  # the last two prefetched at, the newest last
         self._closed = False
         self.loads = 0
         self.waits = 0
@@ -140,22 +131,23 @@ class TileHolder:
     def _loader(self) -> None:
         try:
             source = self._open_source()
+            grid = TileGrid(source.bbox)
         except (MapvalError, OSError, ValueError) as exc:
             with self._cond:
                 self._source_error = str(exc) or type(exc).__name__
                 self._cond.notify_all()
             return
         with self._cond:
-            self._source = source
+            self._source, self._grid = source, grid
+            self._queue_prefetch()  # for the fixes that came while the map opened
             self._cond.notify_all()
         while True:
             with self._cond:
-                while self._queued is None and not self._closed:
+                while not self._queued and not self._closed:
                     self._cond.wait()
-                cut = self._queued
-                if self._closed or cut is None:  # woken with a cut queued, or closed
+                if self._closed:
                     return
-                self._queued = None
+                cut = self._queued.pop(0)
                 self._running.append(cut)
             self._cut(cut)
 
@@ -181,29 +173,43 @@ class TileHolder:
             self._cond.notify_all()
 
     # -- lookups (lock held) ----------------------------------------------------------------------
-    def _held_covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
+    def _new_cut(self, cell: Cell) -> _Cut:
+        assert self._grid is not None
+        return _Cut(cell, *self._grid.centre(cell), self._grid.radius_m(self.view_radius_m))
+
+    def _held_for(self, cell: Cell) -> _Cut | None:
         now = time.monotonic()
         for cut in self._held:
             if cut.tile is None and now - cut.finished_at >= self.retry_s:
                 self._held.remove(cut)  # a failed cut is tried again after retry_s
-            elif cut.covers(lat, lon, radius_m):
+            elif cut.cell == cell:
                 return cut
         return None
 
-    def _pending_covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
-        for cut in (*self._running, *([self._queued] if self._queued else [])):
-            if cut.covers(lat, lon, radius_m):
-                return cut
-        return None
+    def _pending_for(self, cell: Cell) -> _Cut | None:
+        return next((cut for cut in (*self._running, *self._queued) if cut.cell == cell), None)
 
-    def _covering(self, lat: float, lon: float, radius_m: float) -> _Cut | None:
-        return self._held_covering(lat, lon, radius_m) or self._pending_covering(lat, lon, radius_m)
+    def _cells_ahead(self) -> list[Cell]:
+        """The cells of the newest fix and, on the line from the fix before (when within ``prefetch_m``: a drive)
+        through it, of the next ``prefetch_m``."""
+        assert self._grid is not None
+        frame, step = self._grid.frame, 0.5 * self._grid.cell_m
+        x, y = (float(v) for v in frame.to_local(*self._fixes[-1]))
+        px, py = (float(v) for v in frame.to_local(*self._fixes[0]))
+        moved = math.hypot(x - px, y - py)
+        points = [(x, y)]
+        if 0 < moved <= self.prefetch_m:
+            ahead = [min(k * step, self.prefetch_m) for k in range(1, math.ceil(self.prefetch_m / step) + 1)]
+            points += [(x + d * (x - px) / moved, y + d * (y - py) / moved) for d in ahead]
+        return list(dict.fromkeys(self._grid.local_cell(*point) for point in points))
 
-    def _queue_prefetch(self, lat: float, lon: float) -> None:
-        if self._source_error or self._covering(lat, lon, self.view_radius_m + self.prefetch_m):
+    def _queue_prefetch(self) -> None:
+        if self._source_error or self._grid is None or not self._fixes:
             return
-        driving = self._covering(lat, lon, self.view_radius_m) is not None  # on a tile, nearing its edge
-        self._queued = _Cut(lat, lon, self.tile_radius_m if driving else self.first_radius_m)
+        running = {cut.cell for cut in self._running}
+        wanted = [c for c in self._cells_ahead() if c not in running and self._held_for(c) is None]
+        queued = {cut.cell: cut for cut in self._queued}
+        self._queued = [queued.get(cell) or self._new_cut(cell) for cell in wanted]
         self._cond.notify_all()
 
     def _answer(self, cut: _Cut, lat: float, lon: float, wait_s: float) -> TileLookup:
@@ -223,9 +229,10 @@ class TileHolder:
 
     # -- the public calls -------------------------------------------------------------------------
     def prefetch(self, lat: float, lon: float) -> None:
-        """Cut the tile around (lat, lon) on the loader thread unless one in memory or on the way covers it."""
+        """Cut the tiles of the fix's cell and of the cells ahead on the loader thread, unless held or on the way."""
         with self._cond:
-            self._queue_prefetch(lat, lon)
+            self._fixes = [*self._fixes[-1:], (lat, lon)]
+            self._queue_prefetch()
 
     def tile_for(self, lat: float, lon: float, wait_s: float) -> TileLookup:
         """The tile to validate a frame at (lat, lon) with: from memory, else cut now or waited for (≤ ``wait_s``)."""
@@ -233,7 +240,7 @@ class TileHolder:
         with self._cond:
             if self._source_error:
                 return TileLookup(TileState.NO_MAP, None, f"no map: {self._source_error}")
-            held = self._held_covering(lat, lon, self.view_radius_m)
+            held = self._held_for(self._grid.cell(lat, lon)) if self._grid is not None else None
             if held is not None:
                 return self._answer(held, lat, lon, 0.0)
             self.waits += 1
@@ -248,24 +255,25 @@ class TileHolder:
             return self._answer(outcome, lat, lon, waited)
 
     def _wait_or_claim(self, lat: float, lon: float, deadline: float, wait_s: float) -> _Cut | TileLookup:
-        """(Lock held.) A done cut covering the view, one this thread is now to cut, or why there is none in time."""
+        """(Lock held.) The cell's done cut, one this thread is now to cut, or why there is none in time."""
         while True:
             if self._source_error:
                 return TileLookup(TileState.NO_MAP, None, f"no map: {self._source_error}")
-            held = self._held_covering(lat, lon, self.view_radius_m)
-            if held is not None:
-                return held
-            if self._source is not None:
-                pending = self._pending_covering(lat, lon, self.view_radius_m)
-                if pending is None or pending is self._queued:  # nobody is cutting it yet: this thread does
-                    cut = pending or _Cut(lat, lon, self.first_radius_m)
-                    if cut is self._queued:
-                        self._queued = None
+            if self._grid is not None:
+                cell = self._grid.cell(lat, lon)
+                held = self._held_for(cell)
+                if held is not None:
+                    return held
+                pending = self._pending_for(cell)
+                if pending is None or pending in self._queued:  # nobody is cutting it yet: this thread does
+                    cut = pending or self._new_cut(cell)
+                    if cut in self._queued:
+                        self._queued.remove(cut)
                     self._running.append(cut)
                     return cut
             left = deadline - time.monotonic()
             if left <= 0:
-                what = "the map file is still opening" if self._source is None else "its tile is still being cut"
+                what = "the map file is still opening" if self._grid is None else "its tile is still being cut"
                 return TileLookup(
                     TileState.LOADING, None, f"map tile not ready after {wait_s:g} s (tile_wait_s): {what}"
                 )
@@ -275,7 +283,7 @@ class TileHolder:
         """Block until no cut is queued or running and the map is open or failed (for tools and tests)."""
         deadline = time.monotonic() + timeout
         with self._cond:
-            while self._queued is not None or self._running or (self._source is None and not self._source_error):
+            while self._queued or self._running or (self._grid is None and not self._source_error):
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return False
@@ -288,13 +296,13 @@ class TileHolder:
             self._cond.notify_all()
 
 
-def map_opener(path: str, map_format: str) -> Callable[[], TileCutter]:
+def map_opener(path: str, map_format: str) -> Callable[[], TileSource]:
     """What the tile holder opens the map with. The file is opened here, before the node spins: a map that
     is missing or unreadable stops the start (MapError) instead of leaving a node that can never validate.
     An empty ``map_file`` means no map and stays a diagnostic, like a tile that fails to load later."""
     if not path:
 
-        def no_map() -> TileCutter:
+        def no_map() -> TileSource:
             raise MapError("parameter map_file is empty")
 
         return no_map

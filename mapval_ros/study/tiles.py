@@ -1,20 +1,18 @@
-"""The study's tiles: on a fixed grid, so a frame's numbers do not depend on the frames a worker did before it.
+"""The study's tiles: on the fixed grid, so a frame's numbers do not depend on the frames a worker did before it.
 
 On a pool or a cluster "the previous frame" is whatever the worker did before, so
 tiles reused as a drive goes would give other numbers on every run; the study's
-tiles are centred on the cells of a fixed :data:`SNAP_M` grid instead
-(:class:`~mapval_ros.map.tile_cache.TileCache` says why that matters).
+tiles are the grid's (:class:`~mapval_ros.map.tile_cache.TileCache` says why that matters).
 """
 
 from __future__ import annotations
 
 from ..map.tile_cache import TileCache, TileSource
 
-SNAP_M = 100.0
 #: Tiles held per map (a Cityscapes sequence stays within a few cells).
 KEEP = 6
 
 
 def snapped_tiles(source: TileSource, reach_m: float) -> TileCache:
     """The tiles of one map for the study: ``reach_m`` around each pose, centred on the grid."""
-    return TileCache(source, reach_m, keep=KEEP, snap_m=SNAP_M)
+    return TileCache(source, reach_m, keep=KEEP)

@@ -80,20 +80,11 @@ def test_a_converted_bag_gives_validate_datasets_numbers_and_names_its_frames(
     assert proc.returncode == 0, proc.stderr
     expected = {row["frame"]: row for row in csv.DictReader(out.open())}
     assert [row["frame"] for row in mcap_rows] == sorted(expected)  # every frame, named, in bag order
-    same = 0
     for row in mcap_rows:
         theirs = expected[row["frame"]]
-        assert [row[key] for key in ("lat", "lon", "heading_deg")] == [
-            theirs[key] for key in ("lat", "lon", "heading_deg")
-        ]
-        # The node cuts tiles around the fixes as it drives, validate --dataset around the first frame a tile
-        # serves; each tile projects in its own local frame, so a cell centre within a millimetre of a road edge
-        # can fall either side: at most a cell (0.04 m²) per area here.
-        for key in NUMBERS[3:]:
-            assert float(row[key]) == pytest.approx(float(theirs[key]), abs=0.041 if "area" in key else 2e-3), key
-        same += all(row[key] == theirs[key] for key in NUMBERS)
+        # Both validate each frame on the tile of its cell of the map's grid: the same numbers, to the digit.
+        assert [row[key] for key in NUMBERS] == [theirs[key] for key in NUMBERS], row["frame"]
         assert row["city"] == theirs["city"] and row["level"] in ("OK", "WARN")
-    assert same >= 7  # and almost always exactly
     assert [row["index"] for row in mcap_rows] == [str(i) for i in range(9)]
     # the false-positive stretch (frames 1-3) raises the IoS alarm at its third frame; five good frames clear it
     assert [(r["index"], r["alarms_raised"], r["alarms_cleared"]) for r in mcap_rows if r["alarms_raised"]] == [

@@ -34,7 +34,7 @@ def _at(east_m: float, north_m: float) -> GeoPose:
 
 def test_a_drive_reuses_its_tile_while_the_view_fits_and_cuts_the_next_around_the_pose():
     source = CountingSource()
-    cache = TileCache(source, reach_m=60.0, radius_m=300.0)
+    cache = TileCache(source, reach_m=60.0, radius_m=300.0, on_grid=False)
     first = cache.around(_at(0, 0))
     assert cache.around(_at(239, 0)) is first and cache.tile is first  # 239 + 60 <= 300
     second = cache.around(_at(241, 0))
@@ -43,12 +43,12 @@ def test_a_drive_reuses_its_tile_while_the_view_fits_and_cuts_the_next_around_th
 
 
 def test_a_tile_reaches_twice_the_reach_when_the_radius_asked_is_less():
-    assert TileCache(CountingSource(), reach_m=200.0, radius_m=300.0).radius_m == 400.0
+    assert TileCache(CountingSource(), reach_m=200.0, radius_m=300.0, on_grid=False).radius_m == 400.0
 
 
 def test_on_the_grid_a_poses_tile_is_its_cells_whatever_came_before():
     source = CountingSource()
-    cache = TileCache(source, reach_m=60.0, keep=2, snap_m=100.0)
+    cache = TileCache(source, reach_m=60.0, keep=2)
     assert cache.radius_m == 300.0  # max(300, 60 + 100)
     a = cache.around(_at(10, 10))
     assert cache.around(_at(90, 90)) is a  # the same cell

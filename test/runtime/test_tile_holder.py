@@ -13,6 +13,7 @@ from _waiting import TIMEOUT_S, ShiftedClock, wait_until
 from mapval_ros.errors import MapError
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map.tile import MapTile, RoadSegments
+from mapval_ros.map.tile_cache import TileGrid
 from mapval_ros.runtime import tile_holder
 from mapval_ros.runtime.tile_holder import TileHolder, TileState
 
@@ -21,7 +22,10 @@ METRE_LAT = 1.0 / 111_200.0  # degrees of latitude per metre, near enough for te
 
 
 class GatedSource:
-    """A road source whose cuts wait for a gate (to hold a cut "running"), recording who asked where."""
+    """A road source whose cuts wait for a gate (to hold a cut "running"), recording who asked where; its box is
+    centred on (LAT0, LON0), so the grid's cells there are 100 m squares from (LAT0, LON0) east and north."""
+
+    bbox = (LON0 - 0.01, LAT0 - 0.01, LON0 + 0.01, LAT0 + 0.01)
 
     def __init__(self, empty_beyond_m: float = 1e9, fail_beyond_m: float = 1e9, road_east_m: float = 0.0) -> None:
         self.gate = threading.Event()
@@ -64,6 +68,16 @@ def north(metres: float) -> tuple[float, float]:
     return LAT0 + metres * METRE_LAT, LON0
 
 
+GRID = TileGrid(GatedSource.bbox)
+#: The radius of a cell's tile: the view (60 m) from anywhere in the 100 m cell.
+CELL_TILE_M = 160
+
+
+def centre_of(metres_north: float) -> tuple[float, float]:
+    """The centre of the cell that holds the point ``metres_north`` of (LAT0, LON0): where its tile is cut."""
+    return GRID.centre(GRID.cell(*north(metres_north)))
+
+
 def holder_of(source, **kwargs) -> TileHolder:
     opener = source if callable(source) else (lambda: source)
     return TileHolder(opener, tile_radius_m=300, view_radius_m=60, prefetch_m=100, **kwargs)
@@ -74,8 +88,8 @@ def test_a_frame_without_a_tile_in_memory_gets_its_own_at_once() -> None:
     holder = holder_of(source)
     found = holder.tile_for(*north(0), wait_s=5.0)
     assert found.state == TileState.READY and found.tile.covers(*north(0), 60) and found.wait_s > 0
-    # it was cut on the frame's own thread, not queued behind anything, just covering the view (60 + 10 m)
-    assert source.calls == [(*north(0), threading.current_thread().name)] and found.tile.radius_m == 70
+    # it was cut on the frame's own thread, not queued behind anything, at its cell's centre
+    assert source.calls == [(*centre_of(0), threading.current_thread().name)] and found.tile.radius_m == CELL_TILE_M
     assert (holder.loads, holder.waits) == (1, 1)
     again = holder.tile_for(*north(8), wait_s=5.0)
     assert again.tile is found.tile and again.wait_s == 0.0 and holder.waits == 1
@@ -160,12 +174,22 @@ def test_drive_the_next_tile_is_cut_before_the_vehicle_leaves_the_old_one() -> N
         assert found.state == TileState.READY and found.tile.covers(*position, 60)
         used.append(found.tile)
     assert holder.waits == 0 and all(call[2] == "mapval-tile" for call in source.calls)
-    # the first fix gets a tile just covering its view; the second, on it, the full 300 m one; then a full
-    # tile each time the vehicle comes within 100 m (tile_prefetch_m) of what the current one covers
-    radii = [t.radius_m for t in dict.fromkeys(used)]
-    assert radii[0] == 70 and set(radii[1:]) == {300} and len(radii) >= 5 and len(radii) == holder.loads
-    assert used[1].radius_m == 300
+    # each frame on its cell's tile (ten 100 m cells), each cut ahead, before the drive came to its cell
+    assert [(t.center_lat, t.center_lon) for t in dict.fromkeys(used)] == [centre_of(100 * i) for i in range(10)]
+    assert all(t.radius_m == CELL_TILE_M for t in used) and holder.loads == len(source.calls) >= 10
     holder.close()
+
+
+def test_a_frames_tile_is_its_cells_whatever_came_before() -> None:
+    driven, jumped = holder_of(GatedSource()), holder_of(GatedSource())
+    for step in range(40):  # one drives there from 200 m south; the other's first fix is there
+        driven.prefetch(*north(5.0 * step - 200))
+        assert driven.wait_idle(5)
+    jumped.prefetch(*north(-5))
+    for holder in (driven, jumped):
+        tile = holder.tile_for(*north(-5), wait_s=5.0).tile
+        assert (tile.center_lat, tile.center_lon) == centre_of(-5)  # the same local frame: the same numbers
+        holder.close()
 
 
 def test_replay_frames_far_apart_each_find_their_tile_while_earlier_ones_keep_theirs() -> None:
@@ -178,7 +202,7 @@ def test_replay_frames_far_apart_each_find_their_tile_while_earlier_ones_keep_th
     for place in places:
         found = holder.tile_for(*place, wait_s=5.0)
         assert found.state == TileState.READY and found.wait_s == 0.0 and found.tile.covers(*place, 60)
-        assert found.tile.radius_m == 70, "a replay's frame needs no more than its view"
+        assert found.tile.radius_m == CELL_TILE_M, "a jump prefetches its own cell, nothing ahead"
     assert holder.waits == 0 and len(source.calls) == 5
     holder.close()
 
@@ -221,7 +245,7 @@ def test_no_map_and_no_coverage_reasons_and_no_cut_on_every_frame(monkeypatch) -
 
 
 def test_a_place_without_a_road_in_view_is_validated_on_the_full_tile() -> None:
-    source = GatedSource(road_east_m=150.0)  # no road in the 70 m tile of the view, one in the 300 m tile
+    source = GatedSource(road_east_m=200.0)  # no road in the cell's 160 m tile, one in the 300 m tile
     holder = holder_of(source)
     found = holder.tile_for(*north(0), wait_s=5.0)
     assert found.state == TileState.READY and found.tile.radius_m == 300 and len(found.tile) == 1
