@@ -34,9 +34,10 @@ mapval_validator:
     # are not one trajectory (a replay jumping between places): no pose is taken across them. [run time]
     max_speed_mps: 70.0
     max_yaw_rate: 2.0
-    # Map tiles: a drive holds tiles of tile_radius_m and the next one is cut when its view comes within
-    # tile_prefetch_m of the current tile's edge; a fix at a new place (a replay jumping, the first fix)
-    # first gets a tile just covering its view. The last 8 tiles stay in memory.
+    # Map tiles: a frame is validated on the tile of its cell of the map's 100 m grid (docs/node.md); the
+    # tiles of the cells a drive reaches within tile_prefetch_m are cut ahead. A cell whose tile has no
+    # road is searched to tile_radius_m before its frames are said to have no map coverage.
+    # The last 8 tiles stay in memory.
     tile_radius_m: 400.0
     tile_prefetch_m: 150.0
     # A frame whose view no tile in memory covers gets its tile cut at once; it waits at most this long

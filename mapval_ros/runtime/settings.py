@@ -99,8 +99,13 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "max_yaw_rate", "two headings implying a faster turn (rad/s) are not one trajectory", 0.1, 100.0, runtime=True
     ),
-    ParamSpec("tile_radius_m", "radius of the map tiles a drive holds in memory, m", 100.0, 20000.0),
-    ParamSpec("tile_prefetch_m", "cut the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
+    ParamSpec(
+        "tile_radius_m",
+        "how far around a grid cell without a road in view the map is searched for one, m",
+        100.0,
+        20000.0,
+    ),
+    ParamSpec("tile_prefetch_m", "cut the tiles of the grid cells a drive reaches within this far, m", 0.0, 10000.0),
     ParamSpec(
         "tile_wait_s",
         "a frame waits at most this long (s) for the map to open or its tile to be cut",

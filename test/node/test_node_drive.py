@@ -1,5 +1,5 @@
-"""The node's map tile follows the vehicle across the map: replaced in the background before it stops
-covering the view, so no frame on the drive waits for a tile."""
+"""The node's map tile follows the vehicle across the map: each cell's cut in the background before the vehicle
+comes to it, so no frame on the drive waits for a tile."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ next_stamp = Stamps()
 
 def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
     town_frames = TownFrames(tmp_path, count=1)
-    # A small tile (120 m; the view reaches 44 m; the next tile loads 30 m before the view leaves it).
+    # The tiles of the 100 m cells ahead are cut 30 m before the vehicle comes to them (the view reaches 44 m).
     with node_and_probe(
         town_frames.map_file,
         "tile_radius_m:=120.0",
@@ -40,8 +40,8 @@ def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
         distinct = list(dict.fromkeys(centres))
         assert len(distinct) >= 4, distinct
         assert loads == sorted(loads) and loads[-1] >= len(distinct)
-        # every tile was used only where it covers the view: its centre within 120 - 44 m of the vehicle
+        # every frame on its cell's tile: its centre within half a cell's diagonal of the vehicle
         for centre, pose in zip(centres, route[1:], strict=True):
             lat, lon = (float(v) for v in centre.split(","))
             x, y = LocalFrame(lat, lon).to_local(pose.lat, pose.lon)
-            assert math.hypot(float(x), float(y)) <= 120.0 - math.hypot(40.0, 18.0) + 1e-6
+            assert math.hypot(float(x), float(y)) <= 50.0 * math.sqrt(2.0) + 1e-6
