@@ -38,6 +38,8 @@ def test_frame_round_trip_vectorised():
     x, y = frame.to_local(lat, lon)
     lat2, lon2 = frame.to_geodetic(x, y)
     assert np.max(np.abs(lat2 - lat)) < 1e-9 and np.max(np.abs(lon2 - lon)) < 1e-9
+    # one point at a time: the same numbers, to the bit (the grid of map tiles relies on it)
+    assert [frame.point_to_local(a, b) for a, b in zip(lat, lon, strict=True)] == list(zip(x, y, strict=True))
 
 
 def test_frame_rejects_bad_centre():

@@ -95,7 +95,7 @@ class TileGrid:
 
     def cell(self, lat: float, lon: float) -> tuple[int, int]:
         """The cell that holds (lat, lon)."""
-        return self.local_cell(*(float(v) for v in self.frame.to_local(lat, lon)))
+        return self.local_cell(*self.frame.point_to_local(lat, lon))
 
     def local_cell(self, x: float, y: float) -> tuple[int, int]:
         """The cell that holds (x, y) of the grid's frame (m)."""

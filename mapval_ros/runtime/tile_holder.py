@@ -194,8 +194,8 @@ class TileHolder:
         through it, of the next ``prefetch_m``."""
         assert self._grid is not None
         frame, step = self._grid.frame, 0.5 * self._grid.cell_m
-        x, y = (float(v) for v in frame.to_local(*self._fixes[-1]))
-        px, py = (float(v) for v in frame.to_local(*self._fixes[0]))
+        x, y = frame.point_to_local(*self._fixes[-1])
+        px, py = frame.point_to_local(*self._fixes[0])
         moved = math.hypot(x - px, y - py)
         points = [(x, y)]
         if 0 < moved <= self.prefetch_m:
