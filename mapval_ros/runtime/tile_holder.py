@@ -109,6 +109,7 @@ class TileHolder:
         self._queued: list[_Cut] = []  # the next cuts for the loader thread (a newer prefetch replaces them)
         self._running: list[_Cut] = []  # cuts in progress, on the loader thread or on a frame's thread
         self._fixes: list[tuple[float, float]] = []  # the last two prefetched at, the newest last
+        self._ahead: list[Cell] = []  # the cells prefetched for the newest
         self._closed = False
         self.loads = 0
         self.waits = 0
@@ -206,11 +207,15 @@ class TileHolder:
     def _queue_prefetch(self) -> None:
         if self._source_error or self._grid is None or not self._fixes:
             return
-        running = {cut.cell for cut in self._running}
-        wanted = [c for c in self._cells_ahead() if c not in running and self._held_for(c) is None]
+        cells = self._cells_ahead()
+        if cells == self._ahead:  # the cells of the fix before: held, on the way, or tried
+            return
+        self._ahead = cells
+        have = {cut.cell for cut in (*self._held, *self._running)}
         queued = {cut.cell: cut for cut in self._queued}
-        self._queued = [queued.get(cell) or self._new_cut(cell) for cell in wanted]
-        self._cond.notify_all()
+        self._queued = [queued.get(cell) or self._new_cut(cell) for cell in cells if cell not in have]
+        if self._queued:
+            self._cond.notify_all()
 
     def _answer(self, cut: _Cut, lat: float, lon: float, wait_s: float) -> TileLookup:
         if cut in self._held:  # a burst of newer cuts may have pushed it out

@@ -23,6 +23,7 @@ import shapely
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
+from ..map.tile_cache import RecentTiles
 from .bev import BevGrid
 
 _POLYGON = int(shapely.GeometryType.POLYGON)
@@ -85,19 +86,23 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
 class TileRings:
     """The rings of a tile's roads, flattened once (a tile does not change), and those of any of its roads.
 
-    Holds the last tile it was asked about; one thread at a time, as the rasters that use it.
+    Holds the last ``keep`` tiles it was asked about (as many as a node holds: a replay's frames go back and
+    forth between the cells of the map's grid); one thread at a time, as the rasters that use it.
     """
 
-    def __init__(self) -> None:
-        self._tile: MapTile | None = None
-        self._rings = RoadRings(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+    def __init__(self, keep: int = 8) -> None:
+        self._held: RecentTiles[tuple[MapTile, RoadRings]] = RecentTiles(keep)
 
     def of(self, tile: MapTile, roads: np.ndarray) -> RoadRings:
         """What ``road_rings(tile.polygons[roads])`` gives when ``roads`` (indices into the tile) are sorted:
         their edges in tile order, ``road`` the position in ``roads``."""
-        if tile is not self._tile:
-            self._tile, self._rings = tile, road_rings(tile.polygons)
-        rings = self._rings
+        held = self._held.find(lambda item: item[0] is tile)
+        if held is None:
+            held = (tile, road_rings(tile.polygons))
+            self._held.add(held)
+        else:
+            self._held.use(held)
+        rings = held[1]
         position = np.full(len(tile), -1, dtype=np.int64)
         position[roads] = np.arange(len(roads))
         road = position[rings.road]
