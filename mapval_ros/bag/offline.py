@@ -115,7 +115,7 @@ class BagRun:
         self.poses = PoseBuffer(settings.pose_rules())
         self.alarms = AlarmTracker(settings.alarms, settings.debounce)
         self.tiles = TileHolder(
-            open_source, settings["tile_radius_m"], settings.view_radius_m, settings["tile_prefetch_m"]
+            open_source, settings["tile_radius_m"], settings.tile_reach_m, settings["tile_prefetch_m"]
         )
         self.processor = FrameProcessor(settings)
         self.inputs = InputMonitor({key: topics[key] for key in ("segmentation", "camera_info", "fix", "heading")})

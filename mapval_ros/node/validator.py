@@ -88,7 +88,7 @@ class ValidatorNode(Node):
         self.alarms = AlarmTracker(s.alarms, s.debounce)
         map_file = s["map_file"]
         self.tiles = TileHolder(
-            map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.view_radius_m, s["tile_prefetch_m"]
+            map_opener(map_file, s["map_format"]), s["tile_radius_m"], s.tile_reach_m, s["tile_prefetch_m"]
         )
         self.processor = FrameProcessor(s)
 

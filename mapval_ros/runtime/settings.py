@@ -296,6 +296,14 @@ class Settings:
         """How far from the vehicle the bird's-eye view reaches: the tile must cover this circle."""
         return math.hypot(self.values["bev.x_max"], self.values["bev.half_width"])
 
+    @property
+    def tile_reach_m(self) -> float:
+        """How far around the vehicle its tile must hold roads: the view, and beyond it the self-correction's
+        search at its widest (``correction`` and its radius can change while the node runs)."""
+        widest = SPEC_BY_NAME["correction_radius_m"].high
+        assert widest is not None
+        return self.view_radius_m + widest
+
     def pose_rules(self) -> PoseRules:
         v = self.values
         return PoseRules(v["max_pose_age"], v["max_nearest_age"], v["max_speed_mps"], v["max_yaw_rate"])

@@ -13,8 +13,8 @@ each fix (:meth:`TileHolder.prefetch`, called as fixes arrive, usually before th
 frame does): the tile of the fix's cell, and, when the fix before was within
 ``prefetch_m`` (a drive, not a replay jumping), those of the cells the vehicle reaches
 within ``prefetch_m`` if it goes on as it came, so a drive finds its next cell's tile
-in memory. A cell's tile reaches the view (``view_radius_m``,
-the reach of the bird's-eye view) from anywhere in the cell.
+in memory. A cell's tile holds the roads within ``reach_m`` (the bird's-eye view's, and
+the self-correction's search) of anywhere in the cell.
 
 The last ``capacity`` tiles are kept: frames still queued for an earlier place
 keep theirs. A tile without any road means the map has no coverage there when the
@@ -86,18 +86,17 @@ class TileHolder:
         self,
         open_source: Callable[[], TileSource],
         tile_radius_m: float,
-        view_radius_m: float,
+        reach_m: float,
         prefetch_m: float,
         capacity: int = 8,
         retry_s: float = 5.0,
     ) -> None:
-        if not (view_radius_m > 0 and prefetch_m >= 0 and tile_radius_m > view_radius_m + prefetch_m):
+        if not (reach_m > 0 and prefetch_m >= 0 and tile_radius_m > 0):
             raise ValueError(
-                f"need tile_radius_m ({tile_radius_m}) > view_radius_m ({view_radius_m}) + "
-                f"prefetch_m ({prefetch_m}) >= 0"
+                f"need tile_radius_m ({tile_radius_m}) > 0, reach_m ({reach_m}) > 0, prefetch_m ({prefetch_m}) >= 0"
             )
         self.tile_radius_m = float(tile_radius_m)
-        self.view_radius_m = float(view_radius_m)
+        self.reach_m = float(reach_m)
         self.prefetch_m = float(prefetch_m)
         self.retry_s = float(retry_s)
         self._open_source = open_source
@@ -176,7 +175,7 @@ class TileHolder:
     # -- lookups (lock held) ----------------------------------------------------------------------
     def _new_cut(self, cell: Cell) -> _Cut:
         assert self._grid is not None
-        return _Cut(cell, *self._grid.centre(cell), self._grid.radius_m(self.view_radius_m))
+        return _Cut(cell, *self._grid.centre(cell), self._grid.radius_m(self.reach_m))
 
     def _held_for(self, cell: Cell) -> _Cut | None:
         now = time.monotonic()

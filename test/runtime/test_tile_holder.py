@@ -80,7 +80,7 @@ def centre_of(metres_north: float) -> tuple[float, float]:
 
 def holder_of(source, **kwargs) -> TileHolder:
     opener = source if callable(source) else (lambda: source)
-    return TileHolder(opener, tile_radius_m=300, view_radius_m=60, prefetch_m=100, **kwargs)
+    return TileHolder(opener, tile_radius_m=300, reach_m=60, prefetch_m=100, **kwargs)
 
 
 def test_a_frame_without_a_tile_in_memory_gets_its_own_at_once() -> None:
@@ -91,6 +91,7 @@ def test_a_frame_without_a_tile_in_memory_gets_its_own_at_once() -> None:
     # it was cut on the frame's own thread, not queued behind anything, at its cell's centre
     assert source.calls == [(*centre_of(0), threading.current_thread().name)] and found.tile.radius_m == CELL_TILE_M
     assert (holder.loads, holder.waits) == (1, 1)
+    assert found.tile.covers(*north(99.9), 60)  # the reach from anywhere in the cell
     again = holder.tile_for(*north(8), wait_s=5.0)
     assert again.tile is found.tile and again.wait_s == 0.0 and holder.waits == 1
     holder.close()
@@ -252,6 +253,7 @@ def test_a_place_without_a_road_in_view_is_validated_on_the_full_tile() -> None:
     holder.close()
 
 
-def test_radii_must_leave_room_for_prefetch() -> None:
-    with pytest.raises(ValueError):
-        TileHolder(GatedSource, tile_radius_m=100, view_radius_m=60, prefetch_m=50)
+def test_the_reach_and_the_prefetch_must_be_distances() -> None:
+    for reach, prefetch in ((0.0, 50.0), (60.0, -1.0)):
+        with pytest.raises(ValueError):
+            TileHolder(GatedSource, tile_radius_m=300, reach_m=reach, prefetch_m=prefetch)
