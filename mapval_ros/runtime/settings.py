@@ -99,8 +99,13 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "max_yaw_rate", "two headings implying a faster turn (rad/s) are not one trajectory", 0.1, 100.0, runtime=True
     ),
-    ParamSpec("tile_radius_m", "radius of the map tiles a drive holds in memory, m", 100.0, 20000.0),
-    ParamSpec("tile_prefetch_m", "cut the next tile this far before the view leaves the current one, m", 0.0, 10000.0),
+    ParamSpec(
+        "tile_radius_m",
+        "how far around a grid cell without a road in view the map is searched for one, m",
+        100.0,
+        20000.0,
+    ),
+    ParamSpec("tile_prefetch_m", "cut the tiles of the grid cells a drive reaches within this far, m", 0.0, 10000.0),
     ParamSpec(
         "tile_wait_s",
         "a frame waits at most this long (s) for the map to open or its tile to be cut",
@@ -290,6 +295,14 @@ class Settings:
     def view_radius_m(self) -> float:
         """How far from the vehicle the bird's-eye view reaches: the tile must cover this circle."""
         return math.hypot(self.values["bev.x_max"], self.values["bev.half_width"])
+
+    @property
+    def tile_reach_m(self) -> float:
+        """How far around the vehicle its tile must hold roads: the view, and beyond it the self-correction's
+        search at its widest (``correction`` and its radius can change while the node runs)."""
+        widest = SPEC_BY_NAME["correction_radius_m"].high
+        assert widest is not None
+        return self.view_radius_m + widest
 
     def pose_rules(self) -> PoseRules:
         v = self.values

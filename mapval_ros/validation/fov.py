@@ -23,6 +23,7 @@ import shapely
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
+from ..map.tile_cache import RecentTiles
 from .bev import BevGrid
 
 _POLYGON = int(shapely.GeometryType.POLYGON)
@@ -82,44 +83,61 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
     return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end), road[owner[edge_ring]])
 
 
+@dataclass(frozen=True)
+class _FlatTile:
+    """A tile's roads flattened once: their edges, where each road's are, and their bounding boxes."""
+
+    tile: MapTile
+    rings: RoadRings
+    #: road_rings lists the edges road by road: road i's are first[i]:first[i] + count[i].
+    first: np.ndarray
+    count: np.ndarray
+    #: Per road (min x, min y, −max x, −max y): a box meets the road's when all four are at most
+    #: (max x, max y, −min x, −min y) of the box.
+    bounds: np.ndarray
+
+    @classmethod
+    def of(cls, tile: MapTile) -> _FlatTile:
+        rings = road_rings(tile.polygons)
+        first = np.searchsorted(rings.road, np.arange(len(tile) + 1))
+        bounds = shapely.bounds(tile.polygons).T if len(tile) else np.zeros((4, 0))
+        signed = np.ascontiguousarray(bounds * np.array([1.0, 1.0, -1.0, -1.0])[:, None])
+        return cls(tile, rings, first[:-1], np.diff(first), signed)
+
+
 class TileRings:
     """The rings of a tile's roads, flattened once (a tile does not change), and those of any of its roads.
 
-    Holds the last tile it was asked about; one thread at a time, as the rasters that use it.
+    Holds the last ``keep`` tiles it was asked about (as many as a node holds: a replay's frames go back and
+    forth between the cells of the map's grid); one thread at a time, as the rasters that use it.
     """
 
-    def __init__(self) -> None:
-        self._tile: MapTile | None = None
-        self._rings = RoadRings(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
-        self._first = self._count = np.zeros(0, dtype=np.int64)
-        self._bounds = np.zeros((4, 0))
+    def __init__(self, keep: int = 8) -> None:
+        self._held: RecentTiles[_FlatTile] = RecentTiles(keep)
 
-    def _flatten(self, tile: MapTile) -> None:
-        if tile is not self._tile:
-            self._tile, self._rings = tile, road_rings(tile.polygons)
-            # road_rings lists the edges road by road: road i's are first[i]:first[i] + count[i].
-            first = np.searchsorted(self._rings.road, np.arange(len(tile) + 1))
-            self._first, self._count = first[:-1], np.diff(first)
-            # Per road (min x, min y, −max x, −max y): a box meets the road's when all four are at most
-            # (max x, max y, −min x, −min y) of the box.
-            bounds = shapely.bounds(tile.polygons).T if len(tile) else np.zeros((4, 0))
-            self._bounds = np.ascontiguousarray(bounds * np.array([1.0, 1.0, -1.0, -1.0])[:, None])
+    def _flat(self, tile: MapTile) -> _FlatTile:
+        flat = self._held.find(lambda item: item.tile is tile)
+        if flat is None:
+            flat = _FlatTile.of(tile)
+            self._held.add(flat)
+        else:
+            self._held.use(flat)
+        return flat
 
     def in_box(self, tile: MapTile, x_min: float, y_min: float, x_max: float, y_max: float) -> np.ndarray:
         """The roads of ``tile`` whose bounding boxes meet the box (local metres), sorted."""
-        self._flatten(tile)
         query = np.array([[x_max], [y_max], [-x_min], [-y_min]])
-        return np.flatnonzero((self._bounds <= query).all(axis=0))
+        return np.flatnonzero((self._flat(tile).bounds <= query).all(axis=0))
 
     def of(self, tile: MapTile, roads: np.ndarray) -> RoadRings:
         """What ``road_rings(tile.polygons[roads])`` gives when ``roads`` (indices into the tile) are sorted:
         their edges in tile order, ``road`` the position in ``roads``."""
-        self._flatten(tile)
-        start, count = self._first[roads], self._count[roads]
+        flat = self._flat(tile)
+        start, count = flat.first[roads], flat.count[roads]
         total = int(count.sum())
         run = np.cumsum(count) - count
         edge = np.repeat(start - run, count) + np.arange(total)
-        rings = self._rings
+        rings = flat.rings
         return RoadRings(rings.start[edge], rings.end[edge], np.repeat(np.arange(len(roads)), count))
 
 
