@@ -63,8 +63,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=0.05,
         metavar="RATE",
-        help="share of a perfect segmentation's frames (the ground truth, all studied frames) the error thresholds "
-        "may alarm on, split over IoS, IoM and dice (default 0.05); warn at twice that",
+        help="share of a perfect segmentation's new frames the error thresholds may alarm on, with 90%% confidence "
+        "from the ground truth of all studied frames (on held-out repairs when the map is repaired), shared by IoS, "
+        "IoM and dice (default 0.05); warn at twice that",
     )
     thresholds.add_argument(
         "--thresholds-from",

@@ -4,7 +4,8 @@ Populations: *studied* frames (not dropped by cleaning, not unusable) and among
 them the *kept* ones (ground-truth dice after correction above the cut,
 :func:`~.thresholds.kept_frames`). The boxes and the paper's thresholds come from
 the kept frames' ground truth, the false-alarm-rate thresholds from every studied
-frame's (:mod:`.calibration`); the curves and precision/recall are over the kept
+frame's (:mod:`.calibration`; with map repair, each frame's on a repair learnt
+without it, :mod:`.held_out`); the curves and precision/recall are over the kept
 frames, and the rates also over every studied frame (what a node would meet on
 the whole drive). Frames are reported by the node's rule (:func:`~.classify.node_types`).
 
@@ -78,8 +79,14 @@ class Analysis:
     """The records of a study (sorted by frame name) and what follows from them."""
 
     def __init__(
-        self, records: list[FrameRecord], min_dice: float | None = None, choice: ThresholdChoice | None = None
+        self,
+        records: list[FrameRecord],
+        min_dice: float | None = None,
+        choice: ThresholdChoice | None = None,
+        fit_records: list[FrameRecord] | None = None,
     ) -> None:
+        """``fit_records``: the records the false-alarm-rate set is fit on when not ``records`` (the frames each on
+        a map repaired without them, :mod:`.held_out`)."""
         self.records = sorted(records, key=lambda r: r.frame)
         dropped = np.array([r.dropped for r in self.records], dtype=object)
         self.names = np.array([r.frame for r in self.records], dtype=object)
@@ -106,7 +113,8 @@ class Analysis:
         self.kept, self.cut = kept_frames(dice_gt, min_dice)
         self.boxes = {who: {m: BoxStats.of(v[f"{m}_{who}"][self.kept]) for m in METRICS} for who in ("gt", "pred")}
         self.choice = choice if choice is not None else ThresholdChoice()
-        self._fit_sets(min_dice)
+        self.fit_held_out = fit_records is not None
+        self._fit_sets(min_dice, fit_records)
         self.types = {
             s: np.where(self.studied, node_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s), "")
             for pair in self.sets.values()
@@ -115,12 +123,19 @@ class Analysis:
         area = np.nan_to_num(v["cell_area_m2"])
         self.true_error = (v["true_fp_cells"] + v["true_fn_cells"]) * area >= TRUE_ERROR_M2
 
-    def _fit_sets(self, min_dice: float | None) -> None:
+    def _fit_sets(self, min_dice: float | None, fit_records: list[FrameRecord] | None) -> None:
         """Both recipes' sets (and the applied one), the set written, and each error set's false-alarm rate on
-        the clean ground truth of the studied frames: fitted, and cross-validated over sequences."""
+        the clean ground truth of the studied frames: fitted, and cross-validated over sequences (the rate set's
+        on the frames it is fit on)."""
         v = self.values
         clean = {m: v[f"{m}_gt"][self.studied] for m in ALARM_METRICS}
-        rate_error, rate_warn, self.calibration = rate_sets(clean, self.choice.rate)
+        sequences = np.array([sequence_of(str(n)) for n in self.names[self.studied]], dtype=object)
+        fit, fit_sequences = clean, sequences
+        if fit_records is not None:
+            held = sorted((r for r in fit_records if r.studied), key=lambda r: r.frame)
+            fit = {m: _column(held, f"{m}_gt") for m in ALARM_METRICS}
+            fit_sequences = np.array([sequence_of(r.frame) for r in held], dtype=object)
+        rate_error, rate_warn, self.calibration = rate_sets(fit, self.choice.rate)
         self.sets: dict[str, tuple[ThresholdSet, ThresholdSet]] = {
             RATE: (rate_error, rate_warn),
             PAPER: threshold_sets(self.boxes["gt"]),
@@ -132,11 +147,9 @@ class Analysis:
             name: joint_share(clean, {m: getattr(pair[0], m) for m in ALARM_METRICS})
             for name, pair in self.sets.items()
         }
-        sequences = np.array([sequence_of(str(n)) for n in self.names[self.studied]], dtype=object)
-        dice_gt = clean["dice"]
         self.cross_validation: dict[str, CrossValidation] = {
-            RATE: cross_validate(sequences, clean, rate_fit(clean, self.choice.rate)),
-            PAPER: cross_validate(sequences, clean, paper_fit(dice_gt, clean, min_dice)),
+            RATE: cross_validate(fit_sequences, fit, rate_fit(fit, self.choice.rate)),
+            PAPER: cross_validate(sequences, clean, paper_fit(clean["dice"], clean, min_dice)),
         }
 
     @property

@@ -132,8 +132,11 @@ def _cells(
     return out
 
 
-def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], out: Path) -> Repair:
-    """Learn the map's errors from the studied ``records``; write the repaired map and its change lists to ``out``."""
+def repair_map(
+    config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], out: Path, only_map: bool = False
+) -> Repair:
+    """Learn the map's errors from the studied ``records``; write the repaired map and (unless ``only_map``, as
+    for the held-out repairs of :mod:`.held_out`) its change lists and figure to ``out``."""
     studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
     source = open_map(config.maps[0], map_format=config.map_format)
     assert isinstance(source, OsmRoadSource)  # why_not() said so
@@ -158,9 +161,10 @@ def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[Fr
     with AtomicOutput(path, newline=None) as osm:
         write_edited_osm(config.maps[0], edits, osm.file)
         osm.commit()
-    _write_csv(changes, out / CHANGES_CSV)
-    _write_geojson(changes, out / CHANGES_GEOJSON)
-    draw_repair(drive, ways, fit, changes, cells, config.grid, out / FIGURE)
+    if not only_map:
+        _write_csv(changes, out / CHANGES_CSV)
+        _write_geojson(changes, out / CHANGES_GEOJSON)
+        draw_repair(drive, ways, fit, changes, cells, config.grid, out / FIGURE)
     return Repair(path, changes, len(cells), int(fit.ways.fitted.sum()), fit.gps_sigma_m)
 
 

@@ -14,6 +14,7 @@ from ..signals import StopSignals
 from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
+from .held_out import held_out_records
 from .record import FrameRecord
 from .repair import REPAIRED_DIR, Repair, repair_map, why_not
 from .repair_report import repair_markdown, repair_summary
@@ -86,7 +87,7 @@ def run_study(
         return StudyEnd(computed)
     records, resumed = computed
     repaired: Repair | None = None
-    given = records
+    given, fit = records, None
     if options.repair:
         reason = why_not(config)
         if reason is not None:
@@ -94,13 +95,19 @@ def run_study(
         elif any(r.studied for r in records):
             repaired = repair_map(config, frames, records, out)
             if options.thresholds.applied is None:
+                held = held_out_records(
+                    config, frames, given, out, lambda c, f, o: _records(c, f, predictions, o, options)
+                )
+                if isinstance(held, int):
+                    return StudyEnd(held)
+                fit = held
                 config = replace(config, maps=(repaired.path,))
                 (out / REPAIRED_DIR).mkdir(exist_ok=True)
                 computed = _compute(config, frames, predictions, out / REPAIRED_DIR, options)
                 if isinstance(computed, int):
                     return StudyEnd(computed)
                 records = computed[0]
-    analysis = Analysis(records, options.min_dice, options.thresholds)
+    analysis = Analysis(records, options.min_dice, options.thresholds, fit)
     if not analysis.studied.any():
         reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])
         raise DatasetError(
@@ -131,6 +138,13 @@ def run_study(
         f"{clean['alarms']} of their ground truths" + (f"; {repaired.line()}" if repaired is not None else "")
     )
     return StudyEnd(0, summary)
+
+
+def _records(
+    config: StudyConfig, frames: Sequence[FrameRef], predictions: dict[str, Path], out: Path, options: StudyOptions
+) -> list[FrameRecord] | int:
+    computed = _compute(config, frames, predictions, out, options)
+    return computed if isinstance(computed, int) else computed[0]
 
 
 def _compute(

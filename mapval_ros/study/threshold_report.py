@@ -14,6 +14,7 @@ from pathlib import Path
 from ..dataset.atomic_output import AtomicOutput
 from ..validation.bev import BevGrid
 from .analysis import Analysis
+from .calibration import CONFIDENCE
 from .threshold_sets import FILE, PAPER, RATE
 from .thresholds import thresholds_yaml
 
@@ -33,13 +34,39 @@ def false_alarms(analysis: Analysis) -> dict:
     out: dict = {
         "written": analysis.choice.recipe,
         "target_rate": c.rate,
-        "per_metric_share": c.per_metric_share,
+        "alarms": c.alarms,
+        "frames": c.frames,
+        "fit_held_out": analysis.fit_held_out,
+        "confidence_target": CONFIDENCE,
+        "allowed_alarms": c.allowed,
+        "per_metric_frames": c.per_metric,
+        "confidence": c.confidence,
+        "upper_rate": c.upper_rate,
         "ground_truth": {},
         "cross_validation": {r: cv.to_dict() for r, cv in analysis.cross_validation.items()},
     }
     for recipe, (alarms, frames) in analysis.clean_alarms.items():
         out["ground_truth"][recipe] = {"alarms": alarms, "frames": frames, "rate": alarms / frames if frames else None}
     return out
+
+
+def guarantee(f: dict) -> str:
+    """What the false-alarm-rate error set promises a new drive, in one sentence."""
+    rate, conf = pct(f["target_rate"]), pct(f["confidence_target"])
+    where = ", each on a map repaired from the other folds' frames" if f["fit_held_out"] else ""
+    head = f"{f['frames']} studied frames of the clean ground truth{where}"
+    if f["allowed_alarms"] < 0:
+        needed = math.ceil(math.log(1.0 - f["confidence_target"]) / math.log1p(-f["target_rate"]))
+        held = (
+            f"too few for {rate} of new frames with {conf} confidence ({needed} needed): none alarms, which "
+            f"holds {rate} with {pct(f['confidence'])}"
+        )
+    else:
+        held = (
+            f"at most {f['allowed_alarms']} may alarm for {rate} of new frames with {conf} confidence; each metric "
+            f"lets its {f['per_metric_frames']} lowest below, {f['alarms']} alarm"
+        )
+    return f"{head}: {held}; new frames see at most {pct(f['upper_rate'])} ({conf} upper bound)"
 
 
 def write_thresholds(
@@ -52,11 +79,7 @@ def write_thresholds(
     if recipe == FILE:
         made = f"applied from {analysis.choice.applied_from} (not fit on these frames)"
     elif recipe == RATE:
-        made = (
-            f"error = the clean ground truth's false-alarm rate {f['target_rate']:g} over all "
-            f"{int(analysis.studied.sum())} studied frames (each metric at share {f['per_metric_share']:.4f}), "
-            "warn = twice that rate"
-        )
+        made = f"error = {guarantee(f)}; warn = the same at twice the rate"
     else:
         made = (
             f"the paper's recipe on {int(analysis.kept.sum())} kept frames (ground-truth dice > {analysis.cut:.3f}): "
@@ -88,13 +111,13 @@ def false_alarm_markdown(data: dict) -> list[str]:
     lines = [
         "## Thresholds and false alarms",
         "",
-        f"`thresholds.yaml` holds the **{f['written']}** set. The false-alarm-rate set puts the error thresholds "
-        f"where at most {pct(f['target_rate'])} of the clean ground truth (all studied frames, at the corrected "
-        "pose) has any metric below its threshold, each metric at the same share "
-        f"({pct(f['per_metric_share'])}); the warn set at twice that rate. The paper's set is the lower whisker "
-        "(error) and quartile (warn) of the kept frames. *Alarms on the ground truth* counts the frames a perfect "
-        "segmentation is alarmed on (the node's rule, before debouncing); *held out* the same on sequences "
-        "left out of the fit, pooled over the folds: what a new drive over these roads can expect.",
+        f"`thresholds.yaml` holds the **{f['written']}** set. The false-alarm-rate set is fit so that a perfect "
+        f"segmentation (the clean ground truth at the corrected pose) alarms on at most {pct(f['target_rate'])} of "
+        f"new frames with {pct(f['confidence_target'])} confidence, a conservative order statistic: "
+        f"{guarantee(f)}. The warn set is the same at twice the rate. The paper's set is "
+        "the lower whisker (error) and quartile (warn) of the kept frames. *Alarms on the ground truth* counts the "
+        "frames a perfect segmentation is alarmed on (the node's rule, before debouncing); *held out* the same on "
+        "sequences left out of the fit, pooled over the folds: what a new drive over these roads can expect.",
         "",
         "| set | error thresholds dice / IoS / IoM | warn thresholds dice / IoS / IoM | alarms on the ground truth "
         "| held out |",

@@ -1,8 +1,10 @@
 """The threshold sets a study derives or applies, and which of them it reports and writes to ``thresholds.yaml``.
 
-- ``false-alarm-rate`` (default): the error set at the chosen false-alarm rate of
-  the clean ground truth over every studied frame (:mod:`.calibration`), the warn
-  set at :data:`~.calibration.WARN_FACTOR` times that rate;
+- ``false-alarm-rate`` (default): the error set that keeps the clean ground
+  truth's false-alarm rate on new frames within the chosen rate with
+  :data:`~.calibration.CONFIDENCE`, fit on every studied frame
+  (:mod:`.calibration`), the warn set at :data:`~.calibration.WARN_FACTOR` times
+  that rate;
 - ``paper``: the paper's recipe, lower whisker and lower quartile of the kept
   frames' boxes (:func:`~.thresholds.threshold_sets`);
 - ``file`` (``--thresholds FILE``): the set of another study's ``thresholds.yaml``,

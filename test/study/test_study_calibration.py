@@ -1,5 +1,5 @@
-"""Thresholds at a false-alarm rate, on hand-worked numbers: quantiles, the split over metrics, cross-validation,
-the node's reporting rule, and reading another study's thresholds.yaml."""
+"""Thresholds at a false-alarm rate, on hand-worked numbers: the binomial bound on new frames, order statistics,
+the split over metrics, cross-validation, the node's reporting rule, and reading another study's thresholds.yaml."""
 
 from __future__ import annotations
 
@@ -10,73 +10,141 @@ import numpy as np
 import pytest
 
 from mapval_ros.errors import ConfigError
-from mapval_ros.study.calibration import calibrate, cross_validate, joint_share, quantile_threshold, sequence_of
+from mapval_ros.study.calibration import (
+    allowed_alarms,
+    binomial_cdf,
+    calibrate,
+    confidence_of,
+    cross_validate,
+    folds_of,
+    joint_share,
+    order_threshold,
+    sequence_of,
+    upper_rate,
+)
 from mapval_ros.study.classify import node_types
 from mapval_ros.study.threshold_sets import rate_sets, read_thresholds
 from mapval_ros.study.thresholds import ThresholdSet, thresholds_yaml
 from mapval_ros.validation.bev import BevGrid
 
-#: Twenty values, sorted: 0.80, 0.85, 0.90, then 0.950 … 0.999.
+#: Twenty values, sorted: 0.80, 0.85, 0.90, then 0.950 … 0.998.
 VALUES = np.array([0.80, 0.85, 0.90] + [round(0.95 + 0.003 * i, 3) for i in range(17)])
 
 
+def test_the_binomial_tail_by_hand() -> None:
+    assert binomial_cdf(0, 40, 0.05) == pytest.approx(0.95**40)  # 0.1285
+    assert binomial_cdf(1, 80, 0.05) == pytest.approx(0.95**80 + 80 * 0.05 * 0.95**79)  # 0.0860
+    assert binomial_cdf(-1, 10, 0.5) == 0.0 and binomial_cdf(10, 10, 0.5) == 1.0
+    # The paper's 3475 frames: no overflow, and the mean's tail is about a half.
+    assert 0.45 < binomial_cdf(173, 3475, 0.05) < 0.55
+
+
 @pytest.mark.parametrize(
-    "share, expected",
+    "n, allowed",
     [
-        (0.0, 0.8),  # nothing may be below: the smallest value itself (strictly below counts)
-        (0.05, 0.85),  # 1 of 20 may be below: the second value
-        (0.10, 0.9),  # 2 of 20
-        (0.12, 0.9),  # 2.4 → still 2
-        (0.15, 0.95),  # 3 of 20
-        (0.25, 0.956),  # 5 of 20: the sixth value
+        (20, -1),  # 0.95^20 = 0.358: even no alarm leaves a 36 % chance that new frames see more than 5 %
+        (40, -1),  # 0.95^40 = 0.129 > 0.1
+        (45, 0),  # 0.95^45 = 0.0994 <= 0.1; one alarm: 0.0994 + 45 · 0.05 · 0.95^44 = 0.335
+        (80, 1),  # P(<= 1) = 0.0860; P(<= 2) = 0.0860 + 3160 · 0.05² · 0.95^78 = 0.231
     ],
 )
-def test_the_threshold_lets_at_most_the_share_fall_below(share: float, expected: float) -> None:
-    threshold = quantile_threshold(VALUES, share)
+def test_the_alarms_allowed_keep_new_frames_within_the_rate_with_90_percent(n: int, allowed: int) -> None:
+    assert allowed_alarms(n, 0.05, 0.9) == allowed
+    if allowed >= 0:
+        assert confidence_of(allowed, n, 0.05) >= 0.9 > confidence_of(allowed + 1, n, 0.05)
+
+
+def test_the_upper_bound_of_the_rate_by_hand() -> None:
+    # No alarm in n: P(Binomial(n, u) = 0) = (1 - u)^n = 0.1, so u = 1 - 0.1^(1/n): 4.99 % for 45 frames.
+    assert upper_rate(0, 45, 0.9) == pytest.approx(1.0 - 0.1 ** (1 / 45), abs=1e-9)
+    assert upper_rate(0, 45, 0.9) <= 0.05 < upper_rate(0, 44, 0.9)
+    assert upper_rate(3, 3, 0.9) == 1.0 and math.isnan(upper_rate(0, 0, 0.9))
+    assert binomial_cdf(2, 80, upper_rate(2, 80, 0.9)) == pytest.approx(0.1, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "below, expected",
+    [
+        (0, 0.8),  # nothing may be below: the smallest value itself (strictly below counts)
+        (1, 0.85),  # the second value
+        (2, 0.9),
+        (3, 0.95),
+        (5, 0.956),  # the sixth value
+        (20, 1.0),  # every value may be below
+    ],
+)
+def test_the_threshold_lets_at_most_so_many_fall_below(below: int, expected: float) -> None:
+    threshold = order_threshold(VALUES, below)
     assert threshold == pytest.approx(expected)
-    assert np.count_nonzero(VALUES < threshold) <= math.floor(share * len(VALUES) + 1e-9)
+    assert np.count_nonzero(VALUES < threshold) <= below
 
 
 def test_the_threshold_is_rounded_down_ignores_nan_and_is_nan_without_values() -> None:
     # 0.9567 rounds to 0.957 but would then let it fall below: down to 0.956.
-    assert quantile_threshold(np.array([0.9, 0.9567, 0.99, 0.995, np.nan]), 0.25) == 0.956
-    assert math.isnan(quantile_threshold(np.array([np.nan]), 0.1))
+    assert order_threshold(np.array([0.9, 0.9567, 0.99, 0.995, np.nan]), 1) == 0.956
+    assert math.isnan(order_threshold(np.array([np.nan]), 0))
 
 
 def _metrics(ios: list[float], iom: list[float], dice: list[float]) -> dict[str, np.ndarray]:
     return {"ios": np.array(ios), "iom": np.array(iom), "dice": np.array(dice)}
 
 
-def test_the_rate_is_split_by_the_union_bound_when_each_metric_fails_on_other_frames() -> None:
-    # 30 frames; frames 0-2 low in IoS only, 3-5 in IoM only, 6-8 in dice only. At 0.1 (3 frames) no single
-    # metric may use the whole rate: the common share falls to 1 frame each (1/30 = rate / 3).
-    good = [0.99] * 30
-    ios, iom, dice = list(good), list(good), list(good)
-    for i in range(3):
-        ios[i], iom[3 + i], dice[6 + i] = 0.80 + 0.01 * i, 0.80 + 0.01 * i, 0.80 + 0.01 * i
-    fit = calibrate(_metrics(ios, iom, dice), 0.1)
-    assert fit.per_metric_share == pytest.approx(0.1 / 3)
+def test_metrics_failing_together_share_the_allowed_alarm() -> None:
+    # 80 frames: one alarm allowed. Frames 0 and 1 are low in every metric (a map offset lowers all three): each
+    # metric lets its lowest below, the same frame, and the thresholds sit at the second frame's 0.81.
+    values = [0.80, 0.81, 0.82] + [0.99] * 77
+    fit = calibrate(_metrics(values, values, values), 0.05)
+    assert (fit.allowed, fit.per_metric, fit.alarms, fit.frames) == (1, 1, 1, 80)
     assert fit.thresholds == {"ios": 0.81, "iom": 0.81, "dice": 0.81}
-    assert (fit.alarms, fit.frames) == (3, 30)  # the lowest frame of each metric
+    assert fit.confidence == pytest.approx(1 - binomial_cdf(1, 80, 0.05)) and fit.confidence >= 0.9
 
 
-def test_the_whole_rate_goes_to_each_metric_when_they_fail_together() -> None:
-    # The same three frames are low in every metric (a map offset lowers all three): the joint rate is one
-    # metric's, so each gets the whole rate.
-    values = [0.80, 0.81, 0.82] + [0.99] * 27
-    fit = calibrate(_metrics(values, values, values), 0.1)
-    assert fit.per_metric_share == pytest.approx(0.1)
-    assert fit.thresholds == {"ios": 0.99, "iom": 0.99, "dice": 0.99} and fit.alarms == 3
+def test_metrics_failing_on_other_frames_let_none_below_when_one_alarm_is_allowed() -> None:
+    # 80 frames; frame 0 low in IoS only, 1 in IoM only, 2 in dice only. Letting each metric's lowest below would
+    # alarm on 3 frames, more than the 1 allowed: every threshold at its metric's minimum, nothing below.
+    good = [0.99] * 80
+    ios, iom, dice = list(good), list(good), list(good)
+    ios[0], iom[1], dice[2] = 0.80, 0.81, 0.82
+    fit = calibrate(_metrics(ios, iom, dice), 0.05)
+    assert (fit.allowed, fit.per_metric, fit.alarms) == (1, 0, 0)
+    assert fit.thresholds == {"ios": 0.8, "iom": 0.81, "dice": 0.82}
+
+
+def test_too_few_frames_let_none_below_and_say_the_confidence_reached() -> None:
+    values = list(VALUES)  # 20 frames: no order statistic holds 5 % with 90 %
+    fit = calibrate(_metrics(values, values, values), 0.05)
+    assert (fit.allowed, fit.per_metric, fit.alarms) == (-1, 0, 0) and fit.thresholds["dice"] == 0.8
+    assert fit.confidence == pytest.approx(1 - 0.95**20)  # 64 %
+    assert fit.upper_rate == pytest.approx(1 - 0.1 ** (1 / 20))  # 10.9 %
+
+
+def test_new_frames_see_at_most_the_rate_in_nine_of_ten_fits() -> None:
+    # 2000 fits on 80 frames of one metric uniform on [0, 1] (so a threshold t alarms on a share t of new frames):
+    # the bound says P(share > 5 %) = P(Binomial(80, 0.05) <= 1) = 8.6 %. A threshold at the 5 % quantile of the
+    # frames (4 of 80 below) would exceed it in P(Binomial(80, 0.05) <= 4) = 63 % of fits.
+    rng = np.random.default_rng(7)
+    shares = []
+    for _ in range(2000):
+        v = rng.random(80)
+        shares.append(calibrate(_metrics(v, v, v), 0.05).thresholds["ios"])
+    assert np.mean(np.array(shares) > 0.05) == pytest.approx(binomial_cdf(1, 80, 0.05), abs=0.02)
 
 
 def test_the_warn_set_sits_at_twice_the_rate_never_below_the_error_set() -> None:
     rng = np.random.default_rng(3)
     metrics = {m: 1.0 - rng.beta(1, 30, 200) for m in ("ios", "iom", "dice")}
     error, warn, fit = rate_sets(metrics, 0.05)
-    assert joint_share(metrics, {m: getattr(error, m) for m in metrics})[0] <= 10
-    assert joint_share(metrics, {m: getattr(warn, m) for m in metrics})[0] <= 20
+    assert fit.allowed == allowed_alarms(200, 0.05) == 5
+    assert joint_share(metrics, {m: getattr(error, m) for m in metrics})[0] <= 5
+    assert joint_share(metrics, {m: getattr(warn, m) for m in metrics})[0] <= allowed_alarms(200, 0.1) == 14
     assert all(getattr(warn, m) >= getattr(error, m) for m in metrics) and error.recipe == "false-alarm-rate"
-    assert 0.05 / 3 <= fit.per_metric_share <= 0.05
+
+
+def test_folds_take_whole_sequences_in_turn() -> None:
+    sequences = np.array(["b_1", "a_1", "c_1", "a_1", "b_1"], dtype=object)
+    fold, k = folds_of(sequences, 2)
+    assert k == 2 and list(fold) == [1, 0, 0, 0, 1]  # a → 0, b → 1, c → 0
+    assert folds_of(np.array(["a_1"], dtype=object), 5)[1] == 1
 
 
 def test_cross_validation_holds_out_whole_sequences() -> None:
