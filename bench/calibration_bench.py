@@ -1,18 +1,25 @@
-"""Alarms on a second drive with what the study learnt on the first: the paper's thresholds, the calibrated ones,
-and calibrated plus map repair (issue 21).
+"""Alarms on a second drive with the thresholds (and map repair) the study learnt on the first (issue 21).
 
-Two drives over one erroneous world (`mapval synth --world-seed`, another `--seed` each). The learn drive is
-studied three ways; each study's thresholds.yaml (and, with repair, its repaired.osm) then judges the apply
-drive (`mapval study --thresholds`). Per drive and column: visible injected errors reported with their type,
-clean frames reported, and a perfect segmentation's dice at the true pose on the map it is judged on.
+Per world seed, two drives over one erroneous world (`mapval synth --world-seed W`, `--seed 4W+1` to learn,
+`4W+2` to apply). The learn drive is studied as given (`--no-repair`) and with the default map repair; each
+study's thresholds.yaml (and, with repair, its repaired.osm) judges the apply drive (`mapval study --thresholds`).
+Beside the written thresholds, fits the study no longer makes are judged, from the learn study's frames.jsonl:
+*rule before* (at most ⌊rate·n⌋ of the learn frames alarm, a common count per metric) and, with repair, either rule
+on the *in-sample repair* (the frames studied on the map repaired from themselves, as the study did before) or on
+the *held-out repair* (each fold on a map repaired from the others, as it does now). Counts pooled over the worlds:
+visible injected errors reported with their type, clean frames reported, and the ground truth of every apply
+frame alarmed on (a perfect segmentation: the same rate as clean frames, on twice the frames); 90 % Clopper-Pearson
+intervals.
 
-    python bench/calibration_bench.py [--learn-frames 40] [--apply-frames 40] [--out /tmp/calib_bench]
+    python bench/calibration_bench.py [--worlds 5,6,7] [--learn-frames 60] [--apply-frames 100] [--out DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
+import math
 import shutil
 import subprocess
 import sys
@@ -21,18 +28,26 @@ from pathlib import Path
 
 import numpy as np
 
-from mapval_ros.dataset import CityscapesDataset, check_frame, read_label_png
-from mapval_ros.dataset.caches import ValidatorCache
-from mapval_ros.geo import GeoPose
-from mapval_ros.map import open_map
+from mapval_ros.study.calibration import (
+    ALARM_METRICS,
+    DEFAULT_RATE,
+    calibrate,
+    joint_share,
+    order_threshold,
+    upper_rate,
+)
+from mapval_ros.study.classify import BOTH, NONE, node_types
+from mapval_ros.study.threshold_sets import read_thresholds
+from mapval_ros.study.thresholds import ThresholdSet
 from mapval_ros.synth.truth import read_truth
-from mapval_ros.validation.bev import BevGrid
 
 EXTRACT = Path(__file__).resolve().parents[2] / "shared" / "data" / "osm" / "darmstadt-komponistenviertel.osm.pbf"
 WORLD = ["--map-shift", "0.8", "--map-width", "0.75,1.3", "--unmapped-service", "0.1"]
 SCHEDULE = "fp:12x4,none,fn:12x4,none"
 #: An injected error counts as visible from this much wrong ground in view (m²).
 VISIBLE_M2 = 5.0
+#: The counters of one (world, thresholds) cell, pooled over the worlds.
+COUNTS = ("typed", "errors", "clean_reported", "clean", "gt_alarms", "gt_frames")
 
 
 def mapval(*args: str) -> str:
@@ -42,91 +57,129 @@ def mapval(*args: str) -> str:
     return done.stdout
 
 
-def synth(out: Path, frames: int, seed: int, size: str) -> None:
+def synth(out: Path, frames: int, seed: int, world: int, size: str) -> None:
     mapval("synth", "--map", str(EXTRACT), "--out", str(out), "--frames", str(frames), "--size", size,
-           "--seed", str(seed), "--world-seed", "5", "--gps-noise", "5", "--heading-noise", "4",
+           "--seed", str(seed), "--world-seed", str(world), "--gps-noise", "5", "--heading-noise", "4",
            "--errors", SCHEDULE, *WORLD)  # fmt: skip
 
 
-def study(drive: Path, out: Path, *extra: str) -> None:
-    mapval("study", "--dataset", str(drive), "--split", "val", "--map", str(map_of(drive)), "--predictions",
+def study(drive: Path, map_path: Path, out: Path, *extra: str) -> None:
+    mapval("study", "--dataset", str(drive), "--split", "val", "--map", str(map_path), "--predictions",
            str(drive / "predictions"), "--out", str(out), "--workers", "1", "--examples", "0", *extra)  # fmt: skip
 
 
-def map_of(drive: Path) -> Path:
-    return Path(next(iter(read_truth(drive).values()))["map"])
-
-
-def scores(report: Path, drive: Path) -> tuple[str, str]:
-    """(visible injected errors reported with their type, clean frames reported) over the studied frames."""
-    truth = read_truth(drive)
+def frames_csv(report: Path) -> dict[str, dict[str, str]]:
     with (report / "frames.csv").open(newline="") as f:
-        rows = {r["frame"]: r for r in csv.DictReader(f) if r["dropped"] == "no"}
-    typed = errors = clean = clean_reported = 0
-    for name, row in rows.items():
+        return {r["frame"]: r for r in csv.DictReader(f) if r["dropped"] == "no"}
+
+
+def column(rows: dict[str, dict[str, str]], name: str) -> np.ndarray:
+    return np.array([float(r[name]) if r[name] else math.nan for r in rows.values()])
+
+
+def records(paths: list[Path]) -> dict[str, np.ndarray]:
+    """The ground truth's metrics of the studied frames in ``frames.jsonl`` files (a study's, or its folds')."""
+    rows = [json.loads(line) for p in paths for line in p.read_text().splitlines()[1:]]
+    rows = [r for r in rows if r["dropped"] == "no"]
+    return {m: np.array([math.nan if r[f"{m}_gt"] is None else r[f"{m}_gt"] for r in rows]) for m in ALARM_METRICS}
+
+
+def fit_before(clean: dict[str, np.ndarray], rate: float) -> ThresholdSet:
+    """The rule this bench replaced: the largest common per-metric count with at most ⌊rate·n⌋ frames alarmed."""
+    allowed = math.floor(rate * len(clean["dice"]) + 1e-9)
+    for j in range(allowed, -1, -1):
+        t = {m: order_threshold(clean[m], j) for m in ALARM_METRICS}
+        if joint_share(clean, t)[0] <= allowed:
+            break
+    return ThresholdSet("error", "before", t["dice"], t["ios"], t["iom"])
+
+
+def fit_now(clean: dict[str, np.ndarray], rate: float) -> ThresholdSet:
+    t = calibrate(clean, rate).thresholds
+    return ThresholdSet("error", "now", t["dice"], t["ios"], t["iom"])
+
+
+def score(rows: dict[str, dict[str, str]], truth: dict, t: ThresholdSet) -> dict[str, int]:
+    """The counters of one threshold set on one studied drive (the node's rule, before debouncing)."""
+    pred = node_types(*(column(rows, f"{m}_pred") for m in ("dice", "ios", "iom")), t)
+    gt = node_types(*(column(rows, f"{m}_gt") for m in ("dice", "ios", "iom")), t)
+    c = dict.fromkeys(COUNTS, 0)
+    for name, reported in zip(rows, pred, strict=True):
         injected = [e for e in truth[name]["errors"] if e["area_m2"] >= VISIBLE_M2]
         if injected:
-            errors += 1
-            typed += row["reported"] in (injected[0]["kind"], "fp+fn")
+            c["errors"] += 1
+            c["typed"] += reported in (injected[0]["kind"], BOTH)
         elif truth[name]["scheduled_error"] == "none":
-            clean += 1
-            clean_reported += row["reported"] != "none"
-    return f"{typed}/{errors}", f"{clean_reported}/{clean}"
+            c["clean"] += 1
+            c["clean_reported"] += reported != NONE
+    c["gt_frames"], c["gt_alarms"] = len(gt), int(np.count_nonzero(gt != NONE))
+    return c
 
 
-def true_pose_dice(drive: Path, map_path: Path) -> float:
-    """Mean dice of the ground truth at the true pose against ``map_path``: how well the map fits the world."""
-    source, validators = open_map(map_path), ValidatorCache(BevGrid(), None, "ground")
-    truth, dice = read_truth(drive), []
-    for frame in CityscapesDataset(drive).frames("val"):
-        t = truth[frame.name]
-        pose = GeoPose.from_compass(t["true_lat"], t["true_lon"], t["true_heading_deg"])
-        assert frame.label_ids is not None
-        gt = read_label_png(frame.label_ids, "labelIds")
-        validator = validators.get(check_frame(frame).camera, (gt.shape[1], gt.shape[0]))
-        dice.append(validator.bev_frame(gt).dice(validator.map_road(source.tile(pose.lat, pose.lon, 150.0), pose)))
-    return float(np.nanmean(dice))
+def interval(k: int, n: int) -> str:
+    """k of n with its two-sided 90 % Clopper-Pearson interval."""
+    if n == 0:
+        return "0 of 0"
+    low = 0.0 if k == 0 else 1.0 - upper_rate(n - k, n, 0.95)
+    return f"{k} of {n} ({100 * k / n:.1f} %, {100 * low:.1f}–{100 * upper_rate(k, n, 0.95):.1f})"
+
+
+def world(w: int, args: argparse.Namespace, totals: dict[str, dict[str, int]]) -> None:
+    root = args.out / f"world{w}"
+    learn, apply = root / "learn", root / "apply"
+    synth(learn, args.learn_frames, 4 * w + 1, w, args.size)
+    synth(apply, args.apply_frames, 4 * w + 2, w, args.size)
+    truth, given = read_truth(apply), learn / "map.osm.pbf"
+    study(learn, given, root / "learn_given", "--no-repair")
+    study(learn, given, root / "learn_repair")
+    for name, learnt, judged_map in (
+        ("given", root / "learn_given", given),
+        ("repair", root / "learn_repair", root / "learn_repair" / "repaired.osm"),
+    ):
+        judged = root / f"apply_{name}"
+        study(apply, judged_map, judged, "--thresholds", str(learnt / "thresholds.yaml"), "--no-repair")
+        rows = frames_csv(judged)
+        sets = {"written": read_thresholds(learnt / "thresholds.yaml")[0][0]}
+        if name == "given":
+            sets["rule before"] = fit_before(records([learnt / "frames.jsonl"]), DEFAULT_RATE)
+        else:
+            in_sample = records([learnt / "repaired" / "frames.jsonl"])
+            held_out = records(sorted((learnt / "held_out").glob("fold_*/frames.jsonl")))
+            sets["rule now, in-sample repair"] = fit_now(in_sample, DEFAULT_RATE)
+            sets["rule before, held-out repair"] = fit_before(held_out, DEFAULT_RATE)
+            sets["rule before, in-sample repair"] = fit_before(in_sample, DEFAULT_RATE)
+        for fit, t in sets.items():
+            c = score(rows, truth, t)
+            cell = totals.setdefault(f"{name} / {fit}", dict.fromkeys(COUNTS, 0))
+            for k in COUNTS:
+                cell[k] += c[k]
+            print(f"world {w} {name} / {fit}: dice/IoS/IoM {t.dice:.3f}/{t.ios:.3f}/{t.iom:.3f}: typed "
+                  f"{c['typed']}/{c['errors']}, clean {c['clean_reported']}/{c['clean']}, "
+                  f"gt {c['gt_alarms']}/{c['gt_frames']}", flush=True)  # fmt: skip
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--learn-frames", type=int, default=40)
-    parser.add_argument("--apply-frames", type=int, default=40)
+    parser.add_argument("--worlds", default="5,6,7", help="world seeds, comma-separated")
+    parser.add_argument("--learn-frames", type=int, default=60)
+    parser.add_argument("--apply-frames", type=int, default=100)
     parser.add_argument("--size", default="256x128")
     parser.add_argument("--out", type=Path, default=Path("/tmp/calib_bench"))
     args = parser.parse_args()
     shutil.rmtree(args.out, ignore_errors=True)
     args.out.mkdir(parents=True)
     start = time.monotonic()
-    learn, apply = args.out / "learn", args.out / "apply"
-    synth(learn, args.learn_frames, 21, args.size)
-    synth(apply, args.apply_frames, 22, args.size)
-    repair = "--no-repair" in mapval("study", "--help")
-    columns = {"paper": ["--thresholds-from", "paper"], "calibrated": [], "calibrated + repair": []}
-    if repair:
-        columns["paper"].append("--no-repair")
-        columns["calibrated"].append("--no-repair")
-    rows = []
-    for name, extra in columns.items():
-        if name.endswith("repair") and not repair:
-            rows.append((name, "unavailable: mapval study has no map repair (--no-repair) yet", "", "", "", ""))
-            continue
-        learnt = args.out / f"learn_{name.replace(' + ', '_')}"
-        study(learn, learnt, *extra)
-        judged_map = learnt / "repaired.osm" if name.endswith("repair") else map_of(apply)
-        judged = args.out / f"apply_{name.replace(' + ', '_')}"
-        mapval("study", "--dataset", str(apply), "--split", "val", "--map", str(judged_map), "--predictions",
-               str(apply / "predictions"), "--out", str(judged), "--workers", "1", "--examples", "0",
-               "--thresholds", str(learnt / "thresholds.yaml"), *(["--no-repair"] if repair else []))  # fmt: skip
-        dice = f"{true_pose_dice(apply, map_of(apply)):.3f} → {true_pose_dice(apply, judged_map):.3f}"
-        rows.append((name, *scores(learnt, learn), *scores(judged, apply), dice))
-    print(f"learn drive {args.learn_frames} frames (seed 21), apply drive {args.apply_frames} (seed 22), one world "
-          f"(world seed 5: {' '.join(WORLD)}), GPS 5 m / 4°, {args.size}, errors {SCHEDULE}")  # fmt: skip
-    print("| thresholds | learn: errors typed | learn: clean reported | apply: errors typed | apply: clean reported "
-          "| apply: true-pose dice, given → judged map |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
-    for row in rows:
-        print("| " + " | ".join(row) + " |")
+    worlds = [int(w) for w in args.worlds.split(",")]
+    totals: dict[str, dict[str, int]] = {}
+    for w in worlds:
+        world(w, args, totals)
+    print(f"worlds {args.worlds} ({' '.join(WORLD)}), learn {args.learn_frames} frames, apply {args.apply_frames}, "
+          f"GPS 5 m / 4°, {args.size}, errors {SCHEDULE}, false-alarm rate {DEFAULT_RATE}")  # fmt: skip
+    print("| map judged / thresholds | apply: errors typed | apply: clean reported | apply: ground truth alarmed |")
+    print("|---|---|---|---|")
+    for name, c in totals.items():
+        print(f"| {name} | {interval(c['typed'], c['errors'])} | {interval(c['clean_reported'], c['clean'])} | "
+              f"{interval(c['gt_alarms'], c['gt_frames'])} |")  # fmt: skip
     print(f"{time.monotonic() - start:.0f} s wall")
     return 0
 

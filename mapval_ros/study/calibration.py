@@ -123,11 +123,11 @@ def joint_share(metrics: Metrics, thresholds: Thresholds) -> tuple[int, int]:
 
 @dataclass(frozen=True)
 class Calibration:
-    """Thresholds at a target rate: the frames each metric lets below (``per_metric``), the frames they may alarm
-    on together (``allowed``, -1 when too few frames) and do (``alarms`` of ``frames``)."""
+    """Thresholds at a target rate: the frames each metric lets below at most (``per_metric``), the frames they may
+    alarm on together (``allowed``, -1 when too few frames) and do (``alarms`` of ``frames``)."""
 
     rate: float
-    per_metric: int
+    per_metric: dict[str, int]
     allowed: int
     thresholds: Thresholds
     alarms: int
@@ -148,19 +148,40 @@ class Calibration:
         return upper_rate(self.alarms, self.frames, CONFIDENCE)
 
 
+def _raised(values: np.ndarray, threshold: float) -> float:
+    """The next threshold above ``threshold``: the lowest values not below it let below (ties together); NaN when
+    every value is below already."""
+    k = int(np.count_nonzero(_below(values, threshold)))
+    while k < np.count_nonzero(np.isfinite(values)):
+        k += 1
+        higher = order_threshold(values, k)
+        if higher > threshold:
+            return higher
+    return math.nan
+
+
 def calibrate(metrics: Metrics, rate: float, confidence: float = CONFIDENCE) -> Calibration:
-    """Per-metric thresholds, each with its ``j`` lowest frames below, at the largest ``j`` whose frames together
-    number at most :func:`allowed_alarms` (``j`` = 0, nothing below, when the frames are too few for any)."""
+    """Per-metric thresholds whose frames below together number at most :func:`allowed_alarms`, spent where they
+    raise a threshold most: from every metric at its minimum (nothing below), each step lets the next value of one
+    metric below, the step that raises its threshold most among those that stay within the allowed frames (one
+    frame far below the rest, e.g. looking down a road the map lacks, is the first let go)."""
     n = len(next(iter(metrics.values())))
     if n == 0:
-        return Calibration(rate, 0, -1, dict.fromkeys(ALARM_METRICS, math.nan), 0, 0)
+        return Calibration(rate, dict.fromkeys(ALARM_METRICS, 0), -1, dict.fromkeys(ALARM_METRICS, math.nan), 0, 0)
     allowed = allowed_alarms(n, rate, confidence)
-    for j in range(max(allowed, 0), -1, -1):
-        thresholds = {m: order_threshold(metrics[m], j) for m in ALARM_METRICS}
-        alarms, frames = joint_share(metrics, thresholds)
-        if alarms <= max(allowed, 0):
+    thresholds = {m: order_threshold(metrics[m], 0) for m in ALARM_METRICS}
+    while True:
+        steps = []
+        for m in ALARM_METRICS:
+            higher = _raised(metrics[m], thresholds[m])
+            if math.isfinite(higher) and joint_share(metrics, {**thresholds, m: higher})[0] <= max(allowed, 0):
+                steps.append((higher - thresholds[m], m, higher))
+        if not steps:
             break
-    return Calibration(rate, j, allowed, thresholds, alarms, frames)
+        _, m, thresholds[m] = max(steps)
+    below = {m: int(np.count_nonzero(_below(metrics[m], thresholds[m]))) for m in ALARM_METRICS}
+    alarms, frames = joint_share(metrics, thresholds)
+    return Calibration(rate, below, allowed, thresholds, alarms, frames)
 
 
 def sequence_of(frame: str) -> str:

@@ -63,8 +63,9 @@ def guarantee(f: dict) -> str:
         )
     else:
         held = (
-            f"at most {f['allowed_alarms']} may alarm for {rate} of new frames with {conf} confidence; each metric "
-            f"lets its {f['per_metric_frames']} lowest below, {f['alarms']} alarm"
+            f"at most {f['allowed_alarms']} may alarm for {rate} of new frames with {conf} confidence; IoS, IoM and "
+            f"dice let {'/'.join(str(j) for j in f['per_metric_frames'].values())} of their lowest below, "
+            f"{f['alarms']} alarm"
         )
     return f"{head}: {held}; new frames see at most {pct(f['upper_rate'])} ({conf} upper bound)"
 

@@ -94,40 +94,43 @@ def test_metrics_failing_together_share_the_allowed_alarm() -> None:
     # metric lets its lowest below, the same frame, and the thresholds sit at the second frame's 0.81.
     values = [0.80, 0.81, 0.82] + [0.99] * 77
     fit = calibrate(_metrics(values, values, values), 0.05)
-    assert (fit.allowed, fit.per_metric, fit.alarms, fit.frames) == (1, 1, 1, 80)
+    assert (fit.allowed, fit.alarms, fit.frames) == (1, 1, 80)
+    assert fit.per_metric == {"ios": 1, "iom": 1, "dice": 1}
     assert fit.thresholds == {"ios": 0.81, "iom": 0.81, "dice": 0.81}
     assert fit.confidence == pytest.approx(1 - binomial_cdf(1, 80, 0.05)) and fit.confidence >= 0.9
 
 
-def test_metrics_failing_on_other_frames_let_none_below_when_one_alarm_is_allowed() -> None:
-    # 80 frames; frame 0 low in IoS only, 1 in IoM only, 2 in dice only. Letting each metric's lowest below would
-    # alarm on 3 frames, more than the 1 allowed: every threshold at its metric's minimum, nothing below.
+def test_the_allowed_alarm_goes_where_it_raises_a_threshold_most() -> None:
+    # 80 frames, one alarm allowed; frame 0 low in IoS only (0.80), 1 in IoM only (0.81), 2 in dice only (0.82).
+    # Letting each metric's lowest below would alarm on 3 frames. One step each is possible alone: IoS 0.80 → 0.99
+    # (+0.19), IoM 0.81 → 0.99 (+0.18), dice 0.82 → 0.99 (+0.17): IoS takes it; the others stay at their minimum.
     good = [0.99] * 80
     ios, iom, dice = list(good), list(good), list(good)
     ios[0], iom[1], dice[2] = 0.80, 0.81, 0.82
     fit = calibrate(_metrics(ios, iom, dice), 0.05)
-    assert (fit.allowed, fit.per_metric, fit.alarms) == (1, 0, 0)
-    assert fit.thresholds == {"ios": 0.8, "iom": 0.81, "dice": 0.82}
+    assert (fit.allowed, fit.alarms) == (1, 1) and fit.per_metric == {"ios": 1, "iom": 0, "dice": 0}
+    assert fit.thresholds == {"ios": 0.99, "iom": 0.81, "dice": 0.82}
 
 
 def test_too_few_frames_let_none_below_and_say_the_confidence_reached() -> None:
     values = list(VALUES)  # 20 frames: no order statistic holds 5 % with 90 %
     fit = calibrate(_metrics(values, values, values), 0.05)
-    assert (fit.allowed, fit.per_metric, fit.alarms) == (-1, 0, 0) and fit.thresholds["dice"] == 0.8
+    assert (fit.allowed, fit.alarms) == (-1, 0) and fit.per_metric == {"ios": 0, "iom": 0, "dice": 0}
+    assert fit.thresholds["dice"] == 0.8
     assert fit.confidence == pytest.approx(1 - 0.95**20)  # 64 %
     assert fit.upper_rate == pytest.approx(1 - 0.1 ** (1 / 20))  # 10.9 %
 
 
 def test_new_frames_see_at_most_the_rate_in_nine_of_ten_fits() -> None:
-    # 2000 fits on 80 frames of one metric uniform on [0, 1] (so a threshold t alarms on a share t of new frames):
+    # 600 fits on 80 frames of one metric uniform on [0, 1] (so a threshold t alarms on a share t of new frames):
     # the bound says P(share > 5 %) = P(Binomial(80, 0.05) <= 1) = 8.6 %. A threshold at the 5 % quantile of the
     # frames (4 of 80 below) would exceed it in P(Binomial(80, 0.05) <= 4) = 63 % of fits.
     rng = np.random.default_rng(7)
     shares = []
-    for _ in range(2000):
+    for _ in range(600):
         v = rng.random(80)
         shares.append(calibrate(_metrics(v, v, v), 0.05).thresholds["ios"])
-    assert np.mean(np.array(shares) > 0.05) == pytest.approx(binomial_cdf(1, 80, 0.05), abs=0.02)
+    assert np.mean(np.array(shares) > 0.05) == pytest.approx(binomial_cdf(1, 80, 0.05), abs=0.035)  # 3 σ
 
 
 def test_the_warn_set_sits_at_twice_the_rate_never_below_the_error_set() -> None:
