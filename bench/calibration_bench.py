@@ -11,7 +11,11 @@ visible injected errors reported with their type, clean frames reported, and the
 frame alarmed on (a perfect segmentation: the same rate as clean frames, on twice the frames); 90 % Clopper-Pearson
 intervals.
 
-    python bench/calibration_bench.py [--worlds 5,6,7] [--learn-frames 60] [--apply-frames 100] [--out DIR]
+Beside them, the oracle: the IoS/IoM pair chosen on the apply drive itself that types the most errors with at most
+5 % of its ground truths alarmed, the bound no calibration can beat on that drive.
+
+    python bench/calibration_bench.py [--worlds 5,6,7,8] [--learn-frames 80] [--apply-frames 100] [--out DIR]
+    python bench/calibration_bench.py --rescore ...  # the same scores from the studies already in --out
 """
 
 from __future__ import annotations
@@ -124,21 +128,55 @@ def interval(k: int, n: int) -> str:
     return f"{k} of {n} ({100 * k / n:.1f} %, {100 * low:.1f}–{100 * upper_rate(k, n, 0.95):.1f})"
 
 
-def world(w: int, args: argparse.Namespace, totals: dict[str, dict[str, int]]) -> None:
+def make(w: int, args: argparse.Namespace) -> None:
+    """World ``w``'s two drives, the learn drive's two studies, and the apply drive judged by each."""
     root = args.out / f"world{w}"
     learn, apply = root / "learn", root / "apply"
     synth(learn, args.learn_frames, 4 * w + 1, w, args.size)
     synth(apply, args.apply_frames, 4 * w + 2, w, args.size)
-    truth, given = read_truth(apply), learn / "map.osm.pbf"
+    given = learn / "map.osm.pbf"
     study(learn, given, root / "learn_given", "--no-repair")
     study(learn, given, root / "learn_repair")
-    for name, learnt, judged_map in (
-        ("given", root / "learn_given", given),
-        ("repair", root / "learn_repair", root / "learn_repair" / "repaired.osm"),
-    ):
-        judged = root / f"apply_{name}"
-        study(apply, judged_map, judged, "--thresholds", str(learnt / "thresholds.yaml"), "--no-repair")
-        rows = frames_csv(judged)
+    for name, judged_map in (("given", given), ("repair", root / "learn_repair" / "repaired.osm")):
+        thresholds = root / f"learn_{name}" / "thresholds.yaml"
+        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair")
+
+
+def oracle(rows: dict[str, dict[str, str]], truth: dict, rate: float) -> tuple[dict[str, int], tuple[float, float]]:
+    """The most visible errors any IoS/IoM pair types on this drive with at most ⌊rate·n⌋ of its ground truths
+    alarmed, the pair chosen on the drive itself (dice at 0: a dice alarm alone names no type): what no
+    calibration can beat."""
+    ios_p, iom_p, ios_g, iom_g = (column(rows, f"{m}_{w}") for w in ("pred", "gt") for m in ("ios", "iom"))
+    kinds = [[e["kind"] for e in truth[f]["errors"] if e["area_m2"] >= VISIBLE_M2][:1] for f in rows]
+    fp_kind, fn_kind = (np.array([k == [kind] for k in kinds]) for kind in ("fp", "fn"))
+    clean = np.array([not k and truth[f]["scheduled_error"] == "none" for f, k in zip(rows, kinds, strict=True)])
+
+    def below(values: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return (values[None, :] < candidates[:, None]).astype(int)
+
+    cand = [np.unique(np.r_[0.0, np.round(v[np.isfinite(v)], 3) + 0.0005]) for v in (ios_p, iom_p)]
+    s_gt, m_gt = below(ios_g, cand[0]), below(iom_g, cand[1])
+    s_pred, m_pred = below(ios_p, cand[0]), below(iom_p, cand[1])
+    gt_alarms = s_gt.sum(1)[:, None] + m_gt.sum(1)[None, :] - s_gt @ m_gt.T
+    typed = s_pred[:, fp_kind].sum(1)[:, None] + m_pred[:, fn_kind].sum(1)[None, :]
+    clean_alarms = (
+        s_pred[:, clean].sum(1)[:, None] + m_pred[:, clean].sum(1)[None, :] - s_pred[:, clean] @ m_pred[:, clean].T
+    )
+    score_ = np.where(gt_alarms <= math.floor(rate * len(rows) + 1e-9), typed * 10_000 - gt_alarms, -1)
+    i, j = np.unravel_index(int(np.argmax(score_)), score_.shape)
+    counts = {"typed": int(typed[i, j]), "errors": int(fp_kind.sum() + fn_kind.sum()), "clean": int(clean.sum())}
+    counts |= {"clean_reported": int(clean_alarms[i, j]), "gt_alarms": int(gt_alarms[i, j]), "gt_frames": len(rows)}
+    return counts, (float(cand[0][i]), float(cand[1][j]))
+
+
+def judge(w: int, args: argparse.Namespace, totals: dict[str, dict[str, int]]) -> None:
+    """Score world ``w``'s apply drive with every threshold set, and the oracle; add the counts to ``totals``."""
+    root = args.out / f"world{w}"
+    truth = read_truth(root / "apply")
+    for name in ("given", "repair"):
+        learnt = root / f"learn_{name}"
+        rows = frames_csv(root / f"apply_{name}")
         sets = {"written": read_thresholds(learnt / "thresholds.yaml")[0][0]}
         if name == "given":
             sets["rule before"] = fit_before(records([learnt / "frames.jsonl"]), DEFAULT_RATE)
@@ -148,31 +186,35 @@ def world(w: int, args: argparse.Namespace, totals: dict[str, dict[str, int]]) -
             sets["rule now, in-sample repair"] = fit_now(in_sample, DEFAULT_RATE)
             sets["rule before, held-out repair"] = fit_before(held_out, DEFAULT_RATE)
             sets["rule before, in-sample repair"] = fit_before(in_sample, DEFAULT_RATE)
-        for fit, t in sets.items():
-            c = score(rows, truth, t)
+        scored = {fit: (score(rows, truth, t), f"{t.dice:.3f}/{t.ios:.3f}/{t.iom:.3f}") for fit, t in sets.items()}
+        best, (ios, iom) = oracle(rows, truth, DEFAULT_RATE)
+        scored["oracle on this drive"] = best, f"0/{ios:.4f}/{iom:.4f}"
+        for fit, (c, t) in scored.items():
             cell = totals.setdefault(f"{name} / {fit}", dict.fromkeys(COUNTS, 0))
             for k in COUNTS:
                 cell[k] += c[k]
-            print(f"world {w} {name} / {fit}: dice/IoS/IoM {t.dice:.3f}/{t.ios:.3f}/{t.iom:.3f}: typed "
-                  f"{c['typed']}/{c['errors']}, clean {c['clean_reported']}/{c['clean']}, "
-                  f"gt {c['gt_alarms']}/{c['gt_frames']}", flush=True)  # fmt: skip
+            print(f"world {w} {name} / {fit}: dice/IoS/IoM {t}: typed {c['typed']}/{c['errors']}, clean "
+                  f"{c['clean_reported']}/{c['clean']}, gt {c['gt_alarms']}/{c['gt_frames']}", flush=True)  # fmt: skip
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--worlds", default="5,6,7", help="world seeds, comma-separated")
-    parser.add_argument("--learn-frames", type=int, default=60)
+    parser.add_argument("--worlds", default="5,6,7,8", help="world seeds, comma-separated")
+    parser.add_argument("--learn-frames", type=int, default=80)
     parser.add_argument("--apply-frames", type=int, default=100)
     parser.add_argument("--size", default="256x128")
     parser.add_argument("--out", type=Path, default=Path("/tmp/calib_bench"))
+    parser.add_argument("--rescore", action="store_true", help="score the studies already in --out again")
     args = parser.parse_args()
-    shutil.rmtree(args.out, ignore_errors=True)
-    args.out.mkdir(parents=True)
+    if not args.rescore:
+        shutil.rmtree(args.out, ignore_errors=True)
+        args.out.mkdir(parents=True)
     start = time.monotonic()
-    worlds = [int(w) for w in args.worlds.split(",")]
     totals: dict[str, dict[str, int]] = {}
-    for w in worlds:
-        world(w, args, totals)
+    for w in (int(w) for w in args.worlds.split(",")):
+        if not args.rescore:
+            make(w, args)
+        judge(w, args, totals)
     print(f"worlds {args.worlds} ({' '.join(WORLD)}), learn {args.learn_frames} frames, apply {args.apply_frames}, "
           f"GPS 5 m / 4°, {args.size}, errors {SCHEDULE}, false-alarm rate {DEFAULT_RATE}")  # fmt: skip
     print("| map judged / thresholds | apply: errors typed | apply: clean reported | apply: ground truth alarmed |")
