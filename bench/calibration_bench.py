@@ -3,10 +3,9 @@
 Per world seed, two drives over one erroneous world (`mapval synth --world-seed W`, `--seed 4W+1` to learn,
 `4W+2` to apply). The learn drive is studied as given (`--no-repair`) and with the default map repair; each
 study's thresholds.yaml (and, with repair, its repaired.osm) judges the apply drive (`mapval study --thresholds`).
-Beside the written thresholds, fits the study no longer makes are judged, from the learn study's frames.jsonl:
-*rule before* (at most ⌊rate·n⌋ of the learn frames alarm, a common count per metric) and, with repair, either rule
-on the *in-sample repair* (the frames studied on the map repaired from themselves, as the study did before) or on
-the *held-out repair* (each fold on a map repaired from the others, as it does now). Counts pooled over the worlds:
+Beside the written thresholds, the rule before this one is judged, from the learn study's frames.jsonl (at most
+⌊rate·n⌋ of the learn frames alarm, a common count per metric; with repair, on the frames judged on maps repaired
+without them, as the study now fits). Counts pooled over the worlds:
 visible injected errors reported with their type, clean frames reported, and the ground truth of every apply
 frame alarmed on (a perfect segmentation: the same rate as clean frames, on twice the frames); 90 % Clopper-Pearson
 intervals.
@@ -35,7 +34,6 @@ import numpy as np
 from mapval_ros.study.calibration import (
     ALARM_METRICS,
     DEFAULT_RATE,
-    calibrate,
     joint_share,
     order_threshold,
     upper_rate,
@@ -96,11 +94,6 @@ def fit_before(clean: dict[str, np.ndarray], rate: float) -> ThresholdSet:
         if joint_share(clean, t)[0] <= allowed:
             break
     return ThresholdSet("error", "before", t["dice"], t["ios"], t["iom"])
-
-
-def fit_now(clean: dict[str, np.ndarray], rate: float) -> ThresholdSet:
-    t = calibrate(clean, rate).thresholds
-    return ThresholdSet("error", "now", t["dice"], t["ios"], t["iom"])
 
 
 def score(rows: dict[str, dict[str, str]], truth: dict, t: ThresholdSet) -> dict[str, int]:
@@ -180,12 +173,9 @@ def judge(w: int, args: argparse.Namespace, totals: dict[str, dict[str, int]]) -
         sets = {"written": read_thresholds(learnt / "thresholds.yaml")[0][0]}
         if name == "given":
             sets["rule before"] = fit_before(records([learnt / "frames.jsonl"]), DEFAULT_RATE)
-        else:
-            in_sample = records([learnt / "repaired" / "frames.jsonl"])
-            held_out = records(sorted((learnt / "held_out").glob("fold_*/frames.jsonl")))
-            sets["rule now, in-sample repair"] = fit_now(in_sample, DEFAULT_RATE)
+        else:  # the frames judged on maps repaired without them (repaired/<fold>/), which the study fits on
+            held_out = records(sorted((learnt / "repaired").glob("*/frames.jsonl")))
             sets["rule before, held-out repair"] = fit_before(held_out, DEFAULT_RATE)
-            sets["rule before, in-sample repair"] = fit_before(in_sample, DEFAULT_RATE)
         scored = {fit: (score(rows, truth, t), f"{t.dice:.3f}/{t.ios:.3f}/{t.iom:.3f}") for fit, t in sets.items()}
         best, (ios, iom) = oracle(rows, truth, DEFAULT_RATE)
         scored["oracle on this drive"] = best, f"0/{ios:.4f}/{iom:.4f}"

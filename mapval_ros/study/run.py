@@ -14,9 +14,8 @@ from ..signals import StopSignals
 from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
-from .held_out import held_out_records
 from .record import FrameRecord
-from .repair import REPAIRED_DIR, Repair, repair_map, why_not
+from .repair import REPAIRED_MAP, Repair, repair_map, why_not
 from .repair_report import repair_markdown, repair_summary
 from .roads import write_roads_csv
 from .store import ResultStore
@@ -67,8 +66,9 @@ def run_study(
 
     With ``options.repair`` the frames are studied on the given map first
     (``frames.jsonl``), the map is repaired from them (:mod:`.repair`) and they
-    are studied again on ``repaired.osm`` (``repaired/frames.jsonl``): the report
-    is of the repaired map, as the node will run with it. Applying another
+    are studied again, each fold of them on the map repaired from the others
+    (``repaired/<fold>/``): the report is of the repaired map, as the node will
+    run with it on roads the repair may not have seen. Applying another
     study's thresholds (``--thresholds FILE``), the frames are judged on the map as
     given: a repair learnt from them must not flatter their own figures, so it is
     written for later drives only.
@@ -87,7 +87,7 @@ def run_study(
         return StudyEnd(computed)
     records, resumed = computed
     repaired: Repair | None = None
-    given, fit = records, None
+    given = records
     if options.repair:
         reason = why_not(config)
         if reason is not None:
@@ -95,19 +95,12 @@ def run_study(
         elif any(r.studied for r in records):
             repaired = repair_map(config, frames, records, out)
             if options.thresholds.applied is None:
-                held = held_out_records(
-                    config, frames, given, out, lambda c, f, o: _records(c, f, predictions, o, options)
-                )
-                if isinstance(held, int):
-                    return StudyEnd(held)
-                fit = held
+                judged = _judge_folds(config, frames, predictions, repaired, options)
+                if isinstance(judged, int):
+                    return StudyEnd(judged)
+                records = judged
                 config = replace(config, maps=(repaired.path,))
-                (out / REPAIRED_DIR).mkdir(exist_ok=True)
-                computed = _compute(config, frames, predictions, out / REPAIRED_DIR, options)
-                if isinstance(computed, int):
-                    return StudyEnd(computed)
-                records = computed[0]
-    analysis = Analysis(records, options.min_dice, options.thresholds, fit)
+    analysis = Analysis(records, options.min_dice, options.thresholds)
     if not analysis.studied.any():
         reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])
         raise DatasetError(
@@ -140,11 +133,24 @@ def run_study(
     return StudyEnd(0, summary)
 
 
-def _records(
-    config: StudyConfig, frames: Sequence[FrameRef], predictions: dict[str, Path], out: Path, options: StudyOptions
+def _judge_folds(
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    predictions: dict[str, Path],
+    repaired: Repair,
+    options: StudyOptions,
 ) -> list[FrameRecord] | int:
-    computed = _compute(config, frames, predictions, out, options)
-    return computed if isinstance(computed, int) else computed[0]
+    """Each fold's frames studied on the map repaired without them (:data:`~.repair.FOLDS` says why): their
+    records, or the exit code when stopped."""
+    records: list[FrameRecord] = []
+    for fold in repaired.folds:
+        judged = replace(config, maps=(fold.folder / REPAIRED_MAP,))
+        held_out = [f for f in frames if f.name in fold.frames]
+        computed = _compute(judged, held_out, predictions, fold.folder, options)
+        if isinstance(computed, int):
+            return computed
+        records += computed[0]
+    return records
 
 
 def _compute(

@@ -36,7 +36,6 @@ def false_alarms(analysis: Analysis) -> dict:
         "target_rate": c.rate,
         "alarms": c.alarms,
         "frames": c.frames,
-        "fit_held_out": analysis.fit_held_out,
         "confidence_target": CONFIDENCE,
         "allowed_alarms": c.allowed,
         "per_metric_frames": c.per_metric,
@@ -50,10 +49,11 @@ def false_alarms(analysis: Analysis) -> dict:
     return out
 
 
-def guarantee(f: dict) -> str:
-    """What the false-alarm-rate error set promises a new drive, in one sentence."""
+def guarantee(f: dict, held_out: bool) -> str:
+    """What the false-alarm-rate error set promises a new drive, in one sentence; ``held_out`` when the frames were
+    judged on maps repaired without them (:data:`~.repair.FOLDS`)."""
     rate, conf = pct(f["target_rate"]), pct(f["confidence_target"])
-    where = ", each on a map repaired from the other folds' frames" if f["fit_held_out"] else ""
+    where = ", each on a map repaired from the other folds' frames" if held_out else ""
     head = f"{f['frames']} studied frames of the clean ground truth{where}"
     if f["allowed_alarms"] < 0:
         needed = math.ceil(math.log(1.0 - f["confidence_target"]) / math.log1p(-f["target_rate"]))
@@ -80,7 +80,7 @@ def write_thresholds(
     if recipe == FILE:
         made = f"applied from {analysis.choice.applied_from} (not fit on these frames)"
     elif recipe == RATE:
-        made = f"error = {guarantee(f)}; warn = the same at twice the rate"
+        made = f"error = {guarantee(f, 'repair' in data)}; warn = the same at twice the rate"
     else:
         made = (
             f"the paper's recipe on {int(analysis.kept.sum())} kept frames (ground-truth dice > {analysis.cut:.3f}): "
@@ -101,7 +101,6 @@ def write_thresholds(
     # The study's own roi.png by its name, so the folder can move (the node reads it beside the file).
     mask = None if roi is None else roi.name if roi.resolve().parent == path.resolve().parent else str(roi.resolve())
     with AtomicOutput(path) as out:
-        assert out.file is not None  # open from __enter__ on
         out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, mask, "\n".join(lines)))
         out.commit()
 
@@ -109,13 +108,14 @@ def write_thresholds(
 def false_alarm_markdown(data: dict) -> list[str]:
     """The report's section on the threshold sets and the false alarms of each on the clean ground truth."""
     f = data["false_alarms"]
+    held_out = "repair" in data and f["written"] != FILE
     lines = [
         "## Thresholds and false alarms",
         "",
         f"`thresholds.yaml` holds the **{f['written']}** set. The false-alarm-rate set is fit so that a perfect "
         f"segmentation (the clean ground truth at the corrected pose) alarms on at most {pct(f['target_rate'])} of "
         f"new frames with {pct(f['confidence_target'])} confidence, a conservative order statistic: "
-        f"{guarantee(f)}. The warn set is the same at twice the rate. The paper's set is "
+        f"{guarantee(f, held_out)}. The warn set is the same at twice the rate. The paper's set is "
         "the lower whisker (error) and quartile (warn) of the kept frames. *Alarms on the ground truth* counts the "
         "frames a perfect segmentation is alarmed on (the node's rule, before debouncing); *held out* the same on "
         "sequences left out of the fit, pooled over the folds: what a new drive over these roads can expect.",
