@@ -1,4 +1,7 @@
-"""Typed exceptions: the library raises these for bad input; the CLI turns them into one line and exit 2."""
+"""Typed exceptions: the library raises these for bad input; the CLI turns them into one line and exit 2.
+
+A :class:`Message` is worded as they are, for a warning that names parameters.
+"""
 
 from collections.abc import Mapping, Sequence
 
@@ -20,10 +23,30 @@ class MapvalError(Exception):
 
     def worded(self, names: Mapping[str, str]) -> str:
         """The message with the caller's ``names`` for the parameters it has them for, the library's for the rest."""
-        text = self.template
-        for parameter in self.parameters:
-            text = text.replace("{" + parameter + "}", names.get(parameter, parameter.replace("_", " ")))
-        return text
+        return _worded(self.template, self.parameters, names)
+
+
+class Message:
+    """What is not an error but names parameters as a :class:`MapvalError` does (``"run again with {resume}"``,
+    ``parameters=("resume",)``): a warning logged with it as its message says the library's names (``str()``);
+    a handler that knows them by other names words it with :meth:`worded` (the command line: by its flags)."""
+
+    def __init__(self, template: str, *, parameters: Sequence[str] = ()) -> None:
+        self.template = template
+        self.parameters = tuple(parameters)
+
+    def worded(self, names: Mapping[str, str]) -> str:
+        return _worded(self.template, self.parameters, names)
+
+    def __str__(self) -> str:
+        return self.worded({})
+
+
+def _worded(template: str, parameters: Sequence[str], names: Mapping[str, str]) -> str:
+    text = template
+    for parameter in parameters:
+        text = text.replace("{" + parameter + "}", names.get(parameter, parameter.replace("_", " ")))
+    return text
 
 
 class MapError(MapvalError):

@@ -20,7 +20,7 @@ import sys
 from collections.abc import Iterator, Sequence
 
 from .. import __version__
-from ..errors import MapvalError
+from ..errors import MapvalError, Message
 from ..phases import phase
 
 _COMMAND_MODULES: tuple[str, ...] = (
@@ -64,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         args = parser.parse_args(argv)
         command = f"mapval {args.command}"
-        with _library_warnings(command):
+        with _library_warnings(command, args):
             return int(args.func(args) or 0)
     except MapvalError as exc:
         print(f"{command}: error: {_worded(exc, args)}", file=sys.stderr)
@@ -77,19 +77,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-def _worded(exc: MapvalError, args: argparse.Namespace | None) -> str:
-    """The error's message; a library parameter it names that the command sets by a flag (``search_radius``
-    by ``--search-radius``: argparse's dest is the flag's name) is named by that flag."""
-    flags = {p: "--" + p.replace("_", "-") for p in exc.parameters if args is not None and hasattr(args, p)}
-    return exc.worded(flags)
+def _worded(said: MapvalError | Message, args: argparse.Namespace | None) -> str:
+    """The error's (or warning's) message; a library parameter it names that the command sets by a flag
+    (``search_radius`` by ``--search-radius``: argparse's dest is the flag's name) is named by that flag."""
+    flags = {p: "--" + p.replace("_", "-") for p in said.parameters if args is not None and hasattr(args, p)}
+    return said.worded(flags)
+
+
+class _WarningLine(logging.Formatter):
+    """``<command>: warning: <message>``, a :class:`~mapval_ros.errors.Message` worded with the command's flags."""
+
+    def __init__(self, command: str, args: argparse.Namespace | None) -> None:
+        super().__init__(f"{command}: warning: %(message)s")
+        self.args = args
+
+    def format(self, record: logging.LogRecord) -> str:
+        if isinstance(record.msg, Message) and not record.args:
+            record = logging.makeLogRecord({**record.__dict__, "msg": _worded(record.msg, self.args)})
+        return super().format(record)
 
 
 @contextlib.contextmanager
-def _library_warnings(command: str) -> Iterator[None]:
+def _library_warnings(command: str, args: argparse.Namespace | None = None) -> Iterator[None]:
     """While a command runs, the library's log records of WARNING and above are lines on stderr in its name."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setLevel(logging.WARNING)
-    handler.setFormatter(logging.Formatter(f"{command}: warning: %(message)s"))
+    handler.setFormatter(_WarningLine(command, args))
     logger = logging.getLogger("mapval_ros")
     logger.addHandler(handler)
     propagate, logger.propagate = logger.propagate, False  # said once, not again by a handler on the root

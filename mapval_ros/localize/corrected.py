@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..dataset import FrameRef, check_frame, read_label_png
 from ..dataset.caches import MapExtent, ValidatorCache
 from ..errors import DatasetError, ParameterError
@@ -18,6 +16,8 @@ from ..geo import GeoPose
 from ..map.source import RoadSource
 from ..map.tile_cache import REACH_MARGIN_M, TileCache
 from ..validation.bev import BevGrid
+from ..validation.metrics import BevFrame
+from ..validation.validator import FrameValidator
 from .dense import DenseSearch
 from .grid import grid_search
 from .result import LocalizationResult
@@ -63,8 +63,8 @@ class CorrectedPoses:
         """How far from a GPS pose the search's tiles must hold the roads: the view, the radius and a margin."""
         return radius + grid.reach_m + REACH_MARGIN_M
 
-    def result(self, frame: FrameRef, labels: np.ndarray | None = None) -> LocalizationResult:
-        """The frame's correction; ``labels`` is its ground truth when the caller has decoded it already."""
+    def result(self, frame: FrameRef) -> LocalizationResult:
+        """The frame's correction (its files read and checked on the first call)."""
         if frame.name in self.results:
             return self.results[frame.name]
         if frame.label_ids is None:
@@ -72,11 +72,17 @@ class CorrectedPoses:
         check = check_frame(frame)
         gps = check.vehicle.pose
         self.extent.check(frame.name, gps)
-        if labels is None:
-            labels = read_label_png(frame.label_ids, "labelIds")
+        labels = read_label_png(frame.label_ids, "labelIds")
         validator = self.validators.get(check.camera, (labels.shape[1], labels.shape[0]))
+        return self.correct(frame.name, gps, validator, validator.bev_frame(labels))
+
+    def correct(self, name: str, gps: GeoPose, validator: FrameValidator, reference: BevFrame) -> LocalizationResult:
+        """The correction of frame ``name`` at ``gps`` from its ground truth in the BEV (``validator.bev_frame``),
+        for a caller that has read the frame's files already (the study, which scores the same BEV frame)."""
+        if name in self.results:
+            return self.results[name]
+        self.extent.check(name, gps)
         tile = self.tiles.around(gps)
-        reference = validator.bev_frame(labels)
         if self.method == "grid":
             result = grid_search(validator, reference, tile, gps, self.radius)
         else:
@@ -84,7 +90,7 @@ class CorrectedPoses:
             if search is None:
                 search = self._dense[id(validator)] = DenseSearch(validator, self.radius)
             result = search(reference, tile, gps)
-        self.results[frame.name] = result
+        self.results[name] = result
         return result
 
     def pose(self, frame: FrameRef) -> GeoPose:

@@ -1,7 +1,7 @@
 """Where the frames are computed: in this process, on a process pool (default), or on a Dask cluster.
 
 Every executor runs the same task, :func:`~.frame.measure_frame`, and hands each
-record back to this process as it finishes, where it is stored at once. At most a
+record (with the frame's views) back to this process as it finishes, where it is stored at once. At most a
 few tasks per worker are in flight, so a stop (SIGINT/SIGTERM, checked between
 records) waits only for those. Workers ignore SIGINT (a Ctrl-C in the terminal
 reaches the whole process group; the parent decides) and run OpenCV on one
@@ -25,14 +25,14 @@ import cv2
 from ..dataset import FrameRef
 from ..errors import ParameterError
 from .config import StudyConfig
-from .frame import measure_frame
-from .record import FrameRecord
+from .frame import FrameViews, Measured, measure_frame
 
 EXECUTORS = ("process", "dask")
 #: Tasks in flight per worker: enough to keep a worker busy while the parent stores a record.
 IN_FLIGHT_PER_WORKER = 2
 
-Task = tuple[FrameRef, str | None]
+#: A frame, its prediction file and, on a second pass, its views of the first.
+Task = tuple[FrameRef, str | None, FrameViews | None]
 
 
 def _worker_init() -> None:
@@ -57,23 +57,21 @@ def run_tasks(
     workers: int,
     scheduler: str | None,
     stopped: Callable[[], bool],
-) -> Iterator[FrameRecord]:
-    """The records of ``tasks`` in the order they finish; stops submitting once ``stopped()`` says so."""
+) -> Iterator[Measured]:
+    """The records (and views) of ``tasks`` in the order they finish; stops submitting once ``stopped()`` says so."""
     check(executor, workers, scheduler)
     if executor == "dask":
         yield from _dask(config, tasks, workers, scheduler, stopped)
     elif workers == 1:
-        for frame, prediction in tasks:
+        for task in tasks:
             if stopped():
                 return
-            yield measure_frame(config, frame, prediction)
+            yield measure_frame(config, *task)
     else:
         yield from _pool(config, tasks, workers, stopped)
 
 
-def _pool(
-    config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Callable[[], bool]
-) -> Iterator[FrameRecord]:
+def _pool(config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Callable[[], bool]) -> Iterator[Measured]:
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init) as pool:
         pending = iter(tasks)
@@ -97,7 +95,7 @@ def _pool(
 
 def _dask(
     config: StudyConfig, tasks: Sequence[Task], workers: int, scheduler: str | None, stopped: Callable[[], bool]
-) -> Iterator[FrameRecord]:
+) -> Iterator[Measured]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:

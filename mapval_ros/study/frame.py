@@ -6,7 +6,9 @@ use (:class:`CorrectedPoses`, :class:`PoseFile`), its labels through the one
 :class:`FrameValidator` per calibration and size (:class:`ValidatorCache`). A
 frame that cannot be studied (a missing or corrupt file, a position on none of
 the maps) gives a record with ``dropped = error`` and the reason, so a resumed
-run does not try it again; a bug raises.
+run does not try it again; a bug raises. A studied frame also gives its
+:class:`FrameViews`: what the second pass over the frames (on the repaired map)
+needs of its files, so that the files are read and decoded once per study.
 
 A :class:`StudyContext` holds the caches and serves one thread: a worker builds
 one from the :class:`~.config.StudyConfig` (:func:`context_for`). Its tiles are
@@ -18,7 +20,8 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import asdict
+import zlib
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +35,8 @@ from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PoseFile
 from ..map import open_map
 from ..map.tile_cache import REACH_MARGIN_M
+from ..validation.camera import CameraModel
+from ..validation.metrics import BevFrame
 from ..validation.roi import Roi
 from ..validation.validator import FrameValidator
 from .cleaning import DROPPED_GROUND, ground_pixels
@@ -70,6 +75,51 @@ class _MapSlot:
         return True
 
 
+_Warped = tuple[FrameValidator, BevFrame]
+
+
+@dataclass(frozen=True)
+class _Read:
+    """What the study takes of a frame's files: its calibration, GPS pose (when correcting), and ground truth and
+    prediction warped into the BEV, each with the validator of its image size."""
+
+    camera: CameraModel
+    gps: GeoPose | None
+    truth: _Warped
+    prediction: _Warped
+
+    def packed(self) -> FrameViews:
+        return FrameViews(
+            self.camera,
+            self.gps,
+            *((v.image_size, zlib.compress(f.labels.tobytes(), 1)) for v, f in (self.truth, self.prediction)),
+        )
+
+
+@dataclass(frozen=True)
+class FrameViews:
+    """A studied frame's :class:`_Read`, small and picklable: the second pass (on the repaired map) is handed it
+    and reads and decodes nothing (the BEV labels of a 2048×1024 frame are a few kB compressed, its PNGs
+    two decodes of ~10 ms each)."""
+
+    camera: CameraModel
+    gps: GeoPose | None
+    truth: tuple[tuple[int, int], bytes]
+    prediction: tuple[tuple[int, int], bytes]
+
+    def unpacked(self, validators: ValidatorCache) -> _Read:
+        def warped(size: tuple[int, int], packed: bytes) -> _Warped:
+            v = validators.get(self.camera, size)
+            labels = np.frombuffer(zlib.decompress(packed), dtype=np.uint8).reshape(v.grid.shape)
+            return v, BevFrame(labels, v.cell_class, v.grid.cell_area)
+
+        return _Read(self.camera, self.gps, warped(*self.truth), warped(*self.prediction))
+
+
+#: A frame's record and, when it was studied, its views.
+Measured = tuple[FrameRecord, FrameViews | None]
+
+
 class StudyContext:
     """The maps, caches and pose source of a study, for one thread at a time (the validators keep scratch buffers)."""
 
@@ -81,13 +131,13 @@ class StudyContext:
         self.pose_file = PoseFile(config.poses) if config.poses is not None else None
         self.vehicle = VehiclePoses()
 
-    def _locate(self, frame: FrameRef, gps: GeoPose | None, gt: np.ndarray) -> tuple[_MapSlot, GeoPose, dict[str, Any]]:
+    def _locate(self, frame: FrameRef, gps: GeoPose | None, truth: _Warped) -> tuple[_MapSlot, GeoPose, dict[str, Any]]:
         """The map, the pose to validate at, and the correction's fields (dice before it among them)."""
         if self.pose_file is None:
             assert gps is not None  # correcting: the vehicle JSON was read
             slot = self._slot(frame, gps, correcting=True)
             assert slot.corrector is not None
-            result = slot.corrector.result(frame, gt)
+            result = slot.corrector.correct(frame.name, gps, *truth)
             return (
                 slot,
                 result.pose,
@@ -120,33 +170,52 @@ class StudyContext:
                 return slot
         raise DatasetError(f"{frame.name}: position {pose.lat:.6f}, {pose.lon:.6f} is on none of the maps")
 
-    def measure(self, frame: FrameRef, prediction: str | None) -> FrameRecord:
-        """The frame's record; a frame that cannot be studied gives ``dropped = error``."""
+    def measure(self, frame: FrameRef, prediction: str | None, views: FrameViews | None = None) -> Measured:
+        """The frame's record and, when it was studied, its views for a second pass; a frame that cannot be
+        studied gives ``dropped = error``. With ``views`` (of a first pass) no file of the frame is read."""
         try:
-            return FrameRecord(frame.name, frame.split, frame.city, **self._measure(frame, prediction))
+            if views is None:
+                read = self._read(frame, prediction)
+                if isinstance(read, dict):
+                    return FrameRecord(frame.name, frame.split, frame.city, **read), None
+                views = read.packed()
+            else:
+                read = views.unpacked(self.validators)
+            return FrameRecord(frame.name, frame.split, frame.city, **self._measure(frame, read)), views
         except MapvalError as exc:
-            return FrameRecord(frame.name, frame.split, frame.city, UNUSABLE, note=f"{type(exc).__name__}: {exc}")
+            note = f"{type(exc).__name__}: {exc}"
+            return FrameRecord(frame.name, frame.split, frame.city, UNUSABLE, note=note), None
 
-    def _measure(self, frame: FrameRef, prediction: str | None) -> dict[str, Any]:
-        """The record's fields but the frame's name; the ground truth is decoded once, for every use."""
+    def _read(self, frame: FrameRef, prediction: str | None) -> _Read | dict[str, Any]:
+        """The frame's files checked, decoded and warped, or the fields of a frame dropped for its ground truth;
+        the ground truth is decoded once, for every use."""
         if prediction is None:
             raise DatasetError(f"no prediction for {frame.name} in {self.config.predictions}")
-        correcting = self.pose_file is None
-        check = check_frame(frame, Path(prediction), vehicle=correcting)
+        check = check_frame(frame, Path(prediction), vehicle=self.pose_file is None)
         assert frame.label_ids is not None  # check_frame raised otherwise
         gt = read_label_png(frame.label_ids, "labelIds")
         ground = ground_pixels(gt)
         if ground:
             return {"dropped": DROPPED_GROUND, "note": f"{ground} ground-truth pixels labelled ground"}
         pred = read_label_png(prediction, self.config.label_encoding)
-        gps = check.vehicle.pose if check.vehicle is not None else None  # read when correcting
-        slot, pose, correction = self._locate(frame, gps, gt)
         gt_validator = self.validators.get(check.camera, (gt.shape[1], gt.shape[0]))
-        if not correcting and frame.vehicle is not None:
+        validator = self.validators.get(check.camera, (pred.shape[1], pred.shape[0]))
+        return _Read(
+            check.camera,
+            check.vehicle.pose if check.vehicle is not None else None,  # read when correcting
+            (gt_validator, gt_validator.bev_frame(gt)),
+            (validator, validator.bev_frame(pred)),
+        )
+
+    def _measure(self, frame: FrameRef, read: _Read) -> dict[str, Any]:
+        """The record's fields but the frame's name."""
+        slot, pose, correction = self._locate(frame, read.gps, read.truth)
+        gt_validator, gt = read.truth
+        if self.pose_file is not None and frame.vehicle is not None:
             correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
         tile = slot.tiles.around(pose)
         truth = gt_validator.validate(gt, tile, pose)
-        validator = self.validators.get(check.camera, (pred.shape[1], pred.shape[0]))
+        validator, pred = read.prediction
         result = validator.validate(pred, tile, pose, attribution=True)
         counts = pixel_counts(truth.frame, result.frame, result.errors)
         t, p = truth.metrics, result.metrics
@@ -171,9 +240,7 @@ class StudyContext:
             "roads": frame_roads(result.attribution) if result.attribution is not None else [],
         }
 
-    def _dice_at_vehicle_pose(
-        self, frame: FrameRef, slot: _MapSlot, validator: FrameValidator, gt: np.ndarray
-    ) -> float:
+    def _dice_at_vehicle_pose(self, frame: FrameRef, slot: _MapSlot, validator: FrameValidator, gt: BevFrame) -> float:
         """With ``--poses``: the ground truth's dice at the vehicle JSON's pose, the 'before' of the correction."""
         try:
             gps = self.vehicle.pose(frame)
@@ -181,7 +248,7 @@ class StudyContext:
             return math.nan
         if not slot.reaches(frame.name, gps, correcting=False):
             return math.nan
-        return validator.bev_frame(gt).dice(validator.map_road(slot.tiles.around(gps), gps))
+        return gt.dice(validator.map_road(slot.tiles.around(gps), gps))
 
 
 def _number(text: str | None) -> float:
@@ -202,6 +269,8 @@ def context_for(config: StudyConfig) -> StudyContext:
     return held
 
 
-def measure_frame(config: StudyConfig, frame: FrameRef, prediction: str | None) -> FrameRecord:
-    """The task every executor runs: one frame's record, in the calling thread's context."""
-    return context_for(config).measure(frame, prediction)
+def measure_frame(
+    config: StudyConfig, frame: FrameRef, prediction: str | None, views: FrameViews | None = None
+) -> Measured:
+    """The task every executor runs: one frame's record (and views), in the calling thread's context."""
+    return context_for(config).measure(frame, prediction, views)

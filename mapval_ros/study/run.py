@@ -8,12 +8,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..dataset import FrameRef
-from ..errors import DatasetError
+from ..errors import DatasetError, Message
 from ..progress import Progress
 from ..signals import StopSignals
 from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
+from .frame import FrameViews
 from .record import FrameRecord
 from .repair import REPAIRED_DIR, Repair, repair_map, why_not
 from .repair_report import repair_markdown, repair_summary
@@ -46,12 +47,18 @@ class StudyEnd:
     summary: str | None = None
 
 
-#: The study's warnings; the command line words them (``mapval study: warning: ...``).
+#: The study's warnings; the command line words them (``mapval study: warning: ...``, flags for parameters).
 _log = logging.getLogger(__name__)
 
 
-def _warn(message: str) -> None:
-    _log.warning(message)
+@dataclass(frozen=True)
+class _Pass:
+    """One pass over the frames: their records, how many of them the store held already, and the views of the
+    frames it studied (kept for a second pass only)."""
+
+    records: list[FrameRecord]
+    resumed: int
+    views: dict[str, FrameViews]
 
 
 def run_study(
@@ -66,40 +73,70 @@ def run_study(
 
     With ``options.repair`` the frames are studied on the given map first
     (``frames.jsonl``), the map is repaired from them (:mod:`.repair`) and they
-    are studied again on ``repaired.osm`` (``repaired/frames.jsonl``): the report
-    is of the repaired map, as the node will run with it. Applying another
-    study's thresholds (``--thresholds FILE``), the frames are judged on the map as
+    are studied again on ``repaired.osm`` (``repaired/frames.jsonl``), from the
+    views of the first pass (:class:`~.frame.FrameViews`): the report is of the
+    repaired map, as the node will run with it. Applying another study's
+    thresholds (``--thresholds FILE``), the frames are judged on the map as
     given: a repair learnt from them must not flatter their own figures, so it is
     written for later drives only.
     """
     executors.check(options.executor, options.workers, options.scheduler)
     out.mkdir(parents=True, exist_ok=True)
-    if config.roi is None and options.thresholds.recipe != FILE:  # an applied set holds for its own ROI
-        ResultStore.refuse_taken(out, options.resume)  # before roi.png replaces another study's
-        roi = learned_roi.learn_from_frames(frames, predictions, config.label_encoding)
-        if roi is not None:
-            learned_roi.write_roi(roi, out / learned_roi.FILE)
-            config = replace(config, roi=out / learned_roi.FILE)
-            inputs = {**inputs, "roi_learned": learned_roi.FILE}
-    computed = _compute(config, frames, predictions, out, options)
-    if isinstance(computed, int):
-        return StudyEnd(computed)
-    records, resumed = computed
-    repaired: Repair | None = None
-    given = records
+    config, inputs = _learn_roi(config, frames, predictions, out, options, inputs)
+    second = options.repair and options.thresholds.applied is None and why_not(config) is None
+    given = _compute(config, frames, predictions, out, options, {} if second else None)
+    if isinstance(given, int):
+        return StudyEnd(given)
+    studied, repaired = given, None
     if options.repair:
         reason = why_not(config)
         if reason is not None:
-            _warn(f"the map is not repaired: {reason}")
-        elif any(r.studied for r in records):
-            repaired = repair_map(config, frames, records, out)
-            if options.thresholds.applied is None:
+            _log.warning("the map is not repaired: %s", reason)
+        elif any(r.studied for r in given.records):
+            repaired = repair_map(config, frames, given.records, out)
+            if second:
                 config = replace(config, maps=(repaired.path,))
                 (out / REPAIRED_DIR).mkdir(exist_ok=True)
-                computed = _compute(config, frames, predictions, out / REPAIRED_DIR, options)
-                if isinstance(computed, int):
-                    return StudyEnd(computed)
-                records = computed[0]
+                again = _compute(config, frames, predictions, out / REPAIRED_DIR, options, given.views)
+                if isinstance(again, int):
+                    return StudyEnd(again)
+                studied = again
+    return StudyEnd(0, _report(config, frames, predictions, out, options, inputs, given, studied, repaired))
+
+
+def _learn_roi(
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    predictions: dict[str, Path],
+    out: Path,
+    options: StudyOptions,
+    inputs: dict,
+) -> tuple[StudyConfig, dict]:
+    """The config and inputs with the ROI learnt from the predictions when none is given (an applied
+    threshold set holds for its own ROI)."""
+    if config.roi is not None or options.thresholds.recipe == FILE:
+        return config, inputs
+    ResultStore.refuse_taken(out, options.resume)  # before roi.png replaces another study's
+    roi = learned_roi.learn_from_frames(frames, predictions, config.label_encoding)
+    if roi is None:
+        return config, inputs
+    learned_roi.write_roi(roi, out / learned_roi.FILE)
+    return replace(config, roi=out / learned_roi.FILE), {**inputs, "roi_learned": learned_roi.FILE}
+
+
+def _report(
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    predictions: dict[str, Path],
+    out: Path,
+    options: StudyOptions,
+    inputs: dict,
+    given: _Pass,
+    studied: _Pass,
+    repaired: Repair | None,
+) -> str:
+    """Every output from the records of ``studied`` (the repaired map's, or ``given``); the summary line."""
+    records = studied.records
     analysis = Analysis(records, options.min_dice, options.thresholds)
     if not analysis.studied.any():
         reasons = "; ".join(f"{f}: {r}" for f, r in analysis.unusable[:3])
@@ -112,7 +149,7 @@ def run_study(
     shown = examples.draw_worst(config, analysis, frames, predictions, out, options.examples)
     data = report.summary(analysis, curves, inputs)
     if repaired is not None:
-        data["repair"] = repair_summary(repaired, given, records)
+        data["repair"] = repair_summary(repaired, given.records, records)
     report.write_frames_csv(analysis, out / "frames.csv")
     write_roads_csv(analysis.studied_records, out / "roads.csv")
     report.write_summary(data, out / "summary.json")
@@ -122,26 +159,32 @@ def run_study(
     b, a = analysis.dice_change()
     e = data["rates"]["error"]["studied"]
     clean = data["false_alarms"]["ground_truth"][options.thresholds.recipe]
-    summary = (
-        f"{out}: {len(records)} frames ({resumed} resumed), {data['frames']['studied']} studied, "
+    return (
+        f"{out}: {len(records)} frames ({given.resumed} resumed), {data['frames']['studied']} studied, "
         f"{data['frames']['dropped_ground']} dropped (ground), {data['frames']['unusable']} unusable; "
         f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
         f"error thresholds ({analysis.error.source}) dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / "
         f"IoM {analysis.error.iom:.3f} report {e['reported']} of {e['frames']} studied frames and alarm on "
         f"{clean['alarms']} of their ground truths" + (f"; {repaired.line()}" if repaired is not None else "")
     )
-    return StudyEnd(0, summary)
 
 
 def _compute(
-    config: StudyConfig, frames: Sequence[FrameRef], predictions: dict[str, Path], out: Path, options: StudyOptions
-) -> tuple[list[FrameRecord], int] | int:
-    """The records of ``frames`` in the store in ``out`` (computing those not there) and how many were there
-    already, or the exit code when stopped."""
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    predictions: dict[str, Path],
+    out: Path,
+    options: StudyOptions,
+    views: dict[str, FrameViews] | None,
+) -> _Pass | int:
+    """A pass over ``frames`` with the store in ``out`` (computing the frames not there), or the exit code when
+    stopped. ``views`` are those of a first pass to compute from; with ``{}`` the pass keeps its own, with None
+    (no second pass to come) none."""
     store = ResultStore(out, config.key(), options.resume)
+    kept: dict[str, FrameViews] = {}
     try:
         todo = [
-            (f, str(predictions[f.name]) if f.name in predictions else None)
+            (f, str(predictions[f.name]) if f.name in predictions else None, (views or {}).get(f.name))
             for f in frames
             if f.name not in store.records
         ]
@@ -149,7 +192,7 @@ def _compute(
         bar.update(store.resumed)
         with StopSignals() as stop:
             try:
-                for record in executors.run_tasks(
+                for record, frame_views in executors.run_tasks(
                     config,
                     todo,
                     options.executor,
@@ -158,16 +201,21 @@ def _compute(
                     lambda: stop.received is not None,
                 ):
                     store.add(record)
+                    if views is not None and frame_views is not None:
+                        kept[record.frame] = frame_views
                     bar.update()
             finally:
                 bar.close()
         if stop.received is not None:
-            _warn(
-                f"stopped by {stop.name}: {len(store.records)} of {len(frames)} frames done, stored in "
-                f"{store.path}; run again with --resume to finish"
+            _log.warning(
+                Message(
+                    f"stopped by {stop.name}: {len(store.records)} of {len(frames)} frames done, stored in "
+                    f"{store.path}; run again with {{resume}} to finish",
+                    parameters=("resume",),
+                )
             )
             return stop.exit_code
     finally:
         store.close()
     names = {f.name for f in frames}
-    return [r for name, r in store.records.items() if name in names], store.resumed
+    return _Pass([r for name, r in store.records.items() if name in names], store.resumed, kept)

@@ -130,7 +130,7 @@ class FrameValidator:
     @overload
     def validate(
         self,
-        labels: np.ndarray,
+        labels: np.ndarray | BevFrame,
         tile: MapTile,
         pose: GeoPose,
         overlay: bool = False,
@@ -142,7 +142,7 @@ class FrameValidator:
     @overload
     def validate(
         self,
-        labels: np.ndarray,
+        labels: np.ndarray | BevFrame,
         tile: MapTile,
         pose: GeoPose,
         overlay: bool = False,
@@ -152,7 +152,7 @@ class FrameValidator:
     ) -> ValidationResult: ...
     def validate(
         self,
-        labels: np.ndarray,
+        labels: np.ndarray | BevFrame,
         tile: MapTile,
         pose: GeoPose,
         overlay: bool = False,
@@ -161,9 +161,13 @@ class FrameValidator:
         attribution: bool = False,
     ) -> ValidationResult:
         """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked;
-        with ``attribution`` the roads the errors are on (the BEV overlay then names them)."""
+        with ``attribution`` the roads the errors are on (the BEV overlay then names them).
+
+        ``labels`` may be the image's :meth:`bev_frame` already (a caller that scores it more than once warps it
+        once); the camera overlay, drawn on the image, then cannot be asked for.
+        """
         t0 = perf_counter()
-        frame = self.bev_frame(labels)
+        frame = labels if isinstance(labels, BevFrame) else self.bev_frame(labels)
         t1 = perf_counter()
         if attribution:  # the roads around the view, looked up and filled once, give the map raster too
             px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
@@ -187,6 +191,8 @@ class FrameValidator:
                 frame, map_road, errors, self.grid, self.warp.visible, metrics, attribution=roads
             )
         if camera_overlay:
+            if isinstance(labels, BevFrame):
+                raise ValueError("the camera overlay needs the label image, not its BEV frame")
             if rgb is not None and (rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8):
                 raise DatasetError(f"camera image must be H×W×3 uint8 RGB, got shape {rgb.shape} {rgb.dtype}")
             cam_image = overlays.camera_overlay(
