@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
 
 import pytest
 
 from mapval_ros import cli
 from mapval_ros.bag.options import ConvertOptions
-from mapval_ros.errors import ConfigError, ParameterError
+from mapval_ros.errors import ConfigError, Message, ParameterError
 from mapval_ros.study.store import FILE, ResultStore
 from mapval_ros.synth.generate import synthesize
 
@@ -51,3 +52,12 @@ def test_library_warnings_are_the_commands_lines_on_stderr_while_it_runs(capsys)
     err = capsys.readouterr().err
     assert err.startswith("mapval study: warning: stopped by SIGTERM\n") and "not said" not in err
     assert "mapval study: warning: after" not in err
+
+
+def test_a_warning_that_names_a_parameter_says_the_library_name_and_on_the_command_line_the_flag(capsys):
+    log = logging.getLogger("mapval_ros.study.run")
+    said = Message("stopped: run again with {resume} to finish", parameters=("resume",))
+    assert str(said) == "stopped: run again with resume to finish"
+    with cli._library_warnings("mapval study", argparse.Namespace(resume=False)):
+        log.warning(said)
+    assert capsys.readouterr().err == "mapval study: warning: stopped: run again with --resume to finish\n"
