@@ -53,15 +53,17 @@ class _MapSlot:
     def __init__(self, config: StudyConfig, index: int, validators: ValidatorCache) -> None:
         self.index = index
         self.source = open_map(config.maps[index], map_format=config.map_format)
-        self.tiles = snapped_tiles(self.source, reach_m=config.grid.reach_m + REACH_MARGIN_M)
-        self.extent = MapExtent(self.source.bbox, self.tiles.reach_m)
+        reach = config.grid.reach_m + REACH_MARGIN_M
+        self.extent = MapExtent(self.source.bbox, reach)
         self.corrector: CorrectedPoses | None = None
         if config.poses is None:
-            # The correction's tiles too depend on the pose alone (:mod:`.tiles`).
+            # The correction's tiles too depend on the pose alone (:mod:`.tiles`); they reach further than the
+            # view, so they serve the validation as well (cut once a grid cell, not twice).
             tiles = snapped_tiles(self.source, CorrectedPoses.reach_m(config.grid, config.search_radius))
             self.corrector = CorrectedPoses(
                 self.source, validators, config.grid, config.method, config.search_radius, tiles
             )
+        self.tiles = self.corrector.tiles if self.corrector is not None else snapped_tiles(self.source, reach)
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
         extent = self.extent
