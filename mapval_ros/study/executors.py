@@ -5,7 +5,8 @@ record (with the frame's views) back to this process as it finishes, where it is
 few tasks per worker are in flight, so a stop (SIGINT/SIGTERM, checked between
 records) waits only for those. Workers ignore SIGINT (a Ctrl-C in the terminal
 reaches the whole process group; the parent decides) and run OpenCV on one
-thread each, as there is one worker per core.
+thread each, as there is one worker per core. The workers (pool or local
+cluster) are started once for both passes of a study (:class:`Workers`).
 
 Dask (``--executor dask``): without ``--scheduler`` a ``LocalCluster`` of
 ``--workers`` single-threaded processes; with it, the cluster at that address,
@@ -19,6 +20,7 @@ import multiprocessing
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
 
 import cv2
 
@@ -50,81 +52,99 @@ def check(executor: str, workers: int, scheduler: str | None) -> None:
         raise ParameterError("scheduler", "is the address of a Dask scheduler: it needs the dask executor")
 
 
-def run_tasks(
-    config: StudyConfig,
-    tasks: Sequence[Task],
-    executor: str,
-    workers: int,
-    scheduler: str | None,
-    stopped: Callable[[], bool],
-) -> Iterator[Measured]:
-    """The records (and views) of ``tasks`` in the order they finish; stops submitting once ``stopped()`` says so."""
-    check(executor, workers, scheduler)
-    if executor == "dask":
-        yield from _dask(config, tasks, workers, scheduler, stopped)
-    elif workers == 1:
-        for task in tasks:
-            if stopped():
-                return
-            yield measure_frame(config, *task)
-    else:
-        yield from _pool(config, tasks, workers, stopped)
+class Workers:
+    """Where a study's tasks run: started on first use and kept for every pass over the frames (a pool or a
+    local cluster takes seconds to start, each worker importing the study), ended by :meth:`close`."""
 
+    def __init__(self, executor: str, workers: int, scheduler: str | None) -> None:
+        check(executor, workers, scheduler)
+        self.executor, self.workers, self.scheduler = executor, workers, scheduler
+        self._pool: ProcessPoolExecutor | None = None
+        self._client: Any = None
+        self._cluster: Any = None
 
-def _pool(config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Callable[[], bool]) -> Iterator[Measured]:
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init) as pool:
-        pending = iter(tasks)
-        running: set = set()
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+        self._pool = self._client = self._cluster = None
+
+    def run(self, config: StudyConfig, tasks: Sequence[Task], stopped: Callable[[], bool]) -> Iterator[Measured]:
+        """The records (and views) of ``tasks`` in the order they finish; stops submitting once ``stopped()``
+        says so."""
+        if self.executor == "dask":
+            yield from self._dask(config, tasks, stopped)
+        elif self.workers == 1:
+            for task in tasks:
+                if stopped():
+                    return
+                yield measure_frame(config, *task)
+        else:
+            if self._pool is None:
+                context = multiprocessing.get_context("spawn")
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_worker_init)
+            yield from _pool(self._pool, config, tasks, self.workers, stopped)
+
+    def _dask(self, config: StudyConfig, tasks: Sequence[Task], stopped: Callable[[], bool]) -> Iterator[Measured]:
         try:
-            while True:
-                while not stopped() and len(running) < IN_FLIGHT_PER_WORKER * workers:
-                    task = next(pending, None)
-                    if task is None:
-                        break
-                    running.add(pool.submit(measure_frame, config, *task))
-                if not running:
-                    return
-                done, running = wait(running, return_when=FIRST_COMPLETED)
-                for future in done:
-                    yield future.result()
-        finally:
-            for future in running:
-                future.cancel()
+            from distributed import Client, LocalCluster, as_completed
+        except ImportError as exc:
+            raise ParameterError(
+                "executor", f"dask needs the study extra (pip install 'mapval_ros[study]'): {exc}"
+            ) from None
+        if self._client is None:
+            if self.scheduler is None:
+                self._cluster = LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
+            self._client = Client(self.scheduler or self._cluster)
+            if self._cluster is not None:
+                self._client.run(cv2.setNumThreads, 1)
+        client = self._client
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        pending = iter(tasks)
+        queue = as_completed()
+        in_flight = 0
+        while True:
+            while not stopped() and in_flight < IN_FLIGHT_PER_WORKER * n_workers:
+                task = next(pending, None)
+                if task is None:
+                    break
+                queue.add(client.submit(measure_frame, config, *task, pure=False))
+                in_flight += 1
+            if in_flight == 0:
+                return
+            future = next(queue)
+            in_flight -= 1
+            yield future.result()
 
 
-def _dask(
-    config: StudyConfig, tasks: Sequence[Task], workers: int, scheduler: str | None, stopped: Callable[[], bool]
+def _pool(
+    pool: ProcessPoolExecutor, config: StudyConfig, tasks: Sequence[Task], workers: int, stopped: Callable[[], bool]
 ) -> Iterator[Measured]:
+    pending = iter(tasks)
+    running: set = set()
     try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError as exc:
-        raise ParameterError(
-            "executor", f"dask needs the study extra (pip install 'mapval_ros[study]'): {exc}"
-        ) from None
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    try:
-        with Client(scheduler or cluster) as client:
-            if cluster is not None:
-                client.run(cv2.setNumThreads, 1)
-            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-            pending = iter(tasks)
-            queue = as_completed()
-            in_flight = 0
-            while True:
-                while not stopped() and in_flight < IN_FLIGHT_PER_WORKER * n_workers:
-                    task = next(pending, None)
-                    if task is None:
-                        break
-                    queue.add(client.submit(measure_frame, config, *task, pure=False))
-                    in_flight += 1
-                if in_flight == 0:
-                    return
-                future = next(queue)
-                in_flight -= 1
+        while True:
+            while not stopped() and len(running) < IN_FLIGHT_PER_WORKER * workers:
+                task = next(pending, None)
+                if task is None:
+                    break
+                running.add(pool.submit(measure_frame, config, *task))
+            if not running:
+                return
+            done, running = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
                 yield future.result()
     finally:
-        if cluster is not None:
-            cluster.close()
+        for future in running:
+            future.cancel()

@@ -80,27 +80,27 @@ def run_study(
     given: a repair learnt from them must not flatter their own figures, so it is
     written for later drives only.
     """
-    executors.check(options.executor, options.workers, options.scheduler)
-    out.mkdir(parents=True, exist_ok=True)
-    config, inputs = _learn_roi(config, frames, predictions, out, options, inputs)
-    second = options.repair and options.thresholds.applied is None and why_not(config) is None
-    given = _compute(config, frames, predictions, out, options, {} if second else None)
-    if isinstance(given, int):
-        return StudyEnd(given)
-    studied, repaired = given, None
-    if options.repair:
-        reason = why_not(config)
-        if reason is not None:
-            _log.warning("the map is not repaired: %s", reason)
-        elif any(r.studied for r in given.records):
-            repaired = repair_map(config, frames, given.records, out)
-            if second:
-                config = replace(config, maps=(repaired.path,))
-                (out / REPAIRED_DIR).mkdir(exist_ok=True)
-                again = _compute(config, frames, predictions, out / REPAIRED_DIR, options, given.views)
-                if isinstance(again, int):
-                    return StudyEnd(again)
-                studied = again
+    with executors.Workers(options.executor, options.workers, options.scheduler) as workers:  # checked: none started
+        out.mkdir(parents=True, exist_ok=True)
+        config, inputs = _learn_roi(config, frames, predictions, out, options, inputs)
+        second = options.repair and options.thresholds.applied is None and why_not(config) is None
+        given = _compute(config, frames, predictions, out, options, workers, {} if second else None)
+        if isinstance(given, int):
+            return StudyEnd(given)
+        studied, repaired = given, None
+        if options.repair:
+            reason = why_not(config)
+            if reason is not None:
+                _log.warning("the map is not repaired: %s", reason)
+            elif any(r.studied for r in given.records):
+                repaired = repair_map(config, frames, given.records, out)
+                if second:
+                    config = replace(config, maps=(repaired.path,))
+                    (out / REPAIRED_DIR).mkdir(exist_ok=True)
+                    again = _compute(config, frames, predictions, out / REPAIRED_DIR, options, workers, given.views)
+                    if isinstance(again, int):
+                        return StudyEnd(again)
+                    studied = again
     return StudyEnd(0, _report(config, frames, predictions, out, options, inputs, given, studied, repaired))
 
 
@@ -175,6 +175,7 @@ def _compute(
     predictions: dict[str, Path],
     out: Path,
     options: StudyOptions,
+    workers: executors.Workers,
     views: dict[str, FrameViews] | None,
 ) -> _Pass | int:
     """A pass over ``frames`` with the store in ``out`` (computing the frames not there), or the exit code when
@@ -192,14 +193,7 @@ def _compute(
         bar.update(store.resumed)
         with StopSignals() as stop:
             try:
-                for record, frame_views in executors.run_tasks(
-                    config,
-                    todo,
-                    options.executor,
-                    options.workers,
-                    options.scheduler,
-                    lambda: stop.received is not None,
-                ):
+                for record, frame_views in workers.run(config, todo, lambda: stop.received is not None):
                     store.add(record)
                     if views is not None and frame_views is not None:
                         kept[record.frame] = frame_views
