@@ -1,6 +1,7 @@
 """``mapval study`` throughput on full-size (2048×1024) generated frames: frames/s and the time for the paper's 3475.
 
-    python bench/study_bench.py [--map OSM] [--frames 16] [--copies 8] [--workers 1 2] [--data DIR] [--seed 1]
+    python bench/study_bench.py [--map OSM] [--frames 16] [--copies 8] [--workers 1 2] [--executor process]
+                                [--data DIR] [--seed 1]
 
 Frames: ``--frames`` distinct frames from ``mapval synth`` at 2048×1024 on a real
 extract, with the map error of real OSM (lateral shift σ 0.8 m, widths ×0.75–1.3,
@@ -10,8 +11,9 @@ then hard-linked under ``--copies`` sequence numbers: every copy is read, decode
 corrected and validated again like any frame (the study caches nothing by
 content; copies share map tiles as a drive's neighbouring frames do).
 
-Two runs of the whole study (correction included, figures and report at the end),
-per worker count: on a tenth of the frames and on all, each a fresh process. The
+Two runs of the whole study (correction and map repair included, figures and
+report at the end), per worker count, on ``--executor`` (``dask``: a local
+cluster): on a tenth of the frames and on all, each a fresh process. The
 marginal rate (extra frames / extra time) is the per-frame throughput; what the
 small run takes beyond its frames is the fixed cost (start-up, pool, map, figures),
 and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU time
@@ -79,6 +81,7 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=16, help="distinct full-size frames to generate")
     parser.add_argument("--copies", type=int, default=8, help="names each frame is studied under")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--executor", choices=("process", "dask"), default="process")
     parser.add_argument(
         "--data",
         type=Path,
@@ -141,6 +144,8 @@ def main() -> int:
                 str(out),
                 "--workers",
                 str(workers),
+                "--executor",
+                args.executor,
             )
         n_small, n_full = trees["small"][1], trees["full"][1]
         rate = (n_full - n_small) / max(wall["full"] - wall["small"], 1e-9)
@@ -148,7 +153,8 @@ def main() -> int:
         cpu_frame = (cpu["full"] - cpu["small"]) / (n_full - n_small)
         cpu_fixed = cpu["full"] - n_full * cpu_frame
         print(
-            f"workers {workers}: {n_small} frames {wall['small']:.1f} s, {n_full} frames {wall['full']:.1f} s wall; "
+            f"{args.executor} workers {workers}: {n_small} frames {wall['small']:.1f} s, "
+            f"{n_full} frames {wall['full']:.1f} s wall; "
             f"{rate:.2f} frames/s marginal, fixed {fixed:.1f} s; {PAPER_FRAMES} frames: "
             f"{(fixed + PAPER_FRAMES / rate) / 60:.1f} min wall at this load. CPU {1e3 * cpu_frame:.0f} ms a frame, "
             f"{cpu_fixed:.1f} s fixed: {PAPER_FRAMES} frames on {workers} free core(s) "
