@@ -13,9 +13,10 @@ content; copies share map tiles as a drive's neighbouring frames do).
 
 Two runs of the whole study (correction and map repair included, figures and
 report at the end), per worker count, on ``--executor`` (``dask``: a local
-cluster): on a tenth of the frames and on all, each a fresh process. The
-marginal rate (extra frames / extra time) is the per-frame throughput; what the
-small run takes beyond its frames is the fixed cost (start-up, pool, map, figures),
+cluster): on a tenth of the frames (at least 3 copies of each, so that both
+draw the same example panels) and on all, each a fresh process. The marginal
+rate (extra frames / extra time) is the per-frame throughput; what the small run
+takes beyond its frames is the fixed cost (start-up, pool, map, repair, figures),
 and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU time
 (the command and the workers it waits for): CPU a frame and fixed CPU, and what
 they take on free cores. The load average is printed: on a shared machine the
@@ -36,6 +37,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 OSM = ROOT.parent / "shared" / "data" / "osm"
 PAPER_FRAMES = 3475
+#: Example panels per error type (the study's default), and the small run's fewest copies of each frame: with
+#: that many both runs draw the same panels (~1.4 s CPU each at full size), a fixed cost and not a frame's.
+EXAMPLES = 3
 LAYOUT = ("leftImg8bit", "gtFine", "camera", "vehicle", "predictions")
 
 
@@ -120,7 +124,9 @@ def main() -> int:
         )
         print(f"  {took[0]:.0f} s")
     study_map = generated / "map.osm.pbf"
-    small_n = max(1, args.copies // 10 or 1)
+    small_n = max(EXAMPLES, args.copies // 10)
+    if args.copies <= small_n:
+        parser.error(f"--copies must be more than {small_n} (the small run's copies)")
     trees = {}
     for name, copies in (("small", small_n), ("full", args.copies)):
         trees[name] = (args.data / name, replicate(generated, args.data / name, copies, args.frames))
