@@ -102,7 +102,7 @@ class _Read:
 class FrameViews:
     """A studied frame's :class:`_Read`, small and picklable: the second pass (on the repaired map) is handed it
     and reads and decodes nothing (the BEV labels of a 2048×1024 frame are a few kB compressed, its PNGs
-    two decodes of ~10 ms each)."""
+    two decodes of ~12 ms each)."""
 
     camera: CameraModel
     gps: GeoPose | None
