@@ -8,7 +8,7 @@ frame that cannot be studied (a missing or corrupt file, a position on none of
 the maps) gives a record with ``dropped = error`` and the reason, so a resumed
 run does not try it again; a bug raises. A studied frame also gives its
 :class:`FrameViews`: what the second pass over the frames (on the repaired map)
-needs of its files, so that the files are read and decoded once per study.
+needs of its files, so that its label images are read and decoded once per study.
 
 A :class:`StudyContext` holds the caches and serves one thread: a worker builds
 one from the :class:`~.config.StudyConfig` (:func:`context_for`). Its tiles are
@@ -101,7 +101,7 @@ class _Read:
 @dataclass(frozen=True)
 class FrameViews:
     """A studied frame's :class:`_Read`, small and picklable: the second pass (on the repaired map) is handed it
-    and reads and decodes nothing (the BEV labels of a 2048×1024 frame are a few kB compressed, its PNGs
+    and decodes no PNG (the BEV labels of a 2048×1024 frame are a few kB compressed, its PNGs
     two decodes of ~12 ms each)."""
 
     camera: CameraModel
@@ -174,7 +174,7 @@ class StudyContext:
 
     def measure(self, frame: FrameRef, prediction: str | None, views: FrameViews | None = None) -> Measured:
         """The frame's record and, when it was studied, its views for a second pass; a frame that cannot be
-        studied gives ``dropped = error``. With ``views`` (of a first pass) no file of the frame is read."""
+        studied gives ``dropped = error``. With ``views`` (of a first pass) its label images are not read again."""
         try:
             if views is None:
                 read = self._read(frame, prediction)
