@@ -1,6 +1,7 @@
 """``mapval study`` throughput on full-size (2048×1024) generated frames: frames/s and the time for the paper's 3475.
 
-    python bench/study_bench.py [--map OSM] [--frames 16] [--copies 8] [--workers 1 2] [--data DIR] [--seed 1]
+    python bench/study_bench.py [--map OSM] [--frames 16] [--copies 8] [--workers 1 2] [--executor process]
+                                [--data DIR] [--seed 1]
 
 Frames: ``--frames`` distinct frames from ``mapval synth`` at 2048×1024 on a real
 extract, with the map error of real OSM (lateral shift σ 0.8 m, widths ×0.75–1.3,
@@ -10,10 +11,12 @@ then hard-linked under ``--copies`` sequence numbers: every copy is read, decode
 corrected and validated again like any frame (the study caches nothing by
 content; copies share map tiles as a drive's neighbouring frames do).
 
-Two runs of the whole study (correction included, figures and report at the end),
-per worker count: on a tenth of the frames and on all, each a fresh process. The
-marginal rate (extra frames / extra time) is the per-frame throughput; what the
-small run takes beyond its frames is the fixed cost (start-up, pool, map, figures),
+Two runs of the whole study (correction and map repair included, figures and
+report at the end), per worker count, on ``--executor`` (``dask``: a local
+cluster): on a tenth of the frames (at least 3 copies of each, so that both
+draw the same example panels) and on all, each a fresh process. The marginal
+rate (extra frames / extra time) is the per-frame throughput; what the small run
+takes beyond its frames is the fixed cost (start-up, pool, map, repair, figures),
 and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU time
 (the command and the workers it waits for): CPU a frame and fixed CPU, and what
 they take on free cores. The load average is printed: on a shared machine the
@@ -34,6 +37,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 OSM = ROOT.parent / "shared" / "data" / "osm"
 PAPER_FRAMES = 3475
+#: Example panels per error type (the study's default), and the small run's fewest copies of each frame: with
+#: that many both runs draw the same panels (~1.4 s CPU each at full size), a fixed cost and not a frame's.
+EXAMPLES = 3
 LAYOUT = ("leftImg8bit", "gtFine", "camera", "vehicle", "predictions")
 
 
@@ -79,6 +85,7 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=16, help="distinct full-size frames to generate")
     parser.add_argument("--copies", type=int, default=8, help="names each frame is studied under")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--executor", choices=("process", "dask"), default="process")
     parser.add_argument(
         "--data",
         type=Path,
@@ -117,7 +124,9 @@ def main() -> int:
         )
         print(f"  {took[0]:.0f} s")
     study_map = generated / "map.osm.pbf"
-    small_n = max(1, args.copies // 10 or 1)
+    small_n = max(EXAMPLES, args.copies // 10)
+    if args.copies <= small_n:
+        parser.error(f"--copies must be more than {small_n} (the small run's copies)")
     trees = {}
     for name, copies in (("small", small_n), ("full", args.copies)):
         trees[name] = (args.data / name, replicate(generated, args.data / name, copies, args.frames))
@@ -141,6 +150,8 @@ def main() -> int:
                 str(out),
                 "--workers",
                 str(workers),
+                "--executor",
+                args.executor,
             )
         n_small, n_full = trees["small"][1], trees["full"][1]
         rate = (n_full - n_small) / max(wall["full"] - wall["small"], 1e-9)
@@ -148,7 +159,8 @@ def main() -> int:
         cpu_frame = (cpu["full"] - cpu["small"]) / (n_full - n_small)
         cpu_fixed = cpu["full"] - n_full * cpu_frame
         print(
-            f"workers {workers}: {n_small} frames {wall['small']:.1f} s, {n_full} frames {wall['full']:.1f} s wall; "
+            f"{args.executor} workers {workers}: {n_small} frames {wall['small']:.1f} s, "
+            f"{n_full} frames {wall['full']:.1f} s wall; "
             f"{rate:.2f} frames/s marginal, fixed {fixed:.1f} s; {PAPER_FRAMES} frames: "
             f"{(fixed + PAPER_FRAMES / rate) / 60:.1f} min wall at this load. CPU {1e3 * cpu_frame:.0f} ms a frame, "
             f"{cpu_fixed:.1f} s fixed: {PAPER_FRAMES} frames on {workers} free core(s) "

@@ -64,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         args = parser.parse_args(argv)
         command = f"mapval {args.command}"
-        with _library_warnings(command):
+        with _library_warnings(command, args):
             return int(args.func(args) or 0)
     except MapvalError as exc:
         print(f"{command}: error: {worded(exc, args)}", file=sys.stderr)
@@ -87,12 +87,25 @@ def worded(said: MapvalError | str, args: argparse.Namespace | None) -> str:
     return said.worded(flags)
 
 
+class _WarningLine(logging.Formatter):
+    """``<command>: warning: <message>``, a :class:`~mapval_ros.errors.Worded` worded with the command's flags."""
+
+    def __init__(self, command: str, args: argparse.Namespace | None) -> None:
+        super().__init__(f"{command}: warning: %(message)s")
+        self.args = args
+
+    def format(self, record: logging.LogRecord) -> str:
+        if isinstance(record.msg, Worded) and not record.args:
+            record = logging.makeLogRecord({**record.__dict__, "msg": worded(record.msg, self.args)})
+        return super().format(record)
+
+
 @contextlib.contextmanager
-def _library_warnings(command: str) -> Iterator[None]:
+def _library_warnings(command: str, args: argparse.Namespace | None = None) -> Iterator[None]:
     """While a command runs, the library's log records of WARNING and above are lines on stderr in its name."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setLevel(logging.WARNING)
-    handler.setFormatter(logging.Formatter(f"{command}: warning: %(message)s"))
+    handler.setFormatter(_WarningLine(command, args))
     logger = logging.getLogger("mapval_ros")
     logger.addHandler(handler)
     propagate, logger.propagate = logger.propagate, False  # said once, not again by a handler on the root

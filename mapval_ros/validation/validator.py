@@ -128,7 +128,7 @@ class FrameValidator:
     @overload
     def validate(
         self,
-        labels: np.ndarray,
+        labels: np.ndarray | BevFrame,
         tile: MapTile,
         pose: GeoPose,
         overlay: bool = False,
@@ -140,7 +140,7 @@ class FrameValidator:
     @overload
     def validate(
         self,
-        labels: np.ndarray,
+        labels: np.ndarray | BevFrame,
         tile: MapTile,
         pose: GeoPose,
         overlay: bool = False,
@@ -150,7 +150,7 @@ class FrameValidator:
     ) -> ValidationResult: ...
     def validate(
         self,
-        labels: np.ndarray,
+        labels: np.ndarray | BevFrame,
         tile: MapTile,
         pose: GeoPose,
         overlay: bool = False,
@@ -159,9 +159,13 @@ class FrameValidator:
         attribution: bool = False,
     ) -> ValidationResult:
         """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked;
-        with ``attribution`` the roads the errors are on (the BEV overlay then names them)."""
+        with ``attribution`` the roads the errors are on (the BEV overlay then names them).
+
+        ``labels`` may be the image's :meth:`bev_frame` already (a caller that scores it more than once warps it
+        once); the camera overlay, drawn on the image, then cannot be asked for.
+        """
         t0 = perf_counter()
-        frame = self.bev_frame(labels)
+        frame = labels if isinstance(labels, BevFrame) else self.bev_frame(labels)
         t1 = perf_counter()
         px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
         map_road = self.raster.rasterize_local(tile, px, py, pose.yaw)
@@ -180,6 +184,8 @@ class FrameValidator:
                 frame, map_road, errors, self.grid, self.warp.visible, metrics, attribution=roads
             )
         if camera_overlay:
+            if isinstance(labels, BevFrame):
+                raise ValueError("the camera overlay needs the label image, not its BEV frame")
             if rgb is not None and (rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8):
                 raise DatasetError(f"camera image must be H×W×3 uint8 RGB, got shape {rgb.shape} {rgb.dtype}")
             cam_image = overlays.camera_overlay(
