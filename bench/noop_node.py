@@ -1,8 +1,9 @@
 """A node that does nothing but answer each segmentation frame: the floor the validator's latency is measured against.
 
-It subscribes to the same four inputs with the same QoS as the validator (so it pays
-the same receiving), keeps nothing, and answers each frame with a DiagnosticArray
-stamped like it, from the subscription callback. What the validator's latency has
+It subscribes to the same four inputs with the same QoS and the same malloc
+thresholds as the validator (so it pays the same receiving), keeps nothing, and
+answers each frame with a DiagnosticArray stamped like it, from the subscription
+callback. What the validator's latency has
 above this node's is the validator's own work.
 
     python bench/noop_node.py --ros-args -r segmentation:=/bench/noop/segmentation ... [-p qos.reliability:=best_effort]
@@ -26,11 +27,13 @@ def main() -> int:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
+    from mapval_ros.node.memory import keep_freed_memory
     from mapval_ros.node.teardown import spin
     from mapval_ros.node.transport import use_shipped_profile
     from mapval_ros.runtime.settings import defaults
 
     use_shipped_profile()  # as the validator does
+    keep_freed_memory()
     rclpy.init(args=sys.argv)
     node = rclpy.create_node(NAME)
     node.declare_parameter("qos.reliability", defaults()["qos.reliability"])
