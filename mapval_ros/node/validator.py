@@ -35,6 +35,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu, NavSatFix
 from std_msgs.msg import String
 
@@ -92,7 +93,34 @@ class ValidatorNode(Node):
         )
         self.processor = FrameProcessor(s)
 
-        qos = subscription_qos(s)
+        self._subscribe(subscription_qos(s))
+        self._advertise()
+
+        self._camera_info: CameraInfo | None = None
+        self._last_frame_stamp = -math.inf
+        self._last_published = time.monotonic()
+        self._last_overlay = -math.inf
+        self._last_validation: StatusBuilder | None = None
+        self._publish_lock = threading.Lock()
+        self.frames_validated = 0
+        self.frames_processed = 0
+        #: Overlay images drawn (and published): only while someone subscribes to them.
+        self.overlays_drawn = 0
+        self.mailbox = Mailbox(int(s["frame_queue"]))
+        self._running = True
+        self._worker = threading.Thread(target=self._work, name="mapval-validate", daemon=True)
+        self._worker.start()
+        # A watchdog on the steady clock: with use_sim_time the node's clock stops when /clock does
+        # (or never starts), and that is when STALE must be said.
+        self._timer = self.create_timer(1.0, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"validating {self._sub_seg.topic_name} against {map_file or '(no map)'}; "
+            f"diagnostics on /diagnostics, overlays on {self.pub_overlay.topic_name}"
+        )
+
+    def _subscribe(self, qos: QoSProfile) -> None:
+        """The inputs, in the order the executor takes them when several are ready."""
+        s = self.settings
         self.inputs = InputMonitor(
             {key: self.resolve_topic_name(key) for key in ("segmentation", "camera_info", "fix", "heading")}
         )
@@ -121,32 +149,13 @@ class ValidatorNode(Node):
             )
         elif s["camera_image"]:
             self.create_subscription(Image, "image", self._on_camera_image, qos)
+
+    def _advertise(self) -> None:
+        """The overlays, the corrected fix and /diagnostics."""
         self.pub_overlay = self.create_publisher(Image, "~/overlay", 2)
         self.pub_camera_overlay = self.create_publisher(Image, "~/overlay_camera", 2)
         self.pub_corrected_fix = self.create_publisher(NavSatFix, "~/corrected_fix", 10)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-
-        self._camera_info: CameraInfo | None = None
-        self._last_frame_stamp = -math.inf
-        self._last_published = time.monotonic()
-        self._last_overlay = -math.inf
-        self._last_validation: StatusBuilder | None = None
-        self._publish_lock = threading.Lock()
-        self.frames_validated = 0
-        self.frames_processed = 0
-        #: Overlay images drawn (and published): only while someone subscribes to them.
-        self.overlays_drawn = 0
-        self.mailbox = Mailbox(int(s["frame_queue"]))
-        self._running = True
-        self._worker = threading.Thread(target=self._work, name="mapval-validate", daemon=True)
-        self._worker.start()
-        # A watchdog on the steady clock: with use_sim_time the node's clock stops when /clock does
-        # (or never starts), and that is when STALE must be said.
-        self._timer = self.create_timer(1.0, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(
-            f"validating {self._sub_seg.topic_name} against {map_file or '(no map)'}; "
-            f"diagnostics on /diagnostics, overlays on {self.pub_overlay.topic_name}"
-        )
 
     # -- parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
