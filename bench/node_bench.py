@@ -316,6 +316,8 @@ def summary(runs: list[dict], target: Target) -> dict:
         "latency_p99_ms": float(np.percentile(latency, 99)) if len(latency) else math.nan,
         "latency_max_ms": float(latency.max()) if len(latency) else math.nan,
         "cpu_ms_per_frame": 1e3 * sum(r["cpu_s"] for r in runs) / sent,
+        # a node that falls behind under load drops frames unprocessed: per frame answered, its work is compared
+        "cpu_ms_per_answer": 1e3 * sum(r["cpu_s"] for r in runs) / max(len(latency), 1),
         "cpu_percent": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["elapsed_s"] for r in runs),
         "rss_mb": runs[-1]["rss_mb"],
     }
