@@ -16,9 +16,11 @@ the validator (same publisher, same transport, same machine load), so the
 difference of their latencies is the validator's own cost. Latency is from just
 before ``publish`` of the segmentation to the arrival of the DiagnosticArray
 stamped with that frame, both on this process's monotonic clock. CPU per frame
-and RSS are read from each node's /proc entries. The frames are ray-cast over the
-map at 1024×512 and upsampled; the drive shows one frame's labels at every pose
-(what the labels show does not change the work).
+(also by thread: executor, Fast DDS, the others) and RSS are read from each
+node's /proc entries. The frames are ray-cast over the map at 1024×512 and
+upsampled; the drive shows one frame's labels at every pose (what the labels show
+changes only whether the node names the roads: on a frame below a warn
+threshold, as most of the drive's are).
 
     python bench/node_bench.py                      # both patterns, 10 and 30 Hz, 60 s each, then a 600 s soak
     python bench/node_bench.py --seconds 30 --rates 30 --soak 0
@@ -73,6 +75,21 @@ SOAK_WINDOW_S = 300.0
 def proc_cpu_s(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def proc_thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds of the process's threads by kind: the main thread (the executor), Fast DDS's (``dds.*``), the
+    others (the validator's worker and tile holder)."""
+    out = {"executor": 0.0, "dds": 0.0, "other": 0.0}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        name, fields = stat[stat.index("(") + 1 : stat.rindex(")")], stat.rsplit(")", 1)[1].split()
+        kind = "executor" if task.name == str(pid) else "dds" if name.startswith("dds.") else "other"
+        out[kind] += (int(fields[11]) + int(fields[12])) / CLK_TCK
+    return out
 
 
 def proc_rss_mb(pid: int) -> float:
@@ -263,7 +280,7 @@ class Bench:
         """Publish ``frames`` ((image, pose), cycled) at ``rate_hz`` for ``seconds``; the raw figures of the run."""
         n = int(round(rate_hz * seconds))
         keys = []
-        cpu0 = proc_cpu_s(target.proc.pid)
+        cpu0, threads0 = proc_cpu_s(target.proc.pid), proc_thread_cpu_s(target.proc.pid)
         start = time.monotonic()
         pause = threading.Event()
         next_rss = start
@@ -283,6 +300,7 @@ class Bench:
                     break
             time.sleep(0.01)
         cpu = proc_cpu_s(target.proc.pid) - cpu0
+        threads = {k: v - threads0[k] for k, v in proc_thread_cpu_s(target.proc.pid).items()}
         elapsed = time.monotonic() - start
         with self.lock:
             latency = [self.latency_ms[k] for k in keys if k in self.latency_ms]
@@ -292,6 +310,7 @@ class Bench:
             "latency_ms": latency,
             "validated": sum("ios" in v for v in answered),
             "cpu_s": cpu,
+            "thread_cpu_s": threads,
             "elapsed_s": elapsed,
             "last": answered[-1] if answered else {},
             "rss_mb": proc_rss_mb(target.proc.pid),
@@ -319,6 +338,9 @@ def summary(runs: list[dict], target: Target) -> dict:
         # a node that falls behind under load drops frames unprocessed: per frame answered, its work is compared
         "cpu_ms_per_answer": 1e3 * sum(r["cpu_s"] for r in runs) / max(len(latency), 1),
         "cpu_percent": 100.0 * sum(r["cpu_s"] for r in runs) / sum(r["elapsed_s"] for r in runs),
+        "cpu_ms_per_frame_by_thread": {
+            kind: 1e3 * sum(r["thread_cpu_s"][kind] for r in runs) / sent for kind in runs[0]["thread_cpu_s"]
+        },
         "rss_mb": runs[-1]["rss_mb"],
     }
     if target.answer == VALIDATION:
