@@ -27,7 +27,7 @@ import cv2
 
 from ..errors import MapvalError
 from ..geo import GeoPose
-from ..map.tile_cache import TileCutter
+from ..map.tile_cache import TileSource
 from ..runtime.alarms import AlarmTracker, Level
 from ..runtime.frame import FrameOutcome, FrameProcessor
 from ..runtime.inputs import InputMonitor
@@ -103,7 +103,7 @@ class BagRun:
         self,
         recording: Recording,
         settings: Settings,
-        open_source: Callable[[], TileCutter],
+        open_source: Callable[[], TileSource],
         topics: dict[str, str],
         overlays: Path | None = None,
     ) -> None:
@@ -115,7 +115,7 @@ class BagRun:
         self.poses = PoseBuffer(settings.pose_rules())
         self.alarms = AlarmTracker(settings.alarms, settings.debounce)
         self.tiles = TileHolder(
-            open_source, settings["tile_radius_m"], settings.view_radius_m, settings["tile_prefetch_m"]
+            open_source, settings["tile_radius_m"], settings.tile_reach_m, settings["tile_prefetch_m"]
         )
         self.processor = FrameProcessor(settings)
         self.inputs = InputMonitor({key: topics[key] for key in ("segmentation", "camera_info", "fix", "heading")})

@@ -12,6 +12,7 @@ with what was wrong, so a node can report it and go on. Used by the converter
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +49,8 @@ ENCODINGS: dict[str, Encoding] = {
 
 @dataclass(frozen=True)
 class ImageFields:
-    """The fields of a ``sensor_msgs/Image`` apart from the header."""
+    """The fields of a ``sensor_msgs/Image``; the header only where a message's is carried over (a decoded
+    ``CompressedImage``'s)."""
 
     height: int
     width: int
@@ -56,6 +58,7 @@ class ImageFields:
     is_bigendian: int
     step: int
     data: bytes
+    header: Any = None
 
 
 def image_to_array(
@@ -94,7 +97,9 @@ def image_to_array(
 
 
 def array_to_image(array: np.ndarray, encoding: str) -> ImageFields:
-    """An array as image message fields (little-endian, no row padding)."""
+    """An array as image message fields (little-endian, no row padding): the inverse of reading an Image,
+    kept beside it; ``validate --bag`` decodes a PNG segmentation to these fields once, on its read-ahead thread
+    (:mod:`mapval_ros.bag.read_ahead`), so the frame is then read as a raw Image is."""
     spec = ENCODINGS.get(encoding)
     if spec is None:
         raise ImageEncodingError(f"unsupported image encoding {encoding!r}")

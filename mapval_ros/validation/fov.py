@@ -23,6 +23,7 @@ import shapely
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
+from ..map.tile_cache import RecentTiles
 from .bev import BevGrid
 
 _POLYGON = int(shapely.GeometryType.POLYGON)
@@ -82,27 +83,62 @@ def road_rings(polygons: np.ndarray) -> RoadRings:
     return RoadRings(np.ascontiguousarray(start), np.ascontiguousarray(end), road[owner[edge_ring]])
 
 
+@dataclass(frozen=True)
+class _FlatTile:
+    """A tile's roads flattened once: their edges, where each road's are, and their bounding boxes."""
+
+    tile: MapTile
+    rings: RoadRings
+    #: road_rings lists the edges road by road: road i's are first[i]:first[i] + count[i].
+    first: np.ndarray
+    count: np.ndarray
+    #: Per road (min x, min y, −max x, −max y): a box meets the road's when all four are at most
+    #: (max x, max y, −min x, −min y) of the box.
+    bounds: np.ndarray
+
+    @classmethod
+    def of(cls, tile: MapTile) -> _FlatTile:
+        rings = road_rings(tile.polygons)
+        first = np.searchsorted(rings.road, np.arange(len(tile) + 1))
+        bounds = shapely.bounds(tile.polygons).T if len(tile) else np.zeros((4, 0))
+        signed = np.ascontiguousarray(bounds * np.array([1.0, 1.0, -1.0, -1.0])[:, None])
+        return cls(tile, rings, first[:-1], np.diff(first), signed)
+
+
 class TileRings:
     """The rings of a tile's roads, flattened once (a tile does not change), and those of any of its roads.
 
-    Holds the last tile it was asked about; one thread at a time, as the rasters that use it.
+    Holds the last ``keep`` tiles it was asked about (as many as a node holds: a replay's frames go back and
+    forth between the cells of the map's grid); one thread at a time, as the rasters that use it.
     """
 
-    def __init__(self) -> None:
-        self._tile: MapTile | None = None
-        self._rings = RoadRings(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+    def __init__(self, keep: int = 8) -> None:
+        self._held: RecentTiles[_FlatTile] = RecentTiles(keep)
+
+    def _flat(self, tile: MapTile) -> _FlatTile:
+        flat = self._held.find(lambda item: item.tile is tile)
+        if flat is None:
+            flat = _FlatTile.of(tile)
+            self._held.add(flat)
+        else:
+            self._held.use(flat)
+        return flat
+
+    def in_box(self, tile: MapTile, x_min: float, y_min: float, x_max: float, y_max: float) -> np.ndarray:
+        """The roads of ``tile`` whose bounding boxes meet the box (local metres), sorted."""
+        query = np.array([[x_max], [y_max], [-x_min], [-y_min]])
+        return np.flatnonzero((self._flat(tile).bounds <= query).all(axis=0))
 
     def of(self, tile: MapTile, roads: np.ndarray) -> RoadRings:
         """What ``road_rings(tile.polygons[roads])`` gives when ``roads`` (indices into the tile) are sorted:
         their edges in tile order, ``road`` the position in ``roads``."""
-        if tile is not self._tile:
-            self._tile, self._rings = tile, road_rings(tile.polygons)
-        rings = self._rings
-        position = np.full(len(tile), -1, dtype=np.int64)
-        position[roads] = np.arange(len(roads))
-        road = position[rings.road]
-        keep = road >= 0
-        return RoadRings(rings.start[keep], rings.end[keep], road[keep])
+        flat = self._flat(tile)
+        start, count = flat.first[roads], flat.count[roads]
+        total = int(count.sum())
+        run = np.cumsum(count) - count
+        edge = np.repeat(start - run, count) + np.arange(total)
+        rings = flat.rings
+        return RoadRings(rings.start[edge], rings.end[edge], np.repeat(np.arange(len(roads)), count))
 
 
 def grid_footprint(grid: BevGrid, x: float, y: float, yaw: float) -> shapely.Polygon:
@@ -135,25 +171,31 @@ def scanline_crossings(
     p0 = rings.start @ a.T + b
     p1 = rings.end @ a.T + b
     r0, r1 = p0[:, 1], p1[:, 1]
-    lo = np.ceil(np.minimum(r0, r1))
-    hi = np.ceil(np.maximum(r0, r1))
-    lo_c = np.clip(lo, -margin, rows + margin).astype(np.int64)
-    hi_c = np.clip(hi, -margin, rows + margin).astype(np.int64)
-    count = hi_c - lo_c
-    keep = count > 0
-    if not keep.any():
+    lo = _clip(np.ceil(np.minimum(r0, r1)), -margin, rows + margin).astype(np.int64)
+    count = _clip(np.ceil(np.maximum(r0, r1)), -margin, rows + margin).astype(np.int64) - lo
+    kept = np.flatnonzero(count > 0)
+    if len(kept) == 0:
         return None
-    count = count[keep]
-    edge = np.repeat(np.flatnonzero(keep), count)
-    offset = np.arange(edge.size) - np.repeat(np.cumsum(count) - count, count)
-    row = lo_c[keep].repeat(count) + offset
-    t = (row - r0[edge]) / (r1[edge] - r0[edge])
-    col_x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
-    first = np.clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
-    weight = np.where(r1[edge] > r0[edge], 1, -1).astype(np.int16)
+    # Per kept edge what each of its crossings needs, then one gather per quantity (``run``: a crossing's edge).
+    count, r0k = count[kept], r0[kept]
+    dr, c0, dc = r1[kept] - r0k, p0[kept, 0], p1[kept, 0] - p0[kept, 0]
+    run = np.repeat(np.arange(len(kept)), count)
+    row = np.arange(run.size) + np.repeat(lo[kept] - (np.cumsum(count) - count), count)
+    t = (row - r0k[run]) / dr[run]
+    col_x = c0[run] + t * dc[run]
+    first = _clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
+    weight = np.where(dr > 0, 1, -1).astype(np.int16)[run]
+    edge = kept[run]
     if margin:
         row, first = row + margin, first + margin
     return Crossings(row, first, weight, edge)
+
+
+def _clip(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip`` in place on a temporary, without its Python wrapper (a third of its time on these small arrays)."""
+    np.maximum(a, lo, out=a)
+    np.minimum(a, hi, out=a)
+    return a
 
 
 class FovRasterizer:
@@ -165,11 +207,8 @@ class FovRasterizer:
 
     def __init__(self, grid: BevGrid) -> None:
         self.grid = grid
-        rows, cols = grid.shape
-        # Winding increments per (row, first cell right of a crossing) and their running sum.
-        self._increments = np.zeros((rows, cols + 1), dtype=np.int16)
-        self._winding = np.empty((rows, cols + 1), dtype=np.int16)
         self._tile_rings = TileRings()
+        self._corners = [(float(a), float(b)) for a, b in grid.corners()]
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
         """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
@@ -195,10 +234,9 @@ class FovRasterizer:
         tile's rings are flattened once for all its frames instead of per frame.
         """
         c, s = math.cos(yaw), math.sin(yaw)
-        corners = self.grid.corners()
-        cx = x + c * corners[:, 0] - s * corners[:, 1]
-        cy = y + s * corners[:, 0] + c * corners[:, 1]
-        return self._tile_rings.of(tile, tile.tree.query(shapely.box(cx.min(), cy.min(), cx.max(), cy.max())))
+        cx = [x + c * forward - s * left for forward, left in self._corners]
+        cy = [y + s * forward + c * left for forward, left in self._corners]
+        return self._tile_rings.of(tile, self._tile_rings.in_box(tile, min(cx), min(cy), max(cx), max(cy)))
 
     def rasterize_rings(
         self, rings: RoadRings, x: float, y: float, yaw: float, out: np.ndarray | None = None
@@ -220,11 +258,21 @@ class FovRasterizer:
         if margin:
             keep = (row >= margin) & (row < rows + margin)
             row, first, weight = row[keep] - margin, np.clip(first[keep] - margin, 0, cols), weight[keep]
-        increments = self._increments
-        increments.fill(0)
-        np.add.at(increments.reshape(-1), row * (cols + 1) + first, weight)
-        # Every row's increments sum to zero (closed rings), so one flat running sum is the
-        # per-row winding number; the last column only collects crossings right of the grid.
-        np.cumsum(increments.reshape(-1), out=self._winding.reshape(-1))
-        np.not_equal(self._winding[:, :cols], 0, out=out)
+        if len(row) == 0:
+            out[:] = False
+            return out
+        # The cells row-major from each crossing on, to the next, share one winding number: the running sum of
+        # the weights in that order (every row's crossings sum to zero, so a row's winding starts at zero; a
+        # crossing right of the grid, at the next row's first cell, sorts with that row's and adds zero to it).
+        at = row * cols + first
+        order = np.argsort(at, kind="stable")
+        at = at[order]
+        n = len(at)
+        inside = np.empty(n + 1, dtype=bool)  # before the first crossing: outside
+        inside[0] = False
+        np.not_equal(np.cumsum(weight[order]), 0, out=inside[1:])
+        lengths = np.empty(n + 1, dtype=np.int64)  # of the runs between crossings, and before and after them
+        lengths[0], lengths[n] = at[0], rows * cols - at[-1]
+        np.subtract(at[1:], at[:-1], out=lengths[1:n])
+        out[...] = np.repeat(inside, lengths).reshape(rows, cols)
         return out
