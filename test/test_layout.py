@@ -43,7 +43,6 @@ MAX_FUNCTION_LINES = 60
 #: Functions over the cap that are being split on other branches; each entry must still be over the cap (a
 #: stale one fails), so the list empties as the splits are merged.
 LONG_FUNCTIONS_BEING_SPLIT = {
-    "node/validator.py:ValidatorNode.__init__",
     "study/run.py:run_study",
 }
 #: Top-level names of the ROS client library and of ROS message packages.
