@@ -40,11 +40,6 @@ MAX_LINES = 350
 #: The longest a function of the package may be, in lines from its ``def`` to its last line: past it, a
 #: function does several jobs, each of which wants a name and a docstring of its own.
 MAX_FUNCTION_LINES = 60
-#: Functions over the cap that are being split on other branches; each entry must still be over the cap (a
-#: stale one fails), so the list empties as the splits are merged.
-LONG_FUNCTIONS_BEING_SPLIT = {
-    "node/validator.py:ValidatorNode.__init__",
-}
 #: Top-level names of the ROS client library and of ROS message packages.
 ROS_IMPORTS = ("rclpy", "rcl_interfaces", "builtin_interfaces")
 
@@ -182,8 +177,7 @@ def test_functions_are_short():
     found: dict[str, int] = {}
     for path in MODULES.values():
         found.update(_long_functions(path.relative_to(PACKAGE).as_posix(), path.read_text(encoding="utf-8")))
-    assert {k: v for k, v in found.items() if k not in LONG_FUNCTIONS_BEING_SPLIT} == {}
-    assert sorted(LONG_FUNCTIONS_BEING_SPLIT - set(found)) == [], "split already: take it off the list"
+    assert found == {}
 
 
 def test_the_function_check_sees_a_long_function_and_exempts_only_pure_declarations():
