@@ -107,7 +107,7 @@ class Repair:
 def why_not(config: StudyConfig) -> str | None:
     """Why the study's map cannot be repaired, or None: the repair rewrites one OpenStreetMap file."""
     if len(config.maps) != 1:
-        return "the map repair takes one --map"
+        return f"the map repair rewrites one map, not {len(config.maps)}"
     path = config.maps[0]
     lanelets = config.map_format == "lanelet2" or (config.map_format == "auto" and is_lanelet2_map(path))
     if not is_osm_path(path) or lanelets:
