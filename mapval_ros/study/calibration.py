@@ -10,15 +10,8 @@ the (a+1)-th smallest value, and the share of new frames (exchangeable with
 these) below the (a+1)-th smallest exceeds ``rate`` only when fewer than a+1 of
 the ``n`` fall below the true ``rate`` quantile: with probability
 P(Binomial(n, rate) <= a). :func:`allowed_alarms` is the largest ``a`` that
-keeps this at most 1 - :data:`CONFIDENCE`. At 0.5 the chosen rate holds on a new
-drive at least as often as not (the plain quantile, ``a = rate·n``, exceeds it in
-most fits: 63 % on 80 frames); a 90 % promise would leave a drive of the length a
-study has (80 frames: one alarm) its thresholds at its lowest frames, and miss the
-real errors that the rate was chosen to let through (``bench/calibration_bench.py``
-measures both). The 90 % upper bound of the rate that the fitted alarms give
-(:data:`BOUND_CONFIDENCE`) is said beside, so a safety case can take the bound.
-With fewer frames than even no alarm needs (14 at 0.05), none may alarm and the
-confidence reached is said instead.
+keeps this at most 1 - :data:`CONFIDENCE`; with fewer frames than that needs
+(45 at 0.05), no frame may alarm and the confidence reached is said instead.
 Thresholds are rounded *down* to the 3 decimals of the node's parameters, which
 only lowers ``a``.
 
@@ -45,10 +38,8 @@ from .thresholds import DIGITS
 #: The metrics the node alarms on, each below its own threshold.
 ALARM_METRICS = ("ios", "iom", "dice")
 DEFAULT_RATE = 0.05
-#: The confidence that the false-alarm rate on new frames is within the chosen rate (why 0.5: the module's doc).
-CONFIDENCE = 0.5
-#: The confidence of the upper bound on the rate of new frames that the thresholds' header states.
-BOUND_CONFIDENCE = 0.9
+#: The confidence that the false-alarm rate on new frames is within the chosen rate.
+CONFIDENCE = 0.9
 #: The warn thresholds are set at this many times the error set's rate (a WARN asks to look; an ERROR alarms).
 WARN_FACTOR = 2.0
 #: Folds of the cross-validation (fewer when there are fewer sequences).
@@ -153,8 +144,8 @@ class Calibration:
 
     @property
     def upper_rate(self) -> float:
-        """The rate new frames see at most, with :data:`BOUND_CONFIDENCE` (Clopper-Pearson from the fitted alarms)."""
-        return upper_rate(self.alarms, self.frames, BOUND_CONFIDENCE)
+        """The rate new frames see at most, with :data:`CONFIDENCE` (Clopper-Pearson from the fitted alarms)."""
+        return upper_rate(self.alarms, self.frames, CONFIDENCE)
 
 
 def _raised(values: np.ndarray, threshold: float) -> float:

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..dataset.atomic_output import AtomicOutput
 from ..validation.bev import BevGrid
 from .analysis import Analysis
-from .calibration import BOUND_CONFIDENCE, CONFIDENCE
+from .calibration import CONFIDENCE
 from .threshold_sets import FILE, PAPER, RATE
 from .thresholds import thresholds_yaml
 
@@ -41,7 +41,6 @@ def false_alarms(analysis: Analysis) -> dict:
         "per_metric_frames": c.per_metric,
         "confidence": c.confidence,
         "upper_rate": c.upper_rate,
-        "bound_confidence": BOUND_CONFIDENCE,
         "ground_truth": {},
         "cross_validation": {r: cv.to_dict() for r, cv in analysis.cross_validation.items()},
     }
@@ -68,7 +67,7 @@ def guarantee(f: dict, held_out: bool) -> str:
             f"dice let {'/'.join(str(j) for j in f['per_metric_frames'].values())} of their lowest below, "
             f"{f['alarms']} alarm"
         )
-    return f"{head}: {held}; new frames see at most {pct(f['upper_rate'])} ({pct(f['bound_confidence'])} upper bound)"
+    return f"{head}: {held}; new frames see at most {pct(f['upper_rate'])} ({conf} upper bound)"
 
 
 def write_thresholds(
@@ -115,7 +114,7 @@ def false_alarm_markdown(data: dict) -> list[str]:
         "",
         f"`thresholds.yaml` holds the **{f['written']}** set. The false-alarm-rate set is fit so that a perfect "
         f"segmentation (the clean ground truth at the corrected pose) alarms on at most {pct(f['target_rate'])} of "
-        f"new frames with {pct(f['confidence_target'])} confidence, an order statistic: "
+        f"new frames with {pct(f['confidence_target'])} confidence, a conservative order statistic: "
         f"{guarantee(f, held_out)}. The warn set is the same at twice the rate. The paper's set is "
         "the lower whisker (error) and quartile (warn) of the kept frames. *Alarms on the ground truth* counts the "
         "frames a perfect segmentation is alarmed on (the node's rule, before debouncing); *held out* the same on "

@@ -26,11 +26,10 @@ def test_the_written_thresholds_are_fit_on_the_held_out_frames(clean_report: Pat
     assert {m: alarms[f"{m}_error"] for m in ALARM_METRICS} == fit.thresholds
     header = text.split("mapval_validator:")[0]
     assert "each on a map repaired from the other folds' frames" in header
-    # 24 studied frames: P(Binomial(24, 0.05) = 0) = 0.292 <= 0.5 < P(<= 1) = 0.661, so none may alarm; no alarm
-    # in 24 bounds the rate at 1 - 0.1^(1/24) = 9.1 % with 90 %.
-    assert f"{len(held)} studied frames" in header and "at most 0 may alarm for 5.0 % of new frames" in header
-    assert "with 50.0 % confidence" in header and "new frames see at most 9.1 % (90.0 % upper bound)" in header
+    # 24 studied frames: fewer than the 45 that let any alarm keep 5 % with 90 % confidence.
+    assert f"{len(held)} studied frames" in header and "too few for 5.0 % of new frames" in header
+    assert "(45 needed): none alarms, which holds 5.0 % with" in header
     summary = json.loads((clean_report / "summary.json").read_text())["false_alarms"]
-    assert summary["frames"] == len(held) and summary["allowed_alarms"] == 0 and summary["alarms"] == 0
+    assert summary["frames"] == len(held) and summary["allowed_alarms"] == -1 and summary["alarms"] == 0
     report = (clean_report / "report.md").read_text()
     assert "each on a map repaired from the other folds' frames" in report

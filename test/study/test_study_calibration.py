@@ -11,7 +11,6 @@ import pytest
 
 from mapval_ros.errors import ConfigError
 from mapval_ros.study.calibration import (
-    CONFIDENCE,
     allowed_alarms,
     binomial_cdf,
     calibrate,
@@ -94,7 +93,7 @@ def test_metrics_failing_together_share_the_allowed_alarm() -> None:
     # 80 frames: one alarm allowed. Frames 0 and 1 are low in every metric (a map offset lowers all three): each
     # metric lets its lowest below, the same frame, and the thresholds sit at the second frame's 0.81.
     values = [0.80, 0.81, 0.82] + [0.99] * 77
-    fit = calibrate(_metrics(values, values, values), 0.05, 0.9)
+    fit = calibrate(_metrics(values, values, values), 0.05)
     assert (fit.allowed, fit.alarms, fit.frames) == (1, 1, 80)
     assert fit.per_metric == {"ios": 1, "iom": 1, "dice": 1}
     assert fit.thresholds == {"ios": 0.81, "iom": 0.81, "dice": 0.81}
@@ -108,52 +107,39 @@ def test_the_allowed_alarm_goes_where_it_raises_a_threshold_most() -> None:
     good = [0.99] * 80
     ios, iom, dice = list(good), list(good), list(good)
     ios[0], iom[1], dice[2] = 0.80, 0.81, 0.82
-    fit = calibrate(_metrics(ios, iom, dice), 0.05, 0.9)
+    fit = calibrate(_metrics(ios, iom, dice), 0.05)
     assert (fit.allowed, fit.alarms) == (1, 1) and fit.per_metric == {"ios": 1, "iom": 0, "dice": 0}
     assert fit.thresholds == {"ios": 0.99, "iom": 0.81, "dice": 0.82}
 
 
 def test_too_few_frames_let_none_below_and_say_the_confidence_reached() -> None:
     values = list(VALUES)  # 20 frames: no order statistic holds 5 % with 90 %
-    fit = calibrate(_metrics(values, values, values), 0.05, 0.9)
+    fit = calibrate(_metrics(values, values, values), 0.05)
     assert (fit.allowed, fit.alarms) == (-1, 0) and fit.per_metric == {"ios": 0, "iom": 0, "dice": 0}
     assert fit.thresholds["dice"] == 0.8
     assert fit.confidence == pytest.approx(1 - 0.95**20)  # 64 %
     assert fit.upper_rate == pytest.approx(1 - 0.1 ** (1 / 20))  # 10.9 %
 
 
-@pytest.mark.parametrize(
-    "confidence, allowed",
-    [
-        (0.9, 1),  # P(Binomial(80, 0.05) <= 1) = 0.086 <= 0.1: new frames see more than 5 % in 8.6 % of fits
-        (CONFIDENCE, 3),  # P(<= 3) = 0.428 <= 0.5 < P(<= 4) = 0.629: in 43 % of fits, as often as not at most
-    ],
-)
-def test_new_frames_see_more_than_the_rate_in_the_share_of_fits_the_confidence_leaves(
-    confidence: float, allowed: int
-) -> None:
+def test_new_frames_see_at_most_the_rate_in_nine_of_ten_fits() -> None:
     # 600 fits on 80 frames of one metric uniform on [0, 1] (so a threshold t alarms on a share t of new frames):
-    # the bound says P(share > 5 %) = P(Binomial(80, 0.05) <= allowed). A threshold at the 5 % quantile of the
+    # the bound says P(share > 5 %) = P(Binomial(80, 0.05) <= 1) = 8.6 %. A threshold at the 5 % quantile of the
     # frames (4 of 80 below) would exceed it in P(Binomial(80, 0.05) <= 4) = 63 % of fits.
-    assert allowed_alarms(80, 0.05, confidence) == allowed
     rng = np.random.default_rng(7)
     shares = []
     for _ in range(600):
         v = rng.random(80)
-        shares.append(calibrate(_metrics(v, v, v), 0.05, confidence).thresholds["ios"])
-    expected = binomial_cdf(allowed, 80, 0.05)
-    assert np.mean(np.array(shares) > 0.05) == pytest.approx(
-        expected, abs=3 * math.sqrt(expected * (1 - expected) / 600)
-    )
+        shares.append(calibrate(_metrics(v, v, v), 0.05).thresholds["ios"])
+    assert np.mean(np.array(shares) > 0.05) == pytest.approx(binomial_cdf(1, 80, 0.05), abs=0.035)  # 3 σ
 
 
 def test_the_warn_set_sits_at_twice_the_rate_never_below_the_error_set() -> None:
     rng = np.random.default_rng(3)
     metrics = {m: 1.0 - rng.beta(1, 30, 200) for m in ("ios", "iom", "dice")}
     error, warn, fit = rate_sets(metrics, 0.05)
-    assert fit.allowed == allowed_alarms(200, 0.05) == 9  # P(Binomial(200, 0.05) <= 9) = 0.45
-    assert joint_share(metrics, {m: getattr(error, m) for m in metrics})[0] <= 9
-    assert joint_share(metrics, {m: getattr(warn, m) for m in metrics})[0] <= allowed_alarms(200, 0.1) == 19
+    assert fit.allowed == allowed_alarms(200, 0.05) == 5
+    assert joint_share(metrics, {m: getattr(error, m) for m in metrics})[0] <= 5
+    assert joint_share(metrics, {m: getattr(warn, m) for m in metrics})[0] <= allowed_alarms(200, 0.1) == 14
     assert all(getattr(warn, m) >= getattr(error, m) for m in metrics) and error.recipe == "false-alarm-rate"
 
 
