@@ -50,6 +50,11 @@ class Worded(str):
         text.template, text.parameters = template, tuple(parameters)
         return text
 
+    @classmethod
+    def of(cls, error: MapvalError) -> Worded:
+        """An error's message as a text that keeps its parameters (a frame's reason to be skipped, say)."""
+        return cls(error.template, error.parameters)
+
     def worded(self, names: Mapping[str, str]) -> str:
         """The text with the caller's ``names`` for the parameters it has them for, the library's for the rest."""
         return _word(self.template, self.parameters, names)

@@ -121,7 +121,8 @@ class Converter:
 
     def _skip(self, summary: BagSummary, name: str, reason: str) -> None:
         if self.options.strict:
-            raise BagError(f"frame {name}: {reason} ({{strict}})", parameters=("strict",))
+            template, parameters = (reason.template, reason.parameters) if isinstance(reason, Worded) else (reason, ())
+            raise BagError(f"frame {name}: {template} ({{strict}})", parameters=(*parameters, "strict"))
         summary.skipped.append((name, reason))
 
     def _convert_city(self, city: str, dest: Path) -> BagSummary:
@@ -245,7 +246,7 @@ class Converter:
         try:
             frame_messages = pool.result()
         except (DatasetError, CalibrationError) as exc:
-            self._skip(summary, job.ref.name, str(exc))
+            self._skip(summary, job.ref.name, Worded.of(exc))
             return
         start = writer.file_position()
         large = {}

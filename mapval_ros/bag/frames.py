@@ -143,8 +143,9 @@ def png_image_part(job: FrameJob, image: Path, ns: int, width: int, height: int)
         raise DatasetError(f"{image}: not a readable PNG file")
     if (header.bit_depth, header.color_type) != (8, png.COLOR_RGB):
         raise DatasetError(
-            f"{image}: --images png stores 8-bit RGB PNGs as they are; this one has bit depth "
-            f"{header.bit_depth}, colour type {header.color_type} (use --images raw)"
+            f"{image}: {{images}} png stores 8-bit RGB PNGs as they are; this one has bit depth "
+            f"{header.bit_depth}, colour type {header.color_type} (use {{images}} raw)",
+            parameters=("images",),
         )
     _check_size(job, header.width, header.height, width, height)
     size = image.stat().st_size

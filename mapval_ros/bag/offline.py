@@ -141,7 +141,8 @@ class BagRun:
             images = sorted(t for t, m in self.recording.topics.items() if m.endswith(("/Image", "/CompressedImage")))
             raise BagError(
                 f"{self.recording.path}: no topic {self.topics['segmentation']} (its image topics: "
-                f"{', '.join(images) or 'none'}); choose one with --topic segmentation=NAME"
+                f"{', '.join(images) or 'none'}); choose one with {{topic}} segmentation=NAME",
+                parameters=("topic",),
             )
         try:
             messages = read_ahead(self.recording.messages(set(by_topic)), self.topics["segmentation"])

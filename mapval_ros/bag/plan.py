@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..dataset import CityscapesDataset, check_frame
-from ..errors import CalibrationError, DatasetError
+from ..errors import CalibrationError, DatasetError, Worded
 from ..geo import GeoPose
 from ..validation.camera import CameraModel
 from .frames import PARAMS_FILE, FrameJob
@@ -93,7 +93,7 @@ def _checked_jobs(
                 raise DatasetError("missing prediction")
             checked = check_frame(ref, prediction)
         except (DatasetError, CalibrationError) as exc:
-            skip(ref.name, str(exc))
+            skip(ref.name, Worded.of(exc))
             continue
         state = checked.vehicle
         planned.append(

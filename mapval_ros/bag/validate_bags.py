@@ -48,12 +48,13 @@ class BagJob:
 
 @dataclass
 class BagResult:
-    """A bag's frames, what could not be read of it (one line, "" when nothing), or why it could not be read at all."""
+    """A bag's frames, what could not be read of it (one line, "" when nothing), or why it could not be read at all
+    (the error itself, so that its caller words the parameters it names)."""
 
     path: Path
     rows: list[FrameRow] = field(default_factory=list)
     loss: str = ""
-    error: str = ""
+    error: MapvalError | None = None
     stopped: bool = False
 
 
@@ -66,7 +67,10 @@ def find_bags(paths: list[Path]) -> list[Path]:
         elif path.is_dir() and (inside := sorted(p for p in path.iterdir() if is_bag(p))):
             found += inside
         else:
-            raise MapvalError(f"--bag {path}: not a bag (rosbag2 folder, .mcap, .db3 or .bag) nor a folder of bags")
+            raise MapvalError(
+                f"{{bag}} {path}: not a bag (rosbag2 folder, .mcap, .db3 or .bag) nor a folder of bags",
+                parameters=("bag",),
+            )
     return found
 
 
@@ -86,7 +90,7 @@ def bag_frames(job: BagJob, result: BagResult) -> Iterator[Callable[[], FrameRow
         yield from BagRun(recording, job.settings, lambda: source, job.topics, job.overlays).frames()
         result.loss = recording.loss
     except MapvalError as exc:
-        result.error = str(exc)
+        result.error = exc
 
 
 def _given(row: FrameRow) -> FrameRow:

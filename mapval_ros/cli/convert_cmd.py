@@ -87,7 +87,7 @@ def _topic_overrides(items: list[str]) -> dict[str, str]:
     return overrides
 
 
-def format_summary(summary: BagSummary) -> str:
+def format_summary(summary: BagSummary, args: argparse.Namespace) -> str:
     rate = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
     lines = [
         f"{summary.path}: {summary.frames} frames, {summary.size_bytes / 1e6:.1f} MB, "
@@ -96,7 +96,7 @@ def format_summary(summary: BagSummary) -> str:
     lines += [f"  {topic}: {count} messages" for topic, count in summary.messages.items()]
     if summary.skipped:
         lines.append(f"  skipped {len(summary.skipped)} frames:")
-        lines += [f"    {name}: {reason}" for name, reason in summary.skipped]
+        lines += [f"    {name}: {worded(reason, args)}" for name, reason in summary.skipped]
     return "\n".join(lines)
 
 
@@ -123,5 +123,5 @@ def run(args: argparse.Namespace) -> int:
         warn=lambda text: print(f"mapval convert: warning: {worded(text, args)}", file=sys.stderr),
     )
     for summary in summaries:
-        print(format_summary(summary))
+        print(format_summary(summary, args))
     return 0

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import ConfigError
+from . import worded
 
 if TYPE_CHECKING:
     from ..bag.offline import FrameRow
@@ -153,13 +154,13 @@ def run(args: argparse.Namespace) -> int:
     incomplete: list[BagResult] = []
 
     def bag_done(result: BagResult) -> None:
-        if result.error and len(jobs) == 1:
-            raise ConfigError(result.error)  # the one bag asked for cannot be read: nothing is written
-        if result.error or result.loss:
+        if result.error is not None and len(jobs) == 1:
+            raise result.error  # the one bag asked for cannot be read: nothing is written
+        if result.error is not None or result.loss:
             incomplete.append(result)
             _warn(
-                f"skipping {result.path}: {result.error}"
-                if result.error
+                f"skipping {result.path}: {worded(result.error, args)}"
+                if result.error is not None
                 else f"{result.path}: incomplete: {result.loss}"
             )
 

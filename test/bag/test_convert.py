@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -23,6 +24,7 @@ from mapval_ros.bag.convert import Converter, convert
 from mapval_ros.bag.direct_file import DirectFile
 from mapval_ros.bag.options import BagError, ConvertOptions, TopicNames
 from mapval_ros.bag.plan import START_NS
+from mapval_ros.cli import worded
 from mapval_ros.validation.camera import CameraModel
 
 
@@ -444,7 +446,8 @@ def test_png_mode_checks_the_files_it_does_not_decode(tmp_path: Path) -> None:
     assert summary.frames == 1 and len(reasons) == 4
     assert "CRC mismatch" in reasons[names[0]] and str(images[0]) in reasons[names[0]]
     assert "truncated PNG" in reasons[names[1]]
-    assert "8-bit RGB" in reasons[names[2]]
+    assert "8-bit RGB" in reasons[names[2]] and reasons[names[2]].endswith("(use images raw)")
+    assert worded(reasons[names[2]], argparse.Namespace(images="png")).endswith("(use --images raw)")  # the CLI's
     assert f"its camera image {images[3]} is {SIZE[0] // 2}×{SIZE[1] // 2}" in reasons[names[3]]
 
 

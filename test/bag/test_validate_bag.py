@@ -197,7 +197,10 @@ def test_user_mistakes_are_one_line_exit_2(drive: tuple[Path, Path, Path], tmp_p
     _, town, bag = drive
     cases = {
         ("--bag", tmp_path / "nowhere"): "not a bag",
-        ("--bag", bag, "--topic", "segmentation=/seg"): "no topic /seg (its image topics: /camera/image_raw",
+        ("--bag", bag, "--topic", "segmentation=/seg"): (
+            "no topic /seg (its image topics: /camera/image_raw, /segmentation/ground_truth, /segmentation/prediction);"
+            " choose one with --topic segmentation=NAME"
+        ),
         ("--bag", bag, "--topic", "lidar=/points"): "unknown topic key lidar",
         ("--bag", bag, "--bev", "5,40,18,0.2"): "--bev is the node's bev.*: set it in --params-file",
         ("--bag", bag, "--split", "val"): "--split applies to --dataset, not to --bag",
