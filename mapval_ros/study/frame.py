@@ -7,8 +7,9 @@ use (:class:`CorrectedPoses`, :class:`PoseFile`), its labels through the one
 frame that cannot be studied (a missing or corrupt file, a position on none of
 the maps) gives a record with ``dropped = error`` and the reason, so a resumed
 run does not try it again; a bug raises. A studied frame also gives its
-:class:`FrameViews`: what the second pass over the frames (on the repaired map)
-needs of its files, so that its label images are read and decoded once per study.
+:class:`FrameViews`: what the map repair and the second pass over the frames
+(on the repaired map) need of its files, so that its label images are read and
+decoded once per study.
 
 A :class:`StudyContext` holds the caches and serves one thread: a worker builds
 one from the :class:`~.config.StudyConfig` (:func:`context_for`). Its tiles are
@@ -110,12 +111,19 @@ class FrameViews:
     prediction: tuple[tuple[int, int], bytes]
 
     def unpacked(self, validators: ValidatorCache) -> _Read:
-        def warped(size: tuple[int, int], packed: bytes) -> _Warped:
-            v = validators.get(self.camera, size)
-            labels = np.frombuffer(zlib.decompress(packed), dtype=np.uint8).reshape(v.grid.shape)
-            return v, BevFrame(labels, v.cell_class, v.grid.cell_area)
+        return _Read(
+            self.camera, self.gps, self._warped(validators, self.truth), self._warped(validators, self.prediction)
+        )
 
-        return _Read(self.camera, self.gps, warped(*self.truth), warped(*self.prediction))
+    def truth_bev(self, validators: ValidatorCache) -> BevFrame:
+        """The ground truth in the BEV alone: what the map repair learns from (it needs no prediction)."""
+        return self._warped(validators, self.truth)[1]
+
+    def _warped(self, validators: ValidatorCache, view: tuple[tuple[int, int], bytes]) -> _Warped:
+        size, packed = view
+        v = validators.get(self.camera, size)
+        labels = np.frombuffer(zlib.decompress(packed), dtype=np.uint8).reshape(v.grid.shape)
+        return v, BevFrame(labels, v.cell_class, v.grid.cell_area)
 
 
 #: A frame's record and, when it was studied, its views.

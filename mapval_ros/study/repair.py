@@ -1,7 +1,8 @@
 """The study's map repair: the given map as the drive's ground truth saw it, written to ``repaired.osm``.
 
 From the studied frames' records (their corrected poses) and their ground
-truth, decoded here once more per frame into BEV road and ground cells: the
+truth's BEV road and ground cells (warped by the study's first pass,
+:class:`~.frame.FrameViews`, or here for a frame it did not compute): the
 joint fit of the ways' offsets, widths and the poses (:mod:`.repair_fit`, which
 says why the two are fitted together and how the drive is anchored), the roads
 the map lacks (:mod:`.repair_added`), and the edits of the map file
@@ -17,14 +18,14 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import shapely
 
-from ..dataset import FrameRef, check_frame, read_label_png
+from ..dataset import FrameRef, check_frame, read_label_png, read_vehicle
 from ..dataset.atomic_output import AtomicOutput
 from ..dataset.caches import ValidatorCache
 from ..geo import GeoPose, LocalFrame, grow_box
@@ -32,9 +33,10 @@ from ..map import OsmRoadSource, open_map
 from ..map.lanelet_reader import is_lanelet2_map
 from ..map.osm_reader import is_osm_path
 from ..map.osm_writer import write_edited_osm
-from ..validation.metrics import GROUND_CELL
+from ..validation.metrics import GROUND_CELL, BevFrame
 from ..validation.roi import Roi
 from .config import StudyConfig
+from .frame import FrameViews
 from .record import FrameRecord
 from .repair_added import find_added
 from .repair_edits import WayChange, build_edits
@@ -115,8 +117,27 @@ def why_not(config: StudyConfig) -> str | None:
     return None
 
 
+def _truth(validators: ValidatorCache, ref: FrameRef, views: FrameViews | None) -> tuple[BevFrame, GeoPose | None]:
+    """The frame's ground truth in the BEV and its vehicle JSON's pose (None without one): from the first pass's
+    ``views`` when it has them (a resumed frame has none), else decoded and warped here."""
+    if views is not None:
+        gps = views.gps  # held when the first pass corrected the poses; with --poses, read here
+        if gps is None and ref.vehicle is not None:
+            gps = read_vehicle(ref.vehicle).pose
+        return views.truth_bev(validators), gps
+    check = check_frame(ref, vehicle=ref.vehicle is not None)
+    assert ref.label_ids is not None  # a studied frame has its ground truth
+    labels = read_label_png(ref.label_ids, "labelIds")
+    bev = validators.get(check.camera, (labels.shape[1], labels.shape[0])).bev_frame(labels)
+    return bev, check.vehicle.pose if check.vehicle is not None else None
+
+
 def _cells(
-    config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], frame: LocalFrame
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    records: list[FrameRecord],
+    views: Mapping[str, FrameViews],
+    frame: LocalFrame,
 ) -> list[FrameCells]:
     roi = Roi.from_mask(config.roi) if config.roi is not None else None
     validators = ValidatorCache(config.grid, roi, config.occluders)
@@ -125,13 +146,10 @@ def _cells(
     out = []
     for record in records:
         ref = by_name[record.frame]
-        check = check_frame(ref, vehicle=ref.vehicle is not None)
-        assert ref.label_ids is not None  # a studied frame has its ground truth
-        labels = read_label_png(ref.label_ids, "labelIds")
-        bev = validators.get(check.camera, (labels.shape[1], labels.shape[0])).bev_frame(labels)
+        bev, vehicle = _truth(validators, ref, views.get(ref.name))
         ground = bev.classes == GROUND_CELL
         pose = GeoPose.from_compass(record.number("lat"), record.number("lon"), record.number("heading_deg"))
-        gps = check.vehicle.pose if check.vehicle is not None else pose
+        gps = vehicle if vehicle is not None else pose
         px, py = frame.to_local(pose.lat, pose.lon)
         gx, gy = frame.to_local(gps.lat, gps.lon)
         out.append(
@@ -156,13 +174,15 @@ class _Learnt:
     cells: list[FrameCells]
 
 
-def _learn(config: StudyConfig, frames: Sequence[FrameRef], studied: list[FrameRecord]) -> _Learnt:
+def _learn(
+    config: StudyConfig, frames: Sequence[FrameRef], studied: list[FrameRecord], views: Mapping[str, FrameViews]
+) -> _Learnt:
     source = open_map(config.maps[0], map_format=config.map_format)
     assert isinstance(source, OsmRoadSource)  # why_not() said so
     lat0 = float(np.mean([r.number("lat") for r in studied]))
     lon0 = float(np.mean([r.number("lon") for r in studied]))
     drive = LocalFrame(lat0, lon0)
-    cells = _cells(config, frames, studied, drive)
+    cells = _cells(config, frames, studied, views, drive)
     reach = max((math.hypot(c.pose[0], c.pose[1]) for c in cells), default=0.0)
     roads = source.candidates(grow_box((lon0, lat0, lon0, lat0), reach + config.grid.reach_m + 100.0))
     own = roads.has_surface
@@ -188,11 +208,18 @@ def _write_map(
     return fit, changes
 
 
-def repair_map(config: StudyConfig, frames: Sequence[FrameRef], records: list[FrameRecord], out: Path) -> Repair:
-    """Learn the map's errors from the studied ``records``; write the repaired map and its change lists to ``out``,
-    and the maps the folds are judged on (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
+def repair_map(
+    config: StudyConfig,
+    frames: Sequence[FrameRef],
+    records: list[FrameRecord],
+    views: Mapping[str, FrameViews],
+    out: Path,
+) -> Repair:
+    """Learn the map's errors from the studied ``records`` (their ground truth from the study's ``views`` where it
+    has them); write the repaired map and its change lists to ``out``, and the maps the folds are judged on
+    (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
     studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
-    learnt = _learn(config, frames, studied)
+    learnt = _learn(config, frames, studied, views)
     fit, changes = _write_map(config, learnt, learnt.cells, out / REPAIRED_MAP)
     _write_csv(changes, out / CHANGES_CSV)
     _write_geojson(changes, out / CHANGES_GEOJSON)

@@ -54,7 +54,7 @@ _log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class _Pass:
     """One pass over the frames: their records, how many of them the store held already, and the views of the
-    frames it studied (kept for a second pass only)."""
+    frames it studied (kept for the map repair and the second pass only)."""
 
     records: list[FrameRecord]
     resumed: int
@@ -84,8 +84,9 @@ def run_study(
     with executors.Workers(options.executor, options.workers, options.scheduler) as workers:  # checked: none started
         out.mkdir(parents=True, exist_ok=True)
         config, inputs = _learn_roi(config, frames, predictions, out, options, inputs)
-        second = options.repair and options.thresholds.applied is None and why_not(config) is None
-        given = _compute(config, frames, predictions, out, options, workers, {} if second else None)
+        repairs = options.repair and why_not(config) is None
+        second = repairs and options.thresholds.applied is None
+        given = _compute(config, frames, predictions, out, options, workers, {}, keep=repairs)
         if isinstance(given, int):
             return StudyEnd(given)
         studied, repaired = given, None
@@ -94,7 +95,7 @@ def run_study(
             if reason is not None:
                 _log.warning("the map is not repaired: %s", reason)
             elif any(r.studied for r in given.records):
-                repaired = repair_map(config, frames, given.records, out)
+                repaired = repair_map(config, frames, given.records, given.views, out)
                 if second:
                     again = _judge_folds(config, frames, predictions, repaired, options, workers, given.views)
                     if isinstance(again, int):
@@ -119,7 +120,7 @@ def _judge_folds(
     for fold in repaired.folds:
         judged = replace(config, maps=(fold.folder / REPAIRED_MAP,))
         held_out = [f for f in frames if f.name in fold.frames]
-        computed = _compute(judged, held_out, predictions, fold.folder, options, workers, views)
+        computed = _compute(judged, held_out, predictions, fold.folder, options, workers, views, keep=False)
         if isinstance(computed, int):
             return computed
         records += computed.records
@@ -199,16 +200,17 @@ def _compute(
     out: Path,
     options: StudyOptions,
     workers: executors.Workers,
-    views: dict[str, FrameViews] | None,
+    views: dict[str, FrameViews],
+    keep: bool,
 ) -> _Pass | int:
     """A pass over ``frames`` with the store in ``out`` (computing the frames not there), or the exit code when
-    stopped. ``views`` are those of a first pass to compute from; with ``{}`` the pass keeps its own, with None
-    (no second pass to come) none."""
+    stopped. ``views`` are those of a first pass to compute from (none for a first pass); with ``keep`` the pass
+    returns the views of the frames it studied (for the map repair and a second pass to come)."""
     store = ResultStore(out, config.key(), options.resume)
     kept: dict[str, FrameViews] = {}
     try:
         todo = [
-            (f, str(predictions[f.name]) if f.name in predictions else None, (views or {}).get(f.name))
+            (f, str(predictions[f.name]) if f.name in predictions else None, views.get(f.name))
             for f in frames
             if f.name not in store.records
         ]
@@ -218,7 +220,7 @@ def _compute(
             try:
                 for record, frame_views in workers.run(config, todo, lambda: stop.received is not None):
                     store.add(record)
-                    if views is not None and frame_views is not None:
+                    if keep and frame_views is not None:
                         kept[record.frame] = frame_views
                     bar.update()
             finally:
