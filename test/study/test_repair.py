@@ -222,3 +222,11 @@ def test_no_repair_studies_the_map_as_given(world: Generated, tmp_path: Path) ->
     out = _study(world, tmp_path / "plain", "--no-repair")
     assert not (out / "repaired.osm").exists() and not (out / "repaired").exists()
     assert "repair" not in json.loads((out / "summary.json").read_text())
+
+
+def test_a_resumed_study_repairs_the_map_as_the_views_of_its_first_pass_did(world: Generated, tmp_path: Path) -> None:
+    """Resumed frames come without the first pass's views, so the repair decodes their ground truth: the same map."""
+    out = _study(world, tmp_path / "report")
+    written = {name: (out / name).read_bytes() for name in ("repaired.osm", "map_changes.csv")}
+    _study(world, out, "--resume")
+    assert {name: (out / name).read_bytes() for name in written} == written
