@@ -1,0 +1,56 @@
+"""The map repair's CPU in a study: ``repair_map`` and its ground-truth cells (``_cells``), thread CPU clock.
+
+    python bench/repair_profile.py [--data /tmp/mapval_study_bench] [--out /tmp/repair_profile]
+
+``mapval study --workers 1`` on the small tree ``bench/study_bench.py`` made (run
+it first; ``--data`` is its work folder): full-size frames, the repair serial in
+the command's process. Prints the CPU of the repair and of its ``_cells`` (ms, and
+ms a studied frame). Compare two versions by running this from each, alternately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from mapval_ros.cli import main  # noqa: E402
+from mapval_ros.study import repair, run  # noqa: E402
+
+spent: dict[str, float] = {}
+
+
+def _timed(name: str, f: Callable) -> Callable:
+    def timed(*args, **kwargs):
+        start = time.thread_time()
+        try:
+            return f(*args, **kwargs)
+        finally:
+            spent[name] = spent.get(name, 0.0) + time.thread_time() - start
+
+    return timed
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path("/tmp/mapval_study_bench"))
+    parser.add_argument("--out", type=Path, default=Path("/tmp/repair_profile"))
+    args = parser.parse_args()
+    run.repair_map = _timed("repair_map", run.repair_map)  # run_study calls it by this name
+    repair._cells = _timed("_cells", repair._cells)
+    shutil.rmtree(args.out, ignore_errors=True)
+    tree = args.data / "small"
+    study = ["study", "--dataset", str(tree), "--split", "val", "--map", str(args.data / "generated" / "map.osm.pbf"),
+             "--predictions", str(tree / "predictions"), "--out", str(args.out), "--workers", "1"]  # fmt: skip
+    if main(study) != 0:
+        sys.exit("the study failed")
+    frames = json.loads((args.out / "summary.json").read_text())["repair"]["frames"]
+    for name, seconds in spent.items():
+        print(f"{name}: {seconds * 1e3:.0f} ms CPU, {seconds * 1e3 / frames:.1f} ms a frame ({frames} frames)")
