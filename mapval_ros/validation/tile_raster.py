@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import mmap
-import weakref
 from dataclasses import dataclass
 from typing import cast
 
@@ -30,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..map.tile import MapTile
+from ..map.tile_cache import RecentTiles
 from .bev import BevGrid
 from .fov import TileRings, scanline_crossings
 from .road_raster import RoadRaster
@@ -200,18 +200,23 @@ def _untouched_zeros(shape: tuple[int, ...]) -> NDArray[np.uint16]:
 
 
 class TileRasters:
-    """The :class:`TileRaster` of each tile a grid is asked about (dropped with the tile); one thread at a time."""
+    """The :class:`TileRaster` of the last ``keep`` tiles a grid is asked about (as many as a node holds); one
+    thread at a time. Bounded by count, not by the tiles' lifetime: a raster holds its tile, so a cache keyed
+    weakly by the tile would never let either go (a node driving on grew by a tile's raster every cell)."""
 
-    def __init__(self, grid: BevGrid, factor: int, max_distance_m: float) -> None:
+    def __init__(self, grid: BevGrid, factor: int, max_distance_m: float, keep: int = 8) -> None:
         self.grid, self.factor, self.max_distance_m = grid, factor, max_distance_m
         self._corners = [(float(a), float(b)) for a, b in grid.corners()]
-        self._rasters: weakref.WeakKeyDictionary[MapTile, TileRaster] = weakref.WeakKeyDictionary()
+        self._rasters: RecentTiles[TileRaster] = RecentTiles(keep)
 
     def raster(self, tile: MapTile) -> TileRaster:
         """The tile's raster, made (empty) on first asking."""
-        raster = self._rasters.get(tile)
+        raster = self._rasters.find(lambda held: held.tile is tile)
         if raster is None:
-            raster = self._rasters[tile] = TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
+            raster = TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
+            self._rasters.add(raster)
+        else:
+            self._rasters.use(raster)
         return raster
 
     def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:

@@ -3,7 +3,9 @@ beside road edges; REP-103 headings; views anywhere on the tile."""
 
 from __future__ import annotations
 
+import gc
 import math
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -88,3 +90,16 @@ def test_views_far_apart_grow_the_raster_and_a_view_too_far_from_the_rest_is_ref
         assert exact.any() and differ < 0.05 * exact.sum()
     with pytest.raises(ValueError, match="is the pose on this tile"):
         attributor.view(tile, 0.0, 9000.0, 0.0)
+
+
+def test_a_drive_through_many_tiles_keeps_only_the_last_tiles_rasters() -> None:
+    # A raster holds its tile: the rasters must be let go by count, or a node driving on keeps every tile it met.
+    attributor = RoadAttributor(GRID)
+    first = make_tile(POLYGONS)
+    attributor.view(first, 0.0, 0.0, 1.0)
+    gone = weakref.ref(first)
+    del first
+    for _ in range(9):  # more tiles than a node holds
+        attributor.view(make_tile(POLYGONS), 0.0, 0.0, 1.0)
+    gc.collect()
+    assert gone() is None
