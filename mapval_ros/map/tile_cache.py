@@ -72,6 +72,16 @@ class RecentTiles(Generic[T]):
         """The most recently used item that ``serves``, or None."""
         return next((item for item in self._items if serves(item)), None)
 
+    def find_or_add(self, serves: Callable[[T], bool], make: Callable[[], T]) -> T:
+        """The most recently used item that ``serves``, marked used; else the one ``make`` gives, added."""
+        item = self.find(serves)
+        if item is None:
+            item = make()
+            self.add(item)
+        else:
+            self.use(item)
+        return item
+
     def use(self, item: T) -> None:
         """Mark a held item as the most recently used."""
         self._items.remove(item)

@@ -116,13 +116,7 @@ class TileRings:
         self._held: RecentTiles[_FlatTile] = RecentTiles(keep)
 
     def _flat(self, tile: MapTile) -> _FlatTile:
-        flat = self._held.find(lambda item: item.tile is tile)
-        if flat is None:
-            flat = _FlatTile.of(tile)
-            self._held.add(flat)
-        else:
-            self._held.use(flat)
-        return flat
+        return self._held.find_or_add(lambda item: item.tile is tile, lambda: _FlatTile.of(tile))
 
     def in_box(self, tile: MapTile, x_min: float, y_min: float, x_max: float, y_max: float) -> np.ndarray:
         """The roads of ``tile`` whose bounding boxes meet the box (local metres), sorted."""

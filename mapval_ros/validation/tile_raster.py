@@ -211,13 +211,9 @@ class TileRasters:
 
     def raster(self, tile: MapTile) -> TileRaster:
         """The tile's raster, made (empty) on first asking."""
-        raster = self._rasters.find(lambda held: held.tile is tile)
-        if raster is None:
-            raster = TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
-            self._rasters.add(raster)
-        else:
-            self._rasters.use(raster)
-        return raster
+        return self._rasters.find_or_add(
+            lambda held: held.tile is tile, lambda: TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
+        )
 
     def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:
         """The grid for a vehicle at (x, y) with ENU ``yaw`` in the tile's local metres, its blocks filled."""

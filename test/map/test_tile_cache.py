@@ -71,5 +71,7 @@ def test_recent_tiles_drop_the_least_recently_used():
     held.add("c")
     assert list(held) == ["c", "a"] and "b" not in held
     assert held.find(lambda item: item > "a") == "c"
+    assert held.find_or_add(lambda item: item == "a", lambda: "made") == "a" and list(held) == ["a", "c"]
+    assert held.find_or_add(lambda item: item == "d", lambda: "d") == "d" and list(held) == ["d", "a"]
     with pytest.raises(ValueError, match="at least 1"):
         RecentTiles(0)
