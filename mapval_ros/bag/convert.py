@@ -141,7 +141,7 @@ class Converter:
             summary.warnings.append(text)
             self.warn(text)
         if plan.reference is None:
-            raise BagError(f"{city}: no frame can be converted ({_reasons(summary)})")
+            raise _no_frame(city, "no frame can be converted", summary)
         workers = self.options.workers or os.cpu_count() or 1
         slots = 2 * workers + 1  # frames in flight: keeps every worker busy, bounds memory
         capacity = max(frame_bytes(job) for job in plan.jobs)
@@ -166,7 +166,7 @@ class Converter:
             )
             pool.close()
             if summary.frames == 0:
-                raise BagError(f"{city}: no frame could be converted, no bag written ({_reasons(summary)})")
+                raise _no_frame(city, "no frame could be converted, no bag written", summary)
             (bag_dir / PARAMS_FILE).write_text(params_yaml(plan.reference))
             partial.commit(bag_dir)
         except OSError as exc:  # the machine, not the input: a full disk, an output folder that cannot be written
@@ -263,10 +263,14 @@ class Converter:
         summary.frames += 1
 
 
-def _reasons(summary: BagSummary) -> str:
-    shown = "; ".join(f"{name}: {reason}" for name, reason in summary.skipped[:3])
-    more = len(summary.skipped) - 3
-    return shown + (f"; and {more} more" if more > 0 else "")
+def _no_frame(city: str, outcome: str, summary: BagSummary) -> BagError:
+    """The error of a city none of whose frames converts, with the first skip reasons: a reason that names a
+    parameter (a :class:`Worded`) keeps it, so the command line words it with its flag as the skip warning does."""
+    reasons = [(name, reason if isinstance(reason, Worded) else Worded(reason, ())) for name, reason in summary.skipped]
+    shown = "; ".join(f"{name}: {reason.template}" for name, reason in reasons[:3])
+    more = len(reasons) - 3
+    parameters = tuple(dict.fromkeys(p for _, reason in reasons[:3] for p in reason.parameters))
+    return BagError(f"{city}: {outcome} ({shown}{f'; and {more} more' if more > 0 else ''})", parameters=parameters)
 
 
 def convert(

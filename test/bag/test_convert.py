@@ -451,6 +451,26 @@ def test_png_mode_checks_the_files_it_does_not_decode(tmp_path: Path) -> None:
     assert f"its camera image {images[3]} is {SIZE[0] // 2}×{SIZE[1] // 2}" in reasons[names[3]]
 
 
+def test_a_city_of_unconvertible_frames_says_their_reasons_with_the_flags(tmp_path: Path) -> None:
+    """The error of a city none of whose frames converts keeps the reasons' parameters: the CLI says --images."""
+    root = tmp_path / "cs"
+    names = make_dataset(root, frames=2)
+    for name in names:  # grey, not the RGB that png mode stores
+        image = root / "leftImg8bit/train/testcity" / f"{name}_leftImg8bit.png"
+        cv2.imwrite(str(image), np.zeros(SIZE[::-1], np.uint8))
+    with pytest.raises(BagError, match="no frame could be converted, no bag written") as raised:
+        convert(root, ConvertOptions(out=tmp_path / "bags", images="png"), progress=False)
+    assert str(raised.value).count("(use images raw)") == 2
+    result = subprocess.run(
+        [sys.executable, "-m", "mapval_ros", "convert", "--cityscapes", str(root), "--out", str(tmp_path / "cli")]
+        + ["--images", "png"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and result.stderr.count("(use --images raw)") == 2, result.stderr
+
+
 def test_frames_with_implausible_fields_are_skipped_with_their_reasons(tmp_path: Path) -> None:
     """The dataset reader's plausibility check (check_frame) in the converter: no fx 1e308 or fix at 0,0 in a bag."""
     root = tmp_path / "cs"
