@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .repair_blocks import BlockSolution, Rows, solve_blocks
 from .repair_fit import (
     ITERATIONS,
     MAP_SIGMA_M,
@@ -104,57 +105,36 @@ class _Solution:
     outliers: NDArray[np.bool_]
 
 
-@dataclass(frozen=True)
-class _System:
-    """The weighted rows ``a x = b``: ``p`` profile rows, ``n_o`` prior rows, two GPS rows per frame, the common
-    error's two."""
-
-    a: NDArray[np.float64]
-    b: NDArray[np.float64]
-    p: int
-    n_o: int
-    frames_used: NDArray[np.int64]
-
-
-def _system(
+def _rows(
     profiles: Profiles,
     used: NDArray[np.int64],
     fitted: NDArray[np.bool_],
     frames_used: NDArray[np.int64],
     gps_rows: NDArray[np.float64],
     gps_sigma: float,
-) -> _System:
-    """Columns: the fitted ways' offsets, each used frame's (east, north) change, the GPS's common error."""
+) -> Rows:
+    """The used profiles against the fitted ways' offsets and the used frames' changes, with the priors' weights."""
     way_col = np.cumsum(fitted) - 1
     frame_col = np.full(int(profiles.frame.max(initial=0)) + 1, -1)
     frame_col[frames_used] = np.arange(len(frames_used))
-    n_o, n_f = int(fitted.sum()), len(frames_used)
-    cols = n_o + 2 * n_f + 2
-    p, f = len(used), frame_col[profiles.frame[used]]
-    a = np.zeros((p + n_o + 2 * n_f + 2, cols))
-    b = np.zeros(len(a))
-    r = np.arange(p)
-    a[r, way_col[profiles.way[used]]] = 1.0 / PAIR_SIGMA_M
-    a[r, n_o + 2 * f] = -profiles.normal[used, 0] / PAIR_SIGMA_M
-    a[r, n_o + 2 * f + 1] = -profiles.normal[used, 1] / PAIR_SIGMA_M
-    b[:p] = profiles.intervals.centre[used] / PAIR_SIGMA_M
-    a[p + np.arange(n_o), np.arange(n_o)] = 1.0 / MAP_SIGMA_M
-    g = p + n_o + np.arange(2 * n_f)
-    a[g, n_o + np.arange(2 * n_f)] = 1.0 / gps_sigma
-    a[g, cols - 2 + np.arange(2 * n_f) % 2] = 1.0 / gps_sigma
-    b[g] = gps_rows.ravel() / gps_sigma
-    a[-2:, -2:] = np.eye(2) / COMMON_GPS_SIGMA_M
-    return _System(a, b, p, n_o, frames_used)
+    return Rows(
+        way=way_col[profiles.way[used]],
+        frame=frame_col[profiles.frame[used]],
+        normal=profiles.normal[used],
+        centre=profiles.intervals.centre[used],
+        gps=gps_rows,
+        n_ways=int(fitted.sum()),
+        profile_weight=PAIR_SIGMA_M**-2,
+        prior_weight=MAP_SIGMA_M**-2,
+        gps_weight=gps_sigma**-2,
+        common_weight=COMMON_GPS_SIGMA_M**-2,
+    )
 
 
-def _gps_sigma(
-    system: _System, solution: NDArray[np.float64], inverse: NDArray[np.float64], sigma: float
-) -> tuple[float, NDArray[np.float64]]:
+def _gps_sigma(rows: Rows, blocks: BlockSolution, sigma: float) -> tuple[float, NDArray[np.float64]]:
     """The GPS's σ from its rows' residuals over their redundancies, and each used frame's fix residual (σ units)."""
-    g = slice(system.p + system.n_o, len(system.b) - 2)
-    rows = system.a[g]
-    residual = (system.b[g] - rows @ solution) * sigma
-    redundancy = 1.0 - np.einsum("ij,jk,ik->i", rows, inverse, rows)
+    residual = (rows.gps - blocks.change - blocks.common).ravel()
+    redundancy = 1.0 - blocks.gps_leverage.ravel()
     # A row the fit can follow freely (a fix along the only road a frame sees) has no redundancy: its zero residual
     # says nothing about the GPS.
     told = redundancy >= MIN_REDUNDANCY
@@ -180,20 +160,17 @@ def _solve(
     if len(used) == 0:
         return _Solution(fitted, offset, sigma, change, used, np.zeros(0), gps_sigma, outliers)
     frames_used = np.unique(profiles.frame[used])
-    system = _system(profiles, used, fitted, frames_used, gps_rows[frames_used], gps_sigma)
+    rows = _rows(profiles, used, fitted, frames_used, gps_rows[frames_used], gps_sigma)
     # Well posed: moving every pose and way together and the common error against them changes the profiles and
     # the GPS rows by nothing, but the ways' prior by something; where no way crosses the others (every frame on
     # parallel streets) nothing but the common error's own weak prior holds the poses along them.
-    normal = system.a.T @ system.a
-    inverse = np.linalg.inv(normal)
-    solution = inverse @ (system.a.T @ system.b)
-    n_o = system.n_o
-    offset[fitted] = solution[:n_o]
+    blocks = solve_blocks(rows)
+    offset[fitted] = blocks.offset
     # Each offset's σ given the common GPS error (which the ways' prior holds, for all ways at once): how well the
     # frames place this way against the others.
-    sigma[fitted] = np.sqrt(np.diag(np.linalg.inv(normal[:-2, :-2]))[:n_o])
-    change[frames_used] = solution[n_o:-2].reshape(-1, 2)
-    estimate, far = _gps_sigma(system, solution, inverse, gps_sigma)
+    sigma[fitted] = blocks.offset_sigma
+    change[frames_used] = blocks.change
+    estimate, far = _gps_sigma(rows, blocks, gps_sigma)
     outliers = outliers.copy()
     outliers[frames_used[far > OUTLIER_SIGMAS]] = True
     residual = (
