@@ -39,7 +39,6 @@ import math
 from time import perf_counter
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
@@ -95,11 +94,12 @@ class DenseSearch:
         )
         self._coarse_left = grid.half_width + pad - 0.5 * cols_c * coarse_cell
         self._template_shape = ((rows + self._pad[0]) // COARSE, (cols + self._pad[1]) // COARSE)
+        self._block_buf = np.zeros((rows + self._pad[0], cols + self._pad[1]), dtype=np.uint8)  # the pad stays 0
         self._coarse_dft = Correlator((rows_c, cols_c), self._template_shape)
         self.window_cells = COARSE + 1
         window = self.window_cells * cell
         self.window = FovRasterizer(BevGrid(grid.x_min - window, grid.x_max + window, grid.half_width + window, cell))
-        self._fine_dft = Correlator(self.window.grid.shape, grid.shape)
+        self._fine_dft = Correlator(self.window.grid.shape, grid.shape, rows_out_only=True)
         # Coarse shift (row, col) → vehicle-frame shift (forward, left) metres, and the circle of the radius.
         n = 2 * self.margin // COARSE + 1
         steps = (self.margin - COARSE * np.arange(n)) * cell
@@ -112,11 +112,14 @@ class DenseSearch:
         self._centre_x, self._centre_y = (np.ascontiguousarray(a) for a in grid.centres())
 
     def _blocks(self, mask: np.ndarray) -> np.ndarray:
-        """A BEV mask summed over COARSE × COARSE blocks (zero-padded at the bottom/right)."""
-        padded = np.pad(mask.view(np.uint8).astype(np.float32), ((0, self._pad[0]), (0, self._pad[1])))
-        blocks: NDArray[np.float32] = padded.reshape(
-            self._template_shape[0], COARSE, self._template_shape[1], COARSE
-        ).sum(axis=(1, 3))
+        """A BEV mask summed over COARSE × COARSE blocks (zero-padded at the bottom/right): the sum of the
+        COARSE² strided views, in uint8 (at most COARSE² a block), a sixth of a float reshape-sum's time."""
+        padded = self._block_buf
+        padded[: mask.shape[0], : mask.shape[1]] = mask
+        blocks = np.zeros(self._template_shape, dtype=np.uint8)
+        for i in range(COARSE):
+            for j in range(COARSE):
+                blocks += padded[i::COARSE, j::COARSE]
         return blocks
 
     def headings(self, area: SearchArea) -> np.ndarray:
