@@ -159,6 +159,7 @@ def _cells(
                 np.column_stack([x[ground], y[ground]]),
                 (float(px), float(py), pose.yaw),
                 (float(gx), float(gy), gps.yaw),
+                config.grid.cell,
             )
         )
     return out

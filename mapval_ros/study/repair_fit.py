@@ -61,9 +61,17 @@ MIN_ROAD_CELLS = 40
 #: A way seen (both edges) in fewer frames stays as mapped. One is enough: a width needs no pose, an offset is
 #: written only beyond its σ (:mod:`.repair_solve`), and the study judges no frame on a map fitted to it.
 MIN_FRAMES = 1
-#: σ of one frame's offset measurement (its pose's heading error swings the far road), of a mapped way's offset.
+#: σ of one frame's offset and width measurement over a road seen at length (its pose's heading error swings the far
+#: road), of a mapped way's offset and width (OpenStreetMap lines sit within about a metre, widths are guesses).
 PAIR_SIGMA_M = 0.15
+WIDTH_SIGMA_M = 0.2
 MAP_SIGMA_M = 1.0
+MAP_WIDTH_SIGMA_M = 0.8
+#: A profile whose road is seen over a shorter length along the way than this is worth less: its σ is scaled by
+#: ``hypot(1, FULL_VIEW_M / seen)``. Measured at the true poses of seven drives (worlds 5–8, 11, 12): profiles seen
+#: over 12 m or more are within 0.09 m rms of the world's width, 0.05 m of its offset; seen over less than 12 m,
+#: 0.4–0.7 m and 0.3–0.4 m, as far off as the map (a glimpse at the view's edge or past a corner).
+FULL_VIEW_M = 15.0
 #: The GPS prior's σ is at least this (a drive whose corrections are all tiny still has GPS error).
 MIN_GPS_SIGMA_M = 0.5
 ITERATIONS = 3
@@ -72,13 +80,15 @@ _CHUNK = 8192
 
 @dataclass(frozen=True)
 class FrameCells:
-    """One frame's ground-truth BEV cells (vehicle frame, m), its pose and GPS fix (x, y, yaw) in the drive frame."""
+    """One frame's ground-truth BEV cells (vehicle frame, m), its pose and GPS fix (x, y, yaw) in the drive frame, and
+    the BEV's cell size (m: a cell's area is how much road it shows)."""
 
     name: str
     road: NDArray[np.float64]
     ground: NDArray[np.float64]
     pose: tuple[float, float, float]
     gps: tuple[float, float, float]
+    cell_m: float
 
     @property
     def reach_m(self) -> float:
@@ -256,12 +266,22 @@ def road_intervals(road: NDArray[np.float64], ground: NDArray[np.float64], edges
 
 @dataclass(frozen=True)
 class Profiles:
-    """The (frame, way) profiles of one pass: intervals, and each profile's frame, way and the way's left normal."""
+    """The (frame, way) profiles of one pass: intervals, and each profile's frame, way, the way's left normal and the
+    area of the road cells in its interval (m²)."""
 
     frame: NDArray[np.int64]
     way: NDArray[np.int64]
     normal: NDArray[np.float64]
     intervals: Intervals
+    road_area_m2: NDArray[np.float64]
+
+    @property
+    def sigma_scale(self) -> NDArray[np.float64]:
+        """Per profile the factor on its σ (:data:`FULL_VIEW_M`); the length of road it saw is its area over its
+        width."""
+        seen = self.road_area_m2 / np.maximum(self.intervals.width, BIN_M)
+        scale: NDArray[np.float64] = np.hypot(1.0, FULL_VIEW_M / np.maximum(seen, 1e-3))
+        return scale
 
 
 def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
@@ -271,7 +291,7 @@ def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, of
     bins = len(edges) - 1
     direction = ways.end - ways.start
     direction /= np.hypot(direction[:, 0], direction[:, 1])[:, None]
-    f_out, w_out, n_out, road_h, ground_h = [], [], [], [], []
+    f_out, w_out, n_out, road_h, ground_h, cell_area = [], [], [], [], [], []
     for f, frame in enumerate(frames):
         pose = (float(poses[f, 0]), float(poses[f, 1]), float(poses[f, 2]))
         segments = ways.near(pose[0], pose[1], frame.reach_m + half_range)
@@ -297,8 +317,10 @@ def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, of
         n_out.append(np.column_stack([-d[:, 1], d[:, 0]]))
         road_h.append(hist[0])
         ground_h.append(hist[1])
+        cell_area.append(np.full(len(seen), frame.cell_m**2))
     if not f_out:
         empty = Intervals(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
-        return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty)
+        return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0))
     intervals = road_intervals(np.concatenate(road_h), np.concatenate(ground_h), edges)
-    return Profiles(np.concatenate(f_out), np.concatenate(w_out), np.concatenate(n_out), intervals)
+    area = intervals.road_cells * np.concatenate(cell_area)
+    return Profiles(np.concatenate(f_out), np.concatenate(w_out), np.concatenate(n_out), intervals, area)

@@ -30,20 +30,22 @@ from numpy.typing import NDArray
 from .repair_fit import (
     ITERATIONS,
     MAP_SIGMA_M,
+    MAP_WIDTH_SIGMA_M,
     MIN_FRAMES,
     MIN_GPS_SIGMA_M,
     PAIR_SIGMA_M,
+    WIDTH_SIGMA_M,
     FrameCells,
     Profiles,
     Ways,
-    group_bounds,
     measure,
 )
 
 #: The prior of the GPS's common error of a drive (a datum, a lever arm): metres, not tens; far weaker than the
 #: map's, which holds the common position where the ways cross.
 COMMON_GPS_SIGMA_M = 10.0
-#: An offset is written when it is this many of its σ from zero: the fit knows the line's error better than its size.
+#: An offset (a width) is written when it is this many of its σ from zero (the mapped width): the fit knows the
+#: line's error better than its size.
 SIGNIFICANT = 1.0
 #: A fix this many σ from its frame's fitted pose is not a GPS error but a correction on the wrong street.
 OUTLIER_SIGMAS = 4.0
@@ -55,8 +57,8 @@ _CHI2_1_MEDIAN = 0.4549
 
 @dataclass(frozen=True)
 class WayFit:
-    """Per way (the order of :class:`~.repair_fit.Ways`): fitted or not, offset (m, left +) and its σ, width (m),
-    frames of evidence, RMS residual of its profiles (m; NaN where not fitted)."""
+    """Per way (the order of :class:`~.repair_fit.Ways`): fitted or not, offset (m, left +) and its σ, the width the
+    map gets (m), frames of evidence, RMS residual of its profiles (m; NaN where not fitted)."""
 
     fitted: NDArray[np.bool_]
     offset: NDArray[np.float64]
@@ -212,10 +214,30 @@ def _robust_sigma(deviation: NDArray[np.float64]) -> float:
     return max(MIN_GPS_SIGMA_M, spread)
 
 
-def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
-    """Per way: the solution's offset and σ, the median width of its profiles, frames and RMS residual."""
+def _widths(ways: Ways, profiles: Profiles, solution: _Solution) -> NDArray[np.float64]:
+    """Per way the width the map gets: the mapped width and the profiles' widths, each weighted by its σ (a glimpse
+    counts little: :attr:`~.repair_fit.Profiles.sigma_scale`), where that differs from the mapped width by
+    :data:`SIGNIFICANT` σ of its own; else the mapped width.
+
+    A median of the profiles let one short glimpse set a way seen in one or two frames (world 8 of the calibration
+    bench: 3.8 m mapped, 4.3 m seen over 32 m and 2.8 m over 2.5 m, 4.26 m in the world; the median wrote 3.5 m, the
+    half of the drive without the long view 2.8 m, and a frame of the other half lost a third of its IoS).
+    """
     n_ways = len(ways.ids)
-    width = ways.width.copy()
+    used = solution.used
+    weight = 1.0 / (WIDTH_SIGMA_M * profiles.sigma_scale[used]) ** 2
+    way_of = profiles.way[used]
+    total = np.bincount(way_of, weights=weight, minlength=n_ways) + 1.0 / MAP_WIDTH_SIGMA_M**2
+    seen = np.bincount(way_of, weights=weight * profiles.intervals.width[used], minlength=n_ways)
+    estimate = (seen + ways.width / MAP_WIDTH_SIGMA_M**2) / total
+    known = solution.fitted & (np.abs(estimate - ways.width) >= SIGNIFICANT / np.sqrt(total))
+    width: NDArray[np.float64] = np.where(known, estimate, ways.width)
+    return width
+
+
+def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
+    """Per way: the solution's offset and σ, the width (:func:`_widths`), frames and RMS residual."""
+    n_ways = len(ways.ids)
     frames_seen = np.zeros(n_ways, dtype=np.int64)
     rms = np.full(n_ways, math.nan)
     used = solution.used
@@ -225,11 +247,8 @@ def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
         rms_num = np.bincount(way_of, weights=solution.residual**2, minlength=n_ways)
         with np.errstate(invalid="ignore", divide="ignore"):
             rms = np.where(frames_seen > 0, np.sqrt(rms_num / frames_seen), math.nan)
-        widths = profiles.intervals.width[used]
-        order, bounds = group_bounds(way_of, n_ways, widths)
-        for w in np.flatnonzero(solution.fitted):  # a median per fitted way (a few dozen): robust to one bad profile
-            width[w] = float(np.median(widths[order[bounds[w] : bounds[w + 1]]]))
     fitted = solution.fitted
+    width = _widths(ways, profiles, solution)
     return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
 
 

@@ -39,7 +39,7 @@ def _frame(name: str, x: float, street: int, fix_error: tuple[float, float]) -> 
     on_road = np.abs(true_y + cells[:, 1] - road_y) < HALF_WIDTH
     corrected = (x, true_y - OFFSETS[street], 0.0)
     fix = (x + fix_error[0], true_y + fix_error[1], 0.0)
-    return FrameCells(name, cells[on_road], cells[~on_road], corrected, fix)
+    return FrameCells(name, cells[on_road], cells[~on_road], corrected, fix, 0.2)
 
 
 def _drive(tmp_path: Path) -> tuple[Ways, list[FrameCells], np.ndarray]:

@@ -14,7 +14,7 @@ from mapval_ros.map import open_map
 from mapval_ros.map.osm_writer import MapEdits, NewWay, write_edited_osm
 from mapval_ros.study.repair_edits import build_edits
 from mapval_ros.study.repair_fit import FrameCells, Ways, measure
-from mapval_ros.study.repair_solve import WayFit
+from mapval_ros.study.repair_solve import WayFit, fit_jointly
 
 LAT, LON = 49.87, 8.66
 
@@ -42,7 +42,7 @@ def test_a_road_north_of_a_way_drawn_west_to_east_is_left_of_it_positive(
     _, ways, _ = _way_map(tmp_path, west_to_east)
     road = _grid((-20, 20), (0.3, 4.7))
     ground = np.concatenate([_grid((-20, 20), (-2.5, 0.3)), _grid((-20, 20), (4.7, 6.5))])
-    frame = FrameCells("f", road, ground, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    frame = FrameCells("f", road, ground, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.2)
     profiles = measure([frame], np.array([frame.pose]), ways, np.zeros(len(ways.ids)))
     assert len(profiles.way) == 1 and profiles.intervals.valid[0]
     assert profiles.intervals.centre[0] == pytest.approx(sign * 2.5, abs=0.1)
@@ -50,6 +50,22 @@ def test_a_road_north_of_a_way_drawn_west_to_east_is_left_of_it_positive(
     assert np.allclose(
         profiles.normal[0], [0.0, sign], atol=1e-4
     )  # the way's left normal: north when drawn west to east
+
+
+def test_a_glimpse_of_a_road_does_not_set_its_width_a_view_along_it_does(tmp_path: Path) -> None:
+    # The world's road is 5 m wide (|y| < 2.5), mapped 4 m. One frame sees it over 35 m: 5 m is written. One sees it
+    # over 2.4 m only (the view cut at a corner): a profile that short is as far off as the map (docs/study.md, *Map
+    # repair*), so the width stays as mapped. A median of the profiles wrote the glimpse's 5 m.
+    _, ways, _ = _way_map(tmp_path, west_to_east=True)
+
+    def seen_over(length: float) -> FrameCells:
+        x = (5.0, 5.0 + length)
+        ground = np.concatenate([_grid(x, (-5.0, -2.5)), _grid(x, (2.5, 5.0))])
+        return FrameCells("f", _grid(x, (-2.5, 2.5)), ground, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.2)
+
+    along, glimpse = (fit_jointly([seen_over(length)], ways).ways for length in (35.0, 2.4))
+    assert along.fitted[0] and along.width[0] == pytest.approx(5.0, abs=0.15)
+    assert glimpse.fitted[0] and glimpse.width[0] == 4.0
 
 
 def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path: Path) -> None:
