@@ -23,6 +23,13 @@ map offset lowers all three). The bound is exact for one metric; for the three,
 ``j`` is fit on the frames, and :func:`cross_validate` checks what it gives:
 fit on all sequences but one fold, the alarms counted on the held-out fold's
 ground truth, pooled over the folds.
+
+Frames are counted one by one, though map error is per street and a street's
+frames are not independent: counting a frame below as its whole street, or the
+streets as the units, lets no more go (it types fewer errors on a second drive),
+and the false WARN a node at the true pose raised at a lower confidence came from
+the pose, not the street (docs/study.md, "Counting per street instead of per
+frame").
 """
 
 from __future__ import annotations
