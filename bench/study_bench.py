@@ -9,7 +9,10 @@ a third of the service roads unmapped) and GPS noise σ 5 m / 4°, predictions w
 injected errors. Ray casting a full-size frame takes seconds, so each frame is
 then hard-linked under ``--copies`` sequence numbers: every copy is read, decoded,
 corrected and validated again like any frame (the study caches nothing by
-content; copies share map tiles as a drive's neighbouring frames do).
+content). Copies are studied in name order, which cycles through the distinct
+poses: more places than the study's held tiles (``study.tiles.KEEP``) and the
+attribution's rasters, so each frame cuts its tile again, as frames far apart
+do, not as a drive's neighbouring frames do.
 
 Two runs of the whole study (correction and map repair included, figures and
 report at the end), per worker count, on ``--executor`` (``dask``: a local
