@@ -23,6 +23,7 @@ import shapely
 from numpy.typing import NDArray
 
 from .repair_fit import MARGIN_M, FrameCells, Ways
+from .repair_pairs import SLACK_M, Batch, cell_pairs, in_drive, near_tiles
 from .repair_solve import JointFit
 
 EXPLAINED_M = 1.5
@@ -32,7 +33,6 @@ MIN_AREA_M2 = 15.0
 MIN_LENGTH_M = 3.0
 #: The added road's width is kept in what a one-lane to a two-lane service road measures.
 WIDTH_RANGE_M = (2.5, 8.0)
-_CHUNK = 8192
 
 
 @dataclass(frozen=True)
@@ -47,69 +47,61 @@ class AddedRoad:
 
 
 def _unexplained(
-    points: NDArray[np.float64],
-    centre: tuple[float, float],
-    reach: float,
-    ways: Ways,
-    fit: JointFit,
-    areas: shapely.Geometry | None,
-) -> NDArray[np.bool_]:
-    """Which points (within ``reach`` of ``centre``) lie farther than :data:`EXPLAINED_M` outside every repaired
-    road and outside the road areas."""
+    frames: list[FrameCells], fit: JointFit, ways: Ways, areas: shapely.Geometry | None
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The road cells of the frames the fit kept, at their fitted poses (drive frame), that lie farther than
+    :data:`EXPLAINED_M` outside every repaired road and outside the road areas; and each one's frame. A segment
+    farther than that and its half width from a cell cannot explain it: only the pairs nearer are measured
+    (:mod:`.repair_pairs`)."""
+    used = np.flatnonzero(~fit.outliers)  # where a frame left out was is not known: its fix and correction disagree
+    poses = fit.poses[used]
+    batch = Batch.of([frames[f].road for f in used], [frames[f].road_tiles for f in used])
+    points = in_drive(batch.cells, batch.frame, poses)
+    if len(ways.way) == 0:
+        return points, batch.frame
     a, b = ways.moved(fit.ways.applied_offset)
-    half = 0.5 * fit.ways.width[ways.way]
-    out = np.zeros(len(points), dtype=bool)
-    if len(points) == 0 or len(a) == 0:
-        return np.ones(len(points), dtype=bool)
-    near = ways.near(centre[0], centre[1], reach + float(half.max()) + EXPLAINED_M + MARGIN_M)
-    a, v2, half = a[near], (b - a)[near], half[near]
-    if len(near) == 0:
-        out[:] = True
-    length2 = np.maximum(np.einsum("ij,ij->i", v2, v2), 1e-12)
-    for lo in range(0, len(points) if len(near) else 0, _CHUNK):
-        p = points[lo : lo + _CHUNK]
-        dx, dy = p[:, 0:1] - a[None, :, 0], p[:, 1:2] - a[None, :, 1]
-        t = np.clip((dx * v2[None, :, 0] + dy * v2[None, :, 1]) / length2[None, :], 0.0, 1.0)
-        gap = np.hypot(dx - t * v2[None, :, 0], dy - t * v2[None, :, 1]) - half[None, :]
-        out[lo : lo + _CHUNK] = gap.min(axis=1) > EXPLAINED_M
+    v, half = b - a, 0.5 * fit.ways.width[ways.way]
+    reach = np.array([frames[f].reach_m for f in used]) + float(half.max()) + EXPLAINED_M + MARGIN_M
+    tiles = near_tiles(batch, poses, ways.near_mask(poses[:, 0], poses[:, 1], reach), a, v)
+    pr = cell_pairs(batch, tiles, tiles.nearest_m <= half[tiles.segment] + EXPLAINED_M + SLACK_M)
+    j, p = pr.segment, points[pr.cells][pr.of]
+    dx, dy = p[:, 0] - a[j, 0], p[:, 1] - a[j, 1]
+    t = np.clip((dx * v[j, 0] + dy * v[j, 1]) / np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)[j], 0.0, 1.0)
+    gap = np.hypot(dx - t * v[j, 0], dy - t * v[j, 1]) - half[j]
+    out = np.ones(len(points), dtype=bool)
+    out[pr.cells[pr.of[gap <= EXPLAINED_M]]] = False
     if areas is not None and out.any():
         out[out] = ~shapely.contains_xy(areas, points[out, 0], points[out, 1])
-    return out
+    return points[out], batch.frame[out]
 
 
 def find_added(frames: list[FrameCells], fit: JointFit, ways: Ways, areas: shapely.Geometry | None) -> list[AddedRoad]:
     """The roads the frames saw (in two frames or more) that no mapped way or area explains."""
-    per_frame = []
-    for f, frame in enumerate(frames):
-        if fit.outliers[f]:  # where it was is not known: its fix and its correction disagree
-            continue
-        pose = (float(fit.poses[f, 0]), float(fit.poses[f, 1]), float(fit.poses[f, 2]))
-        points = frame.to_drive(frame.road, pose)
-        per_frame.append(points[_unexplained(points, pose[:2], frame.reach_m, ways, fit, areas)])
-    allpoints = np.concatenate(per_frame) if per_frame else np.zeros((0, 2))
+    allpoints, frame = _unexplained(frames, fit, ways, areas)
     if len(allpoints) == 0:
         return []
     origin = allpoints.min(axis=0) - RASTER_M
     shape = tuple(int(n) for n in np.ceil((allpoints.max(axis=0) - origin) / RASTER_M).astype(int)[::-1] + 2)
-    counts = np.zeros(shape, dtype=np.int32)
-    cells_of = []
-    for points in per_frame:
-        ij = np.unique(((points - origin) / RASTER_M).astype(np.int64)[:, ::-1], axis=0)
-        cells_of.append(ij)
-        np.add.at(counts, (ij[:, 0], ij[:, 1]), 1)
+    # Each frame's raster cells once (row-major indices), counted over the frames.
+    size = shape[0] * shape[1]
+    ij = ((allpoints - origin) / RASTER_M).astype(np.int64)
+    frame_cell = np.unique(frame * size + ij[:, 1] * shape[1] + ij[:, 0])
+    cell = frame_cell % size
+    counts = np.bincount(cell, minlength=size).reshape(shape)
     mask = cv2.morphologyEx((counts >= MIN_FRAMES).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    seen_by = np.zeros(n, dtype=np.int64)
-    for ij in cells_of:
-        seen_by[np.unique(labels[ij[:, 0], ij[:, 1]])] += 1
+    frame_label = np.unique(frame_cell // size * n + labels.reshape(-1)[cell])
+    seen_by = np.bincount(frame_label % n, minlength=n)
     added = []
     cell_area = RASTER_M * RASTER_M
-    for k in range(1, n):
+    big = (stats[:, cv2.CC_STAT_AREA] * cell_area >= MIN_AREA_M2) & (seen_by >= MIN_FRAMES)
+    big[0] = False  # the background
+    for k in np.flatnonzero(big):
         area = float(stats[k, cv2.CC_STAT_AREA]) * cell_area
-        if area < MIN_AREA_M2 or seen_by[k] < MIN_FRAMES:
-            continue
-        rows, cols = np.nonzero(labels == k)
-        xy = origin + (np.column_stack([cols, rows]) + 0.5) * RASTER_M
+        x0, y0 = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        w, h = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        rows, cols = np.nonzero(labels[y0 : y0 + h, x0 : x0 + w] == k)
+        xy = origin + (np.column_stack([cols + x0, rows + y0]) + 0.5) * RASTER_M
         mean = xy.mean(axis=0)
         _, _, vt = np.linalg.svd(xy - mean, full_matrices=False)
         axis = vt[0]

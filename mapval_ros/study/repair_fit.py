@@ -40,14 +40,15 @@ map; what moves into the map is what the frames disagree with it about.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..geo import LocalFrame
 from ..map.roads import RoadArrays
+from .repair_pairs import Tiles
 
 #: The profile of a way reaches this far beyond its mapped half width (offsets and widths beyond it are not found).
 MARGIN_M = 3.0
@@ -75,7 +76,6 @@ FULL_VIEW_M = 15.0
 #: The GPS prior's σ is at least this (a drive whose corrections are all tiny still has GPS error).
 MIN_GPS_SIGMA_M = 0.5
 ITERATIONS = 3
-_CHUNK = 8192
 
 
 @dataclass(frozen=True)
@@ -90,16 +90,19 @@ class FrameCells:
     gps: tuple[float, float, float]
     cell_m: float
 
-    @property
+    @cached_property
     def reach_m(self) -> float:
         """How far from the vehicle its farthest cell lies: the map within this (and a profile's width) matters."""
         far = [float(np.hypot(c[:, 0], c[:, 1]).max()) for c in (self.road, self.ground) if len(c)]
         return max(far, default=0.0)
 
-    def to_drive(self, cells: NDArray[np.float64], pose: tuple[float, float, float]) -> NDArray[np.float64]:
-        x, y, yaw = pose
-        c, s = math.cos(yaw), math.sin(yaw)
-        return np.column_stack([x + c * cells[:, 0] - s * cells[:, 1], y + s * cells[:, 0] + c * cells[:, 1]])
+    @cached_property
+    def road_tiles(self) -> Tiles:
+        return Tiles.of(self.road)
+
+    @cached_property
+    def ground_tiles(self) -> Tiles:
+        return Tiles.of(self.ground)
 
 
 @dataclass(frozen=True)
@@ -148,72 +151,39 @@ class Ways:
         shift = normal * offset[self.way][:, None]
         return self.start + shift, self.end + shift
 
+    @cached_property
+    def vector(self) -> NDArray[np.float64]:
+        """Per segment its end less its start."""
+        vector: NDArray[np.float64] = self.end - self.start
+        return vector
+
+    @cached_property
+    def length2(self) -> NDArray[np.float64]:
+        """Per segment its squared length (m², at least 1e-12)."""
+        length2: NDArray[np.float64] = np.maximum(np.einsum("ij,ij->i", self.vector, self.vector), 1e-12)
+        return length2
+
+    @cached_property
+    def direction(self) -> NDArray[np.float64]:
+        """Per segment its unit vector along the way."""
+        v = self.vector
+        direction: NDArray[np.float64] = v / np.hypot(v[:, 0], v[:, 1])[:, None]
+        return direction
+
+    def near_mask(
+        self, x: float | NDArray[np.float64], y: float | NDArray[np.float64], radius: float | NDArray[np.float64]
+    ) -> NDArray[np.bool_]:
+        """Which segments come within ``radius`` of (x, y): per point (arrays of them) a row of segments."""
+        x, y, radius = (np.asarray(q, dtype=np.float64)[..., None] for q in (x, y, radius))
+        v = self.vector
+        t = np.clip(((x - self.start[:, 0]) * v[:, 0] + (y - self.start[:, 1]) * v[:, 1]) / self.length2, 0.0, 1.0)
+        d = np.hypot(self.start[:, 0] + t * v[:, 0] - x, self.start[:, 1] + t * v[:, 1] - y)
+        near: NDArray[np.bool_] = d <= radius
+        return near
+
     def near(self, x: float, y: float, radius: float) -> NDArray[np.int64]:
         """Segments that come within ``radius`` of (x, y)."""
-        v = self.end - self.start
-        length2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)
-        t = np.clip(((x - self.start[:, 0]) * v[:, 0] + (y - self.start[:, 1]) * v[:, 1]) / length2, 0.0, 1.0)
-        d = np.hypot(self.start[:, 0] + t * v[:, 0] - x, self.start[:, 1] + t * v[:, 1] - y)
-        return np.flatnonzero(d <= radius)
-
-
-def group_bounds(
-    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The order that sorts items by group, then ``value``; group ``g``'s items are ``order[bounds[g]:bounds[g+1]]``."""
-    order = np.lexsort((value, group))
-    bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
-    return order.astype(np.int64), bounds.astype(np.int64)
-
-
-@dataclass(frozen=True)
-class Assigned:
-    """Cells on a way's profile: the way (index), lateral coordinate (m, left +), segment index."""
-
-    way: NDArray[np.int64]
-    lateral: NDArray[np.float64]
-    segment: NDArray[np.int64]
-
-
-def assign(
-    ways: Ways, segments: NDArray[np.int64], points: NDArray[np.float64], offset: NDArray[np.float64]
-) -> Assigned:
-    """The cells ``points`` (drive frame) that lie on a way's profile, with their way and lateral coordinate.
-
-    ``offset`` (per way, m) places each way's road for the junction test; the
-    lateral coordinate is from the mapped line.
-    """
-    ways_out, lateral_out, seg_out = [], [], []
-    a, v = ways.start[segments], ways.end[segments] - ways.start[segments]
-    length2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)
-    seg_way = ways.way[segments]
-    half = 0.5 * ways.width[seg_way]
-    for lo in range(0, len(points), _CHUNK):
-        p = points[lo : lo + _CHUNK]
-        dx, dy = p[:, 0:1] - a[None, :, 0], p[:, 1:2] - a[None, :, 1]
-        t_raw = (dx * v[None, :, 0] + dy * v[None, :, 1]) / length2[None, :]
-        t = np.clip(t_raw, 0.0, 1.0)
-        ex, ey = dx - t * v[None, :, 0], dy - t * v[None, :, 1]
-        dist = np.hypot(ex, ey)
-        cross = v[None, :, 0] * dy - v[None, :, 1] * dx
-        signed = np.where(cross >= 0, dist, -dist)
-        k = np.argmin(dist, axis=1)
-        rows = np.arange(len(p))
-        way, lat = seg_way[k], signed[rows, k]
-        # How far each cell is outside the road of every other way (that way's line moved by its offset).
-        outside = np.abs(signed - offset[seg_way][None, :]) - half[None, :]
-        outside = np.where(t_raw.clip(0, 1) == t_raw, outside, np.maximum(outside, dist - half[None, :]))
-        outside[seg_way[None, :] == way[:, None]] = np.inf
-        beyond = ((t_raw[rows, k] < 0) & ways.piece_start[segments][k]) | (
-            (t_raw[rows, k] > 1) & ways.piece_end[segments][k]
-        )
-        keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & (outside.min(axis=1, initial=np.inf) > JUNCTION_CLEAR_M)
-        ways_out.append(way[keep])
-        lateral_out.append(lat[keep])
-        seg_out.append(segments[k[keep]])
-    if not ways_out:
-        return Assigned(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
-    return Assigned(np.concatenate(ways_out), np.concatenate(lateral_out), np.concatenate(seg_out))
+        return np.flatnonzero(self.near_mask(x, y, radius))
 
 
 @dataclass(frozen=True)
@@ -282,45 +252,3 @@ class Profiles:
         seen = self.road_area_m2 / np.maximum(self.intervals.width, BIN_M)
         scale: NDArray[np.float64] = np.hypot(1.0, FULL_VIEW_M / np.maximum(seen, 1e-3))
         return scale
-
-
-def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
-    """Every frame's profiles at ``poses`` (frames × (x, y, yaw)), one histogram pass per frame."""
-    half_range = ways.reach_m
-    edges = np.arange(-half_range, half_range + BIN_M / 2, BIN_M)
-    bins = len(edges) - 1
-    direction = ways.end - ways.start
-    direction /= np.hypot(direction[:, 0], direction[:, 1])[:, None]
-    f_out, w_out, n_out, road_h, ground_h, cell_area = [], [], [], [], [], []
-    for f, frame in enumerate(frames):
-        pose = (float(poses[f, 0]), float(poses[f, 1]), float(poses[f, 2]))
-        segments = ways.near(pose[0], pose[1], frame.reach_m + half_range)
-        if len(segments) == 0:
-            continue
-        road = assign(ways, segments, frame.to_drive(frame.road, pose), offset)
-        ground = assign(ways, segments, frame.to_drive(frame.ground, pose), offset)
-        seen = np.unique(road.way)
-        if len(seen) == 0:
-            continue
-        hist = []
-        for cells in (road, ground):
-            slot = np.searchsorted(seen, cells.way)
-            ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == cells.way)
-            b = np.clip(((cells.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
-            hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
-        # The way's direction here: its segment holding most of the frame's road cells on it.
-        counts = np.bincount(road.segment, minlength=len(ways.way))
-        order, bounds = group_bounds(np.searchsorted(seen, road.way), len(seen), counts[road.segment])
-        d = direction[road.segment[order[bounds[1:] - 1]]]
-        f_out.append(np.full(len(seen), f))
-        w_out.append(seen)
-        n_out.append(np.column_stack([-d[:, 1], d[:, 0]]))
-        road_h.append(hist[0])
-        ground_h.append(hist[1])
-        cell_area.append(np.full(len(seen), frame.cell_m**2))
-    if not f_out:
-        empty = Intervals(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
-        return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0))
-    intervals = road_intervals(np.concatenate(road_h), np.concatenate(ground_h), edges)
-    area = intervals.road_cells * np.concatenate(cell_area)
-    return Profiles(np.concatenate(f_out), np.concatenate(w_out), np.concatenate(n_out), intervals, area)

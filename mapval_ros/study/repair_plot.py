@@ -10,7 +10,7 @@ import numpy as np
 import shapely
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.patches import PathPatch
+from matplotlib.patches import PathPatch, Polygon
 from matplotlib.path import Path as MplPath
 
 from ..geo import LocalFrame
@@ -35,7 +35,9 @@ def _fill(ax: Axes, area: shapely.Geometry, **style: object) -> None:
         for ring in (polygon.exterior, *polygon.interiors)
     ]
     if rings:
-        ax.add_patch(PathPatch(MplPath.make_compound_path(*rings), **style))
+        # Not add_patch: its data limits walk every curve of the roads (half the figure's CPU), and draw_repair sets
+        # the limits itself.
+        ax.add_artist(PathPatch(MplPath.make_compound_path(*rings), **style))
 
 
 def _footprints(ax: Axes, cells: list[FrameCells], poses: np.ndarray, grid: BevGrid) -> None:
@@ -44,7 +46,8 @@ def _footprints(ax: Axes, cells: list[FrameCells], poses: np.ndarray, grid: BevG
         c, s = math.cos(yaw), math.sin(yaw)
         px = x + c * corners[:, 0] - s * corners[:, 1]
         py = y + s * corners[:, 0] + c * corners[:, 1]
-        ax.fill(px, py, facecolor="none", edgecolor="tab:blue", linewidth=0.4, alpha=0.5)
+        footprint = Polygon(np.column_stack([px, py]), facecolor="none", edgecolor="tab:blue", linewidth=0.4, alpha=0.5)
+        ax.add_artist(footprint)
     ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", markersize=2)
 
 

@@ -39,8 +39,8 @@ from .repair_fit import (
     FrameCells,
     Profiles,
     Ways,
-    measure,
 )
+from .repair_measure import measure
 
 #: The prior of the GPS's common error of a drive (a datum, a lever arm): metres, not tens; far weaker than the
 #: map's, which holds the common position where the ways cross.

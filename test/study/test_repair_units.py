@@ -13,7 +13,8 @@ from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.map.osm_writer import MapEdits, NewWay, write_edited_osm
 from mapval_ros.study.repair_edits import build_edits
-from mapval_ros.study.repair_fit import FrameCells, Ways, measure
+from mapval_ros.study.repair_fit import FrameCells, Ways
+from mapval_ros.study.repair_measure import measure
 from mapval_ros.study.repair_solve import WayFit, fit_jointly
 
 LAT, LON = 49.87, 8.66

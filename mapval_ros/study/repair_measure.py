@@ -1,0 +1,126 @@
+"""The frames' profiles at their poses (:mod:`.repair_fit` says what a profile is): all frames' cells at once.
+
+Each cell's nearest segment and the junction test are measured on the pairs
+:mod:`.repair_pairs` keeps, exactly what every pair would give: a kept cell's
+nearest segment lies within its half width and :data:`~.repair_fit.MARGIN_M`
+of it, and no farther than the nearest segment of its tile can be from any of
+the tile's cells; a way's road is within :data:`~.repair_fit.JUNCTION_CLEAR_M`
+of a cell only if its line is within that, its half width and its offset. A
+cell whose nearest segment is left out is farther from every segment than any
+kept cell from its own, and is not kept either.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .repair_fit import BIN_M, JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Intervals, Profiles, Ways, road_intervals
+from .repair_pairs import SLACK_M, Batch, cell_pairs, in_drive, near_tiles
+
+
+def group_bounds(
+    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The order that sorts items by group, then ``value``; group ``g``'s items are ``order[bounds[g]:bounds[g+1]]``."""
+    order = np.lexsort((value, group))
+    bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
+    return order.astype(np.int64), bounds.astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Assigned:
+    """Cells on a way's profile, in the batch's order: the frame, way (index), lateral coordinate (m, left +),
+    segment index."""
+
+    frame: NDArray[np.int64]
+    way: NDArray[np.int64]
+    lateral: NDArray[np.float64]
+    segment: NDArray[np.int64]
+
+
+def assign(
+    ways: Ways, batch: Batch, poses: NDArray[np.float64], near: NDArray[np.bool_], offset: NDArray[np.float64]
+) -> Assigned:
+    """The ``batch``'s cells that lie on a way's profile at the frames' ``poses``, each measured against the
+    segments ``near`` (frames × segments) its frame, with their way and lateral coordinate.
+
+    ``offset`` (per way, m) places each way's road for the junction test; the lateral coordinate is from the mapped
+    line.
+    """
+    tiles = near_tiles(batch, poses, near, ways.start, ways.vector)
+    half = 0.5 * ways.width[ways.way]
+    has = np.flatnonzero(np.diff(tiles.bounds) > 0)
+    reach = np.zeros(len(batch.radius))
+    if len(has):
+        farthest = np.minimum.reduceat(tiles.nearest_m + 2 * batch.radius[tiles.tile], tiles.bounds[has])
+        reach[has] = np.minimum(float(half.max()) + MARGIN_M, farthest)
+    junction = half + np.abs(offset[ways.way]) + JUNCTION_CLEAR_M
+    pr = cell_pairs(batch, tiles, tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M)
+    if len(pr.segment) == 0:
+        return Assigned(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+    j, a, v = pr.segment, ways.start, ways.vector
+    p = in_drive(batch.cells[pr.cells], batch.frame[pr.cells], poses)[pr.of]
+    dx, dy = p[:, 0] - a[j, 0], p[:, 1] - a[j, 1]
+    t_raw = (dx * v[j, 0] + dy * v[j, 1]) / ways.length2[j]
+    t = np.clip(t_raw, 0.0, 1.0)
+    dist = np.hypot(dx - t * v[j, 0], dy - t * v[j, 1])
+    signed = np.where(v[j, 0] * dy - v[j, 1] * dx >= 0, dist, -dist)
+    # Per cell its nearest segment, the first of equals (as an argmin over all of them).
+    at = np.flatnonzero(dist == np.minimum.reduceat(dist, pr.start)[pr.of])
+    first = at[np.concatenate([[True], pr.of[at[1:]] != pr.of[at[:-1]]])]
+    k, lat, t_k = j[first], signed[first], t_raw[first]
+    way = ways.way[k]
+    # How far each cell is outside the road of every other way (that way's line moved by its offset).
+    outside = np.abs(signed - offset[ways.way[j]]) - half[j]
+    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half[j]))
+    outside[ways.way[j] == way[pr.of]] = np.inf
+    clear = np.minimum.reduceat(outside, pr.start) > JUNCTION_CLEAR_M
+    beyond = ((t_k < 0) & ways.piece_start[k]) | ((t_k > 1) & ways.piece_end[k])
+    n = len(batch.cells)
+    keep = np.zeros(n, dtype=bool)
+    keep[pr.cells] = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
+    way_of, lat_of, seg_of = np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64)
+    way_of[pr.cells], lat_of[pr.cells], seg_of[pr.cells] = way, lat, k
+    return Assigned(batch.frame[keep], way_of[keep], lat_of[keep], seg_of[keep])
+
+
+def _no_profiles() -> Profiles:
+    empty = Intervals(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
+    return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0))
+
+
+def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
+    """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
+    per (frame, way), profiles frame after frame, ways in order."""
+    half_range = ways.reach_m
+    edges = np.arange(-half_range, half_range + BIN_M / 2, BIN_M)
+    bins = len(edges) - 1
+    if not frames or len(ways.way) == 0:
+        return _no_profiles()
+    near = ways.near_mask(poses[:, 0], poses[:, 1], np.array([f.reach_m for f in frames]) + half_range)
+    road = assign(ways, Batch.of([f.road for f in frames], [f.road_tiles for f in frames]), poses, near, offset)
+    ground = assign(ways, Batch.of([f.ground for f in frames], [f.ground_tiles for f in frames]), poses, near, offset)
+    n_ways, n_segments = len(ways.ids), len(ways.way)
+    seen = np.unique(road.frame * n_ways + road.way)
+    if len(seen) == 0:
+        return _no_profiles()
+    hist: list[NDArray[Any]] = []
+    for cells in (road, ground):
+        key = cells.frame * n_ways + cells.way
+        slot = np.searchsorted(seen, key)
+        ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
+        b = np.clip(((cells.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
+        hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
+    # The way's direction here: its segment holding most of the frame's road cells on it.
+    on_segment = road.frame * n_segments + road.segment
+    counts = np.bincount(on_segment, minlength=len(frames) * n_segments)
+    order, bounds = group_bounds(np.searchsorted(seen, road.frame * n_ways + road.way), len(seen), counts[on_segment])
+    d = ways.direction[road.segment[order[bounds[1:] - 1]]]
+    frame = seen // n_ways
+    intervals = road_intervals(hist[0], hist[1], edges)
+    area = intervals.road_cells * np.array([f.cell_m**2 for f in frames])[frame]
+    return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)

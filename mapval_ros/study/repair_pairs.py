@@ -1,0 +1,164 @@
+"""Which (cell, segment) pairs the repair measures: all frames' cells at once, in tiles, the segments culled per tile.
+
+The profiles (:mod:`.repair_measure`) and the added roads (:mod:`.repair_added`)
+ask of each ground-truth cell which mapped segment is nearest and whether one
+lies within some distance. Asked frame by frame of every cell against every
+segment near the frame, it took more CPU a frame than the frame's own passes:
+a few thousand cells and a few segments a frame, so mostly the cost of the
+calls. So the frames' cells are measured together (:class:`Batch`), and only
+the pairs that can matter: each frame's cells are cut into square tiles of
+:data:`TILE_M` in the vehicle frame, once (at any pose a tile's cells stay within
+its radius of its centre), and a segment is paired with a tile's cells only
+where it can come within the distance asked of one of them: the distance from
+the tile's centre less the tile's radius is the nearest any of its cells can be.
+Every pair left out is farther than asked from its cell, so the per-cell answers
+are those of all the pairs, exactly (the callers say why for theirs).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+TILE_M = 1.6
+#: Added to every culling distance: the cells' and the tiles' distances are rounded differently (by ~1e-12 m).
+SLACK_M = 1e-3
+
+
+def to_drive(cells: NDArray[np.float64], pose: tuple[float, float, float]) -> NDArray[np.float64]:
+    """Cells (vehicle frame, m) in the drive frame at ``pose`` (x, y, yaw)."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.column_stack([x + c * cells[:, 0] - s * cells[:, 1], y + s * cells[:, 0] + c * cells[:, 1]])
+
+
+@dataclass(frozen=True)
+class Tiles:
+    """One frame's cells by tile: ``order`` sorts them by tile, ``tile`` is each sorted cell's tile; per tile its
+    centre (vehicle frame) and radius (its farthest cell from the centre)."""
+
+    order: NDArray[np.int64]
+    tile: NDArray[np.int64]
+    centre: NDArray[np.float64]
+    radius: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, cells: NDArray[np.float64]) -> Tiles:
+        if len(cells) == 0:
+            return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+        key = np.floor(cells / TILE_M).astype(np.int64)
+        low = key.min(axis=0)
+        order = np.argsort(
+            (key[:, 0] - low[0]) * (int(key[:, 1].max() - low[1]) + 1) + key[:, 1] - low[1], kind="stable"
+        )
+        ordered = key[order]
+        new = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
+        first = np.flatnonzero(new)
+        centre = (ordered[first] + 0.5).astype(np.float64) * TILE_M
+        tile = np.cumsum(new) - 1
+        spread = cells[order] - centre[tile]
+        radius = np.maximum.reduceat(np.hypot(spread[:, 0], spread[:, 1]), first)
+        return cls(order.astype(np.int64), tile.astype(np.int64), centre, radius)
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Several frames' cells of one kind in one numbering: the cells (vehicle frame, frame after frame) and each
+    one's frame; the frames' tiles numbered together, each one's frame, centre and radius; ``order`` sorts the cells
+    by tile, ``tile`` is each sorted cell's tile."""
+
+    cells: NDArray[np.float64]
+    frame: NDArray[np.int64]
+    order: NDArray[np.int64]
+    tile: NDArray[np.int64]
+    tile_frame: NDArray[np.int64]
+    centre: NDArray[np.float64]
+    radius: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, cells: list[NDArray[np.float64]], tiles: list[Tiles]) -> Batch:
+        n_cells = np.array([len(c) for c in cells], dtype=np.int64)
+        n_tiles = np.array([len(t.radius) for t in tiles], dtype=np.int64)
+        cell_first, tile_first = np.cumsum(n_cells) - n_cells, np.cumsum(n_tiles) - n_tiles
+        frames = np.arange(len(cells))
+        return cls(
+            np.concatenate([*cells, np.zeros((0, 2))]),
+            np.repeat(frames, n_cells),
+            np.concatenate([t.order + s for t, s in zip(tiles, cell_first, strict=True)] + [np.zeros(0, np.int64)]),
+            np.concatenate([t.tile + s for t, s in zip(tiles, tile_first, strict=True)] + [np.zeros(0, np.int64)]),
+            np.repeat(frames, n_tiles),
+            np.concatenate([*(t.centre for t in tiles), np.zeros((0, 2))]),
+            np.concatenate([*(t.radius for t in tiles), np.zeros(0)]),
+        )
+
+
+def in_drive(points: NDArray[np.float64], frame: NDArray[np.int64], poses: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points (vehicle frame) of the given frames in the drive frame at the frames' ``poses`` (x, y, yaw), bit for
+    bit as :func:`to_drive`."""
+    c = np.array([math.cos(yaw) for yaw in poses[:, 2]])[frame]
+    s = np.array([math.sin(yaw) for yaw in poses[:, 2]])[frame]
+    x, y = poses[frame, 0], poses[frame, 1]
+    return np.column_stack([x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]])
+
+
+@dataclass(frozen=True)
+class Near:
+    """Each tile against each segment near its frame: the pair's tile (ascending), segment (ascending within a
+    tile), the nearest any of the tile's cells can be to it (m); tile ``t``'s pairs are ``bounds[t]:bounds[t+1]``."""
+
+    tile: NDArray[np.int64]
+    segment: NDArray[np.int64]
+    nearest_m: NDArray[np.float64]
+    bounds: NDArray[np.int64]
+
+
+def near_tiles(
+    batch: Batch,
+    poses: NDArray[np.float64],
+    near: NDArray[np.bool_],
+    a: NDArray[np.float64],
+    v: NDArray[np.float64],
+) -> Near:
+    """The tiles against the segments ``a`` + [0, 1] ``v`` (drive frame) ``near`` (frames × segments) their frame."""
+    per_frame = near.sum(axis=1)
+    frame_first = np.cumsum(per_frame) - per_frame
+    segment_of_frame = np.nonzero(near)[1]
+    count = per_frame[batch.tile_frame]
+    bounds = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
+    tile = np.repeat(np.arange(len(count)), count)
+    segment = segment_of_frame[frame_first[batch.tile_frame[tile]] + np.arange(len(tile)) - bounds[tile]]
+    centre = in_drive(batch.centre, batch.tile_frame, poses)[tile]
+    dx, dy = centre[:, 0] - a[segment, 0], centre[:, 1] - a[segment, 1]
+    vx, vy = v[segment, 0], v[segment, 1]
+    t = np.clip((dx * vx + dy * vy) / np.maximum(vx * vx + vy * vy, 1e-12), 0.0, 1.0)
+    nearest = np.hypot(dx - t * vx, dy - t * vy) - batch.radius[tile]
+    return Near(tile.astype(np.int64), segment.astype(np.int64), nearest, bounds)
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """The pairs kept, grouped by cell: ``cells`` are the cells that have any (indices of the batch's cells, in tile
+    order), pair ``i`` joins cell ``cells[of[i]]`` and segment ``segment[i]`` (ascending within a cell); a cell's
+    pairs start at ``start``."""
+
+    cells: NDArray[np.int64]
+    of: NDArray[np.int64]
+    segment: NDArray[np.int64]
+    start: NDArray[np.int64]
+
+
+def cell_pairs(batch: Batch, near: Near, kept: NDArray[np.bool_]) -> Pairs:
+    """Every cell paired with the segments of its tile's pairs ``kept`` (one flag a pair of ``near``)."""
+    index = np.flatnonzero(kept)
+    per_tile = np.bincount(near.tile[index], minlength=len(batch.radius))
+    tile_first = np.cumsum(per_tile) - per_tile
+    count = per_tile[batch.tile]
+    paired = np.flatnonzero(count > 0)
+    count = count[paired]
+    start = (np.cumsum(count) - count).astype(np.int64)
+    of = np.repeat(np.arange(len(paired)), count)
+    segment = near.segment[index][tile_first[batch.tile[paired]][of] + np.arange(len(of)) - start[of]]
+    return Pairs(batch.order[paired], of.astype(np.int64), segment.astype(np.int64), start)

@@ -1,0 +1,126 @@
+"""The repair's culled (cell, segment) pairs give what every pair gives, to the bit: random towns, random poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
+from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
+from mapval_ros.study.repair_measure import assign
+from mapval_ros.study.repair_pairs import Batch, to_drive
+from mapval_ros.study.repair_solve import JointFit, WayFit
+
+WAYS = 24
+
+
+def _town(rng: np.random.Generator) -> Ways:
+    """Random crooked streets (3–12 m wide) over a 200 m square, crossing, some ending in view."""
+    starts, ends, way, first, last = [], [], [], [], []
+    for w in range(WAYS):
+        n = int(rng.integers(2, 8))
+        xy = np.cumsum(np.vstack([rng.uniform(-100, 100, 2), rng.normal(0, 25, (n - 1, 2))]), axis=0)
+        starts.append(xy[:-1])
+        ends.append(xy[1:])
+        way.append(np.full(n - 1, w))
+        first.append(np.arange(n - 1) == 0)
+        last.append(np.arange(n - 1) == n - 2)
+    names = np.array([f"w{w}" for w in range(WAYS)], dtype=object)
+    return Ways(
+        np.concatenate(starts),
+        np.concatenate(ends),
+        np.concatenate(way).astype(np.int64),
+        np.concatenate(first),
+        np.concatenate(last),
+        np.arange(WAYS, dtype=np.int64),
+        names,
+        np.full(WAYS, "residential", dtype=object),
+        rng.uniform(3.0, 12.0, WAYS),
+    )
+
+
+def _all_pairs(ways: Ways, segments: np.ndarray, points: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The profiles' cells measured against every segment (the repair before the pairs were culled)."""
+    a, v = ways.start[segments], ways.end[segments] - ways.start[segments]
+    length2 = np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)
+    seg_way = ways.way[segments]
+    half = 0.5 * ways.width[seg_way]
+    dx, dy = points[:, 0:1] - a[None, :, 0], points[:, 1:2] - a[None, :, 1]
+    t_raw = (dx * v[None, :, 0] + dy * v[None, :, 1]) / length2[None, :]
+    t = np.clip(t_raw, 0.0, 1.0)
+    dist = np.hypot(dx - t * v[None, :, 0], dy - t * v[None, :, 1])
+    signed = np.where(v[None, :, 0] * dy - v[None, :, 1] * dx >= 0, dist, -dist)
+    k = np.argmin(dist, axis=1)
+    rows = np.arange(len(points))
+    way, lat = seg_way[k], signed[rows, k]
+    outside = np.abs(signed - offset[seg_way][None, :]) - half[None, :]
+    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half[None, :]))
+    outside[seg_way[None, :] == way[:, None]] = np.inf
+    t_k = t_raw[rows, k]
+    beyond = ((t_k < 0) & ways.piece_start[segments][k]) | ((t_k > 1) & ways.piece_end[segments][k])
+    keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & (outside.min(axis=1) > JUNCTION_CLEAR_M)
+    return way[keep], lat[keep], segments[k[keep]]
+
+
+def _view(rng: np.random.Generator, share: float) -> np.ndarray:
+    xs, ys = np.meshgrid(np.arange(5.0, 40.0, 0.2) + 0.1, np.arange(-18.0, 18.0, 0.2) + 0.1)
+    view = np.column_stack([xs.ravel(), ys.ravel()])
+    return view[rng.random(len(view)) < share]
+
+
+def _poses(rng: np.random.Generator, n: int) -> np.ndarray:
+    return np.column_stack([rng.uniform(-60, 60, n), rng.uniform(-60, 60, n), rng.uniform(-np.pi, np.pi, n)])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_culled_pairs_assign_every_cell_as_all_pairs_do(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    ways = _town(rng)
+    frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (0, 0, 0), (0, 0, 0), 0.2) for i in range(5)]
+    poses = _poses(rng, len(frames))
+    offset = rng.normal(0.0, 1.5, len(ways.ids))
+    near = ways.near_mask(poses[:, 0], poses[:, 1], np.array([f.reach_m for f in frames]) + ways.reach_m)
+    for kind in ("road", "ground"):
+        cells = [getattr(f, kind) for f in frames]
+        got = assign(ways, Batch.of(cells, [getattr(f, f"{kind}_tiles") for f in frames]), poses, near, offset)
+        for f, frame_cells in enumerate(cells):
+            mine = got.frame == f
+            pose = (float(poses[f, 0]), float(poses[f, 1]), float(poses[f, 2]))
+            if not near[f].any():
+                assert not mine.any()
+                continue
+            want = _all_pairs(ways, np.flatnonzero(near[f]), to_drive(frame_cells, pose), offset)
+            assert np.array_equal(got.way[mine], want[0]) and np.array_equal(got.segment[mine], want[2])
+            assert np.array_equal(got.lateral[mine], want[1])  # bit for bit
+    assert len(got.way) > 0 and len(np.unique(got.frame)) > 1
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_culled_pairs_leave_unexplained_the_cells_all_pairs_do(seed: int) -> None:
+    rng = np.random.default_rng(10 + seed)
+    ways = _town(rng)
+    n = len(ways.ids)
+    fit = WayFit(
+        np.ones(n, bool),
+        rng.normal(0, 1.5, n),
+        rng.uniform(3, 12, n),
+        np.ones(n, np.int64),
+        np.zeros(n),
+        np.full(n, 0.01),
+    )
+    frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.0), (0, 0, 0), (0, 0, 0), 0.2) for i in range(5)]
+    poses = _poses(rng, len(frames))
+    outliers = np.arange(len(frames)) == 2
+    points, frame = _unexplained(frames, JointFit(fit, poses, 1.0, outliers), ways, None)
+    a, b = ways.moved(fit.applied_offset)
+    v = b - a
+    want = []
+    for f in np.flatnonzero(~outliers):
+        p = to_drive(frames[f].road, (float(poses[f, 0]), float(poses[f, 1]), float(poses[f, 2])))
+        dx, dy = p[:, 0:1] - a[None, :, 0], p[:, 1:2] - a[None, :, 1]
+        t = np.clip((dx * v[None, :, 0] + dy * v[None, :, 1]) / np.einsum("ij,ij->i", v, v)[None, :], 0.0, 1.0)
+        gap = np.hypot(dx - t * v[None, :, 0], dy - t * v[None, :, 1]) - 0.5 * fit.width[ways.way][None, :]
+        want.append(p[gap.min(axis=1) > EXPLAINED_M])
+    assert np.array_equal(points, np.concatenate(want))  # bit for bit, frame after frame
+    assert np.array_equal(frame, np.repeat(np.arange(len(want)), [len(w) for w in want]))
+    assert 0 < len(points) < sum(len(frames[f].road) for f in np.flatnonzero(~outliers))
