@@ -23,7 +23,7 @@ import shapely
 from numpy.typing import NDArray
 
 from .repair_fit import MARGIN_M, FrameCells, Ways
-from .repair_pairs import SLACK_M, Batch, cell_pairs, in_drive, near_tiles
+from .repair_pairs import SLACK_M, Batch, cell_pairs, near_tiles
 from .repair_solve import JointFit
 
 EXPLAINED_M = 1.5
@@ -56,7 +56,7 @@ def _unexplained(
     used = np.flatnonzero(~fit.outliers)  # where a frame left out was is not known: its fix and correction disagree
     poses = fit.poses[used]
     batch = Batch.of([frames[f].road for f in used], [frames[f].road_tiles for f in used])
-    points = in_drive(batch.cells, batch.frame, poses)
+    points = np.column_stack(batch.in_drive(poses))
     if len(ways.way) == 0:
         return points, batch.frame
     a, b = ways.moved(fit.ways.applied_offset)
@@ -64,7 +64,7 @@ def _unexplained(
     reach = np.array([frames[f].reach_m for f in used]) + float(half.max()) + EXPLAINED_M + MARGIN_M
     tiles = near_tiles(batch, poses, ways.near_mask(poses[:, 0], poses[:, 1], reach), a, v)
     pr = cell_pairs(batch, tiles, tiles.nearest_m <= half[tiles.segment] + EXPLAINED_M + SLACK_M)
-    j, p = pr.segment, points[pr.cells][pr.of]
+    j, p = pr.segment, points[pr.cell]
     dx, dy = p[:, 0] - a[j, 0], p[:, 1] - a[j, 1]
     t = np.clip((dx * v[j, 0] + dy * v[j, 1]) / np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)[j], 0.0, 1.0)
     gap = np.hypot(dx - t * v[j, 0], dy - t * v[j, 1]) - half[j]

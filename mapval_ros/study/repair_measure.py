@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .repair_fit import BIN_M, JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Intervals, Profiles, Ways, road_intervals
-from .repair_pairs import SLACK_M, Batch, cell_pairs, in_drive, near_tiles
+from .repair_pairs import SLACK_M, Batch, cell_pairs, near_tiles
 
 
 def group_bounds(
@@ -62,25 +62,27 @@ def assign(
     pr = cell_pairs(batch, tiles, tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M)
     if len(pr.segment) == 0:
         return Assigned(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
-    j, a, v = pr.segment, ways.start, ways.vector
-    p = in_drive(batch.cells[pr.cells], batch.frame[pr.cells], poses)[pr.of]
-    dx, dy = p[:, 0] - a[j, 0], p[:, 1] - a[j, 1]
-    t_raw = (dx * v[j, 0] + dy * v[j, 1]) / ways.length2[j]
+    j, of = pr.segment, pr.of
+    x, y = batch.in_drive(poses)
+    dx, dy = x[pr.cell] - ways.start[:, 0][j], y[pr.cell] - ways.start[:, 1][j]
+    vx, vy = ways.vector[:, 0][j], ways.vector[:, 1][j]
+    t_raw = (dx * vx + dy * vy) / ways.length2[j]
     t = np.clip(t_raw, 0.0, 1.0)
-    dist = np.hypot(dx - t * v[j, 0], dy - t * v[j, 1])
-    signed = np.where(v[j, 0] * dy - v[j, 1] * dx >= 0, dist, -dist)
+    dist = np.hypot(dx - t * vx, dy - t * vy)
+    signed = np.where(vx * dy - vy * dx >= 0, dist, -dist)
     # Per cell its nearest segment, the first of equals (as an argmin over all of them).
-    at = np.flatnonzero(dist == np.minimum.reduceat(dist, pr.start)[pr.of])
-    first = at[np.concatenate([[True], pr.of[at[1:]] != pr.of[at[:-1]]])]
+    at = np.flatnonzero(dist == np.repeat(np.minimum.reduceat(dist, pr.start), np.diff(pr.start, append=len(j))))
+    first = at[np.concatenate([[True], of[at[1:]] != of[at[:-1]]])]
     k, lat, t_k = j[first], signed[first], t_raw[first]
     way = ways.way[k]
     # How far each cell is outside the road of every other way (that way's line moved by its offset).
-    outside = np.abs(signed - offset[ways.way[j]]) - half[j]
-    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half[j]))
-    outside[ways.way[j] == way[pr.of]] = np.inf
+    way_j, half_j = ways.way[j], half[j]
+    outside = np.abs(signed - offset[way_j]) - half_j
+    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half_j))
+    outside[way_j == way[of]] = np.inf
     clear = np.minimum.reduceat(outside, pr.start) > JUNCTION_CLEAR_M
     beyond = ((t_k < 0) & ways.piece_start[k]) | ((t_k > 1) & ways.piece_end[k])
-    n = len(batch.cells)
+    n = len(batch.x)
     keep = np.zeros(n, dtype=bool)
     keep[pr.cells] = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
     way_of, lat_of, seg_of = np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64)
@@ -93,34 +95,54 @@ def _no_profiles() -> Profiles:
     return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0))
 
 
-def measure(frames: list[FrameCells], poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
+@dataclass(frozen=True)
+class DriveCells:
+    """Frames' cells as :func:`measure` takes them, put together once for the fit's passes: the road and the ground
+    cells (:class:`~.repair_pairs.Batch`), per frame the reach of its cells (m) and a cell's area (m²)."""
+
+    road: Batch
+    ground: Batch
+    reach_m: NDArray[np.float64]
+    cell_area_m2: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, frames: list[FrameCells]) -> DriveCells:
+        return cls(
+            Batch.of([f.road for f in frames], [f.road_tiles for f in frames]),
+            Batch.of([f.ground for f in frames], [f.ground_tiles for f in frames]),
+            np.array([f.reach_m for f in frames], dtype=np.float64),
+            np.array([f.cell_m**2 for f in frames], dtype=np.float64),
+        )
+
+
+def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
     """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
     per (frame, way), profiles frame after frame, ways in order."""
     half_range = ways.reach_m
     edges = np.arange(-half_range, half_range + BIN_M / 2, BIN_M)
     bins = len(edges) - 1
-    if not frames or len(ways.way) == 0:
+    if len(cells.reach_m) == 0 or len(ways.way) == 0:
         return _no_profiles()
-    near = ways.near_mask(poses[:, 0], poses[:, 1], np.array([f.reach_m for f in frames]) + half_range)
-    road = assign(ways, Batch.of([f.road for f in frames], [f.road_tiles for f in frames]), poses, near, offset)
-    ground = assign(ways, Batch.of([f.ground for f in frames], [f.ground_tiles for f in frames]), poses, near, offset)
+    near = ways.near_mask(poses[:, 0], poses[:, 1], cells.reach_m + half_range)
+    road = assign(ways, cells.road, poses, near, offset)
+    ground = assign(ways, cells.ground, poses, near, offset)
     n_ways, n_segments = len(ways.ids), len(ways.way)
     seen = np.unique(road.frame * n_ways + road.way)
     if len(seen) == 0:
         return _no_profiles()
     hist: list[NDArray[Any]] = []
-    for cells in (road, ground):
-        key = cells.frame * n_ways + cells.way
+    for on in (road, ground):
+        key = on.frame * n_ways + on.way
         slot = np.searchsorted(seen, key)
         ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
-        b = np.clip(((cells.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
+        b = np.clip(((on.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
         hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
     # The way's direction here: its segment holding most of the frame's road cells on it.
     on_segment = road.frame * n_segments + road.segment
-    counts = np.bincount(on_segment, minlength=len(frames) * n_segments)
+    counts = np.bincount(on_segment, minlength=len(cells.reach_m) * n_segments)
     order, bounds = group_bounds(np.searchsorted(seen, road.frame * n_ways + road.way), len(seen), counts[on_segment])
     d = ways.direction[road.segment[order[bounds[1:] - 1]]]
     frame = seen // n_ways
     intervals = road_intervals(hist[0], hist[1], edges)
-    area = intervals.road_cells * np.array([f.cell_m**2 for f in frames])[frame]
+    area = intervals.road_cells * cells.cell_area_m2[frame]
     return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)

@@ -64,44 +64,54 @@ class Tiles:
         return cls(order.astype(np.int64), tile.astype(np.int64), centre, radius)
 
 
+def _rotated(
+    x: NDArray[np.float64], y: NDArray[np.float64], count: NDArray[np.int64], poses: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Points (vehicle frame, ``count`` a frame, frame after frame) in the drive frame at the frames' ``poses``, bit
+    for bit as :func:`to_drive`."""
+    c = np.repeat([math.cos(yaw) for yaw in poses[:, 2]], count)
+    s = np.repeat([math.sin(yaw) for yaw in poses[:, 2]], count)
+    px, py = np.repeat(poses[:, 0], count), np.repeat(poses[:, 1], count)
+    return px + c * x - s * y, py + s * x + c * y
+
+
 @dataclass(frozen=True)
 class Batch:
-    """Several frames' cells of one kind in one numbering: the cells (vehicle frame, frame after frame) and each
-    one's frame; the frames' tiles numbered together, each one's frame, centre and radius; ``order`` sorts the cells
-    by tile, ``tile`` is each sorted cell's tile."""
+    """Several frames' cells of one kind in one numbering: the cells (vehicle frame, frame after frame: ``x``,
+    ``y``), how many a frame and each one's frame; the frames' tiles numbered together, how many a frame, each one's
+    centre and radius; ``order`` sorts the cells by tile, ``tile`` is each sorted cell's tile."""
 
-    cells: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    count: NDArray[np.int64]
     frame: NDArray[np.int64]
     order: NDArray[np.int64]
     tile: NDArray[np.int64]
-    tile_frame: NDArray[np.int64]
+    tile_count: NDArray[np.int64]
     centre: NDArray[np.float64]
     radius: NDArray[np.float64]
 
     @classmethod
     def of(cls, cells: list[NDArray[np.float64]], tiles: list[Tiles]) -> Batch:
-        n_cells = np.array([len(c) for c in cells], dtype=np.int64)
-        n_tiles = np.array([len(t.radius) for t in tiles], dtype=np.int64)
-        cell_first, tile_first = np.cumsum(n_cells) - n_cells, np.cumsum(n_tiles) - n_tiles
-        frames = np.arange(len(cells))
+        count = np.array([len(c) for c in cells], dtype=np.int64)
+        tile_count = np.array([len(t.radius) for t in tiles], dtype=np.int64)
+        cell_first, tile_first = np.cumsum(count) - count, np.cumsum(tile_count) - tile_count
+        xy = np.concatenate([*cells, np.zeros((0, 2))])
         return cls(
-            np.concatenate([*cells, np.zeros((0, 2))]),
-            np.repeat(frames, n_cells),
+            np.ascontiguousarray(xy[:, 0]),
+            np.ascontiguousarray(xy[:, 1]),
+            count,
+            np.repeat(np.arange(len(cells)), count),
             np.concatenate([t.order + s for t, s in zip(tiles, cell_first, strict=True)] + [np.zeros(0, np.int64)]),
             np.concatenate([t.tile + s for t, s in zip(tiles, tile_first, strict=True)] + [np.zeros(0, np.int64)]),
-            np.repeat(frames, n_tiles),
+            tile_count,
             np.concatenate([*(t.centre for t in tiles), np.zeros((0, 2))]),
             np.concatenate([*(t.radius for t in tiles), np.zeros(0)]),
         )
 
-
-def in_drive(points: NDArray[np.float64], frame: NDArray[np.int64], poses: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Points (vehicle frame) of the given frames in the drive frame at the frames' ``poses`` (x, y, yaw), bit for
-    bit as :func:`to_drive`."""
-    c = np.array([math.cos(yaw) for yaw in poses[:, 2]])[frame]
-    s = np.array([math.sin(yaw) for yaw in poses[:, 2]])[frame]
-    x, y = poses[frame, 0], poses[frame, 1]
-    return np.column_stack([x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]])
+    def in_drive(self, poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Every cell in the drive frame at its frame's pose (``poses``: frames × (x, y, yaw))."""
+        return _rotated(self.x, self.y, self.count, poses)
 
 
 @dataclass(frozen=True)
@@ -126,12 +136,13 @@ def near_tiles(
     per_frame = near.sum(axis=1)
     frame_first = np.cumsum(per_frame) - per_frame
     segment_of_frame = np.nonzero(near)[1]
-    count = per_frame[batch.tile_frame]
+    tile_frame = np.repeat(np.arange(len(batch.tile_count)), batch.tile_count)
+    count = per_frame[tile_frame]
     bounds = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
     tile = np.repeat(np.arange(len(count)), count)
-    segment = segment_of_frame[frame_first[batch.tile_frame[tile]] + np.arange(len(tile)) - bounds[tile]]
-    centre = in_drive(batch.centre, batch.tile_frame, poses)[tile]
-    dx, dy = centre[:, 0] - a[segment, 0], centre[:, 1] - a[segment, 1]
+    segment = segment_of_frame[np.repeat(frame_first[tile_frame] - bounds[:-1], count) + np.arange(len(tile))]
+    cx, cy = _rotated(batch.centre[:, 0], batch.centre[:, 1], batch.tile_count, poses)
+    dx, dy = cx[tile] - a[segment, 0], cy[tile] - a[segment, 1]
     vx, vy = v[segment, 0], v[segment, 1]
     t = np.clip((dx * vx + dy * vy) / np.maximum(vx * vx + vy * vy, 1e-12), 0.0, 1.0)
     nearest = np.hypot(dx - t * vx, dy - t * vy) - batch.radius[tile]
@@ -141,11 +152,12 @@ def near_tiles(
 @dataclass(frozen=True)
 class Pairs:
     """The pairs kept, grouped by cell: ``cells`` are the cells that have any (indices of the batch's cells, in tile
-    order), pair ``i`` joins cell ``cells[of[i]]`` and segment ``segment[i]`` (ascending within a cell); a cell's
-    pairs start at ``start``."""
+    order); pair ``i`` joins cell ``cell[i]`` (``cells[of[i]]``) and segment ``segment[i]`` (ascending within a
+    cell); a cell's pairs start at ``start``."""
 
     cells: NDArray[np.int64]
     of: NDArray[np.int64]
+    cell: NDArray[np.int64]
     segment: NDArray[np.int64]
     start: NDArray[np.int64]
 
@@ -159,6 +171,7 @@ def cell_pairs(batch: Batch, near: Near, kept: NDArray[np.bool_]) -> Pairs:
     paired = np.flatnonzero(count > 0)
     count = count[paired]
     start = (np.cumsum(count) - count).astype(np.int64)
-    of = np.repeat(np.arange(len(paired)), count)
-    segment = near.segment[index][tile_first[batch.tile[paired]][of] + np.arange(len(of)) - start[of]]
-    return Pairs(batch.order[paired], of.astype(np.int64), segment.astype(np.int64), start)
+    of = np.repeat(np.arange(len(paired), dtype=np.int64), count)
+    segment = near.segment[index][np.repeat(tile_first[batch.tile[paired]] - start, count) + np.arange(len(of))]
+    cells = batch.order[paired]
+    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64), start)

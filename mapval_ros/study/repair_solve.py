@@ -40,7 +40,7 @@ from .repair_fit import (
     Profiles,
     Ways,
 )
-from .repair_measure import measure
+from .repair_measure import DriveCells, measure
 
 #: The prior of the GPS's common error of a drive (a datum, a lever arm): metres, not tens; far weaker than the
 #: map's, which holds the common position where the ways cross.
@@ -239,8 +239,9 @@ def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
     poses = start.copy()
     offset = np.zeros(len(ways.ids))
     outliers = np.zeros(len(frames), dtype=bool)
+    cells = DriveCells.of(frames)
     for _ in range(ITERATIONS + 1):
-        profiles = measure(frames, poses, ways, offset)
+        profiles = measure(cells, poses, ways, offset)
         solution = _solve(profiles, len(ways.ids), gps[:, :2] - poses[:, :2], gps_sigma, outliers)
         poses[:, :2] += solution.change
         offset, gps_sigma, outliers = solution.offset, solution.gps_sigma, solution.outliers

@@ -14,7 +14,7 @@ from mapval_ros.map import open_map
 from mapval_ros.map.osm_writer import MapEdits, NewWay, write_edited_osm
 from mapval_ros.study.repair_edits import build_edits
 from mapval_ros.study.repair_fit import FrameCells, Ways
-from mapval_ros.study.repair_measure import measure
+from mapval_ros.study.repair_measure import DriveCells, measure
 from mapval_ros.study.repair_solve import WayFit, fit_jointly
 
 LAT, LON = 49.87, 8.66
@@ -44,7 +44,7 @@ def test_a_road_north_of_a_way_drawn_west_to_east_is_left_of_it_positive(
     road = _grid((-20, 20), (0.3, 4.7))
     ground = np.concatenate([_grid((-20, 20), (-2.5, 0.3)), _grid((-20, 20), (4.7, 6.5))])
     frame = FrameCells("f", road, ground, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.2)
-    profiles = measure([frame], np.array([frame.pose]), ways, np.zeros(len(ways.ids)))
+    profiles = measure(DriveCells.of([frame]), np.array([frame.pose]), ways, np.zeros(len(ways.ids)))
     assert len(profiles.way) == 1 and profiles.intervals.valid[0]
     assert profiles.intervals.centre[0] == pytest.approx(sign * 2.5, abs=0.1)
     assert profiles.intervals.width[0] == pytest.approx(4.4, abs=0.15)
