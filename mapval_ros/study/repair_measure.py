@@ -23,23 +23,25 @@ from .repair_pairs import SLACK_M, Batch, cell_pairs, near_tiles
 
 
 def group_bounds(
-    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64]
+    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64], then: NDArray[np.int64]
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The order that sorts items by group, then ``value``; group ``g``'s items are ``order[bounds[g]:bounds[g+1]]``."""
-    order = np.lexsort((value, group))
+    """The order that sorts items by group, then ``value``, then ``then``; group ``g``'s items are
+    ``order[bounds[g]:bounds[g+1]]``."""
+    order = np.lexsort((then, value, group))
     bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
     return order.astype(np.int64), bounds.astype(np.int64)
 
 
 @dataclass(frozen=True)
 class Assigned:
-    """Cells on a way's profile, in the batch's order: the frame, way (index), lateral coordinate (m, left +),
-    segment index."""
+    """Cells on a way's profile: the frame, way (index), lateral coordinate (m, left +), segment index, and the
+    cell (index in its batch: the cells come in tile order)."""
 
     frame: NDArray[np.int64]
     way: NDArray[np.int64]
     lateral: NDArray[np.float64]
     segment: NDArray[np.int64]
+    cell: NDArray[np.int64]
 
 
 def assign(
@@ -61,7 +63,8 @@ def assign(
     junction = half + np.abs(offset[ways.way]) + JUNCTION_CLEAR_M
     pr = cell_pairs(batch, tiles, tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M)
     if len(pr.segment) == 0:
-        return Assigned(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+        none = np.zeros(0, np.int64)
+        return Assigned(none, none, np.zeros(0), none, none)
     j, of = pr.segment, pr.of
     x, y = batch.in_drive(poses)
     dx, dy = x[pr.cell] - ways.start[:, 0][j], y[pr.cell] - ways.start[:, 1][j]
@@ -71,8 +74,8 @@ def assign(
     dist = np.hypot(dx - t * vx, dy - t * vy)
     signed = np.where(vx * dy - vy * dx >= 0, dist, -dist)
     # Per cell its nearest segment, the first of equals (as an argmin over all of them).
-    at = np.flatnonzero(dist == np.repeat(np.minimum.reduceat(dist, pr.start), np.diff(pr.start, append=len(j))))
-    first = at[np.concatenate([[True], of[at[1:]] != of[at[:-1]]])]
+    least = np.repeat(np.minimum.reduceat(dist, pr.start), np.diff(pr.start, append=len(j)))
+    first = np.minimum.reduceat(np.where(dist == least, np.arange(len(j)), len(j)), pr.start)
     k, lat, t_k = j[first], signed[first], t_raw[first]
     way = ways.way[k]
     # How far each cell is outside the road of every other way (that way's line moved by its offset).
@@ -82,12 +85,9 @@ def assign(
     outside[way_j == way[of]] = np.inf
     clear = np.minimum.reduceat(outside, pr.start) > JUNCTION_CLEAR_M
     beyond = ((t_k < 0) & ways.piece_start[k]) | ((t_k > 1) & ways.piece_end[k])
-    n = len(batch.x)
-    keep = np.zeros(n, dtype=bool)
-    keep[pr.cells] = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
-    way_of, lat_of, seg_of = np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64)
-    way_of[pr.cells], lat_of[pr.cells], seg_of[pr.cells] = way, lat, k
-    return Assigned(batch.frame[keep], way_of[keep], lat_of[keep], seg_of[keep])
+    keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
+    cells = pr.cells[keep]
+    return Assigned(batch.frame[cells], way[keep], lat[keep], k[keep], cells)
 
 
 def _no_profiles() -> Profiles:
@@ -137,10 +137,12 @@ def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: N
         ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
         b = np.clip(((on.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
         hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
-    # The way's direction here: its segment holding most of the frame's road cells on it.
+    # The way's direction here: its segment holding most of the frame's road cells on it (of equals, the segment of
+    # the last cell in the frame's order).
     on_segment = road.frame * n_segments + road.segment
     counts = np.bincount(on_segment, minlength=len(cells.reach_m) * n_segments)
-    order, bounds = group_bounds(np.searchsorted(seen, road.frame * n_ways + road.way), len(seen), counts[on_segment])
+    group = np.searchsorted(seen, road.frame * n_ways + road.way)
+    order, bounds = group_bounds(group, len(seen), counts[on_segment], road.cell)
     d = ways.direction[road.segment[order[bounds[1:] - 1]]]
     frame = seen // n_ways
     intervals = road_intervals(hist[0], hist[1], edges)

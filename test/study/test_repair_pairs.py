@@ -7,7 +7,7 @@ import pytest
 
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
-from mapval_ros.study.repair_measure import assign
+from mapval_ros.study.repair_measure import Assigned, assign
 from mapval_ros.study.repair_pairs import Batch, to_drive
 from mapval_ros.study.repair_solve import JointFit, WayFit
 
@@ -83,6 +83,7 @@ def test_the_culled_pairs_assign_every_cell_as_all_pairs_do(seed: int) -> None:
     for kind in ("road", "ground"):
         cells = [getattr(f, kind) for f in frames]
         got = assign(ways, Batch.of(cells, [getattr(f, f"{kind}_tiles") for f in frames]), poses, near, offset)
+        got = Assigned(*(np.asarray(getattr(got, k))[np.argsort(got.cell)] for k in Assigned.__dataclass_fields__))
         for f, frame_cells in enumerate(cells):
             mine = got.frame == f
             pose = (float(poses[f, 0]), float(poses[f, 1]), float(poses[f, 2]))
