@@ -1,11 +1,12 @@
 """The map repair's CPU in a study: ``repair_map`` and its ground-truth cells (``_cells``), thread CPU clock.
 
-    python bench/repair_profile.py [--data /tmp/mapval_study_bench] [--out /tmp/repair_profile]
+    python bench/repair_profile.py [--data /tmp/mapval_study_bench] [--tree small] [--out /tmp/repair_profile]
 
-``mapval study --workers 1`` on the small tree ``bench/study_bench.py`` made (run
-it first; ``--data`` is its work folder): full-size frames, the repair serial in
-the command's process. Prints the CPU of the repair and of its ``_cells`` (ms, and
-ms a studied frame). Compare two versions by running this from each, alternately.
+``mapval study --workers 1`` on a tree ``bench/study_bench.py`` made (run it
+first; ``--data`` is its work folder, ``--tree`` its ``small`` or ``full`` tree):
+full-size frames, the repair serial in the command's process. Prints the CPU of
+the repair and of its ``_cells`` (ms, and ms a studied frame). Compare two
+versions by running this from each, alternately.
 """
 
 from __future__ import annotations
@@ -41,12 +42,13 @@ def _timed(name: str, f: Callable) -> Callable:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("/tmp/mapval_study_bench"))
+    parser.add_argument("--tree", choices=("small", "full"), default="small")
     parser.add_argument("--out", type=Path, default=Path("/tmp/repair_profile"))
     args = parser.parse_args()
     run.repair_map = _timed("repair_map", run.repair_map)  # run_study calls it by this name
     repair._cells = _timed("_cells", repair._cells)
     shutil.rmtree(args.out, ignore_errors=True)
-    tree = args.data / "small"
+    tree = args.data / args.tree
     study = ["study", "--dataset", str(tree), "--split", "val", "--map", str(args.data / "generated" / "map.osm.pbf"),
              "--predictions", str(tree / "predictions"), "--out", str(args.out), "--workers", "1"]  # fmt: skip
     if main(study) != 0:
