@@ -181,10 +181,6 @@ class Ways:
         near: NDArray[np.bool_] = d <= radius
         return near
 
-    def near(self, x: float, y: float, radius: float) -> NDArray[np.int64]:
-        """Segments that come within ``radius`` of (x, y)."""
-        return np.flatnonzero(self.near_mask(x, y, radius))
-
 
 @dataclass(frozen=True)
 class Intervals:

@@ -28,13 +28,6 @@ TILE_M = 1.6
 SLACK_M = 1e-3
 
 
-def to_drive(cells: NDArray[np.float64], pose: tuple[float, float, float]) -> NDArray[np.float64]:
-    """Cells (vehicle frame, m) in the drive frame at ``pose`` (x, y, yaw)."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.column_stack([x + c * cells[:, 0] - s * cells[:, 1], y + s * cells[:, 0] + c * cells[:, 1]])
-
-
 @dataclass(frozen=True)
 class Tiles:
     """One frame's cells by tile: ``order`` sorts them by tile, ``tile`` is each sorted cell's tile; per tile its
@@ -67,8 +60,8 @@ class Tiles:
 def _rotated(
     x: NDArray[np.float64], y: NDArray[np.float64], count: NDArray[np.int64], poses: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Points (vehicle frame, ``count`` a frame, frame after frame) in the drive frame at the frames' ``poses``, bit
-    for bit as :func:`to_drive`."""
+    """Points (vehicle frame, ``count`` a frame, frame after frame) in the drive frame at the frames' ``poses``:
+    ``x + cos·u − sin·v``, ``y + sin·u + cos·v`` a point at a time, the bits a frame at a time gives."""
     c = np.repeat([math.cos(yaw) for yaw in poses[:, 2]], count)
     s = np.repeat([math.sin(yaw) for yaw in poses[:, 2]], count)
     px, py = np.repeat(poses[:, 0], count), np.repeat(poses[:, 1], count)

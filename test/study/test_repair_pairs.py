@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
 from mapval_ros.study.repair_measure import Assigned, assign
-from mapval_ros.study.repair_pairs import Batch, to_drive
+from mapval_ros.study.repair_pairs import Batch
 from mapval_ros.study.repair_solve import JointFit, WayFit
 
 WAYS = 24
@@ -37,6 +39,13 @@ def _town(rng: np.random.Generator) -> Ways:
         np.full(WAYS, "residential", dtype=object),
         rng.uniform(3.0, 12.0, WAYS),
     )
+
+
+def to_drive(cells: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """The cells at ``pose``, one frame at a time (as the repair placed them before it measured all frames at once)."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.column_stack([x + c * cells[:, 0] - s * cells[:, 1], y + s * cells[:, 0] + c * cells[:, 1]])
 
 
 def _all_pairs(ways: Ways, segments: np.ndarray, points: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, ...]:
