@@ -56,12 +56,15 @@ def assign(
     tiles = near_tiles(batch, poses, near, ways.start, ways.vector)
     half = 0.5 * ways.width[ways.way]
     has = np.flatnonzero(np.diff(tiles.bounds) > 0)
-    reach = np.zeros(len(batch.radius))
+    reach = np.full(len(batch.radius), -np.inf)
     if len(has):
         farthest = np.minimum.reduceat(tiles.nearest_m + 2 * batch.radius[tiles.tile], tiles.bounds[has])
-        reach[has] = np.minimum(float(half.max()) + MARGIN_M, farthest)
+        # A tile whose cells are all farther from every segment than its half width and the margin keeps none.
+        on = np.minimum.reduceat(tiles.nearest_m - half[tiles.segment], tiles.bounds[has]) <= MARGIN_M + SLACK_M
+        reach[has[on]] = np.minimum(float(half.max()) + MARGIN_M, farthest[on])
     junction = half + np.abs(offset[ways.way]) + JUNCTION_CLEAR_M
-    pr = cell_pairs(batch, tiles, tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M)
+    near_enough = tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M
+    pr = cell_pairs(batch, tiles, near_enough & np.isfinite(reach[tiles.tile]))
     if len(pr.segment) == 0:
         none = np.zeros(0, np.int64)
         return Assigned(none, none, np.zeros(0), none, none)
