@@ -1,0 +1,153 @@
+"""The frames' profiles at their poses (:mod:`.repair_fit` says what a profile is): all frames' cells at once.
+
+Each cell's nearest segment and the junction test are measured on the pairs
+:mod:`.repair_pairs` keeps, exactly what every pair would give: a kept cell's
+nearest segment lies within its half width and :data:`~.repair_fit.MARGIN_M`
+of it, and no farther than the nearest segment of its tile can be from any of
+the tile's cells; a way's road is within :data:`~.repair_fit.JUNCTION_CLEAR_M`
+of a cell only if its line is within that, its half width and its offset. A
+cell whose nearest segment is left out is farther from every segment than any
+kept cell from its own, and is not kept either.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .repair_fit import BIN_M, JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Intervals, Profiles, Ways, road_intervals
+from .repair_pairs import SLACK_M, Batch, cell_pairs, near_tiles
+
+
+def group_bounds(
+    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64], then: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The order that sorts items by group, then ``value``, then ``then``; group ``g``'s items are
+    ``order[bounds[g]:bounds[g+1]]``."""
+    order = np.lexsort((then, value, group))
+    bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
+    return order.astype(np.int64), bounds.astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Assigned:
+    """Cells on a way's profile: the frame, way (index), lateral coordinate (m, left +), segment index, and the
+    cell (index in its batch: the cells come in tile order)."""
+
+    frame: NDArray[np.int64]
+    way: NDArray[np.int64]
+    lateral: NDArray[np.float64]
+    segment: NDArray[np.int64]
+    cell: NDArray[np.int64]
+
+
+def assign(
+    ways: Ways, batch: Batch, poses: NDArray[np.float64], near: NDArray[np.bool_], offset: NDArray[np.float64]
+) -> Assigned:
+    """The ``batch``'s cells that lie on a way's profile at the frames' ``poses``, each measured against the
+    segments ``near`` (frames × segments) its frame, with their way and lateral coordinate.
+
+    ``offset`` (per way, m) places each way's road for the junction test; the lateral coordinate is from the mapped
+    line.
+    """
+    tiles = near_tiles(batch, poses, near, ways.start, ways.vector)
+    half = 0.5 * ways.width[ways.way]
+    has = np.flatnonzero(np.diff(tiles.bounds) > 0)
+    reach = np.full(len(batch.radius), -np.inf)
+    if len(has):
+        farthest = np.minimum.reduceat(tiles.nearest_m + 2 * batch.radius[tiles.tile], tiles.bounds[has])
+        # A tile whose cells are all farther from every segment than its half width and the margin keeps none.
+        on = np.minimum.reduceat(tiles.nearest_m - half[tiles.segment], tiles.bounds[has]) <= MARGIN_M + SLACK_M
+        reach[has[on]] = np.minimum(float(half.max()) + MARGIN_M, farthest[on])
+    junction = half + np.abs(offset[ways.way]) + JUNCTION_CLEAR_M
+    near_enough = tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M
+    pr = cell_pairs(batch, tiles, near_enough & np.isfinite(reach[tiles.tile]))
+    if len(pr.segment) == 0:
+        none = np.zeros(0, np.int64)
+        return Assigned(none, none, np.zeros(0), none, none)
+    j, of = pr.segment, pr.of
+    x, y = batch.in_drive(poses)
+    dx, dy = x[pr.cell] - ways.start[:, 0][j], y[pr.cell] - ways.start[:, 1][j]
+    vx, vy = ways.vector[:, 0][j], ways.vector[:, 1][j]
+    t_raw = (dx * vx + dy * vy) / ways.length2[j]
+    t = np.clip(t_raw, 0.0, 1.0)
+    dist = np.hypot(dx - t * vx, dy - t * vy)
+    signed = np.where(vx * dy - vy * dx >= 0, dist, -dist)
+    # Per cell its nearest segment, the first of equals (as an argmin over all of them).
+    least = np.repeat(np.minimum.reduceat(dist, pr.start), np.diff(pr.start, append=len(j)))
+    first = np.minimum.reduceat(np.where(dist == least, np.arange(len(j)), len(j)), pr.start)
+    k, lat, t_k = j[first], signed[first], t_raw[first]
+    way = ways.way[k]
+    # How far each cell is outside the road of every other way (that way's line moved by its offset).
+    way_j, half_j = ways.way[j], half[j]
+    outside = np.abs(signed - offset[way_j]) - half_j
+    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half_j))
+    outside[way_j == way[of]] = np.inf
+    clear = np.minimum.reduceat(outside, pr.start) > JUNCTION_CLEAR_M
+    beyond = ((t_k < 0) & ways.piece_start[k]) | ((t_k > 1) & ways.piece_end[k])
+    keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
+    cells = pr.cells[keep]
+    return Assigned(batch.frame[cells], way[keep], lat[keep], k[keep], cells)
+
+
+def _no_profiles() -> Profiles:
+    empty = Intervals(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
+    return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0))
+
+
+@dataclass(frozen=True)
+class DriveCells:
+    """Frames' cells as :func:`measure` takes them, put together once for the fit's passes: the road and the ground
+    cells (:class:`~.repair_pairs.Batch`), per frame the reach of its cells (m) and a cell's area (m²)."""
+
+    road: Batch
+    ground: Batch
+    reach_m: NDArray[np.float64]
+    cell_area_m2: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, frames: list[FrameCells]) -> DriveCells:
+        return cls(
+            Batch.of([f.road for f in frames], [f.road_tiles for f in frames]),
+            Batch.of([f.ground for f in frames], [f.ground_tiles for f in frames]),
+            np.array([f.reach_m for f in frames], dtype=np.float64),
+            np.array([f.cell_m**2 for f in frames], dtype=np.float64),
+        )
+
+
+def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
+    """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
+    per (frame, way), profiles frame after frame, ways in order."""
+    half_range = ways.reach_m
+    edges = np.arange(-half_range, half_range + BIN_M / 2, BIN_M)
+    bins = len(edges) - 1
+    if len(cells.reach_m) == 0 or len(ways.way) == 0:
+        return _no_profiles()
+    near = ways.near_mask(poses[:, 0], poses[:, 1], cells.reach_m + half_range)
+    road = assign(ways, cells.road, poses, near, offset)
+    ground = assign(ways, cells.ground, poses, near, offset)
+    n_ways, n_segments = len(ways.ids), len(ways.way)
+    seen = np.unique(road.frame * n_ways + road.way)
+    if len(seen) == 0:
+        return _no_profiles()
+    hist: list[NDArray[Any]] = []
+    for on in (road, ground):
+        key = on.frame * n_ways + on.way
+        slot = np.searchsorted(seen, key)
+        ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
+        b = np.clip(((on.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
+        hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
+    # The way's direction here: its segment holding most of the frame's road cells on it (of equals, the segment of
+    # the last cell in the frame's order).
+    on_segment = road.frame * n_segments + road.segment
+    counts = np.bincount(on_segment, minlength=len(cells.reach_m) * n_segments)
+    group = np.searchsorted(seen, road.frame * n_ways + road.way)
+    order, bounds = group_bounds(group, len(seen), counts[on_segment], road.cell)
+    d = ways.direction[road.segment[order[bounds[1:] - 1]]]
+    frame = seen // n_ways
+    intervals = road_intervals(hist[0], hist[1], edges)
+    area = intervals.road_cells * cells.cell_area_m2[frame]
+    return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)
