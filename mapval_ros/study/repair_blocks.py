@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .repair_pairs import ranges
+
 
 @dataclass(frozen=True)
 class Rows:
@@ -59,11 +61,9 @@ def _pairs(frame: NDArray[np.int64], n_f: int) -> tuple[NDArray[np.int64], NDArr
     """Every ordered pair (i, j) of entries of the same frame: where a frame's block meets the shared unknowns."""
     order = np.argsort(frame, kind="stable")
     count = np.bincount(frame, minlength=n_f)
-    start = np.concatenate([[0], np.cumsum(count)[:-1]])
-    i = np.repeat(order, count[frame[order]])
-    first = np.repeat(np.cumsum(count[frame[order]]) - count[frame[order]], count[frame[order]])
-    j = order[start[frame[i]] + np.arange(len(i)) - first]
-    return i, j
+    repeats = count[frame[order]]
+    first = (np.cumsum(count) - count)[frame[order]]
+    return np.repeat(order, repeats), order[ranges(first, repeats)]
 
 
 def solve_blocks(rows: Rows) -> BlockSolution:

@@ -28,6 +28,14 @@ TILE_M = 1.6
 SLACK_M = 1e-3
 
 
+def ranges(first: NDArray[np.int64], count: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``first[g], first[g] + 1, …, first[g] + count[g] − 1`` for every group ``g``, concatenated: the items of
+    ragged groups (a frame's segments, a tile's pairs) gathered without a loop over the groups."""
+    start = np.cumsum(count) - count
+    index: NDArray[np.int64] = np.repeat(first - start, count) + np.arange(int(np.sum(count)))
+    return index
+
+
 @dataclass(frozen=True)
 class Tiles:
     """One frame's cells by tile: ``order`` sorts them by tile, ``tile`` is each sorted cell's tile; per tile its
@@ -133,7 +141,7 @@ def near_tiles(
     count = per_frame[tile_frame]
     bounds = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
     tile = np.repeat(np.arange(len(count)), count)
-    segment = segment_of_frame[np.repeat(frame_first[tile_frame] - bounds[:-1], count) + np.arange(len(tile))]
+    segment = segment_of_frame[ranges(frame_first[tile_frame], count)]
     cx, cy = _rotated(batch.centre[:, 0], batch.centre[:, 1], batch.tile_count, poses)
     dx, dy = cx[tile] - a[segment, 0], cy[tile] - a[segment, 1]
     vx, vy = v[segment, 0], v[segment, 1]
@@ -165,6 +173,6 @@ def cell_pairs(batch: Batch, near: Near, kept: NDArray[np.bool_]) -> Pairs:
     count = count[paired]
     start = (np.cumsum(count) - count).astype(np.int64)
     of = np.repeat(np.arange(len(paired), dtype=np.int64), count)
-    segment = near.segment[index][np.repeat(tile_first[batch.tile[paired]] - start, count) + np.arange(len(of))]
+    segment = near.segment[index][ranges(tile_first[batch.tile[paired]], count)]
     cells = batch.order[paired]
     return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64), start)
