@@ -66,6 +66,12 @@ def _word(template: str, parameters: tuple[str, ...], names: Mapping[str, str]) 
     return template
 
 
+def first_of(texts: Sequence[str], shown: int) -> str:
+    """The first ``shown`` of ``texts`` joined by "; ", and how many more: a message names a few of many problems."""
+    more = len(texts) - shown
+    return "; ".join(texts[:shown]) + (f"; and {more} more" if more > 0 else "")
+
+
 def _restored(kind: type[MapvalError], args: tuple[Any, ...]) -> MapvalError:
     """A :class:`MapvalError` of ``kind`` with ``args``, its attributes to be set by unpickling."""
     error = kind.__new__(kind)

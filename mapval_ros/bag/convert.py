@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..dataset import CityscapesDataset, find_predictions
-from ..errors import CalibrationError, DatasetError, Worded
+from ..errors import CalibrationError, DatasetError, Worded, first_of
 from ..localize.poses import read_poses
 from ..phases import phase
 from ..progress import Progress
@@ -267,10 +267,9 @@ def _no_frame(city: str, outcome: str, summary: BagSummary) -> BagError:
     """The error of a city none of whose frames converts, with the first skip reasons: a reason that names a
     parameter (a :class:`Worded`) keeps it, so the command line words it with its flag as the skip warning does."""
     reasons = [(name, reason if isinstance(reason, Worded) else Worded(reason, ())) for name, reason in summary.skipped]
-    shown = "; ".join(f"{name}: {reason.template}" for name, reason in reasons[:3])
-    more = len(reasons) - 3
+    shown = first_of([f"{name}: {reason.template}" for name, reason in reasons], 3)
     parameters = tuple(dict.fromkeys(p for _, reason in reasons[:3] for p in reason.parameters))
-    return BagError(f"{city}: {outcome} ({shown}{f'; and {more} more' if more > 0 else ''})", parameters=parameters)
+    return BagError(f"{city}: {outcome} ({shown})", parameters=parameters)
 
 
 def convert(

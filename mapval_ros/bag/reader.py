@@ -37,6 +37,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, ChunkIndex, Footer, Schema, Statistics
 from mcap.stream_reader import StreamReader
 
+from ..errors import first_of
 from .metadata import BagMetadata, BagReadError, RecordedQos, parse_qos, read_metadata
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -313,5 +314,4 @@ def _disagreements(metadata: BagMetadata, connections: list[Connection], counts:
         found.append(f"message_count {metadata.message_count}, the files hold {sum(counts.values())}")
     if not found:
         return ""
-    more = len(found) - _SHOWN
-    return "; ".join(found[:_SHOWN]) + (f"; and {more} more" if more > 0 else "")
+    return first_of(found, _SHOWN)
