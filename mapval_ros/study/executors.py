@@ -9,9 +9,10 @@ thread each, as there is one worker per core. The workers (pool or local
 cluster) are started once for both passes of a study (:class:`Workers`).
 
 Dask (``--executor dask``): without ``--scheduler`` a ``LocalCluster`` of
-``--workers`` single-threaded processes; with it, the cluster at that address,
-whose workers must import mapval_ros and read the dataset, maps and predictions
-at the same paths.
+``--workers`` single-threaded processes, started with :func:`local_config`; with
+it, the cluster at that address, whose workers must import mapval_ros and read
+the dataset, maps and predictions at the same paths (and cost what a local
+cluster's do when started with the same settings, e.g. in their Dask YAML).
 """
 
 from __future__ import annotations
@@ -35,6 +36,26 @@ IN_FLIGHT_PER_WORKER = 2
 
 #: A frame, its prediction file and, on a second pass, its views of the first.
 Task = tuple[FrameRef, str | None, FrameViews | None]
+
+
+def local_config(config: Any) -> dict[str, object]:
+    """The Dask settings a local cluster is started with (``config``: ``dask.config``), so that its worker
+    costs what a pool worker does for the same task (docs/benchmarks.md, Throughput). Dask's defaults do
+    work the study never uses: the statistical profiler wakes each worker's loop every 10 ms and samples a
+    running task's stack, for a dashboard the study does not start; the loop's tick (20 ms), the system
+    monitor (500 ms: CPU, memory, disk and network, for the dashboard and the scheduler's view of a worker)
+    and the memory monitor (100 ms) wake every worker, nanny and the scheduler; ``MALLOC_TRIM_THRESHOLD_`` in
+    the workers' environment turns off glibc's adaptive mmap threshold, so each of a frame's large arrays is
+    mapped, faulted in and unmapped again (three times a task's system time). Memory is still watched every
+    second (a task frees its arrays when it ends); the environment's thread counts (one) are kept."""
+    environ = config.get("distributed.nanny.pre-spawn-environ")
+    return {
+        "distributed.worker.profile.enabled": False,
+        "distributed.admin.tick.interval": "1s",
+        "distributed.admin.system-monitor.interval": "60s",
+        "distributed.worker.memory.monitor-interval": "1s",
+        "distributed.nanny.pre-spawn-environ": {k: v for k, v in environ.items() if k != "MALLOC_TRIM_THRESHOLD_"},
+    }
 
 
 def _worker_init() -> None:
@@ -96,6 +117,7 @@ class Workers:
 
     def _dask(self, config: StudyConfig, tasks: Sequence[Task], stopped: Callable[[], bool]) -> Iterator[Measured]:
         try:
+            import dask
             from distributed import Client, LocalCluster, as_completed
         except ImportError as exc:
             raise ParameterError(
@@ -103,9 +125,10 @@ class Workers:
             ) from None
         if self._client is None:
             if self.scheduler is None:
-                self._cluster = LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None
-                )
+                with dask.config.set(local_config(dask.config)):
+                    self._cluster = LocalCluster(
+                        n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None
+                    )
             self._client = Client(self.scheduler or self._cluster)
             if self._cluster is not None:
                 self._client.run(cv2.setNumThreads, 1)

@@ -14,6 +14,8 @@ import pytest
 from _study import Generated
 from _waiting import wait_until
 from mapval_ros.cli import main
+from mapval_ros.study import executors
+from mapval_ros.study.config import StudyConfig
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +47,53 @@ def test_process_pool_and_dask_give_the_same_frames_csv(
     assert (pool / "frames.csv").read_bytes() == serial
     assert (dask / "frames.csv").read_bytes() == serial
     assert (dask / "thresholds.yaml").read_text() == (clean_report / "thresholds.yaml").read_text()
+
+
+def _marked(variable: str) -> list[int]:
+    """The processes whose environment holds ``variable`` (``NAME=value``): a command's and all it started."""
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if variable.encode() in environ.read_bytes().split(b"\0"):
+                found.append(int(environ.parent.name))
+        except OSError:  # gone, or not ours
+            continue
+    return found
+
+
+def test_a_local_dask_cluster_gives_the_same_frames_csv_and_leaves_no_process_behind(
+    clean: Generated, clean_report: Path, tmp_path: Path
+) -> None:
+    pytest.importorskip("distributed")
+    mark = f"MAPVAL_TEST_MARK={os.getpid()}-{tmp_path.name}"
+    out = tmp_path / "dask"
+    args = [*clean.study_args(out, "--executor", "dask", "--workers", "2", "--examples", "0")]
+    env = {**os.environ, "MAPVAL_TEST_MARK": mark.split("=", 1)[1]}
+    proc = subprocess.Popen([sys.executable, "-m", "mapval_ros", *args], env=env, stderr=subprocess.PIPE, text=True)
+    wait_until(lambda: len(_marked(mark)) >= 3, "the command and its two workers", process=proc)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert (out / "frames.csv").read_bytes() == (clean_report / "frames.csv").read_bytes()
+    assert _marked(mark) == []  # scheduler, nannies and workers all ended with the command
+
+
+def test_a_local_dask_clusters_workers_run_without_dasks_profiler_and_malloc_trim() -> None:
+    """What a local cluster's workers are started with (:func:`executors.local_config`): what the defaults cost
+    is in docs/benchmarks.md."""
+    pytest.importorskip("distributed")
+    import dask
+
+    with executors.Workers("dask", 1, None) as workers:
+        unused = Path("unused")
+        assert list(workers.run(StudyConfig(unused, unused, ()), [], lambda: False)) == []  # starts the cluster
+        settings = workers._client.run(
+            lambda: (
+                os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+                os.environ.get("OMP_NUM_THREADS"),
+                dask.config.get("distributed.worker.profile.enabled"),
+            )
+        )
+    assert list(settings.values()) == [(None, "1", False)]
 
 
 def _lines(path: Path) -> list[str]:
