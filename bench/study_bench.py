@@ -22,7 +22,9 @@ rate (extra frames / extra time) is the per-frame throughput; what the small run
 takes beyond its frames is the fixed cost (start-up, pool, map, repair, figures),
 and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU time
 (the command and the workers it waits for): CPU a frame and fixed CPU, and what
-they take on free cores. The load average is printed: on a shared machine the
+they take on free cores; and the workers' share (all but the command's own
+process: on ``dask`` its scheduler and nannies are the command's), a frame and
+in the full run. The load average is printed: on a shared machine the
 neighbours' work is in every wall figure.
 """
 
@@ -34,6 +36,7 @@ import resource
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -55,11 +58,25 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def mapval(*args: str) -> tuple[float, float]:
-    """Wall time and CPU time (the command and its workers, which it waits for) of one ``mapval`` run."""
+#: ``python -m mapval_ros`` that writes its own process's CPU time, at exit, to the file named first.
+OWN_CPU = (
+    "import atexit, resource, runpy, sys\n"
+    "out = sys.argv.pop(1)\n"
+    "own = lambda: sum(resource.getrusage(resource.RUSAGE_SELF)[:2])\n"
+    "atexit.register(lambda: open(out, 'w').write(repr(own())))\n"
+    "runpy.run_module('mapval_ros', run_name='__main__', alter_sys=True)"
+)
+
+
+def mapval(*args: str) -> tuple[float, float, float]:
+    """Wall time, CPU time (the command and its workers, which it waits for) and the workers' share of it (all
+    but the command's own process) of one ``mapval`` run."""
     start, cpu = time.perf_counter(), _children_cpu()
-    subprocess.run([sys.executable, "-m", "mapval_ros", *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start, _children_cpu() - cpu
+    with tempfile.NamedTemporaryFile("r", suffix=".cpu") as own:
+        command = [sys.executable, "-c", OWN_CPU, own.name, *args]
+        subprocess.run(command, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+        total = _children_cpu() - cpu
+        return time.perf_counter() - start, total, total - float(own.read())
 
 
 def replicate(source: Path, target: Path, copies: int, frames: int) -> int:
@@ -135,11 +152,11 @@ def main() -> int:
         trees[name] = (args.data / name, replicate(generated, args.data / name, copies, args.frames))
     print(f"study frames: {trees['small'][1]} (small run), {trees['full'][1]} (full run); load {load()}")
     for workers in args.workers:
-        wall, cpu = {}, {}
+        wall, cpu, workers_cpu = {}, {}, {}
         for name, (tree, _count) in trees.items():
             out = args.data / f"report_{name}_{workers}"
             shutil.rmtree(out, ignore_errors=True)
-            wall[name], cpu[name] = mapval(
+            wall[name], cpu[name], workers_cpu[name] = mapval(
                 "study",
                 "--dataset",
                 str(tree),
@@ -161,14 +178,15 @@ def main() -> int:
         fixed = wall["full"] - n_full / rate
         cpu_frame = (cpu["full"] - cpu["small"]) / (n_full - n_small)
         cpu_fixed = cpu["full"] - n_full * cpu_frame
+        workers_frame = (workers_cpu["full"] - workers_cpu["small"]) / (n_full - n_small)
         print(
             f"{args.executor} workers {workers}: {n_small} frames {wall['small']:.1f} s, "
             f"{n_full} frames {wall['full']:.1f} s wall; "
             f"{rate:.2f} frames/s marginal, fixed {fixed:.1f} s; {PAPER_FRAMES} frames: "
             f"{(fixed + PAPER_FRAMES / rate) / 60:.1f} min wall at this load. CPU {1e3 * cpu_frame:.0f} ms a frame, "
             f"{cpu_fixed:.1f} s fixed: {PAPER_FRAMES} frames on {workers} free core(s) "
-            f"{(cpu_fixed + PAPER_FRAMES * cpu_frame / workers) / 60:.1f} min "
-            f"(load {load()})",
+            f"{(cpu_fixed + PAPER_FRAMES * cpu_frame / workers) / 60:.1f} min; the workers' CPU "
+            f"{1e3 * workers_frame:.0f} ms a frame, {workers_cpu['full']:.1f} s in the full run (load {load()})",
             flush=True,
         )
     return 0
