@@ -1,9 +1,9 @@
 """Where the frames are computed: in this process, on a process pool (default), or on a Dask cluster.
 
 Every executor runs the same task, :func:`~.frame.measure_frame`, and hands each
-record (with the frame's views) back to this process as it finishes, where it is stored at once. At most a
-few tasks per worker are in flight, so a stop (SIGINT/SIGTERM, checked between
-records) waits only for those. Workers ignore SIGINT (a Ctrl-C in the terminal
+record (with the frame's views) back to this process as it finishes, where it is stored at once (on Dask
+a few frames to a task, :data:`DASK_BATCH`). At most a few tasks per worker are in flight, so a stop
+(SIGINT/SIGTERM, checked between tasks) waits only for those. Workers ignore SIGINT (a Ctrl-C in the terminal
 reaches the whole process group; the parent decides) and run OpenCV on one
 thread each, as there is one worker per core. The workers (pool or local
 cluster) are started once for both passes of a study (:class:`Workers`).
@@ -34,8 +34,24 @@ EXECUTORS = ("process", "dask")
 #: Tasks in flight per worker: enough to keep a worker busy while the parent stores a record.
 IN_FLIGHT_PER_WORKER = 2
 
+#: Frames to a Dask task: Dask's own CPU comes once a task, ~15 ms of it (its scheduler and messages in this
+#: process, the worker's bookkeeping: docs/benchmarks.md) against a frame's 25-70 ms. A task is smaller when
+#: there are too few frames to keep every worker busy.
+DASK_BATCH = 4
+
 #: A frame, its prediction file and, on a second pass, its views of the first.
 Task = tuple[FrameRef, str | None, FrameViews | None]
+
+
+def measure_frames(config: StudyConfig, tasks: Sequence[Task]) -> list[Measured]:
+    """A Dask task: several frames' :func:`~.frame.measure_frame`, Dask's own cost once for them all."""
+    return [measure_frame(config, *task) for task in tasks]
+
+
+def _batches(tasks: Sequence[Task], slots: int) -> Iterator[Sequence[Task]]:
+    """``tasks`` in batches of :data:`DASK_BATCH`, fewer when that leaves some of ``slots`` (in flight) empty."""
+    size = max(1, min(DASK_BATCH, len(tasks) // slots))
+    return (tasks[i : i + size] for i in range(0, len(tasks), size))
 
 
 def local_config(config: Any) -> dict[str, object]:
@@ -133,22 +149,22 @@ class Workers:
             if self._cluster is not None:
                 self._client.run(cv2.setNumThreads, 1)
         client = self._client
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        pending = iter(tasks)
+        slots = IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info().get("workers", {})))
+        pending = _batches(tasks, slots)
         queue = as_completed()
         in_flight = 0
         while True:
-            while not stopped() and in_flight < IN_FLIGHT_PER_WORKER * n_workers:
-                task = next(pending, None)
-                if task is None:
+            while not stopped() and in_flight < slots:
+                batch = next(pending, None)
+                if batch is None:
                     break
-                queue.add(client.submit(measure_frame, config, *task, pure=False))
+                queue.add(client.submit(measure_frames, config, batch, pure=False))
                 in_flight += 1
             if in_flight == 0:
                 return
             future = next(queue)
             in_flight -= 1
-            yield future.result()
+            yield from future.result()
 
 
 def _pool(

@@ -148,3 +148,11 @@ def test_a_cut_last_line_is_computed_again(clean: Generated, clean_report: Path,
     assert (out / "frames.csv").read_bytes() == (clean_report / "frames.csv").read_bytes()
     assert len(_lines(out / "frames.jsonl")) == len(lines)
     assert os.path.getsize(out / "frames.jsonl") > 0
+
+
+@pytest.mark.parametrize(("n", "slots", "size"), [(26, 4, executors.DASK_BATCH), (5, 4, 1), (12, 4, 3), (0, 4, 1)])
+def test_dask_batches_cover_every_task_once_in_order_and_leave_no_worker_idle(n: int, slots: int, size: int) -> None:
+    tasks = list(range(n))
+    batches = list(executors._batches(tasks, slots))
+    assert [t for batch in batches for t in batch] == tasks
+    assert all(len(batch) == size for batch in batches[:-1]) and len(batches) >= min(n, slots)
