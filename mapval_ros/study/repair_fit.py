@@ -241,6 +241,16 @@ class Profiles:
     intervals: Intervals
     road_area_m2: NDArray[np.float64]
 
+    def of_frames(self, frames: NDArray[np.int64], n_frames: int) -> Profiles:
+        """The profiles of ``frames`` (ascending indices of the ``n_frames`` measured), numbered as those frames
+        alone: what measuring them alone gives, as a frame's profiles are its own cells' against the ways."""
+        number = np.full(n_frames, -1, dtype=np.int64)
+        number[frames] = np.arange(len(frames))
+        keep = np.flatnonzero(number[self.frame] >= 0)
+        iv = self.intervals
+        intervals = Intervals(iv.low[keep], iv.high[keep], iv.road_cells[keep], iv.valid[keep])
+        return Profiles(number[self.frame[keep]], self.way[keep], self.normal[keep], intervals, self.road_area_m2[keep])
+
     @property
     def sigma_scale(self) -> NDArray[np.float64]:
         """Per profile the factor on its σ (:data:`FULL_VIEW_M`); the length of road it saw is its area over its

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .repair_fit import BIN_M, JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Intervals, Profiles, Ways, road_intervals
-from .repair_pairs import SLACK_M, Batch, cell_pairs, near_tiles
+from .repair_pairs import SLACK_M, Batch, Pairs, cell_pairs, near_tiles
 
 
 def group_bounds(
@@ -44,15 +44,10 @@ class Assigned:
     cell: NDArray[np.int64]
 
 
-def assign(
+def _pairs(
     ways: Ways, batch: Batch, poses: NDArray[np.float64], near: NDArray[np.bool_], offset: NDArray[np.float64]
-) -> Assigned:
-    """The ``batch``'s cells that lie on a way's profile at the frames' ``poses``, each measured against the
-    segments ``near`` (frames × segments) its frame, with their way and lateral coordinate.
-
-    ``offset`` (per way, m) places each way's road for the junction test; the lateral coordinate is from the mapped
-    line.
-    """
+) -> Pairs:
+    """The (cell, segment) pairs that can decide a cell's nearest segment or its junction test (module doc)."""
     tiles = near_tiles(batch, poses, near, ways.start, ways.vector)
     half = 0.5 * ways.width[ways.way]
     has = np.flatnonzero(np.diff(tiles.bounds) > 0)
@@ -64,11 +59,35 @@ def assign(
         reach[has[on]] = np.minimum(float(half.max()) + MARGIN_M, farthest[on])
     junction = half + np.abs(offset[ways.way]) + JUNCTION_CLEAR_M
     near_enough = tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M
-    pr = cell_pairs(batch, tiles, near_enough & np.isfinite(reach[tiles.tile]))
+    return cell_pairs(batch, tiles, near_enough & np.isfinite(reach[tiles.tile]))
+
+
+def _nearest(pr: Pairs, dist: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Per cell its pair with the nearest segment, the first of equals (as an argmin over all of them); a single
+    cell's only pair is its own."""
+    s = pr.single
+    start, d = pr.start[s:] - s, dist[s:]
+    if len(d) == 0:
+        return np.arange(s, dtype=np.int64)
+    least = np.repeat(np.minimum.reduceat(d, start), np.diff(start, append=len(d)))
+    first = np.minimum.reduceat(np.where(d == least, np.arange(len(d)), len(d)), start)
+    return np.concatenate([np.arange(s, dtype=np.int64), s + first])
+
+
+def assign(
+    ways: Ways, batch: Batch, poses: NDArray[np.float64], near: NDArray[np.bool_], offset: NDArray[np.float64]
+) -> Assigned:
+    """The ``batch``'s cells that lie on a way's profile at the frames' ``poses``, each measured against the
+    segments ``near`` (frames × segments) its frame, with their way and lateral coordinate.
+
+    ``offset`` (per way, m) places each way's road for the junction test; the lateral coordinate is from the mapped
+    line.
+    """
+    pr = _pairs(ways, batch, poses, near, offset)
     if len(pr.segment) == 0:
         none = np.zeros(0, np.int64)
         return Assigned(none, none, np.zeros(0), none, none)
-    j, of = pr.segment, pr.of
+    j = pr.segment
     x, y = batch.in_drive(poses)
     dx, dy = x[pr.cell] - ways.start[:, 0][j], y[pr.cell] - ways.start[:, 1][j]
     vx, vy = ways.vector[:, 0][j], ways.vector[:, 1][j]
@@ -76,17 +95,19 @@ def assign(
     t = np.clip(t_raw, 0.0, 1.0)
     dist = np.hypot(dx - t * vx, dy - t * vy)
     signed = np.where(vx * dy - vy * dx >= 0, dist, -dist)
-    # Per cell its nearest segment, the first of equals (as an argmin over all of them).
-    least = np.repeat(np.minimum.reduceat(dist, pr.start), np.diff(pr.start, append=len(j)))
-    first = np.minimum.reduceat(np.where(dist == least, np.arange(len(j)), len(j)), pr.start)
+    first = _nearest(pr, dist)
     k, lat, t_k = j[first], signed[first], t_raw[first]
-    way = ways.way[k]
-    # How far each cell is outside the road of every other way (that way's line moved by its offset).
-    way_j, half_j = ways.way[j], half[j]
-    outside = np.abs(signed - offset[way_j]) - half_j
-    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half_j))
-    outside[way_j == way[of]] = np.inf
-    clear = np.minimum.reduceat(outside, pr.start) > JUNCTION_CLEAR_M
+    way, half = ways.way[k], 0.5 * ways.width[ways.way]
+    # How far each cell is outside the road of every other way (that way's line moved by its offset): a single
+    # cell's one segment is of its own way, so only the others' pairs are measured.
+    m = slice(pr.single, None)
+    way_j, half_j = ways.way[j[m]], half[j[m]]
+    outside = np.abs(signed[m] - offset[way_j]) - half_j
+    outside = np.where(t[m] == t_raw[m], outside, np.maximum(outside, dist[m] - half_j))
+    outside[way_j == way[pr.of[m]]] = np.inf
+    clear = np.ones(len(pr.cells), dtype=bool)
+    if len(outside):
+        clear[pr.single :] = np.minimum.reduceat(outside, pr.start[pr.single :] - pr.single) > JUNCTION_CLEAR_M
     beyond = ((t_k < 0) & ways.piece_start[k]) | ((t_k > 1) & ways.piece_end[k])
     keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
     cells = pr.cells[keep]
@@ -151,3 +172,23 @@ def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: N
     intervals = road_intervals(hist[0], hist[1], edges)
     area = intervals.road_cells * cells.cell_area_m2[frame]
     return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)
+
+
+@dataclass(frozen=True)
+class FirstPass:
+    """The joint fit's first pass: the frames' cells put together and their profiles at their starting poses, the
+    ways as mapped. A frame's profiles there are its cells' alone against the ways, so a fold (some of the frames,
+    fitted again) takes its first pass from the whole drive's (:meth:`of`) rather than measuring it again."""
+
+    cells: DriveCells
+    profiles: Profiles
+
+    @classmethod
+    def measure(cls, frames: list[FrameCells], ways: Ways) -> FirstPass:
+        cells = DriveCells.of(frames)
+        poses = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
+        return cls(cells, measure(cells, poses, ways, np.zeros(len(ways.ids))))
+
+    def of(self, frames: list[FrameCells], index: NDArray[np.int64]) -> FirstPass:
+        """The first pass of ``frames[index]`` (``index`` ascending; ``frames`` the ones this pass measured)."""
+        return FirstPass(DriveCells.of([frames[i] for i in index]), self.profiles.of_frames(index, len(frames)))

@@ -152,27 +152,34 @@ def near_tiles(
 
 @dataclass(frozen=True)
 class Pairs:
-    """The pairs kept, grouped by cell: ``cells`` are the cells that have any (indices of the batch's cells, in tile
-    order); pair ``i`` joins cell ``cell[i]`` (``cells[of[i]]``) and segment ``segment[i]`` (ascending within a
-    cell); a cell's pairs start at ``start``."""
+    """The pairs kept, grouped by cell: ``cells`` are the cells that have any (indices of the batch's cells: first
+    the ``single`` cells that have one pair, then those that have more, each in tile order); pair ``i`` joins cell
+    ``cell[i]`` (``cells[of[i]]``) and segment ``segment[i]`` (ascending within a cell); a cell's pairs start at
+    ``start``, so the single cells' pairs are the first ``single``."""
 
     cells: NDArray[np.int64]
     of: NDArray[np.int64]
     cell: NDArray[np.int64]
     segment: NDArray[np.int64]
     start: NDArray[np.int64]
+    single: int
 
 
 def cell_pairs(batch: Batch, near: Near, kept: NDArray[np.bool_]) -> Pairs:
-    """Every cell paired with the segments of its tile's pairs ``kept`` (one flag a pair of ``near``)."""
+    """Every cell paired with the segments of its tile's pairs ``kept`` (one flag a pair of ``near``).
+
+    A cell with one pair (most of them: a tile with one segment near it) needs no search for its nearest: those
+    come first, so that the callers search only the rest, a slice.
+    """
     index = np.flatnonzero(kept)
     per_tile = np.bincount(near.tile[index], minlength=len(batch.radius))
     tile_first = np.cumsum(per_tile) - per_tile
     count = per_tile[batch.tile]
-    paired = np.flatnonzero(count > 0)
+    single = np.flatnonzero(count == 1)
+    paired = np.concatenate([single, np.flatnonzero(count > 1)])
     count = count[paired]
     start = (np.cumsum(count) - count).astype(np.int64)
     of = np.repeat(np.arange(len(paired), dtype=np.int64), count)
     segment = near.segment[index][ranges(tile_first[batch.tile[paired]], count)]
     cells = batch.order[paired]
-    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64), start)
+    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64), start, len(single))

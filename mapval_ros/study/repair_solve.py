@@ -40,7 +40,7 @@ from .repair_fit import (
     Profiles,
     Ways,
 )
-from .repair_measure import DriveCells, measure
+from .repair_measure import FirstPass, measure
 
 #: The prior of the GPS's common error of a drive (a datum, a lever arm): metres, not tens; far weaker than the
 #: map's, which holds the common position where the ways cross.
@@ -229,8 +229,9 @@ def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
     return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
 
 
-def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
-    """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`)."""
+def fit_jointly(frames: list[FrameCells], ways: Ways, first: FirstPass | None = None) -> JointFit:
+    """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`);
+    ``first`` is their first pass when it was measured already (a fold's: :class:`~.repair_measure.FirstPass`)."""
     start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
     gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 3)
     # The first solve's GPS σ: the spread of the corrections about their median, robustly (a correction that
@@ -239,9 +240,9 @@ def fit_jointly(frames: list[FrameCells], ways: Ways) -> JointFit:
     poses = start.copy()
     offset = np.zeros(len(ways.ids))
     outliers = np.zeros(len(frames), dtype=bool)
-    cells = DriveCells.of(frames)
-    for _ in range(ITERATIONS + 1):
-        profiles = measure(cells, poses, ways, offset)
+    first = first if first is not None else FirstPass.measure(frames, ways)
+    for i in range(ITERATIONS + 1):
+        profiles = first.profiles if i == 0 else measure(first.cells, poses, ways, offset)
         solution = _solve(profiles, len(ways.ids), gps[:, :2] - poses[:, :2], gps_sigma, outliers)
         poses[:, :2] += solution.change
         offset, gps_sigma, outliers = solution.offset, solution.gps_sigma, solution.outliers

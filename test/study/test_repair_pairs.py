@@ -9,7 +9,7 @@ import pytest
 
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
-from mapval_ros.study.repair_measure import Assigned, assign
+from mapval_ros.study.repair_measure import Assigned, DriveCells, FirstPass, _pairs, assign, measure
 from mapval_ros.study.repair_pairs import Batch
 from mapval_ros.study.repair_solve import JointFit, WayFit
 
@@ -91,7 +91,10 @@ def test_the_culled_pairs_assign_every_cell_as_all_pairs_do(seed: int) -> None:
     near = ways.near_mask(poses[:, 0], poses[:, 1], np.array([f.reach_m for f in frames]) + ways.reach_m)
     for kind in ("road", "ground"):
         cells = [getattr(f, kind) for f in frames]
-        got = assign(ways, Batch.of(cells, [getattr(f, f"{kind}_tiles") for f in frames]), poses, near, offset)
+        batch = Batch.of(cells, [getattr(f, f"{kind}_tiles") for f in frames])
+        single = _pairs(ways, batch, poses, near, offset).single
+        assert 0 < single < sum(len(c) for c in cells)  # cells with one pair and cells with more
+        got = assign(ways, batch, poses, near, offset)
         got = Assigned(*(np.asarray(getattr(got, k))[np.argsort(got.cell)] for k in Assigned.__dataclass_fields__))
         for f, frame_cells in enumerate(cells):
             mine = got.frame == f
@@ -134,3 +137,23 @@ def test_the_culled_pairs_leave_unexplained_the_cells_all_pairs_do(seed: int) ->
     assert np.array_equal(points, np.concatenate(want))  # bit for bit, frame after frame
     assert np.array_equal(frame, np.repeat(np.arange(len(want)), [len(w) for w in want]))
     assert 0 < len(points) < sum(len(frames[f].road) for f in np.flatnonzero(~outliers))
+
+
+def test_a_folds_first_pass_taken_from_the_drives_is_what_measuring_the_fold_gives() -> None:
+    rng = np.random.default_rng(7)
+    ways = _town(rng)
+    poses = _poses(rng, 6)
+    frames = [
+        FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (float(x), float(y), float(yaw)), (0, 0, 0), 0.2)
+        for i, (x, y, yaw) in enumerate(poses)
+    ]
+    drive = FirstPass.measure(frames, ways)
+    index = np.array([1, 2, 4])
+    got = drive.of(frames, index).profiles
+    want = measure(DriveCells.of([frames[i] for i in index]), poses[index], ways, np.zeros(len(ways.ids)))
+    assert len(want.frame) > 0 and set(want.frame.tolist()) == {0, 1, 2}
+    for field in ("frame", "way", "normal", "road_area_m2"):
+        assert np.array_equal(getattr(got, field), getattr(want, field))  # bit for bit
+    for field in ("low", "high", "road_cells", "valid"):
+        assert np.array_equal(getattr(got.intervals, field), getattr(want.intervals, field))
+    assert len(drive.profiles.frame) > len(got.frame)
