@@ -22,16 +22,6 @@ from .repair_fit import BIN_M, JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Intervals
 from .repair_pairs import SLACK_M, Batch, Pairs, cell_pairs, near_tiles
 
 
-def group_bounds(
-    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64], then: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The order that sorts items by group, then ``value``, then ``then``; group ``g``'s items are
-    ``order[bounds[g]:bounds[g+1]]``."""
-    order = np.lexsort((then, value, group))
-    bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
-    return order.astype(np.int64), bounds.astype(np.int64)
-
-
 @dataclass(frozen=True)
 class Assigned:
     """Cells on a way's profile: the frame, way (index), lateral coordinate (m, left +), segment index, and the
@@ -139,6 +129,31 @@ class DriveCells:
         )
 
 
+def _histogram(
+    slot: NDArray[np.int64], lateral: NDArray[np.float64], n_profiles: int, half_range: float, bins: int
+) -> NDArray[Any]:
+    """Per profile (each cell's ``slot``) the cells' counts in its ``bins`` of :data:`~.repair_fit.BIN_M` from
+    ``-half_range``."""
+    b = np.clip(((lateral + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
+    return np.bincount(slot * bins + b, minlength=n_profiles * bins).reshape(n_profiles, bins)
+
+
+def _main_segment(
+    road: Assigned, group: NDArray[np.int64], n_groups: int, n_frames: int, n_segments: int, n_cells: int
+) -> NDArray[np.int64]:
+    """Per profile (``group`` of each road cell) the way's segment there: the one holding most of the frame's road
+    cells on it (of equals, the segment of the last cell in the frame's order: each cell's key is unique)."""
+    on_segment = road.frame * n_segments + road.segment
+    counts = np.bincount(on_segment, minlength=n_frames * n_segments)
+    key = counts[on_segment] * n_cells + road.cell
+    best = np.full(n_groups, -1, dtype=np.int64)
+    np.maximum.at(best, group, key)
+    at = np.flatnonzero(key == best[group])
+    segment = np.empty(n_groups, dtype=np.int64)
+    segment[group[at]] = road.segment[at]
+    return segment
+
+
 def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
     """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
     per (frame, way), profiles frame after frame, ways in order."""
@@ -150,26 +165,18 @@ def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: N
     near = ways.near_mask(poses[:, 0], poses[:, 1], cells.reach_m + half_range)
     road = assign(ways, cells.road, poses, near, offset)
     ground = assign(ways, cells.ground, poses, near, offset)
-    n_ways, n_segments = len(ways.ids), len(ways.way)
-    seen = np.unique(road.frame * n_ways + road.way)
+    n_ways = len(ways.ids)
+    seen, road_slot = np.unique(road.frame * n_ways + road.way, return_inverse=True)
     if len(seen) == 0:
         return _no_profiles()
-    hist: list[NDArray[Any]] = []
-    for on in (road, ground):
-        key = on.frame * n_ways + on.way
-        slot = np.searchsorted(seen, key)
-        ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
-        b = np.clip(((on.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
-        hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
-    # The way's direction here: its segment holding most of the frame's road cells on it (of equals, the segment of
-    # the last cell in the frame's order).
-    on_segment = road.frame * n_segments + road.segment
-    counts = np.bincount(on_segment, minlength=len(cells.reach_m) * n_segments)
-    group = np.searchsorted(seen, road.frame * n_ways + road.way)
-    order, bounds = group_bounds(group, len(seen), counts[on_segment], road.cell)
-    d = ways.direction[road.segment[order[bounds[1:] - 1]]]
+    key = ground.frame * n_ways + ground.way
+    slot = np.searchsorted(seen, key)
+    ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
+    road_hist = _histogram(road_slot, road.lateral, len(seen), half_range, bins)
+    ground_hist = _histogram(slot[ok], ground.lateral[ok], len(seen), half_range, bins)
+    d = ways.direction[_main_segment(road, road_slot, len(seen), len(cells.reach_m), len(ways.way), cells.road.x.size)]
     frame = seen // n_ways
-    intervals = road_intervals(hist[0], hist[1], edges)
+    intervals = road_intervals(road_hist, ground_hist, edges)
     area = intervals.road_cells * cells.cell_area_m2[frame]
     return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)
 

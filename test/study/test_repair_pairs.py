@@ -9,7 +9,7 @@ import pytest
 
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
-from mapval_ros.study.repair_measure import Assigned, DriveCells, FirstPass, _pairs, assign, measure
+from mapval_ros.study.repair_measure import Assigned, DriveCells, FirstPass, _main_segment, _pairs, assign, measure
 from mapval_ros.study.repair_pairs import Batch
 from mapval_ros.study.repair_solve import JointFit, WayFit
 
@@ -157,3 +157,23 @@ def test_a_folds_first_pass_taken_from_the_drives_is_what_measuring_the_fold_giv
     for field in ("low", "high", "road_cells", "valid"):
         assert np.array_equal(getattr(got.intervals, field), getattr(want.intervals, field))
     assert len(drive.profiles.frame) > len(got.frame)
+
+
+def test_a_profiles_segment_is_the_one_most_of_its_frames_cells_are_on_the_last_cells_of_equals() -> None:
+    rng = np.random.default_rng(3)
+    n, n_frames, n_segments = 60, 3, 6
+    frame = rng.integers(0, n_frames, n)
+    segment = rng.integers(0, n_segments, n)
+    way = segment // 2  # two segments a way, a few cells each: their counts tie often
+    cell = rng.permutation(1000)[:n]
+    road = Assigned(frame, way, np.zeros(n), segment, cell)
+    keys, group = np.unique(frame * 3 + way, return_inverse=True)
+    got = _main_segment(road, group, len(keys), n_frames, n_segments, 1000)
+    ties = 0
+    for g in range(len(keys)):
+        mine = np.flatnonzero(group == g)
+        count = [int(np.sum((frame == frame[i]) & (segment == segment[i]))) for i in mine]
+        best = max(zip(count, cell[mine], segment[mine], strict=True))  # most cells, then the last cell
+        assert got[g] == best[2]
+        ties += len({s for c, s in zip(count, segment[mine], strict=True) if c == best[0]}) > 1
+    assert ties > 0
