@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import shapely
 from matplotlib.axes import Axes
+from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import PathPatch, Polygon
+from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 
 from ..geo import LocalFrame
@@ -40,14 +40,23 @@ def _fill(ax: Axes, area: shapely.Geometry, **style: object) -> None:
         ax.add_artist(PathPatch(MplPath.make_compound_path(*rings), **style))
 
 
-def _footprints(ax: Axes, cells: list[FrameCells], poses: np.ndarray, grid: BevGrid) -> None:
+def _footprints(ax: Axes, poses: np.ndarray, grid: BevGrid) -> None:
+    """The frames' BEV footprints at ``poses``: one collection (an artist a frame cost a few ms a frame), drawn as
+    the patches were (their joins and caps), and not in the data limits (draw_repair sets them)."""
     corners = grid.corners()
-    for x, y, yaw in poses:
-        c, s = math.cos(yaw), math.sin(yaw)
-        px = x + c * corners[:, 0] - s * corners[:, 1]
-        py = y + s * corners[:, 0] + c * corners[:, 1]
-        footprint = Polygon(np.column_stack([px, py]), facecolor="none", edgecolor="tab:blue", linewidth=0.4, alpha=0.5)
-        ax.add_artist(footprint)
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    px = poses[:, 0:1] + c * corners[None, :, 0] - s * corners[None, :, 1]
+    py = poses[:, 1:2] + s * corners[None, :, 0] + c * corners[None, :, 1]
+    outlines = PolyCollection(
+        list(np.stack([px, py], axis=2)),
+        facecolors="none",
+        edgecolors="tab:blue",
+        linewidths=0.4,
+        alpha=0.5,
+        joinstyle="miter",
+        capstyle="butt",
+    )
+    ax.add_collection(outlines, autolim=False)
     ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", markersize=2)
 
 
@@ -90,8 +99,8 @@ def draw_repair(
     _fill(after, _roads(ways, fit.ways.applied_offset, fit.ways.width), facecolor="0.6", edgecolor="none")
     _changes(after, drive, ways, fit, changes)
     start = np.array([c.pose for c in cells]).reshape(-1, 3)
-    _footprints(before, cells, start, grid)
-    _footprints(after, cells, fit.poses, grid)
+    _footprints(before, start, grid)
+    _footprints(after, fit.poses, grid)
     pad = grid.reach_m
     for ax, title in (
         (before, "given map, poses of the correction"),
