@@ -1,12 +1,17 @@
 """The map repair's CPU in a study: ``repair_map`` and its ground-truth cells (``_cells``), thread CPU clock.
 
     python bench/repair_profile.py [--data /tmp/mapval_study_bench] [--tree small] [--out /tmp/repair_profile]
+                                   [--repeat 0]
 
 ``mapval study --workers 1`` on a tree ``bench/study_bench.py`` made (run it
 first; ``--data`` is its work folder, ``--tree`` its ``small`` or ``full`` tree):
 full-size frames, the repair serial in the command's process. Prints the CPU of
-the repair and of its ``_cells`` (ms, and ms a studied frame). Compare two
-versions by running this from each, alternately.
+the repair and of its ``_cells`` (ms, and ms a studied frame). With
+``--repeat N`` the repair runs N times more on the same inputs (into
+``--out``/``repeat``) and the least and the median of those N are printed too:
+on a shared machine one run's CPU varies by tens of percent, the least of
+several far less. Compare two versions by running this from each, alternately
+(the script imports the version it lies in).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -26,10 +32,12 @@ from mapval_ros.cli import main  # noqa: E402
 from mapval_ros.study import repair, run  # noqa: E402
 
 spent: dict[str, float] = {}
+calls: dict[str, tuple] = {}
 
 
 def _timed(name: str, f: Callable) -> Callable:
     def timed(*args, **kwargs):
+        calls[name] = (args, kwargs)
         start = time.thread_time()
         try:
             return f(*args, **kwargs)
@@ -44,6 +52,7 @@ if __name__ == "__main__":
     parser.add_argument("--data", type=Path, default=Path("/tmp/mapval_study_bench"))
     parser.add_argument("--tree", choices=("small", "full"), default="small")
     parser.add_argument("--out", type=Path, default=Path("/tmp/repair_profile"))
+    parser.add_argument("--repeat", type=int, default=0, help="runs of the repair again on the same inputs")
     args = parser.parse_args()
     run.repair_map = _timed("repair_map", run.repair_map)  # run_study calls it by this name
     repair._cells = _timed("_cells", repair._cells)
@@ -56,3 +65,14 @@ if __name__ == "__main__":
     frames = json.loads((args.out / "summary.json").read_text())["repair"]["frames"]
     for name, seconds in spent.items():
         print(f"{name}: {seconds * 1e3:.0f} ms CPU, {seconds * 1e3 / frames:.1f} ms a frame ({frames} frames)")
+    if args.repeat > 0:
+        config, refs, records, views, _ = calls["repair_map"][0]
+        (args.out / "repeat").mkdir()
+        again = []
+        for _ in range(args.repeat):
+            start = time.thread_time()
+            repair.repair_map(config, refs, records, views, args.out / "repeat")
+            again.append(time.thread_time() - start)
+        least, median = min(again) * 1e3, statistics.median(again) * 1e3
+        print(f"repair_map again ×{args.repeat}: least {least:.0f} ms ({least / frames:.1f} a frame), ", end="")
+        print(f"median {median:.0f} ms")

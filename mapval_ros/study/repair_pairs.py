@@ -52,11 +52,11 @@ class Tiles:
             return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
         key = np.floor(cells / TILE_M).astype(np.int64)
         low = key.min(axis=0)
-        order = np.argsort(
-            (key[:, 0] - low[0]) * (int(key[:, 1].max() - low[1]) + 1) + key[:, 1] - low[1], kind="stable"
-        )
-        ordered = key[order]
-        new = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
+        number = (key[:, 0] - low[0]) * (int(key[:, 1].max() - low[1]) + 1) + key[:, 1] - low[1]
+        # A stable sort is one order whatever the type; numpy's for 16 bits is a radix sort (a frame has ~500 tiles).
+        order = np.argsort(number.astype(np.uint16) if number.max() < 1 << 16 else number, kind="stable")
+        ordered, sorted_number = key[order], number[order]
+        new = np.concatenate([[True], sorted_number[1:] != sorted_number[:-1]])
         first = np.flatnonzero(new)
         centre = (ordered[first] + 0.5).astype(np.float64) * TILE_M
         tile = np.cumsum(new) - 1

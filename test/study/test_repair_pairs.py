@@ -10,7 +10,7 @@ import pytest
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
 from mapval_ros.study.repair_measure import Assigned, DriveCells, FirstPass, _main_segment, _pairs, assign, measure
-from mapval_ros.study.repair_pairs import Batch
+from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles
 from mapval_ros.study.repair_solve import JointFit, WayFit
 
 WAYS = 24
@@ -177,3 +177,14 @@ def test_a_profiles_segment_is_the_one_most_of_its_frames_cells_are_on_the_last_
         assert got[g] == best[2]
         ties += len({s for c, s in zip(count, segment[mine], strict=True) if c == best[0]}) > 1
     assert ties > 0
+
+
+def test_a_frames_tiles_hold_its_cells_in_order_each_within_its_radius() -> None:
+    cells = _view(np.random.default_rng(5), 0.5)
+    tiles = Tiles.of(cells)
+    keys, tile = np.unique(np.floor(cells / TILE_M), axis=0, return_inverse=True)
+    assert np.array_equal(tiles.order, np.argsort(tile, kind="stable"))
+    assert np.array_equal(tiles.tile, tile[tiles.order])
+    assert np.array_equal(tiles.centre, (keys + 0.5) * TILE_M)
+    far = np.hypot(*(cells - tiles.centre[tile]).T)
+    assert np.array_equal(tiles.radius, [far[tile == t].max() for t in range(len(keys))])
