@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
 
 from ..dataset import FrameRef, check_frame, read_label_png, read_vehicle
 from ..dataset.atomic_output import AtomicOutput
@@ -41,8 +40,7 @@ from .frame import FrameViews
 from .record import FrameRecord
 from .repair_added import find_added
 from .repair_edits import WayChange, build_edits
-from .repair_fit import FrameCells, Ways
-from .repair_measure import FirstPass
+from .repair_fit import FrameCells, Profiles, Ways
 from .repair_plot import draw_repair
 from .repair_solve import JointFit, fit_jointly
 
@@ -175,7 +173,6 @@ class _Learnt:
     ways: Ways
     areas: shapely.Geometry | None
     cells: list[FrameCells]
-    first: FirstPass
 
 
 def _learn(
@@ -196,19 +193,15 @@ def _learn(
         polygons = shapely.from_wkb(roads.area_wkb)
         local = shapely.transform(polygons, lambda ll: np.column_stack(drive.to_local(ll[:, 1], ll[:, 0])))
         areas = shapely.union_all(local)
-    ways = Ways.from_roads(roads, drive)
-    return _Learnt(drive, ways, areas, cells, FirstPass.measure(cells, ways))
+    return _Learnt(drive, Ways.from_roads(roads, drive), areas, cells)
 
 
 def _write_map(
-    config: StudyConfig, learnt: _Learnt, index: NDArray[np.int64] | None, path: Path
+    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], first_pass: Profiles | None, path: Path
 ) -> tuple[JointFit, list[WayChange]]:
-    """Fit the frames ``index`` (None: all), write the map repaired from them to ``path``; the fit and the changes."""
-    if index is None:
-        cells, first = learnt.cells, learnt.first
-    else:
-        cells, first = [learnt.cells[i] for i in index], learnt.first.of(learnt.cells, index)
-    fit = fit_jointly(cells, learnt.ways, first)
+    """Fit ``cells`` (their ``first_pass`` if measured already), write the map repaired from them to ``path``; the
+    fit and the changes."""
+    fit = fit_jointly(cells, learnt.ways, first_pass)
     added = find_added(cells, fit, learnt.ways, learnt.areas)
     edits, changes = build_edits(config.maps[0], learnt.drive, learnt.ways, fit.ways, added)
     with AtomicOutput(path, newline=None) as osm:
@@ -229,7 +222,7 @@ def repair_map(
     (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
     studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
     learnt = _learn(config, frames, studied, views)
-    fit, changes = _write_map(config, learnt, None, out / REPAIRED_MAP)
+    fit, changes = _write_map(config, learnt, learnt.cells, None, out / REPAIRED_MAP)
     _write_csv(changes, out / CHANGES_CSV)
     _write_geojson(changes, out / CHANGES_GEOJSON)
     draw_repair(learnt.drive, learnt.ways, fit, changes, learnt.cells, config.grid, out / FIGURE)
@@ -238,7 +231,8 @@ def repair_map(
         others = np.setdiff1d(np.arange(len(studied)), held_out)
         folder = out / REPAIRED_DIR / str(k + 1)
         folder.mkdir(parents=True, exist_ok=True)
-        _write_map(config, learnt, others, folder / REPAIRED_MAP)
+        first_pass = fit.first_pass.of_frames(others, len(studied))
+        _write_map(config, learnt, [learnt.cells[i] for i in others], first_pass, folder / REPAIRED_MAP)
         # The frames not studied (dropped, unusable) go with the first fold: they are set aside again on any map.
         rest = {r.frame for r in records if not r.studied} if k == 0 else set()
         folds.append(Fold(folder, frozenset(studied[i].frame for i in held_out) | rest))

@@ -179,23 +179,3 @@ def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: N
     intervals = road_intervals(road_hist, ground_hist, edges)
     area = intervals.road_cells * cells.cell_area_m2[frame]
     return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)
-
-
-@dataclass(frozen=True)
-class FirstPass:
-    """The joint fit's first pass: the frames' cells put together and their profiles at their starting poses, the
-    ways as mapped. A frame's profiles there are its cells' alone against the ways, so a fold (some of the frames,
-    fitted again) takes its first pass from the whole drive's (:meth:`of`) rather than measuring it again."""
-
-    cells: DriveCells
-    profiles: Profiles
-
-    @classmethod
-    def measure(cls, frames: list[FrameCells], ways: Ways) -> FirstPass:
-        cells = DriveCells.of(frames)
-        poses = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
-        return cls(cells, measure(cells, poses, ways, np.zeros(len(ways.ids))))
-
-    def of(self, frames: list[FrameCells], index: NDArray[np.int64]) -> FirstPass:
-        """The first pass of ``frames[index]`` (``index`` ascending; ``frames`` the ones this pass measured)."""
-        return FirstPass(DriveCells.of([frames[i] for i in index]), self.profiles.of_frames(index, len(frames)))

@@ -40,7 +40,7 @@ from .repair_fit import (
     Profiles,
     Ways,
 )
-from .repair_measure import FirstPass, measure
+from .repair_measure import DriveCells, measure
 
 #: The prior of the GPS's common error of a drive (a datum, a lever arm): metres, not tens; far weaker than the
 #: map's, which holds the common position where the ways cross.
@@ -83,13 +83,15 @@ class WayFit:
 
 @dataclass(frozen=True)
 class JointFit:
-    """The ways' fit, the frames' poses after it (drive frame, (x, y, yaw)), the GPS's σ estimated and the frames
-    left out as corrected on the wrong street (they stand at their fixes)."""
+    """The ways' fit, the frames' poses after it (drive frame, (x, y, yaw)), the GPS's σ estimated, the frames left
+    out as corrected on the wrong street (they stand at their fixes) and the profiles of the fit's first pass (at the
+    starting poses, the ways as mapped: a fold of these frames starts from them, :meth:`Profiles.of_frames`)."""
 
     ways: WayFit
     poses: NDArray[np.float64]
     gps_sigma_m: float
     outliers: NDArray[np.bool_]
+    first_pass: Profiles
 
 
 @dataclass(frozen=True)
@@ -229,9 +231,12 @@ def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
     return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
 
 
-def fit_jointly(frames: list[FrameCells], ways: Ways, first: FirstPass | None = None) -> JointFit:
-    """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`);
-    ``first`` is their first pass when it was measured already (a fold's: :class:`~.repair_measure.FirstPass`)."""
+def fit_jointly(frames: list[FrameCells], ways: Ways, first_pass: Profiles | None = None) -> JointFit:
+    """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`).
+
+    ``first_pass``: the frames' profiles at their starting poses, the ways as mapped, when measured already (a fold's,
+    in the whole drive's fit: a frame's profiles there are its own cells' against the ways, whatever the others).
+    """
     start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
     gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 3)
     # The first solve's GPS σ: the spread of the corrections about their median, robustly (a correction that
@@ -240,13 +245,14 @@ def fit_jointly(frames: list[FrameCells], ways: Ways, first: FirstPass | None = 
     poses = start.copy()
     offset = np.zeros(len(ways.ids))
     outliers = np.zeros(len(frames), dtype=bool)
-    first = first if first is not None else FirstPass.measure(frames, ways)
+    cells = DriveCells.of(frames)
+    first = first_pass if first_pass is not None else measure(cells, poses, ways, offset)
     for i in range(ITERATIONS + 1):
-        profiles = first.profiles if i == 0 else measure(first.cells, poses, ways, offset)
+        profiles = first if i == 0 else measure(cells, poses, ways, offset)
         solution = _solve(profiles, len(ways.ids), gps[:, :2] - poses[:, :2], gps_sigma, outliers)
         poses[:, :2] += solution.change
         offset, gps_sigma, outliers = solution.offset, solution.gps_sigma, solution.outliers
     # A frame no fitted way held (its profiles all invalid) was not tested in the solve: it is here.
     outliers |= np.hypot(*(gps[:, :2] - poses[:, :2]).T) > OUTLIER_SIGMAS * gps_sigma
     poses[outliers] = gps[outliers]
-    return JointFit(_way_fit(ways, profiles, solution), poses, gps_sigma, outliers)
+    return JointFit(_way_fit(ways, profiles, solution), poses, gps_sigma, outliers, first)

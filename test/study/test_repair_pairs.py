@@ -9,9 +9,9 @@ import pytest
 
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
-from mapval_ros.study.repair_measure import Assigned, DriveCells, FirstPass, _main_segment, _pairs, assign, measure
+from mapval_ros.study.repair_measure import Assigned, _main_segment, _no_profiles, _pairs, assign
 from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles
-from mapval_ros.study.repair_solve import JointFit, WayFit
+from mapval_ros.study.repair_solve import JointFit, WayFit, fit_jointly
 
 WAYS = 24
 
@@ -124,7 +124,7 @@ def test_the_culled_pairs_leave_unexplained_the_cells_all_pairs_do(seed: int) ->
     frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.0), (0, 0, 0), (0, 0, 0), 0.2) for i in range(5)]
     poses = _poses(rng, len(frames))
     outliers = np.arange(len(frames)) == 2
-    points, frame = _unexplained(frames, JointFit(fit, poses, 1.0, outliers), ways, None)
+    points, frame = _unexplained(frames, JointFit(fit, poses, 1.0, outliers, _no_profiles()), ways, None)
     a, b = ways.moved(fit.applied_offset)
     v = b - a
     want = []
@@ -147,16 +147,16 @@ def test_a_folds_first_pass_taken_from_the_drives_is_what_measuring_the_fold_giv
         FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (float(x), float(y), float(yaw)), (0, 0, 0), 0.2)
         for i, (x, y, yaw) in enumerate(poses)
     ]
-    drive = FirstPass.measure(frames, ways)
+    drive = fit_jointly(frames, ways).first_pass
     index = np.array([1, 2, 4])
-    got = drive.of(frames, index).profiles
-    want = measure(DriveCells.of([frames[i] for i in index]), poses[index], ways, np.zeros(len(ways.ids)))
+    got = drive.of_frames(index, len(frames))
+    want = fit_jointly([frames[i] for i in index], ways).first_pass
     assert len(want.frame) > 0 and set(want.frame.tolist()) == {0, 1, 2}
     for field in ("frame", "way", "normal", "road_area_m2"):
         assert np.array_equal(getattr(got, field), getattr(want, field))  # bit for bit
     for field in ("low", "high", "road_cells", "valid"):
         assert np.array_equal(getattr(got.intervals, field), getattr(want.intervals, field))
-    assert len(drive.profiles.frame) > len(got.frame)
+    assert len(drive.frame) > len(got.frame)
 
 
 def test_a_profiles_segment_is_the_one_most_of_its_frames_cells_are_on_the_last_cells_of_equals() -> None:
