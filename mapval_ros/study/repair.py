@@ -40,7 +40,7 @@ from .frame import FrameViews
 from .record import FrameRecord
 from .repair_added import find_added
 from .repair_edits import WayChange, build_edits
-from .repair_fit import FrameCells, Ways
+from .repair_fit import FrameCells, Profiles, Ways
 from .repair_plot import draw_repair
 from .repair_solve import JointFit, fit_jointly
 
@@ -197,10 +197,11 @@ def _learn(
 
 
 def _write_map(
-    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], path: Path
+    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], first_pass: Profiles | None, path: Path
 ) -> tuple[JointFit, list[WayChange]]:
-    """Fit ``cells``, write the map repaired from them to ``path``; the fit and the changes."""
-    fit = fit_jointly(cells, learnt.ways)
+    """Fit ``cells`` (their ``first_pass`` if measured already), write the map repaired from them to ``path``; the
+    fit and the changes."""
+    fit = fit_jointly(cells, learnt.ways, first_pass)
     added = find_added(cells, fit, learnt.ways, learnt.areas)
     edits, changes = build_edits(config.maps[0], learnt.drive, learnt.ways, fit.ways, added)
     with AtomicOutput(path, newline=None) as osm:
@@ -221,17 +222,17 @@ def repair_map(
     (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
     studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
     learnt = _learn(config, frames, studied, views)
-    fit, changes = _write_map(config, learnt, learnt.cells, out / REPAIRED_MAP)
+    fit, changes = _write_map(config, learnt, learnt.cells, None, out / REPAIRED_MAP)
     _write_csv(changes, out / CHANGES_CSV)
     _write_geojson(changes, out / CHANGES_GEOJSON)
     draw_repair(learnt.drive, learnt.ways, fit, changes, learnt.cells, config.grid, out / FIGURE)
     folds = []
     for k, held_out in enumerate(np.array_split(np.arange(len(studied)), min(FOLDS, len(studied)))):
-        left_out = set(held_out.tolist())
-        others = [c for i, c in enumerate(learnt.cells) if i not in left_out]
+        others = np.setdiff1d(np.arange(len(studied)), held_out)
         folder = out / REPAIRED_DIR / str(k + 1)
         folder.mkdir(parents=True, exist_ok=True)
-        _write_map(config, learnt, others, folder / REPAIRED_MAP)
+        first_pass = fit.first_pass.of_frames(others, len(studied))
+        _write_map(config, learnt, [learnt.cells[i] for i in others], first_pass, folder / REPAIRED_MAP)
         # The frames not studied (dropped, unusable) go with the first fold: they are set aside again on any map.
         rest = {r.frame for r in records if not r.studied} if k == 0 else set()
         folds.append(Fold(folder, frozenset(studied[i].frame for i in held_out) | rest))

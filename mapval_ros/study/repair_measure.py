@@ -19,17 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .repair_fit import BIN_M, JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Intervals, Profiles, Ways, road_intervals
-from .repair_pairs import SLACK_M, Batch, cell_pairs, near_tiles
-
-
-def group_bounds(
-    group: NDArray[np.int64], n_groups: int, value: NDArray[np.float64] | NDArray[np.int64], then: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The order that sorts items by group, then ``value``, then ``then``; group ``g``'s items are
-    ``order[bounds[g]:bounds[g+1]]``."""
-    order = np.lexsort((then, value, group))
-    bounds = np.searchsorted(group[order], np.arange(n_groups + 1))
-    return order.astype(np.int64), bounds.astype(np.int64)
+from .repair_pairs import SLACK_M, Batch, Pairs, cell_pairs, near_tiles
 
 
 @dataclass(frozen=True)
@@ -44,15 +34,10 @@ class Assigned:
     cell: NDArray[np.int64]
 
 
-def assign(
+def _pairs(
     ways: Ways, batch: Batch, poses: NDArray[np.float64], near: NDArray[np.bool_], offset: NDArray[np.float64]
-) -> Assigned:
-    """The ``batch``'s cells that lie on a way's profile at the frames' ``poses``, each measured against the
-    segments ``near`` (frames × segments) its frame, with their way and lateral coordinate.
-
-    ``offset`` (per way, m) places each way's road for the junction test; the lateral coordinate is from the mapped
-    line.
-    """
+) -> Pairs:
+    """The (cell, segment) pairs that can decide a cell's nearest segment or its junction test (module doc)."""
     tiles = near_tiles(batch, poses, near, ways.start, ways.vector)
     half = 0.5 * ways.width[ways.way]
     has = np.flatnonzero(np.diff(tiles.bounds) > 0)
@@ -64,11 +49,35 @@ def assign(
         reach[has[on]] = np.minimum(float(half.max()) + MARGIN_M, farthest[on])
     junction = half + np.abs(offset[ways.way]) + JUNCTION_CLEAR_M
     near_enough = tiles.nearest_m <= np.maximum(reach[tiles.tile], junction[tiles.segment]) + SLACK_M
-    pr = cell_pairs(batch, tiles, near_enough & np.isfinite(reach[tiles.tile]))
+    return cell_pairs(batch, tiles, near_enough & np.isfinite(reach[tiles.tile]))
+
+
+def _nearest(pr: Pairs, dist: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Per cell its pair with the nearest segment, the first of equals (as an argmin over all of them); a single
+    cell's only pair is its own."""
+    s = pr.single
+    start, d = pr.start[s:] - s, dist[s:]
+    if len(d) == 0:
+        return np.arange(s, dtype=np.int64)
+    least = np.repeat(np.minimum.reduceat(d, start), np.diff(start, append=len(d)))
+    first = np.minimum.reduceat(np.where(d == least, np.arange(len(d)), len(d)), start)
+    return np.concatenate([np.arange(s, dtype=np.int64), s + first])
+
+
+def assign(
+    ways: Ways, batch: Batch, poses: NDArray[np.float64], near: NDArray[np.bool_], offset: NDArray[np.float64]
+) -> Assigned:
+    """The ``batch``'s cells that lie on a way's profile at the frames' ``poses``, each measured against the
+    segments ``near`` (frames × segments) its frame, with their way and lateral coordinate.
+
+    ``offset`` (per way, m) places each way's road for the junction test; the lateral coordinate is from the mapped
+    line.
+    """
+    pr = _pairs(ways, batch, poses, near, offset)
     if len(pr.segment) == 0:
         none = np.zeros(0, np.int64)
         return Assigned(none, none, np.zeros(0), none, none)
-    j, of = pr.segment, pr.of
+    j = pr.segment
     x, y = batch.in_drive(poses)
     dx, dy = x[pr.cell] - ways.start[:, 0][j], y[pr.cell] - ways.start[:, 1][j]
     vx, vy = ways.vector[:, 0][j], ways.vector[:, 1][j]
@@ -76,17 +85,19 @@ def assign(
     t = np.clip(t_raw, 0.0, 1.0)
     dist = np.hypot(dx - t * vx, dy - t * vy)
     signed = np.where(vx * dy - vy * dx >= 0, dist, -dist)
-    # Per cell its nearest segment, the first of equals (as an argmin over all of them).
-    least = np.repeat(np.minimum.reduceat(dist, pr.start), np.diff(pr.start, append=len(j)))
-    first = np.minimum.reduceat(np.where(dist == least, np.arange(len(j)), len(j)), pr.start)
+    first = _nearest(pr, dist)
     k, lat, t_k = j[first], signed[first], t_raw[first]
-    way = ways.way[k]
-    # How far each cell is outside the road of every other way (that way's line moved by its offset).
-    way_j, half_j = ways.way[j], half[j]
-    outside = np.abs(signed - offset[way_j]) - half_j
-    outside = np.where(t == t_raw, outside, np.maximum(outside, dist - half_j))
-    outside[way_j == way[of]] = np.inf
-    clear = np.minimum.reduceat(outside, pr.start) > JUNCTION_CLEAR_M
+    way, half = ways.way[k], 0.5 * ways.width[ways.way]
+    # How far each cell is outside the road of every other way (that way's line moved by its offset): a single
+    # cell's one segment is of its own way, so only the others' pairs are measured.
+    m = slice(pr.single, None)
+    way_j, half_j = ways.way[j[m]], half[j[m]]
+    outside = np.abs(signed[m] - offset[way_j]) - half_j
+    outside = np.where(t[m] == t_raw[m], outside, np.maximum(outside, dist[m] - half_j))
+    outside[way_j == way[pr.of[m]]] = np.inf
+    clear = np.ones(len(pr.cells), dtype=bool)
+    if len(outside):
+        clear[pr.single :] = np.minimum.reduceat(outside, pr.start[pr.single :] - pr.single) > JUNCTION_CLEAR_M
     beyond = ((t_k < 0) & ways.piece_start[k]) | ((t_k > 1) & ways.piece_end[k])
     keep = (np.abs(lat) <= half[k] + MARGIN_M) & ~beyond & clear
     cells = pr.cells[keep]
@@ -118,6 +129,31 @@ class DriveCells:
         )
 
 
+def _histogram(
+    slot: NDArray[np.int64], lateral: NDArray[np.float64], n_profiles: int, half_range: float, bins: int
+) -> NDArray[Any]:
+    """Per profile (each cell's ``slot``) the cells' counts in its ``bins`` of :data:`~.repair_fit.BIN_M` from
+    ``-half_range``."""
+    b = np.clip(((lateral + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
+    return np.bincount(slot * bins + b, minlength=n_profiles * bins).reshape(n_profiles, bins)
+
+
+def _main_segment(
+    road: Assigned, group: NDArray[np.int64], n_groups: int, n_frames: int, n_segments: int, n_cells: int
+) -> NDArray[np.int64]:
+    """Per profile (``group`` of each road cell) the way's segment there: the one holding most of the frame's road
+    cells on it (of equals, the segment of the last cell in the frame's order: each cell's key is unique)."""
+    on_segment = road.frame * n_segments + road.segment
+    counts = np.bincount(on_segment, minlength=n_frames * n_segments)
+    key = counts[on_segment] * n_cells + road.cell
+    best = np.full(n_groups, -1, dtype=np.int64)
+    np.maximum.at(best, group, key)
+    at = np.flatnonzero(key == best[group])
+    segment = np.empty(n_groups, dtype=np.int64)
+    segment[group[at]] = road.segment[at]
+    return segment
+
+
 def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
     """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
     per (frame, way), profiles frame after frame, ways in order."""
@@ -129,25 +165,17 @@ def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: N
     near = ways.near_mask(poses[:, 0], poses[:, 1], cells.reach_m + half_range)
     road = assign(ways, cells.road, poses, near, offset)
     ground = assign(ways, cells.ground, poses, near, offset)
-    n_ways, n_segments = len(ways.ids), len(ways.way)
-    seen = np.unique(road.frame * n_ways + road.way)
+    n_ways = len(ways.ids)
+    seen, road_slot = np.unique(road.frame * n_ways + road.way, return_inverse=True)
     if len(seen) == 0:
         return _no_profiles()
-    hist: list[NDArray[Any]] = []
-    for on in (road, ground):
-        key = on.frame * n_ways + on.way
-        slot = np.searchsorted(seen, key)
-        ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
-        b = np.clip(((on.lateral[ok] + half_range) / BIN_M).astype(np.int64), 0, bins - 1)
-        hist.append(np.bincount(slot[ok] * bins + b, minlength=len(seen) * bins).reshape(len(seen), bins))
-    # The way's direction here: its segment holding most of the frame's road cells on it (of equals, the segment of
-    # the last cell in the frame's order).
-    on_segment = road.frame * n_segments + road.segment
-    counts = np.bincount(on_segment, minlength=len(cells.reach_m) * n_segments)
-    group = np.searchsorted(seen, road.frame * n_ways + road.way)
-    order, bounds = group_bounds(group, len(seen), counts[on_segment], road.cell)
-    d = ways.direction[road.segment[order[bounds[1:] - 1]]]
+    key = ground.frame * n_ways + ground.way
+    slot = np.searchsorted(seen, key)
+    ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
+    road_hist = _histogram(road_slot, road.lateral, len(seen), half_range, bins)
+    ground_hist = _histogram(slot[ok], ground.lateral[ok], len(seen), half_range, bins)
+    d = ways.direction[_main_segment(road, road_slot, len(seen), len(cells.reach_m), len(ways.way), cells.road.x.size)]
     frame = seen // n_ways
-    intervals = road_intervals(hist[0], hist[1], edges)
+    intervals = road_intervals(road_hist, ground_hist, edges)
     area = intervals.road_cells * cells.cell_area_m2[frame]
     return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)

@@ -9,9 +9,9 @@ import pytest
 
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
-from mapval_ros.study.repair_measure import Assigned, assign
-from mapval_ros.study.repair_pairs import Batch
-from mapval_ros.study.repair_solve import JointFit, WayFit
+from mapval_ros.study.repair_measure import Assigned, _main_segment, _no_profiles, _pairs, assign
+from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles
+from mapval_ros.study.repair_solve import JointFit, WayFit, fit_jointly
 
 WAYS = 24
 
@@ -91,7 +91,10 @@ def test_the_culled_pairs_assign_every_cell_as_all_pairs_do(seed: int) -> None:
     near = ways.near_mask(poses[:, 0], poses[:, 1], np.array([f.reach_m for f in frames]) + ways.reach_m)
     for kind in ("road", "ground"):
         cells = [getattr(f, kind) for f in frames]
-        got = assign(ways, Batch.of(cells, [getattr(f, f"{kind}_tiles") for f in frames]), poses, near, offset)
+        batch = Batch.of(cells, [getattr(f, f"{kind}_tiles") for f in frames])
+        single = _pairs(ways, batch, poses, near, offset).single
+        assert 0 < single < sum(len(c) for c in cells)  # cells with one pair and cells with more
+        got = assign(ways, batch, poses, near, offset)
         got = Assigned(*(np.asarray(getattr(got, k))[np.argsort(got.cell)] for k in Assigned.__dataclass_fields__))
         for f, frame_cells in enumerate(cells):
             mine = got.frame == f
@@ -121,7 +124,7 @@ def test_the_culled_pairs_leave_unexplained_the_cells_all_pairs_do(seed: int) ->
     frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.0), (0, 0, 0), (0, 0, 0), 0.2) for i in range(5)]
     poses = _poses(rng, len(frames))
     outliers = np.arange(len(frames)) == 2
-    points, frame = _unexplained(frames, JointFit(fit, poses, 1.0, outliers), ways, None)
+    points, frame = _unexplained(frames, JointFit(fit, poses, 1.0, outliers, _no_profiles()), ways, None)
     a, b = ways.moved(fit.applied_offset)
     v = b - a
     want = []
@@ -134,3 +137,54 @@ def test_the_culled_pairs_leave_unexplained_the_cells_all_pairs_do(seed: int) ->
     assert np.array_equal(points, np.concatenate(want))  # bit for bit, frame after frame
     assert np.array_equal(frame, np.repeat(np.arange(len(want)), [len(w) for w in want]))
     assert 0 < len(points) < sum(len(frames[f].road) for f in np.flatnonzero(~outliers))
+
+
+def test_a_folds_first_pass_taken_from_the_drives_is_what_measuring_the_fold_gives() -> None:
+    rng = np.random.default_rng(7)
+    ways = _town(rng)
+    poses = _poses(rng, 6)
+    frames = [
+        FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (float(x), float(y), float(yaw)), (0, 0, 0), 0.2)
+        for i, (x, y, yaw) in enumerate(poses)
+    ]
+    drive = fit_jointly(frames, ways).first_pass
+    index = np.array([1, 2, 4])
+    got = drive.of_frames(index, len(frames))
+    want = fit_jointly([frames[i] for i in index], ways).first_pass
+    assert len(want.frame) > 0 and set(want.frame.tolist()) == {0, 1, 2}
+    for field in ("frame", "way", "normal", "road_area_m2"):
+        assert np.array_equal(getattr(got, field), getattr(want, field))  # bit for bit
+    for field in ("low", "high", "road_cells", "valid"):
+        assert np.array_equal(getattr(got.intervals, field), getattr(want.intervals, field))
+    assert len(drive.frame) > len(got.frame)
+
+
+def test_a_profiles_segment_is_the_one_most_of_its_frames_cells_are_on_the_last_cells_of_equals() -> None:
+    rng = np.random.default_rng(3)
+    n, n_frames, n_segments = 60, 3, 6
+    frame = rng.integers(0, n_frames, n)
+    segment = rng.integers(0, n_segments, n)
+    way = segment // 2  # two segments a way, a few cells each: their counts tie often
+    cell = rng.permutation(1000)[:n]
+    road = Assigned(frame, way, np.zeros(n), segment, cell)
+    keys, group = np.unique(frame * 3 + way, return_inverse=True)
+    got = _main_segment(road, group, len(keys), n_frames, n_segments, 1000)
+    ties = 0
+    for g in range(len(keys)):
+        mine = np.flatnonzero(group == g)
+        count = [int(np.sum((frame == frame[i]) & (segment == segment[i]))) for i in mine]
+        best = max(zip(count, cell[mine], segment[mine], strict=True))  # most cells, then the last cell
+        assert got[g] == best[2]
+        ties += len({s for c, s in zip(count, segment[mine], strict=True) if c == best[0]}) > 1
+    assert ties > 0
+
+
+def test_a_frames_tiles_hold_its_cells_in_order_each_within_its_radius() -> None:
+    cells = _view(np.random.default_rng(5), 0.5)
+    tiles = Tiles.of(cells)
+    keys, tile = np.unique(np.floor(cells / TILE_M), axis=0, return_inverse=True)
+    assert np.array_equal(tiles.order, np.argsort(tile, kind="stable"))
+    assert np.array_equal(tiles.tile, tile[tiles.order])
+    assert np.array_equal(tiles.centre, (keys + 0.5) * TILE_M)
+    far = np.hypot(*(cells - tiles.centre[tile]).T)
+    assert np.array_equal(tiles.radius, [far[tile == t].max() for t in range(len(keys))])
