@@ -17,6 +17,7 @@ from rclpy.utilities import remove_ros_args
 
 from ..errors import ConfigError, MapvalError
 from ..runtime.settings import NODE_NAME
+from .executor import node_executor
 from .memory import keep_freed_memory
 from .param_files import resolve_param_files
 from .teardown import shut_down, spin
@@ -61,7 +62,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         shut_down()
         return 2
-    spin(node)
+    spin(node, node_executor(node))  # keeps its wait set between wakes: node/executor.py
     return 0
 
 

@@ -23,17 +23,19 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from rclpy.context import Context
+    from rclpy.executors import Executor
     from rclpy.node import Node
 
 #: Seconds a teardown may take before the process is ended (a healthy one takes milliseconds).
 TEARDOWN_TIMEOUT_S = 10.0
 
 
-def spin(node: Node) -> None:
-    """Spin ``node`` on a single-threaded executor until Ctrl-C or a shutdown, then leave ROS (:func:`shut_down`)."""
+def spin(node: Node, executor: Executor | None = None) -> None:
+    """Spin ``node`` on ``executor`` (default: rclpy's SingleThreadedExecutor) until Ctrl-C or a shutdown, then leave
+    ROS (:func:`shut_down`)."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    executor = SingleThreadedExecutor()
+    executor = executor or SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()
