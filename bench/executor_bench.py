@@ -4,11 +4,12 @@ rclpy's executor builds each wake anew in Python from every entity of the node
 (subscriptions, the parameter services, timers, the QoS event handlers), whatever
 woke it; the node's (``mapval_ros/node/executor.py``) keeps its wait set and
 rebuilds it only when the entities change. This bench builds a node with the
-validator's five subscriptions, with and without their QoS event handlers, and a
-timer that is always due, spins it, and measures thread CPU per timer callback
-(one wake, one callback) after a warm-up. The node takes about four wakes per
-frame (fix, heading, camera_info, segmentation), so a frame's floor is about four
-of these.
+validator's five subscriptions, with and without their QoS event handlers, its
+four publishers (whose default event handlers are waited on too) and a timer
+that is always due, spins it, and measures thread CPU per timer callback (one
+wake, one callback) after a warm-up. The node takes about four wakes per frame
+(fix, heading, camera_info, segmentation), so a frame's floor is about four of
+these.
 
     python bench/executor_bench.py [--wakes 2000] [--rounds 2]
 """
@@ -30,6 +31,7 @@ def wake_us(executor_type: type, events: bool, wakes: int) -> float:
     """Thread CPU µs per wake of ``executor_type`` spinning a node like the validator (with or without its QoS
     event handlers)."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
@@ -42,6 +44,9 @@ def wake_us(executor_type: type, events: bool, wakes: int) -> float:
             kind, f"~/{name}", lambda _: None, QoSProfile(depth=5), event_callbacks=callbacks if events else None
         )
     node.create_subscription(String, "~/frame_name", lambda _: None, QoSProfile(depth=5))
+    for kind, name in ((Image, "overlay"), (Image, "overlay_camera"), (NavSatFix, "corrected_fix")):
+        node.create_publisher(kind, f"~/{name}", 2)  # their QoS event handlers are waited on too
+    node.create_publisher(DiagnosticArray, "/diagnostics", 10)
     executor = executor_type()
     calls, cpu = [0], [0.0]
 

@@ -37,6 +37,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass, field
 from typing import Any
 
+from rclpy.event_handler import EventHandler
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -95,7 +96,8 @@ class _Prepared:
     wait_set: Any
     guard: int  # the pointer of the executor's guard condition: rclpy's "something changed"
     adds: list[tuple[Callable[[Any], int], Any]] = field(default_factory=list)
-    waitables: list[tuple[Any, Any]] = field(default_factory=list)  # (waitable, its node)
+    waitables: list[tuple[Any, Any]] = field(default_factory=list)  # (waitable, its node): added by their own code
+    events: list[tuple[Any, Any, int]] = field(default_factory=list)  # (EventHandler, its node, its event's index)
     by_pointer: dict[str, dict[int, tuple[Any, Any]]] = field(default_factory=dict)  # kind → pointer → (entity, node)
 
 
@@ -141,8 +143,17 @@ class KeptWaitSetExecutor(SingleThreadedExecutor):
             context,
         )
         held.callback(wait_set.destroy_when_not_in_use)
-        prepared = _Prepared(wait_set, self._guard.handle.pointer, waitables=waitables)
+        prepared = _Prepared(wait_set, self._guard.handle.pointer)
         prepared.adds += [(wait_set.add_guard_condition, handle) for handle in own_guards]
+        wait_set.clear_entities()
+        for waitable, node in waitables:  # a QoS event handler's event goes in directly, at the index rcl gives it
+            event = _event_of(waitable)
+            if event is None:
+                prepared.waitables.append((waitable, node))
+            else:
+                waitable._event_index = wait_set.add_event(event)  # the same after each clear, in the same order
+                prepared.events.append((waitable, node, waitable._event_index))
+                prepared.adds.append((wait_set.add_event, event))
         for kind, items in entities.items():
             add = getattr(wait_set, f"add_{kind}")
             prepared.adds += [(add, entity.handle) for entity, _ in items]
@@ -164,7 +175,13 @@ class KeptWaitSetExecutor(SingleThreadedExecutor):
             return False
         if not self._context.ok():
             raise ExternalShutdownException()
-        ready = [(waitable, node, "waitable") for waitable, node in prepared.waitables if waitable.is_ready(wait_set)]
+        is_ready = wait_set.is_ready
+        ready = [
+            (waitable, node, "waitable")
+            for waitable, node, index in prepared.events
+            if is_ready("event", index) and waitable.is_ready(wait_set)  # the second marks it for its take_data
+        ]
+        ready += [(waitable, node, "waitable") for waitable, node in prepared.waitables if waitable.is_ready(wait_set)]
         changed = False
         for kind in KINDS:
             by_pointer = prepared.by_pointer[kind]
@@ -215,6 +232,14 @@ def _node_entities(node: Any) -> dict[str, Any]:
         "client": node.clients,
         "service": node.services,
     }
+
+
+def _event_of(waitable: Any) -> Any:
+    """The rcl event of one of rclpy's own QoS event handlers, to add without its Python; None for other waitables."""
+    kind = type(waitable)
+    if kind.add_to_wait_set is not EventHandler.add_to_wait_set or kind.is_ready is not EventHandler.is_ready:
+        return None
+    return getattr(waitable, "_EventHandler__event", None)
 
 
 def _entered(held: ExitStack, handle: Any) -> bool:

@@ -15,7 +15,7 @@ from contextlib import contextmanager
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -104,18 +104,26 @@ def test_the_parameter_services_and_a_qos_event_are_served(kind: type[Executor])
         incompatible: list[object] = []
         events = SubscriptionEventCallbacks(incompatible_qos=incompatible.append)
         node.create_subscription(String, "strict", lambda _: None, QoSProfile(depth=5), event_callbacks=events)
+        offered: list[object] = []
+        node.create_publisher(
+            String,
+            "loose",
+            QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT),
+            event_callbacks=PublisherEventCallbacks(incompatible_qos=offered.append),
+        )
         caller = rclpy.create_node("executor_services_caller", context=context)
         caller_spinner = Spinner(SingleThreadedExecutor(context=context), caller)
         try:
             best_effort = caller.create_publisher(
                 String, "strict", QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
             )
+            caller.create_subscription(String, "loose", lambda _: None, QoSProfile(depth=5))
             client = AsyncParameterClient(caller, node.get_name())
             assert client.wait_for_services(timeout_sec=60.0)
             future = client.set_parameters([Parameter("answer", value=42)])
             wait_until(future.done, "set_parameters' answer")
             assert future.result().results[0].successful and node.get_parameter("answer").value == 42
-            wait_until(lambda: incompatible, "the incompatible QoS event")
+            wait_until(lambda: incompatible and offered, "the incompatible QoS events, subscription's and publisher's")
             assert best_effort.get_subscription_count() == 0
         finally:
             caller_spinner.stop()
