@@ -2,16 +2,17 @@
 
 rclpy 7's executor builds every wake anew in Python (``Executor._wait_for_ready_callbacks``): it filters
 each entity of each node, enters each handle, makes an rcl wait set, and wraps each callback in a Task
-and a coroutine. With the validator's entities (five subscriptions and their QoS event handlers, the
-parameter services, a timer) that is 400-470 µs CPU a wake (``bench/executor_bench.py``), and a frame
-takes four wakes. :meth:`KeptWaitSetExecutor.spin` prepares the entities once and prepares them again
-only when rclpy says something changed: rclpy triggers an executor's guard condition whenever one of
-its nodes gains or loses an entity, a node is added or removed, a task is created, and when the
+and a coroutine. With the validator's entities (five subscriptions, four publishers, their QoS event
+handlers, the parameter services, a timer) that is about 500 µs CPU a wake (``bench/executor_bench.py``),
+and a frame takes four wakes. :meth:`KeptWaitSetExecutor.spin` prepares the entities once and prepares
+them again only when rclpy says something changed: rclpy triggers an executor's guard condition whenever
+one of its nodes gains or loses an entity, a node is added or removed, a task is created, and when the
 executor or the context shuts down. Between two such triggers a wake re-adds the prepared handles to
-the one wait set (rcl empties the slots of what was not ready), waits, and runs what is ready, in the
-order rclpy's takes it for one node: QoS events and other waitables, timers, subscriptions, guard
-conditions, clients, services. The handles stay entered (in use) while they are waited on, as rclpy's
-executor holds them during its wait, so an entity destroyed meanwhile is freed at the next rebuild.
+the one wait set (rcl empties the slots of what was not ready; a QoS event handler's event goes in
+directly, at the index it had when prepared), waits, and runs what is ready, in the order rclpy's takes
+it for one node: QoS events and other waitables, timers, subscriptions, guard conditions, clients,
+services. The handles stay entered (in use) while they are waited on, as rclpy's executor holds them
+during its wait, so an entity destroyed meanwhile is freed at the next rebuild.
 
 Callbacks that are plain functions (all of the node's, and the parameter services') are called
 directly; a coroutine callback, a waitable, a client's response and a guard condition's callback go
@@ -22,11 +23,14 @@ there. ``spin`` ends as rclpy's does: it returns after :meth:`shutdown`, raises
 Callback groups are not consulted: one thread runs one callback at a time, which every group allows.
 ``spin_once`` and ``spin_until_future_complete`` are rclpy's, unchanged.
 
-This uses rclpy's private API: the pybind11 ``WaitSet``, the entities' handles and the executor's
-``_guard``, ``_sigint_gc``, ``_tasks`` and ``_make_handler``/``_take_*`` (written against rclpy 7.1,
-ROS 2 Jazzy). :func:`node_executor` checks those names first and, on an rclpy without them, logs a
-warning and gives rclpy's SingleThreadedExecutor: the node then runs as before, only with the CPU of a
-rebuild per wake, rather than not at all.
+This uses rclpy's private API (written against rclpy 7.1, ROS 2 Jazzy): the pybind11 ``WaitSet``, the
+entities' handles, the executor's ``_guard``, ``_sigint_gc``, ``_tasks`` and ``_make_handler``/``_take_*``
+(:data:`PRIVATE_API`), and an EventHandler's ``_EventHandler__event`` and ``_event_index`` (without
+them a waitable is added through its own methods, as rclpy does). :func:`node_executor` checks the names
+first and, on an rclpy without them, logs a warning and gives rclpy's SingleThreadedExecutor: a node
+that runs as before, only with a rebuild's CPU per wake, rather than one that does not start. The check
+sees a name renamed or gone, not a meaning changed: test/node/test_executor.py runs each behaviour on
+both executors.
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ PRIVATE_API: dict[str, tuple[object, tuple[str, ...]]] = {
     "_rclpy.WaitSet": (
         _rclpy.WaitSet,
         ("clear_entities", "add_subscription", "add_timer", "add_service", "add_client", "add_guard_condition")
-        + ("wait", "get_ready_entities"),
+        + ("add_event", "wait", "get_ready_entities", "is_ready", "destroy_when_not_in_use"),
     ),
     "_rclpy.Subscription": (_rclpy.Subscription, ("take_message", "pointer")),
     "_rclpy.Timer": (_rclpy.Timer, ("is_timer_ready", "call_timer", "pointer")),
@@ -63,7 +67,7 @@ PRIVATE_API: dict[str, tuple[object, tuple[str, ...]]] = {
     "rclpy.subscription.Subscription": (Subscription, ("CallbackType",)),
 }
 #: Attributes rclpy's Executor sets on each instance.
-EXECUTOR_STATE = ("_context", "_guard", "_sigint_gc", "_is_shutdown", "_tasks", "_tasks_lock", "_nodes_lock")
+EXECUTOR_STATE = ("_context", "_guard", "_sigint_gc", "_is_shutdown", "_tasks", "_tasks_lock")
 
 
 def missing_api(executor: Executor) -> list[str]:
