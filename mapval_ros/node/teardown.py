@@ -35,7 +35,7 @@ def spin(node: Node, executor: Executor | None = None) -> None:
     ROS (:func:`shut_down`)."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    executor = executor or SingleThreadedExecutor()
+    executor = SingleThreadedExecutor() if executor is None else executor
     executor.add_node(node)
     try:
         executor.spin()
