@@ -193,8 +193,9 @@ class KeptWaitSetExecutor(SingleThreadedExecutor):
                 if pointer in by_pointer:
                     entity, node = by_pointer[pointer]
                     ready.append((entity, node, kind))
-                elif pointer == prepared.guard:
-                    changed = True  # the signal guard only wakes the wait, for Python's handler to raise
+                elif pointer == prepared.guard:  # rclpy's "something changed"
+                    changed = True
+                # the signal guard, neither, only wakes the wait: Python's handler raises once it returns
         for entity, node, kind in ready:
             if self._is_shutdown or not self._context.ok():
                 return False
