@@ -14,6 +14,7 @@ Beside them, the oracle: the IoS/IoM pair chosen on the apply drive itself that 
 5 % of its ground truths alarmed, the bound no calibration can beat on that drive.
 
     python bench/calibration_bench.py [--worlds 5,6,7,8] [--learn-frames 80] [--apply-frames 100] [--out DIR]
+    python bench/calibration_bench.py --edge-tolerance 0.5 ...  # every study with this map-edge tolerance (m)
     python bench/calibration_bench.py --rescore ...  # the same scores from the studies already in --out
 """
 
@@ -128,11 +129,12 @@ def make(w: int, args: argparse.Namespace) -> None:
     synth(learn, args.learn_frames, 4 * w + 1, w, args.size)
     synth(apply, args.apply_frames, 4 * w + 2, w, args.size)
     given = learn / "map.osm.pbf"
-    study(learn, given, root / "learn_given", "--no-repair")
-    study(learn, given, root / "learn_repair")
+    tolerance = ("--edge-tolerance", str(args.edge_tolerance))
+    study(learn, given, root / "learn_given", "--no-repair", *tolerance)
+    study(learn, given, root / "learn_repair", *tolerance)
     for name, judged_map in (("given", given), ("repair", root / "learn_repair" / "repaired.osm")):
         thresholds = root / f"learn_{name}" / "thresholds.yaml"
-        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair")
+        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair", *tolerance)
 
 
 def oracle(rows: dict[str, dict[str, str]], truth: dict, rate: float) -> tuple[dict[str, int], tuple[float, float]]:
@@ -194,6 +196,7 @@ def main() -> int:
     parser.add_argument("--apply-frames", type=int, default=100)
     parser.add_argument("--size", default="256x128")
     parser.add_argument("--out", type=Path, default=Path("/tmp/calib_bench"))
+    parser.add_argument("--edge-tolerance", type=float, default=0.0, help="every study's map-edge tolerance (m)")
     parser.add_argument("--rescore", action="store_true", help="score the studies already in --out again")
     args = parser.parse_args()
     if not args.rescore:
@@ -206,7 +209,8 @@ def main() -> int:
             make(w, args)
         judge(w, args, totals)
     print(f"worlds {args.worlds} ({' '.join(WORLD)}), learn {args.learn_frames} frames, apply {args.apply_frames}, "
-          f"GPS 5 m / 4°, {args.size}, errors {SCHEDULE}, false-alarm rate {DEFAULT_RATE}")  # fmt: skip
+          f"GPS 5 m / 4°, {args.size}, errors {SCHEDULE}, false-alarm rate {DEFAULT_RATE}, "
+          f"edge tolerance {args.edge_tolerance:g} m")  # fmt: skip
     print("| map judged / thresholds | apply: errors typed | apply: clean reported | apply: ground truth alarmed |")
     print("|---|---|---|---|")
     for name, c in totals.items():

@@ -7,6 +7,7 @@ grid with one ROI and occluder set; the options and their checks live here once.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -57,6 +58,28 @@ def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = Fa
         default="ground",
         help="labels that hide the ground: 'ground' (all but flat ground, default) or the paper's set",
     )
+
+
+def add_edge_tolerance_option(parser: argparse.ArgumentParser, default_text: str) -> None:
+    """``--edge-tolerance M``: error cells this near the map's road edge are not counted (``dest`` None when not
+    given, so a command can tell a default from a choice; ``default_text`` says what it then is)."""
+    parser.add_argument(
+        "--edge-tolerance",
+        type=float,
+        default=None,
+        metavar="M",
+        help="map-edge tolerance in metres: FP within it of the map's road and FN within it of the map's edge are "
+        f"not counted, as the map's own edge error puts them there ({default_text})",
+    )
+
+
+def edge_tolerance(value: float | None, default: float) -> float:
+    """``--edge-tolerance``'s value, ``default`` when not given; refuses one no grid can use (ConfigError)."""
+    if value is None:
+        return default
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ConfigError(f"--edge-tolerance must be a finite number of metres >= 0, got {value}")
+    return value
 
 
 def add_search_options(parser: argparse.ArgumentParser) -> None:

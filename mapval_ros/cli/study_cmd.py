@@ -13,7 +13,7 @@ from ..errors import ConfigError, DatasetError
 from ..validation.grid import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
-from .dataset_args import add_dataset_options, add_search_options
+from .dataset_args import add_dataset_options, add_edge_tolerance_option, add_search_options, edge_tolerance
 
 if TYPE_CHECKING:
     from ..study.threshold_sets import ThresholdChoice
@@ -49,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--poses", type=Path, default=None, help="poses.csv of mapval localize: take these poses instead of correcting"
     )
     add_search_options(parser)
+    add_edge_tolerance_option(parser, "default 0: the paper's metrics")
     parser.add_argument("--out", type=Path, required=True, help="report folder to write (created)")
     parser.add_argument(
         "--min-dice",
@@ -155,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         grid, roi, occluders = _applied_calibration(args, grid, applied)
     else:
         roi, occluders = args.roi, args.occluders
+    tolerance = edge_tolerance(args.edge_tolerance, 0.0)
     config = StudyConfig(
         args.dataset,
         args.predictions,
@@ -167,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
         roi,
         grid,
         occluders,
+        tolerance,
     )
     options = StudyOptions(
         args.executor,
@@ -178,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         choice,
         not args.no_repair,
     )
-    inputs = _inputs(args, grid, occluders)
+    inputs = {**_inputs(args, grid, occluders), "edge_tolerance": tolerance}
     end = run_study(config, frames, predictions, args.out, options, inputs)
     if end.summary is not None:
         print(end.summary)

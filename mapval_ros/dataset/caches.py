@@ -19,8 +19,8 @@ from ..validation.validator import FrameValidator
 class ValidatorCache:
     """One :class:`FrameValidator` per distinct calibration and label image size (each one builds its warp tables)."""
 
-    def __init__(self, grid: BevGrid | None, roi: Roi | None, occluders: str) -> None:
-        self.grid, self.roi, self.occluders = grid, roi, occluders
+    def __init__(self, grid: BevGrid | None, roi: Roi | None, occluders: str, edge_tolerance: float = 0.0) -> None:
+        self.grid, self.roi, self.occluders, self.edge_tolerance = grid, roi, occluders, edge_tolerance
         self._validators: dict[tuple[CameraModel, tuple[int, int]], FrameValidator] = {}
 
     def __len__(self) -> int:
@@ -29,7 +29,9 @@ class ValidatorCache:
     def get(self, camera: CameraModel, image_size: tuple[int, int]) -> FrameValidator:
         key = (camera, image_size)
         if key not in self._validators:
-            self._validators[key] = FrameValidator(camera, image_size, self.grid, self.roi, self.occluders)
+            self._validators[key] = FrameValidator(
+                camera, image_size, self.grid, self.roi, self.occluders, self.edge_tolerance
+            )
         return self._validators[key]
 
 

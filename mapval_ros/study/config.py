@@ -30,6 +30,7 @@ class StudyConfig:
     roi: Path | None = None
     grid: BevGrid = BevGrid()
     occluders: str = "ground"
+    edge_tolerance: float = 0.0
 
     def key(self) -> dict[str, object]:
         """What a frame's result depends on, as JSON values: a resumed run must have the same."""
@@ -46,6 +47,7 @@ class StudyConfig:
             "roi": _content(self.roi) if self.roi is not None else None,
             "bev": [g.x_min, g.x_max, g.half_width, g.cell],
             "occluders": self.occluders,
+            "edge_tolerance": self.edge_tolerance,
         }
 
 

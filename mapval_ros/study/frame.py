@@ -136,7 +136,7 @@ class StudyContext:
     def __init__(self, config: StudyConfig) -> None:
         self.config = config
         roi = Roi.from_mask(config.roi) if config.roi is not None else None
-        self.validators = ValidatorCache(config.grid, roi, config.occluders)
+        self.validators = ValidatorCache(config.grid, roi, config.occluders, config.edge_tolerance)
         self.maps = [_MapSlot(config, i, self.validators) for i in range(len(config.maps))]
         self.pose_file = PoseFile(config.poses) if config.poses is not None else None
         self.vehicle = VehiclePoses()

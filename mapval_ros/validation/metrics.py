@@ -18,6 +18,17 @@ that is not flat ground as an occluder, because a label image warped to the
 ground says nothing about the ground behind anything standing up (a building
 corner smears over the side street behind it); ``"paper"`` is the paper's list
 (vehicles, humans, vegetation) and turns such smears into false negatives.
+
+Map-edge tolerance (:class:`EdgeTolerance`, ``edge_tolerance`` in metres, 0 by
+default: the paper's metrics): a real map's road edge is off by its own error
+(a way drawn 0.8 m beside the road, a width 25 % wrong), so a perfect
+segmentation meets every road as a strip of FP on one side and FN on the other,
+and thresholds calibrated on clean ground truth must sit below those strips.
+With tolerance r, FP cells within r of a map road cell and FN cells within r of
+a map non-road cell are not counted (TP is unchanged): IoS = TP/(TP+FP'),
+IoM = TP/(TP+FN'), dice = 2TP/(2TP+FP'+FN'), the boundary tolerance of
+segmentation benchmarks. Its cost: a real segmentation error narrower than r
+along a mapped road's edge is not seen (a wider one loses r of its width).
 """
 
 from __future__ import annotations
@@ -74,7 +85,7 @@ class Metrics:
 
     @property
     def road_cells(self) -> int:
-        """|S_R|: road cells of the segmentation inside the evaluation."""
+        """TP + FP: road cells of the segmentation counted (|S_R| inside the evaluation without edge tolerance)."""
         return self.tp_cells + self.fp_cells
 
     @property
@@ -131,6 +142,45 @@ class Metrics:
 
 
 @dataclass(frozen=True)
+class EdgeBands:
+    """A map raster grown and shrunk by the edge tolerance: FP counts outside ``grown``, FN inside ``shrunk``."""
+
+    grown: np.ndarray
+    shrunk: np.ndarray
+
+
+class EdgeTolerance:
+    """The map-edge tolerance of ``tolerance_m`` metres on a grid of ``cell`` metres (module docstring).
+
+    A cell is within r of another when their centres are at most r apart: the structuring element is the disk
+    of radius r/cell cells. The grid's border is no map edge (OpenCV's default border grows and shrinks
+    nothing), so a road leaving the grid keeps its FN. Scratch buffers are kept: one thread at a time.
+    """
+
+    def __init__(self, tolerance_m: float, cell: float) -> None:
+        if not (math.isfinite(tolerance_m) and tolerance_m > 0.0):
+            raise ValueError(f"edge tolerance must be finite and > 0 m, got {tolerance_m}")
+        self.tolerance_m = float(tolerance_m)
+        radius = tolerance_m / cell
+        k = int(math.floor(radius + 1e-9))
+        offsets = np.arange(-k, k + 1)
+        self.kernel = (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius**2 + 1e-9).astype(np.uint8)
+        self._grown: np.ndarray | None = None
+        self._shrunk: np.ndarray | None = None
+
+    def bands(self, map_road: np.ndarray) -> EdgeBands:
+        """The bands of a map raster (bool, grid shape), in this object's buffers (valid until the next call)."""
+        if self._grown is None or self._grown.shape != map_road.shape:
+            self._grown = np.empty(map_road.shape, dtype=np.uint8)
+            self._shrunk = np.empty(map_road.shape, dtype=np.uint8)
+        assert self._shrunk is not None
+        road = np.ascontiguousarray(map_road).view(np.uint8)
+        cv2.dilate(road, self.kernel, dst=self._grown)
+        cv2.erode(road, self.kernel, dst=self._shrunk)
+        return EdgeBands(self._grown.view(bool), self._shrunk.view(bool))
+
+
+@dataclass(frozen=True)
 class ErrorMasks:
     """Per-cell TP, FP and FN regions (bool, grid shape)."""
 
@@ -166,15 +216,21 @@ class BevFrame:
     def _count_and(self, a: np.ndarray, b: np.ndarray) -> int:
         return int(np.count_nonzero(np.logical_and(a, b, out=self._scratch)))
 
-    def score(self, map_road: np.ndarray) -> Metrics:
-        """Metrics of a map raster (bool, grid shape; cells outside the view are ignored)."""
+    def score(self, map_road: np.ndarray, bands: EdgeBands | None = None) -> Metrics:
+        """Metrics of a map raster (bool, grid shape; cells outside the view are ignored); with ``bands``
+        (:meth:`EdgeTolerance.bands` of the same raster) the error cells within the tolerance are not counted."""
         tp = self._count_and(map_road, self.road)
         unoccluded_map = self._count_and(map_road, self.unoccluded)
         occluded_map = self._count_and(map_road, self.occluder)
+        if bands is None:
+            fp, fn = self.road_cells - tp, unoccluded_map - tp
+        else:
+            fp = self.road_cells - self._count_and(bands.grown, self.road)
+            fn = self._count_and(bands.shrunk, self.unoccluded) - self._count_and(bands.shrunk, self.road)
         return Metrics.from_counts(
             tp,
-            self.road_cells - tp,
-            unoccluded_map - tp,
+            fp,
+            fn,
             unoccluded_map + occluded_map,
             occluded_map,
             self.visible_ground_cells,
@@ -187,10 +243,10 @@ class BevFrame:
         denominator = self.road_cells + self._count_and(map_road, self.unoccluded)
         return 2.0 * tp / denominator if denominator else math.nan
 
-    def errors(self, map_road: np.ndarray) -> ErrorMasks:
-        """TP, FP and FN cells (new arrays)."""
+    def errors(self, map_road: np.ndarray, bands: EdgeBands | None = None) -> ErrorMasks:
+        """TP, FP and FN cells (new arrays); with ``bands`` those :meth:`score` counts with them."""
         tp = np.logical_and(self.road, map_road)
-        fp = np.logical_and(self.road, np.logical_not(map_road))
-        fn = np.logical_and(self.unoccluded, map_road)
+        fp = np.logical_and(self.road, np.logical_not(map_road if bands is None else bands.grown))
+        fn = np.logical_and(self.unoccluded, map_road if bands is None else bands.shrunk)
         np.logical_and(fn, np.logical_not(self.road), out=fn)
         return ErrorMasks(tp, fp, fn)

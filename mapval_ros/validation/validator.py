@@ -1,6 +1,6 @@
 """``FrameValidator``: one frame's segmentation against the map, the one code path for node, CLI and study.
 
-Built once per (camera, image size, grid, ROI, occluder set): the warp tables,
+Built once per (camera, image size, grid, ROI, occluder set, edge tolerance): the warp tables,
 the raster's grid and the label classification table. Per frame: warp the
 labels (C3), rasterise the map at the pose (M3), count (Sec. II-B), name the
 roads the errors are on when asked (:mod:`~mapval_ros.validation.attribution`),
@@ -26,7 +26,7 @@ from .attribution import Attribution, RoadAttributor
 from .bev import BevGrid, BevWarp
 from .camera import CameraModel
 from .fov import FovRasterizer
-from .metrics import BevFrame, ErrorMasks, Metrics, cell_class_table
+from .metrics import BevFrame, EdgeTolerance, ErrorMasks, Metrics, cell_class_table
 from .roi import Roi
 
 
@@ -69,8 +69,9 @@ class FrameValidator:
     ``image_size`` (w, h) is the size of the label images (the camera is scaled to it
     when its calibration is for another size); ``grid`` defaults to
     :class:`~mapval_ros.validation.bev.BevGrid`'s defaults; ``roi`` limits the image;
-    ``occluders`` is ``"ground"`` (default) or ``"paper"``. The map raster keeps scratch
-    buffers between calls, so one validator serves one thread at a time.
+    ``occluders`` is ``"ground"`` (default) or ``"paper"``; ``edge_tolerance`` (m, default 0: the paper's
+    metrics) leaves error cells that near the map's road edge uncounted (:class:`EdgeTolerance`). The map raster
+    keeps scratch buffers between calls, so one validator serves one thread at a time.
     """
 
     def __init__(
@@ -80,6 +81,7 @@ class FrameValidator:
         grid: BevGrid | None = None,
         roi: Roi | None = None,
         occluders: str = "ground",
+        edge_tolerance: float = 0.0,
     ) -> None:
         self.grid = grid or BevGrid()
         self.warp = BevWarp(camera, image_size, self.grid, roi)
@@ -87,6 +89,8 @@ class FrameValidator:
         self.image_size = self.warp.image_size
         self.occluders = occluders
         self.cell_class = cell_class_table(occluders)
+        self.edge_tolerance = edge_tolerance
+        self.edge = EdgeTolerance(edge_tolerance, self.grid.cell) if edge_tolerance else None
         self.raster = FovRasterizer(self.grid)
         self.attributor = RoadAttributor(self.grid)
 
@@ -170,8 +174,9 @@ class FrameValidator:
         px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
         map_road = self.raster.rasterize_local(tile, px, py, pose.yaw)
         t2 = perf_counter()
-        metrics = frame.score(map_road)
-        errors = frame.errors(map_road)
+        bands = self.edge.bands(map_road) if self.edge is not None else None
+        metrics = frame.score(map_road, bands)
+        errors = frame.errors(map_road, bands)
         t3 = perf_counter()
         roads = None
         if attribution:

@@ -1,4 +1,4 @@
-"""Metrics against hand counts, undefined cases, and why the occluder set matters."""
+"""Metrics against hand counts, undefined cases, why the occluder set matters, and the map-edge tolerance."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from mapval_ros.validation.metrics import (
     OUTSIDE,
     ROAD_CELL,
     BevFrame,
+    EdgeTolerance,
     Metrics,
     cell_class_table,
 )
@@ -99,3 +100,67 @@ def test_default_occluder_set_keeps_a_building_corner_from_counting_as_false_neg
     assert paper.ios == pytest.approx(ground.ios)
     assert paper.iom < ground.iom - 0.05
     assert paper.fn_area_m2 > 15.0 > 3.0 > ground.fn_area_m2
+
+
+def _road_band(columns: slice, shape: tuple[int, int] = (50, 100)) -> np.ndarray:
+    """Labels of road in ``columns`` (every row), sidewalk elsewhere."""
+    labels = np.full(shape, S, dtype=np.uint8)
+    labels[:, columns] = R
+    return labels
+
+
+def test_edge_tolerance_by_hand() -> None:
+    """0.2 m cells; the map's road is columns 30–69 (8 m), 50 rows (10 m) long."""
+    map_road = np.zeros((50, 100), dtype=bool)
+    map_road[:, 30:70] = True
+    table = cell_class_table()
+    tolerance = EdgeTolerance(0.6, 0.2)  # 3 cells: a disk of radius 3 cells
+    assert tolerance.kernel.shape == (7, 7) and tolerance.kernel.sum() == 29
+    # The road seen 0.4 m (2 cells) to the right of the map: a 0.4 m FP strip on one side, FN on the other.
+    shifted = BevFrame(_road_band(slice(32, 72)), table, 0.04)
+    plain = shifted.score(map_road)
+    assert (plain.tp_cells, plain.fp_cells, plain.fn_cells) == (1900, 100, 100)
+    tolerant = shifted.score(map_road, tolerance.bands(map_road))
+    assert (tolerant.tp_cells, tolerant.fp_cells, tolerant.fn_cells) == (1900, 0, 0)
+    assert tolerant.ios == tolerant.iom == tolerant.dice == 1.0
+    # A 3 m wide (15 cells), 2 m long (10 rows) blob of road beside the right edge: (3 - 0.6) m x 2 m counts.
+    labels = _road_band(slice(30, 70))
+    labels[10:20, 70:85] = R
+    blob = BevFrame(labels, table, 0.04)
+    assert blob.score(map_road).fp_area_m2 == pytest.approx(3.0 * 2.0)
+    counted = blob.score(map_road, tolerance.bands(map_road))
+    assert counted.fp_area_m2 == pytest.approx((3.0 - 0.6) * 2.0) and counted.fn_cells == 0
+    errors = blob.errors(map_road, tolerance.bands(map_road))
+    assert errors.fp.sum() == counted.fp_cells and errors.tp.sum() == counted.tp_cells == 2000
+    assert np.flatnonzero(errors.fp.any(axis=0)).tolist() == list(range(73, 85))
+    # A 3 m wide stretch of the lane not seen as road: FN but for 0.6 m along its edge with the seen sidewalk;
+    # the grid's border is no map edge (the rows at the top and bottom keep their FN).
+    missed = _road_band(slice(30, 70))
+    missed[:, 30:45] = S
+    gap = BevFrame(missed, table, 0.04).score(map_road, tolerance.bands(map_road))
+    assert gap.fn_area_m2 == pytest.approx((3.0 - 0.6) * 10.0) and gap.fp_cells == 0
+
+
+def test_edge_tolerance_on_a_rendered_frame() -> None:
+    """A tolerance under half a cell counts what no tolerance counts; one of 1 m only removes error cells."""
+    road = shapely.box(-3.5, -300, 3.5, 300)
+    tile = make_tile([shapely.box(-2.7, -300, 4.3, 300)])  # the map 0.8 m beside the road
+    cam = camera(1024, 512)
+    labels = render(cam, road, (0.0, 0.0, math.pi / 2), boxes=[(12.0, 16.5, 2.0, 3.8, 1.5, CAR)])
+    pose = pose_at(tile, 0.0, 0.0, math.pi / 2)
+    plain = FrameValidator(cam, cam.image_size).validate(labels, tile, pose)
+    assert plain.metrics.fp_area_m2 > 10.0 and plain.metrics.fn_area_m2 > 10.0
+    assert (
+        FrameValidator(cam, cam.image_size, edge_tolerance=0.09).validate(labels, tile, pose).metrics == plain.metrics
+    )
+    wide = FrameValidator(cam, cam.image_size, edge_tolerance=1.0).validate(labels, tile, pose)
+    m = wide.metrics
+    assert m.tp_cells == plain.metrics.tp_cells and m.map_cells == plain.metrics.map_cells
+    assert m.fp_area_m2 < 0.1 * plain.metrics.fp_area_m2 and m.fn_area_m2 < 0.1 * plain.metrics.fn_area_m2
+    assert (wide.errors.fp.sum(), wide.errors.fn.sum()) == (m.fp_cells, m.fn_cells)
+    assert not (wide.errors.fp & ~plain.errors.fp).any() and not (wide.errors.fn & ~plain.errors.fn).any()
+
+
+def test_edge_tolerance_refuses_a_negative_one() -> None:
+    with pytest.raises(ValueError, match="edge tolerance"):
+        EdgeTolerance(-0.5, 0.2)
