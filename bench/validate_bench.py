@@ -44,6 +44,7 @@ from mapval_ros.validation.bev import BevGrid  # noqa: E402
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION, CameraModel  # noqa: E402
 from mapval_ros.validation.fov import scanline_crossings  # noqa: E402
 from mapval_ros.validation.labels import NAME_TO_ID, decode_labels  # noqa: E402
+from mapval_ros.validation.metrics import EdgeTolerance  # noqa: E402
 from mapval_ros.validation.validator import FrameValidator  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
@@ -140,6 +141,12 @@ def steps(validator: FrameValidator, labels: np.ndarray, tile, poses) -> None:
     crossings = [scanline_crossings(validator.grid, r, *xyz) for r, xyz in zip(rings, local, strict=True)]
     maps = [raster.rasterize_crossings(c) for c in crossings]
     errors = [frame.errors(m) for m in maps]
+    edge = EdgeTolerance(1.0, validator.grid.cell)
+
+    def tolerant(map_road: np.ndarray) -> tuple:
+        bands = edge.bands(map_road)
+        return frame.score(map_road, bands), frame.errors(map_road, bands)
+
     start = time.thread_time()
     views = [attributor.view(tile, *xyz) for xyz in local]  # the first views fill the tile raster's blocks
     filled = int(attributor.rasters.raster(tile).filled.sum())
@@ -154,6 +161,7 @@ def steps(validator: FrameValidator, labels: np.ndarray, tile, poses) -> None:
         "scanline crossings": lambda k: scanline_crossings(validator.grid, rings[k], *local[k]),
         "fill": lambda k: raster.rasterize_crossings(crossings[k]),
         "score and error masks": lambda k: (frame.score(maps[k]), frame.errors(maps[k])),
+        "the same with a 1 m map-edge tolerance": lambda k: tolerant(maps[k]),
         "attribution: view on the tile raster": lambda k: attributor.view(tile, *local[k]),
         "attribution: roads of the errors": lambda k: attributor.attribute_view(views[k], errors[k].fp, errors[k].fn),
     }

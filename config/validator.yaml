@@ -14,6 +14,10 @@ mapval_validator:
     label_encoding: labelIds
     # Labels that hide the ground behind them: ground (everything not flat ground) | paper. [run time]
     occluders: ground
+    # Map-edge tolerance, m: error cells this near the map's road edge are not counted, as the map's own
+    # edge error (offset, width) puts them there; 0 = the paper's metrics. A study's thresholds.yaml
+    # sets the one its thresholds were calibrated with. [run time]
+    edge_tolerance: 0.0
     # Camera pose in the Cityscapes vehicle frame (ISO 8855: x forward, y left, z up; metres, radians).
     # The intrinsics come from camera_info. Defaults: the Cityscapes example calibration. [run time]
     camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, pitch: 0.038, yaw: -0.0195}

@@ -49,7 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--poses", type=Path, default=None, help="poses.csv of mapval localize: take these poses instead of correcting"
     )
     add_search_options(parser)
-    add_edge_tolerance_option(parser, "default 0: the paper's metrics")
+    add_edge_tolerance_option(
+        parser,
+        "default: the false-alarm-rate recipe's (docs/study.md), 0 with --thresholds-from paper (the paper's "
+        "metrics), the file's with --thresholds",
+    )
     parser.add_argument("--out", type=Path, required=True, help="report folder to write (created)")
     parser.add_argument(
         "--min-dice",
@@ -80,8 +84,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         default=None,
         metavar="FILE",
-        help="apply the thresholds.yaml of another study (its BEV grid, occluders and ROI too) instead of deriving "
-        "them: judge these frames by it",
+        help="apply the thresholds.yaml of another study (its BEV grid, occluders, edge tolerance and ROI too) instead "
+        "of deriving them: judge these frames by it",
     )
     parser.add_argument(
         "--workers",
@@ -153,10 +157,12 @@ def run(args: argparse.Namespace) -> int:
     predictions = find_predictions(args.predictions)
     grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
     if applied is not None:
-        grid, roi, occluders = _applied_calibration(args, grid, applied)
+        grid, roi, occluders, tolerance = _applied_calibration(args, grid, applied)
     else:
+        from ..study.threshold_sets import EDGE_TOLERANCE
+
         roi, occluders = args.roi, args.occluders
-    tolerance = edge_tolerance(args.edge_tolerance, 0.0)
+        tolerance = edge_tolerance(args.edge_tolerance, EDGE_TOLERANCE[args.thresholds_from])
     config = StudyConfig(
         args.dataset,
         args.predictions,
@@ -181,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
         choice,
         not args.no_repair,
     )
-    inputs = {**_inputs(args, grid, occluders), "edge_tolerance": tolerance}
+    inputs = _inputs(args, grid, occluders, tolerance)
     end = run_study(config, frames, predictions, args.out, options, inputs)
     if end.summary is not None:
         print(end.summary)
@@ -206,7 +212,7 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError(f"--false-alarm-rate must be in (0, 1), got {args.false_alarm_rate}")
 
 
-def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str) -> dict:
+def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str, tolerance: float) -> dict:
     """What the study was run on and with, for summary.json and the head of report.md."""
     return {
         "dataset": str(args.dataset),
@@ -217,6 +223,7 @@ def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str) -> dict:
         "poses": str(args.poses) if args.poses is not None else f"the correction ({args.method})",
         "label_encoding": args.label_encoding,
         "occluders": occluders,
+        "edge_tolerance": tolerance,
         "thresholds": str(args.thresholds) if args.thresholds is not None else args.thresholds_from,
         "false_alarm_rate": args.false_alarm_rate,
         "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell],
@@ -234,16 +241,21 @@ def _threshold_choice(args: argparse.Namespace) -> tuple[ThresholdChoice, dict |
     return ThresholdChoice(FILE, args.false_alarm_rate, sets, str(args.thresholds)), params
 
 
-def _applied_calibration(args: argparse.Namespace, grid: BevGrid, params: dict) -> tuple[BevGrid, Path | None, str]:
-    """The BEV grid, ROI and occluders of an applied thresholds.yaml: the thresholds hold for them only, so options
-    that say otherwise are refused."""
+def _applied_calibration(
+    args: argparse.Namespace, grid: BevGrid, params: dict
+) -> tuple[BevGrid, Path | None, str, float]:
+    """The BEV grid, ROI, occluders and map-edge tolerance of an applied thresholds.yaml: the thresholds hold for
+    them only, so options that say otherwise are refused (a file without a tolerance was calibrated without one)."""
     try:
         b = params["bev"]
         applied_grid = BevGrid(float(b["x_min"]), float(b["x_max"]), float(b["half_width"]), float(b["cell"]))
         occluders = str(params["occluders"])
         mask = params.get("roi", {}).get("mask_file") or None
+        tolerance = float(params.get("edge_tolerance", 0.0))
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ConfigError(f"--thresholds {args.thresholds}: no BEV grid and occluders in it ({exc})") from None
+    if not (math.isfinite(tolerance) and tolerance >= 0.0):
+        raise ConfigError(f"--thresholds {args.thresholds}: edge_tolerance must be >= 0 m, got {tolerance}")
     roi = None if mask is None else (args.thresholds.parent / mask)
     if args.bev is not None and grid != applied_grid:
         raise ConfigError(f"--bev {args.bev} differs from the grid of --thresholds {args.thresholds}")
@@ -251,4 +263,8 @@ def _applied_calibration(args: argparse.Namespace, grid: BevGrid, params: dict) 
         raise ConfigError(f"--occluders {args.occluders} differs from {occluders} of --thresholds {args.thresholds}")
     if args.roi is not None and (roi is None or args.roi.resolve() != roi.resolve()):
         raise ConfigError(f"--roi {args.roi} differs from the ROI of --thresholds {args.thresholds}")
-    return applied_grid, roi, occluders
+    if args.edge_tolerance is not None and edge_tolerance(args.edge_tolerance, tolerance) != tolerance:
+        raise ConfigError(
+            f"--edge-tolerance {args.edge_tolerance:g} differs from {tolerance:g} m of --thresholds {args.thresholds}"
+        )
+    return applied_grid, roi, occluders, tolerance

@@ -36,7 +36,13 @@ EXIT_INCOMPLETE = 3
 LEADING = ("bag", "index", "stamp")
 TRAILING = ("level", "message", "alarm_level", "alarms_raised", "alarms_cleared")
 #: validate's options that are the node's parameters with --bag, and those that do not apply to a bag at all.
-_AS_PARAMETER = {"bev": "bev.*", "roi": "roi.mask_file", "occluders": "occluders", "label_encoding": "label_encoding"}
+_AS_PARAMETER = {
+    "bev": "bev.*",
+    "roi": "roi.mask_file",
+    "occluders": "occluders",
+    "edge_tolerance": "edge_tolerance",
+    "label_encoding": "label_encoding",
+}
 _DATASET_ONLY = ("split", "city", "predictions", "attribution", "poses", "correct")
 _CITYSCAPES_NAME = re.compile(r"^(?P<city>.+)_\d{6}_\d{6}$")
 

@@ -34,7 +34,13 @@ from ..map import open_map
 from ..validation.labels import LABEL_ENCODINGS
 from . import loop_report
 from .command import add_command
-from .dataset_args import add_dataset_options, add_search_options, open_dataset_run
+from .dataset_args import (
+    add_dataset_options,
+    add_edge_tolerance_option,
+    add_search_options,
+    edge_tolerance,
+    open_dataset_run,
+)
 from .validate_bag_cmd import add_bag_options
 from .validate_bag_cmd import run as run_bag
 from .validate_rows import ATTRIBUTION_COLUMNS, COLUMNS, MetricsRow, RoadRow, cells
@@ -76,6 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="labelIds",
         help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)",
     )
+    add_edge_tolerance_option(parser, "default 0: the paper's metrics")
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
     parser.add_argument(
         "--attribution",
@@ -178,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
 
     tiles = TileCache(source, reach_m=grid.reach_m + REACH_MARGIN_M)
     extent = MapExtent(source.bbox, tiles.reach_m)
-    validators = ValidatorCache(grid, roi, args.occluders)
+    validators = ValidatorCache(grid, roi, args.occluders, edge_tolerance(args.edge_tolerance, 0.0))
     poses = _pose_source(options, source, grid, validators)
     dice: list[float] = []
 

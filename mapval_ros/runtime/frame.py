@@ -127,6 +127,7 @@ class FrameProcessor:
         self.grid = BevGrid(s["bev.x_min"], s["bev.x_max"], s["bev.half_width"], s["bev.cell"])
         self.extrinsic = s.camera_extrinsic()
         self.occluders = s["occluders"]
+        self.edge_tolerance = s["edge_tolerance"]
         self.alarms = s.alarms
         self.roi_spec = (s["roi.top"], s["roi.bottom"], s["roi.mask_file"])
         if s["correction"] != "self":
@@ -152,11 +153,16 @@ class FrameProcessor:
         return rows if roi is None else Roi(rows.mask & roi.resized(width, height))
 
     def validator_for(self, camera: CameraModel, mask_size: tuple[int, int]) -> FrameValidator:
-        key = (camera, mask_size, self.grid, self.occluders, self.roi_spec)
+        key = (camera, mask_size, self.grid, self.occluders, self.edge_tolerance, self.roi_spec)
         validator = self._validator
         if key != self._validator_key or validator is None:
             validator = self._validator = FrameValidator(
-                camera, mask_size, grid=self.grid, roi=self._roi(mask_size), occluders=self.occluders
+                camera,
+                mask_size,
+                grid=self.grid,
+                roi=self._roi(mask_size),
+                occluders=self.occluders,
+                edge_tolerance=self.edge_tolerance,
             )
             self._validator_key = key
             self.validators_built += 1

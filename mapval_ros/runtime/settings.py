@@ -58,6 +58,14 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "occluders", "labels that hide the ground behind them", choices=tuple(sorted(OCCLUDER_SETS)), runtime=True
     ),
+    ParamSpec(
+        "edge_tolerance",
+        "map-edge tolerance, m: FP within it of the map's road and FN within it of the map's road edge are not "
+        "counted (0 = the paper's metrics; an error narrower than it along a road edge is not seen)",
+        0.0,
+        5.0,
+        runtime=True,
+    ),
     *(
         ParamSpec(f"camera.{name}", description, *MOUNT_LIMITS[name], runtime=True)
         for name, description in (

@@ -177,7 +177,7 @@ def _report(
     report.write_frames_csv(analysis, out / "frames.csv")
     write_roads_csv(analysis.studied_records, out / "roads.csv")
     report.write_summary(data, out / "summary.json")
-    write_thresholds(analysis, data, config.grid, config.occluders, config.roi, out / "thresholds.yaml")
+    write_thresholds(analysis, data, config, out / "thresholds.yaml")
     text = report.report_markdown(data, shown)
     report.write_report(text + repair_markdown(data["repair"]) if repaired is not None else text, out / "report.md")
     b, a = analysis.dice_change()

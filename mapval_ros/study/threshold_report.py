@@ -12,9 +12,9 @@ import math
 from pathlib import Path
 
 from ..dataset.atomic_output import AtomicOutput
-from ..validation.bev import BevGrid
 from .analysis import Analysis
 from .calibration import CONFIDENCE
+from .config import StudyConfig
 from .threshold_sets import FILE, PAPER, RATE
 from .thresholds import thresholds_yaml
 
@@ -70,9 +70,7 @@ def guarantee(f: dict, held_out: bool) -> str:
     return f"{head}: {held}; new frames see at most {pct(f['upper_rate'])} ({conf} upper bound)"
 
 
-def write_thresholds(
-    analysis: Analysis, data: dict, grid: BevGrid, occluders: str, roi: Path | None, path: Path
-) -> None:
+def write_thresholds(analysis: Analysis, data: dict, config: StudyConfig, path: Path) -> None:
     """``thresholds.yaml``: the set the study chose (``analysis.error``/``warn``), its header saying where it comes
     from and the false-alarm rates of the clean ground truth it gives, next to the paper's set."""
     f = data["false_alarms"]
@@ -95,13 +93,18 @@ def write_thresholds(
         mark = " (this file)" if name == recipe else ""
         lines.append(f"  {name}{mark}: {g['alarms']} of {g['frames']} ({pct(g['rate'])}){held}")
     lines += [
-        "They hold for the BEV grid, occluder set and ROI below and an accurately localized vehicle.",
+        "They hold for the BEV grid, occluder set, map-edge tolerance and ROI below and an accurately localized "
+        "vehicle.",
         "Load with: --ros-args --params-file thresholds.yaml",
     ]
     # The study's own roi.png by its name, so the folder can move (the node reads it beside the file).
+    roi = config.roi
     mask = None if roi is None else roi.name if roi.resolve().parent == path.resolve().parent else str(roi.resolve())
+    sets = analysis.error, analysis.warn
     with AtomicOutput(path) as out:
-        out.file.write(thresholds_yaml(analysis.error, analysis.warn, grid, occluders, mask, "\n".join(lines)))
+        out.file.write(
+            thresholds_yaml(*sets, config.grid, config.occluders, config.edge_tolerance, mask, "\n".join(lines))
+        )
         out.commit()
 
 

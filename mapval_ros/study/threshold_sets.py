@@ -29,6 +29,10 @@ from .thresholds import METRICS, NODE, BoxStats, ThresholdSet, kept_frames, thre
 RATE, PAPER, FILE = "false-alarm-rate", "paper", "file"
 #: What ``--thresholds-from`` takes.
 RECIPES = (RATE, PAPER)
+#: The map-edge tolerance (m, :class:`~mapval_ros.validation.metrics.EdgeTolerance`) each recipe calibrates with
+#: unless told: the paper's recipe the paper's metrics; the false-alarm-rate recipe the tolerance that typed the most
+#: errors on a second drive with its clean frames within the rate (docs/study.md, *Map-edge tolerance*).
+EDGE_TOLERANCE = {RATE: 1.0, PAPER: 0.0}
 
 
 @dataclass(frozen=True)
@@ -81,7 +85,7 @@ def rate_fit(metrics: Metrics, rate: float) -> Callable[[np.ndarray], Thresholds
 
 def read_thresholds(path: Path) -> tuple[tuple[ThresholdSet, ThresholdSet], dict[str, Any]]:
     """The (error, warn) sets of a study's ``thresholds.yaml`` and its node parameters (``bev``, ``occluders``,
-    ``roi``); ConfigError, naming the file, for anything else."""
+    ``edge_tolerance``, ``roi``); ConfigError, naming the file, for anything else."""
     try:
         params = yaml.safe_load(path.read_text(encoding="utf-8"))[NODE]["ros__parameters"]
         alarms = params["alarms"]

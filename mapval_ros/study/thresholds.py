@@ -72,12 +72,19 @@ class ThresholdSet:
 
 
 def kept_frames(dice_gt: np.ndarray, min_dice: float | None = None) -> tuple[np.ndarray, float]:
-    """Which frames set the thresholds (ground-truth dice above the cut), and the cut: the median unless given."""
+    """Which frames set the thresholds (ground-truth dice above the cut), and the cut: the median unless given.
+
+    When more than half of the frames tie at the best fit (a map edge tolerance scores most frames of a good map
+    dice 1), none lies above the median; the frames at it are then the better half, and are kept.
+    """
     dice_gt = np.asarray(dice_gt, dtype=float)
     finite = dice_gt[np.isfinite(dice_gt)]
     cut = float(min_dice) if min_dice is not None else (float(np.median(finite)) if len(finite) else math.nan)
     with np.errstate(invalid="ignore"):
-        return np.isfinite(dice_gt) & (dice_gt > cut), cut
+        kept = np.isfinite(dice_gt) & (dice_gt > cut)
+        if min_dice is None and len(finite) and not kept.any():
+            kept = np.isfinite(dice_gt) & (dice_gt >= cut)
+    return kept, cut
 
 
 def _rounded(value: float) -> float:
@@ -97,12 +104,15 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
     return error, warn
 
 
-def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: str | None) -> dict:
-    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders and ROI they come from
-    (``roi_mask`` as the file should name it: the node reads a relative one from the file's folder)."""
+def parameters(
+    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, edge_tolerance: float, roi_mask: str | None
+) -> dict:
+    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders, map-edge tolerance and ROI
+    they come from (``roi_mask`` as the file should name it: the node reads a relative one from the file's folder)."""
     alarms = {f"{m}_{level.name}": float(getattr(level, m)) for m in ("ios", "iom", "dice") for level in (warn, error)}
     params: dict = {
         "occluders": occluders,
+        "edge_tolerance": float(edge_tolerance),
         "bev": {"x_min": grid.x_min, "x_max": grid.x_max, "half_width": grid.half_width, "cell": grid.cell},
         "alarms": alarms,
     }
@@ -112,8 +122,15 @@ def parameters(error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders
 
 
 def thresholds_yaml(
-    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, roi_mask: str | None, header: str
+    error: ThresholdSet,
+    warn: ThresholdSet,
+    grid: BevGrid,
+    occluders: str,
+    edge_tolerance: float,
+    roi_mask: str | None,
+    header: str,
 ) -> str:
     """``thresholds.yaml``: a ROS parameters file (``--ros-args --params-file``), ``header`` as its comment."""
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    return comment + yaml.safe_dump(parameters(error, warn, grid, occluders, roi_mask), sort_keys=False)
+    params = parameters(error, warn, grid, occluders, edge_tolerance, roi_mask)
+    return comment + yaml.safe_dump(params, sort_keys=False)

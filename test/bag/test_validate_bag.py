@@ -203,6 +203,12 @@ def test_user_mistakes_are_one_line_exit_2(drive: tuple[Path, Path, Path], tmp_p
         ),
         ("--bag", bag, "--topic", "lidar=/points"): "unknown topic key lidar",
         ("--bag", bag, "--bev", "5,40,18,0.2"): "--bev is the node's bev.*: set it in --params-file",
+        (
+            "--bag",
+            bag,
+            "--edge-tolerance",
+            "1",
+        ): "--edge-tolerance is the node's edge_tolerance: set it in --params-file",
         ("--bag", bag, "--split", "val"): "--split applies to --dataset, not to --bag",
         ("--split", "val"): "give --dataset ROOT --split SPLIT, or --bag PATH",
     }

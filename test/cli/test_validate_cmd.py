@@ -68,6 +68,15 @@ def test_ground_truth_at_the_true_pose_scores_high(town_root, tmp_path, capsys):
         assert float(row["lat"]) == pytest.approx(truth[name]["true_lat"], abs=1e-8)
         assert float(row["heading_deg"]) == pytest.approx(truth[name]["true_heading_deg"], abs=1e-3)
         assert row["split"] == "val" and row["city"] == "darmstadt" and row["note"] == ""
+    # With a map-edge tolerance the cells along the map's edges no longer count: no frame scores lower.
+    tolerant = tmp_path / "tolerant.csv"
+    assert _validate(capsys, *_frames(town_root), "--edge-tolerance", "0.5", "--out", str(tolerant))[0] == 0
+    for name, row in _rows(tolerant).items():
+        assert (
+            float(row["fp_area_m2"]) <= float(rows[name]["fp_area_m2"])
+            and row["tp_area_m2"] == rows[name]["tp_area_m2"]
+        )
+        assert float(row["dice"]) >= float(rows[name]["dice"])
 
 
 def test_predictions_show_the_injected_errors(town_root, tmp_path, capsys):
@@ -207,6 +216,7 @@ def test_missing_and_corrupt_files_skip_the_frame(town_root, tmp_path, capsys):
         ({"--bev": "5,40,18"}, "XMIN,XMAX,HALFWIDTH,CELL"),
         ({"--bev": "5,40,18,0.3"}, "not a whole number"),
         ({"--label-encoding": "color"}, "applies to --predictions"),
+        ({"--edge-tolerance": "-0.5"}, "--edge-tolerance must be a finite number of metres >= 0"),
     ],
 )
 def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, message):
@@ -217,7 +227,9 @@ def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, 
         "--out": str(tmp_path / "m.csv"),
     }
     for key, value in change.items():
-        args[key] = value if key in ("--split", "--bev", "--label-encoding") else str(tmp_path / value)
+        args[key] = (
+            value if key in ("--split", "--bev", "--label-encoding", "--edge-tolerance") else str(tmp_path / value)
+        )
     argv = [x for kv in args.items() for x in kv]
     code, _, err = _validate(capsys, *argv)
     assert code == 2

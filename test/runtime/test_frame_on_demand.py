@@ -1,7 +1,8 @@
 """FrameProcessor names the roads of a frame only when something says them, and then as validate would.
 
 A good frame (no metric below its warn threshold, no BEV overlay) is validated plainly; a frame with a
-metric below its threshold gets the roads ``validate(..., attribution=True)`` gives, asked afterwards.
+metric below its threshold gets the roads ``validate(..., attribution=True)`` gives, asked afterwards. Its
+validator follows the ``edge_tolerance`` parameter.
 """
 
 from __future__ import annotations
@@ -43,3 +44,16 @@ def test_roads_named_only_below_a_warn_threshold_or_with_the_bev_overlay(town_fr
     assert named.attribution is not None and named.attribution.roads == expected.roads
     assert named.attribution.worst_fn is not None and named.attribution.worst_fn.name == "Sackgasse"
     assert "iom" in named.alarm_places()
+
+
+def test_the_edge_tolerance_parameter_is_the_validators(town_frames: TownFrames) -> None:
+    town = town_frames
+    tile = town.source.tile(TOWN_LAT, TOWN_LON, 400.0)
+    bad = street_frame(tile, "Sackgasse", "fn", size=SIZE, patch_m=(12.0, 3.0))
+    processor = FrameProcessor(Settings.from_values({**defaults(), "edge_tolerance": 0.6}))
+    tolerant = processor.validate(town.camera, bad.labels, tile, PoseMatch(bad.pose, 0.0), False, False)
+    expected = FrameValidator(town.camera, SIZE, edge_tolerance=0.6).validate(bad.labels, tile, bad.pose).metrics
+    assert tolerant.metrics["iom"] == expected.iom
+    processor.configure(Settings.from_values(defaults()))
+    plain = processor.validate(town.camera, bad.labels, tile, PoseMatch(bad.pose, 0.0), False, False)
+    assert processor.validators_built == 2 and plain.metrics["iom"] < tolerant.metrics["iom"]

@@ -11,6 +11,7 @@ import yaml
 
 from _study import Generated, erroneous_drive
 from mapval_ros.cli import main
+from mapval_ros.study.threshold_sets import EDGE_TOLERANCE, RATE
 
 METRICS = ("ios", "iom", "dice")
 
@@ -51,6 +52,7 @@ def test_a_second_drive_is_judged_by_the_first_drives_thresholds_not_its_own(
     assert main(second_drive.study_args(derived, "--examples", "0")) == 0
     first, used, own = _params(erroneous_report), _params(applied), _params(derived)
     assert used["alarms"] == first["alarms"] and own["alarms"] != first["alarms"]  # nothing fit on these frames
+    assert used["edge_tolerance"] == first["edge_tolerance"] == EDGE_TOLERANCE[RATE] > 0.0
     # The ROI the thresholds hold for, the first study's: named from the second's folder by its absolute path.
     assert first["roi"] == {"mask_file": "roi.png"} and not (applied / "roi.png").exists()
     assert Path(used["roi"]["mask_file"]) == (erroneous_report / "roi.png").resolve()
@@ -67,13 +69,18 @@ def test_a_second_drive_is_judged_by_the_first_drives_thresholds_not_its_own(
     assert f"applied from {learnt}" in header and "file (this file)" in header
 
 
-def test_an_applied_set_refuses_a_grid_it_was_not_measured_on(
+def test_an_applied_set_refuses_a_grid_or_edge_tolerance_it_was_not_measured_on(
     erroneous_report: Path, second_drive: Generated, tmp_path: Path, capsys
 ) -> None:
     args = second_drive.study_args(tmp_path / "r", "--thresholds", str(erroneous_report / "thresholds.yaml"))
     assert main([*args, "--bev", "5,30,12,0.25"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "differs from the grid of --thresholds" in err[0]
+    assert main([*args, "--edge-tolerance", "0.3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--edge-tolerance 0.3 differs from" in err[0]
+    assert main([*args, "--edge-tolerance", "-1"]) == 2
+    assert not (tmp_path / "r").exists()
 
 
 def test_the_papers_recipe_is_written_when_asked_for(second_drive: Generated, tmp_path: Path) -> None:
@@ -82,6 +89,7 @@ def test_the_papers_recipe_is_written_when_asked_for(second_drive: Generated, tm
     summary = json.loads((out / "summary.json").read_text())
     paper = summary["threshold_sets"]["paper"]
     assert _params(out)["alarms"] == {f"{m}_{level}": paper[level][m] for m in METRICS for level in ("warn", "error")}
+    assert _params(out)["edge_tolerance"] == 0.0  # the paper's recipe on the paper's metrics
     assert summary["false_alarms"]["written"] == "paper" and paper["error"]["source"] == "lower whisker"
     header = (out / "thresholds.yaml").read_text().split("mapval_validator:")[0]
     assert "the paper's recipe" in header and "paper (this file)" in header and "false-alarm-rate:" in header

@@ -154,7 +154,8 @@ def test_pixel_precision_and_recall_agree_with_a_count_from_the_generators_truth
     clean_report: Path, clean: Generated
 ) -> None:
     """True error cells counted here from the injected polygons (cell centres inside, ground of the wrong kind in
-    the ground truth's BEV); identified cells from the prediction against the map at the study's pose."""
+    the ground truth's BEV); identified cells from the prediction against the map at the study's pose, with its
+    map-edge tolerance."""
     summary = json.loads((clean_report / "summary.json").read_text())
     table = rows(clean_report)
     source = open_map(clean.map_file)
@@ -165,7 +166,7 @@ def test_pixel_precision_and_recall_agree_with_a_count_from_the_generators_truth
             continue
         t = clean.truth[name]
         camera = CameraModel.from_json(clean.root / "camera" / "val" / "darmstadt" / f"{name}_camera.json")
-        validator = FrameValidator(camera, (256, 128), grid)
+        validator = FrameValidator(camera, (256, 128), grid, edge_tolerance=summary["inputs"]["edge_tolerance"])
         gt = read_label_png(clean.root / "gtFine" / "val" / "darmstadt" / f"{name}_gtFine_labelIds.png")
         pred = read_label_png(clean.root / t["prediction"])
         pose = GeoPose.from_compass(float(r["lat"]), float(r["lon"]), float(r["heading_deg"]))

@@ -44,6 +44,11 @@ def test_frames_above_the_median_are_kept() -> None:
     assert cut == pytest.approx(0.8) and kept.tolist() == [False, True, False, False, True]
     kept, cut = kept_frames(np.array([0.5, 0.9]), min_dice=0.4)
     assert cut == 0.4 and kept.all()
+    # Most frames tie at the best fit: none is above the median, the frames at it are kept.
+    kept, cut = kept_frames(np.array([1.0, 0.98, 1.0, 1.0, np.nan]))
+    assert cut == 1.0 and kept.tolist() == [True, False, True, True, False]
+    kept, _ = kept_frames(np.array([1.0, 1.0]), min_dice=1.0)
+    assert not kept.any()  # a cut the user gave is kept to
 
 
 T = ThresholdSet("error", "lower whisker", 0.95, 0.99, 0.99)
