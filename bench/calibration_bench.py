@@ -14,7 +14,7 @@ Beside them, the oracle: the IoS/IoM pair chosen on the apply drive itself that 
 5 % of its ground truths alarmed, the bound no calibration can beat on that drive.
 
     python bench/calibration_bench.py [--worlds 5,6,7,8] [--learn-frames 80] [--apply-frames 100] [--out DIR]
-    python bench/calibration_bench.py --edge-tolerance 0.5 ...  # every study with this map-edge tolerance (m)
+    python bench/calibration_bench.py --edge-tolerance 0.5 ...  # learn with this map-edge tolerance (m; 0: the paper's)
     python bench/calibration_bench.py --rescore ...  # the same scores from the studies already in --out
 """
 
@@ -134,7 +134,7 @@ def make(w: int, args: argparse.Namespace) -> None:
     study(learn, given, root / "learn_repair", *tolerance)
     for name, judged_map in (("given", given), ("repair", root / "learn_repair" / "repaired.osm")):
         thresholds = root / f"learn_{name}" / "thresholds.yaml"
-        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair", *tolerance)
+        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair")
 
 
 def oracle(rows: dict[str, dict[str, str]], truth: dict, rate: float) -> tuple[dict[str, int], tuple[float, float]]:
@@ -196,7 +196,12 @@ def main() -> int:
     parser.add_argument("--apply-frames", type=int, default=100)
     parser.add_argument("--size", default="256x128")
     parser.add_argument("--out", type=Path, default=Path("/tmp/calib_bench"))
-    parser.add_argument("--edge-tolerance", type=float, default=0.0, help="every study's map-edge tolerance (m)")
+    parser.add_argument(
+        "--edge-tolerance",
+        type=float,
+        default=0.0,
+        help="the learn studies' map-edge tolerance (m; applied with their files)",
+    )
     parser.add_argument("--rescore", action="store_true", help="score the studies already in --out again")
     args = parser.parse_args()
     if not args.rescore:

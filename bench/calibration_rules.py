@@ -114,15 +114,13 @@ def true_poses(apply: Path, out: Path) -> Path:
 
 def at_true_poses(root: Path, name: str) -> Path:
     """World ``root``'s apply drive studied at its true poses with the ``name`` learn study's thresholds (made
-    once), on the map that study judges with and with its map-edge tolerance."""
+    once), on the map that study judges with (and its map-edge tolerance, which apply mode takes from the file)."""
     out = root / f"apply_{name}_true_poses"
     if not (out / "frames.csv").is_file():
         judged_map = root / "learn" / "map.osm.pbf" if name == "given" else root / "learn_repair" / "repaired.osm"
         poses = true_poses(root / "apply", root / "apply_true_poses.csv")
-        learnt = root / f"learn_{name}"
-        tolerance = json.loads((learnt / "summary.json").read_text())["inputs"].get("edge_tolerance", 0.0)
-        thresholds = ("--thresholds", str(learnt / "thresholds.yaml"), "--edge-tolerance", str(tolerance))
-        study(root / "apply", judged_map, out, *thresholds, "--no-repair", "--poses", str(poses))
+        thresholds = str(root / f"learn_{name}" / "thresholds.yaml")
+        study(root / "apply", judged_map, out, "--thresholds", thresholds, "--no-repair", "--poses", str(poses))
     return out
 
 

@@ -97,7 +97,8 @@ def side_street(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, s
     names, way, area = _add_street_frames(root, "Sackgasse", MISSED)
     out = root / "report"
     generated = Generated(root, root / "town.osm", {})
-    assert main(generated.study_args(out, "--examples", "0")) == 0
+    # The paper's metrics (no map-edge tolerance): the missed street's whole area counts, as the generator has it.
+    assert main(generated.study_args(out, "--examples", "0", "--edge-tolerance", "0")) == 0
     return root, out, names, way, area
 
 
@@ -125,7 +126,7 @@ def test_a_resumed_study_keeps_each_frames_roads_and_one_of_an_earlier_mapval_mu
     root, out, _, _, _ = side_street
     generated = Generated(root, root / "town.osm", {})
     before = (out / "roads.csv").read_text(), json.loads((out / "summary.json").read_text())["roads"]
-    assert main(generated.study_args(out, "--resume", "--examples", "0")) == 0
+    assert main(generated.study_args(out, "--resume", "--examples", "0", "--edge-tolerance", "0")) == 0
     assert ((out / "roads.csv").read_text(), json.loads((out / "summary.json").read_text())["roads"]) == before
     lines = (out / "frames.jsonl").read_text().splitlines()
     header = json.loads(lines[0])
@@ -138,5 +139,5 @@ def test_a_resumed_study_keeps_each_frames_roads_and_one_of_an_earlier_mapval_mu
         "\n".join(json.dumps(r) for r in [{**header, "format": "mapval study frames 1"}, *earlier]) + "\n"
     )
     capsys.readouterr()
-    assert main(generated.study_args(old, "--resume", "--examples", "0")) == 2
+    assert main(generated.study_args(old, "--resume", "--examples", "0", "--edge-tolerance", "0")) == 2
     assert "earlier mapval, without the roads" in capsys.readouterr().err
