@@ -160,7 +160,6 @@ class EdgeTolerance:
     def __init__(self, tolerance_m: float, cell: float) -> None:
         if not (math.isfinite(tolerance_m) and tolerance_m > 0.0):
             raise ValueError(f"edge tolerance must be finite and > 0 m, got {tolerance_m}")
-        self.tolerance_m = float(tolerance_m)
         radius = tolerance_m / cell
         k = int(math.floor(radius + 1e-9))
         offsets = np.arange(-k, k + 1)
