@@ -114,7 +114,7 @@ def true_poses(apply: Path, out: Path) -> Path:
 
 def at_true_poses(root: Path, name: str) -> Path:
     """World ``root``'s apply drive studied at its true poses with the ``name`` learn study's thresholds (made
-    once), on the map that study judges with."""
+    once), on the map that study judges with (and its map-edge tolerance, which apply mode takes from the file)."""
     out = root / f"apply_{name}_true_poses"
     if not (out / "frames.csv").is_file():
         judged_map = root / "learn" / "map.osm.pbf" if name == "given" else root / "learn_repair" / "repaired.osm"
