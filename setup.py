@@ -84,8 +84,8 @@ setup(
         # Lanelet2 HD maps as the road source (mapval_ros/map/lanelet_reader.py imports it when such a map is read).
         "hdmap": ["lanelet2>=1.2.3"],
         # mapval study: its figures (matplotlib, Agg; also validate --bag --timeline) and --executor dask (a Dask
-        # distributed cluster).
-        "study": ["matplotlib>=3.7", "distributed>=2023.1"],
+        # distributed cluster, started with dask.config's settings).
+        "study": ["matplotlib>=3.7", "dask>=2023.1", "distributed>=2023.1"],
         # mcap_ros2 decodes the converter's bags independently of rosbags in the tests.
         "test": ["pytest>=7", "hypothesis>=6", "colcon-common-extensions", "colcon-ros", "mcap-ros2-support>=0.5"],
         # .ci/run's linter and type checker (configured in pyproject.toml), pinned: a new release brings new findings.

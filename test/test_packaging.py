@@ -48,6 +48,7 @@ PIP_TEST_ONLY = {"mcap_ros2": "mcap-ros2-support", "hypothesis": "hypothesis"}
 PIP_EXTRA = {
     "lanelet2": ("lanelet2", "hdmap"),
     "matplotlib": ("matplotlib", "study"),
+    "dask": ("dask", "study"),
     "distributed": ("distributed", "study"),
 }
 
