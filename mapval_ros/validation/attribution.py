@@ -144,7 +144,7 @@ class RoadAttributor:
     ) -> Attribution:
         """The roads of ``tile`` that the FP and FN cells (bool, grid shape) of a frame at ``pose`` belong to;
         with ``positions`` also where each road's error cells are (``RoadError.fp_at``/``fn_at``, for an overlay)."""
-        x, y = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        x, y = tile.frame.point_to_local(pose.lat, pose.lon)
         return self.attribute_view(self.view(tile, x, y, pose.yaw), fp, fn, positions)
 
     def attribute_view(self, view: TileView, fp: np.ndarray, fn: np.ndarray, positions: bool = False) -> Attribution:

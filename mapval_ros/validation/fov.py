@@ -210,8 +210,8 @@ class FovRasterizer:
 
     def rasterize(self, tile: MapTile, pose: GeoPose, out: np.ndarray | None = None) -> np.ndarray:
         """Map road cells (bool, ``grid.shape``) for a vehicle at ``pose`` on ``tile``."""
-        px, py = tile.to_local(pose.lat, pose.lon)
-        return self.rasterize_local(tile, float(px), float(py), pose.yaw, out)
+        px, py = tile.frame.point_to_local(pose.lat, pose.lon)
+        return self.rasterize_local(tile, px, py, pose.yaw, out)
 
     def rasterize_local(
         self, tile: MapTile, x: float, y: float, yaw: float, out: np.ndarray | None = None

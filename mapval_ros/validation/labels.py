@@ -229,8 +229,9 @@ def decode_labels_counted(image: np.ndarray, encoding: str) -> tuple[np.ndarray,
     A live stream keeps going on such pixels; the count is what lets the node say
     that the mask is of another encoding or was resized with interpolation.
     """
-    labels = _decode_marked(np.asarray(image), encoding)
-    not_labels = _not_labels(labels)
+    image = np.asarray(image)
+    labels = _decode_marked(image, encoding)
+    not_labels = None if labels is image else _not_labels(labels)  # the image itself: its maximum said it is clean
     if not_labels is None:
         return labels, 0
     count = int(np.count_nonzero(not_labels))
@@ -246,7 +247,8 @@ def invalid_label_pixels(image: np.ndarray, encoding: str) -> tuple[int, int | N
     saved as PNG, a mask of another label set). For colours the value is 0xRRGGBB.
     """
     image = np.asarray(image)
-    not_labels = _not_labels(_decode_marked(image, encoding))
+    marked = _decode_marked(image, encoding)
+    not_labels = None if marked is image else _not_labels(marked)
     if not_labels is None:
         return 0, None
     pixel = image[np.unravel_index(int(np.argmax(not_labels)), not_labels.shape)]

@@ -117,7 +117,7 @@ class FrameValidator:
 
     def map_area(self, tile: MapTile, pose: GeoPose) -> shapely.Geometry:
         """The map road inside the grid as a shapely area in the vehicle frame (for drawing, not scoring)."""
-        px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        px, py = tile.frame.point_to_local(pose.lat, pose.lon)
         footprint = self.raster.footprint(px, py, pose.yaw)
         area = tile.road_area(footprint)
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
@@ -171,7 +171,7 @@ class FrameValidator:
         t0 = perf_counter()
         frame = labels if isinstance(labels, BevFrame) else self.bev_frame(labels)
         t1 = perf_counter()
-        px, py = (float(v) for v in tile.to_local(pose.lat, pose.lon))
+        px, py = tile.frame.point_to_local(pose.lat, pose.lon)
         map_road = self.raster.rasterize_local(tile, px, py, pose.yaw)
         t2 = perf_counter()
         bands = self.edge.bands(map_road) if self.edge is not None else None

@@ -80,6 +80,11 @@ def test_decode_label_ids_and_train_ids() -> None:
     assert L.decode_labels_counted(train, "trainIds")[1] == 1
     clean = np.array([[0, 7], [33, 255]], dtype=np.uint8)
     assert L.decode_labels_counted(clean, "labelIds")[1] == 0
+    ids_only = np.array([[0, 7], [33, 26]], dtype=np.uint8)  # no license plate: read as it is, not copied
+    labels, unknown = L.decode_labels_counted(ids_only, "labelIds")
+    assert labels is ids_only and unknown == 0
+    assert L.invalid_label_pixels(ids_only, "labelIds") == (0, None)
+    assert L.invalid_label_pixels(ids, "labelIds") == (2, 34)
     with pytest.raises(DatasetError):
         L.decode_labels(ids.astype(np.uint16), "labelIds")
     with pytest.raises(ConfigError):
