@@ -26,21 +26,41 @@ def to_level(level: Level) -> bytes:
     return _LEVELS[Level(level)]
 
 
-def to_msg(status: StatusBuilder) -> DiagnosticStatus:
+class KeyValues:
+    """A node's ``KeyValue`` messages, the last one of each key kept while the key's value stays the same.
+
+    Most of a frame's values are the last frame's (the topics, the map file, counters that seldom move), and
+    making a message costs ten times comparing its string. A kept message is never changed (a new value gets
+    a new message), so an array already published, or one built at the same time on another thread, is not
+    touched; one message per key the node writes.
+    """
+
+    def __init__(self) -> None:
+        self._kept: dict[str, KeyValue] = {}
+
+    def __call__(self, key: str, value: str) -> KeyValue:
+        kept = self._kept.get(key)
+        if kept is None or kept.value != value:
+            kept = self._kept[key] = KeyValue(key=key, value=value)
+        return kept
+
+
+def to_msg(status: StatusBuilder, key_values: KeyValues) -> DiagnosticStatus:
     return DiagnosticStatus(
         level=to_level(status.level),
         name=status.name,
         message=status.message,
         hardware_id=status.hardware_id,
-        values=[KeyValue(key=k, value=v) for k, v in status.values],
+        values=[key_values(k, v) for k, v in status.values],
     )
 
 
-def make_array(stamp: Time, statuses: list[StatusBuilder]) -> DiagnosticArray:
-    """A ``DiagnosticArray`` of the statuses with header stamp ``stamp`` (a builtin_interfaces Time)."""
+def make_array(stamp: Time, statuses: list[StatusBuilder], key_values: KeyValues) -> DiagnosticArray:
+    """A ``DiagnosticArray`` of the statuses with header stamp ``stamp`` (a builtin_interfaces Time), its key/values
+    from ``key_values``."""
     array = DiagnosticArray()
     array.header.stamp = stamp
-    array.status = [to_msg(s) for s in statuses]
+    array.status = [to_msg(s, key_values) for s in statuses]
     return array
 
 

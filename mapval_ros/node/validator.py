@@ -60,7 +60,7 @@ from ..runtime.status import (
 )
 from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
 from ..runtime.tile_holder import TileHolder, map_opener
-from .diagnostics import make_array
+from .diagnostics import KeyValues, make_array
 from .messages import CameraImages, corrected_fix, rgb8_image
 from .parameters import changed_settings, declare_settings
 from .qos import input_events, subscription_qos
@@ -102,6 +102,7 @@ class ValidatorNode(Node):
         self._last_overlay = -math.inf
         self._last_validation: StatusBuilder | None = None
         self._publish_lock = threading.Lock()
+        self._key_values = KeyValues()
         self.frames_validated = 0
         self.frames_processed = 0
         #: Overlay images drawn (and published): only while someone subscribes to them.
@@ -306,7 +307,7 @@ class ValidatorNode(Node):
     def _publish(self, stamp: Time, validation: StatusBuilder) -> None:
         inputs = self._inputs_status(self.settings, validation.hardware_id)
         with self._publish_lock:
-            self.pub_diagnostics.publish(make_array(stamp, [validation, inputs]))
+            self.pub_diagnostics.publish(make_array(stamp, [validation, inputs], self._key_values))
             self._last_published = time.monotonic()
             self._last_validation = validation
 
@@ -322,8 +323,9 @@ class ValidatorNode(Node):
             return
         status = stale_status(self._validation_name, self._last_validation, reason, self.mailbox.dropped)
         inputs = self._inputs_status(self.settings, status.hardware_id)
+        now = self.get_clock().now().to_msg()
         with self._publish_lock:
-            self.pub_diagnostics.publish(make_array(self.get_clock().now().to_msg(), [status, inputs]))
+            self.pub_diagnostics.publish(make_array(now, [status, inputs], self._key_values))
             self._last_published = time.monotonic()
 
     def destroy_node(self) -> None:

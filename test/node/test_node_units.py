@@ -6,13 +6,16 @@ import math
 import threading
 
 import pytest
+from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.errors import CalibrationError
 from mapval_ros.geo import yaw_to_quaternion
+from mapval_ros.node.diagnostics import KeyValues, make_array, values_of
 from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.runtime.mailbox import Mailbox
 from mapval_ros.runtime.reading import fix_problem, heading_yaw
+from mapval_ros.runtime.status import StatusBuilder
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 
 INTRINSIC = EXAMPLE_CALIBRATION["intrinsic"]
@@ -51,6 +54,21 @@ def fix(lat: float, lon: float, status: int = NavSatStatus.STATUS_FIX) -> NavSat
     msg = NavSatFix(latitude=lat, longitude=lon)
     msg.status.status = status
     return msg
+
+
+def test_diagnostic_key_values_are_kept_while_their_values_repeat() -> None:
+    key_values = KeyValues()
+    arrays = []
+    for frame in (1, 2):
+        status = StatusBuilder("mapval_validator: road validation", "camera")
+        status.add("map_file", "town.osm")
+        status.add("frames_processed", frame)
+        arrays.append(make_array(Time(sec=frame), [status], key_values))
+    first, second = (array.status[0] for array in arrays)
+    assert values_of(first) == {"map_file": "town.osm", "frames_processed": "1"}
+    assert values_of(second) == {"map_file": "town.osm", "frames_processed": "2"}
+    assert second.values[0] is first.values[0]  # the same value: the message made for the first frame
+    assert second.values[1] is not first.values[1] and first.values[1].value == "1"  # a new value: a new message
 
 
 def test_fix_checks() -> None:
