@@ -40,11 +40,17 @@ class InputStats:
 
     def rate_hz(self, now: float) -> float:
         """Messages per second over the window (0 when fewer than two recent arrivals)."""
-        recent = [t for t in self.arrivals if t >= now - self.window_s]
-        if len(recent) < 2:
+        cutoff, old = now - self.window_s, 0
+        for t in self.arrivals:  # in arrival order: those before the window are the first few (counted, not copied)
+            if t >= cutoff:
+                break
+            old += 1
+        recent = len(self.arrivals) - old
+        if recent < 2:
             return 0.0
-        span = max(now - recent[0], recent[-1] - recent[0])
-        return (len(recent) - 1) / span if span > 0 else 0.0
+        first = self.arrivals[old]
+        span = max(now - first, self.arrivals[-1] - first)
+        return (recent - 1) / span if span > 0 else 0.0
 
     def age_s(self, now: float) -> float:
         """Seconds since the last message (inf when none came)."""
@@ -59,8 +65,8 @@ class InputMonitor:
         self.inputs = {key: InputStats(topic) for key, topic in topics.items()}
 
     def arrived(self, key: str) -> float:
-        now = time.monotonic()
-        with self._lock:
+        with self._lock:  # the clock read under the lock: each input's arrivals stay in time order
+            now = time.monotonic()
             self.inputs[key].arrived(now)
         return now
 
