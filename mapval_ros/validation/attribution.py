@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -97,15 +98,15 @@ class Attribution:
         """The ``n`` roads (off-map among them) with the most false-positive area, largest first."""
         return sorted((r for r in self.roads if r.fp_m2 > 0), key=_by("fp_m2"))[:n]
 
-    @property
+    @cached_property
     def worst_fn(self) -> RoadError | None:
-        top = self.top_fn(1)
-        return top[0] if top else None
+        """``top_fn(1)``'s road (None without any): one pass, once (a frame's status and alarms both ask)."""
+        return min((r for r in self.roads if r.fn_m2 > 0), key=_by("fn_m2"), default=None)
 
-    @property
+    @cached_property
     def worst_fp(self) -> RoadError | None:
-        top = self.top_fp(1)
-        return top[0] if top else None
+        """``top_fp(1)``'s road (None without any), as :attr:`worst_fn`."""
+        return min((r for r in self.roads if r.fp_m2 > 0), key=_by("fp_m2"), default=None)
 
     @property
     def worst(self) -> RoadError | None:

@@ -18,7 +18,7 @@ from mapval_ros.map import open_map
 from mapval_ros.map.tile import MapTile
 from mapval_ros.synth.town import TOWN_LAT, TOWN_LON, write_town
 from mapval_ros.validation import palette
-from mapval_ros.validation.attribution import RoadAttributor, RoadError
+from mapval_ros.validation.attribution import Attribution, RoadAttributor, RoadError
 from mapval_ros.validation.bev import BevGrid
 from mapval_ros.validation.fov import FovRasterizer
 from mapval_ros.validation.overlay import LEGEND_HEIGHT, ascii_text
@@ -246,3 +246,16 @@ def test_counts_without_positions_are_those_with_positions(three_streets: MapTil
     placed = attributor.attribute(tile, pose, fp, fn, positions=True)
     assert counted == placed and len(counted.roads) == 4
     assert all(r.fp_at is None and r.fn_at is None for r in counted.roads)
+
+
+def test_the_worst_roads_are_the_first_of_the_top_ones_ties_included() -> None:
+    roads = (
+        RoadError(7, "", "", 2.0, 5.0),
+        RoadError(3, "", "", 2.0, 5.0),
+        RoadError(None, "", "", 2.0, 0.0),
+        RoadError(9, "", "", 1.0, 0.0),
+    )
+    attribution = Attribution(roads)
+    assert attribution.worst_fn is attribution.top_fn(1)[0] is roads[1]  # equal areas: the lower way id
+    assert attribution.worst_fp is attribution.top_fp(1)[0] is roads[1]  # off-map last among equals
+    assert Attribution((roads[3],)).worst_fn is None
