@@ -60,7 +60,7 @@ from ..runtime.status import (
 )
 from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
 from ..runtime.tile_holder import TileHolder, map_opener
-from .diagnostics import KeyValues, make_array
+from .diagnostics import ArrayWriter
 from .messages import CameraImages, corrected_fix, rgb8_image
 from .parameters import changed_settings, declare_settings
 from .qos import input_events, subscription_qos
@@ -102,7 +102,7 @@ class ValidatorNode(Node):
         self._last_overlay = -math.inf
         self._last_validation: StatusBuilder | None = None
         self._publish_lock = threading.Lock()
-        self._key_values = KeyValues()
+        self._diagnostics = ArrayWriter()  # /diagnostics as serialised bytes: node/diagnostics.py
         self.frames_validated = 0
         self.frames_processed = 0
         #: Overlay images drawn (and published): only while someone subscribes to them.
@@ -307,7 +307,7 @@ class ValidatorNode(Node):
     def _publish(self, stamp: Time, validation: StatusBuilder) -> None:
         inputs = self._inputs_status(self.settings, validation.hardware_id)
         with self._publish_lock:
-            self.pub_diagnostics.publish(make_array(stamp, [validation, inputs], self._key_values))
+            self.pub_diagnostics.publish(self._diagnostics.array(stamp, [validation, inputs]))
             self._last_published = time.monotonic()
             self._last_validation = validation
 
@@ -325,7 +325,7 @@ class ValidatorNode(Node):
         inputs = self._inputs_status(self.settings, status.hardware_id)
         now = self.get_clock().now().to_msg()
         with self._publish_lock:
-            self.pub_diagnostics.publish(make_array(now, [status, inputs], self._key_values))
+            self.pub_diagnostics.publish(self._diagnostics.array(now, [status, inputs]))
             self._last_published = time.monotonic()
 
     def destroy_node(self) -> None:

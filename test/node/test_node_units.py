@@ -7,11 +7,14 @@ import threading
 
 import pytest
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.errors import CalibrationError
 from mapval_ros.geo import yaw_to_quaternion
-from mapval_ros.node.diagnostics import KeyValues, make_array, values_of
+from mapval_ros.node.diagnostics import ArrayWriter, values_of
+from mapval_ros.runtime.alarms import Level
 from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.runtime.mailbox import Mailbox
 from mapval_ros.runtime.reading import fix_problem, heading_yaw
@@ -56,19 +59,41 @@ def fix(lat: float, lon: float, status: int = NavSatStatus.STATUS_FIX) -> NavSat
     return msg
 
 
-def test_diagnostic_key_values_are_kept_while_their_values_repeat() -> None:
-    key_values = KeyValues()
-    arrays = []
-    for frame in (1, 2):
-        status = StatusBuilder("mapval_validator: road validation", "camera")
-        status.add("map_file", "town.osm")
-        status.add("frames_processed", frame)
-        arrays.append(make_array(Time(sec=frame), [status], key_values))
-    first, second = (array.status[0] for array in arrays)
-    assert values_of(first) == {"map_file": "town.osm", "frames_processed": "1"}
-    assert values_of(second) == {"map_file": "town.osm", "frames_processed": "2"}
-    assert second.values[0] is first.values[0]  # the same value: the message made for the first frame
-    assert second.values[1] is not first.values[1] and first.values[1].value == "1"  # a new value: a new message
+def _as_message(stamp: Time, statuses: list[StatusBuilder]) -> DiagnosticArray:
+    array = DiagnosticArray()
+    array.header.stamp = stamp
+    array.status = [
+        DiagnosticStatus(
+            level={Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN}[s.level],
+            name=s.name,
+            message=s.message,
+            hardware_id=s.hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in s.values],
+        )
+        for s in statuses
+    ]
+    return array
+
+
+def test_diagnostics_are_serialised_as_rclpy_serialises_the_message() -> None:
+    writer = ArrayWriter()
+    frames = []
+    for frame in (1, 2):  # the second frame's strings come from the writer's store
+        validation = StatusBuilder("mapval_validator: road validation", "camera")
+        validation.summary(Level.WARN, "false-positive road: IoS 0.62 < 0.85, mostly on Wilhelminenstraße (21 m²)")
+        for key, value in (("frames_processed", frame), ("ios", 0.62), ("worst_fp_name", ""), ("frame_name", "a\x00b")):
+            validation.add(key, value)
+        inputs = StatusBuilder("mapval_validator: inputs", "")
+        for i in range(frame + 5):  # strings of every length modulo 4
+            inputs.add("k" * i, "v" * (frame + i))
+        frames.append((Time(sec=1_700_000_000 + frame, nanosec=999_999_999), [validation, inputs]))
+    frames.append((Time(sec=-1, nanosec=0), []))
+    for stamp, statuses in frames:
+        data, expected = writer.array(stamp, statuses), serialize_message(_as_message(stamp, statuses))
+        # rclpy leaves the padding bytes uninitialised: the same length, and the same message read back.
+        assert len(data) == len(expected)
+        assert deserialize_message(data, DiagnosticArray) == deserialize_message(expected, DiagnosticArray)
+    assert values_of(deserialize_message(writer.array(*frames[0]), DiagnosticArray).status[0])["frame_name"] == "a"
 
 
 def test_fix_checks() -> None:
