@@ -16,6 +16,11 @@ Beside them, the oracle: the IoS/IoM pair chosen on the apply drive itself that 
     python bench/calibration_bench.py [--worlds 5,6,7,8] [--learn-frames 80] [--apply-frames 100] [--out DIR]
     python bench/calibration_bench.py --edge-tolerance 0.5 ...  # learn with this map-edge tolerance (m; 0: the paper's)
     python bench/calibration_bench.py --rescore ...  # the same scores from the studies already in --out
+    python bench/calibration_bench.py --true-poses [--pose-sigma 0.05] ...  # a vehicle with a precise pose
+
+With ``--true-poses`` both drives are studied at their true poses (the synth truth, ``--poses``) instead of
+corrected: a vehicle with RTK or a localization stack, calibrated at the pose its node will run at; ``--pose-sigma``
+is passed to the learn studies (their map repair anchored at the poses, not at the 5 m GPS fixes).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -69,6 +75,16 @@ def synth(out: Path, frames: int, seed: int, world: int, size: str) -> None:
 def study(drive: Path, map_path: Path, out: Path, *extra: str) -> None:
     mapval("study", "--dataset", str(drive), "--split", "val", "--map", str(map_path), "--predictions",
            str(drive / "predictions"), "--out", str(out), "--workers", "1", "--examples", "0", *extra)  # fmt: skip
+
+
+def true_poses(drive: Path, out: Path) -> Path:
+    """A poses.csv of the drive's true poses (from its synth truth)."""
+    with out.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(("frame", "lat", "lon", "heading_deg"))
+        for name, t in sorted(read_truth(drive).items()):
+            writer.writerow((name, t["true_lat"], t["true_lon"], t["true_heading_deg"]))
+    return out
 
 
 def frames_csv(report: Path) -> dict[str, dict[str, str]]:
@@ -129,12 +145,17 @@ def make(w: int, args: argparse.Namespace) -> None:
     synth(learn, args.learn_frames, 4 * w + 1, w, args.size)
     synth(apply, args.apply_frames, 4 * w + 2, w, args.size)
     given = learn / "map.osm.pbf"
-    tolerance = ("--edge-tolerance", str(args.edge_tolerance))
-    study(learn, given, root / "learn_given", "--no-repair", *tolerance)
-    study(learn, given, root / "learn_repair", *tolerance)
+    learnt, applied = ["--edge-tolerance", str(args.edge_tolerance)], []
+    if args.true_poses:
+        learnt += ["--poses", str(true_poses(learn, root / "learn_true_poses.csv"))]
+        applied += ["--poses", str(true_poses(apply, root / "apply_true_poses.csv"))]
+        if args.pose_sigma is not None:
+            learnt += ["--pose-sigma", str(args.pose_sigma)]
+    study(learn, given, root / "learn_given", "--no-repair", *learnt)
+    study(learn, given, root / "learn_repair", *learnt)
     for name, judged_map in (("given", given), ("repair", root / "learn_repair" / "repaired.osm")):
         thresholds = root / f"learn_{name}" / "thresholds.yaml"
-        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair")
+        study(apply, judged_map, root / f"apply_{name}", "--thresholds", str(thresholds), "--no-repair", *applied)
 
 
 def oracle(rows: dict[str, dict[str, str]], truth: dict, rate: float) -> tuple[dict[str, int], tuple[float, float]]:
@@ -203,6 +224,8 @@ def main() -> int:
         help="the learn studies' map-edge tolerance (m; applied with their files)",
     )
     parser.add_argument("--rescore", action="store_true", help="score the studies already in --out again")
+    parser.add_argument("--true-poses", action="store_true", help="study both drives at their true poses")
+    parser.add_argument("--pose-sigma", type=float, help="with --true-poses: the learn studies' --pose-sigma (m)")
     args = parser.parse_args()
     if not args.rescore:
         shutil.rmtree(args.out, ignore_errors=True)
@@ -215,13 +238,14 @@ def main() -> int:
         judge(w, args, totals)
     print(f"worlds {args.worlds} ({' '.join(WORLD)}), learn {args.learn_frames} frames, apply {args.apply_frames}, "
           f"GPS 5 m / 4°, {args.size}, errors {SCHEDULE}, false-alarm rate {DEFAULT_RATE}, "
-          f"edge tolerance {args.edge_tolerance:g} m")  # fmt: skip
+          f"edge tolerance {args.edge_tolerance:g} m, poses "
+          f"{f'true (--pose-sigma {args.pose_sigma})' if args.true_poses else 'corrected'}")  # fmt: skip
     print("| map judged / thresholds | apply: errors typed | apply: clean reported | apply: ground truth alarmed |")
     print("|---|---|---|---|")
     for name, c in totals.items():
         print(f"| {name} | {interval(c['typed'], c['errors'])} | {interval(c['clean_reported'], c['clean'])} | "
               f"{interval(c['gt_alarms'], c['gt_frames'])} |")  # fmt: skip
-    print(f"{time.monotonic() - start:.0f} s wall")
+    print(f"{time.monotonic() - start:.0f} s wall, load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 
 

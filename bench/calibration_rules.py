@@ -28,14 +28,24 @@ of the second clean stretch, which the test asserts is OK.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
-from calibration_bench import COUNTS, EXTRACT, SCHEDULE, column, frames_csv, interval, mapval, score, study
+from calibration_bench import (
+    COUNTS,
+    EXTRACT,
+    SCHEDULE,
+    column,
+    frames_csv,
+    interval,
+    mapval,
+    score,
+    study,
+    true_poses,
+)
 
 from mapval_ros.runtime.alarms import AlarmTracker, Level, default_alarms
 from mapval_ros.study import calibration as cal
@@ -100,16 +110,6 @@ def fit(
         if not steps:
             return ThresholdSet("error", rule, t["dice"], t["ios"], t["iom"])
         _, m, t[m] = max(steps)
-
-
-def true_poses(apply: Path, out: Path) -> Path:
-    """A poses.csv of the apply drive's true poses (from its synth truth)."""
-    with out.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(("frame", "lat", "lon", "heading_deg"))
-        for name, t in sorted(read_truth(apply).items()):
-            writer.writerow((name, t["true_lat"], t["true_lon"], t["true_heading_deg"]))
-    return out
 
 
 def at_true_poses(root: Path, name: str) -> Path:

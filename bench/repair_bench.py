@@ -12,7 +12,11 @@ roads unmapped). The study learns the repair from the first drive; printed:
   (widths, offsets, the unmapped roads): what each cause costs, and what a perfect repair would reach.
 
     python bench/repair_bench.py --data /tmp/repair_bench [--gps-noise 5] [--learn 90] [--apply 60] \
-        [--world-seed 11] [--ceiling]
+        [--world-seed 11] [--ceiling] [--true-poses [--pose-sigma 0.05]]
+
+With ``--true-poses`` the learn drive is studied at its true poses (``--poses`` from the synth truth: a vehicle with
+RTK or a localization stack) instead of corrected, with ``--pose-sigma`` passed on (the repair anchored at those poses
+rather than at the GPS fixes).
 
 The drives are generated into ``--data`` once (a few minutes) and reused.
 """
@@ -30,6 +34,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from calibration_bench import true_poses
 
 from mapval_ros.cli import main
 from mapval_ros.dataset import read_label_png
@@ -119,13 +124,20 @@ def main_bench() -> None:
     parser.add_argument("--apply", type=int, default=60)
     parser.add_argument("--world-seed", type=int, default=WORLD_SEED, help="another world over the same extract")
     parser.add_argument("--ceiling", action="store_true", help="also the apply drive on maps with causes put right")
+    parser.add_argument("--true-poses", action="store_true", help="study the learn drive at its true poses")
+    parser.add_argument("--pose-sigma", type=float, help="with --true-poses: the study's --pose-sigma (m)")
     args = parser.parse_args()
     tag = f"gps{args.gps_noise:g}" + ("" if args.world_seed == WORLD_SEED else f"_world{args.world_seed}")
     learn = _drive(args.data / f"learn_{tag}", 1, args.world_seed, args.learn, args.gps_noise, args.heading_noise)
     apply = _drive(args.data / f"apply_{tag}", 2, args.world_seed, args.apply, args.gps_noise, args.heading_noise)
     map_file = Path(next(iter(read_truth(learn).values()))["map"])
+    poses: list[str] = []
+    if args.true_poses:
+        poses = ["--poses", str(true_poses(learn, args.data / f"learn_{tag}_true_poses.csv"))]
+        poses += ["--pose-sigma", str(args.pose_sigma)] if args.pose_sigma is not None else []
+        tag += "_true" + (f"_sigma{args.pose_sigma:g}" if args.pose_sigma is not None else "")
     timings = {}
-    for name, extra in (("given", ["--no-repair"]), ("repaired", [])):
+    for name, extra in (("given", ["--no-repair", *poses]), ("repaired", poses)):
         out = args.data / f"report_{tag}_{name}"
         if out.exists():
             for p in sorted(out.rglob("*"), reverse=True):

@@ -48,6 +48,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--poses", type=Path, default=None, help="poses.csv of mapval localize: take these poses instead of correcting"
     )
+    parser.add_argument(
+        "--pose-sigma",
+        type=float,
+        default=None,
+        metavar="M",
+        help="with --poses: they are precise to M m (RTK, a localization stack): the map repair anchors each frame "
+        "at its pose with this σ instead of at its vehicle JSON's GPS fix (default: GPS-anchored, σ from the fit)",
+    )
     add_search_options(parser)
     add_edge_tolerance_option(
         parser,
@@ -176,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
         grid,
         occluders,
         tolerance,
+        args.pose_sigma,
     )
     options = StudyOptions(
         args.executor,
@@ -206,6 +215,10 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError(f"--min-dice must be in [0, 1), got {args.min_dice}")
     if args.poses is None and not (0.0 < args.search_radius <= MAX_RADIUS_M and math.isfinite(args.search_radius)):
         raise ConfigError(f"--search-radius must be in (0, {MAX_RADIUS_M:g}] m, got {args.search_radius}")
+    if args.pose_sigma is not None and args.poses is None:
+        raise ConfigError("--pose-sigma says how precise the poses of --poses are: give --poses too")
+    if args.pose_sigma is not None and not (0.0 < args.pose_sigma < math.inf):
+        raise ConfigError(f"--pose-sigma must be a positive number of metres, got {args.pose_sigma}")
     if args.examples < 0:
         raise ConfigError(f"--examples must be at least 0, got {args.examples}")
     if not (0.0 < args.false_alarm_rate < 1.0):
@@ -221,6 +234,7 @@ def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str, tolerance: 
         "maps": [str(m) for m in args.map],
         "predictions": str(args.predictions),
         "poses": str(args.poses) if args.poses is not None else f"the correction ({args.method})",
+        "pose_sigma": args.pose_sigma,
         "label_encoding": args.label_encoding,
         "occluders": occluders,
         "edge_tolerance": tolerance,

@@ -14,9 +14,12 @@ from ..validation.bev import BevGrid
 class StudyConfig:
     """The inputs and options of a study; picklable, so workers (processes, Dask) rebuild their context from it.
 
-    ``poses`` is a ``poses.csv`` to take instead of correcting; ``maps`` are tried in
-    order and a frame uses the first that covers it. Paths must be readable where
-    the workers run (on a cluster: a shared file system).
+    ``poses`` is a ``poses.csv`` to take instead of correcting; ``pose_sigma`` (m), when
+    given, says those poses are precise to it (RTK, a localization stack): the map
+    repair anchors each frame at its pose with that σ instead of at its GPS fix
+    (:mod:`.repair_solve`). No frame's record depends on it, so it is not in :meth:`key`.
+    ``maps`` are tried in order and a frame uses the first that covers it. Paths must
+    be readable where the workers run (on a cluster: a shared file system).
     """
 
     dataset: Path
@@ -31,6 +34,7 @@ class StudyConfig:
     grid: BevGrid = BevGrid()
     occluders: str = "ground"
     edge_tolerance: float = 0.0
+    pose_sigma: float | None = None
 
     def key(self) -> dict[str, object]:
         """What a frame's result depends on, as JSON values: a resumed run must have the same."""

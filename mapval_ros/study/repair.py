@@ -85,6 +85,7 @@ class Repair:
     frames: int
     fitted_ways: int
     gps_sigma_m: float
+    gps_sigma_given: bool
     folds: list[Fold]
 
     @property
@@ -103,6 +104,7 @@ class Repair:
             "ways_changed": len(self.changes) - self.added,
             "ways_added": self.added,
             "gps_sigma_m": self.gps_sigma_m,
+            "gps_sigma_given": self.gps_sigma_given,
         }
 
 
@@ -149,7 +151,8 @@ def _cells(
         bev, vehicle = _truth(validators, ref, views.get(ref.name))
         ground = bev.classes == GROUND_CELL
         pose = GeoPose.from_compass(record.number("lat"), record.number("lon"), record.number("heading_deg"))
-        gps = vehicle if vehicle is not None else pose
+        # Precise poses are their own fixes (:mod:`.repair_solve`); else the vehicle JSON's GPS is.
+        gps = vehicle if vehicle is not None and config.pose_sigma is None else pose
         px, py = frame.to_local(pose.lat, pose.lon)
         gx, gy = frame.to_local(gps.lat, gps.lon)
         out.append(
@@ -201,7 +204,7 @@ def _write_map(
 ) -> tuple[JointFit, list[WayChange]]:
     """Fit ``cells`` (their ``first_pass`` if measured already), write the map repaired from them to ``path``; the
     fit and the changes."""
-    fit = fit_jointly(cells, learnt.ways, first_pass)
+    fit = fit_jointly(cells, learnt.ways, first_pass, config.pose_sigma)
     added = find_added(cells, fit, learnt.ways, learnt.areas)
     edits, changes = build_edits(config.maps[0], learnt.drive, learnt.ways, fit.ways, added)
     with AtomicOutput(path, newline=None) as osm:
@@ -236,7 +239,9 @@ def repair_map(
         # The frames not studied (dropped, unusable) go with the first fold: they are set aside again on any map.
         rest = {r.frame for r in records if not r.studied} if k == 0 else set()
         folds.append(Fold(folder, frozenset(studied[i].frame for i in held_out) | rest))
-    return Repair(out / REPAIRED_MAP, changes, len(learnt.cells), int(fit.ways.fitted.sum()), fit.gps_sigma_m, folds)
+    fitted = int(fit.ways.fitted.sum())
+    given = config.pose_sigma is not None
+    return Repair(out / REPAIRED_MAP, changes, len(learnt.cells), fitted, fit.gps_sigma_m, given, folds)
 
 
 def change_row(change: WayChange) -> dict[str, object]:

@@ -38,13 +38,17 @@ def _num(value: object, digits: int) -> str:
 def repair_markdown(data: dict) -> str:
     """The report's section on the repair (appended after the study's own)."""
     g, r = data["dice_gt_given_map"], data["dice_gt_repaired_map"]
+    sigma = data["gps_sigma_m"]
+    anchor = (
+        f"the poses' σ as given {sigma:.2g} m" if data["gps_sigma_given"] else f"the GPS's σ from the fit {sigma:.1f} m"
+    )
     lines = [
         "",
         "## Map repair",
         "",
         f"Learnt from {data['frames']} frames: {data['ways_fitted']} ways seen well enough to fit (both edges in "
-        f"a frame), **{data['ways_changed']} changed, {data['ways_added']} added**; the GPS's σ from the fit "
-        f"{data['gps_sigma_m']:.1f} m. Ground-truth dice after the correction: {_num(g['mean'], 3)} (median "
+        f"a frame), **{data['ways_changed']} changed, {data['ways_added']} added**; {anchor}. "
+        f"Ground-truth dice after the correction: {_num(g['mean'], 3)} (median "
         f"{_num(g['median'], 3)}) on the given map, **{_num(r['mean'], 3)}** (median {_num(r['median'], 3)}) on "
         f"the repaired map, each of {FOLDS} folds of the frames on the map repaired from the others (as a later drive "
         f"meets `{REPAIRED_MAP}`): every figure above is of that pass. All changes: `{CHANGES_CSV}`, "

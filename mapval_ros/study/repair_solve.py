@@ -17,6 +17,13 @@ estimate), give σ robustly (a median). A frame whose fix lies beyond
 :data:`OUTLIER_SIGMAS` σ of its fitted pose disagrees with its correction (the
 correction jumped to another street, or the fix did): it leaves the fit and the
 added roads, and is drawn at its fix.
+
+**Precise poses** (``mapval study --poses FILE --pose-sigma M``: RTK, a
+localization stack) are their own fixes: each frame starts at its pose and is
+anchored there with the σ given, not estimated (no GPS spread to learn), and the
+common error's prior is that σ too (a pose true to M m is so on average). The
+profiles then place each way on their own, from a single frame: its offset is
+known to about a profile's σ instead of the GPS's over the frames that see it.
 """
 
 from __future__ import annotations
@@ -95,6 +102,23 @@ class JointFit:
 
 
 @dataclass(frozen=True)
+class _Anchor:
+    """How the frames are held at their fixes: the fixes' σ (m), whether it was given (precise poses: kept, not
+    estimated), and the prior σ of their common error."""
+
+    sigma: float
+    given: bool = False
+
+    @property
+    def common_sigma(self) -> float:
+        return min(COMMON_GPS_SIGMA_M, self.sigma) if self.given else COMMON_GPS_SIGMA_M
+
+    def after(self, estimate: float) -> _Anchor:
+        """The anchor of the next solve: the fit's σ ``estimate``, unless the σ was given."""
+        return self if self.given else _Anchor(estimate)
+
+
+@dataclass(frozen=True)
 class _Solution:
     """One linearised solve: fitted ways, their offsets and σ, the frames' position changes, the profiles used and
     their residuals, the GPS σ re-estimated and the frames whose fix is an outlier."""
@@ -115,7 +139,7 @@ def _rows(
     fitted: NDArray[np.bool_],
     frames_used: NDArray[np.int64],
     gps_rows: NDArray[np.float64],
-    gps_sigma: float,
+    anchor: _Anchor,
 ) -> Rows:
     """The used profiles against the fitted ways' offsets and the used frames' changes, with the priors' weights."""
     way_col = np.cumsum(fitted) - 1
@@ -130,19 +154,21 @@ def _rows(
         n_ways=int(fitted.sum()),
         profile_weight=PAIR_SIGMA_M**-2,
         prior_weight=MAP_SIGMA_M**-2,
-        gps_weight=gps_sigma**-2,
-        common_weight=COMMON_GPS_SIGMA_M**-2,
+        gps_weight=anchor.sigma**-2,
+        common_weight=anchor.common_sigma**-2,
     )
 
 
-def _gps_sigma(rows: Rows, blocks: BlockSolution, sigma: float) -> tuple[float, NDArray[np.float64]]:
-    """The GPS's σ from its rows' residuals over their redundancies, and each used frame's fix residual (σ units)."""
+def _gps_sigma(rows: Rows, blocks: BlockSolution, anchor: _Anchor) -> tuple[float, NDArray[np.float64]]:
+    """The GPS's σ from its rows' residuals over their redundancies (the given σ when it was given), and each used
+    frame's fix residual (σ units)."""
     residual = (rows.gps - blocks.change - blocks.common).ravel()
     redundancy = 1.0 - blocks.gps_leverage.ravel()
     # A row the fit can follow freely (a fix along the only road a frame sees) has no redundancy: its zero residual
     # says nothing about the GPS.
     told = redundancy >= MIN_REDUNDANCY
-    if not told.any():
+    sigma = anchor.sigma
+    if anchor.given or not told.any():
         return sigma, np.hypot(residual[0::2], residual[1::2]) / sigma
     estimate = math.sqrt(float(np.median(residual[told] ** 2 / redundancy[told])) / _CHI2_1_MEDIAN)
     estimate = max(MIN_GPS_SIGMA_M, estimate)
@@ -151,7 +177,7 @@ def _gps_sigma(rows: Rows, blocks: BlockSolution, sigma: float) -> tuple[float, 
 
 
 def _solve(
-    profiles: Profiles, n_ways: int, gps_rows: NDArray[np.float64], gps_sigma: float, outliers: NDArray[np.bool_]
+    profiles: Profiles, n_ways: int, gps_rows: NDArray[np.float64], anchor: _Anchor, outliers: NDArray[np.bool_]
 ) -> _Solution:
     """One linearised solve; ``gps_rows`` (frames × 2) is each fix less the frame's current position."""
     valid = profiles.intervals.valid & ~outliers[profiles.frame]
@@ -162,9 +188,9 @@ def _solve(
     offset = np.zeros(n_ways)
     sigma = np.full(n_ways, np.inf)
     if len(used) == 0:
-        return _Solution(fitted, offset, sigma, change, used, np.zeros(0), gps_sigma, outliers)
+        return _Solution(fitted, offset, sigma, change, used, np.zeros(0), anchor.sigma, outliers)
     frames_used = np.unique(profiles.frame[used])
-    rows = _rows(profiles, used, fitted, frames_used, gps_rows[frames_used], gps_sigma)
+    rows = _rows(profiles, used, fitted, frames_used, gps_rows[frames_used], anchor)
     # Well posed: moving every pose and way together and the common error against them changes the profiles and
     # the GPS rows by nothing, but the ways' prior by something; where no way crosses the others (every frame on
     # parallel streets) nothing but the common error's own weak prior holds the poses along them.
@@ -174,7 +200,7 @@ def _solve(
     # frames place this way against the others.
     sigma[fitted] = blocks.offset_sigma
     change[frames_used] = blocks.change
-    estimate, far = _gps_sigma(rows, blocks, gps_sigma)
+    estimate, far = _gps_sigma(rows, blocks, anchor)
     outliers = outliers.copy()
     outliers[frames_used[far > OUTLIER_SIGMAS]] = True
     residual = (
@@ -231,17 +257,20 @@ def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
     return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
 
 
-def fit_jointly(frames: list[FrameCells], ways: Ways, first_pass: Profiles | None = None) -> JointFit:
+def fit_jointly(
+    frames: list[FrameCells], ways: Ways, first_pass: Profiles | None = None, pose_sigma: float | None = None
+) -> JointFit:
     """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`).
 
     ``first_pass``: the frames' profiles at their starting poses, the ways as mapped, when measured already (a fold's,
     in the whole drive's fit: a frame's profiles there are its own cells' against the ways, whatever the others).
+    ``pose_sigma``: the fixes' σ when known (precise poses, the module doc), else estimated from the fit.
     """
     start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
     gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 3)
     # The first solve's GPS σ: the spread of the corrections about their median, robustly (a correction that
     # jumped to the wrong street must not make every fix look that bad); later solves estimate it from the fit.
-    gps_sigma = _robust_sigma(gps[:, :2] - start[:, :2])
+    anchor = _Anchor(_robust_sigma(gps[:, :2] - start[:, :2])) if pose_sigma is None else _Anchor(pose_sigma, True)
     poses = start.copy()
     offset = np.zeros(len(ways.ids))
     outliers = np.zeros(len(frames), dtype=bool)
@@ -249,10 +278,10 @@ def fit_jointly(frames: list[FrameCells], ways: Ways, first_pass: Profiles | Non
     first = first_pass if first_pass is not None else measure(cells, poses, ways, offset)
     for i in range(ITERATIONS + 1):
         profiles = first if i == 0 else measure(cells, poses, ways, offset)
-        solution = _solve(profiles, len(ways.ids), gps[:, :2] - poses[:, :2], gps_sigma, outliers)
+        solution = _solve(profiles, len(ways.ids), gps[:, :2] - poses[:, :2], anchor, outliers)
         poses[:, :2] += solution.change
-        offset, gps_sigma, outliers = solution.offset, solution.gps_sigma, solution.outliers
+        offset, anchor, outliers = solution.offset, anchor.after(solution.gps_sigma), solution.outliers
     # A frame no fitted way held (its profiles all invalid) was not tested in the solve: it is here.
-    outliers |= np.hypot(*(gps[:, :2] - poses[:, :2]).T) > OUTLIER_SIGMAS * gps_sigma
+    outliers |= np.hypot(*(gps[:, :2] - poses[:, :2]).T) > OUTLIER_SIGMAS * anchor.sigma
     poses[outliers] = gps[outliers]
-    return JointFit(_way_fit(ways, profiles, solution), poses, gps_sigma, outliers, first)
+    return JointFit(_way_fit(ways, profiles, solution), poses, anchor.sigma, outliers, first)

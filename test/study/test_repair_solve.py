@@ -6,6 +6,7 @@ its fix the true pose plus N(0, 1 m²) per axis: what the fit must tell apart.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -90,3 +91,23 @@ def test_an_offset_is_written_only_beyond_its_sigma() -> None:
     n = len(offset)
     fit = WayFit(np.array([True, True, True, True]), offset, np.full(n, 4.0), np.ones(n, int), np.zeros(n), sigma)
     assert fit.applied_offset.tolist() == [0.5, 0.0, -0.9, 0.0]
+
+
+def test_precise_poses_place_a_way_seen_in_one_frame_that_five_metre_gps_cannot(tmp_path: Path) -> None:
+    ways, frames, _ = _drive(tmp_path)
+    order = np.argsort([np.mean(ways.start[ways.way == w, 1]) for w in range(len(ways.ids))])
+    fix_error = np.random.default_rng(11).normal(0.0, 5.0, (len(STREETS_Y), 2))
+    # One frame per street, at its true pose (as RTK gives it): its fix is that pose, or a 5 m GPS fix about it.
+    at_true = [replace(frames[s * len(FRAMES_X)], pose=_true(s)) for s in range(len(STREETS_Y))]
+    precise = fit_jointly([replace(f, gps=f.pose) for f in at_true], ways, pose_sigma=0.05)
+    fixes = [(f.pose[0] + e[0], f.pose[1] + e[1], 0.0) for f, e in zip(at_true, fix_error, strict=True)]
+    gps = fit_jointly([replace(f, gps=fix) for f, fix in zip(at_true, fixes, strict=True)], ways)
+    assert precise.gps_sigma_m == 0.05 and not precise.outliers.any()
+    # A single frame on one street: a road 1.2 m off its line, or a fix 1.2 m off the vehicle, unless the pose is known.
+    assert precise.ways.applied_offset[order] == pytest.approx(OFFSETS, abs=0.15)
+    assert np.abs(gps.ways.applied_offset[order] - OFFSETS).min() > 0.8, gps.ways.applied_offset[order]
+
+
+def _true(street: int) -> tuple[float, float, float]:
+    """The true pose of the first frame on ``street`` (as :func:`_frame` puts it)."""
+    return (FRAMES_X[0], STREETS_Y[street] + OFFSETS[street] - HALF_WIDTH / 2, 0.0)
