@@ -23,6 +23,7 @@ import numpy as np
 from .calibration import ALARM_METRICS, CrossValidation, cross_validate, joint_share, sequence_of
 from .classify import BOTH, DICE, FN, FP, NONE, error_types, node_types, reported_below
 from .cleaning import DROPPED_GROUND
+from .held_down import held_down
 from .pixels import ratio
 from .record import STUDIED, UNUSABLE, FrameRecord
 from .threshold_sets import FILE, PAPER, RATE, ThresholdChoice, paper_fit, rate_fit, rate_sets
@@ -121,6 +122,7 @@ class Analysis:
         v = self.values
         clean = {m: v[f"{m}_gt"][self.studied] for m in ALARM_METRICS}
         rate_error, rate_warn, self.calibration = rate_sets(clean, self.choice.rate)
+        self.held_down = held_down(clean, self.names[self.studied], self.calibration)
         self.sets: dict[str, tuple[ThresholdSet, ThresholdSet]] = {
             RATE: (rate_error, rate_warn),
             PAPER: threshold_sets(self.boxes["gt"]),

@@ -83,6 +83,18 @@ def allowed_alarms(n: int, rate: float, confidence: float = CONFIDENCE) -> int:
     return a
 
 
+def frames_for(alarms: int, rate: float, confidence: float = CONFIDENCE) -> int:
+    """The fewest frames of which :func:`allowed_alarms` lets ``alarms`` alarm: the smallest ``n`` > ``alarms``
+    with P(Binomial(n, rate) <= alarms) <= 1 - confidence (45 for none at 0.05 and 0.9)."""
+    low, high = max(alarms, 0), max(alarms, 0) + 1  # P is decreasing in n: doubled, then bisected
+    while binomial_cdf(alarms, high, rate) > 1.0 - confidence:
+        low, high = high, 2 * high
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (mid, high) if binomial_cdf(alarms, mid, rate) > 1.0 - confidence else (low, mid)
+    return high
+
+
 def confidence_of(alarms: int, n: int, rate: float) -> float:
     """The confidence that a threshold with ``alarms`` of ``n`` frames below it alarms on at most ``rate`` of new
     frames: 1 - P(Binomial(n, rate) <= alarms)."""

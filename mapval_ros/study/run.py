@@ -15,12 +15,13 @@ from . import examples, executors, learned_roi, plots, report
 from .analysis import Analysis
 from .config import StudyConfig
 from .frame import FrameViews
+from .held_down import held_down_summary
 from .record import FrameRecord
 from .repair import REPAIRED_MAP, Repair, repair_map, why_not
 from .repair_report import repair_markdown, repair_summary
 from .roads import write_roads_csv
 from .store import ResultStore
-from .threshold_report import write_thresholds
+from .threshold_report import write_thresholds, written_held_down
 from .threshold_sets import FILE, ThresholdChoice
 
 
@@ -189,7 +190,9 @@ def _report(
         f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
         f"error thresholds ({analysis.error.source}) dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / "
         f"IoM {analysis.error.iom:.3f} report {e['reported']} of {e['frames']} studied frames and alarm on "
-        f"{clean['alarms']} of their ground truths" + (f"; {repaired.line()}" if repaired is not None else "")
+        f"{clean['alarms']} of their ground truths"
+        + (f"; {repaired.line()}" if repaired is not None else "")
+        + held_down_summary(written_held_down(data["false_alarms"]))
     )
 
 

@@ -13,8 +13,9 @@ from pathlib import Path
 
 from ..dataset.atomic_output import AtomicOutput
 from .analysis import Analysis
-from .calibration import CONFIDENCE
+from .calibration import CONFIDENCE, frames_for
 from .config import StudyConfig
+from .held_down import held_down_text
 from .threshold_sets import FILE, PAPER, RATE
 from .thresholds import thresholds_yaml
 
@@ -43,6 +44,7 @@ def false_alarms(analysis: Analysis) -> dict:
         "upper_rate": c.upper_rate,
         "ground_truth": {},
         "cross_validation": {r: cv.to_dict() for r, cv in analysis.cross_validation.items()},
+        "held_down": [h.to_dict() for h in analysis.held_down],
     }
     for recipe, (alarms, frames) in analysis.clean_alarms.items():
         out["ground_truth"][recipe] = {"alarms": alarms, "frames": frames, "rate": alarms / frames if frames else None}
@@ -56,7 +58,7 @@ def guarantee(f: dict, held_out: bool) -> str:
     where = ", each on a map repaired from the other folds' frames" if held_out else ""
     head = f"{f['frames']} studied frames of the clean ground truth{where}"
     if f["allowed_alarms"] < 0:
-        needed = math.ceil(math.log(1.0 - f["confidence_target"]) / math.log1p(-f["target_rate"]))
+        needed = frames_for(0, f["target_rate"], f["confidence_target"])
         held = (
             f"too few for {rate} of new frames with {conf} confidence ({needed} needed): none alarms, which "
             f"holds {rate} with {pct(f['confidence'])}"
@@ -68,6 +70,16 @@ def guarantee(f: dict, held_out: bool) -> str:
             f"{f['alarms']} alarm"
         )
     return f"{head}: {held}; new frames see at most {pct(f['upper_rate'])} ({conf} upper bound)"
+
+
+def written_held_down(f: dict) -> list[dict]:
+    """The written thresholds held down by outliers (:mod:`.held_down`): the false-alarm-rate set's, when written."""
+    return f["held_down"] if f["written"] == RATE else []
+
+
+def warnings(f: dict) -> list[str]:
+    """One line a written threshold held down, for ``thresholds.yaml``'s header and ``report.md``."""
+    return held_down_text(written_held_down(f), f["frames"], f["target_rate"], f["confidence_target"])
 
 
 def write_thresholds(analysis: Analysis, data: dict, config: StudyConfig, path: Path) -> None:
@@ -85,6 +97,7 @@ def write_thresholds(analysis: Analysis, data: dict, config: StudyConfig, path: 
             "warn = lower quartile, error = lower whisker"
         )
     lines = [f"Alarm thresholds of the validator node from `mapval study` on {data['inputs']['dataset']}:", made + "."]
+    lines += warnings(f)
     lines.append("Frames of a perfect segmentation (the ground truth) the error set alarms on, before debouncing:")
     for name in (recipe, *(r for r in (RATE, PAPER) if r != recipe)):
         g = f["ground_truth"][name]
@@ -138,4 +151,4 @@ def false_alarm_markdown(data: dict) -> list[str]:
             f"{num(w['dice'])} / {num(w['ios'])} / {num(w['iom'])} | {g['alarms']} of {g['frames']} "
             f"({pct(g['rate'])}) | {held} |"
         )
-    return lines + [""]
+    return lines + [""] + [line for w in warnings(f) for line in (f"> **{w}**", "")]

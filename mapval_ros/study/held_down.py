@@ -1,0 +1,106 @@
+"""Calibrated thresholds that a few outlying learn frames hold so low that the alarm is as good as off (issue 21).
+
+The false-alarm-rate rule (:mod:`.calibration`) may let only so many learn frames
+alarm (one of 80 at 5 % and 90 %). When more frames than that score far below
+the rest, e.g. a few looking down a road the map lacks score IoS 0, the
+threshold stays under them, at ~0, and the alarm never fires. The rule is right
+to keep it there (those frames are clean, and a new drive meets such roads too),
+but the safety engineer must be told, not find out in the field.
+
+*Below the bulk* is measured against the clean ground truth's box plot
+(:class:`~.thresholds.BoxStats` over the studied frames): a threshold is *held
+down* when it lies below :data:`OFF_SHARE` of the lower whisker, i.e. a
+segmentation must lose more than half the overlap every non-outlying clean frame
+keeps before it alarms. The whisker alone (1.5 IQR) is no line for this: the rule
+always sits at the learn drive's lowest frames, and with a map-edge tolerance most
+clean frames score 1, the box has no width and every frame below 1 is an outlier,
+so every study would be warned of a threshold of 0.95 as much as of one of 0.
+The frames holding it down are those at or above the threshold (not let go) and
+below that line; the report says what the threshold would be with them let go,
+the learn frames that would then alarm, and how many learn frames the same rule
+would need to allow that.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .calibration import ALARM_METRICS, CONFIDENCE, Calibration, Metrics, frames_for, joint_share, order_threshold
+from .thresholds import BoxStats
+
+#: A threshold below this share of the clean ground truth's lower whisker is held down: the alarm is as good as off.
+OFF_SHARE = 0.5
+#: The frames a warning names in text (``summary.json`` lists all).
+NAMED = 10
+_LABEL = {"ios": "IoS", "iom": "IoM", "dice": "dice"}
+
+
+@dataclass(frozen=True)
+class HeldDown:
+    """One metric's error threshold held down: the bulk's lower whisker, the frames under ``OFF_SHARE`` of it that
+    may not alarm (name, value), the threshold with them let go (``released``), the learn frames that would then
+    alarm and the learn frames the rule needs to allow that many (if a longer drive meets no more like them)."""
+
+    metric: str
+    threshold: float
+    lower_whisker: float
+    frames: tuple[tuple[str, float], ...]
+    released: float
+    alarms: int
+    frames_needed: int
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "frames": [{"frame": f, "value": v} for f, v in self.frames]}
+
+
+def held_down(metrics: Metrics, names: np.ndarray, fit: Calibration, confidence: float = CONFIDENCE) -> list[HeldDown]:
+    """The metrics of ``fit`` (calibrated on the clean ``metrics`` of the frames ``names``) whose threshold is held
+    down below the bulk, each with the frames holding it; empty when none is."""
+    out = []
+    for m in ALARM_METRICS:
+        values = np.asarray(metrics[m], dtype=float)
+        finite = np.isfinite(values)
+        whisker = BoxStats.of(values).lower_whisker
+        line = OFF_SHARE * whisker
+        threshold = fit.thresholds[m]
+        holding = np.flatnonzero(finite & (values >= threshold) & (values < line))
+        if not math.isfinite(threshold) or len(holding) == 0:
+            continue
+        order = holding[np.argsort(values[holding], kind="stable")]
+        released = order_threshold(values, int(np.count_nonzero(finite & (values < line))))
+        alarms = joint_share(metrics, {**fit.thresholds, m: released})[0]
+        frames = tuple((str(names[i]), float(values[i])) for i in order)
+        needed = frames_for(alarms, fit.rate, confidence)
+        out.append(HeldDown(m, threshold, whisker, frames, released, alarms, needed))
+    return out
+
+
+def held_down_text(held: list[dict], frames: int, rate: float, confidence: float) -> list[str]:
+    """One warning a held-down metric (``held``: :meth:`HeldDown.to_dict` of a fit on ``frames`` learn frames at
+    ``rate`` and ``confidence``), for ``report.md`` and ``thresholds.yaml``'s header alike."""
+    lines = []
+    for h in held:
+        k = len(h["frames"])
+        named = ", ".join(f"{f['frame']} ({f['value']:.3f})" for f in h["frames"][:NAMED])
+        named += f" and {k - NAMED} more (summary.json lists them)" if k > NAMED else ""
+        lines.append(
+            f"WARNING: the {_LABEL[h['metric']]} error threshold {h['threshold']:.3f} is held down by outliers, "
+            f"below {OFF_SHARE:g} × the clean ground truth's lower whisker {h['lower_whisker']:.3f}: the alarm is as "
+            f"good as off. {k} studied frame{'s' if k > 1 else ''} the rule may not let alarm hold it there: {named}. "
+            f"Let go, the threshold would be {h['released']:.3f}, with {h['alarms']} studied frames alarmed; the rule "
+            f"({100 * rate:g} % at {100 * confidence:g} % confidence) allows that from {h['frames_needed']} studied "
+            f"frames on ({frames} now), if a longer drive meets no more frames like them. Look at them: a road the "
+            "map lacks, or a map that is wrong there, holds a threshold down."
+        )
+    return lines
+
+
+def held_down_summary(held: list[dict]) -> str:
+    """The warning in the study's one-line summary: which thresholds are held down, "" when none is."""
+    if not held:
+        return ""
+    named = ", ".join(f"{_LABEL[h['metric']]} {h['threshold']:.3f}" for h in held)
+    return f"; WARNING: error thresholds held down by outliers, the alarm as good as off: {named} (report.md)"
