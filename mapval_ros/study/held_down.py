@@ -35,6 +35,8 @@ from .thresholds import BoxStats
 OFF_SHARE = 0.5
 #: The frames a warning names in text (``summary.json`` lists all).
 NAMED = 10
+#: The longest drive (frames) searched for one that lets the same share of its frames alarm.
+LONGEST = 10_000
 _LABEL = {"ios": "IoS", "iom": "IoM", "dice": "dice"}
 
 
@@ -42,7 +44,8 @@ _LABEL = {"ios": "IoS", "iom": "IoM", "dice": "dice"}
 class HeldDown:
     """One metric's error threshold held down: the bulk's lower whisker, the frames under ``OFF_SHARE`` of it that
     may not alarm (name, value), the threshold with them let go (``released``), the learn frames that would then
-    alarm and the learn frames the rule needs to allow that many (if a longer drive meets no more like them)."""
+    alarm, the learn frames the rule needs to allow that many (if a longer drive meets no more like them), and
+    those it needs to allow the same share (if it meets them as often; None: not within :data:`LONGEST`)."""
 
     metric: str
     threshold: float
@@ -51,6 +54,7 @@ class HeldDown:
     released: float
     alarms: int
     frames_needed: int
+    frames_at_share: int | None
 
     def to_dict(self) -> dict:
         return {**asdict(self), "frames": [{"frame": f, "value": v} for f, v in self.frames]}
@@ -74,8 +78,23 @@ def held_down(metrics: Metrics, names: np.ndarray, fit: Calibration, confidence:
         alarms = joint_share(metrics, {**fit.thresholds, m: released})[0]
         frames = tuple((str(names[i]), float(values[i])) for i in order)
         needed = frames_for(alarms, fit.rate, confidence)
-        out.append(HeldDown(m, threshold, whisker, frames, released, alarms, needed))
+        at_share = frames_for_share(alarms / fit.frames, fit.rate, confidence)
+        out.append(HeldDown(m, threshold, whisker, frames, released, alarms, needed, at_share))
     return out
+
+
+def frames_for_share(share: float, rate: float, confidence: float = CONFIDENCE) -> int | None:
+    """The fewest frames ``n`` of which the rule lets ``ceil(share·n)`` alarm: the drive length that lets frames go
+    which a drive meets as often as this one did; None when ``share`` >= ``rate`` or not within :data:`LONGEST`."""
+    if share >= rate:
+        return None
+    alarms = 0
+    while (n := frames_for(alarms, rate, confidence)) <= LONGEST:
+        share_of_n = math.ceil(share * n - 1e-9)
+        if share_of_n <= alarms:
+            return n
+        alarms = share_of_n  # fewer cannot do: n grows with the alarms allowed
+    return None
 
 
 def held_down_text(held: list[dict], frames: int, rate: float, confidence: float) -> list[str]:
@@ -83,7 +102,7 @@ def held_down_text(held: list[dict], frames: int, rate: float, confidence: float
     ``rate`` and ``confidence``), for ``report.md`` and ``thresholds.yaml``'s header alike."""
     lines = []
     for h in held:
-        k = len(h["frames"])
+        k, share = len(h["frames"]), h["alarms"] / frames
         named = ", ".join(f"{f['frame']} ({f['value']:.3f})" for f in h["frames"][:NAMED])
         named += f" and {k - NAMED} more (summary.json lists them)" if k > NAMED else ""
         lines.append(
@@ -92,10 +111,20 @@ def held_down_text(held: list[dict], frames: int, rate: float, confidence: float
             f"good as off. {k} studied frame{'s' if k > 1 else ''} the rule may not let alarm hold it there: {named}. "
             f"Let go, the threshold would be {h['released']:.3f}, with {h['alarms']} studied frames alarmed; the rule "
             f"({100 * rate:g} % at {100 * confidence:g} % confidence) allows that from {h['frames_needed']} studied "
-            f"frames on ({frames} now), if a longer drive meets no more frames like them. Look at them: a road the "
-            "map lacks, or a map that is wrong there, holds a threshold down."
+            f"frames on ({frames} now) if a longer drive meets no more frames like them; one that meets them as "
+            f"often ({100 * share:.1f} % of its frames) {_at_share(h['frames_at_share'], share, rate)}. Look "
+            "at them: a road the map lacks, or a map that is wrong there, holds a threshold down: repair the map."
         )
     return lines
+
+
+def _at_share(frames: int | None, share: float, rate: float) -> str:
+    """Whether and when a drive that meets the frames as often lets them go."""
+    if frames is not None:
+        return f"lets them go from {frames} frames on"
+    if share >= rate:
+        return f"never lets them go (the rule lets less than {100 * rate:g} % of the frames alarm)"
+    return f"does not let them go within {LONGEST} frames"
 
 
 def held_down_summary(held: list[dict]) -> str:

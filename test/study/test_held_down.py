@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 from mapval_ros.study.analysis import Analysis
 from mapval_ros.study.calibration import allowed_alarms, calibrate, frames_for
 from mapval_ros.study.config import StudyConfig
-from mapval_ros.study.held_down import held_down
+from mapval_ros.study.held_down import LONGEST, frames_for_share, held_down
 from mapval_ros.study.record import FrameRecord
 from mapval_ros.study.threshold_report import false_alarm_markdown, false_alarms, write_thresholds
 
@@ -42,6 +43,18 @@ def test_the_frames_needed_by_hand() -> None:
     assert [frames_for(a, RATE) for a in (0, 1, 2)] == [45, 77, 105]
 
 
+@pytest.mark.parametrize("share", [0.01, 0.025, 2 / 60])
+def test_the_frames_needed_at_a_share_are_the_first_drive_length_that_lets_it_alarm(share: float) -> None:
+    n = frames_for_share(share, RATE)
+    assert n is not None and allowed_alarms(n, RATE) >= math.ceil(share * n)
+    assert all(allowed_alarms(k, RATE) < math.ceil(share * k) for k in range(1, n))
+
+
+def test_a_share_at_the_rate_is_never_let_go_and_one_near_it_not_within_the_longest_drive() -> None:
+    assert frames_for_share(RATE, RATE) is None and frames_for_share(0.06, RATE) is None
+    assert frames_for_share(0.049, RATE) is None and allowed_alarms(LONGEST, RATE) < 0.049 * LONGEST
+
+
 def test_two_outlying_frames_are_named_with_the_threshold_without_them_and_the_frames_needed() -> None:
     metrics = _metrics(60, {17: 0.01, 42: 0.0})
     fit = calibrate(metrics, RATE)
@@ -52,6 +65,7 @@ def test_two_outlying_frames_are_named_with_the_threshold_without_them_and_the_f
     third = np.sort(metrics["ios"])[2]
     assert held.released == np.floor(third * 1000) / 1000 and held.released > 0.9
     assert held.alarms == 2 and held.frames_needed == 105
+    assert held.frames_at_share == frames_for_share(2 / 60, RATE)
 
 
 def test_without_outliers_nothing_is_held_down() -> None:
@@ -89,6 +103,7 @@ def test_the_report_and_thresholds_yaml_warn_of_the_held_down_threshold(tmp_path
         assert "IoS error threshold 0.000 is held down" in text
         assert "town_000004_000042 (0.000), town_000001_000017 (0.010)" in text
         assert "from 105 studied frames on (60 now)" in text
+        assert f"as often (3.3 % of its frames) lets them go from {frames_for_share(2 / 60, RATE)} frames on" in text
         assert "IoM error threshold" not in text and "dice error threshold" not in text
     calm = Analysis(_records(_metrics(60, {})))
     assert false_alarms(calm)["held_down"] == []
