@@ -107,3 +107,9 @@ def test_the_report_and_thresholds_yaml_warn_of_the_held_down_threshold(tmp_path
         assert "IoM error threshold" not in text and "dice error threshold" not in text
     calm = Analysis(_records(_metrics(60, {})))
     assert false_alarms(calm)["held_down"] == []
+
+
+def test_a_study_of_a_clean_map_warns_of_nothing(clean_report: Path) -> None:
+    assert json.loads((clean_report / "summary.json").read_text())["false_alarms"]["held_down"] == []
+    for name in ("report.md", "thresholds.yaml"):
+        assert "WARNING" not in (clean_report / name).read_text()
