@@ -79,6 +79,12 @@ def mapval(*args: str) -> tuple[float, float, float]:
         return time.perf_counter() - start, total, total - float(own.read())
 
 
+def study_args(tree: Path, out: Path, workers: int) -> list[str]:
+    """``mapval study`` of one of this bench's trees (``<data>/<name>``) on the map generated beside them."""
+    return ["study", "--dataset", str(tree), "--split", "val", "--map", str(tree.parent / "generated" / "map.osm.pbf"),
+            "--predictions", str(tree / "predictions"), "--out", str(out), "--workers", str(workers)]  # fmt: skip
+
+
 def replicate(source: Path, target: Path, copies: int, frames: int) -> int:
     """A tree of the first ``frames`` × ``copies`` frames, copy k of frame i named with sequence i + k·1000."""
     if target.exists():
@@ -143,7 +149,6 @@ def main() -> int:
             "fp:12x4,none,fn:12x4,none",
         )
         print(f"  {took[0]:.0f} s")
-    study_map = generated / "map.osm.pbf"
     small_n = max(EXAMPLES, args.copies // 10)
     if args.copies <= small_n:
         parser.error(f"--copies must be more than {small_n} (the small run's copies)")
@@ -157,21 +162,7 @@ def main() -> int:
             out = args.data / f"report_{name}_{workers}"
             shutil.rmtree(out, ignore_errors=True)
             wall[name], cpu[name], workers_cpu[name] = mapval(
-                "study",
-                "--dataset",
-                str(tree),
-                "--split",
-                "val",
-                "--map",
-                str(study_map),
-                "--predictions",
-                str(tree / "predictions"),
-                "--out",
-                str(out),
-                "--workers",
-                str(workers),
-                "--executor",
-                args.executor,
+                *study_args(tree, out, workers), "--executor", args.executor
             )
         n_small, n_full = trees["small"][1], trees["full"][1]
         rate = (n_full - n_small) / max(wall["full"] - wall["small"], 1e-9)

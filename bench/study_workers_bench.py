@@ -23,6 +23,7 @@ from pathlib import Path
 
 import cv2
 import psutil
+from study_bench import study_args
 
 from mapval_ros.cli import main as mapval
 from mapval_ros.study import executors
@@ -42,16 +43,7 @@ def record_tasks(tree: Path, out: Path) -> list[tuple]:
 
     executors.Workers.run = recording
     try:
-        args = [
-            "study",
-            "--dataset",
-            str(tree),
-            "--split",
-            "val",
-            "--map",
-            str(tree.parent / "generated" / "map.osm.pbf"),
-        ]
-        assert mapval([*args, "--predictions", str(tree / "predictions"), "--out", str(out), "--workers", "2"]) == 0
+        assert mapval(study_args(tree, out, 2)) == 0
     finally:
         executors.Workers.run = run
     return calls
