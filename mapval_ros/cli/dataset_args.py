@@ -75,10 +75,14 @@ def add_edge_tolerance_option(parser: argparse.ArgumentParser, default_text: str
 
 def edge_tolerance(value: float | None, default: float) -> float:
     """``--edge-tolerance``'s value, ``default`` when not given; refuses one no grid can use (ConfigError)."""
-    if value is None:
-        return default
+    return default if value is None else checked_edge_tolerance(value, "--edge-tolerance")
+
+
+def checked_edge_tolerance(value: float, what: str) -> float:
+    """A map-edge tolerance ``what`` names (an option, a file's parameter), refused (ConfigError) unless finite and
+    >= 0 m."""
     if not (math.isfinite(value) and value >= 0.0):
-        raise ConfigError(f"--edge-tolerance must be a finite number of metres >= 0, got {value}")
+        raise ConfigError(f"{what} must be a finite number of metres >= 0, got {value}")
     return value
 
 

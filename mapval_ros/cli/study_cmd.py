@@ -13,7 +13,13 @@ from ..errors import ConfigError, DatasetError
 from ..validation.grid import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
-from .dataset_args import add_dataset_options, add_edge_tolerance_option, add_search_options, edge_tolerance
+from .dataset_args import (
+    add_dataset_options,
+    add_edge_tolerance_option,
+    add_search_options,
+    checked_edge_tolerance,
+    edge_tolerance,
+)
 
 if TYPE_CHECKING:
     from ..study.threshold_sets import ThresholdChoice
@@ -268,8 +274,7 @@ def _applied_calibration(
         tolerance = float(params.get("edge_tolerance", 0.0))
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ConfigError(f"--thresholds {args.thresholds}: no BEV grid and occluders in it ({exc})") from None
-    if not (math.isfinite(tolerance) and tolerance >= 0.0):
-        raise ConfigError(f"--thresholds {args.thresholds}: edge_tolerance must be >= 0 m, got {tolerance}")
+    checked_edge_tolerance(tolerance, f"--thresholds {args.thresholds}: edge_tolerance")
     roi = None if mask is None else (args.thresholds.parent / mask)
     if args.bev is not None and grid != applied_grid:
         raise ConfigError(f"--bev {args.bev} differs from the grid of --thresholds {args.thresholds}")

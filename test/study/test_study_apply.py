@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -80,6 +81,13 @@ def test_an_applied_set_refuses_a_grid_or_edge_tolerance_it_was_not_measured_on(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--edge-tolerance 0.3 differs from" in err[0]
     assert main([*args, "--edge-tolerance", "-1"]) == 2
+    capsys.readouterr()
+    bad = tmp_path / "bad.yaml"
+    text = (erroneous_report / "thresholds.yaml").read_text()
+    bad.write_text(re.sub(r"edge_tolerance: [0-9.]+", "edge_tolerance: -0.5", text))
+    assert main(second_drive.study_args(tmp_path / "r", "--thresholds", str(bad))) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--thresholds {bad}: edge_tolerance must be a finite number of metres >= 0" in err[0]
     assert not (tmp_path / "r").exists()
 
 
