@@ -42,7 +42,7 @@ class StudyConfig:
         return {
             "dataset": str(self.dataset.resolve()),
             "predictions": str(self.predictions.resolve()),
-            "maps": [str(p.resolve()) for p in self.maps],
+            "maps": [_content(p) for p in self.maps],
             "map_format": self.map_format,
             "label_encoding": self.label_encoding,
             "poses": str(self.poses.resolve()) if self.poses is not None else None,
@@ -57,8 +57,13 @@ class StudyConfig:
 
 def _content(path: Path) -> str:
     """What a frame's result depends on of a file: its bytes (a study's learned roi.png is in its own folder,
-    which a copied study is not), or its path when it cannot be read (the study will say why)."""
+    which a copied study is not; the repair writes a fold's map again at the same path), or its path when it cannot
+    be read (the study says why)."""
+    digest = hashlib.sha1()
     try:
-        return "sha1:" + hashlib.sha1(path.read_bytes()).hexdigest()
+        with path.open("rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):  # in chunks: a map can be a country's
+                digest.update(chunk)
     except OSError:
         return str(path.resolve())
+    return "sha1:" + digest.hexdigest()

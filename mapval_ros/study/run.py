@@ -120,6 +120,11 @@ def _judge_folds(
     resumed = 0
     for fold in repaired.folds:
         judged = replace(config, maps=(fold.folder / REPAIRED_MAP,))
+        if options.resume and ResultStore.discard_other(fold.folder, judged.key()):
+            _log.warning(
+                "%s was repaired from other frames than its records were judged on: its frames are judged again",
+                fold.folder / REPAIRED_MAP,
+            )
         held_out = [f for f in frames if f.name in fold.frames]
         computed = _compute(judged, held_out, predictions, fold.folder, options, workers, views, keep=False)
         if isinstance(computed, int):

@@ -50,6 +50,23 @@ class ResultStore:
                 parameters=("resume", "out"),
             )
 
+    @staticmethod
+    def discard_other(folder: Path, key: dict) -> bool:
+        """Remove ``folder``'s frames when they are of other options than ``key`` (a fold's map the repair wrote
+        again from other frames): whether it did. For a store the study derives, whose records it can compute again."""
+        path = folder / FILE
+        if not path.exists():
+            return False
+        with path.open(encoding="utf-8") as f:
+            try:
+                header = json.loads(f.readline())
+            except ValueError:
+                header = None
+        if isinstance(header, dict) and header.get("format") == _FORMAT and header.get("options") == key:
+            return False
+        path.unlink()
+        return True
+
     def _load(self) -> None:
         lines = self.path.read_text(encoding="utf-8").split("\n")
         try:

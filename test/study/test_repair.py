@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -230,3 +231,31 @@ def test_a_resumed_study_repairs_the_map_as_the_views_of_its_first_pass_did(worl
     written = {name: (out / name).read_bytes() for name in ("repaired.osm", "map_changes.csv")}
     _study(world, out, "--resume")
     assert {name: (out / name).read_bytes() for name in written} == written
+
+
+def _linked(world: Generated, root: Path, wanted: Callable[[int], bool]) -> Generated:
+    """``world``'s files whose frame index ``wanted`` takes (and the map, truth) linked into ``root``."""
+    for path in world.root.rglob("*"):
+        index = path.name.split("_")[1] if path.name.count("_") >= 2 else None
+        target = root / path.relative_to(world.root)
+        if path.is_file() and not target.exists() and (index is None or wanted(int(index))):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.symlink(path, target)
+    return Generated(root, world.map_file, world.truth)
+
+
+def test_a_study_resumed_on_more_frames_judges_each_fold_on_its_new_map_only(
+    world: Generated, report: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The repair learns from the larger first pass and writes other fold maps at the same paths: their folds'
+    records of the old maps are judged again; resumed on the same frames, each fold's records are kept."""
+    out = _study(_linked(world, tmp_path / "data", lambda i: i < 20), tmp_path / "report")
+    old_map = (out / "repaired" / "1" / "repaired.osm").read_bytes()
+    every = _linked(world, tmp_path / "data", lambda i: True)
+    _study(every, out, "--resume")
+    assert (out / "repaired" / "1" / "repaired.osm").read_bytes() != old_map
+    assert "judged again" in capsys.readouterr().err
+    assert (out / "frames.csv").read_bytes() == (report / "frames.csv").read_bytes()
+    folds = {p: p.read_bytes() for p in sorted((out / "repaired").glob("*/frames.jsonl"))}
+    _study(every, out, "--resume")
+    assert {p: p.read_bytes() for p in folds} == folds and "judged again" not in capsys.readouterr().err

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from matplotlib import cbook
 
 from mapval_ros.study.classify import error_types, reported_below
+from mapval_ros.study.config import StudyConfig
 from mapval_ros.study.pixels import ratio
 from mapval_ros.study.record import FrameRecord
 from mapval_ros.study.thresholds import BoxStats, ThresholdSet, kept_frames, threshold_sets
@@ -92,3 +95,15 @@ def test_a_record_keeps_not_measured_apart_from_undefined_through_its_json_line(
     back = FrameRecord.from_json(line)
     assert math.isnan(back.number("dice_gt")) and back.dice_gt is not None and back.dice_pred is None
     assert back.ident_fp_cells == 3 and back.map == 0 and FrameRecord.from_json(dropped.to_json()) == dropped
+
+
+def test_a_studys_key_holds_its_maps_bytes_not_their_path(tmp_path: Path) -> None:
+    """A map edited in place gives other records (a resume must refuse, or judge a fold again); one copied does not."""
+    first, copy = tmp_path / "a.osm", tmp_path / "b.osm"
+    first.write_text("<osm/>")
+    copy.write_text("<osm/>")
+    config = StudyConfig(tmp_path, tmp_path, (first,))
+    key = config.key()
+    assert replace(config, maps=(copy,)).key() == key
+    first.write_text("<osm version='0.6'/>")
+    assert config.key() != key
