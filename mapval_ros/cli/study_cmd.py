@@ -212,6 +212,7 @@ def run(args: argparse.Namespace) -> int:
 def _check_options(args: argparse.Namespace) -> None:
     """Refuse options no study can run with before any frame is read (ConfigError)."""
     from ..localize.corrected import MAX_RADIUS_M
+    from ..localize.poses import written_by_localize
 
     if args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out} exists and is not a folder")
@@ -225,6 +226,12 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError("--pose-sigma says how precise the poses of --poses are: give --poses too")
     if args.pose_sigma is not None and not (0.0 < args.pose_sigma < math.inf):
         raise ConfigError(f"--pose-sigma must be a positive number of metres, got {args.pose_sigma}")
+    if args.pose_sigma is not None and written_by_localize(args.poses):
+        raise ConfigError(
+            f"--poses {args.poses} is mapval localize's, corrected on the map (so they take up its offsets, and an "
+            "uncorrected frame keeps its GPS fix): no precise poses to anchor the repair at; leave out --pose-sigma, "
+            "or give poses of RTK or a localization stack (columns frame,lat,lon,heading_deg)"
+        )
     if args.examples < 0:
         raise ConfigError(f"--examples must be at least 0, got {args.examples}")
     if not (0.0 < args.false_alarm_rate < 1.0):

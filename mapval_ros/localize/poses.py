@@ -47,6 +47,8 @@ COLUMNS = (
     "time_ms",
 )
 REQUIRED = ("frame", "lat", "lon", "heading_deg")
+#: The columns every ``mapval localize`` file starts with (the contract).
+CONTRACT = COLUMNS[:8]
 
 
 def format_number(value: float, digits: int) -> str:
@@ -91,6 +93,18 @@ class PosesWriter:
 
     def write(self, frame: str, result: LocalizationResult) -> None:
         self._writer.writerow(result_row(frame, result))
+
+
+def written_by_localize(path: Path) -> bool:
+    """Whether ``path`` starts with the header ``mapval localize`` writes: poses corrected on a map, which take up
+    its offsets (an uncorrected frame keeps its GPS fix), unlike poses precise on their own (RTK, a localization
+    stack). False when it cannot be read (its reader says why)."""
+    try:
+        with path.open(newline="") as f:
+            header = next(csv.reader(f), [])
+    except (OSError, UnicodeDecodeError):
+        return False
+    return tuple(header[: len(CONTRACT)]) == CONTRACT
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ def _table(report: Path) -> dict[str, dict[str, str]]:
 
 
 def test_poses_from_mapval_localize_give_the_corrections_numbers(
-    clean: Generated, clean_report: Path, tmp_path: Path
+    clean: Generated, clean_report: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     poses = tmp_path / "poses.csv"
     assert (
@@ -47,6 +47,9 @@ def test_poses_from_mapval_localize_give_the_corrections_numbers(
             for metric in ("dice_gt", "dice_pred", "ios_pred", "iom_pred"):
                 assert float(row[metric]) == pytest.approx(float(corrected[name][metric]), abs=0.01), (name, metric)
             assert 0.0 <= float(row["dice_before"]) < float(row["dice_gt"]) + 1e-9  # at the vehicle JSON's pose
+    # Corrected on the map, they are no precise poses to anchor its repair at: --pose-sigma is refused, saying why.
+    assert main(clean.study_args(tmp_path / "precise", "--poses", str(poses), "--pose-sigma", "0.05")) == 2
+    assert "corrected on the map" in capsys.readouterr().err and not (tmp_path / "precise").exists()
 
 
 def test_each_frame_uses_the_first_map_that_covers_it(clean: Generated, osm_dir: Path, tmp_path: Path) -> None:
