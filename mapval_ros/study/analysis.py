@@ -122,7 +122,7 @@ class Analysis:
         v = self.values
         clean = {m: v[f"{m}_gt"][self.studied] for m in ALARM_METRICS}
         rate_error, rate_warn, self.calibration = rate_sets(clean, self.choice.rate)
-        self.held_down = held_down(clean, self.names[self.studied], self.calibration)
+        self.held_down = held_down(clean, self.names[self.studied], self.calibration, rate_warn)
         self.sets: dict[str, tuple[ThresholdSet, ThresholdSet]] = {
             RATE: (rate_error, rate_warn),
             PAPER: threshold_sets(self.boxes["gt"]),

@@ -18,7 +18,10 @@ so every study would be warned of a threshold of 0.95 as much as of one of 0.
 The frames holding it down are those at or above the threshold (not let go) and
 below that line; the report says what the threshold would be with them let go,
 the learn frames that would then alarm, and how many learn frames the same rule
-would need to allow that.
+would need to allow that. The warn threshold (twice the rate, never below the
+error one) is held down by the same frames when twice the rate lets them go no
+more (a short drive): the warning says whether it is, as the node then WARNs as
+little as it alarms; a warn threshold held down has its error one held down too.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .calibration import ALARM_METRICS, CONFIDENCE, Calibration, Metrics, frames_for, joint_share, order_threshold
-from .thresholds import BoxStats
+from .thresholds import BoxStats, ThresholdSet
 
 #: A threshold below this share of the clean ground truth's lower whisker is held down: the alarm is as good as off.
 OFF_SHARE = 0.5
@@ -45,7 +48,8 @@ class HeldDown:
     """One metric's error threshold held down: the bulk's lower whisker, the frames under ``OFF_SHARE`` of it that
     may not alarm (name, value), the threshold with them let go (``released``), the learn frames that would then
     alarm, the learn frames the rule needs to allow that many (if a longer drive meets no more like them), and
-    those it needs to allow the same share (if it meets them as often; None: not within :data:`LONGEST`)."""
+    those it needs to allow the same share (if it meets them as often; None: not within :data:`LONGEST`); the warn
+    threshold, and whether it is held down by them too."""
 
     metric: str
     threshold: float
@@ -55,14 +59,19 @@ class HeldDown:
     alarms: int
     frames_needed: int
     frames_at_share: int | None
+    warn: float
+    warn_held: bool
 
     def to_dict(self) -> dict:
         return {**asdict(self), "frames": [{"frame": f, "value": v} for f, v in self.frames]}
 
 
-def held_down(metrics: Metrics, names: np.ndarray, fit: Calibration, confidence: float = CONFIDENCE) -> list[HeldDown]:
+def held_down(
+    metrics: Metrics, names: np.ndarray, fit: Calibration, warn: ThresholdSet, confidence: float = CONFIDENCE
+) -> list[HeldDown]:
     """The metrics of ``fit`` (calibrated on the clean ``metrics`` of the frames ``names``) whose threshold is held
-    down below the bulk, each with the frames holding it; empty when none is."""
+    down below the bulk, each with the frames holding it and whether they hold its ``warn`` threshold down too;
+    empty when none is."""
     out = []
     for m in ALARM_METRICS:
         values = np.asarray(metrics[m], dtype=float)
@@ -79,7 +88,9 @@ def held_down(metrics: Metrics, names: np.ndarray, fit: Calibration, confidence:
         frames = tuple((str(names[i]), float(values[i])) for i in order)
         needed = frames_for(alarms, fit.rate, confidence)
         at_share = frames_for_share(alarms / fit.frames, fit.rate, confidence)
-        out.append(HeldDown(m, threshold, whisker, frames, released, alarms, needed, at_share))
+        w = getattr(warn, m)
+        warn_held = bool(np.any(finite & (values >= w) & (values < line)))
+        out.append(HeldDown(m, threshold, whisker, frames, released, alarms, needed, at_share, w, warn_held))
     return out
 
 
@@ -112,10 +123,19 @@ def held_down_text(held: list[dict], frames: int, rate: float, confidence: float
             f"Let go, the threshold would be {h['released']:.3f}, with {h['alarms']} studied frames alarmed; the rule "
             f"({100 * rate:g} % at {100 * confidence:g} % confidence) allows that from {h['frames_needed']} studied "
             f"frames on ({frames} now) if a longer drive meets no more frames like them; one that meets them as "
-            f"often ({100 * share:.1f} % of its frames) {_at_share(h['frames_at_share'], share, rate)}. Look "
-            "at them: a road the map lacks, or a map that is wrong there, holds a threshold down: repair the map."
+            f"often ({100 * share:.1f} % of its frames) {_at_share(h['frames_at_share'], share, rate)}. "
+            f"{_warn(h)} Look at them: a road the map lacks, or a map that is wrong there, holds a threshold down: "
+            "repair the map."
         )
     return lines
+
+
+def _warn(h: dict) -> str:
+    """Whether the warn threshold is held down by the same frames (at twice the rate, a short drive lets none go)."""
+    head = f"The {_LABEL[h['metric']]} warn threshold {h['warn']:.3f}"
+    if h["warn_held"]:
+        return f"{head} is held down too: the node WARNs as little as it alarms."
+    return f"{head} is not (twice the rate lets them go): the node still WARNs."
 
 
 def _at_share(frames: int | None, share: float, rate: float) -> str:
@@ -131,5 +151,8 @@ def held_down_summary(held: list[dict]) -> str:
     """The warning in the study's one-line summary: which thresholds are held down, "" when none is."""
     if not held:
         return ""
-    named = ", ".join(f"{_LABEL[h['metric']]} {h['threshold']:.3f}" for h in held)
+    named = ", ".join(
+        f"{_LABEL[h['metric']]} {h['threshold']:.3f}" + (f" (warn {h['warn']:.3f} too)" if h["warn_held"] else "")
+        for h in held
+    )
     return f"; WARNING: error thresholds held down by outliers, the alarm as good as off: {named} (report.md)"

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from mapval_ros.study.analysis import Analysis
-from mapval_ros.study.calibration import allowed_alarms, calibrate, frames_for
+from mapval_ros.study.calibration import CONFIDENCE, allowed_alarms, frames_for
 from mapval_ros.study.config import StudyConfig
-from mapval_ros.study.held_down import LONGEST, frames_for_share, held_down
+from mapval_ros.study.held_down import LONGEST, frames_for_share, held_down, held_down_summary, held_down_text
 from mapval_ros.study.record import FrameRecord
 from mapval_ros.study.threshold_report import false_alarm_markdown, false_alarms, write_thresholds
+from mapval_ros.study.threshold_sets import rate_sets
 
 RATE = 0.05
 
@@ -57,9 +58,9 @@ def test_a_share_at_the_rate_is_never_let_go_and_one_near_it_not_within_the_long
 
 def test_two_outlying_frames_are_named_with_the_threshold_without_them_and_the_frames_needed() -> None:
     metrics = _metrics(60, {17: 0.01, 42: 0.0})
-    fit = calibrate(metrics, RATE)
+    _, warn, fit = rate_sets(metrics, RATE)
     assert fit.allowed == 0 and fit.thresholds["ios"] == 0.0  # 60 frames let none alarm: IoS stays under both
-    (held,) = held_down(metrics, _names(60), fit)
+    (held,) = held_down(metrics, _names(60), fit, warn)
     assert held.metric == "ios" and held.threshold == 0.0
     assert held.frames == (("town_000004_000042", 0.0), ("town_000001_000017", 0.01))
     third = np.sort(metrics["ios"])[2]
@@ -68,16 +69,30 @@ def test_two_outlying_frames_are_named_with_the_threshold_without_them_and_the_f
     assert held.frames_at_share == frames_for_share(2 / 60, RATE)
 
 
+def test_the_warn_threshold_is_held_down_too_when_twice_the_rate_lets_them_go_no_more() -> None:
+    """60 frames let the warn set (10 %) let two go: it alarms; 30 let none: the node WARNs as little as it alarms."""
+    for n, warn_held in ((60, False), (30, True)):
+        metrics = _metrics(n, {17: 0.01, 22: 0.0})
+        _, warn, fit = rate_sets(metrics, RATE)
+        (held,) = held_down(metrics, _names(n), fit, warn)
+        assert held.warn == warn.ios and held.warn_held == warn_held and (warn.ios > 0.9) != warn_held
+        (text,) = held_down_text([held.to_dict()], n, RATE, CONFIDENCE)
+        assert (f"The IoS warn threshold {warn.ios:.3f} is held down too" in text) == warn_held
+        assert (f"The IoS warn threshold {warn.ios:.3f} is not" in text) != warn_held
+        assert ("(warn 0.000 too)" in held_down_summary([held.to_dict()])) == warn_held
+
+
 def test_without_outliers_nothing_is_held_down() -> None:
     metrics = _metrics(60, {})
-    assert held_down(metrics, _names(60), calibrate(metrics, RATE)) == []
+    _, warn, fit = rate_sets(metrics, RATE)
+    assert held_down(metrics, _names(60), fit, warn) == []
 
 
 def test_an_outlier_the_rule_lets_go_holds_nothing_down() -> None:
     metrics = _metrics(100, {42: 0.0})  # 100 frames let one alarm: the frame at 0 is let go
-    fit = calibrate(metrics, RATE)
+    _, warn, fit = rate_sets(metrics, RATE)
     assert fit.thresholds["ios"] > 0.9
-    assert held_down(metrics, _names(100), fit) == []
+    assert held_down(metrics, _names(100), fit, warn) == []
 
 
 def _records(metrics: dict[str, np.ndarray]) -> list[FrameRecord]:
