@@ -7,13 +7,13 @@ grid with one ROI and occluder set; the options and their checks live here once.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 from ..dataset import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
 from ..localize import DEFAULT_RADIUS_M, METHODS
+from ..runtime.settings import SPEC_BY_NAME, check_value
 from ..validation.grid import BevGrid
 from ..validation.labels import OCCLUDER_SETS
 from .map_format import add_map_format_option
@@ -79,10 +79,12 @@ def edge_tolerance(value: float | None, default: float) -> float:
 
 
 def checked_edge_tolerance(value: float, what: str) -> float:
-    """A map-edge tolerance ``what`` names (an option, a file's parameter), refused (ConfigError) unless finite and
-    >= 0 m."""
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ConfigError(f"{what} must be a finite number of metres >= 0, got {value}")
+    """A map-edge tolerance ``what`` names (an option, a file's parameter), refused (ConfigError) outside the range
+    of the node's parameter (:mod:`~mapval_ros.runtime.settings`): a study's tolerance goes to the node in its
+    thresholds.yaml, and a tolerance is one concept, checked in one place."""
+    spec = SPEC_BY_NAME["edge_tolerance"]
+    if check_value(spec.name, value):
+        raise ConfigError(f"{what} must be a number of metres in [{spec.low:g}, {spec.high:g}], got {value}")
     return value
 
 

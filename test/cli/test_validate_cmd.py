@@ -12,8 +12,11 @@ import numpy as np
 import pytest
 
 from mapval_ros.cli import main
+from mapval_ros.cli.dataset_args import checked_edge_tolerance
 from mapval_ros.cli.validate_cmd import COLUMNS
 from mapval_ros.dataset import VehicleState, write_vehicle
+from mapval_ros.errors import ConfigError
+from mapval_ros.runtime.settings import check_value
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.truth import read_truth
 
@@ -216,7 +219,7 @@ def test_missing_and_corrupt_files_skip_the_frame(town_root, tmp_path, capsys):
         ({"--bev": "5,40,18"}, "XMIN,XMAX,HALFWIDTH,CELL"),
         ({"--bev": "5,40,18,0.3"}, "not a whole number"),
         ({"--label-encoding": "color"}, "applies to --predictions"),
-        ({"--edge-tolerance": "-0.5"}, "--edge-tolerance must be a finite number of metres >= 0"),
+        ({"--edge-tolerance": "-0.5"}, "--edge-tolerance must be a number of metres in [0, 5]"),
     ],
 )
 def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, message):
@@ -235,6 +238,16 @@ def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, 
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mapval validate: error:") and message in lines[0]
+
+
+@pytest.mark.parametrize("value", [-0.1, 5.01, 50.0, float("nan"), float("inf"), 0.0, 1.0, 5.0])
+def test_the_command_line_and_the_node_take_the_same_edge_tolerances(value):
+    """A study's thresholds.yaml carries its tolerance to the node: one the study takes, the node must take."""
+    try:
+        taken = checked_edge_tolerance(value, "--edge-tolerance") == value
+    except ConfigError:
+        taken = False
+    assert taken == (check_value("edge_tolerance", value) == "") == (0.0 <= value <= 5.0)
 
 
 def test_entry_point_reports_a_missing_map_in_one_line(town_root, tmp_path):

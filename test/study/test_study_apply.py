@@ -87,7 +87,7 @@ def test_an_applied_set_refuses_a_grid_or_edge_tolerance_it_was_not_measured_on(
     bad.write_text(re.sub(r"edge_tolerance: [0-9.]+", "edge_tolerance: -0.5", text))
     assert main(second_drive.study_args(tmp_path / "r", "--thresholds", str(bad))) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f"--thresholds {bad}: edge_tolerance must be a finite number of metres >= 0" in err[0]
+    assert len(err) == 1 and f"--thresholds {bad}: edge_tolerance must be a number of metres in [0, 5]" in err[0]
     assert not (tmp_path / "r").exists()
 
 
