@@ -16,7 +16,8 @@ reported, ground truth alarmed). With ``--true-poses`` the apply drives are stud
 (the synth truth, as a node at the vehicle's true pose without correction judges them) and scored there too.
 
 ``--node-drive DIR`` instead makes the two drives of test/study/test_study_node_drive.py (learn: 20 frames, seed 5,
-studied as given; apply: the test's 23 frames in stretches, seed 16, no GPS noise), fits the error and warn sets on
+studied as given at the study's default map-edge tolerance, as the test; apply: the test's 23 frames in stretches,
+seed 16, no GPS noise, at the learn study's tolerance from its file), fits the error and warn sets on
 the learn frames by each rule, and feeds the apply drive's predictions, judged at the corrected and at the true
 poses, through the node's debouncing (:class:`~mapval_ros.runtime.alarms.AlarmTracker`): the level at the end
 of the second clean stretch, which the test asserts is OK.
