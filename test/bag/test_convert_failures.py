@@ -61,13 +61,14 @@ def _wait_for_writing(process: subprocess.Popen, out: Path) -> None:
 
 @pytest.mark.parametrize("to_group", [False, True], ids=["to the process", "to its process group"])
 def test_ctrl_c_while_writing_leaves_no_bag_and_one_line(big_dataset: Path, tmp_path: Path, to_group: bool) -> None:
-    out = tmp_path / "bags"
-    process = _start(big_dataset, out)
+    out, temp = tmp_path / "bags", tmp_path / "tmp"
+    temp.mkdir()
+    process = _start(big_dataset, out, env={**os.environ, "TMPDIR": str(temp)})
     _wait_for_writing(process, out)
     (os.killpg if to_group else os.kill)(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130 and stderr == "mapval convert: interrupted\n", stderr
-    assert list(out.iterdir()) == []
+    assert list(out.iterdir()) == [] and list(temp.iterdir()) == []  # nor the forkserver's pymp-* folder
 
 
 @pytest.mark.parametrize("phase", ["imports", "planning", "workers"])
@@ -119,9 +120,10 @@ def test_no_decodable_frame_is_an_error_not_an_empty_bag(tmp_path: Path) -> None
 
 def test_partials_of_killed_runs_are_removed_live_and_foreign_ones_left(big_dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "bags"
-    process = _start(big_dataset, out)
+    # SIGKILL: no cleanup can run, so its multiprocessing pymp-* folder stays too: in tmp_path, not /tmp.
+    process = _start(big_dataset, out, env={**os.environ, "TMPDIR": str(tmp_path)})
     _wait_for_writing(process, out)
-    process.kill()  # SIGKILL: no cleanup can run
+    process.kill()
     process.communicate(timeout=60)
     [dead] = list(out.glob(".testcity.*.partial"))
     assert (dead / LOCK_FILE).is_file()

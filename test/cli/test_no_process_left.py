@@ -1,8 +1,10 @@
-"""A command leaves nothing running once it has exited: no worker, forkserver or resource tracker.
+"""A command leaves nothing behind once it has exited: no worker, forkserver or resource tracker running, no
+temporary file (multiprocessing's ``pymp-*`` folder, which holds the forkserver's listener socket).
 
 The command runs as the leader of a session of its own, so whatever it started,
 however it was started, is in that session; once the command has exited, /proc
-must hold no process of the session.
+must hold no process of the session. Its ``TMPDIR`` is a folder of its own, empty
+again once it has exited (only a kill, which no cleanup outlives, may leave one).
 """
 
 from __future__ import annotations
@@ -35,25 +37,29 @@ def left_in_session(session: int) -> list[str]:
     return left
 
 
-def run_alone(*args: str) -> tuple[subprocess.CompletedProcess, list[str]]:
-    """``mapval ARGS`` as a session leader: its result, and what is left of its session after it exited."""
+def run_alone(temp: Path, *args: str) -> tuple[subprocess.CompletedProcess, list[str]]:
+    """``mapval ARGS`` as a session leader with ``temp`` (created) as its TMPDIR: its result, and what is left of its
+    session after it exited."""
+    temp.mkdir()
     proc = subprocess.Popen(
         [sys.executable, "-m", "mapval_ros", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        env={**os.environ, "TMPDIR": str(temp)},
     )
     out, err = proc.communicate(timeout=300)
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), left_in_session(proc.pid)
 
 
-def test_convert_leaves_no_worker_or_forkserver(tmp_path: Path) -> None:
+def test_convert_leaves_no_worker_forkserver_or_temporary_file(tmp_path: Path) -> None:
     make_dataset(tmp_path / "cs", frames=2)
-    result, left = run_alone("convert", "--cityscapes", str(tmp_path / "cs"), "--out", str(tmp_path / "bags"))
+    temp = tmp_path / "tmp"
+    result, left = run_alone(temp, "convert", "--cityscapes", str(tmp_path / "cs"), "--out", str(tmp_path / "bags"))
     assert result.returncode == 0, result.stderr
     assert "2 frames" in result.stdout  # the workers did run
-    assert left == []
+    assert left == [] and list(temp.iterdir()) == []
 
 
 def test_a_process_left_in_the_session_is_seen() -> None:
