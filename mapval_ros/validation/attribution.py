@@ -31,6 +31,7 @@ import numpy as np
 from ..geo import GeoPose
 from ..map.tile import MapTile
 from .bev import BevGrid
+from .fov import TileRings
 from .tile_raster import TileRasters, TileView
 
 #: How far (m) from a map road a false positive still counts as that road's.
@@ -122,18 +123,19 @@ def _by(field: str) -> Callable[[RoadError], tuple[float, bool, int]]:
 class RoadAttributor:
     """Gives the error cells of frames on one :class:`~mapval_ros.validation.bev.BevGrid` to the roads of a tile.
 
-    Through each tile's raster (:mod:`~mapval_ros.validation.tile_raster`), which gives the frames' map
-    raster too: a validator that names roads cuts the view out of the tile once for both. Keeps the
+    Through each tile's raster (:mod:`~mapval_ros.validation.tile_raster`), filled from the tile's rings
+    (``rings``: a validator passes its map raster's, so a tile's rings are flattened once for both). Keeps the
     rasters of the tiles it is asked about (as long as the tiles live), so one attributor serves one
     thread at a time.
     """
 
-    def __init__(self, grid: BevGrid, max_distance_m: float = NEAR_ROAD_M) -> None:
+    def __init__(self, grid: BevGrid, max_distance_m: float = NEAR_ROAD_M, rings: TileRings | None = None) -> None:
         if not (math.isfinite(max_distance_m) and max_distance_m >= 0):
             raise ValueError(f"max_distance_m must be finite and non-negative, got {max_distance_m}")
         self.grid = grid
         self.max_distance_m = float(max_distance_m)
-        self.rasters = TileRasters(grid, max(1, int(round(NEAR_CELL_M / grid.cell))), self.max_distance_m)
+        factor = max(1, int(round(NEAR_CELL_M / grid.cell)))
+        self.rasters = TileRasters(grid, factor, self.max_distance_m, rings or TileRings())
 
     def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:
         """The grid on ``tile``'s raster for a vehicle at (x, y, yaw) in local metres: its map raster

@@ -201,7 +201,8 @@ class FovRasterizer:
 
     def __init__(self, grid: BevGrid) -> None:
         self.grid = grid
-        self._tile_rings = TileRings()
+        #: The rings of the tiles it rasterises (an attributor of the same tiles can share them).
+        self.tile_rings = TileRings()
         self._corners = [(float(a), float(b)) for a, b in grid.corners()]
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
@@ -230,7 +231,7 @@ class FovRasterizer:
         c, s = math.cos(yaw), math.sin(yaw)
         cx = [x + c * forward - s * left for forward, left in self._corners]
         cy = [y + s * forward + c * left for forward, left in self._corners]
-        return self._tile_rings.of(tile, self._tile_rings.in_box(tile, min(cx), min(cy), max(cx), max(cy)))
+        return self.tile_rings.of(tile, self.tile_rings.in_box(tile, min(cx), min(cy), max(cx), max(cy)))
 
     def rasterize_rings(
         self, rings: RoadRings, x: float, y: float, yaw: float, out: np.ndarray | None = None

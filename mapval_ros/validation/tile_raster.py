@@ -52,7 +52,7 @@ class TileRaster:
     Row 0 is the north edge, column 0 the west edge; the arrays grow (by whole blocks) to hold every view asked for.
     """
 
-    def __init__(self, tile: MapTile, cell: float, factor: int, max_distance_m: float) -> None:
+    def __init__(self, tile: MapTile, cell: float, factor: int, max_distance_m: float, rings: TileRings) -> None:
         if len(tile) > MAX_ROADS:
             raise ValueError(f"{len(tile)} map roads in the tile: more than the {MAX_ROADS} the road raster holds")
         self.tile, self.cell, self.factor = tile, float(cell), factor
@@ -62,7 +62,7 @@ class TileRaster:
         # One block as a grid seen from a vehicle at its south edge's middle heading north: row 0 north, column 0 west.
         self._roads = RoadRaster(BevGrid(0.0, self.span, 0.5 * self.span, self.cell), margin, factor, max_distance_m)
         self._reach = margin * self.cell
-        self._rings = TileRings()
+        self._rings = rings
         widths = np.zeros(len(tile))
         widths[tile.segments.road] = tile.segments.width
         #: Tile indices from the lowest overlap priority to the highest: by width, the first listed of equals higher.
@@ -203,17 +203,19 @@ def _untouched_zeros(shape: tuple[int, ...]) -> NDArray[np.uint16]:
 class TileRasters:
     """The :class:`TileRaster` of the last ``keep`` tiles a grid is asked about (as many as a node holds); one
     thread at a time. Bounded by count, not by the tiles' lifetime: a raster holds its tile, so a cache keyed
-    weakly by the tile would never let either go (a node driving on grew by a tile's raster every cell)."""
+    weakly by the tile would never let either go (a node driving on grew by a tile's raster every cell). The rasters
+    are filled from ``rings`` (a validator's map raster's: a tile's rings flattened once for both)."""
 
-    def __init__(self, grid: BevGrid, factor: int, max_distance_m: float, keep: int = 8) -> None:
-        self.grid, self.factor, self.max_distance_m = grid, factor, max_distance_m
+    def __init__(self, grid: BevGrid, factor: int, max_distance_m: float, rings: TileRings, keep: int = 8) -> None:
+        self.grid, self.factor, self.max_distance_m, self.rings = grid, factor, max_distance_m, rings
         self._corners = [(float(a), float(b)) for a, b in grid.corners()]
         self._rasters: RecentTiles[TileRaster] = RecentTiles(keep)
 
     def raster(self, tile: MapTile) -> TileRaster:
         """The tile's raster, made (empty) on first asking."""
         return self._rasters.find_or_add(
-            lambda held: held.tile is tile, lambda: TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m)
+            lambda held: held.tile is tile,
+            lambda: TileRaster(tile, self.grid.cell, self.factor, self.max_distance_m, self.rings),
         )
 
     def view(self, tile: MapTile, x: float, y: float, yaw: float) -> TileView:

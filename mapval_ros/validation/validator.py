@@ -26,7 +26,7 @@ from .attribution import Attribution, RoadAttributor
 from .bev import BevGrid, BevWarp
 from .camera import CameraModel
 from .fov import FovRasterizer
-from .metrics import BevFrame, EdgeTolerance, ErrorMasks, Metrics, cell_class_table
+from .metrics import BevFrame, EdgeBands, EdgeTolerance, ErrorMasks, Metrics, cell_class_table
 from .roi import Roi
 
 
@@ -39,6 +39,25 @@ class Timing:
     metrics_ms: float
     attribution_ms: float
     overlay_ms: float
+
+
+@dataclass(frozen=True)
+class MapView:
+    """The map at one pose on one tile, rasterised for a grid with its edge bands: what labels are scored against.
+
+    Label images validated at the same pose on the same grid (a study frame's ground truth and prediction) are
+    scored against one raster (:meth:`FrameValidator.map_view`) instead of each rasterising the map again.
+    """
+
+    tile: MapTile
+    pose: GeoPose
+    #: The pose in the tile's local metres.
+    x: float
+    y: float
+    map_road: np.ndarray
+    bands: EdgeBands | None
+    grid: BevGrid
+    edge_tolerance: float
 
 
 @dataclass(frozen=True)
@@ -92,7 +111,7 @@ class FrameValidator:
         self.edge_tolerance = edge_tolerance
         self.edge = EdgeTolerance(edge_tolerance, self.grid.cell) if edge_tolerance else None
         self.raster = FovRasterizer(self.grid)
-        self.attributor = RoadAttributor(self.grid)
+        self.attributor = RoadAttributor(self.grid, rings=self.raster.tile_rings)  # a tile's rings flattened once
 
     @property
     def visible(self) -> np.ndarray:
@@ -115,6 +134,20 @@ class FrameValidator:
         """The map's road cells at ``pose`` (bool, grid shape)."""
         return self.raster.rasterize(tile, pose, out)
 
+    def map_view(self, tile: MapTile, pose: GeoPose) -> MapView:
+        """The map at ``pose`` for :meth:`validate` (``map_view``), here or by any validator of the same grid and edge
+        tolerance; its arrays are its own (they outlive this validator's next call)."""
+        return self._at_pose(tile, pose, own=True)
+
+    def _at_pose(self, tile: MapTile, pose: GeoPose, own: bool) -> MapView:
+        """The map at ``pose``; unless ``own``, its edge bands in the tolerance's scratch buffers (for one call)."""
+        px, py = tile.frame.point_to_local(pose.lat, pose.lon)
+        map_road = self.raster.rasterize_local(tile, px, py, pose.yaw)
+        bands = self.edge.bands(map_road) if self.edge is not None else None
+        if own and bands is not None:
+            bands = EdgeBands(bands.grown.copy(), bands.shrunk.copy())
+        return MapView(tile, pose, float(px), float(py), map_road, bands, self.grid, self.edge_tolerance)
+
     def map_area(self, tile: MapTile, pose: GeoPose) -> shapely.Geometry:
         """The map road inside the grid as a shapely area in the vehicle frame (for drawing, not scoring)."""
         px, py = tile.frame.point_to_local(pose.lat, pose.lon)
@@ -129,6 +162,15 @@ class FrameValidator:
         asked afterwards (the node names roads only for a frame whose metrics call for it)."""
         return self.attributor.attribute(tile, pose, errors.fp, errors.fn)
 
+    def _check_view(self, view: MapView, tile: MapTile, pose: GeoPose) -> None:
+        if view.tile is not tile or view.pose != pose:
+            raise ValueError("the map view is of another tile or pose than the validation's")
+        if view.grid != self.grid or view.edge_tolerance != self.edge_tolerance:
+            raise ValueError(
+                f"the map view is for the grid {view.grid} with edge tolerance {view.edge_tolerance} m, "
+                f"this validator's is {self.grid} with {self.edge_tolerance} m"
+            )
+
     @overload
     def validate(
         self,
@@ -140,6 +182,7 @@ class FrameValidator:
         rgb: np.ndarray | None = None,
         *,
         attribution: Literal[True],
+        map_view: MapView | None = None,
     ) -> AttributedResult: ...
     @overload
     def validate(
@@ -151,6 +194,7 @@ class FrameValidator:
         camera_overlay: bool = False,
         rgb: np.ndarray | None = None,
         attribution: bool = False,
+        map_view: MapView | None = None,
     ) -> ValidationResult: ...
     def validate(
         self,
@@ -161,26 +205,30 @@ class FrameValidator:
         camera_overlay: bool = False,
         rgb: np.ndarray | None = None,
         attribution: bool = False,
+        map_view: MapView | None = None,
     ) -> ValidationResult:
         """Validate one labelIds image at ``pose`` on ``tile``; overlays as RGB arrays when asked;
         with ``attribution`` the roads the errors are on (the BEV overlay then names them).
 
         ``labels`` may be the image's :meth:`bev_frame` already (a caller that scores it more than once warps it
-        once); the camera overlay, drawn on the image, then cannot be asked for.
+        once); the camera overlay, drawn on the image, then cannot be asked for. ``map_view`` is the map at ``pose``
+        on ``tile`` already rasterised (:meth:`map_view`), for this validator's grid and edge tolerance.
         """
         t0 = perf_counter()
         frame = labels if isinstance(labels, BevFrame) else self.bev_frame(labels)
         t1 = perf_counter()
-        px, py = tile.frame.point_to_local(pose.lat, pose.lon)
-        map_road = self.raster.rasterize_local(tile, px, py, pose.yaw)
+        if map_view is None:
+            map_view = self._at_pose(tile, pose, own=False)
+        else:
+            self._check_view(map_view, tile, pose)
+        map_road, bands = map_view.map_road, map_view.bands
         t2 = perf_counter()
-        bands = self.edge.bands(map_road) if self.edge is not None else None
         metrics = frame.score(map_road, bands)
         errors = frame.errors(map_road, bands)
         t3 = perf_counter()
         roads = None
         if attribution:
-            view = self.attributor.view(tile, px, py, pose.yaw)
+            view = self.attributor.view(tile, map_view.x, map_view.y, pose.yaw)
             roads = self.attributor.attribute_view(view, errors.fp, errors.fn, positions=overlay)
         t4 = perf_counter()
         bev_image = cam_image = None

@@ -152,3 +152,37 @@ def test_pseudo_ground_truth_validates_with_scaled_intrinsics(cityscapes_dir: Pa
     m = low.validate(small, tile, pose_at(tile, 0.0, 0.0, math.pi / 2)).metrics
     assert m.note == "" and 0.6 < m.dice <= 1.0 and m.ios > 0.6
     assert 0.5 * high.bev_frame(big).visible_ground_cells < m.visible_ground_cells
+
+
+def test_one_map_view_scores_the_labels_of_any_validator_of_its_grid(scene) -> None:
+    """A study frame's ground truth and prediction (here of two image sizes) are scored against one map raster: the
+    same metrics, errors and roads as each rasterising the map itself; the view's arrays outlive later calls."""
+    tile, cam, labels, _, pose = scene
+    small = cam.scaled(512, 256)
+    full, half = (FrameValidator(c, c.image_size, edge_tolerance=1.0) for c in (cam, small))
+    half_labels = cv2.resize(labels, small.image_size, interpolation=cv2.INTER_NEAREST)
+    view = full.map_view(tile, pose)
+    full.validate(labels, tile, pose_at(tile, POSE[0] + 2.0, POSE[1], POSE[2]))  # the scratch bands overwritten
+    for validator, image in ((full, labels), (half, half_labels)):
+        alone = validator.validate(image, tile, pose, attribution=True)
+        shared = validator.validate(image, tile, pose, attribution=True, map_view=view)
+        assert shared.metrics == alone.metrics and shared.attribution == alone.attribution
+        assert np.array_equal(shared.map_road, alone.map_road)
+        for mask in ("tp", "fp", "fn"):
+            assert np.array_equal(getattr(shared.errors, mask), getattr(alone.errors, mask))
+    with pytest.raises(ValueError, match="another tile or pose"):
+        full.validate(labels, tile, pose_at(tile, POSE[0] + 2.0, POSE[1], POSE[2]), map_view=view)
+    with pytest.raises(ValueError, match="edge tolerance"):
+        FrameValidator(cam, cam.image_size).validate(labels, tile, pose, map_view=view)
+
+
+def test_a_tiles_rings_are_flattened_once_for_the_map_raster_and_the_roads(scene, monkeypatch) -> None:
+    from mapval_ros.validation import fov
+
+    tile, cam, labels, _, pose = scene
+    flattened: list[object] = []
+    of = fov._FlatTile.of
+    monkeypatch.setattr(fov._FlatTile, "of", classmethod(lambda cls, t: flattened.append(t) or of(t)))
+    validator = FrameValidator(cam, cam.image_size)
+    result = validator.validate(labels, tile, pose, attribution=True)
+    assert result.attribution.roads and flattened == [tile]
