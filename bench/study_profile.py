@@ -37,6 +37,7 @@ PARTS = (
     ("dense correction search", "dense.py", "__call__"),
     ("map tiles cut", "tile_cache.py", "around"),
     ("validation of ground truth and prediction", "validator.py", "validate"),
+    ("the map raster they share (FrameValidator.map_view)", "validator.py", "map_view"),
     ("file checks (check_frame)", "checks.py", "check_frame"),
 )
 

@@ -224,9 +224,10 @@ class StudyContext:
         if self.pose_file is not None and frame.vehicle is not None:
             correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
         tile = slot.tiles.around(pose)
-        truth = gt_validator.validate(gt, tile, pose)
+        at = gt_validator.map_view(tile, pose)  # one map raster for both: the same grid and pose
+        truth = gt_validator.validate(gt, tile, pose, map_view=at)
         validator, pred = read.prediction
-        result = validator.validate(pred, tile, pose, attribution=True)
+        result = validator.validate(pred, tile, pose, attribution=True, map_view=at)
         counts = pixel_counts(truth.frame, result.frame, result.errors)
         t, p = truth.metrics, result.metrics
         return {
