@@ -204,6 +204,9 @@ class FovRasterizer:
         #: The rings of the tiles it rasterises (an attributor of the same tiles can share them).
         self.tile_rings = TileRings()
         self._corners = [(float(a), float(b)) for a, b in grid.corners()]
+        # The last tile and pose :meth:`rasterize_local` filled, and a copy of its raster.
+        self._last: tuple[MapTile, float, float, float] | None = None
+        self._last_road = np.empty(grid.shape, dtype=bool)
 
     def footprint(self, x: float, y: float, yaw: float) -> shapely.Polygon:
         """The grid's outline in local metres for a vehicle at (x, y) with ``yaw``."""
@@ -217,8 +220,17 @@ class FovRasterizer:
     def rasterize_local(
         self, tile: MapTile, x: float, y: float, yaw: float, out: np.ndarray | None = None
     ) -> np.ndarray:
-        """As :meth:`rasterize` with the pose in the tile's local metres."""
-        return self.rasterize_rings(self.rings_near(tile, x, y, yaw), x, y, yaw, out)
+        """As :meth:`rasterize` with the pose in the tile's local metres. The same tile and pose as the last call give a
+        copy of its raster, not a second fill: a study frame's dice at its corrected pose, then its validation there."""
+        last = self._last
+        if last is not None and last[0] is tile and last[1:] == (x, y, yaw):
+            out = np.empty(self.grid.shape, dtype=bool) if out is None else out
+            np.copyto(out, self._last_road)
+            return out
+        road = self.rasterize_rings(self.rings_near(tile, x, y, yaw), x, y, yaw, out)
+        np.copyto(self._last_road, road)
+        self._last = (tile, x, y, yaw)
+        return road
 
     def rings_near(self, tile: MapTile, x: float, y: float, yaw: float) -> RoadRings:
         """The rings of the roads whose bounding boxes meet the grid's at the pose (``road`` indexes the tile).

@@ -95,3 +95,27 @@ def test_crossings_with_a_margin_are_those_of_the_grid_inside_it() -> None:
         assert np.array_equal(
             raster.rasterize_crossings(grown, margin=margin), raster.rasterize_rings(rings, x, y, yaw)
         )
+
+
+def test_the_same_tile_and_pose_again_is_a_copy_of_the_last_raster(monkeypatch) -> None:
+    """A study frame's dice at its corrected pose and its validation there fill the map once; any other pose, or
+    another tile at the same pose, is filled anew."""
+    from mapval_ros.validation import fov
+
+    grid = BevGrid()
+    polygons = [shapely.box(-3.5, -200, 3.5, 200), shapely.LineString([(-200, 30), (200, 55)]).buffer(4.0)]
+    tile, other = make_tile(polygons), make_tile([shapely.box(-2.5, -200, 4.5, 200)])
+    raster = FovRasterizer(grid)
+    fills: list[float] = []
+    crossings = fov.scanline_crossings
+    monkeypatch.setattr(fov, "scanline_crossings", lambda g, r, x, *a: fills.append(x) or crossings(g, r, x, *a))
+    first = raster.rasterize_local(tile, 1.0, 2.0, 1.5)
+    first_kept = first.copy()
+    first[:] = False  # the caller's array is its own
+    out = np.ones(grid.shape, dtype=bool)
+    again = raster.rasterize_local(tile, 1.0, 2.0, 1.5, out)
+    assert again is out and np.array_equal(again, first_kept) and again.any() and len(fills) == 1
+    assert np.array_equal(raster.rasterize_local(tile, 1.0, 2.0, 1.5), first_kept) and len(fills) == 1
+    moved = raster.rasterize_local(tile, 1.5, 2.0, 1.5)
+    assert len(fills) == 2 and not np.array_equal(moved, first_kept)
+    assert not np.array_equal(raster.rasterize_local(other, 1.5, 2.0, 1.5), moved) and len(fills) == 3
