@@ -1,6 +1,6 @@
 """Where one study frame's CPU goes: cProfile (CPU clock) of the task the study's workers run, both passes.
 
-    python bench/study_profile.py [--data /tmp/mapval_study_bench] [--frames 36] [--top 12]
+    python bench/study_profile.py [--data /tmp/mapval_study_bench] [--frames 36] [--top 12] [--edge-tolerance 1]
 
 On the full-size frames ``bench/study_bench.py`` generated and replicated (run it
 first; ``--data`` is its work folder). The first pass reads, decodes, corrects and
@@ -47,6 +47,9 @@ def main() -> int:
     parser.add_argument("--data", type=Path, default=Path("/tmp/mapval_study_bench"))
     parser.add_argument("--frames", type=int, default=36)
     parser.add_argument("--top", type=int, default=12)
+    parser.add_argument(
+        "--edge-tolerance", type=float, default=0.0, help="map-edge tolerance, m (mapval study's default: 1)"
+    )
     args = parser.parse_args()
     root, study_map = args.data / "full", args.data / "generated" / "map.osm.pbf"
     if not study_map.exists():
@@ -54,7 +57,7 @@ def main() -> int:
     cv2.setNumThreads(1)
     predictions = find_predictions(root / "predictions")
     tasks = [(f, str(predictions[f.name])) for f in select_frames(root, ["val"], None)[: args.frames]]
-    config = StudyConfig(root, root / "predictions", (study_map,))
+    config = StudyConfig(root, root / "predictions", (study_map,), edge_tolerance=args.edge_tolerance)
     views: dict = {}
     for name in ("first pass (files)", "second pass (views)"):
         context = study_frame.StudyContext(config)
