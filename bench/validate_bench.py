@@ -76,20 +76,21 @@ def poses_along(tile, count: int) -> list[GeoPose]:
 
 def run(validator: FrameValidator, labels: np.ndarray, tile, poses, **kwargs) -> dict[str, np.ndarray]:
     """Per-step times (ms) of ``validate`` with ``kwargs`` over the poses."""
-    return run_alternating(validator, labels, tile, poses, [kwargs])[0]
+    return run_alternating([validator], labels, tile, poses, [kwargs])[0]
 
 
 def run_alternating(
-    validator: FrameValidator, labels: np.ndarray, tile, poses, configs: list[dict]
+    validators: list[FrameValidator], labels: np.ndarray, tile, poses, configs: list[dict]
 ) -> list[dict[str, np.ndarray]]:
-    """Each pose validated once per configuration (keyword sets) in turn: one table per configuration, measured
-    under the same load."""
+    """Each pose validated once per configuration (keyword sets) in turn, each by its own validator: one table per
+    configuration, measured under the same load (a validator keeps its last map raster, so the second call at a
+    pose would not fill the map)."""
     steps = [
         {"warp": [], "raster": [], "metrics": [], "attribution": [], "overlay": [], "wall": [], "cpu": []}
         for _ in configs
     ]
     for pose in poses:
-        for config, table in zip(configs, steps, strict=True):
+        for validator, config, table in zip(validators, configs, steps, strict=True):
             cpu = time.thread_time()
             start = time.perf_counter()
             result = validator.validate(labels, tile, pose, **config)
@@ -233,7 +234,9 @@ def main() -> int:
     if args.profile:
         profile(validator, labels, tile, poses, args.profile)
         return 0
-    plain, attributed = run_alternating(validator, labels, tile, poses, [{}, {"attribution": True}])
+    naming = FrameValidator(cam, (labels.shape[1], labels.shape[0]), args.bev)
+    run(naming, labels, tile, poses[:20], attribution=True)  # warm-up
+    plain, attributed = run_alternating([validator, naming], labels, tile, poses, [{}, {"attribution": True}])
     bev = run(validator, labels, tile, poses, overlay=True)
     # Memory in separate passes: tracemalloc slows every allocation and would distort the times.
     tracemalloc.start()
