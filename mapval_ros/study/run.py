@@ -244,5 +244,6 @@ def _compute(
             return stop.exit_code
     finally:
         store.close()
-    names = {f.name for f in frames}
-    return _Pass([r for name, r in store.records.items() if name in names], store.resumed, kept)
+    # In the frames' order, not the order workers finished them: every figure summed over the records is then the
+    # same from run to run.
+    return _Pass([store.records[f.name] for f in frames if f.name in store.records], store.resumed, kept)

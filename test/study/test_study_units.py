@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,10 +12,12 @@ import numpy as np
 import pytest
 from matplotlib import cbook
 
+from mapval_ros.dataset import FrameRef
 from mapval_ros.study.classify import error_types, reported_below
 from mapval_ros.study.config import StudyConfig
 from mapval_ros.study.pixels import ratio
 from mapval_ros.study.record import FrameRecord
+from mapval_ros.study.run import StudyOptions, _compute
 from mapval_ros.study.thresholds import BoxStats, ThresholdSet, kept_frames, threshold_sets
 
 
@@ -107,3 +110,18 @@ def test_a_studys_key_holds_its_maps_bytes_not_their_path(tmp_path: Path) -> Non
     assert replace(config, maps=(copy,)).key() == key
     first.write_text("<osm version='0.6'/>")
     assert config.key() != key
+
+
+def test_a_pass_hands_its_records_in_the_frames_order_not_the_order_workers_finished(tmp_path: Path) -> None:
+    """Sums over the records (summary.json's means) are then the same from run to run."""
+    frames = [FrameRef("val", "town", "000000", f"{i:06d}") for i in range(4)]
+
+    class Reversed:
+        def run(self, config: StudyConfig, tasks: list, stopped: object) -> Iterator[tuple[FrameRecord, None]]:
+            for frame, _, _ in reversed(tasks):
+                yield FrameRecord(frame.name, frame.split, frame.city, "no"), None
+
+    config = StudyConfig(tmp_path, tmp_path, ())
+    done = _compute(config, frames, {}, tmp_path, StudyOptions(), Reversed(), {}, keep=False)  # type: ignore[arg-type]
+    assert not isinstance(done, int)
+    assert [r.frame for r in done.records] == [f.name for f in frames]
