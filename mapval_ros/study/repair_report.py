@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from .record import FrameRecord
-from .repair import CHANGES_CSV, CHANGES_GEOJSON, FIGURE, FOLDS, REPAIRED_MAP, Repair, change_row
+from .repair import CHANGES_CSV, CHANGES_GEOJSON, FIGURE, REPAIRED_MAP, Repair, change_row
 
 #: The report lists this many changes (all are in ``map_changes.csv``).
 SHOWN = 20
@@ -50,8 +50,8 @@ def repair_markdown(data: dict) -> str:
         f"a frame), **{data['ways_changed']} changed, {data['ways_added']} added**; {anchor}. "
         f"Ground-truth dice after the correction: {_num(g['mean'], 3)} (median "
         f"{_num(g['median'], 3)}) on the given map, **{_num(r['mean'], 3)}** (median {_num(r['median'], 3)}) on "
-        f"the repaired map, each of {FOLDS} folds of the frames on the map repaired from the others (as a later drive "
-        f"meets `{REPAIRED_MAP}`): every figure above is of that pass. All changes: `{CHANGES_CSV}`, "
+        f"the repaired map, each of {data['folds']} folds of the frames on the map repaired from the others (as a "
+        f"later drive meets `{REPAIRED_MAP}`): every figure above is of that pass. All changes: `{CHANGES_CSV}`, "
         f"`{CHANGES_GEOJSON}`.",
         "",
         f"![the map before and after the repair]({FIGURE})",

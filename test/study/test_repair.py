@@ -24,7 +24,7 @@ from mapval_ros.cli import main
 from mapval_ros.dataset.vehicle import read_vehicle, write_vehicle
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
-from mapval_ros.study.repair import CHANGE_FIELDS
+from mapval_ros.study.repair import CHANGE_FIELDS, FOLDS
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
@@ -185,12 +185,15 @@ def test_the_study_is_reported_on_the_repaired_map(report: Path) -> None:
     assert summary["ways_changed"] + summary["ways_added"] == len(_changes(report))
     assert summary["dice_gt_repaired_map"]["mean"] > summary["dice_gt_given_map"]["mean"] + 0.01
     assert (report / "map_repair.png").is_file()
-    # Each half of the frames was judged again on a map repaired from the other half only.
-    halves = [report / "repaired" / k for k in ("1", "2")]
-    judged = [{json.loads(line).get("frame") for line in (h / "frames.jsonl").open()} - {None} for h in halves]
-    assert not judged[0] & judged[1] and len(judged[0] | judged[1]) == summary["frames"]
-    maps = [(h / "repaired.osm").read_bytes() for h in halves] + [(report / "repaired.osm").read_bytes()]
-    assert len(set(maps)) == 3
+    # Each fold of the frames was judged again on a map repaired from the other folds only.
+    assert summary["folds"] == FOLDS and sorted(p.name for p in (report / "repaired").iterdir()) == [
+        str(k + 1) for k in range(FOLDS)
+    ]
+    folds = [report / "repaired" / str(k + 1) for k in range(FOLDS)]
+    judged = [{json.loads(line).get("frame") for line in (h / "frames.jsonl").open()} - {None} for h in folds]
+    assert sum(map(len, judged)) == len(set().union(*judged)) == summary["frames"]  # each frame in one fold
+    maps = [(h / "repaired.osm").read_bytes() for h in folds] + [(report / "repaired.osm").read_bytes()]
+    assert len(set(maps)) == FOLDS + 1
     text = (report / "report.md").read_text()
     assert "## Map repair" in text and "](map_repair.png)" in text
     with (report / "frames.csv").open(newline="") as f:
