@@ -50,13 +50,11 @@ REPAIRED_DIR = "repaired"
 #: The studied frames are judged again in this many folds (fewer with fewer frames), each on the map repaired from the
 #: other folds: a frame judged on a map fitted to its own ground truth would flatter the thresholds learnt from it,
 #: which later drives, over roads the repair never saw, do not meet. The more folds, the more of the drive each
-#: held-out map is learnt from, and the more a held-out frame meets what a later drive meets on ``repaired.osm``
-#: (learnt from all): with two, a way seen by two frames stays unrepaired for both half the time. On the calibration
-#: bench's learn drives (80 frames, docs/study.md) a held-out frame's way is seen by another fold's frame in 47-66 %
-#: of its profiles with 2 folds, 74-81 % with 5, 77-81 % leaving each frame out alone. Folds are contiguous in name
-#: order, so a sequence's neighbouring frames (which see the same roads, as the frame itself does) stay together
-#: but at a fold's edge; not whole sequences in turn as the thresholds' cross-validation
-#: (:func:`~.calibration.folds_of`) deals them: a drive of one or two sequences would have no map to judge on.
+#: held-out map is learnt from, as ``repaired.osm`` is for a later drive: with two, a way seen by two frames stays
+#: unrepaired for both half the time (docs/study.md, *Map repair*, measured at 2, 5 and 10). Folds are contiguous
+#: in name order, so a sequence's neighbouring frames (which see the frame's own roads) stay together but at a
+#: fold's edge; not whole sequences in turn, as the thresholds' cross-validation deals them
+#: (:func:`~.calibration.folds_of`): a drive of one sequence would have no map to be judged on.
 FOLDS = 5
 CHANGES_CSV = "map_changes.csv"
 CHANGES_GEOJSON = "map_changes.geojson"
