@@ -15,7 +15,7 @@ pyosmium reads it directly.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -104,15 +104,57 @@ class _Added:
         return "".join(out)
 
 
-def write_edited_osm(source: Path, edits: MapEdits, out: IO[str]) -> None:
-    """Copy every node, way and relation of ``source`` to ``out`` as OSM XML, with ``edits`` applied.
+def _node(obj: osmium.osm.Node, moved: tuple[float, float] | None) -> str:
+    lon, lat = moved if moved is not None else (obj.location.lon, obj.location.lat)
+    where = _location(lon, lat) if obj.location.valid() or moved is not None else ""
+    text = f"  <node {_attributes(obj, moved is not None)} {where}".rstrip()
+    return text + _close("node", _tags((t.k, t.v) for t in obj.tags))
+
+
+def _way(obj: osmium.osm.Way, change: dict[str, str] | None) -> str:
+    tags = {t.k: t.v for t in obj.tags}
+    if change is not None:
+        tags.update(change)
+    body = "".join(f'\n    <nd ref="{n.ref}"/>' for n in obj.nodes) + _tags(tags.items())
+    return f"  <way {_attributes(obj, change is not None)}" + _close("way", body)
+
+
+def _relation(obj: osmium.osm.Relation) -> str:
+    body = "".join(
+        f"\n    <member type={quoteattr({'n': 'node', 'w': 'way', 'r': 'relation'}[m.type])} "
+        f"ref={quoteattr(str(m.ref))} role={quoteattr(m.role)}/>"
+        for m in obj.members
+    ) + _tags((t.k, t.v) for t in obj.tags)
+    return f"  <relation {_attributes(obj, False)}" + _close("relation", body)
+
+
+def _element(obj: osmium.osm.Node | osmium.osm.Way | osmium.osm.Relation, edits: MapEdits | None) -> str:
+    """The object as written with ``edits`` (None: as it is in the source)."""
+    if isinstance(obj, osmium.osm.Node):
+        return _node(obj, edits.moved_nodes.get(obj.id) if edits is not None else None)
+    if isinstance(obj, osmium.osm.Way):
+        return _way(obj, edits.way_tags.get(obj.id) if edits is not None else None)
+    return _relation(obj)
+
+
+def _edited(obj: osmium.osm.Node | osmium.osm.Way | osmium.osm.Relation, edits: MapEdits) -> bool:
+    if isinstance(obj, osmium.osm.Node):
+        return obj.id in edits.moved_nodes
+    return isinstance(obj, osmium.osm.Way) and obj.id in edits.way_tags
+
+
+def write_edited_osm(source: Path, outputs: Sequence[tuple[MapEdits, IO[str]]]) -> None:
+    """Copy every node, way and relation of ``source`` to each output as OSM XML, with its edits applied.
 
     A moved node and a way with new tags get ``action="modify"``; added ways and
     their nodes get negative ids and are written after the last object of their type.
+    Several edits of one map (the study's whole drive's and its folds') read the
+    source once, and an object none of them edits is rendered once for all.
     Raises :class:`~mapval_ros.errors.MapError` when ``source`` cannot be read.
     """
-    added = _Added(edits.new_ways)
-    out.write('<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="mapval" upload="false">\n')
+    added = [_Added(edits.new_ways) for edits, _ in outputs]
+    for _, out in outputs:
+        out.write('<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="mapval" upload="false">\n')
     stage = 0  # 0: nodes, 1: ways, 2: relations; the added objects go in when a stage ends
     try:
         for obj in osmium.FileProcessor(str(source)):
@@ -120,33 +162,25 @@ def write_edited_osm(source: Path, edits: MapEdits, out: IO[str]) -> None:
                 continue
             kind = {osmium.osm.Node: 0, osmium.osm.Way: 1, osmium.osm.Relation: 2}[type(obj)]
             while stage < kind:
-                out.write(added.nodes() if stage == 0 else added.way_elements())
+                _end_stage(stage, added, outputs)
                 stage += 1
-            if isinstance(obj, osmium.osm.Node):
-                moved = edits.moved_nodes.get(obj.id)
-                lon, lat = moved if moved is not None else (obj.location.lon, obj.location.lat)
-                where = _location(lon, lat) if obj.location.valid() or moved is not None else ""
-                out.write(
-                    f"  <node {_attributes(obj, moved is not None)} {where}".rstrip()
-                    + _close("node", _tags((t.k, t.v) for t in obj.tags))
-                )
-            elif isinstance(obj, osmium.osm.Way):
-                change = edits.way_tags.get(obj.id)
-                tags = {t.k: t.v for t in obj.tags}
-                if change is not None:
-                    tags.update(change)
-                body = "".join(f'\n    <nd ref="{n.ref}"/>' for n in obj.nodes) + _tags(tags.items())
-                out.write(f"  <way {_attributes(obj, change is not None)}" + _close("way", body))
-            else:
-                body = "".join(
-                    f"\n    <member type={quoteattr({'n': 'node', 'w': 'way', 'r': 'relation'}[m.type])} "
-                    f"ref={quoteattr(str(m.ref))} role={quoteattr(m.role)}/>"
-                    for m in obj.members
-                ) + _tags((t.k, t.v) for t in obj.tags)
-                out.write(f"  <relation {_attributes(obj, False)}" + _close("relation", body))
+            plain = None
+            for edits, out in outputs:
+                if _edited(obj, edits):
+                    out.write(_element(obj, edits))
+                else:
+                    plain = plain if plain is not None else _element(obj, None)
+                    out.write(plain)
     except (RuntimeError, ValueError, OverflowError, osmium.InvalidLocationError) as exc:
         raise unreadable(source, exc) from None
     while stage < 2:
-        out.write(added.nodes() if stage == 0 else added.way_elements())
+        _end_stage(stage, added, outputs)
         stage += 1
-    out.write("</osm>\n")
+    for _, out in outputs:
+        out.write("</osm>\n")
+
+
+def _end_stage(stage: int, added: list[_Added], outputs: Sequence[tuple[MapEdits, IO[str]]]) -> None:
+    """The added nodes (``stage`` 0) or ways (1) of each output, where that type's block ends."""
+    for new, (_, out) in zip(added, outputs, strict=True):
+        out.write(new.nodes() if stage == 0 else new.way_elements())

@@ -19,6 +19,7 @@ import csv
 import json
 import math
 from collections.abc import Mapping, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +33,7 @@ from ..geo import GeoPose, LocalFrame, grow_box
 from ..map import OsmRoadSource, open_map
 from ..map.lanelet_reader import is_lanelet2_map
 from ..map.osm_reader import is_osm_path
-from ..map.osm_writer import write_edited_osm
+from ..map.osm_writer import MapEdits, write_edited_osm
 from ..validation.metrics import GROUND_CELL, BevFrame
 from ..validation.roi import Roi
 from .config import StudyConfig
@@ -205,18 +206,23 @@ def _learn(
     return _Learnt(drive, Ways.from_roads(roads, drive), areas, cells)
 
 
-def _write_map(
-    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], first_pass: Profiles | None, path: Path
-) -> tuple[JointFit, list[WayChange]]:
-    """Fit ``cells`` (their ``first_pass`` if measured already), write the map repaired from them to ``path``; the
-    fit and the changes."""
+def _edits(
+    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], first_pass: Profiles | None
+) -> tuple[JointFit, MapEdits, list[WayChange]]:
+    """Fit ``cells`` (their ``first_pass`` if measured already): the fit, the map's edits and the changes."""
     fit = fit_jointly(cells, learnt.ways, first_pass, config.pose_sigma)
     added = find_added(cells, fit, learnt.ways, learnt.areas)
     edits, changes = build_edits(config.maps[0], learnt.drive, learnt.ways, fit.ways, added)
-    with AtomicOutput(path, newline=None) as osm:
-        write_edited_osm(config.maps[0], edits, osm.file)
-        osm.commit()
-    return fit, changes
+    return fit, edits, changes
+
+
+def _write_maps(source: Path, maps: list[tuple[MapEdits, Path]]) -> None:
+    """The repaired maps, in one read of the ``source`` map (most of its objects are the same in each)."""
+    with ExitStack() as stack:
+        outputs = [(edits, stack.enter_context(AtomicOutput(path, newline=None))) for edits, path in maps]
+        write_edited_osm(source, [(edits, osm.file) for edits, osm in outputs])
+        for _, osm in outputs:
+            osm.commit()
 
 
 def repair_map(
@@ -231,20 +237,22 @@ def repair_map(
     (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
     studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
     learnt = _learn(config, frames, studied, views)
-    fit, changes = _write_map(config, learnt, learnt.cells, None, out / REPAIRED_MAP)
-    _write_csv(changes, out / CHANGES_CSV)
-    _write_geojson(changes, out / CHANGES_GEOJSON)
-    draw_repair(learnt.drive, learnt.ways, fit, changes, learnt.cells, config.grid, out / FIGURE)
+    fit, edits, changes = _edits(config, learnt, learnt.cells, None)
+    maps = [(edits, out / REPAIRED_MAP)]
     folds = []
     for k, held_out in enumerate(np.array_split(np.arange(len(studied)), min(FOLDS, len(studied)))):
         others = np.setdiff1d(np.arange(len(studied)), held_out)
         folder = out / REPAIRED_DIR / str(k + 1)
         folder.mkdir(parents=True, exist_ok=True)
         first_pass = fit.first_pass.of_frames(others, len(studied))
-        _write_map(config, learnt, [learnt.cells[i] for i in others], first_pass, folder / REPAIRED_MAP)
+        maps.append((_edits(config, learnt, [learnt.cells[i] for i in others], first_pass)[1], folder / REPAIRED_MAP))
         # The frames not studied (dropped, unusable) go with the first fold: they are set aside again on any map.
         rest = {r.frame for r in records if not r.studied} if k == 0 else set()
         folds.append(Fold(folder, frozenset(studied[i].frame for i in held_out) | rest))
+    _write_maps(config.maps[0], maps)
+    _write_csv(changes, out / CHANGES_CSV)
+    _write_geojson(changes, out / CHANGES_GEOJSON)
+    draw_repair(learnt.drive, learnt.ways, fit, changes, learnt.cells, config.grid, out / FIGURE)
     fitted = int(fit.ways.fitted.sum())
     given = config.pose_sigma is not None
     return Repair(out / REPAIRED_MAP, changes, len(learnt.cells), fitted, fit.gps_sigma_m, given, folds)

@@ -77,7 +77,7 @@ def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path
     assert [c.change for c in changes] == ["offset+width"]
     out = tmp_path / "repaired.osm"
     with out.open("w") as f:
-        write_edited_osm(path, edits, f)
+        write_edited_osm(path, [(edits, f)])
     text = out.read_text()
     assert 'upload="false"' in text and text.count('action="modify"') == 4  # three nodes and the way
     roads = open_map(out).roads
@@ -94,7 +94,7 @@ def test_added_ways_get_negative_ids_and_every_reader_takes_them(tmp_path: Path)
     edits = MapEdits(new_ways=[NewWay({"highway": "service", "width": "3.0", "source": "mapval"}, np.c_[lon, lat])])
     out = tmp_path / "added.osm"
     with out.open("w") as f:
-        write_edited_osm(path, edits, f)
+        write_edited_osm(path, [(edits, f)])
     ways = [(w.id, [n.ref for n in w.nodes], dict(w.tags)) for w in osmium.FileProcessor(str(out), osmium.osm.WAY)]
     assert ways[-1] == (-1, [-1, -2], {"highway": "service", "width": "3.0", "source": "mapval"})
     source = open_map(out)  # the project's reader renumbers the new objects (as for a JOSM file)
