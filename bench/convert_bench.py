@@ -58,10 +58,10 @@ sys.path.insert(0, str(ROOT))
 
 from mapval_ros.bag import direct_file, writer  # noqa: E402
 from mapval_ros.bag.convert import convert  # noqa: E402
-from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
 from mapval_ros.bag.options import IMAGE_MODES, ConvertOptions  # noqa: E402
 from mapval_ros.bag.workers import OrderedWorkers  # noqa: E402
 from mapval_ros.dataset import VehicleState, read_label_png, write_vehicle  # noqa: E402
+from mapval_ros.memory import keep_freed_buffers  # noqa: E402
 from mapval_ros.validation.labels import decode_labels  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data" / "cityscapes"

@@ -39,8 +39,8 @@ sys.path.insert(0, str(ROOT))
 
 from mapval_ros.bag import messages as msgs  # noqa: E402
 from mapval_ros.bag.direct_file import DirectFile  # noqa: E402
-from mapval_ros.bag.memory import keep_freed_buffers  # noqa: E402
 from mapval_ros.bag.writer import BagWriter  # noqa: E402
+from mapval_ros.memory import keep_freed_buffers  # noqa: E402
 
 PNGS = sorted((ROOT.parent / "shared" / "data" / "cityscapes" / "pidnet_predictions").glob("*.png"))
 BLOCK = 4 << 20

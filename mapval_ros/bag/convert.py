@@ -29,13 +29,13 @@ from pathlib import Path
 from ..dataset import CityscapesDataset, find_predictions
 from ..errors import CalibrationError, DatasetError, Worded, first_of
 from ..localize.poses import read_poses
+from ..memory import keep_freed_buffers
 from ..phases import phase
 from ..progress import Progress
 from ..validation.camera import CameraModel
 from . import messages as msgs
 from .direct_file import address_of
 from .frames import PARAMS_FILE, FrameJob, params_yaml, tf_static_message
-from .memory import keep_freed_buffers
 from .options import BagError, ConvertOptions
 from .partial import PartialBag, clean_stale_partials
 from .plan import plan_city

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 import cv2
 from isal.isal_zlib import crc32
 
+from ..memory import keep_freed_buffers
 from . import png
 from .direct_file import DirectFile
 from .frames import FrameJob, encode_frame, part_bytes
-from .memory import keep_freed_buffers
 from .writer import LARGE_MESSAGE_BYTES
 
 _SHARED: memoryview | None = None  # the worker's view of the parent's frame slots

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from ..dataset import CityscapesDataset, FrameRef, find_predictions
 from ..errors import ConfigError, DatasetError
+from ..memory import keep_freed_buffers
 from ..validation.grid import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
@@ -163,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     from ..study.config import StudyConfig
 
     _check_options(args)
+    keep_freed_buffers()  # a frame's arrays and the map repair's reuse freed pages: mapval_ros/memory.py
     choice, applied = _threshold_choice(args)
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     frames = select_frames(args.dataset, splits, args.city)

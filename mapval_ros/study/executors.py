@@ -27,6 +27,7 @@ import cv2
 
 from ..dataset import FrameRef
 from ..errors import ParameterError
+from ..memory import keep_freed_buffers
 from .config import StudyConfig
 from .frame import FrameViews, Measured, measure_frame
 
@@ -77,6 +78,7 @@ def local_config(config: Any) -> dict[str, object]:
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
+    keep_freed_buffers()  # as the study's own process (cli/study_cmd.py)
 
 
 def check(executor: str, workers: int, scheduler: str | None) -> None:

@@ -1,4 +1,4 @@
-"""Allocator tuning for image-sized buffers (glibc ``mallopt``), for the converter's parent and workers."""
+"""Allocator tuning for large buffers (glibc ``mallopt``): the converter's and the study's processes and workers."""
 
 from __future__ import annotations
 
@@ -15,7 +15,9 @@ def keep_freed_buffers() -> None:
     By default glibc maps each multi-megabyte buffer (a decoded image, its CDR
     bytes) with mmap and unmaps it when freed, so every frame faults in fresh
     zeroed pages again; on a VM that hands freed memory back to the host that
-    costs more than the copies themselves (``bench/convert_bench.py``). A
+    costs more than the copies themselves (``bench/convert_bench.py``); the
+    study's map repair, whose profiles measure every frame's cells at once (tens
+    of megabytes of arrays a pass), spent a quarter of its time so. A
     process-wide setting: it only makes freed memory (≤ 256 MB) stay in the
     heap for reuse. Without glibc (no ``mallopt``) nothing changes.
     """
