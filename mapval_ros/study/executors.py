@@ -5,7 +5,8 @@ record (with the frame's views) back to this process as it finishes, where it is
 a few frames to a task, :data:`DASK_BATCH`). At most a few tasks per worker are in flight, so a stop
 (SIGINT/SIGTERM, checked between tasks) waits only for those. Workers ignore SIGINT (a Ctrl-C in the terminal
 reaches the whole process group; the parent decides) and run OpenCV on one
-thread each, as there is one worker per core. The workers (pool or local
+thread each, as there is one worker per core; pool workers keep freed large buffers for reuse
+(:mod:`mapval_ros.memory`), as the command's own process does. The workers (pool or local
 cluster) are started once for both passes of a study (:class:`Workers`).
 
 Dask (``--executor dask``): without ``--scheduler`` a ``LocalCluster`` of
@@ -78,7 +79,7 @@ def local_config(config: Any) -> dict[str, object]:
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
-    keep_freed_buffers()  # as the study's own process (cli/study_cmd.py)
+    keep_freed_buffers()
 
 
 def check(executor: str, workers: int, scheduler: str | None) -> None:
