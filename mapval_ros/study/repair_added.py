@@ -56,7 +56,8 @@ def _unexplained(
     used = np.flatnonzero(~fit.outliers)  # where a frame left out was is not known: its fix and correction disagree
     poses = fit.poses[used]
     batch = Batch.of([frames[f].road for f in used], [frames[f].road_tiles for f in used])
-    points = np.column_stack(batch.in_drive(poses))
+    x, y = batch.in_drive(poses)
+    points = np.column_stack([x, y])
     if len(ways.way) == 0:
         return points, batch.frame
     a, b = ways.moved(fit.ways.applied_offset)
@@ -64,10 +65,12 @@ def _unexplained(
     reach = np.array([frames[f].reach_m for f in used]) + float(half.max()) + EXPLAINED_M + MARGIN_M
     tiles = near_tiles(batch, poses, ways.near_mask(poses[:, 0], poses[:, 1], reach), a, v)
     pr = cell_pairs(batch, tiles, tiles.nearest_m <= half[tiles.segment] + EXPLAINED_M + SLACK_M)
-    j, p = pr.segment, points[pr.cell]
-    dx, dy = p[:, 0] - a[j, 0], p[:, 1] - a[j, 1]
-    t = np.clip((dx * v[j, 0] + dy * v[j, 1]) / np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)[j], 0.0, 1.0)
-    gap = np.hypot(dx - t * v[j, 0], dy - t * v[j, 1]) - half[j]
+    j = pr.segment
+    # Each pair's coordinates gathered once, from contiguous columns.
+    vx, vy = np.ascontiguousarray(v[:, 0])[j], np.ascontiguousarray(v[:, 1])[j]
+    dx, dy = x[pr.cell] - np.ascontiguousarray(a[:, 0])[j], y[pr.cell] - np.ascontiguousarray(a[:, 1])[j]
+    t = np.clip((dx * vx + dy * vy) / np.maximum(np.einsum("ij,ij->i", v, v), 1e-12)[j], 0.0, 1.0)
+    gap = np.hypot(dx - t * vx, dy - t * vy) - half[j]
     out = np.ones(len(points), dtype=bool)
     out[pr.cells[pr.of[gap <= EXPLAINED_M]]] = False
     if areas is not None and out.any():
