@@ -27,13 +27,13 @@ def main() -> int:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
 
-    from mapval_ros.node.memory import keep_freed_memory
+    from mapval_ros.memory import NODE_TRIM_THRESHOLD_BYTES, keep_freed_buffers
     from mapval_ros.node.teardown import spin
     from mapval_ros.node.transport import use_shipped_profile
     from mapval_ros.runtime.settings import defaults
 
     use_shipped_profile()  # as the validator does
-    keep_freed_memory()
+    keep_freed_buffers(NODE_TRIM_THRESHOLD_BYTES)
     rclpy.init(args=sys.argv)
     node = rclpy.create_node(NAME)
     node.declare_parameter("qos.reliability", defaults()["qos.reliability"])

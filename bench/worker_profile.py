@@ -61,13 +61,13 @@ def main() -> int:
     from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
     from mapval_ros.geo import yaw_to_quaternion
-    from mapval_ros.node.memory import keep_freed_memory
+    from mapval_ros.memory import NODE_TRIM_THRESHOLD_BYTES, keep_freed_buffers
     from mapval_ros.node.validator import ValidatorNode, _Arrival
 
     work = Path(tempfile.mkdtemp(prefix="worker_profile_"))
     map_file, _, labels, (frame, half_width) = make_frames(work, 1, None)
     poses = drive_poses(frame, half_width, RATE_HZ, WARM_UP + args.frames)
-    keep_freed_memory()
+    keep_freed_buffers(NODE_TRIM_THRESHOLD_BYTES)
     rclpy.init()
     overrides = [Parameter("map_file", value=str(map_file)), Parameter("tile_radius_m", value=DEFAULT_TILE_RADIUS_M)]
     if args.no_naming:

@@ -16,9 +16,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.utilities import remove_ros_args
 
 from ..errors import ConfigError, MapvalError
+from ..memory import NODE_TRIM_THRESHOLD_BYTES, keep_freed_buffers
 from ..runtime.settings import NODE_NAME
 from .executor import node_executor
-from .memory import keep_freed_memory
 from .param_files import resolve_param_files
 from .teardown import shut_down, spin
 from .transport import use_shipped_profile
@@ -41,7 +41,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run mapval_ros mapval_validator [--ros-args ...]`` (also ``validator``) / ``mapval node``."""
     argv = resolve_param_files(list(args) if args is not None else sys.argv)
     use_shipped_profile()  # the overlays are 6 MiB: node/transport.py
-    keep_freed_memory()  # each frame's buffers reuse the last one's pages: node/memory.py
+    keep_freed_buffers(NODE_TRIM_THRESHOLD_BYTES)  # each frame's buffers reuse the last one's pages: memory.py
     try:
         own = remove_ros_args(argv)[1:]
         _, unknown = _argument_parser().parse_known_args(own)  # --help prints the usage and exits 0 here
