@@ -21,6 +21,9 @@ from .map_format import add_map_format_option
 if TYPE_CHECKING:
     from ..validation.roi import Roi
 
+#: The node's edge_tolerance parameter: its range is the commands' too (a study's tolerance goes to the node).
+_TOLERANCE = SPEC_BY_NAME["edge_tolerance"]
+
 
 def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False, required: bool = True) -> None:
     """``--dataset --split --city --map --map-format --roi --bev --occluders``; ``several_maps``: ``--map`` repeats;
@@ -68,8 +71,9 @@ def add_edge_tolerance_option(parser: argparse.ArgumentParser, default_text: str
         type=float,
         default=None,
         metavar="M",
-        help="map-edge tolerance in metres: FP within it of the map's road and FN within it of the map's edge are "
-        f"not counted, as the map's own edge error puts them there ({default_text})",
+        help=f"map-edge tolerance in metres, {_TOLERANCE.low:g} to {_TOLERANCE.high:g} (the node's range): FP within "
+        "it of the map's road and FN within it of the map's edge are not counted, as the map's own edge error puts "
+        f"them there ({default_text})",
     )
 
 
@@ -82,9 +86,9 @@ def checked_edge_tolerance(value: float, what: str) -> float:
     """A map-edge tolerance ``what`` names (an option, a file's parameter), refused (ConfigError) outside the range
     of the node's parameter (:mod:`~mapval_ros.runtime.settings`): a study's tolerance goes to the node in its
     thresholds.yaml, and a tolerance is one concept, checked in one place."""
-    spec = SPEC_BY_NAME["edge_tolerance"]
-    if check_value(spec.name, value):
-        raise ConfigError(f"{what} must be a number of metres in [{spec.low:g}, {spec.high:g}], got {value}")
+    if check_value(_TOLERANCE.name, value):
+        low, high = _TOLERANCE.low, _TOLERANCE.high
+        raise ConfigError(f"{what} must be a number of metres in [{low:g}, {high:g}], got {value}")
     return value
 
 
