@@ -28,6 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.geo import GeoPose, yaw_to_quaternion
@@ -42,6 +43,8 @@ from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 #: How long the probe waits for an answer of the node: far beyond what a loaded machine takes, never reached when
 #: the node works (a stalled process on a busy 2-core machine was seen to take over 10 s).
 ANSWER_TIMEOUT_S = 60.0
+#: A parameter request unanswered this long is sent again (:meth:`Probe.parameter_answer`).
+RESEND_S = 2.0
 
 #: A DDS domain of this test run's own, so nodes of other test runs on this machine are not in our graph.
 DOMAIN_ID = os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
@@ -281,13 +284,38 @@ class Probe:
             assert status.message.startswith(("no camera_info", "no pose")), status.message
         raise AssertionError(f"no frame validated in {attempts} attempts")
 
-    def set_parameter(self, name: str, value, node: str = NODE_NAME):
-        """Set one parameter of ``node`` through its parameter services; the SetParametersResult."""
+    def parameter_answer(self, send: Callable[[AsyncParameterClient], Future], what: str, node: str = NODE_NAME):
+        """The answer to a request ``send`` makes on a parameter client of ``node``, the request sent again while
+        none comes.
+
+        ``wait_for_services`` sees the node's request reader, but the node may not have matched this client's
+        response reader yet, and a response sent to no reader is lost (DDS keeps none for a late reader): a
+        request unanswered for :data:`RESEND_S` is sent again (get and set are idempotent), until
+        :data:`ANSWER_TIMEOUT_S`.
+        """
         client = AsyncParameterClient(self.node, node)
         assert client.wait_for_services(timeout_sec=ANSWER_TIMEOUT_S), f"{node}'s parameter services"
-        future = client.set_parameters([Parameter(name, value=value)])
-        self.wait(lambda: future.done(), ANSWER_TIMEOUT_S, f"setting {name}")
-        return future.result().results[0]
+        sent = [send(client)]
+        resend_at = time.monotonic() + RESEND_S
+
+        def answered() -> bool:
+            nonlocal resend_at
+            if any(f.done() for f in sent):
+                return True
+            if time.monotonic() >= resend_at:
+                sent.append(send(client))
+                resend_at = time.monotonic() + RESEND_S
+            return False
+
+        self.wait(answered, ANSWER_TIMEOUT_S, what)
+        return next(f for f in sent if f.done()).result()
+
+    def set_parameter(self, name: str, value, node: str = NODE_NAME):
+        """Set one parameter of ``node`` through its parameter services; the SetParametersResult."""
+        answer = self.parameter_answer(
+            lambda c: c.set_parameters([Parameter(name, value=value)]), f"setting {name}", node
+        )
+        return answer.results[0]
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)

@@ -12,7 +12,6 @@ import cv2
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
@@ -185,11 +184,8 @@ def test_parameters_change_at_run_time_and_bad_values_are_rejected(probe: Probe)
     assert not rejected.successful and "read-only" in rejected.reason
     accepted = set_one("alarms.ios_warn", 0.9)
     assert accepted.successful
-    client = AsyncParameterClient(probe.node, "mapval_validator")
-    assert client.wait_for_services(timeout_sec=20)
-    future = client.get_parameters(["alarms.ios_warn", "alarms.ios_error"])
-    probe.wait(lambda: future.done(), ANSWER_TIMEOUT_S, "reading parameters")
-    assert [v.double_value for v in future.result().values] == [0.9, 0.7]
+    answer = probe.parameter_answer(lambda c: c.get_parameters(["alarms.ios_warn", "alarms.ios_error"]), "reading them")
+    assert [v.double_value for v in answer.values] == [0.9, 0.7]
     assert set_one("alarms.ios_warn", 0.85).successful
 
 

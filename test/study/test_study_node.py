@@ -7,9 +7,8 @@ from pathlib import Path
 
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.parameter_client import AsyncParameterClient
 
-from _node_probe import ANSWER_TIMEOUT_S, VALIDATION, Stamps, node_and_probe, status_of, values
+from _node_probe import VALIDATION, Stamps, node_and_probe, status_of, values
 from _study import Generated
 from mapval_ros.dataset import read_label_png
 from mapval_ros.geo import GeoPose
@@ -28,12 +27,9 @@ def test_the_node_takes_the_studys_thresholds_and_alarms_by_them(
     labels = read_label_png(clean.root / truth["prediction"])
     pose = GeoPose.from_compass(truth["true_lat"], truth["true_lon"], truth["true_heading_deg"])
     with node_and_probe(clean.map_file, log=tmp_path / "node.log", name="probe_study", params_file=thresholds) as probe:
-        client = AsyncParameterClient(probe.node, "mapval_validator")
-        assert client.wait_for_services(timeout_sec=20)
         names = [f"alarms.{k}" for k in alarms]
-        future = client.get_parameters(names)
-        probe.wait(future.done, ANSWER_TIMEOUT_S, "the node's alarm parameters")
-        loaded = {n: v.double_value for n, v in zip(names, future.result().values, strict=True)}
+        answer = probe.parameter_answer(lambda c: c.get_parameters(names), "the node's alarm parameters")
+        loaded = {n: v.double_value for n, v in zip(names, answer.values, strict=True)}
         assert loaded == {f"alarms.{k}": float(v) for k, v in alarms.items()}
 
         _, array = probe.send_until_validated(_stamp, labels, pose)
