@@ -58,28 +58,22 @@ class ResultStore:
         if not path.exists():
             return False
         with path.open(encoding="utf-8") as f:
-            try:
-                header = json.loads(f.readline())
-            except ValueError:
-                header = None
-        if isinstance(header, dict) and header.get("format") == _FORMAT and header.get("options") == key:
+            header = _header(f.readline())
+        if header is not None and header.get("format") == _FORMAT and header.get("options") == key:
             return False
         path.unlink()
         return True
 
     def _load(self) -> None:
         lines = self.path.read_text(encoding="utf-8").split("\n")
-        try:
-            header = json.loads(lines[0])
-        except ValueError:
-            header = None
-        if isinstance(header, dict) and header.get("format") in _EARLIER:
+        header = _header(lines[0])
+        if header is not None and header.get("format") in _EARLIER:
             raise ConfigError(
                 f"{self.path}: written by an earlier mapval, without the roads of each frame's errors; "
                 "resuming would leave them out of the report: run the study again with another {out}",
                 parameters=("out",),
             )
-        if not isinstance(header, dict) or header.get("format") != _FORMAT:
+        if header is None or header.get("format") != _FORMAT:
             raise ConfigError(
                 f"{self.path}: not the frames file of a mapval study; remove it or give another {{out}}",
                 parameters=("out",),
@@ -121,3 +115,12 @@ class ResultStore:
             os.fsync(self._file.fileno())
             self._file.close()
             self._file = None
+
+
+def _header(line: str) -> dict | None:
+    """A frames file's first line as its header object, or None when it is none."""
+    try:
+        header = json.loads(line)
+    except ValueError:
+        return None
+    return header if isinstance(header, dict) else None
