@@ -43,7 +43,7 @@ from mapval_ros.validation.camera import EXAMPLE_CALIBRATION
 #: How long the probe waits for an answer of the node: far beyond what a loaded machine takes, never reached when
 #: the node works (a stalled process on a busy 2-core machine was seen to take over 10 s).
 ANSWER_TIMEOUT_S = 60.0
-#: A parameter request unanswered this long is sent again (:meth:`Probe.parameter_answer`).
+#: A parameter request unanswered this long is sent again (:func:`parameter_answer`).
 RESEND_S = 2.0
 
 #: A DDS domain of this test run's own, so nodes of other test runs on this machine are not in our graph.
@@ -175,6 +175,37 @@ def stop_node(proc: subprocess.Popen) -> int:
     return proc.returncode
 
 
+def parameter_answer(
+    client: AsyncParameterClient,
+    send: Callable[[AsyncParameterClient], Future],
+    what: str,
+    wait: Callable[[Callable[[], bool], float, str], object],
+):
+    """The answer to a request ``send`` makes on ``client``, the request sent again while none comes.
+
+    ``wait_for_services`` sees the node's request reader, but the node may not have matched this client's
+    response reader yet, and a response sent to no reader is lost (DDS keeps none for a late reader): a
+    request unanswered for :data:`RESEND_S` is sent again (get and set are idempotent), until
+    :data:`ANSWER_TIMEOUT_S`. ``wait(condition, timeout, what)`` waits for a condition while the client's node
+    spins.
+    """
+    assert client.wait_for_services(timeout_sec=ANSWER_TIMEOUT_S), f"{what}: the parameter services"
+    sent = [send(client)]
+    resend_at = time.monotonic() + RESEND_S
+
+    def answered() -> bool:
+        nonlocal resend_at
+        if any(f.done() for f in sent):
+            return True
+        if time.monotonic() >= resend_at:
+            sent.append(send(client))
+            resend_at = time.monotonic() + RESEND_S
+        return False
+
+    wait(answered, ANSWER_TIMEOUT_S, what)
+    return next(f for f in sent if f.done()).result()
+
+
 class Probe:
     """Publishes the node's inputs and records its outputs, spinning on its own thread."""
 
@@ -285,30 +316,8 @@ class Probe:
         raise AssertionError(f"no frame validated in {attempts} attempts")
 
     def parameter_answer(self, send: Callable[[AsyncParameterClient], Future], what: str, node: str = NODE_NAME):
-        """The answer to a request ``send`` makes on a parameter client of ``node``, the request sent again while
-        none comes.
-
-        ``wait_for_services`` sees the node's request reader, but the node may not have matched this client's
-        response reader yet, and a response sent to no reader is lost (DDS keeps none for a late reader): a
-        request unanswered for :data:`RESEND_S` is sent again (get and set are idempotent), until
-        :data:`ANSWER_TIMEOUT_S`.
-        """
-        client = AsyncParameterClient(self.node, node)
-        assert client.wait_for_services(timeout_sec=ANSWER_TIMEOUT_S), f"{node}'s parameter services"
-        sent = [send(client)]
-        resend_at = time.monotonic() + RESEND_S
-
-        def answered() -> bool:
-            nonlocal resend_at
-            if any(f.done() for f in sent):
-                return True
-            if time.monotonic() >= resend_at:
-                sent.append(send(client))
-                resend_at = time.monotonic() + RESEND_S
-            return False
-
-        self.wait(answered, ANSWER_TIMEOUT_S, what)
-        return next(f for f in sent if f.done()).result()
+        """The answer to a request ``send`` makes on a parameter client of ``node`` (:func:`parameter_answer`)."""
+        return parameter_answer(AsyncParameterClient(self.node, node), send, what, self.wait)
 
     def set_parameter(self, name: str, value, node: str = NODE_NAME):
         """Set one parameter of ``node`` through its parameter services; the SetParametersResult."""

@@ -23,7 +23,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from _node_probe import ros_env
+from _node_probe import parameter_answer, ros_env
 from _paths import PROJECT_ROOT
 from _waiting import Lines, wait_until
 from mapval_ros.node import executor as node_executor_module
@@ -118,11 +118,13 @@ def test_the_parameter_services_and_a_qos_event_are_served(kind: type[Executor])
                 String, "strict", QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
             )
             caller.create_subscription(String, "loose", lambda _: None, QoSProfile(depth=5))
-            client = AsyncParameterClient(caller, node.get_name())
-            assert client.wait_for_services(timeout_sec=60.0)
-            future = client.set_parameters([Parameter("answer", value=42)])
-            wait_until(future.done, "set_parameters' answer")
-            assert future.result().results[0].successful and node.get_parameter("answer").value == 42
+            answer = parameter_answer(
+                AsyncParameterClient(caller, node.get_name()),
+                lambda client: client.set_parameters([Parameter("answer", value=42)]),
+                "set_parameters' answer",
+                lambda condition, timeout, what: wait_until(condition, what, timeout),
+            )
+            assert answer.results[0].successful and node.get_parameter("answer").value == 42
             wait_until(lambda: incompatible and offered, "the incompatible QoS events, subscription's and publisher's")
             assert best_effort.get_subscription_count() == 0
         finally:
