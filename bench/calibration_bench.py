@@ -96,10 +96,16 @@ def column(rows: dict[str, dict[str, str]], name: str) -> np.ndarray:
     return np.array([float(r[name]) if r[name] else math.nan for r in rows.values()])
 
 
+def judged(rows: dict[str, dict[str, str]], name: str) -> np.ndarray:
+    """A metric's column, NaN (never below a threshold) for the frames not judged (no map road near them): the
+    node reports none of them, so an error in one is not typed and a clean one is not reported."""
+    return np.where([not r.get("not_judged") for r in rows.values()], column(rows, name), math.nan)
+
+
 def records(paths: list[Path]) -> dict[str, np.ndarray]:
     """The ground truth's metrics of the studied frames in ``frames.jsonl`` files (a study's, or its folds')."""
     rows = [json.loads(line) for p in paths for line in p.read_text().splitlines()[1:]]
-    rows = [r for r in rows if r["dropped"] == "no"]
+    rows = [r for r in rows if r["dropped"] == "no" and not r.get("not_judged")]  # the frames the study fits on
     return {m: np.array([math.nan if r[f"{m}_gt"] is None else r[f"{m}_gt"] for r in rows]) for m in ALARM_METRICS}
 
 
@@ -115,8 +121,8 @@ def fit_before(clean: dict[str, np.ndarray], rate: float) -> ThresholdSet:
 
 def score(rows: dict[str, dict[str, str]], truth: dict, t: ThresholdSet) -> dict[str, int]:
     """The counters of one threshold set on one studied drive (the node's rule, before debouncing)."""
-    pred = node_types(*(column(rows, f"{m}_pred") for m in ("dice", "ios", "iom")), t)
-    gt = node_types(*(column(rows, f"{m}_gt") for m in ("dice", "ios", "iom")), t)
+    pred = node_types(*(judged(rows, f"{m}_pred") for m in ("dice", "ios", "iom")), t)
+    gt = node_types(*(judged(rows, f"{m}_gt") for m in ("dice", "ios", "iom")), t)
     c = dict.fromkeys(COUNTS, 0)
     for name, reported in zip(rows, pred, strict=True):
         injected = [e for e in truth[name]["errors"] if e["area_m2"] >= VISIBLE_M2]
@@ -162,7 +168,7 @@ def oracle(rows: dict[str, dict[str, str]], truth: dict, rate: float) -> tuple[d
     """The most visible errors any IoS/IoM pair types on this drive with at most ⌊rate·n⌋ of its ground truths
     alarmed, the pair chosen on the drive itself (dice at 0: a dice alarm alone names no type): what no
     calibration can beat."""
-    ios_p, iom_p, ios_g, iom_g = (column(rows, f"{m}_{w}") for w in ("pred", "gt") for m in ("ios", "iom"))
+    ios_p, iom_p, ios_g, iom_g = (judged(rows, f"{m}_{w}") for w in ("pred", "gt") for m in ("ios", "iom"))
     kinds = [[e["kind"] for e in truth[f]["errors"] if e["area_m2"] >= VISIBLE_M2][:1] for f in rows]
     fp_kind, fn_kind = (np.array([k == [kind] for k in kinds]) for kind in ("fp", "fn"))
     clean = np.array([not k and truth[f]["scheduled_error"] == "none" for f, k in zip(rows, kinds, strict=True)])

@@ -42,6 +42,7 @@ from calibration_bench import (
     column,
     frames_csv,
     interval,
+    judged,
     mapval,
     score,
     study,
@@ -57,13 +58,13 @@ RULES = ("frames", "street-weighted", "streets")
 CONFIDENCES = (0.9, 0.75, 0.5, 0.3)
 #: The node test's world (test/_study.py MAP_ERROR) and its second drive's stretches (kind, frames).
 NODE_WORLD = ["--map-shift", "0.8", "--map-width", "0.75,1.3", "--unmapped-service", "0.3333333333333333"]
-NODE_STRETCHES = (("none", 6), ("fp:12x4", 5), ("none", 7), ("fn:12x4", 5))
+NODE_STRETCHES = (("none", 6), ("fp:12x4", 6), ("none", 7), ("fn:12x4", 5))  # test_study_node_drive.py
 
 
 def learn_rows(learnt: Path, repaired: bool) -> list[dict]:
     paths = sorted((learnt / "repaired").glob("*/frames.jsonl")) if repaired else [learnt / "frames.jsonl"]
     rows = [json.loads(line) for p in paths for line in p.read_text().splitlines()[1:]]
-    return [r for r in rows if r["dropped"] == "no"]
+    return [r for r in rows if r["dropped"] == "no" and not r.get("not_judged")]  # the frames the study fits on
 
 
 def streets(rows: list[dict]) -> np.ndarray:
@@ -137,7 +138,7 @@ def node_drive(root: Path) -> None:
         mapval("synth", "--out", str(learn), "--frames", "20", "--seed", "5", "--gps-noise", "5",
                "--heading-noise", "4", "--errors", SCHEDULE, *common)  # fmt: skip
         schedule = ",".join(f"{kind}*{count}" for kind, count in NODE_STRETCHES)
-        mapval("synth", "--out", str(apply), "--frames", "23", "--seed", "16", "--world-seed", "5",
+        mapval("synth", "--out", str(apply), "--frames", "24", "--seed", "16", "--world-seed", "5",
                "--errors", schedule, *common)  # fmt: skip
         study(learn, learn / "map.osm.pbf", root / "learn_study", "--no-repair")
         thresholds = ("--thresholds", str(root / "learn_study" / "thresholds.yaml"), "--no-repair")
@@ -167,7 +168,7 @@ def node_drive(root: Path) -> None:
             for pose in ("apply_corrected", "apply_true_poses"):
                 apply_rows = frames_csv(root / pose)
                 tracker = AlarmTracker(default_alarms(**pair))
-                values = {m: column(apply_rows, f"{m}_pred") for m in cal.ALARM_METRICS}
+                values = {m: judged(apply_rows, f"{m}_pred") for m in cal.ALARM_METRICS}  # NaN: as the node
                 for i in range(end + 1):
                     level = tracker.update({m: float(values[m][i]) for m in cal.ALARM_METRICS}).level
                 levels.append(Level(level).name)

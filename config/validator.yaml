@@ -18,6 +18,10 @@ mapval_validator:
     # edge error (offset, width) puts them there; 0 = the paper's metrics. A study's thresholds.yaml
     # sets the one its thresholds were calibrated with. [run time]
     edge_tolerance: 0.0
+    # A frame whose fix has no map road centreline within this many metres is not judged (WARN, no
+    # alarm): the map lacks the road the vehicle is on, or the fix is that far off. 15 m = the
+    # localization's search radius (5 m GPS). A study's thresholds.yaml sets the one it fit with. [run time]
+    coverage_radius_m: 15.0
     # Camera pose in the Cityscapes vehicle frame (ISO 8855: x forward, y left, z up; metres, radians).
     # The intrinsics come from camera_info. Defaults: the Cityscapes example calibration. [run time]
     camera: {x: 1.7, y: 0.1, z: 1.22, roll: 0.0, pitch: 0.038, yaw: -0.0195}

@@ -23,6 +23,8 @@ if TYPE_CHECKING:
 
 #: The node's edge_tolerance parameter: its range is the commands' too (a study's tolerance goes to the node).
 _TOLERANCE = SPEC_BY_NAME["edge_tolerance"]
+#: The node's coverage_radius_m parameter: the same for the coverage radius.
+_COVERAGE = SPEC_BY_NAME["coverage_radius_m"]
 
 
 def add_dataset_options(parser: argparse.ArgumentParser, several_maps: bool = False, required: bool = True) -> None:
@@ -86,9 +88,39 @@ def checked_edge_tolerance(value: float, what: str) -> float:
     """A map-edge tolerance ``what`` names (an option, a file's parameter), refused (ConfigError) outside the range
     of the node's parameter (:mod:`~mapval_ros.runtime.settings`): a study's tolerance goes to the node in its
     thresholds.yaml, and a tolerance is one concept, checked in one place."""
-    if check_value(_TOLERANCE.name, value):
-        low, high = _TOLERANCE.low, _TOLERANCE.high
-        raise ConfigError(f"{what} must be a number of metres in [{low:g}, {high:g}], got {value}")
+    return _checked_metres(_TOLERANCE.name, value, what)
+
+
+def add_coverage_radius_option(parser: argparse.ArgumentParser, default_text: str) -> None:
+    """``--coverage-radius M``: a frame with no map road within it of its pose is not judged (``dest`` None when not
+    given; ``default_text`` says what it then is)."""
+    parser.add_argument(
+        "--coverage-radius",
+        type=float,
+        default=None,
+        metavar="M",
+        help=f"coverage radius in metres, {_COVERAGE.low:g} to {_COVERAGE.high:g} (the node's coverage_radius_m): a "
+        "frame whose pose (before correction) has no map road centreline within it is measured but not judged: a "
+        f"road the map lacks, or a pose that far off ({default_text})",
+    )
+
+
+def coverage_radius(value: float | None, default: float) -> float:
+    """``--coverage-radius``'s value, ``default`` when not given; refuses one the node would (ConfigError)."""
+    return default if value is None else checked_coverage_radius(value, "--coverage-radius")
+
+
+def checked_coverage_radius(value: float, what: str) -> float:
+    """A coverage radius ``what`` names, refused (ConfigError) outside the node's parameter's range, as
+    :func:`checked_edge_tolerance` does for the tolerance."""
+    return _checked_metres(_COVERAGE.name, value, what)
+
+
+def _checked_metres(parameter: str, value: float, what: str) -> float:
+    """``value`` for the node's ``parameter``, which ``what`` names; ConfigError outside its range."""
+    if check_value(parameter, value):
+        spec = SPEC_BY_NAME[parameter]
+        raise ConfigError(f"{what} must be a number of metres in [{spec.low:g}, {spec.high:g}], got {value}")
     return value
 
 

@@ -15,10 +15,13 @@ from ..validation.grid import BevGrid
 from ..validation.labels import LABEL_ENCODINGS
 from .command import add_command
 from .dataset_args import (
+    add_coverage_radius_option,
     add_dataset_options,
     add_edge_tolerance_option,
     add_search_options,
+    checked_coverage_radius,
     checked_edge_tolerance,
+    coverage_radius,
     edge_tolerance,
 )
 
@@ -69,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default: the false-alarm-rate recipe's (docs/study.md), 0 with --thresholds-from paper (the paper's "
         "metrics), the file's with --thresholds",
     )
+    add_coverage_radius_option(parser, "default 15, the node's; the file's with --thresholds")
     parser.add_argument("--out", type=Path, required=True, help="report folder to write (created)")
     parser.add_argument(
         "--min-dice",
@@ -173,12 +177,14 @@ def run(args: argparse.Namespace) -> int:
     predictions = find_predictions(args.predictions)
     grid = BevGrid.parse(args.bev) if args.bev is not None else BevGrid()
     if applied is not None:
-        grid, roi, occluders, tolerance = _applied_calibration(args, grid, applied)
+        grid, roi, occluders, tolerance, coverage = _applied_calibration(args, grid, applied)
     else:
+        from ..map.coverage import COVERAGE_RADIUS_M
         from ..study.threshold_sets import EDGE_TOLERANCE
 
         roi, occluders = args.roi, args.occluders
         tolerance = edge_tolerance(args.edge_tolerance, EDGE_TOLERANCE[args.thresholds_from])
+        coverage = coverage_radius(args.coverage_radius, COVERAGE_RADIUS_M)
     config = StudyConfig(
         args.dataset,
         args.predictions,
@@ -192,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
         grid,
         occluders,
         tolerance,
+        coverage,
         args.pose_sigma,
     )
     options = StudyOptions(
@@ -204,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
         choice,
         not args.no_repair,
     )
-    inputs = _inputs(args, grid, occluders, tolerance)
+    inputs = {**_inputs(args, grid, occluders, tolerance), "coverage_radius": coverage}
     end = run_study(config, frames, predictions, args.out, options, inputs)
     if end.summary is not None:
         print(end.summary)
@@ -272,18 +279,23 @@ def _threshold_choice(args: argparse.Namespace) -> tuple[ThresholdChoice, dict |
 
 def _applied_calibration(
     args: argparse.Namespace, grid: BevGrid, params: dict
-) -> tuple[BevGrid, Path | None, str, float]:
-    """The BEV grid, ROI, occluders and map-edge tolerance of an applied thresholds.yaml: the thresholds hold for
-    them only, so options that say otherwise are refused (a file without a tolerance was calibrated without one)."""
+) -> tuple[BevGrid, Path | None, str, float, float]:
+    """The BEV grid, ROI, occluders, map-edge tolerance and coverage radius of an applied thresholds.yaml: the
+    thresholds hold for them only, so options that say otherwise are refused (a file without a tolerance was
+    calibrated without one; one without a coverage radius is run by the node at its default)."""
+    from ..map.coverage import COVERAGE_RADIUS_M
+
     try:
         b = params["bev"]
         applied_grid = BevGrid(float(b["x_min"]), float(b["x_max"]), float(b["half_width"]), float(b["cell"]))
         occluders = str(params["occluders"])
         mask = params.get("roi", {}).get("mask_file") or None
         tolerance = float(params.get("edge_tolerance", 0.0))
+        coverage = float(params.get("coverage_radius_m", COVERAGE_RADIUS_M))
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ConfigError(f"--thresholds {args.thresholds}: no BEV grid and occluders in it ({exc})") from None
     checked_edge_tolerance(tolerance, f"--thresholds {args.thresholds}: edge_tolerance")
+    checked_coverage_radius(coverage, f"--thresholds {args.thresholds}: coverage_radius_m")
     roi = None if mask is None else (args.thresholds.parent / mask)
     if args.bev is not None and grid != applied_grid:
         raise ConfigError(f"--bev {args.bev} differs from the grid of --thresholds {args.thresholds}")
@@ -295,4 +307,8 @@ def _applied_calibration(
         raise ConfigError(
             f"--edge-tolerance {args.edge_tolerance:g} differs from {tolerance:g} m of --thresholds {args.thresholds}"
         )
-    return applied_grid, roi, occluders, tolerance
+    if args.coverage_radius is not None and coverage_radius(args.coverage_radius, coverage) != coverage:
+        raise ConfigError(
+            f"--coverage-radius {args.coverage_radius:g} differs from {coverage:g} m of --thresholds {args.thresholds}"
+        )
+    return applied_grid, roi, occluders, tolerance, coverage

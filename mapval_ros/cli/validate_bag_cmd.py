@@ -41,6 +41,7 @@ _AS_PARAMETER = {
     "roi": "roi.mask_file",
     "occluders": "occluders",
     "edge_tolerance": "edge_tolerance",
+    "coverage_radius": "coverage_radius_m",
     "label_encoding": "label_encoding",
 }
 _DATASET_ONLY = ("split", "city", "predictions", "attribution", "poses", "correct")

@@ -21,7 +21,7 @@ import argparse
 import csv
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -35,9 +35,11 @@ from ..validation.labels import LABEL_ENCODINGS
 from . import loop_report
 from .command import add_command
 from .dataset_args import (
+    add_coverage_radius_option,
     add_dataset_options,
     add_edge_tolerance_option,
     add_search_options,
+    coverage_radius,
     edge_tolerance,
     open_dataset_run,
 )
@@ -83,6 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)",
     )
     add_edge_tolerance_option(parser, "default 0: the paper's metrics")
+    add_coverage_radius_option(parser, "default 15, the node's; the reason is in the row's note")
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
     parser.add_argument(
         "--attribution",
@@ -134,9 +137,13 @@ class ValidateOptions:
     correct: bool
     method: str
     search_radius: float
+    #: A frame whose pose before correction has no map road within this (m) is not judged (the node's parameter).
+    coverage_radius: float
 
     @classmethod
     def of(cls, args: argparse.Namespace) -> ValidateOptions:
+        from ..map.coverage import COVERAGE_RADIUS_M
+
         if args.predictions is None and args.label_encoding != "labelIds":
             raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
         return cls(
@@ -149,6 +156,7 @@ class ValidateOptions:
             args.correct,
             args.method,
             args.search_radius,
+            coverage_radius(args.coverage_radius, COVERAGE_RADIUS_M),
         )
 
     @property
@@ -159,11 +167,13 @@ class ValidateOptions:
 
 @dataclass(frozen=True)
 class _Validated:
-    """One frame's rows: its metrics, the ``--correct`` columns (text from ``poses.csv``'s writer), its roads."""
+    """One frame's rows: its metrics, the ``--correct`` columns (text from ``poses.csv``'s writer), its roads; and
+    whether it is judged (:func:`~mapval_ros.map.coverage.no_road_near`; the reason is in the row's note)."""
 
     row: MetricsRow
     correction: list[str]
     roads: list[RoadRow]
+    judged: bool
 
 
 def run(args: argparse.Namespace) -> int:
@@ -183,11 +193,12 @@ def run(args: argparse.Namespace) -> int:
     if options.overlays is not None:
         options.overlays.mkdir(parents=True, exist_ok=True)
 
-    tiles = TileCache(source, reach_m=grid.reach_m + REACH_MARGIN_M)
+    tiles = TileCache(source, reach_m=max(grid.reach_m, options.coverage_radius) + REACH_MARGIN_M)
     extent = MapExtent(source.bbox, tiles.reach_m)
     validators = ValidatorCache(grid, roi, args.occluders, edge_tolerance(args.edge_tolerance, 0.0))
     poses = _pose_source(options, source, grid, validators)
-    dice: list[float] = []
+    dice: list[float] = []  # of the frames judged
+    not_judged = 0
 
     def validate(frame: FrameRef) -> _Validated:
         return _validate_frame(frame, options, predictions, poses, tiles, validators, extent)
@@ -205,7 +216,9 @@ def run(args: argparse.Namespace) -> int:
             writer.writerow(cells(validated.row) + validated.correction)
             if road_writer:
                 road_writer.writerows(cells(road) for road in validated.roads)
-            dice.append(validated.row.dice)
+            if validated.judged:
+                dice.append(validated.row.dice)
+            not_judged += not validated.judged
     summary = loop.summary
     stopped = loop_report.conclude(summary, "validated", f"split {args.split!r}", _warn)
     if stopped is not None:
@@ -218,7 +231,8 @@ def run(args: argparse.Namespace) -> int:
     finite = np.array([d for d in dice if math.isfinite(d)])
     median = f"{np.median(finite):.3f}" if len(finite) else "n/a"
     print(
-        f"{options.out}: {summary.done} frames validated, {summary.n_skipped} skipped; dice median {median}; "
+        f"{options.out}: {summary.done} frames validated, {summary.n_skipped} skipped, {not_judged} not judged "
+        f"(no map road within {options.coverage_radius:g} m); dice median {median}; "
         f"{tiles.loads} map tile(s), {len(validators)} calibration(s)"
     )
     return 0
@@ -250,6 +264,7 @@ def _validate_frame(
     The vehicle JSON is checked by the pose source that reads it (not at all with ``--poses``).
     """
     from ..localize.corrected import CorrectedPoses
+    from ..map.coverage import no_road_near
 
     labels, camera = _labels(frame, options, predictions)
     pose = poses.pose(frame)
@@ -273,9 +288,13 @@ def _validate_frame(
     # With --correct, poses.csv's columns after its pose (which the row already has).
     corrected = poses.result(frame) if isinstance(poses, CorrectedPoses) else None
     correction = result_row(frame.name, corrected)[len(REQUIRED) :] if corrected is not None else []
+    before = corrected.gps if corrected is not None else pose  # the pose before any correction, as the node's fix
+    reason = no_road_near(tiles.around(before), before.lat, before.lon, options.coverage_radius)
+    if reason:
+        row = replace(row, note="; ".join(n for n in (reason, row.note) if n))
     # The roads are there when --attribution asked for them (and with --overlays, which names roads).
     roads = result.attribution.roads if options.attribution is not None and result.attribution is not None else ()
-    return _Validated(row, correction, [RoadRow.of(frame.name, road) for road in roads])
+    return _Validated(row, correction, [RoadRow.of(frame.name, road) for road in roads], not reason)
 
 
 def _labels(

@@ -66,6 +66,13 @@ SPECS: tuple[ParamSpec, ...] = (
         5.0,
         runtime=True,
     ),
+    ParamSpec(
+        "coverage_radius_m",
+        "a frame whose fix has no map road centreline within this, m, is not judged (a road the map lacks)",
+        1.0,
+        50.0,
+        runtime=True,
+    ),
     *(
         ParamSpec(f"camera.{name}", description, *MOUNT_LIMITS[name], runtime=True)
         for name, description in (
@@ -307,7 +314,8 @@ class Settings:
     @property
     def tile_reach_m(self) -> float:
         """How far around the vehicle its tile must hold roads: the view, and beyond it the self-correction's
-        search at its widest (``correction`` and its radius can change while the node runs)."""
+        search at its widest (``correction`` and its radius can change while the node runs), which also holds the
+        roads within ``coverage_radius_m`` of it (no wider than that search)."""
         widest = SPEC_BY_NAME["correction_radius_m"].high
         assert widest is not None
         return self.view_radius_m + widest

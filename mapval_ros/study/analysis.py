@@ -7,6 +7,8 @@ the kept frames' ground truth, the false-alarm-rate thresholds from every studie
 frame's (:mod:`.calibration`); the curves and precision/recall are over the kept
 frames, and the rates also over every studied frame (what a node would meet on
 the whole drive). Frames are reported by the node's rule (:func:`~.classify.node_types`).
+A studied frame with no map road near its pose is *not judged* (:mod:`~mapval_ros.map.coverage`), as the
+node judges it: never reported, and out of the false-alarm-rate fit and of every rate.
 
 A prediction *has a true error* when it differs from its ground truth on at
 least :data:`TRUE_ERROR_M2` of BEV ground; the others *agree with the ground
@@ -87,6 +89,8 @@ class Analysis:
         self.dropped_ground = list(self.names[dropped == DROPPED_GROUND])
         self.unusable = [(r.frame, r.note) for r in self.records if r.dropped == UNUSABLE]
         self.studied = dropped == STUDIED
+        self.judged = np.array([r.judged for r in self.records], dtype=bool)
+        self.not_judged = [(r.frame, r.not_judged or "") for r in self.records if r.studied and not r.judged]
         self.values = {
             name: _column(self.records, name)
             for name in (
@@ -109,7 +113,7 @@ class Analysis:
         self.choice = choice if choice is not None else ThresholdChoice()
         self._fit_sets(min_dice)
         self.types = {
-            s: np.where(self.studied, node_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s), "")
+            s: np.where(self.judged, node_types(v["dice_pred"], v["ios_pred"], v["iom_pred"], s), "")
             for pair in self.sets.values()
             for s in pair
         }
@@ -118,11 +122,11 @@ class Analysis:
 
     def _fit_sets(self, min_dice: float | None) -> None:
         """Both recipes' sets (and the applied one), the set written, and each error set's false-alarm rate on
-        the clean ground truth of the studied frames: fitted, and cross-validated over sequences."""
+        the clean ground truth of the judged frames: fitted, and cross-validated over sequences."""
         v = self.values
-        clean = {m: v[f"{m}_gt"][self.studied] for m in ALARM_METRICS}
+        clean = {m: v[f"{m}_gt"][self.judged] for m in ALARM_METRICS}
         rate_error, rate_warn, self.calibration = rate_sets(clean, self.choice.rate)
-        self.held_down = held_down(clean, self.names[self.studied], self.calibration, rate_warn)
+        self.held_down = held_down(clean, self.names[self.judged], self.calibration, rate_warn)
         self.sets: dict[str, tuple[ThresholdSet, ThresholdSet]] = {
             RATE: (rate_error, rate_warn),
             PAPER: threshold_sets(self.boxes["gt"]),
@@ -134,7 +138,7 @@ class Analysis:
             name: joint_share(clean, {m: getattr(pair[0], m) for m in ALARM_METRICS})
             for name, pair in self.sets.items()
         }
-        sequences = np.array([sequence_of(str(n)) for n in self.names[self.studied]], dtype=object)
+        sequences = np.array([sequence_of(str(n)) for n in self.names[self.judged]], dtype=object)
         dice_gt = clean["dice"]
         self.cross_validation: dict[str, CrossValidation] = {
             RATE: cross_validate(sequences, clean, rate_fit(clean, self.choice.rate)),
@@ -147,7 +151,7 @@ class Analysis:
 
     def reported(self, threshold_set: ThresholdSet) -> np.ndarray:
         """Each frame as the node judges it against a set (:func:`~.classify.node_types`): ``none``, ``fp``, ``fn``,
-        ``fp+fn``, ``dice``; ``""`` for frames not studied."""
+        ``fp+fn``, ``dice``; ``""`` for frames not studied or not judged."""
         return self.types[threshold_set]
 
     def dice_change(self) -> tuple[BoxStats, BoxStats]:
@@ -158,6 +162,8 @@ class Analysis:
         )
 
     def rates(self, threshold_set: ThresholdSet, population: np.ndarray) -> Rates:
+        """The rates over the judged frames of ``population``."""
+        population = population & self.judged
         types = self.types[threshold_set][population]
         reported = types != NONE
         truth = self.true_error[population]
@@ -172,15 +178,15 @@ class Analysis:
         )
 
     def curves(self) -> Curves:
-        """Relative count and precision/recall against ``dice_pred,max`` over the kept frames, typed with the error
-        set's IoS and IoM thresholds."""
+        """Relative count and precision/recall against ``dice_pred,max`` over the kept judged frames, typed with the
+        error set's IoS and IoM thresholds."""
         v = self.values
-        frames = self.kept & np.isfinite(v["dice_pred"])
+        frames = self.kept & self.judged & np.isfinite(v["dice_pred"])
         dice = v["dice_pred"][frames]
         types = error_types(dice, v["ios_pred"][frames], v["iom_pred"][frames], replace(self.error, dice=math.inf))
         order = np.argsort(dice, kind="stable")
         below = reported_below(dice, CURVE_THRESHOLDS)
-        total = max(int(self.kept.sum()), 1)
+        total = max(int((self.kept & self.judged).sum()), 1)
 
         def cumulative(x: np.ndarray) -> np.ndarray:
             return np.concatenate([[0.0], np.cumsum(x[order])])[below]
@@ -206,7 +212,7 @@ class Analysis:
         return Curves(CURVE_THRESHOLDS, relative, precision, recall)
 
     def pixel_scores(self, threshold_set: ThresholdSet) -> dict[str, dict[str, float]]:
-        """Pixel precision and recall over the kept frames the set reports: overall and per error type."""
+        """Pixel precision and recall over the kept judged frames the set reports: overall and per error type."""
         v = self.values
         types = self.types[threshold_set]
         out = {}
@@ -215,7 +221,7 @@ class Analysis:
             (FP, (types == FP) | (types == BOTH), ("hit_fp",), ("ident_fp",), ("true_fp",)),
             (FN, (types == FN) | (types == BOTH), ("hit_fn",), ("ident_fn",), ("true_fn",)),
         ):
-            frames = self.kept & self.studied & sel
+            frames = self.kept & self.judged & sel
 
             def total(columns: tuple[str, ...]) -> float:
                 return float(sum(v[f"{c}_cells"][frames].sum() for c in columns))  # noqa: B023 - called in this iteration

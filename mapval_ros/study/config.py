@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..localize.search import DEFAULT_RADIUS_M
+from ..map.coverage import COVERAGE_RADIUS_M
 from ..validation.bev import BevGrid
 
 
@@ -18,6 +19,8 @@ class StudyConfig:
     given, says those poses are precise to it (RTK, a localization stack): the map
     repair anchors each frame at its pose with that σ instead of at its GPS fix
     (:mod:`.repair_solve`). No frame's record depends on it, so it is not in :meth:`key`.
+    ``coverage_radius`` (m) is the node's ``coverage_radius_m``: a frame with no map road within it of its pose
+    (before correction) is measured but not judged (:mod:`~mapval_ros.map.coverage`).
     ``maps`` are tried in order and a frame uses the first that covers it. Paths must
     be readable where the workers run (on a cluster: a shared file system).
     """
@@ -34,6 +37,7 @@ class StudyConfig:
     grid: BevGrid = BevGrid()
     occluders: str = "ground"
     edge_tolerance: float = 0.0
+    coverage_radius: float = COVERAGE_RADIUS_M
     pose_sigma: float | None = None
 
     def key(self) -> dict[str, object]:
@@ -52,6 +56,7 @@ class StudyConfig:
             "bev": [g.x_min, g.x_max, g.half_width, g.cell],
             "occluders": self.occluders,
             "edge_tolerance": self.edge_tolerance,
+            "coverage_radius": self.coverage_radius,
         }
 
 

@@ -35,6 +35,7 @@ from ..geo import GeoPose
 from ..localize.corrected import CorrectedPoses
 from ..localize.poses import PoseFile
 from ..map import open_map
+from ..map.coverage import no_road_near
 from ..map.tile_cache import REACH_MARGIN_M
 from ..validation.camera import CameraModel
 from ..validation.metrics import BevFrame
@@ -56,15 +57,21 @@ class _MapSlot:
         self.source = open_map(config.maps[index], map_format=config.map_format)
         reach = config.grid.reach_m + REACH_MARGIN_M
         self.extent = MapExtent(self.source.bbox, reach)
+        # Every tile also holds the roads within the coverage radius of its poses (:func:`no_road_near` needs them).
+        coverage = config.coverage_radius + REACH_MARGIN_M
         self.corrector: CorrectedPoses | None = None
         if config.poses is None:
             # The correction's tiles too depend on the pose alone (:mod:`.tiles`); they reach further than the
             # view, so they serve the validation as well (cut once a grid cell, not twice).
-            tiles = snapped_tiles(self.source, CorrectedPoses.reach_m(config.grid, config.search_radius))
+            search = CorrectedPoses.reach_m(config.grid, config.search_radius)
+            tiles = snapped_tiles(self.source, max(search, coverage))
             self.corrector = CorrectedPoses(
                 self.source, validators, config.grid, config.method, config.search_radius, tiles
             )
-        self.tiles = self.corrector.tiles if self.corrector is not None else snapped_tiles(self.source, reach)
+        if self.corrector is not None:
+            self.tiles = self.corrector.tiles
+        else:
+            self.tiles = snapped_tiles(self.source, max(reach, coverage))
 
     def reaches(self, name: str, pose: GeoPose, correcting: bool) -> bool:
         extent = self.extent
@@ -220,6 +227,8 @@ class StudyContext:
     def _measure(self, frame: FrameRef, read: _Read) -> dict[str, Any]:
         """The record's fields but the frame's name."""
         slot, pose, correction = self._locate(frame, read.gps, read.truth)
+        before = read.gps if read.gps is not None else pose  # the GPS fix, or with --poses the pose given
+        not_judged = no_road_near(slot.tiles.around(before), before.lat, before.lon, self.config.coverage_radius)
         gt_validator, gt = read.truth
         if self.pose_file is not None and frame.vehicle is not None:
             correction["dice_before"] = self._dice_at_vehicle_pose(frame, slot, gt_validator, gt)
@@ -247,6 +256,7 @@ class StudyContext:
             "fn_area_m2": p.fn_area_m2,
             **{f"{k}_cells": v for k, v in asdict(counts).items()},
             "cell_area_m2": p.cell_area,
+            "not_judged": not_judged,
             "note": "; ".join(n for n in (correction["note"], p.note) if n),
             "roads": frame_roads(result.attribution) if result.attribution is not None else [],
         }

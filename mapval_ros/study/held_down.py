@@ -119,9 +119,9 @@ def held_down_text(held: list[dict], frames: int, rate: float, confidence: float
         lines.append(
             f"WARNING: the {_LABEL[h['metric']]} error threshold {h['threshold']:.3f} is held down by outliers, "
             f"below {OFF_SHARE:g} × the clean ground truth's lower whisker {h['lower_whisker']:.3f}: the alarm is as "
-            f"good as off. {k} studied frame{'s' if k > 1 else ''} the rule may not let alarm hold it there: {named}. "
-            f"Let go, the threshold would be {h['released']:.3f}, with {h['alarms']} studied frames alarmed; the rule "
-            f"({100 * rate:g} % at {100 * confidence:g} % confidence) allows that from {h['frames_needed']} studied "
+            f"good as off. {k} judged frame{'s' if k > 1 else ''} the rule may not let alarm hold it there: {named}. "
+            f"Let go, the threshold would be {h['released']:.3f}, with {h['alarms']} judged frames alarmed; the rule "
+            f"({100 * rate:g} % at {100 * confidence:g} % confidence) allows that from {h['frames_needed']} judged "
             f"frames on ({frames} now) if a longer drive meets no more frames like them; one that meets them as "
             f"often ({100 * share:.1f} % of its frames) {_at_share(h['frames_at_share'], share, rate)}. "
             f"{_warn(h)} Look at them: a road the map lacks, or a map that is wrong there, holds a threshold down: "

@@ -19,7 +19,12 @@ UNUSABLE = "error"
 
 @dataclass
 class FrameRecord:
-    """What one frame's study measured; ``roads`` (its errors by road, :mod:`.roads`) is not a CSV column."""
+    """What one frame's study measured; ``roads`` (its errors by road, :mod:`.roads`) is not a CSV column.
+
+    ``not_judged`` is ``""`` for a studied frame the node would judge, else the reason it would not
+    (:func:`~mapval_ros.map.coverage.no_road_near`): such a frame is measured (the map repair learns the roads the
+    map lacks from it) but neither reported nor in the threshold fit.
+    """
 
     frame: str
     split: str
@@ -48,12 +53,18 @@ class FrameRecord:
     hit_fp_cells: int | None = None
     hit_fn_cells: int | None = None
     cell_area_m2: float | None = None
+    not_judged: str | None = None
     note: str = ""
     roads: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def studied(self) -> bool:
         return self.dropped == STUDIED
+
+    @property
+    def judged(self) -> bool:
+        """Studied, and judged as the node would (a road of the map near its pose)."""
+        return self.studied and not self.not_judged
 
     def number(self, name: str) -> float:
         """A numeric field as a float, NaN where not measured."""
@@ -80,6 +91,6 @@ class FrameRecord:
 _HINTS = get_type_hints(FrameRecord)
 #: The record's fields in ``frames.csv`` order, before the study's own columns (``note`` goes last).
 COLUMNS = tuple(f.name for f in fields(FrameRecord) if f.name not in ("roads", "note"))
-TEXT = frozenset(name for name, hint in _HINTS.items() if hint is str)
+TEXT = frozenset(name for name, hint in _HINTS.items() if hint in (str, str | None))
 INTEGER = frozenset(name for name, hint in _HINTS.items() if hint == (int | None))
 _FLOAT = frozenset(name for name, hint in _HINTS.items() if hint == (float | None))

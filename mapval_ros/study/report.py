@@ -84,12 +84,14 @@ def summary(analysis: Analysis, curves: Curves, inputs: dict) -> dict:
                 "studied": int(everything.sum()),
                 "dropped_ground": len(analysis.dropped_ground),
                 "unusable": len(analysis.unusable),
+                "not_judged": len(analysis.not_judged),
                 "kept": int(analysis.kept.sum()),
                 "kept_above_dice": analysis.cut,
                 "corrected": int(np.nansum(analysis.values["corrected"][everything])),
             },
             "dropped_ground": analysis.dropped_ground,
             "unusable": [{"frame": f, "reason": r} for f, r in analysis.unusable],
+            "not_judged": [{"frame": f, "reason": r} for f, r in analysis.not_judged],
             "dice_before": before.to_dict(),
             "dice_after": after.to_dict(),
             "boxes": {who: {m: b.to_dict() for m, b in boxes.items()} for who, boxes in analysis.boxes.items()},
@@ -165,10 +167,11 @@ def _frames_markdown(data: dict) -> list[str]:
         "",
         "## Frames",
         "",
-        "| frames | dropped (label ground) | unusable | studied | localization corrected | kept for the thresholds |",
-        "|---|---|---|---|---|---|",
-        f"| {f['total']} | {f['dropped_ground']} | {f['unusable']} | {f['studied']} | {f['corrected']} | "
-        f"{f['kept']} (ground-truth dice > {num(f['kept_above_dice'])}) |",
+        "| frames | dropped (label ground) | unusable | studied | not judged (no map road near) "
+        "| localization corrected | kept for the thresholds |",
+        "|---|---|---|---|---|---|---|",
+        f"| {f['total']} | {f['dropped_ground']} | {f['unusable']} | {f['studied']} | {f['not_judged']} | "
+        f"{f['corrected']} | {f['kept']} (ground-truth dice > {num(f['kept_above_dice'])}) |",
         "",
     ]
     if data["dropped_ground"]:
@@ -183,6 +186,13 @@ def _frames_markdown(data: dict) -> list[str]:
     if data["unusable"]:
         lines += ["Frames that could not be studied:", ""]
         lines += [f"- {u['frame']}: {u['reason']}" for u in data["unusable"]] + [""]
+    if data["not_judged"]:
+        lines += [
+            "Frames measured but not judged (as the node judges them: no report, not in the thresholds' fit; the map "
+            "repair learns from them):",
+            "",
+        ]
+        lines += [f"- {u['frame']}: {u['reason']}" for u in data["not_judged"]] + [""]
     return lines
 
 

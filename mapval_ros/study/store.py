@@ -18,9 +18,13 @@ from ..errors import ConfigError
 from .record import FrameRecord
 
 FILE = "frames.jsonl"
-#: Format 2 records hold each studied frame's errors by road; format 1 records (before) lack them.
-_FORMAT = "mapval study frames 2"
-_EARLIER = ("mapval study frames 1",)
+#: Format 3 records say whether each studied frame is judged (``not_judged``); format 2 records lack that, and
+#: format 1 records also each studied frame's errors by road. Each earlier format with what its records lack.
+_FORMAT = "mapval study frames 3"
+_EARLIER = {
+    "mapval study frames 1": "the roads of each frame's errors",
+    "mapval study frames 2": "whether each frame is judged (a road of the map near it)",
+}
 
 
 class ResultStore:
@@ -69,8 +73,8 @@ class ResultStore:
         header = _header(lines[0])
         if header is not None and header.get("format") in _EARLIER:
             raise ConfigError(
-                f"{self.path}: written by an earlier mapval, without the roads of each frame's errors; "
-                "resuming would leave them out of the report: run the study again with another {out}",
+                f"{self.path}: written by an earlier mapval, without {_EARLIER[header['format']]}; "
+                "resuming would leave it out of the report: run the study again with another {out}",
                 parameters=("out",),
             )
         if header is None or header.get("format") != _FORMAT:

@@ -17,7 +17,7 @@ from .calibration import CONFIDENCE, frames_for
 from .config import StudyConfig
 from .held_down import held_down_text
 from .threshold_sets import FILE, PAPER, RATE
-from .thresholds import thresholds_yaml
+from .thresholds import Calibrated, thresholds_yaml
 
 
 def pct(x: float) -> str:
@@ -29,7 +29,7 @@ def num(x: float, digits: int = 3) -> str:
 
 
 def false_alarms(analysis: Analysis) -> dict:
-    """Per recipe: the error set's alarms on the clean ground truth of the studied frames (what the node would
+    """Per recipe: the error set's alarms on the clean ground truth of the judged frames (what the node would
     raise on a perfect segmentation) and, for the derived sets, the cross-validated rate over sequences."""
     c = analysis.calibration
     out: dict = {
@@ -56,7 +56,7 @@ def guarantee(f: dict, held_out: bool) -> str:
     judged on maps repaired without them (:data:`~.repair.FOLDS`)."""
     rate, conf = pct(f["target_rate"]), pct(f["confidence_target"])
     where = ", each on a map repaired from the other folds' frames" if held_out else ""
-    head = f"{f['frames']} studied frames of the clean ground truth{where}"
+    head = f"{f['frames']} judged frames of the clean ground truth{where}"
     if f["allowed_alarms"] < 0:
         needed = frames_for(0, f["target_rate"], f["confidence_target"])
         held = (
@@ -106,8 +106,8 @@ def write_thresholds(analysis: Analysis, data: dict, config: StudyConfig, path: 
         mark = " (this file)" if name == recipe else ""
         lines.append(f"  {name}{mark}: {g['alarms']} of {g['frames']} ({pct(g['rate'])}){held}")
     lines += [
-        "They hold for the BEV grid, occluder set, map-edge tolerance and ROI below and an accurately localized "
-        "vehicle.",
+        "They hold for the BEV grid, occluder set, map-edge tolerance, coverage radius and ROI below and an "
+        "accurately localized vehicle.",
         "Load with: --ros-args --params-file thresholds.yaml",
     ]
     # The study's own roi.png by its name, so the folder can move (the node reads it beside the file).
@@ -116,7 +116,11 @@ def write_thresholds(analysis: Analysis, data: dict, config: StudyConfig, path: 
     sets = analysis.error, analysis.warn
     with AtomicOutput(path) as out:
         out.file.write(
-            thresholds_yaml(*sets, config.grid, config.occluders, config.edge_tolerance, mask, "\n".join(lines))
+            thresholds_yaml(
+                *sets,
+                Calibrated(config.grid, config.occluders, config.edge_tolerance, config.coverage_radius, mask),
+                "\n".join(lines),
+            )
         )
         out.commit()
 

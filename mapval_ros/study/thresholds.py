@@ -104,15 +104,27 @@ def threshold_sets(boxes: dict[str, BoxStats]) -> tuple[ThresholdSet, ThresholdS
     return error, warn
 
 
-def parameters(
-    error: ThresholdSet, warn: ThresholdSet, grid: BevGrid, occluders: str, edge_tolerance: float, roi_mask: str | None
-) -> dict:
-    """The node's parameters the thresholds hold for: the alarms, and the grid, occluders, map-edge tolerance and ROI
-    they come from (``roi_mask`` as the file should name it: the node reads a relative one from the file's folder)."""
+@dataclass(frozen=True)
+class Calibrated:
+    """What a study's thresholds hold for besides the alarms: the grid, occluders, map-edge tolerance, coverage
+    radius (the frames left unjudged) and ROI (``roi_mask`` as the file should name it: the node reads a relative
+    one from the file's folder)."""
+
+    grid: BevGrid
+    occluders: str
+    edge_tolerance: float
+    coverage_radius: float
+    roi_mask: str | None
+
+
+def parameters(error: ThresholdSet, warn: ThresholdSet, calibrated: Calibrated) -> dict:
+    """The node's parameters the thresholds hold for: the alarms, and what they were calibrated with."""
     alarms = {f"{m}_{level.name}": float(getattr(level, m)) for m in ("ios", "iom", "dice") for level in (warn, error)}
+    grid, roi_mask = calibrated.grid, calibrated.roi_mask
     params: dict = {
-        "occluders": occluders,
-        "edge_tolerance": float(edge_tolerance),
+        "occluders": calibrated.occluders,
+        "edge_tolerance": float(calibrated.edge_tolerance),
+        "coverage_radius_m": float(calibrated.coverage_radius),
         "bev": {"x_min": grid.x_min, "x_max": grid.x_max, "half_width": grid.half_width, "cell": grid.cell},
         "alarms": alarms,
     }
@@ -121,16 +133,8 @@ def parameters(
     return {NODE: {"ros__parameters": params}}
 
 
-def thresholds_yaml(
-    error: ThresholdSet,
-    warn: ThresholdSet,
-    grid: BevGrid,
-    occluders: str,
-    edge_tolerance: float,
-    roi_mask: str | None,
-    header: str,
-) -> str:
+def thresholds_yaml(error: ThresholdSet, warn: ThresholdSet, calibrated: Calibrated, header: str) -> str:
     """``thresholds.yaml``: a ROS parameters file (``--ros-args --params-file``), ``header`` as its comment."""
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    params = parameters(error, warn, grid, occluders, edge_tolerance, roi_mask)
+    params = parameters(error, warn, calibrated)
     return comment + yaml.safe_dump(params, sort_keys=False)

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -12,10 +13,11 @@ import numpy as np
 import pytest
 
 from mapval_ros.cli import main
-from mapval_ros.cli.dataset_args import checked_edge_tolerance
+from mapval_ros.cli.dataset_args import checked_coverage_radius, checked_edge_tolerance
 from mapval_ros.cli.validate_cmd import COLUMNS
 from mapval_ros.dataset import VehicleState, write_vehicle
 from mapval_ros.errors import ConfigError
+from mapval_ros.map import open_map
 from mapval_ros.runtime.settings import check_value
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.truth import read_truth
@@ -207,6 +209,42 @@ def test_missing_and_corrupt_files_skip_the_frame(town_root, tmp_path, capsys):
     assert code == 2
     assert f"no prediction for {names[2]}" in err and f"{names[1]}_vehicle.json: vehicle JSON has no" in err
     assert err.strip().splitlines()[-1].startswith("mapval validate: error: no frame of split 'val' could be validated")
+
+
+def test_a_frame_far_from_every_mapped_road_is_not_judged(town_root, tmp_path, capsys):
+    """One frame's fix moved into a block of the town, 20-35 m from the nearest mapped centreline: its row says it
+    is not judged (measured all the same, out of the dice median); with the radius widened past that, it is."""
+    root = tmp_path / "moved"
+    shutil.copytree(town_root, root)
+    names = sorted(read_truth(root))
+    source = open_map(root / "town.osm")
+    lon0, lat0, lon1, lat1 = source.bbox
+    tile = source.tile(0.5 * (lat0 + lat1), 0.5 * (lon0 + lon1), 800.0)
+    grid = np.arange(-300.0, 301.0, 10.0)
+    points = [(x, y, float(tile.segments.distance_to(x, y).min())) for x in grid for y in grid]
+    x, y, distance = min((p for p in points if 20.0 < p[2] < 35.0), key=lambda p: abs(p[0]) + abs(p[1]))
+    lat, lon = tile.frame.to_geodetic(x, y)
+    write_vehicle(root / "vehicle" / "val" / "darmstadt" / f"{names[0]}_vehicle.json", VehicleState(
+        float(lat), float(lon), 0.0, 0.0, 0.0, 20.0))  # fmt: skip
+    out = tmp_path / "m.csv"
+    code, stdout, _ = _validate(capsys, *_frames(root), "--out", str(out))
+    assert code == 0 and "3 frames validated, 0 skipped, 1 not judged (no map road within 15 m)" in stdout
+    rows = _rows(out)
+    assert rows[names[0]]["note"].startswith("not judged: the map has no road within 15 m of the vehicle")
+    assert rows[names[0]]["ios"] != "" and all(not rows[n]["note"].startswith("not judged") for n in names[1:])
+    wide = str(math.ceil(distance + 1.0))
+    code, stdout, _ = _validate(capsys, *_frames(root), "--coverage-radius", wide, "--out", str(out))
+    assert code == 0 and "0 not judged" in stdout and not _rows(out)[names[0]]["note"].startswith("not judged")
+
+
+@pytest.mark.parametrize("value", [0.99, 50.01, float("nan"), 1.0, 15.0, 50.0])
+def test_the_command_line_and_the_node_take_the_same_coverage_radii(value):
+    """A study's thresholds.yaml carries its coverage radius to the node: one the study takes, the node must take."""
+    try:
+        taken = checked_coverage_radius(value, "--coverage-radius") == value
+    except ConfigError:
+        taken = False
+    assert taken == (check_value("coverage_radius_m", value) == "") == (1.0 <= value <= 50.0)
 
 
 @pytest.mark.parametrize(

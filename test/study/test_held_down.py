@@ -117,7 +117,7 @@ def test_the_report_and_thresholds_yaml_warn_of_the_held_down_threshold(tmp_path
     for text in (header, report):
         assert "IoS error threshold 0.000 is held down" in text
         assert "town_000004_000042 (0.000), town_000001_000017 (0.010)" in text
-        assert "from 105 studied frames on (60 now)" in text
+        assert "from 105 judged frames on (60 now)" in text
         assert f"as often (3.3 % of its frames) lets them go from {frames_for_share(2 / 60, RATE)} frames on" in text
         assert "IoM error threshold" not in text and "dice error threshold" not in text
     calm = Analysis(_records(_metrics(60, {})))

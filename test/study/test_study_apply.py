@@ -12,6 +12,7 @@ import yaml
 
 from _study import Generated, erroneous_drive
 from mapval_ros.cli import main
+from mapval_ros.map.coverage import COVERAGE_RADIUS_M
 from mapval_ros.study.threshold_sets import EDGE_TOLERANCE, RATE
 
 METRICS = ("ios", "iom", "dice")
@@ -38,6 +39,8 @@ def _same(cell: str, value: float | None) -> bool:
 
 
 def _node_rule(row: dict[str, str], alarms: dict[str, float]) -> str:
+    if row["not_judged"]:  # no map road near the frame: the node judges it not
+        return ""
     below = {m: float(row[f"{m}_pred"]) < alarms[f"{m}_error"] for m in METRICS}  # nan is never below
     if below["ios"] and below["iom"]:
         return "fp+fn"
@@ -54,6 +57,7 @@ def test_a_second_drive_is_judged_by_the_first_drives_thresholds_not_its_own(
     first, used, own = _params(erroneous_report), _params(applied), _params(derived)
     assert used["alarms"] == first["alarms"] and own["alarms"] != first["alarms"]  # nothing fit on these frames
     assert used["edge_tolerance"] == first["edge_tolerance"] == EDGE_TOLERANCE[RATE] > 0.0
+    assert used["coverage_radius_m"] == first["coverage_radius_m"] == COVERAGE_RADIUS_M
     # The ROI the thresholds hold for, the first study's: named from the second's folder by its absolute path.
     assert first["roi"] == {"mask_file": "roi.png"} and not (applied / "roi.png").exists()
     assert Path(used["roi"]["mask_file"]) == (erroneous_report / "roi.png").resolve()
@@ -70,7 +74,7 @@ def test_a_second_drive_is_judged_by_the_first_drives_thresholds_not_its_own(
     assert f"applied from {learnt}" in header and "file (this file)" in header
 
 
-def test_an_applied_set_refuses_a_grid_or_edge_tolerance_it_was_not_measured_on(
+def test_an_applied_set_refuses_a_grid_edge_tolerance_or_coverage_radius_it_was_not_measured_on(
     erroneous_report: Path, second_drive: Generated, tmp_path: Path, capsys
 ) -> None:
     args = second_drive.study_args(tmp_path / "r", "--thresholds", str(erroneous_report / "thresholds.yaml"))
@@ -82,12 +86,28 @@ def test_an_applied_set_refuses_a_grid_or_edge_tolerance_it_was_not_measured_on(
     assert len(err) == 1 and "--edge-tolerance 0.3 differs from" in err[0]
     assert main([*args, "--edge-tolerance", "-1"]) == 2
     capsys.readouterr()
+    assert main([*args, "--coverage-radius", "20"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--coverage-radius 20 differs from 15 m of --thresholds" in err[0]
+    assert main([*args, "--coverage-radius", "0.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--coverage-radius must be a number of metres in [1, 50], got 0.5" in err[0]
     bad = tmp_path / "bad.yaml"
     text = (erroneous_report / "thresholds.yaml").read_text()
-    bad.write_text(re.sub(r"edge_tolerance: [0-9.]+", "edge_tolerance: -0.5", text))
-    assert main(second_drive.study_args(tmp_path / "r", "--thresholds", str(bad))) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f"--thresholds {bad}: edge_tolerance must be a number of metres in [0, 5]" in err[0]
+    for wrong, said in (
+        (
+            re.sub(r"edge_tolerance: [0-9.]+", "edge_tolerance: -0.5", text),
+            "edge_tolerance must be a number of metres in [0, 5]",
+        ),
+        (
+            re.sub(r"coverage_radius_m: [0-9.]+", "coverage_radius_m: 60.0", text),
+            "coverage_radius_m must be a number of metres in [1, 50]",
+        ),
+    ):
+        bad.write_text(wrong)
+        assert main(second_drive.study_args(tmp_path / "r", "--thresholds", str(bad))) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"--thresholds {bad}: {said}" in err[0]
     assert not (tmp_path / "r").exists()
 
 

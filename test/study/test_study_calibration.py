@@ -24,7 +24,7 @@ from mapval_ros.study.calibration import (
 )
 from mapval_ros.study.classify import node_types
 from mapval_ros.study.threshold_sets import rate_sets, read_thresholds
-from mapval_ros.study.thresholds import ThresholdSet, thresholds_yaml
+from mapval_ros.study.thresholds import Calibrated, ThresholdSet, thresholds_yaml
 from mapval_ros.validation.bev import BevGrid
 
 #: Twenty values, sorted: 0.80, 0.85, 0.90, then 0.950 … 0.998.
@@ -197,15 +197,16 @@ def test_a_thresholds_file_reads_back_and_a_wrong_one_is_refused(tmp_path: Path)
     error = ThresholdSet("error", "x", 0.91, 0.92, 0.93)
     warn = ThresholdSet("warn", "x", 0.95, 0.96, 0.97)
     path = tmp_path / "thresholds.yaml"
-    path.write_text(thresholds_yaml(error, warn, BevGrid(), "ground", 0.5, None, "a header"))
+    path.write_text(thresholds_yaml(error, warn, Calibrated(BevGrid(), "ground", 0.5, 20.0, None), "a header"))
     (e, w), params = read_thresholds(path)
     assert (e.dice, e.ios, e.iom, w.dice, w.ios, w.iom) == (0.91, 0.92, 0.93, 0.95, 0.96, 0.97)
     assert e.recipe == "file" and params["occluders"] == "ground" and params["edge_tolerance"] == 0.5
+    assert params["coverage_radius_m"] == 20.0
     for text in ("not: [a, thresholds file", "mapval_validator: {ros__parameters: {alarms: {ios_warn: 0.9}}}"):
         path.write_text(text)
         with pytest.raises(ConfigError, match="not a thresholds.yaml"):
             read_thresholds(path)
     swapped = ThresholdSet("error", "x", 0.95, 0.96, 0.97), ThresholdSet("warn", "x", 0.91, 0.92, 0.93)
-    path.write_text(thresholds_yaml(*swapped, BevGrid(), "ground", 0.0, None, "swapped"))
+    path.write_text(thresholds_yaml(*swapped, Calibrated(BevGrid(), "ground", 0.0, 15.0, None), "swapped"))
     with pytest.raises(ConfigError, match="above its warn"):
         read_thresholds(path)

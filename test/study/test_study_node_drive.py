@@ -29,7 +29,8 @@ from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.truth import read_truth
 
 #: Clean, false-positive road, clean (long enough for the first alarm to clear: clear_m 5), false-negative road.
-STRETCHES = (("none", 6), ("fp:12x4", 5), ("none", 7), ("fn:12x4", 5))
+#: The third false-positive frame stands on a road the map lacks, so it is not judged: six make three judged ones.
+STRETCHES = (("none", 6), ("fp:12x4", 6), ("none", 7), ("fn:12x4", 5))
 SIZE = (2048, 1024)
 BAG_TOPICS = {
     "camera_info": "/camera/camera_info",
@@ -123,10 +124,10 @@ def _true(frame: dict) -> tuple[float, float]:
 
 
 def validated(probe: Probe) -> list:
-    """The validation status of every frame the node answered, in stamp order."""
+    """The validation status of every frame the node answered (validated, or not judged), in stamp order."""
     by_stamp = {}
     for array in probe.diagnostics:
         status = next((s for s in array.status if s.name == VALIDATION), None)
-        if status is not None and "ios" in values(status):
+        if status is not None and ("ios" in values(status) or status.message.startswith("not judged")):
             by_stamp[(array.header.stamp.sec, array.header.stamp.nanosec)] = status
     return [by_stamp[k] for k in sorted(by_stamp)]

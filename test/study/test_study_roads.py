@@ -141,3 +141,10 @@ def test_a_resumed_study_keeps_each_frames_roads_and_one_of_an_earlier_mapval_mu
     capsys.readouterr()
     assert main(generated.study_args(old, "--resume", "--examples", "0", "--edge-tolerance", "0")) == 2
     assert "earlier mapval, without the roads" in capsys.readouterr().err
+    # Format 2 records have their roads but do not say whether each frame is judged: resuming one is refused too.
+    unjudged = [{k: v for k, v in json.loads(line).items() if k != "not_judged"} for line in lines[1:]]
+    (old / "frames.jsonl").write_text(
+        "\n".join(json.dumps(r) for r in [{**header, "format": "mapval study frames 2"}, *unjudged]) + "\n"
+    )
+    assert main(generated.study_args(old, "--resume", "--examples", "0", "--edge-tolerance", "0")) == 2
+    assert "earlier mapval, without whether each frame is judged" in capsys.readouterr().err
