@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from ..map.coverage import no_road_near
 from ..map.tile import MapTile
 from .alarms import Level
 from .inputs import InputMonitor
@@ -42,12 +43,20 @@ def frame_pose(
 
 
 def frame_tile(tiles: TileHolder, match: PoseMatch, settings: Settings, status: StatusBuilder) -> MapTile | None:
-    """The tile covering the frame's view at ``match.pose``, or None after the reason in ``status``."""
+    """The tile covering the frame's view at ``match.pose``, or None after the reason in ``status``: also when
+    the map has no road within ``coverage_radius_m`` of the pose (:func:`~mapval_ros.map.coverage.no_road_near`,
+    a WARN like no map coverage: the frame is not judged, so it raises no alarm)."""
     assert match.pose is not None  # frame_pose returned the match because it has a pose
-    found = tiles.tile_for(match.pose.lat, match.pose.lon, settings["tile_wait_s"])
+    pose = match.pose
+    found = tiles.tile_for(pose.lat, pose.lon, settings["tile_wait_s"])
     if found.wait_s > 0:
         status.add("tile_wait_ms", 1e3 * found.wait_s)
     if found.state != TileState.READY:
         status.summary(Level.ERROR if found.state == TileState.NO_MAP else Level.WARN, found.reason)
+        return None
+    assert found.tile is not None  # a READY lookup has its tile, which holds the roads of tile_reach_m around
+    not_judged = no_road_near(found.tile, pose.lat, pose.lon, settings["coverage_radius_m"])
+    if not_judged:
+        status.summary(Level.WARN, not_judged)
         return None
     return found.tile

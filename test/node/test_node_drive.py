@@ -14,10 +14,13 @@ next_stamp = Stamps()
 def test_tile_is_replaced_while_driving_across_the_map(tmp_path) -> None:
     town_frames = TownFrames(tmp_path, count=1)
     # The tiles of the 100 m cells ahead are cut 30 m before the vehicle comes to them (the view reaches 44 m).
+    # The route crosses blocks, up to 49 m from the nearest road: judged at the widest coverage radius, every
+    # frame says which tile it was validated on.
     with node_and_probe(
         town_frames.map_file,
         "tile_radius_m:=120.0",
         "tile_prefetch_m:=30.0",
+        "coverage_radius_m:=50.0",
         log=tmp_path / "node.log",
         name="probe_drive",
     ) as probe:
