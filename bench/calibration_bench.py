@@ -103,7 +103,7 @@ def judged(rows: dict[str, dict[str, str]], name: str) -> np.ndarray:
 
 
 def records(paths: list[Path]) -> dict[str, np.ndarray]:
-    """The ground truth's metrics of the studied frames in ``frames.jsonl`` files (a study's, or its folds')."""
+    """The ground truth's metrics of the judged frames in ``frames.jsonl`` files (a study's, or its folds')."""
     rows = [json.loads(line) for p in paths for line in p.read_text().splitlines()[1:]]
     rows = [r for r in rows if r["dropped"] == "no" and not r.get("not_judged")]  # the frames the study fits on
     return {m: np.array([math.nan if r[f"{m}_gt"] is None else r[f"{m}_gt"] for r in rows]) for m in ALARM_METRICS}

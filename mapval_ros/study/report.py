@@ -259,7 +259,7 @@ def _reported_markdown(data: dict) -> list[str]:
     ]
     written = [(f"{n} ({data['thresholds'][n]['source']})", data["thresholds"][n]) for n in ("error", "warn")]
     lines += _rates_table([(label, t, data["rates"][t["name"]]["kept"]) for label, t in written])
-    lines += ["", "All studied frames (the node meets these on a drive), every set:", ""]
+    lines += ["", "All studied frames the node judges (it meets these on a drive), every set:", ""]
     lines += _rates_table(
         [
             (f"{recipe} {name}", pair[name], data["rates_by_recipe"][recipe][name])

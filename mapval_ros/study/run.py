@@ -194,8 +194,9 @@ def _report(
         f"{data['frames']['dropped_ground']} dropped (ground), {data['frames']['unusable']} unusable; "
         f"dice {b.mean:.2f} ± {b.std:.2f} → {a.mean:.2f} ± {a.std:.2f}; {data['frames']['kept']} kept; "
         f"error thresholds ({analysis.error.source}) dice {analysis.error.dice:.3f} / IoS {analysis.error.ios:.3f} / "
-        f"IoM {analysis.error.iom:.3f} report {e['reported']} of {e['frames']} studied frames and alarm on "
-        f"{clean['alarms']} of their ground truths"
+        f"IoM {analysis.error.iom:.3f} report {e['reported']} of {e['frames']} judged frames "
+        f"({data['frames']['not_judged']} not judged: no map road near) and alarm on {clean['alarms']} of their "
+        "ground truths"
         + (f"; {repaired.line()}" if repaired is not None else "")
         + held_down_summary(written_held_down(data["false_alarms"]))
     )
