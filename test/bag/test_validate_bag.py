@@ -209,6 +209,12 @@ def test_user_mistakes_are_one_line_exit_2(drive: tuple[Path, Path, Path], tmp_p
             "--edge-tolerance",
             "1",
         ): "--edge-tolerance is the node's edge_tolerance: set it in --params-file",
+        (
+            "--bag",
+            bag,
+            "--coverage-radius",
+            "20",
+        ): "--coverage-radius is the node's coverage_radius_m: set it in --params-file",
         ("--bag", bag, "--split", "val"): "--split applies to --dataset, not to --bag",
         ("--split", "val"): "give --dataset ROOT --split SPLIT, or --bag PATH",
     }

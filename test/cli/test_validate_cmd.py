@@ -258,6 +258,7 @@ def test_the_command_line_and_the_node_take_the_same_coverage_radii(value):
         ({"--bev": "5,40,18,0.3"}, "not a whole number"),
         ({"--label-encoding": "color"}, "applies to --predictions"),
         ({"--edge-tolerance": "-0.5"}, "--edge-tolerance must be a number of metres in [0, 5]"),
+        ({"--coverage-radius": "60"}, "--coverage-radius must be a number of metres in [1, 50], got 60.0"),
     ],
 )
 def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, message):
@@ -269,7 +270,9 @@ def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, 
     }
     for key, value in change.items():
         args[key] = (
-            value if key in ("--split", "--bev", "--label-encoding", "--edge-tolerance") else str(tmp_path / value)
+            value
+            if key in ("--split", "--bev", "--label-encoding", "--edge-tolerance", "--coverage-radius")
+            else str(tmp_path / value)
         )
     argv = [x for kv in args.items() for x in kv]
     code, _, err = _validate(capsys, *argv)
