@@ -9,8 +9,11 @@ saw them, connected patches of at least :data:`MIN_AREA_M2` become new ways: a
 straight centreline along the patch's principal axis, its width the patch's area
 over its length (a driveway or a yard access road, the roads OpenStreetMap
 misses most, is short and straight). One frame is not enough: a frame's
-ground-truth label can be wrong, and its pose may still be off. A frame the fit
-left out (its fix and its correction disagree: :mod:`.repair_solve`) adds nothing.
+ground-truth label can be wrong. Only frames whose fitted position is known to
+:data:`EXPLAINED_M` add cells (:func:`placed` says why): a road the map lacks is
+mostly seen by frames with no mapped way near enough to place them, and written
+where their GPS fixes put it, it is a wrong road for the map's reviewer and for
+every frame judged against it.
 """
 
 from __future__ import annotations
@@ -46,14 +49,33 @@ class AddedRoad:
     frames: int
 
 
+def placed(fit: JointFit) -> NDArray[np.bool_]:
+    """The frames whose cells may add a road: those the fit kept whose position it knows to :data:`EXPLAINED_M` (its
+    σ along the direction it knows it worst, :attr:`~.repair_solve.JointFit.position_sigma_m`).
+
+    A cell is unexplained when it lies farther than :data:`EXPLAINED_M` from every repaired road, so a frame placed
+    worse than that adds road where its pose error puts it. A frame on a road the map lacks usually has no mapped
+    road in the correction's search radius and none in the fit: it stays at its fix, known to the GPS's σ the fit
+    estimates (:attr:`~.repair_solve.JointFit.gps_sigma_m`: 3.5–6 m in the calibration bench's drives at 5 m noise).
+    World 8's only added road came from two such frames and lay 2.7–3.9 m north of the true way, turned 2.6°: the
+    apply frames on it scored IoS 0.004 and 0 at their true poses. A frame that sees one straight mapped way is held
+    across it by its profiles, along it by its fix alone: a driveway off that way lands where the fix puts it along
+    the street. Frames at a junction, or at precise poses (``--poses --pose-sigma M``, M below the tolerance), or with
+    a GPS that good, add what they see. A frame the fit left out (its fix and its correction disagree:
+    :mod:`.repair_solve`) adds nothing: where it was is not known.
+    """
+    kept: NDArray[np.bool_] = ~fit.outliers & (fit.position_sigma_m <= EXPLAINED_M)
+    return kept
+
+
 def _unexplained(
     frames: list[FrameCells], fit: JointFit, ways: Ways, areas: shapely.Geometry | None
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """The road cells of the frames the fit kept, at their fitted poses (drive frame), that lie farther than
-    :data:`EXPLAINED_M` outside every repaired road and outside the road areas; and each one's frame. A segment
-    farther than that and its half width from a cell cannot explain it: only the pairs nearer are measured
-    (:mod:`.repair_pairs`)."""
-    used = np.flatnonzero(~fit.outliers)  # where a frame left out was is not known: its fix and correction disagree
+    """The road cells of the frames placed well enough (:func:`placed`), at their fitted poses (drive frame), that
+    lie farther than :data:`EXPLAINED_M` outside every repaired road and outside the road areas; and each one's
+    frame. A segment farther than that and its half width from a cell cannot explain it: only the pairs nearer are
+    measured (:mod:`.repair_pairs`)."""
+    used = np.flatnonzero(placed(fit))
     poses = fit.poses[used]
     batch = Batch.of([frames[f].road for f in used], [frames[f].road_tiles for f in used])
     x, y = batch.in_drive(poses)

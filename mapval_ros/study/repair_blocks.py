@@ -9,8 +9,9 @@ frames squared and its inverse with their cube: 800 frames took 15 s of CPU per
 solve and 245 MiB of rows, the paper's 3475 frames would take gigabytes and
 hours. Eliminating the frames (the Schur complement ``S = A − B F⁻¹ Bᵀ``, ``k``
 square) solves the same equations exactly in time linear in the frames, and
-gives what the fit needs of the inverse: the offsets' σ and the GPS rows'
-leverages (the diagonal of the hat matrix).
+gives what the fit needs of the inverse: the offsets' σ, each frame's 2×2
+block (its position's covariance) and the GPS rows' leverages (the diagonal of
+the hat matrix).
 """
 
 from __future__ import annotations
@@ -47,14 +48,16 @@ class Rows:
 @dataclass(frozen=True)
 class BlockSolution:
     """The offsets (per fitted way), the common error (east, north), each frame's change (frames × 2), the offsets'
-    σ with the common error held (how well the frames place a way against the others), and each GPS row's leverage
-    (frames × 2: the share of the fix the fit follows)."""
+    σ with the common error held (how well the frames place a way against the others), each GPS row's leverage
+    (frames × 2: the share of the fix the fit follows) and each frame's position σ (m) along the direction the fit
+    knows it worst (the larger axis of its covariance: along the only road a frame sees, what its fix says)."""
 
     offset: NDArray[np.float64]
     common: NDArray[np.float64]
     change: NDArray[np.float64]
     offset_sigma: NDArray[np.float64]
     gps_leverage: NDArray[np.float64]
+    position_sigma: NDArray[np.float64]
 
 
 def _pairs(frame: NDArray[np.int64], n_f: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -100,8 +103,11 @@ def solve_blocks(rows: Rows) -> BlockSolution:
     pulled = np.zeros((n_f, 2))
     np.add.at(pulled, entry_frame, entry * x_w[entry_row][:, None])
     change = np.einsum("fab,fb->fa", f_inv, rhs_f - pulled)
-    leverage = _leverage(f_inv, _Pairs(entry_row, entry_frame, u, i, j), s_inv, n_o) * wg
-    return BlockSolution(x_w[:n_o], x_w[n_o:], change, _offset_sigma(s_inv, n_o), leverage)
+    pairs = _Pairs(entry_row, entry_frame, u, i, j)
+    covariance = _frame_covariance(f_inv, pairs, s_inv)
+    leverage = _leverage(covariance, pairs, s_inv, n_o) * wg
+    position_sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(covariance)[:, -1], 0.0))
+    return BlockSolution(x_w[:n_o], x_w[n_o:], change, _offset_sigma(s_inv, n_o), leverage, position_sigma)
 
 
 def _offset_sigma(s_inv: NDArray[np.float64], n_o: int) -> NDArray[np.float64]:
@@ -124,14 +130,23 @@ class _Pairs:
     j: NDArray[np.int64]
 
 
-def _leverage(f_inv: NDArray[np.float64], pairs: _Pairs, s_inv: NDArray[np.float64], n_o: int) -> NDArray[np.float64]:
-    """Each GPS row's ``a (NᵀN)⁻¹ aᵀ`` over its weight (frames × 2): its frame's diagonal of the inverse
-    (``F⁻¹ + G S⁻¹ Gᵀ``, a sum over pairs of the frame's entries), twice its frame × common entry (``−G S⁻¹``) and
-    the common error's own (``S⁻¹``)."""
-    n_f = len(f_inv)
+def _frame_covariance(f_inv: NDArray[np.float64], pairs: _Pairs, s_inv: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each frame's 2×2 block of the inverse (frames × 2 × 2): ``F⁻¹ + G S⁻¹ Gᵀ``, a sum over pairs of the frame's
+    entries; the weights are 1/σ², so it is the covariance of the frame's position change."""
     i, j, u, row = pairs.i, pairs.j, pairs.u, pairs.row
-    inverse = np.einsum("faa->fa", f_inv).copy()
-    np.add.at(inverse, pairs.frame[i], u[i] * u[j] * s_inv[row[i], row[j]][:, None])
+    covariance = f_inv.copy()
+    np.add.at(covariance, pairs.frame[i], u[i][:, :, None] * u[j][:, None, :] * s_inv[row[i], row[j]][:, None, None])
+    return covariance
+
+
+def _leverage(
+    covariance: NDArray[np.float64], pairs: _Pairs, s_inv: NDArray[np.float64], n_o: int
+) -> NDArray[np.float64]:
+    """Each GPS row's ``a (NᵀN)⁻¹ aᵀ`` over its weight (frames × 2): its frame's diagonal of the inverse
+    (:func:`_frame_covariance`), twice its frame × common entry (``−G S⁻¹``) and the common error's own (``S⁻¹``)."""
+    n_f = len(covariance)
+    u, row = pairs.u, pairs.row
+    inverse = np.einsum("faa->fa", covariance)
     across = np.zeros((n_f, 2))
     np.add.at(across, pairs.frame, -u * s_inv[row][:, [n_o, n_o + 1]])
     diagonal = np.diag(s_inv)[[n_o, n_o + 1]]

@@ -91,14 +91,18 @@ class WayFit:
 @dataclass(frozen=True)
 class JointFit:
     """The ways' fit, the frames' poses after it (drive frame, (x, y, yaw)), the GPS's σ estimated, the frames left
-    out as corrected on the wrong street (they stand at their fixes) and the profiles of the fit's first pass (at the
-    starting poses, the ways as mapped: a fold of these frames starts from them, :meth:`Profiles.of_frames`)."""
+    out as corrected on the wrong street (they stand at their fixes), the profiles of the fit's first pass (at the
+    starting poses, the ways as mapped: a fold of these frames starts from them, :meth:`Profiles.of_frames`) and
+    per frame the σ of its fitted position along the direction the fit knows it worst (m): from the profiles and
+    the fixes where the fit held the frame, else the fixes' σ (a frame no fitted way held stays where it started).
+    """
 
     ways: WayFit
     poses: NDArray[np.float64]
     gps_sigma_m: float
     outliers: NDArray[np.bool_]
     first_pass: Profiles
+    position_sigma_m: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -121,7 +125,8 @@ class _Anchor:
 @dataclass(frozen=True)
 class _Solution:
     """One linearised solve: fitted ways, their offsets and σ, the frames' position changes, the profiles used and
-    their residuals, the GPS σ re-estimated and the frames whose fix is an outlier."""
+    their residuals, the GPS σ re-estimated, the frames whose fix is an outlier and each frame's position σ (NaN where
+    the solve did not hold it)."""
 
     fitted: NDArray[np.bool_]
     offset: NDArray[np.float64]
@@ -131,6 +136,7 @@ class _Solution:
     residual: NDArray[np.float64]
     gps_sigma: float
     outliers: NDArray[np.bool_]
+    position_sigma: NDArray[np.float64]
 
 
 def _rows(
@@ -187,8 +193,9 @@ def _solve(
     change = np.zeros((len(gps_rows), 2))
     offset = np.zeros(n_ways)
     sigma = np.full(n_ways, np.inf)
+    position_sigma = np.full(len(gps_rows), np.nan)
     if len(used) == 0:
-        return _Solution(fitted, offset, sigma, change, used, np.zeros(0), anchor.sigma, outliers)
+        return _Solution(fitted, offset, sigma, change, used, np.zeros(0), anchor.sigma, outliers, position_sigma)
     frames_used = np.unique(profiles.frame[used])
     rows = _rows(profiles, used, fitted, frames_used, gps_rows[frames_used], anchor)
     # Well posed: moving every pose and way together and the common error against them changes the profiles and
@@ -200,6 +207,7 @@ def _solve(
     # frames place this way against the others.
     sigma[fitted] = blocks.offset_sigma
     change[frames_used] = blocks.change
+    position_sigma[frames_used] = blocks.position_sigma
     estimate, far = _gps_sigma(rows, blocks, anchor)
     outliers = outliers.copy()
     outliers[frames_used[far > OUTLIER_SIGMAS]] = True
@@ -208,7 +216,7 @@ def _solve(
         - offset[profiles.way[used]]
         + np.einsum("ij,ij->i", profiles.normal[used], change[profiles.frame[used]])
     )
-    return _Solution(fitted, offset, sigma, change, used, residual, estimate, outliers)
+    return _Solution(fitted, offset, sigma, change, used, residual, estimate, outliers, position_sigma)
 
 
 def _robust_sigma(deviation: NDArray[np.float64]) -> float:
@@ -284,4 +292,6 @@ def fit_jointly(
     # A frame no fitted way held (its profiles all invalid) was not tested in the solve: it is here.
     outliers |= np.hypot(*(gps[:, :2] - poses[:, :2]).T) > OUTLIER_SIGMAS * anchor.sigma
     poses[outliers] = gps[outliers]
-    return JointFit(_way_fit(ways, profiles, solution), poses, anchor.sigma, outliers, first)
+    # A frame the last solve did not hold is where it started, known as well as the fixes are.
+    position_sigma = np.where(np.isnan(solution.position_sigma), anchor.sigma, solution.position_sigma)
+    return JointFit(_way_fit(ways, profiles, solution), poses, anchor.sigma, outliers, first, position_sigma)

@@ -66,3 +66,6 @@ def test_the_blocks_solve_the_dense_system(seed: int, frames: int, ways: int, pe
     hat = np.einsum("ij,jk,ik->i", gps, inverse, gps)
     np.testing.assert_allclose(blocks.gps_leverage.ravel(), hat, atol=1e-10)
     assert ((blocks.gps_leverage > 0) & (blocks.gps_leverage < 1)).all()
+    change = n_o + 2 * np.arange(len(rows.gps))
+    block = inverse[change[:, None, None] + np.arange(2)[:, None], change[:, None, None] + np.arange(2)]
+    np.testing.assert_allclose(blocks.position_sigma, np.sqrt(np.linalg.eigvalsh(block)[:, -1]), rtol=1e-9)

@@ -124,7 +124,8 @@ def test_the_culled_pairs_leave_unexplained_the_cells_all_pairs_do(seed: int) ->
     frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.0), (0, 0, 0), (0, 0, 0), 0.2) for i in range(5)]
     poses = _poses(rng, len(frames))
     outliers = np.arange(len(frames)) == 2
-    points, frame = _unexplained(frames, JointFit(fit, poses, 1.0, outliers, _no_profiles()), ways, None)
+    joint = JointFit(fit, poses, 1.0, outliers, _no_profiles(), np.zeros(len(frames)))
+    points, frame = _unexplained(frames, joint, ways, None)
     a, b = ways.moved(fit.applied_offset)
     v = b - a
     want = []
