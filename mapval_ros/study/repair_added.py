@@ -56,7 +56,7 @@ def placed(fit: JointFit) -> NDArray[np.bool_]:
     A cell is unexplained when it lies farther than :data:`EXPLAINED_M` from every repaired road, so a frame placed
     worse than that adds road where its pose error puts it. A frame on a road the map lacks usually has no mapped
     road in the correction's search radius and none in the fit: it stays at its fix, known to the GPS's σ the fit
-    estimates (:attr:`~.repair_solve.JointFit.gps_sigma_m`: 3.5–6 m in the calibration bench's drives at 5 m noise).
+    estimates (:attr:`~.repair_solve.JointFit.gps_sigma_m`: 3.5–6.1 m in the benches' drives at 5 m noise).
     World 8's only added road came from two such frames and lay 2.7–3.9 m north of the true way, turned 2.6°: the
     apply frames on it scored IoS 0.004 and 0 at their true poses. A frame that sees one straight mapped way is held
     across it by its profiles, along it by its fix alone: a driveway off that way lands where the fix puts it along
