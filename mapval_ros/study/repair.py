@@ -39,7 +39,7 @@ from ..validation.roi import Roi
 from .config import StudyConfig
 from .frame import FrameViews
 from .record import FrameRecord
-from .repair_added import find_added
+from .repair_added import find_added, placed
 from .repair_edits import WayChange, build_edits
 from .repair_fit import FrameCells, Profiles, Ways
 from .repair_plot import draw_repair
@@ -84,11 +84,13 @@ class Fold:
 
 @dataclass(frozen=True)
 class Repair:
-    """What the repair did: the repaired map, the changed and added ways, the frames it learnt from, the folds."""
+    """What the repair did: the repaired map, the changed and added ways, the frames it learnt from and those placed
+    well enough to add roads (:func:`~.repair_added.placed`), the fitted ways, the GPS's σ, the folds."""
 
     path: Path
     changes: list[WayChange]
     frames: int
+    frames_placed: int
     fitted_ways: int
     gps_sigma_m: float
     gps_sigma_given: bool
@@ -106,6 +108,7 @@ class Repair:
         return {
             "map": str(self.path),
             "frames": self.frames,
+            "frames_placed": self.frames_placed,
             "ways_fitted": self.fitted_ways,
             "ways_changed": len(self.changes) - self.added,
             "ways_added": self.added,
@@ -255,7 +258,8 @@ def repair_map(
     draw_repair(learnt.drive, learnt.ways, fit, changes, learnt.cells, config.grid, out / FIGURE)
     fitted = int(fit.ways.fitted.sum())
     given = config.pose_sigma is not None
-    return Repair(out / REPAIRED_MAP, changes, len(learnt.cells), fitted, fit.gps_sigma_m, given, folds)
+    n_placed = int(placed(fit).sum())
+    return Repair(out / REPAIRED_MAP, changes, len(learnt.cells), n_placed, fitted, fit.gps_sigma_m, given, folds)
 
 
 def change_row(change: WayChange) -> dict[str, object]:

@@ -8,6 +8,7 @@ import numpy as np
 
 from .record import FrameRecord
 from .repair import CHANGES_CSV, CHANGES_GEOJSON, FIGURE, REPAIRED_MAP, Repair, change_row
+from .repair_added import EXPLAINED_M
 
 #: The report lists this many changes (all are in ``map_changes.csv``).
 SHOWN = 20
@@ -47,7 +48,8 @@ def repair_markdown(data: dict) -> str:
         "## Map repair",
         "",
         f"Learnt from {data['frames']} frames: {data['ways_fitted']} ways seen well enough to fit (both edges in "
-        f"a frame), **{data['ways_changed']} changed, {data['ways_added']} added**; {anchor}. "
+        f"a frame), **{data['ways_changed']} changed, {data['ways_added']} added** (roads the map lacks, from the "
+        f"{data['frames_placed']} frames the fit placed to {EXPLAINED_M:g} m); {anchor}. "
         f"Ground-truth dice after the correction: {_num(g['mean'], 3)} (median "
         f"{_num(g['median'], 3)}) on the given map, **{_num(r['mean'], 3)}** (median {_num(r['median'], 3)}) on "
         f"the repaired map, each of {data['folds']} folds of the frames on the map repaired from the others (as a "

@@ -184,6 +184,7 @@ def test_repaired_osm_and_the_change_lists_are_read_by_every_reader(report: Path
 def test_the_study_is_reported_on_the_repaired_map(report: Path) -> None:
     summary = json.loads((report / "summary.json").read_text())["repair"]
     assert summary["ways_changed"] + summary["ways_added"] == len(_changes(report))
+    assert summary["frames_placed"] == summary["frames"]  # a 0.3 m GPS places every frame well enough to add roads
     assert summary["dice_gt_repaired_map"]["mean"] > summary["dice_gt_given_map"]["mean"] + 0.01
     assert (report / "map_repair.png").is_file()
     # Each fold of the frames was judged again on a map repaired from the other folds only.
