@@ -15,6 +15,7 @@ Beside them, the oracle: the IoS/IoM pair chosen on the apply drive itself that 
 
     python bench/calibration_bench.py [--worlds 5,6,7,8] [--learn-frames 80] [--apply-frames 100] [--out DIR]
     python bench/calibration_bench.py --edge-tolerance 0.5 ...  # learn with this map-edge tolerance (m; 0: the paper's)
+    python bench/calibration_bench.py --coverage-radius 6 ...   # learn with this coverage radius (m; the node's 15)
     python bench/calibration_bench.py --rescore ...  # the same scores from the studies already in --out
     python bench/calibration_bench.py --true-poses [--pose-sigma 0.05] ...  # a vehicle with a precise pose
 
@@ -38,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mapval_ros.map.coverage import COVERAGE_RADIUS_M
 from mapval_ros.study.calibration import (
     ALARM_METRICS,
     DEFAULT_RATE,
@@ -151,7 +153,8 @@ def make(w: int, args: argparse.Namespace) -> None:
     synth(learn, args.learn_frames, 4 * w + 1, w, args.size)
     synth(apply, args.apply_frames, 4 * w + 2, w, args.size)
     given = learn / "map.osm.pbf"
-    learnt, applied = ["--edge-tolerance", str(args.edge_tolerance)], []
+    learnt = ["--edge-tolerance", str(args.edge_tolerance), "--coverage-radius", str(args.coverage_radius)]
+    applied: list[str] = []
     if args.true_poses:
         learnt += ["--poses", str(true_poses(learn, root / "learn_true_poses.csv"))]
         applied += ["--poses", str(true_poses(apply, root / "apply_true_poses.csv"))]
@@ -229,6 +232,12 @@ def main() -> int:
         default=0.0,
         help="the learn studies' map-edge tolerance (m; applied with their files)",
     )
+    parser.add_argument(
+        "--coverage-radius",
+        type=float,
+        default=COVERAGE_RADIUS_M,
+        help="the learn studies' coverage radius (m; applied with their files)",
+    )
     parser.add_argument("--rescore", action="store_true", help="score the studies already in --out again")
     parser.add_argument("--true-poses", action="store_true", help="study both drives at their true poses")
     parser.add_argument("--pose-sigma", type=float, help="with --true-poses: the learn studies' --pose-sigma (m)")
@@ -244,7 +253,7 @@ def main() -> int:
         judge(w, args, totals)
     print(f"worlds {args.worlds} ({' '.join(WORLD)}), learn {args.learn_frames} frames, apply {args.apply_frames}, "
           f"GPS 5 m / 4°, {args.size}, errors {SCHEDULE}, false-alarm rate {DEFAULT_RATE}, "
-          f"edge tolerance {args.edge_tolerance:g} m, poses "
+          f"edge tolerance {args.edge_tolerance:g} m, coverage radius {args.coverage_radius:g} m, poses "
           f"{f'true (--pose-sigma {args.pose_sigma})' if args.true_poses else 'corrected'}")  # fmt: skip
     print("| map judged / thresholds | apply: errors typed | apply: clean reported | apply: ground truth alarmed |")
     print("|---|---|---|---|")
