@@ -68,6 +68,10 @@ EXTRINSIC = {k: v for k, v in EXAMPLE_CALIBRATION["extrinsic"].items() if k != "
 DEFAULT_TILE_RADIUS_M = 400.0
 VIEW_RADIUS_M = math.hypot(40.0, 18.0)
 DRIVE_SPEED_MPS = 15.0
+#: The node's coverage_radius_m here: the drive's line and the replay's places cross blocks up to 49 m from a road
+#: (as in test/node/test_node_drive.py), and at the default 15 m most of their frames would not be judged, so the
+#: bench would time the coverage check instead of the validation.
+COVERAGE_RADIUS_M = 50.0
 #: The soak's targets are over its first and last 5 minutes (RSS growth after the first, p99 of the last).
 SOAK_WINDOW_S = 300.0
 
@@ -443,6 +447,8 @@ def main() -> int:
                 f"qos.reliability:={qos}",
                 "-p",
                 f"tile_radius_m:={tile_radius}",
+                "-p",
+                f"coverage_radius_m:={COVERAGE_RADIUS_M}",
                 "-p",
                 f"tile_prefetch_m:={min(150.0, tile_radius - VIEW_RADIUS_M - 1.0)}",
             ]

@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from node_bench import CALIBRATION, DEFAULT_TILE_RADIUS_M, drive_poses, make_frames  # noqa: E402
+from node_bench import CALIBRATION, COVERAGE_RADIUS_M, DEFAULT_TILE_RADIUS_M, drive_poses, make_frames  # noqa: E402
 
 RATE_HZ = 30.0
 WARM_UP = 60
@@ -69,7 +69,11 @@ def main() -> int:
     poses = drive_poses(frame, half_width, RATE_HZ, WARM_UP + args.frames)
     keep_freed_buffers(NODE_TRIM_THRESHOLD_BYTES)
     rclpy.init()
-    overrides = [Parameter("map_file", value=str(map_file)), Parameter("tile_radius_m", value=DEFAULT_TILE_RADIUS_M)]
+    overrides = [
+        Parameter("map_file", value=str(map_file)),
+        Parameter("tile_radius_m", value=DEFAULT_TILE_RADIUS_M),
+        Parameter("coverage_radius_m", value=COVERAGE_RADIUS_M),
+    ]
     if args.no_naming:
         overrides += [
             Parameter(f"alarms.{m}_{level}", value=0.0) for m in ("ios", "iom", "dice") for level in ("warn", "error")
