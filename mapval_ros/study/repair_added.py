@@ -5,11 +5,17 @@ fitted pose; a cell is explained when it lies within :data:`EXPLAINED_M` of a
 way's repaired road (its line moved by its offset, its repaired width) or inside
 a mapped road area. The unexplained cells are counted on a
 :data:`RASTER_M` raster of the drive, once per frame; where two frames or more
-saw them, connected patches of at least :data:`MIN_AREA_M2` become new ways: a
-straight centreline along the patch's principal axis, its width the patch's area
-over its length (a driveway or a yard access road, the roads OpenStreetMap
-misses most, is short and straight). One frame is not enough: a frame's
-ground-truth label can be wrong. Only frames whose fitted position is known to
+saw them, connected patches of at least :data:`MIN_AREA_M2` confirm a road the
+map lacks, and its extent is, by hysteresis as in edge detection, the connected
+region seen by one frame or more that holds the patch: each frame looks some
+40 m along the road, and two share only a part of it, so a road written as the
+shared patch alone leaves the rest of what they saw to be judged unmapped. The
+region becomes a new way: a straight centreline along its principal axis, its
+width its area over its length (a driveway or a yard access road, the roads
+OpenStreetMap misses most, is short and straight; cells farther than half the
+widest road from the axis, a yard or a side patch, count in neither). One frame
+is not enough: a frame's ground-truth label can be wrong, so a region no patch
+of two frames confirms adds nothing. Only frames whose fitted position is known to
 :data:`EXPLAINED_M` add cells (:func:`placed` says why): a road the map lacks is
 mostly seen by frames with no mapped way near enough to place them, and written
 where their GPS fixes put it, it is a wrong road for the map's reviewer and for
@@ -100,8 +106,41 @@ def _unexplained(
     return points[out], batch.frame[out]
 
 
+def _straight(xy: NDArray[np.float64], area: float, frames: int) -> AddedRoad | None:
+    """The straight road along the principal axis of a region's raster cell centres ``xy``: its ends the cells'
+    extent along the axis, its width their area over its length. Cells farther than half the widest road from the
+    axis (a yard, a side patch) are left out of the extent and the area, so they neither stretch nor widen it."""
+    mean = xy.mean(axis=0)
+    _, _, vt = np.linalg.svd(xy - mean, full_matrices=False)
+    axis = vt[0]
+    on = np.abs((xy - mean) @ vt[1]) <= 0.5 * WIDTH_RANGE_M[1]
+    along = (xy[on] - mean) @ axis
+    length = float(along.max() - along.min()) + RASTER_M
+    if length < MIN_LENGTH_M:
+        return None
+    start, end = mean + along.min() * axis, mean + along.max() * axis
+    width = float(np.clip(area * on.mean() / length, *WIDTH_RANGE_M))
+    return AddedRoad((float(start[0]), float(start[1])), (float(end[0]), float(end[1])), width, area, frames)
+
+
+def _confirmed(counts: NDArray[np.int64]) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """The regions of a road the map lacks on the raster of per-frame ``counts``, by hysteresis: a patch seen by
+    :data:`MIN_FRAMES` frames or more (closed, :data:`MIN_AREA_M2` or more) confirms a road; its extent is the
+    region seen by one frame or more (closed) that holds it. Returns the labels of the one-frame regions and the
+    confirmed ones' labels."""
+    close = np.ones((3, 3), np.uint8)
+    strong = cv2.morphologyEx((counts >= MIN_FRAMES).astype(np.uint8), cv2.MORPH_CLOSE, close)
+    weak = cv2.morphologyEx((counts >= 1).astype(np.uint8), cv2.MORPH_CLOSE, close)  # holds strong: closing is monotone
+    _, strong_labels, strong_stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8)
+    big = strong_stats[:, cv2.CC_STAT_AREA] * RASTER_M * RASTER_M >= MIN_AREA_M2
+    big[0] = False  # the background
+    labels = np.asarray(cv2.connectedComponents(weak, connectivity=8)[1], dtype=np.int32)
+    return labels, np.unique(labels[big[strong_labels]])
+
+
 def find_added(frames: list[FrameCells], fit: JointFit, ways: Ways, areas: shapely.Geometry | None) -> list[AddedRoad]:
-    """The roads the frames saw (in two frames or more) that no mapped way or area explains."""
+    """The roads the frames saw (confirmed by two frames or more, :func:`_confirmed`) that no mapped way or area
+    explains, each over all the placed frames saw of it."""
     allpoints, frame = _unexplained(frames, fit, ways, areas)
     if len(allpoints) == 0:
         return []
@@ -112,31 +151,15 @@ def find_added(frames: list[FrameCells], fit: JointFit, ways: Ways, areas: shape
     ij = ((allpoints - origin) / RASTER_M).astype(np.int64)
     frame_cell = np.unique(frame * size + ij[:, 1] * shape[1] + ij[:, 0])
     cell = frame_cell % size
-    counts = np.bincount(cell, minlength=size).reshape(shape)
-    mask = cv2.morphologyEx((counts >= MIN_FRAMES).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    frame_label = np.unique(frame_cell // size * n + labels.reshape(-1)[cell])
-    seen_by = np.bincount(frame_label % n, minlength=n)
+    labels, confirmed = _confirmed(np.bincount(cell, minlength=size).reshape(shape))
+    n = int(labels.max()) + 1
+    seen_by = np.bincount(np.unique(frame_cell // size * n + labels.reshape(-1)[cell]) % n, minlength=n)
+    area_of = np.bincount(labels.reshape(-1), minlength=n) * RASTER_M * RASTER_M
     added = []
-    cell_area = RASTER_M * RASTER_M
-    big = (stats[:, cv2.CC_STAT_AREA] * cell_area >= MIN_AREA_M2) & (seen_by >= MIN_FRAMES)
-    big[0] = False  # the background
-    for k in np.flatnonzero(big):
-        area = float(stats[k, cv2.CC_STAT_AREA]) * cell_area
-        x0, y0 = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-        w, h = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-        rows, cols = np.nonzero(labels[y0 : y0 + h, x0 : x0 + w] == k)
-        xy = origin + (np.column_stack([cols + x0, rows + y0]) + 0.5) * RASTER_M
-        mean = xy.mean(axis=0)
-        _, _, vt = np.linalg.svd(xy - mean, full_matrices=False)
-        axis = vt[0]
-        along = (xy - mean) @ axis
-        length = float(along.max() - along.min()) + RASTER_M
-        if length < MIN_LENGTH_M:
-            continue
-        start, end = mean + along.min() * axis, mean + along.max() * axis
-        width = float(np.clip(area / length, *WIDTH_RANGE_M))
-        added.append(
-            AddedRoad((float(start[0]), float(start[1])), (float(end[0]), float(end[1])), width, area, int(seen_by[k]))
-        )
+    for k in confirmed[seen_by[confirmed] >= MIN_FRAMES]:
+        rows, cols = np.nonzero(labels == k)
+        xy = origin + (np.column_stack([cols, rows]) + 0.5) * RASTER_M
+        road = _straight(xy, float(area_of[k]), int(seen_by[k]))
+        if road is not None:
+            added.append(road)
     return added

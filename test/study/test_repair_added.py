@@ -101,3 +101,30 @@ def test_the_same_frames_at_precise_poses_add_the_road_where_it_is() -> None:
     (ax, ay), (bx, by), _ = SERVICE
     assert abs(road.start[1] - ay) < 0.3 and abs(road.end[1] - by) < 0.3  # on the service road's line
     assert abs(road.width - SERVICE[2]) <= 2 * RASTER_M  # its area over its length, on the raster
+
+
+#: Two frames at the service road's ends, facing each other: each sees 35 m of it, and the two share 10 m.
+FACING = [(61.0, 80.0, 0.0), (131.0, 80.0, math.pi)]
+
+
+def _precise(service: list[tuple[float, float, float]]) -> list[FrameCells]:
+    """The junction's frames and ``service``'s, each at its true pose, which is its fix."""
+    return [_frame(f"f{k}", true, true[:2], true[:2]) for k, true in enumerate(JUNCTION + service)]
+
+
+def test_a_road_two_frames_confirm_is_added_over_all_they_saw_of_it() -> None:
+    frames, ways = _precise(FACING), _ways()
+    (road,) = find_added(frames, fit_jointly(frames, ways, pose_sigma=0.05), ways, None)
+    assert road.frames == len(FACING)
+    xs = sorted((road.start[0], road.end[0]))
+    # From 5 m ahead of the first frame to 5 m ahead of the second, not only the 10 m the two share.
+    assert abs(xs[0] - (FACING[0][0] + 5.0)) <= 2 * RASTER_M and abs(xs[1] - (FACING[1][0] - 5.0)) <= 2 * RASTER_M
+    assert abs(road.start[1] - SERVICE[0][1]) < 0.3 and abs(road.end[1] - SERVICE[1][1]) < 0.3
+    assert abs(road.width - SERVICE[2]) <= 2 * RASTER_M
+
+
+def test_what_one_frame_alone_saw_of_a_road_adds_nothing() -> None:
+    frames, ways = _precise(FACING[:1]), _ways()
+    fit = fit_jointly(frames, ways, pose_sigma=0.05)
+    assert placed(fit).all()
+    assert find_added(frames, fit, ways, None) == []
