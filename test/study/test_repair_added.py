@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from mapval_ros.study.repair_added import EXPLAINED_M, RASTER_M, find_added, placed
+from mapval_ros.study.repair_added import EXPLAINED_M, RASTER_M, _straight, find_added, placed
 from mapval_ros.study.repair_fit import FrameCells, Ways
 from mapval_ros.study.repair_solve import fit_jointly
 
@@ -128,3 +128,18 @@ def test_what_one_frame_alone_saw_of_a_road_adds_nothing() -> None:
     fit = fit_jointly(frames, ways, pose_sigma=0.05)
     assert placed(fit).all()
     assert find_added(frames, fit, ways, None) == []
+
+
+def test_a_patch_beside_the_road_neither_stretches_nor_widens_it() -> None:
+    """A 30 m × 4 m road's cells and, 10 m beside it, a 5 m × 5 m yard in the same region: the road stays 30 m
+    along x, 4 m wide (the yard counts in the area seen, not in the road)."""
+    centres = np.arange(0.0, 30.0, RASTER_M) + RASTER_M / 2, np.arange(-2.0, 2.0, RASTER_M) + RASTER_M / 2
+    road = np.column_stack([g.ravel() for g in np.meshgrid(*centres)])
+    yard = np.column_stack([g.ravel() for g in np.meshgrid(np.arange(10.0, 15.0, RASTER_M), np.arange(8, 13, 0.5))])
+    xy = np.vstack([road, yard])
+    added = _straight(xy, len(xy) * RASTER_M**2, 2)
+    assert added is not None
+    xs = sorted((added.start[0], added.end[0]))
+    assert abs(xs[0]) <= RASTER_M and abs(xs[1] - 30.0) <= RASTER_M
+    assert abs(added.width - 4.0) <= RASTER_M
+    assert added.area_m2 == len(xy) * RASTER_M**2
