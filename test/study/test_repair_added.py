@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from mapval_ros.study.repair_added import EXPLAINED_M, RASTER_M, find_added, placed
+from mapval_ros.study.repair_added import EXPLAINED_M, RASTER_M, _straight, find_added, placed
 from mapval_ros.study.repair_fit import FrameCells, Ways
 from mapval_ros.study.repair_solve import fit_jointly
 
@@ -101,3 +101,45 @@ def test_the_same_frames_at_precise_poses_add_the_road_where_it_is() -> None:
     (ax, ay), (bx, by), _ = SERVICE
     assert abs(road.start[1] - ay) < 0.3 and abs(road.end[1] - by) < 0.3  # on the service road's line
     assert abs(road.width - SERVICE[2]) <= 2 * RASTER_M  # its area over its length, on the raster
+
+
+#: Two frames at the service road's ends, facing each other: each sees 35 m of it, and the two share 10 m.
+FACING = [(61.0, 80.0, 0.0), (131.0, 80.0, math.pi)]
+
+
+def _precise(service: list[tuple[float, float, float]]) -> list[FrameCells]:
+    """The junction's frames and ``service``'s, each at its true pose, which is its fix."""
+    return [_frame(f"f{k}", true, true[:2], true[:2]) for k, true in enumerate(JUNCTION + service)]
+
+
+def test_a_road_two_frames_confirm_is_added_over_all_they_saw_of_it() -> None:
+    frames, ways = _precise(FACING), _ways()
+    (road,) = find_added(frames, fit_jointly(frames, ways, pose_sigma=0.05), ways, None)
+    assert road.frames == len(FACING)
+    xs = sorted((road.start[0], road.end[0]))
+    # From 5 m ahead of the first frame to 5 m ahead of the second, not only the 10 m the two share.
+    assert abs(xs[0] - (FACING[0][0] + 5.0)) <= 2 * RASTER_M and abs(xs[1] - (FACING[1][0] - 5.0)) <= 2 * RASTER_M
+    assert abs(road.start[1] - SERVICE[0][1]) < 0.3 and abs(road.end[1] - SERVICE[1][1]) < 0.3
+    assert abs(road.width - SERVICE[2]) <= 2 * RASTER_M
+
+
+def test_what_one_frame_alone_saw_of_a_road_adds_nothing() -> None:
+    frames, ways = _precise(FACING[:1]), _ways()
+    fit = fit_jointly(frames, ways, pose_sigma=0.05)
+    assert placed(fit).all()
+    assert find_added(frames, fit, ways, None) == []
+
+
+def test_a_patch_beside_the_road_neither_stretches_nor_widens_it() -> None:
+    """A 30 m × 4 m road's cells and, 10 m beside it, a 5 m × 5 m yard in the same region: the road stays 30 m
+    along x, 4 m wide (the yard counts in the area seen, not in the road)."""
+    centres = np.arange(0.0, 30.0, RASTER_M) + RASTER_M / 2, np.arange(-2.0, 2.0, RASTER_M) + RASTER_M / 2
+    road = np.column_stack([g.ravel() for g in np.meshgrid(*centres)])
+    yard = np.column_stack([g.ravel() for g in np.meshgrid(np.arange(10.0, 15.0, RASTER_M), np.arange(8, 13, 0.5))])
+    xy = np.vstack([road, yard])
+    added = _straight(xy, len(xy) * RASTER_M**2, 2)
+    assert added is not None
+    xs = sorted((added.start[0], added.end[0]))
+    assert abs(xs[0]) <= RASTER_M and abs(xs[1] - 30.0) <= RASTER_M
+    assert abs(added.width - 4.0) <= RASTER_M
+    assert added.area_m2 == len(xy) * RASTER_M**2
