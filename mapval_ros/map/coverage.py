@@ -23,10 +23,10 @@ def no_road_near(tile: MapTile, lat: float, lon: float, radius_m: float) -> str:
     """``""`` when the tile has a road centreline within ``radius_m`` of (lat, lon), else why the frame there is
     not judged. The tile must hold every road within ``radius_m`` of the point (ValueError otherwise: the answer
     would depend on where the tile was cut)."""
-    if not tile.covers(lat, lon, radius_m):
+    x, y = (float(v) for v in tile.to_local(lat, lon))
+    if not tile.covers_local(x, y, radius_m):
         raise ValueError(f"{tile} does not cover {radius_m:g} m around {lat:.6f}, {lon:.6f}")
-    x, y = tile.to_local(lat, lon)
-    if len(tile.segments_near(float(x), float(y), radius_m)):
+    if len(tile.segments_near(x, y, radius_m)):
         return ""
     return (
         f"not judged: the map has no road within {radius_m:g} m of the vehicle "

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -63,16 +64,25 @@ class RoadSegments:
         yaw: NDArray[np.float64] = np.arctan2(v[:, 1], v[:, 0])
         return yaw
 
-    def distance_to(self, x: float, y: float) -> NDArray[np.float64]:
-        """Distance (m) from the point (x, y) to every segment."""
-        p = np.array([x, y], dtype=np.float64)
+    @cached_property
+    def _columns(self) -> tuple[NDArray[np.float64], ...]:
+        """Start x, start y, vector x, vector y and 1 / length² (0 for a point) as contiguous columns: a point's
+        distance to them all is then a few whole-array operations (the node asks once a frame)."""
         v = self.vector
         length2 = np.einsum("ij,ij->i", v, v)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.clip(np.einsum("ij,ij->i", p - self.start, v) / length2, 0.0, 1.0)
-        t[length2 == 0] = 0.0
-        nearest = self.start + t[:, None] * v
-        distance: NDArray[np.float64] = np.hypot(nearest[:, 0] - x, nearest[:, 1] - y)
+        inverse = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
+        columns = (self.start[:, 0], self.start[:, 1], v[:, 0], v[:, 1])
+        return (*(np.ascontiguousarray(c) for c in columns), inverse)
+
+    def distance_to(self, x: float, y: float) -> NDArray[np.float64]:
+        """Distance (m) from the point (x, y) to every segment."""
+        sx, sy, vx, vy, inverse = self._columns
+        dx, dy = x - sx, y - sy
+        t = (dx * vx + dy * vy) * inverse
+        np.clip(t, 0.0, 1.0, out=t)
+        dx -= t * vx
+        dy -= t * vy
+        distance: NDArray[np.float64] = np.hypot(dx, dy)
         return distance
 
     def subset(self, index: np.ndarray) -> RoadSegments:
@@ -155,5 +165,8 @@ class MapTile:
     def covers(self, lat: float, lon: float, radius_m: float) -> bool:
         """True when the circle of ``radius_m`` around (lat, lon) lies inside this tile's circle."""
         x, y = self.frame.to_local(lat, lon)
-        offset = math.hypot(float(x) - self.center_xy[0], float(y) - self.center_xy[1])
-        return offset + radius_m <= self.radius_m
+        return self.covers_local(float(x), float(y), radius_m)
+
+    def covers_local(self, x: float, y: float, radius_m: float) -> bool:
+        """:meth:`covers` for a point in the tile's local metres."""
+        return math.hypot(x - self.center_xy[0], y - self.center_xy[1]) + radius_m <= self.radius_m
