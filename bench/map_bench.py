@@ -1,4 +1,5 @@
-"""Map layer speed and memory: load time and peak memory per extract, tile time from file and index, index build rate.
+"""Map layer speed and memory: load time and peak memory per extract, tile time from file and index, index build
+rate, and the coverage check a node runs on every frame.
 
     python bench/map_bench.py [OSM_DIR] [--lanelet2 DIR] [--tiles 50] [--radius 500] [--replicate 8]
 
@@ -29,6 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from mapval_ros.map import OsmRoadSource, RoadConfig, open_map, write_index  # noqa: E402
+from mapval_ros.map.coverage import COVERAGE_RADIUS_M, no_road_near  # noqa: E402
 from mapval_ros.map.lanelet_reader import is_lanelet2_map  # noqa: E402
 from mapval_ros.map.osm_reader import ReadCounts  # noqa: E402
 from mapval_ros.map.roads import RoadArrays  # noqa: E402
@@ -72,6 +74,7 @@ def measure_one(path: Path, tiles: int, radius: float) -> dict:
     ) / 1e6
     centres = _centres(source, tiles)
     file_ms, sizes = _time_tiles(source, centres, radius)
+    coverage_us = _time_coverage(source, centres, radius)
     with tempfile.TemporaryDirectory() as tmp:
         index_path = Path(tmp) / "roads.sqlite"
         build_s = write_index(source, index_path)
@@ -89,6 +92,7 @@ def measure_one(path: Path, tiles: int, radius: float) -> dict:
         "file_tile_ms": file_ms,
         "index_tile_ms": index_ms,
         "roads_per_tile": float(np.median(sizes)),
+        "coverage_us": coverage_us,
         "build_s": build_s,
         "build_ways_per_s": source.stats.road_pieces / build_s,
     }
@@ -100,6 +104,22 @@ def _centres(source, n: int) -> list[tuple[float, float]]:
     lonlat = source.roads.lonlat
     pick = rng.integers(0, len(lonlat), n)
     return [(float(lonlat[i, 1]), float(lonlat[i, 0])) for i in pick]
+
+
+def _time_coverage(source, centres, radius: float, per_tile: int = 20) -> float:
+    """Median thread CPU (µs) of :func:`~mapval_ros.map.coverage.no_road_near` at the node's default radius, at seeded
+    points up to 100 m from each tile's centre: the check the node makes on every frame."""
+    rng = np.random.default_rng(1)
+    times = []
+    for lat, lon in centres:
+        tile = source.tile(lat, lon, radius)
+        cx, cy = tile.center_xy
+        for dx, dy in rng.uniform(-100.0, 100.0, (per_tile, 2)):
+            plat, plon = (float(v) for v in tile.frame.to_geodetic(cx + dx, cy + dy))
+            start = time.thread_time()
+            no_road_near(tile, plat, plon, COVERAGE_RADIUS_M)
+            times.append((time.thread_time() - start) * 1e6)
+    return float(np.median(times))
 
 
 def _time_tiles(source, centres, radius: float) -> tuple[list[float], list[int]]:
@@ -201,7 +221,7 @@ def main() -> None:
     )
     head = (
         f"{'map':<44} {'MB':>6} {'ways':>7} {'load s':>7} {'peak MB':>8} {'arrays MB':>9} "
-        f"{'file tile ms':>13} {'index tile ms':>14} {'roads/tile':>10} {'index ways/s':>12}"
+        f"{'file tile ms':>13} {'index tile ms':>14} {'roads/tile':>10} {'index ways/s':>12} {'coverage µs':>11}"
     )
     print(head)
     print("-" * len(head))
@@ -210,7 +230,7 @@ def main() -> None:
             f"{r['file']:<44} {r['size_mb']:>6.2f} {r['ways']:>7} {r['load_s']:>7.3f} {r['peak_rss_mb']:>8.1f} "
             f"{r['arrays_mb']:>9.2f} {r['file_tile_ms'][0]:>6.1f}/{r['file_tile_ms'][1]:<6.1f} "
             f"{r['index_tile_ms'][0]:>7.1f}/{r['index_tile_ms'][1]:<6.1f} {r['roads_per_tile']:>10.0f} "
-            f"{r['build_ways_per_s']:>12.0f}"
+            f"{r['build_ways_per_s']:>12.0f} {r.get('coverage_us', math.nan):>11.0f}"
         )
     for r in rows:
         if not math.isnan(r["import_s"]):
