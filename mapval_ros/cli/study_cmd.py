@@ -211,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
         choice,
         not args.no_repair,
     )
-    inputs = {**_inputs(args, grid, occluders, tolerance), "coverage_radius": coverage}
+    inputs = _inputs(args, grid, occluders, tolerance, coverage)
     end = run_study(config, frames, predictions, args.out, options, inputs)
     if end.summary is not None:
         print(end.summary)
@@ -247,7 +247,7 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError(f"--false-alarm-rate must be in (0, 1), got {args.false_alarm_rate}")
 
 
-def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str, tolerance: float) -> dict:
+def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str, tolerance: float, coverage: float) -> dict:
     """What the study was run on and with, for summary.json and the head of report.md."""
     return {
         "dataset": str(args.dataset),
@@ -260,6 +260,7 @@ def _inputs(args: argparse.Namespace, grid: BevGrid, occluders: str, tolerance: 
         "label_encoding": args.label_encoding,
         "occluders": occluders,
         "edge_tolerance": tolerance,
+        "coverage_radius": coverage,
         "thresholds": str(args.thresholds) if args.thresholds is not None else args.thresholds_from,
         "false_alarm_rate": args.false_alarm_rate,
         "bev": [grid.x_min, grid.x_max, grid.half_width, grid.cell],
