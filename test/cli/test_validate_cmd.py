@@ -237,16 +237,6 @@ def test_a_frame_far_from_every_mapped_road_is_not_judged(town_root, tmp_path, c
     assert code == 0 and "0 not judged" in stdout and not _rows(out)[names[0]]["note"].startswith("not judged")
 
 
-@pytest.mark.parametrize("value", [0.99, 50.01, float("nan"), 1.0, 15.0, 50.0])
-def test_the_command_line_and_the_node_take_the_same_coverage_radii(value):
-    """A study's thresholds.yaml carries its coverage radius to the node: one the study takes, the node must take."""
-    try:
-        taken = checked_coverage_radius(value, "--coverage-radius") == value
-    except ConfigError:
-        taken = False
-    assert taken == (check_value("coverage_radius_m", value) == "") == (1.0 <= value <= 50.0)
-
-
 @pytest.mark.parametrize(
     "change, message",
     [
@@ -281,14 +271,23 @@ def test_fatal_errors_exit_2_with_one_line(town_root, tmp_path, capsys, change, 
     assert len(lines) == 1 and lines[0].startswith("mapval validate: error:") and message in lines[0]
 
 
-@pytest.mark.parametrize("value", [-0.1, 5.01, 50.0, float("nan"), float("inf"), 0.0, 1.0, 5.0])
-def test_the_command_line_and_the_node_take_the_same_edge_tolerances(value):
-    """A study's thresholds.yaml carries its tolerance to the node: one the study takes, the node must take."""
+_TOLERANCES = [-0.1, 5.01, 50.0, float("nan"), float("inf"), 0.0, 1.0, 5.0]
+_RADII = [0.99, 50.01, float("nan"), 1.0, 15.0, 50.0]
+
+
+@pytest.mark.parametrize(
+    ("checked", "option", "parameter", "low", "high", "value"),
+    [(checked_edge_tolerance, "--edge-tolerance", "edge_tolerance", 0.0, 5.0, v) for v in _TOLERANCES]
+    + [(checked_coverage_radius, "--coverage-radius", "coverage_radius_m", 1.0, 50.0, v) for v in _RADII],
+)
+def test_the_command_line_and_the_node_take_the_same_values(checked, option, parameter, low, high, value):
+    """A study's thresholds.yaml carries its tolerance and coverage radius to the node: one the study takes, the
+    node must take."""
     try:
-        taken = checked_edge_tolerance(value, "--edge-tolerance") == value
+        taken = checked(value, option) == value
     except ConfigError:
         taken = False
-    assert taken == (check_value("edge_tolerance", value) == "") == (0.0 <= value <= 5.0)
+    assert taken == (check_value(parameter, value) == "") == (low <= value <= high)
 
 
 def test_entry_point_reports_a_missing_map_in_one_line(town_root, tmp_path):

@@ -8,6 +8,7 @@ import pytest
 from _scenes import LAT, LON, make_tile, pose_at
 from mapval_ros.map.coverage import COVERAGE_RADIUS_M, no_road_near
 from mapval_ros.map.tile import MapTile, RoadSegments
+from mapval_ros.runtime.settings import defaults
 
 
 def tile_with(segments: list[tuple[tuple[float, float], tuple[float, float]]], radius: float = 300.0) -> MapTile:
@@ -39,6 +40,12 @@ def test_a_road_within_15_m_makes_the_frame_judged(segments, judged):
     assert (reason == "") == judged
     if not judged:
         assert reason.startswith("not judged: the map has no road within 15 m of the vehicle")
+
+
+def test_the_core_default_is_the_node_parameters_default():
+    """Study and ``mapval validate`` default to :data:`COVERAGE_RADIUS_M` and say it is the node's: the node's comes
+    from the shipped config/validator.yaml, so the two must agree."""
+    assert defaults()["coverage_radius_m"] == COVERAGE_RADIUS_M
 
 
 def test_the_radius_decides():
