@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, NamedTuple
 from ..dataset import CityscapesDataset, FrameRef
 from ..errors import ConfigError, DatasetError
 from ..localize import DEFAULT_RADIUS_M, METHODS
+from ..map.coverage import COVERAGE_RADIUS_M
 from ..runtime.settings import SPEC_BY_NAME, check_value
 from ..validation.grid import BevGrid
 from ..validation.labels import OCCLUDER_SETS
@@ -91,9 +92,9 @@ def checked_edge_tolerance(value: float, what: str) -> float:
     return _checked_metres(_TOLERANCE.name, value, what)
 
 
-def add_coverage_radius_option(parser: argparse.ArgumentParser, default_text: str) -> None:
+def add_coverage_radius_option(parser: argparse.ArgumentParser, note: str) -> None:
     """``--coverage-radius M``: a frame with no map road within it of its pose is not judged (``dest`` None when not
-    given; ``default_text`` says what it then is)."""
+    given: :func:`coverage_radius` then gives the node's default; ``note`` says what else the command does with it)."""
     parser.add_argument(
         "--coverage-radius",
         type=float,
@@ -101,13 +102,13 @@ def add_coverage_radius_option(parser: argparse.ArgumentParser, default_text: st
         metavar="M",
         help=f"coverage radius in metres, {_COVERAGE.low:g} to {_COVERAGE.high:g} (the node's coverage_radius_m): a "
         "frame whose pose (before correction) has no map road centreline within it is measured but not judged: a "
-        f"road the map lacks, or a pose that far off ({default_text})",
+        f"road the map lacks, or a pose that far off (default {COVERAGE_RADIUS_M:g}, the node's; {note})",
     )
 
 
-def coverage_radius(value: float | None, default: float) -> float:
-    """``--coverage-radius``'s value, ``default`` when not given; refuses one the node would (ConfigError)."""
-    return default if value is None else checked_coverage_radius(value, "--coverage-radius")
+def coverage_radius(value: float | None) -> float:
+    """``--coverage-radius``'s value, the node's default when not given; refuses one the node would (ConfigError)."""
+    return COVERAGE_RADIUS_M if value is None else checked_coverage_radius(value, "--coverage-radius")
 
 
 def checked_coverage_radius(value: float, what: str) -> float:

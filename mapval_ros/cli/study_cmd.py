@@ -72,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default: the false-alarm-rate recipe's (docs/study.md), 0 with --thresholds-from paper (the paper's "
         "metrics), the file's with --thresholds",
     )
-    add_coverage_radius_option(parser, "default 15, the node's; the file's with --thresholds")
+    add_coverage_radius_option(parser, "the file's with --thresholds")
     parser.add_argument("--out", type=Path, required=True, help="report folder to write (created)")
     parser.add_argument(
         "--min-dice",
@@ -179,12 +179,11 @@ def run(args: argparse.Namespace) -> int:
     if applied is not None:
         grid, roi, occluders, tolerance, coverage = _applied_calibration(args, grid, applied)
     else:
-        from ..map.coverage import COVERAGE_RADIUS_M
         from ..study.threshold_sets import EDGE_TOLERANCE
 
         roi, occluders = args.roi, args.occluders
         tolerance = edge_tolerance(args.edge_tolerance, EDGE_TOLERANCE[args.thresholds_from])
-        coverage = coverage_radius(args.coverage_radius, COVERAGE_RADIUS_M)
+        coverage = coverage_radius(args.coverage_radius)
     config = StudyConfig(
         args.dataset,
         args.predictions,
@@ -308,7 +307,7 @@ def _applied_calibration(
         raise ConfigError(
             f"--edge-tolerance {args.edge_tolerance:g} differs from {tolerance:g} m of --thresholds {args.thresholds}"
         )
-    if args.coverage_radius is not None and coverage_radius(args.coverage_radius, coverage) != coverage:
+    if args.coverage_radius is not None and coverage_radius(args.coverage_radius) != coverage:
         raise ConfigError(
             f"--coverage-radius {args.coverage_radius:g} differs from {coverage:g} m of --thresholds {args.thresholds}"
         )

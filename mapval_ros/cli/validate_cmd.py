@@ -85,7 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="encoding of the prediction PNGs (default labelIds; ground truth is always labelIds)",
     )
     add_edge_tolerance_option(parser, "default 0: the paper's metrics")
-    add_coverage_radius_option(parser, "default 15, the node's; the reason is in the row's note")
+    add_coverage_radius_option(parser, "the reason is in the row's note")
     parser.add_argument("--out", type=Path, required=True, help="metrics CSV to write")
     parser.add_argument(
         "--attribution",
@@ -142,8 +142,6 @@ class ValidateOptions:
 
     @classmethod
     def of(cls, args: argparse.Namespace) -> ValidateOptions:
-        from ..map.coverage import COVERAGE_RADIUS_M
-
         if args.predictions is None and args.label_encoding != "labelIds":
             raise ConfigError("--label-encoding applies to --predictions; the ground truth is read as labelIds")
         return cls(
@@ -156,7 +154,7 @@ class ValidateOptions:
             args.correct,
             args.method,
             args.search_radius,
-            coverage_radius(args.coverage_radius, COVERAGE_RADIUS_M),
+            coverage_radius(args.coverage_radius),
         )
 
     @property

@@ -12,7 +12,10 @@ segments are the ones the localization's search area is cut from
 
 from __future__ import annotations
 
-from .tile import MapTile
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # an annotation only: the commands' help texts read COVERAGE_RADIUS_M without the map's imports
+    from .tile import MapTile
 
 #: R by default, metres: the localization's default search radius. With a 5 m GPS fix the centreline of the
 #: vehicle's road is within half a road width, the map's offset and the fix's error (3σ) of the fix.

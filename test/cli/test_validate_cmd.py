@@ -1,5 +1,6 @@
 """``mapval validate`` end to end on generated datasets (the town and every real OSM extract) and bad input."""
 
+import argparse
 import csv
 import json
 import math
@@ -13,12 +14,17 @@ import numpy as np
 import pytest
 
 from mapval_ros.cli import main
-from mapval_ros.cli.dataset_args import checked_coverage_radius, checked_edge_tolerance
+from mapval_ros.cli.dataset_args import (
+    add_coverage_radius_option,
+    checked_coverage_radius,
+    checked_edge_tolerance,
+    coverage_radius,
+)
 from mapval_ros.cli.validate_cmd import COLUMNS
 from mapval_ros.dataset import VehicleState, write_vehicle
 from mapval_ros.errors import ConfigError
 from mapval_ros.map import open_map
-from mapval_ros.runtime.settings import check_value
+from mapval_ros.runtime.settings import check_value, defaults
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.truth import read_truth
 
@@ -288,6 +294,16 @@ def test_the_command_line_and_the_node_take_the_same_values(checked, option, par
     except ConfigError:
         taken = False
     assert taken == (check_value(parameter, value) == "") == (low <= value <= high)
+
+
+def test_an_omitted_coverage_radius_is_the_nodes_default_and_the_help_says_which():
+    """The node's default comes from the shipped config/validator.yaml: the commands' default and their help text
+    follow it, not a number written into the help."""
+    parser = argparse.ArgumentParser()
+    add_coverage_radius_option(parser, "a note")
+    node = defaults()["coverage_radius_m"]
+    assert coverage_radius(None) == node
+    assert f"(default {node:g}, the node's; a note)" in " ".join(parser.format_help().split())
 
 
 def test_entry_point_reports_a_missing_map_in_one_line(town_root, tmp_path):
