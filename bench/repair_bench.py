@@ -18,7 +18,8 @@ With ``--true-poses`` the learn drive is studied at its true poses (``--poses`` 
 RTK or a localization stack) instead of corrected, with ``--pose-sigma`` passed on (the repair anchored at those poses
 rather than at the GPS fixes).
 
-The drives are generated into ``--data`` once (a few minutes) and reused.
+The drives are generated into ``--data`` once (a few minutes) and reused; a drive's folder names its frame count, so
+another ``--learn`` or ``--apply`` generates its own.
 """
 
 from __future__ import annotations
@@ -128,12 +129,15 @@ def main_bench() -> None:
     parser.add_argument("--pose-sigma", type=float, help="with --true-poses: the study's --pose-sigma (m)")
     args = parser.parse_args()
     tag = f"gps{args.gps_noise:g}" + ("" if args.world_seed == WORLD_SEED else f"_world{args.world_seed}")
-    learn = _drive(args.data / f"learn_{tag}", 1, args.world_seed, args.learn, args.gps_noise, args.heading_noise)
-    apply = _drive(args.data / f"apply_{tag}", 2, args.world_seed, args.apply, args.gps_noise, args.heading_noise)
+    learn_name = f"learn{args.learn}_{tag}"
+    learn = _drive(args.data / learn_name, 1, args.world_seed, args.learn, args.gps_noise, args.heading_noise)
+    apply = _drive(args.data / f"apply{args.apply}_{tag}", 2, args.world_seed, args.apply, args.gps_noise,
+                   args.heading_noise)  # fmt: skip
     map_file = Path(next(iter(read_truth(learn).values()))["map"])
+    tag += f"_learn{args.learn}"
     poses: list[str] = []
     if args.true_poses:
-        poses = ["--poses", str(true_poses(learn, args.data / f"learn_{tag}_true_poses.csv"))]
+        poses = ["--poses", str(true_poses(learn, args.data / f"{learn_name}_true_poses.csv"))]
         poses += ["--pose-sigma", str(args.pose_sigma)] if args.pose_sigma is not None else []
         tag += "_true" + (f"_sigma{args.pose_sigma:g}" if args.pose_sigma is not None else "")
     timings = {}
@@ -172,10 +176,12 @@ def main_bench() -> None:
                                                                              world.map_width))  # fmt: skip
     offset = np.array([float(r["offset_m"]) for r in rows])
     after = np.array([float(r["width_after_m"]) for r in rows])
+    frames = np.array([int(r["frames"]) for r in rows])
     print(
-        f"{len(rows)} ways changed, {added} added; width error rms {_rms(mapped - width):.2f} m → "
-        f"{_rms(after - width):.2f} m, "
-        f"offset error rms {_rms(shift):.2f} m → {_rms(offset - shift):.2f} m"
+        f"{len(rows)} ways changed ({np.count_nonzero(offset)} offsets), {added} added; width error rms "
+        f"{_rms(mapped - width):.2f} m → {_rms(after - width):.2f} m, "
+        f"offset error rms {_rms(shift):.2f} m → {_rms(offset - shift):.2f} m; "
+        f"frames per changed way median {np.median(frames) if len(frames) else float('nan'):g}"
     )
     if args.ceiling:
         for name, roads in ceilings(world).items():
