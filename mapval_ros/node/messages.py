@@ -18,7 +18,6 @@ from ..errors import MapvalError
 from ..geo import GeoPose
 from ..image_messages.rosimage import ENCODINGS
 from ..runtime.reading import camera_rgb
-from .image_cdr import SegmentationImage
 
 
 def rgb8_image(header: Header, image: np.ndarray) -> Image:
@@ -72,7 +71,7 @@ class CameraImages:
         while len(self._images) > self.KEPT:
             self._images.pop(next(iter(self._images)))
 
-    def rgb_for(self, frame: SegmentationImage) -> tuple[np.ndarray | None, str]:
+    def rgb_for(self, frame: Image) -> tuple[np.ndarray | None, str]:
         """The image with ``frame``'s stamp as RGB at the frame's size, or None and why there is none."""
         image = self._images.get((frame.header.stamp.sec, frame.header.stamp.nanosec))
         if image is None:

@@ -61,7 +61,6 @@ from ..runtime.status import (
 from ..runtime.step import FrameInputs, Overlays, frame_outcome, judge
 from ..runtime.tile_holder import TileHolder, map_opener
 from .diagnostics import ArrayWriter
-from .image_cdr import SegmentationImage, image_from_cdr
 from .messages import CameraImages, corrected_fix, rgb8_image
 from .parameters import changed_settings, declare_settings
 from .qos import input_events, subscription_qos
@@ -69,7 +68,7 @@ from .qos import input_events, subscription_qos
 
 @dataclass
 class _Arrival:
-    msg: SegmentationImage
+    msg: Image
     received: float
     name: str = ""  # the frame's name, when one came on ``frame_name`` just before it
 
@@ -141,14 +140,8 @@ class ValidatorNode(Node):
         # order, the name is there when its frame is queued.
         self._sub_name = self.create_subscription(String, "frame_name", self._on_frame_name, qos)
         self._frame_name = ""
-        # Taken serialised: its pixels are read as a view of the received bytes (node/image_cdr.py).
         self._sub_seg = self.create_subscription(
-            Image,
-            "segmentation",
-            self._on_segmentation,
-            qos,
-            event_callbacks=self._input_events("segmentation"),
-            raw=True,
+            Image, "segmentation", self._on_segmentation, qos, event_callbacks=self._input_events("segmentation")
         )
         self._camera_images = CameraImages()
         if s["camera_image"] and s["image_transport"] == "compressed":  # image_transport: <base topic>/compressed
@@ -180,15 +173,9 @@ class ValidatorNode(Node):
         return input_events(self.inputs, key, self.settings["qos.reliability"], self.get_logger().warning)
 
     # -- callbacks: check and store, never process ------------------------------------------------
-    def _on_segmentation(self, payload: bytes) -> None:
+    def _on_segmentation(self, msg: Image) -> None:
         name, self._frame_name = self._frame_name, ""  # a name serves one frame
-        received = self.inputs.arrived("segmentation")
-        try:
-            msg = image_from_cdr(payload)
-        except ValueError as exc:  # no frame to answer: said in the inputs status (last_error)
-            self.inputs.reject("segmentation", f"unreadable message: {exc}")
-            return
-        self.mailbox.put(_Arrival(msg, received, name))
+        self.mailbox.put(_Arrival(msg, self.inputs.arrived("segmentation"), name))
 
     def _on_frame_name(self, msg: String) -> None:
         self._frame_name = msg.data
@@ -259,7 +246,7 @@ class ValidatorNode(Node):
         )
         self._publish(msg.header.stamp, status)
 
-    def _validate(self, msg: SegmentationImage, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
+    def _validate(self, msg: Image, settings: Settings, status: StatusBuilder) -> FrameOutcome | None:
         """The outcome of one frame, or None after putting the reason into ``status``."""
         given = FrameInputs(
             settings, self.processor, self.poses, self.tiles, self.inputs, self._camera_info, self._sub_info.topic_name
@@ -268,7 +255,7 @@ class ValidatorNode(Node):
             msg, stamp_seconds(msg.header.stamp), given, status, lambda _size: self._overlays(msg, status)
         )
 
-    def _overlays(self, msg: SegmentationImage, status: StatusBuilder) -> Overlays:
+    def _overlays(self, msg: Image, status: StatusBuilder) -> Overlays:
         """The overlays to draw for a frame: those subscribed to, at most ``overlay_max_hz`` frames a second."""
         settings = self.settings
         max_hz = settings["overlay_max_hz"]
@@ -282,7 +269,7 @@ class ValidatorNode(Node):
         rgb = self._camera_rgb(msg, status) if want_camera else None
         return Overlays(want_overlay, want_camera, rgb)
 
-    def _camera_rgb(self, msg: SegmentationImage, status: StatusBuilder) -> np.ndarray | None:
+    def _camera_rgb(self, msg: Image, status: StatusBuilder) -> np.ndarray | None:
         """The camera image with the frame's stamp as RGB at the mask's size, or None (overlay on label colours)."""
         if not self.settings["camera_image"]:
             return None
@@ -292,7 +279,7 @@ class ValidatorNode(Node):
         return rgb
 
     # -- publishing -------------------------------------------------------------------------------
-    def _publish_overlays(self, msg: SegmentationImage, outcome: FrameOutcome) -> None:
+    def _publish_overlays(self, msg: Image, outcome: FrameOutcome) -> None:
         for image, publisher in (
             (outcome.overlay, self.pub_overlay),
             (outcome.camera_overlay, self.pub_camera_overlay),
@@ -301,7 +288,7 @@ class ValidatorNode(Node):
                 publisher.publish(rgb8_image(msg.header, image))
                 self.overlays_drawn += 1
 
-    def _publish_correction(self, msg: SegmentationImage, pose: GeoPose, correction: Correction) -> None:
+    def _publish_correction(self, msg: Image, pose: GeoPose, correction: Correction) -> None:
         """``correction: self``: the tracked pose on ``~/corrected_fix`` once the tracker has learnt an offset."""
         if correction.tracker.initialised:  # before, the tracked pose is the fix itself
             self.pub_corrected_fix.publish(corrected_fix(msg.header.stamp, pose, correction.tracker.covariance))

@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image, NavSatStatus
 
 from _node_probe import (
@@ -157,22 +156,6 @@ def test_each_malformed_kind_gets_a_clear_diagnostic(probe: Probe, town_frames: 
     probe.pub_heading.publish(no_orientation)
     expected = "orientation_covariance[0] is -1: the message carries no orientation"
     assert expected in frame_until(probe, stamp, labels, expected).message
-
-
-def test_segmentation_bytes_that_hold_no_image_are_rejected_and_named(probe: Probe, town_frames: TownFrames) -> None:
-    """The node reads the segmentation from the bytes it receives (node/image_cdr.py): a payload cut inside the
-    pixels is a rejected segmentation, named in the inputs status, and the next frame is validated."""
-    labels, pose = town_frames.labels[0], town_frames.poses[0]
-    probe.pub_info.publish(camera_info())
-    _, array = probe.send_until_validated(far_stamp, labels, pose)
-    before = values(status_of(array, INPUTS))
-    probe.pub_seg.publish(serialize_message(image_msg(far_stamp(), labels))[:1000])  # bytes go out as they are
-    _, array = probe.send_until_validated(far_stamp, labels, pose)
-    inputs = values(status_of(array, INPUTS))
-    assert int(inputs["segmentation_rejected"]) == int(before["segmentation_rejected"]) + 1
-    assert inputs["segmentation_last_error"].startswith(
-        "unreadable message: the payload (1000 bytes) ends inside a field at byte "
-    ), inputs["segmentation_last_error"]
 
 
 def test_a_thousand_malformed_messages_then_good_frames_are_validated(probe: Probe, town_frames: TownFrames) -> None:

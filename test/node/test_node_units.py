@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import array
 import math
-import struct
 import threading
 
 import pytest
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import Image, Imu, NavSatFix, NavSatStatus
+from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from mapval_ros.errors import CalibrationError
 from mapval_ros.geo import yaw_to_quaternion
 from mapval_ros.node.diagnostics import ArrayWriter, values_of
-from mapval_ros.node.image_cdr import ReceivedImage, image_from_cdr
 from mapval_ros.runtime.alarms import Level
 from mapval_ros.runtime.frame import camera_from_info
 from mapval_ros.runtime.mailbox import Mailbox
@@ -164,51 +161,3 @@ def test_bad_start_arguments_fail_with_one_line(args: list[str], message: str) -
     errors = [line for line in proc.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and message in errors[0], proc.stderr
     assert "Traceback" not in proc.stderr
-
-
-def _image(frame_id: str, encoding: str, height: int, width: int, step: int) -> Image:
-    msg = Image(height=height, width=width, encoding=encoding, step=step, is_bigendian=1)
-    msg.header.stamp, msg.header.frame_id = Time(sec=-7, nanosec=999_999_999), frame_id
-    msg.data = array.array("B", bytes(i % 251 for i in range(step * height)))
-    return msg
-
-
-@pytest.mark.parametrize(
-    ("frame_id", "encoding", "height", "width", "step"),
-    [("camera", "mono8", 3, 5, 8), ("c", "rgb8", 2, 3, 9), ("", "16UC1", 4, 2, 6), ("frame_7", "mono8", 0, 0, 0)],
-)
-def test_an_image_read_from_its_bytes_is_rclpys(frame_id: str, encoding: str, height: int, width: int, step: int):
-    """Every field the node reads, as rclpy deserialises it, whatever the strings' lengths make of the alignment;
-    the pixels a view of the payload."""
-    msg = _image(frame_id, encoding, height, width, step)
-    payload = serialize_message(msg)
-    read = image_from_cdr(payload)
-    assert isinstance(read, ReceivedImage)
-    fields = ("height", "width", "encoding", "is_bigendian", "step")
-    assert [getattr(read, f) for f in fields] == [getattr(msg, f) for f in fields]
-    assert read.header == msg.header and bytes(read.data) == msg.data.tobytes()
-    assert read.data.obj is payload
-
-
-def test_a_big_endian_image_is_deserialised_by_rclpy():
-    """Only little-endian CDR is read here; another encapsulation goes to rclpy, which reads it all."""
-    header = struct.pack(">iI", 3, 4) + struct.pack(">I", 2) + b"c\x00" + b"\x00\x00"
-    fields = struct.pack(">II", 1, 2) + struct.pack(">I", 6) + b"mono8\x00" + b"\x00\x00"  # is_bigendian, padding
-    payload = b"\x00\x00\x00\x00" + header + fields + struct.pack(">II", 2, 2) + b"\x01\x02"  # step 2, 2 bytes
-    read = image_from_cdr(payload)
-    assert isinstance(read, Image)
-    assert (read.header.stamp.sec, read.header.frame_id, read.width, read.encoding, list(read.data)) == (
-        3,
-        "c",
-        2,
-        "mono8",
-        [1, 2],
-    )
-
-
-def test_a_payload_that_holds_no_image_says_where_it_ends():
-    payload = serialize_message(_image("camera", "mono8", 3, 5, 8))
-    with pytest.raises(ValueError, match=r"the payload \(40 bytes\) ends inside a field at byte"):
-        image_from_cdr(payload[:40])
-    with pytest.raises(ValueError, match="has no encapsulation header"):
-        image_from_cdr(b"\x00")
