@@ -6,13 +6,17 @@ rounds. Each node runs under this script (``--as-node``), which wraps the functi
 node starts and stamps each frame's passage through them on the monotonic clock (the bench's too: one clock for
 the three processes). At the end each node writes its stamps; this process prints, per stage, the p50 / p90 /
 p99 of the time from the stage before, and the worker's thread CPU beside its wall time (wall above CPU is
-waiting: for the GIL, or for a core). The node's code is the checkout's own: nothing of the timing stays in it.
+waiting: for the GIL, or for a core). The nodes run the code of the checkout this script is in (copy it into
+another checkout to time that one); nothing of the timing stays in the node.
 
 Stages: ``publish`` (the bench, just before the segmentation's publish) → ``take`` (the executor's wake has
 reached the segmentation: its take starts) → ``callback`` (the message taken and converted) → ``put`` (queued)
-→ ``taken`` (the worker has it) → ``labels`` → ``pose`` → ``tile`` (with the coverage check) → ``validated``
-→ ``judged`` → ``counters`` (overlays published, counters added) → ``inputs`` (the inputs status) →
-``serialised`` → ``published`` → ``arrived`` (the bench's /diagnostics callback).
+→ ``taken`` (the worker has it) → ``labels`` → ``pose`` → ``tile`` (with the coverage check) → ``warped`` (the
+labels to the BEV grid) → ``rastered`` (the map at the pose) → ``scored`` → ``named`` (the roads of the errors,
+on a frame below a warn threshold: every frame of this drive) → ``validated`` → ``judged`` → ``counters``
+(overlays published, counters added) → ``inputs`` (the inputs status) → ``serialised`` → ``published`` (when
+``publish`` returns: it may return after the probe has the message) → ``arrived`` (the bench's /diagnostics
+callback). The no-op's stages: ``callback`` (its take is rclpy's executor's) → ``published`` → ``arrived``.
 
     python bench/node_path.py --seconds 30                 # 30 Hz, 3 rounds of 10 s each node
     python bench/node_path.py --seconds 30 --overlays      # with both overlays subscribed
@@ -68,7 +72,8 @@ def stamp_key(stamp) -> str:
 
 
 def cdr_stamp_key(payload: bytes) -> str:
-    """The key of a serialised message whose first field is its header's stamp (little-endian CDR)."""
+    """The key of a serialised message whose first field is its header's stamp (little-endian CDR): the validator
+    publishes its DiagnosticArray as bytes (node/diagnostics.py)."""
     sec, nanosec = struct.unpack_from("<iI", payload, 4)
     return f"{sec}.{nanosec:09d}"
 
@@ -104,8 +109,8 @@ def wrap_receipt(stamps: Stamps) -> None:
         if topic == "segmentation":
             inner = callback
 
-            def callback(msg):  # the validator takes it serialised: the stamp is the payload's first field
-                key = stamp_key(msg.header.stamp) if not isinstance(msg, bytes) else cdr_stamp_key(msg)
+            def callback(msg):
+                key = stamp_key(msg.header.stamp)
                 stamps.frames[key]["take"] = stamps.take_started
                 stamps.mark(key, "callback")
                 inner(msg)
