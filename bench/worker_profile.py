@@ -12,6 +12,7 @@ check costs more in the node than here. Run it from two checkouts alternating to
     python bench/worker_profile.py --frames 600                # thread CPU per frame, p50 / mean / p90
     python bench/worker_profile.py --frames 600 --profile 25   # and cProfile's top 25 by own and by total time
     python bench/worker_profile.py --frames 600 --no-naming    # thresholds 0: the roads are never named
+    python bench/worker_profile.py --frames 600 --cold         # the caches evicted between frames, as in the node
 """
 
 from __future__ import annotations
@@ -51,6 +52,11 @@ def main() -> int:
     parser.add_argument(
         "--profile", type=int, default=0, help="also print cProfile's top N functions by own and by total time"
     )
+    parser.add_argument(
+        "--cold",
+        action="store_true",
+        help="write 32 MiB between frames, evicting the caches as the node's 33 ms between frames at 30 Hz do",
+    )
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
@@ -89,6 +95,7 @@ def main() -> int:
     image.header.frame_id = "camera"
     image.data = array.array("B", labels[0].tobytes())  # as rclpy gives a received uint8[]
     cpu_ms, profile, named = [], cProfile.Profile(), 0
+    evict = np.zeros(32 << 20 if args.cold else 0, np.uint8)  # twice the L3 cache
     gc_ms = {0: 0.0, 1: 0.0, 2: 0.0}
     gc_start = [0.0]
 
@@ -115,6 +122,8 @@ def main() -> int:
             node._on_heading(heading)
             node._on_camera_info(info)
             node.tiles.tile_for(pose.lat, pose.lon, 5.0)  # the tile holder's own thread cuts it: not the worker's
+            if args.cold:
+                evict += 1
             arrival = _Arrival(image, node.inputs.arrived("segmentation"))
             timed = i >= WARM_UP
             if timed and args.profile:
