@@ -109,21 +109,34 @@ def _no_profiles() -> Profiles:
     return Profiles(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0))
 
 
+#: The frames are measured in runs of about this many cells (road and ground), one run at a time: a run's pairs
+#: (a few arrays of ~1.3 a cell) stay in the CPU's caches, where the whole drive's at once did not and cost more a
+#: frame the longer the drive (docs/benchmarks.md, *Study: the repair's fits*).
+RUN_CELLS = 50_000
+
+
 @dataclass(frozen=True)
 class DriveCells:
-    """Frames' cells as :func:`measure` takes them, put together once for the fit's passes: the road and the ground
-    cells (:class:`~.repair_pairs.Batch`), per frame the reach of its cells (m) and a cell's area (m²)."""
+    """Frames' cells as :func:`measure` takes them, put together once for the fit's passes: per run of frames
+    (:data:`RUN_CELLS`) its road and its ground cells (:class:`~.repair_pairs.Batch`), and the runs' first frames
+    (then the number of frames); per frame the reach of its cells (m) and a cell's area (m²)."""
 
-    road: Batch
-    ground: Batch
+    road: tuple[Batch, ...]
+    ground: tuple[Batch, ...]
+    first: tuple[int, ...]
     reach_m: NDArray[np.float64]
     cell_area_m2: NDArray[np.float64]
 
     @classmethod
     def of(cls, frames: list[FrameCells]) -> DriveCells:
+        count = np.array([len(f.road) + len(f.ground) for f in frames], dtype=np.int64)
+        run = (np.cumsum(count) - count) // RUN_CELLS
+        first = [0, *(int(i) for i in np.flatnonzero(np.diff(run)) + 1), len(frames)] if len(frames) else [0]
+        runs = [frames[a:b] for a, b in zip(first[:-1], first[1:], strict=True)]
         return cls(
-            Batch.of([f.road for f in frames], [f.road_tiles for f in frames]),
-            Batch.of([f.ground for f in frames], [f.ground_tiles for f in frames]),
+            tuple(Batch.of([f.road for f in r], [f.road_tiles for f in r]) for r in runs),
+            tuple(Batch.of([f.ground for f in r], [f.ground_tiles for f in r]) for r in runs),
+            tuple(first),
             np.array([f.reach_m for f in frames], dtype=np.float64),
             np.array([f.cell_m**2 for f in frames], dtype=np.float64),
         )
@@ -154,28 +167,45 @@ def _main_segment(
     return segment
 
 
-def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
-    """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
-    per (frame, way), profiles frame after frame, ways in order."""
+def _run_profiles(
+    road_cells: Batch,
+    ground_cells: Batch,
+    reach_m: NDArray[np.float64],
+    poses: NDArray[np.float64],
+    ways: Ways,
+    offset: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], Intervals]:
+    """One run of frames' profiles (:func:`measure`): each one's frame (of the run), way, the way's direction there
+    and its road interval."""
     half_range = ways.reach_m
     edges = np.arange(-half_range, half_range + BIN_M / 2, BIN_M)
     bins = len(edges) - 1
-    if len(cells.reach_m) == 0 or len(ways.way) == 0:
-        return _no_profiles()
-    near = ways.near_mask(poses[:, 0], poses[:, 1], cells.reach_m + half_range)
-    road = assign(ways, cells.road, poses, near, offset)
-    ground = assign(ways, cells.ground, poses, near, offset)
+    near = ways.near_mask(poses[:, 0], poses[:, 1], reach_m + half_range)
+    road = assign(ways, road_cells, poses, near, offset)
+    ground = assign(ways, ground_cells, poses, near, offset)
     n_ways = len(ways.ids)
     seen, road_slot = np.unique(road.frame * n_ways + road.way, return_inverse=True)
-    if len(seen) == 0:
-        return _no_profiles()
     key = ground.frame * n_ways + ground.way
     slot = np.searchsorted(seen, key)
-    ok = (slot < len(seen)) & (seen[np.minimum(slot, len(seen) - 1)] == key)
+    ok = slot < len(seen)  # a run may have no road profile at all
+    ok[ok] = seen[slot[ok]] == key[ok]
     road_hist = _histogram(road_slot, road.lateral, len(seen), half_range, bins)
     ground_hist = _histogram(slot[ok], ground.lateral[ok], len(seen), half_range, bins)
-    d = ways.direction[_main_segment(road, road_slot, len(seen), len(cells.reach_m), len(ways.way), cells.road.x.size)]
-    frame = seen // n_ways
-    intervals = road_intervals(road_hist, ground_hist, edges)
+    d = ways.direction[_main_segment(road, road_slot, len(seen), len(poses), len(ways.way), road_cells.x.size)]
+    return seen // n_ways, seen % n_ways, d, road_intervals(road_hist, ground_hist, edges)
+
+
+def measure(cells: DriveCells, poses: NDArray[np.float64], ways: Ways, offset: NDArray[np.float64]) -> Profiles:
+    """Every frame's profiles at ``poses`` (frames × (x, y, yaw)): one histogram of road and one of ground cells
+    per (frame, way), profiles frame after frame, ways in order; a run of frames at a time (:data:`RUN_CELLS`: a
+    frame's profiles are its own cells' against the ways, whatever the other frames)."""
+    if len(cells.reach_m) == 0 or len(ways.way) == 0:
+        return _no_profiles()
+    runs = []
+    for road, ground, a, b in zip(cells.road, cells.ground, cells.first[:-1], cells.first[1:], strict=True):
+        frame, way, d, iv = _run_profiles(road, ground, cells.reach_m[a:b], poses[a:b], ways, offset)
+        runs.append((frame + a, way, d, iv))
+    frame, way, d = (np.concatenate([r[i] for r in runs]) for i in range(3))
+    intervals = Intervals(*(np.concatenate([getattr(r[3], k) for r in runs]) for k in Intervals.__dataclass_fields__))
     area = intervals.road_cells * cells.cell_area_m2[frame]
-    return Profiles(frame, seen % n_ways, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)
+    return Profiles(frame, way, np.column_stack([-d[:, 1], d[:, 0]]), intervals, area)

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from mapval_ros.study import repair_measure
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
-from mapval_ros.study.repair_measure import Assigned, _main_segment, _no_profiles, _pairs, assign
+from mapval_ros.study.repair_measure import Assigned, DriveCells, _main_segment, _no_profiles, _pairs, assign, measure
 from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles
 from mapval_ros.study.repair_solve import JointFit, WayFit, fit_jointly
 
@@ -158,6 +159,25 @@ def test_a_folds_first_pass_taken_from_the_drives_is_what_measuring_the_fold_giv
     for field in ("low", "high", "road_cells", "valid"):
         assert np.array_equal(getattr(got.intervals, field), getattr(want.intervals, field))
     assert len(drive.frame) > len(got.frame)
+
+
+def test_the_frames_measured_a_run_at_a_time_give_the_profiles_of_all_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(8)
+    ways = _town(rng)
+    poses = _poses(rng, 7)
+    frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (0, 0, 0), (0, 0, 0), 0.2) for i in range(7)]
+    offset = rng.normal(0.0, 1.5, len(ways.ids))
+    monkeypatch.setattr(repair_measure, "RUN_CELLS", 10**9)
+    whole = DriveCells.of(frames)
+    monkeypatch.setattr(repair_measure, "RUN_CELLS", 2 * len(frames[0].road) + len(frames[0].ground))
+    runs = DriveCells.of(frames)
+    assert len(whole.road) == 1 and 2 < len(runs.road) < len(frames)  # runs of one frame and of more
+    want, got = measure(whole, poses, ways, offset), measure(runs, poses, ways, offset)
+    assert len(want.frame) > 0 and len(np.unique(want.frame)) > 3
+    for field in ("frame", "way", "normal", "road_area_m2"):
+        assert np.array_equal(getattr(got, field), getattr(want, field))  # bit for bit
+    for field in ("low", "high", "road_cells", "valid"):
+        assert np.array_equal(getattr(got.intervals, field), getattr(want.intervals, field))
 
 
 def test_a_profiles_segment_is_the_one_most_of_its_frames_cells_are_on_the_last_cells_of_equals() -> None:
