@@ -54,14 +54,19 @@ def _pairs(
 
 def _nearest(pr: Pairs, dist: NDArray[np.float64]) -> NDArray[np.int64]:
     """Per cell its pair with the nearest segment, the first of equals (as an argmin over all of them); a single
-    cell's only pair is its own."""
+    cell's only pair is its own. The others' pairs are compared a place at a time (most have two or three: a loop of
+    a few steps over fewer cells each, cheaper than two reductions over all pairs)."""
     s = pr.single
-    start, d = pr.start[s:] - s, dist[s:]
-    if len(d) == 0:
-        return np.arange(s, dtype=np.int64)
-    least = np.repeat(np.minimum.reduceat(d, start), np.diff(start, append=len(d)))
-    first = np.minimum.reduceat(np.where(d == least, np.arange(len(d)), len(d)), start)
-    return np.concatenate([np.arange(s, dtype=np.int64), s + first])
+    start = pr.start[s:]
+    count = np.diff(start, append=len(dist))
+    best, least = start.copy(), dist[start]
+    for place in range(1, int(count.max(initial=1))):
+        more = np.flatnonzero(count > place)
+        at = start[more] + place
+        nearer = dist[at] < least[more]
+        more, at = more[nearer], at[nearer]
+        least[more], best[more] = dist[at], at
+    return np.concatenate([np.arange(s, dtype=np.int64), best])
 
 
 def assign(
@@ -112,7 +117,7 @@ def _no_profiles() -> Profiles:
 #: The frames are measured in runs of about this many cells (road and ground), one run at a time: a run's pairs
 #: (a few arrays of ~1.3 a cell) stay in the CPU's caches, where the whole drive's at once did not and cost more a
 #: frame the longer the drive (docs/benchmarks.md, *Study: the repair's fits*).
-RUN_CELLS = 50_000
+RUN_CELLS = 200_000
 
 
 @dataclass(frozen=True)
