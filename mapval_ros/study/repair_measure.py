@@ -116,7 +116,7 @@ def _no_profiles() -> Profiles:
 
 #: The frames are measured in runs of about this many cells (road and ground), one run at a time: a run's pairs
 #: (a few arrays of ~1.3 a cell) stay in the CPU's caches, where the whole drive's at once did not and cost more a
-#: frame the longer the drive (docs/benchmarks.md, *Study: the repair's fits*).
+#: frame the longer the drive (docs/benchmarks.md, *The repair's fits on a long drive*).
 RUN_CELLS = 200_000
 
 
