@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import osmium
 import pytest
+import shapely
 
 from _osm import local_roads
 from mapval_ros.geo import LocalFrame
@@ -67,6 +69,29 @@ def test_a_glimpse_of_a_road_does_not_set_its_width_a_view_along_it_does(tmp_pat
     along, glimpse = (fit_jointly([seen_over(length)], ways).ways for length in (35.0, 2.4))
     assert along.fitted[0] and along.width[0] == pytest.approx(5.0, abs=0.15)
     assert glimpse.fitted[0] and glimpse.width[0] == 4.0
+
+
+@pytest.mark.parametrize("world_width", [4.0, 5.0, 6.0])
+def test_a_width_is_measured_where_the_map_fits_the_picture_not_where_the_fix_pulls_the_frame(
+    tmp_path: Path, world_width: float
+) -> None:
+    # One way, mapped 5 m wide, turns 60° left at (0, 0); the world's road is the same line, 4, 5 or 6 m wide. A frame
+    # 18 m before the bend heading east sees both arms; its corrected pose is its true one (where the map fits its
+    # picture), its GPS fix 5 m farther back. Its profile's normal is the first arm's (most of its road), so nothing
+    # but the fix holds the frame along the road: the fit moves it 5 m back, and there the second arm's road and the
+    # ground inside the bend fall across the first arm's profile (world 8 of the calibration bench: Briegelweg,
+    # 5.47 m wide, 5.5 m at the corrected pose, 8.4 m at the fitted one; 8.1 m written). Measured at the corrected
+    # pose the width is the world's: 4 m and 6 m are written, 5 m stays as mapped (3.3, 7.2 and 8.1 m before).
+    points = [(-60.0, 0.0), (0.0, 0.0), (30.0, 30.0 * math.sqrt(3.0))]
+    path = local_roads(tmp_path / "bend.osm", LAT, LON, points, [[1, 2, 3]], 5)
+    ways = Ways.from_roads(open_map(path).roads, LocalFrame(LAT, LON))
+    cells = _grid((5.0, 30.0), (-15.0, 15.0))
+    on_road = shapely.distance(shapely.LineString(points), shapely.points(cells[:, 0] - 18.0, cells[:, 1]))
+    on_road = on_road < world_width / 2
+    frame = FrameCells("f", cells[on_road], cells[~on_road], (-18.0, 0.0, 0.0), (-23.0, 0.0, 0.0), 0.2)
+    fit = fit_jointly([frame], ways)
+    assert fit.poses[0, 0] == pytest.approx(-23.0, abs=0.5)  # the fix holds the frame along the road: it moved
+    assert fit.ways.width[0] == pytest.approx(world_width, abs=0.15)
 
 
 def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path: Path) -> None:
