@@ -227,29 +227,40 @@ def _robust_sigma(deviation: NDArray[np.float64]) -> float:
     return max(MIN_GPS_SIGMA_M, spread)
 
 
-def _widths(ways: Ways, profiles: Profiles, solution: _Solution) -> NDArray[np.float64]:
-    """Per way the width the map gets: the mapped width and the profiles' widths, each weighted by its σ (a glimpse
-    counts little: :attr:`~.repair_fit.Profiles.sigma_scale`), where that differs from the mapped width by
-    :data:`SIGNIFICANT` σ of its own; else the mapped width.
+def _widths(ways: Ways, first: Profiles, fitted: NDArray[np.bool_], outliers: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Per way the width the map gets: the mapped width and the widths of the profiles at the frames' starting poses
+    (``first``: the fit's first pass), each weighted by its σ (a glimpse counts little:
+    :attr:`~.repair_fit.Profiles.sigma_scale`), where that differs from the mapped width by :data:`SIGNIFICANT` σ of
+    its own; else the mapped width. Only the fitted ways get one, from the frames the fit kept (``outliers`` not).
 
-    A median of the profiles let one short glimpse set a way seen in one or two frames (world 8 of the calibration
-    bench: 3.8 m mapped, 4.3 m seen over 32 m and 2.8 m over 2.5 m, 4.26 m in the world; the median wrote 3.5 m, the
-    half of the drive without the long view 2.8 m, and a frame of the other half lost a third of its IoS).
+    **At the starting poses**, where the map fits each frame's picture: the fit moves a frame across the roads it
+    sees, but along them only its fix holds it, and where the road bends or meets another a frame pulled along it
+    measures the next stretch's road and ground across this one (world 8 of the calibration bench: Briegelweg,
+    5.47 m in the world, 5.5 m at the corrected pose, 8.4 m at the fitted pose 6 m along the road, 8.1 m written,
+    and a frame judged on that map lost a fifth of its IoM). On the calibration bench's learn drives (worlds 5–8,
+    10–12) the fitted poses' profiles seen along are 0.21 m rms off the world's width, the starting poses' 0.13 m.
+
+    **Weighted, not a median**: a median of the profiles let one short glimpse set a way seen in one or two frames
+    (world 8: 3.8 m mapped, 4.3 m seen over 32 m and 2.8 m over 2.5 m, 4.26 m in the world; the median wrote 3.5 m,
+    the half of the drive without the long view 2.8 m, and a frame of the other half lost a third of its IoS).
     """
     n_ways = len(ways.ids)
-    used = solution.used
-    weight = 1.0 / (WIDTH_SIGMA_M * profiles.sigma_scale[used]) ** 2
-    way_of = profiles.way[used]
+    used = np.flatnonzero(first.intervals.valid & ~outliers[first.frame] & fitted[first.way])
+    weight = 1.0 / (WIDTH_SIGMA_M * first.sigma_scale[used]) ** 2
+    way_of = first.way[used]
     total = np.bincount(way_of, weights=weight, minlength=n_ways) + 1.0 / MAP_WIDTH_SIGMA_M**2
-    seen = np.bincount(way_of, weights=weight * profiles.intervals.width[used], minlength=n_ways)
+    seen = np.bincount(way_of, weights=weight * first.intervals.width[used], minlength=n_ways)
     estimate = (seen + ways.width / MAP_WIDTH_SIGMA_M**2) / total
-    known = solution.fitted & (np.abs(estimate - ways.width) >= SIGNIFICANT / np.sqrt(total))
+    known = fitted & (np.abs(estimate - ways.width) >= SIGNIFICANT / np.sqrt(total))
     width: NDArray[np.float64] = np.where(known, estimate, ways.width)
     return width
 
 
-def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
-    """Per way: the solution's offset and σ, the width (:func:`_widths`), frames and RMS residual."""
+def _way_fit(
+    ways: Ways, profiles: Profiles, solution: _Solution, first: Profiles, outliers: NDArray[np.bool_]
+) -> WayFit:
+    """Per way: the solution's offset and σ, the width (:func:`_widths`, from the ``first`` pass), frames and RMS
+    residual."""
     n_ways = len(ways.ids)
     frames_seen = np.zeros(n_ways, dtype=np.int64)
     rms = np.full(n_ways, math.nan)
@@ -261,7 +272,7 @@ def _way_fit(ways: Ways, profiles: Profiles, solution: _Solution) -> WayFit:
         with np.errstate(invalid="ignore", divide="ignore"):
             rms = np.where(frames_seen > 0, np.sqrt(rms_num / frames_seen), math.nan)
     fitted = solution.fitted
-    width = _widths(ways, profiles, solution)
+    width = _widths(ways, first, fitted, outliers)
     return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
 
 
@@ -294,4 +305,6 @@ def fit_jointly(
     poses[outliers] = gps[outliers]
     # A frame the last solve did not hold is where it started, known as well as the fixes are.
     position_sigma = np.where(np.isnan(solution.position_sigma), anchor.sigma, solution.position_sigma)
-    return JointFit(_way_fit(ways, profiles, solution), poses, anchor.sigma, outliers, first, position_sigma)
+    return JointFit(
+        _way_fit(ways, profiles, solution, first, outliers), poses, anchor.sigma, outliers, first, position_sigma
+    )
