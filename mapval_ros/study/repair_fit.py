@@ -25,7 +25,8 @@ way's offset has the prior N(0, :data:`MAP_SIGMA_M`²) (OpenStreetMap roads sit
 within about a metre), each frame's pose the prior of its GPS fix (σ estimated
 from the fit: :mod:`.repair_solve`). It is solved, the poses moved, the
 profiles measured again, :data:`ITERATIONS` + 1 times (the nearest way of a
-cell and the lines' curvature depend on the pose).
+cell and the lines' curvature depend on the pose). The widths are the first
+measurement's, at the corrected poses (:func:`~.repair_solve._widths` says why).
 
 **The anchor.** Moving every pose and every way by the same vector changes no
 profile: the drive's overall position is fixed by the priors alone. Each frame's
@@ -59,8 +60,9 @@ JUNCTION_CLEAR_M = 1.5
 EDGE_BAND_M = 1.0
 MIN_EDGE_CELLS = 5
 MIN_ROAD_CELLS = 40
-#: A way seen (both edges) in fewer frames stays as mapped. One is enough: a width needs no pose, an offset is
-#: written only beyond its σ (:mod:`.repair_solve`), and the study judges no frame on a map fitted to it.
+#: A way seen (both edges) in fewer frames stays as mapped. One is enough: a width is measured where the map fits the
+#: frame's picture (its corrected pose, :func:`~.repair_solve._widths`), an offset is written only beyond its σ
+#: (:mod:`.repair_solve`), and the study judges no frame on a map fitted to it.
 MIN_FRAMES = 1
 #: σ of one frame's offset and width measurement over a road seen at length (its pose's heading error swings the far
 #: road), of a mapped way's offset and width (OpenStreetMap lines sit within about a metre, widths are guesses).
