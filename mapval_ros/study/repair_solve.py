@@ -227,15 +227,19 @@ def _robust_sigma(deviation: NDArray[np.float64]) -> float:
     return max(MIN_GPS_SIGMA_M, spread)
 
 
-def _widths(ways: Ways, first: Profiles, fitted: NDArray[np.bool_], outliers: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Per way the width the map gets: the mapped width and the widths of the profiles at the frames' starting poses
-    (``first``: the fit's first pass), each weighted by its σ (a glimpse counts little:
-    :attr:`~.repair_fit.Profiles.sigma_scale`), where that differs from the mapped width by :data:`SIGNIFICANT` σ of
-    its own; else the mapped width. Only the fitted ways get one, from the frames the fit kept (``outliers`` not).
+def _widths(
+    ways: Ways, first: Profiles, last: Profiles, solution: _Solution, outliers: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """Per way the width the map gets: the mapped width and its profiles' widths, each weighted by its σ (a glimpse
+    counts little: :attr:`~.repair_fit.Profiles.sigma_scale`), where that differs from the mapped width by
+    :data:`SIGNIFICANT` σ of its own; else the mapped width. Only the fitted ways get one, from the frames the fit
+    kept (``outliers`` not).
 
-    **At the starting poses**, where the map fits each frame's picture: the fit moves a frame across the roads it
-    sees, but along them only its fix holds it, and where the road bends or meets another a frame pulled along it
-    measures the next stretch's road and ground across this one (world 8 of the calibration bench: Briegelweg,
+    **A frame's profile of a way at its starting pose** (``first``, the fit's first pass), where the map fits its
+    picture; at its fitted pose (``last``, the profiles of the last ``solution``) only where the starting pose
+    showed no two edges of the way (its correction put the frame elsewhere). The fit moves a frame across the roads
+    it sees, but along them only its fix holds it, and where the road bends or meets another a frame pulled along
+    it measures the next stretch's road and ground across this one (world 8 of the calibration bench: Briegelweg,
     5.47 m in the world, 5.5 m at the corrected pose, 8.4 m at the fitted pose 6 m along the road, 8.1 m written,
     and a frame judged on that map lost a fifth of its IoM). On the calibration bench's learn drives (worlds 5–8,
     10–12) the fitted poses' profiles seen along are 0.21 m rms off the world's width, the starting poses' 0.13 m.
@@ -245,11 +249,18 @@ def _widths(ways: Ways, first: Profiles, fitted: NDArray[np.bool_], outliers: ND
     the half of the drive without the long view 2.8 m, and a frame of the other half lost a third of its IoS).
     """
     n_ways = len(ways.ids)
-    used = np.flatnonzero(first.intervals.valid & ~outliers[first.frame] & fitted[first.way])
-    weight = 1.0 / (WIDTH_SIGMA_M * first.sigma_scale[used]) ** 2
-    way_of = first.way[used]
+    fitted = solution.fitted
+    at_start = np.flatnonzero(first.intervals.valid & ~outliers[first.frame] & fitted[first.way])
+    used = solution.used[~outliers[last.frame[solution.used]]]
+    moved = used[
+        ~np.isin(last.frame[used] * n_ways + last.way[used], first.frame[at_start] * n_ways + first.way[at_start])
+    ]
+    way_of = np.concatenate([first.way[at_start], last.way[moved]])
+    scale = np.concatenate([first.sigma_scale[at_start], last.sigma_scale[moved]])
+    measured = np.concatenate([first.intervals.width[at_start], last.intervals.width[moved]])
+    weight = 1.0 / (WIDTH_SIGMA_M * scale) ** 2
     total = np.bincount(way_of, weights=weight, minlength=n_ways) + 1.0 / MAP_WIDTH_SIGMA_M**2
-    seen = np.bincount(way_of, weights=weight * first.intervals.width[used], minlength=n_ways)
+    seen = np.bincount(way_of, weights=weight * measured, minlength=n_ways)
     estimate = (seen + ways.width / MAP_WIDTH_SIGMA_M**2) / total
     known = fitted & (np.abs(estimate - ways.width) >= SIGNIFICANT / np.sqrt(total))
     width: NDArray[np.float64] = np.where(known, estimate, ways.width)
@@ -272,7 +283,7 @@ def _way_fit(
         with np.errstate(invalid="ignore", divide="ignore"):
             rms = np.where(frames_seen > 0, np.sqrt(rms_num / frames_seen), math.nan)
     fitted = solution.fitted
-    width = _widths(ways, first, fitted, outliers)
+    width = _widths(ways, first, profiles, solution, outliers)
     return WayFit(fitted, np.where(fitted, solution.offset, 0.0), width, frames_seen, rms, solution.sigma)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,9 +16,9 @@ from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.map.osm_writer import MapEdits, NewWay, write_edited_osm
 from mapval_ros.study.repair_edits import build_edits
-from mapval_ros.study.repair_fit import FrameCells, Ways
+from mapval_ros.study.repair_fit import FrameCells, Intervals, Profiles, Ways
 from mapval_ros.study.repair_measure import DriveCells, measure
-from mapval_ros.study.repair_solve import WayFit, fit_jointly
+from mapval_ros.study.repair_solve import WayFit, _Solution, _widths, fit_jointly
 
 LAT, LON = 49.87, 8.66
 
@@ -92,6 +93,33 @@ def test_a_width_is_measured_where_the_map_fits_the_picture_not_where_the_fix_pu
     fit = fit_jointly([frame], ways)
     assert fit.poses[0, 0] == pytest.approx(-23.0, abs=0.5)  # the fix holds the frame along the road: it moved
     assert fit.ways.width[0] == pytest.approx(world_width, abs=0.15)
+
+
+def _profiles(valid: list[bool], width: list[float], seen_m: float) -> Profiles:
+    """Profiles of way 0 by frames 0, 1, …, each seen over ``seen_m`` along it, centred on the line."""
+    n, w = len(valid), np.array(width)
+    iv = Intervals(-w / 2, w / 2, np.full(n, 1000), np.array(valid))
+    return Profiles(np.arange(n), np.zeros(n, np.int64), np.tile([0.0, 1.0], (n, 1)), iv, w * seen_m)
+
+
+def test_a_frame_whose_start_shows_no_edges_of_a_way_gives_its_width_at_the_fitted_pose(tmp_path: Path) -> None:
+    # Way 0, mapped 4 m. Frame 0's correction put it elsewhere: at its starting pose its profile of the way has no
+    # two edges; the fit moved it onto the road, where it sees the way over 30 m, 6 m wide. Frame 1 sees it 6 m
+    # wide at its start and 9 m at its fitted pose (pulled along a bend). Written: both frames' 6 m (σ 0.2·√1.25 m,
+    # weight 20 m⁻² each) with the map's 4 m (σ 0.8 m, weight 1.5625 m⁻²): (2·20·6 + 1.5625·4) / 41.5625.
+    _, ways, _ = _way_map(tmp_path, west_to_east=True)
+    ways = replace(ways, width=np.array([4.0]))
+    first, last = _profiles([False, True], [3.0, 6.0], 30.0), _profiles([True, True], [6.0, 9.0], 30.0)
+    n = 2
+    solution = _Solution(
+        np.array([True]), np.zeros(1), np.ones(1), np.zeros((n, 2)), np.arange(n), np.zeros(n), 1.0,
+        np.zeros(n, bool), np.ones(n),
+    )  # fmt: skip
+    width = _widths(ways, first, last, solution, np.zeros(n, bool))
+    assert width[0] == pytest.approx((2 * 20 * 6 + 1.5625 * 4) / 41.5625)
+    # A frame the fit left out (its fix far from its fitted pose) gives nothing: frame 1's 6 m alone.
+    alone = _widths(ways, first, last, solution, np.array([True, False]))
+    assert alone[0] == pytest.approx((20 * 6 + 1.5625 * 4) / 21.5625)
 
 
 def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path: Path) -> None:
