@@ -235,9 +235,12 @@ def _widths(
     :data:`SIGNIFICANT` σ of its own; else the mapped width. Only the fitted ways get one, from the frames the fit
     kept (``outliers`` not).
 
-    **A frame's profile of a way at its starting pose** (``first``, the fit's first pass), where the map fits its
-    picture; at its fitted pose (``last``, the profiles of the last ``solution``) only where the starting pose
-    showed no two edges of the way (its correction put the frame elsewhere). The fit moves a frame across the roads
+    **A frame's profile of a way at its starting pose** (``first``, the fit's first pass), where the map as mapped
+    fits its picture (the pose corrected on it); at its fitted pose (``last``, the profiles of the last
+    ``solution``) only where the starting pose showed no two edges of the way (its correction put the frame
+    elsewhere). Precise poses were not corrected on the map and are held where given: ``first`` is ``last``, whose
+    junction test places the other ways' roads at their fitted offsets (world 12 at ``--pose-sigma 0.05``: the
+    changed ways' width error 0.18 m rms against 0.21 m from the first pass). The fit moves a frame across the roads
     it sees, but along them only its fix holds it, and where the road bends or meets another a frame pulled along
     it measures the next stretch's road and ground across this one (world 8 of the calibration bench: Briegelweg,
     5.47 m in the world, 5.5 m at the corrected pose, 8.4 m at the fitted pose 6 m along the road, 8.1 m written,
@@ -316,6 +319,9 @@ def fit_jointly(
     poses[outliers] = gps[outliers]
     # A frame the last solve did not hold is where it started, known as well as the fixes are.
     position_sigma = np.where(np.isnan(solution.position_sigma), anchor.sigma, solution.position_sigma)
+    # Precise poses were not corrected on the map: the fit holds them where they were given and places the other ways'
+    # roads at their fitted offsets, so their widths are the last pass's (:func:`_widths`).
+    for_widths = first if pose_sigma is None else profiles
     return JointFit(
-        _way_fit(ways, profiles, solution, first, outliers), poses, anchor.sigma, outliers, first, position_sigma
+        _way_fit(ways, profiles, solution, for_widths, outliers), poses, anchor.sigma, outliers, first, position_sigma
     )
