@@ -40,7 +40,7 @@ from .config import StudyConfig
 from .frame import FrameViews
 from .record import FrameRecord
 from .repair_added import find_added, placed
-from .repair_edits import WayChange, build_edits
+from .repair_edits import WayChange, WayNodes, build_edits
 from .repair_fit import FrameCells, Profiles, Ways
 from .repair_plot import draw_repair
 from .repair_solve import JointFit, fit_jointly
@@ -180,10 +180,12 @@ def _cells(
 
 @dataclass(frozen=True)
 class _Learnt:
-    """What every repair of one study shares: the drive's frame, the ways near it, the road areas, the frames' cells."""
+    """What every repair of one study shares: the drive's frame, the ways near it and their nodes in the map file,
+    the road areas, the frames' cells."""
 
     drive: LocalFrame
     ways: Ways
+    nodes: WayNodes
     areas: shapely.Geometry | None
     cells: list[FrameCells]
 
@@ -206,7 +208,8 @@ def _learn(
         polygons = shapely.from_wkb(roads.area_wkb)
         local = shapely.transform(polygons, lambda ll: np.column_stack(drive.to_local(ll[:, 1], ll[:, 0])))
         areas = shapely.union_all(local)
-    return _Learnt(drive, Ways.from_roads(roads, drive), areas, cells)
+    ways = Ways.from_roads(roads, drive)
+    return _Learnt(drive, ways, WayNodes.read(config.maps[0], {int(i) for i in ways.ids}), areas, cells)
 
 
 def _edits(
@@ -215,7 +218,7 @@ def _edits(
     """Fit ``cells`` (their ``first_pass`` if measured already): the fit, the map's edits and the changes."""
     fit = fit_jointly(cells, learnt.ways, first_pass, config.pose_sigma)
     added = find_added(cells, fit, learnt.ways, learnt.areas)
-    edits, changes = build_edits(config.maps[0], learnt.drive, learnt.ways, fit.ways, added)
+    edits, changes = build_edits(learnt.nodes, learnt.drive, learnt.ways, fit.ways, added)
     return fit, edits, changes
 
 

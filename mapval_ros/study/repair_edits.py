@@ -54,22 +54,31 @@ def changed_ways(ways: Ways, fit: WayFit) -> NDArray[np.int64]:
     return np.flatnonzero(fit.fitted & big)
 
 
-def _way_nodes(path: Path, way_ids: set[int]) -> tuple[dict[int, list[int]], dict[int, tuple[float, float]], set[int]]:
-    """The node ids of the given ways, the locations (lon, lat) of those nodes, and which ways have a
-    ``width:carriageway`` tag (the reader prefers it to ``width``), from the file."""
-    refs: dict[int, list[int]] = {}
-    carriageway: set[int] = set()
-    for way in osmium.FileProcessor(str(path), osmium.osm.WAY):
-        if isinstance(way, osmium.osm.Way) and way.id in way_ids:
-            refs[way.id] = [n.ref for n in way.nodes]
-            if "width:carriageway" in way.tags:
-                carriageway.add(way.id)
-    wanted = {r for rs in refs.values() for r in rs}
-    where: dict[int, tuple[float, float]] = {}
-    for node in osmium.FileProcessor(str(path), osmium.osm.NODE):
-        if isinstance(node, osmium.osm.Node) and node.id in wanted and node.location.valid():
-            where[node.id] = (node.location.lon, node.location.lat)
-    return refs, where, carriageway
+@dataclass(frozen=True)
+class WayNodes:
+    """The mapped ways' node ids, those nodes' locations (lon, lat), and which ways have a ``width:carriageway`` tag
+    (the reader prefers it to ``width``): read from the map file once a study, since every fit (the whole drive's
+    and each fold's) edits the same ways, and a country's file takes long to read."""
+
+    refs: dict[int, list[int]]
+    where: dict[int, tuple[float, float]]
+    carriageway: set[int]
+
+    @classmethod
+    def read(cls, path: Path, way_ids: set[int]) -> WayNodes:
+        refs: dict[int, list[int]] = {}
+        carriageway: set[int] = set()
+        for way in osmium.FileProcessor(str(path), osmium.osm.WAY):
+            if isinstance(way, osmium.osm.Way) and way.id in way_ids:
+                refs[way.id] = [n.ref for n in way.nodes]
+                if "width:carriageway" in way.tags:
+                    carriageway.add(way.id)
+        wanted = {r for rs in refs.values() for r in rs}
+        where: dict[int, tuple[float, float]] = {}
+        for node in osmium.FileProcessor(str(path), osmium.osm.NODE):
+            if isinstance(node, osmium.osm.Node) and node.id in wanted and node.location.valid():
+                where[node.id] = (node.location.lon, node.location.lat)
+        return cls(refs, where, carriageway)
 
 
 def _node_moves(
@@ -172,13 +181,13 @@ def _added(frame: LocalFrame, new_id: int, road: AddedRoad) -> tuple[NewWay, Way
 
 
 def build_edits(
-    path: Path, frame: LocalFrame, ways: Ways, fit: WayFit, added: list[AddedRoad]
+    nodes: WayNodes, frame: LocalFrame, ways: Ways, fit: WayFit, added: list[AddedRoad]
 ) -> tuple[MapEdits, list[WayChange]]:
-    """The edits of the map file ``path`` and the rows of ``map_changes``."""
+    """The edits of the map file whose ``ways`` have these ``nodes``, and the rows of ``map_changes``."""
     changed = changed_ways(ways, fit)
     offset = fit.applied_offset
     offset_of = {int(ways.ids[w]): float(offset[w]) for w in changed if abs(offset[w]) >= MIN_OFFSET_M}
-    refs, where, carriageway = _way_nodes(path, {int(i) for i in ways.ids})
+    refs, where, carriageway = nodes.refs, nodes.where, nodes.carriageway
     edits = MapEdits()
     edits.moved_nodes = _node_moves(frame, refs, where, offset_of)
     rows = []

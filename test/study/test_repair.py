@@ -26,6 +26,7 @@ from mapval_ros.dataset.vehicle import read_vehicle, write_vehicle
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.study.repair import CHANGE_FIELDS, FOLDS
+from mapval_ros.study.repair_edits import WayNodes
 from mapval_ros.synth.generate import synthesize
 from mapval_ros.synth.map_error import MapDistortion
 from mapval_ros.synth.truth import read_truth
@@ -263,3 +264,21 @@ def test_a_study_resumed_on_more_frames_judges_each_fold_on_its_new_map_only(
     folds = {p: p.read_bytes() for p in sorted((out / "repaired").glob("*/frames.jsonl"))}
     _study(every, out, "--resume")
     assert {p: p.read_bytes() for p in folds} == folds and "judged again" not in capsys.readouterr().err
+
+
+def test_the_map_files_way_nodes_are_read_once_for_all_the_fits(
+    world: Generated, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The whole drive's fit and each fold's edit the same ways: a country's map file is read for their nodes once
+    a study, not once a fit."""
+    reads = []
+    real = WayNodes.read.__func__  # type: ignore[attr-defined]
+
+    def counted(cls: type[WayNodes], path: Path, way_ids: set[int]) -> WayNodes:
+        reads.append(path)
+        return real(cls, path, way_ids)
+
+    monkeypatch.setattr(WayNodes, "read", classmethod(counted))
+    out = _study(world, tmp_path / "report")
+    assert reads == [world.map_file]
+    assert all((out / "repaired" / str(k) / "repaired.osm").exists() for k in range(1, FOLDS + 1))

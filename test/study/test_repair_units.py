@@ -15,7 +15,7 @@ from _osm import local_roads
 from mapval_ros.geo import LocalFrame
 from mapval_ros.map import open_map
 from mapval_ros.map.osm_writer import MapEdits, NewWay, write_edited_osm
-from mapval_ros.study.repair_edits import build_edits
+from mapval_ros.study.repair_edits import WayNodes, build_edits
 from mapval_ros.study.repair_fit import FrameCells, Intervals, Profiles, Ways
 from mapval_ros.study.repair_measure import DriveCells, measure
 from mapval_ros.study.repair_solve import WayFit, _Solution, _widths, fit_jointly
@@ -126,7 +126,7 @@ def test_a_positive_offset_moves_the_nodes_left_and_the_edits_read_back(tmp_path
     path, ways, frame = _way_map(tmp_path, west_to_east=True)
     fit = WayFit(np.array([True]), np.array([1.0]), np.array([5.2]), np.array([3]), np.array([0.05]), np.array([0.1]))
     added = []
-    edits, changes = build_edits(path, frame, ways, fit, added)
+    edits, changes = build_edits(WayNodes.read(path, {int(i) for i in ways.ids}), frame, ways, fit, added)
     assert [c.change for c in changes] == ["offset+width"]
     out = tmp_path / "repaired.osm"
     with out.open("w") as f:
