@@ -361,6 +361,14 @@ def summary(runs: list[dict], target: Target) -> dict:
     return out
 
 
+def bench_env() -> dict[str, str]:
+    """The environment of the bench's node processes: discovery on this machine only, unbuffered logs, and a
+    domain of the run's own unless one is set (two benches at once do not see each other's nodes)."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    return env
+
+
 def start(target: Target, args: list[str], env: dict, log: Path) -> None:
     """``args`` (a script or module and its arguments, ending in ``--ros-args ...``) with the target's remaps."""
     target.proc = subprocess.Popen(
@@ -399,8 +407,7 @@ def main() -> int:
     args = parser.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="node_bench_"))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    env = bench_env()
     if args.default_transport:
         (work / "fastdds_defaults.xml").write_text(FASTDDS_DEFAULTS)
         env[PROFILES_VARIABLE] = str(work / "fastdds_defaults.xml")

@@ -289,11 +289,12 @@ def main() -> int:
     parser.add_argument("--overlays", action="store_true", help="also subscribe to both overlays")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args()
+    from node_bench import bench_env
+
     from mapval_ros.node.transport import use_shipped_profile
 
     work = Path(tempfile.mkdtemp(prefix="node_path_"))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    env = bench_env()
     use_shipped_profile(env)
     os.environ.clear()
     os.environ.update(env)
