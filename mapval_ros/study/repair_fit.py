@@ -26,8 +26,8 @@ within about a metre), each frame's pose the prior of its GPS fix (σ estimated
 from the fit: :mod:`.repair_solve`). It is solved, the poses moved, the
 profiles measured again, :data:`ITERATIONS` + 1 times (the nearest way of a
 cell and the lines' curvature depend on the pose). The widths are the first
-measurement's, at the corrected poses, where it shows the way's edges
-(:func:`~.repair_solve._widths` says why).
+measurement's, at the corrected poses, where it shows the way's edges; with
+precise poses the last one's (:func:`~.repair_solve._widths` says why).
 
 **The anchor.** Moving every pose and every way by the same vector changes no
 profile: the drive's overall position is fixed by the priors alone. Each frame's

@@ -319,8 +319,7 @@ def fit_jointly(
     poses[outliers] = gps[outliers]
     # A frame the last solve did not hold is where it started, known as well as the fixes are.
     position_sigma = np.where(np.isnan(solution.position_sigma), anchor.sigma, solution.position_sigma)
-    # Precise poses were not corrected on the map: the fit holds them where they were given and places the other ways'
-    # roads at their fitted offsets, so their widths are the last pass's (:func:`_widths`).
+    # Widths from the corrected poses' pass; precise poses (never corrected) the last pass's: :func:`_widths`.
     for_widths = first if pose_sigma is None else profiles
     return JointFit(
         _way_fit(ways, profiles, solution, for_widths, outliers), poses, anchor.sigma, outliers, first, position_sigma
