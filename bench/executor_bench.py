@@ -24,6 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from transport_bench import bench_env
+
 WARM_UP = 200
 
 
@@ -75,7 +77,7 @@ def main() -> int:
 
     from mapval_ros.node.executor import KeptWaitSetExecutor
 
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.update(bench_env())  # this process is the node
     rclpy.init()
     try:
         for _ in range(args.rounds):

@@ -53,7 +53,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from transport_bench import FASTDDS_DEFAULTS  # noqa: E402  (beside this script)
+from transport_bench import FASTDDS_DEFAULTS, bench_env  # noqa: E402  (beside this script)
 
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile  # noqa: E402
 from mapval_ros.runtime.settings import NODE_NAME  # noqa: E402
@@ -359,14 +359,6 @@ def summary(runs: list[dict], target: Target) -> dict:
             }
         )
     return out
-
-
-def bench_env() -> dict[str, str]:
-    """The environment of the bench's node processes: discovery on this machine only, unbuffered logs, and a
-    domain of the run's own unless one is set (two benches at once do not see each other's nodes)."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
-    return env
 
 
 def start(target: Target, args: list[str], env: dict, log: Path) -> None:

@@ -289,7 +289,7 @@ def main() -> int:
     parser.add_argument("--overlays", action="store_true", help="also subscribe to both overlays")
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args()
-    from node_bench import bench_env
+    from transport_bench import bench_env
 
     from mapval_ros.node.transport import use_shipped_profile
 

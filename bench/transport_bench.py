@@ -127,9 +127,16 @@ def send(rate: float, frames: int) -> int:
     return 0
 
 
-def profile_env(kind: str, work: Path) -> dict[str, str]:
+def bench_env() -> dict[str, str]:
+    """The environment of a bench's ROS processes: discovery on this machine only, unbuffered logs, and a domain
+    of the run's own unless one is set (two benches at once do not see each other's nodes)."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    return env
+
+
+def profile_env(kind: str, work: Path) -> dict[str, str]:
+    env = bench_env()
     if kind == "default":
         env[PROFILES_VARIABLE] = str(work / "fastdds_defaults.xml")
     else:

@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from node_bench import CALIBRATION, COVERAGE_RADIUS_M, DEFAULT_TILE_RADIUS_M, drive_poses, make_frames  # noqa: E402
+from transport_bench import bench_env  # noqa: E402
 
 RATE_HZ = 30.0
 WARM_UP = 60
@@ -58,8 +59,7 @@ def main() -> int:
         help="write 32 MiB between frames, evicting the caches as the node's 33 ms between frames at 30 Hz do",
     )
     args = parser.parse_args()
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    os.environ.update(bench_env())  # this process is the node
 
     import rclpy
     from builtin_interfaces.msg import Time
