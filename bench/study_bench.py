@@ -25,7 +25,8 @@ and the projection for 3475 frames is fixed + 3475 / rate. The same from CPU tim
 they take on free cores; and the workers' share (all but the command's own
 process: on ``dask`` its scheduler and nannies are the command's), a frame and
 in the full run. The load average is printed: on a shared machine the
-neighbours' work is in every wall figure.
+neighbours' work is in every wall figure. ``--no-repair`` studies without the map repair (one pass over
+the frames, on the given map): what the repair and its second pass cost is the difference.
 """
 
 from __future__ import annotations
@@ -119,6 +120,9 @@ def main() -> int:
         help="work folder; the generated frames are kept there and reused",
     )
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--no-repair", action="store_true", help="pass --no-repair to the study: one pass, on the given map only"
+    )
     args = parser.parse_args()
 
     generated = args.data / "generated"
@@ -161,8 +165,9 @@ def main() -> int:
         for name, (tree, _count) in trees.items():
             out = args.data / f"report_{name}_{workers}"
             shutil.rmtree(out, ignore_errors=True)
+            repair = ["--no-repair"] if args.no_repair else []
             wall[name], cpu[name], workers_cpu[name] = mapval(
-                *study_args(tree, out, workers), "--executor", args.executor
+                *study_args(tree, out, workers), "--executor", args.executor, *repair
             )
         n_small, n_full = trees["small"][1], trees["full"][1]
         rate = (n_full - n_small) / max(wall["full"] - wall["small"], 1e-9)
