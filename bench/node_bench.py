@@ -313,6 +313,7 @@ class Bench:
             "sent": n,
             "latency_ms": latency,
             "validated": sum("ios" in v for v in answered),
+            "named": sum("worst_fn_way" in v for v in answered),
             "cpu_s": cpu,
             "thread_cpu_s": threads,
             "elapsed_s": elapsed,
@@ -352,6 +353,7 @@ def summary(runs: list[dict], target: Target) -> dict:
         out.update(
             {
                 "frames_validated": sum(r["validated"] for r in runs),
+                "frames_with_roads_named": sum(r["named"] for r in runs),
                 "node_frames_dropped_total": int(last.get("frames_dropped", -1)),
                 "node_tile_waits_total": int(last.get("tile_waits", -1)),
                 "node_pose_waits_total": int(last.get("pose_waits", -1)),
@@ -395,6 +397,12 @@ def main() -> int:
         help="Fast DDS's defaults instead of config/fastdds_localhost.xml, for every process",
     )
     parser.add_argument("--best-effort", action="store_true", help="best-effort publishers and node subscriptions")
+    parser.add_argument(
+        "--no-naming",
+        action="store_true",
+        help="the validator's warn and error thresholds 0: no frame is below warn, so no roads are named (a drive the "
+        "map agrees with; the drive's frames are otherwise nearly all below warn)",
+    )
     parser.add_argument("--json", type=Path, help="write the figures here too")
     args = parser.parse_args()
 
@@ -417,6 +425,7 @@ def main() -> int:
         "qos": qos,
         "map": str(map_file),
         "overlays_subscribed": args.overlays,
+        "roads_named": not args.no_naming,
         "image": "2048x1024 mono8",
         "load_before": os.getloadavg(),
         "patterns": {},
@@ -451,6 +460,9 @@ def main() -> int:
                 "-p",
                 f"tile_prefetch_m:={min(150.0, tile_radius - VIEW_RADIUS_M - 1.0)}",
             ]
+            if args.no_naming:
+                for name in (f"alarms.{m}_{level}" for m in ("ios", "iom", "dice") for level in ("warn", "error")):
+                    node_args += ["-p", f"{name}:=0.0"]
             start(validator, node_args, env, work / f"node_{pattern}.log")
             bench.wait_for(validator)
             for rate in args.rates:
