@@ -91,9 +91,11 @@ class TileRaster:
         north, south = math.ceil((y_max + pad) / self.span), math.ceil((y_min - pad) / self.span)
         return west, east, north, south
 
-    def ensure(self, x_min: float, x_max: float, y_min: float, y_max: float) -> None:
-        """Fill every block that the box (local metres) reaches, growing the arrays to hold them."""
-        west, east, north, south = self._blocks(x_min, x_max, y_min, y_max)
+    def ensure(self, xs: list[float], ys: list[float]) -> None:
+        """Fill every block that the convex polygon with corners (``xs``, ``ys``) in order (local metres) reaches,
+        growing the arrays to hold its box. A view turned off the axes covers about a tenth less of its box's blocks
+        than the box does: those are left unfilled (it reads no cell of them)."""
+        west, east, north, south = self._blocks(min(xs), max(xs), min(ys), max(ys))
         rows, cols = self.filled.shape
         first_col, first_row = self.first
         if not (cols and first_col <= west and east < first_col + cols and north <= first_row < south + rows):
@@ -102,7 +104,23 @@ class TileRaster:
         blocks = self.filled[r0 : r0 + north - south + 1, c0 : c0 + east - west + 1]
         if not blocks.all():
             for r, c in np.argwhere(~blocks).tolist():
-                self._fill(r0 + r, c0 + c)
+                if self._reaches(r0 + r, c0 + c, xs, ys):
+                    self._fill(r0 + r, c0 + c)
+
+    def _reaches(self, r: int, c: int, xs: list[float], ys: list[float]) -> bool:
+        """Whether the convex polygon meets block (row r, column c) grown by :meth:`_blocks`' pad: the box test
+        passed, so by the separating axis theorem only the polygon's edge normals can part them."""
+        pad = 2 * self.cell
+        west, south = (self.first[0] + c) * self.span - pad, (self.first[1] - r - 1) * self.span - pad
+        size = self.span + 2 * pad
+        corners = ((west, south), (west + size, south), (west, south + size), (west + size, south + size))
+        for i in range(len(xs)):
+            nx, ny = ys[i] - ys[i - 1], xs[i - 1] - xs[i]  # the normal of the edge from corner i − 1 to corner i
+            polygon = [nx * x + ny * y for x, y in zip(xs, ys, strict=True)]
+            block = [nx * x + ny * y for x, y in corners]
+            if max(block) < min(polygon) or min(block) > max(polygon):
+                return False
+        return True
 
     def _grow(self, bx0: int, bx1: int, by0: int, by1: int) -> None:
         """The arrays grown to hold the block columns bx0..bx1 (west to east) and rows by0..by1 (by north edge,
@@ -225,7 +243,7 @@ class TileRasters:
         c, s = math.cos(yaw), math.sin(yaw)
         xs = [x + c * forward - s * left for forward, left in self._corners]
         ys = [y + s * forward + c * left for forward, left in self._corners]
-        raster.ensure(min(xs), max(xs), min(ys), max(ys))
+        raster.ensure(xs, ys)
         # Grid cell (column j, row i) has its centre at vehicle (x_max − (i + ½)·cell, half_width − (j + ½)·cell);
         # local (X, Y) is in tile cell ((X − west) / cell − ½, (north − Y) / cell − ½).
         west, north = raster.first[0] * raster.span, raster.first[1] * raster.span

@@ -103,3 +103,29 @@ def test_a_drive_through_many_tiles_keeps_only_the_last_tiles_rasters() -> None:
         attributor.view(make_tile(POLYGONS), 0.0, 0.0, 1.0)
     gc.collect()
     assert gone() is None
+
+
+def test_a_turned_view_fills_the_blocks_it_reaches_not_every_block_of_its_box() -> None:
+    # Worked by hand: 256-cell blocks of 0.2 m are 51.2 m squares from the local origin. At (50, 50) heading
+    # north-east the grid's near edge (5 m ahead, 36 m wide) runs from (40.8, 66.3) to (66.3, 40.8) in local
+    # metres, on x + y = 107.1: the block [0, 51.2]² (x + y ≤ 103.2 with the 0.4 m pad) is in the view's box,
+    # but the view does not reach it. The three blocks east and north of it it does.
+    tile = make_tile(POLYGONS)
+    x, y, yaw = 50.0, 50.0, math.pi / 4
+    view = RoadAttributor(GRID).view(tile, x, y, yaw)
+    raster = view.raster
+    assert raster.span == pytest.approx(51.2)
+    filled = {
+        ((raster.first[0] + c) * raster.span, (raster.first[1] - r - 1) * raster.span)
+        for r, c in np.argwhere(raster.filled).tolist()
+    }
+    assert filled == {(51.2, 0.0), (0.0, 51.2), (51.2, 51.2)}  # (west, south) of each filled block
+
+    # What the view reads is what it reads on a raster with its whole box filled.
+    primed = RoadAttributor(GRID)
+    primed.rasters.raster(tile).ensure([0.5, 51.0, 51.0, 0.5], [0.5, 0.5, 51.0, 51.0])  # the block left out above
+    whole = primed.view(tile, x, y, yaw)
+    assert whole.raster.filled.sum() == 4
+    cells = np.arange(GRID.rows * GRID.cols)
+    assert np.array_equal(view.ranks_at(cells), whole.ranks_at(cells))
+    assert np.array_equal(view.near(), whole.near())
