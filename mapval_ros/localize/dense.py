@@ -106,8 +106,6 @@ class DenseSearch:
         self.shift_x = np.broadcast_to(steps[:, None], (n, n))
         self.shift_y = np.broadcast_to(steps[None, :], (n, n))
         self.inside = np.hypot(self.shift_x, self.shift_y) <= self.radius + 1e-9
-        self._coarse_buf = np.empty(self.coarse.grid.shape, dtype=bool)
-        self._win_buf = np.empty(self.window.grid.shape, dtype=bool)
         self._scratch = np.empty(grid.shape, dtype=bool)
         self._centre_x, self._centre_y = (np.ascontiguousarray(a) for a in grid.centres())
 
@@ -210,11 +208,9 @@ class DenseSearch:
         road_cells = float(frame.road_cells)
         yaws = self.headings(area)
         surfaces = np.empty((len(yaws),) + self.inside.shape)
-        for h, yaw in enumerate(yaws):
-            c, s = math.cos(yaw), math.sin(yaw)
-            big = self.coarse.rasterize_rings(
-                area.rings, area.x - s * self._coarse_left, area.y + c * self._coarse_left, yaw, self._coarse_buf
-            )
+        left = self._coarse_left
+        poses = [(area.x - math.sin(yaw) * left, area.y + math.cos(yaw) * left, float(yaw)) for yaw in yaws]
+        for h, big in enumerate(self.coarse.rasterize_poses(area.rings, poses)):
             spectrum = coarse.spectrum(big)
             tp = coarse.correlate(spectrum, road_spectrum)
             denominator = road_cells + coarse.correlate(spectrum, counted_spectrum)
@@ -256,17 +252,20 @@ class DenseSearch:
         step = math.radians(FINE_HEADING_STEP_DEG)
         planes: dict[int, np.ndarray] = {}
 
-        def plane(k: int) -> np.ndarray:
-            if k not in planes:
-                big = self.window.rasterize_rings(
-                    area.rings, *rotate_about(px, py, yaw, k * step, pivot), self._win_buf
-                )
+        def score(steps: tuple[int, ...]) -> None:
+            poses = [rotate_about(px, py, yaw, k * step, pivot) for k in steps]
+            for k, big in zip(steps, self.window.rasterize_poses(area.rings, poses), strict=True):
                 spectrum = self._fine_dft.spectrum(big.view(np.uint8))
                 tp = self._fine_dft.correlate(spectrum, spectra[0])
                 denominator = frame.road_cells + self._fine_dft.correlate(spectrum, spectra[1])
                 planes[k] = 2.0 * tp / np.maximum(denominator, 1e-9)
+
+        def plane(k: int) -> np.ndarray:
+            if k not in planes:
+                score((k,))
             return planes[k]
 
+        score((-1, 0, 1))  # the climb's first step compares all three: their rasters in one fill
         k = 0
         for _ in range(MAX_HEADING_CLIMB):
             left, here, right = plane(k - 1).max(), plane(k).max(), plane(k + 1).max()

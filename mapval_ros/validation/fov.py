@@ -16,6 +16,7 @@ Two steps, so the localization search can reuse the first for many poses:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,16 +155,30 @@ def scanline_crossings(
     those of ``margin`` 0 are (the same arithmetic, shifted by a whole number of cells afterwards),
     so one set serves the map raster and a raster around it.
     """
+    return stacked_crossings(grid, rings, ((x, y, yaw),), margin)
+
+
+def stacked_crossings(
+    grid: BevGrid, rings: RoadRings, poses: Sequence[tuple[float, float, float]], margin: int = 0
+) -> Crossings | None:
+    """:func:`scanline_crossings` at several poses (x, y, yaw) in one pass, as if their grids (grown by
+    ``margin``) were stacked in the order given: pose i's rows come after i·(rows + 2·margin) rows, and
+    ``edge`` indexes the rings as in a pose's own call. Each pose's numbers are those of its own call (the
+    same arithmetic edge by edge; only numpy's cost a call is shared: the dense search's headings)."""
     rows, cols = grid.shape
     if len(rings) == 0:
         return None
-    # local → vehicle → grid (col, row): one affine map for both edge ends.
-    c, s = math.cos(yaw), math.sin(yaw)
     inv = 1.0 / grid.cell
-    a = np.array([[s * inv, -c * inv], [-c * inv, -s * inv]])  # rows: d col, d row per (dx, dy)
-    b = np.array([grid.half_width * inv - 0.5 - (s * x - c * y) * inv, grid.x_max * inv - 0.5 + (c * x + s * y) * inv])
-    p0 = rings.start @ a.T + b
-    p1 = rings.end @ a.T + b
+    ends = []
+    for x, y, yaw in poses:
+        # local → vehicle → grid (col, row): one affine map for both edge ends.
+        c, s = math.cos(yaw), math.sin(yaw)
+        a = np.array([[s * inv, -c * inv], [-c * inv, -s * inv]])  # rows: d col, d row per (dx, dy)
+        b = np.array(
+            [grid.half_width * inv - 0.5 - (s * x - c * y) * inv, grid.x_max * inv - 0.5 + (c * x + s * y) * inv]
+        )
+        ends.append((rings.start @ a.T + b, rings.end @ a.T + b))
+    p0, p1 = ends[0] if len(ends) == 1 else (np.concatenate([e[0] for e in ends]), np.concatenate([e[1] for e in ends]))
     r0, r1 = p0[:, 1], p1[:, 1]
     lo = _clip(np.ceil(np.minimum(r0, r1)), -margin, rows + margin).astype(np.int64)
     count = _clip(np.ceil(np.maximum(r0, r1)), -margin, rows + margin).astype(np.int64) - lo
@@ -180,6 +195,9 @@ def scanline_crossings(
     first = _clip(np.ceil(col_x), -margin, cols + margin).astype(np.int64)  # first cell centre right of it
     weight = np.where(dr > 0, 1, -1).astype(np.int16)[run]
     edge = kept[run]
+    if len(ends) > 1:
+        pose, edge = np.divmod(edge, len(rings))
+        row += pose * (rows + 2 * margin)
     if margin:
         row, first = row + margin, first + margin
     return Crossings(row, first, weight, edge)
@@ -268,18 +286,33 @@ class FovRasterizer:
         if len(row) == 0:
             out[:] = False
             return out
-        # The cells row-major from each crossing on, to the next, share one winding number: the running sum of
-        # the weights in that order (every row's crossings sum to zero, so a row's winding starts at zero; a
-        # crossing right of the grid, at the next row's first cell, sorts with that row's and adds zero to it).
-        at = row * cols + first
-        order = np.argsort(at, kind="stable")
-        at = at[order]
-        n = len(at)
-        inside = np.empty(n + 1, dtype=bool)  # before the first crossing: outside
-        inside[0] = False
-        np.not_equal(np.cumsum(weight[order]), 0, out=inside[1:])
-        lengths = np.empty(n + 1, dtype=np.int64)  # of the runs between crossings, and before and after them
-        lengths[0], lengths[n] = at[0], rows * cols - at[-1]
-        np.subtract(at[1:], at[:-1], out=lengths[1:n])
-        out[...] = np.repeat(inside, lengths).reshape(rows, cols)
+        out[...] = _fill(row, first, weight, rows, cols).reshape(rows, cols)
         return out
+
+    def rasterize_poses(self, rings: RoadRings, poses: Sequence[tuple[float, float, float]]) -> np.ndarray:
+        """:meth:`rasterize_rings` at several poses (x, y, yaw) at once: pose i's raster at [i] of a new array."""
+        rows, cols = self.grid.shape
+        crossings = stacked_crossings(self.grid, rings, poses)
+        if crossings is None:
+            return np.zeros((len(poses), rows, cols), dtype=bool)
+        return _fill(crossings.row, crossings.first, crossings.weight, len(poses) * rows, cols).reshape(-1, rows, cols)
+
+
+def _fill(row: np.ndarray, first: np.ndarray, weight: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """The fill of crossings (at least one, ``first`` in [0, cols]) of a grid of ``rows`` × ``cols``, flat.
+
+    The cells row-major from each crossing on, to the next, share one winding number: the running sum of
+    the weights in that order (every row's crossings sum to zero, so a row's winding starts at zero; a
+    crossing right of the grid, at the next row's first cell, sorts with that row's and adds zero to it).
+    """
+    at = row * cols + first
+    order = np.argsort(at, kind="stable")
+    at = at[order]
+    n = len(at)
+    inside = np.empty(n + 1, dtype=bool)  # before the first crossing: outside
+    inside[0] = False
+    np.not_equal(np.cumsum(weight[order]), 0, out=inside[1:])
+    lengths = np.empty(n + 1, dtype=np.int64)  # of the runs between crossings, and before and after them
+    lengths[0], lengths[n] = at[0], rows * cols - at[-1]
+    np.subtract(at[1:], at[:-1], out=lengths[1:n])
+    return np.repeat(inside, lengths)

@@ -10,7 +10,7 @@ import shapely
 
 from _scenes import make_tile, pose_at, vehicle_to_local
 from mapval_ros.validation.bev import BevGrid
-from mapval_ros.validation.fov import FovRasterizer, road_rings, scanline_crossings
+from mapval_ros.validation.fov import FovRasterizer, road_rings, scanline_crossings, stacked_crossings
 
 
 def _brute_force(grid: BevGrid, area: shapely.Geometry, px: float, py: float, yaw: float) -> np.ndarray:
@@ -95,6 +95,36 @@ def test_crossings_with_a_margin_are_those_of_the_grid_inside_it() -> None:
         assert np.array_equal(
             raster.rasterize_crossings(grown, margin=margin), raster.rasterize_rings(rings, x, y, yaw)
         )
+
+
+def test_rasters_at_several_poses_at_once_are_each_poses_own() -> None:
+    """The dense search's headings in one fill: each pose's raster is the one of its own call, bit for bit,
+    a pose that sees no road among them included; the stacked crossings are each pose's own, shifted."""
+    grid, margin = BevGrid(), 4
+    polygons = [shapely.LineString([(-200, 30), (200, 55)]).buffer(4.0), shapely.Point(10, 20).buffer(12.0)]
+    rings = road_rings(np.array(polygons, dtype=object))
+    raster = FovRasterizer(grid)
+    poses = [(0.0, 0.0, math.pi / 2), (3.3, -7.1, 0.4), (500.0, 500.0, 0.0), (-12.0, 30.0, 2.9)]
+    stacked = raster.rasterize_poses(rings, poses)
+    assert (
+        stacked.shape == (len(poses), *grid.shape)
+        and not stacked[2].any()
+        and stacked[[0, 1, 3]].any(axis=(1, 2)).all()
+    )
+    for pose, got in zip(poses, stacked, strict=True):
+        assert np.array_equal(got, raster.rasterize_rings(rings, *pose))
+    together = stacked_crossings(grid, rings, poses, margin)
+    assert together is not None
+    height = grid.rows + 2 * margin
+    for i, pose in enumerate(poses):
+        alone = scanline_crossings(grid, rings, *pose, margin)
+        mine = together.row // height == i
+        if alone is None:
+            assert not mine.any()
+            continue
+        for name in ("first", "weight", "edge"):
+            assert np.array_equal(getattr(together, name)[mine], getattr(alone, name))
+        assert np.array_equal(together.row[mine] - i * height, alone.row)
 
 
 def test_the_same_tile_and_pose_again_is_a_copy_of_the_last_raster(monkeypatch) -> None:
