@@ -17,8 +17,7 @@ from numpy.typing import NDArray
 
 from ..geo import GeoPose
 from ..map.tile import MapTile
-from ..validation.bev import BevGrid
-from ..validation.fov import FovRasterizer, RoadRings, road_rings
+from ..validation.fov import FovRasterizer, RoadRings
 from ..validation.metrics import BevFrame
 from .options import DEFAULT_RADIUS_M as DEFAULT_RADIUS_M  # where study/config.py and the searches read it
 from .result import EMPTY_SEGMENTATION, NO_ROAD_IN_RADIUS, TILE_TOO_SMALL, LocalizationResult
@@ -51,17 +50,22 @@ class SearchArea:
         return GeoPose(float(lat), float(lon), wrap(yaw))
 
 
-def search_area(tile: MapTile, gps: GeoPose, radius: float, grid: BevGrid) -> SearchArea | str:
-    """The area to search, or the reason there is none (a :mod:`~mapval_ros.localize.result` reason)."""
+def search_area(tile: MapTile, gps: GeoPose, radius: float, rasterizer: FovRasterizer) -> SearchArea | str:
+    """The area to search, or the reason there is none (a :mod:`~mapval_ros.localize.result` reason).
+
+    The rings are the rasterizer's flattened tile's (:class:`~mapval_ros.validation.fov.TileRings`: the very
+    edges ``road_rings`` gives for the roads in reach), which its raster at the corrected pose uses too.
+    """
+    grid = rasterizer.grid
     reach = grid.reach_m
-    if not tile.covers(gps.lat, gps.lon, radius + reach):
+    x, y = tile.frame.point_to_local(gps.lat, gps.lon)
+    if not tile.covers_local(x, y, radius + reach):
         return TILE_TOO_SMALL
-    x, y = (float(v) for v in tile.to_local(gps.lat, gps.lon))
     near = tile.segments_near(x, y, radius)
     if len(near) == 0:
         return NO_ROAD_IN_RADIUS
-    polygons = tile.polygons_in(shapely.Point(x, y).buffer(radius + reach + grid.cell))
-    return SearchArea(tile, gps, x, y, gps.yaw, radius, road_rings(polygons), near)
+    roads = tile.query(shapely.Point(x, y).buffer(radius + reach + grid.cell))
+    return SearchArea(tile, gps, x, y, gps.yaw, radius, rasterizer.tile_rings.of(tile, roads), near)
 
 
 def precheck(
@@ -72,7 +76,7 @@ def precheck(
     The uncorrected result has the dice at the GPS pose where the tile reaches that far.
     """
     reason = EMPTY_SEGMENTATION if frame.road_cells == 0 else ""
-    area = search_area(tile, gps, radius, rasterizer.grid)
+    area = search_area(tile, gps, radius, rasterizer)
     if isinstance(area, SearchArea) and not reason:
         return area
     if isinstance(area, str):

@@ -110,7 +110,7 @@ def test_dense_correlation_is_the_validators_dice(validator, dense, scenes):
     yaw = scene.true.yaw + math.radians(1.3)
     from mapval_ros.localize.search import search_area
 
-    area = search_area(scene.tile, scene.true, RADIUS, grid)
+    area = search_area(scene.tile, scene.true, RADIUS, validator.raster)
     big = window.rasterize_rings(area.rings, x0, y0, yaw)
     spectrum = correlator.spectrum(big.view(np.uint8))
     tp = correlator.correlate(spectrum, correlator.spectrum(scene.frame.road.view(np.uint8)))
