@@ -105,7 +105,10 @@ class DenseSearch:
         steps = (self.margin - COARSE * np.arange(n)) * cell
         self.shift_x = np.broadcast_to(steps[:, None], (n, n))
         self.shift_y = np.broadcast_to(steps[None, :], (n, n))
-        self.inside = np.hypot(self.shift_x, self.shift_y) <= self.radius + 1e-9
+        self._distance = np.hypot(self.shift_x, self.shift_y)
+        self.inside = self._distance <= self.radius + 1e-9
+        self._inside_x, self._inside_y = self.shift_x[self.inside], self.shift_y[self.inside]
+        self._inside_flat = np.flatnonzero(self.inside.ravel())
         self._scratch = np.empty(grid.shape, dtype=bool)
         self._centre_x, self._centre_y = (np.ascontiguousarray(a) for a in grid.centres())
 
@@ -195,8 +198,9 @@ class DenseSearch:
             # No clearly better fit: the GPS pose stands.
             score, x, y, yaw = dice_before, area.x, area.y, area.yaw
         h, i, j = nearest
-        margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), x, y, yaw)
-        result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates)
+        road_yaw = road_yaw_near(area, x, y, yaw)
+        margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), road_yaw)
+        result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates, road_yaw)
         return result.with_time(perf_counter() - start)
 
     def _coarse_surfaces(self, frame: BevFrame, area: SearchArea) -> tuple[np.ndarray, np.ndarray]:
@@ -223,9 +227,7 @@ class DenseSearch:
         """The coarse candidate nearest the GPS pose among those as good as the best, and the hypotheses the fine
         search starts from: that one, and the best where the nearest's window and heading climb do not reach it."""
         top = float(surfaces.max())
-        change = (
-            np.hypot(self.shift_x, self.shift_y)[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
-        )
+        change = self._distance[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
         flat_nearest = int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf)))
         h, i, j = (int(v) for v in np.unravel_index(flat_nearest, surfaces.shape))
         nearest = (h, i, j)
@@ -291,21 +293,15 @@ class DenseSearch:
         )
 
     def _confidence(
-        self,
-        area: SearchArea,
-        surface: np.ndarray,
-        yaw: float,
-        chosen: tuple[int, int],
-        x: float,
-        y: float,
-        best_yaw: float,
+        self, area: SearchArea, surface: np.ndarray, yaw: float, chosen: tuple[int, int], road_yaw: float
     ) -> tuple[float, float, float]:
-        """Margins on the coarse surface of the chosen heading, over the whole radius, around the chosen shift."""
+        """Margins on the coarse surface of the chosen heading, over the whole radius, around the chosen shift
+        (``road_yaw``: of the road at the pose the search ends at)."""
         c, s = math.cos(yaw), math.sin(yaw)
-        sx, sy = self.shift_x[self.inside], self.shift_y[self.inside]
+        sx, sy = self._inside_x, self._inside_y
         xy = np.stack([area.x + c * sx - s * sy, area.y + s * sx + c * sy], axis=1)
-        index = int(np.flatnonzero(self.inside.ravel()).searchsorted(np.ravel_multi_index(chosen, surface.shape)))
-        return confidence(xy, surface[self.inside], road_yaw_near(area, x, y, best_yaw), index)
+        index = int(self._inside_flat.searchsorted(np.ravel_multi_index(chosen, surface.shape)))
+        return confidence(xy, surface[self.inside], road_yaw, index)
 
 
 def dense_search(

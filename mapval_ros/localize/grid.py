@@ -103,16 +103,7 @@ def grid_search(
     fine = np.array([dice_at(frame, raster, area, fx[k], fy[k], yaw[best], scratch) for k in range(len(fx))])
     fine = np.nan_to_num(fine, nan=-1.0)
     k = int(np.argmax(fine))
-    result = finish(
-        area,
-        frame,
-        raster,
-        METHOD,
-        float(fx[k]),
-        float(fy[k]),
-        float(yaw[best]),
-        dice_before,
-        margins,
-        len(x) + len(fx),
-    )
+    fx_k, fy_k, yaw_k = float(fx[k]), float(fy[k]), float(yaw[best])
+    road_yaw = road_yaw_near(area, fx_k, fy_k, yaw_k)
+    result = finish(area, frame, raster, METHOD, fx_k, fy_k, yaw_k, dice_before, margins, len(x) + len(fx), road_yaw)
     return result.with_time(perf_counter() - start)

@@ -148,15 +148,16 @@ def finish(
     dice_before: float,
     margins: tuple[float, float, float],
     candidates: int,
+    road_yaw: float,
 ) -> LocalizationResult:
-    """The corrected result at local pose (x, y, yaw), with shifts split along/across the road there.
+    """The corrected result at local pose (x, y, yaw), with shifts split along/across the road there (``road_yaw``:
+    :func:`road_yaw_near` the pose, which the dense search's confidence has too).
 
     The dice after is the validator's at the pose as reported (latitude/longitude), not the search's score at
     (x, y): a cell centre exactly on a road edge can tip either way in the round trip.
     """
     pose = area.pose(x, y, yaw)
     dice_after = frame.dice(rasterizer.rasterize(area.tile, pose))
-    road_yaw = road_yaw_near(area, x, y, yaw)
     along, across = along_across(x - area.x, y - area.y, road_yaw)
     return LocalizationResult(
         corrected=True,
