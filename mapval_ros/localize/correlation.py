@@ -18,7 +18,7 @@ def parabola_vertex(left: float, centre: float, right: float) -> float:
     curvature = left - 2.0 * centre + right
     if not (curvature < 0.0 and math.isfinite(curvature)):
         return 0.0
-    return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
+    return float(min(0.5, max(-0.5, 0.5 * (left - right) / curvature)))  # finite: np.clip's numbers, without its cost
 
 
 def rotate_about(x: float, y: float, yaw: float, turn: float, pivot: tuple[float, float]) -> tuple[float, float, float]:
