@@ -105,9 +105,10 @@ class DenseSearch:
         steps = (self.margin - COARSE * np.arange(n)) * cell
         self.shift_x = np.broadcast_to(steps[:, None], (n, n))
         self.shift_y = np.broadcast_to(steps[None, :], (n, n))
-        self.inside = np.hypot(self.shift_x, self.shift_y) <= self.radius + 1e-9
-        self._coarse_buf = np.empty(self.coarse.grid.shape, dtype=bool)
-        self._win_buf = np.empty(self.window.grid.shape, dtype=bool)
+        self._distance = np.hypot(self.shift_x, self.shift_y)
+        self.inside = self._distance <= self.radius + 1e-9
+        self._inside_x, self._inside_y = self.shift_x[self.inside], self.shift_y[self.inside]
+        self._inside_flat = np.flatnonzero(self.inside.ravel())
         self._scratch = np.empty(grid.shape, dtype=bool)
         self._centre_x, self._centre_y = (np.ascontiguousarray(a) for a in grid.centres())
 
@@ -197,8 +198,9 @@ class DenseSearch:
             # No clearly better fit: the GPS pose stands.
             score, x, y, yaw = dice_before, area.x, area.y, area.yaw
         h, i, j = nearest
-        margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), x, y, yaw)
-        result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates)
+        road_yaw = road_yaw_near(area, x, y, yaw)
+        margins = self._confidence(area, surfaces[h], float(yaws[h]), (i, j), road_yaw)
+        result = finish(area, frame, raster, METHOD, x, y, yaw, dice_before, margins, candidates, road_yaw)
         return result.with_time(perf_counter() - start)
 
     def _coarse_surfaces(self, frame: BevFrame, area: SearchArea) -> tuple[np.ndarray, np.ndarray]:
@@ -210,11 +212,9 @@ class DenseSearch:
         road_cells = float(frame.road_cells)
         yaws = self.headings(area)
         surfaces = np.empty((len(yaws),) + self.inside.shape)
-        for h, yaw in enumerate(yaws):
-            c, s = math.cos(yaw), math.sin(yaw)
-            big = self.coarse.rasterize_rings(
-                area.rings, area.x - s * self._coarse_left, area.y + c * self._coarse_left, yaw, self._coarse_buf
-            )
+        left = self._coarse_left
+        poses = [(area.x - math.sin(yaw) * left, area.y + math.cos(yaw) * left, float(yaw)) for yaw in yaws]
+        for h, big in enumerate(self.coarse.rasterize_poses(area.rings, poses)):
             spectrum = coarse.spectrum(big)
             tp = coarse.correlate(spectrum, road_spectrum)
             denominator = road_cells + coarse.correlate(spectrum, counted_spectrum)
@@ -227,9 +227,7 @@ class DenseSearch:
         """The coarse candidate nearest the GPS pose among those as good as the best, and the hypotheses the fine
         search starts from: that one, and the best where the nearest's window and heading climb do not reach it."""
         top = float(surfaces.max())
-        change = (
-            np.hypot(self.shift_x, self.shift_y)[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
-        )
+        change = self._distance[None, :, :] + HEADING_LEVER_M * np.abs(yaws - area.yaw)[:, None, None]
         flat_nearest = int(np.argmin(np.where(surfaces >= top - EQUAL_DICE, change, np.inf)))
         h, i, j = (int(v) for v in np.unravel_index(flat_nearest, surfaces.shape))
         nearest = (h, i, j)
@@ -256,17 +254,20 @@ class DenseSearch:
         step = math.radians(FINE_HEADING_STEP_DEG)
         planes: dict[int, np.ndarray] = {}
 
-        def plane(k: int) -> np.ndarray:
-            if k not in planes:
-                big = self.window.rasterize_rings(
-                    area.rings, *rotate_about(px, py, yaw, k * step, pivot), self._win_buf
-                )
+        def score(steps: tuple[int, ...]) -> None:
+            poses = [rotate_about(px, py, yaw, k * step, pivot) for k in steps]
+            for k, big in zip(steps, self.window.rasterize_poses(area.rings, poses), strict=True):
                 spectrum = self._fine_dft.spectrum(big.view(np.uint8))
                 tp = self._fine_dft.correlate(spectrum, spectra[0])
                 denominator = frame.road_cells + self._fine_dft.correlate(spectrum, spectra[1])
                 planes[k] = 2.0 * tp / np.maximum(denominator, 1e-9)
+
+        def plane(k: int) -> np.ndarray:
+            if k not in planes:
+                score((k,))
             return planes[k]
 
+        score((-1, 0, 1))  # the climb's first step compares all three: their rasters in one fill
         k = 0
         for _ in range(MAX_HEADING_CLIMB):
             left, here, right = plane(k - 1).max(), plane(k).max(), plane(k + 1).max()
@@ -292,21 +293,15 @@ class DenseSearch:
         )
 
     def _confidence(
-        self,
-        area: SearchArea,
-        surface: np.ndarray,
-        yaw: float,
-        chosen: tuple[int, int],
-        x: float,
-        y: float,
-        best_yaw: float,
+        self, area: SearchArea, surface: np.ndarray, yaw: float, chosen: tuple[int, int], road_yaw: float
     ) -> tuple[float, float, float]:
-        """Margins on the coarse surface of the chosen heading, over the whole radius, around the chosen shift."""
+        """Margins on the coarse surface of the chosen heading, over the whole radius, around the chosen shift
+        (``road_yaw``: of the road at the pose the search ends at)."""
         c, s = math.cos(yaw), math.sin(yaw)
-        sx, sy = self.shift_x[self.inside], self.shift_y[self.inside]
+        sx, sy = self._inside_x, self._inside_y
         xy = np.stack([area.x + c * sx - s * sy, area.y + s * sx + c * sy], axis=1)
-        index = int(np.flatnonzero(self.inside.ravel()).searchsorted(np.ravel_multi_index(chosen, surface.shape)))
-        return confidence(xy, surface[self.inside], road_yaw_near(area, x, y, best_yaw), index)
+        index = int(self._inside_flat.searchsorted(np.ravel_multi_index(chosen, surface.shape)))
+        return confidence(xy, surface[self.inside], road_yaw, index)
 
 
 def dense_search(
