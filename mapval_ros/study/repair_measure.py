@@ -189,11 +189,16 @@ def _run_profiles(
     road = assign(ways, road_cells, poses, near, offset)
     ground = assign(ways, ground_cells, poses, near, offset)
     n_ways = len(ways.ids)
-    seen, road_slot = np.unique(road.frame * n_ways + road.way, return_inverse=True)
+    # The (frame, way) keys seen, ascending, and each one's slot among them: a count over the run's few thousand
+    # keys, not a sort of its cells'.
+    road_key = road.frame * n_ways + road.way
+    has = np.bincount(road_key, minlength=len(poses) * n_ways) > 0
+    seen = np.flatnonzero(has)
+    number = np.cumsum(has) - 1
+    road_slot = number[road_key]
     key = ground.frame * n_ways + ground.way
-    slot = np.searchsorted(seen, key)
-    ok = slot < len(seen)  # a run may have no road profile at all
-    ok[ok] = seen[slot[ok]] == key[ok]
+    ok = has[key]  # a ground cell whose frame saw no road of its way is on no profile
+    slot = number[key]
     road_hist = _histogram(road_slot, road.lateral, len(seen), half_range, bins)
     ground_hist = _histogram(slot[ok], ground.lateral[ok], len(seen), half_range, bins)
     d = ways.direction[_main_segment(road, road_slot, len(seen), len(poses), len(ways.way), road_cells.x.size)]
