@@ -80,7 +80,8 @@ def _rotated(
 class Batch:
     """Several frames' cells of one kind in one numbering: the cells (vehicle frame, frame after frame: ``x``,
     ``y``), how many a frame and each one's frame; the frames' tiles numbered together, how many a frame, each one's
-    centre and radius; ``order`` sorts the cells by tile, ``tile`` is each sorted cell's tile."""
+    centre and radius; ``order`` sorts the cells by tile, ``tile`` is each sorted cell's tile; per tile its cells' count
+    and the first of them in that order (``tile_cells``, ``tile_start``)."""
 
     x: NDArray[np.float64]
     y: NDArray[np.float64]
@@ -91,6 +92,8 @@ class Batch:
     tile_count: NDArray[np.int64]
     centre: NDArray[np.float64]
     radius: NDArray[np.float64]
+    tile_cells: NDArray[np.int64]
+    tile_start: NDArray[np.int64]
 
     @classmethod
     def of(cls, cells: list[NDArray[np.float64]], tiles: list[Tiles]) -> Batch:
@@ -98,16 +101,20 @@ class Batch:
         tile_count = np.array([len(t.radius) for t in tiles], dtype=np.int64)
         cell_first, tile_first = np.cumsum(count) - count, np.cumsum(tile_count) - tile_count
         xy = np.concatenate([*cells, np.zeros((0, 2))])
+        tile = np.concatenate([t.tile + s for t, s in zip(tiles, tile_first, strict=True)] + [np.zeros(0, np.int64)])
+        tile_cells = np.bincount(tile, minlength=int(tile_count.sum()))
         return cls(
             np.ascontiguousarray(xy[:, 0]),
             np.ascontiguousarray(xy[:, 1]),
             count,
             np.repeat(np.arange(len(cells)), count),
             np.concatenate([t.order + s for t, s in zip(tiles, cell_first, strict=True)] + [np.zeros(0, np.int64)]),
-            np.concatenate([t.tile + s for t, s in zip(tiles, tile_first, strict=True)] + [np.zeros(0, np.int64)]),
+            tile,
             tile_count,
             np.concatenate([*(t.centre for t in tiles), np.zeros((0, 2))]),
             np.concatenate([*(t.radius for t in tiles), np.zeros(0)]),
+            tile_cells,
+            np.cumsum(tile_cells) - tile_cells,
         )
 
     def in_drive(self, poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -173,13 +180,16 @@ def cell_pairs(batch: Batch, near: Near, kept: NDArray[np.bool_]) -> Pairs:
     """
     index = np.flatnonzero(kept)
     per_tile = np.bincount(near.tile[index], minlength=len(batch.radius))
-    tile_first = np.cumsum(per_tile) - per_tile
-    count = per_tile[batch.tile]
-    single = np.flatnonzero(count == 1)
-    paired = np.concatenate([single, np.flatnonzero(count > 1)])
-    count = count[paired]
-    start = (np.cumsum(count) - count).astype(np.int64)
-    of = np.repeat(np.arange(len(paired), dtype=np.int64), count)
-    segment = near.segment[index][ranges(tile_first[batch.tile[paired]], count)]
-    cells = batch.order[paired]
-    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64), start, len(single))
+    # A tile's cells are one run in tile order and share its pairs: which cells have one pair and which more, and
+    # where each one's pairs are, is said a tile at a time and repeated for its cells.
+    one = np.flatnonzero(per_tile == 1)
+    tiles = np.concatenate([one, np.flatnonzero(per_tile > 1)])
+    n = batch.tile_cells[tiles]
+    count = np.repeat(per_tile[tiles], n)
+    start = np.cumsum(count) - count
+    first = np.repeat((np.cumsum(per_tile) - per_tile)[tiles], n)
+    of = np.repeat(np.arange(len(count)), count)
+    segment = near.segment[index][np.repeat(first - start, count) + np.arange(len(of))]
+    cells = batch.order[ranges(batch.tile_start[tiles], n)]
+    single = int(n[: len(one)].sum())
+    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64, copy=False), start, single)
