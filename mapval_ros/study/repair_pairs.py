@@ -50,18 +50,20 @@ class Tiles:
     def of(cls, cells: NDArray[np.float64]) -> Tiles:
         if len(cells) == 0:
             return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
-        key = np.floor(cells / TILE_M).astype(np.int64)
-        low = key.min(axis=0)
-        number = (key[:, 0] - low[0]) * (int(key[:, 1].max() - low[1]) + 1) + key[:, 1] - low[1]
+        # Column by column: a row gather or an axis reduction of an (n, 2) array costs several times two of a column.
+        x, y = np.ascontiguousarray(cells[:, 0]), np.ascontiguousarray(cells[:, 1])
+        kx, ky = np.floor(x / TILE_M).astype(np.int64), np.floor(y / TILE_M).astype(np.int64)
+        low_x, low_y = kx.min(), ky.min()
+        number = (kx - low_x) * (int(ky.max() - low_y) + 1) + ky - low_y
         # A stable sort is one order whatever the type; numpy's for 16 bits is a radix sort (a frame has ~500 tiles).
         order = np.argsort(number.astype(np.uint16) if number.max() < 1 << 16 else number, kind="stable")
-        ordered, sorted_number = key[order], number[order]
+        sorted_number = number[order]
         new = np.concatenate([[True], sorted_number[1:] != sorted_number[:-1]])
         first = np.flatnonzero(new)
-        centre = (ordered[first] + 0.5).astype(np.float64) * TILE_M
+        at = order[first]
+        centre = np.column_stack([(kx[at] + 0.5) * TILE_M, (ky[at] + 0.5) * TILE_M])
         tile = np.cumsum(new) - 1
-        spread = cells[order] - centre[tile]
-        radius = np.maximum.reduceat(np.hypot(spread[:, 0], spread[:, 1]), first)
+        radius = np.maximum.reduceat(np.hypot(x[order] - centre[:, 0][tile], y[order] - centre[:, 1][tile]), first)
         return cls(order.astype(np.int64), tile.astype(np.int64), centre, radius)
 
 
