@@ -11,7 +11,7 @@ from mapval_ros.study import repair_measure
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
 from mapval_ros.study.repair_measure import Assigned, DriveCells, _main_segment, _no_profiles, _pairs, assign, measure
-from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles
+from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles, cell_pairs, near_tiles
 from mapval_ros.study.repair_solve import JointFit, WayFit, fit_jointly
 
 WAYS = 24
@@ -209,3 +209,27 @@ def test_a_frames_tiles_hold_its_cells_in_order_each_within_its_radius() -> None
     assert np.array_equal(tiles.centre, (keys + 0.5) * TILE_M)
     far = np.hypot(*(cells - tiles.centre[tile]).T)
     assert np.array_equal(tiles.radius, [far[tile == t].max() for t in range(len(keys))])
+
+
+def test_a_cells_pairs_are_its_tiles_kept_segments_the_single_cells_first() -> None:
+    rng = np.random.default_rng(6)
+    ways = _town(rng)
+    frames = [_view(rng, 0.4) for _ in range(3)]
+    batch = Batch.of(frames, [Tiles.of(c) for c in frames])
+    poses = _poses(rng, len(frames))
+    near = near_tiles(batch, poses, rng.random((len(frames), len(ways.way))) < 0.3, ways.start, ways.vector)
+    kept = rng.random(len(near.tile)) < 0.2
+    pr = cell_pairs(batch, near, kept)
+    one: list[tuple[int, np.ndarray]] = []
+    more: list[tuple[int, np.ndarray]] = []
+    for position, tile in enumerate(batch.tile):  # the cells in tile order
+        segments = near.segment[kept & (near.tile == tile)]
+        if len(segments):
+            (one if len(segments) == 1 else more).append((int(batch.order[position]), segments))
+    want = one + more
+    assert pr.single == len(one) and 0 < len(one) < len(want)
+    assert np.array_equal(pr.cells, [c for c, _ in want])
+    assert np.array_equal(pr.segment, np.concatenate([s for _, s in want]))
+    assert np.array_equal(pr.start, np.cumsum([0] + [len(s) for _, s in want[:-1]]))
+    assert np.array_equal(pr.of, np.repeat(np.arange(len(want)), [len(s) for _, s in want]))
+    assert np.array_equal(pr.cell, pr.cells[pr.of])
