@@ -42,6 +42,7 @@ from .record import FrameRecord
 from .repair_added import find_added, placed
 from .repair_edits import WayChange, WayNodes, build_edits
 from .repair_fit import FrameCells, Profiles, Ways
+from .repair_measure import DriveCells
 from .repair_plot import draw_repair
 from .repair_solve import JointFit, fit_jointly
 
@@ -213,10 +214,11 @@ def _learn(
 
 
 def _edits(
-    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], first_pass: Profiles | None
+    config: StudyConfig, learnt: _Learnt, cells: list[FrameCells], drive: DriveCells, first_pass: Profiles | None
 ) -> tuple[JointFit, MapEdits, list[WayChange]]:
-    """Fit ``cells`` (their ``first_pass`` if measured already): the fit, the map's edits and the changes."""
-    fit = fit_jointly(cells, learnt.ways, first_pass, config.pose_sigma)
+    """Fit ``cells`` (``drive`` them put together for the measurements, their ``first_pass`` if measured already):
+    the fit, the map's edits and the changes."""
+    fit = fit_jointly(cells, learnt.ways, first_pass, config.pose_sigma, drive)
     added = find_added(cells, fit, learnt.ways, learnt.areas)
     edits, changes = build_edits(learnt.nodes, learnt.drive, learnt.ways, fit.ways, added)
     return fit, edits, changes
@@ -243,7 +245,8 @@ def repair_map(
     (:data:`FOLDS`) to ``out/repaired/<fold>/``."""
     studied = sorted((r for r in records if r.studied), key=lambda r: r.frame)
     learnt = _learn(config, frames, studied, views)
-    fit, edits, changes = _edits(config, learnt, learnt.cells, None)
+    drive = DriveCells.of(learnt.cells)
+    fit, edits, changes = _edits(config, learnt, learnt.cells, drive, None)
     maps = [(edits, out / REPAIRED_MAP)]
     folds = []
     for k, held_out in enumerate(np.array_split(np.arange(len(studied)), min(FOLDS, len(studied)))):
@@ -251,7 +254,10 @@ def repair_map(
         folder = out / REPAIRED_DIR / str(k + 1)
         folder.mkdir(parents=True, exist_ok=True)
         first_pass = fit.first_pass.of_frames(others, len(studied))
-        maps.append((_edits(config, learnt, [learnt.cells[i] for i in others], first_pass)[1], folder / REPAIRED_MAP))
+        fold = drive.without(int(held_out[0]), int(held_out[-1]) + 1)
+        maps.append(
+            (_edits(config, learnt, [learnt.cells[i] for i in others], fold, first_pass)[1], folder / REPAIRED_MAP)
+        )
         # The frames not studied (dropped, unusable) go with the first fold: they are set aside again on any map.
         rest = {r.frame for r in records if not r.studied} if k == 0 else set()
         folds.append(Fold(folder, frozenset(studied[i].frame for i in held_out) | rest))

@@ -146,6 +146,20 @@ class DriveCells:
             np.array([f.cell_m**2 for f in frames], dtype=np.float64),
         )
 
+    def without(self, start: int, stop: int) -> DriveCells:
+        """These frames but ``start`` to ``stop`` − 1 (a fold's, from the whole drive's), numbered as the rest alone:
+        each run less those frames, in one or two pieces, sliced from its batches, not put together again (a
+        frame's profiles are its own cells' against the ways, whatever the run)."""
+        road, ground, first = [], [], [0]
+        for r, (a, b) in enumerate(zip(self.first[:-1], self.first[1:], strict=True)):
+            for lo, hi in ((a, min(b, start)), (max(a, stop), b)):
+                if lo < hi:
+                    road.append(self.road[r].frames(lo - a, hi - a))
+                    ground.append(self.ground[r].frames(lo - a, hi - a))
+                    first.append(first[-1] + hi - lo)
+        kept = np.r_[0:start, stop : len(self.reach_m)]
+        return DriveCells(tuple(road), tuple(ground), tuple(first), self.reach_m[kept], self.cell_area_m2[kept])
+
 
 def _histogram(
     slot: NDArray[np.int64], lateral: NDArray[np.float64], n_profiles: int, half_range: float, bins: int

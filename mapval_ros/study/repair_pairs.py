@@ -119,6 +119,24 @@ class Batch:
             np.cumsum(tile_cells) - tile_cells,
         )
 
+    def frames(self, a: int, b: int) -> Batch:
+        """The batch of frames ``a`` to ``b`` − 1 alone, as :meth:`of` them gives it: slices of this one's arrays."""
+        cells, tiles = np.cumsum(np.concatenate([[0], self.count])), np.cumsum(np.concatenate([[0], self.tile_count]))
+        c0, c1, t0, t1 = int(cells[a]), int(cells[b]), int(tiles[a]), int(tiles[b])
+        return Batch(
+            self.x[c0:c1],
+            self.y[c0:c1],
+            self.count[a:b],
+            self.frame[c0:c1] - a,
+            self.order[c0:c1] - c0,
+            self.tile[c0:c1] - t0,
+            self.tile_count[a:b],
+            self.centre[t0:t1],
+            self.radius[t0:t1],
+            self.tile_cells[t0:t1],
+            self.tile_start[t0:t1] - c0,
+        )
+
     def in_drive(self, poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Every cell in the drive frame at its frame's pose (``poses``: frames × (x, y, yaw))."""
         return _rotated(self.x, self.y, self.count, poses)

@@ -291,13 +291,18 @@ def _way_fit(
 
 
 def fit_jointly(
-    frames: list[FrameCells], ways: Ways, first_pass: Profiles | None = None, pose_sigma: float | None = None
+    frames: list[FrameCells],
+    ways: Ways,
+    first_pass: Profiles | None = None,
+    pose_sigma: float | None = None,
+    cells: DriveCells | None = None,
 ) -> JointFit:
     """Offsets and widths of the ways the frames see, with the frames' positions, anchored (:mod:`.repair_fit`).
 
     ``first_pass``: the frames' profiles at their starting poses, the ways as mapped, when measured already (a fold's,
     in the whole drive's fit: a frame's profiles there are its own cells' against the ways, whatever the others).
     ``pose_sigma``: the fixes' σ when known (precise poses, the module doc), else estimated from the fit.
+    ``cells``: the frames' cells as :func:`~.repair_measure.measure` takes them, when put together already.
     """
     start = np.array([f.pose for f in frames], dtype=np.float64).reshape(-1, 3)
     gps = np.array([f.gps for f in frames], dtype=np.float64).reshape(-1, 3)
@@ -307,7 +312,7 @@ def fit_jointly(
     poses = start.copy()
     offset = np.zeros(len(ways.ids))
     outliers = np.zeros(len(frames), dtype=bool)
-    cells = DriveCells.of(frames)
+    cells = cells if cells is not None else DriveCells.of(frames)
     first = first_pass if first_pass is not None else measure(cells, poses, ways, offset)
     for i in range(ITERATIONS + 1):
         profiles = first if i == 0 else measure(cells, poses, ways, offset)

@@ -233,3 +233,37 @@ def test_a_cells_pairs_are_its_tiles_kept_segments_the_single_cells_first() -> N
     assert np.array_equal(pr.start, np.cumsum([0] + [len(s) for _, s in want[:-1]]))
     assert np.array_equal(pr.of, np.repeat(np.arange(len(want)), [len(s) for _, s in want]))
     assert np.array_equal(pr.cell, pr.cells[pr.of])
+
+
+def test_a_folds_cells_sliced_from_the_drives_are_its_own_and_measure_as_put_together(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    rng = np.random.default_rng(9)
+    ways = _town(rng)
+    poses = _poses(rng, 8)
+    frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (0, 0, 0), (0, 0, 0), 0.2) for i in range(8)]
+    offset = rng.normal(0.0, 1.5, len(ways.ids))
+    monkeypatch.setattr(repair_measure, "RUN_CELLS", 2 * len(frames[0].road) + len(frames[0].ground))
+    drive = DriveCells.of(frames)
+    assert 2 < len(drive.road) < len(frames)
+    for start, stop in ((0, 2), (2, 3), (3, 6), (6, 8)):  # at the drive's ends, inside a run and across runs
+        rest = np.r_[0:start, stop : len(frames)]
+        got, want = drive.without(start, stop), DriveCells.of([frames[i] for i in rest])
+        for kind in ("road", "ground"):
+            cells = np.concatenate([np.column_stack([b.x, b.y]) for b in getattr(got, kind)])
+            assert np.array_equal(cells, np.concatenate([getattr(frames[i], kind) for i in rest]))  # no other's
+            both = zip(getattr(got, kind), got.first[:-1], got.first[1:], strict=True)
+            for batch, a, b in both:  # a slice is the batch those frames make
+                alone = Batch.of(
+                    [getattr(frames[i], kind) for i in rest[a:b]],
+                    [getattr(frames[i], f"{kind}_tiles") for i in rest[a:b]],
+                )
+                for field in Batch.__dataclass_fields__:
+                    assert np.array_equal(getattr(batch, field), getattr(alone, field)), field
+        assert np.array_equal(got.reach_m, want.reach_m) and np.array_equal(got.cell_area_m2, want.cell_area_m2)
+        measured, put_together = measure(got, poses[rest], ways, offset), measure(want, poses[rest], ways, offset)
+        assert len(measured.frame) > 0
+        for field in ("frame", "way", "normal", "road_area_m2"):
+            assert np.array_equal(getattr(measured, field), getattr(put_together, field))  # bit for bit
+        for field in ("low", "high", "road_cells", "valid"):
+            assert np.array_equal(getattr(measured.intervals, field), getattr(put_together.intervals, field))
