@@ -146,6 +146,20 @@ class DriveCells:
             np.array([f.cell_m**2 for f in frames], dtype=np.float64),
         )
 
+    def without(self, start: int, stop: int) -> DriveCells:
+        """These frames but ``start`` to ``stop`` − 1 (a fold's, from the whole drive's), numbered as the rest alone:
+        each run less those frames, in one or two pieces, sliced from its batches, not put together again (a
+        frame's profiles are its own cells' against the ways, whatever the run)."""
+        road, ground, first = [], [], [0]
+        for r, (a, b) in enumerate(zip(self.first[:-1], self.first[1:], strict=True)):
+            for lo, hi in ((a, min(b, start)), (max(a, stop), b)):
+                if lo < hi:
+                    road.append(self.road[r].frames(lo - a, hi - a))
+                    ground.append(self.ground[r].frames(lo - a, hi - a))
+                    first.append(first[-1] + hi - lo)
+        kept = np.r_[0:start, stop : len(self.reach_m)]
+        return DriveCells(tuple(road), tuple(ground), tuple(first), self.reach_m[kept], self.cell_area_m2[kept])
+
 
 def _histogram(
     slot: NDArray[np.int64], lateral: NDArray[np.float64], n_profiles: int, half_range: float, bins: int
@@ -189,11 +203,16 @@ def _run_profiles(
     road = assign(ways, road_cells, poses, near, offset)
     ground = assign(ways, ground_cells, poses, near, offset)
     n_ways = len(ways.ids)
-    seen, road_slot = np.unique(road.frame * n_ways + road.way, return_inverse=True)
+    # The (frame, way) keys seen, ascending, and each one's slot among them: a count over the run's few thousand
+    # keys, not a sort of its cells'.
+    road_key = road.frame * n_ways + road.way
+    has = np.bincount(road_key, minlength=len(poses) * n_ways) > 0
+    seen = np.flatnonzero(has)
+    number = np.cumsum(has) - 1
+    road_slot = number[road_key]
     key = ground.frame * n_ways + ground.way
-    slot = np.searchsorted(seen, key)
-    ok = slot < len(seen)  # a run may have no road profile at all
-    ok[ok] = seen[slot[ok]] == key[ok]
+    ok = has[key]  # a ground cell whose frame saw no road of its way is on no profile
+    slot = number[key]
     road_hist = _histogram(road_slot, road.lateral, len(seen), half_range, bins)
     ground_hist = _histogram(slot[ok], ground.lateral[ok], len(seen), half_range, bins)
     d = ways.direction[_main_segment(road, road_slot, len(seen), len(poses), len(ways.way), road_cells.x.size)]

@@ -50,18 +50,20 @@ class Tiles:
     def of(cls, cells: NDArray[np.float64]) -> Tiles:
         if len(cells) == 0:
             return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
-        key = np.floor(cells / TILE_M).astype(np.int64)
-        low = key.min(axis=0)
-        number = (key[:, 0] - low[0]) * (int(key[:, 1].max() - low[1]) + 1) + key[:, 1] - low[1]
+        # Column by column: a row gather or an axis reduction of an (n, 2) array costs several times two of a column.
+        x, y = np.ascontiguousarray(cells[:, 0]), np.ascontiguousarray(cells[:, 1])
+        kx, ky = np.floor(x / TILE_M).astype(np.int64), np.floor(y / TILE_M).astype(np.int64)
+        low_x, low_y = kx.min(), ky.min()
+        number = (kx - low_x) * (int(ky.max() - low_y) + 1) + ky - low_y
         # A stable sort is one order whatever the type; numpy's for 16 bits is a radix sort (a frame has ~500 tiles).
         order = np.argsort(number.astype(np.uint16) if number.max() < 1 << 16 else number, kind="stable")
-        ordered, sorted_number = key[order], number[order]
+        sorted_number = number[order]
         new = np.concatenate([[True], sorted_number[1:] != sorted_number[:-1]])
         first = np.flatnonzero(new)
-        centre = (ordered[first] + 0.5).astype(np.float64) * TILE_M
+        at = order[first]
+        centre = np.column_stack([(kx[at] + 0.5) * TILE_M, (ky[at] + 0.5) * TILE_M])
         tile = np.cumsum(new) - 1
-        spread = cells[order] - centre[tile]
-        radius = np.maximum.reduceat(np.hypot(spread[:, 0], spread[:, 1]), first)
+        radius = np.maximum.reduceat(np.hypot(x[order] - centre[:, 0][tile], y[order] - centre[:, 1][tile]), first)
         return cls(order.astype(np.int64), tile.astype(np.int64), centre, radius)
 
 
@@ -80,7 +82,8 @@ def _rotated(
 class Batch:
     """Several frames' cells of one kind in one numbering: the cells (vehicle frame, frame after frame: ``x``,
     ``y``), how many a frame and each one's frame; the frames' tiles numbered together, how many a frame, each one's
-    centre and radius; ``order`` sorts the cells by tile, ``tile`` is each sorted cell's tile."""
+    centre and radius; ``order`` sorts the cells by tile, ``tile`` is each sorted cell's tile; per tile its cells' count
+    and the first of them in that order (``tile_cells``, ``tile_start``)."""
 
     x: NDArray[np.float64]
     y: NDArray[np.float64]
@@ -91,6 +94,8 @@ class Batch:
     tile_count: NDArray[np.int64]
     centre: NDArray[np.float64]
     radius: NDArray[np.float64]
+    tile_cells: NDArray[np.int64]
+    tile_start: NDArray[np.int64]
 
     @classmethod
     def of(cls, cells: list[NDArray[np.float64]], tiles: list[Tiles]) -> Batch:
@@ -98,16 +103,38 @@ class Batch:
         tile_count = np.array([len(t.radius) for t in tiles], dtype=np.int64)
         cell_first, tile_first = np.cumsum(count) - count, np.cumsum(tile_count) - tile_count
         xy = np.concatenate([*cells, np.zeros((0, 2))])
+        tile = np.concatenate([t.tile + s for t, s in zip(tiles, tile_first, strict=True)] + [np.zeros(0, np.int64)])
+        tile_cells = np.bincount(tile, minlength=int(tile_count.sum()))
         return cls(
             np.ascontiguousarray(xy[:, 0]),
             np.ascontiguousarray(xy[:, 1]),
             count,
             np.repeat(np.arange(len(cells)), count),
             np.concatenate([t.order + s for t, s in zip(tiles, cell_first, strict=True)] + [np.zeros(0, np.int64)]),
-            np.concatenate([t.tile + s for t, s in zip(tiles, tile_first, strict=True)] + [np.zeros(0, np.int64)]),
+            tile,
             tile_count,
             np.concatenate([*(t.centre for t in tiles), np.zeros((0, 2))]),
             np.concatenate([*(t.radius for t in tiles), np.zeros(0)]),
+            tile_cells,
+            np.cumsum(tile_cells) - tile_cells,
+        )
+
+    def frames(self, a: int, b: int) -> Batch:
+        """The batch of frames ``a`` to ``b`` − 1 alone, as :meth:`of` them gives it: slices of this one's arrays."""
+        cells, tiles = np.cumsum(np.concatenate([[0], self.count])), np.cumsum(np.concatenate([[0], self.tile_count]))
+        c0, c1, t0, t1 = int(cells[a]), int(cells[b]), int(tiles[a]), int(tiles[b])
+        return Batch(
+            self.x[c0:c1],
+            self.y[c0:c1],
+            self.count[a:b],
+            self.frame[c0:c1] - a,
+            self.order[c0:c1] - c0,
+            self.tile[c0:c1] - t0,
+            self.tile_count[a:b],
+            self.centre[t0:t1],
+            self.radius[t0:t1],
+            self.tile_cells[t0:t1],
+            self.tile_start[t0:t1] - c0,
         )
 
     def in_drive(self, poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -143,8 +170,9 @@ def near_tiles(
     tile = np.repeat(np.arange(len(count)), count)
     segment = segment_of_frame[ranges(frame_first[tile_frame], count)]
     cx, cy = _rotated(batch.centre[:, 0], batch.centre[:, 1], batch.tile_count, poses)
-    dx, dy = cx[tile] - a[segment, 0], cy[tile] - a[segment, 1]
-    vx, vy = v[segment, 0], v[segment, 1]
+    # A column's gather, not the (n, 2) array's: two and a half times faster.
+    dx, dy = cx[tile] - a[:, 0][segment], cy[tile] - a[:, 1][segment]
+    vx, vy = v[:, 0][segment], v[:, 1][segment]
     t = np.clip((dx * vx + dy * vy) / np.maximum(vx * vx + vy * vy, 1e-12), 0.0, 1.0)
     nearest = np.hypot(dx - t * vx, dy - t * vy) - batch.radius[tile]
     return Near(tile.astype(np.int64), segment.astype(np.int64), nearest, bounds)
@@ -173,13 +201,16 @@ def cell_pairs(batch: Batch, near: Near, kept: NDArray[np.bool_]) -> Pairs:
     """
     index = np.flatnonzero(kept)
     per_tile = np.bincount(near.tile[index], minlength=len(batch.radius))
-    tile_first = np.cumsum(per_tile) - per_tile
-    count = per_tile[batch.tile]
-    single = np.flatnonzero(count == 1)
-    paired = np.concatenate([single, np.flatnonzero(count > 1)])
-    count = count[paired]
-    start = (np.cumsum(count) - count).astype(np.int64)
-    of = np.repeat(np.arange(len(paired), dtype=np.int64), count)
-    segment = near.segment[index][ranges(tile_first[batch.tile[paired]], count)]
-    cells = batch.order[paired]
-    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64), start, len(single))
+    # A tile's cells are one run in tile order and share its pairs: which cells have one pair and which more, and
+    # where each one's pairs are, is said a tile at a time and repeated for its cells.
+    one = np.flatnonzero(per_tile == 1)
+    tiles = np.concatenate([one, np.flatnonzero(per_tile > 1)])
+    n = batch.tile_cells[tiles]
+    count = np.repeat(per_tile[tiles], n)
+    start = np.cumsum(count) - count
+    first = np.repeat((np.cumsum(per_tile) - per_tile)[tiles], n)
+    of = np.repeat(np.arange(len(count)), count)
+    segment = near.segment[index][np.repeat(first - start, count) + np.arange(len(of))]
+    cells = batch.order[ranges(batch.tile_start[tiles], n)]
+    single = int(n[: len(one)].sum())
+    return Pairs(cells, of, np.repeat(cells, count), segment.astype(np.int64, copy=False), start, single)

@@ -11,7 +11,7 @@ from mapval_ros.study import repair_measure
 from mapval_ros.study.repair_added import EXPLAINED_M, _unexplained
 from mapval_ros.study.repair_fit import JUNCTION_CLEAR_M, MARGIN_M, FrameCells, Ways
 from mapval_ros.study.repair_measure import Assigned, DriveCells, _main_segment, _no_profiles, _pairs, assign, measure
-from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles
+from mapval_ros.study.repair_pairs import TILE_M, Batch, Tiles, cell_pairs, near_tiles
 from mapval_ros.study.repair_solve import JointFit, WayFit, fit_jointly
 
 WAYS = 24
@@ -209,3 +209,61 @@ def test_a_frames_tiles_hold_its_cells_in_order_each_within_its_radius() -> None
     assert np.array_equal(tiles.centre, (keys + 0.5) * TILE_M)
     far = np.hypot(*(cells - tiles.centre[tile]).T)
     assert np.array_equal(tiles.radius, [far[tile == t].max() for t in range(len(keys))])
+
+
+def test_a_cells_pairs_are_its_tiles_kept_segments_the_single_cells_first() -> None:
+    rng = np.random.default_rng(6)
+    ways = _town(rng)
+    frames = [_view(rng, 0.4) for _ in range(3)]
+    batch = Batch.of(frames, [Tiles.of(c) for c in frames])
+    poses = _poses(rng, len(frames))
+    near = near_tiles(batch, poses, rng.random((len(frames), len(ways.way))) < 0.3, ways.start, ways.vector)
+    kept = rng.random(len(near.tile)) < 0.2
+    pr = cell_pairs(batch, near, kept)
+    one: list[tuple[int, np.ndarray]] = []
+    more: list[tuple[int, np.ndarray]] = []
+    for position, tile in enumerate(batch.tile):  # the cells in tile order
+        segments = near.segment[kept & (near.tile == tile)]
+        if len(segments):
+            (one if len(segments) == 1 else more).append((int(batch.order[position]), segments))
+    want = one + more
+    assert pr.single == len(one) and 0 < len(one) < len(want)
+    assert np.array_equal(pr.cells, [c for c, _ in want])
+    assert np.array_equal(pr.segment, np.concatenate([s for _, s in want]))
+    assert np.array_equal(pr.start, np.cumsum([0] + [len(s) for _, s in want[:-1]]))
+    assert np.array_equal(pr.of, np.repeat(np.arange(len(want)), [len(s) for _, s in want]))
+    assert np.array_equal(pr.cell, pr.cells[pr.of])
+
+
+def test_a_folds_cells_sliced_from_the_drives_are_its_own_and_measure_as_put_together(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    rng = np.random.default_rng(9)
+    ways = _town(rng)
+    poses = _poses(rng, 8)
+    frames = [FrameCells(f"f{i}", _view(rng, 0.5), _view(rng, 0.3), (0, 0, 0), (0, 0, 0), 0.2) for i in range(8)]
+    offset = rng.normal(0.0, 1.5, len(ways.ids))
+    monkeypatch.setattr(repair_measure, "RUN_CELLS", 2 * len(frames[0].road) + len(frames[0].ground))
+    drive = DriveCells.of(frames)
+    assert 2 < len(drive.road) < len(frames)
+    for start, stop in ((0, 2), (2, 3), (3, 6), (6, 8)):  # at the drive's ends, inside a run and across runs
+        rest = np.r_[0:start, stop : len(frames)]
+        got, want = drive.without(start, stop), DriveCells.of([frames[i] for i in rest])
+        for kind in ("road", "ground"):
+            cells = np.concatenate([np.column_stack([b.x, b.y]) for b in getattr(got, kind)])
+            assert np.array_equal(cells, np.concatenate([getattr(frames[i], kind) for i in rest]))  # no other's
+            both = zip(getattr(got, kind), got.first[:-1], got.first[1:], strict=True)
+            for batch, a, b in both:  # a slice is the batch those frames make
+                alone = Batch.of(
+                    [getattr(frames[i], kind) for i in rest[a:b]],
+                    [getattr(frames[i], f"{kind}_tiles") for i in rest[a:b]],
+                )
+                for field in Batch.__dataclass_fields__:
+                    assert np.array_equal(getattr(batch, field), getattr(alone, field)), field
+        assert np.array_equal(got.reach_m, want.reach_m) and np.array_equal(got.cell_area_m2, want.cell_area_m2)
+        measured, put_together = measure(got, poses[rest], ways, offset), measure(want, poses[rest], ways, offset)
+        assert len(measured.frame) > 0
+        for field in ("frame", "way", "normal", "road_area_m2"):
+            assert np.array_equal(getattr(measured, field), getattr(put_together, field))  # bit for bit
+        for field in ("low", "high", "road_cells", "valid"):
+            assert np.array_equal(getattr(measured.intervals, field), getattr(put_together.intervals, field))
