@@ -58,6 +58,9 @@ class TileRaster:
         self.tile, self.cell, self.factor = tile, float(cell), factor
         self.block = factor * -(-BLOCK // factor)
         self.span = self.block * self.cell
+        #: How far a view's outline is grown to find its blocks (a grid cell centre's nearest tile cell lies in the
+        #: outline grown by one cell).
+        self.pad = 2 * self.cell
         margin = factor * int(math.ceil(max_distance_m / (factor * cell) - 1e-9))
         # One block as a grid seen from a vehicle at its south edge's middle heading north: row 0 north, column 0 west.
         self._roads = RoadRaster(BevGrid(0.0, self.span, 0.5 * self.span, self.cell), margin, factor, max_distance_m)
@@ -86,9 +89,9 @@ class TileRaster:
 
     def _blocks(self, x_min: float, x_max: float, y_min: float, y_max: float) -> tuple[int, int, int, int]:
         """The block columns (west, east) and rows (north, south: by north edge) that the box reaches."""
-        pad = 2 * self.cell  # a grid cell centre's nearest tile cell lies in the box grown by one cell
-        west, east = math.floor((x_min - pad) / self.span), math.floor((x_max + pad) / self.span)
-        north, south = math.ceil((y_max + pad) / self.span), math.ceil((y_min - pad) / self.span)
+        pad, span = self.pad, self.span
+        west, east = math.floor((x_min - pad) / span), math.floor((x_max + pad) / span)
+        north, south = math.ceil((y_max + pad) / span), math.ceil((y_min - pad) / span)
         return west, east, north, south
 
     def ensure(self, xs: list[float], ys: list[float]) -> None:
@@ -108,11 +111,10 @@ class TileRaster:
                     self._fill(r0 + r, c0 + c)
 
     def _reaches(self, r: int, c: int, xs: list[float], ys: list[float]) -> bool:
-        """Whether the convex polygon meets block (row r, column c) grown by :meth:`_blocks`' pad: the box test
-        passed, so by the separating axis theorem only the polygon's edge normals can part them."""
-        pad = 2 * self.cell
-        west, south = (self.first[0] + c) * self.span - pad, (self.first[1] - r - 1) * self.span - pad
-        size = self.span + 2 * pad
+        """Whether the convex polygon meets block (row r, column c) grown by :attr:`pad`: the box test passed, so by
+        the separating axis theorem only the polygon's edge normals can part them."""
+        west, south = self._block_corner(r, c)
+        west, south, size = west - self.pad, south - self.pad, self.span + 2 * self.pad
         corners = ((west, south), (west + size, south), (west, south + size), (west + size, south + size))
         for i in range(len(xs)):
             nx, ny = ys[i] - ys[i - 1], xs[i - 1] - xs[i]  # the normal of the edge from corner i − 1 to corner i
@@ -121,6 +123,10 @@ class TileRaster:
             if max(block) < min(polygon) or min(block) > max(polygon):
                 return False
         return True
+
+    def _block_corner(self, r: int, c: int) -> tuple[float, float]:
+        """The south-west corner (local metres) of block (row r, column c) of the arrays."""
+        return (self.first[0] + c) * self.span, (self.first[1] - r - 1) * self.span
 
     def _grow(self, bx0: int, bx1: int, by0: int, by1: int) -> None:
         """The arrays grown to hold the block columns bx0..bx1 (west to east) and rows by0..by1 (by north edge,
@@ -157,8 +163,7 @@ class TileRaster:
 
     def _fill(self, r: int, c: int) -> None:
         """Block (row r, column c) of the arrays: its cells from the crossings of the roads within reach of it."""
-        west = (self.first[0] + c) * self.span
-        south = (self.first[1] - r - 1) * self.span
+        west, south = self._block_corner(r, c)
         x, reach = west + 0.5 * self.span, self._reach
         east, north = west + self.span, south + self.span
         roads = self._rings.in_box(self.tile, west - reach, south - reach, east + reach, north + reach)
