@@ -56,7 +56,7 @@ sys.path.insert(0, str(ROOT))
 from transport_bench import FASTDDS_DEFAULTS, bench_env  # noqa: E402  (beside this script)
 
 from mapval_ros.node.transport import PROFILES_VARIABLE, use_shipped_profile  # noqa: E402
-from mapval_ros.runtime.settings import NODE_NAME  # noqa: E402
+from mapval_ros.runtime.settings import NODE_NAME, SPEC_BY_NAME  # noqa: E402
 from mapval_ros.runtime.status import VALIDATION_TASK, status_name  # noqa: E402
 from mapval_ros.validation.camera import EXAMPLE_CALIBRATION  # noqa: E402
 
@@ -72,6 +72,8 @@ DRIVE_SPEED_MPS = 15.0
 #: (as in test/node/test_node_drive.py), and at the default 15 m most of their frames would not be judged, so the
 #: bench would time the coverage check instead of the validation.
 COVERAGE_RADIUS_M = 50.0
+#: The alarms' warn and error thresholds: at 0 no frame is below warn, so no roads are named (``--no-naming``).
+THRESHOLDS = tuple(name for name in SPEC_BY_NAME if name.startswith("alarms.") and name.endswith(("_warn", "_error")))
 #: The soak's targets are over its first and last 5 minutes (RSS growth after the first, p99 of the last).
 SOAK_WINDOW_S = 300.0
 
@@ -461,7 +463,7 @@ def main() -> int:
                 f"tile_prefetch_m:={min(150.0, tile_radius - VIEW_RADIUS_M - 1.0)}",
             ]
             if args.no_naming:
-                for name in (f"alarms.{m}_{level}" for m in ("ios", "iom", "dice") for level in ("warn", "error")):
+                for name in THRESHOLDS:
                     node_args += ["-p", f"{name}:=0.0"]
             start(validator, node_args, env, work / f"node_{pattern}.log")
             bench.wait_for(validator)

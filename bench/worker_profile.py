@@ -35,7 +35,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from node_bench import CALIBRATION, COVERAGE_RADIUS_M, DEFAULT_TILE_RADIUS_M, drive_poses, make_frames  # noqa: E402
+from node_bench import (  # noqa: E402
+    CALIBRATION,
+    COVERAGE_RADIUS_M,
+    DEFAULT_TILE_RADIUS_M,
+    THRESHOLDS,
+    drive_poses,
+    make_frames,
+)
 from transport_bench import bench_env  # noqa: E402
 
 RATE_HZ = 30.0
@@ -81,9 +88,7 @@ def main() -> int:
         Parameter("coverage_radius_m", value=COVERAGE_RADIUS_M),
     ]
     if args.no_naming:
-        overrides += [
-            Parameter(f"alarms.{m}_{level}", value=0.0) for m in ("ios", "iom", "dice") for level in ("warn", "error")
-        ]
+        overrides += [Parameter(name, value=0.0) for name in THRESHOLDS]
     node = ValidatorNode(parameter_overrides=overrides)
     node._running = False  # this thread is the worker
     node.mailbox.close()
